@@ -1,0 +1,10 @@
+# One benchmark program per file: bench/bench_<topic>.cpp.
+file(GLOB RKHS_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
+foreach(src IN LISTS RKHS_BENCH_SOURCES)
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE rkhs_core benchmark::benchmark)
+  if(TARGET rkhs_envs)
+    target_link_libraries(${name} PRIVATE rkhs_envs)
+  endif()
+endforeach()

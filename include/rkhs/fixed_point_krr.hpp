@@ -1,0 +1,144 @@
+// rkhs/fixed_point_krr.hpp — policy evaluation by fixed-point kernel ridge regression
+// (DESIGN.md section 3; seed 004, "Representer theorem for the Bellman equation").
+//
+// Data: n transitions (s_i, a_i, r_i, s'_i, done_i[, a'_i][, pi(.|s'_i)]), w_i = (s_i, a_i).
+//   K_ij = k(w_i, w_j)
+//   C_ij = (1 - done_i) k((s'_i, a'_i), w_j)                        sampled next action
+//   C_ij = (1 - done_i) sum_a pi(a|s'_i) k((s'_i, a), w_j)           expected next action
+//   beta* = (K + lambda n I - gamma C)^{-1} r,   Q_hat(w) = sum_j beta_j k(w, w_j)
+// The system matrix is not symmetric. Solvers:
+//   lu         Eigen partial-pivot LU of the dense system (the reference)
+//   kgd        kernel gradient descent / batch kernel TD:
+//              beta_{t+1} = (1 - alpha) beta_t - eta (K beta_t - gamma C beta_t - r),
+//              alpha = lambda n eta (so its fixed point is beta*), eta = 1/n by default
+//              (the seed's "+ eta" is a sign typo; DESIGN.md). Refuses to iterate when the
+//              estimated spectral radius of I - (alpha I + eta (K - gamma C)) is >= 1.
+//   gmres      restarted GMRES; dense or matrix-free (kernel rows computed on the fly)
+//   bicgstab   BiCGSTAB; dense or matrix-free
+//   sparse-lu  SuiteSparse UMFPACK on the sparse system of a compactly supported (Wendland)
+//              kernel, or of a k-nearest-neighbour sparsified Gram; the symbolic analysis is
+//              reused across refits with the same sparsity pattern
+//   nystrom    m landmarks z_l; Q restricted to their span (the kernel-LSTD form):
+//              (Phi^T (Phi - gamma Phi') + lambda n K_zz) alpha = Phi^T r,
+//              Phi = k(w_i, z_l), Phi' = next-state features; equals lu when m = n.
+#pragma once
+
+#include <Eigen/Dense>
+#include <cstdint>
+#include <limits>
+#include <memory>
+#include <string>
+#include <string_view>
+
+#include "rkhs/kernel_expansion.hpp"
+#include "rkhs/state_action_kernel.hpp"
+#include "rkhs/transitions.hpp"
+
+namespace rkhs::eval {
+
+enum class NextActionForm { kSampled, kExpected };
+enum class SolverType { kDenseLu, kKernelGd, kGmres, kBicgstab, kSparseLu, kNystrom };
+enum class LandmarkSelection { kUniform, kKMeansPlusPlus };
+
+/// "sampled" | "expected"; throws rkhs::Error naming `field` otherwise.
+NextActionForm ParseNextActionForm(std::string_view name, std::string_view field = "next-action");
+/// "lu" | "kgd" | "gmres" | "bicgstab" | "sparse-lu" | "nystrom".
+SolverType ParseSolverType(std::string_view name, std::string_view field = "solver");
+std::string_view SolverTypeName(SolverType type);
+/// "uniform" | "kmeans++".
+LandmarkSelection ParseLandmarkSelection(std::string_view name,
+                                         std::string_view field = "landmark-selection");
+
+/// What a solve did. `converged` says whether beta is usable; `message` says why not.
+struct SolveReport {
+  std::string solver;
+  int iterations = 0;  ///< iterations (matrix-vector products for Krylov); 0 for direct solvers
+  /// ||r - A beta|| / ||r|| of the system actually solved (the projected m x m one for nystrom).
+  double relative_residual = std::numeric_limits<double>::quiet_NaN();
+  double seconds = 0.0;             ///< wall time of the whole Fit (assembly + solve)
+  double assembly_seconds = 0.0;    ///< of which: kernel/system assembly
+  bool converged = false;
+  std::string message;
+  /// Estimate of the 1-norm condition number of the system (direct solvers), 0 if not estimated.
+  double condition_estimate = 0.0;
+  /// kgd: the estimated spectral radius of its iteration matrix; 0 otherwise.
+  double spectral_radius = 0.0;
+  Eigen::Index nonzeros = 0;  ///< sparse-lu: nonzeros of the system matrix
+
+  /// One line: solver, converged, iterations, residual, time, message.
+  std::string BriefReport() const;
+};
+
+class FixedPointKrr {
+ public:
+  struct Options {
+    /// Ridge lambda >= 0; the system is K + lambda n I - gamma C. Default 1e-3: with unit-scale
+    /// rewards it keeps cond(system) moderate (DESIGN.md: 1e8 at lambda n = 1e-3).
+    double lambda = 1e-3;
+    /// Discount gamma in [0, 1). Default 0.99, the usual control setting.
+    double gamma = 0.99;
+    /// Next-action form of C. Default expected (lower variance); needs next_action_probs.
+    NextActionForm next_action = NextActionForm::kExpected;
+    SolverType solver = SolverType::kDenseLu;
+    /// Standardize states (fit on the training states, applied to s, s' and query points).
+    bool standardize = false;
+    /// Iterative solvers: stop when ||r - A beta|| <= tolerance ||r||. Default 1e-10 (well below
+    /// the statistical error, and reachable in double precision for cond up to ~1e5).
+    double tolerance = 1e-10;
+    /// Iteration cap; 0 picks a solver default (kgd: max(1000, 10 log n) ... see .cpp; krylov: 1000).
+    int max_iterations = 0;
+    /// kgd step eta > 0; 0 means 1/n (the theory's choice).
+    double eta = 0.0;
+    /// kgd: when the requested eta diverges, pick a safe one instead of refusing. Default false:
+    /// fail loudly with the estimated spectral radius.
+    bool kgd_auto_eta = false;
+    /// Krylov: apply the system matrix without storing it (O(n d) memory).
+    bool matrix_free = false;
+    /// GMRES restart length. Default 50.
+    int gmres_restart = 50;
+    /// sparse-lu with a non-compact kernel: keep the k nearest neighbours per row (0: the kernel
+    /// must have compact support).
+    int sparse_neighbors = 0;
+    /// nystrom: number of landmarks m >= 1 (capped at n). Default 1000.
+    int landmarks = 1000;
+    LandmarkSelection landmark_selection = LandmarkSelection::kKMeansPlusPlus;
+    /// Seed of the landmark selection.
+    std::uint64_t seed = 0;
+
+    bool IsValid(std::string* why) const;
+  };
+
+  FixedPointKrr();
+  /// Throws rkhs::Error if the options are invalid.
+  explicit FixedPointKrr(Options options);
+  ~FixedPointKrr();
+  FixedPointKrr(FixedPointKrr&&) noexcept;
+  FixedPointKrr& operator=(FixedPointKrr&&) noexcept;
+
+  const Options& options() const { return options_; }
+
+  /// Fits Q_hat on `data`. Throws rkhs::Error on invalid input (empty data, NaN, dimension or
+  /// action-count mismatch, missing next_actions / next_action_probs for the chosen form).
+  /// Numerical failure (divergence, singular system, no convergence) is reported with
+  /// converged = false and a message; the coefficients are then not usable.
+  SolveReport Fit(const Transitions& data, const kernels::StateActionKernel& kernel);
+
+  /// Q_hat(s_i, a_i) at raw states. Requires a converged Fit.
+  Eigen::VectorXd Predict(const Eigen::Ref<const Eigen::MatrixXd>& states,
+                          const Eigen::Ref<const Eigen::VectorXi>& actions) const;
+  /// Q_hat(s_i, a) for every action: n x A.
+  Eigen::MatrixXd PredictAllActions(const Eigen::Ref<const Eigen::MatrixXd>& states) const;
+
+  /// Q_hat as a kernel expansion (centres = training pairs, or the landmarks for nystrom).
+  const KernelExpansion& expansion() const { return expansion_; }
+  const SolveReport& report() const { return report_; }
+
+ private:
+  struct Workspace;  // n x n buffers reused across refits, UMFPACK symbolic analysis
+  Options options_;
+  KernelExpansion expansion_;
+  SolveReport report_;
+  std::unique_ptr<Workspace> workspace_;
+};
+
+}  // namespace rkhs::eval

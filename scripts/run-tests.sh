@@ -1,0 +1,10 @@
+#!/usr/bin/env bash
+# Installs what is missing, builds (Release) and runs the test suite with CTest.
+# The slow statistical tests (label "slow") are excluded; run them with
+#   ctest --test-dir build -L slow
+set -euo pipefail
+cd "$(dirname "$0")/.."
+./scripts/setup.sh
+cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
+cmake --build build -j"$(nproc)"
+ctest --test-dir build -LE slow --output-on-failure -j"$(nproc)"

@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Installs exactly the Debian packages rkhs-rl needs. Idempotent and non-interactive:
+# packages already present are skipped, and `apt-get update` runs at most once.
+set -euo pipefail
+
+packages=(
+  build-essential cmake pkg-config
+  libeigen3-dev            # dense/sparse linear algebra
+  libsuitesparse-dev       # UMFPACK (sparse LU), CHOLMOD
+  libnlopt-cxx-dev         # NLopt C++ API (REPS/MORE duals)
+  libbox2d-dev             # Box2D 2.4 physics backend
+  libbenchmark-dev         # Google Benchmark
+  libgtest-dev libgmock-dev
+  libcli11-dev             # command line of `rkhs`
+  libtomlplusplus-dev      # TOML configs
+  nlohmann-json3-dev       # JSON output
+  python3-matplotlib       # plots
+)
+if [[ "${RKHS_SETUP_BENCH_EXTRAS:-0}" == 1 ]]; then
+  # Only for bench/compare_python.py and the BLAS-backend comparison.
+  packages+=(python3-numpy python3-scipy python3-sklearn libopenblas-dev)
+fi
+
+missing=()
+for p in "${packages[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    missing+=("$p")
+  fi
+done
+if [[ ${#missing[@]} -eq 0 ]]; then
+  echo "setup: all ${#packages[@]} packages present"
+  exit 0
+fi
+SUDO=""
+if [[ $(id -u) -ne 0 ]]; then SUDO="sudo"; fi
+echo "setup: installing ${missing[*]}"
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -qq
+$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
