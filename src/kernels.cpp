@@ -12,9 +12,11 @@ namespace {
 
 constexpr double kSqrt3 = 1.7320508075688772;
 constexpr double kSqrt5 = 2.23606797749979;
-// Columns of a Gram block computed by one thread at a time: the GEMM result and the
-// element-wise transform stay in cache together (one write pass over G).
-constexpr Eigen::Index kGramColumnBlock = 128;
+// Gram tiles computed by one thread at a time: the GEMM result and the element-wise transform
+// stay in cache together.
+constexpr Eigen::Index kGramColumnBlock = 64;
+// Rows per tile: a 1024 x 64 tile is 512 KiB, inside L2.
+constexpr Eigen::Index kGramRowBlock = 1024;
 
 // Wendland exponent l = floor(d/2) + k + 1 (positive definite on R^d).
 int WendlandL(int dim, int k) { return dim / 2 + k + 1; }
@@ -32,36 +34,40 @@ double WendlandProfile(double r, int dim, int k) {
   }
 }
 
-// Applies the radial profile to a block of squared scaled distances, in place.
-void ApplyProfileToSquaredDistances(const KernelParams& p, int dim,
-                                    Eigen::Ref<Eigen::MatrixXd> block) {
-  auto a = block.array();
-  switch (p.type) {
-    case KernelType::kGaussian:
-      a = (-0.5 * a).exp();
-      break;
-    case KernelType::kLaplace:
-    case KernelType::kMatern12:
-      a = (-a.sqrt()).exp();
-      break;
-    case KernelType::kMatern32: {
-      a = kSqrt3 * a.sqrt();
-      a = (1.0 + a) * (-a).exp();
-      break;
+// Turns a block of inner products P(i, j) = x_i.y_j into kernel values in place, one column
+// at a time (fused: one read and one write per entry while the column sits in L1):
+// r^2 = max(|x_i|^2 + |y_j|^2 - 2 P(i, j), 0), then the radial profile.
+void InnerProductsToDistanceKernel(const KernelParams& p, int dim, const Eigen::VectorXd& xn,
+                                   const Eigen::Ref<const Eigen::VectorXd>& yn,
+                                   Eigen::Ref<Eigen::MatrixXd> block) {
+  for (Eigen::Index j = 0; j < block.cols(); ++j) {
+    auto col = block.col(j).array();
+    const double ynj = yn[j];
+    switch (p.type) {
+      case KernelType::kGaussian:
+        col = (-0.5 * (xn.array() + ynj - 2.0 * col).max(0.0)).exp();
+        break;
+      case KernelType::kLaplace:
+      case KernelType::kMatern12:
+        col = (-(xn.array() + ynj - 2.0 * col).max(0.0).sqrt()).exp();
+        break;
+      case KernelType::kMatern32:
+        col = kSqrt3 * (xn.array() + ynj - 2.0 * col).max(0.0).sqrt();
+        col = (1.0 + col) * (-col).exp();
+        break;
+      case KernelType::kMatern52:
+        col = kSqrt5 * (xn.array() + ynj - 2.0 * col).max(0.0).sqrt();  // sqrt5 r
+        col = (1.0 + col + col.square() / 3.0) * (-col).exp();
+        break;
+      case KernelType::kWendland:
+        col = (xn.array() + ynj - 2.0 * col).max(0.0).sqrt();
+        for (Eigen::Index i = 0; i < col.size(); ++i)
+          col[i] = WendlandProfile(col[i], dim, p.wendland_smoothness);
+        break;
+      case KernelType::kNtk:
+      case KernelType::kDelta:
+        RKHS_CHECK(false, "not a distance kernel");
     }
-    case KernelType::kMatern52: {
-      a = kSqrt5 * a.sqrt();  // now sqrt5 r
-      a = (1.0 + a + a.square() / 3.0) * (-a).exp();
-      break;
-    }
-    case KernelType::kWendland:
-      for (Eigen::Index j = 0; j < block.cols(); ++j)
-        for (Eigen::Index i = 0; i < block.rows(); ++i)
-          block(i, j) = WendlandProfile(std::sqrt(block(i, j)), dim, p.wendland_smoothness);
-      break;
-    case KernelType::kNtk:
-    case KernelType::kDelta:
-      RKHS_CHECK(false, "not a distance kernel");
   }
 }
 
@@ -248,19 +254,22 @@ void Kernel::Gram(const Eigen::Ref<const Eigen::MatrixXd>& X,
     return;
   }
 
-  // Distance kernels: |x|^2 + |y|^2 - 2 x.y per column block, then the radial profile.
+  // Distance kernels: tiles of rows x kGramColumnBlock columns; per tile one GEMM of inner
+  // products, then the fused transform while the tile is in cache.
   const Eigen::VectorXd xn = Xs.rowwise().squaredNorm();
   const Eigen::VectorXd yn = Ys.rowwise().squaredNorm();
+  const Eigen::Index row_tiles = (n + kGramRowBlock - 1) / kGramRowBlock;
+  const Eigen::Index num_tiles = row_tiles * num_blocks;
 #pragma omp parallel for schedule(static)
-  for (Eigen::Index b = 0; b < num_blocks; ++b) {
-    const Eigen::Index j0 = b * kGramColumnBlock;
+  for (Eigen::Index t = 0; t < num_tiles; ++t) {
+    const Eigen::Index i0 = (t % row_tiles) * kGramRowBlock;
+    const Eigen::Index j0 = (t / row_tiles) * kGramColumnBlock;
+    const Eigen::Index h = std::min(kGramRowBlock, n - i0);
     const Eigen::Index w = std::min(kGramColumnBlock, m - j0);
-    auto block = G.middleCols(j0, w);
-    block.noalias() = -2.0 * Xs * Ys.middleRows(j0, w).transpose();
-    block.colwise() += xn;
-    block.rowwise() += yn.segment(j0, w).transpose();
-    block = block.cwiseMax(0.0);
-    ApplyProfileToSquaredDistances(params_, dim, block);
+    auto tile = G.block(i0, j0, h, w);
+    tile.noalias() = Xs.middleRows(i0, h) * Ys.middleRows(j0, w).transpose();
+    const Eigen::VectorXd xs_norms = xn.segment(i0, h);
+    InnerProductsToDistanceKernel(params_, dim, xs_norms, yn.segment(j0, w), tile);
   }
 }
 
