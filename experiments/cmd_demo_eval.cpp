@@ -1,0 +1,106 @@
+// `rkhs demo-eval`: fits Q with every solver on one generated CartPole-like data set and prints
+// their reports side by side, with each solution's distance from the DenseLU reference.
+#include <omp.h>
+
+#include <cstdio>
+#include <iostream>
+
+#include "command.hpp"
+#include "rkhs/error.hpp"
+#include "rkhs/fixed_point_krr.hpp"
+#include "rkhs/synthetic_data.hpp"
+
+namespace rkhs::cli {
+namespace {
+
+struct DemoArgs {
+  int n = 2000;
+  double lambda = 1e-3, gamma = 0.99, bandwidth = 1.0;
+  std::uint64_t seed = 0;
+  int threads = 0, landmarks = 500;
+};
+
+void RunDemo(const DemoArgs& args) {
+  if (args.n < 10) throw Error(FieldValue("--n", args.n) + ": must be >= 10");
+  if (args.threads > 0) omp_set_num_threads(args.threads);
+  const Transitions data = MakeCartPoleLikeTransitions(args.n, args.seed);
+  std::printf("policy evaluation demo: %d CartPole-like transitions (d = 4, 2 actions), "
+              "gaussian kernel h = %g on standardized states, lambda = %g, gamma = %g, "
+              "expected next action\n\n",
+              args.n, args.bandwidth, args.lambda, args.gamma);
+
+  kernels::KernelParams kp;
+  kp.bandwidth = args.bandwidth;
+  const kernels::StateActionKernel gaussian(kernels::Kernel(kp), data.num_actions);
+  kp.type = kernels::KernelType::kWendland;
+  kp.bandwidth = 2.5 * args.bandwidth;  // compact support radius in standardized units
+  const kernels::StateActionKernel wendland(kernels::Kernel(kp), data.num_actions);
+
+  struct Row {
+    const char* label;
+    eval::SolverType solver;
+    bool matrix_free;
+    bool use_wendland;
+  };
+  const Row rows[] = {
+      {"lu", eval::SolverType::kDenseLu, false, false},
+      {"kgd", eval::SolverType::kKernelGd, false, false},
+      {"gmres", eval::SolverType::kGmres, false, false},
+      {"gmres --matrix-free", eval::SolverType::kGmres, true, false},
+      {"bicgstab", eval::SolverType::kBicgstab, false, false},
+      {"nystrom", eval::SolverType::kNystrom, false, false},
+      {"lu (wendland)", eval::SolverType::kDenseLu, false, true},
+      {"sparse-lu (wendland)", eval::SolverType::kSparseLu, false, true},
+  };
+  std::printf("%-22s %-9s %6s %11s %9s %12s  %s\n", "solver", "converged", "iters", "rel.resid",
+              "seconds", "|Q-Q_lu|/|Q|", "message");
+  Eigen::VectorXd q_ref, q_ref_wendland;
+  for (const Row& row : rows) {
+    eval::FixedPointKrr::Options o;
+    o.lambda = args.lambda;
+    o.gamma = args.gamma;
+    o.solver = row.solver;
+    o.standardize = true;
+    o.matrix_free = row.matrix_free;
+    o.landmarks = args.landmarks;
+    o.seed = args.seed;
+    o.tolerance = 1e-10;
+    o.kgd_auto_eta = true;  // the demo shows KGD converging; `fit-q --solver kgd` refuses instead
+    o.max_iterations = row.solver == eval::SolverType::kKernelGd ? 20000 : 0;
+    eval::FixedPointKrr krr(o);
+    const eval::SolveReport r = krr.Fit(data, row.use_wendland ? wendland : gaussian);
+    double diff = std::numeric_limits<double>::quiet_NaN();
+    if (r.converged) {
+      const Eigen::VectorXd q = krr.Predict(data.states, data.actions);
+      Eigen::VectorXd& ref = row.use_wendland ? q_ref_wendland : q_ref;
+      if (ref.size() == 0) ref = q;
+      diff = (q - ref).norm() / ref.norm();
+    }
+    std::printf("%-22s %-9s %6d %11.3e %9.4f %12.3e  %s\n", row.label,
+                r.converged ? "yes" : "NO", r.iterations, r.relative_residual, r.seconds, diff,
+                r.message.c_str());
+  }
+  std::printf("\n|Q-Q_lu|/|Q| compares Q_hat at the training pairs with the dense LU solution "
+              "of the same kernel (nystrom: m = %d landmarks, an approximation).\n",
+              args.landmarks);
+}
+
+void InstallDemo(CLI::App& app) {
+  auto args = std::make_shared<DemoArgs>();
+  CLI::App* cmd = app.add_subcommand(
+      "demo-eval", "Fit Q with every solver on a generated CartPole-like data set and compare");
+  cmd->add_option("--n", args->n, "number of transitions")->capture_default_str();
+  cmd->add_option("--lambda", args->lambda, "ridge lambda")->capture_default_str();
+  cmd->add_option("--gamma", args->gamma, "discount")->capture_default_str();
+  cmd->add_option("--bandwidth", args->bandwidth, "gaussian length scale")->capture_default_str();
+  cmd->add_option("--landmarks", args->landmarks, "Nystrom landmarks")->capture_default_str();
+  cmd->add_option("--seed", args->seed, "data seed")->capture_default_str();
+  cmd->add_option("--threads", args->threads, "OpenMP threads (0: all)")->capture_default_str();
+  cmd->callback([args] { RunDemo(*args); });
+}
+
+}  // namespace
+
+RKHS_REGISTER_COMMAND(InstallDemo);
+
+}  // namespace rkhs::cli
