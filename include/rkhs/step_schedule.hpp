@@ -1,0 +1,118 @@
+// rkhs/step_schedule.hpp — step sizes Delta_k and sample sizes n_k of RKHS-PPO
+// (DESIGN.md section 4; seed 004, "A fundamental inequality" and "Sampling requirement").
+//
+// The mirror-descent step f_{k+1} = f_k + Delta_k Q_hat_k (iterations k = 1, 2, ...) uses
+//   power       Delta_k = c k^{-p}      (p = 1/2 balances optimization and estimation error in
+//                                        min_k E[V* - V^{pi_k}] <= (sum 2 Delta_k eps_k + C) /
+//                                        sum Delta_k; p > 1 stalls since sum Delta_k < inf)
+//   constant    Delta_k = c
+//   kl-target   the largest Delta in [0, max_step] with
+//                 mean_s KL(pi_k exp(Delta Q) / Z || pi_k) <= kl_target
+//               over the iteration's states; KL(Delta) is non-decreasing in Delta >= 0
+//               (dKL/dDelta = Delta Var_{pi_Delta}(Q) >= 0), so a bracket [0, Delta_hi] is grown
+//               by doubling and refined by bisection.
+// Sample sizes: n_k = n0 (constant) or n_k = ceil(n0 k^q) capped at max_samples (the seed's
+// table asks n_k to grow polynomially in k).
+#pragma once
+
+#include <Eigen/Dense>
+#include <string>
+#include <string_view>
+
+namespace rkhs::policy {
+
+enum class StepRule { kPower, kConstant, kKlTarget };
+/// "power" | "constant" | "kl-target"; throws rkhs::Error naming `field` otherwise.
+StepRule ParseStepRule(std::string_view name, std::string_view field = "step.rule");
+std::string_view StepRuleName(StepRule rule);
+
+/// What a step-size decision found.
+struct StepDecision {
+  double step = 0.0;          ///< Delta_k
+  double kl = 0.0;            ///< mean_s KL(pi_{k+1} || pi_k) at this step (nats)
+  int solver_iterations = 0;  ///< kl-target: KL evaluations of the 1-D solve; 0 otherwise
+  /// kl-target: false when the solve could not meet the target (e.g. non-finite Q); the step
+  /// is then 0. Always true for the other rules.
+  bool converged = true;
+  std::string message;
+};
+
+class StepSchedule {
+ public:
+  struct Options {
+    StepRule rule = StepRule::kPower;
+    /// c > 0 of Delta_k = c k^{-p} (and the constant step). Default 0.3: the NumPy prototype's
+    /// value for Q in return units (CartPole Q ~ 1 / (1 - gamma) = 100).
+    double scale = 0.3;
+    /// p >= 0 of Delta_k = c k^{-p}. Default 0.5, the seed's balanced exponent.
+    double power = 0.5;
+    /// kl-target: eps > 0 in nats. Default 0.01, a typical trust-region size.
+    double kl_target = 0.01;
+    /// kl-target: largest step considered (> 0). Default 1e3: a larger step makes the policy
+    /// greedy in Q to double precision anyway.
+    double max_step = 1e3;
+    /// kl-target: accept Delta when kl_target (1 - kl_rtol) <= KL(Delta) <= kl_target.
+    /// Default 1e-6 (the bisection reaches it in ~25 evaluations; far below sampling noise).
+    double kl_rtol = 1e-6;
+    /// kl-target: maximum number of KL evaluations. Default 200 (the bisection halves the
+    /// bracket each time, so 200 reaches machine precision from any bracket).
+    int max_evaluations = 200;
+
+    bool IsValid(std::string* why) const;
+  };
+
+  StepSchedule() = default;
+  /// Throws rkhs::Error if the options are invalid.
+  explicit StepSchedule(Options options);
+  const Options& options() const { return options_; }
+
+  /// Delta_k for the open-loop rules (power, constant); k >= 1. Throws rkhs::Error for kl-target
+  /// (which needs the data; use Decide).
+  double StepSize(int k) const;
+
+  /// The step of iteration k >= 1. logits: f_k at the iteration's states (n x A); q: Q_hat_k at
+  /// the same states (n x A). Open-loop rules return StepSize(k) and the resulting KL.
+  StepDecision Decide(int k, const Eigen::Ref<const Eigen::MatrixXd>& logits,
+                      const Eigen::Ref<const Eigen::MatrixXd>& q) const;
+
+ private:
+  Options options_;
+};
+
+/// mean_i KL(softmax(logits_i + step q_i) || softmax(logits_i)) in nats, by log-sum-exp.
+double MeanKlAfterStep(const Eigen::Ref<const Eigen::MatrixXd>& logits,
+                       const Eigen::Ref<const Eigen::MatrixXd>& q, double step);
+
+enum class SampleRule { kConstant, kPower };
+/// "constant" | "power".
+SampleRule ParseSampleRule(std::string_view name, std::string_view field = "samples.rule");
+std::string_view SampleRuleName(SampleRule rule);
+
+/// n_k, the number of transitions collected in iteration k.
+class SampleSchedule {
+ public:
+  struct Options {
+    SampleRule rule = SampleRule::kConstant;
+    /// n0 >= 1. Default 1000, the NumPy prototype's batch (a dense n x n solve stays ~50 ms).
+    int initial = 1000;
+    /// q >= 0 of n_k = ceil(n0 k^q). Default 0.5 (used only by the power rule).
+    double power = 0.5;
+    /// Cap on n_k (>= initial). Default 20000: the dense Q solve is O(n^3).
+    int max_samples = 20000;
+
+    bool IsValid(std::string* why) const;
+  };
+
+  SampleSchedule() = default;
+  /// Throws rkhs::Error if the options are invalid.
+  explicit SampleSchedule(Options options);
+  const Options& options() const { return options_; }
+
+  /// n_k for k >= 1.
+  int Size(int k) const;
+
+ private:
+  Options options_;
+};
+
+}  // namespace rkhs::policy
