@@ -55,8 +55,8 @@ struct SolveReport {
   int iterations = 0;  ///< iterations (matrix-vector products for Krylov); 0 for direct solvers
   /// ||r - A beta|| / ||r|| of the system actually solved (the projected m x m one for nystrom).
   double relative_residual = std::numeric_limits<double>::quiet_NaN();
-  double seconds = 0.0;             ///< wall time of the whole Fit (assembly + solve)
-  double assembly_seconds = 0.0;    ///< of which: kernel/system assembly
+  double seconds = 0.0;           ///< wall time of the whole Fit (assembly + solve)
+  double assembly_seconds = 0.0;  ///< of which: kernel/system assembly
   bool converged = false;
   std::string message;
   /// Estimate of the 1-norm condition number of the system (direct solvers), 0 if not estimated.
@@ -64,6 +64,16 @@ struct SolveReport {
   /// kgd: the estimated spectral radius of its iteration matrix; 0 otherwise.
   double spectral_radius = 0.0;
   Eigen::Index nonzeros = 0;  ///< sparse-lu: nonzeros of the system matrix
+  /// kgd: the step eta actually used (after kgd_auto_eta); 0 otherwise.
+  double eta = 0.0;
+  /// nystrom: the number of landmarks m actually used (min(landmarks, n)); 0 otherwise.
+  Eigen::Index landmarks = 0;
+  /// sparse-lu: true if UMFPACK's symbolic analysis of the previous Fit was reused (same n and
+  /// sparsity pattern); the message says so too.
+  bool symbolic_reused = false;
+  /// Kernel evaluations k(x, y) performed (assembly plus, matrix-free, every product); for
+  /// throughput figures.
+  double kernel_evaluations = 0.0;
 
   /// One line: solver, converged, iterations, residual, time, message.
   std::string BriefReport() const;
@@ -85,13 +95,27 @@ class FixedPointKrr {
     /// Iterative solvers: stop when ||r - A beta|| <= tolerance ||r||. Default 1e-10 (well below
     /// the statistical error, and reachable in double precision for cond up to ~1e5).
     double tolerance = 1e-10;
-    /// Iteration cap; 0 picks a solver default (kgd: max(1000, 10 log n) ... see .cpp; krylov: 1000).
+    /// Iteration cap; 0 picks a solver default. krylov: 1000 matrix-vector products. kgd:
+    /// T = ceil(c log n) with c = (2 / alpha) max(3, log(1/tolerance) / log n), alpha =
+    /// lambda n eta: the ridge-regularized modes contract by (1 - alpha) per step, so T steps
+    /// shrink them below both n^-3 (under the O(1/n) statistical error) and the tolerance, with
+    /// a factor 2 for the slower modes that gamma C adds. Clamped to [1000, 100000]; 100000 when
+    /// lambda = 0.
     int max_iterations = 0;
     /// kgd step eta > 0; 0 means 1/n (the theory's choice).
     double eta = 0.0;
-    /// kgd: when the requested eta diverges, pick a safe one instead of refusing. Default false:
-    /// fail loudly with the estimated spectral radius.
+    /// kgd: when the requested eta diverges, pick a safe one (eta = 1 / |mu|_max(A), estimated by
+    /// power iteration) instead of refusing. Default false: fail loudly with the estimated
+    /// spectral radius and the suggested eta.
     bool kgd_auto_eta = false;
+    /// kgd: power-iteration steps for the spectral-radius estimate (each one product with A).
+    /// Default 50: enough to expose a step that diverges (rho well above 1) in a few dozen
+    /// steps; near-ties with 1 are caught by the residual watch during the iteration.
+    int kgd_power_iterations = 50;
+    /// Direct solvers (lu, sparse-lu, nystrom): report converged = false when the estimated
+    /// condition number exceeds this. Default 1e12: beyond it the coefficients carry relative
+    /// errors up to cond * 2.2e-16 ~ 1e-4 and are not trustworthy.
+    double max_condition = 1e12;
     /// Krylov: apply the system matrix without storing it (O(n d) memory).
     bool matrix_free = false;
     /// GMRES restart length. Default 50.
@@ -102,7 +126,7 @@ class FixedPointKrr {
     /// nystrom: number of landmarks m >= 1 (capped at n). Default 1000.
     int landmarks = 1000;
     LandmarkSelection landmark_selection = LandmarkSelection::kKMeansPlusPlus;
-    /// Seed of the landmark selection.
+    /// Seed of the landmark selection and of kgd's power-iteration start vector.
     std::uint64_t seed = 0;
 
     bool IsValid(std::string* why) const;
