@@ -39,6 +39,40 @@ Standardizer Normalized(const Standardizer& t, Eigen::Index d) {
   return t.dim() > 0 ? t : Standardizer::Identity(d);
 }
 
+// Kernel blocks below this many entries are assembled on the calling thread: an OpenMP team
+// costs more than the block (and much more when the cores are shared and threads must be woken).
+constexpr Eigen::Index kSerialGramEntries = Eigen::Index{1} << 16;
+
+// Applies the radial profile to squared scaled distances (vectorized where Eigen can).
+void ApplyProfile(const kernels::Kernel& kernel, int dim, Eigen::Ref<Eigen::ArrayXd> a);
+
+// G = k_S(X, Y). Small blocks are assembled here on the calling thread (Kernel::Gram opens an
+// OpenMP team per call, which costs more than a small block, and far more when the cores are
+// shared and threads must be woken); large blocks go to the threaded Kernel::Gram. Both paths
+// are deterministic and chosen by size only, so results do not depend on the thread count.
+void StateGram(const kernels::Kernel& k, const Eigen::Ref<const Eigen::MatrixXd>& X,
+               const Eigen::Ref<const Eigen::MatrixXd>& Y, Eigen::Ref<Eigen::MatrixXd> G) {
+  if (X.rows() * Y.rows() >= kSerialGramEntries || k.type() == KernelType::kNtk) {
+    k.Gram(X, Y, G);
+    return;
+  }
+  RKHS_CHECK(G.rows() == X.rows() && G.cols() == Y.rows() && X.cols() == Y.cols(),
+             "small Gram block shape");
+  if (k.type() == KernelType::kDelta) {
+    for (Eigen::Index j = 0; j < Y.rows(); ++j)
+      for (Eigen::Index i = 0; i < X.rows(); ++i)
+        G(i, j) = (X.row(i).array() == Y.row(j).array()).all() ? 1.0 : 0.0;
+    return;
+  }
+  const Eigen::MatrixXd Xs = k.Scaled(X), Ys = k.Scaled(Y);
+  G.noalias() = -2.0 * Xs * Ys.transpose();
+  G.colwise() += Xs.rowwise().squaredNorm();
+  G.rowwise() += Ys.rowwise().squaredNorm().transpose();
+  G = G.cwiseMax(0.0);
+  for (Eigen::Index j = 0; j < G.cols(); ++j)
+    ApplyProfile(k, static_cast<int>(X.cols()), G.col(j).array());
+}
+
 // Byte key of a state row for merging equal centres of the delta kernel (-0 becomes +0).
 std::string RowKey(const Eigen::Ref<const Eigen::RowVectorXd>& row) {
   std::string key(static_cast<size_t>(row.size()) * sizeof(double), '\0');
@@ -154,7 +188,7 @@ struct Block {
                              Eigen::Ref<Eigen::MatrixXd> F) const {
     if (Z.rows() == 0 || U.rows() == 0) return;
     Eigen::MatrixXd G(U.rows(), Z.rows());
-    kernel.state_kernel().Gram(U, Z, G);
+    StateGram(kernel.state_kernel(), U, Z, G);
     F.noalias() += G * W;
   }
 
@@ -181,7 +215,7 @@ struct Block {
       ApplyProfile(kernel.state_kernel(), static_cast<int>(d), k.array());
     } else {
       Eigen::MatrixXd g(1, m);
-      kernel.state_kernel().Gram(u.transpose(), Z, g);
+      StateGram(kernel.state_kernel(), u.transpose(), Z, g);
       k = g.row(0).transpose();
     }
     logits.noalias() += W.transpose() * k;
@@ -340,7 +374,7 @@ void SoftmaxPolicy::SetDictionary(const StateActionKernel& kernel, const Standar
   for (Eigen::Index j = 0; j < Z.rows(); ++j) b.SetRow(j, Z.row(j));
   b.W.setZero();
   impl_->K_dd.resize(Z.rows(), Z.rows());
-  kernel.state_kernel().Gram(Z, Z, impl_->K_dd);
+  StateGram(kernel.state_kernel(), Z, Z, impl_->K_dd);
   const double rho = options_.dictionary_ridge * impl_->K_dd.diagonal().mean();
   Eigen::MatrixXd reg = impl_->K_dd;
   reg.diagonal().array() += rho;
@@ -390,7 +424,7 @@ PolicyStepReport SoftmaxPolicy::AddStep(const KernelExpansion& q, double step) {
   }
   // K_S on the term's centre states: h at its own centres (Ks Wh) and ||h||^2 = tr(Wh^T Ks Wh).
   Eigen::MatrixXd Ks(n, n);
-  q.kernel.state_kernel().Gram(q.centers, q.centers, Ks);
+  StateGram(q.kernel.state_kernel(), q.centers, q.centers, Ks);
   const Eigen::MatrixXd h_at_centers = Ks * Wh;
   const double hh = std::max(0.0, (Wh.array() * h_at_centers.array()).sum());
   impl_->norm_bound += std::sqrt(hh);
@@ -414,7 +448,7 @@ PolicyStepReport SoftmaxPolicy::AddStep(const KernelExpansion& q, double step) {
       U = dict.standardizer.Apply(raw);
     }
     Eigen::MatrixXd G(n, dict.Z.rows());
-    dict.kernel.state_kernel().Gram(U, dict.Z, G);
+    StateGram(dict.kernel.state_kernel(), U, dict.Z, G);
     const Eigen::MatrixXd ph = G * alpha;
     report.sup_error = (h_at_centers - ph).cwiseAbs().maxCoeff();
     if (same_space) {
@@ -495,7 +529,7 @@ Eigen::MatrixXd SoftmaxPolicy::Logits(const Eigen::Ref<const Eigen::MatrixXd>& s
   if (n == 0 || impl_->blocks.empty()) return F;
   const Eigen::Index num_chunks = (n + kChunk - 1) / kChunk;
   const auto& blocks = impl_->blocks;
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (num_chunks > 1)
   for (Eigen::Index c = 0; c < num_chunks; ++c) {
     const Eigen::Index i0 = c * kChunk;
     const Eigen::Index w = std::min(kChunk, n - i0);
