@@ -69,17 +69,24 @@ if(RKHS_BUILD_EXPERIMENTS)
   find_package(CLI11 REQUIRED)
   find_package(tomlplusplus REQUIRED)
   find_package(nlohmann_json REQUIRED)
+  # The runner and experiment kinds (a library, so tests can drive them), then the program:
+  # main.cpp plus one cmd_*.cpp per subcommand (they register themselves).
   file(GLOB RKHS_EXPERIMENT_SOURCES CONFIGURE_DEPENDS experiments/*.cpp)
-  add_executable(rkhs ${RKHS_EXPERIMENT_SOURCES})
-  target_link_libraries(rkhs PRIVATE rkhs_core CLI11::CLI11 tomlplusplus::tomlplusplus
-                                     nlohmann_json::nlohmann_json)
+  file(GLOB RKHS_COMMAND_SOURCES CONFIGURE_DEPENDS experiments/cmd_*.cpp)
+  list(REMOVE_ITEM RKHS_EXPERIMENT_SOURCES ${RKHS_COMMAND_SOURCES}
+       ${CMAKE_CURRENT_SOURCE_DIR}/experiments/main.cpp)
+  add_library(rkhs_experiments STATIC ${RKHS_EXPERIMENT_SOURCES})
+  target_include_directories(rkhs_experiments PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/experiments)
+  target_link_libraries(rkhs_experiments PUBLIC rkhs_core CLI11::CLI11 tomlplusplus::tomlplusplus
+                                                nlohmann_json::nlohmann_json)
   if(TARGET rkhs_envs)
-    target_link_libraries(rkhs PRIVATE rkhs_envs)
+    target_link_libraries(rkhs_experiments PUBLIC rkhs_envs)
   endif()
-  # The plot scripts are found next to the binary's source tree.
-  target_compile_definitions(rkhs PRIVATE
+  target_compile_definitions(rkhs_experiments PUBLIC
     RKHS_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
     RKHS_VERSION="${PROJECT_VERSION}")
+  add_executable(rkhs experiments/main.cpp ${RKHS_COMMAND_SOURCES})
+  target_link_libraries(rkhs PRIVATE rkhs_experiments)
 endif()
 
 # ---- tests ----------------------------------------------------------------------

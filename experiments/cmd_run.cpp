@@ -1,0 +1,132 @@
+// `rkhs run`, `rkhs sweep`, `rkhs plot`: the experiment runner (DESIGN.md section 8).
+#include <omp.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <iostream>
+
+#include "command.hpp"
+#include "ppo_experiment.hpp"
+#include "rkhs/error.hpp"
+#include "runner.hpp"
+
+namespace rkhs::cli {
+namespace fs = std::filesystem;
+namespace {
+
+toml::table LoadConfig(const std::string& path) {
+  if (!fs::exists(path)) throw Error("config '" + path + "': no such file");
+  try {
+    return toml::parse_file(path);
+  } catch (const toml::parse_error& e) {
+    throw Error("config '" + path + "':" + std::to_string(e.source().begin.line) + ": " +
+                std::string(e.description()));
+  }
+}
+
+struct RunArgs {
+  std::string config, results = "results", shard = "0/1";
+  std::vector<std::string> set;
+  int threads = 0;
+  bool print_defaults = false, no_progress = false;
+};
+
+void PrintSummary(const SweepResult& r, const std::vector<RunSpec>& runs, const fs::path& results) {
+  std::cout << "\n" << SummaryTable(r.summaries);
+  std::cout << r.completed << " completed, " << r.skipped << " skipped (already complete), "
+            << r.failed << " failed, of " << r.total << " runs in this shard\n";
+  if (!runs.empty()) std::cout << "results: " << (results / runs.front().experiment).string() << "\n";
+}
+
+int RunCommand(const RunArgs& args, bool sweep) {
+  if (args.print_defaults) {
+    std::cout << PpoDefaultConfig();
+    return 0;
+  }
+  if (args.config.empty()) throw Error("CONFIG: a config file is required");
+  if (args.threads < 0) throw Error(FieldValue("--threads", args.threads) + ": must be >= 0");
+  const ExperimentDriver driver = PpoExperimentDriver();
+  toml::table config = LoadConfig(args.config);
+  if (!sweep && config.contains("sweep")) {
+    std::cerr << "rkhs run: ignoring the [sweep] table of " << args.config
+              << " (use `rkhs sweep` to run it)\n";
+    config.erase("sweep");
+  }
+  const std::vector<RunSpec> runs = ExpandRuns(config, driver, args.set);
+  SweepOptions options;
+  options.results = args.results;
+  options.shard = ParseShard(args.shard);
+  options.progress = !args.no_progress;
+  if (sweep) {
+    options.threads = args.threads > 0 ? args.threads : static_cast<int>(omp_get_num_procs());
+  } else {
+    options.threads = 1;
+    if (args.threads > 0) omp_set_num_threads(args.threads);
+  }
+  const SweepResult r = RunSweep(runs, driver, options);
+  PrintSummary(r, runs, options.results);
+  return r.failed == 0 ? 0 : 1;
+}
+
+void AddRunOptions(CLI::App* cmd, const std::shared_ptr<RunArgs>& args, bool sweep) {
+  cmd->add_option("CONFIG", args->config, "experiment config (TOML)");
+  cmd->add_option("--results", args->results, "results directory")->capture_default_str();
+  cmd->add_option("--set", args->set, "override a config key: key=value (TOML value), repeatable");
+  cmd->add_flag("--print-defaults", args->print_defaults, "print every config key with its default");
+  cmd->add_flag("--no-progress", args->no_progress, "no progress line");
+  if (sweep) {
+    cmd->add_option("--threads", args->threads, "runs in parallel (0: one per core)")
+        ->capture_default_str();
+    cmd->add_option("--shard", args->shard,
+                    "run only shard i of N (0-based): run j belongs to shard j mod N")
+        ->capture_default_str();
+  } else {
+    cmd->add_option("--threads", args->threads, "OpenMP threads of the run (0: all cores)")
+        ->capture_default_str();
+  }
+}
+
+int PlotCommand(const std::string& dir, const std::string& x) {
+  if (!fs::is_directory(dir)) throw Error("RESULTS_DIR = '" + dir + "': not a directory");
+  const std::string python = FindPlotPython();
+  const std::string script = std::string(RKHS_SOURCE_DIR) + "/experiments/plot/plot_results.py";
+  if (!fs::exists(script)) throw Error("plot: script not found: " + script);
+  const std::string cmd = "'" + python + "' '" + script + "' '" + dir + "' --x " + x;
+  const int rc = std::system(cmd.c_str());
+  return rc == 0 ? 0 : 1;
+}
+
+void InstallRunCommands(CLI::App& app) {
+  auto run_args = std::make_shared<RunArgs>();
+  CLI::App* run = app.add_subcommand("run", "Run one experiment from a TOML config");
+  AddRunOptions(run, run_args, false);
+  run->callback([run_args] {
+    if (const int rc = RunCommand(*run_args, false); rc != 0) throw CLI::RuntimeError(rc);
+  });
+
+  auto sweep_args = std::make_shared<RunArgs>();
+  CLI::App* sweep = app.add_subcommand(
+      "sweep", "Run the Cartesian product of a config's [sweep] lists (resumable, shardable)");
+  AddRunOptions(sweep, sweep_args, true);
+  sweep->callback([sweep_args] {
+    if (const int rc = RunCommand(*sweep_args, true); rc != 0) throw CLI::RuntimeError(rc);
+  });
+
+  auto dir = std::make_shared<std::string>();
+  auto x = std::make_shared<std::string>("iteration");
+  CLI::App* plot = app.add_subcommand(
+      "plot", "PNG plots of results/<experiment> (mean +- std over seeds, moving averages, heat maps)");
+  plot->add_option("RESULTS_DIR", *dir, "results/<experiment> or results/")->required();
+  plot->add_option("--x", *x, "x axis: iteration or env_steps")
+      ->check(CLI::IsMember({"iteration", "env_steps"}))
+      ->capture_default_str();
+  plot->callback([dir, x] {
+    if (const int rc = PlotCommand(*dir, *x); rc != 0) throw CLI::RuntimeError(rc);
+  });
+}
+
+}  // namespace
+
+RKHS_REGISTER_COMMAND(InstallRunCommands);
+
+}  // namespace rkhs::cli

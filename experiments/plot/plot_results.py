@@ -1,0 +1,196 @@
+#!/usr/bin/env python3
+"""Plots of an rkhs experiment folder, read only from its CSVs and summary.json files.
+
+    plot_results.py RESULTS_DIR [--x iteration|env_steps] [--window 5]
+
+RESULTS_DIR is results/<experiment> (or results/, to plot every experiment in it). Writes
+RESULTS_DIR/plots/learning_curves.png (mean +- std over seeds of each iteration's return, raw and
+moving average, one curve per setting), eval_curves.png when eval_return is recorded, and
+heatmap_final_return.png / heatmap_steps_to_threshold.png when exactly two parameters besides
+the seed are swept (e.g. schedule_c x schedule_power).
+"""
+import argparse
+import csv
+import json
+import math
+import os
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def read_runs(exp_dir):
+    runs = []
+    for name in sorted(os.listdir(exp_dir)):
+        run_dir = os.path.join(exp_dir, name)
+        summary_path = os.path.join(run_dir, "summary.json")
+        metrics_path = os.path.join(run_dir, "metrics.csv")
+        if name.startswith(".") or not os.path.isfile(summary_path):
+            continue
+        with open(summary_path) as f:
+            summary = json.load(f)
+        if summary.get("status") != "complete" or not os.path.isfile(metrics_path):
+            continue
+        with open(metrics_path) as f:
+            rows = list(csv.DictReader(f))
+        columns = {}
+        for key in rows[0].keys() if rows else []:
+            values = []
+            for r in rows:
+                try:
+                    values.append(float(r[key]))
+                except (TypeError, ValueError):
+                    values.append(math.nan)
+            columns[key] = np.array(values)
+        runs.append((summary, columns))
+    return runs
+
+
+def setting_of(summary):
+    params = {k: v for k, v in summary.get("params", {}).items() if k != "seed"}
+    return tuple(sorted(params.items()))
+
+
+def label_of(setting):
+    if not setting:
+        return "all runs"
+    return ", ".join(f"{k}={v}" for k, v in setting)
+
+
+def moving_average(y, window):
+    out = np.full_like(y, np.nan)
+    for i in range(len(y)):
+        seg = y[max(0, i - window + 1): i + 1]
+        seg = seg[~np.isnan(seg)]
+        if len(seg):
+            out[i] = seg.mean()
+    return out
+
+
+def stack(runs, key, x_key):
+    """Aligns the runs of one setting on the iteration index; returns x, mean, std."""
+    length = min(len(c[key]) for _, c in runs if key in c)
+    ys = np.array([c[key][:length] for _, c in runs if key in c])
+    xs = np.array([c[x_key][:length] for _, c in runs if x_key in c])
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return np.nanmean(xs, axis=0), np.nanmean(ys, axis=0), np.nanstd(ys, axis=0)
+
+
+def plot_curves(groups, key, x_key, window, title, path, ylabel):
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4.8), sharey=True)
+    for setting, runs in groups.items():
+        if not all(key in c for _, c in runs):
+            continue
+        x, mean, std = stack(runs, key, x_key)
+        smooth_runs = [(s, {**c, key: moving_average(c[key], window)}) for s, c in runs]
+        _, smean, sstd = stack(smooth_runs, key, x_key)
+        label = f"{label_of(setting)} (n={len(runs)})"
+        line = axes[0].plot(x, mean, label=label, lw=1.2)[0]
+        axes[0].fill_between(x, mean - std, mean + std, alpha=0.2, color=line.get_color())
+        axes[1].plot(x, smean, label=label, lw=1.6, color=line.get_color())
+        axes[1].fill_between(x, smean - sstd, smean + sstd, alpha=0.2, color=line.get_color())
+    axes[0].set_title(f"{title}: raw (mean +- std over seeds)")
+    axes[1].set_title(f"{title}: moving average (window {window})")
+    for ax in axes:
+        ax.set_xlabel(x_key.replace("_", " "))
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel(ylabel)
+    axes[1].legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    print(path)
+
+
+def plot_heatmaps(runs, out_dir):
+    names = sorted({k for s, _ in runs for k in s.get("params", {}) if k != "seed"})
+    if len(names) != 2:
+        return
+    a_name, b_name = names
+    a_vals = sorted({s["params"][a_name] for s, _ in runs})
+    b_vals = sorted({s["params"][b_name] for s, _ in runs})
+    for field, title, reducer in (
+        ("final_mean_return", "final return (mean over seeds)", np.nanmean),
+        ("steps_to_threshold", "env steps to threshold (median; blank: not reached)", np.nanmedian),
+    ):
+        grid = np.full((len(a_vals), len(b_vals)), np.nan)
+        for i, a in enumerate(a_vals):
+            for j, b in enumerate(b_vals):
+                vals = [s.get(field) for s, _ in runs
+                        if s["params"][a_name] == a and s["params"][b_name] == b]
+                vals = [np.nan if v is None else float(v) for v in vals]
+                if vals and not all(np.isnan(vals)):
+                    grid[i, j] = reducer(vals)
+        fig, ax = plt.subplots(figsize=(1.2 * len(b_vals) + 3, 0.8 * len(a_vals) + 2))
+        im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
+        ax.set_xticks(range(len(b_vals)), [str(v) for v in b_vals])
+        ax.set_yticks(range(len(a_vals)), [str(v) for v in a_vals])
+        ax.set_xlabel(b_name)
+        ax.set_ylabel(a_name)
+        for i in range(len(a_vals)):
+            for j in range(len(b_vals)):
+                if not np.isnan(grid[i, j]):
+                    ax.text(j, i, f"{grid[i, j]:.0f}", ha="center", va="center", color="w", fontsize=8)
+        ax.set_title(title, fontsize=10)
+        fig.colorbar(im, ax=ax)
+        fig.tight_layout()
+        path = os.path.join(out_dir, f"heatmap_{field}.png")
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        print(path)
+
+
+def plot_experiment(exp_dir, x_key, window):
+    runs = read_runs(exp_dir)
+    if not runs:
+        print(f"{exp_dir}: no complete runs to plot", file=sys.stderr)
+        return False
+    out_dir = os.path.join(exp_dir, "plots")
+    os.makedirs(out_dir, exist_ok=True)
+    groups = {}
+    for s, c in runs:
+        groups.setdefault(setting_of(s), []).append((s, c))
+    name = runs[0][0].get("experiment", os.path.basename(exp_dir))
+    bandit = "optimal_action_fraction" in runs[0][1]
+    ylabel = "mean reward per step" if bandit else "mean return of finished episodes"
+    plot_curves(groups, "mean_return", x_key, window, name,
+                os.path.join(out_dir, "learning_curves.png"), ylabel)
+    if all("eval_return" in c and not np.all(np.isnan(c["eval_return"])) for _, c in runs):
+        plot_curves(groups, "eval_return", x_key, window, name + " (evaluation episodes)",
+                    os.path.join(out_dir, "eval_curves.png"), "evaluation return")
+    if bandit:
+        plot_curves(groups, "optimal_action_fraction", x_key, window, name,
+                    os.path.join(out_dir, "optimal_arm_fraction.png"), "fraction of optimal-arm pulls")
+    if len(groups) > 1 and len({k for s, _ in runs for k in s.get("params", {}) if k != "seed"}) >= 1:
+        plot_heatmaps(runs, out_dir)
+    return True
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("results_dir")
+    parser.add_argument("--x", default="iteration", choices=["iteration", "env_steps"])
+    parser.add_argument("--window", type=int, default=5)
+    args = parser.parse_args()
+    if not os.path.isdir(args.results_dir):
+        sys.exit(f"plot: {args.results_dir}: not a directory")
+    has_runs = any(os.path.isfile(os.path.join(args.results_dir, d, "summary.json"))
+                   for d in os.listdir(args.results_dir))
+    dirs = [args.results_dir] if has_runs else [
+        os.path.join(args.results_dir, d) for d in sorted(os.listdir(args.results_dir))
+        if os.path.isdir(os.path.join(args.results_dir, d))]
+    ok = [plot_experiment(d, args.x, args.window) for d in dirs]
+    if not any(ok):
+        sys.exit(f"plot: no complete runs under {args.results_dir}")
+
+
+if __name__ == "__main__":
+    main()
