@@ -156,6 +156,7 @@ std::string FormatToml(const toml::table& table) {
 std::vector<RunSpec> ExpandRuns(const toml::table& config, const ExperimentDriver& driver,
                                 const std::vector<std::string>& overrides) {
   toml::table base = config;
+  std::vector<std::string> overridden;
   for (const std::string& o : overrides) {
     const auto eq = o.find('=');
     if (eq == std::string::npos || eq == 0)
@@ -168,6 +169,7 @@ std::vector<RunSpec> ExpandRuns(const toml::table& config, const ExperimentDrive
                   std::string(e.description()) + ")");
     }
     SetPath(base, o.substr(0, eq), *parsed.get("v"));
+    overridden.push_back(o.substr(0, eq) == "seed" ? "experiment.seed" : o.substr(0, eq));
   }
   // The sweep's keys (sorted: toml::table iterates in key order) and their value lists.
   std::vector<std::pair<std::string, std::vector<const toml::node*>>> axes;
@@ -178,6 +180,9 @@ std::vector<RunSpec> ExpandRuns(const toml::table& config, const ExperimentDrive
     base.erase("sweep");
   }
   for (const auto& [key, node] : sweep) {
+    // A key fixed with --set is not swept.
+    const std::string full = key.str() == "seed" ? "experiment.seed" : std::string(key.str());
+    if (std::find(overridden.begin(), overridden.end(), full) != overridden.end()) continue;
     const toml::array* values = node.as_array();
     if (values == nullptr || values->empty())
       throw Error("config: sweep." + std::string(key.str()) + " must be a non-empty list");

@@ -41,7 +41,7 @@ struct RunSpec {
 /// Expands [sweep] into runs (deterministic order: keys sorted, last key fastest), resolving each
 /// with the driver (so every bad value is reported before any run starts). Without [sweep],
 /// returns the single run of the config. `overrides` ("key=value" strings, TOML values) apply
-/// to every run before the sweep's values.
+/// to every run; a swept key that is overridden is no longer swept.
 std::vector<RunSpec> ExpandRuns(const toml::table& config, const ExperimentDriver& driver,
                                 const std::vector<std::string>& overrides = {});
 
