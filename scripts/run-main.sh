@@ -1,8 +1,13 @@
 #!/usr/bin/env bash
-# Installs what is missing, builds (Release) and runs the main job.
+# Installs what is missing, builds (Release) and runs the main job: a short RKHS-PPO step-size
+# sweep on CartPole (Box2D; Delta_k = k^-p, p in {0.2, 0.5, 1.5}, 3 seeds), which writes
+# results/cartpole_quick/<run>/{config.toml,metrics.csv,summary.json} and the PNG plots.
+# Runs already complete are skipped (delete results/cartpole_quick to redo them).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/setup.sh
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
 cmake --build build -j"$(nproc)" --target rkhs
-./build/rkhs demo-eval
+./build/rkhs sweep experiments/configs/cartpole_quick.toml --results results
+./build/rkhs plot results/cartpole_quick
+echo "main job done: CSVs and summaries in results/cartpole_quick/, plots in results/cartpole_quick/plots/"
