@@ -180,7 +180,16 @@ ResolvedRun Resolve(const toml::table& config) {
   } catch (const Error& e) {
     throw Error(std::string("config [env]: ") + e.what());
   }
-  if (!run.ppo.IsValid(&why)) throw Error("config: " + why);
+  if (!run.ppo.IsValid(&why)) {
+    // IsValid names the option (step.scale); the user wrote the TOML key (schedule.c).
+    std::string best;
+    for (const std::string& key : RkhsPpo::Options::Keys())
+      if (why.rfind(key, 0) == 0 && key.size() > best.size() &&
+          (why.size() == key.size() || why[key.size()] == ' ' || why[key.size()] == ':'))
+        best = key;
+    if (!best.empty()) why = "config key '" + TomlPathOfOptionKey(best) + "'" + why.substr(best.size());
+    throw Error("config: " + why);
+  }
 
   // The resolved config: every key, with its value.
   run.toml.insert("experiment", toml::table{{"name", run.experiment}});
