@@ -23,7 +23,6 @@ struct AcrobotBox2d::World {
 
   explicit World(const AcrobotParams& p) : world(b2Vec2(0.0f, static_cast<float>(-p.gravity))) {
     world.SetAllowSleeping(false);
-    world.SetWarmStarting(false);  // no hidden impulse state between decision steps
     world.SetContinuousPhysics(false);
     b2BodyDef ground_def;
     ground = world.CreateBody(&ground_def);
@@ -153,6 +152,9 @@ StepOutcome AcrobotBox2d::Advance(int action) {
   const float h = static_cast<float>(p.dt / options_.substeps);
   world_->Write(p, state_);
   for (int k = 0; k < options_.substeps; ++k) {
+    // Joint impulses start from zero at each decision step (no hidden state carried between
+    // steps) and are warm-started across its sub-steps.
+    world_->world.SetWarmStarting(k > 0);
     // The elbow motor: +tau on link 2, the reaction -tau on link 1 (cleared after every Step).
     if (torque != 0.0f) {
       world_->link2->ApplyTorque(torque, true);

@@ -33,7 +33,6 @@ struct CartPoleBox2d::World {
   explicit World(const CartPoleParams& p)
       : world(b2Vec2(0.0f, static_cast<float>(-p.gravity))) {
     world.SetAllowSleeping(false);  // a pole at rest must not fall asleep
-    world.SetWarmStarting(false);   // no hidden impulse state between decision steps
     world.SetContinuousPhysics(false);
 
     b2BodyDef ground_def;
@@ -159,6 +158,9 @@ StepOutcome CartPoleBox2d::Advance(int action) {
   const float h = static_cast<float>(p.tau / options_.substeps);
   world_->Write(p, state_);
   for (int k = 0; k < options_.substeps; ++k) {
+    // Joint impulses start from zero at each decision step (no hidden state carried between
+    // steps) and are warm-started across its sub-steps.
+    world_->world.SetWarmStarting(k > 0);
     world_->cart->ApplyForceToCenter(b2Vec2(force, 0.0f), true);  // cleared after every Step
     world_->world.Step(h, options_.velocity_iterations, options_.position_iterations);
   }

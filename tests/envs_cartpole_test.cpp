@@ -282,6 +282,8 @@ TEST(CartPoleBox2d, OneStepDiffersFromExplicitEulerByTauSquaredTimesAcceleration
                       std::abs(d(1)), std::abs(d(3)) * p.tau});
     offset_scale = std::max({offset_scale, tau2 * std::abs(acc.x_acc), tau2 * std::abs(acc.theta_acc)});
   }
+  std::printf("one step: worst deviation from the tau^2 acc offset %.3g (offsets up to %.3g)\n",
+              worst, offset_scale);
   EXPECT_GT(offset_scale, 3e-3);  // the offset itself is ~4e-3 to 7e-3 (envs-spec.md)
   EXPECT_LT(worst, 2.5e-4);
 }
@@ -290,9 +292,9 @@ TEST(CartPoleBox2d, TracksTheSemiImplicitTwinOverTenStepsFromManyStates) {
   // 200 states around upright, random actions, ten steps (0.2 s). Box2D differs from the
   // semi-implicit twin by its velocity-level joint projection (first order in the step) and
   // float arithmetic; from Gymnasium's Euler by the scheme itself (order tau^2 acc per step).
-  // Measured (defaults: 4 velocity / 2 position iterations), max over 200 runs of the largest
-  // state component: 1 sub-step 2.7e-2 (positions 1.2e-3, mean 2.0e-3), 2 sub-steps 1.0e-2
-  // (positions 4.6e-4, mean 6.8e-4): halving the step halves the error, as a first-order
+  // Measured (defaults: 4 velocity / 0 position iterations), max over 200 runs of the largest
+  // state component: 1 sub-step 2.7e-2 (positions 1.6e-3, mean 2.0e-3), 2 sub-steps 1.0e-2
+  // (positions 5.9e-4, mean 7.1e-4): halving the step halves the error, as a first-order
   // projection error should. Against explicit Euler the mean is 3e-2. Tolerances: the measured
   // maxima with a margin of about 2 (see docs/environments.md).
   std::mt19937_64 rng = MakeGenerator(6);

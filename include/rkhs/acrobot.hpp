@@ -108,8 +108,9 @@ class Acrobot final : public Environment {
 /// The Box2D backend. As for CartPoleBox2d, the reduced state is the source of truth: each
 /// decision step places both bodies exactly on the joints from (theta1, theta2, dtheta1,
 /// dtheta2), runs `substeps` b2World::Step calls with the torque applied, reads the angles and
-/// angular velocities back, then wraps and clips. Warm starting is off (Clone and SetState are
-/// exact; deterministic).
+/// angular velocities back, then wraps and clips. Joint impulses restart from zero at every
+/// decision step, so the step is a function of (state, action): Clone and SetState are exact and
+/// runs are deterministic.
 class AcrobotBox2d final : public Environment {
  public:
   struct Options {
@@ -120,9 +121,13 @@ class AcrobotBox2d final : public Environment {
     /// docs/environments.md (Box2D's velocity projection loses energy at a rate proportional
     /// to the step).
     int substeps = 10;
-    /// Solver iterations; defaults 4 / 2 (more change little, see docs/environments.md).
+    /// Solver iterations per b2World::Step; joint impulses are warm-started across the
+    /// sub-steps of a decision step (and reset at its start). Defaults 4 / 0: with warm
+    /// starting, 4 velocity iterations lose ~0.5% of the energy per simulated second against
+    /// ~0.4% for 8-20 (the rest is the scheme's own dissipation); position correction is not
+    /// needed because the bodies are re-placed on the joints every decision step.
     int velocity_iterations = 4;
-    int position_iterations = 2;
+    int position_iterations = 0;
     bool IsValid(std::string* why) const;
   };
 

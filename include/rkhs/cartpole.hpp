@@ -109,8 +109,9 @@ class CartPole final : public Environment {
 /// The Box2D backend. The reduced state (x, x_dot, theta, theta_dot) is the source of truth:
 /// every decision step writes it into the two bodies (positions placed exactly on the joints'
 /// constraint manifold), runs `substeps` b2World::Step calls and reads it back from the bodies
-/// (float values, stored as double). Warm starting is off, so the step is a function of the
-/// state and the action alone: Clone and SetState are exact, and runs are deterministic.
+/// (float values, stored as double). Joint impulses restart from zero at every decision step
+/// (warm starting only across its sub-steps), so the step is a function of the state and the
+/// action alone: Clone and SetState are exact, and runs are deterministic.
 class CartPoleBox2d final : public Environment {
  public:
   struct Options {
@@ -120,10 +121,12 @@ class CartPoleBox2d final : public Environment {
     /// (first order in the step), ~1e-3 over ten steps (docs/environments.md); 2 halves it at
     /// twice the cost.
     int substeps = 1;
-    /// Solver iterations. Defaults 4 / 2: more change the trajectory by less than the
-    /// discretisation error above (measured, docs/environments.md) and cost time.
+    /// Solver iterations per b2World::Step. Defaults 4 / 0: more change the trajectory by less
+    /// than the discretisation error above and cost time (docs/environments.md); position
+    /// correction is not needed because the bodies are re-placed on the joints every decision
+    /// step.
     int velocity_iterations = 4;
-    int position_iterations = 2;
+    int position_iterations = 0;
     bool IsValid(std::string* why) const;
   };
 
