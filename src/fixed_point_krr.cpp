@@ -19,8 +19,11 @@ namespace rkhs::eval {
 using internal::KrrProblem;
 
 struct FixedPointKrr::Workspace {
-  Eigen::MatrixXd system;                        // n x n: K + lambda n I - gamma C (dense paths)
-  Eigen::MatrixXd scratch;                       // n x n: C, then the LU factors
+  Eigen::MatrixXd system;  // n x n: K + lambda n I - gamma C (dense paths)
+  // Its n x n LU factors, kept so that a refit of the same n reuses the storage (a copy of
+  // `system`: Eigen's in-place LU on a Ref measured ~6x slower).
+  Eigen::PartialPivLU<Eigen::MatrixXd> lu;
+  Eigen::MatrixXd c_rows;                        // kDenseCRows x n: a row chunk of C
   Eigen::MatrixXd krylov_basis;                  // n x (restart + 1)
   Eigen::SparseMatrix<double> sparse;            // the last sparse system (UMFPACK refers to it)
   std::unique_ptr<internal::UmfPackLu> umfpack;  // keeps the symbolic analysis
@@ -64,15 +67,19 @@ void EnsureSize(Eigen::MatrixXd& m, Eigen::Index rows, Eigen::Index cols) {
   }
 }
 
+// Rows of C formed per StateActionKernel::Gram / WeightedGram call: a 256 x n chunk instead of
+// a second n x n matrix.
+constexpr Eigen::Index kDenseCRows = 256;
+
 // A = K + lambda n I - gamma C in the sorted order: K's diagonal action blocks by Kernel::Gram
 // (the off-diagonal blocks are zero), C by StateActionKernel::Gram (sampled) or WeightedGram
-// (expected) into `scratch`, then one combining pass.
+// (expected) in row chunks, subtracted as they come.
 void AssembleDense(const KrrProblem& p, const kernels::StateActionKernel& kernel, double lambda_n,
                    double gamma, NextActionForm form, Eigen::MatrixXd& system,
-                   Eigen::MatrixXd& scratch) {
+                   Eigen::MatrixXd& c_rows) {
   const Eigen::Index n = p.n;
   EnsureSize(system, n, n);
-  EnsureSize(scratch, n, n);
+  EnsureSize(c_rows, std::min(kDenseCRows, n), n);
   const int A = p.num_actions;
   for (int b = 0; b < A; ++b)
     for (int a = 0; a < A; ++a)
@@ -82,16 +89,23 @@ void AssembleDense(const KrrProblem& p, const kernels::StateActionKernel& kernel
     kernel.state_kernel().Gram(
         p.Block(a), p.Block(a),
         system.block(p.BlockBegin(a), p.BlockBegin(a), p.BlockSize(a), p.BlockSize(a)));
-  Eigen::VectorXd live = (p.next_weights.rowwise().sum().array() != 0.0).cast<double>();
-  if (form == NextActionForm::kSampled)
-    kernel.Gram(p.next_states, p.next_actions, p.states, p.actions, scratch);
-  else
-    kernel.WeightedGram(p.next_states, p.next_weights, p.states, p.actions, scratch);
+  // (1 - done_i) as a row mask (the expected form's weights carry it already).
+  const Eigen::VectorXd live = (p.next_weights.rowwise().sum().array() != 0.0).cast<double>();
+  for (Eigen::Index r0 = 0; r0 < n; r0 += kDenseCRows) {
+    const Eigen::Index len = std::min(kDenseCRows, n - r0);
+    auto G = c_rows.topRows(len);
+    if (form == NextActionForm::kSampled)
+      kernel.Gram(p.next_states.middleRows(r0, len), p.next_actions.segment(r0, len), p.states,
+                  p.actions, G);
+    else
+      kernel.WeightedGram(p.next_states.middleRows(r0, len), p.next_weights.middleRows(r0, len),
+                          p.states, p.actions, G);
+    const auto mask = live.segment(r0, len);
 #pragma omp parallel for schedule(static)
-  for (Eigen::Index j = 0; j < n; ++j) {
-    system.col(j) -= gamma * scratch.col(j).cwiseProduct(live);
-    system(j, j) += lambda_n;
+    for (Eigen::Index j = 0; j < n; ++j)
+      system.col(j).segment(r0, len) -= gamma * G.col(j).cwiseProduct(mask);
   }
+  system.diagonal().array() += lambda_n;
 }
 
 double RelativeResidual(const internal::LinearOperator& A, const Eigen::VectorXd& b,
@@ -253,11 +267,11 @@ SolveReport FixedPointKrr::Fit(const Transitions& data, const kernels::StateActi
 
   switch (o.solver) {
     case SolverType::kDenseLu: {
-      AssembleDense(p, kernel, lambda_n, o.gamma, o.next_action, ws.system, ws.scratch);
+      AssembleDense(p, kernel, lambda_n, o.gamma, o.next_action, ws.system, ws.c_rows);
       rep.kernel_evaluations = DenseAssemblyEvaluations(p, o.next_action);
       rep.assembly_seconds = SecondsSince(t_start);
-      ws.scratch = ws.system;
-      Eigen::PartialPivLU<Eigen::Ref<Eigen::MatrixXd>> lu(ws.scratch);  // in place
+      auto& lu = ws.lu;
+      lu.compute(ws.system);  // reuses the factor storage of a previous Fit of the same n
       const double rcond = lu.rcond();
       rep.condition_estimate = rcond > 0.0 ? 1.0 / rcond : std::numeric_limits<double>::infinity();
       beta = lu.solve(p.rewards);
@@ -272,7 +286,7 @@ SolveReport FixedPointKrr::Fit(const Transitions& data, const kernels::StateActi
       if (o.matrix_free) {
         op = std::make_unique<internal::MatrixFreeOperator>(p, state_kernel, lambda_n, o.gamma);
       } else {
-        AssembleDense(p, kernel, lambda_n, o.gamma, o.next_action, ws.system, ws.scratch);
+        AssembleDense(p, kernel, lambda_n, o.gamma, o.next_action, ws.system, ws.c_rows);
         rep.kernel_evaluations = DenseAssemblyEvaluations(p, o.next_action);
         op = std::make_unique<internal::DenseOperator>(ws.system);
       }

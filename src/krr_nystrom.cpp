@@ -20,6 +20,7 @@ constexpr int kMaxPartitions = 16;
 constexpr double kPartitionBytes = 1024.0 * 1024.0 * 1024.0;
 // Elements per partial sum in the k-means++ distance pass.
 constexpr Eigen::Index kSeedChunk = 4096;
+constexpr Eigen::Index kParallelSeedMin = 200000;
 
 std::vector<Eigen::Index> KMeansPlusPlus(const RowMajorMatrix& X, Eigen::Index m,
                                          std::mt19937_64& rng) {
@@ -42,7 +43,9 @@ std::vector<Eigen::Index> KMeansPlusPlus(const RowMajorMatrix& X, Eigen::Index m
     if (static_cast<Eigen::Index>(chosen.size()) == m) break;
     // D^2 update against the newest centre, with per-chunk sums (fixed chunks).
     const double* c = X.row(next).data();
-#pragma omp parallel for schedule(static)
+    // Threads only for large blocks: one parallel region per landmark costs more than it saves
+    // below that (and much more when the machine is oversubscribed).
+#pragma omp parallel for schedule(static) if (n >= kParallelSeedMin)
     for (Eigen::Index q = 0; q < num_chunks; ++q) {
       const Eigen::Index i0 = q * kSeedChunk, i1 = std::min(n, i0 + kSeedChunk);
       double s = 0.0;

@@ -35,12 +35,12 @@ class DenseOperator final : public LinearOperator {
 
 /// A = K + shift I - gamma C of a sorted KrrProblem, without storing K or C: kernel tiles of
 /// kRowChunk x kColumnTile are computed on the fly (Kernel::Gram) and multiplied at once.
-/// Memory: O(n (d + A)) for the problem plus one tile per thread (4 MiB). Every output row is
+/// Memory: O(n (d + A)) for the problem plus one tile per thread (1 MiB). Every output row is
 /// owned by one task of fixed extent, so the result does not depend on the thread count.
 class MatrixFreeOperator final : public LinearOperator {
  public:
   static constexpr Eigen::Index kRowChunk = 256;
-  static constexpr Eigen::Index kColumnTile = 2048;
+  static constexpr Eigen::Index kColumnTile = 512;
 
   MatrixFreeOperator(const KrrProblem& problem, const kernels::Kernel& state_kernel, double shift,
                      double gamma);
