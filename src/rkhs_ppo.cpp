@@ -491,6 +491,8 @@ Summary RkhsPpo::Train(const envs::Environment& environment) {
     rec.policy_entropy = MeanEntropy(b.logits);
     rec.action_counts = b.action_counts;
 
+    for (IterationCallback* cb : callbacks_) cb->OnRollout(k, data);
+
     // ---- fit Q_hat_k ----
     const auto t_fit = Clock::now();
     Transitions fit_data = data;
@@ -518,7 +520,7 @@ Summary RkhsPpo::Train(const envs::Environment& environment) {
     if (rec.q_solver_converged) {
       KernelExpansion q = krr.expansion();
       if (frozen) q.standardizer = *frozen;
-      const Eigen::MatrixXd q_states = q.EvaluateAllActions(data.states);
+      const Eigen::MatrixXd q_states = EvaluateExpansion(q, data.states);
       if (!q_states.allFinite()) {
         rec.q_solver_converged = false;
         failure = "iteration " + std::to_string(k) + ": Q_hat is not finite on the batch";
@@ -542,7 +544,15 @@ Summary RkhsPpo::Train(const envs::Environment& environment) {
           const kernels::Standardizer dstd = frozen ? *frozen : q.standardizer;
           pi.SetDictionary(kernel, dstd, data.states(idx, Eigen::all));
         }
-        const PolicyStepReport pr = pi.AddStep(q, step);
+        // The centres of Q_hat are the batch's pairs in order (every solver but nystrom): f_k and
+        // Q_hat at them are then the rollout's logits and q_states, and the step reuses them.
+        StepHints hints;
+        if (q.size() == n && (q.center_actions.array() == data.actions.array()).all() &&
+            q.centers == (frozen ? fit_data.states : q.standardizer.Apply(data.states))) {
+          hints.f_at_centers = &b.logits;
+          hints.q_at_centers = &q_states;
+        }
+        const PolicyStepReport pr = pi.AddStep(q, step, hints);
         rec.compression_sup_error = pr.sup_error;
       }
     }

@@ -19,8 +19,12 @@ using kernels::KernelType;
 using kernels::Standardizer;
 using kernels::StateActionKernel;
 
-// Query rows per chunk of a batch evaluation: a chunk x m kernel block stays cache-sized.
-constexpr Eigen::Index kChunk = 256;
+// Batch evaluations sweep kRowChunk query rows x kColChunk centres at a time (a 4 MiB buffer
+// per thread, reused), threaded over row chunks when there are at least kParallelEntries
+// kernel values (below that an OpenMP team costs more than it saves on shared cores).
+constexpr Eigen::Index kRowChunk = 256;
+constexpr Eigen::Index kColChunk = 2048;
+constexpr Eigen::Index kParallelEntries = Eigen::Index{1} << 17;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 bool SameKernel(const KernelParams& a, const KernelParams& b) {
@@ -183,13 +187,53 @@ struct Block {
     return standardizer.Apply(raw);
   }
 
-  // F += f_block at points already in this block's coordinates (n x A), GEMM-shaped.
+  // G = k_S(U, centres j0 .. j0 + cw - 1) for points U in this block's coordinates.
+  void KernelBlock(const Eigen::Ref<const Eigen::MatrixXd>& U, Eigen::Index j0, Eigen::Index cw,
+                   Eigen::Ref<Eigen::MatrixXd> G) const {
+    if (delta()) {
+      for (Eigen::Index j = 0; j < cw; ++j)
+        for (Eigen::Index i = 0; i < U.rows(); ++i)
+          G(i, j) = (U.row(i).array() == Z.row(j0 + j).array()).all() ? 1.0 : 0.0;
+    } else if (distance()) {
+      // |u|^2 + |z|^2 - 2 u.z on bandwidth-scaled coordinates, as in the single-state path.
+      const Eigen::MatrixXd Us = U * inv_h.asDiagonal();
+      G.noalias() = -2.0 * Us * Zs.middleRows(j0, cw).transpose();
+      G.colwise() += Us.rowwise().squaredNorm();
+      G.rowwise() += zn.segment(j0, cw).transpose();
+      G = G.cwiseMax(0.0);
+      for (Eigen::Index j = 0; j < cw; ++j)
+        ApplyProfile(kernel.state_kernel(), static_cast<int>(Z.cols()), G.col(j).array());
+    } else {
+      kernel.state_kernel().Gram(U, Z.middleRows(j0, cw), G);
+    }
+  }
+
+  // F += sum_j k_S(U_i, z_j) Wc(j, .) at points U in this block's coordinates (n x A), with
+  // coefficients Wc (default W). Row chunks of kRowChunk are threaded when there are several;
+  // centres are swept in column chunks of kColChunk into a per-thread buffer that is reused
+  // (first writes to fresh memory are slow on these machines: DESIGN.md section 3).
   void AccumulateCoordinates(const Eigen::Ref<const Eigen::MatrixXd>& U,
-                             Eigen::Ref<Eigen::MatrixXd> F) const {
-    if (Z.rows() == 0 || U.rows() == 0) return;
-    Eigen::MatrixXd G(U.rows(), Z.rows());
-    StateGram(kernel.state_kernel(), U, Z, G);
-    F.noalias() += G * W;
+                             Eigen::Ref<Eigen::MatrixXd> F,
+                             const Eigen::MatrixXd* Wc = nullptr) const {
+    const Eigen::MatrixXd& C = Wc ? *Wc : W;
+    const Eigen::Index n = U.rows(), m = Z.rows();
+    if (m == 0 || n == 0) return;
+    const Eigen::Index row_chunks = (n + kRowChunk - 1) / kRowChunk;
+    const bool threaded = row_chunks > 1 && n * m >= kParallelEntries;
+#pragma omp parallel for schedule(static) if (threaded)
+    for (Eigen::Index c = 0; c < row_chunks; ++c) {
+      const Eigen::Index i0 = c * kRowChunk, w = std::min(kRowChunk, n - i0);
+      thread_local std::vector<double> buffer;
+      const Eigen::Index cw_max = std::min(kColChunk, m);
+      if (buffer.size() < static_cast<size_t>(w * cw_max))
+        buffer.resize(static_cast<size_t>(kRowChunk * cw_max));
+      for (Eigen::Index j0 = 0; j0 < m; j0 += kColChunk) {
+        const Eigen::Index cw = std::min(kColChunk, m - j0);
+        Eigen::Map<Eigen::MatrixXd> G(buffer.data(), w, cw);
+        KernelBlock(U.middleRows(i0, w), j0, cw, G);
+        F.middleRows(i0, w).noalias() += G * C.middleRows(j0, cw);
+      }
+    }
   }
 
   // logits += f_block(s, .) for one raw state; u, kv are scratch.
@@ -389,7 +433,8 @@ void SoftmaxPolicy::SetDictionary(const StateActionKernel& kernel, const Standar
   impl_->has_dictionary = true;
 }
 
-PolicyStepReport SoftmaxPolicy::AddStep(const KernelExpansion& q, double step) {
+PolicyStepReport SoftmaxPolicy::AddStep(const KernelExpansion& q, double step,
+                                        const StepHints& hints) {
   PolicyStepReport report;
   report.step = step;
   if (!std::isfinite(step)) throw Error(FieldValue("step", step) + ": must be finite");
@@ -404,6 +449,14 @@ PolicyStepReport SoftmaxPolicy::AddStep(const KernelExpansion& q, double step) {
     throw Error("q: centres, actions and coefficients differ in length");
   if (!q.coefficients.allFinite() || !q.centers.allFinite())
     throw Error("q: coefficients or centres are not finite");
+  auto check_hint = [&](const Eigen::MatrixXd* h, const char* name) {
+    if (h && (h->rows() != n || h->cols() != num_actions_))
+      throw Error(std::string("AddStep hint ") + name + " is " + std::to_string(h->rows()) + " x " +
+                  std::to_string(h->cols()) + ", expected " + std::to_string(n) + " x " +
+                  std::to_string(num_actions_));
+  };
+  check_hint(hints.f_at_centers, "f_at_centers");
+  check_hint(hints.q_at_centers, "q_at_centers");
   if (options_.representation == Representation::kDictionary && !impl_->has_dictionary)
     throw Error("policy.representation = dictionary: SetDictionary must precede the first step");
   ++impl_->steps;
@@ -413,8 +466,6 @@ PolicyStepReport SoftmaxPolicy::AddStep(const KernelExpansion& q, double step) {
   }
 
   // The term h = step * q in its own coordinates: per-centre coefficient rows W_h (n x A).
-  Block term;
-  term.Init(q.kernel, Normalized(q.standardizer, state_dim_));
   Eigen::MatrixXd Wh = Eigen::MatrixXd::Zero(n, num_actions_);
   for (Eigen::Index j = 0; j < n; ++j) {
     const int a = q.center_actions[j];
@@ -422,17 +473,31 @@ PolicyStepReport SoftmaxPolicy::AddStep(const KernelExpansion& q, double step) {
       throw Error(FieldValue("q center_actions[" + std::to_string(j) + "]", a) + ": out of range");
     Wh(j, a) = step * q.coefficients[j];
   }
-  // K_S on the term's centre states: h at its own centres (Ks Wh) and ||h||^2 = tr(Wh^T Ks Wh).
-  Eigen::MatrixXd Ks(n, n);
-  StateGram(q.kernel.state_kernel(), q.centers, q.centers, Ks);
-  const Eigen::MatrixXd h_at_centers = Ks * Wh;
+  auto make_block = [&](const std::vector<Eigen::Index>& rows) {
+    Block blk;
+    blk.Init(q.kernel, Normalized(q.standardizer, state_dim_));
+    blk.Append(q.centers(rows, Eigen::all), Wh(rows, Eigen::all));
+    return blk;
+  };
+  std::vector<Eigen::Index> all(static_cast<size_t>(n));
+  std::iota(all.begin(), all.end(), Eigen::Index{0});
+  Block term = make_block(all);
+  // h at its own centre states (all actions) and ||h||^2 = sum_j W_h(j, .) . h(z_j, .).
+  Eigen::MatrixXd h_at_centers;
+  if (hints.q_at_centers) {
+    h_at_centers = step * *hints.q_at_centers;
+  } else {
+    h_at_centers = Eigen::MatrixXd::Zero(n, num_actions_);
+    term.AccumulateCoordinates(q.centers, h_at_centers);
+  }
   const double hh = std::max(0.0, (Wh.array() * h_at_centers.array()).sum());
   impl_->norm_bound += std::sqrt(hh);
 
   if (options_.representation == Representation::kDictionary) {
     Block& dict = impl_->blocks.front();
     // alpha = (K_DD + rho I)^{-1} h(D, .): interpolation on the dictionary.
-    const Eigen::MatrixXd hD = step * q.EvaluateAllActions(impl_->dict_raw);
+    Eigen::MatrixXd hD = Eigen::MatrixXd::Zero(dict.Z.rows(), num_actions_);
+    term.AccumulateCoordinates(term.ToCoordinates(impl_->dict_raw), hD);
     const Eigen::MatrixXd alpha = impl_->dict_llt.solve(hD);
     // P h at the term's centre states, in the dictionary's coordinates.
     const bool same_coords = SameStandardizer(dict.standardizer, term.standardizer);
@@ -447,9 +512,8 @@ PolicyStepReport SoftmaxPolicy::AddStep(const KernelExpansion& q, double step) {
           term.standardizer.mean.array();
       U = dict.standardizer.Apply(raw);
     }
-    Eigen::MatrixXd G(n, dict.Z.rows());
-    StateGram(dict.kernel.state_kernel(), U, dict.Z, G);
-    const Eigen::MatrixXd ph = G * alpha;
+    Eigen::MatrixXd ph = Eigen::MatrixXd::Zero(n, num_actions_);
+    dict.AccumulateCoordinates(U, ph, &alpha);
     report.sup_error = (h_at_centers - ph).cwiseAbs().maxCoeff();
     if (same_space) {
       // ||h - P h||^2 = ||h||^2 - 2 <h, P h> + ||P h||^2 with <h, k(., d)> = h(d).
@@ -466,58 +530,95 @@ PolicyStepReport SoftmaxPolicy::AddStep(const KernelExpansion& q, double step) {
   }
 
   // Exact / pruned: which rows of the term are kept.
-  std::vector<Eigen::Index> keep(static_cast<size_t>(n));
-  std::iota(keep.begin(), keep.end(), Eigen::Index{0});
+  std::vector<Eigen::Index> keep = all;
+  double kk = hh;  // ||kept part||^2
   if (options_.representation == Representation::kPruned && options_.prune_tolerance > 0.0) {
     const Eigen::VectorXd mag = Wh.cwiseAbs().rowwise().sum();
-    std::vector<Eigen::Index> order = keep;
+    std::vector<Eigen::Index> order = all;
     std::stable_sort(order.begin(), order.end(),
                      [&](Eigen::Index i, Eigen::Index j) { return mag[i] < mag[j]; });
     const double budget = options_.prune_tolerance * mag.sum();
     double dropped = 0.0;
     std::vector<char> drop(static_cast<size_t>(n), 0);
+    std::vector<Eigen::Index> dropped_rows;
     for (Eigen::Index i : order) {
       if (dropped + mag[i] > budget) break;
       dropped += mag[i];
       drop[static_cast<size_t>(i)] = 1;
-      ++report.dropped;
+      dropped_rows.push_back(i);
     }
+    std::sort(dropped_rows.begin(), dropped_rows.end());
+    report.dropped = static_cast<Eigen::Index>(dropped_rows.size());
     report.dropped_l1 = dropped;
     keep.clear();
     for (Eigen::Index i = 0; i < n; ++i)
       if (!drop[static_cast<size_t>(i)]) keep.push_back(i);
     if (report.dropped > 0) {
       // The residual is the dropped part, in the term's own RKHS: exact norm and sup.
-      Eigen::MatrixXd Wd = Wh;
-      for (Eigen::Index i : keep) Wd.row(i).setZero();
-      const Eigen::MatrixXd r_at_centers = Ks * Wd;
-      report.sup_error = r_at_centers.cwiseAbs().maxCoeff();
-      report.rkhs_error = std::sqrt(std::max(0.0, (Wd.array() * r_at_centers.array()).sum()));
+      const Block residual = make_block(dropped_rows);
+      Eigen::MatrixXd r_at = Eigen::MatrixXd::Zero(n, num_actions_);
+      residual.AccumulateCoordinates(q.centers, r_at);
+      report.sup_error = r_at.cwiseAbs().maxCoeff();
+      report.rkhs_error = std::sqrt(std::max(
+          0.0,
+          (Wh(dropped_rows, Eigen::all).array() * r_at(dropped_rows, Eigen::all).array()).sum()));
+      term = make_block(keep);
+      Eigen::MatrixXd k_at =
+          Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(keep.size()), num_actions_);
+      term.AccumulateCoordinates(q.centers(keep, Eigen::all), k_at);
+      kk = (Wh(keep, Eigen::all).array() * k_at.array()).sum();
     }
   }
-  const Eigen::MatrixXd Zk = q.centers(keep, Eigen::all);
-  const Eigen::MatrixXd Wk = Wh(keep, Eigen::all);
   // ||f + h||^2 = ||f||^2 + 2 <f, h> + ||h||^2, <f, h> = sum_j W_h(j, .) . f(z_j, .).
   if (!keep.empty()) {
-    const Eigen::MatrixXd f_at =
-        impl_->EvaluateAtCoordinates(term, Zk, num_actions_, &impl_->norm_exact);
-    const Eigen::MatrixXd Kk = Ks(keep, keep);
-    const double kk = (Wk.array() * (Kk * Wk).array()).sum();
-    impl_->norm_sq += 2.0 * (Wk.array() * f_at.array()).sum() + kk;
+    for (const Block& b : impl_->blocks)
+      if (b.Z.rows() > 0 &&
+          !(SameStandardizer(b.standardizer, term.standardizer) &&
+            SameKernel(b.kernel.state_kernel().params(), q.kernel.state_kernel().params())))
+        impl_->norm_exact = false;
+    Eigen::MatrixXd f_at;
+    if (hints.f_at_centers) {
+      f_at = (*hints.f_at_centers)(keep, Eigen::all);
+    } else {
+      bool unused = true;
+      f_at = impl_->EvaluateAtCoordinates(term, q.centers(keep, Eigen::all), num_actions_, &unused);
+    }
+    impl_->norm_sq += 2.0 * (Wh(keep, Eigen::all).array() * f_at.array()).sum() + kk;
   }
   // Store: merge into a block with the same kernel and standardizer, else a new block.
   Block* target = nullptr;
-  for (Block& b : impl_->blocks)
-    if (SameStandardizer(b.standardizer, term.standardizer) &&
-        SameKernel(b.kernel.state_kernel().params(), q.kernel.state_kernel().params()))
-      target = &b;
+  for (Block& blk : impl_->blocks)
+    if (SameStandardizer(blk.standardizer, term.standardizer) &&
+        SameKernel(blk.kernel.state_kernel().params(), q.kernel.state_kernel().params()))
+      target = &blk;
   if (target == nullptr) {
+    report.centers_added = static_cast<Eigen::Index>((term.W.array() != 0.0).count());
     impl_->blocks.push_back(std::move(term));
-    target = &impl_->blocks.back();
+  } else {
+    target->Append(q.centers(keep, Eigen::all), Wh(keep, Eigen::all));
+    report.centers_added = static_cast<Eigen::Index>(keep.size());
   }
-  report.centers_added = target->Append(Zk, Wk);
   report.num_centers = num_centers();
   return report;
+}
+
+Eigen::MatrixXd EvaluateExpansion(const KernelExpansion& e,
+                                  const Eigen::Ref<const Eigen::MatrixXd>& states) {
+  const int A = e.kernel.num_actions();
+  Eigen::MatrixXd F = Eigen::MatrixXd::Zero(states.rows(), A);
+  if (e.size() == 0 || states.rows() == 0) return F;
+  if (states.cols() != e.centers.cols())
+    throw Error("evaluate expansion: states have dimension " + std::to_string(states.cols()) +
+                ", the expansion " + std::to_string(e.centers.cols()));
+  Block b;
+  b.Init(e.kernel, Normalized(e.standardizer, e.centers.cols()));
+  Eigen::MatrixXd W = Eigen::MatrixXd::Zero(e.size(), A);
+  for (Eigen::Index j = 0; j < e.size(); ++j) W(j, e.center_actions[j]) = e.coefficients[j];
+  b.Resize(e.size(), A);
+  for (Eigen::Index j = 0; j < e.size(); ++j) b.SetRow(j, e.centers.row(j));
+  b.W = W;
+  b.AccumulateCoordinates(b.ToCoordinates(states), F);
+  return F;
 }
 
 Eigen::MatrixXd SoftmaxPolicy::Logits(const Eigen::Ref<const Eigen::MatrixXd>& states) const {
@@ -527,15 +628,7 @@ Eigen::MatrixXd SoftmaxPolicy::Logits(const Eigen::Ref<const Eigen::MatrixXd>& s
                 std::to_string(state_dim_));
   Eigen::MatrixXd F = Eigen::MatrixXd::Zero(n, num_actions_);
   if (n == 0 || impl_->blocks.empty()) return F;
-  const Eigen::Index num_chunks = (n + kChunk - 1) / kChunk;
-  const auto& blocks = impl_->blocks;
-#pragma omp parallel for schedule(static) if (num_chunks > 1)
-  for (Eigen::Index c = 0; c < num_chunks; ++c) {
-    const Eigen::Index i0 = c * kChunk;
-    const Eigen::Index w = std::min(kChunk, n - i0);
-    for (const Block& b : blocks)
-      b.AccumulateCoordinates(b.ToCoordinates(states.middleRows(i0, w)), F.middleRows(i0, w));
-  }
+  for (const Block& b : impl_->blocks) b.AccumulateCoordinates(b.ToCoordinates(states), F);
   return F;
 }
 

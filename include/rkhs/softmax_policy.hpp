@@ -65,6 +65,14 @@ struct PolicyStepReport {
   Eigen::Index dropped = 0;  ///< pruned: number of dropped centres
 };
 
+/// Values a caller of AddStep may already have (e.g. from the rollout), so that the step skips
+/// evaluations. Each, when given, must be n x A for the n centres of q, row j at q's centre
+/// state j (in q's centre order).
+struct StepHints {
+  const Eigen::MatrixXd* f_at_centers = nullptr;  ///< f (before the step) at the centre states
+  const Eigen::MatrixXd* q_at_centers = nullptr;  ///< q at the centre states, every action
+};
+
 class SoftmaxPolicy {
  public:
   struct Options {
@@ -105,7 +113,10 @@ class SoftmaxPolicy {
 
   /// The mirror step f <- f + step * q. Throws rkhs::Error if q's dimension or action count do
   /// not match, its coefficients or step are not finite, or (dictionary) no dictionary is set.
-  PolicyStepReport AddStep(const KernelExpansion& q, double step);
+  PolicyStepReport AddStep(const KernelExpansion& q, double step, const StepHints& hints);
+  PolicyStepReport AddStep(const KernelExpansion& q, double step) {
+    return AddStep(q, step, StepHints{});
+  }
 
   /// f(s_i, a) for raw states: n x A. Threaded over fixed row chunks (thread-count independent).
   Eigen::MatrixXd Logits(const Eigen::Ref<const Eigen::MatrixXd>& states) const;
@@ -148,6 +159,11 @@ class SoftmaxPolicy {
   Eigen::Index state_dim_ = 1;
   std::unique_ptr<Impl> impl_;
 };
+
+/// e(s_i, a) for raw states (n x A): KernelExpansion::EvaluateAllActions's values (up to
+/// round-off) through the policy's chunked evaluation with reused per-thread buffers.
+Eigen::MatrixXd EvaluateExpansion(const KernelExpansion& e,
+                                  const Eigen::Ref<const Eigen::MatrixXd>& states);
 
 /// Row-wise log-softmax of logits (n x A) by log-sum-exp.
 Eigen::MatrixXd LogSoftmax(const Eigen::Ref<const Eigen::MatrixXd>& logits);

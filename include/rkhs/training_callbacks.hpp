@@ -9,6 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "rkhs/transitions.hpp"
+
 namespace rkhs::policy {
 
 /// One iteration k of RKHS-PPO: roll out pi_k, fit Q_hat_k, step to pi_{k+1}. One row of
@@ -51,6 +53,9 @@ class IterationCallback {
  public:
   virtual ~IterationCallback() = default;
   virtual CallbackAction OnIteration(const IterationSummary& summary) = 0;
+  /// Called with each iteration's rollout before the Q fit (raw states; done = 1 only for
+  /// terminal states; next_actions and next_action_probs from pi_k). Default: nothing.
+  virtual void OnRollout(int /*iteration*/, const Transitions& /*data*/) {}
   /// Why the callback stopped training (used as the Summary's message).
   virtual std::string StopReason() const { return "stopped by a callback"; }
 };
