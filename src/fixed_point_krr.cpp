@@ -101,7 +101,7 @@ void AssembleDense(const KrrProblem& p, const kernels::StateActionKernel& kernel
       kernel.WeightedGram(p.next_states.middleRows(r0, len), p.next_weights.middleRows(r0, len),
                           p.states, p.actions, G);
     const auto mask = live.segment(r0, len);
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n >= 2048)
     for (Eigen::Index j = 0; j < n; ++j)
       system.col(j).segment(r0, len) -= gamma * G.col(j).cwiseProduct(mask);
   }

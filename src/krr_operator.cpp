@@ -7,13 +7,19 @@
 namespace rkhs::eval::internal {
 namespace {
 constexpr Eigen::Index kDenseRowChunk = 256;
+// Below this much work per product (multiply-adds or kernel evaluations) a parallel region
+// costs more than it saves — far more on an oversubscribed machine, where a descheduled
+// thread stalls the barrier. The fixed chunks make the result the same either way.
+constexpr double kParallelWork = 1 << 20;
 }  // namespace
 
 void DenseOperator::Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
                           Eigen::Ref<Eigen::VectorXd> y) const {
   const Eigen::Index n = matrix_.rows();
   const Eigen::Index chunks = (n + kDenseRowChunk - 1) / kDenseRowChunk;
-#pragma omp parallel for schedule(static)
+  const bool parallel =
+      static_cast<double>(n) * static_cast<double>(matrix_.cols()) >= kParallelWork;
+#pragma omp parallel for schedule(static) if (parallel)
   for (Eigen::Index c = 0; c < chunks; ++c) {
     const Eigen::Index r0 = c * kDenseRowChunk;
     const Eigen::Index len = std::min(kDenseRowChunk, n - r0);
@@ -49,7 +55,7 @@ void MatrixFreeOperator::Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
   if (static_cast<int>(tiles_.size()) < threads) tiles_.resize(threads);
   const Eigen::Index num_tasks = static_cast<Eigen::Index>(tasks_.size());
 
-#pragma omp parallel
+#pragma omp parallel if (evaluations_ >= kParallelWork)
   {
     Eigen::MatrixXd& tile = tiles_[omp_get_thread_num()];
     if (tile.rows() != kRowChunk || tile.cols() != kColumnTile) tile.resize(kRowChunk, kColumnTile);
