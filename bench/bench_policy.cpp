@@ -1,0 +1,128 @@
+// Benchmarks of the rollout hot path of RKHS-PPO: evaluating pi(. | s) over every stored centre.
+//   BM_LogitsAtExact        one state, exact policy of K terms x 1000 centres (per-batch
+//                           standardizers, as in training): the cost per rollout step
+//   BM_LogitsBatchExact     1000 states at once (the GEMM-shaped batch path)
+//   BM_LogitsAtDictionary   one state, dictionary of m states (cost independent of K)
+//   BM_TrainCartPole        whole RKHS-PPO iterations on CartPole (prototype setting)
+// Counters: kernel evaluations per second (centres x states / time), env steps per second.
+#include <benchmark/benchmark.h>
+
+#include <random>
+
+#include "rkhs/environment.hpp"
+#include "rkhs/rkhs_ppo.hpp"
+#include "rkhs/softmax_policy.hpp"
+
+namespace {
+
+using rkhs::KernelExpansion;
+using rkhs::policy::SoftmaxPolicy;
+
+// A CartPole-like Q expansion: 1000 centres in 4-d, standardized on their own batch.
+KernelExpansion Term(std::uint64_t seed, int n = 1000) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> normal;
+  Eigen::MatrixXd raw(n, 4);
+  for (int i = 0; i < n; ++i)
+    for (int k = 0; k < 4; ++k) raw(i, k) = (k % 2 ? 0.5 : 0.05) * normal(rng);
+  KernelExpansion e;
+  e.kernel = rkhs::kernels::StateActionKernel(rkhs::kernels::Kernel(), 2);
+  e.standardizer = rkhs::kernels::Standardizer::Fit(raw);
+  e.centers = e.standardizer.Apply(raw);
+  e.center_actions.resize(n);
+  e.coefficients.resize(n);
+  for (int i = 0; i < n; ++i) {
+    e.center_actions[i] = static_cast<int>(rng() % 2);
+    e.coefficients[i] = normal(rng);
+  }
+  return e;
+}
+
+SoftmaxPolicy ExactPolicy(int terms) {
+  SoftmaxPolicy pi(2, 4);
+  for (int k = 0; k < terms; ++k) pi.AddStep(Term(100 + k), 0.1);
+  return pi;
+}
+
+Eigen::MatrixXd Queries(int n) {
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> normal;
+  Eigen::MatrixXd X(n, 4);
+  for (int i = 0; i < n; ++i)
+    for (int k = 0; k < 4; ++k) X(i, k) = (k % 2 ? 0.5 : 0.05) * normal(rng);
+  return X;
+}
+
+void BM_LogitsAtExact(benchmark::State& state) {
+  const int terms = static_cast<int>(state.range(0));
+  const SoftmaxPolicy pi = ExactPolicy(terms);
+  const Eigen::MatrixXd X = Queries(256);
+  Eigen::VectorXd l(2);
+  Eigen::Index i = 0;
+  for (auto _ : state) {
+    pi.LogitsAt(X.row(i).transpose(), l);
+    benchmark::DoNotOptimize(l.data());
+    i = (i + 1) % X.rows();
+  }
+  state.counters["centres"] = static_cast<double>(pi.num_centers());
+  state.counters["kernel_evals/s"] = benchmark::Counter(
+      static_cast<double>(pi.num_centers()) * state.iterations(), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_LogitsAtExact)->RangeMultiplier(2)->Range(1, 32);
+
+void BM_LogitsBatchExact(benchmark::State& state) {
+  const int terms = static_cast<int>(state.range(0));
+  const SoftmaxPolicy pi = ExactPolicy(terms);
+  const Eigen::MatrixXd X = Queries(1000);
+  for (auto _ : state) {
+    Eigen::MatrixXd F = pi.Logits(X);
+    benchmark::DoNotOptimize(F.data());
+  }
+  state.counters["kernel_evals/s"] =
+      benchmark::Counter(static_cast<double>(pi.num_centers()) * X.rows() * state.iterations(),
+                         benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_LogitsBatchExact)->RangeMultiplier(2)->Range(1, 32)->Unit(benchmark::kMillisecond);
+
+void BM_LogitsAtDictionary(benchmark::State& state) {
+  const int m = static_cast<int>(state.range(0));
+  SoftmaxPolicy::Options o;
+  o.representation = rkhs::policy::Representation::kDictionary;
+  SoftmaxPolicy pi(2, 4, o);
+  const KernelExpansion first = Term(100);
+  pi.SetDictionary(first.kernel, first.standardizer, Queries(m));
+  for (int k = 0; k < 8; ++k) pi.AddStep(Term(100 + k), 0.1);
+  const Eigen::MatrixXd X = Queries(256);
+  Eigen::VectorXd l(2);
+  Eigen::Index i = 0;
+  for (auto _ : state) {
+    pi.LogitsAt(X.row(i).transpose(), l);
+    benchmark::DoNotOptimize(l.data());
+    i = (i + 1) % X.rows();
+  }
+  state.counters["kernel_evals/s"] =
+      benchmark::Counter(static_cast<double>(m) * state.iterations(), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_LogitsAtDictionary)->RangeMultiplier(2)->Range(128, 1024);
+
+void BM_TrainCartPole(benchmark::State& state) {
+  const auto env = rkhs::envs::MakeEnvironment("cartpole");
+  rkhs::policy::RkhsPpo::Options o;
+  o.max_iterations = static_cast<int>(state.range(0));
+  o.eval_every = 0;
+  o.seed = 1;
+  std::int64_t steps = 0;
+  for (auto _ : state) {
+    rkhs::policy::RkhsPpo ppo(o);
+    const auto s = ppo.Train(*env);
+    steps += s.env_steps;
+    benchmark::DoNotOptimize(s.final_mean_return);
+  }
+  state.counters["env_steps/s"] =
+      benchmark::Counter(static_cast<double>(steps), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_TrainCartPole)->Arg(5)->Arg(8)->Unit(benchmark::kMillisecond)->Iterations(3);
+
+}  // namespace
+
+BENCHMARK_MAIN();
