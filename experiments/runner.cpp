@@ -357,12 +357,27 @@ SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& d
   return result;
 }
 
+namespace {
+std::string MeanStd(const std::vector<double>& v, const char* format) {
+  if (v.empty()) return "-";
+  double mean = 0, sd = 0;
+  for (double x : v) mean += x;
+  mean /= static_cast<double>(v.size());
+  for (double x : v) sd += (x - mean) * (x - mean);
+  if (v.size() > 1) sd = std::sqrt(sd / static_cast<double>(v.size() - 1));
+  char buf[64];
+  std::snprintf(buf, sizeof buf, format, mean, sd);
+  return buf;
+}
+}  // namespace
+
 std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
   struct Group {
-    std::vector<double> finals, steps;
+    std::vector<double> finals, steps, rewards, optimal;
     int runs = 0, failed = 0, reached = 0;
   };
   std::map<std::string, Group> groups;
+  bool bandit = false;
   for (const auto& s : summaries) {
     if (s.is_null()) continue;
     nlohmann::json p = s.value("params", nlohmann::json::object());
@@ -376,8 +391,13 @@ std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
       ++g.failed;
       continue;
     }
-    if (s.contains("final_mean_return") && s["final_mean_return"].is_number())
-      g.finals.push_back(s["final_mean_return"].get<double>());
+    auto number = [&](const char* field, std::vector<double>& into) {
+      if (s.contains(field) && s[field].is_number()) into.push_back(s[field].get<double>());
+    };
+    number("final_mean_return", g.finals);
+    number("average_reward", g.rewards);
+    number("optimal_action_fraction", g.optimal);
+    if (s.contains("optimal_action_fraction")) bandit = true;
     if (s.contains("steps_to_threshold") && s["steps_to_threshold"].is_number()) {
       g.steps.push_back(s["steps_to_threshold"].get<double>());
       ++g.reached;
@@ -385,15 +405,23 @@ std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
   }
   std::ostringstream os;
   char line[512];
-  std::snprintf(line, sizeof line, "%-40s %5s %22s %10s %18s\n", "setting", "runs",
-                "final return mean+-std", "reached", "median steps");
+  if (bandit) {
+    std::snprintf(line, sizeof line, "%-40s %5s %24s %26s\n", "setting", "runs",
+                  "average reward mean+-std", "optimal-arm pulls mean+-std");
+  } else {
+    std::snprintf(line, sizeof line, "%-40s %5s %22s %10s %18s\n", "setting", "runs",
+                  "final return mean+-std", "reached", "median steps");
+  }
   os << line;
   for (auto& [key, g] : groups) {
-    double mean = 0, sd = 0;
-    for (double v : g.finals) mean += v;
-    if (!g.finals.empty()) mean /= static_cast<double>(g.finals.size());
-    for (double v : g.finals) sd += (v - mean) * (v - mean);
-    if (g.finals.size() > 1) sd = std::sqrt(sd / static_cast<double>(g.finals.size() - 1));
+    const std::string failed = g.failed ? " (" + std::to_string(g.failed) + " failed)" : "";
+    if (bandit) {
+      std::snprintf(line, sizeof line, "%-40s %5d %24s %26s%s\n", key.c_str(), g.runs,
+                    MeanStd(g.rewards, "%.3f +- %.3f").c_str(),
+                    MeanStd(g.optimal, "%.3f +- %.3f").c_str(), failed.c_str());
+      os << line;
+      continue;
+    }
     std::string median = "-";
     if (!g.steps.empty()) {
       std::sort(g.steps.begin(), g.steps.end());
@@ -401,11 +429,9 @@ std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
       median = std::to_string(static_cast<long long>(
           m % 2 ? g.steps[m / 2] : 0.5 * (g.steps[m / 2 - 1] + g.steps[m / 2])));
     }
-    char stat[64];
-    std::snprintf(stat, sizeof stat, "%.1f +- %.1f", mean, sd);
     std::snprintf(line, sizeof line, "%-40s %5d %22s %4d/%-5d %18s%s\n", key.c_str(), g.runs,
-                  g.finals.empty() ? "-" : stat, g.reached, g.runs, median.c_str(),
-                  g.failed ? (" (" + std::to_string(g.failed) + " failed)").c_str() : "");
+                  MeanStd(g.finals, "%.1f +- %.1f").c_str(), g.reached, g.runs, median.c_str(),
+                  failed.c_str());
     os << line;
   }
   return os.str();

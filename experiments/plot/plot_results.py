@@ -110,6 +110,38 @@ def plot_curves(groups, key, x_key, window, title, path, ylabel):
     print(path)
 
 
+def running_mean(y):
+    y = np.where(np.isnan(y), 0.0, y)
+    return np.cumsum(y) / np.arange(1, len(y) + 1)
+
+
+def plot_bandit(groups, name, path):
+    """The seed's bandit figure: running average reward and running fraction of optimal-arm
+    pulls against the step, mean +- std over seeds."""
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4.8))
+    for setting, runs in groups.items():
+        label = f"{label_of(setting)} (n={len(runs)})"
+        for ax, key in zip(axes, ("mean_reward", "optimal_action_fraction")):
+            length = min(len(c[key]) for _, c in runs)
+            ys = np.array([running_mean(c[key][:length]) for _, c in runs])
+            x = np.array(runs[0][1]["env_steps"][:length])
+            mean, std = ys.mean(axis=0), ys.std(axis=0)
+            line = ax.plot(x, mean, label=label, lw=1.5)[0]
+            ax.fill_between(x, np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), alpha=0.15,
+                            color=line.get_color())
+    axes[0].set_title(f"{name}: average reward up to step t (mean +- std over seeds)")
+    axes[1].set_title(f"{name}: fraction of optimal-arm pulls up to step t")
+    for ax in axes:
+        ax.set_xlabel("step t")
+        ax.grid(alpha=0.3)
+        ax.set_ylim(0, 1.02)
+    axes[1].legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    print(path)
+
+
 def plot_heatmaps(runs, out_dir):
     names = sorted({k for s, _ in runs for k in s.get("params", {}) if k != "seed"})
     if len(names) != 2:
@@ -117,10 +149,12 @@ def plot_heatmaps(runs, out_dir):
     a_name, b_name = names
     a_vals = sorted({s["params"][a_name] for s, _ in runs})
     b_vals = sorted({s["params"][b_name] for s, _ in runs})
-    for field, title, reducer in (
-        ("final_mean_return", "final return (mean over seeds)", np.nanmean),
-        ("steps_to_threshold", "env steps to threshold (median; blank: not reached)", np.nanmedian),
-    ):
+    fields = [("final_mean_return", "final return (mean over seeds)", np.nanmean),
+              ("steps_to_threshold", "env steps to threshold (median; blank: not reached)", np.nanmedian)]
+    if any("optimal_action_fraction" in s for s, _ in runs):
+        fields = [("average_reward", "average reward over the run (mean over seeds)", np.nanmean),
+                  ("optimal_action_fraction", "fraction of optimal-arm pulls (mean over seeds)", np.nanmean)]
+    for field, title, reducer in fields:
         grid = np.full((len(a_vals), len(b_vals)), np.nan)
         for i, a in enumerate(a_vals):
             for j, b in enumerate(b_vals):
@@ -138,7 +172,8 @@ def plot_heatmaps(runs, out_dir):
         for i in range(len(a_vals)):
             for j in range(len(b_vals)):
                 if not np.isnan(grid[i, j]):
-                    ax.text(j, i, f"{grid[i, j]:.0f}", ha="center", va="center", color="w", fontsize=8)
+                    text = f"{grid[i, j]:.2f}" if abs(grid[i, j]) < 10 else f"{grid[i, j]:.0f}"
+                    ax.text(j, i, text, ha="center", va="center", color="w", fontsize=8)
         ax.set_title(title, fontsize=10)
         fig.colorbar(im, ax=ax)
         fig.tight_layout()
@@ -160,15 +195,14 @@ def plot_experiment(exp_dir, x_key, window):
         groups.setdefault(setting_of(s), []).append((s, c))
     name = runs[0][0].get("experiment", os.path.basename(exp_dir))
     bandit = "optimal_action_fraction" in runs[0][1]
-    ylabel = "mean reward per step" if bandit else "mean return of finished episodes"
-    plot_curves(groups, "mean_return", x_key, window, name,
-                os.path.join(out_dir, "learning_curves.png"), ylabel)
+    if bandit:
+        plot_bandit(groups, name, os.path.join(out_dir, "learning_curves.png"))
+    else:
+        plot_curves(groups, "mean_return", x_key, window, name,
+                    os.path.join(out_dir, "learning_curves.png"), "mean return of finished episodes")
     if all("eval_return" in c and not np.all(np.isnan(c["eval_return"])) for _, c in runs):
         plot_curves(groups, "eval_return", x_key, window, name + " (evaluation episodes)",
                     os.path.join(out_dir, "eval_curves.png"), "evaluation return")
-    if bandit:
-        plot_curves(groups, "optimal_action_fraction", x_key, window, name,
-                    os.path.join(out_dir, "optimal_arm_fraction.png"), "fraction of optimal-arm pulls")
     if len(groups) > 1 and len({k for s, _ in runs for k in s.get("params", {}) if k != "seed"}) >= 1:
         plot_heatmaps(runs, out_dir)
     return True
