@@ -23,10 +23,9 @@ bool AcrobotParams::IsValid(std::string* why) const {
   };
   if (!positive(link_length_1, "link_length_1") || !positive(link_length_2, "link_length_2") ||
       !positive(link_mass_1, "link_mass_1") || !positive(link_mass_2, "link_mass_2") ||
-      !positive(link_com_pos_1, "link_com_pos_1") ||
-      !positive(link_com_pos_2, "link_com_pos_2") || !positive(link_moi, "link_moi") ||
-      !positive(max_vel_1, "max_vel_1") || !positive(max_vel_2, "max_vel_2") ||
-      !positive(dt, "dt")) {
+      !positive(link_com_pos_1, "link_com_pos_1") || !positive(link_com_pos_2, "link_com_pos_2") ||
+      !positive(link_moi, "link_moi") || !positive(max_vel_1, "max_vel_1") ||
+      !positive(max_vel_2, "max_vel_2") || !positive(dt, "dt")) {
     return false;
   }
   if (!std::isfinite(gravity)) return Fail(why, FieldValue("gravity", gravity) + ": not finite");
@@ -73,8 +72,8 @@ Eigen::Vector4d AcrobotDerivatives(const AcrobotParams& p, const Eigen::Vector4d
   const double i1 = p.link_moi, i2 = p.link_moi, g = p.gravity;
   const double a = torque;
   const double theta1 = s(0), theta2 = s(1), dtheta1 = s(2), dtheta2 = s(3);
-  const double d1 = m1 * (lc1 * lc1) +
-                    m2 * (l1 * l1 + lc2 * lc2 + 2 * l1 * lc2 * std::cos(theta2)) + i1 + i2;
+  const double d1 =
+      m1 * (lc1 * lc1) + m2 * (l1 * l1 + lc2 * lc2 + 2 * l1 * lc2 * std::cos(theta2)) + i1 + i2;
   const double d2 = m2 * (lc2 * lc2 + l1 * lc2 * std::cos(theta2)) + i2;
   const double phi2 = m2 * lc2 * g * std::cos(theta1 + theta2 - kPi / 2.0);
   const double phi1 = -m2 * l1 * lc2 * (dtheta2 * dtheta2) * std::sin(theta2) -
@@ -82,9 +81,9 @@ Eigen::Vector4d AcrobotDerivatives(const AcrobotParams& p, const Eigen::Vector4d
                       (m1 * lc1 + m2 * l1) * g * std::cos(theta1 - kPi / 2) + phi2;
   double ddtheta2;
   if (p.book_dynamics) {
-    ddtheta2 = (a + d2 / d1 * phi1 - m2 * l1 * lc2 * (dtheta1 * dtheta1) * std::sin(theta2) -
-                phi2) /
-               (m2 * (lc2 * lc2) + i2 - (d2 * d2) / d1);
+    ddtheta2 =
+        (a + d2 / d1 * phi1 - m2 * l1 * lc2 * (dtheta1 * dtheta1) * std::sin(theta2) - phi2) /
+        (m2 * (lc2 * lc2) + i2 - (d2 * d2) / d1);
   } else {
     ddtheta2 = (a + d2 / d1 * phi1 - phi2) / (m2 * (lc2 * lc2) + i2 - (d2 * d2) / d1);
   }
@@ -97,13 +96,13 @@ double AcrobotEnergy(const AcrobotParams& p, const Eigen::Vector4d& s) {
   const double lc1 = p.link_com_pos_1, lc2 = p.link_com_pos_2, inertia = p.link_moi;
   const double t1 = s(0), t2 = s(1), w1 = s(2), w12 = s(2) + s(3);  // w12: link 2's absolute
   // |v2|^2 of link 2's centre of mass: l1^2 w1^2 + lc2^2 w12^2 + 2 l1 lc2 w1 w12 cos(theta2).
-  const double v2_sq = l1 * l1 * w1 * w1 + lc2 * lc2 * w12 * w12 +
-                       2 * l1 * lc2 * w1 * w12 * std::cos(t2);
-  const double kinetic = 0.5 * (m1 * lc1 * lc1 + inertia) * w1 * w1 + 0.5 * m2 * v2_sq +
-                         0.5 * inertia * w12 * w12;
+  const double v2_sq =
+      l1 * l1 * w1 * w1 + lc2 * lc2 * w12 * w12 + 2 * l1 * lc2 * w1 * w12 * std::cos(t2);
+  const double kinetic =
+      0.5 * (m1 * lc1 * lc1 + inertia) * w1 * w1 + 0.5 * m2 * v2_sq + 0.5 * inertia * w12 * w12;
   // Heights below the pivot: link 1's centre at -lc1 cos t1, link 2's at -l1 cos t1 - lc2 cos t12.
-  const double potential = -p.gravity * (m1 * lc1 * std::cos(t1) +
-                                         m2 * (l1 * std::cos(t1) + lc2 * std::cos(t1 + t2)));
+  const double potential =
+      -p.gravity * (m1 * lc1 * std::cos(t1) + m2 * (l1 * std::cos(t1) + lc2 * std::cos(t1 + t2)));
   return kinetic + potential;
 }
 

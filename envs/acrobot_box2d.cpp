@@ -64,9 +64,9 @@ struct AcrobotBox2d::World {
         b2Vec2(static_cast<float>(lc1 * w1 * c1), static_cast<float>(lc1 * w1 * s1)));
     link1->SetAngularVelocity(static_cast<float>(w1));
     // Link 2's centre: elbow l1 (sin t1, -cos t1) plus lc2 (sin t12, -cos t12).
-    link2->SetTransform(b2Vec2(static_cast<float>(l1 * s1 + lc2 * s12),
-                               static_cast<float>(-l1 * c1 - lc2 * c12)),
-                        static_cast<float>(t12));
+    link2->SetTransform(
+        b2Vec2(static_cast<float>(l1 * s1 + lc2 * s12), static_cast<float>(-l1 * c1 - lc2 * c12)),
+        static_cast<float>(t12));
     link2->SetLinearVelocity(b2Vec2(static_cast<float>(l1 * w1 * c1 + lc2 * w12 * c12),
                                     static_cast<float>(l1 * w1 * s1 + lc2 * w12 * s12)));
     link2->SetAngularVelocity(static_cast<float>(w12));
@@ -99,8 +99,7 @@ bool AcrobotBox2d::Options::IsValid(std::string* why) const {
   return true;
 }
 
-AcrobotBox2d::AcrobotBox2d(Options options)
-    : options_(std::move(options)), rng_(MakeGenerator(0)) {
+AcrobotBox2d::AcrobotBox2d(Options options) : options_(std::move(options)), rng_(MakeGenerator(0)) {
   std::string why;
   if (!options_.IsValid(&why)) throw Error("AcrobotBox2d: " + why);
   spec_ = AcrobotSpec(options_.params, "box2d");

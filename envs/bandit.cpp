@@ -21,8 +21,8 @@ bool BernoulliBandit::Options::IsValid(std::string* why) const {
     for (std::size_t i = 0; i < probabilities.size(); ++i) {
       const double p = probabilities[i];
       if (!(p >= 0.0 && p <= 1.0)) {
-        return Fail(why, FieldValue("probabilities[" + std::to_string(i) + "]", p) +
-                             ": must be in [0, 1]");
+        return Fail(
+            why, FieldValue("probabilities[" + std::to_string(i) + "]", p) + ": must be in [0, 1]");
       }
     }
   }

@@ -79,11 +79,9 @@ CartPoleAccelerations CartPoleDynamics(const CartPoleParams& p, double theta, do
   const double polemass_length = p.masspole * p.length;
   const double costheta = std::cos(theta);
   const double sintheta = std::sin(theta);
-  const double temp =
-      (force + polemass_length * (theta_dot * theta_dot) * sintheta) / total_mass;
-  const double thetaacc =
-      (p.gravity * sintheta - costheta * temp) /
-      (p.length * (4.0 / 3.0 - p.masspole * costheta * costheta / total_mass));
+  const double temp = (force + polemass_length * (theta_dot * theta_dot) * sintheta) / total_mass;
+  const double thetaacc = (p.gravity * sintheta - costheta * temp) /
+                          (p.length * (4.0 / 3.0 - p.masspole * costheta * costheta / total_mass));
   const double xacc = temp - polemass_length * thetaacc * costheta / total_mass;
   return {xacc, thetaacc};
 }

@@ -30,8 +30,7 @@ struct CartPoleBox2d::World {
   b2Body* cart = nullptr;
   b2Body* pole = nullptr;
 
-  explicit World(const CartPoleParams& p)
-      : world(b2Vec2(0.0f, static_cast<float>(-p.gravity))) {
+  explicit World(const CartPoleParams& p) : world(b2Vec2(0.0f, static_cast<float>(-p.gravity))) {
     world.SetAllowSleeping(false);  // a pole at rest must not fall asleep
     world.SetContinuousPhysics(false);
 
@@ -45,8 +44,8 @@ struct CartPoleBox2d::World {
     b2MassData cart_mass;
     cart_mass.mass = static_cast<float>(p.masscart);
     cart_mass.center.SetZero();
-    cart_mass.I = static_cast<float>(p.masscart * (kCartWidth * kCartWidth +
-                                                   kCartHeight * kCartHeight) / 12.0);
+    cart_mass.I = static_cast<float>(p.masscart *
+                                     (kCartWidth * kCartWidth + kCartHeight * kCartHeight) / 12.0);
     cart->SetMassData(&cart_mass);
 
     // The pole's body origin is its centre of mass, so I is about the centre: m (2 l)^2 / 12.

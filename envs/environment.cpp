@@ -17,8 +17,8 @@ int UniformInt(std::mt19937_64& rng, int n) {
   if (n < 1) throw Error(FieldValue("n", n) + ": must be >= 1");
   const std::uint64_t range = static_cast<std::uint64_t>(n);
   // Largest multiple of n representable: draws at or above it are rejected (no modulo bias).
-  const std::uint64_t limit = std::numeric_limits<std::uint64_t>::max() -
-                              std::numeric_limits<std::uint64_t>::max() % range;
+  const std::uint64_t limit =
+      std::numeric_limits<std::uint64_t>::max() - std::numeric_limits<std::uint64_t>::max() % range;
   std::uint64_t x = rng();
   while (x >= limit) x = rng();
   return static_cast<int>(x % range);
@@ -179,8 +179,7 @@ bool EnvOptions::IsValid(const std::string& name, std::string* why) const {
   return true;
 }
 
-std::unique_ptr<Environment> MakeEnvironment(const std::string& name,
-                                             const EnvOptions& options) {
+std::unique_ptr<Environment> MakeEnvironment(const std::string& name, const EnvOptions& options) {
   std::string why;
   if (!options.IsValid(name, &why)) throw Error(why);
   std::unique_ptr<Environment> env;
@@ -233,7 +232,8 @@ std::unique_ptr<Environment> MakeEnvironment(const std::string& name,
   return env;
 }
 
-// ---- rollouts ------------------------------------------------------------------------------------
+// ---- rollouts
+// ------------------------------------------------------------------------------------
 
 Policy SamplingPolicy(ActionProbabilities probs) {
   if (!probs) throw Error("SamplingPolicy: probs is empty");

@@ -40,11 +40,11 @@ std::string Num(double x) {
 
 }  // namespace
 
-// ---- the struct ----------------------------------------------------------------------------------
+// ---- the struct
+// ----------------------------------------------------------------------------------
 
 Eigen::Index TabularMdp::feature_dim() const {
-  return one_hot_features() ? static_cast<Eigen::Index>(num_states) * num_actions
-                            : features.cols();
+  return one_hot_features() ? static_cast<Eigen::Index>(num_states) * num_actions : features.cols();
 }
 
 Eigen::MatrixXd TabularMdp::Rewards() const {
@@ -57,7 +57,8 @@ Eigen::MatrixXd TabularMdp::Rewards() const {
 void TabularMdp::Validate() const {
   if (num_states < 1) throw Error(FieldValue("num_states", num_states) + ": must be >= 1");
   if (num_actions < 1) throw Error(FieldValue("num_actions", num_actions) + ": must be >= 1");
-  if (!(gamma >= 0.0 && gamma < 1.0)) throw Error(FieldValue("gamma", gamma) + ": must be in [0, 1)");
+  if (!(gamma >= 0.0 && gamma < 1.0))
+    throw Error(FieldValue("gamma", gamma) + ": must be in [0, 1)");
   const Eigen::Index rows = static_cast<Eigen::Index>(num_states) * num_actions;
   if (transitions.rows() != rows || transitions.cols() != num_states) {
     throw Error("transitions is " + std::to_string(transitions.rows()) + " x " +
@@ -97,7 +98,8 @@ void TabularMdp::Validate() const {
   if (!one_hot_features()) {
     if (features.rows() != rows || features.cols() < 1) {
       throw Error("features is " + std::to_string(features.rows()) + " x " +
-                  std::to_string(features.cols()) + ": must be (num_states * num_actions) x d, d >= 1");
+                  std::to_string(features.cols()) +
+                  ": must be (num_states * num_actions) x d, d >= 1");
     }
     if (!features.allFinite()) throw Error("features: not all finite");
   }
@@ -106,7 +108,8 @@ void TabularMdp::Validate() const {
                 " entries: must have the feature dimension d = " + std::to_string(feature_dim()));
   }
   if (!theta.allFinite()) throw Error("theta: not all finite");
-  if (!(beta > 0.0) || !std::isfinite(beta)) throw Error(FieldValue("beta", beta) + ": must be > 0");
+  if (!(beta > 0.0) || !std::isfinite(beta))
+    throw Error(FieldValue("beta", beta) + ": must be > 0");
   if (expert_occupancy.size() > 0) {
     if (expert_occupancy.rows() != num_states || expert_occupancy.cols() != num_actions) {
       throw Error("expert_occupancy is " + std::to_string(expert_occupancy.rows()) + " x " +
@@ -128,7 +131,8 @@ void TabularMdp::Validate() const {
   }
 }
 
-// ---- JSON ----------------------------------------------------------------------------------------
+// ---- JSON
+// ----------------------------------------------------------------------------------------
 
 namespace {
 
@@ -163,7 +167,7 @@ int Count(const json& root, const char* field) {
 TabularMdp ParseJson(const json& root) {
   if (!root.is_object()) throw Error("the top level must be a JSON object");
   static const std::array<const char*, 9> kKeys = {
-      "num_states", "num_actions", "gamma", "transitions", "initial",
+      "num_states", "num_actions", "gamma", "transitions",     "initial",
       "features",   "theta",       "beta",  "expert_occupancy"};
   for (const auto& item : root.items()) {
     if (std::find_if(kKeys.begin(), kKeys.end(), [&](const char* k) { return item.key() == k; }) ==
@@ -187,8 +191,8 @@ TabularMdp ParseJson(const json& root) {
     const json& ts = Array(tr[static_cast<std::size_t>(s)], fs, ua, "num_actions");
     for (int a = 0; a < num_a; ++a) {
       const std::string fa = fs + "[" + std::to_string(a) + "]";
-      const json& row = Array(ts[static_cast<std::size_t>(a)], fa + " " + StateAction(s, a), us,
-                              "num_states");
+      const json& row =
+          Array(ts[static_cast<std::size_t>(a)], fa + " " + StateAction(s, a), us, "num_states");
       for (int t = 0; t < num_s; ++t) {
         const double p = Number(row[static_cast<std::size_t>(t)],
                                 fa + "[" + std::to_string(t) + "] " + StateAction(s, a));
@@ -207,7 +211,8 @@ TabularMdp ParseJson(const json& root) {
   const json& init = Array(root.at("initial"), "initial", us, "num_states");
   mdp.initial.resize(num_s);
   for (int s = 0; s < num_s; ++s) {
-    mdp.initial(s) = Number(init[static_cast<std::size_t>(s)], "initial[" + std::to_string(s) + "]");
+    mdp.initial(s) =
+        Number(init[static_cast<std::size_t>(s)], "initial[" + std::to_string(s) + "]");
   }
 
   if (root.contains("features")) {
@@ -222,7 +227,8 @@ TabularMdp ParseJson(const json& root) {
         if (!v.is_array() || v.empty()) throw Error(fa + ": must be a non-empty array");
         if (d == 0) {
           d = v.size();
-          mdp.features.resize(static_cast<Eigen::Index>(num_s) * num_a, static_cast<Eigen::Index>(d));
+          mdp.features.resize(static_cast<Eigen::Index>(num_s) * num_a,
+                              static_cast<Eigen::Index>(d));
         }
         Array(v, fa, d, "the feature dimension d (from features[0][0])");
         for (std::size_t k = 0; k < d; ++k) {
@@ -306,7 +312,8 @@ std::string TabularMdpToJson(const TabularMdp& mdp) {
     tr.push_back(std::move(ts));
   }
   root["transitions"] = std::move(tr);
-  root["initial"] = std::vector<double>(mdp.initial.data(), mdp.initial.data() + mdp.initial.size());
+  root["initial"] =
+      std::vector<double>(mdp.initial.data(), mdp.initial.data() + mdp.initial.size());
   if (!mdp.one_hot_features()) {
     json f = json::array();
     for (int s = 0; s < mdp.num_states; ++s) {
@@ -325,7 +332,8 @@ std::string TabularMdpToJson(const TabularMdp& mdp) {
     json e = json::array();
     for (int s = 0; s < mdp.num_states; ++s) {
       std::vector<double> row(static_cast<std::size_t>(mdp.num_actions));
-      for (int a = 0; a < mdp.num_actions; ++a) row[static_cast<std::size_t>(a)] = mdp.expert_occupancy(s, a);
+      for (int a = 0; a < mdp.num_actions; ++a)
+        row[static_cast<std::size_t>(a)] = mdp.expert_occupancy(s, a);
       e.push_back(row);
     }
     root["expert_occupancy"] = std::move(e);
@@ -342,10 +350,12 @@ void SaveTabularMdpJson(const std::string& path, const TabularMdp& mdp) {
     out << text << "\n";
     if (!out) throw Error("cannot write " + tmp);
   }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) throw Error("cannot rename " + tmp + " to " + path);
+  if (std::rename(tmp.c_str(), path.c_str()) != 0)
+    throw Error("cannot rename " + tmp + " to " + path);
 }
 
-// ---- instances -------------------------------------------------------------------------------------
+// ---- instances
+// -------------------------------------------------------------------------------------
 
 TabularMdp KakadeTwoStateMdp(double gamma, double initial0) {
   TabularMdp mdp;
@@ -368,7 +378,8 @@ bool GarnetOptions::IsValid(std::string* why) const {
   if (branching < 1 || branching > num_states) {
     return Fail(why, FieldValue("branching", branching) + ": must be in [1, num_states]");
   }
-  if (!(gamma >= 0.0 && gamma < 1.0)) return Fail(why, FieldValue("gamma", gamma) + ": must be in [0, 1)");
+  if (!(gamma >= 0.0 && gamma < 1.0))
+    return Fail(why, FieldValue("gamma", gamma) + ": must be in [0, 1)");
   return true;
 }
 
@@ -431,9 +442,12 @@ bool GridworldOptions::IsValid(std::string* why) const {
   if (width < 1) return Fail(why, FieldValue("width", width) + ": must be >= 1");
   if (height < 1) return Fail(why, FieldValue("height", height) + ": must be >= 1");
   const long long cells = static_cast<long long>(width) * height;
-  if (cells > 100'000'000) return Fail(why, "width * height = " + std::to_string(cells) + ": too large");
-  if (!(slip >= 0.0 && slip <= 1.0)) return Fail(why, FieldValue("slip", slip) + ": must be in [0, 1]");
-  if (!(gamma >= 0.0 && gamma < 1.0)) return Fail(why, FieldValue("gamma", gamma) + ": must be in [0, 1)");
+  if (cells > 100'000'000)
+    return Fail(why, "width * height = " + std::to_string(cells) + ": too large");
+  if (!(slip >= 0.0 && slip <= 1.0))
+    return Fail(why, FieldValue("slip", slip) + ": must be in [0, 1]");
+  if (!(gamma >= 0.0 && gamma < 1.0))
+    return Fail(why, FieldValue("gamma", gamma) + ": must be in [0, 1)");
   if (!std::isfinite(goal_reward) || !std::isfinite(step_reward)) {
     return Fail(why, "goal_reward / step_reward: must be finite");
   }
@@ -460,10 +474,14 @@ TabularMdp Gridworld(const GridworldOptions& o) {
   auto move = [&](int s, int a) {
     const int x = s % o.width, y = s / o.width;
     switch (a) {
-      case 0: return y + 1 < o.height ? s + o.width : s;  // up
-      case 1: return x + 1 < o.width ? s + 1 : s;         // right
-      case 2: return y > 0 ? s - o.width : s;             // down
-      default: return x > 0 ? s - 1 : s;                  // left
+      case 0:
+        return y + 1 < o.height ? s + o.width : s;  // up
+      case 1:
+        return x + 1 < o.width ? s + 1 : s;  // right
+      case 2:
+        return y > 0 ? s - o.width : s;  // down
+      default:
+        return x > 0 ? s - 1 : s;  // left
     }
   };
   std::array<std::pair<int, double>, kA> entries;
@@ -477,7 +495,7 @@ TabularMdp Gridworld(const GridworldOptions& o) {
       }
       for (int b = 0; b < kA; ++b) {
         entries[static_cast<std::size_t>(b)] = {move(s, b),
-                                                 (b == a ? 1.0 - o.slip : 0.0) + o.slip / kA};
+                                                (b == a ? 1.0 - o.slip : 0.0) + o.slip / kA};
       }
       std::sort(entries.begin(), entries.end());
       // Merge moves that land on the same cell (walls), then insert in column order.
@@ -501,7 +519,8 @@ TabularMdp Gridworld(const GridworldOptions& o) {
   return mdp;
 }
 
-// ---- evaluation --------------------------------------------------------------------------------------
+// ---- evaluation
+// --------------------------------------------------------------------------------------
 
 void CheckPolicy(const TabularMdp& mdp, const Eigen::Ref<const Eigen::MatrixXd>& pi) {
   if (pi.rows() != mdp.num_states || pi.cols() != mdp.num_actions) {
@@ -604,10 +623,11 @@ PolicyValues EvaluatePolicy(const TabularMdp& mdp, const Eigen::Ref<const Eigen:
   const double r_norm = r_pi.norm();
   out.relative_residual = (m * out.v - r_pi).norm() / (r_norm > 0.0 ? r_norm : 1.0);
   const Eigen::VectorXd pv = mdp.transitions * out.v;  // index s * A + a
-  out.q = rewards + mdp.gamma *
-                        Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
-                                                       Eigen::RowMajor>>(pv.data(), mdp.num_states,
-                                                                         mdp.num_actions);
+  out.q =
+      rewards +
+      mdp.gamma *
+          Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+              pv.data(), mdp.num_states, mdp.num_actions);
   out.expected_return = mdp.initial.dot(out.v);
   return out;
 }
@@ -626,14 +646,14 @@ Eigen::MatrixXd DiscountedOccupancy(const TabularMdp& mdp,
 OptimalValues ValueIteration(const TabularMdp& mdp, double tolerance, int max_iterations) {
   mdp.Validate();
   if (!(tolerance > 0.0)) throw Error(FieldValue("tolerance", tolerance) + ": must be > 0");
-  if (max_iterations < 1) throw Error(FieldValue("max_iterations", max_iterations) + ": must be >= 1");
+  if (max_iterations < 1)
+    throw Error(FieldValue("max_iterations", max_iterations) + ": must be >= 1");
   const Eigen::MatrixXd r = mdp.Rewards();
   using RowMajorMap =
       Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>;
   OptimalValues out;
   out.v = Eigen::VectorXd::Zero(mdp.num_states);
-  const double threshold =
-      mdp.gamma > 0.0 ? tolerance * (1.0 - mdp.gamma) / mdp.gamma : tolerance;
+  const double threshold = mdp.gamma > 0.0 ? tolerance * (1.0 - mdp.gamma) / mdp.gamma : tolerance;
   Eigen::VectorXd pv;
   for (out.iterations = 1; out.iterations <= max_iterations; ++out.iterations) {
     pv = mdp.transitions * out.v;

@@ -36,7 +36,8 @@ Eigen::Vector2d LagrangianAccelerations(const AcrobotParams& p, const Eigen::Vec
   const double m1 = p.link_mass_1, m2 = p.link_mass_2, l1 = p.link_length_1;
   const double lc1 = p.link_com_pos_1, lc2 = p.link_com_pos_2, i = p.link_moi, g = p.gravity;
   const double t1 = s(0), t2 = s(1), w1 = s(2), w2 = s(3);
-  const double d1 = m1 * lc1 * lc1 + m2 * (l1 * l1 + lc2 * lc2 + 2 * l1 * lc2 * std::cos(t2)) + 2 * i;
+  const double d1 =
+      m1 * lc1 * lc1 + m2 * (l1 * l1 + lc2 * lc2 + 2 * l1 * lc2 * std::cos(t2)) + 2 * i;
   const double d2 = m2 * (lc2 * lc2 + l1 * lc2 * std::cos(t2)) + i;
   Eigen::Matrix2d mass;
   mass << d1, d2, d2, m2 * lc2 * lc2 + i;
@@ -67,7 +68,8 @@ TEST(AcrobotAnalytic, BookDynamicsEqualTheLagrangianMassMatrixForm) {
   std::mt19937_64 rng = MakeGenerator(1);
   for (int i = 0; i < 1000; ++i) {
     const Eigen::Vector4d s(UniformReal(rng, -kPi, kPi), UniformReal(rng, -kPi, kPi),
-                            UniformReal(rng, -4 * kPi, 4 * kPi), UniformReal(rng, -9 * kPi, 9 * kPi));
+                            UniformReal(rng, -4 * kPi, 4 * kPi),
+                            UniformReal(rng, -9 * kPi, 9 * kPi));
     const double tau = static_cast<double>(UniformInt(rng, 3) - 1);
     const Eigen::Vector4d ds = AcrobotDerivatives(p, s, tau);
     const Eigen::Vector2d ref = LagrangianAccelerations(p, s, tau);
@@ -98,8 +100,8 @@ TEST(AcrobotAnalytic, OneStepIsASingleRk4StepOfPointTwoSeconds) {
   a.bottomLeftCorner<2, 2>() = -m0.inverse() * k;
   for (int substeps : {1, 4}) {
     const Eigen::Matrix4d ha = (0.2 / substeps) * a;
-    const Eigen::Matrix4d step = Eigen::Matrix4d::Identity() + ha + ha * ha / 2 +
-                                 ha * ha * ha / 6 + ha * ha * ha * ha / 24;
+    const Eigen::Matrix4d step =
+        Eigen::Matrix4d::Identity() + ha + ha * ha / 2 + ha * ha * ha / 6 + ha * ha * ha * ha / 24;
     Eigen::Matrix4d propagator = Eigen::Matrix4d::Identity();
     for (int i = 0; i < substeps; ++i) propagator = step * propagator;
     const Eigen::Vector4d x0 = 1e-6 * S(0.3, -0.5, 0.8, 0.2);
@@ -256,7 +258,8 @@ double WorstDeviation(int substeps, double scale, int steps, int trials) {
       const bool twin_done = twin.Step(action).terminated;
       const Eigen::Vector4d b = box.raw_state(), r = twin.raw_state();
       for (int i = 0; i < 2; ++i) worst = std::max(worst, std::abs(AcrobotWrap(b(i) - r(i))));
-      for (int i = 2; i < 4; ++i) worst = std::max(worst, std::abs(b(i) - r(i)) / (1 + std::abs(r(i))));
+      for (int i = 2; i < 4; ++i)
+        worst = std::max(worst, std::abs(b(i) - r(i)) / (1 + std::abs(r(i))));
       if (box_done || twin_done) break;
     }
   }
@@ -268,13 +271,15 @@ TEST(AcrobotBox2d, TracksAFineIntegrationOverShortHorizons) {
   // Euler with a velocity-level joint projection), so the deviation falls ~linearly with the
   // sub-step. Measured with the defaults (10 sub-steps, 4 velocity iterations): 8.9e-3 near
   // rest (scale 0.1), 1.04e-1 at scale 1 (angles up to 1 rad, speeds up to 2 rad/s); 20
-  // sub-steps halve it (5.2e-2). Tolerances: the measured values with a margin of ~2. Gymnasium's own single RK4 step is no closer to the
-  // exact ODE at speed (envs-spec.md fact 4), so the reference is the 200-sub-step twin.
+  // sub-steps halve it (5.2e-2). Tolerances: the measured values with a margin of ~2. Gymnasium's
+  // own single RK4 step is no closer to the exact ODE at speed (envs-spec.md fact 4), so the
+  // reference is the 200-sub-step twin.
   const double near_rest = WorstDeviation(10, 0.1, 5, 100);
   const double moderate = WorstDeviation(10, 1.0, 5, 100);
   const double moderate_fine = WorstDeviation(20, 1.0, 5, 100);
-  std::printf("box2d vs fine RK4, 5 steps: scale 0.1: %.3g; scale 1: %.3g (10 sub-steps), %.3g (20)\n",
-              near_rest, moderate, moderate_fine);
+  std::printf(
+      "box2d vs fine RK4, 5 steps: scale 0.1: %.3g; scale 1: %.3g (10 sub-steps), %.3g (20)\n",
+      near_rest, moderate, moderate_fine);
   EXPECT_LT(near_rest, 2e-2);
   EXPECT_LT(moderate, 2e-1);
   EXPECT_LT(moderate_fine, 0.7 * moderate);

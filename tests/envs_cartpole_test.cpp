@@ -161,10 +161,11 @@ TEST(CartPoleAnalytic, SubstepsConvergeToTheOde) {
     for (int t = 0; t < 10; ++t) env.Step(t % 3 == 0 ? 0 : 1);
     return Eigen::Vector4d(env.raw_state());
   };
-  const double gap_coarse = (run(CartPole::Integrator::kEuler, 10) -
-                             run(CartPole::Integrator::kSemiImplicit, 10)).norm();
-  const double gap_fine = (run(CartPole::Integrator::kEuler, 400) -
-                           run(CartPole::Integrator::kSemiImplicit, 400)).norm();
+  const double gap_coarse =
+      (run(CartPole::Integrator::kEuler, 10) - run(CartPole::Integrator::kSemiImplicit, 10)).norm();
+  const double gap_fine =
+      (run(CartPole::Integrator::kEuler, 400) - run(CartPole::Integrator::kSemiImplicit, 400))
+          .norm();
   EXPECT_LT(gap_fine, gap_coarse / 30.0);  // 40x finer: first order gives ~1/40
   EXPECT_GT(gap_fine, gap_coarse / 60.0);
 }
@@ -278,9 +279,11 @@ TEST(CartPoleBox2d, OneStepDiffersFromExplicitEulerByTauSquaredTimesAcceleration
         CartPoleDynamics(p, s0(2), s0(3), action == 1 ? p.force_mag : -p.force_mag);
     const double tau2 = p.tau * p.tau;
     const Eigen::Vector4d d = box.raw_state() - euler.raw_state();
-    worst = std::max({worst, std::abs(d(0) - tau2 * acc.x_acc), std::abs(d(2) - tau2 * acc.theta_acc),
-                      std::abs(d(1)), std::abs(d(3)) * p.tau});
-    offset_scale = std::max({offset_scale, tau2 * std::abs(acc.x_acc), tau2 * std::abs(acc.theta_acc)});
+    worst =
+        std::max({worst, std::abs(d(0) - tau2 * acc.x_acc), std::abs(d(2) - tau2 * acc.theta_acc),
+                  std::abs(d(1)), std::abs(d(3)) * p.tau});
+    offset_scale =
+        std::max({offset_scale, tau2 * std::abs(acc.x_acc), tau2 * std::abs(acc.theta_acc)});
   }
   std::printf("one step: worst deviation from the tau^2 acc offset %.3g (offsets up to %.3g)\n",
               worst, offset_scale);
@@ -326,8 +329,10 @@ TEST(CartPoleBox2d, TracksTheSemiImplicitTwinOverTenStepsFromManyStates) {
     EXPECT_LT(worst_semi, substeps == 1 ? 5e-2 : 2e-2) << "substeps " << substeps;
     EXPECT_LT(worst_pos, substeps == 1 ? 2.5e-3 : 1e-3) << "substeps " << substeps;
     EXPECT_LT(sum_semi * 10.0, sum_euler) << "Box2D is much closer to the semi-implicit twin";
-    std::printf("substeps %d: max |box2d - semi-implicit| = %.3g (positions %.3g), mean %.3g; mean |box2d - euler| = %.3g\n",
-                substeps, worst_semi, worst_pos, sum_semi / 200, sum_euler / 200);
+    std::printf(
+        "substeps %d: max |box2d - semi-implicit| = %.3g (positions %.3g), mean %.3g; mean |box2d "
+        "- euler| = %.3g\n",
+        substeps, worst_semi, worst_pos, sum_semi / 200, sum_euler / 200);
   }
 }
 

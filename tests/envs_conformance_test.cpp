@@ -158,9 +158,8 @@ TYPED_TEST(EnvConformance, RandomRolloutsStayFiniteAndInsideDeclaredBounds) {
     for (int t = 1; t <= 600; ++t) {
       // Acrobot: alternate random and energy-pumping episodes so fast states are visited.
       const Eigen::VectorXd obs = env->Observation();
-      const int action = IsAcrobot(*env) && episode % 2 == 1
-                             ? PumpingAction(obs)
-                             : UniformInt(rng, spec.num_actions);
+      const int action = IsAcrobot(*env) && episode % 2 == 1 ? PumpingAction(obs)
+                                                             : UniformInt(rng, spec.num_actions);
       const StepResult r = env->Step(action);
       check(r.obs, episode, t);
       ASSERT_TRUE(std::isfinite(r.reward));
@@ -253,7 +252,8 @@ TYPED_TEST(EnvConformance, RewardsFollowGymnasium) {
   for (int episode = 0; episode < 10; ++episode) {
     Eigen::VectorXd obs = env->Reset(300 + episode);
     for (int t = 1; t <= 500; ++t) {
-      const int action = IsAcrobot(*env) ? PumpingAction(obs) : UniformInt(rng, env->spec().num_actions);
+      const int action =
+          IsAcrobot(*env) ? PumpingAction(obs) : UniformInt(rng, env->spec().num_actions);
       const StepResult r = env->Step(action);
       if (IsCartPole(*env)) {
         ASSERT_EQ(r.reward, 1.0) << "step " << t << " (+1 also on the terminal step)";

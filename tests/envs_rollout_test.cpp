@@ -41,7 +41,8 @@ TEST(RolloutCollector, TransitionsChainAndDoneMarksOnlyTermination) {
     } else {
       ASSERT_NE(d.next_states.row(i), d.states.row(i + 1)) << "a reset follows " << i;
     }
-    ASSERT_EQ(d.next_action_probs.row(i), CartPoleProbs(d.next_states.row(i).transpose()).transpose());
+    ASSERT_EQ(d.next_action_probs.row(i),
+              CartPoleProbs(d.next_states.row(i).transpose()).transpose());
     // done = 1 exactly when the next state is beyond the termination bounds.
     const Eigen::VectorXd ns = d.next_states.row(i).transpose();
     const bool outside = std::abs(ns(0)) > 2.4 || std::abs(ns(2)) > 0.20943951023931953;
@@ -51,7 +52,8 @@ TEST(RolloutCollector, TransitionsChainAndDoneMarksOnlyTermination) {
   EXPECT_GT(truncated, 10);
   // Finished episodes: lengths and returns (+1 per step) add up to the steps they cover.
   ASSERT_EQ(r.episode_lengths.size(), r.episode_returns.size());
-  ASSERT_EQ(static_cast<int>(r.episode_lengths.size()), terminal + truncated + (d.done(1999) == 1.0 || r.truncated(1999)));
+  ASSERT_EQ(static_cast<int>(r.episode_lengths.size()),
+            terminal + truncated + (d.done(1999) == 1.0 || r.truncated(1999)));
   const int covered = std::accumulate(r.episode_lengths.begin(), r.episode_lengths.end(), 0);
   EXPECT_EQ(covered + collector.current_episode_length(), 2000);
   for (std::size_t e = 0; e < r.episode_lengths.size(); ++e) {

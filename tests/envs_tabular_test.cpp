@@ -180,7 +180,8 @@ TEST(TabularMdpJson, MalformedInputNamesTheOffendingStateAndAction) {
   EXPECT_NE(m.find("negative"), std::string::npos) << m;
   // Wrong shapes: too few actions for state 1; too few next states for (0, 0).
   m = ErrorOf(head + R"("transitions": [[[1, 0], [0, 1]], [[0, 1]]])" + tail);
-  EXPECT_NE(m.find("transitions[1] has 1 entries: must have num_actions = 2"), std::string::npos) << m;
+  EXPECT_NE(m.find("transitions[1] has 1 entries: must have num_actions = 2"), std::string::npos)
+      << m;
   m = ErrorOf(head + R"("transitions": [[[1], [0, 1]], [[0, 1], [1, 0]]])" + tail);
   EXPECT_NE(m.find("transitions[0][0] (state 0, action 0) has 1 entries"), std::string::npos) << m;
   // initial not summing to 1, theta of the wrong length, a typo'd field, broken JSON.
@@ -205,7 +206,8 @@ TEST(TabularMdp, BadPoliciesAreRejectedNamingTheState) {
     EvaluatePolicy(mdp, pi);
     FAIL();
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("policy (state 1) sums to 1.2"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("policy (state 1) sums to 1.2"), std::string::npos)
+        << e.what();
   }
   EXPECT_THROW(EvaluatePolicy(mdp, Eigen::MatrixXd::Constant(3, 2, 0.5)), Error);
 }

@@ -34,17 +34,17 @@ namespace rkhs::envs {
 
 /// Physical constants and task settings, with Gymnasium Acrobot-v1's defaults.
 struct AcrobotParams {
-  double link_length_1 = 1.0;  ///< [m] l1
-  double link_length_2 = 1.0;  ///< [m] l2 (enters only the goal test / the Box2D geometry)
-  double link_mass_1 = 1.0;    ///< [kg] m1
-  double link_mass_2 = 1.0;    ///< [kg] m2
+  double link_length_1 = 1.0;   ///< [m] l1
+  double link_length_2 = 1.0;   ///< [m] l2 (enters only the goal test / the Box2D geometry)
+  double link_mass_1 = 1.0;     ///< [kg] m1
+  double link_mass_2 = 1.0;     ///< [kg] m2
   double link_com_pos_1 = 0.5;  ///< [m] lc1, pivot to link 1's centre of mass
   double link_com_pos_2 = 0.5;  ///< [m] lc2, elbow to link 2's centre of mass
   double link_moi = 1.0;        ///< [kg m^2] I1 = I2, about each centre of mass
   double gravity = 9.8;         ///< [m/s^2]
   double max_vel_1 = 4 * std::numbers::pi;  ///< [rad/s] |dtheta1| clip
   double max_vel_2 = 9 * std::numbers::pi;  ///< [rad/s] |dtheta2| clip
-  double dt = 0.2;                           ///< [s] one decision step
+  double dt = 0.2;                          ///< [s] one decision step
   double torque_noise_max = 0.0;  ///< [N m] torque += U(-n, n) from the env generator if > 0
   /// "book" dynamics (Sutton & Barto; Gymnasium's default) or "nips" (drops the
   /// -m2 l1 lc2 dtheta1^2 sin(theta2) term of ddtheta2).
@@ -59,8 +59,7 @@ struct AcrobotParams {
 
 /// ds/dt = (dtheta1, dtheta2, ddtheta1, ddtheta2) for a held torque (Gymnasium's `_dsdt`,
 /// evaluated with its exact operation order, including cos(a - pi/2) for sin(a)).
-Eigen::Vector4d AcrobotDerivatives(const AcrobotParams& p, const Eigen::Vector4d& s,
-                                   double torque);
+Eigen::Vector4d AcrobotDerivatives(const AcrobotParams& p, const Eigen::Vector4d& s, double torque);
 /// Total mechanical energy [J] (kinetic + potential, zero potential at the pivot's height) of
 /// the two-link pendulum with the parameters' masses and inertias. Conserved with zero torque.
 double AcrobotEnergy(const AcrobotParams& p, const Eigen::Vector4d& s);

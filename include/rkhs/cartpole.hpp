@@ -31,16 +31,16 @@ namespace rkhs::envs {
 
 /// Physical constants and task settings, with Gymnasium CartPole-v1's defaults.
 struct CartPoleParams {
-  double gravity = 9.8;          ///< [m/s^2]
-  double masscart = 1.0;         ///< [kg]
-  double masspole = 0.1;         ///< [kg]
-  double length = 0.5;           ///< [m] HALF the pole's length (Gymnasium's "length")
-  double force_mag = 10.0;       ///< [N] magnitude F of the push
-  double tau = 0.02;             ///< [s] one decision step
-  double x_threshold = 2.4;      ///< [m] terminate when |x| > this
+  double gravity = 9.8;      ///< [m/s^2]
+  double masscart = 1.0;     ///< [kg]
+  double masspole = 0.1;     ///< [kg]
+  double length = 0.5;       ///< [m] HALF the pole's length (Gymnasium's "length")
+  double force_mag = 10.0;   ///< [N] magnitude F of the push
+  double tau = 0.02;         ///< [s] one decision step
+  double x_threshold = 2.4;  ///< [m] terminate when |x| > this
   /// [rad] terminate when |theta| > this: 12 degrees = 12 * 2 pi / 360, as Gymnasium writes it.
   double theta_threshold_radians = 12 * 2 * std::numbers::pi / 360;
-  double reset_low = -0.05;      ///< initial state ~ U[reset_low, reset_high) per component
+  double reset_low = -0.05;  ///< initial state ~ U[reset_low, reset_high) per component
   double reset_high = 0.05;
   /// Sutton & Barto's reward: 0 per step and -1 on termination (Gymnasium option).
   bool sutton_barto_reward = false;

@@ -75,17 +75,17 @@ inline double RoundToFloat32(double x) { return static_cast<double>(static_cast<
 
 /// What an environment observes, accepts and how long one step is.
 struct EnvSpec {
-  std::string name;            ///< registry name: "cartpole", "acrobot", "bandit"
-  std::string backend;         ///< "analytic" or "box2d" (the bandit is "analytic")
-  int obs_dim = 0;             ///< length of every observation
-  Eigen::VectorXd obs_low;     ///< obs_dim declared lower bounds (may be -inf)
-  Eigen::VectorXd obs_high;    ///< obs_dim declared upper bounds (may be +inf)
-  int num_actions = 0;         ///< actions are 0, ..., num_actions - 1
-  int state_dim = 0;           ///< length of state() / SetState() (0 for the bandit)
-  std::vector<std::string> state_names;        ///< state_dim column names (env trace)
-  double dt = 0.0;             ///< simulated seconds per Step (0 where time is not physical)
-  int max_episode_steps = 0;   ///< set by TimeLimit; 0 for a raw environment (no truncation)
-  std::optional<double> reward_threshold;      ///< Gymnasium's "solved" return, if any
+  std::string name;                      ///< registry name: "cartpole", "acrobot", "bandit"
+  std::string backend;                   ///< "analytic" or "box2d" (the bandit is "analytic")
+  int obs_dim = 0;                       ///< length of every observation
+  Eigen::VectorXd obs_low;               ///< obs_dim declared lower bounds (may be -inf)
+  Eigen::VectorXd obs_high;              ///< obs_dim declared upper bounds (may be +inf)
+  int num_actions = 0;                   ///< actions are 0, ..., num_actions - 1
+  int state_dim = 0;                     ///< length of state() / SetState() (0 for the bandit)
+  std::vector<std::string> state_names;  ///< state_dim column names (env trace)
+  double dt = 0.0;            ///< simulated seconds per Step (0 where time is not physical)
+  int max_episode_steps = 0;  ///< set by TimeLimit; 0 for a raw environment (no truncation)
+  std::optional<double> reward_threshold;  ///< Gymnasium's "solved" return, if any
 };
 
 /// Reward and flags of one step (the non-allocating form of StepResult).
@@ -222,7 +222,8 @@ std::vector<std::string> EnvironmentBackends(const std::string& name);
 std::unique_ptr<Environment> MakeEnvironment(const std::string& name,
                                              const EnvOptions& options = {});
 
-// ---- rollouts -------------------------------------------------------------------------------------
+// ---- rollouts
+// -------------------------------------------------------------------------------------
 
 /// Samples an action for an observation, using the rollout's policy generator.
 using Policy = std::function<int(const Eigen::VectorXd& obs, std::mt19937_64& rng)>;

@@ -36,9 +36,7 @@ struct TabularMdp {
   /// IRL, optional: S x A expert occupancy rho_E (non-negative, sums to 1) or 0 x 0.
   Eigen::MatrixXd expert_occupancy;
 
-  Eigen::Index Row(int s, int a) const {
-    return static_cast<Eigen::Index>(s) * num_actions + a;
-  }
+  Eigen::Index Row(int s, int a) const { return static_cast<Eigen::Index>(s) * num_actions + a; }
   bool one_hot_features() const { return features.size() == 0; }
   /// d: features.cols(), or S * A for one-hot features.
   Eigen::Index feature_dim() const;
@@ -62,7 +60,8 @@ std::string TabularMdpToJson(const TabularMdp& mdp);
 /// Writes TabularMdpToJson to PATH.tmp and renames it to PATH.
 void SaveTabularMdpJson(const std::string& path, const TabularMdp& mdp);
 
-// ---- instances -----------------------------------------------------------------------------------
+// ---- instances
+// -----------------------------------------------------------------------------------
 
 /// Kakade (2001, "A natural policy gradient")'s two-state MDP, as in seed 000: deterministic;
 /// action 0 stays, action 1 moves to the other state; staying in state 0 pays 1, staying in
@@ -75,9 +74,9 @@ TabularMdp KakadeTwoStateMdp(double gamma = 0.9, double initial0 = 0.5);
 /// gaps between branching - 1 sorted U(0, 1) cut points; rewards r(s, a) ~ U[0, 1); mu0
 /// uniform; one-hot features. Deterministic for a seed.
 struct GarnetOptions {
-  int num_states = 10;   ///< S >= 1
-  int num_actions = 2;   ///< A >= 1
-  int branching = 3;     ///< 1 <= b <= S
+  int num_states = 10;  ///< S >= 1
+  int num_actions = 2;  ///< A >= 1
+  int branching = 3;    ///< 1 <= b <= S
   double gamma = 0.9;
   std::uint64_t seed = 0;
   bool IsValid(std::string* why) const;
@@ -95,17 +94,18 @@ TabularMdp Garnet(int num_states, int num_actions, int branching, std::uint64_t 
 struct GridworldOptions {
   int width = 5;
   int height = 5;
-  double slip = 0.1;          ///< in [0, 1]
+  double slip = 0.1;  ///< in [0, 1]
   double gamma = 0.95;
   double goal_reward = 1.0;
   double step_reward = 0.0;
-  int start = 0;              ///< start state index
-  int goal = -1;              ///< goal state index; -1: the last state
+  int start = 0;  ///< start state index
+  int goal = -1;  ///< goal state index; -1: the last state
   bool IsValid(std::string* why) const;
 };
 TabularMdp Gridworld(const GridworldOptions& options);
 
-// ---- exact policy evaluation -------------------------------------------------------------------------
+// ---- exact policy evaluation
+// -------------------------------------------------------------------------
 
 /// Throws rkhs::Error naming the state unless pi is S x A, finite, non-negative and every row
 /// sums to 1 within 1e-9.
@@ -120,14 +120,14 @@ struct PolicyEvaluationOptions {
     kBiCgStab,  ///< Eigen::BiCGSTAB with a diagonal preconditioner: for very large MDPs
   };
   Method method = Method::kSparseLu;
-  double tolerance = 1e-12;  ///< BiCGSTAB relative residual
+  double tolerance = 1e-12;    ///< BiCGSTAB relative residual
   int max_iterations = 10000;  ///< BiCGSTAB
 };
 
 /// V^pi and Q^pi of a policy.
 struct PolicyValues {
-  Eigen::VectorXd v;  ///< S: V^pi = (I - gamma P_pi)^{-1} r_pi
-  Eigen::MatrixXd q;  ///< S x A: Q^pi(s, a) = r(s, a) + gamma sum_s' P(s'|s,a) V^pi(s')
+  Eigen::VectorXd v;             ///< S: V^pi = (I - gamma P_pi)^{-1} r_pi
+  Eigen::MatrixXd q;             ///< S x A: Q^pi(s, a) = r(s, a) + gamma sum_s' P(s'|s,a) V^pi(s')
   double expected_return = 0.0;  ///< mu0 . V^pi (discounted)
   double relative_residual = 0.0;  ///< |(I - gamma P_pi) V - r_pi| / |r_pi|
   int iterations = 0;              ///< BiCGSTAB iterations (0 for LU)
