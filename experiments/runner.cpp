@@ -373,7 +373,7 @@ std::string MeanStd(const std::vector<double>& v, const char* format) {
 
 std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
   struct Group {
-    std::vector<double> finals, steps, rewards, optimal;
+    std::vector<double> finals, steps, stays, rewards, optimal;
     int runs = 0, failed = 0, reached = 0;
   };
   std::map<std::string, Group> groups;
@@ -397,6 +397,7 @@ std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
     number("final_mean_return", g.finals);
     number("average_reward", g.rewards);
     number("optimal_action_fraction", g.optimal);
+    number("steps_stays_solved", g.stays);
     if (s.contains("optimal_action_fraction")) bandit = true;
     if (s.contains("steps_to_threshold") && s["steps_to_threshold"].is_number()) {
       g.steps.push_back(s["steps_to_threshold"].get<double>());
@@ -409,8 +410,8 @@ std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
     std::snprintf(line, sizeof line, "%-40s %5s %24s %26s\n", "setting", "runs",
                   "average reward mean+-std", "optimal-arm pulls mean+-std");
   } else {
-    std::snprintf(line, sizeof line, "%-40s %5s %22s %10s %18s\n", "setting", "runs",
-                  "final return mean+-std", "reached", "median steps");
+    std::snprintf(line, sizeof line, "%-40s %5s %22s %10s %13s %13s\n", "setting", "runs",
+                  "final return mean+-std", "reached", "median steps", "stays solved");
   }
   os << line;
   for (auto& [key, g] : groups) {
@@ -422,16 +423,17 @@ std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
       os << line;
       continue;
     }
-    std::string median = "-";
-    if (!g.steps.empty()) {
-      std::sort(g.steps.begin(), g.steps.end());
-      const std::size_t m = g.steps.size();
-      median = std::to_string(static_cast<long long>(
-          m % 2 ? g.steps[m / 2] : 0.5 * (g.steps[m / 2 - 1] + g.steps[m / 2])));
-    }
-    std::snprintf(line, sizeof line, "%-40s %5d %22s %4d/%-5d %18s%s\n", key.c_str(), g.runs,
-                  MeanStd(g.finals, "%.1f +- %.1f").c_str(), g.reached, g.runs, median.c_str(),
-                  failed.c_str());
+    // Medians over the runs that reached the threshold / stayed above it (count in brackets).
+    auto median = [](std::vector<double> v) -> std::string {
+      if (v.empty()) return "-";
+      std::sort(v.begin(), v.end());
+      const std::size_t m = v.size();
+      return std::to_string(static_cast<long long>(m % 2 ? v[m / 2] : 0.5 * (v[m / 2 - 1] + v[m / 2]))) +
+             " (" + std::to_string(m) + ")";
+    };
+    std::snprintf(line, sizeof line, "%-40s %5d %22s %4d/%-5d %13s %13s%s\n", key.c_str(), g.runs,
+                  MeanStd(g.finals, "%.1f +- %.1f").c_str(), g.reached, g.runs,
+                  median(g.steps).c_str(), median(g.stays).c_str(), failed.c_str());
     os << line;
   }
   return os.str();
