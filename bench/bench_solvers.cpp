@@ -5,11 +5,13 @@
 // allocated by a warm-up fit outside the timed loop, as in repeated policy evaluation).
 //   ./build/bench/bench_solvers --benchmark_filter=-Large --benchmark_counters_tabular=true
 //   ./build/bench/bench_solvers --benchmark_filter=Large    # n = 1e5 and 1e6: slow (see below)
-// Counters: kernel_evals/s = kernel evaluations of the whole fit / its wall time; LU GFLOP/s =
+// Counters: kernel_evals/s = kernel evaluations / assembly time (matrix-free: / the whole fit,
+// whose products evaluate the kernel); LU GFLOP/s =
 // (2/3) n^3 / (fit time - assembly time); iterations as in SolveReport (products with A for
 // Krylov); converged = 1 only if every timed fit converged.
 #include <benchmark/benchmark.h>
 
+#include <cmath>
 #include <map>
 #include <memory>
 #include <string>
@@ -58,6 +60,7 @@ struct Totals {
 Totals FitLoop(benchmark::State& state, const FixedPointKrr::Options& options,
                const Transitions& data, const rkhs::kernels::StateActionKernel& kernel,
                bool warm_up = true, bool fresh_object = false) {
+  const bool evaluations_in_assembly = !options.matrix_free;
   auto krr = std::make_unique<FixedPointKrr>(options);
   if (warm_up) krr->Fit(data, kernel);
   Totals t;
@@ -75,7 +78,8 @@ Totals FitLoop(benchmark::State& state, const FixedPointKrr::Options& options,
     t.reused = t.reused && r.symbolic_reused;
     ++t.fits;
   }
-  state.counters["kernel_evals/s"] = t.evaluations / t.seconds;
+  state.counters["kernel_evals/s"] =
+      t.evaluations / (evaluations_in_assembly ? t.assembly : t.seconds);
   state.counters["assembly_s"] = t.assembly / t.fits;
   state.counters["iterations"] = t.iterations / t.fits;
   state.counters["rel_residual"] = t.worst_residual;
@@ -138,6 +142,21 @@ void BM_SparseLuFirstFit(benchmark::State& state) {
   state.counters["nnz/row"] = t.nonzeros / n;
 }
 
+// Support radius shrunk as n^(-1/4) (d = 4) so that rows keep ~27 non-zeros at every n: the
+// regime where a sparse factorization pays (a fixed radius makes rows denser as n grows).
+void SparseLuFixedDensity(benchmark::State& state, bool warm_up) {
+  const int n = static_cast<int>(state.range(0));
+  rkhs::kernels::KernelParams p;
+  p.type = KernelType::kWendland;
+  p.bandwidth = std::pow(1000.0 / n, 0.25);
+  const rkhs::kernels::StateActionKernel kernel(rkhs::kernels::Kernel(p), 2);
+  const Totals t =
+      FitLoop(state, ReferenceOptions(SolverType::kSparseLu, n), Data(n), kernel, warm_up);
+  state.counters["nnz/row"] = t.nonzeros / n;
+}
+void BM_SparseLuFixedDensity(benchmark::State& state) { SparseLuFixedDensity(state, true); }
+void BM_Large_SparseLuFixedDensity(benchmark::State& state) { SparseLuFixedDensity(state, false); }
+
 void Nystrom(benchmark::State& state, bool warm_up) {
   const int n = static_cast<int>(state.range(0));
   FixedPointKrr::Options o = ReferenceOptions(SolverType::kNystrom, n);
@@ -169,6 +188,7 @@ BENCHMARK(BM_GmresMatrixFree)->Apply(DenseSizes);
 BENCHMARK(BM_BicgstabMatrixFree)->Apply(DenseSizes);
 BENCHMARK(BM_SparseLu)->Apply(DenseSizes);
 BENCHMARK(BM_SparseLuFirstFit)->Apply(DenseSizes);
+BENCHMARK(BM_SparseLuFixedDensity)->Apply(DenseSizes);
 BENCHMARK(BM_Nystrom)
     ->Args({1000, 1000})
     ->Args({2000, 1000})
@@ -179,6 +199,12 @@ BENCHMARK(BM_Nystrom)
 // n = 1e5 and 1e6. Matrix-free GMRES costs O(n^2) kernel evaluations per product (1.5e10 at
 // n = 1e5, 1.5e12 at n = 1e6): minutes at 1e5, far beyond a benchmark run at 1e6 on two cores.
 BENCHMARK(BM_Large_GmresMatrixFree)
+    ->Arg(100000)
+    ->Arg(1000000)
+    ->Iterations(1)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK(BM_Large_SparseLuFixedDensity)
     ->Arg(100000)
     ->Arg(1000000)
     ->Iterations(1)

@@ -202,7 +202,7 @@ void AssembleNystromSystem(const KrrProblem& p, const kernels::Kernel& kernel,
 #pragma omp parallel reduction(+ : total_evaluations)
   {
     Eigen::MatrixXd phi(kNystromChunk, widest), D(kNystromChunk, m), G(kNystromChunk, widest);
-    Eigen::MatrixXd next_rows(kNystromChunk, d), phi_rows(kNystromChunk, widest);
+    Eigen::MatrixXd next_rows(kNystromChunk, d);
     std::vector<Eigen::Index> live;
 #pragma omp for schedule(static)
     for (int part = 0; part < partitions; ++part) {

@@ -13,6 +13,13 @@
 //              alpha = lambda n eta (so its fixed point is beta*), eta = 1/n by default
 //              (the seed's "+ eta" is a sign typo; DESIGN.md). Refuses to iterate when the
 //              estimated spectral radius of I - (alpha I + eta (K - gamma C)) is >= 1.
+//              Estimate: power iteration on that matrix from a seeded Gaussian vector; rho ~
+//              geometric mean of the growth factors |B x_k| over the second half of
+//              kgd_power_iterations steps. The matrix is not symmetric and its dominant
+//              eigenvalues may be a complex pair, where the iterate does not converge but the
+//              growth rate still tends to rho (Gelfand's formula). Eigenvalues near the unit
+//              circle converge slowly and rho may be underestimated, so the iteration also
+//              stops ("diverged", converged = false) when its residual exceeds 1e4 ||r||.
 //   gmres      restarted GMRES; dense or matrix-free (kernel rows computed on the fly)
 //   bicgstab   BiCGSTAB; dense or matrix-free
 //   sparse-lu  SuiteSparse UMFPACK on the sparse system of a compactly supported (Wendland)
@@ -21,6 +28,17 @@
 //   nystrom    m landmarks z_l; Q restricted to their span (the kernel-LSTD form):
 //              (Phi^T (Phi - gamma Phi') + lambda n K_zz) alpha = Phi^T r,
 //              Phi = k(w_i, z_l), Phi' = next-state features; equals lu when m = n.
+//              Landmarks are training pairs, m_a per action in proportion to the action counts
+//              (uniform without replacement, or k-means++ in the kernel's scaled coordinates).
+//              Phi and Phi' are formed in row chunks and reduced by GEMM, never stored whole.
+//
+// Internally the transitions are sorted by action, so K is block-diagonal and only its diagonal
+// blocks are computed; coefficients are reported in the input order. Memory: lu holds two n x n
+// matrices (the system and its LU factors), kgd/gmres/bicgstab one, all reused across refits
+// of the same n; matrix-free and sparse-lu O(n (d + A)) plus their own storage (1 MiB per thread
+// of kernel tiles; the sparse matrix and its factors); nystrom O(n (d + A) + 16 m^2).
+// Results do not depend on the number of OpenMP threads (fixed chunks for every reduction),
+// up to Eigen's dense LU, whose blocking may depend on the thread count (round-off level).
 #pragma once
 
 #include <Eigen/Dense>
