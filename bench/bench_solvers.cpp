@@ -8,7 +8,9 @@
 // Counters: kernel_evals/s = kernel evaluations / assembly time (matrix-free: / the whole fit,
 // whose products evaluate the kernel); LU GFLOP/s =
 // (2/3) n^3 / (fit time - assembly time); iterations as in SolveReport (products with A for
-// Krylov); converged = 1 only if every timed fit converged.
+// Krylov); converged = 1 only if every timed fit converged. "CPU" is the CPU time of all
+// threads (MeasureProcessCPUTime): on a shared machine, CPU / threads estimates the wall time
+// the fit would take on idle cores.
 #include <benchmark/benchmark.h>
 
 #include <cmath>
@@ -172,7 +174,7 @@ void BM_Large_Nystrom(benchmark::State& state) { Nystrom(state, false); }
 
 void DenseSizes(benchmark::internal::Benchmark* b) {
   for (int n : {1000, 2000, 4000, 8000}) b->Arg(n);
-  b->Unit(benchmark::kMillisecond)->UseRealTime();
+  b->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime();
 }
 BENCHMARK(BM_DenseLu)->Apply(DenseSizes);
 BENCHMARK(BM_KernelGd200Steps)->Apply(DenseSizes);
@@ -181,7 +183,8 @@ BENCHMARK(BM_KernelGdToTolerance)
     ->Arg(2000)
     ->Iterations(1)
     ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
+    ->UseRealTime()
+    ->MeasureProcessCPUTime();
 BENCHMARK(BM_Gmres)->Apply(DenseSizes);
 BENCHMARK(BM_Bicgstab)->Apply(DenseSizes);
 BENCHMARK(BM_GmresMatrixFree)->Apply(DenseSizes);
@@ -195,7 +198,8 @@ BENCHMARK(BM_Nystrom)
     ->Args({4000, 1000})
     ->Args({8000, 1000})
     ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
+    ->UseRealTime()
+    ->MeasureProcessCPUTime();
 // n = 1e5 and 1e6. Matrix-free GMRES costs O(n^2) kernel evaluations per product (1.5e10 at
 // n = 1e5, 1.5e12 at n = 1e6): minutes at 1e5, far beyond a benchmark run at 1e6 on two cores.
 BENCHMARK(BM_Large_GmresMatrixFree)
@@ -203,19 +207,22 @@ BENCHMARK(BM_Large_GmresMatrixFree)
     ->Arg(1000000)
     ->Iterations(1)
     ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
+    ->UseRealTime()
+    ->MeasureProcessCPUTime();
 BENCHMARK(BM_Large_SparseLuFixedDensity)
     ->Arg(100000)
     ->Arg(1000000)
     ->Iterations(1)
     ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
+    ->UseRealTime()
+    ->MeasureProcessCPUTime();
 BENCHMARK(BM_Large_Nystrom)
     ->Args({100000, 1000})
     ->Args({1000000, 1000})
     ->Iterations(1)
     ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
+    ->UseRealTime()
+    ->MeasureProcessCPUTime();
 
 }  // namespace
 
