@@ -243,8 +243,9 @@ struct Rollout {
   /// a_{i+1}; at an episode end it is drawn but never executed. next_action_probs (when a
   /// probabilities callable is given) is pi(. | s'_i).
   Transitions data;
-  /// n flags, 1 where the episode was cut by the time limit at transition i (s'_i is then the
-  /// last observation of that episode, not a reset state).
+  /// n flags, 1 where the episode was cut by the time limit at transition i and s'_i is not
+  /// terminal (s'_i is then the last observation of that episode, not a reset state; it still
+  /// bootstraps, done = 0).
   Eigen::VectorXi truncated;
   /// Undiscounted returns and lengths of the episodes that ended (terminated or truncated)
   /// during this call, in order. An episode that started in an earlier call is counted whole.
@@ -270,6 +271,7 @@ class RolloutCollector {
     /// it costs one policy call per step that is reused as the next step's action.
     bool record_next_actions = true;
 
+    /// Every combination of the fields above is valid; kept for the Options idiom.
     bool IsValid(std::string* why) const;
   };
 
