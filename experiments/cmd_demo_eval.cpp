@@ -15,15 +15,20 @@ namespace {
 
 struct DemoArgs {
   int n = 2000;
-  double lambda = 1e-3, gamma = 0.99, bandwidth = 1.0;
+  double lambda = 5e-3, gamma = 0.99, bandwidth = 1.0;  // lambda n = 10 at n = 2000
   std::uint64_t seed = 0;
   int threads = 0, landmarks = 500;
+  std::string write_data;  // also write the generated transitions as CSV
 };
 
 void RunDemo(const DemoArgs& args) {
   if (args.n < 10) throw Error(FieldValue("--n", args.n) + ": must be >= 10");
   if (args.threads > 0) omp_set_num_threads(args.threads);
   const Transitions data = MakeCartPoleLikeTransitions(args.n, args.seed);
+  if (!args.write_data.empty()) {
+    WriteTransitionsCsv(args.write_data, data);
+    std::printf("wrote %s\n", args.write_data.c_str());
+  }
   std::printf("policy evaluation demo: %d CartPole-like transitions (d = 4, 2 actions), "
               "gaussian kernel h = %g on standardized states, lambda = %g, gamma = %g, "
               "expected next action\n\n",
@@ -96,6 +101,8 @@ void InstallDemo(CLI::App& app) {
   cmd->add_option("--landmarks", args->landmarks, "Nystrom landmarks")->capture_default_str();
   cmd->add_option("--seed", args->seed, "data seed")->capture_default_str();
   cmd->add_option("--threads", args->threads, "OpenMP threads (0: all)")->capture_default_str();
+  cmd->add_option("--write-data", args->write_data,
+                  "also write the generated transitions to this CSV (input for fit-q)");
   cmd->callback([args] { RunDemo(*args); });
 }
 
