@@ -1,9 +1,15 @@
 // Kernels on R^d: parameters, pointwise evaluation and GEMM-based Gram assembly.
 #include "rkhs/kernels.hpp"
 
+#include <immintrin.h>
+
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstdint>
 #include <numbers>
+#include <utility>
+#include <vector>
 
 #include "rkhs/error.hpp"
 
@@ -12,11 +18,11 @@ namespace {
 
 constexpr double kSqrt3 = 1.7320508075688772;
 constexpr double kSqrt5 = 2.23606797749979;
-// Gram tiles computed by one thread at a time: the GEMM result and the element-wise transform
-// stay in cache together.
+// NTK Gram tiles: one GEMM of inner products per column block, transformed while in cache.
 constexpr Eigen::Index kGramColumnBlock = 64;
-// Rows per tile: a 1024 x 64 tile is 512 KiB, inside L2.
-constexpr Eigen::Index kGramRowBlock = 1024;
+// Distance-kernel Gram tiles: kTile x kTile entries (512 KiB, inside L2) computed by one
+// thread; the kTile x d slice of X it reads stays in L1.
+constexpr Eigen::Index kTile = 256;
 
 // Wendland exponent l = floor(d/2) + k + 1 (positive definite on R^d).
 int WendlandL(int dim, int k) { return dim / 2 + k + 1; }
@@ -34,40 +40,249 @@ double WendlandProfile(double r, int dim, int k) {
   }
 }
 
-// Turns a block of inner products P(i, j) = x_i.y_j into kernel values in place, one column
-// at a time (fused: one read and one write per entry while the column sits in L1):
-// r^2 = max(|x_i|^2 + |y_j|^2 - 2 P(i, j), 0), then the radial profile.
-void InnerProductsToDistanceKernel(const KernelParams& p, int dim, const Eigen::VectorXd& xn,
-                                   const Eigen::Ref<const Eigen::VectorXd>& yn,
-                                   Eigen::Ref<Eigen::MatrixXd> block) {
-  for (Eigen::Index j = 0; j < block.cols(); ++j) {
-    auto col = block.col(j).array();
-    const double ynj = yn[j];
-    switch (p.type) {
-      case KernelType::kGaussian:
-        col = (-0.5 * (xn.array() + ynj - 2.0 * col).max(0.0)).exp();
-        break;
-      case KernelType::kLaplace:
-      case KernelType::kMatern12:
-        col = (-(xn.array() + ynj - 2.0 * col).max(0.0).sqrt()).exp();
-        break;
-      case KernelType::kMatern32:
-        col = kSqrt3 * (xn.array() + ynj - 2.0 * col).max(0.0).sqrt();
-        col = (1.0 + col) * (-col).exp();
-        break;
-      case KernelType::kMatern52:
-        col = kSqrt5 * (xn.array() + ynj - 2.0 * col).max(0.0).sqrt();  // sqrt5 r
-        col = (1.0 + col + col.square() / 3.0) * (-col).exp();
-        break;
-      case KernelType::kWendland:
-        col = (xn.array() + ynj - 2.0 * col).max(0.0).sqrt();
-        for (Eigen::Index i = 0; i < col.size(); ++i)
-          col[i] = WendlandProfile(col[i], dim, p.wendland_smoothness);
-        break;
-      case KernelType::kNtk:
-      case KernelType::kDelta:
-        RKHS_CHECK(false, "not a distance kernel");
+// exp(x) for x <= 0 (NaN propagates), written so that the compiler vectorizes loops over it
+// (no calls, no branches): x = k ln2 + r with |r| <= ln2 / 2 (Cody-Waite, two-part ln2), exp(r)
+// by its Taylor polynomial of degree 12 (truncation r^13 / 13! < 2e-16 relative), times 2^k
+// built in the exponent bits. Relative error ~2 ulp against std::exp; 0 below -708 (where
+// 2^k would leave the normal range; exp(-708) = 3e-308). Eigen's pexp needs a division per
+// packet and measured slower in the Gram assembly (docs/performance.md).
+inline double ExpNonPositive(double x) {
+  constexpr double kLog2e = 1.4426950408889634;
+  constexpr double kLn2Hi = 0.693145751953125;         // 15 bits: k * kLn2Hi is exact
+  constexpr double kLn2Lo = 1.42860682030941723212e-6;  // ln 2 - kLn2Hi
+  constexpr double kRound = 6755399441055744.0;         // 1.5 * 2^52: adding it rounds to int
+  const double shifted = std::fma(x, kLog2e, kRound);
+  const double k = shifted - kRound;
+  double r = std::fma(-k, kLn2Hi, x);
+  r = std::fma(-k, kLn2Lo, r);
+  double p = 1.0 / 479001600.0;  // 1/12!
+  p = std::fma(p, r, 1.0 / 39916800.0);
+  p = std::fma(p, r, 1.0 / 3628800.0);
+  p = std::fma(p, r, 1.0 / 362880.0);
+  p = std::fma(p, r, 1.0 / 40320.0);
+  p = std::fma(p, r, 1.0 / 5040.0);
+  p = std::fma(p, r, 1.0 / 720.0);
+  p = std::fma(p, r, 1.0 / 120.0);
+  p = std::fma(p, r, 1.0 / 24.0);
+  p = std::fma(p, r, 1.0 / 6.0);
+  p = std::fma(p, r, 0.5);
+  p = std::fma(p, r, 1.0);
+  p = std::fma(p, r, 1.0);
+  // k as an integer: the low mantissa bits of `shifted` (same exponent as kRound).
+  const std::int64_t ki = std::bit_cast<std::int64_t>(shifted) - std::bit_cast<std::int64_t>(kRound);
+  const double scale = std::bit_cast<double>((ki + 1023) << 52);
+  return x < -708.0 ? 0.0 : p * scale;
+}
+
+// Squared scaled distances of rows [0, h) of X (column pointers xc[k], k < d) to one point y:
+// r2[i] = sum_k (X(i, k) - y_k)^2, directly (no |x|^2 + |y|^2 - 2 x.y cancellation, no GEMM
+// packing for the small inner dimension d). D is the compile-time dimension (0: runtime d).
+template <int D>
+inline void SquaredDistancesToPoint(const double* const* xc, const double* y, int d, Eigen::Index h,
+                                    double* r2) {
+  if constexpr (D > 0) {
+#pragma omp simd
+    for (Eigen::Index i = 0; i < h; ++i) {
+      double acc = 0.0;
+      for (int k = 0; k < D; ++k) {
+        const double t = xc[k][i] - y[k];
+        acc = std::fma(t, t, acc);
+      }
+      r2[i] = acc;
     }
+  } else {
+    const double y0 = y[0];
+#pragma omp simd
+    for (Eigen::Index i = 0; i < h; ++i) r2[i] = (xc[0][i] - y0) * (xc[0][i] - y0);
+    for (int k = 1; k < d; ++k) {
+      const double* x = xc[k];
+      const double yk = y[k];
+#pragma omp simd
+      for (Eigen::Index i = 0; i < h; ++i) r2[i] = std::fma(x[i] - yk, x[i] - yk, r2[i]);
+    }
+  }
+}
+
+// Wendland phi_{l,k}(r) with the exponent e = l + k fixed at compile time: branch-free, so the
+// loop over a column vectorizes. c1, c2: the polynomial factor's coefficients (see
+// WendlandProfile).
+template <int E>
+inline void WendlandColumn(double* g, Eigen::Index h, int k, double c1, double c2) {
+  Eigen::Map<Eigen::ArrayXd> col(g, h);
+  col = col.sqrt();  // Eigen's vectorized sqrt (std::sqrt's errno path blocks vectorization)
+#pragma omp simd
+  for (Eigen::Index i = 0; i < h; ++i) {
+    const double r = g[i];
+    const double t = std::max(1.0 - r, 0.0);
+    double power = 1.0;
+    for (int q = 0; q < E; ++q) power *= t;
+    const double poly = k == 0 ? 1.0 : (k == 1 ? c1 * r + 1.0 : ((c2 * r + c1) * r + 3.0) / 3.0);
+    g[i] = power * poly;
+  }
+}
+
+// Turns squared distances g[0, h) into kernel values in place (the radial profile).
+void SquaredDistancesToKernel(const KernelParams& p, int dim, Eigen::Index h, double* g) {
+  switch (p.type) {
+    case KernelType::kGaussian:
+#pragma omp simd
+      for (Eigen::Index i = 0; i < h; ++i) g[i] = ExpNonPositive(-0.5 * g[i]);
+      break;
+    case KernelType::kLaplace:
+    case KernelType::kMatern12: {
+      Eigen::Map<Eigen::ArrayXd> col(g, h);
+      col = col.sqrt();
+#pragma omp simd
+      for (Eigen::Index i = 0; i < h; ++i) g[i] = ExpNonPositive(-g[i]);
+      break;
+    }
+    case KernelType::kMatern32: {
+      Eigen::Map<Eigen::ArrayXd> col(g, h);
+      col = kSqrt3 * col.sqrt();  // sqrt3 r
+#pragma omp simd
+      for (Eigen::Index i = 0; i < h; ++i) g[i] = (1.0 + g[i]) * ExpNonPositive(-g[i]);
+      break;
+    }
+    case KernelType::kMatern52: {
+      Eigen::Map<Eigen::ArrayXd> col(g, h);
+      col = kSqrt5 * col.sqrt();  // sqrt5 r
+#pragma omp simd
+      for (Eigen::Index i = 0; i < h; ++i)
+        g[i] = (1.0 + g[i] + g[i] * g[i] / 3.0) * ExpNonPositive(-g[i]);
+      break;
+    }
+    case KernelType::kWendland: {
+      const int k = p.wendland_smoothness;
+      const int l = WendlandL(dim, k);
+      // Coefficients of the polynomial factor: k = 1: (l + 1) r + 1; k = 2: ((l^2 + 4l + 3) r^2
+      // + (3l + 6) r + 3) / 3.
+      const double c1 = k == 1 ? l + 1.0 : 3.0 * l + 6.0;
+      const double c2 = l * l + 4.0 * l + 3.0;
+      switch (l + k) {
+        case 1: WendlandColumn<1>(g, h, k, c1, c2); break;
+        case 2: WendlandColumn<2>(g, h, k, c1, c2); break;
+        case 3: WendlandColumn<3>(g, h, k, c1, c2); break;
+        case 4: WendlandColumn<4>(g, h, k, c1, c2); break;
+        case 5: WendlandColumn<5>(g, h, k, c1, c2); break;
+        case 6: WendlandColumn<6>(g, h, k, c1, c2); break;
+        case 7: WendlandColumn<7>(g, h, k, c1, c2); break;
+        case 8: WendlandColumn<8>(g, h, k, c1, c2); break;
+        default:
+          for (Eigen::Index i = 0; i < h; ++i) g[i] = WendlandProfile(std::sqrt(g[i]), dim, k);
+      }
+      break;
+    }
+    case KernelType::kNtk:
+    case KernelType::kDelta:
+      RKHS_CHECK(false, "not a distance kernel");
+  }
+}
+
+// One tile of a distance-kernel Gram: out[i + j ld] = k(x_{i0 + i}, y_{j0 + j}) for i < h,
+// j < w; per column the squared distances of the h rows of Xs to point j0 + j of Ys, then the
+// profile, while the column is in L1. Xs and Ys are column-major with contiguous columns
+// (Scaled() copies).
+template <int D>
+void DistanceKernelTile(const KernelParams& p, int dim, const Eigen::MatrixXd& Xs,
+                        const Eigen::MatrixXd& Ys, Eigen::Index i0, Eigen::Index h,
+                        Eigen::Index j0, Eigen::Index w, double* out, Eigen::Index ld) {
+  constexpr int kStackDims = 64;
+  const double* xc_stack[kStackDims];
+  double y_stack[kStackDims];
+  std::vector<const double*> xc_heap(dim > kStackDims ? dim : 0);
+  std::vector<double> y_heap(dim > kStackDims ? dim : 0);
+  const double** xc = dim <= kStackDims ? xc_stack : xc_heap.data();
+  double* y = dim <= kStackDims ? y_stack : y_heap.data();
+  for (int k = 0; k < dim; ++k) xc[k] = Xs.col(k).data() + i0;
+  for (Eigen::Index j = 0; j < w; ++j) {
+    for (int k = 0; k < dim; ++k) y[k] = Ys(j0 + j, k);
+    double* g = out + j * ld;
+    SquaredDistancesToPoint<D>(xc, y, dim, h, g);
+    SquaredDistancesToKernel(p, dim, h, g);
+  }
+}
+
+// dst(c, r) = src(r, c) for r < h, c < w (column-major, leading dimensions lds and ldd): the
+// mirror copy of a symmetric Gram tile. In 8 x 8 blocks, transposed in registers with AVX-512
+// (24 shuffles per block; Eigen's element-wise strided copy cost more than the tile's exps);
+// scalar for the edges and on other CPUs.
+void TransposeInto(const double* src, Eigen::Index lds, Eigen::Index h, Eigen::Index w,
+                   double* dst, Eigen::Index ldd) {
+  Eigen::Index r0 = 0, c0 = 0;
+#if defined(__AVX512F__)
+  const __m512i lo_pairs = _mm512_setr_epi64(0, 1, 8, 9, 4, 5, 12, 13);
+  const __m512i hi_pairs = _mm512_setr_epi64(2, 3, 10, 11, 6, 7, 14, 15);
+  const __m512i lo_halves = _mm512_setr_epi64(0, 1, 2, 3, 8, 9, 10, 11);
+  const __m512i hi_halves = _mm512_setr_epi64(4, 5, 6, 7, 12, 13, 14, 15);
+  const Eigen::Index h8 = h - h % 8, w8 = w - w % 8;
+  // Non-temporal stores when every 8-double store is 64-byte aligned: the mirror is not read
+  // again soon, and streaming it skips the read-for-ownership of each destination line.
+  const bool streaming = reinterpret_cast<std::uintptr_t>(dst) % 64 == 0 && ldd % 8 == 0;
+  for (c0 = 0; c0 < w8; c0 += 8) {
+    for (r0 = 0; r0 < h8; r0 += 8) {
+      // v[j] = src(r0 : r0 + 8, c0 + j); after the three stages u[e] = src(r0 + e, c0 : c0 + 8).
+      __m512d v[8], t[8], s[8];
+      for (int j = 0; j < 8; ++j) v[j] = _mm512_loadu_pd(src + r0 + (c0 + j) * lds);
+      for (int q = 0; q < 4; ++q) {
+        t[2 * q] = _mm512_unpacklo_pd(v[2 * q], v[2 * q + 1]);
+        t[2 * q + 1] = _mm512_unpackhi_pd(v[2 * q], v[2 * q + 1]);
+      }
+      for (int q = 0; q < 2; ++q) {
+        s[4 * q + 0] = _mm512_permutex2var_pd(t[4 * q + 0], lo_pairs, t[4 * q + 2]);
+        s[4 * q + 2] = _mm512_permutex2var_pd(t[4 * q + 0], hi_pairs, t[4 * q + 2]);
+        s[4 * q + 1] = _mm512_permutex2var_pd(t[4 * q + 1], lo_pairs, t[4 * q + 3]);
+        s[4 * q + 3] = _mm512_permutex2var_pd(t[4 * q + 1], hi_pairs, t[4 * q + 3]);
+      }
+      if (streaming) {
+        for (int e = 0; e < 4; ++e) {
+          _mm512_stream_pd(dst + c0 + (r0 + e) * ldd,
+                           _mm512_permutex2var_pd(s[e], lo_halves, s[e + 4]));
+          _mm512_stream_pd(dst + c0 + (r0 + e + 4) * ldd,
+                           _mm512_permutex2var_pd(s[e], hi_halves, s[e + 4]));
+        }
+      } else {
+        for (int e = 0; e < 4; ++e) {
+          _mm512_storeu_pd(dst + c0 + (r0 + e) * ldd,
+                           _mm512_permutex2var_pd(s[e], lo_halves, s[e + 4]));
+          _mm512_storeu_pd(dst + c0 + (r0 + e + 4) * ldd,
+                           _mm512_permutex2var_pd(s[e], hi_halves, s[e + 4]));
+        }
+      }
+    }
+    for (Eigen::Index r = h8; r < h; ++r)
+      for (Eigen::Index c = c0; c < c0 + 8; ++c) dst[c + r * ldd] = src[r + c * lds];
+  }
+  c0 = w8;
+#endif
+  for (Eigen::Index cb = c0; cb < w; cb += 8) {
+    const Eigen::Index ce = std::min(w, cb + 8);
+    for (Eigen::Index rb = 0; rb < h; rb += 8) {
+      const Eigen::Index re = std::min(h, rb + 8);
+      for (Eigen::Index r = rb; r < re; ++r)
+        for (Eigen::Index c = cb; c < ce; ++c) dst[c + r * ldd] = src[r + c * lds];
+    }
+  }
+  (void)r0;
+#if defined(__AVX512F__)
+  if (streaming) _mm_sfence();  // order the streaming stores before the caller's next reads
+#endif
+}
+
+using TileFunction = void (*)(const KernelParams&, int, const Eigen::MatrixXd&,
+                              const Eigen::MatrixXd&, Eigen::Index, Eigen::Index, Eigen::Index,
+                              Eigen::Index, double*, Eigen::Index);
+
+TileFunction TileFor(int dim) {
+  switch (dim) {
+    case 1: return DistanceKernelTile<1>;
+    case 2: return DistanceKernelTile<2>;
+    case 3: return DistanceKernelTile<3>;
+    case 4: return DistanceKernelTile<4>;
+    case 5: return DistanceKernelTile<5>;
+    case 6: return DistanceKernelTile<6>;
+    case 7: return DistanceKernelTile<7>;
+    case 8: return DistanceKernelTile<8>;
+    default: return DistanceKernelTile<0>;
   }
 }
 
@@ -254,22 +469,32 @@ void Kernel::Gram(const Eigen::Ref<const Eigen::MatrixXd>& X,
     return;
   }
 
-  // Distance kernels: tiles of rows x kGramColumnBlock columns; per tile one GEMM of inner
-  // products, then the fused transform while the tile is in cache.
-  const Eigen::VectorXd xn = Xs.rowwise().squaredNorm();
-  const Eigen::VectorXd yn = Ys.rowwise().squaredNorm();
-  const Eigen::Index row_tiles = (n + kGramRowBlock - 1) / kGramRowBlock;
-  const Eigen::Index num_tiles = row_tiles * num_blocks;
-#pragma omp parallel for schedule(static)
+  // Distance kernels: kTile x kTile tiles, each computed by one thread from direct distances
+  // (DistanceKernelTile). When X and Y are the same matrix, G is symmetric: only the tiles on
+  // and above the diagonal are computed, and each off-diagonal one is then copied transposed
+  // into its mirror (exactly symmetric, half the kernel evaluations, the same n^2 writes).
+  const TileFunction tile = TileFor(dim);
+  const Eigen::Index row_tiles = (n + kTile - 1) / kTile;
+  const Eigen::Index col_tiles = (m + kTile - 1) / kTile;
+  const bool symmetric = X.data() == Y.data() && n == m && X.outerStride() == Y.outerStride();
+  std::vector<std::pair<Eigen::Index, Eigen::Index>> tiles;
+  tiles.reserve(symmetric ? row_tiles * (row_tiles + 1) / 2 : row_tiles * col_tiles);
+  for (Eigen::Index tj = 0; tj < col_tiles; ++tj)
+    for (Eigen::Index ti = 0; ti < (symmetric ? tj + 1 : row_tiles); ++ti)
+      tiles.emplace_back(ti, tj);
+  const Eigen::Index num_tiles = static_cast<Eigen::Index>(tiles.size());
+  const Eigen::Index ld = G.outerStride();
+  // A team only for more than one tile: a parallel region per small block costs more than the
+  // block on a busy machine. Tiles are dealt round-robin (static, 1) for balance.
+#pragma omp parallel for schedule(static, 1) if (num_tiles > 1)
   for (Eigen::Index t = 0; t < num_tiles; ++t) {
-    const Eigen::Index i0 = (t % row_tiles) * kGramRowBlock;
-    const Eigen::Index j0 = (t / row_tiles) * kGramColumnBlock;
-    const Eigen::Index h = std::min(kGramRowBlock, n - i0);
-    const Eigen::Index w = std::min(kGramColumnBlock, m - j0);
-    auto tile = G.block(i0, j0, h, w);
-    tile.noalias() = Xs.middleRows(i0, h) * Ys.middleRows(j0, w).transpose();
-    const Eigen::VectorXd xs_norms = xn.segment(i0, h);
-    InnerProductsToDistanceKernel(params_, dim, xs_norms, yn.segment(j0, w), tile);
+    const Eigen::Index i0 = tiles[t].first * kTile;
+    const Eigen::Index j0 = tiles[t].second * kTile;
+    const Eigen::Index h = std::min(kTile, n - i0);
+    const Eigen::Index w = std::min(kTile, m - j0);
+    tile(params_, dim, Xs, Ys, i0, h, j0, w, &G(i0, j0), ld);
+    // The tile is still in L2: its mirror is read from there, 8 x 8 blocks at a time.
+    if (symmetric && i0 != j0) TransposeInto(&G(i0, j0), ld, h, w, &G(j0, i0), ld);
   }
 }
 
