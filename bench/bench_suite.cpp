@@ -227,6 +227,28 @@ void BM_PeakTriad(benchmark::State& state, const Args& arg) {
   state.SetLabel("bound=bw");
 }
 
+// Eigen's partial-pivot LU alone (the backend decision: Eigen's kernels vs OpenBLAS under
+// EIGEN_USE_BLAS), on a Gaussian Gram plus a ridge; the factor storage is reused across
+// iterations as FixedPointKrr does. Arguments: n, threads.
+void BM_LuFactor(benchmark::State& state, const Args& arg) {
+  const Eigen::Index n = arg[0];
+  const int threads = static_cast<int>(arg[1]);
+  MemoryProbe memory;
+  const Eigen::MatrixXd X = NormalMatrix(n, 4, 3);
+  Eigen::MatrixXd A(n, n);
+  rkhs::kernels::Kernel().Gram(X, X, A);
+  A.diagonal().array() += 1e-3 * static_cast<double>(n);
+  Eigen::PartialPivLU<Eigen::MatrixXd> lu(A);  // allocates and touches the factor storage
+  SetThreads(threads);
+  for (auto _ : state) {
+    lu.compute(A);
+    benchmark::DoNotOptimize(lu.matrixLU().data());
+  }
+  SetFlopCounters(state, 2.0 / 3.0 * std::pow(static_cast<double>(n), 3), threads);
+  memory.Finish(state);
+  state.SetLabel("bound=flop");
+}
+
 // ---- 2. Gram assembly ----------------------------------------------------------------------
 
 rkhs::kernels::Kernel MakeKernel(KernelType type) {
@@ -538,6 +560,11 @@ void RegisterAll() {
     Register("Peak/DGEMM/n:4000/threads:" + std::to_string(t), BM_PeakDgemm, {t});
     Register("Peak/Triad/threads:" + std::to_string(t), BM_PeakTriad, {t});
   }
+  for (int t : {1, 2})
+    for (int n : {4000, 8000})
+      Register("LinAlg/LU/n:" + std::to_string(n) + "/threads:" + std::to_string(t), BM_LuFactor,
+               {n, t})
+          ->Iterations(n >= 8000 ? 1 : 2);
   for (auto type : {KernelType::kGaussian, KernelType::kMatern32, KernelType::kWendland})
     for (int d : {4, 6})
       for (int actions : {1, 2})

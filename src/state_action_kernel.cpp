@@ -54,9 +54,24 @@ void StateActionKernel::Gram(const Eigen::Ref<const Eigen::MatrixXd>& S,
     throw Error("state-action Gram: output has the wrong shape");
   CheckActions(a, "action");
   CheckActions(b, "action");
-  G.setZero();
   const auto rows = GroupByAction(a, num_actions_);
   const auto cols = GroupByAction(b, num_actions_);
+  bool grouped = true;
+  for (int act = 0; act < num_actions_; ++act)
+    grouped = grouped && IsContiguous(rows[act]) && IsContiguous(cols[act]);
+  if (grouped) {
+    // Samples grouped by action: zero only the off-diagonal blocks (entry (i, j) with
+    // a_i != b_j lies in one of them; the diagonal blocks are overwritten below), so every
+    // entry of G is written once instead of twice.
+    for (int ra = 0; ra < num_actions_; ++ra)
+      for (int cb = 0; cb < num_actions_; ++cb)
+        if (ra != cb && !rows[ra].empty() && !cols[cb].empty())
+          G.block(rows[ra].front(), cols[cb].front(), static_cast<Eigen::Index>(rows[ra].size()),
+                  static_cast<Eigen::Index>(cols[cb].size()))
+              .setZero();
+  } else {
+    G.setZero();
+  }
   Eigen::MatrixXd block;
   for (int act = 0; act < num_actions_; ++act) {
     const auto& ri = rows[act];
