@@ -38,7 +38,7 @@ void RunDemo(const DemoArgs& args) {
   kp.bandwidth = args.bandwidth;
   const kernels::StateActionKernel gaussian(kernels::Kernel(kp), data.num_actions);
   kp.type = kernels::KernelType::kWendland;
-  kp.bandwidth = 2.5 * args.bandwidth;  // compact support radius in standardized units
+  kp.bandwidth = args.bandwidth;  // support radius in standardized units: the sparse regime
   const kernels::StateActionKernel wendland(kernels::Kernel(kp), data.num_actions);
 
   struct Row {

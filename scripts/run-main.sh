@@ -5,6 +5,9 @@
 # Runs already complete are skipped (delete results/cartpole_quick to redo them).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# Idle OpenMP threads sleep instead of spinning: on a shared or oversubscribed machine spinning
+# threads made runs 2-5x slower (measured while developing).
+export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
 ./scripts/setup.sh
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
 cmake --build build -j"$(nproc)" --target rkhs

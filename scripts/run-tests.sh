@@ -4,6 +4,9 @@
 #   ctest --test-dir build -L slow
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# Idle OpenMP threads sleep instead of spinning: on a shared or oversubscribed machine spinning
+# threads made runs 2-5x slower (measured while developing).
+export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
 ./scripts/setup.sh
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
 cmake --build build -j"$(nproc)"
