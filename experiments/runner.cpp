@@ -376,7 +376,9 @@ std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
     std::vector<double> finals, steps, stays, rewards, optimal;
     int runs = 0, failed = 0, reached = 0;
   };
-  std::map<std::string, Group> groups;
+  // Groups in the order of their first run (the sweep's order: values as listed in the config).
+  std::vector<std::pair<std::string, Group>> groups;
+  std::map<std::string, std::size_t> group_index;
   bool bandit = false;
   for (const auto& s : summaries) {
     if (s.is_null()) continue;
@@ -385,7 +387,9 @@ std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
     std::string key;
     for (const auto& [k, v] : p.items()) key += (key.empty() ? "" : " ") + k + "=" + ValueText(v);
     if (key.empty()) key = "(single setting)";
-    Group& g = groups[key];
+    auto [slot, inserted] = group_index.emplace(key, groups.size());
+    if (inserted) groups.emplace_back(key, Group{});
+    Group& g = groups[slot->second].second;
     ++g.runs;
     if (s.value("status", "") != "complete") {
       ++g.failed;
