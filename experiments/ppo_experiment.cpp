@@ -275,6 +275,14 @@ nlohmann::json Execute(const toml::table& config, const fs::path& run_dir) {
   out["iteration_to_threshold"] = s.iteration_to_threshold ? nlohmann::json(*s.iteration_to_threshold) : nlohmann::json();
   out["stays_solved_from_iteration"] =
       s.stays_solved_from_iteration ? nlohmann::json(*s.stays_solved_from_iteration) : nlohmann::json();
+  // Training wall time (evaluation included) at the end of those iterations.
+  auto wall_at = [&](const std::optional<int>& k) {
+    return k && *k >= 1 && *k <= static_cast<int>(s.iterations.size())
+               ? nlohmann::json(s.iterations[*k - 1].wall_seconds)
+               : nlohmann::json();
+  };
+  out["wall_seconds_to_threshold"] = wall_at(s.iteration_to_threshold);
+  out["wall_seconds_stays_solved"] = wall_at(s.stays_solved_from_iteration);
   out["threshold"] = std::isfinite(s.threshold) ? nlohmann::json(s.threshold) : nlohmann::json();
   out["env_steps"] = s.env_steps;
   out["iterations"] = s.iterations.size();

@@ -373,7 +373,7 @@ std::string MeanStd(const std::vector<double>& v, const char* format) {
 
 std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
   struct Group {
-    std::vector<double> finals, steps, stays, rewards, optimal;
+    std::vector<double> finals, steps, stays, walls, rewards, optimal;
     int runs = 0, failed = 0, reached = 0;
   };
   // Groups in the order of their first run (the sweep's order: values as listed in the config).
@@ -402,6 +402,7 @@ std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
     number("average_reward", g.rewards);
     number("optimal_action_fraction", g.optimal);
     number("steps_stays_solved", g.stays);
+    number("wall_seconds_to_threshold", g.walls);
     if (s.contains("optimal_action_fraction")) bandit = true;
     if (s.contains("steps_to_threshold") && s["steps_to_threshold"].is_number()) {
       g.steps.push_back(s["steps_to_threshold"].get<double>());
@@ -414,8 +415,9 @@ std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
     std::snprintf(line, sizeof line, "%-40s %5s %24s %26s\n", "setting", "runs",
                   "average reward mean+-std", "optimal-arm pulls mean+-std");
   } else {
-    std::snprintf(line, sizeof line, "%-40s %5s %22s %10s %13s %13s\n", "setting", "runs",
-                  "final return mean+-std", "reached", "median steps", "stays solved");
+    std::snprintf(line, sizeof line, "%-40s %5s %22s %10s %13s %13s %9s\n", "setting", "runs",
+                  "final return mean+-std", "reached", "median steps", "stays solved",
+                  "wall [s]");
   }
   os << line;
   for (auto& [key, g] : groups) {
@@ -428,16 +430,21 @@ std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
       continue;
     }
     // Medians over the runs that reached the threshold / stayed above it (count in brackets).
-    auto median = [](std::vector<double> v) -> std::string {
-      if (v.empty()) return "-";
+    auto median_of = [](std::vector<double> v) {
       std::sort(v.begin(), v.end());
       const std::size_t m = v.size();
-      return std::to_string(static_cast<long long>(m % 2 ? v[m / 2] : 0.5 * (v[m / 2 - 1] + v[m / 2]))) +
-             " (" + std::to_string(m) + ")";
+      return m % 2 ? v[m / 2] : 0.5 * (v[m / 2 - 1] + v[m / 2]);
     };
-    std::snprintf(line, sizeof line, "%-40s %5d %22s %4d/%-5d %13s %13s%s\n", key.c_str(), g.runs,
-                  MeanStd(g.finals, "%.1f +- %.1f").c_str(), g.reached, g.runs,
-                  median(g.steps).c_str(), median(g.stays).c_str(), failed.c_str());
+    auto median = [&](const std::vector<double>& v) -> std::string {
+      if (v.empty()) return "-";
+      return std::to_string(static_cast<long long>(median_of(v))) + " (" +
+             std::to_string(v.size()) + ")";
+    };
+    char wall[32] = "-";
+    if (!g.walls.empty()) std::snprintf(wall, sizeof wall, "%.2f", median_of(g.walls));
+    std::snprintf(line, sizeof line, "%-40s %5d %22s %4d/%-5d %13s %13s %9s%s\n", key.c_str(),
+                  g.runs, MeanStd(g.finals, "%.1f +- %.1f").c_str(), g.reached, g.runs,
+                  median(g.steps).c_str(), median(g.stays).c_str(), wall, failed.c_str());
     os << line;
   }
   return os.str();

@@ -69,8 +69,9 @@ struct SweepResult {
 SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& driver,
                      const SweepOptions& options);
 
-/// Mean +- std of final_mean_return and the median steps_to_threshold per parameter setting
-/// (seeds pooled), as a text table.
+/// Per parameter setting (seeds pooled), as a text table: mean +- std of final_mean_return, the
+/// runs that reached the threshold, the median steps_to_threshold, steps_stays_solved and
+/// wall_seconds_to_threshold over those runs (bandits: average reward and optimal-arm fraction).
 std::string SummaryTable(const std::vector<nlohmann::json>& summaries);
 
 /// TOML text of a config: scalars before sub-tables, floats in their shortest round-trip form
