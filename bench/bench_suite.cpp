@@ -331,17 +331,24 @@ rkhs::eval::FixedPointKrr::Options BaseOptions(rkhs::eval::SolverType solver) {
   return o;
 }
 
-// Runs Fit in the timed loop and turns the last report into counters: time split into
+// Runs Fit in the timed loop (after an untimed warm-up Fit when `warm_up`: the dense solvers,
+// whose n x n workspace a refit reuses) and turns the last report into counters: time split into
 // assembly and solve, iterations, residual, converged. `solve_flops` (per Fit, solve phase only)
 // gives GFLOP/s and pct_peak against DGEMM; `solve_bytes` gives GB/s and pct_peak against the
 // triad (for matrix-vector-bound solves). Exactly one of the two is used for pct_peak.
 void RunFit(benchmark::State& state, const rkhs::Transitions& data,
             const rkhs::kernels::StateActionKernel& kernel,
             const rkhs::eval::FixedPointKrr::Options& options, int threads, MemoryProbe& memory,
-            double solve_flops, double solve_bytes) {
+            double solve_flops, double solve_bytes, bool warm_up = false) {
   rkhs::eval::FixedPointKrr krr(options);
   SetThreads(threads);
   rkhs::eval::SolveReport rep;
+  if (warm_up) {
+    // One untimed Fit: the n x n buffers of the workspace get their pages (first writes to
+    // fresh memory run at ~0.4 GB/s here), as in a refit loop; its time is reported apart.
+    rep = krr.Fit(data, kernel);
+    state.counters["first_fit_s"] = rep.seconds;
+  }
   double assembly = 0.0, total = 0.0, evaluations = 0.0;
   for (auto _ : state) {
     rep = krr.Fit(data, kernel);
@@ -383,7 +390,7 @@ void BM_DenseLu(benchmark::State& state, const Args& arg) {
   const double nd = n;
   RunFit(state, data, SolverKernel(KernelType::kGaussian, 1.0),
          BaseOptions(rkhs::eval::SolverType::kDenseLu), static_cast<int>(arg[1]), memory,
-         2.0 / 3.0 * nd * nd * nd, 0.0);
+         2.0 / 3.0 * nd * nd * nd, 0.0, /*warm_up=*/true);
 }
 
 // Arguments: n, threads, max_iterations (0: to the tolerance 1e-6). eta = 5 / n (inside the
@@ -399,7 +406,8 @@ void BM_KernelGd(benchmark::State& state, const Args& arg) {
   o.max_iterations = static_cast<int>(arg[2]);
   const double matvecs = (o.max_iterations > 0 ? o.max_iterations : 0) + o.kgd_power_iterations;
   RunFit(state, data, SolverKernel(KernelType::kGaussian, 1.0), o, threads, memory, 0.0,
-         o.max_iterations > 0 ? matvecs * 8.0 * n * static_cast<double>(n) : 0.0);
+         o.max_iterations > 0 ? matvecs * 8.0 * n * static_cast<double>(n) : 0.0,
+         /*warm_up=*/o.max_iterations > 0);
 }
 
 // Arguments: n, threads. Dense GMRES / BiCGSTAB to 1e-6.
@@ -409,7 +417,7 @@ void BM_Krylov(benchmark::State& state, const Args& arg) {
   MemoryProbe memory;
   const auto& data = CartPoleData(n);
   RunFit(state, data, SolverKernel(KernelType::kGaussian, 1.0), BaseOptions(kSolver),
-         static_cast<int>(arg[1]), memory, 0.0, 0.0);
+         static_cast<int>(arg[1]), memory, 0.0, 0.0, /*warm_up=*/true);
 }
 
 // Arguments: n, threads. Matrix-free GMRES to 1e-6: kernel tiles recomputed in every product.
@@ -424,13 +432,13 @@ void BM_GmresMatrixFree(benchmark::State& state, const Args& arg) {
 }
 
 // Arguments: n, threads. UMFPACK on the Wendland system; the support radius shrinks with n as
-// n^(-1/4) (d = 4) so that the non-zeros per row stay near constant (~50; the row counter
+// n^(-1/4) (d = 4) so that the non-zeros per row stay near constant (~30; the row counter
 // `nonzeros` reports the actual number).
 void BM_SparseLu(benchmark::State& state, const Args& arg) {
   const int n = static_cast<int>(arg[0]);
   MemoryProbe memory;
   const auto& data = CartPoleData(n);
-  const double radius = 1.0 * std::pow(1e4 / n, 0.25);
+  const double radius = 0.65 * std::pow(1e4 / n, 0.25);
   RunFit(state, data, SolverKernel(KernelType::kWendland, radius),
          BaseOptions(rkhs::eval::SolverType::kSparseLu), static_cast<int>(arg[1]), memory, 0.0,
          0.0);

@@ -23,6 +23,9 @@ constexpr Eigen::Index kGramColumnBlock = 64;
 // Distance-kernel Gram tiles: kTile x kTile entries (512 KiB, inside L2) computed by one
 // thread; the kTile x d slice of X it reads stays in L1.
 constexpr Eigen::Index kTile = 256;
+// Gram results of at least this many bytes are written with non-temporal stores (32 MiB: about
+// the last-level cache).
+constexpr double kStreamBytes = 32.0 * 1024.0 * 1024.0;
 
 // Wendland exponent l = floor(d/2) + k + 1 (positive definite on R^d).
 int WendlandL(int dim, int k) { return dim / 2 + k + 1; }
@@ -178,36 +181,12 @@ void SquaredDistancesToKernel(const KernelParams& p, int dim, Eigen::Index h, do
   }
 }
 
-// One tile of a distance-kernel Gram: out[i + j ld] = k(x_{i0 + i}, y_{j0 + j}) for i < h,
-// j < w; per column the squared distances of the h rows of Xs to point j0 + j of Ys, then the
-// profile, while the column is in L1. Xs and Ys are column-major with contiguous columns
-// (Scaled() copies).
-template <int D>
-void DistanceKernelTile(const KernelParams& p, int dim, const Eigen::MatrixXd& Xs,
-                        const Eigen::MatrixXd& Ys, Eigen::Index i0, Eigen::Index h,
-                        Eigen::Index j0, Eigen::Index w, double* out, Eigen::Index ld) {
-  constexpr int kStackDims = 64;
-  const double* xc_stack[kStackDims];
-  double y_stack[kStackDims];
-  std::vector<const double*> xc_heap(dim > kStackDims ? dim : 0);
-  std::vector<double> y_heap(dim > kStackDims ? dim : 0);
-  const double** xc = dim <= kStackDims ? xc_stack : xc_heap.data();
-  double* y = dim <= kStackDims ? y_stack : y_heap.data();
-  for (int k = 0; k < dim; ++k) xc[k] = Xs.col(k).data() + i0;
-  for (Eigen::Index j = 0; j < w; ++j) {
-    for (int k = 0; k < dim; ++k) y[k] = Ys(j0 + j, k);
-    double* g = out + j * ld;
-    SquaredDistancesToPoint<D>(xc, y, dim, h, g);
-    SquaredDistancesToKernel(p, dim, h, g);
-  }
-}
-
 // dst(c, r) = src(r, c) for r < h, c < w (column-major, leading dimensions lds and ldd): the
 // mirror copy of a symmetric Gram tile. In 8 x 8 blocks, transposed in registers with AVX-512
 // (24 shuffles per block; Eigen's element-wise strided copy cost more than the tile's exps);
 // scalar for the edges and on other CPUs.
 void TransposeInto(const double* src, Eigen::Index lds, Eigen::Index h, Eigen::Index w,
-                   double* dst, Eigen::Index ldd) {
+                   double* dst, Eigen::Index ldd, bool allow_stream) {
   Eigen::Index r0 = 0, c0 = 0;
 #if defined(__AVX512F__)
   const __m512i lo_pairs = _mm512_setr_epi64(0, 1, 8, 9, 4, 5, 12, 13);
@@ -215,9 +194,10 @@ void TransposeInto(const double* src, Eigen::Index lds, Eigen::Index h, Eigen::I
   const __m512i lo_halves = _mm512_setr_epi64(0, 1, 2, 3, 8, 9, 10, 11);
   const __m512i hi_halves = _mm512_setr_epi64(4, 5, 6, 7, 12, 13, 14, 15);
   const Eigen::Index h8 = h - h % 8, w8 = w - w % 8;
-  // Non-temporal stores when every 8-double store is 64-byte aligned: the mirror is not read
-  // again soon, and streaming it skips the read-for-ownership of each destination line.
-  const bool streaming = reinterpret_cast<std::uintptr_t>(dst) % 64 == 0 && ldd % 8 == 0;
+  // Non-temporal stores when allowed and every 8-double store is 64-byte aligned (they skip the
+  // read-for-ownership of each destination line).
+  const bool streaming =
+      allow_stream && reinterpret_cast<std::uintptr_t>(dst) % 64 == 0 && ldd % 8 == 0;
   for (c0 = 0; c0 < w8; c0 += 8) {
     for (r0 = 0; r0 < h8; r0 += 8) {
       // v[j] = src(r0 : r0 + 8, c0 + j); after the three stages u[e] = src(r0 + e, c0 : c0 + 8).
@@ -263,14 +243,66 @@ void TransposeInto(const double* src, Eigen::Index lds, Eigen::Index h, Eigen::I
     }
   }
   (void)r0;
+}
+
+// dst[0, h) = src[0, h); with non-temporal stores for the 64-byte-aligned body when `stream`
+// (the destination is not read again soon: skipping each line's read-for-ownership halves the
+// memory traffic of a Gram matrix far larger than the caches).
+inline void StoreColumn(double* dst, const double* src, Eigen::Index h, bool stream) {
+  Eigen::Index i = 0;
 #if defined(__AVX512F__)
-  if (streaming) _mm_sfence();  // order the streaming stores before the caller's next reads
+  if (stream) {
+    for (; i < h && reinterpret_cast<std::uintptr_t>(dst + i) % 64 != 0; ++i) dst[i] = src[i];
+    for (; i + 8 <= h; i += 8) _mm512_stream_pd(dst + i, _mm512_loadu_pd(src + i));
+  }
+#else
+  (void)stream;
+#endif
+  std::copy(src + i, src + h, dst + i);
+}
+
+// One tile of a distance-kernel Gram: out[i + j ld] = k(x_{i0 + i}, y_{j0 + j}) for i < h,
+// j < w, and, when `mirror` is set, also mirror[j + i ld] (the transposed tile of a symmetric
+// Gram). Eight columns at a time go to an L1 buffer: per column the squared distances of the h
+// rows of Xs to point j0 + j of Ys, then the profile; then the buffer is stored (streaming when
+// `stream`) and transposed into the mirror. Xs and Ys are column-major with contiguous columns
+// (Scaled() copies); h <= kTile.
+template <int D>
+void DistanceKernelTile(const KernelParams& p, int dim, const Eigen::MatrixXd& Xs,
+                        const Eigen::MatrixXd& Ys, Eigen::Index i0, Eigen::Index h,
+                        Eigen::Index j0, Eigen::Index w, double* out, Eigen::Index ld,
+                        double* mirror, bool stream) {
+  constexpr int kStackDims = 64;
+  constexpr Eigen::Index kGroup = 8;
+  alignas(64) double buffer[kGroup * kTile];
+  const double* xc_stack[kStackDims];
+  double y_stack[kStackDims];
+  std::vector<const double*> xc_heap(dim > kStackDims ? dim : 0);
+  std::vector<double> y_heap(dim > kStackDims ? dim : 0);
+  const double** xc = dim <= kStackDims ? xc_stack : xc_heap.data();
+  double* y = dim <= kStackDims ? y_stack : y_heap.data();
+  for (int k = 0; k < dim; ++k) xc[k] = Xs.col(k).data() + i0;
+  for (Eigen::Index jb = 0; jb < w; jb += kGroup) {
+    const Eigen::Index wb = std::min(kGroup, w - jb);
+    for (Eigen::Index jj = 0; jj < wb; ++jj) {
+      for (int k = 0; k < dim; ++k) y[k] = Ys(j0 + jb + jj, k);
+      // Straight into G when it is neither streamed nor mirrored; else via the buffer.
+      const bool direct = !stream && mirror == nullptr;
+      double* g = direct ? out + (jb + jj) * ld : buffer + jj * kTile;
+      SquaredDistancesToPoint<D>(xc, y, dim, h, g);
+      SquaredDistancesToKernel(p, dim, h, g);
+      if (!direct) StoreColumn(out + (jb + jj) * ld, g, h, stream);
+    }
+    if (mirror) TransposeInto(buffer, kTile, h, wb, mirror + jb, ld, stream);
+  }
+#if defined(__AVX512F__)
+  if (stream) _mm_sfence();  // the streaming stores are visible before the team's barrier
 #endif
 }
 
 using TileFunction = void (*)(const KernelParams&, int, const Eigen::MatrixXd&,
                               const Eigen::MatrixXd&, Eigen::Index, Eigen::Index, Eigen::Index,
-                              Eigen::Index, double*, Eigen::Index);
+                              Eigen::Index, double*, Eigen::Index, double*, bool);
 
 TileFunction TileFor(int dim) {
   switch (dim) {
@@ -471,8 +503,9 @@ void Kernel::Gram(const Eigen::Ref<const Eigen::MatrixXd>& X,
 
   // Distance kernels: kTile x kTile tiles, each computed by one thread from direct distances
   // (DistanceKernelTile). When X and Y are the same matrix, G is symmetric: only the tiles on
-  // and above the diagonal are computed, and each off-diagonal one is then copied transposed
-  // into its mirror (exactly symmetric, half the kernel evaluations, the same n^2 writes).
+  // and above the diagonal are computed, each off-diagonal one written to its place and,
+  // transposed, to its mirror (exactly symmetric, half the kernel evaluations, the same n^2
+  // writes).
   const TileFunction tile = TileFor(dim);
   const Eigen::Index row_tiles = (n + kTile - 1) / kTile;
   const Eigen::Index col_tiles = (m + kTile - 1) / kTile;
@@ -486,15 +519,17 @@ void Kernel::Gram(const Eigen::Ref<const Eigen::MatrixXd>& X,
   const Eigen::Index ld = G.outerStride();
   // A team only for more than one tile: a parallel region per small block costs more than the
   // block on a busy machine. Tiles are dealt round-robin (static, 1) for balance.
+  // Streaming (non-temporal) stores only for results far larger than the caches: a smaller
+  // block is usually read right away (a GEMM with coefficients, a matrix-free product).
+  const bool stream = 8.0 * static_cast<double>(n) * static_cast<double>(m) >= kStreamBytes;
 #pragma omp parallel for schedule(static, 1) if (num_tiles > 1)
   for (Eigen::Index t = 0; t < num_tiles; ++t) {
     const Eigen::Index i0 = tiles[t].first * kTile;
     const Eigen::Index j0 = tiles[t].second * kTile;
     const Eigen::Index h = std::min(kTile, n - i0);
     const Eigen::Index w = std::min(kTile, m - j0);
-    tile(params_, dim, Xs, Ys, i0, h, j0, w, &G(i0, j0), ld);
-    // The tile is still in L2: its mirror is read from there, 8 x 8 blocks at a time.
-    if (symmetric && i0 != j0) TransposeInto(&G(i0, j0), ld, h, w, &G(j0, i0), ld);
+    double* mirror = symmetric && i0 != j0 ? &G(j0, i0) : nullptr;
+    tile(params_, dim, Xs, Ys, i0, h, j0, w, &G(i0, j0), ld, mirror, stream);
   }
 }
 
