@@ -23,8 +23,8 @@ constexpr Eigen::Index kGramColumnBlock = 64;
 // Distance-kernel Gram tiles: kTile x kTile entries (512 KiB, inside L2) computed by one
 // thread; the kTile x d slice of X it reads stays in L1.
 constexpr Eigen::Index kTile = 256;
-// Gram results of at least this many bytes are written with non-temporal stores (32 MiB: about
-// the last-level cache).
+// Symmetric Gram results of at least this many bytes get their mirrored half written with
+// non-temporal stores (32 MiB: about the last-level cache).
 constexpr double kStreamBytes = 32.0 * 1024.0 * 1024.0;
 
 // Wendland exponent l = floor(d/2) + k + 1 (positive definite on R^d).
@@ -245,28 +245,12 @@ void TransposeInto(const double* src, Eigen::Index lds, Eigen::Index h, Eigen::I
   (void)r0;
 }
 
-// dst[0, h) = src[0, h); with non-temporal stores for the 64-byte-aligned body when `stream`
-// (the destination is not read again soon: skipping each line's read-for-ownership halves the
-// memory traffic of a Gram matrix far larger than the caches).
-inline void StoreColumn(double* dst, const double* src, Eigen::Index h, bool stream) {
-  Eigen::Index i = 0;
-#if defined(__AVX512F__)
-  if (stream) {
-    for (; i < h && reinterpret_cast<std::uintptr_t>(dst + i) % 64 != 0; ++i) dst[i] = src[i];
-    for (; i + 8 <= h; i += 8) _mm512_stream_pd(dst + i, _mm512_loadu_pd(src + i));
-  }
-#else
-  (void)stream;
-#endif
-  std::copy(src + i, src + h, dst + i);
-}
-
 // One tile of a distance-kernel Gram: out[i + j ld] = k(x_{i0 + i}, y_{j0 + j}) for i < h,
 // j < w, and, when `mirror` is set, also mirror[j + i ld] (the transposed tile of a symmetric
-// Gram). Eight columns at a time go to an L1 buffer: per column the squared distances of the h
-// rows of Xs to point j0 + j of Ys, then the profile; then the buffer is stored (streaming when
-// `stream`) and transposed into the mirror. Xs and Ys are column-major with contiguous columns
-// (Scaled() copies); h <= kTile.
+// Gram). Per column, the squared distances of the h rows of Xs to point j0 + j of Ys, then the
+// profile, straight into G (the stores interleave with the arithmetic); every 8 columns, while
+// they are in L1, their transpose goes to the mirror (streaming stores when `stream`). Xs and Ys
+// are column-major with contiguous columns (Scaled() copies).
 template <int D>
 void DistanceKernelTile(const KernelParams& p, int dim, const Eigen::MatrixXd& Xs,
                         const Eigen::MatrixXd& Ys, Eigen::Index i0, Eigen::Index h,
@@ -274,7 +258,6 @@ void DistanceKernelTile(const KernelParams& p, int dim, const Eigen::MatrixXd& X
                         double* mirror, bool stream) {
   constexpr int kStackDims = 64;
   constexpr Eigen::Index kGroup = 8;
-  alignas(64) double buffer[kGroup * kTile];
   const double* xc_stack[kStackDims];
   double y_stack[kStackDims];
   std::vector<const double*> xc_heap(dim > kStackDims ? dim : 0);
@@ -284,16 +267,13 @@ void DistanceKernelTile(const KernelParams& p, int dim, const Eigen::MatrixXd& X
   for (int k = 0; k < dim; ++k) xc[k] = Xs.col(k).data() + i0;
   for (Eigen::Index jb = 0; jb < w; jb += kGroup) {
     const Eigen::Index wb = std::min(kGroup, w - jb);
-    for (Eigen::Index jj = 0; jj < wb; ++jj) {
-      for (int k = 0; k < dim; ++k) y[k] = Ys(j0 + jb + jj, k);
-      // Straight into G when it is neither streamed nor mirrored; else via the buffer.
-      const bool direct = !stream && mirror == nullptr;
-      double* g = direct ? out + (jb + jj) * ld : buffer + jj * kTile;
+    for (Eigen::Index jj = jb; jj < jb + wb; ++jj) {
+      for (int k = 0; k < dim; ++k) y[k] = Ys(j0 + jj, k);
+      double* g = out + jj * ld;
       SquaredDistancesToPoint<D>(xc, y, dim, h, g);
       SquaredDistancesToKernel(p, dim, h, g);
-      if (!direct) StoreColumn(out + (jb + jj) * ld, g, h, stream);
     }
-    if (mirror) TransposeInto(buffer, kTile, h, wb, mirror + jb, ld, stream);
+    if (mirror) TransposeInto(out + jb * ld, ld, h, wb, mirror + jb, ld, stream);
   }
 #if defined(__AVX512F__)
   if (stream) _mm_sfence();  // the streaming stores are visible before the team's barrier
@@ -519,8 +499,9 @@ void Kernel::Gram(const Eigen::Ref<const Eigen::MatrixXd>& X,
   const Eigen::Index ld = G.outerStride();
   // A team only for more than one tile: a parallel region per small block costs more than the
   // block on a busy machine. Tiles are dealt round-robin (static, 1) for balance.
-  // Streaming (non-temporal) stores only for results far larger than the caches: a smaller
-  // block is usually read right away (a GEMM with coefficients, a matrix-free product).
+  // Streaming (non-temporal) stores for the mirror only when the result is far larger than the
+  // caches: a smaller block is usually read right away (a GEMM with coefficients, a
+  // matrix-free product).
   const bool stream = 8.0 * static_cast<double>(n) * static_cast<double>(m) >= kStreamBytes;
 #pragma omp parallel for schedule(static, 1) if (num_tiles > 1)
   for (Eigen::Index t = 0; t < num_tiles; ++t) {
