@@ -28,6 +28,7 @@ Ratios are Python time / C++ time (> 1: the toolkit is faster). Times are the be
 import argparse
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -111,14 +112,15 @@ def run_bench_rows(build, pattern):
     with tempfile.NamedTemporaryFile(suffix=".json", delete=False) as f:
         out = f.name
     subprocess.run([exe, f"--benchmark_filter={pattern}", f"--benchmark_out={out}",
-                    "--benchmark_out_format=json"], check=True, stdout=subprocess.DEVNULL)
+                    "--benchmark_out_format=json"], check=True, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.DEVNULL)
     with open(out) as f:
         doc = json.load(f)
     os.unlink(out)
     rows = {}
     for row in doc["benchmarks"]:
         scale = {"ns": 1e-9, "us": 1e-6, "ms": 1e-3, "s": 1.0}[row["time_unit"]]
-        name = row["name"].replace("/process_time", "").replace("/real_time", "")
+        name = re.sub(r"/(iterations:\d+|process_time|real_time)", "", row["name"])
         rows[name] = dict(row, seconds=row["real_time"] * scale)
     return rows
 
@@ -207,7 +209,7 @@ def main():
                     return np.linalg.norm(res) / np.linalg.norm(r)
 
                 t_kgd, _ = best_of(kgd, args.repeats)
-                rows = run_bench_rows(args.build, "^Solve/KernelGD100/n:8000/threads:2$")
+                rows = run_bench_rows(args.build, "^Solve/KernelGD100/n:8000/threads:2/")
                 row = rows["Solve/KernelGD100/n:8000/threads:2"]
                 report("KGD n=8000: 50 power + 100 steps (solve phase)", t_kgd, row["solve_s"],
                        "C++: bench_suite Solve/KernelGD100 on its own CartPole-like set")
