@@ -141,6 +141,7 @@ def plot(runs, path):
 
     series = {}
     for _, doc in runs:
+        blas = "OpenBLAS" in doc.get("context", {}).get("linear_algebra", "")
         for row in doc.get("benchmarks", []):
             if row.get("error_occurred") or row.get("run_type") == "aggregate":
                 continue
@@ -148,7 +149,7 @@ def plot(runs, path):
             if family not in ("Solve", "Scale") or "n" not in params:
                 continue
             key = op + (f" (m={params['m']})" if "m" in params else "") + \
-                f", {params.get('threads', '?')} thr"
+                f", {params.get('threads', '?')} thr" + (", OpenBLAS" if blas else "")
             series.setdefault(key, []).append((int(params["n"]), seconds(row)))
     fig, ax = plt.subplots(figsize=(8, 5.5))
     for key in sorted(series):
