@@ -29,64 +29,53 @@ find_package(NLopt REQUIRED)
 find_package(box2d REQUIRED)
 find_package(Threads REQUIRED)
 
-# Common compile settings for every target of the project.
-add_library(rkhs_options INTERFACE)
-target_compile_features(rkhs_options INTERFACE cxx_std_20)
-rkhs_set_warnings(rkhs_options)
-rkhs_set_sanitizers(rkhs_options)
-if(RKHS_NATIVE)
-  target_compile_options(rkhs_options INTERFACE -march=native)
-endif()
-# Eigen's asserts stay on in Debug; Release defines NDEBUG through CMake.
-target_compile_definitions(rkhs_options INTERFACE EIGEN_DONT_PARALLELIZE_HINT=0)
-if(RKHS_USE_BLAS)
-  find_package(BLAS REQUIRED)
-  find_package(LAPACK REQUIRED)
-  target_compile_definitions(rkhs_options INTERFACE EIGEN_USE_BLAS)
-  target_link_libraries(rkhs_options INTERFACE BLAS::BLAS LAPACK::LAPACK)
-endif()
-
-# ---- rkhs::core --------------------------------------------------------------
-file(GLOB RKHS_CORE_SOURCES CONFIGURE_DEPENDS src/*.cpp)
-add_library(rkhs_core ${RKHS_CORE_SOURCES})
-add_library(rkhs::core ALIAS rkhs_core)
-target_include_directories(rkhs_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(rkhs_core
-  PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX rkhs_options
-  PRIVATE UMFPACK::UMFPACK)
-
-# ---- rkhs::envs --------------------------------------------------------------
-file(GLOB RKHS_ENVS_SOURCES CONFIGURE_DEPENDS envs/*.cpp)
-if(RKHS_ENVS_SOURCES)
-  add_library(rkhs_envs ${RKHS_ENVS_SOURCES})
-  add_library(rkhs::envs ALIAS rkhs_envs)
-  target_include_directories(rkhs_envs PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-  target_link_libraries(rkhs_envs PUBLIC rkhs_core PRIVATE box2d::box2d)
-endif()
-
-# ---- the rkhs program ---------------------------------------------------------
+include(RkhsModules)
 if(RKHS_BUILD_EXPERIMENTS)
   find_package(CLI11 REQUIRED)
   find_package(tomlplusplus REQUIRED)
-  find_package(nlohmann_json REQUIRED)
-  # The runner and experiment kinds (a library, so tests can drive them), then the program:
-  # main.cpp plus one cmd_*.cpp per subcommand (they register themselves).
-  file(GLOB RKHS_EXPERIMENT_SOURCES CONFIGURE_DEPENDS experiments/*.cpp)
-  file(GLOB RKHS_COMMAND_SOURCES CONFIGURE_DEPENDS experiments/cmd_*.cpp)
-  list(REMOVE_ITEM RKHS_EXPERIMENT_SOURCES ${RKHS_COMMAND_SOURCES}
-       ${CMAKE_CURRENT_SOURCE_DIR}/experiments/main.cpp)
-  add_library(rkhs_experiments STATIC ${RKHS_EXPERIMENT_SOURCES})
-  target_include_directories(rkhs_experiments PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/experiments)
-  target_link_libraries(rkhs_experiments PUBLIC rkhs_core CLI11::CLI11 tomlplusplus::tomlplusplus
-                                                nlohmann_json::nlohmann_json)
-  if(TARGET rkhs_envs)
-    target_link_libraries(rkhs_experiments PUBLIC rkhs_envs)
-  endif()
-  target_compile_definitions(rkhs_experiments PUBLIC
-    RKHS_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
-    RKHS_VERSION="${PROJECT_VERSION}")
-  add_executable(rkhs experiments/main.cpp ${RKHS_COMMAND_SOURCES})
-  target_link_libraries(rkhs PRIVATE rkhs_experiments)
+endif()
+find_package(nlohmann_json REQUIRED)   # tabular JSON (always), the program's outputs
+
+# What every consumer of an rkhs library must compile with to be ABI compatible: C++20 and one
+# Eigen alignment. Eigen's alignment of fixed-size members and heap blocks otherwise follows
+# the instruction set (16 bytes for SSE, 32 for AVX, 64 for AVX-512), so a library built with
+# -march=native and a consumer built without it (a Python module, an installed package) would
+# disagree on struct layouts. 64 is what AVX-512 uses anyway: native builds do not change.
+add_library(rkhs_abi INTERFACE)
+target_compile_features(rkhs_abi INTERFACE cxx_std_20)
+target_compile_definitions(rkhs_abi INTERFACE EIGEN_MAX_ALIGN_BYTES=64 EIGEN_MAX_STATIC_ALIGN_BYTES=64)
+rkhs_set_sanitizers(rkhs_abi)   # a sanitized library needs sanitized consumers (link flags)
+
+# Settings of the project's own targets only (PRIVATE everywhere): warnings, -march=native.
+add_library(rkhs_private_options INTERFACE)
+rkhs_set_warnings(rkhs_private_options)
+# The modules are position-independent (for shared builds and the Python module); without this
+# flag -fPIC keeps GCC from inlining exported functions into their callers within a library,
+# which costs speed and, through FMA contraction, changes results in the last bit.
+target_compile_options(rkhs_private_options INTERFACE
+  $<$<CXX_COMPILER_ID:GNU,Clang>:-fno-semantic-interposition>)
+if(RKHS_NATIVE)
+  target_compile_options(rkhs_private_options INTERFACE -march=native)
+endif()
+if(RKHS_USE_BLAS)
+  find_package(BLAS REQUIRED)
+  find_package(LAPACK REQUIRED)
+  target_compile_definitions(rkhs_abi INTERFACE EIGEN_USE_BLAS)
+  target_link_libraries(rkhs_abi INTERFACE BLAS::BLAS LAPACK::LAPACK)
+endif()
+
+# ---- the library modules (src/modules.txt, src/CMakeLists.txt) ---------------------------------
+add_subdirectory(src)
+
+# ---- shared scenarios and test fixtures (tests, benchmarks and the program's demo data) --------
+add_subdirectory(tests/testing)
+
+# ---- the rkhs program: main.cpp plus one cmd_*.cpp per subcommand (they register themselves) ---
+if(RKHS_BUILD_EXPERIMENTS)
+  add_executable(rkhs experiments/main.cpp experiments/cmd_demo_eval.cpp experiments/cmd_env.cpp
+                      experiments/cmd_fit_q.cpp experiments/cmd_run.cpp)
+  target_include_directories(rkhs PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/experiments)
+  target_link_libraries(rkhs PRIVATE rkhs_experiments rkhs_testing rkhs_private_options)
 endif()
 
 # ---- tests ----------------------------------------------------------------------

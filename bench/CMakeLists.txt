@@ -1,10 +1,17 @@
-# One benchmark program per file: bench/bench_<topic>.cpp.
-file(GLOB RKHS_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
-foreach(src IN LISTS RKHS_BENCH_SOURCES)
-  get_filename_component(name ${src} NAME_WE)
-  add_executable(${name} ${src})
-  target_link_libraries(${name} PRIVATE rkhs_core benchmark::benchmark)
-  if(TARGET rkhs_envs)
-    target_link_libraries(${name} PRIVATE rkhs_envs)
-  endif()
-endforeach()
+# One benchmark program per file, bench/bench_<topic>.cpp, linked to the modules it measures and
+# the shared scenarios (tests/testing).
+function(rkhs_add_bench name)
+  cmake_parse_arguments(ARG "" "" "MODULES" ${ARGN})
+  add_executable(${name} ${name}.cpp)
+  target_link_libraries(${name} PRIVATE rkhs_testing rkhs_private_options benchmark::benchmark
+                                        OpenMP::OpenMP_CXX)
+  foreach(m IN LISTS ARG_MODULES)
+    target_link_libraries(${name} PRIVATE rkhs_${m})
+  endforeach()
+endfunction()
+
+rkhs_add_bench(bench_kernels MODULES kernels)
+rkhs_add_bench(bench_solvers MODULES eval)
+rkhs_add_bench(bench_envs MODULES envs)
+rkhs_add_bench(bench_policy MODULES policy envs)
+rkhs_add_bench(bench_suite MODULES policy envs)

@@ -1,4 +1,4 @@
-// Environment throughput: steps/s per environment and backend, single-threaded (concrete type
+// rkhs::rl::Environment throughput: steps/s per environment and backend, single-threaded (concrete type
 // and through the virtual interface) and a batch of environments on 2 threads.
 //
 //   build-envs/bench/bench_envs --benchmark_counters_tabular=true
@@ -12,10 +12,12 @@
 #include <random>
 #include <vector>
 
-#include "rkhs/acrobot.hpp"
-#include "rkhs/bandit.hpp"
-#include "rkhs/cartpole.hpp"
-#include "rkhs/environment.hpp"
+#include "rkhs/envs/acrobot.hpp"
+#include "rkhs/envs/bandit.hpp"
+#include "rkhs/envs/cartpole.hpp"
+#include "rkhs/rl/environment.hpp"
+#include "rkhs/rl/time_limit.hpp"
+#include "rkhs/envs/registry.hpp"
 
 namespace rkhs::envs {
 namespace {
@@ -23,9 +25,9 @@ namespace {
 constexpr int kTable = 4096;  // power of two
 
 std::vector<int> ActionTable(int num_actions, std::uint64_t seed) {
-  std::mt19937_64 rng = MakeGenerator(seed);
+  std::mt19937_64 rng = rkhs::base::MakeGenerator(seed);
   std::vector<int> table(kTable);
-  for (int& a : table) a = UniformInt(rng, num_actions);
+  for (int& a : table) a = rkhs::base::UniformInt(rng, num_actions);
   return table;
 }
 
@@ -37,7 +39,7 @@ void StepConcrete(benchmark::State& state, Env env) {
   env.Reset(1);
   std::size_t i = 0;
   for (auto _ : state) {
-    const StepOutcome out = env.Advance(actions[i++ & (kTable - 1)]);
+    const rkhs::rl::StepOutcome out = env.Advance(actions[i++ & (kTable - 1)]);
     if (out.terminated) env.Reset();
     benchmark::DoNotOptimize(out);
   }
@@ -45,13 +47,13 @@ void StepConcrete(benchmark::State& state, Env env) {
       benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
 }
 
-void StepVirtual(benchmark::State& state, std::unique_ptr<Environment> env) {
+void StepVirtual(benchmark::State& state, std::unique_ptr<rkhs::rl::Environment> env) {
   const std::vector<int> actions = ActionTable(env->spec().num_actions, 1);
   Eigen::VectorXd obs(env->spec().obs_dim);
   env->Reset(1);
   std::size_t i = 0;
   for (auto _ : state) {
-    const StepOutcome out = env->StepInto(actions[i++ & (kTable - 1)], obs);
+    const rkhs::rl::StepOutcome out = env->StepInto(actions[i++ & (kTable - 1)], obs);
     if (out.terminated || out.truncated) env->Reset();
     benchmark::DoNotOptimize(obs.data());
   }
@@ -59,12 +61,12 @@ void StepVirtual(benchmark::State& state, std::unique_ptr<Environment> env) {
       benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
 }
 
-// A batch of 64 environments (made by name, TimeLimit included), stepped on 2 OpenMP threads
+// A batch of 64 environments (made by name, rkhs::rl::TimeLimit included), stepped on 2 OpenMP threads
 // with a static schedule: 32 environments per thread, `steps` steps each per iteration.
 void StepBatch(benchmark::State& state, const std::string& name, EnvOptions options) {
   constexpr int kEnvs = 64;
   const int steps = static_cast<int>(state.range(0));
-  std::vector<std::unique_ptr<Environment>> envs;
+  std::vector<std::unique_ptr<rkhs::rl::Environment>> envs;
   for (int e = 0; e < kEnvs; ++e) {
     envs.push_back(MakeEnvironment(name, options));
     envs.back()->Reset(static_cast<std::uint64_t>(e));
@@ -75,9 +77,9 @@ void StepBatch(benchmark::State& state, const std::string& name, EnvOptions opti
 #pragma omp parallel for num_threads(2) schedule(static)
     for (int e = 0; e < kEnvs; ++e) {
       Eigen::VectorXd obs(obs_dim);
-      Environment& env = *envs[static_cast<std::size_t>(e)];
+      rkhs::rl::Environment& env = *envs[static_cast<std::size_t>(e)];
       for (int t = 0; t < steps; ++t) {
-        const StepOutcome out =
+        const rkhs::rl::StepOutcome out =
             env.StepInto(actions[static_cast<std::size_t>(e * 131 + t) & (kTable - 1)], obs);
         if (out.terminated || out.truncated) env.Reset();
       }

@@ -5,8 +5,8 @@
 
 #include <random>
 
-#include "rkhs/kernels.hpp"
-#include "rkhs/state_action_kernel.hpp"
+#include "rkhs/kernels/kernels.hpp"
+#include "rkhs/kernels/state_action_kernel.hpp"
 
 namespace {
 

@@ -9,23 +9,24 @@
 
 #include <random>
 
-#include "rkhs/environment.hpp"
-#include "rkhs/rkhs_ppo.hpp"
-#include "rkhs/softmax_policy.hpp"
+#include "rkhs/rl/environment.hpp"
+#include "rkhs/envs/registry.hpp"
+#include "rkhs/policy/rkhs_ppo.hpp"
+#include "rkhs/policy/softmax_policy.hpp"
 
 namespace {
 
-using rkhs::KernelExpansion;
+using rkhs::kernels::KernelExpansion;
 using rkhs::policy::SoftmaxPolicy;
 
 // A CartPole-like Q expansion: 1000 centres in 4-d, standardized on their own batch.
-KernelExpansion Term(std::uint64_t seed, int n = 1000) {
+rkhs::kernels::KernelExpansion Term(std::uint64_t seed, int n = 1000) {
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> normal;
   Eigen::MatrixXd raw(n, 4);
   for (int i = 0; i < n; ++i)
     for (int k = 0; k < 4; ++k) raw(i, k) = (k % 2 ? 0.5 : 0.05) * normal(rng);
-  KernelExpansion e;
+  rkhs::kernels::KernelExpansion e;
   e.kernel = rkhs::kernels::StateActionKernel(rkhs::kernels::Kernel(), 2);
   e.standardizer = rkhs::kernels::Standardizer::Fit(raw);
   e.centers = e.standardizer.Apply(raw);
@@ -89,7 +90,7 @@ void BM_LogitsAtDictionary(benchmark::State& state) {
   SoftmaxPolicy::Options o;
   o.representation = rkhs::policy::Representation::kDictionary;
   SoftmaxPolicy pi(2, 4, o);
-  const KernelExpansion first = Term(100);
+  const rkhs::kernels::KernelExpansion first = Term(100);
   pi.SetDictionary(first.kernel, first.standardizer, Queries(m));
   for (int k = 0; k < 8; ++k) pi.AddStep(Term(100 + k), 0.1);
   const Eigen::MatrixXd X = Queries(256);

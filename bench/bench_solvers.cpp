@@ -18,20 +18,20 @@
 #include <memory>
 #include <string>
 
-#include "rkhs/fixed_point_krr.hpp"
-#include "rkhs/synthetic_data.hpp"
+#include "rkhs/eval/fixed_point_krr.hpp"
+#include "testing/synthetic_data.hpp"
 
 namespace {
 
-using rkhs::Transitions;
+using rkhs::base::Transitions;
 using rkhs::eval::FixedPointKrr;
 using rkhs::eval::SolverType;
 using rkhs::kernels::KernelType;
 
-const Transitions& Data(int n) {
-  static std::map<int, std::unique_ptr<Transitions>> cache;
+const rkhs::base::Transitions& Data(int n) {
+  static std::map<int, std::unique_ptr<rkhs::base::Transitions>> cache;
   auto& slot = cache[n];
-  if (!slot) slot = std::make_unique<Transitions>(rkhs::MakeCartPoleLikeTransitions(n, 1));
+  if (!slot) slot = std::make_unique<rkhs::base::Transitions>(rkhs::testing::MakeCartPoleLikeTransitions(n, 1));
   return *slot;
 }
 
@@ -60,7 +60,7 @@ struct Totals {
 
 // Times Fit; warm_up = false for the large runs (one fit only).
 Totals FitLoop(benchmark::State& state, const FixedPointKrr::Options& options,
-               const Transitions& data, const rkhs::kernels::StateActionKernel& kernel,
+               const rkhs::base::Transitions& data, const rkhs::kernels::StateActionKernel& kernel,
                bool warm_up = true, bool fresh_object = false) {
   const bool evaluations_in_assembly = !options.matrix_free;
   auto krr = std::make_unique<FixedPointKrr>(options);

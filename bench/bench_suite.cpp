@@ -31,12 +31,12 @@
 #include <string>
 #include <vector>
 
-#include "rkhs/fixed_point_krr.hpp"
-#include "rkhs/kernel_expansion.hpp"
-#include "rkhs/kernels.hpp"
-#include "rkhs/softmax_policy.hpp"
-#include "rkhs/state_action_kernel.hpp"
-#include "rkhs/synthetic_data.hpp"
+#include "rkhs/eval/fixed_point_krr.hpp"
+#include "rkhs/kernels/kernel_expansion.hpp"
+#include "rkhs/kernels/kernels.hpp"
+#include "rkhs/policy/softmax_policy.hpp"
+#include "rkhs/kernels/state_action_kernel.hpp"
+#include "testing/synthetic_data.hpp"
 
 #ifdef EIGEN_USE_BLAS
 extern "C" void openblas_set_num_threads(int);
@@ -301,12 +301,12 @@ std::string GramName(const std::vector<int64_t>& args) {
 
 // The shared data set: CartPole-like transitions (d = 4, 2 actions, expected next action),
 // generated once per n and kept (a solver row and the next one reuse it).
-const rkhs::Transitions& CartPoleData(int n) {
+const rkhs::base::Transitions& CartPoleData(int n) {
   static int cached_n = -1;
-  static rkhs::Transitions data;
+  static rkhs::base::Transitions data;
   if (cached_n != n) {
-    data = rkhs::Transitions{};  // free the previous set before building the next one
-    data = rkhs::MakeCartPoleLikeTransitions(n, 2024);
+    data = rkhs::base::Transitions{};  // free the previous set before building the next one
+    data = rkhs::testing::MakeCartPoleLikeTransitions(n, 2024);
     cached_n = n;
   }
   return data;
@@ -336,7 +336,7 @@ rkhs::eval::FixedPointKrr::Options BaseOptions(rkhs::eval::SolverType solver) {
 // assembly and solve, iterations, residual, converged. `solve_flops` (per Fit, solve phase only)
 // gives GFLOP/s and pct_peak against DGEMM; `solve_bytes` gives GB/s and pct_peak against the
 // triad (for matrix-vector-bound solves). Exactly one of the two is used for pct_peak.
-void RunFit(benchmark::State& state, const rkhs::Transitions& data,
+void RunFit(benchmark::State& state, const rkhs::base::Transitions& data,
             const rkhs::kernels::StateActionKernel& kernel,
             const rkhs::eval::FixedPointKrr::Options& options, int threads, MemoryProbe& memory,
             double solve_flops, double solve_bytes, bool warm_up = false) {
@@ -467,9 +467,9 @@ void BM_Nystrom(benchmark::State& state, const Args& arg) {
 
 // ---- 4. Q_hat at new points, pi(a|s) for a batch -------------------------------------------
 
-rkhs::KernelExpansion MakeExpansion(int centers, std::uint64_t seed) {
-  const auto data = rkhs::MakeCartPoleLikeTransitions(centers, seed);
-  rkhs::KernelExpansion e;
+rkhs::kernels::KernelExpansion MakeExpansion(int centers, std::uint64_t seed) {
+  const auto data = rkhs::testing::MakeCartPoleLikeTransitions(centers, seed);
+  rkhs::kernels::KernelExpansion e;
   e.kernel = SolverKernel(KernelType::kGaussian, 1.0);
   e.standardizer = rkhs::kernels::Standardizer::Fit(data.states);
   e.centers = e.standardizer.Apply(data.states);
@@ -484,8 +484,8 @@ void BM_QhatEval(benchmark::State& state, const Args& arg) {
   const int q = static_cast<int>(arg[1]);
   const int threads = static_cast<int>(arg[2]);
   MemoryProbe memory;
-  const rkhs::KernelExpansion e = MakeExpansion(m, 7);
-  const Eigen::MatrixXd queries = rkhs::MakeCartPoleLikeTransitions(q, 8).next_states;
+  const rkhs::kernels::KernelExpansion e = MakeExpansion(m, 7);
+  const Eigen::MatrixXd queries = rkhs::testing::MakeCartPoleLikeTransitions(q, 8).next_states;
   SetThreads(threads);
   for (auto _ : state) {
     Eigen::MatrixXd F = e.EvaluateAllActions(queries);
@@ -509,7 +509,7 @@ void BM_PolicyProbabilities(benchmark::State& state, const Args& arg) {
   MemoryProbe memory;
   rkhs::policy::SoftmaxPolicy pi(2, 4);
   for (int k = 0; k < steps; ++k) pi.AddStep(MakeExpansion(m, 100 + k), 0.5);
-  const Eigen::MatrixXd states = rkhs::MakeCartPoleLikeTransitions(batch, 9).states;
+  const Eigen::MatrixXd states = rkhs::testing::MakeCartPoleLikeTransitions(batch, 9).states;
   SetThreads(threads);
   for (auto _ : state) {
     Eigen::MatrixXd P = pi.Probabilities(states);
@@ -531,7 +531,7 @@ void BM_PolicyProbabilitiesAt(benchmark::State& state, const Args& arg) {
   MemoryProbe memory;
   rkhs::policy::SoftmaxPolicy pi(2, 4);
   for (int k = 0; k < steps; ++k) pi.AddStep(MakeExpansion(m, 100 + k), 0.5);
-  const Eigen::MatrixXd states = rkhs::MakeCartPoleLikeTransitions(batch, 9).states;
+  const Eigen::MatrixXd states = rkhs::testing::MakeCartPoleLikeTransitions(batch, 9).states;
   SetThreads(1);
   Eigen::VectorXd probs(2), s(4);
   for (auto _ : state) {

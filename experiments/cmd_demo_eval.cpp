@@ -6,9 +6,9 @@
 #include <iostream>
 
 #include "command.hpp"
-#include "rkhs/error.hpp"
-#include "rkhs/fixed_point_krr.hpp"
-#include "rkhs/synthetic_data.hpp"
+#include "rkhs/base/error.hpp"
+#include "rkhs/eval/fixed_point_krr.hpp"
+#include "testing/synthetic_data.hpp"
 
 namespace rkhs::cli {
 namespace {
@@ -24,9 +24,9 @@ struct DemoArgs {
 void RunDemo(const DemoArgs& args) {
   if (args.n < 10) throw Error(FieldValue("--n", args.n) + ": must be >= 10");
   if (args.threads > 0) omp_set_num_threads(args.threads);
-  const Transitions data = MakeCartPoleLikeTransitions(args.n, args.seed);
+  const base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(args.n, args.seed);
   if (!args.write_data.empty()) {
-    WriteTransitionsCsv(args.write_data, data);
+    base::WriteTransitionsCsv(args.write_data, data);
     std::printf("wrote %s\n", args.write_data.c_str());
   }
   std::printf("policy evaluation demo: %d CartPole-like transitions (d = 4, 2 actions), "

@@ -10,11 +10,12 @@
 #include <vector>
 
 #include "command.hpp"
-#include "rkhs/acrobot.hpp"
-#include "rkhs/bandit.hpp"
-#include "rkhs/cartpole.hpp"
-#include "rkhs/environment.hpp"
-#include "rkhs/error.hpp"
+#include "rkhs/envs/acrobot.hpp"
+#include "rkhs/envs/bandit.hpp"
+#include "rkhs/envs/cartpole.hpp"
+#include "rkhs/rl/environment.hpp"
+#include "rkhs/envs/registry.hpp"
+#include "rkhs/base/error.hpp"
 
 namespace rkhs::cli {
 namespace {
@@ -84,8 +85,8 @@ int RunTrace(const TraceArgs& args) {
   if (args.substeps < 0) throw Error(FieldValue("--substeps", args.substeps) + ": must be >= 0");
   std::string why;
   if (!options.IsValid(args.env, &why)) throw Error(why);
-  std::unique_ptr<envs::Environment> env = envs::MakeEnvironment(args.env, options);
-  const envs::EnvSpec& spec = env->spec();
+  std::unique_ptr<rl::Environment> env = envs::MakeEnvironment(args.env, options);
+  const rl::EnvSpec& spec = env->spec();
 
   const std::vector<std::string> state_items = SplitList(args.state, "--state");
   if (static_cast<int>(state_items.size()) != spec.state_dim) {
@@ -129,7 +130,7 @@ int RunTrace(const TraceArgs& args) {
   env->SetState(state);
   row(0, -1, state, env->Observation(), 0.0, false, false);
   for (std::size_t t = 0; t < actions.size(); ++t) {
-    const envs::StepResult r = env->Step(actions[t]);
+    const rl::StepResult r = env->Step(actions[t]);
     row(static_cast<int>(t) + 1, actions[t], env->state(), r.obs, r.reward, r.terminated,
         r.truncated);
     if (r.terminated) break;  // stepping stops after a terminal step
@@ -154,7 +155,7 @@ nlohmann::json Info(const std::string& name, const std::string& backend) {
   EnvOptions options;
   options.backend = backend;
   const auto env = envs::MakeEnvironment(name, options);
-  const envs::EnvSpec& spec = env->spec();
+  const rl::EnvSpec& spec = env->spec();
   nlohmann::json j;
   j["env"] = name;
   j["backend"] = backend;

@@ -8,9 +8,9 @@
 #include <nlohmann/json.hpp>
 
 #include "command.hpp"
-#include "rkhs/error.hpp"
-#include "rkhs/fixed_point_krr.hpp"
-#include "rkhs/transitions.hpp"
+#include "rkhs/base/error.hpp"
+#include "rkhs/eval/fixed_point_krr.hpp"
+#include "rkhs/base/transitions.hpp"
 
 namespace rkhs::cli {
 namespace {
@@ -40,7 +40,7 @@ void WriteJsonAtomically(const std::string& path, const nlohmann::json& j) {
 int RunFitQ(const FitQArgs& args) {
   if (args.threads < 0) throw Error(FieldValue("--threads", args.threads) + ": must be >= 0");
   if (args.threads > 0) omp_set_num_threads(args.threads);
-  const Transitions data = ReadTransitionsCsv(args.data);
+  const base::Transitions data = base::ReadTransitionsCsv(args.data);
 
   eval::FixedPointKrr::Options options;
   options.lambda = args.lambda;
@@ -89,7 +89,7 @@ int RunFitQ(const FitQArgs& args) {
   std::cout << summary.dump() << std::endl;
   if (!args.output.empty()) {
     nlohmann::json full = summary;
-    const KernelExpansion& q = krr.expansion();
+    const kernels::KernelExpansion& q = krr.expansion();
     full["num_centers"] = q.size();
     full["beta"] = std::vector<double>(q.coefficients.data(), q.coefficients.data() + q.size());
     if (report.converged) {

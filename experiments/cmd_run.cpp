@@ -6,9 +6,9 @@
 #include <iostream>
 
 #include "command.hpp"
-#include "ppo_experiment.hpp"
-#include "rkhs/error.hpp"
-#include "runner.hpp"
+#include "rkhs/experiments/ppo_experiment.hpp"
+#include "rkhs/base/error.hpp"
+#include "rkhs/experiments/runner.hpp"
 
 namespace rkhs::cli {
 namespace fs = std::filesystem;
@@ -31,8 +31,8 @@ struct RunArgs {
   bool print_defaults = false, no_progress = false;
 };
 
-void PrintSummary(const SweepResult& r, const std::vector<RunSpec>& runs, const fs::path& results) {
-  std::cout << "\n" << SummaryTable(r.summaries);
+void PrintSummary(const experiments::SweepResult& r, const std::vector<experiments::RunSpec>& runs, const fs::path& results) {
+  std::cout << "\n" << experiments::SummaryTable(r.summaries);
   std::cout << r.completed << " completed, " << r.skipped << " skipped (already complete), "
             << r.failed << " failed, of " << r.total << " runs in this shard\n";
   if (!runs.empty()) std::cout << "results: " << (results / runs.front().experiment).string() << "\n";
@@ -40,22 +40,22 @@ void PrintSummary(const SweepResult& r, const std::vector<RunSpec>& runs, const 
 
 int RunCommand(const RunArgs& args, bool sweep) {
   if (args.print_defaults) {
-    std::cout << PpoDefaultConfig();
+    std::cout << experiments::PpoDefaultConfig();
     return 0;
   }
   if (args.config.empty()) throw Error("CONFIG: a config file is required");
   if (args.threads < 0) throw Error(FieldValue("--threads", args.threads) + ": must be >= 0");
-  const ExperimentDriver driver = PpoExperimentDriver();
+  const experiments::ExperimentDriver driver = experiments::PpoExperimentDriver();
   toml::table config = LoadConfig(args.config);
   if (!sweep && config.contains("sweep")) {
     std::cerr << "rkhs run: ignoring the [sweep] table of " << args.config
               << " (use `rkhs sweep` to run it)\n";
     config.erase("sweep");
   }
-  const std::vector<RunSpec> runs = ExpandRuns(config, driver, args.set);
-  SweepOptions options;
+  const std::vector<experiments::RunSpec> runs = experiments::ExpandRuns(config, driver, args.set);
+  experiments::SweepOptions options;
   options.results = args.results;
-  options.shard = ParseShard(args.shard);
+  options.shard = experiments::ParseShard(args.shard);
   options.progress = !args.no_progress;
   if (sweep) {
     options.threads = args.threads > 0 ? args.threads : static_cast<int>(omp_get_num_procs());
@@ -63,7 +63,7 @@ int RunCommand(const RunArgs& args, bool sweep) {
     options.threads = 1;
     if (args.threads > 0) omp_set_num_threads(args.threads);
   }
-  const SweepResult r = RunSweep(runs, driver, options);
+  const experiments::SweepResult r = experiments::RunSweep(runs, driver, options);
   PrintSummary(r, runs, options.results);
   return r.failed == 0 ? 0 : 1;
 }
@@ -88,7 +88,7 @@ void AddRunOptions(CLI::App* cmd, const std::shared_ptr<RunArgs>& args, bool swe
 
 int PlotCommand(const std::string& dir, const std::string& x) {
   if (!fs::is_directory(dir)) throw Error("RESULTS_DIR = '" + dir + "': not a directory");
-  const std::string python = FindPlotPython();
+  const std::string python = experiments::FindPlotPython();
   const std::string script = std::string(RKHS_SOURCE_DIR) + "/experiments/plot/plot_results.py";
   if (!fs::exists(script)) throw Error("plot: script not found: " + script);
   const std::string cmd = "'" + python + "' '" + script + "' '" + dir + "' --x " + x;

@@ -5,7 +5,7 @@
 #include <iostream>
 
 #include "command.hpp"
-#include "rkhs/error.hpp"
+#include "rkhs/base/error.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app{"rkhs — kernel methods for reinforcement learning (rkhs-rl " RKHS_VERSION ")"};

@@ -1,24 +1,41 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
-# One test executable per file: tests/<module>_test.cpp. Files named *_slow_test.cpp get
-# the CTest label "slow" (statistical learning tests) and are excluded from the default run
-# with `ctest -LE slow`.
-file(GLOB RKHS_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
-foreach(src IN LISTS RKHS_TEST_SOURCES)
-  get_filename_component(name ${src} NAME_WE)
-  add_executable(${name} ${src})
-  target_link_libraries(${name} PRIVATE rkhs_core GTest::gtest GTest::gtest_main)
-  if(TARGET rkhs_envs)
-    target_link_libraries(${name} PRIVATE rkhs_envs)
-  endif()
-  if(name MATCHES "^experiments_" AND TARGET rkhs_experiments)
-    target_link_libraries(${name} PRIVATE rkhs_experiments)
-  endif()
+# Tests by module: tests/<m>/<file>_test.cpp becomes the executable <m>_<file>_test, linked to
+# its module rkhs_<m> and the shared fixtures (tests/testing) only. CTest names carry the
+# executable as prefix. Files named *_slow_test.cpp get the CTest label "slow" (statistical
+# learning tests), excluded from the default run with `ctest -LE slow`.
+function(rkhs_add_test module file)
+  get_filename_component(stem ${file} NAME_WE)
+  set(name ${module}_${stem})
+  add_executable(${name} ${module}/${file})
+  target_link_libraries(${name} PRIVATE rkhs_${module} rkhs_testing rkhs_private_options
+                                        GTest::gtest GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE RKHS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-                                              RKHS_BINARY_DIR="${PROJECT_BINARY_DIR}")
-  if(name MATCHES "_slow_test$")
+                                             RKHS_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  if(stem MATCHES "_slow_test$")
     gtest_discover_tests(${name} TEST_PREFIX "${name}." PROPERTIES LABELS slow DISCOVERY_TIMEOUT 60)
   else()
     gtest_discover_tests(${name} TEST_PREFIX "${name}." DISCOVERY_TIMEOUT 60)
   endif()
-endforeach()
+endfunction()
+
+rkhs_add_test(base transitions_test.cpp)
+rkhs_add_test(kernels kernels_test.cpp)
+rkhs_add_test(eval fixed_point_krr_test.cpp)
+rkhs_add_test(rl rollout_test.cpp)
+rkhs_add_test(envs cartpole_test.cpp)
+rkhs_add_test(envs acrobot_test.cpp)
+rkhs_add_test(envs conformance_test.cpp)
+rkhs_add_test(tabular mdp_test.cpp)
+rkhs_add_test(policy softmax_policy_test.cpp)
+rkhs_add_test(policy rkhs_ppo_test.cpp)
+rkhs_add_test(policy rkhs_ppo_slow_test.cpp)
+if(RKHS_BUILD_EXPERIMENTS)
+  rkhs_add_test(experiments runner_test.cpp)
+  rkhs_add_test(experiments ppo_experiment_test.cpp)
+endif()
+
+# The layering rule of src/modules.txt, checked on every include of include/ and src/.
+find_package(Python3 COMPONENTS Interpreter REQUIRED)
+add_test(NAME layering COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/layering_test.py
+                               ${PROJECT_SOURCE_DIR})

@@ -1,0 +1,46 @@
+// rkhs/transitions.hpp — a data set of transitions (s, a, r, s', done[, a'][, pi(.|s')]) and its
+// CSV format (INTERFACES.md "Transitions CSV").
+#pragma once
+
+#include <Eigen/Dense>
+#include <string>
+
+namespace rkhs::base {
+
+/// n transitions of a d-dimensional state and A discrete actions. Row i of every matrix and
+/// entry i of every vector belong to transition i.
+struct Transitions {
+  Eigen::MatrixXd states;       ///< n x d, s_i
+  Eigen::VectorXi actions;      ///< n, a_i in [0, num_actions)
+  Eigen::VectorXd rewards;      ///< n, r_i
+  Eigen::MatrixXd next_states;  ///< n x d, s'_i
+  /// n, 1 if s'_i is a true terminal state (time-limit truncation is 0 and still bootstraps).
+  Eigen::VectorXd done;
+  /// Optional (size 0 or n): sampled next action a'_i ~ pi(. | s'_i), for the sampled form.
+  Eigen::VectorXi next_actions;
+  /// Optional (0 x 0 or n x num_actions): pi(a | s'_i), for the expected form; rows sum to 1.
+  Eigen::MatrixXd next_action_probs;
+  /// Number of discrete actions A >= 1.
+  int num_actions = 1;
+
+  Eigen::Index size() const { return states.rows(); }
+  Eigen::Index dim() const { return states.cols(); }
+  bool has_next_actions() const { return next_actions.size() > 0; }
+  bool has_next_action_probs() const { return next_action_probs.size() > 0; }
+
+  /// Throws rkhs::Error naming the field (and the transition index) on empty data, mismatched
+  /// sizes, non-finite numbers, actions out of range, done not in {0, 1}, or probability rows that
+  /// are negative or do not sum to 1 within 1e-9.
+  void Validate() const;
+};
+
+/// Reads INTERFACES.md's transitions CSV. num_actions is the number of pi columns if present,
+/// else 1 + the largest action (or next action) seen. Throws rkhs::Error naming the file and
+/// line on malformed input, and validates the result.
+Transitions ReadTransitionsCsv(const std::string& path);
+
+/// Writes the CSV (17 significant digits), including the optional columns that are present.
+/// Writes to PATH.tmp and renames, so no half-written file is left behind.
+void WriteTransitionsCsv(const std::string& path, const Transitions& data);
+
+}  // namespace rkhs::base

@@ -1,0 +1,74 @@
+// rkhs/bandit.hpp — the K-armed Bernoulli bandit of the seed's experiments (004: 5 arms), as a
+// one-step episodic environment: every Step pulls an arm, pays 1 with the arm's success
+// probability (else 0) and terminates. The observation is a constant vector of ones (the seed's
+// "dummy state"), so a state-action kernel sees one state.
+#pragma once
+
+#include <Eigen/Dense>
+#include <cstdint>
+#include <memory>
+#include <random>
+#include <vector>
+
+#include "rkhs/rl/environment.hpp"
+
+namespace rkhs::envs {
+
+class BernoulliBandit final : public rl::Environment {
+ public:
+  struct Options {
+    /// Number of arms K >= 2. Default 5 (the seed's experiment).
+    int num_arms = 5;
+    /// Success probabilities (size K, each in [0, 1]); empty: drawn U[0, 1) from
+    /// probability_seed (an independent stream from the rewards' Reset seed).
+    std::vector<double> probabilities;
+    std::uint64_t probability_seed = 0;
+    /// Length of the all-ones observation. Default 1.
+    int obs_dim = 1;
+    bool IsValid(std::string* why) const;
+  };
+
+  BernoulliBandit() : BernoulliBandit(Options{}) {}
+  /// Throws rkhs::Error if options are invalid.
+  explicit BernoulliBandit(Options options);
+
+  const rl::EnvSpec& spec() const override { return spec_; }
+  /// Reseeds the reward generator (the probabilities do not change).
+  Eigen::VectorXd Reset(std::uint64_t seed) override;
+  Eigen::VectorXd Reset() override;
+  /// Pulls arm `action`: reward 1 with probability p[action] (one uniform draw u, reward
+  /// [u < p]), terminated = true.
+  rl::StepOutcome StepInto(int action, Eigen::Ref<Eigen::VectorXd> obs) override;
+  /// The bandit has no physical state: an empty vector.
+  Eigen::VectorXd state() const override { return Eigen::VectorXd(); }
+  /// Accepts only an empty state; starts a new (one-step) episode.
+  void SetState(const Eigen::Ref<const Eigen::VectorXd>& state) override;
+  Eigen::VectorXd Observation() const override;
+  std::unique_ptr<rl::Environment> Clone() const override;
+
+  const Eigen::VectorXd& probabilities() const { return probabilities_; }
+  /// argmax_a p[a] (the lowest index on ties).
+  int optimal_arm() const { return optimal_arm_; }
+  /// max_a p[a].
+  double optimal_value() const { return probabilities_(optimal_arm_); }
+  /// Expected per-step regret of pulling `arm`: p* - p[arm]. Throws for an arm out of range.
+  double Regret(int arm) const;
+  /// Expected regret of the last pull and the sum over all pulls since construction.
+  double last_regret() const { return last_regret_; }
+  double cumulative_regret() const { return cumulative_regret_; }
+  std::int64_t pulls() const { return pulls_; }
+
+ private:
+  Options options_;
+  rl::EnvSpec spec_;
+  Eigen::VectorXd probabilities_;
+  int optimal_arm_ = 0;
+  std::mt19937_64 rng_;
+  bool ready_ = false;
+  bool terminated_ = false;
+  double last_regret_ = 0.0;
+  double cumulative_regret_ = 0.0;
+  std::int64_t pulls_ = 0;
+};
+
+}  // namespace rkhs::envs

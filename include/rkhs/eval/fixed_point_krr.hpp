@@ -1,0 +1,186 @@
+// rkhs/fixed_point_krr.hpp — policy evaluation by fixed-point kernel ridge regression
+// (DESIGN.md section 3; seed 004, "Representer theorem for the Bellman equation").
+//
+// Data: n transitions (s_i, a_i, r_i, s'_i, done_i[, a'_i][, pi(.|s'_i)]), w_i = (s_i, a_i).
+//   K_ij = k(w_i, w_j)
+//   C_ij = (1 - done_i) k((s'_i, a'_i), w_j)                        sampled next action
+//   C_ij = (1 - done_i) sum_a pi(a|s'_i) k((s'_i, a), w_j)           expected next action
+//   beta* = (K + lambda n I - gamma C)^{-1} r,   Q_hat(w) = sum_j beta_j k(w, w_j)
+// The system matrix is not symmetric. Solvers:
+//   lu         Eigen partial-pivot LU of the dense system (the reference)
+//   kgd        kernel gradient descent / batch kernel TD:
+//              beta_{t+1} = (1 - alpha) beta_t - eta (K beta_t - gamma C beta_t - r),
+//              alpha = lambda n eta (so its fixed point is beta*), eta = 1/n by default
+//              (the seed's "+ eta" is a sign typo; DESIGN.md). Refuses to iterate when the
+//              estimated spectral radius of I - (alpha I + eta (K - gamma C)) is >= 1.
+//              Estimate: power iteration on that matrix from a seeded Gaussian vector; rho ~
+//              geometric mean of the growth factors |B x_k| over the second half of
+//              kgd_power_iterations steps. The matrix is not symmetric and its dominant
+//              eigenvalues may be a complex pair, where the iterate does not converge but the
+//              growth rate still tends to rho (Gelfand's formula). Eigenvalues near the unit
+//              circle converge slowly and rho may be underestimated, so the iteration also
+//              stops ("diverged", converged = false) when its residual exceeds 1e4 ||r||.
+//   gmres      restarted GMRES; dense or matrix-free (kernel rows computed on the fly)
+//   bicgstab   BiCGSTAB; dense or matrix-free
+//   sparse-lu  SuiteSparse UMFPACK on the sparse system of a compactly supported (Wendland)
+//              kernel, or of a k-nearest-neighbour sparsified Gram; the symbolic analysis is
+//              reused across refits with the same sparsity pattern
+//   nystrom    m landmarks z_l; Q restricted to their span (the kernel-LSTD form):
+//              (Phi^T (Phi - gamma Phi') + lambda n K_zz) alpha = Phi^T r,
+//              Phi = k(w_i, z_l), Phi' = next-state features; equals lu when m = n.
+//              Landmarks are training pairs, m_a per action in proportion to the action counts
+//              (uniform without replacement, or k-means++ in the kernel's scaled coordinates).
+//              Phi and Phi' are formed in row chunks and reduced by GEMM, never stored whole.
+//
+// Internally the transitions are sorted by action, so K is block-diagonal and only its diagonal
+// blocks are computed; coefficients are reported in the input order. Memory: lu holds two n x n
+// matrices (the system and its LU factors), kgd/gmres/bicgstab one, all reused across refits
+// of the same n; matrix-free and sparse-lu O(n (d + A)) plus their own storage (1 MiB per thread
+// of kernel tiles; the sparse matrix and its factors); nystrom O(n (d + A) + 16 m^2).
+// Results do not depend on the number of OpenMP threads (fixed chunks for every reduction),
+// up to Eigen's dense LU, whose blocking may depend on the thread count (round-off level).
+#pragma once
+
+#include <Eigen/Dense>
+#include <cstdint>
+#include <limits>
+#include <memory>
+#include <string>
+#include <string_view>
+
+#include "rkhs/kernels/kernel_expansion.hpp"
+#include "rkhs/kernels/state_action_kernel.hpp"
+#include "rkhs/base/transitions.hpp"
+
+namespace rkhs::eval {
+
+enum class NextActionForm { kSampled, kExpected };
+enum class SolverType { kDenseLu, kKernelGd, kGmres, kBicgstab, kSparseLu, kNystrom };
+enum class LandmarkSelection { kUniform, kKMeansPlusPlus };
+
+/// "sampled" | "expected"; throws rkhs::Error naming `field` otherwise.
+NextActionForm ParseNextActionForm(std::string_view name, std::string_view field = "next-action");
+/// "lu" | "kgd" | "gmres" | "bicgstab" | "sparse-lu" | "nystrom".
+SolverType ParseSolverType(std::string_view name, std::string_view field = "solver");
+std::string_view SolverTypeName(SolverType type);
+/// "uniform" | "kmeans++".
+LandmarkSelection ParseLandmarkSelection(std::string_view name,
+                                         std::string_view field = "landmark-selection");
+
+/// What a solve did. `converged` says whether beta is usable; `message` says why not.
+struct SolveReport {
+  std::string solver;
+  int iterations = 0;  ///< iterations (matrix-vector products for Krylov); 0 for direct solvers
+  /// ||r - A beta|| / ||r|| of the system actually solved (the projected m x m one for nystrom).
+  double relative_residual = std::numeric_limits<double>::quiet_NaN();
+  double seconds = 0.0;           ///< wall time of the whole Fit (assembly + solve)
+  double assembly_seconds = 0.0;  ///< of which: kernel/system assembly
+  bool converged = false;
+  std::string message;
+  /// Estimate of the 1-norm condition number of the system (direct solvers), 0 if not estimated.
+  double condition_estimate = 0.0;
+  /// kgd: the estimated spectral radius of its iteration matrix; 0 otherwise.
+  double spectral_radius = 0.0;
+  Eigen::Index nonzeros = 0;  ///< sparse-lu: nonzeros of the system matrix
+  /// kgd: the step eta actually used (after kgd_auto_eta); 0 otherwise.
+  double eta = 0.0;
+  /// nystrom: the number of landmarks m actually used (min(landmarks, n)); 0 otherwise.
+  Eigen::Index landmarks = 0;
+  /// sparse-lu: true if UMFPACK's symbolic analysis of the previous Fit was reused (same n and
+  /// sparsity pattern); the message says so too.
+  bool symbolic_reused = false;
+  /// Kernel evaluations k(x, y) performed (assembly plus, matrix-free, every product); for
+  /// throughput figures.
+  double kernel_evaluations = 0.0;
+
+  /// One line: solver, converged, iterations, residual, time, message.
+  std::string BriefReport() const;
+};
+
+class FixedPointKrr {
+ public:
+  struct Options {
+    /// Ridge lambda >= 0; the system is K + lambda n I - gamma C. Default 1e-3: with unit-scale
+    /// rewards it keeps cond(system) moderate (DESIGN.md: 1e8 at lambda n = 1e-3).
+    double lambda = 1e-3;
+    /// Discount gamma in [0, 1). Default 0.99, the usual control setting.
+    double gamma = 0.99;
+    /// Next-action form of C. Default expected (lower variance); needs next_action_probs.
+    NextActionForm next_action = NextActionForm::kExpected;
+    SolverType solver = SolverType::kDenseLu;
+    /// Standardize states (fit on the training states, applied to s, s' and query points).
+    bool standardize = false;
+    /// Iterative solvers: stop when ||r - A beta|| <= tolerance ||r||. Default 1e-10 (well below
+    /// the statistical error, and reachable in double precision for cond up to ~1e5).
+    double tolerance = 1e-10;
+    /// Iteration cap; 0 picks a solver default. krylov: 1000 matrix-vector products. kgd:
+    /// T = ceil(c log n) with c = (2 / alpha) max(3, log(1/tolerance) / log n), alpha =
+    /// lambda n eta: the ridge-regularized modes contract by (1 - alpha) per step, so T steps
+    /// shrink them below both n^-3 (under the O(1/n) statistical error) and the tolerance, with
+    /// a factor 2 for the slower modes that gamma C adds. Clamped to [1000, 100000]; 100000 when
+    /// lambda = 0.
+    int max_iterations = 0;
+    /// kgd step eta > 0; 0 means 1/n (the theory's choice).
+    double eta = 0.0;
+    /// kgd: when the requested eta diverges, pick a safe one (eta = 1 / |mu|_max(A), estimated by
+    /// power iteration) instead of refusing. Default false: fail loudly with the estimated
+    /// spectral radius and the suggested eta.
+    bool kgd_auto_eta = false;
+    /// kgd: power-iteration steps for the spectral-radius estimate (each one product with A).
+    /// Default 50: enough to expose a step that diverges (rho well above 1) in a few dozen
+    /// steps; near-ties with 1 are caught by the residual watch during the iteration.
+    int kgd_power_iterations = 50;
+    /// Direct solvers (lu, sparse-lu, nystrom): report converged = false when the estimated
+    /// condition number exceeds this. Default 1e12: beyond it the coefficients carry relative
+    /// errors up to cond * 2.2e-16 ~ 1e-4 and are not trustworthy.
+    double max_condition = 1e12;
+    /// Krylov: apply the system matrix without storing it (O(n d) memory).
+    bool matrix_free = false;
+    /// GMRES restart length. Default 50.
+    int gmres_restart = 50;
+    /// sparse-lu with a non-compact kernel: keep the k nearest neighbours per row (0: the kernel
+    /// must have compact support).
+    int sparse_neighbors = 0;
+    /// nystrom: number of landmarks m >= 1 (capped at n). Default 1000.
+    int landmarks = 1000;
+    LandmarkSelection landmark_selection = LandmarkSelection::kKMeansPlusPlus;
+    /// Seed of the landmark selection and of kgd's power-iteration start vector.
+    std::uint64_t seed = 0;
+
+    bool IsValid(std::string* why) const;
+  };
+
+  FixedPointKrr();
+  /// Throws rkhs::Error if the options are invalid.
+  explicit FixedPointKrr(Options options);
+  ~FixedPointKrr();
+  FixedPointKrr(FixedPointKrr&&) noexcept;
+  FixedPointKrr& operator=(FixedPointKrr&&) noexcept;
+
+  const Options& options() const { return options_; }
+
+  /// Fits Q_hat on `data`. Throws rkhs::Error on invalid input (empty data, NaN, dimension or
+  /// action-count mismatch, missing next_actions / next_action_probs for the chosen form).
+  /// Numerical failure (divergence, singular system, no convergence) is reported with
+  /// converged = false and a message; the coefficients are then not usable.
+  SolveReport Fit(const base::Transitions& data, const kernels::StateActionKernel& kernel);
+
+  /// Q_hat(s_i, a_i) at raw states. Requires a converged Fit.
+  Eigen::VectorXd Predict(const Eigen::Ref<const Eigen::MatrixXd>& states,
+                          const Eigen::Ref<const Eigen::VectorXi>& actions) const;
+  /// Q_hat(s_i, a) for every action: n x A.
+  Eigen::MatrixXd PredictAllActions(const Eigen::Ref<const Eigen::MatrixXd>& states) const;
+
+  /// Q_hat as a kernel expansion (centres = training pairs, or the landmarks for nystrom).
+  const kernels::KernelExpansion& expansion() const { return expansion_; }
+  const SolveReport& report() const { return report_; }
+
+ private:
+  struct Workspace;  // n x n buffers reused across refits, UMFPACK symbolic analysis
+  Options options_;
+  kernels::KernelExpansion expansion_;
+  SolveReport report_;
+  std::unique_ptr<Workspace> workspace_;
+};
+
+}  // namespace rkhs::eval

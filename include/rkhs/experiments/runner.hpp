@@ -1,0 +1,88 @@
+// experiments/runner.hpp — results folders, sweeps, shards and resume for `rkhs run` / `rkhs sweep`
+// (DESIGN.md section 8, INTERFACES.md "Results folder").
+//
+// A config is a TOML table. Its optional [sweep] table maps dotted keys of the config to lists of
+// values ("schedule.power" = [0.2, 0.5, 1.5]; the key `seed` is short for "experiment.seed"); the
+// sweep is their Cartesian product. Every run writes results/<experiment>/<run-id>/ with the
+// resolved config.toml, metrics.csv and summary.json, built under a temporary name and renamed
+// when complete, so a killed sweep restarted redoes only the unfinished runs.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <toml++/toml.h>
+#include <vector>
+
+namespace rkhs::experiments {
+
+/// What the runner needs from an experiment kind (e.g. RKHS-PPO): resolving a config (strict
+/// keys, defaults filled in, values validated) and executing one resolved run.
+struct ExperimentDriver {
+  /// Returns the resolved config; throws rkhs::Error naming the key and value on a bad config.
+  std::function<toml::table(const toml::table& config)> resolve;
+  /// Executes one run, writing metrics.csv into `run_dir`; returns the run's summary fields
+  /// (final_mean_return, steps_to_threshold, env_steps, ...). Throws on failure.
+  std::function<nlohmann::json(const toml::table& resolved, const std::filesystem::path& run_dir)>
+      execute;
+};
+
+/// One run of a sweep.
+struct RunSpec {
+  std::string experiment;   ///< experiment.name
+  std::string run_id;       ///< folder name, e.g. "schedule_power-0.5_seed-3"
+  nlohmann::json params;    ///< the swept values, e.g. {"schedule_power": 0.5, "seed": 3}
+  toml::table config;       ///< the resolved config of this run
+  std::uint64_t seed = 0;
+};
+
+/// Expands [sweep] into runs (deterministic order: keys sorted, last key fastest), resolving each
+/// with the driver (so every bad value is reported before any run starts). Without [sweep],
+/// returns the single run of the config. `overrides` ("key=value" strings, TOML values) apply
+/// to every run; a swept key that is overridden is no longer swept.
+std::vector<RunSpec> ExpandRuns(const toml::table& config, const ExperimentDriver& driver,
+                                const std::vector<std::string>& overrides = {});
+
+/// "i/N" (0 <= i < N): run j belongs to shard j mod N.
+struct Shard {
+  int index = 0;
+  int count = 1;
+};
+Shard ParseShard(const std::string& text);
+
+struct SweepOptions {
+  std::filesystem::path results = "results";
+  int threads = 1;     ///< runs executed concurrently (each single-threaded inside)
+  Shard shard;
+  bool progress = true;  ///< a progress line on stderr when it is a terminal
+};
+
+struct SweepResult {
+  int total = 0, skipped = 0, completed = 0, failed = 0;
+  std::vector<nlohmann::json> summaries;  ///< summary.json of every run of this shard
+};
+
+/// Runs (or skips, when results/<experiment>/<run-id>/summary.json says complete) every run of
+/// the shard.
+SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& driver,
+                     const SweepOptions& options);
+
+/// Per parameter setting (seeds pooled), as a text table: mean +- std of final_mean_return, the
+/// runs that reached the threshold, the median steps_to_threshold, steps_stays_solved and
+/// wall_seconds_to_threshold over those runs (bandits: average reward and optimal-arm fraction).
+std::string SummaryTable(const std::vector<nlohmann::json>& summaries);
+
+/// TOML text of a config: scalars before sub-tables, floats in their shortest round-trip form
+/// (0.99, not 0.98999999999999999), so resolved configs read like hand-written ones.
+std::string FormatToml(const toml::table& table);
+
+/// The git commit of the source tree the program was built from, or "unknown".
+std::string GitCommit();
+
+/// Finds a Python interpreter that imports matplotlib ($RKHS_PYTHON, python3 on PATH,
+/// /usr/bin/python3); throws rkhs::Error saying what to install if none does.
+std::string FindPlotPython();
+
+}  // namespace rkhs::experiments

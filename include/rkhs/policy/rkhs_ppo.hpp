@@ -1,0 +1,203 @@
+// rkhs/rkhs_ppo.hpp — RKHS-PPO: KL-regularized policy iteration with fixed-point KRR policy
+// evaluation (DESIGN.md section 4; seed 004, "Policy update" and the CartPole / Acrobot / bandit
+// experiments).
+//
+//   for k = 1, 2, ...:
+//     roll out pi_k for n_k transitions (episodes continue across iterations by default;
+//       done_i = 1 only for a true terminal state, a time-limit truncation bootstraps), recording
+//       pi_k(. | s'_i) for the expected next-action form and a sampled a'_i ~ pi_k(. | s'_i)
+//     fit Q_hat_k by fixed-point KRR (rkhs::eval::FixedPointKrr, any solver)
+//     Delta_k from the step schedule (power, constant, or KL-targeted on the batch's states)
+//     f_{k+1} = f_k + Delta_k Q_hat_k                  (pi_{k+1} ∝ pi_k exp(Delta_k Q_hat_k))
+//     record INTERFACES.md's metrics (IterationSummary), evaluate pi_{k+1} every eval_every
+//       iterations on eval_episodes separate seeded episodes, call the callbacks
+//
+// Bandits use the same loop: a one-step episodic environment with a constant observation and
+// the delta kernel (Q_hat is then a ridge-shrunk mean reward per arm).
+//
+// Determinism: Options::seed fixes every stream (training episode seeds, the policy's sampling,
+// the dictionary choice, evaluation episodes), each derived from it by SplitMix64 mixing.
+// Results do not depend on the number of OpenMP threads.
+//
+// The trainer uses only the rkhs::rl::Environment interface (spec, Reset, StepInto, Clone),
+// so rkhs::core does not depend on rkhs::envs: build the environment with
+// envs::MakeEnvironment and pass it to Train.
+#pragma once
+
+#include <cstdint>
+#include <limits>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+#include "rkhs/rl/environment.hpp"
+#include "rkhs/eval/fixed_point_krr.hpp"
+#include "rkhs/kernels/kernels.hpp"
+#include "rkhs/policy/softmax_policy.hpp"
+#include "rkhs/policy/step_schedule.hpp"
+#include "rkhs/policy/training_callbacks.hpp"
+
+namespace rkhs::policy {
+
+/// How Q_hat's state coordinates are standardized.
+enum class Standardization {
+  kPerBatch,    ///< fit on each iteration's states (the NumPy prototype; ||f||_H approximate)
+  kFirstBatch,  ///< fit on the first iteration's states, then frozen (one RKHS: exact ||f||_H)
+  kNone,        ///< raw states
+};
+/// "per-batch" | "first-batch" | "none".
+Standardization ParseStandardization(std::string_view name, std::string_view field = "standardize");
+std::string_view StandardizationName(Standardization s);
+
+enum class TrainingStatus {
+  kCompleted,  ///< ran max_iterations or spent max_env_steps
+  kStopped,    ///< a callback stopped it (early stop, time limit); the result is usable
+  kFailed,     ///< numerical failure (Q solve, non-finite values); see message
+};
+std::string_view TrainingStatusName(TrainingStatus status);
+
+/// What a training run did.
+struct Summary {
+  TrainingStatus status = TrainingStatus::kCompleted;
+  std::string message;
+  std::vector<IterationSummary> iterations;  ///< one record per completed iteration
+  std::int64_t env_steps = 0;                ///< training transitions collected
+  double wall_seconds = 0.0;                 ///< whole Train call, evaluation included [s]
+  double eval_seconds = 0.0;                 ///< of which: evaluation episodes [s]
+  /// The return threshold used (Options::return_threshold or the environment's
+  /// reward_threshold); NaN if none.
+  double threshold = std::numeric_limits<double>::quiet_NaN();
+  /// First iteration whose training mean_return >= threshold, and env_steps at its end.
+  std::optional<int> iteration_to_threshold;
+  std::optional<std::int64_t> steps_to_threshold;
+  /// First iteration k such that every iteration >= k with a mean_return has it >= threshold
+  /// (iterations without finished episodes are skipped), and env_steps at the end of k.
+  std::optional<int> stays_solved_from_iteration;
+  std::optional<std::int64_t> steps_stays_solved;
+  /// Mean return of the last (up to) 10 finished training episodes; NaN if none finished.
+  double final_mean_return = std::numeric_limits<double>::quiet_NaN();
+  std::int64_t episodes_finished = 0;
+
+  /// True unless the run failed (a stopped run is usable).
+  bool usable() const { return status != TrainingStatus::kFailed; }
+  /// One line: status, iterations, steps, time, final return, steps to threshold.
+  std::string BriefReport() const;
+  /// Several lines: the brief report and a compact table of the iterations.
+  std::string FullReport() const;
+};
+
+class RkhsPpo {
+ public:
+  struct Options {
+    // ---- budget ----
+    /// Iterations K >= 1. Default 50 (CartPole needs ~10 with the defaults).
+    int max_iterations = 50;
+    /// Stop once this many transitions were collected (the last batch is cut to fit);
+    /// 0 = no limit. Default 0.
+    std::int64_t max_env_steps = 0;
+
+    // ---- schedules ----
+    /// Delta_k. Default c k^{-p} with c = 0.3, p = 0.5 (the prototype's setting).
+    StepSchedule::Options step;
+    /// n_k. Default constant 1000 (the prototype's setting).
+    SampleSchedule::Options samples;
+
+    // ---- policy evaluation ----
+    /// State kernel k_S of k((s, a), (s', a')) = k_S(s, s') [a == a']. Default Gaussian with unit
+    /// length scale on standardized states (the prototype's setting).
+    kernels::KernelParams kernel;
+    /// Fixed-point KRR. Defaults set here: lambda = 1e-4 (the prototype's), gamma = 0.99,
+    /// expected next-action form, dense LU. Its `standardize` field is ignored: use
+    /// `standardize` below.
+    eval::FixedPointKrr::Options krr = DefaultKrrOptions();
+    /// Default per-batch (the prototype's).
+    Standardization standardize = Standardization::kPerBatch;
+    /// A Q solve that does not converge ends training with status kFailed (true) or is skipped
+    /// (false: Delta_k = 0 for that iteration, recorded with q_solver_converged = 0). Default
+    /// true: a failed solve is not silently absorbed.
+    bool stop_on_solver_failure = true;
+
+    // ---- policy representation ----
+    /// Default exact (every term kept).
+    SoftmaxPolicy::Options policy;
+    /// dictionary representation: m dictionary states, drawn uniformly without replacement
+    /// from the first iteration's states (all if fewer). Default 500 (evaluation cost m A per
+    /// state; ~1e-3 sup compression error on CartPole, see the report).
+    int dictionary_size = 500;
+
+    // ---- rollouts ----
+    /// Keep the episode in progress across iterations (true) or start every iteration with a
+    /// fresh episode (false; the unfinished episode is dropped). Default true (the prototype).
+    bool continue_episodes = true;
+
+    // ---- evaluation ----
+    /// Evaluate pi_{k+1} every eval_every iterations (and at the last one); 0 = never.
+    /// Default 5: evaluation costs as much as a rollout per episode.
+    int eval_every = 5;
+    /// Episodes per evaluation (>= 1), with the same seeds every time (common random numbers,
+    /// so evaluations of successive policies are comparable). Default 5.
+    int eval_episodes = 5;
+    /// Evaluate the greedy policy argmax_a f(s, a) instead of sampling. Default false.
+    bool eval_greedy = false;
+    /// Evaluation episodes are cut after this many steps when the environment has no time
+    /// limit of its own (spec().max_episode_steps == 0). Default 100000.
+    int eval_max_episode_steps = 100000;
+
+    // ---- bookkeeping ----
+    /// Return threshold for steps-to-threshold; NaN uses the environment's reward_threshold
+    /// (CartPole 475, Acrobot -100, none for the bandit). Default NaN.
+    double return_threshold = std::numeric_limits<double>::quiet_NaN();
+    /// Seed of every random stream. Default 0.
+    std::uint64_t seed = 0;
+
+    /// True if every field is valid; otherwise false with a message naming the field.
+    bool IsValid(std::string* why) const;
+
+    /// Sets a field by name from its text value (the runner's TOML keys); throws rkhs::Error
+    /// naming the key and value for an unknown key or a malformed value. Keys: see Keys().
+    void Set(std::string_view key, std::string_view value);
+    /// Every key Set accepts, in a fixed order.
+    static std::vector<std::string> Keys();
+    /// (key, value) for every key, values formatted so that Set reads them back exactly.
+    std::vector<std::pair<std::string, std::string>> ToKeyValues() const;
+
+    static eval::FixedPointKrr::Options DefaultKrrOptions();
+  };
+
+  RkhsPpo();
+  /// Throws rkhs::Error if the options are invalid.
+  explicit RkhsPpo(Options options);
+  ~RkhsPpo();
+  RkhsPpo(RkhsPpo&&) noexcept;
+  RkhsPpo& operator=(RkhsPpo&&) noexcept;
+
+  const Options& options() const { return options_; }
+
+  /// Attaches an observer (not owned; it must outlive Train). Called in the order added.
+  void AddCallback(IterationCallback* callback);
+
+  /// Trains from the uniform policy on clones of `environment` (one for training, fresh clones
+  /// for evaluation). Throws rkhs::Error for an environment that does not fit the options
+  /// (e.g. no actions); numerical failure is reported in the Summary.
+  Summary Train(const rl::Environment& environment);
+
+  /// The policy after Train (the uniform policy before).
+  const SoftmaxPolicy& policy() const;
+
+  /// Mean return of `policy` over `episodes` episodes of clones of `environment`, episode j
+  /// reset with seed SplitMix-derived from (seed, j) and actions sampled with its own stream
+  /// (or greedy). Cut at max_steps per episode when the environment has no time limit.
+  static double Evaluate(const SoftmaxPolicy& policy, const rl::Environment& environment,
+                         int episodes, std::uint64_t seed, bool greedy, int max_steps = 100000);
+
+ private:
+  struct State;
+  Options options_;
+  std::vector<IterationCallback*> callbacks_;
+  std::unique_ptr<State> state_;
+};
+
+}  // namespace rkhs::policy

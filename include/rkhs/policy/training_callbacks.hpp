@@ -1,0 +1,120 @@
+// rkhs/training_callbacks.hpp — per-iteration records of RKHS-PPO and the observers attached to a
+// training run (STYLE.md point 6; ensmallen's callbacks): a CSV logger writing INTERFACES.md's
+// metrics columns, an early stop at a return threshold, and a wall-time limit.
+#pragma once
+
+#include <cstdint>
+#include <fstream>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "rkhs/base/transitions.hpp"
+
+namespace rkhs::policy {
+
+/// One iteration k of RKHS-PPO: roll out pi_k, fit Q_hat_k, step to pi_{k+1}. One row of
+/// metrics.csv. NaN marks a value that does not exist for this iteration.
+struct IterationSummary {
+  int iteration = 0;           ///< k, from 1
+  std::int64_t env_steps = 0;  ///< training transitions collected so far (after this rollout)
+  double wall_seconds = 0.0;   ///< since Train started, including evaluation [s]
+  double step_size = 0.0;      ///< Delta_k
+  /// Mean undiscounted return of the training episodes that ended during this iteration's
+  /// rollout (an episode begun in an earlier iteration counts whole); NaN if none ended.
+  double mean_return = std::numeric_limits<double>::quiet_NaN();
+  /// Mean return of pi_{k+1} (the policy this iteration produced) on the evaluation episodes;
+  /// NaN on iterations without evaluation.
+  double eval_return = std::numeric_limits<double>::quiet_NaN();
+  double kl = 0.0;                ///< mean over the iteration's states of KL(pi_{k+1} || pi_k)
+  double policy_rkhs_norm = 0.0;  ///< ||f_{k+1}||_H (see SoftmaxPolicy)
+  int q_solver_iterations = 0;    ///< SolveReport::iterations of the Q fit
+  double q_relative_residual = std::numeric_limits<double>::quiet_NaN();
+  bool q_solver_converged = false;
+  int episodes_finished = 0;     ///< training episodes that ended during this iteration
+  std::int64_t num_centers = 0;  ///< centres stored in f_{k+1}
+  int samples = 0;               ///< n_k, transitions collected this iteration
+  double mean_reward = 0.0;      ///< mean reward per transition of this rollout (bandit: per pull)
+  double policy_entropy = 0.0;   ///< mean over the iteration's states of H(pi_k(. | s)) [nats]
+  double policy_rkhs_norm_bound = 0.0;  ///< sum_k |Delta_k| ||Q_hat_k||, see SoftmaxPolicy
+  double compression_sup_error = 0.0;   ///< PolicyStepReport::sup_error of this step
+  double q_seconds = 0.0;               ///< the Q fit [s]
+  double rollout_seconds = 0.0;         ///< the rollout [s]
+  double eval_seconds = 0.0;            ///< the evaluation episodes of this iteration [s]
+  /// Actions taken in this rollout, per action (a bandit's arm pulls).
+  std::vector<std::int64_t> action_counts;
+};
+
+enum class CallbackAction { kContinue, kStop };
+
+/// An observer called after every iteration; returning kStop ends training with status
+/// kStopped and the callback's StopReason() as the message.
+class IterationCallback {
+ public:
+  virtual ~IterationCallback() = default;
+  virtual CallbackAction OnIteration(const IterationSummary& summary) = 0;
+  /// Called with each iteration's rollout before the Q fit (raw states; done = 1 only for
+  /// terminal states; next_actions and next_action_probs from pi_k). Default: nothing.
+  virtual void OnRollout(int /*iteration*/, const base::Transitions& /*data*/) {}
+  /// Why the callback stopped training (used as the Summary's message).
+  virtual std::string StopReason() const { return "stopped by a callback"; }
+};
+
+/// metrics.csv columns: INTERFACES.md's ten first, then the extras, in this order.
+std::vector<std::string> MetricsColumns(bool include_timings = true);
+/// The columns that measure time (they differ between otherwise identical runs).
+std::vector<std::string> TimingColumns();
+/// One CSV row for MetricsColumns(include_timings): integers as integers, reals with 17
+/// significant digits, NaN as "nan" (pandas and numpy read it as NaN), booleans 0/1.
+std::string FormatMetricsRow(const IterationSummary& s, bool include_timings = true);
+/// Writes the header and every row to path.tmp, then renames it to path. Throws rkhs::Error
+/// naming the path if it cannot be written.
+void WriteMetricsCsv(const std::string& path, const std::vector<IterationSummary>& rows,
+                     bool include_timings = true);
+
+/// Appends one row per iteration to a CSV file (header first), flushed after every row so that
+/// a killed run leaves what it did. Never stops training.
+class CsvLogger final : public IterationCallback {
+ public:
+  /// Opens (truncates) path; throws rkhs::Error naming it if it cannot be opened.
+  explicit CsvLogger(const std::string& path, bool include_timings = true);
+  CallbackAction OnIteration(const IterationSummary& summary) override;
+
+ private:
+  std::ofstream out_;
+  std::string path_;
+  bool include_timings_;
+};
+
+/// Stops once `value` (the training mean_return, or eval_return when use_eval) has been
+/// >= threshold for `patience` consecutive iterations that report it (iterations where it is NaN
+/// neither count nor reset the run).
+class EarlyStopOnReturn final : public IterationCallback {
+ public:
+  /// Throws rkhs::Error if threshold is not finite or patience < 1.
+  EarlyStopOnReturn(double threshold, int patience, bool use_eval = false);
+  CallbackAction OnIteration(const IterationSummary& summary) override;
+  std::string StopReason() const override;
+
+ private:
+  double threshold_;
+  int patience_;
+  bool use_eval_;
+  int run_ = 0;
+  int stopped_at_ = 0;
+};
+
+/// Stops after the iteration during which wall_seconds first reached `seconds`.
+class WallTimeLimit final : public IterationCallback {
+ public:
+  /// Throws rkhs::Error unless seconds > 0.
+  explicit WallTimeLimit(double seconds);
+  CallbackAction OnIteration(const IterationSummary& summary) override;
+  std::string StopReason() const override;
+
+ private:
+  double seconds_;
+  double at_ = 0.0;
+};
+
+}  // namespace rkhs::policy

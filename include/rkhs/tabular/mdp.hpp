@@ -1,0 +1,161 @@
+// rkhs/tabular_mdp.hpp — finite MDPs (S, A, P, mu0, gamma, features psi, reward theta . psi)
+// shared by policy optimisation and inverse RL (DESIGN.md sections 5-6), their JSON format
+// (INTERFACES.md "Tabular MDP JSON"), the standard instances (Kakade's two-state MDP, Garnet
+// MDPs, gridworlds) and exact policy evaluation.
+//
+// P is an Eigen::SparseMatrix with one row per state-action pair, row index s * A + a, and one
+// column per next state s', so gridworlds of 10^6 states fit in memory (nnz ~ 5 S A). Policies,
+// rewards and Q-functions are dense S x A matrices (row s, column a).
+#pragma once
+
+#include <Eigen/Dense>
+#include <Eigen/Sparse>
+#include <cstdint>
+#include <string>
+
+namespace rkhs::tabular {
+
+/// A finite discounted MDP with linear rewards r(s, a) = theta . psi(s, a).
+struct TabularMdp {
+  using SparseMatrix = Eigen::SparseMatrix<double, Eigen::RowMajor>;
+
+  int num_states = 0;   ///< S >= 1
+  int num_actions = 0;  ///< A >= 1
+  double gamma = 0.9;   ///< discount in [0, 1)
+  /// (S * A) x S, P(s' | s, a) at row s * A + a, column s'; rows sum to 1.
+  SparseMatrix transitions;
+  /// S, the initial distribution mu0 (sums to 1).
+  Eigen::VectorXd initial;
+  /// (S * A) x d features psi(s, a) at row s * A + a; EMPTY (0 x 0) means one-hot, d = S * A,
+  /// stored implicitly (so large MDPs do not materialise an identity).
+  Eigen::MatrixXd features;
+  /// d reward weights; r(s, a) = theta . psi(s, a) (= theta[s * A + a] for one-hot features).
+  Eigen::VectorXd theta;
+  /// IRL: the KL weight beta > 0 of the dual (DESIGN.md section 6). Default 1.
+  double beta = 1.0;
+  /// IRL, optional: S x A expert occupancy rho_E (non-negative, sums to 1) or 0 x 0.
+  Eigen::MatrixXd expert_occupancy;
+
+  Eigen::Index Row(int s, int a) const { return static_cast<Eigen::Index>(s) * num_actions + a; }
+  bool one_hot_features() const { return features.size() == 0; }
+  /// d: features.cols(), or S * A for one-hot features.
+  Eigen::Index feature_dim() const;
+  /// S x A matrix of r(s, a) = theta . psi(s, a).
+  Eigen::MatrixXd Rewards() const;
+  /// Throws rkhs::Error naming the field and the offending state / action (or index): wrong
+  /// sizes, non-finite numbers, negative probabilities, transition rows or `initial` not
+  /// summing to 1 within 1e-9, gamma outside [0, 1), beta <= 0, a bad expert occupancy.
+  void Validate() const;
+};
+
+/// Parses INTERFACES.md's JSON (text from `source`, used in messages) and validates it. Throws
+/// rkhs::Error naming the source, the field and the state / action on malformed input.
+TabularMdp ParseTabularMdpJson(const std::string& text, const std::string& source = "<json>");
+/// Reads and parses a file.
+TabularMdp LoadTabularMdpJson(const std::string& path);
+/// INTERFACES.md's JSON (dense transitions, 17 significant digits). Features are written only
+/// when not one-hot, expert_occupancy only when present. Throws if S * A * S > 10^8 (the dense
+/// JSON would not be useful).
+std::string TabularMdpToJson(const TabularMdp& mdp);
+/// Writes TabularMdpToJson to PATH.tmp and renames it to PATH.
+void SaveTabularMdpJson(const std::string& path, const TabularMdp& mdp);
+
+// ---- instances
+// -----------------------------------------------------------------------------------
+
+/// Kakade (2001, "A natural policy gradient")'s two-state MDP, as in seed 000: deterministic;
+/// action 0 stays, action 1 moves to the other state; staying in state 0 pays 1, staying in
+/// state 1 pays 2, moving pays 0. One-hot features, theta = (1, 0, 2, 0). The optimal policy
+/// moves from state 0 and stays in state 1 (for gamma > 1/2). mu0 = (initial0, 1 - initial0).
+TabularMdp KakadeTwoStateMdp(double gamma = 0.9, double initial0 = 0.5);
+
+/// Random Garnet MDPs (Archibald, McKinnon & Thomas 1995; Bhatnagar et al. 2009): every (s, a)
+/// reaches `branching` distinct next states drawn uniformly, with probabilities given by the
+/// gaps between branching - 1 sorted U(0, 1) cut points; rewards r(s, a) ~ U[0, 1); mu0
+/// uniform; one-hot features. Deterministic for a seed.
+struct GarnetOptions {
+  int num_states = 10;  ///< S >= 1
+  int num_actions = 2;  ///< A >= 1
+  int branching = 3;    ///< 1 <= b <= S
+  double gamma = 0.9;
+  std::uint64_t seed = 0;
+  bool IsValid(std::string* why) const;
+};
+TabularMdp Garnet(const GarnetOptions& options);
+TabularMdp Garnet(int num_states, int num_actions, int branching, std::uint64_t seed,
+                  double gamma = 0.9);
+
+/// A width x height gridworld, state s = y * width + x. Actions 0..3 = up (+y), right (+x),
+/// down (-y), left (-x); a move into the border stays. With probability `slip` the action is
+/// replaced by a uniformly random one of the four (so the intended move has 1 - 3 slip / 4).
+/// The goal cell (default the last, (width-1, height-1)) is absorbing and pays `goal_reward`
+/// for every action; every other (s, a) pays `step_reward`. mu0 is a point mass on `start`
+/// (default 0). One-hot features. Sparse: at most 5 entries per row, so 10^6 states are fine.
+struct GridworldOptions {
+  int width = 5;
+  int height = 5;
+  double slip = 0.1;  ///< in [0, 1]
+  double gamma = 0.95;
+  double goal_reward = 1.0;
+  double step_reward = 0.0;
+  int start = 0;  ///< start state index
+  int goal = -1;  ///< goal state index; -1: the last state
+  bool IsValid(std::string* why) const;
+};
+TabularMdp Gridworld(const GridworldOptions& options);
+
+// ---- exact policy evaluation
+// -------------------------------------------------------------------------
+
+/// Throws rkhs::Error naming the state unless pi is S x A, finite, non-negative and every row
+/// sums to 1 within 1e-9.
+void CheckPolicy(const TabularMdp& mdp, const Eigen::Ref<const Eigen::MatrixXd>& pi);
+/// P_pi (S x S): P_pi(s, s') = sum_a pi(a | s) P(s' | s, a).
+TabularMdp::SparseMatrix PolicyTransitions(const TabularMdp& mdp,
+                                           const Eigen::Ref<const Eigen::MatrixXd>& pi);
+
+struct PolicyEvaluationOptions {
+  enum class Method {
+    kSparseLu,  ///< Eigen::SparseLU (COLAMD) on I - gamma P_pi: exact to round-off
+    kBiCgStab,  ///< Eigen::BiCGSTAB with a diagonal preconditioner: for very large MDPs
+  };
+  Method method = Method::kSparseLu;
+  double tolerance = 1e-12;    ///< BiCGSTAB relative residual
+  int max_iterations = 10000;  ///< BiCGSTAB
+};
+
+/// V^pi and Q^pi of a policy.
+struct PolicyValues {
+  Eigen::VectorXd v;             ///< S: V^pi = (I - gamma P_pi)^{-1} r_pi
+  Eigen::MatrixXd q;             ///< S x A: Q^pi(s, a) = r(s, a) + gamma sum_s' P(s'|s,a) V^pi(s')
+  double expected_return = 0.0;  ///< mu0 . V^pi (discounted)
+  double relative_residual = 0.0;  ///< |(I - gamma P_pi) V - r_pi| / |r_pi|
+  int iterations = 0;              ///< BiCGSTAB iterations (0 for LU)
+};
+
+/// Exact policy evaluation with the MDP's reward (Rewards()) or with a given S x A reward.
+/// Throws rkhs::Error for an invalid policy, and if the solve fails (singular / not converged).
+PolicyValues EvaluatePolicy(const TabularMdp& mdp, const Eigen::Ref<const Eigen::MatrixXd>& pi,
+                            const PolicyEvaluationOptions& options = {});
+PolicyValues EvaluatePolicy(const TabularMdp& mdp, const Eigen::Ref<const Eigen::MatrixXd>& pi,
+                            const Eigen::Ref<const Eigen::MatrixXd>& rewards,
+                            const PolicyEvaluationOptions& options = {});
+
+/// Normalised discounted occupancy rho(s, a) = rho(s) pi(a | s) with
+/// (I - gamma P_pi^T) rho = (1 - gamma) mu0 (sparse LU); S x A, sums to 1.
+Eigen::MatrixXd DiscountedOccupancy(const TabularMdp& mdp,
+                                    const Eigen::Ref<const Eigen::MatrixXd>& pi);
+
+/// Optimal values by value iteration, stopped when the sup-norm change is <= tolerance * (1 -
+/// gamma) / gamma (so |V - V*| <= tolerance), or after max_iterations.
+struct OptimalValues {
+  Eigen::VectorXd v;       ///< S, V*
+  Eigen::MatrixXd q;       ///< S x A, Q*
+  Eigen::MatrixXd policy;  ///< S x A deterministic greedy policy (lowest action on ties)
+  int iterations = 0;
+  bool converged = false;
+};
+OptimalValues ValueIteration(const TabularMdp& mdp, double tolerance = 1e-10,
+                             int max_iterations = 100000);
+
+}  // namespace rkhs::tabular

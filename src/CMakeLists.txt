@@ -1,0 +1,42 @@
+# The library modules (DESIGN.md section 1). The graph of what links what is src/modules.txt;
+# the source lists are explicit (no globs): a new file is added here, next to its module.
+rkhs_read_module_graph(${CMAKE_CURRENT_SOURCE_DIR}/modules.txt)
+
+rkhs_add_module(base
+  SOURCES base/random.cpp base/transitions.cpp
+  PUBLIC_LIBS Eigen3::Eigen)
+
+rkhs_add_module(kernels
+  SOURCES kernels/kernels.cpp kernels/kernel_expansion.cpp kernels/standardizer.cpp
+          kernels/state_action_kernel.cpp
+  PUBLIC_LIBS OpenMP::OpenMP_CXX)
+
+rkhs_add_module(eval
+  SOURCES eval/fixed_point_krr.cpp eval/problem.cpp eval/operator.cpp
+          eval/solvers/krylov.cpp eval/solvers/nystrom.cpp eval/solvers/sparse_lu.cpp
+  PRIVATE_LIBS UMFPACK::UMFPACK)
+
+rkhs_add_module(rl
+  SOURCES rl/environment.cpp rl/time_limit.cpp rl/rollout.cpp)
+
+rkhs_add_module(envs
+  SOURCES envs/registry.cpp envs/cartpole.cpp envs/cartpole_box2d.cpp envs/acrobot.cpp
+          envs/acrobot_box2d.cpp envs/bandit.cpp
+  PRIVATE_LIBS box2d::box2d)
+
+rkhs_add_module(tabular
+  SOURCES tabular/mdp.cpp
+  PRIVATE_LIBS nlohmann_json::nlohmann_json)
+
+rkhs_add_module(policy
+  SOURCES policy/softmax_policy.cpp policy/step_schedule.cpp policy/rkhs_ppo.cpp
+          policy/training_callbacks.cpp)
+
+if(RKHS_BUILD_EXPERIMENTS)
+  rkhs_add_module(experiments
+    SOURCES experiments/runner.cpp experiments/ppo_experiment.cpp
+    PUBLIC_LIBS CLI11::CLI11 tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json)
+  target_compile_definitions(rkhs_experiments PUBLIC
+    RKHS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    RKHS_VERSION="${PROJECT_VERSION}")
+endif()

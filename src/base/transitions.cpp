@@ -1,0 +1,293 @@
+// Transitions: validation and the CSV format of INTERFACES.md.
+#include "rkhs/base/transitions.hpp"
+
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <vector>
+
+#include "rkhs/base/error.hpp"
+
+namespace rkhs::base {
+namespace {
+
+constexpr double kProbabilityTolerance = 1e-9;
+
+std::string At(const char* field, Eigen::Index i) {
+  return std::string(field) + "[" + std::to_string(i) + "]";
+}
+
+std::string Trim(const std::string& s) {
+  const auto b = s.find_first_not_of(" \t\r");
+  if (b == std::string::npos) return "";
+  const auto e = s.find_last_not_of(" \t\r");
+  return s.substr(b, e - b + 1);
+}
+
+std::vector<std::string> SplitFields(const std::string& line) {
+  std::vector<std::string> out;
+  std::string field;
+  std::istringstream is(line);
+  while (std::getline(is, field, ',')) out.push_back(Trim(field));
+  if (!line.empty() && line.back() == ',') out.emplace_back();
+  return out;
+}
+
+// Parses the columns named prefix0, prefix1, ... (contiguous from 0); returns their positions.
+std::vector<int> IndexedColumns(const std::map<std::string, int>& columns,
+                                const std::string& prefix) {
+  std::vector<int> pos;
+  for (int k = 0;; ++k) {
+    auto it = columns.find(prefix + std::to_string(k));
+    if (it == columns.end()) break;
+    pos.push_back(it->second);
+  }
+  return pos;
+}
+
+}  // namespace
+
+void Transitions::Validate() const {
+  const Eigen::Index n = size();
+  if (n == 0) throw Error("transitions: empty data set (0 transitions)");
+  if (dim() == 0) throw Error("transitions: states have dimension 0");
+  if (num_actions < 1) throw Error(FieldValue("num_actions", num_actions) + ": must be >= 1");
+  auto check_size = [&](const char* field, Eigen::Index got) {
+    if (got != n)
+      throw Error(std::string(field) + ": has " + std::to_string(got) + " entries, expected n = " +
+                  std::to_string(n));
+  };
+  check_size("actions", actions.size());
+  check_size("rewards", rewards.size());
+  check_size("next_states rows", next_states.rows());
+  check_size("done", done.size());
+  if (next_states.cols() != dim())
+    throw Error("next_states: dimension " + std::to_string(next_states.cols()) +
+                " differs from the states' dimension " + std::to_string(dim()));
+  if (has_next_actions()) check_size("next_actions", next_actions.size());
+  if (has_next_action_probs()) {
+    check_size("next_action_probs rows", next_action_probs.rows());
+    if (next_action_probs.cols() != num_actions)
+      throw Error("next_action_probs: " + std::to_string(next_action_probs.cols()) +
+                  " columns, expected num_actions = " + std::to_string(num_actions));
+  }
+  for (Eigen::Index i = 0; i < n; ++i) {
+    for (Eigen::Index k = 0; k < dim(); ++k) {
+      if (!std::isfinite(states(i, k)))
+        throw Error(FieldValue("states[" + std::to_string(i) + "][" + std::to_string(k) + "]",
+                               states(i, k)) + ": not finite");
+      if (!std::isfinite(next_states(i, k)))
+        throw Error(FieldValue("next_states[" + std::to_string(i) + "][" + std::to_string(k) + "]",
+                               next_states(i, k)) + ": not finite");
+    }
+    if (!std::isfinite(rewards[i])) throw Error(FieldValue(At("rewards", i), rewards[i]) + ": not finite");
+    if (actions[i] < 0 || actions[i] >= num_actions)
+      throw Error(FieldValue(At("actions", i), actions[i]) + ": out of range [0, " +
+                  std::to_string(num_actions) + ")");
+    if (done[i] != 0.0 && done[i] != 1.0)
+      throw Error(FieldValue(At("done", i), done[i]) + ": must be 0 or 1");
+    if (has_next_actions() && (next_actions[i] < 0 || next_actions[i] >= num_actions))
+      throw Error(FieldValue(At("next_actions", i), next_actions[i]) + ": out of range [0, " +
+                  std::to_string(num_actions) + ")");
+    if (has_next_action_probs()) {
+      double sum = 0.0;
+      for (int a = 0; a < num_actions; ++a) {
+        const double p = next_action_probs(i, a);
+        if (!std::isfinite(p) || p < 0.0)
+          throw Error(FieldValue("next_action_probs[" + std::to_string(i) + "][" +
+                                     std::to_string(a) + "]", p) + ": must be a finite number >= 0");
+        sum += p;
+      }
+      if (std::abs(sum - 1.0) > kProbabilityTolerance)
+        throw Error(FieldValue("next_action_probs[" + std::to_string(i) + "] sum", sum) +
+                    ": probabilities must sum to 1 (within 1e-9)");
+    }
+  }
+}
+
+Transitions ReadTransitionsCsv(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw Error("transitions file '" + path + "': cannot open");
+  std::string line;
+  int line_no = 0;
+  std::vector<std::string> header;
+  while (std::getline(in, line)) {
+    ++line_no;
+    const std::string t = Trim(line);
+    if (t.empty() || t[0] == '#') continue;
+    header = SplitFields(t);
+    break;
+  }
+  if (header.empty()) throw Error(path + ": no header row");
+  const int header_line = line_no;
+  std::map<std::string, int> columns;
+  for (int c = 0; c < static_cast<int>(header.size()); ++c) {
+    if (header[c].empty())
+      throw Error(path + ":" + std::to_string(header_line) + ": empty column name in the header");
+    if (!columns.emplace(header[c], c).second)
+      throw Error(path + ":" + std::to_string(header_line) + ": duplicate column '" + header[c] + "'");
+  }
+  const std::vector<int> s_cols = IndexedColumns(columns, "s");
+  const std::vector<int> ns_cols = IndexedColumns(columns, "ns");
+  const std::vector<int> pi_cols = IndexedColumns(columns, "pi");
+  auto required = [&](const std::string& name) {
+    auto it = columns.find(name);
+    if (it == columns.end())
+      throw Error(path + ":" + std::to_string(header_line) + ": missing column '" + name + "'");
+    return it->second;
+  };
+  if (s_cols.empty())
+    throw Error(path + ":" + std::to_string(header_line) + ": missing state columns s0, s1, ...");
+  if (ns_cols.size() != s_cols.size())
+    throw Error(path + ":" + std::to_string(header_line) + ": " + std::to_string(s_cols.size()) +
+                " state columns but " + std::to_string(ns_cols.size()) + " next-state columns");
+  const int a_col = required("a"), r_col = required("r"), done_col = required("done");
+  const int na_col = columns.count("na") ? columns.at("na") : -1;
+  const std::size_t known = s_cols.size() + ns_cols.size() + pi_cols.size() + 3 + (na_col >= 0);
+  if (known != header.size()) {
+    for (const auto& [name, pos] : columns) {
+      (void)pos;
+      bool ok = name == "a" || name == "r" || name == "done" || name == "na";
+      for (const char* prefix : {"s", "ns", "pi"}) {
+        const std::string p(prefix);
+        if (name.rfind(p, 0) == 0) {
+          const std::string rest = name.substr(p.size());
+          if (!rest.empty() && rest.find_first_not_of("0123456789") == std::string::npos)
+            ok = ok || std::stoul(rest) < (p == "pi" ? pi_cols.size() : s_cols.size());
+        }
+      }
+      if (!ok)
+        throw Error(path + ":" + std::to_string(header_line) + ": unknown column '" + name +
+                    "' (indexed columns must run s0..s{d-1}, ns0.., pi0.. without gaps)");
+    }
+  }
+
+  const std::size_t d = s_cols.size();
+  std::vector<double> s, ns, r, done, pi;
+  std::vector<int> a, na;
+  auto parse_number = [&](const std::string& field, const std::string& name) {
+    double v = 0.0;
+    const char* begin = field.data();
+    const char* end = begin + field.size();
+    auto [ptr, ec] = std::from_chars(begin, end, v);
+    if (field.empty() || ec != std::errc() || ptr != end)
+      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name + "': '" + field +
+                  "' is not a number");
+    if (!std::isfinite(v))
+      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name + "': " + field +
+                  " is not finite");
+    return v;
+  };
+  auto parse_action = [&](const std::string& field, const std::string& name) {
+    const double v = parse_number(field, name);
+    if (v < 0 || v != std::floor(v) || v > 1e9)
+      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name + "': " + field +
+                  " is not a non-negative integer action");
+    return static_cast<int>(v);
+  };
+  while (std::getline(in, line)) {
+    ++line_no;
+    const std::string t = Trim(line);
+    if (t.empty() || t[0] == '#') continue;
+    const auto f = SplitFields(t);
+    if (f.size() != header.size())
+      throw Error(path + ":" + std::to_string(line_no) + ": " + std::to_string(f.size()) +
+                  " fields, the header has " + std::to_string(header.size()));
+    for (std::size_t k = 0; k < d; ++k) s.push_back(parse_number(f[s_cols[k]], header[s_cols[k]]));
+    for (std::size_t k = 0; k < d; ++k) ns.push_back(parse_number(f[ns_cols[k]], header[ns_cols[k]]));
+    a.push_back(parse_action(f[a_col], "a"));
+    r.push_back(parse_number(f[r_col], "r"));
+    const double dn = parse_number(f[done_col], "done");
+    if (dn != 0.0 && dn != 1.0)
+      throw Error(path + ":" + std::to_string(line_no) + ": column 'done': " + f[done_col] +
+                  " must be 0 or 1");
+    done.push_back(dn);
+    if (na_col >= 0) na.push_back(parse_action(f[na_col], "na"));
+    if (!pi_cols.empty()) {
+      double sum = 0.0;
+      for (int c : pi_cols) {
+        const double p = parse_number(f[c], header[c]);
+        if (p < 0.0)
+          throw Error(path + ":" + std::to_string(line_no) + ": column '" + header[c] + "': " +
+                      f[c] + " is a negative probability");
+        pi.push_back(p);
+        sum += p;
+      }
+      if (std::abs(sum - 1.0) > kProbabilityTolerance) {
+        std::ostringstream os;
+        os.precision(17);
+        os << path << ":" << line_no << ": probabilities pi0.. sum to " << sum
+           << ", not 1 (within 1e-9)";
+        throw Error(os.str());
+      }
+    }
+  }
+  const Eigen::Index n = static_cast<Eigen::Index>(r.size());
+  if (n == 0) throw Error(path + ": no transitions after the header");
+
+  Transitions data;
+  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  const Eigen::Index di = static_cast<Eigen::Index>(d);
+  data.states = Eigen::Map<const RowMajor>(s.data(), n, di);
+  data.next_states = Eigen::Map<const RowMajor>(ns.data(), n, di);
+  data.actions = Eigen::Map<const Eigen::VectorXi>(a.data(), n);
+  data.rewards = Eigen::Map<const Eigen::VectorXd>(r.data(), n);
+  data.done = Eigen::Map<const Eigen::VectorXd>(done.data(), n);
+  if (na_col >= 0) data.next_actions = Eigen::Map<const Eigen::VectorXi>(na.data(), n);
+  int max_action = data.actions.maxCoeff();
+  if (data.has_next_actions()) max_action = std::max(max_action, data.next_actions.maxCoeff());
+  if (!pi_cols.empty()) {
+    const Eigen::Index A = static_cast<Eigen::Index>(pi_cols.size());
+    data.next_action_probs = Eigen::Map<const RowMajor>(pi.data(), n, A);
+    data.num_actions = static_cast<int>(A);
+    if (max_action >= data.num_actions)
+      throw Error(path + ": action " + std::to_string(max_action) + " appears but there are only " +
+                  std::to_string(A) + " probability columns pi0..pi" + std::to_string(A - 1));
+  } else {
+    data.num_actions = max_action + 1;
+  }
+  data.Validate();
+  return data;
+}
+
+void WriteTransitionsCsv(const std::string& path, const Transitions& data) {
+  data.Validate();
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp);
+    if (!out) throw Error("transitions file '" + path + "': cannot write " + tmp);
+    out.precision(17);
+    const Eigen::Index d = data.dim();
+    for (Eigen::Index k = 0; k < d; ++k) out << "s" << k << ",";
+    out << "a,r,";
+    for (Eigen::Index k = 0; k < d; ++k) out << "ns" << k << ",";
+    out << "done";
+    if (data.has_next_actions()) out << ",na";
+    if (data.has_next_action_probs())
+      for (int a = 0; a < data.num_actions; ++a) out << ",pi" << a;
+    out << "\n";
+    for (Eigen::Index i = 0; i < data.size(); ++i) {
+      for (Eigen::Index k = 0; k < d; ++k) out << data.states(i, k) << ",";
+      out << data.actions[i] << "," << data.rewards[i] << ",";
+      for (Eigen::Index k = 0; k < d; ++k) out << data.next_states(i, k) << ",";
+      out << static_cast<int>(data.done[i]);
+      if (data.has_next_actions()) out << "," << data.next_actions[i];
+      if (data.has_next_action_probs())
+        for (int a = 0; a < data.num_actions; ++a) out << "," << data.next_action_probs(i, a);
+      out << "\n";
+    }
+    out.flush();
+    if (!out) {
+      out.close();
+      std::remove(tmp.c_str());
+      throw Error("transitions file '" + path + "': write failed");
+    }
+  }
+  std::filesystem::rename(tmp, path);
+}
+
+}  // namespace rkhs::base

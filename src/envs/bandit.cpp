@@ -1,0 +1,105 @@
+// The K-armed Bernoulli bandit as a one-step episodic environment.
+#include "rkhs/envs/bandit.hpp"
+
+#include <cmath>
+
+#include "internal.hpp"
+#include "rkhs/base/error.hpp"
+
+namespace rkhs::envs {
+
+using internal::Fail;
+
+bool BernoulliBandit::Options::IsValid(std::string* why) const {
+  if (num_arms < 2) return Fail(why, FieldValue("num_arms", num_arms) + ": must be >= 2");
+  if (obs_dim < 1) return Fail(why, FieldValue("obs_dim", obs_dim) + ": must be >= 1");
+  if (!probabilities.empty()) {
+    if (static_cast<int>(probabilities.size()) != num_arms) {
+      return Fail(why, "probabilities has " + std::to_string(probabilities.size()) +
+                           " entries: must have num_arms = " + std::to_string(num_arms));
+    }
+    for (std::size_t i = 0; i < probabilities.size(); ++i) {
+      const double p = probabilities[i];
+      if (!(p >= 0.0 && p <= 1.0)) {
+        return Fail(
+            why, FieldValue("probabilities[" + std::to_string(i) + "]", p) + ": must be in [0, 1]");
+      }
+    }
+  }
+  return true;
+}
+
+BernoulliBandit::BernoulliBandit(Options options)
+    : options_(std::move(options)), rng_(base::MakeGenerator(0)) {
+  std::string why;
+  if (!options_.IsValid(&why)) throw Error("bandit: " + why);
+  probabilities_.resize(options_.num_arms);
+  if (options_.probabilities.empty()) {
+    // Stream 2 of probability_seed: independent of the reward stream of any Reset seed.
+    std::mt19937_64 draw = base::MakeGenerator(options_.probability_seed, 2);
+    for (int a = 0; a < options_.num_arms; ++a) probabilities_(a) = base::Uniform01(draw);
+  } else {
+    for (int a = 0; a < options_.num_arms; ++a) probabilities_(a) = options_.probabilities[a];
+  }
+  probabilities_.maxCoeff(&optimal_arm_);  // Eigen returns the first maximum
+
+  spec_.name = "bandit";
+  spec_.backend = "analytic";
+  spec_.obs_dim = options_.obs_dim;
+  spec_.obs_low = Eigen::VectorXd::Ones(options_.obs_dim);
+  spec_.obs_high = Eigen::VectorXd::Ones(options_.obs_dim);
+  spec_.num_actions = options_.num_arms;
+  spec_.state_dim = 0;
+  spec_.dt = 0.0;
+}
+
+Eigen::VectorXd BernoulliBandit::Reset(std::uint64_t seed) {
+  rng_ = base::MakeGenerator(seed);
+  return Reset();
+}
+
+Eigen::VectorXd BernoulliBandit::Reset() {
+  ready_ = true;
+  terminated_ = false;
+  return Observation();
+}
+
+void BernoulliBandit::SetState(const Eigen::Ref<const Eigen::VectorXd>& state) {
+  rl::CheckState(state, 0, "state");
+  ready_ = true;
+  terminated_ = false;
+}
+
+Eigen::VectorXd BernoulliBandit::Observation() const {
+  return Eigen::VectorXd::Ones(options_.obs_dim);
+}
+
+std::unique_ptr<rl::Environment> BernoulliBandit::Clone() const {
+  return std::make_unique<BernoulliBandit>(*this);
+}
+
+double BernoulliBandit::Regret(int arm) const {
+  rl::CheckAction(arm, options_.num_arms);
+  return optimal_value() - probabilities_(arm);
+}
+
+rl::StepOutcome BernoulliBandit::StepInto(int action, Eigen::Ref<Eigen::VectorXd> obs) {
+  if (obs.size() != options_.obs_dim) {
+    throw Error(FieldValue("obs size", obs.size()) + ": must be " +
+                std::to_string(options_.obs_dim));
+  }
+  rl::CheckAction(action, options_.num_arms);
+  if (!ready_) throw Error("bandit: Step before Reset");
+  if (terminated_) throw Error("bandit: Step after a terminal step; call Reset");
+  rl::StepOutcome out;
+  out.reward = base::Uniform01(rng_) < probabilities_(action) ? 1.0 : 0.0;
+  out.terminated = true;
+  terminated_ = true;
+  last_regret_ = optimal_value() - probabilities_(action);
+  cumulative_regret_ += last_regret_;
+  ++pulls_;
+  obs.setOnes();
+  return out;
+}
+
+}  // namespace rkhs::envs

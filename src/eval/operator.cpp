@@ -1,0 +1,96 @@
+#include "operator.hpp"
+
+#include <omp.h>
+
+#include <algorithm>
+
+namespace rkhs::eval::internal {
+namespace {
+constexpr Eigen::Index kDenseRowChunk = 256;
+// Below this much work per product (multiply-adds or kernel evaluations) a parallel region
+// costs more than it saves — far more on an oversubscribed machine, where a descheduled
+// thread stalls the barrier. The fixed chunks make the result the same either way.
+constexpr double kParallelWork = 1 << 20;
+}  // namespace
+
+void DenseOperator::Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
+                          Eigen::Ref<Eigen::VectorXd> y) const {
+  const Eigen::Index n = matrix_.rows();
+  const Eigen::Index chunks = (n + kDenseRowChunk - 1) / kDenseRowChunk;
+  const bool parallel =
+      static_cast<double>(n) * static_cast<double>(matrix_.cols()) >= kParallelWork;
+#pragma omp parallel for schedule(static) if (parallel)
+  for (Eigen::Index c = 0; c < chunks; ++c) {
+    const Eigen::Index r0 = c * kDenseRowChunk;
+    const Eigen::Index len = std::min(kDenseRowChunk, n - r0);
+    y.segment(r0, len).noalias() = matrix_.middleRows(r0, len) * x;
+  }
+}
+
+MatrixFreeOperator::MatrixFreeOperator(const KrrProblem& problem,
+                                       const kernels::Kernel& state_kernel, double shift,
+                                       double gamma)
+    : problem_(problem), kernel_(state_kernel), shift_(shift), gamma_(gamma) {
+  const int A = problem_.num_actions;
+  for (int a = 0; a < A; ++a)
+    for (Eigen::Index r = 0; r < problem_.BlockSize(a); r += kRowChunk)
+      tasks_.push_back(
+          {-1, a, problem_.BlockBegin(a) + r, std::min(kRowChunk, problem_.BlockSize(a) - r)});
+  c_part_.resize(A);
+  for (int b = 0; b < A; ++b) {
+    const Eigen::Index m = static_cast<Eigen::Index>(problem_.terms[b].rows.size());
+    if (problem_.BlockSize(b) == 0) continue;  // no centres of action b: the term is zero
+    for (Eigen::Index r = 0; r < m; r += kRowChunk)
+      tasks_.push_back({b, b, r, std::min(kRowChunk, m - r)});
+    c_part_[b].resize(m);
+  }
+  k_part_.resize(problem_.n);
+  evaluations_ = KernelEvaluationsOfK(problem_) + KernelEvaluationsOfC(problem_);
+}
+
+void MatrixFreeOperator::Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
+                               Eigen::Ref<Eigen::VectorXd> y) const {
+  const KrrProblem& p = problem_;
+  const int threads = omp_get_max_threads();
+  if (static_cast<int>(tiles_.size()) < threads) tiles_.resize(threads);
+  const Eigen::Index num_tasks = static_cast<Eigen::Index>(tasks_.size());
+
+#pragma omp parallel if (evaluations_ >= kParallelWork)
+  {
+    Eigen::MatrixXd& tile = tiles_[omp_get_thread_num()];
+    if (tile.rows() != kRowChunk || tile.cols() != kColumnTile) tile.resize(kRowChunk, kColumnTile);
+#pragma omp for schedule(static)
+    for (Eigen::Index t = 0; t < num_tasks; ++t) {
+      const Task& task = tasks_[t];
+      const int b = task.action;
+      const Eigen::Index col0 = p.BlockBegin(b);
+      const Eigen::Index ncols = p.BlockSize(b);
+      // Rows of K (own action block) or of C's term b, against the centres of action b.
+      Eigen::Ref<const Eigen::MatrixXd> rows =
+          task.term < 0
+              ? Eigen::Ref<const Eigen::MatrixXd>(p.states.middleRows(task.begin, task.length))
+              : Eigen::Ref<const Eigen::MatrixXd>(
+                    p.terms[b].next_states.middleRows(task.begin, task.length));
+      auto out = task.term < 0 ? k_part_.segment(task.begin, task.length)
+                               : c_part_[b].segment(task.begin, task.length);
+      out.setZero();
+      for (Eigen::Index c0 = 0; c0 < ncols; c0 += kColumnTile) {
+        const Eigen::Index w = std::min(kColumnTile, ncols - c0);
+        auto g = tile.topLeftCorner(task.length, w);
+        kernel_.Gram(rows, p.states.middleRows(col0 + c0, w), g);
+        out.noalias() += g * x.segment(col0 + c0, w);
+      }
+    }
+  }
+
+  // Combine in a fixed order: y = shift x + K x - gamma sum_b diag(w_b) C_b x.
+  y = shift_ * x + k_part_;
+  for (int b = 0; b < p.num_actions; ++b) {
+    if (p.BlockSize(b) == 0) continue;
+    const NextActionTerm& term = p.terms[b];
+    for (Eigen::Index q = 0; q < static_cast<Eigen::Index>(term.rows.size()); ++q)
+      y[term.rows[q]] -= gamma_ * term.weights[q] * c_part_[b][q];
+  }
+}
+
+}  // namespace rkhs::eval::internal

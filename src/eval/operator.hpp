@@ -1,0 +1,70 @@
+// Private: linear operators y = A x shared by the iterative solvers, so that the dense and the
+// matrix-free paths run the same KGD / GMRES / BiCGSTAB code.
+#pragma once
+
+#include <Eigen/Dense>
+#include <vector>
+
+#include "problem.hpp"
+#include "rkhs/kernels/kernels.hpp"
+
+namespace rkhs::eval::internal {
+
+class LinearOperator {
+ public:
+  virtual ~LinearOperator() = default;
+  virtual Eigen::Index size() const = 0;
+  /// y = A x; x and y do not alias. Deterministic irrespective of the thread count.
+  virtual void Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
+                     Eigen::Ref<Eigen::VectorXd> y) const = 0;
+  /// Kernel evaluations one Apply performs (0 for a stored matrix).
+  virtual double KernelEvaluationsPerApply() const { return 0.0; }
+};
+
+/// A stored n x n matrix; the product runs over fixed 256-row chunks in parallel.
+class DenseOperator final : public LinearOperator {
+ public:
+  explicit DenseOperator(const Eigen::MatrixXd& matrix) : matrix_(matrix) {}
+  Eigen::Index size() const override { return matrix_.rows(); }
+  void Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
+             Eigen::Ref<Eigen::VectorXd> y) const override;
+
+ private:
+  const Eigen::MatrixXd& matrix_;
+};
+
+/// A = K + shift I - gamma C of a sorted KrrProblem, without storing K or C: kernel tiles of
+/// kRowChunk x kColumnTile are computed on the fly (Kernel::Gram) and multiplied at once.
+/// Memory: O(n (d + A)) for the problem plus one tile per thread (1 MiB). Every output row is
+/// owned by one task of fixed extent, so the result does not depend on the thread count.
+class MatrixFreeOperator final : public LinearOperator {
+ public:
+  static constexpr Eigen::Index kRowChunk = 256;
+  static constexpr Eigen::Index kColumnTile = 512;
+
+  MatrixFreeOperator(const KrrProblem& problem, const kernels::Kernel& state_kernel, double shift,
+                     double gamma);
+  Eigen::Index size() const override { return problem_.n; }
+  void Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
+             Eigen::Ref<Eigen::VectorXd> y) const override;
+  double KernelEvaluationsPerApply() const override { return evaluations_; }
+
+ private:
+  struct Task {
+    int term;  ///< -1: rows of K in action block `action`; b >= 0: rows of C's term b
+    int action;
+    Eigen::Index begin;  ///< first row (sorted position for K, index into the term for C)
+    Eigen::Index length;
+  };
+  const KrrProblem& problem_;
+  const kernels::Kernel& kernel_;
+  double shift_;
+  double gamma_;
+  double evaluations_ = 0.0;
+  std::vector<Task> tasks_;
+  mutable std::vector<Eigen::MatrixXd> tiles_;   // one per thread
+  mutable Eigen::VectorXd k_part_;               // K x
+  mutable std::vector<Eigen::VectorXd> c_part_;  // per term b: k_S(s'_rows, Z_b) x_b
+};
+
+}  // namespace rkhs::eval::internal

@@ -1,0 +1,113 @@
+#include "problem.hpp"
+
+#include <string>
+
+#include "rkhs/base/error.hpp"
+
+namespace rkhs::eval::internal {
+
+Eigen::VectorXd KrrProblem::ToOriginalOrder(const Eigen::VectorXd& sorted) const {
+  RKHS_CHECK(sorted.size() == n, "sorted vector of the wrong size");
+  Eigen::VectorXd out(n);
+  for (Eigen::Index k = 0; k < n; ++k) out[order[k]] = sorted[k];
+  return out;
+}
+
+KrrProblem BuildProblem(const base::Transitions& data, const kernels::StateActionKernel& kernel,
+                        NextActionForm form, bool standardize) {
+  data.Validate();
+  const Eigen::Index n = data.size();
+  const Eigen::Index d = data.dim();
+  const int A = data.num_actions;
+  if (kernel.num_actions() != A)
+    throw Error(FieldValue("num_actions", A) + ": the data has " + std::to_string(A) +
+                " actions but the state-action kernel has " + std::to_string(kernel.num_actions()));
+  const auto& bandwidths = kernel.state_kernel().params().bandwidths;
+  if (bandwidths.size() != 0 && bandwidths.size() != d)
+    throw Error(FieldValue("bandwidths.size()", bandwidths.size()) +
+                ": must equal the state dimension d = " + std::to_string(d));
+  if (form == NextActionForm::kSampled && !data.has_next_actions())
+    throw Error(
+        "next_actions: missing; the sampled next-action form needs a'_i for every transition");
+  if (form == NextActionForm::kExpected && !data.has_next_action_probs())
+    throw Error(
+        "next_action_probs: missing; the expected next-action form needs pi(.|s'_i) for every "
+        "transition");
+
+  KrrProblem p;
+  p.n = n;
+  p.d = d;
+  p.num_actions = A;
+
+  // Stable counting sort by action (and, in the sampled form, by next action within each block,
+  // so that row chunks of C touch one next-action block): block a holds the transitions with
+  // a_i = a.
+  const bool sampled = form == NextActionForm::kSampled;
+  auto key = [&](Eigen::Index i) {
+    return static_cast<Eigen::Index>(data.actions[i]) * A + (sampled ? data.next_actions[i] : 0);
+  };
+  std::vector<Eigen::Index> key_start(static_cast<std::size_t>(A) * A + 1, 0);
+  for (Eigen::Index i = 0; i < n; ++i) ++key_start[key(i) + 1];
+  for (std::size_t k = 0; k + 1 < key_start.size(); ++k) key_start[k + 1] += key_start[k];
+  p.block_start.resize(A + 1);
+  for (int a = 0; a <= A; ++a) p.block_start[a] = key_start[static_cast<std::size_t>(a) * A];
+  p.order.resize(n);
+  for (Eigen::Index i = 0; i < n; ++i) p.order[key_start[key(i)]++] = i;
+
+  p.standardizer =
+      standardize ? kernels::Standardizer::Fit(data.states) : kernels::Standardizer::Identity(d);
+  const Eigen::RowVectorXd& mean = p.standardizer.mean;
+  const Eigen::RowVectorXd inv_scale = p.standardizer.scale.cwiseInverse();
+  p.states.resize(n, d);
+  p.next_states.resize(n, d);
+  p.actions.resize(n);
+  p.rewards.resize(n);
+  p.next_weights = Eigen::MatrixXd::Zero(n, A);
+  if (form == NextActionForm::kSampled) p.next_actions.resize(n);
+  for (Eigen::Index k = 0; k < n; ++k) {
+    const Eigen::Index i = p.order[k];
+    p.states.row(k) = (data.states.row(i) - mean).cwiseProduct(inv_scale);
+    p.next_states.row(k) = (data.next_states.row(i) - mean).cwiseProduct(inv_scale);
+    p.actions[k] = data.actions[i];
+    p.rewards[k] = data.rewards[i];
+    const double live = 1.0 - data.done[i];
+    if (form == NextActionForm::kSampled) {
+      p.next_actions[k] = data.next_actions[i];
+      p.next_weights(k, data.next_actions[i]) = live;
+    } else {
+      p.next_weights.row(k) = live * data.next_action_probs.row(i);
+    }
+  }
+
+  // Per next action b: the rows with a non-zero weight, and their next states gathered.
+  p.terms.resize(A);
+  for (int b = 0; b < A; ++b) {
+    NextActionTerm& t = p.terms[b];
+    for (Eigen::Index k = 0; k < n; ++k)
+      if (p.next_weights(k, b) != 0.0) t.rows.push_back(k);
+    const Eigen::Index m = static_cast<Eigen::Index>(t.rows.size());
+    t.weights.resize(m);
+    t.next_states.resize(m, d);
+    for (Eigen::Index q = 0; q < m; ++q) {
+      t.weights[q] = p.next_weights(t.rows[q], b);
+      t.next_states.row(q) = p.next_states.row(t.rows[q]);
+    }
+  }
+  return p;
+}
+
+double KernelEvaluationsOfK(const KrrProblem& p) {
+  double e = 0.0;
+  for (int a = 0; a < p.num_actions; ++a)
+    e += static_cast<double>(p.BlockSize(a)) * static_cast<double>(p.BlockSize(a));
+  return e;
+}
+
+double KernelEvaluationsOfC(const KrrProblem& p) {
+  double e = 0.0;
+  for (int b = 0; b < p.num_actions; ++b)
+    e += static_cast<double>(p.terms[b].rows.size()) * static_cast<double>(p.BlockSize(b));
+  return e;
+}
+
+}  // namespace rkhs::eval::internal

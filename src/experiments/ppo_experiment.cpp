@@ -1,0 +1,345 @@
+// The RKHS-PPO experiment kind: TOML schema <-> RkhsPpo::Options and EnvOptions, one run.
+#include "rkhs/experiments/ppo_experiment.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include "rkhs/envs/bandit.hpp"
+#include "rkhs/rl/environment.hpp"
+#include "rkhs/rl/time_limit.hpp"
+#include "rkhs/envs/registry.hpp"
+#include "rkhs/base/error.hpp"
+#include "rkhs/policy/rkhs_ppo.hpp"
+#include "rkhs/policy/training_callbacks.hpp"
+
+namespace rkhs::experiments {
+namespace fs = std::filesystem;
+namespace {
+
+using policy::RkhsPpo;
+
+// TOML path of each RkhsPpo::Options key (Options::Keys()): grouped in sections a user reads
+// ([schedule], [samples], [kernel], [krr], [policy], [eval], [training]); `schedule.c` is the c
+// of Delta_k = c k^-p, so a sweep over schedule.power is recorded as params.schedule_power.
+std::string TomlPathOfOptionKey(const std::string& key) {
+  static const std::map<std::string, std::string> renamed = {
+      {"seed", "experiment.seed"},
+      {"kernel", "kernel.type"},
+      {"solver", "krr.solver"},
+      {"lambda", "krr.lambda"},
+      {"gamma", "krr.gamma"},
+      {"next_action", "krr.next_action"},
+      {"step.scale", "schedule.c"},
+  };
+  if (auto it = renamed.find(key); it != renamed.end()) return it->second;
+  if (key.rfind("step.", 0) == 0) return "schedule." + key.substr(5);
+  if (key.rfind("solver.", 0) == 0) return "krr." + key.substr(7);
+  if (key.find('.') == std::string::npos) return "training." + key;
+  return key;  // samples.*, kernel.*, policy.*, eval.*
+}
+
+// Environment keys: [env] name, and the EnvOptions fields.
+const std::vector<std::string>& EnvKeys() {
+  static const std::vector<std::string> keys = {
+      "name", "backend", "max_episode_steps", "substeps", "integrator", "velocity_iterations",
+      "position_iterations", "float32_observations", "torque_noise_max", "num_arms",
+      "arm_probabilities", "arm_seed"};
+  return keys;
+}
+
+std::string NodeText(const std::string& path, const toml::node& node) {
+  if (auto v = node.as_string()) return v->get();
+  if (auto v = node.as_integer()) return std::to_string(v->get());
+  if (auto v = node.as_boolean()) return v->get() ? "true" : "false";
+  if (auto v = node.as_floating_point()) {
+    char buf[40];
+    std::snprintf(buf, sizeof buf, "%.17g", v->get());
+    return buf;
+  }
+  throw Error("config key '" + path + "': expected a number, boolean or string");
+}
+
+// Flattens nested tables into dotted paths (arrays stay leaves).
+void Flatten(const toml::table& t, const std::string& prefix,
+             std::vector<std::pair<std::string, const toml::node*>>& out) {
+  for (const auto& [k, v] : t) {
+    const std::string path = prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
+    if (const toml::table* sub = v.as_table()) {
+      Flatten(*sub, path, out);
+    } else {
+      out.emplace_back(path, &v);
+    }
+  }
+}
+
+// A value printed by Options::ToKeyValues, back as a typed TOML value.
+void InsertTyped(toml::table& t, const std::string& path, const std::string& text) {
+  std::vector<std::string> parts;
+  std::stringstream ss(path);
+  for (std::string p; std::getline(ss, p, '.');) parts.push_back(p);
+  toml::table* cur = &t;
+  for (std::size_t i = 0; i + 1 < parts.size(); ++i) {
+    if (!cur->contains(parts[i])) cur->insert(parts[i], toml::table{});
+    cur = (*cur)[parts[i]].as_table();
+  }
+  try {
+    toml::table parsed = toml::parse("v = " + text);
+    parsed["v"].visit([&](auto&& v) { cur->insert_or_assign(parts.back(), v); });
+  } catch (const toml::parse_error&) {
+    cur->insert_or_assign(parts.back(), text);
+  }
+}
+
+struct ResolvedRun {
+  std::string experiment;
+  std::string env_name;
+  envs::EnvOptions env;
+  RkhsPpo::Options ppo;
+  toml::table toml;
+};
+
+ResolvedRun Resolve(const toml::table& config) {
+  ResolvedRun run;
+  std::map<std::string, std::string> path_to_key;
+  for (const std::string& key : RkhsPpo::Options::Keys()) path_to_key[TomlPathOfOptionKey(key)] = key;
+
+  std::vector<std::pair<std::string, const toml::node*>> leaves;
+  Flatten(config, "", leaves);
+  bool have_name = false;
+  for (const auto& [path, node] : leaves) {
+    if (path == "experiment.name") {
+      run.experiment = NodeText(path, *node);
+      have_name = true;
+      continue;
+    }
+    if (path.rfind("env.", 0) == 0) {
+      const std::string key = path.substr(4);
+      if (key == "name") {
+        run.env_name = NodeText(path, *node);
+      } else if (key == "backend") {
+        run.env.backend = NodeText(path, *node);
+      } else if (key == "integrator") {
+        run.env.integrator = NodeText(path, *node);
+      } else if (key == "max_episode_steps" || key == "substeps" || key == "velocity_iterations" ||
+                 key == "position_iterations" || key == "num_arms" || key == "arm_seed") {
+        const auto v = node->as_integer();
+        if (!v) throw Error("config key '" + path + "' = " + NodeText(path, *node) + ": expected an integer");
+        if (key == "max_episode_steps") run.env.max_episode_steps = static_cast<int>(v->get());
+        if (key == "substeps") run.env.substeps = static_cast<int>(v->get());
+        if (key == "velocity_iterations") run.env.velocity_iterations = static_cast<int>(v->get());
+        if (key == "position_iterations") run.env.position_iterations = static_cast<int>(v->get());
+        if (key == "num_arms") run.env.num_arms = static_cast<int>(v->get());
+        if (key == "arm_seed") {
+          if (v->get() < 0) throw Error(FieldValue("config key 'env.arm_seed'", v->get()) + ": must be >= 0");
+          run.env.arm_seed = static_cast<std::uint64_t>(v->get());
+        }
+      } else if (key == "float32_observations") {
+        const auto v = node->as_boolean();
+        if (!v) throw Error("config key '" + path + "': expected true or false");
+        run.env.float32_observations = v->get();
+      } else if (key == "torque_noise_max") {
+        const auto v = node->value<double>();
+        if (!v) throw Error("config key '" + path + "': expected a number");
+        run.env.torque_noise_max = *v;
+      } else if (key == "arm_probabilities") {
+        const toml::array* a = node->as_array();
+        if (!a) throw Error("config key '" + path + "': expected a list of probabilities");
+        run.env.arm_probabilities.clear();
+        for (const auto& x : *a) {
+          const auto v = x.value<double>();
+          if (!v) throw Error("config key '" + path + "': expected numbers");
+          run.env.arm_probabilities.push_back(*v);
+        }
+      } else {
+        std::string known;
+        for (const auto& k : EnvKeys()) known += (known.empty() ? "" : ", ") + k;
+        throw Error("config key '" + path + "': unknown (the [env] keys are " + known + ")");
+      }
+      continue;
+    }
+    auto it = path_to_key.find(path);
+    if (it == path_to_key.end()) {
+      throw Error("config key '" + path + "': unknown key (`rkhs run --print-defaults` lists "
+                  "every key with its default)");
+    }
+    try {
+      run.ppo.Set(it->second, NodeText(path, *node));
+    } catch (const Error& e) {
+      throw Error("config key '" + path + "': " + e.what());
+    }
+  }
+  if (!have_name) throw Error("config: missing [experiment] name");
+  if (run.experiment.empty() || run.experiment.find('/') != std::string::npos)
+    throw Error("config key 'experiment.name' = '" + run.experiment + "': must be a non-empty name without '/'");
+  if (run.env_name.empty()) throw Error("config: missing [env] name (cartpole, acrobot or bandit)");
+  std::string why;
+  // MakeEnvironment validates the name, backend and options, naming the field.
+  try {
+    (void)envs::MakeEnvironment(run.env_name, run.env);
+  } catch (const Error& e) {
+    throw Error(std::string("config [env]: ") + e.what());
+  }
+  if (!run.ppo.IsValid(&why)) {
+    // IsValid names the option (step.scale); the user wrote the TOML key (schedule.c).
+    std::string best;
+    for (const std::string& key : RkhsPpo::Options::Keys())
+      if (why.rfind(key, 0) == 0 && key.size() > best.size() &&
+          (why.size() == key.size() || why[key.size()] == ' ' || why[key.size()] == ':'))
+        best = key;
+    if (!best.empty()) why = "config key '" + TomlPathOfOptionKey(best) + "'" + why.substr(best.size());
+    throw Error("config: " + why);
+  }
+
+  // The resolved config: every key, with its value.
+  run.toml.insert("experiment", toml::table{{"name", run.experiment}});
+  toml::table env{{"name", run.env_name}, {"backend", run.env.backend},
+                  {"max_episode_steps", run.env.max_episode_steps}};
+  if (run.env.substeps) env.insert("substeps", run.env.substeps);
+  if (!run.env.integrator.empty()) env.insert("integrator", run.env.integrator);
+  if (run.env_name == "bandit") {
+    env.insert("num_arms", run.env.num_arms);
+    env.insert("arm_seed", static_cast<std::int64_t>(run.env.arm_seed));
+    if (!run.env.arm_probabilities.empty()) {
+      toml::array a;
+      for (double p : run.env.arm_probabilities) a.push_back(p);
+      env.insert("arm_probabilities", a);
+    }
+  }
+  if (run.env_name == "acrobot" && run.env.torque_noise_max != 0.0)
+    env.insert("torque_noise_max", run.env.torque_noise_max);
+  if (!run.env.float32_observations) env.insert("float32_observations", false);
+  run.toml.insert("env", env);
+  for (const auto& [key, text] : run.ppo.ToKeyValues()) InsertTyped(run.toml, TomlPathOfOptionKey(key), text);
+  return run;
+}
+
+// Writes metrics.csv (the trainer's columns, plus the bandit's fraction of optimal-arm pulls).
+class MetricsWriter final : public policy::IterationCallback {
+ public:
+  MetricsWriter(const fs::path& path, int optimal_arm) : out_(path), optimal_arm_(optimal_arm) {
+    if (!out_) throw Error("cannot write " + path.string());
+    const auto columns = policy::MetricsColumns();
+    for (std::size_t i = 0; i < columns.size(); ++i) out_ << (i ? "," : "") << columns[i];
+    if (optimal_arm_ >= 0) out_ << ",optimal_action_fraction";
+    out_ << "\n";
+  }
+  policy::CallbackAction OnIteration(const policy::IterationSummary& s) override {
+    out_ << policy::FormatMetricsRow(s);
+    if (optimal_arm_ >= 0) {
+      std::int64_t total = 0;
+      for (auto c : s.action_counts) total += c;
+      const double frac = total > 0 && optimal_arm_ < static_cast<int>(s.action_counts.size())
+                              ? static_cast<double>(s.action_counts[optimal_arm_]) / total
+                              : std::nan("");
+      char buf[40];
+      std::snprintf(buf, sizeof buf, ",%.17g", frac);
+      out_ << buf;
+    }
+    out_ << "\n";
+    out_.flush();
+    return policy::CallbackAction::kContinue;
+  }
+
+ private:
+  std::ofstream out_;
+  int optimal_arm_;
+};
+
+nlohmann::json Optional(const std::optional<std::int64_t>& v) {
+  return v ? nlohmann::json(*v) : nlohmann::json();
+}
+
+nlohmann::json Execute(const toml::table& config, const fs::path& run_dir) {
+  const ResolvedRun run = Resolve(config);
+  const auto env = envs::MakeEnvironment(run.env_name, run.env);
+  int optimal_arm = -1;
+  const rl::Environment* inner = env.get();
+  if (auto* limited = dynamic_cast<const rl::TimeLimit*>(inner)) inner = &limited->inner();
+  if (auto* bandit = dynamic_cast<const envs::BernoulliBandit*>(inner)) optimal_arm = bandit->optimal_arm();
+
+  RkhsPpo trainer(run.ppo);
+  MetricsWriter metrics(run_dir / "metrics.csv", optimal_arm);
+  trainer.AddCallback(&metrics);
+  const policy::Summary s = trainer.Train(*env);
+  if (!s.usable()) throw Error("training failed: " + s.message);
+
+  nlohmann::json out;
+  const bool bandit = optimal_arm >= 0;
+  // INTERFACES.md: the bandit's final figure is the last iteration's mean reward.
+  double final_return = s.final_mean_return;
+  if (bandit && !s.iterations.empty()) final_return = s.iterations.back().mean_reward;
+  out["final_mean_return"] = std::isfinite(final_return) ? nlohmann::json(final_return) : nlohmann::json();
+  out["steps_to_threshold"] = Optional(s.steps_to_threshold);
+  out["steps_stays_solved"] = Optional(s.steps_stays_solved);
+  out["iteration_to_threshold"] = s.iteration_to_threshold ? nlohmann::json(*s.iteration_to_threshold) : nlohmann::json();
+  out["stays_solved_from_iteration"] =
+      s.stays_solved_from_iteration ? nlohmann::json(*s.stays_solved_from_iteration) : nlohmann::json();
+  // Training wall time (evaluation included) at the end of those iterations.
+  auto wall_at = [&](const std::optional<int>& k) {
+    return k && *k >= 1 && *k <= static_cast<int>(s.iterations.size())
+               ? nlohmann::json(s.iterations[*k - 1].wall_seconds)
+               : nlohmann::json();
+  };
+  out["wall_seconds_to_threshold"] = wall_at(s.iteration_to_threshold);
+  out["wall_seconds_stays_solved"] = wall_at(s.stays_solved_from_iteration);
+  out["threshold"] = std::isfinite(s.threshold) ? nlohmann::json(s.threshold) : nlohmann::json();
+  out["env_steps"] = s.env_steps;
+  out["iterations"] = s.iterations.size();
+  out["episodes_finished"] = s.episodes_finished;
+  out["training_status"] = std::string(policy::TrainingStatusName(s.status));
+  out["training_message"] = s.message;
+  out["train_seconds"] = s.wall_seconds;
+  out["eval_seconds"] = s.eval_seconds;
+  out["env"] = run.env_name;
+  out["backend"] = run.env.backend;
+  if (!s.iterations.empty()) {
+    out["final_eval_return"] = nullptr;
+    for (auto it = s.iterations.rbegin(); it != s.iterations.rend(); ++it)
+      if (std::isfinite(it->eval_return)) {
+        out["final_eval_return"] = it->eval_return;
+        break;
+      }
+    out["final_policy_rkhs_norm"] = s.iterations.back().policy_rkhs_norm;
+    out["final_num_centers"] = s.iterations.back().num_centers;
+  }
+  if (bandit) {
+    std::int64_t total = 0, optimal = 0;
+    for (const auto& it : s.iterations) {
+      for (auto c : it.action_counts) total += c;
+      if (optimal_arm < static_cast<int>(it.action_counts.size())) optimal += it.action_counts[optimal_arm];
+    }
+    out["optimal_arm"] = optimal_arm;
+    out["optimal_action_fraction"] = total ? static_cast<double>(optimal) / total : 0.0;
+    double reward = 0.0;
+    for (const auto& it : s.iterations) reward += it.mean_reward * it.samples;
+    out["average_reward"] = s.env_steps ? reward / static_cast<double>(s.env_steps) : 0.0;
+  }
+  return out;
+}
+
+}  // namespace
+
+ExperimentDriver PpoExperimentDriver() {
+  ExperimentDriver d;
+  d.resolve = [](const toml::table& config) { return Resolve(config).toml; };
+  d.execute = Execute;
+  return d;
+}
+
+std::string PpoDefaultConfig() {
+  toml::table t;
+  t.insert("experiment", toml::table{{"name", "my_experiment"}});
+  t.insert("env", toml::table{{"name", "cartpole"}, {"backend", "analytic"}, {"max_episode_steps", -1}});
+  const RkhsPpo::Options defaults;
+  for (const auto& [key, text] : defaults.ToKeyValues()) InsertTyped(t, TomlPathOfOptionKey(key), text);
+  std::ostringstream os;
+  os << "# Every key of an RKHS-PPO config at its default (see include/rkhs/rkhs_ppo.hpp for the\n"
+        "# meaning of each). A [sweep] table maps keys to lists, e.g. \"schedule.power\" = [0.2, 0.5].\n"
+     << FormatToml(t);
+  return os.str();
+}
+
+}  // namespace rkhs::experiments

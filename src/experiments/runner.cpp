@@ -1,0 +1,487 @@
+// Sweeps, shards, resume and results folders (see runner.hpp).
+#include "rkhs/experiments/runner.hpp"
+
+#include <omp.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cctype>
+#include <charconv>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <ctime>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <mutex>
+#include <sstream>
+#include <thread>
+
+#include "rkhs/base/error.hpp"
+
+namespace rkhs::experiments {
+namespace fs = std::filesystem;
+namespace {
+
+std::vector<std::string> SplitDots(std::string_view path) {
+  std::vector<std::string> parts;
+  std::string cur;
+  for (char c : path) {
+    if (c == '.') {
+      parts.push_back(cur);
+      cur.clear();
+    } else {
+      cur += c;
+    }
+  }
+  parts.push_back(cur);
+  for (const auto& p : parts)
+    if (p.empty()) throw Error("config key '" + std::string(path) + "': empty component");
+  return parts;
+}
+
+// Sets config[a][b]...[z] = value, creating tables on the way.
+void SetPath(toml::table& config, std::string_view path, const toml::node& value) {
+  const auto parts = SplitDots(path);
+  toml::table* t = &config;
+  for (std::size_t k = 0; k + 1 < parts.size(); ++k) {
+    toml::node* child = t->get(parts[k]);
+    if (child == nullptr) {
+      t->insert_or_assign(parts[k], toml::table{});
+      child = t->get(parts[k]);
+    }
+    if (!child->is_table())
+      throw Error("config key '" + std::string(path) + "': '" + parts[k] + "' is not a table");
+    t = child->as_table();
+  }
+  value.visit([&](auto&& v) { t->insert_or_assign(parts.back(), v); });
+}
+
+nlohmann::json ToJson(const toml::node& node) {
+  if (auto v = node.as_integer()) return v->get();
+  if (auto v = node.as_floating_point()) return v->get();
+  if (auto v = node.as_boolean()) return v->get();
+  if (auto v = node.as_string()) return v->get();
+  throw Error("sweep values must be numbers, booleans or strings");
+}
+
+std::string ValueText(const nlohmann::json& v) {
+  if (v.is_number_float()) {
+    char buf[64];
+    auto [end, ec] = std::to_chars(buf, buf + sizeof buf, v.get<double>());
+    (void)ec;
+    return std::string(buf, end);
+  }
+  if (v.is_string()) return v.get<std::string>();
+  return v.dump();
+}
+
+// "schedule.power" -> "schedule_power"; "seed" stays.
+std::string ParamName(std::string_view key) {
+  std::string s(key);
+  std::replace(s.begin(), s.end(), '.', '_');
+  return s;
+}
+
+std::string SafeId(std::string s) {
+  for (char& c : s)
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-' || c == '_' || c == '+'))
+      c = '~';
+  return s;
+}
+
+std::string GetString(const toml::table& t, std::string_view section, std::string_view key) {
+  if (auto v = t[section][key].value<std::string>()) return *v;
+  throw Error("config: missing [" + std::string(section) + "] " + std::string(key));
+}
+
+void WriteTextAtomically(const fs::path& path, const std::string& text) {
+  const fs::path tmp = path.string() + ".tmp";
+  {
+    std::ofstream out(tmp);
+    out << text;
+    if (!out) throw Error("cannot write " + path.string());
+  }
+  fs::rename(tmp, path);
+}
+
+std::string Now() {
+  const auto t = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&t));
+  return buf;
+}
+
+std::string FormatScalar(const toml::node& node) {
+  if (auto v = node.as_floating_point()) {
+    const double x = v->get();
+    if (std::isnan(x)) return "nan";
+    if (std::isinf(x)) return x > 0 ? "inf" : "-inf";
+    char buf[64];
+    auto [end, ec] = std::to_chars(buf, buf + sizeof buf, x);
+    (void)ec;
+    std::string text(buf, end);
+    if (text.find_first_of(".eE") == std::string::npos) text += ".0";  // stays a float
+    return text;
+  }
+  if (auto a = node.as_array()) {
+    std::string text = "[";
+    for (std::size_t i = 0; i < a->size(); ++i) text += (i ? ", " : "") + FormatScalar(*a->get(i));
+    return text + "]";
+  }
+  std::ostringstream os;
+  node.visit([&](auto&& v) { os << v; });
+  return os.str();
+}
+
+void FormatTable(const toml::table& t, const std::string& prefix, std::ostringstream& os) {
+  for (const auto& [k, v] : t)
+    if (!v.is_table()) os << k.str() << " = " << FormatScalar(v) << "\n";
+  for (const auto& [k, v] : t) {
+    if (!v.is_table()) continue;
+    const std::string name = prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
+    os << "\n[" << name << "]\n";
+    FormatTable(*v.as_table(), name, os);
+  }
+}
+
+}  // namespace
+
+std::string FormatToml(const toml::table& table) {
+  std::ostringstream os;
+  FormatTable(table, "", os);
+  return os.str();
+}
+
+std::vector<RunSpec> ExpandRuns(const toml::table& config, const ExperimentDriver& driver,
+                                const std::vector<std::string>& overrides) {
+  toml::table base = config;
+  std::vector<std::string> overridden;
+  for (const std::string& o : overrides) {
+    const auto eq = o.find('=');
+    if (eq == std::string::npos || eq == 0)
+      throw Error("--set '" + o + "': expected key=value (a TOML value, e.g. schedule.c=0.3)");
+    toml::table parsed;
+    try {
+      parsed = toml::parse("v = " + o.substr(eq + 1));
+    } catch (const toml::parse_error& e) {
+      throw Error("--set '" + o + "': the value is not a TOML value (" +
+                  std::string(e.description()) + ")");
+    }
+    SetPath(base, o.substr(0, eq), *parsed.get("v"));
+    overridden.push_back(o.substr(0, eq) == "seed" ? "experiment.seed" : o.substr(0, eq));
+  }
+  // The sweep's keys (sorted: toml::table iterates in key order) and their value lists.
+  std::vector<std::pair<std::string, std::vector<const toml::node*>>> axes;
+  toml::table sweep;
+  if (const toml::node* s = base.get("sweep")) {
+    if (!s->is_table()) throw Error("config: [sweep] must be a table of key = [values]");
+    sweep = *s->as_table();
+    base.erase("sweep");
+  }
+  for (const auto& [key, node] : sweep) {
+    // A key fixed with --set is not swept.
+    const std::string full = key.str() == "seed" ? "experiment.seed" : std::string(key.str());
+    if (std::find(overridden.begin(), overridden.end(), full) != overridden.end()) continue;
+    const toml::array* values = node.as_array();
+    if (values == nullptr || values->empty())
+      throw Error("config: sweep." + std::string(key.str()) + " must be a non-empty list");
+    std::vector<const toml::node*> list;
+    for (const toml::node& v : *values) list.push_back(&v);
+    axes.emplace_back(std::string(key.str()), std::move(list));
+  }
+  std::vector<RunSpec> runs;
+  std::vector<std::size_t> idx(axes.size(), 0);
+  for (;;) {
+    toml::table cfg = base;
+    nlohmann::json params = nlohmann::json::object();
+    std::string id;
+    for (std::size_t a = 0; a < axes.size(); ++a) {
+      const std::string& key = axes[a].first;
+      const toml::node& value = *axes[a].second[idx[a]];
+      SetPath(cfg, key == "seed" ? "experiment.seed" : key, value);
+      const std::string name = ParamName(key);
+      params[name] = ToJson(value);
+      if (!id.empty()) id += "_";
+      id += name + "-" + ValueText(params[name]);
+    }
+    RunSpec run;
+    run.config = driver.resolve(cfg);
+    run.experiment = GetString(run.config, "experiment", "name");
+    run.seed = static_cast<std::uint64_t>(run.config["experiment"]["seed"].value_or<std::int64_t>(0));
+    if (!params.contains("seed")) {
+      params["seed"] = run.seed;
+      id += (id.empty() ? "" : "_") + std::string("seed-") + std::to_string(run.seed);
+    }
+    run.params = params;
+    run.run_id = SafeId(id);
+    runs.push_back(std::move(run));
+    // Odometer over the axes, last axis fastest.
+    std::size_t a = axes.size();
+    while (a > 0) {
+      --a;
+      if (++idx[a] < axes[a].second.size()) break;
+      idx[a] = 0;
+      if (a == 0) return runs;
+    }
+    if (axes.empty()) return runs;
+  }
+}
+
+Shard ParseShard(const std::string& text) {
+  Shard s;
+  const auto slash = text.find('/');
+  auto bad = [&] {
+    return Error("--shard = '" + text + "': expected i/N with 0 <= i < N (e.g. 0/4)");
+  };
+  if (slash == std::string::npos) throw bad();
+  try {
+    std::size_t p1 = 0, p2 = 0;
+    s.index = std::stoi(text.substr(0, slash), &p1);
+    s.count = std::stoi(text.substr(slash + 1), &p2);
+    if (p1 != slash || p2 != text.size() - slash - 1) throw bad();
+  } catch (const std::logic_error&) {
+    throw bad();
+  }
+  if (s.count < 1 || s.index < 0 || s.index >= s.count) throw bad();
+  return s;
+}
+
+SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& driver,
+                     const SweepOptions& options) {
+  if (options.threads < 1) throw Error(FieldValue("--threads", options.threads) + ": must be >= 1");
+  SweepResult result;
+  std::vector<const RunSpec*> mine;
+  for (std::size_t j = 0; j < runs.size(); ++j)
+    if (static_cast<int>(j % options.shard.count) == options.shard.index) mine.push_back(&runs[j]);
+  result.total = static_cast<int>(mine.size());
+  result.summaries.resize(mine.size());
+
+  std::vector<std::size_t> todo;
+  for (std::size_t j = 0; j < mine.size(); ++j) {
+    const fs::path summary = options.results / mine[j]->experiment / mine[j]->run_id / "summary.json";
+    if (fs::exists(summary)) {
+      try {
+        std::ifstream in(summary);
+        nlohmann::json s = nlohmann::json::parse(in);
+        if (s.value("status", "") == "complete") {
+          result.summaries[j] = std::move(s);
+          ++result.skipped;
+          continue;
+        }
+      } catch (const nlohmann::json::exception&) {
+        // An unreadable summary is redone.
+      }
+    }
+    todo.push_back(j);
+  }
+
+  const bool tty = options.progress && isatty(STDERR_FILENO);
+  std::mutex mutex;
+  int running = 0;
+  const auto start = std::chrono::steady_clock::now();
+  auto progress = [&] {
+    if (!tty) return;
+    const double t = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    std::fprintf(stderr, "\r[sweep] %d/%d done (%d skipped, %d failed), %d running, %.1f s   ",
+                 result.completed + result.failed + result.skipped, result.total, result.skipped,
+                 result.failed, running, t);
+    std::fflush(stderr);
+  };
+  std::atomic<std::size_t> next{0};
+  auto worker = [&](bool single_threaded) {
+    if (single_threaded) omp_set_num_threads(1);
+    for (;;) {
+      const std::size_t k = next.fetch_add(1);
+      if (k >= todo.size()) return;
+      const RunSpec& run = *mine[todo[k]];
+      {
+        std::lock_guard lock(mutex);
+        ++running;
+        progress();
+      }
+      const fs::path exp_dir = options.results / run.experiment;
+      const fs::path final_dir = exp_dir / run.run_id;
+      const fs::path tmp = exp_dir / (".tmp-" + run.run_id + "-" + std::to_string(getpid()));
+      nlohmann::json summary;
+      const auto t0 = std::chrono::steady_clock::now();
+      try {
+        fs::remove_all(tmp);
+        fs::create_directories(tmp);
+        WriteTextAtomically(tmp / "config.toml", FormatToml(run.config));
+        summary = driver.execute(run.config, tmp);
+        summary["status"] = "complete";
+      } catch (const std::exception& e) {
+        summary = nlohmann::json::object();
+        summary["status"] = "failed";
+        summary["message"] = e.what();
+      }
+      summary["experiment"] = run.experiment;
+      summary["run_id"] = run.run_id;
+      summary["seed"] = run.seed;
+      summary["params"] = run.params;
+      summary["wall_seconds"] =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      summary["git_commit"] = GitCommit();
+      summary["version"] = RKHS_VERSION;
+      summary["finished_at"] = Now();
+      bool ok = summary["status"] == "complete";
+      try {
+        fs::create_directories(tmp);
+        WriteTextAtomically(tmp / "summary.json", summary.dump(2) + "\n");
+        fs::remove_all(final_dir);  // a failed earlier attempt
+        fs::rename(tmp, final_dir);
+      } catch (const std::exception& e) {
+        summary["status"] = "failed";
+        summary["message"] = std::string("cannot write the run folder: ") + e.what();
+        ok = false;
+      }
+      std::lock_guard lock(mutex);
+      --running;
+      result.summaries[todo[k]] = summary;
+      (ok ? result.completed : result.failed) += 1;
+      if (!ok && !tty)
+        std::cerr << "run " << run.run_id << " failed: " << summary.value("message", "") << "\n";
+      progress();
+    }
+  };
+  const int workers = std::max(1, std::min<int>(options.threads, static_cast<int>(todo.size())));
+  if (workers == 1) {
+    worker(false);
+  } else {
+    std::vector<std::thread> pool;
+    for (int w = 0; w < workers; ++w) pool.emplace_back(worker, true);
+    for (auto& t : pool) t.join();
+  }
+  if (tty) std::fprintf(stderr, "\n");
+  return result;
+}
+
+namespace {
+std::string MeanStd(const std::vector<double>& v, const char* format) {
+  if (v.empty()) return "-";
+  double mean = 0, sd = 0;
+  for (double x : v) mean += x;
+  mean /= static_cast<double>(v.size());
+  for (double x : v) sd += (x - mean) * (x - mean);
+  if (v.size() > 1) sd = std::sqrt(sd / static_cast<double>(v.size() - 1));
+  char buf[64];
+  std::snprintf(buf, sizeof buf, format, mean, sd);
+  return buf;
+}
+}  // namespace
+
+std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
+  struct Group {
+    std::vector<double> finals, steps, stays, walls, rewards, optimal;
+    int runs = 0, failed = 0, reached = 0;
+  };
+  // Groups in the order of their first run (the sweep's order: values as listed in the config).
+  std::vector<std::pair<std::string, Group>> groups;
+  std::map<std::string, std::size_t> group_index;
+  bool bandit = false;
+  for (const auto& s : summaries) {
+    if (s.is_null()) continue;
+    nlohmann::json p = s.value("params", nlohmann::json::object());
+    p.erase("seed");
+    std::string key;
+    for (const auto& [k, v] : p.items()) key += (key.empty() ? "" : " ") + k + "=" + ValueText(v);
+    if (key.empty()) key = "(single setting)";
+    auto [slot, inserted] = group_index.emplace(key, groups.size());
+    if (inserted) groups.emplace_back(key, Group{});
+    Group& g = groups[slot->second].second;
+    ++g.runs;
+    if (s.value("status", "") != "complete") {
+      ++g.failed;
+      continue;
+    }
+    auto number = [&](const char* field, std::vector<double>& into) {
+      if (s.contains(field) && s[field].is_number()) into.push_back(s[field].get<double>());
+    };
+    number("final_mean_return", g.finals);
+    number("average_reward", g.rewards);
+    number("optimal_action_fraction", g.optimal);
+    number("steps_stays_solved", g.stays);
+    number("wall_seconds_to_threshold", g.walls);
+    if (s.contains("optimal_action_fraction")) bandit = true;
+    if (s.contains("steps_to_threshold") && s["steps_to_threshold"].is_number()) {
+      g.steps.push_back(s["steps_to_threshold"].get<double>());
+      ++g.reached;
+    }
+  }
+  std::ostringstream os;
+  char line[512];
+  if (bandit) {
+    std::snprintf(line, sizeof line, "%-40s %5s %24s %26s\n", "setting", "runs",
+                  "average reward mean+-std", "optimal-arm pulls mean+-std");
+  } else {
+    std::snprintf(line, sizeof line, "%-40s %5s %22s %10s %13s %13s %9s\n", "setting", "runs",
+                  "final return mean+-std", "reached", "median steps", "stays solved",
+                  "wall [s]");
+  }
+  os << line;
+  for (auto& [key, g] : groups) {
+    const std::string failed = g.failed ? " (" + std::to_string(g.failed) + " failed)" : "";
+    if (bandit) {
+      std::snprintf(line, sizeof line, "%-40s %5d %24s %26s%s\n", key.c_str(), g.runs,
+                    MeanStd(g.rewards, "%.3f +- %.3f").c_str(),
+                    MeanStd(g.optimal, "%.3f +- %.3f").c_str(), failed.c_str());
+      os << line;
+      continue;
+    }
+    // Medians over the runs that reached the threshold / stayed above it (count in brackets).
+    auto median_of = [](std::vector<double> v) {
+      std::sort(v.begin(), v.end());
+      const std::size_t m = v.size();
+      return m % 2 ? v[m / 2] : 0.5 * (v[m / 2 - 1] + v[m / 2]);
+    };
+    auto median = [&](const std::vector<double>& v) -> std::string {
+      if (v.empty()) return "-";
+      return std::to_string(static_cast<long long>(median_of(v))) + " (" +
+             std::to_string(v.size()) + ")";
+    };
+    char wall[32] = "-";
+    if (!g.walls.empty()) std::snprintf(wall, sizeof wall, "%.2f", median_of(g.walls));
+    std::snprintf(line, sizeof line, "%-40s %5d %22s %4d/%-5d %13s %13s %9s%s\n", key.c_str(),
+                  g.runs, MeanStd(g.finals, "%.1f +- %.1f").c_str(), g.reached, g.runs,
+                  median(g.steps).c_str(), median(g.stays).c_str(), wall, failed.c_str());
+    os << line;
+  }
+  return os.str();
+}
+
+std::string GitCommit() {
+  static const std::string commit = [] {
+    std::string out = "unknown";
+    const std::string cmd =
+        std::string("git -C '") + RKHS_SOURCE_DIR + "' rev-parse HEAD 2>/dev/null";
+    if (FILE* p = popen(cmd.c_str(), "r")) {
+      char buf[128] = {0};
+      if (std::fgets(buf, sizeof buf, p)) {
+        out = buf;
+        while (!out.empty() && (out.back() == '\n' || out.back() == '\r')) out.pop_back();
+      }
+      pclose(p);
+    }
+    return out.empty() ? std::string("unknown") : out;
+  }();
+  return commit;
+}
+
+std::string FindPlotPython() {
+  std::vector<std::string> candidates;
+  if (const char* env = std::getenv("RKHS_PYTHON")) candidates.emplace_back(env);
+  candidates.emplace_back("python3");
+  candidates.emplace_back("/usr/bin/python3");
+  for (const auto& c : candidates) {
+    const std::string cmd = "'" + c + "' -c 'import matplotlib' >/dev/null 2>&1";
+    if (std::system(cmd.c_str()) == 0) return c;
+  }
+  throw Error("plot: no Python interpreter imports matplotlib (tried $RKHS_PYTHON, python3, "
+              "/usr/bin/python3); install it with: apt-get install python3-matplotlib");
+}
+
+}  // namespace rkhs::experiments

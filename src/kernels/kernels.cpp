@@ -1,0 +1,524 @@
+// Kernels on R^d: parameters, pointwise evaluation and GEMM-based Gram assembly.
+#include "rkhs/kernels/kernels.hpp"
+
+#include <immintrin.h>
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstdint>
+#include <numbers>
+#include <utility>
+#include <vector>
+
+#include "rkhs/base/error.hpp"
+
+namespace rkhs::kernels {
+namespace {
+
+constexpr double kSqrt3 = 1.7320508075688772;
+constexpr double kSqrt5 = 2.23606797749979;
+// NTK Gram tiles: one GEMM of inner products per column block, transformed while in cache.
+constexpr Eigen::Index kGramColumnBlock = 64;
+// Distance-kernel Gram tiles: kTile x kTile entries (512 KiB, inside L2) computed by one
+// thread; the kTile x d slice of X it reads stays in L1.
+constexpr Eigen::Index kTile = 256;
+// Symmetric Gram results of at least this many bytes get their mirrored half written with
+// non-temporal stores (32 MiB: about the last-level cache).
+constexpr double kStreamBytes = 32.0 * 1024.0 * 1024.0;
+
+// Wendland exponent l = floor(d/2) + k + 1 (positive definite on R^d).
+int WendlandL(int dim, int k) { return dim / 2 + k + 1; }
+
+double WendlandProfile(double r, int dim, int k) {
+  if (r >= 1.0) return 0.0;
+  const int l = WendlandL(dim, k);
+  const double t = 1.0 - r;
+  double power = 1.0;  // (1 - r)^(l + k), by multiplication: pow() is 10x slower here
+  for (int q = 0; q < l + k; ++q) power *= t;
+  switch (k) {
+    case 0: return power;
+    case 1: return power * ((l + 1) * r + 1.0);
+    default: return power * ((l * l + 4.0 * l + 3.0) * r * r + (3.0 * l + 6.0) * r + 3.0) / 3.0;
+  }
+}
+
+// exp(x) for x <= 0 (NaN propagates), written so that the compiler vectorizes loops over it
+// (no calls, no branches): x = k ln2 + r with |r| <= ln2 / 2 (Cody-Waite, two-part ln2), exp(r)
+// by its Taylor polynomial of degree 12 (truncation r^13 / 13! < 2e-16 relative), times 2^k
+// built in the exponent bits. Relative error ~2 ulp against std::exp; 0 below -708 (where
+// 2^k would leave the normal range; exp(-708) = 3e-308). Eigen's pexp needs a division per
+// packet and measured slower in the Gram assembly (docs/performance.md).
+inline double ExpNonPositive(double x) {
+  constexpr double kLog2e = 1.4426950408889634;
+  constexpr double kLn2Hi = 0.693145751953125;         // 15 bits: k * kLn2Hi is exact
+  constexpr double kLn2Lo = 1.42860682030941723212e-6;  // ln 2 - kLn2Hi
+  constexpr double kRound = 6755399441055744.0;         // 1.5 * 2^52: adding it rounds to int
+  const double shifted = std::fma(x, kLog2e, kRound);
+  const double k = shifted - kRound;
+  double r = std::fma(-k, kLn2Hi, x);
+  r = std::fma(-k, kLn2Lo, r);
+  double p = 1.0 / 479001600.0;  // 1/12!
+  p = std::fma(p, r, 1.0 / 39916800.0);
+  p = std::fma(p, r, 1.0 / 3628800.0);
+  p = std::fma(p, r, 1.0 / 362880.0);
+  p = std::fma(p, r, 1.0 / 40320.0);
+  p = std::fma(p, r, 1.0 / 5040.0);
+  p = std::fma(p, r, 1.0 / 720.0);
+  p = std::fma(p, r, 1.0 / 120.0);
+  p = std::fma(p, r, 1.0 / 24.0);
+  p = std::fma(p, r, 1.0 / 6.0);
+  p = std::fma(p, r, 0.5);
+  p = std::fma(p, r, 1.0);
+  p = std::fma(p, r, 1.0);
+  // k as an integer: the low mantissa bits of `shifted` (same exponent as kRound).
+  const std::int64_t ki = std::bit_cast<std::int64_t>(shifted) - std::bit_cast<std::int64_t>(kRound);
+  const double scale = std::bit_cast<double>((ki + 1023) << 52);
+  return x < -708.0 ? 0.0 : p * scale;
+}
+
+// Squared scaled distances of rows [0, h) of X (column pointers xc[k], k < d) to one point y:
+// r2[i] = sum_k (X(i, k) - y_k)^2, directly (no |x|^2 + |y|^2 - 2 x.y cancellation, no GEMM
+// packing for the small inner dimension d). D is the compile-time dimension (0: runtime d).
+template <int D>
+inline void SquaredDistancesToPoint(const double* const* xc, const double* y, int d, Eigen::Index h,
+                                    double* r2) {
+  if constexpr (D > 0) {
+#pragma omp simd
+    for (Eigen::Index i = 0; i < h; ++i) {
+      double acc = 0.0;
+      for (int k = 0; k < D; ++k) {
+        const double t = xc[k][i] - y[k];
+        acc = std::fma(t, t, acc);
+      }
+      r2[i] = acc;
+    }
+  } else {
+    const double y0 = y[0];
+#pragma omp simd
+    for (Eigen::Index i = 0; i < h; ++i) r2[i] = (xc[0][i] - y0) * (xc[0][i] - y0);
+    for (int k = 1; k < d; ++k) {
+      const double* x = xc[k];
+      const double yk = y[k];
+#pragma omp simd
+      for (Eigen::Index i = 0; i < h; ++i) r2[i] = std::fma(x[i] - yk, x[i] - yk, r2[i]);
+    }
+  }
+}
+
+// Wendland phi_{l,k}(r) with the exponent e = l + k fixed at compile time: branch-free, so the
+// loop over a column vectorizes. c1, c2: the polynomial factor's coefficients (see
+// WendlandProfile).
+template <int E>
+inline void WendlandColumn(double* g, Eigen::Index h, int k, double c1, double c2) {
+  Eigen::Map<Eigen::ArrayXd> col(g, h);
+  col = col.sqrt();  // Eigen's vectorized sqrt (std::sqrt's errno path blocks vectorization)
+#pragma omp simd
+  for (Eigen::Index i = 0; i < h; ++i) {
+    const double r = g[i];
+    const double t = std::max(1.0 - r, 0.0);
+    double power = 1.0;
+    for (int q = 0; q < E; ++q) power *= t;
+    const double poly = k == 0 ? 1.0 : (k == 1 ? c1 * r + 1.0 : ((c2 * r + c1) * r + 3.0) / 3.0);
+    g[i] = power * poly;
+  }
+}
+
+// Turns squared distances g[0, h) into kernel values in place (the radial profile).
+void SquaredDistancesToKernel(const KernelParams& p, int dim, Eigen::Index h, double* g) {
+  switch (p.type) {
+    case KernelType::kGaussian:
+#pragma omp simd
+      for (Eigen::Index i = 0; i < h; ++i) g[i] = ExpNonPositive(-0.5 * g[i]);
+      break;
+    case KernelType::kLaplace:
+    case KernelType::kMatern12: {
+      Eigen::Map<Eigen::ArrayXd> col(g, h);
+      col = col.sqrt();
+#pragma omp simd
+      for (Eigen::Index i = 0; i < h; ++i) g[i] = ExpNonPositive(-g[i]);
+      break;
+    }
+    case KernelType::kMatern32: {
+      Eigen::Map<Eigen::ArrayXd> col(g, h);
+      col = kSqrt3 * col.sqrt();  // sqrt3 r
+#pragma omp simd
+      for (Eigen::Index i = 0; i < h; ++i) g[i] = (1.0 + g[i]) * ExpNonPositive(-g[i]);
+      break;
+    }
+    case KernelType::kMatern52: {
+      Eigen::Map<Eigen::ArrayXd> col(g, h);
+      col = kSqrt5 * col.sqrt();  // sqrt5 r
+#pragma omp simd
+      for (Eigen::Index i = 0; i < h; ++i)
+        g[i] = (1.0 + g[i] + g[i] * g[i] / 3.0) * ExpNonPositive(-g[i]);
+      break;
+    }
+    case KernelType::kWendland: {
+      const int k = p.wendland_smoothness;
+      const int l = WendlandL(dim, k);
+      // Coefficients of the polynomial factor: k = 1: (l + 1) r + 1; k = 2: ((l^2 + 4l + 3) r^2
+      // + (3l + 6) r + 3) / 3.
+      const double c1 = k == 1 ? l + 1.0 : 3.0 * l + 6.0;
+      const double c2 = l * l + 4.0 * l + 3.0;
+      switch (l + k) {
+        case 1: WendlandColumn<1>(g, h, k, c1, c2); break;
+        case 2: WendlandColumn<2>(g, h, k, c1, c2); break;
+        case 3: WendlandColumn<3>(g, h, k, c1, c2); break;
+        case 4: WendlandColumn<4>(g, h, k, c1, c2); break;
+        case 5: WendlandColumn<5>(g, h, k, c1, c2); break;
+        case 6: WendlandColumn<6>(g, h, k, c1, c2); break;
+        case 7: WendlandColumn<7>(g, h, k, c1, c2); break;
+        case 8: WendlandColumn<8>(g, h, k, c1, c2); break;
+        default:
+          for (Eigen::Index i = 0; i < h; ++i) g[i] = WendlandProfile(std::sqrt(g[i]), dim, k);
+      }
+      break;
+    }
+    case KernelType::kNtk:
+    case KernelType::kDelta:
+      RKHS_CHECK(false, "not a distance kernel");
+  }
+}
+
+// dst(c, r) = src(r, c) for r < h, c < w (column-major, leading dimensions lds and ldd): the
+// mirror copy of a symmetric Gram tile. In 8 x 8 blocks, transposed in registers with AVX-512
+// (24 shuffles per block; Eigen's element-wise strided copy cost more than the tile's exps);
+// scalar for the edges and on other CPUs.
+void TransposeInto(const double* src, Eigen::Index lds, Eigen::Index h, Eigen::Index w,
+                   double* dst, Eigen::Index ldd, bool allow_stream) {
+  Eigen::Index r0 = 0, c0 = 0;
+#if defined(__AVX512F__)
+  const __m512i lo_pairs = _mm512_setr_epi64(0, 1, 8, 9, 4, 5, 12, 13);
+  const __m512i hi_pairs = _mm512_setr_epi64(2, 3, 10, 11, 6, 7, 14, 15);
+  const __m512i lo_halves = _mm512_setr_epi64(0, 1, 2, 3, 8, 9, 10, 11);
+  const __m512i hi_halves = _mm512_setr_epi64(4, 5, 6, 7, 12, 13, 14, 15);
+  const Eigen::Index h8 = h - h % 8, w8 = w - w % 8;
+  // Non-temporal stores when allowed and every 8-double store is 64-byte aligned (they skip the
+  // read-for-ownership of each destination line).
+  const bool streaming =
+      allow_stream && reinterpret_cast<std::uintptr_t>(dst) % 64 == 0 && ldd % 8 == 0;
+  for (c0 = 0; c0 < w8; c0 += 8) {
+    for (r0 = 0; r0 < h8; r0 += 8) {
+      // v[j] = src(r0 : r0 + 8, c0 + j); after the three stages u[e] = src(r0 + e, c0 : c0 + 8).
+      __m512d v[8], t[8], s[8];
+      for (int j = 0; j < 8; ++j) v[j] = _mm512_loadu_pd(src + r0 + (c0 + j) * lds);
+      for (int q = 0; q < 4; ++q) {
+        t[2 * q] = _mm512_unpacklo_pd(v[2 * q], v[2 * q + 1]);
+        t[2 * q + 1] = _mm512_unpackhi_pd(v[2 * q], v[2 * q + 1]);
+      }
+      for (int q = 0; q < 2; ++q) {
+        s[4 * q + 0] = _mm512_permutex2var_pd(t[4 * q + 0], lo_pairs, t[4 * q + 2]);
+        s[4 * q + 2] = _mm512_permutex2var_pd(t[4 * q + 0], hi_pairs, t[4 * q + 2]);
+        s[4 * q + 1] = _mm512_permutex2var_pd(t[4 * q + 1], lo_pairs, t[4 * q + 3]);
+        s[4 * q + 3] = _mm512_permutex2var_pd(t[4 * q + 1], hi_pairs, t[4 * q + 3]);
+      }
+      if (streaming) {
+        for (int e = 0; e < 4; ++e) {
+          _mm512_stream_pd(dst + c0 + (r0 + e) * ldd,
+                           _mm512_permutex2var_pd(s[e], lo_halves, s[e + 4]));
+          _mm512_stream_pd(dst + c0 + (r0 + e + 4) * ldd,
+                           _mm512_permutex2var_pd(s[e], hi_halves, s[e + 4]));
+        }
+      } else {
+        for (int e = 0; e < 4; ++e) {
+          _mm512_storeu_pd(dst + c0 + (r0 + e) * ldd,
+                           _mm512_permutex2var_pd(s[e], lo_halves, s[e + 4]));
+          _mm512_storeu_pd(dst + c0 + (r0 + e + 4) * ldd,
+                           _mm512_permutex2var_pd(s[e], hi_halves, s[e + 4]));
+        }
+      }
+    }
+    for (Eigen::Index r = h8; r < h; ++r)
+      for (Eigen::Index c = c0; c < c0 + 8; ++c) dst[c + r * ldd] = src[r + c * lds];
+  }
+  c0 = w8;
+#endif
+  for (Eigen::Index cb = c0; cb < w; cb += 8) {
+    const Eigen::Index ce = std::min(w, cb + 8);
+    for (Eigen::Index rb = 0; rb < h; rb += 8) {
+      const Eigen::Index re = std::min(h, rb + 8);
+      for (Eigen::Index r = rb; r < re; ++r)
+        for (Eigen::Index c = cb; c < ce; ++c) dst[c + r * ldd] = src[r + c * lds];
+    }
+  }
+  (void)r0;
+}
+
+// One tile of a distance-kernel Gram: out[i + j ld] = k(x_{i0 + i}, y_{j0 + j}) for i < h,
+// j < w, and, when `mirror` is set, also mirror[j + i ld] (the transposed tile of a symmetric
+// Gram). Per column, the squared distances of the h rows of Xs to point j0 + j of Ys, then the
+// profile, straight into G (the stores interleave with the arithmetic); every 8 columns, while
+// they are in L1, their transpose goes to the mirror (streaming stores when `stream`). Xs and Ys
+// are column-major with contiguous columns (Scaled() copies).
+template <int D>
+void DistanceKernelTile(const KernelParams& p, int dim, const Eigen::MatrixXd& Xs,
+                        const Eigen::MatrixXd& Ys, Eigen::Index i0, Eigen::Index h,
+                        Eigen::Index j0, Eigen::Index w, double* out, Eigen::Index ld,
+                        double* mirror, bool stream) {
+  constexpr int kStackDims = 64;
+  constexpr Eigen::Index kGroup = 8;
+  const double* xc_stack[kStackDims];
+  double y_stack[kStackDims];
+  std::vector<const double*> xc_heap(dim > kStackDims ? dim : 0);
+  std::vector<double> y_heap(dim > kStackDims ? dim : 0);
+  const double** xc = dim <= kStackDims ? xc_stack : xc_heap.data();
+  double* y = dim <= kStackDims ? y_stack : y_heap.data();
+  for (int k = 0; k < dim; ++k) xc[k] = Xs.col(k).data() + i0;
+  for (Eigen::Index jb = 0; jb < w; jb += kGroup) {
+    const Eigen::Index wb = std::min(kGroup, w - jb);
+    for (Eigen::Index jj = jb; jj < jb + wb; ++jj) {
+      for (int k = 0; k < dim; ++k) y[k] = Ys(j0 + jj, k);
+      double* g = out + jj * ld;
+      SquaredDistancesToPoint<D>(xc, y, dim, h, g);
+      SquaredDistancesToKernel(p, dim, h, g);
+    }
+    if (mirror) TransposeInto(out + jb * ld, ld, h, wb, mirror + jb, ld, stream);
+  }
+#if defined(__AVX512F__)
+  if (stream) _mm_sfence();  // the streaming stores are visible before the team's barrier
+#endif
+}
+
+using TileFunction = void (*)(const KernelParams&, int, const Eigen::MatrixXd&,
+                              const Eigen::MatrixXd&, Eigen::Index, Eigen::Index, Eigen::Index,
+                              Eigen::Index, double*, Eigen::Index, double*, bool);
+
+TileFunction TileFor(int dim) {
+  switch (dim) {
+    case 1: return DistanceKernelTile<1>;
+    case 2: return DistanceKernelTile<2>;
+    case 3: return DistanceKernelTile<3>;
+    case 4: return DistanceKernelTile<4>;
+    case 5: return DistanceKernelTile<5>;
+    case 6: return DistanceKernelTile<6>;
+    case 7: return DistanceKernelTile<7>;
+    case 8: return DistanceKernelTile<8>;
+    default: return DistanceKernelTile<0>;
+  }
+}
+
+// NTK of a ReLU network with `depth` hidden layers from the inner product and the two squared
+// norms of the (scaled, bias-augmented) inputs; Arora et al. 2019 with c_sigma = 2, so that
+// Sigma^h(x, x) = |x|^2 at every layer.
+double NtkFromInnerProducts(double xy, double xx, double yy, int depth) {
+  const double norm = std::sqrt(xx * yy);
+  if (norm == 0.0) return xy;  // Theta = Sigma^0 = 0 when an input is zero
+  double sigma = xy;           // Sigma^0
+  double theta = xy;           // Theta^0
+  for (int h = 0; h < depth; ++h) {
+    const double u = std::clamp(sigma / norm, -1.0, 1.0);
+    const double angle = std::acos(u);
+    const double sigma_dot = (std::numbers::pi - angle) / std::numbers::pi;
+    sigma = norm * (std::sin(angle) + (std::numbers::pi - angle) * u) / std::numbers::pi;
+    theta = theta * sigma_dot + sigma;
+  }
+  return theta;
+}
+
+}  // namespace
+
+KernelType ParseKernelType(std::string_view name, std::string_view field) {
+  if (name == "gaussian") return KernelType::kGaussian;
+  if (name == "laplace") return KernelType::kLaplace;
+  if (name == "matern12") return KernelType::kMatern12;
+  if (name == "matern32") return KernelType::kMatern32;
+  if (name == "matern52") return KernelType::kMatern52;
+  if (name == "wendland") return KernelType::kWendland;
+  if (name == "ntk") return KernelType::kNtk;
+  if (name == "delta") return KernelType::kDelta;
+  throw Error(std::string(field) + " = '" + std::string(name) +
+              "': unknown kernel (expected gaussian, laplace, matern12, matern32, matern52, "
+              "wendland, ntk or delta)");
+}
+
+std::string_view KernelTypeName(KernelType type) {
+  switch (type) {
+    case KernelType::kGaussian: return "gaussian";
+    case KernelType::kLaplace: return "laplace";
+    case KernelType::kMatern12: return "matern12";
+    case KernelType::kMatern32: return "matern32";
+    case KernelType::kMatern52: return "matern52";
+    case KernelType::kWendland: return "wendland";
+    case KernelType::kNtk: return "ntk";
+    case KernelType::kDelta: return "delta";
+  }
+  return "unknown";
+}
+
+bool KernelParams::IsValid(std::string* why) const {
+  auto fail = [&](const std::string& message) {
+    if (why) *why = message;
+    return false;
+  };
+  if (!(bandwidth > 0.0) || !std::isfinite(bandwidth))
+    return fail(FieldValue("bandwidth", bandwidth) + ": must be a finite number > 0");
+  for (Eigen::Index k = 0; k < bandwidths.size(); ++k) {
+    if (!(bandwidths[k] > 0.0) || !std::isfinite(bandwidths[k]))
+      return fail(FieldValue("bandwidths[" + std::to_string(k) + "]", bandwidths[k]) +
+                  ": must be a finite number > 0");
+  }
+  if (ntk_depth < 1) return fail(FieldValue("ntk_depth", ntk_depth) + ": must be >= 1");
+  if (!std::isfinite(ntk_bias)) return fail(FieldValue("ntk_bias", ntk_bias) + ": must be finite");
+  if (wendland_smoothness < 0 || wendland_smoothness > 2)
+    return fail(FieldValue("wendland_smoothness", wendland_smoothness) + ": must be 0, 1 or 2");
+  return true;
+}
+
+Kernel::Kernel(KernelParams params) : params_(std::move(params)) {
+  std::string why;
+  if (!params_.IsValid(&why)) throw Error("kernel: " + why);
+}
+
+bool Kernel::IsDistanceKernel() const {
+  return params_.type != KernelType::kNtk && params_.type != KernelType::kDelta;
+}
+
+void Kernel::CheckDim(Eigen::Index dim, const char* what) const {
+  if (params_.bandwidths.size() > 0 && params_.bandwidths.size() != dim)
+    throw Error(std::string(what) + ": input dimension " + std::to_string(dim) +
+                " does not match bandwidths of size " + std::to_string(params_.bandwidths.size()));
+}
+
+Eigen::MatrixXd Kernel::Scaled(const Eigen::Ref<const Eigen::MatrixXd>& X) const {
+  CheckDim(X.cols(), "kernel");
+  if (params_.bandwidths.size() > 0)
+    return X * params_.bandwidths.cwiseInverse().asDiagonal();
+  return X / params_.bandwidth;
+}
+
+double Kernel::Profile(double r, int dim) const {
+  switch (params_.type) {
+    case KernelType::kGaussian: return std::exp(-0.5 * r * r);
+    case KernelType::kLaplace:
+    case KernelType::kMatern12: return std::exp(-r);
+    case KernelType::kMatern32: return (1.0 + kSqrt3 * r) * std::exp(-kSqrt3 * r);
+    case KernelType::kMatern52:
+      return (1.0 + kSqrt5 * r + 5.0 * r * r / 3.0) * std::exp(-kSqrt5 * r);
+    case KernelType::kWendland: return WendlandProfile(r, dim, params_.wendland_smoothness);
+    case KernelType::kNtk:
+    case KernelType::kDelta: break;
+  }
+  throw Error("kernel = " + std::string(KernelTypeName(params_.type)) +
+              ": not a distance kernel, it has no radial profile");
+}
+
+double Kernel::operator()(const Eigen::Ref<const Eigen::VectorXd>& x,
+                          const Eigen::Ref<const Eigen::VectorXd>& y) const {
+  if (x.size() != y.size())
+    throw Error("kernel: points of dimensions " + std::to_string(x.size()) + " and " +
+                std::to_string(y.size()));
+  CheckDim(x.size(), "kernel");
+  if (params_.type == KernelType::kDelta) return (x.array() == y.array()).all() ? 1.0 : 0.0;
+  Eigen::VectorXd xs = x, ys = y;
+  if (params_.bandwidths.size() > 0) {
+    xs.array() /= params_.bandwidths.array();
+    ys.array() /= params_.bandwidths.array();
+  } else {
+    xs /= params_.bandwidth;
+    ys /= params_.bandwidth;
+  }
+  if (params_.type == KernelType::kNtk) {
+    const double b2 = params_.ntk_bias * params_.ntk_bias;
+    return NtkFromInnerProducts(xs.dot(ys) + b2, xs.squaredNorm() + b2, ys.squaredNorm() + b2,
+                                params_.ntk_depth);
+  }
+  return Profile((xs - ys).norm(), static_cast<int>(x.size()));
+}
+
+void SquaredDistances(const Eigen::Ref<const Eigen::MatrixXd>& Xs,
+                      const Eigen::Ref<const Eigen::MatrixXd>& Ys, Eigen::Ref<Eigen::MatrixXd> D) {
+  RKHS_CHECK(D.rows() == Xs.rows() && D.cols() == Ys.rows(), "distance block shape");
+  const Eigen::VectorXd xn = Xs.rowwise().squaredNorm();
+  const Eigen::VectorXd yn = Ys.rowwise().squaredNorm();
+  D.noalias() = -2.0 * Xs * Ys.transpose();
+  D.colwise() += xn;
+  D.rowwise() += yn.transpose();
+  D = D.cwiseMax(0.0);
+}
+
+void Kernel::Gram(const Eigen::Ref<const Eigen::MatrixXd>& X,
+                  const Eigen::Ref<const Eigen::MatrixXd>& Y, Eigen::Ref<Eigen::MatrixXd> G) const {
+  if (X.cols() != Y.cols())
+    throw Error("kernel Gram: point dimensions " + std::to_string(X.cols()) + " and " +
+                std::to_string(Y.cols()) + " differ");
+  if (G.rows() != X.rows() || G.cols() != Y.rows())
+    throw Error("kernel Gram: output is " + std::to_string(G.rows()) + " x " +
+                std::to_string(G.cols()) + ", expected " + std::to_string(X.rows()) + " x " +
+                std::to_string(Y.rows()));
+  CheckDim(X.cols(), "kernel Gram");
+  const Eigen::Index n = X.rows(), m = Y.rows();
+  if (n == 0 || m == 0) return;
+  const int dim = static_cast<int>(X.cols());
+
+  if (params_.type == KernelType::kDelta) {
+#pragma omp parallel for schedule(static)
+    for (Eigen::Index j = 0; j < m; ++j)
+      for (Eigen::Index i = 0; i < n; ++i)
+        G(i, j) = (X.row(i).array() == Y.row(j).array()).all() ? 1.0 : 0.0;
+    return;
+  }
+
+  const Eigen::MatrixXd Xs = Scaled(X);
+  const Eigen::MatrixXd Ys = Scaled(Y);
+  const Eigen::Index num_blocks = (m + kGramColumnBlock - 1) / kGramColumnBlock;
+
+  if (params_.type == KernelType::kNtk) {
+    const double b2 = params_.ntk_bias * params_.ntk_bias;
+    const Eigen::VectorXd xn = Xs.rowwise().squaredNorm().array() + b2;
+    const Eigen::VectorXd yn = Ys.rowwise().squaredNorm().array() + b2;
+    const int depth = params_.ntk_depth;
+#pragma omp parallel for schedule(static)
+    for (Eigen::Index b = 0; b < num_blocks; ++b) {
+      const Eigen::Index j0 = b * kGramColumnBlock;
+      const Eigen::Index w = std::min(kGramColumnBlock, m - j0);
+      auto block = G.middleCols(j0, w);
+      block.noalias() = Xs * Ys.middleRows(j0, w).transpose();
+      for (Eigen::Index j = 0; j < w; ++j)
+        for (Eigen::Index i = 0; i < n; ++i)
+          block(i, j) = NtkFromInnerProducts(block(i, j) + b2, xn[i], yn[j0 + j], depth);
+    }
+    return;
+  }
+
+  // Distance kernels: kTile x kTile tiles, each computed by one thread from direct distances
+  // (DistanceKernelTile). When X and Y are the same matrix, G is symmetric: only the tiles on
+  // and above the diagonal are computed, each off-diagonal one written to its place and,
+  // transposed, to its mirror (exactly symmetric, half the kernel evaluations, the same n^2
+  // writes).
+  const TileFunction tile = TileFor(dim);
+  const Eigen::Index row_tiles = (n + kTile - 1) / kTile;
+  const Eigen::Index col_tiles = (m + kTile - 1) / kTile;
+  const bool symmetric = X.data() == Y.data() && n == m && X.outerStride() == Y.outerStride();
+  std::vector<std::pair<Eigen::Index, Eigen::Index>> tiles;
+  tiles.reserve(symmetric ? row_tiles * (row_tiles + 1) / 2 : row_tiles * col_tiles);
+  for (Eigen::Index tj = 0; tj < col_tiles; ++tj)
+    for (Eigen::Index ti = 0; ti < (symmetric ? tj + 1 : row_tiles); ++ti)
+      tiles.emplace_back(ti, tj);
+  const Eigen::Index num_tiles = static_cast<Eigen::Index>(tiles.size());
+  const Eigen::Index ld = G.outerStride();
+  // A team only for more than one tile: a parallel region per small block costs more than the
+  // block on a busy machine. Tiles are dealt round-robin (static, 1) for balance.
+  // Streaming (non-temporal) stores for the mirror only when the result is far larger than the
+  // caches: a smaller block is usually read right away (a GEMM with coefficients, a
+  // matrix-free product).
+  const bool stream = 8.0 * static_cast<double>(n) * static_cast<double>(m) >= kStreamBytes;
+#pragma omp parallel for schedule(static, 1) if (num_tiles > 1)
+  for (Eigen::Index t = 0; t < num_tiles; ++t) {
+    const Eigen::Index i0 = tiles[t].first * kTile;
+    const Eigen::Index j0 = tiles[t].second * kTile;
+    const Eigen::Index h = std::min(kTile, n - i0);
+    const Eigen::Index w = std::min(kTile, m - j0);
+    double* mirror = symmetric && i0 != j0 ? &G(j0, i0) : nullptr;
+    tile(params_, dim, Xs, Ys, i0, h, j0, w, &G(i0, j0), ld, mirror, stream);
+  }
+}
+
+Eigen::MatrixXd Kernel::Gram(const Eigen::Ref<const Eigen::MatrixXd>& X,
+                             const Eigen::Ref<const Eigen::MatrixXd>& Y) const {
+  Eigen::MatrixXd G(X.rows(), Y.rows());
+  Gram(X, Y, G);
+  return G;
+}
+
+}  // namespace rkhs::kernels

@@ -1,0 +1,725 @@
+#include "rkhs/policy/softmax_policy.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <numeric>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "rkhs/base/error.hpp"
+#include "rkhs/base/random.hpp"
+
+namespace rkhs::policy {
+namespace {
+
+using kernels::KernelParams;
+using kernels::KernelType;
+using kernels::Standardizer;
+using kernels::StateActionKernel;
+
+// Batch evaluations sweep kRowChunk query rows x kColChunk centres at a time (a 4 MiB buffer
+// per thread, reused), threaded over row chunks when there are at least kParallelEntries
+// kernel values (below that an OpenMP team costs more than it saves on shared cores).
+constexpr Eigen::Index kRowChunk = 256;
+constexpr Eigen::Index kColChunk = 2048;
+constexpr Eigen::Index kParallelEntries = Eigen::Index{1} << 17;
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+bool SameKernel(const KernelParams& a, const KernelParams& b) {
+  return a.type == b.type && a.bandwidth == b.bandwidth &&
+         a.bandwidths.size() == b.bandwidths.size() &&
+         (a.bandwidths.size() == 0 || a.bandwidths == b.bandwidths) && a.ntk_depth == b.ntk_depth &&
+         a.ntk_bias == b.ntk_bias && a.wendland_smoothness == b.wendland_smoothness;
+}
+
+bool SameStandardizer(const Standardizer& a, const Standardizer& b) {
+  return a.mean.size() == b.mean.size() && a.mean == b.mean && a.scale == b.scale;
+}
+
+// An empty standardizer means the identity; blocks always carry a d-dimensional one.
+Standardizer Normalized(const Standardizer& t, Eigen::Index d) {
+  return t.dim() > 0 ? t : Standardizer::Identity(d);
+}
+
+// Kernel blocks below this many entries are assembled on the calling thread: an OpenMP team
+// costs more than the block (and much more when the cores are shared and threads must be woken).
+constexpr Eigen::Index kSerialGramEntries = Eigen::Index{1} << 16;
+
+// Applies the radial profile to squared scaled distances (vectorized where Eigen can).
+void ApplyProfile(const kernels::Kernel& kernel, int dim, Eigen::Ref<Eigen::ArrayXd> a);
+
+// G = k_S(X, Y). Small blocks are assembled here on the calling thread (Kernel::Gram opens an
+// OpenMP team per call, which costs more than a small block, and far more when the cores are
+// shared and threads must be woken); large blocks go to the threaded Kernel::Gram. Both paths
+// are deterministic and chosen by size only, so results do not depend on the thread count.
+void StateGram(const kernels::Kernel& k, const Eigen::Ref<const Eigen::MatrixXd>& X,
+               const Eigen::Ref<const Eigen::MatrixXd>& Y, Eigen::Ref<Eigen::MatrixXd> G) {
+  if (X.rows() * Y.rows() >= kSerialGramEntries || k.type() == KernelType::kNtk) {
+    k.Gram(X, Y, G);
+    return;
+  }
+  RKHS_CHECK(G.rows() == X.rows() && G.cols() == Y.rows() && X.cols() == Y.cols(),
+             "small Gram block shape");
+  if (k.type() == KernelType::kDelta) {
+    for (Eigen::Index j = 0; j < Y.rows(); ++j)
+      for (Eigen::Index i = 0; i < X.rows(); ++i)
+        G(i, j) = (X.row(i).array() == Y.row(j).array()).all() ? 1.0 : 0.0;
+    return;
+  }
+  const Eigen::MatrixXd Xs = k.Scaled(X), Ys = k.Scaled(Y);
+  G.noalias() = -2.0 * Xs * Ys.transpose();
+  G.colwise() += Xs.rowwise().squaredNorm();
+  G.rowwise() += Ys.rowwise().squaredNorm().transpose();
+  G = G.cwiseMax(0.0);
+  for (Eigen::Index j = 0; j < G.cols(); ++j)
+    ApplyProfile(k, static_cast<int>(X.cols()), G.col(j).array());
+}
+
+// Byte key of a state row for merging equal centres of the delta kernel (-0 becomes +0).
+std::string RowKey(const Eigen::Ref<const Eigen::RowVectorXd>& row) {
+  std::string key(static_cast<size_t>(row.size()) * sizeof(double), '\0');
+  for (Eigen::Index k = 0; k < row.size(); ++k) {
+    const double v = row[k] + 0.0;
+    std::memcpy(key.data() + k * sizeof(double), &v, sizeof(double));
+  }
+  return key;
+}
+
+// Applies the radial profile to squared scaled distances (vectorized where Eigen can).
+void ApplyProfile(const kernels::Kernel& kernel, int dim, Eigen::Ref<Eigen::ArrayXd> a) {
+  switch (kernel.type()) {
+    case KernelType::kGaussian:
+      a = (-0.5 * a).exp();
+      return;
+    case KernelType::kLaplace:
+    case KernelType::kMatern12:
+      a = (-a.sqrt()).exp();
+      return;
+    case KernelType::kMatern32:
+      a = std::sqrt(3.0) * a.sqrt();
+      a = (1.0 + a) * (-a).exp();
+      return;
+    case KernelType::kMatern52:
+      a = std::sqrt(5.0) * a.sqrt();
+      a = (1.0 + a + a.square() / 3.0) * (-a).exp();
+      return;
+    default:
+      for (Eigen::Index j = 0; j < a.size(); ++j) a[j] = kernel.Profile(std::sqrt(a[j]), dim);
+  }
+}
+
+}  // namespace
+
+// One block of f: f_block(s, a) = sum_j W(j, a) k_S(T(s), z_j). Exact terms have one non-zero
+// per row (the centre's own action); the dictionary has a full row per dictionary state.
+struct Block {
+  StateActionKernel kernel;
+  Standardizer standardizer;  // d-dimensional (identity when none)
+  Eigen::MatrixXd Z;          // m x d standardized centre states
+  Eigen::MatrixXd Zs;         // m x d, Z divided by the bandwidths (distance kernels)
+  Eigen::VectorXd zn;         // m, |Zs_j|^2
+  Eigen::MatrixXd W;          // m x A coefficients
+  Eigen::RowVectorXd inv_h;   // 1 x d, 1 / bandwidth per dimension
+  std::unordered_map<std::string, Eigen::Index> rows;  // delta kernel: state key -> row
+
+  bool distance() const { return kernel.state_kernel().IsDistanceKernel(); }
+  bool delta() const { return kernel.state_kernel().type() == KernelType::kDelta; }
+
+  void Init(const StateActionKernel& k, const Standardizer& t) {
+    kernel = k;
+    standardizer = t;
+    const auto& p = k.state_kernel().params();
+    const Eigen::Index d = t.dim();
+    inv_h = p.bandwidths.size() > 0 ? Eigen::RowVectorXd(p.bandwidths.transpose().cwiseInverse())
+                                    : Eigen::RowVectorXd::Constant(d, 1.0 / p.bandwidth);
+    Z.resize(0, d);
+    Zs.resize(0, d);
+    zn.resize(0);
+    W.resize(0, k.num_actions());
+  }
+
+  // Appends rows (states Znew, coefficients Wnew); the delta kernel merges equal states.
+  Eigen::Index Append(const Eigen::Ref<const Eigen::MatrixXd>& Znew,
+                      const Eigen::Ref<const Eigen::MatrixXd>& Wnew) {
+    const Eigen::Index m0 = Z.rows(), A = W.cols();
+    std::vector<Eigen::Index> fresh;
+    fresh.reserve(static_cast<size_t>(Znew.rows()));
+    if (delta()) {
+      if (rows.empty())
+        for (Eigen::Index j = 0; j < m0; ++j) rows.emplace(RowKey(Z.row(j)), j);
+      std::vector<Eigen::Index> target(static_cast<size_t>(Znew.rows()));
+      for (Eigen::Index i = 0; i < Znew.rows(); ++i) {
+        auto [it, inserted] = rows.emplace(RowKey(Znew.row(i)), m0 + fresh.size());
+        if (inserted) fresh.push_back(i);
+        target[static_cast<size_t>(i)] = it->second;
+      }
+      Resize(m0 + static_cast<Eigen::Index>(fresh.size()), A);
+      for (size_t f = 0; f < fresh.size(); ++f) {
+        SetRow(m0 + static_cast<Eigen::Index>(f), Znew.row(fresh[f]));
+        W.row(m0 + static_cast<Eigen::Index>(f)).setZero();
+      }
+      for (Eigen::Index i = 0; i < Znew.rows(); ++i)
+        W.row(target[static_cast<size_t>(i)]) += Wnew.row(i);
+      return static_cast<Eigen::Index>(fresh.size());
+    }
+    Resize(m0 + Znew.rows(), A);
+    for (Eigen::Index i = 0; i < Znew.rows(); ++i) SetRow(m0 + i, Znew.row(i));
+    W.bottomRows(Znew.rows()) = Wnew;
+    return Znew.rows();
+  }
+
+  void Resize(Eigen::Index m, Eigen::Index A) {
+    Z.conservativeResize(m, Eigen::NoChange);
+    Zs.conservativeResize(m, Eigen::NoChange);
+    zn.conservativeResize(m);
+    W.conservativeResize(m, A);
+  }
+  void SetRow(Eigen::Index j, const Eigen::Ref<const Eigen::RowVectorXd>& z) {
+    Z.row(j) = z;
+    Zs.row(j) = z.cwiseProduct(inv_h);
+    zn[j] = Zs.row(j).squaredNorm();
+  }
+
+  // Standardized coordinates of raw states (the same operations as Standardizer::Apply).
+  Eigen::MatrixXd ToCoordinates(const Eigen::Ref<const Eigen::MatrixXd>& raw) const {
+    return standardizer.Apply(raw);
+  }
+
+  // G = k_S(U, centres j0 .. j0 + cw - 1) for points U in this block's coordinates.
+  void KernelBlock(const Eigen::Ref<const Eigen::MatrixXd>& U, Eigen::Index j0, Eigen::Index cw,
+                   Eigen::Ref<Eigen::MatrixXd> G) const {
+    if (delta()) {
+      for (Eigen::Index j = 0; j < cw; ++j)
+        for (Eigen::Index i = 0; i < U.rows(); ++i)
+          G(i, j) = (U.row(i).array() == Z.row(j0 + j).array()).all() ? 1.0 : 0.0;
+    } else if (distance()) {
+      // |u|^2 + |z|^2 - 2 u.z on bandwidth-scaled coordinates, as in the single-state path.
+      const Eigen::MatrixXd Us = U * inv_h.asDiagonal();
+      G.noalias() = -2.0 * Us * Zs.middleRows(j0, cw).transpose();
+      G.colwise() += Us.rowwise().squaredNorm();
+      G.rowwise() += zn.segment(j0, cw).transpose();
+      G = G.cwiseMax(0.0);
+      for (Eigen::Index j = 0; j < cw; ++j)
+        ApplyProfile(kernel.state_kernel(), static_cast<int>(Z.cols()), G.col(j).array());
+    } else {
+      kernel.state_kernel().Gram(U, Z.middleRows(j0, cw), G);
+    }
+  }
+
+  // F += sum_j k_S(U_i, z_j) Wc(j, .) at points U in this block's coordinates (n x A), with
+  // coefficients Wc (default W). Row chunks of kRowChunk are threaded when there are several;
+  // centres are swept in column chunks of kColChunk into a per-thread buffer that is reused
+  // (first writes to fresh memory are slow on these machines: DESIGN.md section 3).
+  void AccumulateCoordinates(const Eigen::Ref<const Eigen::MatrixXd>& U,
+                             Eigen::Ref<Eigen::MatrixXd> F,
+                             const Eigen::MatrixXd* Wc = nullptr) const {
+    const Eigen::MatrixXd& C = Wc ? *Wc : W;
+    const Eigen::Index n = U.rows(), m = Z.rows();
+    if (m == 0 || n == 0) return;
+    const Eigen::Index row_chunks = (n + kRowChunk - 1) / kRowChunk;
+    const bool threaded = row_chunks > 1 && n * m >= kParallelEntries;
+#pragma omp parallel for schedule(static) if (threaded)
+    for (Eigen::Index c = 0; c < row_chunks; ++c) {
+      const Eigen::Index i0 = c * kRowChunk, w = std::min(kRowChunk, n - i0);
+      thread_local std::vector<double> buffer;
+      const Eigen::Index cw_max = std::min(kColChunk, m);
+      if (buffer.size() < static_cast<size_t>(w * cw_max))
+        buffer.resize(static_cast<size_t>(kRowChunk * cw_max));
+      for (Eigen::Index j0 = 0; j0 < m; j0 += kColChunk) {
+        const Eigen::Index cw = std::min(kColChunk, m - j0);
+        Eigen::Map<Eigen::MatrixXd> G(buffer.data(), w, cw);
+        KernelBlock(U.middleRows(i0, w), j0, cw, G);
+        F.middleRows(i0, w).noalias() += G * C.middleRows(j0, cw);
+      }
+    }
+  }
+
+  // logits += f_block(s, .) for one raw state; u, kv are scratch.
+  void AccumulateAt(const Eigen::Ref<const Eigen::VectorXd>& s, Eigen::Ref<Eigen::VectorXd> logits,
+                    Eigen::VectorXd& u, Eigen::VectorXd& kv) const {
+    const Eigen::Index m = Z.rows(), d = Z.cols();
+    if (m == 0) return;
+    u.resize(d);
+    for (Eigen::Index k = 0; k < d; ++k)
+      u[k] = (s[k] - standardizer.mean[k]) / standardizer.scale[k];
+    if (delta()) {
+      for (Eigen::Index j = 0; j < m; ++j)
+        if ((Z.row(j).transpose().array() == u.array()).all()) logits += W.row(j).transpose();
+      return;
+    }
+    if (kv.size() < m) kv.resize(m);
+    auto k = kv.head(m);
+    if (distance()) {
+      u.array() *= inv_h.transpose().array();
+      k.noalias() = Zs * u;
+      k = (zn - 2.0 * k).array() + u.squaredNorm();
+      k = k.cwiseMax(0.0);
+      ApplyProfile(kernel.state_kernel(), static_cast<int>(d), k.array());
+    } else {
+      Eigen::MatrixXd g(1, m);
+      StateGram(kernel.state_kernel(), u.transpose(), Z, g);
+      k = g.row(0).transpose();
+    }
+    logits.noalias() += W.transpose() * k;
+  }
+
+  // f_block as a kernels::KernelExpansion over (state, action) pairs with non-zero coefficients.
+  kernels::KernelExpansion ToExpansion() const {
+    kernels::KernelExpansion e;
+    e.kernel = kernel;
+    e.standardizer = standardizer;
+    const Eigen::Index nz = (W.array() != 0.0).count();
+    e.centers.resize(nz, Z.cols());
+    e.center_actions.resize(nz);
+    e.coefficients.resize(nz);
+    Eigen::Index r = 0;
+    for (Eigen::Index j = 0; j < W.rows(); ++j)
+      for (Eigen::Index a = 0; a < W.cols(); ++a)
+        if (W(j, a) != 0.0) {
+          e.centers.row(r) = Z.row(j);
+          e.center_actions[r] = static_cast<int>(a);
+          e.coefficients[r] = W(j, a);
+          ++r;
+        }
+    return e;
+  }
+};
+
+struct SoftmaxPolicy::Impl {
+  std::vector<Block> blocks;
+  int steps = 0;
+  double norm_sq = 0.0;
+  bool norm_exact = true;
+  double norm_bound = 0.0;
+  // Dictionary representation.
+  bool has_dictionary = false;
+  Eigen::MatrixXd dict_raw;  // m x d raw dictionary states
+  Eigen::MatrixXd K_dd;      // m x m state Gram of the dictionary
+  Eigen::LLT<Eigen::MatrixXd> dict_llt;
+
+  // f at points given in the coordinates of `coords` (n x A): blocks with the same kernel and
+  // standardizer use them directly; others go through raw states (sets *exact = false).
+  Eigen::MatrixXd EvaluateAtCoordinates(const Block& coords,
+                                        const Eigen::Ref<const Eigen::MatrixXd>& U, int A,
+                                        bool* exact) const {
+    Eigen::MatrixXd F = Eigen::MatrixXd::Zero(U.rows(), A);
+    Eigen::MatrixXd raw;
+    for (const Block& b : blocks) {
+      if (b.Z.rows() == 0) continue;
+      if (SameStandardizer(b.standardizer, coords.standardizer)) {
+        if (!SameKernel(b.kernel.state_kernel().params(), coords.kernel.state_kernel().params()))
+          *exact = false;
+        b.AccumulateCoordinates(U, F);
+      } else {
+        *exact = false;
+        if (raw.size() == 0)
+          raw = (U.array().rowwise() * coords.standardizer.scale.array()).rowwise() +
+                coords.standardizer.mean.array();
+        b.AccumulateCoordinates(b.ToCoordinates(raw), F);
+      }
+    }
+    return F;
+  }
+};
+
+Representation ParseRepresentation(std::string_view name, std::string_view field) {
+  if (name == "exact") return Representation::kExact;
+  if (name == "dictionary") return Representation::kDictionary;
+  if (name == "pruned") return Representation::kPruned;
+  throw Error(std::string(field) + " = '" + std::string(name) +
+              "': unknown policy representation (expected exact, dictionary or pruned)");
+}
+
+std::string_view RepresentationName(Representation representation) {
+  switch (representation) {
+    case Representation::kExact:
+      return "exact";
+    case Representation::kDictionary:
+      return "dictionary";
+    case Representation::kPruned:
+      return "pruned";
+  }
+  return "unknown";
+}
+
+bool SoftmaxPolicy::Options::IsValid(std::string* why) const {
+  auto fail = [&](const std::string& message) {
+    if (why) *why = message;
+    return false;
+  };
+  if (!(prune_tolerance >= 0.0 && prune_tolerance < 1.0))
+    return fail(FieldValue("policy.prune_tolerance", prune_tolerance) + ": must lie in [0, 1)");
+  if (!(dictionary_ridge >= 0.0) || !std::isfinite(dictionary_ridge))
+    return fail(FieldValue("policy.dictionary_ridge", dictionary_ridge) +
+                ": must be a finite number >= 0");
+  return true;
+}
+
+SoftmaxPolicy::SoftmaxPolicy(int num_actions, Eigen::Index state_dim, Options options)
+    : options_(options),
+      num_actions_(num_actions),
+      state_dim_(state_dim),
+      impl_(std::make_unique<Impl>()) {
+  if (num_actions < 1) throw Error(FieldValue("num_actions", num_actions) + ": must be >= 1");
+  if (state_dim < 1) throw Error(FieldValue("state_dim", state_dim) + ": must be >= 1");
+  std::string why;
+  if (!options_.IsValid(&why)) throw Error(why);
+}
+
+SoftmaxPolicy::SoftmaxPolicy(int num_actions, Eigen::Index state_dim)
+    : SoftmaxPolicy(num_actions, state_dim, Options{}) {}
+
+SoftmaxPolicy::~SoftmaxPolicy() = default;
+SoftmaxPolicy::SoftmaxPolicy(const SoftmaxPolicy& other)
+    : options_(other.options_),
+      num_actions_(other.num_actions_),
+      state_dim_(other.state_dim_),
+      impl_(std::make_unique<Impl>(*other.impl_)) {}
+SoftmaxPolicy& SoftmaxPolicy::operator=(const SoftmaxPolicy& other) {
+  if (this != &other) {
+    options_ = other.options_;
+    num_actions_ = other.num_actions_;
+    state_dim_ = other.state_dim_;
+    impl_ = std::make_unique<Impl>(*other.impl_);
+  }
+  return *this;
+}
+SoftmaxPolicy::SoftmaxPolicy(SoftmaxPolicy&&) noexcept = default;
+SoftmaxPolicy& SoftmaxPolicy::operator=(SoftmaxPolicy&&) noexcept = default;
+
+bool SoftmaxPolicy::has_dictionary() const { return impl_->has_dictionary; }
+
+void SoftmaxPolicy::SetDictionary(const StateActionKernel& kernel, const Standardizer& standardizer,
+                                  const Eigen::Ref<const Eigen::MatrixXd>& states) {
+  if (options_.representation != Representation::kDictionary)
+    throw Error(
+        "policy.representation = " + std::string(RepresentationName(options_.representation)) +
+        ": SetDictionary needs the dictionary representation");
+  if (impl_->has_dictionary || impl_->steps > 0)
+    throw Error("policy dictionary: already set (it is fixed once the first step is taken)");
+  if (kernel.num_actions() != num_actions_)
+    throw Error(FieldValue("dictionary kernel num_actions", kernel.num_actions()) +
+                ": the policy has " + std::to_string(num_actions_) + " actions");
+  if (states.rows() < 1 || states.cols() != state_dim_)
+    throw Error("policy dictionary: states are " + std::to_string(states.rows()) + " x " +
+                std::to_string(states.cols()) + ", expected m >= 1 rows of dimension " +
+                std::to_string(state_dim_));
+  if (!states.allFinite()) throw Error("policy dictionary: states are not finite");
+  const Standardizer t = Normalized(standardizer, state_dim_);
+  if (t.dim() != state_dim_)
+    throw Error(FieldValue("dictionary standardizer dimension", t.dim()) + ": expected " +
+                std::to_string(state_dim_));
+  Block b;
+  b.Init(kernel, t);
+  const Eigen::MatrixXd Z = t.Apply(states);
+  b.Resize(states.rows(), num_actions_);
+  for (Eigen::Index j = 0; j < Z.rows(); ++j) b.SetRow(j, Z.row(j));
+  b.W.setZero();
+  impl_->K_dd.resize(Z.rows(), Z.rows());
+  StateGram(kernel.state_kernel(), Z, Z, impl_->K_dd);
+  const double rho = options_.dictionary_ridge * impl_->K_dd.diagonal().mean();
+  Eigen::MatrixXd reg = impl_->K_dd;
+  reg.diagonal().array() += rho;
+  impl_->dict_llt.compute(reg);
+  if (impl_->dict_llt.info() != Eigen::Success)
+    throw Error(FieldValue("policy.dictionary_ridge", options_.dictionary_ridge) +
+                ": K_DD + rho I is not positive definite (duplicate dictionary states? raise "
+                "the ridge)");
+  impl_->dict_raw = states;
+  impl_->blocks.clear();
+  impl_->blocks.push_back(std::move(b));
+  impl_->has_dictionary = true;
+}
+
+PolicyStepReport SoftmaxPolicy::AddStep(const kernels::KernelExpansion& q, double step,
+                                        const StepHints& hints) {
+  PolicyStepReport report;
+  report.step = step;
+  if (!std::isfinite(step)) throw Error(FieldValue("step", step) + ": must be finite");
+  if (q.kernel.num_actions() != num_actions_)
+    throw Error(FieldValue("q num_actions", q.kernel.num_actions()) + ": the policy has " +
+                std::to_string(num_actions_) + " actions");
+  const Eigen::Index n = q.size();
+  if (n > 0 && q.centers.cols() != state_dim_)
+    throw Error(FieldValue("q state dimension", q.centers.cols()) + ": the policy's is " +
+                std::to_string(state_dim_));
+  if (q.coefficients.size() != n || q.center_actions.size() != n)
+    throw Error("q: centres, actions and coefficients differ in length");
+  if (!q.coefficients.allFinite() || !q.centers.allFinite())
+    throw Error("q: coefficients or centres are not finite");
+  auto check_hint = [&](const Eigen::MatrixXd* h, const char* name) {
+    if (h && (h->rows() != n || h->cols() != num_actions_))
+      throw Error(std::string("AddStep hint ") + name + " is " + std::to_string(h->rows()) + " x " +
+                  std::to_string(h->cols()) + ", expected " + std::to_string(n) + " x " +
+                  std::to_string(num_actions_));
+  };
+  check_hint(hints.f_at_centers, "f_at_centers");
+  check_hint(hints.q_at_centers, "q_at_centers");
+  if (options_.representation == Representation::kDictionary && !impl_->has_dictionary)
+    throw Error("policy.representation = dictionary: SetDictionary must precede the first step");
+  ++impl_->steps;
+  if (n == 0 || step == 0.0) {
+    report.num_centers = num_centers();
+    return report;
+  }
+
+  // The term h = step * q in its own coordinates: per-centre coefficient rows W_h (n x A).
+  Eigen::MatrixXd Wh = Eigen::MatrixXd::Zero(n, num_actions_);
+  for (Eigen::Index j = 0; j < n; ++j) {
+    const int a = q.center_actions[j];
+    if (a < 0 || a >= num_actions_)
+      throw Error(FieldValue("q center_actions[" + std::to_string(j) + "]", a) + ": out of range");
+    Wh(j, a) = step * q.coefficients[j];
+  }
+  auto make_block = [&](const std::vector<Eigen::Index>& rows) {
+    Block blk;
+    blk.Init(q.kernel, Normalized(q.standardizer, state_dim_));
+    blk.Append(q.centers(rows, Eigen::all), Wh(rows, Eigen::all));
+    return blk;
+  };
+  std::vector<Eigen::Index> all(static_cast<size_t>(n));
+  std::iota(all.begin(), all.end(), Eigen::Index{0});
+  Block term = make_block(all);
+  // h at its own centre states (all actions) and ||h||^2 = sum_j W_h(j, .) . h(z_j, .).
+  Eigen::MatrixXd h_at_centers;
+  if (hints.q_at_centers) {
+    h_at_centers = step * *hints.q_at_centers;
+  } else {
+    h_at_centers = Eigen::MatrixXd::Zero(n, num_actions_);
+    term.AccumulateCoordinates(q.centers, h_at_centers);
+  }
+  const double hh = std::max(0.0, (Wh.array() * h_at_centers.array()).sum());
+  impl_->norm_bound += std::sqrt(hh);
+
+  if (options_.representation == Representation::kDictionary) {
+    Block& dict = impl_->blocks.front();
+    // alpha = (K_DD + rho I)^{-1} h(D, .): interpolation on the dictionary.
+    Eigen::MatrixXd hD = Eigen::MatrixXd::Zero(dict.Z.rows(), num_actions_);
+    term.AccumulateCoordinates(term.ToCoordinates(impl_->dict_raw), hD);
+    const Eigen::MatrixXd alpha = impl_->dict_llt.solve(hD);
+    // P h at the term's centre states, in the dictionary's coordinates.
+    const bool same_coords = SameStandardizer(dict.standardizer, term.standardizer);
+    const bool same_space = same_coords && SameKernel(dict.kernel.state_kernel().params(),
+                                                      q.kernel.state_kernel().params());
+    Eigen::MatrixXd U;
+    if (same_coords) {
+      U = q.centers;
+    } else {
+      const Eigen::MatrixXd raw =
+          (q.centers.array().rowwise() * term.standardizer.scale.array()).rowwise() +
+          term.standardizer.mean.array();
+      U = dict.standardizer.Apply(raw);
+    }
+    Eigen::MatrixXd ph = Eigen::MatrixXd::Zero(n, num_actions_);
+    dict.AccumulateCoordinates(U, ph, &alpha);
+    report.sup_error = (h_at_centers - ph).cwiseAbs().maxCoeff();
+    if (same_space) {
+      // ||h - P h||^2 = ||h||^2 - 2 <h, P h> + ||P h||^2 with <h, k(., d)> = h(d).
+      const double cross = (alpha.array() * hD.array()).sum();
+      const double pp = (alpha.array() * (impl_->K_dd * alpha).array()).sum();
+      report.rkhs_error = std::sqrt(std::max(0.0, hh - 2.0 * cross + pp));
+    } else {
+      report.rkhs_error = kNaN;
+    }
+    dict.W += alpha;
+    impl_->norm_sq = (dict.W.array() * (impl_->K_dd * dict.W).array()).sum();
+    report.num_centers = num_centers();
+    return report;
+  }
+
+  // Exact / pruned: which rows of the term are kept.
+  std::vector<Eigen::Index> keep = all;
+  double kk = hh;  // ||kept part||^2
+  if (options_.representation == Representation::kPruned && options_.prune_tolerance > 0.0) {
+    const Eigen::VectorXd mag = Wh.cwiseAbs().rowwise().sum();
+    std::vector<Eigen::Index> order = all;
+    std::stable_sort(order.begin(), order.end(),
+                     [&](Eigen::Index i, Eigen::Index j) { return mag[i] < mag[j]; });
+    const double budget = options_.prune_tolerance * mag.sum();
+    double dropped = 0.0;
+    std::vector<char> drop(static_cast<size_t>(n), 0);
+    std::vector<Eigen::Index> dropped_rows;
+    for (Eigen::Index i : order) {
+      if (dropped + mag[i] > budget) break;
+      dropped += mag[i];
+      drop[static_cast<size_t>(i)] = 1;
+      dropped_rows.push_back(i);
+    }
+    std::sort(dropped_rows.begin(), dropped_rows.end());
+    report.dropped = static_cast<Eigen::Index>(dropped_rows.size());
+    report.dropped_l1 = dropped;
+    keep.clear();
+    for (Eigen::Index i = 0; i < n; ++i)
+      if (!drop[static_cast<size_t>(i)]) keep.push_back(i);
+    if (report.dropped > 0) {
+      // The residual is the dropped part, in the term's own RKHS: exact norm and sup.
+      const Block residual = make_block(dropped_rows);
+      Eigen::MatrixXd r_at = Eigen::MatrixXd::Zero(n, num_actions_);
+      residual.AccumulateCoordinates(q.centers, r_at);
+      report.sup_error = r_at.cwiseAbs().maxCoeff();
+      report.rkhs_error = std::sqrt(std::max(
+          0.0,
+          (Wh(dropped_rows, Eigen::all).array() * r_at(dropped_rows, Eigen::all).array()).sum()));
+      term = make_block(keep);
+      Eigen::MatrixXd k_at =
+          Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(keep.size()), num_actions_);
+      term.AccumulateCoordinates(q.centers(keep, Eigen::all), k_at);
+      kk = (Wh(keep, Eigen::all).array() * k_at.array()).sum();
+    }
+  }
+  // ||f + h||^2 = ||f||^2 + 2 <f, h> + ||h||^2, <f, h> = sum_j W_h(j, .) . f(z_j, .).
+  if (!keep.empty()) {
+    for (const Block& b : impl_->blocks)
+      if (b.Z.rows() > 0 &&
+          !(SameStandardizer(b.standardizer, term.standardizer) &&
+            SameKernel(b.kernel.state_kernel().params(), q.kernel.state_kernel().params())))
+        impl_->norm_exact = false;
+    Eigen::MatrixXd f_at;
+    if (hints.f_at_centers) {
+      f_at = (*hints.f_at_centers)(keep, Eigen::all);
+    } else {
+      bool unused = true;
+      f_at = impl_->EvaluateAtCoordinates(term, q.centers(keep, Eigen::all), num_actions_, &unused);
+    }
+    impl_->norm_sq += 2.0 * (Wh(keep, Eigen::all).array() * f_at.array()).sum() + kk;
+  }
+  // Store: merge into a block with the same kernel and standardizer, else a new block.
+  Block* target = nullptr;
+  for (Block& blk : impl_->blocks)
+    if (SameStandardizer(blk.standardizer, term.standardizer) &&
+        SameKernel(blk.kernel.state_kernel().params(), q.kernel.state_kernel().params()))
+      target = &blk;
+  if (target == nullptr) {
+    report.centers_added = static_cast<Eigen::Index>((term.W.array() != 0.0).count());
+    impl_->blocks.push_back(std::move(term));
+  } else {
+    target->Append(q.centers(keep, Eigen::all), Wh(keep, Eigen::all));
+    report.centers_added = static_cast<Eigen::Index>(keep.size());
+  }
+  report.num_centers = num_centers();
+  return report;
+}
+
+Eigen::MatrixXd EvaluateExpansion(const kernels::KernelExpansion& e,
+                                  const Eigen::Ref<const Eigen::MatrixXd>& states) {
+  const int A = e.kernel.num_actions();
+  Eigen::MatrixXd F = Eigen::MatrixXd::Zero(states.rows(), A);
+  if (e.size() == 0 || states.rows() == 0) return F;
+  if (states.cols() != e.centers.cols())
+    throw Error("evaluate expansion: states have dimension " + std::to_string(states.cols()) +
+                ", the expansion " + std::to_string(e.centers.cols()));
+  Block b;
+  b.Init(e.kernel, Normalized(e.standardizer, e.centers.cols()));
+  Eigen::MatrixXd W = Eigen::MatrixXd::Zero(e.size(), A);
+  for (Eigen::Index j = 0; j < e.size(); ++j) W(j, e.center_actions[j]) = e.coefficients[j];
+  b.Resize(e.size(), A);
+  for (Eigen::Index j = 0; j < e.size(); ++j) b.SetRow(j, e.centers.row(j));
+  b.W = W;
+  b.AccumulateCoordinates(b.ToCoordinates(states), F);
+  return F;
+}
+
+Eigen::MatrixXd SoftmaxPolicy::Logits(const Eigen::Ref<const Eigen::MatrixXd>& states) const {
+  const Eigen::Index n = states.rows();
+  if (n > 0 && states.cols() != state_dim_)
+    throw Error(FieldValue("states dimension", states.cols()) + ": the policy's is " +
+                std::to_string(state_dim_));
+  Eigen::MatrixXd F = Eigen::MatrixXd::Zero(n, num_actions_);
+  if (n == 0 || impl_->blocks.empty()) return F;
+  for (const Block& b : impl_->blocks) b.AccumulateCoordinates(b.ToCoordinates(states), F);
+  return F;
+}
+
+Eigen::MatrixXd SoftmaxPolicy::Probabilities(
+    const Eigen::Ref<const Eigen::MatrixXd>& states) const {
+  return Softmax(Logits(states));
+}
+
+void SoftmaxPolicy::LogitsAt(const Eigen::Ref<const Eigen::VectorXd>& state,
+                             Eigen::Ref<Eigen::VectorXd> logits) const {
+  if (state.size() != state_dim_ || logits.size() != num_actions_)
+    throw Error("policy: state of size " + std::to_string(state.size()) + " (expected " +
+                std::to_string(state_dim_) + "), logits of size " + std::to_string(logits.size()) +
+                " (expected " + std::to_string(num_actions_) + ")");
+  thread_local Eigen::VectorXd u, kv;
+  logits.setZero();
+  for (const Block& b : impl_->blocks) b.AccumulateAt(state, logits, u, kv);
+}
+
+void SoftmaxPolicy::ProbabilitiesAt(const Eigen::Ref<const Eigen::VectorXd>& state,
+                                    Eigen::Ref<Eigen::VectorXd> probs) const {
+  LogitsAt(state, probs);
+  SoftmaxInPlace(probs);
+}
+
+int SoftmaxPolicy::Sample(const Eigen::Ref<const Eigen::VectorXd>& state, std::mt19937_64& rng,
+                          Eigen::Ref<Eigen::VectorXd> probs) const {
+  ProbabilitiesAt(state, probs);
+  return base::SampleIndex(probs, rng);
+}
+
+int SoftmaxPolicy::Greedy(const Eigen::Ref<const Eigen::VectorXd>& state) const {
+  Eigen::VectorXd logits(num_actions_);
+  LogitsAt(state, logits);
+  Eigen::Index best = 0;
+  logits.maxCoeff(&best);  // Eigen returns the first maximum
+  return static_cast<int>(best);
+}
+
+double SoftmaxPolicy::RkhsNorm() const { return std::sqrt(std::max(0.0, impl_->norm_sq)); }
+bool SoftmaxPolicy::rkhs_norm_exact() const {
+  return options_.representation == Representation::kDictionary || impl_->norm_exact;
+}
+double SoftmaxPolicy::RkhsNormBound() const { return impl_->norm_bound; }
+
+Eigen::Index SoftmaxPolicy::num_centers() const {
+  Eigen::Index m = 0;
+  for (const Block& b : impl_->blocks)
+    m += options_.representation == Representation::kDictionary
+             ? b.Z.rows() * num_actions_
+             : static_cast<Eigen::Index>((b.W.array() != 0.0).count());
+  return m;
+}
+int SoftmaxPolicy::num_steps() const { return impl_->steps; }
+int SoftmaxPolicy::num_blocks() const { return static_cast<int>(impl_->blocks.size()); }
+
+std::vector<kernels::KernelExpansion> SoftmaxPolicy::Expansions() const {
+  std::vector<kernels::KernelExpansion> out;
+  for (const Block& b : impl_->blocks) out.push_back(b.ToExpansion());
+  return out;
+}
+
+Eigen::MatrixXd LogSoftmax(const Eigen::Ref<const Eigen::MatrixXd>& logits) {
+  Eigen::MatrixXd out(logits.rows(), logits.cols());
+  for (Eigen::Index i = 0; i < logits.rows(); ++i) {
+    const double m = logits.row(i).maxCoeff();
+    const double lse = m + std::log((logits.row(i).array() - m).exp().sum());
+    out.row(i) = logits.row(i).array() - lse;
+  }
+  return out;
+}
+
+Eigen::MatrixXd Softmax(const Eigen::Ref<const Eigen::MatrixXd>& logits) {
+  return LogSoftmax(logits).array().exp();
+}
+
+void SoftmaxInPlace(Eigen::Ref<Eigen::VectorXd> v) {
+  const double m = v.maxCoeff();
+  v = (v.array() - m).exp();
+  v /= v.sum();
+}
+
+double MeanKl(const Eigen::Ref<const Eigen::MatrixXd>& logits_p,
+              const Eigen::Ref<const Eigen::MatrixXd>& logits_q) {
+  if (logits_p.rows() != logits_q.rows() || logits_p.cols() != logits_q.cols())
+    throw Error("mean KL: logit matrices of different shapes");
+  if (logits_p.rows() == 0) return 0.0;
+  const Eigen::MatrixXd lp = LogSoftmax(logits_p), lq = LogSoftmax(logits_q);
+  const double total = (lp.array().exp() * (lp - lq).array()).rowwise().sum().cwiseMax(0.0).sum();
+  return total / static_cast<double>(logits_p.rows());
+}
+
+}  // namespace rkhs::policy

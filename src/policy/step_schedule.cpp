@@ -1,0 +1,215 @@
+#include "rkhs/policy/step_schedule.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "rkhs/base/error.hpp"
+
+namespace rkhs::policy {
+
+StepRule ParseStepRule(std::string_view name, std::string_view field) {
+  if (name == "power") return StepRule::kPower;
+  if (name == "constant") return StepRule::kConstant;
+  if (name == "kl-target") return StepRule::kKlTarget;
+  throw Error(std::string(field) + " = '" + std::string(name) +
+              "': unknown step rule (expected power, constant or kl-target)");
+}
+
+std::string_view StepRuleName(StepRule rule) {
+  switch (rule) {
+    case StepRule::kPower:
+      return "power";
+    case StepRule::kConstant:
+      return "constant";
+    case StepRule::kKlTarget:
+      return "kl-target";
+  }
+  return "unknown";
+}
+
+SampleRule ParseSampleRule(std::string_view name, std::string_view field) {
+  if (name == "constant") return SampleRule::kConstant;
+  if (name == "power") return SampleRule::kPower;
+  throw Error(std::string(field) + " = '" + std::string(name) +
+              "': unknown sample-size rule (expected constant or power)");
+}
+
+std::string_view SampleRuleName(SampleRule rule) {
+  switch (rule) {
+    case SampleRule::kConstant:
+      return "constant";
+    case SampleRule::kPower:
+      return "power";
+  }
+  return "unknown";
+}
+
+bool StepSchedule::Options::IsValid(std::string* why) const {
+  auto fail = [&](const std::string& message) {
+    if (why) *why = message;
+    return false;
+  };
+  if (!(scale > 0.0) || !std::isfinite(scale))
+    return fail(FieldValue("step.scale", scale) + ": must be a finite number > 0");
+  if (!(power >= 0.0) || !std::isfinite(power))
+    return fail(FieldValue("step.power", power) + ": must be a finite number >= 0");
+  if (!(kl_target > 0.0) || !std::isfinite(kl_target))
+    return fail(FieldValue("step.kl_target", kl_target) + ": must be a finite number > 0");
+  if (!(max_step > 0.0) || !std::isfinite(max_step))
+    return fail(FieldValue("step.max_step", max_step) + ": must be a finite number > 0");
+  if (!(kl_rtol > 0.0 && kl_rtol < 1.0))
+    return fail(FieldValue("step.kl_rtol", kl_rtol) + ": must lie in (0, 1)");
+  if (max_evaluations < 1)
+    return fail(FieldValue("step.max_evaluations", max_evaluations) + ": must be >= 1");
+  return true;
+}
+
+StepSchedule::StepSchedule(Options options) : options_(options) {
+  std::string why;
+  if (!options_.IsValid(&why)) throw Error(why);
+}
+
+double StepSchedule::StepSize(int k) const {
+  if (k < 1) throw Error(FieldValue("iteration", k) + ": step sizes are defined for k >= 1");
+  switch (options_.rule) {
+    case StepRule::kPower:
+      return options_.scale * std::pow(static_cast<double>(k), -options_.power);
+    case StepRule::kConstant:
+      return options_.scale;
+    case StepRule::kKlTarget:
+      break;
+  }
+  throw Error("step.rule = kl-target: the step depends on the data; use StepSchedule::Decide");
+}
+
+double MeanKlAfterStep(const Eigen::Ref<const Eigen::MatrixXd>& logits,
+                       const Eigen::Ref<const Eigen::MatrixXd>& q, double step) {
+  if (logits.rows() != q.rows() || logits.cols() != q.cols())
+    throw Error("mean KL: logits are " + std::to_string(logits.rows()) + " x " +
+                std::to_string(logits.cols()) + " but q is " + std::to_string(q.rows()) + " x " +
+                std::to_string(q.cols()));
+  const Eigen::Index n = logits.rows(), A = logits.cols();
+  if (n == 0) return 0.0;
+  // Per state: KL = step (E_{p'}[q] - q_ref) - log sum_a p_a exp(step (q_a - q_ref)), with
+  // log p = l - lse(l) and q_ref = max_a q_a (all exponents <= 0: no overflow).
+  double total = 0.0;
+  Eigen::VectorXd logp(A), e(A);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double lmax = logits.row(i).maxCoeff();
+    const double lse = lmax + std::log((logits.row(i).array() - lmax).exp().sum());
+    logp = logits.row(i).transpose().array() - lse;
+    const double qref = q.row(i).maxCoeff();
+    e = logp.array() + step * (q.row(i).transpose().array() - qref);
+    const double emax = e.maxCoeff();
+    const Eigen::VectorXd w = (e.array() - emax).exp();
+    const double wsum = w.sum();
+    const double log_z = emax + std::log(wsum);  // log sum_a p_a exp(step (q_a - q_ref))
+    const double mean_q = (w.array() * (q.row(i).transpose().array() - qref)).sum() / wsum;
+    total += std::max(0.0, step * mean_q - log_z);
+  }
+  return total / static_cast<double>(n);
+}
+
+StepDecision StepSchedule::Decide(int k, const Eigen::Ref<const Eigen::MatrixXd>& logits,
+                                  const Eigen::Ref<const Eigen::MatrixXd>& q) const {
+  StepDecision d;
+  if (options_.rule != StepRule::kKlTarget) {
+    d.step = StepSize(k);
+    d.kl = MeanKlAfterStep(logits, q, d.step);
+    return d;
+  }
+  if (k < 1) throw Error(FieldValue("iteration", k) + ": step sizes are defined for k >= 1");
+  if (!logits.allFinite() || !q.allFinite()) {
+    d.converged = false;
+    d.message = "kl-target: logits or Q are not finite; step set to 0";
+    return d;
+  }
+  const double eps = options_.kl_target;
+  const double lower_ok = eps * (1.0 - options_.kl_rtol);
+  auto kl = [&](double step) {
+    ++d.solver_iterations;
+    return MeanKlAfterStep(logits, q, step);
+  };
+  // The whole range meets the target: the largest admissible step is max_step.
+  const double kl_max = kl(options_.max_step);
+  if (kl_max <= eps) {
+    d.step = options_.max_step;
+    d.kl = kl_max;
+    d.message = "kl-target: KL(max_step) below the target; step = max_step";
+    return d;
+  }
+  // Initial guess from KL(Delta) ~ Delta^2 mean_s Var_{pi_k}(Q) / 2.
+  double mean_var = 0.0;
+  for (Eigen::Index i = 0; i < logits.rows(); ++i) {
+    const Eigen::ArrayXd p = (logits.row(i).array() - logits.row(i).maxCoeff()).exp();
+    const Eigen::ArrayXd pn = p / p.sum();
+    const double m = (pn * q.row(i).transpose().array()).sum();
+    mean_var += (pn * (q.row(i).transpose().array() - m).square()).sum();
+  }
+  mean_var /= std::max<Eigen::Index>(1, logits.rows());
+  double lo = 0.0, kl_lo = 0.0;
+  double hi = mean_var > 0.0 ? std::min(options_.max_step, std::sqrt(2.0 * eps / mean_var))
+                             : options_.max_step;
+  double kl_hi = hi == options_.max_step ? kl_max : kl(hi);
+  // Grow the bracket until KL(hi) > eps (KL(max_step) > eps bounds the loop).
+  while (kl_hi <= eps && d.solver_iterations < options_.max_evaluations) {
+    lo = hi;
+    kl_lo = kl_hi;
+    if (kl_lo >= lower_ok) {
+      d.step = lo;
+      d.kl = kl_lo;
+      return d;
+    }
+    hi = std::min(options_.max_step, 2.0 * hi);
+    kl_hi = hi == options_.max_step ? kl_max : kl(hi);
+  }
+  // Bisection on the monotone KL(Delta) - eps over [lo, hi] with KL(lo) <= eps < KL(hi).
+  while (d.solver_iterations < options_.max_evaluations && kl_lo < lower_ok) {
+    const double mid = 0.5 * (lo + hi);
+    if (!(mid > lo && mid < hi)) break;  // the bracket cannot shrink further
+    const double kl_mid = kl(mid);
+    if (kl_mid <= eps) {
+      lo = mid;
+      kl_lo = kl_mid;
+    } else {
+      hi = mid;
+    }
+  }
+  d.step = lo;
+  d.kl = kl_lo;
+  if (kl_lo < lower_ok) {
+    d.converged = false;
+    d.message = "kl-target: KL = " + std::to_string(kl_lo) + " after " +
+                std::to_string(d.solver_iterations) + " evaluations, target " + std::to_string(eps);
+  }
+  return d;
+}
+
+bool SampleSchedule::Options::IsValid(std::string* why) const {
+  auto fail = [&](const std::string& message) {
+    if (why) *why = message;
+    return false;
+  };
+  if (initial < 1) return fail(FieldValue("samples.initial", initial) + ": must be >= 1");
+  if (!(power >= 0.0) || !std::isfinite(power))
+    return fail(FieldValue("samples.power", power) + ": must be a finite number >= 0");
+  if (rule == SampleRule::kPower && max_samples < initial)
+    return fail(FieldValue("samples.max_samples", max_samples) +
+                ": must be >= samples.initial = " + std::to_string(initial));
+  return true;
+}
+
+SampleSchedule::SampleSchedule(Options options) : options_(options) {
+  std::string why;
+  if (!options_.IsValid(&why)) throw Error(why);
+}
+
+int SampleSchedule::Size(int k) const {
+  if (k < 1) throw Error(FieldValue("iteration", k) + ": sample sizes are defined for k >= 1");
+  if (options_.rule == SampleRule::kConstant) return options_.initial;
+  const double n = std::ceil(options_.initial * std::pow(static_cast<double>(k), options_.power));
+  return static_cast<int>(std::min<double>(n, options_.max_samples));
+}
+
+}  // namespace rkhs::policy

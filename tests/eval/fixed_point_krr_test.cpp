@@ -1,0 +1,721 @@
+// Tests of rkhs/fixed_point_krr.hpp: every solver against an independent reference (a system
+// assembled entry by entry with the kernel's operator(), closed forms, the exact tabular Q^pi).
+#include "rkhs/eval/fixed_point_krr.hpp"
+
+#include <gtest/gtest.h>
+#include <omp.h>
+
+#include <cmath>
+#include <limits>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "rkhs/base/error.hpp"
+#include "rkhs/kernels/standardizer.hpp"
+#include "testing/synthetic_data.hpp"
+
+namespace rkhs::eval {
+namespace {
+
+using kernels::Kernel;
+using kernels::KernelParams;
+using kernels::KernelType;
+using kernels::StateActionKernel;
+using Options = FixedPointKrr::Options;
+
+StateActionKernel MakeKernel(KernelType type, double bandwidth, int num_actions = 2) {
+  KernelParams params;
+  params.type = type;
+  params.bandwidth = bandwidth;
+  return StateActionKernel(Kernel(params), num_actions);
+}
+
+double RelativeDifference(const Eigen::VectorXd& x, const Eigen::VectorXd& reference) {
+  return (x - reference).norm() / reference.norm();
+}
+
+// K and C assembled entry by entry with StateActionKernel::operator(), in the data's own order:
+// no Gram code, no sorting, no blocks.
+struct HandSystem {
+  Eigen::MatrixXd K, C;
+  Eigen::MatrixXd Z;  // the (standardized) training states
+  kernels::Standardizer standardizer;
+};
+
+HandSystem AssembleByHand(const rkhs::base::Transitions& data, const StateActionKernel& k, NextActionForm form,
+                          bool standardize) {
+  HandSystem h;
+  h.standardizer = standardize ? kernels::Standardizer::Fit(data.states)
+                               : kernels::Standardizer::Identity(data.dim());
+  h.Z = h.standardizer.Apply(data.states);
+  const Eigen::MatrixXd S = h.standardizer.Apply(data.next_states);
+  const Eigen::Index n = data.size();
+  h.K.resize(n, n);
+  h.C.resize(n, n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    for (Eigen::Index j = 0; j < n; ++j) {
+      const Eigen::VectorXd zi = h.Z.row(i).transpose(), zj = h.Z.row(j).transpose();
+      const Eigen::VectorXd si = S.row(i).transpose();
+      h.K(i, j) = k(zi, data.actions[i], zj, data.actions[j]);
+      double c = 0.0;
+      if (form == NextActionForm::kSampled) {
+        c = k(si, data.next_actions[i], zj, data.actions[j]);
+      } else {
+        for (int b = 0; b < data.num_actions; ++b)
+          c += data.next_action_probs(i, b) * k(si, b, zj, data.actions[j]);
+      }
+      h.C(i, j) = (1.0 - data.done[i]) * c;
+    }
+  }
+  return h;
+}
+
+Eigen::VectorXd SolveByHand(const HandSystem& h, const rkhs::base::Transitions& data, double lambda,
+                            double gamma) {
+  const Eigen::Index n = data.size();
+  const Eigen::MatrixXd A = h.K + lambda * n * Eigen::MatrixXd::Identity(n, n) - gamma * h.C;
+  return A.fullPivLu().solve(data.rewards);
+}
+
+Options BaseOptions(SolverType solver, double lambda = 0.02, double gamma = 0.9) {
+  Options o;
+  o.solver = solver;
+  o.lambda = lambda;
+  o.gamma = gamma;
+  o.standardize = true;
+  return o;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Options
+
+TEST(FixedPointKrrOptions, DefaultsAreValid) {
+  std::string why;
+  EXPECT_TRUE(Options{}.IsValid(&why)) << why;
+  EXPECT_NO_THROW(FixedPointKrr{Options{}});
+}
+
+TEST(FixedPointKrrOptions, InvalidFieldsAreNamedInTheError) {
+  struct Case {
+    const char* field;
+    void (*set)(Options&);
+  };
+  const Case cases[] = {
+      {"gamma", [](Options& o) { o.gamma = 1.0; }},
+      {"gamma", [](Options& o) { o.gamma = 1.5; }},
+      {"gamma", [](Options& o) { o.gamma = -0.1; }},
+      {"gamma", [](Options& o) { o.gamma = std::numeric_limits<double>::quiet_NaN(); }},
+      {"lambda", [](Options& o) { o.lambda = -1.0; }},
+      {"lambda", [](Options& o) { o.lambda = std::numeric_limits<double>::infinity(); }},
+      {"tolerance", [](Options& o) { o.tolerance = 0.0; }},
+      {"max_iterations", [](Options& o) { o.max_iterations = -1; }},
+      {"eta", [](Options& o) { o.eta = -0.5; }},
+      {"gmres_restart", [](Options& o) { o.gmres_restart = 0; }},
+      {"sparse_neighbors", [](Options& o) { o.sparse_neighbors = -3; }},
+      {"landmarks", [](Options& o) { o.landmarks = 0; }},
+      {"kgd_power_iterations", [](Options& o) { o.kgd_power_iterations = 1; }},
+      {"max_condition", [](Options& o) { o.max_condition = 0.5; }},
+  };
+  for (const Case& c : cases) {
+    Options o;
+    c.set(o);
+    std::string why;
+    EXPECT_FALSE(o.IsValid(&why)) << c.field;
+    EXPECT_NE(why.find(c.field), std::string::npos) << why;
+    try {
+      FixedPointKrr krr(o);
+      ADD_FAILURE() << "constructor accepted invalid " << c.field;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(c.field), std::string::npos) << e.what();
+    }
+  }
+}
+
+TEST(FixedPointKrrOptions, NamesParseBothWays) {
+  for (const SolverType t : {SolverType::kDenseLu, SolverType::kKernelGd, SolverType::kGmres,
+                             SolverType::kBicgstab, SolverType::kSparseLu, SolverType::kNystrom})
+    EXPECT_EQ(ParseSolverType(SolverTypeName(t)), t);
+  EXPECT_EQ(ParseNextActionForm("sampled"), NextActionForm::kSampled);
+  EXPECT_EQ(ParseNextActionForm("expected"), NextActionForm::kExpected);
+  EXPECT_EQ(ParseLandmarkSelection("kmeans++"), LandmarkSelection::kKMeansPlusPlus);
+  EXPECT_EQ(ParseLandmarkSelection("uniform"), LandmarkSelection::kUniform);
+  EXPECT_THROW(ParseSolverType("cholesky"), Error);
+  EXPECT_THROW(ParseNextActionForm("greedy"), Error);
+  EXPECT_THROW(ParseLandmarkSelection("random"), Error);
+}
+
+// ---------------------------------------------------------------------------------------------
+// DenseLU against the hand-assembled system
+
+TEST(DenseLu, SolvesTheHandAssembledSystemInBothNextActionForms) {
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(120, 11);
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  for (const NextActionForm form : {NextActionForm::kSampled, NextActionForm::kExpected}) {
+    Options o = BaseOptions(SolverType::kDenseLu);
+    o.next_action = form;
+    FixedPointKrr krr(o);
+    const SolveReport rep = krr.Fit(data, k);
+    ASSERT_TRUE(rep.converged) << rep.BriefReport();
+    const HandSystem h = AssembleByHand(data, k, form, true);
+    const Eigen::VectorXd ref = SolveByHand(h, data, o.lambda, o.gamma);
+    // Both are backward-stable LU solves of the same matrix: they agree to cond * 1e-16; the
+    // condition estimate is asserted below 1e4, so 1e-10 leaves a 100x margin.
+    ASSERT_LT(rep.condition_estimate, 1e4);
+    EXPECT_LT(RelativeDifference(krr.expansion().coefficients, ref), 1e-10);
+    // Q_hat at the training pairs is K beta, and at new points sum_j beta_j k(w, w_j).
+    EXPECT_LT(RelativeDifference(krr.Predict(data.states, data.actions), h.K * ref), 1e-10);
+    const rkhs::base::Transitions fresh = rkhs::testing::MakeCartPoleLikeTransitions(7, 99);
+    const Eigen::MatrixXd Zf = h.standardizer.Apply(fresh.states);
+    const Eigen::MatrixXd all = krr.PredictAllActions(fresh.states);
+    for (Eigen::Index i = 0; i < 7; ++i)
+      for (int a = 0; a < 2; ++a) {
+        double q = 0.0;
+        for (Eigen::Index j = 0; j < data.size(); ++j)
+          q += ref[j] * k(Zf.row(i).transpose(), a, h.Z.row(j).transpose(), data.actions[j]);
+        EXPECT_NEAR(all(i, a), q, 1e-10 * (1.0 + std::abs(q)));
+      }
+    EXPECT_LT(rep.relative_residual, 1e-12);
+  }
+}
+
+TEST(DenseLu, TerminalTransitionsDoNotBootstrap) {
+  // Make every transition terminal: then C = 0 and the fit is KRR on r whatever gamma is.
+  rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(80, 5);
+  data.done.setOnes();
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  FixedPointKrr a(BaseOptions(SolverType::kDenseLu, 0.02, 0.0));
+  FixedPointKrr b(BaseOptions(SolverType::kDenseLu, 0.02, 0.95));
+  a.Fit(data, k);
+  b.Fit(data, k);
+  EXPECT_LT(RelativeDifference(b.expansion().coefficients, a.expansion().coefficients), 1e-14);
+}
+
+// gamma = 0: ordinary kernel ridge regression (K + lambda n I)^{-1} r, the reference by a
+// Cholesky (LLT) factorization of the hand-assembled, symmetric positive-definite K + lambda n I.
+TEST(FixedPointKrr, GammaZeroReducesToOrdinaryKrr) {
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(150, 3);
+  const StateActionKernel k = MakeKernel(KernelType::kMatern52, 1.5);
+  const HandSystem h = AssembleByHand(data, k, NextActionForm::kExpected, true);
+  const double lambda = 0.01;
+  const Eigen::Index n = data.size();
+  const Eigen::MatrixXd KR = h.K + lambda * n * Eigen::MatrixXd::Identity(n, n);
+  Eigen::LLT<Eigen::MatrixXd> llt(KR);
+  ASSERT_EQ(llt.info(), Eigen::Success);
+  const Eigen::VectorXd ref = llt.solve(data.rewards);
+  for (const SolverType s :
+       {SolverType::kDenseLu, SolverType::kGmres, SolverType::kBicgstab, SolverType::kKernelGd}) {
+    Options o = BaseOptions(s, lambda, 0.0);
+    o.tolerance = 1e-13;
+    FixedPointKrr krr(o);
+    const SolveReport rep = krr.Fit(data, k);
+    ASSERT_TRUE(rep.converged) << rep.BriefReport();
+    // cond(K + lambda n I) <= 1 + n / (lambda n) = 101 here; a residual of 1e-13 (or an LU
+    // solve) is then within ~1e-11 of the exact solution.
+    EXPECT_LT(RelativeDifference(krr.expansion().coefficients, ref), 1e-10)
+        << SolverTypeName(s) << ": " << rep.BriefReport();
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Iterative solvers reach the DenseLU solution
+
+struct IterativeCase {
+  int n;
+  double bandwidth;
+};
+
+class IterativeSolvers : public ::testing::TestWithParam<IterativeCase> {};
+
+TEST_P(IterativeSolvers, ReachTheDenseLuSolution) {
+  const IterativeCase c = GetParam();
+  const std::uint64_t seed = 100 + static_cast<std::uint64_t>(c.n);
+  SCOPED_TRACE("n = " + std::to_string(c.n) + ", bandwidth = " + std::to_string(c.bandwidth) +
+               ", seed = " + std::to_string(seed));
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(c.n, seed);
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, c.bandwidth);
+  FixedPointKrr lu(BaseOptions(SolverType::kDenseLu));
+  const SolveReport lu_rep = lu.Fit(data, k);
+  ASSERT_TRUE(lu_rep.converged) << lu_rep.BriefReport();
+  // The iterative solvers stop at relative residual 1e-12, so their error is at most
+  // cond * 1e-12; with cond < 1e4 (asserted) that is 1e-8 at worst.
+  ASSERT_LT(lu_rep.condition_estimate, 1e4);
+  const Eigen::VectorXd& ref = lu.expansion().coefficients;
+  for (const SolverType s : {SolverType::kKernelGd, SolverType::kGmres, SolverType::kBicgstab}) {
+    for (const bool matrix_free : {false, true}) {
+      Options o = BaseOptions(s);
+      o.tolerance = 1e-12;
+      o.matrix_free = matrix_free;
+      o.gmres_restart = 20;  // forces restarts at these sizes
+      FixedPointKrr krr(o);
+      const SolveReport rep = krr.Fit(data, k);
+      ASSERT_TRUE(rep.converged) << rep.BriefReport();
+      EXPECT_LE(rep.relative_residual, 1e-12);
+      EXPECT_LT(RelativeDifference(krr.expansion().coefficients, ref), 1e-8) << rep.BriefReport();
+      if (s == SolverType::kKernelGd) {
+        EXPECT_GT(rep.spectral_radius, 0.0);
+        EXPECT_LT(rep.spectral_radius, 1.0);
+        EXPECT_DOUBLE_EQ(rep.eta, 1.0 / c.n);  // the default eta = 1/n
+      }
+    }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(SizesAndBandwidths, IterativeSolvers,
+                         ::testing::Values(IterativeCase{60, 0.5}, IterativeCase{60, 2.0},
+                                           IterativeCase{150, 1.0}, IterativeCase{300, 0.7},
+                                           IterativeCase{300, 2.0}));
+
+TEST(MatrixFree, ResultDoesNotDependOnTheThreadCount) {
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(700, 8);  // > one 256-row chunk per block
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  Options o = BaseOptions(SolverType::kGmres);
+  o.matrix_free = true;
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(1);
+  FixedPointKrr one(o);
+  one.Fit(data, k);
+  omp_set_num_threads(3);
+  FixedPointKrr three(o);
+  three.Fit(data, k);
+  omp_set_num_threads(saved);
+  ASSERT_TRUE(one.report().converged);
+  EXPECT_EQ(one.report().iterations, three.report().iterations);
+  // Bitwise: every output entry is computed by one task of fixed extent.
+  EXPECT_TRUE(one.expansion().coefficients == three.expansion().coefficients);
+}
+
+TEST(KernelGd, ConvergesWithTheSampledNextActionForm) {
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(200, 21);
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  Options o = BaseOptions(SolverType::kDenseLu);
+  o.next_action = NextActionForm::kSampled;
+  FixedPointKrr lu(o);
+  ASSERT_TRUE(lu.Fit(data, k).converged);
+  o.solver = SolverType::kKernelGd;
+  o.tolerance = 1e-12;
+  FixedPointKrr kgd(o);
+  const SolveReport rep = kgd.Fit(data, k);
+  ASSERT_TRUE(rep.converged) << rep.BriefReport();
+  EXPECT_LT(RelativeDifference(kgd.expansion().coefficients, lu.expansion().coefficients), 1e-8);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Nystrom
+
+TEST(Nystrom, WithEveryTrainingPairAsLandmarkEqualsDenseLu) {
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(160, 4);
+  // A narrow Gaussian keeps K well conditioned (asserted below): the projected system is
+  // K (K + lambda n I - gamma C), whose condition number is at most the product of the two.
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 0.6);
+  const HandSystem h = AssembleByHand(data, k, NextActionForm::kExpected, true);
+  Eigen::JacobiSVD<Eigen::MatrixXd> svd(h.K);
+  const double cond_k = svd.singularValues()(0) / svd.singularValues().tail(1)(0);
+  ASSERT_LT(cond_k, 1e3);
+  FixedPointKrr lu(BaseOptions(SolverType::kDenseLu));
+  ASSERT_TRUE(lu.Fit(data, k).converged);
+  ASSERT_LT(lu.report().condition_estimate, 1e3);
+  const Eigen::VectorXd q_lu = lu.Predict(data.states, data.actions);
+  const rkhs::base::Transitions fresh = rkhs::testing::MakeCartPoleLikeTransitions(50, 77);
+  const Eigen::MatrixXd q_lu_fresh = lu.PredictAllActions(fresh.states);
+  for (const LandmarkSelection sel :
+       {LandmarkSelection::kUniform, LandmarkSelection::kKMeansPlusPlus}) {
+    Options o = BaseOptions(SolverType::kNystrom);
+    o.landmarks = 100000;  // capped at n
+    o.landmark_selection = sel;
+    FixedPointKrr ny(o);
+    const SolveReport rep = ny.Fit(data, k);
+    ASSERT_TRUE(rep.converged) << rep.BriefReport();
+    EXPECT_EQ(rep.landmarks, data.size());
+    // cond(projected) <= 1e6, so its LU solve is accurate to ~1e-10 relative; 1e-8 is safe.
+    EXPECT_LT(RelativeDifference(ny.Predict(data.states, data.actions), q_lu), 1e-8);
+    EXPECT_LT((ny.PredictAllActions(fresh.states) - q_lu_fresh).norm() / q_lu_fresh.norm(), 1e-8);
+  }
+}
+
+TEST(Nystrom, ErrorFallsAsTheNumberOfLandmarksGrows) {
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(400, 6);
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.5);
+  FixedPointKrr lu(BaseOptions(SolverType::kDenseLu, 0.01));
+  ASSERT_TRUE(lu.Fit(data, k).converged);
+  const Eigen::VectorXd q_lu = lu.Predict(data.states, data.actions);
+  double previous = std::numeric_limits<double>::infinity();
+  for (const int m : {8, 32, 128, 400}) {
+    Options o = BaseOptions(SolverType::kNystrom, 0.01);
+    o.landmarks = m;
+    o.seed = 1;
+    FixedPointKrr ny(o);
+    const SolveReport rep = ny.Fit(data, k);
+    ASSERT_TRUE(rep.converged) << rep.BriefReport();
+    const double err = RelativeDifference(ny.Predict(data.states, data.actions), q_lu);
+    SCOPED_TRACE("m = " + std::to_string(m) + ", relative error of Q_hat " + std::to_string(err));
+    // A 4x larger span must fit strictly better (seeded k-means++ landmarks; the spans are
+    // not nested, so only a clear decrease is asserted, not a rate).
+    EXPECT_LT(err, 0.7 * previous);
+    previous = err;
+  }
+  EXPECT_LT(previous, 1e-8);  // m = n: the DenseLU solution itself
+}
+
+// ---------------------------------------------------------------------------------------------
+// Tabular regime: delta kernel on a small MDP.
+//
+// With k = delta, Q_hat(s, a) = q_sa = sum of beta_j over the copies of (s, a). Writing
+// N = diag(n_sa), P_pi[(s,a),(s',b)] = P(s'|s,a) pi(b|s') (empirical = true here, by
+// construction) and r_bar the mean rewards, the fixed point K beta + lambda n beta - gamma C beta
+// = r summed over the copies of each pair gives
+//     (I - gamma P_pi + lambda D) q = r_bar,   D = n N^{-1},
+// so q(lambda) -> Q^pi = (I - gamma P_pi)^{-1} r_bar, with q(lambda) - Q^pi =
+// -lambda M^{-1} D Q^pi + O(lambda^2) (M = I - gamma P_pi): an O(lambda) bias with constant
+// b = M^{-1} D Q^pi, and remainder ||q - Q^pi + lambda b|| <= lambda^2 ||M^{-1} D||^2 ||Q^pi||
+// / (1 - lambda ||M^{-1} D||).
+TEST(Tabular, DeltaKernelTendsToExactQpiWithLinearBias) {
+  const int S = 4, A = 2, SA = S * A;
+  const double gamma = 0.9;
+  std::mt19937_64 rng(2024);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  std::uniform_int_distribution<int> copies(3, 6);
+  // pi(b|s'), exact and strictly positive.
+  Eigen::MatrixXd pi(S, A);
+  for (int s = 0; s < S; ++s) {
+    const double p = 0.2 + 0.6 * unit(rng);
+    pi(s, 0) = p;
+    pi(s, 1) = 1.0 - p;
+  }
+  Eigen::VectorXd r_sa(SA);
+  for (int q = 0; q < SA; ++q) r_sa[q] = 2.0 * unit(rng) - 1.0;
+  // Each (s, a) appears n_sa times; each copy goes to a random next state or terminates (15%).
+  rkhs::base::Transitions data;
+  data.num_actions = A;
+  std::vector<int> s_list, a_list, ns_list, done_list;
+  Eigen::VectorXd n_sa = Eigen::VectorXd::Zero(SA);
+  Eigen::MatrixXd P = Eigen::MatrixXd::Zero(SA, S);  // counts, then frequencies
+  for (int s = 0; s < S; ++s)
+    for (int a = 0; a < A; ++a) {
+      const int c = copies(rng);
+      for (int t = 0; t < c; ++t) {
+        const bool terminal = unit(rng) < 0.15;
+        const int ns = static_cast<int>(unit(rng) * S) % S;
+        s_list.push_back(s);
+        a_list.push_back(a);
+        ns_list.push_back(ns);
+        done_list.push_back(terminal ? 1 : 0);
+        n_sa[s * A + a] += 1.0;
+        if (!terminal) P(s * A + a, ns) += 1.0;
+      }
+    }
+  const Eigen::Index n = static_cast<Eigen::Index>(s_list.size());
+  for (int q = 0; q < SA; ++q) P.row(q) /= n_sa[q];
+  data.states.resize(n, 1);
+  data.next_states.resize(n, 1);
+  data.actions.resize(n);
+  data.rewards.resize(n);
+  data.done.resize(n);
+  data.next_action_probs.resize(n, A);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    data.states(i, 0) = s_list[i];
+    data.actions[i] = a_list[i];
+    data.rewards[i] = r_sa[s_list[i] * A + a_list[i]];
+    data.next_states(i, 0) = ns_list[i];
+    data.done[i] = done_list[i];
+    data.next_action_probs.row(i) = pi.row(ns_list[i]);
+  }
+  // Exact Q^pi and the bias constant.
+  Eigen::MatrixXd P_pi = Eigen::MatrixXd::Zero(SA, SA);
+  for (int q = 0; q < SA; ++q)
+    for (int ns = 0; ns < S; ++ns)
+      for (int b = 0; b < A; ++b) P_pi(q, ns * A + b) = P(q, ns) * pi(ns, b);
+  const Eigen::MatrixXd M = Eigen::MatrixXd::Identity(SA, SA) - gamma * P_pi;
+  const Eigen::VectorXd q_pi = M.partialPivLu().solve(r_sa);
+  const Eigen::MatrixXd D = (static_cast<double>(n) * n_sa.cwiseInverse()).asDiagonal();
+  const Eigen::MatrixXd MinvD = M.partialPivLu().solve(D);
+  const Eigen::VectorXd bias = MinvD * q_pi;
+  const double norm_minv_d = MinvD.operatorNorm();
+
+  const StateActionKernel k = MakeKernel(KernelType::kDelta, 1.0, A);
+  Eigen::MatrixXd pairs(SA, 1);
+  Eigen::VectorXi pair_actions(SA);
+  for (int s = 0; s < S; ++s)
+    for (int a = 0; a < A; ++a) {
+      pairs(s * A + a, 0) = s;
+      pair_actions[s * A + a] = a;
+    }
+  double previous_error = std::numeric_limits<double>::infinity();
+  for (const double lambda : {1e-2, 1e-3, 1e-4, 1e-5}) {
+    Options o;
+    o.solver = SolverType::kDenseLu;
+    o.lambda = lambda;
+    o.gamma = gamma;
+    o.next_action = NextActionForm::kExpected;
+    FixedPointKrr krr(o);
+    const SolveReport rep = krr.Fit(data, k);
+    ASSERT_TRUE(rep.converged) << rep.BriefReport();
+    const Eigen::VectorXd q_hat = krr.Predict(pairs, pair_actions);
+    // (1) At each lambda, Q_hat is the closed form (M + lambda D)^{-1} r_bar: two LU solves of
+    // systems with condition < 1e7 (asserted), so 1e-8 relative is a safe margin.
+    ASSERT_LT(rep.condition_estimate, 1e7);
+    const Eigen::VectorXd q_closed = (M + lambda * D).partialPivLu().solve(r_sa);
+    EXPECT_LT(RelativeDifference(q_hat, q_closed), 1e-8) << "lambda = " << lambda;
+    // (2) The bias is linear in lambda with the constant b derived above; the remainder bound
+    // holds while lambda ||M^{-1} D|| <= 1/2, and the solver's own error (~1e-12) is negligible.
+    const double error = (q_hat - q_pi).norm();
+    SCOPED_TRACE("lambda = " + std::to_string(lambda) +
+                 ", ||Q_hat - Q^pi|| = " + std::to_string(error) +
+                 ", lambda ||b|| = " + std::to_string(lambda * bias.norm()));
+    EXPECT_LT(error, previous_error);
+    previous_error = error;
+    if (lambda * norm_minv_d <= 0.5) {
+      const double remainder = (q_hat - q_pi + lambda * bias).norm();
+      EXPECT_LE(remainder, 2.0 * lambda * lambda * norm_minv_d * norm_minv_d * q_pi.norm() + 1e-10);
+      EXPECT_NEAR(error / lambda, bias.norm(),
+                  2.0 * lambda * norm_minv_d * norm_minv_d * q_pi.norm() + 1e-6);
+    }
+  }
+  EXPECT_LT(previous_error, 1e-2);
+}
+
+// ---------------------------------------------------------------------------------------------
+// SparseLU
+
+TEST(SparseLu, EqualsDenseLuOnTheSameWendlandSystem) {
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(400, 12);
+  const StateActionKernel k = MakeKernel(KernelType::kWendland, 1.2);
+  for (const NextActionForm form : {NextActionForm::kSampled, NextActionForm::kExpected}) {
+    Options o = BaseOptions(SolverType::kDenseLu);
+    o.next_action = form;
+    FixedPointKrr lu(o);
+    ASSERT_TRUE(lu.Fit(data, k).converged);
+    o.solver = SolverType::kSparseLu;
+    FixedPointKrr sp(o);
+    const SolveReport rep = sp.Fit(data, k);
+    ASSERT_TRUE(rep.converged) << rep.BriefReport();
+    // Genuinely sparse, yet more than the diagonal.
+    EXPECT_LT(rep.nonzeros, data.size() * data.size() / 4);
+    EXPECT_GT(rep.nonzeros, 3 * data.size());
+    EXPECT_GT(rep.condition_estimate, 1.0);
+    ASSERT_LT(lu.report().condition_estimate, 1e4);
+    // Same matrix (the Wendland kernel is exactly zero beyond its support), two LU solves:
+    // agreement to cond * 1e-16 <= 1e-12.
+    EXPECT_LT(RelativeDifference(sp.expansion().coefficients, lu.expansion().coefficients), 1e-10);
+  }
+}
+
+TEST(SparseLu, ReusesTheSymbolicAnalysisWhenThePatternIsUnchanged) {
+  rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(300, 13);
+  const StateActionKernel k = MakeKernel(KernelType::kWendland, 1.0);
+  Options o = BaseOptions(SolverType::kSparseLu);
+  FixedPointKrr sp(o);
+  const SolveReport first = sp.Fit(data, k);
+  ASSERT_TRUE(first.converged) << first.BriefReport();
+  EXPECT_FALSE(first.symbolic_reused);
+  EXPECT_NE(first.message.find("symbolic analysis computed"), std::string::npos);
+  const Eigen::VectorXd beta_first = sp.expansion().coefficients;
+  // Same data again: reused, and the same answer.
+  const SolveReport again = sp.Fit(data, k);
+  EXPECT_TRUE(again.symbolic_reused);
+  EXPECT_NE(again.message.find("symbolic analysis reused"), std::string::npos);
+  EXPECT_LT(RelativeDifference(sp.expansion().coefficients, beta_first), 1e-14);
+  // New rewards (same pattern): reused, and equal to DenseLU on the new problem.
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> normal;
+  for (Eigen::Index i = 0; i < data.size(); ++i) data.rewards[i] = normal(rng);
+  const SolveReport refit = sp.Fit(data, k);
+  ASSERT_TRUE(refit.converged);
+  EXPECT_TRUE(refit.symbolic_reused);
+  FixedPointKrr lu(BaseOptions(SolverType::kDenseLu));
+  ASSERT_TRUE(lu.Fit(data, k).converged);
+  EXPECT_LT(RelativeDifference(sp.expansion().coefficients, lu.expansion().coefficients), 1e-10);
+  // Different data: a new pattern, a new analysis.
+  const SolveReport other = sp.Fit(rkhs::testing::MakeCartPoleLikeTransitions(250, 14), k);
+  EXPECT_TRUE(other.converged);
+  EXPECT_FALSE(other.symbolic_reused);
+}
+
+TEST(SparseLu, NearestNeighbourSparsificationWithEveryNeighbourEqualsDenseLu) {
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(150, 15);
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  FixedPointKrr lu(BaseOptions(SolverType::kDenseLu));
+  ASSERT_TRUE(lu.Fit(data, k).converged);
+  Options o = BaseOptions(SolverType::kSparseLu);
+  o.sparse_neighbors = 150;
+  FixedPointKrr sp(o);
+  const SolveReport rep = sp.Fit(data, k);
+  ASSERT_TRUE(rep.converged) << rep.BriefReport();
+  EXPECT_LT(RelativeDifference(sp.expansion().coefficients, lu.expansion().coefficients), 1e-10);
+}
+
+// k nearest neighbours found by the grid search equal a brute-force search: the sparsified
+// system is rebuilt here by hand (expected form, so each action block keeps the input order)
+// and solved densely.
+TEST(SparseLu, NearestNeighbourSparsificationMatchesBruteForce) {
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(200, 16);
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 0.8);
+  const int kn = 7;
+  const double lambda = 0.05, gamma = 0.9;
+  const HandSystem h = AssembleByHand(data, k, NextActionForm::kExpected, true);
+  const Eigen::MatrixXd S = h.standardizer.Apply(data.next_states);
+  const Eigen::Index n = data.size();
+  auto nearest = [&](const Eigen::RowVectorXd& x, int action, Eigen::Index force) {
+    std::vector<std::pair<double, Eigen::Index>> c;
+    for (Eigen::Index j = 0; j < n; ++j)
+      if (data.actions[j] == action) c.emplace_back((h.Z.row(j) - x).squaredNorm() / 0.64, j);
+    std::sort(c.begin(), c.end());
+    c.resize(kn);
+    if (force >= 0 && std::none_of(c.begin(), c.end(), [&](auto& e) { return e.second == force; }))
+      c.back().second = force;
+    return c;
+  };
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(n, n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    for (const auto& e : nearest(h.Z.row(i), data.actions[i], i))
+      A(i, e.second) += h.K(i, e.second);
+    A(i, i) += lambda * n;
+    if (data.done[i] != 0.0) continue;
+    for (int b = 0; b < 2; ++b) {
+      const double w = data.next_action_probs(i, b);
+      if (w == 0.0) continue;
+      for (const auto& e : nearest(S.row(i), b, -1))
+        A(i, e.second) -= gamma * w * k(S.row(i).transpose(), b, h.Z.row(e.second).transpose(), b);
+    }
+  }
+  const Eigen::VectorXd ref = A.fullPivLu().solve(data.rewards);
+  Options o = BaseOptions(SolverType::kSparseLu, lambda, gamma);
+  o.sparse_neighbors = kn;
+  FixedPointKrr sp(o);
+  const SolveReport rep = sp.Fit(data, k);
+  ASSERT_TRUE(rep.converged) << rep.BriefReport();
+  // Rows keep kn entries of K plus up to 2 kn of C.
+  EXPECT_LE(rep.nonzeros, 3 * kn * n);
+  EXPECT_LT(RelativeDifference(sp.expansion().coefficients, ref), 1e-10);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Failure paths: loud errors on bad input, non-converged reports (never NaN) on numerical failure
+
+TEST(FixedPointKrrFailure, RejectsNonFiniteEmptyAndMismatchedData) {
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  FixedPointKrr krr(BaseOptions(SolverType::kDenseLu));
+  auto expect_error = [&](const rkhs::base::Transitions& d, const std::string& field,
+                          const StateActionKernel& kernel) {
+    try {
+      krr.Fit(d, kernel);
+      ADD_FAILURE() << "accepted bad data (" << field << ")";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
+    }
+    EXPECT_FALSE(krr.report().converged);
+    EXPECT_THROW(krr.Predict(d.states, d.actions), Error);
+  };
+  const rkhs::base::Transitions good = rkhs::testing::MakeCartPoleLikeTransitions(30, 1);
+  rkhs::base::Transitions nan_state = good;
+  nan_state.states(3, 1) = std::numeric_limits<double>::quiet_NaN();
+  expect_error(nan_state, "states", k);
+  rkhs::base::Transitions nan_reward = good;
+  nan_reward.rewards[4] = std::numeric_limits<double>::infinity();
+  expect_error(nan_reward, "rewards", k);
+  rkhs::base::Transitions nan_next = good;
+  nan_next.next_states(2, 0) = std::numeric_limits<double>::quiet_NaN();
+  expect_error(nan_next, "next_states", k);
+  expect_error(rkhs::base::Transitions{}, "empty", k);
+  rkhs::base::Transitions short_next = good;
+  short_next.next_states = good.next_states.leftCols(3);
+  expect_error(short_next, "next_states", k);
+  rkhs::base::Transitions no_probs = good;
+  no_probs.next_action_probs.resize(0, 0);
+  expect_error(no_probs, "next_action_probs", k);
+  expect_error(good, "num_actions", MakeKernel(KernelType::kGaussian, 1.0, 3));
+  KernelParams per_dim;
+  per_dim.bandwidths = Eigen::VectorXd::Ones(3);  // the states have 4 dimensions
+  expect_error(good, "bandwidths", StateActionKernel(Kernel(per_dim), 2));
+
+  Options sampled = BaseOptions(SolverType::kDenseLu);
+  sampled.next_action = NextActionForm::kSampled;
+  FixedPointKrr krr_sampled(sampled);
+  rkhs::base::Transitions no_next_actions = good;
+  no_next_actions.next_actions.resize(0);
+  EXPECT_THROW(krr_sampled.Fit(no_next_actions, k), Error);
+
+  FixedPointKrr sparse(BaseOptions(SolverType::kSparseLu));
+  try {
+    sparse.Fit(good, k);
+    ADD_FAILURE() << "sparse-lu accepted a Gaussian kernel without sparse_neighbors";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("compact support"), std::string::npos) << e.what();
+  }
+}
+
+TEST(FixedPointKrrFailure, PredictBeforeAnyFitThrows) {
+  FixedPointKrr krr;
+  EXPECT_THROW(krr.Predict(Eigen::MatrixXd::Zero(2, 4), Eigen::VectorXi::Zero(2)), Error);
+  EXPECT_THROW(krr.PredictAllActions(Eigen::MatrixXd::Zero(2, 4)), Error);
+}
+
+TEST(KernelGd, RefusesAStepThatWouldDivergeAndCanPickASafeOne) {
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(200, 31);
+  // eta n = 200: A's largest eigenvalue is at least about lambda n = 10 (K's are up to n_a ~ n/2),
+  // so |1 - eta mu_max| >= 9.
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 2.0);
+  Options o = BaseOptions(SolverType::kKernelGd, 0.05);
+  o.eta = 1.0;
+  FixedPointKrr kgd(o);
+  const SolveReport rep = kgd.Fit(data, k);
+  EXPECT_FALSE(rep.converged);
+  EXPECT_GT(rep.spectral_radius, 1.5);
+  EXPECT_NE(rep.message.find("refused"), std::string::npos) << rep.message;
+  EXPECT_NE(rep.message.find("spectral radius"), std::string::npos) << rep.message;
+  EXPECT_TRUE(kgd.expansion().coefficients.allFinite());
+  EXPECT_THROW(kgd.Predict(data.states, data.actions), Error);
+
+  o.kgd_auto_eta = true;
+  o.tolerance = 1e-12;
+  FixedPointKrr safe(o);
+  const SolveReport auto_rep = safe.Fit(data, k);
+  ASSERT_TRUE(auto_rep.converged) << auto_rep.BriefReport();
+  EXPECT_LT(auto_rep.eta, o.eta);
+  EXPECT_LT(auto_rep.spectral_radius, 1.0);
+  FixedPointKrr lu(BaseOptions(SolverType::kDenseLu, 0.05));
+  ASSERT_TRUE(lu.Fit(data, k).converged);
+  // Residual 1e-12 and cond < 1e4 (asserted): within 1e-8.
+  ASSERT_LT(lu.report().condition_estimate, 1e4);
+  EXPECT_LT(RelativeDifference(safe.expansion().coefficients, lu.expansion().coefficients), 1e-8);
+}
+
+TEST(KernelGd, StopsAtTheIterationCapWithANonConvergedReport) {
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(100, 32);
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  for (const SolverType s : {SolverType::kKernelGd, SolverType::kGmres, SolverType::kBicgstab}) {
+    Options o = BaseOptions(s);
+    o.max_iterations = 4;
+    FixedPointKrr krr(o);
+    const SolveReport rep = krr.Fit(data, k);
+    EXPECT_FALSE(rep.converged) << SolverTypeName(s);
+    EXPECT_NE(rep.message.find("not converged"), std::string::npos) << rep.message;
+    EXPECT_TRUE(std::isfinite(rep.relative_residual));
+    EXPECT_TRUE(krr.expansion().coefficients.allFinite());
+    EXPECT_LE(rep.iterations, 4);
+  }
+}
+
+TEST(FixedPointKrrFailure, SingularSystemIsReportedNotSolved) {
+  // Duplicated states under the delta kernel make K singular; with lambda = 0 and gamma = 0
+  // the system is K itself.
+  rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(40, 33);
+  data.states.bottomRows(20) = data.states.topRows(20);
+  data.actions.tail(20) = data.actions.head(20);
+  const StateActionKernel k = MakeKernel(KernelType::kDelta, 1.0);
+  for (const SolverType s : {SolverType::kDenseLu, SolverType::kNystrom}) {
+    Options o = BaseOptions(s, 0.0, 0.0);
+    o.landmark_selection = LandmarkSelection::kUniform;
+    o.landmarks = 40;
+    FixedPointKrr krr(o);
+    const SolveReport rep = krr.Fit(data, k);
+    EXPECT_FALSE(rep.converged) << rep.BriefReport();
+    EXPECT_TRUE(rep.message.find("singular") != std::string::npos ||
+                rep.message.find("ill-conditioned") != std::string::npos)
+        << rep.message;
+    EXPECT_TRUE(krr.expansion().coefficients.allFinite());
+  }
+}
+
+}  // namespace
+}  // namespace rkhs::eval

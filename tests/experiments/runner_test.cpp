@@ -1,0 +1,210 @@
+// The experiment runner: sweep expansion, shards, resume after a kill, failure reporting.
+// A small fake experiment kind stands in for RKHS-PPO, so the runner's own logic is tested
+// alone; the PPO driver's config handling is tested in experiments_ppo_test.cpp.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <set>
+#include <thread>
+
+#include "rkhs/base/error.hpp"
+#include "rkhs/experiments/runner.hpp"
+
+namespace rkhs::experiments {
+namespace {
+namespace fs = std::filesystem;
+
+// A fake experiment: metrics.csv holds values derived from the seed and the parameter x; each
+// execution appends its run's seed and x to `log` (to count executions across processes).
+ExperimentDriver FakeDriver(const fs::path& log, int sleep_ms = 0) {
+  ExperimentDriver d;
+  d.resolve = [](const toml::table& cfg) {
+    for (const auto& [k, v] : cfg)
+      if (k.str() != "experiment" && k.str() != "model")
+        throw Error("config: unknown table [" + std::string(k.str()) + "]");
+    toml::table r = cfg;
+    if (!r["experiment"]["name"].value<std::string>()) throw Error("config: missing experiment.name");
+    if (!r["experiment"]["seed"]) r["experiment"].as_table()->insert("seed", 0);
+    if (!r["model"]["x"]) {
+      if (!r["model"]) r.insert("model", toml::table{});
+      r["model"].as_table()->insert("x", 1.0);
+    }
+    if (r["model"]["x"].value<double>().value_or(-1) < 0)
+      throw Error(FieldValue("model.x", *r["model"]["x"].value<double>()) + ": must be >= 0");
+    return r;
+  };
+  d.execute = [log, sleep_ms](const toml::table& cfg, const fs::path& dir) {
+    const auto seed = *cfg["experiment"]["seed"].value<std::int64_t>();
+    const double x = *cfg["model"]["x"].value<double>();
+    if (x == 13.0) throw Error("unlucky x");
+    if (sleep_ms) std::this_thread::sleep_for(std::chrono::milliseconds(sleep_ms));
+    std::ofstream(dir / "metrics.csv") << "iteration,value\n1," << seed * x << "\n";
+    std::ofstream(log, std::ios::app) << seed << " " << x << "\n";
+    return nlohmann::json{{"final_mean_return", seed * x}, {"steps_to_threshold", nullptr}};
+  };
+  return d;
+}
+
+class Runner : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("rkhs_runner_" + std::to_string(getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  int LogLines() const {
+    std::ifstream in(dir_ / "log");
+    int n = 0;
+    for (std::string line; std::getline(in, line);) ++n;
+    return n;
+  }
+  fs::path dir_;
+};
+
+toml::table Config() {
+  return toml::parse(R"(
+[experiment]
+name = "fake"
+[sweep]
+"model.x" = [0.5, 2.0, 3.0]
+seed = [0, 1, 2, 3]
+)");
+}
+
+TEST_F(Runner, SweepIsTheCartesianProductWithNamedParams) {
+  const auto runs = ExpandRuns(Config(), FakeDriver(dir_ / "log"));
+  ASSERT_EQ(runs.size(), 12u);
+  std::set<std::string> ids;
+  for (const auto& r : runs) ids.insert(r.run_id);
+  EXPECT_EQ(ids.size(), 12u);  // distinct folders
+  EXPECT_EQ(runs[0].run_id, "model_x-0.5_seed-0");
+  EXPECT_EQ(runs[5].params["model_x"], 2.0);
+  EXPECT_EQ(runs[5].params["seed"], 1);
+  EXPECT_EQ(runs[5].seed, 1u);
+  EXPECT_EQ(*runs[5].config["model"]["x"].value<double>(), 2.0);
+  EXPECT_FALSE(runs[5].config.contains("sweep"));
+}
+
+TEST_F(Runner, ShardsPartitionTheRunsExactly) {
+  const auto runs = ExpandRuns(Config(), FakeDriver(dir_ / "log"));
+  std::multiset<std::string> seen;
+  for (int i = 0; i < 5; ++i) {
+    SweepOptions o;
+    o.results = dir_ / "results";
+    o.shard = ParseShard(std::to_string(i) + "/5");
+    o.progress = false;
+    const SweepResult r = RunSweep(runs, FakeDriver(dir_ / "log"), o);
+    for (const auto& s : r.summaries) seen.insert(s["run_id"].get<std::string>());
+  }
+  ASSERT_EQ(seen.size(), runs.size());
+  for (const auto& r : runs) EXPECT_EQ(seen.count(r.run_id), 1u) << r.run_id;
+  EXPECT_EQ(LogLines(), 12);
+  EXPECT_THROW(ParseShard("5/5"), Error);
+  EXPECT_THROW(ParseShard("1-2"), Error);
+  EXPECT_THROW(ParseShard("-1/2"), Error);
+}
+
+TEST_F(Runner, ASweepKilledAndRestartedRedoesOnlyUnfinishedRuns) {
+  const auto runs = ExpandRuns(Config(), FakeDriver(dir_ / "log"));
+  SweepOptions o;
+  o.results = dir_ / "results";
+  o.progress = false;
+  // A child process runs the sweep slowly and is killed (SIGKILL) after a few runs.
+  const pid_t child = fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    RunSweep(runs, FakeDriver(dir_ / "log", 150), o);
+    _exit(0);
+  }
+  const fs::path exp = o.results / "fake";
+  auto complete = [&] {
+    int n = 0;
+    if (!fs::exists(exp)) return 0;
+    for (const auto& e : fs::directory_iterator(exp))
+      if (fs::exists(e.path() / "summary.json")) ++n;
+    return n;
+  };
+  while (complete() < 4) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  kill(child, SIGKILL);
+  waitpid(child, nullptr, 0);
+  const int done_before = complete();
+  const int executed_before = LogLines();
+  ASSERT_LT(done_before, 12);
+  // A killed run leaves at most a temporary folder, never a run folder without summary.json.
+  for (const auto& e : fs::directory_iterator(exp)) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind(".tmp-", 0) != 0) {
+      EXPECT_TRUE(fs::exists(e.path() / "summary.json")) << name;
+    }
+  }
+  const SweepResult r = RunSweep(runs, FakeDriver(dir_ / "log"), o);
+  EXPECT_EQ(r.skipped, done_before);
+  EXPECT_EQ(r.completed, 12 - done_before);
+  // Executions after the restart: exactly the unfinished runs. (A run killed between its
+  // metrics and its rename was executed twice; it has no summary, so it is unfinished.)
+  EXPECT_EQ(LogLines() - executed_before, 12 - done_before);
+  EXPECT_EQ(complete(), 12);
+}
+
+TEST_F(Runner, AFailedRunIsReportedAndRedoneOnResume) {
+  toml::table cfg = Config();
+  (*cfg["sweep"].as_table()).insert_or_assign("model.x", toml::array{1.0, 13.0});
+  const auto runs = ExpandRuns(cfg, FakeDriver(dir_ / "log"));
+  SweepOptions o;
+  o.results = dir_ / "results";
+  o.progress = false;
+  o.threads = 2;
+  const SweepResult r = RunSweep(runs, FakeDriver(dir_ / "log"), o);
+  EXPECT_EQ(r.failed, 4);
+  EXPECT_EQ(r.completed, 4);
+  std::ifstream in(o.results / "fake" / "model_x-13_seed-2" / "summary.json");
+  ASSERT_TRUE(in) << "failed runs keep their summary";
+  const auto s = nlohmann::json::parse(in);
+  EXPECT_EQ(s["status"], "failed");
+  EXPECT_EQ(s["message"], "unlucky x");
+  const SweepResult again = RunSweep(runs, FakeDriver(dir_ / "log"), o);
+  EXPECT_EQ(again.skipped, 4);
+  EXPECT_EQ(again.failed, 4);
+}
+
+TEST_F(Runner, BadConfigsAndOverridesNameTheKey) {
+  auto message = [&](const toml::table& cfg, std::vector<std::string> set = {}) -> std::string {
+    try {
+      ExpandRuns(cfg, FakeDriver(dir_ / "log"), set);
+    } catch (const Error& e) {
+      return e.what();
+    }
+    return "";
+  };
+  EXPECT_NE(message(Config(), {"model.x=-2"}).find("model.x = -2"), std::string::npos);
+  EXPECT_NE(message(Config(), {"model.x"}).find("key=value"), std::string::npos);
+  toml::table bad = Config();
+  bad.insert("oops", toml::table{});
+  EXPECT_NE(message(bad).find("[oops]"), std::string::npos);
+  toml::table empty_list = Config();
+  (*empty_list["sweep"].as_table()).insert_or_assign("model.x", toml::array{});
+  EXPECT_NE(message(empty_list).find("sweep.model.x"), std::string::npos);
+}
+
+TEST_F(Runner, SummaryTablePoolsSeeds) {
+  const auto runs = ExpandRuns(Config(), FakeDriver(dir_ / "log"));
+  SweepOptions o;
+  o.results = dir_ / "results";
+  o.progress = false;
+  const SweepResult r = RunSweep(runs, FakeDriver(dir_ / "log"), o);
+  const std::string table = SummaryTable(r.summaries);
+  // x = 2: final returns 0, 2, 4, 6 -> mean 3.0, sample std 2.6.
+  EXPECT_NE(table.find("model_x=2 "), std::string::npos) << table;
+  EXPECT_NE(table.find("3.0 +- 2.6"), std::string::npos) << table;
+}
+
+}  // namespace
+}  // namespace rkhs::experiments

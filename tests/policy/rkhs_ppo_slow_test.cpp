@@ -1,0 +1,48 @@
+// Statistical learning tests of RKHS-PPO (CTest label "slow"): does the prototype's setting solve
+// CartPole and Acrobot (analytic backends) within the sample budgets?
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <vector>
+
+#include "rkhs/rl/environment.hpp"
+#include "rkhs/envs/registry.hpp"
+#include "rkhs/policy/rkhs_ppo.hpp"
+
+namespace rkhs::policy {
+namespace {
+
+// The prototype's setting: Gaussian kernel on per-batch standardized states, lambda = 1e-4,
+// n_k = 1000, Delta_k = 0.3 k^{-1/2}, expected next-action form, dense LU.
+RkhsPpo::Options PrototypeOptions(std::uint64_t seed, int iterations) {
+  RkhsPpo::Options o;
+  o.seed = seed;
+  o.max_iterations = iterations;
+  o.eval_every = 0;
+  return o;
+}
+
+TEST(RkhsPpoSlow, CartPoleReaches475WithinBudgetAndStaysSolved) {
+  // Budget: 15 iterations of 1000 steps. The target is <= 8000 steps (median over seeds)
+  // and staying solved; measured with these seeds: 5000, 6000, 8000 steps. Each seed must reach
+  // 475 by 12000 steps and stay at or above it from some iteration to the end.
+  const auto env = envs::MakeEnvironment("cartpole");
+  std::vector<std::int64_t> steps;
+  for (std::uint64_t seed : {1, 2, 3}) {
+    RkhsPpo ppo(PrototypeOptions(seed, 15));
+    const Summary s = ppo.Train(*env);
+    std::printf("seed %llu: %s\n", static_cast<unsigned long long>(seed), s.BriefReport().c_str());
+    ASSERT_TRUE(s.usable()) << s.message;
+    ASSERT_TRUE(s.steps_to_threshold.has_value()) << "seed " << seed;
+    EXPECT_LE(*s.steps_to_threshold, 12000) << "seed " << seed;
+    EXPECT_TRUE(s.stays_solved_from_iteration.has_value()) << "seed " << seed;
+    EXPECT_GE(s.final_mean_return, 475.0) << "seed " << seed;
+    steps.push_back(*s.steps_to_threshold);
+  }
+  std::sort(steps.begin(), steps.end());
+  EXPECT_LE(steps[1], 8000) << "median steps to 475";
+}
+
+}  // namespace
+}  // namespace rkhs::policy

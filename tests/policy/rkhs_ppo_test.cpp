@@ -1,0 +1,417 @@
+// Tests of the RKHS-PPO trainer: options, rollout semantics (termination vs truncation, episodes
+// continuing across iterations, next-state probabilities), determinism across thread counts,
+// callbacks, the KL-targeted step inside training, and the bandit case.
+#include <gtest/gtest.h>
+#include <omp.h>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "rkhs/rl/environment.hpp"
+#include "rkhs/envs/registry.hpp"
+#include "rkhs/base/error.hpp"
+#include "rkhs/policy/rkhs_ppo.hpp"
+
+namespace rkhs::policy {
+namespace {
+
+// A corridor: position x in {0, 1, ...}; action 1 moves right, action 0 stays; reward 1 per
+// step; terminal when x reaches 3. Truncated (not terminal) after `limit` steps. The
+// observation is (x, t) so that every state is distinct and tests can read the episode clock.
+class Corridor final : public rl::Environment {
+ public:
+  explicit Corridor(int limit) : limit_(limit) {
+    spec_.name = "corridor";
+    spec_.backend = "analytic";
+    spec_.obs_dim = 2;
+    spec_.obs_low = Eigen::Vector2d(0, 0);
+    spec_.obs_high = Eigen::Vector2d(3, limit);
+    spec_.num_actions = 2;
+    spec_.max_episode_steps = limit;
+  }
+  const rl::EnvSpec& spec() const override { return spec_; }
+  Eigen::VectorXd Reset(std::uint64_t /*seed*/) override { return Reset(); }
+  Eigen::VectorXd Reset() override {
+    x_ = 0;
+    t_ = 0;
+    return Observation();
+  }
+  rl::StepOutcome StepInto(int action, Eigen::Ref<Eigen::VectorXd> obs) override {
+    x_ += action;
+    ++t_;
+    obs = Observation();
+    rl::StepOutcome out;
+    out.reward = 1.0;
+    out.terminated = x_ >= 3;
+    out.truncated = !out.terminated && t_ >= limit_;
+    return out;
+  }
+  Eigen::VectorXd state() const override { return Observation(); }
+  void SetState(const Eigen::Ref<const Eigen::VectorXd>& s) override {
+    x_ = static_cast<int>(s[0]);
+    t_ = static_cast<int>(s[1]);
+  }
+  Eigen::VectorXd Observation() const override { return Eigen::Vector2d(x_, t_); }
+  std::unique_ptr<rkhs::rl::Environment> Clone() const override { return std::make_unique<Corridor>(*this); }
+
+ private:
+  rl::EnvSpec spec_;
+  int limit_;
+  int x_ = 0, t_ = 0;
+};
+
+// Keeps every rollout and record.
+class Recorder final : public IterationCallback {
+ public:
+  CallbackAction OnIteration(const IterationSummary& s) override {
+    records.push_back(s);
+    return CallbackAction::kContinue;
+  }
+  void OnRollout(int, const rkhs::base::Transitions& data) override { rollouts.push_back(data); }
+  std::vector<IterationSummary> records;
+  std::vector<rkhs::base::Transitions> rollouts;
+};
+
+RkhsPpo::Options SmallCartPoleOptions(std::uint64_t seed) {
+  RkhsPpo::Options o;
+  o.seed = seed;
+  o.max_iterations = 3;
+  o.samples.initial = 200;
+  o.eval_every = 1;
+  o.eval_episodes = 2;
+  return o;
+}
+
+// ---- options --------------------------------------------------------------------------------
+
+TEST(RkhsPpoOptions, DefaultsAreValidAndMatchThePrototype) {
+  const RkhsPpo::Options o;
+  std::string why;
+  EXPECT_TRUE(o.IsValid(&why)) << why;
+  EXPECT_EQ(o.krr.lambda, 1e-4);
+  EXPECT_EQ(o.samples.initial, 1000);
+  EXPECT_EQ(o.step.scale, 0.3);
+  EXPECT_EQ(o.step.power, 0.5);
+  EXPECT_EQ(o.kernel.type, kernels::KernelType::kGaussian);
+  EXPECT_EQ(o.standardize, Standardization::kPerBatch);
+  EXPECT_EQ(o.krr.next_action, eval::NextActionForm::kExpected);
+}
+
+TEST(RkhsPpoOptions, InvalidOptionsGiveAnErrorNamingTheField) {
+  auto why_of = [](const RkhsPpo::Options& o) {
+    std::string why;
+    EXPECT_FALSE(o.IsValid(&why));
+    EXPECT_THROW(RkhsPpo{o}, Error);
+    return why;
+  };
+  RkhsPpo::Options o;
+  o.step.scale = -1.0;
+  EXPECT_NE(why_of(o).find("step.scale"), std::string::npos);
+  o = {};
+  o.max_iterations = 0;
+  EXPECT_NE(why_of(o).find("max_iterations"), std::string::npos);
+  o = {};
+  o.krr.lambda = -1.0;
+  EXPECT_NE(why_of(o).find("lambda"), std::string::npos);
+  o = {};
+  o.eval_episodes = 0;
+  EXPECT_NE(why_of(o).find("eval.episodes"), std::string::npos);
+  o = {};
+  o.kernel.bandwidth = 0.0;
+  EXPECT_NE(why_of(o).find("bandwidth"), std::string::npos);
+  o = {};
+  o.samples.initial = 0;
+  EXPECT_NE(why_of(o).find("samples.initial"), std::string::npos);
+}
+
+TEST(RkhsPpoOptions, SetParsesNamedValuesAndRejectsBadOnes) {
+  RkhsPpo::Options o;
+  o.Set("step.power", "1.5");
+  o.Set("step.rule", "kl-target");
+  o.Set("kernel", "matern32");
+  o.Set("solver", "gmres");
+  o.Set("standardize", "first-batch");
+  o.Set("policy.representation", "dictionary");
+  o.Set("continue_episodes", "false");
+  o.Set("seed", "18446744073709551615");
+  EXPECT_EQ(o.step.power, 1.5);
+  EXPECT_EQ(o.step.rule, StepRule::kKlTarget);
+  EXPECT_EQ(o.kernel.type, kernels::KernelType::kMatern32);
+  EXPECT_EQ(o.krr.solver, eval::SolverType::kGmres);
+  EXPECT_EQ(o.standardize, Standardization::kFirstBatch);
+  EXPECT_EQ(o.policy.representation, Representation::kDictionary);
+  EXPECT_FALSE(o.continue_episodes);
+  EXPECT_EQ(o.seed, 18446744073709551615ull);
+  auto message = [&](const char* key, const char* value) {
+    try {
+      o.Set(key, value);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(message("step.power", "abc").find("'step.power' = 'abc'"), std::string::npos);
+  EXPECT_NE(message("max_iterations", "2.5").find("max_iterations"), std::string::npos);
+  EXPECT_NE(message("no_such_key", "1").find("unknown option 'no_such_key'"), std::string::npos);
+  EXPECT_NE(message("kernel", "rbf").find("rbf"), std::string::npos);
+  EXPECT_NE(message("eval.greedy", "yes").find("eval.greedy"), std::string::npos);
+}
+
+TEST(RkhsPpoOptions, KeyValuesRoundTripExactly) {
+  RkhsPpo::Options o;
+  o.Set("step.scale", "0.1");
+  o.Set("lambda", "3e-5");
+  o.Set("return_threshold", "-100");
+  o.Set("samples.rule", "power");
+  RkhsPpo::Options back;
+  for (const auto& [k, v] : o.ToKeyValues()) back.Set(k, v);
+  EXPECT_EQ(back.ToKeyValues(), o.ToKeyValues());
+  EXPECT_EQ(back.step.scale, 0.1);
+  EXPECT_EQ(back.krr.lambda, 3e-5);
+  EXPECT_EQ(RkhsPpo::Options::Keys().size(), o.ToKeyValues().size());
+}
+
+// ---- rollout semantics ------------------------------------------------------------------------
+
+TEST(RkhsPpo, TerminationEndsBootstrappingAndTruncationDoesNot) {
+  // Corridor with a 5-step limit: episodes end either terminated (x = 3) or truncated (t = 5).
+  RkhsPpo::Options o;
+  o.max_iterations = 3;
+  o.samples.initial = 7;  // not a divisor of episode lengths: episodes straddle iterations
+  o.kernel.type = kernels::KernelType::kDelta;
+  o.standardize = Standardization::kNone;
+  o.eval_every = 0;
+  o.krr.lambda = 1e-2;
+  RkhsPpo ppo(o);
+  Recorder rec;
+  ppo.AddCallback(&rec);
+  const Summary s = ppo.Train(Corridor(5));
+  ASSERT_TRUE(s.usable()) << s.message;
+  ASSERT_EQ(rec.rollouts.size(), 3u);
+  int terminated = 0, truncated = 0;
+  for (size_t k = 0; k < rec.rollouts.size(); ++k) {
+    const rkhs::base::Transitions& d = rec.rollouts[k];
+    for (Eigen::Index i = 0; i < d.size(); ++i) {
+      const bool term = d.next_states(i, 0) >= 3;
+      const bool trunc = !term && d.next_states(i, 1) >= 5;
+      EXPECT_EQ(d.done[i], term ? 1.0 : 0.0) << "iteration " << k + 1 << " row " << i;
+      terminated += term;
+      truncated += trunc;
+      // pi_k(. | s') is a distribution; within an episode s'_i is the next row's state and the
+      // sampled a'_i is the next action actually taken.
+      EXPECT_NEAR(d.next_action_probs.row(i).sum(), 1.0, 1e-12);
+      if (!term && !trunc && i + 1 < d.size()) {
+        EXPECT_EQ(d.states.row(i + 1), d.next_states.row(i));
+        EXPECT_EQ(d.actions[i + 1], d.next_actions[i]);
+      }
+    }
+    // Episodes continue across iterations: the next rollout starts where this one stopped.
+    if (k + 1 < rec.rollouts.size()) {
+      const Eigen::Index last = d.size() - 1;
+      const bool ended = d.next_states(last, 0) >= 3 || d.next_states(last, 1) >= 5;
+      const Eigen::RowVectorXd expected =
+          ended ? Eigen::RowVectorXd::Zero(2) : Eigen::RowVectorXd(d.next_states.row(last));
+      EXPECT_EQ(rec.rollouts[k + 1].states.row(0), expected) << "iteration " << k + 2;
+    }
+  }
+  EXPECT_GT(terminated + truncated, 0);
+  EXPECT_EQ(s.env_steps, 21);
+  int finished = 0;
+  for (const auto& r : s.iterations) finished += r.episodes_finished;
+  EXPECT_EQ(finished, terminated + truncated);
+}
+
+TEST(RkhsPpo, RestartingEpisodesBeginsEveryIterationFromReset) {
+  RkhsPpo::Options o;
+  o.max_iterations = 3;
+  o.samples.initial = 7;
+  o.kernel.type = kernels::KernelType::kDelta;
+  o.standardize = Standardization::kNone;
+  o.krr.lambda = 1e-2;
+  o.eval_every = 0;
+  o.continue_episodes = false;
+  RkhsPpo ppo(o);
+  Recorder rec;
+  ppo.AddCallback(&rec);
+  ppo.Train(Corridor(5));
+  for (const rkhs::base::Transitions& d : rec.rollouts) EXPECT_EQ(d.states.row(0), Eigen::RowVectorXd::Zero(2));
+}
+
+// ---- determinism ------------------------------------------------------------------------------
+
+TEST(RkhsPpo, SameSeedGivesBitIdenticalMetricsWithOneAndTwoThreads) {
+  const auto env = envs::MakeEnvironment("cartpole");
+  auto run = [&](int threads, std::uint64_t seed) {
+    omp_set_num_threads(threads);
+    RkhsPpo ppo(SmallCartPoleOptions(seed));
+    const Summary s = ppo.Train(*env);
+    std::string rows;
+    for (const auto& r : s.iterations) rows += FormatMetricsRow(r, false) + "\n";
+    return rows;
+  };
+  const int saved = omp_get_max_threads();
+  const std::string one = run(1, 7), two = run(2, 7), other = run(2, 8);
+  omp_set_num_threads(saved);
+  EXPECT_EQ(one, two);
+  EXPECT_NE(one, other);  // the seed matters
+  std::printf("%s", one.c_str());
+}
+
+// ---- callbacks ----------------------------------------------------------------------------------
+
+TEST(RkhsPpo, EarlyStopAndTimeLimitStopTraining) {
+  const auto env = envs::MakeEnvironment("cartpole");
+  {
+    RkhsPpo::Options o = SmallCartPoleOptions(1);
+    o.max_iterations = 10;
+    RkhsPpo ppo(o);
+    EarlyStopOnReturn stop(0.0, 2);  // every finished episode has return >= 1
+    ppo.AddCallback(&stop);
+    const Summary s = ppo.Train(*env);
+    EXPECT_EQ(s.status, TrainingStatus::kStopped);
+    EXPECT_EQ(s.iterations.size(), 2u);
+    EXPECT_NE(s.message.find("mean_return >= 0"), std::string::npos) << s.message;
+    EXPECT_TRUE(s.usable());
+  }
+  {
+    RkhsPpo ppo(SmallCartPoleOptions(1));
+    WallTimeLimit limit(1e-9);
+    ppo.AddCallback(&limit);
+    const Summary s = ppo.Train(*env);
+    EXPECT_EQ(s.status, TrainingStatus::kStopped);
+    EXPECT_EQ(s.iterations.size(), 1u);
+    EXPECT_NE(s.message.find("wall-time limit"), std::string::npos) << s.message;
+  }
+}
+
+TEST(RkhsPpo, CsvLoggerWritesTheInterfaceColumns) {
+  const std::string path = std::string(RKHS_BINARY_DIR) + "/rkhs_ppo_test_metrics.csv";
+  const auto env = envs::MakeEnvironment("cartpole");
+  RkhsPpo ppo(SmallCartPoleOptions(3));
+  Summary s;
+  {
+    CsvLogger log(path);
+    ppo.AddCallback(&log);
+    s = ppo.Train(*env);
+  }
+  std::ifstream in(path);
+  std::string header;
+  std::getline(in, header);
+  EXPECT_EQ(header.rfind("iteration,env_steps,wall_seconds,step_size,mean_return,eval_return,kl,"
+                         "policy_rkhs_norm,q_solver_iterations,q_relative_residual,",
+                         0),
+            0u)
+      << header;
+  int rows = 0;
+  for (std::string line; std::getline(in, line);) {
+    ++rows;
+    EXPECT_EQ(std::count(line.begin(), line.end(), ','),
+              std::count(header.begin(), header.end(), ','));
+  }
+  EXPECT_EQ(rows, static_cast<int>(s.iterations.size()));
+  // Every iteration was evaluated (eval_every = 1) and its return is finite.
+  for (const auto& r : s.iterations) EXPECT_TRUE(std::isfinite(r.eval_return));
+}
+
+// ---- the trainer's numbers ----------------------------------------------------------------------
+
+TEST(RkhsPpo, RecordsAreConsistentWithTheirDefinitions) {
+  const auto env = envs::MakeEnvironment("cartpole");
+  RkhsPpo::Options o = SmallCartPoleOptions(4);
+  o.return_threshold = 25.0;
+  o.standardize = Standardization::kFirstBatch;  // one RKHS: ||f||_H exact, below its bound
+  RkhsPpo ppo(o);
+  const Summary s = ppo.Train(*env);
+  ASSERT_EQ(s.iterations.size(), 3u);
+  EXPECT_TRUE(ppo.policy().rkhs_norm_exact());
+  // ||f||_H^2 against the quadratic form over every stored centre, computed from scratch.
+  {
+    const auto parts = ppo.policy().Expansions();
+    ASSERT_EQ(parts.size(), 1u);  // one kernel, one standardizer: one merged block
+    const rkhs::kernels::KernelExpansion& f = parts[0];
+    const double ref = f.RkhsNormSquared();
+    const double norm = ppo.policy().RkhsNorm();
+    EXPECT_NEAR(norm * norm, ref, 1e-8 * ref);  // incremental vs direct: sums of 1e5 terms
+  }
+  for (size_t i = 0; i < s.iterations.size(); ++i) {
+    const auto& r = s.iterations[i];
+    EXPECT_EQ(r.env_steps, 200 * static_cast<std::int64_t>(i + 1));
+    EXPECT_DOUBLE_EQ(r.step_size, 0.3 / std::sqrt(i + 1.0));
+    EXPECT_TRUE(r.q_solver_converged);
+    EXPECT_LT(r.q_relative_residual, 1e-8);
+    EXPECT_EQ(r.num_centers, 200 * static_cast<std::int64_t>(i + 1));  // exact: all centres
+    EXPECT_GT(r.kl, 0.0);
+    EXPECT_GT(r.policy_rkhs_norm, 0.0);
+    EXPECT_LE(r.policy_rkhs_norm, r.policy_rkhs_norm_bound * (1 + 1e-9));
+    EXPECT_EQ(r.action_counts[0] + r.action_counts[1], 200);
+  }
+  EXPECT_NEAR(s.iterations[0].policy_entropy, std::log(2.0), 1e-12);  // pi_1 is uniform
+  // Steps to threshold: the first iteration whose mean_return >= 25.
+  std::optional<std::int64_t> first;
+  for (const auto& r : s.iterations)
+    if (!first && r.mean_return >= 25.0) first = r.env_steps;
+  EXPECT_EQ(s.steps_to_threshold, first);
+  EXPECT_EQ(s.env_steps, 600);
+}
+
+TEST(RkhsPpo, KlTargetedStepsMeetTheTargetDuringTraining) {
+  const auto env = envs::MakeEnvironment("cartpole");
+  RkhsPpo::Options o = SmallCartPoleOptions(5);
+  o.step.rule = StepRule::kKlTarget;
+  o.step.kl_target = 0.02;
+  o.eval_every = 0;
+  RkhsPpo ppo(o);
+  const Summary s = ppo.Train(*env);
+  for (const auto& r : s.iterations) {
+    // The acceptance window eps (1 - kl_rtol) <= KL <= eps with kl_rtol = 1e-6.
+    EXPECT_LE(r.kl, 0.02);
+    EXPECT_GE(r.kl, 0.02 * (1 - 1e-6));
+  }
+}
+
+TEST(RkhsPpo, DictionaryPolicyKeepsAFixedNumberOfCentres) {
+  const auto env = envs::MakeEnvironment("cartpole");
+  RkhsPpo::Options o = SmallCartPoleOptions(6);
+  o.policy.representation = Representation::kDictionary;
+  o.dictionary_size = 50;
+  RkhsPpo ppo(o);
+  const Summary s = ppo.Train(*env);
+  ASSERT_TRUE(s.usable()) << s.message;
+  for (const auto& r : s.iterations) {
+    EXPECT_EQ(r.num_centers, 100);  // 50 states x 2 actions
+    EXPECT_TRUE(std::isfinite(r.compression_sup_error));
+    EXPECT_GT(r.compression_sup_error, 0.0);  // 50 of 200 states cannot represent Q_hat exactly
+  }
+}
+
+TEST(RkhsPpo, BanditTrainerConcentratesOnTheBestArm) {
+  envs::EnvOptions eo;
+  eo.arm_probabilities = {0.1, 0.2, 0.9, 0.3, 0.4};
+  const auto env = envs::MakeEnvironment("bandit", eo);
+  RkhsPpo::Options o;
+  o.kernel.type = kernels::KernelType::kDelta;
+  o.samples.initial = 20;  // 20 pulls per iteration
+  o.max_iterations = 40;
+  o.step.scale = 3.0;
+  o.eval_every = 0;
+  o.seed = 9;
+  RkhsPpo ppo(o);
+  const Summary s = ppo.Train(*env);
+  ASSERT_TRUE(s.usable()) << s.message;
+  // The delta kernel merges every pull of an arm onto one centre: 5 centres in one block.
+  EXPECT_EQ(ppo.policy().num_centers(), 5);
+  EXPECT_EQ(ppo.policy().num_blocks(), 1);
+  Eigen::VectorXd p(5);
+  ppo.policy().ProbabilitiesAt(Eigen::VectorXd::Ones(1), p);
+  // sum_k Delta_k ~ 3 * 2 sqrt(40) = 38 times a mean-reward gap >= 0.5 makes the logit gap
+  // to every other arm > 10: pi(best) > 0.99 unless the Q estimates were badly wrong.
+  EXPECT_GT(p[2], 0.99) << p.transpose();
+  EXPECT_GT(s.iterations.back().action_counts[2], 15);
+  EXPECT_GT(s.iterations.back().mean_reward, 0.6);
+}
+
+}  // namespace
+}  // namespace rkhs::policy
