@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "command.hpp"
+#include "rkhs/base/atomic_file.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/eval/fixed_point_krr.hpp"
 #include "rkhs/base/transitions.hpp"
@@ -27,14 +28,7 @@ struct FitQArgs {
 nlohmann::json NumberOrNull(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
 
 void WriteJsonAtomically(const std::string& path, const nlohmann::json& j) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp);
-    if (!out) throw Error("--output = '" + path + "': cannot write");
-    out << j.dump() << "\n";
-    if (!out) throw Error("--output = '" + path + "': write failed");
-  }
-  std::filesystem::rename(tmp, path);
+  base::WriteTextAtomically(path, j.dump() + "\n", "--output");
 }
 
 int RunFitQ(const FitQArgs& args) {

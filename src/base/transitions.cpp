@@ -10,6 +10,7 @@
 #include <sstream>
 #include <vector>
 
+#include "rkhs/base/atomic_file.hpp"
 #include "rkhs/base/error.hpp"
 
 namespace rkhs::base {
@@ -256,10 +257,9 @@ Transitions ReadTransitionsCsv(const std::string& path) {
 
 void WriteTransitionsCsv(const std::string& path, const Transitions& data) {
   data.Validate();
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp);
-    if (!out) throw Error("transitions file '" + path + "': cannot write " + tmp);
+  WriteFileAtomically(
+      path,
+      [&](std::ostream& out) {
     out.precision(17);
     const Eigen::Index d = data.dim();
     for (Eigen::Index k = 0; k < d; ++k) out << "s" << k << ",";
@@ -280,14 +280,8 @@ void WriteTransitionsCsv(const std::string& path, const Transitions& data) {
         for (int a = 0; a < data.num_actions; ++a) out << "," << data.next_action_probs(i, a);
       out << "\n";
     }
-    out.flush();
-    if (!out) {
-      out.close();
-      std::remove(tmp.c_str());
-      throw Error("transitions file '" + path + "': write failed");
-    }
-  }
-  std::filesystem::rename(tmp, path);
+      },
+      "transitions file");
 }
 
 }  // namespace rkhs::base

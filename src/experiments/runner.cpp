@@ -20,6 +20,7 @@
 #include <sstream>
 #include <thread>
 
+#include "rkhs/base/atomic_file.hpp"
 #include "rkhs/base/error.hpp"
 
 namespace rkhs::experiments {
@@ -99,13 +100,7 @@ std::string GetString(const toml::table& t, std::string_view section, std::strin
 }
 
 void WriteTextAtomically(const fs::path& path, const std::string& text) {
-  const fs::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream out(tmp);
-    out << text;
-    if (!out) throw Error("cannot write " + path.string());
-  }
-  fs::rename(tmp, path);
+  base::WriteTextAtomically(path.string(), text);
 }
 
 std::string Now() {

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <sstream>
 
+#include "rkhs/base/atomic_file.hpp"
 #include "rkhs/base/error.hpp"
 
 namespace rkhs::policy {
@@ -82,18 +83,13 @@ std::string Header(bool include_timings) {
 
 void WriteMetricsCsv(const std::string& path, const std::vector<IterationSummary>& rows,
                      bool include_timings) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp);
-    if (!out) throw Error("metrics csv: cannot write '" + tmp + "'");
-    out << Header(include_timings) << '\n';
-    for (const auto& r : rows) out << FormatMetricsRow(r, include_timings) << '\n';
-    if (!out) throw Error("metrics csv: write to '" + tmp + "' failed");
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec)
-    throw Error("metrics csv: cannot rename '" + tmp + "' to '" + path + "': " + ec.message());
+  base::WriteFileAtomically(
+      path,
+      [&](std::ostream& out) {
+        out << Header(include_timings) << '\n';
+        for (const auto& r : rows) out << FormatMetricsRow(r, include_timings) << '\n';
+      },
+      "metrics csv");
 }
 
 CsvLogger::CsvLogger(const std::string& path, bool include_timings)

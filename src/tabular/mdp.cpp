@@ -15,6 +15,7 @@
 #include <utility>
 #include <vector>
 
+#include "rkhs/base/atomic_file.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
 
@@ -345,15 +346,7 @@ std::string TabularMdpToJson(const TabularMdp& mdp) {
 
 void SaveTabularMdpJson(const std::string& path, const TabularMdp& mdp) {
   const std::string text = TabularMdpToJson(mdp);
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp);
-    if (!out) throw Error("cannot write " + tmp);
-    out << text << "\n";
-    if (!out) throw Error("cannot write " + tmp);
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0)
-    throw Error("cannot rename " + tmp + " to " + path);
+  base::WriteTextAtomically(path, text + "\n", "tabular MDP file");
 }
 
 // ---- instances
