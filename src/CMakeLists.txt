@@ -17,7 +17,8 @@ rkhs_add_module(eval
   PRIVATE_LIBS UMFPACK::UMFPACK)
 
 rkhs_add_module(rl
-  SOURCES rl/environment.cpp rl/time_limit.cpp rl/rollout.cpp)
+  SOURCES rl/environment.cpp rl/time_limit.cpp rl/stochastic_policy.cpp rl/rollout.cpp
+          rl/evaluation.cpp rl/training_record.cpp)
 
 rkhs_add_module(envs
   SOURCES envs/registry.cpp envs/cartpole.cpp envs/cartpole_box2d.cpp envs/acrobot.cpp

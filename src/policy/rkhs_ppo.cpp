@@ -13,6 +13,9 @@
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
+#include "rkhs/rl/evaluation.hpp"
+#include "rkhs/rl/rollout.hpp"
+#include "rkhs/rl/training_record.hpp"
 
 namespace rkhs::policy {
 namespace {
@@ -24,15 +27,7 @@ double SecondsSince(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
 }
 
-// Independent streams of one seed: SplitMix64 of (seed mixed with the stream) plus an index.
-enum Stream : std::uint64_t {
-  kTrainEpisodes = 1,
-  kPolicySampling = 2,
-  kDictionaryChoice = 3,
-  kEvalEpisodes = 4,
-  kEvalPolicy = 5,
-  kKrrSeed = 6,
-};
+using base::Stream;
 using base::StreamSeed;
 
 // ---- text values for Options::Set ----
@@ -171,7 +166,7 @@ const std::vector<Field>& Fields() {
 // The mean entropy of softmax(logits) over rows.
 double MeanEntropy(const Eigen::MatrixXd& logits) {
   if (logits.rows() == 0) return 0.0;
-  const Eigen::MatrixXd lp = LogSoftmax(logits);
+  const Eigen::MatrixXd lp = rl::LogSoftmax(logits);
   return -(lp.array().exp() * lp.array()).sum() / static_cast<double>(logits.rows());
 }
 
@@ -307,26 +302,8 @@ std::vector<std::pair<std::string, std::string>> RkhsPpo::Options::ToKeyValues()
 // ---- trainer state ----
 struct RkhsPpo::State {
   SoftmaxPolicy policy;
-  std::unique_ptr<rl::Environment> env;
-  Eigen::VectorXd obs;
-  bool in_episode = false;
-  double episode_return = 0.0;
-  std::uint64_t episode_index = 0;
-  std::mt19937_64 rng;
   explicit State(SoftmaxPolicy p) : policy(std::move(p)) {}
 };
-
-namespace {
-
-// One iteration's rollout.
-struct Batch {
-  base::Transitions data;
-  Eigen::MatrixXd logits;  // f_k at data.states, n x A (recorded while sampling)
-  std::vector<double> returns;
-  std::vector<std::int64_t> action_counts;
-};
-
-}  // namespace
 
 RkhsPpo::RkhsPpo() : RkhsPpo(Options{}) {}
 RkhsPpo::RkhsPpo(Options options) : options_(std::move(options)) {
@@ -350,29 +327,12 @@ const SoftmaxPolicy& RkhsPpo::policy() const {
 
 double RkhsPpo::Evaluate(const SoftmaxPolicy& policy, const rl::Environment& environment,
                          int episodes, std::uint64_t seed, bool greedy, int max_steps) {
-  if (episodes < 1) throw Error(FieldValue("eval.episodes", episodes) + ": must be >= 1");
-  const rl::EnvSpec& spec = environment.spec();
-  if (spec.num_actions != policy.num_actions() || spec.obs_dim != policy.state_dim())
-    throw Error("evaluate: the environment's actions/observations do not match the policy");
-  const bool has_limit = spec.max_episode_steps > 0;
-  Eigen::VectorXd next(spec.obs_dim), probs(spec.num_actions);
-  double total = 0.0;
-  for (int j = 0; j < episodes; ++j) {
-    auto env = environment.Clone();
-    Eigen::VectorXd obs =
-        env->Reset(StreamSeed(seed, kEvalEpisodes, static_cast<std::uint64_t>(j)));
-    std::mt19937_64 rng(StreamSeed(seed, kEvalPolicy, static_cast<std::uint64_t>(j)));
-    double ret = 0.0;
-    for (int t = 0;; ++t) {
-      const int a = greedy ? policy.Greedy(obs) : policy.Sample(obs, rng, probs);
-      const rl::StepOutcome out = env->StepInto(a, next);
-      ret += out.reward;
-      if (out.terminated || out.truncated || (!has_limit && t + 1 >= max_steps)) break;
-      obs.swap(next);
-    }
-    total += ret;
-  }
-  return total / episodes;
+  rl::EvaluationOptions eo;
+  eo.episodes = episodes;
+  eo.seed = seed;
+  eo.greedy = greedy;
+  eo.max_episode_steps = max_steps;
+  return rl::MonteCarloEvaluate(policy, environment, eo).mean_return;
 }
 
 Summary RkhsPpo::Train(const rl::Environment& environment) {
@@ -387,14 +347,16 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
 
   const kernels::StateActionKernel kernel(kernels::Kernel(o.kernel), A);
   state_ = std::make_unique<State>(SoftmaxPolicy(A, d, o.policy));
-  State& st = *state_;
-  st.env = environment.Clone();
-  st.rng.seed(StreamSeed(o.seed, kPolicySampling, 0));
-  SoftmaxPolicy& pi = st.policy;
+  SoftmaxPolicy& pi = state_->policy;
+  rl::RolloutCollector::Options ro;
+  ro.seed = o.seed;
+  ro.continue_episodes = o.continue_episodes;
+  ro.record_logits = true;  // f_k at the batch states: the step and the KL reuse them
+  rl::RolloutCollector collector(environment.Clone(), ro);
 
   eval::FixedPointKrr::Options ko = o.krr;
   ko.standardize = o.standardize == Standardization::kPerBatch;
-  ko.seed = StreamSeed(o.seed, kKrrSeed, 0);
+  ko.seed = StreamSeed(o.seed, Stream::kKrrSeed, 0);
   eval::FixedPointKrr krr(ko);
   const StepSchedule step_schedule(o.step);
   const SampleSchedule sample_schedule(o.samples);
@@ -403,10 +365,9 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
   Summary summary;
   summary.threshold =
       !std::isnan(o.return_threshold) ? o.return_threshold : spec.reward_threshold.value_or(kNaN);
-  std::deque<double> last_returns;
+  rl::ReturnTracker returns(summary.threshold);
   double eval_total = 0.0;
 
-  Eigen::VectorXd next_obs(d), l_cur(A), l_next(A), p(A);
   for (int k = 1; k <= o.max_iterations; ++k) {
     int n = sample_schedule.Size(k);
     if (o.max_env_steps > 0)
@@ -418,74 +379,13 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
 
     // ---- roll out pi_k ----
     const auto t_roll = Clock::now();
-    Batch b;
-    base::Transitions& data = b.data;
-    data.num_actions = A;
-    data.states.resize(n, d);
-    data.actions.resize(n);
-    data.rewards.resize(n);
-    data.next_states.resize(n, d);
-    data.done.resize(n);
-    data.next_actions.resize(n);
-    data.next_action_probs.resize(n, A);
-    b.logits.resize(n, A);
-    b.action_counts.assign(static_cast<size_t>(A), 0);
-    bool have_cur = false;  // l_cur holds f_k at st.obs, and `pending` is a draw from it
-    int pending = -1;
-    for (int i = 0; i < n; ++i) {
-      if (!st.in_episode) {
-        st.obs = st.env->Reset(StreamSeed(o.seed, kTrainEpisodes, st.episode_index++));
-        st.in_episode = true;
-        st.episode_return = 0.0;
-        have_cur = false;
-      }
-      if (!have_cur) {
-        pi.LogitsAt(st.obs, l_cur);
-        p = l_cur;
-        SoftmaxInPlace(p);
-        pending = base::SampleIndex(p, st.rng);
-      }
-      const int a = pending;
-      data.states.row(i) = st.obs.transpose();
-      data.actions[i] = a;
-      b.logits.row(i) = l_cur.transpose();
-      ++b.action_counts[static_cast<size_t>(a)];
-      const rl::StepOutcome out = st.env->StepInto(a, next_obs);
-      data.rewards[i] = out.reward;
-      data.next_states.row(i) = next_obs.transpose();
-      data.done[i] = out.terminated ? 1.0 : 0.0;
-      // pi_k(. | s'_i) and a'_i ~ pi_k(. | s'_i); a'_i is the next action taken if the episode
-      // goes on within this rollout.
-      pi.LogitsAt(next_obs, l_next);
-      p = l_next;
-      SoftmaxInPlace(p);
-      data.next_action_probs.row(i) = p.transpose();
-      data.next_actions[i] = base::SampleIndex(p, st.rng);
-      st.episode_return += out.reward;
-      if (out.terminated || out.truncated) {
-        b.returns.push_back(st.episode_return);
-        st.in_episode = false;
-        have_cur = false;
-      } else {
-        st.obs = next_obs;
-        l_cur = l_next;
-        pending = data.next_actions[i];
-        have_cur = true;
-      }
-    }
-    if (!o.continue_episodes) st.in_episode = false;
+    rl::Rollout b = collector.Collect(n, pi);
+    const base::Transitions& data = b.data;
     summary.env_steps += n;
     rec.env_steps = summary.env_steps;
     rec.rollout_seconds = SecondsSince(t_roll);
-    rec.episodes_finished = static_cast<int>(b.returns.size());
-    summary.episodes_finished += rec.episodes_finished;
-    if (!b.returns.empty())
-      rec.mean_return = std::accumulate(b.returns.begin(), b.returns.end(), 0.0) /
-                        static_cast<double>(b.returns.size());
-    for (double r : b.returns) {
-      last_returns.push_back(r);
-      if (last_returns.size() > 10) last_returns.pop_front();
-    }
+    rec.episodes_finished = static_cast<int>(b.episode_returns.size());
+    rec.mean_return = returns.AddIteration(k, rec.env_steps, b.episode_returns);
     rec.mean_reward = data.rewards.mean();
     rec.policy_entropy = MeanEntropy(b.logits);
     rec.action_counts = b.action_counts;
@@ -529,7 +429,7 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
         rec.kl = dec.kl;
         if (o.policy.representation == Representation::kDictionary && !pi.has_dictionary()) {
           // Dictionary: m distinct-index states of the first batch (partial Fisher-Yates).
-          std::mt19937_64 drng(StreamSeed(o.seed, kDictionaryChoice, 0));
+          std::mt19937_64 drng(StreamSeed(o.seed, Stream::kDictionaryChoice, 0));
           std::vector<Eigen::Index> idx(static_cast<size_t>(n));
           std::iota(idx.begin(), idx.end(), Eigen::Index{0});
           const int m = std::min(o.dictionary_size, n);
@@ -573,12 +473,6 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
     }
     rec.wall_seconds = SecondsSince(t0);
 
-    // ---- threshold bookkeeping ----
-    if (!std::isnan(summary.threshold) && !summary.steps_to_threshold &&
-        !std::isnan(rec.mean_return) && rec.mean_return >= summary.threshold) {
-      summary.iteration_to_threshold = k;
-      summary.steps_to_threshold = rec.env_steps;
-    }
     summary.iterations.push_back(rec);
 
     if (failed) {
@@ -596,25 +490,12 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
     if (stop) break;
   }
 
-  // First iteration from which every later reported mean_return stays >= threshold.
-  if (!std::isnan(summary.threshold)) {
-    std::optional<size_t> from;
-    for (size_t i = summary.iterations.size(); i-- > 0;) {
-      const double r = summary.iterations[i].mean_return;
-      if (std::isnan(r)) continue;
-      if (r >= summary.threshold)
-        from = i;
-      else
-        break;
-    }
-    if (from) {
-      summary.stays_solved_from_iteration = summary.iterations[*from].iteration;
-      summary.steps_stays_solved = summary.iterations[*from].env_steps;
-    }
-  }
-  if (!last_returns.empty())
-    summary.final_mean_return = std::accumulate(last_returns.begin(), last_returns.end(), 0.0) /
-                                static_cast<double>(last_returns.size());
+  summary.iteration_to_threshold = returns.iteration_to_threshold();
+  summary.steps_to_threshold = returns.steps_to_threshold();
+  summary.stays_solved_from_iteration = returns.stays_solved_from_iteration();
+  summary.steps_stays_solved = returns.steps_stays_solved();
+  summary.final_mean_return = returns.final_mean_return();
+  summary.episodes_finished = returns.episodes_finished();
   summary.eval_seconds = eval_total;
   summary.wall_seconds = SecondsSince(t0);
   return summary;

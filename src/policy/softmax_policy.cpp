@@ -635,7 +635,7 @@ Eigen::MatrixXd SoftmaxPolicy::Logits(const Eigen::Ref<const Eigen::MatrixXd>& s
 
 Eigen::MatrixXd SoftmaxPolicy::Probabilities(
     const Eigen::Ref<const Eigen::MatrixXd>& states) const {
-  return Softmax(Logits(states));
+  return rl::Softmax(Logits(states));
 }
 
 void SoftmaxPolicy::LogitsAt(const Eigen::Ref<const Eigen::VectorXd>& state,
@@ -652,21 +652,7 @@ void SoftmaxPolicy::LogitsAt(const Eigen::Ref<const Eigen::VectorXd>& state,
 void SoftmaxPolicy::ProbabilitiesAt(const Eigen::Ref<const Eigen::VectorXd>& state,
                                     Eigen::Ref<Eigen::VectorXd> probs) const {
   LogitsAt(state, probs);
-  SoftmaxInPlace(probs);
-}
-
-int SoftmaxPolicy::Sample(const Eigen::Ref<const Eigen::VectorXd>& state, std::mt19937_64& rng,
-                          Eigen::Ref<Eigen::VectorXd> probs) const {
-  ProbabilitiesAt(state, probs);
-  return base::SampleIndex(probs, rng);
-}
-
-int SoftmaxPolicy::Greedy(const Eigen::Ref<const Eigen::VectorXd>& state) const {
-  Eigen::VectorXd logits(num_actions_);
-  LogitsAt(state, logits);
-  Eigen::Index best = 0;
-  logits.maxCoeff(&best);  // Eigen returns the first maximum
-  return static_cast<int>(best);
+  rl::SoftmaxInPlace(probs);
 }
 
 double SoftmaxPolicy::RkhsNorm() const { return std::sqrt(std::max(0.0, impl_->norm_sq)); }
@@ -692,32 +678,12 @@ std::vector<kernels::KernelExpansion> SoftmaxPolicy::Expansions() const {
   return out;
 }
 
-Eigen::MatrixXd LogSoftmax(const Eigen::Ref<const Eigen::MatrixXd>& logits) {
-  Eigen::MatrixXd out(logits.rows(), logits.cols());
-  for (Eigen::Index i = 0; i < logits.rows(); ++i) {
-    const double m = logits.row(i).maxCoeff();
-    const double lse = m + std::log((logits.row(i).array() - m).exp().sum());
-    out.row(i) = logits.row(i).array() - lse;
-  }
-  return out;
-}
-
-Eigen::MatrixXd Softmax(const Eigen::Ref<const Eigen::MatrixXd>& logits) {
-  return LogSoftmax(logits).array().exp();
-}
-
-void SoftmaxInPlace(Eigen::Ref<Eigen::VectorXd> v) {
-  const double m = v.maxCoeff();
-  v = (v.array() - m).exp();
-  v /= v.sum();
-}
-
 double MeanKl(const Eigen::Ref<const Eigen::MatrixXd>& logits_p,
               const Eigen::Ref<const Eigen::MatrixXd>& logits_q) {
   if (logits_p.rows() != logits_q.rows() || logits_p.cols() != logits_q.cols())
     throw Error("mean KL: logit matrices of different shapes");
   if (logits_p.rows() == 0) return 0.0;
-  const Eigen::MatrixXd lp = LogSoftmax(logits_p), lq = LogSoftmax(logits_q);
+  const Eigen::MatrixXd lp = rl::LogSoftmax(logits_p), lq = rl::LogSoftmax(logits_q);
   const double total = (lp.array().exp() * (lp - lq).array()).rowwise().sum().cwiseMax(0.0).sum();
   return total / static_cast<double>(logits_p.rows());
 }

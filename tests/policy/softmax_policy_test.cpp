@@ -3,6 +3,8 @@
 // Kakade's two-state MDP (solved here by hand, 2 x 2), and the KL definition.
 #include <gtest/gtest.h>
 
+#include "rkhs/base/random.hpp"
+
 #include <cmath>
 #include <random>
 #include <string>
@@ -171,13 +173,16 @@ TEST(SoftmaxPolicy, SamplingFollowsTheProbabilities) {
   Eigen::VectorXd s = Eigen::VectorXd::Zero(1), p(3);
   std::vector<int> counts(3, 0);
   const int n = 200000;
-  for (int i = 0; i < n; ++i) ++counts[static_cast<size_t>(pi.Sample(s, rng, p))];
+  for (int i = 0; i < n; ++i) {
+    pi.ProbabilitiesAt(s, p);
+    ++counts[static_cast<size_t>(base::SampleIndex(p, rng))];
+  }
   for (int a = 0; a < 3; ++a) {
     // 5 binomial standard deviations: fails by chance with probability < 1e-6.
     const double sd = std::sqrt(p[a] * (1 - p[a]) / n);
     EXPECT_NEAR(counts[static_cast<size_t>(a)] / double(n), p[a], 5 * sd) << "action " << a;
   }
-  EXPECT_EQ(pi.Greedy(s), 2);
+  EXPECT_EQ(pi.GreedyAction(s), 2);
 }
 
 // ---- RKHS norm ----------------------------------------------------------------------------
@@ -331,7 +336,7 @@ TEST(StepSchedule, MeanKlAfterStepMatchesTheDefinition) {
       Q(i, a) = 10 * normal(rng);
     }
   for (double step : {1e-3, 0.1, 2.0}) {
-    const Eigen::MatrixXd P = Softmax(L + step * Q), P0 = Softmax(L);
+    const Eigen::MatrixXd P = rl::Softmax(L + step * Q), P0 = rl::Softmax(L);
     const double ref = (P.array() * (P.array().log() - P0.array().log())).sum() / 20.0;
     // Relative 1e-9 (the definition's log of small probabilities loses a few digits).
     EXPECT_NEAR(MeanKlAfterStep(L, Q, step), ref, 1e-9 * ref) << "step " << step;

@@ -1,4 +1,4 @@
-// The rollout collector and the Bernoulli bandit: transitions carry INTERFACES.md's fields with
+// The rollout collector, the Monte-Carlo evaluation, the return tracker and the Bernoulli bandit: transitions carry INTERFACES.md's fields with
 // `done` only for termination, episodes continue across Collect calls, statistics add up.
 #include <gtest/gtest.h>
 
@@ -7,7 +7,10 @@
 
 #include "rkhs/envs/bandit.hpp"
 #include "rkhs/rl/environment.hpp"
+#include "rkhs/rl/evaluation.hpp"
 #include "rkhs/rl/rollout.hpp"
+#include "rkhs/rl/training_record.hpp"
+#include "rkhs/base/random.hpp"
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/base/error.hpp"
 
@@ -20,15 +23,27 @@ Eigen::VectorXd CartPoleProbs(const Eigen::VectorXd& obs) {
   const double p1 = 1.0 / (1.0 + std::exp(-(obs(2) + obs(3))));
   return Eigen::Vector2d(1.0 - p1, p1);
 }
+const rl::ProbabilityPolicy kCartPolePolicy(2, CartPoleProbs);
+
+// A softmax policy with logits linear in the observation: f(s, a) = (2a - 1) w.s.
+class LinearLogits final : public rl::StochasticPolicy {
+ public:
+  int num_actions() const override { return 2; }
+  void LogitsAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
+                Eigen::Ref<Eigen::VectorXd> logits) const override {
+    const double u = 0.3 * obs(0) + 0.5 * obs(1) + 4.0 * obs(2) + 1.0 * obs(3);
+    logits << -u, u;
+  }
+};
 
 TEST(RolloutCollector, TransitionsChainAndDoneMarksOnlyTermination) {
   EnvOptions options;
   options.max_episode_steps = 30;  // short limit: both termination and truncation occur
-  rkhs::rl::RolloutCollector collector(MakeEnvironment("cartpole", options), {.seed = 4});
-  const rkhs::rl::Rollout r = collector.Collect(2000, rkhs::rl::SamplingPolicy(CartPoleProbs), CartPoleProbs);
-  const rkhs::base::Transitions& d = r.data;
+  rl::RolloutCollector collector(MakeEnvironment("cartpole", options), {.seed = 4});
+  const rl::Rollout r = collector.Collect(2000, kCartPolePolicy);
+  const base::Transitions& d = r.data;
   ASSERT_EQ(d.size(), 2000);
-  d.Validate();  // the colleague's validator: sizes, finite, probabilities rows sum to 1
+  d.Validate();  // sizes, finite, probability rows sum to 1
   ASSERT_TRUE(d.has_next_actions());
   ASSERT_TRUE(d.has_next_action_probs());
   int terminal = 0, truncated = 0;
@@ -62,46 +77,175 @@ TEST(RolloutCollector, TransitionsChainAndDoneMarksOnlyTermination) {
     EXPECT_EQ(r.episode_returns[e], r.episode_lengths[e]);
     EXPECT_LE(r.episode_lengths[e], 30);
   }
+  EXPECT_EQ(r.action_counts[0] + r.action_counts[1], 2000);
+  EXPECT_EQ(r.action_counts[1], (d.actions.array() == 1).count());
+}
+
+TEST(RolloutCollector, EpisodeJStartsFromItsStreamSeedAndEveryActionIsDrawnFromOneStream) {
+  // The seeding rule, reproduced by hand: episode j resets with StreamSeed(s, kEpisodes, j),
+  // and the actions are inversion draws of one generator seeded StreamSeed(s, kPolicySampling, 0)
+  // in the order: a_0, then per step a'_i (= a_{i+1} within an episode), a fresh draw after a
+  // reset.
+  EnvOptions options;
+  options.max_episode_steps = 20;
+  const std::uint64_t seed = 11;
+  rl::RolloutCollector collector(MakeEnvironment("cartpole", options),
+                                 {.seed = seed, .record_logits = true});
+  const LinearLogits policy;
+  const rl::Rollout r = collector.Collect(300, policy);
+
+  auto env = MakeEnvironment("cartpole", options);
+  std::mt19937_64 rng(base::StreamSeed(seed, base::Stream::kPolicySampling, 0));
+  Eigen::VectorXd obs, next(4), logits(2), p(2);
+  auto draw = [&](const Eigen::VectorXd& s) {
+    policy.LogitsAt(s, logits);
+    p = logits;
+    rl::SoftmaxInPlace(p);
+    return base::SampleIndex(p, rng);
+  };
+  std::uint64_t episode = 0;
+  bool fresh = true;
+  int action = -1;
+  for (Eigen::Index i = 0; i < 300; ++i) {
+    if (fresh) {
+      obs = env->Reset(base::StreamSeed(seed, base::Stream::kEpisodes, episode++));
+      action = draw(obs);
+      fresh = false;
+    }
+    ASSERT_EQ(r.data.states.row(i), obs.transpose()) << i;
+    ASSERT_EQ(r.data.actions(i), action) << i;
+    policy.LogitsAt(obs, logits);
+    ASSERT_EQ(r.logits.row(i), logits.transpose()) << i;
+    const rl::StepOutcome out = env->StepInto(action, next);
+    const int next_action = draw(next);
+    ASSERT_EQ(r.data.next_actions(i), next_action) << i;
+    if (out.terminated || out.truncated) {
+      fresh = true;
+    } else {
+      obs = next;
+      action = next_action;
+    }
+  }
+  EXPECT_EQ(collector.episodes_started(), static_cast<std::int64_t>(episode));
 }
 
 TEST(RolloutCollector, EpisodesContinueAcrossCalls) {
-  // Ten calls of 50 steps equal one call of 500 steps (same seeds, same policy).
-  // Without next-action recording every action is drawn exactly once, where it is taken, so
-  // the policy streams of the two collectors stay aligned across the call boundaries (with
-  // recording, the a' drawn at the end of a call is replaced by a fresh draw from the policy
-  // of the next call).
-  const rkhs::rl::Policy policy = rkhs::rl::SamplingPolicy(CartPoleProbs);
-  rkhs::rl::RolloutCollector many(MakeEnvironment("cartpole"), {.seed = 9, .record_next_actions = false});
-  rkhs::rl::RolloutCollector one(MakeEnvironment("cartpole"), {.seed = 9, .record_next_actions = false});
-  const rkhs::rl::Rollout whole = one.Collect(500, policy);
+  // Ten calls of 50 steps equal one call of 500 steps (same seed, same policy) when nothing is
+  // recorded beyond the transitions: every action is then drawn exactly once, where it is
+  // taken, so the two collectors' streams stay aligned across the call boundaries.
+  const rl::RolloutCollector::Options lean{
+      .seed = 9, .record_next_actions = false, .record_next_action_probs = false};
+  rl::RolloutCollector many(MakeEnvironment("cartpole"), lean);
+  rl::RolloutCollector one(MakeEnvironment("cartpole"), lean);
+  const rl::Rollout whole = one.Collect(500, kCartPolePolicy);
   std::vector<double> returns;
   Eigen::MatrixXd states(500, 4);
+  Eigen::VectorXi actions(500);
   for (int k = 0; k < 10; ++k) {
-    const rkhs::rl::Rollout part = many.Collect(50, policy);
+    const rl::Rollout part = many.Collect(50, kCartPolePolicy);
     states.middleRows(50 * k, 50) = part.data.states;
+    actions.segment(50 * k, 50) = part.data.actions;
     returns.insert(returns.end(), part.episode_returns.begin(), part.episode_returns.end());
   }
   EXPECT_EQ(states, whole.data.states);
+  EXPECT_EQ(actions, whole.data.actions);
   EXPECT_EQ(returns, whole.episode_returns);
+  EXPECT_GT(returns.size(), 5u);
   EXPECT_EQ(many.total_steps(), 500);
   EXPECT_EQ(many.episodes_finished(), static_cast<std::int64_t>(whole.episode_returns.size()));
   // Without continuation every call starts a fresh episode.
-  rkhs::rl::RolloutCollector fresh(MakeEnvironment("cartpole"), {.seed = 9, .continue_episodes = false});
-  const rkhs::rl::Rollout a = fresh.Collect(5, policy);
-  const rkhs::rl::Rollout b = fresh.Collect(5, policy);
+  rl::RolloutCollector fresh(MakeEnvironment("cartpole"), {.seed = 9, .continue_episodes = false});
+  const rl::Rollout a = fresh.Collect(5, kCartPolePolicy);
+  const rl::Rollout b = fresh.Collect(5, kCartPolePolicy);
   EXPECT_NE(a.data.states.row(4), b.data.states.row(0));
   EXPECT_NE(b.data.states.row(0), a.data.next_states.row(4));
+  EXPECT_EQ(fresh.episodes_started(), 2);
 }
 
 TEST(RolloutCollector, BadPoliciesAndProbabilitiesGiveAClearError) {
-  rkhs::rl::RolloutCollector c(MakeEnvironment("acrobot"));
-  EXPECT_THROW(c.Collect(10, [](const Eigen::VectorXd&, std::mt19937_64&) { return 3; }), Error);
-  EXPECT_THROW(c.Collect(0, rkhs::rl::UniformRandomPolicy(3)), Error);
-  auto wrong_size = [](const Eigen::VectorXd&) { return Eigen::VectorXd::Constant(2, 0.5); };
-  EXPECT_THROW(c.Collect(10, rkhs::rl::UniformRandomPolicy(3), wrong_size), Error);
-  auto unnormalised = [](const Eigen::VectorXd&) { return Eigen::VectorXd::Constant(3, 0.5); };
-  EXPECT_THROW(c.Collect(10, rkhs::rl::UniformRandomPolicy(3), unnormalised), Error);
-  EXPECT_THROW(rkhs::rl::RolloutCollector(nullptr), Error);
+  rl::RolloutCollector c(MakeEnvironment("acrobot"));
+  auto message = [&](int n, const rl::StochasticPolicy& policy) {
+    try {
+      c.Collect(n, policy);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_EQ(message(10, rl::UniformPolicy(2)),
+            "rollout: the policy has 2 actions, environment 'acrobot' 3");
+  EXPECT_EQ(message(0, rl::UniformPolicy(3)), "num_steps = 0: must be >= 1");
+  const rl::ProbabilityPolicy wrong_size(
+      3, [](const Eigen::VectorXd&) { return Eigen::VectorXd::Constant(2, 0.5); });
+  EXPECT_EQ(message(10, wrong_size),
+            "action probabilities have 2 entries: must have num_actions = 3");
+  const rl::ProbabilityPolicy unnormalised(
+      3, [](const Eigen::VectorXd&) { return Eigen::VectorXd::Constant(3, 0.5); });
+  EXPECT_NE(message(10, unnormalised).find("must be non-negative and sum to 1"), std::string::npos);
+  EXPECT_THROW(rl::RolloutCollector(nullptr), Error);
+  EXPECT_THROW(rl::UniformPolicy(0), Error);
+}
+
+TEST(MonteCarloEvaluate, BanditMeanReturnMatchesTheArmProbabilities) {
+  // A one-step Bernoulli bandit: the return of an episode is the reward of one pull, so the
+  // mean over N episodes estimates sum_a pi(a) p_a = 0.1 0.2 + 0.5 0.3 + 0.9 0.5 = 0.62 with
+  // standard error sqrt(0.62 0.38 / N) = 0.0034 at N = 20000; tolerance 5 standard errors.
+  EnvOptions o;
+  o.num_arms = 3;
+  o.arm_probabilities = {0.1, 0.5, 0.9};
+  const auto env = MakeEnvironment("bandit", o);
+  const rl::ProbabilityPolicy policy(
+      3, [](const Eigen::VectorXd&) { return Eigen::Vector3d(0.2, 0.3, 0.5); });
+  const rl::EvaluationResult r =
+      rl::MonteCarloEvaluate(policy, *env, {.episodes = 20000, .seed = 3});
+  ASSERT_EQ(r.returns.size(), 20000u);
+  EXPECT_NEAR(r.mean_return, 0.62, 5 * 0.0034);
+  // Greedy: always the arm with the largest logit (0.9).
+  const rl::EvaluationResult g =
+      rl::MonteCarloEvaluate(policy, *env, {.episodes = 20000, .seed = 3, .greedy = true});
+  EXPECT_NEAR(g.mean_return, 0.9, 5 * std::sqrt(0.09 / 20000));
+  // Common random numbers: the same seed gives the same episodes, another seed others.
+  EXPECT_EQ(rl::MonteCarloEvaluate(policy, *env, {.episodes = 50, .seed = 3}).returns,
+            std::vector<double>(r.returns.begin(), r.returns.begin() + 50));
+  EXPECT_NE(rl::MonteCarloEvaluate(policy, *env, {.episodes = 50, .seed = 4}).returns,
+            std::vector<double>(r.returns.begin(), r.returns.begin() + 50));
+}
+
+TEST(MonteCarloEvaluate, EpisodesRunOnClonesAndStopAtTheLimitOrTheEnd) {
+  EnvOptions o;
+  o.max_episode_steps = 0;  // raw CartPole: no time limit, the evaluation's own cut applies
+  const auto env = MakeEnvironment("cartpole", o);
+  const LinearLogits policy;  // balances well: episodes run into the cut
+  const rl::EvaluationResult r = rl::MonteCarloEvaluate(
+      policy, *env, {.episodes = 3, .seed = 1, .greedy = true, .max_episode_steps = 700});
+  for (std::size_t j = 0; j < 3; ++j) {
+    EXPECT_LE(r.lengths[j], 700);
+    EXPECT_EQ(r.returns[j], r.lengths[j]);  // +1 per step
+  }
+  EXPECT_THROW(env->Step(0), Error);  // the environment itself was never reset or stepped
+  EXPECT_THROW(rl::MonteCarloEvaluate(policy, *env, {.episodes = 0}), Error);
+  EXPECT_THROW(rl::MonteCarloEvaluate(rl::UniformPolicy(3), *env, {}), Error);
+}
+
+TEST(ReturnTracker, ThresholdFiguresFollowTheirDefinitions) {
+  rl::ReturnTracker t(100.0, 3);
+  EXPECT_EQ(t.AddIteration(1, 10, {50, 70}), 60);
+  EXPECT_TRUE(std::isnan(t.AddIteration(2, 20, {})));  // no episode ended: skipped below
+  EXPECT_EQ(t.AddIteration(3, 30, {120}), 120);          // first reached here
+  EXPECT_EQ(t.AddIteration(4, 40, {90}), 90);            // falls back
+  EXPECT_EQ(t.AddIteration(5, 50, {100, 110}), 105);     // and stays from here on
+  EXPECT_TRUE(std::isnan(t.AddIteration(6, 60, {})));
+  EXPECT_EQ(t.iteration_to_threshold(), 3);
+  EXPECT_EQ(t.steps_to_threshold(), 30);
+  EXPECT_EQ(t.stays_solved_from_iteration(), 5);
+  EXPECT_EQ(t.steps_stays_solved(), 50);
+  EXPECT_DOUBLE_EQ(t.final_mean_return(), (90.0 + 100.0 + 110.0) / 3);  // the last 3 episodes
+  EXPECT_EQ(t.episodes_finished(), 6);
+  rl::ReturnTracker none;  // no threshold: nothing is reached
+  none.AddIteration(1, 5, {1e9});
+  EXPECT_FALSE(none.steps_to_threshold());
+  EXPECT_FALSE(none.stays_solved_from_iteration());
+  EXPECT_THROW(rl::ReturnTracker(std::numeric_limits<double>::infinity()), Error);
 }
 
 TEST(BernoulliBandit, OptimalArmRegretAndRewardFrequencies) {

@@ -44,11 +44,22 @@ int UniformInt(std::mt19937_64& rng, int n);
 /// Samples an index from `probs` (non-negative, summing to 1) by inversion with one uniform.
 int SampleIndex(const Eigen::Ref<const Eigen::VectorXd>& probs, std::mt19937_64& rng);
 
+/// The independent streams of one seed. One table for the whole toolkit, so that no two uses
+/// of a seed draw from the same stream.
+enum class Stream : std::uint64_t {
+  kEpisodes = 1,          ///< training episode j is reset with StreamSeed(seed, kEpisodes, j)
+  kPolicySampling = 2,    ///< the rollout's action draws
+  kDictionaryChoice = 3,  ///< RKHS-PPO's dictionary states
+  kEvalEpisodes = 4,      ///< evaluation episode j is reset with StreamSeed(seed, kEvalEpisodes, j)
+  kEvalPolicy = 5,        ///< evaluation episode j's action draws
+  kKrrSeed = 6,           ///< fixed-point KRR's own randomness (Nystrom landmarks)
+};
+
 /// Seed of stream `stream`, index `index` of `seed`: SplitMix64(SplitMix64(seed ^
-/// SplitMix64(stream)) + index). The trainers derive every generator and episode seed from their
-/// one seed with it (a different `stream` constant per use).
-inline std::uint64_t StreamSeed(std::uint64_t seed, std::uint64_t stream, std::uint64_t index) {
-  return SplitMix64(SplitMix64(seed ^ SplitMix64(stream)) + index);
+/// SplitMix64(stream)) + index). Every generator and episode seed of a run derives from the
+/// run's one seed this way.
+inline std::uint64_t StreamSeed(std::uint64_t seed, Stream stream, std::uint64_t index) {
+  return SplitMix64(SplitMix64(seed ^ SplitMix64(static_cast<std::uint64_t>(stream))) + index);
 }
 
 }  // namespace rkhs::base

@@ -40,6 +40,7 @@
 #include "rkhs/kernels/kernel_expansion.hpp"
 #include "rkhs/kernels/standardizer.hpp"
 #include "rkhs/kernels/state_action_kernel.hpp"
+#include "rkhs/rl/stochastic_policy.hpp"
 
 namespace rkhs::policy {
 
@@ -73,7 +74,7 @@ struct StepHints {
   const Eigen::MatrixXd* q_at_centers = nullptr;  ///< q at the centre states, every action
 };
 
-class SoftmaxPolicy {
+class SoftmaxPolicy final : public rl::StochasticPolicy {
  public:
   struct Options {
     Representation representation = Representation::kExact;
@@ -99,7 +100,7 @@ class SoftmaxPolicy {
   SoftmaxPolicy& operator=(SoftmaxPolicy&&) noexcept;
 
   const Options& options() const { return options_; }
-  int num_actions() const { return num_actions_; }
+  int num_actions() const override { return num_actions_; }
   Eigen::Index state_dim() const { return state_dim_; }
 
   /// dictionary representation: fixes the dictionary states (m x d, raw), the state-action
@@ -124,16 +125,11 @@ class SoftmaxPolicy {
   Eigen::MatrixXd Probabilities(const Eigen::Ref<const Eigen::MatrixXd>& states) const;
   /// The rollout hot path: f(s, .) for one raw state, without allocating (thread-safe).
   void LogitsAt(const Eigen::Ref<const Eigen::VectorXd>& state,
-                Eigen::Ref<Eigen::VectorXd> logits) const;
+                Eigen::Ref<Eigen::VectorXd> logits) const override;
   /// pi(. | s) for one raw state.
   void ProbabilitiesAt(const Eigen::Ref<const Eigen::VectorXd>& state,
-                       Eigen::Ref<Eigen::VectorXd> probs) const;
-  /// Draws a ~ pi(. | s) by inversion of one uniform from `rng`; the probabilities used are
-  /// written to `probs` (size A).
-  int Sample(const Eigen::Ref<const Eigen::VectorXd>& state, std::mt19937_64& rng,
-             Eigen::Ref<Eigen::VectorXd> probs) const;
-  /// argmax_a f(s, a) (lowest index on ties).
-  int Greedy(const Eigen::Ref<const Eigen::VectorXd>& state) const;
+                       Eigen::Ref<Eigen::VectorXd> probs) const override;
+  // Sampling and greedy actions: rl::StochasticPolicy (GreedyAction) and rl::RolloutCollector.
 
   /// ||f||_H (see the header comment); exact when rkhs_norm_exact().
   double RkhsNorm() const;
@@ -165,12 +161,6 @@ class SoftmaxPolicy {
 Eigen::MatrixXd EvaluateExpansion(const kernels::KernelExpansion& e,
                                   const Eigen::Ref<const Eigen::MatrixXd>& states);
 
-/// Row-wise log-softmax of logits (n x A) by log-sum-exp.
-Eigen::MatrixXd LogSoftmax(const Eigen::Ref<const Eigen::MatrixXd>& logits);
-/// Row-wise softmax.
-Eigen::MatrixXd Softmax(const Eigen::Ref<const Eigen::MatrixXd>& logits);
-/// In place on one vector of logits: probs = softmax(probs).
-void SoftmaxInPlace(Eigen::Ref<Eigen::VectorXd> v);
 /// mean_i KL(softmax(p_i) || softmax(q_i)) in nats for two logit matrices of the same shape.
 double MeanKl(const Eigen::Ref<const Eigen::MatrixXd>& logits_p,
               const Eigen::Ref<const Eigen::MatrixXd>& logits_q);
