@@ -6,7 +6,8 @@
 #include <iostream>
 
 #include "command.hpp"
-#include "rkhs/experiments/ppo_experiment.hpp"
+#include "rkhs/experiments/experiment_kind.hpp"
+#include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/experiments/runner.hpp"
 
@@ -27,6 +28,7 @@ toml::table LoadConfig(const std::string& path) {
 struct RunArgs {
   std::string config, results = "results", shard = "0/1";
   std::vector<std::string> set;
+  std::string kind;
   int threads = 0;
   bool print_defaults = false, no_progress = false;
 };
@@ -40,13 +42,16 @@ void PrintSummary(const experiments::SweepResult& r, const std::vector<experimen
 
 int RunCommand(const RunArgs& args, bool sweep) {
   if (args.print_defaults) {
-    std::cout << experiments::PpoDefaultConfig();
+    const std::string kind = args.kind.empty() ? std::string(experiments::kDefaultExperimentKind)
+                                               : args.kind;
+    std::cout << experiments::FindExperimentKind(kind, "--kind").default_config();
     return 0;
   }
+  if (!args.kind.empty()) throw Error("--kind: only with --print-defaults (a config names its kind)");
   if (args.config.empty()) throw Error("CONFIG: a config file is required");
   if (args.threads < 0) throw Error(FieldValue("--threads", args.threads) + ": must be >= 0");
-  const experiments::ExperimentDriver driver = experiments::PpoExperimentDriver();
   toml::table config = LoadConfig(args.config);
+  const experiments::ExperimentDriver& driver = experiments::KindOfConfig(config).driver;
   if (!sweep && config.contains("sweep")) {
     std::cerr << "rkhs run: ignoring the [sweep] table of " << args.config
               << " (use `rkhs sweep` to run it)\n";
@@ -72,7 +77,12 @@ void AddRunOptions(CLI::App* cmd, const std::shared_ptr<RunArgs>& args, bool swe
   cmd->add_option("CONFIG", args->config, "experiment config (TOML)");
   cmd->add_option("--results", args->results, "results directory")->capture_default_str();
   cmd->add_option("--set", args->set, "override a config key: key=value (TOML value), repeatable");
-  cmd->add_flag("--print-defaults", args->print_defaults, "print every config key with its default");
+  cmd->add_flag("--print-defaults", args->print_defaults,
+                "print every config key of an experiment kind with its default and description");
+  cmd->add_option("--kind", args->kind,
+                  "with --print-defaults: the experiment kind (" +
+                      base::JoinAlternatives(experiments::ExperimentKindNames()) + "; default " +
+                      std::string(experiments::kDefaultExperimentKind) + ")");
   cmd->add_flag("--no-progress", args->no_progress, "no progress line");
   if (sweep) {
     cmd->add_option("--threads", args->threads, "runs in parallel (0: one per core)")

@@ -110,6 +110,12 @@ ResolvedRun Resolve(const toml::table& config) {
   Flatten(config, "", leaves);
   bool have_name = false;
   for (const auto& [path, node] : leaves) {
+    if (path == "experiment.kind") {
+      if (NodeText(path, *node) != "ppo")
+        throw Error("config key 'experiment.kind' = '" + NodeText(path, *node) +
+                    "': this config is resolved as kind ppo");
+      continue;
+    }
     if (path == "experiment.name") {
       run.experiment = NodeText(path, *node);
       have_name = true;
@@ -194,7 +200,7 @@ ResolvedRun Resolve(const toml::table& config) {
   }
 
   // The resolved config: every key, with its value.
-  run.toml.insert("experiment", toml::table{{"name", run.experiment}});
+  run.toml.insert("experiment", toml::table{{"kind", "ppo"}, {"name", run.experiment}});
   toml::table env{{"name", run.env_name}, {"backend", run.env.backend},
                   {"max_episode_steps", run.env.max_episode_steps}};
   if (run.env.substeps) env.insert("substeps", run.env.substeps);
@@ -331,7 +337,7 @@ ExperimentDriver PpoExperimentDriver() {
 
 std::string PpoDefaultConfig() {
   toml::table t;
-  t.insert("experiment", toml::table{{"name", "my_experiment"}});
+  t.insert("experiment", toml::table{{"kind", "ppo"}, {"name", "my_experiment"}});
   t.insert("env", toml::table{{"name", "cartpole"}, {"backend", "analytic"}, {"max_episode_steps", -1}});
   const RkhsPpo::Options defaults;
   for (const auto& [key, text] : defaults.ToKeyValues()) InsertTyped(t, TomlPathOfOptionKey(key), text);
@@ -340,6 +346,11 @@ std::string PpoDefaultConfig() {
         "# meaning of each). A [sweep] table maps keys to lists, e.g. \"schedule.power\" = [0.2, 0.5].\n"
      << FormatToml(t);
   return os.str();
+}
+
+ExperimentKind PpoExperimentKind() {
+  return {"ppo", "RKHS-PPO: KL-regularized policy iteration with fixed-point KRR (DESIGN.md 4)",
+          PpoExperimentDriver(), PpoDefaultConfig};
 }
 
 }  // namespace rkhs::experiments

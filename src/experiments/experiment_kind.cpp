@@ -1,0 +1,39 @@
+#include "rkhs/experiments/experiment_kind.hpp"
+
+#include "rkhs/base/enum_names.hpp"
+#include "rkhs/base/error.hpp"
+#include "rkhs/experiments/ppo_experiment.hpp"
+
+namespace rkhs::experiments {
+
+const std::vector<ExperimentKind>& ExperimentKinds() {
+  // The table of kinds: one line per kind.
+  static const std::vector<ExperimentKind> kinds = {
+      PpoExperimentKind(),
+  };
+  return kinds;
+}
+
+std::vector<std::string> ExperimentKindNames() {
+  std::vector<std::string> names;
+  for (const auto& k : ExperimentKinds()) names.push_back(k.name);
+  return names;
+}
+
+const ExperimentKind& FindExperimentKind(std::string_view name, std::string_view field) {
+  for (const auto& k : ExperimentKinds())
+    if (k.name == name) return k;
+  throw Error(std::string(field) + " = '" + std::string(name) +
+              "': unknown experiment kind (known: " + base::JoinAlternatives(ExperimentKindNames()) +
+              ")");
+}
+
+const ExperimentKind& KindOfConfig(const toml::table& config) {
+  const toml::node* node = config.at_path("experiment.kind").node();
+  if (node == nullptr) return FindExperimentKind(kDefaultExperimentKind);
+  const auto* text = node->as_string();
+  if (text == nullptr) throw Error("config key 'experiment.kind': expected a string");
+  return FindExperimentKind(text->get());
+}
+
+}  // namespace rkhs::experiments
