@@ -5,32 +5,10 @@
 #include <string>
 
 #include "rkhs/base/error.hpp"
+#include "rkhs/envs/registry.hpp"
 
 namespace rkhs::testing {
 namespace {
-
-// CartPole-v1 constants (envs-spec.md).
-constexpr double kGravity = 9.8;
-constexpr double kMassPole = 0.1;
-constexpr double kTotalMass = 1.1;
-constexpr double kHalfLength = 0.5;
-constexpr double kPoleMassLength = 0.05;
-constexpr double kForce = 10.0;
-constexpr double kTau = 0.02;
-constexpr double kXThreshold = 2.4;
-constexpr double kThetaThreshold = 0.20943951023931953;
-
-// One explicit-Euler step of Gymnasium's CartPole equations; positions use the old velocities.
-Eigen::Vector4d CartPoleEulerStep(const Eigen::Vector4d& s, int action) {
-  const double force = action == 1 ? kForce : -kForce;
-  const double theta = s[2], theta_dot = s[3];
-  const double c = std::cos(theta), sn = std::sin(theta);
-  const double q = (force + kPoleMassLength * theta_dot * theta_dot * sn) / kTotalMass;
-  const double theta_acc =
-      (kGravity * sn - c * q) / (kHalfLength * (4.0 / 3.0 - kMassPole * c * c / kTotalMass));
-  const double x_acc = q - kPoleMassLength * theta_acc * c / kTotalMass;
-  return {s[0] + kTau * s[1], s[1] + kTau * x_acc, s[2] + kTau * s[3], s[3] + kTau * theta_acc};
-}
 
 double ProbabilityOfPush(const Eigen::Ref<const Eigen::RowVectorXd>& s,
                          const CartPoleLikeOptions& o) {
@@ -68,7 +46,7 @@ Eigen::MatrixXd CartPoleLikeTargetPolicy(const Eigen::Ref<const Eigen::MatrixXd>
 }
 
 base::Transitions MakeCartPoleLikeTransitions(int n, std::uint64_t seed,
-                                        const CartPoleLikeOptions& options) {
+                                              const CartPoleLikeOptions& options) {
   if (n < 1) throw Error(FieldValue("n", n) + ": must be >= 1");
   CheckOptions(options);
   std::mt19937_64 rng(seed);
@@ -80,11 +58,16 @@ base::Transitions MakeCartPoleLikeTransitions(int n, std::uint64_t seed,
   data.num_actions = 2;
   data.states.resize(n, 4);
   data.actions.resize(n);
-  data.rewards = Eigen::VectorXd::Ones(n);
+  data.rewards.resize(n);
   data.next_states.resize(n, 4);
   data.done.resize(n);
   data.next_actions.resize(n);
   data.next_action_probs.resize(n, 2);
+  envs::EnvOptions env_options;
+  env_options.max_episode_steps = 0;
+  env_options.float32_observations = false;
+  const std::unique_ptr<rl::Environment> env = envs::MakeEnvironment("cartpole", env_options);
+  Eigen::VectorXd next(4);
   for (int i = 0; i < n; ++i) {
     Eigen::Vector4d s;
     for (int k = 0; k < 4; ++k) s[k] = ranges[k] * (2.0 * unit(rng) - 1.0);
@@ -95,11 +78,13 @@ base::Transitions MakeCartPoleLikeTransitions(int n, std::uint64_t seed,
     const double u = unit(rng);
     data.actions[i] = explore ? (u < 0.5 ? 0 : 1) : (u < p_push ? 1 : 0);
 
-    const Eigen::Vector4d next = CartPoleEulerStep(s, data.actions[i]);
+    // One step of the real environment from s: CartPole-v1's analytic backend (Gymnasium's
+    // explicit Euler), unrounded observations, no time limit.
+    env->SetState(s);
+    const rl::StepOutcome step = env->StepInto(data.actions[i], next);
     data.next_states.row(i) = next.transpose();
-    const bool out = next[0] < -kXThreshold || next[0] > kXThreshold ||
-                     next[2] < -kThetaThreshold || next[2] > kThetaThreshold;
-    data.done[i] = out ? 1.0 : 0.0;
+    data.rewards[i] = step.reward;
+    data.done[i] = step.terminated ? 1.0 : 0.0;
     const double p_next = ProbabilityOfPush(next.transpose(), options);
     data.next_action_probs(i, 0) = 1.0 - p_next;
     data.next_action_probs(i, 1) = p_next;

@@ -1,12 +1,13 @@
-// rkhs/synthetic_data.hpp — generated data sets shared by tests, benchmarks and demos
+// testing/synthetic_data.hpp — generated data sets shared by tests, benchmarks and demos
 // (STYLE.md point 11: scenarios defined once).
 //
 // MakeCartPoleLikeTransitions draws n independent CartPole-v1 transitions: a state near upright,
-// an action of a random-ish behaviour policy, one explicit-Euler step of Gymnasium's CartPole
-// equations (envs-spec.md; tau = 0.02 s, force +-10 N), reward 1, done when the new state is out
-// of bounds (|x| > 2.4 or |theta| > 12 degrees), and the next-action fields of a fixed softmax
-// target policy pi: pi(.|s') and a sampled a' ~ pi(.|s'). The transitions are i.i.d. draws, not
-// trajectories, so the data set is off-policy whenever behaviour_epsilon > 0.
+// an action of a random-ish behaviour policy, one step of the real environment from that state
+// (rkhs::envs "cartpole", analytic backend = Gymnasium's explicit Euler, unrounded observations;
+// reward 1, done when the new state is out of bounds: |x| > 2.4 or |theta| > 12 degrees), and the
+// next-action fields of a fixed softmax target policy pi: pi(.|s') and a sampled a' ~ pi(.|s'). The
+// transitions are i.i.d. draws, not trajectories, so the data set is off-policy whenever
+// behaviour_epsilon > 0.
 #pragma once
 
 #include <Eigen/Dense>
@@ -40,7 +41,7 @@ struct CartPoleLikeOptions {
 /// deterministic for a seed (std::mt19937_64). Throws rkhs::Error if n < 1 or an option is out of
 /// range.
 base::Transitions MakeCartPoleLikeTransitions(int n, std::uint64_t seed,
-                                        const CartPoleLikeOptions& options = {});
+                                              const CartPoleLikeOptions& options = {});
 
 /// The target policy of CartPoleLikeOptions at the rows of `states` (n x 4): n x 2 probabilities.
 Eigen::MatrixXd CartPoleLikeTargetPolicy(const Eigen::Ref<const Eigen::MatrixXd>& states,
