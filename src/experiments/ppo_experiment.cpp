@@ -295,7 +295,7 @@ nlohmann::json Execute(const toml::table& config, const fs::path& run_dir) {
   out["env_steps"] = s.env_steps;
   out["iterations"] = s.iterations.size();
   out["episodes_finished"] = s.episodes_finished;
-  out["training_status"] = std::string(policy::TrainingStatusName(s.status));
+  out["training_status"] = std::string(base::EnumName(s.status));
   out["training_message"] = s.message;
   out["train_seconds"] = s.wall_seconds;
   out["eval_seconds"] = s.eval_seconds;

@@ -102,16 +102,16 @@ const std::vector<Field>& Fields() {
     integer("max_iterations", [](O& o) -> int& { return o.max_iterations; });
     integer("max_env_steps", [](O& o) -> std::int64_t& { return o.max_env_steps; });
     integer("seed", [](O& o) -> std::uint64_t& { return o.seed; });
-    f.push_back({"step.rule", [](O& o, std::string_view v) { o.step.rule = ParseStepRule(v); },
-                 [](const O& o) { return std::string(StepRuleName(o.step.rule)); }});
+    f.push_back({"step.rule", [](O& o, std::string_view v) { o.step.rule = base::ParseEnum<StepRule>(v, "step.rule"); },
+                 [](const O& o) { return std::string(base::EnumName(o.step.rule)); }});
     real("step.scale", [](O& o) -> double& { return o.step.scale; });
     real("step.power", [](O& o) -> double& { return o.step.power; });
     real("step.kl_target", [](O& o) -> double& { return o.step.kl_target; });
     real("step.max_step", [](O& o) -> double& { return o.step.max_step; });
     real("step.kl_rtol", [](O& o) -> double& { return o.step.kl_rtol; });
     f.push_back({"samples.rule",
-                 [](O& o, std::string_view v) { o.samples.rule = ParseSampleRule(v); },
-                 [](const O& o) { return std::string(SampleRuleName(o.samples.rule)); }});
+                 [](O& o, std::string_view v) { o.samples.rule = base::ParseEnum<SampleRule>(v, "samples.rule"); },
+                 [](const O& o) { return std::string(base::EnumName(o.samples.rule)); }});
     integer("samples.initial", [](O& o) -> int& { return o.samples.initial; });
     real("samples.power", [](O& o) -> double& { return o.samples.power; });
     integer("samples.max_samples", [](O& o) -> int& { return o.samples.max_samples; });
@@ -142,13 +142,13 @@ const std::vector<Field>& Fields() {
     integer("solver.landmarks", [](O& o) -> int& { return o.krr.landmarks; });
     real("solver.max_condition", [](O& o) -> double& { return o.krr.max_condition; });
     f.push_back({"standardize",
-                 [](O& o, std::string_view v) { o.standardize = ParseStandardization(v); },
-                 [](const O& o) { return std::string(StandardizationName(o.standardize)); }});
+                 [](O& o, std::string_view v) { o.standardize = base::ParseEnum<Standardization>(v, "standardize"); },
+                 [](const O& o) { return std::string(base::EnumName(o.standardize)); }});
     boolean("stop_on_solver_failure", [](O& o) -> bool& { return o.stop_on_solver_failure; });
     f.push_back(
         {"policy.representation",
-         [](O& o, std::string_view v) { o.policy.representation = ParseRepresentation(v); },
-         [](const O& o) { return std::string(RepresentationName(o.policy.representation)); }});
+         [](O& o, std::string_view v) { o.policy.representation = base::ParseEnum<Representation>(v, "policy.representation"); },
+         [](const O& o) { return std::string(base::EnumName(o.policy.representation)); }});
     real("policy.prune_tolerance", [](O& o) -> double& { return o.policy.prune_tolerance; });
     real("policy.dictionary_ridge", [](O& o) -> double& { return o.policy.dictionary_ridge; });
     integer("policy.dictionary_size", [](O& o) -> int& { return o.dictionary_size; });
@@ -172,42 +172,11 @@ double MeanEntropy(const Eigen::MatrixXd& logits) {
 
 }  // namespace
 
-Standardization ParseStandardization(std::string_view name, std::string_view field) {
-  if (name == "per-batch") return Standardization::kPerBatch;
-  if (name == "first-batch") return Standardization::kFirstBatch;
-  if (name == "none") return Standardization::kNone;
-  throw Error(std::string(field) + " = '" + std::string(name) +
-              "': unknown standardization (expected per-batch, first-batch or none)");
-}
-
-std::string_view StandardizationName(Standardization s) {
-  switch (s) {
-    case Standardization::kPerBatch:
-      return "per-batch";
-    case Standardization::kFirstBatch:
-      return "first-batch";
-    case Standardization::kNone:
-      return "none";
-  }
-  return "unknown";
-}
-
-std::string_view TrainingStatusName(TrainingStatus status) {
-  switch (status) {
-    case TrainingStatus::kCompleted:
-      return "completed";
-    case TrainingStatus::kStopped:
-      return "stopped";
-    case TrainingStatus::kFailed:
-      return "failed";
-  }
-  return "unknown";
-}
 
 // ---- Summary ----
 std::string Summary::BriefReport() const {
   std::ostringstream os;
-  os << "RKHS-PPO " << TrainingStatusName(status) << ": " << iterations.size() << " iterations, "
+  os << "RKHS-PPO " << base::EnumName(status) << ": " << iterations.size() << " iterations, "
      << env_steps << " env steps, " << FormatReal(wall_seconds) << " s (eval "
      << FormatReal(eval_seconds) << " s), final mean return " << FormatReal(final_mean_return);
   if (!std::isnan(threshold)) {

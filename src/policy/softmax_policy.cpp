@@ -325,25 +325,6 @@ struct SoftmaxPolicy::Impl {
   }
 };
 
-Representation ParseRepresentation(std::string_view name, std::string_view field) {
-  if (name == "exact") return Representation::kExact;
-  if (name == "dictionary") return Representation::kDictionary;
-  if (name == "pruned") return Representation::kPruned;
-  throw Error(std::string(field) + " = '" + std::string(name) +
-              "': unknown policy representation (expected exact, dictionary or pruned)");
-}
-
-std::string_view RepresentationName(Representation representation) {
-  switch (representation) {
-    case Representation::kExact:
-      return "exact";
-    case Representation::kDictionary:
-      return "dictionary";
-    case Representation::kPruned:
-      return "pruned";
-  }
-  return "unknown";
-}
 
 bool SoftmaxPolicy::Options::IsValid(std::string* why) const {
   auto fail = [&](const std::string& message) {
@@ -396,7 +377,7 @@ void SoftmaxPolicy::SetDictionary(const StateActionKernel& kernel, const Standar
                                   const Eigen::Ref<const Eigen::MatrixXd>& states) {
   if (options_.representation != Representation::kDictionary)
     throw Error(
-        "policy.representation = " + std::string(RepresentationName(options_.representation)) +
+        "policy.representation = " + std::string(base::EnumName(options_.representation)) +
         ": SetDictionary needs the dictionary representation");
   if (impl_->has_dictionary || impl_->steps > 0)
     throw Error("policy dictionary: already set (it is fixed once the first step is taken)");

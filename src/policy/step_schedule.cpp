@@ -8,42 +8,6 @@
 
 namespace rkhs::policy {
 
-StepRule ParseStepRule(std::string_view name, std::string_view field) {
-  if (name == "power") return StepRule::kPower;
-  if (name == "constant") return StepRule::kConstant;
-  if (name == "kl-target") return StepRule::kKlTarget;
-  throw Error(std::string(field) + " = '" + std::string(name) +
-              "': unknown step rule (expected power, constant or kl-target)");
-}
-
-std::string_view StepRuleName(StepRule rule) {
-  switch (rule) {
-    case StepRule::kPower:
-      return "power";
-    case StepRule::kConstant:
-      return "constant";
-    case StepRule::kKlTarget:
-      return "kl-target";
-  }
-  return "unknown";
-}
-
-SampleRule ParseSampleRule(std::string_view name, std::string_view field) {
-  if (name == "constant") return SampleRule::kConstant;
-  if (name == "power") return SampleRule::kPower;
-  throw Error(std::string(field) + " = '" + std::string(name) +
-              "': unknown sample-size rule (expected constant or power)");
-}
-
-std::string_view SampleRuleName(SampleRule rule) {
-  switch (rule) {
-    case SampleRule::kConstant:
-      return "constant";
-    case SampleRule::kPower:
-      return "power";
-  }
-  return "unknown";
-}
 
 bool StepSchedule::Options::IsValid(std::string* why) const {
   auto fail = [&](const std::string& message) {

@@ -406,7 +406,7 @@ TEST(StepSchedule, InvalidOptionsNameTheField) {
   o.kl_target = 0.0;
   EXPECT_FALSE(o.IsValid(&why));
   EXPECT_NE(why.find("step.kl_target"), std::string::npos) << why;
-  EXPECT_THROW(ParseStepRule("cosine"), Error);
+  EXPECT_THROW(base::ParseEnum<StepRule>("cosine", "step.rule"), Error);
 }
 
 // ---- Kakade's two-state MDP with exact Q ------------------------------------------------------

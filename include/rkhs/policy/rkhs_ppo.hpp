@@ -48,16 +48,24 @@ enum class Standardization {
   kFirstBatch,  ///< fit on the first iteration's states, then frozen (one RKHS: exact ||f||_H)
   kNone,        ///< raw states
 };
-/// "per-batch" | "first-batch" | "none".
-Standardization ParseStandardization(std::string_view name, std::string_view field = "standardize");
-std::string_view StandardizationName(Standardization s);
+constexpr auto EnumNamesOf(Standardization) {
+  return base::EnumTable<Standardization, 3>{"standardization",
+                                             {{{Standardization::kPerBatch, "per-batch"},
+                                               {Standardization::kFirstBatch, "first-batch"},
+                                               {Standardization::kNone, "none"}}}};
+}
 
 enum class TrainingStatus {
   kCompleted,  ///< ran max_iterations or spent max_env_steps
   kStopped,    ///< a callback stopped it (early stop, time limit); the result is usable
   kFailed,     ///< numerical failure (Q solve, non-finite values); see message
 };
-std::string_view TrainingStatusName(TrainingStatus status);
+constexpr auto EnumNamesOf(TrainingStatus) {
+  return base::EnumTable<TrainingStatus, 3>{"training status",
+                                            {{{TrainingStatus::kCompleted, "completed"},
+                                              {TrainingStatus::kStopped, "stopped"},
+                                              {TrainingStatus::kFailed, "failed"}}}};
+}
 
 /// What a training run did.
 struct Summary {

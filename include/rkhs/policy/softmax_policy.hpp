@@ -37,6 +37,7 @@
 #include <string_view>
 #include <vector>
 
+#include "rkhs/base/enum_names.hpp"
 #include "rkhs/kernels/kernel_expansion.hpp"
 #include "rkhs/kernels/standardizer.hpp"
 #include "rkhs/kernels/state_action_kernel.hpp"
@@ -45,10 +46,12 @@
 namespace rkhs::policy {
 
 enum class Representation { kExact, kDictionary, kPruned };
-/// "exact" | "dictionary" | "pruned"; throws rkhs::Error naming `field` otherwise.
-Representation ParseRepresentation(std::string_view name,
-                                   std::string_view field = "policy.representation");
-std::string_view RepresentationName(Representation representation);
+constexpr auto EnumNamesOf(Representation) {
+  return base::EnumTable<Representation, 3>{"policy representation",
+                                            {{{Representation::kExact, "exact"},
+                                              {Representation::kDictionary, "dictionary"},
+                                              {Representation::kPruned, "pruned"}}}};
+}
 
 /// What one mirror step f <- f + Delta Q_hat did.
 struct PolicyStepReport {

@@ -19,12 +19,18 @@
 #include <string>
 #include <string_view>
 
+#include "rkhs/base/enum_names.hpp"
+
 namespace rkhs::policy {
 
 enum class StepRule { kPower, kConstant, kKlTarget };
 /// "power" | "constant" | "kl-target"; throws rkhs::Error naming `field` otherwise.
-StepRule ParseStepRule(std::string_view name, std::string_view field = "step.rule");
-std::string_view StepRuleName(StepRule rule);
+constexpr auto EnumNamesOf(StepRule) {
+  return base::EnumTable<StepRule, 3>{"step rule",
+                                      {{{StepRule::kPower, "power"},
+                                        {StepRule::kConstant, "constant"},
+                                        {StepRule::kKlTarget, "kl-target"}}}};
+}
 
 /// What a step-size decision found.
 struct StepDecision {
@@ -85,8 +91,10 @@ double MeanKlAfterStep(const Eigen::Ref<const Eigen::MatrixXd>& logits,
 
 enum class SampleRule { kConstant, kPower };
 /// "constant" | "power".
-SampleRule ParseSampleRule(std::string_view name, std::string_view field = "samples.rule");
-std::string_view SampleRuleName(SampleRule rule);
+constexpr auto EnumNamesOf(SampleRule) {
+  return base::EnumTable<SampleRule, 2>{
+      "sample-size rule", {{{SampleRule::kConstant, "constant"}, {SampleRule::kPower, "power"}}}};
+}
 
 /// n_k, the number of transitions collected in iteration k.
 class SampleSchedule {
