@@ -18,7 +18,7 @@ rkhs_add_module(eval
 
 rkhs_add_module(rl
   SOURCES rl/environment.cpp rl/time_limit.cpp rl/stochastic_policy.cpp rl/rollout.cpp
-          rl/evaluation.cpp rl/training_record.cpp)
+          rl/evaluation.cpp rl/training_record.cpp rl/callbacks.cpp)
 
 rkhs_add_module(envs
   SOURCES envs/registry.cpp envs/cartpole.cpp envs/cartpole_box2d.cpp envs/acrobot.cpp

@@ -1,4 +1,4 @@
-// rkhs/training_callbacks.hpp — per-iteration records of RKHS-PPO and the observers attached to a
+// rkhs/policy/training_callbacks.hpp — per-iteration records of RKHS-PPO and the observers attached to a
 // training run (STYLE.md point 6; ensmallen's callbacks): a CSV logger writing INTERFACES.md's
 // metrics columns, an early stop at a return threshold, and a wall-time limit.
 #pragma once
@@ -10,22 +10,17 @@
 #include <vector>
 
 #include "rkhs/base/transitions.hpp"
+#include "rkhs/rl/callbacks.hpp"
 
 namespace rkhs::policy {
 
 /// One iteration k of RKHS-PPO: roll out pi_k, fit Q_hat_k, step to pi_{k+1}. One row of
 /// metrics.csv. NaN marks a value that does not exist for this iteration.
-struct IterationSummary {
-  int iteration = 0;           ///< k, from 1
-  std::int64_t env_steps = 0;  ///< training transitions collected so far (after this rollout)
-  double wall_seconds = 0.0;   ///< since Train started, including evaluation [s]
+/// The rl::TrainingRecord fields: iteration k (from 1), env_steps after this rollout,
+/// wall_seconds since Train started, mean_return of the training episodes that ended in this
+/// rollout, eval_return of pi_{k+1} (the policy this iteration produced).
+struct IterationSummary : rl::TrainingRecord {
   double step_size = 0.0;      ///< Delta_k
-  /// Mean undiscounted return of the training episodes that ended during this iteration's
-  /// rollout (an episode begun in an earlier iteration counts whole); NaN if none ended.
-  double mean_return = std::numeric_limits<double>::quiet_NaN();
-  /// Mean return of pi_{k+1} (the policy this iteration produced) on the evaluation episodes;
-  /// NaN on iterations without evaluation.
-  double eval_return = std::numeric_limits<double>::quiet_NaN();
   double kl = 0.0;                ///< mean over the iteration's states of KL(pi_{k+1} || pi_k)
   double policy_rkhs_norm = 0.0;  ///< ||f_{k+1}||_H (see SoftmaxPolicy)
   int q_solver_iterations = 0;    ///< SolveReport::iterations of the Q fit
@@ -45,20 +40,14 @@ struct IterationSummary {
   std::vector<std::int64_t> action_counts;
 };
 
-enum class CallbackAction { kContinue, kStop };
-
-/// An observer called after every iteration; returning kStop ends training with status
-/// kStopped and the callback's StopReason() as the message.
-class IterationCallback {
- public:
-  virtual ~IterationCallback() = default;
-  virtual CallbackAction OnIteration(const IterationSummary& summary) = 0;
-  /// Called with each iteration's rollout before the Q fit (raw states; done = 1 only for
-  /// terminal states; next_actions and next_action_probs from pi_k). Default: nothing.
-  virtual void OnRollout(int /*iteration*/, const base::Transitions& /*data*/) {}
-  /// Why the callback stopped training (used as the Summary's message).
-  virtual std::string StopReason() const { return "stopped by a callback"; }
-};
+using rl::CallbackAction;
+/// An observer of RKHS-PPO's iterations (rl::Callback; OnRollout sees raw states, done = 1 only
+/// for terminal states, next_actions and next_action_probs from pi_k).
+using IterationCallback = rl::Callback<IterationSummary>;
+/// Stops once mean_return (or eval_return) stayed >= a threshold for `patience` iterations.
+using EarlyStopOnReturn = rl::EarlyStopOnReturn<IterationSummary>;
+/// Stops after the iteration during which wall_seconds first reached a limit.
+using WallTimeLimit = rl::WallTimeLimit<IterationSummary>;
 
 /// metrics.csv columns: INTERFACES.md's ten first, then the extras, in this order.
 std::vector<std::string> MetricsColumns(bool include_timings = true);
@@ -84,37 +73,6 @@ class CsvLogger final : public IterationCallback {
   std::ofstream out_;
   std::string path_;
   bool include_timings_;
-};
-
-/// Stops once `value` (the training mean_return, or eval_return when use_eval) has been
-/// >= threshold for `patience` consecutive iterations that report it (iterations where it is NaN
-/// neither count nor reset the run).
-class EarlyStopOnReturn final : public IterationCallback {
- public:
-  /// Throws rkhs::Error if threshold is not finite or patience < 1.
-  EarlyStopOnReturn(double threshold, int patience, bool use_eval = false);
-  CallbackAction OnIteration(const IterationSummary& summary) override;
-  std::string StopReason() const override;
-
- private:
-  double threshold_;
-  int patience_;
-  bool use_eval_;
-  int run_ = 0;
-  int stopped_at_ = 0;
-};
-
-/// Stops after the iteration during which wall_seconds first reached `seconds`.
-class WallTimeLimit final : public IterationCallback {
- public:
-  /// Throws rkhs::Error unless seconds > 0.
-  explicit WallTimeLimit(double seconds);
-  CallbackAction OnIteration(const IterationSummary& summary) override;
-  std::string StopReason() const override;
-
- private:
-  double seconds_;
-  double at_ = 0.0;
 };
 
 }  // namespace rkhs::policy

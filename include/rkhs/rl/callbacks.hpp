@@ -1,0 +1,109 @@
+// rkhs/rl/callbacks.hpp — what every trainer reports per iteration, and the observers attached
+// to a training run (STYLE.md point 6; ensmallen's callbacks): logging, early stopping and time
+// limits are callbacks, not code inside the trainers.
+//
+// A trainer's per-iteration record derives from TrainingRecord (RKHS-PPO's IterationSummary,
+// later REPS', MORE's and PPO-clip's); Callback<Record> observes it. The stopping rules read only
+// TrainingRecord's fields, so EarlyStopOnReturn<R> and WallTimeLimit<R> work for every trainer.
+#pragma once
+
+#include <cstdint>
+#include <limits>
+#include <string>
+
+#include "rkhs/base/transitions.hpp"
+
+namespace rkhs::rl {
+
+/// The fields every trainer's iteration record has. NaN marks a value that does not exist for
+/// this iteration.
+struct TrainingRecord {
+  int iteration = 0;           ///< k, from 1
+  std::int64_t env_steps = 0;  ///< training transitions collected so far (after this iteration)
+  double wall_seconds = 0.0;   ///< since training started, including evaluation [s]
+  /// Mean undiscounted return of the training episodes that ended during this iteration (an
+  /// episode begun in an earlier iteration counts whole); NaN if none ended.
+  double mean_return = std::numeric_limits<double>::quiet_NaN();
+  /// Mean return of the policy this iteration produced on the evaluation episodes
+  /// (rl::MonteCarloEvaluate); NaN on iterations without evaluation.
+  double eval_return = std::numeric_limits<double>::quiet_NaN();
+};
+
+enum class CallbackAction { kContinue, kStop };
+
+/// An observer called after every iteration; returning kStop ends training (the trainer's
+/// status says "stopped", with StopReason() as its message).
+template <typename Record = TrainingRecord>
+class Callback {
+ public:
+  virtual ~Callback() = default;
+  virtual CallbackAction OnIteration(const Record& record) = 0;
+  /// Called with each iteration's rollout before it is used (raw observations; done = 1 only
+  /// for terminal states). Default: nothing.
+  virtual void OnRollout(int /*iteration*/, const base::Transitions& /*data*/) {}
+  /// Why the callback stopped training.
+  virtual std::string StopReason() const { return "stopped by a callback"; }
+};
+
+/// The rule of EarlyStopOnReturn: true once `value` (mean_return, or eval_return when use_eval)
+/// has been >= threshold for `patience` consecutive iterations that report it (iterations where
+/// it is NaN neither count nor reset the run).
+class EarlyStopRule {
+ public:
+  /// Throws rkhs::Error if threshold is not finite or patience < 1.
+  EarlyStopRule(double threshold, int patience, bool use_eval);
+  bool Update(const TrainingRecord& record);
+  std::string Reason() const;
+
+ private:
+  double threshold_;
+  int patience_;
+  bool use_eval_;
+  int run_ = 0;
+  int stopped_at_ = 0;
+};
+
+/// The rule of WallTimeLimit: true for the iteration during which wall_seconds first reached
+/// `seconds`.
+class WallTimeRule {
+ public:
+  /// Throws rkhs::Error unless seconds is finite and > 0.
+  explicit WallTimeRule(double seconds);
+  bool Update(const TrainingRecord& record);
+  std::string Reason() const;
+
+ private:
+  double seconds_;
+  double at_ = 0.0;
+};
+
+/// Stops once the return has reached a threshold for `patience` iterations (EarlyStopRule).
+template <typename Record = TrainingRecord>
+class EarlyStopOnReturn final : public Callback<Record> {
+ public:
+  EarlyStopOnReturn(double threshold, int patience, bool use_eval = false)
+      : rule_(threshold, patience, use_eval) {}
+  CallbackAction OnIteration(const Record& record) override {
+    return rule_.Update(record) ? CallbackAction::kStop : CallbackAction::kContinue;
+  }
+  std::string StopReason() const override { return rule_.Reason(); }
+
+ private:
+  EarlyStopRule rule_;
+};
+
+/// Stops after the iteration during which the wall time first reached a limit (WallTimeRule).
+template <typename Record = TrainingRecord>
+class WallTimeLimit final : public Callback<Record> {
+ public:
+  explicit WallTimeLimit(double seconds) : rule_(seconds) {}
+  CallbackAction OnIteration(const Record& record) override {
+    return rule_.Update(record) ? CallbackAction::kStop : CallbackAction::kContinue;
+  }
+  std::string StopReason() const override { return rule_.Reason(); }
+
+ private:
+  WallTimeRule rule_;
+};
+
+}  // namespace rkhs::rl
