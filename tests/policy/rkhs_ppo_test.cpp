@@ -98,6 +98,10 @@ TEST(RkhsPpoOptions, DefaultsAreValidAndMatchThePrototype) {
   EXPECT_EQ(o.kernel.type, kernels::KernelType::kGaussian);
   EXPECT_EQ(o.standardize, Standardization::kPerBatch);
   EXPECT_EQ(o.krr.next_action, eval::NextActionForm::kExpected);
+  // The nested Options of the policy module are valid at their defaults too.
+  EXPECT_TRUE(SoftmaxPolicy::Options{}.IsValid(&why)) << why;
+  EXPECT_TRUE(StepSchedule::Options{}.IsValid(&why)) << why;
+  EXPECT_TRUE(SampleSchedule::Options{}.IsValid(&why)) << why;
 }
 
 TEST(RkhsPpoOptions, InvalidOptionsGiveAnErrorNamingTheField) {

@@ -311,3 +311,19 @@ TEST(BernoulliBandit, InvalidProbabilitiesAreRejected) {
 
 }  // namespace
 }  // namespace rkhs::envs
+
+namespace rkhs::rl {
+namespace {
+
+TEST(RlOptions, DefaultsAreValid) {
+  std::string why;
+  EXPECT_TRUE(RolloutCollector::Options{}.IsValid(&why)) << why;
+  EXPECT_TRUE(EvaluationOptions{}.IsValid(&why)) << why;
+  EXPECT_FALSE((EvaluationOptions{.episodes = 0}).IsValid(&why));
+  EXPECT_EQ(why, "eval.episodes = 0: must be >= 1");
+  EXPECT_FALSE((EvaluationOptions{.max_episode_steps = 0}).IsValid(&why));
+  EXPECT_EQ(why, "eval.max_episode_steps = 0: must be >= 1");
+}
+
+}  // namespace
+}  // namespace rkhs::rl

@@ -17,6 +17,12 @@ Eigen::MatrixXd Uniform(const rkhs::tabular::TabularMdp& mdp) {
   return Eigen::MatrixXd::Constant(mdp.num_states, mdp.num_actions, 1.0 / mdp.num_actions);
 }
 
+TEST(TabularOptions, DefaultsAreValid) {
+  std::string why;
+  EXPECT_TRUE(rkhs::tabular::GarnetOptions{}.IsValid(&why)) << why;
+  EXPECT_TRUE(rkhs::tabular::GridworldOptions{}.IsValid(&why)) << why;
+}
+
 TEST(TabularMdp, KakadeValuesMatchClosedForms) {
   // gamma = 0.9. "Always stay": V(0) = 1 / (1 - gamma) = 10, V(1) = 2 / (1 - gamma) = 20.
   // Optimal (move from 0, stay in 1): V*(1) = 20, V*(0) = 0 + gamma V*(1) = 18 > 10.
