@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include "testing/errors.hpp"
+
 #include <cmath>
 
 namespace rkhs::base {
@@ -51,14 +53,7 @@ struct Outer {
   }
 };
 
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
+using testing::ErrorOf;
 
 TEST(EnumNames, ParseAndNameAreInverse) {
   EXPECT_EQ(EnumName(Color::kDarkBlue), "dark-blue");

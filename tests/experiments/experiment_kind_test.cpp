@@ -4,19 +4,14 @@
 
 #include <gtest/gtest.h>
 
+#include "testing/errors.hpp"
+
 #include "rkhs/base/error.hpp"
 
 namespace rkhs::experiments {
 namespace {
 
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
+using testing::ErrorOf;
 
 TEST(ExperimentKind, AConfigWithoutAKindIsPpo) {
   const toml::table config = toml::parse("[experiment]\nname = \"x\"\n[env]\nname = \"cartpole\"\n");
