@@ -326,17 +326,23 @@ struct SoftmaxPolicy::Impl {
 };
 
 
+const base::OptionSchema<SoftmaxPolicy::Options>& SoftmaxPolicy::Options::Schema() {
+  using O = SoftmaxPolicy::Options;
+  static const auto schema =
+      base::OptionSchema<O>()
+          .Add("representation", &O::representation,
+               "f as all expansions (exact), projected on a dictionary, or pruned")
+          .Add("prune_tolerance", &O::prune_tolerance,
+               "pruned: relative l1 mass of a term's coefficients that may be dropped, [0, 1)",
+               base::InHalfOpen(0.0, 1.0))
+          .Add("dictionary_ridge", &O::dictionary_ridge,
+               "dictionary: ridge of the projection, relative to the mean diagonal of K_DD",
+               base::FiniteAtLeast(0.0));
+  return schema;
+}
+
 bool SoftmaxPolicy::Options::IsValid(std::string* why) const {
-  auto fail = [&](const std::string& message) {
-    if (why) *why = message;
-    return false;
-  };
-  if (!(prune_tolerance >= 0.0 && prune_tolerance < 1.0))
-    return fail(FieldValue("policy.prune_tolerance", prune_tolerance) + ": must lie in [0, 1)");
-  if (!(dictionary_ridge >= 0.0) || !std::isfinite(dictionary_ridge))
-    return fail(FieldValue("policy.dictionary_ridge", dictionary_ridge) +
-                ": must be a finite number >= 0");
-  return true;
+  return Schema().Validate(*this, why);
 }
 
 SoftmaxPolicy::SoftmaxPolicy(int num_actions, Eigen::Index state_dim, Options options)

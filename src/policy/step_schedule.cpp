@@ -9,25 +9,30 @@
 namespace rkhs::policy {
 
 
-bool StepSchedule::Options::IsValid(std::string* why) const {
-  auto fail = [&](const std::string& message) {
-    if (why) *why = message;
-    return false;
-  };
-  if (!(scale > 0.0) || !std::isfinite(scale))
-    return fail(FieldValue("step.scale", scale) + ": must be a finite number > 0");
-  if (!(power >= 0.0) || !std::isfinite(power))
-    return fail(FieldValue("step.power", power) + ": must be a finite number >= 0");
-  if (!(kl_target > 0.0) || !std::isfinite(kl_target))
-    return fail(FieldValue("step.kl_target", kl_target) + ": must be a finite number > 0");
-  if (!(max_step > 0.0) || !std::isfinite(max_step))
-    return fail(FieldValue("step.max_step", max_step) + ": must be a finite number > 0");
-  if (!(kl_rtol > 0.0 && kl_rtol < 1.0))
-    return fail(FieldValue("step.kl_rtol", kl_rtol) + ": must lie in (0, 1)");
-  if (max_evaluations < 1)
-    return fail(FieldValue("step.max_evaluations", max_evaluations) + ": must be >= 1");
-  return true;
+const base::OptionSchema<StepSchedule::Options>& StepSchedule::Options::Schema() {
+  using O = StepSchedule::Options;
+  static const auto schema =
+      base::OptionSchema<O>()
+          .Add("rule", &O::rule, "Delta_k: power (c k^-p), constant (c) or kl-target")
+          .Add("c", &O::scale, "c > 0 of Delta_k = c k^-p (and the constant step)",
+               base::FiniteAbove(0.0))
+          .Add("power", &O::power, "p >= 0 of Delta_k = c k^-p", base::FiniteAtLeast(0.0))
+          .Add("kl_target", &O::kl_target,
+               "kl-target: eps > 0, the mean KL(pi_{k+1} || pi_k) per step [nats]",
+               base::FiniteAbove(0.0))
+          .Add("max_step", &O::max_step, "kl-target: the largest step considered",
+               base::FiniteAbove(0.0))
+          .Add("kl_rtol", &O::kl_rtol,
+               "kl-target: accept eps (1 - kl_rtol) <= KL <= eps, in (0, 1)",
+               base::Rule<double>([](const double& v) {
+                 return v > 0.0 && v < 1.0 ? std::string() : "must lie in (0, 1)";
+               }))
+          .Add("max_evaluations", &O::max_evaluations, "kl-target: KL evaluations at most",
+               base::AtLeast(1));
+  return schema;
 }
+
+bool StepSchedule::Options::IsValid(std::string* why) const { return Schema().Validate(*this, why); }
 
 StepSchedule::StepSchedule(Options options) : options_(options) {
   std::string why;
@@ -150,18 +155,25 @@ StepDecision StepSchedule::Decide(int k, const Eigen::Ref<const Eigen::MatrixXd>
   return d;
 }
 
+const base::OptionSchema<SampleSchedule::Options>& SampleSchedule::Options::Schema() {
+  using O = SampleSchedule::Options;
+  static const auto schema =
+      base::OptionSchema<O>()
+          .Add("rule", &O::rule, "n_k: constant (n0) or power (ceil(n0 k^q), capped)")
+          .Add("initial", &O::initial, "n0 >= 1, transitions per iteration", base::AtLeast(1))
+          .Add("power", &O::power, "q >= 0 of n_k = ceil(n0 k^q)", base::FiniteAtLeast(0.0))
+          .Add("max_samples", &O::max_samples, "cap on n_k (power rule: >= initial)")
+          .Check([](const O& o) {
+            return o.rule == SampleRule::kPower && o.max_samples < o.initial
+                       ? "max_samples = " + std::to_string(o.max_samples) +
+                             ": must be >= initial = " + std::to_string(o.initial)
+                       : std::string();
+          });
+  return schema;
+}
+
 bool SampleSchedule::Options::IsValid(std::string* why) const {
-  auto fail = [&](const std::string& message) {
-    if (why) *why = message;
-    return false;
-  };
-  if (initial < 1) return fail(FieldValue("samples.initial", initial) + ": must be >= 1");
-  if (!(power >= 0.0) || !std::isfinite(power))
-    return fail(FieldValue("samples.power", power) + ": must be a finite number >= 0");
-  if (rule == SampleRule::kPower && max_samples < initial)
-    return fail(FieldValue("samples.max_samples", max_samples) +
-                ": must be >= samples.initial = " + std::to_string(initial));
-  return true;
+  return Schema().Validate(*this, why);
 }
 
 SampleSchedule::SampleSchedule(Options options) : options_(options) {

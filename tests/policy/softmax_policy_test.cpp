@@ -300,7 +300,7 @@ TEST(SoftmaxPolicy, InvalidUseThrowsNamingTheProblem) {
   o.prune_tolerance = 1.5;
   std::string why;
   EXPECT_FALSE(o.IsValid(&why));
-  EXPECT_NE(why.find("policy.prune_tolerance"), std::string::npos) << why;
+  EXPECT_NE(why.find("prune_tolerance = 1.5: must be in [0, 1)"), std::string::npos) << why;
   EXPECT_THROW(SoftmaxPolicy(2, 2, o), Error);
   EXPECT_TRUE(SoftmaxPolicy::Options{}.IsValid(&why)) << why;
   SoftmaxPolicy pi(3, 2);
@@ -392,7 +392,7 @@ TEST(SampleSchedule, ConstantAndPowerRules) {
   o.max_samples = 50;
   std::string why;
   EXPECT_FALSE(o.IsValid(&why));
-  EXPECT_NE(why.find("samples.max_samples"), std::string::npos) << why;
+  EXPECT_NE(why.find("max_samples = 50: must be >= initial = 100"), std::string::npos) << why;
 }
 
 TEST(StepSchedule, InvalidOptionsNameTheField) {
@@ -401,11 +401,11 @@ TEST(StepSchedule, InvalidOptionsNameTheField) {
   StepSchedule::Options o;
   o.scale = -0.3;
   EXPECT_FALSE(o.IsValid(&why));
-  EXPECT_NE(why.find("step.scale = -0.29"), std::string::npos) << why;
+  EXPECT_NE(why.find("c = -0.29"), std::string::npos) << why;
   o = {};
   o.kl_target = 0.0;
   EXPECT_FALSE(o.IsValid(&why));
-  EXPECT_NE(why.find("step.kl_target"), std::string::npos) << why;
+  EXPECT_NE(why.find("kl_target = 0: must be > 0"), std::string::npos) << why;
   EXPECT_THROW(base::ParseEnum<StepRule>("cosine", "step.rule"), Error);
 }
 

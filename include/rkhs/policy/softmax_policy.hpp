@@ -38,6 +38,7 @@
 #include <vector>
 
 #include "rkhs/base/enum_names.hpp"
+#include "rkhs/base/options.hpp"
 #include "rkhs/kernels/kernel_expansion.hpp"
 #include "rkhs/kernels/standardizer.hpp"
 #include "rkhs/kernels/state_action_kernel.hpp"
@@ -89,6 +90,9 @@ class SoftmaxPolicy final : public rl::StochasticPolicy {
     /// stable while the projection error stays near the best possible on the dictionary.
     double dictionary_ridge = 1e-8;
 
+    /// Keys representation, prune_tolerance, dictionary_ridge.
+    static const base::OptionSchema<Options>& Schema();
+    /// Schema().Validate.
     bool IsValid(std::string* why) const;
   };
 

@@ -20,6 +20,7 @@
 #include <string_view>
 
 #include "rkhs/base/enum_names.hpp"
+#include "rkhs/base/options.hpp"
 
 namespace rkhs::policy {
 
@@ -64,6 +65,9 @@ class StepSchedule {
     /// bracket each time, so 200 reaches machine precision from any bracket).
     int max_evaluations = 200;
 
+    /// Keys rule, c (= scale), power, kl_target, max_step, kl_rtol, max_evaluations.
+    static const base::OptionSchema<Options>& Schema();
+    /// Schema().Validate: false with "KEY = VALUE: must ..." for the first invalid field.
     bool IsValid(std::string* why) const;
   };
 
@@ -108,6 +112,9 @@ class SampleSchedule {
     /// Cap on n_k (>= initial). Default 20000: the dense Q solve is O(n^3).
     int max_samples = 20000;
 
+    /// Keys rule, initial, power, max_samples.
+    static const base::OptionSchema<Options>& Schema();
+    /// Schema().Validate: false with "KEY = VALUE: must ..." for the first invalid field.
     bool IsValid(std::string* why) const;
   };
 
