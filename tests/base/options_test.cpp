@@ -91,6 +91,32 @@ TEST(OptionSchema, DefaultsComeFromTheStructAndRoundTripThroughText) {
   EXPECT_TRUE(std::isnan(back.inner.tolerance));
 }
 
+struct WithEigen {
+  Eigen::VectorXd scales;
+  static const OptionSchema<WithEigen>& Schema() {
+    static const auto schema =
+        OptionSchema<WithEigen>().Add("scales", &WithEigen::scales, "per-dimension scales");
+    return schema;
+  }
+};
+
+TEST(OptionSchema, EigenVectorsHaveTheTextFormOfAListOfReals) {
+  const auto& schema = WithEigen::Schema();
+  EXPECT_EQ(schema.Fields()[0].kind, ValueKind::kRealList);
+  EXPECT_EQ(schema.Fields()[0].default_text, "[]");
+  WithEigen o;
+  schema.Set(o, "scales", "0.5, 2,1e-3");
+  ASSERT_EQ(o.scales.size(), 3);
+  EXPECT_TRUE(o.scales == Eigen::Vector3d(0.5, 2.0, 1e-3));
+  o.scales[0] = 0.1 + 0.2;
+  WithEigen back;
+  schema.Set(back, "scales", schema.Get(o, "scales"));
+  EXPECT_TRUE(back.scales == o.scales);
+  schema.Set(back, "scales", "[]");
+  EXPECT_EQ(back.scales.size(), 0);
+  EXPECT_EQ(ErrorOf([&] { schema.Set(back, "scales", "[1, x]"); }), "scales = 'x': not a number");
+}
+
 TEST(OptionSchema, BadValuesAndUnknownKeysNameTheKey) {
   const auto& schema = Outer::Schema();
   Outer o;

@@ -14,7 +14,8 @@
 //
 // Values have one text form, used by every front end: booleans `true` / `false`, integers in
 // decimal, reals with 17 significant digits (`nan`, `inf` accepted), enumerations by their
-// base::EnumNamesOf name, lists of reals as `a,b,c` (or TOML's `[a, b, c]`).
+// base::EnumNamesOf name, lists of reals (std::vector<double>, Eigen::VectorXd) as `a,b,c` (or
+// TOML's `[a, b, c]`).
 // Nested options are composed with Nest("prefix", accessor, Inner::Schema()): the inner keys
 // appear as `prefix.key`.
 #pragma once
@@ -31,6 +32,8 @@
 #include <type_traits>
 #include <utility>
 #include <vector>
+
+#include <Eigen/Core>
 
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
@@ -164,6 +167,20 @@ struct ValueCodec<std::vector<double>> {
     std::string out = "[";
     for (std::size_t i = 0; i < v.size(); ++i) out += (i ? ", " : "") + FormatReal(v[i]);
     return out + "]";
+  }
+};
+
+/// Eigen vectors have the text form of a list of reals ("[]" when empty).
+template <>
+struct ValueCodec<Eigen::VectorXd> {
+  static constexpr ValueKind kKind = ValueKind::kRealList;
+  static Eigen::VectorXd Parse(std::string_view key, std::string_view t) {
+    const std::vector<double> v = ValueCodec<std::vector<double>>::Parse(key, t);
+    return Eigen::Map<const Eigen::VectorXd>(v.data(), static_cast<Eigen::Index>(v.size()));
+  }
+  static std::string Format(const Eigen::VectorXd& v) {
+    return ValueCodec<std::vector<double>>::Format(
+        std::vector<double>(v.data(), v.data() + v.size()));
   }
 };
 
