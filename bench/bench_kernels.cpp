@@ -42,8 +42,7 @@ void BM_Gram(benchmark::State& state) {
       benchmark::Counter(entries * 8e-9, benchmark::Counter::kIsIterationInvariantRate);
   state.counters["gemm_GFLOP/s"] =
       benchmark::Counter(2.0 * entries * d * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
-  state.SetLabel(std::string(rkhs::kernels::KernelTypeName(p.type)) + " threads=" +
-                 std::to_string(threads));
+  state.SetLabel(std::string(rkhs::base::EnumName(p.type)) + " threads=" + std::to_string(threads));
 }
 
 void GramArgs(benchmark::internal::Benchmark* b) {

@@ -34,8 +34,8 @@
 #include "rkhs/eval/fixed_point_krr.hpp"
 #include "rkhs/kernels/kernel_expansion.hpp"
 #include "rkhs/kernels/kernels.hpp"
-#include "rkhs/policy/softmax_policy.hpp"
 #include "rkhs/kernels/state_action_kernel.hpp"
+#include "rkhs/policy/softmax_policy.hpp"
 #include "testing/synthetic_data.hpp"
 
 #ifdef EIGEN_USE_BLAS
@@ -292,7 +292,7 @@ void BM_Gram(benchmark::State& state, const Args& arg) {
 }
 
 std::string GramName(const std::vector<int64_t>& args) {
-  return "Gram/" + std::string(rkhs::kernels::KernelTypeName(static_cast<KernelType>(args[0]))) +
+  return "Gram/" + std::string(rkhs::base::EnumName(static_cast<KernelType>(args[0]))) +
          "/d:" + std::to_string(args[1]) + "/actions:" + std::to_string(args[2]) +
          "/n:" + std::to_string(args[3]) + "/threads:" + std::to_string(args[4]);
 }

@@ -1,31 +1,148 @@
-// `rkhs fit-q`: fixed-point KRR on a transitions CSV (INTERFACES.md).
+// `rkhs fit-q`: fixed-point KRR on a transitions CSV (INTERFACES.md). Its solver and kernel flags
+// are generated from eval::FixedPointKrr::Options::Schema() and kernels::KernelParams::Schema():
+// every field is a flag `--key` ('_' -> '-'; kernel fields as `--kernel-key`), and the schema's
+// aliases are the names of INTERFACES.md where they differ (--tol, --max-iter, --kernel,
+// --bandwidth).
 #include <omp.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <memory>
 #include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
 
 #include "command.hpp"
 #include "rkhs/base/atomic_file.hpp"
+#include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
-#include "rkhs/eval/fixed_point_krr.hpp"
+#include "rkhs/base/options.hpp"
 #include "rkhs/base/transitions.hpp"
+#include "rkhs/eval/fixed_point_krr.hpp"
 
 namespace rkhs::cli {
 namespace {
 
-struct FitQArgs {
-  std::string data, kernel = "gaussian", next_action = "auto", solver = "lu", output;
-  std::string landmark_selection = "kmeans++";
-  double bandwidth = 1.0, lambda = 1e-3, gamma = 0.99, tol = 1e-10, eta = 0.0;
-  bool standardize = false, matrix_free = false;
-  int landmarks = 1000, max_iter = 0, threads = 0, neighbors = 0;
-  std::uint64_t seed = 0;
+using KrrOptions = eval::FixedPointKrr::Options;
+
+// The value of one schema field as given on the command line.
+struct FlagValue {
+  std::string key;   // the schema key, e.g. "tolerance"
+  std::string name;  // the flag users read first (its first alias, else --key), e.g. "--tol"
+  bool is_bool = false;
+  std::string text;  // non-boolean fields
+  bool on = false;   // boolean fields
+  CLI::Option* option = nullptr;
+  bool given() const { return option != nullptr && option->count() > 0; }
 };
 
-nlohmann::json NumberOrNull(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
+struct FitQArgs {
+  std::string data, output;
+  int threads = 0;
+  std::vector<FlagValue> krr, kernel;  // one per schema field, in schema order
+};
+
+// "kernel.ntk_depth" -> "kernel-ntk-depth".
+std::string FlagName(std::string key) {
+  std::replace(key.begin(), key.end(), '_', '-');
+  std::replace(key.begin(), key.end(), '.', '-');
+  return key;
+}
+
+std::string TypeName(const base::FieldInfo& f) {
+  switch (f.kind) {
+    case base::ValueKind::kBool:
+      return "";
+    case base::ValueKind::kInteger:
+      return "INT";
+    case base::ValueKind::kReal:
+      return "REAL";
+    case base::ValueKind::kText:
+      return "TEXT";
+    case base::ValueKind::kRealList:
+      return "LIST";
+    case base::ValueKind::kChoice: {
+      std::string names;
+      for (const auto& c : f.choices) names += (names.empty() ? "" : "|") + c;
+      return names;
+    }
+  }
+  return "";
+}
+
+// A default for the help text: reals in their shortest form that reads back exactly ("0.99",
+// not the 17-digit text form "0.98999999999999999").
+std::string HelpDefault(const base::FieldInfo& f) {
+  if (f.kind != base::ValueKind::kReal) return f.default_text;
+  const double x = std::strtod(f.default_text.c_str(), nullptr);
+  if (!std::isfinite(x)) return f.default_text;
+  for (int digits = 1; digits < 17; ++digits) {
+    char buf[40];
+    std::snprintf(buf, sizeof buf, "%.*g", digits, x);
+    if (std::strtod(buf, nullptr) == x) return buf;
+  }
+  return f.default_text;
+}
+
+// One flag per field of `schema`; `prefix` ("kernel.") is prepended to the keys' flag names.
+template <typename O>
+void AddSchemaFlags(CLI::App& cmd, const base::OptionSchema<O>& schema, const std::string& prefix,
+                    std::vector<FlagValue>& values) {
+  const std::vector<base::FieldInfo> fields = schema.Fields();
+  values.resize(fields.size());  // no reallocation after the options keep pointers into it
+  for (std::size_t i = 0; i < fields.size(); ++i) {
+    const base::FieldInfo& f = fields[i];
+    FlagValue& v = values[i];
+    v.key = f.key;
+    v.is_bool = f.kind == base::ValueKind::kBool;
+    std::string names;
+    for (const auto& alias : f.aliases) names += "--" + alias + ",";
+    names += "--" + FlagName(prefix + f.key);
+    v.name = names.substr(0, names.find(','));
+    std::string description = f.description;
+    std::string default_text = HelpDefault(f);
+    if (prefix.empty() && f.key == "next_action") {
+      description += "; auto: expected if the file has pi columns, else sampled";
+      default_text = "auto";
+    }
+    if (v.is_bool) {
+      v.option = cmd.add_flag(names, v.on, description + " (default " + default_text + ")");
+    } else {
+      v.option = cmd.add_option(names, v.text, description)
+                     ->default_str(default_text)
+                     ->type_name(TypeName(f));
+    }
+  }
+}
+
+// A message "key = ..." of the schema names the flag instead: "--tol = ...".
+std::string WithFlagName(const std::string& message, const std::vector<FlagValue>& values) {
+  for (const FlagValue& v : values)
+    if (message.rfind(v.key + " = ", 0) == 0) return v.name + message.substr(v.key.size());
+  return message;
+}
+
+// Sets every given flag's field of `o`; errors name the flag.
+template <typename O>
+void ApplyFlags(const base::OptionSchema<O>& schema, const std::vector<FlagValue>& values, O& o) {
+  for (const FlagValue& v : values) {
+    if (!v.given()) continue;
+    try {
+      schema.Set(o, v.key, v.is_bool ? (v.on ? "true" : "false") : v.text);
+    } catch (const Error& e) {
+      throw Error(WithFlagName(e.what(), values));
+    }
+  }
+}
+
+nlohmann::json NumberOrNull(double v) {
+  return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json();
+}
 
 void WriteJsonAtomically(const std::string& path, const nlohmann::json& j) {
   base::WriteTextAtomically(path, j.dump() + "\n", "--output");
@@ -36,33 +153,22 @@ int RunFitQ(const FitQArgs& args) {
   if (args.threads > 0) omp_set_num_threads(args.threads);
   const base::Transitions data = base::ReadTransitionsCsv(args.data);
 
-  eval::FixedPointKrr::Options options;
-  options.lambda = args.lambda;
-  options.gamma = args.gamma;
-  options.solver = eval::ParseSolverType(args.solver, "--solver");
-  options.standardize = args.standardize;
-  options.tolerance = args.tol;
-  options.max_iterations = args.max_iter;
-  options.eta = args.eta;
-  options.matrix_free = args.matrix_free;
-  options.landmarks = args.landmarks;
-  options.landmark_selection = eval::ParseLandmarkSelection(args.landmark_selection, "--landmark-selection");
-  options.sparse_neighbors = args.neighbors;
-  options.seed = args.seed;
-  if (args.next_action == "auto") {
-    // The expected form when the file carries pi(.|s'), else the sampled form.
-    options.next_action = data.has_next_action_probs() ? eval::NextActionForm::kExpected
-                                                       : eval::NextActionForm::kSampled;
-  } else {
-    options.next_action = eval::ParseNextActionForm(args.next_action, "--next-action");
-  }
+  KrrOptions options;
+  const auto next_action = std::find_if(args.krr.begin(), args.krr.end(),
+                                        [](const FlagValue& v) { return v.key == "next_action"; });
+  // The expected form when the file carries pi(.|s'), else the sampled form ("auto").
+  options.next_action = data.has_next_action_probs() ? eval::NextActionForm::kExpected
+                                                     : eval::NextActionForm::kSampled;
+  std::vector<FlagValue> krr_flags = args.krr;
+  if (next_action != args.krr.end() && next_action->given() && next_action->text == "auto")
+    krr_flags[static_cast<std::size_t>(next_action - args.krr.begin())].option = nullptr;
+  ApplyFlags(KrrOptions::Schema(), krr_flags, options);
   std::string why;
-  if (!options.IsValid(&why)) throw Error(why);
+  if (!options.IsValid(&why)) throw Error(WithFlagName(why, args.krr));
 
   kernels::KernelParams kp;
-  kp.type = kernels::ParseKernelType(args.kernel, "--kernel");
-  kp.bandwidth = args.bandwidth;
-  if (!kp.IsValid(&why)) throw Error("--" + why);
+  ApplyFlags(kernels::KernelParams::Schema(), args.kernel, kp);
+  if (!kp.IsValid(&why)) throw Error(WithFlagName(why, args.kernel));
   const kernels::StateActionKernel kernel(kernels::Kernel(kp), data.num_actions);
 
   eval::FixedPointKrr krr(options);
@@ -70,14 +176,15 @@ int RunFitQ(const FitQArgs& args) {
 
   nlohmann::json summary = {
       {"solver", report.solver},
-      {"kernel", args.kernel},
+      {"kernel", std::string(base::EnumName(kp.type))},
       {"n", data.size()},
-      {"lambda", args.lambda},
-      {"gamma", args.gamma},
+      {"lambda", options.lambda},
+      {"gamma", options.gamma},
       {"iterations", report.iterations},
       {"relative_residual", NumberOrNull(report.relative_residual)},
       {"seconds", report.seconds},
       {"converged", report.converged},
+      {"termination", std::string(base::EnumName(report.termination))},
       {"message", report.message},
   };
   std::cout << summary.dump() << std::endl;
@@ -100,35 +207,13 @@ int RunFitQ(const FitQArgs& args) {
 void InstallFitQ(CLI::App& app) {
   auto args = std::make_shared<FitQArgs>();
   CLI::App* cmd = app.add_subcommand(
-      "fit-q", "Fixed-point kernel ridge regression for Q^pi on a transitions CSV "
-               "(solves K + lambda n I - gamma C).");
+      "fit-q",
+      "Fixed-point kernel ridge regression for Q^pi on a transitions CSV "
+      "(solves K + lambda n I - gamma C). Kernel flags are the [kernel] keys of a config "
+      "(--kernel-KEY), solver flags the [krr] keys (--KEY), '_' written '-'.");
   cmd->add_option("--data", args->data, "transitions CSV (INTERFACES.md)")->required();
-  cmd->add_option("--kernel", args->kernel,
-                  "state kernel: gaussian|laplace|matern12|matern32|matern52|wendland|ntk|delta")
-      ->capture_default_str();
-  cmd->add_option("--bandwidth", args->bandwidth, "length scale H")->capture_default_str();
-  cmd->add_flag("--standardize", args->standardize, "standardize states per dimension");
-  cmd->add_option("--lambda", args->lambda, "ridge lambda (system K + lambda n I - gamma C)")
-      ->capture_default_str();
-  cmd->add_option("--gamma", args->gamma, "discount in [0, 1)")->capture_default_str();
-  cmd->add_option("--next-action", args->next_action,
-                  "sampled|expected (auto: expected if the file has pi columns)")
-      ->capture_default_str();
-  cmd->add_option("--solver", args->solver, "lu|kgd|gmres|bicgstab|sparse-lu|nystrom")
-      ->capture_default_str();
-  cmd->add_option("--landmarks", args->landmarks, "Nystrom landmarks m")->capture_default_str();
-  cmd->add_option("--landmark-selection", args->landmark_selection, "uniform|kmeans++")
-      ->capture_default_str();
-  cmd->add_option("--neighbors", args->neighbors,
-                  "sparse-lu with a non-compact kernel: k nearest neighbours per row")
-      ->capture_default_str();
-  cmd->add_flag("--matrix-free", args->matrix_free, "Krylov without storing the n x n matrix");
-  cmd->add_option("--tol", args->tol, "relative residual tolerance (iterative solvers)")
-      ->capture_default_str();
-  cmd->add_option("--max-iter", args->max_iter, "iteration cap (0: solver default)")
-      ->capture_default_str();
-  cmd->add_option("--eta", args->eta, "kgd step size (0: 1/n)")->capture_default_str();
-  cmd->add_option("--seed", args->seed, "seed of the landmark selection")->capture_default_str();
+  AddSchemaFlags(*cmd, kernels::KernelParams::Schema(), "kernel.", args->kernel);
+  AddSchemaFlags(*cmd, KrrOptions::Schema(), "", args->krr);
   cmd->add_option("--threads", args->threads, "OpenMP threads (0: all cores)")
       ->capture_default_str();
   cmd->add_option("--output", args->output, "write the full result (beta, q_hat) as JSON");

@@ -1,18 +1,23 @@
-// Fixed-point KRR (DESIGN.md section 3): validation, assembly and the six solvers.
+// Fixed-point KRR (DESIGN.md section 3): the options schema, validation, assembly and dispatch to
+// the solvers of src/eval/solvers/ (one file each).
 #include "rkhs/eval/fixed_point_krr.hpp"
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <functional>
 #include <new>
-#include <sstream>
+#include <vector>
 
-#include "solvers/krylov.hpp"
-#include "solvers/nystrom.hpp"
 #include "operator.hpp"
 #include "problem.hpp"
-#include "solvers/sparse_lu.hpp"
 #include "rkhs/base/error.hpp"
+#include "solvers/dense_lu.hpp"
+#include "solvers/kgd.hpp"
+#include "solvers/krylov.hpp"
+#include "solvers/nystrom.hpp"
+#include "solvers/solver_common.hpp"
+#include "solvers/sparse_lu.hpp"
 
 namespace rkhs::eval {
 
@@ -37,13 +42,6 @@ double SecondsSince(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
-std::string Sci(double v) {
-  std::ostringstream os;
-  os.precision(3);
-  os << v;
-  return os.str();
-}
-
 // Kernel evaluations of AssembleDense: K's diagonal blocks plus C (StateActionKernel::Gram
 // evaluates the matching-action blocks only, WeightedGram the full n x n state Gram).
 double DenseAssemblyEvaluations(const KrrProblem& p, NextActionForm form) {
@@ -62,7 +60,7 @@ void EnsureSize(Eigen::MatrixXd& m, Eigen::Index rows, Eigen::Index cols) {
   } catch (const std::bad_alloc&) {
     throw Error("fixed-point KRR: cannot allocate a " + std::to_string(rows) + " x " +
                 std::to_string(cols) + " dense matrix (" +
-                Sci(8.0 * static_cast<double>(rows) * static_cast<double>(cols)) +
+                internal::Sci(8.0 * static_cast<double>(rows) * static_cast<double>(cols)) +
                 " bytes); use matrix_free, sparse-lu or nystrom for this n");
   }
 }
@@ -108,125 +106,74 @@ void AssembleDense(const KrrProblem& p, const kernels::StateActionKernel& kernel
   system.diagonal().array() += lambda_n;
 }
 
-double RelativeResidual(const internal::LinearOperator& A, const Eigen::VectorXd& b,
-                        const Eigen::VectorXd& x) {
-  const double bnorm = b.norm();
-  if (bnorm == 0.0) return x.norm() == 0.0 ? 0.0 : std::numeric_limits<double>::infinity();
-  Eigen::VectorXd ax(b.size());
-  A.Apply(x, ax);
-  return (b - ax).norm() / bnorm;
-}
+}  // namespace
 
-// Converged verdict of a direct solve from its condition estimate and the coefficients.
-void JudgeDirectSolve(const Eigen::VectorXd& x, double max_condition, SolveReport& rep) {
-  const bool finite = x.allFinite() && std::isfinite(rep.relative_residual);
-  if (!finite) {
-    rep.converged = false;
-    rep.message =
-        "singular system: the solve produced non-finite coefficients (condition "
-        "estimate " +
-        Sci(rep.condition_estimate) + "); increase lambda";
-  } else if (!(rep.condition_estimate <= max_condition)) {
-    rep.converged = false;
-    rep.message = "ill-conditioned system: condition estimate " + Sci(rep.condition_estimate) +
-                  " > max_condition " + Sci(max_condition) + "; increase lambda";
-  } else {
-    rep.converged = true;
-    rep.message = "solved: condition estimate " + Sci(rep.condition_estimate) +
-                  ", relative residual " + Sci(rep.relative_residual);
-  }
+namespace {
+
+// A rule for an enumeration field: its value must be one of the table's (a value outside it can
+// only come from a cast; it has no name, so the message shows the number).
+template <typename E>
+std::function<std::string(const FixedPointKrr::Options&)> KnownValue(
+    const char* key, E FixedPointKrr::Options::*member) {
+  return [key, member](const FixedPointKrr::Options& o) {
+    for (const auto& entry : EnumNamesOf(E{}).entries)
+      if (entry.first == o.*member) return std::string();
+    return FieldValue(key, static_cast<int>(o.*member)) + ": unknown " +
+           std::string(EnumNamesOf(E{}).what);
+  };
 }
 
 }  // namespace
 
-NextActionForm ParseNextActionForm(std::string_view name, std::string_view field) {
-  if (name == "sampled") return NextActionForm::kSampled;
-  if (name == "expected") return NextActionForm::kExpected;
-  throw Error(std::string(field) + " = '" + std::string(name) +
-              "': expected 'sampled' or 'expected'");
-}
-
-SolverType ParseSolverType(std::string_view name, std::string_view field) {
-  if (name == "lu") return SolverType::kDenseLu;
-  if (name == "kgd") return SolverType::kKernelGd;
-  if (name == "gmres") return SolverType::kGmres;
-  if (name == "bicgstab") return SolverType::kBicgstab;
-  if (name == "sparse-lu") return SolverType::kSparseLu;
-  if (name == "nystrom") return SolverType::kNystrom;
-  throw Error(std::string(field) + " = '" + std::string(name) +
-              "': unknown solver (expected lu, kgd, gmres, bicgstab, sparse-lu or nystrom)");
-}
-
-std::string_view SolverTypeName(SolverType type) {
-  switch (type) {
-    case SolverType::kDenseLu:
-      return "lu";
-    case SolverType::kKernelGd:
-      return "kgd";
-    case SolverType::kGmres:
-      return "gmres";
-    case SolverType::kBicgstab:
-      return "bicgstab";
-    case SolverType::kSparseLu:
-      return "sparse-lu";
-    case SolverType::kNystrom:
-      return "nystrom";
-  }
-  return "unknown";
-}
-
-LandmarkSelection ParseLandmarkSelection(std::string_view name, std::string_view field) {
-  if (name == "uniform") return LandmarkSelection::kUniform;
-  if (name == "kmeans++") return LandmarkSelection::kKMeansPlusPlus;
-  throw Error(std::string(field) + " = '" + std::string(name) +
-              "': expected 'uniform' or 'kmeans++'");
-}
-
-std::string SolveReport::BriefReport() const {
-  std::ostringstream os;
-  os.precision(3);
-  os << solver << ": " << (converged ? "converged" : "NOT converged") << ", " << iterations
-     << " iterations, relative residual " << relative_residual << ", " << seconds << " s (assembly "
-     << assembly_seconds << " s)";
-  if (condition_estimate > 0.0) os << ", cond ~ " << condition_estimate;
-  if (spectral_radius > 0.0) os << ", spectral radius ~ " << spectral_radius;
-  if (!message.empty()) os << ": " << message;
-  return os.str();
+const base::OptionSchema<FixedPointKrr::Options>& FixedPointKrr::Options::Schema() {
+  using O = FixedPointKrr::Options;
+  static const auto schema =
+      base::OptionSchema<O>()
+          .Add("lambda", &O::lambda, "ridge lambda: the system is K + lambda n I - gamma C",
+               base::FiniteAtLeast(0.0))
+          .Add("gamma", &O::gamma, "discount gamma", base::InHalfOpen(0.0, 1.0))
+          .Add("next_action", &O::next_action,
+               "next-action form of C: sampled a' or expected over pi(.|s')")
+          .Add("solver", &O::solver, "linear solver")
+          .Add("standardize", &O::standardize,
+               "standardize states per dimension (fitted on the training states)")
+          .Add("tolerance", &O::tolerance,
+               "iterative solvers: stop at ||r - A beta|| <= tolerance ||r||",
+               base::Rule<double>([](const double& v) {
+                 return v > 0.0 && v < 1.0 ? std::string() : "must be in (0, 1)";
+               }),
+               {"tol"})
+          .Add("max_iterations", &O::max_iterations,
+               "iteration cap (0: krylov 1000 products, kgd T = c log n)",
+               base::Rule<int>([](const int& v) {
+                 return v >= 0 ? std::string() : "must be >= 0 (0: default)";
+               }),
+               {"max-iter"})
+          .Add("eta", &O::eta, "kgd step size (0: 1/n)", base::FiniteAtLeast(0.0))
+          .Add("kgd_auto_eta", &O::kgd_auto_eta,
+               "kgd: pick a safe eta = 1/|mu|_max instead of refusing a diverging one")
+          .Add("kgd_power_iterations", &O::kgd_power_iterations,
+               "kgd: power-iteration steps of the spectral-radius estimate", base::AtLeast(2))
+          .Add("max_condition", &O::max_condition,
+               "direct solvers: refuse a system whose condition estimate exceeds this",
+               base::AtLeast(1.0))
+          .Add("matrix_free", &O::matrix_free,
+               "kgd/gmres/bicgstab: compute kernel rows on the fly, no n x n matrix")
+          .Add("gmres_restart", &O::gmres_restart, "GMRES restart length", base::AtLeast(1))
+          .Add("sparse_neighbors", &O::sparse_neighbors,
+               "sparse-lu with a non-compact kernel: k nearest neighbours per row (0: none)",
+               base::AtLeast(0), {"neighbors"})
+          .Add("landmarks", &O::landmarks, "nystrom: landmarks m (capped at n)", base::AtLeast(1))
+          .Add("landmark_selection", &O::landmark_selection, "nystrom: landmark sampling")
+          .Add("seed", &O::seed, "seed of the landmark selection and of kgd's power iteration")
+          .Check(KnownValue("next_action", &O::next_action))
+          .Check(KnownValue("solver", &O::solver))
+          .Check(KnownValue("landmark_selection", &O::landmark_selection));
+  return schema;
 }
 
 bool FixedPointKrr::Options::IsValid(std::string* why) const {
-  auto fail = [&](const std::string& message) {
-    if (why) *why = message;
-    return false;
-  };
-  if (!std::isfinite(lambda) || lambda < 0.0)
-    return fail(FieldValue("lambda", lambda) + ": must be a finite number >= 0");
-  if (!std::isfinite(gamma) || gamma < 0.0 || gamma >= 1.0)
-    return fail(FieldValue("gamma", gamma) + ": must be in [0, 1)");
-  if (next_action != NextActionForm::kSampled && next_action != NextActionForm::kExpected)
-    return fail(FieldValue("next_action", static_cast<int>(next_action)) + ": unknown form");
-  if (static_cast<int>(solver) < 0 ||
-      static_cast<int>(solver) > static_cast<int>(SolverType::kNystrom))
-    return fail(FieldValue("solver", static_cast<int>(solver)) + ": unknown solver");
-  if (!(tolerance > 0.0) || !std::isfinite(tolerance) || tolerance >= 1.0)
-    return fail(FieldValue("tolerance", tolerance) + ": must be in (0, 1)");
-  if (max_iterations < 0)
-    return fail(FieldValue("max_iterations", max_iterations) + ": must be >= 0 (0: default)");
-  if (!std::isfinite(eta) || eta < 0.0)
-    return fail(FieldValue("eta", eta) + ": must be a finite number >= 0 (0: 1/n)");
-  if (kgd_power_iterations < 2)
-    return fail(FieldValue("kgd_power_iterations", kgd_power_iterations) + ": must be >= 2");
-  if (gmres_restart < 1) return fail(FieldValue("gmres_restart", gmres_restart) + ": must be >= 1");
-  if (sparse_neighbors < 0)
-    return fail(FieldValue("sparse_neighbors", sparse_neighbors) + ": must be >= 0");
-  if (landmarks < 1) return fail(FieldValue("landmarks", landmarks) + ": must be >= 1");
-  if (landmark_selection != LandmarkSelection::kUniform &&
-      landmark_selection != LandmarkSelection::kKMeansPlusPlus)
-    return fail(FieldValue("landmark_selection", static_cast<int>(landmark_selection)) +
-                ": unknown selection");
-  if (!(max_condition >= 1.0))
-    return fail(FieldValue("max_condition", max_condition) + ": must be >= 1");
-  return true;
+  return Schema().Validate(*this, why);
 }
 
 FixedPointKrr::FixedPointKrr() : workspace_(std::make_unique<Workspace>()) {}
@@ -241,21 +188,22 @@ FixedPointKrr::~FixedPointKrr() = default;
 FixedPointKrr::FixedPointKrr(FixedPointKrr&&) noexcept = default;
 FixedPointKrr& FixedPointKrr::operator=(FixedPointKrr&&) noexcept = default;
 
-SolveReport FixedPointKrr::Fit(const base::Transitions& data, const kernels::StateActionKernel& kernel) {
+SolveReport FixedPointKrr::Fit(const base::Transitions& data,
+                               const kernels::StateActionKernel& kernel) {
   const auto t_start = Clock::now();
   const Options& o = options_;
   report_ = SolveReport{};
-  report_.solver = std::string(SolverTypeName(o.solver));
+  report_.solver = std::string(base::EnumName(o.solver));
   report_.message = "no fit: the last Fit threw on invalid input";
   expansion_ = kernels::KernelExpansion{};
   if (!workspace_) workspace_ = std::make_unique<Workspace>();
   Workspace& ws = *workspace_;
 
+  // Validation (BuildProblem throws rkhs::Error naming the field).
   const kernels::Kernel& state_kernel = kernel.state_kernel();
   if (o.solver == SolverType::kSparseLu && o.sparse_neighbors == 0 &&
       !state_kernel.HasCompactSupport())
-    throw Error("solver = sparse-lu: kernel = " +
-                std::string(kernels::KernelTypeName(state_kernel.type())) +
+    throw Error("solver = sparse-lu: kernel = " + std::string(base::EnumName(state_kernel.type())) +
                 " has no compact support; use kernel = wendland or set sparse_neighbors > 0 "
                 "(k-nearest-neighbour sparsification)");
   const KrrProblem p = internal::BuildProblem(data, kernel, o.next_action, o.standardize);
@@ -265,18 +213,13 @@ SolveReport FixedPointKrr::Fit(const base::Transitions& data, const kernels::Sta
   rep.solver = report_.solver;
   Eigen::VectorXd beta;  // sorted order (all solvers but nystrom)
 
+  // Assembly, then the solver's own file.
   switch (o.solver) {
     case SolverType::kDenseLu: {
       AssembleDense(p, kernel, lambda_n, o.gamma, o.next_action, ws.system, ws.c_rows);
       rep.kernel_evaluations = DenseAssemblyEvaluations(p, o.next_action);
       rep.assembly_seconds = SecondsSince(t_start);
-      auto& lu = ws.lu;
-      lu.compute(ws.system);  // reuses the factor storage of a previous Fit of the same n
-      const double rcond = lu.rcond();
-      rep.condition_estimate = rcond > 0.0 ? 1.0 / rcond : std::numeric_limits<double>::infinity();
-      beta = lu.solve(p.rewards);
-      rep.relative_residual = RelativeResidual(internal::DenseOperator(ws.system), p.rewards, beta);
-      JudgeDirectSolve(beta, o.max_condition, rep);
+      internal::SolveDenseLu(ws.system, p.rewards, o.max_condition, ws.lu, beta, rep);
       break;
     }
     case SolverType::kKernelGd:
@@ -291,86 +234,10 @@ SolveReport FixedPointKrr::Fit(const base::Transitions& data, const kernels::Sta
         op = std::make_unique<internal::DenseOperator>(ws.system);
       }
       rep.assembly_seconds = SecondsSince(t_start);
-      int matvecs = 0;
-      internal::IterativeOptions it;
-      it.tolerance = o.tolerance;
-      it.restart = o.gmres_restart;
-      it.max_matvecs = o.max_iterations > 0 ? o.max_iterations : 1000;
-      internal::IterativeOutcome out;
-      if (o.solver == SolverType::kKernelGd) {
-        double eta = o.eta > 0.0 ? o.eta : 1.0 / n;
-        double rho =
-            internal::EstimateSpectralRadius(*op, eta, o.kgd_power_iterations, o.seed, &matvecs);
-        std::string note;
-        if (!(rho < 1.0)) {
-          // |mu|_max(A) by power iteration; eta = 1 / |mu|_max keeps |1 - eta mu| < 1 for every
-          // eigenvalue in the right half-plane of modulus <= |mu|_max with |Im mu| moderate.
-          const double mu_max = internal::EstimateLargestEigenvalueModulus(
-              *op, o.kgd_power_iterations, o.seed, &matvecs);
-          const double safe_eta = 1.0 / mu_max;
-          const double safe_rho = internal::EstimateSpectralRadius(
-              *op, safe_eta, o.kgd_power_iterations, o.seed, &matvecs);
-          if (o.kgd_auto_eta && safe_rho < 1.0) {
-            note = "; kgd_auto_eta: eta = " + Sci(eta) + " had spectral radius ~ " + Sci(rho) +
-                   ", using eta = 1/|mu|_max = " + Sci(safe_eta);
-            eta = safe_eta;
-            rho = safe_rho;
-          } else {
-            rep.spectral_radius = rho;
-            rep.eta = eta;
-            rep.iterations = 0;
-            beta = Eigen::VectorXd::Zero(p.n);
-            rep.relative_residual = 1.0;
-            rep.converged = false;
-            if (safe_rho < 1.0)
-              rep.message = "kgd refused: the estimated spectral radius of I - eta A is " +
-                            Sci(rho) + " >= 1 for eta = " + Sci(eta) + " (eta n = " + Sci(eta * n) +
-                            "), so the iteration diverges; a safe step is eta ~ 1/|mu|_max = " +
-                            Sci(safe_eta) + " (spectral radius ~ " + Sci(safe_rho) +
-                            "): set eta or kgd_auto_eta = true";
-            else
-              rep.message = "kgd refused: the estimated spectral radius of I - eta A is " +
-                            Sci(rho) + " >= 1 for eta = " + Sci(eta) + " and still " +
-                            Sci(safe_rho) + " for eta = 1/|mu|_max = " + Sci(safe_eta) +
-                            ": A = K + lambda n I - gamma C seems to have eigenvalues with "
-                            "non-positive real part, no step size converges; increase lambda";
-            break;
-          }
-        }
-        const double alpha = eta * lambda_n;
-        int cap = o.max_iterations;
-        std::string cap_note;
-        if (cap == 0) {
-          const double log_n = std::log(std::max(n, 2.0));
-          const double c = alpha > 0.0
-                               ? 2.0 / alpha * std::max(3.0, std::log(1.0 / o.tolerance) / log_n)
-                               : std::numeric_limits<double>::infinity();
-          const double t = std::ceil(c * log_n);
-          cap = static_cast<int>(std::clamp(std::isfinite(t) ? t : 1e5, 1000.0, 1e5));
-          cap_note = ", T = " + std::to_string(cap) +
-                     " (c log n, c = (2/alpha) max(3, log(1/tol)/log n) = " + Sci(c) +
-                     ", clamped to [1000, 100000])";
-        }
-        it.max_matvecs = cap;
-        out = internal::Richardson(*op, p.rewards, eta, it, beta);
-        rep.spectral_radius = rho;
-        rep.eta = eta;
-        rep.iterations = out.iterations;
-        out.message += "; eta = " + Sci(eta) + ", spectral radius ~ " + Sci(rho) +
-                       " (power iteration, " + std::to_string(o.kgd_power_iterations) + " steps)" +
-                       cap_note + note;
-      } else if (o.solver == SolverType::kGmres) {
-        out = internal::Gmres(*op, p.rewards, it, beta, ws.krylov_basis);
-        rep.iterations = out.matvecs;
-      } else {
-        out = internal::Bicgstab(*op, p.rewards, it, beta);
-        rep.iterations = out.matvecs;
-      }
-      matvecs += out.matvecs;
-      rep.kernel_evaluations += op->KernelEvaluationsPerApply() * matvecs;
-      rep.relative_residual = out.relative_residual;
-      rep.converged = out.converged;
-      rep.message = out.message + (o.matrix_free ? " (matrix-free)" : "");
+      if (o.solver == SolverType::kKernelGd)
+        internal::SolveKernelGd(*op, p.rewards, lambda_n, o, beta, rep);
+      else
+        internal::SolveKrylov(*op, p.rewards, o, ws.krylov_basis, beta, rep);
       break;
     }
     case SolverType::kSparseLu: {
@@ -378,51 +245,7 @@ SolveReport FixedPointKrr::Fit(const base::Transitions& data, const kernels::Sta
       internal::AssembleSparseSystem(p, state_kernel, lambda_n, o.gamma, o.sparse_neighbors, A,
                                      &rep.kernel_evaluations);
       rep.assembly_seconds = SecondsSince(t_start);
-      rep.nonzeros = A.nonZeros();
-      // The symbolic analysis is reused when the pattern equals the previous system's.
-      const bool same_pattern = ws.umfpack && ws.sparse.rows() == A.rows() &&
-                                ws.sparse.nonZeros() == A.nonZeros() &&
-                                std::equal(A.outerIndexPtr(), A.outerIndexPtr() + A.outerSize() + 1,
-                                           ws.sparse.outerIndexPtr()) &&
-                                std::equal(A.innerIndexPtr(), A.innerIndexPtr() + A.nonZeros(),
-                                           ws.sparse.innerIndexPtr());
-      ws.sparse.swap(A);
-      if (!same_pattern) {
-        ws.umfpack = std::make_unique<internal::UmfPackLu>();
-        ws.umfpack->analyzePattern(ws.sparse);
-        if (ws.umfpack->info() != Eigen::Success) {
-          ws.umfpack.reset();
-          beta = Eigen::VectorXd::Zero(p.n);
-          rep.converged = false;
-          rep.message = "UMFPACK symbolic analysis failed";
-          break;
-        }
-      }
-      rep.symbolic_reused = same_pattern;
-      ws.umfpack->factorize(ws.sparse);
-      const std::string symbolic =
-          same_pattern ? "symbolic analysis reused" : "symbolic analysis computed";
-      if (ws.umfpack->info() != Eigen::Success) {
-        beta = Eigen::VectorXd::Zero(p.n);
-        rep.converged = false;
-        rep.condition_estimate = std::numeric_limits<double>::infinity();
-        rep.message = "singular system: UMFPACK's numeric factorization failed (status " +
-                      std::to_string(ws.umfpack->umfpackFactorizeReturncode()) +
-                      "); increase lambda (" + symbolic + ")";
-        break;
-      }
-      beta = ws.umfpack->solve(p.rewards);
-      rep.condition_estimate = internal::EstimateConditionNumber1(ws.sparse, *ws.umfpack);
-      const double bnorm = p.rewards.norm();
-      rep.relative_residual =
-          bnorm > 0.0 ? (p.rewards - ws.sparse * beta).norm() / bnorm : beta.norm();
-      JudgeDirectSolve(beta, o.max_condition, rep);
-      rep.message +=
-          ", " + std::to_string(rep.nonzeros) + " non-zeros (" +
-          Sci(static_cast<double>(rep.nonzeros) / n) + " per row), " + symbolic +
-          (o.sparse_neighbors > 0
-               ? ", k-nearest-neighbour sparsified (k = " + std::to_string(o.sparse_neighbors) + ")"
-               : "");
+      internal::SolveSparseLu(A, p.rewards, o, ws.sparse, ws.umfpack, beta, rep);
       break;
     }
     case SolverType::kNystrom: {
@@ -435,22 +258,8 @@ SolveReport FixedPointKrr::Fit(const base::Transitions& data, const kernels::Sta
                                       &rep.kernel_evaluations);
       rep.assembly_seconds = SecondsSince(t_start);
       rep.landmarks = m;
-      Eigen::PartialPivLU<Eigen::MatrixXd> lu(M);
-      const double rcond = lu.rcond();
-      rep.condition_estimate = rcond > 0.0 ? 1.0 / rcond : std::numeric_limits<double>::infinity();
-      Eigen::VectorXd alpha = lu.solve(rhs);
-      const double rnorm = rhs.norm();
-      rep.relative_residual = rnorm > 0.0 ? (rhs - M * alpha).norm() / rnorm : alpha.norm();
-      JudgeDirectSolve(alpha, o.max_condition, rep);
-      rep.message +=
-          " (projected " + std::to_string(m) + " x " + std::to_string(m) +
-          " system, landmarks by " +
-          (o.landmark_selection == LandmarkSelection::kUniform ? "uniform" : "kmeans++") +
-          " sampling, seed " + std::to_string(o.seed) + ")";
-      if (!alpha.allFinite()) {
-        alpha.setZero();
-        rep.message += "; non-finite coefficients replaced by 0";
-      }
+      Eigen::VectorXd alpha;
+      internal::SolveNystrom(M, rhs, o, alpha, rep);
       expansion_.kernel = kernel;
       expansion_.standardizer = p.standardizer;
       expansion_.centers.resize(m, p.d);
@@ -464,9 +273,10 @@ SolveReport FixedPointKrr::Fit(const base::Transitions& data, const kernels::Sta
     }
   }
 
+  // Q_hat as an expansion over the training pairs, in the input order; never non-finite.
   if (o.solver != SolverType::kNystrom) {
     if (!beta.allFinite()) {
-      rep.converged = false;
+      rep.SetTermination(Termination::kNumericalFailure);
       beta = Eigen::VectorXd::Zero(p.n);
       rep.message += "; non-finite coefficients replaced by 0";
     }

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdint>
 #include <numbers>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -37,9 +38,12 @@ double WendlandProfile(double r, int dim, int k) {
   double power = 1.0;  // (1 - r)^(l + k), by multiplication: pow() is 10x slower here
   for (int q = 0; q < l + k; ++q) power *= t;
   switch (k) {
-    case 0: return power;
-    case 1: return power * ((l + 1) * r + 1.0);
-    default: return power * ((l * l + 4.0 * l + 3.0) * r * r + (3.0 * l + 6.0) * r + 3.0) / 3.0;
+    case 0:
+      return power;
+    case 1:
+      return power * ((l + 1) * r + 1.0);
+    default:
+      return power * ((l * l + 4.0 * l + 3.0) * r * r + (3.0 * l + 6.0) * r + 3.0) / 3.0;
   }
 }
 
@@ -51,7 +55,7 @@ double WendlandProfile(double r, int dim, int k) {
 // packet and measured slower in the Gram assembly (docs/performance.md).
 inline double ExpNonPositive(double x) {
   constexpr double kLog2e = 1.4426950408889634;
-  constexpr double kLn2Hi = 0.693145751953125;         // 15 bits: k * kLn2Hi is exact
+  constexpr double kLn2Hi = 0.693145751953125;          // 15 bits: k * kLn2Hi is exact
   constexpr double kLn2Lo = 1.42860682030941723212e-6;  // ln 2 - kLn2Hi
   constexpr double kRound = 6755399441055744.0;         // 1.5 * 2^52: adding it rounds to int
   const double shifted = std::fma(x, kLog2e, kRound);
@@ -72,7 +76,8 @@ inline double ExpNonPositive(double x) {
   p = std::fma(p, r, 1.0);
   p = std::fma(p, r, 1.0);
   // k as an integer: the low mantissa bits of `shifted` (same exponent as kRound).
-  const std::int64_t ki = std::bit_cast<std::int64_t>(shifted) - std::bit_cast<std::int64_t>(kRound);
+  const std::int64_t ki =
+      std::bit_cast<std::int64_t>(shifted) - std::bit_cast<std::int64_t>(kRound);
   const double scale = std::bit_cast<double>((ki + 1023) << 52);
   return x < -708.0 ? 0.0 : p * scale;
 }
@@ -162,14 +167,30 @@ void SquaredDistancesToKernel(const KernelParams& p, int dim, Eigen::Index h, do
       const double c1 = k == 1 ? l + 1.0 : 3.0 * l + 6.0;
       const double c2 = l * l + 4.0 * l + 3.0;
       switch (l + k) {
-        case 1: WendlandColumn<1>(g, h, k, c1, c2); break;
-        case 2: WendlandColumn<2>(g, h, k, c1, c2); break;
-        case 3: WendlandColumn<3>(g, h, k, c1, c2); break;
-        case 4: WendlandColumn<4>(g, h, k, c1, c2); break;
-        case 5: WendlandColumn<5>(g, h, k, c1, c2); break;
-        case 6: WendlandColumn<6>(g, h, k, c1, c2); break;
-        case 7: WendlandColumn<7>(g, h, k, c1, c2); break;
-        case 8: WendlandColumn<8>(g, h, k, c1, c2); break;
+        case 1:
+          WendlandColumn<1>(g, h, k, c1, c2);
+          break;
+        case 2:
+          WendlandColumn<2>(g, h, k, c1, c2);
+          break;
+        case 3:
+          WendlandColumn<3>(g, h, k, c1, c2);
+          break;
+        case 4:
+          WendlandColumn<4>(g, h, k, c1, c2);
+          break;
+        case 5:
+          WendlandColumn<5>(g, h, k, c1, c2);
+          break;
+        case 6:
+          WendlandColumn<6>(g, h, k, c1, c2);
+          break;
+        case 7:
+          WendlandColumn<7>(g, h, k, c1, c2);
+          break;
+        case 8:
+          WendlandColumn<8>(g, h, k, c1, c2);
+          break;
         default:
           for (Eigen::Index i = 0; i < h; ++i) g[i] = WendlandProfile(std::sqrt(g[i]), dim, k);
       }
@@ -185,8 +206,8 @@ void SquaredDistancesToKernel(const KernelParams& p, int dim, Eigen::Index h, do
 // mirror copy of a symmetric Gram tile. In 8 x 8 blocks, transposed in registers with AVX-512
 // (24 shuffles per block; Eigen's element-wise strided copy cost more than the tile's exps);
 // scalar for the edges and on other CPUs.
-void TransposeInto(const double* src, Eigen::Index lds, Eigen::Index h, Eigen::Index w,
-                   double* dst, Eigen::Index ldd, bool allow_stream) {
+void TransposeInto(const double* src, Eigen::Index lds, Eigen::Index h, Eigen::Index w, double* dst,
+                   Eigen::Index ldd, bool allow_stream) {
   Eigen::Index r0 = 0, c0 = 0;
 #if defined(__AVX512F__)
   const __m512i lo_pairs = _mm512_setr_epi64(0, 1, 8, 9, 4, 5, 12, 13);
@@ -253,9 +274,8 @@ void TransposeInto(const double* src, Eigen::Index lds, Eigen::Index h, Eigen::I
 // are column-major with contiguous columns (Scaled() copies).
 template <int D>
 void DistanceKernelTile(const KernelParams& p, int dim, const Eigen::MatrixXd& Xs,
-                        const Eigen::MatrixXd& Ys, Eigen::Index i0, Eigen::Index h,
-                        Eigen::Index j0, Eigen::Index w, double* out, Eigen::Index ld,
-                        double* mirror, bool stream) {
+                        const Eigen::MatrixXd& Ys, Eigen::Index i0, Eigen::Index h, Eigen::Index j0,
+                        Eigen::Index w, double* out, Eigen::Index ld, double* mirror, bool stream) {
   constexpr int kStackDims = 64;
   constexpr Eigen::Index kGroup = 8;
   const double* xc_stack[kStackDims];
@@ -286,15 +306,24 @@ using TileFunction = void (*)(const KernelParams&, int, const Eigen::MatrixXd&,
 
 TileFunction TileFor(int dim) {
   switch (dim) {
-    case 1: return DistanceKernelTile<1>;
-    case 2: return DistanceKernelTile<2>;
-    case 3: return DistanceKernelTile<3>;
-    case 4: return DistanceKernelTile<4>;
-    case 5: return DistanceKernelTile<5>;
-    case 6: return DistanceKernelTile<6>;
-    case 7: return DistanceKernelTile<7>;
-    case 8: return DistanceKernelTile<8>;
-    default: return DistanceKernelTile<0>;
+    case 1:
+      return DistanceKernelTile<1>;
+    case 2:
+      return DistanceKernelTile<2>;
+    case 3:
+      return DistanceKernelTile<3>;
+    case 4:
+      return DistanceKernelTile<4>;
+    case 5:
+      return DistanceKernelTile<5>;
+    case 6:
+      return DistanceKernelTile<6>;
+    case 7:
+      return DistanceKernelTile<7>;
+    case 8:
+      return DistanceKernelTile<8>;
+    default:
+      return DistanceKernelTile<0>;
   }
 }
 
@@ -318,52 +347,38 @@ double NtkFromInnerProducts(double xy, double xx, double yy, int depth) {
 
 }  // namespace
 
-KernelType ParseKernelType(std::string_view name, std::string_view field) {
-  if (name == "gaussian") return KernelType::kGaussian;
-  if (name == "laplace") return KernelType::kLaplace;
-  if (name == "matern12") return KernelType::kMatern12;
-  if (name == "matern32") return KernelType::kMatern32;
-  if (name == "matern52") return KernelType::kMatern52;
-  if (name == "wendland") return KernelType::kWendland;
-  if (name == "ntk") return KernelType::kNtk;
-  if (name == "delta") return KernelType::kDelta;
-  throw Error(std::string(field) + " = '" + std::string(name) +
-              "': unknown kernel (expected gaussian, laplace, matern12, matern32, matern52, "
-              "wendland, ntk or delta)");
+const base::OptionSchema<KernelParams>& KernelParams::Schema() {
+  using P = KernelParams;
+  static const auto schema =
+      base::OptionSchema<P>()
+          .Add("type", &P::type, "state kernel k_S (actions enter through [a == a'])", {},
+               {"kernel"})
+          .Add("bandwidth", &P::bandwidth, "length scale h of the (scaled) inputs",
+               base::FiniteAbove(0.0), {"bandwidth"})
+          .Add("bandwidths", &P::bandwidths,
+               "per-dimension length scales h_k, replacing bandwidth (empty: not used)",
+               base::Rule<Eigen::VectorXd>([](const Eigen::VectorXd& h) {
+                 for (Eigen::Index k = 0; k < h.size(); ++k)
+                   if (!(h[k] > 0.0) || !std::isfinite(h[k]))
+                     return FieldValue("entry " + std::to_string(k), h[k]) +
+                            " must be a finite number > 0";
+                 return std::string();
+               }),
+               {"bandwidths"})
+          .Add("ntk_depth", &P::ntk_depth, "ntk: hidden ReLU layers L", base::AtLeast(1))
+          .Add("ntk_bias", &P::ntk_bias, "ntk: constant appended to every scaled input",
+               base::Finite())
+          .Add("wendland_smoothness", &P::wendland_smoothness,
+               "wendland: smoothness k (the kernel is C^{2k})", base::InRange(0, 2))
+          .Check([](const P& p) {
+            for (const auto& entry : EnumNamesOf(KernelType{}).entries)
+              if (entry.first == p.type) return std::string();
+            return FieldValue("type", static_cast<int>(p.type)) + ": unknown kernel";
+          });
+  return schema;
 }
 
-std::string_view KernelTypeName(KernelType type) {
-  switch (type) {
-    case KernelType::kGaussian: return "gaussian";
-    case KernelType::kLaplace: return "laplace";
-    case KernelType::kMatern12: return "matern12";
-    case KernelType::kMatern32: return "matern32";
-    case KernelType::kMatern52: return "matern52";
-    case KernelType::kWendland: return "wendland";
-    case KernelType::kNtk: return "ntk";
-    case KernelType::kDelta: return "delta";
-  }
-  return "unknown";
-}
-
-bool KernelParams::IsValid(std::string* why) const {
-  auto fail = [&](const std::string& message) {
-    if (why) *why = message;
-    return false;
-  };
-  if (!(bandwidth > 0.0) || !std::isfinite(bandwidth))
-    return fail(FieldValue("bandwidth", bandwidth) + ": must be a finite number > 0");
-  for (Eigen::Index k = 0; k < bandwidths.size(); ++k) {
-    if (!(bandwidths[k] > 0.0) || !std::isfinite(bandwidths[k]))
-      return fail(FieldValue("bandwidths[" + std::to_string(k) + "]", bandwidths[k]) +
-                  ": must be a finite number > 0");
-  }
-  if (ntk_depth < 1) return fail(FieldValue("ntk_depth", ntk_depth) + ": must be >= 1");
-  if (!std::isfinite(ntk_bias)) return fail(FieldValue("ntk_bias", ntk_bias) + ": must be finite");
-  if (wendland_smoothness < 0 || wendland_smoothness > 2)
-    return fail(FieldValue("wendland_smoothness", wendland_smoothness) + ": must be 0, 1 or 2");
-  return true;
-}
+bool KernelParams::IsValid(std::string* why) const { return Schema().Validate(*this, why); }
 
 Kernel::Kernel(KernelParams params) : params_(std::move(params)) {
   std::string why;
@@ -382,24 +397,28 @@ void Kernel::CheckDim(Eigen::Index dim, const char* what) const {
 
 Eigen::MatrixXd Kernel::Scaled(const Eigen::Ref<const Eigen::MatrixXd>& X) const {
   CheckDim(X.cols(), "kernel");
-  if (params_.bandwidths.size() > 0)
-    return X * params_.bandwidths.cwiseInverse().asDiagonal();
+  if (params_.bandwidths.size() > 0) return X * params_.bandwidths.cwiseInverse().asDiagonal();
   return X / params_.bandwidth;
 }
 
 double Kernel::Profile(double r, int dim) const {
   switch (params_.type) {
-    case KernelType::kGaussian: return std::exp(-0.5 * r * r);
+    case KernelType::kGaussian:
+      return std::exp(-0.5 * r * r);
     case KernelType::kLaplace:
-    case KernelType::kMatern12: return std::exp(-r);
-    case KernelType::kMatern32: return (1.0 + kSqrt3 * r) * std::exp(-kSqrt3 * r);
+    case KernelType::kMatern12:
+      return std::exp(-r);
+    case KernelType::kMatern32:
+      return (1.0 + kSqrt3 * r) * std::exp(-kSqrt3 * r);
     case KernelType::kMatern52:
       return (1.0 + kSqrt5 * r + 5.0 * r * r / 3.0) * std::exp(-kSqrt5 * r);
-    case KernelType::kWendland: return WendlandProfile(r, dim, params_.wendland_smoothness);
+    case KernelType::kWendland:
+      return WendlandProfile(r, dim, params_.wendland_smoothness);
     case KernelType::kNtk:
-    case KernelType::kDelta: break;
+    case KernelType::kDelta:
+      break;
   }
-  throw Error("kernel = " + std::string(KernelTypeName(params_.type)) +
+  throw Error("kernel = " + std::string(base::EnumName(params_.type)) +
               ": not a distance kernel, it has no radial profile");
 }
 

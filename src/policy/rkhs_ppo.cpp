@@ -121,8 +121,10 @@ const std::vector<Field>& Fields() {
     real("samples.power", [](O& o) -> double& { return o.samples.power; });
     integer("samples.max_samples", [](O& o) -> int& { return o.samples.max_samples; });
     f.push_back({"kernel",
-                 [](O& o, std::string_view v) { o.kernel.type = kernels::ParseKernelType(v); },
-                 [](const O& o) { return std::string(kernels::KernelTypeName(o.kernel.type)); }});
+                 [](O& o, std::string_view v) {
+                   o.kernel.type = base::ParseEnum<kernels::KernelType>(v, "kernel");
+                 },
+                 [](const O& o) { return std::string(base::EnumName(o.kernel.type)); }});
     real("kernel.bandwidth", [](O& o) -> double& { return o.kernel.bandwidth; });
     integer("kernel.ntk_depth", [](O& o) -> int& { return o.kernel.ntk_depth; });
     real("kernel.ntk_bias", [](O& o) -> double& { return o.kernel.ntk_bias; });
@@ -132,13 +134,14 @@ const std::vector<Field>& Fields() {
     real("gamma", [](O& o) -> double& { return o.krr.gamma; });
     f.push_back({"next_action",
                  [](O& o, std::string_view v) {
-                   o.krr.next_action = eval::ParseNextActionForm(v, "next_action");
+                   o.krr.next_action = base::ParseEnum<eval::NextActionForm>(v, "next_action");
                  },
                  [](const O& o) { return std::string(NextActionName(o.krr.next_action)); }});
-    f.push_back(
-        {"solver",
-         [](O& o, std::string_view v) { o.krr.solver = eval::ParseSolverType(v, "solver"); },
-         [](const O& o) { return std::string(eval::SolverTypeName(o.krr.solver)); }});
+    f.push_back({"solver",
+                 [](O& o, std::string_view v) {
+                   o.krr.solver = base::ParseEnum<eval::SolverType>(v, "solver");
+                 },
+                 [](const O& o) { return std::string(base::EnumName(o.krr.solver)); }});
     real("solver.tolerance", [](O& o) -> double& { return o.krr.tolerance; });
     integer("solver.max_iterations", [](O& o) -> int& { return o.krr.max_iterations; });
     real("solver.eta", [](O& o) -> double& { return o.krr.eta; });

@@ -5,12 +5,14 @@
 #include <gtest/gtest.h>
 #include <omp.h>
 
+#include <Eigen/Eigenvalues>
 #include <cmath>
 #include <limits>
 #include <random>
 #include <string>
 #include <vector>
 
+#include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/kernels/standardizer.hpp"
 #include "testing/synthetic_data.hpp"
@@ -43,8 +45,8 @@ struct HandSystem {
   kernels::Standardizer standardizer;
 };
 
-HandSystem AssembleByHand(const rkhs::base::Transitions& data, const StateActionKernel& k, NextActionForm form,
-                          bool standardize) {
+HandSystem AssembleByHand(const rkhs::base::Transitions& data, const StateActionKernel& k,
+                          NextActionForm form, bool standardize) {
   HandSystem h;
   h.standardizer = standardize ? kernels::Standardizer::Fit(data.states)
                                : kernels::Standardizer::Identity(data.dim());
@@ -85,6 +87,19 @@ Options BaseOptions(SolverType solver, double lambda = 0.02, double gamma = 0.9)
   o.gamma = gamma;
   o.standardize = true;
   return o;
+}
+
+// The report of a solve that ended as `expected`: the termination type, the converged flag
+// that must agree with it, and a message saying why.
+void ExpectTermination(const SolveReport& rep, Termination expected) {
+  EXPECT_EQ(rep.termination, expected)
+      << "expected " << base::EnumName(expected) << ", got " << rep.BriefReport();
+  EXPECT_EQ(rep.converged, rep.termination == Termination::kConverged) << rep.BriefReport();
+  EXPECT_FALSE(rep.message.empty());
+  EXPECT_NE(rep.BriefReport().find(rep.converged ? "converged"
+                                                 : std::string(base::EnumName(rep.termination))),
+            std::string::npos)
+      << rep.BriefReport();
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -135,14 +150,129 @@ TEST(FixedPointKrrOptions, InvalidFieldsAreNamedInTheError) {
 TEST(FixedPointKrrOptions, NamesParseBothWays) {
   for (const SolverType t : {SolverType::kDenseLu, SolverType::kKernelGd, SolverType::kGmres,
                              SolverType::kBicgstab, SolverType::kSparseLu, SolverType::kNystrom})
-    EXPECT_EQ(ParseSolverType(SolverTypeName(t)), t);
-  EXPECT_EQ(ParseNextActionForm("sampled"), NextActionForm::kSampled);
-  EXPECT_EQ(ParseNextActionForm("expected"), NextActionForm::kExpected);
-  EXPECT_EQ(ParseLandmarkSelection("kmeans++"), LandmarkSelection::kKMeansPlusPlus);
-  EXPECT_EQ(ParseLandmarkSelection("uniform"), LandmarkSelection::kUniform);
-  EXPECT_THROW(ParseSolverType("cholesky"), Error);
-  EXPECT_THROW(ParseNextActionForm("greedy"), Error);
-  EXPECT_THROW(ParseLandmarkSelection("random"), Error);
+    EXPECT_EQ(base::ParseEnum<SolverType>(base::EnumName(t), "solver"), t);
+  EXPECT_EQ(base::EnumNameList<SolverType>(),
+            (std::vector<std::string>{"lu", "kgd", "gmres", "bicgstab", "sparse-lu", "nystrom"}));
+  EXPECT_EQ(base::ParseEnum<NextActionForm>("sampled", "next_action"), NextActionForm::kSampled);
+  EXPECT_EQ(base::ParseEnum<NextActionForm>("expected", "next_action"), NextActionForm::kExpected);
+  EXPECT_EQ(base::ParseEnum<LandmarkSelection>("kmeans++", "landmark_selection"),
+            LandmarkSelection::kKMeansPlusPlus);
+  EXPECT_EQ(base::ParseEnum<LandmarkSelection>("uniform", "landmark_selection"),
+            LandmarkSelection::kUniform);
+  EXPECT_EQ(base::EnumNameList<Termination>(),
+            (std::vector<std::string>{"converged", "max-iterations", "refused-ill-conditioned",
+                                      "refused-divergent", "numerical-failure"}));
+  try {
+    base::ParseEnum<SolverType>("cholesky", "--solver");
+    ADD_FAILURE() << "accepted solver 'cholesky'";
+  } catch (const Error& e) {
+    EXPECT_STREQ(e.what(),
+                 "--solver = 'cholesky': unknown solver (expected lu, kgd, gmres, bicgstab, "
+                 "sparse-lu or nystrom)");
+  }
+  EXPECT_THROW(base::ParseEnum<NextActionForm>("greedy", "next_action"), Error);
+  EXPECT_THROW(base::ParseEnum<LandmarkSelection>("random", "landmark_selection"), Error);
+}
+
+// Every field differs from its default, so a field missing from the schema (or read into the
+// wrong member) leaves a difference behind.
+Options EveryFieldChanged() {
+  Options o;
+  o.lambda = 0.1 + 0.2;  // needs all 17 digits
+  o.gamma = 0.5;
+  o.next_action = NextActionForm::kSampled;
+  o.solver = SolverType::kNystrom;
+  o.standardize = true;
+  o.tolerance = 1.0 / 3.0 * 1e-8;
+  o.max_iterations = 77;
+  o.eta = 2.5e-3;
+  o.kgd_auto_eta = true;
+  o.kgd_power_iterations = 9;
+  o.max_condition = 1e9;
+  o.matrix_free = true;
+  o.gmres_restart = 13;
+  o.sparse_neighbors = 5;
+  o.landmarks = 321;
+  o.landmark_selection = LandmarkSelection::kUniform;
+  o.seed = 18446744073709551615ULL;  // the largest seed survives the text form
+  return o;
+}
+
+void ExpectSameOptions(const Options& a, const Options& b) {
+  EXPECT_EQ(a.lambda, b.lambda);
+  EXPECT_EQ(a.gamma, b.gamma);
+  EXPECT_EQ(a.next_action, b.next_action);
+  EXPECT_EQ(a.solver, b.solver);
+  EXPECT_EQ(a.standardize, b.standardize);
+  EXPECT_EQ(a.tolerance, b.tolerance);
+  EXPECT_EQ(a.max_iterations, b.max_iterations);
+  EXPECT_EQ(a.eta, b.eta);
+  EXPECT_EQ(a.kgd_auto_eta, b.kgd_auto_eta);
+  EXPECT_EQ(a.kgd_power_iterations, b.kgd_power_iterations);
+  EXPECT_EQ(a.max_condition, b.max_condition);
+  EXPECT_EQ(a.matrix_free, b.matrix_free);
+  EXPECT_EQ(a.gmres_restart, b.gmres_restart);
+  EXPECT_EQ(a.sparse_neighbors, b.sparse_neighbors);
+  EXPECT_EQ(a.landmarks, b.landmarks);
+  EXPECT_EQ(a.landmark_selection, b.landmark_selection);
+  EXPECT_EQ(a.seed, b.seed);
+}
+
+TEST(FixedPointKrrOptions, SchemaPublishesEveryFieldAndRoundTripsThroughText) {
+  const auto& schema = Options::Schema();
+  // The [krr] keys of the RKHS-PPO configs, plus the fields that had no key before.
+  EXPECT_EQ(
+      schema.Keys(),
+      (std::vector<std::string>{
+          "lambda", "gamma", "next_action", "solver", "standardize", "tolerance", "max_iterations",
+          "eta", "kgd_auto_eta", "kgd_power_iterations", "max_condition", "matrix_free",
+          "gmres_restart", "sparse_neighbors", "landmarks", "landmark_selection", "seed"}));
+  for (const auto& f : schema.Fields()) EXPECT_FALSE(f.description.empty()) << f.key;
+  const Options changed = EveryFieldChanged();
+  std::string why;
+  ASSERT_TRUE(changed.IsValid(&why)) << why;
+  // Each field Set from its own Get, one at a time onto the defaults, then all together.
+  Options all;
+  for (const auto& [key, text] : schema.Values(changed)) {
+    Options one;
+    schema.Set(one, key, text);
+    EXPECT_EQ(schema.Get(one, key), text) << key;
+    schema.Set(all, key, text);
+  }
+  ExpectSameOptions(all, changed);
+  Options back = changed;
+  for (const auto& [key, text] : schema.Values(Options{})) schema.Set(back, key, text);
+  ExpectSameOptions(back, Options{});
+}
+
+TEST(FixedPointKrrOptions, ValidityRulesNameTheFieldAndValue) {
+  struct Case {
+    const char* message;
+    void (*set)(Options&);
+  };
+  const Case cases[] = {
+      {"lambda = -1: must be >= 0", [](Options& o) { o.lambda = -1.0; }},
+      {"gamma = 1: must be in [0, 1)", [](Options& o) { o.gamma = 1.0; }},
+      {"tolerance = 1: must be in (0, 1)", [](Options& o) { o.tolerance = 1.0; }},
+      {"max_iterations = -2: must be >= 0 (0: default)", [](Options& o) { o.max_iterations = -2; }},
+      {"eta = nan: must be finite", [](Options& o) { o.eta = std::nan(""); }},
+      {"kgd_power_iterations = 1: must be >= 2", [](Options& o) { o.kgd_power_iterations = 1; }},
+      {"max_condition = 0.5: must be >= 1", [](Options& o) { o.max_condition = 0.5; }},
+      {"gmres_restart = 0: must be >= 1", [](Options& o) { o.gmres_restart = 0; }},
+      {"sparse_neighbors = -3: must be >= 0", [](Options& o) { o.sparse_neighbors = -3; }},
+      {"landmarks = 0: must be >= 1", [](Options& o) { o.landmarks = 0; }},
+      {"solver = 42: unknown solver", [](Options& o) { o.solver = static_cast<SolverType>(42); }},
+  };
+  for (const Case& c : cases) {
+    Options o;
+    c.set(o);
+    std::string why;
+    EXPECT_FALSE(o.IsValid(&why)) << c.message;
+    EXPECT_EQ(why, c.message);
+  }
+  Options o;
+  EXPECT_THROW(Options::Schema().Set(o, "solver", "cholesky"), Error);
+  EXPECT_THROW(Options::Schema().Set(o, "landmarks", "1.5"), Error);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -157,6 +287,7 @@ TEST(DenseLu, SolvesTheHandAssembledSystemInBothNextActionForms) {
     FixedPointKrr krr(o);
     const SolveReport rep = krr.Fit(data, k);
     ASSERT_TRUE(rep.converged) << rep.BriefReport();
+    ExpectTermination(rep, Termination::kConverged);
     const HandSystem h = AssembleByHand(data, k, form, true);
     const Eigen::VectorXd ref = SolveByHand(h, data, o.lambda, o.gamma);
     // Both are backward-stable LU solves of the same matrix: they agree to cond * 1e-16; the
@@ -186,8 +317,8 @@ TEST(DenseLu, TerminalTransitionsDoNotBootstrap) {
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
   FixedPointKrr a(BaseOptions(SolverType::kDenseLu, 0.02, 0.0));
   FixedPointKrr b(BaseOptions(SolverType::kDenseLu, 0.02, 0.95));
-  a.Fit(data, k);
-  b.Fit(data, k);
+  ExpectTermination(a.Fit(data, k), Termination::kConverged);
+  ExpectTermination(b.Fit(data, k), Termination::kConverged);
   EXPECT_LT(RelativeDifference(b.expansion().coefficients, a.expansion().coefficients), 1e-14);
 }
 
@@ -210,10 +341,11 @@ TEST(FixedPointKrr, GammaZeroReducesToOrdinaryKrr) {
     FixedPointKrr krr(o);
     const SolveReport rep = krr.Fit(data, k);
     ASSERT_TRUE(rep.converged) << rep.BriefReport();
+    ExpectTermination(rep, Termination::kConverged);
     // cond(K + lambda n I) <= 1 + n / (lambda n) = 101 here; a residual of 1e-13 (or an LU
     // solve) is then within ~1e-11 of the exact solution.
     EXPECT_LT(RelativeDifference(krr.expansion().coefficients, ref), 1e-10)
-        << SolverTypeName(s) << ": " << rep.BriefReport();
+        << base::EnumName(s) << ": " << rep.BriefReport();
   }
 }
 
@@ -237,6 +369,7 @@ TEST_P(IterativeSolvers, ReachTheDenseLuSolution) {
   FixedPointKrr lu(BaseOptions(SolverType::kDenseLu));
   const SolveReport lu_rep = lu.Fit(data, k);
   ASSERT_TRUE(lu_rep.converged) << lu_rep.BriefReport();
+  ExpectTermination(lu_rep, Termination::kConverged);
   // The iterative solvers stop at relative residual 1e-12, so their error is at most
   // cond * 1e-12; with cond < 1e4 (asserted) that is 1e-8 at worst.
   ASSERT_LT(lu_rep.condition_estimate, 1e4);
@@ -250,6 +383,8 @@ TEST_P(IterativeSolvers, ReachTheDenseLuSolution) {
       FixedPointKrr krr(o);
       const SolveReport rep = krr.Fit(data, k);
       ASSERT_TRUE(rep.converged) << rep.BriefReport();
+      ExpectTermination(rep, Termination::kConverged);
+      EXPECT_EQ(rep.message.find("(matrix-free)") != std::string::npos, matrix_free) << rep.message;
       EXPECT_LE(rep.relative_residual, 1e-12);
       EXPECT_LT(RelativeDifference(krr.expansion().coefficients, ref), 1e-8) << rep.BriefReport();
       if (s == SolverType::kKernelGd) {
@@ -267,7 +402,8 @@ INSTANTIATE_TEST_SUITE_P(SizesAndBandwidths, IterativeSolvers,
                                            IterativeCase{300, 2.0}));
 
 TEST(MatrixFree, ResultDoesNotDependOnTheThreadCount) {
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(700, 8);  // > one 256-row chunk per block
+  const rkhs::base::Transitions data =
+      rkhs::testing::MakeCartPoleLikeTransitions(700, 8);  // > one 256-row chunk per block
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
   Options o = BaseOptions(SolverType::kGmres);
   o.matrix_free = true;
@@ -279,7 +415,8 @@ TEST(MatrixFree, ResultDoesNotDependOnTheThreadCount) {
   FixedPointKrr three(o);
   three.Fit(data, k);
   omp_set_num_threads(saved);
-  ASSERT_TRUE(one.report().converged);
+  ExpectTermination(one.report(), Termination::kConverged);
+  ExpectTermination(three.report(), Termination::kConverged);
   EXPECT_EQ(one.report().iterations, three.report().iterations);
   // Bitwise: every output entry is computed by one task of fixed extent.
   EXPECT_TRUE(one.expansion().coefficients == three.expansion().coefficients);
@@ -291,12 +428,13 @@ TEST(KernelGd, ConvergesWithTheSampledNextActionForm) {
   Options o = BaseOptions(SolverType::kDenseLu);
   o.next_action = NextActionForm::kSampled;
   FixedPointKrr lu(o);
-  ASSERT_TRUE(lu.Fit(data, k).converged);
+  ExpectTermination(lu.Fit(data, k), Termination::kConverged);
   o.solver = SolverType::kKernelGd;
   o.tolerance = 1e-12;
   FixedPointKrr kgd(o);
   const SolveReport rep = kgd.Fit(data, k);
   ASSERT_TRUE(rep.converged) << rep.BriefReport();
+  ExpectTermination(rep, Termination::kConverged);
   EXPECT_LT(RelativeDifference(kgd.expansion().coefficients, lu.expansion().coefficients), 1e-8);
 }
 
@@ -326,6 +464,7 @@ TEST(Nystrom, WithEveryTrainingPairAsLandmarkEqualsDenseLu) {
     FixedPointKrr ny(o);
     const SolveReport rep = ny.Fit(data, k);
     ASSERT_TRUE(rep.converged) << rep.BriefReport();
+    ExpectTermination(rep, Termination::kConverged);
     EXPECT_EQ(rep.landmarks, data.size());
     // cond(projected) <= 1e6, so its LU solve is accurate to ~1e-10 relative; 1e-8 is safe.
     EXPECT_LT(RelativeDifference(ny.Predict(data.states, data.actions), q_lu), 1e-8);
@@ -347,6 +486,7 @@ TEST(Nystrom, ErrorFallsAsTheNumberOfLandmarksGrows) {
     FixedPointKrr ny(o);
     const SolveReport rep = ny.Fit(data, k);
     ASSERT_TRUE(rep.converged) << rep.BriefReport();
+    ExpectTermination(rep, Termination::kConverged);
     const double err = RelativeDifference(ny.Predict(data.states, data.actions), q_lu);
     SCOPED_TRACE("m = " + std::to_string(m) + ", relative error of Q_hat " + std::to_string(err));
     // A 4x larger span must fit strictly better (seeded k-means++ landmarks; the spans are
@@ -489,6 +629,7 @@ TEST(SparseLu, EqualsDenseLuOnTheSameWendlandSystem) {
     FixedPointKrr sp(o);
     const SolveReport rep = sp.Fit(data, k);
     ASSERT_TRUE(rep.converged) << rep.BriefReport();
+    ExpectTermination(rep, Termination::kConverged);
     // Genuinely sparse, yet more than the diagonal.
     EXPECT_LT(rep.nonzeros, data.size() * data.size() / 4);
     EXPECT_GT(rep.nonzeros, 3 * data.size());
@@ -512,6 +653,7 @@ TEST(SparseLu, ReusesTheSymbolicAnalysisWhenThePatternIsUnchanged) {
   const Eigen::VectorXd beta_first = sp.expansion().coefficients;
   // Same data again: reused, and the same answer.
   const SolveReport again = sp.Fit(data, k);
+  ExpectTermination(again, Termination::kConverged);
   EXPECT_TRUE(again.symbolic_reused);
   EXPECT_NE(again.message.find("symbolic analysis reused"), std::string::npos);
   EXPECT_LT(RelativeDifference(sp.expansion().coefficients, beta_first), 1e-14);
@@ -521,13 +663,14 @@ TEST(SparseLu, ReusesTheSymbolicAnalysisWhenThePatternIsUnchanged) {
   for (Eigen::Index i = 0; i < data.size(); ++i) data.rewards[i] = normal(rng);
   const SolveReport refit = sp.Fit(data, k);
   ASSERT_TRUE(refit.converged);
+  ExpectTermination(refit, Termination::kConverged);
   EXPECT_TRUE(refit.symbolic_reused);
   FixedPointKrr lu(BaseOptions(SolverType::kDenseLu));
   ASSERT_TRUE(lu.Fit(data, k).converged);
   EXPECT_LT(RelativeDifference(sp.expansion().coefficients, lu.expansion().coefficients), 1e-10);
   // Different data: a new pattern, a new analysis.
   const SolveReport other = sp.Fit(rkhs::testing::MakeCartPoleLikeTransitions(250, 14), k);
-  EXPECT_TRUE(other.converged);
+  ExpectTermination(other, Termination::kConverged);
   EXPECT_FALSE(other.symbolic_reused);
 }
 
@@ -541,6 +684,7 @@ TEST(SparseLu, NearestNeighbourSparsificationWithEveryNeighbourEqualsDenseLu) {
   FixedPointKrr sp(o);
   const SolveReport rep = sp.Fit(data, k);
   ASSERT_TRUE(rep.converged) << rep.BriefReport();
+  ExpectTermination(rep, Termination::kConverged);
   EXPECT_LT(RelativeDifference(sp.expansion().coefficients, lu.expansion().coefficients), 1e-10);
 }
 
@@ -584,6 +728,7 @@ TEST(SparseLu, NearestNeighbourSparsificationMatchesBruteForce) {
   FixedPointKrr sp(o);
   const SolveReport rep = sp.Fit(data, k);
   ASSERT_TRUE(rep.converged) << rep.BriefReport();
+  ExpectTermination(rep, Termination::kConverged);
   // Rows keep kn entries of K plus up to 2 kn of C.
   EXPECT_LE(rep.nonzeros, 3 * kn * n);
   EXPECT_LT(RelativeDifference(sp.expansion().coefficients, ref), 1e-10);
@@ -603,7 +748,9 @@ TEST(FixedPointKrrFailure, RejectsNonFiniteEmptyAndMismatchedData) {
     } catch (const Error& e) {
       EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
     }
-    EXPECT_FALSE(krr.report().converged);
+    // A Fit that threw leaves a report that says so, never a usable one.
+    ExpectTermination(krr.report(), Termination::kNumericalFailure);
+    EXPECT_NE(krr.report().message.find("no fit"), std::string::npos) << krr.report().message;
     EXPECT_THROW(krr.Predict(d.states, d.actions), Error);
   };
   const rkhs::base::Transitions good = rkhs::testing::MakeCartPoleLikeTransitions(30, 1);
@@ -659,7 +806,8 @@ TEST(KernelGd, RefusesAStepThatWouldDivergeAndCanPickASafeOne) {
   o.eta = 1.0;
   FixedPointKrr kgd(o);
   const SolveReport rep = kgd.Fit(data, k);
-  EXPECT_FALSE(rep.converged);
+  ExpectTermination(rep, Termination::kRefusedDivergent);
+  EXPECT_EQ(rep.iterations, 0);  // refused before iterating
   EXPECT_GT(rep.spectral_radius, 1.5);
   EXPECT_NE(rep.message.find("refused"), std::string::npos) << rep.message;
   EXPECT_NE(rep.message.find("spectral radius"), std::string::npos) << rep.message;
@@ -671,10 +819,12 @@ TEST(KernelGd, RefusesAStepThatWouldDivergeAndCanPickASafeOne) {
   FixedPointKrr safe(o);
   const SolveReport auto_rep = safe.Fit(data, k);
   ASSERT_TRUE(auto_rep.converged) << auto_rep.BriefReport();
+  ExpectTermination(auto_rep, Termination::kConverged);
+  EXPECT_NE(auto_rep.message.find("kgd_auto_eta"), std::string::npos) << auto_rep.message;
   EXPECT_LT(auto_rep.eta, o.eta);
   EXPECT_LT(auto_rep.spectral_radius, 1.0);
   FixedPointKrr lu(BaseOptions(SolverType::kDenseLu, 0.05));
-  ASSERT_TRUE(lu.Fit(data, k).converged);
+  ExpectTermination(lu.Fit(data, k), Termination::kConverged);
   // Residual 1e-12 and cond < 1e4 (asserted): within 1e-8.
   ASSERT_LT(lu.report().condition_estimate, 1e4);
   EXPECT_LT(RelativeDifference(safe.expansion().coefficients, lu.expansion().coefficients), 1e-8);
@@ -683,36 +833,146 @@ TEST(KernelGd, RefusesAStepThatWouldDivergeAndCanPickASafeOne) {
 TEST(KernelGd, StopsAtTheIterationCapWithANonConvergedReport) {
   const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(100, 32);
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
-  for (const SolverType s : {SolverType::kKernelGd, SolverType::kGmres, SolverType::kBicgstab}) {
-    Options o = BaseOptions(s);
-    o.max_iterations = 4;
-    FixedPointKrr krr(o);
-    const SolveReport rep = krr.Fit(data, k);
-    EXPECT_FALSE(rep.converged) << SolverTypeName(s);
-    EXPECT_NE(rep.message.find("not converged"), std::string::npos) << rep.message;
-    EXPECT_TRUE(std::isfinite(rep.relative_residual));
-    EXPECT_TRUE(krr.expansion().coefficients.allFinite());
-    EXPECT_LE(rep.iterations, 4);
-  }
+  for (const SolverType s : {SolverType::kKernelGd, SolverType::kGmres, SolverType::kBicgstab})
+    for (const bool matrix_free : {false, true}) {
+      Options o = BaseOptions(s);
+      o.max_iterations = 4;
+      o.matrix_free = matrix_free;
+      FixedPointKrr krr(o);
+      const SolveReport rep = krr.Fit(data, k);
+      SCOPED_TRACE(std::string(base::EnumName(s)) + (matrix_free ? " matrix-free" : ""));
+      ExpectTermination(rep, Termination::kMaxIterations);
+      EXPECT_NE(rep.message.find("not converged"), std::string::npos) << rep.message;
+      EXPECT_TRUE(std::isfinite(rep.relative_residual));
+      EXPECT_TRUE(krr.expansion().coefficients.allFinite());
+      EXPECT_LE(rep.iterations, 4);
+    }
 }
 
-TEST(FixedPointKrrFailure, SingularSystemIsReportedNotSolved) {
-  // Duplicated states under the delta kernel make K singular; with lambda = 0 and gamma = 0
-  // the system is K itself.
-  rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(40, 33);
+// Duplicated states under the delta kernel make K singular; with lambda = 0 and gamma = 0 the
+// system is K itself, and the LU's pivots include an exact zero (condition estimate inf).
+rkhs::base::Transitions DuplicatedStates(std::uint64_t seed) {
+  rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(40, seed);
   data.states.bottomRows(20) = data.states.topRows(20);
   data.actions.tail(20) = data.actions.head(20);
+  return data;
+}
+
+TEST(FixedPointKrrFailure, SingularSystemIsRefusedAsIllConditioned) {
+  // Equal rewards on the duplicates (CartPole-like data has r = 1): r is in the range of K, the
+  // solve stays finite, and the infinite condition estimate refuses it.
+  const rkhs::base::Transitions data = DuplicatedStates(33);
+  ASSERT_TRUE(data.rewards.head(20) == data.rewards.tail(20));
   const StateActionKernel k = MakeKernel(KernelType::kDelta, 1.0);
   for (const SolverType s : {SolverType::kDenseLu, SolverType::kNystrom}) {
+    SCOPED_TRACE(base::EnumName(s));
     Options o = BaseOptions(s, 0.0, 0.0);
     o.landmark_selection = LandmarkSelection::kUniform;
     o.landmarks = 40;
     FixedPointKrr krr(o);
     const SolveReport rep = krr.Fit(data, k);
-    EXPECT_FALSE(rep.converged) << rep.BriefReport();
-    EXPECT_TRUE(rep.message.find("singular") != std::string::npos ||
-                rep.message.find("ill-conditioned") != std::string::npos)
-        << rep.message;
+    ExpectTermination(rep, Termination::kRefusedIllConditioned);
+    EXPECT_EQ(rep.condition_estimate, std::numeric_limits<double>::infinity());
+    EXPECT_NE(rep.message.find("ill-conditioned"), std::string::npos) << rep.message;
+    EXPECT_TRUE(krr.expansion().coefficients.allFinite());
+    EXPECT_THROW(krr.Predict(data.states, data.actions), Error);
+  }
+}
+
+TEST(FixedPointKrrFailure, NonFiniteCoefficientsAreANumericalFailureAndReplacedByZero) {
+  // Different rewards on the duplicates: r is outside the range of K and the LU's zero pivot
+  // turns the coefficients non-finite. (nystrom solves the normal equations Phi^T Phi alpha =
+  // Phi^T r, which stay consistent: it is refused as above instead.)
+  rkhs::base::Transitions data = DuplicatedStates(33);
+  data.rewards.tail(20).array() += 1.0;
+  const StateActionKernel k = MakeKernel(KernelType::kDelta, 1.0);
+  FixedPointKrr krr(BaseOptions(SolverType::kDenseLu, 0.0, 0.0));
+  const SolveReport rep = krr.Fit(data, k);
+  ExpectTermination(rep, Termination::kNumericalFailure);
+  EXPECT_NE(rep.message.find("singular"), std::string::npos) << rep.message;
+  EXPECT_NE(rep.message.find("non-finite coefficients replaced by 0"), std::string::npos)
+      << rep.message;
+  EXPECT_TRUE(krr.expansion().coefficients.isZero(0.0));
+  EXPECT_THROW(krr.Predict(data.states, data.actions), Error);
+}
+
+// The same singular system for sparse-lu: a Wendland kernel on duplicated states has two equal
+// rows in K, so UMFPACK's numeric factorization fails.
+TEST(FixedPointKrrFailure, SingularSparseSystemIsANumericalFailure) {
+  const rkhs::base::Transitions data = DuplicatedStates(33);
+  const StateActionKernel k = MakeKernel(KernelType::kWendland, 1.0);
+  FixedPointKrr sp(BaseOptions(SolverType::kSparseLu, 0.0, 0.0));
+  const SolveReport rep = sp.Fit(data, k);
+  ExpectTermination(rep, Termination::kNumericalFailure);
+  EXPECT_NE(rep.message.find("singular"), std::string::npos) << rep.message;
+  EXPECT_TRUE(sp.expansion().coefficients.allFinite());
+  EXPECT_THROW(sp.Predict(data.states, data.actions), Error);
+}
+
+// Every direct solver withholds the coefficients of a system whose condition estimate exceeds
+// max_condition: with max_condition = 1 every system but a multiple of I is refused.
+TEST(FixedPointKrrFailure, DirectSolversRefuseAnIllConditionedSystem) {
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(120, 34);
+  const StateActionKernel wendland = MakeKernel(KernelType::kWendland, 1.2);
+  for (const SolverType s : {SolverType::kDenseLu, SolverType::kSparseLu, SolverType::kNystrom}) {
+    SCOPED_TRACE(base::EnumName(s));
+    Options o = BaseOptions(s);
+    o.landmarks = 60;
+    FixedPointKrr fine(o);
+    const SolveReport ok = fine.Fit(data, wendland);
+    ExpectTermination(ok, Termination::kConverged);
+    ASSERT_GT(ok.condition_estimate, 1.0);
+    o.max_condition = 1.0;
+    FixedPointKrr strict(o);
+    const SolveReport rep = strict.Fit(data, wendland);
+    ExpectTermination(rep, Termination::kRefusedIllConditioned);
+    EXPECT_NE(rep.message.find("ill-conditioned"), std::string::npos) << rep.message;
+    // The same system was solved: the same condition estimate, only the verdict differs.
+    EXPECT_EQ(rep.condition_estimate, ok.condition_estimate);
+    EXPECT_THROW(strict.Predict(data.states, data.actions), Error);
+  }
+}
+
+// A step eta slightly above 2 / mu_max(A) makes I - eta A expand the top eigenvector by
+// |1 - eta mu_max| = 1.1 per step while every other mode contracts. A two-step power
+// iteration from a random start sees mostly the contracting bulk and lets the iteration start;
+// the residual watch then stops it once the top mode has grown past 1e4 ||r||.
+TEST(KernelGd, StopsAnIterationThatDivergesDespiteThePowerEstimate) {
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(150, 35);
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  const double lambda = 0.05, gamma = 0.5;
+  const HandSystem h = AssembleByHand(data, k, NextActionForm::kExpected, true);
+  const Eigen::Index n = data.size();
+  const Eigen::MatrixXd A = h.K + lambda * n * Eigen::MatrixXd::Identity(n, n) - gamma * h.C;
+  const Eigen::VectorXcd mu = Eigen::EigenSolver<Eigen::MatrixXd>(A).eigenvalues();
+  const double mu_max = mu.cwiseAbs().maxCoeff();
+  Options o = BaseOptions(SolverType::kKernelGd, lambda, gamma);
+  o.eta = 2.1 / mu_max;
+  o.kgd_power_iterations = 2;
+  FixedPointKrr kgd(o);
+  const SolveReport rep = kgd.Fit(data, k);
+  ExpectTermination(rep, Termination::kRefusedDivergent);
+  EXPECT_NE(rep.message.find("diverged after"), std::string::npos) << rep.message;
+  EXPECT_GT(rep.iterations, 0);
+  EXPECT_LT(rep.spectral_radius, 1.0);  // the estimate that let it start
+  EXPECT_TRUE(kgd.expansion().coefficients.allFinite());
+  EXPECT_LE(rep.relative_residual, 1.0);  // the best iterate is returned, not the last
+}
+
+// K singular (duplicated states, delta kernel) and r outside its range (the duplicates have
+// different rewards): no beta reaches a small residual, and the Krylov solvers say so.
+TEST(Krylov, ReportsAnInconsistentSingularSystemAsNotConverged) {
+  rkhs::base::Transitions data = DuplicatedStates(36);
+  data.rewards.tail(20) = data.rewards.head(20).array() + 1.0;
+  const StateActionKernel k = MakeKernel(KernelType::kDelta, 1.0);
+  for (const SolverType s : {SolverType::kGmres, SolverType::kBicgstab}) {
+    SCOPED_TRACE(base::EnumName(s));
+    Options o = BaseOptions(s, 0.0, 0.0);
+    o.max_iterations = 400;
+    FixedPointKrr krr(o);
+    const SolveReport rep = krr.Fit(data, k);
+    ExpectTermination(rep, Termination::kNumericalFailure);
+    EXPECT_GT(rep.relative_residual, 0.1);
     EXPECT_TRUE(krr.expansion().coefficients.allFinite());
   }
 }

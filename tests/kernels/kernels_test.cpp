@@ -4,10 +4,14 @@
 
 #include <Eigen/Eigenvalues>
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <numeric>
 #include <random>
+#include <string>
+#include <vector>
 
+#include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/kernels/kernel_expansion.hpp"
 #include "rkhs/kernels/kernels.hpp"
@@ -17,7 +21,8 @@
 namespace rkhs::kernels {
 namespace {
 
-Eigen::MatrixXd RandomPoints(Eigen::Index n, Eigen::Index d, std::uint64_t seed, double scale = 1.0) {
+Eigen::MatrixXd RandomPoints(Eigen::Index n, Eigen::Index d, std::uint64_t seed,
+                             double scale = 1.0) {
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> normal(0.0, scale);
   Eigen::MatrixXd X(n, d);
@@ -45,12 +50,13 @@ TEST(Kernels, EveryKernelGivesAPositiveSemiDefiniteGram) {
       const Eigen::MatrixXd G = k.Gram(X, X);
       // Symmetric to round-off (the GEMM path computes G(i,j) and G(j,i) the same way up to
       // summation order: 1e-14 relative to the diagonal scale).
-      EXPECT_LE((G - G.transpose()).cwiseAbs().maxCoeff(), 1e-13 * G.diagonal().cwiseAbs().maxCoeff())
-          << KernelTypeName(type) << " d=" << d;
+      EXPECT_LE((G - G.transpose()).cwiseAbs().maxCoeff(),
+                1e-13 * G.diagonal().cwiseAbs().maxCoeff())
+          << base::EnumName(type) << " d=" << d;
       Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(0.5 * (G + G.transpose()));
       // Exact PSD; allow round-off n * eps * ||G|| (~120 * 2e-16 * 120 ~ 3e-12).
       EXPECT_GE(eig.eigenvalues().minCoeff(), -1e-11 * eig.eigenvalues().cwiseAbs().maxCoeff())
-          << KernelTypeName(type) << " d=" << d;
+          << base::EnumName(type) << " d=" << d;
     }
   }
 }
@@ -66,13 +72,14 @@ TEST(Kernels, GramMatchesPointwiseEvaluation) {
         worst = std::max(worst, std::abs(G(i, j) - k(X.row(i).transpose(), Y.row(j).transpose())));
     // |x|^2 + |y|^2 - 2 x.y loses ~eps * |x|^2 absolute accuracy in r^2 (|x|^2 ~ 10 here), and
     // the profiles have slope <= 1 in r^2: 1e-12 is ~100 eps * 10.
-    EXPECT_LE(worst, 1e-12) << KernelTypeName(type);
+    EXPECT_LE(worst, 1e-12) << base::EnumName(type);
   }
 }
 
 TEST(Kernels, Matern12EqualsLaplace) {
   const Eigen::MatrixXd X = RandomPoints(50, 3, 3), Y = RandomPoints(40, 3, 4);
-  EXPECT_EQ(Make(KernelType::kMatern12, 0.7).Gram(X, Y), Make(KernelType::kLaplace, 0.7).Gram(X, Y));
+  EXPECT_EQ(Make(KernelType::kMatern12, 0.7).Gram(X, Y),
+            Make(KernelType::kLaplace, 0.7).Gram(X, Y));
   const Eigen::Vector3d x(0.1, -0.2, 0.3), y(1.0, 0.5, -0.5);
   EXPECT_DOUBLE_EQ(Make(KernelType::kLaplace, 0.7)(x, y), std::exp(-(x - y).norm() / 0.7));
 }
@@ -125,8 +132,8 @@ TEST(Kernels, NtkOfDepthOneMatchesItsClosedForm) {
       const double c = xa.dot(ya) / (xa.norm() * ya.norm());
       const double t = std::acos(c);
       const double pi = std::numbers::pi;
-      const double expected = xa.dot(ya) * (pi - t) / pi +
-                              xa.norm() * ya.norm() * (std::sin(t) + (pi - t) * c) / pi;
+      const double expected =
+          xa.dot(ya) * (pi - t) / pi + xa.norm() * ya.norm() * (std::sin(t) + (pi - t) * c) / pi;
       EXPECT_NEAR(G(i, j), expected, 1e-12 * (1 + std::abs(expected)));
     }
 }
@@ -190,9 +197,107 @@ TEST(Kernels, BadParametersNameTheField) {
   p.bandwidths.resize(0);
   p.wendland_smoothness = 3;
   EXPECT_THROW(Kernel{p}, Error);
-  EXPECT_THROW(ParseKernelType("rbf"), Error);
-  EXPECT_EQ(ParseKernelType("matern32"), KernelType::kMatern32);
   EXPECT_TRUE(KernelParams{}.IsValid(nullptr));
+}
+
+TEST(KernelParams, DefaultsAreValid) {
+  std::string why;
+  EXPECT_TRUE(KernelParams{}.IsValid(&why)) << why;
+  EXPECT_TRUE(KernelParams::Schema().Validate(KernelParams{}, &why)) << why;
+  EXPECT_NO_THROW(Kernel{KernelParams{}});
+}
+
+TEST(KernelParams, KernelNamesParseBothWaysAndUnknownNamesListTheKnownOnes) {
+  for (const KernelType type : kAllTypes)
+    EXPECT_EQ(base::ParseEnum<KernelType>(base::EnumName(type), "kernel"), type);
+  EXPECT_EQ(base::ParseEnum<KernelType>("matern32", "kernel"), KernelType::kMatern32);
+  try {
+    base::ParseEnum<KernelType>("rbf", "--kernel");
+    FAIL() << "accepted kernel 'rbf'";
+  } catch (const Error& e) {
+    EXPECT_STREQ(e.what(),
+                 "--kernel = 'rbf': unknown kernel (expected gaussian, laplace, matern12, "
+                 "matern32, matern52, wendland, ntk or delta)");
+  }
+}
+
+// Every field differs from its default, so a field missing from the schema (or read into the
+// wrong member) leaves a difference behind.
+KernelParams EveryFieldChanged() {
+  KernelParams p;
+  p.type = KernelType::kWendland;
+  p.bandwidth = 0.1 + 0.2;  // needs all 17 digits
+  p.bandwidths = Eigen::Vector3d(1.0 / 3.0, 2.5, 1e-7);
+  p.ntk_depth = 3;
+  p.ntk_bias = -0.75;
+  p.wendland_smoothness = 2;
+  return p;
+}
+
+void ExpectSameParams(const KernelParams& a, const KernelParams& b) {
+  EXPECT_EQ(a.type, b.type);
+  EXPECT_EQ(a.bandwidth, b.bandwidth);
+  EXPECT_EQ(a.bandwidths.size(), b.bandwidths.size());
+  if (a.bandwidths.size() == b.bandwidths.size()) {
+    EXPECT_TRUE(a.bandwidths == b.bandwidths);
+  }
+  EXPECT_EQ(a.ntk_depth, b.ntk_depth);
+  EXPECT_EQ(a.ntk_bias, b.ntk_bias);
+  EXPECT_EQ(a.wendland_smoothness, b.wendland_smoothness);
+}
+
+TEST(KernelParams, SchemaPublishesEveryFieldAndRoundTripsThroughText) {
+  const auto& schema = KernelParams::Schema();
+  EXPECT_EQ(schema.Keys(), (std::vector<std::string>{"type", "bandwidth", "bandwidths", "ntk_depth",
+                                                     "ntk_bias", "wendland_smoothness"}));
+  for (const auto& f : schema.Fields()) EXPECT_FALSE(f.description.empty()) << f.key;
+  const KernelParams changed = EveryFieldChanged();
+  std::string why;
+  ASSERT_TRUE(changed.IsValid(&why)) << why;
+  // Each field Set from its own Get, one at a time onto the defaults, then all together.
+  KernelParams all;
+  for (const auto& [key, text] : schema.Values(changed)) {
+    KernelParams one;
+    schema.Set(one, key, text);
+    EXPECT_EQ(schema.Get(one, key), text) << key;
+    schema.Set(all, key, text);
+  }
+  ExpectSameParams(all, changed);
+  // And the defaults read back as the defaults (the empty list included).
+  KernelParams back = changed;
+  for (const auto& [key, text] : schema.Values(KernelParams{})) schema.Set(back, key, text);
+  ExpectSameParams(back, KernelParams{});
+  EXPECT_EQ(schema.Get(KernelParams{}, "bandwidths"), "[]");
+}
+
+TEST(KernelParams, ValidityRulesNameTheFieldAndValue) {
+  struct Case {
+    const char* message;
+    void (*set)(KernelParams&);
+  };
+  const Case cases[] = {
+      {"bandwidth = 0: must be > 0", [](KernelParams& p) { p.bandwidth = 0.0; }},
+      {"bandwidth = nan: must be finite", [](KernelParams& p) { p.bandwidth = std::nan(""); }},
+      {"bandwidths = [1, 0]: entry 1 = 0 must be a finite number > 0",
+       [](KernelParams& p) { p.bandwidths = Eigen::Vector2d(1.0, 0.0); }},
+      {"ntk_depth = 0: must be >= 1", [](KernelParams& p) { p.ntk_depth = 0; }},
+      {"ntk_bias = inf: must be finite",
+       [](KernelParams& p) { p.ntk_bias = std::numeric_limits<double>::infinity(); }},
+      {"wendland_smoothness = 3: must be in [0, 2]",
+       [](KernelParams& p) { p.wendland_smoothness = 3; }},
+      {"type = 99: unknown kernel", [](KernelParams& p) { p.type = static_cast<KernelType>(99); }},
+  };
+  for (const Case& c : cases) {
+    KernelParams p;
+    c.set(p);
+    std::string why;
+    EXPECT_FALSE(p.IsValid(&why)) << c.message;
+    EXPECT_EQ(why, c.message);
+    EXPECT_THROW(Kernel{p}, Error) << c.message;
+  }
+  KernelParams p;
+  EXPECT_THROW(KernelParams::Schema().Set(p, "type", "rbf"), Error);
+  EXPECT_THROW(KernelParams::Schema().Set(p, "bandwidths", "[1, x]"), Error);
 }
 
 TEST(Kernels, DimensionMismatchIsAnError) {
@@ -217,7 +322,8 @@ TEST(StateActionKernel, GramIsTheStateGramTimesTheActionDelta) {
   k.Gram(S, a, T, b, G);
   const Eigen::MatrixXd Gs = ks.Gram(S, T);
   for (Eigen::Index i = 0; i < 40; ++i)
-    for (Eigen::Index j = 0; j < 30; ++j) EXPECT_NEAR(G(i, j), a[i] == b[j] ? Gs(i, j) : 0.0, 1e-15);
+    for (Eigen::Index j = 0; j < 30; ++j)
+      EXPECT_NEAR(G(i, j), a[i] == b[j] ? Gs(i, j) : 0.0, 1e-15);
 
   // Sorted by action (contiguous blocks, assembled in place) gives the same entries.
   std::vector<int> order(40);
@@ -275,8 +381,8 @@ TEST(KernelExpansion, EvaluatesTheSumAndItsRkhsNorm) {
     for (int a = 0; a < 2; ++a) {
       double expected = 0.0;
       for (Eigen::Index j = 0; j < 600; ++j)
-        expected += f.coefficients[j] *
-                    f.kernel(Zq.row(i).transpose(), a, f.centers.row(j).transpose(), f.center_actions[j]);
+        expected += f.coefficients[j] * f.kernel(Zq.row(i).transpose(), a,
+                                                 f.centers.row(j).transpose(), f.center_actions[j]);
       EXPECT_NEAR(F(i, a), expected, 1e-11);
     }
   // ||f||^2 = c^T K c, assembled entry by entry.

@@ -1,4 +1,4 @@
-// rkhs/fixed_point_krr.hpp — policy evaluation by fixed-point kernel ridge regression
+// rkhs/eval/fixed_point_krr.hpp — policy evaluation by fixed-point kernel ridge regression
 // (DESIGN.md section 3; seed 004, "Representer theorem for the Bellman equation").
 //
 // Data: n transitions (s_i, a_i, r_i, s'_i, done_i[, a'_i][, pi(.|s'_i)]), w_i = (s_i, a_i).
@@ -20,6 +20,7 @@
 //              growth rate still tends to rho (Gelfand's formula). Eigenvalues near the unit
 //              circle converge slowly and rho may be underestimated, so the iteration also
 //              stops ("diverged", converged = false) when its residual exceeds 1e4 ||r||.
+//              Both are reported as Termination::kRefusedDivergent.
 //   gmres      restarted GMRES; dense or matrix-free (kernel rows computed on the fly)
 //   bicgstab   BiCGSTAB; dense or matrix-free
 //   sparse-lu  SuiteSparse UMFPACK on the sparse system of a compactly supported (Wendland)
@@ -39,66 +40,57 @@
 // of kernel tiles; the sparse matrix and its factors); nystrom O(n (d + A) + 16 m^2).
 // Results do not depend on the number of OpenMP threads (fixed chunks for every reduction),
 // up to Eigen's dense LU, whose blocking may depend on the thread count (round-off level).
+// Every solve returns a SolveReport (rkhs/eval/solve_report.hpp) whose Termination says how it
+// ended; the code of each solver is in src/eval/solvers/<solver>.cpp.
 #pragma once
 
 #include <Eigen/Dense>
 #include <cstdint>
-#include <limits>
 #include <memory>
 #include <string>
-#include <string_view>
 
+#include "rkhs/base/enum_names.hpp"
+#include "rkhs/base/options.hpp"
+#include "rkhs/base/transitions.hpp"
+#include "rkhs/eval/solve_report.hpp"
 #include "rkhs/kernels/kernel_expansion.hpp"
 #include "rkhs/kernels/state_action_kernel.hpp"
-#include "rkhs/base/transitions.hpp"
 
 namespace rkhs::eval {
 
+/// The next-action form of C (see above).
 enum class NextActionForm { kSampled, kExpected };
+/// The linear solver (see above).
 enum class SolverType { kDenseLu, kKernelGd, kGmres, kBicgstab, kSparseLu, kNystrom };
+/// How nystrom picks its landmarks among the training pairs.
 enum class LandmarkSelection { kUniform, kKMeansPlusPlus };
 
-/// "sampled" | "expected"; throws rkhs::Error naming `field` otherwise.
-NextActionForm ParseNextActionForm(std::string_view name, std::string_view field = "next-action");
-/// "lu" | "kgd" | "gmres" | "bicgstab" | "sparse-lu" | "nystrom".
-SolverType ParseSolverType(std::string_view name, std::string_view field = "solver");
-std::string_view SolverTypeName(SolverType type);
-/// "uniform" | "kmeans++".
-LandmarkSelection ParseLandmarkSelection(std::string_view name,
-                                         std::string_view field = "landmark-selection");
-
-/// What a solve did. `converged` says whether beta is usable; `message` says why not.
-struct SolveReport {
-  std::string solver;
-  int iterations = 0;  ///< iterations (matrix-vector products for Krylov); 0 for direct solvers
-  /// ||r - A beta|| / ||r|| of the system actually solved (the projected m x m one for nystrom).
-  double relative_residual = std::numeric_limits<double>::quiet_NaN();
-  double seconds = 0.0;           ///< wall time of the whole Fit (assembly + solve)
-  double assembly_seconds = 0.0;  ///< of which: kernel/system assembly
-  bool converged = false;
-  std::string message;
-  /// Estimate of the 1-norm condition number of the system (direct solvers), 0 if not estimated.
-  double condition_estimate = 0.0;
-  /// kgd: the estimated spectral radius of its iteration matrix; 0 otherwise.
-  double spectral_radius = 0.0;
-  Eigen::Index nonzeros = 0;  ///< sparse-lu: nonzeros of the system matrix
-  /// kgd: the step eta actually used (after kgd_auto_eta); 0 otherwise.
-  double eta = 0.0;
-  /// nystrom: the number of landmarks m actually used (min(landmarks, n)); 0 otherwise.
-  Eigen::Index landmarks = 0;
-  /// sparse-lu: true if UMFPACK's symbolic analysis of the previous Fit was reused (same n and
-  /// sparsity pattern); the message says so too.
-  bool symbolic_reused = false;
-  /// Kernel evaluations k(x, y) performed (assembly plus, matrix-free, every product); for
-  /// throughput figures.
-  double kernel_evaluations = 0.0;
-
-  /// One line: solver, converged, iterations, residual, time, message.
-  std::string BriefReport() const;
-};
+// The names every parser and printer reads (base::ParseEnum, base::EnumName).
+constexpr auto EnumNamesOf(NextActionForm) {
+  return base::EnumTable<NextActionForm, 2>{
+      "next-action form",
+      {{{NextActionForm::kSampled, "sampled"}, {NextActionForm::kExpected, "expected"}}}};
+}
+constexpr auto EnumNamesOf(SolverType) {
+  return base::EnumTable<SolverType, 6>{"solver",
+                                        {{{SolverType::kDenseLu, "lu"},
+                                          {SolverType::kKernelGd, "kgd"},
+                                          {SolverType::kGmres, "gmres"},
+                                          {SolverType::kBicgstab, "bicgstab"},
+                                          {SolverType::kSparseLu, "sparse-lu"},
+                                          {SolverType::kNystrom, "nystrom"}}}};
+}
+constexpr auto EnumNamesOf(LandmarkSelection) {
+  return base::EnumTable<LandmarkSelection, 2>{
+      "landmark selection",
+      {{{LandmarkSelection::kUniform, "uniform"},
+        {LandmarkSelection::kKMeansPlusPlus, "kmeans++"}}}};
+}
 
 class FixedPointKrr {
  public:
+  /// The solver's settings. Every field is published once by Schema() under the key named in
+  /// its comment ([krr] in configs; `rkhs fit-q` flags are generated from the same list).
   struct Options {
     /// Ridge lambda >= 0; the system is K + lambda n I - gamma C. Default 1e-3: with unit-scale
     /// rewards it keeps cond(system) moderate (DESIGN.md: 1e8 at lambda n = 1e-3).
@@ -107,6 +99,7 @@ class FixedPointKrr {
     double gamma = 0.99;
     /// Next-action form of C. Default expected (lower variance); needs next_action_probs.
     NextActionForm next_action = NextActionForm::kExpected;
+    /// The linear solver. Default lu: the exact reference, fast up to n of a few thousand.
     SolverType solver = SolverType::kDenseLu;
     /// Standardize states (fit on the training states, applied to s, s' and query points).
     bool standardize = false;
@@ -143,10 +136,21 @@ class FixedPointKrr {
     int sparse_neighbors = 0;
     /// nystrom: number of landmarks m >= 1 (capped at n). Default 1000.
     int landmarks = 1000;
+    /// nystrom: how landmarks are drawn. Default kmeans++: spreads them over the data, which
+    /// needs fewer landmarks than uniform sampling for the same error.
     LandmarkSelection landmark_selection = LandmarkSelection::kKMeansPlusPlus;
     /// Seed of the landmark selection and of kgd's power-iteration start vector.
     std::uint64_t seed = 0;
 
+    /// Every field: key, member, one-line description, validity rule. Keys: lambda, gamma,
+    /// next_action, solver, standardize, tolerance, max_iterations, eta, kgd_auto_eta,
+    /// kgd_power_iterations, max_condition, matrix_free, gmres_restart, sparse_neighbors,
+    /// landmarks, landmark_selection, seed (the field names). Command-line aliases: tol,
+    /// max-iter, neighbors (the `rkhs fit-q` flags of INTERFACES.md and before).
+    static const base::OptionSchema<Options>& Schema();
+
+    /// Schema().Validate: true if every field is in range; otherwise false with
+    /// "key = value: must be ..." in *why.
     bool IsValid(std::string* why) const;
   };
 

@@ -1,4 +1,4 @@
-// rkhs/kernels.hpp — positive-definite kernels on R^d (DESIGN.md section 2).
+// rkhs/kernels/kernels.hpp — positive-definite kernels on R^d (DESIGN.md section 2).
 //
 // A Kernel is a small value type: hyper-parameters in KernelParams, k(x, y) by operator(),
 // and Gram blocks G(i, j) = k(x_i, y_j) assembled through one GEMM for the distance kernels
@@ -23,26 +23,47 @@
 
 #include <Eigen/Dense>
 #include <string>
-#include <string_view>
+
+#include "rkhs/base/enum_names.hpp"
+#include "rkhs/base/options.hpp"
 
 namespace rkhs::kernels {
 
-enum class KernelType { kGaussian, kLaplace, kMatern12, kMatern32, kMatern52, kWendland, kNtk, kDelta };
+/// The kernel families listed above.
+enum class KernelType {
+  kGaussian,
+  kLaplace,
+  kMatern12,
+  kMatern32,
+  kMatern52,
+  kWendland,
+  kNtk,
+  kDelta
+};
 
-/// Parses "gaussian", "laplace", "matern12", "matern32", "matern52", "wendland", "ntk", "delta";
-/// throws rkhs::Error naming `field` and the value otherwise.
-KernelType ParseKernelType(std::string_view name, std::string_view field = "kernel");
-/// The name ParseKernelType accepts.
-std::string_view KernelTypeName(KernelType type);
+/// The names every parser and printer reads (base::ParseEnum, base::EnumName).
+constexpr auto EnumNamesOf(KernelType) {
+  return base::EnumTable<KernelType, 8>{"kernel",
+                                        {{{KernelType::kGaussian, "gaussian"},
+                                          {KernelType::kLaplace, "laplace"},
+                                          {KernelType::kMatern12, "matern12"},
+                                          {KernelType::kMatern32, "matern32"},
+                                          {KernelType::kMatern52, "matern52"},
+                                          {KernelType::kWendland, "wendland"},
+                                          {KernelType::kNtk, "ntk"},
+                                          {KernelType::kDelta, "delta"}}}};
+}
 
-/// Hyper-parameters of a Kernel.
+/// Hyper-parameters of a Kernel. Every field is published once by Schema() under its own name
+/// ([kernel] in configs).
 struct KernelParams {
+  /// The kernel family. Default gaussian: smooth, positive definite in every dimension.
   KernelType type = KernelType::kGaussian;
   /// Length scale h > 0 of the distance kernels (and the Wendland support radius); the NTK
   /// divides its inputs by h. Default 1: right for standardized inputs.
   double bandwidth = 1.0;
   /// Per-dimension length scales h_k > 0; when non-empty it replaces `bandwidth` and its size
-  /// must equal the input dimension.
+  /// must equal the input dimension. Default empty: `bandwidth` in every dimension.
   Eigen::VectorXd bandwidths;
   /// NTK: number of hidden ReLU layers L >= 1. Default 1 (one hidden layer).
   int ntk_depth = 1;
@@ -52,7 +73,13 @@ struct KernelParams {
   /// Wendland: smoothness k in {0, 1, 2} (the function is C^{2k}). Default 1 (C^2).
   int wendland_smoothness = 1;
 
-  /// True if every field is in range; otherwise false with the reason in *why.
+  /// Every field: key, member, one-line description, validity rule. Keys: type, bandwidth,
+  /// bandwidths, ntk_depth, ntk_bias, wendland_smoothness (the field names). Command-line
+  /// aliases: kernel (type), bandwidth, bandwidths (the `rkhs fit-q` flags of INTERFACES.md).
+  static const base::OptionSchema<KernelParams>& Schema();
+
+  /// Schema().Validate: true if every field is in range; otherwise false with
+  /// "key = value: must be ..." in *why.
   bool IsValid(std::string* why) const;
 };
 

@@ -1,20 +1,14 @@
+// gmres and bicgstab: restarted GMRES and BiCGSTAB on a LinearOperator (DESIGN.md section 3).
 #include "solvers/krylov.hpp"
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
-#include <random>
-#include <sstream>
+#include <string>
+
+#include "rkhs/base/error.hpp"
 
 namespace rkhs::eval::internal {
 namespace {
-
-std::string Format(double v) {
-  std::ostringstream os;
-  os.precision(3);
-  os << v;
-  return os.str();
-}
 
 // ||b - A x|| / bnorm into r (the residual vector); one product.
 double TrueResidual(const LinearOperator& A, const Eigen::Ref<const Eigen::VectorXd>& b,
@@ -25,101 +19,7 @@ double TrueResidual(const LinearOperator& A, const Eigen::Ref<const Eigen::Vecto
   return r.norm() / bnorm;
 }
 
-// b = 0 has the exact solution x = 0.
-bool HandleZeroRightHandSide(const Eigen::Ref<const Eigen::VectorXd>& b, Eigen::VectorXd& x,
-                             IterativeOutcome& out) {
-  if (b.norm() > 0.0) return false;
-  x.setZero(b.size());
-  out.converged = true;
-  out.relative_residual = 0.0;
-  out.message = "zero right-hand side: x = 0";
-  return true;
-}
-
-double PowerIteration(const LinearOperator& A, double eta, bool shifted, int iterations,
-                      std::uint64_t seed, int* matvecs) {
-  const Eigen::Index n = A.size();
-  std::mt19937_64 rng(seed ^ 0x9e3779b97f4a7c15ULL);
-  std::normal_distribution<double> normal;
-  Eigen::VectorXd x(n), y(n);
-  for (Eigen::Index i = 0; i < n; ++i) x[i] = normal(rng);
-  x.normalize();
-  const int K = std::max(2, iterations);
-  double log_growth = 0.0;
-  int counted = 0;
-  for (int k = 0; k < K; ++k) {
-    A.Apply(x, y);
-    ++*matvecs;
-    if (shifted) y = x - eta * y;
-    const double norm = y.norm();
-    if (!std::isfinite(norm)) return std::numeric_limits<double>::infinity();
-    if (norm == 0.0) return 0.0;  // x is in the null space of B: B is nilpotent on this orbit
-    if (k >= K / 2) {
-      log_growth += std::log(norm);
-      ++counted;
-    }
-    x = y / norm;
-  }
-  return std::exp(log_growth / counted);
-}
-
 }  // namespace
-
-double EstimateSpectralRadius(const LinearOperator& A, double eta, int iterations,
-                              std::uint64_t seed, int* matvecs) {
-  return PowerIteration(A, eta, true, iterations, seed, matvecs);
-}
-
-double EstimateLargestEigenvalueModulus(const LinearOperator& A, int iterations, std::uint64_t seed,
-                                        int* matvecs) {
-  return PowerIteration(A, 0.0, false, iterations, seed, matvecs);
-}
-
-IterativeOutcome Richardson(const LinearOperator& A, const Eigen::Ref<const Eigen::VectorXd>& b,
-                            double eta, const IterativeOptions& options, Eigen::VectorXd& x) {
-  IterativeOutcome out;
-  if (HandleZeroRightHandSide(b, x, out)) return out;
-  const Eigen::Index n = b.size();
-  const double bnorm = b.norm();
-  x.setZero(n);
-  Eigen::VectorXd r = b, best = x, ax(n);
-  double rel = 1.0, best_rel = 1.0;
-  bool diverged = false;
-  for (int t = 0; t < options.max_matvecs; ++t) {
-    x += eta * r;
-    A.Apply(x, ax);
-    ++out.matvecs;
-    ++out.iterations;
-    r = b - ax;
-    rel = r.norm() / bnorm;
-    if (!std::isfinite(rel) || rel > 1e4) {
-      diverged = true;
-      break;
-    }
-    if (rel < best_rel) {
-      best_rel = rel;
-      best = x;
-    }
-    if (rel <= options.tolerance) break;
-  }
-  if (diverged) {
-    x = best;
-    out.relative_residual = best_rel;
-    out.message = "diverged after " + std::to_string(out.iterations) +
-                  " steps (residual grew past 1e4 ||r||): the step eta = " + Format(eta) +
-                  " is too large for this system or the system has eigenvalues with negative "
-                  "real part (increase lambda)";
-    return out;
-  }
-  out.relative_residual = rel;
-  out.converged = rel <= options.tolerance;
-  out.message = out.converged ? "converged: relative residual " + Format(rel) + " <= tolerance " +
-                                    Format(options.tolerance)
-                              : "not converged: relative residual " + Format(rel) + " after " +
-                                    std::to_string(out.iterations) + " steps (tolerance " +
-                                    Format(options.tolerance) + ")";
-  return out;
-}
 
 IterativeOutcome Gmres(const LinearOperator& A, const Eigen::Ref<const Eigen::VectorXd>& b,
                        const IterativeOptions& options, Eigen::VectorXd& x,
@@ -138,6 +38,7 @@ IterativeOutcome Gmres(const LinearOperator& A, const Eigen::Ref<const Eigen::Ve
   double rel = 1.0;
   int stalls = 0;
   std::string why_stopped;
+  Termination stop = Termination::kNumericalFailure;  // why the loop ended, unless converged
   while (true) {
     if (!std::isfinite(rel)) {
       why_stopped = "non-finite residual";
@@ -146,6 +47,7 @@ IterativeOutcome Gmres(const LinearOperator& A, const Eigen::Ref<const Eigen::Ve
     if (rel <= options.tolerance) break;
     if (out.matvecs >= options.max_matvecs) {
       why_stopped = "reached the cap of " + std::to_string(options.max_matvecs) + " products";
+      stop = Termination::kMaxIterations;
       break;
     }
     // One cycle of m Arnoldi steps from the current residual.
@@ -189,6 +91,7 @@ IterativeOutcome Gmres(const LinearOperator& A, const Eigen::Ref<const Eigen::Ve
     }
     if (j == 0) {
       why_stopped = "reached the cap of " + std::to_string(options.max_matvecs) + " products";
+      stop = Termination::kMaxIterations;
       break;
     }
     // Singular Hessenberg diagonal: the least-squares problem has no unique solution.
@@ -215,13 +118,15 @@ IterativeOutcome Gmres(const LinearOperator& A, const Eigen::Ref<const Eigen::Ve
     x.setZero(n);
     rel = 1.0;
     why_stopped = "non-finite iterate (reset to 0)";
+    stop = Termination::kNumericalFailure;
   }
   out.relative_residual = rel;
   out.converged = rel <= options.tolerance;
-  out.message = out.converged ? "converged: relative residual " + Format(rel) + " <= tolerance " +
-                                    Format(options.tolerance)
+  out.termination = out.converged ? Termination::kConverged : stop;
+  out.message = out.converged ? "converged: relative residual " + Sci(rel) + " <= tolerance " +
+                                    Sci(options.tolerance)
                               : "not converged (" + why_stopped + "): relative residual " +
-                                    Format(rel) + ", tolerance " + Format(options.tolerance);
+                                    Sci(rel) + ", tolerance " + Sci(options.tolerance);
   return out;
 }
 
@@ -239,6 +144,7 @@ IterativeOutcome Bicgstab(const LinearOperator& A, const Eigen::Ref<const Eigen:
   bool fresh = true;  // p and v are reset (start or restart)
   int restarts = 0;
   std::string why_stopped;
+  Termination stop = Termination::kNumericalFailure;  // why the loop ended, unless converged
   auto restart = [&] {
     rhat = r;
     p.setZero();
@@ -271,6 +177,7 @@ IterativeOutcome Bicgstab(const LinearOperator& A, const Eigen::Ref<const Eigen:
     }
     if (out.matvecs + 3 > options.max_matvecs) {  // one step, and the final residual check
       why_stopped = "reached the cap of " + std::to_string(options.max_matvecs) + " products";
+      stop = Termination::kMaxIterations;
       break;
     }
     if (restarts > 50) {
@@ -329,15 +236,35 @@ IterativeOutcome Bicgstab(const LinearOperator& A, const Eigen::Ref<const Eigen:
     if (!std::isfinite(rel)) {
       x.setZero(n);
       rel = 1.0;
+      stop = Termination::kNumericalFailure;
     }
   }
   out.relative_residual = rel;
   out.converged = rel <= options.tolerance;
-  out.message = out.converged ? "converged: relative residual " + Format(rel) + " <= tolerance " +
-                                    Format(options.tolerance)
+  out.termination = out.converged ? Termination::kConverged : stop;
+  out.message = out.converged ? "converged: relative residual " + Sci(rel) + " <= tolerance " +
+                                    Sci(options.tolerance)
                               : "not converged (" + why_stopped + "): relative residual " +
-                                    Format(rel) + ", tolerance " + Format(options.tolerance);
+                                    Sci(rel) + ", tolerance " + Sci(options.tolerance);
   return out;
+}
+
+void SolveKrylov(const LinearOperator& A, const Eigen::VectorXd& rewards,
+                 const FixedPointKrr::Options& o, Eigen::MatrixXd& basis, Eigen::VectorXd& beta,
+                 SolveReport& rep) {
+  IterativeOptions it;
+  it.tolerance = o.tolerance;
+  it.restart = o.gmres_restart;
+  it.max_matvecs = o.max_iterations > 0 ? o.max_iterations : 1000;
+  RKHS_CHECK(o.solver == SolverType::kGmres || o.solver == SolverType::kBicgstab,
+             "SolveKrylov needs solver = gmres or bicgstab");
+  const IterativeOutcome out = o.solver == SolverType::kGmres ? Gmres(A, rewards, it, beta, basis)
+                                                              : Bicgstab(A, rewards, it, beta);
+  rep.iterations = out.matvecs;
+  rep.kernel_evaluations += A.KernelEvaluationsPerApply() * out.matvecs;
+  rep.relative_residual = out.relative_residual;
+  rep.SetTermination(out.termination);
+  rep.message = out.message + (o.matrix_free ? " (matrix-free)" : "");
 }
 
 }  // namespace rkhs::eval::internal

@@ -1,10 +1,14 @@
+// nystrom: landmark selection, the projected (kernel-LSTD) system and its solve.
 #include "solvers/nystrom.hpp"
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
+#include <string>
 
 #include "rkhs/base/error.hpp"
+#include "solvers/solver_common.hpp"
 
 namespace rkhs::eval::internal {
 namespace {
@@ -277,6 +281,25 @@ void AssembleNystromSystem(const KrrProblem& p, const kernels::Kernel& kernel,
     total_evaluations += static_cast<double>(mb * mb);
   }
   if (evaluations) *evaluations += total_evaluations;
+}
+
+void SolveNystrom(const Eigen::MatrixXd& M, const Eigen::VectorXd& rhs,
+                  const FixedPointKrr::Options& o, Eigen::VectorXd& alpha, SolveReport& rep) {
+  const Eigen::Index m = M.rows();
+  Eigen::PartialPivLU<Eigen::MatrixXd> lu(M);
+  const double rcond = lu.rcond();
+  rep.condition_estimate = rcond > 0.0 ? 1.0 / rcond : std::numeric_limits<double>::infinity();
+  alpha = lu.solve(rhs);
+  const double rnorm = rhs.norm();
+  rep.relative_residual = rnorm > 0.0 ? (rhs - M * alpha).norm() / rnorm : alpha.norm();
+  JudgeDirectSolve(alpha, o.max_condition, rep);
+  rep.message += " (projected " + std::to_string(m) + " x " + std::to_string(m) +
+                 " system, landmarks by " + std::string(base::EnumName(o.landmark_selection)) +
+                 " sampling, seed " + std::to_string(o.seed) + ")";
+  if (!alpha.allFinite()) {
+    alpha.setZero();
+    rep.message += "; non-finite coefficients replaced by 0";
+  }
 }
 
 }  // namespace rkhs::eval::internal

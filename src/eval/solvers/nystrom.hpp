@@ -36,4 +36,12 @@ void AssembleNystromSystem(const KrrProblem& problem, const kernels::Kernel& sta
                            double gamma, Eigen::MatrixXd& M, Eigen::VectorXd& rhs,
                            double* evaluations);
 
+/// The nystrom solver of FixedPointKrr::Fit on the assembled m x m system M alpha = rhs: a
+/// partial-pivot LU, its condition estimate and JudgeDirectSolve (kConverged,
+/// kRefusedIllConditioned or kNumericalFailure); non-finite coefficients are replaced by 0.
+/// Fills alpha and the report's residual (of the projected system), termination, message and
+/// condition estimate.
+void SolveNystrom(const Eigen::MatrixXd& M, const Eigen::VectorXd& rhs,
+                  const FixedPointKrr::Options& options, Eigen::VectorXd& alpha, SolveReport& rep);
+
 }  // namespace rkhs::eval::internal

@@ -1,12 +1,15 @@
+// sparse-lu: neighbour search, sparse assembly of the fixed-point system, UMFPACK solve.
 #include "solvers/sparse_lu.hpp"
 
 #include <algorithm>
 #include <climits>
 #include <cmath>
+#include <limits>
 #include <numeric>
 #include <string>
 
 #include "rkhs/base/error.hpp"
+#include "solvers/solver_common.hpp"
 
 namespace rkhs::eval::internal {
 namespace {
@@ -367,6 +370,55 @@ double EstimateConditionNumber1(const Eigen::SparseMatrix<double>& A, const UmfP
   y = lu.solve(x);
   estimate = std::max(estimate, 2.0 * y.lpNorm<1>() / (3.0 * static_cast<double>(n)));
   return norm_a * estimate;
+}
+
+void SolveSparseLu(Eigen::SparseMatrix<double>& A, const Eigen::VectorXd& rewards,
+                   const FixedPointKrr::Options& o, Eigen::SparseMatrix<double>& stored,
+                   std::unique_ptr<UmfPackLu>& umfpack, Eigen::VectorXd& beta, SolveReport& rep) {
+  const Eigen::Index n = A.rows();
+  rep.nonzeros = A.nonZeros();
+  // The symbolic analysis is reused when the pattern equals the previous system's.
+  const bool same_pattern =
+      umfpack && stored.rows() == A.rows() && stored.nonZeros() == A.nonZeros() &&
+      std::equal(A.outerIndexPtr(), A.outerIndexPtr() + A.outerSize() + 1,
+                 stored.outerIndexPtr()) &&
+      std::equal(A.innerIndexPtr(), A.innerIndexPtr() + A.nonZeros(), stored.innerIndexPtr());
+  stored.swap(A);
+  if (!same_pattern) {
+    umfpack = std::make_unique<UmfPackLu>();
+    umfpack->analyzePattern(stored);
+    if (umfpack->info() != Eigen::Success) {
+      umfpack.reset();
+      beta = Eigen::VectorXd::Zero(n);
+      rep.SetTermination(Termination::kNumericalFailure);
+      rep.message = "UMFPACK symbolic analysis failed";
+      return;
+    }
+  }
+  rep.symbolic_reused = same_pattern;
+  umfpack->factorize(stored);
+  const std::string symbolic =
+      same_pattern ? "symbolic analysis reused" : "symbolic analysis computed";
+  if (umfpack->info() != Eigen::Success) {
+    beta = Eigen::VectorXd::Zero(n);
+    rep.SetTermination(Termination::kNumericalFailure);
+    rep.condition_estimate = std::numeric_limits<double>::infinity();
+    rep.message = "singular system: UMFPACK's numeric factorization failed (status " +
+                  std::to_string(umfpack->umfpackFactorizeReturncode()) + "); increase lambda (" +
+                  symbolic + ")";
+    return;
+  }
+  beta = umfpack->solve(rewards);
+  rep.condition_estimate = EstimateConditionNumber1(stored, *umfpack);
+  const double bnorm = rewards.norm();
+  rep.relative_residual = bnorm > 0.0 ? (rewards - stored * beta).norm() / bnorm : beta.norm();
+  JudgeDirectSolve(beta, o.max_condition, rep);
+  rep.message +=
+      ", " + std::to_string(rep.nonzeros) + " non-zeros (" +
+      Sci(static_cast<double>(rep.nonzeros) / static_cast<double>(n)) + " per row), " + symbolic +
+      (o.sparse_neighbors > 0
+           ? ", k-nearest-neighbour sparsified (k = " + std::to_string(o.sparse_neighbors) + ")"
+           : "");
 }
 
 }  // namespace rkhs::eval::internal

@@ -6,10 +6,12 @@
 
 #include <Eigen/SparseCore>
 #include <Eigen/UmfPackSupport>
+#include <memory>
 #include <utility>
 #include <vector>
 
 #include "problem.hpp"
+#include "rkhs/eval/fixed_point_krr.hpp"
 #include "rkhs/kernels/kernels.hpp"
 
 namespace rkhs::eval::internal {
@@ -75,5 +77,15 @@ class UmfPackLu : public Eigen::UmfPackLU<Eigen::SparseMatrix<double>> {
 /// Hager-Higham estimate (LAPACK dlacon) of the 1-norm condition number ||A||_1 ||A^{-1}||_1
 /// from a factorization: at most 5 pairs of solves plus one.
 double EstimateConditionNumber1(const Eigen::SparseMatrix<double>& A, const UmfPackLu& lu);
+
+/// The sparse-lu solver of FixedPointKrr::Fit on the assembled system A (moved into `stored`,
+/// which UMFPACK's factors refer to): the symbolic analysis in `umfpack` is reused when A has
+/// the pattern of the previous `stored`, else recomputed; then the numeric factorization
+/// (kNumericalFailure if it fails: a singular system), the solve, the 1-norm condition estimate
+/// and JudgeDirectSolve. Fills beta (sorted order) and the report's residual, termination,
+/// message, condition estimate, non-zeros and symbolic_reused.
+void SolveSparseLu(Eigen::SparseMatrix<double>& A, const Eigen::VectorXd& rewards,
+                   const FixedPointKrr::Options& options, Eigen::SparseMatrix<double>& stored,
+                   std::unique_ptr<UmfPackLu>& umfpack, Eigen::VectorXd& beta, SolveReport& rep);
 
 }  // namespace rkhs::eval::internal
