@@ -12,6 +12,7 @@
 #include "rkhs/rl/time_limit.hpp"
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/options.hpp"
 #include "rkhs/policy/rkhs_ppo.hpp"
 #include "rkhs/policy/training_callbacks.hpp"
 
@@ -20,26 +21,6 @@ namespace fs = std::filesystem;
 namespace {
 
 using policy::RkhsPpo;
-
-// TOML path of each RkhsPpo::Options key (Options::Keys()): grouped in sections a user reads
-// ([schedule], [samples], [kernel], [krr], [policy], [eval], [training]); `schedule.c` is the c
-// of Delta_k = c k^-p, so a sweep over schedule.power is recorded as params.schedule_power.
-std::string TomlPathOfOptionKey(const std::string& key) {
-  static const std::map<std::string, std::string> renamed = {
-      {"seed", "experiment.seed"},
-      {"kernel", "kernel.type"},
-      {"solver", "krr.solver"},
-      {"lambda", "krr.lambda"},
-      {"gamma", "krr.gamma"},
-      {"next_action", "krr.next_action"},
-      {"step.scale", "schedule.c"},
-  };
-  if (auto it = renamed.find(key); it != renamed.end()) return it->second;
-  if (key.rfind("step.", 0) == 0) return "schedule." + key.substr(5);
-  if (key.rfind("solver.", 0) == 0) return "krr." + key.substr(7);
-  if (key.find('.') == std::string::npos) return "training." + key;
-  return key;  // samples.*, kernel.*, policy.*, eval.*
-}
 
 // Environment keys: [env] name, and the EnvOptions fields.
 const std::vector<std::string>& EnvKeys() {
@@ -51,6 +32,16 @@ const std::vector<std::string>& EnvKeys() {
 }
 
 std::string NodeText(const std::string& path, const toml::node& node) {
+  if (auto a = node.as_array()) {
+    // A list of numbers, in the schema's text form "[a, b, ...]".
+    std::string out = "[";
+    for (std::size_t i = 0; i < a->size(); ++i) {
+      const toml::node& e = *a->get(i);
+      if (!e.is_number()) throw Error("config key '" + path + "': expected a list of numbers");
+      out += (i ? ", " : "") + NodeText(path, e);
+    }
+    return out + "]";
+  }
   if (auto v = node.as_string()) return v->get();
   if (auto v = node.as_integer()) return std::to_string(v->get());
   if (auto v = node.as_boolean()) return v->get() ? "true" : "false";
@@ -103,8 +94,7 @@ struct ResolvedRun {
 
 ResolvedRun Resolve(const toml::table& config) {
   ResolvedRun run;
-  std::map<std::string, std::string> path_to_key;
-  for (const std::string& key : RkhsPpo::Options::Keys()) path_to_key[TomlPathOfOptionKey(key)] = key;
+  const base::OptionSchema<RkhsPpo::Options>& schema = RkhsPpo::Options::Schema();
 
   std::vector<std::pair<std::string, const toml::node*>> leaves;
   Flatten(config, "", leaves);
@@ -166,15 +156,15 @@ ResolvedRun Resolve(const toml::table& config) {
       }
       continue;
     }
-    auto it = path_to_key.find(path);
-    if (it == path_to_key.end()) {
+    if (!schema.Has(path)) {
       throw Error("config key '" + path + "': unknown key (`rkhs run --print-defaults` lists "
                   "every key with its default)");
     }
+    // The schema's message names the key and value: "KEY = 'TEXT': not a number".
     try {
-      run.ppo.Set(it->second, NodeText(path, *node));
+      schema.Set(run.ppo, path, NodeText(path, *node));
     } catch (const Error& e) {
-      throw Error("config key '" + path + "': " + e.what());
+      throw Error("config key " + std::string(e.what()));
     }
   }
   if (!have_name) throw Error("config: missing [experiment] name");
@@ -189,13 +179,13 @@ ResolvedRun Resolve(const toml::table& config) {
     throw Error(std::string("config [env]: ") + e.what());
   }
   if (!run.ppo.IsValid(&why)) {
-    // IsValid names the option (step.scale); the user wrote the TOML key (schedule.c).
+    // IsValid names the config key ("schedule.c = -1: must be > 0"); quote it.
     std::string best;
-    for (const std::string& key : RkhsPpo::Options::Keys())
+    for (const std::string& key : schema.Keys())
       if (why.rfind(key, 0) == 0 && key.size() > best.size() &&
           (why.size() == key.size() || why[key.size()] == ' ' || why[key.size()] == ':'))
         best = key;
-    if (!best.empty()) why = "config key '" + TomlPathOfOptionKey(best) + "'" + why.substr(best.size());
+    if (!best.empty()) why = "config key '" + best + "'" + why.substr(best.size());
     throw Error("config: " + why);
   }
 
@@ -218,7 +208,7 @@ ResolvedRun Resolve(const toml::table& config) {
     env.insert("torque_noise_max", run.env.torque_noise_max);
   if (!run.env.float32_observations) env.insert("float32_observations", false);
   run.toml.insert("env", env);
-  for (const auto& [key, text] : run.ppo.ToKeyValues()) InsertTyped(run.toml, TomlPathOfOptionKey(key), text);
+  for (const auto& [key, text] : schema.Values(run.ppo)) InsertTyped(run.toml, key, text);
   return run;
 }
 
@@ -336,15 +326,42 @@ ExperimentDriver PpoExperimentDriver() {
 }
 
 std::string PpoDefaultConfig() {
-  toml::table t;
-  t.insert("experiment", toml::table{{"kind", "ppo"}, {"name", "my_experiment"}});
-  t.insert("env", toml::table{{"name", "cartpole"}, {"backend", "analytic"}, {"max_episode_steps", -1}});
-  const RkhsPpo::Options defaults;
-  for (const auto& [key, text] : defaults.ToKeyValues()) InsertTyped(t, TomlPathOfOptionKey(key), text);
+  // Every key with its one-line description (and its choices) as a comment above it:
+  // [experiment], [env], then the schema's sections in schema order.
+  const auto fields = RkhsPpo::Options::Schema().Fields();
+  std::vector<std::string> sections = {"experiment"};
+  std::map<std::string, std::vector<base::FieldInfo>> by_section;
+  by_section["experiment"] = {
+      {.key = "experiment.kind", .description = "the experiment kind", .default_text = "ppo"},
+      {.key = "experiment.name",
+       .description = "results/<name>/ holds the runs",
+       .default_text = "my_experiment"}};
+  sections.push_back("env");
+  by_section["env"] = {
+      {.key = "env.name", .description = "environment (`rkhs env info` lists them)",
+       .default_text = "cartpole"},
+      {.key = "env.backend", .description = "analytic or box2d", .default_text = "analytic"},
+      {.key = "env.max_episode_steps",
+       .description = "time limit: -1 the environment's default, 0 none",
+       .default_text = "-1"}};
+  for (const base::FieldInfo& f : fields) {
+    const std::string section = f.key.substr(0, f.key.find('.'));
+    if (!by_section.count(section)) sections.push_back(section);
+    by_section[section].push_back(f);
+  }
   std::ostringstream os;
-  os << "# Every key of an RKHS-PPO config at its default (see include/rkhs/rkhs_ppo.hpp for the\n"
-        "# meaning of each). A [sweep] table maps keys to lists, e.g. \"schedule.power\" = [0.2, 0.5].\n"
-     << FormatToml(t);
+  os << "# Every key of an RKHS-PPO config at its default, with its meaning. A [sweep] table maps\n"
+        "# keys to lists, e.g. \"schedule.power\" = [0.2, 0.5].\n";
+  for (const std::string& section : sections) {
+    os << "\n[" << section << "]\n";
+    for (const base::FieldInfo& f : by_section[section]) {
+      toml::table one;
+      InsertTyped(one, f.key.substr(section.size() + 1), f.default_text);
+      os << "# " << f.description;
+      if (!f.choices.empty()) os << " (" << base::JoinAlternatives(f.choices) << ")";
+      os << "\n" << FormatToml(one);
+    }
+  }
   return os.str();
 }
 

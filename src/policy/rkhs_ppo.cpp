@@ -30,141 +30,7 @@ double SecondsSince(Clock::time_point t) {
 using base::Stream;
 using base::StreamSeed;
 
-// ---- text values for Options::Set ----
-std::string Quote(std::string_view key, std::string_view value) {
-  return "option '" + std::string(key) + "' = '" + std::string(value) + "'";
-}
-
-template <typename Int>
-Int ParseInteger(std::string_view key, std::string_view v) {
-  Int x{};
-  const auto [ptr, ec] = std::from_chars(v.data(), v.data() + v.size(), x);
-  if (ec != std::errc() || ptr != v.data() + v.size())
-    throw Error(Quote(key, v) + ": not an integer in range");
-  return x;
-}
-
-double ParseReal(std::string_view key, std::string_view v) {
-  const std::string s(v);
-  if (s == "nan" || s == "NaN") return kNaN;
-  char* end = nullptr;
-  const double x = std::strtod(s.c_str(), &end);
-  if (s.empty() || end != s.c_str() + s.size()) throw Error(Quote(key, v) + ": not a number");
-  return x;
-}
-
-bool ParseBool(std::string_view key, std::string_view v) {
-  if (v == "true" || v == "1") return true;
-  if (v == "false" || v == "0") return false;
-  throw Error(Quote(key, v) + ": expected true or false");
-}
-
-std::string FormatReal(double x) {
-  if (std::isnan(x)) return "nan";
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.17g", x);
-  return buf;
-}
-
-std::string_view NextActionName(eval::NextActionForm f) {
-  return f == eval::NextActionForm::kSampled ? "sampled" : "expected";
-}
-
-// One named field: how to set it from text and how to print it.
-struct Field {
-  std::string key;
-  std::function<void(RkhsPpo::Options&, std::string_view)> set;
-  std::function<std::string(const RkhsPpo::Options&)> get;
-};
-
-const std::vector<Field>& Fields() {
-  using O = RkhsPpo::Options;
-  static const std::vector<Field> fields = [] {
-    std::vector<Field> f;
-    auto integer = [&f](std::string key, auto member) {
-      f.push_back({key,
-                   [key, member](O& o, std::string_view v) {
-                     auto& ref = member(o);
-                     ref = ParseInteger<std::remove_reference_t<decltype(ref)>>(key, v);
-                   },
-                   [member](const O& o) { return std::to_string(member(const_cast<O&>(o))); }});
-    };
-    auto real = [&f](std::string key, auto member) {
-      f.push_back({key, [key, member](O& o, std::string_view v) { member(o) = ParseReal(key, v); },
-                   [member](const O& o) { return FormatReal(member(const_cast<O&>(o))); }});
-    };
-    auto boolean = [&f](std::string key, auto member) {
-      f.push_back({key, [key, member](O& o, std::string_view v) { member(o) = ParseBool(key, v); },
-                   [member](const O& o) {
-                     return std::string(member(const_cast<O&>(o)) ? "true" : "false");
-                   }});
-    };
-    integer("max_iterations", [](O& o) -> int& { return o.max_iterations; });
-    integer("max_env_steps", [](O& o) -> std::int64_t& { return o.max_env_steps; });
-    integer("seed", [](O& o) -> std::uint64_t& { return o.seed; });
-    f.push_back({"step.rule", [](O& o, std::string_view v) { o.step.rule = base::ParseEnum<StepRule>(v, "step.rule"); },
-                 [](const O& o) { return std::string(base::EnumName(o.step.rule)); }});
-    real("step.scale", [](O& o) -> double& { return o.step.scale; });
-    real("step.power", [](O& o) -> double& { return o.step.power; });
-    real("step.kl_target", [](O& o) -> double& { return o.step.kl_target; });
-    real("step.max_step", [](O& o) -> double& { return o.step.max_step; });
-    real("step.kl_rtol", [](O& o) -> double& { return o.step.kl_rtol; });
-    f.push_back({"samples.rule",
-                 [](O& o, std::string_view v) { o.samples.rule = base::ParseEnum<SampleRule>(v, "samples.rule"); },
-                 [](const O& o) { return std::string(base::EnumName(o.samples.rule)); }});
-    integer("samples.initial", [](O& o) -> int& { return o.samples.initial; });
-    real("samples.power", [](O& o) -> double& { return o.samples.power; });
-    integer("samples.max_samples", [](O& o) -> int& { return o.samples.max_samples; });
-    f.push_back({"kernel",
-                 [](O& o, std::string_view v) {
-                   o.kernel.type = base::ParseEnum<kernels::KernelType>(v, "kernel");
-                 },
-                 [](const O& o) { return std::string(base::EnumName(o.kernel.type)); }});
-    real("kernel.bandwidth", [](O& o) -> double& { return o.kernel.bandwidth; });
-    integer("kernel.ntk_depth", [](O& o) -> int& { return o.kernel.ntk_depth; });
-    real("kernel.ntk_bias", [](O& o) -> double& { return o.kernel.ntk_bias; });
-    integer("kernel.wendland_smoothness",
-            [](O& o) -> int& { return o.kernel.wendland_smoothness; });
-    real("lambda", [](O& o) -> double& { return o.krr.lambda; });
-    real("gamma", [](O& o) -> double& { return o.krr.gamma; });
-    f.push_back({"next_action",
-                 [](O& o, std::string_view v) {
-                   o.krr.next_action = base::ParseEnum<eval::NextActionForm>(v, "next_action");
-                 },
-                 [](const O& o) { return std::string(NextActionName(o.krr.next_action)); }});
-    f.push_back({"solver",
-                 [](O& o, std::string_view v) {
-                   o.krr.solver = base::ParseEnum<eval::SolverType>(v, "solver");
-                 },
-                 [](const O& o) { return std::string(base::EnumName(o.krr.solver)); }});
-    real("solver.tolerance", [](O& o) -> double& { return o.krr.tolerance; });
-    integer("solver.max_iterations", [](O& o) -> int& { return o.krr.max_iterations; });
-    real("solver.eta", [](O& o) -> double& { return o.krr.eta; });
-    boolean("solver.kgd_auto_eta", [](O& o) -> bool& { return o.krr.kgd_auto_eta; });
-    boolean("solver.matrix_free", [](O& o) -> bool& { return o.krr.matrix_free; });
-    integer("solver.landmarks", [](O& o) -> int& { return o.krr.landmarks; });
-    real("solver.max_condition", [](O& o) -> double& { return o.krr.max_condition; });
-    f.push_back({"standardize",
-                 [](O& o, std::string_view v) { o.standardize = base::ParseEnum<Standardization>(v, "standardize"); },
-                 [](const O& o) { return std::string(base::EnumName(o.standardize)); }});
-    boolean("stop_on_solver_failure", [](O& o) -> bool& { return o.stop_on_solver_failure; });
-    f.push_back(
-        {"policy.representation",
-         [](O& o, std::string_view v) { o.policy.representation = base::ParseEnum<Representation>(v, "policy.representation"); },
-         [](const O& o) { return std::string(base::EnumName(o.policy.representation)); }});
-    real("policy.prune_tolerance", [](O& o) -> double& { return o.policy.prune_tolerance; });
-    real("policy.dictionary_ridge", [](O& o) -> double& { return o.policy.dictionary_ridge; });
-    integer("policy.dictionary_size", [](O& o) -> int& { return o.dictionary_size; });
-    boolean("continue_episodes", [](O& o) -> bool& { return o.continue_episodes; });
-    integer("eval.every", [](O& o) -> int& { return o.eval_every; });
-    integer("eval.episodes", [](O& o) -> int& { return o.eval_episodes; });
-    boolean("eval.greedy", [](O& o) -> bool& { return o.eval_greedy; });
-    integer("eval.max_episode_steps", [](O& o) -> int& { return o.eval_max_episode_steps; });
-    real("return_threshold", [](O& o) -> double& { return o.return_threshold; });
-    return f;
-  }();
-  return fields;
-}
+using base::FormatReal;
 
 // The mean entropy of softmax(logits) over rows.
 double MeanEntropy(const Eigen::MatrixXd& logits) {
@@ -221,55 +87,46 @@ eval::FixedPointKrr::Options RkhsPpo::Options::DefaultKrrOptions() {
   return o;
 }
 
-bool RkhsPpo::Options::IsValid(std::string* why) const {
-  auto fail = [&](const std::string& message) {
-    if (why) *why = message;
-    return false;
-  };
-  std::string inner;
-  if (max_iterations < 1)
-    return fail(FieldValue("max_iterations", max_iterations) + ": must be >= 1");
-  if (max_env_steps < 0)
-    return fail(FieldValue("max_env_steps", max_env_steps) + ": must be >= 0 (0 = no limit)");
-  if (!step.IsValid(&inner)) return fail(inner);
-  if (!samples.IsValid(&inner)) return fail(inner);
-  if (!kernel.IsValid(&inner)) return fail("kernel." + inner);
-  if (!krr.IsValid(&inner)) return fail(inner);
-  if (!policy.IsValid(&inner)) return fail(inner);
-  if (dictionary_size < 1)
-    return fail(FieldValue("policy.dictionary_size", dictionary_size) + ": must be >= 1");
-  if (eval_every < 0)
-    return fail(FieldValue("eval.every", eval_every) + ": must be >= 0 (0 = never)");
-  if (eval_episodes < 1) return fail(FieldValue("eval.episodes", eval_episodes) + ": must be >= 1");
-  if (eval_max_episode_steps < 1)
-    return fail(FieldValue("eval.max_episode_steps", eval_max_episode_steps) + ": must be >= 1");
-  if (std::isinf(return_threshold))
-    return fail(FieldValue("return_threshold", return_threshold) + ": must be finite or nan");
-  return true;
+const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
+  using O = RkhsPpo::Options;
+  static const auto schema =
+      base::OptionSchema<O>()
+          .Add("experiment.seed", &O::seed, "seed of every random stream of the run")
+          .Add("training.max_iterations", &O::max_iterations, "iterations K",
+               base::AtLeast(1))
+          .Add("training.max_env_steps", &O::max_env_steps,
+               "stop after this many transitions (the last batch is cut); 0 = no limit",
+               base::AtLeast(std::int64_t{0}))
+          .Nest("schedule", &O::step, StepSchedule::Options::Schema())
+          .Nest("samples", &O::samples, SampleSchedule::Options::Schema())
+          .Nest("kernel", &O::kernel, kernels::KernelParams::Schema())
+          .Nest("krr", &O::krr, eval::FixedPointKrr::Options::Schema(), {"standardize", "seed"})
+          .Add("training.standardize", &O::standardize,
+               "state standardization of Q_hat (first-batch: fitted once, then frozen)")
+          .Add("training.stop_on_solver_failure", &O::stop_on_solver_failure,
+               "a Q solve that fails ends training (true) or is skipped with Delta_k = 0")
+          .Nest("policy", &O::policy, SoftmaxPolicy::Options::Schema())
+          .Add("policy.dictionary_size", &O::dictionary_size,
+               "dictionary: states drawn from the first batch", base::AtLeast(1))
+          .Add("training.continue_episodes", &O::continue_episodes,
+               "episodes continue across iterations (false: each iteration starts afresh)")
+          .Add("eval.every", &O::eval_every, "evaluate every this many iterations; 0 = never",
+               base::AtLeast(0))
+          .Add("eval.episodes", &O::eval_episodes, "episodes per evaluation (common seeds)",
+               base::AtLeast(1))
+          .Add("eval.greedy", &O::eval_greedy, "evaluate argmax_a f(s, a) instead of sampling")
+          .Add("eval.max_episode_steps", &O::eval_max_episode_steps,
+               "cut evaluation episodes of environments without a time limit",
+               base::AtLeast(1))
+          .Add("training.return_threshold", &O::return_threshold,
+               "return threshold of steps_to_threshold; nan = the environment's",
+               base::Rule<double>([](const double& v) {
+                 return std::isinf(v) ? std::string("must be finite or nan") : std::string();
+               }));
+  return schema;
 }
 
-void RkhsPpo::Options::Set(std::string_view key, std::string_view value) {
-  for (const Field& f : Fields())
-    if (f.key == key) {
-      f.set(*this, value);
-      return;
-    }
-  std::string known;
-  for (const Field& f : Fields()) known += (known.empty() ? "" : ", ") + f.key;
-  throw Error("unknown option '" + std::string(key) + "' (known: " + known + ")");
-}
-
-std::vector<std::string> RkhsPpo::Options::Keys() {
-  std::vector<std::string> keys;
-  for (const Field& f : Fields()) keys.push_back(f.key);
-  return keys;
-}
-
-std::vector<std::pair<std::string, std::string>> RkhsPpo::Options::ToKeyValues() const {
-  std::vector<std::pair<std::string, std::string>> kv;
-  for (const Field& f : Fields()) kv.emplace_back(f.key, f.get(*this));
-  return kv;
-}
+bool RkhsPpo::Options::IsValid(std::string* why) const { return Schema().Validate(*this, why); }
 
 // ---- trainer state ----
 struct RkhsPpo::State {

@@ -13,7 +13,7 @@ const base::OptionSchema<StepSchedule::Options>& StepSchedule::Options::Schema()
   using O = StepSchedule::Options;
   static const auto schema =
       base::OptionSchema<O>()
-          .Add("rule", &O::rule, "Delta_k: power (c k^-p), constant (c) or kl-target")
+          .Add("rule", &O::rule, "the step-size rule: c k^-p, c, or the largest step with mean KL <= kl_target")
           .Add("c", &O::scale, "c > 0 of Delta_k = c k^-p (and the constant step)",
                base::FiniteAbove(0.0))
           .Add("power", &O::power, "p >= 0 of Delta_k = c k^-p", base::FiniteAtLeast(0.0))
@@ -159,7 +159,7 @@ const base::OptionSchema<SampleSchedule::Options>& SampleSchedule::Options::Sche
   using O = SampleSchedule::Options;
   static const auto schema =
       base::OptionSchema<O>()
-          .Add("rule", &O::rule, "n_k: constant (n0) or power (ceil(n0 k^q), capped)")
+          .Add("rule", &O::rule, "the sample-size rule: n0, or ceil(n0 k^q) capped at max_samples")
           .Add("initial", &O::initial, "n0 >= 1, transitions per iteration", base::AtLeast(1))
           .Add("power", &O::power, "q >= 0 of n_k = ceil(n0 k^q)", base::FiniteAtLeast(0.0))
           .Add("max_samples", &O::max_samples, "cap on n_k (power rule: >= initial)")

@@ -22,7 +22,13 @@ struct Inner {
     static const auto schema =
         OptionSchema<Inner>()
             .Add("tolerance", &Inner::tolerance, "relative residual to stop at", FiniteAbove(0.0))
-            .Add("max_iterations", &Inner::max_iterations, "0 = automatic", AtLeast(0));
+            .Add("max_iterations", &Inner::max_iterations, "0 = automatic", AtLeast(0))
+            .Check([](const Inner& o) {
+              return o.max_iterations > 1000 && o.tolerance < 1e-12
+                         ? "max_iterations = " + std::to_string(o.max_iterations) +
+                               ": more than 1000 with tolerance < 1e-12"
+                         : std::string();
+            });
     return schema;
   }
 };
@@ -134,6 +140,11 @@ TEST(OptionSchema, ValidateReportsTheFirstBrokenRuleWithTheFullKey) {
   o.inner.tolerance = std::nan("");
   EXPECT_FALSE(schema.Validate(o, &why));
   EXPECT_EQ(why, "solver.tolerance = nan: must be finite");
+  o = Outer{};
+  o.inner.max_iterations = 5000;
+  o.inner.tolerance = 1e-13;  // the nested cross-field rule, its message prefixed
+  EXPECT_FALSE(schema.Validate(o, &why));
+  EXPECT_EQ(why, "solver.max_iterations = 5000: more than 1000 with tolerance < 1e-12");
   o = Outer{};
   o.low = 2;
   EXPECT_FALSE(schema.Validate(o, &why));

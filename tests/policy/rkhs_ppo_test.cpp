@@ -104,7 +104,7 @@ TEST(RkhsPpoOptions, DefaultsAreValidAndMatchThePrototype) {
   EXPECT_TRUE(SampleSchedule::Options{}.IsValid(&why)) << why;
 }
 
-TEST(RkhsPpoOptions, InvalidOptionsGiveAnErrorNamingTheField) {
+TEST(RkhsPpoOptions, InvalidOptionsGiveAnErrorNamingTheConfigKey) {
   auto why_of = [](const RkhsPpo::Options& o) {
     std::string why;
     EXPECT_FALSE(o.IsValid(&why));
@@ -113,69 +113,90 @@ TEST(RkhsPpoOptions, InvalidOptionsGiveAnErrorNamingTheField) {
   };
   RkhsPpo::Options o;
   o.step.scale = -1.0;
-  EXPECT_NE(why_of(o).find("step.scale"), std::string::npos);
+  EXPECT_EQ(why_of(o), "schedule.c = -1: must be > 0");
   o = {};
   o.max_iterations = 0;
-  EXPECT_NE(why_of(o).find("max_iterations"), std::string::npos);
+  EXPECT_EQ(why_of(o), "training.max_iterations = 0: must be >= 1");
   o = {};
   o.krr.lambda = -1.0;
-  EXPECT_NE(why_of(o).find("lambda"), std::string::npos);
+  EXPECT_NE(why_of(o).find("krr.lambda = -1"), std::string::npos) << why_of(o);
   o = {};
   o.eval_episodes = 0;
-  EXPECT_NE(why_of(o).find("eval.episodes"), std::string::npos);
+  EXPECT_EQ(why_of(o), "eval.episodes = 0: must be >= 1");
   o = {};
   o.kernel.bandwidth = 0.0;
-  EXPECT_NE(why_of(o).find("bandwidth"), std::string::npos);
+  EXPECT_NE(why_of(o).find("kernel.bandwidth = 0"), std::string::npos) << why_of(o);
   o = {};
   o.samples.initial = 0;
-  EXPECT_NE(why_of(o).find("samples.initial"), std::string::npos);
+  EXPECT_EQ(why_of(o), "samples.initial = 0: must be >= 1");
+  o = {};
+  o.samples.rule = SampleRule::kPower;
+  o.samples.max_samples = 10;
+  EXPECT_EQ(why_of(o), "samples.max_samples = 10: must be >= initial = 1000");
+  o = {};
+  o.return_threshold = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(why_of(o), "training.return_threshold = inf: must be finite or nan");
 }
 
-TEST(RkhsPpoOptions, SetParsesNamedValuesAndRejectsBadOnes) {
+TEST(RkhsPpoOptions, TheSchemaSetsEveryKeyByItsConfigPathAndRejectsBadValues) {
+  const auto& schema = RkhsPpo::Options::Schema();
   RkhsPpo::Options o;
-  o.Set("step.power", "1.5");
-  o.Set("step.rule", "kl-target");
-  o.Set("kernel", "matern32");
-  o.Set("solver", "gmres");
-  o.Set("standardize", "first-batch");
-  o.Set("policy.representation", "dictionary");
-  o.Set("continue_episodes", "false");
-  o.Set("seed", "18446744073709551615");
+  schema.Set(o, "schedule.power", "1.5");
+  schema.Set(o, "schedule.rule", "kl-target");
+  schema.Set(o, "kernel.type", "matern32");
+  schema.Set(o, "krr.solver", "gmres");
+  schema.Set(o, "krr.gmres_restart", "20");
+  schema.Set(o, "training.standardize", "first-batch");
+  schema.Set(o, "policy.representation", "dictionary");
+  schema.Set(o, "training.continue_episodes", "false");
+  schema.Set(o, "experiment.seed", "18446744073709551615");
   EXPECT_EQ(o.step.power, 1.5);
   EXPECT_EQ(o.step.rule, StepRule::kKlTarget);
   EXPECT_EQ(o.kernel.type, kernels::KernelType::kMatern32);
   EXPECT_EQ(o.krr.solver, eval::SolverType::kGmres);
+  EXPECT_EQ(o.krr.gmres_restart, 20);
   EXPECT_EQ(o.standardize, Standardization::kFirstBatch);
   EXPECT_EQ(o.policy.representation, Representation::kDictionary);
   EXPECT_FALSE(o.continue_episodes);
   EXPECT_EQ(o.seed, 18446744073709551615ull);
+  // The trainer sets the fit's standardization and seed itself: they are not keys.
+  EXPECT_FALSE(schema.Has("krr.standardize"));
+  EXPECT_FALSE(schema.Has("krr.seed"));
   auto message = [&](const char* key, const char* value) {
     try {
-      o.Set(key, value);
+      schema.Set(o, key, value);
     } catch (const Error& e) {
       return std::string(e.what());
     }
     return std::string("no error");
   };
-  EXPECT_NE(message("step.power", "abc").find("'step.power' = 'abc'"), std::string::npos);
-  EXPECT_NE(message("max_iterations", "2.5").find("max_iterations"), std::string::npos);
+  EXPECT_EQ(message("schedule.power", "abc"), "schedule.power = 'abc': not a number");
+  EXPECT_EQ(message("training.max_iterations", "2.5"),
+            "training.max_iterations = '2.5': not an integer in range");
   EXPECT_NE(message("no_such_key", "1").find("unknown option 'no_such_key'"), std::string::npos);
-  EXPECT_NE(message("kernel", "rbf").find("rbf"), std::string::npos);
-  EXPECT_NE(message("eval.greedy", "yes").find("eval.greedy"), std::string::npos);
+  EXPECT_NE(message("kernel.type", "rbf").find("kernel.type = 'rbf': unknown kernel"),
+            std::string::npos);
+  EXPECT_EQ(message("eval.greedy", "yes"), "eval.greedy = 'yes': expected true or false");
 }
 
-TEST(RkhsPpoOptions, KeyValuesRoundTripExactly) {
+TEST(RkhsPpoOptions, ValuesRoundTripExactlyAndDefaultsAreTheTrainersOwn) {
+  const auto& schema = RkhsPpo::Options::Schema();
   RkhsPpo::Options o;
-  o.Set("step.scale", "0.1");
-  o.Set("lambda", "3e-5");
-  o.Set("return_threshold", "-100");
-  o.Set("samples.rule", "power");
+  schema.Set(o, "schedule.c", "0.1");
+  schema.Set(o, "krr.lambda", "3e-5");
+  schema.Set(o, "training.return_threshold", "-100");
+  schema.Set(o, "samples.rule", "power");
   RkhsPpo::Options back;
-  for (const auto& [k, v] : o.ToKeyValues()) back.Set(k, v);
-  EXPECT_EQ(back.ToKeyValues(), o.ToKeyValues());
+  for (const auto& [k, v] : schema.Values(o)) schema.Set(back, k, v);
+  EXPECT_EQ(schema.Values(back), schema.Values(o));
   EXPECT_EQ(back.step.scale, 0.1);
   EXPECT_EQ(back.krr.lambda, 3e-5);
-  EXPECT_EQ(RkhsPpo::Options::Keys().size(), o.ToKeyValues().size());
+  // The nested defaults are RKHS-PPO's (lambda 1e-4, expected next action), not the fit's.
+  for (const auto& f : schema.Fields()) {
+    if (f.key == "krr.lambda") EXPECT_EQ(f.default_text, "0.0001");
+    if (f.key == "krr.next_action") EXPECT_EQ(f.default_text, "expected");
+    EXPECT_FALSE(f.description.empty()) << f.key;
+  }
 }
 
 // ---- rollout semantics ------------------------------------------------------------------------

@@ -317,6 +317,13 @@ class OptionSchema {
       e.info.default_text = e.get(defaults);
       entries_.push_back(std::move(e));
     }
+    // The inner cross-field rules, their messages prefixed (they start with an inner key).
+    for (const auto& rule : inner.cross_checks_) {
+      cross_checks_.push_back([ref, rule, prefix](const O& o) {
+        const std::string m = rule(ref(const_cast<O&>(o)));
+        return m.empty() || prefix.empty() ? m : prefix + "." + m;
+      });
+    }
     return *this;
   }
 

@@ -34,6 +34,7 @@
 #include <vector>
 
 #include "rkhs/rl/environment.hpp"
+#include "rkhs/base/options.hpp"
 #include "rkhs/eval/fixed_point_krr.hpp"
 #include "rkhs/kernels/kernels.hpp"
 #include "rkhs/policy/softmax_policy.hpp"
@@ -161,16 +162,15 @@ class RkhsPpo {
     /// Seed of every random stream. Default 0.
     std::uint64_t seed = 0;
 
-    /// True if every field is valid; otherwise false with a message naming the field.
+    /// Schema().Validate: false with "KEY = VALUE: must ..." naming the config key.
     bool IsValid(std::string* why) const;
 
-    /// Sets a field by name from its text value (the runner's TOML keys); throws rkhs::Error
-    /// naming the key and value for an unknown key or a malformed value. Keys: see Keys().
-    void Set(std::string_view key, std::string_view value);
-    /// Every key Set accepts, in a fixed order.
-    static std::vector<std::string> Keys();
-    /// (key, value) for every key, values formatted so that Set reads them back exactly.
-    std::vector<std::pair<std::string, std::string>> ToKeyValues() const;
+    /// Every field, keyed by its config path (the TOML key of an RKHS-PPO config):
+    /// experiment.seed, training.*, schedule.* (StepSchedule), samples.* (SampleSchedule),
+    /// kernel.* (KernelParams), krr.* (FixedPointKrr; without standardize and seed, which the
+    /// trainer sets), policy.* (SoftmaxPolicy and dictionary_size), eval.*. IsValid, configs,
+    /// `--set` and `rkhs run --print-defaults` read it.
+    static const base::OptionSchema<Options>& Schema();
 
     static eval::FixedPointKrr::Options DefaultKrrOptions();
   };
