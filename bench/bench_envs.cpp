@@ -1,5 +1,5 @@
-// rkhs::rl::Environment throughput: steps/s per environment and backend, single-threaded (concrete type
-// and through the virtual interface) and a batch of environments on 2 threads.
+// rkhs::rl::Environment throughput: steps/s per environment and backend, single-threaded (concrete
+// type and through the virtual interface) and a batch of environments on 2 threads.
 //
 //   build-envs/bench/bench_envs --benchmark_counters_tabular=true
 //
@@ -15,9 +15,9 @@
 #include "rkhs/envs/acrobot.hpp"
 #include "rkhs/envs/bandit.hpp"
 #include "rkhs/envs/cartpole.hpp"
+#include "rkhs/envs/registry.hpp"
 #include "rkhs/rl/environment.hpp"
 #include "rkhs/rl/time_limit.hpp"
-#include "rkhs/envs/registry.hpp"
 
 namespace rkhs::envs {
 namespace {
@@ -61,8 +61,8 @@ void StepVirtual(benchmark::State& state, std::unique_ptr<rkhs::rl::Environment>
       benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
 }
 
-// A batch of 64 environments (made by name, rkhs::rl::TimeLimit included), stepped on 2 OpenMP threads
-// with a static schedule: 32 environments per thread, `steps` steps each per iteration.
+// A batch of 64 environments (made by name, rkhs::rl::TimeLimit included), stepped on 2 OpenMP
+// threads with a static schedule: 32 environments per thread, `steps` steps each per iteration.
 void StepBatch(benchmark::State& state, const std::string& name, EnvOptions options) {
   constexpr int kEnvs = 64;
   const int steps = static_cast<int>(state.range(0));
@@ -100,7 +100,7 @@ EnvOptions Backend(const std::string& backend, int substeps = 0) {
 void BM_CartPoleAnalytic(benchmark::State& s) { StepConcrete(s, CartPole()); }
 void BM_CartPoleAnalyticSemiImplicit(benchmark::State& s) {
   CartPole::Options o;
-  o.integrator = CartPole::Integrator::kSemiImplicit;
+  o.integrator = EulerScheme::kSemiImplicit;
   StepConcrete(s, CartPole(o));
 }
 void BM_CartPoleBox2d(benchmark::State& s) {

@@ -1,5 +1,7 @@
 // `rkhs env trace` (INTERFACES.md: step an environment from a given state, CSV with 17
-// significant digits) and `rkhs env info` (spaces, time step, limits and constants as JSON).
+// significant digits) and `rkhs env info` (spaces, time step, limits, constants and parameters as
+// JSON). Both read the environment registry (rkhs/envs/registry.hpp) and name no environment.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <iostream>
@@ -10,12 +12,10 @@
 #include <vector>
 
 #include "command.hpp"
-#include "rkhs/envs/acrobot.hpp"
-#include "rkhs/envs/bandit.hpp"
-#include "rkhs/envs/cartpole.hpp"
-#include "rkhs/rl/environment.hpp"
-#include "rkhs/envs/registry.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/options.hpp"
+#include "rkhs/envs/registry.hpp"
+#include "rkhs/rl/environment.hpp"
 
 namespace rkhs::cli {
 namespace {
@@ -75,9 +75,6 @@ struct TraceArgs {
 };
 
 int RunTrace(const TraceArgs& args) {
-  if (args.env != "cartpole" && args.env != "acrobot") {
-    throw Error("--env = " + args.env + ": must be cartpole or acrobot");
-  }
   EnvOptions options;
   options.backend = args.backend;
   options.substeps = args.substeps;
@@ -87,6 +84,7 @@ int RunTrace(const TraceArgs& args) {
   if (!options.IsValid(args.env, &why)) throw Error(why);
   std::unique_ptr<rl::Environment> env = envs::MakeEnvironment(args.env, options);
   const rl::EnvSpec& spec = env->spec();
+  if (spec.state_dim == 0) throw Error("--env = " + args.env + ": has no state to trace");
 
   const std::vector<std::string> state_items = SplitList(args.state, "--state");
   if (static_cast<int>(state_items.size()) != spec.state_dim) {
@@ -109,8 +107,9 @@ int RunTrace(const TraceArgs& args) {
     actions.push_back(a);
   }
 
-  // CartPole's observation is its state, so it has no observation columns; Acrobot has obs0..5.
-  const bool obs_columns = args.env == "acrobot";
+  // An observation that is the state (CartPole) has no columns of its own; others (Acrobot's
+  // obs0..5) have.
+  const bool obs_columns = !spec.observation_is_state;
   std::string out = "step,action";
   for (const auto& name : spec.state_names) out += "," + name;
   if (obs_columns) {
@@ -151,14 +150,39 @@ nlohmann::json Bounds(const Eigen::VectorXd& v) {
   return j;
 }
 
-nlohmann::json Info(const std::string& name, const std::string& backend) {
+// A value in its base/options.hpp text form as JSON of its kind.
+nlohmann::json Typed(base::ValueKind kind, const std::string& text) {
+  switch (kind) {
+    case base::ValueKind::kBool:
+      return text == "true";
+    case base::ValueKind::kInteger:
+      return std::stoll(text);
+    case base::ValueKind::kReal:
+      return std::stod(text);
+    case base::ValueKind::kRealList: {
+      nlohmann::json list = nlohmann::json::array();
+      std::string item;
+      std::istringstream in(text.substr(1, text.size() - 2));  // strip [ ]
+      while (std::getline(in, item, ',')) list.push_back(std::stod(item));
+      return list;
+    }
+    case base::ValueKind::kText:
+    case base::ValueKind::kChoice:
+      break;
+  }
+  return text;
+}
+
+nlohmann::json Info(const envs::EnvironmentEntry& entry, const envs::EnvBackend& backend) {
   EnvOptions options;
-  options.backend = backend;
-  const auto env = envs::MakeEnvironment(name, options);
+  options.backend = backend.name;
+  const auto env = envs::MakeEnvironment(entry.name, options);
   const rl::EnvSpec& spec = env->spec();
   nlohmann::json j;
-  j["env"] = name;
-  j["backend"] = backend;
+  j["env"] = entry.name;
+  j["description"] = entry.description;
+  j["backend"] = backend.name;
+  j["backend_description"] = backend.description;
   j["obs_dim"] = spec.obs_dim;
   j["obs_low"] = Bounds(spec.obs_low);
   j["obs_high"] = Bounds(spec.obs_high);
@@ -168,59 +192,47 @@ nlohmann::json Info(const std::string& name, const std::string& backend) {
   j["max_episode_steps"] = spec.max_episode_steps;
   j["reward_threshold"] =
       spec.reward_threshold ? nlohmann::json(*spec.reward_threshold) : nlohmann::json();
-  nlohmann::json c;
-  if (name == "cartpole") {
-    const envs::CartPoleParams p;
-    c = {{"gravity", p.gravity},         {"masscart", p.masscart},
-         {"masspole", p.masspole},       {"length_half_pole", p.length},
-         {"force_mag", p.force_mag},     {"tau", p.tau},
-         {"x_threshold", p.x_threshold}, {"theta_threshold_radians", p.theta_threshold_radians},
-         {"reset_low", p.reset_low},     {"reset_high", p.reset_high}};
-    if (backend == "analytic") {
-      c["integrator"] = "euler (or semi-implicit)";
-      c["substeps"] = 1;
-    } else {
-      const envs::CartPoleBox2d::Options o;
-      c["substeps"] = o.substeps;
-      c["velocity_iterations"] = o.velocity_iterations;
-      c["position_iterations"] = o.position_iterations;
-    }
-  } else if (name == "acrobot") {
-    const envs::AcrobotParams p;
-    c = {{"link_length_1", p.link_length_1},
-         {"link_length_2", p.link_length_2},
-         {"link_mass_1", p.link_mass_1},
-         {"link_mass_2", p.link_mass_2},
-         {"link_com_pos_1", p.link_com_pos_1},
-         {"link_com_pos_2", p.link_com_pos_2},
-         {"link_moi", p.link_moi},
-         {"gravity", p.gravity},
-         {"max_vel_1", p.max_vel_1},
-         {"max_vel_2", p.max_vel_2},
-         {"dt", p.dt},
-         {"torque_noise_max", p.torque_noise_max},
-         {"dynamics", p.book_dynamics ? "book" : "nips"},
-         {"reset_low", p.reset_low},
-         {"reset_high", p.reset_high}};
-    if (backend == "analytic") {
-      c["integrator"] = "rk4";
-      c["substeps"] = 1;
-    } else {
-      const envs::AcrobotBox2d::Options o;
-      c["substeps"] = o.substeps;
-      c["velocity_iterations"] = o.velocity_iterations;
-      c["position_iterations"] = o.position_iterations;
-    }
-  } else {
-    const envs::BernoulliBandit bandit;
-    c["num_arms"] = bandit.probabilities().size();
-    c["probabilities_arm_seed_0"] =
-        std::vector<double>(bandit.probabilities().data(),
-                            bandit.probabilities().data() + bandit.probabilities().size());
-    c["optimal_arm"] = bandit.optimal_arm();
+  nlohmann::json constants = nlohmann::json::object();
+  nlohmann::json constant_descriptions = nlohmann::json::object();
+  for (const envs::EnvConstant& c : backend.constants()) {
+    constants[c.key] = Typed(c.kind, c.text);
+    constant_descriptions[c.key] = c.description;
   }
-  j["constants"] = c;
+  j["constants"] = constants;
+  j["constant_descriptions"] = constant_descriptions;
+  // The [env] keys of a config that apply to this backend, with defaults and descriptions.
+  nlohmann::json parameters = nlohmann::json::object();
+  for (const base::FieldInfo& f : envs::EnvironmentParameters(entry.name, backend.name)) {
+    parameters[f.key] = {{"default", Typed(f.kind, f.default_text)},
+                         {"description", f.description}};
+  }
+  j["parameters"] = parameters;
   return j;
+}
+
+// "a|b|c".
+std::string Alternatives(const std::vector<std::string>& names) {
+  std::string out;
+  for (const auto& n : names) out += (out.empty() ? "" : "|") + n;
+  return out;
+}
+
+// The environments that have a state to trace, and every backend name.
+std::string TraceableNames() {
+  std::vector<std::string> names;
+  for (const auto& e : envs::Environments()) {
+    if (envs::MakeEnvironment(e.name)->spec().state_dim > 0) names.push_back(e.name);
+  }
+  return Alternatives(names);
+}
+std::string AllBackends() {
+  std::vector<std::string> names;
+  for (const auto& e : envs::Environments()) {
+    for (const auto& b : e.backends) {
+      if (std::find(names.begin(), names.end(), b.name) == names.end()) names.push_back(b.name);
+    }
+  }
+  return Alternatives(names);
 }
 
 void InstallEnv(CLI::App& app) {
@@ -230,8 +242,8 @@ void InstallEnv(CLI::App& app) {
   auto trace = std::make_shared<TraceArgs>();
   CLI::App* t = env->add_subcommand(
       "trace", "Step an environment from a given state; CSV (17 significant digits) to stdout.");
-  t->add_option("--env", trace->env, "cartpole|acrobot")->required();
-  t->add_option("--backend", trace->backend, "analytic|box2d")->capture_default_str();
+  t->add_option("--env", trace->env, TraceableNames())->required();
+  t->add_option("--backend", trace->backend, AllBackends())->capture_default_str();
   t->add_option("--state", trace->state,
                 "initial state, comma-separated (CartPole x,x_dot,theta,theta_dot; Acrobot "
                 "theta1,theta2,dtheta1,dtheta2); write --state=v1,... for negative values")
@@ -247,21 +259,20 @@ void InstallEnv(CLI::App& app) {
   auto info_backend = std::make_shared<std::string>();
   CLI::App* i = env->add_subcommand(
       "info", "Print the observation/action spaces, time step, limits and constants as JSON.");
-  i->add_option("--env", *info_env, "cartpole|acrobot|bandit (default: all)");
-  i->add_option("--backend", *info_backend, "analytic|box2d (default: all)");
+  i->add_option("--env", *info_env, Alternatives(envs::EnvironmentNames()) + " (default: all)");
+  i->add_option("--backend", *info_backend, AllBackends() + " (default: all)");
   i->callback([info_env, info_backend] {
     nlohmann::json all = nlohmann::json::array();
-    const std::vector<std::string> names =
-        info_env->empty() ? envs::EnvironmentNames() : std::vector<std::string>{*info_env};
-    for (const auto& name : names) {
-      const std::vector<std::string> backends = envs::EnvironmentBackends(name);
+    if (!info_env->empty()) (void)envs::FindEnvironment(*info_env);  // unknown: a clear error
+    for (const envs::EnvironmentEntry& entry : envs::Environments()) {
+      if (!info_env->empty() && entry.name != *info_env) continue;
       bool any = false;
-      for (const auto& b : backends) {
-        if (!info_backend->empty() && b != *info_backend) continue;
-        all.push_back(Info(name, b));
+      for (const envs::EnvBackend& b : entry.backends) {
+        if (!info_backend->empty() && b.name != *info_backend) continue;
+        all.push_back(Info(entry, b));
         any = true;
       }
-      if (!any) throw Error("--backend = " + *info_backend + ": not a backend of " + name);
+      if (!any) throw Error("--backend = " + *info_backend + ": not a backend of " + entry.name);
     }
     std::cout << (all.size() == 1 ? all[0].dump(2) : all.dump(2)) << "\n";
   });

@@ -1,4 +1,5 @@
-// Acrobot-v1: the shared spec and helpers, and the analytic backend (Gymnasium's "book"
+// Acrobot-v1: the task (spec, parameter schema, reset, control, outcome, observation, equations)
+// and the analytic backend (Gymnasium's "book"
 // dynamics and its single RK4 step, evaluated in Gymnasium's operation order).
 #include "rkhs/envs/acrobot.hpp"
 
@@ -6,53 +7,68 @@
 #include <cmath>
 #include <numbers>
 
+#include "classic_control_impl.hpp"
+#include "classic_entry.hpp"
 #include "internal.hpp"
 #include "rkhs/base/error.hpp"
 
 namespace rkhs::envs {
 
-using internal::Fail;
-
 namespace {
 constexpr double kPi = std::numbers::pi;
 }  // namespace
 
-bool AcrobotParams::IsValid(std::string* why) const {
-  const auto positive = [&](double v, const char* field) {
-    return std::isfinite(v) && v > 0.0 ? true : Fail(why, FieldValue(field, v) + ": must be > 0");
-  };
-  if (!positive(link_length_1, "link_length_1") || !positive(link_length_2, "link_length_2") ||
-      !positive(link_mass_1, "link_mass_1") || !positive(link_mass_2, "link_mass_2") ||
-      !positive(link_com_pos_1, "link_com_pos_1") || !positive(link_com_pos_2, "link_com_pos_2") ||
-      !positive(link_moi, "link_moi") || !positive(max_vel_1, "max_vel_1") ||
-      !positive(max_vel_2, "max_vel_2") || !positive(dt, "dt")) {
-    return false;
-  }
-  if (!std::isfinite(gravity)) return Fail(why, FieldValue("gravity", gravity) + ": not finite");
-  if (!(torque_noise_max >= 0.0) || !std::isfinite(torque_noise_max)) {
-    return Fail(why, FieldValue("torque_noise_max", torque_noise_max) + ": must be >= 0");
-  }
-  if (!(reset_low < reset_high) || !std::isfinite(reset_low) || !std::isfinite(reset_high)) {
-    return Fail(why, FieldValue("reset_low", reset_low) + ", " +
-                         FieldValue("reset_high", reset_high) + ": need low < high, finite");
-  }
-  return true;
+const base::OptionSchema<AcrobotParams>& AcrobotParams::Schema() {
+  using P = AcrobotParams;
+  const auto positive = base::FiniteAbove(0.0);
+  static const auto schema =
+      base::OptionSchema<P>()
+          .Add("link_length_1", &P::link_length_1, "[m] length of link 1", positive)
+          .Add("link_length_2", &P::link_length_2, "[m] length of link 2", positive)
+          .Add("link_mass_1", &P::link_mass_1, "[kg] mass of link 1", positive)
+          .Add("link_mass_2", &P::link_mass_2, "[kg] mass of link 2", positive)
+          .Add("link_com_pos_1", &P::link_com_pos_1, "[m] pivot to link 1's centre of mass",
+               positive)
+          .Add("link_com_pos_2", &P::link_com_pos_2, "[m] elbow to link 2's centre of mass",
+               positive)
+          .Add("link_moi", &P::link_moi, "[kg m^2] moment of inertia of each link about its centre",
+               positive)
+          .Add("gravity", &P::gravity, "[m/s^2] gravitational acceleration", base::Finite())
+          .Add("max_vel_1", &P::max_vel_1, "[rad/s] |dtheta1| is clipped to this", positive)
+          .Add("max_vel_2", &P::max_vel_2, "[rad/s] |dtheta2| is clipped to this", positive)
+          .Add("dt", &P::dt, "[s] one decision step", positive)
+          .Add("torque_noise_max", &P::torque_noise_max,
+               "[N m] uniform noise U(-n, n) added to every torque", base::FiniteAtLeast(0.0))
+          .Add("dynamics", &P::dynamics, "equations of motion: book (Sutton & Barto) or nips")
+          .Add("reset_low", &P::reset_low, "lower end of the uniform initial-state draw",
+               base::Finite())
+          .Add("reset_high", &P::reset_high, "upper end of the uniform initial-state draw",
+               base::Finite())
+          .Add("float32_observations", &P::float32_observations,
+               "round observations to float32 as Gymnasium does (the state stays float64)")
+          .Check([](const P& p) {
+            return p.reset_low < p.reset_high
+                       ? std::string()
+                       : FieldValue("reset_low", p.reset_low) + ", " +
+                             FieldValue("reset_high", p.reset_high) + ": need low < high";
+          });
+  return schema;
 }
 
-rl::EnvSpec AcrobotSpec(const AcrobotParams& params, const std::string& backend) {
+rl::EnvSpec AcrobotTask::Spec(const Params& params, const std::string& backend) {
   rl::EnvSpec spec;
-  spec.name = "acrobot";
+  spec.name = kName;
   spec.backend = backend;
-  spec.obs_dim = 6;
+  spec.obs_dim = kObsDim;
   spec.state_dim = 4;
-  spec.num_actions = 3;
+  spec.num_actions = kNumActions;
   spec.state_names = {"theta1", "theta2", "dtheta1", "dtheta2"};
   spec.dt = params.dt;
   spec.obs_high.resize(6);
   spec.obs_high << 1.0, 1.0, 1.0, 1.0, internal::Float32Above(params.max_vel_1),
       internal::Float32Above(params.max_vel_2);
   spec.obs_low = -spec.obs_high;
-  spec.reward_threshold = -100.0;
+  spec.reward_threshold = kRewardThreshold;
   return spec;
 }
 
@@ -80,7 +96,7 @@ Eigen::Vector4d AcrobotDerivatives(const AcrobotParams& p, const Eigen::Vector4d
                       2 * m2 * l1 * lc2 * dtheta2 * dtheta1 * std::sin(theta2) +
                       (m1 * lc1 + m2 * l1) * g * std::cos(theta1 - kPi / 2) + phi2;
   double ddtheta2;
-  if (p.book_dynamics) {
+  if (p.dynamics == AcrobotEquations::kBook) {
     ddtheta2 =
         (a + d2 / d1 * phi1 - m2 * l1 * lc2 * (dtheta1 * dtheta1) * std::sin(theta2) - phi2) /
         (m2 * (lc2 * lc2) + i2 - (d2 * d2) / d1);
@@ -106,7 +122,7 @@ double AcrobotEnergy(const AcrobotParams& p, const Eigen::Vector4d& s) {
   return kinetic + potential;
 }
 
-rl::StepOutcome internal::AcrobotOutcome(const AcrobotParams& p, const Eigen::Vector4d& s) {
+rl::StepOutcome AcrobotTask::Outcome(const Params& p, const State4& s) {
   (void)p;  // the goal height (l1 = l2 = 1) is Gymnasium's constant 1.0
   rl::StepOutcome out;
   out.terminated = -std::cos(s(0)) - std::cos(s(1) + s(0)) > 1.0;
@@ -114,20 +130,18 @@ rl::StepOutcome internal::AcrobotOutcome(const AcrobotParams& p, const Eigen::Ve
   return out;
 }
 
-void internal::AcrobotObservation(const AcrobotParams& p, const Eigen::Vector4d& s,
-                                  Eigen::Ref<Eigen::VectorXd> obs) {
+void AcrobotTask::Observe(const Params&, const State4& s, Eigen::Ref<Eigen::VectorXd> obs) {
   obs << std::cos(s(0)), std::sin(s(0)), std::cos(s(1)), std::sin(s(1)), s(2), s(3);
-  if (p.float32_observations) obs = obs.unaryExpr(&rl::RoundToFloat32);
 }
 
-void internal::AcrobotWrapAndClip(const AcrobotParams& p, Eigen::Vector4d& s) {
+void AcrobotTask::AfterIntegration(const Params& p, State4& s) {
   s(0) = AcrobotWrap(s(0));
   s(1) = AcrobotWrap(s(1));
   s(2) = std::min(std::max(s(2), -p.max_vel_1), p.max_vel_1);
   s(3) = std::min(std::max(s(3), -p.max_vel_2), p.max_vel_2);
 }
 
-double internal::AcrobotTorque(const AcrobotParams& p, int action, std::mt19937_64& rng) {
+double AcrobotTask::Control(const Params& p, int action, std::mt19937_64& rng) {
   double torque = static_cast<double>(action - 1);  // AVAIL_TORQUE = [-1, 0, +1]
   if (p.torque_noise_max > 0.0) {
     torque += base::UniformReal(rng, -p.torque_noise_max, p.torque_noise_max);
@@ -135,81 +149,54 @@ double internal::AcrobotTorque(const AcrobotParams& p, int action, std::mt19937_
   return torque;
 }
 
-Eigen::Vector4d internal::AcrobotResetState(const AcrobotParams& p, std::mt19937_64& rng) {
-  Eigen::Vector4d s;
-  for (int i = 0; i < 4; ++i) s(i) = rl::RoundToFloat32(base::UniformReal(rng, p.reset_low, p.reset_high));
+State4 AcrobotTask::ResetState(const Params& p, std::mt19937_64& rng) {
+  State4 s;
+  for (int i = 0; i < 4; ++i) {
+    s(i) = rl::RoundToFloat32(base::UniformReal(rng, p.reset_low, p.reset_high));
+  }
   return s;
 }
 
-bool Acrobot::Options::IsValid(std::string* why) const {
-  if (!params.IsValid(why)) return false;
-  if (substeps < 1) return Fail(why, FieldValue("substeps", substeps) + ": must be >= 1");
-  return true;
+EnvironmentEntry internal::AcrobotEntry() {
+  EnvironmentEntry e;
+  e.name = AcrobotTask::kName;
+  e.description =
+      "Acrobot-v1 (Sutton 1996): swing the tip of a two-link pendulum above a line with a torque "
+      "at the elbow";
+  // Both backends take Acrobot-v1's torque noise; the analytic one names its integrator rk4.
+  EnvBackend analytic = ClassicBackend<Acrobot>(
+      "Gymnasium's book equations, one RK4 step of 0.2 s (or substeps of it)");
+  analytic.keys.push_back("integrator");
+  analytic.keys.push_back("torque_noise_max");
+  analytic.make = [](const EnvOptions& o) -> std::unique_ptr<rl::Environment> {
+    if (!o.integrator.empty() && o.integrator != "rk4") {
+      throw Error("integrator = " + o.integrator + ": acrobot uses rk4");
+    }
+    Acrobot::Options c = ClassicOptions<Acrobot>(o);
+    c.params.torque_noise_max = o.torque_noise_max;
+    return std::make_unique<Acrobot>(c);
+  };
+  analytic.constants = [] {
+    std::vector<EnvConstant> out = ClassicConstants<Acrobot>();
+    out.push_back({"integrator", base::ValueKind::kText, "rk4",
+                   "classical 4th-order Runge-Kutta (Gymnasium's rk4)"});
+    return out;
+  };
+  EnvBackend box2d = ClassicBackend<AcrobotBox2d>(
+      "Box2D 2.4: two links on revolute joints, the torque applied between them");
+  box2d.keys.push_back("torque_noise_max");
+  box2d.make = [](const EnvOptions& o) -> std::unique_ptr<rl::Environment> {
+    AcrobotBox2d::Options c = ClassicOptions<AcrobotBox2d>(o);
+    c.params.torque_noise_max = o.torque_noise_max;
+    return std::make_unique<AcrobotBox2d>(c);
+  };
+  e.backends = {analytic, box2d};
+  e.max_episode_steps = AcrobotTask::kMaxEpisodeSteps;
+  e.reward_threshold = AcrobotTask::kRewardThreshold;
+  return e;
 }
 
-Acrobot::Acrobot(Options options) : options_(std::move(options)), rng_(base::MakeGenerator(0)) {
-  std::string why;
-  if (!options_.IsValid(&why)) throw Error("Acrobot: " + why);
-  spec_ = AcrobotSpec(options_.params, "analytic");
-}
-
-Eigen::VectorXd Acrobot::Reset(std::uint64_t seed) {
-  rng_ = base::MakeGenerator(seed);
-  return Reset();
-}
-
-Eigen::VectorXd Acrobot::Reset() {
-  state_ = internal::AcrobotResetState(options_.params, rng_);
-  ready_ = true;
-  terminated_ = false;
-  return Observation();
-}
-
-void Acrobot::SetState(const Eigen::Ref<const Eigen::VectorXd>& state) {
-  rl::CheckState(state, 4, "state");
-  state_ = state;
-  ready_ = true;
-  terminated_ = false;
-}
-
-Eigen::VectorXd Acrobot::Observation() const {
-  Eigen::VectorXd obs(6);
-  internal::AcrobotObservation(options_.params, state_, obs);
-  return obs;
-}
-
-std::unique_ptr<rl::Environment> Acrobot::Clone() const { return std::make_unique<Acrobot>(*this); }
-
-rl::StepOutcome Acrobot::Advance(int action) {
-  rl::CheckAction(action, 3);
-  if (!ready_) throw Error("acrobot: Step before Reset");
-  if (terminated_) throw Error("acrobot: Step after a terminal step; call Reset");
-  const AcrobotParams& p = options_.params;
-  const double torque = internal::AcrobotTorque(p, action, rng_);
-  // Gymnasium's rk4 over t = [0, dt]: dt = t[1] - t[0], dt2 = dt / 2; here `substeps` such steps.
-  const double dt = options_.substeps == 1 ? p.dt : p.dt / options_.substeps;
-  const double dt2 = dt / 2.0;
-  const double dt6 = dt / 6.0;
-  Eigen::Vector4d y = state_;
-  for (int k = 0; k < options_.substeps; ++k) {
-    const Eigen::Vector4d k1 = AcrobotDerivatives(p, y, torque);
-    const Eigen::Vector4d k2 = AcrobotDerivatives(p, y + dt2 * k1, torque);
-    const Eigen::Vector4d k3 = AcrobotDerivatives(p, y + dt2 * k2, torque);
-    const Eigen::Vector4d k4 = AcrobotDerivatives(p, y + dt * k3, torque);
-    y = y + dt6 * (k1 + 2 * k2 + 2 * k3 + k4);
-  }
-  internal::AcrobotWrapAndClip(p, y);
-  state_ = y;
-  const rl::StepOutcome out = internal::AcrobotOutcome(p, state_);
-  terminated_ = out.terminated;
-  return out;
-}
-
-rl::StepOutcome Acrobot::StepInto(int action, Eigen::Ref<Eigen::VectorXd> obs) {
-  if (obs.size() != 6) throw Error(FieldValue("obs size", obs.size()) + ": must be 6");
-  const rl::StepOutcome out = Advance(action);
-  internal::AcrobotObservation(options_.params, state_, obs);
-  return out;
-}
+template class Rk4Dynamics<AcrobotTask>;
+template class ClassicControl<AcrobotTask, Rk4Dynamics<AcrobotTask>>;
 
 }  // namespace rkhs::envs

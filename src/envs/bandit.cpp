@@ -51,6 +51,7 @@ BernoulliBandit::BernoulliBandit(Options options)
   spec_.num_actions = options_.num_arms;
   spec_.state_dim = 0;
   spec_.dt = 0.0;
+  spec_.optimal_action = optimal_arm_;
 }
 
 Eigen::VectorXd BernoulliBandit::Reset(std::uint64_t seed) {
@@ -100,6 +101,45 @@ rl::StepOutcome BernoulliBandit::StepInto(int action, Eigen::Ref<Eigen::VectorXd
   ++pulls_;
   obs.setOnes();
   return out;
+}
+
+EnvironmentEntry internal::BanditEntry() {
+  EnvironmentEntry e;
+  e.name = "bandit";
+  e.description =
+      "K-armed Bernoulli bandit (seed 004): one-step episodes, reward 1 with the pulled arm's "
+      "probability";
+  EnvBackend b;
+  b.name = "analytic";
+  b.description = "exact Bernoulli draws from the environment's generator";
+  b.keys = {"float32_observations", "num_arms", "arm_probabilities", "arm_seed"};
+  b.make = [](const EnvOptions& o) -> std::unique_ptr<rl::Environment> {
+    // float32_observations has no effect: the all-ones observation is exact in float32.
+    BernoulliBandit::Options bo;
+    bo.num_arms = o.num_arms;
+    bo.probabilities = o.arm_probabilities;
+    bo.probability_seed = o.arm_seed;
+    return std::make_unique<BernoulliBandit>(bo);
+  };
+  b.constants = [] {
+    const BernoulliBandit bandit;
+    const Eigen::VectorXd& p = bandit.probabilities();
+    std::string probabilities = "[";
+    for (Eigen::Index a = 0; a < p.size(); ++a) {
+      probabilities += (a ? ", " : "") + base::FormatReal(p(a));
+    }
+    probabilities += "]";
+    return std::vector<EnvConstant>{
+        {"num_arms", base::ValueKind::kInteger, std::to_string(p.size()), "number of arms"},
+        {"probabilities_arm_seed_0", base::ValueKind::kRealList, probabilities,
+         "the arms' success probabilities drawn with arm_seed = 0"},
+        {"optimal_arm", base::ValueKind::kInteger, std::to_string(bandit.optimal_arm()),
+         "the arm with the highest probability (lowest index on ties)"}};
+  };
+  e.backends = {b};
+  e.max_episode_steps = 0;  // one-step episodes: a time limit would never fire
+  e.recorded_keys = {"num_arms", "arm_seed"};
+  return e;
 }
 
 }  // namespace rkhs::envs

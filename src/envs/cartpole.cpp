@@ -1,16 +1,17 @@
-// CartPole-v1: the shared spec and parameter checks, and the analytic backend (Gymnasium's
-// equations; explicit Euler by default).
+// CartPole-v1: the task (spec, parameter schema, reset, outcome, observation, equations) and the
+// analytic backend (Gymnasium's equations; explicit Euler by default).
 #include "rkhs/envs/cartpole.hpp"
 
 #include <cmath>
 #include <limits>
 
+#include "classic_control_impl.hpp"
+#include "classic_entry.hpp"
 #include "internal.hpp"
 #include "rkhs/base/error.hpp"
 
 namespace rkhs::envs {
 
-using internal::Fail;
 using internal::Float32Above;
 
 double internal::Float32Above(double x) {
@@ -19,7 +20,71 @@ double internal::Float32Above(double x) {
   return static_cast<double>(f);
 }
 
-rl::StepOutcome internal::CartPoleOutcome(const CartPoleParams& p, const Eigen::Vector4d& state) {
+const base::OptionSchema<CartPoleParams>& CartPoleParams::Schema() {
+  using P = CartPoleParams;
+  const auto positive = base::FiniteAbove(0.0);
+  static const auto schema =
+      base::OptionSchema<P>()
+          .Add("gravity", &P::gravity, "[m/s^2] gravitational acceleration", base::Finite())
+          .Add("masscart", &P::masscart, "[kg] mass of the cart", positive)
+          .Add("masspole", &P::masspole, "[kg] mass of the pole", positive)
+          .Add("length_half_pole", &P::length, "[m] half the pole's length (Gymnasium's length)",
+               positive)
+          .Add("force_mag", &P::force_mag, "[N] magnitude of the push of either action",
+               base::Finite())
+          .Add("tau", &P::tau, "[s] one decision step", positive)
+          .Add("x_threshold", &P::x_threshold, "[m] the episode terminates when |x| exceeds it",
+               positive)
+          .Add("theta_threshold_radians", &P::theta_threshold_radians,
+               "[rad] the episode terminates when |theta| exceeds it (12 degrees)", positive)
+          .Add("reset_low", &P::reset_low, "lower end of the uniform initial-state draw",
+               base::Finite())
+          .Add("reset_high", &P::reset_high, "upper end of the uniform initial-state draw",
+               base::Finite())
+          .Add("sutton_barto_reward", &P::sutton_barto_reward,
+               "Sutton & Barto's reward: 0 per step, -1 on termination (instead of +1 per step)")
+          .Add("float32_observations", &P::float32_observations,
+               "round observations to float32 as Gymnasium does (the state stays float64)")
+          .Check([](const P& p) {
+            return p.reset_low < p.reset_high
+                       ? std::string()
+                       : FieldValue("reset_low", p.reset_low) + ", " +
+                             FieldValue("reset_high", p.reset_high) + ": need low < high";
+          });
+  return schema;
+}
+
+rl::EnvSpec CartPoleTask::Spec(const Params& params, const std::string& backend) {
+  rl::EnvSpec spec;
+  spec.name = kName;
+  spec.backend = backend;
+  spec.obs_dim = kObsDim;
+  spec.state_dim = 4;
+  spec.num_actions = kNumActions;
+  spec.state_names = {"x", "x_dot", "theta", "theta_dot"};
+  spec.dt = params.tau;
+  const double inf = std::numeric_limits<double>::infinity();
+  // Gymnasium: high = [2 x_threshold, inf, 2 theta_threshold, inf] as float32.
+  const double x_bound = Float32Above(2 * params.x_threshold);
+  const double theta_bound = Float32Above(2 * params.theta_threshold_radians);
+  spec.obs_high = Eigen::Vector4d(x_bound, inf, theta_bound, inf);
+  spec.obs_low = -spec.obs_high;
+  spec.reward_threshold = kRewardThreshold;
+  spec.observation_is_state = true;
+  return spec;
+}
+
+State4 CartPoleTask::ResetState(const Params& p, std::mt19937_64& rng) {
+  State4 s;
+  for (int i = 0; i < 4; ++i) s(i) = base::UniformReal(rng, p.reset_low, p.reset_high);
+  return s;
+}
+
+double CartPoleTask::Control(const Params& p, int action, std::mt19937_64&) {
+  return action == 1 ? p.force_mag : -p.force_mag;
+}
+
+rl::StepOutcome CartPoleTask::Outcome(const Params& p, const State4& state) {
   const double x = state(0), theta = state(2);
   rl::StepOutcome out;
   out.terminated = x < -p.x_threshold || x > p.x_threshold || theta < -p.theta_threshold_radians ||
@@ -32,44 +97,8 @@ rl::StepOutcome internal::CartPoleOutcome(const CartPoleParams& p, const Eigen::
   return out;
 }
 
-bool CartPoleParams::IsValid(std::string* why) const {
-  const auto positive = [&](double v, const char* field) {
-    return std::isfinite(v) && v > 0.0 ? true : Fail(why, FieldValue(field, v) + ": must be > 0");
-  };
-  if (!positive(masscart, "masscart") || !positive(masspole, "masspole") ||
-      !positive(length, "length") || !positive(tau, "tau") ||
-      !positive(x_threshold, "x_threshold") ||
-      !positive(theta_threshold_radians, "theta_threshold_radians")) {
-    return false;
-  }
-  if (!std::isfinite(gravity)) return Fail(why, FieldValue("gravity", gravity) + ": not finite");
-  if (!std::isfinite(force_mag)) {
-    return Fail(why, FieldValue("force_mag", force_mag) + ": not finite");
-  }
-  if (!(reset_low < reset_high) || !std::isfinite(reset_low) || !std::isfinite(reset_high)) {
-    return Fail(why, FieldValue("reset_low", reset_low) + ", " +
-                         FieldValue("reset_high", reset_high) + ": need low < high, finite");
-  }
-  return true;
-}
-
-rl::EnvSpec CartPoleSpec(const CartPoleParams& params, const std::string& backend) {
-  rl::EnvSpec spec;
-  spec.name = "cartpole";
-  spec.backend = backend;
-  spec.obs_dim = 4;
-  spec.state_dim = 4;
-  spec.num_actions = 2;
-  spec.state_names = {"x", "x_dot", "theta", "theta_dot"};
-  spec.dt = params.tau;
-  const double inf = std::numeric_limits<double>::infinity();
-  // Gymnasium: high = [2 x_threshold, inf, 2 theta_threshold, inf] as float32.
-  const double x_bound = Float32Above(2 * params.x_threshold);
-  const double theta_bound = Float32Above(2 * params.theta_threshold_radians);
-  spec.obs_high = Eigen::Vector4d(x_bound, inf, theta_bound, inf);
-  spec.obs_low = -spec.obs_high;
-  spec.reward_threshold = 475.0;
-  return spec;
+void CartPoleTask::Observe(const Params&, const State4& s, Eigen::Ref<Eigen::VectorXd> obs) {
+  obs = s;
 }
 
 CartPoleAccelerations CartPoleDynamics(const CartPoleParams& p, double theta, double theta_dot,
@@ -86,92 +115,29 @@ CartPoleAccelerations CartPoleDynamics(const CartPoleParams& p, double theta, do
   return {xacc, thetaacc};
 }
 
-bool CartPole::Options::IsValid(std::string* why) const {
-  if (!params.IsValid(why)) return false;
-  if (substeps < 1) return Fail(why, FieldValue("substeps", substeps) + ": must be >= 1");
-  return true;
+Eigen::Vector2d CartPoleTask::Accelerations(const Params& p, const State4& s, double force) {
+  const CartPoleAccelerations acc = CartPoleDynamics(p, s(2), s(3), force);
+  return Eigen::Vector2d(acc.x_acc, acc.theta_acc);
 }
 
-CartPole::CartPole(Options options) : options_(std::move(options)), rng_(base::MakeGenerator(0)) {
-  std::string why;
-  if (!options_.IsValid(&why)) throw Error("CartPole: " + why);
-  spec_ = CartPoleSpec(options_.params, "analytic");
+std::string CartPoleTask::CheckBox2d(const Params&, int) { return {}; }
+
+EnvironmentEntry internal::CartPoleEntry() {
+  EnvironmentEntry e;
+  e.name = CartPoleTask::kName;
+  e.description =
+      "CartPole-v1 (Barto, Sutton & Anderson 1983): push a cart left or right to keep a pole "
+      "upright";
+  e.backends = {
+      ClassicBackend<CartPole>("Gymnasium's equations, explicit (or semi-implicit) Euler"),
+      ClassicBackend<CartPoleBox2d>(
+          "Box2D 2.4: a cart on a prismatic joint, a uniform-rod pole on a revolute joint")};
+  e.max_episode_steps = CartPoleTask::kMaxEpisodeSteps;
+  e.reward_threshold = CartPoleTask::kRewardThreshold;
+  return e;
 }
 
-Eigen::VectorXd CartPole::Reset(std::uint64_t seed) {
-  rng_ = base::MakeGenerator(seed);
-  return Reset();
-}
-
-Eigen::VectorXd CartPole::Reset() {
-  for (int i = 0; i < 4; ++i) {
-    state_(i) = base::UniformReal(rng_, options_.params.reset_low, options_.params.reset_high);
-  }
-  ready_ = true;
-  terminated_ = false;
-  return Observation();
-}
-
-void CartPole::SetState(const Eigen::Ref<const Eigen::VectorXd>& state) {
-  rl::CheckState(state, 4, "state");
-  state_ = state;
-  ready_ = true;
-  terminated_ = false;
-}
-
-Eigen::VectorXd CartPole::Observation() const {
-  Eigen::VectorXd obs = state_;
-  if (options_.params.float32_observations) obs = obs.unaryExpr(&rl::RoundToFloat32);
-  return obs;
-}
-
-std::unique_ptr<rl::Environment> CartPole::Clone() const { return std::make_unique<CartPole>(*this); }
-
-void CartPole::CheckCanStep(int action) const {
-  rl::CheckAction(action, 2);
-  if (!ready_) throw Error("cartpole: Step before Reset");
-  if (terminated_) throw Error("cartpole: Step after a terminal step; call Reset");
-}
-
-rl::StepOutcome CartPole::Advance(int action) {
-  CheckCanStep(action);
-  const CartPoleParams& p = options_.params;
-  const double force = action == 1 ? p.force_mag : -p.force_mag;
-  const double h = options_.substeps == 1 ? p.tau : p.tau / options_.substeps;
-  double x = state_(0), x_dot = state_(1), theta = state_(2), theta_dot = state_(3);
-  for (int k = 0; k < options_.substeps; ++k) {
-    const CartPoleAccelerations acc = CartPoleDynamics(p, theta, theta_dot, force);
-    if (options_.integrator == Integrator::kEuler) {
-      x = x + h * x_dot;
-      x_dot = x_dot + h * acc.x_acc;
-      theta = theta + h * theta_dot;
-      theta_dot = theta_dot + h * acc.theta_acc;
-    } else {
-      x_dot = x_dot + h * acc.x_acc;
-      x = x + h * x_dot;
-      theta_dot = theta_dot + h * acc.theta_acc;
-      theta = theta + h * theta_dot;
-    }
-  }
-  state_ = Eigen::Vector4d(x, x_dot, theta, theta_dot);
-  return Finish();
-}
-
-rl::StepOutcome CartPole::Finish() {
-  const rl::StepOutcome out = internal::CartPoleOutcome(options_.params, state_);
-  terminated_ = out.terminated;
-  return out;
-}
-
-rl::StepOutcome CartPole::StepInto(int action, Eigen::Ref<Eigen::VectorXd> obs) {
-  if (obs.size() != 4) throw Error(FieldValue("obs size", obs.size()) + ": must be 4");
-  const rl::StepOutcome out = Advance(action);
-  if (options_.params.float32_observations) {
-    obs = state_.unaryExpr(&rl::RoundToFloat32);
-  } else {
-    obs = state_;
-  }
-  return out;
-}
+template class EulerDynamics<CartPoleTask>;
+template class ClassicControl<CartPoleTask, EulerDynamics<CartPoleTask>>;
 
 }  // namespace rkhs::envs

@@ -1,137 +1,172 @@
-// The environment registry: names, backends, option checks and the factory.
+// The environment registry: the table of entries, the EnvOptions schema, option checks and the
+// factory. Nothing here names a concrete environment except the one list in Environments().
 #include "rkhs/envs/registry.hpp"
 
-#include <cmath>
-
+#include "internal.hpp"
 #include "rkhs/base/error.hpp"
-#include "rkhs/envs/acrobot.hpp"
-#include "rkhs/envs/bandit.hpp"
-#include "rkhs/envs/cartpole.hpp"
 #include "rkhs/rl/time_limit.hpp"
 
 namespace rkhs::envs {
 
-using rl::Environment;
-using rl::TimeLimit;
+namespace {
 
-// ---- registry ----------------------------------------------------------------------------------
+// "a, b, c".
+std::string JoinComma(const std::vector<std::string>& items) {
+  std::string out;
+  for (const auto& item : items) out += (out.empty() ? "" : ", ") + item;
+  return out;
+}
 
-std::vector<std::string> EnvironmentNames() { return {"cartpole", "acrobot", "bandit"}; }
+bool Applies(const EnvBackend& backend, const std::string& key) {
+  if (key == "backend" || key == "max_episode_steps") return true;
+  for (const auto& k : backend.keys) {
+    if (k == key) return true;
+  }
+  return false;
+}
+
+// The checks that need no environment: name, backend, field rules, keys that do not apply.
+// Returns "" or the first problem.
+std::string CheckWithoutBuilding(const std::string& name, const EnvOptions& options) {
+  const EnvironmentEntry* entry = nullptr;
+  for (const auto& e : Environments()) {
+    if (e.name == name) entry = &e;
+  }
+  if (entry == nullptr)
+    return "env = " + name + ": unknown (known: " + JoinComma(EnvironmentNames()) + ")";
+  const EnvBackend* backend = nullptr;
+  for (const auto& b : entry->backends) {
+    if (b.name == options.backend) backend = &b;
+  }
+  if (backend == nullptr) {
+    return "backend = " + options.backend + ": not a backend of " + name + " (" +
+           JoinComma(EnvironmentBackends(name)) + ")";
+  }
+  const auto& schema = EnvOptions::Schema();
+  std::string why;
+  if (!schema.Validate(options, &why)) return why;
+  const EnvOptions defaults;
+  for (const std::string& key : schema.Keys()) {
+    if (Applies(*backend, key)) continue;
+    const std::string value = schema.Get(options, key);
+    if (value != schema.Get(defaults, key)) {
+      std::vector<std::string> keys = {"backend", "max_episode_steps"};
+      keys.insert(keys.end(), backend->keys.begin(), backend->keys.end());
+      return key + " = " + value + ": not a parameter of " + name + " with backend " +
+             backend->name + " (its parameters: " + JoinComma(keys) + ")";
+    }
+  }
+  return {};
+}
+
+}  // namespace
+
+// ---- the table
+// -----------------------------------------------------------------------------------
+
+const std::vector<EnvironmentEntry>& Environments() {
+  // A new environment adds its entry here (and its sources to src/CMakeLists.txt).
+  static const std::vector<EnvironmentEntry> entries = {
+      internal::CartPoleEntry(), internal::AcrobotEntry(), internal::BanditEntry()};
+  return entries;
+}
+
+const EnvironmentEntry& FindEnvironment(const std::string& name) {
+  for (const auto& e : Environments()) {
+    if (e.name == name) return e;
+  }
+  throw Error("env = " + name + ": unknown (known: " + JoinComma(EnvironmentNames()) + ")");
+}
+
+const EnvBackend& FindBackend(const std::string& name, const std::string& backend) {
+  const EnvironmentEntry& entry = FindEnvironment(name);
+  for (const auto& b : entry.backends) {
+    if (b.name == backend) return b;
+  }
+  throw Error("backend = " + backend + ": not a backend of " + name + " (" +
+              JoinComma(EnvironmentBackends(name)) + ")");
+}
+
+std::vector<std::string> EnvironmentNames() {
+  std::vector<std::string> names;
+  for (const auto& e : Environments()) names.push_back(e.name);
+  return names;
+}
 
 std::vector<std::string> EnvironmentBackends(const std::string& name) {
-  if (name == "cartpole" || name == "acrobot") return {"analytic", "box2d"};
-  if (name == "bandit") return {"analytic"};
-  throw Error("env = " + name + ": unknown (known: cartpole, acrobot, bandit)");
+  std::vector<std::string> names;
+  for (const auto& b : FindEnvironment(name).backends) names.push_back(b.name);
+  return names;
+}
+
+std::vector<base::FieldInfo> EnvironmentParameters(const std::string& name,
+                                                   const std::string& backend) {
+  const EnvBackend& b = FindBackend(name, backend);
+  std::vector<base::FieldInfo> fields;
+  for (const auto& field : EnvOptions::Schema().Fields()) {
+    if (Applies(b, field.key)) fields.push_back(field);
+  }
+  return fields;
+}
+
+// ---- options
+// -------------------------------------------------------------------------------------
+
+const base::OptionSchema<EnvOptions>& EnvOptions::Schema() {
+  using O = EnvOptions;
+  static const auto schema =
+      base::OptionSchema<O>()
+          .Add("backend", &O::backend,
+               "physics: analytic (Gymnasium's equations) or box2d (Box2D 2.4)")
+          .Add("max_episode_steps", &O::max_episode_steps,
+               "TimeLimit length: -1 the registered default, 0 none (the raw environment)",
+               base::AtLeast(-1))
+          .Add("substeps", &O::substeps,
+               "integration sub-steps per decision step; 0 the backend's default", base::AtLeast(0))
+          .Add("integrator", &O::integrator,
+               "analytic integrator (cartpole: euler or semi-implicit; acrobot: rk4); empty the "
+               "default")
+          .Add("velocity_iterations", &O::velocity_iterations,
+               "box2d velocity solver iterations per b2World::Step; 0 the default",
+               base::AtLeast(0))
+          .Add("position_iterations", &O::position_iterations,
+               "box2d position solver iterations per b2World::Step; -1 the default",
+               base::AtLeast(-1))
+          .Add("float32_observations", &O::float32_observations,
+               "round observations to float32 as Gymnasium does (the state stays float64)")
+          .Add("torque_noise_max", &O::torque_noise_max,
+               "[N m] uniform noise U(-n, n) added to every torque", base::FiniteAtLeast(0.0))
+          .Add("num_arms", &O::num_arms, "number of arms", base::AtLeast(2))
+          .Add("arm_probabilities", &O::arm_probabilities,
+               "success probability of each arm, in [0, 1]; empty: drawn U[0, 1) from arm_seed")
+          .Add("arm_seed", &O::arm_seed,
+               "seed of the arm probabilities' draw (independent of the reward stream)");
+  return schema;
 }
 
 bool EnvOptions::IsValid(const std::string& name, std::string* why) const {
-  auto fail = [why](const std::string& message) {
-    if (why) *why = message;
-    return false;
-  };
-  std::vector<std::string> backends;
+  const std::string problem = CheckWithoutBuilding(name, *this);
+  if (!problem.empty()) return internal::Fail(why, problem);
   try {
-    backends = EnvironmentBackends(name);
+    (void)FindBackend(name, backend).make(*this);
   } catch (const Error& e) {
-    return fail(e.what());
-  }
-  bool known_backend = false;
-  for (const auto& b : backends) known_backend = known_backend || b == backend;
-  if (!known_backend) {
-    std::string list;
-    for (const auto& b : backends) list += (list.empty() ? "" : ", ") + b;
-    return fail("backend = " + backend + ": not a backend of " + name + " (" + list + ")");
-  }
-  if (max_episode_steps < -1) {
-    return fail(FieldValue("max_episode_steps", max_episode_steps) + ": must be >= -1");
-  }
-  if (substeps < 0) return fail(FieldValue("substeps", substeps) + ": must be >= 0");
-  if (velocity_iterations < 0) {
-    return fail(FieldValue("velocity_iterations", velocity_iterations) + ": must be >= 0");
-  }
-  if (position_iterations < -1) {
-    return fail(FieldValue("position_iterations", position_iterations) + ": must be >= -1");
-  }
-  const bool box2d = backend == "box2d";
-  if (!box2d && (velocity_iterations != 0 || position_iterations != -1)) {
-    return fail("velocity_iterations / position_iterations: only for backend box2d");
-  }
-  if (!integrator.empty()) {
-    if (name == "cartpole") {
-      if (box2d) return fail("integrator = " + integrator + ": not for backend box2d");
-      if (integrator != "euler" && integrator != "semi-implicit") {
-        return fail("integrator = " + integrator + ": must be euler or semi-implicit");
-      }
-    } else if (name == "acrobot") {
-      if (integrator != "rk4") return fail("integrator = " + integrator + ": acrobot uses rk4");
-    } else {
-      return fail("integrator = " + integrator + ": not for " + name);
-    }
-  }
-  if (!(torque_noise_max >= 0.0) || !std::isfinite(torque_noise_max)) {
-    return fail(FieldValue("torque_noise_max", torque_noise_max) + ": must be >= 0");
-  }
-  if (name != "acrobot" && torque_noise_max != 0.0) {
-    return fail("torque_noise_max: only for acrobot");
-  }
-  if (name == "bandit") {
-    if (substeps != 0) return fail("substeps: not for bandit");
-  } else if (num_arms != 5 || !arm_probabilities.empty() || arm_seed != 0) {
-    return fail("num_arms / arm_probabilities / arm_seed: only for bandit");
+    return internal::Fail(why, e.what());
   }
   return true;
 }
 
-std::unique_ptr<rl::Environment> MakeEnvironment(const std::string& name, const EnvOptions& options) {
-  std::string why;
-  if (!options.IsValid(name, &why)) throw Error(why);
-  std::unique_ptr<rl::Environment> env;
-  int default_limit = TimeLimit::kDefaultMaxEpisodeSteps;
-  if (name == "cartpole") {
-    CartPoleParams params;
-    params.float32_observations = options.float32_observations;
-    if (options.backend == "analytic") {
-      CartPole::Options o;
-      o.params = params;
-      o.integrator = options.integrator == "semi-implicit" ? CartPole::Integrator::kSemiImplicit
-                                                           : CartPole::Integrator::kEuler;
-      if (options.substeps > 0) o.substeps = options.substeps;
-      env = std::make_unique<CartPole>(o);
-    } else {
-      CartPoleBox2d::Options o;
-      o.params = params;
-      if (options.substeps > 0) o.substeps = options.substeps;
-      if (options.velocity_iterations > 0) o.velocity_iterations = options.velocity_iterations;
-      if (options.position_iterations >= 0) o.position_iterations = options.position_iterations;
-      env = std::make_unique<CartPoleBox2d>(o);
-    }
-  } else if (name == "acrobot") {
-    AcrobotParams params;
-    params.float32_observations = options.float32_observations;
-    params.torque_noise_max = options.torque_noise_max;
-    if (options.backend == "analytic") {
-      Acrobot::Options o;
-      o.params = params;
-      if (options.substeps > 0) o.substeps = options.substeps;
-      env = std::make_unique<Acrobot>(o);
-    } else {
-      AcrobotBox2d::Options o;
-      o.params = params;
-      if (options.substeps > 0) o.substeps = options.substeps;
-      if (options.velocity_iterations > 0) o.velocity_iterations = options.velocity_iterations;
-      if (options.position_iterations >= 0) o.position_iterations = options.position_iterations;
-      env = std::make_unique<AcrobotBox2d>(o);
-    }
-  } else {
-    BernoulliBandit::Options o;
-    o.num_arms = options.num_arms;
-    o.probabilities = options.arm_probabilities;
-    o.probability_seed = options.arm_seed;
-    env = std::make_unique<BernoulliBandit>(o);
-    default_limit = 0;  // one-step episodes: a time limit would never fire
-  }
-  const int limit = options.max_episode_steps < 0 ? default_limit : options.max_episode_steps;
-  if (limit > 0) return std::make_unique<TimeLimit>(std::move(env), limit);
+// ---- the factory
+// ---------------------------------------------------------------------------------
+
+std::unique_ptr<rl::Environment> MakeEnvironment(const std::string& name,
+                                                 const EnvOptions& options) {
+  const std::string problem = CheckWithoutBuilding(name, options);
+  if (!problem.empty()) throw Error(problem);
+  const EnvironmentEntry& entry = FindEnvironment(name);
+  std::unique_ptr<rl::Environment> env = FindBackend(name, options.backend).make(options);
+  const int limit =
+      options.max_episode_steps < 0 ? entry.max_episode_steps : options.max_episode_steps;
+  if (limit > 0) return std::make_unique<rl::TimeLimit>(std::move(env), limit);
   return env;
 }
 

@@ -1,19 +1,19 @@
 // The RKHS-PPO experiment kind: TOML schema <-> RkhsPpo::Options and EnvOptions, one run.
 #include "rkhs/experiments/ppo_experiment.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <map>
 #include <sstream>
 
-#include "rkhs/envs/bandit.hpp"
-#include "rkhs/rl/environment.hpp"
-#include "rkhs/rl/time_limit.hpp"
-#include "rkhs/envs/registry.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/options.hpp"
+#include "rkhs/envs/registry.hpp"
 #include "rkhs/policy/rkhs_ppo.hpp"
 #include "rkhs/policy/training_callbacks.hpp"
+#include "rkhs/rl/environment.hpp"
 
 namespace rkhs::experiments {
 namespace fs = std::filesystem;
@@ -26,12 +26,8 @@ using policy::RkhsPpo;
 // of Delta_k = c k^-p, so a sweep over schedule.power is recorded as params.schedule_power.
 std::string TomlPathOfOptionKey(const std::string& key) {
   static const std::map<std::string, std::string> renamed = {
-      {"seed", "experiment.seed"},
-      {"kernel", "kernel.type"},
-      {"solver", "krr.solver"},
-      {"lambda", "krr.lambda"},
-      {"gamma", "krr.gamma"},
-      {"next_action", "krr.next_action"},
+      {"seed", "experiment.seed"},  {"kernel", "kernel.type"}, {"solver", "krr.solver"},
+      {"lambda", "krr.lambda"},     {"gamma", "krr.gamma"},    {"next_action", "krr.next_action"},
       {"step.scale", "schedule.c"},
   };
   if (auto it = renamed.find(key); it != renamed.end()) return it->second;
@@ -41,12 +37,10 @@ std::string TomlPathOfOptionKey(const std::string& key) {
   return key;  // samples.*, kernel.*, policy.*, eval.*
 }
 
-// Environment keys: [env] name, and the EnvOptions fields.
-const std::vector<std::string>& EnvKeys() {
-  static const std::vector<std::string> keys = {
-      "name", "backend", "max_episode_steps", "substeps", "integrator", "velocity_iterations",
-      "position_iterations", "float32_observations", "torque_noise_max", "num_arms",
-      "arm_probabilities", "arm_seed"};
+// Environment keys: [env] name, and the fields of the EnvOptions schema.
+std::vector<std::string> EnvKeys() {
+  std::vector<std::string> keys = {"name"};
+  for (const std::string& key : envs::EnvOptions::Schema().Keys()) keys.push_back(key);
   return keys;
 }
 
@@ -66,7 +60,8 @@ std::string NodeText(const std::string& path, const toml::node& node) {
 void Flatten(const toml::table& t, const std::string& prefix,
              std::vector<std::pair<std::string, const toml::node*>>& out) {
   for (const auto& [k, v] : t) {
-    const std::string path = prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
+    const std::string path =
+        prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
     if (const toml::table* sub = v.as_table()) {
       Flatten(*sub, path, out);
     } else {
@@ -93,6 +88,115 @@ void InsertTyped(toml::table& t, const std::string& path, const std::string& tex
   }
 }
 
+// The kind of EnvOptions field `key` (the schema's).
+base::ValueKind EnvKind(const std::string& key) {
+  for (const auto& f : envs::EnvOptions::Schema().Fields()) {
+    if (f.key == key) return f.kind;
+  }
+  RKHS_CHECK(false, "not an EnvOptions key: " + key);
+}
+
+// Sets EnvOptions field `key` from the TOML value at `path`, checking the TOML type against the
+// field's kind (an integer field takes only integers, a boolean only true / false, a real any
+// number, a list a list of numbers).
+void SetEnvOption(envs::EnvOptions& env, const std::string& key, const std::string& path,
+                  const toml::node& node) {
+  std::string text;
+  switch (EnvKind(key)) {
+    case base::ValueKind::kInteger: {
+      const auto v = node.as_integer();
+      if (!v)
+        throw Error("config key '" + path + "' = " + NodeText(path, node) +
+                    ": expected an integer");
+      text = std::to_string(v->get());
+      break;
+    }
+    case base::ValueKind::kBool: {
+      const auto v = node.as_boolean();
+      if (!v) throw Error("config key '" + path + "': expected true or false");
+      text = v->get() ? "true" : "false";
+      break;
+    }
+    case base::ValueKind::kReal: {
+      const auto v = node.value<double>();
+      if (!v) throw Error("config key '" + path + "': expected a number");
+      text = base::FormatReal(*v);
+      break;
+    }
+    case base::ValueKind::kRealList: {
+      const toml::array* a = node.as_array();
+      if (!a) throw Error("config key '" + path + "': expected a list of numbers");
+      text = "[";
+      for (const auto& x : *a) {
+        const auto v = x.value<double>();
+        if (!v) throw Error("config key '" + path + "': expected numbers");
+        text += (text.size() > 1 ? ", " : "") + base::FormatReal(*v);
+      }
+      text += "]";
+      break;
+    }
+    case base::ValueKind::kText:
+    case base::ValueKind::kChoice:
+      text = NodeText(path, node);
+      break;
+  }
+  try {
+    envs::EnvOptions::Schema().Set(env, key, text);
+  } catch (const Error& e) {
+    throw Error("config key '" + path + "': " + e.what());
+  }
+}
+
+// An integer field's text as a TOML integer (int64; a uint64 beyond its range, a huge arm_seed,
+// keeps its bits).
+std::int64_t TomlInteger(const std::string& text) {
+  try {
+    return std::stoll(text);
+  } catch (const std::out_of_range&) {
+    return static_cast<std::int64_t>(std::stoull(text));
+  }
+}
+
+// The resolved [env] table: name, backend and max_episode_steps always, the keys the
+// environment records (the bandit's arms) always, every other key when it differs from its
+// default; each with the TOML type of its kind.
+toml::table ResolvedEnvTable(const std::string& name, const envs::EnvOptions& env) {
+  const auto& schema = envs::EnvOptions::Schema();
+  const envs::EnvironmentEntry& entry = envs::FindEnvironment(name);
+  const envs::EnvOptions defaults;
+  toml::table t{{"name", name}};
+  for (const base::FieldInfo& f : schema.Fields()) {
+    const std::string text = schema.Get(env, f.key);
+    const bool recorded = f.key == "backend" || f.key == "max_episode_steps" ||
+                          std::find(entry.recorded_keys.begin(), entry.recorded_keys.end(),
+                                    f.key) != entry.recorded_keys.end();
+    if (!recorded && text == schema.Get(defaults, f.key)) continue;
+    switch (f.kind) {
+      case base::ValueKind::kInteger:
+        t.insert(f.key, TomlInteger(text));
+        break;
+      case base::ValueKind::kBool:
+        t.insert(f.key, text == "true");
+        break;
+      case base::ValueKind::kReal:
+        t.insert(f.key, std::stod(text));
+        break;
+      case base::ValueKind::kRealList: {
+        toml::array a;
+        std::istringstream items(text.substr(1, text.size() - 2));  // "[a, b, ...]"
+        for (std::string item; std::getline(items, item, ',');) a.push_back(std::stod(item));
+        t.insert(f.key, a);
+        break;
+      }
+      case base::ValueKind::kText:
+      case base::ValueKind::kChoice:
+        t.insert(f.key, text);
+        break;
+    }
+  }
+  return t;
+}
+
 struct ResolvedRun {
   std::string experiment;
   std::string env_name;
@@ -104,7 +208,8 @@ struct ResolvedRun {
 ResolvedRun Resolve(const toml::table& config) {
   ResolvedRun run;
   std::map<std::string, std::string> path_to_key;
-  for (const std::string& key : RkhsPpo::Options::Keys()) path_to_key[TomlPathOfOptionKey(key)] = key;
+  for (const std::string& key : RkhsPpo::Options::Keys())
+    path_to_key[TomlPathOfOptionKey(key)] = key;
 
   std::vector<std::pair<std::string, const toml::node*>> leaves;
   Flatten(config, "", leaves);
@@ -119,40 +224,8 @@ ResolvedRun Resolve(const toml::table& config) {
       const std::string key = path.substr(4);
       if (key == "name") {
         run.env_name = NodeText(path, *node);
-      } else if (key == "backend") {
-        run.env.backend = NodeText(path, *node);
-      } else if (key == "integrator") {
-        run.env.integrator = NodeText(path, *node);
-      } else if (key == "max_episode_steps" || key == "substeps" || key == "velocity_iterations" ||
-                 key == "position_iterations" || key == "num_arms" || key == "arm_seed") {
-        const auto v = node->as_integer();
-        if (!v) throw Error("config key '" + path + "' = " + NodeText(path, *node) + ": expected an integer");
-        if (key == "max_episode_steps") run.env.max_episode_steps = static_cast<int>(v->get());
-        if (key == "substeps") run.env.substeps = static_cast<int>(v->get());
-        if (key == "velocity_iterations") run.env.velocity_iterations = static_cast<int>(v->get());
-        if (key == "position_iterations") run.env.position_iterations = static_cast<int>(v->get());
-        if (key == "num_arms") run.env.num_arms = static_cast<int>(v->get());
-        if (key == "arm_seed") {
-          if (v->get() < 0) throw Error(FieldValue("config key 'env.arm_seed'", v->get()) + ": must be >= 0");
-          run.env.arm_seed = static_cast<std::uint64_t>(v->get());
-        }
-      } else if (key == "float32_observations") {
-        const auto v = node->as_boolean();
-        if (!v) throw Error("config key '" + path + "': expected true or false");
-        run.env.float32_observations = v->get();
-      } else if (key == "torque_noise_max") {
-        const auto v = node->value<double>();
-        if (!v) throw Error("config key '" + path + "': expected a number");
-        run.env.torque_noise_max = *v;
-      } else if (key == "arm_probabilities") {
-        const toml::array* a = node->as_array();
-        if (!a) throw Error("config key '" + path + "': expected a list of probabilities");
-        run.env.arm_probabilities.clear();
-        for (const auto& x : *a) {
-          const auto v = x.value<double>();
-          if (!v) throw Error("config key '" + path + "': expected numbers");
-          run.env.arm_probabilities.push_back(*v);
-        }
+      } else if (envs::EnvOptions::Schema().Has(key)) {
+        SetEnvOption(run.env, key, path, *node);
       } else {
         std::string known;
         for (const auto& k : EnvKeys()) known += (known.empty() ? "" : ", ") + k;
@@ -162,7 +235,8 @@ ResolvedRun Resolve(const toml::table& config) {
     }
     auto it = path_to_key.find(path);
     if (it == path_to_key.end()) {
-      throw Error("config key '" + path + "': unknown key (`rkhs run --print-defaults` lists "
+      throw Error("config key '" + path +
+                  "': unknown key (`rkhs run --print-defaults` lists "
                   "every key with its default)");
     }
     try {
@@ -173,8 +247,12 @@ ResolvedRun Resolve(const toml::table& config) {
   }
   if (!have_name) throw Error("config: missing [experiment] name");
   if (run.experiment.empty() || run.experiment.find('/') != std::string::npos)
-    throw Error("config key 'experiment.name' = '" + run.experiment + "': must be a non-empty name without '/'");
-  if (run.env_name.empty()) throw Error("config: missing [env] name (cartpole, acrobot or bandit)");
+    throw Error("config key 'experiment.name' = '" + run.experiment +
+                "': must be a non-empty name without '/'");
+  if (run.env_name.empty()) {
+    throw Error("config: missing [env] name (" + base::JoinAlternatives(envs::EnvironmentNames()) +
+                ")");
+  }
   std::string why;
   // MakeEnvironment validates the name, backend and options, naming the field.
   try {
@@ -189,30 +267,16 @@ ResolvedRun Resolve(const toml::table& config) {
       if (why.rfind(key, 0) == 0 && key.size() > best.size() &&
           (why.size() == key.size() || why[key.size()] == ' ' || why[key.size()] == ':'))
         best = key;
-    if (!best.empty()) why = "config key '" + TomlPathOfOptionKey(best) + "'" + why.substr(best.size());
+    if (!best.empty())
+      why = "config key '" + TomlPathOfOptionKey(best) + "'" + why.substr(best.size());
     throw Error("config: " + why);
   }
 
   // The resolved config: every key, with its value.
   run.toml.insert("experiment", toml::table{{"name", run.experiment}});
-  toml::table env{{"name", run.env_name}, {"backend", run.env.backend},
-                  {"max_episode_steps", run.env.max_episode_steps}};
-  if (run.env.substeps) env.insert("substeps", run.env.substeps);
-  if (!run.env.integrator.empty()) env.insert("integrator", run.env.integrator);
-  if (run.env_name == "bandit") {
-    env.insert("num_arms", run.env.num_arms);
-    env.insert("arm_seed", static_cast<std::int64_t>(run.env.arm_seed));
-    if (!run.env.arm_probabilities.empty()) {
-      toml::array a;
-      for (double p : run.env.arm_probabilities) a.push_back(p);
-      env.insert("arm_probabilities", a);
-    }
-  }
-  if (run.env_name == "acrobot" && run.env.torque_noise_max != 0.0)
-    env.insert("torque_noise_max", run.env.torque_noise_max);
-  if (!run.env.float32_observations) env.insert("float32_observations", false);
-  run.toml.insert("env", env);
-  for (const auto& [key, text] : run.ppo.ToKeyValues()) InsertTyped(run.toml, TomlPathOfOptionKey(key), text);
+  run.toml.insert("env", ResolvedEnvTable(run.env_name, run.env));
+  for (const auto& [key, text] : run.ppo.ToKeyValues())
+    InsertTyped(run.toml, TomlPathOfOptionKey(key), text);
   return run;
 }
 
@@ -255,10 +319,9 @@ nlohmann::json Optional(const std::optional<std::int64_t>& v) {
 nlohmann::json Execute(const toml::table& config, const fs::path& run_dir) {
   const ResolvedRun run = Resolve(config);
   const auto env = envs::MakeEnvironment(run.env_name, run.env);
-  int optimal_arm = -1;
-  const rl::Environment* inner = env.get();
-  if (auto* limited = dynamic_cast<const rl::TimeLimit*>(inner)) inner = &limited->inner();
-  if (auto* bandit = dynamic_cast<const envs::BernoulliBandit*>(inner)) optimal_arm = bandit->optimal_arm();
+  // An environment with a state-independent optimal action (the bandit) reports how often the
+  // policy takes it, and its final figure is the last iteration's mean reward.
+  const int optimal_arm = env->spec().optimal_action.value_or(-1);
 
   RkhsPpo trainer(run.ppo);
   MetricsWriter metrics(run_dir / "metrics.csv", optimal_arm);
@@ -271,12 +334,15 @@ nlohmann::json Execute(const toml::table& config, const fs::path& run_dir) {
   // INTERFACES.md: the bandit's final figure is the last iteration's mean reward.
   double final_return = s.final_mean_return;
   if (bandit && !s.iterations.empty()) final_return = s.iterations.back().mean_reward;
-  out["final_mean_return"] = std::isfinite(final_return) ? nlohmann::json(final_return) : nlohmann::json();
+  out["final_mean_return"] =
+      std::isfinite(final_return) ? nlohmann::json(final_return) : nlohmann::json();
   out["steps_to_threshold"] = Optional(s.steps_to_threshold);
   out["steps_stays_solved"] = Optional(s.steps_stays_solved);
-  out["iteration_to_threshold"] = s.iteration_to_threshold ? nlohmann::json(*s.iteration_to_threshold) : nlohmann::json();
-  out["stays_solved_from_iteration"] =
-      s.stays_solved_from_iteration ? nlohmann::json(*s.stays_solved_from_iteration) : nlohmann::json();
+  out["iteration_to_threshold"] =
+      s.iteration_to_threshold ? nlohmann::json(*s.iteration_to_threshold) : nlohmann::json();
+  out["stays_solved_from_iteration"] = s.stays_solved_from_iteration
+                                           ? nlohmann::json(*s.stays_solved_from_iteration)
+                                           : nlohmann::json();
   // Training wall time (evaluation included) at the end of those iterations.
   auto wall_at = [&](const std::optional<int>& k) {
     return k && *k >= 1 && *k <= static_cast<int>(s.iterations.size())
@@ -309,7 +375,8 @@ nlohmann::json Execute(const toml::table& config, const fs::path& run_dir) {
     std::int64_t total = 0, optimal = 0;
     for (const auto& it : s.iterations) {
       for (auto c : it.action_counts) total += c;
-      if (optimal_arm < static_cast<int>(it.action_counts.size())) optimal += it.action_counts[optimal_arm];
+      if (optimal_arm < static_cast<int>(it.action_counts.size()))
+        optimal += it.action_counts[optimal_arm];
     }
     out["optimal_arm"] = optimal_arm;
     out["optimal_action_fraction"] = total ? static_cast<double>(optimal) / total : 0.0;
@@ -332,12 +399,15 @@ ExperimentDriver PpoExperimentDriver() {
 std::string PpoDefaultConfig() {
   toml::table t;
   t.insert("experiment", toml::table{{"name", "my_experiment"}});
-  t.insert("env", toml::table{{"name", "cartpole"}, {"backend", "analytic"}, {"max_episode_steps", -1}});
+  t.insert("env",
+           toml::table{{"name", "cartpole"}, {"backend", "analytic"}, {"max_episode_steps", -1}});
   const RkhsPpo::Options defaults;
-  for (const auto& [key, text] : defaults.ToKeyValues()) InsertTyped(t, TomlPathOfOptionKey(key), text);
+  for (const auto& [key, text] : defaults.ToKeyValues())
+    InsertTyped(t, TomlPathOfOptionKey(key), text);
   std::ostringstream os;
   os << "# Every key of an RKHS-PPO config at its default (see include/rkhs/rkhs_ppo.hpp for the\n"
-        "# meaning of each). A [sweep] table maps keys to lists, e.g. \"schedule.power\" = [0.2, 0.5].\n"
+        "# meaning of each). A [sweep] table maps keys to lists, e.g. \"schedule.power\" = [0.2, "
+        "0.5].\n"
      << FormatToml(t);
   return os.str();
 }

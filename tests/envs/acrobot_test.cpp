@@ -10,8 +10,10 @@
 #include <numbers>
 #include <random>
 
-#include "rkhs/envs/acrobot.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/envs/acrobot.hpp"
+#include "rkhs/envs/registry.hpp"
+#include "rkhs/rl/time_limit.hpp"
 
 namespace rkhs::envs {
 namespace {
@@ -67,7 +69,8 @@ TEST(AcrobotAnalytic, BookDynamicsEqualTheLagrangianMassMatrixForm) {
   const AcrobotParams p;
   std::mt19937_64 rng = rkhs::base::MakeGenerator(1);
   for (int i = 0; i < 1000; ++i) {
-    const Eigen::Vector4d s(rkhs::base::UniformReal(rng, -kPi, kPi), rkhs::base::UniformReal(rng, -kPi, kPi),
+    const Eigen::Vector4d s(rkhs::base::UniformReal(rng, -kPi, kPi),
+                            rkhs::base::UniformReal(rng, -kPi, kPi),
                             rkhs::base::UniformReal(rng, -4 * kPi, 4 * kPi),
                             rkhs::base::UniformReal(rng, -9 * kPi, 9 * kPi));
     const double tau = static_cast<double>(rkhs::base::UniformInt(rng, 3) - 1);
@@ -80,7 +83,7 @@ TEST(AcrobotAnalytic, BookDynamicsEqualTheLagrangianMassMatrixForm) {
   }
   // The "nips" variant drops the -m2 l1 lc2 w1^2 sin(t2) term: it differs where that is large.
   AcrobotParams nips;
-  nips.book_dynamics = false;
+  nips.dynamics = AcrobotEquations::kNips;
   const Eigen::Vector4d s = S(0.3, 1.0, 5.0, 0.0);
   EXPECT_GT(std::abs(AcrobotDerivatives(nips, s, 0)(3) - AcrobotDerivatives(p, s, 0)(3)), 1.0);
 }
@@ -249,7 +252,8 @@ double WorstDeviation(int substeps, double scale, int steps, int trials) {
   for (int trial = 0; trial < trials; ++trial) {
     Eigen::VectorXd s0(4);
     s0 << rkhs::base::UniformReal(rng, -scale, scale), rkhs::base::UniformReal(rng, -scale, scale),
-        rkhs::base::UniformReal(rng, -2 * scale, 2 * scale), rkhs::base::UniformReal(rng, -2 * scale, 2 * scale);
+        rkhs::base::UniformReal(rng, -2 * scale, 2 * scale),
+        rkhs::base::UniformReal(rng, -2 * scale, 2 * scale);
     box.SetState(s0);
     twin.SetState(s0);
     for (int t = 0; t < steps; ++t) {
@@ -337,6 +341,62 @@ TEST(AcrobotBox2d, TooFewSubstepsAreRejected) {
   }
   o.substeps = 6;
   EXPECT_NO_THROW(AcrobotBox2d{o});
+}
+
+// ---- Acrobot-v1's episode semantics on both backends (as the registry builds them) ------------
+
+// Torque along the elbow's velocity dtheta2 pumps energy in: it reaches the goal in about 90
+// steps with the analytic and 110 with the box2d backend.
+int Pump(const Eigen::VectorXd& obs) { return obs(5) > 0.0 ? 2 : 0; }
+
+EnvOptions OnBackend(const std::string& backend) {
+  EnvOptions o;
+  o.backend = backend;
+  return o;
+}
+
+TEST(AcrobotEpisodes, PumpingEndsEveryEpisodeWithMinusOneRewardsUntilTheTerminalZero) {
+  for (const std::string backend : {"analytic", "box2d"}) {
+    auto env = MakeEnvironment("acrobot", OnBackend(backend));
+    const rl::EnvSpec& spec = env->spec();
+    for (int episode = 0; episode < 10; ++episode) {
+      Eigen::VectorXd obs = env->Reset(300 + episode);
+      bool terminated = false;
+      for (int t = 1; t <= 500 && !terminated; ++t) {
+        const rl::StepResult r = env->Step(Pump(obs));
+        terminated = r.terminated;
+        ASSERT_EQ(r.reward, terminated ? 0.0 : -1.0) << backend << " step " << t;
+        ASSERT_FALSE(r.truncated) << backend << " step " << t;
+        // Fast states stay inside the declared bounds (the velocities are clipped).
+        for (int i = 0; i < spec.obs_dim; ++i) {
+          ASSERT_GE(r.obs(i), spec.obs_low(i)) << backend << " step " << t << " obs " << i;
+          ASSERT_LE(r.obs(i), spec.obs_high(i)) << backend << " step " << t << " obs " << i;
+        }
+        obs = r.obs;
+      }
+      EXPECT_TRUE(terminated) << backend << " episode " << episode;
+    }
+  }
+}
+
+TEST(AcrobotEpisodes, ZeroTorqueIsTruncatedAtStep500AndATerminalLastStepCarriesBothFlags) {
+  for (const std::string backend : {"analytic", "box2d"}) {
+    auto env = MakeEnvironment("acrobot", OnBackend(backend));
+    // From a reset state near the bottom, energy conservation keeps the tip far below the goal.
+    env->Reset(21);
+    for (int t = 1; t <= 500; ++t) {
+      const rl::StepResult r = env->Step(1);
+      ASSERT_FALSE(r.terminated) << backend << " step " << t;
+      ASSERT_EQ(r.truncated, t == 500) << backend << " step " << t;
+    }
+    EnvOptions o = OnBackend(backend);
+    o.max_episode_steps = 0;
+    rl::TimeLimit one_step(MakeEnvironment("acrobot", o), 1);
+    one_step.SetState(S(kPi, 0.0, 0.0, 0.0));  // both links up: tip height 2 > 1
+    const rl::StepResult r = one_step.Step(1);
+    EXPECT_TRUE(r.terminated) << backend;
+    EXPECT_TRUE(r.truncated) << backend;
+  }
 }
 
 }  // namespace

@@ -9,13 +9,15 @@
 #include <random>
 #include <string>
 
-#include "rkhs/envs/cartpole.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/envs/cartpole.hpp"
+#include "rkhs/envs/registry.hpp"
+#include "rkhs/rl/time_limit.hpp"
 
 namespace rkhs::envs {
 namespace {
 
-CartPole MakeAnalytic(CartPole::Integrator integrator, int substeps = 1, bool wide = false) {
+CartPole MakeAnalytic(EulerScheme integrator, int substeps = 1, bool wide = false) {
   CartPole::Options o;
   o.integrator = integrator;
   o.substeps = substeps;
@@ -63,7 +65,7 @@ TEST(CartPoleAnalytic, FirstTwoEulerStepsFromRestMatchHandComputedRationals) {
   // Step 2: theta is still 0, so the accelerations repeat: x = 0.02 * 8/41 = 4/1025,
   // x_dot = 16/41, theta = 0.02 * (-12/41) = -6/1025, theta_dot = -24/41.
   // Tolerance 1e-15: a handful of double roundings of numbers of order 1.
-  CartPole env = MakeAnalytic(CartPole::Integrator::kEuler);
+  CartPole env = MakeAnalytic(EulerScheme::kExplicit);
   env.SetState(State(0, 0, 0, 0));
   env.Step(1);
   const Eigen::Vector4d s1 = env.raw_state();
@@ -82,7 +84,7 @@ TEST(CartPoleAnalytic, FirstTwoEulerStepsFromRestMatchHandComputedRationals) {
 TEST(CartPoleAnalytic, FirstSemiImplicitStepUpdatesPositionsWithNewVelocities) {
   // Same accelerations as above; the positions use the new velocities:
   // x = 0.02 * 8/41 = 4/1025 and theta = 0.02 * (-12/41) = -6/1025 already after one step.
-  CartPole env = MakeAnalytic(CartPole::Integrator::kSemiImplicit);
+  CartPole env = MakeAnalytic(EulerScheme::kSemiImplicit);
   env.SetState(State(0, 0, 0, 0));
   env.Step(1);
   const Eigen::Vector4d s = env.raw_state();
@@ -116,7 +118,7 @@ TEST(CartPoleAnalytic, FiftyEulerStepsMatchAnIndependentEulerIntegration) {
   std::mt19937_64 rng = rkhs::base::MakeGenerator(2);
   double worst = 0.0;
   for (int trial = 0; trial < 100; ++trial) {
-    CartPole env = MakeAnalytic(CartPole::Integrator::kEuler, 1, true);
+    CartPole env = MakeAnalytic(EulerScheme::kExplicit, 1, true);
     Eigen::Vector4d ref;
     for (int i = 0; i < 4; ++i) ref(i) = rkhs::base::UniformReal(rng, -0.2, 0.2);
     env.SetState(ref);
@@ -136,7 +138,7 @@ TEST(CartPoleAnalytic, FiftyEulerStepsMatchAnIndependentEulerIntegration) {
 TEST(CartPoleAnalytic, MirroredStateAndActionGiveTheMirroredTrajectoryExactly) {
   // The equations are odd in (x, x_dot, theta, theta_dot, F) and IEEE arithmetic is exactly
   // sign-symmetric (sin(-t) = -sin(t) in glibc, cos even), so the mirror is exact: no tolerance.
-  for (auto integrator : {CartPole::Integrator::kEuler, CartPole::Integrator::kSemiImplicit}) {
+  for (auto integrator : {EulerScheme::kExplicit, EulerScheme::kSemiImplicit}) {
     CartPole a = MakeAnalytic(integrator, 1, true);
     CartPole b = MakeAnalytic(integrator, 1, true);
     const Eigen::VectorXd s0 = State(0.1, -0.3, 0.07, 0.4);
@@ -155,17 +157,16 @@ TEST(CartPoleAnalytic, MirroredStateAndActionGiveTheMirroredTrajectoryExactly) {
 TEST(CartPoleAnalytic, SubstepsConvergeToTheOde) {
   // K sub-steps of a first-order scheme: error ~ C / K, so K = 200 and K = 400 differ by about
   // half the K = 200 error, and Euler and semi-implicit agree ever better.
-  auto run = [](CartPole::Integrator integrator, int substeps) {
+  auto run = [](EulerScheme integrator, int substeps) {
     CartPole env = MakeAnalytic(integrator, substeps, true);
     env.SetState(State(0.0, 0.2, 0.1, -0.2));
     for (int t = 0; t < 10; ++t) env.Step(t % 3 == 0 ? 0 : 1);
     return Eigen::Vector4d(env.raw_state());
   };
   const double gap_coarse =
-      (run(CartPole::Integrator::kEuler, 10) - run(CartPole::Integrator::kSemiImplicit, 10)).norm();
+      (run(EulerScheme::kExplicit, 10) - run(EulerScheme::kSemiImplicit, 10)).norm();
   const double gap_fine =
-      (run(CartPole::Integrator::kEuler, 400) - run(CartPole::Integrator::kSemiImplicit, 400))
-          .norm();
+      (run(EulerScheme::kExplicit, 400) - run(EulerScheme::kSemiImplicit, 400)).norm();
   EXPECT_LT(gap_fine, gap_coarse / 30.0);  // 40x finer: first order gives ~1/40
   EXPECT_GT(gap_fine, gap_coarse / 60.0);
 }
@@ -230,8 +231,8 @@ TEST(CartPoleBox2d, ReproducesTheSpecReferenceCheck) {
   // envs-spec.md: from theta = 0.05 at rest, ten steps of +10 N. The twins' values are given
   // to 5 decimals (tolerance 5e-6 = half a unit of the last digit).
   const Eigen::VectorXd s0 = State(0.0, 0.0, 0.05, 0.0);
-  CartPole euler = MakeAnalytic(CartPole::Integrator::kEuler, 1, true);
-  CartPole semi = MakeAnalytic(CartPole::Integrator::kSemiImplicit, 1, true);
+  CartPole euler = MakeAnalytic(EulerScheme::kExplicit, 1, true);
+  CartPole semi = MakeAnalytic(EulerScheme::kSemiImplicit, 1, true);
   const Eigen::Vector4d e = RunTen(euler, s0, 1);
   const Eigen::Vector4d si = RunTen(semi, s0, 1);
   EXPECT_NEAR(e(0), 0.17525, 5e-6);
@@ -264,12 +265,12 @@ TEST(CartPoleBox2d, OneStepDiffersFromExplicitEulerByTauSquaredTimesAcceleration
   const CartPoleParams p;
   std::mt19937_64 rng = rkhs::base::MakeGenerator(5);
   CartPoleBox2d box;
-  CartPole euler = MakeAnalytic(CartPole::Integrator::kEuler);
+  CartPole euler = MakeAnalytic(EulerScheme::kExplicit);
   double worst = 0.0, offset_scale = 0.0;
   for (int trial = 0; trial < 200; ++trial) {
     Eigen::VectorXd s0(4);
-    s0 << rkhs::base::UniformReal(rng, -1, 1), rkhs::base::UniformReal(rng, -1, 1), rkhs::base::UniformReal(rng, -0.15, 0.15),
-        rkhs::base::UniformReal(rng, -1, 1);
+    s0 << rkhs::base::UniformReal(rng, -1, 1), rkhs::base::UniformReal(rng, -1, 1),
+        rkhs::base::UniformReal(rng, -0.15, 0.15), rkhs::base::UniformReal(rng, -1, 1);
     const int action = rkhs::base::UniformInt(rng, 2);
     box.SetState(s0);
     box.Step(action);
@@ -303,13 +304,13 @@ TEST(CartPoleBox2d, TracksTheSemiImplicitTwinOverTenStepsFromManyStates) {
   std::mt19937_64 rng = rkhs::base::MakeGenerator(6);
   for (int substeps : {1, 2}) {
     CartPoleBox2d box(WideBox2d(substeps));
-    CartPole semi = MakeAnalytic(CartPole::Integrator::kSemiImplicit, substeps, true);
-    CartPole euler = MakeAnalytic(CartPole::Integrator::kEuler, 1, true);
+    CartPole semi = MakeAnalytic(EulerScheme::kSemiImplicit, substeps, true);
+    CartPole euler = MakeAnalytic(EulerScheme::kExplicit, 1, true);
     double worst_semi = 0.0, sum_semi = 0.0, sum_euler = 0.0, worst_pos = 0.0;
     for (int trial = 0; trial < 200; ++trial) {
       Eigen::VectorXd s0(4);
-      s0 << rkhs::base::UniformReal(rng, -1, 1), rkhs::base::UniformReal(rng, -1, 1), rkhs::base::UniformReal(rng, -0.15, 0.15),
-          rkhs::base::UniformReal(rng, -1, 1);
+      s0 << rkhs::base::UniformReal(rng, -1, 1), rkhs::base::UniformReal(rng, -1, 1),
+          rkhs::base::UniformReal(rng, -0.15, 0.15), rkhs::base::UniformReal(rng, -1, 1);
       box.SetState(s0);
       semi.SetState(s0);
       euler.SetState(s0);
@@ -363,6 +364,69 @@ TEST(CartPoleBox2d, InvalidOptionsAreRejected) {
     FAIL();
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("masspole = -1"), std::string::npos) << e.what();
+  }
+}
+
+// ---- CartPole-v1's episode semantics on both backends (as the registry builds them) -----------
+
+// A PD balance controller: push toward the side the pole falls to, with a weak pull of the cart
+// back to the centre. It keeps both backends alive for 500 steps from every reset state.
+int Balance(const Eigen::VectorXd& obs) {
+  const double u = 0.05 * obs(0) + 0.1 * obs(1) + 10.0 * obs(2) + 2.0 * obs(3);
+  return u > 0.0 ? 1 : 0;
+}
+
+EnvOptions OnBackend(const std::string& backend) {
+  EnvOptions o;
+  o.backend = backend;
+  return o;
+}
+
+TEST(CartPoleEpisodes, ABalancedPoleIsTruncatedAtStep500AndNeverTerminated) {
+  for (const std::string backend : {"analytic", "box2d"}) {
+    auto env = MakeEnvironment("cartpole", OnBackend(backend));
+    EXPECT_EQ(env->spec().max_episode_steps, 500);
+    for (int round = 0; round < 2; ++round) {  // the count restarts at every reset
+      Eigen::VectorXd obs = env->Reset(21 + round);
+      for (int t = 1; t <= 500; ++t) {
+        const rl::StepResult r = env->Step(Balance(obs));
+        ASSERT_FALSE(r.terminated) << backend << " step " << t << ": the balancing policy failed";
+        ASSERT_EQ(r.truncated, t == 500) << backend << " step " << t;
+        ASSERT_EQ(r.reward, 1.0);
+        obs = r.obs;
+      }
+    }
+  }
+}
+
+TEST(CartPoleEpisodes, RewardIsOneOnEveryStepIncludingTheTerminalOne) {
+  for (const std::string backend : {"analytic", "box2d"}) {
+    auto env = MakeEnvironment("cartpole", OnBackend(backend));
+    std::mt19937_64 rng = rkhs::base::MakeGenerator(17, 1);
+    int terminal_episodes = 0;
+    for (int episode = 0; episode < 10; ++episode) {
+      env->Reset(300 + episode);
+      for (int t = 1; t <= 500; ++t) {
+        const rl::StepResult r = env->Step(rkhs::base::UniformInt(rng, 2));
+        ASSERT_EQ(r.reward, 1.0) << backend << " step " << t;
+        if (r.terminated) ++terminal_episodes;
+        if (r.terminated || r.truncated) break;
+      }
+    }
+    // The random policy ends every episode by termination (so terminal rewards were seen).
+    EXPECT_EQ(terminal_episodes, 10) << backend;
+  }
+}
+
+TEST(CartPoleEpisodes, ATerminalLastStepCarriesBothFlags) {
+  for (const std::string backend : {"analytic", "box2d"}) {
+    EnvOptions o = OnBackend(backend);
+    o.max_episode_steps = 0;
+    rl::TimeLimit one_step(MakeEnvironment("cartpole", o), 1);
+    one_step.SetState(State(2.399, 1.0, 0.0, 0.0));  // x passes 2.4 within one step
+    const rl::StepResult r = one_step.Step(1);
+    EXPECT_TRUE(r.terminated) << backend;
+    EXPECT_TRUE(r.truncated) << backend;
   }
 }
 

@@ -1,6 +1,7 @@
-// rkhs/acrobot.hpp — Acrobot-v1 (Sutton 1996, "Generalization in reinforcement learning:
+// rkhs/envs/acrobot.hpp — Acrobot-v1 (Sutton 1996, "Generalization in reinforcement learning:
 // successful examples using sparse coarse coding"; Sutton & Barto 1998 "book" dynamics;
-// Gymnasium's Acrobot-v1, see ../shared/envs-spec.md), with two backends:
+// Gymnasium's Acrobot-v1, see ../shared/envs-spec.md): the task AcrobotTask, combined with two
+// dynamics by ClassicControl (classic_control.hpp):
 //
 //   Acrobot        analytic: Gymnasium's "book" equations, ONE classical RK4 step of 0.2 s per
 //                  decision step (substeps = 1, Gymnasium exactly), or `substeps` RK4 steps of
@@ -23,14 +24,26 @@
 #pragma once
 
 #include <Eigen/Dense>
-#include <memory>
 #include <numbers>
 #include <random>
 #include <string>
 
+#include "rkhs/base/enum_names.hpp"
+#include "rkhs/base/options.hpp"
+#include "rkhs/envs/classic_control.hpp"
 #include "rkhs/rl/environment.hpp"
 
 namespace rkhs::envs {
+
+/// Gymnasium's `book_or_nips` switch of the Acrobot equations.
+enum class AcrobotEquations {
+  kBook,  ///< "book": Sutton & Barto's dynamics (Gymnasium's default)
+  kNips,  ///< "nips": drops the -m2 l1 lc2 dtheta1^2 sin(theta2) term of ddtheta2
+};
+constexpr auto EnumNamesOf(AcrobotEquations) {
+  return base::EnumTable<AcrobotEquations, 2>{
+      "acrobot dynamics", {{{AcrobotEquations::kBook, "book"}, {AcrobotEquations::kNips, "nips"}}}};
+}
 
 /// Physical constants and task settings, with Gymnasium Acrobot-v1's defaults.
 struct AcrobotParams {
@@ -46,15 +59,18 @@ struct AcrobotParams {
   double max_vel_2 = 9 * std::numbers::pi;  ///< [rad/s] |dtheta2| clip
   double dt = 0.2;                          ///< [s] one decision step
   double torque_noise_max = 0.0;  ///< [N m] torque += U(-n, n) from the env generator if > 0
-  /// "book" dynamics (Sutton & Barto; Gymnasium's default) or "nips" (drops the
-  /// -m2 l1 lc2 dtheta1^2 sin(theta2) term of ddtheta2).
-  bool book_dynamics = true;
+  /// Which equations of motion: "book" (Sutton & Barto; Gymnasium's default) or "nips".
+  AcrobotEquations dynamics = AcrobotEquations::kBook;
   double reset_low = -0.1;  ///< initial state ~ U[reset_low, reset_high) per component
   double reset_high = 0.1;
   /// Round observations to float32 (Gymnasium); the state stays float64.
   bool float32_observations = true;
 
-  bool IsValid(std::string* why) const;
+  /// Every field with its key (the field name), a one-line description and its rule (positive
+  /// lengths, masses, inertia, velocity limits and step; finite gravity; torque_noise_max >= 0;
+  /// reset_low < reset_high).
+  static const base::OptionSchema<AcrobotParams>& Schema();
+  bool IsValid(std::string* why) const { return Schema().Validate(*this, why); }
 };
 
 /// ds/dt = (dtheta1, dtheta2, ddtheta1, ddtheta2) for a held torque (Gymnasium's `_dsdt`,
@@ -66,104 +82,61 @@ double AcrobotEnergy(const AcrobotParams& p, const Eigen::Vector4d& s);
 /// Wraps x into [-pi, pi] by adding / subtracting 2 pi repeatedly (Gymnasium's `wrap`).
 double AcrobotWrap(double x);
 
-/// The analytic backend.
-class Acrobot final : public rl::Environment {
- public:
-  struct Options {
-    AcrobotParams params;
-    /// RK4 steps per decision step. 1 = Gymnasium exactly; 50-200 integrate the ODE to ~1e-8
-    /// over a step (for comparisons with the Box2D backend and energy checks).
-    int substeps = 1;
-    bool IsValid(std::string* why) const;
-  };
+/// The Acrobot-v1 task: the Task part of ClassicControl (see classic_control.hpp for the role
+/// of each member). State (theta1, theta2, dtheta1, dtheta2).
+struct AcrobotTask {
+  using Params = AcrobotParams;
+  struct Box2dWorld;  // the pivot, the two links and their joints (src/envs/acrobot_box2d.cpp)
 
-  Acrobot() : Acrobot(Options{}) {}
-  /// Throws rkhs::Error if options are invalid.
-  explicit Acrobot(Options options);
+  static constexpr const char* kName = "acrobot";
+  static constexpr int kObsDim = 6;
+  static constexpr int kNumActions = 3;
+  /// Gymnasium's registration of Acrobot-v1: TimeLimit(500) and the "solved" return -100.
+  static constexpr int kMaxEpisodeSteps = 500;
+  static constexpr double kRewardThreshold = -100.0;
+  /// b2World::Step calls per 0.2 s decision step. Box2D caps a body's rotation at pi/2 per
+  /// b2World::Step, and link 2's absolute speed reaches 4 pi + 9 pi = 40.8 rad/s, so at least
+  /// 6 are needed; default 10 (0.02 s), the accuracy / speed trade-off measured in
+  /// docs/environments.md (Box2D's velocity projection loses energy at a rate proportional to
+  /// the step). With warm starting across the sub-steps, 4 velocity iterations lose ~0.5% of the
+  /// energy per simulated second against ~0.4% for 8-20 (the rest is the scheme's own
+  /// dissipation).
+  static constexpr int kBox2dSubsteps = 10;
 
-  const rl::EnvSpec& spec() const override { return spec_; }
-  Eigen::VectorXd Reset(std::uint64_t seed) override;
-  Eigen::VectorXd Reset() override;
-  rl::StepOutcome StepInto(int action, Eigen::Ref<Eigen::VectorXd> obs) override;
-  Eigen::VectorXd state() const override { return state_; }
-  void SetState(const Eigen::Ref<const Eigen::VectorXd>& state) override;
-  Eigen::VectorXd Observation() const override;
-  std::unique_ptr<rl::Environment> Clone() const override;
-
-  /// Fast path: advances the state without copying an observation. Same checks as StepInto.
-  rl::StepOutcome Advance(int action);
-  const Eigen::Vector4d& raw_state() const { return state_; }
-  const Options& options() const { return options_; }
-
- private:
-  Options options_;
-  rl::EnvSpec spec_;
-  std::mt19937_64 rng_;
-  Eigen::Vector4d state_ = Eigen::Vector4d::Zero();
-  bool ready_ = false;
-  bool terminated_ = false;
+  /// [s] the decision step dt.
+  static double TimeStep(const Params& p) { return p.dt; }
+  /// obs bounds +-(1, 1, 1, 1, max_vel_1, max_vel_2), float32-rounded outward.
+  static rl::EnvSpec Spec(const Params& p, const std::string& backend);
+  /// U[reset_low, reset_high) per component, then rounded to float32 (as Gymnasium).
+  static State4 ResetState(const Params& p, std::mt19937_64& rng);
+  /// The torque of `action` (-1, 0, +1) [N m], plus U(-noise, noise) if torque_noise_max > 0.
+  static double Control(const Params& p, int action, std::mt19937_64& rng);
+  /// Wraps the angles into [-pi, pi] and clips the velocities once per decision step, after the
+  /// integration (Gymnasium's order).
+  static void AfterIntegration(const Params& p, State4& s);
+  /// Terminated when -cos(theta1) - cos(theta1 + theta2) > 1 (strict); reward -1 per
+  /// non-terminal step, 0 on the terminal one.
+  static rl::StepOutcome Outcome(const Params& p, const State4& s);
+  /// (cos theta1, sin theta1, cos theta2, sin theta2, dtheta1, dtheta2), unrounded.
+  static void Observe(const Params& p, const State4& s, Eigen::Ref<Eigen::VectorXd> obs);
+  /// AcrobotDerivatives, for Rk4Dynamics.
+  static State4 Derivatives(const Params& p, const State4& s, double torque) {
+    return AcrobotDerivatives(p, s, torque);
+  }
+  /// Box2D's maximum rotation per b2World::Step (pi/2) must bound link 2's largest absolute
+  /// speed: (max_vel_1 + max_vel_2) * dt / substeps <= pi/2; "" if it does.
+  static std::string CheckBox2d(const Params& p, int substeps);
 };
 
-/// The Box2D backend. As for CartPoleBox2d, the reduced state is the source of truth: each
-/// decision step places both bodies exactly on the joints from (theta1, theta2, dtheta1,
-/// dtheta2), runs `substeps` b2World::Step calls with the torque applied, reads the angles and
-/// angular velocities back, then wraps and clips. Joint impulses restart from zero at every
-/// decision step, so the step is a function of (state, action): Clone and SetState are exact and
-/// runs are deterministic.
-class AcrobotBox2d final : public rl::Environment {
- public:
-  struct Options {
-    AcrobotParams params;
-    /// b2World::Step calls per 0.2 s decision step. Box2D caps a body's rotation at pi/2 per
-    /// b2World::Step, and link 2's absolute speed reaches 4 pi + 9 pi = 40.8 rad/s, so at least
-    /// 6 are needed; default 10 (0.02 s), the accuracy / speed trade-off measured in
-    /// docs/environments.md (Box2D's velocity projection loses energy at a rate proportional
-    /// to the step).
-    int substeps = 10;
-    /// Solver iterations per b2World::Step; joint impulses are warm-started across the
-    /// sub-steps of a decision step (and reset at its start). Defaults 4 / 0: with warm
-    /// starting, 4 velocity iterations lose ~0.5% of the energy per simulated second against
-    /// ~0.4% for 8-20 (the rest is the scheme's own dissipation); position correction is not
-    /// needed because the bodies are re-placed on the joints every decision step.
-    int velocity_iterations = 4;
-    int position_iterations = 0;
-    bool IsValid(std::string* why) const;
-  };
+/// The analytic backend: Gymnasium's "book" equations, one RK4 step of 0.2 s per decision step
+/// (`substeps` for a finer integration of the same ODE).
+using Acrobot = ClassicControl<AcrobotTask, Rk4Dynamics<AcrobotTask>>;
+/// The Box2D backend (Box2dDynamics; the world is described at the top of this file).
+using AcrobotBox2d = ClassicControl<AcrobotTask, Box2dDynamics<AcrobotTask>>;
 
-  AcrobotBox2d() : AcrobotBox2d(Options{}) {}
-  /// Throws rkhs::Error if options are invalid.
-  explicit AcrobotBox2d(Options options);
-  ~AcrobotBox2d() override;
-  AcrobotBox2d(const AcrobotBox2d&) = delete;
-  AcrobotBox2d& operator=(const AcrobotBox2d&) = delete;
-
-  const rl::EnvSpec& spec() const override { return spec_; }
-  Eigen::VectorXd Reset(std::uint64_t seed) override;
-  Eigen::VectorXd Reset() override;
-  rl::StepOutcome StepInto(int action, Eigen::Ref<Eigen::VectorXd> obs) override;
-  Eigen::VectorXd state() const override { return state_; }
-  void SetState(const Eigen::Ref<const Eigen::VectorXd>& state) override;
-  Eigen::VectorXd Observation() const override;
-  std::unique_ptr<rl::Environment> Clone() const override;
-
-  /// Fast path (see Acrobot::Advance).
-  rl::StepOutcome Advance(int action);
-  const Eigen::Vector4d& raw_state() const { return state_; }
-  const Options& options() const { return options_; }
-
- private:
-  struct World;
-
-  Options options_;
-  rl::EnvSpec spec_;
-  std::unique_ptr<World> world_;
-  std::mt19937_64 rng_;
-  Eigen::Vector4d state_ = Eigen::Vector4d::Zero();
-  bool ready_ = false;
-  bool terminated_ = false;
-};
-
-/// The spec shared by both backends.
-rl::EnvSpec AcrobotSpec(const AcrobotParams& params, const std::string& backend);
+extern template class Rk4Dynamics<AcrobotTask>;
+extern template class Box2dDynamics<AcrobotTask>;
+extern template class ClassicControl<AcrobotTask, Rk4Dynamics<AcrobotTask>>;
+extern template class ClassicControl<AcrobotTask, Box2dDynamics<AcrobotTask>>;
 
 }  // namespace rkhs::envs

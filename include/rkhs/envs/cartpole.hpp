@@ -1,6 +1,7 @@
-// rkhs/cartpole.hpp — CartPole-v1 (Barto, Sutton & Anderson 1983, "Neuronlike adaptive elements
-// that can solve difficult learning control problems"; Gymnasium's CartPole-v1, see
-// ../shared/envs-spec.md), with two backends:
+// rkhs/envs/cartpole.hpp — CartPole-v1 (Barto, Sutton & Anderson 1983, "Neuronlike adaptive
+// elements that can solve difficult learning control problems"; Gymnasium's CartPole-v1, see
+// ../shared/envs-spec.md): the task CartPoleTask, combined with two dynamics by ClassicControl
+// (classic_control.hpp):
 //
 //   CartPole       analytic: Gymnasium's equations of motion and integrator, float64 state.
 //                  With the default explicit Euler and one sub-step it reproduces Gymnasium's
@@ -20,11 +21,12 @@
 #pragma once
 
 #include <Eigen/Dense>
-#include <memory>
 #include <numbers>
 #include <random>
 #include <string>
 
+#include "rkhs/base/options.hpp"
+#include "rkhs/envs/classic_control.hpp"
 #include "rkhs/rl/environment.hpp"
 
 namespace rkhs::envs {
@@ -47,7 +49,11 @@ struct CartPoleParams {
   /// Round observations to float32 (Gymnasium); the state itself stays float64.
   bool float32_observations = true;
 
-  bool IsValid(std::string* why) const;
+  /// Every field with its key (the field name; `length_half_pole` for `length`), a one-line
+  /// description and its rule (positive masses, lengths, step and thresholds; finite gravity and
+  /// force; reset_low < reset_high).
+  static const base::OptionSchema<CartPoleParams>& Schema();
+  bool IsValid(std::string* why) const { return Schema().Validate(*this, why); }
 };
 
 /// Right-hand side of the CartPole ODE (the frictionless equations Gymnasium uses; Florian 2007,
@@ -59,111 +65,53 @@ struct CartPoleAccelerations {
 CartPoleAccelerations CartPoleDynamics(const CartPoleParams& p, double theta, double theta_dot,
                                        double force);
 
-/// The analytic backend.
-class CartPole final : public rl::Environment {
- public:
-  enum class Integrator {
-    kEuler,         ///< explicit Euler: positions advance with the old velocities (Gymnasium)
-    kSemiImplicit,  ///< velocities first, then positions with the new velocities
-  };
-  struct Options {
-    CartPoleParams params;
-    Integrator integrator = Integrator::kEuler;  ///< Gymnasium's default
-    /// Sub-steps of tau / substeps per decision step (the force is held). 1 = Gymnasium.
-    int substeps = 1;
-    bool IsValid(std::string* why) const;
-  };
+/// The CartPole-v1 task: the Task part of ClassicControl (see classic_control.hpp for the role
+/// of each member). State (x, x_dot, theta, theta_dot); the observation is the state.
+struct CartPoleTask {
+  using Params = CartPoleParams;
+  struct Box2dWorld;  // the cart, the pole and their joints (src/envs/cartpole_box2d.cpp)
 
-  CartPole() : CartPole(Options{}) {}
-  /// Throws rkhs::Error if options are invalid.
-  explicit CartPole(Options options);
+  static constexpr const char* kName = "cartpole";
+  static constexpr int kObsDim = 4;
+  static constexpr int kNumActions = 2;
+  /// Gymnasium's registration of CartPole-v1: TimeLimit(500) and the "solved" return 475.
+  static constexpr int kMaxEpisodeSteps = 500;
+  static constexpr double kRewardThreshold = 475.0;
+  /// b2World::Step calls per 0.02 s decision step. Default 1: the error against the
+  /// semi-implicit analytic twin is dominated by Box2D's velocity-level joint projection (first
+  /// order in the step), ~1e-3 over ten steps (docs/environments.md); 2 halves it at twice the
+  /// cost.
+  static constexpr int kBox2dSubsteps = 1;
 
-  const rl::EnvSpec& spec() const override { return spec_; }
-  Eigen::VectorXd Reset(std::uint64_t seed) override;
-  Eigen::VectorXd Reset() override;
-  rl::StepOutcome StepInto(int action, Eigen::Ref<Eigen::VectorXd> obs) override;
-  Eigen::VectorXd state() const override { return state_; }
-  void SetState(const Eigen::Ref<const Eigen::VectorXd>& state) override;
-  Eigen::VectorXd Observation() const override;
-  std::unique_ptr<rl::Environment> Clone() const override;
-
-  /// Fast path for benchmarks and vectorised callers: advances the state (no observation
-  /// copy) and returns the reward and the termination flag. Same checks as StepInto.
-  rl::StepOutcome Advance(int action);
-  /// The float64 state (x, x_dot, theta, theta_dot).
-  const Eigen::Vector4d& raw_state() const { return state_; }
-  const Options& options() const { return options_; }
-
- private:
-  void CheckCanStep(int action) const;
-  rl::StepOutcome Finish();
-
-  Options options_;
-  rl::EnvSpec spec_;
-  std::mt19937_64 rng_;
-  Eigen::Vector4d state_ = Eigen::Vector4d::Zero();
-  bool ready_ = false;       // a Reset / SetState happened
-  bool terminated_ = false;  // the last step was terminal
+  /// [s] the decision step tau.
+  static double TimeStep(const Params& p) { return p.tau; }
+  /// obs bounds +-(2 x_threshold, inf, 2 theta_threshold, inf) float32-rounded outward.
+  static rl::EnvSpec Spec(const Params& p, const std::string& backend);
+  /// Each component ~ U[reset_low, reset_high).
+  static State4 ResetState(const Params& p, std::mt19937_64& rng);
+  /// Action 0 pushes with -force_mag, action 1 with +force_mag [N].
+  static double Control(const Params& p, int action, std::mt19937_64& rng);
+  static void AfterIntegration(const Params&, State4&) {}
+  /// Terminated when |x| > x_threshold or |theta| > theta_threshold (strict); reward +1 on every
+  /// step including the terminating one (or Sutton & Barto's 0 / -1).
+  static rl::StepOutcome Outcome(const Params& p, const State4& s);
+  /// The state (unrounded; ClassicControl rounds to float32 if asked).
+  static void Observe(const Params& p, const State4& s, Eigen::Ref<Eigen::VectorXd> obs);
+  /// (x_acc, theta_acc) of CartPoleDynamics, for EulerDynamics.
+  static Eigen::Vector2d Accelerations(const Params& p, const State4& s, double force);
+  /// No constraint between the parameters and the Box2D sub-steps: "".
+  static std::string CheckBox2d(const Params& p, int substeps);
 };
 
-/// The Box2D backend. The reduced state (x, x_dot, theta, theta_dot) is the source of truth:
-/// every decision step writes it into the two bodies (positions placed exactly on the joints'
-/// constraint manifold), runs `substeps` b2World::Step calls and reads it back from the bodies
-/// (float values, stored as double). Joint impulses restart from zero at every decision step
-/// (warm starting only across its sub-steps), so the step is a function of the state and the
-/// action alone: Clone and SetState are exact, and runs are deterministic.
-class CartPoleBox2d final : public rl::Environment {
- public:
-  struct Options {
-    CartPoleParams params;
-    /// b2World::Step calls per 0.02 s decision step. Default 1: the error against the
-    /// semi-implicit analytic twin is dominated by Box2D's velocity-level joint projection
-    /// (first order in the step), ~1e-3 over ten steps (docs/environments.md); 2 halves it at
-    /// twice the cost.
-    int substeps = 1;
-    /// Solver iterations per b2World::Step. Defaults 4 / 0: more change the trajectory by less
-    /// than the discretisation error above and cost time (docs/environments.md); position
-    /// correction is not needed because the bodies are re-placed on the joints every decision
-    /// step.
-    int velocity_iterations = 4;
-    int position_iterations = 0;
-    bool IsValid(std::string* why) const;
-  };
+/// The analytic backend: Gymnasium's equations with explicit Euler (or semi-implicit Euler,
+/// `integrator`), `substeps` sub-steps per decision step.
+using CartPole = ClassicControl<CartPoleTask, EulerDynamics<CartPoleTask>>;
+/// The Box2D backend (Box2dDynamics; the world is described at the top of this file).
+using CartPoleBox2d = ClassicControl<CartPoleTask, Box2dDynamics<CartPoleTask>>;
 
-  CartPoleBox2d() : CartPoleBox2d(Options{}) {}
-  /// Throws rkhs::Error if options are invalid.
-  explicit CartPoleBox2d(Options options);
-  ~CartPoleBox2d() override;
-  CartPoleBox2d(const CartPoleBox2d&) = delete;
-  CartPoleBox2d& operator=(const CartPoleBox2d&) = delete;
-
-  const rl::EnvSpec& spec() const override { return spec_; }
-  Eigen::VectorXd Reset(std::uint64_t seed) override;
-  Eigen::VectorXd Reset() override;
-  rl::StepOutcome StepInto(int action, Eigen::Ref<Eigen::VectorXd> obs) override;
-  Eigen::VectorXd state() const override { return state_; }
-  void SetState(const Eigen::Ref<const Eigen::VectorXd>& state) override;
-  Eigen::VectorXd Observation() const override;
-  std::unique_ptr<rl::Environment> Clone() const override;
-
-  /// Fast path (see CartPole::Advance).
-  rl::StepOutcome Advance(int action);
-  const Eigen::Vector4d& raw_state() const { return state_; }
-  const Options& options() const { return options_; }
-
- private:
-  struct World;  // the b2World and its bodies (Box2D stays out of public headers)
-
-  Options options_;
-  rl::EnvSpec spec_;
-  std::unique_ptr<World> world_;
-  std::mt19937_64 rng_;
-  Eigen::Vector4d state_ = Eigen::Vector4d::Zero();
-  bool ready_ = false;
-  bool terminated_ = false;
-};
-
-/// The spec shared by both backends ("cartpole", backend name).
-rl::EnvSpec CartPoleSpec(const CartPoleParams& params, const std::string& backend);
+extern template class EulerDynamics<CartPoleTask>;
+extern template class Box2dDynamics<CartPoleTask>;
+extern template class ClassicControl<CartPoleTask, EulerDynamics<CartPoleTask>>;
+extern template class ClassicControl<CartPoleTask, Box2dDynamics<CartPoleTask>>;
 
 }  // namespace rkhs::envs

@@ -1,20 +1,27 @@
-// rkhs/envs/registry.hpp — the environments built by name (gym.make's role): options, names,
-// backends and the factory.
+// rkhs/envs/registry.hpp — the environments built by name (gym.make's role; OpenSpiel's game
+// registry). Each environment registers once (its entry function next to its code, listed in
+// src/envs/registry.cpp): name, description, backends with their factories, the EnvOptions keys
+// that apply to each backend, its constants, its default time limit and reward threshold.
+// MakeEnvironment, EnvOptions::IsValid, `rkhs env info` / `env trace`, the experiments' `[env]`
+// table and the conformance suite all read this one table.
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "rkhs/base/options.hpp"
 #include "rkhs/rl/environment.hpp"
 #include "rkhs/rl/time_limit.hpp"
 
 namespace rkhs::envs {
 
-
 /// How MakeEnvironment builds an environment. Fields that do not apply to the chosen
-/// environment must keep their defaults (IsValid says which one does not).
+/// environment and backend must keep their defaults (IsValid says which one does not; the
+/// registry lists which apply). The keys of Schema() are the `[env]` keys of a config.
 struct EnvOptions {
   /// "analytic" (Gymnasium's equations) or "box2d" (Box2D 2.4 physics). The bandit has only
   /// "analytic". Default analytic: Gymnasium-exact and fastest.
@@ -46,19 +53,69 @@ struct EnvOptions {
   /// Bandit: seed of the probability draw (independent of the reward stream's Reset seed).
   std::uint64_t arm_seed = 0;
 
-  /// True if the options are valid for environment `name`; otherwise false with the reason.
+  /// Every field once: key (the field name), one-line description, rule.
+  static const base::OptionSchema<EnvOptions>& Schema();
+  /// True if the options are valid for environment `name` (a registered name, one of its
+  /// backends, every field's rule, only keys that apply changed, and values the environment
+  /// accepts); otherwise false with the reason.
   bool IsValid(const std::string& name, std::string* why) const;
 };
 
+/// One named value describing a backend (`rkhs env info` "constants"): a physical constant or
+/// a default setting.
+struct EnvConstant {
+  std::string key;
+  base::ValueKind kind = base::ValueKind::kReal;  ///< how `text` reads
+  std::string text;                               ///< its base/options.hpp text form
+  std::string description;                        ///< one line, with units
+};
+
+/// A backend of a registered environment.
+struct EnvBackend {
+  std::string name;         ///< "analytic", "box2d"
+  std::string description;  ///< one line
+  /// The EnvOptions keys that apply besides `backend` and `max_episode_steps` (which always
+  /// do); every other key must keep its default.
+  std::vector<std::string> keys;
+  /// Builds the raw environment (no TimeLimit) from options whose keys were checked; throws
+  /// rkhs::Error naming the field for a value the environment refuses.
+  std::function<std::unique_ptr<rl::Environment>(const EnvOptions&)> make;
+  /// The backend's constants and default settings, with descriptions.
+  std::function<std::vector<EnvConstant>()> constants;
+};
+
+/// What the registry knows of one environment (Gymnasium's registration).
+struct EnvironmentEntry {
+  std::string name;         ///< "cartpole", "acrobot", "bandit"
+  std::string description;  ///< one line, with the source
+  std::vector<EnvBackend> backends;
+  /// TimeLimit applied when EnvOptions::max_episode_steps = -1; 0: none (the one-step bandit).
+  int max_episode_steps = 0;
+  /// Gymnasium's "solved" return, if any (also in every spec the factory makes).
+  std::optional<double> reward_threshold;
+  /// EnvOptions keys always written to a resolved config, because they identify the instance
+  /// (the bandit's arms); other keys are written when they differ from their defaults.
+  std::vector<std::string> recorded_keys;
+};
+
+/// Every registered environment, in registration order.
+const std::vector<EnvironmentEntry>& Environments();
+/// The entry of `name`; throws rkhs::Error "env = NAME: unknown (known: ...)".
+const EnvironmentEntry& FindEnvironment(const std::string& name);
+/// The backend `backend` of `name`; throws rkhs::Error for an unknown name or backend.
+const EnvBackend& FindBackend(const std::string& name, const std::string& backend);
 /// Registered environment names: {"cartpole", "acrobot", "bandit"}.
 std::vector<std::string> EnvironmentNames();
 /// Backends of `name`: {"analytic", "box2d"} or {"analytic"}; throws for an unknown name.
 std::vector<std::string> EnvironmentBackends(const std::string& name);
+/// The EnvOptions fields that apply to `name` with `backend`, in schema order.
+std::vector<base::FieldInfo> EnvironmentParameters(const std::string& name,
+                                                   const std::string& backend);
 
-/// Builds environment `name` ("cartpole", "acrobot", "bandit") with `options`, wrapped in
-/// TimeLimit as gym.make does (see EnvOptions::max_episode_steps). Throws rkhs::Error naming
-/// the field and value for an unknown name or backend or invalid options.
+/// Builds environment `name` with `options`, wrapped in TimeLimit as gym.make does (see
+/// EnvOptions::max_episode_steps). Throws rkhs::Error naming the field and value for an unknown
+/// name or backend or invalid options.
 std::unique_ptr<rl::Environment> MakeEnvironment(const std::string& name,
-                                             const EnvOptions& options = {});
+                                                 const EnvOptions& options = {});
 
 }  // namespace rkhs::envs

@@ -35,7 +35,6 @@ namespace rkhs::rl {
 /// Rounds to the nearest float32 and back (Gymnasium's float32 observations).
 inline double RoundToFloat32(double x) { return static_cast<double>(static_cast<float>(x)); }
 
-
 /// What an environment observes, accepts and how long one step is.
 struct EnvSpec {
   std::string name;                      ///< registry name: "cartpole", "acrobot", "bandit"
@@ -46,9 +45,15 @@ struct EnvSpec {
   int num_actions = 0;                   ///< actions are 0, ..., num_actions - 1
   int state_dim = 0;                     ///< length of state() / SetState() (0 for the bandit)
   std::vector<std::string> state_names;  ///< state_dim column names (env trace)
+  /// The observation is the state itself (float32-rounded if asked): CartPole. `env trace`
+  /// then prints no separate observation columns.
+  bool observation_is_state = false;
   double dt = 0.0;            ///< simulated seconds per Step (0 where time is not physical)
   int max_episode_steps = 0;  ///< set by TimeLimit; 0 for a raw environment (no truncation)
   std::optional<double> reward_threshold;  ///< Gymnasium's "solved" return, if any
+  /// The action that is best in every state, where one exists independently of the state (a
+  /// bandit's optimal arm): experiments report how often the policy takes it. Empty otherwise.
+  std::optional<int> optimal_action;
 };
 
 /// Reward and flags of one step (the non-allocating form of StepResult).

@@ -1,0 +1,66 @@
+// The definition of Box2dDynamics (classic_control.hpp). Private to src/envs: it includes Box2D.
+//
+// A task's Box2dWorld provides
+//   explicit Box2dWorld(const Params&)          builds the b2World, bodies and joints
+//   Params params                               the parameters it was built from (for copies)
+//   b2World world
+//   void Write(const Params&, const State4&)    places the bodies exactly on the joints
+//   void Apply(float control)                   the control of one b2World::Step (forces and
+//                                               torques are cleared after every Step)
+//   State4 Read() const                         the reduced state back from the bodies
+// and the task a static CheckBox2d(params, substeps) returning "" or what is wrong.
+#pragma once
+
+#include <box2d/box2d.h>
+
+#include <memory>
+#include <string>
+
+#include "rkhs/envs/classic_control.hpp"
+
+namespace rkhs::envs {
+
+template <typename Task>
+Box2dDynamics<Task>::Box2dDynamics(const typename Task::Params& params, const Options&)
+    : world_(std::make_unique<typename Task::Box2dWorld>(params)) {}
+
+template <typename Task>
+Box2dDynamics<Task>::Box2dDynamics(const Box2dDynamics& other)
+    : world_(std::make_unique<typename Task::Box2dWorld>(other.world_->params)) {}
+
+template <typename Task>
+Box2dDynamics<Task>& Box2dDynamics<Task>::operator=(const Box2dDynamics& other) {
+  if (this != &other) world_ = std::make_unique<typename Task::Box2dWorld>(other.world_->params);
+  return *this;
+}
+
+template <typename Task>
+Box2dDynamics<Task>::Box2dDynamics(Box2dDynamics&&) noexcept = default;
+template <typename Task>
+Box2dDynamics<Task>& Box2dDynamics<Task>::operator=(Box2dDynamics&&) noexcept = default;
+template <typename Task>
+Box2dDynamics<Task>::~Box2dDynamics() = default;
+
+template <typename Task>
+std::string Box2dDynamics<Task>::Check(const typename Task::Params& params,
+                                       const Options& options) {
+  return Task::CheckBox2d(params, options.substeps);
+}
+
+template <typename Task>
+void Box2dDynamics<Task>::Integrate(const typename Task::Params& p, const Options& options,
+                                    State4& state, double control) {
+  const float u = static_cast<float>(control);
+  const float h = static_cast<float>(Task::TimeStep(p) / options.substeps);
+  world_->Write(p, state);
+  for (int k = 0; k < options.substeps; ++k) {
+    // Joint impulses start from zero at each decision step (no hidden state carried between
+    // steps) and are warm-started across its sub-steps.
+    world_->world.SetWarmStarting(k > 0);
+    world_->Apply(u);
+    world_->world.Step(h, options.velocity_iterations, options.position_iterations);
+  }
+  state = world_->Read();
+}
+
+}  // namespace rkhs::envs
