@@ -401,6 +401,11 @@ Eigen::MatrixXd Kernel::Scaled(const Eigen::Ref<const Eigen::MatrixXd>& X) const
   return X / params_.bandwidth;
 }
 
+void Kernel::ProfileOfSquaredDistances(double* r2, Eigen::Index n, int dim) const {
+  RKHS_CHECK(IsDistanceKernel(), "ProfileOfSquaredDistances of a kernel that is not radial");
+  SquaredDistancesToKernel(params_, dim, n, r2);
+}
+
 double Kernel::Profile(double r, int dim) const {
   switch (params_.type) {
     case KernelType::kGaussian:

@@ -48,8 +48,34 @@ Standardizer Normalized(const Standardizer& t, Eigen::Index d) {
 // costs more than the block (and much more when the cores are shared and threads must be woken).
 constexpr Eigen::Index kSerialGramEntries = Eigen::Index{1} << 16;
 
-// Applies the radial profile to squared scaled distances (vectorized where Eigen can).
-void ApplyProfile(const kernels::Kernel& kernel, int dim, Eigen::Ref<Eigen::ArrayXd> a);
+// Applies the radial profile to squared scaled distances (a contiguous column). The
+// exponential kernels use Eigen's vectorized exp, 4x faster here than kernels' own
+// (ExpNonPositive, which GCC 12 does not vectorize in this path: 3.6 against 0.83 ns per value,
+// measured on a 1000-vector); every other distance kernel goes through kernels'
+// ProfileOfSquaredDistances, so a new kernel needs no code here. Eigen peels the unaligned head
+// of a column with scalar std::exp: results depend on the column's address modulo 64, which the
+// callers keep fixed (Eigen-aligned buffers, fixed shapes), so they are deterministic.
+void ApplyProfile(const kernels::Kernel& kernel, int dim, Eigen::Ref<Eigen::ArrayXd> a) {
+  switch (kernel.type()) {
+    case KernelType::kGaussian:
+      a = (-0.5 * a).exp();
+      return;
+    case KernelType::kLaplace:
+    case KernelType::kMatern12:
+      a = (-a.sqrt()).exp();
+      return;
+    case KernelType::kMatern32:
+      a = std::sqrt(3.0) * a.sqrt();
+      a = (1.0 + a) * (-a).exp();
+      return;
+    case KernelType::kMatern52:
+      a = std::sqrt(5.0) * a.sqrt();
+      a = (1.0 + a + a.square() / 3.0) * (-a).exp();
+      return;
+    default:
+      kernel.ProfileOfSquaredDistances(a.data(), a.size(), dim);
+  }
+}
 
 // G = k_S(X, Y). Small blocks are assembled here on the calling thread (Kernel::Gram opens an
 // OpenMP team per call, which costs more than a small block, and far more when the cores are
@@ -86,29 +112,6 @@ std::string RowKey(const Eigen::Ref<const Eigen::RowVectorXd>& row) {
     std::memcpy(key.data() + k * sizeof(double), &v, sizeof(double));
   }
   return key;
-}
-
-// Applies the radial profile to squared scaled distances (vectorized where Eigen can).
-void ApplyProfile(const kernels::Kernel& kernel, int dim, Eigen::Ref<Eigen::ArrayXd> a) {
-  switch (kernel.type()) {
-    case KernelType::kGaussian:
-      a = (-0.5 * a).exp();
-      return;
-    case KernelType::kLaplace:
-    case KernelType::kMatern12:
-      a = (-a.sqrt()).exp();
-      return;
-    case KernelType::kMatern32:
-      a = std::sqrt(3.0) * a.sqrt();
-      a = (1.0 + a) * (-a).exp();
-      return;
-    case KernelType::kMatern52:
-      a = std::sqrt(5.0) * a.sqrt();
-      a = (1.0 + a + a.square() / 3.0) * (-a).exp();
-      return;
-    default:
-      for (Eigen::Index j = 0; j < a.size(); ++j) a[j] = kernel.Profile(std::sqrt(a[j]), dim);
-  }
 }
 
 }  // namespace
@@ -224,10 +227,12 @@ struct Block {
 #pragma omp parallel for schedule(static) if (threaded)
     for (Eigen::Index c = 0; c < row_chunks; ++c) {
       const Eigen::Index i0 = c * kRowChunk, w = std::min(kRowChunk, n - i0);
-      thread_local std::vector<double> buffer;
+      // Eigen-aligned (64 bytes), not a std::vector (16): the address of each column modulo 64,
+      // and with it how Eigen's exp splits the column, is then a function of the shapes only,
+      // so the results are the same in every process and with runs in parallel.
+      thread_local Eigen::VectorXd buffer;
       const Eigen::Index cw_max = std::min(kColChunk, m);
-      if (buffer.size() < static_cast<size_t>(w * cw_max))
-        buffer.resize(static_cast<size_t>(kRowChunk * cw_max));
+      if (buffer.size() < w * cw_max) buffer.resize(kRowChunk * cw_max);
       for (Eigen::Index j0 = 0; j0 < m; j0 += kColChunk) {
         const Eigen::Index cw = std::min(kColChunk, m - j0);
         Eigen::Map<Eigen::MatrixXd> G(buffer.data(), w, cw);

@@ -193,8 +193,12 @@ TEST(RkhsPpoOptions, ValuesRoundTripExactlyAndDefaultsAreTheTrainersOwn) {
   EXPECT_EQ(back.krr.lambda, 3e-5);
   // The nested defaults are RKHS-PPO's (lambda 1e-4, expected next action), not the fit's.
   for (const auto& f : schema.Fields()) {
-    if (f.key == "krr.lambda") EXPECT_EQ(f.default_text, "0.0001");
-    if (f.key == "krr.next_action") EXPECT_EQ(f.default_text, "expected");
+    if (f.key == "krr.lambda") {
+      EXPECT_EQ(f.default_text, "0.0001");
+    }
+    if (f.key == "krr.next_action") {
+      EXPECT_EQ(f.default_text, "expected");
+    }
     EXPECT_FALSE(f.description.empty()) << f.key;
   }
 }

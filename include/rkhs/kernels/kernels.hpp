@@ -115,6 +115,14 @@ class Kernel {
   /// The radial profile phi(r) of a distance kernel for input dimension d: k(x, y) = phi(r).
   double Profile(double r, int dim) const;
 
+  /// In place: r2[i] (a squared distance of Scaled() points) <- phi(sqrt(r2[i])), for n
+  /// entries. The one implementation of the profile that every evaluator applies (Gram, the
+  /// policy's per-state and block evaluations), with the toolkit's vectorizable exp: each value
+  /// depends only on its input (not on its position, alignment or the SIMD width), so results
+  /// do not depend on how an evaluator lays out its buffers. Distance kernels only (throws
+  /// std::logic_error otherwise).
+  void ProfileOfSquaredDistances(double* r2, Eigen::Index n, int dim) const;
+
   /// Rows of X divided by the length scales (copies X; n x d is small next to a Gram matrix).
   Eigen::MatrixXd Scaled(const Eigen::Ref<const Eigen::MatrixXd>& X) const;
 
