@@ -6,9 +6,9 @@
 #include <iostream>
 
 #include "command.hpp"
-#include "rkhs/experiments/experiment_kind.hpp"
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/experiments/experiment_kind.hpp"
 #include "rkhs/experiments/runner.hpp"
 
 namespace rkhs::cli {
@@ -33,21 +33,24 @@ struct RunArgs {
   bool print_defaults = false, no_progress = false;
 };
 
-void PrintSummary(const experiments::SweepResult& r, const std::vector<experiments::RunSpec>& runs, const fs::path& results) {
+void PrintSummary(const experiments::SweepResult& r, const std::vector<experiments::RunSpec>& runs,
+                  const fs::path& results) {
   std::cout << "\n" << experiments::SummaryTable(r.summaries);
   std::cout << r.completed << " completed, " << r.skipped << " skipped (already complete), "
             << r.failed << " failed, of " << r.total << " runs in this shard\n";
-  if (!runs.empty()) std::cout << "results: " << (results / runs.front().experiment).string() << "\n";
+  if (!runs.empty())
+    std::cout << "results: " << (results / runs.front().experiment).string() << "\n";
 }
 
 int RunCommand(const RunArgs& args, bool sweep) {
   if (args.print_defaults) {
-    const std::string kind = args.kind.empty() ? std::string(experiments::kDefaultExperimentKind)
-                                               : args.kind;
+    const std::string kind =
+        args.kind.empty() ? std::string(experiments::kDefaultExperimentKind) : args.kind;
     std::cout << experiments::FindExperimentKind(kind, "--kind").default_config();
     return 0;
   }
-  if (!args.kind.empty()) throw Error("--kind: only with --print-defaults (a config names its kind)");
+  if (!args.kind.empty())
+    throw Error("--kind: only with --print-defaults (a config names its kind)");
   if (args.config.empty()) throw Error("CONFIG: a config file is required");
   if (args.threads < 0) throw Error(FieldValue("--threads", args.threads) + ": must be >= 0");
   toml::table config = LoadConfig(args.config);
@@ -125,7 +128,8 @@ void InstallRunCommands(CLI::App& app) {
   auto dir = std::make_shared<std::string>();
   auto x = std::make_shared<std::string>("iteration");
   CLI::App* plot = app.add_subcommand(
-      "plot", "PNG plots of results/<experiment> (mean +- std over seeds, moving averages, heat maps)");
+      "plot",
+      "PNG plots of results/<experiment> (mean +- std over seeds, moving averages, heat maps)");
   plot->add_option("RESULTS_DIR", *dir, "results/<experiment> or results/")->required();
   plot->add_option("--x", *x, "x axis: iteration or env_steps")
       ->check(CLI::IsMember({"iteration", "env_steps"}))

@@ -23,9 +23,9 @@ std::vector<std::string> ExperimentKindNames() {
 const ExperimentKind& FindExperimentKind(std::string_view name, std::string_view field) {
   for (const auto& k : ExperimentKinds())
     if (k.name == name) return k;
-  throw Error(std::string(field) + " = '" + std::string(name) +
-              "': unknown experiment kind (known: " + base::JoinAlternatives(ExperimentKindNames()) +
-              ")");
+  throw Error(
+      std::string(field) + " = '" + std::string(name) +
+      "': unknown experiment kind (known: " + base::JoinAlternatives(ExperimentKindNames()) + ")");
 }
 
 const ExperimentKind& KindOfConfig(const toml::table& config) {

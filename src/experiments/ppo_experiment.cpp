@@ -232,7 +232,8 @@ ResolvedRun Resolve(const toml::table& config) {
       continue;
     }
     if (!schema.Has(path)) {
-      throw Error("config key '" + path + "': unknown key (`rkhs run --print-defaults` lists "
+      throw Error("config key '" + path +
+                  "': unknown key (`rkhs run --print-defaults` lists "
                   "every key with its default)");
     }
     // The schema's message names the key and value: "KEY = 'TEXT': not a number".
@@ -404,13 +405,12 @@ std::string PpoDefaultConfig() {
     f.default_text = std::move(default_text);
     return f;
   };
-  by_section["experiment"] = {info("experiment.kind", "the experiment kind", "ppo"),
-                              info("experiment.name", "results/<name>/ holds the runs",
-                                   "my_experiment")};
+  by_section["experiment"] = {
+      info("experiment.kind", "the experiment kind", "ppo"),
+      info("experiment.name", "results/<name>/ holds the runs", "my_experiment")};
   sections.push_back("env");
   by_section["env"] = {
-      info("env.name", "environment; `rkhs env info` lists them and their [env] keys",
-           "cartpole"),
+      info("env.name", "environment; `rkhs env info` lists them and their [env] keys", "cartpole"),
       info("env.backend", "analytic or box2d", "analytic"),
       info("env.max_episode_steps", "time limit: -1 the environment's default, 0 none", "-1")};
   for (const base::FieldInfo& f : fields) {

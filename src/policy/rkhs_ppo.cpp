@@ -41,7 +41,6 @@ double MeanEntropy(const Eigen::MatrixXd& logits) {
 
 }  // namespace
 
-
 // ---- Summary ----
 std::string Summary::BriefReport() const {
   std::ostringstream os;
@@ -92,8 +91,7 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
   static const auto schema =
       base::OptionSchema<O>()
           .Add("experiment.seed", &O::seed, "seed of every random stream of the run")
-          .Add("training.max_iterations", &O::max_iterations, "iterations K",
-               base::AtLeast(1))
+          .Add("training.max_iterations", &O::max_iterations, "iterations K", base::AtLeast(1))
           .Add("training.max_env_steps", &O::max_env_steps,
                "stop after this many transitions (the last batch is cut); 0 = no limit",
                base::AtLeast(std::int64_t{0}))
@@ -116,8 +114,7 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
                base::AtLeast(1))
           .Add("eval.greedy", &O::eval_greedy, "evaluate argmax_a f(s, a) instead of sampling")
           .Add("eval.max_episode_steps", &O::eval_max_episode_steps,
-               "cut evaluation episodes of environments without a time limit",
-               base::AtLeast(1))
+               "cut evaluation episodes of environments without a time limit", base::AtLeast(1))
           .Add("training.return_threshold", &O::return_threshold,
                "return threshold of steps_to_threshold; nan = the environment's",
                base::Rule<double>([](const double& v) {

@@ -330,7 +330,6 @@ struct SoftmaxPolicy::Impl {
   }
 };
 
-
 const base::OptionSchema<SoftmaxPolicy::Options>& SoftmaxPolicy::Options::Schema() {
   using O = SoftmaxPolicy::Options;
   static const auto schema =
@@ -387,9 +386,8 @@ bool SoftmaxPolicy::has_dictionary() const { return impl_->has_dictionary; }
 void SoftmaxPolicy::SetDictionary(const StateActionKernel& kernel, const Standardizer& standardizer,
                                   const Eigen::Ref<const Eigen::MatrixXd>& states) {
   if (options_.representation != Representation::kDictionary)
-    throw Error(
-        "policy.representation = " + std::string(base::EnumName(options_.representation)) +
-        ": SetDictionary needs the dictionary representation");
+    throw Error("policy.representation = " + std::string(base::EnumName(options_.representation)) +
+                ": SetDictionary needs the dictionary representation");
   if (impl_->has_dictionary || impl_->steps > 0)
     throw Error("policy dictionary: already set (it is fixed once the first step is taken)");
   if (kernel.num_actions() != num_actions_)

@@ -8,12 +8,12 @@
 
 namespace rkhs::policy {
 
-
 const base::OptionSchema<StepSchedule::Options>& StepSchedule::Options::Schema() {
   using O = StepSchedule::Options;
   static const auto schema =
       base::OptionSchema<O>()
-          .Add("rule", &O::rule, "the step-size rule: c k^-p, c, or the largest step with mean KL <= kl_target")
+          .Add("rule", &O::rule,
+               "the step-size rule: c k^-p, c, or the largest step with mean KL <= kl_target")
           .Add("c", &O::scale, "c > 0 of Delta_k = c k^-p (and the constant step)",
                base::FiniteAbove(0.0))
           .Add("power", &O::power, "p >= 0 of Delta_k = c k^-p", base::FiniteAtLeast(0.0))
@@ -32,7 +32,9 @@ const base::OptionSchema<StepSchedule::Options>& StepSchedule::Options::Schema()
   return schema;
 }
 
-bool StepSchedule::Options::IsValid(std::string* why) const { return Schema().Validate(*this, why); }
+bool StepSchedule::Options::IsValid(std::string* why) const {
+  return Schema().Validate(*this, why);
+}
 
 StepSchedule::StepSchedule(Options options) : options_(options) {
   std::string why;

@@ -52,14 +52,17 @@ std::string FormatMetricsRow(const IterationSummary& s, bool include_timings) {
   std::ostringstream os;
   os << s.iteration << ',' << s.env_steps << ',';
   if (include_timings) os << base::FormatReal(s.wall_seconds) << ',';
-  os << base::FormatReal(s.step_size) << ',' << base::FormatReal(s.mean_return) << ',' << base::FormatReal(s.eval_return) << ','
-     << base::FormatReal(s.kl) << ',' << base::FormatReal(s.policy_rkhs_norm) << ',' << s.q_solver_iterations << ','
+  os << base::FormatReal(s.step_size) << ',' << base::FormatReal(s.mean_return) << ','
+     << base::FormatReal(s.eval_return) << ',' << base::FormatReal(s.kl) << ','
+     << base::FormatReal(s.policy_rkhs_norm) << ',' << s.q_solver_iterations << ','
      << base::FormatReal(s.q_relative_residual) << ',' << (s.q_solver_converged ? 1 : 0) << ','
      << s.episodes_finished << ',' << s.num_centers << ',' << s.samples << ','
      << base::FormatReal(s.mean_reward) << ',' << base::FormatReal(s.policy_entropy) << ','
-     << base::FormatReal(s.policy_rkhs_norm_bound) << ',' << base::FormatReal(s.compression_sup_error);
+     << base::FormatReal(s.policy_rkhs_norm_bound) << ','
+     << base::FormatReal(s.compression_sup_error);
   if (include_timings)
-    os << ',' << base::FormatReal(s.q_seconds) << ',' << base::FormatReal(s.rollout_seconds) << ',' << base::FormatReal(s.eval_seconds);
+    os << ',' << base::FormatReal(s.q_seconds) << ',' << base::FormatReal(s.rollout_seconds) << ','
+       << base::FormatReal(s.eval_seconds);
   return os.str();
 }
 

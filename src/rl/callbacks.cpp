@@ -26,8 +26,8 @@ bool EarlyStopRule::Update(const TrainingRecord& record) {
 }
 
 std::string EarlyStopRule::Reason() const {
-  return std::string(use_eval_ ? "eval_return" : "mean_return") + " >= " +
-         base::FormatReal(threshold_) + " for " + std::to_string(patience_) +
+  return std::string(use_eval_ ? "eval_return" : "mean_return") +
+         " >= " + base::FormatReal(threshold_) + " for " + std::to_string(patience_) +
          " iterations (at iteration " + std::to_string(stopped_at_) + ")";
 }
 

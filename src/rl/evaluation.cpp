@@ -8,7 +8,8 @@
 namespace rkhs::rl {
 
 bool EvaluationOptions::IsValid(std::string* why) const {
-  if (episodes < 1) return base::Fail(why, FieldValue("eval.episodes", episodes) + ": must be >= 1");
+  if (episodes < 1)
+    return base::Fail(why, FieldValue("eval.episodes", episodes) + ": must be >= 1");
   if (max_episode_steps < 1)
     return base::Fail(why,
                       FieldValue("eval.max_episode_steps", max_episode_steps) + ": must be >= 1");
@@ -30,7 +31,8 @@ EvaluationResult MonteCarloEvaluate(const StochasticPolicy& policy, const Enviro
   for (int j = 0; j < options.episodes; ++j) {
     const auto index = static_cast<std::uint64_t>(j);
     auto env = environment.Clone();
-    Eigen::VectorXd obs = env->Reset(base::StreamSeed(options.seed, base::Stream::kEvalEpisodes, index));
+    Eigen::VectorXd obs =
+        env->Reset(base::StreamSeed(options.seed, base::Stream::kEvalEpisodes, index));
     std::mt19937_64 rng(base::StreamSeed(options.seed, base::Stream::kEvalPolicy, index));
     double ret = 0.0;
     int t = 0;

@@ -10,7 +10,8 @@ namespace rkhs::rl {
 ReturnTracker::ReturnTracker(double threshold, int final_window)
     : threshold_(threshold), final_window_(static_cast<std::size_t>(final_window)) {
   if (final_window < 1) throw Error(FieldValue("final_window", final_window) + ": must be >= 1");
-  if (std::isinf(threshold)) throw Error(FieldValue("threshold", threshold) + ": must be finite or nan");
+  if (std::isinf(threshold))
+    throw Error(FieldValue("threshold", threshold) + ": must be finite or nan");
 }
 
 double ReturnTracker::AddIteration(int iteration, std::int64_t env_steps,

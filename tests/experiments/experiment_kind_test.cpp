@@ -14,7 +14,8 @@ namespace {
 using testing::ErrorOf;
 
 TEST(ExperimentKind, AConfigWithoutAKindIsPpo) {
-  const toml::table config = toml::parse("[experiment]\nname = \"x\"\n[env]\nname = \"cartpole\"\n");
+  const toml::table config =
+      toml::parse("[experiment]\nname = \"x\"\n[env]\nname = \"cartpole\"\n");
   EXPECT_EQ(KindOfConfig(config).name, "ppo");
   EXPECT_EQ(kDefaultExperimentKind, "ppo");
   // The resolved config records the kind, so a resolved config names it explicitly.
@@ -30,10 +31,11 @@ TEST(ExperimentKind, UnknownAndMalformedKindsAreRefusedNamingTheKey) {
   EXPECT_EQ(ErrorOf([] { KindOfConfig(toml::parse("[experiment]\nkind = 3\n")); }),
             "config key 'experiment.kind': expected a string");
   // The ppo driver refuses a config of another kind handed to it directly.
-  const toml::table other = toml::parse(
-      "[experiment]\nkind = \"reps\"\nname = \"x\"\n[env]\nname = \"cartpole\"\n");
-  EXPECT_NE(ErrorOf([&] { FindExperimentKind("ppo").driver.resolve(other); }).find("experiment.kind"),
-            std::string::npos);
+  const toml::table other =
+      toml::parse("[experiment]\nkind = \"reps\"\nname = \"x\"\n[env]\nname = \"cartpole\"\n");
+  EXPECT_NE(
+      ErrorOf([&] { FindExperimentKind("ppo").driver.resolve(other); }).find("experiment.kind"),
+      std::string::npos);
 }
 
 TEST(ExperimentKind, EveryKindsDefaultsResolveAsAConfig) {

@@ -10,10 +10,10 @@
 #include <string>
 #include <vector>
 
-#include "rkhs/rl/environment.hpp"
-#include "rkhs/envs/registry.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/envs/registry.hpp"
 #include "rkhs/policy/rkhs_ppo.hpp"
+#include "rkhs/rl/environment.hpp"
 
 namespace rkhs::policy {
 namespace {
@@ -55,7 +55,9 @@ class Corridor final : public rl::Environment {
     t_ = static_cast<int>(s[1]);
   }
   Eigen::VectorXd Observation() const override { return Eigen::Vector2d(x_, t_); }
-  std::unique_ptr<rkhs::rl::Environment> Clone() const override { return std::make_unique<Corridor>(*this); }
+  std::unique_ptr<rkhs::rl::Environment> Clone() const override {
+    return std::make_unique<Corridor>(*this);
+  }
 
  private:
   rl::EnvSpec spec_;
@@ -266,7 +268,8 @@ TEST(RkhsPpo, RestartingEpisodesBeginsEveryIterationFromReset) {
   Recorder rec;
   ppo.AddCallback(&rec);
   ppo.Train(Corridor(5));
-  for (const rkhs::base::Transitions& d : rec.rollouts) EXPECT_EQ(d.states.row(0), Eigen::RowVectorXd::Zero(2));
+  for (const rkhs::base::Transitions& d : rec.rollouts)
+    EXPECT_EQ(d.states.row(0), Eigen::RowVectorXd::Zero(2));
 }
 
 // ---- determinism ------------------------------------------------------------------------------

@@ -56,7 +56,8 @@ rkhs::kernels::KernelExpansion TabularExpansion(const Eigen::MatrixXd& Q) {
 }
 
 // A random Gaussian-kernel expansion with n centres in dimension d, optionally standardized.
-rkhs::kernels::KernelExpansion RandomExpansion(int n, int d, int A, std::uint64_t seed, bool standardize) {
+rkhs::kernels::KernelExpansion RandomExpansion(int n, int d, int A, std::uint64_t seed,
+                                               bool standardize) {
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> normal;
   rkhs::kernels::KernelExpansion e;
@@ -85,7 +86,8 @@ Eigen::MatrixXd RandomStates(int n, int d, std::uint64_t seed) {
 }
 
 // ||sum_t w_t e_t||_H^2 by stacking every centre (all expansions share kernel and coordinates).
-double StackedNormSquared(const std::vector<rkhs::kernels::KernelExpansion>& terms, const std::vector<double>& w) {
+double StackedNormSquared(const std::vector<rkhs::kernels::KernelExpansion>& terms,
+                          const std::vector<double>& w) {
   Eigen::Index m = 0;
   for (const auto& t : terms) m += t.size();
   const Eigen::Index d = terms.front().centers.cols();

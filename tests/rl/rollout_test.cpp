@@ -1,18 +1,19 @@
-// The rollout collector, the Monte-Carlo evaluation, the return tracker and the Bernoulli bandit: transitions carry INTERFACES.md's fields with
-// `done` only for termination, episodes continue across Collect calls, statistics add up.
+// The rollout collector, the Monte-Carlo evaluation, the return tracker and the Bernoulli bandit:
+// transitions carry INTERFACES.md's fields with `done` only for termination, episodes continue
+// across Collect calls, statistics add up.
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <numeric>
 
+#include "rkhs/base/error.hpp"
+#include "rkhs/base/random.hpp"
 #include "rkhs/envs/bandit.hpp"
+#include "rkhs/envs/registry.hpp"
 #include "rkhs/rl/environment.hpp"
 #include "rkhs/rl/evaluation.hpp"
 #include "rkhs/rl/rollout.hpp"
 #include "rkhs/rl/training_record.hpp"
-#include "rkhs/base/random.hpp"
-#include "rkhs/envs/registry.hpp"
-#include "rkhs/base/error.hpp"
 
 namespace rkhs::envs {
 namespace {
@@ -231,9 +232,9 @@ TEST(ReturnTracker, ThresholdFiguresFollowTheirDefinitions) {
   rl::ReturnTracker t(100.0, 3);
   EXPECT_EQ(t.AddIteration(1, 10, {50, 70}), 60);
   EXPECT_TRUE(std::isnan(t.AddIteration(2, 20, {})));  // no episode ended: skipped below
-  EXPECT_EQ(t.AddIteration(3, 30, {120}), 120);          // first reached here
-  EXPECT_EQ(t.AddIteration(4, 40, {90}), 90);            // falls back
-  EXPECT_EQ(t.AddIteration(5, 50, {100, 110}), 105);     // and stays from here on
+  EXPECT_EQ(t.AddIteration(3, 30, {120}), 120);        // first reached here
+  EXPECT_EQ(t.AddIteration(4, 40, {90}), 90);          // falls back
+  EXPECT_EQ(t.AddIteration(5, 50, {100, 110}), 105);   // and stays from here on
   EXPECT_TRUE(std::isnan(t.AddIteration(6, 60, {})));
   EXPECT_EQ(t.iteration_to_threshold(), 3);
   EXPECT_EQ(t.steps_to_threshold(), 30);

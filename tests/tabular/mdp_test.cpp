@@ -74,7 +74,9 @@ TEST(TabularMdp, EvaluationSatisfiesTheBellmanEquationAndSolversAgree) {
     EXPECT_NEAR(lu.v(s), pi.row(s).dot(lu.q.row(s)), 1e-10);
     for (int a = 0; a < 4; ++a) {
       double next = 0.0;
-      for (rkhs::tabular::TabularMdp::SparseMatrix::InnerIterator it(mdp.transitions, mdp.Row(s, a)); it; ++it) {
+      for (rkhs::tabular::TabularMdp::SparseMatrix::InnerIterator it(mdp.transitions,
+                                                                     mdp.Row(s, a));
+           it; ++it) {
         next += it.value() * lu.v(it.col());
       }
       EXPECT_NEAR(lu.q(s, a), r(s, a) + mdp.gamma * next, 1e-10);
@@ -99,7 +101,9 @@ TEST(TabularMdp, OccupancySumsToOneAndSatisfiesTheFlowEquation) {
   Eigen::VectorXd inflow = (1.0 - mdp.gamma) * mdp.initial;
   for (int s = 0; s < 30; ++s) {
     for (int a = 0; a < 2; ++a) {
-      for (rkhs::tabular::TabularMdp::SparseMatrix::InnerIterator it(mdp.transitions, mdp.Row(s, a)); it; ++it) {
+      for (rkhs::tabular::TabularMdp::SparseMatrix::InnerIterator it(mdp.transitions,
+                                                                     mdp.Row(s, a));
+           it; ++it) {
         inflow(it.col()) += mdp.gamma * rho(s, a) * it.value();
       }
     }
@@ -155,7 +159,8 @@ TEST(TabularMdpJson, RoundTripsExactly) {
   EXPECT_EQ(back.beta, 0.7);
   EXPECT_EQ(back.expert_occupancy, mdp.expert_occupancy);
   // One-hot features are omitted and come back one-hot.
-  const rkhs::tabular::TabularMdp k = rkhs::tabular::ParseTabularMdpJson(rkhs::tabular::TabularMdpToJson(rkhs::tabular::KakadeTwoStateMdp()));
+  const rkhs::tabular::TabularMdp k = rkhs::tabular::ParseTabularMdpJson(
+      rkhs::tabular::TabularMdpToJson(rkhs::tabular::KakadeTwoStateMdp()));
   EXPECT_TRUE(k.one_hot_features());
   EXPECT_EQ(k.Rewards(), rkhs::tabular::KakadeTwoStateMdp().Rewards());
 }

@@ -7,10 +7,10 @@
 // ExperimentKind, and one line in src/experiments/experiment_kind.cpp's table.
 #pragma once
 
+#include <toml++/toml.h>
 #include <functional>
 #include <string>
 #include <string_view>
-#include <toml++/toml.h>
 #include <vector>
 
 #include "rkhs/experiments/runner.hpp"

@@ -33,13 +33,13 @@
 #include <utility>
 #include <vector>
 
-#include "rkhs/rl/environment.hpp"
 #include "rkhs/base/options.hpp"
 #include "rkhs/eval/fixed_point_krr.hpp"
 #include "rkhs/kernels/kernels.hpp"
 #include "rkhs/policy/softmax_policy.hpp"
 #include "rkhs/policy/step_schedule.hpp"
 #include "rkhs/policy/training_callbacks.hpp"
+#include "rkhs/rl/environment.hpp"
 
 namespace rkhs::policy {
 

@@ -1,5 +1,5 @@
-// rkhs/policy/training_callbacks.hpp — per-iteration records of RKHS-PPO and the observers attached to a
-// training run (STYLE.md point 6; ensmallen's callbacks): a CSV logger writing INTERFACES.md's
+// rkhs/policy/training_callbacks.hpp — per-iteration records of RKHS-PPO and the observers attached
+// to a training run (STYLE.md point 6; ensmallen's callbacks): a CSV logger writing INTERFACES.md's
 // metrics columns, an early stop at a return threshold, and a wall-time limit.
 #pragma once
 
@@ -20,7 +20,7 @@ namespace rkhs::policy {
 /// wall_seconds since Train started, mean_return of the training episodes that ended in this
 /// rollout, eval_return of pi_{k+1} (the policy this iteration produced).
 struct IterationSummary : rl::TrainingRecord {
-  double step_size = 0.0;      ///< Delta_k
+  double step_size = 0.0;         ///< Delta_k
   double kl = 0.0;                ///< mean over the iteration's states of KL(pi_{k+1} || pi_k)
   double policy_rkhs_norm = 0.0;  ///< ||f_{k+1}||_H (see SoftmaxPolicy)
   int q_solver_iterations = 0;    ///< SolveReport::iterations of the Q fit

@@ -34,16 +34,15 @@ struct EvaluationOptions {
 };
 
 struct EvaluationResult {
-  double mean_return = 0.0;          ///< mean of returns
-  std::vector<double> returns;       ///< undiscounted return of each episode
-  std::vector<int> lengths;          ///< steps of each episode
+  double mean_return = 0.0;     ///< mean of returns
+  std::vector<double> returns;  ///< undiscounted return of each episode
+  std::vector<int> lengths;     ///< steps of each episode
 };
 
 /// Runs options.episodes episodes of `policy` on clones of `environment` (the environment
 /// itself is not stepped). Throws rkhs::Error for invalid options or a policy whose action
 /// count differs from the environment's.
-EvaluationResult MonteCarloEvaluate(const StochasticPolicy& policy,
-                                    const Environment& environment,
+EvaluationResult MonteCarloEvaluate(const StochasticPolicy& policy, const Environment& environment,
                                     const EvaluationOptions& options);
 
 }  // namespace rkhs::rl
