@@ -53,7 +53,8 @@ double WendlandProfile(double r, int dim, int k) {
 // built in the exponent bits. Relative error ~2 ulp against std::exp; 0 below -708 (where
 // 2^k would leave the normal range; exp(-708) = 3e-308). Eigen's pexp needs a division per
 // packet and measured slower in the Gram assembly (docs/performance.md).
-inline double ExpNonPositive(double x) {
+// Always inlined: called out of line, the loops over it are not vectorized (measured 4x slower).
+[[gnu::always_inline]] inline double ExpNonPositive(double x) {
   constexpr double kLog2e = 1.4426950408889634;
   constexpr double kLn2Hi = 0.693145751953125;          // 15 bits: k * kLn2Hi is exact
   constexpr double kLn2Lo = 1.42860682030941723212e-6;  // ln 2 - kLn2Hi
