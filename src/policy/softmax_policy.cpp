@@ -48,33 +48,12 @@ Standardizer Normalized(const Standardizer& t, Eigen::Index d) {
 // costs more than the block (and much more when the cores are shared and threads must be woken).
 constexpr Eigen::Index kSerialGramEntries = Eigen::Index{1} << 16;
 
-// Applies the radial profile to squared scaled distances (a contiguous column). The
-// exponential kernels use Eigen's vectorized exp, 4x faster here than kernels' own
-// (ExpNonPositive, which GCC 12 does not vectorize in this path: 3.6 against 0.83 ns per value,
-// measured on a 1000-vector); every other distance kernel goes through kernels'
-// ProfileOfSquaredDistances, so a new kernel needs no code here. Eigen peels the unaligned head
-// of a column with scalar std::exp: results depend on the column's address modulo 64, which the
-// callers keep fixed (Eigen-aligned buffers, fixed shapes), so they are deterministic.
+// Applies the radial profile to squared scaled distances (a contiguous column): kernels'
+// one implementation (Kernel::ProfileOfSquaredDistances, with the toolkit's vectorized exp:
+// 0.51 ns per value against 0.80 for Eigen's exp on a 1000-vector, and each value a function of
+// its input only, so results do not depend on buffer addresses).
 void ApplyProfile(const kernels::Kernel& kernel, int dim, Eigen::Ref<Eigen::ArrayXd> a) {
-  switch (kernel.type()) {
-    case KernelType::kGaussian:
-      a = (-0.5 * a).exp();
-      return;
-    case KernelType::kLaplace:
-    case KernelType::kMatern12:
-      a = (-a.sqrt()).exp();
-      return;
-    case KernelType::kMatern32:
-      a = std::sqrt(3.0) * a.sqrt();
-      a = (1.0 + a) * (-a).exp();
-      return;
-    case KernelType::kMatern52:
-      a = std::sqrt(5.0) * a.sqrt();
-      a = (1.0 + a + a.square() / 3.0) * (-a).exp();
-      return;
-    default:
-      kernel.ProfileOfSquaredDistances(a.data(), a.size(), dim);
-  }
+  kernel.ProfileOfSquaredDistances(a.data(), a.size(), dim);
 }
 
 // G = k_S(X, Y). Small blocks are assembled here on the calling thread (Kernel::Gram opens an
