@@ -206,9 +206,9 @@ struct Block {
 #pragma omp parallel for schedule(static) if (threaded)
     for (Eigen::Index c = 0; c < row_chunks; ++c) {
       const Eigen::Index i0 = c * kRowChunk, w = std::min(kRowChunk, n - i0);
-      // Eigen-aligned (64 bytes), not a std::vector (16): the address of each column modulo 64,
-      // and with it how Eigen's exp splits the column, is then a function of the shapes only,
-      // so the results are the same in every process and with runs in parallel.
+      // Eigen-aligned (64 bytes), not a std::vector (16): column addresses modulo 64 are a
+      // function of the shapes only (when Eigen's exp was applied here, its address-dependent
+      // split of each column made kl and ||f||_H differ in the last bits between runs).
       thread_local Eigen::VectorXd buffer;
       const Eigen::Index cw_max = std::min(kColChunk, m);
       if (buffer.size() < w * cw_max) buffer.resize(kRowChunk * cw_max);
