@@ -15,13 +15,14 @@
 // Bandits use the same loop: a one-step episodic environment with a constant observation and
 // the delta kernel (Q_hat is then a ridge-shrunk mean reward per arm).
 //
-// Determinism: Options::seed fixes every stream (training episode seeds, the policy's sampling,
-// the dictionary choice, evaluation episodes), each derived from it by SplitMix64 mixing.
-// Results do not depend on the number of OpenMP threads.
+// Determinism: Options::seed fixes every stream (training episodes and action draws through
+// rl::RolloutCollector, the dictionary choice, evaluation episodes through
+// rl::MonteCarloEvaluate), each derived from it by base::StreamSeed. Results do not depend on
+// the number of OpenMP threads, nor on runs executing in parallel.
 //
-// The trainer uses only the rkhs::rl::Environment interface (spec, Reset, StepInto, Clone),
-// so rkhs::core does not depend on rkhs::envs: build the environment with
-// envs::MakeEnvironment and pass it to Train.
+// The trainer uses only the rkhs::rl::Environment interface (spec, Reset, StepInto, Clone):
+// rkhs::policy links rl, not envs. Build the environment with envs::MakeEnvironment and pass
+// it to Train.
 #pragma once
 
 #include <cstdint>
