@@ -21,7 +21,7 @@ constexpr double kPi = std::numbers::pi;
 const base::OptionSchema<AcrobotParams>& AcrobotParams::Schema() {
   using P = AcrobotParams;
   const auto positive = base::FiniteAbove(0.0);
-  static const auto schema =
+  static const auto schema = internal::AddResetAndObservationFields(
       base::OptionSchema<P>()
           .Add("link_length_1", &P::link_length_1, "[m] length of link 1", positive)
           .Add("link_length_2", &P::link_length_2, "[m] length of link 2", positive)
@@ -39,19 +39,7 @@ const base::OptionSchema<AcrobotParams>& AcrobotParams::Schema() {
           .Add("dt", &P::dt, "[s] one decision step", positive)
           .Add("torque_noise_max", &P::torque_noise_max,
                "[N m] uniform noise U(-n, n) added to every torque", base::FiniteAtLeast(0.0))
-          .Add("dynamics", &P::dynamics, "equations of motion: book (Sutton & Barto) or nips")
-          .Add("reset_low", &P::reset_low, "lower end of the uniform initial-state draw",
-               base::Finite())
-          .Add("reset_high", &P::reset_high, "upper end of the uniform initial-state draw",
-               base::Finite())
-          .Add("float32_observations", &P::float32_observations,
-               "round observations to float32 as Gymnasium does (the state stays float64)")
-          .Check([](const P& p) {
-            return p.reset_low < p.reset_high
-                       ? std::string()
-                       : FieldValue("reset_low", p.reset_low) + ", " +
-                             FieldValue("reset_high", p.reset_high) + ": need low < high";
-          });
+          .Add("dynamics", &P::dynamics, "equations of motion: book (Sutton & Barto) or nips"));
   return schema;
 }
 

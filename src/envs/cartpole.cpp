@@ -23,7 +23,7 @@ double internal::Float32Above(double x) {
 const base::OptionSchema<CartPoleParams>& CartPoleParams::Schema() {
   using P = CartPoleParams;
   const auto positive = base::FiniteAbove(0.0);
-  static const auto schema =
+  static const auto schema = internal::AddResetAndObservationFields(
       base::OptionSchema<P>()
           .Add("gravity", &P::gravity, "[m/s^2] gravitational acceleration", base::Finite())
           .Add("masscart", &P::masscart, "[kg] mass of the cart", positive)
@@ -37,20 +37,8 @@ const base::OptionSchema<CartPoleParams>& CartPoleParams::Schema() {
                positive)
           .Add("theta_threshold_radians", &P::theta_threshold_radians,
                "[rad] the episode terminates when |theta| exceeds it (12 degrees)", positive)
-          .Add("reset_low", &P::reset_low, "lower end of the uniform initial-state draw",
-               base::Finite())
-          .Add("reset_high", &P::reset_high, "upper end of the uniform initial-state draw",
-               base::Finite())
           .Add("sutton_barto_reward", &P::sutton_barto_reward,
-               "Sutton & Barto's reward: 0 per step, -1 on termination (instead of +1 per step)")
-          .Add("float32_observations", &P::float32_observations,
-               "round observations to float32 as Gymnasium does (the state stays float64)")
-          .Check([](const P& p) {
-            return p.reset_low < p.reset_high
-                       ? std::string()
-                       : FieldValue("reset_low", p.reset_low) + ", " +
-                             FieldValue("reset_high", p.reset_high) + ": need low < high";
-          });
+               "Sutton & Barto's reward: 0 per step, -1 on termination (instead of +1 per step)"));
   return schema;
 }
 
