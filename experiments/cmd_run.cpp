@@ -30,7 +30,7 @@ struct RunArgs {
   std::vector<std::string> set;
   std::string kind;
   int threads = 0;
-  bool print_defaults = false, no_progress = false;
+  bool print_defaults = false, no_progress = false, rerun_changed = false;
 };
 
 void PrintSummary(const experiments::SweepResult& r, const std::vector<experiments::RunSpec>& runs,
@@ -65,6 +65,7 @@ int RunCommand(const RunArgs& args, bool sweep) {
   options.results = args.results;
   options.shard = experiments::ParseShard(args.shard);
   options.progress = !args.no_progress;
+  options.rerun_changed = args.rerun_changed;
   if (sweep) {
     options.threads = args.threads > 0 ? args.threads : static_cast<int>(omp_get_num_procs());
   } else {
@@ -87,6 +88,8 @@ void AddRunOptions(CLI::App* cmd, const std::shared_ptr<RunArgs>& args, bool swe
                       base::JoinAlternatives(experiments::ExperimentKindNames()) + "; default " +
                       std::string(experiments::kDefaultExperimentKind) + ")");
   cmd->add_flag("--no-progress", args->no_progress, "no progress line");
+  cmd->add_flag("--rerun-changed", args->rerun_changed,
+                "redo complete runs whose results folder holds another config (default: refuse)");
   if (sweep) {
     cmd->add_option("--threads", args->threads, "runs in parallel (0: one per core)")
         ->capture_default_str();

@@ -2,7 +2,8 @@
 # Installs what is missing, builds (Release) and runs the main job: a short RKHS-PPO step-size
 # sweep on CartPole (Box2D; Delta_k = k^-p, p in {0.2, 0.5, 1.5}, 3 seeds), which writes
 # results/cartpole_quick/<run>/{config.toml,metrics.csv,summary.json} and the PNG plots.
-# Runs already complete are skipped (delete results/cartpole_quick to redo them).
+# Runs already complete with the same resolved config are skipped; a folder written by another
+# config is refused (delete results/cartpole_quick, or pass --rerun-changed, to redo them).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # Idle OpenMP threads sleep instead of spinning: on a shared or oversubscribed machine spinning

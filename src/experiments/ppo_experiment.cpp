@@ -202,6 +202,8 @@ struct ResolvedRun {
 ResolvedRun Resolve(const toml::table& config) {
   ResolvedRun run;
   const base::OptionSchema<RkhsPpo::Options>& schema = RkhsPpo::Options::Schema();
+  std::map<std::string, base::ValueKind> kinds;
+  for (const base::FieldInfo& f : schema.Fields()) kinds[f.key] = f.kind;
 
   std::vector<std::pair<std::string, const toml::node*>> leaves;
   Flatten(config, "", leaves);
@@ -236,6 +238,22 @@ ResolvedRun Resolve(const toml::table& config) {
                   "': unknown key (`rkhs run --print-defaults` lists "
                   "every key with its default)");
     }
+    // The TOML type must be the field's: "4" (a string) is not an integer.
+    const base::ValueKind kind = kinds.at(path);
+    const bool type_ok = (kind == base::ValueKind::kInteger && node->is_integer()) ||
+                         (kind == base::ValueKind::kReal && node->is_number()) ||
+                         (kind == base::ValueKind::kBool && node->is_boolean()) ||
+                         ((kind == base::ValueKind::kText || kind == base::ValueKind::kChoice) &&
+                          node->is_string()) ||
+                         (kind == base::ValueKind::kRealList && node->is_array());
+    if (!type_ok) {
+      static const char* const expected[] = {"true or false", "an integer", "a number",
+                                             "a string",      "a string",   "a list of numbers"};
+      std::string shown = FormatToml(toml::table{{"v", *node}}).substr(4);
+      while (!shown.empty() && shown.back() == '\n') shown.pop_back();
+      throw Error("config key '" + path + "' = " + shown + ": expected " +
+                  expected[static_cast<int>(kind)]);
+    }
     // The schema's message names the key and value: "KEY = 'TEXT': not a number".
     try {
       schema.Set(run.ppo, path, NodeText(path, *node));
@@ -244,9 +262,11 @@ ResolvedRun Resolve(const toml::table& config) {
     }
   }
   if (!have_name) throw Error("config: missing [experiment] name");
-  if (run.experiment.empty() || run.experiment.find('/') != std::string::npos)
+  // One path component under --results: not empty, no '/', not "." or "..".
+  if (run.experiment.empty() || run.experiment.find('/') != std::string::npos ||
+      run.experiment == "." || run.experiment == "..")
     throw Error("config key 'experiment.name' = '" + run.experiment +
-                "': must be a non-empty name without '/'");
+                "': must be one folder name (non-empty, no '/', not . or ..)");
   if (run.env_name.empty()) {
     throw Error("config: missing [env] name (" + base::JoinAlternatives(envs::EnvironmentNames()) +
                 ")");

@@ -89,7 +89,8 @@ std::string ParamName(std::string_view key) {
 
 std::string SafeId(std::string s) {
   for (char& c : s)
-    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-' || c == '_' || c == '+'))
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-' || c == '_' ||
+          c == '+'))
       c = '~';
   return s;
 }
@@ -137,13 +138,45 @@ void FormatTable(const toml::table& t, const std::string& prefix, std::ostringst
     if (!v.is_table()) os << k.str() << " = " << FormatScalar(v) << "\n";
   for (const auto& [k, v] : t) {
     if (!v.is_table()) continue;
-    const std::string name = prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
+    const std::string name =
+        prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
     os << "\n[" << name << "]\n";
     FormatTable(*v.as_table(), name, os);
   }
 }
 
+// dotted path -> value text of every leaf (arrays as their TOML text).
+void FlattenText(const toml::table& t, const std::string& prefix,
+                 std::map<std::string, std::string>& out) {
+  for (const auto& [k, v] : t) {
+    const std::string path =
+        prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
+    if (const toml::table* sub = v.as_table()) {
+      FlattenText(*sub, path, out);
+    } else {
+      out[path] = FormatScalar(v);
+    }
+  }
+}
+
 }  // namespace
+
+std::vector<std::string> ChangedKeys(const toml::table& before, const toml::table& after) {
+  std::map<std::string, std::string> a, b;
+  FlattenText(before, "", a);
+  FlattenText(after, "", b);
+  std::vector<std::string> changed;
+  for (const auto& [k, v] : a) {
+    const auto it = b.find(k);
+    if (it == b.end())
+      changed.push_back(k + " (was " + v + ", now absent)");
+    else if (it->second != v)
+      changed.push_back(k + " (was " + v + ", now " + it->second + ")");
+  }
+  for (const auto& [k, v] : b)
+    if (!a.count(k)) changed.push_back(k + " (new, " + v + ")");
+  return changed;
+}
 
 std::string FormatToml(const toml::table& table) {
   std::ostringstream os;
@@ -166,7 +199,9 @@ std::vector<RunSpec> ExpandRuns(const toml::table& config, const ExperimentDrive
       throw Error("--set '" + o + "': the value is not a TOML value (" +
                   std::string(e.description()) + ")");
     }
-    SetPath(base, o.substr(0, eq), *parsed.get("v"));
+    // `seed` is short for experiment.seed, as in [sweep].
+    SetPath(base, o.substr(0, eq) == "seed" ? "experiment.seed" : o.substr(0, eq),
+            *parsed.get("v"));
     overridden.push_back(o.substr(0, eq) == "seed" ? "experiment.seed" : o.substr(0, eq));
   }
   // The sweep's keys (sorted: toml::table iterates in key order) and their value lists.
@@ -185,7 +220,15 @@ std::vector<RunSpec> ExpandRuns(const toml::table& config, const ExperimentDrive
     if (values == nullptr || values->empty())
       throw Error("config: sweep." + std::string(key.str()) + " must be a non-empty list");
     std::vector<const toml::node*> list;
-    for (const toml::node& v : *values) list.push_back(&v);
+    std::vector<std::string> seen;
+    for (const toml::node& v : *values) {
+      const std::string text = FormatScalar(v);
+      if (std::find(seen.begin(), seen.end(), text) != seen.end())
+        throw Error("config: sweep." + std::string(key.str()) + " lists " + text +
+                    " twice (every value names one run folder)");
+      seen.push_back(text);
+      list.push_back(&v);
+    }
     axes.emplace_back(std::string(key.str()), std::move(list));
   }
   std::vector<RunSpec> runs;
@@ -206,7 +249,8 @@ std::vector<RunSpec> ExpandRuns(const toml::table& config, const ExperimentDrive
     RunSpec run;
     run.config = driver.resolve(cfg);
     run.experiment = GetString(run.config, "experiment", "name");
-    run.seed = static_cast<std::uint64_t>(run.config["experiment"]["seed"].value_or<std::int64_t>(0));
+    run.seed =
+        static_cast<std::uint64_t>(run.config["experiment"]["seed"].value_or<std::int64_t>(0));
     if (!params.contains("seed")) {
       params["seed"] = run.seed;
       id += (id.empty() ? "" : "_") + std::string("seed-") + std::to_string(run.seed);
@@ -255,23 +299,52 @@ SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& d
   result.total = static_cast<int>(mine.size());
   result.summaries.resize(mine.size());
 
+  // A complete run folder counts as done only if its resolved config is this run's; one whose
+  // config differs (an edited file, a --set) is refused, naming the keys, unless rerun_changed.
   std::vector<std::size_t> todo;
+  std::string changed_report;
+  int changed_runs = 0;
   for (std::size_t j = 0; j < mine.size(); ++j) {
-    const fs::path summary = options.results / mine[j]->experiment / mine[j]->run_id / "summary.json";
+    const fs::path dir = options.results / mine[j]->experiment / mine[j]->run_id;
+    const fs::path summary = dir / "summary.json";
     if (fs::exists(summary)) {
       try {
         std::ifstream in(summary);
         nlohmann::json s = nlohmann::json::parse(in);
         if (s.value("status", "") == "complete") {
-          result.summaries[j] = std::move(s);
-          ++result.skipped;
-          continue;
+          std::vector<std::string> changed;
+          try {
+            changed =
+                ChangedKeys(toml::parse_file((dir / "config.toml").string()), mine[j]->config);
+          } catch (const toml::parse_error&) {
+            changed = {"config.toml (unreadable)"};
+          }
+          if (changed.empty()) {
+            result.summaries[j] = std::move(s);
+            ++result.skipped;
+            continue;
+          }
+          if (!options.rerun_changed) {
+            if (++changed_runs <= 3) {
+              changed_report += "\n  " + dir.string() + ": ";
+              for (std::size_t c = 0; c < changed.size() && c < 4; ++c)
+                changed_report += (c ? ", " : "") + changed[c];
+              if (changed.size() > 4) changed_report += ", ...";
+            }
+            continue;
+          }
         }
       } catch (const nlohmann::json::exception&) {
         // An unreadable summary is redone.
       }
     }
     todo.push_back(j);
+  }
+  if (changed_runs > 0) {
+    throw Error(std::to_string(changed_runs) +
+                " complete run folder(s) hold results of a different config:" + changed_report +
+                (changed_runs > 3 ? "\n  ..." : "") +
+                "\nrerun them with --rerun-changed, or write to another --results folder");
   }
 
   const bool tty = options.progress && isatty(STDERR_FILENO);
@@ -280,7 +353,8 @@ SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& d
   const auto start = std::chrono::steady_clock::now();
   auto progress = [&] {
     if (!tty) return;
-    const double t = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    const double t =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     std::fprintf(stderr, "\r[sweep] %d/%d done (%d skipped, %d failed), %d running, %.1f s   ",
                  result.completed + result.failed + result.skipped, result.total, result.skipped,
                  result.failed, running, t);
@@ -414,8 +488,7 @@ std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
                   "average reward mean+-std", "optimal-arm pulls mean+-std");
   } else {
     std::snprintf(line, sizeof line, "%-40s %5s %22s %10s %13s %13s %9s\n", "setting", "runs",
-                  "final return mean+-std", "reached", "median steps", "stays solved",
-                  "wall [s]");
+                  "final return mean+-std", "reached", "median steps", "stays solved", "wall [s]");
   }
   os << line;
   for (auto& [key, g] : groups) {
@@ -475,8 +548,9 @@ std::string FindPlotPython() {
     const std::string cmd = "'" + c + "' -c 'import matplotlib' >/dev/null 2>&1";
     if (std::system(cmd.c_str()) == 0) return c;
   }
-  throw Error("plot: no Python interpreter imports matplotlib (tried $RKHS_PYTHON, python3, "
-              "/usr/bin/python3); install it with: apt-get install python3-matplotlib");
+  throw Error(
+      "plot: no Python interpreter imports matplotlib (tried $RKHS_PYTHON, python3, "
+      "/usr/bin/python3); install it with: apt-get install python3-matplotlib");
 }
 
 }  // namespace rkhs::experiments

@@ -8,10 +8,10 @@
 #include <fstream>
 #include <sstream>
 
-#include "rkhs/experiments/ppo_experiment.hpp"
 #include "rkhs/base/error.hpp"
-#include "rkhs/policy/training_callbacks.hpp"
+#include "rkhs/experiments/ppo_experiment.hpp"
 #include "rkhs/experiments/runner.hpp"
+#include "rkhs/policy/training_callbacks.hpp"
 
 namespace rkhs::experiments {
 namespace {
@@ -57,6 +57,22 @@ TEST(PpoExperiment, BadConfigsFailWithAClearMessage) {
   EXPECT_NE(ErrorOf(head + "[krr]\ngamma = 1.5\n").find("gamma"), std::string::npos);
   EXPECT_NE(ErrorOf(head + "[kernel]\ntype = \"rbf\"\n").find("rbf"), std::string::npos);
   EXPECT_EQ(ErrorOf(head), "");
+  // A value of the wrong TOML type is refused, naming the key and the expected type.
+  EXPECT_EQ(ErrorOf(head + "[training]\nmax_iterations = \"4\"\n"),
+            "config key 'training.max_iterations' = '4': expected an integer");
+  EXPECT_EQ(ErrorOf(head + "[krr]\nsolver = 3\n"),
+            "config key 'krr.solver' = 3: expected a string");
+  EXPECT_EQ(ErrorOf(head + "[eval]\ngreedy = 1\n"),
+            "config key 'eval.greedy' = 1: expected true or false");
+  EXPECT_EQ(ErrorOf(head + "[schedule]\nc = 1\n"), "");  // an integer is a number
+  EXPECT_EQ(ErrorOf(head + "[kernel]\nbandwidths = [1, 2.5, 1, 1]\n"), "");
+  // The experiment name is one folder under --results.
+  for (const char* name : {"..", ".", "a/b", ""})
+    EXPECT_NE(
+        ErrorOf("[experiment]\nname = \"" + std::string(name) + "\"\n[env]\nname = \"cartpole\"\n")
+            .find("must be one folder name"),
+        std::string::npos)
+        << name;
 }
 
 TEST(PpoExperiment, ResolvedConfigIsAFixedPoint) {

@@ -28,7 +28,8 @@ ExperimentDriver FakeDriver(const fs::path& log, int sleep_ms = 0) {
       if (k.str() != "experiment" && k.str() != "model")
         throw Error("config: unknown table [" + std::string(k.str()) + "]");
     toml::table r = cfg;
-    if (!r["experiment"]["name"].value<std::string>()) throw Error("config: missing experiment.name");
+    if (!r["experiment"]["name"].value<std::string>())
+      throw Error("config: missing experiment.name");
     if (!r["experiment"]["seed"]) r["experiment"].as_table()->insert("seed", 0);
     if (!r["model"]["x"]) {
       if (!r["model"]) r.insert("model", toml::table{});
@@ -204,6 +205,83 @@ TEST_F(Runner, SummaryTablePoolsSeeds) {
   // x = 2: final returns 0, 2, 4, 6 -> mean 3.0, sample std 2.6.
   EXPECT_NE(table.find("model_x=2 "), std::string::npos) << table;
   EXPECT_NE(table.find("3.0 +- 2.6"), std::string::npos) << table;
+}
+
+}  // namespace
+}  // namespace rkhs::experiments
+
+namespace rkhs::experiments {
+namespace {
+
+class RunnerIntegrity : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = std::filesystem::temp_directory_path() /
+           ("rkhs_runner_integrity_" + std::to_string(getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    std::filesystem::remove_all(dir_);
+    std::filesystem::create_directories(dir_);
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+  int Executions() const {
+    std::ifstream in(dir_ / "log");
+    int n = 0;
+    for (std::string line; std::getline(in, line);) ++n;
+    return n;
+  }
+  std::filesystem::path dir_;
+};
+
+toml::table OneRun(double x, const char* extra = "") {
+  return toml::parse("[experiment]\nname = \"fake\"\nseed = 4\n[model]\nx = " + std::to_string(x) +
+                     "\n" + extra);
+}
+
+TEST_F(RunnerIntegrity, ARunWhoseConfigChangedIsNeverCountedAsDone) {
+  const ExperimentDriver driver = FakeDriver(dir_ / "log");
+  SweepOptions options;
+  options.results = dir_ / "results";
+  options.progress = false;
+  // The same config twice: the second sweep skips the run.
+  RunSweep(ExpandRuns(OneRun(2.0), driver), driver, options);
+  SweepResult again = RunSweep(ExpandRuns(OneRun(2.0), driver), driver, options);
+  EXPECT_EQ(again.skipped, 1);
+  EXPECT_EQ(Executions(), 1);
+  // Same run folder (seed-4: x is not swept), another config: refused, naming the key and both
+  // values, before anything runs, whether the change comes from the file or from --set.
+  for (const auto& runs :
+       {ExpandRuns(OneRun(3.0), driver), ExpandRuns(OneRun(2.0), driver, {"model.x=3.0"})}) {
+    try {
+      RunSweep(runs, driver, options);
+      ADD_FAILURE() << "a changed config was counted as done";
+    } catch (const Error& e) {
+      const std::string m = e.what();
+      EXPECT_NE(m.find("model.x (was 2.0, now 3.0)"), std::string::npos) << m;
+      EXPECT_NE(m.find("--rerun-changed"), std::string::npos) << m;
+    }
+  }
+  EXPECT_EQ(Executions(), 1);
+  // --rerun-changed redoes it, and the folder then holds the new config and numbers.
+  options.rerun_changed = true;
+  const SweepResult redone = RunSweep(ExpandRuns(OneRun(3.0), driver), driver, options);
+  EXPECT_EQ(redone.completed, 1);
+  EXPECT_EQ(redone.summaries[0]["final_mean_return"], 12.0);
+  EXPECT_EQ(Executions(), 2);
+  options.rerun_changed = false;
+  EXPECT_EQ(RunSweep(ExpandRuns(OneRun(3.0), driver), driver, options).skipped, 1);
+}
+
+TEST(ExpandRuns, DuplicateSweepValuesAreRefused) {
+  const ExperimentDriver driver = FakeDriver("/dev/null");
+  try {
+    ExpandRuns(
+        toml::parse("[experiment]\nname = \"fake\"\n[sweep]\n\"model.x\" = [0.5, 1.0, 0.5]\n"),
+        driver);
+    ADD_FAILURE() << "duplicates accepted";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()),
+              "config: sweep.model.x lists 0.5 twice (every value names one run folder)");
+  }
 }
 
 }  // namespace

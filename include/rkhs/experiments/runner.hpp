@@ -8,12 +8,12 @@
 // when complete, so a killed sweep restarted redoes only the unfinished runs.
 #pragma once
 
+#include <toml++/toml.h>
 #include <cstdint>
 #include <filesystem>
 #include <functional>
 #include <nlohmann/json.hpp>
 #include <string>
-#include <toml++/toml.h>
 #include <vector>
 
 namespace rkhs::experiments {
@@ -31,10 +31,10 @@ struct ExperimentDriver {
 
 /// One run of a sweep.
 struct RunSpec {
-  std::string experiment;   ///< experiment.name
-  std::string run_id;       ///< folder name, e.g. "schedule_power-0.5_seed-3"
-  nlohmann::json params;    ///< the swept values, e.g. {"schedule_power": 0.5, "seed": 3}
-  toml::table config;       ///< the resolved config of this run
+  std::string experiment;  ///< experiment.name
+  std::string run_id;      ///< folder name, e.g. "schedule_power-0.5_seed-3"
+  nlohmann::json params;   ///< the swept values, e.g. {"schedule_power": 0.5, "seed": 3}
+  toml::table config;      ///< the resolved config of this run
   std::uint64_t seed = 0;
 };
 
@@ -54,9 +54,12 @@ Shard ParseShard(const std::string& text);
 
 struct SweepOptions {
   std::filesystem::path results = "results";
-  int threads = 1;     ///< runs executed concurrently (each single-threaded inside)
+  int threads = 1;  ///< runs executed concurrently (each single-threaded inside)
   Shard shard;
   bool progress = true;  ///< a progress line on stderr when it is a terminal
+  /// Redo complete runs whose folder's resolved config differs from the run's (default: refuse
+  /// the sweep, naming the differing keys, before any run starts).
+  bool rerun_changed = false;
 };
 
 struct SweepResult {
@@ -64,8 +67,10 @@ struct SweepResult {
   std::vector<nlohmann::json> summaries;  ///< summary.json of every run of this shard
 };
 
-/// Runs (or skips, when results/<experiment>/<run-id>/summary.json says complete) every run of
-/// the shard.
+/// Runs every run of the shard, skipping those whose folder results/<experiment>/<run-id>/ is
+/// complete (summary.json) with the same resolved config (config.toml). A complete folder with a
+/// different config is refused (rkhs::Error naming the folders and keys, nothing run) unless
+/// options.rerun_changed.
 SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& driver,
                      const SweepOptions& options);
 
@@ -73,6 +78,9 @@ SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& d
 /// runs that reached the threshold, the median steps_to_threshold, steps_stays_solved and
 /// wall_seconds_to_threshold over those runs (bandits: average reward and optimal-arm fraction).
 std::string SummaryTable(const std::vector<nlohmann::json>& summaries);
+
+/// "key (was A, now B)" for every leaf that differs between two resolved configs.
+std::vector<std::string> ChangedKeys(const toml::table& before, const toml::table& after);
 
 /// TOML text of a config: scalars before sub-tables, floats in their shortest round-trip form
 /// (0.99, not 0.98999999999999999), so resolved configs read like hand-written ones.
