@@ -37,7 +37,8 @@ void PrintSummary(const experiments::SweepResult& r, const std::vector<experimen
                   const fs::path& results) {
   std::cout << "\n" << experiments::SummaryTable(r.summaries);
   std::cout << r.completed << " completed, " << r.skipped << " skipped (already complete), "
-            << r.failed << " failed, of " << r.total << " runs in this shard\n";
+            << r.failed << " failed, " << r.in_progress_elsewhere << " in progress elsewhere, of "
+            << r.total << " runs in this shard\n";
   if (!runs.empty())
     std::cout << "results: " << (results / runs.front().experiment).string() << "\n";
 }

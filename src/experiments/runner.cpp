@@ -1,8 +1,12 @@
 // Sweeps, shards, resume and results folders (see runner.hpp).
 #include "rkhs/experiments/runner.hpp"
 
+#include <fcntl.h>
 #include <omp.h>
+#include <signal.h>
 #include <unistd.h>
+
+#include <cerrno>
 
 #include <algorithm>
 #include <atomic>
@@ -17,6 +21,7 @@
 #include <iostream>
 #include <map>
 #include <mutex>
+#include <set>
 #include <sstream>
 #include <thread>
 
@@ -144,6 +149,76 @@ void FormatTable(const toml::table& t, const std::string& prefix, std::ostringst
     FormatTable(*v.as_table(), name, os);
   }
 }
+
+// True if process `pid` exists (kill with signal 0; EPERM means it exists but is not ours).
+bool ProcessAlive(long pid) {
+  if (pid <= 0) return false;
+  return ::kill(static_cast<pid_t>(pid), 0) == 0 || errno == EPERM;
+}
+
+// Removes the .tmp-<run>-<pid> folders that dead processes left in `exp_dir` (a killed run);
+// returns how many. Folders of live processes (a concurrent sweep) are left alone.
+int RemoveStaleTemporaries(const fs::path& exp_dir) {
+  int removed = 0;
+  std::error_code ec;
+  if (!fs::is_directory(exp_dir, ec)) return 0;
+  for (const auto& entry : fs::directory_iterator(exp_dir, ec)) {
+    const std::string name = entry.path().filename().string();
+    if (name.rfind(".tmp-", 0) != 0 || !entry.is_directory()) continue;
+    const std::size_t dash = name.rfind('-');
+    char* end = nullptr;
+    const long pid = std::strtol(name.c_str() + dash + 1, &end, 10);
+    if (dash <= 4 || *end != '\0' || ProcessAlive(pid)) continue;
+    fs::remove_all(entry.path(), ec);
+    if (!ec) ++removed;
+  }
+  return removed;
+}
+
+// A run's lock: results/<experiment>/.lock-<run-id> holding the owner's pid, created
+// exclusively. A lock of a dead process is taken over; a live one means the run is in progress
+// elsewhere (another sweep on the same folder). Locks are per process: one sweep per process.
+class RunLock {
+ public:
+  RunLock(const fs::path& exp_dir, const std::string& run_id)
+      : path_(exp_dir / (".lock-" + run_id)) {
+    std::error_code ec;
+    fs::create_directories(exp_dir, ec);
+    for (int attempt = 0; attempt < 2 && !held_; ++attempt) {
+      const int fd = ::open(path_.c_str(), O_WRONLY | O_CREAT | O_EXCL, 0644);
+      if (fd >= 0) {
+        const std::string pid = std::to_string(::getpid()) + "\n";
+        const bool ok = ::write(fd, pid.data(), pid.size()) == static_cast<ssize_t>(pid.size());
+        ::close(fd);
+        held_ = ok;
+        return;
+      }
+      std::ifstream in(path_);
+      long owner = 0;
+      in >> owner;
+      if (ProcessAlive(owner) && owner != ::getpid()) {
+        owner_ = owner;
+        return;
+      }
+      fs::remove(path_, ec);  // stale: its process is gone
+    }
+  }
+  ~RunLock() {
+    if (held_) {
+      std::error_code ec;
+      fs::remove(path_, ec);
+    }
+  }
+  RunLock(const RunLock&) = delete;
+  RunLock& operator=(const RunLock&) = delete;
+  bool held() const { return held_; }
+  long owner() const { return owner_; }
+
+ private:
+  fs::path path_;
+  bool held_ = false;
+  long owner_ = 0;
+};
 
 // dotted path -> value text of every leaf (arrays as their TOML text).
 void FlattenText(const toml::table& t, const std::string& prefix,
@@ -299,6 +374,17 @@ SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& d
   result.total = static_cast<int>(mine.size());
   result.summaries.resize(mine.size());
 
+  // Temporary folders of killed runs (dead processes) are removed first, and said so.
+  {
+    std::set<std::string> experiments;
+    for (const RunSpec* r : mine) experiments.insert(r->experiment);
+    for (const std::string& e : experiments) {
+      const int removed = RemoveStaleTemporaries(options.results / e);
+      if (removed > 0)
+        std::cerr << "[sweep] removed " << removed << " temporary folder(s) of killed runs in "
+                  << (options.results / e).string() << "\n";
+    }
+  }
   // A complete run folder counts as done only if its resolved config is this run's; one whose
   // config differs (an edited file, a --set) is refused, naming the keys, unless rerun_changed.
   std::vector<std::size_t> todo;
@@ -374,6 +460,40 @@ SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& d
       }
       const fs::path exp_dir = options.results / run.experiment;
       const fs::path final_dir = exp_dir / run.run_id;
+      const RunLock run_lock(exp_dir, run.run_id);
+      // Another sweep may have finished this run since the scan above: then it is done.
+      if (run_lock.held()) {
+        const fs::path done = final_dir / "summary.json";
+        std::error_code ec;
+        if (fs::exists(done, ec)) {
+          try {
+            std::ifstream in(done);
+            nlohmann::json s = nlohmann::json::parse(in);
+            if (s.value("status", "") == "complete" &&
+                ChangedKeys(toml::parse_file((final_dir / "config.toml").string()), run.config)
+                    .empty()) {
+              std::lock_guard lock(mutex);
+              --running;
+              ++result.skipped;
+              result.summaries[todo[k]] = std::move(s);
+              progress();
+              continue;
+            }
+          } catch (const std::exception&) {
+            // Unreadable: redone below.
+          }
+        }
+      }
+      if (!run_lock.held()) {
+        std::lock_guard lock(mutex);
+        --running;
+        ++result.in_progress_elsewhere;
+        // Its summary stays null: the table reports only what this sweep knows.
+        std::cerr << "run " << run.run_id << ": in progress by process " << run_lock.owner()
+                  << ", skipped\n";
+        progress();
+        continue;
+      }
       const fs::path tmp = exp_dir / (".tmp-" + run.run_id + "-" + std::to_string(getpid()));
       nlohmann::json summary;
       const auto t0 = std::chrono::steady_clock::now();

@@ -139,10 +139,11 @@ TEST_F(Runner, ASweepKilledAndRestartedRedoesOnlyUnfinishedRuns) {
   const int done_before = complete();
   const int executed_before = LogLines();
   ASSERT_LT(done_before, 12);
-  // A killed run leaves at most a temporary folder, never a run folder without summary.json.
+  // A killed run leaves at most a temporary folder and its lock, never a run folder without
+  // summary.json (the restart below removes the one and takes the other over).
   for (const auto& e : fs::directory_iterator(exp)) {
     const std::string name = e.path().filename().string();
-    if (name.rfind(".tmp-", 0) != 0) {
+    if (name.rfind(".tmp-", 0) != 0 && name.rfind(".lock-", 0) != 0) {
       EXPECT_TRUE(fs::exists(e.path() / "summary.json")) << name;
     }
   }
@@ -153,6 +154,11 @@ TEST_F(Runner, ASweepKilledAndRestartedRedoesOnlyUnfinishedRuns) {
   // metrics and its rename was executed twice; it has no summary, so it is unfinished.)
   EXPECT_EQ(LogLines() - executed_before, 12 - done_before);
   EXPECT_EQ(complete(), 12);
+  for (const auto& e : fs::directory_iterator(exp)) {
+    const std::string name = e.path().filename().string();
+    EXPECT_NE(name.rfind(".tmp-", 0), 0u) << "left behind: " << name;
+    EXPECT_NE(name.rfind(".lock-", 0), 0u) << "left behind: " << name;
+  }
 }
 
 TEST_F(Runner, AFailedRunIsReportedAndRedoneOnResume) {
@@ -282,6 +288,73 @@ TEST(ExpandRuns, DuplicateSweepValuesAreRefused) {
     EXPECT_EQ(std::string(e.what()),
               "config: sweep.model.x lists 0.5 twice (every value names one run folder)");
   }
+}
+
+}  // namespace
+}  // namespace rkhs::experiments
+
+namespace rkhs::experiments {
+namespace {
+
+TEST_F(RunnerIntegrity, ALiveLockSkipsTheRunAndStaleLocksAndTemporariesAreTakenOver) {
+  const ExperimentDriver driver = FakeDriver(dir_ / "log");
+  SweepOptions options;
+  options.results = dir_ / "results";
+  options.progress = false;
+  const auto runs = ExpandRuns(OneRun(2.0), driver);
+  const std::filesystem::path exp = options.results / "fake";
+  std::filesystem::create_directories(exp);
+  // A live owner (this test's parent process, which outlives the sweep) holds the lock.
+  std::ofstream(exp / ".lock-seed-4") << getppid() << "\n";
+  SweepResult r = RunSweep(runs, driver, options);
+  EXPECT_EQ(r.in_progress_elsewhere, 1);
+  EXPECT_EQ(r.completed, 0);
+  EXPECT_EQ(Executions(), 0);
+  EXPECT_FALSE(std::filesystem::exists(exp / "seed-4"));
+  // The owner died: its lock is taken over; a dead process's temporary folder is removed, a
+  // live one's is kept.
+  const pid_t dead = fork();
+  if (dead == 0) _exit(0);
+  waitpid(dead, nullptr, 0);
+  std::ofstream(exp / ".lock-seed-4") << dead << "\n";
+  std::filesystem::create_directories(exp / (".tmp-seed-9-" + std::to_string(dead)));
+  std::filesystem::create_directories(exp / (".tmp-seed-8-" + std::to_string(getppid())));
+  r = RunSweep(runs, driver, options);
+  EXPECT_EQ(r.completed, 1);
+  EXPECT_EQ(r.in_progress_elsewhere, 0);
+  EXPECT_EQ(Executions(), 1);
+  EXPECT_FALSE(std::filesystem::exists(exp / ".lock-seed-4"));  // released after the run
+  EXPECT_FALSE(std::filesystem::exists(exp / (".tmp-seed-9-" + std::to_string(dead))));
+  EXPECT_TRUE(std::filesystem::exists(exp / (".tmp-seed-8-" + std::to_string(getppid()))));
+}
+
+}  // namespace
+}  // namespace rkhs::experiments
+
+namespace rkhs::experiments {
+namespace {
+
+TEST_F(Runner, TwoSweepsOnOneFolderRunEveryRunOnce) {
+  const auto runs = ExpandRuns(Config(), FakeDriver(dir_ / "log"));
+  SweepOptions o;
+  o.results = dir_ / "results";
+  o.progress = false;
+  const pid_t child = fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    RunSweep(runs, FakeDriver(dir_ / "log", 40), o);
+    _exit(0);
+  }
+  const SweepResult mine = RunSweep(runs, FakeDriver(dir_ / "log", 40), o);
+  int status = 0;
+  waitpid(child, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+  // 12 runs, each executed by exactly one of the two processes.
+  EXPECT_EQ(LogLines(), 12);
+  EXPECT_EQ(mine.completed + mine.skipped + mine.in_progress_elsewhere, 12);
+  const SweepResult after = RunSweep(runs, FakeDriver(dir_ / "log"), o);
+  EXPECT_EQ(after.skipped, 12);
+  EXPECT_EQ(LogLines(), 12);
 }
 
 }  // namespace

@@ -64,13 +64,18 @@ struct SweepOptions {
 
 struct SweepResult {
   int total = 0, skipped = 0, completed = 0, failed = 0;
+  /// Runs skipped because another live process holds their lock (a second sweep on the folder).
+  int in_progress_elsewhere = 0;
   std::vector<nlohmann::json> summaries;  ///< summary.json of every run of this shard
 };
 
 /// Runs every run of the shard, skipping those whose folder results/<experiment>/<run-id>/ is
 /// complete (summary.json) with the same resolved config (config.toml). A complete folder with a
 /// different config is refused (rkhs::Error naming the folders and keys, nothing run) unless
-/// options.rerun_changed.
+/// options.rerun_changed. Each run is executed under a lock (results/<experiment>/.lock-<run-id>
+/// with the owner's pid): a run locked by a live process is skipped and counted in
+/// in_progress_elsewhere; a lock of a dead process is taken over. Temporary folders of dead
+/// processes (.tmp-<run>-<pid>) are removed at the start, with a line on stderr.
 SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& driver,
                      const SweepOptions& options);
 
