@@ -1,8 +1,11 @@
 // The `rkhs` program: one binary, one subcommand per experiments/cmd_*.cpp file.
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cstdio>
 #include <exception>
 #include <iostream>
+#include <string>
+#include <vector>
 
 #include "command.hpp"
 #include "rkhs/base/error.hpp"
@@ -12,10 +15,33 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   app.set_version_flag("--version", RKHS_VERSION);
   for (const auto& install : rkhs::cli::CommandInstallers()) install(app);
+  // Every usage error has one format and exit code 2, as rkhs::Error does.
+  auto usage_error = [](const std::string& message) {
+    std::cerr << "rkhs: error: " << message << "\n";
+    return 2;
+  };
+  if (argc >= 2 && argv[1][0] != '-') {
+    std::vector<std::string> known;
+    for (const CLI::App* sub : app.get_subcommands([](CLI::App*) { return true; }))
+      known.push_back(sub->get_name());
+    if (std::find(known.begin(), known.end(), argv[1]) == known.end()) {
+      std::string list;
+      for (const auto& k : known) list += (list.empty() ? "" : ", ") + k;
+      return usage_error("unknown subcommand '" + std::string(argv[1]) + "' (known: " + list + ")");
+    }
+  }
   try {
     app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
+  } catch (const CLI::CallForHelp& e) {
     return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::RuntimeError& e) {
+    return e.get_exit_code();  // a command's own exit status (e.g. 1: some runs failed)
+  } catch (const CLI::ParseError& e) {
+    return usage_error(e.what());
   } catch (const rkhs::Error& e) {
     std::cerr << "rkhs: error: " << e.what() << "\n";
     return 2;

@@ -35,6 +35,8 @@ rkhs_add_test(policy rkhs_ppo_slow_test.cpp)
 if(RKHS_BUILD_EXPERIMENTS)
   rkhs_add_test(experiments runner_test.cpp)
   rkhs_add_test(experiments experiment_kind_test.cpp)
+  rkhs_add_test(experiments cli_test.cpp)
+  add_dependencies(experiments_cli_test rkhs)  # it runs the program
   rkhs_add_test(experiments ppo_experiment_test.cpp)
 endif()
 
