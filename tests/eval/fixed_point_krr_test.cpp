@@ -466,6 +466,9 @@ TEST(Nystrom, WithEveryTrainingPairAsLandmarkEqualsDenseLu) {
     ASSERT_TRUE(rep.converged) << rep.BriefReport();
     ExpectTermination(rep, Termination::kConverged);
     EXPECT_EQ(rep.landmarks, data.size());
+    // The clamp is reported, not silent.
+    EXPECT_NE(rep.message.find("landmarks = 100000 > n = 160: clamped to n"), std::string::npos)
+        << rep.message;
     // cond(projected) <= 1e6, so its LU solve is accurate to ~1e-10 relative; 1e-8 is safe.
     EXPECT_LT(RelativeDifference(ny.Predict(data.states, data.actions), q_lu), 1e-8);
     EXPECT_LT((ny.PredictAllActions(fresh.states) - q_lu_fresh).norm() / q_lu_fresh.norm(), 1e-8);

@@ -296,6 +296,10 @@ void SolveNystrom(const Eigen::MatrixXd& M, const Eigen::VectorXd& rhs,
   rep.message += " (projected " + std::to_string(m) + " x " + std::to_string(m) +
                  " system, landmarks by " + std::string(base::EnumName(o.landmark_selection)) +
                  " sampling, seed " + std::to_string(o.seed) + ")";
+  // More landmarks than training pairs: every pair is a landmark (m = n), said explicitly.
+  if (o.landmarks > m)
+    rep.message += "; landmarks = " + std::to_string(o.landmarks) + " > n = " + std::to_string(m) +
+                   ": clamped to n";
   if (!alpha.allFinite()) {
     alpha.setZero();
     rep.message += "; non-finite coefficients replaced by 0";
