@@ -219,31 +219,12 @@ TEST_F(Runner, SummaryTablePoolsSeeds) {
 namespace rkhs::experiments {
 namespace {
 
-class RunnerIntegrity : public ::testing::Test {
- protected:
-  void SetUp() override {
-    dir_ = std::filesystem::temp_directory_path() /
-           ("rkhs_runner_integrity_" + std::to_string(getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
-  }
-  void TearDown() override { std::filesystem::remove_all(dir_); }
-  int Executions() const {
-    std::ifstream in(dir_ / "log");
-    int n = 0;
-    for (std::string line; std::getline(in, line);) ++n;
-    return n;
-  }
-  std::filesystem::path dir_;
-};
-
 toml::table OneRun(double x, const char* extra = "") {
   return toml::parse("[experiment]\nname = \"fake\"\nseed = 4\n[model]\nx = " + std::to_string(x) +
                      "\n" + extra);
 }
 
-TEST_F(RunnerIntegrity, ARunWhoseConfigChangedIsNeverCountedAsDone) {
+TEST_F(Runner, ARunWhoseConfigChangedIsNeverCountedAsDone) {
   const ExperimentDriver driver = FakeDriver(dir_ / "log");
   SweepOptions options;
   options.results = dir_ / "results";
@@ -252,7 +233,7 @@ TEST_F(RunnerIntegrity, ARunWhoseConfigChangedIsNeverCountedAsDone) {
   RunSweep(ExpandRuns(OneRun(2.0), driver), driver, options);
   SweepResult again = RunSweep(ExpandRuns(OneRun(2.0), driver), driver, options);
   EXPECT_EQ(again.skipped, 1);
-  EXPECT_EQ(Executions(), 1);
+  EXPECT_EQ(LogLines(), 1);
   // Same run folder (seed-4: x is not swept), another config: refused, naming the key and both
   // values, before anything runs, whether the change comes from the file or from --set.
   for (const auto& runs :
@@ -266,13 +247,13 @@ TEST_F(RunnerIntegrity, ARunWhoseConfigChangedIsNeverCountedAsDone) {
       EXPECT_NE(m.find("--rerun-changed"), std::string::npos) << m;
     }
   }
-  EXPECT_EQ(Executions(), 1);
+  EXPECT_EQ(LogLines(), 1);
   // --rerun-changed redoes it, and the folder then holds the new config and numbers.
   options.rerun_changed = true;
   const SweepResult redone = RunSweep(ExpandRuns(OneRun(3.0), driver), driver, options);
   EXPECT_EQ(redone.completed, 1);
   EXPECT_EQ(redone.summaries[0]["final_mean_return"], 12.0);
-  EXPECT_EQ(Executions(), 2);
+  EXPECT_EQ(LogLines(), 2);
   options.rerun_changed = false;
   EXPECT_EQ(RunSweep(ExpandRuns(OneRun(3.0), driver), driver, options).skipped, 1);
 }
@@ -296,7 +277,7 @@ TEST(ExpandRuns, DuplicateSweepValuesAreRefused) {
 namespace rkhs::experiments {
 namespace {
 
-TEST_F(RunnerIntegrity, ALiveLockSkipsTheRunAndStaleLocksAndTemporariesAreTakenOver) {
+TEST_F(Runner, ALiveLockSkipsTheRunAndStaleLocksAndTemporariesAreTakenOver) {
   const ExperimentDriver driver = FakeDriver(dir_ / "log");
   SweepOptions options;
   options.results = dir_ / "results";
@@ -309,7 +290,7 @@ TEST_F(RunnerIntegrity, ALiveLockSkipsTheRunAndStaleLocksAndTemporariesAreTakenO
   SweepResult r = RunSweep(runs, driver, options);
   EXPECT_EQ(r.in_progress_elsewhere, 1);
   EXPECT_EQ(r.completed, 0);
-  EXPECT_EQ(Executions(), 0);
+  EXPECT_EQ(LogLines(), 0);
   EXPECT_FALSE(std::filesystem::exists(exp / "seed-4"));
   // The owner died: its lock is taken over; a dead process's temporary folder is removed, a
   // live one's is kept.
@@ -322,7 +303,7 @@ TEST_F(RunnerIntegrity, ALiveLockSkipsTheRunAndStaleLocksAndTemporariesAreTakenO
   r = RunSweep(runs, driver, options);
   EXPECT_EQ(r.completed, 1);
   EXPECT_EQ(r.in_progress_elsewhere, 0);
-  EXPECT_EQ(Executions(), 1);
+  EXPECT_EQ(LogLines(), 1);
   EXPECT_FALSE(std::filesystem::exists(exp / ".lock-seed-4"));  // released after the run
   EXPECT_FALSE(std::filesystem::exists(exp / (".tmp-seed-9-" + std::to_string(dead))));
   EXPECT_TRUE(std::filesystem::exists(exp / (".tmp-seed-8-" + std::to_string(getppid()))));

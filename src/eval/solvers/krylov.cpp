@@ -10,6 +10,19 @@
 namespace rkhs::eval::internal {
 namespace {
 
+// The outcome of a Krylov run that ended with relative residual `rel`: converged if rel meets
+// the tolerance, else `stop` (why_stopped says how it ended). Shared by GMRES and BiCGSTAB.
+void Finish(double rel, Termination stop, const std::string& why_stopped, double tolerance,
+            IterativeOutcome& out) {
+  out.relative_residual = rel;
+  out.converged = rel <= tolerance;
+  out.termination = out.converged ? Termination::kConverged : stop;
+  out.message = out.converged
+                    ? "converged: relative residual " + Sci(rel) + " <= tolerance " + Sci(tolerance)
+                    : "not converged (" + why_stopped + "): relative residual " + Sci(rel) +
+                          ", tolerance " + Sci(tolerance);
+}
+
 // ||b - A x|| / bnorm into r (the residual vector); one product.
 double TrueResidual(const LinearOperator& A, const Eigen::Ref<const Eigen::VectorXd>& b,
                     const Eigen::VectorXd& x, double bnorm, Eigen::VectorXd& r, int& matvecs) {
@@ -120,13 +133,7 @@ IterativeOutcome Gmres(const LinearOperator& A, const Eigen::Ref<const Eigen::Ve
     why_stopped = "non-finite iterate (reset to 0)";
     stop = Termination::kNumericalFailure;
   }
-  out.relative_residual = rel;
-  out.converged = rel <= options.tolerance;
-  out.termination = out.converged ? Termination::kConverged : stop;
-  out.message = out.converged ? "converged: relative residual " + Sci(rel) + " <= tolerance " +
-                                    Sci(options.tolerance)
-                              : "not converged (" + why_stopped + "): relative residual " +
-                                    Sci(rel) + ", tolerance " + Sci(options.tolerance);
+  Finish(rel, stop, why_stopped, options.tolerance, out);
   return out;
 }
 
@@ -239,13 +246,7 @@ IterativeOutcome Bicgstab(const LinearOperator& A, const Eigen::Ref<const Eigen:
       stop = Termination::kNumericalFailure;
     }
   }
-  out.relative_residual = rel;
-  out.converged = rel <= options.tolerance;
-  out.termination = out.converged ? Termination::kConverged : stop;
-  out.message = out.converged ? "converged: relative residual " + Sci(rel) + " <= tolerance " +
-                                    Sci(options.tolerance)
-                              : "not converged (" + why_stopped + "): relative residual " +
-                                    Sci(rel) + ", tolerance " + Sci(options.tolerance);
+  Finish(rel, stop, why_stopped, options.tolerance, out);
   return out;
 }
 
