@@ -144,14 +144,56 @@ nlohmann::json NumberOrNull(double v) {
   return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json();
 }
 
-void WriteJsonAtomically(const std::string& path, const nlohmann::json& j) {
-  base::WriteTextAtomically(path, j.dump() + "\n", "--output");
+// The options of `o` as a JSON object keyed by the schema's keys, each value in its own JSON
+// type (booleans, integers, reals, names, lists), so a fit can be repeated from its output file.
+template <typename O>
+nlohmann::json OptionsJson(const base::OptionSchema<O>& schema, const O& o) {
+  const std::vector<base::FieldInfo> fields = schema.Fields();
+  const auto values = schema.Values(o);
+  nlohmann::json j = nlohmann::json::object();
+  for (std::size_t i = 0; i < fields.size(); ++i) {
+    const std::string& text = values[i].second;
+    switch (fields[i].kind) {
+      case base::ValueKind::kBool:
+        j[fields[i].key] = text == "true";
+        break;
+      case base::ValueKind::kInteger:
+        j[fields[i].key] = std::stoll(text);
+        break;
+      case base::ValueKind::kReal:
+        j[fields[i].key] = NumberOrNull(std::strtod(text.c_str(), nullptr));
+        break;
+      case base::ValueKind::kRealList: {
+        nlohmann::json list = nlohmann::json::array();
+        for (double x : base::internal::ValueCodec<std::vector<double>>::Parse(fields[i].key, text))
+          list.push_back(NumberOrNull(x));
+        j[fields[i].key] = list;
+        break;
+      }
+      case base::ValueKind::kText:
+      case base::ValueKind::kChoice:
+        j[fields[i].key] = text;
+        break;
+    }
+  }
+  return j;
+}
+
+// --output is checked before the (possibly long) solve: never the input file, never something
+// that is not a regular file.
+void CheckOutput(const std::string& output, const std::string& data) {
+  if (output.empty()) return;
+  base::CheckReplaceable(output, "--output");
+  std::error_code ec;
+  if (std::filesystem::equivalent(output, data, ec))
+    throw Error("--output '" + output + "' is the --data file; refusing to overwrite the input");
 }
 
 int RunFitQ(const FitQArgs& args) {
   if (args.threads < 0) throw Error(FieldValue("--threads", args.threads) + ": must be >= 0");
   if (args.threads > 0) omp_set_num_threads(args.threads);
   const base::Transitions data = base::ReadTransitionsCsv(args.data);
+  CheckOutput(args.output, args.data);
 
   KrrOptions options;
   const auto next_action = std::find_if(args.krr.begin(), args.krr.end(),
@@ -186,6 +228,8 @@ int RunFitQ(const FitQArgs& args) {
       {"converged", report.converged},
       {"termination", std::string(base::EnumName(report.termination))},
       {"message", report.message},
+      {"options", {{"kernel", OptionsJson(kernels::KernelParams::Schema(), kp)},
+                   {"krr", OptionsJson(KrrOptions::Schema(), options)}}},
   };
   std::cout << summary.dump() << std::endl;
   if (!args.output.empty()) {
@@ -199,7 +243,7 @@ int RunFitQ(const FitQArgs& args) {
     } else {
       full["q_hat"] = nullptr;  // coefficients of a failed solve are not a usable Q_hat
     }
-    WriteJsonAtomically(args.output, full);
+    base::WriteTextAtomically(args.output, full.dump() + "\n", "--output");
   }
   return report.converged ? 0 : 1;
 }

@@ -21,6 +21,7 @@ endfunction()
 
 rkhs_add_test(base transitions_test.cpp)
 rkhs_add_test(base options_test.cpp)
+rkhs_add_test(base atomic_file_test.cpp)
 rkhs_add_test(kernels kernels_test.cpp)
 rkhs_add_test(eval fixed_point_krr_test.cpp)
 rkhs_add_test(rl rollout_test.cpp)
