@@ -118,6 +118,7 @@ Transitions ReadTransitionsCsv(const std::string& path) {
   std::vector<std::string> header;
   while (std::getline(in, line)) {
     ++line_no;
+    if (line_no == 1 && line.rfind("\xEF\xBB\xBF", 0) == 0) line.erase(0, 3);  // UTF-8 BOM
     const std::string t = Trim(line);
     if (t.empty() || t[0] == '#') continue;
     header = SplitFields(t);
@@ -130,11 +131,14 @@ Transitions ReadTransitionsCsv(const std::string& path) {
     if (header[c].empty())
       throw Error(path + ":" + std::to_string(header_line) + ": empty column name in the header");
     if (!columns.emplace(header[c], c).second)
-      throw Error(path + ":" + std::to_string(header_line) + ": duplicate column '" + header[c] + "'");
+      throw Error(path + ":" + std::to_string(header_line) + ": duplicate column '" + Excerpt(header[c]) + "'");
   }
   const std::vector<int> s_cols = IndexedColumns(columns, "s");
   const std::vector<int> ns_cols = IndexedColumns(columns, "ns");
   const std::vector<int> pi_cols = IndexedColumns(columns, "pi");
+  if (pi_cols.size() > static_cast<std::size_t>(kMaxActions))
+    throw Error(path + ":" + std::to_string(header_line) + ": " + std::to_string(pi_cols.size()) +
+                " probability columns, more than kMaxActions = " + std::to_string(kMaxActions));
   auto required = [&](const std::string& name) {
     auto it = columns.find(name);
     if (it == columns.end())
@@ -162,7 +166,7 @@ Transitions ReadTransitionsCsv(const std::string& path) {
         }
       }
       if (!ok)
-        throw Error(path + ":" + std::to_string(header_line) + ": unknown column '" + name +
+        throw Error(path + ":" + std::to_string(header_line) + ": unknown column '" + Excerpt(name) +
                     "' (indexed columns must run s0..s{d-1}, ns0.., pi0.. without gaps)");
     }
   }
@@ -176,18 +180,29 @@ Transitions ReadTransitionsCsv(const std::string& path) {
     const char* end = begin + field.size();
     auto [ptr, ec] = std::from_chars(begin, end, v);
     if (field.empty() || ec != std::errc() || ptr != end)
-      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name + "': '" + field +
+      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name + "': '" + Excerpt(field) +
                   "' is not a number");
     if (!std::isfinite(v))
-      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name + "': " + field +
-                  " is not finite");
+      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name + "': " +
+                  Excerpt(field) + " is not finite");
     return v;
   };
+  // Actions lie in [0, A): A is the number of pi columns if there are any, else at most
+  // kMaxActions (the action count is then 1 + the largest action).
+  const int action_bound = pi_cols.empty() ? kMaxActions : static_cast<int>(pi_cols.size());
   auto parse_action = [&](const std::string& field, const std::string& name) {
     const double v = parse_number(field, name);
-    if (v < 0 || v != std::floor(v) || v > 1e9)
-      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name + "': " + field +
-                  " is not a non-negative integer action");
+    if (v < 0 || v != std::floor(v))
+      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name + "': " +
+                  Excerpt(field) + " is not a non-negative integer action");
+    if (v >= action_bound)
+      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name + "': action " +
+                  Excerpt(field) + " is out of range: " +
+                  (pi_cols.empty()
+                       ? "without pi columns actions must be below kMaxActions = " +
+                             std::to_string(kMaxActions)
+                       : "the file has " + std::to_string(pi_cols.size()) +
+                             " probability columns pi0..pi" + std::to_string(pi_cols.size() - 1)));
     return static_cast<int>(v);
   };
   while (std::getline(in, line)) {
@@ -204,8 +219,8 @@ Transitions ReadTransitionsCsv(const std::string& path) {
     r.push_back(parse_number(f[r_col], "r"));
     const double dn = parse_number(f[done_col], "done");
     if (dn != 0.0 && dn != 1.0)
-      throw Error(path + ":" + std::to_string(line_no) + ": column 'done': " + f[done_col] +
-                  " must be 0 or 1");
+      throw Error(path + ":" + std::to_string(line_no) + ": column 'done': " +
+                  Excerpt(f[done_col]) + " must be 0 or 1");
     done.push_back(dn);
     if (na_col >= 0) na.push_back(parse_action(f[na_col], "na"));
     if (!pi_cols.empty()) {
@@ -214,7 +229,7 @@ Transitions ReadTransitionsCsv(const std::string& path) {
         const double p = parse_number(f[c], header[c]);
         if (p < 0.0)
           throw Error(path + ":" + std::to_string(line_no) + ": column '" + header[c] + "': " +
-                      f[c] + " is a negative probability");
+                      Excerpt(f[c]) + " is a negative probability");
         pi.push_back(p);
         sum += p;
       }

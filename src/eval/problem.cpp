@@ -28,11 +28,14 @@ KrrProblem BuildProblem(const base::Transitions& data, const kernels::StateActio
                 ": must equal the state dimension d = " + std::to_string(d));
   if (form == NextActionForm::kSampled && !data.has_next_actions())
     throw Error(
-        "next_actions: missing; the sampled next-action form needs a'_i for every transition");
+        "next_actions: missing; the sampled next-action form needs a'_i for every transition "
+        "(in a transitions CSV: add the column 'na', or the columns pi0..pi" +
+        std::to_string(A - 1) + " of pi(.|s') for the expected form)");
   if (form == NextActionForm::kExpected && !data.has_next_action_probs())
     throw Error(
         "next_action_probs: missing; the expected next-action form needs pi(.|s'_i) for every "
-        "transition");
+        "transition (in a transitions CSV: add the columns pi0..pi" + std::to_string(A - 1) +
+        ", or use the sampled form with the column 'na')");
 
   KrrProblem p;
   p.n = n;

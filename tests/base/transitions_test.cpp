@@ -109,6 +109,58 @@ TEST_F(TransitionsCsv, HeaderProblemsNameTheColumn) {
   EXPECT_THROW(rkhs::base::ReadTransitionsCsv((dir_ / "missing.csv").string()), Error);
 }
 
+// Actions are bounded by the pi columns the file declares, else by kMaxActions, and the line of
+// the offending action is named (before: action 1e9 without pi columns was accepted as
+// num_actions = 1e9 + 1, and the fit ended in std::bad_alloc).
+TEST_F(TransitionsCsv, ActionsAreBoundedAndTheLineIsNamed) {
+  const std::string header = "s0,a,r,ns0,done\n";
+  const std::string huge = ErrorOf(header + "0,0,1,0,0\n0,1e9,1,0,0\n");
+  EXPECT_NE(huge.find(":3: column 'a': action 1e9 is out of range: without pi columns actions "
+                      "must be below kMaxActions = 65536"),
+            std::string::npos)
+      << huge;
+  EXPECT_NE(ErrorOf("s0,a,r,ns0,done,na\n0,0,1,0,0,70000\n").find(":2: column 'na': action 70000"),
+            std::string::npos);
+  const std::string declared = ErrorOf("s0,a,r,ns0,done,pi0,pi1\n0,1,1,0,0,0.5,0.5\n0,2,1,0,0,1,0\n");
+  EXPECT_NE(declared.find(":3: column 'a': action 2 is out of range: the file has 2 probability "
+                          "columns pi0..pi1"),
+            std::string::npos)
+      << declared;
+  EXPECT_EQ(rkhs::base::ReadTransitionsCsv(Write(header + "0,65535,1,0,0\n")).num_actions, 65536);
+}
+
+// A 2 MB cell is not echoed whole: values in messages are cut to about 40 characters.
+TEST_F(TransitionsCsv, LongValuesAreCutInMessages) {
+  const std::string cell(2'000'000, '7');
+  const std::pair<std::string, std::size_t> cases[] = {
+      {"s0,a,r,ns0,done\n0,0,x" + cell + ",0,0\n", cell.size() + 1},  // a cell
+      {"s0,a,r,ns0,done," + cell + "\n0,0,1,0,0,1\n", cell.size()},   // a column name
+  };
+  for (const auto& [text, length] : cases) {
+    const std::string e = ErrorOf(text);
+    EXPECT_FALSE(e.empty());
+    // The file name, the column, a 40-character excerpt and the explanation.
+    EXPECT_LT(e.size(), (dir_ / "data.csv").string().size() + 150) << e.substr(0, 300);
+    EXPECT_NE(e.find("... (" + std::to_string(length) + " chars)"), std::string::npos)
+        << e.substr(0, 300);
+  }
+  EXPECT_EQ(rkhs::base::Excerpt("short"), "short");
+  EXPECT_EQ(rkhs::base::Excerpt(std::string(41, 'a')), std::string(32, 'a') + "... (41 chars)");
+  EXPECT_EQ(rkhs::base::Excerpt("two\nlines"), "two?lines");
+  EXPECT_EQ(rkhs::base::FieldValue("x", std::string(100, 'b')),
+            "x = " + std::string(32, 'b') + "... (100 chars)");
+}
+
+// A UTF-8 byte-order mark (as written by spreadsheet programs) is skipped, not read as part of
+// the first column's name (before: "missing state columns").
+TEST_F(TransitionsCsv, AByteOrderMarkIsSkipped) {
+  const rkhs::base::Transitions t =
+      rkhs::base::ReadTransitionsCsv(Write("\xEF\xBB\xBFs0,a,r,ns0,done\n0.5,1,2,0.25,0\n"));
+  EXPECT_EQ(t.size(), 1);
+  EXPECT_EQ(t.states(0, 0), 0.5);
+  EXPECT_EQ(t.num_actions, 2);
+}
+
 TEST(Transitions, ValidateNamesTheFieldAndIndex) {
   rkhs::base::Transitions t = Example();
   EXPECT_NO_THROW(t.Validate());

@@ -15,6 +15,7 @@
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/kernels/standardizer.hpp"
+#include "testing/errors.hpp"
 #include "testing/synthetic_data.hpp"
 
 namespace rkhs::eval {
@@ -773,6 +774,8 @@ TEST(FixedPointKrrFailure, RejectsNonFiniteEmptyAndMismatchedData) {
   rkhs::base::Transitions no_probs = good;
   no_probs.next_action_probs.resize(0, 0);
   expect_error(no_probs, "next_action_probs", k);
+  // The message names the CSV columns that would supply what is missing.
+  expect_error(no_probs, "add the columns pi0..pi1", k);
   expect_error(good, "num_actions", MakeKernel(KernelType::kGaussian, 1.0, 3));
   KernelParams per_dim;
   per_dim.bandwidths = Eigen::VectorXd::Ones(3);  // the states have 4 dimensions
@@ -783,7 +786,9 @@ TEST(FixedPointKrrFailure, RejectsNonFiniteEmptyAndMismatchedData) {
   FixedPointKrr krr_sampled(sampled);
   rkhs::base::Transitions no_next_actions = good;
   no_next_actions.next_actions.resize(0);
-  EXPECT_THROW(krr_sampled.Fit(no_next_actions, k), Error);
+  const std::string missing = rkhs::testing::ErrorOf([&] { krr_sampled.Fit(no_next_actions, k); });
+  EXPECT_NE(missing.find("next_actions: missing"), std::string::npos) << missing;
+  EXPECT_NE(missing.find("add the column 'na'"), std::string::npos) << missing;
 
   FixedPointKrr sparse(BaseOptions(SolverType::kSparseLu));
   try {

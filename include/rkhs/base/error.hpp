@@ -8,6 +8,7 @@
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 
 namespace rkhs::base {
 
@@ -33,13 +34,25 @@ inline bool Fail(std::string* why, const std::string& message) {
   return false;
 }
 
-/// Formats `field = value` for error messages.
+/// At most about `max` characters of `text` for a one-line message: a longer text is cut to its
+/// first max - 8 characters and "... (N chars)" (a 2 MB cell is not echoed whole); line breaks
+/// and other control characters are shown as '?'.
+inline std::string Excerpt(std::string_view text, std::size_t max = 40) {
+  const bool cut = text.size() > max;
+  std::string out(cut ? text.substr(0, max > 8 ? max - 8 : max) : text);
+  for (char& c : out)
+    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) c = '?';
+  if (cut) out += "... (" + std::to_string(text.size()) + " chars)";
+  return out;
+}
+
+/// Formats `field = value` for error messages (the value as an Excerpt).
 template <typename T>
 std::string FieldValue(const std::string& field, const T& value) {
   std::ostringstream os;
   os.precision(17);
-  os << field << " = " << value;
-  return os.str();
+  os << value;
+  return field + " = " + Excerpt(os.str());
 }
 
 }  // namespace rkhs::base
@@ -48,6 +61,7 @@ namespace rkhs {
 // DESIGN.md's contract names the error type rkhs::Error ("invalid input throws rkhs::Error");
 // every module throws and catches it under that name.
 using base::Error;
+using base::Excerpt;
 using base::FieldValue;
 }  // namespace rkhs
 

@@ -76,7 +76,7 @@ inline std::string FormatReal(double x) {
 namespace internal {
 
 inline std::string Quoted(std::string_view key, std::string_view text) {
-  return std::string(key) + " = '" + std::string(text) + "'";
+  return std::string(key) + " = '" + Excerpt(text) + "'";
 }
 
 inline double ParseRealText(std::string_view key, std::string_view text) {

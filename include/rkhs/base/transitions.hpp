@@ -34,9 +34,15 @@ struct Transitions {
   void Validate() const;
 };
 
+/// The largest action count a transitions CSV may declare (pi columns) or imply (1 + the largest
+/// action): a bound on the memory a file can make the toolkit allocate.
+inline constexpr int kMaxActions = 65536;
+
 /// Reads INTERFACES.md's transitions CSV. num_actions is the number of pi columns if present,
-/// else 1 + the largest action (or next action) seen. Throws rkhs::Error naming the file and
-/// line on malformed input, and validates the result.
+/// else 1 + the largest action (or next action) seen; an action outside [0, num_actions) (or
+/// above kMaxActions - 1) is an error naming its line. A UTF-8 byte-order mark is skipped.
+/// Throws rkhs::Error naming the file and line on malformed input (values in messages cut to
+/// about 40 characters), and validates the result.
 Transitions ReadTransitionsCsv(const std::string& path);
 
 /// Writes the CSV (17 significant digits), including the optional columns that are present.
