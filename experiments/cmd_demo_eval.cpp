@@ -22,7 +22,12 @@ struct DemoArgs {
 };
 
 void RunDemo(const DemoArgs& args) {
-  if (args.n < 10) throw Error(FieldValue("--n", args.n) + ": must be >= 10");
+  // Every solver runs, dense LU included: n = 20000 is a 3.2 GB matrix.
+  if (args.n < 10 || args.n > 20000)
+    throw Error(FieldValue("--n", args.n) + ": must be in [10, 20000]");
+  if (args.landmarks < 1 || args.landmarks > eval::limits::kLandmarks)
+    throw Error(FieldValue("--landmarks", args.landmarks) + ": must be in [1, " +
+                std::to_string(eval::limits::kLandmarks) + "]");
   if (args.threads > 0) omp_set_num_threads(args.threads);
   const base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(args.n, args.seed);
   if (!args.write_data.empty()) {

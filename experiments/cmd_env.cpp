@@ -79,9 +79,13 @@ int RunTrace(const TraceArgs& args) {
   options.backend = args.backend;
   options.substeps = args.substeps;
   options.integrator = args.integrator;
-  if (args.substeps < 0) throw Error(FieldValue("--substeps", args.substeps) + ": must be >= 0");
   std::string why;
-  if (!options.IsValid(args.env, &why)) throw Error(why);
+  // The schema's message names the [env] key; on this command line it is a flag.
+  if (!options.IsValid(args.env, &why)) {
+    for (const char* flag : {"substeps", "integrator", "backend"})
+      if (why.rfind(std::string(flag) + " ", 0) == 0) throw Error("--" + why);
+    throw Error(why);
+  }
   std::unique_ptr<rl::Environment> env = envs::MakeEnvironment(args.env, options);
   const rl::EnvSpec& spec = env->spec();
   if (spec.state_dim == 0) throw Error("--env = " + args.env + ": has no state to trace");
@@ -205,6 +209,7 @@ nlohmann::json Info(const envs::EnvironmentEntry& entry, const envs::EnvBackend&
   for (const base::FieldInfo& f : envs::EnvironmentParameters(entry.name, backend.name)) {
     parameters[f.key] = {{"default", Typed(f.kind, f.default_text)},
                          {"description", f.description}};
+    if (!f.bounds.empty()) parameters[f.key]["accepted"] = f.bounds;
   }
   j["parameters"] = parameters;
   return j;

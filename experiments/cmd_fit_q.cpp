@@ -105,6 +105,7 @@ void AddSchemaFlags(CLI::App& cmd, const base::OptionSchema<O>& schema, const st
     names += "--" + FlagName(prefix + f.key);
     v.name = names.substr(0, names.find(','));
     std::string description = f.description;
+    if (!f.bounds.empty()) description += " (accepted: " + f.bounds + ")";
     std::string default_text = HelpDefault(f);
     if (prefix.empty() && f.key == "next_action") {
       description += "; auto: expected if the file has pi columns, else sampled";

@@ -39,6 +39,7 @@ if(RKHS_BUILD_EXPERIMENTS)
   rkhs_add_test(experiments cli_test.cpp)
   add_dependencies(experiments_cli_test rkhs)  # it runs the program
   rkhs_add_test(experiments ppo_experiment_test.cpp)
+  rkhs_add_test(experiments option_bounds_test.cpp)
 endif()
 
 # The layering rule of src/modules.txt, checked on every include of include/ and src/.

@@ -4,6 +4,7 @@
 
 #include "internal.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/envs/limits.hpp"
 #include "rkhs/rl/time_limit.hpp"
 
 namespace rkhs::envs {
@@ -120,25 +121,35 @@ const base::OptionSchema<EnvOptions>& EnvOptions::Schema() {
                "physics: analytic (Gymnasium's equations) or box2d (Box2D 2.4)")
           .Add("max_episode_steps", &O::max_episode_steps,
                "TimeLimit length: -1 the registered default, 0 none (the raw environment)",
-               base::AtLeast(-1))
+               base::InRange(-1, limits::kEpisodeSteps))
           .Add("substeps", &O::substeps,
-               "integration sub-steps per decision step; 0 the backend's default", base::AtLeast(0))
+               "integration sub-steps per decision step; 0 the backend's default",
+               base::InRange(0, limits::kSubsteps))
           .Add("integrator", &O::integrator,
                "analytic integrator (cartpole: euler or semi-implicit; acrobot: rk4); empty the "
                "default")
           .Add("velocity_iterations", &O::velocity_iterations,
                "box2d velocity solver iterations per b2World::Step; 0 the default",
-               base::AtLeast(0))
+               base::InRange(0, limits::kSolverIterations))
           .Add("position_iterations", &O::position_iterations,
                "box2d position solver iterations per b2World::Step; -1 the default",
-               base::AtLeast(-1))
+               base::InRange(-1, limits::kSolverIterations))
           .Add("float32_observations", &O::float32_observations,
                "round observations to float32 as Gymnasium does (the state stays float64)")
           .Add("torque_noise_max", &O::torque_noise_max,
                "[N m] uniform noise U(-n, n) added to every torque", base::FiniteAtLeast(0.0))
-          .Add("num_arms", &O::num_arms, "number of arms", base::AtLeast(2))
+          .Add("num_arms", &O::num_arms, "number of arms", base::InRange(2, limits::kArms))
           .Add("arm_probabilities", &O::arm_probabilities,
-               "success probability of each arm, in [0, 1]; empty: drawn U[0, 1) from arm_seed")
+               "success probability of each arm, in [0, 1]; empty: drawn U[0, 1) from arm_seed",
+               base::Rule<std::vector<double>>(
+                   [](const std::vector<double>& p) {
+                     for (std::size_t k = 0; k < p.size(); ++k)
+                       if (!(p[k] >= 0.0 && p[k] <= 1.0))
+                         return FieldValue("entry " + std::to_string(k), p[k]) +
+                                " must be in [0, 1]";
+                     return std::string();
+                   },
+                   "entries in [0, 1]"))
           .Add("arm_seed", &O::arm_seed,
                "seed of the arm probabilities' draw (independent of the reward stream)");
   return schema;

@@ -139,31 +139,28 @@ const base::OptionSchema<FixedPointKrr::Options>& FixedPointKrr::Options::Schema
                "standardize states per dimension (fitted on the training states)")
           .Add("tolerance", &O::tolerance,
                "iterative solvers: stop at ||r - A beta|| <= tolerance ||r||",
-               base::Rule<double>([](const double& v) {
-                 return v > 0.0 && v < 1.0 ? std::string() : "must be in (0, 1)";
-               }),
-               {"tol"})
+               base::InOpen(0.0, 1.0), {"tol"})
           .Add("max_iterations", &O::max_iterations,
                "iteration cap (0: krylov 1000 products, kgd T = c log n)",
-               base::Rule<int>([](const int& v) {
-                 return v >= 0 ? std::string() : "must be >= 0 (0: default)";
-               }),
-               {"max-iter"})
+               base::InRange(0, limits::kIterations), {"max-iter"})
           .Add("eta", &O::eta, "kgd step size (0: 1/n)", base::FiniteAtLeast(0.0))
           .Add("kgd_auto_eta", &O::kgd_auto_eta,
                "kgd: pick a safe eta = 1/|mu|_max instead of refusing a diverging one")
           .Add("kgd_power_iterations", &O::kgd_power_iterations,
-               "kgd: power-iteration steps of the spectral-radius estimate", base::AtLeast(2))
+               "kgd: power-iteration steps of the spectral-radius estimate",
+               base::InRange(2, limits::kPowerIterations))
           .Add("max_condition", &O::max_condition,
                "direct solvers: refuse a system whose condition estimate exceeds this",
                base::AtLeast(1.0))
           .Add("matrix_free", &O::matrix_free,
                "kgd/gmres/bicgstab: compute kernel rows on the fly, no n x n matrix")
-          .Add("gmres_restart", &O::gmres_restart, "GMRES restart length", base::AtLeast(1))
+          .Add("gmres_restart", &O::gmres_restart, "GMRES restart length",
+               base::InRange(1, limits::kGmresRestart))
           .Add("sparse_neighbors", &O::sparse_neighbors,
                "sparse-lu with a non-compact kernel: k nearest neighbours per row (0: none)",
-               base::AtLeast(0), {"neighbors"})
-          .Add("landmarks", &O::landmarks, "nystrom: landmarks m (capped at n)", base::AtLeast(1))
+               base::InRange(0, limits::kNeighbors), {"neighbors"})
+          .Add("landmarks", &O::landmarks, "nystrom: landmarks m (capped at n)",
+               base::InRange(1, limits::kLandmarks))
           .Add("landmark_selection", &O::landmark_selection, "nystrom: landmark sampling")
           .Add("seed", &O::seed, "seed of the landmark selection and of kgd's power iteration")
           .Check(KnownValue("next_action", &O::next_action))

@@ -448,6 +448,7 @@ std::string PpoDefaultConfig() {
       InsertTyped(one, f.key.substr(section.size() + 1), f.default_text);
       os << "# " << f.description;
       if (!f.choices.empty()) os << " (" << base::JoinAlternatives(f.choices) << ")";
+      if (!f.bounds.empty()) os << "; accepted: " << f.bounds;
       os << "\n" << FormatToml(one);
     }
   }

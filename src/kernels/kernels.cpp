@@ -364,9 +364,9 @@ const base::OptionSchema<KernelParams>& KernelParams::Schema() {
                      return FieldValue("entry " + std::to_string(k), h[k]) +
                             " must be a finite number > 0";
                  return std::string();
-               }),
+               }, "entries finite, > 0"),
                {"bandwidths"})
-          .Add("ntk_depth", &P::ntk_depth, "ntk: hidden ReLU layers L", base::AtLeast(1))
+          .Add("ntk_depth", &P::ntk_depth, "ntk: hidden ReLU layers L", base::InRange(1, 100))
           .Add("ntk_bias", &P::ntk_bias, "ntk: constant appended to every scaled input",
                base::Finite())
           .Add("wendland_smoothness", &P::wendland_smoothness,

@@ -91,10 +91,11 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
   static const auto schema =
       base::OptionSchema<O>()
           .Add("experiment.seed", &O::seed, "seed of every random stream of the run")
-          .Add("training.max_iterations", &O::max_iterations, "iterations K", base::AtLeast(1))
+          .Add("training.max_iterations", &O::max_iterations, "iterations K",
+               base::InRange(1, 10'000'000))
           .Add("training.max_env_steps", &O::max_env_steps,
                "stop after this many transitions (the last batch is cut); 0 = no limit",
-               base::AtLeast(std::int64_t{0}))
+               base::InRange(std::int64_t{0}, std::int64_t{1'000'000'000'000}))
           .Nest("schedule", &O::step, StepSchedule::Options::Schema())
           .Nest("samples", &O::samples, SampleSchedule::Options::Schema())
           .Nest("kernel", &O::kernel, kernels::KernelParams::Schema())
@@ -105,21 +106,23 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
                "a Q solve that fails ends training (true) or is skipped with Delta_k = 0")
           .Nest("policy", &O::policy, SoftmaxPolicy::Options::Schema())
           .Add("policy.dictionary_size", &O::dictionary_size,
-               "dictionary: states drawn from the first batch", base::AtLeast(1))
+               "dictionary: states drawn from the first batch",
+               base::InRange(1, 100'000))
           .Add("training.continue_episodes", &O::continue_episodes,
                "episodes continue across iterations (false: each iteration starts afresh)")
           .Add("eval.every", &O::eval_every, "evaluate every this many iterations; 0 = never",
-               base::AtLeast(0))
+               base::InRange(0, 10'000'000))
           .Add("eval.episodes", &O::eval_episodes, "episodes per evaluation (common seeds)",
-               base::AtLeast(1))
+               base::InRange(1, 1'000'000))
           .Add("eval.greedy", &O::eval_greedy, "evaluate argmax_a f(s, a) instead of sampling")
           .Add("eval.max_episode_steps", &O::eval_max_episode_steps,
-               "cut evaluation episodes of environments without a time limit", base::AtLeast(1))
+               "cut evaluation episodes of environments without a time limit",
+               base::InRange(1, 100'000'000))
           .Add("training.return_threshold", &O::return_threshold,
                "return threshold of steps_to_threshold; nan = the environment's",
                base::Rule<double>([](const double& v) {
                  return std::isinf(v) ? std::string("must be finite or nan") : std::string();
-               }));
+               }, "finite or nan"));
   return schema;
 }
 

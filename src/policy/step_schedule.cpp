@@ -24,11 +24,9 @@ const base::OptionSchema<StepSchedule::Options>& StepSchedule::Options::Schema()
                base::FiniteAbove(0.0))
           .Add("kl_rtol", &O::kl_rtol,
                "kl-target: accept eps (1 - kl_rtol) <= KL <= eps, in (0, 1)",
-               base::Rule<double>([](const double& v) {
-                 return v > 0.0 && v < 1.0 ? std::string() : "must lie in (0, 1)";
-               }))
+               base::InOpen(0.0, 1.0))
           .Add("max_evaluations", &O::max_evaluations, "kl-target: KL evaluations at most",
-               base::AtLeast(1));
+               base::InRange(1, 1000));
   return schema;
 }
 
@@ -162,9 +160,11 @@ const base::OptionSchema<SampleSchedule::Options>& SampleSchedule::Options::Sche
   static const auto schema =
       base::OptionSchema<O>()
           .Add("rule", &O::rule, "the sample-size rule: n0, or ceil(n0 k^q) capped at max_samples")
-          .Add("initial", &O::initial, "n0 >= 1, transitions per iteration", base::AtLeast(1))
+          .Add("initial", &O::initial, "n0 >= 1, transitions per iteration",
+               base::InRange(1, limits::kSamples))
           .Add("power", &O::power, "q >= 0 of n_k = ceil(n0 k^q)", base::FiniteAtLeast(0.0))
-          .Add("max_samples", &O::max_samples, "cap on n_k (power rule: >= initial)")
+          .Add("max_samples", &O::max_samples, "cap on n_k (power rule: >= initial)",
+               base::InRange(1, limits::kSamples))
           .Check([](const O& o) {
             return o.rule == SampleRule::kPower && o.max_samples < o.initial
                        ? "max_samples = " + std::to_string(o.max_samples) +

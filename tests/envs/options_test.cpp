@@ -72,13 +72,13 @@ TEST(EnvsOptions, EveryRuleRefusesABadValueNamingTheField) {
   EXPECT_NE(WhyInvalid(ap).find("link_moi = 0: must be > 0"), std::string::npos);
   CartPole::Options c;
   c.substeps = 0;
-  EXPECT_NE(WhyInvalid(c).find("substeps = 0: must be >= 1"), std::string::npos);
+  EXPECT_NE(WhyInvalid(c).find("substeps = 0: must be in [1, 10000]"), std::string::npos);
   CartPoleBox2d::Options b;
   b.velocity_iterations = 0;
-  EXPECT_NE(WhyInvalid(b).find("velocity_iterations = 0: must be >= 1"), std::string::npos);
+  EXPECT_NE(WhyInvalid(b).find("velocity_iterations = 0: must be in [1, 1000]"), std::string::npos);
   b = CartPoleBox2d::Options{};
   b.position_iterations = -1;
-  EXPECT_NE(WhyInvalid(b).find("position_iterations = -1: must be >= 0"), std::string::npos);
+  EXPECT_NE(WhyInvalid(b).find("position_iterations = -1: must be in [0, 1000]"), std::string::npos);
   AcrobotBox2d::Options ab;
   ab.substeps = 5;  // Box2D's maximum rotation per step, a rule across params and options
   EXPECT_NE(WhyInvalid(ab).find("substeps = 5: too few"), std::string::npos);

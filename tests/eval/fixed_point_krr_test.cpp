@@ -255,13 +255,13 @@ TEST(FixedPointKrrOptions, ValidityRulesNameTheFieldAndValue) {
       {"lambda = -1: must be >= 0", [](Options& o) { o.lambda = -1.0; }},
       {"gamma = 1: must be in [0, 1)", [](Options& o) { o.gamma = 1.0; }},
       {"tolerance = 1: must be in (0, 1)", [](Options& o) { o.tolerance = 1.0; }},
-      {"max_iterations = -2: must be >= 0 (0: default)", [](Options& o) { o.max_iterations = -2; }},
+      {"max_iterations = -2: must be in [0, 10000000]", [](Options& o) { o.max_iterations = -2; }},
       {"eta = nan: must be finite", [](Options& o) { o.eta = std::nan(""); }},
-      {"kgd_power_iterations = 1: must be >= 2", [](Options& o) { o.kgd_power_iterations = 1; }},
+      {"kgd_power_iterations = 1: must be in [2, 100000]", [](Options& o) { o.kgd_power_iterations = 1; }},
       {"max_condition = 0.5: must be >= 1", [](Options& o) { o.max_condition = 0.5; }},
-      {"gmres_restart = 0: must be >= 1", [](Options& o) { o.gmres_restart = 0; }},
-      {"sparse_neighbors = -3: must be >= 0", [](Options& o) { o.sparse_neighbors = -3; }},
-      {"landmarks = 0: must be >= 1", [](Options& o) { o.landmarks = 0; }},
+      {"gmres_restart = 0: must be in [1, 10000]", [](Options& o) { o.gmres_restart = 0; }},
+      {"sparse_neighbors = -3: must be in [0, 100000]", [](Options& o) { o.sparse_neighbors = -3; }},
+      {"landmarks = 0: must be in [1, 1000000]", [](Options& o) { o.landmarks = 0; }},
       {"solver = 42: unknown solver", [](Options& o) { o.solver = static_cast<SolverType>(42); }},
   };
   for (const Case& c : cases) {

@@ -280,7 +280,7 @@ TEST(KernelParams, ValidityRulesNameTheFieldAndValue) {
       {"bandwidth = nan: must be finite", [](KernelParams& p) { p.bandwidth = std::nan(""); }},
       {"bandwidths = [1, 0]: entry 1 = 0 must be a finite number > 0",
        [](KernelParams& p) { p.bandwidths = Eigen::Vector2d(1.0, 0.0); }},
-      {"ntk_depth = 0: must be >= 1", [](KernelParams& p) { p.ntk_depth = 0; }},
+      {"ntk_depth = 0: must be in [1, 100]", [](KernelParams& p) { p.ntk_depth = 0; }},
       {"ntk_bias = inf: must be finite",
        [](KernelParams& p) { p.ntk_bias = std::numeric_limits<double>::infinity(); }},
       {"wendland_smoothness = 3: must be in [0, 2]",

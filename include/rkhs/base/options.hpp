@@ -60,6 +60,7 @@ struct FieldInfo {
   std::string default_text;          ///< the value of a default-constructed Options, as text
   std::vector<std::string> choices;  ///< kChoice: the accepted names, in table order
   std::vector<std::string> aliases;  ///< further command-line flag names (without "--")
+  std::string bounds;  ///< the accepted values as stated by the field's rule ("" if none)
 };
 
 // ---- text forms ---------------------------------------------------------------------------------
@@ -192,51 +193,89 @@ concept OptionValue = requires { internal::ValueCodec<T>::kKind; };
 
 // ---- validity rules -----------------------------------------------------------------------------
 
-/// A rule for one value: empty string if valid, else what it must be ("must be >= 0").
+/// A rule for one value: check(v) is "" if v is valid, else what it must be ("must be >= 0");
+/// `text` states the accepted values for help and listings ("[1, 10000]", "finite, >= 0"; "" if
+/// a custom rule does not say). Built from the factories below, or from any callable.
 template <typename T>
-using Rule = std::function<std::string(const T&)>;
+struct Rule {
+  std::function<std::string(const T&)> check;
+  std::string text;
+
+  Rule() = default;
+  template <typename F>
+    requires std::is_invocable_r_v<std::string, const F&, const T&>
+  Rule(F f, std::string accepted = "")  // NOLINT(google-explicit-constructor): lambdas convert
+      : check(std::move(f)), text(std::move(accepted)) {}
+  explicit operator bool() const { return static_cast<bool>(check); }
+  std::string operator()(const T& v) const { return check(v); }
+};
+
+namespace internal {
+template <typename T>
+std::string Fmt(const T& v) {
+  return ValueCodec<T>::Format(v);
+}
+}  // namespace internal
 
 template <typename T>
 Rule<T> AtLeast(T low) {
-  return [low](const T& v) {
-    return v >= low ? std::string() : "must be >= " + internal::ValueCodec<T>::Format(low);
-  };
+  const std::string text = ">= " + internal::Fmt(low);
+  return Rule<T>([low, text](const T& v) { return v >= low ? std::string() : "must be " + text; },
+                 text);
 }
 template <typename T>
 Rule<T> Above(T low) {
-  return [low](const T& v) {
-    return v > low ? std::string() : "must be > " + internal::ValueCodec<T>::Format(low);
-  };
+  const std::string text = "> " + internal::Fmt(low);
+  return Rule<T>([low, text](const T& v) { return v > low ? std::string() : "must be " + text; },
+                 text);
 }
 /// low <= v <= high.
 template <typename T>
 Rule<T> InRange(T low, T high) {
-  return [low, high](const T& v) {
-    return v >= low && v <= high ? std::string()
-                                 : "must be in [" + internal::ValueCodec<T>::Format(low) + ", " +
-                                       internal::ValueCodec<T>::Format(high) + "]";
-  };
+  const std::string text = "[" + internal::Fmt(low) + ", " + internal::Fmt(high) + "]";
+  return Rule<T>(
+      [low, high, text](const T& v) {
+        return v >= low && v <= high ? std::string() : "must be in " + text;
+      },
+      text);
 }
 /// low <= v < high.
 template <typename T>
 Rule<T> InHalfOpen(T low, T high) {
-  return [low, high](const T& v) {
-    return v >= low && v < high ? std::string()
-                                : "must be in [" + internal::ValueCodec<T>::Format(low) + ", " +
-                                      internal::ValueCodec<T>::Format(high) + ")";
-  };
+  const std::string text = "[" + internal::Fmt(low) + ", " + internal::Fmt(high) + ")";
+  return Rule<T>(
+      [low, high, text](const T& v) {
+        return v >= low && v < high ? std::string() : "must be in " + text;
+      },
+      text);
 }
-/// Both rules (the first failure is reported).
+/// low < v < high.
+template <typename T>
+Rule<T> InOpen(T low, T high) {
+  const std::string text = "(" + internal::Fmt(low) + ", " + internal::Fmt(high) + ")";
+  return Rule<T>(
+      [low, high, text](const T& v) {
+        return v > low && v < high ? std::string() : "must be in " + text;
+      },
+      text);
+}
+/// Both rules (the first failure is reported); the texts joined by ", ".
 template <typename T>
 Rule<T> All(Rule<T> a, Rule<T> b) {
-  return [a, b](const T& v) {
-    std::string m = a(v);
-    return m.empty() ? b(v) : m;
-  };
+  std::string text = a.text;
+  if (!b.text.empty()) text += (text.empty() ? "" : ", ") + b.text;
+  return Rule<T>(
+      [a, b](const T& v) {
+        std::string m = a(v);
+        return m.empty() ? b(v) : m;
+      },
+      text);
 }
 /// A finite real (NaN and infinities refused).
 inline Rule<double> Finite() {
-  return [](const double& v) { return std::isfinite(v) ? std::string() : "must be finite"; };
+  return Rule<double>(
+      [](const double& v) { return std::isfinite(v) ? std::string() : "must be finite"; },
+      "finite");
 }
 /// A finite real >= low (NaN refused).
 inline Rule<double> FiniteAtLeast(double low) { return All(Finite(), AtLeast(low)); }
@@ -262,6 +301,7 @@ class OptionSchema {
     e.info.description = std::move(description);
     e.info.kind = Codec::kKind;
     e.info.aliases = std::move(aliases);
+    e.info.bounds = rule.text;
     if constexpr (NamedEnum<T>) e.info.choices = EnumNameList<T>();
     const std::string k = e.info.key;
     auto ref = [access](O& o) -> T& { return std::invoke(access, o); };

@@ -28,6 +28,8 @@
 #include <cstdint>
 #include <memory>
 #include <random>
+
+#include "rkhs/envs/limits.hpp"
 #include <string>
 
 #include "rkhs/base/enum_names.hpp"
@@ -71,7 +73,7 @@ class EulerDynamics {
               .Add("integrator", &Options::integrator,
                    "euler (Gymnasium's explicit Euler) or semi-implicit (velocities first)")
               .Add("substeps", &Options::substeps, "integration sub-steps per decision step",
-                   base::AtLeast(1));
+                   base::InRange(1, limits::kSubsteps));
       return schema;
     }
   };
@@ -97,7 +99,8 @@ class Rk4Dynamics {
 
     static const base::OptionSchema<Options>& Schema() {
       static const auto schema = base::OptionSchema<Options>().Add(
-          "substeps", &Options::substeps, "RK4 steps per decision step", base::AtLeast(1));
+          "substeps", &Options::substeps, "RK4 steps per decision step",
+          base::InRange(1, limits::kSubsteps));
       return schema;
     }
   };
@@ -131,11 +134,13 @@ class Box2dDynamics {
       static const auto schema =
           base::OptionSchema<Options>()
               .Add("substeps", &Options::substeps, "b2World::Step calls per decision step",
-                   base::AtLeast(1))
+                   base::InRange(1, limits::kSubsteps))
               .Add("velocity_iterations", &Options::velocity_iterations,
-                   "Box2D velocity solver iterations per b2World::Step", base::AtLeast(1))
+                   "Box2D velocity solver iterations per b2World::Step",
+                   base::InRange(1, limits::kSolverIterations))
               .Add("position_iterations", &Options::position_iterations,
-                   "Box2D position solver iterations per b2World::Step", base::AtLeast(0));
+                   "Box2D position solver iterations per b2World::Step",
+                   base::InRange(0, limits::kSolverIterations));
       return schema;
     }
   };

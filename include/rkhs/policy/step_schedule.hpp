@@ -24,6 +24,11 @@
 
 namespace rkhs::policy {
 
+namespace limits {
+/// The largest batch n_k a sample schedule accepts (initial, max_samples).
+inline constexpr int kSamples = 10'000'000;
+}  // namespace limits
+
 enum class StepRule { kPower, kConstant, kKlTarget };
 /// "power" | "constant" | "kl-target"; throws rkhs::Error naming `field` otherwise.
 constexpr auto EnumNamesOf(StepRule) {
