@@ -34,10 +34,11 @@ void RunDemo(const DemoArgs& args) {
     base::WriteTransitionsCsv(args.write_data, data);
     std::printf("wrote %s\n", args.write_data.c_str());
   }
-  std::printf("policy evaluation demo: %d CartPole-like transitions (d = 4, 2 actions), "
-              "gaussian kernel h = %g on standardized states, lambda = %g, gamma = %g, "
-              "expected next action\n\n",
-              args.n, args.bandwidth, args.lambda, args.gamma);
+  std::printf(
+      "policy evaluation demo: %d CartPole-like transitions (d = 4, 2 actions), "
+      "gaussian kernel h = %g on standardized states, lambda = %g, gamma = %g, "
+      "expected next action\n\n",
+      args.n, args.bandwidth, args.lambda, args.gamma);
 
   kernels::KernelParams kp;
   kp.bandwidth = args.bandwidth;
@@ -86,13 +87,13 @@ void RunDemo(const DemoArgs& args) {
       if (ref.size() == 0) ref = q;
       diff = (q - ref).norm() / ref.norm();
     }
-    std::printf("%-22s %-9s %6d %11.3e %9.4f %12.3e  %s\n", row.label,
-                r.converged ? "yes" : "NO", r.iterations, r.relative_residual, r.seconds, diff,
-                r.message.c_str());
+    std::printf("%-22s %-9s %6d %11.3e %9.4f %12.3e  %s\n", row.label, r.converged ? "yes" : "NO",
+                r.iterations, r.relative_residual, r.seconds, diff, r.message.c_str());
   }
-  std::printf("\n|Q-Q_lu|/|Q| compares Q_hat at the training pairs with the dense LU solution "
-              "of the same kernel (nystrom: m = %d landmarks, an approximation).\n",
-              args.landmarks);
+  std::printf(
+      "\n|Q-Q_lu|/|Q| compares Q_hat at the training pairs with the dense LU solution "
+      "of the same kernel (nystrom: m = %d landmarks, an approximation).\n",
+      args.landmarks);
 }
 
 void InstallDemo(CLI::App& app) {

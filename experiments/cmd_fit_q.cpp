@@ -229,8 +229,9 @@ int RunFitQ(const FitQArgs& args) {
       {"converged", report.converged},
       {"termination", std::string(base::EnumName(report.termination))},
       {"message", report.message},
-      {"options", {{"kernel", OptionsJson(kernels::KernelParams::Schema(), kp)},
-                   {"krr", OptionsJson(KrrOptions::Schema(), options)}}},
+      {"options",
+       {{"kernel", OptionsJson(kernels::KernelParams::Schema(), kp)},
+        {"krr", OptionsJson(KrrOptions::Schema(), options)}}},
   };
   std::cout << summary.dump() << std::endl;
   if (!args.output.empty()) {

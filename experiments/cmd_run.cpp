@@ -1,6 +1,7 @@
 // `rkhs run`, `rkhs sweep`, `rkhs plot`: the experiment runner (DESIGN.md section 8).
 #include <omp.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <iostream>
@@ -29,7 +30,7 @@ struct RunArgs {
   std::string config, results = "results", shard = "0/1";
   std::vector<std::string> set;
   std::string kind;
-  int threads = 0;
+  int threads = 0, jobs = 0;
   bool print_defaults = false, no_progress = false, rerun_changed = false;
 };
 
@@ -53,7 +54,11 @@ int RunCommand(const RunArgs& args, bool sweep) {
   if (!args.kind.empty())
     throw Error("--kind: only with --print-defaults (a config names its kind)");
   if (args.config.empty()) throw Error("CONFIG: a config file is required");
-  if (args.threads < 0) throw Error(FieldValue("--threads", args.threads) + ": must be >= 0");
+  const int cores = static_cast<int>(omp_get_num_procs());
+  if (args.threads < 0 || args.threads > 1024)
+    throw Error(FieldValue("--threads", args.threads) + ": must be in [0, 1024]");
+  if (args.jobs < 0 || args.jobs > 1024)
+    throw Error(FieldValue("--jobs", args.jobs) + ": must be in [0, 1024]");
   toml::table config = LoadConfig(args.config);
   const experiments::ExperimentDriver& driver = experiments::KindOfConfig(config).driver;
   if (!sweep && config.contains("sweep")) {
@@ -67,12 +72,13 @@ int RunCommand(const RunArgs& args, bool sweep) {
   options.shard = experiments::ParseShard(args.shard);
   options.progress = !args.no_progress;
   options.rerun_changed = args.rerun_changed;
-  if (sweep) {
-    options.threads = args.threads > 0 ? args.threads : static_cast<int>(omp_get_num_procs());
-  } else {
-    options.threads = 1;
-    if (args.threads > 0) omp_set_num_threads(args.threads);
-  }
+  options.label = sweep ? "sweep" : "run";
+  // Runs in parallel (sweep: one per core by default) and OpenMP threads inside each run (by
+  // default the cores left per job, at least 1). Results do not depend on either.
+  options.jobs = sweep ? (args.jobs > 0 ? args.jobs : cores) : 1;
+  // omp_get_max_threads() honours OMP_NUM_THREADS.
+  options.threads_per_run =
+      args.threads > 0 ? args.threads : std::max(1, omp_get_max_threads() / options.jobs);
   const experiments::SweepResult r = experiments::RunSweep(runs, driver, options);
   PrintSummary(r, runs, options.results);
   return r.failed == 0 ? 0 : 1;
@@ -92,7 +98,11 @@ void AddRunOptions(CLI::App* cmd, const std::shared_ptr<RunArgs>& args, bool swe
   cmd->add_flag("--rerun-changed", args->rerun_changed,
                 "redo complete runs whose results folder holds another config (default: refuse)");
   if (sweep) {
-    cmd->add_option("--threads", args->threads, "runs in parallel (0: one per core)")
+    cmd->add_option("--jobs", args->jobs, "runs in parallel (0: one per core)")
+        ->capture_default_str();
+    cmd->add_option("--threads", args->threads,
+                    "OpenMP threads inside each run (0: OMP_NUM_THREADS or the cores, divided by "
+                    "--jobs, at least 1; with the defaults each run gets 1 thread)")
         ->capture_default_str();
     cmd->add_option("--shard", args->shard,
                     "run only shard i of N (0-based): run j belongs to shard j mod N")

@@ -18,15 +18,17 @@ std::string ErrnoText(int err) { return std::strerror(err); }
 // What lstat says PATH is, when it is not something a write may replace; "" when it is a regular
 // file or does not exist.
 std::string RefusalFor(const std::string& path) {
-  struct stat st{};
+  struct stat st {};
   if (::lstat(path.c_str(), &st) != 0) {
     if (errno != ENOENT && errno != ENOTDIR) return "cannot inspect it: " + ErrnoText(errno);
     // Absent: its folder must exist.
     const std::size_t slash = path.find_last_of('/');
     if (slash == std::string::npos) return "";
     const std::string folder = slash == 0 ? "/" : path.substr(0, slash);
-    struct stat dir{};
-    if (::stat(folder.c_str(), &dir) != 0) return "cannot be created: its folder '" + folder + "' " + (errno == ENOENT ? std::string("does not exist") : ErrnoText(errno));
+    struct stat dir {};
+    if (::stat(folder.c_str(), &dir) != 0)
+      return "cannot be created: its folder '" + folder + "' " +
+             (errno == ENOENT ? std::string("does not exist") : ErrnoText(errno));
     if (!S_ISDIR(dir.st_mode)) return "cannot be created: '" + folder + "' is not a folder";
     return "";
   }
@@ -102,7 +104,8 @@ void WriteFileAtomically(const std::string& path, const std::function<void(std::
 
 void WriteTextAtomically(const std::string& path, const std::string& text,
                          const std::string& what) {
-  WriteFileAtomically(path, [&](std::ostream& out) { out << text; }, what);
+  WriteFileAtomically(
+      path, [&](std::ostream& out) { out << text; }, what);
 }
 
 }  // namespace rkhs::base

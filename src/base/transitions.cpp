@@ -59,8 +59,8 @@ void Transitions::Validate() const {
   if (num_actions < 1) throw Error(FieldValue("num_actions", num_actions) + ": must be >= 1");
   auto check_size = [&](const char* field, Eigen::Index got) {
     if (got != n)
-      throw Error(std::string(field) + ": has " + std::to_string(got) + " entries, expected n = " +
-                  std::to_string(n));
+      throw Error(std::string(field) + ": has " + std::to_string(got) +
+                  " entries, expected n = " + std::to_string(n));
   };
   check_size("actions", actions.size());
   check_size("rewards", rewards.size());
@@ -80,12 +80,15 @@ void Transitions::Validate() const {
     for (Eigen::Index k = 0; k < dim(); ++k) {
       if (!std::isfinite(states(i, k)))
         throw Error(FieldValue("states[" + std::to_string(i) + "][" + std::to_string(k) + "]",
-                               states(i, k)) + ": not finite");
+                               states(i, k)) +
+                    ": not finite");
       if (!std::isfinite(next_states(i, k)))
         throw Error(FieldValue("next_states[" + std::to_string(i) + "][" + std::to_string(k) + "]",
-                               next_states(i, k)) + ": not finite");
+                               next_states(i, k)) +
+                    ": not finite");
     }
-    if (!std::isfinite(rewards[i])) throw Error(FieldValue(At("rewards", i), rewards[i]) + ": not finite");
+    if (!std::isfinite(rewards[i]))
+      throw Error(FieldValue(At("rewards", i), rewards[i]) + ": not finite");
     if (actions[i] < 0 || actions[i] >= num_actions)
       throw Error(FieldValue(At("actions", i), actions[i]) + ": out of range [0, " +
                   std::to_string(num_actions) + ")");
@@ -99,8 +102,10 @@ void Transitions::Validate() const {
       for (int a = 0; a < num_actions; ++a) {
         const double p = next_action_probs(i, a);
         if (!std::isfinite(p) || p < 0.0)
-          throw Error(FieldValue("next_action_probs[" + std::to_string(i) + "][" +
-                                     std::to_string(a) + "]", p) + ": must be a finite number >= 0");
+          throw Error(
+              FieldValue("next_action_probs[" + std::to_string(i) + "][" + std::to_string(a) + "]",
+                         p) +
+              ": must be a finite number >= 0");
         sum += p;
       }
       if (std::abs(sum - 1.0) > kProbabilityTolerance)
@@ -131,7 +136,8 @@ Transitions ReadTransitionsCsv(const std::string& path) {
     if (header[c].empty())
       throw Error(path + ":" + std::to_string(header_line) + ": empty column name in the header");
     if (!columns.emplace(header[c], c).second)
-      throw Error(path + ":" + std::to_string(header_line) + ": duplicate column '" + Excerpt(header[c]) + "'");
+      throw Error(path + ":" + std::to_string(header_line) + ": duplicate column '" +
+                  Excerpt(header[c]) + "'");
   }
   const std::vector<int> s_cols = IndexedColumns(columns, "s");
   const std::vector<int> ns_cols = IndexedColumns(columns, "ns");
@@ -166,7 +172,8 @@ Transitions ReadTransitionsCsv(const std::string& path) {
         }
       }
       if (!ok)
-        throw Error(path + ":" + std::to_string(header_line) + ": unknown column '" + Excerpt(name) +
+        throw Error(path + ":" + std::to_string(header_line) + ": unknown column '" +
+                    Excerpt(name) +
                     "' (indexed columns must run s0..s{d-1}, ns0.., pi0.. without gaps)");
     }
   }
@@ -180,11 +187,11 @@ Transitions ReadTransitionsCsv(const std::string& path) {
     const char* end = begin + field.size();
     auto [ptr, ec] = std::from_chars(begin, end, v);
     if (field.empty() || ec != std::errc() || ptr != end)
-      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name + "': '" + Excerpt(field) +
-                  "' is not a number");
+      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name + "': '" +
+                  Excerpt(field) + "' is not a number");
     if (!std::isfinite(v))
-      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name + "': " +
-                  Excerpt(field) + " is not finite");
+      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name +
+                  "': " + Excerpt(field) + " is not finite");
     return v;
   };
   // Actions lie in [0, A): A is the number of pi columns if there are any, else at most
@@ -193,8 +200,8 @@ Transitions ReadTransitionsCsv(const std::string& path) {
   auto parse_action = [&](const std::string& field, const std::string& name) {
     const double v = parse_number(field, name);
     if (v < 0 || v != std::floor(v))
-      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name + "': " +
-                  Excerpt(field) + " is not a non-negative integer action");
+      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name +
+                  "': " + Excerpt(field) + " is not a non-negative integer action");
     if (v >= action_bound)
       throw Error(path + ":" + std::to_string(line_no) + ": column '" + name + "': action " +
                   Excerpt(field) + " is out of range: " +
@@ -214,13 +221,14 @@ Transitions ReadTransitionsCsv(const std::string& path) {
       throw Error(path + ":" + std::to_string(line_no) + ": " + std::to_string(f.size()) +
                   " fields, the header has " + std::to_string(header.size()));
     for (std::size_t k = 0; k < d; ++k) s.push_back(parse_number(f[s_cols[k]], header[s_cols[k]]));
-    for (std::size_t k = 0; k < d; ++k) ns.push_back(parse_number(f[ns_cols[k]], header[ns_cols[k]]));
+    for (std::size_t k = 0; k < d; ++k)
+      ns.push_back(parse_number(f[ns_cols[k]], header[ns_cols[k]]));
     a.push_back(parse_action(f[a_col], "a"));
     r.push_back(parse_number(f[r_col], "r"));
     const double dn = parse_number(f[done_col], "done");
     if (dn != 0.0 && dn != 1.0)
-      throw Error(path + ":" + std::to_string(line_no) + ": column 'done': " +
-                  Excerpt(f[done_col]) + " must be 0 or 1");
+      throw Error(path + ":" + std::to_string(line_no) +
+                  ": column 'done': " + Excerpt(f[done_col]) + " must be 0 or 1");
     done.push_back(dn);
     if (na_col >= 0) na.push_back(parse_action(f[na_col], "na"));
     if (!pi_cols.empty()) {
@@ -228,8 +236,8 @@ Transitions ReadTransitionsCsv(const std::string& path) {
       for (int c : pi_cols) {
         const double p = parse_number(f[c], header[c]);
         if (p < 0.0)
-          throw Error(path + ":" + std::to_string(line_no) + ": column '" + header[c] + "': " +
-                      Excerpt(f[c]) + " is a negative probability");
+          throw Error(path + ":" + std::to_string(line_no) + ": column '" + header[c] +
+                      "': " + Excerpt(f[c]) + " is a negative probability");
         pi.push_back(p);
         sum += p;
       }
@@ -275,26 +283,26 @@ void WriteTransitionsCsv(const std::string& path, const Transitions& data) {
   WriteFileAtomically(
       path,
       [&](std::ostream& out) {
-    out.precision(17);
-    const Eigen::Index d = data.dim();
-    for (Eigen::Index k = 0; k < d; ++k) out << "s" << k << ",";
-    out << "a,r,";
-    for (Eigen::Index k = 0; k < d; ++k) out << "ns" << k << ",";
-    out << "done";
-    if (data.has_next_actions()) out << ",na";
-    if (data.has_next_action_probs())
-      for (int a = 0; a < data.num_actions; ++a) out << ",pi" << a;
-    out << "\n";
-    for (Eigen::Index i = 0; i < data.size(); ++i) {
-      for (Eigen::Index k = 0; k < d; ++k) out << data.states(i, k) << ",";
-      out << data.actions[i] << "," << data.rewards[i] << ",";
-      for (Eigen::Index k = 0; k < d; ++k) out << data.next_states(i, k) << ",";
-      out << static_cast<int>(data.done[i]);
-      if (data.has_next_actions()) out << "," << data.next_actions[i];
-      if (data.has_next_action_probs())
-        for (int a = 0; a < data.num_actions; ++a) out << "," << data.next_action_probs(i, a);
-      out << "\n";
-    }
+        out.precision(17);
+        const Eigen::Index d = data.dim();
+        for (Eigen::Index k = 0; k < d; ++k) out << "s" << k << ",";
+        out << "a,r,";
+        for (Eigen::Index k = 0; k < d; ++k) out << "ns" << k << ",";
+        out << "done";
+        if (data.has_next_actions()) out << ",na";
+        if (data.has_next_action_probs())
+          for (int a = 0; a < data.num_actions; ++a) out << ",pi" << a;
+        out << "\n";
+        for (Eigen::Index i = 0; i < data.size(); ++i) {
+          for (Eigen::Index k = 0; k < d; ++k) out << data.states(i, k) << ",";
+          out << data.actions[i] << "," << data.rewards[i] << ",";
+          for (Eigen::Index k = 0; k < d; ++k) out << data.next_states(i, k) << ",";
+          out << static_cast<int>(data.done[i]);
+          if (data.has_next_actions()) out << "," << data.next_actions[i];
+          if (data.has_next_action_probs())
+            for (int a = 0; a < data.num_actions; ++a) out << "," << data.next_action_probs(i, a);
+          out << "\n";
+        }
       },
       "transitions file");
 }

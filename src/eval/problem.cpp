@@ -34,8 +34,8 @@ KrrProblem BuildProblem(const base::Transitions& data, const kernels::StateActio
   if (form == NextActionForm::kExpected && !data.has_next_action_probs())
     throw Error(
         "next_action_probs: missing; the expected next-action form needs pi(.|s'_i) for every "
-        "transition (in a transitions CSV: add the columns pi0..pi" + std::to_string(A - 1) +
-        ", or use the sampled form with the column 'na')");
+        "transition (in a transitions CSV: add the columns pi0..pi" +
+        std::to_string(A - 1) + ", or use the sampled form with the column 'na')");
 
   KrrProblem p;
   p.n = n;

@@ -16,6 +16,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <ctime>
 #include <fstream>
 #include <iostream>
@@ -175,6 +176,56 @@ int RemoveStaleTemporaries(const fs::path& exp_dir) {
   return removed;
 }
 
+// results/<experiment> must be a folder this process can create files in; checked once before
+// any run starts, so a --results that is a file or read-only fails in one line, not per run.
+void CheckWritableFolder(const fs::path& results, const std::string& experiment) {
+  std::error_code ec;
+  if (fs::exists(results, ec) && !fs::is_directory(results, ec))
+    throw Error("--results '" + results.string() + "' is not a folder");
+  const fs::path dir = results / experiment;
+  if (fs::exists(dir, ec) && !fs::is_directory(dir, ec))
+    throw Error("--results: '" + dir.string() + "' is not a folder");
+  fs::create_directories(dir, ec);
+  if (ec)
+    throw Error("--results '" + results.string() + "': cannot create " + dir.string() + ": " +
+                ec.message());
+  const fs::path probe = dir / (".write-probe-" + std::to_string(getpid()));
+  const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
+  if (fd < 0)
+    throw Error("--results '" + results.string() + "': cannot write into " + dir.string() + ": " +
+                std::strerror(errno));
+  ::close(fd);
+  ::unlink(probe.c_str());
+}
+
+// "12.3 s", "4 min 05 s", "2 h 03 min".
+std::string FormatSeconds(double t) {
+  char buf[48];
+  if (!(t >= 0.0)) t = 0.0;
+  if (t < 60.0) {
+    std::snprintf(buf, sizeof buf, "%.1f s", t);
+  } else if (t < 3600.0) {
+    const long s = std::lround(t);
+    std::snprintf(buf, sizeof buf, "%ld min %02ld s", s / 60, s % 60);
+  } else {
+    const long m = std::lround(t / 60.0);
+    std::snprintf(buf, sizeof buf, "%ld h %02ld min", m / 60, m % 60);
+  }
+  return buf;
+}
+
+// The figure a finished run is judged by, for its progress line: " final_mean_return=497.3".
+std::string KeyFigure(const nlohmann::json& summary) {
+  for (const char* key : {"final_mean_return", "average_reward"}) {
+    if (summary.contains(key) && summary[key].is_number()) {
+      char buf[64];
+      std::snprintf(buf, sizeof buf, " %s=%.4g", key, summary[key].get<double>());
+      return buf;
+    }
+  }
+  return "";
+}
+
 // A run's lock: results/<experiment>/.lock-<run-id> holding the owner's pid, created
 // exclusively. A lock of a dead process is taken over; a live one means the run is in progress
 // elsewhere (another sweep on the same folder). Locks are per process: one sweep per process.
@@ -271,8 +322,18 @@ std::vector<RunSpec> ExpandRuns(const toml::table& config, const ExperimentDrive
     try {
       parsed = toml::parse("v = " + o.substr(eq + 1));
     } catch (const toml::parse_error& e) {
-      throw Error("--set '" + o + "': the value is not a TOML value (" +
-                  std::string(e.description()) + ")");
+      const std::string key = o.substr(0, eq), value = o.substr(eq + 1);
+      // A bare word (env.backend=box2d) is almost always a string that lost its quotes.
+      const bool bare_word =
+          !value.empty() && std::isalpha(static_cast<unsigned char>(value[0])) &&
+          value.find_first_not_of(
+              "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_.+-") ==
+              std::string::npos;
+      throw Error("--set '" + Excerpt(o) + "': the value is not a TOML value (" +
+                  std::string(e.description()) + ")" +
+                  (bare_word
+                       ? "; a string must be quoted in TOML: --set '" + key + "=\"" + value + "\"'"
+                       : std::string()));
     }
     // `seed` is short for experiment.seed, as in [sweep].
     SetPath(base, o.substr(0, eq) == "seed" ? "experiment.seed" : o.substr(0, eq),
@@ -366,7 +427,9 @@ Shard ParseShard(const std::string& text) {
 
 SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& driver,
                      const SweepOptions& options) {
-  if (options.threads < 1) throw Error(FieldValue("--threads", options.threads) + ": must be >= 1");
+  if (options.jobs < 1) throw Error(FieldValue("--jobs", options.jobs) + ": must be >= 1");
+  if (options.threads_per_run < 1)
+    throw Error(FieldValue("--threads", options.threads_per_run) + ": must be >= 1");
   SweepResult result;
   std::vector<const RunSpec*> mine;
   for (std::size_t j = 0; j < runs.size(); ++j)
@@ -374,15 +437,18 @@ SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& d
   result.total = static_cast<int>(mine.size());
   result.summaries.resize(mine.size());
 
+  std::set<std::string> experiments;
+  for (const RunSpec* r : mine) experiments.insert(r->experiment);
+  // The results folder must be a folder we can write into: said once, before any run starts.
+  for (const std::string& e : experiments) CheckWritableFolder(options.results, e);
   // Temporary folders of killed runs (dead processes) are removed first, and said so.
   {
-    std::set<std::string> experiments;
-    for (const RunSpec* r : mine) experiments.insert(r->experiment);
     for (const std::string& e : experiments) {
       const int removed = RemoveStaleTemporaries(options.results / e);
       if (removed > 0)
-        std::cerr << "[sweep] removed " << removed << " temporary folder(s) of killed runs in "
-                  << (options.results / e).string() << "\n";
+        std::cerr << "[" << options.label << "] removed " << removed
+                  << " temporary folder(s) of killed runs in " << (options.results / e).string()
+                  << "\n";
     }
   }
   // A complete run folder counts as done only if its resolved config is this run's; one whose
@@ -434,21 +500,50 @@ SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& d
   }
 
   const bool tty = options.progress && isatty(STDERR_FILENO);
+  const bool log_lines = options.progress && !tty;
   std::mutex mutex;
-  int running = 0;
+  int running = 0, executed = 0;  // executed: runs this process finished (for the ETA)
   const auto start = std::chrono::steady_clock::now();
+  auto elapsed = [&] {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  };
+  // Remaining runs at this process's pace so far; "?" before the first run finishes.
+  auto eta = [&] {
+    const int left = result.total - (result.completed + result.failed + result.skipped +
+                                     result.in_progress_elsewhere);
+    if (left <= 0) return std::string("0 s");
+    if (executed == 0) return std::string("?");
+    return FormatSeconds(elapsed() / executed * left);
+  };
   auto progress = [&] {
     if (!tty) return;
-    const double t =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    std::fprintf(stderr, "\r[sweep] %d/%d done (%d skipped, %d failed), %d running, %.1f s   ",
-                 result.completed + result.failed + result.skipped, result.total, result.skipped,
-                 result.failed, running, t);
+    std::fprintf(stderr, "\r[%s] %d/%d done (%d skipped, %d failed), %d running, %s, ETA %s   ",
+                 options.label.c_str(), result.completed + result.failed + result.skipped,
+                 result.total, result.skipped, result.failed, running,
+                 FormatSeconds(elapsed()).c_str(), eta().c_str());
+    std::fflush(stderr);
+  };
+  // Without a terminal: one line per finished run (callers hold the mutex).
+  auto log_finished = [&](const std::string& run_id, const nlohmann::json& summary) {
+    if (!log_lines) return;
+    const std::string status = summary.value("status", "?");
+    std::string line = "[" + options.label + "] " +
+                       std::to_string(result.completed + result.failed + result.skipped) + "/" +
+                       std::to_string(result.total) + " " + run_id + " " + status;
+    if (status == "complete") {
+      line += KeyFigure(summary);
+    } else {
+      line += ": " + Excerpt(summary.value("message", ""), 200);
+    }
+    line += ", " + FormatSeconds(summary.value("wall_seconds", 0.0)) + ", elapsed " +
+            FormatSeconds(elapsed()) + ", ETA " + eta();
+    std::fprintf(stderr, "%s\n", line.c_str());
     std::fflush(stderr);
   };
   std::atomic<std::size_t> next{0};
-  auto worker = [&](bool single_threaded) {
-    if (single_threaded) omp_set_num_threads(1);
+  auto worker = [&] {
+    // The OpenMP thread count is a per-thread setting: each worker sets its own.
+    omp_set_num_threads(options.threads_per_run);
     for (;;) {
       const std::size_t k = next.fetch_add(1);
       if (k >= todo.size()) return;
@@ -489,8 +584,8 @@ SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& d
         --running;
         ++result.in_progress_elsewhere;
         // Its summary stays null: the table reports only what this sweep knows.
-        std::cerr << "run " << run.run_id << ": in progress by process " << run_lock.owner()
-                  << ", skipped\n";
+        std::cerr << "[" << options.label << "] run " << run.run_id << ": in progress by process "
+                  << run_lock.owner() << ", skipped\n";
         progress();
         continue;
       }
@@ -532,17 +627,19 @@ SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& d
       --running;
       result.summaries[todo[k]] = summary;
       (ok ? result.completed : result.failed) += 1;
-      if (!ok && !tty)
-        std::cerr << "run " << run.run_id << " failed: " << summary.value("message", "") << "\n";
+      ++executed;
+      log_finished(run.run_id, summary);
       progress();
     }
   };
-  const int workers = std::max(1, std::min<int>(options.threads, static_cast<int>(todo.size())));
+  const int workers = std::max(1, std::min<int>(options.jobs, static_cast<int>(todo.size())));
   if (workers == 1) {
-    worker(false);
+    const int saved = omp_get_max_threads();
+    worker();
+    omp_set_num_threads(saved);
   } else {
     std::vector<std::thread> pool;
-    for (int w = 0; w < workers; ++w) pool.emplace_back(worker, true);
+    for (int w = 0; w < workers; ++w) pool.emplace_back(worker);
     for (auto& t : pool) t.join();
   }
   if (tty) std::fprintf(stderr, "\n");
@@ -608,7 +705,8 @@ std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
                   "average reward mean+-std", "optimal-arm pulls mean+-std");
   } else {
     std::snprintf(line, sizeof line, "%-40s %5s %22s %10s %13s %13s %9s\n", "setting", "runs",
-                  "final return mean+-std", "reached", "median steps", "stays solved", "wall [s]");
+                  "final return mean+-std", "reached", "median steps", "stays solved",
+                  "wall to threshold [s]");
   }
   os << line;
   for (auto& [key, g] : groups) {

@@ -358,13 +358,15 @@ const base::OptionSchema<KernelParams>& KernelParams::Schema() {
                base::FiniteAbove(0.0), {"bandwidth"})
           .Add("bandwidths", &P::bandwidths,
                "per-dimension length scales h_k, replacing bandwidth (empty: not used)",
-               base::Rule<Eigen::VectorXd>([](const Eigen::VectorXd& h) {
-                 for (Eigen::Index k = 0; k < h.size(); ++k)
-                   if (!(h[k] > 0.0) || !std::isfinite(h[k]))
-                     return FieldValue("entry " + std::to_string(k), h[k]) +
-                            " must be a finite number > 0";
-                 return std::string();
-               }, "entries finite, > 0"),
+               base::Rule<Eigen::VectorXd>(
+                   [](const Eigen::VectorXd& h) {
+                     for (Eigen::Index k = 0; k < h.size(); ++k)
+                       if (!(h[k] > 0.0) || !std::isfinite(h[k]))
+                         return FieldValue("entry " + std::to_string(k), h[k]) +
+                                " must be a finite number > 0";
+                     return std::string();
+                   },
+                   "entries finite, > 0"),
                {"bandwidths"})
           .Add("ntk_depth", &P::ntk_depth, "ntk: hidden ReLU layers L", base::InRange(1, 100))
           .Add("ntk_bias", &P::ntk_bias, "ntk: constant appended to every scaled input",

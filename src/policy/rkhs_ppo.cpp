@@ -106,8 +106,7 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
                "a Q solve that fails ends training (true) or is skipped with Delta_k = 0")
           .Nest("policy", &O::policy, SoftmaxPolicy::Options::Schema())
           .Add("policy.dictionary_size", &O::dictionary_size,
-               "dictionary: states drawn from the first batch",
-               base::InRange(1, 100'000))
+               "dictionary: states drawn from the first batch", base::InRange(1, 100'000))
           .Add("training.continue_episodes", &O::continue_episodes,
                "episodes continue across iterations (false: each iteration starts afresh)")
           .Add("eval.every", &O::eval_every, "evaluate every this many iterations; 0 = never",
@@ -120,9 +119,11 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
                base::InRange(1, 100'000'000))
           .Add("training.return_threshold", &O::return_threshold,
                "return threshold of steps_to_threshold; nan = the environment's",
-               base::Rule<double>([](const double& v) {
-                 return std::isinf(v) ? std::string("must be finite or nan") : std::string();
-               }, "finite or nan"));
+               base::Rule<double>(
+                   [](const double& v) {
+                     return std::isinf(v) ? std::string("must be finite or nan") : std::string();
+                   },
+                   "finite or nan"));
   return schema;
 }
 

@@ -58,13 +58,17 @@ TEST(AtomicFile, RefusesASymbolicLinkAndLeavesItAndItsTarget) {
   const std::string target = dir.File("target.txt");
   base::WriteTextAtomically(target, "target\n");
   fs::create_symlink("target.txt", dir.path() / "link.txt");
-  const std::string e = ErrorOf([&] { base::WriteTextAtomically(dir.File("link.txt"), "x", "--output"); });
-  EXPECT_NE(e.find("--output '" + dir.File("link.txt") + "' is a symbolic link"), std::string::npos) << e;
+  const std::string e =
+      ErrorOf([&] { base::WriteTextAtomically(dir.File("link.txt"), "x", "--output"); });
+  EXPECT_NE(e.find("--output '" + dir.File("link.txt") + "' is a symbolic link"), std::string::npos)
+      << e;
   EXPECT_TRUE(fs::is_symlink(dir.path() / "link.txt"));
   EXPECT_EQ(Slurp(target), "target\n");
   // A dangling link is refused as well (following it would create a file elsewhere).
   fs::create_symlink("nowhere.txt", dir.path() / "dangling.txt");
-  EXPECT_NE(ErrorOf([&] { base::WriteTextAtomically(dir.File("dangling.txt"), "x"); }).find("symbolic link"),
+  EXPECT_NE(ErrorOf([&] {
+              base::WriteTextAtomically(dir.File("dangling.txt"), "x");
+            }).find("symbolic link"),
             std::string::npos);
   EXPECT_FALSE(fs::exists(dir.path() / "nowhere.txt"));
   EXPECT_EQ(EntriesBesides(dir.path(), {"target.txt", "link.txt", "dangling.txt"}), 0);
@@ -73,7 +77,8 @@ TEST(AtomicFile, RefusesASymbolicLinkAndLeavesItAndItsTarget) {
 TEST(AtomicFile, RefusesADirectoryAndAFifoWithOneLine) {
   testing::TempDir dir("atomic");
   fs::create_directory(dir.path() / "sub");
-  const std::string e = ErrorOf([&] { base::WriteTextAtomically(dir.File("sub"), "x", "--output"); });
+  const std::string e =
+      ErrorOf([&] { base::WriteTextAtomically(dir.File("sub"), "x", "--output"); });
   EXPECT_EQ(e, "--output '" + dir.File("sub") + "' is a directory; give a file name");
   EXPECT_TRUE(fs::is_empty(dir.path() / "sub"));
   ASSERT_EQ(::mkfifo(dir.File("fifo").c_str(), 0600), 0);
@@ -86,7 +91,8 @@ TEST(AtomicFile, RefusesADirectoryAndAFifoWithOneLine) {
 
 TEST(AtomicFile, AMissingFolderIsNamed) {
   testing::TempDir dir("atomic");
-  const std::string e = ErrorOf([&] { base::WriteTextAtomically(dir.File("no/out.txt"), "x", "--output"); });
+  const std::string e =
+      ErrorOf([&] { base::WriteTextAtomically(dir.File("no/out.txt"), "x", "--output"); });
   EXPECT_NE(e.find("its folder '" + dir.File("no") + "' does not exist"), std::string::npos) << e;
   base::WriteTextAtomically(dir.File("file"), "x");
   const std::string f = ErrorOf([&] { base::WriteTextAtomically(dir.File("file/out.txt"), "x"); });
@@ -98,7 +104,8 @@ TEST(AtomicFile, AReadOnlyFolderIsReported) {
   testing::TempDir dir("atomic");
   fs::create_directory(dir.path() / "ro");
   fs::permissions(dir.path() / "ro", fs::perms::owner_read | fs::perms::owner_exec);
-  const std::string e = ErrorOf([&] { base::WriteTextAtomically((dir.path() / "ro" / "x").string(), "x"); });
+  const std::string e =
+      ErrorOf([&] { base::WriteTextAtomically((dir.path() / "ro" / "x").string(), "x"); });
   EXPECT_NE(e.find("cannot create the temporary"), std::string::npos) << e;
   EXPECT_NE(e.find("Permission denied"), std::string::npos) << e;
 }
@@ -115,10 +122,12 @@ TEST(AtomicFile, AFailedWriteIsReportedAndLeavesNothingBehind) {
   rlimit small = old_limit;
   small.rlim_cur = 100;
   ASSERT_EQ(::setrlimit(RLIMIT_FSIZE, &small), 0);
-  const std::string e = ErrorOf([&] { base::WriteTextAtomically(path, std::string(1000, 'x'), "--output"); });
+  const std::string e =
+      ErrorOf([&] { base::WriteTextAtomically(path, std::string(1000, 'x'), "--output"); });
   ::setrlimit(RLIMIT_FSIZE, &old_limit);
   ::signal(SIGXFSZ, old_handler);
-  EXPECT_NE(e.find("--output '" + path + "': write failed: File too large"), std::string::npos) << e;
+  EXPECT_NE(e.find("--output '" + path + "': write failed: File too large"), std::string::npos)
+      << e;
   EXPECT_EQ(Slurp(path), "old\n");
   EXPECT_EQ(EntriesBesides(dir.path(), {"out.txt"}), 0);
 }

@@ -1,4 +1,5 @@
-// rkhs::base::Transitions: validation and the CSV format (round trip, malformed lines with line numbers).
+// rkhs::base::Transitions: validation and the CSV format (round trip, malformed lines with line
+// numbers).
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -14,9 +15,10 @@ namespace {
 class TransitionsCsv : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = std::filesystem::temp_directory_path() /
-           ("rkhs_transitions_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) +
-            "_" + ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    dir_ =
+        std::filesystem::temp_directory_path() /
+        ("rkhs_transitions_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) +
+         "_" + ::testing::UnitTest::GetInstance()->current_test_info()->name());
     std::filesystem::create_directories(dir_);
   }
   void TearDown() override { std::filesystem::remove_all(dir_); }
@@ -69,8 +71,8 @@ TEST_F(TransitionsCsv, RoundTripIsExact) {
 }
 
 TEST_F(TransitionsCsv, ColumnsInAnyOrderCommentsAndBlankLines) {
-  const rkhs::base::Transitions t = rkhs::base::ReadTransitionsCsv(Write(
-      "# a comment\n\ndone,ns0,r,a,s0\n0,1.5,2,1,1.0\n\n# another\n1,0.5,-1,0,0.25\n"));
+  const rkhs::base::Transitions t = rkhs::base::ReadTransitionsCsv(
+      Write("# a comment\n\ndone,ns0,r,a,s0\n0,1.5,2,1,1.0\n\n# another\n1,0.5,-1,0,0.25\n"));
   ASSERT_EQ(t.size(), 2);
   EXPECT_EQ(t.dim(), 1);
   EXPECT_EQ(t.states(1, 0), 0.25);
@@ -121,7 +123,8 @@ TEST_F(TransitionsCsv, ActionsAreBoundedAndTheLineIsNamed) {
       << huge;
   EXPECT_NE(ErrorOf("s0,a,r,ns0,done,na\n0,0,1,0,0,70000\n").find(":2: column 'na': action 70000"),
             std::string::npos);
-  const std::string declared = ErrorOf("s0,a,r,ns0,done,pi0,pi1\n0,1,1,0,0,0.5,0.5\n0,2,1,0,0,1,0\n");
+  const std::string declared =
+      ErrorOf("s0,a,r,ns0,done,pi0,pi1\n0,1,1,0,0,0.5,0.5\n0,2,1,0,0,1,0\n");
   EXPECT_NE(declared.find(":3: column 'a': action 2 is out of range: the file has 2 probability "
                           "columns pi0..pi1"),
             std::string::npos)

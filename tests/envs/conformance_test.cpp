@@ -129,7 +129,8 @@ TEST(EnvRegistry, KeysThatDoNotApplyAreRefusedNamingTheKey) {
   EXPECT_NE(why_of("acrobot", o).find("substeps = 3: too few"), std::string::npos);
   o = EnvOptions{};
   o.max_episode_steps = -2;
-  EXPECT_NE(why_of("cartpole", o).find("max_episode_steps = -2: must be in [-1, 10000000]"), std::string::npos);
+  EXPECT_NE(why_of("cartpole", o).find("max_episode_steps = -2: must be in [-1, 10000000]"),
+            std::string::npos);
 }
 
 TEST(EnvRegistry, TheBanditPublishesItsOptimalArmInTheSpec) {

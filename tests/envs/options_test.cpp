@@ -78,7 +78,8 @@ TEST(EnvsOptions, EveryRuleRefusesABadValueNamingTheField) {
   EXPECT_NE(WhyInvalid(b).find("velocity_iterations = 0: must be in [1, 1000]"), std::string::npos);
   b = CartPoleBox2d::Options{};
   b.position_iterations = -1;
-  EXPECT_NE(WhyInvalid(b).find("position_iterations = -1: must be in [0, 1000]"), std::string::npos);
+  EXPECT_NE(WhyInvalid(b).find("position_iterations = -1: must be in [0, 1000]"),
+            std::string::npos);
   AcrobotBox2d::Options ab;
   ab.substeps = 5;  // Box2D's maximum rotation per step, a rule across params and options
   EXPECT_NE(WhyInvalid(ab).find("substeps = 5: too few"), std::string::npos);

@@ -74,7 +74,8 @@ TEST(Cli, FitQOutputRefusesItsInputADirectoryAndALink) {
   std::filesystem::create_directory(dir.path() / "sub");
   const Result d = RunRkhs("fit-q --data " + data + " --output " + dir.File("sub"));
   EXPECT_EQ(d.code, 2);
-  EXPECT_EQ(d.output, "rkhs: error: --output '" + dir.File("sub") + "' is a directory; give a file name\n");
+  EXPECT_EQ(d.output,
+            "rkhs: error: --output '" + dir.File("sub") + "' is a directory; give a file name\n");
   std::filesystem::create_symlink("d.csv", dir.path() / "link.json");
   const Result l = RunRkhs("fit-q --data " + data + " --output " + dir.File("link.json"));
   EXPECT_EQ(l.code, 2);
@@ -91,8 +92,10 @@ TEST(Cli, FitQOutputRecordsEveryOptionAndReproduces) {
   rkhs::testing::TempDir dir("cli");
   const std::string data = dir.File("d.csv");
   ASSERT_EQ(RunRkhs("demo-eval --n 80 --write-data " + data).code, 0);
-  ASSERT_EQ(RunRkhs("fit-q --data " + data + " --kernel matern32 --bandwidth 0.7 --standardize "
-                    "--next-action sampled --solver gmres --tol 1e-12 --output " + dir.File("a.json"))
+  ASSERT_EQ(RunRkhs("fit-q --data " + data +
+                    " --kernel matern32 --bandwidth 0.7 --standardize "
+                    "--next-action sampled --solver gmres --tol 1e-12 --output " +
+                    dir.File("a.json"))
                 .code,
             0);
   const auto a = nlohmann::json::parse(Slurp(dir.File("a.json")));

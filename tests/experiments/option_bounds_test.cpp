@@ -63,8 +63,10 @@ TEST(OptionBounds, EveryNumericFieldIsBounded) {
   integers += ExpectBounded(envs::EnvOptions::Schema(), "env");
   integers += ExpectBounded(envs::CartPoleParams::Schema(), "cartpole");
   integers += ExpectBounded(envs::AcrobotParams::Schema(), "acrobot");
-  integers += ExpectBounded(envs::EulerDynamics<envs::CartPoleTask>::Options::Schema(), "cartpole euler");
-  integers += ExpectBounded(envs::Box2dDynamics<envs::CartPoleTask>::Options::Schema(), "cartpole box2d");
+  integers +=
+      ExpectBounded(envs::EulerDynamics<envs::CartPoleTask>::Options::Schema(), "cartpole euler");
+  integers +=
+      ExpectBounded(envs::Box2dDynamics<envs::CartPoleTask>::Options::Schema(), "cartpole box2d");
   integers += ExpectBounded(envs::Rk4Dynamics<envs::AcrobotTask>::Options::Schema(), "acrobot rk4");
   EXPECT_GE(integers, 25);  // the test reaches the integer fields it is about
 }

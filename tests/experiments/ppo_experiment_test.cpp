@@ -127,5 +127,28 @@ TEST(PpoExperiment, TheSameSeedGivesIdenticalMetricsWithOneAndTwoThreads) {
   fs::remove_all(dir);
 }
 
+// Nothing leaks from one run into the next in one process (issue 9, item 5: the `kl` column
+// differed in its last digits depending on which runs came before): seed 3 alone, and seed 3
+// after a run of another seed and another schedule, write the same metrics.csv.
+TEST(PpoExperiment, ARunDoesNotDependOnTheRunsBeforeItInTheProcess) {
+  const auto driver = PpoExperimentDriver();
+  const toml::table cfg = driver.resolve(Tiny());
+  toml::table other_config = Tiny();
+  other_config["experiment"].as_table()->insert_or_assign("seed", 11);
+  other_config.insert_or_assign("schedule", toml::table{{"power", 1.5}, {"c", 0.7}});
+  const toml::table other = driver.resolve(other_config);
+  const fs::path dir = fs::temp_directory_path() / ("rkhs_ppo_order_" + std::to_string(getpid()));
+  fs::remove_all(dir);
+  for (const char* d : {"alone", "other", "after"}) fs::create_directories(dir / d);
+  driver.execute(cfg, dir / "alone");
+  driver.execute(other, dir / "other");
+  driver.execute(cfg, dir / "after");
+  const auto alone = MetricsWithoutTimings(dir / "alone" / "metrics.csv");
+  ASSERT_EQ(alone.size(), 4u);
+  EXPECT_EQ(alone, MetricsWithoutTimings(dir / "after" / "metrics.csv"));
+  EXPECT_NE(alone, MetricsWithoutTimings(dir / "other" / "metrics.csv"));  // not a constant
+  fs::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace rkhs::experiments

@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <set>
+#include <sstream>
 #include <thread>
 
 #include "rkhs/base/error.hpp"
@@ -168,7 +169,7 @@ TEST_F(Runner, AFailedRunIsReportedAndRedoneOnResume) {
   SweepOptions o;
   o.results = dir_ / "results";
   o.progress = false;
-  o.threads = 2;
+  o.jobs = 2;
   const SweepResult r = RunSweep(runs, FakeDriver(dir_ / "log"), o);
   EXPECT_EQ(r.failed, 4);
   EXPECT_EQ(r.completed, 4);
@@ -199,6 +200,71 @@ TEST_F(Runner, BadConfigsAndOverridesNameTheKey) {
   toml::table empty_list = Config();
   (*empty_list["sweep"].as_table()).insert_or_assign("model.x", toml::array{});
   EXPECT_NE(message(empty_list).find("sweep.model.x"), std::string::npos);
+}
+
+// An unquoted string in --set gets the hint to quote it (TOML needs "box2d", not box2d).
+TEST_F(Runner, AnUnquotedStringInSetSaysToQuoteIt) {
+  try {
+    ExpandRuns(Config(), FakeDriver(dir_ / "log"), {"env.backend=box2d"});
+    ADD_FAILURE() << "accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(
+                  "a string must be quoted in TOML: --set 'env.backend=\"box2d\"'"),
+              std::string::npos)
+        << e.what();
+  }
+  try {
+    ExpandRuns(Config(), FakeDriver(dir_ / "log"), {"model.x=[1,"});
+    ADD_FAILURE() << "accepted";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()).find("quoted"), std::string::npos) << e.what();  // not a word
+  }
+}
+
+// A --results that is a file fails once, before any run starts, and nothing is executed.
+TEST_F(Runner, AResultsPathThatIsAFileFailsBeforeAnyRun) {
+  const auto runs = ExpandRuns(Config(), FakeDriver(dir_ / "log"));
+  std::ofstream(dir_ / "afile") << "x\n";
+  for (const fs::path& results : {dir_ / "afile", dir_ / "afile" / "sub"}) {
+    SweepOptions o;
+    o.results = results;
+    o.progress = false;
+    try {
+      RunSweep(runs, FakeDriver(dir_ / "log"), o);
+      ADD_FAILURE() << "accepted " << results;
+    } catch (const Error& e) {
+      EXPECT_EQ(std::string(e.what()).rfind("--results", 0), 0u) << e.what();
+    }
+  }
+  EXPECT_EQ(LogLines(), 0);  // no run executed
+}
+
+// Without a terminal (here: stderr captured to a file) every finished run prints one line with
+// its id, status, key figure, time and the ETA; the label is the caller's ("[run]").
+TEST_F(Runner, WithoutATerminalEachFinishedRunPrintsOneLine) {
+  const auto runs = ExpandRuns(Config(), FakeDriver(dir_ / "log"));
+  SweepOptions o;
+  o.results = dir_ / "results";
+  o.label = "run";
+  ::testing::internal::CaptureStderr();
+  const SweepResult r = RunSweep(runs, FakeDriver(dir_ / "log"), o);
+  const std::string err = ::testing::internal::GetCapturedStderr();
+  ASSERT_EQ(r.completed, static_cast<int>(runs.size()));
+  std::istringstream lines(err);
+  int n = 0;
+  for (std::string line; std::getline(lines, line);) {
+    ++n;
+    EXPECT_EQ(line.rfind("[run] " + std::to_string(n) + "/" + std::to_string(runs.size()) + " ", 0),
+              0u)
+        << line;
+    EXPECT_NE(line.find(" complete final_mean_return="), std::string::npos) << line;
+    EXPECT_NE(line.find(", ETA "), std::string::npos) << line;
+  }
+  EXPECT_EQ(n, static_cast<int>(runs.size())) << err;
+  EXPECT_NE(err.find(runs.front().run_id + " complete"), std::string::npos) << err;
+  EXPECT_NE(err.find("ETA 0 s"), std::string::npos) << err;  // the last line
+  // The summary table says what its wall column measures.
+  EXPECT_NE(SummaryTable(r.summaries).find("wall to threshold [s]"), std::string::npos);
 }
 
 TEST_F(Runner, SummaryTablePoolsSeeds) {

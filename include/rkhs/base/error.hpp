@@ -66,7 +66,7 @@ using base::FieldValue;
 }  // namespace rkhs
 
 /// Internal invariant: a failure here is a bug in the toolkit, not in the caller's input.
-#define RKHS_CHECK(cond, detail)                                                 \
-  do {                                                                           \
+#define RKHS_CHECK(cond, detail)                                                         \
+  do {                                                                                   \
     if (!(cond)) ::rkhs::base::internal::CheckFailed(#cond, __FILE__, __LINE__, detail); \
   } while (false)

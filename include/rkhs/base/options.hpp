@@ -54,8 +54,8 @@ constexpr auto EnumNamesOf(ValueKind) {
 
 /// What a schema says about one field (for help texts, `--print-defaults`, bindings).
 struct FieldInfo {
-  std::string key;                   ///< dotted key, e.g. "krr.lambda"
-  std::string description;           ///< one line: meaning, units
+  std::string key;          ///< dotted key, e.g. "krr.lambda"
+  std::string description;  ///< one line: meaning, units
   ValueKind kind = ValueKind::kText;
   std::string default_text;          ///< the value of a default-constructed Options, as text
   std::vector<std::string> choices;  ///< kChoice: the accepted names, in table order
@@ -106,8 +106,7 @@ struct ValueCodec<bool> {
 };
 
 template <std::integral T>
-  requires(!std::same_as<T, bool>)
-struct ValueCodec<T> {
+requires(!std::same_as<T, bool>) struct ValueCodec<T> {
   static constexpr ValueKind kKind = ValueKind::kInteger;
   static T Parse(std::string_view key, std::string_view t) {
     T x{};
@@ -189,7 +188,9 @@ struct ValueCodec<Eigen::VectorXd> {
 
 /// Types a field may have.
 template <typename T>
-concept OptionValue = requires { internal::ValueCodec<T>::kKind; };
+concept OptionValue = requires {
+  internal::ValueCodec<T>::kKind;
+};
 
 // ---- validity rules -----------------------------------------------------------------------------
 
@@ -203,8 +204,8 @@ struct Rule {
 
   Rule() = default;
   template <typename F>
-    requires std::is_invocable_r_v<std::string, const F&, const T&>
-  Rule(F f, std::string accepted = "")  // NOLINT(google-explicit-constructor): lambdas convert
+  requires std::is_invocable_r_v<std::string, const F&, const T&> Rule(
+      F f, std::string accepted = "")  // NOLINT(google-explicit-constructor): lambdas convert
       : check(std::move(f)), text(std::move(accepted)) {}
   explicit operator bool() const { return static_cast<bool>(check); }
   std::string operator()(const T& v) const { return check(v); }
@@ -290,11 +291,10 @@ class OptionSchema {
  public:
   /// Adds field `key` at `member` (a pointer to a data member of O, or a callable O& -> T&).
   /// `rule` (optional) is checked by Validate; `aliases` are extra command-line flag names.
-  template <typename Access, typename T = std::remove_reference_t<
-                                 std::invoke_result_t<Access, O&>>>
-    requires OptionValue<T>
-  OptionSchema& Add(std::string key, Access access, std::string description, Rule<T> rule = {},
-                    std::vector<std::string> aliases = {}) {
+  template <typename Access, typename T = std::remove_reference_t<std::invoke_result_t<Access, O&>>>
+  requires OptionValue<T> OptionSchema& Add(std::string key, Access access, std::string description,
+                                            Rule<T> rule = {},
+                                            std::vector<std::string> aliases = {}) {
     using Codec = internal::ValueCodec<T>;
     Entry e;
     e.info.key = std::move(key);

@@ -29,8 +29,8 @@
 #include <memory>
 #include <random>
 
-#include "rkhs/envs/limits.hpp"
 #include <string>
+#include "rkhs/envs/limits.hpp"
 
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/options.hpp"

@@ -61,11 +61,11 @@ namespace rkhs::eval {
 /// The largest values of FixedPointKrr::Options' integer fields (the bounds its schema states):
 /// generous for research use, small enough that a typo is refused instead of running for days.
 namespace limits {
-inline constexpr int kIterations = 10'000'000;     ///< max_iterations
-inline constexpr int kPowerIterations = 100'000;   ///< kgd_power_iterations
-inline constexpr int kGmresRestart = 10'000;       ///< gmres_restart
-inline constexpr int kNeighbors = 100'000;         ///< sparse_neighbors
-inline constexpr int kLandmarks = 1'000'000;       ///< landmarks
+inline constexpr int kIterations = 10'000'000;    ///< max_iterations
+inline constexpr int kPowerIterations = 100'000;  ///< kgd_power_iterations
+inline constexpr int kGmresRestart = 10'000;      ///< gmres_restart
+inline constexpr int kNeighbors = 100'000;        ///< sparse_neighbors
+inline constexpr int kLandmarks = 1'000'000;      ///< landmarks
 }  // namespace limits
 
 /// The next-action form of C (see above).

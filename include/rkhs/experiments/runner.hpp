@@ -54,9 +54,13 @@ Shard ParseShard(const std::string& text);
 
 struct SweepOptions {
   std::filesystem::path results = "results";
-  int threads = 1;  ///< runs executed concurrently (each single-threaded inside)
+  int jobs = 1;             ///< runs executed concurrently
+  int threads_per_run = 1;  ///< OpenMP threads inside each run
   Shard shard;
-  bool progress = true;  ///< a progress line on stderr when it is a terminal
+  /// Progress on stderr: on a terminal one counter line (done, running, elapsed, ETA); otherwise
+  /// (nohup, Slurm logs) one line per finished run: id, status, key figure, its time, ETA.
+  bool progress = true;
+  std::string label = "sweep";  ///< the progress lines' tag: "[sweep]", "[run]"
   /// Redo complete runs whose folder's resolved config differs from the run's (default: refuse
   /// the sweep, naming the differing keys, before any run starts).
   bool rerun_changed = false;
