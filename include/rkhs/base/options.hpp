@@ -216,24 +216,31 @@ template <typename T>
 std::string Fmt(const T& v) {
   return ValueCodec<T>::Format(v);
 }
+// "[low, high)" and the like (appended piecewise: GCC 12's -Wrestrict misfires on "[" + s).
+template <typename T>
+std::string Interval(char open, const T& low, const T& high, char close) {
+  std::string out(1, open);
+  out.append(Fmt(low)).append(", ").append(Fmt(high)).push_back(close);
+  return out;
+}
 }  // namespace internal
 
 template <typename T>
 Rule<T> AtLeast(T low) {
-  const std::string text = ">= " + internal::Fmt(low);
+  const std::string text = std::string(">= ").append(internal::Fmt(low));
   return Rule<T>([low, text](const T& v) { return v >= low ? std::string() : "must be " + text; },
                  text);
 }
 template <typename T>
 Rule<T> Above(T low) {
-  const std::string text = "> " + internal::Fmt(low);
+  const std::string text = std::string("> ").append(internal::Fmt(low));
   return Rule<T>([low, text](const T& v) { return v > low ? std::string() : "must be " + text; },
                  text);
 }
 /// low <= v <= high.
 template <typename T>
 Rule<T> InRange(T low, T high) {
-  const std::string text = "[" + internal::Fmt(low) + ", " + internal::Fmt(high) + "]";
+  const std::string text = internal::Interval('[', low, high, ']');
   return Rule<T>(
       [low, high, text](const T& v) {
         return v >= low && v <= high ? std::string() : "must be in " + text;
@@ -243,7 +250,7 @@ Rule<T> InRange(T low, T high) {
 /// low <= v < high.
 template <typename T>
 Rule<T> InHalfOpen(T low, T high) {
-  const std::string text = "[" + internal::Fmt(low) + ", " + internal::Fmt(high) + ")";
+  const std::string text = internal::Interval('[', low, high, ')');
   return Rule<T>(
       [low, high, text](const T& v) {
         return v >= low && v < high ? std::string() : "must be in " + text;
@@ -253,7 +260,7 @@ Rule<T> InHalfOpen(T low, T high) {
 /// low < v < high.
 template <typename T>
 Rule<T> InOpen(T low, T high) {
-  const std::string text = "(" + internal::Fmt(low) + ", " + internal::Fmt(high) + ")";
+  const std::string text = internal::Interval('(', low, high, ')');
   return Rule<T>(
       [low, high, text](const T& v) {
         return v > low && v < high ? std::string() : "must be in " + text;
