@@ -46,3 +46,10 @@ endif()
 find_package(Python3 COMPONENTS Interpreter REQUIRED)
 add_test(NAME layering COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/layering_test.py
                                ${PROJECT_SOURCE_DIR})
+
+# rkhs plot on corrupt run folders: one line per broken file, broken runs excluded from n.
+if(RKHS_BUILD_EXPERIMENTS)
+  add_test(NAME plot_robustness COMMAND ${Python3_EXECUTABLE}
+                                        ${CMAKE_CURRENT_SOURCE_DIR}/experiments/plot_test.py
+                                        ${PROJECT_SOURCE_DIR})
+endif()

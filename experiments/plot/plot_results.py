@@ -23,31 +23,86 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
+class BrokenRun(Exception):
+    """A run folder whose summary.json or metrics.csv cannot be read; the message names the file."""
+
+
+def read_summary(path):
+    try:
+        with open(path, encoding="utf-8") as f:
+            summary = json.load(f)
+    except json.JSONDecodeError as e:
+        raise BrokenRun(f"{path}: not valid JSON (line {e.lineno}, column {e.colno}: {e.msg})")
+    except (OSError, UnicodeDecodeError) as e:
+        raise BrokenRun(f"{path}: cannot be read ({e})")
+    if not isinstance(summary, dict):
+        raise BrokenRun(f"{path}: not a JSON object")
+    if not isinstance(summary.get("params", {}), dict):
+        raise BrokenRun(f"{path}: 'params' is not an object")
+    return summary
+
+
+def excerpt(text, limit=40):
+    text = str(text)
+    return text if len(text) <= limit else text[: limit - 8] + f"... ({len(text)} chars)"
+
+
+def read_metrics(path, required):
+    """The columns of metrics.csv as float arrays ('' and 'nan' are NaN); BrokenRun on a missing
+    file or column, a row with the wrong number of fields, or a cell that is not a number."""
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            rows = list(csv.reader(f))
+    except (OSError, UnicodeDecodeError, csv.Error) as e:
+        raise BrokenRun(f"{path}: cannot be read ({e})")
+    if not rows:
+        raise BrokenRun(f"{path}: empty (no header)")
+    header = rows[0]
+    missing = [c for c in required if c not in header]
+    if missing:
+        raise BrokenRun(f"{path}: missing column(s) {', '.join(missing)}")
+    if len(rows) < 2:
+        raise BrokenRun(f"{path}: no rows after the header")
+    values = [[] for _ in header]
+    for line, row in enumerate(rows[1:], start=2):
+        if len(row) != len(header):
+            raise BrokenRun(f"{path}:{line}: {len(row)} fields, the header has {len(header)}")
+        for k, cell in enumerate(row):
+            cell = cell.strip()
+            if cell in ("", "nan", "-nan"):
+                values[k].append(math.nan)
+                continue
+            try:
+                values[k].append(float(cell))
+            except ValueError:
+                raise BrokenRun(f"{path}:{line}: column '{header[k]}': '{excerpt(cell)}' is not a number")
+    return {key: np.array(v) for key, v in zip(header, values)}
+
+
 def read_runs(exp_dir):
-    runs = []
+    """(complete runs as (summary, columns), broken runs as messages, runs not complete)."""
+    runs, broken, incomplete = [], [], 0
     for name in sorted(os.listdir(exp_dir)):
         run_dir = os.path.join(exp_dir, name)
         summary_path = os.path.join(run_dir, "summary.json")
-        metrics_path = os.path.join(run_dir, "metrics.csv")
         if name.startswith(".") or not os.path.isfile(summary_path):
             continue
-        with open(summary_path) as f:
-            summary = json.load(f)
-        if summary.get("status") != "complete" or not os.path.isfile(metrics_path):
+        try:
+            summary = read_summary(summary_path)
+            if summary.get("status") != "complete":
+                incomplete += 1
+                continue
+            metrics_path = os.path.join(run_dir, "metrics.csv")
+            if not os.path.isfile(metrics_path):
+                raise BrokenRun(f"{metrics_path}: missing")
+            columns = read_metrics(metrics_path, ["iteration"])
+            if "mean_return" not in columns and "optimal_action_fraction" not in columns:
+                raise BrokenRun(f"{metrics_path}: missing column mean_return")
+        except BrokenRun as e:
+            broken.append(str(e))
             continue
-        with open(metrics_path) as f:
-            rows = list(csv.DictReader(f))
-        columns = {}
-        for key in rows[0].keys() if rows else []:
-            values = []
-            for r in rows:
-                try:
-                    values.append(float(r[key]))
-                except (TypeError, ValueError):
-                    values.append(math.nan)
-            columns[key] = np.array(values)
         runs.append((summary, columns))
-    return runs
+    return runs, broken, incomplete
 
 
 def setting_of(summary):
@@ -184,9 +239,16 @@ def plot_heatmaps(runs, out_dir):
 
 
 def plot_experiment(exp_dir, x_key, window):
-    runs = read_runs(exp_dir)
+    runs, broken, incomplete = read_runs(exp_dir)
+    if broken:
+        # Listed and left out: the legends' n counts only the runs that are plotted.
+        print(f"plot: {exp_dir}: {len(broken)} broken run(s) excluded:", file=sys.stderr)
+        for message in broken:
+            print(f"  {message}", file=sys.stderr)
+    if incomplete:
+        print(f"plot: {exp_dir}: {incomplete} run(s) not complete (failed), not plotted", file=sys.stderr)
     if not runs:
-        print(f"{exp_dir}: no complete runs to plot", file=sys.stderr)
+        print(f"plot: {exp_dir}: no complete runs to plot", file=sys.stderr)
         return False
     out_dir = os.path.join(exp_dir, "plots")
     os.makedirs(out_dir, exist_ok=True)
@@ -221,7 +283,12 @@ def main():
     dirs = [args.results_dir] if has_runs else [
         os.path.join(args.results_dir, d) for d in sorted(os.listdir(args.results_dir))
         if os.path.isdir(os.path.join(args.results_dir, d))]
-    ok = [plot_experiment(d, args.x, args.window) for d in dirs]
+    ok = []
+    for d in dirs:
+        try:
+            ok.append(plot_experiment(d, args.x, args.window))
+        except Exception as e:  # one line naming the folder, never a traceback
+            sys.exit(f"plot: {d}: {type(e).__name__}: {excerpt(e, 200)}")
     if not any(ok):
         sys.exit(f"plot: no complete runs under {args.results_dir}")
 

@@ -1,0 +1,97 @@
+#!/usr/bin/env python3
+"""rkhs plot on corrupt run folders (issue 9, item 14): each broken summary.json or metrics.csv
+is listed in one line naming the file, the run is excluded from the legends' n, nothing prints a
+traceback, and a folder with no readable run fails in one line.
+
+    plot_test.py SOURCE_DIR
+"""
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+import tempfile
+
+# The interpreter `rkhs plot` would use: one that imports matplotlib (Debian's python3-matplotlib
+# is installed for /usr/bin/python3, which need not be the first python3 on PATH).
+try:
+    import matplotlib  # noqa: F401
+except ImportError:
+    if os.path.exists("/usr/bin/python3") and os.path.realpath(sys.executable) != os.path.realpath("/usr/bin/python3"):
+        os.execv("/usr/bin/python3", ["/usr/bin/python3"] + sys.argv)
+    sys.exit("plot_test: no python3 imports matplotlib (install python3-matplotlib)")
+
+source = sys.argv[1]
+script = os.path.join(source, "experiments", "plot", "plot_results.py")
+spec = importlib.util.spec_from_file_location("plot_results", script)
+plot = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(plot)
+
+failures = []
+
+
+def check(condition, what):
+    if not condition:
+        failures.append(what)
+
+
+def make_run(exp, name, seed, text=None, summary=None):
+    d = os.path.join(exp, name)
+    os.makedirs(d)
+    s = summary if summary is not None else json.dumps(
+        {"status": "complete", "experiment": "e", "params": {"schedule_power": 0.5, "seed": seed},
+         "final_mean_return": 10.0 + seed})
+    with open(os.path.join(d, "summary.json"), "w") as f:
+        f.write(s)
+    rows = text if text is not None else "iteration,env_steps,mean_return,eval_return\n" + "".join(
+        f"{k},{100 * k},{k + seed},nan\n" for k in range(1, 6))
+    with open(os.path.join(d, "metrics.csv"), "w") as f:
+        f.write(rows)
+
+
+with tempfile.TemporaryDirectory() as tmp:
+    exp = os.path.join(tmp, "e")
+    os.makedirs(exp)
+    make_run(exp, "good_0", 0)
+    make_run(exp, "good_1", 1)
+    make_run(exp, "bad_json", 2, summary='{"status": "complete", "params": ')
+    make_run(exp, "bad_cell", 3, text="iteration,env_steps,mean_return\n1,100,5\n2,200,oops\n")
+    make_run(exp, "bad_row", 4, text="iteration,env_steps,mean_return\n1,100\n")
+    make_run(exp, "no_column", 5, text="iteration,env_steps\n1,100\n")
+    make_run(exp, "failed", 6, summary=json.dumps({"status": "failed", "params": {"seed": 6}}))
+
+    runs, broken, incomplete = plot.read_runs(exp)
+    check(len(runs) == 2, f"2 readable runs expected, got {len(runs)}")
+    check(len(broken) == 4, f"4 broken runs expected, got {broken}")
+    check(incomplete == 1, f"1 failed run expected, got {incomplete}")
+    expected = [("bad_cell", "metrics.csv:3: column 'mean_return': 'oops' is not a number"),
+                ("bad_json", "summary.json: not valid JSON"),
+                ("bad_row", "metrics.csv:2: 2 fields, the header has 3"),
+                ("no_column", "metrics.csv: missing column mean_return")]
+    for (run, fragment), message in zip(expected, broken):
+        check(os.path.join(exp, run) in message and fragment in message,
+              f"{run}: message {message!r} lacks {fragment!r}")
+
+    r = subprocess.run([sys.executable, script, exp], capture_output=True, text=True)
+    check(r.returncode == 0, f"plot exit {r.returncode}: {r.stderr}")
+    check("Traceback" not in r.stderr, f"traceback: {r.stderr}")
+    check("4 broken run(s) excluded" in r.stderr, f"no broken-run list: {r.stderr}")
+    check(os.path.isfile(os.path.join(exp, "plots", "learning_curves.png")), "no learning_curves.png")
+    # The legend's n is the number of plotted runs: the groups hold the two good runs only.
+    groups = {}
+    for s, c in runs:
+        groups.setdefault(plot.setting_of(s), []).append((s, c))
+    check([len(v) for v in groups.values()] == [2], f"groups {groups.keys()}")
+
+    only_broken = os.path.join(tmp, "only_broken")
+    os.makedirs(only_broken)
+    make_run(only_broken, "bad_json", 0, summary="{")
+    r = subprocess.run([sys.executable, script, only_broken], capture_output=True, text=True)
+    check(r.returncode != 0, "a folder of broken runs exits 0")
+    check("Traceback" not in r.stderr, f"traceback: {r.stderr}")
+    check(os.path.join(only_broken, "bad_json", "summary.json") in r.stderr, f"file not named: {r.stderr}")
+
+for f in failures:
+    print("FAIL:", f)
+print(f"plot_test: {len(failures)} failure(s)")
+sys.exit(1 if failures else 0)
