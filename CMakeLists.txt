@@ -8,6 +8,7 @@ option(RKHS_BUILD_EXPERIMENTS "Build the rkhs command-line program" ON)
 option(RKHS_NATIVE "Compile for the build machine's CPU (-march=native)" ON)
 option(RKHS_USE_BLAS "Let Eigen call OpenBLAS for GEMM/LU (EIGEN_USE_BLAS/LAPACKE)" OFF)
 set(RKHS_SANITIZE "" CACHE STRING "Sanitizers to enable: empty, or address, undefined, address;undefined")
+option(RKHS_FUZZ "Build the libFuzzer targets fuzz/fuzz_{csv,json,toml} (clang++ only)" OFF)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -20,6 +21,14 @@ list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 
 include(RkhsWarnings)
 include(RkhsSanitizers)
+if(RKHS_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "RKHS_FUZZ needs clang++ (libFuzzer): -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  # Coverage instrumentation everywhere; the fuzz targets link libFuzzer's main.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 # ---- dependencies (Debian packages only) ------------------------------------
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
@@ -76,6 +85,11 @@ if(RKHS_BUILD_EXPERIMENTS)
                       experiments/cmd_fit_q.cpp experiments/cmd_run.cpp)
   target_include_directories(rkhs PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/experiments)
   target_link_libraries(rkhs PRIVATE rkhs_experiments rkhs_testing rkhs_private_options)
+endif()
+
+# ---- fuzz harness: the readers of untrusted bytes (libFuzzer targets with RKHS_FUZZ=ON) -------
+if(RKHS_BUILD_EXPERIMENTS)
+  add_subdirectory(fuzz)
 endif()
 
 # ---- tests ----------------------------------------------------------------------

@@ -16,16 +16,6 @@ namespace rkhs::cli {
 namespace fs = std::filesystem;
 namespace {
 
-toml::table LoadConfig(const std::string& path) {
-  if (!fs::exists(path)) throw Error("config '" + path + "': no such file");
-  try {
-    return toml::parse_file(path);
-  } catch (const toml::parse_error& e) {
-    throw Error("config '" + path + "':" + std::to_string(e.source().begin.line) + ": " +
-                std::string(e.description()));
-  }
-}
-
 struct RunArgs {
   std::string config, results = "results", shard = "0/1";
   std::vector<std::string> set;
@@ -59,7 +49,7 @@ int RunCommand(const RunArgs& args, bool sweep) {
     throw Error(FieldValue("--threads", args.threads) + ": must be in [0, 1024]");
   if (args.jobs < 0 || args.jobs > 1024)
     throw Error(FieldValue("--jobs", args.jobs) + ": must be in [0, 1024]");
-  toml::table config = LoadConfig(args.config);
+  toml::table config = experiments::LoadConfig(args.config);
   const experiments::ExperimentDriver& driver = experiments::KindOfConfig(config).driver;
   if (!sweep && config.contains("sweep")) {
     std::cerr << "rkhs run: ignoring the [sweep] table of " << args.config

@@ -40,6 +40,8 @@ if(RKHS_BUILD_EXPERIMENTS)
   add_dependencies(experiments_cli_test rkhs)  # it runs the program
   rkhs_add_test(experiments ppo_experiment_test.cpp)
   rkhs_add_test(experiments option_bounds_test.cpp)
+  rkhs_add_test(experiments fuzz_corpus_test.cpp)
+  target_link_libraries(experiments_fuzz_corpus_test PRIVATE rkhs_fuzz_readers)
 endif()
 
 # The layering rule of src/modules.txt, checked on every include of include/ and src/.

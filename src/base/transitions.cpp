@@ -118,6 +118,10 @@ void Transitions::Validate() const {
 Transitions ReadTransitionsCsv(const std::string& path) {
   std::ifstream in(path);
   if (!in) throw Error("transitions file '" + path + "': cannot open");
+  return ParseTransitionsCsv(in, path);
+}
+
+Transitions ParseTransitionsCsv(std::istream& in, const std::string& path) {
   std::string line;
   int line_no = 0;
   std::vector<std::string> header;

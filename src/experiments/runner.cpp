@@ -368,6 +368,14 @@ std::vector<RunSpec> ExpandRuns(const toml::table& config, const ExperimentDrive
     axes.emplace_back(std::string(key.str()), std::move(list));
   }
   std::vector<RunSpec> runs;
+  // The product of the list lengths, refused above kMaxRuns before anything is expanded.
+  std::size_t total = 1;
+  for (const auto& [key, list] : axes) {
+    total *= list.size();
+    if (total > kMaxRuns)
+      throw Error("config: [sweep] has more than " + std::to_string(kMaxRuns) +
+                  " runs (the product of its list lengths); split it into several configs");
+  }
   std::vector<std::size_t> idx(axes.size(), 0);
   for (;;) {
     toml::table cfg = base;
@@ -404,6 +412,26 @@ std::vector<RunSpec> ExpandRuns(const toml::table& config, const ExperimentDrive
     }
     if (axes.empty()) return runs;
   }
+}
+
+toml::table ParseConfig(std::string_view text, const std::string& source) {
+  try {
+    return toml::parse(text, source);
+  } catch (const toml::parse_error& e) {
+    throw Error("config '" + source + "':" + std::to_string(e.source().begin.line) + ": " +
+                Excerpt(e.description(), 200));
+  }
+}
+
+toml::table LoadConfig(const std::string& path) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) throw Error("config '" + path + "': no such file");
+  if (!fs::is_regular_file(path, ec)) throw Error("config '" + path + "': not a regular file");
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream text;
+  text << in.rdbuf();
+  if (!in && !in.eof()) throw Error("config '" + path + "': cannot be read");
+  return ParseConfig(text.str(), path);
 }
 
 Shard ParseShard(const std::string& text) {

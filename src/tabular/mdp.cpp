@@ -273,13 +273,16 @@ TabularMdp ParseTabularMdpJson(const std::string& text, const std::string& sourc
   json root;
   try {
     root = json::parse(text);
-  } catch (const json::parse_error& e) {
-    throw Error(source + ": not valid JSON: " + e.what());
+  } catch (const json::exception& e) {
+    // parse_error, and out_of_range for a number beyond double (1e309).
+    throw Error(source + ": not valid JSON: " + Excerpt(e.what(), 200));
   }
   try {
     return ParseJson(root);
   } catch (const Error& e) {
     throw Error(source + ": " + e.what());
+  } catch (const json::exception& e) {
+    throw Error(source + ": " + Excerpt(e.what(), 200));
   }
 }
 

@@ -204,6 +204,10 @@ TEST(TabularMdpJson, MalformedInputNamesTheOffendingStateAndAction) {
   EXPECT_NE(m.find("unknown field \"gama\""), std::string::npos) << m;
   m = ErrorOf("{\"num_states\": 2,");
   EXPECT_NE(m.find("not valid JSON"), std::string::npos) << m;
+  // A number beyond double (found by the fuzz corpus: nlohmann's out_of_range escaped).
+  m = ErrorOf(R"({"num_states": 2, "num_actions": 2, "gamma": 1e309})");
+  EXPECT_NE(m.find("not valid JSON"), std::string::npos) << m;
+  EXPECT_NE(m.find("number overflow"), std::string::npos) << m;
   m = ErrorOf(R"({"num_states": 0, "num_actions": 2})");
   EXPECT_NE(m.find("num_states = 0"), std::string::npos) << m;
   EXPECT_THROW(rkhs::tabular::LoadTabularMdpJson("/nonexistent/case.json"), Error);

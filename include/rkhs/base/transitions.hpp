@@ -3,6 +3,7 @@
 #pragma once
 
 #include <Eigen/Dense>
+#include <istream>
 #include <string>
 
 namespace rkhs::base {
@@ -44,6 +45,9 @@ inline constexpr int kMaxActions = 65536;
 /// Throws rkhs::Error naming the file and line on malformed input (values in messages cut to
 /// about 40 characters), and validates the result.
 Transitions ReadTransitionsCsv(const std::string& path);
+
+/// ReadTransitionsCsv on a stream; `source` names it in messages (in place of the file name).
+Transitions ParseTransitionsCsv(std::istream& in, const std::string& source);
 
 /// Writes the CSV (17 significant digits), including the optional columns that are present.
 /// Writes to PATH.tmp and renames, so no half-written file is left behind.

@@ -14,6 +14,7 @@
 #include <functional>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace rkhs::experiments {
@@ -46,6 +47,14 @@ std::vector<RunSpec> ExpandRuns(const toml::table& config, const ExperimentDrive
                                 const std::vector<std::string>& overrides = {});
 
 /// "i/N" (0 <= i < N): run j belongs to shard j mod N.
+/// The most runs one sweep may expand to (the product of its [sweep] list lengths).
+inline constexpr std::size_t kMaxRuns = 1'000'000;
+
+/// A TOML config from its text; a syntax error is an rkhs::Error "config 'SOURCE':LINE: what".
+toml::table ParseConfig(std::string_view text, const std::string& source);
+/// ParseConfig of a file ("config 'PATH': no such file" if it does not exist).
+toml::table LoadConfig(const std::string& path);
+
 struct Shard {
   int index = 0;
   int count = 1;
