@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "command.hpp"
+#include "option_json.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/options.hpp"
 #include "rkhs/envs/registry.hpp"
@@ -154,29 +155,6 @@ nlohmann::json Bounds(const Eigen::VectorXd& v) {
   return j;
 }
 
-// A value in its base/options.hpp text form as JSON of its kind.
-nlohmann::json Typed(base::ValueKind kind, const std::string& text) {
-  switch (kind) {
-    case base::ValueKind::kBool:
-      return text == "true";
-    case base::ValueKind::kInteger:
-      return std::stoll(text);
-    case base::ValueKind::kReal:
-      return std::stod(text);
-    case base::ValueKind::kRealList: {
-      nlohmann::json list = nlohmann::json::array();
-      std::string item;
-      std::istringstream in(text.substr(1, text.size() - 2));  // strip [ ]
-      while (std::getline(in, item, ',')) list.push_back(std::stod(item));
-      return list;
-    }
-    case base::ValueKind::kText:
-    case base::ValueKind::kChoice:
-      break;
-  }
-  return text;
-}
-
 nlohmann::json Info(const envs::EnvironmentEntry& entry, const envs::EnvBackend& backend) {
   EnvOptions options;
   options.backend = backend.name;
@@ -199,7 +177,7 @@ nlohmann::json Info(const envs::EnvironmentEntry& entry, const envs::EnvBackend&
   nlohmann::json constants = nlohmann::json::object();
   nlohmann::json constant_descriptions = nlohmann::json::object();
   for (const envs::EnvConstant& c : backend.constants()) {
-    constants[c.key] = Typed(c.kind, c.text);
+    constants[c.key] = TypedValue(c.kind, c.key, c.text);
     constant_descriptions[c.key] = c.description;
   }
   j["constants"] = constants;
@@ -207,7 +185,7 @@ nlohmann::json Info(const envs::EnvironmentEntry& entry, const envs::EnvBackend&
   // The [env] keys of a config that apply to this backend, with defaults and descriptions.
   nlohmann::json parameters = nlohmann::json::object();
   for (const base::FieldInfo& f : envs::EnvironmentParameters(entry.name, backend.name)) {
-    parameters[f.key] = {{"default", Typed(f.kind, f.default_text)},
+    parameters[f.key] = {{"default", TypedValue(f.kind, f.key, f.default_text)},
                          {"description", f.description}};
     if (!f.bounds.empty()) parameters[f.key]["accepted"] = f.bounds;
   }

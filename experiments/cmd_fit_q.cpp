@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "command.hpp"
+#include "option_json.hpp"
 #include "rkhs/base/atomic_file.hpp"
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
@@ -139,45 +140,6 @@ void ApplyFlags(const base::OptionSchema<O>& schema, const std::vector<FlagValue
       throw Error(WithFlagName(e.what(), values));
     }
   }
-}
-
-nlohmann::json NumberOrNull(double v) {
-  return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json();
-}
-
-// The options of `o` as a JSON object keyed by the schema's keys, each value in its own JSON
-// type (booleans, integers, reals, names, lists), so a fit can be repeated from its output file.
-template <typename O>
-nlohmann::json OptionsJson(const base::OptionSchema<O>& schema, const O& o) {
-  const std::vector<base::FieldInfo> fields = schema.Fields();
-  const auto values = schema.Values(o);
-  nlohmann::json j = nlohmann::json::object();
-  for (std::size_t i = 0; i < fields.size(); ++i) {
-    const std::string& text = values[i].second;
-    switch (fields[i].kind) {
-      case base::ValueKind::kBool:
-        j[fields[i].key] = text == "true";
-        break;
-      case base::ValueKind::kInteger:
-        j[fields[i].key] = std::stoll(text);
-        break;
-      case base::ValueKind::kReal:
-        j[fields[i].key] = NumberOrNull(std::strtod(text.c_str(), nullptr));
-        break;
-      case base::ValueKind::kRealList: {
-        nlohmann::json list = nlohmann::json::array();
-        for (double x : base::internal::ValueCodec<std::vector<double>>::Parse(fields[i].key, text))
-          list.push_back(NumberOrNull(x));
-        j[fields[i].key] = list;
-        break;
-      }
-      case base::ValueKind::kText:
-      case base::ValueKind::kChoice:
-        j[fields[i].key] = text;
-        break;
-    }
-  }
-  return j;
 }
 
 // --output is checked before the (possibly long) solve: never the input file, never something
