@@ -249,21 +249,21 @@ SolveReport FixedPointKrr::Fit(const base::Transitions& data,
       const Eigen::Index m = std::min<Eigen::Index>(o.landmarks, p.n);
       const std::vector<Eigen::Index> landmarks =
           internal::SelectLandmarks(p, state_kernel, m, o.landmark_selection, o.seed);
-      Eigen::MatrixXd M;
-      Eigen::VectorXd rhs;
-      internal::AssembleNystromSystem(p, state_kernel, landmarks, lambda_n, o.gamma, M, rhs,
+      internal::NystromSystem sys;
+      internal::AssembleNystromSystem(p, state_kernel, landmarks, lambda_n, o.gamma, sys,
                                       &rep.kernel_evaluations);
       rep.assembly_seconds = SecondsSince(t_start);
-      rep.landmarks = m;
+      const Eigen::Index kept = static_cast<Eigen::Index>(sys.landmarks.size());
+      rep.landmarks = kept;
       Eigen::VectorXd alpha;
-      internal::SolveNystrom(M, rhs, o, alpha, rep);
+      internal::SolveNystrom(sys, o, alpha, rep);
       expansion_.kernel = kernel;
       expansion_.standardizer = p.standardizer;
-      expansion_.centers.resize(m, p.d);
-      expansion_.center_actions.resize(m);
-      for (Eigen::Index l = 0; l < m; ++l) {
-        expansion_.centers.row(l) = p.states.row(landmarks[l]);
-        expansion_.center_actions[l] = p.actions[landmarks[l]];
+      expansion_.centers.resize(kept, p.d);
+      expansion_.center_actions.resize(kept);
+      for (Eigen::Index l = 0; l < kept; ++l) {
+        expansion_.centers.row(l) = p.states.row(sys.landmarks[l]);
+        expansion_.center_actions[l] = p.actions[sys.landmarks[l]];
       }
       expansion_.coefficients = alpha;
       break;

@@ -59,8 +59,6 @@ KrrProblem BuildProblem(const base::Transitions& data, const kernels::StateActio
 
   p.standardizer =
       standardize ? kernels::Standardizer::Fit(data.states) : kernels::Standardizer::Identity(d);
-  const Eigen::RowVectorXd& mean = p.standardizer.mean;
-  const Eigen::RowVectorXd inv_scale = p.standardizer.scale.cwiseInverse();
   p.states.resize(n, d);
   p.next_states.resize(n, d);
   p.actions.resize(n);
@@ -69,8 +67,9 @@ KrrProblem BuildProblem(const base::Transitions& data, const kernels::StateActio
   if (form == NextActionForm::kSampled) p.next_actions.resize(n);
   for (Eigen::Index k = 0; k < n; ++k) {
     const Eigen::Index i = p.order[k];
-    p.states.row(k) = (data.states.row(i) - mean).cwiseProduct(inv_scale);
-    p.next_states.row(k) = (data.next_states.row(i) - mean).cwiseProduct(inv_scale);
+    // The Standardizer's own map: the centres of every expansion equal the queries bit for bit.
+    p.states.row(k) = p.standardizer.ApplyRow(data.states.row(i));
+    p.next_states.row(k) = p.standardizer.ApplyRow(data.next_states.row(i));
     p.actions[k] = data.actions[i];
     p.rewards[k] = data.rewards[i];
     const double live = 1.0 - data.done[i];

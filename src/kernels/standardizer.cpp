@@ -28,7 +28,9 @@ Eigen::MatrixXd Standardizer::Apply(const Eigen::Ref<const Eigen::MatrixXd>& X) 
   if (X.cols() != mean.size())
     throw Error("standardize: input dimension " + std::to_string(X.cols()) +
                 " does not match the fitted dimension " + std::to_string(mean.size()));
-  return (X.rowwise() - mean).array().rowwise() / scale.array();
+  Eigen::MatrixXd Z(X.rows(), X.cols());
+  for (Eigen::Index i = 0; i < X.rows(); ++i) Z.row(i) = ApplyRow(X.row(i));
+  return Z;
 }
 
 }  // namespace rkhs::kernels

@@ -478,6 +478,107 @@ TEST(Nystrom, WithEveryTrainingPairAsLandmarkEqualsDenseLu) {
   }
 }
 
+// Issue 10, item 1: with --standardize and the delta kernel, the landmark centres and the query
+// points go through one map (Standardizer::ApplyRow), so equal states compare equal. Before,
+// the centres were (x - mean) * (1 / scale) and the queries (x - mean) / scale: a last-bit
+// difference that made the delta kernel 0 and Q_hat 0 at such a state. Tabular data (4 states,
+// 2 actions, each pair present): 8 distinct landmarks span the tabular RKHS, so Nystrom equals
+// the exact solution up to rounding.
+TEST(Nystrom, StandardizedDeltaKernelCentresEqualTheQueries) {
+  std::mt19937_64 rng(10);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  const double values[4] = {0.1, 0.7, 1.3, 2.9};
+  const int n = 200;
+  rkhs::base::Transitions data;
+  data.num_actions = 2;
+  data.states.resize(n, 1);
+  data.next_states.resize(n, 1);
+  data.actions.resize(n);
+  data.rewards.resize(n);
+  data.done = Eigen::VectorXd::Zero(n);
+  data.next_action_probs.resize(n, 2);
+  for (int i = 0; i < n; ++i) {
+    const int s = i % 4, a = (i / 4) % 2, ns = static_cast<int>(unit(rng) * 4) % 4;
+    data.states(i, 0) = values[s];
+    data.next_states(i, 0) = values[ns];
+    data.actions[i] = a;
+    data.rewards[i] = s + 0.5 * a + 0.1 * unit(rng);
+    data.next_action_probs(i, 0) = 0.3;
+    data.next_action_probs(i, 1) = 0.7;
+  }
+  // The case is a real one: some state maps differently under the two formulas.
+  const kernels::Standardizer st = kernels::Standardizer::Fit(data.states);
+  bool differs = false;
+  for (const double v : values)
+    differs = differs || (v - st.mean[0]) * (1.0 / st.scale[0]) != (v - st.mean[0]) / st.scale[0];
+  ASSERT_TRUE(differs);
+  const StateActionKernel k = MakeKernel(KernelType::kDelta, 1.0);
+  FixedPointKrr lu(BaseOptions(SolverType::kDenseLu, 1e-3));
+  ASSERT_TRUE(lu.Fit(data, k).converged);
+  Options o = BaseOptions(SolverType::kNystrom, 1e-3);
+  o.landmarks = 8;
+  FixedPointKrr ny(o);
+  const SolveReport rep = ny.Fit(data, k);
+  ASSERT_TRUE(rep.converged) << rep.BriefReport();
+  EXPECT_EQ(rep.landmarks, 8);
+  const Eigen::VectorXd q_lu = lu.Predict(data.states, data.actions);
+  // Both solve the same tabular system (8 x 8 in effect), condition ~1e2: 1e-10 is generous.
+  EXPECT_LT(RelativeDifference(ny.Predict(data.states, data.actions), q_lu), 1e-10);
+  EXPECT_GT(ny.Predict(data.states, data.actions).cwiseAbs().minCoeff(), 0.1);
+}
+
+// Issue 10, item 2: the projected system is solved in whitened coordinates, so with m = n its
+// condition is that of the fixed-point system, not its square. Before, both cases below were
+// refused (condition estimates 2.2e12 and 3.5e14 above max_condition = 1e12) although LU solves
+// them; now Nystrom with every pair as a landmark agrees with DenseLU to 1e-8 (the exact
+// systems' conditions are asserted below 1e8, so LU itself is good to ~1e-8 relative).
+TEST(Nystrom, WhitenedSolveAvoidsTheSquaredConditionNumber) {
+  struct Case {
+    int n;
+    double bandwidth, lambda;
+  };
+  for (const Case c : {Case{1200, 1.0, 10.0 / 1200.0}, Case{600, 2.0, 1e-4}}) {
+    const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(c.n, 0);
+    const StateActionKernel k = MakeKernel(KernelType::kGaussian, c.bandwidth);
+    FixedPointKrr lu(BaseOptions(SolverType::kDenseLu, c.lambda, 0.99));
+    ASSERT_TRUE(lu.Fit(data, k).converged) << lu.report().BriefReport();
+    ASSERT_LT(lu.report().condition_estimate, 1e8);
+    Options o = BaseOptions(SolverType::kNystrom, c.lambda, 0.99);
+    o.landmarks = c.n;
+    FixedPointKrr ny(o);
+    const SolveReport rep = ny.Fit(data, k);
+    ASSERT_TRUE(rep.converged) << "n = " << c.n << ": " << rep.BriefReport();
+    EXPECT_LT(rep.condition_estimate, 1e9) << rep.BriefReport();
+    const Eigen::VectorXd q_lu = lu.Predict(data.states, data.actions);
+    EXPECT_LT(RelativeDifference(ny.Predict(data.states, data.actions), q_lu), 1e-8)
+        << "n = " << c.n << ", landmarks kept " << rep.landmarks << ": " << rep.message;
+  }
+}
+
+// Repeated states make landmarks linearly dependent (K_zz singular): they are dropped, said in
+// the message, and the fit still equals the exact one.
+TEST(Nystrom, DependentLandmarksAreDroppedAndReported) {
+  rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(120, 3);
+  for (Eigen::Index i = 60; i < 120; ++i) {  // the second half repeats the first half's states
+    data.states.row(i) = data.states.row(i - 60);
+    data.actions[i] = data.actions[i - 60];
+  }
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 0.6);
+  FixedPointKrr lu(BaseOptions(SolverType::kDenseLu));
+  ASSERT_TRUE(lu.Fit(data, k).converged);
+  Options o = BaseOptions(SolverType::kNystrom);
+  o.landmarks = 120;
+  FixedPointKrr ny(o);
+  const SolveReport rep = ny.Fit(data, k);
+  ASSERT_TRUE(rep.converged) << rep.BriefReport();
+  EXPECT_EQ(rep.landmarks, 60);
+  EXPECT_NE(rep.message.find("60 of 120 landmarks numerically dependent"), std::string::npos)
+      << rep.message;
+  EXPECT_LT(RelativeDifference(ny.Predict(data.states, data.actions),
+                               lu.Predict(data.states, data.actions)),
+            1e-8);
+}
+
 TEST(Nystrom, ErrorFallsAsTheNumberOfLandmarksGrows) {
   const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(400, 6);
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.5);
@@ -874,19 +975,24 @@ TEST(FixedPointKrrFailure, SingularSystemIsRefusedAsIllConditioned) {
   const rkhs::base::Transitions data = DuplicatedStates(33);
   ASSERT_TRUE(data.rewards.head(20) == data.rewards.tail(20));
   const StateActionKernel k = MakeKernel(KernelType::kDelta, 1.0);
-  for (const SolverType s : {SolverType::kDenseLu, SolverType::kNystrom}) {
-    SCOPED_TRACE(base::EnumName(s));
-    Options o = BaseOptions(s, 0.0, 0.0);
-    o.landmark_selection = LandmarkSelection::kUniform;
-    o.landmarks = 40;
-    FixedPointKrr krr(o);
-    const SolveReport rep = krr.Fit(data, k);
-    ExpectTermination(rep, Termination::kRefusedIllConditioned);
-    EXPECT_EQ(rep.condition_estimate, std::numeric_limits<double>::infinity());
-    EXPECT_NE(rep.message.find("ill-conditioned"), std::string::npos) << rep.message;
-    EXPECT_TRUE(krr.expansion().coefficients.allFinite());
-    EXPECT_THROW(krr.Predict(data.states, data.actions), Error);
-  }
+  Options o = BaseOptions(SolverType::kDenseLu, 0.0, 0.0);
+  FixedPointKrr krr(o);
+  const SolveReport rep = krr.Fit(data, k);
+  ExpectTermination(rep, Termination::kRefusedIllConditioned);
+  EXPECT_EQ(rep.condition_estimate, std::numeric_limits<double>::infinity());
+  EXPECT_NE(rep.message.find("ill-conditioned"), std::string::npos) << rep.message;
+  EXPECT_TRUE(krr.expansion().coefficients.allFinite());
+  EXPECT_THROW(krr.Predict(data.states, data.actions), Error);
+  // Nystrom on all 40 pairs drops the 20 duplicates (dependent landmarks) and solves the
+  // well-posed projected problem: r is in the range, so Q_hat interpolates it.
+  Options on = BaseOptions(SolverType::kNystrom, 0.0, 0.0);
+  on.landmark_selection = LandmarkSelection::kUniform;
+  on.landmarks = 40;
+  FixedPointKrr ny(on);
+  const SolveReport nrep = ny.Fit(data, k);
+  ExpectTermination(nrep, Termination::kConverged);
+  EXPECT_EQ(nrep.landmarks, 20);
+  EXPECT_LT((ny.Predict(data.states, data.actions) - data.rewards).norm(), 1e-12);
 }
 
 TEST(FixedPointKrrFailure, NonFiniteCoefficientsAreANumericalFailureAndReplacedByZero) {

@@ -17,6 +17,12 @@ struct Standardizer {
   static Standardizer Identity(Eigen::Index d);
   /// Applies the map to the rows of X. Throws rkhs::Error on a dimension mismatch.
   Eigen::MatrixXd Apply(const Eigen::Ref<const Eigen::MatrixXd>& X) const;
+  /// The map of one row (no dimension check): the same operations as Apply, so a point mapped
+  /// either way is bit-identical (kernels that compare inputs exactly, delta, rely on it).
+  template <typename Row>
+  Eigen::RowVectorXd ApplyRow(const Row& x) const {
+    return (x - mean).array() / scale.array();
+  }
   Eigen::Index dim() const { return mean.size(); }
 };
 

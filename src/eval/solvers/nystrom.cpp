@@ -92,6 +92,64 @@ std::vector<Eigen::Index> KMeansPlusPlus(const RowMajorMatrix& X, Eigen::Index m
   return chosen;
 }
 
+// Landmarks whose conditional variance given the others is below this fraction of the largest
+// diagonal entry of K_zz are numerically dependent: whitening by them would amplify rounding by
+// more than 1 / sqrt(kPivotTolerance) = 1e6.
+constexpr double kPivotTolerance = 1e-12;
+
+// Greedy pivoted Cholesky of the PSD matrix K (largest remaining conditional variance first),
+// stopped when it falls below kPivotTolerance * max diag K: the positions kept, sorted.
+std::vector<Eigen::Index> IndependentSubset(const Eigen::MatrixXd& K) {
+  const Eigen::Index m = K.rows();
+  Eigen::VectorXd residual = K.diagonal();
+  const double top = residual.maxCoeff();
+  Eigen::MatrixXd L(m, m);
+  std::vector<char> used(m, 0);
+  std::vector<Eigen::Index> kept;
+  for (Eigen::Index j = 0; j < m; ++j) {
+    Eigen::Index pivot = -1;
+    double best = 0.0;
+    for (Eigen::Index i = 0; i < m; ++i)
+      if (!used[i] && residual[i] > best) best = residual[i], pivot = i;
+    if (pivot < 0 || !(best > kPivotTolerance * top)) break;
+    used[pivot] = 1;
+    kept.push_back(pivot);
+    L.col(j) = K.col(pivot);
+    if (j > 0) L.col(j).noalias() -= L.leftCols(j) * L.row(pivot).head(j).transpose();
+    L.col(j) /= std::sqrt(best);
+    for (Eigen::Index i = 0; i < m; ++i)
+      if (!used[i]) residual[i] -= L(i, j) * L(i, j);
+  }
+  std::sort(kept.begin(), kept.end());
+  return kept;
+}
+
+// The whitening factor of one action's landmarks: K_zz = L L^T on the landmarks kept. All are
+// kept when the plain Cholesky factor has no pivot L_jj^2 below kPivotTolerance * max diag;
+// otherwise the pivoted Cholesky above picks an independent subset. `local` (positions within
+// the block) is reduced to the kept ones.
+Eigen::LLT<Eigen::MatrixXd> Whitening(const kernels::Kernel& kernel, const Eigen::MatrixXd& Z,
+                                      std::vector<Eigen::Index>& local, double* evaluations) {
+  const Eigen::Index m = Z.rows();
+  Eigen::MatrixXd K(m, m);
+  kernel.Gram(Z, Z, K);
+  *evaluations += static_cast<double>(m * m);
+  const double top = K.diagonal().maxCoeff();
+  Eigen::LLT<Eigen::MatrixXd> llt(K);
+  if (llt.info() == Eigen::Success &&
+      llt.matrixLLT().diagonal().array().square().minCoeff() > kPivotTolerance * top) {
+    local.resize(static_cast<std::size_t>(m));
+    for (Eigen::Index i = 0; i < m; ++i) local[static_cast<std::size_t>(i)] = i;
+    return llt;
+  }
+  local = IndependentSubset(K);
+  const Eigen::Index r = static_cast<Eigen::Index>(local.size());
+  Eigen::MatrixXd Ks(r, r);
+  for (Eigen::Index i = 0; i < r; ++i)
+    for (Eigen::Index j = 0; j < r; ++j) Ks(i, j) = K(local[i], local[j]);
+  return Eigen::LLT<Eigen::MatrixXd>(Ks);
+}
+
 }  // namespace
 
 std::vector<Eigen::Index> AllocateLandmarks(const KrrProblem& p, Eigen::Index m) {
@@ -155,25 +213,47 @@ std::vector<Eigen::Index> SelectLandmarks(const KrrProblem& p, const kernels::Ke
 }
 
 void AssembleNystromSystem(const KrrProblem& p, const kernels::Kernel& kernel,
-                           const std::vector<Eigen::Index>& landmarks, double lambda_n,
-                           double gamma, Eigen::MatrixXd& M, Eigen::VectorXd& rhs,
-                           double* evaluations) {
+                           const std::vector<Eigen::Index>& selected, double lambda_n, double gamma,
+                           NystromSystem& sys, double* evaluations) {
   const int A = p.num_actions;
   const Eigen::Index n = p.n, d = p.d;
+  double total_evaluations = 0.0;
+  // Per action: its selected landmarks, whitened (K_zz,b = L_b L_b^T), dependent ones dropped.
+  sys.landmarks.clear();
+  sys.whitening.clear();
+  sys.offset.assign(A + 1, 0);
+  sys.selected = static_cast<Eigen::Index>(selected.size());
+  {
+    std::size_t l = 0;
+    for (int b = 0; b < A; ++b) {
+      std::vector<Eigen::Index> block;
+      while (l < selected.size() && p.actions[selected[l]] == b) block.push_back(selected[l++]);
+      RKHS_CHECK(l == selected.size() || p.actions[selected[l]] > b, "landmarks grouped by action");
+      Eigen::MatrixXd Zb(static_cast<Eigen::Index>(block.size()), d);
+      for (std::size_t q = 0; q < block.size(); ++q) Zb.row(q) = p.states.row(block[q]);
+      std::vector<Eigen::Index> local;
+      if (block.empty()) {
+        sys.whitening.emplace_back();
+      } else {
+        sys.whitening.push_back(Whitening(kernel, Zb, local, &total_evaluations));
+      }
+      for (const Eigen::Index q : local) sys.landmarks.push_back(block[q]);
+      sys.offset[b + 1] = static_cast<Eigen::Index>(sys.landmarks.size());
+    }
+  }
+  const std::vector<Eigen::Index>& landmarks = sys.landmarks;
+  const std::vector<Eigen::Index>& offset = sys.offset;
   const Eigen::Index m = static_cast<Eigen::Index>(landmarks.size());
-  // Landmarks of action b occupy columns [offset[b], offset[b + 1]).
-  std::vector<Eigen::Index> offset(A + 1, 0);
   Eigen::MatrixXd Z(m, d);
   for (Eigen::Index l = 0; l < m; ++l) {
-    const Eigen::Index i = landmarks[l];
-    RKHS_CHECK(l == 0 || landmarks[l - 1] < i, "landmarks increasing");
-    Z.row(l) = p.states.row(i);
-    ++offset[p.actions[i] + 1];
+    RKHS_CHECK(l == 0 || landmarks[l - 1] < landmarks[l], "landmarks increasing");
+    Z.row(l) = p.states.row(landmarks[l]);
   }
-  for (int b = 0; b < A; ++b) offset[b + 1] += offset[b];
   auto width = [&](int b) { return offset[b + 1] - offset[b]; };
   Eigen::Index widest = 0;
   for (int b = 0; b < A; ++b) widest = std::max(widest, width(b));
+  Eigen::MatrixXd& M = sys.M;
+  Eigen::VectorXd& rhs = sys.rhs;
 
   // Chunks never straddle an action block (nor, in the sampled form, a next-action run).
   struct Chunk {
@@ -201,9 +281,9 @@ void AssembleNystromSystem(const KrrProblem& p, const kernels::Kernel& kernel,
       1.0, kMaxPartitions));
   std::vector<Eigen::MatrixXd> partial_M(partitions);
   std::vector<Eigen::VectorXd> partial_rhs(partitions);
-  double total_evaluations = 0.0;
+  double chunk_evaluations = 0.0;
 
-#pragma omp parallel reduction(+ : total_evaluations)
+#pragma omp parallel reduction(+ : chunk_evaluations)
   {
     Eigen::MatrixXd phi(kNystromChunk, widest), D(kNystromChunk, m), G(kNystromChunk, widest);
     Eigen::MatrixXd next_rows(kNystromChunk, d);
@@ -223,7 +303,8 @@ void AssembleNystromSystem(const KrrProblem& p, const kernels::Kernel& kernel,
         if (ma == 0) continue;  // no landmark of this action: its rows project to zero
         auto Phi = phi.topLeftCorner(len, ma);
         kernel.Gram(p.states.middleRows(r0, len), Z.middleRows(offset[a], ma), Phi);
-        total_evaluations += static_cast<double>(len * ma);
+        sys.whitening[a].matrixU().solveInPlace<Eigen::OnTheRight>(Phi);  // Psi = Phi L_a^-T
+        chunk_evaluations += static_cast<double>(len * ma);
         rp.segment(offset[a], ma).noalias() += Phi.transpose() * p.rewards.segment(r0, len);
         // D = [Phi on block a] - gamma Phi' on the blocks this chunk touches; M += Phi^T D.
         int lo = a, hi = a;
@@ -248,58 +329,67 @@ void AssembleNystromSystem(const KrrProblem& p, const kernels::Kernel& kernel,
           // sampled form's other next actions): gather them.
           if (2 * cnt >= len) {
             kernel.Gram(p.next_states.middleRows(r0, len), Z.middleRows(offset[b], mb), Gb);
+            sys.whitening[b].matrixU().solveInPlace<Eigen::OnTheRight>(Gb);
             Gb.array().colwise() *= p.next_weights.col(b).segment(r0, len).array();
             Dc.middleCols(offset[b] - offset[lo], mb).noalias() -= gamma * Gb;
           } else {
             auto S = next_rows.topRows(cnt);
             for (Eigen::Index q = 0; q < cnt; ++q) S.row(q) = p.next_states.row(r0 + live[q]);
             kernel.Gram(S, Z.middleRows(offset[b], mb), Gb);
+            sys.whitening[b].matrixU().solveInPlace<Eigen::OnTheRight>(Gb);
             for (Eigen::Index q = 0; q < cnt; ++q)
               Dc.row(live[q]).segment(offset[b] - offset[lo], mb) -=
                   (gamma * p.next_weights(r0 + live[q], b)) * Gb.row(q);
           }
-          total_evaluations += static_cast<double>(Gb.rows() * mb);
+          chunk_evaluations += static_cast<double>(Gb.rows() * mb);
         }
         Mp.block(offset[a], offset[lo], ma, Dc.cols()).noalias() += Phi.transpose() * Dc;
       }
     }
   }
 
-  // Fixed-order reduction, then the ridge term lambda n K_zz (block-diagonal).
+  // Fixed-order reduction, then the ridge term: lambda n L^-1 K_zz L^-T = lambda n I.
   M = partial_M[0];
   rhs = partial_rhs[0];
   for (int part = 1; part < partitions; ++part) {
     M += partial_M[part];
     rhs += partial_rhs[part];
   }
-  for (int b = 0; b < A; ++b) {
-    const Eigen::Index mb = width(b);
-    if (mb == 0) continue;
-    Eigen::MatrixXd Kzz(mb, mb);
-    kernel.Gram(Z.middleRows(offset[b], mb), Z.middleRows(offset[b], mb), Kzz);
-    M.block(offset[b], offset[b], mb, mb) += lambda_n * Kzz;
-    total_evaluations += static_cast<double>(mb * mb);
-  }
-  if (evaluations) *evaluations += total_evaluations;
+  M.diagonal().array() += lambda_n;
+  if (evaluations) *evaluations += total_evaluations + chunk_evaluations;
 }
 
-void SolveNystrom(const Eigen::MatrixXd& M, const Eigen::VectorXd& rhs,
-                  const FixedPointKrr::Options& o, Eigen::VectorXd& alpha, SolveReport& rep) {
+void SolveNystrom(const NystromSystem& sys, const FixedPointKrr::Options& o, Eigen::VectorXd& alpha,
+                  SolveReport& rep) {
+  const Eigen::MatrixXd& M = sys.M;
+  const Eigen::VectorXd& rhs = sys.rhs;
   const Eigen::Index m = M.rows();
   Eigen::PartialPivLU<Eigen::MatrixXd> lu(M);
   const double rcond = lu.rcond();
   rep.condition_estimate = rcond > 0.0 ? 1.0 / rcond : std::numeric_limits<double>::infinity();
-  alpha = lu.solve(rhs);
+  Eigen::VectorXd w = lu.solve(rhs);
   const double rnorm = rhs.norm();
-  rep.relative_residual = rnorm > 0.0 ? (rhs - M * alpha).norm() / rnorm : alpha.norm();
-  JudgeDirectSolve(alpha, o.max_condition, rep);
+  rep.relative_residual = rnorm > 0.0 ? (rhs - M * w).norm() / rnorm : w.norm();
+  JudgeDirectSolve(w, o.max_condition, rep);
+  // Back from whitened coordinates: alpha_b = L_b^-T w_b.
+  alpha = w;
+  for (std::size_t b = 0; b + 1 < sys.offset.size(); ++b) {
+    const Eigen::Index begin = sys.offset[b], width = sys.offset[b + 1] - begin;
+    if (width > 0)
+      alpha.segment(begin, width) = sys.whitening[b].matrixU().solve(w.segment(begin, width));
+  }
   rep.message += " (projected " + std::to_string(m) + " x " + std::to_string(m) +
-                 " system, landmarks by " + std::string(base::EnumName(o.landmark_selection)) +
-                 " sampling, seed " + std::to_string(o.seed) + ")";
+                 " system in whitened coordinates, landmarks by " +
+                 std::string(base::EnumName(o.landmark_selection)) + " sampling, seed " +
+                 std::to_string(o.seed) + ")";
   // More landmarks than training pairs: every pair is a landmark (m = n), said explicitly.
-  if (o.landmarks > m)
-    rep.message += "; landmarks = " + std::to_string(o.landmarks) + " > n = " + std::to_string(m) +
-                   ": clamped to n";
+  if (o.landmarks > sys.selected)
+    rep.message += "; landmarks = " + std::to_string(o.landmarks) +
+                   " > n = " + std::to_string(sys.selected) + ": clamped to n";
+  if (m < sys.selected)
+    rep.message += "; " + std::to_string(sys.selected - m) + " of " + std::to_string(sys.selected) +
+                   " landmarks numerically dependent on the others (conditional variance below "
+                   "1e-12 of the largest), dropped";
   if (!alpha.allFinite()) {
     alpha.setZero();
     rep.message += "; non-finite coefficients replaced by 0";

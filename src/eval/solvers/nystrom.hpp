@@ -1,5 +1,5 @@
-// Private: the Nystrom (kernel-LSTD) projection of fixed-point KRR onto m landmarks.
-//   (Phi^T (Phi - gamma Phi') + lambda n K_zz) alpha = Phi^T r,
+// Private: the Nystrom (kernel-LSTD) projection of fixed-point KRR onto m landmarks,
+//   (Phi^T (Phi - gamma Phi') + lambda n K_zz) alpha = Phi^T r,   solved whitened (below),
 //   Phi_il = k(w_i, z_l),  Phi'_il = (1 - done_i) sum_b w_ib k((s'_i, b), z_l).
 // Phi and Phi' are never stored whole: row chunks of both are formed and multiplied at once
 // (one GEMM per chunk), and K's action delta makes Phi's row i non-zero only on the landmarks
@@ -27,21 +27,34 @@ std::vector<Eigen::Index> SelectLandmarks(const KrrProblem& problem,
                                           const kernels::Kernel& state_kernel, Eigen::Index m,
                                           LandmarkSelection selection, std::uint64_t seed);
 
-/// The m x m matrix and right-hand side above; landmarks as from SelectLandmarks. Rows are
-/// accumulated in a fixed number of partitions (each by one thread, in order) summed in a
-/// fixed order: the result does not depend on the thread count. Adds kernel evaluations and
-/// flops to the counters.
-void AssembleNystromSystem(const KrrProblem& problem, const kernels::Kernel& state_kernel,
-                           const std::vector<Eigen::Index>& landmarks, double lambda_n,
-                           double gamma, Eigen::MatrixXd& M, Eigen::VectorXd& rhs,
-                           double* evaluations);
+/// The projected system in whitened coordinates (Falkon's preconditioning made exact): with
+/// K_zz = L L^T per action block on the landmarks kept, Psi = Phi L^-T and alpha = L^-T w,
+///   (Psi^T (Psi - gamma Psi') + lambda n I) w = Psi^T r,
+/// whose condition is that of the fixed-point system, not its square.
+struct NystromSystem {
+  Eigen::Index selected = 0;            ///< landmarks selected (before dropping dependent ones)
+  std::vector<Eigen::Index> landmarks;  ///< kept: sorted positions, grouped by action
+  std::vector<Eigen::Index> offset;     ///< action b's landmarks: [offset[b], offset[b + 1])
+  std::vector<Eigen::LLT<Eigen::MatrixXd>> whitening;  ///< per action: K_zz,b = L_b L_b^T
+  Eigen::MatrixXd M;                                   ///< m x m whitened system
+  Eigen::VectorXd rhs;                                 ///< Psi^T r
+};
 
-/// The nystrom solver of FixedPointKrr::Fit on the assembled m x m system M alpha = rhs: a
-/// partial-pivot LU, its condition estimate and JudgeDirectSolve (kConverged,
-/// kRefusedIllConditioned or kNumericalFailure); non-finite coefficients are replaced by 0.
-/// Fills alpha and the report's residual (of the projected system), termination, message and
-/// condition estimate.
-void SolveNystrom(const Eigen::MatrixXd& M, const Eigen::VectorXd& rhs,
-                  const FixedPointKrr::Options& options, Eigen::VectorXd& alpha, SolveReport& rep);
+/// Assembles NystromSystem from the selected landmarks (as from SelectLandmarks). Landmarks
+/// numerically dependent on the others of their action (conditional variance below 1e-12 of
+/// the largest, e.g. repeated states) are dropped. Rows are accumulated in a fixed number of
+/// partitions (each by one thread, in order) summed in a fixed order: the result does not
+/// depend on the thread count. Adds kernel evaluations to the counter.
+void AssembleNystromSystem(const KrrProblem& problem, const kernels::Kernel& state_kernel,
+                           const std::vector<Eigen::Index>& selected, double lambda_n, double gamma,
+                           NystromSystem& system, double* evaluations);
+
+/// The nystrom solver of FixedPointKrr::Fit: a partial-pivot LU of the whitened system, its
+/// condition estimate and JudgeDirectSolve (kConverged, kRefusedIllConditioned or
+/// kNumericalFailure), then alpha = L^-T w (coefficients on system.landmarks); non-finite
+/// coefficients are replaced by 0. Fills the report's residual (of the whitened system),
+/// termination, message and condition estimate.
+void SolveNystrom(const NystromSystem& system, const FixedPointKrr::Options& options,
+                  Eigen::VectorXd& alpha, SolveReport& rep);
 
 }  // namespace rkhs::eval::internal
