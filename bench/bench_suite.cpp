@@ -404,7 +404,7 @@ void BM_KernelGd(benchmark::State& state, const Args& arg) {
   auto o = BaseOptions(rkhs::eval::SolverType::kKernelGd);
   o.eta = 5.0 / n;
   o.max_iterations = static_cast<int>(arg[2]);
-  const double matvecs = (o.max_iterations > 0 ? o.max_iterations : 0) + o.kgd_power_iterations;
+  const double matvecs = (o.max_iterations > 0 ? o.max_iterations : 0) + o.kgd_arnoldi_steps;
   RunFit(state, data, SolverKernel(KernelType::kGaussian, 1.0), o, threads, memory, 0.0,
          o.max_iterations > 0 ? matvecs * 8.0 * n * static_cast<double>(n) : 0.0,
          /*warm_up=*/o.max_iterations > 0);

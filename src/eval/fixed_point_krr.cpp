@@ -146,9 +146,9 @@ const base::OptionSchema<FixedPointKrr::Options>& FixedPointKrr::Options::Schema
           .Add("eta", &O::eta, "kgd step size (0: 1/n)", base::FiniteAtLeast(0.0))
           .Add("kgd_auto_eta", &O::kgd_auto_eta,
                "kgd: pick a safe eta = 1/|mu|_max instead of refusing a diverging one")
-          .Add("kgd_power_iterations", &O::kgd_power_iterations,
-               "kgd: power-iteration steps of the spectral-radius estimate",
-               base::InRange(2, limits::kPowerIterations))
+          .Add("kgd_arnoldi_steps", &O::kgd_arnoldi_steps,
+               "kgd: Arnoldi steps of the spectrum estimate (Ritz values of A from r)",
+               base::InRange(2, limits::kArnoldiSteps))
           .Add("max_condition", &O::max_condition,
                "direct solvers: refuse a system whose condition estimate exceeds this",
                base::AtLeast(1.0))

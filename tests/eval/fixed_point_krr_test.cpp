@@ -130,7 +130,7 @@ TEST(FixedPointKrrOptions, InvalidFieldsAreNamedInTheError) {
       {"gmres_restart", [](Options& o) { o.gmres_restart = 0; }},
       {"sparse_neighbors", [](Options& o) { o.sparse_neighbors = -3; }},
       {"landmarks", [](Options& o) { o.landmarks = 0; }},
-      {"kgd_power_iterations", [](Options& o) { o.kgd_power_iterations = 1; }},
+      {"kgd_arnoldi_steps", [](Options& o) { o.kgd_arnoldi_steps = 1; }},
       {"max_condition", [](Options& o) { o.max_condition = 0.5; }},
   };
   for (const Case& c : cases) {
@@ -188,7 +188,7 @@ Options EveryFieldChanged() {
   o.max_iterations = 77;
   o.eta = 2.5e-3;
   o.kgd_auto_eta = true;
-  o.kgd_power_iterations = 9;
+  o.kgd_arnoldi_steps = 9;
   o.max_condition = 1e9;
   o.matrix_free = true;
   o.gmres_restart = 13;
@@ -209,7 +209,7 @@ void ExpectSameOptions(const Options& a, const Options& b) {
   EXPECT_EQ(a.max_iterations, b.max_iterations);
   EXPECT_EQ(a.eta, b.eta);
   EXPECT_EQ(a.kgd_auto_eta, b.kgd_auto_eta);
-  EXPECT_EQ(a.kgd_power_iterations, b.kgd_power_iterations);
+  EXPECT_EQ(a.kgd_arnoldi_steps, b.kgd_arnoldi_steps);
   EXPECT_EQ(a.max_condition, b.max_condition);
   EXPECT_EQ(a.matrix_free, b.matrix_free);
   EXPECT_EQ(a.gmres_restart, b.gmres_restart);
@@ -222,12 +222,11 @@ void ExpectSameOptions(const Options& a, const Options& b) {
 TEST(FixedPointKrrOptions, SchemaPublishesEveryFieldAndRoundTripsThroughText) {
   const auto& schema = Options::Schema();
   // The [krr] keys of the RKHS-PPO configs, plus the fields that had no key before.
-  EXPECT_EQ(
-      schema.Keys(),
-      (std::vector<std::string>{
-          "lambda", "gamma", "next_action", "solver", "standardize", "tolerance", "max_iterations",
-          "eta", "kgd_auto_eta", "kgd_power_iterations", "max_condition", "matrix_free",
-          "gmres_restart", "sparse_neighbors", "landmarks", "landmark_selection", "seed"}));
+  EXPECT_EQ(schema.Keys(), (std::vector<std::string>{
+                               "lambda", "gamma", "next_action", "solver", "standardize",
+                               "tolerance", "max_iterations", "eta", "kgd_auto_eta",
+                               "kgd_arnoldi_steps", "max_condition", "matrix_free", "gmres_restart",
+                               "sparse_neighbors", "landmarks", "landmark_selection", "seed"}));
   for (const auto& f : schema.Fields()) EXPECT_FALSE(f.description.empty()) << f.key;
   const Options changed = EveryFieldChanged();
   std::string why;
@@ -257,8 +256,7 @@ TEST(FixedPointKrrOptions, ValidityRulesNameTheFieldAndValue) {
       {"tolerance = 1: must be in (0, 1)", [](Options& o) { o.tolerance = 1.0; }},
       {"max_iterations = -2: must be in [0, 10000000]", [](Options& o) { o.max_iterations = -2; }},
       {"eta = nan: must be finite", [](Options& o) { o.eta = std::nan(""); }},
-      {"kgd_power_iterations = 1: must be in [2, 100000]",
-       [](Options& o) { o.kgd_power_iterations = 1; }},
+      {"kgd_arnoldi_steps = 1: must be in [2, 1000]", [](Options& o) { o.kgd_arnoldi_steps = 1; }},
       {"max_condition = 0.5: must be >= 1", [](Options& o) { o.max_condition = 0.5; }},
       {"gmres_restart = 0: must be in [1, 10000]", [](Options& o) { o.gmres_restart = 0; }},
       {"sparse_neighbors = -3: must be in [0, 100000]",
@@ -941,6 +939,56 @@ TEST(KernelGd, RefusesAStepThatWouldDivergeAndCanPickASafeOne) {
   EXPECT_LT(RelativeDifference(safe.expansion().coefficients, lu.expansion().coefficients), 1e-8);
 }
 
+// Issue 10, item 3: with lambda = 0, A = K - gamma C has eigenvalues with real part <= 0 (here
+// computed exactly, asserted), so rho(I - eta A) >= 1 but only by a hair for eta = 1/n: the old
+// 50-step power iteration estimated rho < 1 and KGD ran to its cap. The Arnoldi estimate from r
+// finds the eigenvalue and refuses before iterating, saying to increase lambda.
+TEST(KernelGd, RefusesWhenAHasAnEigenvalueWithNonPositiveRealPart) {
+  // Off-policy: the evaluated policy always takes action 0, the data's actions are mixed.
+  rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(150, 21);
+  data.next_action_probs.col(0).setOnes();
+  data.next_action_probs.col(1).setZero();
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 2.0);
+  const double gamma = 0.99;
+  const HandSystem h = AssembleByHand(data, k, NextActionForm::kExpected, true);
+  const Eigen::MatrixXd A = h.K - gamma * h.C;
+  const Eigen::VectorXcd mu = Eigen::EigenSolver<Eigen::MatrixXd>(A).eigenvalues();
+  const double eta = 1.0 / static_cast<double>(data.size());
+  double min_re = mu.real().minCoeff(), rho = 0.0;
+  for (Eigen::Index i = 0; i < mu.size(); ++i) rho = std::max(rho, std::abs(1.0 - eta * mu[i]));
+  ASSERT_LE(min_re, 0.0);
+  ASSERT_LT(rho, 1.0 + 1e-3);  // barely above 1: invisible to a short power iteration
+  Options o = BaseOptions(SolverType::kKernelGd, 0.0, gamma);
+  FixedPointKrr kgd(o);
+  const SolveReport rep = kgd.Fit(data, k);
+  ExpectTermination(rep, Termination::kRefusedDivergent);
+  EXPECT_EQ(rep.iterations, 0);
+  EXPECT_NE(rep.message.find("<= 0"), std::string::npos) << rep.message;
+  EXPECT_NE(rep.message.find("increase lambda"), std::string::npos) << rep.message;
+  EXPECT_TRUE(kgd.expansion().coefficients.allFinite());
+}
+
+// With the PPO default lambda = 1e-4 the spectral radius is so close to 1 that the tolerance
+// needs far more steps than the automatic cap: refused at once with the predicted count, not
+// after 100,000 products.
+TEST(KernelGd, PredictsTheStepsAndRefusesEarlyWhenTheyExceedTheCap) {
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(200, 22);
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  Options o = BaseOptions(SolverType::kKernelGd, 1e-4, 0.99);
+  FixedPointKrr kgd(o);
+  const SolveReport rep = kgd.Fit(data, k);
+  ExpectTermination(rep, Termination::kMaxIterations);
+  EXPECT_EQ(rep.iterations, 0);
+  EXPECT_NE(rep.message.find("refused before iterating"), std::string::npos) << rep.message;
+  EXPECT_NE(rep.message.find("more than the cap"), std::string::npos) << rep.message;
+  // A well-posed case is predicted within reach and converges.
+  Options easy = BaseOptions(SolverType::kKernelGd, 0.05, 0.5);
+  FixedPointKrr ok(easy);
+  const SolveReport good = ok.Fit(data, k);
+  ExpectTermination(good, Termination::kConverged);
+  EXPECT_NE(good.message.find("predicted steps"), std::string::npos) << good.message;
+}
+
 TEST(KernelGd, StopsAtTheIterationCapWithANonConvergedReport) {
   const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(100, 32);
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
@@ -1064,7 +1112,7 @@ TEST(KernelGd, StopsAnIterationThatDivergesDespiteThePowerEstimate) {
   const double mu_max = mu.cwiseAbs().maxCoeff();
   Options o = BaseOptions(SolverType::kKernelGd, lambda, gamma);
   o.eta = 2.1 / mu_max;
-  o.kgd_power_iterations = 2;
+  o.kgd_arnoldi_steps = 2;
   FixedPointKrr kgd(o);
   const SolveReport rep = kgd.Fit(data, k);
   ExpectTermination(rep, Termination::kRefusedDivergent);

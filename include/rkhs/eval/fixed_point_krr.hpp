@@ -12,15 +12,16 @@
 //              beta_{t+1} = (1 - alpha) beta_t - eta (K beta_t - gamma C beta_t - r),
 //              alpha = lambda n eta (so its fixed point is beta*), eta = 1/n by default
 //              (the seed's "+ eta" is a sign typo; DESIGN.md). Refuses to iterate when the
-//              estimated spectral radius of I - (alpha I + eta (K - gamma C)) is >= 1.
-//              Estimate: power iteration on that matrix from a seeded Gaussian vector; rho ~
-//              geometric mean of the growth factors |B x_k| over the second half of
-//              kgd_power_iterations steps. The matrix is not symmetric and its dominant
-//              eigenvalues may be a complex pair, where the iterate does not converge but the
-//              growth rate still tends to rho (Gelfand's formula). Eigenvalues near the unit
-//              circle converge slowly and rho may be underestimated, so the iteration also
-//              stops ("diverged", converged = false) when its residual exceeds 1e4 ||r||.
-//              Both are reported as Termination::kRefusedDivergent.
+//              estimated spectral radius of I - eta A (A = K + lambda n I - gamma C) is >= 1.
+//              Estimate: kgd_arnoldi_steps Arnoldi steps on A from r (the Krylov space the
+//              iterates live in); its Ritz values theta approximate A's extreme eigenvalues,
+//              both the largest and those nearest the origin. min Re theta <= 0: refused
+//              ("increase lambda"); rho = max |1 - eta theta| >= 1: refused, or with
+//              kgd_auto_eta the eta minimizing rho; otherwise the steps needed,
+//              log(tolerance) / log(rho), are predicted and a fit that would need more than
+//              the automatic cap (max_iterations = 0) is refused before iterating
+//              (kMaxIterations, 0 iterations); an explicit cap is run as asked. The
+//              iteration also stops ("diverged") when its residual exceeds 1e4 ||r||.
 //   gmres      restarted GMRES; dense or matrix-free (kernel rows computed on the fly)
 //   bicgstab   BiCGSTAB; dense or matrix-free
 //   sparse-lu  SuiteSparse UMFPACK on the sparse system of a compactly supported (Wendland)
@@ -61,11 +62,11 @@ namespace rkhs::eval {
 /// The largest values of FixedPointKrr::Options' integer fields (the bounds its schema states):
 /// generous for research use, small enough that a typo is refused instead of running for days.
 namespace limits {
-inline constexpr int kIterations = 10'000'000;    ///< max_iterations
-inline constexpr int kPowerIterations = 100'000;  ///< kgd_power_iterations
-inline constexpr int kGmresRestart = 10'000;      ///< gmres_restart
-inline constexpr int kNeighbors = 100'000;        ///< sparse_neighbors
-inline constexpr int kLandmarks = 1'000'000;      ///< landmarks
+inline constexpr int kIterations = 10'000'000;  ///< max_iterations
+inline constexpr int kArnoldiSteps = 1'000;     ///< kgd_arnoldi_steps
+inline constexpr int kGmresRestart = 10'000;    ///< gmres_restart
+inline constexpr int kNeighbors = 100'000;      ///< sparse_neighbors
+inline constexpr int kLandmarks = 1'000'000;    ///< landmarks
 }  // namespace limits
 
 /// The next-action form of C (see above).
@@ -125,14 +126,13 @@ class FixedPointKrr {
     int max_iterations = 0;
     /// kgd step eta > 0; 0 means 1/n (the theory's choice).
     double eta = 0.0;
-    /// kgd: when the requested eta diverges, pick a safe one (eta = 1 / |mu|_max(A), estimated by
-    /// power iteration) instead of refusing. Default false: fail loudly with the estimated
-    /// spectral radius and the suggested eta.
+    /// kgd: when the requested eta diverges, use the eta that minimizes the estimated spectral
+    /// radius max |1 - eta theta| over the Ritz values instead of refusing. Default false: fail
+    /// loudly with the estimated spectral radius and the suggested eta.
     bool kgd_auto_eta = false;
-    /// kgd: power-iteration steps for the spectral-radius estimate (each one product with A).
-    /// Default 50: enough to expose a step that diverges (rho well above 1) in a few dozen
-    /// steps; near-ties with 1 are caught by the residual watch during the iteration.
-    int kgd_power_iterations = 50;
+    /// kgd: Arnoldi steps of the spectrum estimate (each one product with A). Default 40: the
+    /// extreme Ritz values (largest, nearest the origin) settle within a few dozen steps.
+    int kgd_arnoldi_steps = 40;
     /// Direct solvers (lu, sparse-lu, nystrom): report converged = false when the estimated
     /// condition number exceeds this. Default 1e12: beyond it the coefficients carry relative
     /// errors up to cond * 2.2e-16 ~ 1e-4 and are not trustworthy.
@@ -154,7 +154,7 @@ class FixedPointKrr {
 
     /// Every field: key, member, one-line description, validity rule. Keys: lambda, gamma,
     /// next_action, solver, standardize, tolerance, max_iterations, eta, kgd_auto_eta,
-    /// kgd_power_iterations, max_condition, matrix_free, gmres_restart, sparse_neighbors,
+    /// kgd_arnoldi_steps, max_condition, matrix_free, gmres_restart, sparse_neighbors,
     /// landmarks, landmark_selection, seed (the field names). Command-line aliases: tol,
     /// max-iter, neighbors (the `rkhs fit-q` flags of INTERFACES.md and before).
     static const base::OptionSchema<Options>& Schema();

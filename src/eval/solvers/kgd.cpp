@@ -1,52 +1,82 @@
 // kgd: kernel gradient descent with its spectral-radius check (DESIGN.md section 3).
 #include "solvers/kgd.hpp"
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <complex>
 #include <limits>
 #include <random>
 #include <string>
 
 namespace rkhs::eval::internal {
-namespace {
 
-double PowerIteration(const LinearOperator& A, double eta, bool shifted, int iterations,
-                      std::uint64_t seed, int* matvecs) {
+SpectrumEstimate EstimateSpectrum(const LinearOperator& A,
+                                  const Eigen::Ref<const Eigen::VectorXd>& start, int steps,
+                                  int* matvecs) {
+  SpectrumEstimate est;
   const Eigen::Index n = A.size();
-  std::mt19937_64 rng(seed ^ 0x9e3779b97f4a7c15ULL);
-  std::normal_distribution<double> normal;
-  Eigen::VectorXd x(n), y(n);
-  for (Eigen::Index i = 0; i < n; ++i) x[i] = normal(rng);
-  x.normalize();
-  const int K = std::max(2, iterations);
-  double log_growth = 0.0;
-  int counted = 0;
-  for (int k = 0; k < K; ++k) {
-    A.Apply(x, y);
+  const Eigen::Index k_max = std::min<Eigen::Index>(steps, n);
+  const double start_norm = start.norm();
+  if (k_max < 1 || !(start_norm > 0.0)) return est;
+  Eigen::MatrixXd V(n, k_max + 1);
+  Eigen::MatrixXd H = Eigen::MatrixXd::Zero(k_max + 1, k_max);
+  V.col(0) = start / start_norm;
+  Eigen::VectorXd w(n);
+  Eigen::Index k = k_max;
+  for (Eigen::Index j = 0; j < k_max; ++j) {
+    A.Apply(V.col(j), w);
     ++*matvecs;
-    if (shifted) y = x - eta * y;
-    const double norm = y.norm();
-    if (!std::isfinite(norm)) return std::numeric_limits<double>::infinity();
-    if (norm == 0.0) return 0.0;  // x is in the null space of B: B is nilpotent on this orbit
-    if (k >= K / 2) {
-      log_growth += std::log(norm);
-      ++counted;
+    const double wnorm = w.norm();
+    if (!std::isfinite(wnorm)) return est;
+    // Classical Gram-Schmidt, twice (CGS2): orthogonal to working precision.
+    for (int pass = 0; pass < 2; ++pass) {
+      const Eigen::VectorXd h = V.leftCols(j + 1).transpose() * w;
+      w.noalias() -= V.leftCols(j + 1) * h;
+      H.col(j).head(j + 1) += h;
     }
-    x = y / norm;
+    const double beta = w.norm();
+    H(j + 1, j) = beta;
+    if (!(beta > 1e-12 * wnorm)) {  // an invariant subspace: its Ritz values are eigenvalues
+      k = j + 1;
+      est.invariant = true;
+      break;
+    }
+    V.col(j + 1) = w / beta;
   }
-  return std::exp(log_growth / counted);
+  est.steps = static_cast<int>(k);
+  est.ritz = Eigen::EigenSolver<Eigen::MatrixXd>(H.topLeftCorner(k, k), false).eigenvalues();
+  return est;
 }
 
-}  // namespace
-
-double EstimateSpectralRadius(const LinearOperator& A, double eta, int iterations,
-                              std::uint64_t seed, int* matvecs) {
-  return PowerIteration(A, eta, true, iterations, seed, matvecs);
+double SpectralRadiusOf(const SpectrumEstimate& est, double eta) {
+  double rho = 0.0;
+  for (Eigen::Index i = 0; i < est.ritz.size(); ++i)
+    rho = std::max(rho, std::abs(1.0 - eta * est.ritz[i]));
+  return rho;
 }
 
-double EstimateLargestEigenvalueModulus(const LinearOperator& A, int iterations, std::uint64_t seed,
-                                        int* matvecs) {
-  return PowerIteration(A, 0.0, false, iterations, seed, matvecs);
+double BestStep(const SpectrumEstimate& est) {
+  // max_i |1 - eta theta_i| is convex in eta: golden-section search on (0, 2 / |theta|_min].
+  double theta_min = std::numeric_limits<double>::infinity();
+  for (Eigen::Index i = 0; i < est.ritz.size(); ++i)
+    theta_min = std::min(theta_min, std::abs(est.ritz[i]));
+  double lo = 0.0, hi = theta_min > 0.0 ? 2.0 / theta_min : 1.0;
+  const double g = 0.5 * (std::sqrt(5.0) - 1.0);
+  double a = hi - g * (hi - lo), b = lo + g * (hi - lo);
+  double fa = SpectralRadiusOf(est, a), fb = SpectralRadiusOf(est, b);
+  for (int it = 0; it < 200; ++it) {
+    if (fa <= fb) {
+      hi = b, b = a, fb = fa;
+      a = hi - g * (hi - lo);
+      fa = SpectralRadiusOf(est, a);
+    } else {
+      lo = a, a = b, fa = fb;
+      b = lo + g * (hi - lo);
+      fb = SpectralRadiusOf(est, b);
+    }
+  }
+  return 0.5 * (lo + hi);
 }
 
 IterativeOutcome Richardson(const LinearOperator& A, const Eigen::Ref<const Eigen::VectorXd>& b,
@@ -102,44 +132,6 @@ void SolveKernelGd(const LinearOperator& A, const Eigen::VectorXd& rewards, doub
   const double n = static_cast<double>(A.size());
   int matvecs = 0;
   double eta = o.eta > 0.0 ? o.eta : 1.0 / n;
-  double rho = EstimateSpectralRadius(A, eta, o.kgd_power_iterations, o.seed, &matvecs);
-  std::string note;
-  if (!(rho < 1.0)) {
-    // |mu|_max(A) by power iteration; eta = 1 / |mu|_max keeps |1 - eta mu| < 1 for every
-    // eigenvalue in the right half-plane of modulus <= |mu|_max with |Im mu| moderate.
-    const double mu_max =
-        EstimateLargestEigenvalueModulus(A, o.kgd_power_iterations, o.seed, &matvecs);
-    const double safe_eta = 1.0 / mu_max;
-    const double safe_rho =
-        EstimateSpectralRadius(A, safe_eta, o.kgd_power_iterations, o.seed, &matvecs);
-    if (o.kgd_auto_eta && safe_rho < 1.0) {
-      note = "; kgd_auto_eta: eta = " + Sci(eta) + " had spectral radius ~ " + Sci(rho) +
-             ", using eta = 1/|mu|_max = " + Sci(safe_eta);
-      eta = safe_eta;
-      rho = safe_rho;
-    } else {
-      // Refused before iterating: beta = 0 is returned, never a diverging iterate.
-      rep.spectral_radius = rho;
-      rep.eta = eta;
-      rep.iterations = 0;
-      beta = Eigen::VectorXd::Zero(A.size());
-      rep.relative_residual = 1.0;
-      rep.SetTermination(Termination::kRefusedDivergent);
-      if (safe_rho < 1.0)
-        rep.message =
-            "kgd refused: the estimated spectral radius of I - eta A is " + Sci(rho) +
-            " >= 1 for eta = " + Sci(eta) + " (eta n = " + Sci(eta * n) +
-            "), so the iteration diverges; a safe step is eta ~ 1/|mu|_max = " + Sci(safe_eta) +
-            " (spectral radius ~ " + Sci(safe_rho) + "): set eta or kgd_auto_eta = true";
-      else
-        rep.message = "kgd refused: the estimated spectral radius of I - eta A is " + Sci(rho) +
-                      " >= 1 for eta = " + Sci(eta) + " and still " + Sci(safe_rho) +
-                      " for eta = 1/|mu|_max = " + Sci(safe_eta) +
-                      ": A = K + lambda n I - gamma C seems to have eigenvalues with "
-                      "non-positive real part, no step size converges; increase lambda";
-      return;
-    }
-  }
   // The iteration cap T = c log n (Options::max_iterations).
   const double alpha = eta * lambda_n;
   int cap = o.max_iterations;
@@ -154,6 +146,70 @@ void SolveKernelGd(const LinearOperator& A, const Eigen::VectorXd& rewards, doub
                " (c log n, c = (2/alpha) max(3, log(1/tol)/log n) = " + Sci(c) +
                ", clamped to [1000, 100000])";
   }
+  // A refusal before iterating: beta = 0 is returned, never a diverging iterate.
+  auto refuse = [&](Termination why, const std::string& message, double rho) {
+    rep.spectral_radius = rho;
+    rep.eta = eta;
+    rep.iterations = 0;
+    beta = Eigen::VectorXd::Zero(A.size());
+    rep.relative_residual = 1.0;
+    rep.kernel_evaluations += A.KernelEvaluationsPerApply() * matvecs;
+    rep.SetTermination(why);
+    rep.message = message + (o.matrix_free ? " (matrix-free)" : "");
+  };
+  const SpectrumEstimate est = EstimateSpectrum(A, rewards, o.kgd_arnoldi_steps, &matvecs);
+  double rho = 0.0;
+  std::string note;
+  if (est.ritz.size() > 0) {
+    double min_re = std::numeric_limits<double>::infinity(), max_abs = 0.0;
+    for (Eigen::Index i = 0; i < est.ritz.size(); ++i) {
+      min_re = std::min(min_re, est.ritz[i].real());
+      max_abs = std::max(max_abs, std::abs(est.ritz[i]));
+    }
+    const std::string where = " (" + std::to_string(est.steps) + " Arnoldi steps from r" +
+                              (est.invariant ? ", an invariant subspace: exact" : "") + ")";
+    if (!(min_re > 1e-14 * max_abs)) {
+      refuse(Termination::kRefusedDivergent,
+             "kgd refused: A = K + lambda n I - gamma C has an eigenvalue with real part ~ " +
+                 Sci(min_re) + " <= 0" + where + ", so no step size converges; increase lambda",
+             SpectralRadiusOf(est, eta));
+      return;
+    }
+    rho = SpectralRadiusOf(est, eta);
+    if (!(rho < 1.0)) {
+      const double best = BestStep(est);
+      const double best_rho = SpectralRadiusOf(est, best);
+      if (o.kgd_auto_eta && best_rho < 1.0) {
+        note = "; kgd_auto_eta: eta = " + Sci(eta) + " had spectral radius ~ " + Sci(rho) +
+               ", using eta = " + Sci(best);
+        eta = best;
+        rho = best_rho;
+      } else {
+        refuse(Termination::kRefusedDivergent,
+               "kgd refused: the estimated spectral radius of I - eta A is " + Sci(rho) +
+                   " >= 1 for eta = " + Sci(eta) + " (eta n = " + Sci(eta * n) + ")" + where +
+                   ", so the iteration diverges; the best step is eta ~ " + Sci(best) +
+                   " (spectral radius ~ " + Sci(best_rho) + "): set eta or kgd_auto_eta = true",
+               rho);
+        return;
+      }
+    }
+    // The steps the tolerance needs at the asymptotic rate rho: past the automatic cap the fit
+    // is refused early; an explicit max_iterations is run as asked (truncated TD), the
+    // prediction said in the message.
+    const double needed = std::ceil(std::log(o.tolerance) / std::log(rho));
+    note += "; predicted steps for the tolerance ~" + Sci(needed);
+    if (needed > static_cast<double>(cap) && o.max_iterations == 0) {
+      refuse(Termination::kMaxIterations,
+             "kgd refused before iterating: spectral radius ~ " + Sci(rho) +
+                 " for eta = " + Sci(eta) + where + " needs ~" + Sci(needed) +
+                 " steps for tolerance " + Sci(o.tolerance) + ", more than the cap " +
+                 std::to_string(cap) + "; increase lambda (min Re mu ~ " + Sci(min_re) +
+                 "), raise max_iterations, or use gmres",
+             rho);
+      return;
+    }
+  }
   IterativeOptions it;
   it.tolerance = o.tolerance;
   it.max_matvecs = cap;
@@ -166,8 +222,8 @@ void SolveKernelGd(const LinearOperator& A, const Eigen::VectorXd& rewards, doub
   rep.relative_residual = out.relative_residual;
   rep.SetTermination(out.termination);
   rep.message = out.message + "; eta = " + Sci(eta) + ", spectral radius ~ " + Sci(rho) +
-                " (power iteration, " + std::to_string(o.kgd_power_iterations) + " steps)" +
-                cap_note + note + (o.matrix_free ? " (matrix-free)" : "");
+                " (Ritz values of " + std::to_string(est.steps) + " Arnoldi steps)" + cap_note +
+                note + (o.matrix_free ? " (matrix-free)" : "");
 }
 
 }  // namespace rkhs::eval::internal

@@ -22,23 +22,28 @@ namespace rkhs::eval::internal {
 IterativeOutcome Richardson(const LinearOperator& A, const Eigen::Ref<const Eigen::VectorXd>& b,
                             double eta, const IterativeOptions& options, Eigen::VectorXd& x);
 
-/// Power-iteration estimate of the spectral radius of B = I - eta A: x_{k+1} = B x_k / |B x_k|
-/// from a seeded Gaussian start; the estimate is the geometric mean of the growth factors
-/// |B x_k| over the second half of the `iterations` steps, i.e. (|B^K x_0| / |B^{K/2} x_0|)^{2/K}.
-/// By Gelfand's formula this tends to rho(B) also when the dominant eigenvalues are a complex
-/// pair (where the iterate itself does not converge), at a rate set by the gap to the next
-/// eigenvalue modulus; near-ties make it an underestimate, which is why the KGD iteration also
-/// watches its residual for growth. Returns +inf when the iteration overflows. Adds the products
-/// used to *matvecs.
-double EstimateSpectralRadius(const LinearOperator& A, double eta, int iterations,
-                              std::uint64_t seed, int* matvecs);
-/// The same estimate for A itself: |mu|_max(A).
-double EstimateLargestEigenvalueModulus(const LinearOperator& A, int iterations, std::uint64_t seed,
-                                        int* matvecs);
+/// Ritz values of `steps` Arnoldi steps (classical Gram-Schmidt, twice) on A from `start`:
+/// estimates of A's extreme eigenvalues (largest modulus, and those nearest the origin) in the
+/// Krylov space that Richardson's iterates from `start` live in. `invariant`: the space closed
+/// early and the values are eigenvalues. Adds the products used to *matvecs.
+struct SpectrumEstimate {
+  Eigen::VectorXcd ritz;
+  int steps = 0;
+  bool invariant = false;
+};
+SpectrumEstimate EstimateSpectrum(const LinearOperator& A,
+                                  const Eigen::Ref<const Eigen::VectorXd>& start, int steps,
+                                  int* matvecs);
+/// max_i |1 - eta theta_i| over the Ritz values: the estimated spectral radius of I - eta A.
+double SpectralRadiusOf(const SpectrumEstimate& estimate, double eta);
+/// The eta minimizing SpectralRadiusOf (golden-section search: the function is convex in eta).
+double BestStep(const SpectrumEstimate& estimate);
 
-/// The kgd solver of FixedPointKrr::Fit: eta (options.eta, or 1/n), the spectral-radius check
-/// with its refusal (kRefusedDivergent, beta = 0) or kgd_auto_eta's safe step, the iteration cap
-/// T = c log n, then Richardson. Fills beta (sorted order) and the report's iterations,
+/// The kgd solver of FixedPointKrr::Fit: eta (options.eta, or 1/n), the iteration cap
+/// T = c log n, the spectrum check (EstimateSpectrum from r): min Re theta <= 0 refused
+/// (kRefusedDivergent), rho >= 1 refused or kgd_auto_eta's best step, predicted steps
+/// log(tol) / log(rho) above the cap refused (kMaxIterations); beta = 0 for every refusal.
+/// Then Richardson. Fills beta (sorted order) and the report's iterations,
 /// residual, termination, message, eta, spectral radius and kernel evaluations of the products.
 void SolveKernelGd(const LinearOperator& A, const Eigen::VectorXd& rewards, double lambda_n,
                    const FixedPointKrr::Options& options, Eigen::VectorXd& beta, SolveReport& rep);
