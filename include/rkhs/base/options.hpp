@@ -237,35 +237,34 @@ Rule<T> Above(T low) {
   return Rule<T>([low, text](const T& v) { return v > low ? std::string() : "must be " + text; },
                  text);
 }
+namespace internal {
+// low <= v or low < v, and v <= high or v < high: the one rule behind the interval factories.
+template <typename T>
+Rule<T> Between(T low, T high, bool low_closed, bool high_closed) {
+  const std::string text = Interval(low_closed ? '[' : '(', low, high, high_closed ? ']' : ')');
+  return Rule<T>(
+      [=](const T& v) {
+        const bool ok = (low_closed ? v >= low : v > low) && (high_closed ? v <= high : v < high);
+        return ok ? std::string() : "must be in " + text;
+      },
+      text);
+}
+}  // namespace internal
+
 /// low <= v <= high.
 template <typename T>
 Rule<T> InRange(T low, T high) {
-  const std::string text = internal::Interval('[', low, high, ']');
-  return Rule<T>(
-      [low, high, text](const T& v) {
-        return v >= low && v <= high ? std::string() : "must be in " + text;
-      },
-      text);
+  return internal::Between(low, high, true, true);
 }
 /// low <= v < high.
 template <typename T>
 Rule<T> InHalfOpen(T low, T high) {
-  const std::string text = internal::Interval('[', low, high, ')');
-  return Rule<T>(
-      [low, high, text](const T& v) {
-        return v >= low && v < high ? std::string() : "must be in " + text;
-      },
-      text);
+  return internal::Between(low, high, true, false);
 }
 /// low < v < high.
 template <typename T>
 Rule<T> InOpen(T low, T high) {
-  const std::string text = internal::Interval('(', low, high, ')');
-  return Rule<T>(
-      [low, high, text](const T& v) {
-        return v > low && v < high ? std::string() : "must be in " + text;
-      },
-      text);
+  return internal::Between(low, high, false, false);
 }
 /// Both rules (the first failure is reported); the texts joined by ", ".
 template <typename T>
