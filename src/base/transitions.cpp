@@ -172,7 +172,8 @@ Transitions ParseTransitionsCsv(std::istream& in, const std::string& path) {
         if (name.rfind(p, 0) == 0) {
           const std::string rest = name.substr(p.size());
           if (!rest.empty() && rest.find_first_not_of("0123456789") == std::string::npos)
-            ok = ok || std::stoul(rest) < (p == "pi" ? pi_cols.size() : s_cols.size());
+            ok = ok || (rest.size() < 10 &&  // std::stoul would overflow beyond (found by fuzzing)
+                        std::stoul(rest) < (p == "pi" ? pi_cols.size() : s_cols.size()));
         }
       }
       if (!ok)

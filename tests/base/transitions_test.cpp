@@ -107,6 +107,10 @@ TEST_F(TransitionsCsv, HeaderProblemsNameTheColumn) {
   EXPECT_NE(ErrorOf("s0,a,r,ns0,done,bogus\n0,0,1,0,0,3\n").find("unknown column 'bogus'"),
             std::string::npos);
   EXPECT_NE(ErrorOf("s0,a,r,ns0,done\n").find("no transitions"), std::string::npos);
+  // An index beyond unsigned long (found by the libFuzzer target: std::out_of_range escaped).
+  EXPECT_NE(ErrorOf("s0,a,r,ns0,done,pi0,pi11111111111111111111111\n0,0,1,0,0,1,0\n")
+                .find("unknown column 'pi11111111111111111111111'"),
+            std::string::npos);
   EXPECT_NE(ErrorOf("s0,a,r,ns0,done,pi0\n0,1,1,0,0,1\n").find("action 1"), std::string::npos);
   EXPECT_THROW(rkhs::base::ReadTransitionsCsv((dir_ / "missing.csv").string()), Error);
 }
