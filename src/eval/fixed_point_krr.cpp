@@ -27,7 +27,6 @@ struct FixedPointKrr::Workspace {
   Eigen::MatrixXd system;  // n x n: K + lambda n I - gamma C (dense paths)
   // Its n x n LU factors, kept so that a refit of the same n reuses the storage (a copy of
   // `system`: Eigen's in-place LU on a Ref measured ~6x slower).
-  Eigen::PartialPivLU<Eigen::MatrixXd> lu;
   Eigen::MatrixXd c_rows;                        // kDenseCRows x n: a row chunk of C
   Eigen::MatrixXd krylov_basis;                  // n x (restart + 1)
   Eigen::SparseMatrix<double> sparse;            // the last sparse system (UMFPACK refers to it)
@@ -216,7 +215,10 @@ SolveReport FixedPointKrr::Fit(const base::Transitions& data,
       AssembleDense(p, kernel, lambda_n, o.gamma, o.next_action, ws.system, ws.c_rows);
       rep.kernel_evaluations = DenseAssemblyEvaluations(p, o.next_action);
       rep.assembly_seconds = SecondsSince(t_start);
-      internal::SolveDenseLu(ws.system, p.rewards, o.max_condition, ws.lu, beta, rep);
+      // `system` is factored in place; the residual is checked against the system applied
+      // matrix-free from the kernel (an independent path to the same A).
+      const internal::MatrixFreeOperator original(p, state_kernel, lambda_n, o.gamma);
+      internal::SolveDenseLu(ws.system, original, p.rewards, o.max_condition, beta, rep);
       break;
     }
     case SolverType::kKernelGd:

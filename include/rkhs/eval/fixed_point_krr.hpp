@@ -35,8 +35,8 @@
 //              Phi and Phi' are formed in row chunks and reduced by GEMM, never stored whole.
 //
 // Internally the transitions are sorted by action, so K is block-diagonal and only its diagonal
-// blocks are computed; coefficients are reported in the input order. Memory: lu holds two n x n
-// matrices (the system and its LU factors), kgd/gmres/bicgstab one, all reused across refits
+// blocks are computed; coefficients are reported in the input order. Memory: lu holds one n x n
+// matrix (the system, factored in place), kgd/gmres/bicgstab one, all reused across refits
 // of the same n; matrix-free and sparse-lu O(n (d + A)) plus their own storage (1 MiB per thread
 // of kernel tiles; the sparse matrix and its factors); nystrom O(n (d + A) + 16 m^2).
 // Results do not depend on the number of OpenMP threads (fixed chunks for every reduction),

@@ -20,14 +20,15 @@ double RelativeResidual(const LinearOperator& A, const Eigen::VectorXd& b,
 
 }  // namespace
 
-void SolveDenseLu(const Eigen::MatrixXd& system, const Eigen::VectorXd& rewards,
-                  double max_condition, Eigen::PartialPivLU<Eigen::MatrixXd>& lu,
-                  Eigen::VectorXd& beta, SolveReport& rep) {
-  lu.compute(system);  // reuses the factor storage of a previous Fit of the same n
+void SolveDenseLu(Eigen::MatrixXd& system, const LinearOperator& original,
+                  const Eigen::VectorXd& rewards, double max_condition, Eigen::VectorXd& beta,
+                  SolveReport& rep) {
+  // Factored in place: no second n x n matrix to allocate, fault in and copy into.
+  Eigen::PartialPivLU<Eigen::Ref<Eigen::MatrixXd>> lu(system);
   const double rcond = lu.rcond();
   rep.condition_estimate = rcond > 0.0 ? 1.0 / rcond : std::numeric_limits<double>::infinity();
   beta = lu.solve(rewards);
-  rep.relative_residual = RelativeResidual(DenseOperator(system), rewards, beta);
+  rep.relative_residual = RelativeResidual(original, rewards, beta);
   JudgeDirectSolve(beta, max_condition, rep);
 }
 

@@ -4,17 +4,18 @@
 
 #include <Eigen/Dense>
 
+#include "operator.hpp"
 #include "rkhs/eval/solve_report.hpp"
 
 namespace rkhs::eval::internal {
 
-/// Factorizes `system` into `lu` (whose storage a previous Fit of the same n left allocated),
-/// estimates the condition number (1 / rcond), solves for beta and judges the result
-/// (JudgeDirectSolve: kConverged, kRefusedIllConditioned above max_condition, or
-/// kNumericalFailure for non-finite coefficients). The residual is recomputed with the stored
-/// matrix.
-void SolveDenseLu(const Eigen::MatrixXd& system, const Eigen::VectorXd& rewards,
-                  double max_condition, Eigen::PartialPivLU<Eigen::MatrixXd>& lu,
-                  Eigen::VectorXd& beta, SolveReport& rep);
+/// Factorizes `system` in place (it holds the LU factors afterwards), estimates the condition
+/// number (1 / rcond), solves for beta and judges the result (JudgeDirectSolve: kConverged,
+/// kRefusedIllConditioned above max_condition, or kNumericalFailure for non-finite
+/// coefficients). The residual is computed with `original`, the same system A applied another
+/// way (the matrix-free operator).
+void SolveDenseLu(Eigen::MatrixXd& system, const LinearOperator& original,
+                  const Eigen::VectorXd& rewards, double max_condition, Eigen::VectorXd& beta,
+                  SolveReport& rep);
 
 }  // namespace rkhs::eval::internal
