@@ -78,10 +78,15 @@ void AssembleDense(const KrrProblem& p, const kernels::StateActionKernel& kernel
   EnsureSize(system, n, n);
   EnsureSize(c_rows, std::min(kDenseCRows, n), n);
   const int A = p.num_actions;
-  for (int b = 0; b < A; ++b)
-    for (int a = 0; a < A; ++a)
-      if (a != b)
-        system.block(p.BlockBegin(a), p.BlockBegin(b), p.BlockSize(a), p.BlockSize(b)).setZero();
+  // The off-diagonal blocks are zero: written column by column on every thread, so that the
+  // first touch of a fresh matrix's pages is shared too (a serial memset was 7% of a fit).
+#pragma omp parallel for schedule(static) if (n >= 2048)
+  for (Eigen::Index j = 0; j < n; ++j) {
+    const int b = p.actions[j];  // sorted order: column j lies in action block b
+    const Eigen::Index begin = p.BlockBegin(b), end = begin + p.BlockSize(b);
+    system.col(j).head(begin).setZero();
+    system.col(j).tail(n - end).setZero();
+  }
   for (int a = 0; a < A; ++a)
     kernel.state_kernel().Gram(
         p.Block(a), p.Block(a),
