@@ -8,20 +8,13 @@
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/transitions.hpp"
+#include "testing/temp_dir.hpp"
 
 namespace rkhs {
 namespace {
 
 class TransitionsCsv : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ =
-        std::filesystem::temp_directory_path() /
-        ("rkhs_transitions_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) +
-         "_" + ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    std::filesystem::create_directories(dir_);
-  }
-  void TearDown() override { std::filesystem::remove_all(dir_); }
   std::string Write(const std::string& text) {
     const std::string path = (dir_ / "data.csv").string();
     std::ofstream(path) << text;
@@ -36,7 +29,8 @@ class TransitionsCsv : public ::testing::Test {
     }
     return "";
   }
-  std::filesystem::path dir_;
+  testing::TempDir tmp_{"transitions"};
+  const std::filesystem::path& dir_ = tmp_.path();
 };
 
 rkhs::base::Transitions Example() {

@@ -15,6 +15,7 @@
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/experiments/runner.hpp"
+#include "testing/temp_dir.hpp"
 
 namespace rkhs::experiments {
 namespace {
@@ -54,21 +55,14 @@ ExperimentDriver FakeDriver(const fs::path& log, int sleep_ms = 0) {
 
 class Runner : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("rkhs_runner_" + std::to_string(getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
   int LogLines() const {
     std::ifstream in(dir_ / "log");
     int n = 0;
     for (std::string line; std::getline(in, line);) ++n;
     return n;
   }
-  fs::path dir_;
+  rkhs::testing::TempDir tmp_{"runner"};
+  const fs::path& dir_ = tmp_.path();
 };
 
 toml::table Config() {
