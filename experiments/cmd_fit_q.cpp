@@ -188,6 +188,7 @@ int RunFitQ(const FitQArgs& args) {
       {"iterations", report.iterations},
       {"relative_residual", NumberOrNull(report.relative_residual)},
       {"seconds", report.seconds},
+      {"assembly_seconds", report.assembly_seconds},
       {"converged", report.converged},
       {"termination", std::string(base::EnumName(report.termination))},
       {"message", report.message},

@@ -18,7 +18,10 @@ packages=(
 )
 if [[ "${RKHS_SETUP_BENCH_EXTRAS:-0}" == 1 ]]; then
   # Only for bench/compare_python.py and the BLAS-backend comparison.
-  packages+=(python3-numpy python3-scipy python3-sklearn libopenblas-dev)
+  # libopenblas0-pthread: the fair BLAS peer (Debian's default reference BLAS is ~5x slower);
+  # threadpoolctl: compare_python.py prints and checks which BLAS NumPy actually loaded.
+  packages+=(python3-numpy python3-scipy python3-sklearn python3-threadpoolctl
+             libopenblas0-pthread libopenblas-pthread-dev)
 fi
 
 missing=()

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "operator.hpp"
+#include "rkhs/base/memory.hpp"
 #include "problem.hpp"
 #include "rkhs/base/error.hpp"
 #include "solvers/dense_lu.hpp"
@@ -25,9 +26,7 @@ using internal::KrrProblem;
 
 struct FixedPointKrr::Workspace {
   Eigen::MatrixXd system;  // n x n: K + lambda n I - gamma C (dense paths)
-  // Its n x n LU factors, kept so that a refit of the same n reuses the storage (a copy of
-  // `system`: Eigen's in-place LU on a Ref measured ~6x slower).
-  Eigen::MatrixXd c_rows;                        // kDenseCRows x n: a row chunk of C
+  // (factored in place by lu; kept so that a refit of the same n reuses mapped pages)
   Eigen::MatrixXd krylov_basis;                  // n x (restart + 1)
   Eigen::SparseMatrix<double> sparse;            // the last sparse system (UMFPACK refers to it)
   std::unique_ptr<internal::UmfPackLu> umfpack;  // keeps the symbolic analysis
@@ -64,48 +63,121 @@ void EnsureSize(Eigen::MatrixXd& m, Eigen::Index rows, Eigen::Index cols) {
   }
 }
 
-// Rows of C formed per StateActionKernel::Gram / WeightedGram call: a 256 x n chunk instead of
-// a second n x n matrix.
-constexpr Eigen::Index kDenseCRows = 256;
+// The fused assembly's unit of work: a column tile of kAssemblyColumns columns inside one action
+// block, filled kAssemblyRows rows at a time through a small tile that stays in L2.
+constexpr Eigen::Index kAssemblyColumns = 64;
+constexpr Eigen::Index kAssemblyRows = 256;
 
-// A = K + lambda n I - gamma C in the sorted order: K's diagonal action blocks by Kernel::Gram
-// (the off-diagonal blocks are zero), C by StateActionKernel::Gram (sampled) or WeightedGram
-// (expected) in row chunks, subtracted as they come.
-void AssembleDense(const KrrProblem& p, const kernels::StateActionKernel& kernel, double lambda_n,
-                   double gamma, NextActionForm form, Eigen::MatrixXd& system,
-                   Eigen::MatrixXd& c_rows) {
-  const Eigen::Index n = p.n;
-  EnsureSize(system, n, n);
-  EnsureSize(c_rows, std::min(kDenseCRows, n), n);
-  const int A = p.num_actions;
-  // The off-diagonal blocks are zero: written column by column on every thread, so that the
-  // first touch of a fresh matrix's pages is shared too (a serial memset was 7% of a fit).
-#pragma omp parallel for schedule(static) if (n >= 2048)
-  for (Eigen::Index j = 0; j < n; ++j) {
-    const int b = p.actions[j];  // sorted order: column j lies in action block b
-    const Eigen::Index begin = p.BlockBegin(b), end = begin + p.BlockSize(b);
-    system.col(j).head(begin).setZero();
-    system.col(j).tail(n - end).setZero();
+// Row ranges [first, second) outside which C's column block b is zero: every row in the expected
+// form (w_ib = (1 - done_i) pi(b | s'_i)), the runs of a'_i = b in the sampled form (contiguous
+// within each action block: BuildProblem sorts by (a_i, a'_i)).
+std::vector<std::pair<Eigen::Index, Eigen::Index>> RowsOfC(const KrrProblem& p, int b,
+                                                          NextActionForm form) {
+  std::vector<std::pair<Eigen::Index, Eigen::Index>> runs;
+  if (form == NextActionForm::kExpected) {
+    runs.emplace_back(0, p.n);
+    return runs;
   }
-  for (int a = 0; a < A; ++a)
-    kernel.state_kernel().Gram(
-        p.Block(a), p.Block(a),
-        system.block(p.BlockBegin(a), p.BlockBegin(a), p.BlockSize(a), p.BlockSize(a)));
-  // (1 - done_i) as a row mask (the expected form's weights carry it already).
-  const Eigen::VectorXd live = (p.next_weights.rowwise().sum().array() != 0.0).cast<double>();
-  for (Eigen::Index r0 = 0; r0 < n; r0 += kDenseCRows) {
-    const Eigen::Index len = std::min(kDenseCRows, n - r0);
-    auto G = c_rows.topRows(len);
-    if (form == NextActionForm::kSampled)
-      kernel.Gram(p.next_states.middleRows(r0, len), p.next_actions.segment(r0, len), p.states,
-                  p.actions, G);
-    else
-      kernel.WeightedGram(p.next_states.middleRows(r0, len), p.next_weights.middleRows(r0, len),
-                          p.states, p.actions, G);
-    const auto mask = live.segment(r0, len);
-#pragma omp parallel for schedule(static) if (n >= 2048)
-    for (Eigen::Index j = 0; j < n; ++j)
-      system.col(j).segment(r0, len) -= gamma * G.col(j).cwiseProduct(mask);
+  for (Eigen::Index i = 0; i < p.n;) {
+    if (p.next_actions[i] != b) {
+      ++i;
+      continue;
+    }
+    const Eigen::Index first = i;
+    while (i < p.n && p.next_actions[i] == b) ++i;
+    runs.emplace_back(first, i);
+  }
+  return runs;
+}
+
+// A = K + lambda n I - gamma C in the sorted order, every entry written once:
+//   A(i, j) = [a_i = b] k(s_i, s_j) - gamma (w_ib k(s'_i, s_j)),   b = a_j,
+// then lambda n added on the diagonal. The work is split into column tiles (kAssemblyColumns
+// columns of one action block b), each computed by one thread from kernel tiles in L2 and
+// written straight into its columns: no second n x n pass, and the first touch of a fresh
+// matrix's pages is shared by the threads. Every entry is a function of its own data, so the
+// result does not depend on the thread count.
+void AssembleDense(const KrrProblem& p, const kernels::StateActionKernel& kernel, double lambda_n,
+                   double gamma, NextActionForm form, Eigen::MatrixXd& system) {
+  const Eigen::Index n = p.n;
+  const bool fresh = system.rows() != n || system.cols() != n;
+  EnsureSize(system, n, n);
+  if (fresh)
+    base::AdviseHugePages(system.data(), sizeof(double) * static_cast<std::size_t>(n) *
+                                             static_cast<std::size_t>(n));
+  const kernels::Kernel& k = kernel.state_kernel();
+  const int A = p.num_actions;
+  struct ColumnTile {
+    int b;
+    Eigen::Index c0, w;
+  };
+  std::vector<ColumnTile> tiles;
+  std::vector<std::vector<std::pair<Eigen::Index, Eigen::Index>>> c_rows(A);
+  for (int b = 0; b < A; ++b) {
+    c_rows[b] = RowsOfC(p, b, form);
+    for (Eigen::Index c = 0; c < p.BlockSize(b); c += kAssemblyColumns)
+      tiles.push_back({b, p.BlockBegin(b) + c, std::min(kAssemblyColumns, p.BlockSize(b) - c)});
+  }
+  const Eigen::Index num_tiles = static_cast<Eigen::Index>(tiles.size());
+#pragma omp parallel if (n >= 1024)
+  {
+    Eigen::MatrixXd ktile(kAssemblyRows, kAssemblyColumns);
+    Eigen::MatrixXd ctile(kAssemblyRows, kAssemblyColumns);
+#pragma omp for schedule(static)
+    for (Eigen::Index t = 0; t < num_tiles; ++t) {
+      const ColumnTile& tile = tiles[t];
+      const int b = tile.b;
+      const auto centres = p.states.middleRows(tile.c0, tile.w);
+      auto out = system.middleCols(tile.c0, tile.w);
+      const Eigen::Index k_begin = p.BlockBegin(b), k_end = k_begin + p.BlockSize(b);
+      // Rows outside C's runs and outside block b are zero.
+      Eigen::Index zero_from = 0;
+      auto zero_until = [&](Eigen::Index row) {
+        if (row > zero_from) out.middleRows(zero_from, row - zero_from).setZero();
+      };
+      auto fill = [&](Eigen::Index r0, Eigen::Index len, bool with_c) {
+        // Rows [r0, r0 + len): C's part if with_c, plus K's part on the rows of block b.
+        const Eigen::Index kr0 = std::max(r0, k_begin), kr1 = std::min(r0 + len, k_end);
+        if (with_c) {
+          auto g = ctile.topLeftCorner(len, tile.w);
+          k.Gram(p.next_states.middleRows(r0, len), centres, g);
+          const auto w = p.next_weights.col(b).segment(r0, len);
+          auto o = out.middleRows(r0, len);
+          for (Eigen::Index j = 0; j < tile.w; ++j)
+            o.col(j) = -gamma * (g.col(j).cwiseProduct(w));
+        } else {
+          out.middleRows(r0, len).setZero();
+        }
+        if (kr1 > kr0) {
+          auto g = ktile.topLeftCorner(kr1 - kr0, tile.w);
+          k.Gram(p.states.middleRows(kr0, kr1 - kr0), centres, g);
+          out.middleRows(kr0, kr1 - kr0) += g;
+        }
+      };
+      // Walk the rows in order: C's runs, and block b's rows between them.
+      for (const auto& [first, last] : c_rows[b]) {
+        // K rows of block b before this run that no run covers.
+        const Eigen::Index kr0 = std::max(zero_from, k_begin), kr1 = std::min(first, k_end);
+        if (kr1 > kr0) {
+          zero_until(kr0);
+          for (Eigen::Index r = kr0; r < kr1; r += kAssemblyRows)
+            fill(r, std::min(kAssemblyRows, kr1 - r), false);
+          zero_from = kr1;
+        }
+        zero_until(first);
+        for (Eigen::Index r = first; r < last; r += kAssemblyRows)
+          fill(r, std::min(kAssemblyRows, last - r), true);
+        zero_from = last;
+      }
+      const Eigen::Index kr0 = std::max(zero_from, k_begin);
+      if (k_end > kr0) {
+        zero_until(kr0);
+        for (Eigen::Index r = kr0; r < k_end; r += kAssemblyRows)
+          fill(r, std::min(kAssemblyRows, k_end - r), false);
+        zero_from = k_end;
+      }
+      zero_until(n);
+    }
   }
   system.diagonal().array() += lambda_n;
 }
@@ -217,7 +289,7 @@ SolveReport FixedPointKrr::Fit(const base::Transitions& data,
   // Assembly, then the solver's own file.
   switch (o.solver) {
     case SolverType::kDenseLu: {
-      AssembleDense(p, kernel, lambda_n, o.gamma, o.next_action, ws.system, ws.c_rows);
+      AssembleDense(p, kernel, lambda_n, o.gamma, o.next_action, ws.system);
       rep.kernel_evaluations = DenseAssemblyEvaluations(p, o.next_action);
       rep.assembly_seconds = SecondsSince(t_start);
       // `system` is factored in place; the residual is checked against the system applied
@@ -233,7 +305,7 @@ SolveReport FixedPointKrr::Fit(const base::Transitions& data,
       if (o.matrix_free) {
         op = std::make_unique<internal::MatrixFreeOperator>(p, state_kernel, lambda_n, o.gamma);
       } else {
-        AssembleDense(p, kernel, lambda_n, o.gamma, o.next_action, ws.system, ws.c_rows);
+        AssembleDense(p, kernel, lambda_n, o.gamma, o.next_action, ws.system);
         rep.kernel_evaluations = DenseAssemblyEvaluations(p, o.next_action);
         op = std::make_unique<internal::DenseOperator>(ws.system);
       }

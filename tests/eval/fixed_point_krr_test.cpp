@@ -311,6 +311,49 @@ TEST(DenseLu, SolvesTheHandAssembledSystemInBothNextActionForms) {
   }
 }
 
+// The fused dense assembly (column tiles within action blocks, row chunks, runs of a'_i = b in
+// the sampled form, a parallel team from n = 1024) at a size that exercises all of it: 1300
+// transitions, three actions of unequal counts, 10% terminal. The reference is the system
+// assembled entry by entry; the LU coefficients must solve it to the LU's backward error
+// (cond * 1e-16 with the condition estimate asserted below 1e4: 1e-10 leaves a 100x margin),
+// and the coefficients must be bit-identical with one thread and with two.
+TEST(DenseLu, FusedAssemblyEqualsTheHandSystemWithThreeActionsAndAnyThreadCount) {
+  rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(1300, 17);
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  data.num_actions = 3;
+  data.next_action_probs.resize(data.size(), 3);
+  for (Eigen::Index i = 0; i < data.size(); ++i) {
+    const double x = u(rng);
+    data.actions[i] = x < 0.5 ? 0 : (x < 0.8 ? 1 : 2);
+    data.next_actions[i] = static_cast<int>(u(rng) * 3.0) % 3;
+    const Eigen::Vector3d w(u(rng) + 0.1, u(rng) + 0.1, u(rng) + 0.1);
+    data.next_action_probs.row(i) = (w / w.sum()).transpose();
+    data.done[i] = u(rng) < 0.1 ? 1.0 : 0.0;
+  }
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0, 3);
+  const int threads = omp_get_max_threads();
+  for (const NextActionForm form : {NextActionForm::kSampled, NextActionForm::kExpected}) {
+    Options o = BaseOptions(SolverType::kDenseLu);
+    o.next_action = form;
+    FixedPointKrr krr(o);
+    const SolveReport rep = krr.Fit(data, k);
+    ASSERT_TRUE(rep.converged) << rep.BriefReport();
+    ASSERT_LT(rep.condition_estimate, 1e4);
+    const HandSystem h = AssembleByHand(data, k, form, true);
+    const Eigen::Index n = data.size();
+    const Eigen::MatrixXd A = h.K + o.lambda * n * Eigen::MatrixXd::Identity(n, n) - o.gamma * h.C;
+    const Eigen::VectorXd& beta = krr.expansion().coefficients;
+    EXPECT_LT((A * beta - data.rewards).norm() / data.rewards.norm(), 1e-10)
+        << base::EnumName(form);
+    omp_set_num_threads(1);
+    FixedPointKrr serial(o);
+    serial.Fit(data, k);
+    omp_set_num_threads(threads);
+    EXPECT_TRUE(serial.expansion().coefficients == beta) << base::EnumName(form);
+  }
+}
+
 TEST(DenseLu, TerminalTransitionsDoNotBootstrap) {
   // Make every transition terminal: then C = 0 and the fit is KRR on r whatever gamma is.
   rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(80, 5);
