@@ -17,11 +17,20 @@ Workloads (Python side, then C++ side):
   3. End to end at n = 4000: read the CSV, assemble, solve. Python: np.loadtxt + 2 +
      scipy.linalg.solve; C++: the wall time of the `rkhs fit-q` process (start, CSV read, Fit,
      exit).
-  4. Kernel GD at n = 8000: a NumPy loop of the toolkit's KGD (50 power-iteration products for
-     the spectral check, then 100 steps beta += eta (r - A beta), eta = 5 / n) on the assembled
-     system vs bench_suite's Solve/KernelGD100/n:8000 row (its solve phase: the same 150
-     products), and vs `rkhs fit-q --solver kgd --max-iter 100` (assembly + the same steps) on
-     the CSV against NumPy's assembly + loop.
+  4. Kernel GD at n = 8000: a NumPy loop of the toolkit's KGD (a 40-step Arnoldi spectrum
+     estimate from r with modified Gram-Schmidt, then 100 steps beta += eta (r - A beta),
+     eta = 5 / n) on the assembled system vs bench_suite's Solve/KernelGD100/n:8000 row (its
+     solve phase: the same 140 products), and vs `rkhs fit-q --solver kgd --max-iter 100`
+     (assembly + the same steps) on the CSV against NumPy's assembly + loop.
+  5. The bare LU at n = 4000 and 8000: scipy.linalg.lu_factor vs bench_suite's LinAlg/LU rows
+     (Eigen's PartialPivLU alone), the floor of every dense solve.
+  6. Krylov at the largest size: scipy.sparse.linalg.gmres (restart 50, rtol 1e-6) on the
+     NumPy-assembled dense A vs `rkhs fit-q --solver gmres --tol 1e-6`, and the toolkit's own
+     GMRES against its own LU (`fit-q --solver lu`) on the same file.
+Before anything, threadpoolctl reports which BLAS NumPy loaded; the script refuses to run on
+anything but OpenBLAS (Debian's libopenblas0-pthread; the reference BLAS is ~5x slower and no
+fair peer) unless --any-blas is given, and prints the library, version, architecture and
+threads with every run.
 Ratios are Python time / C++ time (> 1: the toolkit is faster). Times are the best of
 --repeats runs for the Python side.
 """
@@ -36,7 +45,9 @@ import time
 
 import numpy as np
 import scipy.linalg
+import scipy.sparse.linalg
 from sklearn.metrics.pairwise import rbf_kernel
+from threadpoolctl import threadpool_info
 
 LAMBDA = 1e-3
 GAMMA = 0.99
@@ -141,6 +152,43 @@ def fit_q(build, csv, solver, extra=(), output=None):
     return wall, summary
 
 
+def blas_in_use(allow_any):
+    """The BLAS NumPy loaded (threadpoolctl), printed; exits unless it is OpenBLAS."""
+    blas = [lib for lib in threadpool_info() if lib.get("user_api") == "blas"]
+    if not blas:
+        sys.exit("compare_python: threadpoolctl finds no BLAS loaded by NumPy")
+    lib = blas[0]
+    desc = (f"{lib.get('internal_api')} {lib.get('version')} ({lib.get('filepath')}, "
+            f"threading {lib.get('threading_layer')}, architecture {lib.get('architecture')}, "
+            f"{lib.get('num_threads')} threads)")
+    print(f"NumPy BLAS: {desc}", flush=True)
+    if lib.get("internal_api") != "openblas" and not allow_any:
+        sys.exit("compare_python: NumPy is not on OpenBLAS; install libopenblas0-pthread "
+                 "(RKHS_SETUP_BENCH_EXTRAS=1 ./scripts/setup.sh) or pass --any-blas")
+    return desc
+
+
+def arnoldi_then_richardson(A, r, eta, arnoldi_steps=40, steps=100):
+    """The toolkit's KGD work: Arnoldi from r (modified Gram-Schmidt), then Richardson steps."""
+    n = r.size
+    V = np.zeros((n, arnoldi_steps + 1))
+    H = np.zeros((arnoldi_steps + 1, arnoldi_steps))
+    V[:, 0] = r / np.linalg.norm(r)
+    for j in range(arnoldi_steps):
+        w = A @ V[:, j]
+        for i in range(j + 1):
+            H[i, j] = V[:, i] @ w
+            w -= H[i, j] * V[:, i]
+        H[j + 1, j] = np.linalg.norm(w)
+        V[:, j + 1] = w / H[j + 1, j]
+    ritz = np.linalg.eigvals(H[:arnoldi_steps, :arnoldi_steps])
+    beta, res = np.zeros(n), r.copy()
+    for _ in range(steps):
+        beta += eta * res
+        res = r - A @ beta
+    return np.linalg.norm(res) / np.linalg.norm(r), ritz
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--build", default="build-perf", help="CMake build dir with rkhs and bench/")
@@ -149,8 +197,12 @@ def main():
     ap.add_argument("--skip-assembly", action="store_true")
     ap.add_argument("--skip-kgd", action="store_true")
     ap.add_argument("--json", help="also write the figures here")
+    ap.add_argument("--any-blas", action="store_true",
+                    help="run even if NumPy is not on OpenBLAS (the figures are then no fair peer)")
     args = ap.parse_args()
-    results = {"numpy": np.__version__, "scipy": scipy.__version__}
+    results = {"numpy": np.__version__, "scipy": scipy.__version__,
+               "blas": blas_in_use(args.any_blas), "load_at_start": os.getloadavg()[0]}
+    print(f"load average at start: {results['load_at_start']:.2f}", flush=True)
     lines = []
 
     def report(what, py, cpp, note=""):
@@ -177,7 +229,15 @@ def main():
             s, a, r, ns, done, na, pi = data
             t_asm, A = best_of(lambda: assemble(s, a, r, ns, done, pi), args.repeats)
             t_solve, beta_py = best_of(lambda: scipy.linalg.solve(A, r), args.repeats)
+            t_lu, _ = best_of(lambda: scipy.linalg.lu_factor(A, check_finite=False),
+                              args.repeats)
+            rows = run_bench_rows(args.build, f"^LinAlg/LU/n:{n}/threads:2/")
+            report(f"bare LU n={n}: scipy.linalg.lu_factor vs Eigen PartialPivLU", t_lu,
+                   rows[f"LinAlg/LU/n:{n}/threads:2"]["seconds"], "bench_suite LinAlg/LU")
             wall, summary = fit_q(args.build, csv, "lu")
+            results[f"fit_lu_n{n}"] = {"seconds": summary["seconds"],
+                                       "assembly_seconds": summary.get("assembly_seconds"),
+                                       "wall": wall}
             report(f"dense solve n={n}: scipy.linalg.solve vs Fit(lu)", t_solve,
                    summary["seconds"], "C++ time includes its assembly")
             report(f"assembly + solve n={n}", t_asm + t_solve, summary["seconds"], "")
@@ -193,29 +253,35 @@ def main():
             results[f"beta_agreement_n{n}"] = diff
             print(lines[-1], flush=True)
 
+            if n == max(args.sizes):
+                def py_gmres():
+                    x, info = scipy.sparse.linalg.gmres(A, r, restart=50, maxiter=1000,
+                                                        rtol=1e-6) \
+                        if "rtol" in scipy.sparse.linalg.gmres.__code__.co_varnames else \
+                        scipy.sparse.linalg.gmres(A, r, restart=50, maxiter=1000, tol=1e-6)
+                    return info
+
+                t_gm, info = best_of(py_gmres, args.repeats)
+                _, gm = fit_q(args.build, csv, "gmres", extra=["--tol", "1e-6"])
+                report(f"GMRES n={n}: assembly + scipy gmres vs fit-q gmres", t_asm + t_gm,
+                       gm["seconds"], f"tol 1e-6; C++ {gm['iterations']} iterations, scipy "
+                       f"info {info}")
+                report(f"rkhs GMRES vs rkhs LU n={n} (fit-q, same file)", summary["seconds"],
+                       gm["seconds"], "ratio = LU time / GMRES time (target >= 5x)")
             if n == 8000 and not args.skip_kgd:
                 eta = 5.0 / n
 
                 def kgd():
-                    x = np.random.default_rng(0).standard_normal(n)
-                    x /= np.linalg.norm(x)
-                    for _ in range(50):  # power iteration on I - eta A (spectral check)
-                        y = x - eta * (A @ x)
-                        x = y / np.linalg.norm(y)
-                    beta, res = np.zeros(n), r.copy()
-                    for _ in range(100):
-                        beta += eta * res
-                        res = r - A @ beta
-                    return np.linalg.norm(res) / np.linalg.norm(r)
+                    return arnoldi_then_richardson(A, r, eta)
 
                 t_kgd, _ = best_of(kgd, args.repeats)
                 rows = run_bench_rows(args.build, "^Solve/KernelGD100/n:8000/threads:2/")
                 row = rows["Solve/KernelGD100/n:8000/threads:2"]
-                report("KGD n=8000: 50 power + 100 steps (solve phase)", t_kgd, row["solve_s"],
+                report("KGD n=8000: 40 Arnoldi + 100 steps (solve phase)", t_kgd, row["solve_s"],
                        "C++: bench_suite Solve/KernelGD100 on its own CartPole-like set")
                 _, summary = fit_q(args.build, csv, "kgd",
                                    extra=["--max-iter", "100", "--eta", repr(eta)])
-                report("KGD n=8000: assembly + 150 products, same CSV", t_asm + t_kgd,
+                report("KGD n=8000: assembly + 140 products, same CSV", t_asm + t_kgd,
                        summary["seconds"], "rkhs fit-q --solver kgd --max-iter 100")
     if args.json:
         with open(args.json, "w") as f:

@@ -6,7 +6,8 @@
 
 namespace rkhs::eval::internal {
 namespace {
-constexpr Eigen::Index kDenseRowChunk = 256;
+constexpr Eigen::Index kDenseRowChunk = 1024;
+constexpr Eigen::Index kDenseColumnChunk = 256;
 // Below this much work per product (multiply-adds or kernel evaluations) a parallel region
 // costs more than it saves — far more on an oversubscribed machine, where a descheduled
 // thread stalls the barrier. The fixed chunks make the result the same either way.
@@ -15,15 +16,31 @@ constexpr double kParallelWork = 1 << 20;
 
 void DenseOperator::Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
                           Eigen::Ref<Eigen::VectorXd> y) const {
-  const Eigen::Index n = matrix_.rows();
-  const Eigen::Index chunks = (n + kDenseRowChunk - 1) / kDenseRowChunk;
-  const bool parallel =
-      static_cast<double>(n) * static_cast<double>(matrix_.cols()) >= kParallelWork;
-#pragma omp parallel for schedule(static) if (parallel)
+  // y = sum_c A(:, chunk c) x(chunk c) over fixed column chunks: each task streams whole
+  // contiguous columns (a row-chunk split reads 2 KiB from each of n columns, a TLB miss per
+  // column, and measured 34 GB/s against the triad's 52). The partial vectors are summed in
+  // chunk order, so the result does not depend on the thread count.
+  const Eigen::Index n = matrix_.rows(), m = matrix_.cols();
+  const Eigen::Index chunks = (m + kDenseColumnChunk - 1) / kDenseColumnChunk;
+  const bool parallel = static_cast<double>(n) * static_cast<double>(m) >= kParallelWork;
+  if (!parallel || chunks == 1) {
+    y.noalias() = matrix_ * x;
+    return;
+  }
+  if (partial_.rows() != n || partial_.cols() != chunks) partial_.resize(n, chunks);
+#pragma omp parallel for schedule(static)
   for (Eigen::Index c = 0; c < chunks; ++c) {
-    const Eigen::Index r0 = c * kDenseRowChunk;
+    const Eigen::Index c0 = c * kDenseColumnChunk;
+    const Eigen::Index w = std::min(kDenseColumnChunk, m - c0);
+    partial_.col(c).noalias() = matrix_.middleCols(c0, w) * x.segment(c0, w);
+  }
+  // Fixed-order reduction, parallel over rows.
+#pragma omp parallel for schedule(static)
+  for (Eigen::Index r0 = 0; r0 < n; r0 += kDenseRowChunk) {
     const Eigen::Index len = std::min(kDenseRowChunk, n - r0);
-    y.segment(r0, len).noalias() = matrix_.middleRows(r0, len) * x;
+    auto out = y.segment(r0, len);
+    out = partial_.col(0).segment(r0, len);
+    for (Eigen::Index c = 1; c < chunks; ++c) out += partial_.col(c).segment(r0, len);
   }
 }
 

@@ -21,7 +21,8 @@ class LinearOperator {
   virtual double KernelEvaluationsPerApply() const { return 0.0; }
 };
 
-/// A stored n x n matrix; the product runs over fixed 256-row chunks in parallel.
+/// A stored n x n matrix; the product runs over fixed 256-column chunks in parallel (partial
+/// vectors summed in a fixed order).
 class DenseOperator final : public LinearOperator {
  public:
   explicit DenseOperator(const Eigen::MatrixXd& matrix) : matrix_(matrix) {}
@@ -31,6 +32,7 @@ class DenseOperator final : public LinearOperator {
 
  private:
   const Eigen::MatrixXd& matrix_;
+  mutable Eigen::MatrixXd partial_;  // n x chunks: A(:, chunk c) x(chunk c)
 };
 
 /// A = K + shift I - gamma C of a sorted KrrProblem, without storing K or C: kernel tiles of

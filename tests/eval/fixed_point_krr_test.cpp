@@ -445,6 +445,31 @@ INSTANTIATE_TEST_SUITE_P(SizesAndBandwidths, IterativeSolvers,
                                            IterativeCase{150, 1.0}, IterativeCase{300, 0.7},
                                            IterativeCase{300, 2.0}));
 
+// The stored-matrix product (fixed 256-column chunks, partial vectors summed in chunk order)
+// above its parallel threshold (n^2 >= 2^20): GMRES and KGD give bit-identical coefficients with
+// 1 and 3 threads.
+TEST(DenseOperator, ResultDoesNotDependOnTheThreadCount) {
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(1100, 8);
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  for (const SolverType solver : {SolverType::kGmres, SolverType::kKernelGd}) {
+    Options o = BaseOptions(solver, 0.05);
+    o.max_iterations = solver == SolverType::kKernelGd ? 60 : 0;
+    o.eta = solver == SolverType::kKernelGd ? 0.5 / 1100.0 : 0.0;
+    const int saved = omp_get_max_threads();
+    omp_set_num_threads(1);
+    FixedPointKrr one(o);
+    one.Fit(data, k);
+    omp_set_num_threads(3);
+    FixedPointKrr three(o);
+    three.Fit(data, k);
+    omp_set_num_threads(saved);
+    EXPECT_EQ(one.report().iterations, three.report().iterations) << one.report().BriefReport();
+    EXPECT_GT(one.report().iterations, 0) << one.report().BriefReport();
+    EXPECT_TRUE(one.expansion().coefficients == three.expansion().coefficients)
+        << base::EnumName(solver);
+  }
+}
+
 TEST(MatrixFree, ResultDoesNotDependOnTheThreadCount) {
   const rkhs::base::Transitions data =
       rkhs::testing::MakeCartPoleLikeTransitions(700, 8);  // > one 256-row chunk per block
