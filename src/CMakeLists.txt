@@ -34,6 +34,10 @@ rkhs_add_module(policy
   SOURCES policy/softmax_policy.cpp policy/step_schedule.cpp policy/rkhs_ppo.cpp
           policy/training_callbacks.cpp)
 
+rkhs_add_module(search
+  SOURCES search/mlp.cpp search/adam.cpp search/gae.cpp search/ppo_clip.cpp
+  PUBLIC_LIBS OpenMP::OpenMP_CXX)
+
 if(RKHS_BUILD_EXPERIMENTS)
   rkhs_add_module(experiments
     SOURCES experiments/runner.cpp experiments/experiment_kind.cpp experiments/ppo_experiment.cpp

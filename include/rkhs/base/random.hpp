@@ -53,6 +53,9 @@ enum class Stream : std::uint64_t {
   kEvalEpisodes = 4,      ///< evaluation episode j is reset with StreamSeed(seed, kEvalEpisodes, j)
   kEvalPolicy = 5,        ///< evaluation episode j's action draws
   kKrrSeed = 6,           ///< fixed-point KRR's own randomness (Nystrom landmarks)
+  kNetworkInit = 7,       ///< PPO-clip's network initialization
+  kMinibatches = 8,       ///< PPO-clip's minibatch shuffles
+  kVectorEnvs = 9,        ///< collector e of a vectorized rollout is seeded StreamSeed(seed, 9, e)
 };
 
 /// Seed of stream `stream`, index `index` of `seed`: SplitMix64(SplitMix64(seed ^

@@ -41,6 +41,7 @@
 #include "rkhs/policy/step_schedule.hpp"
 #include "rkhs/policy/training_callbacks.hpp"
 #include "rkhs/rl/environment.hpp"
+#include "rkhs/rl/training_record.hpp"
 
 namespace rkhs::policy {
 
@@ -57,17 +58,7 @@ constexpr auto EnumNamesOf(Standardization) {
                                                {Standardization::kNone, "none"}}}};
 }
 
-enum class TrainingStatus {
-  kCompleted,  ///< ran max_iterations or spent max_env_steps
-  kStopped,    ///< a callback stopped it (early stop, time limit); the result is usable
-  kFailed,     ///< numerical failure (Q solve, non-finite values); see message
-};
-constexpr auto EnumNamesOf(TrainingStatus) {
-  return base::EnumTable<TrainingStatus, 3>{"training status",
-                                            {{{TrainingStatus::kCompleted, "completed"},
-                                              {TrainingStatus::kStopped, "stopped"},
-                                              {TrainingStatus::kFailed, "failed"}}}};
-}
+using rl::TrainingStatus;  // the one definition is rl's (every trainer reports it)
 
 /// What a training run did.
 struct Summary {

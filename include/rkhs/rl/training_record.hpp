@@ -10,7 +10,23 @@
 #include <optional>
 #include <vector>
 
+#include "rkhs/base/enum_names.hpp"
+
 namespace rkhs::rl {
+
+/// How a training run ended: the same three outcomes for every trainer (RKHS-PPO, PPO-clip,
+/// REPS, MORE), written to summary.json's status.
+enum class TrainingStatus {
+  kCompleted,  ///< ran its iteration / env-step budget
+  kStopped,    ///< a callback stopped it (early stop, time limit); the result is usable
+  kFailed,     ///< numerical failure (non-finite values, a failed solve); see the message
+};
+constexpr auto EnumNamesOf(TrainingStatus) {
+  return base::EnumTable<TrainingStatus, 3>{"training status",
+                                            {{{TrainingStatus::kCompleted, "completed"},
+                                              {TrainingStatus::kStopped, "stopped"},
+                                              {TrainingStatus::kFailed, "failed"}}}};
+}
 
 class ReturnTracker {
  public:

@@ -1,0 +1,163 @@
+// rkhs/search/ppo_clip.hpp — PPO-clip with GAE (Schulman et al. 2017), the deep-RL baseline,
+// with CleanRL's ppo.py defaults so that its numbers compare with the literature: separate
+// 2 x 64 tanh MLPs for policy and value (orthogonal initialization, gains sqrt 2 / 0.01 / 1),
+// one Adam over both (lr 2.5e-4 annealed linearly to 0, eps 1e-5), 4 environments x 128 steps
+// per iteration, 4 epochs of 4 minibatches, clip 0.2 with value clipping, entropy 0.01, value
+// coefficient 0.5, global gradient-norm clip 0.5, GAE lambda 0.95, gamma 0.99, per-minibatch
+// advantage normalization. The loss of one minibatch (B samples, r = pi_new(a|s)/pi_old(a|s)):
+//   L = mean_i max(-A_i r_i, -A_i clip(r_i, 1-c, 1+c))
+//       + vf_coef 0.5 mean_i max((V_i - R_i)^2, (V_old_i + clip(V_i - V_old_i, -c, c) - R_i)^2)
+//       - ent_coef mean_i H(pi_new(.|s_i)).
+// Gradients are hand-written (PpoClipLoss), checked against central differences in the tests.
+//
+// Seeding (one seed): the networks from StreamSeed(seed, kNetworkInit, 0), environment e's
+// rollout collector from StreamSeed(seed, kVectorEnvs, e) (its episodes and action draws follow
+// rl::RolloutCollector's rule), the minibatch shuffles from StreamSeed(seed, kMinibatches, 0).
+// Environments are stepped in parallel; each one's stream is its own, so the result does not
+// depend on the thread count.
+#pragma once
+
+#include <Eigen/Dense>
+#include <cstdint>
+#include <limits>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "rkhs/base/options.hpp"
+#include "rkhs/rl/callbacks.hpp"
+#include "rkhs/rl/environment.hpp"
+#include "rkhs/rl/stochastic_policy.hpp"
+#include "rkhs/rl/training_record.hpp"
+#include "rkhs/search/mlp.hpp"
+
+namespace rkhs::search {
+
+/// A softmax policy whose logits are an Mlp's output (copied in: the rollout sees a fixed net).
+class MlpPolicy final : public rl::StochasticPolicy {
+ public:
+  explicit MlpPolicy(Mlp net);
+  int num_actions() const override { return net_.output_dim(); }
+  void LogitsAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
+                Eigen::Ref<Eigen::VectorXd> logits) const override;
+  const Mlp& net() const { return net_; }
+
+ private:
+  Mlp net_;
+};
+
+/// One minibatch of PPO-clip's loss.
+struct PpoBatch {
+  Eigen::MatrixXd obs;         ///< obs_dim x B
+  Eigen::VectorXi actions;     ///< B
+  Eigen::VectorXd old_logp;    ///< B: log pi_old(a_i | s_i)
+  Eigen::VectorXd advantages;  ///< B (normalized inside the loss when normalize_advantages)
+  Eigen::VectorXd returns;     ///< B: value targets R_i
+  Eigen::VectorXd old_values;  ///< B: V_old(s_i), the clipping anchor
+};
+
+struct PpoLossOptions {
+  double clip_coef = 0.2;
+  bool clip_value_loss = true;
+  double ent_coef = 0.01;
+  double vf_coef = 0.5;
+  bool normalize_advantages = true;  ///< (A - mean) / (std + 1e-8), std with n - 1 (torch)
+};
+
+struct PpoLoss {
+  double total = 0.0;
+  double policy = 0.0;   ///< the clipped surrogate term
+  double value = 0.0;    ///< 0.5 mean max(...) (before vf_coef)
+  double entropy = 0.0;  ///< mean entropy
+  double approx_kl = 0.0;      ///< mean (r - 1) - log r (CleanRL's unbiased estimator)
+  double clip_fraction = 0.0;  ///< fraction with |r - 1| > clip_coef
+};
+
+/// The loss of `batch` and, when the pointers are set, its gradients with respect to the
+/// actor's and the critic's parameters (written, not accumulated). At a kink of a max or a clip
+/// the branch taken is the unclipped one (torch's subgradient of max picks the first).
+PpoLoss PpoClipLoss(const Mlp& actor, const Mlp& critic, const PpoBatch& batch,
+                    const PpoLossOptions& options, Eigen::VectorXd* actor_grad,
+                    Eigen::VectorXd* critic_grad);
+
+/// One PPO-clip iteration (rollout + update) as the callbacks and metrics.csv see it.
+struct PpoClipIteration : rl::TrainingRecord {
+  double learning_rate = 0.0;
+  double policy_loss = 0.0;
+  double value_loss = 0.0;
+  double entropy = 0.0;
+  double approx_kl = 0.0;           ///< of the last minibatch (as CleanRL logs it)
+  double clip_fraction = 0.0;       ///< mean over the iteration's minibatches
+  double explained_variance = 0.0;  ///< 1 - Var(R - V_old) / Var(R), NaN if Var(R) = 0
+  int episodes = 0;                 ///< training episodes that ended in this iteration
+};
+
+class PpoClip {
+ public:
+  struct Options {
+    std::int64_t total_timesteps = 500000;  ///< env steps; iterations = total / (envs x steps)
+    int num_envs = 4;
+    int num_steps = 128;  ///< per environment per iteration
+    double learning_rate = 2.5e-4;
+    bool anneal_lr = true;  ///< lr_k = (1 - (k - 1) / iterations) lr
+    double gamma = 0.99;
+    double gae_lambda = 0.95;
+    int num_minibatches = 4;
+    int update_epochs = 4;
+    bool norm_adv = true;
+    double clip_coef = 0.2;
+    bool clip_vloss = true;
+    double ent_coef = 0.01;
+    double vf_coef = 0.5;
+    double max_grad_norm = 0.5;
+    double adam_eps = 1e-5;
+    int hidden_width = 64;
+    int hidden_layers = 2;
+    std::uint64_t seed = 0;
+    /// Monte-Carlo evaluation (rl::MonteCarloEvaluate, sampled actions) every this many
+    /// iterations (0: never) over eval_episodes episodes.
+    int eval_every = 0;
+    int eval_episodes = 10;
+    /// Threshold of the "solved" figures; NaN: the environment's reward_threshold.
+    double return_threshold = std::numeric_limits<double>::quiet_NaN();
+
+    static const base::OptionSchema<Options>& Schema();
+    bool IsValid(std::string* why = nullptr) const;
+  };
+
+  struct Summary {
+    rl::TrainingStatus status = rl::TrainingStatus::kCompleted;
+    std::string message;
+    std::vector<PpoClipIteration> iterations;
+    std::int64_t env_steps = 0;
+    double wall_seconds = 0.0;
+    double threshold = std::numeric_limits<double>::quiet_NaN();
+    std::optional<std::int64_t> steps_to_threshold;
+    std::optional<std::int64_t> steps_stays_solved;
+    std::optional<double> wall_seconds_to_threshold;
+    double final_mean_return = std::numeric_limits<double>::quiet_NaN();
+    std::int64_t episodes_finished = 0;
+    double steps_per_second = 0.0;  ///< env_steps / wall_seconds (training incl. updates)
+    std::string BriefReport() const;
+  };
+
+  /// Throws rkhs::Error naming the field for invalid options.
+  explicit PpoClip(Options options);
+  const Options& options() const { return options_; }
+  /// Attaches an observer (not owned; it must outlive Train), called in the order added.
+  void AddCallback(rl::Callback<PpoClipIteration>* callback);
+  /// Trains on clones of `environment` (num_envs for training, fresh ones for evaluation).
+  /// Throws rkhs::Error for an environment without observations or actions.
+  Summary Train(const rl::Environment& environment);
+  /// The policy after Train (initialized networks before it).
+  const Mlp& actor() const { return actor_; }
+  const Mlp& critic() const { return critic_; }
+
+ private:
+  Options options_;
+  std::vector<rl::Callback<PpoClipIteration>*> callbacks_;
+  Mlp actor_, critic_;
+};
+
+}  // namespace rkhs::search

@@ -1,0 +1,394 @@
+// PPO-clip (rkhs/search/ppo_clip.hpp): the loss with its hand-written gradients, and the trainer.
+#include "rkhs/search/ppo_clip.hpp"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <numeric>
+#include <random>
+#include <sstream>
+
+#include "rkhs/base/error.hpp"
+#include "rkhs/base/random.hpp"
+#include "rkhs/rl/evaluation.hpp"
+#include "rkhs/rl/rollout.hpp"
+#include "rkhs/search/adam.hpp"
+#include "rkhs/search/gae.hpp"
+
+namespace rkhs::search {
+
+MlpPolicy::MlpPolicy(Mlp net) : net_(std::move(net)) {
+  if (net_.num_params() == 0) throw Error("MlpPolicy: the network has no parameters");
+}
+
+void MlpPolicy::LogitsAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
+                         Eigen::Ref<Eigen::VectorXd> logits) const {
+  net_.EvaluateOne(obs, logits);
+}
+
+PpoLoss PpoClipLoss(const Mlp& actor, const Mlp& critic, const PpoBatch& batch,
+                    const PpoLossOptions& o, Eigen::VectorXd* actor_grad,
+                    Eigen::VectorXd* critic_grad) {
+  const Eigen::Index B = batch.obs.cols();
+  if (B < 1 || batch.actions.size() != B || batch.old_logp.size() != B ||
+      batch.advantages.size() != B || batch.returns.size() != B || batch.old_values.size() != B)
+    throw Error("ppo loss: obs, actions, old_logp, advantages, returns and old_values must have "
+                "one batch size >= 1 (obs has " + std::to_string(B) + " columns)");
+  if (o.normalize_advantages && B < 2)
+    throw Error("ppo loss: normalize_advantages needs a minibatch of at least 2 samples");
+  const int A = actor.output_dim();
+  Mlp::Cache actor_cache, critic_cache;
+  Eigen::MatrixXd logits, values;
+  actor.Forward(batch.obs, actor_cache, logits);
+  critic.Forward(batch.obs, critic_cache, values);
+
+  Eigen::VectorXd adv = batch.advantages;
+  if (o.normalize_advantages) {
+    const double mean = adv.mean();
+    const double sd = std::sqrt((adv.array() - mean).square().sum() / static_cast<double>(B - 1));
+    adv = (adv.array() - mean) / (sd + 1e-8);
+  }
+  PpoLoss loss;
+  Eigen::MatrixXd dlogits(A, B);
+  Eigen::MatrixXd dvalues(1, B);
+  const double inv_b = 1.0 / static_cast<double>(B);
+  for (Eigen::Index i = 0; i < B; ++i) {
+    const int a = batch.actions[i];
+    if (a < 0 || a >= A)
+      throw Error(FieldValue("actions[" + std::to_string(i) + "]", a) + ": must be in [0, " +
+                  std::to_string(A) + ")");
+    const Eigen::VectorXd z = logits.col(i);
+    const double m = z.maxCoeff();
+    const double lse = m + std::log((z.array() - m).exp().sum());
+    const Eigen::VectorXd logp = z.array() - lse;
+    const Eigen::VectorXd p = logp.array().exp();
+    const double h = -(p.array() * logp.array()).sum();
+    const double log_ratio = logp[a] - batch.old_logp[i];
+    const double r = std::exp(log_ratio);
+    const double pg1 = -adv[i] * r;
+    const double pg2 = -adv[i] * std::clamp(r, 1.0 - o.clip_coef, 1.0 + o.clip_coef);
+    const bool unclipped = pg1 >= pg2;
+    loss.policy += std::max(pg1, pg2) * inv_b;
+    loss.entropy += h * inv_b;
+    loss.approx_kl += ((r - 1.0) - log_ratio) * inv_b;
+    loss.clip_fraction += (std::abs(r - 1.0) > o.clip_coef ? 1.0 : 0.0) * inv_b;
+    // d pg / d logp_a = -A r on the unclipped branch, 0 on the (strictly larger) clipped one.
+    const double dlp = unclipped ? -adv[i] * r * inv_b : 0.0;
+    auto d = dlogits.col(i);
+    d = -dlp * p;
+    d[a] += dlp;
+    // -ent_coef mean H: dH/dz_k = -p_k (logp_k + H).
+    d.array() += o.ent_coef * inv_b * p.array() * (logp.array() + h);
+
+    const double v = values(0, i), R = batch.returns[i], v_old = batch.old_values[i];
+    const double u = (v - R) * (v - R);
+    double dv = v - R;
+    double vl = u;
+    if (o.clip_value_loss) {
+      const double vc = v_old + std::clamp(v - v_old, -o.clip_coef, o.clip_coef);
+      const double c = (vc - R) * (vc - R);
+      if (c > u) {
+        vl = c;
+        dv = 0.0;  // strictly larger only when v - v_old is outside the clip range: constant
+      }
+    }
+    loss.value += 0.5 * vl * inv_b;
+    dvalues(0, i) = o.vf_coef * dv * inv_b;
+  }
+  loss.total = loss.policy - o.ent_coef * loss.entropy + o.vf_coef * loss.value;
+  if (actor_grad) {
+    actor_grad->setZero(actor.num_params());
+    actor.Backward(actor_cache, dlogits, *actor_grad);
+  }
+  if (critic_grad) {
+    critic_grad->setZero(critic.num_params());
+    critic.Backward(critic_cache, dvalues, *critic_grad);
+  }
+  return loss;
+}
+
+// ---- options ------------------------------------------------------------------------------
+
+const base::OptionSchema<PpoClip::Options>& PpoClip::Options::Schema() {
+  using O = PpoClip::Options;
+  static const auto schema =
+      base::OptionSchema<O>()
+          .Add("total_timesteps", &O::total_timesteps,
+               "training env steps (iterations = total / (num_envs num_steps))",
+               base::InRange<std::int64_t>(1, 1'000'000'000))
+          .Add("num_envs", &O::num_envs, "environments stepped per iteration", base::InRange(1, 1024))
+          .Add("num_steps", &O::num_steps, "steps per environment per iteration",
+               base::InRange(1, 1'000'000))
+          .Add("learning_rate", &O::learning_rate, "Adam learning rate", base::InOpen(0.0, 1.0))
+          .Add("anneal_lr", &O::anneal_lr, "anneal the learning rate linearly to 0")
+          .Add("gamma", &O::gamma, "discount", base::InRange(0.0, 1.0))
+          .Add("gae_lambda", &O::gae_lambda, "GAE lambda", base::InRange(0.0, 1.0))
+          .Add("num_minibatches", &O::num_minibatches, "minibatches per epoch",
+               base::InRange(1, 1'000'000))
+          .Add("update_epochs", &O::update_epochs, "epochs per iteration", base::InRange(1, 1000))
+          .Add("norm_adv", &O::norm_adv, "normalize advantages per minibatch")
+          .Add("clip_coef", &O::clip_coef, "ratio (and value) clip epsilon", base::InOpen(0.0, 1.0))
+          .Add("clip_vloss", &O::clip_vloss, "clip the value loss around the old values")
+          .Add("ent_coef", &O::ent_coef, "entropy bonus coefficient", base::FiniteAtLeast(0.0))
+          .Add("vf_coef", &O::vf_coef, "value loss coefficient", base::FiniteAtLeast(0.0))
+          .Add("max_grad_norm", &O::max_grad_norm, "global gradient-norm clip",
+               base::Above(0.0))
+          .Add("adam_eps", &O::adam_eps, "Adam epsilon", base::Above(0.0))
+          .Add("hidden_width", &O::hidden_width, "units per hidden layer", base::InRange(1, 4096))
+          .Add("hidden_layers", &O::hidden_layers, "hidden tanh layers", base::InRange(0, 16))
+          .Add("seed", &O::seed, "the run's one seed")
+          .Add("eval_every", &O::eval_every, "evaluate every this many iterations (0: never)",
+               base::InRange(0, 1'000'000))
+          .Add("eval_episodes", &O::eval_episodes, "evaluation episodes",
+               base::InRange(1, 100000))
+          .Add("return_threshold", &O::return_threshold,
+               "'solved' return (nan: the environment's reward threshold)");
+  return schema;
+}
+
+bool PpoClip::Options::IsValid(std::string* why) const {
+  if (!Schema().Validate(*this, why)) return false;
+  const std::int64_t batch = static_cast<std::int64_t>(num_envs) * num_steps;
+  if (batch % num_minibatches != 0 || batch / num_minibatches < (norm_adv ? 2 : 1)) {
+    if (why)
+      *why = FieldValue("num_minibatches", num_minibatches) + ": must divide num_envs x num_steps = " +
+             std::to_string(batch) + " into minibatches of at least " + (norm_adv ? "2" : "1");
+    return false;
+  }
+  if (total_timesteps < batch) {
+    if (why)
+      *why = FieldValue("total_timesteps", total_timesteps) +
+             ": less than one iteration (num_envs x num_steps = " + std::to_string(batch) + ")";
+    return false;
+  }
+  return true;
+}
+
+// ---- trainer ------------------------------------------------------------------------------
+
+namespace {
+
+std::vector<int> NetworkSizes(int in, int width, int layers, int out) {
+  std::vector<int> sizes{in};
+  for (int l = 0; l < layers; ++l) sizes.push_back(width);
+  sizes.push_back(out);
+  return sizes;
+}
+
+double Variance(const Eigen::VectorXd& x) {
+  return x.size() ? (x.array() - x.mean()).square().mean() : 0.0;
+}
+
+}  // namespace
+
+PpoClip::PpoClip(Options options) : options_(std::move(options)) {
+  std::string why;
+  if (!options_.IsValid(&why)) throw Error("ppo-clip options: " + why);
+}
+
+void PpoClip::AddCallback(rl::Callback<PpoClipIteration>* callback) {
+  if (!callback) throw Error("ppo-clip: null callback");
+  callbacks_.push_back(callback);
+}
+
+std::string PpoClip::Summary::BriefReport() const {
+  std::ostringstream out;
+  out << base::EnumName(status) << ": " << iterations.size() << " iterations, " << env_steps
+      << " env steps in " << wall_seconds << " s (" << steps_per_second
+      << " steps/s), final mean return " << final_mean_return;
+  if (steps_to_threshold) out << ", threshold " << threshold << " at " << *steps_to_threshold << " steps";
+  if (!message.empty()) out << " (" << message << ")";
+  return out.str();
+}
+
+PpoClip::Summary PpoClip::Train(const rl::Environment& environment) {
+  using Clock = std::chrono::steady_clock;
+  const auto t0 = Clock::now();
+  const Options& o = options_;
+  const rl::EnvSpec& spec = environment.spec();
+  if (spec.obs_dim < 1 || spec.num_actions < 1)
+    throw Error("ppo-clip: environment '" + spec.name + "' has " + std::to_string(spec.obs_dim) +
+                " observations and " + std::to_string(spec.num_actions) + " actions");
+  const int d = spec.obs_dim, A = spec.num_actions, E = o.num_envs, T = o.num_steps;
+  const Eigen::Index N = static_cast<Eigen::Index>(E) * T;
+  const Eigen::Index mb = N / o.num_minibatches;
+  const std::int64_t iterations = o.total_timesteps / N;
+
+  std::mt19937_64 init_rng(base::StreamSeed(o.seed, base::Stream::kNetworkInit, 0));
+  actor_ = Mlp(NetworkSizes(d, o.hidden_width, o.hidden_layers, A));
+  critic_ = Mlp(NetworkSizes(d, o.hidden_width, o.hidden_layers, 1));
+  actor_.Initialize(std::sqrt(2.0), 0.01, init_rng);
+  critic_.Initialize(std::sqrt(2.0), 1.0, init_rng);
+  Adam::Options ao;
+  ao.learning_rate = o.learning_rate;
+  ao.eps = o.adam_eps;
+  Adam actor_opt(actor_.num_params(), ao), critic_opt(critic_.num_params(), ao);
+  std::mt19937_64 mb_rng(base::StreamSeed(o.seed, base::Stream::kMinibatches, 0));
+
+  std::vector<rl::RolloutCollector> collectors;
+  collectors.reserve(E);
+  for (int e = 0; e < E; ++e) {
+    rl::RolloutCollector::Options co;
+    co.seed = base::StreamSeed(o.seed, base::Stream::kVectorEnvs, static_cast<std::uint64_t>(e));
+    co.record_logits = true;
+    co.record_next_action_probs = false;
+    collectors.emplace_back(environment.Clone(), co);
+  }
+
+  Summary summary;
+  summary.threshold = std::isnan(o.return_threshold) && spec.reward_threshold
+                          ? *spec.reward_threshold
+                          : o.return_threshold;
+  rl::ReturnTracker tracker(summary.threshold);
+  const PpoLossOptions lo{o.clip_coef, o.clip_vloss, o.ent_coef, o.vf_coef, o.norm_adv};
+  std::vector<rl::Rollout> rollouts(E);
+  Eigen::MatrixXd obs(d, N), next_obs(d, N);
+  Eigen::VectorXi actions(N), truncated(N);
+  Eigen::VectorXd rewards(N), terminated(N), old_logp(N), advantages(N), returns(N);
+  std::vector<Eigen::Index> index(N);
+  Eigen::VectorXd actor_grad, critic_grad;
+  PpoBatch batch;
+
+  // The networks' GEMMs are tiny (64 x 64 x 128): Eigen's OpenMP split of them costs more than
+  // it saves (perf: 54% of a run in libgomp's barriers), so this thread's OpenMP default is one
+  // thread for the whole of Train (omp_set_num_threads sets the calling thread's value only; a
+  // sweep's other runs are not affected) and the rollouts ask for their team explicitly.
+  const int team = std::max(1, std::min(omp_get_max_threads(), E));
+  struct RestoreThreads {
+    int saved = omp_get_max_threads();
+    ~RestoreThreads() { omp_set_num_threads(saved); }
+  } restore;
+  omp_set_num_threads(1);
+
+  for (std::int64_t k = 1; k <= iterations; ++k) {
+    PpoClipIteration rec;
+    rec.iteration = static_cast<int>(k);
+    const double lr =
+        o.anneal_lr ? (1.0 - static_cast<double>(k - 1) / static_cast<double>(iterations)) *
+                          o.learning_rate
+                    : o.learning_rate;
+    actor_opt.set_learning_rate(lr);
+    critic_opt.set_learning_rate(lr);
+    rec.learning_rate = lr;
+
+    // Rollouts: each environment with its own collector and streams, so the threads do not
+    // change the result.
+    const MlpPolicy policy(actor_);
+#pragma omp parallel for schedule(static) num_threads(team) if (team > 1)
+    for (int e = 0; e < E; ++e) rollouts[e] = collectors[e].Collect(T, policy);
+    std::vector<double> finished;
+    for (int e = 0; e < E; ++e) {
+      const rl::Rollout& r = rollouts[e];
+      const Eigen::Index off = static_cast<Eigen::Index>(e) * T;
+      obs.middleCols(off, T) = r.data.states.transpose();
+      next_obs.middleCols(off, T) = r.data.next_states.transpose();
+      actions.segment(off, T) = r.data.actions;
+      rewards.segment(off, T) = r.data.rewards;
+      terminated.segment(off, T) = r.data.done;
+      truncated.segment(off, T) = r.truncated;
+      const Eigen::MatrixXd logp = rl::LogSoftmax(r.logits);
+      for (int t = 0; t < T; ++t) old_logp[off + t] = logp(t, r.data.actions[t]);
+      finished.insert(finished.end(), r.episode_returns.begin(), r.episode_returns.end());
+    }
+    const Eigen::VectorXd values = critic_.Evaluate(obs).row(0).transpose();
+    const Eigen::VectorXd next_values = critic_.Evaluate(next_obs).row(0).transpose();
+    for (int e = 0; e < E; ++e) {
+      const Eigen::Index off = static_cast<Eigen::Index>(e) * T;
+      const Advantages g = GeneralizedAdvantages(
+          rewards.segment(off, T), values.segment(off, T), next_values.segment(off, T),
+          terminated.segment(off, T), truncated.segment(off, T), o.gamma, o.gae_lambda);
+      advantages.segment(off, T) = g.advantages;
+      returns.segment(off, T) = g.returns;
+    }
+    const double var_r = Variance(returns);
+    rec.explained_variance = var_r > 0.0 ? 1.0 - Variance(returns - values) / var_r
+                                         : std::numeric_limits<double>::quiet_NaN();
+
+    // Update: epochs of shuffled minibatches, one Adam step for both networks per minibatch
+    // after the global gradient-norm clip.
+    std::iota(index.begin(), index.end(), Eigen::Index{0});
+    int minibatches = 0;
+    bool finite = true;
+    for (int epoch = 0; epoch < o.update_epochs && finite; ++epoch) {
+      std::shuffle(index.begin(), index.end(), mb_rng);
+      for (Eigen::Index start = 0; start < N; start += mb) {
+        batch.obs.resize(d, mb);
+        batch.actions.resize(mb);
+        batch.old_logp.resize(mb);
+        batch.advantages.resize(mb);
+        batch.returns.resize(mb);
+        batch.old_values.resize(mb);
+        for (Eigen::Index j = 0; j < mb; ++j) {
+          const Eigen::Index i = index[start + j];
+          batch.obs.col(j) = obs.col(i);
+          batch.actions[j] = actions[i];
+          batch.old_logp[j] = old_logp[i];
+          batch.advantages[j] = advantages[i];
+          batch.returns[j] = returns[i];
+          batch.old_values[j] = values[i];
+        }
+        const PpoLoss loss = PpoClipLoss(actor_, critic_, batch, lo, &actor_grad, &critic_grad);
+        const double norm = std::sqrt(actor_grad.squaredNorm() + critic_grad.squaredNorm());
+        if (!std::isfinite(loss.total) || !std::isfinite(norm)) {
+          finite = false;
+          break;
+        }
+        // torch.nn.utils.clip_grad_norm_: scale by max_norm / (norm + 1e-6) when that is < 1.
+        const double scale = o.max_grad_norm / (norm + 1e-6);
+        if (scale < 1.0) {
+          actor_grad *= scale;
+          critic_grad *= scale;
+        }
+        actor_opt.Step(actor_.mutable_params(), actor_grad);
+        critic_opt.Step(critic_.mutable_params(), critic_grad);
+        rec.policy_loss = loss.policy;
+        rec.value_loss = loss.value;
+        rec.entropy = loss.entropy;
+        rec.approx_kl = loss.approx_kl;
+        rec.clip_fraction += loss.clip_fraction;
+        ++minibatches;
+      }
+    }
+    rec.clip_fraction /= std::max(minibatches, 1);
+    rec.env_steps = k * N;
+    rec.episodes = static_cast<int>(finished.size());
+    rec.mean_return = tracker.AddIteration(rec.iteration, rec.env_steps, finished);
+    if (o.eval_every > 0 && k % o.eval_every == 0) {
+      rl::EvaluationOptions eo;
+      eo.episodes = o.eval_episodes;
+      eo.seed = o.seed;
+      rec.eval_return = rl::MonteCarloEvaluate(MlpPolicy(actor_), environment, eo).mean_return;
+    }
+    rec.wall_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+    if (!summary.wall_seconds_to_threshold && tracker.steps_to_threshold())
+      summary.wall_seconds_to_threshold = rec.wall_seconds;
+    summary.iterations.push_back(rec);
+    summary.env_steps = rec.env_steps;
+    if (!finite) {
+      summary.status = rl::TrainingStatus::kFailed;
+      summary.message = "non-finite loss or gradient at iteration " + std::to_string(k);
+      break;
+    }
+    bool stop = false;
+    for (auto* cb : callbacks_)
+      if (cb->OnIteration(rec) == rl::CallbackAction::kStop) {
+        summary.status = rl::TrainingStatus::kStopped;
+        summary.message = cb->StopReason();
+        stop = true;
+        break;
+      }
+    if (stop) break;
+  }
+  summary.wall_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  summary.steps_per_second =
+      summary.wall_seconds > 0.0 ? static_cast<double>(summary.env_steps) / summary.wall_seconds : 0.0;
+  summary.steps_to_threshold = tracker.steps_to_threshold();
+  summary.steps_stays_solved = tracker.steps_stays_solved();
+  summary.final_mean_return = tracker.final_mean_return();
+  summary.episodes_finished = tracker.episodes_finished();
+  return summary;
+}
+
+}  // namespace rkhs::search
