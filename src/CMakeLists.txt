@@ -28,7 +28,11 @@ rkhs_add_module(envs
 
 rkhs_add_module(tabular
   SOURCES tabular/mdp.cpp
-  PRIVATE_LIBS nlohmann_json::nlohmann_json)
+  PRIVATE_LIBS nlohmann_json::nlohmann_json UMFPACK::UMFPACK)
+
+rkhs_add_module(irl
+  SOURCES irl/features.cpp irl/soft_values.cpp irl/dual.cpp irl/geometry.cpp irl/dual_newton.cpp
+          irl/reward_update.cpp irl/expert.cpp)
 
 rkhs_add_module(policy
   SOURCES policy/softmax_policy.cpp policy/step_schedule.cpp policy/rkhs_ppo.cpp

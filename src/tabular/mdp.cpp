@@ -4,6 +4,7 @@
 
 #include <Eigen/IterativeLinearSolvers>
 #include <Eigen/SparseLU>
+#include <Eigen/UmfPackSupport>
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -630,15 +631,64 @@ PolicyValues EvaluatePolicy(const TabularMdp& mdp, const Eigen::Ref<const Eigen:
   return out;
 }
 
-Eigen::MatrixXd DiscountedOccupancy(const TabularMdp& mdp,
-                                    const Eigen::Ref<const Eigen::MatrixXd>& pi) {
+const base::OptionSchema<OccupancyOptions>& OccupancyOptions::Schema() {
+  using O = OccupancyOptions;
+  static const auto schema =
+      base::OptionSchema<O>()
+          .Add("method", &O::method,
+               "occupancy linear solver: auto (dense up to dense_max_states, else umfpack), "
+               "dense-lu, sparse-lu, umfpack")
+          .Add("dense_max_states", &O::dense_max_states,
+               "auto: the largest number of states solved by dense LU",
+               base::InRange(1, 100000));
+  return schema;
+}
+
+bool OccupancyOptions::IsValid(std::string* why) const { return Schema().Validate(*this, why); }
+
+Eigen::VectorXd DiscountedStateOccupancy(const TabularMdp& mdp,
+                                         const Eigen::Ref<const Eigen::MatrixXd>& pi,
+                                         const OccupancyOptions& options) {
+  std::string why;
+  if (!options.IsValid(&why)) throw Error("DiscountedOccupancy: " + why);
   const TabularMdp::SparseMatrix p_pi = PolicyTransitions(mdp, pi);
+  const Eigen::VectorXd b = (1.0 - mdp.gamma) * mdp.initial;
+  OccupancyMethod method = options.method;
+  if (method == OccupancyMethod::kAuto) {
+    method = mdp.num_states <= options.dense_max_states ? OccupancyMethod::kDenseLu
+                                                        : OccupancyMethod::kUmfpack;
+  }
   const Eigen::SparseMatrix<double> m =
       IdentityMinus(mdp.gamma, TabularMdp::SparseMatrix(p_pi.transpose()));
-  int iterations = 0;
-  const Eigen::VectorXd rho =
-      SolveSparse(m, (1.0 - mdp.gamma) * mdp.initial, {}, &iterations, "DiscountedOccupancy");
-  return rho.asDiagonal() * pi;
+  Eigen::VectorXd rho;
+  switch (method) {
+    case OccupancyMethod::kDenseLu:
+      rho = Eigen::MatrixXd(m).partialPivLu().solve(b);
+      break;
+    case OccupancyMethod::kUmfpack: {
+      Eigen::UmfPackLU<Eigen::SparseMatrix<double>> lu;
+      lu.analyzePattern(m);
+      lu.factorize(m);
+      if (lu.info() != Eigen::Success)
+        throw Error("DiscountedOccupancy: UMFPACK factorization failed");
+      rho = lu.solve(b);
+      break;
+    }
+    case OccupancyMethod::kAuto:
+    case OccupancyMethod::kSparseLu: {
+      int iterations = 0;
+      rho = SolveSparse(m, b, {}, &iterations, "DiscountedOccupancy");
+      break;
+    }
+  }
+  if (!rho.allFinite()) throw Error("DiscountedOccupancy: the solve returned non-finite values");
+  return rho;
+}
+
+Eigen::MatrixXd DiscountedOccupancy(const TabularMdp& mdp,
+                                    const Eigen::Ref<const Eigen::MatrixXd>& pi,
+                                    const OccupancyOptions& options) {
+  return DiscountedStateOccupancy(mdp, pi, options).asDiagonal() * pi;
 }
 
 OptimalValues ValueIteration(const TabularMdp& mdp, double tolerance, int max_iterations) {

@@ -13,6 +13,9 @@
 #include <cstdint>
 #include <string>
 
+#include "rkhs/base/enum_names.hpp"
+#include "rkhs/base/options.hpp"
+
 namespace rkhs::tabular {
 
 /// A finite discounted MDP with linear rewards r(s, a) = theta . psi(s, a).
@@ -141,10 +144,45 @@ PolicyValues EvaluatePolicy(const TabularMdp& mdp, const Eigen::Ref<const Eigen:
                             const Eigen::Ref<const Eigen::MatrixXd>& rewards,
                             const PolicyEvaluationOptions& options = {});
 
+/// How DiscountedOccupancy solves (I - gamma P_pi^T) rho = (1 - gamma) mu0. Every method gives
+/// the same answer to round-off (the system is an M-matrix, cond_1 <= (1 + gamma) / (1 - gamma)).
+enum class OccupancyMethod {
+  kAuto,      ///< dense LU for S <= OccupancyOptions::dense_max_states, else UMFPACK
+  kDenseLu,   ///< Eigen partial-pivot LU on the dense S x S matrix: O(S^3), small MDPs
+  kSparseLu,  ///< Eigen::SparseLU (COLAMD)
+  kUmfpack,   ///< SuiteSparse UMFPACK: large sparse MDPs (gridworlds of 10^6 states)
+};
+constexpr auto EnumNamesOf(OccupancyMethod) {
+  return base::EnumTable<OccupancyMethod, 4>{"occupancy method",
+                                             {{{OccupancyMethod::kAuto, "auto"},
+                                               {OccupancyMethod::kDenseLu, "dense-lu"},
+                                               {OccupancyMethod::kSparseLu, "sparse-lu"},
+                                               {OccupancyMethod::kUmfpack, "umfpack"}}}};
+}
+
+struct OccupancyOptions {
+  /// The linear solver. Default auto: dense LU while it is cheap, UMFPACK beyond.
+  OccupancyMethod method = OccupancyMethod::kAuto;
+  /// auto: the largest S solved densely. Default 1000 (a dense 1000 x 1000 LU takes ~30 ms;
+  /// beyond it the O(S^3) cost and S^2 memory lose to a sparse factorization).
+  int dense_max_states = 1000;
+
+  /// Keys method, dense_max_states.
+  static const base::OptionSchema<OccupancyOptions>& Schema();
+  /// Schema().Validate.
+  bool IsValid(std::string* why) const;
+};
+
 /// Normalised discounted occupancy rho(s, a) = rho(s) pi(a | s) with
-/// (I - gamma P_pi^T) rho = (1 - gamma) mu0 (sparse LU); S x A, sums to 1.
+/// (I - gamma P_pi^T) rho = (1 - gamma) mu0; S x A, sums to 1. Throws rkhs::Error for an invalid
+/// policy or options, or a failed factorization.
 Eigen::MatrixXd DiscountedOccupancy(const TabularMdp& mdp,
-                                    const Eigen::Ref<const Eigen::MatrixXd>& pi);
+                                    const Eigen::Ref<const Eigen::MatrixXd>& pi,
+                                    const OccupancyOptions& options = {});
+/// The state occupancy rho(s) alone (S), by the same solve.
+Eigen::VectorXd DiscountedStateOccupancy(const TabularMdp& mdp,
+                                         const Eigen::Ref<const Eigen::MatrixXd>& pi,
+                                         const OccupancyOptions& options = {});
 
 /// Optimal values by value iteration, stopped when the sup-norm change is <= tolerance * (1 -
 /// gamma) / gamma (so |V - V*| <= tolerance), or after max_iterations.

@@ -1,0 +1,372 @@
+// `rkhs irl tabular | converge | geometry` (INTERFACES.md "Tabular MDP JSON and `rkhs irl
+// tabular`"): exact MaxEnt IRL on a tabular case file, JSON on stdout with 17 significant digits.
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "command.hpp"
+#include "rkhs/base/enum_names.hpp"
+#include "rkhs/base/error.hpp"
+#include "rkhs/irl/dual.hpp"
+#include "rkhs/irl/dual_newton.hpp"
+#include "rkhs/irl/expert.hpp"
+#include "rkhs/irl/features.hpp"
+#include "rkhs/irl/geometry.hpp"
+#include "rkhs/irl/reward_update.hpp"
+#include "rkhs/tabular/mdp.hpp"
+
+namespace rkhs::cli {
+namespace {
+
+using nlohmann::json;
+
+constexpr const char* kThetaFileHelp =
+    "A THETA FILE holds the d reward weights: a JSON array [t0, t1, ...] or the numbers "
+    "separated by whitespace and/or commas (d = the feature dimension, S * A for one-hot "
+    "features, entry s * A + a).";
+
+// JSON with every number printed with 17 significant digits (%.17g); NaN and infinities as null.
+void Dump(const json& j, std::string& out) {
+  switch (j.type()) {
+    case json::value_t::object: {
+      out.push_back('{');
+      bool first = true;
+      for (const auto& item : j.items()) {
+        if (!first) out.append(", ");
+        first = false;
+        out.append(json(item.key()).dump()).append(": ");
+        Dump(item.value(), out);
+      }
+      out.push_back('}');
+      break;
+    }
+    case json::value_t::array: {
+      out.push_back('[');
+      for (std::size_t i = 0; i < j.size(); ++i) {
+        if (i) out.append(", ");
+        Dump(j[i], out);
+      }
+      out.push_back(']');
+      break;
+    }
+    case json::value_t::number_float: {
+      const double v = j.get<double>();
+      if (!std::isfinite(v)) {
+        out.append("null");
+      } else {
+        char b[40];
+        std::snprintf(b, sizeof b, "%.17g", v);
+        out.append(b);
+      }
+      break;
+    }
+    default:
+      out.append(j.dump());
+  }
+}
+
+std::string Dump(const json& j) {
+  std::string out;
+  Dump(j, out);
+  return out;
+}
+
+json Vector(const Eigen::VectorXd& v) {
+  json a = json::array();
+  for (Eigen::Index i = 0; i < v.size(); ++i) a.push_back(v(i));
+  return a;
+}
+
+json Matrix(const Eigen::MatrixXd& m) {
+  json a = json::array();
+  for (Eigen::Index i = 0; i < m.rows(); ++i) a.push_back(Vector(m.row(i).transpose()));
+  return a;
+}
+
+// A THETA FILE (kThetaFileHelp) of exactly d finite numbers.
+Eigen::VectorXd ReadThetaFile(const std::string& path, Eigen::Index d, const std::string& flag) {
+  std::ifstream in(path);
+  if (!in) throw Error(flag + " = " + path + ": cannot open the file");
+  std::stringstream buffer;
+  buffer << in.rdbuf();
+  const std::string text = buffer.str();
+  std::vector<double> values;
+  const std::size_t first = text.find_first_not_of(" \t\r\n");
+  if (first != std::string::npos && text[first] == '[') {
+    json j;
+    try {
+      j = json::parse(text);
+    } catch (const json::exception& e) {
+      throw Error(flag + " = " + path + ": not valid JSON: " + Excerpt(e.what(), 200));
+    }
+    for (std::size_t i = 0; i < j.size(); ++i) {
+      if (!j[i].is_number())
+        throw Error(path + ": entry " + std::to_string(i) + " = " + Excerpt(j[i].dump()) +
+                    ": not a number");
+      values.push_back(j[i].get<double>());
+    }
+  } else {
+    std::string item;
+    std::string normalized = text;
+    for (char& c : normalized)
+      if (c == ',') c = ' ';
+    std::istringstream items(normalized);
+    while (items >> item) {
+      char* end = nullptr;
+      const double v = std::strtod(item.c_str(), &end);
+      if (end != item.c_str() + item.size())
+        throw Error(path + ": entry " + std::to_string(values.size()) + " = '" + Excerpt(item) +
+                    "': not a number");
+      values.push_back(v);
+    }
+  }
+  if (static_cast<Eigen::Index>(values.size()) != d) {
+    throw Error(flag + " = " + path + ": has " + std::to_string(values.size()) +
+                " numbers; the case's feature dimension d is " + std::to_string(d));
+  }
+  for (std::size_t i = 0; i < values.size(); ++i)
+    if (!std::isfinite(values[i]))
+      throw Error(path + ": entry " + std::to_string(i) + " is not finite");
+  return Eigen::Map<const Eigen::VectorXd>(values.data(), d);
+}
+
+void RequireExpert(const tabular::TabularMdp& mdp, const std::string& path,
+                   const std::string& command) {
+  if (mdp.expert_occupancy.size() == 0)
+    throw Error(path + ": expert_occupancy is missing; `rkhs irl " + command + "` needs it");
+}
+
+// ---- irl tabular
+void RunTabular(const std::string& path) {
+  const tabular::TabularMdp mdp = tabular::LoadTabularMdpJson(path);
+  const irl::DualEvaluation e = irl::EvaluateDual(mdp, mdp.theta);
+  json j = json::object();
+  j["V"] = Vector(e.values.v);
+  j["Q"] = Matrix(e.values.q);
+  j["policy"] = Matrix(e.values.policy);
+  j["occupancy"] = Matrix(e.occupancy);
+  if (e.has_dual) {
+    j["dual"] = e.dual;
+    j["gradient"] = Vector(e.gradient);
+  }
+  std::cout << Dump(j) << "\n";
+}
+
+// ---- irl converge
+struct ConvergeArgs {
+  std::string case_path, update, theta0 = "case";
+  double step = 0.0;
+  bool best_step = false;
+  int iterations = 40;
+  double tol = 1e-8;
+  CLI::Option* step_option = nullptr;
+};
+
+void RunConverge(const ConvergeArgs& args) {
+  const tabular::TabularMdp mdp = tabular::LoadTabularMdpJson(args.case_path);
+  RequireExpert(mdp, args.case_path, "converge");
+  irl::RewardUpdateOptions o;
+  o.rule = base::ParseEnum<irl::UpdateRule>(args.update, "--update");
+  o.iterations = args.iterations;
+  o.tolerance = args.tol;
+  const bool given_step = args.step_option != nullptr && args.step_option->count() > 0;
+  if (given_step) o.step = args.step;
+  std::string why;
+  if (!o.IsValid(&why)) {
+    // The schema names its key; on this command line it is a flag.
+    for (const char* key : {"step", "iterations", "tolerance"}) {
+      if (why.rfind(std::string(key) + " ", 0) == 0) {
+        throw Error("--" + std::string(key == std::string("tolerance") ? "tol" : key) +
+                    why.substr(std::string(key).size()));
+      }
+    }
+    throw Error(why);
+  }
+  Eigen::VectorXd theta0 = mdp.theta;
+  if (args.theta0 == "zeros") {
+    theta0 = Eigen::VectorXd::Zero(mdp.feature_dim());
+  } else if (args.theta0 != "case") {
+    theta0 = ReadThetaFile(args.theta0, mdp.feature_dim(), "--theta0");
+  }
+  const irl::DualNewtonReport newton = irl::MinimizeDualNewton(mdp, theta0);
+  if (!newton.converged()) throw Error("G* not found: " + newton.BriefReport());
+  json j = json::object();
+  j["update"] = std::string(base::EnumName(o.rule));
+  irl::RewardUpdateReport report;
+  json search;
+  if (given_step) {
+    report = irl::RunRewardUpdates(mdp, theta0, newton.dual, o);
+  } else {
+    const irl::StepSearchResult s = irl::SearchBestStep(mdp, theta0, newton.dual, o);
+    report = s.best;
+    json its = json::array(), gaps = json::array();
+    for (std::size_t i = 0; i < s.steps.size(); ++i) {
+      its.push_back(s.iterations_to_tol[i] >= 0 ? json(s.iterations_to_tol[i]) : json());
+      gaps.push_back(s.final_gaps[i]);
+    }
+    search = {{"grid", s.steps},
+              {"iterations_to_tol", its},
+              {"final_gap", gaps},
+              {"rule", "fewest iterations to tol, then the smallest final gap"}};
+  }
+  j["step"] = report.step;
+  j["G_star"] = newton.dual;
+  j["iterations_to_tol"] = report.iterations_to_tol >= 0 ? json(report.iterations_to_tol) : json();
+  json gap = json::array();
+  for (const auto& r : report.records) gap.push_back(r.gap);
+  j["gap"] = gap;
+  if (!search.is_null()) j["step_search"] = search;
+  if (report.termination == irl::Termination::kDiverged) j["message"] = report.message;
+  std::cout << Dump(j) << "\n";
+}
+
+// ---- irl geometry
+struct GeometryArgs {
+  std::string case_path, theta;
+  int quadrature_order = irl::GeometryOptions{}.quadrature_order;
+};
+
+void RunGeometry(const GeometryArgs& args) {
+  const tabular::TabularMdp mdp = tabular::LoadTabularMdpJson(args.case_path);
+  RequireExpert(mdp, args.case_path, "geometry");
+  irl::GeometryOptions o;
+  o.quadrature_order = args.quadrature_order;
+  std::string why;
+  if (!o.IsValid(&why)) throw Error("--quadrature-order" + why.substr(why.find(' ')));
+  const Eigen::VectorXd theta =
+      args.theta.empty() ? mdp.theta : ReadThetaFile(args.theta, mdp.feature_dim(), "--theta");
+  const irl::DualNewtonReport newton = irl::MinimizeDualNewton(mdp, theta);
+  if (!newton.converged()) throw Error("theta* not found: " + newton.BriefReport());
+  const irl::GeometryReport g = irl::AnalyzeGeometry(mdp, theta, newton.theta, o);
+  json j = json::object();
+  j["kappa_hbar"] = g.kappa_hbar;
+  j["kappa_preconditioned"] = g.kappa_preconditioned;
+  j["contraction_hbar"] = g.contraction_hbar;
+  j["contraction_preconditioned"] = g.contraction_preconditioned;
+  j["changing_norm_factor"] = g.changing_norm_factor;
+  j["functional_contraction"] = g.functional_contraction;
+  j["alpha_star"] = g.alpha_star;
+  j["epsilon_star"] = g.epsilon_star;
+  j["hbar_eigenvalues"] = Vector(g.hbar_eigenvalues);
+  j["preconditioned_eigenvalues"] = Vector(g.preconditioned_eigenvalues);
+  j["G"] = g.dual;
+  j["G_star"] = newton.dual;
+  j["theta"] = Vector(theta);
+  j["theta_star"] = Vector(newton.theta);
+  j["next_theta"] = Vector(g.next_theta);
+  j["subspace_dimension"] = g.subspace_dimension;
+  j["quadrature_order"] = o.quadrature_order;
+  std::cout << Dump(j) << "\n";
+}
+
+// ---- irl case
+struct CaseArgs {
+  std::string instance = "kakade";
+  double gamma = 0.9, beta = 1.0, initial0 = 0.5;
+  int states = 10, actions = 2, branching = 3, width = 5, height = 5;
+  std::uint64_t seed = 0;
+};
+
+void RunCase(const CaseArgs& a) {
+  tabular::TabularMdp mdp;
+  if (a.instance == "kakade") {
+    mdp = tabular::KakadeTwoStateMdp(a.gamma, a.initial0);
+  } else if (a.instance == "garnet") {
+    mdp = tabular::Garnet(a.states, a.actions, a.branching, a.seed, a.gamma);
+  } else if (a.instance == "gridworld") {
+    tabular::GridworldOptions g;
+    g.width = a.width;
+    g.height = a.height;
+    g.gamma = a.gamma;
+    mdp = tabular::Gridworld(g);
+  } else {
+    throw Error("--instance = " + a.instance + ": must be kakade, garnet or gridworld");
+  }
+  mdp.beta = a.beta;
+  mdp.Validate();
+  std::cout << tabular::TabularMdpToJson(irl::WithSoftOptimalExpert(mdp)) << "\n";
+}
+
+void Install(CLI::App& app) {
+  CLI::App* irl = app.add_subcommand("irl", "Inverse RL on tabular MDPs (exact, MaxEnt, reverse KL).");
+  irl->require_subcommand(1);
+
+  auto case_path = std::make_shared<std::string>();
+  CLI::App* t = irl->add_subcommand(
+      "tabular",
+      "Soft values (entropy weight 1), the soft-optimal policy of r = theta . psi, its "
+      "normalized discounted occupancy, and with expert_occupancy the dual G(theta) and its "
+      "gradient. Prints {\"V\", \"Q\", \"policy\", \"occupancy\", \"dual\", \"gradient\"}.");
+  t->add_option("--case", *case_path, "tabular MDP JSON (INTERFACES.md)")->required();
+  t->callback([case_path] { RunTabular(*case_path); });
+
+  auto c = std::make_shared<ConvergeArgs>();
+  CLI::App* cv = irl->add_subcommand(
+      "converge",
+      "Runs a reward update from theta0 and prints {\"update\", \"step\", \"G_star\", "
+      "\"iterations_to_tol\", \"gap\": [G(theta_i) - G*, i = 0..N]} with G* from a converged "
+      "Newton solve of the dual. --step is eps (functional), alpha (vanilla, natural: theta -= "
+      "alpha Cov_rho_pi[psi]^-1 grad G) or the KL bound zeta in nats (trust-region: the "
+      "functional direction with the largest eps <= 1 meeting E_rho KL(pi_new || pi_old) <= "
+      "zeta, by bisection). Without --step the step is chosen by a grid search (8 log-spaced "
+      "steps per decade over [1e-3, 1e3], trust-region [1e-5, 10]; fewest iterations to --tol, "
+      "then the smallest final gap), reported under \"step_search\".");
+  cv->footer(kThetaFileHelp);
+  cv->add_option("--case", c->case_path, "tabular MDP JSON with expert_occupancy")->required();
+  cv->add_option("--update", c->update, "functional|vanilla|natural|trust-region")->required();
+  c->step_option = cv->add_option("--step", c->step, "the step (see above)");
+  CLI::Option* best = cv->add_flag("--best-step", c->best_step,
+                                   "choose the step by the grid search (the default without --step)");
+  c->step_option->excludes(best);
+  cv->add_option("--theta0", c->theta0,
+                 "start: zeros, a THETA FILE, or (default) the case's theta");
+  cv->add_option("--iterations", c->iterations, "reward updates N (default 40)");
+  cv->add_option("--tol", c->tol, "gap tolerance T of iterations_to_tol (default 1e-8)");
+  cv->callback([c] { RunConverge(*c); });
+
+  auto g = std::make_shared<GeometryArgs>();
+  CLI::App* ge = irl->add_subcommand(
+      "geometry",
+      "Condition numbers at theta on the subspace orthogonal to the null (constant-shift) "
+      "directions: kappa_hbar = kappa(Hbar) (integral Hessian from theta* to theta), "
+      "kappa_preconditioned = kappa(H^-1 Hbar) (H: the integral FIM from rho_hat to rho_pi), "
+      "their contraction factors (kappa-1)/(kappa+1), and changing_norm_factor = "
+      "sqrt(lambda_max(H_i^-1 H_{i+1})) of Corollary C.3 for the functional step at "
+      "epsilon_star; integrals by Gauss-Legendre quadrature.");
+  ge->footer(kThetaFileHelp);
+  ge->add_option("--case", g->case_path, "tabular MDP JSON with expert_occupancy")->required();
+  ge->add_option("--theta", g->theta, "THETA FILE (default: the case's theta)");
+  ge->add_option("--quadrature-order", g->quadrature_order,
+                 "Gauss-Legendre nodes of H and Hbar (default 32)");
+  ge->callback([g] { RunGeometry(*g); });
+
+  auto k = std::make_shared<CaseArgs>();
+  CLI::App* ca = irl->add_subcommand(
+      "case",
+      "Prints a case JSON: an instance with its reward, expert_occupancy = the occupancy of the "
+      "soft-optimal policy of that reward (the write-up's expert), and theta = zeros.");
+  ca->add_option("--instance", k->instance, "kakade|garnet|gridworld")->capture_default_str();
+  ca->add_option("--gamma", k->gamma, "discount")->capture_default_str();
+  ca->add_option("--beta", k->beta, "KL weight beta of the dual")->capture_default_str();
+  ca->add_option("--initial0", k->initial0, "kakade: mu0(state 0)")->capture_default_str();
+  ca->add_option("--states", k->states, "garnet: S")->capture_default_str();
+  ca->add_option("--actions", k->actions, "garnet: A")->capture_default_str();
+  ca->add_option("--branching", k->branching, "garnet: next states per (s, a)")
+      ->capture_default_str();
+  ca->add_option("--seed", k->seed, "garnet: seed")->capture_default_str();
+  ca->add_option("--width", k->width, "gridworld: width")->capture_default_str();
+  ca->add_option("--height", k->height, "gridworld: height")->capture_default_str();
+  ca->callback([k] { RunCase(*k); });
+}
+
+RKHS_REGISTER_COMMAND(Install);
+
+}  // namespace
+}  // namespace rkhs::cli

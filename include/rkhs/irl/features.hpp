@@ -1,0 +1,50 @@
+// rkhs/irl/features.hpp — linear rewards r(s, a) = theta . psi(s, a) on a tabular MDP: the
+// feature matrix Psi ((S A) x d, row s * A + a), rewards of a parameter, feature expectations
+// E_rho[psi], the least-squares projection of a function of (s, a) onto span psi, and the
+// identifiable subspace of theta (DESIGN.md section 6).
+//
+// The dual G(theta) is invariant to adding a constant to r. A direction v of theta is a null
+// direction when Psi v is constant over all (s, a) (for one-hot features: v = c 1, a constant
+// shift of r); G, its gradient and every Fisher matrix are blind to it. Condition numbers and
+// inverses in this module live on the orthogonal complement of those directions, spanned by the
+// columns of IdentifiableSubspace().
+#pragma once
+
+#include <Eigen/Dense>
+
+#include "rkhs/tabular/mdp.hpp"
+
+namespace rkhs::irl {
+
+/// The largest S * A for which the dense matrices of this module (Psi for one-hot features,
+/// Fisher and Hessian matrices, d x d) are formed. 20000 pairs: a 20000 x 20000 matrix is 3.2 GB.
+inline constexpr long long kMaxDensePairs = 20000;
+
+/// An S x A matrix as the vector of length S A indexed s * A + a (TabularMdp::Row).
+Eigen::VectorXd FlattenStateAction(const Eigen::Ref<const Eigen::MatrixXd>& m);
+/// The inverse of FlattenStateAction.
+Eigen::MatrixXd UnflattenStateAction(const Eigen::Ref<const Eigen::VectorXd>& v, int num_states,
+                                     int num_actions);
+
+/// Psi, (S A) x d (the identity for one-hot features). Throws rkhs::Error for one-hot features
+/// with S A > kMaxDensePairs.
+Eigen::MatrixXd FeatureMatrix(const tabular::TabularMdp& mdp);
+
+/// S x A rewards r(s, a) = theta . psi(s, a). Throws rkhs::Error unless theta has d finite
+/// entries.
+Eigen::MatrixXd RewardsOf(const tabular::TabularMdp& mdp, const Eigen::Ref<const Eigen::VectorXd>& theta);
+
+/// E_rho[psi] = sum_{s,a} rho(s, a) psi(s, a) (d) for an S x A weight matrix rho.
+Eigen::VectorXd FeatureExpectation(const tabular::TabularMdp& mdp,
+                                   const Eigen::Ref<const Eigen::MatrixXd>& rho);
+
+/// argmin_w sum_{s,a} (psi(s, a) . w - f(s, a))^2, the minimum-norm solution (a complete
+/// orthogonal decomposition of Psi); for one-hot features exactly f flattened. f is S x A.
+Eigen::VectorXd ProjectOntoFeatures(const tabular::TabularMdp& mdp,
+                                    const Eigen::Ref<const Eigen::MatrixXd>& f);
+
+/// An orthonormal basis U (d x k, k = rank of the centred Psi) of the directions of theta that
+/// change G: the complement of {v : Psi v constant}. For one-hot features k = S A - 1.
+Eigen::MatrixXd IdentifiableSubspace(const tabular::TabularMdp& mdp);
+
+}  // namespace rkhs::irl

@@ -1,0 +1,116 @@
+// rkhs/irl/geometry.hpp — the information geometry of the IRL dual (seed 000: Lemma 3.8,
+// Proposition 3.4, Propositions 3.11 / 3.12, Corollary C.3).
+//
+//   Fisher         F(rho) = Cov_rho[psi]  (the FIM of the exponential family rho ∝ exp(phi . psi))
+//   integral FIM   H = int_0^1 F(rho_tau) dtau along the e-geodesic from the target rho_hat
+//                  (tau = 0) to the agent's occupancy rho_pi (tau = 1):
+//                  rho_tau ∝ rho_hat^{1 - tau} rho_pi^tau   (= rho_{phi_hat + tau (phi_rho - phi_hat)})
+//                  Lemma 3.8: grad G = H (phi_rho - phi_hat), so the functional direction
+//                  delta = theta - beta log(rho_E / rho_pi) = beta H^{-1} grad G (one-hot).
+//   Hessian        grad^2 G(theta) = Psi^T (d rho_pi / d r) Psi + (1 / beta) Cov_rho_hat[psi]
+//                  (exact: d rho_pi / d r from the soft Bellman and flow equations)
+//   integral Hessian  Hbar = int_0^1 grad^2 G(theta* + tau (theta - theta*)) dtau
+//                  Proposition 3.4: theta* = theta - Hbar^{-1} grad G(theta).
+// Integrals by Gauss-Legendre quadrature of a chosen order (exact for polynomials of degree
+// 2 order - 1; the integrands are analytic in tau, so the error falls geometrically).
+// Inverses and condition numbers live on the identifiable subspace U (features.hpp): for
+// one-hot features every matrix here annihilates the constant direction.
+// Dense d x d matrices: for small MDPs (S A <= kMaxDensePairs; the Hessian costs O((S A)^2 S)).
+#pragma once
+
+#include <Eigen/Dense>
+#include <string>
+
+#include "rkhs/base/options.hpp"
+#include "rkhs/irl/dual.hpp"
+#include "rkhs/tabular/mdp.hpp"
+
+namespace rkhs::irl {
+
+/// Gauss-Legendre nodes and weights on [0, 1] (weights sum to 1).
+struct Quadrature {
+  Eigen::VectorXd nodes;
+  Eigen::VectorXd weights;
+};
+/// order in [1, 200]; throws rkhs::Error otherwise.
+Quadrature GaussLegendre(int order);
+
+/// F(rho) = Cov_rho[psi] = Psi^T (diag(rho) - rho rho^T) Psi, d x d, for an S x A distribution.
+Eigen::MatrixXd FisherInformation(const tabular::TabularMdp& mdp,
+                                  const Eigen::Ref<const Eigen::MatrixXd>& rho);
+
+/// H = int_0^1 F(rho_tau) dtau, rho_tau ∝ from^{1-tau} to^tau (both S x A, positive where
+/// either is; throws rkhs::Error naming the state and action where one is 0 and the other not).
+Eigen::MatrixXd IntegralFim(const tabular::TabularMdp& mdp,
+                            const Eigen::Ref<const Eigen::MatrixXd>& from,
+                            const Eigen::Ref<const Eigen::MatrixXd>& to, int order);
+
+/// d rho_pi(s, a) / d r(s', a') at an evaluation (S A x S A, symmetric: the Hessian of
+/// (1 - gamma) E_mu0[V] in r). Dense; throws rkhs::Error when S A > kMaxDensePairs.
+Eigen::MatrixXd OccupancyJacobian(const tabular::TabularMdp& mdp, const DualEvaluation& e);
+
+/// grad^2 G at an evaluation with an expert occupancy (d x d).
+Eigen::MatrixXd DualHessian(const tabular::TabularMdp& mdp, const DualEvaluation& e);
+
+/// Hbar = int_0^1 grad^2 G(from + tau (to - from)) dtau (from = theta*, to = theta).
+Eigen::MatrixXd IntegralHessian(const tabular::TabularMdp& mdp,
+                                const Eigen::Ref<const Eigen::VectorXd>& from,
+                                const Eigen::Ref<const Eigen::VectorXd>& to, int order,
+                                const DualOptions& options = {});
+
+/// U (U^T A U)^{-1} U^T g: A^{-1} g on the subspace spanned by the orthonormal columns of U.
+Eigen::VectorXd SubspaceSolve(const Eigen::Ref<const Eigen::MatrixXd>& a,
+                              const Eigen::Ref<const Eigen::MatrixXd>& u,
+                              const Eigen::Ref<const Eigen::VectorXd>& g);
+/// The eigenvalues (ascending) of U^T A U, A symmetric.
+Eigen::VectorXd SubspaceEigenvalues(const Eigen::Ref<const Eigen::MatrixXd>& a,
+                                    const Eigen::Ref<const Eigen::MatrixXd>& u);
+/// The eigenvalues (ascending) of B^{-1} A on the subspace: U^T A U x = lambda U^T B U x, A
+/// symmetric, B symmetric positive definite on U.
+Eigen::VectorXd GeneralizedSubspaceEigenvalues(const Eigen::Ref<const Eigen::MatrixXd>& a,
+                                               const Eigen::Ref<const Eigen::MatrixXd>& b,
+                                               const Eigen::Ref<const Eigen::MatrixXd>& u);
+
+struct GeometryOptions {
+  /// Gauss-Legendre order of H and Hbar. Default 32: the integrands are analytic in tau, and
+  /// 32 nodes resolve them to round-off on the two-state MDP (order 8 already to ~1e-12).
+  int quadrature_order = 32;
+  DualOptions dual;  ///< keys dual.*
+  static const base::OptionSchema<GeometryOptions>& Schema();
+  bool IsValid(std::string* why) const;
+};
+
+/// The write-up's condition numbers and contraction factors at theta (iteration i).
+struct GeometryReport {
+  double dual = 0.0;                ///< G(theta)
+  double kappa_hbar = 0.0;          ///< kappa(Hbar) on U
+  double kappa_preconditioned = 0.0;  ///< kappa(H^{-1} Hbar) on U
+  double contraction_hbar = 0.0;    ///< (kappa_hbar - 1) / (kappa_hbar + 1), Prop. 3.12
+  double contraction_preconditioned = 0.0;  ///< (kappa - 1) / (kappa + 1), Prop. 3.11
+  double alpha_star = 0.0;    ///< 2 / (lambda_min + lambda_max) of Hbar: GD's best step
+  double epsilon_star = 0.0;  ///< 2 / (beta (lambda_min + lambda_max)) of H^{-1} Hbar
+  /// Corollary C.3: sqrt(lambda_max(H_i^{-1} H_{i+1})) with theta_{i+1} the functional update
+  /// at epsilon_star.
+  double changing_norm_factor = 0.0;
+  /// changing_norm_factor * contraction_preconditioned: the functional update's contraction in
+  /// the new iteration's norm.
+  double functional_contraction = 0.0;
+  Eigen::VectorXd hbar_eigenvalues;            ///< ascending, on U
+  Eigen::VectorXd preconditioned_eigenvalues;  ///< ascending, on U
+  Eigen::VectorXd next_theta;                  ///< theta_{i+1} = theta - epsilon_star delta
+  int subspace_dimension = 0;                  ///< dim U
+};
+
+/// The geometry at theta given the dual's minimizer theta_star. Needs an expert occupancy that
+/// is positive wherever the agent's is (throws rkhs::Error otherwise).
+GeometryReport AnalyzeGeometry(const tabular::TabularMdp& mdp,
+                               const Eigen::Ref<const Eigen::VectorXd>& theta,
+                               const Eigen::Ref<const Eigen::VectorXd>& theta_star,
+                               const GeometryOptions& options = {});
+
+/// The functional update's direction delta = theta - beta Proj_psi log(rho_E / rho_pi) at an
+/// evaluation (Proj_psi: ProjectOntoFeatures; the identity for one-hot features). Throws
+/// rkhs::Error naming the state and action where rho_E or rho_pi is 0.
+Eigen::VectorXd FunctionalDirection(const tabular::TabularMdp& mdp, const DualEvaluation& e);
+
+}  // namespace rkhs::irl

@@ -1,0 +1,113 @@
+// rkhs/irl/reward_update.hpp — iterative reward updates for MaxEnt IRL on a tabular MDP (seed
+// 000; DESIGN.md section 6), each followed by the exact soft-optimal policy of the new reward:
+//
+//   functional    theta <- theta - eps (theta - beta Proj_psi log(rho_E / rho_pi))
+//                 (Arenz et al. 2016; mirror descent with the integral FIM, Thm 3.9)
+//   vanilla       theta <- theta - alpha grad G
+//   natural       theta <- theta - alpha F^{-1} grad G, F = Cov_rho_pi[psi] the exact Fisher
+//                 information at the current occupancy (inverse on the identifiable subspace)
+//   trust-region  the functional direction with the largest eps in (0, max_step] such that
+//                 E_{s ~ rho_{i+1}} KL(pi_{i+1}(.|s) || pi_i(.|s)) <= zeta (seed 000, "Bounding
+//                 policy MD errors"; DESIGN.md section 4's KL-targeted step). The 1-D solve is a
+//                 bisection on eps (the KL grows with eps along the direction; checked, not
+//                 assumed: the accepted step always meets the bound).
+// `step` is eps, alpha, alpha, or zeta (nats) respectively. The gap G(theta_i) - G* is recorded
+// for i = 0 .. iterations, with G* from MinimizeDualNewton. A grid search picks the step that
+// reaches the gap tolerance in the fewest iterations (ties and runs that never reach it: the
+// smallest final gap).
+#pragma once
+
+#include <Eigen/Dense>
+#include <string>
+#include <vector>
+
+#include "rkhs/base/enum_names.hpp"
+#include "rkhs/base/options.hpp"
+#include "rkhs/irl/dual.hpp"
+#include "rkhs/irl/termination.hpp"
+#include "rkhs/tabular/mdp.hpp"
+
+namespace rkhs::irl {
+
+enum class UpdateRule { kFunctional, kVanilla, kNatural, kTrustRegion };
+constexpr auto EnumNamesOf(UpdateRule) {
+  return base::EnumTable<UpdateRule, 4>{"reward update",
+                                        {{{UpdateRule::kFunctional, "functional"},
+                                          {UpdateRule::kVanilla, "vanilla"},
+                                          {UpdateRule::kNatural, "natural"},
+                                          {UpdateRule::kTrustRegion, "trust-region"}}}};
+}
+
+struct RewardUpdateOptions {
+  UpdateRule rule = UpdateRule::kFunctional;
+  /// eps (functional), alpha (vanilla, natural) or the KL bound zeta in nats (trust-region).
+  /// Default 0.5: a damped functional step (eps = 1 is the fixed-point iteration).
+  double step = 0.5;
+  /// Reward updates performed (the gap is recorded before the first and after each). Default 40,
+  /// the write-up's horizon.
+  int iterations = 40;
+  /// The gap G - G* counted as converged (iterations_to_tol). Default 1e-8.
+  double tolerance = 1e-8;
+  /// trust-region: the largest eps considered. Default 1 (the full functional step).
+  double max_step = 1.0;
+  /// trust-region: accept eps when zeta (1 - kl_rtol) <= KL(eps) <= zeta. Default 1e-3.
+  double kl_rtol = 1e-3;
+  /// trust-region: KL evaluations per step (each a soft value and occupancy solve). Default 60.
+  int max_kl_evaluations = 60;
+  DualOptions dual;  ///< keys dual.*
+  /// Keys rule, step, iterations, tolerance, max_step, kl_rtol, max_kl_evaluations, dual.*.
+  static const base::OptionSchema<RewardUpdateOptions>& Schema();
+  bool IsValid(std::string* why) const;
+};
+
+/// One reward update (record i: the state after i updates; record 0 is the start).
+struct RewardIteration {
+  int iteration = 0;
+  double dual = 0.0;           ///< G(theta_i)
+  double gap = 0.0;            ///< G(theta_i) - G*
+  double gradient_norm = 0.0;  ///< |grad G(theta_i)|_2
+  double step = 0.0;           ///< the step that produced theta_i (trust-region: eps found); 0 at i = 0
+  double kl = 0.0;             ///< E_{rho_i} KL(pi_i || pi_{i-1}); 0 at i = 0
+  double seconds = 0.0;        ///< wall time of the update and its solves
+};
+
+struct RewardUpdateReport {
+  UpdateRule rule = UpdateRule::kFunctional;
+  double step = 0.0;
+  double g_star = 0.0;
+  /// kConverged if some gap reached the tolerance, kMaxIterations if none did, kDiverged if G
+  /// became non-finite or |theta| exceeded 1e12 (the run stops there).
+  Termination termination = Termination::kMaxIterations;
+  int iterations_to_tol = -1;  ///< first i with gap <= tolerance; -1 if none
+  std::vector<RewardIteration> records;
+  Eigen::VectorXd theta;  ///< the last theta
+  double seconds = 0.0;
+  std::string message;
+  std::string BriefReport() const;
+};
+
+/// Runs options.iterations updates from theta0 (d). Throws rkhs::Error for invalid input (no
+/// expert occupancy, zero occupancies for the functional rules naming the state and action).
+RewardUpdateReport RunRewardUpdates(const tabular::TabularMdp& mdp,
+                                    const Eigen::Ref<const Eigen::VectorXd>& theta0, double g_star,
+                                    const RewardUpdateOptions& options = {});
+
+/// The default step grid of a rule: 8 log-spaced steps per decade over [1e-3, 1e3] (functional,
+/// natural, vanilla) or [1e-5, 10] nats (trust-region).
+std::vector<double> DefaultStepGrid(UpdateRule rule);
+
+struct StepSearchResult {
+  double best_step = 0.0;
+  RewardUpdateReport best;            ///< the run at best_step
+  std::vector<double> steps;          ///< the grid
+  std::vector<int> iterations_to_tol; ///< per grid step (-1: never)
+  std::vector<double> final_gaps;     ///< per grid step (NaN: diverged)
+};
+
+/// Runs every step of `grid` (empty: DefaultStepGrid) and picks the best (see the file comment).
+StepSearchResult SearchBestStep(const tabular::TabularMdp& mdp,
+                                const Eigen::Ref<const Eigen::VectorXd>& theta0, double g_star,
+                                const RewardUpdateOptions& options,
+                                std::vector<double> grid = {});
+
+}  // namespace rkhs::irl

@@ -1,0 +1,20 @@
+// IRL cases with a soft-optimal expert.
+#include "rkhs/irl/expert.hpp"
+
+namespace rkhs::irl {
+
+tabular::TabularMdp WithSoftOptimalExpert(tabular::TabularMdp mdp) {
+  mdp.Validate();
+  mdp.expert_occupancy.resize(0, 0);
+  DualOptions o;
+  o.soft.method = SoftValueMethod::kPolicyIteration;
+  o.soft.tolerance = 1e-13;
+  const DualEvaluation e = EvaluateDual(mdp, mdp.theta, o);
+  // Renormalize: the occupancy sums to 1 to round-off; Validate asks 1e-9.
+  mdp.expert_occupancy = e.occupancy / e.occupancy.sum();
+  mdp.theta.setZero();
+  mdp.Validate();
+  return mdp;
+}
+
+}  // namespace rkhs::irl

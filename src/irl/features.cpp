@@ -1,0 +1,86 @@
+// Linear rewards on tabular MDPs: the feature matrix, rewards, expectations, projections.
+#include "rkhs/irl/features.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+#include "rkhs/base/error.hpp"
+
+namespace rkhs::irl {
+
+using RowMajorMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+Eigen::VectorXd FlattenStateAction(const Eigen::Ref<const Eigen::MatrixXd>& m) {
+  const RowMajorMatrix r = m;
+  return Eigen::Map<const Eigen::VectorXd>(r.data(), r.size());
+}
+
+Eigen::MatrixXd UnflattenStateAction(const Eigen::Ref<const Eigen::VectorXd>& v, int num_states,
+                                     int num_actions) {
+  RKHS_CHECK(v.size() == static_cast<Eigen::Index>(num_states) * num_actions, "size mismatch");
+  return Eigen::Map<const RowMajorMatrix>(v.data(), num_states, num_actions);
+}
+
+Eigen::MatrixXd FeatureMatrix(const tabular::TabularMdp& mdp) {
+  if (!mdp.one_hot_features()) return mdp.features;
+  const long long n = static_cast<long long>(mdp.num_states) * mdp.num_actions;
+  if (n > kMaxDensePairs) {
+    throw Error("one-hot features of S * A = " + std::to_string(n) +
+                " pairs: dense feature matrices are limited to " + std::to_string(kMaxDensePairs));
+  }
+  return Eigen::MatrixXd::Identity(n, n);
+}
+
+Eigen::MatrixXd RewardsOf(const tabular::TabularMdp& mdp,
+                          const Eigen::Ref<const Eigen::VectorXd>& theta) {
+  if (theta.size() != mdp.feature_dim()) {
+    throw Error("theta has " + std::to_string(theta.size()) +
+                " entries: must have the feature dimension d = " + std::to_string(mdp.feature_dim()));
+  }
+  for (Eigen::Index k = 0; k < theta.size(); ++k)
+    if (!std::isfinite(theta(k))) throw Error(FieldValue("theta[" + std::to_string(k) + "]", theta(k)) + ": must be finite");
+  if (mdp.one_hot_features()) return UnflattenStateAction(theta, mdp.num_states, mdp.num_actions);
+  return UnflattenStateAction(mdp.features * theta, mdp.num_states, mdp.num_actions);
+}
+
+Eigen::VectorXd FeatureExpectation(const tabular::TabularMdp& mdp,
+                                   const Eigen::Ref<const Eigen::MatrixXd>& rho) {
+  RKHS_CHECK(rho.rows() == mdp.num_states && rho.cols() == mdp.num_actions, "rho shape");
+  const Eigen::VectorXd flat = FlattenStateAction(rho);
+  if (mdp.one_hot_features()) return flat;
+  return mdp.features.transpose() * flat;
+}
+
+Eigen::VectorXd ProjectOntoFeatures(const tabular::TabularMdp& mdp,
+                                    const Eigen::Ref<const Eigen::MatrixXd>& f) {
+  const Eigen::VectorXd flat = FlattenStateAction(f);
+  if (mdp.one_hot_features()) return flat;
+  return mdp.features.completeOrthogonalDecomposition().solve(flat);
+}
+
+Eigen::MatrixXd IdentifiableSubspace(const tabular::TabularMdp& mdp) {
+  const Eigen::MatrixXd psi = FeatureMatrix(mdp);
+  if (mdp.one_hot_features()) {
+    // The complement of u = 1 / sqrt(n): columns 2..n of the Householder reflection that maps
+    // e_1 to u.
+    const Eigen::Index n = psi.rows();
+    if (n == 1) return Eigen::MatrixXd(1, 0);
+    Eigen::VectorXd v = -Eigen::VectorXd::Constant(n, 1.0 / std::sqrt(static_cast<double>(n)));
+    v(0) += 1.0;
+    v.normalize();
+    const Eigen::MatrixXd h = Eigen::MatrixXd::Identity(n, n) - 2.0 * v * v.transpose();
+    return h.rightCols(n - 1);
+  }
+  // Psi v is constant iff the column-centred Psi maps v to 0: U spans the row space of the
+  // centred Psi (its right singular vectors with non-negligible singular values).
+  const Eigen::MatrixXd centred = psi.rowwise() - psi.colwise().mean();
+  Eigen::BDCSVD<Eigen::MatrixXd> svd(centred, Eigen::ComputeFullV);
+  const Eigen::VectorXd& sv = svd.singularValues();
+  const double cut = sv.size() > 0 ? sv(0) * 1e-10 * static_cast<double>(std::max(psi.rows(), psi.cols())) : 0.0;
+  Eigen::Index rank = 0;
+  while (rank < sv.size() && sv(rank) > cut) ++rank;
+  return svd.matrixV().leftCols(rank);
+}
+
+}  // namespace rkhs::irl

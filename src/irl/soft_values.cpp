@@ -1,0 +1,166 @@
+// Soft value iteration and soft policy iteration (Newton) with a stable log-sum-exp.
+#include "rkhs/irl/soft_values.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <string>
+
+#include "rkhs/base/error.hpp"
+
+namespace rkhs::irl {
+namespace {
+
+using RowMajorMap =
+    Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>;
+
+// Q = r + gamma P V.
+Eigen::MatrixXd SoftQ(const tabular::TabularMdp& mdp, const Eigen::Ref<const Eigen::MatrixXd>& r,
+                      const Eigen::Ref<const Eigen::VectorXd>& v) {
+  const Eigen::VectorXd pv = mdp.transitions * v;
+  return r + mdp.gamma * RowMajorMap(pv.data(), mdp.num_states, mdp.num_actions);
+}
+
+// Row-wise log sum exp, the row maximum subtracted.
+Eigen::VectorXd LogSumExp(const Eigen::MatrixXd& q) {
+  const Eigen::VectorXd m = q.rowwise().maxCoeff();
+  return m + (q.colwise() - m).array().exp().rowwise().sum().log().matrix();
+}
+
+// The smallest sup-norm change distinguishable from rounding at values of this size (a few ulp).
+double RoundOffFloor(const Eigen::VectorXd& v) {
+  return 8.0 * std::numeric_limits<double>::epsilon() * std::max(1.0, v.lpNorm<Eigen::Infinity>());
+}
+
+std::string G(double x) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.3g", x);
+  return b;
+}
+
+}  // namespace
+
+const base::OptionSchema<SoftValueOptions>& SoftValueOptions::Schema() {
+  using O = SoftValueOptions;
+  static const auto schema =
+      base::OptionSchema<O>()
+          .Add("method", &O::method, "soft Bellman solver: value-iteration or policy-iteration")
+          .Add("tolerance", &O::tolerance,
+               "guaranteed sup-norm bound on |V - V*| at termination (reward units)",
+               base::FiniteAbove(0.0))
+          .Add("max_iterations", &O::max_iterations, "sweeps / policy evaluations cap",
+               base::InRange(1, 100000000));
+  return schema;
+}
+
+bool SoftValueOptions::IsValid(std::string* why) const { return Schema().Validate(*this, why); }
+
+std::string SoftValueReport::BriefReport() const {
+  std::string out(base::EnumName(method));
+  out.append(": ").append(base::EnumName(termination));
+  out.append(", ").append(std::to_string(iterations)).append(" iterations, |V - V*| <= ");
+  out.append(G(error_bound)).append(", ").append(G(seconds)).append(" s");
+  if (!message.empty()) out.append(" (").append(message).append(")");
+  return out;
+}
+
+double SoftBellmanResidual(const tabular::TabularMdp& mdp,
+                           const Eigen::Ref<const Eigen::MatrixXd>& rewards,
+                           const Eigen::Ref<const Eigen::VectorXd>& v) {
+  return (LogSumExp(SoftQ(mdp, rewards, v)) - v).lpNorm<Eigen::Infinity>();
+}
+
+SoftValues SolveSoftValues(const tabular::TabularMdp& mdp,
+                           const Eigen::Ref<const Eigen::MatrixXd>& rewards,
+                           const SoftValueOptions& options, const Eigen::VectorXd* warm_start) {
+  std::string why;
+  if (!options.IsValid(&why)) throw Error("soft values: " + why);
+  if (rewards.rows() != mdp.num_states || rewards.cols() != mdp.num_actions) {
+    throw Error("rewards is " + std::to_string(rewards.rows()) + " x " +
+                std::to_string(rewards.cols()) + ": must be num_states x num_actions");
+  }
+  for (int s = 0; s < mdp.num_states; ++s)
+    for (int a = 0; a < mdp.num_actions; ++a)
+      if (!std::isfinite(rewards(s, a))) {
+        throw Error("reward (state " + std::to_string(s) + ", action " + std::to_string(a) +
+                    ") is not finite");
+      }
+  const auto start = std::chrono::steady_clock::now();
+  const double gamma = mdp.gamma;
+  // |V_new - V*| <= factor * |V_new - V_old| for a step V_new = T V_old.
+  const double factor = gamma / (1.0 - gamma);
+  SoftValues out;
+  out.report.method = options.method;
+  Eigen::VectorXd v = Eigen::VectorXd::Zero(mdp.num_states);
+  if (warm_start != nullptr && warm_start->size() == mdp.num_states && warm_start->allFinite())
+    v = *warm_start;
+  double bound = std::numeric_limits<double>::infinity();
+  bool floor_reached = false;
+  int it = 0;
+  if (options.method == SoftValueMethod::kValueIteration) {
+    while (it < options.max_iterations) {
+      ++it;
+      const Eigen::VectorXd v_new = LogSumExp(SoftQ(mdp, rewards, v));
+      const double change = (v_new - v).lpNorm<Eigen::Infinity>();
+      v = v_new;
+      bound = factor * change;
+      if (!std::isfinite(change)) break;
+      if (bound <= options.tolerance) break;
+      if (change <= RoundOffFloor(v)) {
+        floor_reached = true;
+        break;
+      }
+    }
+  } else {
+    // Start from the policy of the starting V (one Bellman step), then Newton steps.
+    Eigen::MatrixXd q = SoftQ(mdp, rewards, v);
+    Eigen::VectorXd lse = LogSumExp(q);
+    while (it < options.max_iterations) {
+      ++it;
+      const Eigen::MatrixXd log_pi = q.colwise() - lse;
+      const Eigen::MatrixXd pi = log_pi.array().exp().matrix();
+      // Entropy-regularized evaluation: sum_a pi (r - log pi).
+      const tabular::PolicyValues pv = tabular::EvaluatePolicy(mdp, pi, rewards - log_pi);
+      q = SoftQ(mdp, rewards, pv.v);
+      lse = LogSumExp(q);
+      const double residual = (lse - pv.v).lpNorm<Eigen::Infinity>();
+      v = lse;  // T V^pi: |T V^pi - V*| <= gamma |V^pi - V*| <= factor |T V^pi - V^pi|
+      bound = factor * residual;
+      if (!std::isfinite(residual)) break;
+      if (bound <= options.tolerance) break;
+      if (residual <= RoundOffFloor(v)) {
+        floor_reached = true;
+        break;
+      }
+    }
+  }
+  out.v = v;
+  out.q = SoftQ(mdp, rewards, v);
+  const Eigen::VectorXd lse = LogSumExp(out.q);
+  out.log_policy = out.q.colwise() - lse;
+  out.policy = out.log_policy.array().exp().matrix();
+  // Renormalize the rows (exp of log-probabilities sums to 1 only to round-off).
+  out.policy = out.policy.array().colwise() / out.policy.rowwise().sum().array();
+  out.report.iterations = it;
+  out.report.error_bound = bound;
+  if (!std::isfinite(bound) || !out.v.allFinite()) {
+    out.report.termination = Termination::kNumericalFailure;
+    out.report.message = "non-finite values";
+  } else if (bound <= options.tolerance) {
+    out.report.termination = Termination::kConverged;
+  } else if (floor_reached) {
+    // |V| so large that steps below the tolerance are not representable: V is exact to round-off.
+    out.report.termination = Termination::kConverged;
+    out.report.message = "stopped at the round-off floor of |V|_inf = " + G(out.v.lpNorm<Eigen::Infinity>());
+  } else {
+    out.report.termination = Termination::kMaxIterations;
+    out.report.message = "bound " + G(bound) + " above tolerance " + G(options.tolerance);
+  }
+  out.report.seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return out;
+}
+
+}  // namespace rkhs::irl
