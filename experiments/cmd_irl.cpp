@@ -137,6 +137,28 @@ Eigen::VectorXd ReadThetaFile(const std::string& path, Eigen::Index d, const std
   return Eigen::Map<const Eigen::VectorXd>(values.data(), d);
 }
 
+// --soft-method / --soft-tolerance of every irl command: how the soft values are solved. The
+// program's default is soft policy iteration to 1e-13 (Newton: G to round-off on the small cases
+// these commands are for; the library's default, value iteration to 1e-12, suits large MDPs).
+struct SoftArgs {
+  std::string method = "policy-iteration";
+  std::string tolerance = "1e-13";
+  void Add(CLI::App* app) {
+    app->add_option("--soft-method", method, "soft Bellman solver: policy-iteration|value-iteration")
+        ->capture_default_str();
+    app->add_option("--soft-tolerance", tolerance, "guaranteed bound on |V - V*|_inf")
+        ->capture_default_str();
+  }
+  irl::DualOptions Apply(irl::DualOptions o) const {
+    const auto& schema = irl::DualOptions::Schema();
+    schema.Set(o, "soft.method", method);
+    schema.Set(o, "soft.tolerance", tolerance);
+    std::string why;
+    if (!o.IsValid(&why)) throw Error("--" + why.replace(why.find('.'), 1, "-"));
+    return o;
+  }
+};
+
 void RequireExpert(const tabular::TabularMdp& mdp, const std::string& path,
                    const std::string& command) {
   if (mdp.expert_occupancy.size() == 0)
@@ -144,9 +166,9 @@ void RequireExpert(const tabular::TabularMdp& mdp, const std::string& path,
 }
 
 // ---- irl tabular
-void RunTabular(const std::string& path) {
+void RunTabular(const std::string& path, const SoftArgs& soft) {
   const tabular::TabularMdp mdp = tabular::LoadTabularMdpJson(path);
-  const irl::DualEvaluation e = irl::EvaluateDual(mdp, mdp.theta);
+  const irl::DualEvaluation e = irl::EvaluateDual(mdp, mdp.theta, soft.Apply({}));
   json j = json::object();
   j["V"] = Vector(e.values.v);
   j["Q"] = Matrix(e.values.q);
@@ -167,6 +189,7 @@ struct ConvergeArgs {
   int iterations = 40;
   double tol = 1e-8;
   CLI::Option* step_option = nullptr;
+  SoftArgs soft;
 };
 
 void RunConverge(const ConvergeArgs& args) {
@@ -176,6 +199,7 @@ void RunConverge(const ConvergeArgs& args) {
   o.rule = base::ParseEnum<irl::UpdateRule>(args.update, "--update");
   o.iterations = args.iterations;
   o.tolerance = args.tol;
+  o.dual = args.soft.Apply(o.dual);
   const bool given_step = args.step_option != nullptr && args.step_option->count() > 0;
   if (given_step) o.step = args.step;
   std::string why;
@@ -231,6 +255,7 @@ void RunConverge(const ConvergeArgs& args) {
 struct GeometryArgs {
   std::string case_path, theta;
   int quadrature_order = irl::GeometryOptions{}.quadrature_order;
+  SoftArgs soft;
 };
 
 void RunGeometry(const GeometryArgs& args) {
@@ -238,6 +263,7 @@ void RunGeometry(const GeometryArgs& args) {
   RequireExpert(mdp, args.case_path, "geometry");
   irl::GeometryOptions o;
   o.quadrature_order = args.quadrature_order;
+  o.dual = args.soft.Apply(o.dual);
   std::string why;
   if (!o.IsValid(&why)) throw Error("--quadrature-order" + why.substr(why.find(' ')));
   const Eigen::VectorXd theta =
@@ -305,7 +331,9 @@ void Install(CLI::App& app) {
       "normalized discounted occupancy, and with expert_occupancy the dual G(theta) and its "
       "gradient. Prints {\"V\", \"Q\", \"policy\", \"occupancy\", \"dual\", \"gradient\"}.");
   t->add_option("--case", *case_path, "tabular MDP JSON (INTERFACES.md)")->required();
-  t->callback([case_path] { RunTabular(*case_path); });
+  auto t_soft = std::make_shared<SoftArgs>();
+  t_soft->Add(t);
+  t->callback([case_path, t_soft] { RunTabular(*case_path, *t_soft); });
 
   auto c = std::make_shared<ConvergeArgs>();
   CLI::App* cv = irl->add_subcommand(
@@ -314,7 +342,7 @@ void Install(CLI::App& app) {
       "\"iterations_to_tol\", \"gap\": [G(theta_i) - G*, i = 0..N]} with G* from a converged "
       "Newton solve of the dual. --step is eps (functional), alpha (vanilla, natural: theta -= "
       "alpha Cov_rho_pi[psi]^-1 grad G) or the KL bound zeta in nats (trust-region: the "
-      "functional direction with the largest eps <= 1 meeting E_rho KL(pi_new || pi_old) <= "
+      "functional direction with the largest eps <= 0.5 meeting E_rho KL(pi_new || pi_old) <= "
       "zeta, by bisection). Without --step the step is chosen by a grid search (8 log-spaced "
       "steps per decade over [1e-3, 1e3], trust-region [1e-5, 10]; fewest iterations to --tol, "
       "then the smallest final gap), reported under \"step_search\".");
@@ -329,6 +357,7 @@ void Install(CLI::App& app) {
                  "start: zeros, a THETA FILE, or (default) the case's theta");
   cv->add_option("--iterations", c->iterations, "reward updates N (default 40)");
   cv->add_option("--tol", c->tol, "gap tolerance T of iterations_to_tol (default 1e-8)");
+  c->soft.Add(cv);
   cv->callback([c] { RunConverge(*c); });
 
   auto g = std::make_shared<GeometryArgs>();
@@ -345,6 +374,7 @@ void Install(CLI::App& app) {
   ge->add_option("--theta", g->theta, "THETA FILE (default: the case's theta)");
   ge->add_option("--quadrature-order", g->quadrature_order,
                  "Gauss-Legendre nodes of H and Hbar (default 32)");
+  g->soft.Add(ge);
   ge->callback([g] { RunGeometry(*g); });
 
   auto k = std::make_shared<CaseArgs>();

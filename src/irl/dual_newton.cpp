@@ -66,7 +66,12 @@ DualNewtonReport MinimizeDualNewton(const tabular::TabularMdp& mdp,
       DualEvaluation trial = EvaluateDual(mdp, e.theta - t * step, options.dual, &e.values.v);
       // Armijo, with a round-off allowance: near the minimum G changes below its precision.
       const double allowance = 1e-15 * (1.0 + std::abs(e.dual));
-      if (trial.dual <= e.dual - 1e-4 * t * slope + allowance) {
+      // Near theta* the decrease of G (~|grad|^2) drops below its rounding; a step that halves
+      // the gradient without raising G beyond rounding is then progress.
+      const bool gradient_progress =
+          trial.dual <= e.dual + 1e-14 * (1.0 + std::abs(e.dual)) &&
+          trial.gradient.lpNorm<Eigen::Infinity>() <= 0.5 * r.gradient_norm;
+      if (trial.dual <= e.dual - 1e-4 * t * slope + allowance || gradient_progress) {
         e = std::move(trial);
         accepted = true;
         break;

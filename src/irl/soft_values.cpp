@@ -30,8 +30,10 @@ Eigen::VectorXd LogSumExp(const Eigen::MatrixXd& q) {
 }
 
 // The smallest sup-norm change distinguishable from rounding at values of this size (a few ulp).
-double RoundOffFloor(const Eigen::VectorXd& v) {
-  return 8.0 * std::numeric_limits<double>::epsilon() * std::max(1.0, v.lpNorm<Eigen::Infinity>());
+// `amplification` is the condition number of the step's linear solve (1 for a Bellman sweep).
+double RoundOffFloor(const Eigen::VectorXd& v, double amplification) {
+  return 8.0 * amplification * std::numeric_limits<double>::epsilon() *
+         std::max(1.0, v.lpNorm<Eigen::Infinity>());
 }
 
 std::string G(double x) {
@@ -98,6 +100,8 @@ SoftValues SolveSoftValues(const tabular::TabularMdp& mdp,
     v = *warm_start;
   double bound = std::numeric_limits<double>::infinity();
   bool floor_reached = false;
+  double previous = std::numeric_limits<double>::infinity();
+  int stalls = 0;
   int it = 0;
   if (options.method == SoftValueMethod::kValueIteration) {
     while (it < options.max_iterations) {
@@ -108,10 +112,15 @@ SoftValues SolveSoftValues(const tabular::TabularMdp& mdp,
       bound = factor * change;
       if (!std::isfinite(change)) break;
       if (bound <= options.tolerance) break;
-      if (change <= RoundOffFloor(v)) {
+      // Round-off: the change stops shrinking at a few ulp of |V| (steps below it are noise).
+      // Stalls are counted, not acted on at once: rounding can break the monotone decrease once
+      // before the true floor.
+      if (change >= previous && change <= 1e3 * RoundOffFloor(v, 1.0)) ++stalls;
+      if (change <= RoundOffFloor(v, 1.0) || stalls >= 10) {
         floor_reached = true;
         break;
       }
+      previous = change;
     }
   } else {
     // Start from the policy of the starting V (one Bellman step), then Newton steps.
@@ -130,10 +139,14 @@ SoftValues SolveSoftValues(const tabular::TabularMdp& mdp,
       bound = factor * residual;
       if (!std::isfinite(residual)) break;
       if (bound <= options.tolerance) break;
-      if (residual <= RoundOffFloor(v)) {
+      // Round-off: Newton's residual stops shrinking at ~cond(I - gamma P_pi) ulp of |V|,
+      // cond <= (1 + gamma) / (1 - gamma).
+      const double floor = RoundOffFloor(v, (1.0 + gamma) / (1.0 - gamma));
+      if (residual <= floor || (it > 1 && residual >= previous && residual <= 1e3 * floor)) {
         floor_reached = true;
         break;
       }
+      previous = residual;
     }
   }
   out.v = v;

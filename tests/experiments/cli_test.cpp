@@ -3,13 +3,16 @@
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "testing/temp_dir.hpp"
 
@@ -134,6 +137,118 @@ TEST(Cli, FitQOutputRecordsEveryOptionAndReproduces) {
   const auto b = nlohmann::json::parse(Slurp(dir.File("b.json")));
   EXPECT_EQ(b.at("options"), a.at("options"));
   EXPECT_EQ(b.at("beta"), a.at("beta"));
+}
+
+// The two-state IRL case (Kakade's MDP, gamma 0.9, beta 1, mu0 = (1/2, 1/2), theta = 0; the
+// expert occupancy of the soft-optimal policy of theta = (1, 0, 2, 0), from an independent NumPy
+// soft value iteration). At theta = 0: V = log 2 / (1 - gamma), the policy is uniform, the
+// occupancy is 1/4 everywhere, G = log 2 and grad G = 1/4 - rho_E (closed forms).
+constexpr const char* kKakadeCase = R"({"num_states": 2, "num_actions": 2, "gamma": 0.9,
+  "transitions": [[[1, 0], [0, 1]], [[0, 1], [1, 0]]], "initial": [0.5, 0.5],
+  "theta": [0, 0, 0, 0], "beta": 1.0,
+  "expert_occupancy": [[0.05044734885916875, 0.07169596198675464],
+                       [0.84814480374, 0.029711885414079337]]})";
+
+nlohmann::json ParseStdout(const Result& r) {
+  return nlohmann::json::parse(r.output.substr(0, r.output.find('\n')));
+}
+
+TEST(Cli, IrlTabularPrintsTheInterfaceKeysAndTheClosedForms) {
+  rkhs::testing::TempDir dir("cli_irl");
+  const std::string path = dir.File("kakade.json");
+  std::ofstream(path) << kKakadeCase;
+  const Result r = RunRkhs("irl tabular --case " + path);
+  ASSERT_EQ(r.code, 0) << r.output;
+  const nlohmann::json j = ParseStdout(r);
+  std::vector<std::string> keys;
+  for (const auto& item : j.items()) keys.push_back(item.key());
+  std::sort(keys.begin(), keys.end());
+  EXPECT_EQ(keys, (std::vector<std::string>{"Q", "V", "dual", "gradient", "occupancy", "policy"}));
+  EXPECT_NEAR(j["V"][0].get<double>(), std::log(2.0) / 0.1, 1e-11);
+  EXPECT_NEAR(j["Q"][1][0].get<double>(), 0.9 * std::log(2.0) / 0.1, 1e-11);
+  EXPECT_NEAR(j["policy"][1][1].get<double>(), 0.5, 1e-14);
+  EXPECT_NEAR(j["occupancy"][0][1].get<double>(), 0.25, 1e-13);
+  EXPECT_NEAR(j["dual"].get<double>(), std::log(2.0), 1e-12);
+  EXPECT_NEAR(j["gradient"][2].get<double>(), 0.25 - 0.84814480374, 1e-12);
+  // 17 significant digits.
+  EXPECT_NE(r.output.find("6.931471805599"), std::string::npos) << r.output;
+
+  // Without an expert occupancy: no dual, no gradient.
+  std::string no_expert = kKakadeCase;
+  no_expert = no_expert.substr(0, no_expert.rfind(',', no_expert.find("\"expert_occupancy\""))) + "}";
+  std::ofstream(dir.File("plain.json")) << no_expert;
+  const Result p = RunRkhs("irl tabular --case " + dir.File("plain.json"));
+  ASSERT_EQ(p.code, 0) << p.output;
+  EXPECT_FALSE(ParseStdout(p).contains("dual"));
+  EXPECT_FALSE(ParseStdout(p).contains("gradient"));
+}
+
+TEST(Cli, IrlConvergeAndGeometryPrintTheirKeys) {
+  rkhs::testing::TempDir dir("cli_irl");
+  const std::string path = dir.File("kakade.json");
+  std::ofstream(path) << kKakadeCase;
+  const Result c = RunRkhs("irl converge --case " + path +
+                           " --update functional --step 0.5 --theta0 zeros --iterations 12 "
+                           "--tol 1e-8");
+  ASSERT_EQ(c.code, 0) << c.output;
+  const nlohmann::json j = ParseStdout(c);
+  EXPECT_EQ(j["update"], "functional");
+  EXPECT_EQ(j["step"].get<double>(), 0.5);
+  // G* from SciPy BFGS on an independent NumPy model (tests/irl/dual_test.cpp).
+  EXPECT_NEAR(j["G_star"].get<double>(), 0.346631650404876, 1e-12);
+  ASSERT_EQ(j["gap"].size(), 13u);
+  EXPECT_NEAR(j["gap"][0].get<double>(), std::log(2.0) - 0.346631650404876, 1e-12);
+  EXPECT_TRUE(j.contains("iterations_to_tol"));
+  // A THETA FILE in either form.
+  std::ofstream(dir.File("theta.txt")) << "0.1, 0.2\n0.3 0.4\n";
+  std::ofstream(dir.File("theta.json")) << "[0.1, 0.2, 0.3, 0.4]";
+  const Result t1 = RunRkhs("irl converge --case " + path + " --update vanilla --step 1 " +
+                            "--theta0 " + dir.File("theta.txt") + " --iterations 3 --tol 1e-8");
+  const Result t2 = RunRkhs("irl converge --case " + path + " --update vanilla --step 1 " +
+                            "--theta0 " + dir.File("theta.json") + " --iterations 3 --tol 1e-8");
+  ASSERT_EQ(t1.code, 0) << t1.output;
+  EXPECT_EQ(t1.output, t2.output);
+  std::ofstream(dir.File("short.txt")) << "1 2 3";
+  const Result bad = RunRkhs("irl converge --case " + path + " --update vanilla --theta0 " +
+                             dir.File("short.txt"));
+  EXPECT_EQ(bad.code, 2);
+  EXPECT_NE(bad.output.find("has 3 numbers"), std::string::npos) << bad.output;
+  const Result u = RunRkhs("irl converge --case " + path + " --update sideways");
+  EXPECT_EQ(u.code, 2);
+  EXPECT_NE(u.output.find("sideways"), std::string::npos) << u.output;
+
+  const Result g = RunRkhs("irl geometry --case " + path);
+  ASSERT_EQ(g.code, 0) << g.output;
+  const nlohmann::json k = ParseStdout(g);
+  for (const char* key : {"kappa_hbar", "kappa_preconditioned", "contraction_hbar",
+                          "contraction_preconditioned", "changing_norm_factor"}) {
+    ASSERT_TRUE(k.contains(key)) << key;
+    EXPECT_TRUE(k[key].is_number()) << key;
+  }
+  const double kappa = k["kappa_hbar"].get<double>();
+  EXPECT_NEAR(k["contraction_hbar"].get<double>(), (kappa - 1) / (kappa + 1), 1e-15);
+  EXPECT_EQ(RunRkhs("irl converge --help").code, 0);
+  EXPECT_EQ(RunRkhs("irl geometry --help").code, 0);
+}
+
+TEST(Cli, IrlMalformedCasesNameTheStateAndAction) {
+  rkhs::testing::TempDir dir("cli_irl");
+  // (command, text replaced in the case, its replacement, what the message must contain).
+  const std::vector<std::array<std::string, 4>> cases = {
+      {"tabular", "[[0, 1], [1, 0]]", "[[0, 0.9], [1, 0]]", "(state 1, action 0)"},
+      {"tabular", "[[0, 1], [1, 0]]", "[[0, 0.9], [1, 0]]", "sum to 0.9"},
+      {"geometry", "0.029711885414079337", "-0.029711885414079337",
+       "expert_occupancy (state 1, action 1)"},
+      {"converge --update functional", "[[1, 0], [0, 1]]", "[[1, 0], [0.5, 0.5, 0]]",
+       "transitions[0][1] (state 0, action 1) has 3 entries"}};
+  for (const auto& [command, from, to, expected] : cases) {
+    std::string text = kKakadeCase;
+    text.replace(text.find(from), from.size(), to);
+    std::ofstream(dir.File("bad.json")) << text;
+    const Result r = RunRkhs("irl " + command + " --case " + dir.File("bad.json"));
+    EXPECT_EQ(r.code, 2) << command;
+    EXPECT_NE(r.output.find(expected), std::string::npos) << command << ": " << r.output;
+  }
 }
 
 }  // namespace

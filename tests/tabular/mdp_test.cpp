@@ -113,6 +113,75 @@ TEST(TabularMdp, OccupancySumsToOneAndSatisfiesTheFlowEquation) {
   EXPECT_NEAR(rho.cwiseProduct(mdp.Rewards()).sum() / (1.0 - mdp.gamma), v.expected_return, 1e-10);
 }
 
+// Dense LU, Eigen's SparseLU and UMFPACK solve the same M-matrix system (cond_1 <= (1 + gamma) /
+// (1 - gamma) = 39 at gamma 0.95), so they agree to ~cond * 1e-16; each one also satisfies the
+// flow equation and sums to 1 (each checked, so three equal failures cannot pass).
+TEST(TabularMdp, DenseSparseAndUmfpackOccupanciesAgree) {
+  rkhs::tabular::GridworldOptions g;
+  g.width = 12;
+  g.height = 9;
+  const rkhs::tabular::TabularMdp grid = rkhs::tabular::Gridworld(g);
+  const rkhs::tabular::TabularMdp garnet = rkhs::tabular::Garnet(150, 3, 4, 2, 0.95);
+  using rkhs::tabular::OccupancyMethod;
+  for (const auto* mdp : {&grid, &garnet}) {
+    Eigen::MatrixXd pi = Uniform(*mdp);
+    pi.col(0) *= 1.5;
+    pi.col(1) *= 0.5;  // rows still sum to 1
+    Eigen::MatrixXd reference;
+    for (OccupancyMethod m : {OccupancyMethod::kDenseLu, OccupancyMethod::kSparseLu,
+                              OccupancyMethod::kUmfpack, OccupancyMethod::kAuto}) {
+      rkhs::tabular::OccupancyOptions o;
+      o.method = m;
+      const Eigen::MatrixXd rho = rkhs::tabular::DiscountedOccupancy(*mdp, pi, o);
+      EXPECT_NEAR(rho.sum(), 1.0, 1e-12);
+      // Flow: rho(s') - gamma sum rho(s, a) P(s'|s, a) = (1 - gamma) mu0(s').
+      const Eigen::VectorXd flat = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 1>>(
+          Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>(rho).data(),
+          rho.size());
+      const Eigen::VectorXd inflow = mdp->transitions.transpose() * flat;
+      EXPECT_LT((rho.rowwise().sum() - mdp->gamma * inflow - (1.0 - mdp->gamma) * mdp->initial)
+                    .cwiseAbs()
+                    .maxCoeff(),
+                1e-14)
+          << rkhs::base::EnumName(m);
+      if (reference.size() == 0) {
+        reference = rho;
+      } else {
+        EXPECT_LT((rho - reference).cwiseAbs().maxCoeff(), 1e-13) << rkhs::base::EnumName(m);
+      }
+    }
+  }
+  rkhs::tabular::OccupancyOptions bad;
+  bad.dense_max_states = 0;
+  EXPECT_THROW(rkhs::tabular::DiscountedOccupancy(grid, Uniform(grid), bad), Error);
+}
+
+// NaN in a transition (JSON cannot carry one; a programmatic model can) and in the expert
+// occupancy are refused with the state and action named.
+TEST(TabularMdp, NonFiniteEntriesAreRefusedNamingStateAndAction) {
+  rkhs::tabular::TabularMdp mdp = rkhs::tabular::KakadeTwoStateMdp();
+  mdp.transitions.coeffRef(mdp.Row(1, 1), 0) = std::nan("");
+  try {
+    mdp.Validate();
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("(state 1, action 1)"), std::string::npos) << e.what();
+  }
+  mdp = rkhs::tabular::KakadeTwoStateMdp();
+  mdp.expert_occupancy = Eigen::MatrixXd::Constant(2, 2, 0.25);
+  mdp.expert_occupancy(0, 1) = std::nan("");
+  try {
+    mdp.Validate();
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("expert_occupancy (state 0, action 1)"), std::string::npos)
+        << e.what();
+  }
+  mdp.expert_occupancy(0, 1) = -0.25;
+  mdp.expert_occupancy(0, 0) = 0.75;
+  EXPECT_THROW(mdp.Validate(), Error);
+}
+
 TEST(TabularMdp, GridworldReachesAMillionStatesSparsely) {
   rkhs::tabular::GridworldOptions o;
   o.width = 1000;

@@ -6,7 +6,7 @@
 //   vanilla       theta <- theta - alpha grad G
 //   natural       theta <- theta - alpha F^{-1} grad G, F = Cov_rho_pi[psi] the exact Fisher
 //                 information at the current occupancy (inverse on the identifiable subspace)
-//   trust-region  the functional direction with the largest eps in (0, max_step] such that
+//   trust-region  the functional direction with the largest eps in (0, max_step] (default 0.5) with
 //                 E_{s ~ rho_{i+1}} KL(pi_{i+1}(.|s) || pi_i(.|s)) <= zeta (seed 000, "Bounding
 //                 policy MD errors"; DESIGN.md section 4's KL-targeted step). The 1-D solve is a
 //                 bisection on eps (the KL grows with eps along the direction; checked, not
@@ -48,8 +48,10 @@ struct RewardUpdateOptions {
   int iterations = 40;
   /// The gap G - G* counted as converged (iterations_to_tol). Default 1e-8.
   double tolerance = 1e-8;
-  /// trust-region: the largest eps considered. Default 1 (the full functional step).
-  double max_step = 1.0;
+  /// trust-region: the largest eps considered. Default 0.5, the functional default: near the
+  /// optimum the KL bound stops binding, and eps = 1 (the fixed-point iteration) oscillates on
+  /// the two-state case (its stable range there is eps < 2 / (beta lambda_max(H^-1 Hbar)) = 0.67).
+  double max_step = 0.5;
   /// trust-region: accept eps when zeta (1 - kl_rtol) <= KL(eps) <= zeta. Default 1e-3.
   double kl_rtol = 1e-3;
   /// trust-region: KL evaluations per step (each a soft value and occupancy solve). Default 60.

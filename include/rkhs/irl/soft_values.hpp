@@ -16,6 +16,10 @@
 //                     V^pi). Quadratic convergence: 5-10 solves reach round-off, for tight
 //                     tolerances and gamma near 1. Stops when gamma / (1 - gamma) |T V - V|_inf
 //                     <= tolerance (then V = T V^pi has |V - V*| <= tolerance).
+// Round-off: a tolerance below what double precision can certify (|V| 1e-16, times the linear
+// solve's condition number (1 + gamma) / (1 - gamma) for policy iteration) cannot be met; the
+// solvers then stop where the step stops shrinking, report kConverged with the bound actually
+// reached (above the tolerance) and say so in the message.
 // The log-sum-exp subtracts the row maximum, so rewards of any scale neither overflow nor lose
 // the policy (log pi = Q - V is kept exactly, even where pi underflows to 0).
 #pragma once

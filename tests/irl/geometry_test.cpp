@@ -1,0 +1,184 @@
+// Geometry of the IRL dual: Gauss-Legendre rules, Fisher matrices, the exact Hessian against
+// finite differences, Lemma 3.8 (delta = beta H^{-1} grad G) and Proposition 3.4
+// (theta* = theta - Hbar^{-1} grad G), and the condition numbers of the two-state case.
+#include "rkhs/irl/geometry.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "rkhs/base/error.hpp"
+#include "rkhs/irl/dual_newton.hpp"
+#include "rkhs/irl/expert.hpp"
+#include "rkhs/irl/features.hpp"
+#include "rkhs/tabular/mdp.hpp"
+
+namespace {
+
+using rkhs::irl::DualEvaluation;
+using rkhs::irl::EvaluateDual;
+
+rkhs::irl::DualOptions Exact() {
+  rkhs::irl::DualOptions o;
+  o.soft.method = rkhs::irl::SoftValueMethod::kPolicyIteration;
+  o.soft.tolerance = 1e-14;
+  return o;
+}
+
+rkhs::tabular::TabularMdp Kakade() {
+  return rkhs::irl::WithSoftOptimalExpert(rkhs::tabular::KakadeTwoStateMdp(0.9));
+}
+
+// A small Garnet case whose expert is soft-optimal for the Garnet's reward scaled by 3.
+rkhs::tabular::TabularMdp GarnetCase() {
+  rkhs::tabular::TabularMdp mdp = rkhs::tabular::Garnet(6, 2, 3, 4, 0.8);
+  mdp.theta *= 3.0;
+  mdp.beta = 0.5;
+  return rkhs::irl::WithSoftOptimalExpert(mdp);
+}
+
+TEST(GaussLegendre, IntegratesPolynomialsOfDegreeTwoNMinusOneExactly) {
+  const auto two = rkhs::irl::GaussLegendre(2);
+  EXPECT_NEAR(two.nodes(0), 0.5 - 0.5 / std::sqrt(3.0), 1e-15);
+  EXPECT_NEAR(two.nodes(1), 0.5 + 0.5 / std::sqrt(3.0), 1e-15);
+  for (int n : {1, 3, 8, 17, 40}) {
+    const auto q = rkhs::irl::GaussLegendre(n);
+    EXPECT_NEAR(q.weights.sum(), 1.0, 1e-14);
+    for (int k = 0; k <= 2 * n - 1; ++k) {
+      const double integral = (q.weights.array() * q.nodes.array().pow(k)).sum();
+      EXPECT_NEAR(integral, 1.0 / (k + 1), 1e-14) << "n " << n << " degree " << k;
+    }
+    // Degree 2n is not exact (so the test can tell rules apart); its error, (n!)^4 /
+    // ((2n+1) ((2n)!)^2) ... falls below round-off beyond n ~ 5, so check the small rules.
+    if (n <= 3) {
+      const double over = (q.weights.array() * q.nodes.array().pow(2 * n)).sum();
+      EXPECT_GT(std::abs(over - 1.0 / (2 * n + 1)), 1e-4) << "n " << n;
+    }
+  }
+  EXPECT_THROW(rkhs::irl::GaussLegendre(0), rkhs::Error);
+}
+
+TEST(Fisher, OneHotFisherIsTheMultinomialCovarianceWithTheConstantNullDirection) {
+  const auto mdp = Kakade();
+  const Eigen::MatrixXd f = rkhs::irl::FisherInformation(mdp, mdp.expert_occupancy);
+  const Eigen::VectorXd p = rkhs::irl::FlattenStateAction(mdp.expert_occupancy);
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 4; ++j) EXPECT_NEAR(f(i, j), (i == j ? p(i) : 0.0) - p(i) * p(j), 1e-16);
+  EXPECT_LE((f * Eigen::VectorXd::Ones(4)).norm(), 1e-16);
+  const Eigen::MatrixXd u = rkhs::irl::IdentifiableSubspace(mdp);
+  ASSERT_EQ(u.cols(), 3);
+  EXPECT_LE((u.transpose() * u - Eigen::MatrixXd::Identity(3, 3)).norm(), 1e-14);
+  EXPECT_LE((u.transpose() * Eigen::VectorXd::Ones(4)).norm(), 1e-14);
+}
+
+// d rho / d r: symmetric (it is the Hessian of (1 - gamma) E_mu0[V]) and equal to central
+// differences of the occupancy (h = 1e-6: error ~h^2 + 1e-16 / h ~ 1e-10).
+TEST(Hessian, OccupancyJacobianIsSymmetricAndMatchesFiniteDifferences) {
+  const auto mdp = GarnetCase();
+  const Eigen::VectorXd theta = Eigen::VectorXd::LinSpaced(12, -1.0, 1.0);
+  const DualEvaluation e = EvaluateDual(mdp, theta, Exact());
+  const Eigen::MatrixXd j = rkhs::irl::OccupancyJacobian(mdp, e);
+  EXPECT_LE((j - j.transpose()).lpNorm<Eigen::Infinity>(), 1e-14);
+  const double h = 1e-6;
+  for (int k = 0; k < 12; ++k) {
+    Eigen::VectorXd tp = theta, tm = theta;
+    tp(k) += h;
+    tm(k) -= h;
+    const Eigen::VectorXd fd = rkhs::irl::FlattenStateAction(
+        (EvaluateDual(mdp, tp, Exact()).occupancy - EvaluateDual(mdp, tm, Exact()).occupancy) /
+        (2 * h));
+    EXPECT_LE((fd - j.col(k)).lpNorm<Eigen::Infinity>(), 1e-8) << "column " << k;
+  }
+}
+
+TEST(Hessian, DualHessianMatchesFiniteDifferencesOfTheGradient) {
+  for (bool features : {false, true}) {
+    auto mdp = GarnetCase();
+    if (features) {
+      std::mt19937 rng(5);
+      std::uniform_real_distribution<double> u(-1.0, 1.0);
+      mdp.features.resize(12, 4);
+      for (int i = 0; i < 12; ++i)
+        for (int k = 0; k < 4; ++k) mdp.features(i, k) = u(rng);
+      mdp.theta = Eigen::VectorXd::Zero(4);
+    }
+    const Eigen::VectorXd theta =
+        Eigen::VectorXd::LinSpaced(mdp.feature_dim(), -0.5, 0.8);
+    const Eigen::MatrixXd hess = rkhs::irl::DualHessian(mdp, EvaluateDual(mdp, theta, Exact()));
+    const double h = 1e-6;
+    Eigen::MatrixXd fd(hess.rows(), hess.cols());
+    for (Eigen::Index k = 0; k < theta.size(); ++k) {
+      Eigen::VectorXd tp = theta, tm = theta;
+      tp(k) += h;
+      tm(k) -= h;
+      fd.col(k) = (EvaluateDual(mdp, tp, Exact()).gradient - EvaluateDual(mdp, tm, Exact()).gradient) /
+                  (2 * h);
+    }
+    EXPECT_LE((fd - hess).norm() / hess.norm(), 1e-6) << "features " << features;
+  }
+}
+
+// Lemma 3.8: grad G = H (delta / beta) exactly, H the integral FIM from rho_hat to rho_pi. With
+// Gauss-Legendre of order 32 the integrand (analytic in tau) is resolved to round-off, so the
+// residual is ~1e-15; order 1 (the midpoint rule) leaves an O(|delta|^3) error that the test
+// must see, else it would not be testing the integral.
+TEST(Geometry, Lemma38FunctionalDirectionIsBetaHInverseGradient) {
+  for (const auto& mdp : {Kakade(), GarnetCase()}) {
+    const Eigen::VectorXd theta = Eigen::VectorXd::Zero(mdp.feature_dim());
+    const DualEvaluation e = EvaluateDual(mdp, theta, Exact());
+    const Eigen::VectorXd delta = rkhs::irl::FunctionalDirection(mdp, e);
+    const Eigen::MatrixXd u = rkhs::irl::IdentifiableSubspace(mdp);
+    const double g = e.gradient.norm();
+    ASSERT_GT(g, 1e-2);
+    const Eigen::MatrixXd h32 =
+        rkhs::irl::IntegralFim(mdp, e.target_occupancy, e.occupancy, 32);
+    EXPECT_LE((h32 * delta / mdp.beta - e.gradient).norm() / g, 1e-12);
+    // The same as beta H^{-1} grad G on the identifiable subspace.
+    const Eigen::VectorXd ng = mdp.beta * rkhs::irl::SubspaceSolve(h32, u, e.gradient);
+    EXPECT_LE((u.transpose() * (ng - delta)).norm() / delta.norm(), 1e-10);
+    const Eigen::MatrixXd h1 = rkhs::irl::IntegralFim(mdp, e.target_occupancy, e.occupancy, 1);
+    EXPECT_GT((h1 * delta / mdp.beta - e.gradient).norm() / g, 1e-4);
+  }
+}
+
+// Proposition 3.4: theta* = theta - Hbar^{-1} grad G(theta) with the integral Hessian from
+// theta* to theta (on the identifiable subspace; Newton leaves the constant component alone).
+TEST(Geometry, Proposition34IntegralHessianStepLandsOnTheMinimizer) {
+  for (const auto& mdp : {Kakade(), GarnetCase()}) {
+    const Eigen::VectorXd theta = Eigen::VectorXd::LinSpaced(mdp.feature_dim(), 1.0, -1.0);
+    const auto star = rkhs::irl::MinimizeDualNewton(mdp, theta);
+    ASSERT_TRUE(star.converged()) << star.BriefReport();
+    const Eigen::MatrixXd hbar =
+        rkhs::irl::IntegralHessian(mdp, star.theta, theta, 32, Exact());
+    const Eigen::MatrixXd u = rkhs::irl::IdentifiableSubspace(mdp);
+    const DualEvaluation e = EvaluateDual(mdp, theta, Exact());
+    const Eigen::VectorXd predicted = theta - rkhs::irl::SubspaceSolve(hbar, u, e.gradient);
+    ASSERT_GT((theta - star.theta).norm(), 0.1);
+    EXPECT_LE((predicted - star.theta).norm() / (theta - star.theta).norm(), 1e-9);
+    // The Hessian at theta alone (one Newton step) does not land there.
+    const Eigen::VectorXd newton = theta - rkhs::irl::SubspaceSolve(
+                                               rkhs::irl::DualHessian(mdp, e), u, e.gradient);
+    EXPECT_GT((newton - star.theta).norm() / (theta - star.theta).norm(), 1e-4);
+  }
+}
+
+TEST(Geometry, TwoStateConditionNumbersAreConsistent) {
+  const auto mdp = Kakade();
+  const Eigen::VectorXd theta = Eigen::VectorXd::Zero(4);
+  const auto star = rkhs::irl::MinimizeDualNewton(mdp, theta);
+  ASSERT_TRUE(star.converged());
+  const auto g = rkhs::irl::AnalyzeGeometry(mdp, theta, star.theta);
+  EXPECT_EQ(g.subspace_dimension, 3);
+  EXPECT_GE(g.kappa_hbar, 1.0);
+  EXPECT_GE(g.kappa_preconditioned, 1.0);
+  EXPECT_NEAR(g.contraction_hbar, (g.kappa_hbar - 1) / (g.kappa_hbar + 1), 1e-15);
+  EXPECT_NEAR(g.kappa_hbar, g.hbar_eigenvalues(2) / g.hbar_eigenvalues(0), 1e-12);
+  EXPECT_GT(g.hbar_eigenvalues(0), 0.0);
+  EXPECT_NEAR(g.alpha_star, 2.0 / (g.hbar_eigenvalues(0) + g.hbar_eigenvalues(2)), 1e-12);
+  EXPECT_GT(g.changing_norm_factor, 0.0);
+  // The write-up's claim on this MDP: the functional update is better conditioned than GD.
+  EXPECT_LT(g.kappa_preconditioned, g.kappa_hbar);
+}
+
+}  // namespace
