@@ -287,6 +287,7 @@ void RunGeometry(const GeometryArgs& args) {
   j["theta"] = Vector(theta);
   j["theta_star"] = Vector(newton.theta);
   j["next_theta"] = Vector(g.next_theta);
+  j["next_theta_vanilla"] = Vector(g.next_theta_vanilla);
   j["subspace_dimension"] = g.subspace_dimension;
   j["quadrature_order"] = o.quadrature_order;
   std::cout << Dump(j) << "\n";

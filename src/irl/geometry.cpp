@@ -269,6 +269,7 @@ GeometryReport AnalyzeGeometry(const tabular::TabularMdp& mdp,
   r.epsilon_star = 2.0 / (mdp.beta * (ep(0) + ep(ep.size() - 1)));
   // Corollary C.3: the next functional iterate and the norm change to its integral FIM.
   r.next_theta = theta - r.epsilon_star * FunctionalDirection(mdp, e);
+  r.next_theta_vanilla = theta - r.alpha_star * e.gradient;
   const DualEvaluation next = EvaluateDual(mdp, r.next_theta, options.dual, &e.values.v);
   const Eigen::MatrixXd h_next = IntegralFim(mdp, next.target_occupancy, next.occupancy, order);
   const Eigen::VectorXd change = GeneralizedSubspaceEigenvalues(h_next, h, u);

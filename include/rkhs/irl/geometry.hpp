@@ -98,6 +98,9 @@ struct GeometryReport {
   Eigen::VectorXd hbar_eigenvalues;            ///< ascending, on U
   Eigen::VectorXd preconditioned_eigenvalues;  ///< ascending, on U
   Eigen::VectorXd next_theta;                  ///< theta_{i+1} = theta - epsilon_star delta
+  /// The gradient-descent iterate at its best step, theta - alpha_star grad G (to follow GD's
+  /// own trajectory in a kappa table).
+  Eigen::VectorXd next_theta_vanilla;
   int subspace_dimension = 0;                  ///< dim U
 };
 
