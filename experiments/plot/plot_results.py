@@ -7,7 +7,9 @@ RESULTS_DIR is results/<experiment> (or results/, to plot every experiment in it
 RESULTS_DIR/plots/learning_curves.png (mean +- std over seeds of each iteration's return, raw and
 moving average, one curve per setting), eval_curves.png when eval_return is recorded, and
 heatmap_final_return.png / heatmap_steps_to_threshold.png when exactly two parameters besides
-the seed are swept (e.g. schedule_c x schedule_power).
+the seed are swept (e.g. schedule_c x schedule_power). Inverse-RL runs (kind irl-tabular, a
+`gap` column) get gap.png instead: G(theta_i) - G* per iteration on a log scale, one thin line per
+run and the median per setting.
 """
 import argparse
 import csv
@@ -96,7 +98,8 @@ def read_runs(exp_dir):
             if not os.path.isfile(metrics_path):
                 raise BrokenRun(f"{metrics_path}: missing")
             columns = read_metrics(metrics_path, ["iteration"])
-            if "mean_return" not in columns and "optimal_action_fraction" not in columns:
+            if ("mean_return" not in columns and "optimal_action_fraction" not in columns
+                    and "gap" not in columns):
                 raise BrokenRun(f"{metrics_path}: missing column mean_return")
         except BrokenRun as e:
             broken.append(str(e))
@@ -238,6 +241,31 @@ def plot_heatmaps(runs, out_dir):
         print(path)
 
 
+def plot_gap(groups, name, path):
+    """G - G* per iteration, log scale (gaps at or below round-off drawn at 1e-16)."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for k, (setting, members) in enumerate(sorted(groups.items())):
+        color = f"C{k % 10}"
+        curves = []
+        for _, c in members:
+            y = np.maximum(np.asarray(c["gap"], dtype=float), 1e-16)
+            ax.plot(c["iteration"], y, color=color, alpha=0.3, linewidth=0.8)
+            curves.append(y)
+        n = min(len(y) for y in curves)
+        median = np.median(np.vstack([y[:n] for y in curves]), axis=0)
+        ax.plot(np.arange(n), median, color=color, linewidth=2,
+                label=f"{label_of(setting)} (median of n={len(members)})")
+    ax.set_yscale("log")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("G(theta_i) - G*")
+    ax.set_title(name)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def plot_experiment(exp_dir, x_key, window):
     runs, broken, incomplete = read_runs(exp_dir)
     if broken:
@@ -257,6 +285,9 @@ def plot_experiment(exp_dir, x_key, window):
         groups.setdefault(setting_of(s), []).append((s, c))
     name = runs[0][0].get("experiment", os.path.basename(exp_dir))
     bandit = "optimal_action_fraction" in runs[0][1]
+    if "gap" in runs[0][1]:
+        plot_gap(groups, name, os.path.join(out_dir, "gap.png"))
+        return True
     if bandit:
         plot_bandit(groups, name, os.path.join(out_dir, "learning_curves.png"))
     else:

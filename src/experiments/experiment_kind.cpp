@@ -2,6 +2,7 @@
 
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/experiments/irl_experiment.hpp"
 #include "rkhs/experiments/ppo_experiment.hpp"
 
 namespace rkhs::experiments {
@@ -10,6 +11,7 @@ const std::vector<ExperimentKind>& ExperimentKinds() {
   // The table of kinds: one line per kind.
   static const std::vector<ExperimentKind> kinds = {
       PpoExperimentKind(),
+      IrlTabularExperimentKind(),
   };
   return kinds;
 }

@@ -8,6 +8,7 @@
 #include <map>
 #include <sstream>
 
+#include "config_fields.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/options.hpp"
 #include "rkhs/envs/registry.hpp"
@@ -20,66 +21,17 @@ namespace fs = std::filesystem;
 namespace {
 
 using policy::RkhsPpo;
+using config::Flatten;
+using config::InsertTyped;
+using config::NodeText;
+using config::QuoteConfigKey;
+using config::SetConfigField;
 
 // Environment keys: [env] name, and the fields of the EnvOptions schema.
 std::vector<std::string> EnvKeys() {
   std::vector<std::string> keys = {"name"};
   for (const std::string& key : envs::EnvOptions::Schema().Keys()) keys.push_back(key);
   return keys;
-}
-
-std::string NodeText(const std::string& path, const toml::node& node) {
-  if (auto a = node.as_array()) {
-    // A list of numbers, in the schema's text form "[a, b, ...]".
-    std::string out = "[";
-    for (std::size_t i = 0; i < a->size(); ++i) {
-      const toml::node& e = *a->get(i);
-      if (!e.is_number()) throw Error("config key '" + path + "': expected a list of numbers");
-      out += (i ? ", " : "") + NodeText(path, e);
-    }
-    return out + "]";
-  }
-  if (auto v = node.as_string()) return v->get();
-  if (auto v = node.as_integer()) return std::to_string(v->get());
-  if (auto v = node.as_boolean()) return v->get() ? "true" : "false";
-  if (auto v = node.as_floating_point()) {
-    char buf[40];
-    std::snprintf(buf, sizeof buf, "%.17g", v->get());
-    return buf;
-  }
-  throw Error("config key '" + path + "': expected a number, boolean or string");
-}
-
-// Flattens nested tables into dotted paths (arrays stay leaves).
-void Flatten(const toml::table& t, const std::string& prefix,
-             std::vector<std::pair<std::string, const toml::node*>>& out) {
-  for (const auto& [k, v] : t) {
-    const std::string path =
-        prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
-    if (const toml::table* sub = v.as_table()) {
-      Flatten(*sub, path, out);
-    } else {
-      out.emplace_back(path, &v);
-    }
-  }
-}
-
-// A value in the schema's text form (OptionSchema::Values), back as a typed TOML value.
-void InsertTyped(toml::table& t, const std::string& path, const std::string& text) {
-  std::vector<std::string> parts;
-  std::stringstream ss(path);
-  for (std::string p; std::getline(ss, p, '.');) parts.push_back(p);
-  toml::table* cur = &t;
-  for (std::size_t i = 0; i + 1 < parts.size(); ++i) {
-    if (!cur->contains(parts[i])) cur->insert(parts[i], toml::table{});
-    cur = (*cur)[parts[i]].as_table();
-  }
-  try {
-    toml::table parsed = toml::parse("v = " + text);
-    parsed["v"].visit([&](auto&& v) { cur->insert_or_assign(parts.back(), v); });
-  } catch (const toml::parse_error&) {
-    cur->insert_or_assign(parts.back(), text);
-  }
 }
 
 // The kind of EnvOptions field `key` (the schema's).
@@ -202,9 +154,6 @@ struct ResolvedRun {
 ResolvedRun Resolve(const toml::table& config) {
   ResolvedRun run;
   const base::OptionSchema<RkhsPpo::Options>& schema = RkhsPpo::Options::Schema();
-  std::map<std::string, base::ValueKind> kinds;
-  for (const base::FieldInfo& f : schema.Fields()) kinds[f.key] = f.kind;
-
   std::vector<std::pair<std::string, const toml::node*>> leaves;
   Flatten(config, "", leaves);
   bool have_name = false;
@@ -233,33 +182,7 @@ ResolvedRun Resolve(const toml::table& config) {
       }
       continue;
     }
-    if (!schema.Has(path)) {
-      throw Error("config key '" + path +
-                  "': unknown key (`rkhs run --print-defaults` lists "
-                  "every key with its default)");
-    }
-    // The TOML type must be the field's: "4" (a string) is not an integer.
-    const base::ValueKind kind = kinds.at(path);
-    const bool type_ok = (kind == base::ValueKind::kInteger && node->is_integer()) ||
-                         (kind == base::ValueKind::kReal && node->is_number()) ||
-                         (kind == base::ValueKind::kBool && node->is_boolean()) ||
-                         ((kind == base::ValueKind::kText || kind == base::ValueKind::kChoice) &&
-                          node->is_string()) ||
-                         (kind == base::ValueKind::kRealList && node->is_array());
-    if (!type_ok) {
-      static const char* const expected[] = {"true or false", "an integer", "a number",
-                                             "a string",      "a string",   "a list of numbers"};
-      std::string shown = FormatToml(toml::table{{"v", *node}}).substr(4);
-      while (!shown.empty() && shown.back() == '\n') shown.pop_back();
-      throw Error("config key '" + path + "' = " + shown + ": expected " +
-                  expected[static_cast<int>(kind)]);
-    }
-    // The schema's message names the key and value: "KEY = 'TEXT': not a number".
-    try {
-      schema.Set(run.ppo, path, NodeText(path, *node));
-    } catch (const Error& e) {
-      throw Error("config key " + std::string(e.what()));
-    }
+    SetConfigField(schema, run.ppo, path, *node);
   }
   if (!have_name) throw Error("config: missing [experiment] name");
   // One path component under --results: not empty, no '/', not "." or "..".
@@ -278,16 +201,7 @@ ResolvedRun Resolve(const toml::table& config) {
   } catch (const Error& e) {
     throw Error(std::string("config [env]: ") + e.what());
   }
-  if (!run.ppo.IsValid(&why)) {
-    // IsValid names the config key ("schedule.c = -1: must be > 0"); quote it.
-    std::string best;
-    for (const std::string& key : schema.Keys())
-      if (why.rfind(key, 0) == 0 && key.size() > best.size() &&
-          (why.size() == key.size() || why[key.size()] == ' ' || why[key.size()] == ':'))
-        best = key;
-    if (!best.empty()) why = "config key '" + best + "'" + why.substr(best.size());
-    throw Error("config: " + why);
-  }
+  if (!run.ppo.IsValid(&why)) throw Error("config: " + QuoteConfigKey(schema.Keys(), why));
 
   // The resolved config: every key, with its value.
   run.toml.insert("experiment", toml::table{{"kind", "ppo"}, {"name", run.experiment}});

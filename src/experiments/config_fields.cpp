@@ -1,0 +1,74 @@
+// TOML config leaves <-> option schema fields (config_fields.hpp).
+#include "config_fields.hpp"
+
+#include <cstdio>
+#include <sstream>
+
+namespace rkhs::experiments::config {
+
+std::string NodeText(const std::string& path, const toml::node& node) {
+  if (auto a = node.as_array()) {
+    // A list of numbers, in the schema's text form "[a, b, ...]".
+    std::string out = "[";
+    for (std::size_t i = 0; i < a->size(); ++i) {
+      const toml::node& e = *a->get(i);
+      if (!e.is_number()) throw Error("config key '" + path + "': expected a list of numbers");
+      out += (i ? ", " : "") + NodeText(path, e);
+    }
+    return out + "]";
+  }
+  if (auto v = node.as_string()) return v->get();
+  if (auto v = node.as_integer()) return std::to_string(v->get());
+  if (auto v = node.as_boolean()) return v->get() ? "true" : "false";
+  if (auto v = node.as_floating_point()) {
+    char buf[40];
+    std::snprintf(buf, sizeof buf, "%.17g", v->get());
+    return buf;
+  }
+  throw Error("config key '" + path + "': expected a number, boolean or string");
+}
+
+// Flattens nested tables into dotted paths (arrays stay leaves).
+void Flatten(const toml::table& t, const std::string& prefix,
+             std::vector<std::pair<std::string, const toml::node*>>& out) {
+  for (const auto& [k, v] : t) {
+    const std::string path =
+        prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
+    if (const toml::table* sub = v.as_table()) {
+      Flatten(*sub, path, out);
+    } else {
+      out.emplace_back(path, &v);
+    }
+  }
+}
+
+// A value in the schema's text form (OptionSchema::Values), back as a typed TOML value.
+void InsertTyped(toml::table& t, const std::string& path, const std::string& text) {
+  std::vector<std::string> parts;
+  std::stringstream ss(path);
+  for (std::string p; std::getline(ss, p, '.');) parts.push_back(p);
+  toml::table* cur = &t;
+  for (std::size_t i = 0; i + 1 < parts.size(); ++i) {
+    if (!cur->contains(parts[i])) cur->insert(parts[i], toml::table{});
+    cur = (*cur)[parts[i]].as_table();
+  }
+  try {
+    toml::table parsed = toml::parse("v = " + text);
+    parsed["v"].visit([&](auto&& v) { cur->insert_or_assign(parts.back(), v); });
+  } catch (const toml::parse_error&) {
+    cur->insert_or_assign(parts.back(), text);
+  }
+}
+
+std::string QuoteConfigKey(const std::vector<std::string>& keys, std::string why) {
+  // IsValid names the config key ("schedule.c = -1: must be > 0"); quote it.
+  std::string best;
+  for (const std::string& key : keys)
+    if (why.rfind(key, 0) == 0 && key.size() > best.size() &&
+        (why.size() == key.size() || why[key.size()] == ' ' || why[key.size()] == ':'))
+      best = key;
+  if (!best.empty()) why = "config key '" + best + "'" + why.substr(best.size());
+  return why;
+}
+
+}  // namespace rkhs::experiments::config

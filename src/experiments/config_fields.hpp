@@ -1,0 +1,69 @@
+// src/experiments/config_fields.hpp (private) — TOML config leaves <-> option schema fields, shared
+// by every experiment kind: dotted paths of a config, a TOML value in the schema's text form and
+// back, and setting a schema field from a config leaf with its TOML type checked.
+#pragma once
+
+#include <toml++/toml.h>
+
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "rkhs/base/error.hpp"
+#include "rkhs/base/options.hpp"
+#include "rkhs/experiments/runner.hpp"
+
+namespace rkhs::experiments::config {
+
+/// A leaf's value in the schema's text form (lists of numbers as "[a, b, ...]", reals with 17
+/// digits). Throws rkhs::Error naming `path` for other node types.
+std::string NodeText(const std::string& path, const toml::node& node);
+
+/// Flattens nested tables into dotted paths (arrays stay leaves).
+void Flatten(const toml::table& t, const std::string& prefix,
+             std::vector<std::pair<std::string, const toml::node*>>& out);
+
+/// A value in the schema's text form (OptionSchema::Values), back as a typed TOML value at the
+/// dotted `path` of `t`.
+void InsertTyped(toml::table& t, const std::string& path, const std::string& text);
+
+/// "config key 'KEY' = VALUE: must ..." from a schema validity message that starts with a key.
+std::string QuoteConfigKey(const std::vector<std::string>& keys, std::string why);
+
+/// Sets schema field `path` of `o` from a config leaf: an unknown key, a TOML type that is not
+/// the field's ("4", a string, for an integer) or a malformed value throws rkhs::Error naming the
+/// key and value.
+template <typename O>
+void SetConfigField(const base::OptionSchema<O>& schema, O& o, const std::string& path,
+                    const toml::node& node) {
+  if (!schema.Has(path)) {
+    throw Error("config key '" + path +
+                "': unknown key (`rkhs run --print-defaults` lists "
+                "every key with its default)");
+  }
+  base::ValueKind kind = base::ValueKind::kText;
+  for (const base::FieldInfo& f : schema.Fields())
+    if (f.key == path) kind = f.kind;
+  const bool type_ok = (kind == base::ValueKind::kInteger && node.is_integer()) ||
+                       (kind == base::ValueKind::kReal && node.is_number()) ||
+                       (kind == base::ValueKind::kBool && node.is_boolean()) ||
+                       ((kind == base::ValueKind::kText || kind == base::ValueKind::kChoice) &&
+                        node.is_string()) ||
+                       (kind == base::ValueKind::kRealList && node.is_array());
+  if (!type_ok) {
+    static const char* const expected[] = {"true or false", "an integer", "a number",
+                                           "a string",      "a string",   "a list of numbers"};
+    std::string shown = FormatToml(toml::table{{"v", node}}).substr(4);
+    while (!shown.empty() && shown.back() == '\n') shown.pop_back();
+    throw Error("config key '" + path + "' = " + shown + ": expected " +
+                expected[static_cast<int>(kind)]);
+  }
+  // The schema's message names the key and value: "KEY = 'TEXT': not a number".
+  try {
+    schema.Set(o, path, NodeText(path, node));
+  } catch (const Error& e) {
+    throw Error("config key " + std::string(e.what()));
+  }
+}
+
+}  // namespace rkhs::experiments::config

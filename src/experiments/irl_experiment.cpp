@@ -1,0 +1,196 @@
+// The irl-tabular experiment kind: TOML config <-> IrlTabularOptions, one reward-update run.
+#include "rkhs/experiments/irl_experiment.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <random>
+#include <sstream>
+
+#include "config_fields.hpp"
+#include "rkhs/base/error.hpp"
+#include "rkhs/base/random.hpp"
+#include "rkhs/irl/dual_newton.hpp"
+#include "rkhs/irl/expert.hpp"
+#include "rkhs/tabular/mdp.hpp"
+
+namespace rkhs::experiments {
+namespace fs = std::filesystem;
+
+const base::OptionSchema<IrlTabularOptions>& IrlTabularOptions::Schema() {
+  using O = IrlTabularOptions;
+  static const auto schema =
+      base::OptionSchema<O>()
+          .Add("experiment.seed", &O::seed, "seed of the start point theta0")
+          .Add("mdp.instance", &O::instance, "kakade, garnet or gridworld",
+               base::Rule<std::string>([](const std::string& v) {
+                 return v == "kakade" || v == "garnet" || v == "gridworld"
+                            ? std::string()
+                            : std::string("must be kakade, garnet or gridworld");
+               }, "kakade, garnet, gridworld"))
+          .Add("mdp.gamma", &O::gamma, "discount", base::InHalfOpen(0.0, 1.0))
+          .Add("mdp.beta", &O::beta, "KL weight beta of the dual", base::FiniteAbove(0.0))
+          .Add("mdp.initial0", &O::initial0, "kakade: mu0(state 0)", base::InRange(0.0, 1.0))
+          .Add("mdp.states", &O::states, "garnet: S", base::InRange(1, 2000))
+          .Add("mdp.actions", &O::actions, "garnet: A", base::InRange(1, 100))
+          .Add("mdp.branching", &O::branching, "garnet: next states per (s, a)",
+               base::InRange(1, 2000))
+          .Add("mdp.mdp_seed", &O::mdp_seed, "garnet: seed of the MDP")
+          .Add("mdp.width", &O::width, "gridworld: width", base::InRange(1, 100))
+          .Add("mdp.height", &O::height, "gridworld: height", base::InRange(1, 100))
+          .Add("start.scale", &O::start_scale, "theta0 = scale * N(0, I) (0: zeros)",
+               base::FiniteAtLeast(0.0))
+          .Add("search.best_step", &O::best_step,
+               "grid-search the step (fewest iterations to update.tolerance) or use update.step")
+          .Nest("update", &O::update, irl::RewardUpdateOptions::Schema());
+  return schema;
+}
+
+bool IrlTabularOptions::IsValid(std::string* why) const { return Schema().Validate(*this, why); }
+
+namespace {
+
+constexpr const char* kKind = "irl-tabular";
+
+struct ResolvedIrlRun {
+  std::string experiment;
+  IrlTabularOptions options;
+  toml::table toml;
+};
+
+ResolvedIrlRun Resolve(const toml::table& cfg) {
+  ResolvedIrlRun run;
+  const auto& schema = IrlTabularOptions::Schema();
+  std::vector<std::pair<std::string, const toml::node*>> leaves;
+  config::Flatten(cfg, "", leaves);
+  for (const auto& [path, node] : leaves) {
+    if (path == "experiment.kind") {
+      if (config::NodeText(path, *node) != kKind)
+        throw Error("config key 'experiment.kind' = '" + config::NodeText(path, *node) +
+                    "': this config is resolved as kind irl-tabular");
+      continue;
+    }
+    if (path == "experiment.name") {
+      run.experiment = config::NodeText(path, *node);
+      continue;
+    }
+    config::SetConfigField(schema, run.options, path, *node);
+  }
+  if (run.experiment.empty() || run.experiment.find('/') != std::string::npos ||
+      run.experiment == "." || run.experiment == "..")
+    throw Error("config key 'experiment.name' = '" + run.experiment +
+                "': must be one folder name (non-empty, no '/', not . or ..)");
+  std::string why;
+  if (!run.options.IsValid(&why)) throw Error("config: " + config::QuoteConfigKey(schema.Keys(), why));
+  run.toml.insert("experiment", toml::table{{"kind", kKind}, {"name", run.experiment}});
+  for (const auto& [key, text] : schema.Values(run.options)) config::InsertTyped(run.toml, key, text);
+  return run;
+}
+
+tabular::TabularMdp MakeCase(const IrlTabularOptions& o) {
+  tabular::TabularMdp mdp;
+  if (o.instance == "kakade") {
+    mdp = tabular::KakadeTwoStateMdp(o.gamma, o.initial0);
+  } else if (o.instance == "garnet") {
+    mdp = tabular::Garnet(o.states, o.actions, o.branching, o.mdp_seed, o.gamma);
+  } else {
+    tabular::GridworldOptions g;
+    g.width = o.width;
+    g.height = o.height;
+    g.gamma = o.gamma;
+    mdp = tabular::Gridworld(g);
+  }
+  mdp.beta = o.beta;
+  return irl::WithSoftOptimalExpert(mdp);
+}
+
+std::string G17(double v) {
+  char b[40];
+  std::snprintf(b, sizeof b, "%.17g", v);
+  return b;
+}
+
+nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
+  const ResolvedIrlRun run = Resolve(cfg);
+  const IrlTabularOptions& o = run.options;
+  const tabular::TabularMdp mdp = MakeCase(o);
+  // theta0 from the run's seed (one stream; std::normal_distribution is libstdc++'s, fixed here).
+  std::mt19937_64 rng = base::MakeGenerator(o.seed);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  Eigen::VectorXd theta0(mdp.feature_dim());
+  for (Eigen::Index k = 0; k < theta0.size(); ++k) theta0(k) = o.start_scale * normal(rng);
+  const irl::DualNewtonReport newton = irl::MinimizeDualNewton(mdp, theta0);
+  if (!newton.converged()) throw Error("G* not found: " + newton.BriefReport());
+  irl::RewardUpdateReport report;
+  nlohmann::json grid;
+  if (o.best_step) {
+    const irl::StepSearchResult s = irl::SearchBestStep(mdp, theta0, newton.dual, o.update);
+    report = s.best;
+    grid = {{"steps", s.steps}, {"iterations_to_tol", s.iterations_to_tol}};
+  } else {
+    report = irl::RunRewardUpdates(mdp, theta0, newton.dual, o.update);
+  }
+  std::ofstream out(run_dir / "metrics.csv");
+  if (!out) throw Error("cannot write " + (run_dir / "metrics.csv").string());
+  out << "iteration,dual,gap,gradient_norm,step,kl,wall_seconds\n";
+  double wall = 0.0;
+  for (const auto& r : report.records) {
+    wall += r.seconds;
+    out << r.iteration << "," << G17(r.dual) << "," << G17(r.gap) << "," << G17(r.gradient_norm)
+        << "," << G17(r.step) << "," << G17(r.kl) << "," << G17(wall) << "\n";
+  }
+  if (!out) throw Error("cannot write " + (run_dir / "metrics.csv").string());
+  nlohmann::json j;
+  j["rule"] = std::string(base::EnumName(report.rule));
+  j["step"] = report.step;
+  j["g_star"] = newton.dual;
+  j["iterations_to_tol"] =
+      report.iterations_to_tol >= 0 ? nlohmann::json(report.iterations_to_tol) : nlohmann::json();
+  j["final_gap"] = report.records.back().gap;
+  j["termination"] = std::string(base::EnumName(report.termination));
+  j["theta0"] = std::vector<double>(theta0.data(), theta0.data() + theta0.size());
+  if (!grid.is_null()) j["step_search"] = grid;
+  j["final_mean_return"] = nullptr;  // not a return-based experiment
+  j["steps_to_threshold"] = nullptr;
+  j["env_steps"] = 0;
+  return j;
+}
+
+std::string DefaultConfig() {
+  std::ostringstream os;
+  os << "# Every key of an irl-tabular config at its default, with its meaning. A [sweep] table "
+        "maps\n# keys to lists, e.g. \"update.rule\" = [\"functional\", \"vanilla\"].\n";
+  os << "\n[experiment]\n# the experiment kind\nkind = \"irl-tabular\"\n"
+        "# results/<name>/ holds the runs\nname = \"my_experiment\"\n";
+  const auto& schema = IrlTabularOptions::Schema();
+  std::string section = "experiment";
+  for (const base::FieldInfo& f : schema.Fields()) {
+    const std::string s = f.key.substr(0, f.key.find('.'));
+    if (s != section) {
+      os << "\n[" << s << "]\n";
+      section = s;
+    }
+    toml::table one;
+    config::InsertTyped(one, f.key.substr(s.size() + 1), f.default_text);
+    os << "# " << f.description;
+    if (!f.choices.empty()) os << " (" << base::JoinAlternatives(f.choices) << ")";
+    if (!f.bounds.empty()) os << "; accepted: " << f.bounds;
+    os << "\n" << FormatToml(one);
+  }
+  return os.str();
+}
+
+}  // namespace
+
+ExperimentKind IrlTabularExperimentKind() {
+  ExperimentDriver d;
+  d.resolve = [](const toml::table& c) { return Resolve(c).toml; };
+  d.execute = Execute;
+  return {kKind,
+          "tabular MaxEnt IRL: functional / vanilla / natural / trust-region reward updates, "
+          "G - G* per iteration (seed 000)",
+          d, DefaultConfig};
+}
+
+}  // namespace rkhs::experiments
