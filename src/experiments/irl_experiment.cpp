@@ -166,7 +166,8 @@ std::string DefaultConfig() {
   const auto& schema = IrlTabularOptions::Schema();
   std::string section = "experiment";
   for (const base::FieldInfo& f : schema.Fields()) {
-    const std::string s = f.key.substr(0, f.key.find('.'));
+    // The table is everything before the last dot ([update.dual.soft] method = ...).
+    const std::string s = f.key.substr(0, f.key.rfind('.'));
     if (s != section) {
       os << "\n[" << s << "]\n";
       section = s;

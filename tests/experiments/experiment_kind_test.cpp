@@ -4,7 +4,12 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <fstream>
+#include <string>
+
 #include "testing/errors.hpp"
+#include "testing/temp_dir.hpp"
 
 #include "rkhs/base/error.hpp"
 
@@ -27,7 +32,7 @@ TEST(ExperimentKind, AConfigWithoutAKindIsPpo) {
 
 TEST(ExperimentKind, UnknownAndMalformedKindsAreRefusedNamingTheKey) {
   EXPECT_EQ(ErrorOf([] { FindExperimentKind("irl-magic"); }),
-            "experiment.kind = 'irl-magic': unknown experiment kind (known: ppo)");
+            "experiment.kind = 'irl-magic': unknown experiment kind (known: ppo or irl-tabular)");
   EXPECT_EQ(ErrorOf([] { KindOfConfig(toml::parse("[experiment]\nkind = 3\n")); }),
             "config key 'experiment.kind': expected a string");
   // The ppo driver refuses a config of another kind handed to it directly.
@@ -48,6 +53,51 @@ TEST(ExperimentKind, EveryKindsDefaultsResolveAsAConfig) {
     EXPECT_EQ(KindOfConfig(defaults).name, kind.name);
     EXPECT_NO_THROW(kind.driver.resolve(defaults));
   }
+}
+
+// One irl-tabular run on the two-state case: the config resolves strictly (a typo'd key and a bad
+// rule are named), metrics.csv holds iterations 0..N with gap = G - G*, the gap at the start is
+// G(0) - G* = log 2 - 0.346631650404876 (closed form and an independent SciPy minimum, see
+// tests/irl/dual_test.cpp), and the functional update at eps = 0.5 reaches 1e-8.
+TEST(ExperimentKind, IrlTabularRunRecordsTheGapPerIteration) {
+  const ExperimentKind& kind = FindExperimentKind("irl-tabular");
+  const toml::table config = toml::parse(R"(
+[experiment]
+kind = "irl-tabular"
+name = "t"
+[start]
+scale = 0.0
+[search]
+best_step = false
+[update]
+rule = "functional"
+step = 0.5
+iterations = 30
+)");
+  const toml::table resolved = kind.driver.resolve(config);
+  EXPECT_EQ(resolved.at_path("mdp.instance").value_or(std::string()), "kakade");
+  rkhs::testing::TempDir dir("irl_kind");
+  const nlohmann::json summary = kind.driver.execute(resolved, dir.path());
+  EXPECT_NEAR(summary.at("g_star").get<double>(), 0.346631650404876, 1e-12);
+  ASSERT_TRUE(summary.at("iterations_to_tol").is_number()) << summary.dump();
+  EXPECT_EQ(summary.at("iterations_to_tol").get<int>(), 16);  // as `rkhs irl converge` prints
+  std::ifstream csv(dir.File("metrics.csv"));
+  std::string header, first;
+  std::getline(csv, header);
+  std::getline(csv, first);
+  EXPECT_EQ(header, "iteration,dual,gap,gradient_norm,step,kl,wall_seconds");
+  const double gap0 = std::stod(first.substr(first.find(',', first.find(',') + 1) + 1));
+  EXPECT_NEAR(gap0, std::log(2.0) - 0.346631650404876, 1e-12);
+  int rows = 1;
+  for (std::string line; std::getline(csv, line);) ++rows;
+  EXPECT_EQ(rows, 31);
+
+  toml::table typo = config;
+  typo.at_path("update").as_table()->insert("stepp", 0.5);
+  EXPECT_NE(ErrorOf([&] { kind.driver.resolve(typo); }).find("update.stepp"), std::string::npos);
+  toml::table bad = config;
+  bad.at_path("update").as_table()->insert_or_assign("rule", "sideways");
+  EXPECT_NE(ErrorOf([&] { kind.driver.resolve(bad); }).find("sideways"), std::string::npos);
 }
 
 }  // namespace
