@@ -28,7 +28,11 @@ rkhs_add_module(envs
 
 rkhs_add_module(tabular
   SOURCES tabular/mdp.cpp
-  PRIVATE_LIBS nlohmann_json::nlohmann_json)
+  PRIVATE_LIBS nlohmann_json::nlohmann_json UMFPACK::UMFPACK)
+
+rkhs_add_module(irl
+  SOURCES irl/features.cpp irl/soft_values.cpp irl/dual.cpp irl/geometry.cpp irl/dual_newton.cpp
+          irl/reward_update.cpp irl/expert.cpp)
 
 rkhs_add_module(policy
   SOURCES policy/softmax_policy.cpp policy/step_schedule.cpp policy/rkhs_ppo.cpp
@@ -41,6 +45,7 @@ rkhs_add_module(search
 if(RKHS_BUILD_EXPERIMENTS)
   rkhs_add_module(experiments
     SOURCES experiments/runner.cpp experiments/experiment_kind.cpp experiments/ppo_experiment.cpp
+            experiments/config_fields.cpp experiments/irl_experiment.cpp
     PUBLIC_LIBS CLI11::CLI11 tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json)
   target_compile_definitions(rkhs_experiments PUBLIC
     RKHS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
