@@ -60,6 +60,27 @@ void InsertTyped(toml::table& t, const std::string& path, const std::string& tex
   }
 }
 
+bool ReadExperimentLeaf(const std::string& path, const toml::node& node, const std::string& kind,
+                        std::string& name) {
+  if (path == "experiment.kind") {
+    if (NodeText(path, node) != kind)
+      throw Error("config key 'experiment.kind' = '" + NodeText(path, node) +
+                  "': this config is resolved as kind " + kind);
+    return true;
+  }
+  if (path == "experiment.name") {
+    name = NodeText(path, node);
+    return true;
+  }
+  return false;
+}
+
+void CheckExperimentName(const std::string& name) {
+  if (name.empty() || name.find('/') != std::string::npos || name == "." || name == "..")
+    throw Error("config key 'experiment.name' = '" + name +
+                "': must be one folder name (non-empty, no '/', not . or ..)");
+}
+
 std::string QuoteConfigKey(const std::vector<std::string>& keys, std::string why) {
   // IsValid names the config key ("schedule.c = -1: must be > 0"); quote it.
   std::string best;

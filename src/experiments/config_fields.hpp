@@ -27,6 +27,15 @@ void Flatten(const toml::table& t, const std::string& prefix,
 /// dotted `path` of `t`.
 void InsertTyped(toml::table& t, const std::string& path, const std::string& text);
 
+/// Consumes experiment.kind (must equal `kind`: a config of another kind handed to this kind's
+/// driver is refused naming the key) and experiment.name (into `name`): true for those two keys.
+bool ReadExperimentLeaf(const std::string& path, const toml::node& node, const std::string& kind,
+                        std::string& name);
+
+/// Throws rkhs::Error naming experiment.name unless it is one folder name under --results
+/// (non-empty, no '/', not . or ..).
+void CheckExperimentName(const std::string& name);
+
 /// "config key 'KEY' = VALUE: must ..." from a schema validity message that starts with a key.
 std::string QuoteConfigKey(const std::vector<std::string>& keys, std::string why);
 

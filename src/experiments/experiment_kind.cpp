@@ -3,6 +3,7 @@
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/experiments/irl_experiment.hpp"
+#include "rkhs/experiments/ppo_clip_experiment.hpp"
 #include "rkhs/experiments/ppo_experiment.hpp"
 
 namespace rkhs::experiments {
@@ -12,6 +13,7 @@ const std::vector<ExperimentKind>& ExperimentKinds() {
   static const std::vector<ExperimentKind> kinds = {
       PpoExperimentKind(),
       IrlTabularExperimentKind(),
+      PpoClipExperimentKind(),
   };
   return kinds;
 }

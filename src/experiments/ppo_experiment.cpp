@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "config_fields.hpp"
+#include "env_config.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/options.hpp"
 #include "rkhs/envs/registry.hpp"
@@ -27,122 +28,6 @@ using config::NodeText;
 using config::QuoteConfigKey;
 using config::SetConfigField;
 
-// Environment keys: [env] name, and the fields of the EnvOptions schema.
-std::vector<std::string> EnvKeys() {
-  std::vector<std::string> keys = {"name"};
-  for (const std::string& key : envs::EnvOptions::Schema().Keys()) keys.push_back(key);
-  return keys;
-}
-
-// The kind of EnvOptions field `key` (the schema's).
-base::ValueKind EnvKind(const std::string& key) {
-  for (const auto& f : envs::EnvOptions::Schema().Fields()) {
-    if (f.key == key) return f.kind;
-  }
-  RKHS_CHECK(false, "not an EnvOptions key: " + key);
-}
-
-// Sets EnvOptions field `key` from the TOML value at `path`, checking the TOML type against the
-// field's kind (an integer field takes only integers, a boolean only true / false, a real any
-// number, a list a list of numbers).
-void SetEnvOption(envs::EnvOptions& env, const std::string& key, const std::string& path,
-                  const toml::node& node) {
-  std::string text;
-  switch (EnvKind(key)) {
-    case base::ValueKind::kInteger: {
-      const auto v = node.as_integer();
-      if (!v)
-        throw Error("config key '" + path + "' = " + NodeText(path, node) +
-                    ": expected an integer");
-      text = std::to_string(v->get());
-      break;
-    }
-    case base::ValueKind::kBool: {
-      const auto v = node.as_boolean();
-      if (!v) throw Error("config key '" + path + "': expected true or false");
-      text = v->get() ? "true" : "false";
-      break;
-    }
-    case base::ValueKind::kReal: {
-      const auto v = node.value<double>();
-      if (!v) throw Error("config key '" + path + "': expected a number");
-      text = base::FormatReal(*v);
-      break;
-    }
-    case base::ValueKind::kRealList: {
-      const toml::array* a = node.as_array();
-      if (!a) throw Error("config key '" + path + "': expected a list of numbers");
-      text = "[";
-      for (const auto& x : *a) {
-        const auto v = x.value<double>();
-        if (!v) throw Error("config key '" + path + "': expected numbers");
-        text += (text.size() > 1 ? ", " : "") + base::FormatReal(*v);
-      }
-      text += "]";
-      break;
-    }
-    case base::ValueKind::kText:
-    case base::ValueKind::kChoice:
-      text = NodeText(path, node);
-      break;
-  }
-  try {
-    envs::EnvOptions::Schema().Set(env, key, text);
-  } catch (const Error& e) {
-    throw Error("config key '" + path + "': " + e.what());
-  }
-}
-
-// An integer field's text as a TOML integer (int64; a uint64 beyond its range, a huge arm_seed,
-// keeps its bits).
-std::int64_t TomlInteger(const std::string& text) {
-  try {
-    return std::stoll(text);
-  } catch (const std::out_of_range&) {
-    return static_cast<std::int64_t>(std::stoull(text));
-  }
-}
-
-// The resolved [env] table: name, backend and max_episode_steps always, the keys the
-// environment records (the bandit's arms) always, every other key when it differs from its
-// default; each with the TOML type of its kind.
-toml::table ResolvedEnvTable(const std::string& name, const envs::EnvOptions& env) {
-  const auto& schema = envs::EnvOptions::Schema();
-  const envs::EnvironmentEntry& entry = envs::FindEnvironment(name);
-  const envs::EnvOptions defaults;
-  toml::table t{{"name", name}};
-  for (const base::FieldInfo& f : schema.Fields()) {
-    const std::string text = schema.Get(env, f.key);
-    const bool recorded = f.key == "backend" || f.key == "max_episode_steps" ||
-                          std::find(entry.recorded_keys.begin(), entry.recorded_keys.end(),
-                                    f.key) != entry.recorded_keys.end();
-    if (!recorded && text == schema.Get(defaults, f.key)) continue;
-    switch (f.kind) {
-      case base::ValueKind::kInteger:
-        t.insert(f.key, TomlInteger(text));
-        break;
-      case base::ValueKind::kBool:
-        t.insert(f.key, text == "true");
-        break;
-      case base::ValueKind::kReal:
-        t.insert(f.key, std::stod(text));
-        break;
-      case base::ValueKind::kRealList: {
-        toml::array a;
-        std::istringstream items(text.substr(1, text.size() - 2));  // "[a, b, ...]"
-        for (std::string item; std::getline(items, item, ',');) a.push_back(std::stod(item));
-        t.insert(f.key, a);
-        break;
-      }
-      case base::ValueKind::kText:
-      case base::ValueKind::kChoice:
-        t.insert(f.key, text);
-        break;
-    }
-  }
-  return t;
-}
-
 struct ResolvedRun {
   std::string experiment;
   std::string env_name;
@@ -158,54 +43,22 @@ ResolvedRun Resolve(const toml::table& config) {
   Flatten(config, "", leaves);
   bool have_name = false;
   for (const auto& [path, node] : leaves) {
-    if (path == "experiment.kind") {
-      if (NodeText(path, *node) != "ppo")
-        throw Error("config key 'experiment.kind' = '" + NodeText(path, *node) +
-                    "': this config is resolved as kind ppo");
+    if (config::ReadExperimentLeaf(path, *node, "ppo", run.experiment)) {
+      have_name = have_name || path == "experiment.name";
       continue;
     }
-    if (path == "experiment.name") {
-      run.experiment = NodeText(path, *node);
-      have_name = true;
-      continue;
-    }
-    if (path.rfind("env.", 0) == 0) {
-      const std::string key = path.substr(4);
-      if (key == "name") {
-        run.env_name = NodeText(path, *node);
-      } else if (envs::EnvOptions::Schema().Has(key)) {
-        SetEnvOption(run.env, key, path, *node);
-      } else {
-        std::string known;
-        for (const auto& k : EnvKeys()) known += (known.empty() ? "" : ", ") + k;
-        throw Error("config key '" + path + "': unknown (the [env] keys are " + known + ")");
-      }
-      continue;
-    }
+    if (env_config::ReadEnvLeaf(path, *node, run.env_name, run.env)) continue;
     SetConfigField(schema, run.ppo, path, *node);
   }
   if (!have_name) throw Error("config: missing [experiment] name");
-  // One path component under --results: not empty, no '/', not "." or "..".
-  if (run.experiment.empty() || run.experiment.find('/') != std::string::npos ||
-      run.experiment == "." || run.experiment == "..")
-    throw Error("config key 'experiment.name' = '" + run.experiment +
-                "': must be one folder name (non-empty, no '/', not . or ..)");
-  if (run.env_name.empty()) {
-    throw Error("config: missing [env] name (" + base::JoinAlternatives(envs::EnvironmentNames()) +
-                ")");
-  }
+  config::CheckExperimentName(run.experiment);
+  env_config::CheckEnv(run.env_name, run.env);
   std::string why;
-  // MakeEnvironment validates the name, backend and options, naming the field.
-  try {
-    (void)envs::MakeEnvironment(run.env_name, run.env);
-  } catch (const Error& e) {
-    throw Error(std::string("config [env]: ") + e.what());
-  }
   if (!run.ppo.IsValid(&why)) throw Error("config: " + QuoteConfigKey(schema.Keys(), why));
 
   // The resolved config: every key, with its value.
   run.toml.insert("experiment", toml::table{{"kind", "ppo"}, {"name", run.experiment}});
-  run.toml.insert("env", ResolvedEnvTable(run.env_name, run.env));
+  run.toml.insert("env", env_config::ResolvedEnvTable(run.env_name, run.env));
   for (const auto& [key, text] : schema.Values(run.ppo)) InsertTyped(run.toml, key, text);
   return run;
 }

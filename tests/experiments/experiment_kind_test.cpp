@@ -32,7 +32,7 @@ TEST(ExperimentKind, AConfigWithoutAKindIsPpo) {
 
 TEST(ExperimentKind, UnknownAndMalformedKindsAreRefusedNamingTheKey) {
   EXPECT_EQ(ErrorOf([] { FindExperimentKind("irl-magic"); }),
-            "experiment.kind = 'irl-magic': unknown experiment kind (known: ppo or irl-tabular)");
+            "experiment.kind = 'irl-magic': unknown experiment kind (known: ppo, irl-tabular or ppo-clip)");
   EXPECT_EQ(ErrorOf([] { KindOfConfig(toml::parse("[experiment]\nkind = 3\n")); }),
             "config key 'experiment.kind': expected a string");
   // The ppo driver refuses a config of another kind handed to it directly.
@@ -98,6 +98,73 @@ iterations = 30
   toml::table bad = config;
   bad.at_path("update").as_table()->insert_or_assign("rule", "sideways");
   EXPECT_NE(ErrorOf([&] { kind.driver.resolve(bad); }).find("sideways"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace rkhs::experiments
+
+namespace rkhs::experiments {
+namespace {
+
+// One short ppo-clip run through its driver: the config resolves strictly (a typo'd key and a bad
+// value are named with their section), metrics.csv carries the ppo kind's columns first and one
+// row per iteration with env_steps = k x 4 x 128, and the summary's env_steps match the budget.
+using testing::ErrorOf;
+
+TEST(ExperimentKind, PpoClipRunWritesThePpoColumnsAndRefusesBadKeys) {
+  const ExperimentKind& kind = FindExperimentKind("ppo-clip");
+  const toml::table config = toml::parse(R"(
+[experiment]
+kind = "ppo-clip"
+name = "t"
+seed = 3
+[env]
+name = "cartpole"
+[ppo_clip]
+total_timesteps = 1536
+)");
+  const toml::table resolved = kind.driver.resolve(config);
+  EXPECT_EQ(resolved.at_path("ppo_clip.num_envs").value_or(0), 4);
+  EXPECT_EQ(resolved.at_path("experiment.seed").value_or(-1), 3);
+  rkhs::testing::TempDir dir("ppo_clip_kind");
+  const nlohmann::json summary = kind.driver.execute(resolved, dir.path());
+  EXPECT_EQ(summary.at("env_steps").get<int>(), 1536);
+  EXPECT_EQ(summary.at("iterations").get<int>(), 3);
+  EXPECT_EQ(summary.at("training_status").get<std::string>(), "completed");
+  std::ifstream csv(dir.File("metrics.csv"));
+  std::string header, row;
+  std::getline(csv, header);
+  EXPECT_EQ(header.rfind("iteration,env_steps,wall_seconds,step_size,mean_return,eval_return,kl,"
+                         "policy_rkhs_norm,q_solver_iterations,q_relative_residual,",
+                         0),
+            0u)
+      << header;
+  int rows = 0;
+  while (std::getline(csv, row)) {
+    ++rows;
+    EXPECT_EQ(row.substr(0, row.find(',', row.find(',') + 1)),
+              std::to_string(rows) + "," + std::to_string(512 * rows));
+  }
+  EXPECT_EQ(rows, 3);
+
+  const toml::table typo = toml::parse(
+      "[experiment]\nkind = \"ppo-clip\"\nname = \"t\"\n[env]\nname = \"cartpole\"\n"
+      "[ppo_clip]\nclip_cof = 0.2\n");
+  EXPECT_NE(ErrorOf([&] { kind.driver.resolve(typo); }).find("'ppo_clip.clip_cof': unknown key"),
+            std::string::npos)
+      << ErrorOf([&] { kind.driver.resolve(typo); });
+  const toml::table bad = toml::parse(
+      "[experiment]\nkind = \"ppo-clip\"\nname = \"t\"\n[env]\nname = \"cartpole\"\n"
+      "[ppo_clip]\nnum_minibatches = 3\n");
+  EXPECT_NE(ErrorOf([&] { kind.driver.resolve(bad); }).find("config key 'ppo_clip.num_minibatches' = 3: must divide"),
+            std::string::npos)
+      << ErrorOf([&] { kind.driver.resolve(bad); });
+  const toml::table no_threshold = toml::parse(
+      "[experiment]\nkind = \"ppo-clip\"\nname = \"t\"\n[env]\nname = \"bandit\"\n"
+      "[training]\nstop_patience = 2\n[ppo_clip]\ntotal_timesteps = 512\n");
+  EXPECT_NE(ErrorOf([&] { kind.driver.execute(kind.driver.resolve(no_threshold), dir.path()); })
+                .find("training.stop_patience"),
+            std::string::npos);
 }
 
 }  // namespace

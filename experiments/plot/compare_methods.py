@@ -1,0 +1,141 @@
+#!/usr/bin/python3
+"""Methods side by side: training return against env steps and against wall seconds, one figure.
+
+  compare_methods.py --out FIG.png [--table TABLE.md] [--title T] [--window 5]
+                     "LABEL=RESULTS/EXPERIMENT[:param=value,...]" ...
+
+Each argument is one curve: the complete runs of an experiment folder (rkhs sweep's layout),
+optionally only those whose summary.json params match (e.g. env_backend=box2d). A run's
+mean_return is smoothed over `window` iterations; runs that stopped early (ppo-clip's
+stop_patience, after staying solved) keep their last smoothed value to the end of the axis,
+so the mean over seeds is over every seed at every x. The band is +- one standard deviation.
+The table gives, per curve: seeds that reached the threshold (an iteration's training mean
+return >= threshold: summary.json's steps_to_threshold) and that stayed (steps_stays_solved:
+every later iteration of the run at or above it), the medians of those env steps and of the wall
+seconds to the threshold over the seeds that reached it, and the median training speed in env
+steps/s (env_steps / train_seconds).
+"""
+import argparse
+import os
+import sys
+import warnings
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from plot_results import moving_average, read_runs  # noqa: E402  (the one run reader)
+
+
+def parse_curve(text):
+    if "=" not in text:
+        sys.exit(f"compare_methods: '{text}': expected LABEL=EXPERIMENT_DIR[:param=value,...]")
+    label, rest = text.split("=", 1)
+    path, _, filters = rest.partition(":")
+    wanted = {}
+    for item in filter(None, filters.split(",")):
+        if "=" not in item:
+            sys.exit(f"compare_methods: filter '{item}': expected param=value")
+        k, v = item.split("=", 1)
+        wanted[k] = v
+    if not os.path.isdir(path):
+        sys.exit(f"compare_methods: '{path}': no such experiment folder")
+    runs, broken, incomplete = read_runs(path)
+    for b in broken:
+        print(f"compare_methods: broken run excluded: {b}", file=sys.stderr)
+    keep = [(s, c) for s, c in runs
+            if all(str(s.get("params", {}).get(k)) == v for k, v in wanted.items())]
+    if not keep:
+        sys.exit(f"compare_methods: '{text}': no complete run matches")
+    return label, keep
+
+
+def curve(runs, x_key, grid, window):
+    ys = []
+    for _, c in runs:
+        x = c[x_key]
+        y = moving_average(c["mean_return"], window)
+        ok = ~np.isnan(y)
+        if not ok.any():
+            continue
+        x, y = x[ok], y[ok]
+        # Before the first point: nan; after the last: the last value (early-stopped runs).
+        yi = np.interp(grid, x, y, left=np.nan, right=y[-1])
+        ys.append(yi)
+    ys = np.array(ys)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # grid points before every run's start
+        return np.nanmean(ys, axis=0), np.nanstd(ys, axis=0)
+
+
+def median_or_dash(values, fmt):
+    values = [v for v in values if v is not None]
+    return fmt(float(np.median(values))) if values else "-"
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("curves", nargs="+")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--table")
+    ap.add_argument("--title", default="")
+    ap.add_argument("--window", type=int, default=5)
+    args = ap.parse_args()
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    curves = [parse_curve(c) for c in args.curves]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    threshold = None
+    for x_key, ax, xlabel in [("env_steps", axes[0], "env steps"),
+                              ("wall_seconds", axes[1], "wall seconds (training)")]:
+        for label, runs in curves:
+            lo = min(c[x_key][0] for _, c in runs)
+            hi = max(c[x_key][-1] for _, c in runs)
+            grid = np.geomspace(max(lo, 1e-3), hi, 300)
+            mean, sd = curve(runs, x_key, grid, args.window)
+            line, = ax.plot(grid, mean, label=f"{label} ({len(runs)} seeds)")
+            ax.fill_between(grid, mean - sd, mean + sd, color=line.get_color(), alpha=0.2)
+            threshold = threshold or runs[0][0].get("threshold")
+        if threshold is not None:
+            ax.axhline(threshold, color="gray", linestyle=":", label=f"threshold {threshold:g}")
+        ax.set_xscale("log")
+        ax.set_xlabel(xlabel + " (log)")
+        ax.set_ylabel(f"training mean return ({args.window}-iteration moving average)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(args.title)
+    fig.tight_layout()
+    fig.savefig(args.out, dpi=110)
+    print(f"compare_methods: wrote {args.out}")
+
+    lines = ["| method | seeds | reached | stayed | median env steps to threshold | "
+             "median env steps stays solved from | median wall s to threshold | "
+             "median env steps/s |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for label, runs in curves:
+        s = [r[0] for r in runs]
+        reached = [x.get("steps_to_threshold") for x in s]
+        stayed = [x.get("steps_stays_solved") for x in s]
+        wall = [x.get("wall_seconds_to_threshold") for x in s]
+        speed = []
+        for x in s:
+            sec = x.get("train_seconds") or x.get("wall_seconds")
+            if sec:
+                speed.append(x.get("env_steps", 0) / sec)
+        lines.append(
+            f"| {label} | {len(s)} | {sum(v is not None for v in reached)}/{len(s)} | "
+            f"{sum(v is not None for v in stayed)}/{len(s)} | "
+            f"{median_or_dash(reached, lambda v: f'{v:,.0f}')} | "
+            f"{median_or_dash(stayed, lambda v: f'{v:,.0f}')} | "
+            f"{median_or_dash(wall, lambda v: f'{v:.2f}')} | "
+            f"{median_or_dash(speed or [None], lambda v: f'{v:,.0f}')} |")
+    table = "\n".join(lines)
+    print(table)
+    if args.table:
+        with open(args.table, "w") as f:
+            f.write(table + "\n")
+
+
+if __name__ == "__main__":
+    main()
