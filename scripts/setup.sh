@@ -20,8 +20,9 @@ if [[ "${RKHS_SETUP_BENCH_EXTRAS:-0}" == 1 ]]; then
   # Only for bench/compare_python.py and the BLAS-backend comparison.
   # libopenblas0-pthread: the fair BLAS peer (Debian's default reference BLAS is ~5x slower);
   # threadpoolctl: compare_python.py prints and checks which BLAS NumPy actually loaded.
+  # python3-torch: bench/ppo_clip_torch.py, the PyTorch peer of PPO-clip.
   packages+=(python3-numpy python3-scipy python3-sklearn python3-threadpoolctl
-             libopenblas0-pthread libopenblas-pthread-dev)
+             libopenblas0-pthread libopenblas-pthread-dev python3-torch)
 fi
 
 missing=()
