@@ -1,5 +1,9 @@
 // `rkhs irl tabular | converge | geometry` (INTERFACES.md "Tabular MDP JSON and `rkhs irl
 // tabular`"): exact MaxEnt IRL on a tabular case file, JSON on stdout with 17 significant digits.
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -9,6 +13,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "command.hpp"
@@ -143,6 +148,8 @@ Eigen::VectorXd ReadThetaFile(const std::string& path, Eigen::Index d, const std
 struct SoftArgs {
   std::string method = "policy-iteration";
   std::string tolerance = "1e-13";
+  SoftArgs() = default;
+  SoftArgs(std::string m, std::string t) : method(std::move(m)), tolerance(std::move(t)) {}
   void Add(CLI::App* app) {
     app->add_option("--soft-method", method, "soft Bellman solver: policy-iteration|value-iteration")
         ->capture_default_str();
@@ -321,6 +328,75 @@ void RunCase(const CaseArgs& a) {
   std::cout << tabular::TabularMdpToJson(irl::WithSoftOptimalExpert(mdp)) << "\n";
 }
 
+// ---- irl scale
+struct ScaleArgs {
+  int width = 100, height = 100, iterations = 30;
+  double step = 0.2, gamma = 0.95, slip = 0.1;  // eps 0.5 oscillates upward on gridworlds
+  SoftArgs soft{"value-iteration", "1e-8"};
+};
+
+double PeakRssMegabytes() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return static_cast<double>(usage.ru_maxrss) / 1024.0;  // Linux: kilobytes
+}
+
+void RunScale(const ScaleArgs& a) {
+  tabular::GridworldOptions g;
+  g.width = a.width;
+  g.height = a.height;
+  g.gamma = a.gamma;
+  g.slip = a.slip;
+  irl::DualOptions dual = a.soft.Apply({});
+  dual.occupancy.method = tabular::OccupancyMethod::kUmfpack;
+  const auto t0 = std::chrono::steady_clock::now();
+  tabular::TabularMdp grid = tabular::Gridworld(g);
+  // mu0 uniform: every state then has occupancy >= (1 - gamma) / S > 0, which the functional
+  // update's log(rho_E / rho_pi) needs (from a corner start, states many slips away underflow).
+  grid.initial.setConstant(1.0 / grid.num_states);
+  const tabular::TabularMdp mdp = irl::WithSoftOptimalExpert(grid, dual);
+  const double expert_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  irl::RewardUpdateOptions o;
+  o.rule = irl::UpdateRule::kFunctional;
+  o.step = a.step;
+  o.iterations = a.iterations;
+  o.dual = dual;
+  const irl::RewardUpdateReport r =
+      irl::RunRewardUpdates(mdp, Eigen::VectorXd::Zero(mdp.feature_dim()), 0.0, o);
+  // G* is not known at this size (the Newton solve is dense): gaps are to the smallest G of the
+  // run, which is meaningful when the last decrease is far below the 1e-6 threshold.
+  double best = r.records.front().dual;
+  for (const auto& it : r.records) best = std::min(best, it.dual);
+  json duals = json::array(), seconds = json::array();
+  int reached = -1;
+  for (const auto& it : r.records) {
+    duals.push_back(it.dual);
+    seconds.push_back(it.seconds);
+    if (reached < 0 && it.dual - best < 1e-6) reached = it.iteration;
+  }
+  std::vector<double> per_iteration;
+  for (std::size_t i = 1; i < r.records.size(); ++i) per_iteration.push_back(r.records[i].seconds);
+  std::vector<double> sorted = per_iteration;
+  std::sort(sorted.begin(), sorted.end());
+  json j = json::object();
+  j["states"] = mdp.num_states;
+  j["actions"] = mdp.num_actions;
+  j["transition_nonzeros"] = mdp.transitions.nonZeros();
+  j["expert_seconds"] = expert_seconds;
+  j["termination"] = std::string(base::EnumName(r.termination));
+  j["dual"] = duals;
+  j["iteration_seconds"] = seconds;
+  j["median_iteration_seconds"] = sorted.empty() ? json() : json(sorted[sorted.size() / 2]);
+  j["max_iteration_seconds"] = sorted.empty() ? json() : json(sorted.back());
+  j["iterations_to_1e-6_of_best"] = reached >= 0 ? json(reached) : json();
+  j["last_decrease"] = r.records.size() > 1
+                           ? json(r.records[r.records.size() - 2].dual - r.records.back().dual)
+                           : json();
+  j["peak_rss_mb"] = PeakRssMegabytes();
+  std::cout << Dump(j) << "\n";
+}
+
 void Install(CLI::App& app) {
   CLI::App* irl = app.add_subcommand("irl", "Inverse RL on tabular MDPs (exact, MaxEnt, reverse KL).");
   irl->require_subcommand(1);
@@ -395,6 +471,24 @@ void Install(CLI::App& app) {
   ca->add_option("--width", k->width, "gridworld: width")->capture_default_str();
   ca->add_option("--height", k->height, "gridworld: height")->capture_default_str();
   ca->callback([k] { RunCase(*k); });
+
+  auto sc = std::make_shared<ScaleArgs>();
+  CLI::App* sa = irl->add_subcommand(
+      "scale",
+      "The functional update on a width x height gridworld (4 actions, slip, sparse, mu0 "
+      "uniform), expert = "
+      "the soft-optimal policy of the goal reward, theta0 = 0: per-iteration wall time (soft "
+      "values to --soft-tolerance, warm-started, plus a UMFPACK occupancy solve with the "
+      "symbolic analysis reused), G per iteration, the first iteration within 1e-6 of the "
+      "run's smallest G, and the peak resident memory.");
+  sa->add_option("--width", sc->width, "grid width")->capture_default_str();
+  sa->add_option("--height", sc->height, "grid height")->capture_default_str();
+  sa->add_option("--iterations", sc->iterations, "functional updates")->capture_default_str();
+  sa->add_option("--step", sc->step, "eps of the functional update")->capture_default_str();
+  sa->add_option("--gamma", sc->gamma, "discount")->capture_default_str();
+  sa->add_option("--slip", sc->slip, "slip probability")->capture_default_str();
+  sc->soft.Add(sa);
+  sa->callback([sc] { RunScale(*sc); });
 }
 
 RKHS_REGISTER_COMMAND(Install);

@@ -27,7 +27,7 @@ rkhs_add_module(envs
   PRIVATE_LIBS box2d::box2d)
 
 rkhs_add_module(tabular
-  SOURCES tabular/mdp.cpp
+  SOURCES tabular/mdp.cpp tabular/occupancy_solver.cpp
   PRIVATE_LIBS nlohmann_json::nlohmann_json UMFPACK::UMFPACK)
 
 rkhs_add_module(irl

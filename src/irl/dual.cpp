@@ -23,7 +23,8 @@ bool DualOptions::IsValid(std::string* why) const { return Schema().Validate(*th
 
 DualEvaluation EvaluateDual(const tabular::TabularMdp& mdp,
                             const Eigen::Ref<const Eigen::VectorXd>& theta,
-                            const DualOptions& options, const Eigen::VectorXd* warm_start) {
+                            const DualOptions& options, const Eigen::VectorXd* warm_start,
+                            tabular::OccupancySolver* occupancy_solver) {
   std::string why;
   if (!options.IsValid(&why)) throw Error("dual: " + why);
   DualEvaluation e;
@@ -33,7 +34,10 @@ DualEvaluation EvaluateDual(const tabular::TabularMdp& mdp,
   if (!e.values.report.converged()) {
     throw Error("soft values did not converge: " + e.values.report.BriefReport());
   }
-  e.state_occupancy = tabular::DiscountedStateOccupancy(mdp, e.values.policy, options.occupancy);
+  e.state_occupancy =
+      occupancy_solver != nullptr
+          ? occupancy_solver->SolveState(e.values.policy)
+          : tabular::DiscountedStateOccupancy(mdp, e.values.policy, options.occupancy);
   e.occupancy = e.state_occupancy.asDiagonal() * e.values.policy;
   e.agent_features = FeatureExpectation(mdp, e.occupancy);
   if (mdp.expert_occupancy.size() == 0) return e;
@@ -61,6 +65,13 @@ DualEvaluation EvaluateDual(const tabular::TabularMdp& mdp,
   e.target_features = FeatureExpectation(mdp, e.target_occupancy);
   e.gradient = e.agent_features - e.target_features;
   return e;
+}
+
+bool UsesSparseOccupancy(const tabular::TabularMdp& mdp, const DualOptions& options) {
+  const tabular::OccupancyMethod m = options.occupancy.method;
+  return m == tabular::OccupancyMethod::kUmfpack ||
+         (m == tabular::OccupancyMethod::kAuto &&
+          mdp.num_states > options.occupancy.dense_max_states);
 }
 
 double MeanPolicyKl(const Eigen::Ref<const Eigen::VectorXd>& state_weights,

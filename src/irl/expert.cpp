@@ -1,14 +1,20 @@
 // IRL cases with a soft-optimal expert.
 #include "rkhs/irl/expert.hpp"
 
+#include <utility>
+
 namespace rkhs::irl {
 
 tabular::TabularMdp WithSoftOptimalExpert(tabular::TabularMdp mdp) {
-  mdp.Validate();
-  mdp.expert_occupancy.resize(0, 0);
   DualOptions o;
   o.soft.method = SoftValueMethod::kPolicyIteration;
   o.soft.tolerance = 1e-13;
+  return WithSoftOptimalExpert(std::move(mdp), o);
+}
+
+tabular::TabularMdp WithSoftOptimalExpert(tabular::TabularMdp mdp, const DualOptions& o) {
+  mdp.Validate();
+  mdp.expert_occupancy.resize(0, 0);
   const DualEvaluation e = EvaluateDual(mdp, mdp.theta, o);
   // Renormalize: the occupancy sums to 1 to round-off; Validate asks 1e-9.
   mdp.expert_occupancy = e.occupancy / e.occupancy.sum();

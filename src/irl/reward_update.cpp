@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <memory>
 #include <string>
 #include <utility>
 
@@ -74,7 +75,10 @@ RewardUpdateReport RunRewardUpdates(const tabular::TabularMdp& mdp,
   Eigen::MatrixXd u;
   if (options.rule == UpdateRule::kNatural) u = IdentifiableSubspace(mdp);
 
-  DualEvaluation e = EvaluateDual(mdp, theta0, options.dual);
+  // Large MDPs: one UMFPACK symbolic analysis for every occupancy solve of the run.
+  std::unique_ptr<tabular::OccupancySolver> solver;
+  if (UsesSparseOccupancy(mdp, options.dual)) solver = std::make_unique<tabular::OccupancySolver>(mdp);
+  DualEvaluation e = EvaluateDual(mdp, theta0, options.dual, nullptr, solver.get());
   auto record = [&](int i, double step, double kl, double seconds) {
     RewardIteration it;
     it.iteration = i;
@@ -109,7 +113,7 @@ RewardUpdateReport RunRewardUpdates(const tabular::TabularMdp& mdp,
         const Eigen::VectorXd delta = FunctionalDirection(mdp, e);
         const double zeta = options.step;
         auto kl_at = [&](double eps, DualEvaluation* out) {
-          *out = EvaluateDual(mdp, e.theta - eps * delta, options.dual, &e.values.v);
+          *out = EvaluateDual(mdp, e.theta - eps * delta, options.dual, &e.values.v, solver.get());
           return MeanPolicyKl(out->state_occupancy, out->values.log_policy, e.values.log_policy);
         };
         double lo = 0.0, hi = options.max_step;
@@ -150,7 +154,7 @@ RewardUpdateReport RunRewardUpdates(const tabular::TabularMdp& mdp,
       r.message = "|theta| exceeded 1e12 at iteration " + std::to_string(i);
       break;
     }
-    if (!evaluated) trial = EvaluateDual(mdp, next, options.dual, &e.values.v);
+    if (!evaluated) trial = EvaluateDual(mdp, next, options.dual, &e.values.v, solver.get());
     if (!std::isfinite(trial.dual)) {
       r.termination = Termination::kDiverged;
       r.message = "G became non-finite at iteration " + std::to_string(i);

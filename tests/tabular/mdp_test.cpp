@@ -9,6 +9,7 @@
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/tabular/mdp.hpp"
+#include "rkhs/tabular/occupancy_solver.hpp"
 
 namespace rkhs::envs {
 namespace {
@@ -154,6 +155,32 @@ TEST(TabularMdp, DenseSparseAndUmfpackOccupanciesAgree) {
   rkhs::tabular::OccupancyOptions bad;
   bad.dense_max_states = 0;
   EXPECT_THROW(rkhs::tabular::DiscountedOccupancy(grid, Uniform(grid), bad), Error);
+}
+
+// The reusable solver (one symbolic analysis, a numeric factorization per policy) gives the
+// dense answer for policies with different zero patterns (a zero pi(a|s) keeps its explicit
+// zero in the fixed pattern).
+TEST(TabularMdp, OccupancySolverReusesItsAnalysisAndMatchesTheDenseSolve) {
+  rkhs::tabular::GridworldOptions g;
+  g.width = 9;
+  g.height = 7;
+  const rkhs::tabular::TabularMdp mdp = rkhs::tabular::Gridworld(g);
+  rkhs::tabular::OccupancySolver solver(mdp);
+  rkhs::tabular::OccupancyOptions dense;
+  dense.method = rkhs::tabular::OccupancyMethod::kDenseLu;
+  for (int k = 0; k < 3; ++k) {
+    Eigen::MatrixXd pi = Uniform(mdp);
+    if (k == 1) {
+      pi.setZero();
+      pi.col(1).setOnes();  // always right: many (s, a) with pi = 0
+    }
+    if (k == 2) pi.col(0) *= 1.8, pi.col(2) *= 0.2;
+    const Eigen::VectorXd rho = solver.SolveState(pi);
+    const Eigen::VectorXd ref = rkhs::tabular::DiscountedStateOccupancy(mdp, pi, dense);
+    EXPECT_NEAR(rho.sum(), 1.0, 1e-12);
+    EXPECT_LT((rho - ref).cwiseAbs().maxCoeff(), 1e-13) << "policy " << k;
+  }
+  EXPECT_EQ(solver.factorizations(), 3);
 }
 
 // NaN in a transition (JSON cannot carry one; a programmatic model can) and in the expert

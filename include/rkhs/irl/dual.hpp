@@ -16,6 +16,7 @@
 #include "rkhs/base/options.hpp"
 #include "rkhs/irl/soft_values.hpp"
 #include "rkhs/tabular/mdp.hpp"
+#include "rkhs/tabular/occupancy_solver.hpp"
 
 namespace rkhs::irl {
 
@@ -49,10 +50,17 @@ struct DualEvaluation {
 /// occupancy) G and grad G. `warm_start` (S, optional) seeds soft value iteration. Throws
 /// rkhs::Error for invalid options or theta; a soft value solve that does not converge throws
 /// too (its BriefReport in the message), since G would then be wrong by more than the tolerance.
+/// `occupancy_solver` (optional, for this mdp) replaces options.occupancy: UMFPACK with its
+/// symbolic analysis reused across calls (large MDPs in reward-update loops).
 DualEvaluation EvaluateDual(const tabular::TabularMdp& mdp,
                             const Eigen::Ref<const Eigen::VectorXd>& theta,
                             const DualOptions& options = {},
-                            const Eigen::VectorXd* warm_start = nullptr);
+                            const Eigen::VectorXd* warm_start = nullptr,
+                            tabular::OccupancySolver* occupancy_solver = nullptr);
+
+/// True when options.occupancy sends this MDP to UMFPACK (method umfpack, or auto beyond
+/// dense_max_states): then loops should reuse one tabular::OccupancySolver.
+bool UsesSparseOccupancy(const tabular::TabularMdp& mdp, const DualOptions& options);
 
 /// E_s~rho(s) KL(pi(.|s) || pi_ref(.|s)) in nats, from log-policies (S x A) and state weights.
 double MeanPolicyKl(const Eigen::Ref<const Eigen::VectorXd>& state_weights,

@@ -9,8 +9,10 @@
 namespace rkhs::irl {
 
 /// `mdp` with expert_occupancy = the normalized discounted occupancy of the soft-optimal policy
-/// of mdp.theta . psi, and theta then set to zeros (the usual start of an IRL run). The soft
-/// values are solved by policy iteration to 1e-13 so the expert is exact to round-off.
+/// of mdp.theta . psi, and theta then set to zeros (the usual start of an IRL run). By default the
+/// soft values are solved by policy iteration to 1e-13 so the expert is exact to round-off
+/// (large MDPs: pass value iteration).
 tabular::TabularMdp WithSoftOptimalExpert(tabular::TabularMdp mdp);
+tabular::TabularMdp WithSoftOptimalExpert(tabular::TabularMdp mdp, const DualOptions& options);
 
 }  // namespace rkhs::irl
