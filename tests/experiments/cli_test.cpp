@@ -231,6 +231,22 @@ TEST(Cli, IrlConvergeAndGeometryPrintTheirKeys) {
   EXPECT_EQ(RunRkhs("irl geometry --help").code, 0);
 }
 
+// `irl scale` on a small gridworld: the functional update at its default eps = 0.2 decreases G
+// monotonically here and settles (the run's smallest G is reached within the iterations).
+TEST(Cli, IrlScaleReportsTimesAndAFallingDual) {
+  const Result r = RunRkhs("irl scale --width 6 --height 5 --iterations 40");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const nlohmann::json j = ParseStdout(r);
+  EXPECT_EQ(j["states"], 30);
+  ASSERT_EQ(j["dual"].size(), 41u);
+  EXPECT_NEAR(j["dual"][0].get<double>(), std::log(4.0), 1e-7);  // theta = 0: log A
+  for (std::size_t i = 1; i < 41; ++i)
+    EXPECT_LE(j["dual"][i].get<double>(), j["dual"][i - 1].get<double>() + 1e-12) << i;
+  EXPECT_TRUE(j["iterations_to_1e-6_of_best"].is_number());
+  EXPECT_LT(j["last_decrease"].get<double>(), 1e-8);
+  EXPECT_GT(j["peak_rss_mb"].get<double>(), 0.0);
+}
+
 TEST(Cli, IrlMalformedCasesNameTheStateAndAction) {
   rkhs::testing::TempDir dir("cli_irl");
   // (command, text replaced in the case, its replacement, what the message must contain).
