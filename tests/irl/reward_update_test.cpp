@@ -10,6 +10,7 @@
 #include "rkhs/base/error.hpp"
 #include "rkhs/irl/dual_newton.hpp"
 #include "rkhs/irl/expert.hpp"
+#include "rkhs/irl/geometry.hpp"
 #include "rkhs/tabular/mdp.hpp"
 
 namespace {
@@ -39,6 +40,13 @@ RewardUpdateOptions Options(UpdateRule rule, double step, int iterations) {
 TEST(RewardUpdate, DefaultOptionsAreValid) {
   std::string why;
   EXPECT_TRUE(RewardUpdateOptions{}.IsValid(&why)) << why;
+  EXPECT_TRUE(rkhs::irl::DualOptions{}.IsValid(&why)) << why;
+  EXPECT_TRUE(rkhs::irl::DualNewtonOptions{}.IsValid(&why)) << why;
+  EXPECT_TRUE(rkhs::irl::GeometryOptions{}.IsValid(&why)) << why;
+  EXPECT_TRUE(rkhs::tabular::OccupancyOptions{}.IsValid(&why)) << why;
+  // Nested keys are published once, under their prefix.
+  EXPECT_TRUE(RewardUpdateOptions::Schema().Has("dual.soft.tolerance"));
+  EXPECT_TRUE(RewardUpdateOptions::Schema().Has("dual.occupancy.method"));
   RewardUpdateOptions o;
   o.step = -1.0;
   EXPECT_FALSE(o.IsValid(&why));
