@@ -368,11 +368,14 @@ void RunScale(const ScaleArgs& a) {
   // run, which is meaningful when the last decrease is far below the 1e-6 threshold.
   double best = r.records.front().dual;
   for (const auto& it : r.records) best = std::min(best, it.dual);
-  json duals = json::array(), seconds = json::array();
+  json duals = json::array(), seconds = json::array(), soft_seconds = json::array(),
+       soft_sweeps = json::array();
   int reached = -1;
   for (const auto& it : r.records) {
     duals.push_back(it.dual);
     seconds.push_back(it.seconds);
+    soft_seconds.push_back(it.soft_seconds);
+    soft_sweeps.push_back(it.soft_iterations);
     if (reached < 0 && it.dual - best < 1e-6) reached = it.iteration;
   }
   std::vector<double> per_iteration;
@@ -387,6 +390,8 @@ void RunScale(const ScaleArgs& a) {
   j["termination"] = std::string(base::EnumName(r.termination));
   j["dual"] = duals;
   j["iteration_seconds"] = seconds;
+  j["soft_value_seconds"] = soft_seconds;  // of which the soft value solve
+  j["soft_value_iterations"] = soft_sweeps;
   j["median_iteration_seconds"] = sorted.empty() ? json() : json(sorted[sorted.size() / 2]);
   j["max_iteration_seconds"] = sorted.empty() ? json() : json(sorted.back());
   j["iterations_to_1e-6_of_best"] = reached >= 0 ? json(reached) : json();

@@ -88,6 +88,8 @@ RewardUpdateReport RunRewardUpdates(const tabular::TabularMdp& mdp,
     it.step = step;
     it.kl = kl;
     it.seconds = seconds;
+    it.soft_iterations = e.values.report.iterations;
+    it.soft_seconds = e.values.report.seconds;
     r.records.push_back(it);
     if (r.iterations_to_tol < 0 && it.gap <= options.tolerance) r.iterations_to_tol = i;
   };

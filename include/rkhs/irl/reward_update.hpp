@@ -71,6 +71,10 @@ struct RewardIteration {
   double step = 0.0;           ///< the step that produced theta_i (trust-region: eps found); 0 at i = 0
   double kl = 0.0;             ///< E_{rho_i} KL(pi_i || pi_{i-1}); 0 at i = 0
   double seconds = 0.0;        ///< wall time of the update and its solves
+  /// The soft value solve of theta_i (the accepted one for trust-region): its sweeps / Newton
+  /// steps and wall time, the rest of `seconds` being the occupancy solve and the update.
+  int soft_iterations = 0;
+  double soft_seconds = 0.0;
 };
 
 struct RewardUpdateReport {
