@@ -158,8 +158,15 @@ struct SoftArgs {
   }
   irl::DualOptions Apply(irl::DualOptions o) const {
     const auto& schema = irl::DualOptions::Schema();
-    schema.Set(o, "soft.method", method);
-    schema.Set(o, "soft.tolerance", tolerance);
+    for (const char* key : {"soft.method", "soft.tolerance"}) {
+      try {
+        schema.Set(o, key, std::string(key) == "soft.method" ? method : tolerance);
+      } catch (const Error& e) {
+        // The schema names its key ("soft.method = ..."); on this command line it is a flag.
+        std::string why = e.what();
+        throw Error("--" + why.replace(why.find('.'), 1, "-"));
+      }
+    }
     std::string why;
     if (!o.IsValid(&why)) throw Error("--" + why.replace(why.find('.'), 1, "-"));
     return o;
