@@ -104,11 +104,26 @@ SoftValues SolveSoftValues(const tabular::TabularMdp& mdp,
   int stalls = 0;
   int it = 0;
   if (options.method == SoftValueMethod::kValueIteration) {
+    // Buffers allocated once: a sweep of a 10^6-state MDP otherwise maps ~100 MB of fresh pages,
+    // whose first writes are slow here (DESIGN.md section 3; 0.29 s vs 0.05 s per sweep).
+    const int num_a = mdp.num_actions;
+    Eigen::VectorXd pv(static_cast<Eigen::Index>(mdp.num_states) * num_a);
+    Eigen::VectorXd v_new(mdp.num_states);
     while (it < options.max_iterations) {
       ++it;
-      const Eigen::VectorXd v_new = LogSumExp(SoftQ(mdp, rewards, v));
-      const double change = (v_new - v).lpNorm<Eigen::Infinity>();
-      v = v_new;
+      pv.noalias() = mdp.transitions * v;
+      double change = 0.0;
+      for (int s = 0; s < mdp.num_states; ++s) {
+        const double* p = pv.data() + static_cast<Eigen::Index>(s) * num_a;
+        double m = -std::numeric_limits<double>::infinity();
+        for (int a = 0; a < num_a; ++a) m = std::max(m, rewards(s, a) + gamma * p[a]);
+        double sum = 0.0;
+        for (int a = 0; a < num_a; ++a) sum += std::exp(rewards(s, a) + gamma * p[a] - m);
+        v_new(s) = m + std::log(sum);
+        change = std::isfinite(v_new(s)) ? std::max(change, std::abs(v_new(s) - v(s)))
+                                         : std::numeric_limits<double>::infinity();
+      }
+      v.swap(v_new);
       bound = factor * change;
       if (!std::isfinite(change)) break;
       if (bound <= options.tolerance) break;
