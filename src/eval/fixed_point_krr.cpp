@@ -238,6 +238,10 @@ const base::OptionSchema<FixedPointKrr::Options>& FixedPointKrr::Options::Schema
           .Add("landmarks", &O::landmarks, "nystrom: landmarks m (capped at n)",
                base::InRange(1, limits::kLandmarks))
           .Add("landmark_selection", &O::landmark_selection, "nystrom: landmark sampling")
+          .Add("nystrom_krylov_above", &O::nystrom_krylov_above,
+               "nystrom: solve the whitened m x m system by GMRES above this many landmarks "
+               "(0: always), else by LU",
+               base::InRange(0, limits::kLandmarks))
           .Add("seed", &O::seed, "seed of the landmark selection and of kgd's power iteration")
           .Check(KnownValue("next_action", &O::next_action))
           .Check(KnownValue("solver", &O::solver))
@@ -335,7 +339,7 @@ SolveReport FixedPointKrr::Fit(const base::Transitions& data,
       const Eigen::Index kept = static_cast<Eigen::Index>(sys.landmarks.size());
       rep.landmarks = kept;
       Eigen::VectorXd alpha;
-      internal::SolveNystrom(sys, o, alpha, rep);
+      internal::SolveNystrom(sys, o, ws.krylov_basis, alpha, rep);
       expansion_.kernel = kernel;
       expansion_.standardizer = p.standardizer;
       expansion_.centers.resize(kept, p.d);

@@ -195,6 +195,7 @@ Options EveryFieldChanged() {
   o.sparse_neighbors = 5;
   o.landmarks = 321;
   o.landmark_selection = LandmarkSelection::kUniform;
+  o.nystrom_krylov_above = 250;
   o.seed = 18446744073709551615ULL;  // the largest seed survives the text form
   return o;
 }
@@ -216,6 +217,7 @@ void ExpectSameOptions(const Options& a, const Options& b) {
   EXPECT_EQ(a.sparse_neighbors, b.sparse_neighbors);
   EXPECT_EQ(a.landmarks, b.landmarks);
   EXPECT_EQ(a.landmark_selection, b.landmark_selection);
+  EXPECT_EQ(a.nystrom_krylov_above, b.nystrom_krylov_above);
   EXPECT_EQ(a.seed, b.seed);
 }
 
@@ -226,7 +228,8 @@ TEST(FixedPointKrrOptions, SchemaPublishesEveryFieldAndRoundTripsThroughText) {
                                "lambda", "gamma", "next_action", "solver", "standardize",
                                "tolerance", "max_iterations", "eta", "kgd_auto_eta",
                                "kgd_arnoldi_steps", "max_condition", "matrix_free", "gmres_restart",
-                               "sparse_neighbors", "landmarks", "landmark_selection", "seed"}));
+                               "sparse_neighbors", "landmarks", "landmark_selection",
+                               "nystrom_krylov_above", "seed"}));
   for (const auto& f : schema.Fields()) EXPECT_FALSE(f.description.empty()) << f.key;
   const Options changed = EveryFieldChanged();
   std::string why;
@@ -550,6 +553,37 @@ TEST(Nystrom, WithEveryTrainingPairAsLandmarkEqualsDenseLu) {
 // difference that made the delta kernel 0 and Q_hat 0 at such a state. Tabular data (4 states,
 // 2 actions, each pair present): 8 distinct landmarks span the tabular RKHS, so Nystrom equals
 // the exact solution up to rounding.
+// The Krylov path of the whitened Nystrom system (nystrom_krylov_above = 0) against its LU path
+// on the same landmarks: both solve one m x m system whose condition is that of the fixed-point
+// system (asserted below 1e3 by the LU's estimate), GMRES to a relative residual of 1e-12, so
+// the coefficients agree to cond x 1e-12 ~ 1e-9; 1e-8 leaves a 10x margin. An iteration cap of 2
+// products ends as max-iterations.
+TEST(Nystrom, KrylovPathEqualsTheLuPathAndReportsItsCap) {
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(900, 4);
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  Options o = BaseOptions(SolverType::kNystrom, 0.01);
+  o.landmarks = 300;
+  FixedPointKrr lu(o);
+  const SolveReport lu_rep = lu.Fit(data, k);
+  ExpectTermination(lu_rep, Termination::kConverged);
+  ASSERT_LT(lu_rep.condition_estimate, 1e3);
+  EXPECT_NE(lu_rep.message.find("solved by LU"), std::string::npos) << lu_rep.message;
+  o.nystrom_krylov_above = 0;
+  o.tolerance = 1e-12;
+  FixedPointKrr gm(o);
+  const SolveReport gm_rep = gm.Fit(data, k);
+  ExpectTermination(gm_rep, Termination::kConverged);
+  EXPECT_NE(gm_rep.message.find("solved by GMRES"), std::string::npos) << gm_rep.message;
+  EXPECT_GT(gm_rep.iterations, 0);
+  EXPECT_LT(RelativeDifference(gm.expansion().coefficients, lu.expansion().coefficients), 1e-8);
+  EXPECT_LT(RelativeDifference(gm.Predict(data.states, data.actions),
+                               lu.Predict(data.states, data.actions)),
+            1e-8);
+  o.max_iterations = 2;
+  FixedPointKrr capped(o);
+  ExpectTermination(capped.Fit(data, k), Termination::kMaxIterations);
+}
+
 TEST(Nystrom, StandardizedDeltaKernelCentresEqualTheQueries) {
   std::mt19937_64 rng(10);
   std::uniform_real_distribution<double> unit(0.0, 1.0);

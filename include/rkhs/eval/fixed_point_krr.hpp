@@ -149,13 +149,19 @@ class FixedPointKrr {
     /// nystrom: how landmarks are drawn. Default kmeans++: spreads them over the data, which
     /// needs fewer landmarks than uniform sampling for the same error.
     LandmarkSelection landmark_selection = LandmarkSelection::kKMeansPlusPlus;
+    /// nystrom: above this many landmarks the m x m whitened system is solved by GMRES
+    /// (gmres_restart, tolerance, max_iterations as for solver = gmres) instead of a dense LU:
+    /// O(m^2) per product and no second m x m matrix, against the LU's m^3 / 3 and its copy.
+    /// Whitening makes the system as well conditioned as the fixed-point system itself, so
+    /// GMRES needs few products. 0: always GMRES. Default 4000.
+    int nystrom_krylov_above = 4000;
     /// Seed of the landmark selection and of kgd's power-iteration start vector.
     std::uint64_t seed = 0;
 
     /// Every field: key, member, one-line description, validity rule. Keys: lambda, gamma,
     /// next_action, solver, standardize, tolerance, max_iterations, eta, kgd_auto_eta,
     /// kgd_arnoldi_steps, max_condition, matrix_free, gmres_restart, sparse_neighbors,
-    /// landmarks, landmark_selection, seed (the field names). Command-line aliases: tol,
+    /// landmarks, landmark_selection, nystrom_krylov_above, seed (the field names). Command-line aliases: tol,
     /// max-iter, neighbors (the `rkhs fit-q` flags of INTERFACES.md and before).
     static const base::OptionSchema<Options>& Schema();
 

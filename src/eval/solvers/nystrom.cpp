@@ -1,6 +1,9 @@
 // nystrom: landmark selection, the projected (kernel-LSTD) system and its solve.
 #include "solvers/nystrom.hpp"
 
+#include "operator.hpp"
+#include "solvers/krylov.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -359,18 +362,28 @@ void AssembleNystromSystem(const KrrProblem& p, const kernels::Kernel& kernel,
   if (evaluations) *evaluations += total_evaluations + chunk_evaluations;
 }
 
-void SolveNystrom(const NystromSystem& sys, const FixedPointKrr::Options& o, Eigen::VectorXd& alpha,
-                  SolveReport& rep) {
+void SolveNystrom(const NystromSystem& sys, const FixedPointKrr::Options& o,
+                  Eigen::MatrixXd& basis, Eigen::VectorXd& alpha, SolveReport& rep) {
   const Eigen::MatrixXd& M = sys.M;
   const Eigen::VectorXd& rhs = sys.rhs;
   const Eigen::Index m = M.rows();
-  Eigen::PartialPivLU<Eigen::MatrixXd> lu(M);
-  const double rcond = lu.rcond();
-  rep.condition_estimate = rcond > 0.0 ? 1.0 / rcond : std::numeric_limits<double>::infinity();
-  Eigen::VectorXd w = lu.solve(rhs);
-  const double rnorm = rhs.norm();
-  rep.relative_residual = rnorm > 0.0 ? (rhs - M * w).norm() / rnorm : w.norm();
-  JudgeDirectSolve(w, o.max_condition, rep);
+  Eigen::VectorXd w;
+  const bool krylov = m > o.nystrom_krylov_above;
+  if (krylov) {
+    // GMRES on the stored whitened system (its kernel evaluations were counted at assembly).
+    FixedPointKrr::Options g = o;
+    g.solver = SolverType::kGmres;
+    SolveKrylov(DenseOperator(M), rhs, g, basis, w, rep);
+    rep.condition_estimate = std::numeric_limits<double>::quiet_NaN();
+  } else {
+    Eigen::PartialPivLU<Eigen::MatrixXd> lu(M);
+    const double rcond = lu.rcond();
+    rep.condition_estimate = rcond > 0.0 ? 1.0 / rcond : std::numeric_limits<double>::infinity();
+    w = lu.solve(rhs);
+    const double rnorm = rhs.norm();
+    rep.relative_residual = rnorm > 0.0 ? (rhs - M * w).norm() / rnorm : w.norm();
+    JudgeDirectSolve(w, o.max_condition, rep);
+  }
   // Back from whitened coordinates: alpha_b = L_b^-T w_b.
   alpha = w;
   for (std::size_t b = 0; b + 1 < sys.offset.size(); ++b) {
@@ -379,7 +392,11 @@ void SolveNystrom(const NystromSystem& sys, const FixedPointKrr::Options& o, Eig
       alpha.segment(begin, width) = sys.whitening[b].matrixU().solve(w.segment(begin, width));
   }
   rep.message += " (projected " + std::to_string(m) + " x " + std::to_string(m) +
-                 " system in whitened coordinates, landmarks by " +
+                 " system in whitened coordinates, solved by " +
+                 (krylov ? std::string("GMRES: m > nystrom_krylov_above = ") +
+                               std::to_string(o.nystrom_krylov_above)
+                         : std::string("LU")) +
+                 ", landmarks by " +
                  std::string(base::EnumName(o.landmark_selection)) + " sampling, seed " +
                  std::to_string(o.seed) + ")";
   // More landmarks than training pairs: every pair is a landmark (m = n), said explicitly.

@@ -49,12 +49,14 @@ void AssembleNystromSystem(const KrrProblem& problem, const kernels::Kernel& sta
                            const std::vector<Eigen::Index>& selected, double lambda_n, double gamma,
                            NystromSystem& system, double* evaluations);
 
-/// The nystrom solver of FixedPointKrr::Fit: a partial-pivot LU of the whitened system, its
-/// condition estimate and JudgeDirectSolve (kConverged, kRefusedIllConditioned or
-/// kNumericalFailure), then alpha = L^-T w (coefficients on system.landmarks); non-finite
-/// coefficients are replaced by 0. Fills the report's residual (of the whitened system),
-/// termination, message and condition estimate.
+/// The nystrom solver of FixedPointKrr::Fit: for m <= options.nystrom_krylov_above a
+/// partial-pivot LU of the whitened system, its condition estimate and JudgeDirectSolve
+/// (kConverged, kRefusedIllConditioned or kNumericalFailure); above it GMRES on the stored
+/// system (SolveKrylov's terminations; `basis` is its workspace); then alpha = L^-T w
+/// (coefficients on system.landmarks); non-finite coefficients are replaced by 0. Fills the
+/// report's residual (of the whitened system), termination, message and condition estimate
+/// (LU only).
 void SolveNystrom(const NystromSystem& system, const FixedPointKrr::Options& options,
-                  Eigen::VectorXd& alpha, SolveReport& rep);
+                  Eigen::MatrixXd& basis, Eigen::VectorXd& alpha, SolveReport& rep);
 
 }  // namespace rkhs::eval::internal
