@@ -65,22 +65,10 @@ ResolvedIrlRun Resolve(const toml::table& cfg) {
   std::vector<std::pair<std::string, const toml::node*>> leaves;
   config::Flatten(cfg, "", leaves);
   for (const auto& [path, node] : leaves) {
-    if (path == "experiment.kind") {
-      if (config::NodeText(path, *node) != kKind)
-        throw Error("config key 'experiment.kind' = '" + config::NodeText(path, *node) +
-                    "': this config is resolved as kind irl-tabular");
-      continue;
-    }
-    if (path == "experiment.name") {
-      run.experiment = config::NodeText(path, *node);
-      continue;
-    }
+    if (config::ReadExperimentLeaf(path, *node, kKind, run.experiment)) continue;
     config::SetConfigField(schema, run.options, path, *node);
   }
-  if (run.experiment.empty() || run.experiment.find('/') != std::string::npos ||
-      run.experiment == "." || run.experiment == "..")
-    throw Error("config key 'experiment.name' = '" + run.experiment +
-                "': must be one folder name (non-empty, no '/', not . or ..)");
+  config::CheckExperimentName(run.experiment);
   std::string why;
   if (!run.options.IsValid(&why)) throw Error("config: " + config::QuoteConfigKey(schema.Keys(), why));
   run.toml.insert("experiment", toml::table{{"kind", kKind}, {"name", run.experiment}});

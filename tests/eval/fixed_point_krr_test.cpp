@@ -103,6 +103,17 @@ void ExpectTermination(const SolveReport& rep, Termination expected) {
       << rep.BriefReport();
 }
 
+// A fit of `data` with `o` on `threads` OpenMP threads (the caller's setting restored after).
+FixedPointKrr FitOnThreads(const Options& o, const rkhs::base::Transitions& data,
+                           const StateActionKernel& k, int threads) {
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(threads);
+  FixedPointKrr krr(o);
+  krr.Fit(data, k);
+  omp_set_num_threads(saved);
+  return krr;
+}
+
 // ---------------------------------------------------------------------------------------------
 // Options
 
@@ -335,7 +346,6 @@ TEST(DenseLu, FusedAssemblyEqualsTheHandSystemWithThreeActionsAndAnyThreadCount)
     data.done[i] = u(rng) < 0.1 ? 1.0 : 0.0;
   }
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0, 3);
-  const int threads = omp_get_max_threads();
   for (const NextActionForm form : {NextActionForm::kSampled, NextActionForm::kExpected}) {
     Options o = BaseOptions(SolverType::kDenseLu);
     o.next_action = form;
@@ -349,10 +359,7 @@ TEST(DenseLu, FusedAssemblyEqualsTheHandSystemWithThreeActionsAndAnyThreadCount)
     const Eigen::VectorXd& beta = krr.expansion().coefficients;
     EXPECT_LT((A * beta - data.rewards).norm() / data.rewards.norm(), 1e-10)
         << base::EnumName(form);
-    omp_set_num_threads(1);
-    FixedPointKrr serial(o);
-    serial.Fit(data, k);
-    omp_set_num_threads(threads);
+    const FixedPointKrr serial = FitOnThreads(o, data, k, 1);
     EXPECT_TRUE(serial.expansion().coefficients == beta) << base::EnumName(form);
   }
 }
@@ -458,14 +465,8 @@ TEST(DenseOperator, ResultDoesNotDependOnTheThreadCount) {
     Options o = BaseOptions(solver, 0.05);
     o.max_iterations = solver == SolverType::kKernelGd ? 60 : 0;
     o.eta = solver == SolverType::kKernelGd ? 0.5 / 1100.0 : 0.0;
-    const int saved = omp_get_max_threads();
-    omp_set_num_threads(1);
-    FixedPointKrr one(o);
-    one.Fit(data, k);
-    omp_set_num_threads(3);
-    FixedPointKrr three(o);
-    three.Fit(data, k);
-    omp_set_num_threads(saved);
+    const FixedPointKrr one = FitOnThreads(o, data, k, 1);
+    const FixedPointKrr three = FitOnThreads(o, data, k, 3);
     EXPECT_EQ(one.report().iterations, three.report().iterations) << one.report().BriefReport();
     EXPECT_GT(one.report().iterations, 0) << one.report().BriefReport();
     EXPECT_TRUE(one.expansion().coefficients == three.expansion().coefficients)
@@ -479,14 +480,8 @@ TEST(MatrixFree, ResultDoesNotDependOnTheThreadCount) {
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
   Options o = BaseOptions(SolverType::kGmres);
   o.matrix_free = true;
-  const int saved = omp_get_max_threads();
-  omp_set_num_threads(1);
-  FixedPointKrr one(o);
-  one.Fit(data, k);
-  omp_set_num_threads(3);
-  FixedPointKrr three(o);
-  three.Fit(data, k);
-  omp_set_num_threads(saved);
+  const FixedPointKrr one = FitOnThreads(o, data, k, 1);
+  const FixedPointKrr three = FitOnThreads(o, data, k, 3);
   ExpectTermination(one.report(), Termination::kConverged);
   ExpectTermination(three.report(), Termination::kConverged);
   EXPECT_EQ(one.report().iterations, three.report().iterations);
