@@ -226,24 +226,35 @@ std::string KeyFigure(const nlohmann::json& summary) {
   return "";
 }
 
-// A run's lock: results/<experiment>/.lock-<run-id> holding the owner's pid, created
-// exclusively. A lock of a dead process is taken over; a live one means the run is in progress
-// elsewhere (another sweep on the same folder). Locks are per process: one sweep per process.
+// A run's lock: results/<experiment>/.lock-<run-id> holding the owner's pid. It is published
+// whole: the pid is written to .lock-<run-id>.new-<pid> first and hard-linked to the lock name
+// (link(2) fails if the name exists), so no process ever reads a lock without its pid. (Created
+// empty with O_EXCL and filled afterwards, a concurrent sweep read the empty lock as a dead
+// owner's, took it over, and both ran the run: Runner.TwoSweepsOnOneFolderRunEveryRunOnce failed
+// 2 times in 40.) A lock of a dead process is taken over; a live one means the run is in
+// progress elsewhere (another sweep on the same folder). Locks are per process: one sweep per
+// process.
 class RunLock {
  public:
   RunLock(const fs::path& exp_dir, const std::string& run_id)
       : path_(exp_dir / (".lock-" + run_id)) {
     std::error_code ec;
     fs::create_directories(exp_dir, ec);
+    const std::string pid = std::to_string(::getpid()) + "\n";
+    const std::string mine = path_.string() + ".new-" + std::to_string(::getpid());
     for (int attempt = 0; attempt < 2 && !held_; ++attempt) {
-      const int fd = ::open(path_.c_str(), O_WRONLY | O_CREAT | O_EXCL, 0644);
-      if (fd >= 0) {
-        const std::string pid = std::to_string(::getpid()) + "\n";
-        const bool ok = ::write(fd, pid.data(), pid.size()) == static_cast<ssize_t>(pid.size());
-        ::close(fd);
-        held_ = ok;
+      const int fd = ::open(mine.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      if (fd < 0) return;
+      const bool written = ::write(fd, pid.data(), pid.size()) == static_cast<ssize_t>(pid.size());
+      const bool closed = ::close(fd) == 0;
+      const bool linked = written && closed && ::link(mine.c_str(), path_.c_str()) == 0;
+      const int err = errno;
+      ::unlink(mine.c_str());
+      if (linked) {
+        held_ = true;
         return;
       }
+      if (!written || !closed || err != EEXIST) return;
       std::ifstream in(path_);
       long owner = 0;
       in >> owner;
