@@ -52,6 +52,45 @@ std::vector<int> IndexedColumns(const std::map<std::string, int>& columns,
 
 }  // namespace
 
+Transitions Concatenate(const std::vector<const Transitions*>& batches) {
+  Transitions out;
+  if (batches.empty()) return out;
+  const Transitions& first = *batches.front();
+  Eigen::Index n = 0;
+  for (std::size_t b = 0; b < batches.size(); ++b) {
+    const Transitions& t = *batches[b];
+    if (t.dim() != first.dim() || t.num_actions != first.num_actions ||
+        t.has_next_actions() != first.has_next_actions() ||
+        t.has_next_action_probs() != first.has_next_action_probs())
+      throw Error("Concatenate: batch " + std::to_string(b) +
+                  " differs from batch 0 in dimension, action count or optional columns");
+    n += t.size();
+  }
+  const Eigen::Index d = first.dim();
+  const int A = first.num_actions;
+  out.num_actions = A;
+  out.states.resize(n, d);
+  out.next_states.resize(n, d);
+  out.actions.resize(n);
+  out.rewards.resize(n);
+  out.done.resize(n);
+  if (first.has_next_actions()) out.next_actions.resize(n);
+  if (first.has_next_action_probs()) out.next_action_probs.resize(n, A);
+  Eigen::Index row = 0;
+  for (const Transitions* t : batches) {
+    const Eigen::Index m = t->size();
+    out.states.middleRows(row, m) = t->states;
+    out.next_states.middleRows(row, m) = t->next_states;
+    out.actions.segment(row, m) = t->actions;
+    out.rewards.segment(row, m) = t->rewards;
+    out.done.segment(row, m) = t->done;
+    if (first.has_next_actions()) out.next_actions.segment(row, m) = t->next_actions;
+    if (first.has_next_action_probs()) out.next_action_probs.middleRows(row, m) = t->next_action_probs;
+    row += m;
+  }
+  return out;
+}
+
 void Transitions::Validate() const {
   const Eigen::Index n = size();
   if (n == 0) throw Error("transitions: empty data set (0 transitions)");

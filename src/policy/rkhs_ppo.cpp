@@ -41,6 +41,33 @@ double MeanEntropy(const Eigen::MatrixXd& logits) {
 
 }  // namespace
 
+// ---- the importance-weighted bandit estimator ----
+kernels::KernelExpansion ImportanceWeightedBanditQ(const base::Transitions& data,
+                                                   const Eigen::MatrixXd& logits,
+                                                   const kernels::StateActionKernel& kernel) {
+  const Eigen::Index n = data.size();
+  const int A = data.num_actions;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    if (data.done(i) != 1.0)
+      throw Error("training.q_estimator = importance-weighted: transition " + std::to_string(i) +
+                  " is not terminal (the estimator needs one-step episodes: a bandit)");
+    if (data.states.row(i) != data.states.row(0))
+      throw Error("training.q_estimator = importance-weighted: observation " + std::to_string(i) +
+                  " differs from observation 0 (the estimator needs a constant observation)");
+  }
+  const Eigen::MatrixXd probs = rl::LogSoftmax(logits).array().exp().matrix();
+  Eigen::VectorXd q = Eigen::VectorXd::Zero(A);
+  for (Eigen::Index i = 0; i < n; ++i) q(data.actions(i)) += data.rewards(i) / probs(i, data.actions(i));
+  q /= static_cast<double>(n);
+  kernels::KernelExpansion e;
+  e.kernel = kernel;
+  e.standardizer = kernels::Standardizer::Identity(data.dim());
+  e.centers = data.states.row(0).replicate(A, 1);
+  e.center_actions = Eigen::VectorXi::LinSpaced(A, 0, A - 1);
+  e.coefficients = q;
+  return e;
+}
+
 // ---- Summary ----
 std::string Summary::BriefReport() const {
   std::ostringstream os;
@@ -98,6 +125,31 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
                base::InRange(std::int64_t{0}, std::int64_t{1'000'000'000'000}))
           .Nest("schedule", &O::step, StepSchedule::Options::Schema())
           .Nest("samples", &O::samples, SampleSchedule::Options::Schema())
+          .Add("schedule.shrink_factor", &O::shrink_factor,
+               "Delta_k is multiplied by this when the mean return falls; 1 = off",
+               base::Rule<double>(
+                   [](const double& v) {
+                     return v > 0.0 && v <= 1.0 ? std::string() : std::string("must be in (0, 1]");
+                   },
+                   "(0, 1]"))
+          .Add("schedule.shrink_tolerance", &O::shrink_tolerance,
+               "relative fall below the best mean return that shrinks Delta_k",
+               base::FiniteAtLeast(0.0))
+          .Add("samples.replay_batches", &O::replay_batches,
+               "fit Q^{pi_k} on the last W batches (expected next action under pi_k); 0 = all",
+               base::InRange(0, 1'000'000))
+          .Add("samples.replay_max_transitions", &O::replay_max_transitions,
+               "drop the oldest replayed batches above this many transitions; 0 = no cap",
+               base::InRange(0, limits::kSamples))
+          .Add("training.solver_by_size", &O::solver_by_size,
+               "choose the Q solver by n: lu, then gmres, then nystrom (krr.landmarks)")
+          .Add("training.solver_lu_max", &O::solver_lu_max,
+               "solver_by_size: largest n solved by dense LU", base::InRange(1, limits::kSamples))
+          .Add("training.solver_gmres_max", &O::solver_gmres_max,
+               "solver_by_size: largest n solved by GMRES (nystrom above)",
+               base::InRange(1, limits::kSamples))
+          .Add("training.q_estimator", &O::q_estimator,
+               "Q_hat: fixed-point KRR, or the importance-weighted bandit estimator")
           .Nest("kernel", &O::kernel, kernels::KernelParams::Schema())
           .Nest("krr", &O::krr, eval::FixedPointKrr::Options::Schema(), {"standardize", "seed"})
           .Add("training.standardize", &O::standardize,
@@ -123,7 +175,23 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
                    [](const double& v) {
                      return std::isinf(v) ? std::string("must be finite or nan") : std::string();
                    },
-                   "finite or nan"));
+                   "finite or nan"))
+          .Check([](const O& o) {
+            if (o.replay_batches != 1 && o.krr.next_action != eval::NextActionForm::kExpected)
+              return "samples.replay_batches = " + std::to_string(o.replay_batches) +
+                     ": replay needs krr.next_action = expected (the old batches' sampled next "
+                     "actions come from older policies)";
+            if (o.solver_by_size && o.solver_gmres_max < o.solver_lu_max)
+              return "training.solver_gmres_max = " + std::to_string(o.solver_gmres_max) +
+                     ": must be >= training.solver_lu_max = " + std::to_string(o.solver_lu_max);
+            if (o.q_estimator == QEstimator::kImportanceWeighted &&
+                (o.kernel.type != kernels::KernelType::kDelta ||
+                 o.standardize != Standardization::kNone))
+              return std::string(
+                  "training.q_estimator = importance-weighted: needs kernel.type = delta and "
+                  "training.standardize = none (a bandit's constant observation)");
+            return std::string();
+          });
   return schema;
 }
 
@@ -188,6 +256,26 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
   ko.standardize = o.standardize == Standardization::kPerBatch;
   ko.seed = StreamSeed(o.seed, Stream::kKrrSeed, 0);
   eval::FixedPointKrr krr(ko);
+  // solver_by_size: one solver object per size class (lu, gmres, nystrom), made when first used.
+  std::map<eval::SolverType, eval::FixedPointKrr> by_size;
+  auto solver_for = [&](Eigen::Index n) -> eval::FixedPointKrr& {
+    if (!o.solver_by_size) return krr;
+    const eval::SolverType t = n <= o.solver_lu_max     ? eval::SolverType::kDenseLu
+                               : n <= o.solver_gmres_max ? eval::SolverType::kGmres
+                                                         : eval::SolverType::kNystrom;
+    auto it = by_size.find(t);
+    if (it == by_size.end()) {
+      eval::FixedPointKrr::Options kt = ko;
+      kt.solver = t;
+      it = by_size.emplace(t, eval::FixedPointKrr(kt)).first;
+    }
+    return it->second;
+  };
+  // Replay window: the raw batches of the last W iterations, oldest first (W != 1 only).
+  std::deque<base::Transitions> window;
+  std::int64_t window_size = 0;
+  double shrink = 1.0;  // the closed-loop factor on Delta_k (shrink_factor ^ number of falls)
+  double best_return = -std::numeric_limits<double>::infinity();
   const StepSchedule step_schedule(o.step);
   const SampleSchedule sample_schedule(o.samples);
   std::optional<kernels::Standardizer> frozen;
@@ -199,7 +287,11 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
   double eval_total = 0.0;
 
   for (int k = 1; k <= o.max_iterations; ++k) {
-    int n = sample_schedule.Size(k);
+    SampleContext sc;
+    sc.gamma = ko.gamma;
+    sc.dim = d;
+    if (sample_schedule.reads_policy_norm()) sc.policy_rkhs_norm = pi.RkhsNorm();
+    int n = sample_schedule.Size(k, sc);
     if (o.max_env_steps > 0)
       n = static_cast<int>(std::min<std::int64_t>(n, o.max_env_steps - summary.env_steps));
     if (n <= 0) break;
@@ -224,16 +316,44 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
 
     // ---- fit Q_hat_k ----
     const auto t_fit = Clock::now();
-    base::Transitions fit_data = data;
+    base::Transitions fit_data;
+    if (o.replay_batches == 1) {
+      fit_data = data;
+    } else {
+      // The window, with pi_k(. | s') at the old batches' next states (the current batch's were
+      // recorded by the rollout): the expected-next-action fixed point of pi_k on all of them.
+      window.push_back(data);
+      window_size += data.size();
+      while ((o.replay_batches > 0 && static_cast<int>(window.size()) > o.replay_batches) ||
+             (o.replay_max_transitions > 0 && window.size() > 1 &&
+              window_size > o.replay_max_transitions)) {
+        window_size -= window.front().size();
+        window.pop_front();
+      }
+      for (std::size_t w = 0; w + 1 < window.size(); ++w)
+        window[w].next_action_probs = pi.Probabilities(window[w].next_states);
+      std::vector<const base::Transitions*> parts;
+      for (const auto& w : window) parts.push_back(&w);
+      fit_data = base::Concatenate(parts);
+    }
+    rec.fit_samples = fit_data.size();
     if (o.standardize == Standardization::kFirstBatch) {
       if (!frozen) frozen = kernels::Standardizer::Fit(data.states);
-      fit_data.states = frozen->Apply(data.states);
-      fit_data.next_states = frozen->Apply(data.next_states);
+      fit_data.states = frozen->Apply(fit_data.states);
+      fit_data.next_states = frozen->Apply(fit_data.next_states);
     }
     eval::SolveReport rep;
     std::string failure;
+    eval::FixedPointKrr& fitter = solver_for(fit_data.size());
+    std::optional<kernels::KernelExpansion> iw;  // the importance-weighted bandit estimate
     try {
-      rep = krr.Fit(fit_data, kernel);
+      if (o.q_estimator == QEstimator::kImportanceWeighted) {
+        iw = ImportanceWeightedBanditQ(data, b.logits, kernel);
+        rep.converged = true;
+        rep.relative_residual = 0.0;
+      } else {
+        rep = fitter.Fit(fit_data, kernel);
+      }
     } catch (const Error& e) {
       failure = "iteration " + std::to_string(k) + ": Q fit: " + e.what();
     }
@@ -247,14 +367,24 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
     // ---- step ----
     double step = 0.0;
     if (rec.q_solver_converged) {
-      kernels::KernelExpansion q = krr.expansion();
+      kernels::KernelExpansion q = iw ? *iw : fitter.expansion();
       if (frozen) q.standardizer = *frozen;
       const Eigen::MatrixXd q_states = EvaluateExpansion(q, data.states);
       if (!q_states.allFinite()) {
         rec.q_solver_converged = false;
         failure = "iteration " + std::to_string(k) + ": Q_hat is not finite on the batch";
       } else {
-        const StepDecision dec = step_schedule.Decide(k, b.logits, q_states);
+        StepDecision dec = step_schedule.Decide(k, b.logits, q_states);
+        // The closed-loop shrink: a fall of this rollout's mean return below the best so far.
+        if (o.shrink_factor < 1.0 && std::isfinite(rec.mean_return)) {
+          if (rec.mean_return < best_return - o.shrink_tolerance * std::abs(best_return))
+            shrink *= o.shrink_factor;
+          best_return = std::max(best_return, rec.mean_return);
+          if (shrink != 1.0) {
+            dec.step *= shrink;
+            dec.kl = MeanKlAfterStep(b.logits, q_states, dec.step);
+          }
+        }
         step = dec.step;
         rec.kl = dec.kl;
         if (o.policy.representation == Representation::kDictionary && !pi.has_dictionary()) {

@@ -8,6 +8,8 @@
 
 namespace rkhs::policy {
 
+using base::FormatReal;
+
 const base::OptionSchema<StepSchedule::Options>& StepSchedule::Options::Schema() {
   using O = StepSchedule::Options;
   static const auto schema =
@@ -163,10 +165,22 @@ const base::OptionSchema<SampleSchedule::Options>& SampleSchedule::Options::Sche
           .Add("initial", &O::initial, "n0 >= 1, transitions per iteration",
                base::InRange(1, limits::kSamples))
           .Add("power", &O::power, "q >= 0 of n_k = ceil(n0 k^q)", base::FiniteAtLeast(0.0))
-          .Add("max_samples", &O::max_samples, "cap on n_k (power rule: >= initial)",
+          .Add("max_samples", &O::max_samples, "cap on n_k (power and seed rules: >= initial)",
                base::InRange(1, limits::kSamples))
+          .Add("constant", &O::constant, "seed rules: C in front of the seed's O(.) rule",
+               base::FiniteAbove(0.0))
+          .Add("c", &O::c, "seed rules: c of g = 1 - c gamma (g must be > 0)",
+               base::FiniteAbove(0.0))
+          .Add("epsilon", &O::epsilon, "seed-gaussian: eps of the exponents 1/(1 - eps)",
+               base::InHalfOpen(0.0, 1.0))
+          .Add("nu", &O::nu, "seed-tabular: nu of the exponent 4/(1 + nu)",
+               base::FiniteAbove(-1.0))
+          .Add("smoothness", &O::smoothness, "seed-sobolev: Sobolev smoothness m (> d/2)",
+               base::FiniteAbove(0.0))
+          .Add("dim", &O::dim, "seed rules: state dimension d; 0 = the environment's",
+               base::InRange(0, 1'000'000))
           .Check([](const O& o) {
-            return o.rule == SampleRule::kPower && o.max_samples < o.initial
+            return o.rule != SampleRule::kConstant && o.max_samples < o.initial
                        ? "max_samples = " + std::to_string(o.max_samples) +
                              ": must be >= initial = " + std::to_string(o.initial)
                        : std::string();
@@ -183,10 +197,64 @@ SampleSchedule::SampleSchedule(Options options) : options_(options) {
   if (!options_.IsValid(&why)) throw Error(why);
 }
 
-int SampleSchedule::Size(int k) const {
+bool SampleSchedule::reads_policy_norm() const {
+  return options_.rule != SampleRule::kConstant && options_.rule != SampleRule::kPower;
+}
+
+double SampleSchedule::SeedRuleValue(int k, const SampleContext& context) const {
+  if (!reads_policy_norm()) return std::numeric_limits<double>::quiet_NaN();
+  const Options& o = options_;
+  const double g = 1.0 - o.c * context.gamma;
+  if (!(g > 0.0))
+    throw Error("samples.c = " + FormatReal(o.c) + ": 1 - c gamma = " + FormatReal(g) +
+                " with gamma = " + FormatReal(context.gamma) + " (must be > 0)");
+  const double d = o.dim > 0 ? o.dim : context.dim;
+  if (!(d >= 1)) throw Error(FieldValue("samples.dim", d) + ": the state dimension must be >= 1");
+  const double N = context.policy_rkhs_norm;
+  if (!(N >= 0.0) || !std::isfinite(N))
+    throw Error("policy RKHS norm = " + FormatReal(N) + ": the seed rules need a finite norm >= 0");
+  const double kk = static_cast<double>(k);
+  // max(1, log(.)): the log factor never shrinks the rule below its polynomial part.
+  const double log_factor = std::max(1.0, std::log(N * kk / g));
+  double v = 0.0;
+  switch (o.rule) {
+    case SampleRule::kSeedGaussian: {
+      const double e = 1.0 / (1.0 - o.epsilon);
+      v = std::pow(N, 2.0 * e) * std::pow(kk, e) / (g * g) * log_factor;
+      break;
+    }
+    case SampleRule::kSeedTabular:
+      v = N * N * kk / (g * g) * log_factor + std::pow(std::sqrt(kk) * N, 4.0 / (1.0 + o.nu));
+      break;
+    case SampleRule::kSeedNtk:
+      v = std::pow(N, 2.0 * d) * std::pow(kk, d) / std::pow(g, (3.0 * d + 1.0) / (d + 1.0));
+      break;
+    case SampleRule::kSeedSobolev: {
+      const double m = o.smoothness;
+      if (!(2.0 * m > d))
+        throw Error("samples.smoothness = " + FormatReal(m) + ": seed-sobolev needs m > d/2 = " +
+                    FormatReal(d / 2.0));
+      const double e = (2.0 * m + d) / (2.0 * m - d);
+      v = std::pow(N, 2.0 * e) * std::pow(kk, e) / std::pow(g, (2.0 * m + d / 2.0) / m);
+      break;
+    }
+    default:
+      break;
+  }
+  return o.constant * v;
+}
+
+int SampleSchedule::Size(int k, const SampleContext& context) const {
   if (k < 1) throw Error(FieldValue("iteration", k) + ": sample sizes are defined for k >= 1");
   if (options_.rule == SampleRule::kConstant) return options_.initial;
-  const double n = std::ceil(options_.initial * std::pow(static_cast<double>(k), options_.power));
+  double n = 0.0;
+  if (options_.rule == SampleRule::kPower) {
+    n = std::ceil(options_.initial * std::pow(static_cast<double>(k), options_.power));
+  } else {
+    const double v = SeedRuleValue(k, context);
+    // NaN (0 * inf) or +inf saturate at the cap; the floor is n0.
+    n = std::isnan(v) ? options_.max_samples : std::max<double>(options_.initial, std::ceil(v));
+  }
   return static_cast<int>(std::min<double>(n, options_.max_samples));
 }
 

@@ -7,6 +7,8 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <limits>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -443,6 +445,175 @@ TEST(RkhsPpo, BanditTrainerConcentratesOnTheBestArm) {
   EXPECT_GT(p[2], 0.99) << p.transpose();
   EXPECT_GT(s.iterations.back().action_counts[2], 15);
   EXPECT_GT(s.iterations.back().mean_reward, 0.6);
+}
+
+// ---- off-policy replay, the closed-loop shrink, the importance-weighted bandit estimator ----
+
+TEST(RkhsPpo, AReplayWindowOfOneBatchIsBitIdenticalToTheOnPolicyFit) {
+  // W = 0 (every batch) capped at n_k transitions keeps only the current batch, but goes through
+  // the window's code path (copy, concatenation): the run must equal the on-policy one bit for bit.
+  RkhsPpo::Options on = SmallCartPoleOptions(4);
+  RkhsPpo::Options window = on;
+  window.replay_batches = 0;
+  window.replay_max_transitions = on.samples.initial;
+  const auto env = envs::MakeEnvironment("cartpole", envs::EnvOptions{});
+  RkhsPpo a(on), b(window);
+  const Summary sa = a.Train(*env), sb = b.Train(*env);
+  ASSERT_TRUE(sa.usable() && sb.usable()) << sa.message << sb.message;
+  ASSERT_EQ(sa.iterations.size(), sb.iterations.size());
+  for (size_t i = 0; i < sa.iterations.size(); ++i) {
+    EXPECT_EQ(FormatMetricsRow(sa.iterations[i], false), FormatMetricsRow(sb.iterations[i], false));
+    EXPECT_EQ(sb.iterations[i].fit_samples, on.samples.initial);
+  }
+  const Eigen::MatrixXd states = Eigen::MatrixXd::Random(20, 4) * 0.1;
+  EXPECT_EQ(a.policy().Logits(states), b.policy().Logits(states));
+}
+
+TEST(RkhsPpo, ReplayFitsOnTheLastWBatchesWithinTheTransitionCap) {
+  RkhsPpo::Options o = SmallCartPoleOptions(2);
+  o.max_iterations = 5;
+  o.samples.initial = 50;
+  o.eval_every = 0;
+  o.replay_batches = 3;
+  const auto env = envs::MakeEnvironment("cartpole", envs::EnvOptions{});
+  {
+    RkhsPpo ppo(o);
+    const Summary s = ppo.Train(*env);
+    ASSERT_TRUE(s.usable()) << s.message;
+    const std::vector<std::int64_t> expected = {50, 100, 150, 150, 150};
+    ASSERT_EQ(s.iterations.size(), expected.size());
+    for (size_t k = 0; k < expected.size(); ++k) {
+      EXPECT_EQ(s.iterations[k].fit_samples, expected[k]) << "iteration " << k + 1;
+      EXPECT_EQ(s.iterations[k].samples, 50);
+      EXPECT_LT(s.iterations[k].q_relative_residual, 1e-8);
+    }
+  }
+  o.replay_max_transitions = 120;  // the window keeps two batches (100 <= 120 < 150)
+  RkhsPpo capped(o);
+  const Summary s = capped.Train(*env);
+  ASSERT_TRUE(s.usable()) << s.message;
+  const std::vector<std::int64_t> expected = {50, 100, 100, 100, 100};
+  for (size_t k = 0; k < expected.size(); ++k)
+    EXPECT_EQ(s.iterations[k].fit_samples, expected[k]) << "iteration " << k + 1;
+}
+
+TEST(RkhsPpo, SolverBySizeSwitchesFromLuToGmresAndAgreesWithLu) {
+  // Replay grows the fit from 60 to 180 transitions: lu up to 100, gmres above. GMRES at its
+  // default tolerance matches LU's policy to ~1e-8 relative (the fits differ by the Krylov
+  // residual, amplified by the step 0.3 k^-0.5 summed over 3 iterations).
+  RkhsPpo::Options o = SmallCartPoleOptions(6);
+  o.samples.initial = 60;
+  o.eval_every = 0;
+  o.replay_batches = 0;
+  RkhsPpo lu(o);
+  o.solver_by_size = true;
+  o.solver_lu_max = 100;
+  o.solver_gmres_max = 1000;
+  RkhsPpo mixed(o);
+  const auto env = envs::MakeEnvironment("cartpole", envs::EnvOptions{});
+  const Summary sl = lu.Train(*env), sm = mixed.Train(*env);
+  ASSERT_TRUE(sl.usable() && sm.usable()) << sl.message << sm.message;
+  EXPECT_EQ(sl.iterations[0].q_solver_iterations, sm.iterations[0].q_solver_iterations);
+  EXPECT_GT(sm.iterations[1].q_solver_iterations, 1);  // a Krylov solve (LU reports 1)
+  const Eigen::MatrixXd states = Eigen::MatrixXd::Random(20, 4) * 0.1;
+  const Eigen::MatrixXd fl = lu.policy().Logits(states), fm = mixed.policy().Logits(states);
+  EXPECT_LT((fl - fm).cwiseAbs().maxCoeff(), 1e-6 * (1.0 + fl.cwiseAbs().maxCoeff()));
+}
+
+TEST(RkhsPpo, TheShrinkingStepFollowsTheFallsOfTheMeanReturn) {
+  // Recompute Delta_k = c k^-p 0.5^(falls so far) from the recorded mean returns.
+  RkhsPpo::Options o = SmallCartPoleOptions(3);
+  o.max_iterations = 12;
+  o.samples.initial = 100;
+  o.eval_every = 0;
+  o.step.scale = 2.0;  // large steps: the return oscillates, so falls happen
+  o.shrink_factor = 0.5;
+  o.shrink_tolerance = 0.0;
+  RkhsPpo ppo(o);
+  const Summary s = ppo.Train(*envs::MakeEnvironment("cartpole", envs::EnvOptions{}));
+  ASSERT_TRUE(s.usable()) << s.message;
+  double best = -std::numeric_limits<double>::infinity(), factor = 1.0;
+  int falls = 0;
+  for (const auto& r : s.iterations) {
+    if (std::isfinite(r.mean_return)) {
+      if (r.mean_return < best) {
+        factor *= 0.5;
+        ++falls;
+      }
+      best = std::max(best, r.mean_return);
+    }
+    EXPECT_DOUBLE_EQ(r.step_size, 2.0 / std::sqrt(r.iteration) * factor) << r.iteration;
+  }
+  EXPECT_GT(falls, 0) << "the test needs at least one fall of the return";
+}
+
+TEST(RkhsPpo, ImportanceWeightedBanditEstimateIsUnbiased) {
+  // n pulls from a fixed non-uniform pi of Bernoulli arms with known means: each Q_hat(a) is a
+  // mean of n i.i.d. terms r [a_i = a] / pi(a) with variance p_a / pi(a) - p_a^2, so it lies
+  // within 4.5 standard errors of p_a (a false alarm has probability ~7e-6 per arm).
+  const Eigen::VectorXd means = (Eigen::VectorXd(4) << 0.1, 0.5, 0.8, 0.3).finished();
+  const Eigen::VectorXd logits = (Eigen::VectorXd(4) << 0.0, 1.0, -1.0, 0.5).finished();
+  const Eigen::VectorXd pi = logits.array().exp() / logits.array().exp().sum();
+  const int n = 200000;
+  std::mt19937_64 rng(17);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  base::Transitions d;
+  d.num_actions = 4;
+  d.states = Eigen::MatrixXd::Ones(n, 1);
+  d.next_states = d.states;
+  d.actions.resize(n);
+  d.rewards.resize(n);
+  d.done = Eigen::VectorXd::Ones(n);
+  for (int i = 0; i < n; ++i) {
+    double c = u(rng), acc = 0.0;
+    int a = 3;
+    for (int j = 0; j < 4; ++j)
+      if (c < (acc += pi(j))) {
+        a = j;
+        break;
+      }
+    d.actions(i) = a;
+    d.rewards(i) = u(rng) < means(a) ? 1.0 : 0.0;
+  }
+  const Eigen::MatrixXd L = logits.transpose().replicate(n, 1);
+  kernels::KernelParams delta;
+  delta.type = kernels::KernelType::kDelta;
+  const kernels::StateActionKernel k(kernels::Kernel(delta), 4);
+  const kernels::KernelExpansion q = ImportanceWeightedBanditQ(d, L, k);
+  const Eigen::MatrixXd at = q.EvaluateAllActions(Eigen::MatrixXd::Ones(1, 1));
+  for (int a = 0; a < 4; ++a) {
+    const double se = std::sqrt((means(a) / pi(a) - means(a) * means(a)) / n);
+    EXPECT_NEAR(at(0, a), means(a), 4.5 * se) << "arm " << a;
+  }
+  // Not a bandit: a non-terminal transition is refused, naming the estimator.
+  d.done(7) = 0.0;
+  EXPECT_THROW(ImportanceWeightedBanditQ(d, L, k), Error);
+}
+
+TEST(RkhsPpoOptions, ReplayAndTheImportanceWeightedEstimatorRefuseWhatTheyCannotDo) {
+  auto why_of = [](const RkhsPpo::Options& o) {
+    std::string why;
+    EXPECT_FALSE(o.IsValid(&why));
+    return why;
+  };
+  RkhsPpo::Options o;
+  o.replay_batches = 2;
+  o.krr.next_action = eval::NextActionForm::kSampled;
+  EXPECT_NE(why_of(o).find("samples.replay_batches = 2: replay needs krr.next_action = expected"),
+            std::string::npos);
+  o = RkhsPpo::Options{};
+  o.q_estimator = QEstimator::kImportanceWeighted;
+  EXPECT_NE(why_of(o).find("training.q_estimator = importance-weighted: needs kernel.type = delta"),
+            std::string::npos);
+  o = RkhsPpo::Options{};
+  o.shrink_factor = 1.5;
+  EXPECT_NE(why_of(o).find("schedule.shrink_factor = 1.5: must be in (0, 1]"), std::string::npos)
+      << why_of(o);
+  o = RkhsPpo::Options{};
+  o.solver_by_size = true;
+  o.solver_gmres_max = 10;
+  EXPECT_NE(why_of(o).find("training.solver_gmres_max = 10: must be >= training.solver_lu_max"),
+            std::string::npos);
 }
 
 }  // namespace

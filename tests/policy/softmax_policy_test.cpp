@@ -397,6 +397,77 @@ TEST(SampleSchedule, ConstantAndPowerRules) {
   EXPECT_NE(why.find("max_samples = 50: must be >= initial = 100"), std::string::npos) << why;
 }
 
+// The seed's rules (seed 004, "Sampling requirement") at N = ||pi_k||_H = 2, k = 3,
+// g = 1 - c gamma = 0.1, d = 2, against the values computed by hand from the formulas
+// (log(N k / g) = log 60 = 4.0943445622221):
+//   tabular   N^2 k / g^2 log 60 + (sqrt(k) N)^{4/(1+nu)}, nu = 1:  1200 log 60 + 12 = 4925.2135
+//   gaussian  N^{2/(1-eps)} k^{1/(1-eps)} / g^2 log 60, eps = 1/2:  14400 log 60 = 58958.562
+//   ntk       N^{2d} k^d / g^{(3d+1)/(d+1)}:                        144 / 0.1^{7/3} = 31023.860
+//   sobolev   N^{2e} k^e / g^{(2m+d/2)/m}, m = 2, e = 3:           1728 / 0.1^{2.5} = 546441.58
+TEST(SampleSchedule, SeedRulesMatchHandComputedValues) {
+  SampleSchedule::Options o;
+  o.constant = 1.0;
+  o.initial = 1;
+  o.max_samples = limits::kSamples;
+  o.c = 1.0;
+  o.epsilon = 0.5;
+  o.nu = 1.0;
+  o.smoothness = 2.0;
+  SampleContext c;
+  c.policy_rkhs_norm = 2.0;
+  c.gamma = 0.9;
+  c.dim = 2;
+  const std::pair<SampleRule, double> expected[] = {{SampleRule::kSeedTabular, 4925.21347466652},
+                                                    {SampleRule::kSeedGaussian, 58958.56169599823},
+                                                    {SampleRule::kSeedNtk, 31023.85953645913},
+                                                    {SampleRule::kSeedSobolev, 546441.5796770959}};
+  for (const auto& [rule, value] : expected) {
+    o.rule = rule;
+    const SampleSchedule s(o);
+    // 1e-12 relative: a handful of pow/log evaluations in double precision.
+    EXPECT_NEAR(s.SeedRuleValue(3, c), value, 1e-12 * value) << base::EnumName(rule);
+    EXPECT_EQ(s.Size(3, c), static_cast<int>(std::ceil(value))) << base::EnumName(rule);
+  }
+  // The constant scales the rule; the floor n0 and the cap clamp it; N = 0 gives n0.
+  o.rule = SampleRule::kSeedTabular;
+  o.constant = 1e-3;
+  o.initial = 3;
+  o.max_samples = 4;
+  EXPECT_EQ(SampleSchedule(o).Size(3, c), 4);  // ceil(4.925) = 5, capped at 4
+  o.max_samples = 100;
+  EXPECT_EQ(SampleSchedule(o).Size(3, c), 5);
+  c.policy_rkhs_norm = 0.0;
+  EXPECT_EQ(SampleSchedule(o).Size(3, c), 3);
+  // dim = 0 takes the context's; a set dim overrides it.
+  o.rule = SampleRule::kSeedNtk;
+  o.constant = 1.0;
+  o.max_samples = limits::kSamples;
+  c.policy_rkhs_norm = 2.0;
+  o.dim = 1;
+  EXPECT_NEAR(SampleSchedule(o).SeedRuleValue(3, c), 4.0 * 3.0 / std::pow(0.1, 2.0), 1e-9);
+  // g <= 0 and m <= d/2 are refused, naming the key.
+  o.c = 1.2;
+  EXPECT_THROW(
+      {
+        try {
+          SampleSchedule(o).Size(2, c);
+        } catch (const Error& e) {
+          EXPECT_NE(std::string(e.what()).find("samples.c = 1.2"), std::string::npos) << e.what();
+          throw;
+        }
+      },
+      Error);
+  o.c = 1.0;
+  o.rule = SampleRule::kSeedSobolev;
+  o.dim = 0;
+  o.smoothness = 1.0;
+  EXPECT_THROW(SampleSchedule(o).Size(2, c), Error);
+  // The power and constant rules ignore the context.
+  o.rule = SampleRule::kConstant;
+  EXPECT_EQ(SampleSchedule(o).Size(9, c), 3);
+  EXPECT_TRUE(std::isnan(SampleSchedule(o).SeedRuleValue(9, c)));
+}
+
 TEST(StepSchedule, InvalidOptionsNameTheField) {
   std::string why;
   EXPECT_TRUE(StepSchedule::Options{}.IsValid(&why)) << why;

@@ -5,6 +5,7 @@
 #include <Eigen/Dense>
 #include <istream>
 #include <string>
+#include <vector>
 
 namespace rkhs::base {
 
@@ -34,6 +35,11 @@ struct Transitions {
   /// are negative or do not sum to 1 within 1e-9.
   void Validate() const;
 };
+
+/// The batches stacked in order (rows of the first, then the second, ...). Every batch must
+/// have the same dimension, action count and optional columns (rkhs::Error naming the batch
+/// otherwise); an empty list gives an empty set.
+Transitions Concatenate(const std::vector<const Transitions*>& batches);
 
 /// The largest action count a transitions CSV may declare (pi columns) or imply (1 + the largest
 /// action): a bound on the memory a file can make the toolkit allocate.

@@ -58,6 +58,17 @@ constexpr auto EnumNamesOf(Standardization) {
                                                {Standardization::kNone, "none"}}}};
 }
 
+/// How Q_hat_k is estimated.
+enum class QEstimator {
+  kKrr,                 ///< fixed-point KRR (every environment)
+  kImportanceWeighted,  ///< bandits: Q_hat(a) = mean_i r_i 1[a_i = a] / pi_k(a) (unbiased)
+};
+constexpr auto EnumNamesOf(QEstimator) {
+  return base::EnumTable<QEstimator, 2>{
+      "Q estimator",
+      {{{QEstimator::kKrr, "krr"}, {QEstimator::kImportanceWeighted, "importance-weighted"}}}};
+}
+
 using rl::TrainingStatus;  // the one definition is rl's (every trainer reports it)
 
 /// What a training run did.
@@ -90,6 +101,15 @@ struct Summary {
   std::string FullReport() const;
 };
 
+/// The importance-weighted bandit estimate Q_hat(a) = (1/n) sum_i r_i [a_i = a] / pi(a | s_i)
+/// (unbiased: E[r [a_i = a] / pi(a)] = E[r | a]) with pi = softmax(logits) (n x A, the rollout's
+/// logits), as a kernel expansion with one centre per action at the constant observation (with
+/// the delta kernel its coefficient a is Q_hat(a)). Throws rkhs::Error unless every transition is
+/// terminal and every observation equals the first (a bandit).
+kernels::KernelExpansion ImportanceWeightedBanditQ(const base::Transitions& data,
+                                                   const Eigen::MatrixXd& logits,
+                                                   const kernels::StateActionKernel& kernel);
+
 class RkhsPpo {
  public:
   struct Options {
@@ -105,6 +125,32 @@ class RkhsPpo {
     StepSchedule::Options step;
     /// n_k. Default constant 1000 (the prototype's setting).
     SampleSchedule::Options samples;
+    /// Delta_k is multiplied by shrink_factor (and stays multiplied) whenever an iteration's
+    /// training mean return falls below the best mean return so far by more than
+    /// shrink_tolerance * |best| (closed-loop "shrink when the return falls": the training
+    /// episodes that ended in the iteration's rollout). 1 = off. Default 1.
+    double shrink_factor = 1.0;
+    /// Relative drop that triggers the shrink, >= 0. Default 0.05.
+    double shrink_tolerance = 0.05;
+
+    // ---- off-policy reuse ----
+    /// Fit Q^{pi_k} on the last W batches (the current one included; 0 = every batch so far),
+    /// with the next action taken in expectation under the current policy pi_k (the fixed-point
+    /// estimator is then off-policy-correct; old batches' pi_k(. | s') are recomputed each
+    /// iteration). W = 1 is the on-policy fit. Default 1.
+    int replay_batches = 1;
+    /// Drop the oldest batches of the window while it holds more than this many transitions
+    /// (the current batch is always kept whole); 0 = no cap. Default 0.
+    int replay_max_transitions = 0;
+    /// Choose the Q solver by the fit's size n: lu for n <= solver_lu_max, gmres (dense
+    /// operator) for n <= solver_gmres_max, nystrom (krr.landmarks, from the window) above.
+    /// false = krr.solver always. Default false.
+    bool solver_by_size = false;
+    /// Largest fit solved by dense LU when solver_by_size. Default 3000 (LU ~0.4 s there).
+    int solver_lu_max = 3000;
+    /// Largest fit solved by GMRES when solver_by_size (the dense operator takes 8 n^2 / A
+    /// bytes per action block). Default 12000.
+    int solver_gmres_max = 12000;
 
     // ---- policy evaluation ----
     /// State kernel k_S of k((s, a), (s', a')) = k_S(s, s') [a == a']. Default Gaussian with unit
@@ -116,6 +162,8 @@ class RkhsPpo {
     eval::FixedPointKrr::Options krr = DefaultKrrOptions();
     /// Default per-batch (the prototype's).
     Standardization standardize = Standardization::kPerBatch;
+    /// Default krr. importance-weighted needs a bandit: one-step episodes, the delta kernel.
+    QEstimator q_estimator = QEstimator::kKrr;
     /// A Q solve that does not converge ends training with status kFailed (true) or is skipped
     /// (false: Delta_k = 0 for that iteration, recorded with q_solver_converged = 0). Default
     /// true: a failed solve is not silently absorbed.

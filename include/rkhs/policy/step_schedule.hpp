@@ -11,8 +11,16 @@
 //               over the iteration's states; KL(Delta) is non-decreasing in Delta >= 0
 //               (dKL/dDelta = Delta Var_{pi_Delta}(Q) >= 0), so a bracket [0, Delta_hi] is grown
 //               by doubling and refined by bisection.
-// Sample sizes: n_k = n0 (constant) or n_k = ceil(n0 k^q) capped at max_samples (the seed's
-// table asks n_k to grow polynomially in k).
+// Sample sizes: n_k = n0 (constant) or n_k = ceil(n0 k^q) capped at max_samples, or one of the
+// seed's "Sampling requirement" rules (seed 004; N = ||pi_k||_H, the RKHS norm of the policy's
+// logit function f_k at the start of iteration k, g = 1 - c gamma, d the state dimension):
+//   seed-gaussian  C N^{2/(1-eps)} k^{1/(1-eps)} / g^2 * log(N k / g)
+//   seed-tabular   C [N^2 k / g^2 * log(N k / g) + (sqrt(k) N)^{4/(1+nu)}]
+//   seed-ntk       C N^{2d} k^d / g^{(3d+1)/(d+1)}
+//   seed-sobolev   C N^{2(2m+d)/(2m-d)} k^{(2m+d)/(2m-d)} / g^{(2m+d/2)/m}      (m > d/2)
+// The seed states them up to constants (O(.)); C is the config key `constant`. A log factor is
+// taken as max(1, log(.)) so it never shrinks the rule below its polynomial part. n_k is then
+// ceil(.) clamped to [initial, max_samples]: from the uniform start (N = 0) n_1 = initial.
 #pragma once
 
 #include <Eigen/Dense>
@@ -98,12 +106,34 @@ class StepSchedule {
 double MeanKlAfterStep(const Eigen::Ref<const Eigen::MatrixXd>& logits,
                        const Eigen::Ref<const Eigen::MatrixXd>& q, double step);
 
-enum class SampleRule { kConstant, kPower };
-/// "constant" | "power".
+enum class SampleRule {
+  kConstant,
+  kPower,
+  kSeedGaussian,
+  kSeedTabular,
+  kSeedNtk,
+  kSeedSobolev
+};
+/// "constant" | "power" | "seed-gaussian" | "seed-tabular" | "seed-ntk" | "seed-sobolev".
 constexpr auto EnumNamesOf(SampleRule) {
-  return base::EnumTable<SampleRule, 2>{
-      "sample-size rule", {{{SampleRule::kConstant, "constant"}, {SampleRule::kPower, "power"}}}};
+  return base::EnumTable<SampleRule, 6>{"sample-size rule",
+                                        {{{SampleRule::kConstant, "constant"},
+                                          {SampleRule::kPower, "power"},
+                                          {SampleRule::kSeedGaussian, "seed-gaussian"},
+                                          {SampleRule::kSeedTabular, "seed-tabular"},
+                                          {SampleRule::kSeedNtk, "seed-ntk"},
+                                          {SampleRule::kSeedSobolev, "seed-sobolev"}}}};
 }
+
+/// What a seed rule reads at iteration k besides k.
+struct SampleContext {
+  /// ||pi_k||_H: the RKHS norm of the policy's logit function f_k at the start of iteration k.
+  double policy_rkhs_norm = 0.0;
+  /// gamma of the Q fit (enters g = 1 - c gamma).
+  double gamma = 0.99;
+  /// State dimension d (the NTK and Sobolev exponents).
+  int dim = 1;
+};
 
 /// n_k, the number of transitions collected in iteration k.
 class SampleSchedule {
@@ -116,8 +146,22 @@ class SampleSchedule {
     double power = 0.5;
     /// Cap on n_k (>= initial). Default 20000: the dense Q solve is O(n^3).
     int max_samples = 20000;
+    /// Seed rules: the constant C > 0 in front of the O(.) rule. Default 1e-3: with gamma = 0.99
+    /// and c = 1, 1/g^2 = 1e4, so seed-tabular asks C * 1e4 N^2 k log(.) ~ 10 N^2 k log(.).
+    double constant = 1e-3;
+    /// Seed rules: c in g = 1 - c gamma, in (0, 1/gamma). Default 1.
+    double c = 1.0;
+    /// seed-gaussian: eps in [0, 1) of the exponents 1/(1 - eps). Default 0.1.
+    double epsilon = 0.1;
+    /// seed-tabular: nu > -1 of the exponent 4/(1 + nu). Default 1.
+    double nu = 1.0;
+    /// seed-sobolev: smoothness m > d/2 of the Matern/Sobolev RKHS H^m. Default 2.5 (Matern 5/2
+    /// in d = 4 has m = nu + d/2 = 4.5; set it to the kernel's).
+    double smoothness = 2.5;
+    /// Seed rules: the state dimension d; 0 = the environment's observation dimension. Default 0.
+    int dim = 0;
 
-    /// Keys rule, initial, power, max_samples.
+    /// Keys rule, initial, power, max_samples, constant, c, epsilon, nu, smoothness, dim.
     static const base::OptionSchema<Options>& Schema();
     /// Schema().Validate: false with "KEY = VALUE: must ..." for the first invalid field.
     bool IsValid(std::string* why) const;
@@ -128,8 +172,12 @@ class SampleSchedule {
   explicit SampleSchedule(Options options);
   const Options& options() const { return options_; }
 
-  /// n_k for k >= 1.
-  int Size(int k) const;
+  /// n_k for k >= 1 (the seed rules read `context`; the others ignore it).
+  int Size(int k, const SampleContext& context = {}) const;
+  /// The seed rules' value before rounding and clamping (C times the rule); NaN for the others.
+  double SeedRuleValue(int k, const SampleContext& context) const;
+  /// True for the rules that read ||pi_k||_H.
+  bool reads_policy_norm() const;
 
  private:
   Options options_;

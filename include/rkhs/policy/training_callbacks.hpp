@@ -33,6 +33,8 @@ struct IterationSummary : rl::TrainingRecord {
   double policy_entropy = 0.0;   ///< mean over the iteration's states of H(pi_k(. | s)) [nats]
   double policy_rkhs_norm_bound = 0.0;  ///< sum_k |Delta_k| ||Q_hat_k||, see SoftmaxPolicy
   double compression_sup_error = 0.0;   ///< PolicyStepReport::sup_error of this step
+  /// Transitions in the Q fit: n_k on-policy, the replay window's size with replay.
+  std::int64_t fit_samples = 0;
   double q_seconds = 0.0;               ///< the Q fit [s]
   double rollout_seconds = 0.0;         ///< the rollout [s]
   double eval_seconds = 0.0;            ///< the evaluation episodes of this iteration [s]
