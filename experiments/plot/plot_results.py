@@ -5,7 +5,11 @@
 
 RESULTS_DIR is results/<experiment> (or results/, to plot every experiment in it). Writes
 RESULTS_DIR/plots/learning_curves.png (mean +- std over seeds of each iteration's return, raw and
-moving average, one curve per setting), eval_curves.png when eval_return is recorded, and
+moving average, one curve per setting; the band is clipped to the range the returns take, the
+environment's threshold is drawn, legends read Delta_k = c k^-p for step-size sweeps, the title
+names the environment, backend and c), eval_curves.png when eval_return is recorded (lines
+through the evaluated iterations only); with --x env_steps the files are learning_curves_env_steps.png
+and eval_curves_env_steps.png, so both views can sit side by side; and
 heatmap_final_return.png / heatmap_steps_to_threshold.png when exactly two parameters besides
 the seed are swept (e.g. schedule_c x schedule_power). Inverse-RL runs (kind irl-tabular, a
 `gap` column) get gap.png instead: G(theta_i) - G* per iteration on a log scale, one thin line per
@@ -13,6 +17,7 @@ run and the median per setting.
 """
 import argparse
 import csv
+import tomllib
 import json
 import math
 import os
@@ -113,19 +118,71 @@ def setting_of(summary):
     return tuple(sorted(params.items()))
 
 
-def label_of(setting):
+def sort_key(setting):
+    """Settings in numeric order of their values (strings after numbers)."""
+    return tuple((0, float(v), "") if isinstance(v, (int, float)) else (1, 0.0, str(v))
+                 for _, v in setting)
+
+
+def fmt_number(v):
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def label_of(setting, step_scale=None):
+    """A legend entry. A swept step-size exponent reads Delta_k = c k^-p (c from the sweep, or
+    the common config value step_scale); other parameters read key=value."""
     if not setting:
         return "all runs"
-    return ", ".join(f"{k}={v}" for k, v in setting)
+    params = dict(setting)
+    parts = []
+    if "schedule_power" in params:
+        c = params.pop("schedule_c", step_scale)
+        c_text = "" if c is None else f"{fmt_number(c)}·"
+        parts.append(f"Δ_k = {c_text}k^-{fmt_number(params.pop('schedule_power'))}")
+    parts += [f"{k}={fmt_number(v)}" for k, v in sorted(params.items())]
+    return ", ".join(parts)
+
+
+def run_config(summary, exp_dir):
+    """The run's resolved config.toml as a dict ({} when it cannot be read)."""
+    path = os.path.join(exp_dir, summary.get("run_id", ""), "config.toml")
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except (OSError, tomllib.TOMLDecodeError):
+        return {}
+
+
+def describe(runs, exp_dir):
+    """(title suffix naming env, backend and c, the common step scale c or None, threshold)."""
+    envs = sorted({str(s.get("env")) for s, _ in runs if s.get("env")})
+    backends = sorted({str(s.get("backend")) for s, _ in runs if s.get("backend")})
+    scales = set()
+    for s, _ in runs:
+        cfg = run_config(s, exp_dir)
+        c = cfg.get("schedule", {}).get("c")
+        rule = cfg.get("schedule", {}).get("rule")
+        if c is not None and rule in (None, "power", "constant"):
+            scales.add(c)
+    scale = scales.pop() if len(scales) == 1 else None
+    parts = []
+    if envs:
+        parts.append("/".join(envs) + (f" ({'/'.join(backends)})" if backends else ""))
+    if scale is not None:
+        parts.append(f"c = {fmt_number(scale)}")
+    thresholds = {s.get("threshold") for s, _ in runs if s.get("threshold") is not None}
+    threshold = thresholds.pop() if len(thresholds) == 1 else None
+    return ", ".join(parts), scale, threshold
 
 
 def moving_average(y, window):
+    """The mean of the last `window` recorded values at each recorded point (NaN rows, e.g. the
+    iterations without an evaluation, stay NaN and do not count towards the window)."""
     out = np.full_like(y, np.nan)
-    for i in range(len(y)):
-        seg = y[max(0, i - window + 1): i + 1]
-        seg = seg[~np.isnan(seg)]
-        if len(seg):
-            out[i] = seg.mean()
+    idx = np.flatnonzero(~np.isnan(y))
+    vals = y[idx]
+    for j, i in enumerate(idx):
+        out[i] = vals[max(0, j - window + 1): j + 1].mean()
     return out
 
 
@@ -142,22 +199,39 @@ def stack(runs, key, x_key):
             return np.nanmean(xs, axis=0), np.nanmean(ys, axis=0), np.nanstd(ys, axis=0)
 
 
-def plot_curves(groups, key, x_key, window, title, path, ylabel):
+def plot_curves(groups, key, x_key, window, title, path, ylabel, step_scale=None, threshold=None):
     fig, axes = plt.subplots(1, 2, figsize=(13, 4.8), sharey=True)
-    for setting, runs in groups.items():
+    # The band is clipped to the range the returns take (a return cannot exceed CartPole's 500
+    # nor Acrobot's 0, but mean + std can).
+    values = np.concatenate([c[key] for runs in groups.values() for _, c in runs if key in c])
+    values = values[np.isfinite(values)]
+    lo, hi = (values.min(), values.max()) if len(values) else (-np.inf, np.inf)
+    for k, (setting, runs) in enumerate(sorted(groups.items(), key=lambda g: sort_key(g[0]))):
         if not all(key in c for _, c in runs):
             continue
         x, mean, std = stack(runs, key, x_key)
         smooth_runs = [(s, {**c, key: moving_average(c[key], window)}) for s, c in runs]
         _, smean, sstd = stack(smooth_runs, key, x_key)
-        label = f"{label_of(setting)} (n={len(runs)})"
-        line = axes[0].plot(x, mean, label=label, lw=1.2)[0]
-        axes[0].fill_between(x, mean - std, mean + std, alpha=0.2, color=line.get_color())
-        axes[1].plot(x, smean, label=label, lw=1.6, color=line.get_color())
-        axes[1].fill_between(x, smean - sstd, smean + sstd, alpha=0.2, color=line.get_color())
-    axes[0].set_title(f"{title}: raw (mean +- std over seeds)")
-    axes[1].set_title(f"{title}: moving average (window {window})")
+        label = f"{label_of(setting, step_scale)} (n={len(runs)})"
+        color = f"C{k % 10}"
+        # Only the points that exist (evaluation rows are NaN between evaluations): lines
+        # through them, not slivers between NaNs.
+        ok = np.isfinite(mean)
+        axes[0].plot(x[ok], mean[ok], label=label, lw=1.2, color=color,
+                     marker="o" if ok.sum() < 30 else None, ms=3)
+        axes[0].fill_between(x[ok], np.clip(mean[ok] - std[ok], lo, hi),
+                             np.clip(mean[ok] + std[ok], lo, hi), alpha=0.2, color=color)
+        sok = np.isfinite(smean)
+        axes[1].plot(x[sok], smean[sok], label=label, lw=1.6, color=color)
+        axes[1].fill_between(x[sok], np.clip(smean[sok] - sstd[sok], lo, hi),
+                             np.clip(smean[sok] + sstd[sok], lo, hi), alpha=0.2, color=color)
+    axes[0].set_title(f"{title}: raw (mean ± std over seeds)", fontsize=10)
+    axes[1].set_title(f"{title}: moving average (window {window})", fontsize=10)
     for ax in axes:
+        if threshold is not None:
+            ax.axhline(threshold, color="k", ls="--", lw=1, alpha=0.7)
+            ax.annotate(f"threshold {fmt_number(threshold)}", xy=(0.01, threshold),
+                        xycoords=("axes fraction", "data"), fontsize=8, va="bottom")
         ax.set_xlabel(x_key.replace("_", " "))
         ax.grid(alpha=0.3)
     axes[0].set_ylabel(ylabel)
@@ -173,20 +247,21 @@ def running_mean(y):
     return np.cumsum(y) / np.arange(1, len(y) + 1)
 
 
-def plot_bandit(groups, name, path):
+def plot_bandit(groups, name, path, step_scale=None):
     """The seed's bandit figure: running average reward and running fraction of optimal-arm
-    pulls against the step, mean +- std over seeds."""
+    pulls against the step, mean +- std over seeds; settings in numeric order, one colour each."""
     fig, axes = plt.subplots(1, 2, figsize=(13, 4.8))
-    for setting, runs in groups.items():
-        label = f"{label_of(setting)} (n={len(runs)})"
+    for k, (setting, runs) in enumerate(sorted(groups.items(), key=lambda g: sort_key(g[0]))):
+        label = f"{label_of(setting, step_scale)} (n={len(runs)})"
+        color = plt.get_cmap("tab10" if len(groups) <= 10 else "tab20")(k % 20)
         for ax, key in zip(axes, ("mean_reward", "optimal_action_fraction")):
             length = min(len(c[key]) for _, c in runs)
             ys = np.array([running_mean(c[key][:length]) for _, c in runs])
             x = np.array(runs[0][1]["env_steps"][:length])
             mean, std = ys.mean(axis=0), ys.std(axis=0)
-            line = ax.plot(x, mean, label=label, lw=1.5)[0]
+            ax.plot(x, mean, label=label, lw=1.5, color=color)
             ax.fill_between(x, np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), alpha=0.15,
-                            color=line.get_color())
+                            color=color)
     axes[0].set_title(f"{name}: average reward up to step t (mean +- std over seeds)")
     axes[1].set_title(f"{name}: fraction of optimal-arm pulls up to step t")
     for ax in axes:
@@ -288,14 +363,19 @@ def plot_experiment(exp_dir, x_key, window):
     if "gap" in runs[0][1]:
         plot_gap(groups, name, os.path.join(out_dir, "gap.png"))
         return True
+    where, scale, threshold = describe(runs, exp_dir)
+    title = f"{name} — {where}" if where else name
+    suffix = "" if x_key == "iteration" else f"_{x_key}"
     if bandit:
-        plot_bandit(groups, name, os.path.join(out_dir, "learning_curves.png"))
+        plot_bandit(groups, title, os.path.join(out_dir, "learning_curves.png"), scale)
     else:
-        plot_curves(groups, "mean_return", x_key, window, name,
-                    os.path.join(out_dir, "learning_curves.png"), "mean return of finished episodes")
+        plot_curves(groups, "mean_return", x_key, window, title,
+                    os.path.join(out_dir, f"learning_curves{suffix}.png"),
+                    "mean return of finished episodes", scale, threshold)
     if all("eval_return" in c and not np.all(np.isnan(c["eval_return"])) for _, c in runs):
-        plot_curves(groups, "eval_return", x_key, window, name + " (evaluation episodes)",
-                    os.path.join(out_dir, "eval_curves.png"), "evaluation return")
+        plot_curves(groups, "eval_return", x_key, window, title + " (evaluation)",
+                    os.path.join(out_dir, f"eval_curves{suffix}.png"), "evaluation return", scale,
+                    threshold)
     if len(groups) > 1 and len({k for s, _ in runs for k in s.get("params", {}) if k != "seed"}) >= 1:
         plot_heatmaps(runs, out_dir)
     return True

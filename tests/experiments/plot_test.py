@@ -83,6 +83,25 @@ with tempfile.TemporaryDirectory() as tmp:
         groups.setdefault(plot.setting_of(s), []).append((s, c))
     check([len(v) for v in groups.values()] == [2], f"groups {groups.keys()}")
 
+    # --x env_steps writes its own files beside the iteration view.
+    r = subprocess.run([sys.executable, script, exp, "--x", "env_steps"], capture_output=True, text=True)
+    check(os.path.isfile(os.path.join(exp, "plots", "learning_curves_env_steps.png")),
+          f"no learning_curves_env_steps.png: {r.stderr}")
+    check(os.path.isfile(os.path.join(exp, "plots", "learning_curves.png")), "iteration view removed")
+
+    # Legends: a step-size sweep reads Delta_k = c k^-p; settings sort numerically.
+    check(plot.label_of((("schedule_power", 0.5),), 0.3) == "Δ_k = 0.3·k^-0.5",
+          f"label {plot.label_of((('schedule_power', 0.5),), 0.3)!r}")
+    check(plot.label_of((("schedule_c", 2.0), ("schedule_power", 1.5))) == "Δ_k = 2·k^-1.5",
+          f"label {plot.label_of((('schedule_c', 2.0), ('schedule_power', 1.5)))!r}")
+    order = sorted([(("schedule_power", 1.1),), (("schedule_power", 0.3),), (("schedule_power", 0.5),)],
+                   key=plot.sort_key)
+    check([o[0][1] for o in order] == [0.3, 0.5, 1.1], f"order {order}")
+    # Moving averages run over recorded points only (NaN rows stay NaN, do not fill the window).
+    ma = plot.moving_average(plot.np.array([1.0, float("nan"), 3.0, float("nan"), 5.0]), 2)
+    check(plot.np.isnan(ma[1]) and plot.np.isnan(ma[3]) and list(ma[[0, 2, 4]]) == [1.0, 2.0, 4.0],
+          f"moving average {ma}")
+
     only_broken = os.path.join(tmp, "only_broken")
     os.makedirs(only_broken)
     make_run(only_broken, "bad_json", 0, summary="{")
