@@ -142,6 +142,9 @@ nlohmann::json Execute(const toml::table& config, const fs::path& run_dir) {
   out["training_message"] = s.message;
   out["train_seconds"] = s.wall_seconds;
   out["eval_seconds"] = s.eval_seconds;
+  if (s.bandwidths.size() > 0)
+    out["bandwidths"] = std::vector<double>(s.bandwidths.data(),
+                                            s.bandwidths.data() + s.bandwidths.size());
   out["env"] = run.env_name;
   out["backend"] = run.env.backend;
   if (!s.iterations.empty()) {

@@ -153,7 +153,13 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
           .Nest("kernel", &O::kernel, kernels::KernelParams::Schema())
           .Nest("krr", &O::krr, eval::FixedPointKrr::Options::Schema(), {"standardize", "seed"})
           .Add("training.standardize", &O::standardize,
-               "state standardization of Q_hat (first-batch: fitted once, then frozen)")
+               "state standardization of Q_hat (first-batch: fitted once, then frozen; running: "
+               "every state so far)")
+          .Add("training.bandwidth_rule", &O::bandwidth_rule,
+               "kernel length scales: as configured, or the median heuristic on the first batch")
+          .Add("training.bandwidth_factor", &O::bandwidth_factor,
+               "median rule: length scale = factor * median pair distance, per dimension",
+               base::FiniteAbove(0.0))
           .Add("training.stop_on_solver_failure", &O::stop_on_solver_failure,
                "a Q solve that fails ends training (true) or is skipped with Delta_k = 0")
           .Nest("policy", &O::policy, SoftmaxPolicy::Options::Schema())
@@ -243,7 +249,9 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
     throw Error("environment '" + spec.name + "': num_actions = " + std::to_string(A) +
                 ", obs_dim = " + std::to_string(d) + " (both must be >= 1)");
 
-  const kernels::StateActionKernel kernel(kernels::Kernel(o.kernel), A);
+  // The kernel; the median rule replaces it after the first rollout (then it stays fixed).
+  kernels::StateActionKernel kernel(kernels::Kernel(o.kernel), A);
+  kernels::RunningMoments moments;
   state_ = std::make_unique<State>(SoftmaxPolicy(A, d, o.policy));
   SoftmaxPolicy& pi = state_->policy;
   rl::RolloutCollector::Options ro;
@@ -337,10 +345,26 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
       fit_data = base::Concatenate(parts);
     }
     rec.fit_samples = fit_data.size();
-    if (o.standardize == Standardization::kFirstBatch) {
-      if (!frozen) frozen = kernels::Standardizer::Fit(data.states);
+    // frozen: the standardizer applied here (first-batch: once; running: this iteration's).
+    if (o.standardize == Standardization::kRunning) {
+      moments.Add(data.states);
+      frozen = moments.Current();
+    }
+    if (o.standardize == Standardization::kFirstBatch && !frozen)
+      frozen = kernels::Standardizer::Fit(data.states);
+    if (frozen) {
       fit_data.states = frozen->Apply(fit_data.states);
       fit_data.next_states = frozen->Apply(fit_data.next_states);
+    }
+    if (k == 1 && o.bandwidth_rule == BandwidthRule::kMedian) {
+      // The first batch's states as the kernel sees them (per-batch: its own standardization).
+      const Eigen::MatrixXd seen = frozen ? Eigen::MatrixXd(fit_data.states)
+                                   : o.standardize == Standardization::kPerBatch
+                                       ? kernels::Standardizer::Fit(data.states).Apply(data.states)
+                                       : Eigen::MatrixXd(data.states);
+      kernels::KernelParams kp = o.kernel;
+      kp.bandwidths = o.bandwidth_factor * kernels::MedianBandwidths(seen, 1000);
+      kernel = kernels::StateActionKernel(kernels::Kernel(kp), A);
     }
     eval::SolveReport rep;
     std::string failure;
@@ -455,6 +479,7 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
   summary.stays_solved_from_iteration = returns.stays_solved_from_iteration();
   summary.steps_stays_solved = returns.steps_stays_solved();
   summary.final_mean_return = returns.final_mean_return();
+  summary.bandwidths = kernel.state_kernel().params().bandwidths;
   summary.episodes_finished = returns.episodes_finished();
   summary.eval_seconds = eval_total;
   summary.wall_seconds = SecondsSince(t0);

@@ -407,5 +407,49 @@ TEST(Standardizer, MapsTheDataToZeroMeanUnitVariance) {
   EXPECT_THROW(Standardizer::Fit(Eigen::MatrixXd(0, 3)), Error);
 }
 
+TEST(RunningMoments, MatchesAFitOnAllRowsAtOnce) {
+  // Three batches (sizes 1, 40, 250) far from the origin (offset 1e4: a naive sum of squares
+  // would lose ~8 digits), one constant dimension. Chan's merge agrees with the one-shot fit to
+  // ~1e-12 relative (rounding of a few hundred additions at magnitude 1e4).
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> g(0.0, 1.0);
+  auto batch = [&](int n) {
+    Eigen::MatrixXd X(n, 3);
+    for (int i = 0; i < n; ++i) X.row(i) << 1e4 + 2.0 * g(rng), -3.0 + 0.01 * g(rng), 7.0;
+    return X;
+  };
+  const Eigen::MatrixXd a = batch(1), b = batch(40), c = batch(250);
+  Eigen::MatrixXd all(291, 3);
+  all << a, b, c;
+  RunningMoments m;
+  EXPECT_THROW(m.Current(), Error);
+  m.Add(Eigen::MatrixXd(0, 3));  // an empty batch changes nothing
+  m.Add(a);
+  m.Add(b);
+  m.Add(c);
+  EXPECT_EQ(m.count(), 291);
+  const Standardizer run = m.Current(), fit = Standardizer::Fit(all);
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_NEAR(run.mean[k], fit.mean[k], 1e-12 * std::abs(fit.mean[k]));
+    EXPECT_NEAR(run.scale[k], fit.scale[k], 1e-10 * fit.scale[k]);
+  }
+  EXPECT_EQ(run.scale[2], 1.0);  // the constant dimension keeps scale 1, as Fit
+  EXPECT_THROW(m.Add(Eigen::MatrixXd::Ones(2, 4)), Error);
+}
+
+TEST(MedianBandwidths, AreTheMedianPairDistancesPerDimension) {
+  // Rows 0, 1, 3, 6 in dimension 0: pair distances {1, 3, 6, 2, 5, 3}, lower median 3.
+  // Dimension 1 is constant (median 0 -> 1). Dimension 2 is twice dimension 0.
+  Eigen::MatrixXd X(4, 3);
+  X << 0, 5, 0, 1, 5, 2, 3, 5, 6, 6, 5, 12;
+  const Eigen::VectorXd h = MedianBandwidths(X, 1000);
+  EXPECT_EQ(h[0], 3.0);
+  EXPECT_EQ(h[1], 1.0);
+  EXPECT_EQ(h[2], 6.0);
+  // max_rows keeps the first rows: {0, 1, 3} -> distances {1, 3, 2}, median 2.
+  EXPECT_EQ(MedianBandwidths(X, 3)[0], 2.0);
+  EXPECT_THROW(MedianBandwidths(X, 1), Error);
+}
+
 }  // namespace
 }  // namespace rkhs::kernels

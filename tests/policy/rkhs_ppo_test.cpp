@@ -616,5 +616,46 @@ TEST(RkhsPpoOptions, ReplayAndTheImportanceWeightedEstimatorRefuseWhatTheyCannot
             std::string::npos);
 }
 
+TEST(RkhsPpo, TheMedianRuleSetsTheBandwidthsFromTheFirstBatch) {
+  // Recompute the rule from the recorded first rollout: per-batch standardization of its
+  // states, then 0.7 times the per-dimension median pair distance (first 1000 rows).
+  RkhsPpo::Options o = SmallCartPoleOptions(5);
+  o.eval_every = 0;
+  o.bandwidth_rule = BandwidthRule::kMedian;
+  o.bandwidth_factor = 0.7;
+  RkhsPpo ppo(o);
+  Recorder rec;
+  ppo.AddCallback(&rec);
+  const Summary s = ppo.Train(*envs::MakeEnvironment("cartpole", envs::EnvOptions{}));
+  ASSERT_TRUE(s.usable()) << s.message;
+  const Eigen::MatrixXd z =
+      kernels::Standardizer::Fit(rec.rollouts[0].states).Apply(rec.rollouts[0].states);
+  const Eigen::VectorXd expected = 0.7 * kernels::MedianBandwidths(z, 1000);
+  ASSERT_EQ(s.bandwidths.size(), 4);
+  EXPECT_EQ(s.bandwidths, expected);
+  for (int k = 0; k < 4; ++k) EXPECT_GT(s.bandwidths[k], 0.1);  // standardized: O(1) scales
+}
+
+TEST(RkhsPpo, RunningStandardizationAfterOneBatchIsTheFirstBatchFit) {
+  // After one batch the running moments are the batch's own mean and scale (Chan's merge from
+  // zero adds exact zeros), so a one-iteration run equals the first-batch one bit for bit; with
+  // more iterations the two differ (the running map moves with the data).
+  RkhsPpo::Options first = SmallCartPoleOptions(8);
+  first.max_iterations = 1;
+  first.standardize = Standardization::kFirstBatch;
+  RkhsPpo::Options running = first;
+  running.standardize = Standardization::kRunning;
+  const auto env = envs::MakeEnvironment("cartpole", envs::EnvOptions{});
+  RkhsPpo a(first), b(running);
+  const Summary sa = a.Train(*env), sb = b.Train(*env);
+  ASSERT_TRUE(sa.usable() && sb.usable());
+  EXPECT_EQ(FormatMetricsRow(sa.iterations[0], false), FormatMetricsRow(sb.iterations[0], false));
+  first.max_iterations = running.max_iterations = 3;
+  RkhsPpo c(first), d(running);
+  const Summary sc = c.Train(*env), sd = d.Train(*env);
+  ASSERT_TRUE(sc.usable() && sd.usable());
+  EXPECT_NE(sc.iterations[2].policy_rkhs_norm, sd.iterations[2].policy_rkhs_norm);
+}
+
 }  // namespace
 }  // namespace rkhs::policy

@@ -49,13 +49,25 @@ namespace rkhs::policy {
 enum class Standardization {
   kPerBatch,    ///< fit on each iteration's states (the NumPy prototype; ||f||_H approximate)
   kFirstBatch,  ///< fit on the first iteration's states, then frozen (one RKHS: exact ||f||_H)
+  kRunning,     ///< running mean and scale of every state collected so far, updated each iteration
   kNone,        ///< raw states
 };
 constexpr auto EnumNamesOf(Standardization) {
-  return base::EnumTable<Standardization, 3>{"standardization",
+  return base::EnumTable<Standardization, 4>{"standardization",
                                              {{{Standardization::kPerBatch, "per-batch"},
                                                {Standardization::kFirstBatch, "first-batch"},
+                                               {Standardization::kRunning, "running"},
                                                {Standardization::kNone, "none"}}}};
+}
+
+/// How the state kernel's length scales are set.
+enum class BandwidthRule {
+  kFixed,   ///< kernel.bandwidth / kernel.bandwidths as configured
+  kMedian,  ///< per dimension: bandwidth_factor * the median pair distance on the first batch
+};
+constexpr auto EnumNamesOf(BandwidthRule) {
+  return base::EnumTable<BandwidthRule, 2>{
+      "bandwidth rule", {{{BandwidthRule::kFixed, "fixed"}, {BandwidthRule::kMedian, "median"}}}};
 }
 
 /// How Q_hat_k is estimated.
@@ -89,6 +101,9 @@ struct Summary {
   /// (iterations without finished episodes are skipped), and env_steps at the end of k.
   std::optional<int> stays_solved_from_iteration;
   std::optional<std::int64_t> steps_stays_solved;
+  /// The state kernel's per-dimension length scales used (the median rule's, or the configured
+  /// ones; empty when a single bandwidth was used).
+  Eigen::VectorXd bandwidths;
   /// Mean return of the last (up to) 10 finished training episodes; NaN if none finished.
   double final_mean_return = std::numeric_limits<double>::quiet_NaN();
   std::int64_t episodes_finished = 0;
@@ -162,6 +177,12 @@ class RkhsPpo {
     eval::FixedPointKrr::Options krr = DefaultKrrOptions();
     /// Default per-batch (the prototype's).
     Standardization standardize = Standardization::kPerBatch;
+    /// Default fixed. median: kernel.bandwidths = bandwidth_factor * the per-dimension median
+    /// pair distance of the first batch's states (after its standardization; on at most 1000
+    /// states), then kept for the whole run (one RKHS). Recorded in the summary.
+    BandwidthRule bandwidth_rule = BandwidthRule::kFixed;
+    /// median rule: the factor (> 0). Default 1.
+    double bandwidth_factor = 1.0;
     /// Default krr. importance-weighted needs a bandit: one-step episodes, the delta kernel.
     QEstimator q_estimator = QEstimator::kKrr;
     /// A Q solve that does not converge ends training with status kFailed (true) or is skipped
