@@ -249,27 +249,34 @@ def running_mean(y):
 
 def plot_bandit(groups, name, path, step_scale=None):
     """The seed's bandit figure: running average reward and running fraction of optimal-arm
-    pulls against the step, mean +- std over seeds; settings in numeric order, one colour each."""
-    fig, axes = plt.subplots(1, 2, figsize=(13, 4.8))
+    pulls against the iteration t (one policy update per iteration, m pulls each), mean +- std
+    over seeds; settings in numeric order, one colour each, the legend below the panels."""
+    rows = (len(groups) + 1) // 2 if len(groups) > 3 else 1
+    height = 4.8 + 0.2 * rows
+    fig, axes = plt.subplots(1, 2, figsize=(13, height))
+    alpha = 0.12 if len(groups) <= 6 else 0.05
+    cmap = plt.get_cmap("tab10" if len(groups) <= 10 else "tab20")
     for k, (setting, runs) in enumerate(sorted(groups.items(), key=lambda g: sort_key(g[0]))):
         label = f"{label_of(setting, step_scale)} (n={len(runs)})"
-        color = plt.get_cmap("tab10" if len(groups) <= 10 else "tab20")(k % 20)
+        color = cmap(k % 20)
         for ax, key in zip(axes, ("mean_reward", "optimal_action_fraction")):
             length = min(len(c[key]) for _, c in runs)
             ys = np.array([running_mean(c[key][:length]) for _, c in runs])
-            x = np.array(runs[0][1]["env_steps"][:length])
+            x = np.array(runs[0][1]["iteration"][:length])
             mean, std = ys.mean(axis=0), ys.std(axis=0)
-            ax.plot(x, mean, label=label, lw=1.5, color=color)
-            ax.fill_between(x, np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), alpha=0.15,
+            ax.plot(x, mean, label=label if ax is axes[0] else None, lw=1.5, color=color)
+            ax.fill_between(x, np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), alpha=alpha,
                             color=color)
-    axes[0].set_title(f"{name}: average reward up to step t (mean +- std over seeds)")
-    axes[1].set_title(f"{name}: fraction of optimal-arm pulls up to step t")
+    fig.suptitle(name, fontsize=11)
+    axes[0].set_title("average reward up to iteration t (mean ± std over seeds)", fontsize=10)
+    axes[1].set_title("fraction of optimal-arm pulls up to iteration t", fontsize=10)
     for ax in axes:
-        ax.set_xlabel("step t")
+        ax.set_xlabel("iteration t")
         ax.grid(alpha=0.3)
         ax.set_ylim(0, 1.02)
-    axes[1].legend(fontsize=8, loc="best")
-    fig.tight_layout()
+    fig.legend(loc="lower center", ncol=2 if len(groups) > 3 else len(groups), fontsize=8,
+               frameon=False)
+    fig.tight_layout(rect=(0, (0.2 * rows + 0.15) / height, 1, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)
     print(path)
