@@ -40,7 +40,10 @@ rkhs_add_module(policy
 
 rkhs_add_module(search
   SOURCES search/mlp.cpp search/adam.cpp search/gae.cpp search/ppo_clip.cpp
-  PUBLIC_LIBS OpenMP::OpenMP_CXX)
+          search/gaussian_search.cpp search/episodic_search.cpp search/improvement_bounds.cpp
+          search/implicit_trust_vi.cpp
+  PUBLIC_LIBS OpenMP::OpenMP_CXX
+  PRIVATE_LIBS NLopt::nlopt)
 
 if(RKHS_BUILD_EXPERIMENTS)
   rkhs_add_module(experiments

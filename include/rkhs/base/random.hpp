@@ -56,6 +56,8 @@ enum class Stream : std::uint64_t {
   kNetworkInit = 7,       ///< PPO-clip's network initialization
   kMinibatches = 8,       ///< PPO-clip's minibatch shuffles
   kVectorEnvs = 9,        ///< collector e of a vectorized rollout is seeded StreamSeed(seed, 9, e)
+  kSearchSamples = 10,    ///< REPS/MORE: iteration k's parameter samples (StreamSeed(seed, 10, k))
+  kOfflineData = 11,      ///< implicit trust-region VI: the behaviour policy's offline data set
 };
 
 /// Seed of stream `stream`, index `index` of `seed`: SplitMix64(SplitMix64(seed ^
