@@ -24,6 +24,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import plot_search  # noqa: E402
+
 
 class BrokenRun(Exception):
     """A run folder whose summary.json or metrics.csv cannot be read; the message names the file."""
@@ -99,7 +102,7 @@ def read_runs(exp_dir):
                 raise BrokenRun(f"{metrics_path}: missing")
             columns = read_metrics(metrics_path, ["iteration"])
             if ("mean_return" not in columns and "optimal_action_fraction" not in columns
-                    and "gap" not in columns):
+                    and "gap" not in columns and "cpo" not in columns):
                 raise BrokenRun(f"{metrics_path}: missing column mean_return")
         except BrokenRun as e:
             broken.append(str(e))
@@ -287,6 +290,8 @@ def plot_experiment(exp_dir, x_key, window):
     bandit = "optimal_action_fraction" in runs[0][1]
     if "gap" in runs[0][1]:
         plot_gap(groups, name, os.path.join(out_dir, "gap.png"))
+        return True
+    if plot_search.plot(plt, groups, runs, name, out_dir):  # reps, more, bounds, implicit VI
         return True
     if bandit:
         plot_bandit(groups, name, os.path.join(out_dir, "learning_curves.png"))

@@ -242,6 +242,12 @@ EpisodicSearchSummary RunEpisodicSearch(
         }
       } else {
         const RepsStep step = RepsUpdate(pi, samples, returns, options.epsilon, options.min_variance);
+        if (step.collapsed) {
+          out.status = rl::TrainingStatus::kStopped;
+          out.message = "iteration " + std::to_string(k) +
+                        ": REPS's refit covariance is singular (the search distribution collapsed)";
+          break;
+        }
         next = step.next;
         rec.kl = step.kl;
         rec.dual_kl = step.dual.weights_kl;

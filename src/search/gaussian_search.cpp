@@ -186,6 +186,11 @@ RepsStep RepsUpdate(const Gaussian& current, const Eigen::Ref<const Eigen::Matri
   step.next.covariance = centered * w.asDiagonal() * centered.transpose();
   step.next.covariance = 0.5 * (step.next.covariance + step.next.covariance.transpose());
   step.next.covariance.diagonal().array() += min_variance;
+  if (Eigen::LLT<Eigen::MatrixXd>(step.next.covariance).info() != Eigen::Success) {
+    step.collapsed = true;
+    step.kl = step.entropy_loss = std::numeric_limits<double>::quiet_NaN();
+    return step;
+  }
   step.kl = KlDivergence(step.next, current);
   step.entropy_loss = Entropy(current) - Entropy(step.next);
   return step;

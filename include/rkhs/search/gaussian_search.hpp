@@ -67,6 +67,9 @@ struct RepsStep {
   RepsDual dual;
   double kl = 0.0;            ///< KL(next || current): the KL actually reached by the ML fit
   double entropy_loss = 0.0;  ///< H(current) - H(next)
+  /// The refit covariance is not numerically positive definite (the weights sit on fewer than
+  /// d + 1 affinely independent samples): `next` is unusable, kl and entropy_loss are NaN.
+  bool collapsed = false;
 };
 /// The weighted ML fit: mean sum w_i theta_i, covariance sum w_i (theta_i - mean)(...)^T plus
 /// `min_variance` I (>= 0, keeps the fit positive definite when few weights are non-zero).
