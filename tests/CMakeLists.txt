@@ -47,6 +47,7 @@ if(RKHS_BUILD_EXPERIMENTS)
   rkhs_add_test(experiments runner_test.cpp)
   rkhs_add_test(experiments experiment_kind_test.cpp)
   rkhs_add_test(experiments reps_cartpole_slow_test.cpp)
+  rkhs_add_test(experiments search_experiment_test.cpp)
   rkhs_add_test(experiments cli_test.cpp)
   add_dependencies(experiments_cli_test rkhs)  # it runs the program
   rkhs_add_test(experiments ppo_experiment_test.cpp)

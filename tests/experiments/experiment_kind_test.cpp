@@ -32,7 +32,8 @@ TEST(ExperimentKind, AConfigWithoutAKindIsPpo) {
 
 TEST(ExperimentKind, UnknownAndMalformedKindsAreRefusedNamingTheKey) {
   EXPECT_EQ(ErrorOf([] { FindExperimentKind("irl-magic"); }),
-            "experiment.kind = 'irl-magic': unknown experiment kind (known: ppo, irl-tabular or ppo-clip)");
+            "experiment.kind = 'irl-magic': unknown experiment kind (known: ppo, irl-tabular, ppo-clip, reps, more, improvement-bounds or "
+            "implicit-trust-vi)");
   EXPECT_EQ(ErrorOf([] { KindOfConfig(toml::parse("[experiment]\nkind = 3\n")); }),
             "config key 'experiment.kind': expected a string");
   // The ppo driver refuses a config of another kind handed to it directly.

@@ -1,0 +1,129 @@
+// The reps, more, improvement-bounds and implicit-trust-vi kinds (search_experiment.hpp): a small
+// run of each through its driver, the summary against the library's own guarantees (the MORE
+// quadratic reached, no bound above the true improvement, Theorem 1 to 1e-10), config errors
+// naming their key.
+#include <gtest/gtest.h>
+#include <toml++/toml.h>
+
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "rkhs/base/error.hpp"
+#include "rkhs/experiments/experiment_kind.hpp"
+#include "testing/errors.hpp"
+#include "testing/temp_dir.hpp"
+
+namespace rkhs::experiments {
+namespace {
+
+using testing::ErrorOf;
+
+nlohmann::json RunKind(const std::string& kind_name, const std::string& text, const char* tag) {
+  const ExperimentKind& kind = FindExperimentKind(kind_name);
+  const toml::table resolved = kind.driver.resolve(toml::parse(text));
+  rkhs::testing::TempDir dir(tag);
+  nlohmann::json s = kind.driver.execute(resolved, dir.path());
+  std::ifstream csv(dir.File("metrics.csv"));
+  int rows = -1;
+  for (std::string line; std::getline(csv, line);) ++rows;
+  s["csv_rows"] = rows;
+  return s;
+}
+
+TEST(SearchKinds, MoreReachesTheQuadratic) {
+  // As gaussian_search_test's MoreReachesTheQuadraticOptimum (6 iterations there).
+  const nlohmann::json s = RunKind("more", R"(
+[experiment]
+kind = "more"
+name = "t"
+[objective]
+name = "quadratic"
+dim = 10
+[search]
+samples_per_iteration = 40
+reuse_iterations = 2
+entropy_loss = 0.5
+max_iterations = 15
+)", "more_kind");
+  ASSERT_TRUE(s.at("iterations_to_target").is_number()) << s.dump();
+  EXPECT_LE(s.at("final_distance").get<double>(), 1e-3);
+  EXPECT_EQ(s.at("csv_rows").get<int>(), s.at("iterations").get<int>());
+}
+
+TEST(SearchKinds, RepsOnCartPoleReadsTheEnvTable) {
+  const nlohmann::json s = RunKind("reps", R"(
+[experiment]
+kind = "reps"
+name = "t"
+[objective]
+name = "env"
+[env]
+name = "cartpole"
+[search]
+samples_per_iteration = 10
+max_iterations = 2
+)", "reps_kind");
+  EXPECT_EQ(s.at("env").get<std::string>(), "cartpole");
+  EXPECT_EQ(s.at("dim").get<int>(), 5);
+  EXPECT_GT(s.at("env_steps").get<long>(), 0);
+}
+
+TEST(SearchKinds, ImprovementBoundsHoldOnEveryPair) {
+  const nlohmann::json s = RunKind("improvement-bounds", R"(
+[experiment]
+kind = "improvement-bounds"
+name = "t"
+[mdp]
+states = 8
+actions = 3
+[pairs]
+count = 40
+)", "bounds_kind");
+  EXPECT_EQ(s.at("bound_violations").get<int>(), 0);
+  EXPECT_LE(s.at("max_pdl_error").get<double>(), 1e-10);
+  EXPECT_EQ(s.at("csv_rows").get<int>(), 40);
+}
+
+TEST(SearchKinds, ImplicitTrustViTheorem1AndCorollary2) {
+  const nlohmann::json s = RunKind("implicit-trust-vi", R"(
+[experiment]
+kind = "implicit-trust-vi"
+name = "t"
+[mdp]
+states = 8
+actions = 3
+[vi]
+tau = 0.3
+iterations = 200
+[data]
+transitions = 500
+)", "vi_kind");
+  EXPECT_LE(s.at("max_policy_gap").get<double>(), 1e-10);
+  // 200 iterations contract at max(gamma, tau) = 0.9: 0.9^200 ~ 7e-10 of the initial gap.
+  EXPECT_LE(s.at("final_limit_gap").get<double>(), 1e-8);
+  EXPECT_EQ(s.at("csv_rows").get<int>(), 200);
+}
+
+TEST(SearchKinds, ConfigErrorsNameTheKey) {
+  const ExperimentKind& reps = FindExperimentKind("reps");
+  EXPECT_NE(ErrorOf([&] {
+              reps.driver.resolve(toml::parse(
+                  "[experiment]\nkind = \"reps\"\nname = \"x\"\n[search]\nepsilon = -1.0\n"));
+            }).find("search.epsilon"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] {
+              reps.driver.resolve(toml::parse("[experiment]\nkind = \"reps\"\nname = \"x\"\n"
+                                              "[env]\nname = \"cartpole\"\n"));
+            }).find("objective.name"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] {
+              FindExperimentKind("implicit-trust-vi")
+                  .driver.resolve(toml::parse("[experiment]\nkind = \"implicit-trust-vi\"\n"
+                                              "name = \"x\"\n[vi]\ntau = 1.0\n"));
+            }).find("vi.tau"),
+            std::string::npos);
+}
+
+}  // namespace
+}  // namespace rkhs::experiments
