@@ -55,6 +55,30 @@ def plot_distance(plt, groups, name, path):
     print(path)
 
 
+def plot_env_returns(plt, groups, name, path):
+    """R(mu) on the evaluation episodes against training env steps, one panel per setting."""
+    settings = sorted(groups.items(), key=lambda g: str(g[0]))
+    fig, axes = plt.subplots(1, len(settings), figsize=(6.5 * len(settings), 4.5), squeeze=False)
+    for ax, (setting, members) in zip(axes[0], settings):
+        for _, c in members:
+            ax.plot(c["env_steps"], c["eval_return"], color="C0", alpha=0.35, linewidth=0.9)
+        x, y = _median_curve(members, "env_steps", "eval_return")
+        ax.plot(x, y, color="C3", linewidth=2, label=f"median over {len(members)} seeds")
+        threshold = members[0][0].get("target_return")
+        if threshold is not None:
+            ax.axhline(threshold, color="black", linewidth=1, linestyle="--", label="threshold")
+        ax.set_xscale("log")
+        ax.set_xlabel("training env steps (log)")
+        ax.set_ylabel("return of the mean policy (10 evaluation episodes)")
+        ax.set_title(f"{name}: {_label(setting)}")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    print(path)
+
+
 BOUNDS = [("cpi", "CPI"), ("uspi", "USPI"), ("trpo", "TRPO"), ("cpo", "CPO")]
 
 
@@ -165,4 +189,7 @@ def plot(plt, groups, runs, name, out_dir):
     if "distance" in columns and not np.all(np.isnan(columns["distance"])):
         plot_distance(plt, groups, name, os.path.join(out_dir, "distance.png"))
         return True
-    return False  # env objectives: the standard learning curves
+    if "evaluations" in columns and "eval_return" in columns:
+        plot_env_returns(plt, groups, name, os.path.join(out_dir, "returns.png"))
+        return True
+    return False

@@ -159,6 +159,8 @@ const base::OptionSchema<EpisodicSearchOptions>& EpisodicSearchOptions::Schema()
                "stop at |mu - optimum| <= this (objectives with a known optimum; 0: never)",
                base::FiniteAtLeast(0.0))
           .Add("target_return", &O::target_return, "stop at R(mu) >= this (nan: never)")
+          .Add("stop_at_target", &O::stop_at_target,
+               "stop when a target is met (false: record the first time and run on)")
           .Add("min_trace", &O::min_trace, "stop when trace(Sigma) <= this (0: never)",
                base::FiniteAtLeast(0.0))
           .Add("seed", &O::seed, "seed of the sample stream");
@@ -288,7 +290,7 @@ EpisodicSearchSummary RunEpisodicSearch(
         out.status = rl::TrainingStatus::kStopped;
         out.message = c->StopReason();
       }
-    if (reached_distance || reached_return) {
+    if (options.stop_at_target && (reached_distance || reached_return)) {
       out.status = rl::TrainingStatus::kStopped;
       out.message = reached_distance ? "reached the target distance to the optimum"
                                      : "reached the target return";

@@ -124,6 +124,8 @@ struct EpisodicSearchOptions {
   /// R(mu) >= target_return (when finite). Neither: run max_iterations.
   double target_distance = 1e-3;
   double target_return = std::numeric_limits<double>::quiet_NaN();
+  /// Stop when a target is met (else record the first iteration that met it and go on).
+  bool stop_at_target = true;
   /// Stop when the search distribution collapsed: trace(Sigma) <= this (0: never).
   double min_trace = 1e-20;
   std::uint64_t seed = 0;
