@@ -28,7 +28,8 @@ const base::OptionSchema<SearchRunOptions>& SearchRunOptions::Schema() {
           .Add("objective.name", &O::objective,
                "the objective: a rotated ill-conditioned quadratic, Rosenbrock, or a linear "
                "policy's return on [env]")
-          .Add("objective.dim", &O::dim, "dimension of quadratic / rosenbrock", base::InRange(2, 1000))
+          .Add("objective.dim", &O::dim, "dimension of quadratic / rosenbrock",
+               base::InRange(2, 1000))
           .Add("objective.condition", &O::condition, "quadratic: condition number of the Hessian",
                base::FiniteAtLeast(1.0))
           .Add("objective.rotation_seed", &O::rotation_seed,
@@ -37,11 +38,32 @@ const base::OptionSchema<SearchRunOptions>& SearchRunOptions::Schema() {
                base::InRange(1, 10000))
           .Add("objective.report_episodes", &O::report_episodes,
                "env: evaluation episodes of the mean policy per iteration", base::InRange(1, 10000))
-          .Nest("search", &O::search, search::EpisodicSearchOptions::Schema(), {"algorithm", "seed"});
+          .Nest("search", &O::search, search::EpisodicSearchOptions::Schema(),
+                {"algorithm", "seed"});
   return schema;
 }
 bool SearchRunOptions::IsValid(std::string* why) const {
   return Schema().Validate(*this, why);  // the nested search schema carries its rules
+}
+
+const base::OptionSchema<GarnetConfig>& GarnetConfig::Schema() {
+  using O = GarnetConfig;
+  static const auto schema =
+      base::OptionSchema<O>()
+          .Add("states", &O::states, "Garnet states", base::InRange(1, 100000))
+          .Add("actions", &O::actions, "Garnet actions", base::InRange(2, 1000))
+          .Add("branching", &O::branching, "Garnet branching", base::InRange(1, 100000))
+          .Add("gamma", &O::gamma, "discount", base::InOpen(0.0, 1.0))
+          .Add("mdp_seed", &O::mdp_seed, "seed of the Garnet MDP");
+  return schema;
+}
+bool GarnetConfig::IsValid(std::string* why) const {
+  if (!Schema().Validate(*this, why)) return false;
+  if (branching > states) {
+    if (why) *why = "mdp.branching = " + std::to_string(branching) + ": must be <= mdp.states";
+    return false;
+  }
+  return true;
 }
 
 const base::OptionSchema<BoundsRunOptions>& BoundsRunOptions::Schema() {
@@ -49,11 +71,7 @@ const base::OptionSchema<BoundsRunOptions>& BoundsRunOptions::Schema() {
   static const auto schema =
       base::OptionSchema<O>()
           .Add("experiment.seed", &O::seed, "seed of the random policy pairs")
-          .Add("mdp.states", &O::states, "Garnet states", base::InRange(1, 100000))
-          .Add("mdp.actions", &O::actions, "Garnet actions", base::InRange(2, 1000))
-          .Add("mdp.branching", &O::branching, "Garnet branching", base::InRange(1, 100000))
-          .Add("mdp.gamma", &O::gamma, "discount", base::InOpen(0.0, 1.0))
-          .Add("mdp.mdp_seed", &O::mdp_seed, "seed of the Garnet MDP")
+          .Nest("mdp", &O::mdp, GarnetConfig::Schema())
           .Add("pairs.count", &O::pairs, "random policy pairs", base::InRange(1, 1'000'000))
           .Add("pairs.min_step", &O::min_step, "smallest logit step between a pair",
                base::FiniteAbove(0.0))
@@ -62,11 +80,7 @@ const base::OptionSchema<BoundsRunOptions>& BoundsRunOptions::Schema() {
   return schema;
 }
 bool BoundsRunOptions::IsValid(std::string* why) const {
-  if (!Schema().Validate(*this, why)) return false;
-  if (branching > states) {
-    if (why) *why = "mdp.branching = " + std::to_string(branching) + ": must be <= mdp.states";
-    return false;
-  }
+  if (!Schema().Validate(*this, why) || !mdp.IsValid(why)) return false;
   if (max_step < min_step) {
     if (why) *why = "pairs.max_step: must be >= pairs.min_step";
     return false;
@@ -79,12 +93,9 @@ const base::OptionSchema<ImplicitViRunOptions>& ImplicitViRunOptions::Schema() {
   static const auto schema =
       base::OptionSchema<O>()
           .Add("experiment.seed", &O::seed, "seed of the offline data and of Q_0, pi_0")
-          .Add("mdp.states", &O::states, "Garnet states", base::InRange(1, 100000))
-          .Add("mdp.actions", &O::actions, "Garnet actions", base::InRange(2, 1000))
-          .Add("mdp.branching", &O::branching, "Garnet branching", base::InRange(1, 100000))
-          .Add("mdp.gamma", &O::gamma, "discount", base::InOpen(0.0, 1.0))
-          .Add("mdp.mdp_seed", &O::mdp_seed, "seed of the Garnet MDP")
-          .Add("vi.alpha", &O::alpha, "behaviour-regularization weight alpha", base::FiniteAbove(0.0))
+          .Nest("mdp", &O::mdp, GarnetConfig::Schema())
+          .Add("vi.alpha", &O::alpha, "behaviour-regularization weight alpha",
+               base::FiniteAbove(0.0))
           .Add("vi.tau", &O::tau, "trust-region share tau", base::InRange(0.0, 0.999999))
           .Add("vi.iterations", &O::iterations, "VI iterations", base::InRange(1, 1'000'000))
           .Add("data.behaviour_epsilon", &O::behaviour_epsilon,
@@ -99,12 +110,7 @@ const base::OptionSchema<ImplicitViRunOptions>& ImplicitViRunOptions::Schema() {
   return schema;
 }
 bool ImplicitViRunOptions::IsValid(std::string* why) const {
-  if (!Schema().Validate(*this, why)) return false;
-  if (branching > states) {
-    if (why) *why = "mdp.branching = " + std::to_string(branching) + ": must be <= mdp.states";
-    return false;
-  }
-  return true;
+  return Schema().Validate(*this, why) && mdp.IsValid(why);
 }
 
 namespace {
@@ -113,6 +119,10 @@ std::string G17(double v) {
   char b[40];
   std::snprintf(b, sizeof b, "%.17g", v);
   return b;
+}
+
+tabular::TabularMdp GarnetOf(const GarnetConfig& g) {
+  return tabular::Garnet(g.states, g.actions, g.branching, g.mdp_seed, g.gamma);
 }
 
 nlohmann::json Finite(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
@@ -144,7 +154,8 @@ Resolved<O> ResolveConfig(const toml::table& cfg, const std::string& kind, bool 
     throw Error("config: " + config::QuoteConfigKey(schema.Keys(), why));
   }
   run.toml.insert("experiment", toml::table{{"kind", kind}, {"name", run.experiment}});
-  for (const auto& [key, text] : schema.Values(run.options)) config::InsertTyped(run.toml, key, text);
+  for (const auto& [key, text] : schema.Values(run.options))
+    config::InsertTyped(run.toml, key, text);
   return run;
 }
 
@@ -193,13 +204,12 @@ class SearchMetrics final : public rl::Callback<search::EpisodicSearchIteration>
                      "evaluations,distance,best_sample_return,dual_kl,entropy,entropy_loss,eta,"
                      "omega,dual_evaluations,model_r2,std_max")) {}
   rl::CallbackAction OnIteration(const search::EpisodicSearchIteration& r) override {
-    out_ << r.iteration << "," << r.env_steps << "," << G17(r.wall_seconds) << ","
-         << G17(r.eta) << "," << G17(r.mean_return) << "," << G17(r.eval_return) << ","
-         << G17(r.kl) << ",nan,nan,nan," << r.evaluations << "," << r.evaluations << ","
-         << G17(r.distance) << "," << G17(r.best_sample_return) << "," << G17(r.dual_kl) << ","
-         << G17(r.entropy) << "," << G17(r.entropy_loss) << "," << G17(r.eta) << ","
-         << G17(r.omega) << "," << r.dual_evaluations << "," << G17(r.model_r2) << ","
-         << G17(r.std_max) << "\n";
+    out_ << r.iteration << "," << r.env_steps << "," << G17(r.wall_seconds) << "," << G17(r.eta)
+         << "," << G17(r.mean_return) << "," << G17(r.eval_return) << "," << G17(r.kl)
+         << ",nan,nan,nan," << r.evaluations << "," << r.evaluations << "," << G17(r.distance)
+         << "," << G17(r.best_sample_return) << "," << G17(r.dual_kl) << "," << G17(r.entropy)
+         << "," << G17(r.entropy_loss) << "," << G17(r.eta) << "," << G17(r.omega) << ","
+         << r.dual_evaluations << "," << G17(r.model_r2) << "," << G17(r.std_max) << "\n";
     if (!out_) throw Error("cannot write " + path_.string());
     return rl::CallbackAction::kContinue;
   }
@@ -241,8 +251,8 @@ nlohmann::json ExecuteSearch(const toml::table& cfg, const fs::path& run_dir,
       break;
     case SearchObjective::kEnv:
       env = envs::MakeEnvironment(run.env_name, run.env);
-      objective = std::make_unique<search::LinearPolicyReturn>(*env, o.episodes, o.report_episodes,
-                                                                o.seed);
+      objective =
+          std::make_unique<search::LinearPolicyReturn>(*env, o.episodes, o.report_episodes, o.seed);
       break;
   }
   search::EpisodicSearchOptions so = o.search;
@@ -260,8 +270,8 @@ nlohmann::json ExecuteSearch(const toml::table& cfg, const fs::path& run_dir,
   out["env_steps"] = objective->env_steps();
   out["final_objective"] = Finite(s.final_objective);
   out["final_distance"] = Finite(s.final_distance);
-  out["final_mean_return"] = o.objective == SearchObjective::kEnv ? Finite(s.final_objective)
-                                                                  : nlohmann::json();
+  out["final_mean_return"] =
+      o.objective == SearchObjective::kEnv ? Finite(s.final_objective) : nlohmann::json();
   out["iterations_to_target"] =
       s.iterations_to_target ? nlohmann::json(*s.iterations_to_target) : nlohmann::json();
   out["evaluations_to_target"] =
@@ -281,13 +291,16 @@ nlohmann::json ExecuteSearch(const toml::table& cfg, const fs::path& run_dir,
 ExperimentKind SearchKind(search::SearchAlgorithm algo, const char* description) {
   ExperimentDriver d;
   d.resolve = [algo](const toml::table& c) { return ResolveSearch(c, algo).toml; };
-  d.execute = [algo](const toml::table& c, const fs::path& dir) { return ExecuteSearch(c, dir, algo); };
+  d.execute = [algo](const toml::table& c, const fs::path& dir) {
+    return ExecuteSearch(c, dir, algo);
+  };
   const std::string kind(base::EnumName(algo));
   return {kind, description, d, [kind] {
             return DefaultsToml<SearchRunOptions>(
                 kind,
-                "# Every key of a " + kind + " config at its default, with its meaning. A [sweep]\n"
-                "# table maps keys to lists, e.g. seed = [0, 1, 2].",
+                "# Every key of a " + kind +
+                    " config at its default, with its meaning. A [sweep]\n"
+                    "# table maps keys to lists, e.g. seed = [0, 1, 2].",
                 "\n# objective.name = \"env\" reads an [env] table as the ppo kind does, e.g.\n"
                 "# [env]\n# name = \"cartpole\"\n");
           }};
@@ -298,8 +311,7 @@ ExperimentKind SearchKind(search::SearchAlgorithm algo, const char* description)
 nlohmann::json ExecuteBounds(const toml::table& cfg, const fs::path& run_dir) {
   const auto run = ResolveConfig<BoundsRunOptions>(cfg, "improvement-bounds", false);
   const BoundsRunOptions& o = run.options;
-  const tabular::TabularMdp mdp =
-      tabular::Garnet(o.states, o.actions, o.branching, o.mdp_seed, o.gamma);
+  const tabular::TabularMdp mdp = GarnetOf(o.mdp);
   auto rng = base::MakeGenerator(o.seed);
   std::ofstream out = OpenCsv(run_dir / "metrics.csv",
                               "iteration,step,direction,true_improvement,pdl_error,surrogate,cpi,"
@@ -308,20 +320,19 @@ nlohmann::json ExecuteBounds(const toml::table& cfg, const fs::path& run_dir) {
   double worst_pdl = 0.0;
   for (int i = 0; i < o.pairs; ++i) {
     const Eigen::MatrixXd old_pi =
-        search::RowSoftmax(search::StandardNormals(o.states, o.actions, rng));
+        search::RowSoftmax(search::StandardNormals(o.mdp.states, o.mdp.actions, rng));
     const double t = o.pairs == 1 ? 0.0 : static_cast<double>(i) / (o.pairs - 1);
     const double step = o.min_step * std::pow(o.max_step / o.min_step, t);
     // Even pairs: a random direction; odd pairs: the old policy's advantage (scaled to sup norm
     // 1) plus noise, so that most of them improve.
-    Eigen::MatrixXd dir = search::StandardNormals(o.states, o.actions, rng);
+    Eigen::MatrixXd dir = search::StandardNormals(o.mdp.states, o.mdp.actions, rng);
     const bool along_advantage = i % 2 == 1;
     if (along_advantage) {
       const tabular::PolicyValues v = tabular::EvaluatePolicy(mdp, old_pi);
       const Eigen::MatrixXd adv = v.q.colwise() - v.v;
       dir = 0.3 * dir + adv / std::max(1e-300, adv.cwiseAbs().maxCoeff());
     }
-    const Eigen::MatrixXd new_pi =
-        search::RowSoftmax(old_pi.array().log().matrix() + step * dir);
+    const Eigen::MatrixXd new_pi = search::RowSoftmax(old_pi.array().log().matrix() + step * dir);
     const search::ImprovementBounds b = search::EvaluateImprovementBounds(mdp, old_pi, new_pi);
     const double pdl_error = std::abs(b.pdl_improvement - b.true_improvement);
     worst_pdl = std::max(worst_pdl, pdl_error);
@@ -331,8 +342,8 @@ nlohmann::json ExecuteBounds(const toml::table& cfg, const fs::path& run_dir) {
     out << i << "," << G17(step) << "," << (along_advantage ? 1 : 0) << ","
         << G17(b.true_improvement) << "," << G17(pdl_error) << "," << G17(b.surrogate) << ","
         << G17(b.cpi) << "," << G17(b.uspi) << "," << G17(b.trpo) << "," << G17(b.cpo) << ","
-        << G17(b.max_tv) << "," << G17(b.mean_tv) << "," << G17(b.max_kl) << ","
-        << G17(b.mean_kl) << "," << G17(b.alpha_cpi) << "\n";
+        << G17(b.max_tv) << "," << G17(b.mean_tv) << "," << G17(b.max_kl) << "," << G17(b.mean_kl)
+        << "," << G17(b.alpha_cpi) << "\n";
   }
   if (!out) throw Error("cannot write metrics.csv");
   nlohmann::json j;
@@ -363,12 +374,11 @@ ExperimentKind BoundsKind() {
 nlohmann::json ExecuteImplicitVi(const toml::table& cfg, const fs::path& run_dir) {
   const auto run = ResolveConfig<ImplicitViRunOptions>(cfg, "implicit-trust-vi", false);
   const ImplicitViRunOptions& o = run.options;
-  const tabular::TabularMdp truth =
-      tabular::Garnet(o.states, o.actions, o.branching, o.mdp_seed, o.gamma);
+  const tabular::TabularMdp truth = GarnetOf(o.mdp);
   const tabular::OptimalValues opt = tabular::ValueIteration(truth, 1e-12);
   const Eigen::MatrixXd behaviour =
       (1.0 - o.behaviour_epsilon) * opt.policy +
-      Eigen::MatrixXd::Constant(o.states, o.actions, o.behaviour_epsilon / o.actions);
+      Eigen::MatrixXd::Constant(o.mdp.states, o.mdp.actions, o.behaviour_epsilon / o.mdp.actions);
   tabular::TabularMdp mdp = truth;
   Eigen::MatrixXd beta = behaviour;
   double coverage = 1.0;
@@ -381,12 +391,14 @@ nlohmann::json ExecuteImplicitVi(const toml::table& cfg, const fs::path& run_dir
   }
   const Eigen::MatrixXd r = mdp.Rewards();
   auto rng = base::MakeGenerator(base::StreamSeed(o.seed, base::Stream::kOfflineData, 1));
-  const Eigen::MatrixXd pi0 = search::RowSoftmax(search::StandardNormals(o.states, o.actions, rng));
-  const Eigen::MatrixXd q0 = Eigen::MatrixXd::Zero(o.states, o.actions);
+  const Eigen::MatrixXd pi0 =
+      search::RowSoftmax(search::StandardNormals(o.mdp.states, o.mdp.actions, rng));
+  const Eigen::MatrixXd q0 = Eigen::MatrixXd::Zero(o.mdp.states, o.mdp.actions);
   const double a = o.alpha, tau = o.tau, lambda = a * (1.0 - tau);
   const search::ViSequence brac = search::BracVi(mdp, r, beta, a, tau, q0, pi0, o.iterations);
   const Eigen::MatrixXd q0p = q0 - tau * a * (pi0.array().log() - beta.array().log()).matrix();
-  const search::ViSequence trust = search::TrustRegionVi(mdp, r, beta, a, tau, q0p, pi0, o.iterations);
+  const search::ViSequence trust =
+      search::TrustRegionVi(mdp, r, beta, a, tau, q0p, pi0, o.iterations);
   const search::SoftOptimum limit = search::ImplicitTrustViLimit(mdp, r, beta, a, tau);
   const Eigen::MatrixXd r_hat = r + lambda * beta.array().log().matrix();
   const double r_hat_max = r_hat.cwiseAbs().maxCoeff();
@@ -401,7 +413,8 @@ nlohmann::json ExecuteImplicitVi(const toml::table& cfg, const fs::path& run_dir
     worst_gap = std::max(worst_gap, gap);
     const double limit_gap = (brac.policies[k] - limit.policy).cwiseAbs().maxCoeff();
     const double soft_gap = limit.value - search::SoftReturn(mdp, r_hat, brac.policies[k], lambda);
-    const double bound = search::Theorem2Bound(o.gamma, k - 1, a, tau, r_hat_max, o.actions);
+    const double bound =
+        search::Theorem2Bound(o.mdp.gamma, k - 1, a, tau, r_hat_max, o.mdp.actions);
     const double ret = tabular::EvaluatePolicy(truth, brac.policies[k]).expected_return;
     out << k << "," << G17(gap) << "," << G17(limit_gap) << "," << G17(soft_gap) << ","
         << G17(bound) << "," << G17(ret) << "," << G17(ret) << "\n";

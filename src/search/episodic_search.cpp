@@ -138,7 +138,8 @@ const base::OptionSchema<EpisodicSearchOptions>& EpisodicSearchOptions::Schema()
       base::OptionSchema<O>()
           .Add("algorithm", &O::algorithm, "the update of the search distribution")
           .Add("samples_per_iteration", &O::samples_per_iteration,
-               "parameter samples (objective evaluations) per iteration", base::InRange(2, 1'000'000))
+               "parameter samples (objective evaluations) per iteration",
+               base::InRange(2, 1'000'000))
           .Add("max_iterations", &O::max_iterations, "iteration budget",
                base::InRange(1, 10'000'000))
           .Add("epsilon", &O::epsilon, "KL bound per iteration", base::FiniteAbove(0.0))
@@ -167,7 +168,9 @@ const base::OptionSchema<EpisodicSearchOptions>& EpisodicSearchOptions::Schema()
   return schema;
 }
 
-bool EpisodicSearchOptions::IsValid(std::string* why) const { return Schema().Validate(*this, why); }
+bool EpisodicSearchOptions::IsValid(std::string* why) const {
+  return Schema().Validate(*this, why);
+}
 
 // ---- the loop --------------------------------------------------------------------------------
 
@@ -187,8 +190,8 @@ EpisodicSearchSummary RunEpisodicSearch(
   std::deque<std::pair<Eigen::MatrixXd, Eigen::VectorXd>> pool;  // MORE's previous samples
   const int n = options.samples_per_iteration;
   const bool more = options.algorithm == SearchAlgorithm::kMore;
-  const double beta = options.entropy_loss > 0.0 ? options.entropy_loss
-                                                 : std::numeric_limits<double>::infinity();
+  const double beta =
+      options.entropy_loss > 0.0 ? options.entropy_loss : std::numeric_limits<double>::infinity();
   for (int k = 1; k <= options.max_iterations; ++k) {
     auto rng = base::MakeGenerator(base::StreamSeed(options.seed, base::Stream::kSearchSamples, k));
     Eigen::LLT<Eigen::MatrixXd> llt(pi.covariance);
@@ -243,7 +246,8 @@ EpisodicSearchSummary RunEpisodicSearch(
           while (static_cast<int>(pool.size()) > options.reuse_iterations) pool.pop_back();
         }
       } else {
-        const RepsStep step = RepsUpdate(pi, samples, returns, options.epsilon, options.min_variance);
+        const RepsStep step =
+            RepsUpdate(pi, samples, returns, options.epsilon, options.min_variance);
         if (step.collapsed) {
           out.status = rl::TrainingStatus::kStopped;
           out.message = "iteration " + std::to_string(k) +
@@ -304,8 +308,8 @@ EpisodicSearchSummary RunEpisodicSearch(
     if (stop) break;
   }
   out.final = pi;
-  out.final_objective = out.iterations.empty() ? objective.Report(pi.mean)
-                                               : out.iterations.back().mean_objective;
+  out.final_objective =
+      out.iterations.empty() ? objective.Report(pi.mean) : out.iterations.back().mean_objective;
   if (optimum) out.final_distance = (pi.mean - *optimum).norm();
   out.wall_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

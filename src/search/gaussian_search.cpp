@@ -36,13 +36,20 @@ double LogDet(const Eigen::LLT<Eigen::MatrixXd>& llt) {
 
 std::string NloptResultName(nlopt::result r) {
   switch (r) {
-    case nlopt::SUCCESS: return "success";
-    case nlopt::STOPVAL_REACHED: return "stopval-reached";
-    case nlopt::FTOL_REACHED: return "ftol-reached";
-    case nlopt::XTOL_REACHED: return "xtol-reached";
-    case nlopt::MAXEVAL_REACHED: return "maxeval-reached";
-    case nlopt::MAXTIME_REACHED: return "maxtime-reached";
-    default: return "failure";
+    case nlopt::SUCCESS:
+      return "success";
+    case nlopt::STOPVAL_REACHED:
+      return "stopval-reached";
+    case nlopt::FTOL_REACHED:
+      return "ftol-reached";
+    case nlopt::XTOL_REACHED:
+      return "xtol-reached";
+    case nlopt::MAXEVAL_REACHED:
+      return "maxeval-reached";
+    case nlopt::MAXTIME_REACHED:
+      return "maxtime-reached";
+    default:
+      return "failure";
   }
 }
 
@@ -59,8 +66,8 @@ std::string RunNlopt(nlopt::opt& opt, std::vector<double>& x, double& value) {
 }
 
 void CheckReturns(const Eigen::Ref<const Eigen::VectorXd>& returns, double epsilon) {
-  if (returns.size() < 2) throw Error("returns: need at least 2 samples, got " +
-                                      std::to_string(returns.size()));
+  if (returns.size() < 2)
+    throw Error("returns: need at least 2 samples, got " + std::to_string(returns.size()));
   if (!returns.allFinite()) throw Error("returns: not finite");
   if (!(epsilon > 0.0) || !std::isfinite(epsilon))
     throw Error("epsilon = " + Num(epsilon) + ": must be finite and > 0");
@@ -204,8 +211,9 @@ QuadraticModel FitQuadraticModel(const Eigen::Ref<const Eigen::MatrixXd>& z,
                                  const Eigen::Ref<const Eigen::VectorXd>& y, double ridge) {
   const int d = static_cast<int>(z.rows());
   const Eigen::Index n = z.cols();
-  if (y.size() != n) throw Error("FitQuadraticModel: " + std::to_string(n) + " samples but " +
-                                 std::to_string(y.size()) + " targets");
+  if (y.size() != n)
+    throw Error("FitQuadraticModel: " + std::to_string(n) + " samples but " +
+                std::to_string(y.size()) + " targets");
   if (!(ridge >= 0.0) || !std::isfinite(ridge))
     throw Error("ridge = " + Num(ridge) + ": must be finite and >= 0");
   const int f = d + d * (d + 1) / 2;  // features without the intercept
@@ -227,7 +235,8 @@ QuadraticModel FitQuadraticModel(const Eigen::Ref<const Eigen::MatrixXd>& z,
     g.diagonal().array() += ridge;
     Eigen::LDLT<Eigen::MatrixXd> ldlt(g);
     if (ldlt.info() != Eigen::Success || ldlt.rcond() < 1e-14)
-      throw Error("FitQuadraticModel: singular normal equations (raise ridge = " + Num(ridge) + ")");
+      throw Error("FitQuadraticModel: singular normal equations (raise ridge = " + Num(ridge) +
+                  ")");
     w = ldlt.solve(x.transpose() * yc / nd);
   } else {
     Eigen::MatrixXd k = x * x.transpose();
@@ -257,9 +266,9 @@ namespace {
 
 // The model's eigen-decomposition, shared by every dual evaluation.
 struct MoreProblem {
-  Eigen::VectorXd a_eig;   // eigenvalues of A
-  Eigen::MatrixXd v;       // eigenvectors
-  Eigen::VectorXd b_rot;   // V^T b
+  Eigen::VectorXd a_eig;  // eigenvalues of A
+  Eigen::MatrixXd v;      // eigenvectors
+  Eigen::VectorXd b_rot;  // V^T b
   double c = 0.0;
   double epsilon = 0.0, floor = 0.0;
   bool with_entropy = true;
@@ -291,8 +300,7 @@ double DualOf(const MoreProblem& p, double eta, double omega, double* d_eta, dou
   const double s = eta + omega;
   const double log_det_m = m.log().sum();
   const Eigen::ArrayXd b2 = p.b_rot.array().square();
-  double g = eta * p.epsilon + p.c - 0.5 * s * (log_det_m - d * std::log(s)) +
-             0.5 * (b2 / m).sum();
+  double g = eta * p.epsilon + p.c - 0.5 * s * (log_det_m - d * std::log(s)) + 0.5 * (b2 / m).sum();
   if (p.with_entropy) g += -omega * p.floor + 0.5 * omega * d * kLog2Pi;
   // KL(pi || N(0, I)) and H(pi) with pi = N(M^-1 b, s M^-1).
   const double log_det_sigma = d * std::log(s) - log_det_m;
@@ -362,7 +370,8 @@ MoreDual SolveMoreDual(const QuadraticModel& model, double epsilon, double entro
   const double s = out.eta + out.omega;
   out.next.mean = p.v * (p.b_rot.array() / m).matrix();
   out.next.covariance = p.v * (s / m).matrix().asDiagonal() * p.v.transpose();
-  if (!p.with_entropy) out.entropy = 0.5 * (d * (kLog2Pi + 1.0) + (d * std::log(s) - m.log().sum()));
+  if (!p.with_entropy)
+    out.entropy = 0.5 * (d * (kLog2Pi + 1.0) + (d * std::log(s) - m.log().sum()));
   return out;
 }
 
@@ -388,10 +397,10 @@ MoreStep MoreUpdate(const Gaussian& current, const Eigen::Ref<const Eigen::Matri
   const QuadraticModel model = FitQuadraticModel(z, y, ridge);
   const double h_white = 0.5 * d * (kLog2Pi + 1.0);  // H(N(0, I))
   MoreStep step;
-  step.dual = SolveMoreDual(model, epsilon,
-                            std::isfinite(entropy_loss_bound)
-                                ? h_white - entropy_loss_bound
-                                : -std::numeric_limits<double>::infinity());
+  step.dual =
+      SolveMoreDual(model, epsilon,
+                    std::isfinite(entropy_loss_bound) ? h_white - entropy_loss_bound
+                                                      : -std::numeric_limits<double>::infinity());
   double ss_res = 0.0, ss_tot = y.squaredNorm();
   for (Eigen::Index i = 0; i < z.cols(); ++i)
     ss_res += std::pow(y(i) - model.Evaluate(z.col(i)), 2);

@@ -25,7 +25,8 @@ void CheckShape(const tabular::TabularMdp& mdp, const Eigen::Ref<const Eigen::Ma
 void CheckCoefficients(double alpha, double tau) {
   if (!(alpha > 0.0) || !std::isfinite(alpha))
     throw Error("alpha = " + std::to_string(alpha) + ": must be finite and > 0");
-  if (!(tau >= 0.0 && tau < 1.0)) throw Error("tau = " + std::to_string(tau) + ": must be in [0, 1)");
+  if (!(tau >= 0.0 && tau < 1.0))
+    throw Error("tau = " + std::to_string(tau) + ": must be in [0, 1)");
 }
 
 void CheckBehaviour(const tabular::TabularMdp& mdp, const Eigen::Ref<const Eigen::MatrixXd>& b) {
@@ -35,6 +36,19 @@ void CheckBehaviour(const tabular::TabularMdp& mdp, const Eigen::Ref<const Eigen
       if (!(b(s, a) > 0.0))
         throw Error("behaviour policy: pi_beta(" + std::to_string(a) + " | " + std::to_string(s) +
                     ") = 0: log pi_beta must be finite");
+}
+
+// The arguments both VI forms take.
+void CheckViInputs(const tabular::TabularMdp& mdp, const Eigen::Ref<const Eigen::MatrixXd>& rewards,
+                   const Eigen::Ref<const Eigen::MatrixXd>& behaviour, double alpha, double tau,
+                   const Eigen::Ref<const Eigen::MatrixXd>& q0, const char* q0_name,
+                   const Eigen::Ref<const Eigen::MatrixXd>& pi0, int iterations) {
+  CheckCoefficients(alpha, tau);
+  CheckShape(mdp, rewards, "rewards");
+  CheckShape(mdp, q0, q0_name);
+  CheckBehaviour(mdp, behaviour);
+  tabular::CheckPolicy(mdp, pi0);
+  if (iterations < 0) throw Error("iterations = " + std::to_string(iterations) + ": must be >= 0");
 }
 
 // gamma sum_s' P(s'|s,a) v(s') as an S x A matrix.
@@ -63,12 +77,7 @@ ViSequence BracVi(const tabular::TabularMdp& mdp, const Eigen::Ref<const Eigen::
                   const Eigen::Ref<const Eigen::MatrixXd>& behaviour, double alpha, double tau,
                   const Eigen::Ref<const Eigen::MatrixXd>& q0,
                   const Eigen::Ref<const Eigen::MatrixXd>& pi0, int iterations) {
-  CheckCoefficients(alpha, tau);
-  CheckShape(mdp, rewards, "rewards");
-  CheckShape(mdp, q0, "Q_0");
-  CheckBehaviour(mdp, behaviour);
-  tabular::CheckPolicy(mdp, pi0);
-  if (iterations < 0) throw Error("iterations = " + std::to_string(iterations) + ": must be >= 0");
+  CheckViInputs(mdp, rewards, behaviour, alpha, tau, q0, "Q_0", pi0, iterations);
   const Eigen::MatrixXd log_beta = behaviour.array().log();
   ViSequence out;
   out.policies.push_back(pi0);
@@ -89,12 +98,7 @@ ViSequence TrustRegionVi(const tabular::TabularMdp& mdp,
                          const Eigen::Ref<const Eigen::MatrixXd>& behaviour, double alpha,
                          double tau, const Eigen::Ref<const Eigen::MatrixXd>& q0_prime,
                          const Eigen::Ref<const Eigen::MatrixXd>& pi0, int iterations) {
-  CheckCoefficients(alpha, tau);
-  CheckShape(mdp, rewards, "rewards");
-  CheckShape(mdp, q0_prime, "Q'_0");
-  CheckBehaviour(mdp, behaviour);
-  tabular::CheckPolicy(mdp, pi0);
-  if (iterations < 0) throw Error("iterations = " + std::to_string(iterations) + ": must be >= 0");
+  CheckViInputs(mdp, rewards, behaviour, alpha, tau, q0_prime, "Q'_0", pi0, iterations);
   for (int s = 0; s < pi0.rows(); ++s)
     for (int a = 0; a < pi0.cols(); ++a)
       if (!(pi0(s, a) > 0.0) && tau > 0.0)
@@ -110,8 +114,8 @@ ViSequence TrustRegionVi(const tabular::TabularMdp& mdp,
     // argmax <pi, Q'> - tau alpha KL(pi||pi_k) - (1-tau) alpha KL(pi||pi_beta)
     const Eigen::MatrixXd pi = RowSoftmax(
         (qp + tau * alpha * pik.array().log().matrix() + (1.0 - tau) * alpha * log_beta) / alpha);
-    const Eigen::VectorXd v = RowDot(pi, qp) - tau * alpha * RowKl(pi, pik) -
-                              (1.0 - tau) * alpha * RowKl(pi, behaviour);
+    const Eigen::VectorXd v =
+        RowDot(pi, qp) - tau * alpha * RowKl(pi, pik) - (1.0 - tau) * alpha * RowKl(pi, behaviour);
     out.q.push_back(rewards + Backup(mdp, v));
     out.policies.push_back(pi);
   }
@@ -219,7 +223,8 @@ OfflineMdp SampleOfflineMdp(const tabular::TabularMdp& truth,
   out.behaviour.resize(S, A);
   for (int s = 0; s < S; ++s) {
     const double n = counts.row(s).sum();
-    for (int a = 0; a < A; ++a) out.behaviour(s, a) = (counts(s, a) + smoothing) / (n + A * smoothing);
+    for (int a = 0; a < A; ++a)
+      out.behaviour(s, a) = (counts(s, a) + smoothing) / (n + A * smoothing);
   }
   return out;
 }

@@ -45,7 +45,8 @@ samples_per_iteration = 40
 reuse_iterations = 2
 entropy_loss = 0.5
 max_iterations = 15
-)", "more_kind");
+)",
+                                   "more_kind");
   ASSERT_TRUE(s.at("iterations_to_target").is_number()) << s.dump();
   EXPECT_LE(s.at("final_distance").get<double>(), 1e-3);
   EXPECT_EQ(s.at("csv_rows").get<int>(), s.at("iterations").get<int>());
@@ -63,7 +64,8 @@ name = "cartpole"
 [search]
 samples_per_iteration = 10
 max_iterations = 2
-)", "reps_kind");
+)",
+                                   "reps_kind");
   EXPECT_EQ(s.at("env").get<std::string>(), "cartpole");
   EXPECT_EQ(s.at("dim").get<int>(), 5);
   EXPECT_GT(s.at("env_steps").get<long>(), 0);
@@ -79,7 +81,8 @@ states = 8
 actions = 3
 [pairs]
 count = 40
-)", "bounds_kind");
+)",
+                                   "bounds_kind");
   EXPECT_EQ(s.at("bound_violations").get<int>(), 0);
   EXPECT_LE(s.at("max_pdl_error").get<double>(), 1e-10);
   EXPECT_EQ(s.at("csv_rows").get<int>(), 40);
@@ -98,7 +101,8 @@ tau = 0.3
 iterations = 200
 [data]
 transitions = 500
-)", "vi_kind");
+)",
+                                   "vi_kind");
   EXPECT_LE(s.at("max_policy_gap").get<double>(), 1e-10);
   // 200 iterations contract at max(gamma, tau) = 0.9: 0.9^200 ~ 7e-10 of the initial gap.
   EXPECT_LE(s.at("final_limit_gap").get<double>(), 1e-8);
@@ -113,8 +117,9 @@ TEST(SearchKinds, ConfigErrorsNameTheKey) {
             }).find("search.epsilon"),
             std::string::npos);
   EXPECT_NE(ErrorOf([&] {
-              reps.driver.resolve(toml::parse("[experiment]\nkind = \"reps\"\nname = \"x\"\n"
-                                              "[env]\nname = \"cartpole\"\n"));
+              reps.driver.resolve(
+                  toml::parse("[experiment]\nkind = \"reps\"\nname = \"x\"\n"
+                              "[env]\nname = \"cartpole\"\n"));
             }).find("objective.name"),
             std::string::npos);
   EXPECT_NE(ErrorOf([&] {

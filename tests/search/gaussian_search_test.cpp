@@ -146,9 +146,11 @@ TEST(More, DualGradientIsTheConstraintSlack) {
   double ge = 0.0, go = 0.0;
   MoreDualValue(m, eps, floor, eta, omega, &ge, &go);
   const double fe = (MoreDualValue(m, eps, floor, eta + h, omega) -
-                     MoreDualValue(m, eps, floor, eta - h, omega)) / (2 * h);
+                     MoreDualValue(m, eps, floor, eta - h, omega)) /
+                    (2 * h);
   const double fo = (MoreDualValue(m, eps, floor, eta, omega + h) -
-                     MoreDualValue(m, eps, floor, eta, omega - h)) / (2 * h);
+                     MoreDualValue(m, eps, floor, eta, omega - h)) /
+                    (2 * h);
   EXPECT_NEAR(ge, fe, 1e-6);
   EXPECT_NEAR(go, fo, 1e-6);
   // Outside eta I - 2A > 0 the dual is +inf.

@@ -83,7 +83,8 @@ TEST(ImplicitTrustVi, Corollary2ConvergesToTheSoftOptimalPolicy) {
     double residual = 0.0;
     for (int st = 0; st < 15; ++st)
       for (int a = 0; a < 4; ++a)
-        residual = std::max(residual, std::abs(r_hat(st, a) + 0.9 * pv(st * 4 + a) - limit.q(st, a)));
+        residual =
+            std::max(residual, std::abs(r_hat(st, a) + 0.9 * pv(st * 4 + a) - limit.q(st, a)));
     EXPECT_LE(residual, 1e-9);
     // Theorem 2 (informative only for tau < lambda; it must hold either way):
     // V*_lambda - V^{pi_{k+1}}_lambda on r_hat is below the bound at every k.

@@ -33,22 +33,29 @@ constexpr auto EnumNamesOf(SearchObjective) {
 struct SearchRunOptions {
   std::uint64_t seed = 0;  ///< experiment.seed: the sample stream and the episodes
   SearchObjective objective = SearchObjective::kQuadratic;  ///< objective.name
-  int dim = 10;                   ///< objective.dim (functions)
-  double condition = 100.0;       ///< objective.condition (quadratic)
+  int dim = 10;                                             ///< objective.dim (functions)
+  double condition = 100.0;                                 ///< objective.condition (quadratic)
   std::uint64_t rotation_seed = 1;  ///< objective.rotation_seed (quadratic; fixed across seeds)
-  int episodes = 1;               ///< objective.episodes per evaluation (env)
-  int report_episodes = 10;       ///< objective.report_episodes for R(mu) (env)
+  int episodes = 1;                 ///< objective.episodes per evaluation (env)
+  int report_episodes = 10;         ///< objective.report_episodes for R(mu) (env)
   search::EpisodicSearchOptions search;  ///< search.*
 
   static const base::OptionSchema<SearchRunOptions>& Schema();
   bool IsValid(std::string* why) const;
 };
 
-struct BoundsRunOptions {
-  std::uint64_t seed = 0;
+/// [mdp] of the tabular kinds: a Garnet MDP.
+struct GarnetConfig {
   int states = 20, actions = 4, branching = 3;
   double gamma = 0.9;
   std::uint64_t mdp_seed = 0;
+  static const base::OptionSchema<GarnetConfig>& Schema();
+  bool IsValid(std::string* why) const;  ///< the schema, and branching <= states
+};
+
+struct BoundsRunOptions {
+  std::uint64_t seed = 0;
+  GarnetConfig mdp;  ///< mdp.*
   int pairs = 400;
   double min_step = 0.01, max_step = 3.0;  ///< logit step sizes, log-spaced over the pairs
   static const base::OptionSchema<BoundsRunOptions>& Schema();
@@ -57,9 +64,7 @@ struct BoundsRunOptions {
 
 struct ImplicitViRunOptions {
   std::uint64_t seed = 0;  ///< offline data and the initial Q / pi
-  int states = 20, actions = 4, branching = 3;
-  double gamma = 0.9;
-  std::uint64_t mdp_seed = 0;
+  GarnetConfig mdp;        ///< mdp.*
   double alpha = 1.0, tau = 0.1;
   int iterations = 300;
   /// Behaviour policy (1 - eps) pi* + eps uniform (pi* optimal on the true MDP).

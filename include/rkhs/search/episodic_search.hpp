@@ -68,9 +68,7 @@ class Rosenbrock final : public EpisodicObjective {
   explicit Rosenbrock(int dim);
   int dim() const override { return dim_; }
   double Evaluate(const Eigen::Ref<const Eigen::VectorXd>& theta, std::uint64_t) override;
-  std::optional<Eigen::VectorXd> optimum() const override {
-    return Eigen::VectorXd::Ones(dim_);
-  }
+  std::optional<Eigen::VectorXd> optimum() const override { return Eigen::VectorXd::Ones(dim_); }
 
  private:
   int dim_;
@@ -112,14 +110,14 @@ struct EpisodicSearchOptions {
   SearchAlgorithm algorithm = SearchAlgorithm::kReps;
   int samples_per_iteration = 100;  ///< N
   int max_iterations = 500;
-  double epsilon = 0.5;             ///< KL bound per iteration
+  double epsilon = 0.5;  ///< KL bound per iteration
   /// MORE: beta, the bound on H(pi_k) - H(pi_{k+1}); <= 0 means no entropy constraint.
   double entropy_loss = 0.0;
-  double ridge = 1e-6;              ///< MORE: the regression penalty (mean squared error units)
-  int reuse_iterations = 0;         ///< MORE: also regress on the last this many iterations' samples
-  double min_variance = 0.0;        ///< REPS: added to the ML covariance's diagonal
-  double initial_std = 1.0;         ///< Sigma_0 = initial_std^2 I
-  double initial_mean = 0.0;        ///< mu_0 = initial_mean (1, ..., 1)
+  double ridge = 1e-6;        ///< MORE: the regression penalty (mean squared error units)
+  int reuse_iterations = 0;   ///< MORE: also regress on the last this many iterations' samples
+  double min_variance = 0.0;  ///< REPS: added to the ML covariance's diagonal
+  double initial_std = 1.0;   ///< Sigma_0 = initial_std^2 I
+  double initial_mean = 0.0;  ///< mu_0 = initial_mean (1, ..., 1)
   /// Stop once |mu - theta*| <= target_distance (objectives with a known optimum), or once
   /// R(mu) >= target_return (when finite). Neither: run max_iterations.
   double target_distance = 1e-3;
@@ -138,16 +136,16 @@ struct EpisodicSearchIteration : rl::TrainingRecord {
   std::int64_t evaluations = 0;  ///< objective evaluations so far
   double mean_sample_return = 0.0;
   double best_sample_return = 0.0;
-  double mean_objective = 0.0;  ///< R(mu_{k+1}) by Report
+  double mean_objective = 0.0;                                 ///< R(mu_{k+1}) by Report
   double distance = std::numeric_limits<double>::quiet_NaN();  ///< |mu_{k+1} - theta*|
-  double kl = 0.0;              ///< KL(pi_{k+1} || pi_k) reached
-  double dual_kl = 0.0;         ///< REPS: the weights' KL; MORE: the dual's KL
-  double entropy = 0.0;         ///< H(pi_{k+1})
-  double entropy_loss = 0.0;    ///< H(pi_k) - H(pi_{k+1})
+  double kl = 0.0;                                             ///< KL(pi_{k+1} || pi_k) reached
+  double dual_kl = 0.0;       ///< REPS: the weights' KL; MORE: the dual's KL
+  double entropy = 0.0;       ///< H(pi_{k+1})
+  double entropy_loss = 0.0;  ///< H(pi_k) - H(pi_{k+1})
   double eta = 0.0, omega = 0.0;
   int dual_evaluations = 0;
   double model_r2 = std::numeric_limits<double>::quiet_NaN();  ///< MORE's fit
-  double std_max = 0.0;         ///< sqrt of Sigma's largest eigenvalue
+  double std_max = 0.0;  ///< sqrt of Sigma's largest eigenvalue
 };
 
 struct EpisodicSearchSummary {
@@ -165,10 +163,9 @@ struct EpisodicSearchSummary {
 
 /// Runs the search. Callbacks (not owned) see every iteration and may stop it. Throws
 /// rkhs::Error for invalid options or an objective of dimension < 1.
-EpisodicSearchSummary RunEpisodicSearch(EpisodicObjective& objective,
-                                        const EpisodicSearchOptions& options,
-                                        const std::vector<rl::Callback<EpisodicSearchIteration>*>&
-                                            callbacks = {});
+EpisodicSearchSummary RunEpisodicSearch(
+    EpisodicObjective& objective, const EpisodicSearchOptions& options,
+    const std::vector<rl::Callback<EpisodicSearchIteration>*>& callbacks = {});
 
 /// d x n standard normals from `rng` by Box-Muller on base::Uniform01 (bit-exact everywhere).
 Eigen::MatrixXd StandardNormals(int d, int n, std::mt19937_64& rng);

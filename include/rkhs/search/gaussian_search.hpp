@@ -102,8 +102,8 @@ struct MoreDual {
   std::string status;
 };
 /// g(eta, omega) and its gradient (for tests); +inf where eta I - 2A is not positive definite.
-double MoreDualValue(const QuadraticModel& model, double epsilon, double entropy_floor,
-                     double eta, double omega, double* d_eta = nullptr, double* d_omega = nullptr);
+double MoreDualValue(const QuadraticModel& model, double epsilon, double entropy_floor, double eta,
+                     double omega, double* d_eta = nullptr, double* d_omega = nullptr);
 /// Minimizes the dual for eps > 0 and the entropy floor h (in whitened coordinates).
 MoreDual SolveMoreDual(const QuadraticModel& model, double epsilon, double entropy_floor);
 

@@ -2,13 +2,14 @@
 // (seed 002, "implicit trust region" appendix), exact on a tabular MDP with S x A rewards r, a
 // behaviour policy pi_beta (positive), coefficients alpha > 0 and tau in [0, 1):
 //
-// modified BRAC-VI (3a-3b):
-//   pi_{k+1} = argmax_pi <pi, Q_k - alpha log(pi / pi_beta)>   =>  pi_{k+1} ∝ pi_beta exp(Q_k / alpha)
-//   Q_{k+1}  = r + tau alpha log(pi_{k+1}/pi_beta) + gamma P <pi_{k+1}, Q_k - alpha log(pi_{k+1}/pi_beta)>
+// modified BRAC-VI (3a-3b), with l_{k+1} = log(pi_{k+1} / pi_beta):
+//   pi_{k+1} = argmax_pi <pi, Q_k - alpha log(pi / pi_beta)>  =>  pi_{k+1} ∝ pi_beta e^{Q_k/alpha}
+//   Q_{k+1}  = r + tau alpha l_{k+1} + gamma P <pi_{k+1}, Q_k - alpha l_{k+1}>
 // trust-region form (Theorem 1, 2a-2b), with Q'_k = Q_k - tau alpha log(pi_k / pi_beta):
 //   pi_{k+1} = argmax <pi, Q'_k> - tau alpha KL(pi || pi_k) - (1 - tau) alpha KL(pi || pi_beta)
 //            ∝ pi_k^tau pi_beta^{1-tau} exp(Q'_k / alpha)
-//   Q'_{k+1} = r + gamma P (<pi_{k+1}, Q'_k> - tau alpha KL(pi_{k+1}||pi_k) - (1-tau) alpha KL(pi_{k+1}||pi_beta))
+//   Q'_{k+1} = r + gamma P (<pi_{k+1}, Q'_k> - tau alpha KL(pi_{k+1} || pi_k)
+//                           - (1 - tau) alpha KL(pi_{k+1} || pi_beta))
 // Theorem 1: both produce the same policies. Corollary 2: as k -> inf the policies tend to the
 // soft-optimal policy of the MDP with reward r_hat = r + lambda log pi_beta and temperature
 // lambda = alpha (1 - tau) — computed here by rkhs::irl's soft value solver on r_hat / lambda

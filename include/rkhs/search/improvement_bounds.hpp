@@ -30,10 +30,10 @@ struct ImprovementBounds {
   double pdl_improvement = 0.0;   ///< E_d[Abar] / (1 - gamma), the identity's right side
   double surrogate = 0.0;         ///< L
   double cpi = 0.0, uspi = 0.0, trpo = 0.0, cpo = 0.0;  ///< the lower bounds
-  double max_tv = 0.0, mean_tv = 0.0;  ///< max_s and E_{d'} of TV(pi, pi')(s)
-  double max_kl = 0.0, mean_kl = 0.0;  ///< max_s and E_{d'} of KL(pi || pi')(s)
-  double alpha_cpi = 0.0;              ///< alpha*
-  double max_abs_advantage = 0.0;      ///< |Abar|_inf
+  double max_tv = 0.0, mean_tv = 0.0;                   ///< max_s and E_{d'} of TV(pi, pi')(s)
+  double max_kl = 0.0, mean_kl = 0.0;                   ///< max_s and E_{d'} of KL(pi || pi')(s)
+  double alpha_cpi = 0.0;                               ///< alpha*
+  double max_abs_advantage = 0.0;                       ///< |Abar|_inf
 };
 
 /// Evaluates every quantity above. Throws rkhs::Error for invalid policies (CheckPolicy).
