@@ -40,12 +40,16 @@ rkhs_add_module(policy
 
 rkhs_add_module(search
   SOURCES search/mlp.cpp search/adam.cpp search/gae.cpp search/ppo_clip.cpp
-  PUBLIC_LIBS OpenMP::OpenMP_CXX)
+          search/gaussian_search.cpp search/episodic_search.cpp search/improvement_bounds.cpp
+          search/implicit_trust_vi.cpp
+  PUBLIC_LIBS OpenMP::OpenMP_CXX
+  PRIVATE_LIBS NLopt::nlopt)
 
 if(RKHS_BUILD_EXPERIMENTS)
   rkhs_add_module(experiments
     SOURCES experiments/runner.cpp experiments/experiment_kind.cpp experiments/ppo_experiment.cpp experiments/ppo_clip_experiment.cpp experiments/env_config.cpp
             experiments/config_fields.cpp experiments/irl_experiment.cpp
+            experiments/search_experiment.cpp
     PUBLIC_LIBS CLI11::CLI11 tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json)
   target_compile_definitions(rkhs_experiments PUBLIC
     RKHS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
