@@ -42,6 +42,9 @@ rkhs_add_module(search
   SOURCES search/mlp.cpp search/adam.cpp search/gae.cpp search/ppo_clip.cpp
   PUBLIC_LIBS OpenMP::OpenMP_CXX)
 
+rkhs_add_module(reference
+  SOURCES reference/chain.cpp reference/garnet_reference.cpp)
+
 if(RKHS_BUILD_EXPERIMENTS)
   rkhs_add_module(experiments
     SOURCES experiments/runner.cpp experiments/experiment_kind.cpp experiments/ppo_experiment.cpp experiments/ppo_clip_experiment.cpp experiments/env_config.cpp

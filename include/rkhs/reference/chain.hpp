@@ -1,0 +1,123 @@
+// rkhs/reference/chain.hpp — the continuous-state chain on [0,1]^d with Q^pi known to high
+// accuracy (issue 13's reference problem for the Gaussian, Sobolev (Matern) and NTK regimes).
+//
+// State s in [0,1]^d, actions a = 0..A-1. Action a shifts every coordinate by
+// delta_a = shift * (a - (A-1)/2); Gaussian noise of standard deviation `noise` is added per
+// coordinate and the result is clipped to the box:
+//     s'_k = clip(s_k + delta_a + noise * xi_k, 0, 1),   xi ~ N(0, I_d).
+// The policy is fixed, stochastic and state independent: pi(a) = (a + 1) / (A (A + 1) / 2).
+// The reward is additive over coordinates, r(s, a) = (1/d) sum_k rho(s_k, a), with
+//     smooth:   rho(x, a) = cos(2 pi (x - c_a))             (infinitely smooth: Gaussian regime)
+//     sobolev:  rho(x, a) = |x - c_a|^q                     (Sobolev H^{q + 1/2 - eps}: Matern)
+// and centres c_a = (a + 1) / (A + 1). nu = uniform on [0,1]^d.
+//
+// Exact reduction to one dimension: since pi does not depend on the state, the action sequence
+// is i.i.d. pi and independent of the states, and given the actions the coordinates move
+// independently; by linearity of expectation Q^pi(s, a) = (1/d) sum_k q(s_k, a), where q is
+// Q^pi of the one-dimensional chain (d = 1) with reward rho. So Q^pi is exact in every d up to
+// the 1-D discretization, which can be made very fine.
+//
+// The 1-D solve (Nystrom's method for the integral equation V = r_pi + gamma P_pi V): m uniform
+// nodes y_j on [0,1], the transition operator
+//     (P_a V)(x) = Phi(-(x + delta_a)/sigma) V(0) + (1 - Phi((1 - x - delta_a)/sigma)) V(1)
+//                  + int_0^1 V(y) phi_sigma(y - x - delta_a) dy
+// (the clipped mass sits on the two end points exactly), the integral by the trapezoid rule with
+// its weights rescaled so each row's interior mass equals Phi((1-x-delta_a)/sigma) -
+// Phi(-(x+delta_a)/sigma) exactly; V at the nodes by one dense LU of I - gamma sum_a pi_a P_a.
+// Then q(x, a) = rho(x, a) + gamma g_a(x) with g_a = P_a V, which is C^infinity (a Gaussian
+// convolution of a bounded function) whatever rho is: g_a is tabulated at the nodes and
+// interpolated by 4-point Lagrange (error O(h^4 / sigma^4)), rho is added exactly. The
+// discretization error is measured by solving again on the halved grid ((m + 1) / 2 nodes) and
+// comparing on the L-infinity grid: DiscretizationError() (the trapezoid rule is O(h^2), so the
+// fine solution's own error is about a third of that figure).
+#pragma once
+
+#include <Eigen/Dense>
+#include <random>
+#include <string>
+
+#include "rkhs/base/enum_names.hpp"
+#include "rkhs/base/options.hpp"
+#include "rkhs/reference/reference_problem.hpp"
+
+namespace rkhs::reference {
+
+/// The reward family rho of the chain (see above).
+enum class ChainReward { kSmooth, kSobolev };
+constexpr auto EnumNamesOf(ChainReward) {
+  return base::EnumTable<ChainReward, 2>{
+      "chain reward", {{{ChainReward::kSmooth, "smooth"}, {ChainReward::kSobolev, "sobolev"}}}};
+}
+
+struct ChainOptions {
+  int dim = 1;          ///< d in [1, 16]
+  int num_actions = 3;  ///< A in [1, 16]
+  /// Shift per action step, in state units (delta_a = shift (a - (A-1)/2)). Default 0.1.
+  double shift = 0.1;
+  /// Transition noise sigma > 0 per coordinate. Default 0.1: a few grid cells of any kernel
+  /// bandwidth, and smooth enough that the quadrature converges fast.
+  double noise = 0.1;
+  /// Discount in [0, 1). Default 0.9 (the horizon 10 keeps the Q range moderate).
+  double gamma = 0.9;
+  ChainReward reward = ChainReward::kSmooth;  ///< smooth (Gaussian regime) or sobolev (Matern)
+  /// sobolev: the exponent q > 0 of |x - c_a|^q (Q^pi is in H^{q + 1/2 - eps}). Default 2.5.
+  double reward_power = 2.5;
+  /// Quadrature nodes m >= 9 of the 1-D solve (odd, so the halved grid nests). Default 2001:
+  /// one LU of 2001 x 2001 (~0.1 s), discretization error near 1e-7 (measured, README).
+  int nodes = 2001;
+  /// Points per dimension of the L-infinity grid (including the end points); 0 picks
+  /// max(3, round(20000^(1/d))) so the grid has about 2e4 states in every d. Default 0.
+  int grid_points = 0;
+
+  static const base::OptionSchema<ChainOptions>& Schema();
+  bool IsValid(std::string* why) const;
+};
+
+class ChainProblem final : public ReferenceProblem {
+ public:
+  /// Solves the 1-D problem (and the halved-grid one for DiscretizationError). Throws
+  /// rkhs::Error for invalid options.
+  explicit ChainProblem(ChainOptions options);
+
+  const ChainOptions& options() const { return options_; }
+  int dim() const override { return options_.dim; }
+  int num_actions() const override { return options_.num_actions; }
+  double gamma() const override { return options_.gamma; }
+  base::Transitions Sample(Eigen::Index n, std::mt19937_64& rng) const override;
+  Eigen::MatrixXd Q(const Eigen::Ref<const Eigen::MatrixXd>& states) const override;
+  Eigen::MatrixXd Policy(const Eigen::Ref<const Eigen::MatrixXd>& states) const override;
+  Eigen::MatrixXd LinfGrid() const override;
+  double DiscretizationError() const override { return discretization_error_; }
+  std::string Describe() const override;
+
+  /// The 1-D reward rho(x, a).
+  double Rho(double x, int a) const;
+  /// The per-coordinate reward r(s, a) = (1/d) sum_k rho(s_k, a).
+  double Reward(const Eigen::Ref<const Eigen::VectorXd>& s, int a) const;
+  /// The state-independent policy pi(a), A entries.
+  const Eigen::VectorXd& action_probs() const { return pi_; }
+  /// One transition s' from s under a (the generator's next draws).
+  Eigen::VectorXd Step(const Eigen::Ref<const Eigen::VectorXd>& s, int a,
+                       std::mt19937_64& rng) const;
+  /// q(x, a) of the 1-D chain at a point x in [0, 1].
+  double OneDimQ(double x, int a) const;
+
+ private:
+  struct Table {       // a 1-D solve on m nodes
+    int m = 0;
+    Eigen::MatrixXd g;  // m x A: g_a(y_j) = (P_a V)(y_j)
+  };
+  Table Solve(int m) const;
+  double Interpolate(const Table& t, double x, int a) const;
+  int GridPoints() const;  // of the L-infinity grid, per dimension
+  ChainOptions options_;
+  Eigen::VectorXd pi_;
+  Table fine_;
+  double discretization_error_ = 0.0;
+};
+
+/// A standard normal draw from two uniforms of `rng` (Box-Muller, cosine branch): the same on
+/// every platform (base::Uniform01), unlike std::normal_distribution.
+double StandardNormal(std::mt19937_64& rng);
+
+}  // namespace rkhs::reference

@@ -1,0 +1,233 @@
+// The chain reference problem: the 1-D Nystrom solve, the d-dimensional sum, sampling.
+#include "rkhs/reference/chain.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include "rkhs/base/error.hpp"
+#include "rkhs/base/random.hpp"
+
+namespace rkhs::reference {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+double NormalCdf(double z) { return 0.5 * std::erfc(-z / std::sqrt(2.0)); }
+double NormalPdf(double z) { return std::exp(-0.5 * z * z) / std::sqrt(2.0 * kPi); }
+
+}  // namespace
+
+double StandardNormal(std::mt19937_64& rng) {
+  const double u1 = base::Uniform01(rng);
+  const double u2 = base::Uniform01(rng);
+  return std::sqrt(-2.0 * std::log1p(-u1)) * std::cos(2.0 * kPi * u2);
+}
+
+const base::OptionSchema<ChainOptions>& ChainOptions::Schema() {
+  using O = ChainOptions;
+  static const auto schema =
+      base::OptionSchema<O>()
+          .Add("dim", &O::dim, "state dimension d", base::InRange(1, 16))
+          .Add("actions", &O::num_actions, "number of actions A", base::InRange(1, 16))
+          .Add("shift", &O::shift, "shift per action step (state units)", base::InRange(0.0, 1.0))
+          .Add("noise", &O::noise, "transition noise sigma", base::InRange(1e-3, 10.0))
+          .Add("gamma", &O::gamma, "discount", base::InHalfOpen(0.0, 1.0))
+          .Add("reward", &O::reward, "reward family: smooth cos(2 pi (x - c_a)) or |x - c_a|^q")
+          .Add("reward_power", &O::reward_power, "sobolev: exponent q of |x - c_a|^q",
+               base::InRange(0.01, 20.0))
+          .Add("nodes", &O::nodes, "quadrature nodes of the 1-D solve (odd)",
+               base::All(base::InRange(9, 20001),
+                         base::Rule<int>([](const int& v) {
+                           return v % 2 == 1 ? std::string() : std::string("must be odd");
+                         }, "odd")))
+          .Add("grid_points", &O::grid_points,
+               "points per dimension of the L-infinity grid (0: about 2e4 states in all)",
+               base::InRange(0, 100000));
+  return schema;
+}
+
+bool ChainOptions::IsValid(std::string* why) const { return Schema().Validate(*this, why); }
+
+ChainProblem::ChainProblem(ChainOptions options) : options_(options) {
+  std::string why;
+  if (!options_.IsValid(&why)) throw Error("chain: " + why);
+  const int A = options_.num_actions;
+  pi_.resize(A);
+  for (int a = 0; a < A; ++a) pi_(a) = (a + 1.0) / (A * (A + 1.0) / 2.0);
+  fine_ = Solve(options_.nodes);
+  // The halved grid (every other node) against the fine one, on the L-infinity grid.
+  const Table coarse = Solve((options_.nodes + 1) / 2);
+  const int g = GridPoints();
+  double err = 0.0;
+  for (int i = 0; i < g; ++i) {
+    const double x = static_cast<double>(i) / (g - 1);
+    for (int a = 0; a < A; ++a)
+      err = std::max(err, options_.gamma * std::abs(Interpolate(fine_, x, a) - Interpolate(coarse, x, a)));
+  }
+  // Q^pi(s, a) = (1/d) sum_k q(s_k, a): the d-dimensional error is at most the 1-D one.
+  discretization_error_ = err;
+}
+
+int ChainProblem::GridPoints() const {
+  if (options_.grid_points > 0) return options_.grid_points;
+  return std::max(3, static_cast<int>(std::lround(std::pow(2e4, 1.0 / options_.dim))));
+}
+
+double ChainProblem::Rho(double x, int a) const {
+  const double c = (a + 1.0) / (options_.num_actions + 1.0);
+  if (options_.reward == ChainReward::kSmooth) return std::cos(2.0 * kPi * (x - c));
+  return std::pow(std::abs(x - c), options_.reward_power);
+}
+
+double ChainProblem::Reward(const Eigen::Ref<const Eigen::VectorXd>& s, int a) const {
+  double r = 0.0;
+  for (Eigen::Index k = 0; k < s.size(); ++k) r += Rho(s(k), a);
+  return r / static_cast<double>(s.size());
+}
+
+ChainProblem::Table ChainProblem::Solve(int m) const {
+  const int A = options_.num_actions;
+  const double h = 1.0 / (m - 1);
+  const double sigma = options_.noise;
+  // P_a at the nodes, with the clipped mass on the end points and renormalized trapezoid weights.
+  std::vector<Eigen::MatrixXd> P(A, Eigen::MatrixXd::Zero(m, m));
+  for (int a = 0; a < A; ++a) {
+    const double delta = options_.shift * (a - (A - 1) / 2.0);
+    for (int i = 0; i < m; ++i) {
+      const double mu = i * h + delta;
+      const double low = NormalCdf(-mu / sigma);
+      const double high = 1.0 - NormalCdf((1.0 - mu) / sigma);
+      double interior = 0.0;
+      for (int j = 0; j < m; ++j) {
+        const double w = (j == 0 || j == m - 1) ? 0.5 * h : h;
+        P[a](i, j) = w * NormalPdf((j * h - mu) / sigma) / sigma;
+        interior += P[a](i, j);
+      }
+      const double mass = std::max(0.0, 1.0 - low - high);
+      if (interior > 0.0) P[a].row(i) *= mass / interior;
+      P[a](i, 0) += low;
+      P[a](i, m - 1) += high;
+    }
+  }
+  Eigen::MatrixXd M = Eigen::MatrixXd::Identity(m, m);
+  Eigen::VectorXd r_pi = Eigen::VectorXd::Zero(m);
+  for (int a = 0; a < A; ++a) {
+    M -= options_.gamma * pi_(a) * P[a];
+    for (int i = 0; i < m; ++i) r_pi(i) += pi_(a) * Rho(i * h, a);
+  }
+  const Eigen::VectorXd v = M.partialPivLu().solve(r_pi);
+  Table t;
+  t.m = m;
+  t.g.resize(m, A);
+  for (int a = 0; a < A; ++a) t.g.col(a) = P[a] * v;
+  return t;
+}
+
+double ChainProblem::Interpolate(const Table& t, double x, int a) const {
+  // 4-point Lagrange on the uniform nodes, the stencil shifted inside [0, m-1] at the ends.
+  const double h = 1.0 / (t.m - 1);
+  const double u = x / h;
+  int j0 = static_cast<int>(std::floor(u)) - 1;
+  j0 = std::clamp(j0, 0, t.m - 4);
+  double sum = 0.0;
+  for (int k = 0; k < 4; ++k) {
+    double w = 1.0;
+    for (int l = 0; l < 4; ++l)
+      if (l != k) w *= (u - (j0 + l)) / static_cast<double>(k - l);
+    sum += w * t.g(j0 + k, a);
+  }
+  return sum;
+}
+
+double ChainProblem::OneDimQ(double x, int a) const {
+  return Rho(x, a) + options_.gamma * Interpolate(fine_, x, a);
+}
+
+Eigen::MatrixXd ChainProblem::Q(const Eigen::Ref<const Eigen::MatrixXd>& states) const {
+  if (states.cols() != options_.dim) {
+    throw Error("chain: states have " + std::to_string(states.cols()) +
+                " columns: expected dim = " + std::to_string(options_.dim));
+  }
+  const int A = options_.num_actions;
+  Eigen::MatrixXd q = Eigen::MatrixXd::Zero(states.rows(), A);
+  for (Eigen::Index i = 0; i < states.rows(); ++i) {
+    for (Eigen::Index k = 0; k < states.cols(); ++k) {
+      const double x = states(i, k);
+      if (!(x >= 0.0 && x <= 1.0)) {
+        char b[120];
+        std::snprintf(b, sizeof b, "chain: state %lld coordinate %lld = %g: outside [0, 1]",
+                      static_cast<long long>(i), static_cast<long long>(k), x);
+        throw Error(b);
+      }
+      for (int a = 0; a < A; ++a) q(i, a) += OneDimQ(x, a);
+    }
+  }
+  return q / static_cast<double>(options_.dim);
+}
+
+Eigen::MatrixXd ChainProblem::Policy(const Eigen::Ref<const Eigen::MatrixXd>& states) const {
+  return pi_.transpose().replicate(states.rows(), 1);
+}
+
+Eigen::VectorXd ChainProblem::Step(const Eigen::Ref<const Eigen::VectorXd>& s, int a,
+                                   std::mt19937_64& rng) const {
+  const double delta = options_.shift * (a - (options_.num_actions - 1) / 2.0);
+  Eigen::VectorXd next(s.size());
+  for (Eigen::Index k = 0; k < s.size(); ++k)
+    next(k) = std::clamp(s(k) + delta + options_.noise * StandardNormal(rng), 0.0, 1.0);
+  return next;
+}
+
+base::Transitions ChainProblem::Sample(Eigen::Index n, std::mt19937_64& rng) const {
+  const int d = options_.dim;
+  base::Transitions t;
+  t.num_actions = options_.num_actions;
+  t.states.resize(n, d);
+  t.actions.resize(n);
+  t.rewards.resize(n);
+  t.next_states.resize(n, d);
+  t.done = Eigen::VectorXd::Zero(n);
+  t.next_actions.resize(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    for (int k = 0; k < d; ++k) t.states(i, k) = base::Uniform01(rng);
+    t.actions(i) = base::SampleIndex(pi_, rng);
+    t.rewards(i) = Reward(t.states.row(i).transpose(), t.actions(i));
+    t.next_states.row(i) = Step(t.states.row(i).transpose(), t.actions(i), rng).transpose();
+    t.next_actions(i) = base::SampleIndex(pi_, rng);
+  }
+  t.next_action_probs = Policy(t.next_states);
+  return t;
+}
+
+Eigen::MatrixXd ChainProblem::LinfGrid() const {
+  const int d = options_.dim;
+  const int g = GridPoints();
+  Eigen::Index total = 1;
+  for (int k = 0; k < d; ++k) total *= g;
+  Eigen::MatrixXd grid(total, d);
+  for (Eigen::Index i = 0; i < total; ++i) {
+    Eigen::Index rest = i;
+    for (int k = 0; k < d; ++k) {
+      grid(i, k) = static_cast<double>(rest % g) / (g - 1);
+      rest /= g;
+    }
+  }
+  return grid;
+}
+
+std::string ChainProblem::Describe() const {
+  char b[256];
+  std::snprintf(b, sizeof b,
+                "chain d=%d A=%d shift=%g noise=%g gamma=%g reward=%s%s nodes=%d "
+                "(discretization error %.2e)",
+                options_.dim, options_.num_actions, options_.shift, options_.noise, options_.gamma,
+                std::string(base::EnumName(options_.reward)).c_str(),
+                options_.reward == ChainReward::kSobolev
+                    ? (" q=" + std::to_string(options_.reward_power)).c_str()
+                    : "",
+                options_.nodes, discretization_error_);
+  return b;
+}
+
+}  // namespace rkhs::reference
