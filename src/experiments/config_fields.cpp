@@ -92,4 +92,33 @@ std::string QuoteConfigKey(const std::vector<std::string>& keys, std::string why
   return why;
 }
 
+std::string G17(double v) {
+  char b[40];
+  std::snprintf(b, sizeof b, "%.17g", v);
+  return b;
+}
+
+std::string DefaultConfigText(const std::string& kind, const std::string& intro,
+                              const std::vector<base::FieldInfo>& fields) {
+  std::ostringstream os;
+  os << "# " << intro << "\n";
+  os << "\n[experiment]\n# the experiment kind\nkind = \"" << kind
+     << "\"\n# results/<name>/ holds the runs\nname = \"my_experiment\"\n";
+  std::string section = "experiment";
+  for (const base::FieldInfo& f : fields) {
+    const std::string s = f.key.substr(0, f.key.rfind('.'));
+    if (s != section) {
+      os << "\n[" << s << "]\n";
+      section = s;
+    }
+    toml::table one;
+    InsertTyped(one, f.key.substr(s.size() + 1), f.default_text);
+    os << "# " << f.description;
+    if (!f.choices.empty()) os << " (" << base::JoinAlternatives(f.choices) << ")";
+    if (!f.bounds.empty()) os << "; accepted: " << f.bounds;
+    os << "\n" << FormatToml(one);
+  }
+  return os.str();
+}
+
 }  // namespace rkhs::experiments::config

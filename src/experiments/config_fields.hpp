@@ -39,6 +39,15 @@ void CheckExperimentName(const std::string& name);
 /// "config key 'KEY' = VALUE: must ..." from a schema validity message that starts with a key.
 std::string QuoteConfigKey(const std::vector<std::string>& keys, std::string why);
 
+/// A real with 17 significant digits (metrics.csv cells: round-trip exact).
+std::string G17(double v);
+
+/// `rkhs run --print-defaults` text of a kind: the intro as a comment, [experiment] kind and
+/// name, then every field (key at its default, its description, choices and bounds), one TOML
+/// table per key prefix (everything before the last dot).
+std::string DefaultConfigText(const std::string& kind, const std::string& intro,
+                              const std::vector<base::FieldInfo>& fields);
+
 /// Sets schema field `path` of `o` from a config leaf: an unknown key, a TOML type that is not
 /// the field's ("4", a string, for an integer) or a malformed value throws rkhs::Error naming the
 /// key and value.

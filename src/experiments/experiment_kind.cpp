@@ -5,6 +5,7 @@
 #include "rkhs/experiments/irl_experiment.hpp"
 #include "rkhs/experiments/ppo_clip_experiment.hpp"
 #include "rkhs/experiments/ppo_experiment.hpp"
+#include "rkhs/experiments/sample_complexity_experiment.hpp"
 
 namespace rkhs::experiments {
 
@@ -14,6 +15,7 @@ const std::vector<ExperimentKind>& ExperimentKinds() {
       PpoExperimentKind(),
       IrlTabularExperimentKind(),
       PpoClipExperimentKind(),
+      SampleComplexityExperimentKind(),
   };
   return kinds;
 }

@@ -93,12 +93,6 @@ tabular::TabularMdp MakeCase(const IrlTabularOptions& o) {
   return irl::WithSoftOptimalExpert(mdp);
 }
 
-std::string G17(double v) {
-  char b[40];
-  std::snprintf(b, sizeof b, "%.17g", v);
-  return b;
-}
-
 nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
   const ResolvedIrlRun run = Resolve(cfg);
   const IrlTabularOptions& o = run.options;
@@ -125,8 +119,8 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
   double wall = 0.0;
   for (const auto& r : report.records) {
     wall += r.seconds;
-    out << r.iteration << "," << G17(r.dual) << "," << G17(r.gap) << "," << G17(r.gradient_norm)
-        << "," << G17(r.step) << "," << G17(r.kl) << "," << G17(wall) << "\n";
+    out << r.iteration << "," << config::G17(r.dual) << "," << config::G17(r.gap) << "," << config::G17(r.gradient_norm)
+        << "," << config::G17(r.step) << "," << config::G17(r.kl) << "," << config::G17(wall) << "\n";
   }
   if (!out) throw Error("cannot write " + (run_dir / "metrics.csv").string());
   nlohmann::json j;
@@ -146,28 +140,11 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
 }
 
 std::string DefaultConfig() {
-  std::ostringstream os;
-  os << "# Every key of an irl-tabular config at its default, with its meaning. A [sweep] table "
-        "maps\n# keys to lists, e.g. \"update.rule\" = [\"functional\", \"vanilla\"].\n";
-  os << "\n[experiment]\n# the experiment kind\nkind = \"irl-tabular\"\n"
-        "# results/<name>/ holds the runs\nname = \"my_experiment\"\n";
-  const auto& schema = IrlTabularOptions::Schema();
-  std::string section = "experiment";
-  for (const base::FieldInfo& f : schema.Fields()) {
-    // The table is everything before the last dot ([update.dual.soft] method = ...).
-    const std::string s = f.key.substr(0, f.key.rfind('.'));
-    if (s != section) {
-      os << "\n[" << s << "]\n";
-      section = s;
-    }
-    toml::table one;
-    config::InsertTyped(one, f.key.substr(s.size() + 1), f.default_text);
-    os << "# " << f.description;
-    if (!f.choices.empty()) os << " (" << base::JoinAlternatives(f.choices) << ")";
-    if (!f.bounds.empty()) os << "; accepted: " << f.bounds;
-    os << "\n" << FormatToml(one);
-  }
-  return os.str();
+  return config::DefaultConfigText(
+      kKind,
+      "Every key of an irl-tabular config at its default, with its meaning. A [sweep] table "
+      "maps\n# keys to lists, e.g. \"update.rule\" = [\"functional\", \"vanilla\"].",
+      IrlTabularOptions::Schema().Fields());
 }
 
 }  // namespace

@@ -56,6 +56,8 @@ enum class Stream : std::uint64_t {
   kNetworkInit = 7,       ///< PPO-clip's network initialization
   kMinibatches = 8,       ///< PPO-clip's minibatch shuffles
   kVectorEnvs = 9,        ///< collector e of a vectorized rollout is seeded StreamSeed(seed, 9, e)
+  kReferenceSample = 10,  ///< a sample-complexity run's training transitions (rkhs::reference)
+  kReferenceTest = 11,    ///< a sample-complexity run's fresh test draws (the L2 error)
 };
 
 /// Seed of stream `stream`, index `index` of `seed`: SplitMix64(SplitMix64(seed ^

@@ -1,0 +1,114 @@
+// rkhs/experiments/sample_complexity_experiment.hpp — the experiment kind "sample-complexity"
+// (issue 13; seed 004's convergence slides): one run draws n transitions of a reference problem
+// (rkhs::reference: the chain on [0,1]^d or a Garnet MDP) with the run's seed, fits fixed-point
+// KRR by its closed form and by kernel gradient descent, and measures
+//     l2_error   = ||Q^pi - Q_hat||_{L2(nu x pi)}  on `sample.test_samples` fresh draws (s, a)
+//     linf_error = max |Q^pi - Q_hat|              over the problem's grid x every action.
+// Sweeping sample.n and the seed gives the error-against-n curves whose log-log slopes
+// experiments/plot/sample_complexity.py fits and draws beside the theory's.
+//
+// lambda follows rate.lambda_rule:
+//   seed    the seed's prescription for rate.regime, times rate.lambda_scale c:
+//             sobolev, ntk  lambda = c n^{-(d/2)/(2s+d)}      (s = rate.smoothness)
+//             gaussian      lambda = c n^{-1/2} |log n|^d
+//             tabular       lambda = c / n                   (the seed gives none: a constant
+//                                                             ridge lambda n = c per cell count)
+//   power   lambda = c n^{-p} (p = rate.lambda_power), e.g. the classical KRR choice
+//           p = 2s/(2s+d);
+//   fixed   lambda = c.
+// The theory slope of the L2 error (summary theory_slope): sobolev and ntk -s/(2s+d); gaussian
+// and tabular -1/2 (log factors dropped). s = 0 means the kernel's own Sobolev order: Matern nu
+// gives nu + d/2; the ReLU NTK on (x, bias) (d + 1)/2 (its RKHS on the sphere S^d is H^{(d+1)/2},
+// Bietti & Mairal 2019; an approximation here since the inputs are not on the sphere).
+//
+// Estimators (summary estimators.<name>, one metrics.csv row each):
+//   closed_form     beta* = (K + lambda n I - gamma C)^{-1} r by krr.solver (dense LU by
+//                   default), or by large.solver when n > large.n_above (matrix-free GMRES or
+//                   Nystrom for n beyond what an n x n matrix fits);
+//   kgd             kernel GD with eta = 1/n, alpha = lambda, after exactly the prescribed
+//                   T = ceil(kgd.t_constant log n) iterations (seed: T >= C log n);
+//   kgd_converged   kernel GD run to kgd.converged_tolerance (relative residual; default 1e-6,
+//                   far below the statistical error) within the solver's automatic cap (it
+//                   refuses before iterating when its spectrum estimate predicts more): where
+//                   the prescribed T is not enough the two differ, and both are reported.
+// KGD is skipped for n > kgd.max_n, kgd_converged for n > kgd.converged_max_n (an n x n matrix
+// and up to 1e5 passes over it: with alpha = lambda ~ 1e-5 it needs ~log(1/tol)/lambda steps).
+// Random streams: the training sample from StreamSeed(seed, kReferenceSample, 0), the test
+// sample from StreamSeed(seed, kReferenceTest, 0), the solver's own from kKrrSeed.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "rkhs/base/enum_names.hpp"
+#include "rkhs/base/options.hpp"
+#include "rkhs/eval/fixed_point_krr.hpp"
+#include "rkhs/experiments/experiment_kind.hpp"
+#include "rkhs/kernels/kernels.hpp"
+#include "rkhs/reference/chain.hpp"
+#include "rkhs/reference/garnet_reference.hpp"
+
+namespace rkhs::experiments {
+
+enum class ReferenceType { kChain, kGarnet };
+enum class RateRegime { kGaussian, kSobolev, kTabular, kNtk };
+enum class LambdaRule { kSeed, kPower, kFixed };
+constexpr auto EnumNamesOf(ReferenceType) {
+  return base::EnumTable<ReferenceType, 2>{
+      "reference problem", {{{ReferenceType::kChain, "chain"}, {ReferenceType::kGarnet, "garnet"}}}};
+}
+constexpr auto EnumNamesOf(RateRegime) {
+  return base::EnumTable<RateRegime, 4>{"rate regime",
+                                        {{{RateRegime::kGaussian, "gaussian"},
+                                          {RateRegime::kSobolev, "sobolev"},
+                                          {RateRegime::kTabular, "tabular"},
+                                          {RateRegime::kNtk, "ntk"}}}};
+}
+constexpr auto EnumNamesOf(LambdaRule) {
+  return base::EnumTable<LambdaRule, 3>{
+      "lambda rule",
+      {{{LambdaRule::kSeed, "seed"}, {LambdaRule::kPower, "power"}, {LambdaRule::kFixed, "fixed"}}}};
+}
+
+/// The keys of a sample-complexity config (besides experiment.kind and experiment.name).
+struct SampleComplexityOptions {
+  std::uint64_t seed = 0;  ///< experiment.seed: the repetition (training and test samples)
+  ReferenceType problem = ReferenceType::kChain;  ///< problem.type
+  reference::ChainOptions chain;                  ///< chain.*
+  reference::GarnetReferenceOptions garnet;       ///< garnet.*
+  int n = 1024;             ///< sample.n: transitions drawn
+  int test_samples = 4096;  ///< sample.test_samples: fresh (s, a) draws for the L2 error
+  kernels::KernelParams kernel;  ///< kernel.*
+  /// krr.*: the closed form's solver settings (lambda, gamma and seed come from rate.*,
+  /// the problem and experiment.seed).
+  eval::FixedPointKrr::Options krr;
+  RateRegime regime = RateRegime::kGaussian;  ///< rate.regime
+  LambdaRule lambda_rule = LambdaRule::kSeed;  ///< rate.lambda_rule
+  double lambda_scale = 1.0;                   ///< rate.lambda_scale: c
+  double lambda_power = 0.5;                   ///< rate.lambda_power: p of the power rule
+  double smoothness = 0.0;                     ///< rate.smoothness: s (0: the kernel's)
+  bool kgd = true;                             ///< kgd.enabled
+  int kgd_max_n = 4096;                        ///< kgd.max_n
+  double kgd_t_constant = 10.0;                ///< kgd.t_constant: C of T = ceil(C log n)
+  int kgd_converged_max_n = 1024;              ///< kgd.converged_max_n
+  double kgd_converged_tolerance = 1e-6;       ///< kgd.converged_tolerance
+  int large_n_above = 1 << 30;                 ///< large.n_above
+  eval::SolverType large_solver = eval::SolverType::kGmres;  ///< large.solver
+  bool large_matrix_free = true;                             ///< large.matrix_free
+  int large_landmarks = 2048;                                ///< large.landmarks (nystrom)
+
+  static const base::OptionSchema<SampleComplexityOptions>& Schema();
+  bool IsValid(std::string* why) const;
+
+  /// s of the theory (rate.smoothness, or the kernel's Sobolev order when 0) for dimension d.
+  double Smoothness(int dim) const;
+  /// lambda of rate.lambda_rule at sample size n, dimension d.
+  double Lambda(int n, int dim) const;
+  /// The theory's L2 slope in n for dimension d.
+  double TheorySlope(int dim) const;
+};
+
+/// The registry entry of kind "sample-complexity".
+ExperimentKind SampleComplexityExperimentKind();
+
+}  // namespace rkhs::experiments

@@ -1,0 +1,295 @@
+// The sample-complexity experiment kind: TOML config <-> SampleComplexityOptions, one run (one
+// n, one repetition): closed-form and KGD fits of fixed-point KRR on a reference problem, their
+// L2(nu) and L-infinity errors against the reference Q^pi.
+#include "rkhs/experiments/sample_complexity_experiment.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <memory>
+#include <sstream>
+
+#include "config_fields.hpp"
+#include "rkhs/base/error.hpp"
+#include "rkhs/base/random.hpp"
+
+namespace rkhs::experiments {
+namespace fs = std::filesystem;
+
+const base::OptionSchema<SampleComplexityOptions>& SampleComplexityOptions::Schema() {
+  using O = SampleComplexityOptions;
+  static const auto schema =
+      base::OptionSchema<O>()
+          .Add("experiment.seed", &O::seed, "repetition: seeds the training and test samples")
+          .Add("problem.type", &O::problem, "reference problem")
+          .Nest("chain", &O::chain, reference::ChainOptions::Schema())
+          .Nest("garnet", &O::garnet, reference::GarnetReferenceOptions::Schema())
+          .Add("sample.n", &O::n, "transitions drawn", base::InRange(1, 10'000'000))
+          .Add("sample.test_samples", &O::test_samples, "fresh (s, a) draws for the L2 error",
+               base::InRange(1, 10'000'000))
+          .Nest("kernel", &O::kernel, kernels::KernelParams::Schema())
+          .Nest("krr", &O::krr, eval::FixedPointKrr::Options::Schema(),
+                {"lambda", "gamma", "seed"})
+          .Add("rate.regime", &O::regime, "the theory's regime (lambda rule and slope)")
+          .Add("rate.lambda_rule", &O::lambda_rule,
+               "seed: the seed's lambda for the regime; power: c n^-p; fixed: c")
+          .Add("rate.lambda_scale", &O::lambda_scale, "c of the lambda rule",
+               base::FiniteAbove(0.0))
+          .Add("rate.lambda_power", &O::lambda_power, "p of the power rule",
+               base::InRange(0.0, 4.0))
+          .Add("rate.smoothness", &O::smoothness,
+               "s of the Sobolev/NTK theory (0: the kernel's Sobolev order)",
+               base::InRange(0.0, 100.0))
+          .Add("kgd.enabled", &O::kgd, "also fit by kernel GD (prescribed T and converged)")
+          .Add("kgd.max_n", &O::kgd_max_n, "skip kernel GD above this n", base::InRange(1, 1 << 20))
+          .Add("kgd.t_constant", &O::kgd_t_constant, "C of the prescribed T = ceil(C log n)",
+               base::InRange(0.01, 1e6))
+          .Add("kgd.converged_max_n", &O::kgd_converged_max_n,
+               "skip kernel GD to convergence above this n", base::InRange(1, 1 << 20))
+          .Add("kgd.converged_tolerance", &O::kgd_converged_tolerance,
+               "relative residual of kernel GD to convergence", base::InRange(1e-14, 0.1))
+          .Add("large.n_above", &O::large_n_above, "closed form by large.solver above this n",
+               base::InRange(1, 1 << 30))
+          .Add("large.solver", &O::large_solver, "the closed form's solver for large n")
+          .Add("large.matrix_free", &O::large_matrix_free, "large n, Krylov: matrix-free")
+          .Add("large.landmarks", &O::large_landmarks, "large n, nystrom: landmarks",
+               base::InRange(1, eval::limits::kLandmarks));
+  return schema;
+}
+
+bool SampleComplexityOptions::IsValid(std::string* why) const {
+  if (!Schema().Validate(*this, why)) return false;
+  if (!garnet.IsValid(why)) {
+    if (why) *why = "garnet." + *why;
+    return false;
+  }
+  if (problem == ReferenceType::kChain && (regime == RateRegime::kSobolev) &&
+      smoothness == 0.0 && kernel.type != kernels::KernelType::kMatern12 &&
+      kernel.type != kernels::KernelType::kMatern32 &&
+      kernel.type != kernels::KernelType::kMatern52 && kernel.type != kernels::KernelType::kLaplace) {
+    if (why) *why = "rate.smoothness = 0: the kernel has no Sobolev order; set rate.smoothness";
+    return false;
+  }
+  return true;
+}
+
+double SampleComplexityOptions::Smoothness(int dim) const {
+  if (smoothness > 0.0) return smoothness;
+  switch (kernel.type) {
+    case kernels::KernelType::kLaplace:
+    case kernels::KernelType::kMatern12: return 0.5 + dim / 2.0;
+    case kernels::KernelType::kMatern32: return 1.5 + dim / 2.0;
+    case kernels::KernelType::kMatern52: return 2.5 + dim / 2.0;
+    case kernels::KernelType::kNtk: return (dim + 1) / 2.0;
+    default: return 0.0;
+  }
+}
+
+double SampleComplexityOptions::Lambda(int n_samples, int dim) const {
+  const double nn = n_samples;
+  switch (lambda_rule) {
+    case LambdaRule::kFixed: return lambda_scale;
+    case LambdaRule::kPower: return lambda_scale * std::pow(nn, -lambda_power);
+    case LambdaRule::kSeed: break;
+  }
+  switch (regime) {
+    case RateRegime::kGaussian:
+      return lambda_scale * std::pow(nn, -0.5) * std::pow(std::abs(std::log(nn)), dim);
+    case RateRegime::kTabular: return lambda_scale / nn;
+    case RateRegime::kSobolev:
+    case RateRegime::kNtk: {
+      const double s = Smoothness(dim);
+      return lambda_scale * std::pow(nn, -(dim / 2.0) / (2.0 * s + dim));
+    }
+  }
+  return lambda_scale;
+}
+
+double SampleComplexityOptions::TheorySlope(int dim) const {
+  if (regime == RateRegime::kGaussian || regime == RateRegime::kTabular) return -0.5;
+  const double s = Smoothness(dim);
+  return -s / (2.0 * s + dim);
+}
+
+namespace {
+
+constexpr const char* kKind = "sample-complexity";
+
+struct ResolvedRun {
+  std::string experiment;
+  SampleComplexityOptions options;
+  toml::table toml;
+};
+
+ResolvedRun Resolve(const toml::table& cfg) {
+  ResolvedRun run;
+  const auto& schema = SampleComplexityOptions::Schema();
+  std::vector<std::pair<std::string, const toml::node*>> leaves;
+  config::Flatten(cfg, "", leaves);
+  for (const auto& [path, node] : leaves) {
+    if (config::ReadExperimentLeaf(path, *node, kKind, run.experiment)) continue;
+    config::SetConfigField(schema, run.options, path, *node);
+  }
+  config::CheckExperimentName(run.experiment);
+  std::string why;
+  if (!run.options.IsValid(&why))
+    throw Error("config: " + config::QuoteConfigKey(schema.Keys(), why));
+  run.toml.insert("experiment", toml::table{{"kind", kKind}, {"name", run.experiment}});
+  for (const auto& [key, text] : schema.Values(run.options)) config::InsertTyped(run.toml, key, text);
+  return run;
+}
+
+std::unique_ptr<reference::ReferenceProblem> MakeProblem(const SampleComplexityOptions& o) {
+  if (o.problem == ReferenceType::kGarnet)
+    return std::make_unique<reference::GarnetReference>(o.garnet);
+  return std::make_unique<reference::ChainProblem>(o.chain);
+}
+
+// One estimator's figures.
+struct Fit {
+  std::string name;
+  eval::SolveReport report;
+  double l2 = std::nan(""), linf = std::nan("");
+  double predict_seconds = 0.0;
+};
+
+Fit FitAndMeasure(const std::string& name, const eval::FixedPointKrr::Options& krr,
+                  const base::Transitions& train, const kernels::StateActionKernel& kernel,
+                  const base::Transitions& test, const Eigen::VectorXd& q_test,
+                  const Eigen::MatrixXd& grid, const Eigen::MatrixXd& q_grid) {
+  Fit f;
+  f.name = name;
+  eval::FixedPointKrr solver(krr);
+  f.report = solver.Fit(train, kernel);
+  // kgd at its prescribed T ends at max-iterations by design; its coefficients are the
+  // T-th iterate and are measured as such. Other non-converged fits are not measured.
+  const bool usable = f.report.converged ||
+                      (krr.solver == eval::SolverType::kKernelGd &&
+                       f.report.termination == eval::Termination::kMaxIterations);
+  if (!usable) return f;
+  const auto t0 = std::chrono::steady_clock::now();
+  const Eigen::VectorXd pred = solver.expansion().Evaluate(test.states, test.actions);
+  f.l2 = std::sqrt((pred - q_test).squaredNorm() / static_cast<double>(q_test.size()));
+  f.linf = (solver.expansion().EvaluateAllActions(grid) - q_grid).cwiseAbs().maxCoeff();
+  f.predict_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return f;
+}
+
+nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
+  const ResolvedRun run = Resolve(cfg);
+  const SampleComplexityOptions& o = run.options;
+  const auto t_start = std::chrono::steady_clock::now();
+  const std::unique_ptr<reference::ReferenceProblem> problem = MakeProblem(o);
+  const int d = problem->dim();
+  std::mt19937_64 train_rng = base::MakeGenerator(
+      base::StreamSeed(o.seed, base::Stream::kReferenceSample, 0));
+  std::mt19937_64 test_rng =
+      base::MakeGenerator(base::StreamSeed(o.seed, base::Stream::kReferenceTest, 0));
+  const base::Transitions train = problem->Sample(o.n, train_rng);
+  const base::Transitions test = problem->Sample(o.test_samples, test_rng);
+  Eigen::VectorXd q_test(test.size());
+  {
+    const Eigen::MatrixXd q_all = problem->Q(test.states);
+    for (Eigen::Index i = 0; i < test.size(); ++i) q_test(i) = q_all(i, test.actions(i));
+  }
+  const Eigen::MatrixXd grid = problem->LinfGrid();
+  const Eigen::MatrixXd q_grid = problem->Q(grid);
+  const kernels::StateActionKernel kernel(kernels::Kernel(o.kernel), problem->num_actions());
+
+  const double lambda = o.Lambda(o.n, d);
+  eval::FixedPointKrr::Options base_krr = o.krr;
+  base_krr.lambda = lambda;
+  base_krr.gamma = problem->gamma();
+  base_krr.seed = base::StreamSeed(o.seed, base::Stream::kKrrSeed, 0);
+
+  std::vector<Fit> fits;
+  eval::FixedPointKrr::Options closed = base_krr;
+  if (o.n > o.large_n_above) {
+    closed.solver = o.large_solver;
+    closed.matrix_free = o.large_matrix_free;
+    closed.landmarks = o.large_landmarks;
+  }
+  fits.push_back(FitAndMeasure("closed_form", closed, train, kernel, test, q_test, grid, q_grid));
+  const int t_prescribed =
+      static_cast<int>(std::ceil(o.kgd_t_constant * std::log(static_cast<double>(o.n))));
+  if (o.kgd && o.n <= o.kgd_max_n) {
+    eval::FixedPointKrr::Options kgd = base_krr;
+    kgd.solver = eval::SolverType::kKernelGd;
+    kgd.eta = 0.0;  // 1/n
+    kgd.max_iterations = std::max(1, t_prescribed);
+    kgd.tolerance = 1e-300;  // exactly T iterations
+    fits.push_back(FitAndMeasure("kgd", kgd, train, kernel, test, q_test, grid, q_grid));
+    if (o.n <= o.kgd_converged_max_n) {
+      kgd.max_iterations = 0;  // the solver's automatic cap
+      kgd.tolerance = o.kgd_converged_tolerance;
+      fits.push_back(FitAndMeasure("kgd_converged", kgd, train, kernel, test, q_test, grid, q_grid));
+    }
+  }
+
+  std::ofstream out(run_dir / "metrics.csv");
+  if (!out) throw Error("cannot write " + (run_dir / "metrics.csv").string());
+  out << "estimator,n,lambda,iterations,l2_error,linf_error,fit_seconds,termination\n";
+  nlohmann::json estimators = nlohmann::json::object();
+  for (const Fit& f : fits) {
+    out << f.name << "," << o.n << "," << config::G17(lambda) << "," << f.report.iterations << ","
+        << config::G17(f.l2) << "," << config::G17(f.linf) << "," << config::G17(f.report.seconds)
+        << "," << base::EnumName(f.report.termination) << "\n";
+    nlohmann::json e;
+    e["l2_error"] = std::isfinite(f.l2) ? nlohmann::json(f.l2) : nlohmann::json();
+    e["linf_error"] = std::isfinite(f.linf) ? nlohmann::json(f.linf) : nlohmann::json();
+    e["solver"] = f.report.solver;
+    e["iterations"] = f.report.iterations;
+    e["fit_seconds"] = f.report.seconds;
+    e["predict_seconds"] = f.predict_seconds;
+    e["relative_residual"] =
+        std::isfinite(f.report.relative_residual) ? nlohmann::json(f.report.relative_residual)
+                                                  : nlohmann::json();
+    e["termination"] = std::string(base::EnumName(f.report.termination));
+    e["message"] = f.report.message;
+    estimators[f.name] = e;
+  }
+  if (!out) throw Error("cannot write " + (run_dir / "metrics.csv").string());
+  nlohmann::json j;
+  j["sample_complexity"] = true;
+  j["problem"] = problem->Describe();
+  j["regime"] = std::string(base::EnumName(o.regime));
+  j["dim"] = d;
+  j["kernel"] = std::string(base::EnumName(o.kernel.type));
+  j["n"] = o.n;
+  j["lambda"] = lambda;
+  j["smoothness"] = o.Smoothness(d);
+  j["theory_slope"] = o.TheorySlope(d);
+  j["kgd_t_prescribed"] = t_prescribed;
+  j["reference_discretization_error"] = problem->DiscretizationError();
+  j["q_test_rms"] = std::sqrt(q_test.squaredNorm() / static_cast<double>(q_test.size()));
+  j["estimators"] = estimators;
+  j["run_seconds"] =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  j["final_mean_return"] = nullptr;  // not a return-based experiment
+  j["steps_to_threshold"] = nullptr;
+  j["env_steps"] = 0;
+  return j;
+}
+
+}  // namespace
+
+ExperimentKind SampleComplexityExperimentKind() {
+  ExperimentDriver d;
+  d.resolve = [](const toml::table& c) { return Resolve(c).toml; };
+  d.execute = Execute;
+  return {kKind,
+          "fixed-point KRR and kernel GD on a reference problem with known Q^pi: L2 and "
+          "L-infinity errors at one n (seed 004's sample-complexity rates)",
+          d,
+          [] {
+            return config::DefaultConfigText(
+                kKind,
+                "Every key of a sample-complexity config at its default, with its meaning. A "
+                "[sweep] table maps\n# keys to lists, e.g. \"sample.n\" = [128, 256, 512], "
+                "seed = [0, 1, 2].",
+                SampleComplexityOptions::Schema().Fields());
+          }};
+}
+
+}  // namespace rkhs::experiments
