@@ -57,6 +57,14 @@ find_package(Python3 COMPONENTS Interpreter REQUIRED)
 add_test(NAME layering COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/layering_test.py
                                ${PROJECT_SOURCE_DIR})
 
+# The sample-complexity slope fitter on synthetic data with a known slope (needs numpy: Debian's
+# python3, as `rkhs plot` finds it).
+if(RKHS_BUILD_EXPERIMENTS AND EXISTS /usr/bin/python3)
+  add_test(NAME slope_fit COMMAND /usr/bin/python3
+                                  ${CMAKE_CURRENT_SOURCE_DIR}/experiments/slope_fit_test.py
+                                  ${PROJECT_SOURCE_DIR})
+endif()
+
 # rkhs plot on corrupt run folders: one line per broken file, broken runs excluded from n.
 if(RKHS_BUILD_EXPERIMENTS)
   add_test(NAME plot_robustness COMMAND ${Python3_EXECUTABLE}

@@ -9,7 +9,8 @@ moving average, one curve per setting), eval_curves.png when eval_return is reco
 heatmap_final_return.png / heatmap_steps_to_threshold.png when exactly two parameters besides
 the seed are swept (e.g. schedule_c x schedule_power). Inverse-RL runs (kind irl-tabular, a
 `gap` column) get gap.png instead: G(theta_i) - G* per iteration on a log scale, one thin line per
-run and the median per setting.
+run and the median per setting. Sample-complexity runs get sample_complexity.py's figures and
+slope table (error against n, L2 and L-infinity panels, bootstrap intervals).
 """
 import argparse
 import csv
@@ -267,6 +268,10 @@ def plot_gap(groups, name, path):
 
 
 def plot_experiment(exp_dir, x_key, window):
+    # Sample-complexity runs (one n each, no per-iteration curves): error against n and slopes.
+    import sample_complexity
+    if sample_complexity.is_sample_complexity(exp_dir):
+        return sample_complexity.plot_experiment(exp_dir)
     runs, broken, incomplete = read_runs(exp_dir)
     if broken:
         # Listed and left out: the legends' n counts only the runs that are plotted.

@@ -44,10 +44,10 @@ const base::OptionSchema<SampleComplexityOptions>& SampleComplexityOptions::Sche
           .Add("kgd.max_n", &O::kgd_max_n, "skip kernel GD above this n", base::InRange(1, 1 << 20))
           .Add("kgd.t_constant", &O::kgd_t_constant, "C of the prescribed T = ceil(C log n)",
                base::InRange(0.01, 1e6))
-          .Add("kgd.converged_max_n", &O::kgd_converged_max_n,
-               "skip kernel GD to convergence above this n", base::InRange(1, 1 << 20))
-          .Add("kgd.converged_tolerance", &O::kgd_converged_tolerance,
-               "relative residual of kernel GD to convergence", base::InRange(1e-14, 0.1))
+          .Add("kgd.long_max_n", &O::kgd_long_max_n, "skip the long kernel GD above this n",
+               base::InRange(1, 1 << 20))
+          .Add("kgd.long_t_constant", &O::kgd_long_t_constant,
+               "C' of the long kernel GD's T' = ceil(C' log n)", base::InRange(0.01, 1e6))
           .Add("large.n_above", &O::large_n_above, "closed form by large.solver above this n",
                base::InRange(1, 1 << 30))
           .Add("large.solver", &O::large_solver, "the closed form's solver for large n")
@@ -161,11 +161,13 @@ Fit FitAndMeasure(const std::string& name, const eval::FixedPointKrr::Options& k
   f.name = name;
   eval::FixedPointKrr solver(krr);
   f.report = solver.Fit(train, kernel);
-  // kgd at its prescribed T ends at max-iterations by design; its coefficients are the
-  // T-th iterate and are measured as such. Other non-converged fits are not measured.
+  // A truncated kgd ends at max-iterations by design after iterating: its coefficients are the
+  // T-th iterate and are measured as such. Other non-converged fits (refused before
+  // iterating, diverged, failed) are not measured.
   const bool usable = f.report.converged ||
                       (krr.solver == eval::SolverType::kKernelGd &&
-                       f.report.termination == eval::Termination::kMaxIterations);
+                       f.report.termination == eval::Termination::kMaxIterations &&
+                       f.report.iterations > 0);
   if (!usable) return f;
   const auto t0 = std::chrono::steady_clock::now();
   const Eigen::VectorXd pred = solver.expansion().Evaluate(test.states, test.actions);
@@ -220,10 +222,11 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
     kgd.max_iterations = std::max(1, t_prescribed);
     kgd.tolerance = 1e-300;  // exactly T iterations
     fits.push_back(FitAndMeasure("kgd", kgd, train, kernel, test, q_test, grid, q_grid));
-    if (o.n <= o.kgd_converged_max_n) {
-      kgd.max_iterations = 0;  // the solver's automatic cap
-      kgd.tolerance = o.kgd_converged_tolerance;
-      fits.push_back(FitAndMeasure("kgd_converged", kgd, train, kernel, test, q_test, grid, q_grid));
+    if (o.n <= o.kgd_long_max_n) {
+      kgd.max_iterations = std::max(
+          1, static_cast<int>(std::ceil(o.kgd_long_t_constant * std::log(static_cast<double>(o.n)))));
+      kgd.tolerance = o.krr.tolerance;  // stops early if it gets there
+      fits.push_back(FitAndMeasure("kgd_long", kgd, train, kernel, test, q_test, grid, q_grid));
     }
   }
 
@@ -261,6 +264,7 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
   j["smoothness"] = o.Smoothness(d);
   j["theory_slope"] = o.TheorySlope(d);
   j["kgd_t_prescribed"] = t_prescribed;
+  j["kgd_t_long"] = static_cast<int>(std::ceil(o.kgd_long_t_constant * std::log(static_cast<double>(o.n))));
   j["reference_discretization_error"] = problem->DiscretizationError();
   j["q_test_rms"] = std::sqrt(q_test.squaredNorm() / static_cast<double>(q_test.size()));
   j["estimators"] = estimators;

@@ -12,6 +12,8 @@
 #include "testing/temp_dir.hpp"
 
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/random.hpp"
+#include "rkhs/reference/garnet_reference.hpp"
 
 namespace rkhs::experiments {
 namespace {
@@ -32,7 +34,7 @@ TEST(ExperimentKind, AConfigWithoutAKindIsPpo) {
 
 TEST(ExperimentKind, UnknownAndMalformedKindsAreRefusedNamingTheKey) {
   EXPECT_EQ(ErrorOf([] { FindExperimentKind("irl-magic"); }),
-            "experiment.kind = 'irl-magic': unknown experiment kind (known: ppo, irl-tabular or ppo-clip)");
+            "experiment.kind = 'irl-magic': unknown experiment kind (known: ppo, irl-tabular, ppo-clip or sample-complexity)");
   EXPECT_EQ(ErrorOf([] { KindOfConfig(toml::parse("[experiment]\nkind = 3\n")); }),
             "config key 'experiment.kind': expected a string");
   // The ppo driver refuses a config of another kind handed to it directly.
@@ -165,6 +167,94 @@ total_timesteps = 1536
   EXPECT_NE(ErrorOf([&] { kind.driver.execute(kind.driver.resolve(no_threshold), dir.path()); })
                 .find("training.stop_patience"),
             std::string::npos);
+}
+
+}  // namespace
+}  // namespace rkhs::experiments
+
+namespace rkhs::experiments {
+namespace {
+
+// One sample-complexity run on a Garnet MDP with the delta kernel against an independent
+// reference: with lambda ~ 0 the tabular fixed-point KRR is the certainty-equivalence (tabular
+// LSTD) solution Q_hat = r + gamma P_hat pi Q_hat of the empirical model, rebuilt here from the
+// same documented streams (training sample StreamSeed(seed, kReferenceSample, 0), test sample
+// kReferenceTest) and solved by a dense LU; its L2 error on the test draws and its sup error over
+// every (s, a) must equal the run's. Tolerance 1e-6: lambda n / count ~ 1e-10 * 1000 / 100 =
+// 1e-9 relative bias, and round-off of the two LUs (cond ~ 1 / (1 - gamma) = 10).
+TEST(ExperimentKind, SampleComplexityTabularClosedFormIsCertaintyEquivalence) {
+  const ExperimentKind& kind = FindExperimentKind("sample-complexity");
+  const toml::table config = toml::parse(R"(
+[experiment]
+kind = "sample-complexity"
+name = "t"
+seed = 3
+[problem]
+type = "garnet"
+[garnet]
+states = 5
+actions = 2
+branching = 3
+mdp_seed = 5
+[sample]
+n = 1000
+test_samples = 500
+[kernel]
+type = "delta"
+[rate]
+regime = "tabular"
+lambda_rule = "fixed"
+lambda_scale = 1e-10
+[kgd]
+enabled = false
+)");
+  const toml::table resolved = kind.driver.resolve(config);
+  rkhs::testing::TempDir dir("sc_kind");
+  const nlohmann::json summary = kind.driver.execute(resolved, dir.path());
+  const auto& closed = summary.at("estimators").at("closed_form");
+  ASSERT_EQ(closed.at("termination").get<std::string>(), "converged") << summary.dump();
+
+  reference::GarnetReferenceOptions go;
+  go.num_states = 5;
+  go.num_actions = 2;
+  go.branching = 3;
+  go.mdp_seed = 5;
+  const reference::GarnetReference problem(go);
+  std::mt19937_64 train_rng =
+      base::MakeGenerator(base::StreamSeed(3, base::Stream::kReferenceSample, 0));
+  std::mt19937_64 test_rng =
+      base::MakeGenerator(base::StreamSeed(3, base::Stream::kReferenceTest, 0));
+  const base::Transitions train = problem.Sample(1000, train_rng);
+  const base::Transitions test = problem.Sample(500, test_rng);
+  // Empirical model: M Q = b with M = diag(count) - gamma sum_i e_{w_i} (pi(.|s'_i) on s'_i)^T.
+  const int S = 5, A = 2, SA = S * A;
+  Eigen::MatrixXd M = Eigen::MatrixXd::Zero(SA, SA);
+  Eigen::VectorXd b = Eigen::VectorXd::Zero(SA);
+  for (Eigen::Index i = 0; i < train.size(); ++i) {
+    const int w = static_cast<int>(train.states(i, 0)) * A + train.actions(i);
+    const int next = static_cast<int>(train.next_states(i, 0));
+    M(w, w) += 1.0;
+    b(w) += train.rewards(i);
+    for (int a = 0; a < A; ++a) M(w, next * A + a) -= 0.9 * train.next_action_probs(i, a);
+  }
+  const Eigen::VectorXd q_hat = M.partialPivLu().solve(b);
+  double sq = 0.0;
+  for (Eigen::Index i = 0; i < test.size(); ++i) {
+    const int s = static_cast<int>(test.states(i, 0));
+    const double e = q_hat(s * A + test.actions(i)) - problem.q()(s, test.actions(i));
+    sq += e * e;
+  }
+  double sup = 0.0;
+  for (int s = 0; s < S; ++s)
+    for (int a = 0; a < A; ++a) sup = std::max(sup, std::abs(q_hat(s * A + a) - problem.q()(s, a)));
+  EXPECT_NEAR(closed.at("l2_error").get<double>(), std::sqrt(sq / 500.0), 1e-6);
+  EXPECT_NEAR(closed.at("linf_error").get<double>(), sup, 1e-6);
+  EXPECT_GT(sup, 1e-3);  // a real statistical error, not a degenerate zero
+  EXPECT_DOUBLE_EQ(summary.at("theory_slope").get<double>(), -0.5);
+
+  toml::table bad = config;
+  bad.at_path("sample").as_table()->insert_or_assign("n", 0);
+  EXPECT_NE(ErrorOf([&] { kind.driver.resolve(bad); }).find("sample.n"), std::string::npos);
 }
 
 }  // namespace

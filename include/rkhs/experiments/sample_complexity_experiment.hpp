@@ -27,12 +27,13 @@
 //                   Nystrom for n beyond what an n x n matrix fits);
 //   kgd             kernel GD with eta = 1/n, alpha = lambda, after exactly the prescribed
 //                   T = ceil(kgd.t_constant log n) iterations (seed: T >= C log n);
-//   kgd_converged   kernel GD run to kgd.converged_tolerance (relative residual; default 1e-6,
-//                   far below the statistical error) within the solver's automatic cap (it
-//                   refuses before iterating when its spectrum estimate predicts more): where
-//                   the prescribed T is not enough the two differ, and both are reported.
-// KGD is skipped for n > kgd.max_n, kgd_converged for n > kgd.converged_max_n (an n x n matrix
-// and up to 1e5 passes over it: with alpha = lambda ~ 1e-5 it needs ~log(1/tol)/lambda steps).
+//   kgd_long        kernel GD after T' = ceil(kgd.long_t_constant log n) iterations (default
+//                   C' = 1000): the seed's T is far from enough when alpha = lambda is small
+//                   (the ridge modes contract by 1 - lambda per step, so convergence needs
+//                   ~log(1/tol) / lambda steps: 1e5-1e6 here, which the solver's automatic cap
+//                   refuses); both T's are reported, with the relative residual each reaches.
+// KGD is skipped for n > kgd.max_n, kgd_long for n > kgd.long_max_n (an n x n matrix and T'
+// passes over it). A truncated KGD's coefficients are its T-th iterate, measured as such.
 // Random streams: the training sample from StreamSeed(seed, kReferenceSample, 0), the test
 // sample from StreamSeed(seed, kReferenceTest, 0), the solver's own from kKrrSeed.
 #pragma once
@@ -90,8 +91,8 @@ struct SampleComplexityOptions {
   bool kgd = true;                             ///< kgd.enabled
   int kgd_max_n = 4096;                        ///< kgd.max_n
   double kgd_t_constant = 10.0;                ///< kgd.t_constant: C of T = ceil(C log n)
-  int kgd_converged_max_n = 1024;              ///< kgd.converged_max_n
-  double kgd_converged_tolerance = 1e-6;       ///< kgd.converged_tolerance
+  int kgd_long_max_n = 1024;                   ///< kgd.long_max_n
+  double kgd_long_t_constant = 1000.0;         ///< kgd.long_t_constant: C' of T' = ceil(C' log n)
   int large_n_above = 1 << 30;                 ///< large.n_above
   eval::SolverType large_solver = eval::SolverType::kGmres;  ///< large.solver
   bool large_matrix_free = true;                             ///< large.matrix_free
