@@ -47,6 +47,7 @@ if(RKHS_BUILD_EXPERIMENTS)
   rkhs_add_test(experiments cli_test.cpp)
   add_dependencies(experiments_cli_test rkhs)  # it runs the program
   rkhs_add_test(experiments ppo_experiment_test.cpp)
+  rkhs_add_test(experiments sample_complexity_slow_test.cpp)
   rkhs_add_test(experiments option_bounds_test.cpp)
   rkhs_add_test(experiments fuzz_corpus_test.cpp)
   target_link_libraries(experiments_fuzz_corpus_test PRIVATE rkhs_fuzz_readers)

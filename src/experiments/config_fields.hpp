@@ -62,12 +62,12 @@ void SetConfigField(const base::OptionSchema<O>& schema, O& o, const std::string
   base::ValueKind kind = base::ValueKind::kText;
   for (const base::FieldInfo& f : schema.Fields())
     if (f.key == path) kind = f.kind;
-  const bool type_ok = (kind == base::ValueKind::kInteger && node.is_integer()) ||
-                       (kind == base::ValueKind::kReal && node.is_number()) ||
-                       (kind == base::ValueKind::kBool && node.is_boolean()) ||
-                       ((kind == base::ValueKind::kText || kind == base::ValueKind::kChoice) &&
-                        node.is_string()) ||
-                       (kind == base::ValueKind::kRealList && node.is_array());
+  const bool type_ok =
+      (kind == base::ValueKind::kInteger && node.is_integer()) ||
+      (kind == base::ValueKind::kReal && node.is_number()) ||
+      (kind == base::ValueKind::kBool && node.is_boolean()) ||
+      ((kind == base::ValueKind::kText || kind == base::ValueKind::kChoice) && node.is_string()) ||
+      (kind == base::ValueKind::kRealList && node.is_array());
   if (!type_ok) {
     static const char* const expected[] = {"true or false", "an integer", "a number",
                                            "a string",      "a string",   "a list of numbers"};

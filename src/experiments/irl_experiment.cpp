@@ -93,6 +93,8 @@ tabular::TabularMdp MakeCase(const IrlTabularOptions& o) {
   return irl::WithSoftOptimalExpert(mdp);
 }
 
+using config::G17;
+
 nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
   const ResolvedIrlRun run = Resolve(cfg);
   const IrlTabularOptions& o = run.options;
@@ -119,8 +121,8 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
   double wall = 0.0;
   for (const auto& r : report.records) {
     wall += r.seconds;
-    out << r.iteration << "," << config::G17(r.dual) << "," << config::G17(r.gap) << "," << config::G17(r.gradient_norm)
-        << "," << config::G17(r.step) << "," << config::G17(r.kl) << "," << config::G17(wall) << "\n";
+    out << r.iteration << "," << G17(r.dual) << "," << G17(r.gap) << "," << G17(r.gradient_norm)
+        << "," << G17(r.step) << "," << G17(r.kl) << "," << G17(wall) << "\n";
   }
   if (!out) throw Error("cannot write " + (run_dir / "metrics.csv").string());
   nlohmann::json j;

@@ -70,6 +70,8 @@ ResolvedRun Resolve(const toml::table& cfg) {
   return run;
 }
 
+using config::G17;
+
 // metrics.csv: the ppo kind's columns first (INTERFACES.md), then PPO-clip's own.
 class MetricsWriter final : public rl::Callback<search::PpoClipIteration> {
  public:
@@ -80,11 +82,11 @@ class MetricsWriter final : public rl::Callback<search::PpoClipIteration> {
             "explained_variance,policy_loss,value_loss,entropy\n";
   }
   rl::CallbackAction OnIteration(const search::PpoClipIteration& r) override {
-    out_ << r.iteration << "," << r.env_steps << "," << config::G17(r.wall_seconds) << ","
-         << config::G17(r.learning_rate) << "," << config::G17(r.mean_return) << "," << config::G17(r.eval_return) << ","
-         << config::G17(r.approx_kl) << ",nan,nan,nan," << r.episodes << "," << config::G17(r.clip_fraction)
-         << "," << config::G17(r.explained_variance) << "," << config::G17(r.policy_loss) << ","
-         << config::G17(r.value_loss) << "," << config::G17(r.entropy) << "\n";
+    out_ << r.iteration << "," << r.env_steps << "," << G17(r.wall_seconds) << ","
+         << G17(r.learning_rate) << "," << G17(r.mean_return) << "," << G17(r.eval_return) << ","
+         << G17(r.approx_kl) << ",nan,nan,nan," << r.episodes << "," << G17(r.clip_fraction)
+         << "," << G17(r.explained_variance) << "," << G17(r.policy_loss) << ","
+         << G17(r.value_loss) << "," << G17(r.entropy) << "\n";
     if (!out_) throw Error("cannot write " + path_.string());
     return rl::CallbackAction::kContinue;
   }

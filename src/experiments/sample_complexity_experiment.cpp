@@ -28,8 +28,7 @@ const base::OptionSchema<SampleComplexityOptions>& SampleComplexityOptions::Sche
           .Add("sample.test_samples", &O::test_samples, "fresh (s, a) draws for the L2 error",
                base::InRange(1, 10'000'000))
           .Nest("kernel", &O::kernel, kernels::KernelParams::Schema())
-          .Nest("krr", &O::krr, eval::FixedPointKrr::Options::Schema(),
-                {"lambda", "gamma", "seed"})
+          .Nest("krr", &O::krr, eval::FixedPointKrr::Options::Schema(), {"lambda", "gamma", "seed"})
           .Add("rate.regime", &O::regime, "the theory's regime (lambda rule and slope)")
           .Add("rate.lambda_rule", &O::lambda_rule,
                "seed: the seed's lambda for the regime; power: c n^-p; fixed: c")
@@ -63,10 +62,11 @@ bool SampleComplexityOptions::IsValid(std::string* why) const {
     if (why) *why = "garnet." + *why;
     return false;
   }
-  if (problem == ReferenceType::kChain && (regime == RateRegime::kSobolev) &&
-      smoothness == 0.0 && kernel.type != kernels::KernelType::kMatern12 &&
+  if (problem == ReferenceType::kChain && (regime == RateRegime::kSobolev) && smoothness == 0.0 &&
+      kernel.type != kernels::KernelType::kMatern12 &&
       kernel.type != kernels::KernelType::kMatern32 &&
-      kernel.type != kernels::KernelType::kMatern52 && kernel.type != kernels::KernelType::kLaplace) {
+      kernel.type != kernels::KernelType::kMatern52 &&
+      kernel.type != kernels::KernelType::kLaplace) {
     if (why) *why = "rate.smoothness = 0: the kernel has no Sobolev order; set rate.smoothness";
     return false;
   }
@@ -77,25 +77,34 @@ double SampleComplexityOptions::Smoothness(int dim) const {
   if (smoothness > 0.0) return smoothness;
   switch (kernel.type) {
     case kernels::KernelType::kLaplace:
-    case kernels::KernelType::kMatern12: return 0.5 + dim / 2.0;
-    case kernels::KernelType::kMatern32: return 1.5 + dim / 2.0;
-    case kernels::KernelType::kMatern52: return 2.5 + dim / 2.0;
-    case kernels::KernelType::kNtk: return (dim + 1) / 2.0;
-    default: return 0.0;
+    case kernels::KernelType::kMatern12:
+      return 0.5 + dim / 2.0;
+    case kernels::KernelType::kMatern32:
+      return 1.5 + dim / 2.0;
+    case kernels::KernelType::kMatern52:
+      return 2.5 + dim / 2.0;
+    case kernels::KernelType::kNtk:
+      return (dim + 1) / 2.0;
+    default:
+      return 0.0;
   }
 }
 
 double SampleComplexityOptions::Lambda(int n_samples, int dim) const {
   const double nn = n_samples;
   switch (lambda_rule) {
-    case LambdaRule::kFixed: return lambda_scale;
-    case LambdaRule::kPower: return lambda_scale * std::pow(nn, -lambda_power);
-    case LambdaRule::kSeed: break;
+    case LambdaRule::kFixed:
+      return lambda_scale;
+    case LambdaRule::kPower:
+      return lambda_scale * std::pow(nn, -lambda_power);
+    case LambdaRule::kSeed:
+      break;
   }
   switch (regime) {
     case RateRegime::kGaussian:
       return lambda_scale * std::pow(nn, -0.5) * std::pow(std::abs(std::log(nn)), dim);
-    case RateRegime::kTabular: return lambda_scale / nn;
+    case RateRegime::kTabular:
+      return lambda_scale / nn;
     case RateRegime::kSobolev:
     case RateRegime::kNtk: {
       const double s = Smoothness(dim);
@@ -135,7 +144,8 @@ ResolvedRun Resolve(const toml::table& cfg) {
   if (!run.options.IsValid(&why))
     throw Error("config: " + config::QuoteConfigKey(schema.Keys(), why));
   run.toml.insert("experiment", toml::table{{"kind", kKind}, {"name", run.experiment}});
-  for (const auto& [key, text] : schema.Values(run.options)) config::InsertTyped(run.toml, key, text);
+  for (const auto& [key, text] : schema.Values(run.options))
+    config::InsertTyped(run.toml, key, text);
   return run;
 }
 
@@ -164,17 +174,16 @@ Fit FitAndMeasure(const std::string& name, const eval::FixedPointKrr::Options& k
   // A truncated kgd ends at max-iterations by design after iterating: its coefficients are the
   // T-th iterate and are measured as such. Other non-converged fits (refused before
   // iterating, diverged, failed) are not measured.
-  const bool usable = f.report.converged ||
-                      (krr.solver == eval::SolverType::kKernelGd &&
-                       f.report.termination == eval::Termination::kMaxIterations &&
-                       f.report.iterations > 0);
+  const bool usable =
+      f.report.converged ||
+      (krr.solver == eval::SolverType::kKernelGd &&
+       f.report.termination == eval::Termination::kMaxIterations && f.report.iterations > 0);
   if (!usable) return f;
   const auto t0 = std::chrono::steady_clock::now();
   const Eigen::VectorXd pred = solver.expansion().Evaluate(test.states, test.actions);
   f.l2 = std::sqrt((pred - q_test).squaredNorm() / static_cast<double>(q_test.size()));
   f.linf = (solver.expansion().EvaluateAllActions(grid) - q_grid).cwiseAbs().maxCoeff();
-  f.predict_seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  f.predict_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return f;
 }
 
@@ -184,8 +193,8 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
   const auto t_start = std::chrono::steady_clock::now();
   const std::unique_ptr<reference::ReferenceProblem> problem = MakeProblem(o);
   const int d = problem->dim();
-  std::mt19937_64 train_rng = base::MakeGenerator(
-      base::StreamSeed(o.seed, base::Stream::kReferenceSample, 0));
+  std::mt19937_64 train_rng =
+      base::MakeGenerator(base::StreamSeed(o.seed, base::Stream::kReferenceSample, 0));
   std::mt19937_64 test_rng =
       base::MakeGenerator(base::StreamSeed(o.seed, base::Stream::kReferenceTest, 0));
   const base::Transitions train = problem->Sample(o.n, train_rng);
@@ -224,7 +233,8 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
     fits.push_back(FitAndMeasure("kgd", kgd, train, kernel, test, q_test, grid, q_grid));
     if (o.n <= o.kgd_long_max_n) {
       kgd.max_iterations = std::max(
-          1, static_cast<int>(std::ceil(o.kgd_long_t_constant * std::log(static_cast<double>(o.n)))));
+          1,
+          static_cast<int>(std::ceil(o.kgd_long_t_constant * std::log(static_cast<double>(o.n)))));
       kgd.tolerance = o.krr.tolerance;  // stops early if it gets there
       fits.push_back(FitAndMeasure("kgd_long", kgd, train, kernel, test, q_test, grid, q_grid));
     }
@@ -245,9 +255,9 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
     e["iterations"] = f.report.iterations;
     e["fit_seconds"] = f.report.seconds;
     e["predict_seconds"] = f.predict_seconds;
-    e["relative_residual"] =
-        std::isfinite(f.report.relative_residual) ? nlohmann::json(f.report.relative_residual)
-                                                  : nlohmann::json();
+    e["relative_residual"] = std::isfinite(f.report.relative_residual)
+                                 ? nlohmann::json(f.report.relative_residual)
+                                 : nlohmann::json();
     e["termination"] = std::string(base::EnumName(f.report.termination));
     e["message"] = f.report.message;
     estimators[f.name] = e;
@@ -264,7 +274,8 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
   j["smoothness"] = o.Smoothness(d);
   j["theory_slope"] = o.TheorySlope(d);
   j["kgd_t_prescribed"] = t_prescribed;
-  j["kgd_t_long"] = static_cast<int>(std::ceil(o.kgd_long_t_constant * std::log(static_cast<double>(o.n))));
+  j["kgd_t_long"] =
+      static_cast<int>(std::ceil(o.kgd_long_t_constant * std::log(static_cast<double>(o.n))));
   j["reference_discretization_error"] = problem->DiscretizationError();
   j["q_test_rms"] = std::sqrt(q_test.squaredNorm() / static_cast<double>(q_test.size()));
   j["estimators"] = estimators;
@@ -285,8 +296,7 @@ ExperimentKind SampleComplexityExperimentKind() {
   return {kKind,
           "fixed-point KRR and kernel GD on a reference problem with known Q^pi: L2 and "
           "L-infinity errors at one n (seed 004's sample-complexity rates)",
-          d,
-          [] {
+          d, [] {
             return config::DefaultConfigText(
                 kKind,
                 "Every key of a sample-complexity config at its default, with its meaning. A "

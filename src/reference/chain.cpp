@@ -37,10 +37,13 @@ const base::OptionSchema<ChainOptions>& ChainOptions::Schema() {
           .Add("reward_power", &O::reward_power, "sobolev: exponent q of |x - c_a|^q",
                base::InRange(0.01, 20.0))
           .Add("nodes", &O::nodes, "quadrature nodes of the 1-D solve (odd)",
-               base::All(base::InRange(9, 20001),
-                         base::Rule<int>([](const int& v) {
-                           return v % 2 == 1 ? std::string() : std::string("must be odd");
-                         }, "odd")))
+               base::All(base::InRange(9, 20001), base::Rule<int>(
+                                                      [](const int& v) {
+                                                        return v % 2 == 1
+                                                                   ? std::string()
+                                                                   : std::string("must be odd");
+                                                      },
+                                                      "odd")))
           .Add("grid_points", &O::grid_points,
                "points per dimension of the L-infinity grid (0: about 2e4 states in all)",
                base::InRange(0, 100000));
@@ -63,7 +66,8 @@ ChainProblem::ChainProblem(ChainOptions options) : options_(options) {
   for (int i = 0; i < g; ++i) {
     const double x = static_cast<double>(i) / (g - 1);
     for (int a = 0; a < A; ++a)
-      err = std::max(err, options_.gamma * std::abs(Interpolate(fine_, x, a) - Interpolate(coarse, x, a)));
+      err = std::max(
+          err, options_.gamma * std::abs(Interpolate(fine_, x, a) - Interpolate(coarse, x, a)));
   }
   // Q^pi(s, a) = (1/d) sum_k q(s_k, a): the d-dimensional error is at most the 1-D one.
   discretization_error_ = err;

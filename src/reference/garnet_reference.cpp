@@ -15,8 +15,7 @@ const base::OptionSchema<GarnetReferenceOptions>& GarnetReferenceOptions::Schema
       base::OptionSchema<O>()
           .Add("states", &O::num_states, "garnet: S", base::InRange(1, 5000))
           .Add("actions", &O::num_actions, "garnet: A", base::InRange(1, 64))
-          .Add("branching", &O::branching, "garnet: next states per (s, a)",
-               base::InRange(1, 5000))
+          .Add("branching", &O::branching, "garnet: next states per (s, a)", base::InRange(1, 5000))
           .Add("gamma", &O::gamma, "discount", base::InHalfOpen(0.0, 1.0))
           .Add("mdp_seed", &O::mdp_seed, "seed of the MDP and its policy")
           .Add("policy_temperature", &O::policy_temperature,
@@ -42,7 +41,8 @@ GarnetReference::GarnetReference(GarnetReferenceOptions options) : options_(opti
   std::mt19937_64 rng = base::MakeGenerator(options_.mdp_seed, 1);
   pi_.resize(S, A);
   for (int s = 0; s < S; ++s) {
-    for (int a = 0; a < A; ++a) pi_(s, a) = std::exp(options_.policy_temperature * base::Uniform01(rng));
+    for (int a = 0; a < A; ++a)
+      pi_(s, a) = std::exp(options_.policy_temperature * base::Uniform01(rng));
     pi_.row(s) /= pi_.row(s).sum();
   }
   q_ = tabular::EvaluatePolicy(mdp_, pi_).q;
@@ -105,8 +105,8 @@ Eigen::MatrixXd GarnetReference::LinfGrid() const {
 
 std::string GarnetReference::Describe() const {
   char b[200];
-  std::snprintf(b, sizeof b, "garnet S=%d A=%d branching=%d gamma=%g mdp_seed=%llu", mdp_.num_states,
-                mdp_.num_actions, options_.branching, mdp_.gamma,
+  std::snprintf(b, sizeof b, "garnet S=%d A=%d branching=%d gamma=%g mdp_seed=%llu",
+                mdp_.num_states, mdp_.num_actions, options_.branching, mdp_.gamma,
                 static_cast<unsigned long long>(options_.mdp_seed));
   return b;
 }

@@ -38,8 +38,8 @@ double ExpectedNextValue(const ChainProblem& p, double x, int a, int points) {
     integral += w * v(y) * std::exp(-0.5 * z * z) / (o.noise * std::sqrt(2.0 * M_PI));
   }
   integral *= h / 3.0;
-  return o.gamma * (Phi(-mu / o.noise) * v(0.0) + (1.0 - Phi((1.0 - mu) / o.noise)) * v(1.0) +
-                    integral);
+  return o.gamma *
+         (Phi(-mu / o.noise) * v(0.0) + (1.0 - Phi((1.0 - mu) / o.noise)) * v(1.0) + integral);
 }
 
 double MaxBellmanResidual(const ChainProblem& p) {

@@ -56,7 +56,8 @@ enum class RateRegime { kGaussian, kSobolev, kTabular, kNtk };
 enum class LambdaRule { kSeed, kPower, kFixed };
 constexpr auto EnumNamesOf(ReferenceType) {
   return base::EnumTable<ReferenceType, 2>{
-      "reference problem", {{{ReferenceType::kChain, "chain"}, {ReferenceType::kGarnet, "garnet"}}}};
+      "reference problem",
+      {{{ReferenceType::kChain, "chain"}, {ReferenceType::kGarnet, "garnet"}}}};
 }
 constexpr auto EnumNamesOf(RateRegime) {
   return base::EnumTable<RateRegime, 4>{"rate regime",
@@ -66,9 +67,10 @@ constexpr auto EnumNamesOf(RateRegime) {
                                           {RateRegime::kNtk, "ntk"}}}};
 }
 constexpr auto EnumNamesOf(LambdaRule) {
-  return base::EnumTable<LambdaRule, 3>{
-      "lambda rule",
-      {{{LambdaRule::kSeed, "seed"}, {LambdaRule::kPower, "power"}, {LambdaRule::kFixed, "fixed"}}}};
+  return base::EnumTable<LambdaRule, 3>{"lambda rule",
+                                        {{{LambdaRule::kSeed, "seed"},
+                                          {LambdaRule::kPower, "power"},
+                                          {LambdaRule::kFixed, "fixed"}}}};
 }
 
 /// The keys of a sample-complexity config (besides experiment.kind and experiment.name).
@@ -77,13 +79,13 @@ struct SampleComplexityOptions {
   ReferenceType problem = ReferenceType::kChain;  ///< problem.type
   reference::ChainOptions chain;                  ///< chain.*
   reference::GarnetReferenceOptions garnet;       ///< garnet.*
-  int n = 1024;             ///< sample.n: transitions drawn
-  int test_samples = 4096;  ///< sample.test_samples: fresh (s, a) draws for the L2 error
+  int n = 1024;                                   ///< sample.n: transitions drawn
+  int test_samples = 4096;       ///< sample.test_samples: fresh (s, a) draws for the L2 error
   kernels::KernelParams kernel;  ///< kernel.*
   /// krr.*: the closed form's solver settings (lambda, gamma and seed come from rate.*,
   /// the problem and experiment.seed).
   eval::FixedPointKrr::Options krr;
-  RateRegime regime = RateRegime::kGaussian;  ///< rate.regime
+  RateRegime regime = RateRegime::kGaussian;   ///< rate.regime
   LambdaRule lambda_rule = LambdaRule::kSeed;  ///< rate.lambda_rule
   double lambda_scale = 1.0;                   ///< rate.lambda_scale: c
   double lambda_power = 0.5;                   ///< rate.lambda_power: p of the power rule

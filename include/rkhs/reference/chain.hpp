@@ -103,7 +103,7 @@ class ChainProblem final : public ReferenceProblem {
   double OneDimQ(double x, int a) const;
 
  private:
-  struct Table {       // a 1-D solve on m nodes
+  struct Table {  // a 1-D solve on m nodes
     int m = 0;
     Eigen::MatrixXd g;  // m x A: g_a(y_j) = (P_a V)(y_j)
   };

@@ -14,10 +14,10 @@
 namespace rkhs::reference {
 
 struct GarnetReferenceOptions {
-  int num_states = 50;    ///< S in [1, 5000]
-  int num_actions = 2;    ///< A in [1, 64]
-  int branching = 5;      ///< next states per (s, a), in [1, S]
-  double gamma = 0.9;     ///< discount in [0, 1)
+  int num_states = 50;         ///< S in [1, 5000]
+  int num_actions = 2;         ///< A in [1, 64]
+  int branching = 5;           ///< next states per (s, a), in [1, S]
+  double gamma = 0.9;          ///< discount in [0, 1)
   std::uint64_t mdp_seed = 0;  ///< seed of the MDP and of the policy
   /// pi(.|s) = softmax(temperature * z_s), z_s ~ U[0,1)^A from the MDP seed. Default 2: clearly
   /// stochastic and clearly non-uniform.
@@ -44,7 +44,7 @@ class GarnetReference final : public ReferenceProblem {
 
   const tabular::TabularMdp& mdp() const { return mdp_; }
   const Eigen::MatrixXd& policy() const { return pi_; }  ///< S x A
-  const Eigen::MatrixXd& q() const { return q_; }         ///< S x A, exact Q^pi
+  const Eigen::MatrixXd& q() const { return q_; }        ///< S x A, exact Q^pi
 
  private:
   int StateIndex(double s, Eigen::Index row) const;
