@@ -63,7 +63,7 @@ struct ChainOptions {
   /// sobolev: the exponent q > 0 of |x - c_a|^q (Q^pi is in H^{q + 1/2 - eps}). Default 2.5.
   double reward_power = 2.5;
   /// Quadrature nodes m >= 9 of the 1-D solve (odd, so the halved grid nests). Default 2001:
-  /// one LU of 2001 x 2001 (~0.1 s), discretization error near 1e-7 (measured, README).
+  /// one LU of 2001 x 2001, halved-grid discretization estimate 2.7e-7 to 4.4e-6 (README).
   int nodes = 2001;
   /// Points per dimension of the L-infinity grid (including the end points); 0 picks
   /// max(3, round(20000^(1/d))) so the grid has about 2e4 states in every d. Default 0.
