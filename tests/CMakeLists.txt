@@ -31,6 +31,7 @@ rkhs_add_test(envs acrobot_test.cpp)
 rkhs_add_test(envs conformance_test.cpp)
 rkhs_add_test(envs options_test.cpp)
 rkhs_add_test(tabular mdp_test.cpp)
+rkhs_add_test(reference chain_test.cpp)
 rkhs_add_test(irl soft_values_test.cpp)
 rkhs_add_test(irl dual_test.cpp)
 rkhs_add_test(irl geometry_test.cpp)
@@ -51,6 +52,7 @@ if(RKHS_BUILD_EXPERIMENTS)
   rkhs_add_test(experiments cli_test.cpp)
   add_dependencies(experiments_cli_test rkhs)  # it runs the program
   rkhs_add_test(experiments ppo_experiment_test.cpp)
+  rkhs_add_test(experiments sample_complexity_slow_test.cpp)
   rkhs_add_test(experiments option_bounds_test.cpp)
   rkhs_add_test(experiments fuzz_corpus_test.cpp)
   target_link_libraries(experiments_fuzz_corpus_test PRIVATE rkhs_fuzz_readers)
@@ -60,6 +62,14 @@ endif()
 find_package(Python3 COMPONENTS Interpreter REQUIRED)
 add_test(NAME layering COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/layering_test.py
                                ${PROJECT_SOURCE_DIR})
+
+# The sample-complexity slope fitter on synthetic data with a known slope (needs numpy: Debian's
+# python3, as `rkhs plot` finds it).
+if(RKHS_BUILD_EXPERIMENTS AND EXISTS /usr/bin/python3)
+  add_test(NAME slope_fit COMMAND /usr/bin/python3
+                                  ${CMAKE_CURRENT_SOURCE_DIR}/experiments/slope_fit_test.py
+                                  ${PROJECT_SOURCE_DIR})
+endif()
 
 # rkhs plot on corrupt run folders: one line per broken file, broken runs excluded from n.
 if(RKHS_BUILD_EXPERIMENTS)

@@ -39,6 +39,15 @@ void CheckExperimentName(const std::string& name);
 /// "config key 'KEY' = VALUE: must ..." from a schema validity message that starts with a key.
 std::string QuoteConfigKey(const std::vector<std::string>& keys, std::string why);
 
+/// A real with 17 significant digits (metrics.csv cells: round-trip exact).
+std::string G17(double v);
+
+/// `rkhs run --print-defaults` text of a kind: the intro as a comment, [experiment] kind and
+/// name, then every field (key at its default, its description, choices and bounds), one TOML
+/// table per key prefix (everything before the last dot).
+std::string DefaultConfigText(const std::string& kind, const std::string& intro,
+                              const std::vector<base::FieldInfo>& fields);
+
 /// Sets schema field `path` of `o` from a config leaf: an unknown key, a TOML type that is not
 /// the field's ("4", a string, for an integer) or a malformed value throws rkhs::Error naming the
 /// key and value.
@@ -53,12 +62,12 @@ void SetConfigField(const base::OptionSchema<O>& schema, O& o, const std::string
   base::ValueKind kind = base::ValueKind::kText;
   for (const base::FieldInfo& f : schema.Fields())
     if (f.key == path) kind = f.kind;
-  const bool type_ok = (kind == base::ValueKind::kInteger && node.is_integer()) ||
-                       (kind == base::ValueKind::kReal && node.is_number()) ||
-                       (kind == base::ValueKind::kBool && node.is_boolean()) ||
-                       ((kind == base::ValueKind::kText || kind == base::ValueKind::kChoice) &&
-                        node.is_string()) ||
-                       (kind == base::ValueKind::kRealList && node.is_array());
+  const bool type_ok =
+      (kind == base::ValueKind::kInteger && node.is_integer()) ||
+      (kind == base::ValueKind::kReal && node.is_number()) ||
+      (kind == base::ValueKind::kBool && node.is_boolean()) ||
+      ((kind == base::ValueKind::kText || kind == base::ValueKind::kChoice) && node.is_string()) ||
+      (kind == base::ValueKind::kRealList && node.is_array());
   if (!type_ok) {
     static const char* const expected[] = {"true or false", "an integer", "a number",
                                            "a string",      "a string",   "a list of numbers"};

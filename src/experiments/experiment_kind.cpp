@@ -6,6 +6,7 @@
 #include "rkhs/experiments/ppo_clip_experiment.hpp"
 #include "rkhs/experiments/ppo_experiment.hpp"
 #include "rkhs/experiments/search_experiment.hpp"
+#include "rkhs/experiments/sample_complexity_experiment.hpp"
 
 namespace rkhs::experiments {
 
@@ -19,6 +20,7 @@ const std::vector<ExperimentKind>& ExperimentKinds() {
       MoreExperimentKind(),
       ImprovementBoundsExperimentKind(),
       ImplicitTrustViExperimentKind(),
+      SampleComplexityExperimentKind(),
   };
   return kinds;
 }

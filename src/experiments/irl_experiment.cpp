@@ -93,11 +93,7 @@ tabular::TabularMdp MakeCase(const IrlTabularOptions& o) {
   return irl::WithSoftOptimalExpert(mdp);
 }
 
-std::string G17(double v) {
-  char b[40];
-  std::snprintf(b, sizeof b, "%.17g", v);
-  return b;
-}
+using config::G17;
 
 nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
   const ResolvedIrlRun run = Resolve(cfg);
@@ -146,28 +142,11 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
 }
 
 std::string DefaultConfig() {
-  std::ostringstream os;
-  os << "# Every key of an irl-tabular config at its default, with its meaning. A [sweep] table "
-        "maps\n# keys to lists, e.g. \"update.rule\" = [\"functional\", \"vanilla\"].\n";
-  os << "\n[experiment]\n# the experiment kind\nkind = \"irl-tabular\"\n"
-        "# results/<name>/ holds the runs\nname = \"my_experiment\"\n";
-  const auto& schema = IrlTabularOptions::Schema();
-  std::string section = "experiment";
-  for (const base::FieldInfo& f : schema.Fields()) {
-    // The table is everything before the last dot ([update.dual.soft] method = ...).
-    const std::string s = f.key.substr(0, f.key.rfind('.'));
-    if (s != section) {
-      os << "\n[" << s << "]\n";
-      section = s;
-    }
-    toml::table one;
-    config::InsertTyped(one, f.key.substr(s.size() + 1), f.default_text);
-    os << "# " << f.description;
-    if (!f.choices.empty()) os << " (" << base::JoinAlternatives(f.choices) << ")";
-    if (!f.bounds.empty()) os << "; accepted: " << f.bounds;
-    os << "\n" << FormatToml(one);
-  }
-  return os.str();
+  return config::DefaultConfigText(
+      kKind,
+      "Every key of an irl-tabular config at its default, with its meaning. A [sweep] table "
+      "maps\n# keys to lists, e.g. \"update.rule\" = [\"functional\", \"vanilla\"].",
+      IrlTabularOptions::Schema().Fields());
 }
 
 }  // namespace

@@ -70,11 +70,7 @@ ResolvedRun Resolve(const toml::table& cfg) {
   return run;
 }
 
-std::string G17(double v) {
-  char b[40];
-  std::snprintf(b, sizeof b, "%.17g", v);
-  return b;
-}
+using config::G17;
 
 // metrics.csv: the ppo kind's columns first (INTERFACES.md), then PPO-clip's own.
 class MetricsWriter final : public rl::Callback<search::PpoClipIteration> {
