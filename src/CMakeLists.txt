@@ -32,7 +32,8 @@ rkhs_add_module(tabular
 
 rkhs_add_module(irl
   SOURCES irl/features.cpp irl/soft_values.cpp irl/dual.cpp irl/geometry.cpp irl/dual_newton.cpp
-          irl/reward_update.cpp irl/expert.cpp)
+          irl/reward_update.cpp irl/expert.cpp irl/discriminator.cpp irl/continuous_irl.cpp
+          irl/demonstrations.cpp)
 
 rkhs_add_module(policy
   SOURCES policy/softmax_policy.cpp policy/step_schedule.cpp policy/rkhs_ppo.cpp

@@ -283,12 +283,17 @@ Transitions ParseTransitionsCsv(std::istream& in, const std::string& path) {
   return data;
 }
 
-void WriteTransitionsCsv(const std::string& path, const Transitions& data) {
+void WriteTransitionsCsv(const std::string& path, const Transitions& data,
+                         const std::string& comment) {
   data.Validate();
   WriteFileAtomically(
       path,
       [&](std::ostream& out) {
         out.precision(17);
+        if (!comment.empty()) {
+          std::istringstream lines(comment);
+          for (std::string line; std::getline(lines, line);) out << "# " << line << "\n";
+        }
         const Eigen::Index d = data.dim();
         for (Eigen::Index k = 0; k < d; ++k) out << "s" << k << ",";
         out << "a,r,";

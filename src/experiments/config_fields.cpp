@@ -1,6 +1,8 @@
 // TOML config leaves <-> option schema fields (config_fields.hpp).
 #include "config_fields.hpp"
 
+#include <map>
+
 #include <cstdio>
 #include <sstream>
 
@@ -90,6 +92,45 @@ std::string QuoteConfigKey(const std::vector<std::string>& keys, std::string why
       best = key;
   if (!best.empty()) why = "config key '" + best + "'" + why.substr(best.size());
   return why;
+}
+
+std::string CommentedDefaults(const std::string& header, const std::vector<base::FieldInfo>& fields) {
+  std::vector<std::string> sections;
+  std::map<std::string, std::vector<base::FieldInfo>> by_section;
+  for (const base::FieldInfo& f : fields) {
+    const std::string section = f.key.substr(0, f.key.find('.'));
+    if (!by_section.count(section)) sections.push_back(section);
+    by_section[section].push_back(f);
+  }
+  std::ostringstream os;
+  os << header;
+  for (const std::string& section : sections) {
+    os << "\n[" << section << "]\n";
+    for (const base::FieldInfo& f : by_section[section]) {
+      toml::table one;
+      InsertTyped(one, f.key.substr(section.size() + 1), f.default_text);
+      os << "# " << f.description;
+      if (!f.choices.empty()) os << " (" << base::JoinAlternatives(f.choices) << ")";
+      if (!f.bounds.empty()) os << "; accepted: " << f.bounds;
+      os << "\n" << FormatToml(one);
+    }
+  }
+  return os.str();
+}
+
+std::vector<base::FieldInfo> ExperimentAndEnvFields(const std::string& kind) {
+  auto info = [](std::string key, std::string description, std::string default_text) {
+    base::FieldInfo f;
+    f.key = std::move(key);
+    f.description = std::move(description);
+    f.default_text = std::move(default_text);
+    return f;
+  };
+  return {info("experiment.kind", "the experiment kind", kind),
+          info("experiment.name", "results/<name>/ holds the runs", "my_experiment"),
+          info("env.name", "environment; `rkhs env info` lists them and their [env] keys", "cartpole"),
+          info("env.backend", "analytic or box2d", "analytic"),
+          info("env.max_episode_steps", "time limit: -1 the environment's default, 0 none", "-1")};
 }
 
 }  // namespace rkhs::experiments::config

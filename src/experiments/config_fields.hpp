@@ -36,6 +36,15 @@ bool ReadExperimentLeaf(const std::string& path, const toml::node& node, const s
 /// (non-empty, no '/', not . or ..).
 void CheckExperimentName(const std::string& name);
 
+/// A commented TOML config with every field at its default: `header` (comment lines), then one
+/// [section] per first key segment in order of first appearance, each key preceded by its
+/// description (choices, accepted range) as a comment.
+std::string CommentedDefaults(const std::string& header, const std::vector<base::FieldInfo>& fields);
+
+/// The [experiment] (kind, name) and [env] (name, backend, max_episode_steps) entries of
+/// CommentedDefaults for an environment-based kind.
+std::vector<base::FieldInfo> ExperimentAndEnvFields(const std::string& kind);
+
 /// "config key 'KEY' = VALUE: must ..." from a schema validity message that starts with a key.
 std::string QuoteConfigKey(const std::vector<std::string>& keys, std::string why);
 

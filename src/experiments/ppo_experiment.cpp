@@ -180,46 +180,12 @@ ExperimentDriver PpoExperimentDriver() {
 }
 
 std::string PpoDefaultConfig() {
-  // Every key with its one-line description (and its choices) as a comment above it:
-  // [experiment], [env], then the schema's sections in schema order.
-  const auto fields = RkhsPpo::Options::Schema().Fields();
-  std::vector<std::string> sections = {"experiment"};
-  std::map<std::string, std::vector<base::FieldInfo>> by_section;
-  auto info = [](std::string key, std::string description, std::string default_text) {
-    base::FieldInfo f;
-    f.key = std::move(key);
-    f.description = std::move(description);
-    f.default_text = std::move(default_text);
-    return f;
-  };
-  by_section["experiment"] = {
-      info("experiment.kind", "the experiment kind", "ppo"),
-      info("experiment.name", "results/<name>/ holds the runs", "my_experiment")};
-  sections.push_back("env");
-  by_section["env"] = {
-      info("env.name", "environment; `rkhs env info` lists them and their [env] keys", "cartpole"),
-      info("env.backend", "analytic or box2d", "analytic"),
-      info("env.max_episode_steps", "time limit: -1 the environment's default, 0 none", "-1")};
-  for (const base::FieldInfo& f : fields) {
-    const std::string section = f.key.substr(0, f.key.find('.'));
-    if (!by_section.count(section)) sections.push_back(section);
-    by_section[section].push_back(f);
-  }
-  std::ostringstream os;
-  os << "# Every key of an RKHS-PPO config at its default, with its meaning. A [sweep] table maps\n"
-        "# keys to lists, e.g. \"schedule.power\" = [0.2, 0.5].\n";
-  for (const std::string& section : sections) {
-    os << "\n[" << section << "]\n";
-    for (const base::FieldInfo& f : by_section[section]) {
-      toml::table one;
-      InsertTyped(one, f.key.substr(section.size() + 1), f.default_text);
-      os << "# " << f.description;
-      if (!f.choices.empty()) os << " (" << base::JoinAlternatives(f.choices) << ")";
-      if (!f.bounds.empty()) os << "; accepted: " << f.bounds;
-      os << "\n" << FormatToml(one);
-    }
-  }
-  return os.str();
+  std::vector<base::FieldInfo> fields = config::ExperimentAndEnvFields("ppo");
+  for (const base::FieldInfo& f : RkhsPpo::Options::Schema().Fields()) fields.push_back(f);
+  return config::CommentedDefaults(
+      "# Every key of an RKHS-PPO config at its default, with its meaning. A [sweep] table maps\n"
+      "# keys to lists, e.g. \"schedule.power\" = [0.2, 0.5].\n",
+      fields);
 }
 
 ExperimentKind PpoExperimentKind() {

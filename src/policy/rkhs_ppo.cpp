@@ -225,6 +225,14 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
     // ---- fit Q_hat_k ----
     const auto t_fit = Clock::now();
     base::Transitions fit_data = data;
+    if (reward_) {
+      reward_(k, fit_data);
+      if (fit_data.rewards.size() != data.rewards.size() || !fit_data.rewards.allFinite())
+        throw Error("iteration " + std::to_string(k) +
+                    ": the reward function returned a reward vector of size " +
+                    std::to_string(fit_data.rewards.size()) + " (expected " +
+                    std::to_string(data.rewards.size()) + ", all finite)");
+    }
     if (o.standardize == Standardization::kFirstBatch) {
       if (!frozen) frozen = kernels::Standardizer::Fit(data.states);
       fit_data.states = frozen->Apply(data.states);

@@ -56,6 +56,8 @@ enum class Stream : std::uint64_t {
   kNetworkInit = 7,       ///< PPO-clip's network initialization
   kMinibatches = 8,       ///< PPO-clip's minibatch shuffles
   kVectorEnvs = 9,        ///< collector e of a vectorized rollout is seeded StreamSeed(seed, 9, e)
+  kDiscriminator = 10,    ///< IRL discriminator: landmarks (index 0), held-out split (index 1)
+  kExpertDemos = 11,      ///< `rkhs irl demos`: the demonstration episodes and action draws
 };
 
 /// Seed of stream `stream`, index `index` of `seed`: SplitMix64(SplitMix64(seed ^

@@ -50,7 +50,9 @@ Transitions ReadTransitionsCsv(const std::string& path);
 Transitions ParseTransitionsCsv(std::istream& in, const std::string& source);
 
 /// Writes the CSV (17 significant digits), including the optional columns that are present.
-/// Writes to PATH.tmp and renames, so no half-written file is left behind.
-void WriteTransitionsCsv(const std::string& path, const Transitions& data);
+/// Writes to PATH.tmp and renames, so no half-written file is left behind. Each line of
+/// `comment` (if any) is written first as a `# ` line (readers skip them).
+void WriteTransitionsCsv(const std::string& path, const Transitions& data,
+                         const std::string& comment = "");
 
 }  // namespace rkhs::base

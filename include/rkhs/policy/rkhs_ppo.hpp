@@ -26,6 +26,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <limits>
 #include <memory>
 #include <optional>
@@ -35,6 +36,7 @@
 #include <vector>
 
 #include "rkhs/base/options.hpp"
+#include "rkhs/base/transitions.hpp"
 #include "rkhs/eval/fixed_point_krr.hpp"
 #include "rkhs/kernels/kernels.hpp"
 #include "rkhs/policy/softmax_policy.hpp"
@@ -179,6 +181,14 @@ class RkhsPpo {
   /// Attaches an observer (not owned; it must outlive Train). Called in the order added.
   void AddCallback(IterationCallback* callback);
 
+  /// A learned reward in place of the environment's (inverse RL): called once per iteration k
+  /// on a copy of the rollout (raw observations, after the callbacks' OnRollout) and rewrites
+  /// its `rewards`; Q_hat_k is fitted to them. Returns, mean_return, eval_return and
+  /// mean_reward stay the environment's (the true return of the policy). Empty (the default):
+  /// the environment's reward.
+  using RewardFunction = std::function<void(int iteration, base::Transitions& batch)>;
+  void SetRewardFunction(RewardFunction reward) { reward_ = std::move(reward); }
+
   /// Trains from the uniform policy on clones of `environment` (one for training, fresh clones
   /// for evaluation). Throws rkhs::Error for an environment that does not fit the options
   /// (e.g. no actions); numerical failure is reported in the Summary.
@@ -197,6 +207,7 @@ class RkhsPpo {
   struct State;
   Options options_;
   std::vector<IterationCallback*> callbacks_;
+  RewardFunction reward_;
   std::unique_ptr<State> state_;
 };
 

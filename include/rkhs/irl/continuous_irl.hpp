@@ -1,0 +1,223 @@
+// rkhs/irl/continuous_irl.hpp — inverse RL in continuous state spaces (DESIGN.md section 6; seed
+// 000's functional update, seed 001's GAIL / AIRL / FAIRL): a kernel discriminator between
+// expert demonstrations and fresh agent samples gives h ≈ log rho_E / rho_pi, a reward update
+// turns it into a learned reward in the RKHS, and RKHS-PPO (rkhs::policy) optimizes the policy
+// on that reward.
+//
+// Reward updates (D = sigmoid(h) is the probability of "expert"):
+//   functional   r <- (1 - eps) r + eps beta h    (the function-space counterpart of the tabular
+//                                                 theta <- theta - eps (theta - beta log rho_E/rho_pi))
+//   gail         r = log D              (gail_form = "log-d"), or -log(1 - D) ("neg-log-1-minus-d")
+//   airl         r(s, a, s') = g(s) + gamma (1 - done) phi(s') - phi(s), from the discriminator
+//                logit g(s) + gamma (1 - done) phi(s') - phi(s) - log pi(a|s) with state-only g and
+//                phi (their Nystrom features on state landmarks; pi is the policy that collected the
+//                agent samples, evaluated on the expert's samples as well)
+//   fairl        r = exp(h) (-h)                 (the forward-KL reward of FAIRL)
+// GAIL, AIRL and FAIRL replace the reward by the new discriminator's; the functional update keeps
+// the previous reward with weight (1 - eps), as one kernel expansion (its centres accumulate:
+// m landmarks per IRL iteration, terms whose weight fell below 1e-12 relative are dropped).
+//
+// Terminal states. A true termination (done = 1) leads to an absorbing state; its occupancy
+// ratio is estimated from the two samples' termination counts,
+//   h_abs = log((k_E + 1/2) / (n_E + 1)) - log((k_A + 1/2) / (n_A + 1)),
+// and the same rule updates the absorbing state's reward r_abs. A terminal transition's reward
+// is r(s, a) + gamma r_abs / (1 - gamma) (the absorbing state's discounted value), so that an
+// agent that terminates where the expert never does is penalized — without it a learned reward
+// that is negative on the agent's states would teach the agent to end episodes early. With
+// absorbing = false, terminal transitions get r(s, a) only.
+//
+// The loop (ContinuousIrl, attached to an RkhsPpo trainer as its reward function and a callback):
+// IRL iteration j covers PPO iterations (j - 1) m + 1 .. j m (m = ppo_iterations); after PPO
+// iteration j m the discriminator is fitted on that iteration's rollout (the fresh agent samples
+// of pi_{jm}) against the demonstrations, and the reward is updated. Each IRL iteration records
+// the true environment return, the discriminator report, KL(pi_j || pi_{j-1}) on the fresh agent
+// states, and the reward's RKHS norm.
+#pragma once
+
+#include <Eigen/Dense>
+#include <cstdint>
+#include <limits>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "rkhs/base/enum_names.hpp"
+#include "rkhs/base/options.hpp"
+#include "rkhs/base/transitions.hpp"
+#include "rkhs/irl/discriminator.hpp"
+#include "rkhs/kernels/kernel_expansion.hpp"
+#include "rkhs/kernels/kernels.hpp"
+#include "rkhs/policy/rkhs_ppo.hpp"
+#include "rkhs/policy/softmax_policy.hpp"
+#include "rkhs/policy/training_callbacks.hpp"
+
+namespace rkhs::irl {
+
+enum class ContinuousUpdate { kFunctional, kGail, kAirl, kFairl };
+constexpr auto EnumNamesOf(ContinuousUpdate) {
+  return base::EnumTable<ContinuousUpdate, 4>{"continuous reward update",
+                                              {{{ContinuousUpdate::kFunctional, "functional"},
+                                                {ContinuousUpdate::kGail, "gail"},
+                                                {ContinuousUpdate::kAirl, "airl"},
+                                                {ContinuousUpdate::kFairl, "fairl"}}}};
+}
+
+enum class GailForm { kLogD, kNegLogOneMinusD };
+constexpr auto EnumNamesOf(GailForm) {
+  return base::EnumTable<GailForm, 2>{
+      "gail form",
+      {{{GailForm::kLogD, "log-d"}, {GailForm::kNegLogOneMinusD, "neg-log-1-minus-d"}}}};
+}
+
+/// GAIL's reward from the logit h: log sigmoid(h) or -log(1 - sigmoid(h)) (overflow-free).
+double GailReward(double h, GailForm form);
+/// FAIRL's reward exp(h) (-h).
+double FairlReward(double h);
+/// AIRL's shaped reward g(s) + gamma (1 - done) phi(s') - phi(s).
+inline double AirlReward(double g, double phi_s, double phi_next, double done, double gamma) {
+  return g + gamma * (1.0 - done) * phi_next - phi_s;
+}
+/// The absorbing state's log occupancy ratio from termination counts (file comment).
+double AbsorbingLogRatio(Eigen::Index expert_terminals, Eigen::Index expert_samples,
+                         Eigen::Index agent_terminals, Eigen::Index agent_samples);
+
+struct ContinuousIrlOptions {
+  ContinuousUpdate update = ContinuousUpdate::kFunctional;
+  /// functional: eps in (0, 1]. Default 0.5.
+  double step = 0.5;
+  /// functional: beta > 0 (the KL weight of the write-up; the reward's scale). Default 1.
+  double beta = 1.0;
+  GailForm gail_form = GailForm::kLogD;
+  /// PPO iterations per IRL iteration m >= 1. Default 2.
+  int ppo_iterations = 2;
+  /// Expert samples per discriminator fit (drawn anew each IRL iteration; all if fewer).
+  /// Default 3000.
+  int max_expert_samples = 3000;
+  /// The absorbing-state treatment of terminations (file comment). Default true.
+  bool absorbing = true;
+  /// Discriminator (keys discriminator.*).
+  DiscriminatorOptions discriminator;
+  /// Keys irl.* and discriminator.*.
+  static const base::OptionSchema<ContinuousIrlOptions>& Schema();
+  bool IsValid(std::string* why) const;
+};
+
+/// A learned reward: a state-action kernel expansion plus a constant (functional, gail, fairl:
+/// r = T(h(s, a)) with T the identity for functional), or AIRL's g, phi on states; and the
+/// absorbing state's reward.
+class LearnedReward {
+ public:
+  LearnedReward() = default;
+  LearnedReward(ContinuousUpdate update, GailForm form, double gamma, bool absorbing)
+      : update_(update), form_(form), gamma_(gamma), absorbing_(absorbing) {}
+
+  /// Rewards of n transitions (raw states). Zero before the first update.
+  Eigen::VectorXd Evaluate(const base::Transitions& batch) const;
+
+  /// functional: r <- (1 - eps) r + eps beta h; gail, fairl: r = T(h).
+  void UpdateFromLogit(const kernels::KernelExpansion& h, double h_bias, double h_absorbing,
+                       double eps, double beta);
+  /// airl: r = g + gamma phi' - phi (g with bias), and r_abs = h_abs.
+  void SetAirl(const kernels::KernelExpansion& g, double g_bias, const kernels::KernelExpansion& phi,
+               double h_absorbing);
+
+  /// ||h||_H of the function the reward is built from (functional: of r itself; gail, fairl:
+  /// of the logit h; airl: of g), constants excluded.
+  double RkhsNorm() const;
+  Eigen::Index num_centers() const { return f_.size() + phi_.size(); }
+  double absorbing_reward() const { return r_abs_; }
+  bool empty() const { return !set_; }
+
+ private:
+  ContinuousUpdate update_ = ContinuousUpdate::kFunctional;
+  GailForm form_ = GailForm::kLogD;
+  double gamma_ = 0.99;
+  bool absorbing_ = true;
+  bool set_ = false;
+  kernels::KernelExpansion f_;  // r (functional), h (gail, fairl), g (airl)
+  double bias_ = 0.0;
+  kernels::KernelExpansion phi_;  // airl's potential
+  double r_abs_ = 0.0;
+};
+
+/// One IRL iteration's record (a row of metrics.csv of kind irl-continuous).
+struct IrlIteration {
+  int irl_iteration = 0;
+  int ppo_iteration = 0;       ///< the last PPO iteration of this IRL iteration
+  std::int64_t env_steps = 0;  ///< after it
+  double wall_seconds = 0.0;
+  /// Mean true (environment) return of the training episodes that ended in this IRL iteration
+  /// (NaN if none), and of the evaluation of pi at its end (NaN if not evaluated).
+  double true_return = std::numeric_limits<double>::quiet_NaN();
+  double eval_return = std::numeric_limits<double>::quiet_NaN();
+  int episodes_finished = 0;
+  DiscriminatorReport discriminator;
+  double kl = 0.0;  ///< mean over the fresh agent states of KL(pi_j || pi_{j-1})
+  double reward_rkhs_norm = 0.0;
+  std::int64_t reward_centers = 0;
+  double absorbing_log_ratio = 0.0;
+  double absorbing_reward = 0.0;
+  double mean_learned_reward = 0.0;  ///< on the fresh agent samples, after the update
+  double seconds = 0.0;              ///< the discriminator fit and reward update [s]
+};
+
+/// The IRL loop on an RkhsPpo trainer (file comment). Construct, Attach(trainer), then
+/// trainer.Train(env); iterations() holds the records.
+class ContinuousIrl final : public policy::IterationCallback {
+ public:
+  /// demos: the expert's transitions (raw states). kernel: the discriminator's state kernel
+  /// (on states standardized by the demos' standardizer). gamma: the discount of AIRL's shaping
+  /// and the absorbing value. Throws rkhs::Error on invalid options or empty demos.
+  ContinuousIrl(ContinuousIrlOptions options, base::Transitions demos,
+                kernels::KernelParams kernel, double gamma, std::uint64_t seed);
+
+  /// Installs the learned reward as the trainer's reward function and this as its callback.
+  /// The trainer must outlive this object's use.
+  void Attach(policy::RkhsPpo& trainer);
+
+  void OnRollout(int iteration, const base::Transitions& data) override;
+  policy::CallbackAction OnIteration(const policy::IterationSummary& summary) override;
+
+  /// Fits the discriminator on `agent` (with log pi(a|s) of the policy that collected it on
+  /// both sets, for airl: agent_log_pi, expert_log_pi; else empty) and updates the reward.
+  /// Exposed for tests; OnIteration calls it.
+  DiscriminatorReport Update(const base::Transitions& agent, const Eigen::VectorXd& agent_log_pi,
+                             const base::Transitions& expert,
+                             const Eigen::VectorXd& expert_log_pi, std::uint64_t seed,
+                             double* h_absorbing);
+
+  const LearnedReward& reward() const { return reward_; }
+  const std::vector<IrlIteration>& iterations() const { return records_; }
+  /// The demos' standardizer (every discriminator's inputs).
+  const kernels::Standardizer& standardizer() const { return standardizer_; }
+
+ private:
+  ContinuousIrlOptions options_;
+  base::Transitions demos_;
+  kernels::KernelParams kernel_;
+  double gamma_;
+  std::uint64_t seed_;
+  kernels::Standardizer standardizer_;
+  LearnedReward reward_;
+  policy::RkhsPpo* trainer_ = nullptr;
+  // State of the IRL iteration in progress.
+  base::Transitions batch_;
+  Eigen::VectorXd batch_log_pi_, expert_log_pi_;
+  base::Transitions expert_fit_;
+  std::optional<policy::SoftmaxPolicy> previous_policy_;
+  double return_sum_ = 0.0;
+  int return_count_ = 0;
+  std::vector<IrlIteration> records_;
+};
+
+/// log pi(a_i | s_i) of a softmax policy at n states and actions.
+Eigen::VectorXd LogPolicyAt(const policy::SoftmaxPolicy& pi,
+                            const Eigen::Ref<const Eigen::MatrixXd>& states,
+                            const Eigen::Ref<const Eigen::VectorXi>& actions);
+
+/// Rows idx of a transitions set (every field that is present).
+base::Transitions SelectTransitions(const base::Transitions& data,
+                                    const std::vector<Eigen::Index>& idx);
+
+}  // namespace rkhs::irl

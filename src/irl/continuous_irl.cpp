@@ -1,0 +1,329 @@
+// Continuous inverse RL: learned rewards from a kernel discriminator and the IRL loop on RKHS-PPO.
+#include "rkhs/irl/continuous_irl.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <utility>
+
+#include "rkhs/base/error.hpp"
+#include "rkhs/base/random.hpp"
+#include "rkhs/rl/stochastic_policy.hpp"
+
+namespace rkhs::irl {
+namespace {
+
+double Softplus(double z) { return z > 0 ? z + std::log1p(std::exp(-z)) : std::log1p(std::exp(z)); }
+
+// Terms of a functional-update expansion below this weight (relative to the largest
+// coefficient) are dropped: (1 - eps)^k decays geometrically and they no longer matter.
+constexpr double kDropWeight = 1e-12;
+
+kernels::KernelExpansion Concatenate(const kernels::KernelExpansion& a, double wa,
+                                     const kernels::KernelExpansion& b, double wb) {
+  if (a.size() == 0) {
+    kernels::KernelExpansion out = b;
+    out.coefficients *= wb;
+    return out;
+  }
+  kernels::KernelExpansion out = a;
+  const Eigen::Index na = a.size(), nb = b.size();
+  out.centers.resize(na + nb, a.centers.cols());
+  out.centers << a.centers, b.centers;
+  out.center_actions.resize(na + nb);
+  out.center_actions << a.center_actions, b.center_actions;
+  out.coefficients.resize(na + nb);
+  out.coefficients << wa * a.coefficients, wb * b.coefficients;
+  // Drop negligible terms.
+  const double cut = kDropWeight * out.coefficients.cwiseAbs().maxCoeff();
+  std::vector<Eigen::Index> keep;
+  for (Eigen::Index j = 0; j < na + nb; ++j)
+    if (std::abs(out.coefficients(j)) > cut) keep.push_back(j);
+  if (static_cast<Eigen::Index>(keep.size()) < na + nb) {
+    out.centers = Eigen::MatrixXd(out.centers(keep, Eigen::all));
+    out.center_actions = Eigen::VectorXi(out.center_actions(keep));
+    out.coefficients = Eigen::VectorXd(out.coefficients(keep));
+  }
+  return out;
+}
+
+Eigen::Index Terminals(const base::Transitions& t) {
+  return static_cast<Eigen::Index>((t.done.array() > 0.5).count());
+}
+
+}  // namespace
+
+double GailReward(double h, GailForm form) {
+  // log sigmoid(h) = -softplus(-h); -log(1 - sigmoid(h)) = softplus(h).
+  return form == GailForm::kLogD ? -Softplus(-h) : Softplus(h);
+}
+
+double FairlReward(double h) { return std::exp(h) * (-h); }
+
+double AbsorbingLogRatio(Eigen::Index expert_terminals, Eigen::Index expert_samples,
+                         Eigen::Index agent_terminals, Eigen::Index agent_samples) {
+  return std::log((static_cast<double>(expert_terminals) + 0.5) /
+                  (static_cast<double>(expert_samples) + 1.0)) -
+         std::log((static_cast<double>(agent_terminals) + 0.5) /
+                  (static_cast<double>(agent_samples) + 1.0));
+}
+
+const base::OptionSchema<ContinuousIrlOptions>& ContinuousIrlOptions::Schema() {
+  using O = ContinuousIrlOptions;
+  static const auto schema =
+      base::OptionSchema<O>()
+          .Add("irl.update", &O::update, "reward update: functional, gail, airl, fairl")
+          .Add("irl.step", &O::step, "functional: eps of r <- (1 - eps) r + eps beta h",
+               base::InHalfOpen(0.0, 1.0) /* (0, 1] checked in IsValid */)
+          .Add("irl.beta", &O::beta, "functional: beta (the reward's scale)", base::FiniteAbove(0.0))
+          .Add("irl.gail_form", &O::gail_form, "gail: log D or -log(1 - D)")
+          .Add("irl.ppo_iterations", &O::ppo_iterations, "RKHS-PPO iterations per IRL iteration",
+               base::InRange(1, 100'000))
+          .Add("irl.max_expert_samples", &O::max_expert_samples,
+               "expert samples per discriminator fit (redrawn each IRL iteration)",
+               base::InRange(2, 10'000'000))
+          .Add("irl.absorbing", &O::absorbing,
+               "terminations lead to an absorbing state whose reward the update learns")
+          .Nest("discriminator", &O::discriminator, DiscriminatorOptions::Schema());
+  return schema;
+}
+
+bool ContinuousIrlOptions::IsValid(std::string* why) const {
+  if (!Schema().Validate(*this, why)) return false;
+  if (!(step > 0.0 && step <= 1.0)) {
+    if (why) *why = "irl.step = " + base::FormatReal(step) + ": must be in (0, 1]";
+    return false;
+  }
+  std::string d;
+  if (!discriminator.IsValid(&d)) {
+    if (why) *why = "discriminator." + d;
+    return false;
+  }
+  return true;
+}
+
+// ---- learned reward ----
+Eigen::VectorXd LearnedReward::Evaluate(const base::Transitions& batch) const {
+  const Eigen::Index n = batch.size();
+  Eigen::VectorXd r = Eigen::VectorXd::Zero(n);
+  if (!set_) return r;
+  if (update_ == ContinuousUpdate::kAirl) {
+    const Eigen::VectorXi zeros = Eigen::VectorXi::Zero(n);
+    const Eigen::VectorXd g = f_.Evaluate(batch.states, zeros);
+    const Eigen::VectorXd phi_s = phi_.Evaluate(batch.states, zeros);
+    const Eigen::VectorXd phi_n = phi_.Evaluate(batch.next_states, zeros);
+    for (Eigen::Index i = 0; i < n; ++i)
+      r(i) = AirlReward(g(i) + bias_, phi_s(i), phi_n(i), batch.done(i), gamma_);
+  } else {
+    const Eigen::VectorXd h = (f_.Evaluate(batch.states, batch.actions).array() + bias_).matrix();
+    for (Eigen::Index i = 0; i < n; ++i) {
+      switch (update_) {
+        case ContinuousUpdate::kGail: r(i) = GailReward(h(i), form_); break;
+        case ContinuousUpdate::kFairl: r(i) = FairlReward(h(i)); break;
+        default: r(i) = h(i); break;
+      }
+    }
+  }
+  if (absorbing_)
+    for (Eigen::Index i = 0; i < n; ++i)
+      if (batch.done(i) > 0.5) r(i) += gamma_ * r_abs_ / (1.0 - gamma_);
+  return r;
+}
+
+void LearnedReward::UpdateFromLogit(const kernels::KernelExpansion& h, double h_bias,
+                                    double h_absorbing, double eps, double beta) {
+  switch (update_) {
+    case ContinuousUpdate::kFunctional:
+      f_ = Concatenate(f_, 1.0 - eps, h, eps * beta);
+      bias_ = (1.0 - eps) * bias_ + eps * beta * h_bias;
+      r_abs_ = (1.0 - eps) * r_abs_ + eps * beta * h_absorbing;
+      break;
+    case ContinuousUpdate::kGail:
+      f_ = h;
+      bias_ = h_bias;
+      r_abs_ = GailReward(h_absorbing, form_);
+      break;
+    case ContinuousUpdate::kFairl:
+      f_ = h;
+      bias_ = h_bias;
+      r_abs_ = FairlReward(h_absorbing);
+      break;
+    case ContinuousUpdate::kAirl:
+      throw Error("LearnedReward: the airl reward is set by SetAirl");
+  }
+  set_ = true;
+}
+
+void LearnedReward::SetAirl(const kernels::KernelExpansion& g, double g_bias,
+                            const kernels::KernelExpansion& phi, double h_absorbing) {
+  if (update_ != ContinuousUpdate::kAirl) throw Error("LearnedReward::SetAirl: not an airl reward");
+  f_ = g;
+  bias_ = g_bias;
+  phi_ = phi;
+  r_abs_ = h_absorbing;
+  set_ = true;
+}
+
+double LearnedReward::RkhsNorm() const {
+  if (f_.size() == 0) return 0.0;
+  return std::sqrt(std::max(0.0, f_.RkhsNormSquared()));
+}
+
+// ---- helpers ----
+Eigen::VectorXd LogPolicyAt(const policy::SoftmaxPolicy& pi,
+                            const Eigen::Ref<const Eigen::MatrixXd>& states,
+                            const Eigen::Ref<const Eigen::VectorXi>& actions) {
+  const Eigen::MatrixXd lp = rl::LogSoftmax(pi.Logits(states));
+  Eigen::VectorXd out(states.rows());
+  for (Eigen::Index i = 0; i < states.rows(); ++i) out(i) = lp(i, actions(i));
+  return out;
+}
+
+base::Transitions SelectTransitions(const base::Transitions& data,
+                                    const std::vector<Eigen::Index>& idx) {
+  base::Transitions out;
+  out.num_actions = data.num_actions;
+  out.states = data.states(idx, Eigen::all);
+  out.actions = data.actions(idx);
+  out.rewards = data.rewards(idx);
+  out.next_states = data.next_states(idx, Eigen::all);
+  out.done = data.done(idx);
+  if (data.has_next_actions()) out.next_actions = data.next_actions(idx);
+  if (data.has_next_action_probs()) out.next_action_probs = data.next_action_probs(idx, Eigen::all);
+  return out;
+}
+
+// ---- the loop ----
+ContinuousIrl::ContinuousIrl(ContinuousIrlOptions options, base::Transitions demos,
+                             kernels::KernelParams kernel, double gamma, std::uint64_t seed)
+    : options_(std::move(options)),
+      demos_(std::move(demos)),
+      kernel_(std::move(kernel)),
+      gamma_(gamma),
+      seed_(seed) {
+  std::string why;
+  if (!options_.IsValid(&why)) throw Error(why);
+  if (demos_.size() < 2) throw Error("irl: the demonstrations hold " + std::to_string(demos_.size()) +
+                                     " transitions (need >= 2)");
+  if (!(gamma_ >= 0.0 && gamma_ < 1.0))
+    throw Error("irl: gamma = " + base::FormatReal(gamma_) + ": must be in [0, 1)");
+  demos_.Validate();
+  standardizer_ = kernels::Standardizer::Fit(demos_.states);
+  reward_ = LearnedReward(options_.update, options_.gail_form, gamma_, options_.absorbing);
+}
+
+void ContinuousIrl::Attach(policy::RkhsPpo& trainer) {
+  trainer_ = &trainer;
+  trainer.SetRewardFunction(
+      [this](int, base::Transitions& batch) { batch.rewards = reward_.Evaluate(batch); });
+  trainer.AddCallback(this);
+}
+
+DiscriminatorReport ContinuousIrl::Update(const base::Transitions& agent,
+                                          const Eigen::VectorXd& agent_log_pi,
+                                          const base::Transitions& expert,
+                                          const Eigen::VectorXd& expert_log_pi,
+                                          std::uint64_t seed, double* h_absorbing) {
+  const double h_abs = options_.absorbing ? AbsorbingLogRatio(Terminals(expert), expert.size(),
+                                                              Terminals(agent), agent.size())
+                                          : 0.0;
+  if (h_absorbing) *h_absorbing = h_abs;
+  const kernels::Kernel k(kernel_);
+  if (options_.update != ContinuousUpdate::kAirl) {
+    const KernelDiscriminator D = KernelDiscriminator::Fit(
+        kernels::StateActionKernel(k, demos_.num_actions), standardizer_, expert.states,
+        expert.actions, agent.states, agent.actions, options_.discriminator, seed);
+    reward_.UpdateFromLogit(D.expansion(), D.bias(), h_abs, options_.step, options_.beta);
+    return D.report();
+  }
+  // AIRL: logit = g(s) + gamma (1 - done) phi(s') - phi(s) - log pi(a|s), linear in the
+  // parameters [w_g, w_phi, b] of g = w_g^T psi + b and phi = w_phi^T psi on state features psi.
+  const Eigen::Index ne = expert.size(), na = agent.size();
+  if (agent_log_pi.size() != na || expert_log_pi.size() != ne)
+    throw Error("irl: airl needs log pi(a|s) on both sample sets");
+  const kernels::StateActionKernel sk(k, 1);
+  Eigen::MatrixXd S(ne + na, expert.dim()), NS(ne + na, expert.dim());
+  S << expert.states, agent.states;
+  NS << expert.next_states, agent.next_states;
+  Eigen::VectorXd done(ne + na), y(ne + na), offset(ne + na);
+  done << expert.done, agent.done;
+  y << Eigen::VectorXd::Ones(ne), Eigen::VectorXd::Zero(na);
+  offset << -expert_log_pi, -agent_log_pi;
+  const std::uint64_t lseed = base::StreamSeed(seed, base::Stream::kDiscriminator, 0);
+  const Eigen::Index half = options_.discriminator.landmarks / 2;
+  std::vector<Eigen::Index> li = SampleRows(ne, half, lseed);
+  for (Eigen::Index j : SampleRows(na, options_.discriminator.landmarks - half, base::SplitMix64(lseed)))
+    li.push_back(ne + j);
+  const Eigen::MatrixXd L = S(li, Eigen::all);
+  const NystromFeatureMap map(sk, standardizer_, L, Eigen::VectorXi::Zero(L.rows()));
+  const Eigen::VectorXi zeros = Eigen::VectorXi::Zero(ne + na);
+  const Eigen::MatrixXd psi = map.Map(S, zeros), psi_next = map.Map(NS, zeros);
+  const Eigen::Index p = map.dim();
+  Eigen::MatrixXd X(ne + na, 2 * p + 1);
+  X.leftCols(p) = psi;
+  X.middleCols(p, p) = gamma_ * ((1.0 - done.array()).matrix().asDiagonal() * psi_next) - psi;
+  X.col(2 * p).setOnes();
+  DiscriminatorReport rep;
+  const Eigen::VectorXd theta = FitDiscriminator(
+      X, y, offset, options_.discriminator, base::StreamSeed(seed, base::Stream::kDiscriminator, 1),
+      &rep);
+  reward_.SetAirl(map.Expansion(theta.head(p)), theta(2 * p), map.Expansion(theta.segment(p, p)),
+                  h_abs);
+  return rep;
+}
+
+void ContinuousIrl::OnRollout(int iteration, const base::Transitions& data) {
+  if (iteration % options_.ppo_iterations != 0) return;
+  // The last rollout of this IRL iteration: the fresh agent samples of pi_k (the policy now).
+  batch_ = data;
+  const auto j = static_cast<std::uint64_t>(iteration / options_.ppo_iterations);
+  expert_fit_ = SelectTransitions(
+      demos_, SampleRows(demos_.size(), options_.max_expert_samples,
+                         base::StreamSeed(seed_, base::Stream::kDiscriminator, 2 + j)));
+  if (options_.update == ContinuousUpdate::kAirl) {
+    if (trainer_ == nullptr) throw Error("ContinuousIrl: not attached to a trainer");
+    batch_log_pi_ = LogPolicyAt(trainer_->policy(), batch_.states, batch_.actions);
+    expert_log_pi_ = LogPolicyAt(trainer_->policy(), expert_fit_.states, expert_fit_.actions);
+  }
+}
+
+policy::CallbackAction ContinuousIrl::OnIteration(const policy::IterationSummary& s) {
+  if (s.episodes_finished > 0 && std::isfinite(s.mean_return)) {
+    return_sum_ += s.mean_return * s.episodes_finished;
+    return_count_ += s.episodes_finished;
+  }
+  if (s.iteration % options_.ppo_iterations != 0) return policy::CallbackAction::kContinue;
+  const auto t0 = std::chrono::steady_clock::now();
+  IrlIteration rec;
+  rec.irl_iteration = s.iteration / options_.ppo_iterations;
+  rec.ppo_iteration = s.iteration;
+  rec.env_steps = s.env_steps;
+  rec.eval_return = s.eval_return;
+  rec.episodes_finished = return_count_;
+  rec.true_return = return_count_ > 0 ? return_sum_ / return_count_ : std::nan("");
+  return_sum_ = 0.0;
+  return_count_ = 0;
+  rec.discriminator =
+      Update(batch_, batch_log_pi_, expert_fit_, expert_log_pi_,
+             base::StreamSeed(seed_, base::Stream::kDiscriminator,
+                              1000 + static_cast<std::uint64_t>(rec.irl_iteration)),
+             &rec.absorbing_log_ratio);
+  rec.reward_rkhs_norm = reward_.RkhsNorm();
+  rec.reward_centers = reward_.num_centers();
+  rec.absorbing_reward = reward_.absorbing_reward();
+  rec.mean_learned_reward = reward_.Evaluate(batch_).mean();
+  if (trainer_ != nullptr) {
+    const policy::SoftmaxPolicy& pi = trainer_->policy();
+    const Eigen::MatrixXd now = pi.Logits(batch_.states);
+    const Eigen::MatrixXd before = previous_policy_
+                                       ? previous_policy_->Logits(batch_.states)
+                                       : Eigen::MatrixXd::Zero(now.rows(), now.cols());
+    rec.kl = policy::MeanKl(now, before);
+    previous_policy_.emplace(pi);
+  }
+  rec.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  rec.wall_seconds = s.wall_seconds + rec.seconds;
+  records_.push_back(rec);
+  return policy::CallbackAction::kContinue;
+}
+
+}  // namespace rkhs::irl

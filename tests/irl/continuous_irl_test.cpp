@@ -1,0 +1,237 @@
+// Continuous IRL reward updates: with the expert's samples as the agent's the discriminator is
+// h ≈ 0 and no update adds anything to the reward; AIRL's shaping leaves the soft-optimal
+// policy of a tabular MDP unchanged (against the tabular module's exact soft values); the
+// absorbing-state value of terminal transitions.
+#include "rkhs/irl/continuous_irl.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "rkhs/base/error.hpp"
+#include "rkhs/irl/soft_values.hpp"
+#include "rkhs/tabular/mdp.hpp"
+
+namespace rkhs::irl {
+namespace {
+
+// n transitions of a 4-D state with 2 actions: s ~ N(0, I), a = [s_0 + noise > 0], s' = s + 0.1
+// noise, about 5% terminal.
+base::Transitions Synthetic(Eigen::Index n, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> z(0.0, 1.0);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  base::Transitions t;
+  t.num_actions = 2;
+  t.states.resize(n, 4);
+  t.next_states.resize(n, 4);
+  t.actions.resize(n);
+  t.rewards = Eigen::VectorXd::Ones(n);
+  t.done.resize(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    for (int k = 0; k < 4; ++k) t.states(i, k) = z(rng);
+    t.actions(i) = t.states(i, 0) + 0.5 * z(rng) > 0 ? 1 : 0;
+    for (int k = 0; k < 4; ++k) t.next_states(i, k) = t.states(i, k) + 0.1 * z(rng);
+    t.done(i) = u(rng) < 0.05 ? 1.0 : 0.0;
+  }
+  return t;
+}
+
+ContinuousIrlOptions Options(ContinuousUpdate update) {
+  ContinuousIrlOptions o;
+  o.update = update;
+  o.step = 0.5;
+  o.beta = 2.0;
+  o.discriminator.landmarks = 100;
+  o.discriminator.l2_points = 4;
+  return o;
+}
+
+kernels::KernelParams Bandwidth(double h) {
+  kernels::KernelParams p;
+  p.bandwidth = h;
+  return p;
+}
+
+constexpr ContinuousUpdate kAll[] = {ContinuousUpdate::kFunctional, ContinuousUpdate::kGail,
+                                     ContinuousUpdate::kAirl, ContinuousUpdate::kFairl};
+
+// The value every rule gives at h = 0 (D = 1/2): functional adds eps beta 0 to (1 - eps) r;
+// gail log(1/2); fairl exp(0)(-0) = 0; airl's f = g + gamma phi' - phi at the optimum equals
+// log pi(a|s), the offset (here a constant: pi is uniform).
+double ValueAtZero(ContinuousUpdate u) {
+  switch (u) {
+    case ContinuousUpdate::kGail: return -std::log(2.0);
+    case ContinuousUpdate::kAirl: return std::log(0.5);
+    default: return 0.0;
+  }
+}
+
+TEST(ContinuousIrl, IdenticalSamplesGiveZeroLogitAndAddNothing) {
+  // The same samples in both classes: the class-weighted gradient at theta = 0 cancels exactly,
+  // so Newton stops there and h = 0 to round-off; every update then yields its h = 0 value.
+  const base::Transitions demos = Synthetic(400, 1);
+  const Eigen::VectorXd log_pi = Eigen::VectorXd::Constant(demos.size(), std::log(0.5));
+  for (ContinuousUpdate u : kAll) {
+    ContinuousIrl irl(Options(u), demos, Bandwidth(1.0), 0.99, 3);
+    double h_abs = 1.0;
+    const DiscriminatorReport rep = irl.Update(demos, log_pi, demos, log_pi, 5, &h_abs);
+    EXPECT_EQ(h_abs, 0.0);
+    EXPECT_NEAR(rep.log_loss, std::log(2.0), 1e-12);
+    const Eigen::VectorXd r = irl.reward().Evaluate(demos);
+    for (Eigen::Index i = 0; i < r.size(); ++i) {
+      // Terminal rows carry the absorbing value gamma r_abs / (1 - gamma) = 99 r_abs.
+      const double expect = ValueAtZero(u) * (demos.done(i) > 0.5 && u != ContinuousUpdate::kAirl
+                                                  ? 1.0 + 99.0
+                                                  : 1.0);
+      ASSERT_NEAR(r(i), u == ContinuousUpdate::kAirl && demos.done(i) > 0.5 ? ValueAtZero(u) : expect,
+                  1e-9)
+          << base::EnumName(u) << " row " << i;
+    }
+  }
+}
+
+TEST(ContinuousIrl, FreshExpertSamplesGiveSmallLogitAndLeaveTheRewardUnchanged) {
+  // Agent samples drawn afresh from the expert's distribution: h ≈ 0 statistically. The held-out
+  // L2 chooses strong shrinkage, and |h| stays below 0.1 on every sample (at n = 1500 per class
+  // the measured max is 0.017 with these seeds; a discriminator between the synthetic data and
+  // a shifted copy, below, reaches |h| > 1).
+  const base::Transitions demos = Synthetic(1500, 11);
+  const base::Transitions agent = Synthetic(1500, 12);
+  ContinuousIrl irl(Options(ContinuousUpdate::kFunctional), demos, Bandwidth(1.0), 0.99, 3);
+  irl.Update(agent, {}, demos, {}, 5, nullptr);
+  const LearnedReward r1 = irl.reward();
+  const Eigen::VectorXd h1 = r1.Evaluate(demos) / (0.5 * 2.0);  // r = eps beta h from r0 = 0
+  // Non-terminal rows: r = eps beta h.
+  double worst = 0.0;
+  for (Eigen::Index i = 0; i < demos.size(); ++i)
+    if (demos.done(i) < 0.5) worst = std::max(worst, std::abs(h1(i)));
+  EXPECT_LT(worst, 0.1);
+  std::printf("fresh expert samples: max |h| = %.4f\n", worst);
+
+  // A second functional update with h ≈ 0 contracts r by (1 - eps) and adds eps beta h ≈ 0:
+  // r2 - (1 - eps) r1 stays within eps beta 0.1 = 0.1 on non-terminal rows.
+  const Eigen::VectorXd before = irl.reward().Evaluate(demos);
+  irl.Update(Synthetic(1500, 13), {}, demos, {}, 6, nullptr);
+  const Eigen::VectorXd after = irl.reward().Evaluate(demos);
+  for (Eigen::Index i = 0; i < demos.size(); ++i)
+    if (demos.done(i) < 0.5) {
+      ASSERT_NEAR(after(i), 0.5 * before(i), 0.1) << i;
+    }
+
+  // GAIL and FAIRL: rewards within their Lipschitz bound of the h = 0 values (|d log D / dh|
+  // <= 1; |d exp(h)(-h)/dh| = |exp(h)(1 + h)| <= 1.22 on |h| <= 0.1).
+  for (ContinuousUpdate u : {ContinuousUpdate::kGail, ContinuousUpdate::kFairl}) {
+    ContinuousIrl other(Options(u), demos, Bandwidth(1.0), 0.99, 3);
+    other.Update(agent, {}, demos, {}, 5, nullptr);
+    const Eigen::VectorXd r = other.reward().Evaluate(demos);
+    for (Eigen::Index i = 0; i < demos.size(); ++i)
+      if (demos.done(i) < 0.5) {
+        ASSERT_NEAR(r(i), ValueAtZero(u), 1.22 * 0.1) << i;
+      }
+  }
+
+  // Control: a shifted agent is told apart (the test can fail).
+  base::Transitions shifted = agent;
+  shifted.states.col(0).array() += 1.5;
+  ContinuousIrl control(Options(ContinuousUpdate::kFunctional), demos, Bandwidth(1.0), 0.99, 3);
+  control.Update(shifted, {}, demos, {}, 5, nullptr);
+  EXPECT_GT(control.reward().Evaluate(demos).cwiseAbs().maxCoeff() / (0.5 * 2.0), 1.0);
+}
+
+// A 5-state, 2-action Garnet MDP; g(s) and phi(s) random. The AIRL reward r(s, a, s') = g(s) +
+// gamma phi(s') - phi(s), averaged over s' ~ P(.|s, a), has exactly the soft-optimal policy of
+// g (soft Q and V both shift by -phi(s)).
+TEST(ContinuousIrl, AirlShapingLeavesTheSoftOptimalPolicyUnchanged) {
+  const tabular::TabularMdp mdp = tabular::Garnet(5, 2, 3, 17, 0.9);
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> z(0.0, 1.0);
+  const int S = mdp.num_states, A = mdp.num_actions;
+  // g and phi as kernel expansions on the state index with the delta kernel (the tabular
+  // regime of the continuous reward): centre s carries coefficient g(s) resp. phi(s).
+  kernels::KernelParams delta;
+  delta.type = kernels::KernelType::kDelta;
+  kernels::KernelExpansion g, phi;
+  for (kernels::KernelExpansion* e : {&g, &phi}) {
+    e->kernel = kernels::StateActionKernel(kernels::Kernel(delta), 1);
+    e->standardizer = kernels::Standardizer::Identity(1);
+    e->centers = Eigen::VectorXd::LinSpaced(S, 0, S - 1);
+    e->center_actions = Eigen::VectorXi::Zero(S);
+    e->coefficients.resize(S);
+    for (int s = 0; s < S; ++s) e->coefficients(s) = 2.0 * z(rng);
+  }
+  auto expected_reward = [&](double sign) {
+    LearnedReward r(ContinuousUpdate::kAirl, GailForm::kLogD, mdp.gamma, false);
+    kernels::KernelExpansion p = phi;
+    p.coefficients *= sign;
+    r.SetAirl(g, 0.0, p, 0.0);
+    // Every (s, a, s') as a transition.
+    base::Transitions t;
+    t.num_actions = A;
+    const int n = S * A * S;
+    t.states.resize(n, 1);
+    t.next_states.resize(n, 1);
+    t.actions.resize(n);
+    t.rewards = Eigen::VectorXd::Zero(n);
+    t.done = Eigen::VectorXd::Zero(n);
+    for (int s = 0, i = 0; s < S; ++s)
+      for (int a = 0; a < A; ++a)
+        for (int sn = 0; sn < S; ++sn, ++i) {
+          t.states(i, 0) = s;
+          t.actions(i) = a;
+          t.next_states(i, 0) = sn;
+        }
+    const Eigen::VectorXd rsas = r.Evaluate(t);
+    Eigen::MatrixXd R = Eigen::MatrixXd::Zero(S, A);
+    const Eigen::MatrixXd P(mdp.transitions);
+    for (int s = 0, i = 0; s < S; ++s)
+      for (int a = 0; a < A; ++a)
+        for (int sn = 0; sn < S; ++sn, ++i) R(s, a) += P(mdp.Row(s, a), sn) * rsas(i);
+    return R;
+  };
+  Eigen::MatrixXd G(S, A);
+  for (int s = 0; s < S; ++s) G.row(s).setConstant(g.coefficients(s));
+  SoftValueOptions so;
+  so.tolerance = 1e-13;
+  const SoftValues base_values = SolveSoftValues(mdp, G, so);
+  const SoftValues shaped = SolveSoftValues(mdp, expected_reward(1.0), so);
+  // Soft VI to 1e-13 in V: the policies agree to ~1e-12; 1e-9 leaves room for the solver.
+  EXPECT_LT((shaped.policy - base_values.policy).cwiseAbs().maxCoeff(), 1e-9);
+  // Q shifts by exactly -phi(s): the shaping is the potential-based one.
+  for (int s = 0; s < S; ++s)
+    EXPECT_NEAR(shaped.v(s), base_values.v(s) - phi.coefficients(s), 1e-9);
+  // Control (the test can fail): adding phi(s') without the matching -phi(s) / gamma is not
+  // potential-based and changes the policy.
+  Eigen::MatrixXd R_bad = G;
+  const Eigen::MatrixXd P(mdp.transitions);
+  for (int s = 0; s < S; ++s)
+    for (int a = 0; a < A; ++a)
+      for (int sn = 0; sn < S; ++sn) R_bad(s, a) += P(mdp.Row(s, a), sn) * phi.coefficients(sn);
+  const SoftValues bad = SolveSoftValues(mdp, R_bad, so);
+  EXPECT_GT((bad.policy - base_values.policy).cwiseAbs().maxCoeff(), 1e-3);
+}
+
+TEST(ContinuousIrl, AbsorbingValueOnTerminalTransitions) {
+  EXPECT_EQ(AbsorbingLogRatio(3, 100, 3, 100), 0.0);
+  // The expert never terminates, the agent often: the absorbing state is penalized.
+  EXPECT_NEAR(AbsorbingLogRatio(0, 999, 99, 999), std::log(0.5 / 1000) - std::log(99.5 / 1000),
+              1e-15);
+  EXPECT_NEAR(GailReward(0.0, GailForm::kLogD), -std::log(2.0), 1e-15);
+  EXPECT_NEAR(GailReward(0.0, GailForm::kNegLogOneMinusD), std::log(2.0), 1e-15);
+  EXPECT_NEAR(GailReward(-800.0, GailForm::kLogD), -800.0, 1e-9);  // no overflow
+  EXPECT_NEAR(FairlReward(1.0), -std::exp(1.0), 1e-15);
+}
+
+TEST(ContinuousIrl, RejectsBadOptions) {
+  const base::Transitions demos = Synthetic(50, 1);
+  ContinuousIrlOptions o;
+  o.step = 1.5;
+  EXPECT_THROW(ContinuousIrl(o, demos, Bandwidth(1.0), 0.99, 0), Error);
+  EXPECT_THROW(ContinuousIrl(ContinuousIrlOptions{}, demos, Bandwidth(1.0), 1.0, 0), Error);
+  EXPECT_THROW(ContinuousIrl(ContinuousIrlOptions{}, Synthetic(1, 1), Bandwidth(1.0), 0.99, 0),
+               Error);
+}
+
+}  // namespace
+}  // namespace rkhs::irl
