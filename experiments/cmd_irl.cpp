@@ -19,12 +19,20 @@
 #include "command.hpp"
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/experiments/irl_continuous_experiment.hpp"
+#include "rkhs/experiments/ppo_experiment.hpp"
+#include "rkhs/experiments/runner.hpp"
+#include "rkhs/irl/demonstrations.hpp"
 #include "rkhs/irl/dual.hpp"
 #include "rkhs/irl/dual_newton.hpp"
 #include "rkhs/irl/expert.hpp"
 #include "rkhs/irl/features.hpp"
 #include "rkhs/irl/geometry.hpp"
 #include "rkhs/irl/reward_update.hpp"
+#include "rkhs/base/atomic_file.hpp"
+#include "rkhs/base/transitions.hpp"
+#include "rkhs/envs/registry.hpp"
+#include "rkhs/policy/rkhs_ppo.hpp"
 #include "rkhs/tabular/mdp.hpp"
 
 namespace rkhs::cli {
@@ -409,8 +417,55 @@ void RunScale(const ScaleArgs& a) {
   std::cout << Dump(j) << "\n";
 }
 
+// ---- irl demos
+struct DemosArgs {
+  std::string config, output;
+  int episodes = 10;
+  std::uint64_t seed = 0;
+};
+
+void RunDemos(const DemosArgs& a) {
+  const experiments::PpoRunConfig run = experiments::ResolvePpoConfig(experiments::LoadConfig(a.config));
+  const auto env = envs::MakeEnvironment(run.env_name, run.env);
+  policy::RkhsPpo trainer(run.ppo);
+  const policy::Summary s = trainer.Train(*env);
+  if (!s.usable()) throw Error("expert training failed: " + s.message);
+  const irl::Demonstrations d = irl::RecordEpisodes(trainer.policy(), *env, a.episodes, a.seed);
+  const policy::SoftmaxPolicy uniform(env->spec().num_actions, env->spec().obs_dim);
+  const double random_return = policy::RkhsPpo::Evaluate(uniform, *env, 20, a.seed, false);
+  char head[300];
+  std::snprintf(head, sizeof head,
+                "rkhs irl demos: %d episodes of the RKHS-PPO expert of %s on %s (%s)\n"
+                "expert_return = %.17g",
+                a.episodes, a.config.c_str(), run.env_name.c_str(), run.env.backend.c_str(),
+                d.MeanReturn());
+  base::WriteTransitionsCsv(a.output, d.data, head);
+  json j;
+  j["env"] = run.env_name;
+  j["backend"] = run.env.backend;
+  j["config"] = a.config;
+  j["episodes"] = a.episodes;
+  j["transitions"] = d.data.size();
+  j["expert_return"] = d.MeanReturn();
+  j["random_return"] = random_return;
+  j["episode_returns"] = d.episode_returns;
+  j["episode_lengths"] = d.episode_lengths;
+  j["expert_training_iterations"] = s.iterations.size();
+  j["expert_training_env_steps"] = s.env_steps;
+  j["expert_final_mean_return"] = std::isfinite(s.final_mean_return) ? json(s.final_mean_return) : json();
+  j["seed"] = a.seed;
+  std::string text = j.dump(1);
+  base::WriteFileAtomically(experiments::DemosSidecarPath(a.output),
+                            [&](std::ostream& out) { out << text << "\n"; }, "demos sidecar");
+  json brief = j;
+  brief.erase("episode_returns");
+  brief.erase("episode_lengths");
+  brief["output"] = a.output;
+  std::cout << brief.dump() << "\n";
+}
+
 void Install(CLI::App& app) {
-  CLI::App* irl = app.add_subcommand("irl", "Inverse RL on tabular MDPs (exact, MaxEnt, reverse KL).");
+  CLI::App* irl = app.add_subcommand("irl", "Inverse RL: tabular MDPs (exact, MaxEnt, reverse KL) and expert demonstrations.");
   irl->require_subcommand(1);
 
   auto case_path = std::make_shared<std::string>();
@@ -501,6 +556,20 @@ void Install(CLI::App& app) {
   sa->add_option("--slip", sc->slip, "slip probability")->capture_default_str();
   sc->soft.Add(sa);
   sa->callback([sc] { RunScale(*sc); });
+
+  auto dm = std::make_shared<DemosArgs>();
+  CLI::App* de = irl->add_subcommand(
+      "demos",
+      "Trains an RKHS-PPO expert from an RKHS-PPO config (kind ppo) and writes N of its "
+      "episodes (actions sampled from the softmax policy) as a transitions CSV (INTERFACES.md; "
+      "`# expert_return = R` heads the file) and OUT.json beside it: expert_return (mean over "
+      "the N episodes), random_return (uniform policy, 20 episodes), episode_returns, "
+      "episode_lengths. The demonstrations of the irl-continuous kind (demos.path).");
+  de->add_option("--config", dm->config, "RKHS-PPO config of the expert")->required();
+  de->add_option("--episodes", dm->episodes, "episodes N")->capture_default_str();
+  de->add_option("--output", dm->output, "the transitions CSV to write")->required();
+  de->add_option("--seed", dm->seed, "seed of the demonstration episodes")->capture_default_str();
+  de->callback([dm] { RunDemos(*dm); });
 }
 
 RKHS_REGISTER_COMMAND(Install);

@@ -46,7 +46,7 @@ rkhs_add_module(search
 if(RKHS_BUILD_EXPERIMENTS)
   rkhs_add_module(experiments
     SOURCES experiments/runner.cpp experiments/experiment_kind.cpp experiments/ppo_experiment.cpp experiments/ppo_clip_experiment.cpp experiments/env_config.cpp
-            experiments/config_fields.cpp experiments/irl_experiment.cpp
+            experiments/config_fields.cpp experiments/irl_experiment.cpp experiments/irl_continuous_experiment.cpp
     PUBLIC_LIBS CLI11::CLI11 tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json)
   target_compile_definitions(rkhs_experiments PUBLIC
     RKHS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

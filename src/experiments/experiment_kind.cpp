@@ -2,6 +2,7 @@
 
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/experiments/irl_continuous_experiment.hpp"
 #include "rkhs/experiments/irl_experiment.hpp"
 #include "rkhs/experiments/ppo_clip_experiment.hpp"
 #include "rkhs/experiments/ppo_experiment.hpp"
@@ -14,6 +15,7 @@ const std::vector<ExperimentKind>& ExperimentKinds() {
       PpoExperimentKind(),
       IrlTabularExperimentKind(),
       PpoClipExperimentKind(),
+      IrlContinuousExperimentKind(),
   };
   return kinds;
 }

@@ -28,15 +28,11 @@ using config::NodeText;
 using config::QuoteConfigKey;
 using config::SetConfigField;
 
-struct ResolvedRun {
-  std::string experiment;
-  std::string env_name;
-  envs::EnvOptions env;
-  RkhsPpo::Options ppo;
-  toml::table toml;
-};
+using ResolvedRun = PpoRunConfig;
 
-ResolvedRun Resolve(const toml::table& config) {
+}  // namespace
+
+PpoRunConfig ResolvePpoConfig(const toml::table& config) {
   ResolvedRun run;
   const base::OptionSchema<RkhsPpo::Options>& schema = RkhsPpo::Options::Schema();
   std::vector<std::pair<std::string, const toml::node*>> leaves;
@@ -62,6 +58,10 @@ ResolvedRun Resolve(const toml::table& config) {
   for (const auto& [key, text] : schema.Values(run.ppo)) InsertTyped(run.toml, key, text);
   return run;
 }
+
+namespace {
+
+ResolvedRun Resolve(const toml::table& config) { return ResolvePpoConfig(config); }
 
 // Writes metrics.csv (the trainer's columns, plus the bandit's fraction of optimal-arm pulls).
 class MetricsWriter final : public policy::IterationCallback {

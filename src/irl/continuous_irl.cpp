@@ -1,6 +1,7 @@
 // Continuous inverse RL: learned rewards from a kernel discriminator and the IRL loop on RKHS-PPO.
 #include "rkhs/irl/continuous_irl.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <utility>
@@ -83,6 +84,10 @@ const base::OptionSchema<ContinuousIrlOptions>& ContinuousIrlOptions::Schema() {
                base::InRange(2, 10'000'000))
           .Add("irl.absorbing", &O::absorbing,
                "terminations lead to an absorbing state whose reward the update learns")
+          .Add("irl.absorbing_floor", &O::absorbing_floor,
+               "if the expert terminates less often: r_abs <= the smallest reward on the batch")
+          .Add("irl.normalize", &O::normalize,
+               "standardize the learned reward on each batch (absorbing reward included)")
           .Nest("discriminator", &O::discriminator, DiscriminatorOptions::Schema());
   return schema;
 }
@@ -102,7 +107,7 @@ bool ContinuousIrlOptions::IsValid(std::string* why) const {
 }
 
 // ---- learned reward ----
-Eigen::VectorXd LearnedReward::Evaluate(const base::Transitions& batch) const {
+Eigen::VectorXd LearnedReward::StateRewards(const base::Transitions& batch) const {
   const Eigen::Index n = batch.size();
   Eigen::VectorXd r = Eigen::VectorXd::Zero(n);
   if (!set_) return r;
@@ -123,9 +128,22 @@ Eigen::VectorXd LearnedReward::Evaluate(const base::Transitions& batch) const {
       }
     }
   }
+  return r;
+}
+
+Eigen::VectorXd LearnedReward::Evaluate(const base::Transitions& batch, bool normalize) const {
+  Eigen::VectorXd r = StateRewards(batch);
+  double r_abs = r_abs_;
+  if (normalize && set_ && r.size() > 1) {
+    const double mean = r.mean();
+    const double sd = std::sqrt((r.array() - mean).square().mean());
+    const double scale = sd > 1e-12 ? sd : 1.0;
+    r = ((r.array() - mean) / scale).matrix();
+    r_abs = (r_abs - mean) / scale;
+  }
   if (absorbing_)
-    for (Eigen::Index i = 0; i < n; ++i)
-      if (batch.done(i) > 0.5) r(i) += gamma_ * r_abs_ / (1.0 - gamma_);
+    for (Eigen::Index i = 0; i < r.size(); ++i)
+      if (batch.done(i) > 0.5) r(i) += gamma_ * r_abs / (1.0 - gamma_);
   return r;
 }
 
@@ -214,7 +232,9 @@ ContinuousIrl::ContinuousIrl(ContinuousIrlOptions options, base::Transitions dem
 void ContinuousIrl::Attach(policy::RkhsPpo& trainer) {
   trainer_ = &trainer;
   trainer.SetRewardFunction(
-      [this](int, base::Transitions& batch) { batch.rewards = reward_.Evaluate(batch); });
+      [this](int, base::Transitions& batch) {
+        batch.rewards = reward_.Evaluate(batch, options_.normalize);
+      });
   trainer.AddCallback(this);
 }
 
@@ -233,6 +253,7 @@ DiscriminatorReport ContinuousIrl::Update(const base::Transitions& agent,
         kernels::StateActionKernel(k, demos_.num_actions), standardizer_, expert.states,
         expert.actions, agent.states, agent.actions, options_.discriminator, seed);
     reward_.UpdateFromLogit(D.expansion(), D.bias(), h_abs, options_.step, options_.beta);
+    FloorAbsorbing(agent, h_abs);
     return D.report();
   }
   // AIRL: logit = g(s) + gamma (1 - done) phi(s') - phi(s) - log pi(a|s), linear in the
@@ -268,7 +289,14 @@ DiscriminatorReport ContinuousIrl::Update(const base::Transitions& agent,
       &rep);
   reward_.SetAirl(map.Expansion(theta.head(p)), theta(2 * p), map.Expansion(theta.segment(p, p)),
                   h_abs);
+  FloorAbsorbing(agent, h_abs);
   return rep;
+}
+
+void ContinuousIrl::FloorAbsorbing(const base::Transitions& agent, double h_abs) {
+  if (!options_.absorbing || !options_.absorbing_floor || !(h_abs < 0.0)) return;
+  reward_.set_absorbing_reward(
+      std::min(reward_.absorbing_reward(), reward_.StateRewards(agent).minCoeff()));
 }
 
 void ContinuousIrl::OnRollout(int iteration, const base::Transitions& data) {
@@ -310,7 +338,7 @@ policy::CallbackAction ContinuousIrl::OnIteration(const policy::IterationSummary
   rec.reward_rkhs_norm = reward_.RkhsNorm();
   rec.reward_centers = reward_.num_centers();
   rec.absorbing_reward = reward_.absorbing_reward();
-  rec.mean_learned_reward = reward_.Evaluate(batch_).mean();
+  rec.mean_learned_reward = reward_.StateRewards(batch_).mean();
   if (trainer_ != nullptr) {
     const policy::SoftmaxPolicy& pi = trainer_->policy();
     const Eigen::MatrixXd now = pi.Logits(batch_.states);

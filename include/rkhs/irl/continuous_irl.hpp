@@ -24,7 +24,8 @@
 // is r(s, a) + gamma r_abs / (1 - gamma) (the absorbing state's discounted value), so that an
 // agent that terminates where the expert never does is penalized — without it a learned reward
 // that is negative on the agent's states would teach the agent to end episodes early. With
-// absorbing = false, terminal transitions get r(s, a) only.
+// absorbing = false, terminal transitions get r(s, a) only. absorbing_floor and normalize: see
+// ContinuousIrlOptions.
 //
 // The loop (ContinuousIrl, attached to an RkhsPpo trainer as its reward function and a callback):
 // IRL iteration j covers PPO iterations (j - 1) m + 1 .. j m (m = ppo_iterations); after PPO
@@ -96,6 +97,15 @@ struct ContinuousIrlOptions {
   int max_expert_samples = 3000;
   /// The absorbing-state treatment of terminations (file comment). Default true.
   bool absorbing = true;
+  /// When the expert terminates less often than the agent (h_abs < 0), the absorbing reward is
+  /// at most the smallest learned reward on the agent's batch: the absorbing state is taken as
+  /// no more expert-like than any state the agent visits (the count estimate alone, ~log(1/n_E),
+  /// can be above the learned rewards of bad states, and the agent then learns to terminate).
+  /// Default true.
+  bool absorbing_floor = true;
+  /// Standardize the learned reward on each batch (LearnedReward::Evaluate). Default true: the
+  /// policy step Delta_k Q_hat_k is scale-dependent, and raw log-ratios reach -30.
+  bool normalize = true;
   /// Discriminator (keys discriminator.*).
   DiscriminatorOptions discriminator;
   /// Keys irl.* and discriminator.*.
@@ -112,8 +122,15 @@ class LearnedReward {
   LearnedReward(ContinuousUpdate update, GailForm form, double gamma, bool absorbing)
       : update_(update), form_(form), gamma_(gamma), absorbing_(absorbing) {}
 
-  /// Rewards of n transitions (raw states). Zero before the first update.
-  Eigen::VectorXd Evaluate(const base::Transitions& batch) const;
+  /// r(s, a) (airl: r(s, a, s')) of n transitions (raw states), without the absorbing term.
+  /// Zero before the first update.
+  Eigen::VectorXd StateRewards(const base::Transitions& batch) const;
+  /// The rewards the policy step sees: StateRewards, with normalize standardized on the batch
+  /// ((r - mean) / std, the absorbing reward with the same affine map: with the absorbing
+  /// state every return shifts by the same constant, so the optimal policy is unchanged), plus
+  /// gamma r_abs / (1 - gamma) on terminal transitions (when absorbing).
+  Eigen::VectorXd Evaluate(const base::Transitions& batch, bool normalize = false) const;
+  void set_absorbing_reward(double r) { r_abs_ = r; }
 
   /// functional: r <- (1 - eps) r + eps beta h; gail, fairl: r = T(h).
   void UpdateFromLogit(const kernels::KernelExpansion& h, double h_bias, double h_absorbing,
@@ -193,6 +210,7 @@ class ContinuousIrl final : public policy::IterationCallback {
   const kernels::Standardizer& standardizer() const { return standardizer_; }
 
  private:
+  void FloorAbsorbing(const base::Transitions& agent, double h_abs);
   ContinuousIrlOptions options_;
   base::Transitions demos_;
   kernels::KernelParams kernel_;
