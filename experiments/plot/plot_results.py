@@ -99,7 +99,7 @@ def read_runs(exp_dir):
                 raise BrokenRun(f"{metrics_path}: missing")
             columns = read_metrics(metrics_path, ["iteration"])
             if ("mean_return" not in columns and "optimal_action_fraction" not in columns
-                    and "gap" not in columns):
+                    and "gap" not in columns and "true_return" not in columns):
                 raise BrokenRun(f"{metrics_path}: missing column mean_return")
         except BrokenRun as e:
             broken.append(str(e))
@@ -266,6 +266,83 @@ def plot_gap(groups, name, path):
     plt.close(fig)
 
 
+def plot_irl(groups, name, out_dir):
+    """irl-continuous: the learned policy's true return against IRL iteration and env steps
+    (mean +- std over seeds, expert and random-policy returns as reference lines), the
+    discriminator's log-loss, KL between successive policies and the reward's RKHS norm, and
+    table.md: the final true return as a fraction of the expert's per setting."""
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4.8), sharey=True)
+    refs = {}
+    for k, (setting, runs) in enumerate(sorted(groups.items())):
+        color = f"C{k % 10}"
+        label = f"{label_of(setting)} (n={len(runs)})"
+        for ax, x_key in zip(axes, ("iteration", "env_steps")):
+            x, mean, std = stack(runs, "true_return", x_key)
+            ax.plot(x, mean, color=color, lw=1.5, label=label)
+            ax.fill_between(x, mean - std, mean + std, color=color, alpha=0.15)
+        for _, c in runs:
+            refs.setdefault("expert", []).append(np.nanmean(c["expert_return"]))
+            refs.setdefault("random", []).append(np.nanmean(c["random_return"]))
+    for ax, x_key in zip(axes, ("IRL iteration", "env steps")):
+        for key, style in (("expert", "k--"), ("random", "k:")):
+            if key in refs:
+                v = float(np.mean(refs[key]))
+                ax.axhline(v, color="k", ls=style[1:], lw=1, label=f"{key} policy ({v:.1f})")
+        ax.set_xlabel(x_key)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("true environment return (training episodes)")
+    axes[0].set_title(f"{name}: true return per IRL iteration")
+    axes[1].set_title(f"{name}: true return against env steps")
+    axes[1].legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    path = os.path.join(out_dir, "irl_return.png")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    print(path)
+
+    keys = [("disc_log_loss", "discriminator log-loss"), ("kl", "KL(pi_j || pi_{j-1})"),
+            ("reward_rkhs_norm", "reward RKHS norm")]
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    for k, (setting, runs) in enumerate(sorted(groups.items())):
+        color = f"C{k % 10}"
+        for ax, (key, title) in zip(axes, keys):
+            x, mean, std = stack(runs, key, "iteration")
+            ax.plot(x, mean, color=color, lw=1.4, label=label_of(setting))
+            ax.fill_between(x, mean - std, mean + std, color=color, alpha=0.15)
+            ax.set_title(title)
+            ax.set_xlabel("IRL iteration")
+            ax.grid(alpha=0.3)
+    axes[1].set_yscale("log")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    path = os.path.join(out_dir, "irl_diagnostics.png")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    print(path)
+
+    lines = ["| setting | seeds | final true return (mean +- std) | fraction of expert | "
+             "seeds >= 0.95 (CartPole) / 0.90 | env steps to 95% (median) |",
+             "|---|---|---|---|---|---|"]
+    for setting, runs in sorted(groups.items()):
+        finals = np.array([s.get("final_mean_return") or np.nan for s, _ in runs], dtype=float)
+        fracs = np.array([s.get("fraction_of_expert") or np.nan for s, _ in runs], dtype=float)
+        target = 0.95 if runs[0][0].get("env") == "cartpole" else 0.90
+        steps = []
+        for s, c in runs:
+            ok = np.where(c["true_return"] >= 0.95 * s["expert_return"])[0] if s["expert_return"] > 0 \
+                else np.where(c["true_return"] >= s["expert_return"] / 0.95)[0]
+            if len(ok):
+                steps.append(c["env_steps"][ok[0]])
+        med = f"{np.median(steps):.0f} ({len(steps)}/{len(runs)})" if steps else f"- (0/{len(runs)})"
+        lines.append(f"| {label_of(setting)} | {len(runs)} | {np.nanmean(finals):.1f} +- "
+                     f"{np.nanstd(finals):.1f} | {np.nanmean(fracs):.3f} | "
+                     f"{int(np.sum(fracs >= target))}/{len(runs)} | {med} |")
+    path = os.path.join(out_dir, "table.md")
+    with open(path, "w", encoding="utf-8") as f:
+        f.write("\n".join(lines) + "\n")
+    print(path)
+
+
 def plot_experiment(exp_dir, x_key, window):
     runs, broken, incomplete = read_runs(exp_dir)
     if broken:
@@ -287,6 +364,9 @@ def plot_experiment(exp_dir, x_key, window):
     bandit = "optimal_action_fraction" in runs[0][1]
     if "gap" in runs[0][1]:
         plot_gap(groups, name, os.path.join(out_dir, "gap.png"))
+        return True
+    if "true_return" in runs[0][1]:
+        plot_irl(groups, name, out_dir)
         return True
     if bandit:
         plot_bandit(groups, name, os.path.join(out_dir, "learning_curves.png"))

@@ -447,3 +447,53 @@ TEST(RkhsPpo, BanditTrainerConcentratesOnTheBestArm) {
 
 }  // namespace
 }  // namespace rkhs::policy
+
+namespace rkhs::policy {
+namespace {
+
+// The reward seam of inverse RL: Q_hat is fitted to the rewards the reward function writes,
+// while returns stay the environment's.
+TEST(RkhsPpoRewardFunction, IdentityReproducesTheRunAndAnotherRewardChangesOnlyTheFit) {
+  RkhsPpo::Options o;
+  o.max_iterations = 3;
+  o.samples.initial = 7;
+  o.kernel.type = kernels::KernelType::kDelta;
+  o.standardize = Standardization::kNone;
+  o.eval_every = 0;
+  o.krr.lambda = 1e-2;
+  RkhsPpo plain(o);
+  const Summary a = plain.Train(Corridor(5));
+  RkhsPpo same(o);
+  int calls = 0;
+  same.SetRewardFunction([&](int k, rkhs::base::Transitions& batch) {
+    EXPECT_EQ(k, ++calls);
+    EXPECT_EQ(batch.rewards.size(), 7);  // the rollout's own rewards, unmodified so far
+  });
+  const Summary b = same.Train(Corridor(5));
+  EXPECT_EQ(calls, 3);
+  ASSERT_EQ(a.iterations.size(), b.iterations.size());
+  for (size_t k = 0; k < a.iterations.size(); ++k) {
+    EXPECT_EQ(a.iterations[k].step_size, b.iterations[k].step_size);
+    EXPECT_EQ(a.iterations[k].kl, b.iterations[k].kl);  // bitwise: the same computation
+    EXPECT_EQ(a.iterations[k].policy_rkhs_norm, b.iterations[k].policy_rkhs_norm);
+  }
+  // A constant reward of 5 per step: a different Q_hat (norms differ), the true returns of the
+  // first rollout (drawn before any step) and its mean reward identical.
+  RkhsPpo other(o);
+  Recorder rec;
+  other.AddCallback(&rec);
+  other.SetRewardFunction([](int, rkhs::base::Transitions& batch) { batch.rewards.setConstant(5.0); });
+  const Summary c = other.Train(Corridor(5));
+  ASSERT_TRUE(c.usable());
+  EXPECT_NE(c.iterations[0].policy_rkhs_norm, a.iterations[0].policy_rkhs_norm);
+  EXPECT_EQ(c.iterations[0].mean_reward, a.iterations[0].mean_reward);
+  // Callbacks see the environment's rewards (1 per step in the corridor), not the learned ones.
+  EXPECT_TRUE((rec.rollouts[0].rewards.array() == 1.0).all());
+  // A reward function that returns the wrong size is an error naming the iteration.
+  RkhsPpo bad(o);
+  bad.SetRewardFunction([](int, rkhs::base::Transitions& batch) { batch.rewards.resize(2); });
+  EXPECT_THROW(bad.Train(Corridor(5)), Error);
+}
+
+}  // namespace
+}  // namespace rkhs::policy
