@@ -29,8 +29,6 @@
 #include "rkhs/irl/features.hpp"
 #include "rkhs/irl/geometry.hpp"
 #include "rkhs/irl/reward_update.hpp"
-#include "rkhs/base/atomic_file.hpp"
-#include "rkhs/base/transitions.hpp"
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/policy/rkhs_ppo.hpp"
 #include "rkhs/tabular/mdp.hpp"
@@ -435,33 +433,23 @@ void RunDemos(const DemosArgs& a) {
   const double random_return = policy::RkhsPpo::Evaluate(uniform, *env, 20, a.seed, false);
   char head[300];
   std::snprintf(head, sizeof head,
-                "rkhs irl demos: %d episodes of the RKHS-PPO expert of %s on %s (%s)\n"
-                "expert_return = %.17g",
-                a.episodes, a.config.c_str(), run.env_name.c_str(), run.env.backend.c_str(),
-                d.MeanReturn());
-  base::WriteTransitionsCsv(a.output, d.data, head);
+                "rkhs irl demos: %d episodes of the RKHS-PPO expert of %s on %s (%s)", a.episodes,
+                a.config.c_str(), run.env_name.c_str(), run.env.backend.c_str());
   json j;
   j["env"] = run.env_name;
   j["backend"] = run.env.backend;
   j["config"] = a.config;
-  j["episodes"] = a.episodes;
-  j["transitions"] = d.data.size();
-  j["expert_return"] = d.MeanReturn();
   j["random_return"] = random_return;
-  j["episode_returns"] = d.episode_returns;
-  j["episode_lengths"] = d.episode_lengths;
   j["expert_training_iterations"] = s.iterations.size();
   j["expert_training_env_steps"] = s.env_steps;
   j["expert_final_mean_return"] = std::isfinite(s.final_mean_return) ? json(s.final_mean_return) : json();
   j["seed"] = a.seed;
-  std::string text = j.dump(1);
-  base::WriteFileAtomically(experiments::DemosSidecarPath(a.output),
-                            [&](std::ostream& out) { out << text << "\n"; }, "demos sidecar");
-  json brief = j;
-  brief.erase("episode_returns");
-  brief.erase("episode_lengths");
-  brief["output"] = a.output;
-  std::cout << brief.dump() << "\n";
+  experiments::WriteDemos(a.output, d, head, j);
+  j["expert_return"] = d.MeanReturn();
+  j["episodes"] = a.episodes;
+  j["transitions"] = d.data.size();
+  j["output"] = a.output;
+  std::cout << j.dump() << "\n";
 }
 
 void Install(CLI::App& app) {

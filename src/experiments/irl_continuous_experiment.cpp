@@ -8,6 +8,7 @@
 
 #include "config_fields.hpp"
 #include "env_config.hpp"
+#include "rkhs/base/atomic_file.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/irl/demonstrations.hpp"
@@ -31,6 +32,21 @@ const base::OptionSchema<IrlContinuousOptions>& IrlContinuousOptions::Schema() {
 }
 
 std::string DemosSidecarPath(const std::string& csv_path) { return csv_path + ".json"; }
+
+void WriteDemos(const std::string& csv_path, const irl::Demonstrations& demos,
+                const std::string& description, nlohmann::json info) {
+  char ret[64];
+  std::snprintf(ret, sizeof ret, "expert_return = %.17g", demos.MeanReturn());
+  base::WriteTransitionsCsv(csv_path, demos.data, description + "\n" + ret);
+  info["expert_return"] = demos.MeanReturn();
+  info["episodes"] = demos.episode_returns.size();
+  info["transitions"] = demos.data.size();
+  info["episode_returns"] = demos.episode_returns;
+  info["episode_lengths"] = demos.episode_lengths;
+  const std::string text = info.dump(1);
+  base::WriteFileAtomically(DemosSidecarPath(csv_path),
+                            [&](std::ostream& out) { out << text << "\n"; }, "demos sidecar");
+}
 
 namespace {
 
@@ -60,8 +76,6 @@ ResolvedIrlRun Resolve(const toml::table& cfg) {
   if (!schema.Validate(run.options, &why) || !run.options.ppo.IsValid(&why) ||
       !run.options.irl.IsValid(&why))
     throw Error("config: " + config::QuoteConfigKey(schema.Keys(), why));
-  if (run.options.demos_path.empty())
-    throw Error("config key 'demos.path': missing (a transitions CSV of `rkhs irl demos`)");
   run.toml.insert("experiment", toml::table{{"kind", kKind}, {"name", run.experiment}});
   run.toml.insert("env", env_config::ResolvedEnvTable(run.env_name, run.env));
   for (const auto& [key, text] : schema.Values(run.options)) config::InsertTyped(run.toml, key, text);
@@ -76,6 +90,9 @@ std::string G17(double v) {
 }
 
 irl::Demonstrations LoadDemos(const std::string& path, int episodes) {
+  if (path.empty() || !fs::exists(path))
+    throw Error("config key 'demos.path' = '" + path +
+                "': no such file (write one with `rkhs irl demos`)");
   irl::Demonstrations d;
   d.data = base::ReadTransitionsCsv(path);
   const std::string side = DemosSidecarPath(path);

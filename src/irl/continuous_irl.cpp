@@ -74,7 +74,7 @@ const base::OptionSchema<ContinuousIrlOptions>& ContinuousIrlOptions::Schema() {
       base::OptionSchema<O>()
           .Add("irl.update", &O::update, "reward update: functional, gail, airl, fairl")
           .Add("irl.step", &O::step, "functional: eps of r <- (1 - eps) r + eps beta h",
-               base::InHalfOpen(0.0, 1.0) /* (0, 1] checked in IsValid */)
+               base::All(base::Above(0.0), base::InRange(0.0, 1.0)))
           .Add("irl.beta", &O::beta, "functional: beta (the reward's scale)", base::FiniteAbove(0.0))
           .Add("irl.gail_form", &O::gail_form, "gail: log D or -log(1 - D)")
           .Add("irl.ppo_iterations", &O::ppo_iterations, "RKHS-PPO iterations per IRL iteration",
@@ -94,10 +94,6 @@ const base::OptionSchema<ContinuousIrlOptions>& ContinuousIrlOptions::Schema() {
 
 bool ContinuousIrlOptions::IsValid(std::string* why) const {
   if (!Schema().Validate(*this, why)) return false;
-  if (!(step > 0.0 && step <= 1.0)) {
-    if (why) *why = "irl.step = " + base::FormatReal(step) + ": must be in (0, 1]";
-    return false;
-  }
   std::string d;
   if (!discriminator.IsValid(&d)) {
     if (why) *why = "discriminator." + d;

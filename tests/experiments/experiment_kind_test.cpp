@@ -12,6 +12,11 @@
 #include "testing/temp_dir.hpp"
 
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/transitions.hpp"
+#include "rkhs/envs/registry.hpp"
+#include "rkhs/experiments/irl_continuous_experiment.hpp"
+#include "rkhs/irl/demonstrations.hpp"
+#include "rkhs/policy/softmax_policy.hpp"
 
 namespace rkhs::experiments {
 namespace {
@@ -164,6 +169,70 @@ total_timesteps = 1536
       "[training]\nstop_patience = 2\n[ppo_clip]\ntotal_timesteps = 512\n");
   EXPECT_NE(ErrorOf([&] { kind.driver.execute(kind.driver.resolve(no_threshold), dir.path()); })
                 .find("training.stop_patience"),
+            std::string::npos);
+}
+
+}  // namespace
+}  // namespace rkhs::experiments
+
+namespace rkhs::experiments {
+namespace {
+
+using testing::ErrorOf;
+
+// One short irl-continuous run on analytic CartPole from a demonstration file written as `rkhs irl
+// demos` writes it (here: 3 episodes of the uniform policy): the config resolves, metrics.csv has
+// one row per IRL iteration with the issue's columns, and summary.json the reference returns.
+TEST(ExperimentKind, IrlContinuousRunRecordsOneRowPerIrlIteration) {
+  rkhs::testing::TempDir dir("irl_continuous_kind");
+  const auto env = rkhs::envs::MakeEnvironment("cartpole", rkhs::envs::EnvOptions{});
+  const rkhs::policy::SoftmaxPolicy uniform(env->spec().num_actions, env->spec().obs_dim);
+  const rkhs::irl::Demonstrations demos = rkhs::irl::RecordEpisodes(uniform, *env, 3, 5);
+  const std::string csv = (dir.path() / "demos.csv").string();
+  WriteDemos(csv, demos, "test demonstrations", nlohmann::json::object());
+  // The file reads back as INTERFACES.md's CSV (comment lines skipped), row for row.
+  EXPECT_EQ(rkhs::base::ReadTransitionsCsv(csv).size(), demos.data.size());
+
+  const ExperimentKind& kind = FindExperimentKind("irl-continuous");
+  toml::table config = toml::parse(R"(
+[experiment]
+kind = "irl-continuous"
+name = "t"
+[env]
+name = "cartpole"
+[irl]
+update = "airl"
+ppo_iterations = 2
+[discriminator]
+landmarks = 40
+l2_points = 2
+[samples]
+initial = 150
+[training]
+max_iterations = 4
+[eval]
+every = 0
+)");
+  config.insert("demos", toml::table{{"path", csv}, {"episodes", 2}});
+  const toml::table resolved = kind.driver.resolve(config);
+  const nlohmann::json summary = kind.driver.execute(resolved, dir.path());
+  EXPECT_EQ(summary["irl_iterations"], 2);
+  EXPECT_EQ(summary["demo_episodes"], 2);
+  EXPECT_NEAR(summary["expert_return"].get<double>(),
+              0.5 * (demos.episode_returns[0] + demos.episode_returns[1]), 1e-12);
+  EXPECT_EQ(summary["update"], "airl");
+  std::ifstream metrics(dir.path() / "metrics.csv");
+  std::string header, line;
+  std::getline(metrics, header);
+  for (const char* column : {"true_return", "disc_log_loss", "kl", "reward_rkhs_norm"})
+    EXPECT_NE(header.find(column), std::string::npos) << column;
+  int rows = 0;
+  while (std::getline(metrics, line)) ++rows;
+  EXPECT_EQ(rows, 2);
+  // A missing demonstrations file is refused naming the key.
+  config.insert_or_assign("demos", toml::table{{"path", (dir.path() / "none.csv").string()}});
+  EXPECT_NE(ErrorOf([&] { kind.driver.execute(kind.driver.resolve(config), dir.path()); })
+                .find("demos.path"),
             std::string::npos);
 }
 

@@ -228,6 +228,10 @@ TEST(ContinuousIrl, RejectsBadOptions) {
   ContinuousIrlOptions o;
   o.step = 1.5;
   EXPECT_THROW(ContinuousIrl(o, demos, Bandwidth(1.0), 0.99, 0), Error);
+  o.step = 0.0;
+  EXPECT_THROW(ContinuousIrl(o, demos, Bandwidth(1.0), 0.99, 0), Error);
+  o.step = 1.0;  // eps = 1: the fixed-point iteration r = beta h
+  EXPECT_NO_THROW(ContinuousIrl(o, demos, Bandwidth(1.0), 0.99, 0));
   EXPECT_THROW(ContinuousIrl(ContinuousIrlOptions{}, demos, Bandwidth(1.0), 1.0, 0), Error);
   EXPECT_THROW(ContinuousIrl(ContinuousIrlOptions{}, Synthetic(1, 1), Bandwidth(1.0), 0.99, 0),
                Error);

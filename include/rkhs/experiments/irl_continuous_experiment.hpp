@@ -9,6 +9,7 @@
 #include "rkhs/experiments/experiment_kind.hpp"
 #include "rkhs/experiments/runner.hpp"
 #include "rkhs/irl/continuous_irl.hpp"
+#include "rkhs/irl/demonstrations.hpp"
 #include "rkhs/kernels/kernels.hpp"
 #include "rkhs/policy/rkhs_ppo.hpp"
 
@@ -18,7 +19,8 @@ struct IrlContinuousOptions {
   policy::RkhsPpo::Options ppo;      ///< every RKHS-PPO key (training.*, schedule.*, krr.*, ...)
   irl::ContinuousIrlOptions irl;     ///< irl.*, discriminator.*
   kernels::KernelParams reward_kernel;  ///< reward_kernel.*: the discriminator's state kernel
-  std::string demos_path;            ///< demos.path: a transitions CSV of `rkhs irl demos`
+  /// demos.path: a transitions CSV of `rkhs irl demos` (README's CartPole file by default).
+  std::string demos_path = "results/demos/cartpole_box2d_50.csv";
   int demos_episodes = 10;           ///< demos.episodes: the first N episodes of the file (0: all)
   static const base::OptionSchema<IrlContinuousOptions>& Schema();
 };
@@ -28,5 +30,11 @@ ExperimentKind IrlContinuousExperimentKind();
 
 /// The sidecar of a demonstrations CSV (`rkhs irl demos` writes PATH.json beside PATH).
 std::string DemosSidecarPath(const std::string& csv_path);
+
+/// Writes demonstrations as `rkhs irl demos` does: the transitions CSV at csv_path headed by
+/// `# <first line of description>` and `# expert_return = R`, and the sidecar PATH.json with
+/// `info`'s fields plus expert_return, episodes, transitions, episode_returns, episode_lengths.
+void WriteDemos(const std::string& csv_path, const irl::Demonstrations& demos,
+                const std::string& description, nlohmann::json info);
 
 }  // namespace rkhs::experiments
