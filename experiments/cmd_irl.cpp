@@ -423,7 +423,8 @@ struct DemosArgs {
 };
 
 void RunDemos(const DemosArgs& a) {
-  const experiments::PpoRunConfig run = experiments::ResolvePpoConfig(experiments::LoadConfig(a.config));
+  const experiments::PpoRunConfig run =
+      experiments::ResolvePpoConfig(experiments::LoadConfig(a.config));
   const auto env = envs::MakeEnvironment(run.env_name, run.env);
   policy::RkhsPpo trainer(run.ppo);
   const policy::Summary s = trainer.Train(*env);
@@ -442,7 +443,8 @@ void RunDemos(const DemosArgs& a) {
   j["random_return"] = random_return;
   j["expert_training_iterations"] = s.iterations.size();
   j["expert_training_env_steps"] = s.env_steps;
-  j["expert_final_mean_return"] = std::isfinite(s.final_mean_return) ? json(s.final_mean_return) : json();
+  j["expert_final_mean_return"] =
+      std::isfinite(s.final_mean_return) ? json(s.final_mean_return) : json();
   j["seed"] = a.seed;
   experiments::WriteDemos(a.output, d, head, j);
   j["expert_return"] = d.MeanReturn();
@@ -453,7 +455,8 @@ void RunDemos(const DemosArgs& a) {
 }
 
 void Install(CLI::App& app) {
-  CLI::App* irl = app.add_subcommand("irl", "Inverse RL: tabular MDPs (exact, MaxEnt, reverse KL) and expert demonstrations.");
+  CLI::App* irl = app.add_subcommand(
+      "irl", "Inverse RL: tabular MDPs (exact, MaxEnt, reverse KL) and expert demonstrations.");
   irl->require_subcommand(1);
 
   auto case_path = std::make_shared<std::string>();
@@ -550,8 +553,8 @@ void Install(CLI::App& app) {
       "demos",
       "Trains an RKHS-PPO expert from an RKHS-PPO config (kind ppo) and writes N of its "
       "episodes (actions sampled from the softmax policy) as a transitions CSV (INTERFACES.md; "
-      "`# expert_return = R` heads the file) and OUT.json beside it: expert_return (mean over "
-      "the N episodes), random_return (uniform policy, 20 episodes), episode_returns, "
+      "`# expert_return = R` heads the file) and OUT.json (the CSV path + .json) beside it: "
+      "expert_return (mean over the N episodes), random_return (uniform policy, 20 episodes), episode_returns, "
       "episode_lengths. The demonstrations of the irl-continuous kind (demos.path).");
   de->add_option("--config", dm->config, "RKHS-PPO config of the expert")->required();
   de->add_option("--episodes", dm->episodes, "episodes N")->capture_default_str();

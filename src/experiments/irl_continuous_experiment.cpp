@@ -44,8 +44,8 @@ void WriteDemos(const std::string& csv_path, const irl::Demonstrations& demos,
   info["episode_returns"] = demos.episode_returns;
   info["episode_lengths"] = demos.episode_lengths;
   const std::string text = info.dump(1);
-  base::WriteFileAtomically(DemosSidecarPath(csv_path),
-                            [&](std::ostream& out) { out << text << "\n"; }, "demos sidecar");
+  base::WriteFileAtomically(
+      DemosSidecarPath(csv_path), [&](std::ostream& out) { out << text << "\n"; }, "demos sidecar");
 }
 
 namespace {
@@ -78,7 +78,8 @@ ResolvedIrlRun Resolve(const toml::table& cfg) {
     throw Error("config: " + config::QuoteConfigKey(schema.Keys(), why));
   run.toml.insert("experiment", toml::table{{"kind", kKind}, {"name", run.experiment}});
   run.toml.insert("env", env_config::ResolvedEnvTable(run.env_name, run.env));
-  for (const auto& [key, text] : schema.Values(run.options)) config::InsertTyped(run.toml, key, text);
+  for (const auto& [key, text] : schema.Values(run.options))
+    config::InsertTyped(run.toml, key, text);
   return run;
 }
 
@@ -150,13 +151,15 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
         << r.episodes_finished << "," << G17(d.log_loss) << "," << G17(d.heldout) << ","
         << G17(d.accuracy) << "," << G17(d.l2) << "," << d.iterations << ","
         << (d.converged ? 1 : 0) << "," << G17(r.kl) << "," << G17(r.reward_rkhs_norm) << ","
-        << r.reward_centers << "," << G17(r.absorbing_log_ratio) << ","
-        << G17(r.absorbing_reward) << "," << G17(r.mean_learned_reward) << ","
-        << G17(r.seconds) << "," << G17(expert_return) << "," << G17(random_return) << "\n";
+        << r.reward_centers << "," << G17(r.absorbing_log_ratio) << "," << G17(r.absorbing_reward)
+        << "," << G17(r.mean_learned_reward) << "," << G17(r.seconds) << "," << G17(expert_return)
+        << "," << G17(random_return) << "\n";
   }
   if (!out) throw Error("cannot write " + (run_dir / "metrics.csv").string());
 
-  auto json_or_null = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); };
+  auto json_or_null = [](double v) {
+    return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json();
+  };
   nlohmann::json j;
   j["final_mean_return"] = json_or_null(s.final_mean_return);
   double final_eval = std::nan("");
@@ -181,7 +184,8 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
       json_or_null((s.final_mean_return - random_return) / (expert_return - random_return));
   j["demo_episodes"] = demos.episode_returns.size();
   j["demo_transitions"] = demos.data.size();
-  j["steps_to_threshold"] = s.steps_to_threshold ? nlohmann::json(*s.steps_to_threshold) : nlohmann::json();
+  j["steps_to_threshold"] =
+      s.steps_to_threshold ? nlohmann::json(*s.steps_to_threshold) : nlohmann::json();
   j["env_steps"] = s.env_steps;
   j["irl_iterations"] = irl.iterations().size();
   j["update"] = std::string(base::EnumName(o.irl.update));
@@ -200,7 +204,8 @@ std::string DefaultConfig() {
   for (const base::FieldInfo& f : IrlContinuousOptions::Schema().Fields()) fields.push_back(f);
   return config::CommentedDefaults(
       "# Every key of an irl-continuous config at its default, with its meaning. A [sweep] table\n"
-      "# maps keys to lists, e.g. \"irl.update\" = [\"functional\", \"gail\", \"airl\", \"fairl\"].\n",
+      "# maps keys to lists, e.g. \"irl.update\" = [\"functional\", \"gail\", \"airl\", "
+      "\"fairl\"].\n",
       fields);
 }
 

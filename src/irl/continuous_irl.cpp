@@ -75,7 +75,8 @@ const base::OptionSchema<ContinuousIrlOptions>& ContinuousIrlOptions::Schema() {
           .Add("irl.update", &O::update, "reward update: functional, gail, airl, fairl")
           .Add("irl.step", &O::step, "functional: eps of r <- (1 - eps) r + eps beta h",
                base::All(base::Above(0.0), base::InRange(0.0, 1.0)))
-          .Add("irl.beta", &O::beta, "functional: beta (the reward's scale)", base::FiniteAbove(0.0))
+          .Add("irl.beta", &O::beta, "functional: beta (the reward's scale)",
+               base::FiniteAbove(0.0))
           .Add("irl.gail_form", &O::gail_form, "gail: log D or -log(1 - D)")
           .Add("irl.ppo_iterations", &O::ppo_iterations, "RKHS-PPO iterations per IRL iteration",
                base::InRange(1, 100'000))
@@ -118,9 +119,15 @@ Eigen::VectorXd LearnedReward::StateRewards(const base::Transitions& batch) cons
     const Eigen::VectorXd h = (f_.Evaluate(batch.states, batch.actions).array() + bias_).matrix();
     for (Eigen::Index i = 0; i < n; ++i) {
       switch (update_) {
-        case ContinuousUpdate::kGail: r(i) = GailReward(h(i), form_); break;
-        case ContinuousUpdate::kFairl: r(i) = FairlReward(h(i)); break;
-        default: r(i) = h(i); break;
+        case ContinuousUpdate::kGail:
+          r(i) = GailReward(h(i), form_);
+          break;
+        case ContinuousUpdate::kFairl:
+          r(i) = FairlReward(h(i));
+          break;
+        default:
+          r(i) = h(i);
+          break;
       }
     }
   }
@@ -216,8 +223,9 @@ ContinuousIrl::ContinuousIrl(ContinuousIrlOptions options, base::Transitions dem
       seed_(seed) {
   std::string why;
   if (!options_.IsValid(&why)) throw Error(why);
-  if (demos_.size() < 2) throw Error("irl: the demonstrations hold " + std::to_string(demos_.size()) +
-                                     " transitions (need >= 2)");
+  if (demos_.size() < 2)
+    throw Error("irl: the demonstrations hold " + std::to_string(demos_.size()) +
+                " transitions (need >= 2)");
   if (!(gamma_ >= 0.0 && gamma_ < 1.0))
     throw Error("irl: gamma = " + base::FormatReal(gamma_) + ": must be in [0, 1)");
   demos_.Validate();
@@ -227,18 +235,17 @@ ContinuousIrl::ContinuousIrl(ContinuousIrlOptions options, base::Transitions dem
 
 void ContinuousIrl::Attach(policy::RkhsPpo& trainer) {
   trainer_ = &trainer;
-  trainer.SetRewardFunction(
-      [this](int, base::Transitions& batch) {
-        batch.rewards = reward_.Evaluate(batch, options_.normalize);
-      });
+  trainer.SetRewardFunction([this](int, base::Transitions& batch) {
+    batch.rewards = reward_.Evaluate(batch, options_.normalize);
+  });
   trainer.AddCallback(this);
 }
 
 DiscriminatorReport ContinuousIrl::Update(const base::Transitions& agent,
                                           const Eigen::VectorXd& agent_log_pi,
                                           const base::Transitions& expert,
-                                          const Eigen::VectorXd& expert_log_pi,
-                                          std::uint64_t seed, double* h_absorbing) {
+                                          const Eigen::VectorXd& expert_log_pi, std::uint64_t seed,
+                                          double* h_absorbing) {
   const double h_abs = options_.absorbing ? AbsorbingLogRatio(Terminals(expert), expert.size(),
                                                               Terminals(agent), agent.size())
                                           : 0.0;
@@ -268,7 +275,8 @@ DiscriminatorReport ContinuousIrl::Update(const base::Transitions& agent,
   const std::uint64_t lseed = base::StreamSeed(seed, base::Stream::kDiscriminator, 0);
   const Eigen::Index half = options_.discriminator.landmarks / 2;
   std::vector<Eigen::Index> li = SampleRows(ne, half, lseed);
-  for (Eigen::Index j : SampleRows(na, options_.discriminator.landmarks - half, base::SplitMix64(lseed)))
+  for (Eigen::Index j :
+       SampleRows(na, options_.discriminator.landmarks - half, base::SplitMix64(lseed)))
     li.push_back(ne + j);
   const Eigen::MatrixXd L = S(li, Eigen::all);
   const NystromFeatureMap map(sk, standardizer_, L, Eigen::VectorXi::Zero(L.rows()));
@@ -280,9 +288,9 @@ DiscriminatorReport ContinuousIrl::Update(const base::Transitions& agent,
   X.middleCols(p, p) = gamma_ * ((1.0 - done.array()).matrix().asDiagonal() * psi_next) - psi;
   X.col(2 * p).setOnes();
   DiscriminatorReport rep;
-  const Eigen::VectorXd theta = FitDiscriminator(
-      X, y, offset, options_.discriminator, base::StreamSeed(seed, base::Stream::kDiscriminator, 1),
-      &rep);
+  const Eigen::VectorXd theta =
+      FitDiscriminator(X, y, offset, options_.discriminator,
+                       base::StreamSeed(seed, base::Stream::kDiscriminator, 1), &rep);
   reward_.SetAirl(map.Expansion(theta.head(p)), theta(2 * p), map.Expansion(theta.segment(p, p)),
                   h_abs);
   FloorAbsorbing(agent, h_abs);
@@ -326,11 +334,10 @@ policy::CallbackAction ContinuousIrl::OnIteration(const policy::IterationSummary
   rec.true_return = return_count_ > 0 ? return_sum_ / return_count_ : std::nan("");
   return_sum_ = 0.0;
   return_count_ = 0;
-  rec.discriminator =
-      Update(batch_, batch_log_pi_, expert_fit_, expert_log_pi_,
-             base::StreamSeed(seed_, base::Stream::kDiscriminator,
-                              1000 + static_cast<std::uint64_t>(rec.irl_iteration)),
-             &rec.absorbing_log_ratio);
+  rec.discriminator = Update(batch_, batch_log_pi_, expert_fit_, expert_log_pi_,
+                             base::StreamSeed(seed_, base::Stream::kDiscriminator,
+                                              1000 + static_cast<std::uint64_t>(rec.irl_iteration)),
+                             &rec.absorbing_log_ratio);
   rec.reward_rkhs_norm = reward_.RkhsNorm();
   rec.reward_centers = reward_.num_centers();
   rec.absorbing_reward = reward_.absorbing_reward();
@@ -338,9 +345,8 @@ policy::CallbackAction ContinuousIrl::OnIteration(const policy::IterationSummary
   if (trainer_ != nullptr) {
     const policy::SoftmaxPolicy& pi = trainer_->policy();
     const Eigen::MatrixXd now = pi.Logits(batch_.states);
-    const Eigen::MatrixXd before = previous_policy_
-                                       ? previous_policy_->Logits(batch_.states)
-                                       : Eigen::MatrixXd::Zero(now.rows(), now.cols());
+    const Eigen::MatrixXd before = previous_policy_ ? previous_policy_->Logits(batch_.states)
+                                                    : Eigen::MatrixXd::Zero(now.rows(), now.cols());
     rec.kl = policy::MeanKl(now, before);
     previous_policy_.emplace(pi);
   }

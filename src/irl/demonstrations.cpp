@@ -54,8 +54,9 @@ base::Transitions ConcatenateTransitions(const std::vector<base::Transitions>& p
   return out;
 }
 
-Demonstrations RecordEpisodes(const rl::StochasticPolicy& policy, const rl::Environment& environment,
-                              int episodes, std::uint64_t seed, int max_episode_steps) {
+Demonstrations RecordEpisodes(const rl::StochasticPolicy& policy,
+                              const rl::Environment& environment, int episodes, std::uint64_t seed,
+                              int max_episode_steps) {
   if (episodes < 1) throw Error("demos: episodes = " + std::to_string(episodes) + ": must be >= 1");
   std::unique_ptr<rl::Environment> env = environment.Clone();
   if (env->spec().max_episode_steps == 0)

@@ -53,12 +53,15 @@ void Score(const Eigen::VectorXd& z, const Eigen::Ref<const Eigen::VectorXd>& y,
   if (accuracy) *accuracy = acc;
 }
 
-Eigen::MatrixXd Rows(const Eigen::Ref<const Eigen::MatrixXd>& X, const std::vector<Eigen::Index>& idx) {
+Eigen::MatrixXd Rows(const Eigen::Ref<const Eigen::MatrixXd>& X,
+                     const std::vector<Eigen::Index>& idx) {
   Eigen::MatrixXd out(static_cast<Eigen::Index>(idx.size()), X.cols());
-  for (std::size_t i = 0; i < idx.size(); ++i) out.row(static_cast<Eigen::Index>(i)) = X.row(idx[i]);
+  for (std::size_t i = 0; i < idx.size(); ++i)
+    out.row(static_cast<Eigen::Index>(i)) = X.row(idx[i]);
   return out;
 }
-Eigen::VectorXd Entries(const Eigen::Ref<const Eigen::VectorXd>& v, const std::vector<Eigen::Index>& idx) {
+Eigen::VectorXd Entries(const Eigen::Ref<const Eigen::VectorXd>& v,
+                        const std::vector<Eigen::Index>& idx) {
   Eigen::VectorXd out(static_cast<Eigen::Index>(idx.size()));
   if (v.size() == 0) return Eigen::VectorXd();
   for (std::size_t i = 0; i < idx.size(); ++i) out(static_cast<Eigen::Index>(i)) = v(idx[i]);
@@ -116,7 +119,8 @@ Eigen::MatrixXd NystromFeatureMap::Map(const Eigen::Ref<const Eigen::MatrixXd>& 
   return G * projection_;
 }
 
-kernels::KernelExpansion NystromFeatureMap::Expansion(const Eigen::Ref<const Eigen::VectorXd>& w) const {
+kernels::KernelExpansion NystromFeatureMap::Expansion(
+    const Eigen::Ref<const Eigen::VectorXd>& w) const {
   if (w.size() != dim())
     throw Error("NystromFeatureMap::Expansion: " + std::to_string(w.size()) + " weights for " +
                 std::to_string(dim()) + " features");
@@ -144,8 +148,8 @@ double LogisticObjective(const Eigen::Ref<const Eigen::MatrixXd>& X,
     const double s = y(i) > 0.5 ? 1.0 : -1.0;
     J += c(i) * Softplus(-s * z(i));
     const double p = Sigmoid(z(i));
-    r(i) = c(i) * (p - y(i));          // d/dz of c log(1 + exp(-s z))
-    curv(i) = c(i) * p * (1.0 - p);    // d2/dz2
+    r(i) = c(i) * (p - y(i));        // d/dz of c log(1 + exp(-s z))
+    curv(i) = c(i) * p * (1.0 - p);  // d2/dz2
   }
   if (gradient) *gradient = X.transpose() * r + (l2.array() * theta.array()).matrix();
   if (hessian) {
@@ -229,8 +233,8 @@ std::string DiscriminatorReport::BriefReport() const {
   std::snprintf(b, sizeof b,
                 "discriminator: l2 %.3g, %d Newton steps (%s, |grad| %.2g), log-loss %.4f "
                 "(held-out %.4f), balanced accuracy %.3f, %.3f s",
-                l2, iterations, converged ? "converged" : "not converged", gradient_norm,
-                log_loss, heldout, accuracy, seconds);
+                l2, iterations, converged ? "converged" : "not converged", gradient_norm, log_loss,
+                heldout, accuracy, seconds);
   return b;
 }
 
@@ -251,10 +255,13 @@ Eigen::VectorXd FitDiscriminator(const Eigen::Ref<const Eigen::MatrixXd>& X,
   std::vector<Eigen::Index> train, held;
   for (int c = 0; c < 2; ++c) {
     const auto nc = static_cast<Eigen::Index>(cls[c].size());
-    const auto nh = static_cast<Eigen::Index>(std::floor(options.holdout_fraction * static_cast<double>(nc)));
-    const std::vector<Eigen::Index> order = SampleRows(nc, nc, base::SplitMix64(seed + static_cast<std::uint64_t>(c)));
+    const auto nh =
+        static_cast<Eigen::Index>(std::floor(options.holdout_fraction * static_cast<double>(nc)));
+    const std::vector<Eigen::Index> order =
+        SampleRows(nc, nc, base::SplitMix64(seed + static_cast<std::uint64_t>(c)));
     for (Eigen::Index j = 0; j < nc; ++j)
-      (j < nh ? held : train).push_back(cls[c][static_cast<std::size_t>(order[static_cast<std::size_t>(j)])]);
+      (j < nh ? held : train)
+          .push_back(cls[c][static_cast<std::size_t>(order[static_cast<std::size_t>(j)])]);
   }
   DiscriminatorReport rep;
   auto penalty = [&](double l2) {
@@ -272,10 +279,11 @@ Eigen::VectorXd FitDiscriminator(const Eigen::Ref<const Eigen::MatrixXd>& X,
   double best = std::numeric_limits<double>::infinity();
   rep.l2 = options.l2_max;
   for (int k = 0; k < options.l2_points; ++k) {
-    const double l2 = options.l2_points == 1
-                          ? options.l2_min
-                          : options.l2_min * std::pow(options.l2_max / options.l2_min,
-                                                      static_cast<double>(k) / (options.l2_points - 1));
+    const double l2 =
+        options.l2_points == 1
+            ? options.l2_min
+            : options.l2_min * std::pow(options.l2_max / options.l2_min,
+                                        static_cast<double>(k) / (options.l2_points - 1));
     rep.l2_grid.push_back(l2);
     if (!can_hold_out || options.l2_points == 1) {
       rep.heldout_log_loss.push_back(std::nan(""));
@@ -305,14 +313,13 @@ Eigen::VectorXd FitDiscriminator(const Eigen::Ref<const Eigen::MatrixXd>& X,
 }
 
 // ---- state-action discriminator ----
-KernelDiscriminator KernelDiscriminator::Fit(const kernels::StateActionKernel& kernel,
-                                             const kernels::Standardizer& standardizer,
-                                             const Eigen::Ref<const Eigen::MatrixXd>& expert_states,
-                                             const Eigen::Ref<const Eigen::VectorXi>& expert_actions,
-                                             const Eigen::Ref<const Eigen::MatrixXd>& agent_states,
-                                             const Eigen::Ref<const Eigen::VectorXi>& agent_actions,
-                                             const DiscriminatorOptions& options,
-                                             std::uint64_t seed) {
+KernelDiscriminator KernelDiscriminator::Fit(
+    const kernels::StateActionKernel& kernel, const kernels::Standardizer& standardizer,
+    const Eigen::Ref<const Eigen::MatrixXd>& expert_states,
+    const Eigen::Ref<const Eigen::VectorXi>& expert_actions,
+    const Eigen::Ref<const Eigen::MatrixXd>& agent_states,
+    const Eigen::Ref<const Eigen::VectorXi>& agent_actions, const DiscriminatorOptions& options,
+    std::uint64_t seed) {
   const Eigen::Index ne = expert_states.rows(), na = agent_states.rows();
   if (ne < 2 || na < 2 || expert_actions.size() != ne || agent_actions.size() != na ||
       expert_states.cols() != agent_states.cols())

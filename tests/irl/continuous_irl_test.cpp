@@ -62,9 +62,12 @@ constexpr ContinuousUpdate kAll[] = {ContinuousUpdate::kFunctional, ContinuousUp
 // log pi(a|s), the offset (here a constant: pi is uniform).
 double ValueAtZero(ContinuousUpdate u) {
   switch (u) {
-    case ContinuousUpdate::kGail: return -std::log(2.0);
-    case ContinuousUpdate::kAirl: return std::log(0.5);
-    default: return 0.0;
+    case ContinuousUpdate::kGail:
+      return -std::log(2.0);
+    case ContinuousUpdate::kAirl:
+      return std::log(0.5);
+    default:
+      return 0.0;
   }
 }
 
@@ -82,11 +85,10 @@ TEST(ContinuousIrl, IdenticalSamplesGiveZeroLogitAndAddNothing) {
     const Eigen::VectorXd r = irl.reward().Evaluate(demos);
     for (Eigen::Index i = 0; i < r.size(); ++i) {
       // Terminal rows carry the absorbing value gamma r_abs / (1 - gamma) = 99 r_abs.
-      const double expect = ValueAtZero(u) * (demos.done(i) > 0.5 && u != ContinuousUpdate::kAirl
-                                                  ? 1.0 + 99.0
-                                                  : 1.0);
-      ASSERT_NEAR(r(i), u == ContinuousUpdate::kAirl && demos.done(i) > 0.5 ? ValueAtZero(u) : expect,
-                  1e-9)
+      const double expect =
+          ValueAtZero(u) * (demos.done(i) > 0.5 && u != ContinuousUpdate::kAirl ? 1.0 + 99.0 : 1.0);
+      ASSERT_NEAR(
+          r(i), u == ContinuousUpdate::kAirl && demos.done(i) > 0.5 ? ValueAtZero(u) : expect, 1e-9)
           << base::EnumName(u) << " row " << i;
     }
   }

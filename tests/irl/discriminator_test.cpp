@@ -12,7 +12,8 @@
 namespace rkhs::irl {
 namespace {
 
-Eigen::MatrixXd Gaussian(Eigen::Index n, const Eigen::VectorXd& mean, double sd, std::uint64_t seed) {
+Eigen::MatrixXd Gaussian(Eigen::Index n, const Eigen::VectorXd& mean, double sd,
+                         std::uint64_t seed) {
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> z(0.0, 1.0);
   Eigen::MatrixXd X(n, mean.size());
@@ -108,7 +109,8 @@ TEST(Discriminator, ObjectiveGradientAndHessianMatchFiniteDifferences) {
     tm(k) -= e;
     Eigen::VectorXd gp, gm;
     const double fd = (LogisticObjective(X, y, o, l2, tp, &gp, nullptr) -
-                       LogisticObjective(X, y, o, l2, tm, &gm, nullptr)) / (2 * e);
+                       LogisticObjective(X, y, o, l2, tm, &gm, nullptr)) /
+                      (2 * e);
     // Central differences: truncation error ~ e^2 |J'''| ~ 1e-10, round-off ~ 1e-16 / e.
     EXPECT_NEAR(g(k), fd, 1e-8) << "gradient " << k;
     for (Eigen::Index j = 0; j < p; ++j)
@@ -153,13 +155,14 @@ TEST(Discriminator, RejectsBadInput) {
   DiscriminatorOptions o;
   o.l2_min = 1.0;
   o.l2_max = 0.1;
-  EXPECT_THROW(KernelDiscriminator::Fit(k, kernels::Standardizer::Identity(2), E,
-                                        Eigen::VectorXi::Zero(10), E, Eigen::VectorXi::Zero(10), o, 0),
-               Error);
-  EXPECT_THROW(KernelDiscriminator::Fit(k, kernels::Standardizer::Identity(2), E,
-                                        Eigen::VectorXi::Zero(10), E.topRows(1),
-                                        Eigen::VectorXi::Zero(1), DiscriminatorOptions{}, 0),
-               Error);
+  EXPECT_THROW(
+      KernelDiscriminator::Fit(k, kernels::Standardizer::Identity(2), E, Eigen::VectorXi::Zero(10),
+                               E, Eigen::VectorXi::Zero(10), o, 0),
+      Error);
+  EXPECT_THROW(
+      KernelDiscriminator::Fit(k, kernels::Standardizer::Identity(2), E, Eigen::VectorXi::Zero(10),
+                               E.topRows(1), Eigen::VectorXi::Zero(1), DiscriminatorOptions{}, 0),
+      Error);
 }
 
 }  // namespace

@@ -16,12 +16,12 @@
 namespace rkhs::experiments {
 
 struct IrlContinuousOptions {
-  policy::RkhsPpo::Options ppo;      ///< every RKHS-PPO key (training.*, schedule.*, krr.*, ...)
-  irl::ContinuousIrlOptions irl;     ///< irl.*, discriminator.*
+  policy::RkhsPpo::Options ppo;         ///< every RKHS-PPO key (training.*, schedule.*, krr.*, ...)
+  irl::ContinuousIrlOptions irl;        ///< irl.*, discriminator.*
   kernels::KernelParams reward_kernel;  ///< reward_kernel.*: the discriminator's state kernel
   /// demos.path: a transitions CSV of `rkhs irl demos` (README's CartPole file by default).
   std::string demos_path = "results/demos/cartpole_box2d_50.csv";
-  int demos_episodes = 10;           ///< demos.episodes: the first N episodes of the file (0: all)
+  int demos_episodes = 10;  ///< demos.episodes: the first N episodes of the file (0: all)
   static const base::OptionSchema<IrlContinuousOptions>& Schema();
 };
 

@@ -6,12 +6,13 @@
 //
 // Reward updates (D = sigmoid(h) is the probability of "expert"):
 //   functional   r <- (1 - eps) r + eps beta h    (the function-space counterpart of the tabular
-//                                                 theta <- theta - eps (theta - beta log rho_E/rho_pi))
+//                                                 theta <- theta - eps (theta - beta log
+//                                                 rho_E/rho_pi))
 //   gail         r = log D              (gail_form = "log-d"), or -log(1 - D) ("neg-log-1-minus-d")
 //   airl         r(s, a, s') = g(s) + gamma (1 - done) phi(s') - phi(s), from the discriminator
 //                logit g(s) + gamma (1 - done) phi(s') - phi(s) - log pi(a|s) with state-only g and
-//                phi (their Nystrom features on state landmarks; pi is the policy that collected the
-//                agent samples, evaluated on the expert's samples as well)
+//                phi (their Nystrom features on state landmarks; pi is the policy that collected
+//                the agent samples, evaluated on the expert's samples as well)
 //   fairl        r = exp(h) (-h)                 (the forward-KL reward of FAIRL)
 // GAIL, AIRL and FAIRL replace the reward by the new discriminator's; the functional update keeps
 // the previous reward with weight (1 - eps), as one kernel expansion (its centres accumulate:
@@ -136,8 +137,8 @@ class LearnedReward {
   void UpdateFromLogit(const kernels::KernelExpansion& h, double h_bias, double h_absorbing,
                        double eps, double beta);
   /// airl: r = g + gamma phi' - phi (g with bias), and r_abs = h_abs.
-  void SetAirl(const kernels::KernelExpansion& g, double g_bias, const kernels::KernelExpansion& phi,
-               double h_absorbing);
+  void SetAirl(const kernels::KernelExpansion& g, double g_bias,
+               const kernels::KernelExpansion& phi, double h_absorbing);
 
   /// ||h||_H of the function the reward is built from (functional: of r itself; gail, fairl:
   /// of the logit h; airl: of g), constants excluded.
@@ -186,8 +187,8 @@ class ContinuousIrl final : public policy::IterationCallback {
   /// demos: the expert's transitions (raw states). kernel: the discriminator's state kernel
   /// (on states standardized by the demos' standardizer). gamma: the discount of AIRL's shaping
   /// and the absorbing value. Throws rkhs::Error on invalid options or empty demos.
-  ContinuousIrl(ContinuousIrlOptions options, base::Transitions demos,
-                kernels::KernelParams kernel, double gamma, std::uint64_t seed);
+  ContinuousIrl(ContinuousIrlOptions options, base::Transitions demos, kernels::KernelParams kernel,
+                double gamma, std::uint64_t seed);
 
   /// Installs the learned reward as the trainer's reward function and this as its callback.
   /// The trainer must outlive this object's use.
@@ -200,9 +201,8 @@ class ContinuousIrl final : public policy::IterationCallback {
   /// both sets, for airl: agent_log_pi, expert_log_pi; else empty) and updates the reward.
   /// Exposed for tests; OnIteration calls it.
   DiscriminatorReport Update(const base::Transitions& agent, const Eigen::VectorXd& agent_log_pi,
-                             const base::Transitions& expert,
-                             const Eigen::VectorXd& expert_log_pi, std::uint64_t seed,
-                             double* h_absorbing);
+                             const base::Transitions& expert, const Eigen::VectorXd& expert_log_pi,
+                             std::uint64_t seed, double* h_absorbing);
 
   const LearnedReward& reward() const { return reward_; }
   const std::vector<IrlIteration>& iterations() const { return records_; }

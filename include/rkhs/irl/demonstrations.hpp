@@ -12,7 +12,7 @@
 namespace rkhs::irl {
 
 struct Demonstrations {
-  base::Transitions data;             ///< the episodes' transitions, in order
+  base::Transitions data;               ///< the episodes' transitions, in order
   std::vector<double> episode_returns;  ///< undiscounted environment returns
   std::vector<int> episode_lengths;     ///< transitions per episode (sum = data.size())
   double MeanReturn() const;
@@ -23,8 +23,9 @@ struct Demonstrations {
 /// policy's own draws) and returns them cut at the end of the last one. Episodes of an
 /// environment without a time limit are cut at max_episode_steps (recorded with done = 0).
 /// Throws rkhs::Error if episodes < 1.
-Demonstrations RecordEpisodes(const rl::StochasticPolicy& policy, const rl::Environment& environment,
-                              int episodes, std::uint64_t seed, int max_episode_steps = 100000);
+Demonstrations RecordEpisodes(const rl::StochasticPolicy& policy,
+                              const rl::Environment& environment, int episodes, std::uint64_t seed,
+                              int max_episode_steps = 100000);
 
 /// The first `episodes` episodes of a demonstration set (all if fewer or episodes <= 0).
 Demonstrations FirstEpisodes(const Demonstrations& demos, int episodes);

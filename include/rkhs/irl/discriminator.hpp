@@ -5,12 +5,13 @@
 //
 //   Nystrom features  phi(x) = Lambda^{-1/2} U^T k(Z, x), K_ZZ = U Lambda U^T (eigenvalues below
 //                     1e-10 lambda_max dropped), landmarks Z drawn from both sample sets;
-//                     h(x) = w^T phi(x) + b = sum_j alpha_j k(z_j, x) + b with alpha = U Lambda^{-1/2} w,
-//                     so ||h - b||_H = |w|_2 (the RKHS norm of the expansion).
+//                     h(x) = w^T phi(x) + b = sum_j alpha_j k(z_j, x) + b with alpha = U
+//                     Lambda^{-1/2} w, so ||h - b||_H = |w|_2 (the RKHS norm of the expansion).
 //   objective         J(theta) = sum_i c_i log(1 + exp(-(2 y_i - 1)(x_i^T theta + o_i)))
 //                                + 1/2 sum_j l2_j theta_j^2,
 //                     c_i = 1 / (2 n_class(i)) (each class weighs 1/2), o_i a fixed offset
-//                     (AIRL's -log pi(a|s); 0 otherwise), l2_j = l2 for every feature, 0 for the bias.
+//                     (AIRL's -log pi(a|s); 0 otherwise), l2_j = l2 for every feature, 0 for the
+//                     bias.
 //   solver            Newton on the p-dimensional problem with a backtracking (Armijo) line
 //                     search: J is strictly convex for l2 > 0 and p (a few hundred) is small, so
 //                     each step (an n p^2 Hessian and a p^3 Cholesky) is cheap and the iteration
@@ -52,7 +53,7 @@ class NystromFeatureMap {
  private:
   kernels::StateActionKernel kernel_;
   kernels::Standardizer standardizer_;
-  Eigen::MatrixXd centers_;   // standardized landmark states
+  Eigen::MatrixXd centers_;  // standardized landmark states
   Eigen::VectorXi actions_;
   Eigen::MatrixXd projection_;  // m x p: U Lambda^{-1/2}
 };
@@ -85,15 +86,15 @@ struct DiscriminatorOptions {
 
 /// What a discriminator fit did.
 struct DiscriminatorReport {
-  double l2 = 0.0;                  ///< the l2 chosen
-  std::vector<double> l2_grid;      ///< the grid
+  double l2 = 0.0;                       ///< the l2 chosen
+  std::vector<double> l2_grid;           ///< the grid
   std::vector<double> heldout_log_loss;  ///< per grid value (class-weighted mean)
-  int iterations = 0;               ///< Newton steps of the final fit (all samples)
-  bool converged = false;           ///< the final fit reached the gradient tolerance
-  double gradient_norm = 0.0;       ///< |grad J|_inf at the end of the final fit
-  double log_loss = 0.0;            ///< class-weighted mean log-loss of the final fit on all samples
-  double heldout = 0.0;             ///< held-out log-loss at the chosen l2
-  double accuracy = 0.0;            ///< balanced accuracy (logit > 0 = expert) on all samples
+  int iterations = 0;                    ///< Newton steps of the final fit (all samples)
+  bool converged = false;                ///< the final fit reached the gradient tolerance
+  double gradient_norm = 0.0;            ///< |grad J|_inf at the end of the final fit
+  double log_loss = 0.0;  ///< class-weighted mean log-loss of the final fit on all samples
+  double heldout = 0.0;   ///< held-out log-loss at the chosen l2
+  double accuracy = 0.0;  ///< balanced accuracy (logit > 0 = expert) on all samples
   double seconds = 0.0;
   std::string BriefReport() const;
 };
