@@ -2,6 +2,8 @@
 // improves the true return well beyond the random policy's, from 10 expert episodes.
 #include <gtest/gtest.h>
 
+#include <cstdio>
+
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/irl/continuous_irl.hpp"
 #include "rkhs/irl/demonstrations.hpp"
@@ -40,11 +42,14 @@ TEST(ContinuousIrlSlow, FunctionalUpdateImprovesCartPoleOverRandom) {
   ASSERT_TRUE(s.usable()) << s.message;
   const double random = policy::RkhsPpo::Evaluate(
       policy::SoftmaxPolicy(env->spec().num_actions, env->spec().obs_dim), *env, 20, 0, false);
-  // Random: ~21; the irl_cartpole sweep's functional runs end at 419-500 (README). A margin of
+  // Random: ~21; the irl_cartpole sweep's functional runs end at 412-500 (README), this one at
+  // 431.7. A margin of
   // +150 over random (a return of ~170) is met by every seed measured and fails for a learner
   // that stays random or learns to terminate.
   EXPECT_GT(s.final_mean_return, random + 150.0)
       << "final " << s.final_mean_return << ", random " << random;
+  std::printf("expert %.1f, random %.1f, IRL final %.1f\n", demos.MeanReturn(), random,
+              s.final_mean_return);
   ASSERT_FALSE(irl.iterations().empty());
   EXPECT_EQ(irl.iterations().size(), 20u);
 }
