@@ -32,7 +32,8 @@ rkhs_add_module(tabular
 
 rkhs_add_module(irl
   SOURCES irl/features.cpp irl/soft_values.cpp irl/dual.cpp irl/geometry.cpp irl/dual_newton.cpp
-          irl/reward_update.cpp irl/expert.cpp)
+          irl/reward_update.cpp irl/expert.cpp irl/discriminator.cpp irl/continuous_irl.cpp
+          irl/demonstrations.cpp)
 
 rkhs_add_module(policy
   SOURCES policy/softmax_policy.cpp policy/step_schedule.cpp policy/rkhs_ppo.cpp
@@ -51,7 +52,7 @@ rkhs_add_module(reference
 if(RKHS_BUILD_EXPERIMENTS)
   rkhs_add_module(experiments
     SOURCES experiments/runner.cpp experiments/experiment_kind.cpp experiments/ppo_experiment.cpp experiments/ppo_clip_experiment.cpp experiments/env_config.cpp
-            experiments/config_fields.cpp experiments/irl_experiment.cpp
+            experiments/config_fields.cpp experiments/irl_experiment.cpp experiments/irl_continuous_experiment.cpp
             experiments/search_experiment.cpp
             experiments/sample_complexity_experiment.cpp
     PUBLIC_LIBS CLI11::CLI11 tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json)

@@ -1,6 +1,8 @@
 // TOML config leaves <-> option schema fields (config_fields.hpp).
 #include "config_fields.hpp"
 
+#include <map>
+
 #include <cstdio>
 #include <sstream>
 
@@ -98,27 +100,59 @@ std::string G17(double v) {
   return b;
 }
 
-std::string DefaultConfigText(const std::string& kind, const std::string& intro,
-                              const std::vector<base::FieldInfo>& fields) {
-  std::ostringstream os;
-  os << "# " << intro << "\n";
-  os << "\n[experiment]\n# the experiment kind\nkind = \"" << kind
-     << "\"\n# results/<name>/ holds the runs\nname = \"my_experiment\"\n";
-  std::string section = "experiment";
+std::string CommentedDefaults(const std::string& header, const std::vector<base::FieldInfo>& fields) {
+  std::vector<std::string> sections;
+  std::map<std::string, std::vector<base::FieldInfo>> by_section;
   for (const base::FieldInfo& f : fields) {
-    const std::string s = f.key.substr(0, f.key.rfind('.'));
-    if (s != section) {
-      os << "\n[" << s << "]\n";
-      section = s;
+    const std::string section = f.key.substr(0, f.key.find('.'));
+    if (!by_section.count(section)) sections.push_back(section);
+    by_section[section].push_back(f);
+  }
+  std::ostringstream os;
+  os << header;
+  for (const std::string& section : sections) {
+    os << "\n[" << section << "]\n";
+    for (const base::FieldInfo& f : by_section[section]) {
+      toml::table one;
+      InsertTyped(one, f.key.substr(section.size() + 1), f.default_text);
+      os << "# " << f.description;
+      if (!f.choices.empty()) os << " (" << base::JoinAlternatives(f.choices) << ")";
+      if (!f.bounds.empty()) os << "; accepted: " << f.bounds;
+      os << "\n" << FormatToml(one);
     }
-    toml::table one;
-    InsertTyped(one, f.key.substr(s.size() + 1), f.default_text);
-    os << "# " << f.description;
-    if (!f.choices.empty()) os << " (" << base::JoinAlternatives(f.choices) << ")";
-    if (!f.bounds.empty()) os << "; accepted: " << f.bounds;
-    os << "\n" << FormatToml(one);
   }
   return os.str();
+}
+
+namespace {
+base::FieldInfo Info(std::string key, std::string description, std::string default_text) {
+  base::FieldInfo f;
+  f.key = std::move(key);
+  f.description = std::move(description);
+  f.default_text = std::move(default_text);
+  return f;
+}
+std::vector<base::FieldInfo> ExperimentFields(const std::string& kind) {
+  return {Info("experiment.kind", "the experiment kind", kind),
+          Info("experiment.name", "results/<name>/ holds the runs", "my_experiment")};
+}
+}  // namespace
+
+std::vector<base::FieldInfo> ExperimentAndEnvFields(const std::string& kind) {
+  std::vector<base::FieldInfo> f = ExperimentFields(kind);
+  f.push_back(Info("env.name", "environment; `rkhs env info` lists them and their [env] keys",
+                   "cartpole"));
+  f.push_back(Info("env.backend", "analytic or box2d", "analytic"));
+  f.push_back(Info("env.max_episode_steps", "time limit: -1 the environment's default, 0 none",
+                   "-1"));
+  return f;
+}
+
+std::string DefaultConfigText(const std::string& kind, const std::string& intro,
+                              const std::vector<base::FieldInfo>& fields) {
+  std::vector<base::FieldInfo> all = ExperimentFields(kind);
+  all.insert(all.end(), fields.begin(), fields.end());
+  return CommentedDefaults("# " + intro + "\n", all);
 }
 
 }  // namespace rkhs::experiments::config

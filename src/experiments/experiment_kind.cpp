@@ -2,6 +2,7 @@
 
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/experiments/irl_continuous_experiment.hpp"
 #include "rkhs/experiments/irl_experiment.hpp"
 #include "rkhs/experiments/ppo_clip_experiment.hpp"
 #include "rkhs/experiments/ppo_experiment.hpp"
@@ -21,6 +22,7 @@ const std::vector<ExperimentKind>& ExperimentKinds() {
       ImprovementBoundsExperimentKind(),
       ImplicitTrustViExperimentKind(),
       SampleComplexityExperimentKind(),
+      IrlContinuousExperimentKind(),
   };
   return kinds;
 }

@@ -28,15 +28,11 @@ using config::NodeText;
 using config::QuoteConfigKey;
 using config::SetConfigField;
 
-struct ResolvedRun {
-  std::string experiment;
-  std::string env_name;
-  envs::EnvOptions env;
-  RkhsPpo::Options ppo;
-  toml::table toml;
-};
+using ResolvedRun = PpoRunConfig;
 
-ResolvedRun Resolve(const toml::table& config) {
+}  // namespace
+
+PpoRunConfig ResolvePpoConfig(const toml::table& config) {
   ResolvedRun run;
   const base::OptionSchema<RkhsPpo::Options>& schema = RkhsPpo::Options::Schema();
   std::vector<std::pair<std::string, const toml::node*>> leaves;
@@ -62,6 +58,10 @@ ResolvedRun Resolve(const toml::table& config) {
   for (const auto& [key, text] : schema.Values(run.ppo)) InsertTyped(run.toml, key, text);
   return run;
 }
+
+namespace {
+
+ResolvedRun Resolve(const toml::table& config) { return ResolvePpoConfig(config); }
 
 // Writes metrics.csv (the trainer's columns, plus the bandit's fraction of optimal-arm pulls).
 class MetricsWriter final : public policy::IterationCallback {
@@ -183,46 +183,12 @@ ExperimentDriver PpoExperimentDriver() {
 }
 
 std::string PpoDefaultConfig() {
-  // Every key with its one-line description (and its choices) as a comment above it:
-  // [experiment], [env], then the schema's sections in schema order.
-  const auto fields = RkhsPpo::Options::Schema().Fields();
-  std::vector<std::string> sections = {"experiment"};
-  std::map<std::string, std::vector<base::FieldInfo>> by_section;
-  auto info = [](std::string key, std::string description, std::string default_text) {
-    base::FieldInfo f;
-    f.key = std::move(key);
-    f.description = std::move(description);
-    f.default_text = std::move(default_text);
-    return f;
-  };
-  by_section["experiment"] = {
-      info("experiment.kind", "the experiment kind", "ppo"),
-      info("experiment.name", "results/<name>/ holds the runs", "my_experiment")};
-  sections.push_back("env");
-  by_section["env"] = {
-      info("env.name", "environment; `rkhs env info` lists them and their [env] keys", "cartpole"),
-      info("env.backend", "analytic or box2d", "analytic"),
-      info("env.max_episode_steps", "time limit: -1 the environment's default, 0 none", "-1")};
-  for (const base::FieldInfo& f : fields) {
-    const std::string section = f.key.substr(0, f.key.find('.'));
-    if (!by_section.count(section)) sections.push_back(section);
-    by_section[section].push_back(f);
-  }
-  std::ostringstream os;
-  os << "# Every key of an RKHS-PPO config at its default, with its meaning. A [sweep] table maps\n"
-        "# keys to lists, e.g. \"schedule.power\" = [0.2, 0.5].\n";
-  for (const std::string& section : sections) {
-    os << "\n[" << section << "]\n";
-    for (const base::FieldInfo& f : by_section[section]) {
-      toml::table one;
-      InsertTyped(one, f.key.substr(section.size() + 1), f.default_text);
-      os << "# " << f.description;
-      if (!f.choices.empty()) os << " (" << base::JoinAlternatives(f.choices) << ")";
-      if (!f.bounds.empty()) os << "; accepted: " << f.bounds;
-      os << "\n" << FormatToml(one);
-    }
-  }
-  return os.str();
+  std::vector<base::FieldInfo> fields = config::ExperimentAndEnvFields("ppo");
+  for (const base::FieldInfo& f : RkhsPpo::Options::Schema().Fields()) fields.push_back(f);
+  return config::CommentedDefaults(
+      "# Every key of an RKHS-PPO config at its default, with its meaning. A [sweep] table maps\n"
+      "# keys to lists, e.g. \"schedule.power\" = [0.2, 0.5].\n",
+      fields);
 }
 
 ExperimentKind PpoExperimentKind() {

@@ -345,6 +345,16 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
       fit_data = base::Concatenate(parts);
     }
     rec.fit_samples = fit_data.size();
+    // A learned reward (inverse RL) replaces the environment's on the whole fit set, raw states.
+    if (reward_) {
+      const Eigen::Index before = fit_data.size();
+      reward_(k, fit_data);
+      if (fit_data.rewards.size() != before || !fit_data.rewards.allFinite())
+        throw Error("iteration " + std::to_string(k) +
+                    ": the reward function returned a reward vector of size " +
+                    std::to_string(fit_data.rewards.size()) + " (expected " +
+                    std::to_string(before) + ", all finite)");
+    }
     // frozen: the standardizer applied here (first-batch: once; running: this iteration's).
     if (o.standardize == Standardization::kRunning) {
       moments.Add(data.states);

@@ -60,6 +60,8 @@ enum class Stream : std::uint64_t {
   kReferenceTest = 11,    ///< a sample-complexity run's fresh test draws (the L2 error)
   kSearchSamples = 12,    ///< REPS/MORE: iteration k's parameter samples (StreamSeed(seed, 12, k))
   kOfflineData = 13,      ///< implicit trust-region VI: the behaviour policy's offline data set
+  kDiscriminator = 14,    ///< IRL discriminator: landmarks (index 0), held-out split (index 1)
+  kExpertDemos = 15,      ///< `rkhs irl demos`: the demonstration episodes and action draws
 };
 
 /// Seed of stream `stream`, index `index` of `seed`: SplitMix64(SplitMix64(seed ^
