@@ -132,14 +132,12 @@ base::FieldInfo Info(std::string key, std::string description, std::string defau
   f.default_text = std::move(default_text);
   return f;
 }
-std::vector<base::FieldInfo> ExperimentFields(const std::string& kind) {
-  return {Info("experiment.kind", "the experiment kind", kind),
-          Info("experiment.name", "results/<name>/ holds the runs", "my_experiment")};
-}
 }  // namespace
 
 std::vector<base::FieldInfo> ExperimentAndEnvFields(const std::string& kind) {
-  std::vector<base::FieldInfo> f = ExperimentFields(kind);
+  std::vector<base::FieldInfo> f = {
+      Info("experiment.kind", "the experiment kind", kind),
+      Info("experiment.name", "results/<name>/ holds the runs", "my_experiment")};
   f.push_back(Info("env.name", "environment; `rkhs env info` lists them and their [env] keys",
                    "cartpole"));
   f.push_back(Info("env.backend", "analytic or box2d", "analytic"));
@@ -150,9 +148,27 @@ std::vector<base::FieldInfo> ExperimentAndEnvFields(const std::string& kind) {
 
 std::string DefaultConfigText(const std::string& kind, const std::string& intro,
                               const std::vector<base::FieldInfo>& fields) {
-  std::vector<base::FieldInfo> all = ExperimentFields(kind);
-  all.insert(all.end(), fields.begin(), fields.end());
-  return CommentedDefaults("# " + intro + "\n", all);
+  // One [table] per key prefix up to the last dot (CommentedDefaults groups by the first segment,
+  // which would print a nested prefix such as dual.newton as a second header of [dual]).
+  std::ostringstream os;
+  os << "# " << intro << "\n";
+  os << "\n[experiment]\n# the experiment kind\nkind = \"" << kind
+     << "\"\n# results/<name>/ holds the runs\nname = \"my_experiment\"\n";
+  std::string section = "experiment";
+  for (const base::FieldInfo& f : fields) {
+    const std::string s = f.key.substr(0, f.key.rfind('.'));
+    if (s != section) {
+      os << "\n[" << s << "]\n";
+      section = s;
+    }
+    toml::table one;
+    InsertTyped(one, f.key.substr(s.size() + 1), f.default_text);
+    os << "# " << f.description;
+    if (!f.choices.empty()) os << " (" << base::JoinAlternatives(f.choices) << ")";
+    if (!f.bounds.empty()) os << "; accepted: " << f.bounds;
+    os << "\n" << FormatToml(one);
+  }
+  return os.str();
 }
 
 }  // namespace rkhs::experiments::config

@@ -52,8 +52,8 @@ std::string QuoteConfigKey(const std::vector<std::string>& keys, std::string why
 std::string G17(double v);
 
 /// `rkhs run --print-defaults` text of a kind: the intro as a comment, [experiment] kind and
-/// name, then every field (key at its default, its description, choices and bounds): the
-/// CommentedDefaults of those fields.
+/// name, then every field (key at its default, its description, choices and bounds), one TOML
+/// table per key prefix (everything before the last dot).
 std::string DefaultConfigText(const std::string& kind, const std::string& intro,
                               const std::vector<base::FieldInfo>& fields);
 

@@ -13,12 +13,12 @@
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
-#include "rkhs/reference/garnet_reference.hpp"
 #include "rkhs/base/transitions.hpp"
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/experiments/irl_continuous_experiment.hpp"
 #include "rkhs/irl/demonstrations.hpp"
 #include "rkhs/policy/softmax_policy.hpp"
+#include "rkhs/reference/garnet_reference.hpp"
 
 namespace rkhs::experiments {
 namespace {
@@ -39,8 +39,9 @@ TEST(ExperimentKind, AConfigWithoutAKindIsPpo) {
 
 TEST(ExperimentKind, UnknownAndMalformedKindsAreRefusedNamingTheKey) {
   EXPECT_EQ(ErrorOf([] { FindExperimentKind("irl-magic"); }),
-            "experiment.kind = 'irl-magic': unknown experiment kind (known: ppo, irl-tabular, ppo-clip, reps, more, improvement-bounds, "
-            "implicit-trust-vi, sample-complexity or irl-continuous)");
+            "experiment.kind = 'irl-magic': unknown experiment kind (known: ppo, irl-tabular, "
+            "ppo-clip, reps, more, improvement-bounds, implicit-trust-vi, sample-complexity or "
+            "irl-continuous)");
   EXPECT_EQ(ErrorOf([] { KindOfConfig(toml::parse("[experiment]\nkind = 3\n")); }),
             "config key 'experiment.kind': expected a string");
   // The ppo driver refuses a config of another kind handed to it directly.
@@ -261,6 +262,14 @@ enabled = false
   toml::table bad = config;
   bad.at_path("sample").as_table()->insert_or_assign("n", 0);
   EXPECT_NE(ErrorOf([&] { kind.driver.resolve(bad); }).find("sample.n"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace rkhs::experiments
+
+namespace rkhs::experiments {
+namespace {
+
 using testing::ErrorOf;
 
 // One short irl-continuous run on analytic CartPole from a demonstration file written as `rkhs irl
