@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <memory>
@@ -425,6 +426,11 @@ struct DemosArgs {
 void RunDemos(const DemosArgs& a) {
   const experiments::PpoRunConfig run =
       experiments::ResolvePpoConfig(experiments::LoadConfig(a.config));
+  // The output's folder is made before the expert trains (results/demos/ on a fresh checkout).
+  const std::filesystem::path parent = std::filesystem::path(a.output).parent_path();
+  std::error_code ec;
+  if (!parent.empty()) std::filesystem::create_directories(parent, ec);
+  if (ec) throw Error("--output " + a.output + ": cannot create its folder: " + ec.message());
   const auto env = envs::MakeEnvironment(run.env_name, run.env);
   policy::RkhsPpo trainer(run.ppo);
   const policy::Summary s = trainer.Train(*env);

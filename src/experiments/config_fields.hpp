@@ -93,4 +93,33 @@ void SetConfigField(const base::OptionSchema<O>& schema, O& o, const std::string
   }
 }
 
+/// A kind whose keys, besides [experiment] kind and name, all belong to one options schema.
+template <typename O>
+struct SchemaRun {
+  std::string experiment;  ///< [experiment] name
+  O options;
+  toml::table toml;  ///< the resolved config: kind, name and every field at its value
+};
+
+/// Reads such a config: every leaf through SetConfigField (unknown keys and bad values throw
+/// naming the key), the name checked, O::IsValid applied ("config: config key 'K' ...").
+template <typename O>
+SchemaRun<O> ResolveSchemaConfig(const toml::table& cfg, const char* kind,
+                                 const base::OptionSchema<O>& schema) {
+  SchemaRun<O> run;
+  std::vector<std::pair<std::string, const toml::node*>> leaves;
+  Flatten(cfg, "", leaves);
+  for (const auto& [path, node] : leaves) {
+    if (ReadExperimentLeaf(path, *node, kind, run.experiment)) continue;
+    SetConfigField(schema, run.options, path, *node);
+  }
+  CheckExperimentName(run.experiment);
+  std::string why;
+  if (!run.options.IsValid(&why))
+    throw Error("config: " + QuoteConfigKey(schema.Keys(), why));
+  run.toml.insert("experiment", toml::table{{"kind", kind}, {"name", run.experiment}});
+  for (const auto& [key, text] : schema.Values(run.options)) InsertTyped(run.toml, key, text);
+  return run;
+}
+
 }  // namespace rkhs::experiments::config

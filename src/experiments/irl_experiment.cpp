@@ -53,27 +53,10 @@ namespace {
 
 constexpr const char* kKind = "irl-tabular";
 
-struct ResolvedIrlRun {
-  std::string experiment;
-  IrlTabularOptions options;
-  toml::table toml;
-};
+using ResolvedIrlRun = config::SchemaRun<IrlTabularOptions>;
 
 ResolvedIrlRun Resolve(const toml::table& cfg) {
-  ResolvedIrlRun run;
-  const auto& schema = IrlTabularOptions::Schema();
-  std::vector<std::pair<std::string, const toml::node*>> leaves;
-  config::Flatten(cfg, "", leaves);
-  for (const auto& [path, node] : leaves) {
-    if (config::ReadExperimentLeaf(path, *node, kKind, run.experiment)) continue;
-    config::SetConfigField(schema, run.options, path, *node);
-  }
-  config::CheckExperimentName(run.experiment);
-  std::string why;
-  if (!run.options.IsValid(&why)) throw Error("config: " + config::QuoteConfigKey(schema.Keys(), why));
-  run.toml.insert("experiment", toml::table{{"kind", kKind}, {"name", run.experiment}});
-  for (const auto& [key, text] : schema.Values(run.options)) config::InsertTyped(run.toml, key, text);
-  return run;
+  return config::ResolveSchemaConfig(cfg, kKind, IrlTabularOptions::Schema());
 }
 
 tabular::TabularMdp MakeCase(const IrlTabularOptions& o) {

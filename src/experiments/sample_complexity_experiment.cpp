@@ -124,29 +124,10 @@ namespace {
 
 constexpr const char* kKind = "sample-complexity";
 
-struct ResolvedRun {
-  std::string experiment;
-  SampleComplexityOptions options;
-  toml::table toml;
-};
+using ResolvedRun = config::SchemaRun<SampleComplexityOptions>;
 
 ResolvedRun Resolve(const toml::table& cfg) {
-  ResolvedRun run;
-  const auto& schema = SampleComplexityOptions::Schema();
-  std::vector<std::pair<std::string, const toml::node*>> leaves;
-  config::Flatten(cfg, "", leaves);
-  for (const auto& [path, node] : leaves) {
-    if (config::ReadExperimentLeaf(path, *node, kKind, run.experiment)) continue;
-    config::SetConfigField(schema, run.options, path, *node);
-  }
-  config::CheckExperimentName(run.experiment);
-  std::string why;
-  if (!run.options.IsValid(&why))
-    throw Error("config: " + config::QuoteConfigKey(schema.Keys(), why));
-  run.toml.insert("experiment", toml::table{{"kind", kKind}, {"name", run.experiment}});
-  for (const auto& [key, text] : schema.Values(run.options))
-    config::InsertTyped(run.toml, key, text);
-  return run;
+  return config::ResolveSchemaConfig(cfg, kKind, SampleComplexityOptions::Schema());
 }
 
 std::unique_ptr<reference::ReferenceProblem> MakeProblem(const SampleComplexityOptions& o) {
