@@ -85,7 +85,8 @@ Transitions Concatenate(const std::vector<const Transitions*>& batches) {
     out.rewards.segment(row, m) = t->rewards;
     out.done.segment(row, m) = t->done;
     if (first.has_next_actions()) out.next_actions.segment(row, m) = t->next_actions;
-    if (first.has_next_action_probs()) out.next_action_probs.middleRows(row, m) = t->next_action_probs;
+    if (first.has_next_action_probs())
+      out.next_action_probs.middleRows(row, m) = t->next_action_probs;
     row += m;
   }
   return out;

@@ -53,7 +53,8 @@ Standardizer RunningMoments::Current() const {
   return t;
 }
 
-Eigen::VectorXd MedianBandwidths(const Eigen::Ref<const Eigen::MatrixXd>& X, Eigen::Index max_rows) {
+Eigen::VectorXd MedianBandwidths(const Eigen::Ref<const Eigen::MatrixXd>& X,
+                                 Eigen::Index max_rows) {
   const Eigen::Index n = std::min(X.rows(), max_rows);
   if (n < 2) throw Error("median heuristic: needs >= 2 rows, got " + std::to_string(n));
   Eigen::VectorXd h(X.cols());

@@ -57,7 +57,8 @@ kernels::KernelExpansion ImportanceWeightedBanditQ(const base::Transitions& data
   }
   const Eigen::MatrixXd probs = rl::LogSoftmax(logits).array().exp().matrix();
   Eigen::VectorXd q = Eigen::VectorXd::Zero(A);
-  for (Eigen::Index i = 0; i < n; ++i) q(data.actions(i)) += data.rewards(i) / probs(i, data.actions(i));
+  for (Eigen::Index i = 0; i < n; ++i)
+    q(data.actions(i)) += data.rewards(i) / probs(i, data.actions(i));
   q /= static_cast<double>(n);
   kernels::KernelExpansion e;
   e.kernel = kernel;
@@ -268,7 +269,7 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
   std::map<eval::SolverType, eval::FixedPointKrr> by_size;
   auto solver_for = [&](Eigen::Index n) -> eval::FixedPointKrr& {
     if (!o.solver_by_size) return krr;
-    const eval::SolverType t = n <= o.solver_lu_max     ? eval::SolverType::kDenseLu
+    const eval::SolverType t = n <= o.solver_lu_max      ? eval::SolverType::kDenseLu
                                : n <= o.solver_gmres_max ? eval::SolverType::kGmres
                                                          : eval::SolverType::kNystrom;
     auto it = by_size.find(t);

@@ -173,8 +173,7 @@ const base::OptionSchema<SampleSchedule::Options>& SampleSchedule::Options::Sche
                base::FiniteAbove(0.0))
           .Add("epsilon", &O::epsilon, "seed-gaussian: eps of the exponents 1/(1 - eps)",
                base::InHalfOpen(0.0, 1.0))
-          .Add("nu", &O::nu, "seed-tabular: nu of the exponent 4/(1 + nu)",
-               base::FiniteAbove(-1.0))
+          .Add("nu", &O::nu, "seed-tabular: nu of the exponent 4/(1 + nu)", base::FiniteAbove(-1.0))
           .Add("smoothness", &O::smoothness, "seed-sobolev: Sobolev smoothness m (> d/2)",
                base::FiniteAbove(0.0))
           .Add("dim", &O::dim, "seed rules: state dimension d; 0 = the environment's",
@@ -232,8 +231,8 @@ double SampleSchedule::SeedRuleValue(int k, const SampleContext& context) const 
     case SampleRule::kSeedSobolev: {
       const double m = o.smoothness;
       if (!(2.0 * m > d))
-        throw Error("samples.smoothness = " + FormatReal(m) + ": seed-sobolev needs m > d/2 = " +
-                    FormatReal(d / 2.0));
+        throw Error("samples.smoothness = " + FormatReal(m) +
+                    ": seed-sobolev needs m > d/2 = " + FormatReal(d / 2.0));
       const double e = (2.0 * m + d) / (2.0 * m - d);
       v = std::pow(N, 2.0 * e) * std::pow(kk, e) / std::pow(g, (2.0 * m + d / 2.0) / m);
       break;

@@ -694,7 +694,8 @@ TEST(RkhsPpoRewardFunction, IdentityReproducesTheRunAndAnotherRewardChangesOnlyT
   RkhsPpo other(o);
   Recorder rec;
   other.AddCallback(&rec);
-  other.SetRewardFunction([](int, rkhs::base::Transitions& batch) { batch.rewards.setConstant(5.0); });
+  other.SetRewardFunction(
+      [](int, rkhs::base::Transitions& batch) { batch.rewards.setConstant(5.0); });
   const Summary c = other.Train(Corridor(5));
   ASSERT_TRUE(c.usable());
   EXPECT_NE(c.iterations[0].policy_rkhs_norm, a.iterations[0].policy_rkhs_norm);

@@ -106,14 +106,7 @@ class StepSchedule {
 double MeanKlAfterStep(const Eigen::Ref<const Eigen::MatrixXd>& logits,
                        const Eigen::Ref<const Eigen::MatrixXd>& q, double step);
 
-enum class SampleRule {
-  kConstant,
-  kPower,
-  kSeedGaussian,
-  kSeedTabular,
-  kSeedNtk,
-  kSeedSobolev
-};
+enum class SampleRule { kConstant, kPower, kSeedGaussian, kSeedTabular, kSeedNtk, kSeedSobolev };
 /// "constant" | "power" | "seed-gaussian" | "seed-tabular" | "seed-ntk" | "seed-sobolev".
 constexpr auto EnumNamesOf(SampleRule) {
   return base::EnumTable<SampleRule, 6>{"sample-size rule",
