@@ -8,6 +8,14 @@ option(RKHS_BUILD_EXPERIMENTS "Build the rkhs command-line program" ON)
 option(RKHS_NATIVE "Compile for the build machine's CPU (-march=native)" ON)
 option(RKHS_USE_BLAS "Let Eigen call OpenBLAS for GEMM/LU (EIGEN_USE_BLAS/LAPACKE)" OFF)
 set(RKHS_SANITIZE "" CACHE STRING "Sanitizers to enable: empty, or address, undefined, address;undefined")
+# The Python module `rkhs` (python/): ON when pybind11 (Debian pybind11-dev) is found.
+# Debian's interpreter (the one python3-numpy belongs to), not a pyenv/venv python3 on PATH.
+if(NOT DEFINED Python_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python_EXECUTABLE /usr/bin/python3)
+endif()
+set(PYBIND11_FINDPYTHON ON)
+find_package(pybind11 2.10 CONFIG QUIET)
+option(RKHS_BUILD_PYTHON "Build the Python module rkhs (pybind11)" ${pybind11_FOUND})
 option(RKHS_FUZZ "Build the libFuzzer targets fuzz/fuzz_{csv,json,toml} (clang++ only)" OFF)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
@@ -85,6 +93,14 @@ if(RKHS_BUILD_EXPERIMENTS)
                       experiments/cmd_fit_q.cpp experiments/cmd_irl.cpp experiments/cmd_run.cpp)
   target_include_directories(rkhs PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/experiments)
   target_link_libraries(rkhs PRIVATE rkhs_experiments rkhs_testing rkhs_private_options)
+endif()
+
+# ---- the Python bindings: build/python/rkhs (PYTHONPATH=build/python) -------------------------
+if(RKHS_BUILD_PYTHON)
+  if(NOT RKHS_BUILD_EXPERIMENTS)
+    message(FATAL_ERROR "RKHS_BUILD_PYTHON needs RKHS_BUILD_EXPERIMENTS (rkhs.sweep)")
+  endif()
+  add_subdirectory(python)
 endif()
 
 # ---- fuzz harness: the readers of untrusted bytes (libFuzzer targets with RKHS_FUZZ=ON) -------

@@ -49,14 +49,6 @@ int RunCommand(const RunArgs& args, bool sweep) {
     throw Error(FieldValue("--threads", args.threads) + ": must be in [0, 1024]");
   if (args.jobs < 0 || args.jobs > 1024)
     throw Error(FieldValue("--jobs", args.jobs) + ": must be in [0, 1024]");
-  toml::table config = experiments::LoadConfig(args.config);
-  const experiments::ExperimentDriver& driver = experiments::KindOfConfig(config).driver;
-  if (!sweep && config.contains("sweep")) {
-    std::cerr << "rkhs run: ignoring the [sweep] table of " << args.config
-              << " (use `rkhs sweep` to run it)\n";
-    config.erase("sweep");
-  }
-  const std::vector<experiments::RunSpec> runs = experiments::ExpandRuns(config, driver, args.set);
   experiments::SweepOptions options;
   options.results = args.results;
   options.shard = experiments::ParseShard(args.shard);
@@ -69,7 +61,9 @@ int RunCommand(const RunArgs& args, bool sweep) {
   // omp_get_max_threads() honours OMP_NUM_THREADS.
   options.threads_per_run =
       args.threads > 0 ? args.threads : std::max(1, omp_get_max_threads() / options.jobs);
-  const experiments::SweepResult r = experiments::RunSweep(runs, driver, options);
+  std::vector<experiments::RunSpec> runs;
+  const experiments::SweepResult r =
+      experiments::RunConfigFile(args.config, args.set, options, sweep, &runs);
   PrintSummary(r, runs, options.results);
   return r.failed == 0 ? 0 : 1;
 }

@@ -1,5 +1,7 @@
 #include "rkhs/experiments/experiment_kind.hpp"
 
+#include <iostream>
+
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/experiments/irl_continuous_experiment.hpp"
@@ -47,6 +49,21 @@ const ExperimentKind& KindOfConfig(const toml::table& config) {
   const auto* text = node->as_string();
   if (text == nullptr) throw Error("config key 'experiment.kind': expected a string");
   return FindExperimentKind(text->get());
+}
+
+SweepResult RunConfigFile(const std::string& path, const std::vector<std::string>& overrides,
+                          const SweepOptions& options, bool sweep, std::vector<RunSpec>* runs) {
+  toml::table config = LoadConfig(path);
+  const ExperimentDriver& driver = KindOfConfig(config).driver;
+  if (!sweep && config.contains("sweep")) {
+    std::cerr << "rkhs run: ignoring the [sweep] table of " << path
+              << " (use `rkhs sweep` to run it)\n";
+    config.erase("sweep");
+  }
+  std::vector<RunSpec> expanded = ExpandRuns(config, driver, overrides);
+  SweepResult result = RunSweep(expanded, driver, options);
+  if (runs != nullptr) *runs = std::move(expanded);
+  return result;
 }
 
 }  // namespace rkhs::experiments

@@ -12,59 +12,66 @@
 
 namespace rkhs::policy {
 
-std::vector<std::string> MetricsColumns(bool include_timings) {
-  std::vector<std::string> c = {"iteration",
-                                "env_steps",
-                                "wall_seconds",
-                                "step_size",
-                                "mean_return",
-                                "eval_return",
-                                "kl",
-                                "policy_rkhs_norm",
-                                "q_solver_iterations",
-                                "q_relative_residual",
-                                "q_solver_converged",
-                                "episodes_finished",
-                                "num_centers",
-                                "samples",
-                                "mean_reward",
-                                "policy_entropy",
-                                "policy_rkhs_norm_bound",
-                                "compression_sup_error",
-                                "fit_samples",
-                                "q_seconds",
-                                "rollout_seconds",
-                                "eval_seconds"};
-  if (!include_timings) {
-    std::vector<std::string> kept;
-    const auto timing = TimingColumns();
-    for (auto& name : c)
-      if (std::find(timing.begin(), timing.end(), name) == timing.end()) kept.push_back(name);
-    return kept;
+namespace {
+// A column whose value is the member `m` of the record.
+#define RKHS_METRIC(m, integer, timing)                                                  \
+  MetricsColumn {                                                                        \
+    #m, integer, timing, [](const IterationSummary& s) { return static_cast<double>(s.m); } \
   }
+}  // namespace
+
+const std::vector<MetricsColumn>& MetricsTable() {
+  static const std::vector<MetricsColumn> table = {
+      RKHS_METRIC(iteration, true, false),
+      RKHS_METRIC(env_steps, true, false),
+      RKHS_METRIC(wall_seconds, false, true),
+      RKHS_METRIC(step_size, false, false),
+      RKHS_METRIC(mean_return, false, false),
+      RKHS_METRIC(eval_return, false, false),
+      RKHS_METRIC(kl, false, false),
+      RKHS_METRIC(policy_rkhs_norm, false, false),
+      RKHS_METRIC(q_solver_iterations, true, false),
+      RKHS_METRIC(q_relative_residual, false, false),
+      RKHS_METRIC(q_solver_converged, true, false),
+      RKHS_METRIC(episodes_finished, true, false),
+      RKHS_METRIC(num_centers, true, false),
+      RKHS_METRIC(samples, true, false),
+      RKHS_METRIC(mean_reward, false, false),
+      RKHS_METRIC(policy_entropy, false, false),
+      RKHS_METRIC(policy_rkhs_norm_bound, false, false),
+      RKHS_METRIC(compression_sup_error, false, false),
+      RKHS_METRIC(fit_samples, true, false),
+      RKHS_METRIC(q_seconds, false, true),
+      RKHS_METRIC(rollout_seconds, false, true),
+      RKHS_METRIC(eval_seconds, false, true),
+  };
+  return table;
+}
+#undef RKHS_METRIC
+
+std::vector<std::string> MetricsColumns(bool include_timings) {
+  std::vector<std::string> c;
+  for (const MetricsColumn& col : MetricsTable())
+    if (include_timings || !col.timing) c.emplace_back(col.name);
   return c;
 }
 
 std::vector<std::string> TimingColumns() {
-  return {"wall_seconds", "q_seconds", "rollout_seconds", "eval_seconds"};
+  std::vector<std::string> c;
+  for (const MetricsColumn& col : MetricsTable())
+    if (col.timing) c.emplace_back(col.name);
+  return c;
 }
 
 std::string FormatMetricsRow(const IterationSummary& s, bool include_timings) {
-  std::ostringstream os;
-  os << s.iteration << ',' << s.env_steps << ',';
-  if (include_timings) os << base::FormatReal(s.wall_seconds) << ',';
-  os << base::FormatReal(s.step_size) << ',' << base::FormatReal(s.mean_return) << ','
-     << base::FormatReal(s.eval_return) << ',' << base::FormatReal(s.kl) << ','
-     << base::FormatReal(s.policy_rkhs_norm) << ',' << s.q_solver_iterations << ','
-     << base::FormatReal(s.q_relative_residual) << ',' << (s.q_solver_converged ? 1 : 0) << ','
-     << s.episodes_finished << ',' << s.num_centers << ',' << s.samples << ','
-     << base::FormatReal(s.mean_reward) << ',' << base::FormatReal(s.policy_entropy) << ','
-     << base::FormatReal(s.policy_rkhs_norm_bound) << ','
-     << base::FormatReal(s.compression_sup_error) << ',' << s.fit_samples;
-  if (include_timings)
-    os << ',' << base::FormatReal(s.q_seconds) << ',' << base::FormatReal(s.rollout_seconds) << ','
-       << base::FormatReal(s.eval_seconds);
-  return os.str();
+  std::string row;
+  for (const MetricsColumn& col : MetricsTable()) {
+    if (col.timing && !include_timings) continue;
+    if (!row.empty()) row.push_back(',');
+    const double v = col.value(s);
+    row += col.integer ? std::to_string(static_cast<std::int64_t>(v)) : base::FormatReal(v);
+  }
+  return row;
 }
 
 namespace {

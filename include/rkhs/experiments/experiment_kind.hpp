@@ -37,6 +37,14 @@ std::vector<std::string> ExperimentKindNames();
 /// (known: ...)".
 const ExperimentKind& FindExperimentKind(std::string_view name,
                                          std::string_view field = "experiment.kind");
+/// `rkhs run` / `rkhs sweep` on a config file: loads it, finds its kind, expands its runs with
+/// `overrides` ("key=value", TOML values; --set) and runs them with `options`. Without `sweep`
+/// (rkhs run) a [sweep] table is ignored, with a line on stderr saying so. The expanded runs are
+/// stored in *runs if given. Throws rkhs::Error naming the file, key and value on a bad config.
+SweepResult RunConfigFile(const std::string& path, const std::vector<std::string>& overrides,
+                          const SweepOptions& options, bool sweep,
+                          std::vector<RunSpec>* runs = nullptr);
+
 /// The kind a config names ([experiment] kind, a string; "ppo" if absent). Throws rkhs::Error
 /// for a non-string or unknown kind.
 const ExperimentKind& KindOfConfig(const toml::table& config);

@@ -51,7 +51,20 @@ using EarlyStopOnReturn = rl::EarlyStopOnReturn<IterationSummary>;
 /// Stops after the iteration during which wall_seconds first reached a limit.
 using WallTimeLimit = rl::WallTimeLimit<IterationSummary>;
 
-/// metrics.csv columns: INTERFACES.md's ten first, then the extras, in this order.
+/// One metrics.csv column: its name, whether it holds an integer (written without a decimal
+/// point), whether it measures time, and its value in a record (integers are exact in a double:
+/// every count is far below 2^53).
+struct MetricsColumn {
+  const char* name;
+  bool integer;
+  bool timing;
+  double (*value)(const IterationSummary&);
+};
+/// The one table of metrics.csv's columns: INTERFACES.md's ten first, then the extras, in this
+/// order. MetricsColumns, TimingColumns, FormatMetricsRow and the Python bindings' records read
+/// it.
+const std::vector<MetricsColumn>& MetricsTable();
+/// metrics.csv columns: the names of MetricsTable() (without the timing ones if asked).
 std::vector<std::string> MetricsColumns(bool include_timings = true);
 /// The columns that measure time (they differ between otherwise identical runs).
 std::vector<std::string> TimingColumns();

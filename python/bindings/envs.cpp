@@ -1,0 +1,403 @@
+// Environments with Gymnasium's API (rkhs.make, rkhs.Env, rkhs.VectorEnv) over the registry of
+// rkhs::envs (the same environments, options and seeding as the `rkhs` program).
+//
+//   env = rkhs.make("cartpole", backend="box2d")
+//   obs, info = env.reset(seed=0)
+//   obs, reward, terminated, truncated, info = env.step(1)
+//
+// Observations are float32 arrays (as Gymnasium's) unless float32_observations=False, then
+// float64. Stepping after a terminal or truncated step without reset raises rkhs.Error
+// (Gymnasium only warns). VectorEnv steps many copies in C++ (OpenMP over the environments,
+// the GIL released) with Gymnasium 1.x's default autoreset mode, "next-step": the step after an
+// episode ended resets that environment and returns its first observation with reward 0 and
+// both flags false (the action is ignored).
+#include <omp.h>
+#include <pybind11/eigen.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <chrono>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "options.hpp"
+#include "rkhs/base/error.hpp"
+#include "rkhs/envs/registry.hpp"
+#include "rkhs/rl/environment.hpp"
+
+namespace rkhs::python {
+namespace {
+
+envs::EnvOptions EnvOptionsOf(const std::string& name, const std::optional<py::dict>& options,
+                              const py::dict& kwargs) {
+  envs::EnvOptions o;
+  SetOptions(envs::EnvOptions::Schema(), o, options.value_or(py::dict()), kwargs);
+  std::string why;
+  if (!o.IsValid(name, &why)) throw base::Error(why);
+  return o;
+}
+
+py::dict SpecDict(const rl::EnvSpec& s) {
+  py::dict d;
+  d["name"] = s.name;
+  d["backend"] = s.backend;
+  d["obs_dim"] = s.obs_dim;
+  d["num_actions"] = s.num_actions;
+  d["state_dim"] = s.state_dim;
+  d["state_names"] = s.state_names;
+  d["dt"] = s.dt;
+  d["max_episode_steps"] = s.max_episode_steps;
+  d["reward_threshold"] = s.reward_threshold ? py::cast(*s.reward_threshold) : py::none();
+  d["optimal_action"] = s.optimal_action ? py::cast(*s.optimal_action) : py::none();
+  return d;
+}
+
+// The spaces are the pure-Python classes of rkhs.spaces (sample(), contains(), seed()).
+py::object ActionSpace(const rl::EnvSpec& s) {
+  return py::module_::import("rkhs.spaces").attr("Discrete")(s.num_actions);
+}
+py::object ObservationSpace(const rl::EnvSpec& s, bool float32, py::ssize_t batch = -1) {
+  py::module_ np = py::module_::import("numpy");
+  py::object dtype = float32 ? np.attr("float32") : np.attr("float64");
+  py::array_t<double> low(s.obs_dim), high(s.obs_dim);
+  for (int i = 0; i < s.obs_dim; ++i) {
+    low.mutable_at(i) = s.obs_low[i];
+    high.mutable_at(i) = s.obs_high[i];
+  }
+  py::object box = py::module_::import("rkhs.spaces").attr("Box");
+  if (batch < 0) return box(low, high, py::arg("dtype") = dtype);
+  py::object tile = np.attr("tile");
+  return box(tile(low, py::make_tuple(batch, 1)), tile(high, py::make_tuple(batch, 1)),
+             py::arg("dtype") = dtype);
+}
+
+// One environment. The observation array is created per call (a caller may keep it).
+class PyEnv {
+ public:
+  PyEnv(std::string name, envs::EnvOptions options)
+      : name_(std::move(name)),
+        options_(std::move(options)),
+        env_(envs::MakeEnvironment(name_, options_)),
+        float32_(options_.float32_observations) {}
+  PyEnv(const PyEnv& other)
+      : name_(other.name_),
+        options_(other.options_),
+        env_(other.env_->Clone()),
+        float32_(other.float32_) {}
+
+  const rl::Environment& env() const { return *env_; }
+  const std::string& name() const { return name_; }
+  const envs::EnvOptions& options() const { return options_; }
+  bool float32() const { return float32_; }
+
+  py::tuple Reset(const std::optional<std::uint64_t>& seed, const py::object& /*options*/) {
+    const Eigen::VectorXd obs = seed ? env_->Reset(*seed) : env_->Reset();
+    return py::make_tuple(Observation(obs), py::dict());
+  }
+
+  py::tuple Step(int action) {
+    const int d = env_->spec().obs_dim;
+    scratch_.resize(d);
+    const rl::StepOutcome r = env_->StepInto(action, scratch_);
+    return py::make_tuple(Observation(scratch_), r.reward, r.terminated, r.truncated, py::dict());
+  }
+
+  py::object Observation(const Eigen::VectorXd& obs) const {
+    const auto n = static_cast<py::ssize_t>(obs.size());
+    if (float32_) {
+      py::array_t<float> a(n);
+      float* p = a.mutable_data();
+      for (py::ssize_t i = 0; i < n; ++i) p[i] = static_cast<float>(obs[i]);
+      return a;
+    }
+    py::array_t<double> a(n);
+    std::copy(obs.data(), obs.data() + n, a.mutable_data());
+    return a;
+  }
+
+  py::object action_space() {
+    if (!action_space_) action_space_ = ActionSpace(env_->spec());
+    return action_space_;
+  }
+  py::object observation_space() {
+    if (!observation_space_) observation_space_ = ObservationSpace(env_->spec(), float32_);
+    return observation_space_;
+  }
+  rl::Environment& mutable_env() { return *env_; }
+
+ private:
+  std::string name_;
+  envs::EnvOptions options_;
+  std::unique_ptr<rl::Environment> env_;
+  bool float32_;
+  Eigen::VectorXd scratch_;
+  py::object action_space_, observation_space_;
+};
+
+// num_envs copies, stepped together in C++.
+class PyVectorEnv {
+ public:
+  PyVectorEnv(const std::string& name, const envs::EnvOptions& options, int num_envs)
+      : name_(name), options_(options), float32_(options.float32_observations) {
+    if (num_envs < 1 || num_envs > 1'000'000)
+      throw base::Error("num_envs = " + std::to_string(num_envs) + ": must be in [1, 1000000]");
+    auto first = envs::MakeEnvironment(name, options);
+    spec_ = first->spec();
+    for (int i = 1; i < num_envs; ++i) envs_.push_back(first->Clone());
+    envs_.insert(envs_.begin(), std::move(first));
+    needs_reset_.assign(envs_.size(), 0);
+    started_ = false;
+    obs_.resize(spec_.obs_dim, num_envs);
+  }
+
+  PyVectorEnv(const PyVectorEnv&) = delete;
+  PyVectorEnv& operator=(const PyVectorEnv&) = delete;
+  PyVectorEnv(PyVectorEnv&&) = default;
+  PyVectorEnv& operator=(PyVectorEnv&&) = default;
+
+  int num_envs() const { return static_cast<int>(envs_.size()); }
+  const rl::EnvSpec& spec() const { return spec_; }
+  const std::string& name() const { return name_; }
+  bool float32() const { return float32_; }
+
+  // seed: None (each environment draws its next initial state), an int s (environment i is
+  // reset with s + i, as Gymnasium's vector environments do) or one seed per environment.
+  py::tuple Reset(const py::object& seed) {
+    const auto n = envs_.size();
+    std::vector<std::uint64_t> seeds;
+    if (py::isinstance<py::int_>(seed) || (py::hasattr(seed, "__index__") && !py::hasattr(seed, "__len__"))) {
+      const auto s = py::cast<std::uint64_t>(seed);
+      for (std::size_t i = 0; i < n; ++i) seeds.push_back(s + i);
+    } else if (!seed.is_none()) {
+      seeds = py::cast<std::vector<std::uint64_t>>(seed);
+      if (seeds.size() != n)
+        throw base::Error("seed: " + std::to_string(seeds.size()) + " seeds for " +
+                          std::to_string(n) + " environments");
+    }
+    for (std::size_t i = 0; i < n; ++i) {
+      obs_.col(static_cast<Eigen::Index>(i)) = seeds.empty() ? envs_[i]->Reset() : envs_[i]->Reset(seeds[i]);
+      needs_reset_[i] = 0;
+    }
+    started_ = true;
+    return py::make_tuple(Observations(), py::dict());
+  }
+
+  py::tuple Step(const py::array_t<std::int64_t, py::array::c_style | py::array::forcecast>& actions) {
+    const auto n = static_cast<py::ssize_t>(envs_.size());
+    if (!started_) throw base::Error("VectorEnv.step: call reset() first");
+    if (actions.ndim() != 1 || actions.shape(0) != n)
+      throw base::Error("actions: expected shape (" + std::to_string(n) + ",), got " +
+                        ShapeText(actions));
+    const std::int64_t* a = actions.data();
+    for (py::ssize_t i = 0; i < n; ++i)
+      if (a[i] < 0 || a[i] >= spec_.num_actions)
+        throw base::Error("actions[" + std::to_string(i) + "] = " + std::to_string(a[i]) +
+                          ": must be in [0, " + std::to_string(spec_.num_actions) + ")");
+    py::array_t<double> rewards(n);
+    py::array_t<bool> terminated(n), truncated(n);
+    double* r = rewards.mutable_data();
+    bool* te = terminated.mutable_data();
+    bool* tr = truncated.mutable_data();
+    std::vector<std::string> errors(static_cast<std::size_t>(n));
+    {
+      py::gil_scoped_release release;
+      // Each environment is stepped by one thread with its own state: results do not depend on
+      // the thread count. Small batches are not worth waking the threads.
+#pragma omp parallel for schedule(static) if (n >= 256)
+      for (py::ssize_t i = 0; i < n; ++i) {
+        const auto k = static_cast<std::size_t>(i);
+        try {
+          if (needs_reset_[k]) {
+            obs_.col(i) = envs_[k]->Reset();
+            r[i] = 0.0;
+            te[i] = tr[i] = false;
+            needs_reset_[k] = 0;
+          } else {
+            const rl::StepOutcome o = envs_[k]->StepInto(static_cast<int>(a[i]), obs_.col(i));
+            r[i] = o.reward;
+            te[i] = o.terminated;
+            tr[i] = o.truncated;
+            needs_reset_[k] = (o.terminated || o.truncated) ? 1 : 0;
+          }
+        } catch (const std::exception& e) {
+          errors[k] = e.what();
+        }
+      }
+    }
+    for (py::ssize_t i = 0; i < n; ++i)
+      if (!errors[static_cast<std::size_t>(i)].empty())
+        throw base::Error("environment " + std::to_string(i) + ": " + errors[static_cast<std::size_t>(i)]);
+    return py::make_tuple(Observations(), rewards, terminated, truncated, py::dict());
+  }
+
+  py::object action_space() {
+    if (!action_space_)
+      action_space_ = py::module_::import("rkhs.spaces").attr("MultiDiscrete")(
+          py::array_t<std::int64_t>(py::ssize_t(envs_.size()), std::vector<std::int64_t>(envs_.size(), spec_.num_actions).data()));
+    return action_space_;
+  }
+  py::object single_action_space() { return ActionSpace(spec_); }
+  py::object observation_space() {
+    if (!observation_space_) observation_space_ = ObservationSpace(spec_, float32_, num_envs());
+    return observation_space_;
+  }
+  py::object single_observation_space() { return ObservationSpace(spec_, float32_); }
+
+ private:
+  static std::string ShapeText(const py::array& a) {
+    std::string s = "(";
+    for (py::ssize_t i = 0; i < a.ndim(); ++i) s += std::to_string(a.shape(i)) + (a.ndim() == 1 ? "," : (i + 1 < a.ndim() ? ", " : ""));
+    return s + ")";
+  }
+  // (num_envs, obs_dim), C-ordered, from the column-per-environment buffer.
+  py::object Observations() const {
+    const auto n = static_cast<py::ssize_t>(obs_.cols()), d = static_cast<py::ssize_t>(obs_.rows());
+    if (float32_) {
+      py::array_t<float> out({n, d});
+      Eigen::Map<Eigen::MatrixXf>(out.mutable_data(), d, n) = obs_.cast<float>();
+      return out;
+    }
+    py::array_t<double> out({n, d});
+    Eigen::Map<Eigen::MatrixXd>(out.mutable_data(), d, n) = obs_;
+    return out;
+  }
+
+  std::string name_;
+  envs::EnvOptions options_;
+  bool float32_;
+  rl::EnvSpec spec_;
+  std::vector<std::unique_ptr<rl::Environment>> envs_;
+  std::vector<char> needs_reset_;
+  bool started_ = false;
+  Eigen::MatrixXd obs_;  // obs_dim x num_envs: column i is environment i's observation
+  py::object action_space_, observation_space_;
+};
+
+}  // namespace
+
+// For rkhs.RkhsPpo.train: the C++ environment behind an rkhs.Env.
+const rl::Environment& EnvironmentOf(const py::object& env) {
+  return py::cast<const PyEnv&>(env).env();
+}
+
+py::object MakeEnvObject(const std::string& name, const envs::EnvOptions& options) {
+  return py::cast(PyEnv(name, options));
+}
+
+void BindEnvs(py::module_& m) {
+  const std::string env_fields = FieldsDoc(envs::EnvOptions::Schema().Fields());
+  py::class_<PyEnv>(m, "Env",
+                    "An environment of the registry with Gymnasium's API: reset(seed=None) -> "
+                    "(obs, info), step(action) -> (obs, reward, terminated, truncated, info), "
+                    "action_space, observation_space. Build it with rkhs.make.")
+      .def("reset", &PyEnv::Reset, py::kw_only(), py::arg("seed") = py::none(),
+           py::arg("options") = py::none(),
+           "Reseeds with `seed` (an int) and draws an initial state, or (seed=None) draws the "
+           "next initial state from the environment's own generator. Returns (obs, {}).")
+      .def("step", &PyEnv::Step, py::arg("action"),
+           "Advances one step: (obs, reward, terminated, truncated, {}).")
+      .def_property_readonly("action_space", &PyEnv::action_space)
+      .def_property_readonly("observation_space", &PyEnv::observation_space)
+      .def_property_readonly("spec", [](const PyEnv& e) { return SpecDict(e.env().spec()); })
+      .def_property_readonly("name", &PyEnv::name)
+      .def_property_readonly("backend", [](const PyEnv& e) { return e.env().spec().backend; })
+      .def_property_readonly("options",
+                             [](const PyEnv& e) { return OptionsDict(envs::EnvOptions::Schema(), e.options()); })
+      .def_property_readonly("state", [](const PyEnv& e) { return e.env().state(); },
+                             "The physical state (float64; the bandit has none).")
+      .def(
+          "set_state",
+          [](PyEnv& e, const Eigen::VectorXd& s) {
+            e.mutable_env().SetState(s);
+            return e.Observation(e.env().Observation());
+          },
+          py::arg("state"), "Starts an episode from `state`; returns its observation.")
+      .def("clone", [](const PyEnv& e) { return PyEnv(e); },
+           "An independent deep copy (state, generator, episode flags).")
+      .def("close", [](const PyEnv&) {})
+      .def_property_readonly("unwrapped", [](py::object self) { return self; })
+      .def_property_readonly("render_mode", [](const PyEnv&) { return py::none(); })
+      .def_property_readonly("metadata", [](const PyEnv&) {
+        py::dict d;
+        d["render_modes"] = py::list();
+        return d;
+      })
+      .def("__repr__", [](const PyEnv& e) {
+        return "rkhs.Env('" + e.name() + "', backend='" + e.env().spec().backend + "')";
+      });
+
+  py::class_<PyVectorEnv>(m, "VectorEnv",
+                          "num_envs copies of an environment stepped together in C++ (OpenMP "
+                          "over the environments, the GIL released), with Gymnasium 1.x's "
+                          "'next-step' autoreset. Build it with rkhs.make_vec.")
+      .def("reset", &PyVectorEnv::Reset, py::kw_only(), py::arg("seed") = py::none(),
+           "seed: None, an int s (environment i gets s + i) or a list of num_envs seeds. Returns "
+           "(obs of shape (num_envs, obs_dim), {}).")
+      .def("step", &PyVectorEnv::Step, py::arg("actions"),
+           "actions: num_envs ints. Returns (obs, rewards, terminated, truncated, {}) as arrays; "
+           "an environment whose episode ended on the previous call is reset instead of "
+           "stepped (reward 0, flags false).")
+      .def("step_batch", &PyVectorEnv::Step, py::arg("actions"), "Same as step.")
+      .def_property_readonly("num_envs", &PyVectorEnv::num_envs)
+      .def_property_readonly("action_space", &PyVectorEnv::action_space)
+      .def_property_readonly("single_action_space", &PyVectorEnv::single_action_space)
+      .def_property_readonly("observation_space", &PyVectorEnv::observation_space)
+      .def_property_readonly("single_observation_space", &PyVectorEnv::single_observation_space)
+      .def_property_readonly("spec", [](const PyVectorEnv& e) { return SpecDict(e.spec()); })
+      .def("close", [](const PyVectorEnv&) {})
+      .def_property_readonly("metadata", [](const PyVectorEnv&) {
+        py::dict d;
+        d["autoreset_mode"] = "next-step";
+        return d;
+      });
+
+  m.def(
+      "make",
+      [](const std::string& name, const std::optional<py::dict>& options, const py::kwargs& kw) {
+        return PyEnv(name, EnvOptionsOf(name, options, kw));
+      },
+      py::arg("name"), py::arg("options") = py::none(),
+      KeepDoc("Builds environment `name` (cartpole, acrobot, bandit) as gym.make does (TimeLimit "
+              "included). Options (keywords or a dict; keys that do not apply to the environment "
+              "must keep their defaults):\n" +
+              env_fields));
+  m.def(
+      "make_vec",
+      [](const std::string& name, int num_envs, const std::optional<py::dict>& options,
+         const py::kwargs& kw) {
+        return PyVectorEnv(name, EnvOptionsOf(name, options, kw), num_envs);
+      },
+      py::arg("name"), py::arg("num_envs"), py::arg("options") = py::none(),
+      "num_envs copies of rkhs.make(name, ...) as one rkhs.VectorEnv.");
+  m.def("env_names", &envs::EnvironmentNames, "The registered environments.");
+  m.def("env_backends", &envs::EnvironmentBackends, py::arg("name"));
+  m.def(
+      "env_parameters",
+      [](const std::string& name, const std::string& backend) {
+        return FieldsList(envs::EnvironmentParameters(name, backend));
+      },
+      py::arg("name"), py::arg("backend") = "analytic",
+      "The options that apply to `name` with `backend`.");
+  // The C++ cost of a step, for the overhead benchmark: `steps` steps of a clone with actions
+  // cycling 0, 1, ..., resetting after every episode; returns seconds.
+  m.def(
+      "_time_cxx_steps",
+      [](const PyEnv& e, std::int64_t steps) {
+        auto env = e.env().Clone();
+        Eigen::VectorXd obs(env->spec().obs_dim);
+        env->Reset(0);
+        py::gil_scoped_release release;
+        const auto t0 = std::chrono::steady_clock::now();
+        for (std::int64_t i = 0; i < steps; ++i) {
+          const rl::StepOutcome o =
+              env->StepInto(static_cast<int>(i % env->spec().num_actions), obs);
+          if (o.terminated || o.truncated) env->Reset();
+        }
+        return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      },
+      py::arg("env"), py::arg("steps"));
+}
+
+}  // namespace rkhs::python

@@ -1,0 +1,80 @@
+// python/bindings/options.hpp — Options structs from Python values and back, through their one
+// schema (rkhs/base/options.hpp): every key the schema publishes is accepted as a keyword
+// argument or a dict entry, converted to the schema's text form and set by OptionSchema::Set, so
+// the checks and error messages are the C++ ones; docstrings list the schema's fields.
+#pragma once
+
+#include <pybind11/pybind11.h>
+
+#include <string>
+#include <vector>
+
+#include "rkhs/base/error.hpp"
+#include "rkhs/base/options.hpp"
+
+namespace rkhs::python {
+namespace py = pybind11;
+
+/// The schema text form of a Python value (bool, int, float, str, or a sequence of reals).
+/// Throws rkhs::Error naming `key` for any other type.
+std::string ValueText(const std::string& key, const py::handle& value);
+
+/// A Python value from a schema text of `kind` (bool, int, float, str, list of floats).
+py::object TypedValue(base::ValueKind kind, const std::string& key, const std::string& text);
+
+/// The schema key of a Python keyword: a trailing '_' is dropped (`lambda_` -> `lambda`, since
+/// `lambda` is a Python keyword) and "__" stands for "." (`schedule__power` ->
+/// `schedule.power`).
+std::string KeyOfKeyword(std::string keyword);
+
+/// (key, value) pairs of a dict whose keys are schema keys or tables of them ({"schedule":
+/// {"power": 0.5}} is "schedule.power"), in the dict's order.
+void FlattenOptions(const py::dict& d, const std::string& prefix,
+                    std::vector<std::pair<std::string, py::object>>& out);
+
+/// One docstring block listing every field of a schema: "key (kind, default D; accepted B):
+/// description", one per line, each prefixed by `prefix` (e.g. "kernel.").
+std::string FieldsDoc(const std::vector<base::FieldInfo>& fields, const std::string& prefix = "");
+
+/// Sets the fields of `o` named by `options` (a dict, possibly nested) and by `kwargs` (keywords
+/// through KeyOfKeyword), then validates; rkhs::Error names the key for an unknown key, a
+/// malformed value or a value out of range.
+template <typename O>
+void SetOptions(const base::OptionSchema<O>& schema, O& o, const py::dict& options,
+                const py::dict& kwargs = py::dict()) {
+  std::vector<std::pair<std::string, py::object>> items;
+  FlattenOptions(options, "", items);
+  for (const auto& [k, v] : kwargs) {
+    items.emplace_back(KeyOfKeyword(py::str(k)), py::reinterpret_borrow<py::object>(v));
+  }
+  for (const auto& [key, value] : items) schema.Set(o, key, ValueText(key, value));
+  std::string why;
+  if (!schema.Validate(o, &why)) throw base::Error(why);
+}
+
+/// Every field of `o` as {key: value} (Python types), in schema order.
+template <typename O>
+py::dict OptionsDict(const base::OptionSchema<O>& schema, const O& o) {
+  const std::vector<base::FieldInfo> fields = schema.Fields();
+  const auto values = schema.Values(o);
+  py::dict d;
+  for (std::size_t i = 0; i < fields.size(); ++i)
+    d[py::str(fields[i].key)] = TypedValue(fields[i].kind, fields[i].key, values[i].second);
+  return d;
+}
+
+/// The fields of a schema as a list of dicts (key, kind, default, description, choices, bounds).
+py::list FieldsList(const std::vector<base::FieldInfo>& fields);
+
+/// A docstring that outlives the module's definitions (pybind11 keeps the char pointer).
+const char* KeepDoc(std::string text);
+
+// The binding groups, one per source file (module.cpp calls them in order).
+void BindOptionsRegistry(py::module_& m);
+void BindKernelsAndEval(py::module_& m);
+void BindEnvs(py::module_& m);
+void BindPolicy(py::module_& m);
+void BindIrl(py::module_& m);
+void BindExperiments(py::module_& m);
+
+}  // namespace rkhs::python

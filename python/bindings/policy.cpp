@@ -1,0 +1,264 @@
+// RKHS-PPO from Python (rkhs.RkhsPpo, rkhs.SoftmaxPolicy): options from the one schema, a
+// Python callback per iteration (the GIL released while C++ trains, taken only for the
+// callback), the per-iteration records as a dict of NumPy arrays (metrics.csv's columns).
+#include <pybind11/eigen.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <optional>
+
+#include "options.hpp"
+#include "rkhs/base/enum_names.hpp"
+#include "rkhs/experiments/ppo_experiment.hpp"
+#include "rkhs/experiments/runner.hpp"
+#include "rkhs/policy/rkhs_ppo.hpp"
+#include "rkhs/policy/training_callbacks.hpp"
+
+namespace rkhs::python {
+
+const rl::Environment& EnvironmentOf(const py::object& env);  // envs.cpp
+py::object MakeEnvObject(const std::string& name, const envs::EnvOptions& options);  // envs.cpp
+
+namespace {
+
+using PpoOptions = policy::RkhsPpo::Options;
+
+py::object RecordValue(const policy::MetricsColumn& c, const policy::IterationSummary& s) {
+  const double v = c.value(s);
+  if (c.integer) return py::int_(static_cast<std::int64_t>(v));
+  return py::float_(v);
+}
+
+// One iteration as a dict: metrics.csv's columns and the action counts.
+py::dict RecordDict(const policy::IterationSummary& s) {
+  py::dict d;
+  for (const policy::MetricsColumn& c : policy::MetricsTable()) d[c.name] = RecordValue(c, s);
+  d["action_counts"] = s.action_counts;
+  return d;
+}
+
+// Every iteration as a dict of columns (int64 or float64 arrays; action_counts iterations x A).
+py::dict RecordsDict(const std::vector<policy::IterationSummary>& rows) {
+  py::dict d;
+  const auto n = static_cast<py::ssize_t>(rows.size());
+  for (const policy::MetricsColumn& c : policy::MetricsTable()) {
+    if (c.integer) {
+      py::array_t<std::int64_t> a(n);
+      for (py::ssize_t i = 0; i < n; ++i)
+        a.mutable_at(i) = static_cast<std::int64_t>(c.value(rows[static_cast<std::size_t>(i)]));
+      d[c.name] = a;
+    } else {
+      py::array_t<double> a(n);
+      for (py::ssize_t i = 0; i < n; ++i) a.mutable_at(i) = c.value(rows[static_cast<std::size_t>(i)]);
+      d[c.name] = a;
+    }
+  }
+  py::ssize_t width = 0;
+  for (const auto& r : rows) width = std::max(width, static_cast<py::ssize_t>(r.action_counts.size()));
+  py::array_t<std::int64_t> counts({n, width});
+  for (py::ssize_t i = 0; i < n; ++i)
+    for (py::ssize_t j = 0; j < width; ++j) {
+      const auto& c = rows[static_cast<std::size_t>(i)].action_counts;
+      counts.mutable_at(i, j) = j < static_cast<py::ssize_t>(c.size()) ? c[static_cast<std::size_t>(j)] : 0;
+    }
+  d["action_counts"] = counts;
+  return d;
+}
+
+template <typename T>
+py::object Optional(const std::optional<T>& v) {
+  return v ? py::cast(*v) : py::none();
+}
+
+py::dict SummaryDict(const policy::Summary& s) {
+  py::dict d;
+  d["status"] = std::string(base::EnumName(s.status));
+  d["message"] = s.message;
+  d["iterations"] = s.iterations.size();
+  d["env_steps"] = s.env_steps;
+  d["wall_seconds"] = s.wall_seconds;
+  d["eval_seconds"] = s.eval_seconds;
+  d["threshold"] = s.threshold;
+  d["iteration_to_threshold"] = Optional(s.iteration_to_threshold);
+  d["steps_to_threshold"] = Optional(s.steps_to_threshold);
+  d["stays_solved_from_iteration"] = Optional(s.stays_solved_from_iteration);
+  d["steps_stays_solved"] = Optional(s.steps_stays_solved);
+  d["bandwidths"] = s.bandwidths;
+  d["final_mean_return"] = s.final_mean_return;
+  d["episodes_finished"] = s.episodes_finished;
+  return d;
+}
+
+// The Python callback: called with the iteration's record under the GIL; a true return value
+// stops training; an exception stops it and is re-raised by train().
+class PyCallback final : public policy::IterationCallback {
+ public:
+  explicit PyCallback(py::object fn) : fn_(std::move(fn)) {}
+  ~PyCallback() override {
+    py::gil_scoped_acquire gil;
+    fn_ = py::object();
+    error_.reset();
+  }
+  policy::CallbackAction OnIteration(const policy::IterationSummary& s) override {
+    py::gil_scoped_acquire gil;
+    try {
+      const py::object r = fn_(RecordDict(s));
+      if (!r.is_none() && py::cast<bool>(py::bool_(r))) {
+        stopped_ = true;
+        return policy::CallbackAction::kStop;
+      }
+    } catch (py::error_already_set& e) {
+      error_.emplace(std::move(e));
+      return policy::CallbackAction::kStop;
+    }
+    return policy::CallbackAction::kContinue;
+  }
+  std::string StopReason() const override {
+    return error_ ? "the Python callback raised an exception" : "stopped by the Python callback";
+  }
+  void RethrowIfFailed() {
+    if (error_) {
+      py::error_already_set e = std::move(*error_);
+      error_.reset();
+      throw e;
+    }
+  }
+
+ private:
+  py::object fn_;
+  std::optional<py::error_already_set> error_;
+  bool stopped_ = false;
+};
+
+struct TrainResult {
+  policy::Summary summary;
+};
+
+// The Python RkhsPpo: its options and the policy of the last train() (each train() runs a fresh
+// C++ trainer from the uniform policy, with this call's callback only).
+struct PyPpo {
+  PpoOptions options;
+  std::optional<policy::SoftmaxPolicy> policy;
+};
+
+}  // namespace
+
+void BindPolicy(py::module_& m) {
+  py::class_<policy::SoftmaxPolicy>(
+      m, "SoftmaxPolicy",
+      "pi(a | s) ∝ exp(f(s, a)), f a sum of kernel expansions (rkhs::policy::SoftmaxPolicy).")
+      .def_property_readonly("num_actions", &policy::SoftmaxPolicy::num_actions)
+      .def_property_readonly("state_dim", &policy::SoftmaxPolicy::state_dim)
+      .def(
+          "logits",
+          [](const policy::SoftmaxPolicy& p, const Eigen::Ref<const Eigen::MatrixXd>& states) {
+            py::gil_scoped_release release;
+            return p.Logits(states);
+          },
+          py::arg("states"), "f(s_i, a): n x A at raw states.")
+      .def(
+          "probabilities",
+          [](const policy::SoftmaxPolicy& p, const Eigen::Ref<const Eigen::MatrixXd>& states) {
+            py::gil_scoped_release release;
+            return p.Probabilities(states);
+          },
+          py::arg("states"), "pi(a | s_i): n x A, rows sum to 1.")
+      .def_property_readonly("rkhs_norm", &policy::SoftmaxPolicy::RkhsNorm, "||f||_H")
+      .def_property_readonly("rkhs_norm_exact", &policy::SoftmaxPolicy::rkhs_norm_exact)
+      .def_property_readonly("num_centers", &policy::SoftmaxPolicy::num_centers)
+      .def_property_readonly("num_steps", &policy::SoftmaxPolicy::num_steps);
+
+  py::class_<TrainResult>(m, "TrainResult", "What RkhsPpo.train did.")
+      .def_property_readonly(
+          "records", [](const TrainResult& r) { return RecordsDict(r.summary.iterations); },
+          "The per-iteration records as a dict of NumPy arrays keyed by metrics.csv's columns "
+          "(pandas.DataFrame(result.records) works once action_counts is dropped or split).")
+      .def_property_readonly("summary", [](const TrainResult& r) { return SummaryDict(r.summary); })
+      .def_property_readonly("status",
+                             [](const TrainResult& r) { return std::string(base::EnumName(r.summary.status)); })
+      .def("__repr__", [](const TrainResult& r) { return r.summary.BriefReport(); });
+
+  const std::string ppo_fields = FieldsDoc(PpoOptions::Schema().Fields());
+  py::class_<PyPpo>(
+      m, "RkhsPpo",
+      KeepDoc("KL-regularized policy iteration in an RKHS (rkhs::policy::RkhsPpo): pi_{k+1} ∝ pi_k "
+              "exp(Delta_k Q_hat_k).\n\nRkhsPpo(options=None, **options): options are the keys "
+              "of a ppo config ({'schedule': {'power': 0.5}} or {'schedule.power': 0.5}, or the "
+              "keyword schedule__power=0.5). Options:\n" +
+              ppo_fields))
+      .def(py::init([](const std::optional<py::dict>& options, const py::kwargs& kw) {
+             PpoOptions o;
+             SetOptions(PpoOptions::Schema(), o, options.value_or(py::dict()), kw);
+             return PyPpo{o, std::nullopt};
+           }),
+           py::arg("options") = py::none())
+      .def_static(
+          "from_config",
+          [](const std::string& path, const std::vector<std::string>& overrides) {
+            toml::table config = experiments::LoadConfig(path);
+            // The same override rule as `rkhs run --set`: key=value with a TOML value.
+            if (!overrides.empty()) {
+              const auto runs = experiments::ExpandRuns(config, experiments::PpoExperimentDriver(),
+                                                        overrides);
+              if (runs.size() != 1)
+                throw base::Error("from_config: the config sweeps " + std::to_string(runs.size()) +
+                                  " runs; override the swept keys to pick one");
+              config = runs.front().config;
+            } else if (config.contains("sweep")) {
+              throw base::Error("from_config: '" + path +
+                                "' has a [sweep] table; pass overrides for its keys to pick one run");
+            }
+            const experiments::PpoRunConfig run = experiments::ResolvePpoConfig(config);
+            return py::make_tuple(PyPpo{run.ppo, std::nullopt}, MakeEnvObject(run.env_name, run.env));
+          },
+          py::arg("path"), py::arg("overrides") = std::vector<std::string>{},
+          "(RkhsPpo, Env) of a ppo config file, as `rkhs run` builds them (overrides: "
+          "'key=value' strings as `--set`).")
+      .def_property_readonly(
+          "options", [](const PyPpo& p) { return OptionsDict(PpoOptions::Schema(), p.options); })
+      .def(
+          "train",
+          [](PyPpo& p, const py::object& env, const py::object& callback) {
+            const rl::Environment& e = EnvironmentOf(env);
+            std::optional<PyCallback> cb;
+            policy::RkhsPpo trainer(p.options);
+            if (!callback.is_none()) {
+              if (!PyCallable_Check(callback.ptr())) throw base::Error("callback: not callable");
+              cb.emplace(callback);
+              trainer.AddCallback(&*cb);
+            }
+            TrainResult result;
+            {
+              py::gil_scoped_release release;
+              result.summary = trainer.Train(e);
+            }
+            p.policy = trainer.policy();
+            if (cb) cb->RethrowIfFailed();
+            return result;
+          },
+          py::arg("env"), py::arg("callback") = py::none(),
+          "Trains from the uniform policy on clones of `env` (an rkhs.Env). `callback(record)` "
+          "is called after every iteration with that iteration's record (a dict of metrics.csv's "
+          "columns); returning True stops training. The GIL is released while C++ runs. Returns "
+          "a TrainResult (records, summary); the trained policy is .policy.")
+      .def_property_readonly(
+          "policy",
+          [](const PyPpo& p) {
+            if (!p.policy) throw base::Error("RkhsPpo.policy: call train first");
+            return *p.policy;
+          },
+          "The policy after the last train().")
+      .def_static(
+          "evaluate",
+          [](const policy::SoftmaxPolicy& pi, const py::object& env, int episodes, std::uint64_t seed,
+             bool greedy) {
+            const rl::Environment& e = EnvironmentOf(env);
+            py::gil_scoped_release release;
+            return policy::RkhsPpo::Evaluate(pi, e, episodes, seed, greedy);
+          },
+          py::arg("policy"), py::arg("env"), py::arg("episodes") = 10, py::arg("seed") = 0,
+          py::arg("greedy") = false, "Mean return of `policy` over `episodes` seeded episodes.");
+}
+
+}  // namespace rkhs::python
