@@ -80,3 +80,16 @@ if(RKHS_BUILD_EXPERIMENTS)
                                         ${CMAKE_CURRENT_SOURCE_DIR}/experiments/plot_test.py
                                         ${PROJECT_SOURCE_DIR})
 endif()
+
+# The Python bindings (issue 17): pytest on build/python, one CTest per test file (so -j runs
+# them side by side). Needs Debian's python3-pytest and python3-numpy.
+if(RKHS_BUILD_PYTHON)
+  foreach(file IN ITEMS test_kernels_eval test_envs test_ppo test_irl test_experiments)
+    add_test(NAME python_${file}
+             COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider
+                     ${CMAKE_CURRENT_SOURCE_DIR}/python/${file}.py)
+    set_tests_properties(python_${file} PROPERTIES
+      ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;RKHS_BIN=$<TARGET_FILE:rkhs>;RKHS_SOURCE_DIR=${PROJECT_SOURCE_DIR};OMP_WAIT_POLICY=passive"
+      WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/python)
+  endforeach()
+endif()

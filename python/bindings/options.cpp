@@ -73,9 +73,17 @@ py::object TypedValue(base::ValueKind kind, const std::string& key, const std::s
 }
 
 std::string KeyOfKeyword(std::string keyword) {
-  for (std::size_t at; (at = keyword.find("__")) != std::string::npos;) keyword.replace(at, 2, ".");
   if (!keyword.empty() && keyword.back() == '_') keyword.pop_back();
-  return keyword;
+  std::string key;
+  for (std::size_t i = 0; i < keyword.size(); ++i) {
+    if (keyword[i] == '_' && i + 1 < keyword.size() && keyword[i + 1] == '_') {
+      key.push_back('.');
+      ++i;
+    } else {
+      key.push_back(keyword[i]);
+    }
+  }
+  return key;
 }
 
 void FlattenOptions(const py::dict& d, const std::string& prefix,

@@ -1,0 +1,172 @@
+"""Environments with Gymnasium's API: the checker on every registered environment and backend,
+agreement with the C++ trace (`rkhs env trace`), the vector environment against single ones."""
+import csv
+import io
+
+import numpy as np
+import pytest
+
+import rkhs
+from conftest import run_rkhs
+
+
+def all_envs():
+    return [(n, b) for n in rkhs.env_names() for b in rkhs.env_backends(n)]
+
+
+@pytest.mark.parametrize("name,backend", all_envs())
+def test_env_checker_passes_on_every_environment(name, backend):
+    env = rkhs.make(name, backend=backend)
+    warnings = rkhs.check_env(env)
+    # the only accepted remarks: a fixed start (bandit) or episodes that only truncate
+    for w in warnings:
+        assert "deterministic start" in w or "no episode ended" in w, w
+
+
+def test_checker_catches_a_broken_environment():
+    class WrongDtype:
+        def __init__(self):
+            self.inner = rkhs.make("cartpole")
+            self.action_space = self.inner.action_space
+            self.observation_space = self.inner.observation_space
+
+        def reset(self, seed=None, options=None):
+            obs, info = self.inner.reset(seed=seed)
+            return obs.astype(np.float64), info
+
+        def step(self, a):
+            return self.inner.step(a)
+
+    with pytest.raises(AssertionError, match="dtype float64"):
+        rkhs.check_env(WrongDtype())
+
+
+def test_gymnasium_api_types():
+    env = rkhs.make("cartpole")
+    assert env.action_space.n == 2 and env.observation_space.shape == (4,)
+    assert env.observation_space.dtype == np.float32
+    obs, info = env.reset(seed=42)
+    assert obs.dtype == np.float32 and obs.shape == (4,) and info == {}
+    obs, r, te, tr, info = env.step(0)
+    assert isinstance(r, float) and isinstance(te, bool) and isinstance(tr, bool)
+    assert env.spec["max_episode_steps"] == 500 and env.spec["reward_threshold"] == 475.0
+    raw = rkhs.make("cartpole", float32_observations=False)
+    assert raw.reset(seed=42)[0].dtype == np.float64
+
+
+@pytest.mark.parametrize("name,backend,state", [
+    ("cartpole", "analytic", "0.01,-0.02,0.03,0.04"),
+    ("cartpole", "box2d", "0.01,-0.02,0.03,0.04"),
+    ("acrobot", "analytic", "0.1,-0.2,0.3,-0.4"),
+    ("acrobot", "box2d", "0.1,-0.2,0.3,-0.4"),
+])
+def test_steps_equal_the_program_trace(name, backend, state):
+    # `rkhs env trace` (INTERFACES.md) prints the states after a fixed action sequence with 17
+    # significant digits; the Python environment must give exactly the same float64 states.
+    actions = [k % (2 if name == "cartpole" else 3) for k in range(40)]
+    p = run_rkhs("env", "trace", "--env", name, "--backend", backend, f"--state={state}",
+                 "--actions", ",".join(map(str, actions)))
+    assert p.returncode == 0, p.stderr
+    rows = list(csv.DictReader(io.StringIO(p.stdout)))
+    env = rkhs.make(name, backend=backend)
+    env.set_state(np.array([float(v) for v in state.split(",")]))
+    names = env.spec["state_names"]
+    for row in rows[1:]:
+        obs, r, te, tr, _ = env.step(int(row["action"]))
+        assert np.array_equal(env.state, np.array([float(row[n]) for n in names])), row["step"]
+        assert r == float(row["reward"]) and te == (row["terminated"] == "1")
+
+
+def test_errors_name_the_field():
+    with pytest.raises(rkhs.Error, match="unknown"):
+        rkhs.make("pendulum")
+    with pytest.raises(rkhs.Error, match="substeps"):
+        rkhs.make("cartpole", substeps=-3)
+    env = rkhs.make("cartpole")
+    with pytest.raises(rkhs.Error, match="Reset"):
+        env.step(0)  # before reset
+    env.reset(seed=0)
+    with pytest.raises(rkhs.Error, match="action = 2"):
+        env.step(2)
+
+
+def test_clone_and_set_state():
+    env = rkhs.make("acrobot")
+    env.reset(seed=3)
+    for _ in range(5):
+        env.step(2)
+    twin = env.clone()
+    a = [env.step(k % 3)[0] for k in range(20)]
+    b = [twin.step(k % 3)[0] for k in range(20)]
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    obs = env.set_state(np.zeros(4))
+    assert obs.shape == (6,) and np.allclose(obs, [1, 0, 1, 0, 0, 0])
+
+
+@pytest.mark.parametrize("backend", ["analytic", "box2d"])
+def test_vector_env_equals_single_envs_with_next_step_autoreset(backend):
+    n, seed = 8, 11
+    venv = rkhs.make_vec("cartpole", n, backend=backend)
+    singles = [rkhs.make("cartpole", backend=backend) for _ in range(n)]
+    obs, _ = venv.reset(seed=seed)
+    assert obs.shape == (n, 4) and obs.dtype == np.float32
+    for i, e in enumerate(singles):
+        assert np.array_equal(obs[i], e.reset(seed=seed + i)[0])
+    pending = [False] * n
+    g = np.random.default_rng(0)
+    for t in range(400):
+        actions = g.integers(0, 2, size=n)
+        obs, rew, te, tr, _ = venv.step(actions)
+        for i, e in enumerate(singles):
+            if pending[i]:
+                o, r, a, b = e.reset()[0], 0.0, False, False
+                pending[i] = False
+            else:
+                o, r, a, b, _ = e.step(int(actions[i]))
+                pending[i] = a or b
+            assert np.array_equal(obs[i], o) and rew[i] == r and te[i] == a and tr[i] == b, (t, i)
+
+
+def test_vector_env_does_not_depend_on_threads():
+    def run(threads):
+        rkhs.set_num_threads(threads)
+        venv = rkhs.make_vec("acrobot", 300)
+        venv.reset(seed=5)
+        g = np.random.default_rng(1)
+        out = []
+        for _ in range(50):
+            out.append(venv.step(g.integers(0, 3, size=300))[0])
+        return np.stack(out)
+
+    before = rkhs.get_num_threads()
+    try:
+        assert np.array_equal(run(1), run(2))
+    finally:
+        rkhs.set_num_threads(before)
+
+
+def test_vector_env_errors():
+    venv = rkhs.make_vec("cartpole", 4)
+    with pytest.raises(rkhs.Error, match="reset"):
+        venv.step([0, 0, 0, 0])
+    venv.reset(seed=0)
+    with pytest.raises(rkhs.Error, match=r"shape \(4,\)"):
+        venv.step([0, 1])
+    with pytest.raises(rkhs.Error, match=r"actions\[2\] = 5"):
+        venv.step([0, 1, 5, 0])
+    with pytest.raises(rkhs.Error, match="num_envs = 0"):
+        rkhs.make_vec("cartpole", 0)
+    assert venv.single_action_space.n == 2 and venv.observation_space.shape == (4, 4)
+    assert venv.action_space.contains(np.array([0, 1, 1, 0]))
+
+
+def test_spaces():
+    d = rkhs.Discrete(3, seed=0)
+    s = [d.sample() for _ in range(50)]
+    assert all(d.contains(x) for x in s) and set(int(x) for x in s) == {0, 1, 2}
+    assert not d.contains(3) and not d.contains(1.0) and not d.contains(True)
+    b = rkhs.Box(-1.0, 1.0, shape=(2,), seed=0)
+    x = b.sample()
+    assert x.dtype == np.float32 and b.contains(x) and not b.contains(np.array([2.0, 0.0], np.float32))
+    inf = rkhs.Box(np.array([-np.inf, 0.0]), np.array([np.inf, np.inf]))
+    assert inf.contains(inf.sample())
