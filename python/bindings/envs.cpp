@@ -167,7 +167,8 @@ class PyVectorEnv {
   py::tuple Reset(const py::object& seed) {
     const auto n = envs_.size();
     std::vector<std::uint64_t> seeds;
-    if (py::isinstance<py::int_>(seed) || (py::hasattr(seed, "__index__") && !py::hasattr(seed, "__len__"))) {
+    if (py::isinstance<py::int_>(seed) ||
+        (py::hasattr(seed, "__index__") && !py::hasattr(seed, "__len__"))) {
       const auto s = py::cast<std::uint64_t>(seed);
       for (std::size_t i = 0; i < n; ++i) seeds.push_back(s + i);
     } else if (!seed.is_none()) {
@@ -177,14 +178,16 @@ class PyVectorEnv {
                           std::to_string(n) + " environments");
     }
     for (std::size_t i = 0; i < n; ++i) {
-      obs_.col(static_cast<Eigen::Index>(i)) = seeds.empty() ? envs_[i]->Reset() : envs_[i]->Reset(seeds[i]);
+      obs_.col(static_cast<Eigen::Index>(i)) =
+          seeds.empty() ? envs_[i]->Reset() : envs_[i]->Reset(seeds[i]);
       needs_reset_[i] = 0;
     }
     started_ = true;
     return py::make_tuple(Observations(), py::dict());
   }
 
-  py::tuple Step(const py::array_t<std::int64_t, py::array::c_style | py::array::forcecast>& actions) {
+  py::tuple Step(
+      const py::array_t<std::int64_t, py::array::c_style | py::array::forcecast>& actions) {
     const auto n = static_cast<py::ssize_t>(envs_.size());
     if (!started_) throw base::Error("VectorEnv.step: call reset() first");
     if (actions.ndim() != 1 || actions.shape(0) != n)
@@ -228,14 +231,17 @@ class PyVectorEnv {
     }
     for (py::ssize_t i = 0; i < n; ++i)
       if (!errors[static_cast<std::size_t>(i)].empty())
-        throw base::Error("environment " + std::to_string(i) + ": " + errors[static_cast<std::size_t>(i)]);
+        throw base::Error("environment " + std::to_string(i) + ": " +
+                          errors[static_cast<std::size_t>(i)]);
     return py::make_tuple(Observations(), rewards, terminated, truncated, py::dict());
   }
 
   py::object action_space() {
     if (!action_space_)
-      action_space_ = py::module_::import("rkhs.spaces").attr("MultiDiscrete")(
-          py::array_t<std::int64_t>(py::ssize_t(envs_.size()), std::vector<std::int64_t>(envs_.size(), spec_.num_actions).data()));
+      action_space_ = py::module_::import("rkhs.spaces")
+                          .attr("MultiDiscrete")(py::array_t<std::int64_t>(
+                              py::ssize_t(envs_.size()),
+                              std::vector<std::int64_t>(envs_.size(), spec_.num_actions).data()));
     return action_space_;
   }
   py::object single_action_space() { return ActionSpace(spec_); }
@@ -248,7 +254,8 @@ class PyVectorEnv {
  private:
   static std::string ShapeText(const py::array& a) {
     std::string s = "(";
-    for (py::ssize_t i = 0; i < a.ndim(); ++i) s += std::to_string(a.shape(i)) + (a.ndim() == 1 ? "," : (i + 1 < a.ndim() ? ", " : ""));
+    for (py::ssize_t i = 0; i < a.ndim(); ++i)
+      s += std::to_string(a.shape(i)) + (a.ndim() == 1 ? "," : (i + 1 < a.ndim() ? ", " : ""));
     return s + ")";
   }
   // (num_envs, obs_dim), C-ordered, from the column-per-environment buffer.
@@ -303,10 +310,12 @@ void BindEnvs(py::module_& m) {
       .def_property_readonly("spec", [](const PyEnv& e) { return SpecDict(e.env().spec()); })
       .def_property_readonly("name", &PyEnv::name)
       .def_property_readonly("backend", [](const PyEnv& e) { return e.env().spec().backend; })
-      .def_property_readonly("options",
-                             [](const PyEnv& e) { return OptionsDict(envs::EnvOptions::Schema(), e.options()); })
-      .def_property_readonly("state", [](const PyEnv& e) { return e.env().state(); },
-                             "The physical state (float64; the bandit has none).")
+      .def_property_readonly(
+          "options",
+          [](const PyEnv& e) { return OptionsDict(envs::EnvOptions::Schema(), e.options()); })
+      .def_property_readonly(
+          "state", [](const PyEnv& e) { return e.env().state(); },
+          "The physical state (float64; the bandit has none).")
       .def(
           "set_state",
           [](PyEnv& e, const Eigen::VectorXd& s) {
@@ -314,16 +323,18 @@ void BindEnvs(py::module_& m) {
             return e.Observation(e.env().Observation());
           },
           py::arg("state"), "Starts an episode from `state`; returns its observation.")
-      .def("clone", [](const PyEnv& e) { return PyEnv(e); },
-           "An independent deep copy (state, generator, episode flags).")
+      .def(
+          "clone", [](const PyEnv& e) { return PyEnv(e); },
+          "An independent deep copy (state, generator, episode flags).")
       .def("close", [](const PyEnv&) {})
       .def_property_readonly("unwrapped", [](py::object self) { return self; })
       .def_property_readonly("render_mode", [](const PyEnv&) { return py::none(); })
-      .def_property_readonly("metadata", [](const PyEnv&) {
-        py::dict d;
-        d["render_modes"] = py::list();
-        return d;
-      })
+      .def_property_readonly("metadata",
+                             [](const PyEnv&) {
+                               py::dict d;
+                               d["render_modes"] = py::list();
+                               return d;
+                             })
       .def("__repr__", [](const PyEnv& e) {
         return "rkhs.Env('" + e.name() + "', backend='" + e.env().spec().backend + "')";
       });

@@ -18,7 +18,8 @@ py::object JsonToPython(const nlohmann::json& j) {
 py::dict RunConfig(const std::string& config, const std::string& results, int jobs, int threads,
                    const std::string& shard, const std::vector<std::string>& overrides,
                    bool rerun_changed, bool progress, bool sweep) {
-  if (jobs < 1 || jobs > 1024) throw base::Error("jobs = " + std::to_string(jobs) + ": must be in [1, 1024]");
+  if (jobs < 1 || jobs > 1024)
+    throw base::Error("jobs = " + std::to_string(jobs) + ": must be in [1, 1024]");
   if (threads < 0 || threads > 1024)
     throw base::Error("threads = " + std::to_string(threads) + ": must be in [0, 1024]");
   experiments::SweepOptions o;
@@ -68,7 +69,8 @@ void BindExperiments(py::module_& m) {
       "skipped; shard 'i/N'), `jobs` in parallel with `threads` OpenMP threads each (0: the cores "
       "divided by jobs). overrides: 'key=value' strings as --set. Returns a dict: total, "
       "completed, skipped, failed, in_progress_elsewhere, summaries (each run's summary.json), "
-      "results_dir, table (the text table `rkhs sweep` prints). The GIL is released while it runs.");
+      "results_dir, table (the text table `rkhs sweep` prints). The GIL is released while it "
+      "runs.");
   m.def(
       "run",
       [](const std::string& config, const std::string& results, int threads,
@@ -82,7 +84,9 @@ void BindExperiments(py::module_& m) {
   m.def("experiment_kinds", &experiments::ExperimentKindNames, "The registered experiment kinds.");
   m.def(
       "default_config",
-      [](const std::string& kind) { return experiments::FindExperimentKind(kind, "kind").default_config(); },
+      [](const std::string& kind) {
+        return experiments::FindExperimentKind(kind, "kind").default_config();
+      },
       py::arg("kind") = "ppo",
       "Every config key of an experiment kind with its default and description (TOML text, "
       "`rkhs run --print-defaults --kind KIND`).");

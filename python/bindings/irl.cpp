@@ -24,9 +24,11 @@ using Matrix = Eigen::MatrixXd;
 using ConstRef = Eigen::Ref<const Eigen::MatrixXd>;
 
 TabularMdp MakeMdp(const Matrix& transitions, int num_actions, const Eigen::VectorXd& initial,
-                   const std::optional<Eigen::VectorXd>& theta, const std::optional<Matrix>& features,
-                   double gamma, double beta, const std::optional<Matrix>& expert_occupancy) {
-  if (num_actions < 1) throw base::Error("num_actions = " + std::to_string(num_actions) + ": must be >= 1");
+                   const std::optional<Eigen::VectorXd>& theta,
+                   const std::optional<Matrix>& features, double gamma, double beta,
+                   const std::optional<Matrix>& expert_occupancy) {
+  if (num_actions < 1)
+    throw base::Error("num_actions = " + std::to_string(num_actions) + ": must be >= 1");
   if (transitions.rows() % num_actions != 0)
     throw base::Error("transitions: " + std::to_string(transitions.rows()) +
                       " rows is not a multiple of num_actions = " + std::to_string(num_actions));
@@ -123,8 +125,8 @@ void BindIrl(py::module_& m) {
                          "A finite discounted MDP with linear rewards r(s, a) = theta . psi(s, a) "
                          "(rkhs::tabular::TabularMdp; INTERFACES.md's JSON).")
       .def(py::init(&MakeMdp), py::arg("transitions"), py::arg("num_actions"), py::arg("initial"),
-           py::arg("theta") = py::none(), py::arg("features") = py::none(),
-           py::arg("gamma") = 0.9, py::arg("beta") = 1.0, py::arg("expert_occupancy") = py::none(),
+           py::arg("theta") = py::none(), py::arg("features") = py::none(), py::arg("gamma") = 0.9,
+           py::arg("beta") = 1.0, py::arg("expert_occupancy") = py::none(),
            "transitions: (S*A) x S, row s*A + a is P(. | s, a); initial: S; theta: d (default "
            "zeros); features: (S*A) x d (default one-hot, d = S*A); expert_occupancy: S x A.")
       .def_readonly("num_states", &TabularMdp::num_states)
@@ -133,8 +135,9 @@ void BindIrl(py::module_& m) {
       .def_readonly("beta", &TabularMdp::beta)
       .def_readonly("initial", &TabularMdp::initial)
       .def_readonly("theta", &TabularMdp::theta)
-      .def_property_readonly("transitions", [](const TabularMdp& mdp) { return Matrix(mdp.transitions); },
-                             "Dense (S*A) x S copy of P.")
+      .def_property_readonly(
+          "transitions", [](const TabularMdp& mdp) { return Matrix(mdp.transitions); },
+          "Dense (S*A) x S copy of P.")
       .def_property_readonly("features",
                              [](const TabularMdp& mdp) -> py::object {
                                if (mdp.one_hot_features()) return py::none();
@@ -148,8 +151,12 @@ void BindIrl(py::module_& m) {
       .def_property_readonly("feature_dim", &TabularMdp::feature_dim)
       .def("rewards", &TabularMdp::Rewards, "S x A rewards theta . psi(s, a).")
       .def("to_json", &tabular::TabularMdpToJson)
-      .def("save_json", [](const TabularMdp& mdp, const std::string& path) { tabular::SaveTabularMdpJson(path, mdp); },
-           py::arg("path"))
+      .def(
+          "save_json",
+          [](const TabularMdp& mdp, const std::string& path) {
+            tabular::SaveTabularMdpJson(path, mdp);
+          },
+          py::arg("path"))
       .def_static("load_json", &tabular::LoadTabularMdpJson, py::arg("path"))
       .def_static("parse_json", &tabular::ParseTabularMdpJson, py::arg("text"),
                   py::arg("source") = "<json>")
@@ -165,7 +172,8 @@ void BindIrl(py::module_& m) {
             return tabular::Garnet(o);
           },
           py::arg("num_states") = 10, py::arg("num_actions") = 2, py::arg("branching") = 3,
-          py::arg("seed") = 0, py::arg("gamma") = 0.9, "A random Garnet MDP (deterministic for a seed).")
+          py::arg("seed") = 0, py::arg("gamma") = 0.9,
+          "A random Garnet MDP (deterministic for a seed).")
       .def_static(
           "gridworld",
           [](int width, int height, double slip, double gamma, double goal_reward,
@@ -181,17 +189,19 @@ void BindIrl(py::module_& m) {
             o.goal = goal;
             return tabular::Gridworld(o);
           },
-          py::arg("width") = 5, py::arg("height") = 5, py::arg("slip") = 0.1, py::arg("gamma") = 0.95,
-          py::arg("goal_reward") = 1.0, py::arg("step_reward") = 0.0, py::arg("start") = 0,
-          py::arg("goal") = -1)
+          py::arg("width") = 5, py::arg("height") = 5, py::arg("slip") = 0.1,
+          py::arg("gamma") = 0.95, py::arg("goal_reward") = 1.0, py::arg("step_reward") = 0.0,
+          py::arg("start") = 0, py::arg("goal") = -1)
       .def_static("kakade_two_state", &tabular::KakadeTwoStateMdp, py::arg("gamma") = 0.9,
                   py::arg("initial0") = 0.5, "Kakade (2001)'s two-state MDP (seed 000).")
-      .def("with_soft_optimal_expert",
-           [](const TabularMdp& mdp) { return irl::WithSoftOptimalExpert(mdp); },
-           "A copy whose expert occupancy is that of the soft-optimal policy of its own reward.")
+      .def(
+          "with_soft_optimal_expert",
+          [](const TabularMdp& mdp) { return irl::WithSoftOptimalExpert(mdp); },
+          "A copy whose expert occupancy is that of the soft-optimal policy of its own reward.")
       .def("__repr__", [](const TabularMdp& mdp) {
-        return "rkhs.TabularMdp(S=" + std::to_string(mdp.num_states) + ", A=" +
-               std::to_string(mdp.num_actions) + ", gamma=" + base::FormatReal(mdp.gamma) + ")";
+        return "rkhs.TabularMdp(S=" + std::to_string(mdp.num_states) +
+               ", A=" + std::to_string(mdp.num_actions) + ", gamma=" + base::FormatReal(mdp.gamma) +
+               ")";
       });
 
   m.def(
@@ -210,7 +220,9 @@ void BindIrl(py::module_& m) {
       "Exact V^pi, Q^pi and mu0 . V^pi for an S x A policy (the MDP's reward, or S x A rewards).");
   m.def(
       "discounted_occupancy",
-      [](const TabularMdp& mdp, const ConstRef& pi) { return tabular::DiscountedOccupancy(mdp, pi); },
+      [](const TabularMdp& mdp, const ConstRef& pi) {
+        return tabular::DiscountedOccupancy(mdp, pi);
+      },
       py::arg("mdp"), py::arg("policy"), "rho(s, a), S x A, sums to 1.");
   m.def(
       "value_iteration",

@@ -124,20 +124,23 @@ void CheckFitted(const PyKrr& k) {
 void BindKernelsAndEval(py::module_& m) {
   // ---- kernels ----
   const std::string kernel_fields = FieldsDoc(kernels::KernelParams::Schema().Fields());
-  py::class_<kernels::Kernel>(m, "Kernel",
-                              KeepDoc("A positive-definite kernel on R^d (rkhs::kernels::Kernel).\n\n"
-                                      "Kernel(type='gaussian', **params); params:\n" +
-                                      kernel_fields))
+  py::class_<kernels::Kernel>(
+      m, "Kernel",
+      KeepDoc("A positive-definite kernel on R^d (rkhs::kernels::Kernel).\n\n"
+              "Kernel(type='gaussian', **params); params:\n" +
+              kernel_fields))
       .def(py::init([](const py::object& type, const py::kwargs& kw) {
              return kernels::Kernel(KernelParamsOf(type, kw));
            }),
            py::arg("type") = py::none())
       .def_property_readonly(
           "params",
-          [](const kernels::Kernel& k) { return OptionsDict(kernels::KernelParams::Schema(), k.params()); },
+          [](const kernels::Kernel& k) {
+            return OptionsDict(kernels::KernelParams::Schema(), k.params());
+          },
           "Every parameter as a dict (the [kernel] keys of a config).")
-      .def_property_readonly("type",
-                             [](const kernels::Kernel& k) { return std::string(base::EnumName(k.type())); })
+      .def_property_readonly(
+          "type", [](const kernels::Kernel& k) { return std::string(base::EnumName(k.type())); })
       .def(
           "__call__",
           [](const kernels::Kernel& k, const Eigen::VectorXd& x, const Eigen::VectorXd& y) {
@@ -200,8 +203,9 @@ void BindKernelsAndEval(py::module_& m) {
       .def("__len__", [](const base::Transitions& t) { return t.size(); })
       .def_property_readonly("dim", &base::Transitions::dim)
       .def("__repr__", [](const base::Transitions& t) {
-        return "rkhs.Transitions(n=" + std::to_string(t.size()) + ", dim=" +
-               std::to_string(t.dim()) + ", num_actions=" + std::to_string(t.num_actions) + ")";
+        return "rkhs.Transitions(n=" + std::to_string(t.size()) +
+               ", dim=" + std::to_string(t.dim()) +
+               ", num_actions=" + std::to_string(t.num_actions) + ")";
       });
   m.def("read_transitions_csv", &base::ReadTransitionsCsv, py::arg("path"),
         "Reads INTERFACES.md's transitions CSV (rkhs.Error names the file and line).");
@@ -235,12 +239,13 @@ void BindKernelsAndEval(py::module_& m) {
       .def("__repr__", &eval::SolveReport::BriefReport);
 
   const std::string krr_fields = FieldsDoc(KrrOptions::Schema().Fields());
-  py::class_<PyKrr>(m, "FixedPointKrr",
-                    KeepDoc("Policy evaluation by fixed-point kernel ridge regression "
-                            "(rkhs::eval::FixedPointKrr): beta = (K + lambda n I - gamma C)^-1 r.\n\n"
-                            "FixedPointKrr(options=None, **options); `lambda` is written `lambda_` "
-                            "as a keyword. Options:\n" +
-                            krr_fields))
+  py::class_<PyKrr>(
+      m, "FixedPointKrr",
+      KeepDoc("Policy evaluation by fixed-point kernel ridge regression "
+              "(rkhs::eval::FixedPointKrr): beta = (K + lambda n I - gamma C)^-1 r.\n\n"
+              "FixedPointKrr(options=None, **options); `lambda` is written `lambda_` "
+              "as a keyword. Options:\n" +
+              krr_fields))
       .def(py::init([](const std::optional<py::dict>& options, const py::kwargs& kw) {
              KrrOptions o;
              SetOptions(KrrOptions::Schema(), o, options.value_or(py::dict()), kw);
@@ -248,7 +253,8 @@ void BindKernelsAndEval(py::module_& m) {
            }),
            py::arg("options") = py::none())
       .def_property_readonly(
-          "options", [](const PyKrr& k) { return OptionsDict(KrrOptions::Schema(), k.krr.options()); })
+          "options",
+          [](const PyKrr& k) { return OptionsDict(KrrOptions::Schema(), k.krr.options()); })
       .def(
           "fit",
           [](PyKrr& k, const base::Transitions& data, const kernels::Kernel& kernel) {
@@ -280,8 +286,7 @@ void BindKernelsAndEval(py::module_& m) {
           },
           py::arg("states"), "Q_hat(s_i, a) for every action: n x A.")
       .def_property_readonly(
-          "coefficients",
-          [](const PyKrr& k) { return k.krr.expansion().coefficients; },
+          "coefficients", [](const PyKrr& k) { return k.krr.expansion().coefficients; },
           "beta (one per centre; in the input order of the training pairs, or per landmark).")
       .def_property_readonly(
           "centers", [](const PyKrr& k) { return k.krr.expansion().centers; },
@@ -289,11 +294,15 @@ void BindKernelsAndEval(py::module_& m) {
       .def_property_readonly("center_actions",
                              [](const PyKrr& k) { return k.krr.expansion().center_actions; })
       .def_property_readonly(
-          "kernel", [](const PyKrr& k) { return OptionsDict(kernels::KernelParams::Schema(), k.kernel); })
-      .def("rkhs_norm", [](const PyKrr& k) {
-        CheckFitted(k);
-        return std::sqrt(std::max(0.0, k.krr.expansion().RkhsNormSquared()));
-      }, "||Q_hat||_H.");
+          "kernel",
+          [](const PyKrr& k) { return OptionsDict(kernels::KernelParams::Schema(), k.kernel); })
+      .def(
+          "rkhs_norm",
+          [](const PyKrr& k) {
+            CheckFitted(k);
+            return std::sqrt(std::max(0.0, k.krr.expansion().RkhsNormSquared()));
+          },
+          "||Q_hat||_H.");
 
   m.def(
       "fit_q",

@@ -26,7 +26,8 @@ bool IsNumpyBool(const py::handle& v) {
 std::string ValueText(const std::string& key, const py::handle& handle) {
   const auto value = py::reinterpret_borrow<py::object>(handle);
   PyObject* p = value.ptr();
-  if (PyBool_Check(p) || IsNumpyBool(value)) return py::cast<bool>(py::bool_(value)) ? "true" : "false";
+  if (PyBool_Check(p) || IsNumpyBool(value))
+    return py::cast<bool>(py::bool_(value)) ? "true" : "false";
   if (PyFloat_Check(p)) return base::FormatReal(PyFloat_AsDouble(p));
   if (PyIndex_Check(p)) return py::str(py::int_(value));
   if (PyUnicode_Check(p)) return py::cast<std::string>(value);
@@ -37,7 +38,8 @@ std::string ValueText(const std::string& key, const py::handle& handle) {
     bool first = true;
     for (const py::handle h : py::iter(value)) {
       const auto item = py::reinterpret_borrow<py::object>(h);
-      if (PyBool_Check(item.ptr()) || PyUnicode_Check(item.ptr()) || !py::hasattr(item, "__float__"))
+      if (PyBool_Check(item.ptr()) || PyUnicode_Check(item.ptr()) ||
+          !py::hasattr(item, "__float__"))
         throw base::Error(key + ": expected a list of numbers, got an item of type " +
                           std::string(py::str(py::type::handle_of(item).attr("__name__"))));
       if (!first) out += ", ";

@@ -17,7 +17,7 @@
 
 namespace rkhs::python {
 
-const rl::Environment& EnvironmentOf(const py::object& env);  // envs.cpp
+const rl::Environment& EnvironmentOf(const py::object& env);                         // envs.cpp
 py::object MakeEnvObject(const std::string& name, const envs::EnvOptions& options);  // envs.cpp
 
 namespace {
@@ -38,7 +38,7 @@ py::dict RecordDict(const policy::IterationSummary& s) {
   return d;
 }
 
-// Every iteration as a dict of columns (int64 or float64 arrays; action_counts iterations x A).
+// Every iteration as a dict of metrics.csv's columns (int64 or float64 arrays).
 py::dict RecordsDict(const std::vector<policy::IterationSummary>& rows) {
   py::dict d;
   const auto n = static_cast<py::ssize_t>(rows.size());
@@ -50,20 +50,28 @@ py::dict RecordsDict(const std::vector<policy::IterationSummary>& rows) {
       d[c.name] = a;
     } else {
       py::array_t<double> a(n);
-      for (py::ssize_t i = 0; i < n; ++i) a.mutable_at(i) = c.value(rows[static_cast<std::size_t>(i)]);
+      for (py::ssize_t i = 0; i < n; ++i)
+        a.mutable_at(i) = c.value(rows[static_cast<std::size_t>(i)]);
       d[c.name] = a;
     }
   }
+  return d;
+}
+
+// action_counts of every iteration: iterations x A (int64).
+py::array_t<std::int64_t> ActionCounts(const std::vector<policy::IterationSummary>& rows) {
+  const auto n = static_cast<py::ssize_t>(rows.size());
   py::ssize_t width = 0;
-  for (const auto& r : rows) width = std::max(width, static_cast<py::ssize_t>(r.action_counts.size()));
+  for (const auto& r : rows)
+    width = std::max(width, static_cast<py::ssize_t>(r.action_counts.size()));
   py::array_t<std::int64_t> counts({n, width});
   for (py::ssize_t i = 0; i < n; ++i)
     for (py::ssize_t j = 0; j < width; ++j) {
       const auto& c = rows[static_cast<std::size_t>(i)].action_counts;
-      counts.mutable_at(i, j) = j < static_cast<py::ssize_t>(c.size()) ? c[static_cast<std::size_t>(j)] : 0;
+      counts.mutable_at(i, j) =
+          j < static_cast<py::ssize_t>(c.size()) ? c[static_cast<std::size_t>(j)] : 0;
     }
-  d["action_counts"] = counts;
-  return d;
+  return counts;
 }
 
 template <typename T>
@@ -172,11 +180,15 @@ void BindPolicy(py::module_& m) {
   py::class_<TrainResult>(m, "TrainResult", "What RkhsPpo.train did.")
       .def_property_readonly(
           "records", [](const TrainResult& r) { return RecordsDict(r.summary.iterations); },
-          "The per-iteration records as a dict of NumPy arrays keyed by metrics.csv's columns "
-          "(pandas.DataFrame(result.records) works once action_counts is dropped or split).")
+          "The per-iteration records as a dict of 1-D NumPy arrays keyed by metrics.csv's "
+          "columns (pandas.DataFrame(result.records) is the metrics table).")
+      .def_property_readonly(
+          "action_counts", [](const TrainResult& r) { return ActionCounts(r.summary.iterations); },
+          "Actions taken per iteration: iterations x A (a bandit's arm pulls).")
       .def_property_readonly("summary", [](const TrainResult& r) { return SummaryDict(r.summary); })
-      .def_property_readonly("status",
-                             [](const TrainResult& r) { return std::string(base::EnumName(r.summary.status)); })
+      .def_property_readonly(
+          "status",
+          [](const TrainResult& r) { return std::string(base::EnumName(r.summary.status)); })
       .def("__repr__", [](const TrainResult& r) { return r.summary.BriefReport(); });
 
   const std::string ppo_fields = FieldsDoc(PpoOptions::Schema().Fields());
@@ -199,18 +211,20 @@ void BindPolicy(py::module_& m) {
             toml::table config = experiments::LoadConfig(path);
             // The same override rule as `rkhs run --set`: key=value with a TOML value.
             if (!overrides.empty()) {
-              const auto runs = experiments::ExpandRuns(config, experiments::PpoExperimentDriver(),
-                                                        overrides);
+              const auto runs =
+                  experiments::ExpandRuns(config, experiments::PpoExperimentDriver(), overrides);
               if (runs.size() != 1)
                 throw base::Error("from_config: the config sweeps " + std::to_string(runs.size()) +
                                   " runs; override the swept keys to pick one");
               config = runs.front().config;
             } else if (config.contains("sweep")) {
-              throw base::Error("from_config: '" + path +
-                                "' has a [sweep] table; pass overrides for its keys to pick one run");
+              throw base::Error(
+                  "from_config: '" + path +
+                  "' has a [sweep] table; pass overrides for its keys to pick one run");
             }
             const experiments::PpoRunConfig run = experiments::ResolvePpoConfig(config);
-            return py::make_tuple(PyPpo{run.ppo, std::nullopt}, MakeEnvObject(run.env_name, run.env));
+            return py::make_tuple(PyPpo{run.ppo, std::nullopt},
+                                  MakeEnvObject(run.env_name, run.env));
           },
           py::arg("path"), py::arg("overrides") = std::vector<std::string>{},
           "(RkhsPpo, Env) of a ppo config file, as `rkhs run` builds them (overrides: "
@@ -251,8 +265,8 @@ void BindPolicy(py::module_& m) {
           "The policy after the last train().")
       .def_static(
           "evaluate",
-          [](const policy::SoftmaxPolicy& pi, const py::object& env, int episodes, std::uint64_t seed,
-             bool greedy) {
+          [](const policy::SoftmaxPolicy& pi, const py::object& env, int episodes,
+             std::uint64_t seed, bool greedy) {
             const rl::Environment& e = EnvironmentOf(env);
             py::gil_scoped_release release;
             return policy::RkhsPpo::Evaluate(pi, e, episodes, seed, greedy);

@@ -8,8 +8,8 @@
 #include "rkhs/experiments/irl_experiment.hpp"
 #include "rkhs/experiments/ppo_clip_experiment.hpp"
 #include "rkhs/experiments/ppo_experiment.hpp"
-#include "rkhs/experiments/search_experiment.hpp"
 #include "rkhs/experiments/sample_complexity_experiment.hpp"
+#include "rkhs/experiments/search_experiment.hpp"
 
 namespace rkhs::experiments {
 

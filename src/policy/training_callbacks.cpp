@@ -14,9 +14,9 @@ namespace rkhs::policy {
 
 namespace {
 // A column whose value is the member `m` of the record.
-#define RKHS_METRIC(m, integer, timing)                                                  \
-  MetricsColumn {                                                                        \
-    #m, integer, timing, [](const IterationSummary& s) { return static_cast<double>(s.m); } \
+#define RKHS_METRIC(m, integer, timing)                                                     \
+  MetricsColumn {                                                                           \
+#m, integer, timing, [](const IterationSummary& s) { return static_cast<double>(s.m); } \
   }
 }  // namespace
 

@@ -99,3 +99,13 @@ def test_bad_options_name_the_key():
         rkhs.RkhsPpo({"training.max_iterations": 0})
     with pytest.raises(rkhs.Error, match="sweeps 9 runs"):
         rkhs.RkhsPpo.from_config(str(__import__("conftest").SOURCE / "experiments" / "configs" / "cartpole_quick.toml"), ["training.max_iterations=2"])
+
+
+def test_bandit_action_counts_and_records_are_a_table():
+    ppo = rkhs.RkhsPpo({"training.max_iterations": 5, "samples.initial": 40, "kernel.type": "delta",
+                        "eval.every": 0})
+    result = ppo.train(rkhs.make("bandit", num_arms=5, arm_seed=3))
+    counts = result.action_counts
+    assert counts.shape == (5, 5) and counts.dtype == np.int64
+    assert np.array_equal(counts.sum(1), result.records["samples"])
+    assert all(v.ndim == 1 and len(v) == 5 for v in result.records.values())

@@ -35,9 +35,9 @@ struct IterationSummary : rl::TrainingRecord {
   double compression_sup_error = 0.0;   ///< PolicyStepReport::sup_error of this step
   /// Transitions in the Q fit: n_k on-policy, the replay window's size with replay.
   std::int64_t fit_samples = 0;
-  double q_seconds = 0.0;               ///< the Q fit [s]
-  double rollout_seconds = 0.0;         ///< the rollout [s]
-  double eval_seconds = 0.0;            ///< the evaluation episodes of this iteration [s]
+  double q_seconds = 0.0;        ///< the Q fit [s]
+  double rollout_seconds = 0.0;  ///< the rollout [s]
+  double eval_seconds = 0.0;     ///< the evaluation episodes of this iteration [s]
   /// Actions taken in this rollout, per action (a bandit's arm pulls).
   std::vector<std::int64_t> action_counts;
 };
