@@ -363,6 +363,8 @@ void RunFit(benchmark::State& state, const rkhs::base::Transitions& data,
   state.counters["solve_s"] = solve;
   state.counters["iterations"] = rep.iterations;
   state.counters["rel_residual"] = rep.relative_residual;
+  if (std::isfinite(rep.single_precision_residual))
+    state.counters["single_residual"] = rep.single_precision_residual;
   state.counters["converged"] = rep.converged ? 1.0 : 0.0;
   if (rep.nonzeros > 0) state.counters["nonzeros"] = static_cast<double>(rep.nonzeros);
   state.counters["kernel_evals/s"] = evaluations / std::max(total, 1e-300);
@@ -420,13 +422,17 @@ void BM_Krylov(benchmark::State& state, const Args& arg) {
          static_cast<int>(arg[1]), memory, 0.0, 0.0, /*warm_up=*/true);
 }
 
-// Arguments: n, threads. Matrix-free GMRES to 1e-6: kernel tiles recomputed in every product.
+// Arguments: n, threads, single (0/1). Matrix-free GMRES to 1e-6: kernel tiles recomputed in
+// every product; single = 1: float products refined against the double operator (the counters
+// then carry the reported double and single residuals).
 void BM_GmresMatrixFree(benchmark::State& state, const Args& arg) {
   const int n = static_cast<int>(arg[0]);
   MemoryProbe memory;
   const auto& data = CartPoleData(n);
   auto o = BaseOptions(rkhs::eval::SolverType::kGmres);
   o.matrix_free = true;
+  if (arg.size() > 2 && arg[2] != 0)
+    o.matrix_free_precision = rkhs::eval::MatrixFreePrecision::kSingle;
   RunFit(state, data, SolverKernel(KernelType::kGaussian, 1.0), o, static_cast<int>(arg[1]), memory,
          0.0, 0.0);
 }
@@ -614,6 +620,14 @@ void RegisterAll() {
   for (int n : {10000, 30000, 100000})
     Register("Scale/GMRESMatrixFree/n:" + std::to_string(n) + "/threads:2", BM_GmresMatrixFree,
              {n, 2})
+        ->Iterations(1);
+  for (int n : {2000, 8000})
+    Register("Solve/GMRESMatrixFreeSingle/n:" + std::to_string(n) + "/threads:2",
+             BM_GmresMatrixFree, {n, 2, 1})
+        ->Iterations(1);
+  for (int n : {10000, 30000, 100000})
+    Register("Scale/GMRESMatrixFreeSingle/n:" + std::to_string(n) + "/threads:2",
+             BM_GmresMatrixFree, {n, 2, 1})
         ->Iterations(1);
   for (int n : {1000, 4000, 8000})
     Register("Solve/SparseLU/n:" + std::to_string(n) + "/threads:2", BM_SparseLu, {n, 2})

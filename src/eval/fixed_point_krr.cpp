@@ -10,9 +10,9 @@
 #include <vector>
 
 #include "operator.hpp"
-#include "rkhs/base/memory.hpp"
 #include "problem.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/memory.hpp"
 #include "solvers/dense_lu.hpp"
 #include "solvers/kgd.hpp"
 #include "solvers/krylov.hpp"
@@ -72,7 +72,7 @@ constexpr Eigen::Index kAssemblyRows = 256;
 // form (w_ib = (1 - done_i) pi(b | s'_i)), the runs of a'_i = b in the sampled form (contiguous
 // within each action block: BuildProblem sorts by (a_i, a'_i)).
 std::vector<std::pair<Eigen::Index, Eigen::Index>> RowsOfC(const KrrProblem& p, int b,
-                                                          NextActionForm form) {
+                                                           NextActionForm form) {
   std::vector<std::pair<Eigen::Index, Eigen::Index>> runs;
   if (form == NextActionForm::kExpected) {
     runs.emplace_back(0, p.n);
@@ -103,8 +103,8 @@ void AssembleDense(const KrrProblem& p, const kernels::StateActionKernel& kernel
   const bool fresh = system.rows() != n || system.cols() != n;
   EnsureSize(system, n, n);
   if (fresh)
-    base::AdviseHugePages(system.data(), sizeof(double) * static_cast<std::size_t>(n) *
-                                             static_cast<std::size_t>(n));
+    base::AdviseHugePages(
+        system.data(), sizeof(double) * static_cast<std::size_t>(n) * static_cast<std::size_t>(n));
   const kernels::Kernel& k = kernel.state_kernel();
   const int A = p.num_actions;
   struct ColumnTile {
@@ -143,8 +143,7 @@ void AssembleDense(const KrrProblem& p, const kernels::StateActionKernel& kernel
           k.Gram(p.next_states.middleRows(r0, len), centres, g);
           const auto w = p.next_weights.col(b).segment(r0, len);
           auto o = out.middleRows(r0, len);
-          for (Eigen::Index j = 0; j < tile.w; ++j)
-            o.col(j) = -gamma * (g.col(j).cwiseProduct(w));
+          for (Eigen::Index j = 0; j < tile.w; ++j) o.col(j) = -gamma * (g.col(j).cwiseProduct(w));
         } else {
           out.middleRows(r0, len).setZero();
         }
@@ -230,6 +229,9 @@ const base::OptionSchema<FixedPointKrr::Options>& FixedPointKrr::Options::Schema
                base::AtLeast(1.0))
           .Add("matrix_free", &O::matrix_free,
                "kgd/gmres/bicgstab: compute kernel rows on the fly, no n x n matrix")
+          .Add("matrix_free_precision", &O::matrix_free_precision,
+               "gmres/bicgstab with matrix_free: kernel products in double, or in single with "
+               "double accumulation and refinement against the double operator")
           .Add("gmres_restart", &O::gmres_restart, "GMRES restart length",
                base::InRange(1, limits::kGmresRestart))
           .Add("sparse_neighbors", &O::sparse_neighbors,
@@ -245,7 +247,17 @@ const base::OptionSchema<FixedPointKrr::Options>& FixedPointKrr::Options::Schema
           .Add("seed", &O::seed, "seed of the landmark selection and of kgd's power iteration")
           .Check(KnownValue("next_action", &O::next_action))
           .Check(KnownValue("solver", &O::solver))
-          .Check(KnownValue("landmark_selection", &O::landmark_selection));
+          .Check(KnownValue("landmark_selection", &O::landmark_selection))
+          .Check([](const O& o) -> std::string {
+            if (o.matrix_free_precision != MatrixFreePrecision::kSingle) return "";
+            if (!o.matrix_free ||
+                (o.solver != SolverType::kGmres && o.solver != SolverType::kBicgstab))
+              return "matrix_free_precision = single: needs solver = gmres or bicgstab with "
+                     "matrix_free = true (solver = " +
+                     std::string(base::EnumName(o.solver)) +
+                     ", matrix_free = " + (o.matrix_free ? "true" : "false") + ")";
+            return "";
+          });
   return schema;
 }
 
@@ -305,6 +317,19 @@ SolveReport FixedPointKrr::Fit(const base::Transitions& data,
     case SolverType::kKernelGd:
     case SolverType::kGmres:
     case SolverType::kBicgstab: {
+      if (o.matrix_free_precision == MatrixFreePrecision::kSingle) {
+        if (!state_kernel.SupportsSingleProduct())
+          throw Error("matrix_free_precision = single: kernel = " +
+                      std::string(base::EnumName(state_kernel.type())) +
+                      " has no single-precision product (gaussian, laplace, matern12, matern32 "
+                      "and matern52 have)");
+        const internal::MatrixFreeOperator single(p, state_kernel, lambda_n, o.gamma,
+                                                  internal::MatrixFreeOperator::kSingle);
+        const internal::MatrixFreeOperator exact(p, state_kernel, lambda_n, o.gamma);
+        rep.assembly_seconds = SecondsSince(t_start);
+        internal::SolveKrylovMixed(single, exact, p.rewards, o, ws.krylov_basis, beta, rep);
+        break;
+      }
       std::unique_ptr<internal::LinearOperator> op;
       if (o.matrix_free) {
         op = std::make_unique<internal::MatrixFreeOperator>(p, state_kernel, lambda_n, o.gamma);

@@ -4,6 +4,8 @@
 
 #include <algorithm>
 
+#include "rkhs/base/error.hpp"
+
 namespace rkhs::eval::internal {
 namespace {
 constexpr Eigen::Index kDenseRowChunk = 1024;
@@ -46,8 +48,20 @@ void DenseOperator::Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
 
 MatrixFreeOperator::MatrixFreeOperator(const KrrProblem& problem,
                                        const kernels::Kernel& state_kernel, double shift,
-                                       double gamma)
-    : problem_(problem), kernel_(state_kernel), shift_(shift), gamma_(gamma) {
+                                       double gamma, Precision precision)
+    : problem_(problem),
+      kernel_(state_kernel),
+      shift_(shift),
+      gamma_(gamma),
+      precision_(precision) {
+  if (precision_ == kSingle) {
+    RKHS_CHECK(kernel_.SupportsSingleProduct(),
+               "single-precision operator of a kernel without one");
+    states_single_ = kernel_.Scaled(problem_.states).cast<float>();
+    next_single_.resize(problem_.num_actions);
+    for (int b = 0; b < problem_.num_actions; ++b)
+      next_single_[b] = kernel_.Scaled(problem_.terms[b].next_states).cast<float>();
+  }
   const int A = problem_.num_actions;
   for (int a = 0; a < A; ++a)
     for (Eigen::Index r = 0; r < problem_.BlockSize(a); r += kRowChunk)
@@ -69,13 +83,16 @@ void MatrixFreeOperator::Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
                                Eigen::Ref<Eigen::VectorXd> y) const {
   const KrrProblem& p = problem_;
   const int threads = omp_get_max_threads();
+  const bool single = precision_ == kSingle;
+  if (single) x_single_ = x.cast<float>();
   if (static_cast<int>(tiles_.size()) < threads) tiles_.resize(threads);
   const Eigen::Index num_tasks = static_cast<Eigen::Index>(tasks_.size());
 
 #pragma omp parallel if (evaluations_ >= kParallelWork)
   {
     Eigen::MatrixXd& tile = tiles_[omp_get_thread_num()];
-    if (tile.rows() != kRowChunk || tile.cols() != kColumnTile) tile.resize(kRowChunk, kColumnTile);
+    if (!single && (tile.rows() != kRowChunk || tile.cols() != kColumnTile))
+      tile.resize(kRowChunk, kColumnTile);
 #pragma omp for schedule(static)
     for (Eigen::Index t = 0; t < num_tasks; ++t) {
       const Task& task = tasks_[t];
@@ -91,6 +108,13 @@ void MatrixFreeOperator::Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
       auto out = task.term < 0 ? k_part_.segment(task.begin, task.length)
                                : c_part_[b].segment(task.begin, task.length);
       out.setZero();
+      if (single) {
+        const Eigen::MatrixXf& rows_single = task.term < 0 ? states_single_ : next_single_[b];
+        kernel_.AccumulateProductSingle(rows_single.middleRows(task.begin, task.length),
+                                        states_single_.middleRows(col0, ncols),
+                                        x_single_.segment(col0, ncols), out);
+        continue;
+      }
       for (Eigen::Index c0 = 0; c0 < ncols; c0 += kColumnTile) {
         const Eigen::Index w = std::min(kColumnTile, ncols - c0);
         auto g = tile.topLeftCorner(task.length, w);

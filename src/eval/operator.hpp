@@ -44,8 +44,11 @@ class MatrixFreeOperator final : public LinearOperator {
   static constexpr Eigen::Index kRowChunk = 256;
   static constexpr Eigen::Index kColumnTile = 512;
 
+  enum Precision { kDouble, kSingle };
+  /// kSingle: kernel products by Kernel::AccumulateProductSingle on float copies of the scaled
+  /// states (the kernel must SupportsSingleProduct()); the combination below stays in double.
   MatrixFreeOperator(const KrrProblem& problem, const kernels::Kernel& state_kernel, double shift,
-                     double gamma);
+                     double gamma, Precision precision = kDouble);
   Eigen::Index size() const override { return problem_.n; }
   void Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
              Eigen::Ref<Eigen::VectorXd> y) const override;
@@ -64,6 +67,10 @@ class MatrixFreeOperator final : public LinearOperator {
   double gamma_;
   double evaluations_ = 0.0;
   std::vector<Task> tasks_;
+  Precision precision_;
+  Eigen::MatrixXf states_single_;                // kSingle: Scaled(states) in float
+  std::vector<Eigen::MatrixXf> next_single_;     // kSingle: per term b, Scaled(next states)
+  mutable Eigen::VectorXf x_single_;             // kSingle: the input in float
   mutable std::vector<Eigen::MatrixXd> tiles_;   // one per thread
   mutable Eigen::VectorXd k_part_;               // K x
   mutable std::vector<Eigen::VectorXd> c_part_;  // per term b: k_S(s'_rows, Z_b) x_b

@@ -409,6 +409,247 @@ void Kernel::ProfileOfSquaredDistances(double* r2, Eigen::Index n, int dim) cons
   SquaredDistancesToKernel(params_, dim, n, r2);
 }
 
+bool Kernel::SupportsSingleProduct() const {
+  switch (params_.type) {
+    case KernelType::kGaussian:
+    case KernelType::kLaplace:
+    case KernelType::kMatern12:
+    case KernelType::kMatern32:
+    case KernelType::kMatern52:
+      return true;
+    default:
+      return false;
+  }
+}
+
+namespace {
+
+constexpr Eigen::Index kSingleChunk = 64;  // columns summed in float before the double sum
+
+#if !defined(__AVX512F__)
+// The radial profile of an exp-based kernel at squared distance r2, in float (scalar path).
+inline float SingleProfile(KernelType type, float r2) {
+  switch (type) {
+    case KernelType::kGaussian:
+      return std::exp(-0.5f * r2);
+    case KernelType::kLaplace:
+    case KernelType::kMatern12:
+      return std::exp(-std::sqrt(r2));
+    case KernelType::kMatern32: {
+      const float t = static_cast<float>(kSqrt3) * std::sqrt(r2);
+      return (1.0f + t) * std::exp(-t);
+    }
+    default: {  // matern52
+      const float t = static_cast<float>(kSqrt5) * std::sqrt(r2);
+      return (1.0f + t + t * t * (1.0f / 3.0f)) * std::exp(-t);
+    }
+  }
+}
+
+// Rows [i0, i1) one at a time, on CPUs without AVX-512: the same chunked float sums, with
+// std::exp.
+void SingleProductRows(KernelType type, const Eigen::Ref<const Eigen::MatrixXf>& Xs,
+                       const Eigen::Ref<const Eigen::MatrixXf>& Zs,
+                       const Eigen::Ref<const Eigen::VectorXf>& v, Eigen::Ref<Eigen::VectorXd> y,
+                       Eigen::Index i0, Eigen::Index i1) {
+  const Eigen::Index w = Zs.rows(), d = Xs.cols();
+  for (Eigen::Index i = i0; i < i1; ++i) {
+    double sum = 0.0;
+    for (Eigen::Index j0 = 0; j0 < w; j0 += kSingleChunk) {
+      float acc = 0.0f;
+      for (Eigen::Index j = j0; j < std::min(w, j0 + kSingleChunk); ++j) {
+        float r2 = 0.0f;
+        for (Eigen::Index k = 0; k < d; ++k) {
+          const float t = Xs(i, k) - Zs(j, k);
+          r2 = std::fma(t, t, r2);
+        }
+        acc = std::fma(SingleProfile(type, r2), v[j], acc);
+      }
+      sum += static_cast<double>(acc);
+    }
+    y[i] += sum;
+  }
+}
+#endif
+
+#if defined(__AVX512F__)
+// 2^y for y <= 0 in float, 16 lanes: y = k + f with k = round(y) and f = y - k in [-1/2, 1/2]
+// (exact in float), 2^f = exp(f ln 2) by its Taylor polynomial of degree 6 (truncation
+// (ln2 / 2)^7 / 7! = 1.2e-7 relative, about one float ulp; degree 5 measured 10x the product
+// error), times 2^k by vscalefps (which also
+// gives 0 where 2^k underflows). Callers fold log2(e) into the argument's scaling.
+[[gnu::always_inline]] inline __m512 Exp2NonPositive16(__m512 y) {
+  const __m512 k = _mm512_roundscale_ps(y, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  const __m512 f = _mm512_sub_ps(y, k);
+  __m512 p = _mm512_set1_ps(1.5403530e-4f);                  // ln2^6 / 6!
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(1.3333558e-3f));  // ln2^5 / 5!
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(9.6181291e-3f));  // ln2^4 / 4!
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(5.5504109e-2f));  // ln2^3 / 3!
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(2.4022651e-1f));  // ln2^2 / 2!
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(6.9314718e-1f));  // ln2
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(1.0f));
+  return _mm512_scalef_ps(p, k);
+}
+
+constexpr float kLog2eF = 1.44269504f;
+
+template <KernelType T>
+[[gnu::always_inline]] inline __m512 SingleProfile16(__m512 r2) {
+  if constexpr (T == KernelType::kGaussian) {  // exp(-r^2 / 2) = 2^(-r^2 log2(e) / 2)
+    return Exp2NonPositive16(_mm512_mul_ps(r2, _mm512_set1_ps(-0.5f * kLog2eF)));
+  } else if constexpr (T == KernelType::kMatern12) {  // exp(-r)
+    return Exp2NonPositive16(_mm512_mul_ps(_mm512_sqrt_ps(r2), _mm512_set1_ps(-kLog2eF)));
+  } else if constexpr (T == KernelType::kMatern32) {  // (1 + t) exp(-t), t = sqrt3 r
+    const __m512 t = _mm512_mul_ps(_mm512_sqrt_ps(r2), _mm512_set1_ps(static_cast<float>(kSqrt3)));
+    return _mm512_mul_ps(_mm512_add_ps(t, _mm512_set1_ps(1.0f)),
+                         Exp2NonPositive16(_mm512_mul_ps(t, _mm512_set1_ps(-kLog2eF))));
+  } else {  // matern52: (1 + t + t^2 / 3) exp(-t), t = sqrt5 r
+    const __m512 t = _mm512_mul_ps(_mm512_sqrt_ps(r2), _mm512_set1_ps(static_cast<float>(kSqrt5)));
+    const __m512 poly = _mm512_fmadd_ps(_mm512_mul_ps(t, t), _mm512_set1_ps(1.0f / 3.0f),
+                                        _mm512_add_ps(t, _mm512_set1_ps(1.0f)));
+    return _mm512_mul_ps(poly, Exp2NonPositive16(_mm512_mul_ps(t, _mm512_set1_ps(-kLog2eF))));
+  }
+}
+
+// Rows [i0, i0 + 32) (two vectors of 16) against every column: the distances with the row
+// coordinates in registers (D <= 8 compile-time dimensions, else loaded per column), the
+// profile, and two float accumulators per chunk of 64 columns, added into four double vectors.
+template <KernelType T, int D>
+void SingleProduct32(const Eigen::Ref<const Eigen::MatrixXf>& Xs,
+                     const Eigen::Ref<const Eigen::MatrixXf>& Zs, const float* v, double* y,
+                     Eigen::Index i0) {
+  const Eigen::Index w = Zs.rows();
+  const int d = D > 0 ? D : static_cast<int>(Xs.cols());
+  constexpr int kRegs = D > 0 ? D : 1;
+  __m512 xa[kRegs], xb[kRegs];
+  if constexpr (D > 0)
+    for (int k = 0; k < D; ++k) {
+      xa[k] = _mm512_loadu_ps(Xs.col(k).data() + i0);
+      xb[k] = _mm512_loadu_ps(Xs.col(k).data() + i0 + 16);
+    }
+  const float* zc[8];
+  if constexpr (D > 0)
+    for (int k = 0; k < D; ++k) zc[k] = Zs.col(k).data();
+  __m512d ya0 = _mm512_setzero_pd(), ya1 = _mm512_setzero_pd();
+  __m512d yb0 = _mm512_setzero_pd(), yb1 = _mm512_setzero_pd();
+  for (Eigen::Index j0 = 0; j0 < w; j0 += kSingleChunk) {
+    const Eigen::Index j1 = std::min(w, j0 + kSingleChunk);
+    __m512 acc_a = _mm512_setzero_ps(), acc_b = _mm512_setzero_ps();
+    for (Eigen::Index j = j0; j < j1; ++j) {
+      __m512 ra = _mm512_setzero_ps(), rb = _mm512_setzero_ps();
+      if constexpr (D > 0) {
+        for (int k = 0; k < D; ++k) {
+          const __m512 z = _mm512_set1_ps(zc[k][j]);
+          const __m512 ta = _mm512_sub_ps(xa[k], z), tb = _mm512_sub_ps(xb[k], z);
+          ra = _mm512_fmadd_ps(ta, ta, ra);
+          rb = _mm512_fmadd_ps(tb, tb, rb);
+        }
+      } else {
+        for (int k = 0; k < d; ++k) {
+          const __m512 z = _mm512_set1_ps(Zs(j, k));
+          const __m512 ta = _mm512_sub_ps(_mm512_loadu_ps(Xs.col(k).data() + i0), z);
+          const __m512 tb = _mm512_sub_ps(_mm512_loadu_ps(Xs.col(k).data() + i0 + 16), z);
+          ra = _mm512_fmadd_ps(ta, ta, ra);
+          rb = _mm512_fmadd_ps(tb, tb, rb);
+        }
+      }
+      const __m512 vj = _mm512_set1_ps(v[j]);
+      acc_a = _mm512_fmadd_ps(SingleProfile16<T>(ra), vj, acc_a);
+      acc_b = _mm512_fmadd_ps(SingleProfile16<T>(rb), vj, acc_b);
+    }
+    ya0 = _mm512_add_pd(ya0, _mm512_cvtps_pd(_mm512_castps512_ps256(acc_a)));
+    ya1 = _mm512_add_pd(
+        ya1, _mm512_cvtps_pd(_mm256_castpd_ps(_mm512_extractf64x4_pd(_mm512_castps_pd(acc_a), 1))));
+    yb0 = _mm512_add_pd(yb0, _mm512_cvtps_pd(_mm512_castps512_ps256(acc_b)));
+    yb1 = _mm512_add_pd(
+        yb1, _mm512_cvtps_pd(_mm256_castpd_ps(_mm512_extractf64x4_pd(_mm512_castps_pd(acc_b), 1))));
+  }
+  _mm512_storeu_pd(y + i0, _mm512_add_pd(_mm512_loadu_pd(y + i0), ya0));
+  _mm512_storeu_pd(y + i0 + 8, _mm512_add_pd(_mm512_loadu_pd(y + i0 + 8), ya1));
+  _mm512_storeu_pd(y + i0 + 16, _mm512_add_pd(_mm512_loadu_pd(y + i0 + 16), yb0));
+  _mm512_storeu_pd(y + i0 + 24, _mm512_add_pd(_mm512_loadu_pd(y + i0 + 24), yb1));
+}
+
+template <KernelType T>
+void SingleProductBlocks(const Eigen::Ref<const Eigen::MatrixXf>& Xs,
+                         const Eigen::Ref<const Eigen::MatrixXf>& Zs, const float* v, double* y,
+                         Eigen::Index blocks) {
+  for (Eigen::Index b = 0; b < blocks; ++b) {
+    const Eigen::Index i0 = 32 * b;
+    switch (Xs.cols()) {
+      case 1:
+        SingleProduct32<T, 1>(Xs, Zs, v, y, i0);
+        break;
+      case 2:
+        SingleProduct32<T, 2>(Xs, Zs, v, y, i0);
+        break;
+      case 3:
+        SingleProduct32<T, 3>(Xs, Zs, v, y, i0);
+        break;
+      case 4:
+        SingleProduct32<T, 4>(Xs, Zs, v, y, i0);
+        break;
+      case 5:
+        SingleProduct32<T, 5>(Xs, Zs, v, y, i0);
+        break;
+      case 6:
+        SingleProduct32<T, 6>(Xs, Zs, v, y, i0);
+        break;
+      case 7:
+        SingleProduct32<T, 7>(Xs, Zs, v, y, i0);
+        break;
+      case 8:
+        SingleProduct32<T, 8>(Xs, Zs, v, y, i0);
+        break;
+      default:
+        SingleProduct32<T, 0>(Xs, Zs, v, y, i0);
+    }
+  }
+}
+#endif
+
+}  // namespace
+
+void Kernel::AccumulateProductSingle(const Eigen::Ref<const Eigen::MatrixXf>& Xs,
+                                     const Eigen::Ref<const Eigen::MatrixXf>& Zs,
+                                     const Eigen::Ref<const Eigen::VectorXf>& v,
+                                     Eigen::Ref<Eigen::VectorXd> y) const {
+  RKHS_CHECK(SupportsSingleProduct(), "AccumulateProductSingle of a kernel without a float path");
+  RKHS_CHECK(Xs.cols() == Zs.cols() && Zs.rows() == v.size() && Xs.rows() == y.size(),
+             "AccumulateProductSingle: sizes do not match");
+  const Eigen::Index h = Xs.rows();
+  Eigen::Index done = 0;
+#if defined(__AVX512F__)
+  const Eigen::Index blocks = h / 32;
+  switch (params_.type) {
+    case KernelType::kGaussian:
+      SingleProductBlocks<KernelType::kGaussian>(Xs, Zs, v.data(), y.data(), blocks);
+      break;
+    case KernelType::kLaplace:
+    case KernelType::kMatern12:
+      SingleProductBlocks<KernelType::kMatern12>(Xs, Zs, v.data(), y.data(), blocks);
+      break;
+    case KernelType::kMatern32:
+      SingleProductBlocks<KernelType::kMatern32>(Xs, Zs, v.data(), y.data(), blocks);
+      break;
+    default:
+      SingleProductBlocks<KernelType::kMatern52>(Xs, Zs, v.data(), y.data(), blocks);
+  }
+  done = 32 * blocks;
+  if (done < h) {
+    // The last h mod 32 rows padded to a block of 32, so every row goes through the same
+    // vector code wherever it sits.
+    Eigen::MatrixXf pad = Eigen::MatrixXf::Zero(32, Xs.cols());
+    pad.topRows(h - done) = Xs.bottomRows(h - done);
+    Eigen::VectorXd ypad = Eigen::VectorXd::Zero(32);
+    AccumulateProductSingle(pad, Zs, v, ypad);
+    y.tail(h - done) += ypad.head(h - done);
+  }
+#else
+  SingleProductRows(params_.type, Xs, Zs, v, y, done, h);
+#endif
+}
+
 double Kernel::Profile(double r, int dim) const {
   switch (params_.type) {
     case KernelType::kGaussian:

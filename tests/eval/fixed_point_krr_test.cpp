@@ -235,12 +235,12 @@ void ExpectSameOptions(const Options& a, const Options& b) {
 TEST(FixedPointKrrOptions, SchemaPublishesEveryFieldAndRoundTripsThroughText) {
   const auto& schema = Options::Schema();
   // The [krr] keys of the RKHS-PPO configs, plus the fields that had no key before.
-  EXPECT_EQ(schema.Keys(), (std::vector<std::string>{
-                               "lambda", "gamma", "next_action", "solver", "standardize",
-                               "tolerance", "max_iterations", "eta", "kgd_auto_eta",
-                               "kgd_arnoldi_steps", "max_condition", "matrix_free", "gmres_restart",
-                               "sparse_neighbors", "landmarks", "landmark_selection",
-                               "nystrom_krylov_above", "seed"}));
+  EXPECT_EQ(schema.Keys(),
+            (std::vector<std::string>{"lambda", "gamma", "next_action", "solver", "standardize",
+                                      "tolerance", "max_iterations", "eta", "kgd_auto_eta",
+                                      "kgd_arnoldi_steps", "max_condition", "matrix_free",
+                                      "gmres_restart", "sparse_neighbors", "landmarks",
+                                      "landmark_selection", "nystrom_krylov_above", "seed"}));
   for (const auto& f : schema.Fields()) EXPECT_FALSE(f.description.empty()) << f.key;
   const Options changed = EveryFieldChanged();
   std::string why;
@@ -1237,6 +1237,97 @@ TEST(Krylov, ReportsAnInconsistentSingularSystemAsNotConverged) {
     EXPECT_TRUE(krr.expansion().coefficients.allFinite());
   }
 }
+
+// ---------------------------------------------------------------------------------------------
+// Matrix-free products in single precision, refined against the double operator
+
+namespace single_precision {
+
+Options SingleOptions(SolverType solver, double tolerance) {
+  Options o = BaseOptions(solver);
+  o.matrix_free = true;
+  o.matrix_free_precision = MatrixFreePrecision::kSingle;
+  o.tolerance = tolerance;
+  return o;
+}
+
+// GMRES and BiCGSTAB on float products reach the DenseLU solution: the reported residual is the
+// double-precision one (<= the tolerance, 1e-10), the single-precision residual is reported too,
+// and the coefficients agree with LU to cond * 1e-10 (cond < 1e4 asserted): 1e-6.
+TEST(MatrixFreeSingle, RefinementReachesTheDenseLuSolution) {
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(700, 21);
+  for (const KernelType type : {KernelType::kGaussian, KernelType::kMatern32, KernelType::kMatern52,
+                                KernelType::kLaplace}) {
+    const StateActionKernel k = MakeKernel(type, 1.5);
+    FixedPointKrr lu(BaseOptions(SolverType::kDenseLu));
+    ASSERT_TRUE(lu.Fit(data, k).converged);
+    ASSERT_LT(lu.report().condition_estimate, 1e4) << base::EnumName(type);
+    for (const SolverType s : {SolverType::kGmres, SolverType::kBicgstab}) {
+      FixedPointKrr krr(SingleOptions(s, 1e-10));
+      const SolveReport rep = krr.Fit(data, k);
+      ExpectTermination(rep, Termination::kConverged);
+      EXPECT_LE(rep.relative_residual, 1e-10) << rep.message;
+      EXPECT_TRUE(std::isfinite(rep.single_precision_residual)) << rep.message;
+      EXPECT_NE(rep.message.find("single precision"), std::string::npos) << rep.message;
+      EXPECT_LT(RelativeDifference(krr.expansion().coefficients, lu.expansion().coefficients), 1e-6)
+          << base::EnumName(type) << " " << base::EnumName(s) << ": " << rep.message;
+    }
+  }
+}
+
+// Every output row is computed by one task of fixed extent with the same float code wherever
+// it sits: 1 and 3 threads give bit-identical coefficients.
+TEST(MatrixFreeSingle, ResultDoesNotDependOnTheThreadCount) {
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(900, 22);
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  const Options o = SingleOptions(SolverType::kGmres, 1e-9);
+  const FixedPointKrr one = FitOnThreads(o, data, k, 1);
+  const FixedPointKrr three = FitOnThreads(o, data, k, 3);
+  ExpectTermination(one.report(), Termination::kConverged);
+  EXPECT_EQ(one.report().iterations, three.report().iterations);
+  EXPECT_TRUE(one.expansion().coefficients == three.expansion().coefficients);
+  // the two residuals differ by the float operator's error, ~1e-7 .. 1e-6 relative
+  EXPECT_LT(std::abs(one.report().single_precision_residual - one.report().relative_residual),
+            1e-5);
+}
+
+// A tolerance the float operator cannot reach with few refinements still converges through
+// refinement (each one gains ~cond * 1e-6): 1e-13 relative in double.
+TEST(MatrixFreeSingle, RefinementGoesBelowTheSinglePrecisionResolution) {
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(400, 23);
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  FixedPointKrr krr(SingleOptions(SolverType::kGmres, 1e-13));
+  const SolveReport rep = krr.Fit(data, k);
+  ExpectTermination(rep, Termination::kConverged);
+  EXPECT_LE(rep.relative_residual, 1e-13) << rep.message;
+  EXPECT_GT(rep.single_precision_residual, rep.relative_residual) << rep.message;
+}
+
+TEST(MatrixFreeSingle, CapAndInvalidCombinationsAreReported) {
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(300, 24);
+  Options o = SingleOptions(SolverType::kGmres, 1e-12);
+  o.max_iterations = 4;
+  FixedPointKrr capped(o);
+  const SolveReport rep = capped.Fit(data, MakeKernel(KernelType::kGaussian, 1.0));
+  ExpectTermination(rep, Termination::kMaxIterations);
+  EXPECT_LE(rep.iterations, 5) << rep.message;  // 4 products and the final single check
+  // single needs matrix_free and a Krylov solver; the NTK has no float path
+  Options bad = SingleOptions(SolverType::kGmres, 1e-10);
+  bad.matrix_free = false;
+  std::string why;
+  EXPECT_FALSE(bad.IsValid(&why));
+  EXPECT_NE(why.find("matrix_free_precision = single"), std::string::npos) << why;
+  bad = SingleOptions(SolverType::kKernelGd, 1e-10);
+  EXPECT_FALSE(bad.IsValid(&why));
+  EXPECT_NE(why.find("solver = kgd"), std::string::npos) << why;
+  FixedPointKrr ntk(SingleOptions(SolverType::kGmres, 1e-10));
+  EXPECT_NE(rkhs::testing::ErrorOf([&] {
+              ntk.Fit(data, MakeKernel(KernelType::kNtk, 1.0));
+            }).find("kernel = ntk has no single-precision product"),
+            std::string::npos);
+}
+
+}  // namespace single_precision
 
 }  // namespace
 }  // namespace rkhs::eval

@@ -451,5 +451,57 @@ TEST(MedianBandwidths, AreTheMedianPairDistancesPerDimension) {
   EXPECT_THROW(MedianBandwidths(X, 1), Error);
 }
 
+// The single-precision kernel-vector product against the double Gram times v, for every kernel
+// with a float path, dimensions with compile-time (1, 3, 4, 8) and runtime (11) code, row counts
+// that are not multiples of 32 and column counts that are not multiples of the 64-column chunk.
+// Bound: per row, |y_single - y_double| <= 2e-6 * sum_j |k(x_i, z_j) v_j|: the float inputs and
+// r^2 carry relative rounding ~6e-8 times r^2 (up to ~40 here, so ~3e-6 in k's argument for the
+// largest terms, which are exponentially small), exp ~1e-7, and the float sums of 64 terms
+// ~64 * 6e-8 = 4e-6 in the worst case, ~1e-6 typically; 2e-6 * sum |k v| holds with margin on
+// these draws (measured: at most 7.1e-8 * sum |k v|).
+TEST(SingleProduct, MatchesTheDoubleGramTimesAVector) {
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  for (const KernelType type : {KernelType::kGaussian, KernelType::kLaplace, KernelType::kMatern12,
+                                KernelType::kMatern32, KernelType::kMatern52}) {
+    for (const int d : {1, 3, 4, 8, 11}) {
+      KernelParams params;
+      params.type = type;
+      params.bandwidth = 0.8 * std::sqrt(static_cast<double>(d));
+      const Kernel k(params);
+      ASSERT_TRUE(k.SupportsSingleProduct());
+      const Eigen::Index h = 77, w = 150;
+      Eigen::MatrixXd X(h, d), Z(w, d);
+      Eigen::VectorXd v(w);
+      for (Eigen::Index i = 0; i < X.size(); ++i) X.data()[i] = normal(rng);
+      for (Eigen::Index i = 0; i < Z.size(); ++i) Z.data()[i] = normal(rng);
+      for (Eigen::Index j = 0; j < w; ++j) v[j] = normal(rng);
+      const Eigen::MatrixXd G = k.Gram(X, Z);
+      const Eigen::VectorXd exact = G * v;
+      const Eigen::VectorXd scale = G.cwiseAbs() * v.cwiseAbs();
+      const Eigen::MatrixXf Xs = k.Scaled(X).cast<float>(), Zs = k.Scaled(Z).cast<float>();
+      const Eigen::VectorXf vs = v.cast<float>();
+      Eigen::VectorXd y = Eigen::VectorXd::Constant(h, 1.0);  // it accumulates
+      k.AccumulateProductSingle(Xs, Zs, vs, y);
+      for (Eigen::Index i = 0; i < h; ++i)
+        ASSERT_LE(std::abs(y[i] - 1.0 - exact[i]), 2e-6 * scale[i])
+            << base::EnumName(type) << " d = " << d << " row " << i;
+      // A row's value does not depend on where it sits: rows 5..76 alone equal the same rows of
+      // the full call bit for bit (here they straddle the 32-row blocks differently).
+      Eigen::VectorXd part = Eigen::VectorXd::Constant(h - 5, 1.0);
+      k.AccumulateProductSingle(Xs.bottomRows(h - 5), Zs, vs, part);
+      EXPECT_TRUE(part == y.tail(h - 5)) << base::EnumName(type) << " d = " << d;
+    }
+  }
+  KernelParams ntk;
+  ntk.type = KernelType::kNtk;
+  EXPECT_FALSE(Kernel(ntk).SupportsSingleProduct());
+  Eigen::VectorXd y(2);
+  EXPECT_THROW(
+      Kernel(ntk).AccumulateProductSingle(Eigen::MatrixXf::Zero(2, 1), Eigen::MatrixXf::Zero(3, 1),
+                                          Eigen::VectorXf::Zero(3), y),
+      std::logic_error);
+}
+
 }  // namespace
 }  // namespace rkhs::kernels

@@ -75,6 +75,8 @@ enum class NextActionForm { kSampled, kExpected };
 enum class SolverType { kDenseLu, kKernelGd, kGmres, kBicgstab, kSparseLu, kNystrom };
 /// How nystrom picks its landmarks among the training pairs.
 enum class LandmarkSelection { kUniform, kKMeansPlusPlus };
+/// The arithmetic of matrix-free kernel products (gmres / bicgstab with matrix_free).
+enum class MatrixFreePrecision { kDouble, kSingle };
 
 // The names every parser and printer reads (base::ParseEnum, base::EnumName).
 constexpr auto EnumNamesOf(NextActionForm) {
@@ -90,6 +92,11 @@ constexpr auto EnumNamesOf(SolverType) {
                                           {SolverType::kBicgstab, "bicgstab"},
                                           {SolverType::kSparseLu, "sparse-lu"},
                                           {SolverType::kNystrom, "nystrom"}}}};
+}
+constexpr auto EnumNamesOf(MatrixFreePrecision) {
+  return base::EnumTable<MatrixFreePrecision, 2>{
+      "matrix-free precision",
+      {{{MatrixFreePrecision::kDouble, "double"}, {MatrixFreePrecision::kSingle, "single"}}}};
 }
 constexpr auto EnumNamesOf(LandmarkSelection) {
   return base::EnumTable<LandmarkSelection, 2>{
@@ -139,6 +146,14 @@ class FixedPointKrr {
     double max_condition = 1e12;
     /// Krylov: apply the system matrix without storing it (O(n d) memory).
     bool matrix_free = false;
+    /// gmres / bicgstab with matrix_free: the arithmetic of the kernel products. single
+    /// evaluates kernel tiles in float (distances, an exp of ~1e-7 relative error, products),
+    /// summing chunks of 64 columns in double (Kernel::AccumulateProductSingle), and refines the
+    /// solution against the double-precision operator (mixed-precision iterative refinement:
+    /// x += the Krylov solution of A_single d = b - A_double x, at most 10 times), so the
+    /// residual reported is the double one (the single one is reported beside it). Exp-based
+    /// kernels only (gaussian, laplace, matern12/32/52). Default double.
+    MatrixFreePrecision matrix_free_precision = MatrixFreePrecision::kDouble;
     /// GMRES restart length. Default 50.
     int gmres_restart = 50;
     /// sparse-lu with a non-compact kernel: keep the k nearest neighbours per row (0: the kernel
@@ -160,9 +175,10 @@ class FixedPointKrr {
 
     /// Every field: key, member, one-line description, validity rule. Keys: lambda, gamma,
     /// next_action, solver, standardize, tolerance, max_iterations, eta, kgd_auto_eta,
-    /// kgd_arnoldi_steps, max_condition, matrix_free, gmres_restart, sparse_neighbors,
-    /// landmarks, landmark_selection, nystrom_krylov_above, seed (the field names). Command-line aliases: tol,
-    /// max-iter, neighbors (the `rkhs fit-q` flags of INTERFACES.md and before).
+    /// kgd_arnoldi_steps, max_condition, matrix_free, matrix_free_precision, gmres_restart,
+    /// sparse_neighbors, landmarks, landmark_selection, nystrom_krylov_above, seed (the field
+    /// names). Command-line aliases: tol, max-iter, neighbors (the `rkhs fit-q` flags of
+    /// INTERFACES.md and before).
     static const base::OptionSchema<Options>& Schema();
 
     /// Schema().Validate: true if every field is in range; otherwise false with

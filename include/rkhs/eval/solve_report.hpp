@@ -54,6 +54,10 @@ struct SolveReport {
   Termination termination = Termination::kNumericalFailure;
   bool converged = false;  ///< termination == Termination::kConverged: the coefficients are usable
   std::string message;     ///< why it ended, with the figures behind the verdict
+  /// matrix_free_precision = single: ||r - A_single beta|| / ||r|| of the returned beta with the
+  /// single-precision operator the Krylov iterations used (relative_residual is the
+  /// double-precision one); NaN otherwise.
+  double single_precision_residual = std::numeric_limits<double>::quiet_NaN();
   /// Estimate of the 1-norm condition number of the system (direct solvers), 0 if not estimated.
   double condition_estimate = 0.0;
   /// kgd: the estimated spectral radius of its iteration matrix; 0 otherwise.

@@ -126,6 +126,23 @@ class Kernel {
   /// Rows of X divided by the length scales (copies X; n x d is small next to a Gram matrix).
   Eigen::MatrixXd Scaled(const Eigen::Ref<const Eigen::MatrixXd>& X) const;
 
+  /// True for the kernels AccumulateProductSingle evaluates: the exp-based distance kernels
+  /// (gaussian, laplace, matern12, matern32, matern52).
+  bool SupportsSingleProduct() const;
+  /// y_i += sum_j k(x_i, z_j) v_j without storing the kernel matrix, in single precision: Xs
+  /// (h x d) and Zs (w x d) are Scaled() points converted to float, column-major. Distances,
+  /// the profile (an exp of relative error ~1e-7) and the products k v_j are computed in float
+  /// and summed in float over fixed chunks of 64 columns; the chunk sums are accumulated in
+  /// double into y. Per entry the relative error is ~1e-6 (the float rounding of the inputs and
+  /// of r^2), so a product carries a relative error of about 1e-6 and is meant for
+  /// mixed-precision solvers that check their residual in double. Each y_i depends only on its
+  /// own row (not on h, alignment or the SIMD width). Throws std::logic_error for a kernel without
+  /// SupportsSingleProduct().
+  void AccumulateProductSingle(const Eigen::Ref<const Eigen::MatrixXf>& Xs,
+                               const Eigen::Ref<const Eigen::MatrixXf>& Zs,
+                               const Eigen::Ref<const Eigen::VectorXf>& v,
+                               Eigen::Ref<Eigen::VectorXd> y) const;
+
  private:
   void CheckDim(Eigen::Index dim, const char* what) const;
   KernelParams params_;

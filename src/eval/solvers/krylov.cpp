@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <string>
 
 #include "rkhs/base/error.hpp"
@@ -266,6 +267,109 @@ void SolveKrylov(const LinearOperator& A, const Eigen::VectorXd& rewards,
   rep.relative_residual = out.relative_residual;
   rep.SetTermination(out.termination);
   rep.message = out.message + (o.matrix_free ? " (matrix-free)" : "");
+}
+
+void SolveKrylovMixed(const LinearOperator& single, const LinearOperator& exact,
+                      const Eigen::VectorXd& rewards, const FixedPointKrr::Options& o,
+                      Eigen::MatrixXd& basis, Eigen::VectorXd& beta, SolveReport& rep) {
+  RKHS_CHECK(o.solver == SolverType::kGmres || o.solver == SolverType::kBicgstab,
+             "SolveKrylovMixed needs solver = gmres or bicgstab");
+  constexpr int kMaxRefinements = 10;
+  // Inner solves aim at what the double residual needs and stop at 1e-7 (GMRES) or 1e-6
+  // (BiCGSTAB, whose recurrences on float products stagnate below ~1e-6: measured 3e-7 with a
+  // 1e-7 target) at the finest. (Aiming lower than needed, 0.3 x, to spare the second
+  // refinement cost more GMRES products than that refinement: 71 against 56 at n = 8000.)
+  const double inner_floor = o.solver == SolverType::kGmres ? 1e-7 : 1e-6;
+  const Eigen::Index n = rewards.size();
+  const int cap = o.max_iterations > 0 ? o.max_iterations : 1000;
+  const double bnorm = rewards.norm();
+  beta.setZero(n);
+  Eigen::VectorXd r = rewards, d, ax(n);
+  int single_products = 0, exact_products = 0, refinements = 0;
+  double rel = 1.0;
+  Termination stop = Termination::kMaxIterations;
+  std::string why;
+  if (bnorm == 0.0) {
+    rel = 0.0;
+    stop = Termination::kConverged;
+  }
+  while (stop != Termination::kConverged && bnorm > 0.0) {
+    if (refinements == kMaxRefinements) {
+      why = "10 refinements without reaching the tolerance";
+      stop = Termination::kNumericalFailure;
+      break;
+    }
+    const int left = cap - single_products - exact_products - 1;  // one exact check after
+    if (left < 2) {
+      why = "reached the cap of " + std::to_string(cap) + " products";
+      stop = Termination::kMaxIterations;
+      break;
+    }
+    IterativeOptions it;
+    it.tolerance = std::clamp(o.tolerance * bnorm / r.norm(), inner_floor, 0.5);
+    it.restart = o.gmres_restart;
+    it.max_matvecs = left;
+    const IterativeOutcome inner = o.solver == SolverType::kGmres ? Gmres(single, r, it, d, basis)
+                                                                  : Bicgstab(single, r, it, d);
+    single_products += inner.matvecs;
+    ++refinements;
+    // An inner solve that stagnated still made progress if its residual fell: refinement
+    // continues from it (the double residual below decides).
+    if (!d.allFinite() ||
+        (inner.termination == Termination::kNumericalFailure && !(inner.relative_residual < 0.5))) {
+      why = "the single-precision solve failed: " + inner.message;
+      stop = Termination::kNumericalFailure;
+      break;
+    }
+    beta += d;
+    exact.Apply(beta, ax);
+    ++exact_products;
+    r = rewards - ax;
+    const double previous = rel;
+    rel = r.norm() / bnorm;
+    if (!std::isfinite(rel)) {
+      why = "non-finite residual";
+      stop = Termination::kNumericalFailure;
+      break;
+    }
+    if (rel <= o.tolerance) {
+      stop = Termination::kConverged;
+      break;
+    }
+    if (inner.termination == Termination::kMaxIterations) {
+      why = "reached the cap of " + std::to_string(cap) + " products";
+      stop = Termination::kMaxIterations;
+      break;
+    }
+    if (refinements > 1 && rel > 0.5 * previous) {
+      char buf[200];
+      std::snprintf(buf, sizeof buf,
+                    "refinement stagnated at a double-precision residual of %.3g: the "
+                    "single-precision operator's error limits it; use matrix_free_precision = "
+                    "double for this tolerance",
+                    rel);
+      why = buf;
+      stop = Termination::kNumericalFailure;
+      break;
+    }
+  }
+  // The residual of the returned beta with the single-precision operator, for the report.
+  single.Apply(beta, ax);
+  ++single_products;
+  rep.single_precision_residual = bnorm > 0.0 ? (rewards - ax).norm() / bnorm : 0.0;
+  rep.iterations = single_products + exact_products;
+  rep.kernel_evaluations += exact.KernelEvaluationsPerApply() * (single_products + exact_products);
+  rep.relative_residual = rel;
+  rep.SetTermination(stop);
+  char buf[320];
+  std::snprintf(buf, sizeof buf,
+                "%s (matrix-free, single precision): %d single-precision products in %d "
+                "refinements, %d double-precision residual products; residual %.3g with the "
+                "double operator, %.3g with the single one",
+                stop == Termination::kConverged ? "converged" : "not converged", single_products,
+                refinements, exact_products, rel, rep.single_precision_residual);
+  rep.message = buf;
+  if (!why.empty()) rep.message += ": " + why;
 }
 
 }  // namespace rkhs::eval::internal

@@ -29,4 +29,18 @@ void SolveKrylov(const LinearOperator& A, const Eigen::VectorXd& rewards,
                  const FixedPointKrr::Options& options, Eigen::MatrixXd& basis,
                  Eigen::VectorXd& beta, SolveReport& rep);
 
+/// gmres / bicgstab with matrix_free_precision = single: mixed-precision iterative refinement.
+/// From beta = 0, repeatedly solve A_single d = r (the Krylov method of options.solver on the
+/// single-precision operator, to the relative tolerance clamp(tolerance ||b|| / ||r||,
+/// floor, 0.5) with floor 1e-7 for GMRES and 1e-6 for BiCGSTAB), beta += d, and r = b - A_exact
+/// beta with the double-precision operator, until
+/// ||r|| <= tolerance ||b|| (converged), the product cap (max-iterations), 10 refinements or a
+/// refinement that does not halve ||r|| (numerical-failure: the single operator's error, about
+/// 1e-6 relative per product, times the condition number limits the attainable residual).
+/// The report's iterations count both kinds of products; relative_residual is the double one,
+/// single_precision_residual ||b - A_single beta|| / ||b||.
+void SolveKrylovMixed(const LinearOperator& single, const LinearOperator& exact,
+                      const Eigen::VectorXd& rewards, const FixedPointKrr::Options& options,
+                      Eigen::MatrixXd& basis, Eigen::VectorXd& beta, SolveReport& rep);
+
 }  // namespace rkhs::eval::internal
