@@ -395,7 +395,7 @@ void BM_DenseLu(benchmark::State& state, const Args& arg) {
 
 // Arguments: n, threads, max_iterations (0: to the tolerance 1e-6). eta = 5 / n (inside the
 // stable range eta n < ~7 of DESIGN.md section 3; 1/n would need ~14000 steps at lambda = 1e-3).
-// Bytes per Fit's solve phase: one n x n matrix read per product (power iteration included).
+// Bytes per Fit's solve phase: one n x n matrix read per product (the Arnoldi estimate's included).
 void BM_KernelGd(benchmark::State& state, const Args& arg) {
   const int n = static_cast<int>(arg[0]);
   const int threads = static_cast<int>(arg[1]);
@@ -605,7 +605,7 @@ void RegisterAll() {
     Register("Solve/BiCGSTAB/n:" + std::to_string(n) + "/threads:2",
              BM_Krylov<SolverType::kBicgstab>, {n, 2});
   }
-  // The Kernel-GD target: 100 iterations at n = 8000 (plus the 50-step power iteration).
+  // The Kernel-GD target: 100 iterations at n = 8000 (plus the 40-step Arnoldi estimate).
   Register("Solve/KernelGD100/n:8000/threads:2", BM_KernelGd, {8000, 2, 100})->Iterations(2);
   for (int n : {2000, 8000})
     Register("Solve/GMRESMatrixFree/n:" + std::to_string(n) + "/threads:2", BM_GmresMatrixFree,

@@ -221,12 +221,13 @@ const base::OptionSchema<FixedPointKrr::Options>& FixedPointKrr::Options::Schema
                base::InRange(0, limits::kIterations), {"max-iter"})
           .Add("eta", &O::eta, "kgd step size (0: 1/n)", base::FiniteAtLeast(0.0))
           .Add("kgd_auto_eta", &O::kgd_auto_eta,
-               "kgd: pick a safe eta = 1/|mu|_max instead of refusing a diverging one")
+               "kgd: use the eta minimizing the estimated spectral radius instead of refusing a "
+               "diverging one")
           .Add("kgd_arnoldi_steps", &O::kgd_arnoldi_steps,
                "kgd: Arnoldi steps of the spectrum estimate (Ritz values of A from r)",
                base::InRange(2, limits::kArnoldiSteps))
           .Add("max_condition", &O::max_condition,
-               "direct solvers: refuse a system whose condition estimate exceeds this",
+               "direct solvers and nystrom: refuse a system whose condition estimate exceeds this",
                base::AtLeast(1.0))
           .Add("matrix_free", &O::matrix_free,
                "kgd/gmres/bicgstab: compute kernel rows on the fly, no n x n matrix")
@@ -242,7 +243,7 @@ const base::OptionSchema<FixedPointKrr::Options>& FixedPointKrr::Options::Schema
                "nystrom: solve the whitened m x m system by GMRES above this many landmarks "
                "(0: always), else by LU",
                base::InRange(0, limits::kLandmarks))
-          .Add("seed", &O::seed, "seed of the landmark selection and of kgd's power iteration")
+          .Add("seed", &O::seed, "seed of nystrom's landmark selection")
           .Check(KnownValue("next_action", &O::next_action))
           .Check(KnownValue("solver", &O::solver))
           .Check(KnownValue("landmark_selection", &O::landmark_selection));

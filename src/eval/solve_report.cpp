@@ -15,6 +15,7 @@ std::string SolveReport::BriefReport() const {
      << seconds << " s (assembly " << assembly_seconds << " s)";
   if (condition_estimate > 0.0) os << ", cond ~ " << condition_estimate;
   if (spectral_radius > 0.0) os << ", spectral radius ~ " << spectral_radius;
+  if (predicted_iterations > 0.0) os << ", predicted steps ~ " << predicted_iterations;
   if (!message.empty()) os << ": " << message;
   return os.str();
 }

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <limits>
 #include <random>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -101,6 +102,14 @@ void ExpectTermination(const SolveReport& rep, Termination expected) {
                                                  : std::string(base::EnumName(rep.termination))),
             std::string::npos)
       << rep.BriefReport();
+}
+
+// v with 3 significant digits, as report messages print their figures.
+std::string Sci3(double v) {
+  std::ostringstream os;
+  os.precision(3);
+  os << v;
+  return os.str();
 }
 
 // A fit of `data` with `o` on `threads` OpenMP threads (the caller's setting restored after).
@@ -542,12 +551,6 @@ TEST(Nystrom, WithEveryTrainingPairAsLandmarkEqualsDenseLu) {
   }
 }
 
-// Issue 10, item 1: with --standardize and the delta kernel, the landmark centres and the query
-// points go through one map (Standardizer::ApplyRow), so equal states compare equal. Before,
-// the centres were (x - mean) * (1 / scale) and the queries (x - mean) / scale: a last-bit
-// difference that made the delta kernel 0 and Q_hat 0 at such a state. Tabular data (4 states,
-// 2 actions, each pair present): 8 distinct landmarks span the tabular RKHS, so Nystrom equals
-// the exact solution up to rounding.
 // The Krylov path of the whitened Nystrom system (nystrom_krylov_above = 0) against its LU path
 // on the same landmarks: both solve one m x m system whose condition is that of the fixed-point
 // system (asserted below 1e3 by the LU's estimate), GMRES to a relative residual of 1e-12, so
@@ -579,10 +582,16 @@ TEST(Nystrom, KrylovPathEqualsTheLuPathAndReportsItsCap) {
   ExpectTermination(capped.Fit(data, k), Termination::kMaxIterations);
 }
 
-TEST(Nystrom, StandardizedDeltaKernelCentresEqualTheQueries) {
+// The four state values of FourStateTabular.
+constexpr double kTabularStates[4] = {0.1, 0.7, 1.3, 2.9};
+
+// 200 transitions on 4 one-dimensional states x 2 actions (every pair 25 times), next states
+// uniform, never terminal, pi(.|s') = (0.3, 0.7): issue 10's tabular repro. Its states are at
+// least 0.6 / std = 0.58 apart after standardization, so any kernel of smaller support (the
+// delta, a narrow Wendland) makes the fit tabular: 8 distinct pairs span the RKHS.
+rkhs::base::Transitions FourStateTabular() {
   std::mt19937_64 rng(10);
   std::uniform_real_distribution<double> unit(0.0, 1.0);
-  const double values[4] = {0.1, 0.7, 1.3, 2.9};
   const int n = 200;
   rkhs::base::Transitions data;
   data.num_actions = 2;
@@ -594,17 +603,28 @@ TEST(Nystrom, StandardizedDeltaKernelCentresEqualTheQueries) {
   data.next_action_probs.resize(n, 2);
   for (int i = 0; i < n; ++i) {
     const int s = i % 4, a = (i / 4) % 2, ns = static_cast<int>(unit(rng) * 4) % 4;
-    data.states(i, 0) = values[s];
-    data.next_states(i, 0) = values[ns];
+    data.states(i, 0) = kTabularStates[s];
+    data.next_states(i, 0) = kTabularStates[ns];
     data.actions[i] = a;
     data.rewards[i] = s + 0.5 * a + 0.1 * unit(rng);
     data.next_action_probs(i, 0) = 0.3;
     data.next_action_probs(i, 1) = 0.7;
   }
+  return data;
+}
+
+// Issue 10, item 1: with --standardize and the delta kernel, the landmark centres and the query
+// points go through one map (Standardizer::ApplyRow), so equal states compare equal. Before,
+// the centres were (x - mean) * (1 / scale) and the queries (x - mean) / scale: a last-bit
+// difference that made the delta kernel 0 and Q_hat 0 at such a state. Tabular data (4 states,
+// 2 actions, each pair present): 8 distinct landmarks span the tabular RKHS, so Nystrom equals
+// the exact solution up to rounding.
+TEST(Nystrom, StandardizedDeltaKernelCentresEqualTheQueries) {
+  const rkhs::base::Transitions data = FourStateTabular();
   // The case is a real one: some state maps differently under the two formulas.
   const kernels::Standardizer st = kernels::Standardizer::Fit(data.states);
   bool differs = false;
-  for (const double v : values)
+  for (const double v : kTabularStates)
     differs = differs || (v - st.mean[0]) * (1.0 / st.scale[0]) != (v - st.mean[0]) / st.scale[0];
   ASSERT_TRUE(differs);
   const StateActionKernel k = MakeKernel(KernelType::kDelta, 1.0);
@@ -1037,9 +1057,10 @@ TEST(KernelGd, RefusesAStepThatWouldDivergeAndCanPickASafeOne) {
 }
 
 // Issue 10, item 3: with lambda = 0, A = K - gamma C has eigenvalues with real part <= 0 (here
-// computed exactly, asserted), so rho(I - eta A) >= 1 but only by a hair for eta = 1/n: the old
-// 50-step power iteration estimated rho < 1 and KGD ran to its cap. The Arnoldi estimate from r
-// finds the eigenvalue and refuses before iterating, saying to increase lambda.
+// computed exactly, asserted; measured min Re mu = -1.35e-3), so rho(I - eta A) >= 1 but only by
+// a hair for eta = 1/n (rho = 1 + 9.0e-6): the old 50-step power iteration estimated rho < 1 and
+// KGD ran to its cap (100,000 steps, max-iterations). The Arnoldi estimate from r finds the
+// eigenvalue and refuses before iterating, saying to increase lambda; stored or matrix-free.
 TEST(KernelGd, RefusesWhenAHasAnEigenvalueWithNonPositiveRealPart) {
   // Off-policy: the evaluated policy always takes action 0, the data's actions are mixed.
   rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(150, 21);
@@ -1055,19 +1076,27 @@ TEST(KernelGd, RefusesWhenAHasAnEigenvalueWithNonPositiveRealPart) {
   for (Eigen::Index i = 0; i < mu.size(); ++i) rho = std::max(rho, std::abs(1.0 - eta * mu[i]));
   ASSERT_LE(min_re, 0.0);
   ASSERT_LT(rho, 1.0 + 1e-3);  // barely above 1: invisible to a short power iteration
-  Options o = BaseOptions(SolverType::kKernelGd, 0.0, gamma);
-  FixedPointKrr kgd(o);
-  const SolveReport rep = kgd.Fit(data, k);
-  ExpectTermination(rep, Termination::kRefusedDivergent);
-  EXPECT_EQ(rep.iterations, 0);
-  EXPECT_NE(rep.message.find("<= 0"), std::string::npos) << rep.message;
-  EXPECT_NE(rep.message.find("increase lambda"), std::string::npos) << rep.message;
-  EXPECT_TRUE(kgd.expansion().coefficients.allFinite());
+  for (const bool matrix_free : {false, true}) {
+    SCOPED_TRACE(matrix_free ? "matrix-free" : "stored");
+    Options o = BaseOptions(SolverType::kKernelGd, 0.0, gamma);
+    o.matrix_free = matrix_free;
+    FixedPointKrr kgd(o);
+    const SolveReport rep = kgd.Fit(data, k);
+    ExpectTermination(rep, Termination::kRefusedDivergent);
+    EXPECT_EQ(rep.iterations, 0);
+    EXPECT_NE(rep.message.find("<= 0"), std::string::npos) << rep.message;
+    EXPECT_NE(rep.message.find("increase lambda"), std::string::npos) << rep.message;
+    EXPECT_TRUE(kgd.expansion().coefficients.allFinite());
+  }
 }
 
 // With the PPO default lambda = 1e-4 the spectral radius is so close to 1 that the tolerance
-// needs far more steps than the automatic cap: refused at once with the predicted count, not
-// after 100,000 products.
+// needs far more steps than the automatic cap: refused at once with the predicted count (1.11e5
+// against the cap 100,000), not after 100,000 products. Run to the cap on purpose, it ends there
+// at residual 7.6e-7 (tolerance 1e-10): the refusal was right. (Its measured mean rate,
+// log(7.6e-7) / 1e5 = -1.41e-4 per step, is slower than the estimate's log rho = -2.08e-4: 40
+// Arnoldi steps place the Ritz value nearest the origin above A's smallest eigenvalue, so the
+// prediction is low here: it errs toward running rather than refusing.)
 TEST(KernelGd, PredictsTheStepsAndRefusesEarlyWhenTheyExceedTheCap) {
   const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(200, 22);
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
@@ -1077,13 +1106,45 @@ TEST(KernelGd, PredictsTheStepsAndRefusesEarlyWhenTheyExceedTheCap) {
   ExpectTermination(rep, Termination::kMaxIterations);
   EXPECT_EQ(rep.iterations, 0);
   EXPECT_NE(rep.message.find("refused before iterating"), std::string::npos) << rep.message;
-  EXPECT_NE(rep.message.find("more than the cap"), std::string::npos) << rep.message;
+  EXPECT_NE(rep.message.find("more than the cap 100000"), std::string::npos) << rep.message;
+  EXPECT_GT(rep.predicted_iterations, 1e5);
+  EXPECT_NE(rep.message.find(Sci3(rep.predicted_iterations)), std::string::npos) << rep.message;
+  // The refusal is right: run to the same cap on purpose, the iteration ends there, above the
+  // tolerance, and its residual fell at the estimated rate.
+  o.max_iterations = 100000;
+  FixedPointKrr full(o);
+  const SolveReport ran = full.Fit(data, k);
+  ExpectTermination(ran, Termination::kMaxIterations);
+  EXPECT_EQ(ran.iterations, 100000);
+  EXPECT_GT(ran.relative_residual, o.tolerance);
   // A well-posed case is predicted within reach and converges.
   Options easy = BaseOptions(SolverType::kKernelGd, 0.05, 0.5);
   FixedPointKrr ok(easy);
   const SolveReport good = ok.Fit(data, k);
   ExpectTermination(good, Termination::kConverged);
   EXPECT_NE(good.message.find("predicted steps"), std::string::npos) << good.message;
+}
+
+// The predicted step count log(tolerance) / log(rho) against the steps Richardson actually took
+// on fits that converge. The residual after t steps is ~ c rho^t ||r||, where c (the share of r
+// on the slowest modes and their non-normal coupling) is taken as 1 by the prediction, so the
+// count is off by log(c) / log(tolerance): 25% at tolerance 1e-10 allows c anywhere in
+// [10^-2.5, 10^2.5]; a wrong rho (a Ritz value off the slowest mode) would be off by its
+// ratio instead, unbounded. Measured: 399 / 449, 2056 / 2275 and 4303 / 4497 (0.89-0.96).
+TEST(KernelGd, PredictedStepsMatchTheStepsTaken) {
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(200, 22);
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  struct Case {
+    double lambda, gamma;
+  };
+  for (const Case c : {Case{0.05, 0.5}, Case{0.01, 0.9}, Case{0.005, 0.99}}) {
+    FixedPointKrr kgd(BaseOptions(SolverType::kKernelGd, c.lambda, c.gamma));
+    const SolveReport rep = kgd.Fit(data, k);
+    SCOPED_TRACE(rep.BriefReport());
+    ExpectTermination(rep, Termination::kConverged);
+    ASSERT_GT(rep.predicted_iterations, 0.0);
+    EXPECT_NEAR(rep.iterations, rep.predicted_iterations, 0.25 * rep.predicted_iterations);
+  }
 }
 
 TEST(KernelGd, StopsAtTheIterationCapWithANonConvergedReport) {
@@ -1235,6 +1296,109 @@ TEST(Krylov, ReportsAnInconsistentSingularSystemAsNotConverged) {
     ExpectTermination(rep, Termination::kNumericalFailure);
     EXPECT_GT(rep.relative_residual, 0.1);
     EXPECT_TRUE(krr.expansion().coefficients.allFinite());
+  }
+}
+
+// Issue 10, item 4: every termination type on a case that triggers it, for every solver (and
+// storage / path) where it can occur. Combinations that cannot occur, and why:
+//  - lu, sparse-lu, nystrom (LU path): max-iterations and refused-divergent. They do not iterate;
+//    a system with eigenvalues of negative real part is solved like any other, and its
+//    condition is what decides.
+//  - gmres, bicgstab: refused-ill-conditioned and refused-divergent. They estimate no condition
+//    (an ill-conditioned system shows as max-iterations, or as stagnation / breakdown =
+//    numerical-failure), and GMRES's residual never grows (BiCGSTAB's can, but it hands back its
+//    best iterate and ends at the cap or in a breakdown).
+//  - nystrom (GMRES path): refused-divergent (GMRES). It is refused as ill-conditioned, as the LU
+//    path is, from a lower bound on the whitened system's condition.
+//  - kgd: refused-ill-conditioned. It estimates a spectral radius, not a condition: a nearly
+//    singular system has rho ~ 1 and is refused before iterating as max-iterations (predicted
+//    steps above the cap) or as refused-divergent (min Re mu <= 0).
+// numerical-failure is reached by lu, sparse-lu, gmres and bicgstab in the FixedPointKrrFailure
+// and Krylov tests above.
+TEST(SolveReport, EveryTerminationIsReachedByEverySolverWhereItCanOccur) {
+  struct Variant {
+    const char* name;
+    SolverType solver;
+    bool matrix_free;
+    int krylov_above;  // nystrom: 0 takes the GMRES path
+  };
+  const std::vector<Variant> direct = {{"lu", SolverType::kDenseLu, false, 4000},
+                                       {"sparse-lu", SolverType::kSparseLu, false, 4000},
+                                       {"nystrom (LU)", SolverType::kNystrom, false, 4000},
+                                       {"nystrom (GMRES)", SolverType::kNystrom, false, 0}};
+  const std::vector<Variant> iterative = {
+      {"nystrom (GMRES)", SolverType::kNystrom, false, 0},
+      {"gmres", SolverType::kGmres, false, 0},
+      {"gmres matrix-free", SolverType::kGmres, true, 0},
+      {"bicgstab", SolverType::kBicgstab, false, 0},
+      {"bicgstab matrix-free", SolverType::kBicgstab, true, 0},
+      {"kgd", SolverType::kKernelGd, false, 0},
+      {"kgd matrix-free", SolverType::kKernelGd, true, 0}};
+  auto options = [](const Variant& v, double lambda, double gamma) {
+    Options o = BaseOptions(v.solver, lambda, gamma);
+    o.matrix_free = v.matrix_free;
+    o.nystrom_krylov_above = v.krylov_above;
+    return o;
+  };
+  auto fit = [](const Options& o, const rkhs::base::Transitions& data,
+                const StateActionKernel& k, Termination expected, const std::string& what) {
+    FixedPointKrr krr(o);
+    const SolveReport rep = krr.Fit(data, k);
+    SCOPED_TRACE(what);
+    ExpectTermination(rep, expected);
+    EXPECT_TRUE(krr.expansion().coefficients.allFinite()) << rep.BriefReport();
+    if (rep.converged) {
+      EXPECT_TRUE(krr.Predict(data.states, data.actions).allFinite());
+    } else {
+      EXPECT_THROW(krr.Predict(data.states, data.actions), Error);
+    }
+    return rep;
+  };
+
+  // converged and max-iterations: a well-posed system (Wendland, compact for sparse-lu; lambda n
+  // = 2.4, gamma 0.9), solved, then with a cap of 2 products / steps.
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(120, 40);
+  const StateActionKernel wendland = MakeKernel(KernelType::kWendland, 1.2);
+  std::vector<Variant> all = direct;
+  all.insert(all.end(), iterative.begin() + 1, iterative.end());
+  for (const Variant& v : all) {
+    Options o = options(v, 0.02, 0.9);
+    o.landmarks = 60;
+    fit(o, data, wendland, Termination::kConverged, std::string(v.name) + ": converged");
+  }
+  for (const Variant& v : iterative) {
+    Options o = options(v, 0.02, 0.9);
+    o.landmarks = 60;
+    o.max_iterations = 2;
+    const SolveReport rep = fit(o, data, wendland, Termination::kMaxIterations,
+                                std::string(v.name) + ": cap of 2");
+    EXPECT_GT(rep.iterations, 0);
+    EXPECT_LE(rep.iterations, 2);
+  }
+
+  // refused-ill-conditioned: the tabular system with lambda n = 2e-13 and gamma = 1 - 1e-13, so
+  // I - gamma P_pi (P_pi stochastic: an eigenvalue 1 - gamma) is singular to ~1e-13: condition
+  // ~1e13-1e15 > max_condition = 1e12, for the exact system and for its whitened projection
+  // alike. A Wendland kernel of support 0.5 < the states' spacing makes it tabular.
+  const rkhs::base::Transitions tabular = FourStateTabular();
+  const StateActionKernel narrow = MakeKernel(KernelType::kWendland, 0.5);
+  for (const Variant& v : direct) {
+    Options o = options(v, 1e-15, 1.0 - 1e-13);
+    o.landmarks = 8;
+    const SolveReport rep = fit(o, tabular, narrow, Termination::kRefusedIllConditioned,
+                                std::string(v.name) + ": nearly singular");
+    EXPECT_GT(rep.condition_estimate, 1e12);
+    EXPECT_NE(rep.message.find("increase lambda"), std::string::npos) << rep.message;
+  }
+
+  // refused-divergent (kgd only): lambda = 0 on the tabular data. K has rank 8 for 200
+  // transitions and C vanishes where K does, so A = K - gamma C has the eigenvalue 0 and
+  // Arnoldi from r finds it (the Krylov space is invariant after <= 9 steps).
+  for (const Variant& v : {iterative[5], iterative[6]}) {
+    const SolveReport rep = fit(options(v, 0.0, 0.9), tabular, narrow,
+                                Termination::kRefusedDivergent, std::string(v.name) + ": lambda 0");
+    EXPECT_EQ(rep.iterations, 0);
+    EXPECT_NE(rep.message.find("increase lambda"), std::string::npos) << rep.message;
   }
 }
 

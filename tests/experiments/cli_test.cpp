@@ -139,6 +139,48 @@ TEST(Cli, FitQOutputRecordsEveryOptionAndReproduces) {
   EXPECT_EQ(b.at("beta"), a.at("beta"));
 }
 
+// fit-q prints the solve's termination by its name (eval::Termination's table) and exits 1
+// when it did not converge, writing q_hat = null: on a 4-state, 2-action tabular file with the
+// delta kernel, one case per termination type (the solvers' own tests check the figures).
+TEST(Cli, FitQPrintsEachTerminationAndExitsOneWhenNotConverged) {
+  rkhs::testing::TempDir dir("cli");
+  const std::string data = dir.File("tabular.csv");
+  {
+    std::ofstream out(data);
+    out << "s0,a,r,ns0,done,pi0,pi1\n";
+    for (int i = 0; i < 64; ++i)
+      out << i % 4 << "," << (i / 4) % 2 << "," << 0.25 * (i % 7) << "," << (i * 5 / 3) % 4
+          << ",0,0.3,0.7\n";
+  }
+  struct Case {
+    std::string flags, termination;
+  };
+  const Case cases[] = {
+      {"--solver lu --lambda 1e-3", "converged"},
+      {"--solver gmres --lambda 1e-3 --max-iter 2", "max-iterations"},
+      // I - gamma P_pi singular to 1e-13: condition ~1e13 > max_condition 1e12.
+      {"--solver nystrom --landmarks 8 --nystrom-krylov-above 0 --lambda 1e-15 "
+       "--gamma 0.9999999999999",
+       "refused-ill-conditioned"},
+      // lambda = 0: K has rank 8, so A = K - gamma C has the eigenvalue 0.
+      {"--solver kgd --lambda 0", "refused-divergent"},
+  };
+  for (const Case& c : cases) {
+    const std::string out = dir.File("q.json");
+    const Result r =
+        RunRkhs("fit-q --data " + data + " --kernel delta " + c.flags + " --output " + out);
+    SCOPED_TRACE(c.flags + ": " + r.output);
+    const bool converged = c.termination == "converged";
+    EXPECT_EQ(r.code, converged ? 0 : 1);
+    const auto line = nlohmann::json::parse(r.output.substr(0, r.output.find('\n')));
+    EXPECT_EQ(line.at("termination"), c.termination);
+    EXPECT_EQ(line.at("converged"), converged);
+    const auto full = nlohmann::json::parse(Slurp(out));
+    EXPECT_EQ(full.at("termination"), c.termination);
+    EXPECT_EQ(full.at("q_hat").is_null(), !converged);
+  }
+}
+
 // The two-state IRL case (Kakade's MDP, gamma 0.9, beta 1, mu0 = (1/2, 1/2), theta = 0; the
 // expert occupancy of the soft-optimal policy of theta = (1, 0, 2, 0), from an independent NumPy
 // soft value iteration). At theta = 0: V = log 2 / (1 - gamma), the policy is uniform, the

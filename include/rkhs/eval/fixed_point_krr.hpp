@@ -133,9 +133,11 @@ class FixedPointKrr {
     /// kgd: Arnoldi steps of the spectrum estimate (each one product with A). Default 40: the
     /// extreme Ritz values (largest, nearest the origin) settle within a few dozen steps.
     int kgd_arnoldi_steps = 40;
-    /// Direct solvers (lu, sparse-lu, nystrom): report converged = false when the estimated
-    /// condition number exceeds this. Default 1e12: beyond it the coefficients carry relative
-    /// errors up to cond * 2.2e-16 ~ 1e-4 and are not trustworthy.
+    /// Direct solvers (lu, sparse-lu, nystrom): report converged = false
+    /// (kRefusedIllConditioned) when the estimated condition number exceeds this (nystrom's
+    /// GMRES path: a lower bound on it, from GMRES's Hessenberg matrices). Default 1e12: beyond
+    /// it the coefficients carry relative errors up to cond * 2.2e-16 ~ 1e-4 and are not
+    /// trustworthy.
     double max_condition = 1e12;
     /// Krylov: apply the system matrix without storing it (O(n d) memory).
     bool matrix_free = false;
@@ -153,9 +155,11 @@ class FixedPointKrr {
     /// (gmres_restart, tolerance, max_iterations as for solver = gmres) instead of a dense LU:
     /// O(m^2) per product and no second m x m matrix, against the LU's m^3 / 3 and its copy.
     /// Whitening makes the system as well conditioned as the fixed-point system itself, so
-    /// GMRES needs few products. 0: always GMRES. Default 4000.
+    /// GMRES needs few products: it is GMRES on the landmark-coefficient system split-
+    /// preconditioned by L (Falkon's Cholesky preconditioner), with no further preconditioner.
+    /// 0: always GMRES. Default 4000.
     int nystrom_krylov_above = 4000;
-    /// Seed of the landmark selection and of kgd's power-iteration start vector.
+    /// Seed of nystrom's landmark selection (kgd's Arnoldi estimate starts from r: no seed).
     std::uint64_t seed = 0;
 
     /// Every field: key, member, one-line description, validity rule. Keys: lambda, gamma,

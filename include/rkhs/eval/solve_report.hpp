@@ -17,10 +17,15 @@ enum class Termination {
   /// The solve succeeded: iterative solvers reached the residual tolerance; direct solvers
   /// (lu, sparse-lu, nystrom) factorized a system whose condition estimate is <= max_condition.
   kConverged,
-  /// An iterative solver (kgd, gmres, bicgstab) used its whole iteration cap above the tolerance.
+  /// An iterative solver (kgd, gmres, bicgstab, nystrom's GMRES path) used its whole iteration
+  /// cap above the tolerance; or kgd refused before iterating (iterations = 0) because the steps
+  /// its spectrum estimate predicts for the tolerance (predicted_iterations) exceed its
+  /// automatic cap.
   kMaxIterations,
-  /// A direct solver's condition estimate exceeded max_condition: the coefficients would carry
-  /// relative errors up to cond * 2.2e-16 and are withheld as untrustworthy.
+  /// A direct solver's condition estimate exceeded max_condition (for nystrom's GMRES path: a
+  /// lower bound on the 2-norm condition of the whitened system, from the singular values of
+  /// GMRES's Hessenberg matrices): the coefficients would carry relative errors up to
+  /// cond * 2.2e-16 and are withheld as untrustworthy.
   kRefusedIllConditioned,
   /// kgd only: the estimated spectral radius of its iteration matrix I - eta A is >= 1 (refused
   /// before iterating), or its residual grew past 1e4 ||r|| while iterating (stopped).
@@ -54,10 +59,15 @@ struct SolveReport {
   Termination termination = Termination::kNumericalFailure;
   bool converged = false;  ///< termination == Termination::kConverged: the coefficients are usable
   std::string message;     ///< why it ended, with the figures behind the verdict
-  /// Estimate of the 1-norm condition number of the system (direct solvers), 0 if not estimated.
+  /// Estimate of the 1-norm condition number of the system (direct solvers; nystrom's GMRES
+  /// path: a lower bound on its 2-norm condition, see kRefusedIllConditioned), 0 if not
+  /// estimated.
   double condition_estimate = 0.0;
   /// kgd: the estimated spectral radius of its iteration matrix; 0 otherwise.
   double spectral_radius = 0.0;
+  /// kgd: the steps log(tolerance) / log(spectral_radius) its spectrum estimate predicts for the
+  /// tolerance (residual rho^t ||r||); 0 when not predicted (no estimate, or refused before).
+  double predicted_iterations = 0.0;
   Eigen::Index nonzeros = 0;  ///< sparse-lu: nonzeros of the system matrix
   /// kgd: the step eta actually used (after kgd_auto_eta); 0 otherwise.
   double eta = 0.0;

@@ -198,6 +198,7 @@ void SolveKernelGd(const LinearOperator& A, const Eigen::VectorXd& rewards, doub
     // is refused early; an explicit max_iterations is run as asked (truncated TD), the
     // prediction said in the message.
     const double needed = std::ceil(std::log(o.tolerance) / std::log(rho));
+    rep.predicted_iterations = needed;
     note += "; predicted steps for the tolerance ~" + Sci(needed);
     if (needed > static_cast<double>(cap) && o.max_iterations == 0) {
       refuse(Termination::kMaxIterations,

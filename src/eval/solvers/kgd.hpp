@@ -2,8 +2,9 @@
 // LinearOperator A = K + lambda n I - gamma C (stored or matrix-free):
 //   beta_{t+1} = beta_t + eta (r - A beta_t),
 // i.e. (1 - alpha) beta_t - eta (K beta_t - gamma C beta_t - r) with alpha = lambda n eta. It
-// converges iff the spectral radius of I - eta A is below 1: estimated first by power
-// iteration, and the solve is refused (or, with kgd_auto_eta, a safe eta is picked) otherwise.
+// converges iff the spectral radius of I - eta A is below 1: estimated first from the Ritz values
+// of a short Arnoldi run on A from r, and the solve is refused (or, with kgd_auto_eta, a safe eta
+// is picked) otherwise.
 #pragma once
 
 #include <Eigen/Dense>
@@ -42,7 +43,8 @@ double BestStep(const SpectrumEstimate& estimate);
 /// The kgd solver of FixedPointKrr::Fit: eta (options.eta, or 1/n), the iteration cap
 /// T = c log n, the spectrum check (EstimateSpectrum from r): min Re theta <= 0 refused
 /// (kRefusedDivergent), rho >= 1 refused or kgd_auto_eta's best step, predicted steps
-/// log(tol) / log(rho) above the cap refused (kMaxIterations); beta = 0 for every refusal.
+/// log(tol) / log(rho) (rep.predicted_iterations) above the automatic cap refused
+/// (kMaxIterations, 0 iterations); beta = 0 for every refusal.
 /// Then Richardson. Fills beta (sorted order) and the report's iterations,
 /// residual, termination, message, eta, spectral radius and kernel evaluations of the products.
 void SolveKernelGd(const LinearOperator& A, const Eigen::VectorXd& rewards, double lambda_n,

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <string>
 
 #include "rkhs/base/error.hpp"
@@ -109,6 +110,14 @@ IterativeOutcome Gmres(const LinearOperator& A, const Eigen::Ref<const Eigen::Ve
     }
     // Singular Hessenberg diagonal: the least-squares problem has no unique solution.
     const auto R = H.topLeftCorner(j, j);
+    if (options.estimate_condition) {
+      // R = Q^T H (Givens rotations): the singular values of the Hessenberg matrix.
+      const Eigen::VectorXd sigma =
+          Eigen::JacobiSVD<Eigen::MatrixXd>(Eigen::MatrixXd(R)).singularValues();
+      const double ratio = sigma[j - 1] > 0.0 ? sigma[0] / sigma[j - 1]
+                                              : std::numeric_limits<double>::infinity();
+      out.condition_lower_bound = std::max(out.condition_lower_bound, ratio);
+    }
     if ((R.diagonal().array().abs() == 0.0).any()) {
       why_stopped = "breakdown: singular Hessenberg matrix (A is singular on the Krylov space)";
       break;
@@ -250,13 +259,14 @@ IterativeOutcome Bicgstab(const LinearOperator& A, const Eigen::Ref<const Eigen:
   return out;
 }
 
-void SolveKrylov(const LinearOperator& A, const Eigen::VectorXd& rewards,
-                 const FixedPointKrr::Options& o, Eigen::MatrixXd& basis, Eigen::VectorXd& beta,
-                 SolveReport& rep) {
+IterativeOutcome SolveKrylov(const LinearOperator& A, const Eigen::VectorXd& rewards,
+                             const FixedPointKrr::Options& o, Eigen::MatrixXd& basis,
+                             Eigen::VectorXd& beta, SolveReport& rep, bool estimate_condition) {
   IterativeOptions it;
   it.tolerance = o.tolerance;
   it.restart = o.gmres_restart;
   it.max_matvecs = o.max_iterations > 0 ? o.max_iterations : 1000;
+  it.estimate_condition = estimate_condition;
   RKHS_CHECK(o.solver == SolverType::kGmres || o.solver == SolverType::kBicgstab,
              "SolveKrylov needs solver = gmres or bicgstab");
   const IterativeOutcome out = o.solver == SolverType::kGmres ? Gmres(A, rewards, it, beta, basis)
@@ -266,6 +276,7 @@ void SolveKrylov(const LinearOperator& A, const Eigen::VectorXd& rewards,
   rep.relative_residual = out.relative_residual;
   rep.SetTermination(out.termination);
   rep.message = out.message + (o.matrix_free ? " (matrix-free)" : "");
+  return out;
 }
 
 }  // namespace rkhs::eval::internal

@@ -371,10 +371,19 @@ void SolveNystrom(const NystromSystem& sys, const FixedPointKrr::Options& o,
   const bool krylov = m > o.nystrom_krylov_above;
   if (krylov) {
     // GMRES on the stored whitened system (its kernel evaluations were counted at assembly).
+    // Refused, as the LU path is, when the system is ill-conditioned: here when a lower bound
+    // on its 2-norm condition (the singular values of GMRES's Hessenberg matrices) exceeds
+    // max_condition, whatever the residual reached.
     FixedPointKrr::Options g = o;
     g.solver = SolverType::kGmres;
-    SolveKrylov(DenseOperator(M), rhs, g, basis, w, rep);
-    rep.condition_estimate = std::numeric_limits<double>::quiet_NaN();
+    const IterativeOutcome out = SolveKrylov(DenseOperator(M), rhs, g, basis, w, rep, true);
+    rep.condition_estimate = out.condition_lower_bound;
+    if (!(out.condition_lower_bound <= o.max_condition)) {
+      rep.SetTermination(Termination::kRefusedIllConditioned);
+      rep.message = "ill-conditioned system: condition >= " + Sci(out.condition_lower_bound) +
+                    " (singular values of GMRES's Hessenberg matrices) > max_condition " +
+                    Sci(o.max_condition) + "; increase lambda; GMRES: " + rep.message;
+    }
   } else {
     Eigen::PartialPivLU<Eigen::MatrixXd> lu(M);
     const double rcond = lu.rcond();

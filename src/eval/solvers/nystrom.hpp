@@ -52,10 +52,12 @@ void AssembleNystromSystem(const KrrProblem& problem, const kernels::Kernel& sta
 /// The nystrom solver of FixedPointKrr::Fit: for m <= options.nystrom_krylov_above a
 /// partial-pivot LU of the whitened system, its condition estimate and JudgeDirectSolve
 /// (kConverged, kRefusedIllConditioned or kNumericalFailure); above it GMRES on the stored
-/// system (SolveKrylov's terminations; `basis` is its workspace); then alpha = L^-T w
-/// (coefficients on system.landmarks); non-finite coefficients are replaced by 0. Fills the
-/// report's residual (of the whitened system), termination, message and condition estimate
-/// (LU only).
+/// system (SolveKrylov's terminations; `basis` is its workspace), refused as
+/// kRefusedIllConditioned when the lower bound on the condition from GMRES's Hessenberg
+/// matrices exceeds max_condition; then alpha = L^-T w (coefficients on system.landmarks);
+/// non-finite coefficients are replaced by 0. Fills the report's residual (of the whitened
+/// system), termination, message and condition estimate (LU: 1-norm estimate; GMRES: the
+/// 2-norm lower bound).
 void SolveNystrom(const NystromSystem& system, const FixedPointKrr::Options& options,
                   Eigen::MatrixXd& basis, Eigen::VectorXd& alpha, SolveReport& rep);
 

@@ -21,6 +21,9 @@ struct IterativeOptions {
   double tolerance = 1e-10;  ///< stop when ||b - A x|| <= tolerance ||b||
   int max_matvecs = 1000;    ///< cap on products with A (the residual checks included)
   int restart = 50;          ///< GMRES restart length
+  /// GMRES: compute IterativeOutcome::condition_lower_bound (an SVD of each cycle's <= restart
+  /// square triangular factor).
+  bool estimate_condition = false;
 };
 
 struct IterativeOutcome {
@@ -28,6 +31,11 @@ struct IterativeOutcome {
   int iterations = 0;            ///< solver steps (KGD steps, Arnoldi steps, BiCGSTAB half-steps)
   double relative_residual = 0;  ///< ||b - A x|| / ||b|| of the returned x, recomputed
   bool converged = false;        ///< termination == kConverged
+  /// GMRES with estimate_condition: max over restart cycles of sigma_max / sigma_min of the
+  /// Arnoldi Hessenberg H = V_{j+1}^T A V_j (a compression of A, so sigma_max(H) <= sigma_max(A)
+  /// and sigma_min(H) >= sigma_min(A)): a lower bound on A's 2-norm condition number, exact
+  /// once the Krylov space is A's whole space. 0 if not computed.
+  double condition_lower_bound = 0;
   /// kConverged, kMaxIterations (the cap), kRefusedDivergent (kgd's residual growth) or
   /// kNumericalFailure (non-finite values, breakdown, stagnation).
   Termination termination = Termination::kNumericalFailure;
