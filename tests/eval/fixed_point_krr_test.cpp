@@ -644,21 +644,26 @@ TEST(Nystrom, StandardizedDeltaKernelCentresEqualTheQueries) {
 
 // Issue 10, item 2: the projected system is solved in whitened coordinates, so with m = n its
 // condition is that of the fixed-point system, not its square. Before, both cases below were
-// refused (condition estimates 2.2e12 and 3.5e14 above max_condition = 1e12) although LU solves
-// them; now Nystrom with every pair as a landmark agrees with DenseLU to 1e-8 (the exact
-// systems' conditions are asserted below 1e8, so LU itself is good to ~1e-8 relative).
+// refused (condition estimates 1.8e14 and 3.5e14 above max_condition = 1e12; the issue's n =
+// 1200 case, on raw states) although LU solves them (estimates 70 and 6.8e4); now Nystrom with
+// every pair as a landmark agrees with DenseLU to 1e-8 (the exact systems' conditions are
+// asserted below 1e8, so LU itself is good to ~1e-8 relative; measured 2e-15 and 4e-13).
 TEST(Nystrom, WhitenedSolveAvoidsTheSquaredConditionNumber) {
   struct Case {
     int n;
     double bandwidth, lambda;
+    bool standardize;
   };
-  for (const Case c : {Case{1200, 1.0, 10.0 / 1200.0}, Case{600, 2.0, 1e-4}}) {
+  for (const Case c : {Case{1200, 1.0, 10.0 / 1200.0, false}, Case{600, 2.0, 1e-4, true}}) {
     const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(c.n, 0);
     const StateActionKernel k = MakeKernel(KernelType::kGaussian, c.bandwidth);
-    FixedPointKrr lu(BaseOptions(SolverType::kDenseLu, c.lambda, 0.99));
+    Options exact = BaseOptions(SolverType::kDenseLu, c.lambda, 0.99);
+    exact.standardize = c.standardize;
+    FixedPointKrr lu(exact);
     ASSERT_TRUE(lu.Fit(data, k).converged) << lu.report().BriefReport();
     ASSERT_LT(lu.report().condition_estimate, 1e8);
     Options o = BaseOptions(SolverType::kNystrom, c.lambda, 0.99);
+    o.standardize = c.standardize;
     o.landmarks = c.n;
     FixedPointKrr ny(o);
     const SolveReport rep = ny.Fit(data, k);
