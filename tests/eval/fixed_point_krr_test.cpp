@@ -1130,6 +1130,34 @@ TEST(KernelGd, PredictsTheStepsAndRefusesEarlyWhenTheyExceedTheCap) {
   EXPECT_NE(good.message.find("predicted steps"), std::string::npos) << good.message;
 }
 
+// The case the Ritz values miss: at lambda = 1e-4 on 300 transitions, 40 Arnoldi steps place
+// the Ritz value nearest the origin above A's slowest modes and predict 9.95e4 steps, under the
+// cap of 100,000, so the fit starts. The residual's rate, watched every 10,000 steps, then
+// extrapolates to 1.5e5 steps and the fit stops at step 20,000 instead of running to the cap.
+// Run to the cap on purpose it ends there at residual 2.4e-6 (tolerance 1e-10): stopping was
+// right. (Before the rate watch it ran all 100,000 steps: 1.4 s here against 0.3 s.)
+TEST(KernelGd, StopsEarlyWhenTheObservedRateCannotReachTheToleranceWithinTheCap) {
+  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(300, 0);
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  Options o = BaseOptions(SolverType::kKernelGd, 1e-4, 0.99);
+  FixedPointKrr kgd(o);
+  const SolveReport rep = kgd.Fit(data, k);
+  ExpectTermination(rep, Termination::kMaxIterations);
+  EXPECT_GT(rep.iterations, 0);  // the spectrum estimate let it start
+  EXPECT_LT(rep.iterations, 100000);
+  EXPECT_EQ(rep.iterations % 10000, 0);  // at a check
+  EXPECT_GT(rep.predicted_iterations, 1e5);
+  EXPECT_NE(rep.message.find("stopped early"), std::string::npos) << rep.message;
+  EXPECT_NE(rep.message.find("more than the cap 100000"), std::string::npos) << rep.message;
+  EXPECT_TRUE(kgd.expansion().coefficients.allFinite());
+  o.max_iterations = 100000;  // an explicit cap is run as asked
+  FixedPointKrr full(o);
+  const SolveReport ran = full.Fit(data, k);
+  ExpectTermination(ran, Termination::kMaxIterations);
+  EXPECT_EQ(ran.iterations, 100000);
+  EXPECT_GT(ran.relative_residual, 1e3 * o.tolerance);
+}
+
 // The predicted step count log(tolerance) / log(rho) against the steps Richardson actually took
 // on fits that converge. The residual after t steps is ~ c rho^t ||r||, where c (the share of r
 // on the slowest modes and their non-normal coupling) is taken as 1 by the prediction, so the

@@ -20,7 +20,11 @@
 //              kgd_auto_eta the eta minimizing rho; otherwise the steps needed,
 //              log(tolerance) / log(rho), are predicted and a fit that would need more than
 //              the automatic cap (max_iterations = 0) is refused before iterating
-//              (kMaxIterations, 0 iterations); an explicit cap is run as asked. The
+//              (kMaxIterations, 0 iterations); an explicit cap is run as asked. With the
+//              automatic cap the residual's rate is also watched while iterating: every
+//              cap / 10 steps the rate over the last window is extrapolated to the tolerance
+//              and a count above the cap stops the fit there (kMaxIterations, "stopped early";
+//              the Ritz values can miss the slowest modes). The
 //              iteration also stops ("diverged") when its residual exceeds 1e4 ||r||.
 //   gmres      restarted GMRES; dense or matrix-free (kernel rows computed on the fly)
 //   bicgstab   BiCGSTAB; dense or matrix-free

@@ -18,9 +18,10 @@ enum class Termination {
   /// (lu, sparse-lu, nystrom) factorized a system whose condition estimate is <= max_condition.
   kConverged,
   /// An iterative solver (kgd, gmres, bicgstab, nystrom's GMRES path) used its whole iteration
-  /// cap above the tolerance; or kgd refused before iterating (iterations = 0) because the steps
-  /// its spectrum estimate predicts for the tolerance (predicted_iterations) exceed its
-  /// automatic cap.
+  /// cap above the tolerance; or kgd, with its automatic cap, refused before iterating
+  /// (iterations = 0) because the steps its spectrum estimate predicts for the tolerance
+  /// (predicted_iterations) exceed the cap, or stopped early once the residual's observed rate
+  /// predicted that (0 < iterations < the cap).
   kMaxIterations,
   /// A direct solver's condition estimate exceeded max_condition (for nystrom's GMRES path: a
   /// lower bound on the 2-norm condition of the whitened system, from the singular values of
@@ -66,7 +67,9 @@ struct SolveReport {
   /// kgd: the estimated spectral radius of its iteration matrix; 0 otherwise.
   double spectral_radius = 0.0;
   /// kgd: the steps log(tolerance) / log(spectral_radius) its spectrum estimate predicts for the
-  /// tolerance (residual rho^t ||r||); 0 when not predicted (no estimate, or refused before).
+  /// tolerance (residual rho^t ||r||), or, when it stopped early while iterating, the steps
+  /// extrapolated from the residual's observed rate; 0 when not predicted (no estimate, or
+  /// refused as divergent).
   double predicted_iterations = 0.0;
   Eigen::Index nonzeros = 0;  ///< sparse-lu: nonzeros of the system matrix
   /// kgd: the step eta actually used (after kgd_auto_eta); 0 otherwise.

@@ -87,7 +87,7 @@ IterativeOutcome Richardson(const LinearOperator& A, const Eigen::Ref<const Eige
   const double bnorm = b.norm();
   x.setZero(n);
   Eigen::VectorXd r = b, best = x, ax(n);
-  double rel = 1.0, best_rel = 1.0;
+  double rel = 1.0, best_rel = 1.0, checkpoint_rel = 0.0, observed_rho = 0.0;
   bool diverged = false;
   for (int t = 0; t < options.max_matvecs; ++t) {
     x += eta * r;
@@ -105,6 +105,22 @@ IterativeOutcome Richardson(const LinearOperator& A, const Eigen::Ref<const Eige
       best = x;
     }
     if (rel <= options.tolerance) break;
+    // The residual's mean rate over the last window, extrapolated to the tolerance: the
+    // asymptotic rate is the slowest, so the extrapolation errs low, and a count above the cap
+    // means the cap will be reached.
+    const int every = options.extrapolate_every;
+    if (every > 0 && out.iterations % every == 0) {
+      if (checkpoint_rel > 0.0 && rel < checkpoint_rel) {
+        const double rate = std::log(rel / checkpoint_rel) / every;
+        observed_rho = std::exp(rate);
+        out.extrapolated_steps = std::ceil(out.iterations + std::log(options.tolerance / rel) / rate);
+        if (out.extrapolated_steps > options.max_matvecs) {
+          out.stopped_early = true;
+          break;
+        }
+      }
+      checkpoint_rel = rel;
+    }
   }
   if (diverged) {
     x = best;
@@ -124,6 +140,12 @@ IterativeOutcome Richardson(const LinearOperator& A, const Eigen::Ref<const Eige
                               : "not converged: relative residual " + Sci(rel) + " after " +
                                     std::to_string(out.iterations) + " steps (tolerance " +
                                     Sci(options.tolerance) + ")";
+  if (out.stopped_early)
+    out.message += ": stopped early, the residual's rate over the last " +
+                   std::to_string(options.extrapolate_every) + " steps (1 - " +
+                   Sci(1.0 - observed_rho) + " per step) needs ~" + Sci(out.extrapolated_steps) +
+                   " steps for the tolerance, more than the cap " +
+                   std::to_string(options.max_matvecs) + "; increase lambda or use gmres";
   return out;
 }
 
@@ -214,7 +236,11 @@ void SolveKernelGd(const LinearOperator& A, const Eigen::VectorXd& rewards, doub
   IterativeOptions it;
   it.tolerance = o.tolerance;
   it.max_matvecs = cap;
+  // The automatic cap is also watched while iterating (the Ritz estimate can miss the slowest
+  // modes): 10 windows, so a hopeless fit stops after 20% of the cap at the earliest.
+  if (o.max_iterations == 0) it.extrapolate_every = std::max(1, cap / 10);
   IterativeOutcome out = Richardson(A, rewards, eta, it, beta);
+  if (out.stopped_early) rep.predicted_iterations = out.extrapolated_steps;
   rep.spectral_radius = rho;
   rep.eta = eta;
   rep.iterations = out.iterations;

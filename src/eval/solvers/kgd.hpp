@@ -18,8 +18,10 @@ namespace rkhs::eval::internal {
 
 /// Richardson iteration x_{t+1} = x_t + eta (b - A x_t), starting from x = 0. One product per
 /// step; the true residual is tracked. Stops at the tolerance (kConverged), after max_matvecs
-/// steps (kMaxIterations), or when the residual grows past 1e4 ||b|| or turns non-finite
-/// (kRefusedDivergent; x is then the iterate of smallest residual, never non-finite).
+/// steps (kMaxIterations; also, with options.extrapolate_every, as soon as the residual's rate
+/// over the last window extrapolates past max_matvecs: stopped_early), or when the residual
+/// grows past 1e4 ||b|| or turns non-finite (kRefusedDivergent; x is then the iterate of
+/// smallest residual, never non-finite).
 IterativeOutcome Richardson(const LinearOperator& A, const Eigen::Ref<const Eigen::VectorXd>& b,
                             double eta, const IterativeOptions& options, Eigen::VectorXd& x);
 
@@ -44,9 +46,11 @@ double BestStep(const SpectrumEstimate& estimate);
 /// T = c log n, the spectrum check (EstimateSpectrum from r): min Re theta <= 0 refused
 /// (kRefusedDivergent), rho >= 1 refused or kgd_auto_eta's best step, predicted steps
 /// log(tol) / log(rho) (rep.predicted_iterations) above the automatic cap refused
-/// (kMaxIterations, 0 iterations); beta = 0 for every refusal.
-/// Then Richardson. Fills beta (sorted order) and the report's iterations,
-/// residual, termination, message, eta, spectral radius and kernel evaluations of the products.
+/// (kMaxIterations, 0 iterations); beta = 0 for every refusal. Then Richardson, which with the
+/// automatic cap extrapolates its residual's rate every cap / 10 steps and stops early
+/// (kMaxIterations) when the extrapolated count exceeds the cap. Fills beta (sorted order) and
+/// the report's iterations, residual, termination, message, eta, spectral radius, predicted
+/// iterations and kernel evaluations of the products.
 void SolveKernelGd(const LinearOperator& A, const Eigen::VectorXd& rewards, double lambda_n,
                    const FixedPointKrr::Options& options, Eigen::VectorXd& beta, SolveReport& rep);
 

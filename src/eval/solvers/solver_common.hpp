@@ -24,6 +24,10 @@ struct IterativeOptions {
   /// GMRES: compute IterativeOutcome::condition_lower_bound (an SVD of each cycle's <= restart
   /// square triangular factor).
   bool estimate_condition = false;
+  /// kgd (Richardson): every this many steps (0: never), extrapolate the residual's rate over
+  /// the last such window to the tolerance and stop (kMaxIterations) when the steps it predicts
+  /// exceed max_matvecs.
+  int extrapolate_every = 0;
 };
 
 struct IterativeOutcome {
@@ -36,6 +40,10 @@ struct IterativeOutcome {
   /// and sigma_min(H) >= sigma_min(A)): a lower bound on A's 2-norm condition number, exact
   /// once the Krylov space is A's whole space. 0 if not computed.
   double condition_lower_bound = 0;
+  /// Richardson with extrapolate_every: the steps the observed rate predicts for the tolerance
+  /// at the last check (0 if never checked); the run stopped early iff stopped_early.
+  double extrapolated_steps = 0;
+  bool stopped_early = false;
   /// kConverged, kMaxIterations (the cap), kRefusedDivergent (kgd's residual growth) or
   /// kNumericalFailure (non-finite values, breakdown, stagnation).
   Termination termination = Termination::kNumericalFailure;
