@@ -1422,6 +1422,11 @@ TEST(SolveReport, EveryTerminationIsReachedByEverySolverWhereItCanOccur) {
                                 std::string(v.name) + ": nearly singular");
     EXPECT_GT(rep.condition_estimate, 1e12);
     EXPECT_NE(rep.message.find("increase lambda"), std::string::npos) << rep.message;
+    // GMRES stops after the first restart cycle whose bound is past max_condition (here the
+    // first: the 8-dimensional Krylov space closes within it), not after stagnating.
+    if (v.krylov_above == 0) {
+      EXPECT_LE(rep.iterations, o.gmres_restart + 1) << rep.message;
+    }
   }
 
   // refused-divergent (kgd only): lambda = 0 on the tabular data. K has rank 8 for 200

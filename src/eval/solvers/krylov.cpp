@@ -135,6 +135,12 @@ IterativeOutcome Gmres(const LinearOperator& A, const Eigen::Ref<const Eigen::Ve
       stalls = 0;
     }
     rel = new_rel;
+    if (options.stop_above_condition > 0.0 &&
+        out.condition_lower_bound > options.stop_above_condition) {
+      why_stopped = "condition lower bound " + Sci(out.condition_lower_bound) + " above " +
+                    Sci(options.stop_above_condition);
+      break;
+    }
   }
   if (!x.allFinite()) {
     x.setZero(n);
@@ -267,6 +273,7 @@ IterativeOutcome SolveKrylov(const LinearOperator& A, const Eigen::VectorXd& rew
   it.restart = o.gmres_restart;
   it.max_matvecs = o.max_iterations > 0 ? o.max_iterations : 1000;
   it.estimate_condition = estimate_condition;
+  if (estimate_condition) it.stop_above_condition = o.max_condition;
   RKHS_CHECK(o.solver == SolverType::kGmres || o.solver == SolverType::kBicgstab,
              "SolveKrylov needs solver = gmres or bicgstab");
   const IterativeOutcome out = o.solver == SolverType::kGmres ? Gmres(A, rewards, it, beta, basis)

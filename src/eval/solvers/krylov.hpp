@@ -25,7 +25,8 @@ IterativeOutcome Bicgstab(const LinearOperator& A, const Eigen::Ref<const Eigen:
 /// The gmres and bicgstab solvers of FixedPointKrr::Fit (options.solver selects): the cap is
 /// options.max_iterations products, or 1000. Fills beta (sorted order) and the report's
 /// iterations (products), residual, termination, message and kernel evaluations of the products;
-/// returns the outcome (with GMRES's condition_lower_bound when estimate_condition).
+/// returns the outcome (with GMRES's condition_lower_bound when estimate_condition, and then
+/// GMRES stops once that bound exceeds options.max_condition).
 IterativeOutcome SolveKrylov(const LinearOperator& A, const Eigen::VectorXd& rewards,
                              const FixedPointKrr::Options& options, Eigen::MatrixXd& basis,
                              Eigen::VectorXd& beta, SolveReport& rep,

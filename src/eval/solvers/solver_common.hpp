@@ -24,6 +24,9 @@ struct IterativeOptions {
   /// GMRES: compute IterativeOutcome::condition_lower_bound (an SVD of each cycle's <= restart
   /// square triangular factor).
   bool estimate_condition = false;
+  /// GMRES with estimate_condition: stop after the restart cycle whose condition lower bound
+  /// exceeds this (0: never), as the caller will refuse the solve anyway.
+  double stop_above_condition = 0.0;
   /// kgd (Richardson): every this many steps (0: never), extrapolate the residual's rate over
   /// the last such window to the tolerance and stop (kMaxIterations) when the steps it predicts
   /// exceed max_matvecs.
