@@ -1359,22 +1359,21 @@ TEST(SolveReport, EveryTerminationIsReachedByEverySolverWhereItCanOccur) {
                                        {"sparse-lu", SolverType::kSparseLu, false, 4000},
                                        {"nystrom (LU)", SolverType::kNystrom, false, 4000},
                                        {"nystrom (GMRES)", SolverType::kNystrom, false, 0}};
-  const std::vector<Variant> iterative = {
-      {"nystrom (GMRES)", SolverType::kNystrom, false, 0},
-      {"gmres", SolverType::kGmres, false, 0},
-      {"gmres matrix-free", SolverType::kGmres, true, 0},
-      {"bicgstab", SolverType::kBicgstab, false, 0},
-      {"bicgstab matrix-free", SolverType::kBicgstab, true, 0},
-      {"kgd", SolverType::kKernelGd, false, 0},
-      {"kgd matrix-free", SolverType::kKernelGd, true, 0}};
+  const std::vector<Variant> iterative = {{"nystrom (GMRES)", SolverType::kNystrom, false, 0},
+                                          {"gmres", SolverType::kGmres, false, 0},
+                                          {"gmres matrix-free", SolverType::kGmres, true, 0},
+                                          {"bicgstab", SolverType::kBicgstab, false, 0},
+                                          {"bicgstab matrix-free", SolverType::kBicgstab, true, 0},
+                                          {"kgd", SolverType::kKernelGd, false, 0},
+                                          {"kgd matrix-free", SolverType::kKernelGd, true, 0}};
   auto options = [](const Variant& v, double lambda, double gamma) {
     Options o = BaseOptions(v.solver, lambda, gamma);
     o.matrix_free = v.matrix_free;
     o.nystrom_krylov_above = v.krylov_above;
     return o;
   };
-  auto fit = [](const Options& o, const rkhs::base::Transitions& data,
-                const StateActionKernel& k, Termination expected, const std::string& what) {
+  auto fit = [](const Options& o, const rkhs::base::Transitions& data, const StateActionKernel& k,
+                Termination expected, const std::string& what) {
     FixedPointKrr krr(o);
     const SolveReport rep = krr.Fit(data, k);
     SCOPED_TRACE(what);
@@ -1403,8 +1402,8 @@ TEST(SolveReport, EveryTerminationIsReachedByEverySolverWhereItCanOccur) {
     Options o = options(v, 0.02, 0.9);
     o.landmarks = 60;
     o.max_iterations = 2;
-    const SolveReport rep = fit(o, data, wendland, Termination::kMaxIterations,
-                                std::string(v.name) + ": cap of 2");
+    const SolveReport rep =
+        fit(o, data, wendland, Termination::kMaxIterations, std::string(v.name) + ": cap of 2");
     EXPECT_GT(rep.iterations, 0);
     EXPECT_LE(rep.iterations, 2);
   }

@@ -113,7 +113,8 @@ IterativeOutcome Richardson(const LinearOperator& A, const Eigen::Ref<const Eige
       if (checkpoint_rel > 0.0 && rel < checkpoint_rel) {
         const double rate = std::log(rel / checkpoint_rel) / every;
         observed_rho = std::exp(rate);
-        out.extrapolated_steps = std::ceil(out.iterations + std::log(options.tolerance / rel) / rate);
+        out.extrapolated_steps =
+            std::ceil(out.iterations + std::log(options.tolerance / rel) / rate);
         if (out.extrapolated_steps > options.max_matvecs) {
           out.stopped_early = true;
           break;

@@ -114,8 +114,8 @@ IterativeOutcome Gmres(const LinearOperator& A, const Eigen::Ref<const Eigen::Ve
       // R = Q^T H (Givens rotations): the singular values of the Hessenberg matrix.
       const Eigen::VectorXd sigma =
           Eigen::JacobiSVD<Eigen::MatrixXd>(Eigen::MatrixXd(R)).singularValues();
-      const double ratio = sigma[j - 1] > 0.0 ? sigma[0] / sigma[j - 1]
-                                              : std::numeric_limits<double>::infinity();
+      const double ratio =
+          sigma[j - 1] > 0.0 ? sigma[0] / sigma[j - 1] : std::numeric_limits<double>::infinity();
       out.condition_lower_bound = std::max(out.condition_lower_bound, ratio);
     }
     if ((R.diagonal().array().abs() == 0.0).any()) {
