@@ -654,7 +654,11 @@ TEST(Nystrom, WhitenedSolveAvoidsTheSquaredConditionNumber) {
     double bandwidth, lambda;
     bool standardize;
   };
-  for (const Case c : {Case{1200, 1.0, 10.0 / 1200.0, false}, Case{600, 2.0, 1e-4, true}}) {
+  // The last two: wide kernels, where K_zz is so ill-conditioned that 36 and 273 of the 600
+  // landmarks are dropped as dependent (before: refused at estimates 7.5e19 and 4.3e21; now
+  // 8.6e-10 and 1.2e-10 from DenseLU, whose estimates are 7.9e5 and 8.7e5).
+  for (const Case c : {Case{1200, 1.0, 10.0 / 1200.0, false}, Case{600, 2.0, 1e-4, true},
+                       Case{600, 5.0, 1e-5, true}, Case{600, 10.0, 1e-5, true}}) {
     const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(c.n, 0);
     const StateActionKernel k = MakeKernel(KernelType::kGaussian, c.bandwidth);
     Options exact = BaseOptions(SolverType::kDenseLu, c.lambda, 0.99);
