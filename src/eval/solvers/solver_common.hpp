@@ -21,6 +21,16 @@ struct IterativeOptions {
   double tolerance = 1e-10;  ///< stop when ||b - A x|| <= tolerance ||b||
   int max_matvecs = 1000;    ///< cap on products with A (the residual checks included)
   int restart = 50;          ///< GMRES restart length
+  /// GMRES: compute IterativeOutcome::condition_lower_bound (an SVD of each cycle's <= restart
+  /// square triangular factor).
+  bool estimate_condition = false;
+  /// GMRES with estimate_condition: stop after the restart cycle whose condition lower bound
+  /// exceeds this (0: never), as the caller will refuse the solve anyway.
+  double stop_above_condition = 0.0;
+  /// kgd (Richardson): every this many steps (0: never), extrapolate the residual's rate over
+  /// the last such window to the tolerance and stop (kMaxIterations) when the steps it predicts
+  /// exceed max_matvecs.
+  int extrapolate_every = 0;
 };
 
 struct IterativeOutcome {
@@ -28,6 +38,15 @@ struct IterativeOutcome {
   int iterations = 0;            ///< solver steps (KGD steps, Arnoldi steps, BiCGSTAB half-steps)
   double relative_residual = 0;  ///< ||b - A x|| / ||b|| of the returned x, recomputed
   bool converged = false;        ///< termination == kConverged
+  /// GMRES with estimate_condition: max over restart cycles of sigma_max / sigma_min of the
+  /// Arnoldi Hessenberg H = V_{j+1}^T A V_j (a compression of A, so sigma_max(H) <= sigma_max(A)
+  /// and sigma_min(H) >= sigma_min(A)): a lower bound on A's 2-norm condition number, exact
+  /// once the Krylov space is A's whole space. 0 if not computed.
+  double condition_lower_bound = 0;
+  /// Richardson with extrapolate_every: the steps the observed rate predicts for the tolerance
+  /// at the last check (0 if never checked); the run stopped early iff stopped_early.
+  double extrapolated_steps = 0;
+  bool stopped_early = false;
   /// kConverged, kMaxIterations (the cap), kRefusedDivergent (kgd's residual growth) or
   /// kNumericalFailure (non-finite values, breakdown, stagnation).
   Termination termination = Termination::kNumericalFailure;
