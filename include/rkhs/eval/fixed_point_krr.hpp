@@ -20,7 +20,11 @@
 //              kgd_auto_eta the eta minimizing rho; otherwise the steps needed,
 //              log(tolerance) / log(rho), are predicted and a fit that would need more than
 //              the automatic cap (max_iterations = 0) is refused before iterating
-//              (kMaxIterations, 0 iterations); an explicit cap is run as asked. The
+//              (kMaxIterations, 0 iterations); an explicit cap is run as asked. With the
+//              automatic cap the residual's rate is also watched while iterating: every
+//              cap / 10 steps the rate over the last window is extrapolated to the tolerance
+//              and a count above the cap stops the fit there (kMaxIterations, "stopped early";
+//              the Ritz values can miss the slowest modes). The
 //              iteration also stops ("diverged") when its residual exceeds 1e4 ||r||.
 //   gmres      restarted GMRES; dense or matrix-free (kernel rows computed on the fly)
 //   bicgstab   BiCGSTAB; dense or matrix-free
@@ -140,9 +144,11 @@ class FixedPointKrr {
     /// kgd: Arnoldi steps of the spectrum estimate (each one product with A). Default 40: the
     /// extreme Ritz values (largest, nearest the origin) settle within a few dozen steps.
     int kgd_arnoldi_steps = 40;
-    /// Direct solvers (lu, sparse-lu, nystrom): report converged = false when the estimated
-    /// condition number exceeds this. Default 1e12: beyond it the coefficients carry relative
-    /// errors up to cond * 2.2e-16 ~ 1e-4 and are not trustworthy.
+    /// Direct solvers (lu, sparse-lu, nystrom): report converged = false
+    /// (kRefusedIllConditioned) when the estimated condition number exceeds this (nystrom's
+    /// GMRES path: a lower bound on it, from GMRES's Hessenberg matrices). Default 1e12: beyond
+    /// it the coefficients carry relative errors up to cond * 2.2e-16 ~ 1e-4 and are not
+    /// trustworthy.
     double max_condition = 1e12;
     /// Krylov: apply the system matrix without storing it (O(n d) memory).
     bool matrix_free = false;
@@ -168,9 +174,11 @@ class FixedPointKrr {
     /// (gmres_restart, tolerance, max_iterations as for solver = gmres) instead of a dense LU:
     /// O(m^2) per product and no second m x m matrix, against the LU's m^3 / 3 and its copy.
     /// Whitening makes the system as well conditioned as the fixed-point system itself, so
-    /// GMRES needs few products. 0: always GMRES. Default 4000.
+    /// GMRES needs few products: it is GMRES on the landmark-coefficient system split-
+    /// preconditioned by L (Falkon's Cholesky preconditioner), with no further preconditioner.
+    /// 0: always GMRES. Default 4000.
     int nystrom_krylov_above = 4000;
-    /// Seed of the landmark selection and of kgd's power-iteration start vector.
+    /// Seed of nystrom's landmark selection (kgd's Arnoldi estimate starts from r: no seed).
     std::uint64_t seed = 0;
 
     /// Every field: key, member, one-line description, validity rule. Keys: lambda, gamma,
