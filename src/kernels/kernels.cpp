@@ -265,6 +265,7 @@ void TransposeInto(const double* src, Eigen::Index lds, Eigen::Index h, Eigen::I
     }
   }
   (void)r0;
+  (void)allow_stream;  // only the AVX-512 path streams
 }
 
 // One tile of a distance-kernel Gram: out[i + j ld] = k(x_{i0 + i}, y_{j0 + j}) for i < h,
