@@ -104,6 +104,8 @@ py::dict ReportDict(const eval::SolveReport& r) {
   d["condition_estimate"] = r.condition_estimate;
   d["spectral_radius"] = r.spectral_radius;
   d["eta"] = r.eta;
+  d["predicted_iterations"] = r.predicted_iterations;
+  d["single_precision_residual"] = r.single_precision_residual;
   d["landmarks"] = r.landmarks;
   d["nonzeros"] = r.nonzeros;
   d["symbolic_reused"] = r.symbolic_reused;
@@ -230,6 +232,8 @@ void BindKernelsAndEval(py::module_& m) {
       .def_readonly("condition_estimate", &eval::SolveReport::condition_estimate)
       .def_readonly("spectral_radius", &eval::SolveReport::spectral_radius)
       .def_readonly("eta", &eval::SolveReport::eta)
+      .def_readonly("predicted_iterations", &eval::SolveReport::predicted_iterations)
+      .def_readonly("single_precision_residual", &eval::SolveReport::single_precision_residual)
       .def_readonly("landmarks", &eval::SolveReport::landmarks)
       .def_readonly("nonzeros", &eval::SolveReport::nonzeros)
       .def_readonly("symbolic_reused", &eval::SolveReport::symbolic_reused)

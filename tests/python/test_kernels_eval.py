@@ -149,3 +149,18 @@ def test_docstrings_list_every_schema_field():
             assert f["key"] in doc, (group, f["key"])
             assert f["description"] in doc, (group, f["key"])
     assert rkhs.defaults("krr")["lambda"] == 1e-3
+
+
+def test_single_precision_matrix_free_reports_both_residuals():
+    data = cartpole_like_transitions(500, seed=8)
+    lu = rkhs.fit_q(data, lambda_=1e-2, gamma=0.9)
+    single = rkhs.fit_q(data, lambda_=1e-2, gamma=0.9, solver="gmres", matrix_free=True,
+                        matrix_free_precision="single", tolerance=1e-10)
+    rep = single.report
+    assert rep.converged and rep.relative_residual <= 1e-10
+    assert np.isfinite(rep.single_precision_residual) and np.isnan(lu.report.single_precision_residual)
+    # cond(system) ~1e2 here: the 1e-10 residual bounds the coefficient error by ~1e-8
+    np.testing.assert_allclose(single.coefficients, lu.coefficients, rtol=0,
+                               atol=1e-7 * np.abs(lu.coefficients).max())
+    with pytest.raises(rkhs.Error, match="matrix_free_precision = single"):
+        rkhs.fit_q(data, matrix_free_precision="single")  # lu: no matrix-free products
