@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <utility>
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
@@ -15,6 +16,83 @@ constexpr double kPi = 3.14159265358979323846;
 
 double NormalCdf(double z) { return 0.5 * std::erfc(-z / std::sqrt(2.0)); }
 double NormalPdf(double z) { return std::exp(-0.5 * z * z) / std::sqrt(2.0 * kPi); }
+
+// P_a at m uniform nodes, with the clipped mass on the end points and trapezoid weights rescaled
+// so each row's interior mass is exact.
+std::vector<Eigen::MatrixXd> TransitionMatrices(const ChainOptions& o, int m) {
+  const int A = o.num_actions;
+  const double h = 1.0 / (m - 1);
+  const double sigma = o.noise;
+  std::vector<Eigen::MatrixXd> P(A, Eigen::MatrixXd::Zero(m, m));
+  for (int a = 0; a < A; ++a) {
+    const double delta = o.shift * (a - (A - 1) / 2.0);
+    for (int i = 0; i < m; ++i) {
+      const double mu = i * h + delta;
+      const double low = NormalCdf(-mu / sigma);
+      const double high = 1.0 - NormalCdf((1.0 - mu) / sigma);
+      double interior = 0.0;
+      for (int j = 0; j < m; ++j) {
+        const double w = (j == 0 || j == m - 1) ? 0.5 * h : h;
+        P[a](i, j) = w * NormalPdf((j * h - mu) / sigma) / sigma;
+        interior += P[a](i, j);
+      }
+      const double mass = std::max(0.0, 1.0 - low - high);
+      if (interior > 0.0) P[a].row(i) *= mass / interior;
+      P[a](i, 0) += low;
+      P[a](i, m - 1) += high;
+    }
+  }
+  return P;
+}
+
+// V on the nodes from V = sum_a pi_a (rho_a + gamma P_a V), and g_a = P_a V (m x A).
+std::pair<Eigen::VectorXd, Eigen::MatrixXd> SolveOnNodes(const std::vector<Eigen::MatrixXd>& P,
+                                                         const Eigen::MatrixXd& pi,
+                                                         const Eigen::MatrixXd& rho,
+                                                         double gamma) {
+  const Eigen::Index m = pi.rows();
+  const int A = static_cast<int>(P.size());
+  Eigen::MatrixXd M = Eigen::MatrixXd::Identity(m, m);
+  Eigen::VectorXd r_pi = Eigen::VectorXd::Zero(m);
+  for (int a = 0; a < A; ++a) {
+    M.noalias() -= gamma * (pi.col(a).asDiagonal() * P[a]);
+    r_pi.array() += pi.col(a).array() * rho.col(a).array();
+  }
+  Eigen::VectorXd v = M.partialPivLu().solve(r_pi);
+  Eigen::MatrixXd g(m, A);
+  for (int a = 0; a < A; ++a) g.col(a).noalias() = P[a] * v;
+  return {std::move(v), std::move(g)};
+}
+
+// 4-point Lagrange on the uniform nodes of g's rows, the stencil shifted inside at the ends.
+double Lagrange4(const Eigen::MatrixXd& g, double x, int a) {
+  const int m = static_cast<int>(g.rows());
+  const double u = x * (m - 1);
+  int j0 = static_cast<int>(std::floor(u)) - 1;
+  j0 = std::clamp(j0, 0, m - 4);
+  double sum = 0.0;
+  for (int k = 0; k < 4; ++k) {
+    double w = 1.0;
+    for (int l = 0; l < 4; ++l)
+      if (l != k) w *= (u - (j0 + l)) / static_cast<double>(k - l);
+    sum += w * g(j0 + k, a);
+  }
+  return sum;
+}
+
+// Throws unless p is n x A with rows of probabilities (within 1e-9).
+void CheckPolicyOutput(const Eigen::MatrixXd& p, Eigen::Index n, int A, const char* where) {
+  if (p.rows() != n || p.cols() != A)
+    throw Error(std::string("chain: ") + where + ": the policy returned " +
+                std::to_string(p.rows()) + " x " + std::to_string(p.cols()) + " (expected " +
+                std::to_string(n) + " x " + std::to_string(A) + ")");
+  for (Eigen::Index i = 0; i < n; ++i) {
+    if (!p.row(i).allFinite() || (p.row(i).array() < 0.0).any() ||
+        std::abs(p.row(i).sum() - 1.0) > 1e-9)
+      throw Error(std::string("chain: ") + where + ": the policy's row " + std::to_string(i) +
+                  " is not a probability vector");
+  }
+}
 
 }  // namespace
 
@@ -91,57 +169,19 @@ double ChainProblem::Reward(const Eigen::Ref<const Eigen::VectorXd>& s, int a) c
 }
 
 ChainProblem::Table ChainProblem::Solve(int m) const {
-  const int A = options_.num_actions;
-  const double h = 1.0 / (m - 1);
-  const double sigma = options_.noise;
-  // P_a at the nodes, with the clipped mass on the end points and renormalized trapezoid weights.
-  std::vector<Eigen::MatrixXd> P(A, Eigen::MatrixXd::Zero(m, m));
-  for (int a = 0; a < A; ++a) {
-    const double delta = options_.shift * (a - (A - 1) / 2.0);
-    for (int i = 0; i < m; ++i) {
-      const double mu = i * h + delta;
-      const double low = NormalCdf(-mu / sigma);
-      const double high = 1.0 - NormalCdf((1.0 - mu) / sigma);
-      double interior = 0.0;
-      for (int j = 0; j < m; ++j) {
-        const double w = (j == 0 || j == m - 1) ? 0.5 * h : h;
-        P[a](i, j) = w * NormalPdf((j * h - mu) / sigma) / sigma;
-        interior += P[a](i, j);
-      }
-      const double mass = std::max(0.0, 1.0 - low - high);
-      if (interior > 0.0) P[a].row(i) *= mass / interior;
-      P[a](i, 0) += low;
-      P[a](i, m - 1) += high;
-    }
-  }
-  Eigen::MatrixXd M = Eigen::MatrixXd::Identity(m, m);
-  Eigen::VectorXd r_pi = Eigen::VectorXd::Zero(m);
-  for (int a = 0; a < A; ++a) {
-    M -= options_.gamma * pi_(a) * P[a];
-    for (int i = 0; i < m; ++i) r_pi(i) += pi_(a) * Rho(i * h, a);
-  }
-  const Eigen::VectorXd v = M.partialPivLu().solve(r_pi);
+  // The state-independent policy at every node: the generic solve with pi replicated.
+  const std::vector<Eigen::MatrixXd> P = TransitionMatrices(options_, m);
+  Eigen::MatrixXd rho(m, options_.num_actions);
+  for (int j = 0; j < m; ++j)
+    for (int a = 0; a < options_.num_actions; ++a) rho(j, a) = Rho(j / (m - 1.0), a);
   Table t;
   t.m = m;
-  t.g.resize(m, A);
-  for (int a = 0; a < A; ++a) t.g.col(a) = P[a] * v;
+  t.g = SolveOnNodes(P, pi_.transpose().replicate(m, 1), rho, options_.gamma).second;
   return t;
 }
 
 double ChainProblem::Interpolate(const Table& t, double x, int a) const {
-  // 4-point Lagrange on the uniform nodes, the stencil shifted inside [0, m-1] at the ends.
-  const double h = 1.0 / (t.m - 1);
-  const double u = x / h;
-  int j0 = static_cast<int>(std::floor(u)) - 1;
-  j0 = std::clamp(j0, 0, t.m - 4);
-  double sum = 0.0;
-  for (int k = 0; k < 4; ++k) {
-    double w = 1.0;
-    for (int l = 0; l < 4; ++l)
-      if (l != k) w *= (u - (j0 + l)) / static_cast<double>(k - l);
-    sum += w * t.g(j0 + k, a);
-  }
-  return sum;
+  return Lagrange4(t.g, x, a);
 }
 
 double ChainProblem::OneDimQ(double x, int a) const {
@@ -232,6 +272,138 @@ std::string ChainProblem::Describe() const {
                     : "",
                 options_.nodes, discretization_error_);
   return b;
+}
+
+base::Transitions ChainProblem::SampleUnder(Eigen::Index n, std::mt19937_64& rng,
+                                            const ChainPolicy& policy) const {
+  const int d = options_.dim;
+  const int A = options_.num_actions;
+  base::Transitions t;
+  t.num_actions = A;
+  t.states.resize(n, d);
+  t.actions.resize(n);
+  t.rewards.resize(n);
+  t.next_states.resize(n, d);
+  t.done = Eigen::VectorXd::Zero(n);
+  t.next_actions.resize(n);
+  for (Eigen::Index i = 0; i < n; ++i)
+    for (int k = 0; k < d; ++k) t.states(i, k) = base::Uniform01(rng);
+  const Eigen::MatrixXd p = policy(t.states);
+  CheckPolicyOutput(p, n, A, "SampleUnder (states)");
+  for (Eigen::Index i = 0; i < n; ++i) {
+    t.actions(i) = base::SampleIndex(p.row(i).transpose(), rng);
+    t.rewards(i) = Reward(t.states.row(i).transpose(), t.actions(i));
+    t.next_states.row(i) = Step(t.states.row(i).transpose(), t.actions(i), rng).transpose();
+  }
+  t.next_action_probs = policy(t.next_states);
+  CheckPolicyOutput(t.next_action_probs, n, A, "SampleUnder (next states)");
+  for (Eigen::Index i = 0; i < n; ++i)
+    t.next_actions(i) = base::SampleIndex(t.next_action_probs.row(i).transpose(), rng);
+  return t;
+}
+
+ChainPolicyEvaluator::ChainPolicyEvaluator(const ChainProblem& problem, int nodes)
+    : problem_(problem) {
+  if (problem.dim() != 1)
+    throw Error("chain policy evaluation: dim = " + std::to_string(problem.dim()) +
+                ": must be 1 (a state-dependent policy couples the coordinates)");
+  if (nodes < 9 || nodes > 20001 || nodes % 2 == 0)
+    throw Error("chain policy evaluation: nodes = " + std::to_string(nodes) +
+                ": must be odd and in [9, 20001]");
+  const int coarse = (nodes + 1) / 2;
+  nodes_ = Eigen::VectorXd::LinSpaced(nodes, 0.0, 1.0);
+  coarse_nodes_ = Eigen::VectorXd::LinSpaced(coarse, 0.0, 1.0);
+  fine_P_ = TransitionMatrices(problem.options(), nodes);
+  coarse_P_ = TransitionMatrices(problem.options(), coarse);
+}
+
+ChainPolicySolution ChainPolicyEvaluator::SolveOn(const std::vector<Eigen::MatrixXd>& P,
+                                                  const Eigen::MatrixXd& pi_nodes) const {
+  const Eigen::Index m = pi_nodes.rows();
+  const int A = problem_.num_actions();
+  Eigen::MatrixXd rho(m, A);
+  for (Eigen::Index j = 0; j < m; ++j)
+    for (int a = 0; a < A; ++a) rho(j, a) = problem_.Rho(j / (m - 1.0), a);
+  ChainPolicySolution s;
+  auto [v, g] = SolveOnNodes(P, pi_nodes, rho, problem_.gamma());
+  s.v = std::move(v);
+  s.g = std::move(g);
+  s.policy = pi_nodes;
+  return s;
+}
+
+ChainPolicySolution ChainPolicyEvaluator::Evaluate(const ChainPolicy& policy) const {
+  const int A = problem_.num_actions();
+  const Eigen::MatrixXd pi_fine = policy(nodes_);
+  CheckPolicyOutput(pi_fine, nodes_.rows(), A, "Evaluate (fine nodes)");
+  const Eigen::MatrixXd pi_coarse = policy(coarse_nodes_);
+  CheckPolicyOutput(pi_coarse, coarse_nodes_.rows(), A, "Evaluate (halved nodes)");
+  ChainPolicySolution fine = SolveOn(fine_P_, pi_fine);
+  const ChainPolicySolution coarse = SolveOn(coarse_P_, pi_coarse);
+  // q differs only through gamma g_a (rho is exact): compare on 4 (m - 1) + 1 points.
+  const int points = 4 * static_cast<int>(nodes_.rows() - 1) + 1;
+  double err = 0.0;
+  for (int i = 0; i < points; ++i) {
+    const double x = static_cast<double>(i) / (points - 1);
+    for (int a = 0; a < A; ++a)
+      err = std::max(err, std::abs(Lagrange4(fine.g, x, a) - Lagrange4(coarse.g, x, a)));
+  }
+  fine.discretization_error = problem_.gamma() * err;
+  return fine;
+}
+
+Eigen::MatrixXd ChainPolicyEvaluator::Q(const ChainPolicySolution& solution,
+                                        const Eigen::Ref<const Eigen::MatrixXd>& states) const {
+  if (states.cols() != 1)
+    throw Error("chain policy evaluation: states have " + std::to_string(states.cols()) +
+                " columns: expected 1");
+  const int A = problem_.num_actions();
+  Eigen::MatrixXd q(states.rows(), A);
+  for (Eigen::Index i = 0; i < states.rows(); ++i) {
+    const double x = states(i, 0);
+    if (!(x >= 0.0 && x <= 1.0))
+      throw Error("chain policy evaluation: state " + std::to_string(i) + " = " +
+                  std::to_string(x) + ": outside [0, 1]");
+    for (int a = 0; a < A; ++a)
+      q(i, a) = problem_.Rho(x, a) + problem_.gamma() * Lagrange4(solution.g, x, a);
+  }
+  return q;
+}
+
+Eigen::VectorXd ChainPolicyEvaluator::V(const ChainPolicySolution& solution,
+                                        const Eigen::Ref<const Eigen::MatrixXd>& states,
+                                        const Eigen::Ref<const Eigen::MatrixXd>& policy_at_states)
+    const {
+  const Eigen::MatrixXd q = Q(solution, states);
+  if (policy_at_states.rows() != q.rows() || policy_at_states.cols() != q.cols())
+    throw Error("chain policy evaluation: V: the policy is " +
+                std::to_string(policy_at_states.rows()) + " x " +
+                std::to_string(policy_at_states.cols()) + ", the states need " +
+                std::to_string(q.rows()) + " x " + std::to_string(q.cols()));
+  return (q.array() * policy_at_states.array()).rowwise().sum();
+}
+
+ChainPolicySolution ChainPolicyEvaluator::Optimal(int max_iterations) const {
+  const int A = problem_.num_actions();
+  ChainPolicySolution current;
+  auto greedy = [&](const Eigen::Ref<const Eigen::MatrixXd>& s) {
+    Eigen::MatrixXd p = Eigen::MatrixXd::Zero(s.rows(), A);
+    if (current.g.size() == 0) return Eigen::MatrixXd(p.array() + 1.0 / A);  // uniform start
+    const Eigen::MatrixXd q = Q(current, s);
+    for (Eigen::Index i = 0; i < s.rows(); ++i) {
+      Eigen::Index best = 0;
+      q.row(i).maxCoeff(&best);
+      p(i, best) = 1.0;
+    }
+    return p;
+  };
+  for (int it = 0; it < max_iterations; ++it) {
+    ChainPolicySolution next = Evaluate(greedy);
+    const bool same = current.policy.size() > 0 && next.policy == current.policy;
+    current = std::move(next);
+    if (same) break;
+  }
+  return current;
 }
 
 }  // namespace rkhs::reference

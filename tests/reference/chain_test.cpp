@@ -132,5 +132,178 @@ TEST(ChainProblem, SamplesFollowTheSamplingDistributionAndRefusesBadStates) {
   EXPECT_THROW(ChainProblem{o}, Error);
 }
 
+// ---- state-dependent policies (ChainPolicyEvaluator) ------------------------------------------
+
+// A smooth state-dependent policy: softmax over a of 1.5 cos(3 x + 2 a).
+Eigen::MatrixXd WavyPolicy(const Eigen::Ref<const Eigen::MatrixXd>& s, int A) {
+  Eigen::MatrixXd p(s.rows(), A);
+  for (Eigen::Index i = 0; i < s.rows(); ++i) {
+    for (int a = 0; a < A; ++a) p(i, a) = std::exp(1.5 * std::cos(3.0 * s(i, 0) + 2.0 * a));
+    p.row(i) /= p.row(i).sum();
+  }
+  return p;
+}
+
+// max over x in {0, 0.01, ..., 1} and a of |q(x, a) - rho(x, a) - gamma E[V(s') | x, a]| with
+// V(y) = sum_b pi(b | y) q(y, b), the expectation by composite Simpson on 20001 points and the
+// clipped atoms exactly: independent of the solver's trapezoid nodes, weights and LU.
+double MaxPolicyBellmanResidual(const ChainPolicyEvaluator& ev, const ChainPolicySolution& sol,
+                                const ChainPolicy& policy) {
+  const ChainProblem& p = ev.problem();
+  const auto& o = p.options();
+  const int points = 20001;
+  const Eigen::MatrixXd y = Eigen::VectorXd::LinSpaced(points, 0.0, 1.0);
+  const Eigen::VectorXd v = ev.V(sol, y, policy(y));
+  const double h = 1.0 / (points - 1);
+  double worst = 0.0;
+  for (int i = 0; i <= 100; ++i) {
+    const double x = i / 100.0;
+    const Eigen::MatrixXd q = ev.Q(sol, Eigen::MatrixXd::Constant(1, 1, x));
+    for (int a = 0; a < o.num_actions; ++a) {
+      const double mu = x + o.shift * (a - (o.num_actions - 1) / 2.0);
+      double integral = 0.0;
+      for (int j = 0; j < points; ++j) {
+        const double w = (j == 0 || j == points - 1) ? 1.0 : (j % 2 == 1 ? 4.0 : 2.0);
+        const double z = (j * h - mu) / o.noise;
+        integral += w * v(j) * std::exp(-0.5 * z * z) / (o.noise * std::sqrt(2.0 * M_PI));
+      }
+      integral *= h / 3.0;
+      const double next = Phi(-mu / o.noise) * v(0) +
+                          (1.0 - Phi((1.0 - mu) / o.noise)) * v(points - 1) + integral;
+      worst = std::max(worst, std::abs(q(0, a) - p.Rho(x, a) - o.gamma * next));
+    }
+  }
+  return worst;
+}
+
+TEST(ChainPolicyEvaluator, SatisfiesTheBellmanEquationOfAStateDependentPolicy) {
+  for (ChainReward reward : {ChainReward::kSmooth, ChainReward::kSobolev}) {
+    ChainOptions o;
+    o.reward = reward;
+    const ChainProblem p(o);
+    const ChainPolicyEvaluator ev(p, 2001);
+    const ChainPolicy policy = [&](const Eigen::Ref<const Eigen::MatrixXd>& s) {
+      return WavyPolicy(s, p.num_actions());
+    };
+    const ChainPolicySolution sol = ev.Evaluate(policy);
+    const double residual = MaxPolicyBellmanResidual(ev, sol, policy);
+    std::printf("%s: max Bellman residual %.2e, halved-grid estimate %.2e\n",
+                std::string(base::EnumName(reward)).c_str(), residual, sol.discretization_error);
+    // As for the fixed policy: the trapezoid rule on 2001 nodes (O(h^2) ~ 2.5e-7 relative) is the
+    // error, Simpson on 20001 points far finer; bounded by the halved-grid estimate and by 1e-5.
+    EXPECT_LT(residual, 1e-5) << base::EnumName(reward);
+    EXPECT_LT(residual, std::max(sol.discretization_error, 1e-9)) << base::EnumName(reward);
+    EXPECT_GT(sol.discretization_error, 0.0);
+    // The check can fail: g_0 perturbed by 1e-3 (q by 9e-4) violates the equation by > 1e-4.
+    ChainPolicySolution other = sol;
+    other.g.col(0).array() += 1e-3;
+    EXPECT_GT(MaxPolicyBellmanResidual(ev, other, policy), 1e-4);
+  }
+}
+
+TEST(ChainPolicyEvaluator, AgreesWithTheFixedPolicySolveForAConstantPolicy) {
+  ChainOptions o;
+  o.reward = ChainReward::kSobolev;
+  const ChainProblem p(o);
+  const ChainPolicyEvaluator ev(p, o.nodes);
+  const ChainPolicySolution sol = ev.Evaluate([&](const Eigen::Ref<const Eigen::MatrixXd>& s) {
+    return p.Policy(s);
+  });
+  const Eigen::MatrixXd x = Eigen::VectorXd::LinSpaced(1001, 0.0, 1.0);
+  // The same nodes and the same linear system up to the order of the products: round-off only.
+  EXPECT_LT((ev.Q(sol, x) - p.Q(x)).cwiseAbs().maxCoeff(), 1e-11);
+  EXPECT_NEAR(sol.discretization_error, p.DiscretizationError(), 1e-3 * p.DiscretizationError());
+}
+
+TEST(ChainPolicyEvaluator, AgreesWithMonteCarloRolloutsOfAStateDependentPolicy) {
+  ChainOptions o;
+  const ChainProblem p(o);
+  const ChainPolicyEvaluator ev(p, 2001);
+  const int A = p.num_actions();
+  const ChainPolicy policy = [&](const Eigen::Ref<const Eigen::MatrixXd>& s) {
+    return WavyPolicy(s, A);
+  };
+  const ChainPolicySolution sol = ev.Evaluate(policy);
+  std::mt19937_64 rng = base::MakeGenerator(11);
+  const int rollouts = 20000, horizon = 200;  // gamma^200 / (1 - gamma) = 7e-9: negligible
+  for (const double x0 : {0.05, 0.5, 0.9}) {
+    const int a0 = static_cast<int>(10 * x0) % A;
+    const double q = ev.Q(sol, Eigen::MatrixXd::Constant(1, 1, x0))(0, a0);
+    double sum = 0.0, sum2 = 0.0;
+    Eigen::VectorXd s(1), probs(A);
+    for (int k = 0; k < rollouts; ++k) {
+      s(0) = x0;
+      int a = a0;
+      double ret = 0.0, discount = 1.0;
+      for (int t = 0; t < horizon; ++t) {
+        ret += discount * p.Reward(s, a);
+        discount *= p.gamma();
+        s = p.Step(s, a, rng);
+        probs = WavyPolicy(s.transpose(), A).row(0).transpose();
+        a = base::SampleIndex(probs, rng);
+      }
+      sum += ret;
+      sum2 += ret * ret;
+    }
+    const double mean = sum / rollouts;
+    const double se = std::sqrt((sum2 / rollouts - mean * mean) / rollouts);
+    // 4 standard errors (fixed seed; a false failure has probability ~6e-5 per point).
+    EXPECT_NEAR(mean, q, 4.0 * se) << "x0 " << x0 << " se " << se;
+  }
+}
+
+TEST(ChainPolicyEvaluator, OptimalPolicyIsGreedyAndDominates) {
+  ChainOptions o;
+  const ChainProblem p(o);
+  const ChainPolicyEvaluator ev(p, 1001);
+  const ChainPolicySolution star = ev.Optimal();
+  const Eigen::MatrixXd x = Eigen::VectorXd::LinSpaced(201, 0.0, 1.0);
+  const Eigen::MatrixXd q_star = ev.Q(star, x);
+  // V* at the nodes equals max_a Q* (policy iteration stopped at a greedy fixed point)...
+  Eigen::VectorXd max_q(ev.nodes().rows());
+  const Eigen::MatrixXd q_nodes = ev.Q(star, ev.nodes());
+  for (Eigen::Index j = 0; j < q_nodes.rows(); ++j) max_q(j) = q_nodes.row(j).maxCoeff();
+  EXPECT_LT((star.v - max_q).cwiseAbs().maxCoeff(), 1e-9);
+  // ... and dominates the fixed policy's and the wavy policy's values (up to the discretization).
+  const Eigen::MatrixXd v_fixed = p.Q(x) * p.action_probs();
+  const ChainPolicy wavy = [&](const Eigen::Ref<const Eigen::MatrixXd>& s) {
+    return WavyPolicy(s, p.num_actions());
+  };
+  const ChainPolicySolution sw = ev.Evaluate(wavy);
+  const Eigen::VectorXd v_wavy = ev.V(sw, x, wavy(x));
+  for (Eigen::Index i = 0; i < x.rows(); ++i) {
+    const double v_star = q_star.row(i).maxCoeff();
+    EXPECT_GE(v_star, v_fixed(i, 0) - 1e-6) << i;
+    EXPECT_GE(v_star, v_wavy(i) - 1e-6) << i;
+  }
+}
+
+TEST(ChainPolicyEvaluator, SamplesUnderThePolicyAndRefusesBadInput) {
+  ChainOptions o;
+  const ChainProblem p(o);
+  const ChainPolicy policy = [&](const Eigen::Ref<const Eigen::MatrixXd>& s) {
+    return WavyPolicy(s, p.num_actions());
+  };
+  std::mt19937_64 rng = base::MakeGenerator(5);
+  const base::Transitions t = p.SampleUnder(20000, rng, policy);
+  t.Validate();
+  // E[1(a = 2)] = E_x pi(2 | x), within 5 standard errors.
+  const Eigen::MatrixXd probs = policy(t.states);
+  const double expected = probs.col(2).mean();
+  EXPECT_NEAR((t.actions.array() == 2).cast<double>().mean(), expected,
+              5 * std::sqrt(0.25 / 20000));
+  EXPECT_LT((t.next_action_probs - policy(t.next_states)).cwiseAbs().maxCoeff(), 1e-15);
+  const ChainPolicy bad = [](const Eigen::Ref<const Eigen::MatrixXd>& s) {
+    return Eigen::MatrixXd::Constant(s.rows(), 3, 0.5);
+  };
+  EXPECT_THROW(p.SampleUnder(10, rng, bad), Error);
+  const ChainPolicyEvaluator ev(p, 101);
+  EXPECT_THROW(ev.Evaluate(bad), Error);
+  EXPECT_THROW(ChainPolicyEvaluator(p, 100), Error);  // even
+  ChainOptions o2;
+  o2.dim = 2;
+  EXPECT_THROW(ChainPolicyEvaluator(ChainProblem(o2), 101), Error);
+}
+
 }  // namespace
 }  // namespace rkhs::reference

@@ -33,8 +33,10 @@
 #pragma once
 
 #include <Eigen/Dense>
+#include <functional>
 #include <random>
 #include <string>
+#include <vector>
 
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/options.hpp"
@@ -73,6 +75,10 @@ struct ChainOptions {
   bool IsValid(std::string* why) const;
 };
 
+/// A state-dependent policy: pi(a | S_i) for the rows of S (n x d) as an n x A matrix whose rows
+/// are probabilities.
+using ChainPolicy = std::function<Eigen::MatrixXd(const Eigen::Ref<const Eigen::MatrixXd>& states)>;
+
 class ChainProblem final : public ReferenceProblem {
  public:
   /// Solves the 1-D problem (and the halved-grid one for DiscretizationError). Throws
@@ -101,6 +107,12 @@ class ChainProblem final : public ReferenceProblem {
                        std::mt19937_64& rng) const;
   /// q(x, a) of the 1-D chain at a point x in [0, 1].
   double OneDimQ(double x, int a) const;
+  /// n transitions as Sample(n, rng) but under a state-dependent policy: s_i ~ U[0,1]^d (all n
+  /// states drawn first), a_i ~ policy(s_i), s'_i ~ P(. | s_i, a_i), a'_i ~ policy(s'_i), and
+  /// next_action_probs = policy(s'). Throws rkhs::Error if the policy's output is not n x A
+  /// rows of probabilities (within 1e-9).
+  base::Transitions SampleUnder(Eigen::Index n, std::mt19937_64& rng,
+                                const ChainPolicy& policy) const;
 
  private:
   struct Table {  // a 1-D solve on m nodes
@@ -114,6 +126,55 @@ class ChainProblem final : public ReferenceProblem {
   Eigen::VectorXd pi_;
   Table fine_;
   double discretization_error_ = 0.0;
+};
+
+/// Q^pi of the one-dimensional chain (options().dim == 1) for a state-dependent policy pi(a | x)
+/// (issue 13, open problem (c): Q^{pi_k} of a mirror-descent iterate pi_k, exactly).
+///
+/// The same Nystrom method as ChainProblem's solve, with the policy evaluated at the nodes y_j:
+///     V(y_i) = sum_a pi(a | y_i) [rho(y_i, a) + gamma (P_a V)(y_i)],
+/// one dense LU of I - gamma sum_a diag(pi(a | y)) P_a, then q(x, a) = rho(x, a) + gamma
+/// (P_a V)(x) with P_a V tabulated at the nodes and interpolated by 4-point Lagrange. For a
+/// constant policy this is ChainProblem's own solve. The discretization error is measured as
+/// there: the solve on the nested halved grid (the policy at every other node) against the fine
+/// one, max over 4 (m - 1) + 1 points and every action. The transition matrices of both grids
+/// are built once in the constructor (2 A m^2 doubles: 96 MB at m = 2001, A = 3; 15 MB at 801).
+struct ChainPolicySolution {
+  Eigen::VectorXd v;  ///< V^pi at the fine nodes (m)
+  Eigen::MatrixXd g;  ///< (P_a V^pi)(y_j): m x A
+  Eigen::MatrixXd policy;  ///< pi(a | y_j): m x A, as the policy returned it
+  double discretization_error = 0.0;  ///< max |q_m - q_{(m+1)/2}| (see above)
+};
+
+class ChainPolicyEvaluator {
+ public:
+  /// Throws rkhs::Error unless problem.dim() == 1 and nodes is odd and in [9, 20001].
+  ChainPolicyEvaluator(const ChainProblem& problem, int nodes);
+
+  const ChainProblem& problem() const { return problem_; }
+  /// The fine nodes y_j = j / (m - 1) as an m x 1 matrix of states.
+  const Eigen::MatrixXd& nodes() const { return nodes_; }
+
+  /// Q^pi for `policy` (evaluated at the fine and the halved nodes). Throws rkhs::Error if the
+  /// policy's output is not rows of probabilities of the right shape.
+  ChainPolicySolution Evaluate(const ChainPolicy& policy) const;
+  /// Q^pi(S_i, a): S.rows() x A for 1-D states S (n x 1, in [0, 1]).
+  Eigen::MatrixXd Q(const ChainPolicySolution& solution,
+                    const Eigen::Ref<const Eigen::MatrixXd>& states) const;
+  /// V^pi(S_i) = sum_a pi(a | S_i) Q^pi(S_i, a), with pi(. | S) given (n x A).
+  Eigen::VectorXd V(const ChainPolicySolution& solution,
+                    const Eigen::Ref<const Eigen::MatrixXd>& states,
+                    const Eigen::Ref<const Eigen::MatrixXd>& policy_at_states) const;
+  /// The optimal Q* by policy iteration on the nodes (greedy in Q at the nodes; stops when the
+  /// greedy actions repeat, at most max_iterations evaluations). Its `policy` is the greedy one.
+  ChainPolicySolution Optimal(int max_iterations = 100) const;
+
+ private:
+  ChainPolicySolution SolveOn(const std::vector<Eigen::MatrixXd>& P,
+                              const Eigen::MatrixXd& pi_nodes) const;
+  ChainProblem problem_;
+  Eigen::MatrixXd nodes_, coarse_nodes_;
+  std::vector<Eigen::MatrixXd> fine_P_, coarse_P_;
 };
 
 /// A standard normal draw from two uniforms of `rng` (Box-Muller, cosine branch): the same on
