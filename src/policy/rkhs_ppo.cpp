@@ -446,6 +446,16 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
           hints.f_at_centers = &b.logits;
           hints.q_at_centers = &q_states;
         }
+        // ||Q_hat_k||_H^2 = sum_j c_j Q_hat_k(w_j): O(n) from Q_hat at its centres when the hints
+        // hold them, else the dense quadratic form c^T K c.
+        double qq = 0.0;
+        if (hints.q_at_centers) {
+          for (Eigen::Index j = 0; j < q.size(); ++j)
+            qq += q.coefficients[j] * q_states(j, q.center_actions[j]);
+        } else {
+          qq = q.RkhsNormSquared();
+        }
+        rec.q_rkhs_norm = std::sqrt(std::max(0.0, qq));
         const PolicyStepReport pr = pi.AddStep(q, step, hints);
         rec.compression_sup_error = pr.sup_error;
       }
@@ -453,6 +463,7 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
     rec.step_size = step;
     rec.policy_rkhs_norm = pi.RkhsNorm();
     rec.policy_rkhs_norm_bound = pi.RkhsNormBound();
+    rec.policy_rkhs_norm_exact = pi.rkhs_norm_exact();
     rec.num_centers = pi.num_centers();
 
     const bool failed = !rec.q_solver_converged && o.stop_on_solver_failure;

@@ -32,6 +32,8 @@ std::vector<std::string> MetricsColumns(bool include_timings) {
                                 "policy_rkhs_norm_bound",
                                 "compression_sup_error",
                                 "fit_samples",
+                                "q_rkhs_norm",
+                                "policy_rkhs_norm_exact",
                                 "q_seconds",
                                 "rollout_seconds",
                                 "eval_seconds"};
@@ -60,7 +62,8 @@ std::string FormatMetricsRow(const IterationSummary& s, bool include_timings) {
      << s.episodes_finished << ',' << s.num_centers << ',' << s.samples << ','
      << base::FormatReal(s.mean_reward) << ',' << base::FormatReal(s.policy_entropy) << ','
      << base::FormatReal(s.policy_rkhs_norm_bound) << ','
-     << base::FormatReal(s.compression_sup_error) << ',' << s.fit_samples;
+     << base::FormatReal(s.compression_sup_error) << ',' << s.fit_samples << ','
+     << base::FormatReal(s.q_rkhs_norm) << ',' << (s.policy_rkhs_norm_exact ? 1 : 0);
   if (include_timings)
     os << ',' << base::FormatReal(s.q_seconds) << ',' << base::FormatReal(s.rollout_seconds) << ','
        << base::FormatReal(s.eval_seconds);

@@ -352,6 +352,50 @@ TEST(RkhsPpo, CsvLoggerWritesTheInterfaceColumns) {
 
 // ---- the trainer's numbers ----------------------------------------------------------------------
 
+TEST(RkhsPpo, RkhsNormsAlongKMatchDenseQuadraticForms) {
+  // Issue 13 (b): ||f_{k+1}||_H and ||Q_hat_k||_H along k against c^T K c computed from scratch.
+  // With first-batch standardization and a fixed bandwidth every Q_hat_k lives in one RKHS and
+  // the exact policy stores the terms Delta_j Q_hat_j in one block, rows appended in order: rows
+  // [n (j-1), n j) are Delta_j times Q_hat_j's coefficients, so both norms can be rebuilt.
+  const auto env = envs::MakeEnvironment("cartpole");
+  RkhsPpo::Options o = SmallCartPoleOptions(5);
+  o.max_iterations = 4;
+  o.standardize = Standardization::kFirstBatch;
+  RkhsPpo ppo(o);
+  const Summary s = ppo.Train(*env);
+  ASSERT_EQ(s.iterations.size(), 4u);
+  const auto parts = ppo.policy().Expansions();
+  ASSERT_EQ(parts.size(), 1u);
+  const kernels::KernelExpansion& f = parts[0];
+  const Eigen::Index n = o.samples.initial;
+  ASSERT_EQ(f.size(), 4 * n);
+  for (Eigen::Index k = 0; k < 4; ++k) {
+    const auto& r = s.iterations[static_cast<size_t>(k)];
+    EXPECT_TRUE(r.policy_rkhs_norm_exact);
+    kernels::KernelExpansion head = f, term = f;
+    head.centers = f.centers.topRows((k + 1) * n);
+    head.center_actions = f.center_actions.head((k + 1) * n);
+    head.coefficients = f.coefficients.head((k + 1) * n);
+    term.centers = f.centers.middleRows(k * n, n);
+    term.center_actions = f.center_actions.segment(k * n, n);
+    term.coefficients = f.coefficients.segment(k * n, n) / r.step_size;
+    const double f_ref = std::sqrt(head.RkhsNormSquared());
+    const double q_ref = std::sqrt(term.RkhsNormSquared());
+    // Incremental (<f, h> from the rollout's logits, O(n) per step) against the dense n^2 form:
+    // sums of up to 6.4e5 products, relative 1e-8.
+    EXPECT_NEAR(r.policy_rkhs_norm, f_ref, 1e-8 * f_ref) << "iteration " << k + 1;
+    EXPECT_NEAR(r.q_rkhs_norm, q_ref, 1e-8 * q_ref) << "iteration " << k + 1;
+    EXPECT_GT(q_ref, 0.0);
+  }
+  // Per-batch standardization: each Q_hat_k in its own RKHS, the policy norm flagged approximate.
+  o.standardize = Standardization::kPerBatch;
+  RkhsPpo per_batch(o);
+  const Summary sp = per_batch.Train(*env);
+  EXPECT_TRUE(sp.iterations[0].policy_rkhs_norm_exact);
+  EXPECT_FALSE(sp.iterations[1].policy_rkhs_norm_exact);
+  for (const auto& r : sp.iterations) EXPECT_GT(r.q_rkhs_norm, 0.0);
+}
+
 TEST(RkhsPpo, RecordsAreConsistentWithTheirDefinitions) {
   const auto env = envs::MakeEnvironment("cartpole");
   RkhsPpo::Options o = SmallCartPoleOptions(4);

@@ -35,6 +35,14 @@ struct IterationSummary : rl::TrainingRecord {
   double compression_sup_error = 0.0;   ///< PolicyStepReport::sup_error of this step
   /// Transitions in the Q fit: n_k on-policy, the replay window's size with replay.
   std::int64_t fit_samples = 0;
+  /// ||Q_hat_k||_H in Q_hat_k's own RKHS (its kernel and standardizer): sqrt(sum_j c_j
+  /// Q_hat_k(w_j)) by the reproducing property; NaN when no Q_hat_k was fitted. With per-batch
+  /// or running standardization every Q_hat_k has its own RKHS (issue 13, open problem (b)).
+  double q_rkhs_norm = std::numeric_limits<double>::quiet_NaN();
+  /// 1 when policy_rkhs_norm is exact (every term of f in one RKHS: standardize = first-batch or
+  /// none, a fixed or the frozen median bandwidth, no dictionary change), 0 when it is the
+  /// approximate formula of SoftmaxPolicy (terms with different standardizers).
+  bool policy_rkhs_norm_exact = true;
   double q_seconds = 0.0;               ///< the Q fit [s]
   double rollout_seconds = 0.0;         ///< the rollout [s]
   double eval_seconds = 0.0;            ///< the evaluation episodes of this iteration [s]
