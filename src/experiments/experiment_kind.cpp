@@ -2,6 +2,7 @@
 
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/experiments/chain_mirror_descent_experiment.hpp"
 #include "rkhs/experiments/irl_continuous_experiment.hpp"
 #include "rkhs/experiments/irl_experiment.hpp"
 #include "rkhs/experiments/ppo_clip_experiment.hpp"
@@ -23,6 +24,7 @@ const std::vector<ExperimentKind>& ExperimentKinds() {
       ImplicitTrustViExperimentKind(),
       SampleComplexityExperimentKind(),
       IrlContinuousExperimentKind(),
+      ChainMirrorDescentExperimentKind(),
   };
   return kinds;
 }

@@ -62,6 +62,7 @@ enum class Stream : std::uint64_t {
   kOfflineData = 13,      ///< implicit trust-region VI: the behaviour policy's offline data set
   kDiscriminator = 14,    ///< IRL discriminator: landmarks (index 0), held-out split (index 1)
   kExpertDemos = 15,      ///< `rkhs irl demos`: the demonstration episodes and action draws
+  kChainMirrorDescent = 16,  ///< chain-mirror-descent: iteration k's fresh samples (index k)
 };
 
 /// Seed of stream `stream`, index `index` of `seed`: SplitMix64(SplitMix64(seed ^
