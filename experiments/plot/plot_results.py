@@ -14,7 +14,9 @@ heatmap_final_return.png / heatmap_steps_to_threshold.png when exactly two param
 the seed are swept (e.g. schedule_c x schedule_power). Inverse-RL runs (kind irl-tabular, a
 `gap` column) get gap.png instead: G(theta_i) - G* per iteration on a log scale, one thin line per
 run and the median per setting. Sample-complexity runs get sample_complexity.py's figures and
-slope table (error against n, L2 and L-infinity panels, bootstrap intervals).
+slope table (error against n, L2 and L-infinity panels, bootstrap intervals); chain-mirror-descent
+runs get open_problems.py's figures (sample_rule.png, norms.png, sample_rule.md), and RKHS-PPO runs
+that record q_rkhs_norm also get rkhs_norms.png and norms.md (||f_k||_H, ||Q_hat_k||_H along k).
 """
 import argparse
 import csv
@@ -435,6 +437,10 @@ def plot_experiment(exp_dir, x_key, window):
     import sample_complexity
     if sample_complexity.is_sample_complexity(exp_dir):
         return sample_complexity.plot_experiment(exp_dir)
+    # Issue 13's open problems on the chain (kind chain-mirror-descent): open_problems.py.
+    import open_problems
+    if open_problems.is_chain_mirror_descent(exp_dir):
+        return open_problems.plot_chain(exp_dir, plt)
     runs, broken, incomplete = read_runs(exp_dir)
     if broken:
         # Listed and left out: the legends' n counts only the runs that are plotted.
@@ -476,6 +482,9 @@ def plot_experiment(exp_dir, x_key, window):
                     threshold)
     if len(groups) > 1 and len({k for s, _ in runs for k in s.get("params", {}) if k != "seed"}) >= 1:
         plot_heatmaps(runs, out_dir)
+    if all("q_rkhs_norm" in c and "policy_rkhs_norm_bound" in c for _, c in runs):
+        import open_problems  # ||f_k||_H and ||Q_hat_k||_H along k (issue 13 (b))
+        open_problems.plot_ppo_norms(groups, title, out_dir, plt, label_of)
     return True
 
 

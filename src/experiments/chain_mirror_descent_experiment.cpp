@@ -51,6 +51,8 @@ const base::OptionSchema<ChainMirrorDescentOptions>& ChainMirrorDescentOptions::
           .Add("fit.lambda_rule", &O::lambda_rule,
                "fixed: lambda = c; seed-gaussian: c n^-1/2 log n (the seed's Gaussian rule, d = 1)")
           .Add("fit.lambda_scale", &O::lambda_scale, "c of the lambda rule", base::FiniteAbove(0.0))
+          .Add("fit.actions", &O::behavior,
+               "the samples' actions: a ~ pi_k, or uniform (the next action is pi_k's)")
           .Add("measure.grid_points", &O::grid_points, "states of the sup-norm grid on [0, 1]",
                base::InRange(3, 1000000))
           .Add("measure.norm_points", &O::norm_points,
@@ -159,6 +161,9 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
   const reference::ChainPolicy pi_of = [&pi](const Eigen::Ref<const Eigen::MatrixXd>& s) {
     return pi.Probabilities(s);
   };
+  const reference::ChainPolicy uniform = [A](const Eigen::Ref<const Eigen::MatrixXd>& s) {
+    return Eigen::MatrixXd::Constant(s.rows(), A, 1.0 / A);
+  };
   const Eigen::MatrixXd grid = Eigen::VectorXd::LinSpaced(o.grid_points, 0.0, 1.0);
   const Eigen::MatrixXd norm_x = Eigen::VectorXd::LinSpaced(o.norm_points, 0.0, 1.0);
   const Eigen::MatrixXd norm_half = Eigen::VectorXd::LinSpaced((o.norm_points + 1) / 2, 0.0, 1.0);
@@ -185,7 +190,9 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
     total += r.samples;
     std::mt19937_64 rng =
         base::MakeGenerator(base::StreamSeed(o.seed, base::Stream::kChainMirrorDescent, k));
-    const base::Transitions data = problem.SampleUnder(r.samples, rng, pi_of);
+    const base::Transitions data =
+        problem.SampleUnder(r.samples, rng, pi_of,
+                            o.behavior == ChainBehavior::kUniform ? uniform : reference::ChainPolicy{});
 
     // Q_hat_k: raw states, the fixed kernel (every Q_hat_j and f in one RKHS).
     auto t = Clock::now();
@@ -269,6 +276,8 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
   j["problem"] = problem.Describe();
   j["reference_nodes"] = o.reference_nodes;
   j["sample_rule"] = std::string(base::EnumName(o.samples.rule));
+  j["sample_initial"] = o.samples.initial;
+  j["actions"] = std::string(base::EnumName(o.behavior));
   j["step_rule"] = std::string(base::EnumName(o.step.rule));
   j["step_power"] = o.step.power;
   j["step_scale"] = o.step.scale;

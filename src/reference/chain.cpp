@@ -275,7 +275,8 @@ std::string ChainProblem::Describe() const {
 }
 
 base::Transitions ChainProblem::SampleUnder(Eigen::Index n, std::mt19937_64& rng,
-                                            const ChainPolicy& policy) const {
+                                            const ChainPolicy& policy,
+                                            const ChainPolicy& behavior) const {
   const int d = options_.dim;
   const int A = options_.num_actions;
   base::Transitions t;
@@ -288,7 +289,7 @@ base::Transitions ChainProblem::SampleUnder(Eigen::Index n, std::mt19937_64& rng
   t.next_actions.resize(n);
   for (Eigen::Index i = 0; i < n; ++i)
     for (int k = 0; k < d; ++k) t.states(i, k) = base::Uniform01(rng);
-  const Eigen::MatrixXd p = policy(t.states);
+  const Eigen::MatrixXd p = behavior ? behavior(t.states) : policy(t.states);
   CheckPolicyOutput(p, n, A, "SampleUnder (states)");
   for (Eigen::Index i = 0; i < n; ++i) {
     t.actions(i) = base::SampleIndex(p.row(i).transpose(), rng);

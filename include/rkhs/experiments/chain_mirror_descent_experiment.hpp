@@ -7,7 +7,8 @@
 //
 //   pi_1 uniform (f_1 = 0); for k = 1..K:
 //     n_k = samples.* (constant, power, or the seed's rules reading ||f_k||_H)
-//     draw n_k fresh transitions s ~ U[0,1], a ~ pi_k(.|s), s' ~ P(.|s,a), pi_k(.|s')
+//     draw n_k fresh transitions s ~ U[0,1], a ~ pi_k(.|s) (or uniform: fit.actions),
+//       s' ~ P(.|s,a), pi_k(.|s')
 //       (StreamSeed(seed, kChainMirrorDescent, k))
 //     Q_hat_k by fixed-point KRR (expected next action, raw states, fixed kernel: one RKHS)
 //     Q^{pi_k} by the Nystrom solve on reference.nodes nodes (its halved-grid error recorded)
@@ -47,6 +48,13 @@
 
 namespace rkhs::experiments {
 
+/// Which actions the fresh samples take (the next action is always pi_k's, in expectation).
+enum class ChainBehavior { kPolicy, kUniform };
+constexpr auto EnumNamesOf(ChainBehavior) {
+  return base::EnumTable<ChainBehavior, 2>{
+      "behaviour", {{{ChainBehavior::kPolicy, "policy"}, {ChainBehavior::kUniform, "uniform"}}}};
+}
+
 enum class ChainLambdaRule { kFixed, kSeedGaussian };
 constexpr auto EnumNamesOf(ChainLambdaRule) {
   return base::EnumTable<ChainLambdaRule, 2>{
@@ -71,6 +79,9 @@ struct ChainMirrorDescentOptions {
   eval::FixedPointKrr::Options krr;
   ChainLambdaRule lambda_rule = ChainLambdaRule::kSeedGaussian;  ///< fit.lambda_rule
   double lambda_scale = 1e-4;                                   ///< fit.lambda_scale c
+  /// fit.actions: a ~ pi_k (on-policy, the default) or a ~ uniform (every action covered; the
+  /// expected-next-action fixed point is still Q^{pi_k}).
+  ChainBehavior behavior = ChainBehavior::kPolicy;
   int grid_points = 1001;    ///< measure.grid_points: states of the sup-norm grid
   int norm_points = 201;     ///< measure.norm_points M of the ||Q^{pi_k}||_H bound (0: off)
   double norm_ridge = 1e-9;  ///< measure.norm_ridge rho (k(x, x) = 1 for the Gaussian kernel)

@@ -108,11 +108,12 @@ class ChainProblem final : public ReferenceProblem {
   /// q(x, a) of the 1-D chain at a point x in [0, 1].
   double OneDimQ(double x, int a) const;
   /// n transitions as Sample(n, rng) but under a state-dependent policy: s_i ~ U[0,1]^d (all n
-  /// states drawn first), a_i ~ policy(s_i), s'_i ~ P(. | s_i, a_i), a'_i ~ policy(s'_i), and
-  /// next_action_probs = policy(s'). Throws rkhs::Error if the policy's output is not n x A
-  /// rows of probabilities (within 1e-9).
-  base::Transitions SampleUnder(Eigen::Index n, std::mt19937_64& rng,
-                                const ChainPolicy& policy) const;
+  /// states drawn first), a_i ~ behavior(s_i) (the policy itself when `behavior` is empty),
+  /// s'_i ~ P(. | s_i, a_i), a'_i ~ policy(s'_i), and next_action_probs = policy(s'): with the
+  /// expected next action the fixed point is Q^policy whatever the behaviour. Throws
+  /// rkhs::Error if a policy's output is not n x A rows of probabilities (within 1e-9).
+  base::Transitions SampleUnder(Eigen::Index n, std::mt19937_64& rng, const ChainPolicy& policy,
+                                const ChainPolicy& behavior = {}) const;
 
  private:
   struct Table {  // a 1-D solve on m nodes
