@@ -40,8 +40,8 @@ TEST(ExperimentKind, AConfigWithoutAKindIsPpo) {
 TEST(ExperimentKind, UnknownAndMalformedKindsAreRefusedNamingTheKey) {
   EXPECT_EQ(ErrorOf([] { FindExperimentKind("irl-magic"); }),
             "experiment.kind = 'irl-magic': unknown experiment kind (known: ppo, irl-tabular, "
-            "ppo-clip, reps, more, improvement-bounds, implicit-trust-vi, sample-complexity or "
-            "irl-continuous)");
+            "ppo-clip, reps, more, improvement-bounds, implicit-trust-vi, sample-complexity, "
+            "irl-continuous or chain-mirror-descent)");
   EXPECT_EQ(ErrorOf([] { KindOfConfig(toml::parse("[experiment]\nkind = 3\n")); }),
             "config key 'experiment.kind': expected a string");
   // The ppo driver refuses a config of another kind handed to it directly.
