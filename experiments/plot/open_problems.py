@@ -28,15 +28,9 @@ COLORS = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:b
 
 
 def is_chain_mirror_descent(exp_dir):
-    for name in sorted(os.listdir(exp_dir)):
-        path = os.path.join(exp_dir, name, "summary.json")
-        if os.path.isfile(path):
-            try:
-                with open(path, encoding="utf-8") as f:
-                    return bool(json.load(f).get("chain_mirror_descent", False))
-            except (OSError, ValueError):
-                continue
-    return False
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import sample_complexity
+    return sample_complexity.has_summary_flag(exp_dir, "chain_mirror_descent")
 
 
 def read_csv(path):
@@ -131,24 +125,16 @@ def plot_chain(exp_dir, plt):
         ax.set_title(f"{sk[1]}: ||Q^pi_k - Q_hat_k||_inf vs Delta_k", fontsize=9)
         ax.set_xlabel("iteration k")
         ax.grid(alpha=0.3, which="both")
-        ax = axes[1][j]
-        for t in settings:
-            if t in per:
-                band(ax, per[t][0][1]["iteration"], [c["samples"] for _, c in per[t]], color[t],
-                     "-", t)
-        ax.set_yscale("log")
-        ax.set_title(f"{sk[1]}: n_k", fontsize=9)
-        ax.set_xlabel("iteration k")
-        ax.grid(alpha=0.3, which="both")
-        ax = axes[2][j]
-        for t in settings:
-            if t in per:
-                band(ax, per[t][0][1]["iteration"], [c["value_gap"] for _, c in per[t]], color[t],
-                     "-", t)
-        ax.set_yscale("log")
-        ax.set_title(f"{sk[1]}: E_nu[V* - V^pi_k]", fontsize=9)
-        ax.set_xlabel("iteration k")
-        ax.grid(alpha=0.3, which="both")
+        for row, column, title in ((1, "samples", "n_k"), (2, "value_gap", "E_nu[V* - V^pi_k]")):
+            ax = axes[row][j]
+            for t in settings:
+                if t in per:
+                    band(ax, per[t][0][1]["iteration"], [c[column] for _, c in per[t]], color[t],
+                         "-", t)
+            ax.set_yscale("log")
+            ax.set_title(f"{sk[1]}: {title}", fontsize=9)
+            ax.set_xlabel("iteration k")
+            ax.grid(alpha=0.3, which="both")
     axes[0][0].legend(fontsize=6.5)
     axes[1][0].legend(fontsize=7)
     seeds = len({s.get("params", {}).get("seed") for s, _ in runs})

@@ -26,16 +26,21 @@ import numpy as np
 ESTIMATORS = ["closed_form", "kgd", "kgd_long"]
 
 
-def is_sample_complexity(exp_dir):
+def has_summary_flag(exp_dir, key):
+    """True if the first readable run summary.json under exp_dir has a true `key`."""
     for name in sorted(os.listdir(exp_dir)):
         path = os.path.join(exp_dir, name, "summary.json")
         if os.path.isfile(path):
             try:
                 with open(path, encoding="utf-8") as f:
-                    return bool(json.load(f).get("sample_complexity", False))
+                    return bool(json.load(f).get(key, False))
             except (OSError, ValueError):
                 continue
     return False
+
+
+def is_sample_complexity(exp_dir):
+    return has_summary_flag(exp_dir, "sample_complexity")
 
 
 def fit_slope(n, err, bootstrap=2000, seed=0):

@@ -80,6 +80,19 @@ double Lagrange4(const Eigen::MatrixXd& g, double x, int a) {
   return sum;
 }
 
+// n continuing transitions (done = 0) of dimension d, A actions, to be filled.
+base::Transitions Allocate(Eigen::Index n, int d, int A) {
+  base::Transitions t;
+  t.num_actions = A;
+  t.states.resize(n, d);
+  t.actions.resize(n);
+  t.rewards.resize(n);
+  t.next_states.resize(n, d);
+  t.done = Eigen::VectorXd::Zero(n);
+  t.next_actions.resize(n);
+  return t;
+}
+
 // Throws unless p is n x A with rows of probabilities (within 1e-9).
 void CheckPolicyOutput(const Eigen::MatrixXd& p, Eigen::Index n, int A, const char* where) {
   if (p.rows() != n || p.cols() != A)
@@ -225,14 +238,7 @@ Eigen::VectorXd ChainProblem::Step(const Eigen::Ref<const Eigen::VectorXd>& s, i
 
 base::Transitions ChainProblem::Sample(Eigen::Index n, std::mt19937_64& rng) const {
   const int d = options_.dim;
-  base::Transitions t;
-  t.num_actions = options_.num_actions;
-  t.states.resize(n, d);
-  t.actions.resize(n);
-  t.rewards.resize(n);
-  t.next_states.resize(n, d);
-  t.done = Eigen::VectorXd::Zero(n);
-  t.next_actions.resize(n);
+  base::Transitions t = Allocate(n, d, options_.num_actions);
   for (Eigen::Index i = 0; i < n; ++i) {
     for (int k = 0; k < d; ++k) t.states(i, k) = base::Uniform01(rng);
     t.actions(i) = base::SampleIndex(pi_, rng);
@@ -279,14 +285,7 @@ base::Transitions ChainProblem::SampleUnder(Eigen::Index n, std::mt19937_64& rng
                                             const ChainPolicy& behavior) const {
   const int d = options_.dim;
   const int A = options_.num_actions;
-  base::Transitions t;
-  t.num_actions = A;
-  t.states.resize(n, d);
-  t.actions.resize(n);
-  t.rewards.resize(n);
-  t.next_states.resize(n, d);
-  t.done = Eigen::VectorXd::Zero(n);
-  t.next_actions.resize(n);
+  base::Transitions t = Allocate(n, d, A);
   for (Eigen::Index i = 0; i < n; ++i)
     for (int k = 0; k < d; ++k) t.states(i, k) = base::Uniform01(rng);
   const Eigen::MatrixXd p = behavior ? behavior(t.states) : policy(t.states);

@@ -18,28 +18,31 @@ namespace {
 
 double Phi(double z) { return 0.5 * std::erfc(-z / std::sqrt(2.0)); }
 
-// gamma E[V(s') | x, a] in 1-D with V(y) = sum_b pi_b q(y, b): the clipped atoms exactly, the
-// interior by composite Simpson on `points` (odd) points: independent of the solver's trapezoid
-// nodes and weights.
-double ExpectedNextValue(const ChainProblem& p, double x, int a, int points) {
-  const auto& o = p.options();
+// E[V(s') | x, a] in 1-D for V given at `points` (odd) uniform points y_j: the clipped atoms
+// exactly, the interior by composite Simpson: independent of the solver's trapezoid nodes and
+// weights.
+double SimpsonNextValue(const ChainOptions& o, double x, int a, const Eigen::VectorXd& v) {
+  const Eigen::Index points = v.size();
   const double mu = x + o.shift * (a - (o.num_actions - 1) / 2.0);
-  auto v = [&](double y) {
-    double s = 0.0;
-    for (int b = 0; b < o.num_actions; ++b) s += p.action_probs()(b) * p.OneDimQ(y, b);
-    return s;
-  };
   const double h = 1.0 / (points - 1);
   double integral = 0.0;
-  for (int j = 0; j < points; ++j) {
-    const double y = j * h;
+  for (Eigen::Index j = 0; j < points; ++j) {
     const double w = (j == 0 || j == points - 1) ? 1.0 : (j % 2 == 1 ? 4.0 : 2.0);
-    const double z = (y - mu) / o.noise;
-    integral += w * v(y) * std::exp(-0.5 * z * z) / (o.noise * std::sqrt(2.0 * M_PI));
+    const double z = (j * h - mu) / o.noise;
+    integral += w * v(j) * std::exp(-0.5 * z * z) / (o.noise * std::sqrt(2.0 * M_PI));
   }
   integral *= h / 3.0;
-  return o.gamma *
-         (Phi(-mu / o.noise) * v(0.0) + (1.0 - Phi((1.0 - mu) / o.noise)) * v(1.0) + integral);
+  return Phi(-mu / o.noise) * v(0) + (1.0 - Phi((1.0 - mu) / o.noise)) * v(points - 1) + integral;
+}
+
+// gamma E[V(s') | x, a] with V(y) = sum_b pi_b q(y, b) of the fixed policy.
+double ExpectedNextValue(const ChainProblem& p, double x, int a, int points) {
+  const auto& o = p.options();
+  Eigen::VectorXd v = Eigen::VectorXd::Zero(points);
+  for (int j = 0; j < points; ++j)
+    for (int b = 0; b < o.num_actions; ++b)
+      v(j) += p.action_probs()(b) * p.OneDimQ(j / (points - 1.0), b);
+  return o.gamma * SimpsonNextValue(o, x, a, v);
 }
 
 double MaxBellmanResidual(const ChainProblem& p) {
@@ -154,24 +157,13 @@ double MaxPolicyBellmanResidual(const ChainPolicyEvaluator& ev, const ChainPolic
   const int points = 20001;
   const Eigen::MatrixXd y = Eigen::VectorXd::LinSpaced(points, 0.0, 1.0);
   const Eigen::VectorXd v = ev.V(sol, y, policy(y));
-  const double h = 1.0 / (points - 1);
   double worst = 0.0;
   for (int i = 0; i <= 100; ++i) {
     const double x = i / 100.0;
     const Eigen::MatrixXd q = ev.Q(sol, Eigen::MatrixXd::Constant(1, 1, x));
-    for (int a = 0; a < o.num_actions; ++a) {
-      const double mu = x + o.shift * (a - (o.num_actions - 1) / 2.0);
-      double integral = 0.0;
-      for (int j = 0; j < points; ++j) {
-        const double w = (j == 0 || j == points - 1) ? 1.0 : (j % 2 == 1 ? 4.0 : 2.0);
-        const double z = (j * h - mu) / o.noise;
-        integral += w * v(j) * std::exp(-0.5 * z * z) / (o.noise * std::sqrt(2.0 * M_PI));
-      }
-      integral *= h / 3.0;
-      const double next = Phi(-mu / o.noise) * v(0) +
-                          (1.0 - Phi((1.0 - mu) / o.noise)) * v(points - 1) + integral;
-      worst = std::max(worst, std::abs(q(0, a) - p.Rho(x, a) - o.gamma * next));
-    }
+    for (int a = 0; a < o.num_actions; ++a)
+      worst = std::max(worst,
+                       std::abs(q(0, a) - p.Rho(x, a) - o.gamma * SimpsonNextValue(o, x, a, v)));
   }
   return worst;
 }
