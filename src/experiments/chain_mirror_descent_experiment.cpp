@@ -35,12 +35,13 @@ const base::OptionSchema<ChainMirrorDescentOptions>& ChainMirrorDescentOptions::
           .Nest("chain", &O::chain, reference::ChainOptions::Schema(), {"nodes", "grid_points"})
           .Add("reference.nodes", &O::reference_nodes,
                "quadrature nodes of each iteration's Q^pi_k solve (odd)",
-               base::All(base::InRange(9, 20001),
-                         base::Rule<int>(
-                             [](const int& v) {
-                               return v % 2 == 1 ? std::string() : std::string("must be odd");
-                             },
-                             "odd")))
+               base::All(base::InRange(9, 20001), base::Rule<int>(
+                                                      [](const int& v) {
+                                                        return v % 2 == 1
+                                                                   ? std::string()
+                                                                   : std::string("must be odd");
+                                                      },
+                                                      "odd")))
           .Add("training.iterations", &O::iterations, "mirror-descent iterations K",
                base::InRange(1, 100000))
           .Nest("schedule", &O::step, policy::StepSchedule::Options::Schema())
@@ -118,7 +119,8 @@ double MeanEntropy(const Eigen::MatrixXd& p) {
 struct Row {
   int k = 0, samples = 0, q_iterations = 0;
   bool converged = false;
-  double step = 0, lambda = 0, linf = NAN, linf_pi = NAN, linf_star = NAN, l2 = NAN, value_gap = NAN, norm_start = 0, norm = 0;
+  double step = 0, lambda = 0, linf = NAN, linf_pi = NAN, linf_star = NAN, l2 = NAN,
+         value_gap = NAN, norm_start = 0, norm = 0;
   double q_norm = NAN, q_true_lb = NAN, q_true_lb_half = NAN, kl = 0, entropy = 0;
   double seed_rule = NAN, disc = NAN, residual = NAN, fit_s = 0, ref_s = 0;
 };
@@ -133,17 +135,19 @@ const char* kColumns =
 std::string FormatRow(const Row& r) {
   using config::G17;
   std::ostringstream os;
-  os << r.k << ',' << G17(r.step) << ',' << r.samples << ',' << G17(r.lambda) << ','
-     << G17(r.linf) << ',' << G17(r.linf_pi) << ',' << G17(r.linf_star) << ',' << G17(r.l2) << ',' << G17(r.step > 0 ? r.linf / r.step : NAN) << ','
-     << G17(r.value_gap) << ',' << G17(r.norm_start) << ',' << G17(r.norm) << ',' << G17(r.q_norm)
-     << ',' << G17(r.q_true_lb) << ',' << G17(r.q_true_lb_half) << ',' << G17(r.kl) << ','
-     << G17(r.entropy) << ',' << G17(r.seed_rule) << ',' << G17(r.disc) << ',' << r.q_iterations
-     << ',' << G17(r.residual) << ',' << (r.converged ? 1 : 0) << ',' << G17(r.fit_s) << ','
-     << G17(r.ref_s);
+  os << r.k << ',' << G17(r.step) << ',' << r.samples << ',' << G17(r.lambda) << ',' << G17(r.linf)
+     << ',' << G17(r.linf_pi) << ',' << G17(r.linf_star) << ',' << G17(r.l2) << ','
+     << G17(r.step > 0 ? r.linf / r.step : NAN) << ',' << G17(r.value_gap) << ','
+     << G17(r.norm_start) << ',' << G17(r.norm) << ',' << G17(r.q_norm) << ',' << G17(r.q_true_lb)
+     << ',' << G17(r.q_true_lb_half) << ',' << G17(r.kl) << ',' << G17(r.entropy) << ','
+     << G17(r.seed_rule) << ',' << G17(r.disc) << ',' << r.q_iterations << ',' << G17(r.residual)
+     << ',' << (r.converged ? 1 : 0) << ',' << G17(r.fit_s) << ',' << G17(r.ref_s);
   return os.str();
 }
 
-nlohmann::json NullIfNan(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
+nlohmann::json NullIfNan(double v) {
+  return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json();
+}
 
 nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
   const ResolvedRun run = Resolve(cfg);
@@ -190,9 +194,9 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
     total += r.samples;
     std::mt19937_64 rng =
         base::MakeGenerator(base::StreamSeed(o.seed, base::Stream::kChainMirrorDescent, k));
-    const base::Transitions data =
-        problem.SampleUnder(r.samples, rng, pi_of,
-                            o.behavior == ChainBehavior::kUniform ? uniform : reference::ChainPolicy{});
+    const base::Transitions data = problem.SampleUnder(
+        r.samples, rng, pi_of,
+        o.behavior == ChainBehavior::kUniform ? uniform : reference::ChainPolicy{});
 
     // Q_hat_k: raw states, the fixed kernel (every Q_hat_j and f in one RKHS).
     auto t = Clock::now();
@@ -233,8 +237,8 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
     r.entropy = MeanEntropy(pi_grid);
     r.q_norm = std::sqrt(std::max(0.0, q.RkhsNormSquared()));
     if (o.norm_points > 0) {
-      r.q_true_lb = InterpolantNorm(kernel.state_kernel(), norm_x, evaluator.Q(ref, norm_x),
-                                    o.norm_ridge);
+      r.q_true_lb =
+          InterpolantNorm(kernel.state_kernel(), norm_x, evaluator.Q(ref, norm_x), o.norm_ridge);
       r.q_true_lb_half = InterpolantNorm(kernel.state_kernel(), norm_half,
                                          evaluator.Q(ref, norm_half), o.norm_ridge);
     }

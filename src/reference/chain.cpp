@@ -48,8 +48,7 @@ std::vector<Eigen::MatrixXd> TransitionMatrices(const ChainOptions& o, int m) {
 // V on the nodes from V = sum_a pi_a (rho_a + gamma P_a V), and g_a = P_a V (m x A).
 std::pair<Eigen::VectorXd, Eigen::MatrixXd> SolveOnNodes(const std::vector<Eigen::MatrixXd>& P,
                                                          const Eigen::MatrixXd& pi,
-                                                         const Eigen::MatrixXd& rho,
-                                                         double gamma) {
+                                                         const Eigen::MatrixXd& rho, double gamma) {
   const Eigen::Index m = pi.rows();
   const int A = static_cast<int>(P.size());
   Eigen::MatrixXd M = Eigen::MatrixXd::Identity(m, m);
@@ -370,10 +369,9 @@ Eigen::MatrixXd ChainPolicyEvaluator::Q(const ChainPolicySolution& solution,
   return q;
 }
 
-Eigen::VectorXd ChainPolicyEvaluator::V(const ChainPolicySolution& solution,
-                                        const Eigen::Ref<const Eigen::MatrixXd>& states,
-                                        const Eigen::Ref<const Eigen::MatrixXd>& policy_at_states)
-    const {
+Eigen::VectorXd ChainPolicyEvaluator::V(
+    const ChainPolicySolution& solution, const Eigen::Ref<const Eigen::MatrixXd>& states,
+    const Eigen::Ref<const Eigen::MatrixXd>& policy_at_states) const {
   const Eigen::MatrixXd q = Q(solution, states);
   if (policy_at_states.rows() != q.rows() || policy_at_states.cols() != q.cols())
     throw Error("chain policy evaluation: V: the policy is " +

@@ -162,8 +162,8 @@ double MaxPolicyBellmanResidual(const ChainPolicyEvaluator& ev, const ChainPolic
     const double x = i / 100.0;
     const Eigen::MatrixXd q = ev.Q(sol, Eigen::MatrixXd::Constant(1, 1, x));
     for (int a = 0; a < o.num_actions; ++a)
-      worst = std::max(worst,
-                       std::abs(q(0, a) - p.Rho(x, a) - o.gamma * SimpsonNextValue(o, x, a, v)));
+      worst =
+          std::max(worst, std::abs(q(0, a) - p.Rho(x, a) - o.gamma * SimpsonNextValue(o, x, a, v)));
   }
   return worst;
 }
@@ -198,9 +198,8 @@ TEST(ChainPolicyEvaluator, AgreesWithTheFixedPolicySolveForAConstantPolicy) {
   o.reward = ChainReward::kSobolev;
   const ChainProblem p(o);
   const ChainPolicyEvaluator ev(p, o.nodes);
-  const ChainPolicySolution sol = ev.Evaluate([&](const Eigen::Ref<const Eigen::MatrixXd>& s) {
-    return p.Policy(s);
-  });
+  const ChainPolicySolution sol =
+      ev.Evaluate([&](const Eigen::Ref<const Eigen::MatrixXd>& s) { return p.Policy(s); });
   const Eigen::MatrixXd x = Eigen::VectorXd::LinSpaced(1001, 0.0, 1.0);
   // The same nodes and the same linear system up to the order of the products: round-off only.
   EXPECT_LT((ev.Q(sol, x) - p.Q(x)).cwiseAbs().maxCoeff(), 1e-11);

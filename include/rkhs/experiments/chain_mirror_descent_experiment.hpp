@@ -70,15 +70,15 @@ struct ChainMirrorDescentOptions {
   /// reference.nodes: quadrature nodes of each Q^{pi_k} solve (odd). Default 801: one LU of
   /// 801 x 801 per iteration, halved-grid error ~1e-5 (measured and recorded each iteration).
   int reference_nodes = 801;
-  int iterations = 30;                     ///< training.iterations K
-  policy::StepSchedule::Options step;      ///< schedule.* (Delta_k)
+  int iterations = 30;                      ///< training.iterations K
+  policy::StepSchedule::Options step;       ///< schedule.* (Delta_k)
   policy::SampleSchedule::Options samples;  ///< samples.* (n_k; seed rules read ||f_k||_H)
-  kernels::KernelParams kernel;            ///< kernel.* (default Gaussian, bandwidth 0.1)
+  kernels::KernelParams kernel;             ///< kernel.* (default Gaussian, bandwidth 0.1)
   /// krr.*: the fit's solver settings (lambda from fit.*, gamma from the chain, no
   /// standardization: every Q_hat_k in one RKHS).
   eval::FixedPointKrr::Options krr;
   ChainLambdaRule lambda_rule = ChainLambdaRule::kSeedGaussian;  ///< fit.lambda_rule
-  double lambda_scale = 1e-4;                                   ///< fit.lambda_scale c
+  double lambda_scale = 1e-4;                                    ///< fit.lambda_scale c
   /// fit.actions: a ~ pi_k (on-policy, the default) or a ~ uniform (every action covered; the
   /// expected-next-action fixed point is still Q^{pi_k}).
   ChainBehavior behavior = ChainBehavior::kPolicy;

@@ -43,9 +43,9 @@ struct IterationSummary : rl::TrainingRecord {
   /// none, a fixed or the frozen median bandwidth, no dictionary change), 0 when it is the
   /// approximate formula of SoftmaxPolicy (terms with different standardizers).
   bool policy_rkhs_norm_exact = true;
-  double q_seconds = 0.0;               ///< the Q fit [s]
-  double rollout_seconds = 0.0;         ///< the rollout [s]
-  double eval_seconds = 0.0;            ///< the evaluation episodes of this iteration [s]
+  double q_seconds = 0.0;        ///< the Q fit [s]
+  double rollout_seconds = 0.0;  ///< the rollout [s]
+  double eval_seconds = 0.0;     ///< the evaluation episodes of this iteration [s]
   /// Actions taken in this rollout, per action (a bandit's arm pulls).
   std::vector<std::int64_t> action_counts;
 };

@@ -141,9 +141,9 @@ class ChainProblem final : public ReferenceProblem {
 /// one, max over 4 (m - 1) + 1 points and every action. The transition matrices of both grids
 /// are built once in the constructor (2 A m^2 doubles: 96 MB at m = 2001, A = 3; 15 MB at 801).
 struct ChainPolicySolution {
-  Eigen::VectorXd v;  ///< V^pi at the fine nodes (m)
-  Eigen::MatrixXd g;  ///< (P_a V^pi)(y_j): m x A
-  Eigen::MatrixXd policy;  ///< pi(a | y_j): m x A, as the policy returned it
+  Eigen::VectorXd v;                  ///< V^pi at the fine nodes (m)
+  Eigen::MatrixXd g;                  ///< (P_a V^pi)(y_j): m x A
+  Eigen::MatrixXd policy;             ///< pi(a | y_j): m x A, as the policy returned it
   double discretization_error = 0.0;  ///< max |q_m - q_{(m+1)/2}| (see above)
 };
 
