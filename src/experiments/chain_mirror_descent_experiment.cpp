@@ -35,13 +35,7 @@ const base::OptionSchema<ChainMirrorDescentOptions>& ChainMirrorDescentOptions::
           .Nest("chain", &O::chain, reference::ChainOptions::Schema(), {"nodes", "grid_points"})
           .Add("reference.nodes", &O::reference_nodes,
                "quadrature nodes of each iteration's Q^pi_k solve (odd)",
-               base::All(base::InRange(9, 20001), base::Rule<int>(
-                                                      [](const int& v) {
-                                                        return v % 2 == 1
-                                                                   ? std::string()
-                                                                   : std::string("must be odd");
-                                                      },
-                                                      "odd")))
+               reference::ChainNodesRule())
           .Add("training.iterations", &O::iterations, "mirror-descent iterations K",
                base::InRange(1, 100000))
           .Nest("schedule", &O::step, policy::StepSchedule::Options::Schema())

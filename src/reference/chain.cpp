@@ -126,14 +126,7 @@ const base::OptionSchema<ChainOptions>& ChainOptions::Schema() {
           .Add("reward", &O::reward, "reward family: smooth cos(2 pi (x - c_a)) or |x - c_a|^q")
           .Add("reward_power", &O::reward_power, "sobolev: exponent q of |x - c_a|^q",
                base::InRange(0.01, 20.0))
-          .Add("nodes", &O::nodes, "quadrature nodes of the 1-D solve (odd)",
-               base::All(base::InRange(9, 20001), base::Rule<int>(
-                                                      [](const int& v) {
-                                                        return v % 2 == 1
-                                                                   ? std::string()
-                                                                   : std::string("must be odd");
-                                                      },
-                                                      "odd")))
+          .Add("nodes", &O::nodes, "quadrature nodes of the 1-D solve (odd)", ChainNodesRule())
           .Add("grid_points", &O::grid_points,
                "points per dimension of the L-infinity grid (0: about 2e4 states in all)",
                base::InRange(0, 100000));

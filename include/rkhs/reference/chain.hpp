@@ -51,6 +51,15 @@ constexpr auto EnumNamesOf(ChainReward) {
       "chain reward", {{{ChainReward::kSmooth, "smooth"}, {ChainReward::kSobolev, "sobolev"}}}};
 }
 
+/// The validity rule of a 1-D quadrature node count: odd (so the halved grid nests), in [9, 20001].
+inline auto ChainNodesRule() {
+  return base::All(
+      base::InRange(9, 20001),
+      base::Rule<int>(
+          [](const int& v) { return v % 2 == 1 ? std::string() : std::string("must be odd"); },
+          "odd"));
+}
+
 struct ChainOptions {
   int dim = 1;          ///< d in [1, 16]
   int num_actions = 3;  ///< A in [1, 16]
