@@ -41,6 +41,8 @@ const std::vector<MetricsColumn>& MetricsTable() {
       RKHS_METRIC(policy_rkhs_norm_bound, false, false),
       RKHS_METRIC(compression_sup_error, false, false),
       RKHS_METRIC(fit_samples, true, false),
+      RKHS_METRIC(q_rkhs_norm, false, false),
+      RKHS_METRIC(policy_rkhs_norm_exact, true, false),
       RKHS_METRIC(q_seconds, false, true),
       RKHS_METRIC(rollout_seconds, false, true),
       RKHS_METRIC(eval_seconds, false, true),
