@@ -3,7 +3,8 @@
 
 1. Env.step from Python against the same steps in a C++ loop (rkhs._rkhs._time_cxx_steps): the
    overhead per call, for CartPole (analytic and Box2D) and Acrobot.
-2. VectorEnv.step over 1,000 CartPoles: environment steps per second (1 and 2 threads).
+2. VectorEnv.step over 1,000 CartPoles, and over 16,384 (where it starts using threads) with 1
+   and 2 threads: environment steps per second.
 3. rkhs.fit_q from NumPy arrays against `rkhs fit-q` on the same data (a CSV written once):
    the solver's own seconds (SolveReport.seconds) and the end-to-end wall time of each.
 
@@ -106,7 +107,8 @@ def main():
     for r in out["step"]:
         print(f"step {r['env']}/{r['backend']}: Python {r['python_us_per_step']:.3f} us, "
               f"C++ {r['cxx_us_per_step']:.3f} us, overhead {r['overhead_us']:.3f} us per call")
-    out["vector"] = [bench_vector(1000, 500, t, args.repeats) for t in (1, 2)]
+    out["vector"] = [bench_vector(1000, 500, 1, args.repeats)] + [
+        bench_vector(16384, 40, t, args.repeats) for t in (1, 2)]
     for r in out["vector"]:
         print(f"VectorEnv.step, {r['num_envs']} CartPoles, {r['threads']} thread(s): "
               f"{r['env_steps_per_second'] / 1e6:.2f}e6 env steps/s")

@@ -207,8 +207,11 @@ class PyVectorEnv {
     {
       py::gil_scoped_release release;
       // Each environment is stepped by one thread with its own state: results do not depend on
-      // the thread count. Small batches are not worth waking the threads.
-#pragma omp parallel for schedule(static) if (n >= 256)
+      // the thread count. A CartPole step is ~50 ns, so threads only break even near 16,000
+      // copies (measured, 1 vs 2 threads: 17.2 vs 15.4e6 steps/s at 1,000 copies, 16.2 vs
+      // 16.7e6 at 16,000); below kParallelEnvs one thread steps them all.
+      constexpr py::ssize_t kParallelEnvs = 16384;
+#pragma omp parallel for schedule(static) if (n >= kParallelEnvs)
       for (py::ssize_t i = 0; i < n; ++i) {
         const auto k = static_cast<std::size_t>(i);
         try {

@@ -130,12 +130,13 @@ def test_vector_env_equals_single_envs_with_next_step_autoreset(backend):
 def test_vector_env_does_not_depend_on_threads():
     def run(threads):
         rkhs.set_num_threads(threads)
-        venv = rkhs.make_vec("acrobot", 300)
+        # above the 16,384 copies from which VectorEnv.step runs on several threads
+        venv = rkhs.make_vec("acrobot", 17000)
         venv.reset(seed=5)
         g = np.random.default_rng(1)
         out = []
-        for _ in range(50):
-            out.append(venv.step(g.integers(0, 3, size=300))[0])
+        for _ in range(20):
+            out.append(venv.step(g.integers(0, 3, size=17000))[0])
         return np.stack(out)
 
     before = rkhs.get_num_threads()
