@@ -263,10 +263,14 @@ void BindKernelsAndEval(py::module_& m) {
           "fit",
           [](PyKrr& k, const base::Transitions& data, const kernels::Kernel& kernel) {
             const kernels::StateActionKernel sak(kernel, data.num_actions);
+            eval::SolveReport report;
+            {
+              py::gil_scoped_release release;
+              report = k.krr.Fit(data, sak);  // throws on invalid input: nothing is marked fitted
+            }
             k.kernel = kernel.params();
             k.fitted = true;
-            py::gil_scoped_release release;
-            return k.krr.Fit(data, sak);
+            return report;
           },
           py::arg("data"), py::arg("kernel") = kernels::Kernel(),
           "Fits Q_hat on `data` with the state kernel `kernel` (times [a == a']); returns the "

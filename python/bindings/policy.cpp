@@ -112,10 +112,7 @@ class PyCallback final : public policy::IterationCallback {
     py::gil_scoped_acquire gil;
     try {
       const py::object r = fn_(RecordDict(s));
-      if (!r.is_none() && py::cast<bool>(py::bool_(r))) {
-        stopped_ = true;
-        return policy::CallbackAction::kStop;
-      }
+      if (!r.is_none() && py::cast<bool>(py::bool_(r))) return policy::CallbackAction::kStop;
     } catch (py::error_already_set& e) {
       error_.emplace(std::move(e));
       return policy::CallbackAction::kStop;
@@ -136,7 +133,6 @@ class PyCallback final : public policy::IterationCallback {
  private:
   py::object fn_;
   std::optional<py::error_already_set> error_;
-  bool stopped_ = false;
 };
 
 struct TrainResult {

@@ -32,14 +32,16 @@ def test_sweep_runs_and_resumes(tmp_path):
     assert out["total"] == 4 and out["completed"] == 4 and out["failed"] == 0
     runs = sorted(p for p in (tmp_path / "results" / "py_sweep").iterdir() if p.is_dir())
     assert len(runs) == 4
+    by_id = {s["run_id"]: s for s in out["summaries"]}
+    assert set(by_id) == {r.name for r in runs}
     for r in runs:
         assert (r / "metrics.csv").exists() and (r / "config.toml").exists()
-        summary = json.loads((r / "summary.json").read_text())
-        assert summary in out["summaries"] or True  # summaries carry the same figures
-    assert {s["run_id"] for s in out["summaries"]} == {r.name for r in runs}
+        # the returned summaries are the runs' summary.json, field for field
+        assert json.loads((r / "summary.json").read_text()) == by_id[r.name]
     again = rkhs.sweep(str(cfg), results=str(tmp_path / "results"))
     assert again["skipped"] == 4 and again["completed"] == 0
-    assert "final" in out["table"] or "mean" in out["table"]
+    # the table `rkhs sweep` prints: one line per swept setting, seeds pooled
+    assert "schedule_power=0.5" in out["table"] and "schedule_power=1.1" in out["table"]
 
 
 def test_bad_config_names_the_key(tmp_path):

@@ -102,8 +102,11 @@ def test_fit_q_equals_the_program_bit_for_bit(tmp_path):
 
 def test_solver_failure_is_a_report_not_an_exception():
     data = cartpole_like_transitions(200, seed=5)
+    refused = rkhs.FixedPointKrr()
     with pytest.raises(rkhs.Error, match="next_action_probs: missing"):
-        rkhs.FixedPointKrr().fit(data, rkhs.Kernel())  # expected form (default) without pi(.|s')
+        refused.fit(data, rkhs.Kernel())  # expected form (default) without pi(.|s')
+    with pytest.raises(rkhs.Error, match="not fitted"):
+        refused.predict(data.states, data.actions)  # a fit that threw leaves it unfitted
     krr = rkhs.FixedPointKrr(solver="lu", max_condition=1.5, next_action="sampled")
     rep = krr.fit(data, rkhs.Kernel())
     assert rep.termination == "refused-ill-conditioned" and not rep.converged

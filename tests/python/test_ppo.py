@@ -90,7 +90,7 @@ def test_training_releases_the_gil():
     assert np.all(gains > 1000), gains
 
 
-def test_bad_options_name_the_key():
+def test_bad_options_name_the_key(source_dir):
     with pytest.raises(rkhs.Error, match="schedule.power"):
         rkhs.RkhsPpo(schedule__power="fast")
     with pytest.raises(rkhs.Error, match="unknown option 'schedule.powr'"):
@@ -98,7 +98,9 @@ def test_bad_options_name_the_key():
     with pytest.raises(rkhs.Error, match="training.max_iterations = 0"):
         rkhs.RkhsPpo({"training.max_iterations": 0})
     with pytest.raises(rkhs.Error, match="sweeps 9 runs"):
-        rkhs.RkhsPpo.from_config(str(__import__("conftest").SOURCE / "experiments" / "configs" / "cartpole_quick.toml"), ["training.max_iterations=2"])
+        rkhs.RkhsPpo.from_config(
+            str(source_dir / "experiments" / "configs" / "cartpole_quick.toml"),
+            ["training.max_iterations=2"])
 
 
 def test_bandit_action_counts_and_records_are_a_table():
