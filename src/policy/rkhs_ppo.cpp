@@ -69,6 +69,26 @@ kernels::KernelExpansion ImportanceWeightedBanditQ(const base::Transitions& data
   return e;
 }
 
+// ---- the state-value baseline ----
+eval::SolveReport FitStateValueBaseline(eval::FixedPointKrr& fitter,
+                                        const kernels::Kernel& state_kernel, double gamma,
+                                        base::Transitions& data) {
+  const Eigen::Index n = data.size();
+  base::Transitions v = data;
+  v.num_actions = 1;
+  v.actions.setZero();
+  if (v.has_next_actions()) v.next_actions.setZero();
+  if (v.has_next_action_probs()) v.next_action_probs = Eigen::MatrixXd::Ones(n, 1);
+  eval::SolveReport rep = fitter.Fit(v, kernels::StateActionKernel(state_kernel, 1));
+  if (!rep.converged) return rep;
+  const kernels::KernelExpansion& e = fitter.expansion();
+  const Eigen::VectorXd v_s = EvaluateExpansion(e, data.states).col(0);
+  const Eigen::VectorXd v_next = EvaluateExpansion(e, data.next_states).col(0);
+  data.rewards.array() +=
+      -v_s.array() + gamma * (1.0 - data.done.array()) * v_next.array();
+  return rep;
+}
+
 // ---- Summary ----
 std::string Summary::BriefReport() const {
   std::ostringstream os;
@@ -151,6 +171,9 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
                base::InRange(1, limits::kSamples))
           .Add("training.q_estimator", &O::q_estimator,
                "Q_hat: fixed-point KRR, or the importance-weighted bandit estimator")
+          .Add("training.q_baseline", &O::q_baseline,
+               "fit Q_hat around 0, or around a state value V_hat fitted first (the step uses "
+               "Q_hat - V_hat)")
           .Nest("kernel", &O::kernel, kernels::KernelParams::Schema())
           .Nest("krr", &O::krr, eval::FixedPointKrr::Options::Schema(), {"standardize", "seed"})
           .Add("training.standardize", &O::standardize,
@@ -191,6 +214,10 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
             if (o.solver_by_size && o.solver_gmres_max < o.solver_lu_max)
               return "training.solver_gmres_max = " + std::to_string(o.solver_gmres_max) +
                      ": must be >= training.solver_lu_max = " + std::to_string(o.solver_lu_max);
+            if (o.q_estimator == QEstimator::kImportanceWeighted &&
+                o.q_baseline != QBaseline::kNone)
+              return std::string(
+                  "training.q_baseline = state-value: only with training.q_estimator = krr");
             if (o.q_estimator == QEstimator::kImportanceWeighted &&
                 (o.kernel.type != kernels::KernelType::kDelta ||
                  o.standardize != Standardization::kNone))
@@ -266,17 +293,19 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
   ko.seed = StreamSeed(o.seed, Stream::kKrrSeed, 0);
   eval::FixedPointKrr krr(ko);
   // solver_by_size: one solver object per size class (lu, gmres, nystrom), made when first used.
-  std::map<eval::SolverType, eval::FixedPointKrr> by_size;
-  auto solver_for = [&](Eigen::Index n) -> eval::FixedPointKrr& {
-    if (!o.solver_by_size) return krr;
-    const eval::SolverType t = n <= o.solver_lu_max      ? eval::SolverType::kDenseLu
+  // q_baseline: a second set of solver objects fits V_hat (role 1; role 0 fits Q).
+  std::map<std::pair<eval::SolverType, int>, eval::FixedPointKrr> by_size;
+  auto solver_for = [&](Eigen::Index n, int role) -> eval::FixedPointKrr& {
+    const eval::SolverType t = !o.solver_by_size           ? ko.solver
+                               : n <= o.solver_lu_max      ? eval::SolverType::kDenseLu
                                : n <= o.solver_gmres_max ? eval::SolverType::kGmres
                                                          : eval::SolverType::kNystrom;
-    auto it = by_size.find(t);
+    if (!o.solver_by_size && role == 0) return krr;
+    auto it = by_size.find({t, role});
     if (it == by_size.end()) {
       eval::FixedPointKrr::Options kt = ko;
       kt.solver = t;
-      it = by_size.emplace(t, eval::FixedPointKrr(kt)).first;
+      it = by_size.emplace(std::make_pair(t, role), eval::FixedPointKrr(kt)).first;
     }
     return it->second;
   };
@@ -379,7 +408,7 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
     }
     eval::SolveReport rep;
     std::string failure;
-    eval::FixedPointKrr& fitter = solver_for(fit_data.size());
+    eval::FixedPointKrr& fitter = solver_for(fit_data.size(), 0);
     std::optional<kernels::KernelExpansion> iw;  // the importance-weighted bandit estimate
     try {
       if (o.q_estimator == QEstimator::kImportanceWeighted) {
@@ -387,6 +416,13 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
         rep.converged = true;
         rep.relative_residual = 0.0;
       } else {
+        if (o.q_baseline == QBaseline::kStateValue) {
+          const eval::SolveReport vrep = FitStateValueBaseline(
+              solver_for(fit_data.size(), 1), kernel.state_kernel(), ko.gamma, fit_data);
+          if (!vrep.converged)
+            throw Error("training.q_baseline = state-value: the V_hat solve failed: " +
+                        vrep.message);
+        }
         rep = fitter.Fit(fit_data, kernel);
       }
     } catch (const Error& e) {

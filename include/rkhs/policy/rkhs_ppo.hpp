@@ -83,6 +83,16 @@ constexpr auto EnumNamesOf(QEstimator) {
       {{{QEstimator::kKrr, "krr"}, {QEstimator::kImportanceWeighted, "importance-weighted"}}}};
 }
 
+/// The state function Q_hat_k is fitted around (a prior mean shared by the actions).
+enum class QBaseline {
+  kNone,        ///< Q_hat_k fitted directly (the ridge shrinks it towards 0)
+  kStateValue,  ///< V_hat fitted first (state kernel alone), then Q - V_hat: see Options
+};
+constexpr auto EnumNamesOf(QBaseline) {
+  return base::EnumTable<QBaseline, 2>{
+      "Q baseline", {{{QBaseline::kNone, "none"}, {QBaseline::kStateValue, "state-value"}}}};
+}
+
 using rl::TrainingStatus;  // the one definition is rl's (every trainer reports it)
 
 /// What a training run did.
@@ -126,6 +136,15 @@ struct Summary {
 kernels::KernelExpansion ImportanceWeightedBanditQ(const base::Transitions& data,
                                                    const Eigen::MatrixXd& logits,
                                                    const kernels::StateActionKernel& kernel);
+
+/// The state-value baseline of Options::q_baseline: fits V_hat(s) = r + gamma V_hat(s') on
+/// `data` with the state kernel alone (every action mapped to one; the next action's form is
+/// irrelevant with one action), then replaces data.rewards by r - V_hat(s) + gamma (1 - done)
+/// V_hat(s'), whose fixed point is Q - V_hat. Returns the V_hat solve's report (data untouched
+/// when it did not converge).
+eval::SolveReport FitStateValueBaseline(eval::FixedPointKrr& fitter,
+                                        const kernels::Kernel& state_kernel, double gamma,
+                                        base::Transitions& data);
 
 class RkhsPpo {
  public:
@@ -187,6 +206,13 @@ class RkhsPpo {
     double bandwidth_factor = 1.0;
     /// Default krr. importance-weighted needs a bandit: one-step episodes, the delta kernel.
     QEstimator q_estimator = QEstimator::kKrr;
+    /// Default none. state-value: first the fixed point V_hat(s) = r + gamma V_hat(s') with
+    /// the state kernel alone (one action), then the action part Q_tilde = Q - V_hat from the
+    /// same fixed point with rewards r - V_hat(s) + gamma (1 - done) V_hat(s') (exact for any
+    /// V_hat: Q_hat = V_hat + Q_tilde), and the step uses Q_tilde (softmax ignores V_hat(s)).
+    /// Without it the ridge shrinks Q_hat(s, a) towards 0 where action a has few samples
+    /// near s, which on Acrobot (Q ~ -60) makes the rarely taken action look better by tens.
+    QBaseline q_baseline = QBaseline::kNone;
     /// A Q solve that does not converge ends training with status kFailed (true) or is skipped
     /// (false: Delta_k = 0 for that iteration, recorded with q_solver_converged = 0). Default
     /// true: a failed solve is not silently absorbed.
