@@ -44,5 +44,31 @@ TEST(RkhsPpoSlow, CartPoleReaches475WithinBudgetAndStaysSolved) {
   EXPECT_LE(steps[1], 8000) << "median steps to 475";
 }
 
+TEST(RkhsPpoSlow, AcrobotWithTheStateValueBaselineReachesMinus100) {
+  // experiments/configs/acrobot_target.toml on the analytic backend, 20 iterations: the
+  // state-value baseline, bandwidth 1.5, Delta_k = 1.0 k^-1/2, n_k = 1000. Measured (10 seeds,
+  // 60 iterations): 10/10 reach -100, median 8,000 steps, at most 15,000; seeds 0, 1, 2 at
+  // 5,000, 10,000 and 7,000 (without the baseline 7,000, 16,000, 13,000). The budget is
+  // 20,000 steps: every seed must reach -100 within it, and the median must be <= 10,000 (the
+  // direct fit's median for these seeds, 13,000, fails this).
+  const auto env = envs::MakeEnvironment("acrobot");
+  std::vector<std::int64_t> steps;
+  for (std::uint64_t seed : {0, 1, 2}) {
+    RkhsPpo::Options o = PrototypeOptions(seed, 20);
+    o.q_baseline = QBaseline::kStateValue;
+    o.kernel.bandwidth = 1.5;
+    o.step.scale = 1.0;
+    RkhsPpo ppo(o);
+    const Summary s = ppo.Train(*env);
+    std::printf("seed %llu: %s\n", static_cast<unsigned long long>(seed), s.BriefReport().c_str());
+    ASSERT_TRUE(s.usable()) << s.message;
+    ASSERT_TRUE(s.steps_to_threshold.has_value()) << "seed " << seed;
+    EXPECT_LE(*s.steps_to_threshold, 20000) << "seed " << seed;
+    steps.push_back(*s.steps_to_threshold);
+  }
+  std::sort(steps.begin(), steps.end());
+  EXPECT_LE(steps[1], 10000) << "median steps to -100";
+}
+
 }  // namespace
 }  // namespace rkhs::policy
