@@ -367,6 +367,10 @@ void RunFit(benchmark::State& state, const rkhs::base::Transitions& data,
     state.counters["single_residual"] = rep.single_precision_residual;
   state.counters["converged"] = rep.converged ? 1.0 : 0.0;
   if (rep.nonzeros > 0) state.counters["nonzeros"] = static_cast<double>(rep.nonzeros);
+  if (rep.preconditioner_applies > 0) {
+    state.counters["preconditioner_s"] = rep.preconditioner_seconds;
+    state.counters["preconditioner_applies"] = rep.preconditioner_applies;
+  }
   state.counters["kernel_evals/s"] = evaluations / std::max(total, 1e-300);
   if (solve_flops > 0.0) {
     state.counters["GFLOP/s"] = solve_flops / solve * 1e-9;
@@ -422,9 +426,11 @@ void BM_Krylov(benchmark::State& state, const Args& arg) {
          static_cast<int>(arg[1]), memory, 0.0, 0.0, /*warm_up=*/true);
 }
 
-// Arguments: n, threads, single (0/1). Matrix-free GMRES to 1e-6: kernel tiles recomputed in
-// every product; single = 1: float products refined against the double operator (the counters
-// then carry the reported double and single residuals).
+// Arguments: n, threads, single (0/1)[, landmarks m]. Matrix-free GMRES to 1e-6: kernel tiles
+// recomputed in every product; single = 1: float products refined against the double operator
+// (the counters then carry the reported double and single residuals); m > 0: right-
+// preconditioned by the Nystrom preconditioner with m k-means++ landmarks (counters
+// preconditioner_s, its setup, and preconditioner_applies).
 void BM_GmresMatrixFree(benchmark::State& state, const Args& arg) {
   const int n = static_cast<int>(arg[0]);
   MemoryProbe memory;
@@ -433,6 +439,10 @@ void BM_GmresMatrixFree(benchmark::State& state, const Args& arg) {
   o.matrix_free = true;
   if (arg.size() > 2 && arg[2] != 0)
     o.matrix_free_precision = rkhs::eval::MatrixFreePrecision::kSingle;
+  if (arg.size() > 3 && arg[3] > 0) {
+    o.preconditioner = rkhs::eval::Preconditioner::kNystrom;
+    o.landmarks = static_cast<int>(arg[3]);
+  }
   RunFit(state, data, SolverKernel(KernelType::kGaussian, 1.0), o, static_cast<int>(arg[1]), memory,
          0.0, 0.0);
 }
@@ -629,6 +639,22 @@ void RegisterAll() {
     Register("Scale/GMRESMatrixFreeSingle/n:" + std::to_string(n) + "/threads:2",
              BM_GmresMatrixFree, {n, 2, 1})
         ->Iterations(1);
+  // The Nystrom-preconditioned rows (issue 10): the same problems, m k-means++ landmarks.
+  for (int m : {500, 1000, 2000})
+    for (int n : {10000, 100000}) {
+      Register("Scale/GMRESMatrixFreeNystrom/m:" + std::to_string(m) + "/n:" + std::to_string(n) +
+                   "/threads:2",
+               BM_GmresMatrixFree, {n, 2, 0, m})
+          ->Iterations(1);
+      Register("Scale/GMRESMatrixFreeSingleNystrom/m:" + std::to_string(m) +
+                   "/n:" + std::to_string(n) + "/threads:2",
+               BM_GmresMatrixFree, {n, 2, 1, m})
+          ->Iterations(1);
+    }
+  // The n = 10^6 run: float products refined in double, 2000 landmarks (~30-40 min here).
+  Register("Scale/GMRESMatrixFreeSingleNystrom/m:2000/n:1000000/threads:2", BM_GmresMatrixFree,
+           {1000000, 2, 1, 2000})
+      ->Iterations(1);
   for (int n : {1000, 4000, 8000})
     Register("Solve/SparseLU/n:" + std::to_string(n) + "/threads:2", BM_SparseLu, {n, 2})
         ->Iterations(1);

@@ -25,6 +25,10 @@ rkhs_add_test(base atomic_file_test.cpp)
 rkhs_add_test(base memory_test.cpp)
 rkhs_add_test(kernels kernels_test.cpp)
 rkhs_add_test(eval fixed_point_krr_test.cpp)
+# The Nystrom preconditioner's Woodbury apply is checked against a dense inverse: the test sees
+# the eval module's private headers (src/eval).
+rkhs_add_test(eval nystrom_preconditioner_test.cpp)
+target_include_directories(eval_nystrom_preconditioner_test PRIVATE ${PROJECT_SOURCE_DIR}/src/eval)
 rkhs_add_test(rl rollout_test.cpp)
 rkhs_add_test(envs cartpole_test.cpp)
 rkhs_add_test(envs acrobot_test.cpp)

@@ -107,6 +107,9 @@ py::dict ReportDict(const eval::SolveReport& r) {
   d["predicted_iterations"] = r.predicted_iterations;
   d["single_precision_residual"] = r.single_precision_residual;
   d["landmarks"] = r.landmarks;
+  d["preconditioner"] = r.preconditioner;
+  d["preconditioner_seconds"] = r.preconditioner_seconds;
+  d["preconditioner_applies"] = r.preconditioner_applies;
   d["nonzeros"] = r.nonzeros;
   d["symbolic_reused"] = r.symbolic_reused;
   d["kernel_evaluations"] = r.kernel_evaluations;
@@ -235,6 +238,9 @@ void BindKernelsAndEval(py::module_& m) {
       .def_readonly("predicted_iterations", &eval::SolveReport::predicted_iterations)
       .def_readonly("single_precision_residual", &eval::SolveReport::single_precision_residual)
       .def_readonly("landmarks", &eval::SolveReport::landmarks)
+      .def_readonly("preconditioner", &eval::SolveReport::preconditioner)
+      .def_readonly("preconditioner_seconds", &eval::SolveReport::preconditioner_seconds)
+      .def_readonly("preconditioner_applies", &eval::SolveReport::preconditioner_applies)
       .def_readonly("nonzeros", &eval::SolveReport::nonzeros)
       .def_readonly("symbolic_reused", &eval::SolveReport::symbolic_reused)
       .def_readonly("kernel_evaluations", &eval::SolveReport::kernel_evaluations)

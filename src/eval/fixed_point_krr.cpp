@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <functional>
 #include <new>
 #include <vector>
@@ -17,6 +18,7 @@
 #include "solvers/kgd.hpp"
 #include "solvers/krylov.hpp"
 #include "solvers/nystrom.hpp"
+#include "solvers/nystrom_preconditioner.hpp"
 #include "solvers/solver_common.hpp"
 #include "solvers/sparse_lu.hpp"
 
@@ -233,14 +235,19 @@ const base::OptionSchema<FixedPointKrr::Options>& FixedPointKrr::Options::Schema
           .Add("matrix_free_precision", &O::matrix_free_precision,
                "gmres/bicgstab with matrix_free: kernel products in double, or in single with "
                "double accumulation and refinement against the double operator")
+          .Add("preconditioner", &O::preconditioner,
+               "gmres/bicgstab: right preconditioner; nystrom: Woodbury inverse of lambda n I + "
+               "U V^T from `landmarks` Nystrom features (U = Psi - gamma Psi', V = Psi)")
           .Add("gmres_restart", &O::gmres_restart, "GMRES restart length",
                base::InRange(1, limits::kGmresRestart))
           .Add("sparse_neighbors", &O::sparse_neighbors,
                "sparse-lu with a non-compact kernel: k nearest neighbours per row (0: none)",
                base::InRange(0, limits::kNeighbors), {"neighbors"})
-          .Add("landmarks", &O::landmarks, "nystrom: landmarks m (capped at n)",
+          .Add("landmarks", &O::landmarks,
+               "nystrom and preconditioner = nystrom: landmarks m (capped at n)",
                base::InRange(1, limits::kLandmarks))
-          .Add("landmark_selection", &O::landmark_selection, "nystrom: landmark sampling")
+          .Add("landmark_selection", &O::landmark_selection,
+               "nystrom and preconditioner = nystrom: landmark sampling")
           .Add("nystrom_krylov_above", &O::nystrom_krylov_above,
                "nystrom: solve the whitened m x m system by GMRES above this many landmarks "
                "(0: always), else by LU",
@@ -249,6 +256,15 @@ const base::OptionSchema<FixedPointKrr::Options>& FixedPointKrr::Options::Schema
           .Check(KnownValue("next_action", &O::next_action))
           .Check(KnownValue("solver", &O::solver))
           .Check(KnownValue("landmark_selection", &O::landmark_selection))
+          .Check(KnownValue("preconditioner", &O::preconditioner))
+          .Check([](const O& o) -> std::string {
+            if (o.preconditioner == Preconditioner::kNone ||
+                o.solver == SolverType::kGmres || o.solver == SolverType::kBicgstab)
+              return "";
+            return "preconditioner = " + std::string(base::EnumName(o.preconditioner)) +
+                   ": needs solver = gmres or bicgstab (solver = " +
+                   std::string(base::EnumName(o.solver)) + " takes no preconditioner)";
+          })
           .Check([](const O& o) -> std::string {
             if (o.matrix_free_precision != MatrixFreePrecision::kSingle) return "";
             if (!o.matrix_free ||
@@ -318,6 +334,17 @@ SolveReport FixedPointKrr::Fit(const base::Transitions& data,
     case SolverType::kKernelGd:
     case SolverType::kGmres:
     case SolverType::kBicgstab: {
+      if (o.solver != SolverType::kKernelGd)
+        rep.preconditioner = std::string(base::EnumName(o.preconditioner));
+      // preconditioner = nystrom: landmarks, the Nystrom system and its LU, before the operator.
+      std::unique_ptr<internal::NystromPreconditioner> pre;
+      if (o.preconditioner == Preconditioner::kNystrom) {
+        const auto t_pre = Clock::now();
+        pre = std::make_unique<internal::NystromPreconditioner>(p, state_kernel, o, lambda_n,
+                                                                &rep.kernel_evaluations);
+        rep.preconditioner_seconds = SecondsSince(t_pre);
+        rep.landmarks = pre->landmarks();
+      }
       if (o.matrix_free_precision == MatrixFreePrecision::kSingle) {
         if (!state_kernel.SupportsSingleProduct())
           throw Error("matrix_free_precision = single: kernel = " +
@@ -328,22 +355,37 @@ SolveReport FixedPointKrr::Fit(const base::Transitions& data,
                                                   internal::MatrixFreeOperator::kSingle);
         const internal::MatrixFreeOperator exact(p, state_kernel, lambda_n, o.gamma);
         rep.assembly_seconds = SecondsSince(t_start);
-        internal::SolveKrylovMixed(single, exact, p.rewards, o, ws.krylov_basis, beta, rep);
-        break;
-      }
-      std::unique_ptr<internal::LinearOperator> op;
-      if (o.matrix_free) {
-        op = std::make_unique<internal::MatrixFreeOperator>(p, state_kernel, lambda_n, o.gamma);
+        internal::SolveKrylovMixed(single, exact, p.rewards, o, ws.krylov_basis, beta, rep,
+                                   pre.get());
       } else {
-        AssembleDense(p, kernel, lambda_n, o.gamma, o.next_action, ws.system);
-        rep.kernel_evaluations = DenseAssemblyEvaluations(p, o.next_action);
-        op = std::make_unique<internal::DenseOperator>(ws.system);
+        std::unique_ptr<internal::LinearOperator> op;
+        if (o.matrix_free) {
+          op = std::make_unique<internal::MatrixFreeOperator>(p, state_kernel, lambda_n, o.gamma);
+        } else {
+          AssembleDense(p, kernel, lambda_n, o.gamma, o.next_action, ws.system);
+          rep.kernel_evaluations += DenseAssemblyEvaluations(p, o.next_action);
+          op = std::make_unique<internal::DenseOperator>(ws.system);
+        }
+        rep.assembly_seconds = SecondsSince(t_start);
+        if (o.solver == SolverType::kKernelGd)
+          internal::SolveKernelGd(*op, p.rewards, lambda_n, o, beta, rep);
+        else
+          internal::SolveKrylov(*op, p.rewards, o, ws.krylov_basis, beta, rep, false, pre.get());
       }
-      rep.assembly_seconds = SecondsSince(t_start);
-      if (o.solver == SolverType::kKernelGd)
-        internal::SolveKernelGd(*op, p.rewards, lambda_n, o, beta, rep);
-      else
-        internal::SolveKrylov(*op, p.rewards, o, ws.krylov_basis, beta, rep);
+      if (pre) {
+        char buf[400];
+        std::snprintf(buf, sizeof buf,
+                      "; right-preconditioned by nystrom: %lld landmarks (%s, seed %llu), setup "
+                      "%.3g s, %d applications, cond(lambda n I + V^T U) ~ %.3g",
+                      static_cast<long long>(pre->landmarks()),
+                      std::string(base::EnumName(o.landmark_selection)).c_str(),
+                      static_cast<unsigned long long>(o.seed), rep.preconditioner_seconds,
+                      rep.preconditioner_applies, pre->condition_estimate());
+        rep.message += buf;
+        if (pre->landmarks() < pre->selected())
+          rep.message += " (" + std::to_string(pre->selected() - pre->landmarks()) +
+                         " dependent landmarks dropped)";
+      }
       break;
     }
     case SolverType::kSparseLu: {

@@ -16,6 +16,9 @@ std::string SolveReport::BriefReport() const {
   if (condition_estimate > 0.0) os << ", cond ~ " << condition_estimate;
   if (spectral_radius > 0.0) os << ", spectral radius ~ " << spectral_radius;
   if (predicted_iterations > 0.0) os << ", predicted steps ~ " << predicted_iterations;
+  if (!preconditioner.empty() && preconditioner != "none")
+    os << ", preconditioner " << preconditioner << " (" << landmarks << " landmarks, setup "
+       << preconditioner_seconds << " s, " << preconditioner_applies << " applications)";
   if (!message.empty()) os << ": " << message;
   return os.str();
 }

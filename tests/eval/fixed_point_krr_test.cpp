@@ -212,6 +212,7 @@ Options EveryFieldChanged() {
   o.max_condition = 1e9;
   o.matrix_free = true;
   o.matrix_free_precision = MatrixFreePrecision::kSingle;
+  o.preconditioner = Preconditioner::kNystrom;  // needs gmres or bicgstab
   o.gmres_restart = 13;
   o.sparse_neighbors = 5;
   o.landmarks = 321;
@@ -235,6 +236,7 @@ void ExpectSameOptions(const Options& a, const Options& b) {
   EXPECT_EQ(a.max_condition, b.max_condition);
   EXPECT_EQ(a.matrix_free, b.matrix_free);
   EXPECT_EQ(a.matrix_free_precision, b.matrix_free_precision);
+  EXPECT_EQ(a.preconditioner, b.preconditioner);
   EXPECT_EQ(a.gmres_restart, b.gmres_restart);
   EXPECT_EQ(a.sparse_neighbors, b.sparse_neighbors);
   EXPECT_EQ(a.landmarks, b.landmarks);
@@ -250,8 +252,9 @@ TEST(FixedPointKrrOptions, SchemaPublishesEveryFieldAndRoundTripsThroughText) {
             (std::vector<std::string>{
                 "lambda", "gamma", "next_action", "solver", "standardize", "tolerance",
                 "max_iterations", "eta", "kgd_auto_eta", "kgd_arnoldi_steps", "max_condition",
-                "matrix_free", "matrix_free_precision", "gmres_restart", "sparse_neighbors",
-                "landmarks", "landmark_selection", "nystrom_krylov_above", "seed"}));
+                "matrix_free", "matrix_free_precision", "preconditioner", "gmres_restart",
+                "sparse_neighbors", "landmarks", "landmark_selection", "nystrom_krylov_above",
+                "seed"}));
   for (const auto& f : schema.Fields()) EXPECT_FALSE(f.description.empty()) << f.key;
   const Options changed = EveryFieldChanged();
   std::string why;

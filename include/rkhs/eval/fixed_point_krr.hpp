@@ -81,6 +81,8 @@ enum class SolverType { kDenseLu, kKernelGd, kGmres, kBicgstab, kSparseLu, kNyst
 enum class LandmarkSelection { kUniform, kKMeansPlusPlus };
 /// The arithmetic of matrix-free kernel products (gmres / bicgstab with matrix_free).
 enum class MatrixFreePrecision { kDouble, kSingle };
+/// The preconditioner of gmres / bicgstab (see Options::preconditioner).
+enum class Preconditioner { kNone, kNystrom };
 
 // The names every parser and printer reads (base::ParseEnum, base::EnumName).
 constexpr auto EnumNamesOf(NextActionForm) {
@@ -101,6 +103,11 @@ constexpr auto EnumNamesOf(MatrixFreePrecision) {
   return base::EnumTable<MatrixFreePrecision, 2>{
       "matrix-free precision",
       {{{MatrixFreePrecision::kDouble, "double"}, {MatrixFreePrecision::kSingle, "single"}}}};
+}
+constexpr auto EnumNamesOf(Preconditioner) {
+  return base::EnumTable<Preconditioner, 2>{
+      "preconditioner",
+      {{{Preconditioner::kNone, "none"}, {Preconditioner::kNystrom, "nystrom"}}}};
 }
 constexpr auto EnumNamesOf(LandmarkSelection) {
   return base::EnumTable<LandmarkSelection, 2>{
@@ -160,14 +167,27 @@ class FixedPointKrr {
     /// residual reported is the double one (the single one is reported beside it). Exp-based
     /// kernels only (gaussian, laplace, matern12/32/52). Default double.
     MatrixFreePrecision matrix_free_precision = MatrixFreePrecision::kDouble;
+    /// gmres / bicgstab (dense or matrix-free, double or single precision): right
+    /// preconditioner. nystrom: from `landmarks` landmarks drawn by `landmark_selection`
+    /// (seed `seed`), K ~ Psi Psi^T and C ~ Psi' Psi^T (the whitened features of solver =
+    /// nystrom), so A ~ P = lambda n I + U V^T with U = Psi - gamma Psi', V = Psi, and by
+    /// Woodbury P^-1 = (1 / lambda n) [I - U (lambda n I + V^T U)^-1 V^T], where
+    /// lambda n I + V^T U is the Nystrom system's matrix (factored once by LU). One application
+    /// recomputes the landmark features: (2 m / A + m) n kernel evaluations (A actions), O(n m)
+    /// flops, no n x m storage. Right preconditioning (A P^-1 u = r, beta = P^-1 u) keeps the
+    /// residual GMRES minimizes and the tolerance tests the true one, ||r - A beta||. Products
+    /// with A are what it saves (each costs n^2-ish kernel evaluations matrix-free): with m
+    /// landmarks its error is ~ the (m+1)-th eigenvalue of K over lambda n. Default none.
+    Preconditioner preconditioner = Preconditioner::kNone;
     /// GMRES restart length. Default 50.
     int gmres_restart = 50;
     /// sparse-lu with a non-compact kernel: keep the k nearest neighbours per row (0: the kernel
     /// must have compact support).
     int sparse_neighbors = 0;
-    /// nystrom: number of landmarks m >= 1 (capped at n). Default 1000.
+    /// nystrom, and preconditioner = nystrom: number of landmarks m >= 1 (capped at n).
+    /// Default 1000.
     int landmarks = 1000;
-    /// nystrom: how landmarks are drawn. Default kmeans++: spreads them over the data, which
+    /// nystrom and preconditioner = nystrom: how landmarks are drawn. Default kmeans++: spreads them over the data, which
     /// needs fewer landmarks than uniform sampling for the same error.
     LandmarkSelection landmark_selection = LandmarkSelection::kKMeansPlusPlus;
     /// nystrom: above this many landmarks the m x m whitened system is solved by GMRES
@@ -183,7 +203,8 @@ class FixedPointKrr {
 
     /// Every field: key, member, one-line description, validity rule. Keys: lambda, gamma,
     /// next_action, solver, standardize, tolerance, max_iterations, eta, kgd_auto_eta,
-    /// kgd_arnoldi_steps, max_condition, matrix_free, matrix_free_precision, gmres_restart,
+    /// kgd_arnoldi_steps, max_condition, matrix_free, matrix_free_precision, preconditioner,
+    /// gmres_restart,
     /// sparse_neighbors, landmarks, landmark_selection, nystrom_krylov_above, seed (the field
     /// names). Command-line aliases: tol, max-iter, neighbors (the `rkhs fit-q` flags of
     /// INTERFACES.md and before).

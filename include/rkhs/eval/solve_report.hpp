@@ -78,8 +78,18 @@ struct SolveReport {
   Eigen::Index nonzeros = 0;  ///< sparse-lu: nonzeros of the system matrix
   /// kgd: the step eta actually used (after kgd_auto_eta); 0 otherwise.
   double eta = 0.0;
-  /// nystrom: the number of landmarks m actually used (min(landmarks, n)); 0 otherwise.
+  /// nystrom (and preconditioner = nystrom): the number of landmarks m actually used
+  /// (min(landmarks, n), less any dropped as dependent); 0 otherwise.
   Eigen::Index landmarks = 0;
+  /// gmres / bicgstab: the preconditioner (base::EnumName of eval::Preconditioner: "none" or
+  /// "nystrom"); empty for the other solvers.
+  std::string preconditioner;
+  /// preconditioner = nystrom: its setup (landmarks, Nystrom assembly, LU of the m x m
+  /// system), seconds (part of assembly_seconds); 0 otherwise.
+  double preconditioner_seconds = 0.0;
+  /// preconditioner = nystrom: its applications (one per product with A, plus one per GMRES
+  /// restart cycle or refinement for the solution); `iterations` still counts products with A.
+  int preconditioner_applies = 0;
   /// sparse-lu: true if UMFPACK's symbolic analysis of the previous Fit was reused (same n and
   /// sparsity pattern); the message says so too.
   bool symbolic_reused = false;

@@ -34,6 +34,54 @@ double TrueResidual(const LinearOperator& A, const Eigen::Ref<const Eigen::Vecto
   return r.norm() / bnorm;
 }
 
+// A P^-1 for right preconditioning: one product with A and one application of P^-1 each; counts
+// the applications.
+class RightPreconditioned final : public LinearOperator {
+ public:
+  RightPreconditioned(const LinearOperator& A, const LinearOperator& inverse)
+      : A_(A), inverse_(inverse), tmp_(A.size()) {}
+  Eigen::Index size() const override { return A_.size(); }
+  void Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
+             Eigen::Ref<Eigen::VectorXd> y) const override {
+    inverse_.Apply(x, tmp_);
+    ++applies_;
+    A_.Apply(tmp_, y);
+  }
+  double KernelEvaluationsPerApply() const override { return A_.KernelEvaluationsPerApply(); }
+  // beta = P^-1 u in place.
+  void Recover(Eigen::VectorXd& u) const {
+    inverse_.Apply(u, tmp_);
+    ++applies_;
+    u = tmp_;
+  }
+  int applies() const { return applies_; }
+  double EvaluationsOfApplies() const { return inverse_.KernelEvaluationsPerApply() * applies_; }
+
+ private:
+  const LinearOperator& A_;
+  const LinearOperator& inverse_;
+  mutable Eigen::VectorXd tmp_;
+  mutable int applies_ = 0;
+};
+
+// The Krylov method of o.solver on `A` (preconditioned on the right by `inverse` when given:
+// on A P^-1, then x = P^-1 u). The outcome's products are products with A.
+IterativeOutcome RunKrylov(const LinearOperator& A, const LinearOperator* inverse,
+                           const Eigen::Ref<const Eigen::VectorXd>& b, const IterativeOptions& it,
+                           SolverType solver, Eigen::VectorXd& x, Eigen::MatrixXd& basis,
+                           int* applies, double* apply_evaluations) {
+  if (!inverse) {
+    return solver == SolverType::kGmres ? Gmres(A, b, it, x, basis) : Bicgstab(A, b, it, x);
+  }
+  const RightPreconditioned AP(A, *inverse);
+  const IterativeOutcome out =
+      solver == SolverType::kGmres ? Gmres(AP, b, it, x, basis) : Bicgstab(AP, b, it, x);
+  AP.Recover(x);
+  *applies += AP.applies();
+  *apply_evaluations += AP.EvaluationsOfApplies();
+  return out;
+}
+
 }  // namespace
 
 IterativeOutcome Gmres(const LinearOperator& A, const Eigen::Ref<const Eigen::VectorXd>& b,
@@ -268,7 +316,8 @@ IterativeOutcome Bicgstab(const LinearOperator& A, const Eigen::Ref<const Eigen:
 
 IterativeOutcome SolveKrylov(const LinearOperator& A, const Eigen::VectorXd& rewards,
                              const FixedPointKrr::Options& o, Eigen::MatrixXd& basis,
-                             Eigen::VectorXd& beta, SolveReport& rep, bool estimate_condition) {
+                             Eigen::VectorXd& beta, SolveReport& rep, bool estimate_condition,
+                             const LinearOperator* preconditioner) {
   IterativeOptions it;
   it.tolerance = o.tolerance;
   it.restart = o.gmres_restart;
@@ -277,10 +326,11 @@ IterativeOutcome SolveKrylov(const LinearOperator& A, const Eigen::VectorXd& rew
   if (estimate_condition) it.stop_above_condition = o.max_condition;
   RKHS_CHECK(o.solver == SolverType::kGmres || o.solver == SolverType::kBicgstab,
              "SolveKrylov needs solver = gmres or bicgstab");
-  const IterativeOutcome out = o.solver == SolverType::kGmres ? Gmres(A, rewards, it, beta, basis)
-                                                              : Bicgstab(A, rewards, it, beta);
+  double apply_evaluations = 0.0;
+  const IterativeOutcome out = RunKrylov(A, preconditioner, rewards, it, o.solver, beta, basis,
+                                         &rep.preconditioner_applies, &apply_evaluations);
   rep.iterations = out.matvecs;
-  rep.kernel_evaluations += A.KernelEvaluationsPerApply() * out.matvecs;
+  rep.kernel_evaluations += A.KernelEvaluationsPerApply() * out.matvecs + apply_evaluations;
   rep.relative_residual = out.relative_residual;
   rep.SetTermination(out.termination);
   rep.message = out.message + (o.matrix_free ? " (matrix-free)" : "");
@@ -289,7 +339,8 @@ IterativeOutcome SolveKrylov(const LinearOperator& A, const Eigen::VectorXd& rew
 
 void SolveKrylovMixed(const LinearOperator& single, const LinearOperator& exact,
                       const Eigen::VectorXd& rewards, const FixedPointKrr::Options& o,
-                      Eigen::MatrixXd& basis, Eigen::VectorXd& beta, SolveReport& rep) {
+                      Eigen::MatrixXd& basis, Eigen::VectorXd& beta, SolveReport& rep,
+                      const LinearOperator* preconditioner) {
   RKHS_CHECK(o.solver == SolverType::kGmres || o.solver == SolverType::kBicgstab,
              "SolveKrylovMixed needs solver = gmres or bicgstab");
   constexpr int kMaxRefinements = 10;
@@ -301,6 +352,7 @@ void SolveKrylovMixed(const LinearOperator& single, const LinearOperator& exact,
   const Eigen::Index n = rewards.size();
   const int cap = o.max_iterations > 0 ? o.max_iterations : 1000;
   const double bnorm = rewards.norm();
+  double apply_evaluations = 0.0;
   beta.setZero(n);
   Eigen::VectorXd r = rewards, d, ax(n);
   int single_products = 0, exact_products = 0, refinements = 0;
@@ -327,8 +379,9 @@ void SolveKrylovMixed(const LinearOperator& single, const LinearOperator& exact,
     it.tolerance = std::clamp(o.tolerance * bnorm / r.norm(), inner_floor, 0.5);
     it.restart = o.gmres_restart;
     it.max_matvecs = left;
-    const IterativeOutcome inner = o.solver == SolverType::kGmres ? Gmres(single, r, it, d, basis)
-                                                                  : Bicgstab(single, r, it, d);
+    const IterativeOutcome inner =
+        RunKrylov(single, preconditioner, r, it, o.solver, d, basis, &rep.preconditioner_applies,
+                  &apply_evaluations);
     single_products += inner.matvecs;
     ++refinements;
     // An inner solve that stagnated still made progress if its residual fell: refinement
@@ -376,7 +429,8 @@ void SolveKrylovMixed(const LinearOperator& single, const LinearOperator& exact,
   ++single_products;
   rep.single_precision_residual = bnorm > 0.0 ? (rewards - ax).norm() / bnorm : 0.0;
   rep.iterations = single_products + exact_products;
-  rep.kernel_evaluations += exact.KernelEvaluationsPerApply() * (single_products + exact_products);
+  rep.kernel_evaluations +=
+      exact.KernelEvaluationsPerApply() * (single_products + exact_products) + apply_evaluations;
   rep.relative_residual = rel;
   rep.SetTermination(stop);
   char buf[320];

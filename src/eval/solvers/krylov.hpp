@@ -27,10 +27,14 @@ IterativeOutcome Bicgstab(const LinearOperator& A, const Eigen::Ref<const Eigen:
 /// iterations (products), residual, termination, message and kernel evaluations of the products;
 /// returns the outcome (with GMRES's condition_lower_bound when estimate_condition, and then
 /// GMRES stops once that bound exceeds options.max_condition).
+/// With `preconditioner` (an operator applying P^-1): right preconditioning, the method runs on
+/// A P^-1 u = r and beta = P^-1 u, so its residual is the true one, ||r - A beta||; the
+/// products counted are products with A, the applications go to rep.preconditioner_applies.
 IterativeOutcome SolveKrylov(const LinearOperator& A, const Eigen::VectorXd& rewards,
                              const FixedPointKrr::Options& options, Eigen::MatrixXd& basis,
                              Eigen::VectorXd& beta, SolveReport& rep,
-                             bool estimate_condition = false);
+                             bool estimate_condition = false,
+                             const LinearOperator* preconditioner = nullptr);
 
 /// gmres / bicgstab with matrix_free_precision = single: mixed-precision iterative refinement.
 /// From beta = 0, repeatedly solve A_single d = r (the Krylov method of options.solver on the
@@ -41,9 +45,12 @@ IterativeOutcome SolveKrylov(const LinearOperator& A, const Eigen::VectorXd& rew
 /// refinement that does not halve ||r|| (numerical-failure: the single operator's error, about
 /// 1e-6 relative per product, times the condition number limits the attainable residual).
 /// The report's iterations count both kinds of products; relative_residual is the double one,
-/// single_precision_residual ||b - A_single beta|| / ||b||.
+/// single_precision_residual ||b - A_single beta|| / ||b||. With `preconditioner`, every inner
+/// solve is right-preconditioned by it (on A_single P^-1, as in SolveKrylov); the refinement
+/// against the double operator is unchanged.
 void SolveKrylovMixed(const LinearOperator& single, const LinearOperator& exact,
                       const Eigen::VectorXd& rewards, const FixedPointKrr::Options& options,
-                      Eigen::MatrixXd& basis, Eigen::VectorXd& beta, SolveReport& rep);
+                      Eigen::MatrixXd& basis, Eigen::VectorXd& beta, SolveReport& rep,
+                      const LinearOperator* preconditioner = nullptr);
 
 }  // namespace rkhs::eval::internal

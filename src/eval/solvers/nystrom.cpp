@@ -18,9 +18,6 @@ namespace {
 
 using RowMajorMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
-// Rows per GEMM chunk: a chunk x m block of features stays in the caches' reach (8 MiB at
-// m = 1000) while the GEMM has enough rows to run near peak.
-constexpr Eigen::Index kNystromChunk = 1024;
 // At most this many partial sums (fixed: independent of the thread count).
 constexpr int kMaxPartitions = 16;
 // Memory allowed for the partial m x m sums.
@@ -215,11 +212,92 @@ std::vector<Eigen::Index> SelectLandmarks(const KrrProblem& p, const kernels::Ke
   return landmarks;
 }
 
+std::vector<FeatureChunk> FeatureChunks(const KrrProblem& p) {
+  std::vector<FeatureChunk> chunks;
+  for (Eigen::Index i = 0; i < p.n;) {
+    Eigen::Index end = std::min(p.n, i + kNystromChunk);
+    const int a = p.actions[i];
+    end = std::min(end, p.BlockBegin(a) + p.BlockSize(a));
+    if (p.next_actions.size() > 0)
+      for (Eigen::Index j = i + 1; j < end; ++j)
+        if (p.next_actions[j] != p.next_actions[i]) {
+          end = j;
+          break;
+        }
+    chunks.push_back({i, end - i});
+    i = end;
+  }
+  return chunks;
+}
+
+FeatureScratch::FeatureScratch(Eigen::Index widest, Eigen::Index m, Eigen::Index d)
+    : phi(kNystromChunk, widest), D(kNystromChunk, m), G(kNystromChunk, widest),
+      next_rows(kNystromChunk, d) {}
+
+ChunkColumns ChunkFeatures(const KrrProblem& p, const kernels::Kernel& kernel,
+                           const Eigen::MatrixXd& Z, const std::vector<Eigen::Index>& offset,
+                           double gamma, const FeatureChunk& chunk, bool with_next,
+                           const std::vector<Eigen::LLT<Eigen::MatrixXd>>* whitening,
+                           FeatureScratch& s, double& evaluations) {
+  const int A = p.num_actions;
+  const Eigen::Index r0 = chunk.begin, len = chunk.length;
+  auto width = [&](int b) { return offset[b + 1] - offset[b]; };
+  const int a = p.actions[r0];
+  const Eigen::Index ma = width(a);
+  auto Phi = s.phi.topLeftCorner(len, ma);
+  if (ma > 0) {
+    kernel.Gram(p.states.middleRows(r0, len), Z.middleRows(offset[a], ma), Phi);
+    if (whitening) (*whitening)[a].matrixU().solveInPlace<Eigen::OnTheRight>(Phi);  // Phi L^-T
+    evaluations += static_cast<double>(len * ma);
+  }
+  ChunkColumns cols{offset[a], ma};
+  if (!with_next) return cols;
+  // D = [Phi on block a] - gamma Phi' on the blocks this chunk touches.
+  int lo = a, hi = a;
+  for (int b = 0; b < A; ++b) {
+    bool any = false;
+    for (Eigen::Index i = r0; i < r0 + len && !any; ++i) any = p.next_weights(i, b) != 0.0;
+    if (any && width(b) > 0) lo = std::min(lo, b), hi = std::max(hi, b);
+  }
+  cols = {offset[lo], offset[hi + 1] - offset[lo]};
+  auto Dc = s.D.block(0, cols.first, len, cols.count);
+  Dc.setZero();
+  Dc.middleCols(offset[a] - offset[lo], ma) = Phi;
+  for (int b = lo; b <= hi; ++b) {
+    const Eigen::Index mb = width(b);
+    if (mb == 0) continue;
+    s.live.clear();
+    for (Eigen::Index i = r0; i < r0 + len; ++i)
+      if (p.next_weights(i, b) != 0.0) s.live.push_back(i - r0);
+    if (s.live.empty()) continue;
+    const Eigen::Index cnt = static_cast<Eigen::Index>(s.live.size());
+    auto Gb = s.G.topLeftCorner(2 * cnt >= len ? len : cnt, mb);
+    // Mostly live rows (the expected form): all rows, terminal ones weighted 0; few (the
+    // sampled form's other next actions): gather them.
+    if (2 * cnt >= len) {
+      kernel.Gram(p.next_states.middleRows(r0, len), Z.middleRows(offset[b], mb), Gb);
+      if (whitening) (*whitening)[b].matrixU().solveInPlace<Eigen::OnTheRight>(Gb);
+      Gb.array().colwise() *= p.next_weights.col(b).segment(r0, len).array();
+      Dc.middleCols(offset[b] - offset[lo], mb).noalias() -= gamma * Gb;
+    } else {
+      auto S = s.next_rows.topRows(cnt);
+      for (Eigen::Index q = 0; q < cnt; ++q) S.row(q) = p.next_states.row(r0 + s.live[q]);
+      kernel.Gram(S, Z.middleRows(offset[b], mb), Gb);
+      if (whitening) (*whitening)[b].matrixU().solveInPlace<Eigen::OnTheRight>(Gb);
+      for (Eigen::Index q = 0; q < cnt; ++q)
+        Dc.row(s.live[q]).segment(offset[b] - offset[lo], mb) -=
+            (gamma * p.next_weights(r0 + s.live[q], b)) * Gb.row(q);
+    }
+    evaluations += static_cast<double>(Gb.rows() * mb);
+  }
+  return cols;
+}
+
 void AssembleNystromSystem(const KrrProblem& p, const kernels::Kernel& kernel,
                            const std::vector<Eigen::Index>& selected, double lambda_n, double gamma,
                            NystromSystem& sys, double* evaluations) {
   const int A = p.num_actions;
-  const Eigen::Index n = p.n, d = p.d;
+  const Eigen::Index d = p.d;
   double total_evaluations = 0.0;
   // Per action: its selected landmarks, whitened (K_zz,b = L_b L_b^T), dependent ones dropped.
   sys.landmarks.clear();
@@ -247,35 +325,18 @@ void AssembleNystromSystem(const KrrProblem& p, const kernels::Kernel& kernel,
   const std::vector<Eigen::Index>& landmarks = sys.landmarks;
   const std::vector<Eigen::Index>& offset = sys.offset;
   const Eigen::Index m = static_cast<Eigen::Index>(landmarks.size());
-  Eigen::MatrixXd Z(m, d);
+  sys.Z.resize(m, d);
   for (Eigen::Index l = 0; l < m; ++l) {
     RKHS_CHECK(l == 0 || landmarks[l - 1] < landmarks[l], "landmarks increasing");
-    Z.row(l) = p.states.row(landmarks[l]);
+    sys.Z.row(l) = p.states.row(landmarks[l]);
   }
+  const Eigen::MatrixXd& Z = sys.Z;
   auto width = [&](int b) { return offset[b + 1] - offset[b]; };
-  Eigen::Index widest = 0;
-  for (int b = 0; b < A; ++b) widest = std::max(widest, width(b));
+  const Eigen::Index widest = sys.Widest();
   Eigen::MatrixXd& M = sys.M;
   Eigen::VectorXd& rhs = sys.rhs;
 
-  // Chunks never straddle an action block (nor, in the sampled form, a next-action run).
-  struct Chunk {
-    Eigen::Index begin, length;
-  };
-  std::vector<Chunk> chunks;
-  for (Eigen::Index i = 0; i < n;) {
-    Eigen::Index end = std::min(n, i + kNystromChunk);
-    const int a = p.actions[i];
-    end = std::min(end, p.BlockBegin(a) + p.BlockSize(a));
-    if (p.next_actions.size() > 0)
-      for (Eigen::Index j = i + 1; j < end; ++j)
-        if (p.next_actions[j] != p.next_actions[i]) {
-          end = j;
-          break;
-        }
-    chunks.push_back({i, end - i});
-    i = end;
-  }
+  const std::vector<FeatureChunk> chunks = FeatureChunks(p);
   const Eigen::Index num_chunks = static_cast<Eigen::Index>(chunks.size());
   const int partitions = static_cast<int>(std::clamp<double>(
       std::min<double>({static_cast<double>(kMaxPartitions), static_cast<double>(num_chunks),
@@ -288,9 +349,7 @@ void AssembleNystromSystem(const KrrProblem& p, const kernels::Kernel& kernel,
 
 #pragma omp parallel reduction(+ : chunk_evaluations)
   {
-    Eigen::MatrixXd phi(kNystromChunk, widest), D(kNystromChunk, m), G(kNystromChunk, widest);
-    Eigen::MatrixXd next_rows(kNystromChunk, d);
-    std::vector<Eigen::Index> live;
+    FeatureScratch scratch(widest, m, d);
 #pragma omp for schedule(static)
     for (int part = 0; part < partitions; ++part) {
       Eigen::MatrixXd& Mp = partial_M[part];
@@ -304,49 +363,13 @@ void AssembleNystromSystem(const KrrProblem& p, const kernels::Kernel& kernel,
         const int a = p.actions[r0];
         const Eigen::Index ma = width(a);
         if (ma == 0) continue;  // no landmark of this action: its rows project to zero
-        auto Phi = phi.topLeftCorner(len, ma);
-        kernel.Gram(p.states.middleRows(r0, len), Z.middleRows(offset[a], ma), Phi);
-        sys.whitening[a].matrixU().solveInPlace<Eigen::OnTheRight>(Phi);  // Psi = Phi L_a^-T
-        chunk_evaluations += static_cast<double>(len * ma);
+        // Psi (whitened Phi) and D = [Psi on block a] - gamma Psi'; M += Psi^T D.
+        const ChunkColumns cols = ChunkFeatures(p, kernel, Z, offset, gamma, chunks[c], true,
+                                                &sys.whitening, scratch, chunk_evaluations);
+        const auto Phi = scratch.phi.topLeftCorner(len, ma);
         rp.segment(offset[a], ma).noalias() += Phi.transpose() * p.rewards.segment(r0, len);
-        // D = [Phi on block a] - gamma Phi' on the blocks this chunk touches; M += Phi^T D.
-        int lo = a, hi = a;
-        for (int b = 0; b < A; ++b) {
-          bool any = false;
-          for (Eigen::Index i = r0; i < r0 + len && !any; ++i) any = p.next_weights(i, b) != 0.0;
-          if (any && width(b) > 0) lo = std::min(lo, b), hi = std::max(hi, b);
-        }
-        auto Dc = D.block(0, offset[lo], len, offset[hi + 1] - offset[lo]);
-        Dc.setZero();
-        Dc.middleCols(offset[a] - offset[lo], ma) = Phi;
-        for (int b = lo; b <= hi; ++b) {
-          const Eigen::Index mb = width(b);
-          if (mb == 0) continue;
-          live.clear();
-          for (Eigen::Index i = r0; i < r0 + len; ++i)
-            if (p.next_weights(i, b) != 0.0) live.push_back(i - r0);
-          if (live.empty()) continue;
-          const Eigen::Index cnt = static_cast<Eigen::Index>(live.size());
-          auto Gb = G.topLeftCorner(2 * cnt >= len ? len : cnt, mb);
-          // Mostly live rows (the expected form): all rows, terminal ones weighted 0; few (the
-          // sampled form's other next actions): gather them.
-          if (2 * cnt >= len) {
-            kernel.Gram(p.next_states.middleRows(r0, len), Z.middleRows(offset[b], mb), Gb);
-            sys.whitening[b].matrixU().solveInPlace<Eigen::OnTheRight>(Gb);
-            Gb.array().colwise() *= p.next_weights.col(b).segment(r0, len).array();
-            Dc.middleCols(offset[b] - offset[lo], mb).noalias() -= gamma * Gb;
-          } else {
-            auto S = next_rows.topRows(cnt);
-            for (Eigen::Index q = 0; q < cnt; ++q) S.row(q) = p.next_states.row(r0 + live[q]);
-            kernel.Gram(S, Z.middleRows(offset[b], mb), Gb);
-            sys.whitening[b].matrixU().solveInPlace<Eigen::OnTheRight>(Gb);
-            for (Eigen::Index q = 0; q < cnt; ++q)
-              Dc.row(live[q]).segment(offset[b] - offset[lo], mb) -=
-                  (gamma * p.next_weights(r0 + live[q], b)) * Gb.row(q);
-          }
-          chunk_evaluations += static_cast<double>(Gb.rows() * mb);
-        }
-        Mp.block(offset[a], offset[lo], ma, Dc.cols()).noalias() += Phi.transpose() * Dc;
+        Mp.block(offset[a], cols.first, ma, cols.count).noalias() +=
+            Phi.transpose() * scratch.D.block(0, cols.first, len, cols.count);
       }
     }
   }

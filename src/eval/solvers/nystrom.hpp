@@ -7,6 +7,7 @@
 #pragma once
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cstdint>
 #include <vector>
 
@@ -36,9 +37,55 @@ struct NystromSystem {
   std::vector<Eigen::Index> landmarks;  ///< kept: sorted positions, grouped by action
   std::vector<Eigen::Index> offset;     ///< action b's landmarks: [offset[b], offset[b + 1])
   std::vector<Eigen::LLT<Eigen::MatrixXd>> whitening;  ///< per action: K_zz,b = L_b L_b^T
+  Eigen::MatrixXd Z;                                   ///< m x d: the kept landmarks' states
   Eigen::MatrixXd M;                                   ///< m x m whitened system
   Eigen::VectorXd rhs;                                 ///< Psi^T r
+  /// The most landmarks of one action.
+  Eigen::Index Widest() const {
+    Eigen::Index w = 0;
+    for (std::size_t b = 0; b + 1 < offset.size(); ++b) w = std::max(w, offset[b + 1] - offset[b]);
+    return w;
+  }
 };
+
+/// Rows per feature chunk: a chunk x m block of features stays in the caches' reach (8 MiB at
+/// m = 1000) while the GEMM has enough rows to run near peak.
+inline constexpr Eigen::Index kNystromChunk = 1024;
+
+/// A run of rows [begin, begin + length) of the feature passes.
+struct FeatureChunk {
+  Eigen::Index begin, length;
+};
+/// The chunks of the feature passes (at most kNystromChunk rows): none straddles an action
+/// block, nor, in the sampled form, a run of equal next actions.
+std::vector<FeatureChunk> FeatureChunks(const KrrProblem& problem);
+
+/// Per-thread buffers of ChunkFeatures (widest: the most landmarks of one action; m: all).
+struct FeatureScratch {
+  FeatureScratch(Eigen::Index widest, Eigen::Index m, Eigen::Index d);
+  Eigen::MatrixXd phi;        ///< kNystromChunk x widest: Phi of the chunk
+  Eigen::MatrixXd D;          ///< kNystromChunk x m: Phi - gamma Phi' (columns of ChunkColumns)
+  Eigen::MatrixXd G, next_rows;
+  std::vector<Eigen::Index> live;
+};
+/// The landmark columns [first, first + count) ChunkFeatures filled.
+struct ChunkColumns {
+  Eigen::Index first, count;
+};
+
+/// The features of one chunk (action a = problem.actions[chunk.begin]) against the landmark
+/// states Z (rows grouped by action: action b's are [offset[b], offset[b + 1])):
+///   Phi = k(s_i, Z_a) into scratch.phi (len x m_a; the returned columns are a's without
+///   with_next), and, with_next, D = [Phi on a's columns] - gamma sum_b (1 - done_i) w_ib
+///   k(s'_i, Z_b) into scratch.D on the returned columns (the actions the chunk's rows touch).
+/// With `whitening` both are multiplied by L_b^-T per block (Psi and Psi - gamma Psi');
+/// without, raw. The expected form's rows are all formed (weights 0 included), the sampled
+/// form's rows of other next actions gathered. Adds the kernel evaluations to `evaluations`.
+ChunkColumns ChunkFeatures(const KrrProblem& problem, const kernels::Kernel& state_kernel,
+                           const Eigen::MatrixXd& Z, const std::vector<Eigen::Index>& offset,
+                           double gamma, const FeatureChunk& chunk, bool with_next,
+                           const std::vector<Eigen::LLT<Eigen::MatrixXd>>* whitening,
+                           FeatureScratch& scratch, double& evaluations);
 
 /// Assembles NystromSystem from the selected landmarks (as from SelectLandmarks). Landmarks
 /// numerically dependent on the others of their action (conditional variance below 1e-12 of
