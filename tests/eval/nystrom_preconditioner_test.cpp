@@ -4,6 +4,7 @@
 #include "solvers/nystrom_preconditioner.hpp"
 
 #include <gtest/gtest.h>
+#include <omp.h>
 
 #include <Eigen/Dense>
 #include <cmath>
@@ -220,6 +221,35 @@ TEST(NystromPreconditioner, CutsTheProductsByALargeFactor) {
       << "plain: " << ra.BriefReport() << "\npreconditioned: " << rb.BriefReport();
   const Eigen::VectorXd& x = a.expansion().coefficients;
   EXPECT_LT((b.expansion().coefficients - x).norm() / x.norm(), 1e-4);
+}
+
+// The preconditioner's partial sums are over fixed chunks and partitions, its rows owned by one
+// task each: 1 and 3 threads give bit-identical coefficients (n above the 8192 rows where its
+// loops go parallel).
+TEST(NystromPreconditioner, ResultDoesNotDependOnTheThreadCount) {
+  const base::Transitions data = testing::MakeCartPoleLikeTransitions(9000, 45);
+  const StateActionKernel k = MakeKernel(1.0);
+  Options o = PreconditionedOptions(SolverType::kGmres, 100, 1e-3, 0.99);
+  o.matrix_free = true;
+  o.matrix_free_precision = MatrixFreePrecision::kSingle;
+  o.tolerance = 1e-8;
+  Eigen::VectorXd first;
+  int products = 0;
+  for (const int threads : {1, 3}) {
+    const int saved = omp_get_max_threads();
+    omp_set_num_threads(threads);
+    FixedPointKrr krr(o);
+    const SolveReport rep = krr.Fit(data, k);
+    omp_set_num_threads(saved);
+    ASSERT_TRUE(rep.converged) << rep.BriefReport();
+    if (threads == 1) {
+      first = krr.expansion().coefficients;
+      products = rep.iterations;
+    } else {
+      EXPECT_EQ(rep.iterations, products);
+      EXPECT_TRUE(krr.expansion().coefficients == first);
+    }
+  }
 }
 
 // preconditioner = nystrom with a solver that takes none is refused, naming the field and the

@@ -167,3 +167,19 @@ def test_single_precision_matrix_free_reports_both_residuals():
                                atol=1e-7 * np.abs(lu.coefficients).max())
     with pytest.raises(rkhs.Error, match="matrix_free_precision = single"):
         rkhs.fit_q(data, matrix_free_precision="single")  # lu: no matrix-free products
+
+
+def test_nystrom_preconditioner_is_an_option_and_reported():
+    data = cartpole_like_transitions(500, seed=9)
+    lu = rkhs.fit_q(data, lambda_=1e-2, gamma=0.9)
+    pre = rkhs.fit_q(data, lambda_=1e-2, gamma=0.9, solver="gmres", matrix_free=True,
+                     preconditioner="nystrom", landmarks=50, tolerance=1e-10)
+    rep = pre.report
+    assert rep.converged and rep.preconditioner == "nystrom" and rep.landmarks == 50
+    assert rep.preconditioner_applies > 0 and rep.preconditioner_seconds > 0
+    assert lu.report.preconditioner == ""  # lu takes none
+    # cond(system) ~1e2: the 1e-10 residual bounds the coefficient error by ~1e-8
+    np.testing.assert_allclose(pre.coefficients, lu.coefficients, rtol=0,
+                               atol=1e-7 * np.abs(lu.coefficients).max())
+    with pytest.raises(rkhs.Error, match="preconditioner = nystrom"):
+        rkhs.fit_q(data, preconditioner="nystrom")  # lu: no preconditioner
