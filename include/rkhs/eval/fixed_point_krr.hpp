@@ -28,6 +28,8 @@
 //              iteration also stops ("diverged") when its residual exceeds 1e4 ||r||.
 //   gmres      restarted GMRES; dense or matrix-free (kernel rows computed on the fly)
 //   bicgstab   BiCGSTAB; dense or matrix-free
+//              (both optionally right-preconditioned: preconditioner = nystrom, the Woodbury
+//              inverse of lambda n I + U V^T from nystrom's landmark features; see below)
 //   sparse-lu  SuiteSparse UMFPACK on the sparse system of a compactly supported (Wendland)
 //              kernel, or of a k-nearest-neighbour sparsified Gram; the symbolic analysis is
 //              reused across refits with the same sparsity pattern
@@ -42,7 +44,8 @@
 // blocks are computed; coefficients are reported in the input order. Memory: lu holds one n x n
 // matrix (the system, factored in place), kgd/gmres/bicgstab one, all reused across refits
 // of the same n; matrix-free and sparse-lu O(n (d + A)) plus their own storage (1 MiB per thread
-// of kernel tiles; the sparse matrix and its factors); nystrom O(n (d + A) + 16 m^2).
+// of kernel tiles; the sparse matrix and its factors); nystrom O(n (d + A) + 16 m^2);
+// preconditioner = nystrom adds its assembly's 16 m^2 (released) and the LU's m^2.
 // Results do not depend on the number of OpenMP threads (fixed chunks for every reduction),
 // up to Eigen's dense LU, whose blocking may depend on the thread count (round-off level).
 // Every solve returns a SolveReport (rkhs/eval/solve_report.hpp) whose Termination says how it
