@@ -38,6 +38,8 @@ struct IterationSummary : rl::TrainingRecord {
   /// ||Q_hat_k||_H in Q_hat_k's own RKHS (its kernel and standardizer): sqrt(sum_j c_j
   /// Q_hat_k(w_j)) by the reproducing property; NaN when no Q_hat_k was fitted. With per-batch
   /// or running standardization every Q_hat_k has its own RKHS (issue 13, open problem (b)).
+  /// With training.q_baseline = state-value it is the norm of the action part Q_hat_k - V_hat_k
+  /// (the function the step adds), not of Q_hat_k.
   double q_rkhs_norm = std::numeric_limits<double>::quiet_NaN();
   /// 1 when policy_rkhs_norm is exact (every term of f in one RKHS: standardize = first-batch or
   /// none, a fixed or the frozen median bandwidth, no dictionary change), 0 when it is the
