@@ -22,6 +22,9 @@ const base::OptionSchema<StepSchedule::Options>& StepSchedule::Options::Schema()
           .Add("kl_target", &O::kl_target,
                "kl-target: eps > 0, the mean KL(pi_{k+1} || pi_k) per step [nats]",
                base::FiniteAbove(0.0))
+          .Add("kl_power", &O::kl_power,
+               "kl-target: q >= 0 of the decaying target eps_k = kl_target k^-q (0: constant)",
+               base::FiniteAtLeast(0.0))
           .Add("max_step", &O::max_step, "kl-target: the largest step considered",
                base::FiniteAbove(0.0))
           .Add("kl_rtol", &O::kl_rtol,
@@ -96,7 +99,7 @@ StepDecision StepSchedule::Decide(int k, const Eigen::Ref<const Eigen::MatrixXd>
     d.message = "kl-target: logits or Q are not finite; step set to 0";
     return d;
   }
-  const double eps = options_.kl_target;
+  const double eps = options_.kl_target * std::pow(static_cast<double>(k), -options_.kl_power);
   const double lower_ok = eps * (1.0 - options_.kl_rtol);
   auto kl = [&](double step) {
     ++d.solver_iterations;

@@ -468,6 +468,34 @@ TEST(SampleSchedule, SeedRulesMatchHandComputedValues) {
   EXPECT_TRUE(std::isnan(SampleSchedule(o).SeedRuleValue(9, c)));
 }
 
+// The decaying target eps_k = kl_target k^-q: at iteration k the step meets kl_target k^-q,
+// i.e. the same step as a constant target of that size (bit for bit: the same bisection).
+TEST(StepSchedule, DecayingKlTargetMeetsKlTargetTimesKToTheMinusQ) {
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> normal;
+  Eigen::MatrixXd L(80, 2), Q(80, 2);
+  for (int i = 0; i < 80; ++i)
+    for (int a = 0; a < 2; ++a) {
+      L(i, a) = normal(rng);
+      Q(i, a) = 30 * normal(rng);
+    }
+  StepSchedule::Options decaying;
+  decaying.rule = StepRule::kKlTarget;
+  decaying.kl_target = 0.04;
+  decaying.kl_power = 0.5;
+  for (int k : {1, 4, 16, 100}) {
+    const StepDecision d = StepSchedule(decaying).Decide(k, L, Q);
+    ASSERT_TRUE(d.converged) << d.message;
+    const double eps_k = 0.04 * std::pow(static_cast<double>(k), -0.5);
+    EXPECT_LE(d.kl, eps_k) << k;
+    EXPECT_GE(d.kl, eps_k * (1 - 1e-6)) << k;
+    StepSchedule::Options constant = decaying;
+    constant.kl_target = eps_k;
+    constant.kl_power = 0.0;
+    EXPECT_EQ(d.step, StepSchedule(constant).Decide(k, L, Q).step) << k;
+  }
+}
+
 TEST(StepSchedule, InvalidOptionsNameTheField) {
   std::string why;
   EXPECT_TRUE(StepSchedule::Options{}.IsValid(&why)) << why;

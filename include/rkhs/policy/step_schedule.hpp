@@ -68,6 +68,10 @@ class StepSchedule {
     double power = 0.5;
     /// kl-target: eps > 0 in nats. Default 0.01, a typical trust-region size.
     double kl_target = 0.01;
+    /// kl-target: q >= 0 of the decaying target eps_k = kl_target k^-q. Default 0 (a constant
+    /// target). A constant target keeps moving a solved policy by eps nats of Q_hat's noise in
+    /// every iteration; a decaying one lets the moves shrink like the power schedule's.
+    double kl_power = 0.0;
     /// kl-target: largest step considered (> 0). Default 1e3: a larger step makes the policy
     /// greedy in Q to double precision anyway.
     double max_step = 1e3;
@@ -78,7 +82,7 @@ class StepSchedule {
     /// bracket each time, so 200 reaches machine precision from any bracket).
     int max_evaluations = 200;
 
-    /// Keys rule, c (= scale), power, kl_target, max_step, kl_rtol, max_evaluations.
+    /// Keys rule, c (= scale), power, kl_target, kl_power, max_step, kl_rtol, max_evaluations.
     static const base::OptionSchema<Options>& Schema();
     /// Schema().Validate: false with "KEY = VALUE: must ..." for the first invalid field.
     bool IsValid(std::string* why) const;
