@@ -24,7 +24,7 @@ namespace {
 
 using PpoOptions = policy::RkhsPpo::Options;
 
-py::object RecordValue(const policy::MetricsColumn& c, const policy::IterationSummary& s) {
+py::object RecordValue(const base::Column<policy::IterationSummary>& c, const policy::IterationSummary& s) {
   const double v = c.value(s);
   if (c.integer) return py::int_(static_cast<std::int64_t>(v));
   return py::float_(v);
@@ -33,7 +33,7 @@ py::object RecordValue(const policy::MetricsColumn& c, const policy::IterationSu
 // One iteration as a dict: metrics.csv's columns and the action counts.
 py::dict RecordDict(const policy::IterationSummary& s) {
   py::dict d;
-  for (const policy::MetricsColumn& c : policy::MetricsTable()) d[c.name] = RecordValue(c, s);
+  for (const auto& c : policy::MetricsTable().columns()) d[c.name.c_str()] = RecordValue(c, s);
   d["action_counts"] = s.action_counts;
   return d;
 }
@@ -42,17 +42,17 @@ py::dict RecordDict(const policy::IterationSummary& s) {
 py::dict RecordsDict(const std::vector<policy::IterationSummary>& rows) {
   py::dict d;
   const auto n = static_cast<py::ssize_t>(rows.size());
-  for (const policy::MetricsColumn& c : policy::MetricsTable()) {
+  for (const auto& c : policy::MetricsTable().columns()) {
     if (c.integer) {
       py::array_t<std::int64_t> a(n);
       for (py::ssize_t i = 0; i < n; ++i)
         a.mutable_at(i) = static_cast<std::int64_t>(c.value(rows[static_cast<std::size_t>(i)]));
-      d[c.name] = a;
+      d[c.name.c_str()] = a;
     } else {
       py::array_t<double> a(n);
       for (py::ssize_t i = 0; i < n; ++i)
         a.mutable_at(i) = c.value(rows[static_cast<std::size_t>(i)]);
-      d[c.name] = a;
+      d[c.name.c_str()] = a;
     }
   }
   return d;

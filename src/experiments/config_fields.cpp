@@ -100,6 +100,51 @@ std::string G17(double v) {
   return b;
 }
 
+void SetConfigLeaf(const std::vector<base::FieldInfo>& fields, const std::string& path,
+                   const toml::node& node,
+                   const std::function<void(const std::string&, const std::string&)>& set) {
+  const base::FieldInfo* field = nullptr;
+  for (const base::FieldInfo& f : fields)
+    if (f.key == path) field = &f;
+  if (field == nullptr) {
+    throw Error("config key '" + path +
+                "': unknown key (`rkhs run --print-defaults` lists "
+                "every key with its default)");
+  }
+  const base::ValueKind kind = field->kind;
+  const bool type_ok =
+      (kind == base::ValueKind::kInteger && node.is_integer()) ||
+      (kind == base::ValueKind::kReal && node.is_number()) ||
+      (kind == base::ValueKind::kBool && node.is_boolean()) ||
+      ((kind == base::ValueKind::kText || kind == base::ValueKind::kChoice) && node.is_string()) ||
+      (kind == base::ValueKind::kRealList && node.is_array());
+  if (!type_ok) {
+    static const char* const expected[] = {"true or false", "an integer", "a number",
+                                           "a string",      "a string",   "a list of numbers"};
+    std::string shown = FormatToml(toml::table{{"v", node}}).substr(4);
+    while (!shown.empty() && shown.back() == '\n') shown.pop_back();
+    throw Error("config key '" + path + "' = " + shown + ": expected " +
+                expected[static_cast<int>(kind)]);
+  }
+  // The schema's message names the key and value: "KEY = 'TEXT': not a number".
+  try {
+    set(path, NodeText(path, node));
+  } catch (const Error& e) {
+    throw Error("config key " + std::string(e.what()));
+  }
+}
+
+namespace {
+// One `key = value` line of a field at its default (value in TOML syntax).
+std::string DefaultLine(const std::string& key, const std::string& default_text) {
+  toml::table one;
+  InsertTyped(one, "v", default_text);
+  std::string value = FormatToml(one).substr(4);
+  while (!value.empty() && value.back() == '\n') value.pop_back();
+  return key + " = " + value + "\n";
+}
+}  // namespace
+
 std::string CommentedDefaults(const std::string& header, const std::vector<base::FieldInfo>& fields) {
   std::vector<std::string> sections;
   std::map<std::string, std::vector<base::FieldInfo>> by_section;
@@ -113,12 +158,10 @@ std::string CommentedDefaults(const std::string& header, const std::vector<base:
   for (const std::string& section : sections) {
     os << "\n[" << section << "]\n";
     for (const base::FieldInfo& f : by_section[section]) {
-      toml::table one;
-      InsertTyped(one, f.key.substr(section.size() + 1), f.default_text);
       os << "# " << f.description;
       if (!f.choices.empty()) os << " (" << base::JoinAlternatives(f.choices) << ")";
       if (!f.bounds.empty()) os << "; accepted: " << f.bounds;
-      os << "\n" << FormatToml(one);
+      os << "\n" << DefaultLine(f.key.substr(section.size() + 1), f.default_text);
     }
   }
   return os.str();
@@ -134,41 +177,16 @@ base::FieldInfo Info(std::string key, std::string description, std::string defau
 }
 }  // namespace
 
-std::vector<base::FieldInfo> ExperimentAndEnvFields(const std::string& kind) {
-  std::vector<base::FieldInfo> f = {
-      Info("experiment.kind", "the experiment kind", kind),
-      Info("experiment.name", "results/<name>/ holds the runs", "my_experiment")};
-  f.push_back(Info("env.name", "environment; `rkhs env info` lists them and their [env] keys",
-                   "cartpole"));
-  f.push_back(Info("env.backend", "analytic or box2d", "analytic"));
-  f.push_back(Info("env.max_episode_steps", "time limit: -1 the environment's default, 0 none",
-                   "-1"));
-  return f;
+std::vector<base::FieldInfo> ExperimentFields(const std::string& kind) {
+  return {Info("experiment.kind", "the experiment kind", kind),
+          Info("experiment.name", "results/<name>/ holds the runs", "my_experiment")};
 }
 
-std::string DefaultConfigText(const std::string& kind, const std::string& intro,
-                              const std::vector<base::FieldInfo>& fields) {
-  // One [table] per key prefix up to the last dot (CommentedDefaults groups by the first segment,
-  // which would print a nested prefix such as dual.newton as a second header of [dual]).
-  std::ostringstream os;
-  os << "# " << intro << "\n";
-  os << "\n[experiment]\n# the experiment kind\nkind = \"" << kind
-     << "\"\n# results/<name>/ holds the runs\nname = \"my_experiment\"\n";
-  std::string section = "experiment";
-  for (const base::FieldInfo& f : fields) {
-    const std::string s = f.key.substr(0, f.key.rfind('.'));
-    if (s != section) {
-      os << "\n[" << s << "]\n";
-      section = s;
-    }
-    toml::table one;
-    InsertTyped(one, f.key.substr(s.size() + 1), f.default_text);
-    os << "# " << f.description;
-    if (!f.choices.empty()) os << " (" << base::JoinAlternatives(f.choices) << ")";
-    if (!f.bounds.empty()) os << "; accepted: " << f.bounds;
-    os << "\n" << FormatToml(one);
-  }
-  return os.str();
+std::vector<base::FieldInfo> EnvFields() {
+  return {Info("env.name", "environment; `rkhs env info` lists them and their [env] keys",
+               "cartpole"),
+          Info("env.backend", "analytic or box2d", "analytic"),
+          Info("env.max_episode_steps", "time limit: -1 the environment's default, 0 none", "-1")};
 }
 
 }  // namespace rkhs::experiments::config

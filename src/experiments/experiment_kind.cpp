@@ -1,9 +1,13 @@
 #include "rkhs/experiments/experiment_kind.hpp"
 
 #include <iostream>
+#include <map>
+#include <mutex>
 
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
+#include "config_fields.hpp"
+#include "env_config.hpp"
 #include "rkhs/experiments/chain_mirror_descent_experiment.hpp"
 #include "rkhs/experiments/irl_continuous_experiment.hpp"
 #include "rkhs/experiments/irl_experiment.hpp"
@@ -14,9 +18,69 @@
 
 namespace rkhs::experiments {
 
-const std::vector<ExperimentKind>& ExperimentKinds() {
-  // The table of kinds: one line per kind.
-  static const std::vector<ExperimentKind> kinds = {
+namespace internal {
+
+ConfigLeaves ReadConfig(const toml::table& config, const std::string& kind, EnvUse env,
+                        const std::vector<base::FieldInfo>& fields,
+                        const std::function<void(const std::string&, const std::string&)>& set) {
+  ConfigLeaves out;
+  std::vector<std::pair<std::string, const toml::node*>> leaves;
+  config::Flatten(config, "", leaves);
+  bool have_name = false;
+  for (const auto& [path, node] : leaves) {
+    if (config::ReadExperimentLeaf(path, *node, kind, out.experiment)) {
+      have_name = have_name || path == "experiment.name";
+      continue;
+    }
+    if (env != EnvUse::kNone && env_config::ReadEnvLeaf(path, *node, out.env_name, out.env))
+      continue;
+    config::SetConfigLeaf(fields, path, *node, set);
+  }
+  if (!have_name) throw Error("config: missing [experiment] name");
+  config::CheckExperimentName(out.experiment);
+  if (env == EnvUse::kRequired || !out.env_name.empty()) env_config::CheckEnv(out.env_name, out.env);
+  return out;
+}
+
+void ThrowInvalid(const std::vector<std::string>& keys, const std::string& why) {
+  throw Error("config: " + config::QuoteConfigKey(keys, why));
+}
+
+toml::table ResolvedToml(const std::string& kind, const ConfigLeaves& leaves,
+                         const std::vector<std::pair<std::string, std::string>>& values) {
+  toml::table t;
+  t.insert("experiment", toml::table{{"kind", kind}, {"name", leaves.experiment}});
+  if (!leaves.env_name.empty())
+    t.insert("env", env_config::ResolvedEnvTable(leaves.env_name, leaves.env));
+  for (const auto& [key, text] : values) config::InsertTyped(t, key, text);
+  return t;
+}
+
+std::string DefaultsText(const std::string& kind, const std::string& intro, EnvUse env,
+                         const std::vector<base::FieldInfo>& fields) {
+  std::vector<base::FieldInfo> all = config::ExperimentFields(kind);
+  if (env != EnvUse::kNone)
+    for (base::FieldInfo& f : config::EnvFields()) all.push_back(std::move(f));
+  all.insert(all.end(), fields.begin(), fields.end());
+  std::string header;
+  std::size_t start = 0;
+  while (start <= intro.size() && !intro.empty()) {
+    const std::size_t end = std::min(intro.find('\n', start), intro.size());
+    header += "# " + intro.substr(start, end - start) + "\n";
+    start = end + 1;
+  }
+  if (env == EnvUse::kOptional)
+    header += "# [env] is read only where a setting asks for an environment.\n";
+  return config::CommentedDefaults(header, all);
+}
+
+}  // namespace internal
+
+namespace {
+
+// The built-in kinds, one line each; then the ones added by RegisterExperimentKind.
+std::vector<ExperimentKind>& Registry() {
+  static std::vector<ExperimentKind> kinds = {
       PpoExperimentKind(),
       IrlTabularExperimentKind(),
       PpoClipExperimentKind(),
@@ -29,6 +93,27 @@ const std::vector<ExperimentKind>& ExperimentKinds() {
       ChainMirrorDescentExperimentKind(),
   };
   return kinds;
+}
+
+std::mutex& RegistryMutex() {
+  static std::mutex m;
+  return m;
+}
+
+}  // namespace
+
+const std::vector<ExperimentKind>& ExperimentKinds() {
+  std::lock_guard<std::mutex> lock(RegistryMutex());
+  return Registry();
+}
+
+bool RegisterExperimentKind(ExperimentKind kind) {
+  std::lock_guard<std::mutex> lock(RegistryMutex());
+  for (const ExperimentKind& k : Registry())
+    if (k.name == kind.name)
+      throw Error("experiment kind '" + kind.name + "': a kind of that name exists");
+  Registry().push_back(std::move(kind));
+  return true;
 }
 
 std::vector<std::string> ExperimentKindNames() {

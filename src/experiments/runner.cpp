@@ -25,6 +25,7 @@
 #include <set>
 #include <sstream>
 #include <thread>
+#include <type_traits>
 
 #include "rkhs/base/atomic_file.hpp"
 #include "rkhs/base/error.hpp"
@@ -642,6 +643,7 @@ SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& d
         summary["status"] = "failed";
         summary["message"] = e.what();
       }
+      summary["kind"] = driver.kind;
       summary["experiment"] = run.experiment;
       summary["run_id"] = run.run_id;
       summary["seed"] = run.seed;
@@ -776,6 +778,25 @@ std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
     os << line;
   }
   return os.str();
+}
+
+nlohmann::json ToJson(const rl::SummaryValue& v) {
+  return std::visit(
+      [](const auto& x) -> nlohmann::json {
+        using T = std::decay_t<decltype(x)>;
+        if constexpr (std::is_same_v<T, std::monostate>) {
+          return nullptr;
+        } else {
+          return x;
+        }
+      },
+      v);
+}
+
+nlohmann::json TrainingSummaryJson(const rl::TrainingSummary& s, std::size_t iterations) {
+  nlohmann::json j = nlohmann::json::object();
+  for (const auto& [key, value] : rl::TrainingSummaryFields(s, iterations)) j[key] = ToJson(value);
+  return j;
 }
 
 std::string GitCommit() {

@@ -532,13 +532,9 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
     if (stop) break;
   }
 
-  summary.iteration_to_threshold = returns.iteration_to_threshold();
-  summary.steps_to_threshold = returns.steps_to_threshold();
-  summary.stays_solved_from_iteration = returns.stays_solved_from_iteration();
-  summary.steps_stays_solved = returns.steps_stays_solved();
-  summary.final_mean_return = returns.final_mean_return();
+  summary.RecordReturns(returns);
+  summary.RecordIterations(summary.iterations);
   summary.bandwidths = kernel.state_kernel().params().bandwidths;
-  summary.episodes_finished = returns.episodes_finished();
   summary.eval_seconds = eval_total;
   summary.wall_seconds = SecondsSince(t0);
   return summary;

@@ -14,14 +14,15 @@ namespace rkhs::policy {
 
 namespace {
 // A column whose value is the member `m` of the record.
-#define RKHS_METRIC(m, integer, timing)                                                     \
-  MetricsColumn {                                                                           \
-#m, integer, timing, [](const IterationSummary& s) { return static_cast<double>(s.m); } \
+#define RKHS_METRIC(m, integer, timing)                                          \
+  base::Column<IterationSummary> {                                               \
+    #m, integer, timing,                                                         \
+        [](const IterationSummary& s) { return static_cast<double>(s.m); }       \
   }
 }  // namespace
 
-const std::vector<MetricsColumn>& MetricsTable() {
-  static const std::vector<MetricsColumn> table = {
+const base::ColumnTable<IterationSummary>& MetricsTable() {
+  static const base::ColumnTable<IterationSummary> table({
       RKHS_METRIC(iteration, true, false),
       RKHS_METRIC(env_steps, true, false),
       RKHS_METRIC(wall_seconds, false, true),
@@ -46,65 +47,41 @@ const std::vector<MetricsColumn>& MetricsTable() {
       RKHS_METRIC(q_seconds, false, true),
       RKHS_METRIC(rollout_seconds, false, true),
       RKHS_METRIC(eval_seconds, false, true),
-  };
+  });
   return table;
 }
 #undef RKHS_METRIC
 
 std::vector<std::string> MetricsColumns(bool include_timings) {
-  std::vector<std::string> c;
-  for (const MetricsColumn& col : MetricsTable())
-    if (include_timings || !col.timing) c.emplace_back(col.name);
-  return c;
+  return MetricsTable().Names(include_timings);
 }
 
-std::vector<std::string> TimingColumns() {
-  std::vector<std::string> c;
-  for (const MetricsColumn& col : MetricsTable())
-    if (col.timing) c.emplace_back(col.name);
-  return c;
-}
+std::vector<std::string> TimingColumns() { return MetricsTable().TimingNames(); }
 
 std::string FormatMetricsRow(const IterationSummary& s, bool include_timings) {
-  std::string row;
-  for (const MetricsColumn& col : MetricsTable()) {
-    if (col.timing && !include_timings) continue;
-    if (!row.empty()) row.push_back(',');
-    const double v = col.value(s);
-    row += col.integer ? std::to_string(static_cast<std::int64_t>(v)) : base::FormatReal(v);
-  }
-  return row;
+  return MetricsTable().Row(s, include_timings);
 }
-
-namespace {
-std::string Header(bool include_timings) {
-  std::string h;
-  for (const auto& c : MetricsColumns(include_timings)) h += (h.empty() ? "" : ",") + c;
-  return h;
-}
-}  // namespace
 
 void WriteMetricsCsv(const std::string& path, const std::vector<IterationSummary>& rows,
                      bool include_timings) {
   base::WriteFileAtomically(
       path,
       [&](std::ostream& out) {
-        out << Header(include_timings) << '\n';
+        out << MetricsTable().Header(include_timings) << '\n';
         for (const auto& r : rows) out << FormatMetricsRow(r, include_timings) << '\n';
       },
       "metrics csv");
 }
 
 CsvLogger::CsvLogger(const std::string& path, bool include_timings)
-    : out_(path), path_(path), include_timings_(include_timings) {
-  if (!out_) throw Error("csv logger: cannot open '" + path + "' for writing");
-  out_ << Header(include_timings_) << '\n';
-  out_.flush();
-}
+    : CsvLogger(path, MetricsTable(), include_timings) {}
+
+CsvLogger::CsvLogger(const std::string& path, base::ColumnTable<IterationSummary> table,
+                     bool include_timings)
+    : csv_(path, std::move(table), include_timings) {}
 
 CallbackAction CsvLogger::OnIteration(const IterationSummary& summary) {
-  out_ << FormatMetricsRow(summary, include_timings_) << '\n';
-  out_.flush();
+  csv_.Append(summary);
   return CallbackAction::kContinue;
 }
 

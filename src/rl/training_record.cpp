@@ -65,4 +65,48 @@ double ReturnTracker::final_mean_return() const {
          static_cast<double>(last_returns_.size());
 }
 
+void TrainingSummary::RecordReturns(const ReturnTracker& returns) {
+  iteration_to_threshold = returns.iteration_to_threshold();
+  steps_to_threshold = returns.steps_to_threshold();
+  stays_solved_from_iteration = returns.stays_solved_from_iteration();
+  steps_stays_solved = returns.steps_stays_solved();
+  final_mean_return = returns.final_mean_return();
+  episodes_finished = returns.episodes_finished();
+}
+
+std::vector<std::pair<std::string, SummaryValue>> TrainingSummaryFields(const TrainingSummary& s,
+                                                                        std::size_t iterations) {
+  auto real = [](double v) -> SummaryValue {
+    if (!std::isfinite(v)) return std::monostate{};
+    return v;
+  };
+  auto opt_real = [&](const std::optional<double>& v) -> SummaryValue {
+    return v ? real(*v) : SummaryValue{};
+  };
+  auto opt_int = [](const auto& v) -> SummaryValue {
+    if (!v) return std::monostate{};
+    return static_cast<std::int64_t>(*v);
+  };
+  return {
+      {"training_status", std::string(base::EnumName(s.status))},
+      {"training_message", s.message},
+      {"iterations", static_cast<std::int64_t>(iterations)},
+      {"env_steps", s.env_steps},
+      {"train_seconds", s.wall_seconds},
+      {"eval_seconds", s.eval_seconds},
+      {"steps_per_second",
+       s.wall_seconds > 0.0 ? static_cast<double>(s.env_steps) / s.wall_seconds : 0.0},
+      {"threshold", real(s.threshold)},
+      {"iteration_to_threshold", opt_int(s.iteration_to_threshold)},
+      {"steps_to_threshold", opt_int(s.steps_to_threshold)},
+      {"wall_seconds_to_threshold", opt_real(s.wall_seconds_to_threshold)},
+      {"stays_solved_from_iteration", opt_int(s.stays_solved_from_iteration)},
+      {"steps_stays_solved", opt_int(s.steps_stays_solved)},
+      {"wall_seconds_stays_solved", opt_real(s.wall_seconds_stays_solved)},
+      {"final_mean_return", real(s.final_mean_return)},
+      {"final_eval_return", real(s.final_eval_return)},
+      {"episodes_finished", s.episodes_finished},
+  };
+}
+
 }  // namespace rkhs::rl

@@ -362,8 +362,6 @@ PpoClip::Summary PpoClip::Train(const rl::Environment& environment) {
       rec.eval_return = rl::MonteCarloEvaluate(MlpPolicy(actor_), environment, eo).mean_return;
     }
     rec.wall_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
-    if (!summary.wall_seconds_to_threshold && tracker.steps_to_threshold())
-      summary.wall_seconds_to_threshold = rec.wall_seconds;
     summary.iterations.push_back(rec);
     summary.env_steps = rec.env_steps;
     if (!finite) {
@@ -384,10 +382,8 @@ PpoClip::Summary PpoClip::Train(const rl::Environment& environment) {
   summary.wall_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
   summary.steps_per_second =
       summary.wall_seconds > 0.0 ? static_cast<double>(summary.env_steps) / summary.wall_seconds : 0.0;
-  summary.steps_to_threshold = tracker.steps_to_threshold();
-  summary.steps_stays_solved = tracker.steps_stays_solved();
-  summary.final_mean_return = tracker.final_mean_return();
-  summary.episodes_finished = tracker.episodes_finished();
+  summary.RecordReturns(tracker);
+  summary.RecordIterations(summary.iterations);
   return summary;
 }
 

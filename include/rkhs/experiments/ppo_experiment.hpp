@@ -11,23 +11,14 @@
 
 namespace rkhs::experiments {
 
-/// An RKHS-PPO config resolved: experiment name, environment, trainer options, and the resolved
-/// TOML (every key with its value).
-struct PpoRunConfig {
-  std::string experiment;
-  std::string env_name;
-  envs::EnvOptions env;
-  policy::RkhsPpo::Options ppo;
-  toml::table toml;
-};
+/// An RKHS-PPO config resolved: experiment name, environment, trainer options (`options`), and
+/// the resolved TOML (every key with its value).
+using PpoRunConfig = Run<policy::RkhsPpo::Options>;
 /// Reads and validates a config of kind ppo; throws rkhs::Error naming the key on bad input.
 PpoRunConfig ResolvePpoConfig(const toml::table& config);
 
 /// The driver of `rkhs run` / `rkhs sweep` for RKHS-PPO configs (experiments/configs/*.toml).
 ExperimentDriver PpoExperimentDriver();
-
-/// A commented TOML config with every key at its default (`rkhs run --print-defaults`).
-std::string PpoDefaultConfig();
 
 /// The registry entry of kind "ppo" (the default kind).
 ExperimentKind PpoExperimentKind();

@@ -17,11 +17,15 @@
 #include <string_view>
 #include <vector>
 
+#include "rkhs/rl/training_record.hpp"
+
 namespace rkhs::experiments {
 
 /// What the runner needs from an experiment kind (e.g. RKHS-PPO): resolving a config (strict
 /// keys, defaults filled in, values validated) and executing one resolved run.
 struct ExperimentDriver {
+  /// The kind's name, written into every summary.json as `kind` (plots dispatch on it).
+  std::string kind;
   /// Returns the resolved config; throws rkhs::Error naming the key and value on a bad config.
   std::function<toml::table(const toml::table& config)> resolve;
   /// Executes one run, writing metrics.csv into `run_dir`; returns the run's summary fields
@@ -103,6 +107,12 @@ std::vector<std::string> ChangedKeys(const toml::table& before, const toml::tabl
 /// TOML text of a config: scalars before sub-tables, floats in their shortest round-trip form
 /// (0.99, not 0.98999999999999999), so resolved configs read like hand-written ones.
 std::string FormatToml(const toml::table& table);
+
+/// A summary value as JSON (null, integer, real or text).
+nlohmann::json ToJson(const rl::SummaryValue& v);
+/// The summary.json fields of a trainer's summary: rl::TrainingSummaryFields as JSON (the one
+/// writer of those keys; the Python bindings' summary dict reads the same list).
+nlohmann::json TrainingSummaryJson(const rl::TrainingSummary& s, std::size_t iterations);
 
 /// The git commit of the source tree the program was built from, or "unknown".
 std::string GitCommit();

@@ -96,32 +96,12 @@ constexpr auto EnumNamesOf(QBaseline) {
 using rl::TrainingStatus;  // the one definition is rl's (every trainer reports it)
 
 /// What a training run did.
-struct Summary {
-  TrainingStatus status = TrainingStatus::kCompleted;
-  std::string message;
+struct Summary : rl::TrainingSummary {
   std::vector<IterationSummary> iterations;  ///< one record per completed iteration
-  std::int64_t env_steps = 0;                ///< training transitions collected
-  double wall_seconds = 0.0;                 ///< whole Train call, evaluation included [s]
-  double eval_seconds = 0.0;                 ///< of which: evaluation episodes [s]
-  /// The return threshold used (Options::return_threshold or the environment's
-  /// reward_threshold); NaN if none.
-  double threshold = std::numeric_limits<double>::quiet_NaN();
-  /// First iteration whose training mean_return >= threshold, and env_steps at its end.
-  std::optional<int> iteration_to_threshold;
-  std::optional<std::int64_t> steps_to_threshold;
-  /// First iteration k such that every iteration >= k with a mean_return has it >= threshold
-  /// (iterations without finished episodes are skipped), and env_steps at the end of k.
-  std::optional<int> stays_solved_from_iteration;
-  std::optional<std::int64_t> steps_stays_solved;
   /// The state kernel's per-dimension length scales used (the median rule's, or the configured
   /// ones; empty when a single bandwidth was used).
   Eigen::VectorXd bandwidths;
-  /// Mean return of the last (up to) 10 finished training episodes; NaN if none finished.
-  double final_mean_return = std::numeric_limits<double>::quiet_NaN();
-  std::int64_t episodes_finished = 0;
 
-  /// True unless the run failed (a stopped run is usable).
-  bool usable() const { return status != TrainingStatus::kFailed; }
   /// One line: status, iterations, steps, time, final return, steps to threshold.
   std::string BriefReport() const;
   /// Several lines: the brief report and a compact table of the iterations.

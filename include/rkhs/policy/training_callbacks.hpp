@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "rkhs/base/columns.hpp"
 #include "rkhs/base/transitions.hpp"
 #include "rkhs/rl/callbacks.hpp"
 
@@ -61,19 +62,10 @@ using EarlyStopOnReturn = rl::EarlyStopOnReturn<IterationSummary>;
 /// Stops after the iteration during which wall_seconds first reached a limit.
 using WallTimeLimit = rl::WallTimeLimit<IterationSummary>;
 
-/// One metrics.csv column: its name, whether it holds an integer (written without a decimal
-/// point), whether it measures time, and its value in a record (integers are exact in a double:
-/// every count is far below 2^53).
-struct MetricsColumn {
-  const char* name;
-  bool integer;
-  bool timing;
-  double (*value)(const IterationSummary&);
-};
-/// The one table of metrics.csv's columns: INTERFACES.md's ten first, then the extras, in this
-/// order. MetricsColumns, TimingColumns, FormatMetricsRow and the Python bindings' records read
-/// it.
-const std::vector<MetricsColumn>& MetricsTable();
+/// The one table of metrics.csv's columns for RKHS-PPO's iterations: the ten of
+/// docs/interfaces.md first, then the extras, in this order (a base::ColumnTable; the ppo and
+/// irl-continuous kinds, CsvLogger and the Python bindings' records read it).
+const base::ColumnTable<IterationSummary>& MetricsTable();
 /// metrics.csv columns: the names of MetricsTable() (without the timing ones if asked).
 std::vector<std::string> MetricsColumns(bool include_timings = true);
 /// The columns that measure time (they differ between otherwise identical runs).
@@ -87,17 +79,22 @@ void WriteMetricsCsv(const std::string& path, const std::vector<IterationSummary
                      bool include_timings = true);
 
 /// Appends one row per iteration to a CSV file (header first), flushed after every row so that
-/// a killed run leaves what it did. Never stops training.
+/// a killed run leaves what it did. A row that cannot be written (a full disk, a file-size
+/// limit) throws rkhs::Error naming the path: a run whose metrics did not fully write fails.
 class CsvLogger final : public IterationCallback {
  public:
-  /// Opens (truncates) path; throws rkhs::Error naming it if it cannot be opened.
+  /// Opens (truncates) path with MetricsTable()'s columns; throws rkhs::Error naming it if it
+  /// cannot be opened.
   explicit CsvLogger(const std::string& path, bool include_timings = true);
+  /// The same with another table (MetricsTable() extended by a kind's own columns).
+  CsvLogger(const std::string& path, base::ColumnTable<IterationSummary> table,
+            bool include_timings = true);
   CallbackAction OnIteration(const IterationSummary& summary) override;
+  /// Closes the file, checking the close (rkhs::Error naming the path on failure).
+  void Close() { csv_.Close(); }
 
  private:
-  std::ofstream out_;
-  std::string path_;
-  bool include_timings_;
+  base::RecordCsv<IterationSummary> csv_;
 };
 
 }  // namespace rkhs::policy

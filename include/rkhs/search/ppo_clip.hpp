@@ -126,18 +126,9 @@ class PpoClip {
     bool IsValid(std::string* why = nullptr) const;
   };
 
-  struct Summary {
-    rl::TrainingStatus status = rl::TrainingStatus::kCompleted;
-    std::string message;
+  /// The run's summary (rl::TrainingSummary's figures) and its records.
+  struct Summary : rl::TrainingSummary {
     std::vector<PpoClipIteration> iterations;
-    std::int64_t env_steps = 0;
-    double wall_seconds = 0.0;
-    double threshold = std::numeric_limits<double>::quiet_NaN();
-    std::optional<std::int64_t> steps_to_threshold;
-    std::optional<std::int64_t> steps_stays_solved;
-    std::optional<double> wall_seconds_to_threshold;
-    double final_mean_return = std::numeric_limits<double>::quiet_NaN();
-    std::int64_t episodes_finished = 0;
     double steps_per_second = 0.0;  ///< env_steps / wall_seconds (training incl. updates)
     std::string BriefReport() const;
   };
