@@ -432,7 +432,7 @@ void RunDemos(const DemosArgs& a) {
   if (!parent.empty()) std::filesystem::create_directories(parent, ec);
   if (ec) throw Error("--output " + a.output + ": cannot create its folder: " + ec.message());
   const auto env = envs::MakeEnvironment(run.env_name, run.env);
-  policy::RkhsPpo trainer(run.ppo);
+  policy::RkhsPpo trainer(run.options);
   const policy::Summary s = trainer.Train(*env);
   if (!s.usable()) throw Error("expert training failed: " + s.message);
   const irl::Demonstrations d = irl::RecordEpisodes(trainer.policy(), *env, a.episodes, a.seed);

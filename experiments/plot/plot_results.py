@@ -432,14 +432,55 @@ def plot_irl(groups, name, out_dir):
     print(path)
 
 
+SEARCH_KINDS = ("reps", "more", "improvement-bounds", "implicit-trust-vi")
+
+
+def recorded_kind(exp_dir):
+    """The experiment kind the runs' summary.json records (`kind`); for results written before
+    the kind was recorded, the kind a summary flag implies, or None (then guess_kind decides
+    from the columns)."""
+    for name in sorted(os.listdir(exp_dir)):
+        path = os.path.join(exp_dir, name, "summary.json")
+        if name.startswith(".") or not os.path.isfile(path):
+            continue
+        try:
+            summary = read_summary(path)
+        except BrokenRun:
+            continue
+        if isinstance(summary.get("kind"), str):
+            return summary["kind"]
+        if summary.get("sample_complexity"):
+            return "sample-complexity"
+        if summary.get("chain_mirror_descent"):
+            return "chain-mirror-descent"
+        return None
+    return None
+
+
+def guess_kind(columns):
+    """The kind of a run without a recorded kind, from its metrics.csv columns."""
+    if "gap" in columns:
+        return "irl-tabular"
+    if "true_return" in columns:
+        return "irl-continuous"
+    if "cpo" in columns:
+        return "improvement-bounds"
+    if "policy_gap" in columns:
+        return "implicit-trust-vi"
+    if "evaluations" in columns:
+        return "reps"
+    return "ppo"
+
+
 def plot_experiment(exp_dir, x_key, window):
+    kind = recorded_kind(exp_dir)
     # Sample-complexity runs (one n each, no per-iteration curves): error against n and slopes.
-    import sample_complexity
-    if sample_complexity.is_sample_complexity(exp_dir):
+    if kind == "sample-complexity":
+        import sample_complexity
         return sample_complexity.plot_experiment(exp_dir)
-    # Issue 13's open problems on the chain (kind chain-mirror-descent): open_problems.py.
-    import open_problems
-    if open_problems.is_chain_mirror_descent(exp_dir):
+    # Mirror descent on the chain with Q^pi_k known: open_problems.py.
+    if kind == "chain-mirror-descent":
+        import open_problems
         return open_problems.plot_chain(exp_dir, plt)
     runs, broken, incomplete = read_runs(exp_dir)
     if broken:
@@ -452,6 +493,8 @@ def plot_experiment(exp_dir, x_key, window):
     if not runs:
         print(f"plot: {exp_dir}: no complete runs to plot", file=sys.stderr)
         return False
+    if kind is None:
+        kind = guess_kind(runs[0][1])
     out_dir = os.path.join(exp_dir, "plots")
     os.makedirs(out_dir, exist_ok=True)
     groups = {}
@@ -459,14 +502,14 @@ def plot_experiment(exp_dir, x_key, window):
         groups.setdefault(setting_of(s), []).append((s, c))
     name = runs[0][0].get("experiment", os.path.basename(exp_dir))
     bandit = "optimal_action_fraction" in runs[0][1]
-    if "gap" in runs[0][1]:
+    if kind == "irl-tabular":
         plot_gap(groups, name, os.path.join(out_dir, "gap.png"))
         return True
-    if "true_return" in runs[0][1]:
+    if kind == "irl-continuous":
         plot_irl(groups, name, out_dir)
         return True
-    if plot_search.plot(plt, groups, runs, name, out_dir):  # reps, more, bounds, implicit VI
-        return True
+    if kind in SEARCH_KINDS:
+        return plot_search.plot(plt, groups, runs, name, out_dir, kind)
     where, scale, threshold = describe(runs, exp_dir)
     title = f"{name} — {where}" if where else name
     suffix = "" if x_key == "iteration" else f"_{x_key}"
@@ -483,7 +526,7 @@ def plot_experiment(exp_dir, x_key, window):
     if len(groups) > 1 and len({k for s, _ in runs for k in s.get("params", {}) if k != "seed"}) >= 1:
         plot_heatmaps(runs, out_dir)
     if all("q_rkhs_norm" in c and "policy_rkhs_norm_bound" in c for _, c in runs):
-        import open_problems  # ||f_k||_H and ||Q_hat_k||_H along k (issue 13 (b))
+        import open_problems  # ||f_k||_H and ||Q_hat_k||_H along k
         open_problems.plot_ppo_norms(groups, title, out_dir, plt, label_of)
     return True
 

@@ -177,15 +177,17 @@ def plot_vi(plt, groups, name, path):
     print(path)
 
 
-def plot(plt, groups, runs, name, out_dir):
-    """Draws this module's figures; True when the runs were search kinds (handled here)."""
+def plot(plt, groups, runs, name, out_dir, kind):
+    """Draws the figures of a search kind (reps, more, improvement-bounds, implicit-trust-vi);
+    False if the runs hold nothing to draw."""
     columns = runs[0][1]
-    if "cpo" in columns:
+    if kind == "improvement-bounds":
         plot_bounds(plt, groups, name, out_dir)
         return True
-    if "policy_gap" in columns:
+    if kind == "implicit-trust-vi":
         plot_vi(plt, groups, name, os.path.join(out_dir, "vi.png"))
         return True
+    # reps / more: distance to the optimum on the synthetic objectives, returns on an [env].
     if "distance" in columns and not np.all(np.isnan(columns["distance"])):
         plot_distance(plt, groups, name, os.path.join(out_dir, "distance.png"))
         return True

@@ -79,22 +79,21 @@ py::object Optional(const std::optional<T>& v) {
   return v ? py::cast(*v) : py::none();
 }
 
+// summary.json's training keys (rl::TrainingSummaryFields, the one list), then RKHS-PPO's
+// bandwidths.
 py::dict SummaryDict(const policy::Summary& s) {
   py::dict d;
-  d["status"] = std::string(base::EnumName(s.status));
-  d["message"] = s.message;
-  d["iterations"] = s.iterations.size();
-  d["env_steps"] = s.env_steps;
-  d["wall_seconds"] = s.wall_seconds;
-  d["eval_seconds"] = s.eval_seconds;
-  d["threshold"] = s.threshold;
-  d["iteration_to_threshold"] = Optional(s.iteration_to_threshold);
-  d["steps_to_threshold"] = Optional(s.steps_to_threshold);
-  d["stays_solved_from_iteration"] = Optional(s.stays_solved_from_iteration);
-  d["steps_stays_solved"] = Optional(s.steps_stays_solved);
+  for (const auto& [key, value] : rl::TrainingSummaryFields(s, s.iterations.size()))
+    d[py::str(key)] = std::visit(
+        [](const auto& x) -> py::object {
+          if constexpr (std::is_same_v<std::decay_t<decltype(x)>, std::monostate>) {
+            return py::none();
+          } else {
+            return py::cast(x);
+          }
+        },
+        value);
   d["bandwidths"] = s.bandwidths;
-  d["final_mean_return"] = s.final_mean_return;
-  d["episodes_finished"] = s.episodes_finished;
   return d;
 }
 
@@ -219,7 +218,7 @@ void BindPolicy(py::module_& m) {
                   "' has a [sweep] table; pass overrides for its keys to pick one run");
             }
             const experiments::PpoRunConfig run = experiments::ResolvePpoConfig(config);
-            return py::make_tuple(PyPpo{run.ppo, std::nullopt},
+            return py::make_tuple(PyPpo{run.options, std::nullopt},
                                   MakeEnvObject(run.env_name, run.env));
           },
           py::arg("path"), py::arg("overrides") = std::vector<std::string>{},

@@ -4,10 +4,8 @@
 
 #include <chrono>
 #include <cmath>
-#include <sstream>
 
-#include "config_fields.hpp"
-#include "rkhs/base/atomic_file.hpp"
+#include "rkhs/base/columns.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
 #include "rkhs/policy/softmax_policy.hpp"
@@ -85,11 +83,6 @@ double SecondsSince(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
 }
 
-using ResolvedRun = config::SchemaRun<ChainMirrorDescentOptions>;
-ResolvedRun Resolve(const toml::table& cfg) {
-  return config::ResolveSchemaConfig(cfg, kKind, ChainMirrorDescentOptions::Schema());
-}
-
 // ||f||_H of the ridge interpolant f of the values Y (M x A, one column per action) at the 1-D
 // states X (M x 1) in the state kernel's RKHS: sum_a alpha_a^T K alpha_a, alpha_a = (K + rho
 // I)^{-1} y_a. A lower bound on the RKHS norm of any function of H taking these values.
@@ -119,32 +112,45 @@ struct Row {
   double seed_rule = NAN, disc = NAN, residual = NAN, fit_s = 0, ref_s = 0;
 };
 
-const char* kColumns =
-    "iteration,step_size,samples,lambda,q_linf_error,q_linf_error_pi_k,q_linf_error_greedy,"
-    "q_l2_error,linf_over_step,value_gap,"
-    "policy_rkhs_norm_start,policy_rkhs_norm,q_rkhs_norm,q_true_rkhs_norm_lb,"
-    "q_true_rkhs_norm_lb_half,kl,policy_entropy,seed_rule_value,reference_discretization_error,"
-    "q_solver_iterations,q_relative_residual,q_solver_converged,fit_seconds,reference_seconds";
-
-std::string FormatRow(const Row& r) {
-  using config::G17;
-  std::ostringstream os;
-  os << r.k << ',' << G17(r.step) << ',' << r.samples << ',' << G17(r.lambda) << ',' << G17(r.linf)
-     << ',' << G17(r.linf_pi) << ',' << G17(r.linf_star) << ',' << G17(r.l2) << ','
-     << G17(r.step > 0 ? r.linf / r.step : NAN) << ',' << G17(r.value_gap) << ','
-     << G17(r.norm_start) << ',' << G17(r.norm) << ',' << G17(r.q_norm) << ',' << G17(r.q_true_lb)
-     << ',' << G17(r.q_true_lb_half) << ',' << G17(r.kl) << ',' << G17(r.entropy) << ','
-     << G17(r.seed_rule) << ',' << G17(r.disc) << ',' << r.q_iterations << ',' << G17(r.residual)
-     << ',' << (r.converged ? 1 : 0) << ',' << G17(r.fit_s) << ',' << G17(r.ref_s);
-  return os.str();
+// metrics.csv: one row per iteration.
+const base::ColumnTable<Row>& Columns() {
+  using base::Integer;
+  using base::Real;
+  using base::Seconds;
+  static const base::ColumnTable<Row> table({
+      Integer<Row>("iteration", [](const Row& r) { return r.k; }),
+      Real<Row>("step_size", [](const Row& r) { return r.step; }),
+      Integer<Row>("samples", [](const Row& r) { return r.samples; }),
+      Real<Row>("lambda", [](const Row& r) { return r.lambda; }),
+      Real<Row>("q_linf_error", [](const Row& r) { return r.linf; }),
+      Real<Row>("q_linf_error_pi_k", [](const Row& r) { return r.linf_pi; }),
+      Real<Row>("q_linf_error_greedy", [](const Row& r) { return r.linf_star; }),
+      Real<Row>("q_l2_error", [](const Row& r) { return r.l2; }),
+      Real<Row>("linf_over_step", [](const Row& r) { return r.step > 0 ? r.linf / r.step : NAN; }),
+      Real<Row>("value_gap", [](const Row& r) { return r.value_gap; }),
+      Real<Row>("policy_rkhs_norm_start", [](const Row& r) { return r.norm_start; }),
+      Real<Row>("policy_rkhs_norm", [](const Row& r) { return r.norm; }),
+      Real<Row>("q_rkhs_norm", [](const Row& r) { return r.q_norm; }),
+      Real<Row>("q_true_rkhs_norm_lb", [](const Row& r) { return r.q_true_lb; }),
+      Real<Row>("q_true_rkhs_norm_lb_half", [](const Row& r) { return r.q_true_lb_half; }),
+      Real<Row>("kl", [](const Row& r) { return r.kl; }),
+      Real<Row>("policy_entropy", [](const Row& r) { return r.entropy; }),
+      Real<Row>("seed_rule_value", [](const Row& r) { return r.seed_rule; }),
+      Real<Row>("reference_discretization_error", [](const Row& r) { return r.disc; }),
+      Integer<Row>("q_solver_iterations", [](const Row& r) { return r.q_iterations; }),
+      Real<Row>("q_relative_residual", [](const Row& r) { return r.residual; }),
+      Integer<Row>("q_solver_converged", [](const Row& r) { return r.converged ? 1 : 0; }),
+      Seconds<Row>("fit_seconds", [](const Row& r) { return r.fit_s; }),
+      Seconds<Row>("reference_seconds", [](const Row& r) { return r.ref_s; }),
+  });
+  return table;
 }
 
 nlohmann::json NullIfNan(double v) {
   return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json();
 }
 
-nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
-  const ResolvedRun run = Resolve(cfg);
+nlohmann::json Execute(const Run<ChainMirrorDescentOptions>& run, const fs::path& run_dir) {
   const ChainMirrorDescentOptions& o = run.options;
   const auto t_start = Clock::now();
   reference::ChainOptions chain = o.chain;
@@ -254,10 +260,7 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
     rows.push_back(r);
   }
 
-  base::WriteFileAtomically((run_dir / "metrics.csv").string(), [&](std::ostream& out) {
-    out << kColumns << "\n";
-    for (const Row& r : rows) out << FormatRow(r) << "\n";
-  });
+  base::WriteRecordsCsv((run_dir / "metrics.csv").string(), Columns(), rows);
   if (!failure.empty()) throw Error(failure);
 
   // The theory's quantities over the run (seed 004, "A fundamental inequality").
@@ -298,20 +301,15 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
 }  // namespace
 
 ExperimentKind ChainMirrorDescentExperimentKind() {
-  ExperimentDriver d;
-  d.resolve = [](const toml::table& c) { return Resolve(c).toml; };
-  d.execute = Execute;
-  return {kKind,
-          "RKHS-PPO's mirror descent on the 1-D chain with Q^pi_k known exactly: "
-          "||Q^pi_k - Q_hat_k||_inf against Delta_k, ||f_k||_H, ||Q_hat_k||_H (issue 13 (b), (c))",
-          d, [] {
-            return config::DefaultConfigText(
-                kKind,
-                "Every key of a chain-mirror-descent config at its default, with its meaning. A "
-                "[sweep] table maps\n# keys to lists, e.g. \"schedule.power\" = [0.2, 0.5, 1.5], "
-                "seed = [0, 1, 2].",
-                ChainMirrorDescentOptions::Schema().Fields());
-          }};
+  return MakeKind(KindSpec<ChainMirrorDescentOptions>{
+      kKind,
+      "RKHS-PPO's mirror descent on the 1-D chain with Q^pi_k known exactly: "
+      "||Q^pi_k - Q_hat_k||_inf against Delta_k, ||f_k||_H, ||Q_hat_k||_H (seed 004)",
+      EnvUse::kNone,
+      "Every key of a chain-mirror-descent config at its default, with its meaning. A [sweep]\n"
+      "table maps keys to lists, e.g. \"schedule.power\" = [0.2, 0.5, 1.5], seed = [0, 1, 2].",
+      Execute,
+      nullptr});
 }
 
 }  // namespace rkhs::experiments

@@ -6,8 +6,7 @@
 #include <fstream>
 #include <sstream>
 
-#include "config_fields.hpp"
-#include "env_config.hpp"
+#include "rkhs/base/columns.hpp"
 #include "rkhs/base/atomic_file.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/envs/registry.hpp"
@@ -31,6 +30,10 @@ const base::OptionSchema<IrlContinuousOptions>& IrlContinuousOptions::Schema() {
   return schema;
 }
 
+bool IrlContinuousOptions::IsValid(std::string* why) const {
+  return Schema().Validate(*this, why) && ppo.IsValid(why) && irl.IsValid(why);
+}
+
 std::string DemosSidecarPath(const std::string& csv_path) { return csv_path + ".json"; }
 
 void WriteDemos(const std::string& csv_path, const irl::Demonstrations& demos,
@@ -52,42 +55,37 @@ namespace {
 
 constexpr const char* kKind = "irl-continuous";
 
-struct ResolvedIrlRun {
-  std::string experiment;
-  std::string env_name;
-  envs::EnvOptions env;
-  IrlContinuousOptions options;
-  toml::table toml;
-};
+using Options = IrlContinuousOptions;
 
-ResolvedIrlRun Resolve(const toml::table& cfg) {
-  ResolvedIrlRun run;
-  const auto& schema = IrlContinuousOptions::Schema();
-  std::vector<std::pair<std::string, const toml::node*>> leaves;
-  config::Flatten(cfg, "", leaves);
-  for (const auto& [path, node] : leaves) {
-    if (config::ReadExperimentLeaf(path, *node, kKind, run.experiment)) continue;
-    if (env_config::ReadEnvLeaf(path, *node, run.env_name, run.env)) continue;
-    config::SetConfigField(schema, run.options, path, *node);
-  }
-  config::CheckExperimentName(run.experiment);
-  env_config::CheckEnv(run.env_name, run.env);
-  std::string why;
-  if (!schema.Validate(run.options, &why) || !run.options.ppo.IsValid(&why) ||
-      !run.options.irl.IsValid(&why))
-    throw Error("config: " + config::QuoteConfigKey(schema.Keys(), why));
-  run.toml.insert("experiment", toml::table{{"kind", kKind}, {"name", run.experiment}});
-  run.toml.insert("env", env_config::ResolvedEnvTable(run.env_name, run.env));
-  for (const auto& [key, text] : schema.Values(run.options))
-    config::InsertTyped(run.toml, key, text);
-  return run;
-}
-
-std::string G17(double v) {
-  if (std::isnan(v)) return "nan";
-  char b[40];
-  std::snprintf(b, sizeof b, "%.17g", v);
-  return b;
+// metrics.csv: one row per IRL iteration, with the run's two reference returns.
+base::ColumnTable<irl::IrlIteration> Columns(double expert_return, double random_return) {
+  using R = irl::IrlIteration;
+  using base::Integer;
+  using base::Real;
+  return base::ColumnTable<R>({
+      Integer<R>("iteration", [](const R& r) { return r.irl_iteration; }),
+      Integer<R>("ppo_iteration", [](const R& r) { return r.ppo_iteration; }),
+      Integer<R>("env_steps", [](const R& r) { return static_cast<double>(r.env_steps); }),
+      base::Seconds<R>("wall_seconds", [](const R& r) { return r.wall_seconds; }),
+      Real<R>("true_return", [](const R& r) { return r.true_return; }),
+      Real<R>("eval_return", [](const R& r) { return r.eval_return; }),
+      Integer<R>("episodes_finished", [](const R& r) { return r.episodes_finished; }),
+      Real<R>("disc_log_loss", [](const R& r) { return r.discriminator.log_loss; }),
+      Real<R>("disc_heldout_log_loss", [](const R& r) { return r.discriminator.heldout; }),
+      Real<R>("disc_accuracy", [](const R& r) { return r.discriminator.accuracy; }),
+      Real<R>("disc_l2", [](const R& r) { return r.discriminator.l2; }),
+      Integer<R>("disc_iterations", [](const R& r) { return r.discriminator.iterations; }),
+      Integer<R>("disc_converged", [](const R& r) { return r.discriminator.converged ? 1 : 0; }),
+      Real<R>("kl", [](const R& r) { return r.kl; }),
+      Real<R>("reward_rkhs_norm", [](const R& r) { return r.reward_rkhs_norm; }),
+      Integer<R>("reward_centers", [](const R& r) { return static_cast<double>(r.reward_centers); }),
+      Real<R>("absorbing_log_ratio", [](const R& r) { return r.absorbing_log_ratio; }),
+      Real<R>("absorbing_reward", [](const R& r) { return r.absorbing_reward; }),
+      Real<R>("mean_learned_reward", [](const R& r) { return r.mean_learned_reward; }),
+      base::Seconds<R>("irl_seconds", [](const R& r) { return r.seconds; }),
+      Real<R>("expert_return", [expert_return](const R&) { return expert_return; }),
+      Real<R>("random_return", [random_return](const R&) { return random_return; }),
+  });
 }
 
 irl::Demonstrations LoadDemos(const std::string& path, int episodes) {
@@ -115,8 +113,7 @@ irl::Demonstrations LoadDemos(const std::string& path, int episodes) {
   return irl::FirstEpisodes(d, episodes);
 }
 
-nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
-  const ResolvedIrlRun run = Resolve(cfg);
+nlohmann::json Execute(const Run<Options>& run, const fs::path& run_dir) {
   const IrlContinuousOptions& o = run.options;
   const irl::Demonstrations demos = LoadDemos(o.demos_path, o.demos_episodes);
   const auto env = envs::MakeEnvironment(run.env_name, run.env);
@@ -137,25 +134,9 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
   const policy::Summary s = trainer.Train(*env);
   if (!s.usable()) throw Error("training failed: " + s.message);
 
-  std::ofstream out(run_dir / "metrics.csv");
-  if (!out) throw Error("cannot write " + (run_dir / "metrics.csv").string());
-  out << "iteration,ppo_iteration,env_steps,wall_seconds,true_return,eval_return,"
-         "episodes_finished,disc_log_loss,disc_heldout_log_loss,disc_accuracy,disc_l2,"
-         "disc_iterations,disc_converged,kl,reward_rkhs_norm,reward_centers,"
-         "absorbing_log_ratio,absorbing_reward,mean_learned_reward,irl_seconds,expert_return,"
-         "random_return\n";
-  for (const irl::IrlIteration& r : irl.iterations()) {
-    const irl::DiscriminatorReport& d = r.discriminator;
-    out << r.irl_iteration << "," << r.ppo_iteration << "," << r.env_steps << ","
-        << G17(r.wall_seconds) << "," << G17(r.true_return) << "," << G17(r.eval_return) << ","
-        << r.episodes_finished << "," << G17(d.log_loss) << "," << G17(d.heldout) << ","
-        << G17(d.accuracy) << "," << G17(d.l2) << "," << d.iterations << ","
-        << (d.converged ? 1 : 0) << "," << G17(r.kl) << "," << G17(r.reward_rkhs_norm) << ","
-        << r.reward_centers << "," << G17(r.absorbing_log_ratio) << "," << G17(r.absorbing_reward)
-        << "," << G17(r.mean_learned_reward) << "," << G17(r.seconds) << "," << G17(expert_return)
-        << "," << G17(random_return) << "\n";
-  }
-  if (!out) throw Error("cannot write " + (run_dir / "metrics.csv").string());
+  ppo_log.Close();
+  base::WriteRecordsCsv((run_dir / "metrics.csv").string(), Columns(expert_return, random_return),
+                        irl.iterations());
 
   auto json_or_null = [](double v) {
     return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json();
@@ -199,26 +180,18 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
   return j;
 }
 
-std::string DefaultConfig() {
-  std::vector<base::FieldInfo> fields = config::ExperimentAndEnvFields(kKind);
-  for (const base::FieldInfo& f : IrlContinuousOptions::Schema().Fields()) fields.push_back(f);
-  return config::CommentedDefaults(
-      "# Every key of an irl-continuous config at its default, with its meaning. A [sweep] table\n"
-      "# maps keys to lists, e.g. \"irl.update\" = [\"functional\", \"gail\", \"airl\", "
-      "\"fairl\"].\n",
-      fields);
-}
-
 }  // namespace
 
 ExperimentKind IrlContinuousExperimentKind() {
-  ExperimentDriver d;
-  d.resolve = [](const toml::table& c) { return Resolve(c).toml; };
-  d.execute = Execute;
-  return {kKind,
-          "continuous inverse RL: kernel discriminator, functional / GAIL / AIRL / FAIRL reward "
-          "updates, RKHS-PPO policy steps (seeds 000, 001)",
-          d, DefaultConfig};
+  return MakeKind(KindSpec<Options>{
+      kKind,
+      "continuous inverse RL: kernel discriminator, functional / GAIL / AIRL / FAIRL reward "
+      "updates, RKHS-PPO policy steps (seeds 000, 001)",
+      EnvUse::kRequired,
+      "Every key of an irl-continuous config at its default, with its meaning. A [sweep] table\n"
+      "maps keys to lists, e.g. \"irl.update\" = [\"functional\", \"gail\", \"airl\", \"fairl\"].",
+      Execute,
+      nullptr});
 }
 
 }  // namespace rkhs::experiments

@@ -9,7 +9,7 @@
 #include <memory>
 #include <sstream>
 
-#include "config_fields.hpp"
+#include "rkhs/base/columns.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
 
@@ -124,12 +124,6 @@ namespace {
 
 constexpr const char* kKind = "sample-complexity";
 
-using ResolvedRun = config::SchemaRun<SampleComplexityOptions>;
-
-ResolvedRun Resolve(const toml::table& cfg) {
-  return config::ResolveSchemaConfig(cfg, kKind, SampleComplexityOptions::Schema());
-}
-
 std::unique_ptr<reference::ReferenceProblem> MakeProblem(const SampleComplexityOptions& o) {
   if (o.problem == ReferenceType::kGarnet)
     return std::make_unique<reference::GarnetReference>(o.garnet);
@@ -168,8 +162,31 @@ Fit FitAndMeasure(const std::string& name, const eval::FixedPointKrr::Options& k
   return f;
 }
 
-nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
-  const ResolvedRun run = Resolve(cfg);
+// One metrics.csv row: an estimator's fit at the run's n and lambda.
+struct Row {
+  const Fit* fit;
+  int n;
+  double lambda;
+};
+
+const base::ColumnTable<Row>& Columns() {
+  using base::Integer;
+  using base::Real;
+  static const base::ColumnTable<Row> table({
+      base::Text<Row>("estimator", [](const Row& r) { return r.fit->name; }),
+      Integer<Row>("n", [](const Row& r) { return r.n; }),
+      Real<Row>("lambda", [](const Row& r) { return r.lambda; }),
+      Integer<Row>("iterations", [](const Row& r) { return r.fit->report.iterations; }),
+      Real<Row>("l2_error", [](const Row& r) { return r.fit->l2; }),
+      Real<Row>("linf_error", [](const Row& r) { return r.fit->linf; }),
+      base::Seconds<Row>("fit_seconds", [](const Row& r) { return r.fit->report.seconds; }),
+      base::Text<Row>("termination",
+                      [](const Row& r) { return std::string(base::EnumName(r.fit->report.termination)); }),
+  });
+  return table;
+}
+
+nlohmann::json Execute(const Run<SampleComplexityOptions>& run, const fs::path& run_dir) {
   const SampleComplexityOptions& o = run.options;
   const auto t_start = std::chrono::steady_clock::now();
   const std::unique_ptr<reference::ReferenceProblem> problem = MakeProblem(o);
@@ -221,14 +238,11 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
     }
   }
 
-  std::ofstream out(run_dir / "metrics.csv");
-  if (!out) throw Error("cannot write " + (run_dir / "metrics.csv").string());
-  out << "estimator,n,lambda,iterations,l2_error,linf_error,fit_seconds,termination\n";
+  std::vector<Row> rows;
+  for (const Fit& f : fits) rows.push_back({&f, o.n, lambda});
+  base::WriteRecordsCsv((run_dir / "metrics.csv").string(), Columns(), rows);
   nlohmann::json estimators = nlohmann::json::object();
   for (const Fit& f : fits) {
-    out << f.name << "," << o.n << "," << config::G17(lambda) << "," << f.report.iterations << ","
-        << config::G17(f.l2) << "," << config::G17(f.linf) << "," << config::G17(f.report.seconds)
-        << "," << base::EnumName(f.report.termination) << "\n";
     nlohmann::json e;
     e["l2_error"] = std::isfinite(f.l2) ? nlohmann::json(f.l2) : nlohmann::json();
     e["linf_error"] = std::isfinite(f.linf) ? nlohmann::json(f.linf) : nlohmann::json();
@@ -243,7 +257,6 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
     e["message"] = f.report.message;
     estimators[f.name] = e;
   }
-  if (!out) throw Error("cannot write " + (run_dir / "metrics.csv").string());
   nlohmann::json j;
   j["sample_complexity"] = true;
   j["problem"] = problem->Describe();
@@ -271,20 +284,15 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
 }  // namespace
 
 ExperimentKind SampleComplexityExperimentKind() {
-  ExperimentDriver d;
-  d.resolve = [](const toml::table& c) { return Resolve(c).toml; };
-  d.execute = Execute;
-  return {kKind,
-          "fixed-point KRR and kernel GD on a reference problem with known Q^pi: L2 and "
-          "L-infinity errors at one n (seed 004's sample-complexity rates)",
-          d, [] {
-            return config::DefaultConfigText(
-                kKind,
-                "Every key of a sample-complexity config at its default, with its meaning. A "
-                "[sweep] table maps\n# keys to lists, e.g. \"sample.n\" = [128, 256, 512], "
-                "seed = [0, 1, 2].",
-                SampleComplexityOptions::Schema().Fields());
-          }};
+  return MakeKind(KindSpec<SampleComplexityOptions>{
+      kKind,
+      "fixed-point KRR and kernel GD on a reference problem with known Q^pi: L2 and "
+      "L-infinity errors at one n (seed 004's sample-complexity rates)",
+      EnvUse::kNone,
+      "Every key of a sample-complexity config at its default, with its meaning. A [sweep]\n"
+      "table maps keys to lists, e.g. \"sample.n\" = [128, 256, 512], seed = [0, 1, 2].",
+      Execute,
+      nullptr});
 }
 
 }  // namespace rkhs::experiments

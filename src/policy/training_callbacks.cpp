@@ -17,7 +17,7 @@ namespace {
 #define RKHS_METRIC(m, integer, timing)                                          \
   base::Column<IterationSummary> {                                               \
     #m, integer, timing,                                                         \
-        [](const IterationSummary& s) { return static_cast<double>(s.m); }       \
+        [](const IterationSummary& s) { return static_cast<double>(s.m); }, nullptr \
   }
 }  // namespace
 
@@ -64,25 +64,7 @@ std::string FormatMetricsRow(const IterationSummary& s, bool include_timings) {
 
 void WriteMetricsCsv(const std::string& path, const std::vector<IterationSummary>& rows,
                      bool include_timings) {
-  base::WriteFileAtomically(
-      path,
-      [&](std::ostream& out) {
-        out << MetricsTable().Header(include_timings) << '\n';
-        for (const auto& r : rows) out << FormatMetricsRow(r, include_timings) << '\n';
-      },
-      "metrics csv");
-}
-
-CsvLogger::CsvLogger(const std::string& path, bool include_timings)
-    : CsvLogger(path, MetricsTable(), include_timings) {}
-
-CsvLogger::CsvLogger(const std::string& path, base::ColumnTable<IterationSummary> table,
-                     bool include_timings)
-    : csv_(path, std::move(table), include_timings) {}
-
-CallbackAction CsvLogger::OnIteration(const IterationSummary& summary) {
-  csv_.Append(summary);
-  return CallbackAction::kContinue;
+  base::WriteRecordsCsv(path, MetricsTable(), rows, include_timings);
 }
 
 }  // namespace rkhs::policy

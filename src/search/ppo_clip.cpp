@@ -193,6 +193,32 @@ void PpoClip::AddCallback(rl::Callback<PpoClipIteration>* callback) {
   callbacks_.push_back(callback);
 }
 
+const base::ColumnTable<PpoClipIteration>& PpoClipMetricsTable() {
+  using R = PpoClipIteration;
+  using base::Integer;
+  using base::Real;
+  const auto nan = [](const R&) { return std::numeric_limits<double>::quiet_NaN(); };
+  static const base::ColumnTable<R> table({
+      Integer<R>("iteration", [](const R& r) { return r.iteration; }),
+      Integer<R>("env_steps", [](const R& r) { return static_cast<double>(r.env_steps); }),
+      base::Seconds<R>("wall_seconds", [](const R& r) { return r.wall_seconds; }),
+      Real<R>("step_size", [](const R& r) { return r.learning_rate; }),
+      Real<R>("mean_return", [](const R& r) { return r.mean_return; }),
+      Real<R>("eval_return", [](const R& r) { return r.eval_return; }),
+      Real<R>("kl", [](const R& r) { return r.approx_kl; }),
+      Real<R>("policy_rkhs_norm", nan),
+      Real<R>("q_solver_iterations", nan),
+      Real<R>("q_relative_residual", nan),
+      Integer<R>("episodes", [](const R& r) { return r.episodes; }),
+      Real<R>("clip_fraction", [](const R& r) { return r.clip_fraction; }),
+      Real<R>("explained_variance", [](const R& r) { return r.explained_variance; }),
+      Real<R>("policy_loss", [](const R& r) { return r.policy_loss; }),
+      Real<R>("value_loss", [](const R& r) { return r.value_loss; }),
+      Real<R>("entropy", [](const R& r) { return r.entropy; }),
+  });
+  return table;
+}
+
 std::string PpoClip::Summary::BriefReport() const {
   std::ostringstream out;
   out << base::EnumName(status) << ": " << iterations.size() << " iterations, " << env_steps

@@ -14,6 +14,7 @@
 #include <utility>
 #include <vector>
 
+#include "rkhs/base/atomic_file.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/options.hpp"
 
@@ -28,22 +29,31 @@ struct Column {
   bool integer = false;
   bool timing = false;  ///< measures wall time: differs between otherwise identical runs
   std::function<double(const R&)> value;
+  /// A text column (a name, an enumeration value) instead of a number: its text in a record, or
+  /// empty for a numeric column. The text must hold no comma, quote or newline.
+  std::function<std::string(const R&)> text;
 };
 
 /// A real column.
 template <typename R>
 Column<R> Real(std::string name, std::function<double(const R&)> value) {
-  return {std::move(name), false, false, std::move(value)};
+  return {std::move(name), false, false, std::move(value), nullptr};
 }
 /// An integer column (counts, flags as 0/1).
 template <typename R>
 Column<R> Integer(std::string name, std::function<double(const R&)> value) {
-  return {std::move(name), true, false, std::move(value)};
+  return {std::move(name), true, false, std::move(value), nullptr};
 }
 /// A real column that measures time [s].
 template <typename R>
 Column<R> Seconds(std::string name, std::function<double(const R&)> value) {
-  return {std::move(name), false, true, std::move(value)};
+  return {std::move(name), false, true, std::move(value), nullptr};
+}
+
+/// A text column.
+template <typename R>
+Column<R> Text(std::string name, std::function<std::string(const R&)> text) {
+  return {std::move(name), false, false, nullptr, std::move(text)};
 }
 
 /// One cell's text: integers as integers, reals through FormatReal.
@@ -93,7 +103,7 @@ class ColumnTable {
       if (c.timing && !include_timings) continue;
       if (!first) row.push_back(',');
       first = false;
-      row += FormatCell(c.value(record), c.integer);
+      row += c.text ? c.text(record) : FormatCell(c.value(record), c.integer);
     }
     return row;
   }
@@ -139,5 +149,19 @@ class RecordCsv {
   bool include_timings_;
   std::ofstream out_;
 };
+
+/// Writes `records` as a CSV file in one go, atomically (base::WriteFileAtomically: a partly
+/// written file is never left under `path`).
+template <typename R>
+void WriteRecordsCsv(const std::string& path, const ColumnTable<R>& table,
+                     const std::vector<R>& records, bool include_timings = true) {
+  WriteFileAtomically(
+      path,
+      [&](std::ostream& out) {
+        out << table.Header(include_timings) << '\n';
+        for (const R& r : records) out << table.Row(r, include_timings) << '\n';
+      },
+      "metrics csv");
+}
 
 }  // namespace rkhs::base

@@ -23,6 +23,8 @@ struct IrlContinuousOptions {
   std::string demos_path = "results/demos/cartpole_box2d_50.csv";
   int demos_episodes = 10;  ///< demos.episodes: the first N episodes of the file (0: all)
   static const base::OptionSchema<IrlContinuousOptions>& Schema();
+  /// The schema's rules, then RKHS-PPO's and the IRL options' own.
+  bool IsValid(std::string* why) const;
 };
 
 /// Kind "irl-continuous".

@@ -7,6 +7,7 @@
 #include <fstream>
 #include <limits>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "rkhs/base/columns.hpp"
@@ -78,23 +79,17 @@ std::string FormatMetricsRow(const IterationSummary& s, bool include_timings = t
 void WriteMetricsCsv(const std::string& path, const std::vector<IterationSummary>& rows,
                      bool include_timings = true);
 
-/// Appends one row per iteration to a CSV file (header first), flushed after every row so that
-/// a killed run leaves what it did. A row that cannot be written (a full disk, a file-size
-/// limit) throws rkhs::Error naming the path: a run whose metrics did not fully write fails.
-class CsvLogger final : public IterationCallback {
+/// metrics.csv of RKHS-PPO: an rl::CsvCallback over MetricsTable() (or a table extending it).
+class CsvLogger final : public rl::CsvCallback<IterationSummary> {
  public:
   /// Opens (truncates) path with MetricsTable()'s columns; throws rkhs::Error naming it if it
   /// cannot be opened.
-  explicit CsvLogger(const std::string& path, bool include_timings = true);
+  explicit CsvLogger(const std::string& path, bool include_timings = true)
+      : CsvLogger(path, MetricsTable(), include_timings) {}
   /// The same with another table (MetricsTable() extended by a kind's own columns).
   CsvLogger(const std::string& path, base::ColumnTable<IterationSummary> table,
-            bool include_timings = true);
-  CallbackAction OnIteration(const IterationSummary& summary) override;
-  /// Closes the file, checking the close (rkhs::Error naming the path on failure).
-  void Close() { csv_.Close(); }
-
- private:
-  base::RecordCsv<IterationSummary> csv_;
+            bool include_timings = true)
+      : rl::CsvCallback<IterationSummary>(path, std::move(table), include_timings) {}
 };
 
 }  // namespace rkhs::policy

@@ -10,7 +10,9 @@
 #include <cstdint>
 #include <limits>
 #include <string>
+#include <utility>
 
+#include "rkhs/base/columns.hpp"
 #include "rkhs/base/transitions.hpp"
 
 namespace rkhs::rl {
@@ -43,6 +45,27 @@ class Callback {
   virtual void OnRollout(int /*iteration*/, const base::Transitions& /*data*/) {}
   /// Why the callback stopped training.
   virtual std::string StopReason() const { return "stopped by a callback"; }
+};
+
+/// Writes one CSV row per iteration (base::RecordCsv: header first, each row flushed and
+/// checked, so a killed run leaves the rows it finished and a failed write fails the run).
+/// Every metrics.csv of a trainer is one of these over its record's column table. Never stops
+/// training.
+template <typename Record>
+class CsvCallback : public Callback<Record> {
+ public:
+  /// Opens (truncates) `path`; throws rkhs::Error naming it if it cannot be written.
+  CsvCallback(std::string path, base::ColumnTable<Record> table, bool include_timings = true)
+      : csv_(std::move(path), std::move(table), include_timings) {}
+  CallbackAction OnIteration(const Record& record) override {
+    csv_.Append(record);
+    return CallbackAction::kContinue;
+  }
+  /// Closes the file, checking the close (rkhs::Error naming the path on failure).
+  void Close() { csv_.Close(); }
+
+ private:
+  base::RecordCsv<Record> csv_;
 };
 
 /// The rule of EarlyStopOnReturn: true once `value` (mean_return, or eval_return when use_eval)

@@ -25,6 +25,7 @@
 #include <string>
 #include <vector>
 
+#include "rkhs/base/columns.hpp"
 #include "rkhs/base/options.hpp"
 #include "rkhs/rl/callbacks.hpp"
 #include "rkhs/rl/environment.hpp"
@@ -92,6 +93,12 @@ struct PpoClipIteration : rl::TrainingRecord {
   double explained_variance = 0.0;  ///< 1 - Var(R - V_old) / Var(R), NaN if Var(R) = 0
   int episodes = 0;                 ///< training episodes that ended in this iteration
 };
+
+/// metrics.csv's columns for PPO-clip's iterations: the ppo kind's ten (docs/interfaces.md;
+/// step_size is the learning rate, kl PPO's approximate KL, the three RKHS-only columns nan) so
+/// both kinds plot on one figure, then episodes, clip_fraction, explained_variance and the loss
+/// terms.
+const base::ColumnTable<PpoClipIteration>& PpoClipMetricsTable();
 
 class PpoClip {
  public:
