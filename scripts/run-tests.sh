@@ -8,6 +8,7 @@ cd "$(dirname "$0")/.."
 # threads made runs 2-5x slower (measured while developing).
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
 ./scripts/setup.sh
-cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
+# The benchmarks are not part of the test build (-DRKHS_BUILD_BENCH=ON builds them: bench/).
+cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DRKHS_BUILD_BENCH=OFF
 cmake --build build -j"$(nproc)"
 ctest --test-dir build -LE slow --output-on-failure -j"$(nproc)"

@@ -1,71 +1,68 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
-# Tests by module: tests/<m>/<file>_test.cpp becomes the executable <m>_<file>_test, linked to
-# its module rkhs_<m> and the shared fixtures (tests/testing) only. CTest names carry the
-# executable as prefix. Files named *_slow_test.cpp get the CTest label "slow" (statistical
-# learning tests), excluded from the default run with `ctest -LE slow`.
-function(rkhs_add_test module file)
-  get_filename_component(stem ${file} NAME_WE)
-  set(name ${module}_${stem})
-  add_executable(${name} ${module}/${file})
-  target_link_libraries(${name} PRIVATE rkhs_${module} rkhs_testing rkhs_private_options
-                                        GTest::gtest GTest::gtest_main)
-  target_compile_definitions(${name} PRIVATE RKHS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-                                             RKHS_BINARY_DIR="${PROJECT_BINARY_DIR}")
-  if(stem MATCHES "_slow_test$")
-    gtest_discover_tests(${name} TEST_PREFIX "${name}." PROPERTIES LABELS slow DISCOVERY_TIMEOUT 60)
-  else()
-    gtest_discover_tests(${name} TEST_PREFIX "${name}." DISCOVERY_TIMEOUT 60)
-  endif()
+# Tests by module: every tests/<m>/*_test.cpp is compiled into ONE executable <m>_tests (the
+# statistical learning tests, *_slow_test.cpp, into <m>_slow_tests, whose tests carry the CTest
+# label "slow" and are excluded from the default run `ctest -LE slow`), linked to its module
+# rkhs_<m> and the shared fixtures (tests/testing) only. A new test file needs no line here.
+# CTest names carry the executable as prefix ("eval_tests.FixedPointKrr.DenseLuMatchesClosedForm").
+# One executable per module instead of one per file, and one precompiled header (GoogleTest,
+# Eigen, the standard library) shared by all of them, are most of what keeps the test build
+# short (docs/developer_guide.md, "Build time").
+set(RKHS_TEST_PCH_HEADERS <gtest/gtest.h> <Eigen/Dense> <Eigen/Sparse> <algorithm> <cmath>
+                          <filesystem> <fstream> <functional> <map> <memory> <random> <sstream>
+                          <string> <vector>)
+function(rkhs_add_module_tests module)
+  file(GLOB files CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/*_test.cpp)
+  set(fast_files "")
+  set(slow_files "")
+  foreach(f IN LISTS files)
+    if(f MATCHES "_slow_test\\.cpp$")
+      list(APPEND slow_files ${f})
+    else()
+      list(APPEND fast_files ${f})
+    endif()
+  endforeach()
+  foreach(kind IN ITEMS fast slow)
+    if(NOT ${kind}_files)
+      continue()
+    endif()
+    if(kind STREQUAL "fast")
+      set(name ${module}_tests)
+    else()
+      set(name ${module}_slow_tests)
+    endif()
+    add_executable(${name} ${${kind}_files})
+    target_link_libraries(${name} PRIVATE rkhs_${module} rkhs_testing rkhs_private_options
+                                          GTest::gtest GTest::gtest_main)
+    target_compile_definitions(${name} PRIVATE RKHS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                               RKHS_BINARY_DIR="${PROJECT_BINARY_DIR}")
+    # One precompiled header for every test executable: compiled once (the first), reused.
+    get_property(pch_target GLOBAL PROPERTY RKHS_TEST_PCH_TARGET)
+    if(pch_target)
+      target_precompile_headers(${name} REUSE_FROM ${pch_target})
+    else()
+      target_precompile_headers(${name} PRIVATE ${RKHS_TEST_PCH_HEADERS})
+      set_property(GLOBAL PROPERTY RKHS_TEST_PCH_TARGET ${name})
+    endif()
+    if(kind STREQUAL "slow")
+      gtest_discover_tests(${name} TEST_PREFIX "${name}." PROPERTIES LABELS slow
+                           DISCOVERY_TIMEOUT 60)
+    else()
+      gtest_discover_tests(${name} TEST_PREFIX "${name}." DISCOVERY_TIMEOUT 60)
+    endif()
+  endforeach()
 endfunction()
 
-rkhs_add_test(base transitions_test.cpp)
-rkhs_add_test(base options_test.cpp)
-rkhs_add_test(base atomic_file_test.cpp)
-rkhs_add_test(base memory_test.cpp)
-rkhs_add_test(kernels kernels_test.cpp)
-rkhs_add_test(eval fixed_point_krr_test.cpp)
-# The Nystrom preconditioner's Woodbury apply is checked against a dense inverse: the test sees
-# the eval module's private headers (src/eval).
-rkhs_add_test(eval nystrom_preconditioner_test.cpp)
-target_include_directories(eval_nystrom_preconditioner_test PRIVATE ${PROJECT_SOURCE_DIR}/src/eval)
-rkhs_add_test(rl rollout_test.cpp)
-rkhs_add_test(envs cartpole_test.cpp)
-rkhs_add_test(envs acrobot_test.cpp)
-rkhs_add_test(envs conformance_test.cpp)
-rkhs_add_test(envs options_test.cpp)
-rkhs_add_test(tabular mdp_test.cpp)
-rkhs_add_test(reference chain_test.cpp)
-rkhs_add_test(irl soft_values_test.cpp)
-rkhs_add_test(irl dual_test.cpp)
-rkhs_add_test(irl geometry_test.cpp)
-rkhs_add_test(irl reward_update_test.cpp)
-rkhs_add_test(irl discriminator_test.cpp)
-rkhs_add_test(irl continuous_irl_test.cpp)
-rkhs_add_test(irl continuous_irl_slow_test.cpp)
-rkhs_add_test(policy softmax_policy_test.cpp)
-rkhs_add_test(policy rkhs_ppo_test.cpp)
-rkhs_add_test(policy q_baseline_test.cpp)
-rkhs_add_test(policy rkhs_ppo_slow_test.cpp)
-rkhs_add_test(search ppo_clip_test.cpp)
-rkhs_add_test(search ppo_clip_slow_test.cpp)
-rkhs_add_test(search gaussian_search_test.cpp)
-rkhs_add_test(search improvement_bounds_test.cpp)
-rkhs_add_test(search implicit_trust_vi_test.cpp)
+foreach(module IN ITEMS base kernels eval rl envs tabular reference irl policy search)
+  rkhs_add_module_tests(${module})
+endforeach()
+# The Nystrom preconditioner's Woodbury apply is checked against a dense inverse: the eval tests
+# see the eval module's private headers (src/eval).
+target_include_directories(eval_tests PRIVATE ${PROJECT_SOURCE_DIR}/src/eval)
 if(RKHS_BUILD_EXPERIMENTS)
-  rkhs_add_test(experiments runner_test.cpp)
-  rkhs_add_test(experiments experiment_kind_test.cpp)
-  rkhs_add_test(experiments toy_kind_test.cpp)
-  rkhs_add_test(experiments reps_cartpole_slow_test.cpp)
-  rkhs_add_test(experiments search_experiment_test.cpp)
-  rkhs_add_test(experiments cli_test.cpp)
-  add_dependencies(experiments_cli_test rkhs)  # it runs the program
-  rkhs_add_test(experiments ppo_experiment_test.cpp)
-  rkhs_add_test(experiments sample_complexity_slow_test.cpp)
-  rkhs_add_test(experiments option_bounds_test.cpp)
-  rkhs_add_test(experiments chain_mirror_descent_test.cpp)
-  rkhs_add_test(experiments fuzz_corpus_test.cpp)
-  target_link_libraries(experiments_fuzz_corpus_test PRIVATE rkhs_fuzz_readers)
+  rkhs_add_module_tests(experiments)
+  add_dependencies(experiments_tests rkhs)  # cli_test runs the program
+  target_link_libraries(experiments_tests PRIVATE rkhs_fuzz_readers)  # fuzz_corpus_test
 endif()
 
 # The layering rule of src/modules.txt, checked on every include of include/ and src/.

@@ -148,9 +148,10 @@ struct EpisodicSearchIteration : rl::TrainingRecord {
   double std_max = 0.0;  ///< sqrt of Sigma's largest eigenvalue
 };
 
-struct EpisodicSearchSummary {
-  rl::TrainingStatus status = rl::TrainingStatus::kCompleted;
-  std::string message;
+/// A search's summary: the trainers' common fields (rl::TrainingSummary: status, message,
+/// wall_seconds, ...; env_steps and the return figures are the objective's, set by the caller
+/// that knows it is an environment) and the search's own.
+struct EpisodicSearchSummary : rl::TrainingSummary {
   std::vector<EpisodicSearchIteration> iterations;
   Gaussian final;
   double final_objective = 0.0;
@@ -158,7 +159,6 @@ struct EpisodicSearchSummary {
   /// The first iteration (and evaluations) where the target was met; empty if never.
   std::optional<int> iterations_to_target;
   std::optional<std::int64_t> evaluations_to_target;
-  double wall_seconds = 0.0;
 };
 
 /// Runs the search. Callbacks (not owned) see every iteration and may stop it. Throws
