@@ -23,9 +23,9 @@ rkhs_add_module(rl
           rl/evaluation.cpp rl/training_record.cpp rl/callbacks.cpp)
 
 rkhs_add_module(envs
-  SOURCES envs/registry.cpp envs/cartpole.cpp envs/cartpole_box2d.cpp envs/acrobot.cpp
-          envs/acrobot_box2d.cpp envs/bandit.cpp
-  PRIVATE_LIBS box2d::box2d)
+  SOURCES envs/registry.cpp envs/spec_json.cpp envs/cartpole.cpp envs/cartpole_box2d.cpp
+          envs/acrobot.cpp envs/acrobot_box2d.cpp envs/bandit.cpp
+  PRIVATE_LIBS box2d::box2d nlohmann_json::nlohmann_json)
 
 rkhs_add_module(tabular
   SOURCES tabular/mdp.cpp tabular/occupancy_solver.cpp

@@ -145,39 +145,42 @@ State4 AcrobotTask::ResetState(const Params& p, std::mt19937_64& rng) {
   return s;
 }
 
-EnvironmentEntry internal::AcrobotEntry() {
+const base::OptionSchema<AcrobotParameters>& AcrobotParameters::Schema() {
+  static const auto schema = internal::ClassicParametersSchema<AcrobotParameters>(
+      AcrobotParams::Schema(), "analytic integrator: rk4 (the only one); empty the default");
+  return schema;
+}
+
+EnvironmentEntry AcrobotEntry() {
+  using internal::ClassicBackend;
+  using internal::ClassicConstants;
+  using internal::ClassicOptions;
   EnvironmentEntry e;
   e.name = AcrobotTask::kName;
   e.description =
       "Acrobot-v1 (Sutton 1996): swing the tip of a two-link pendulum above a line with a torque "
       "at the elbow";
-  // Both backends take Acrobot-v1's torque noise; the analytic one names its integrator rk4.
-  EnvBackend analytic = ClassicBackend<Acrobot>(
-      "Gymnasium's book equations, one RK4 step of 0.2 s (or substeps of it)");
-  analytic.keys.push_back("integrator");
-  analytic.keys.push_back("torque_noise_max");
-  analytic.make = [](const EnvOptions& o) -> std::unique_ptr<rl::Environment> {
-    if (!o.integrator.empty() && o.integrator != "rk4") {
-      throw Error("integrator = " + o.integrator + ": acrobot uses rk4");
-    }
-    Acrobot::Options c = ClassicOptions<Acrobot>(o);
-    c.params.torque_noise_max = o.torque_noise_max;
-    return std::make_unique<Acrobot>(c);
-  };
+  e.parameters = EnvParameterSchema::Of<AcrobotParameters>();
+  // The analytic backend names its one integrator rk4; Box2D reads neither an integrator nor the
+  // book / nips equations.
+  EnvBackend analytic = BackendOf<AcrobotParameters>(
+      "analytic", "Gymnasium's book equations, one RK4 step of 0.2 s (or substeps of it)",
+      [](const AcrobotParameters& p) {
+        if (!p.integrator.empty() && p.integrator != "rk4") {
+          throw Error("integrator = " + p.integrator + ": acrobot uses rk4");
+        }
+        return std::make_unique<Acrobot>(ClassicOptions<Acrobot>(p));
+      },
+      {"velocity_iterations", "position_iterations"});
   analytic.constants = [] {
     std::vector<EnvConstant> out = ClassicConstants<Acrobot>();
     out.push_back({"integrator", base::ValueKind::kText, "rk4",
                    "classical 4th-order Runge-Kutta (Gymnasium's rk4)"});
     return out;
   };
-  EnvBackend box2d = ClassicBackend<AcrobotBox2d>(
+  EnvBackend box2d = ClassicBackend<AcrobotBox2d, AcrobotParameters>(
       "Box2D 2.4: two links on revolute joints, the torque applied between them");
-  box2d.keys.push_back("torque_noise_max");
-  box2d.make = [](const EnvOptions& o) -> std::unique_ptr<rl::Environment> {
-    AcrobotBox2d::Options c = ClassicOptions<AcrobotBox2d>(o);
-    c.params.torque_noise_max = o.torque_noise_max;
-    return std::make_unique<AcrobotBox2d>(c);
-  };
+  box2d.ignored_keys.push_back("dynamics");
   e.backends = {analytic, box2d};
   e.max_episode_steps = AcrobotTask::kMaxEpisodeSteps;
   e.reward_threshold = AcrobotTask::kRewardThreshold;

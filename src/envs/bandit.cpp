@@ -5,6 +5,8 @@
 
 #include "internal.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/envs/limits.hpp"
+#include "rkhs/envs/registry.hpp"
 
 namespace rkhs::envs {
 
@@ -103,24 +105,46 @@ rl::StepOutcome BernoulliBandit::StepInto(int action, Eigen::Ref<Eigen::VectorXd
   return out;
 }
 
-EnvironmentEntry internal::BanditEntry() {
+const base::OptionSchema<BanditParameters>& BanditParameters::Schema() {
+  using P = BanditParameters;
+  static const auto schema =
+      base::OptionSchema<P>()
+          .Add("float32_observations", &P::float32_observations,
+               "round observations to float32 as Gymnasium does (the state stays float64)")
+          .Add("num_arms", &P::num_arms, "number of arms", base::InRange(2, limits::kArms))
+          .Add("arm_probabilities", &P::arm_probabilities,
+               "success probability of each arm, in [0, 1]; empty: drawn U[0, 1) from arm_seed",
+               base::Rule<std::vector<double>>(
+                   [](const std::vector<double>& p) {
+                     for (std::size_t k = 0; k < p.size(); ++k)
+                       if (!(p[k] >= 0.0 && p[k] <= 1.0))
+                         return FieldValue("entry " + std::to_string(k), p[k]) +
+                                " must be in [0, 1]";
+                     return std::string();
+                   },
+                   "entries in [0, 1]"))
+          .Add("arm_seed", &P::arm_seed,
+               "seed of the arm probabilities' draw (independent of the reward stream)");
+  return schema;
+}
+
+EnvironmentEntry BanditEntry() {
   EnvironmentEntry e;
   e.name = "bandit";
   e.description =
       "K-armed Bernoulli bandit (seed 004): one-step episodes, reward 1 with the pulled arm's "
       "probability";
-  EnvBackend b;
-  b.name = "analytic";
-  b.description = "exact Bernoulli draws from the environment's generator";
-  b.keys = {"float32_observations", "num_arms", "arm_probabilities", "arm_seed"};
-  b.make = [](const EnvOptions& o) -> std::unique_ptr<rl::Environment> {
-    // float32_observations has no effect: the all-ones observation is exact in float32.
-    BernoulliBandit::Options bo;
-    bo.num_arms = o.num_arms;
-    bo.probabilities = o.arm_probabilities;
-    bo.probability_seed = o.arm_seed;
-    return std::make_unique<BernoulliBandit>(bo);
-  };
+  e.parameters = EnvParameterSchema::Of<BanditParameters>();
+  EnvBackend b = BackendOf<BanditParameters>(
+      "analytic", "exact Bernoulli draws from the environment's generator",
+      [](const BanditParameters& p) {
+        // float32_observations has no effect: the all-ones observation is exact in float32.
+        BernoulliBandit::Options bo;
+        bo.num_arms = p.num_arms;
+        bo.probabilities = p.arm_probabilities;
+        bo.probability_seed = p.arm_seed;
+        return std::make_unique<BernoulliBandit>(bo);
+      });
   b.constants = [] {
     const BernoulliBandit bandit;
     const Eigen::VectorXd& p = bandit.probabilities();

@@ -12,6 +12,7 @@
 
 namespace rkhs::envs {
 
+using internal::ClassicBackend;
 using internal::Float32Above;
 
 double internal::Float32Above(double x) {
@@ -110,15 +111,23 @@ Eigen::Vector2d CartPoleTask::Accelerations(const Params& p, const State4& s, do
 
 std::string CartPoleTask::CheckBox2d(const Params&, int) { return {}; }
 
-EnvironmentEntry internal::CartPoleEntry() {
+const base::OptionSchema<CartPoleParameters>& CartPoleParameters::Schema() {
+  static const auto schema = internal::ClassicParametersSchema<CartPoleParameters>(
+      CartPoleParams::Schema(), "analytic integrator: euler or semi-implicit; empty the default");
+  return schema;
+}
+
+EnvironmentEntry CartPoleEntry() {
   EnvironmentEntry e;
   e.name = CartPoleTask::kName;
   e.description =
       "CartPole-v1 (Barto, Sutton & Anderson 1983): push a cart left or right to keep a pole "
       "upright";
+  e.parameters = EnvParameterSchema::Of<CartPoleParameters>();
   e.backends = {
-      ClassicBackend<CartPole>("Gymnasium's equations, explicit (or semi-implicit) Euler"),
-      ClassicBackend<CartPoleBox2d>(
+      ClassicBackend<CartPole, CartPoleParameters>(
+          "Gymnasium's equations, explicit (or semi-implicit) Euler"),
+      ClassicBackend<CartPoleBox2d, CartPoleParameters>(
           "Box2D 2.4: a cart on a prismatic joint, a uniform-rod pole on a revolute joint")};
   e.max_episode_steps = CartPoleTask::kMaxEpisodeSteps;
   e.reward_threshold = CartPoleTask::kRewardThreshold;

@@ -1,5 +1,7 @@
-// Registry helpers shared by the classic-control entries (cartpole.cpp, acrobot.cpp): EnvOptions
-// to ClassicControl<Task, Dynamics>::Options, and the constants `rkhs env info` lists.
+// Registry helpers shared by the classic-control entries (cartpole.cpp, acrobot.cpp): the
+// integration settings every classic-control parameters struct adds to its task's Params, their
+// translation to ClassicControl<Task, Dynamics>::Options, and the constants `rkhs env info`
+// lists.
 #pragma once
 
 #include <memory>
@@ -8,35 +10,61 @@
 
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/envs/classic_control.hpp"
+#include "rkhs/envs/limits.hpp"
 #include "rkhs/envs/registry.hpp"
 
 namespace rkhs::envs::internal {
 
-/// The EnvOptions keys that apply to a classic-control environment on Dynamics.
+/// The schema of a classic-control parameters struct P (derived from Params, with substeps,
+/// integrator, velocity_iterations and position_iterations): Params' fields under their own
+/// keys, then the integration settings with 0 / empty / -1 meaning the backend's default.
+template <typename P, typename Params>
+base::OptionSchema<P> ClassicParametersSchema(const base::OptionSchema<Params>& params,
+                                              const std::string& integrator_description) {
+  return base::OptionSchema<P>()
+      .Nest("", [](P& p) -> Params& { return p; }, params)
+      .Add("substeps", &P::substeps,
+           "integration sub-steps per decision step; 0 the backend's default",
+           base::InRange(0, limits::kSubsteps))
+      .Add("integrator", &P::integrator, integrator_description)
+      .Add("velocity_iterations", &P::velocity_iterations,
+           "box2d velocity solver iterations per b2World::Step; 0 the default",
+           base::InRange(0, limits::kSolverIterations))
+      .Add("position_iterations", &P::position_iterations,
+           "box2d position solver iterations per b2World::Step; -1 the default",
+           base::InRange(-1, limits::kSolverIterations));
+}
+
+/// The keys of a classic-control parameters struct that the backend of Env does not read: the
+/// Box2D solver iterations on an analytic backend, the integrator on Box2D.
 template <typename Env>
-std::vector<std::string> ClassicKeys() {
-  using D = typename Env::DynamicsType::Options;
+std::vector<std::string> ClassicIgnoredKeys() {
+  using O = typename Env::Options;
   std::vector<std::string> keys;
-  for (const std::string& key : D::Schema().Keys()) keys.push_back(key);
-  keys.push_back("float32_observations");
+  if constexpr (!requires(O & x) { x.velocity_iterations; }) {
+    keys.push_back("velocity_iterations");
+    keys.push_back("position_iterations");
+  }
+  if constexpr (!requires(O & x) { x.integrator; }) keys.push_back("integrator");
   return keys;
 }
 
-/// The environment's options from EnvOptions: sentinel values (substeps 0, velocity_iterations
-/// 0, position_iterations -1, empty integrator) keep the environment's defaults.
-template <typename Env>
-typename Env::Options ClassicOptions(const EnvOptions& o) {
+/// The environment's options from its parameters: the task's Params as given; sentinel values
+/// (substeps 0, velocity_iterations 0, position_iterations -1, empty integrator) keep the
+/// dynamics' defaults.
+template <typename Env, typename P>
+typename Env::Options ClassicOptions(const P& p) {
   using O = typename Env::Options;
   O c;
-  c.params.float32_observations = o.float32_observations;
-  if (o.substeps > 0) c.substeps = o.substeps;
+  c.params = static_cast<const typename Env::Params&>(p);
+  if (p.substeps > 0) c.substeps = p.substeps;
   if constexpr (requires(O & x) { x.velocity_iterations; }) {
-    if (o.velocity_iterations > 0) c.velocity_iterations = o.velocity_iterations;
-    if (o.position_iterations >= 0) c.position_iterations = o.position_iterations;
+    if (p.velocity_iterations > 0) c.velocity_iterations = p.velocity_iterations;
+    if (p.position_iterations >= 0) c.position_iterations = p.position_iterations;
   }
   if constexpr (requires(O & x) { x.integrator; }) {
-    if (!o.integrator.empty()) {
-      c.integrator = base::ParseEnum<decltype(c.integrator)>(o.integrator, "integrator");
+    if (!p.integrator.empty()) {
+      c.integrator = base::ParseEnum<decltype(c.integrator)>(p.integrator, "integrator");
     }
   }
   return c;
@@ -63,16 +91,13 @@ std::vector<EnvConstant> ClassicConstants() {
   return out;
 }
 
-/// A backend entry for ClassicControl type Env.
-template <typename Env>
+/// A backend entry for ClassicControl type Env built from parameters struct P.
+template <typename Env, typename P>
 EnvBackend ClassicBackend(std::string description) {
-  EnvBackend b;
-  b.name = Env::DynamicsType::kBackend;
-  b.description = std::move(description);
-  b.keys = ClassicKeys<Env>();
-  b.make = [](const EnvOptions& o) -> std::unique_ptr<rl::Environment> {
-    return std::make_unique<Env>(ClassicOptions<Env>(o));
-  };
+  EnvBackend b = BackendOf<P>(
+      Env::DynamicsType::kBackend, std::move(description),
+      [](const P& p) { return std::make_unique<Env>(ClassicOptions<Env>(p)); },
+      ClassicIgnoredKeys<Env>());
   b.constants = [] { return ClassicConstants<Env>(); };
   return b;
 }

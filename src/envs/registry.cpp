@@ -1,9 +1,15 @@
-// The environment registry: the table of entries, the EnvOptions schema, option checks and the
-// factory. Nothing here names a concrete environment except the one list in Environments().
+// The environment registry: the table of entries, the generic EnvOptions schema, the checks of
+// an environment's parameters against its entry and the factory. Nothing here names a concrete
+// environment except the one list of built-in entries in Environments().
 #include "rkhs/envs/registry.hpp"
+
+#include <algorithm>
 
 #include "internal.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/envs/acrobot.hpp"
+#include "rkhs/envs/bandit.hpp"
+#include "rkhs/envs/cartpole.hpp"
 #include "rkhs/envs/limits.hpp"
 #include "rkhs/rl/time_limit.hpp"
 
@@ -18,16 +24,29 @@ std::string JoinComma(const std::vector<std::string>& items) {
   return out;
 }
 
-bool Applies(const EnvBackend& backend, const std::string& key) {
-  if (key == "backend" || key == "max_episode_steps") return true;
-  for (const auto& k : backend.keys) {
-    if (k == key) return true;
-  }
-  return false;
+bool Reads(const EnvBackend& backend, const std::string& key) {
+  return std::find(backend.ignored_keys.begin(), backend.ignored_keys.end(), key) ==
+         backend.ignored_keys.end();
 }
 
-// The checks that need no environment: name, backend, field rules, keys that do not apply.
-// Returns "" or the first problem.
+// The parameter keys `backend` of `entry` reads, in schema order.
+std::vector<std::string> ReadKeys(const EnvironmentEntry& entry, const EnvBackend& backend) {
+  std::vector<std::string> keys;
+  for (const auto& f : entry.parameters.Fields())
+    if (Reads(backend, f.key)) keys.push_back(f.key);
+  return keys;
+}
+
+std::deque<EnvironmentEntry>& Table() {
+  // The built-in environments: a new one adds its entry here (and its sources to
+  // src/CMakeLists.txt). Other programs call RegisterEnvironment.
+  static std::deque<EnvironmentEntry> entries = {CartPoleEntry(), AcrobotEntry(), BanditEntry()};
+  return entries;
+}
+
+// The checks that need no environment: name, backend, the generic rules, and every given
+// parameter known, well formed, within its rules and read by the backend. Returns "" or the
+// first problem, naming the key.
 std::string CheckWithoutBuilding(const std::string& name, const EnvOptions& options) {
   const EnvironmentEntry* entry = nullptr;
   for (const auto& e : Environments()) {
@@ -43,33 +62,62 @@ std::string CheckWithoutBuilding(const std::string& name, const EnvOptions& opti
     return "backend = " + options.backend + ": not a backend of " + name + " (" +
            JoinComma(EnvironmentBackends(name)) + ")";
   }
-  const auto& schema = EnvOptions::Schema();
   std::string why;
-  if (!schema.Validate(options, &why)) return why;
-  const EnvOptions defaults;
-  for (const std::string& key : schema.Keys()) {
-    if (Applies(*backend, key)) continue;
-    const std::string value = schema.Get(options, key);
-    if (value != schema.Get(defaults, key)) {
+  if (!EnvOptions::Schema().Validate(options, &why)) return why;
+  for (const auto& [key, text] : options.parameters) {
+    if (entry->parameters.Find(key) == nullptr || !Reads(*backend, key)) {
       std::vector<std::string> keys = {"backend", "max_episode_steps"};
-      keys.insert(keys.end(), backend->keys.begin(), backend->keys.end());
-      return key + " = " + value + ": not a parameter of " + name + " with backend " +
+      for (const auto& k : ReadKeys(*entry, *backend)) keys.push_back(k);
+      return key + " = " + text + ": not a parameter of " + name + " with backend " +
              backend->name + " (its parameters: " + JoinComma(keys) + ")";
     }
+  }
+  try {
+    (void)entry->parameters.Values(options.parameters);
+  } catch (const Error& e) {
+    return e.what();
   }
   return {};
 }
 
 }  // namespace
 
+// ---- parameter schemas
+// ---------------------------------------------------------------------------
+
+const base::FieldInfo* EnvParameterSchema::Find(const std::string& key) const {
+  for (const auto& f : fields_)
+    if (f.key == key) return &f;
+  return nullptr;
+}
+
+std::vector<std::pair<std::string, std::string>> EnvParameterSchema::Values(
+    const EnvParameters& values) const {
+  if (!values_) {
+    // An entry without parameters.
+    if (!values.empty()) throw Error("unknown option '" + values.begin()->first + "' (known: )");
+    return {};
+  }
+  return values_(values);
+}
+
 // ---- the table
 // -----------------------------------------------------------------------------------
 
-const std::vector<EnvironmentEntry>& Environments() {
-  // A new environment adds its entry here (and its sources to src/CMakeLists.txt).
-  static const std::vector<EnvironmentEntry> entries = {
-      internal::CartPoleEntry(), internal::AcrobotEntry(), internal::BanditEntry()};
-  return entries;
+const std::deque<EnvironmentEntry>& Environments() { return Table(); }
+
+bool RegisterEnvironment(EnvironmentEntry entry) {
+  if (entry.name.empty()) throw Error("RegisterEnvironment: the entry has no name");
+  for (const auto& e : Table()) {
+    if (e.name == entry.name)
+      throw Error("env = " + entry.name + ": already registered");
+  }
+  if (entry.backends.empty()) throw Error("env = " + entry.name + ": no backends");
+  for (const auto& b : entry.backends) {
+    if (!b.make) throw Error("env = " + entry.name + ": backend " + b.name + " has no factory");
+  }
+  Table().push_back(std::move(entry));
+  return true;
 }
 
 const EnvironmentEntry& FindEnvironment(const std::string& name) {
@@ -102,12 +150,26 @@ std::vector<std::string> EnvironmentBackends(const std::string& name) {
 
 std::vector<base::FieldInfo> EnvironmentParameters(const std::string& name,
                                                    const std::string& backend) {
+  const EnvironmentEntry& entry = FindEnvironment(name);
   const EnvBackend& b = FindBackend(name, backend);
   std::vector<base::FieldInfo> fields;
-  for (const auto& field : EnvOptions::Schema().Fields()) {
-    if (Applies(b, field.key)) fields.push_back(field);
+  for (const auto& field : entry.parameters.Fields()) {
+    if (Reads(b, field.key)) fields.push_back(field);
   }
   return fields;
+}
+
+std::vector<std::pair<std::string, std::string>> ParameterValues(const std::string& name,
+                                                                 const EnvOptions& options) {
+  const std::string problem = CheckWithoutBuilding(name, options);
+  if (!problem.empty()) throw Error(problem);
+  const EnvironmentEntry& entry = FindEnvironment(name);
+  const EnvBackend& b = FindBackend(name, options.backend);
+  std::vector<std::pair<std::string, std::string>> out;
+  for (auto& kv : entry.parameters.Values(options.parameters)) {
+    if (Reads(b, kv.first)) out.push_back(std::move(kv));
+  }
+  return out;
 }
 
 // ---- options
@@ -121,37 +183,7 @@ const base::OptionSchema<EnvOptions>& EnvOptions::Schema() {
                "physics: analytic (Gymnasium's equations) or box2d (Box2D 2.4)")
           .Add("max_episode_steps", &O::max_episode_steps,
                "TimeLimit length: -1 the registered default, 0 none (the raw environment)",
-               base::InRange(-1, limits::kEpisodeSteps))
-          .Add("substeps", &O::substeps,
-               "integration sub-steps per decision step; 0 the backend's default",
-               base::InRange(0, limits::kSubsteps))
-          .Add("integrator", &O::integrator,
-               "analytic integrator (cartpole: euler or semi-implicit; acrobot: rk4); empty the "
-               "default")
-          .Add("velocity_iterations", &O::velocity_iterations,
-               "box2d velocity solver iterations per b2World::Step; 0 the default",
-               base::InRange(0, limits::kSolverIterations))
-          .Add("position_iterations", &O::position_iterations,
-               "box2d position solver iterations per b2World::Step; -1 the default",
-               base::InRange(-1, limits::kSolverIterations))
-          .Add("float32_observations", &O::float32_observations,
-               "round observations to float32 as Gymnasium does (the state stays float64)")
-          .Add("torque_noise_max", &O::torque_noise_max,
-               "[N m] uniform noise U(-n, n) added to every torque", base::FiniteAtLeast(0.0))
-          .Add("num_arms", &O::num_arms, "number of arms", base::InRange(2, limits::kArms))
-          .Add("arm_probabilities", &O::arm_probabilities,
-               "success probability of each arm, in [0, 1]; empty: drawn U[0, 1) from arm_seed",
-               base::Rule<std::vector<double>>(
-                   [](const std::vector<double>& p) {
-                     for (std::size_t k = 0; k < p.size(); ++k)
-                       if (!(p[k] >= 0.0 && p[k] <= 1.0))
-                         return FieldValue("entry " + std::to_string(k), p[k]) +
-                                " must be in [0, 1]";
-                     return std::string();
-                   },
-                   "entries in [0, 1]"))
-          .Add("arm_seed", &O::arm_seed,
-               "seed of the arm probabilities' draw (independent of the reward stream)");
+               base::InRange(-1, limits::kEpisodeSteps));
   return schema;
 }
 
@@ -159,7 +191,7 @@ bool EnvOptions::IsValid(const std::string& name, std::string* why) const {
   const std::string problem = CheckWithoutBuilding(name, *this);
   if (!problem.empty()) return internal::Fail(why, problem);
   try {
-    (void)FindBackend(name, backend).make(*this);
+    (void)FindBackend(name, backend).make(parameters);
   } catch (const Error& e) {
     return internal::Fail(why, e.what());
   }
@@ -174,7 +206,7 @@ std::unique_ptr<rl::Environment> MakeEnvironment(const std::string& name,
   const std::string problem = CheckWithoutBuilding(name, options);
   if (!problem.empty()) throw Error(problem);
   const EnvironmentEntry& entry = FindEnvironment(name);
-  std::unique_ptr<rl::Environment> env = FindBackend(name, options.backend).make(options);
+  std::unique_ptr<rl::Environment> env = FindBackend(name, options.backend).make(options.parameters);
   const int limit =
       options.max_episode_steps < 0 ? entry.max_episode_steps : options.max_episode_steps;
   if (limit > 0) return std::make_unique<rl::TimeLimit>(std::move(env), limit);

@@ -73,6 +73,26 @@ struct AcrobotParams {
   bool IsValid(std::string* why) const { return Schema().Validate(*this, why); }
 };
 
+/// Everything the registry's "acrobot" reads (the `[env]` keys of a config besides name,
+/// backend and max_episode_steps; rkhs.make's keywords): the task's constants and settings
+/// (AcrobotParams), and the integration settings, where 0, -1 and empty keep the backend's
+/// default (analytic: one RK4 step, Gymnasium exactly; box2d: 10 sub-steps, 4 velocity and 0
+/// position iterations per b2World::Step). The Box2D backend does not read `dynamics` (its
+/// physics is Box2D's, not the book or nips equations).
+struct AcrobotParameters : AcrobotParams {
+  int substeps = 0;              ///< integration sub-steps per decision step; 0 the default
+  std::string integrator;        ///< analytic: "rk4" (the only one) or empty
+  int velocity_iterations = 0;   ///< box2d solver iterations per b2World::Step; 0 the default
+  int position_iterations = -1;  ///< box2d; -1 the default
+
+  /// AcrobotParams' fields (same keys) and the four integration settings above.
+  static const base::OptionSchema<AcrobotParameters>& Schema();
+};
+
+struct EnvironmentEntry;  // rkhs/envs/registry.hpp
+/// Acrobot's registry entry (both backends, AcrobotParameters, TimeLimit 500, threshold -100).
+EnvironmentEntry AcrobotEntry();
+
 /// ds/dt = (dtheta1, dtheta2, ddtheta1, ddtheta2) for a held torque (Gymnasium's `_dsdt`,
 /// evaluated with its exact operation order, including cos(a - pi/2) for sin(a)).
 Eigen::Vector4d AcrobotDerivatives(const AcrobotParams& p, const Eigen::Vector4d& s, double torque);

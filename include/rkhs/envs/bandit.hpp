@@ -10,6 +10,7 @@
 #include <random>
 #include <vector>
 
+#include "rkhs/base/options.hpp"
 #include "rkhs/rl/environment.hpp"
 
 namespace rkhs::envs {
@@ -70,5 +71,28 @@ class BernoulliBandit final : public rl::Environment {
   double cumulative_regret_ = 0.0;
   std::int64_t pulls_ = 0;
 };
+
+/// Everything the registry's "bandit" reads (the `[env]` keys of a config besides name, backend
+/// and max_episode_steps; rkhs.make's keywords), with the seed's defaults.
+struct BanditParameters {
+  /// Number of arms K >= 2 (default 5, as in the seed's experiments).
+  int num_arms = 5;
+  /// Success probabilities (size K, in [0, 1]); empty draws them U[0, 1) from arm_seed.
+  std::vector<double> arm_probabilities;
+  /// Seed of the probability draw (independent of the reward stream's Reset seed).
+  std::uint64_t arm_seed = 0;
+  /// Accepted for a uniform API with the other environments; no effect (the all-ones
+  /// observation is exact in float32).
+  bool float32_observations = true;
+
+  /// The four fields above under their names, with their rules (num_arms in [2, 65536],
+  /// probabilities in [0, 1], as many as arms).
+  static const base::OptionSchema<BanditParameters>& Schema();
+};
+
+struct EnvironmentEntry;  // rkhs/envs/registry.hpp
+/// The bandit's registry entry (backend analytic, BanditParameters, no time limit; num_arms and
+/// arm_seed recorded in every resolved config).
+EnvironmentEntry BanditEntry();
 
 }  // namespace rkhs::envs

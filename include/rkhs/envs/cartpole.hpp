@@ -56,6 +56,25 @@ struct CartPoleParams {
   bool IsValid(std::string* why) const { return Schema().Validate(*this, why); }
 };
 
+/// Everything the registry's "cartpole" reads (the `[env]` keys of a config besides name,
+/// backend and max_episode_steps; rkhs.make's keywords): the task's constants and settings
+/// (CartPoleParams), and the integration settings, where 0, -1 and empty keep the backend's
+/// default (analytic: explicit Euler, 1 sub-step, Gymnasium exactly; box2d: 1 sub-step, 4
+/// velocity and 0 position iterations per b2World::Step).
+struct CartPoleParameters : CartPoleParams {
+  int substeps = 0;              ///< integration sub-steps per decision step; 0 the default
+  std::string integrator;        ///< analytic: "euler" or "semi-implicit"; empty euler
+  int velocity_iterations = 0;   ///< box2d solver iterations per b2World::Step; 0 the default
+  int position_iterations = -1;  ///< box2d; -1 the default
+
+  /// CartPoleParams' fields (same keys) and the four integration settings above.
+  static const base::OptionSchema<CartPoleParameters>& Schema();
+};
+
+struct EnvironmentEntry;  // rkhs/envs/registry.hpp
+/// CartPole's registry entry (both backends, CartPoleParameters, TimeLimit 500, threshold 475).
+EnvironmentEntry CartPoleEntry();
+
 /// Right-hand side of the CartPole ODE (the frictionless equations Gymnasium uses; Florian 2007,
 /// "Correct equations for the dynamics of the cart-pole system", without friction).
 struct CartPoleAccelerations {
