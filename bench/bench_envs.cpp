@@ -93,7 +93,7 @@ void StepBatch(benchmark::State& state, const std::string& name, EnvOptions opti
 EnvOptions Backend(const std::string& backend, int substeps = 0) {
   EnvOptions o;
   o.backend = backend;
-  o.substeps = substeps;
+  if (substeps != 0) o.Set("substeps", substeps);
   return o;
 }
 

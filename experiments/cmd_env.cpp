@@ -1,6 +1,6 @@
 // `rkhs env trace` (INTERFACES.md: step an environment from a given state, CSV with 17
-// significant digits) and `rkhs env info` (spaces, time step, limits, constants and parameters as
-// JSON). Both read the environment registry (rkhs/envs/registry.hpp) and name no environment.
+// significant digits) and `rkhs env info` (the environment's spec as envs::EnvSpecJson writes
+// it, with the backend's constants and the parameters' descriptions, as JSON). Both read the environment registry (rkhs/envs/registry.hpp) and name no environment.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -16,6 +16,7 @@
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/options.hpp"
 #include "rkhs/envs/registry.hpp"
+#include "rkhs/envs/spec_json.hpp"
 #include "rkhs/rl/environment.hpp"
 
 namespace rkhs::cli {
@@ -77,9 +78,9 @@ struct TraceArgs {
 
 int RunTrace(const TraceArgs& args) {
   EnvOptions options;
-  options.backend = args.backend;
-  options.substeps = args.substeps;
-  options.integrator = args.integrator;
+  options.Set("backend", args.backend);
+  if (args.substeps != 0) options.Set("substeps", args.substeps);
+  if (!args.integrator.empty()) options.Set("integrator", args.integrator);
   std::string why;
   // The schema's message names the [env] key; on this command line it is a flag.
   if (!options.IsValid(args.env, &why)) {
@@ -143,37 +144,13 @@ int RunTrace(const TraceArgs& args) {
   return 0;
 }
 
-nlohmann::json Bounds(const Eigen::VectorXd& v) {
-  nlohmann::json j = nlohmann::json::array();
-  for (Eigen::Index i = 0; i < v.size(); ++i) {
-    if (std::isfinite(v(i))) {
-      j.push_back(v(i));
-    } else {
-      j.push_back(v(i) > 0 ? "inf" : "-inf");
-    }
-  }
-  return j;
-}
-
+// The environment's spec (EnvSpecJson, the one writer: the keys Python's spec dict has), and
+// what only `env info` adds: the backend's constants and the parameters' descriptions and
+// accepted values (their defaults are the spec's "parameters").
 nlohmann::json Info(const envs::EnvironmentEntry& entry, const envs::EnvBackend& backend) {
   EnvOptions options;
   options.backend = backend.name;
-  const auto env = envs::MakeEnvironment(entry.name, options);
-  const rl::EnvSpec& spec = env->spec();
-  nlohmann::json j;
-  j["env"] = entry.name;
-  j["description"] = entry.description;
-  j["backend"] = backend.name;
-  j["backend_description"] = backend.description;
-  j["obs_dim"] = spec.obs_dim;
-  j["obs_low"] = Bounds(spec.obs_low);
-  j["obs_high"] = Bounds(spec.obs_high);
-  j["num_actions"] = spec.num_actions;
-  j["state"] = spec.state_names;
-  j["dt"] = spec.dt;
-  j["max_episode_steps"] = spec.max_episode_steps;
-  j["reward_threshold"] =
-      spec.reward_threshold ? nlohmann::json(*spec.reward_threshold) : nlohmann::json();
+  nlohmann::json j = nlohmann::json::parse(envs::EnvSpecJson(entry.name, options));
   nlohmann::json constants = nlohmann::json::object();
   nlohmann::json constant_descriptions = nlohmann::json::object();
   for (const envs::EnvConstant& c : backend.constants()) {
@@ -182,14 +159,13 @@ nlohmann::json Info(const envs::EnvironmentEntry& entry, const envs::EnvBackend&
   }
   j["constants"] = constants;
   j["constant_descriptions"] = constant_descriptions;
-  // The [env] keys of a config that apply to this backend, with defaults and descriptions.
-  nlohmann::json parameters = nlohmann::json::object();
+  // The [env] keys of a config that apply to this backend.
+  nlohmann::json descriptions = nlohmann::json::object();
   for (const base::FieldInfo& f : envs::EnvironmentParameters(entry.name, backend.name)) {
-    parameters[f.key] = {{"default", TypedValue(f.kind, f.key, f.default_text)},
-                         {"description", f.description}};
-    if (!f.bounds.empty()) parameters[f.key]["accepted"] = f.bounds;
+    descriptions[f.key] = {{"description", f.description}};
+    if (!f.bounds.empty()) descriptions[f.key]["accepted"] = f.bounds;
   }
-  j["parameters"] = parameters;
+  j["parameter_descriptions"] = descriptions;
   return j;
 }
 

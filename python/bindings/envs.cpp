@@ -25,33 +25,48 @@
 #include "options.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/envs/registry.hpp"
+#include "rkhs/envs/spec_json.hpp"
 #include "rkhs/rl/environment.hpp"
 
 namespace rkhs::python {
 namespace {
 
+// Every key (rkhs.make's keywords through KeyOfKeyword, or a possibly nested dict) through
+// EnvOptions::Set, then the registry's check, which names the key of a bad one.
 envs::EnvOptions EnvOptionsOf(const std::string& name, const std::optional<py::dict>& options,
                               const py::dict& kwargs) {
+  std::vector<std::pair<std::string, py::object>> items;
+  FlattenOptions(options.value_or(py::dict()), "", items);
+  for (const auto& [k, v] : kwargs) {
+    items.emplace_back(KeyOfKeyword(py::str(k)), py::reinterpret_borrow<py::object>(v));
+  }
   envs::EnvOptions o;
-  SetOptions(envs::EnvOptions::Schema(), o, options.value_or(py::dict()), kwargs);
+  for (const auto& [key, value] : items) o.Set(key, ValueText(key, value));
   std::string why;
   if (!o.IsValid(name, &why)) throw base::Error(why);
   return o;
 }
 
-py::dict SpecDict(const rl::EnvSpec& s) {
-  py::dict d;
-  d["name"] = s.name;
-  d["backend"] = s.backend;
-  d["obs_dim"] = s.obs_dim;
-  d["num_actions"] = s.num_actions;
-  d["state_dim"] = s.state_dim;
-  d["state_names"] = s.state_names;
-  d["dt"] = s.dt;
-  d["max_episode_steps"] = s.max_episode_steps;
-  d["reward_threshold"] = s.reward_threshold ? py::cast(*s.reward_threshold) : py::none();
-  d["optimal_action"] = s.optimal_action ? py::cast(*s.optimal_action) : py::none();
+// The resolved options {key: value}: backend, max_episode_steps and every parameter the backend
+// reads.
+py::dict EnvOptionsDict(const std::string& name, const envs::EnvOptions& o) {
+  py::dict d = OptionsDict(envs::EnvOptions::Schema(), o);
+  const envs::EnvironmentEntry& entry = envs::FindEnvironment(name);
+  for (const auto& [key, text] : envs::ParameterValues(name, o))
+    d[py::str(key)] = TypedValue(entry.parameters.Find(key)->kind, key, text);
   return d;
+}
+
+// float32 observations unless the environment has float32_observations and it is false.
+bool Float32Observations(const std::string& name, const envs::EnvOptions& o) {
+  for (const auto& [key, text] : envs::ParameterValues(name, o))
+    if (key == "float32_observations") return text == "true";
+  return true;
+}
+
+// The spec as envs::EnvSpecJson writes it (the keys of `rkhs env info`), as a dict.
+py::dict SpecDict(const std::string& name, const envs::EnvOptions& o, const rl::EnvSpec& s) {
+  return py::module_::import("json").attr("loads")(envs::EnvSpecJson(name, o, s));
 }
 
 // The spaces are the pure-Python classes of rkhs.spaces (sample(), contains(), seed()).
@@ -80,7 +95,7 @@ class PyEnv {
       : name_(std::move(name)),
         options_(std::move(options)),
         env_(envs::MakeEnvironment(name_, options_)),
-        float32_(options_.float32_observations) {}
+        float32_(Float32Observations(name_, options_)) {}
   PyEnv(const PyEnv& other)
       : name_(other.name_),
         options_(other.options_),
@@ -140,7 +155,7 @@ class PyEnv {
 class PyVectorEnv {
  public:
   PyVectorEnv(const std::string& name, const envs::EnvOptions& options, int num_envs)
-      : name_(name), options_(options), float32_(options.float32_observations) {
+      : name_(name), options_(options), float32_(Float32Observations(name, options)) {
     if (num_envs < 1 || num_envs > 1'000'000)
       throw base::Error("num_envs = " + std::to_string(num_envs) + ": must be in [1, 1000000]");
     auto first = envs::MakeEnvironment(name, options);
@@ -160,6 +175,7 @@ class PyVectorEnv {
   int num_envs() const { return static_cast<int>(envs_.size()); }
   const rl::EnvSpec& spec() const { return spec_; }
   const std::string& name() const { return name_; }
+  const envs::EnvOptions& options() const { return options_; }
   bool float32() const { return float32_; }
 
   // seed: None (each environment draws its next initial state), an int s (environment i is
@@ -297,7 +313,7 @@ py::object MakeEnvObject(const std::string& name, const envs::EnvOptions& option
 }
 
 void BindEnvs(py::module_& m) {
-  const std::string env_fields = FieldsDoc(envs::EnvOptions::Schema().Fields());
+  const std::string env_fields = FieldsDoc(envs::EnvOptionFields());
   py::class_<PyEnv>(m, "Env",
                     "An environment of the registry with Gymnasium's API: reset(seed=None) -> "
                     "(obs, info), step(action) -> (obs, reward, terminated, truncated, info), "
@@ -310,12 +326,12 @@ void BindEnvs(py::module_& m) {
            "Advances one step: (obs, reward, terminated, truncated, {}).")
       .def_property_readonly("action_space", &PyEnv::action_space)
       .def_property_readonly("observation_space", &PyEnv::observation_space)
-      .def_property_readonly("spec", [](const PyEnv& e) { return SpecDict(e.env().spec()); })
+      .def_property_readonly("spec", [](const PyEnv& e) { return SpecDict(e.name(), e.options(), e.env().spec()); })
       .def_property_readonly("name", &PyEnv::name)
       .def_property_readonly("backend", [](const PyEnv& e) { return e.env().spec().backend; })
       .def_property_readonly(
           "options",
-          [](const PyEnv& e) { return OptionsDict(envs::EnvOptions::Schema(), e.options()); })
+          [](const PyEnv& e) { return EnvOptionsDict(e.name(), e.options()); })
       .def_property_readonly(
           "state", [](const PyEnv& e) { return e.env().state(); },
           "The physical state (float64; the bandit has none).")
@@ -359,7 +375,7 @@ void BindEnvs(py::module_& m) {
       .def_property_readonly("single_action_space", &PyVectorEnv::single_action_space)
       .def_property_readonly("observation_space", &PyVectorEnv::observation_space)
       .def_property_readonly("single_observation_space", &PyVectorEnv::single_observation_space)
-      .def_property_readonly("spec", [](const PyVectorEnv& e) { return SpecDict(e.spec()); })
+      .def_property_readonly("spec", [](const PyVectorEnv& e) { return SpecDict(e.name(), e.options(), e.spec()); })
       .def("close", [](const PyVectorEnv&) {})
       .def_property_readonly("metadata", [](const PyVectorEnv&) {
         py::dict d;

@@ -147,7 +147,7 @@ const std::map<std::string, std::function<std::vector<base::FieldInfo>()>>& Grou
       {"kernel", [] { return kernels::KernelParams::Schema().Fields(); }},
       {"krr", [] { return eval::FixedPointKrr::Options::Schema().Fields(); }},
       {"ppo", [] { return policy::RkhsPpo::Options::Schema().Fields(); }},
-      {"env", [] { return envs::EnvOptions::Schema().Fields(); }},
+      {"env", [] { return envs::EnvOptionFields(); }},
       {"reward_update", [] { return irl::RewardUpdateOptions::Schema().Fields(); }},
       {"soft_values", [] { return irl::SoftValueOptions::Schema().Fields(); }},
       {"dual", [] { return irl::DualOptions::Schema().Fields(); }},

@@ -172,8 +172,34 @@ std::vector<std::pair<std::string, std::string>> ParameterValues(const std::stri
   return out;
 }
 
+std::vector<base::FieldInfo> EnvOptionFields(const std::string& name) {
+  std::vector<base::FieldInfo> fields = EnvOptions::Schema().Fields();
+  auto add = [&fields](const EnvironmentEntry& entry) {
+    for (const auto& f : entry.parameters.Fields()) {
+      const bool listed = std::any_of(fields.begin(), fields.end(),
+                                      [&f](const base::FieldInfo& g) { return g.key == f.key; });
+      if (!listed) fields.push_back(f);
+    }
+  };
+  if (!name.empty()) {
+    add(FindEnvironment(name));
+  } else {
+    for (const auto& entry : Environments()) add(entry);
+  }
+  return fields;
+}
+
 // ---- options
 // -------------------------------------------------------------------------------------
+
+EnvOptions& EnvOptions::Set(const std::string& key, std::string text) {
+  if (Schema().Has(key)) {
+    Schema().Set(*this, key, text);
+  } else {
+    parameters[key] = std::move(text);
+  }
+  return *this;
+}
 
 const base::OptionSchema<EnvOptions>& EnvOptions::Schema() {
   using O = EnvOptions;

@@ -15,12 +15,19 @@ namespace rkhs::experiments::env_config {
 using config::NodeText;
 
 namespace {
-// The kind of EnvOptions field `key` (the schema's).
-base::ValueKind EnvKind(const std::string& key) {
-  for (const auto& f : envs::EnvOptions::Schema().Fields()) {
-    if (f.key == key) return f.kind;
+// The field `key` of some registered environment's [env] keys, or nullptr.
+const base::FieldInfo* EnvField(const std::vector<base::FieldInfo>& fields, const std::string& key) {
+  for (const auto& f : fields) {
+    if (f.key == key) return &f;
   }
-  RKHS_CHECK(false, "not an EnvOptions key: " + key);
+  return nullptr;
+}
+
+// The kind of [env] key `key` (the environments' schemas).
+base::ValueKind EnvKind(const std::string& key) {
+  const base::FieldInfo* f = EnvField(envs::EnvOptionFields(), key);
+  RKHS_CHECK(f != nullptr, "not an [env] key: " + key);
+  return f->kind;
 }
 
 // An integer field's text as a TOML integer (int64; a uint64 beyond its range, a huge arm_seed,
@@ -35,10 +42,10 @@ std::int64_t TomlInteger(const std::string& text) {
 
 }  // namespace
 
-// Environment keys: [env] name, and the fields of the EnvOptions schema.
+// Environment keys: [env] name, and the keys of every registered environment.
 std::vector<std::string> EnvKeys() {
   std::vector<std::string> keys = {"name"};
-  for (const std::string& key : envs::EnvOptions::Schema().Keys()) keys.push_back(key);
+  for (const base::FieldInfo& f : envs::EnvOptionFields()) keys.push_back(f.key);
   return keys;
 }
 
@@ -88,7 +95,7 @@ void SetEnvOption(envs::EnvOptions& env, const std::string& key, const std::stri
       break;
   }
   try {
-    envs::EnvOptions::Schema().Set(env, key, text);
+    env.Set(key, text);
   } catch (const Error& e) {
     throw Error("config key '" + path + "': " + e.what());
   }
@@ -98,16 +105,17 @@ void SetEnvOption(envs::EnvOptions& env, const std::string& key, const std::stri
 // environment records (the bandit's arms) always, every other key when it differs from its
 // default; each with the TOML type of its kind.
 toml::table ResolvedEnvTable(const std::string& name, const envs::EnvOptions& env) {
-  const auto& schema = envs::EnvOptions::Schema();
   const envs::EnvironmentEntry& entry = envs::FindEnvironment(name);
-  const envs::EnvOptions defaults;
+  const std::vector<base::FieldInfo> fields = envs::EnvOptionFields(name);
+  auto values = envs::EnvOptions::Schema().Values(env);
+  for (auto& kv : envs::ParameterValues(name, env)) values.push_back(std::move(kv));
   toml::table t{{"name", name}};
-  for (const base::FieldInfo& f : schema.Fields()) {
-    const std::string text = schema.Get(env, f.key);
+  for (const auto& [key, text] : values) {
+    const base::FieldInfo& f = *EnvField(fields, key);
     const bool recorded = f.key == "backend" || f.key == "max_episode_steps" ||
                           std::find(entry.recorded_keys.begin(), entry.recorded_keys.end(),
                                     f.key) != entry.recorded_keys.end();
-    if (!recorded && text == schema.Get(defaults, f.key)) continue;
+    if (!recorded && text == f.default_text) continue;
     switch (f.kind) {
       case base::ValueKind::kInteger:
         t.insert(f.key, TomlInteger(text));
@@ -140,7 +148,7 @@ bool ReadEnvLeaf(const std::string& path, const toml::node& node, std::string& n
   const std::string key = path.substr(4);
   if (key == "name") {
     name = NodeText(path, node);
-  } else if (envs::EnvOptions::Schema().Has(key)) {
+  } else if (EnvField(envs::EnvOptionFields(), key) != nullptr) {
     SetEnvOption(env, key, path, node);
   } else {
     std::string known;

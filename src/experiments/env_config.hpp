@@ -12,10 +12,10 @@
 
 namespace rkhs::experiments::env_config {
 
-/// [env] name and the EnvOptions schema's keys.
+/// [env] name and the keys of every registered environment (envs::EnvOptionFields()).
 std::vector<std::string> EnvKeys();
-/// Sets EnvOptions field `key` from the TOML value at `path`, checking the TOML type against the
-/// field's kind; rkhs::Error names `path`.
+/// Sets [env] key `key` (EnvOptions::Set) from the TOML value at `path`, checking the TOML type
+/// against the key's kind; rkhs::Error names `path`.
 void SetEnvOption(envs::EnvOptions& env, const std::string& key, const std::string& path,
                   const toml::node& node);
 /// Consumes a config leaf under "env." (env.name into `name`, the rest into `env`): true when

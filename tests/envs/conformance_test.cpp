@@ -80,7 +80,7 @@ TEST(EnvRegistry, EveryEntryAgreesWithTheEnvironmentItBuilds) {
       }
       // The parameters are schema fields, each with a description; raw when asked.
       for (const base::FieldInfo& f : EnvironmentParameters(entry.name, backend.name)) {
-        EXPECT_TRUE(EnvOptions::Schema().Has(f.key)) << f.key;
+        EXPECT_NE(entry.parameters.Find(f.key), nullptr) << f.key;
         EXPECT_FALSE(f.description.empty()) << f.key;
       }
       options.max_episode_steps = 0;
@@ -99,32 +99,32 @@ TEST(EnvRegistry, KeysThatDoNotApplyAreRefusedNamingTheKey) {
     return why;
   };
   EnvOptions o;
-  o.num_arms = 3;
+  o.Set("num_arms", 3);
   EXPECT_NE(why_of("cartpole", o).find("num_arms = 3: not a parameter of cartpole"),
             std::string::npos);
   o = EnvOptions{};
-  o.torque_noise_max = 0.5;
+  o.Set("torque_noise_max", 0.5);
   EXPECT_NE(why_of("cartpole", o).find("torque_noise_max"), std::string::npos);
   o = EnvOptions{};
-  o.velocity_iterations = 8;  // box2d only
+  o.Set("velocity_iterations", 8);  // box2d only
   EXPECT_NE(why_of("acrobot", o).find("velocity_iterations = 8"), std::string::npos);
   o.backend = "box2d";
   EXPECT_TRUE(o.IsValid("acrobot", nullptr));
   o = EnvOptions{};
-  o.substeps = 2;
+  o.Set("substeps", 2);
   EXPECT_NE(why_of("bandit", o).find("substeps = 2"), std::string::npos);
   o = EnvOptions{};
   o.backend = "mujoco";
   EXPECT_NE(why_of("cartpole", o).find("backend = mujoco"), std::string::npos);
   EXPECT_NE(why_of("pendulum", EnvOptions{}).find("env = pendulum: unknown"), std::string::npos);
   o = EnvOptions{};
-  o.integrator = "rk45";
+  o.Set("integrator", "rk45");
   EXPECT_NE(why_of("cartpole", o).find("rk45"), std::string::npos);
   EXPECT_NE(why_of("acrobot", o).find("acrobot uses rk4"), std::string::npos);
-  o.integrator = "rk4";
+  o.Set("integrator", "rk4");
   EXPECT_TRUE(o.IsValid("acrobot", nullptr));
   o = EnvOptions{};
-  o.substeps = 3;  // too few for Box2D's rotation cap at Acrobot's speeds
+  o.Set("substeps", 3);  // too few for Box2D's rotation cap at Acrobot's speeds
   o.backend = "box2d";
   EXPECT_NE(why_of("acrobot", o).find("substeps = 3: too few"), std::string::npos);
   o = EnvOptions{};
@@ -135,8 +135,8 @@ TEST(EnvRegistry, KeysThatDoNotApplyAreRefusedNamingTheKey) {
 
 TEST(EnvRegistry, TheBanditPublishesItsOptimalArmInTheSpec) {
   EnvOptions o;
-  o.arm_probabilities = {0.2, 0.9, 0.4};
-  o.num_arms = 3;
+  o.Set("arm_probabilities", std::vector<double>{0.2, 0.9, 0.4});
+  o.Set("num_arms", 3);
   EXPECT_EQ(MakeEnvironment("bandit", o)->spec().optimal_action, 1);
   EXPECT_FALSE(MakeEnvironment("cartpole")->spec().optimal_action.has_value());
 }

@@ -97,31 +97,45 @@ TEST(EnvsOptions, EveryRuleRefusesABadValueNamingTheField) {
   EXPECT_NE(WhyInvalid(bandit).find("num_arms = 1"), std::string::npos);
   std::string why;
   EnvOptions e;
-  e.torque_noise_max = std::nan("");
-  EXPECT_FALSE(EnvOptions::Schema().Validate(e, &why));
+  e.Set("torque_noise_max", std::nan(""));
+  EXPECT_FALSE(e.IsValid("acrobot", &why));
   EXPECT_NE(why.find("torque_noise_max = nan: must be finite"), std::string::npos) << why;
+  EXPECT_THROW(ReadParameters<AcrobotParameters>({{"torque_noise_max", "nan"}}), Error);
 }
 
 TEST(EnvsOptions, SchemasReadBackWhatTheyWrite) {
-  const auto& schema = EnvOptions::Schema();
-  // The [env] keys of a config, in the order the experiments list them.
-  EXPECT_EQ(schema.Keys(), (std::vector<std::string>{
-                               "backend", "max_episode_steps", "substeps", "integrator",
-                               "velocity_iterations", "position_iterations", "float32_observations",
-                               "torque_noise_max", "num_arms", "arm_probabilities", "arm_seed"}));
+  // The keys every environment has; the rest are each environment's own parameters.
+  EXPECT_EQ(EnvOptions::Schema().Keys(), (std::vector<std::string>{"backend", "max_episode_steps"}));
+  for (const EnvironmentEntry& entry : Environments()) {
+    for (const auto& f : entry.parameters.Fields()) EXPECT_FALSE(f.description.empty()) << f.key;
+  }
+  EXPECT_EQ(BanditParameters::Schema().Keys(),
+            (std::vector<std::string>{"float32_observations", "num_arms", "arm_probabilities",
+                                      "arm_seed"}));
+  AcrobotParameters a;
+  a.substeps = 7;
+  a.torque_noise_max = 0.1 + 0.2;
+  AcrobotParameters a_back;
+  for (const auto& [key, text] : AcrobotParameters::Schema().Values(a))
+    AcrobotParameters::Schema().Set(a_back, key, text);
+  EXPECT_EQ(AcrobotParameters::Schema().Values(a_back), AcrobotParameters::Schema().Values(a));
+  EXPECT_EQ(a_back.torque_noise_max, a.torque_noise_max);
+  EXPECT_EQ(a_back.substeps, 7);
+  BanditParameters b;
+  b.arm_probabilities = {0.25, 1.0 / 3.0};
+  b.arm_seed = 18446744073709551615ULL;
+  EnvParameters texts;
+  for (const auto& [key, text] : BanditParameters::Schema().Values(b)) texts[key] = text;
+  const BanditParameters b_back = ReadParameters<BanditParameters>(texts);
+  EXPECT_EQ(b_back.arm_probabilities, b.arm_probabilities);
+  EXPECT_EQ(b_back.arm_seed, b.arm_seed);
+  // EnvOptions::Set parses the generic keys at once and keeps the parameters as text.
   EnvOptions o;
-  o.backend = "box2d";
-  o.substeps = 7;
-  o.torque_noise_max = 0.1 + 0.2;
-  o.arm_probabilities = {0.25, 1.0 / 3.0};
-  o.arm_seed = 18446744073709551615ULL;
-  EnvOptions back;
-  for (const auto& [key, text] : schema.Values(o)) schema.Set(back, key, text);
-  EXPECT_EQ(schema.Values(back), schema.Values(o));
-  EXPECT_EQ(back.torque_noise_max, o.torque_noise_max);
-  EXPECT_EQ(back.arm_probabilities, o.arm_probabilities);
-  EXPECT_EQ(back.arm_seed, o.arm_seed);
-  for (const auto& f : schema.Fields()) EXPECT_FALSE(f.description.empty()) << f.key;
+  o.Set("backend", "box2d").Set("max_episode_steps", 9).Set("substeps", 7);
+  EXPECT_EQ(o.backend, "box2d");
+  EXPECT_EQ(o.max_episode_steps, 9);
+  EXPECT_EQ(o.parameters, (EnvParameters{{"substeps", "7"}}));
+  EXPECT_THROW(o.Set("max_episode_steps", "many"), Error);
 
   AcrobotParams p;
   AcrobotParams::Schema().Set(p, "dynamics", "nips");

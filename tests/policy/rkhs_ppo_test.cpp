@@ -467,7 +467,7 @@ TEST(RkhsPpo, DictionaryPolicyKeepsAFixedNumberOfCentres) {
 
 TEST(RkhsPpo, BanditTrainerConcentratesOnTheBestArm) {
   envs::EnvOptions eo;
-  eo.arm_probabilities = {0.1, 0.2, 0.9, 0.3, 0.4};
+  eo.Set("arm_probabilities", std::vector<double>{0.1, 0.2, 0.9, 0.3, 0.4});
   const auto env = envs::MakeEnvironment("bandit", eo);
   RkhsPpo::Options o;
   o.kernel.type = kernels::KernelType::kDelta;

@@ -192,8 +192,7 @@ TEST(MonteCarloEvaluate, BanditMeanReturnMatchesTheArmProbabilities) {
   // mean over N episodes estimates sum_a pi(a) p_a = 0.1 0.2 + 0.5 0.3 + 0.9 0.5 = 0.62 with
   // standard error sqrt(0.62 0.38 / N) = 0.0034 at N = 20000; tolerance 5 standard errors.
   EnvOptions o;
-  o.num_arms = 3;
-  o.arm_probabilities = {0.1, 0.5, 0.9};
+  o.Set("num_arms", 3).Set("arm_probabilities", std::vector<double>{0.1, 0.5, 0.9});
   const auto env = MakeEnvironment("bandit", o);
   const rl::ProbabilityPolicy policy(
       3, [](const Eigen::VectorXd&) { return Eigen::Vector3d(0.2, 0.3, 0.5); });
@@ -303,10 +302,10 @@ TEST(BernoulliBandit, InvalidProbabilitiesAreRejected) {
   o.probabilities = {0.5, 0.5};
   EXPECT_THROW(BernoulliBandit{o}, Error);  // 2 entries for num_arms = 5
   EnvOptions e;
-  e.num_arms = 1;
+  e.Set("num_arms", 1);
   EXPECT_THROW(MakeEnvironment("bandit", e), Error);
   e = EnvOptions{};
-  e.num_arms = 3;
+  e.Set("num_arms", 3);
   EXPECT_THROW(MakeEnvironment("cartpole", e), Error);  // a bandit option on CartPole
 }
 

@@ -65,7 +65,7 @@ base::Transitions MakeCartPoleLikeTransitions(int n, std::uint64_t seed,
   data.next_action_probs.resize(n, 2);
   envs::EnvOptions env_options;
   env_options.max_episode_steps = 0;
-  env_options.float32_observations = false;
+  env_options.Set("float32_observations", false);
   const std::unique_ptr<rl::Environment> env = envs::MakeEnvironment("cartpole", env_options);
   Eigen::VectorXd next(4);
   for (int i = 0; i < n; ++i) {

@@ -50,11 +50,12 @@ struct EnvOptions {
   /// The environment's own parameters (see EnvParameters).
   EnvParameters parameters;
 
-  /// Sets parameter `key` to `text` (checked when the environment is built); chainable.
-  EnvOptions& Set(const std::string& key, std::string text) {
-    parameters[key] = std::move(text);
-    return *this;
-  }
+  /// Sets `key` from its text form; chainable. A key of Schema() (backend, max_episode_steps)
+  /// is parsed at once (rkhs::Error naming the key for a malformed value); any other key is a
+  /// parameter of the environment, kept as text and checked when the environment is built.
+  /// The one way the `[env]` table of a config, rkhs.make's keywords and the command line set
+  /// an environment's options.
+  EnvOptions& Set(const std::string& key, std::string text);
   EnvOptions& Set(const std::string& key, const char* text) { return Set(key, std::string(text)); }
   /// Sets parameter `key` to a typed value in its text form (an int, a double, a bool, a list).
   template <typename T>
@@ -188,6 +189,12 @@ std::vector<base::FieldInfo> EnvironmentParameters(const std::string& name,
 /// canonical text form; throws rkhs::Error as MakeEnvironment does for invalid parameters.
 std::vector<std::pair<std::string, std::string>> ParameterValues(const std::string& name,
                                                                  const EnvOptions& options);
+
+/// The keys of EnvOptions::Set for environment `name`: the generic ones (Schema(): backend,
+/// max_episode_steps), then its parameters (those of every backend), with kinds, defaults and
+/// descriptions. For an empty `name`, those of every registered environment, a key shared by
+/// several listed once (the first's). The `[env]` keys of a config besides name.
+std::vector<base::FieldInfo> EnvOptionFields(const std::string& name = "");
 
 /// Builds environment `name` with `options`, wrapped in TimeLimit as gym.make does (see
 /// EnvOptions::max_episode_steps). Throws rkhs::Error naming the key and value for an unknown
