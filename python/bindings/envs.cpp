@@ -326,12 +326,12 @@ void BindEnvs(py::module_& m) {
            "Advances one step: (obs, reward, terminated, truncated, {}).")
       .def_property_readonly("action_space", &PyEnv::action_space)
       .def_property_readonly("observation_space", &PyEnv::observation_space)
-      .def_property_readonly("spec", [](const PyEnv& e) { return SpecDict(e.name(), e.options(), e.env().spec()); })
+      .def_property_readonly(
+          "spec", [](const PyEnv& e) { return SpecDict(e.name(), e.options(), e.env().spec()); })
       .def_property_readonly("name", &PyEnv::name)
       .def_property_readonly("backend", [](const PyEnv& e) { return e.env().spec().backend; })
-      .def_property_readonly(
-          "options",
-          [](const PyEnv& e) { return EnvOptionsDict(e.name(), e.options()); })
+      .def_property_readonly("options",
+                             [](const PyEnv& e) { return EnvOptionsDict(e.name(), e.options()); })
       .def_property_readonly(
           "state", [](const PyEnv& e) { return e.env().state(); },
           "The physical state (float64; the bandit has none).")
@@ -375,7 +375,8 @@ void BindEnvs(py::module_& m) {
       .def_property_readonly("single_action_space", &PyVectorEnv::single_action_space)
       .def_property_readonly("observation_space", &PyVectorEnv::observation_space)
       .def_property_readonly("single_observation_space", &PyVectorEnv::single_observation_space)
-      .def_property_readonly("spec", [](const PyVectorEnv& e) { return SpecDict(e.name(), e.options(), e.spec()); })
+      .def_property_readonly(
+          "spec", [](const PyVectorEnv& e) { return SpecDict(e.name(), e.options(), e.spec()); })
       .def("close", [](const PyVectorEnv&) {})
       .def_property_readonly("metadata", [](const PyVectorEnv&) {
         py::dict d;

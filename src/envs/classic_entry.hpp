@@ -22,7 +22,8 @@ template <typename P, typename Params>
 base::OptionSchema<P> ClassicParametersSchema(const base::OptionSchema<Params>& params,
                                               const std::string& integrator_description) {
   return base::OptionSchema<P>()
-      .Nest("", [](P& p) -> Params& { return p; }, params)
+      .Nest(
+          "", [](P& p) -> Params& { return p; }, params)
       .Add("substeps", &P::substeps,
            "integration sub-steps per decision step; 0 the backend's default",
            base::InRange(0, limits::kSubsteps))

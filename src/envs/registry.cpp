@@ -109,8 +109,7 @@ const std::deque<EnvironmentEntry>& Environments() { return Table(); }
 bool RegisterEnvironment(EnvironmentEntry entry) {
   if (entry.name.empty()) throw Error("RegisterEnvironment: the entry has no name");
   for (const auto& e : Table()) {
-    if (e.name == entry.name)
-      throw Error("env = " + entry.name + ": already registered");
+    if (e.name == entry.name) throw Error("env = " + entry.name + ": already registered");
   }
   if (entry.backends.empty()) throw Error("env = " + entry.name + ": no backends");
   for (const auto& b : entry.backends) {
@@ -232,7 +231,8 @@ std::unique_ptr<rl::Environment> MakeEnvironment(const std::string& name,
   const std::string problem = CheckWithoutBuilding(name, options);
   if (!problem.empty()) throw Error(problem);
   const EnvironmentEntry& entry = FindEnvironment(name);
-  std::unique_ptr<rl::Environment> env = FindBackend(name, options.backend).make(options.parameters);
+  std::unique_ptr<rl::Environment> env =
+      FindBackend(name, options.backend).make(options.parameters);
   const int limit =
       options.max_episode_steps < 0 ? entry.max_episode_steps : options.max_episode_steps;
   if (limit > 0) return std::make_unique<rl::TimeLimit>(std::move(env), limit);

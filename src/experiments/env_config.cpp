@@ -16,7 +16,8 @@ using config::NodeText;
 
 namespace {
 // The field `key` of some registered environment's [env] keys, or nullptr.
-const base::FieldInfo* EnvField(const std::vector<base::FieldInfo>& fields, const std::string& key) {
+const base::FieldInfo* EnvField(const std::vector<base::FieldInfo>& fields,
+                                const std::string& key) {
   for (const auto& f : fields) {
     if (f.key == key) return &f;
   }
@@ -25,7 +26,8 @@ const base::FieldInfo* EnvField(const std::vector<base::FieldInfo>& fields, cons
 
 // The kind of [env] key `key` (the environments' schemas).
 base::ValueKind EnvKind(const std::string& key) {
-  const base::FieldInfo* f = EnvField(envs::EnvOptionFields(), key);
+  const std::vector<base::FieldInfo> fields = envs::EnvOptionFields();
+  const base::FieldInfo* f = EnvField(fields, key);
   RKHS_CHECK(f != nullptr, "not an [env] key: " + key);
   return f->kind;
 }

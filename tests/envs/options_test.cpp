@@ -105,7 +105,8 @@ TEST(EnvsOptions, EveryRuleRefusesABadValueNamingTheField) {
 
 TEST(EnvsOptions, SchemasReadBackWhatTheyWrite) {
   // The keys every environment has; the rest are each environment's own parameters.
-  EXPECT_EQ(EnvOptions::Schema().Keys(), (std::vector<std::string>{"backend", "max_episode_steps"}));
+  EXPECT_EQ(EnvOptions::Schema().Keys(),
+            (std::vector<std::string>{"backend", "max_episode_steps"}));
   for (const EnvironmentEntry& entry : Environments()) {
     for (const auto& f : entry.parameters.Fields()) EXPECT_FALSE(f.description.empty()) << f.key;
   }

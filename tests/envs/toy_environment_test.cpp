@@ -29,7 +29,8 @@ struct ToyParameters {
   static const base::OptionSchema<ToyParameters>& Schema() {
     static const auto schema =
         base::OptionSchema<ToyParameters>()
-            .Add("goal", &ToyParameters::goal, "terminate at |counter| = goal", base::InRange(1, 100))
+            .Add("goal", &ToyParameters::goal, "terminate at |counter| = goal",
+                 base::InRange(1, 100))
             .Add("reward", &ToyParameters::reward, "reward per step", base::Finite());
     return schema;
   }
@@ -92,8 +93,9 @@ EnvironmentEntry ToyEntry() {
   e.name = "toy";
   e.description = "a counter walking to +-goal (defined in a test)";
   e.parameters = EnvParameterSchema::Of<ToyParameters>();
-  e.backends = {BackendOf<ToyParameters>("analytic", "exact integer steps",
-                                         [](const ToyParameters& p) { return std::make_unique<Toy>(p); })};
+  e.backends = {
+      BackendOf<ToyParameters>("analytic", "exact integer steps",
+                               [](const ToyParameters& p) { return std::make_unique<Toy>(p); })};
   e.max_episode_steps = 20;
   return e;
 }
@@ -151,8 +153,8 @@ TEST(ToyEnvironment, ABadKeyOrValueIsOneLineNamingTheKey) {
 // The conformance suite (testing/env_conformance.hpp), as conformance_test runs it over the
 // registry.
 INSTANTIATE_TEST_SUITE_P(Toy, testing::EnvConformance,
-                         ::testing::Values(testing::EnvCase{
-                             "toy", [] { return MakeEnvironment("toy"); }}),
+                         ::testing::Values(testing::EnvCase{"toy",
+                                                            [] { return MakeEnvironment("toy"); }}),
                          testing::EnvCaseName);
 
 }  // namespace

@@ -95,7 +95,9 @@ class EnvParameterSchema {
   static EnvParameterSchema Of() {
     EnvParameterSchema s;
     s.fields_ = P::Schema().Fields();
-    s.values_ = [](const EnvParameters& values) { return P::Schema().Values(ReadParameters<P>(values)); };
+    s.values_ = [](const EnvParameters& values) {
+      return P::Schema().Values(ReadParameters<P>(values));
+    };
     return s;
   }
 
