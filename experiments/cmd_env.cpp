@@ -161,8 +161,11 @@ nlohmann::json Info(const envs::EnvironmentEntry& entry, const envs::EnvBackend&
   j["constants"] = constants;
   j["constant_descriptions"] = constant_descriptions;
   // The [env] keys of a config that apply to this backend.
+  std::vector<base::FieldInfo> fields = EnvOptions::Schema().Fields();
+  for (const base::FieldInfo& f : envs::EnvironmentParameters(entry.name, backend.name))
+    fields.push_back(f);
   nlohmann::json descriptions = nlohmann::json::object();
-  for (const base::FieldInfo& f : envs::EnvironmentParameters(entry.name, backend.name)) {
+  for (const base::FieldInfo& f : fields) {
     descriptions[f.key] = {{"description", f.description}};
     if (!f.bounds.empty()) descriptions[f.key]["accepted"] = f.bounds;
   }

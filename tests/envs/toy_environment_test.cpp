@@ -22,6 +22,8 @@
 namespace rkhs::envs {
 namespace {
 
+using testing::EnvConformance;
+
 // The toy's parameters: the environment owns their keys, defaults and rules.
 struct ToyParameters {
   int goal = 3;         ///< the episode terminates when the counter reaches +-goal
@@ -152,7 +154,7 @@ TEST(ToyEnvironment, ABadKeyOrValueIsOneLineNamingTheKey) {
 
 // The conformance suite (testing/env_conformance.hpp), as conformance_test runs it over the
 // registry.
-INSTANTIATE_TEST_SUITE_P(Toy, testing::EnvConformance,
+INSTANTIATE_TEST_SUITE_P(Toy, EnvConformance,
                          ::testing::Values(testing::EnvCase{"toy",
                                                             [] { return MakeEnvironment("toy"); }}),
                          testing::EnvCaseName);
