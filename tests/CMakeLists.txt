@@ -59,6 +59,8 @@ endforeach()
 # The Nystrom preconditioner's Woodbury apply is checked against a dense inverse: the eval tests
 # see the eval module's private headers (src/eval).
 target_include_directories(eval_tests PRIVATE ${PROJECT_SOURCE_DIR}/src/eval)
+# The toy environment test reads EnvSpecJson's JSON.
+target_link_libraries(envs_tests PRIVATE nlohmann_json::nlohmann_json)
 if(RKHS_BUILD_EXPERIMENTS)
   rkhs_add_module_tests(experiments)
   add_dependencies(experiments_tests rkhs)  # cli_test runs the program
