@@ -268,7 +268,7 @@ void RunConverge(const ConvergeArgs& args) {
   for (const auto& r : report.records) gap.push_back(r.gap);
   j["gap"] = gap;
   if (!search.is_null()) j["step_search"] = search;
-  if (report.termination == irl::Termination::kDiverged) j["message"] = report.message;
+  if (report.termination == tabular::Termination::kDiverged) j["message"] = report.message;
   std::cout << Dump(j) << "\n";
 }
 
@@ -317,26 +317,14 @@ void RunGeometry(const GeometryArgs& args) {
 // ---- irl case
 struct CaseArgs {
   std::string instance = "kakade";
-  double gamma = 0.9, beta = 1.0, initial0 = 0.5;
-  int states = 10, actions = 2, branching = 3, width = 5, height = 5;
-  std::uint64_t seed = 0;
+  double gamma = 0.9, beta = 1.0;    // gamma: the discount of every instance
+  tabular::InstanceOptions options;  // kakade_initial0, garnet, gridworld.{width,height}
 };
 
 void RunCase(const CaseArgs& a) {
-  tabular::TabularMdp mdp;
-  if (a.instance == "kakade") {
-    mdp = tabular::KakadeTwoStateMdp(a.gamma, a.initial0);
-  } else if (a.instance == "garnet") {
-    mdp = tabular::Garnet(a.states, a.actions, a.branching, a.seed, a.gamma);
-  } else if (a.instance == "gridworld") {
-    tabular::GridworldOptions g;
-    g.width = a.width;
-    g.height = a.height;
-    g.gamma = a.gamma;
-    mdp = tabular::Gridworld(g);
-  } else {
-    throw Error("--instance = " + a.instance + ": must be kakade, garnet or gridworld");
-  }
+  tabular::InstanceOptions o = a.options;
+  o.kakade_gamma = o.garnet.gamma = o.gridworld.gamma = a.gamma;
+  tabular::TabularMdp mdp = tabular::MakeInstance(a.instance, o);
   mdp.beta = a.beta;
   mdp.Validate();
   std::cout << tabular::TabularMdpToJson(irl::WithSoftOptimalExpert(mdp)) << "\n";
@@ -526,14 +514,16 @@ void Install(CLI::App& app) {
   ca->add_option("--instance", k->instance, "kakade|garnet|gridworld")->capture_default_str();
   ca->add_option("--gamma", k->gamma, "discount")->capture_default_str();
   ca->add_option("--beta", k->beta, "KL weight beta of the dual")->capture_default_str();
-  ca->add_option("--initial0", k->initial0, "kakade: mu0(state 0)")->capture_default_str();
-  ca->add_option("--states", k->states, "garnet: S")->capture_default_str();
-  ca->add_option("--actions", k->actions, "garnet: A")->capture_default_str();
-  ca->add_option("--branching", k->branching, "garnet: next states per (s, a)")
+  ca->add_option("--initial0", k->options.kakade_initial0, "kakade: mu0(state 0)")
       ->capture_default_str();
-  ca->add_option("--seed", k->seed, "garnet: seed")->capture_default_str();
-  ca->add_option("--width", k->width, "gridworld: width")->capture_default_str();
-  ca->add_option("--height", k->height, "gridworld: height")->capture_default_str();
+  ca->add_option("--states", k->options.garnet.num_states, "garnet: S")->capture_default_str();
+  ca->add_option("--actions", k->options.garnet.num_actions, "garnet: A")->capture_default_str();
+  ca->add_option("--branching", k->options.garnet.branching, "garnet: next states per (s, a)")
+      ->capture_default_str();
+  ca->add_option("--seed", k->options.garnet.seed, "garnet: seed")->capture_default_str();
+  ca->add_option("--width", k->options.gridworld.width, "gridworld: width")->capture_default_str();
+  ca->add_option("--height", k->options.gridworld.height, "gridworld: height")
+      ->capture_default_str();
   ca->callback([k] { RunCase(*k); });
 
   auto sc = std::make_shared<ScaleArgs>();

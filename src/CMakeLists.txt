@@ -28,11 +28,11 @@ rkhs_add_module(envs
   PRIVATE_LIBS box2d::box2d)
 
 rkhs_add_module(tabular
-  SOURCES tabular/mdp.cpp tabular/occupancy_solver.cpp
+  SOURCES tabular/mdp.cpp tabular/occupancy_solver.cpp tabular/soft_values.cpp
   PRIVATE_LIBS nlohmann_json::nlohmann_json UMFPACK::UMFPACK)
 
 rkhs_add_module(irl
-  SOURCES irl/features.cpp irl/soft_values.cpp irl/dual.cpp irl/geometry.cpp irl/dual_newton.cpp
+  SOURCES irl/features.cpp irl/dual.cpp irl/geometry.cpp irl/dual_newton.cpp
           irl/reward_update.cpp irl/expert.cpp irl/discriminator.cpp irl/continuous_irl.cpp
           irl/demonstrations.cpp)
 

@@ -13,8 +13,8 @@
 #include "rkhs/irl/dual_newton.hpp"
 #include "rkhs/irl/expert.hpp"
 #include "rkhs/irl/reward_update.hpp"
-#include "rkhs/irl/soft_values.hpp"
 #include "rkhs/tabular/mdp.hpp"
+#include "rkhs/tabular/soft_values.hpp"
 
 namespace rkhs::python {
 namespace {
@@ -46,7 +46,7 @@ TabularMdp MakeMdp(const Matrix& transitions, int num_actions, const Eigen::Vect
   return mdp;
 }
 
-py::dict SoftValuesDict(const irl::SoftValues& s) {
+py::dict SoftValuesDict(const tabular::SoftValues& s) {
   py::dict d;
   d["v"] = s.v;
   d["q"] = s.q;
@@ -241,20 +241,20 @@ void BindIrl(py::module_& m) {
       "solve_soft_values",
       [](const TabularMdp& mdp, const std::optional<Matrix>& rewards,
          const std::optional<py::dict>& options, const py::kwargs& kw) {
-        irl::SoftValueOptions o;
-        SetOptions(irl::SoftValueOptions::Schema(), o, options.value_or(py::dict()), kw);
+        tabular::SoftValueOptions o;
+        SetOptions(tabular::SoftValueOptions::Schema(), o, options.value_or(py::dict()), kw);
         const Matrix r = rewards ? *rewards : mdp.Rewards();
-        irl::SoftValues s;
+        tabular::SoftValues s;
         {
           py::gil_scoped_release release;
-          s = irl::SolveSoftValues(mdp, r, o);
+          s = tabular::SolveSoftValues(mdp, r, o);
         }
         return SoftValuesDict(s);
       },
       py::arg("mdp"), py::arg("rewards") = py::none(), py::arg("options") = py::none(),
       KeepDoc("Soft values V, Q and the soft-optimal policy exp(Q - V) for S x A rewards (default "
               "the MDP's). Options:\n" +
-              FieldsDoc(irl::SoftValueOptions::Schema().Fields())));
+              FieldsDoc(tabular::SoftValueOptions::Schema().Fields())));
   m.def(
       "evaluate_dual",
       [](const TabularMdp& mdp, const std::optional<Eigen::VectorXd>& theta,

@@ -10,9 +10,9 @@
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/eval/fixed_point_krr.hpp"
 #include "rkhs/irl/reward_update.hpp"
-#include "rkhs/irl/soft_values.hpp"
 #include "rkhs/kernels/kernels.hpp"
 #include "rkhs/policy/rkhs_ppo.hpp"
+#include "rkhs/tabular/soft_values.hpp"
 
 namespace rkhs::python {
 
@@ -149,7 +149,7 @@ const std::map<std::string, std::function<std::vector<base::FieldInfo>()>>& Grou
       {"ppo", [] { return policy::RkhsPpo::Options::Schema().Fields(); }},
       {"env", [] { return envs::EnvOptions::Schema().Fields(); }},
       {"reward_update", [] { return irl::RewardUpdateOptions::Schema().Fields(); }},
-      {"soft_values", [] { return irl::SoftValueOptions::Schema().Fields(); }},
+      {"soft_values", [] { return tabular::SoftValueOptions::Schema().Fields(); }},
       {"dual", [] { return irl::DualOptions::Schema().Fields(); }},
   };
   return groups;

@@ -24,19 +24,11 @@ const base::OptionSchema<IrlTabularOptions>& IrlTabularOptions::Schema() {
       base::OptionSchema<O>()
           .Add("experiment.seed", &O::seed, "seed of the start point theta0")
           .Add("mdp.instance", &O::instance, "kakade, garnet or gridworld",
-               base::Rule<std::string>([](const std::string& v) {
-                 return v == "kakade" || v == "garnet" || v == "gridworld"
-                            ? std::string()
-                            : std::string("must be kakade, garnet or gridworld");
-               }, "kakade, garnet, gridworld"))
+               base::Rule<std::string>(tabular::CheckInstanceName, "kakade, garnet, gridworld"))
           .Add("mdp.gamma", &O::gamma, "discount", base::InHalfOpen(0.0, 1.0))
           .Add("mdp.beta", &O::beta, "KL weight beta of the dual", base::FiniteAbove(0.0))
           .Add("mdp.initial0", &O::initial0, "kakade: mu0(state 0)", base::InRange(0.0, 1.0))
-          .Add("mdp.states", &O::states, "garnet: S", base::InRange(1, 2000))
-          .Add("mdp.actions", &O::actions, "garnet: A", base::InRange(1, 100))
-          .Add("mdp.branching", &O::branching, "garnet: next states per (s, a)",
-               base::InRange(1, 2000))
-          .Add("mdp.mdp_seed", &O::mdp_seed, "garnet: seed of the MDP")
+          .Nest("mdp", &O::garnet, tabular::GarnetOptions::Schema(), {"gamma"})
           .Add("mdp.width", &O::width, "gridworld: width", base::InRange(1, 100))
           .Add("mdp.height", &O::height, "gridworld: height", base::InRange(1, 100))
           .Add("start.scale", &O::start_scale, "theta0 = scale * N(0, I) (0: zeros)",
@@ -49,6 +41,18 @@ const base::OptionSchema<IrlTabularOptions>& IrlTabularOptions::Schema() {
 
 bool IrlTabularOptions::IsValid(std::string* why) const { return Schema().Validate(*this, why); }
 
+tabular::InstanceOptions IrlTabularOptions::Instance() const {
+  tabular::InstanceOptions i;
+  i.kakade_gamma = gamma;
+  i.kakade_initial0 = initial0;
+  i.garnet = garnet;
+  i.garnet.gamma = gamma;
+  i.gridworld.width = width;
+  i.gridworld.height = height;
+  i.gridworld.gamma = gamma;
+  return i;
+}
+
 namespace {
 
 constexpr const char* kKind = "irl-tabular";
@@ -60,18 +64,7 @@ ResolvedIrlRun Resolve(const toml::table& cfg) {
 }
 
 tabular::TabularMdp MakeCase(const IrlTabularOptions& o) {
-  tabular::TabularMdp mdp;
-  if (o.instance == "kakade") {
-    mdp = tabular::KakadeTwoStateMdp(o.gamma, o.initial0);
-  } else if (o.instance == "garnet") {
-    mdp = tabular::Garnet(o.states, o.actions, o.branching, o.mdp_seed, o.gamma);
-  } else {
-    tabular::GridworldOptions g;
-    g.width = o.width;
-    g.height = o.height;
-    g.gamma = o.gamma;
-    mdp = tabular::Gridworld(g);
-  }
+  tabular::TabularMdp mdp = tabular::MakeInstance(o.instance, o.Instance());
   mdp.beta = o.beta;
   return irl::WithSoftOptimalExpert(mdp);
 }

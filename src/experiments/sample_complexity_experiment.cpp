@@ -58,10 +58,6 @@ const base::OptionSchema<SampleComplexityOptions>& SampleComplexityOptions::Sche
 
 bool SampleComplexityOptions::IsValid(std::string* why) const {
   if (!Schema().Validate(*this, why)) return false;
-  if (!garnet.IsValid(why)) {
-    if (why) *why = "garnet." + *why;
-    return false;
-  }
   if (problem == ReferenceType::kChain && (regime == RateRegime::kSobolev) && smoothness == 0.0 &&
       kernel.type != kernels::KernelType::kMatern12 &&
       kernel.type != kernels::KernelType::kMatern32 &&

@@ -46,32 +46,12 @@ bool SearchRunOptions::IsValid(std::string* why) const {
   return Schema().Validate(*this, why);  // the nested search schema carries its rules
 }
 
-const base::OptionSchema<GarnetConfig>& GarnetConfig::Schema() {
-  using O = GarnetConfig;
-  static const auto schema =
-      base::OptionSchema<O>()
-          .Add("states", &O::states, "Garnet states", base::InRange(1, 100000))
-          .Add("actions", &O::actions, "Garnet actions", base::InRange(2, 1000))
-          .Add("branching", &O::branching, "Garnet branching", base::InRange(1, 100000))
-          .Add("gamma", &O::gamma, "discount", base::InOpen(0.0, 1.0))
-          .Add("mdp_seed", &O::mdp_seed, "seed of the Garnet MDP");
-  return schema;
-}
-bool GarnetConfig::IsValid(std::string* why) const {
-  if (!Schema().Validate(*this, why)) return false;
-  if (branching > states) {
-    if (why) *why = "mdp.branching = " + std::to_string(branching) + ": must be <= mdp.states";
-    return false;
-  }
-  return true;
-}
-
 const base::OptionSchema<BoundsRunOptions>& BoundsRunOptions::Schema() {
   using O = BoundsRunOptions;
   static const auto schema =
       base::OptionSchema<O>()
           .Add("experiment.seed", &O::seed, "seed of the random policy pairs")
-          .Nest("mdp", &O::mdp, GarnetConfig::Schema())
+          .Nest("mdp", &O::mdp, tabular::GarnetOptions::Schema())
           .Add("pairs.count", &O::pairs, "random policy pairs", base::InRange(1, 1'000'000))
           .Add("pairs.min_step", &O::min_step, "smallest logit step between a pair",
                base::FiniteAbove(0.0))
@@ -80,7 +60,7 @@ const base::OptionSchema<BoundsRunOptions>& BoundsRunOptions::Schema() {
   return schema;
 }
 bool BoundsRunOptions::IsValid(std::string* why) const {
-  if (!Schema().Validate(*this, why) || !mdp.IsValid(why)) return false;
+  if (!Schema().Validate(*this, why)) return false;  // the nested [mdp] rules included
   if (max_step < min_step) {
     if (why) *why = "pairs.max_step: must be >= pairs.min_step";
     return false;
@@ -93,7 +73,7 @@ const base::OptionSchema<ImplicitViRunOptions>& ImplicitViRunOptions::Schema() {
   static const auto schema =
       base::OptionSchema<O>()
           .Add("experiment.seed", &O::seed, "seed of the offline data and of Q_0, pi_0")
-          .Nest("mdp", &O::mdp, GarnetConfig::Schema())
+          .Nest("mdp", &O::mdp, tabular::GarnetOptions::Schema())
           .Add("vi.alpha", &O::alpha, "behaviour-regularization weight alpha",
                base::FiniteAbove(0.0))
           .Add("vi.tau", &O::tau, "trust-region share tau", base::InRange(0.0, 0.999999))
@@ -110,7 +90,7 @@ const base::OptionSchema<ImplicitViRunOptions>& ImplicitViRunOptions::Schema() {
   return schema;
 }
 bool ImplicitViRunOptions::IsValid(std::string* why) const {
-  return Schema().Validate(*this, why) && mdp.IsValid(why);
+  return Schema().Validate(*this, why);  // the nested [mdp] rules included
 }
 
 namespace {
@@ -119,10 +99,6 @@ std::string G17(double v) {
   char b[40];
   std::snprintf(b, sizeof b, "%.17g", v);
   return b;
-}
-
-tabular::TabularMdp GarnetOf(const GarnetConfig& g) {
-  return tabular::Garnet(g.states, g.actions, g.branching, g.mdp_seed, g.gamma);
 }
 
 nlohmann::json Finite(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
@@ -311,7 +287,7 @@ ExperimentKind SearchKind(search::SearchAlgorithm algo, const char* description)
 nlohmann::json ExecuteBounds(const toml::table& cfg, const fs::path& run_dir) {
   const auto run = ResolveConfig<BoundsRunOptions>(cfg, "improvement-bounds", false);
   const BoundsRunOptions& o = run.options;
-  const tabular::TabularMdp mdp = GarnetOf(o.mdp);
+  const tabular::TabularMdp mdp = tabular::Garnet(o.mdp);
   auto rng = base::MakeGenerator(o.seed);
   std::ofstream out = OpenCsv(run_dir / "metrics.csv",
                               "iteration,step,direction,true_improvement,pdl_error,surrogate,cpi,"
@@ -320,12 +296,12 @@ nlohmann::json ExecuteBounds(const toml::table& cfg, const fs::path& run_dir) {
   double worst_pdl = 0.0;
   for (int i = 0; i < o.pairs; ++i) {
     const Eigen::MatrixXd old_pi =
-        search::RowSoftmax(search::StandardNormals(o.mdp.states, o.mdp.actions, rng));
+        search::RowSoftmax(search::StandardNormals(o.mdp.num_states, o.mdp.num_actions, rng));
     const double t = o.pairs == 1 ? 0.0 : static_cast<double>(i) / (o.pairs - 1);
     const double step = o.min_step * std::pow(o.max_step / o.min_step, t);
     // Even pairs: a random direction; odd pairs: the old policy's advantage (scaled to sup norm
     // 1) plus noise, so that most of them improve.
-    Eigen::MatrixXd dir = search::StandardNormals(o.mdp.states, o.mdp.actions, rng);
+    Eigen::MatrixXd dir = search::StandardNormals(o.mdp.num_states, o.mdp.num_actions, rng);
     const bool along_advantage = i % 2 == 1;
     if (along_advantage) {
       const tabular::PolicyValues v = tabular::EvaluatePolicy(mdp, old_pi);
@@ -374,11 +350,12 @@ ExperimentKind BoundsKind() {
 nlohmann::json ExecuteImplicitVi(const toml::table& cfg, const fs::path& run_dir) {
   const auto run = ResolveConfig<ImplicitViRunOptions>(cfg, "implicit-trust-vi", false);
   const ImplicitViRunOptions& o = run.options;
-  const tabular::TabularMdp truth = GarnetOf(o.mdp);
+  const tabular::TabularMdp truth = tabular::Garnet(o.mdp);
   const tabular::OptimalValues opt = tabular::ValueIteration(truth, 1e-12);
   const Eigen::MatrixXd behaviour =
       (1.0 - o.behaviour_epsilon) * opt.policy +
-      Eigen::MatrixXd::Constant(o.mdp.states, o.mdp.actions, o.behaviour_epsilon / o.mdp.actions);
+      Eigen::MatrixXd::Constant(o.mdp.num_states, o.mdp.num_actions,
+                                o.behaviour_epsilon / o.mdp.num_actions);
   tabular::TabularMdp mdp = truth;
   Eigen::MatrixXd beta = behaviour;
   double coverage = 1.0;
@@ -392,8 +369,8 @@ nlohmann::json ExecuteImplicitVi(const toml::table& cfg, const fs::path& run_dir
   const Eigen::MatrixXd r = mdp.Rewards();
   auto rng = base::MakeGenerator(base::StreamSeed(o.seed, base::Stream::kOfflineData, 1));
   const Eigen::MatrixXd pi0 =
-      search::RowSoftmax(search::StandardNormals(o.mdp.states, o.mdp.actions, rng));
-  const Eigen::MatrixXd q0 = Eigen::MatrixXd::Zero(o.mdp.states, o.mdp.actions);
+      search::RowSoftmax(search::StandardNormals(o.mdp.num_states, o.mdp.num_actions, rng));
+  const Eigen::MatrixXd q0 = Eigen::MatrixXd::Zero(o.mdp.num_states, o.mdp.num_actions);
   const double a = o.alpha, tau = o.tau, lambda = a * (1.0 - tau);
   const search::ViSequence brac = search::BracVi(mdp, r, beta, a, tau, q0, pi0, o.iterations);
   const Eigen::MatrixXd q0p = q0 - tau * a * (pi0.array().log() - beta.array().log()).matrix();
@@ -414,7 +391,7 @@ nlohmann::json ExecuteImplicitVi(const toml::table& cfg, const fs::path& run_dir
     const double limit_gap = (brac.policies[k] - limit.policy).cwiseAbs().maxCoeff();
     const double soft_gap = limit.value - search::SoftReturn(mdp, r_hat, brac.policies[k], lambda);
     const double bound =
-        search::Theorem2Bound(o.mdp.gamma, k - 1, a, tau, r_hat_max, o.mdp.actions);
+        search::Theorem2Bound(o.mdp.gamma, k - 1, a, tau, r_hat_max, o.mdp.num_actions);
     const double ret = tabular::EvaluatePolicy(truth, brac.policies[k]).expected_return;
     out << k << "," << G17(gap) << "," << G17(limit_gap) << "," << G17(soft_gap) << ","
         << G17(bound) << "," << G17(ret) << "," << G17(ret) << "\n";

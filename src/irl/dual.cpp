@@ -12,10 +12,10 @@ namespace rkhs::irl {
 
 const base::OptionSchema<DualOptions>& DualOptions::Schema() {
   using O = DualOptions;
-  static const auto schema = base::OptionSchema<O>()
-                                 .Nest("soft", &O::soft, SoftValueOptions::Schema())
-                                 .Nest("occupancy", &O::occupancy,
-                                       tabular::OccupancyOptions::Schema());
+  static const auto schema =
+      base::OptionSchema<O>()
+          .Nest("soft", &O::soft, tabular::SoftValueOptions::Schema())
+          .Nest("occupancy", &O::occupancy, tabular::OccupancyOptions::Schema());
   return schema;
 }
 

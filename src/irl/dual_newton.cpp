@@ -46,17 +46,17 @@ DualNewtonReport MinimizeDualNewton(const tabular::TabularMdp& mdp,
   const Eigen::MatrixXd u = IdentifiableSubspace(mdp);
   DualNewtonReport r;
   DualEvaluation e = EvaluateDual(mdp, theta0, options.dual);
-  r.termination = Termination::kMaxIterations;
+  r.termination = tabular::Termination::kMaxIterations;
   for (r.iterations = 0; r.iterations < options.max_iterations; ++r.iterations) {
     r.gradient_norm = e.gradient.lpNorm<Eigen::Infinity>();
     if (r.gradient_norm <= options.gradient_tolerance) {
-      r.termination = Termination::kConverged;
+      r.termination = tabular::Termination::kConverged;
       break;
     }
     const Eigen::VectorXd step = SubspaceSolve(DualHessian(mdp, e), u, e.gradient);
     const double slope = e.gradient.dot(step);
     if (!step.allFinite() || !(slope > 0.0)) {
-      r.termination = Termination::kNumericalFailure;
+      r.termination = tabular::Termination::kNumericalFailure;
       r.message = "the Newton step is not a descent direction";
       break;
     }
@@ -78,14 +78,15 @@ DualNewtonReport MinimizeDualNewton(const tabular::TabularMdp& mdp,
       }
     }
     if (!accepted) {
-      r.termination = Termination::kNumericalFailure;
+      r.termination = tabular::Termination::kNumericalFailure;
       r.message = "the line search found no decrease";
       break;
     }
   }
   r.gradient_norm = e.gradient.lpNorm<Eigen::Infinity>();
-  if (r.termination == Termination::kMaxIterations && r.gradient_norm <= options.gradient_tolerance)
-    r.termination = Termination::kConverged;
+  if (r.termination == tabular::Termination::kMaxIterations &&
+      r.gradient_norm <= options.gradient_tolerance)
+    r.termination = tabular::Termination::kConverged;
   r.theta = e.theta;
   r.dual = e.dual;
   r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

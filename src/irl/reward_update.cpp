@@ -138,7 +138,7 @@ RewardUpdateReport RunRewardUpdates(const tabular::TabularMdp& mdp,
           }
         }
         if (lo == 0.0) {
-          r.termination = Termination::kNumericalFailure;
+          r.termination = tabular::Termination::kNumericalFailure;
           r.message = "trust-region: no step with KL <= zeta found in " +
                       std::to_string(evaluations) + " evaluations";
           r.theta = e.theta;
@@ -152,13 +152,13 @@ RewardUpdateReport RunRewardUpdates(const tabular::TabularMdp& mdp,
       }
     }
     if (!next.allFinite() || next.lpNorm<Eigen::Infinity>() > kDivergedTheta) {
-      r.termination = Termination::kDiverged;
+      r.termination = tabular::Termination::kDiverged;
       r.message = "|theta| exceeded 1e12 at iteration " + std::to_string(i);
       break;
     }
     if (!evaluated) trial = EvaluateDual(mdp, next, options.dual, &e.values.v, solver.get());
     if (!std::isfinite(trial.dual)) {
-      r.termination = Termination::kDiverged;
+      r.termination = tabular::Termination::kDiverged;
       r.message = "G became non-finite at iteration " + std::to_string(i);
       break;
     }
@@ -167,8 +167,9 @@ RewardUpdateReport RunRewardUpdates(const tabular::TabularMdp& mdp,
     e = std::move(trial);
     record(i, step, kl, Seconds(t0));
   }
-  if (r.termination != Termination::kDiverged)
-    r.termination = r.iterations_to_tol >= 0 ? Termination::kConverged : Termination::kMaxIterations;
+  if (r.termination != tabular::Termination::kDiverged)
+    r.termination = r.iterations_to_tol >= 0 ? tabular::Termination::kConverged
+                                             : tabular::Termination::kMaxIterations;
   r.theta = e.theta;
   r.seconds = Seconds(start);
   return r;
@@ -208,10 +209,10 @@ StepSearchResult SearchBestStep(const tabular::TabularMdp& mdp,
       if (first_error.empty()) first_error = err.what();
       // A step whose iterates leave the solvable range (e.g. soft values that cannot converge)
       // is a failed grid point, not a failed search.
-      rep.termination = Termination::kNumericalFailure;
+      rep.termination = tabular::Termination::kNumericalFailure;
     }
-    const bool usable = rep.termination == Termination::kConverged ||
-                        rep.termination == Termination::kMaxIterations;
+    const bool usable = rep.termination == tabular::Termination::kConverged ||
+                        rep.termination == tabular::Termination::kMaxIterations;
     out.iterations_to_tol.push_back(usable ? rep.iterations_to_tol : -1);
     out.final_gaps.push_back(usable ? rep.records.back().gap
                                     : std::numeric_limits<double>::quiet_NaN());

@@ -13,32 +13,30 @@ const base::OptionSchema<GarnetReferenceOptions>& GarnetReferenceOptions::Schema
   using O = GarnetReferenceOptions;
   static const auto schema =
       base::OptionSchema<O>()
-          .Add("states", &O::num_states, "garnet: S", base::InRange(1, 5000))
-          .Add("actions", &O::num_actions, "garnet: A", base::InRange(1, 64))
-          .Add("branching", &O::branching, "garnet: next states per (s, a)", base::InRange(1, 5000))
-          .Add("gamma", &O::gamma, "discount", base::InHalfOpen(0.0, 1.0))
-          .Add("mdp_seed", &O::mdp_seed, "seed of the MDP and its policy")
+          .Nest("", &O::mdp, tabular::GarnetOptions::Schema())
           .Add("policy_temperature", &O::policy_temperature,
-               "pi(.|s) = softmax(temperature * U[0,1)^A)", base::InRange(0.0, 100.0));
+               "pi(.|s) = softmax(temperature * U[0,1)^A)", base::InRange(0.0, 100.0))
+          .Check([](const O& o) -> std::string {
+            const double s = o.mdp.num_states;
+            if (s * s * o.mdp.num_actions > kMaxDenseEntries) {
+              return "states = " + std::to_string(o.mdp.num_states) +
+                     ": must have states^2 * actions <= 1e8 (the dense copy of P, 800 MB)";
+            }
+            return {};
+          });
   return schema;
 }
 
 bool GarnetReferenceOptions::IsValid(std::string* why) const {
-  if (!Schema().Validate(*this, why)) return false;
-  if (branching > num_states) {
-    if (why) *why = "branching = " + std::to_string(branching) + ": must be <= states";
-    return false;
-  }
-  return true;
+  return Schema().Validate(*this, why);
 }
 
 GarnetReference::GarnetReference(GarnetReferenceOptions options) : options_(options) {
   std::string why;
   if (!options_.IsValid(&why)) throw Error("garnet: " + why);
-  mdp_ = tabular::Garnet(options_.num_states, options_.num_actions, options_.branching,
-                         options_.mdp_seed, options_.gamma);
+  mdp_ = tabular::Garnet(options_.mdp);
   const int S = mdp_.num_states, A = mdp_.num_actions;
-  std::mt19937_64 rng = base::MakeGenerator(options_.mdp_seed, 1);
+  std::mt19937_64 rng = base::MakeGenerator(options_.mdp.seed, 1);
   pi_.resize(S, A);
   for (int s = 0; s < S; ++s) {
     for (int a = 0; a < A; ++a)
@@ -106,8 +104,8 @@ Eigen::MatrixXd GarnetReference::LinfGrid() const {
 std::string GarnetReference::Describe() const {
   char b[200];
   std::snprintf(b, sizeof b, "garnet S=%d A=%d branching=%d gamma=%g mdp_seed=%llu",
-                mdp_.num_states, mdp_.num_actions, options_.branching, mdp_.gamma,
-                static_cast<unsigned long long>(options_.mdp_seed));
+                mdp_.num_states, mdp_.num_actions, options_.mdp.branching, mdp_.gamma,
+                static_cast<unsigned long long>(options_.mdp.seed));
   return b;
 }
 

@@ -6,7 +6,7 @@
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
-#include "rkhs/irl/soft_values.hpp"
+#include "rkhs/tabular/soft_values.hpp"
 
 namespace rkhs::search {
 namespace {
@@ -131,10 +131,10 @@ SoftOptimum ImplicitTrustViLimit(const tabular::TabularMdp& mdp,
   CheckBehaviour(mdp, behaviour);
   const double lambda = alpha * (1.0 - tau);
   const Eigen::MatrixXd r_hat = rewards + lambda * behaviour.array().log().matrix();
-  irl::SoftValueOptions o;
-  o.method = irl::SoftValueMethod::kPolicyIteration;
+  tabular::SoftValueOptions o;
+  o.method = tabular::SoftValueMethod::kPolicyIteration;
   o.tolerance = 1e-12;
-  const irl::SoftValues sv = irl::SolveSoftValues(mdp, r_hat / lambda, o);
+  const tabular::SoftValues sv = tabular::SolveSoftValues(mdp, r_hat / lambda, o);
   SoftOptimum out;
   out.policy = sv.policy;
   out.q = lambda * sv.q;

@@ -371,16 +371,40 @@ TabularMdp KakadeTwoStateMdp(double gamma, double initial0) {
   return mdp;
 }
 
-bool GarnetOptions::IsValid(std::string* why) const {
-  if (num_states < 1) return Fail(why, FieldValue("num_states", num_states) + ": must be >= 1");
-  if (num_actions < 1) return Fail(why, FieldValue("num_actions", num_actions) + ": must be >= 1");
-  if (branching < 1 || branching > num_states) {
-    return Fail(why, FieldValue("branching", branching) + ": must be in [1, num_states]");
-  }
-  if (!(gamma >= 0.0 && gamma < 1.0))
-    return Fail(why, FieldValue("gamma", gamma) + ": must be in [0, 1)");
-  return true;
+const base::OptionSchema<GarnetOptions>& GarnetOptions::Schema() {
+  using O = GarnetOptions;
+  static const auto schema =
+      base::OptionSchema<O>()
+          .Add("states", &O::num_states, "Garnet: number of states S", base::InRange(1, kMaxStates))
+          .Add("actions", &O::num_actions, "Garnet: number of actions A",
+               base::InRange(1, kMaxActions))
+          .Add("branching", &O::branching, "Garnet: distinct next states per (s, a), <= states",
+               base::InRange(1, kMaxStates))
+          .Add("gamma", &O::gamma, "discount", base::InHalfOpen(0.0, 1.0))
+          .Add("mdp_seed", &O::seed, "seed of the Garnet's transitions and rewards")
+          .Check([](const O& o) -> std::string {
+            if (o.branching > o.num_states) {
+              return "branching = " + std::to_string(o.branching) +
+                     ": must be <= states = " + std::to_string(o.num_states);
+            }
+            // In double: S A b of three ints overflows 64 bits; exact below 2^53.
+            const double sa = static_cast<double>(o.num_states) * o.num_actions;
+            const std::string why = " (S A branching transition entries of 12 bytes: 1.2 GB)";
+            if (sa > kMaxTransitionEntries) {
+              return "states = " + std::to_string(o.num_states) + ": must be <= 1e8 / actions = " +
+                     Num(std::floor(kMaxTransitionEntries / o.num_actions)) + why;
+            }
+            if (sa * o.branching > kMaxTransitionEntries) {
+              return "branching = " + std::to_string(o.branching) +
+                     ": must be <= 1e8 / (states * actions) = " +
+                     Num(std::floor(kMaxTransitionEntries / sa)) + why;
+            }
+            return {};
+          });
+  return schema;
 }
+
+bool GarnetOptions::IsValid(std::string* why) const { return Schema().Validate(*this, why); }
 
 TabularMdp Garnet(const GarnetOptions& o) {
   std::string why;
@@ -516,6 +540,29 @@ TabularMdp Gridworld(const GridworldOptions& o) {
   mdp.initial(o.start) = 1.0;
   mdp.Validate();
   return mdp;
+}
+
+const std::vector<std::string>& InstanceNames() {
+  static const std::vector<std::string> names = {"kakade", "garnet", "gridworld"};
+  return names;
+}
+
+std::string CheckInstanceName(const std::string& name) {
+  const std::vector<std::string>& names = InstanceNames();
+  std::string list;
+  for (std::size_t k = 0; k < names.size(); ++k) {
+    if (names[k] == name) return {};
+    list += (k == 0 ? "" : k + 1 == names.size() ? " or " : ", ") + names[k];
+  }
+  return "must be " + list;
+}
+
+TabularMdp MakeInstance(const std::string& name, const InstanceOptions& o) {
+  if (const std::string m = CheckInstanceName(name); !m.empty())
+    throw Error("instance = " + name + ": " + m);
+  if (name == "kakade") return KakadeTwoStateMdp(o.kakade_gamma, o.kakade_initial0);
+  if (name == "garnet") return Garnet(o.garnet);
+  return Gridworld(o.gridworld);
 }
 
 // ---- evaluation

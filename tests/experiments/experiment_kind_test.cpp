@@ -222,10 +222,10 @@ enabled = false
   ASSERT_EQ(closed.at("termination").get<std::string>(), "converged") << summary.dump();
 
   reference::GarnetReferenceOptions go;
-  go.num_states = 5;
-  go.num_actions = 2;
-  go.branching = 3;
-  go.mdp_seed = 5;
+  go.mdp.num_states = 5;
+  go.mdp.num_actions = 2;
+  go.mdp.branching = 3;
+  go.mdp.seed = 5;
   const reference::GarnetReference problem(go);
   std::mt19937_64 train_rng =
       base::MakeGenerator(base::StreamSeed(3, base::Stream::kReferenceSample, 0));

@@ -10,8 +10,8 @@
 #include <random>
 
 #include "rkhs/base/error.hpp"
-#include "rkhs/irl/soft_values.hpp"
 #include "rkhs/tabular/mdp.hpp"
+#include "rkhs/tabular/soft_values.hpp"
 
 namespace rkhs::irl {
 namespace {
@@ -194,10 +194,10 @@ TEST(ContinuousIrl, AirlShapingLeavesTheSoftOptimalPolicyUnchanged) {
   };
   Eigen::MatrixXd G(S, A);
   for (int s = 0; s < S; ++s) G.row(s).setConstant(g.coefficients(s));
-  SoftValueOptions so;
+  tabular::SoftValueOptions so;
   so.tolerance = 1e-13;
-  const SoftValues base_values = SolveSoftValues(mdp, G, so);
-  const SoftValues shaped = SolveSoftValues(mdp, expected_reward(1.0), so);
+  const tabular::SoftValues base_values = tabular::SolveSoftValues(mdp, G, so);
+  const tabular::SoftValues shaped = tabular::SolveSoftValues(mdp, expected_reward(1.0), so);
   // Soft VI to 1e-13 in V: the policies agree to ~1e-12; 1e-9 leaves room for the solver.
   EXPECT_LT((shaped.policy - base_values.policy).cwiseAbs().maxCoeff(), 1e-9);
   // Q shifts by exactly -phi(s): the shaping is the potential-based one.
@@ -210,7 +210,7 @@ TEST(ContinuousIrl, AirlShapingLeavesTheSoftOptimalPolicyUnchanged) {
   for (int s = 0; s < S; ++s)
     for (int a = 0; a < A; ++a)
       for (int sn = 0; sn < S; ++sn) R_bad(s, a) += P(mdp.Row(s, a), sn) * phi.coefficients(sn);
-  const SoftValues bad = SolveSoftValues(mdp, R_bad, so);
+  const tabular::SoftValues bad = tabular::SolveSoftValues(mdp, R_bad, so);
   EXPECT_GT((bad.policy - base_values.policy).cwiseAbs().maxCoeff(), 1e-3);
 }
 

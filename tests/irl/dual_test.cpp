@@ -25,7 +25,7 @@ using rkhs::irl::EvaluateDual;
 // G to round-off: soft policy iteration to 1e-14.
 DualOptions Exact() {
   DualOptions o;
-  o.soft.method = rkhs::irl::SoftValueMethod::kPolicyIteration;
+  o.soft.method = rkhs::tabular::SoftValueMethod::kPolicyIteration;
   o.soft.tolerance = 1e-14;
   return o;
 }

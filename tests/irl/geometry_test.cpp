@@ -21,7 +21,7 @@ using rkhs::irl::EvaluateDual;
 
 rkhs::irl::DualOptions Exact() {
   rkhs::irl::DualOptions o;
-  o.soft.method = rkhs::irl::SoftValueMethod::kPolicyIteration;
+  o.soft.method = rkhs::tabular::SoftValueMethod::kPolicyIteration;
   o.soft.tolerance = 1e-14;
   return o;
 }

@@ -66,7 +66,7 @@ TEST(RewardUpdate, EveryRuleConvergesToTheNewtonMinimum) {
                                    std::pair{UpdateRule::kNatural, 0.3},
                                    std::pair{UpdateRule::kTrustRegion, 0.05}}) {
     const auto r = RunRewardUpdates(mdp, zero, g_star, Options(rule, step, 200));
-    EXPECT_EQ(r.termination, rkhs::irl::Termination::kConverged) << r.BriefReport();
+    EXPECT_EQ(r.termination, rkhs::tabular::Termination::kConverged) << r.BriefReport();
     ASSERT_EQ(r.records.size(), 201u) << r.BriefReport();
     EXPECT_NEAR(r.records[0].gap, std::log(2.0) - g_star, 1e-12);
     for (const auto& it : r.records) EXPECT_GE(it.gap, -1e-12) << r.BriefReport();
@@ -80,7 +80,7 @@ TEST(RewardUpdate, VanillaWithAHugeStepIsReportedAsDiverged) {
   const auto mdp = Kakade();
   const auto r = RunRewardUpdates(mdp, Eigen::VectorXd::Zero(4), GStar(mdp),
                                   Options(UpdateRule::kVanilla, 1e13, 5));
-  EXPECT_EQ(r.termination, rkhs::irl::Termination::kDiverged) << r.BriefReport();
+  EXPECT_EQ(r.termination, rkhs::tabular::Termination::kDiverged) << r.BriefReport();
 }
 
 // Every trust-region step has E_{rho_{i+1}} KL(pi_{i+1} || pi_i) <= zeta, and reaches at least
@@ -91,7 +91,7 @@ TEST(RewardUpdate, TrustRegionStepMeetsItsKlBound) {
   for (double zeta : {1e-3, 1e-2, 1e-1}) {
     RewardUpdateOptions o = Options(UpdateRule::kTrustRegion, zeta, 30);
     const auto r = RunRewardUpdates(mdp, Eigen::VectorXd::Zero(4), g_star, o);
-    ASSERT_NE(r.termination, rkhs::irl::Termination::kNumericalFailure) << r.BriefReport();
+    ASSERT_NE(r.termination, rkhs::tabular::Termination::kNumericalFailure) << r.BriefReport();
     int bounded = 0;
     for (std::size_t i = 1; i < r.records.size(); ++i) {
       const auto& it = r.records[i];

@@ -1,7 +1,7 @@
 // Implicit trust-region VI (rkhs/search/implicit_trust_vi.hpp): Theorem 1 (BRAC-VI and the
 // trust-region form give the same policies), Corollary 2 (both converge to the soft-optimal
 // policy of r + lambda log pi_beta at temperature lambda = alpha (1 - tau), the reference being
-// rkhs::irl's soft value solver), Theorem 2's bound against the exact suboptimality, and the
+// rkhs::tabular's soft value solver), Theorem 2's bound against the exact suboptimality, and the
 // offline empirical MDP.
 #include <gtest/gtest.h>
 
@@ -71,7 +71,7 @@ TEST(ImplicitTrustVi, Corollary2ConvergesToTheSoftOptimalPolicy) {
     const ViSequence brac = BracVi(s.mdp, s.r, s.beta, alpha, tau, s.q0, s.pi0, 600);
     EXPECT_LE(MaxGap(brac.policies.back(), limit.policy), 1e-10) << "tau " << tau;
     // The limit is a fixed point of soft VI with r_hat and lambda: check its Bellman equation
-    // directly (independent of the irl solver's own test).
+    // directly (independent of the tabular solver's own test).
     const double lambda = alpha * (1.0 - tau);
     const Eigen::MatrixXd r_hat = s.r + lambda * s.beta.array().log().matrix();
     Eigen::VectorXd v(15);

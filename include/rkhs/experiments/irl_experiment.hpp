@@ -11,21 +11,20 @@
 #include "rkhs/base/options.hpp"
 #include "rkhs/experiments/experiment_kind.hpp"
 #include "rkhs/irl/reward_update.hpp"
+#include "rkhs/tabular/mdp.hpp"
 
 namespace rkhs::experiments {
 
 /// The keys of an irl-tabular config (besides experiment.kind and experiment.name).
 struct IrlTabularOptions {
   std::uint64_t seed = 0;  ///< experiment.seed: draws the start theta0
-  /// mdp.instance: kakade (Kakade's two-state MDP), garnet or gridworld (rkhs::tabular).
+  /// mdp.instance: kakade (Kakade's two-state MDP), garnet or gridworld (tabular::MakeInstance).
   std::string instance = "kakade";
-  double gamma = 0.9;     ///< mdp.gamma
+  double gamma = 0.9;     ///< mdp.gamma, the discount of every instance
   double beta = 1.0;      ///< mdp.beta, the dual's KL weight
   double initial0 = 0.5;  ///< mdp.initial0: kakade's mu0(state 0)
-  int states = 10;        ///< mdp.states (garnet)
-  int actions = 2;        ///< mdp.actions (garnet)
-  int branching = 3;      ///< mdp.branching (garnet)
-  std::uint64_t mdp_seed = 0;  ///< mdp.mdp_seed (garnet)
+  /// mdp.states, mdp.actions, mdp.branching, mdp.mdp_seed (garnet); its gamma is mdp.gamma.
+  tabular::GarnetOptions garnet;
   int width = 5;          ///< mdp.width (gridworld)
   int height = 5;         ///< mdp.height (gridworld)
   /// start.scale: theta0 = scale * N(0, I) from the run's seed (0: theta0 = 0). Default 2: start
@@ -38,6 +37,8 @@ struct IrlTabularOptions {
 
   static const base::OptionSchema<IrlTabularOptions>& Schema();
   bool IsValid(std::string* why) const;
+  /// The instance's options, mdp.gamma copied into each instance's discount.
+  tabular::InstanceOptions Instance() const;
 };
 
 /// The registry entry of kind "irl-tabular".

@@ -19,6 +19,7 @@
 #include "rkhs/base/options.hpp"
 #include "rkhs/experiments/experiment_kind.hpp"
 #include "rkhs/search/episodic_search.hpp"
+#include "rkhs/tabular/mdp.hpp"
 
 namespace rkhs::experiments {
 
@@ -44,18 +45,13 @@ struct SearchRunOptions {
   bool IsValid(std::string* why) const;
 };
 
-/// [mdp] of the tabular kinds: a Garnet MDP.
-struct GarnetConfig {
-  int states = 20, actions = 4, branching = 3;
-  double gamma = 0.9;
-  std::uint64_t mdp_seed = 0;
-  static const base::OptionSchema<GarnetConfig>& Schema();
-  bool IsValid(std::string* why) const;  ///< the schema, and branching <= states
-};
+/// [mdp] of the tabular kinds: a Garnet MDP (tabular::GarnetOptions' keys), by default 20 states,
+/// 4 actions, branching 3, gamma 0.9, mdp_seed 0.
+constexpr tabular::GarnetOptions kSearchGarnetDefaults{.num_states = 20, .num_actions = 4};
 
 struct BoundsRunOptions {
   std::uint64_t seed = 0;
-  GarnetConfig mdp;  ///< mdp.*
+  tabular::GarnetOptions mdp = kSearchGarnetDefaults;  ///< mdp.*
   int pairs = 400;
   double min_step = 0.01, max_step = 3.0;  ///< logit step sizes, log-spaced over the pairs
   static const base::OptionSchema<BoundsRunOptions>& Schema();
@@ -64,7 +60,7 @@ struct BoundsRunOptions {
 
 struct ImplicitViRunOptions {
   std::uint64_t seed = 0;  ///< offline data and the initial Q / pi
-  GarnetConfig mdp;        ///< mdp.*
+  tabular::GarnetOptions mdp = kSearchGarnetDefaults;  ///< mdp.*
   double alpha = 1.0, tau = 0.1;
   int iterations = 300;
   /// Behaviour policy (1 - eps) pi* + eps uniform (pi* optimal on the true MDP).

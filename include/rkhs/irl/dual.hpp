@@ -14,15 +14,15 @@
 #include <string>
 
 #include "rkhs/base/options.hpp"
-#include "rkhs/irl/soft_values.hpp"
 #include "rkhs/tabular/mdp.hpp"
 #include "rkhs/tabular/occupancy_solver.hpp"
+#include "rkhs/tabular/soft_values.hpp"
 
 namespace rkhs::irl {
 
 /// How G and its gradient are evaluated: the soft value solve and the occupancy solve.
 struct DualOptions {
-  SoftValueOptions soft;               ///< keys soft.*
+  tabular::SoftValueOptions soft;      ///< keys soft.*
   tabular::OccupancyOptions occupancy; ///< keys occupancy.*
   /// Keys soft.method, soft.tolerance, soft.max_iterations, occupancy.method,
   /// occupancy.dense_max_states.
@@ -34,7 +34,7 @@ struct DualOptions {
 struct DualEvaluation {
   Eigen::VectorXd theta;        ///< d
   Eigen::MatrixXd rewards;      ///< S x A, theta . psi
-  SoftValues values;            ///< V, Q, the soft-optimal policy and the solve's report
+  tabular::SoftValues values;   ///< V, Q, the soft-optimal policy and the solve's report
   Eigen::VectorXd state_occupancy;  ///< S, rho_pi(s)
   Eigen::MatrixXd occupancy;    ///< S x A, rho_pi(s, a) (sums to 1)
   Eigen::VectorXd agent_features;   ///< d, E_rho_pi[psi]

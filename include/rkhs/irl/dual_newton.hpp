@@ -10,8 +10,8 @@
 
 #include "rkhs/base/options.hpp"
 #include "rkhs/irl/dual.hpp"
-#include "rkhs/irl/termination.hpp"
 #include "rkhs/tabular/mdp.hpp"
+#include "rkhs/tabular/termination.hpp"
 
 namespace rkhs::irl {
 
@@ -25,7 +25,7 @@ struct DualNewtonOptions {
   /// The dual's evaluation; the soft values by policy iteration to 1e-13 (G to round-off).
   DualOptions dual = [] {
     DualOptions o;
-    o.soft.method = SoftValueMethod::kPolicyIteration;
+    o.soft.method = tabular::SoftValueMethod::kPolicyIteration;
     o.soft.tolerance = 1e-13;
     return o;
   }();
@@ -34,14 +34,14 @@ struct DualNewtonOptions {
 };
 
 struct DualNewtonReport {
-  Termination termination = Termination::kNumericalFailure;
+  tabular::Termination termination = tabular::Termination::kNumericalFailure;
   Eigen::VectorXd theta;     ///< theta*
   double dual = 0.0;         ///< G* = G(theta*)
   double gradient_norm = 0.0;  ///< |grad G(theta*)|_inf
   int iterations = 0;
   double seconds = 0.0;
   std::string message;
-  bool converged() const { return termination == Termination::kConverged; }
+  bool converged() const { return termination == tabular::Termination::kConverged; }
   std::string BriefReport() const;
 };
 

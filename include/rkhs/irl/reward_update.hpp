@@ -24,8 +24,8 @@
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/options.hpp"
 #include "rkhs/irl/dual.hpp"
-#include "rkhs/irl/termination.hpp"
 #include "rkhs/tabular/mdp.hpp"
+#include "rkhs/tabular/termination.hpp"
 
 namespace rkhs::irl {
 
@@ -83,7 +83,7 @@ struct RewardUpdateReport {
   double g_star = 0.0;
   /// kConverged if some gap reached the tolerance, kMaxIterations if none did, kDiverged if G
   /// became non-finite or |theta| exceeded 1e12 (the run stops there).
-  Termination termination = Termination::kMaxIterations;
+  tabular::Termination termination = tabular::Termination::kMaxIterations;
   int iterations_to_tol = -1;  ///< first i with gap <= tolerance; -1 if none
   std::vector<RewardIteration> records;
   Eigen::VectorXd theta;  ///< the last theta

@@ -14,11 +14,13 @@
 namespace rkhs::reference {
 
 struct GarnetReferenceOptions {
-  int num_states = 50;         ///< S in [1, 5000]
-  int num_actions = 2;         ///< A in [1, 64]
-  int branching = 5;           ///< next states per (s, a), in [1, S]
-  double gamma = 0.9;          ///< discount in [0, 1)
-  std::uint64_t mdp_seed = 0;  ///< seed of the MDP and of the policy
+  /// Sample draws next states from dense rows of P, (S A) x S doubles: S^2 A <= 10^8 keeps that
+  /// copy within 800 MB (checked with the MDP's own bounds, tabular::GarnetOptions).
+  static constexpr double kMaxDenseEntries = 1e8;
+
+  /// The MDP: tabular::GarnetOptions' keys (states, actions, branching, gamma, mdp_seed); its
+  /// seed also draws the policy. Default S = 50, A = 2, branching 5, gamma 0.9, seed 0.
+  tabular::GarnetOptions mdp{.num_states = 50, .num_actions = 2, .branching = 5};
   /// pi(.|s) = softmax(temperature * z_s), z_s ~ U[0,1)^A from the MDP seed. Default 2: clearly
   /// stochastic and clearly non-uniform.
   double policy_temperature = 2.0;

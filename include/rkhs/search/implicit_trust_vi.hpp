@@ -12,7 +12,7 @@
 //                           - (1 - tau) alpha KL(pi_{k+1} || pi_beta))
 // Theorem 1: both produce the same policies. Corollary 2: as k -> inf the policies tend to the
 // soft-optimal policy of the MDP with reward r_hat = r + lambda log pi_beta and temperature
-// lambda = alpha (1 - tau) — computed here by rkhs::irl's soft value solver on r_hat / lambda
+// lambda = alpha (1 - tau) — computed here by rkhs::tabular's soft value solver on r_hat / lambda
 // (entropy weight 1; scaling the reward by 1/lambda scales Q and V by 1/lambda and leaves the
 // policy unchanged). Theorem 2's bound (no approximation errors, h_0 = 0) is
 //   V*_lambda(rho) - V^{pi_{k+1}}_lambda(rho) <= 2 gamma^k / (1 - gamma)

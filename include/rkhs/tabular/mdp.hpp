@@ -12,6 +12,7 @@
 #include <Eigen/Sparse>
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/options.hpp"
@@ -76,15 +77,38 @@ TabularMdp KakadeTwoStateMdp(double gamma = 0.9, double initial0 = 0.5);
 /// reaches `branching` distinct next states drawn uniformly, with probabilities given by the
 /// gaps between branching - 1 sorted U(0, 1) cut points; rewards r(s, a) ~ U[0, 1); mu0
 /// uniform; one-hot features. Deterministic for a seed.
+///
+/// The one owner of a Garnet's parameters: every config that builds a Garnet nests these keys
+/// (states, actions, branching, gamma, mdp_seed), so all of them accept the same values. The
+/// bounds are the instance's own, not an algorithm's:
+///   states     S in [1, 10^6] (the gridworlds' size),
+///   actions    A in [1, 1000] (one action is a valid, if trivial, MDP),
+///   branching  in [1, S] (distinct next states),
+///   gamma      in [0, 1) (TabularMdp::Validate's range),
+/// and S * A * branching <= kMaxTransitionEntries = 10^8 (memory), checked before anything is
+/// allocated. A consumer with a tighter need checks it on top (reference::GarnetReferenceOptions:
+/// S^2 A <= 10^8 for its dense copy of P).
 struct GarnetOptions {
-  int num_states = 10;  ///< S >= 1
-  int num_actions = 2;  ///< A >= 1
-  int branching = 3;    ///< 1 <= b <= S
-  double gamma = 0.9;
-  std::uint64_t seed = 0;
+  /// P stores S A branching (value, column) pairs of 8 + 4 bytes: 10^8 entries are 1.2 GB,
+  /// built in O(S A branching) time. Above that a Garnet is no longer a tabular test problem.
+  static constexpr double kMaxTransitionEntries = 1e8;
+  static constexpr int kMaxStates = 1000000;  ///< states (and branching) <= 10^6
+  static constexpr int kMaxActions = 1000;    ///< actions <= 1000
+
+  int num_states = 10;     ///< states: S in [1, 10^6]
+  int num_actions = 2;     ///< actions: A in [1, 1000]
+  int branching = 3;       ///< branching: next states per (s, a), in [1, S]
+  double gamma = 0.9;      ///< gamma: discount in [0, 1)
+  std::uint64_t seed = 0;  ///< mdp_seed: the seed of the transitions and rewards
+
+  /// Keys states, actions, branching, gamma, mdp_seed (the keys of the committed configs).
+  static const base::OptionSchema<GarnetOptions>& Schema();
+  /// The schema's rules; false with "key = value: must be ..." in *why.
   bool IsValid(std::string* why) const;
 };
+/// Throws rkhs::Error "Garnet: key = value: must be ..." for invalid options.
 TabularMdp Garnet(const GarnetOptions& options);
+/// Garnet(GarnetOptions) from the fields in order (tests and examples).
 TabularMdp Garnet(int num_states, int num_actions, int branching, std::uint64_t seed,
                   double gamma = 0.9);
 
@@ -106,6 +130,24 @@ struct GridworldOptions {
   bool IsValid(std::string* why) const;
 };
 TabularMdp Gridworld(const GridworldOptions& options);
+
+/// The parameters of the standard instances that MakeInstance builds by name: each instance
+/// reads its own member (kakade: gamma and initial0; garnet; gridworld).
+struct InstanceOptions {
+  double kakade_gamma = 0.9;     ///< kakade: discount
+  double kakade_initial0 = 0.5;  ///< kakade: mu0(state 0)
+  GarnetOptions garnet;          ///< garnet
+  GridworldOptions gridworld;    ///< gridworld
+};
+/// The names MakeInstance knows, in order: "kakade", "garnet", "gridworld".
+const std::vector<std::string>& InstanceNames();
+/// "" if `name` is one of InstanceNames(), else "must be kakade, garnet or gridworld" (the
+/// message of a validity rule).
+std::string CheckInstanceName(const std::string& name);
+/// The instance `name` (KakadeTwoStateMdp, Garnet or Gridworld) with its options. Throws
+/// rkhs::Error "instance = NAME: must be kakade, garnet or gridworld" for an unknown name, and
+/// the instance's own error for invalid options.
+TabularMdp MakeInstance(const std::string& name, const InstanceOptions& options);
 
 // ---- exact policy evaluation
 // -------------------------------------------------------------------------

@@ -1,11 +1,12 @@
-// rkhs/irl/termination.hpp — how an inverse-RL solver ended (soft value solves, the Newton solve
-// of the dual, reward-update runs): one termination type read by every report of the module
-// (Ceres' TerminationType: whether the result is usable, and why).
+// rkhs/tabular/termination.hpp — how an iterative tabular solver ended: one termination type
+// read by the soft value solves (rkhs/tabular/soft_values.hpp) and by the inverse-RL reports
+// built on them (rkhs::irl: the Newton solve of the dual, reward-update runs). Ceres'
+// TerminationType: whether the result is usable, and why.
 #pragma once
 
 #include "rkhs/base/enum_names.hpp"
 
-namespace rkhs::irl {
+namespace rkhs::tabular {
 
 enum class Termination {
   /// The stopping rule was met: the result is usable to the stated tolerance.
@@ -26,4 +27,4 @@ constexpr auto EnumNamesOf(Termination) {
                                            {Termination::kNumericalFailure, "numerical-failure"}}}};
 }
 
-}  // namespace rkhs::irl
+}  // namespace rkhs::tabular

@@ -1,4 +1,4 @@
-// rkhs/irl/soft_values.hpp — the soft (maximum-entropy, entropy weight 1) value functions and
+// rkhs/tabular/soft_values.hpp — the soft (maximum-entropy, entropy weight 1) value functions and
 // the soft-optimal policy of a reward on a tabular MDP (DESIGN.md section 6; seed 000):
 //
 //   Q(s, a) = r(s, a) + gamma sum_s' P(s' | s, a) V(s'),   V(s) = log sum_a exp Q(s, a),
@@ -29,10 +29,10 @@
 
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/options.hpp"
-#include "rkhs/irl/termination.hpp"
 #include "rkhs/tabular/mdp.hpp"
+#include "rkhs/tabular/termination.hpp"
 
-namespace rkhs::irl {
+namespace rkhs::tabular {
 
 enum class SoftValueMethod { kValueIteration, kPolicyIteration };
 constexpr auto EnumNamesOf(SoftValueMethod) {
@@ -95,4 +95,4 @@ double SoftBellmanResidual(const tabular::TabularMdp& mdp,
                            const Eigen::Ref<const Eigen::MatrixXd>& rewards,
                            const Eigen::Ref<const Eigen::VectorXd>& v);
 
-}  // namespace rkhs::irl
+}  // namespace rkhs::tabular

@@ -1,5 +1,5 @@
 // Soft value iteration and soft policy iteration (Newton) with a stable log-sum-exp.
-#include "rkhs/irl/soft_values.hpp"
+#include "rkhs/tabular/soft_values.hpp"
 
 #include <algorithm>
 #include <chrono>
@@ -10,7 +10,7 @@
 
 #include "rkhs/base/error.hpp"
 
-namespace rkhs::irl {
+namespace rkhs::tabular {
 namespace {
 
 using RowMajorMap =
@@ -191,4 +191,4 @@ SoftValues SolveSoftValues(const tabular::TabularMdp& mdp,
   return out;
 }
 
-}  // namespace rkhs::irl
+}  // namespace rkhs::tabular

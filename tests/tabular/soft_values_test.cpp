@@ -1,6 +1,6 @@
 // Soft value iteration and soft policy iteration against the soft Bellman equation, each other,
 // closed forms (zero reward: V = log A / (1 - gamma)) and reward-shaping invariance.
-#include "rkhs/irl/soft_values.hpp"
+#include "rkhs/tabular/soft_values.hpp"
 
 #include <gtest/gtest.h>
 
@@ -11,10 +11,10 @@
 
 namespace {
 
-using rkhs::irl::SoftValueMethod;
-using rkhs::irl::SoftValueOptions;
-using rkhs::irl::SolveSoftValues;
-using rkhs::irl::Termination;
+using rkhs::tabular::SoftValueMethod;
+using rkhs::tabular::SoftValueOptions;
+using rkhs::tabular::SolveSoftValues;
+using rkhs::tabular::Termination;
 
 SoftValueOptions Options(SoftValueMethod method, double tolerance) {
   SoftValueOptions o;
@@ -58,7 +58,7 @@ TEST(SoftValues, ValueIterationSatisfiesTheSoftBellmanEquationToItsTolerance) {
     const auto vi = SolveSoftValues(mdp, r, Options(SoftValueMethod::kValueIteration, tol));
     ASSERT_TRUE(vi.report.converged()) << vi.report.BriefReport();
     EXPECT_LE(vi.report.error_bound, tol);
-    EXPECT_LE(rkhs::irl::SoftBellmanResidual(mdp, r, vi.v), (1.0 + mdp.gamma) * tol);
+    EXPECT_LE(rkhs::tabular::SoftBellmanResidual(mdp, r, vi.v), (1.0 + mdp.gamma) * tol);
     EXPECT_LE((vi.v - exact.v).lpNorm<Eigen::Infinity>(), tol + 1e-12) << "tol " << tol;
     // A loose tolerance must actually be loose (the test would pass a solver that ignores it
     // only if it also ran to round-off; the iteration count tells them apart).
@@ -68,7 +68,7 @@ TEST(SoftValues, ValueIterationSatisfiesTheSoftBellmanEquationToItsTolerance) {
     // pi = exp(Q - V) with Q = r + gamma P V, rows summing to 1.
     EXPECT_LE((vi.policy.rowwise().sum().array() - 1.0).abs().maxCoeff(), 1e-14);
   }
-  EXPECT_LE(rkhs::irl::SoftBellmanResidual(mdp, r, exact.v), 1e-12);
+  EXPECT_LE(rkhs::tabular::SoftBellmanResidual(mdp, r, exact.v), 1e-12);
 }
 
 TEST(SoftValues, HugeRewardsNeitherOverflowNorLoseThePolicy) {
