@@ -8,7 +8,7 @@
 #include <random>
 #include <sstream>
 
-#include "config_fields.hpp"
+#include "rkhs/base/columns.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
 #include "rkhs/irl/dual_newton.hpp"
@@ -57,22 +57,33 @@ namespace {
 
 constexpr const char* kKind = "irl-tabular";
 
-using ResolvedIrlRun = config::SchemaRun<IrlTabularOptions>;
-
-ResolvedIrlRun Resolve(const toml::table& cfg) {
-  return config::ResolveSchemaConfig(cfg, kKind, IrlTabularOptions::Schema());
-}
-
 tabular::TabularMdp MakeCase(const IrlTabularOptions& o) {
   tabular::TabularMdp mdp = tabular::MakeInstance(o.instance, o.Instance());
   mdp.beta = o.beta;
   return irl::WithSoftOptimalExpert(mdp);
 }
 
-using config::G17;
+// metrics.csv: one row per reward update, with the updates' cumulative time.
+struct Row {
+  const irl::RewardIteration* record;
+  double wall_seconds;
+};
 
-nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
-  const ResolvedIrlRun run = Resolve(cfg);
+const base::ColumnTable<Row>& Columns() {
+  using base::Real;
+  static const base::ColumnTable<Row> table({
+      base::Integer<Row>("iteration", [](const Row& r) { return r.record->iteration; }),
+      Real<Row>("dual", [](const Row& r) { return r.record->dual; }),
+      Real<Row>("gap", [](const Row& r) { return r.record->gap; }),
+      Real<Row>("gradient_norm", [](const Row& r) { return r.record->gradient_norm; }),
+      Real<Row>("step", [](const Row& r) { return r.record->step; }),
+      Real<Row>("kl", [](const Row& r) { return r.record->kl; }),
+      base::Seconds<Row>("wall_seconds", [](const Row& r) { return r.wall_seconds; }),
+  });
+  return table;
+}
+
+nlohmann::json Execute(const Run<IrlTabularOptions>& run, const fs::path& run_dir) {
   const IrlTabularOptions& o = run.options;
   const tabular::TabularMdp mdp = MakeCase(o);
   // theta0 from the run's seed (one stream; std::normal_distribution is libstdc++'s, fixed here).
@@ -91,16 +102,13 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
   } else {
     report = irl::RunRewardUpdates(mdp, theta0, newton.dual, o.update);
   }
-  std::ofstream out(run_dir / "metrics.csv");
-  if (!out) throw Error("cannot write " + (run_dir / "metrics.csv").string());
-  out << "iteration,dual,gap,gradient_norm,step,kl,wall_seconds\n";
+  std::vector<Row> rows;
   double wall = 0.0;
   for (const auto& r : report.records) {
     wall += r.seconds;
-    out << r.iteration << "," << G17(r.dual) << "," << G17(r.gap) << "," << G17(r.gradient_norm)
-        << "," << G17(r.step) << "," << G17(r.kl) << "," << G17(wall) << "\n";
+    rows.push_back({&r, wall});
   }
-  if (!out) throw Error("cannot write " + (run_dir / "metrics.csv").string());
+  base::WriteRecordsCsv((run_dir / "metrics.csv").string(), Columns(), rows);
   nlohmann::json j;
   j["rule"] = std::string(base::EnumName(report.rule));
   j["step"] = report.step;
@@ -117,24 +125,18 @@ nlohmann::json Execute(const toml::table& cfg, const fs::path& run_dir) {
   return j;
 }
 
-std::string DefaultConfig() {
-  return config::DefaultConfigText(
-      kKind,
-      "Every key of an irl-tabular config at its default, with its meaning. A [sweep] table "
-      "maps\n# keys to lists, e.g. \"update.rule\" = [\"functional\", \"vanilla\"].",
-      IrlTabularOptions::Schema().Fields());
-}
-
 }  // namespace
 
 ExperimentKind IrlTabularExperimentKind() {
-  ExperimentDriver d;
-  d.resolve = [](const toml::table& c) { return Resolve(c).toml; };
-  d.execute = Execute;
-  return {kKind,
-          "tabular MaxEnt IRL: functional / vanilla / natural / trust-region reward updates, "
-          "G - G* per iteration (seed 000)",
-          d, DefaultConfig};
+  return MakeKind(KindSpec<IrlTabularOptions>{
+      kKind,
+      "tabular MaxEnt IRL: functional / vanilla / natural / trust-region reward updates, "
+      "G - G* per iteration (seed 000)",
+      EnvUse::kNone,
+      "Every key of an irl-tabular config at its default, with its meaning. A [sweep] table\n"
+      "maps keys to lists, e.g. \"update.rule\" = [\"functional\", \"vanilla\"].",
+      Execute,
+      nullptr});
 }
 
 }  // namespace rkhs::experiments

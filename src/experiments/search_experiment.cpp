@@ -3,11 +3,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <cstdio>
 #include <fstream>
 #include <sstream>
 
-#include "config_fields.hpp"
+#include "rkhs/base/columns.hpp"
 #include "env_config.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
@@ -95,126 +96,25 @@ bool ImplicitViRunOptions::IsValid(std::string* why) const {
 
 namespace {
 
-std::string G17(double v) {
-  char b[40];
-  std::snprintf(b, sizeof b, "%.17g", v);
-  return b;
-}
-
 nlohmann::json Finite(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
-
-template <typename O>
-struct Resolved {
-  std::string experiment;
-  std::string env_name;
-  envs::EnvOptions env;
-  O options;
-  toml::table toml;
-};
-
-// A config of kind `kind` into options O: [experiment], [env] when `env_allowed`, O's schema.
-template <typename O>
-Resolved<O> ResolveConfig(const toml::table& cfg, const std::string& kind, bool env_allowed) {
-  Resolved<O> run;
-  const auto& schema = O::Schema();
-  std::vector<std::pair<std::string, const toml::node*>> leaves;
-  config::Flatten(cfg, "", leaves);
-  for (const auto& [path, node] : leaves) {
-    if (config::ReadExperimentLeaf(path, *node, kind, run.experiment)) continue;
-    if (env_allowed && env_config::ReadEnvLeaf(path, *node, run.env_name, run.env)) continue;
-    config::SetConfigField(schema, run.options, path, *node);
-  }
-  config::CheckExperimentName(run.experiment);
-  std::string why;
-  if (!run.options.IsValid(&why)) {
-    throw Error("config: " + config::QuoteConfigKey(schema.Keys(), why));
-  }
-  run.toml.insert("experiment", toml::table{{"kind", kind}, {"name", run.experiment}});
-  for (const auto& [key, text] : schema.Values(run.options))
-    config::InsertTyped(run.toml, key, text);
-  return run;
-}
-
-// Every key at its default with its description, as TOML text.
-template <typename O>
-std::string DefaultsToml(const std::string& kind, const std::string& header,
-                         const std::string& extra_table) {
-  std::ostringstream os;
-  os << header << "\n[experiment]\n# the experiment kind\nkind = \"" << kind
-     << "\"\n# results/<name>/ holds the runs\nname = \"my_experiment\"\n";
-  std::string section = "experiment";
-  for (const base::FieldInfo& f : O::Schema().Fields()) {
-    const auto dot = f.key.rfind('.');
-    const std::string s = f.key.substr(0, dot);
-    if (s != section) {
-      os << "\n[" << s << "]\n";
-      section = s;
-    }
-    toml::table one;
-    config::InsertTyped(one, f.key.substr(dot + 1), f.default_text);
-    os << "# " << f.description;
-    if (!f.choices.empty()) os << " (" << base::JoinAlternatives(f.choices) << ")";
-    if (!f.bounds.empty()) os << "; accepted: " << f.bounds;
-    os << "\n" << FormatToml(one);
-  }
-  os << extra_table;
-  return os.str();
-}
-
-std::ofstream OpenCsv(const fs::path& path, const std::string& header) {
-  std::ofstream out(path);
-  if (!out) throw Error("cannot write " + path.string());
-  out << header << "\n";
-  return out;
-}
 
 // ---- reps / more -----------------------------------------------------------------------------
 
-class SearchMetrics final : public rl::Callback<search::EpisodicSearchIteration> {
- public:
-  explicit SearchMetrics(const fs::path& path)
-      : path_(path),
-        out_(OpenCsv(path,
-                     "iteration,env_steps,wall_seconds,step_size,mean_return,eval_return,kl,"
-                     "policy_rkhs_norm,q_solver_iterations,q_relative_residual,episodes,"
-                     "evaluations,distance,best_sample_return,dual_kl,entropy,entropy_loss,eta,"
-                     "omega,dual_evaluations,model_r2,std_max")) {}
-  rl::CallbackAction OnIteration(const search::EpisodicSearchIteration& r) override {
-    out_ << r.iteration << "," << r.env_steps << "," << G17(r.wall_seconds) << "," << G17(r.eta)
-         << "," << G17(r.mean_return) << "," << G17(r.eval_return) << "," << G17(r.kl)
-         << ",nan,nan,nan," << r.evaluations << "," << r.evaluations << "," << G17(r.distance)
-         << "," << G17(r.best_sample_return) << "," << G17(r.dual_kl) << "," << G17(r.entropy)
-         << "," << G17(r.entropy_loss) << "," << G17(r.eta) << "," << G17(r.omega) << ","
-         << r.dual_evaluations << "," << G17(r.model_r2) << "," << G17(r.std_max) << "\n";
-    if (!out_) throw Error("cannot write " + path_.string());
-    return rl::CallbackAction::kContinue;
-  }
-
- private:
-  fs::path path_;
-  std::ofstream out_;
-};
-
-Resolved<SearchRunOptions> ResolveSearch(const toml::table& cfg, search::SearchAlgorithm algo) {
-  const std::string kind(base::EnumName(algo));
-  Resolved<SearchRunOptions> run = ResolveConfig<SearchRunOptions>(cfg, kind, true);
+// After the fields were read: the kind's algorithm and seed, and [env] only for objective env.
+void FinishSearch(Run<SearchRunOptions>& run, search::SearchAlgorithm algo) {
   run.options.search.algorithm = algo;
   run.options.search.seed = run.options.seed;
   if (run.options.objective == SearchObjective::kEnv) {
     env_config::CheckEnv(run.env_name, run.env);
-    run.toml.insert("env", env_config::ResolvedEnvTable(run.env_name, run.env));
   } else if (!run.env_name.empty()) {
     throw Error("config: [env] name = '" + run.env_name +
                 "' is only read with objective.name = \"env\"");
   }
   if (run.options.objective == SearchObjective::kRosenbrock && run.options.dim < 2)
     throw Error("config key 'objective.dim': rosenbrock needs >= 2");
-  return run;
 }
 
-nlohmann::json ExecuteSearch(const toml::table& cfg, const fs::path& run_dir,
-                             search::SearchAlgorithm algo) {
-  const auto run = ResolveSearch(cfg, algo);
+nlohmann::json ExecuteSearch(const Run<SearchRunOptions>& run, const fs::path& run_dir) {
   const SearchRunOptions& o = run.options;
   std::unique_ptr<rl::Environment> env;
   std::unique_ptr<search::EpisodicObjective> objective;
@@ -235,28 +135,30 @@ nlohmann::json ExecuteSearch(const toml::table& cfg, const fs::path& run_dir,
   if (o.objective == SearchObjective::kEnv && std::isnan(so.target_return) &&
       env->spec().reward_threshold)
     so.target_return = *env->spec().reward_threshold;
-  SearchMetrics metrics(run_dir / "metrics.csv");
+  rl::CsvCallback<search::EpisodicSearchIteration> metrics((run_dir / "metrics.csv").string(),
+                                                          search::EpisodicSearchMetricsTable());
   const search::EpisodicSearchSummary s = search::RunEpisodicSearch(*objective, so, {&metrics});
-  if (s.status == rl::TrainingStatus::kFailed) throw Error("search failed: " + s.message);
-  nlohmann::json out;
+  metrics.Close();
+  if (!s.usable()) throw Error("search failed: " + s.message);
+  // The trainers' common summary keys (rl::TrainingSummaryFields); env steps and the final
+  // return are the objective's (a return only for objective env).
+  rl::TrainingSummary common = s;
+  common.env_steps = objective->env_steps();
+  common.final_mean_return = o.objective == SearchObjective::kEnv
+                                 ? s.final_objective
+                                 : std::numeric_limits<double>::quiet_NaN();
+  nlohmann::json out = TrainingSummaryJson(common, s.iterations.size());
   out["objective"] = std::string(base::EnumName(o.objective));
   out["dim"] = objective->dim();
-  out["iterations"] = s.iterations.size();
   out["evaluations"] = s.iterations.empty() ? 0 : s.iterations.back().evaluations;
-  out["env_steps"] = objective->env_steps();
   out["final_objective"] = Finite(s.final_objective);
   out["final_distance"] = Finite(s.final_distance);
-  out["final_mean_return"] =
-      o.objective == SearchObjective::kEnv ? Finite(s.final_objective) : nlohmann::json();
   out["iterations_to_target"] =
       s.iterations_to_target ? nlohmann::json(*s.iterations_to_target) : nlohmann::json();
   out["evaluations_to_target"] =
       s.evaluations_to_target ? nlohmann::json(*s.evaluations_to_target) : nlohmann::json();
   out["target_distance"] = so.target_distance;
   out["target_return"] = Finite(so.target_return);
-  out["training_status"] = std::string(base::EnumName(s.status));
-  out["training_message"] = s.message;
-  out["train_seconds"] = s.wall_seconds;
   if (env) {
     out["env"] = run.env_name;
     out["backend"] = run.env.backend;
@@ -265,33 +167,54 @@ nlohmann::json ExecuteSearch(const toml::table& cfg, const fs::path& run_dir,
 }
 
 ExperimentKind SearchKind(search::SearchAlgorithm algo, const char* description) {
-  ExperimentDriver d;
-  d.resolve = [algo](const toml::table& c) { return ResolveSearch(c, algo).toml; };
-  d.execute = [algo](const toml::table& c, const fs::path& dir) {
-    return ExecuteSearch(c, dir, algo);
-  };
   const std::string kind(base::EnumName(algo));
-  return {kind, description, d, [kind] {
-            return DefaultsToml<SearchRunOptions>(
-                kind,
-                "# Every key of a " + kind +
-                    " config at its default, with its meaning. A [sweep]\n"
-                    "# table maps keys to lists, e.g. seed = [0, 1, 2].",
-                "\n# objective.name = \"env\" reads an [env] table as the ppo kind does, e.g.\n"
-                "# [env]\n# name = \"cartpole\"\n");
-          }};
+  return MakeKind(KindSpec<SearchRunOptions>{
+      kind, description, EnvUse::kOptional,
+      "Every key of a " + kind + " config at its default, with its meaning. A [sweep] table\n"
+      "maps keys to lists, e.g. seed = [0, 1, 2]. objective.name = \"env\" reads an [env] table\n"
+      "as the ppo kind does.",
+      ExecuteSearch, [algo](Run<SearchRunOptions>& run) { FinishSearch(run, algo); }});
 }
 
 // ---- improvement-bounds ----------------------------------------------------------------------
 
-nlohmann::json ExecuteBounds(const toml::table& cfg, const fs::path& run_dir) {
-  const auto run = ResolveConfig<BoundsRunOptions>(cfg, "improvement-bounds", false);
+// metrics.csv of improvement-bounds: one row per policy pair.
+struct BoundsRow {
+  int pair = 0;
+  double step = 0.0;
+  bool along_advantage = false;
+  double pdl_error = 0.0;
+  search::ImprovementBounds bounds;
+};
+
+const base::ColumnTable<BoundsRow>& BoundsColumns() {
+  using R = BoundsRow;
+  using base::Real;
+  static const base::ColumnTable<R> table({
+      base::Integer<R>("iteration", [](const R& r) { return r.pair; }),
+      Real<R>("step", [](const R& r) { return r.step; }),
+      base::Integer<R>("direction", [](const R& r) { return r.along_advantage ? 1 : 0; }),
+      Real<R>("true_improvement", [](const R& r) { return r.bounds.true_improvement; }),
+      Real<R>("pdl_error", [](const R& r) { return r.pdl_error; }),
+      Real<R>("surrogate", [](const R& r) { return r.bounds.surrogate; }),
+      Real<R>("cpi", [](const R& r) { return r.bounds.cpi; }),
+      Real<R>("uspi", [](const R& r) { return r.bounds.uspi; }),
+      Real<R>("trpo", [](const R& r) { return r.bounds.trpo; }),
+      Real<R>("cpo", [](const R& r) { return r.bounds.cpo; }),
+      Real<R>("max_tv", [](const R& r) { return r.bounds.max_tv; }),
+      Real<R>("mean_tv", [](const R& r) { return r.bounds.mean_tv; }),
+      Real<R>("max_kl", [](const R& r) { return r.bounds.max_kl; }),
+      Real<R>("mean_kl", [](const R& r) { return r.bounds.mean_kl; }),
+      Real<R>("alpha_cpi", [](const R& r) { return r.bounds.alpha_cpi; }),
+  });
+  return table;
+}
+
+nlohmann::json ExecuteBounds(const Run<BoundsRunOptions>& run, const fs::path& run_dir) {
   const BoundsRunOptions& o = run.options;
   const tabular::TabularMdp mdp = tabular::Garnet(o.mdp);
   auto rng = base::MakeGenerator(o.seed);
-  std::ofstream out = OpenCsv(run_dir / "metrics.csv",
-                              "iteration,step,direction,true_improvement,pdl_error,surrogate,cpi,"
-                              "uspi,trpo,cpo,max_tv,mean_tv,max_kl,mean_kl,alpha_cpi");
+  std::vector<BoundsRow> rows;
   int violations = 0;
   double worst_pdl = 0.0;
   for (int i = 0; i < o.pairs; ++i) {
@@ -315,13 +238,9 @@ nlohmann::json ExecuteBounds(const toml::table& cfg, const fs::path& run_dir) {
     const double tol = 1e-10;
     for (double bound : {b.cpi, b.uspi, b.trpo, b.cpo})
       if (bound > b.true_improvement + tol) ++violations;
-    out << i << "," << G17(step) << "," << (along_advantage ? 1 : 0) << ","
-        << G17(b.true_improvement) << "," << G17(pdl_error) << "," << G17(b.surrogate) << ","
-        << G17(b.cpi) << "," << G17(b.uspi) << "," << G17(b.trpo) << "," << G17(b.cpo) << ","
-        << G17(b.max_tv) << "," << G17(b.mean_tv) << "," << G17(b.max_kl) << "," << G17(b.mean_kl)
-        << "," << G17(b.alpha_cpi) << "\n";
+    rows.push_back({i, step, along_advantage, pdl_error, b});
   }
-  if (!out) throw Error("cannot write metrics.csv");
+  base::WriteRecordsCsv((run_dir / "metrics.csv").string(), BoundsColumns(), rows);
   nlohmann::json j;
   j["pairs"] = o.pairs;
   j["bound_violations"] = violations;
@@ -330,25 +249,38 @@ nlohmann::json ExecuteBounds(const toml::table& cfg, const fs::path& run_dir) {
 }
 
 ExperimentKind BoundsKind() {
-  ExperimentDriver d;
-  d.resolve = [](const toml::table& c) {
-    return ResolveConfig<BoundsRunOptions>(c, "improvement-bounds", false).toml;
-  };
-  d.execute = ExecuteBounds;
-  return {"improvement-bounds",
-          "CPI / USPI / TRPO / CPO improvement lower bounds vs the true improvement on random "
-          "policy pairs of a Garnet MDP (seed 003)",
-          d, [] {
-            return DefaultsToml<BoundsRunOptions>(
-                "improvement-bounds", "# Every key of an improvement-bounds config at its default.",
-                "");
-          }};
+  return MakeKind(KindSpec<BoundsRunOptions>{
+      "improvement-bounds",
+      "CPI / USPI / TRPO / CPO improvement lower bounds vs the true improvement on random "
+      "policy pairs of a Garnet MDP (seed 003)",
+      EnvUse::kNone, "Every key of an improvement-bounds config at its default.", ExecuteBounds,
+      nullptr});
 }
 
 // ---- implicit-trust-vi -----------------------------------------------------------------------
 
-nlohmann::json ExecuteImplicitVi(const toml::table& cfg, const fs::path& run_dir) {
-  const auto run = ResolveConfig<ImplicitViRunOptions>(cfg, "implicit-trust-vi", false);
+// metrics.csv of implicit-trust-vi: one row per VI iteration.
+struct ViRow {
+  int k = 0;
+  double policy_gap = 0.0, limit_gap = 0.0, soft_gap = 0.0, bound = 0.0, true_return = 0.0;
+};
+
+const base::ColumnTable<ViRow>& ViColumns() {
+  using R = ViRow;
+  using base::Real;
+  static const base::ColumnTable<R> table({
+      base::Integer<R>("iteration", [](const R& r) { return r.k; }),
+      Real<R>("policy_gap", [](const R& r) { return r.policy_gap; }),
+      Real<R>("limit_gap", [](const R& r) { return r.limit_gap; }),
+      Real<R>("soft_gap", [](const R& r) { return r.soft_gap; }),
+      Real<R>("theorem2_bound", [](const R& r) { return r.bound; }),
+      Real<R>("true_return", [](const R& r) { return r.true_return; }),
+      Real<R>("mean_return", [](const R& r) { return r.true_return; }),
+  });
+  return table;
+}
+
+nlohmann::json ExecuteImplicitVi(const Run<ImplicitViRunOptions>& run, const fs::path& run_dir) {
   const ImplicitViRunOptions& o = run.options;
   const tabular::TabularMdp truth = tabular::Garnet(o.mdp);
   const tabular::OptimalValues opt = tabular::ValueIteration(truth, 1e-12);
@@ -381,9 +313,7 @@ nlohmann::json ExecuteImplicitVi(const toml::table& cfg, const fs::path& run_dir
   const double r_hat_max = r_hat.cwiseAbs().maxCoeff();
   const double behaviour_return = tabular::EvaluatePolicy(truth, behaviour).expected_return;
   const double optimal_return = truth.initial.dot(opt.v);
-  std::ofstream out = OpenCsv(run_dir / "metrics.csv",
-                              "iteration,policy_gap,limit_gap,soft_gap,theorem2_bound,true_return,"
-                              "mean_return");
+  std::vector<ViRow> rows;
   double worst_gap = 0.0;
   for (int k = 1; k <= o.iterations; ++k) {
     const double gap = (brac.policies[k] - trust.policies[k]).cwiseAbs().maxCoeff();
@@ -393,10 +323,9 @@ nlohmann::json ExecuteImplicitVi(const toml::table& cfg, const fs::path& run_dir
     const double bound =
         search::Theorem2Bound(o.mdp.gamma, k - 1, a, tau, r_hat_max, o.mdp.num_actions);
     const double ret = tabular::EvaluatePolicy(truth, brac.policies[k]).expected_return;
-    out << k << "," << G17(gap) << "," << G17(limit_gap) << "," << G17(soft_gap) << ","
-        << G17(bound) << "," << G17(ret) << "," << G17(ret) << "\n";
+    rows.push_back({k, gap, limit_gap, soft_gap, bound, ret});
   }
-  if (!out) throw Error("cannot write metrics.csv");
+  base::WriteRecordsCsv((run_dir / "metrics.csv").string(), ViColumns(), rows);
   nlohmann::json j;
   j["max_policy_gap"] = worst_gap;
   j["final_limit_gap"] = (brac.policies.back() - limit.policy).cwiseAbs().maxCoeff();
@@ -410,19 +339,12 @@ nlohmann::json ExecuteImplicitVi(const toml::table& cfg, const fs::path& run_dir
 }
 
 ExperimentKind ImplicitViKind() {
-  ExperimentDriver d;
-  d.resolve = [](const toml::table& c) {
-    return ResolveConfig<ImplicitViRunOptions>(c, "implicit-trust-vi", false).toml;
-  };
-  d.execute = ExecuteImplicitVi;
-  return {"implicit-trust-vi",
-          "implicit trust-region VI (BRAC-VI, its trust-region form, the soft-optimal limit) on "
-          "offline tabular data (seed 002)",
-          d, [] {
-            return DefaultsToml<ImplicitViRunOptions>(
-                "implicit-trust-vi", "# Every key of an implicit-trust-vi config at its default.",
-                "");
-          }};
+  return MakeKind(KindSpec<ImplicitViRunOptions>{
+      "implicit-trust-vi",
+      "implicit trust-region VI (BRAC-VI, its trust-region form, the soft-optimal limit) on "
+      "offline tabular data (seed 002)",
+      EnvUse::kNone, "Every key of an implicit-trust-vi config at its default.", ExecuteImplicitVi,
+      nullptr});
 }
 
 }  // namespace

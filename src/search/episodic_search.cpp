@@ -3,6 +3,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <deque>
 #include <numbers>
 
@@ -173,6 +174,38 @@ bool EpisodicSearchOptions::IsValid(std::string* why) const {
 }
 
 // ---- the loop --------------------------------------------------------------------------------
+
+const base::ColumnTable<EpisodicSearchIteration>& EpisodicSearchMetricsTable() {
+  using R = EpisodicSearchIteration;
+  using base::Integer;
+  using base::Real;
+  const auto nan = [](const R&) { return std::numeric_limits<double>::quiet_NaN(); };
+  static const base::ColumnTable<R> table({
+      Integer<R>("iteration", [](const R& r) { return r.iteration; }),
+      Integer<R>("env_steps", [](const R& r) { return static_cast<double>(r.env_steps); }),
+      base::Seconds<R>("wall_seconds", [](const R& r) { return r.wall_seconds; }),
+      Real<R>("step_size", [](const R& r) { return r.eta; }),
+      Real<R>("mean_return", [](const R& r) { return r.mean_return; }),
+      Real<R>("eval_return", [](const R& r) { return r.eval_return; }),
+      Real<R>("kl", [](const R& r) { return r.kl; }),
+      Real<R>("policy_rkhs_norm", nan),
+      Real<R>("q_solver_iterations", nan),
+      Real<R>("q_relative_residual", nan),
+      Integer<R>("episodes", [](const R& r) { return static_cast<double>(r.evaluations); }),
+      Integer<R>("evaluations", [](const R& r) { return static_cast<double>(r.evaluations); }),
+      Real<R>("distance", [](const R& r) { return r.distance; }),
+      Real<R>("best_sample_return", [](const R& r) { return r.best_sample_return; }),
+      Real<R>("dual_kl", [](const R& r) { return r.dual_kl; }),
+      Real<R>("entropy", [](const R& r) { return r.entropy; }),
+      Real<R>("entropy_loss", [](const R& r) { return r.entropy_loss; }),
+      Real<R>("eta", [](const R& r) { return r.eta; }),
+      Real<R>("omega", [](const R& r) { return r.omega; }),
+      Integer<R>("dual_evaluations", [](const R& r) { return r.dual_evaluations; }),
+      Real<R>("model_r2", [](const R& r) { return r.model_r2; }),
+      Real<R>("std_max", [](const R& r) { return r.std_max; }),
+  });
+  return table;
+}
 
 EpisodicSearchSummary RunEpisodicSearch(
     EpisodicObjective& objective, const EpisodicSearchOptions& options,

@@ -18,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include "rkhs/base/columns.hpp"
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/options.hpp"
 #include "rkhs/rl/callbacks.hpp"
@@ -147,6 +148,10 @@ struct EpisodicSearchIteration : rl::TrainingRecord {
   double model_r2 = std::numeric_limits<double>::quiet_NaN();  ///< MORE's fit
   double std_max = 0.0;  ///< sqrt of Sigma's largest eigenvalue
 };
+
+/// metrics.csv's columns for a search's iterations: the ppo kind's ten (step_size is eta; the
+/// three RKHS-only columns nan), episodes (= evaluations), then the search's own.
+const base::ColumnTable<EpisodicSearchIteration>& EpisodicSearchMetricsTable();
 
 /// A search's summary: the trainers' common fields (rl::TrainingSummary: status, message,
 /// wall_seconds, ...; env_steps and the return figures are the objective's, set by the caller
