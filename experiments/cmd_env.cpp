@@ -66,12 +66,6 @@ int ParseInt(const std::string& text, const std::string& field) {
   return static_cast<int>(v);
 }
 
-std::string G17(double v) {
-  char buffer[40];
-  std::snprintf(buffer, sizeof(buffer), "%.17g", v);
-  return buffer;
-}
-
 struct TraceArgs {
   std::string env, backend = "analytic", state, actions, integrator;
   int substeps = 0;
@@ -126,12 +120,12 @@ int RunTrace(const TraceArgs& args) {
   auto row = [&](int step, int action, const Eigen::VectorXd& s, const Eigen::VectorXd& obs,
                  double reward, bool terminated, bool truncated) {
     out += std::to_string(step) + "," + std::to_string(action);
-    for (Eigen::Index i = 0; i < s.size(); ++i) out += "," + G17(s(i));
+    for (Eigen::Index i = 0; i < s.size(); ++i) out += "," + base::FormatReal(s(i));
     if (obs_columns) {
-      for (Eigen::Index i = 0; i < obs.size(); ++i) out += "," + G17(obs(i));
+      for (Eigen::Index i = 0; i < obs.size(); ++i) out += "," + base::FormatReal(obs(i));
     }
     out +=
-        "," + G17(reward) + "," + (terminated ? "1" : "0") + "," + (truncated ? "1" : "0") + "\n";
+        "," + base::FormatReal(reward) + "," + (terminated ? "1" : "0") + "," + (truncated ? "1" : "0") + "\n";
   };
   env->SetState(state);
   row(0, -1, state, env->Observation(), 0.0, false, false);

@@ -94,12 +94,6 @@ std::string QuoteConfigKey(const std::vector<std::string>& keys, std::string why
   return why;
 }
 
-std::string G17(double v) {
-  char b[40];
-  std::snprintf(b, sizeof b, "%.17g", v);
-  return b;
-}
-
 void SetConfigLeaf(const std::vector<base::FieldInfo>& fields, const std::string& path,
                    const toml::node& node,
                    const std::function<void(const std::string&, const std::string&)>& set) {

@@ -46,9 +46,6 @@ std::string CommentedDefaults(const std::string& header, const std::vector<base:
 /// "config key 'KEY' = VALUE: must ..." from a schema validity message that starts with a key.
 std::string QuoteConfigKey(const std::vector<std::string>& keys, std::string why);
 
-/// A real with 17 significant digits (metrics.csv cells: round-trip exact).
-std::string G17(double v);
-
 
 /// Sets field `path` (one of `fields`) from a config leaf through `set(path, text)`: an unknown
 /// key, a TOML type that is not the field's ("4", a string, for an integer) or a value `set`
@@ -56,14 +53,6 @@ std::string G17(double v);
 void SetConfigLeaf(const std::vector<base::FieldInfo>& fields, const std::string& path,
                    const toml::node& node,
                    const std::function<void(const std::string&, const std::string&)>& set);
-
-/// SetConfigLeaf on schema field `path` of `o`.
-template <typename O>
-void SetConfigField(const base::OptionSchema<O>& schema, O& o, const std::string& path,
-                    const toml::node& node) {
-  SetConfigLeaf(schema.Fields(), path, node,
-                [&](const std::string& key, const std::string& text) { schema.Set(o, key, text); });
-}
 
 /// The [experiment] kind and name entries of a kind's `--print-defaults`.
 std::vector<base::FieldInfo> ExperimentFields(const std::string& kind);
