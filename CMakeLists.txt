@@ -84,7 +84,7 @@ endif()
 # ---- the library modules (src/modules.txt, src/CMakeLists.txt) ---------------------------------
 add_subdirectory(src)
 
-# ---- shared scenarios and test fixtures (tests, benchmarks and the program's demo data) --------
+# ---- shared test fixtures (tests and benchmarks; the rkhs program links none of it) ------------
 add_subdirectory(tests/testing)
 
 # ---- the rkhs program: main.cpp plus one cmd_*.cpp per subcommand (they register themselves) ---
@@ -92,7 +92,7 @@ if(RKHS_BUILD_EXPERIMENTS)
   add_executable(rkhs experiments/main.cpp experiments/cmd_demo_eval.cpp experiments/cmd_env.cpp
                       experiments/cmd_fit_q.cpp experiments/cmd_irl.cpp experiments/cmd_run.cpp)
   target_include_directories(rkhs PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/experiments)
-  target_link_libraries(rkhs PRIVATE rkhs_experiments rkhs_testing rkhs_private_options)
+  target_link_libraries(rkhs PRIVATE rkhs_experiments rkhs_private_options)
 endif()
 
 # ---- the Python bindings: build/python/rkhs (PYTHONPATH=build/python) -------------------------

@@ -11,7 +11,7 @@ function(rkhs_add_bench name)
 endfunction()
 
 rkhs_add_bench(bench_kernels MODULES kernels)
-rkhs_add_bench(bench_solvers MODULES eval)
+rkhs_add_bench(bench_solvers MODULES eval envs)
 rkhs_add_bench(bench_envs MODULES envs)
 rkhs_add_bench(bench_policy MODULES policy envs)
 rkhs_add_bench(bench_suite MODULES policy envs)

@@ -1,8 +1,9 @@
-// Fixed-point KRR solvers on the generated CartPole-like data set (rkhs/synthetic_data.hpp, seed
-// 1): lambda n = 10, gamma = 0.99, Gaussian kernel of bandwidth 1 on standardized states,
-// expected next action — the reference setting of DESIGN.md section 3. sparse-lu uses a
-// Wendland kernel (support radius 1). Each benchmark refits one FixedPointKrr (its workspace is
-// allocated by a warm-up fit outside the timed loop, as in repeated policy evaluation).
+// Fixed-point KRR solvers on the generated CartPole-like data set
+// (rkhs/envs/synthetic_transitions.hpp, seed 1): lambda n = 10, gamma = 0.99, Gaussian kernel of
+// bandwidth 1 on standardized states, expected next action — the reference setting of DESIGN.md
+// section 3. sparse-lu uses a Wendland kernel (support radius 1). Each benchmark refits one
+// FixedPointKrr (its workspace is allocated by a warm-up fit outside the timed loop, as in repeated
+// policy evaluation).
 //   ./build/bench/bench_solvers --benchmark_filter=-Large --benchmark_counters_tabular=true
 //   ./build/bench/bench_solvers --benchmark_filter=Large    # n = 1e5 and 1e6: slow (see below)
 // Counters: kernel_evals/s = kernel evaluations / assembly time (matrix-free: / the whole fit,
@@ -18,8 +19,8 @@
 #include <memory>
 #include <string>
 
+#include "rkhs/envs/synthetic_transitions.hpp"
 #include "rkhs/eval/fixed_point_krr.hpp"
-#include "testing/synthetic_data.hpp"
 
 namespace {
 
@@ -31,7 +32,8 @@ using rkhs::kernels::KernelType;
 const rkhs::base::Transitions& Data(int n) {
   static std::map<int, std::unique_ptr<rkhs::base::Transitions>> cache;
   auto& slot = cache[n];
-  if (!slot) slot = std::make_unique<rkhs::base::Transitions>(rkhs::testing::MakeCartPoleLikeTransitions(n, 1));
+  if (!slot)
+    slot = std::make_unique<rkhs::base::Transitions>(rkhs::envs::MakeCartPoleLikeTransitions(n, 1));
   return *slot;
 }
 

@@ -31,12 +31,12 @@
 #include <string>
 #include <vector>
 
+#include "rkhs/envs/synthetic_transitions.hpp"
 #include "rkhs/eval/fixed_point_krr.hpp"
 #include "rkhs/kernels/kernel_expansion.hpp"
 #include "rkhs/kernels/kernels.hpp"
 #include "rkhs/kernels/state_action_kernel.hpp"
 #include "rkhs/policy/softmax_policy.hpp"
-#include "testing/synthetic_data.hpp"
 
 #ifdef EIGEN_USE_BLAS
 extern "C" void openblas_set_num_threads(int);
@@ -306,7 +306,7 @@ const rkhs::base::Transitions& CartPoleData(int n) {
   static rkhs::base::Transitions data;
   if (cached_n != n) {
     data = rkhs::base::Transitions{};  // free the previous set before building the next one
-    data = rkhs::testing::MakeCartPoleLikeTransitions(n, 2024);
+    data = rkhs::envs::MakeCartPoleLikeTransitions(n, 2024);
     cached_n = n;
   }
   return data;
@@ -484,7 +484,7 @@ void BM_Nystrom(benchmark::State& state, const Args& arg) {
 // ---- 4. Q_hat at new points, pi(a|s) for a batch -------------------------------------------
 
 rkhs::kernels::KernelExpansion MakeExpansion(int centers, std::uint64_t seed) {
-  const auto data = rkhs::testing::MakeCartPoleLikeTransitions(centers, seed);
+  const auto data = rkhs::envs::MakeCartPoleLikeTransitions(centers, seed);
   rkhs::kernels::KernelExpansion e;
   e.kernel = SolverKernel(KernelType::kGaussian, 1.0);
   e.standardizer = rkhs::kernels::Standardizer::Fit(data.states);
@@ -501,7 +501,7 @@ void BM_QhatEval(benchmark::State& state, const Args& arg) {
   const int threads = static_cast<int>(arg[2]);
   MemoryProbe memory;
   const rkhs::kernels::KernelExpansion e = MakeExpansion(m, 7);
-  const Eigen::MatrixXd queries = rkhs::testing::MakeCartPoleLikeTransitions(q, 8).next_states;
+  const Eigen::MatrixXd queries = rkhs::envs::MakeCartPoleLikeTransitions(q, 8).next_states;
   SetThreads(threads);
   for (auto _ : state) {
     Eigen::MatrixXd F = e.EvaluateAllActions(queries);
@@ -525,7 +525,7 @@ void BM_PolicyProbabilities(benchmark::State& state, const Args& arg) {
   MemoryProbe memory;
   rkhs::policy::SoftmaxPolicy pi(2, 4);
   for (int k = 0; k < steps; ++k) pi.AddStep(MakeExpansion(m, 100 + k), 0.5);
-  const Eigen::MatrixXd states = rkhs::testing::MakeCartPoleLikeTransitions(batch, 9).states;
+  const Eigen::MatrixXd states = rkhs::envs::MakeCartPoleLikeTransitions(batch, 9).states;
   SetThreads(threads);
   for (auto _ : state) {
     Eigen::MatrixXd P = pi.Probabilities(states);
@@ -547,7 +547,7 @@ void BM_PolicyProbabilitiesAt(benchmark::State& state, const Args& arg) {
   MemoryProbe memory;
   rkhs::policy::SoftmaxPolicy pi(2, 4);
   for (int k = 0; k < steps; ++k) pi.AddStep(MakeExpansion(m, 100 + k), 0.5);
-  const Eigen::MatrixXd states = rkhs::testing::MakeCartPoleLikeTransitions(batch, 9).states;
+  const Eigen::MatrixXd states = rkhs::envs::MakeCartPoleLikeTransitions(batch, 9).states;
   SetThreads(1);
   Eigen::VectorXd probs(2), s(4);
   for (auto _ : state) {

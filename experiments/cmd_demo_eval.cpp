@@ -7,8 +7,8 @@
 
 #include "command.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/envs/synthetic_transitions.hpp"
 #include "rkhs/eval/fixed_point_krr.hpp"
-#include "testing/synthetic_data.hpp"
 
 namespace rkhs::cli {
 namespace {
@@ -29,7 +29,7 @@ void RunDemo(const DemoArgs& args) {
     throw Error(FieldValue("--landmarks", args.landmarks) + ": must be in [1, " +
                 std::to_string(eval::limits::kLandmarks) + "]");
   if (args.threads > 0) omp_set_num_threads(args.threads);
-  const base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(args.n, args.seed);
+  const base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(args.n, args.seed);
   if (!args.write_data.empty()) {
     base::WriteTransitionsCsv(args.write_data, data);
     std::printf("wrote %s\n", args.write_data.c_str());

@@ -24,7 +24,7 @@ rkhs_add_module(rl
 
 rkhs_add_module(envs
   SOURCES envs/registry.cpp envs/cartpole.cpp envs/cartpole_box2d.cpp envs/acrobot.cpp
-          envs/acrobot_box2d.cpp envs/bandit.cpp
+          envs/acrobot_box2d.cpp envs/bandit.cpp envs/synthetic_transitions.cpp
   PRIVATE_LIBS box2d::box2d)
 
 rkhs_add_module(tabular

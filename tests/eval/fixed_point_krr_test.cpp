@@ -15,9 +15,9 @@
 
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/envs/synthetic_transitions.hpp"
 #include "rkhs/kernels/standardizer.hpp"
 #include "testing/errors.hpp"
-#include "testing/synthetic_data.hpp"
 
 namespace rkhs::eval {
 namespace {
@@ -308,7 +308,7 @@ TEST(FixedPointKrrOptions, ValidityRulesNameTheFieldAndValue) {
 // DenseLU against the hand-assembled system
 
 TEST(DenseLu, SolvesTheHandAssembledSystemInBothNextActionForms) {
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(120, 11);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(120, 11);
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
   for (const NextActionForm form : {NextActionForm::kSampled, NextActionForm::kExpected}) {
     Options o = BaseOptions(SolverType::kDenseLu);
@@ -325,7 +325,7 @@ TEST(DenseLu, SolvesTheHandAssembledSystemInBothNextActionForms) {
     EXPECT_LT(RelativeDifference(krr.expansion().coefficients, ref), 1e-10);
     // Q_hat at the training pairs is K beta, and at new points sum_j beta_j k(w, w_j).
     EXPECT_LT(RelativeDifference(krr.Predict(data.states, data.actions), h.K * ref), 1e-10);
-    const rkhs::base::Transitions fresh = rkhs::testing::MakeCartPoleLikeTransitions(7, 99);
+    const rkhs::base::Transitions fresh = rkhs::envs::MakeCartPoleLikeTransitions(7, 99);
     const Eigen::MatrixXd Zf = h.standardizer.Apply(fresh.states);
     const Eigen::MatrixXd all = krr.PredictAllActions(fresh.states);
     for (Eigen::Index i = 0; i < 7; ++i)
@@ -346,7 +346,7 @@ TEST(DenseLu, SolvesTheHandAssembledSystemInBothNextActionForms) {
 // (cond * 1e-16 with the condition estimate asserted below 1e4: 1e-10 leaves a 100x margin),
 // and the coefficients must be bit-identical with one thread and with two.
 TEST(DenseLu, FusedAssemblyEqualsTheHandSystemWithThreeActionsAndAnyThreadCount) {
-  rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(1300, 17);
+  rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(1300, 17);
   std::mt19937_64 rng(5);
   std::uniform_real_distribution<double> u(0.0, 1.0);
   data.num_actions = 3;
@@ -380,7 +380,7 @@ TEST(DenseLu, FusedAssemblyEqualsTheHandSystemWithThreeActionsAndAnyThreadCount)
 
 TEST(DenseLu, TerminalTransitionsDoNotBootstrap) {
   // Make every transition terminal: then C = 0 and the fit is KRR on r whatever gamma is.
-  rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(80, 5);
+  rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(80, 5);
   data.done.setOnes();
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
   FixedPointKrr a(BaseOptions(SolverType::kDenseLu, 0.02, 0.0));
@@ -393,7 +393,7 @@ TEST(DenseLu, TerminalTransitionsDoNotBootstrap) {
 // gamma = 0: ordinary kernel ridge regression (K + lambda n I)^{-1} r, the reference by a
 // Cholesky (LLT) factorization of the hand-assembled, symmetric positive-definite K + lambda n I.
 TEST(FixedPointKrr, GammaZeroReducesToOrdinaryKrr) {
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(150, 3);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(150, 3);
   const StateActionKernel k = MakeKernel(KernelType::kMatern52, 1.5);
   const HandSystem h = AssembleByHand(data, k, NextActionForm::kExpected, true);
   const double lambda = 0.01;
@@ -432,7 +432,7 @@ TEST_P(IterativeSolvers, ReachTheDenseLuSolution) {
   const std::uint64_t seed = 100 + static_cast<std::uint64_t>(c.n);
   SCOPED_TRACE("n = " + std::to_string(c.n) + ", bandwidth = " + std::to_string(c.bandwidth) +
                ", seed = " + std::to_string(seed));
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(c.n, seed);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(c.n, seed);
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, c.bandwidth);
   FixedPointKrr lu(BaseOptions(SolverType::kDenseLu));
   const SolveReport lu_rep = lu.Fit(data, k);
@@ -473,7 +473,7 @@ INSTANTIATE_TEST_SUITE_P(SizesAndBandwidths, IterativeSolvers,
 // above its parallel threshold (n^2 >= 2^20): GMRES and KGD give bit-identical coefficients with
 // 1 and 3 threads.
 TEST(DenseOperator, ResultDoesNotDependOnTheThreadCount) {
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(1100, 8);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(1100, 8);
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
   for (const SolverType solver : {SolverType::kGmres, SolverType::kKernelGd}) {
     Options o = BaseOptions(solver, 0.05);
@@ -490,7 +490,7 @@ TEST(DenseOperator, ResultDoesNotDependOnTheThreadCount) {
 
 TEST(MatrixFree, ResultDoesNotDependOnTheThreadCount) {
   const rkhs::base::Transitions data =
-      rkhs::testing::MakeCartPoleLikeTransitions(700, 8);  // > one 256-row chunk per block
+      rkhs::envs::MakeCartPoleLikeTransitions(700, 8);  // > one 256-row chunk per block
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
   Options o = BaseOptions(SolverType::kGmres);
   o.matrix_free = true;
@@ -504,7 +504,7 @@ TEST(MatrixFree, ResultDoesNotDependOnTheThreadCount) {
 }
 
 TEST(KernelGd, ConvergesWithTheSampledNextActionForm) {
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(200, 21);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(200, 21);
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
   Options o = BaseOptions(SolverType::kDenseLu);
   o.next_action = NextActionForm::kSampled;
@@ -523,7 +523,7 @@ TEST(KernelGd, ConvergesWithTheSampledNextActionForm) {
 // Nystrom
 
 TEST(Nystrom, WithEveryTrainingPairAsLandmarkEqualsDenseLu) {
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(160, 4);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(160, 4);
   // A narrow Gaussian keeps K well conditioned (asserted below): the projected system is
   // K (K + lambda n I - gamma C), whose condition number is at most the product of the two.
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 0.6);
@@ -535,7 +535,7 @@ TEST(Nystrom, WithEveryTrainingPairAsLandmarkEqualsDenseLu) {
   ASSERT_TRUE(lu.Fit(data, k).converged);
   ASSERT_LT(lu.report().condition_estimate, 1e3);
   const Eigen::VectorXd q_lu = lu.Predict(data.states, data.actions);
-  const rkhs::base::Transitions fresh = rkhs::testing::MakeCartPoleLikeTransitions(50, 77);
+  const rkhs::base::Transitions fresh = rkhs::envs::MakeCartPoleLikeTransitions(50, 77);
   const Eigen::MatrixXd q_lu_fresh = lu.PredictAllActions(fresh.states);
   for (const LandmarkSelection sel :
        {LandmarkSelection::kUniform, LandmarkSelection::kKMeansPlusPlus}) {
@@ -562,7 +562,7 @@ TEST(Nystrom, WithEveryTrainingPairAsLandmarkEqualsDenseLu) {
 // the coefficients agree to cond x 1e-12 ~ 1e-9; 1e-8 leaves a 10x margin. An iteration cap of 2
 // products ends as max-iterations.
 TEST(Nystrom, KrylovPathEqualsTheLuPathAndReportsItsCap) {
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(900, 4);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(900, 4);
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
   Options o = BaseOptions(SolverType::kNystrom, 0.01);
   o.landmarks = 300;
@@ -664,7 +664,7 @@ TEST(Nystrom, WhitenedSolveAvoidsTheSquaredConditionNumber) {
   // 8.6e-10 and 1.2e-10 from DenseLU, whose estimates are 7.9e5 and 8.7e5).
   for (const Case c : {Case{1200, 1.0, 10.0 / 1200.0, false}, Case{600, 2.0, 1e-4, true},
                        Case{600, 5.0, 1e-5, true}, Case{600, 10.0, 1e-5, true}}) {
-    const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(c.n, 0);
+    const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(c.n, 0);
     const StateActionKernel k = MakeKernel(KernelType::kGaussian, c.bandwidth);
     Options exact = BaseOptions(SolverType::kDenseLu, c.lambda, 0.99);
     exact.standardize = c.standardize;
@@ -687,7 +687,7 @@ TEST(Nystrom, WhitenedSolveAvoidsTheSquaredConditionNumber) {
 // Repeated states make landmarks linearly dependent (K_zz singular): they are dropped, said in
 // the message, and the fit still equals the exact one.
 TEST(Nystrom, DependentLandmarksAreDroppedAndReported) {
-  rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(120, 3);
+  rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(120, 3);
   for (Eigen::Index i = 60; i < 120; ++i) {  // the second half repeats the first half's states
     data.states.row(i) = data.states.row(i - 60);
     data.actions[i] = data.actions[i - 60];
@@ -709,7 +709,7 @@ TEST(Nystrom, DependentLandmarksAreDroppedAndReported) {
 }
 
 TEST(Nystrom, ErrorFallsAsTheNumberOfLandmarksGrows) {
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(400, 6);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(400, 6);
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.5);
   FixedPointKrr lu(BaseOptions(SolverType::kDenseLu, 0.01));
   ASSERT_TRUE(lu.Fit(data, k).converged);
@@ -854,7 +854,7 @@ TEST(Tabular, DeltaKernelTendsToExactQpiWithLinearBias) {
 // SparseLU
 
 TEST(SparseLu, EqualsDenseLuOnTheSameWendlandSystem) {
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(400, 12);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(400, 12);
   const StateActionKernel k = MakeKernel(KernelType::kWendland, 1.2);
   for (const NextActionForm form : {NextActionForm::kSampled, NextActionForm::kExpected}) {
     Options o = BaseOptions(SolverType::kDenseLu);
@@ -878,7 +878,7 @@ TEST(SparseLu, EqualsDenseLuOnTheSameWendlandSystem) {
 }
 
 TEST(SparseLu, ReusesTheSymbolicAnalysisWhenThePatternIsUnchanged) {
-  rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(300, 13);
+  rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(300, 13);
   const StateActionKernel k = MakeKernel(KernelType::kWendland, 1.0);
   Options o = BaseOptions(SolverType::kSparseLu);
   FixedPointKrr sp(o);
@@ -905,13 +905,13 @@ TEST(SparseLu, ReusesTheSymbolicAnalysisWhenThePatternIsUnchanged) {
   ASSERT_TRUE(lu.Fit(data, k).converged);
   EXPECT_LT(RelativeDifference(sp.expansion().coefficients, lu.expansion().coefficients), 1e-10);
   // Different data: a new pattern, a new analysis.
-  const SolveReport other = sp.Fit(rkhs::testing::MakeCartPoleLikeTransitions(250, 14), k);
+  const SolveReport other = sp.Fit(rkhs::envs::MakeCartPoleLikeTransitions(250, 14), k);
   ExpectTermination(other, Termination::kConverged);
   EXPECT_FALSE(other.symbolic_reused);
 }
 
 TEST(SparseLu, NearestNeighbourSparsificationWithEveryNeighbourEqualsDenseLu) {
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(150, 15);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(150, 15);
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
   FixedPointKrr lu(BaseOptions(SolverType::kDenseLu));
   ASSERT_TRUE(lu.Fit(data, k).converged);
@@ -928,7 +928,7 @@ TEST(SparseLu, NearestNeighbourSparsificationWithEveryNeighbourEqualsDenseLu) {
 // system is rebuilt here by hand (expected form, so each action block keeps the input order)
 // and solved densely.
 TEST(SparseLu, NearestNeighbourSparsificationMatchesBruteForce) {
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(200, 16);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(200, 16);
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 0.8);
   const int kn = 7;
   const double lambda = 0.05, gamma = 0.9;
@@ -989,7 +989,7 @@ TEST(FixedPointKrrFailure, RejectsNonFiniteEmptyAndMismatchedData) {
     EXPECT_NE(krr.report().message.find("no fit"), std::string::npos) << krr.report().message;
     EXPECT_THROW(krr.Predict(d.states, d.actions), Error);
   };
-  const rkhs::base::Transitions good = rkhs::testing::MakeCartPoleLikeTransitions(30, 1);
+  const rkhs::base::Transitions good = rkhs::envs::MakeCartPoleLikeTransitions(30, 1);
   rkhs::base::Transitions nan_state = good;
   nan_state.states(3, 1) = std::numeric_limits<double>::quiet_NaN();
   expect_error(nan_state, "states", k);
@@ -1038,7 +1038,7 @@ TEST(FixedPointKrrFailure, PredictBeforeAnyFitThrows) {
 }
 
 TEST(KernelGd, RefusesAStepThatWouldDivergeAndCanPickASafeOne) {
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(200, 31);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(200, 31);
   // eta n = 200: A's largest eigenvalue is at least about lambda n = 10 (K's are up to n_a ~ n/2),
   // so |1 - eta mu_max| >= 9.
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 2.0);
@@ -1077,7 +1077,7 @@ TEST(KernelGd, RefusesAStepThatWouldDivergeAndCanPickASafeOne) {
 // eigenvalue and refuses before iterating, saying to increase lambda; stored or matrix-free.
 TEST(KernelGd, RefusesWhenAHasAnEigenvalueWithNonPositiveRealPart) {
   // Off-policy: the evaluated policy always takes action 0, the data's actions are mixed.
-  rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(150, 21);
+  rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(150, 21);
   data.next_action_probs.col(0).setOnes();
   data.next_action_probs.col(1).setZero();
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 2.0);
@@ -1112,7 +1112,7 @@ TEST(KernelGd, RefusesWhenAHasAnEigenvalueWithNonPositiveRealPart) {
 // Arnoldi steps place the Ritz value nearest the origin above A's smallest eigenvalue, so the
 // prediction is low here: it errs toward running rather than refusing.)
 TEST(KernelGd, PredictsTheStepsAndRefusesEarlyWhenTheyExceedTheCap) {
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(200, 22);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(200, 22);
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
   Options o = BaseOptions(SolverType::kKernelGd, 1e-4, 0.99);
   FixedPointKrr kgd(o);
@@ -1146,7 +1146,7 @@ TEST(KernelGd, PredictsTheStepsAndRefusesEarlyWhenTheyExceedTheCap) {
 // Run to the cap on purpose it ends there at residual 2.4e-6 (tolerance 1e-10): stopping was
 // right. (Before the rate watch it ran all 100,000 steps: 1.4 s here against 0.3 s.)
 TEST(KernelGd, StopsEarlyWhenTheObservedRateCannotReachTheToleranceWithinTheCap) {
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(300, 0);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(300, 0);
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
   Options o = BaseOptions(SolverType::kKernelGd, 1e-4, 0.99);
   FixedPointKrr kgd(o);
@@ -1174,7 +1174,7 @@ TEST(KernelGd, StopsEarlyWhenTheObservedRateCannotReachTheToleranceWithinTheCap)
 // [10^-2.5, 10^2.5]; a wrong rho (a Ritz value off the slowest mode) would be off by its
 // ratio instead, unbounded. Measured: 399 / 449, 2056 / 2275 and 4303 / 4497 (0.89-0.96).
 TEST(KernelGd, PredictedStepsMatchTheStepsTaken) {
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(200, 22);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(200, 22);
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
   struct Case {
     double lambda, gamma;
@@ -1190,7 +1190,7 @@ TEST(KernelGd, PredictedStepsMatchTheStepsTaken) {
 }
 
 TEST(KernelGd, StopsAtTheIterationCapWithANonConvergedReport) {
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(100, 32);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(100, 32);
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
   for (const SolverType s : {SolverType::kKernelGd, SolverType::kGmres, SolverType::kBicgstab})
     for (const bool matrix_free : {false, true}) {
@@ -1211,7 +1211,7 @@ TEST(KernelGd, StopsAtTheIterationCapWithANonConvergedReport) {
 // Duplicated states under the delta kernel make K singular; with lambda = 0 and gamma = 0 the
 // system is K itself, and the LU's pivots include an exact zero (condition estimate inf).
 rkhs::base::Transitions DuplicatedStates(std::uint64_t seed) {
-  rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(40, seed);
+  rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(40, seed);
   data.states.bottomRows(20) = data.states.topRows(20);
   data.actions.tail(20) = data.actions.head(20);
   return data;
@@ -1276,7 +1276,7 @@ TEST(FixedPointKrrFailure, SingularSparseSystemIsANumericalFailure) {
 // Every direct solver withholds the coefficients of a system whose condition estimate exceeds
 // max_condition: with max_condition = 1 every system but a multiple of I is refused.
 TEST(FixedPointKrrFailure, DirectSolversRefuseAnIllConditionedSystem) {
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(120, 34);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(120, 34);
   const StateActionKernel wendland = MakeKernel(KernelType::kWendland, 1.2);
   for (const SolverType s : {SolverType::kDenseLu, SolverType::kSparseLu, SolverType::kNystrom}) {
     SCOPED_TRACE(base::EnumName(s));
@@ -1302,7 +1302,7 @@ TEST(FixedPointKrrFailure, DirectSolversRefuseAnIllConditionedSystem) {
 // iteration from a random start sees mostly the contracting bulk and lets the iteration start;
 // the residual watch then stops it once the top mode has grown past 1e4 ||r||.
 TEST(KernelGd, StopsAnIterationThatDivergesDespiteThePowerEstimate) {
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(150, 35);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(150, 35);
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
   const double lambda = 0.05, gamma = 0.5;
   const HandSystem h = AssembleByHand(data, k, NextActionForm::kExpected, true);
@@ -1358,7 +1358,7 @@ Options SingleOptions(SolverType solver, double tolerance) {
 // double-precision one (<= the tolerance, 1e-10), the single-precision residual is reported too,
 // and the coefficients agree with LU to cond * 1e-10 (cond < 1e4 asserted): 1e-6.
 TEST(MatrixFreeSingle, RefinementReachesTheDenseLuSolution) {
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(700, 21);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(700, 21);
   for (const KernelType type : {KernelType::kGaussian, KernelType::kMatern32, KernelType::kMatern52,
                                 KernelType::kLaplace}) {
     const StateActionKernel k = MakeKernel(type, 1.5);
@@ -1381,7 +1381,7 @@ TEST(MatrixFreeSingle, RefinementReachesTheDenseLuSolution) {
 // Every output row is computed by one task of fixed extent with the same float code wherever
 // it sits: 1 and 3 threads give bit-identical coefficients.
 TEST(MatrixFreeSingle, ResultDoesNotDependOnTheThreadCount) {
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(900, 22);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(900, 22);
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
   const Options o = SingleOptions(SolverType::kGmres, 1e-9);
   const FixedPointKrr one = FitOnThreads(o, data, k, 1);
@@ -1397,7 +1397,7 @@ TEST(MatrixFreeSingle, ResultDoesNotDependOnTheThreadCount) {
 // A tolerance the float operator cannot reach with few refinements still converges through
 // refinement (each one gains ~cond * 1e-6): 1e-13 relative in double.
 TEST(MatrixFreeSingle, RefinementGoesBelowTheSinglePrecisionResolution) {
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(400, 23);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(400, 23);
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
   FixedPointKrr krr(SingleOptions(SolverType::kGmres, 1e-13));
   const SolveReport rep = krr.Fit(data, k);
@@ -1407,7 +1407,7 @@ TEST(MatrixFreeSingle, RefinementGoesBelowTheSinglePrecisionResolution) {
 }
 
 TEST(MatrixFreeSingle, CapAndInvalidCombinationsAreReported) {
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(300, 24);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(300, 24);
   Options o = SingleOptions(SolverType::kGmres, 1e-12);
   o.max_iterations = 4;
   FixedPointKrr capped(o);
@@ -1489,7 +1489,7 @@ TEST(SolveReport, EveryTerminationIsReachedByEverySolverWhereItCanOccur) {
 
   // converged and max-iterations: a well-posed system (Wendland, compact for sparse-lu; lambda n
   // = 2.4, gamma 0.9), solved, then with a cap of 2 products / steps.
-  const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(120, 40);
+  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(120, 40);
   const StateActionKernel wendland = MakeKernel(KernelType::kWendland, 1.2);
   std::vector<Variant> all = direct;
   all.insert(all.end(), iterative.begin() + 1, iterative.end());

@@ -12,8 +12,8 @@
 
 #include "problem.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/envs/synthetic_transitions.hpp"
 #include "rkhs/eval/fixed_point_krr.hpp"
-#include "testing/synthetic_data.hpp"
 
 namespace rkhs::eval {
 namespace {
@@ -105,7 +105,7 @@ double TwoNormCondition(const Eigen::MatrixXd& M) {
 // next-action forms. Both are backward stable solves of the same P: they agree to
 // ~cond(P) * 1e-16 relative; cond(P) < 1e4 is asserted, so 1e-11 has a margin of 10.
 TEST(NystromPreconditioner, WoodburyApplyEqualsTheDenseInverse) {
-  const base::Transitions data = testing::MakeCartPoleLikeTransitions(160, 41);
+  const base::Transitions data = envs::MakeCartPoleLikeTransitions(160, 41);
   const StateActionKernel k = MakeKernel(1.0);
   for (const NextActionForm form : {NextActionForm::kExpected, NextActionForm::kSampled}) {
     Options o = PreconditionedOptions(SolverType::kGmres, 30, 1e-3, 0.9);
@@ -132,7 +132,7 @@ TEST(NystromPreconditioner, WoodburyApplyEqualsTheDenseInverse) {
 // Arnoldi products reach the tolerance, plus one product for the true residual. ||E|| is
 // measured here (dense A P^-1 - I) and the bound asserted for dense and matrix-free GMRES.
 TEST(NystromPreconditioner, EveryPairAsLandmarkMakesItExact) {
-  const base::Transitions data = testing::MakeCartPoleLikeTransitions(200, 42);
+  const base::Transitions data = envs::MakeCartPoleLikeTransitions(200, 42);
   const StateActionKernel k = MakeKernel(0.7);
   const Options o = PreconditionedOptions(SolverType::kGmres, 200, 1e-3, 0.9);
   const internal::KrrProblem p = internal::BuildProblem(data, k, o.next_action, true);
@@ -163,7 +163,7 @@ TEST(NystromPreconditioner, EveryPairAsLandmarkMakesItExact) {
 // 40 landmarks (an inexact preconditioner), reach the DenseLU coefficients: at tolerance 1e-12
 // and cond < 1e4 (asserted) the coefficients' relative error is <= cond * 1e-12 < 1e-8.
 TEST(NystromPreconditioner, PreconditionedSolvesEqualDenseLu) {
-  const base::Transitions data = testing::MakeCartPoleLikeTransitions(500, 43);
+  const base::Transitions data = envs::MakeCartPoleLikeTransitions(500, 43);
   const StateActionKernel k = MakeKernel(1.0);
   Options base = PreconditionedOptions(SolverType::kDenseLu, 40, 2e-3, 0.9);
   base.preconditioner = Preconditioner::kNone;
@@ -202,7 +202,7 @@ TEST(NystromPreconditioner, PreconditionedSolvesEqualDenseLu) {
 // capture K's spectrum above lambda n, leaving A P^-1 close to I: the reports' product counts
 // differ by a large factor (asserted >= 5), both solves reaching the same coefficients.
 TEST(NystromPreconditioner, CutsTheProductsByALargeFactor) {
-  const base::Transitions data = testing::MakeCartPoleLikeTransitions(1200, 44);
+  const base::Transitions data = envs::MakeCartPoleLikeTransitions(1200, 44);
   const StateActionKernel k = MakeKernel(1.0);
   Options plain = PreconditionedOptions(SolverType::kGmres, 300, 1e-5, 0.99);
   plain.preconditioner = Preconditioner::kNone;
@@ -227,7 +227,7 @@ TEST(NystromPreconditioner, CutsTheProductsByALargeFactor) {
 // task each: 1 and 3 threads give bit-identical coefficients (n above the 8192 rows where its
 // loops go parallel).
 TEST(NystromPreconditioner, ResultDoesNotDependOnTheThreadCount) {
-  const base::Transitions data = testing::MakeCartPoleLikeTransitions(9000, 45);
+  const base::Transitions data = envs::MakeCartPoleLikeTransitions(9000, 45);
   const StateActionKernel k = MakeKernel(1.0);
   Options o = PreconditionedOptions(SolverType::kGmres, 100, 1e-3, 0.99);
   o.matrix_free = true;

@@ -18,8 +18,8 @@
 #include "readers.hpp"
 #include "rkhs/base/random.hpp"
 #include "rkhs/base/transitions.hpp"
+#include "rkhs/envs/synthetic_transitions.hpp"
 #include "rkhs/tabular/mdp.hpp"
-#include "testing/synthetic_data.hpp"
 #include "testing/temp_dir.hpp"
 
 namespace rkhs::fuzz {
@@ -36,7 +36,7 @@ std::string Slurp(const fs::path& path) {
 
 std::vector<std::string> CsvSeeds() {
   testing::TempDir dir("fuzz");
-  base::WriteTransitionsCsv(dir.File("a.csv"), rkhs::testing::MakeCartPoleLikeTransitions(12, 1));
+  base::WriteTransitionsCsv(dir.File("a.csv"), rkhs::envs::MakeCartPoleLikeTransitions(12, 1));
   return {Slurp(dir.File("a.csv")),
           "\xEF\xBB\xBF# comment\ns0,s1,a,r,ns0,ns1,done,na,pi0,pi1,pi2\n"
           "0.5,-1,2,1.5,0.25,0,0,1,0.25,0.25,0.5\n\n1e-3,2,0,0,1,1,1,0,1,0,0\n",

@@ -1,13 +1,15 @@
-#include "testing/synthetic_data.hpp"
+// CartPole-like transitions from one step of the analytic cartpole environment.
+#include "rkhs/envs/synthetic_transitions.hpp"
 
 #include <cmath>
+#include <memory>
 #include <random>
 #include <string>
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/envs/registry.hpp"
 
-namespace rkhs::testing {
+namespace rkhs::envs {
 namespace {
 
 double ProbabilityOfPush(const Eigen::Ref<const Eigen::RowVectorXd>& s,
@@ -63,10 +65,10 @@ base::Transitions MakeCartPoleLikeTransitions(int n, std::uint64_t seed,
   data.done.resize(n);
   data.next_actions.resize(n);
   data.next_action_probs.resize(n, 2);
-  envs::EnvOptions env_options;
+  EnvOptions env_options;
   env_options.max_episode_steps = 0;
   env_options.float32_observations = false;
-  const std::unique_ptr<rl::Environment> env = envs::MakeEnvironment("cartpole", env_options);
+  const std::unique_ptr<rl::Environment> env = MakeEnvironment("cartpole", env_options);
   Eigen::VectorXd next(4);
   for (int i = 0; i < n; ++i) {
     Eigen::Vector4d s;
@@ -93,4 +95,4 @@ base::Transitions MakeCartPoleLikeTransitions(int n, std::uint64_t seed,
   return data;
 }
 
-}  // namespace rkhs::testing
+}  // namespace rkhs::envs

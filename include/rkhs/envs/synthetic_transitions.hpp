@@ -1,5 +1,6 @@
-// testing/synthetic_data.hpp — generated data sets shared by tests, benchmarks and demos
-// (STYLE.md point 11: scenarios defined once).
+// rkhs/envs/synthetic_transitions.hpp — generated CartPole-v1 data sets, defined once and shared
+// by the program's `rkhs demo-eval`, the tests and the benchmarks (STYLE.md point 11: scenarios
+// defined once; in the library, so that the shipped program links no test code).
 //
 // MakeCartPoleLikeTransitions draws n independent CartPole-v1 transitions: a state near upright,
 // an action of a random-ish behaviour policy, one step of the real environment from that state
@@ -15,7 +16,7 @@
 
 #include "rkhs/base/transitions.hpp"
 
-namespace rkhs::testing {
+namespace rkhs::envs {
 
 /// Knobs of the generated CartPole-like data set. Defaults give about 2-3% terminal transitions.
 struct CartPoleLikeOptions {
@@ -47,4 +48,4 @@ base::Transitions MakeCartPoleLikeTransitions(int n, std::uint64_t seed,
 Eigen::MatrixXd CartPoleLikeTargetPolicy(const Eigen::Ref<const Eigen::MatrixXd>& states,
                                          const CartPoleLikeOptions& options = {});
 
-}  // namespace rkhs::testing
+}  // namespace rkhs::envs
