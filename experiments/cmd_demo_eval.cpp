@@ -4,10 +4,13 @@
 
 #include <cstdio>
 #include <iostream>
+#include <string>
+#include <vector>
 
 #include "command.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/eval/fixed_point_krr.hpp"
+#include "rkhs/eval/solvers.hpp"
 #include "testing/synthetic_data.hpp"
 
 namespace rkhs::cli {
@@ -47,22 +50,30 @@ void RunDemo(const DemoArgs& args) {
   kp.bandwidth = args.bandwidth;  // support radius in standardized units: the sparse regime
   const kernels::StateActionKernel wendland(kernels::Kernel(kp), data.num_actions);
 
+  // The rows, from the solver table (rkhs/eval/solvers.hpp): every solver that takes the
+  // gaussian kernel, the reference lu first (row 0 of the table), with one matrix-free variant
+  // (kMatrixFreeShown, after its solver); then, on the compact wendland kernel, the exact direct
+  // solvers (lu again as that kernel's reference, and sparse-lu, which needs compact support).
   struct Row {
-    const char* label;
+    std::string label;
     eval::SolverType solver;
     bool matrix_free;
     bool use_wendland;
   };
-  const Row rows[] = {
-      {"lu", eval::SolverType::kDenseLu, false, false},
-      {"kgd", eval::SolverType::kKernelGd, false, false},
-      {"gmres", eval::SolverType::kGmres, false, false},
-      {"gmres --matrix-free", eval::SolverType::kGmres, true, false},
-      {"bicgstab", eval::SolverType::kBicgstab, false, false},
-      {"nystrom", eval::SolverType::kNystrom, false, false},
-      {"lu (wendland)", eval::SolverType::kDenseLu, false, true},
-      {"sparse-lu (wendland)", eval::SolverType::kSparseLu, false, true},
-  };
+  constexpr eval::SolverType kMatrixFreeShown = eval::SolverType::kGmres;
+  RKHS_CHECK(eval::Solvers().front().capabilities.direct &&
+                 !eval::Solvers().front().capabilities.approximate,
+             "demo-eval: the first solver of the table must be the exact reference");
+  std::vector<Row> rows;
+  for (const eval::SolverInfo& s : eval::Solvers()) {
+    if (s.capabilities.needs_compact_kernel) continue;
+    rows.push_back({std::string(s.name), s.type, false, false});
+    if (s.type == kMatrixFreeShown && s.capabilities.matrix_free)
+      rows.push_back({std::string(s.name) + " --matrix-free", s.type, true, false});
+  }
+  for (const eval::SolverInfo& s : eval::Solvers())
+    if (s.capabilities.direct && !s.capabilities.approximate)
+      rows.push_back({std::string(s.name) + " (wendland)", s.type, false, true});
   std::printf("%-22s %-9s %6s %11s %9s %12s  %s\n", "solver", "converged", "iters", "rel.resid",
               "seconds", "|Q-Q_lu|/|Q|", "message");
   Eigen::VectorXd q_ref, q_ref_wendland;
@@ -87,8 +98,8 @@ void RunDemo(const DemoArgs& args) {
       if (ref.size() == 0) ref = q;
       diff = (q - ref).norm() / ref.norm();
     }
-    std::printf("%-22s %-9s %6d %11.3e %9.4f %12.3e  %s\n", row.label, r.converged ? "yes" : "NO",
-                r.iterations, r.relative_residual, r.seconds, diff, r.message.c_str());
+    std::printf("%-22s %-9s %6d %11.3e %9.4f %12.3e  %s\n", row.label.c_str(),
+                r.converged ? "yes" : "NO", r.iterations, r.relative_residual, r.seconds, diff, r.message.c_str());
   }
   std::printf(
       "\n|Q-Q_lu|/|Q| compares Q_hat at the training pairs with the dense LU solution "

@@ -15,7 +15,7 @@ rkhs_add_module(eval
   SOURCES eval/fixed_point_krr.cpp eval/solve_report.cpp eval/problem.cpp eval/operator.cpp
           eval/solvers/solver_common.cpp eval/solvers/dense_lu.cpp eval/solvers/kgd.cpp
           eval/solvers/krylov.cpp eval/solvers/nystrom.cpp eval/solvers/nystrom_preconditioner.cpp
-          eval/solvers/sparse_lu.cpp
+          eval/solvers/sparse_lu.cpp eval/solvers/solver_table.cpp eval/dense_system.cpp
   PRIVATE_LIBS UMFPACK::UMFPACK)
 
 rkhs_add_module(rl

@@ -49,7 +49,9 @@
 // Results do not depend on the number of OpenMP threads (fixed chunks for every reduction),
 // up to Eigen's dense LU, whose blocking may depend on the thread count (round-off level).
 // Every solve returns a SolveReport (rkhs/eval/solve_report.hpp) whose Termination says how it
-// ended; the code of each solver is in src/eval/solvers/<solver>.cpp.
+// ended; the code of each solver is in src/eval/solvers/<solver>.cpp, and the solvers' table
+// (names, descriptions, the options each reads, capabilities) is rkhs/eval/solvers.hpp's
+// Solvers(): Fit dispatches through it.
 #pragma once
 
 #include <Eigen/Dense>
@@ -61,6 +63,7 @@
 #include "rkhs/base/options.hpp"
 #include "rkhs/base/transitions.hpp"
 #include "rkhs/eval/solve_report.hpp"
+#include "rkhs/eval/solvers.hpp"
 #include "rkhs/kernels/kernel_expansion.hpp"
 #include "rkhs/kernels/state_action_kernel.hpp"
 
@@ -78,8 +81,6 @@ inline constexpr int kLandmarks = 1'000'000;    ///< landmarks
 
 /// The next-action form of C (see above).
 enum class NextActionForm { kSampled, kExpected };
-/// The linear solver (see above).
-enum class SolverType { kDenseLu, kKernelGd, kGmres, kBicgstab, kSparseLu, kNystrom };
 /// How nystrom picks its landmarks among the training pairs.
 enum class LandmarkSelection { kUniform, kKMeansPlusPlus };
 /// The arithmetic of matrix-free kernel products (gmres / bicgstab with matrix_free).
@@ -92,15 +93,6 @@ constexpr auto EnumNamesOf(NextActionForm) {
   return base::EnumTable<NextActionForm, 2>{
       "next-action form",
       {{{NextActionForm::kSampled, "sampled"}, {NextActionForm::kExpected, "expected"}}}};
-}
-constexpr auto EnumNamesOf(SolverType) {
-  return base::EnumTable<SolverType, 6>{"solver",
-                                        {{{SolverType::kDenseLu, "lu"},
-                                          {SolverType::kKernelGd, "kgd"},
-                                          {SolverType::kGmres, "gmres"},
-                                          {SolverType::kBicgstab, "bicgstab"},
-                                          {SolverType::kSparseLu, "sparse-lu"},
-                                          {SolverType::kNystrom, "nystrom"}}}};
 }
 constexpr auto EnumNamesOf(MatrixFreePrecision) {
   return base::EnumTable<MatrixFreePrecision, 2>{

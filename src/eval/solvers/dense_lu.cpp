@@ -3,8 +3,10 @@
 
 #include <limits>
 
+#include "dense_system.hpp"
 #include "operator.hpp"
 #include "solvers/solver_common.hpp"
+#include "solvers/solver_table.hpp"
 
 namespace rkhs::eval::internal {
 namespace {
@@ -30,6 +32,20 @@ void SolveDenseLu(Eigen::MatrixXd& system, const LinearOperator& original,
   beta = lu.solve(rewards);
   rep.relative_residual = RelativeResidual(original, rewards, beta);
   JudgeDirectSolve(beta, max_condition, rep);
+}
+
+SolveReport SolveLuProblem(const Problem& problem, Workspace& ws, Solution* solution) {
+  const KrrProblem& p = problem.krr;
+  const FixedPointKrr::Options& o = problem.options;
+  SolveReport rep;
+  AssembleDense(p, problem.kernel, problem.lambda_n, o.gamma, o.next_action, ws.system);
+  rep.kernel_evaluations = DenseAssemblyEvaluations(p, o.next_action);
+  rep.assembly_seconds = SecondsSince(problem.start);
+  // `system` is factored in place; the residual is checked against the system applied
+  // matrix-free from the kernel (an independent path to the same A).
+  const MatrixFreeOperator original(p, problem.kernel.state_kernel(), problem.lambda_n, o.gamma);
+  SolveDenseLu(ws.system, original, p.rewards, o.max_condition, solution->coefficients, rep);
+  return rep;
 }
 
 }  // namespace rkhs::eval::internal

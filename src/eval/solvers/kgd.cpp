@@ -9,6 +9,9 @@
 #include <random>
 #include <string>
 
+#include "dense_system.hpp"
+#include "solvers/solver_table.hpp"
+
 namespace rkhs::eval::internal {
 
 SpectrumEstimate EstimateSpectrum(const LinearOperator& A,
@@ -252,6 +255,15 @@ void SolveKernelGd(const LinearOperator& A, const Eigen::VectorXd& rewards, doub
   rep.message = out.message + "; eta = " + Sci(eta) + ", spectral radius ~ " + Sci(rho) +
                 " (Ritz values of " + std::to_string(est.steps) + " Arnoldi steps)" + cap_note +
                 note + (o.matrix_free ? " (matrix-free)" : "");
+}
+
+SolveReport SolveKgdProblem(const Problem& problem, Workspace& ws, Solution* solution) {
+  SolveReport rep;
+  const std::unique_ptr<LinearOperator> op = IterativeOperator(problem, ws, rep);
+  rep.assembly_seconds = SecondsSince(problem.start);
+  SolveKernelGd(*op, problem.krr.rewards, problem.lambda_n, problem.options,
+                solution->coefficients, rep);
+  return rep;
 }
 
 }  // namespace rkhs::eval::internal

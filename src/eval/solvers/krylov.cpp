@@ -7,7 +7,10 @@
 #include <limits>
 #include <string>
 
+#include "dense_system.hpp"
 #include "rkhs/base/error.hpp"
+#include "solvers/nystrom_preconditioner.hpp"
+#include "solvers/solver_table.hpp"
 
 namespace rkhs::eval::internal {
 namespace {
@@ -442,6 +445,72 @@ void SolveKrylovMixed(const LinearOperator& single, const LinearOperator& exact,
                 refinements, exact_products, rel, rep.single_precision_residual);
   rep.message = buf;
   if (!why.empty()) rep.message += ": " + why;
+}
+
+namespace {
+
+// gmres and bicgstab (options.solver selects): the optional Nystrom preconditioner, then the
+// single-precision refinement or one Krylov solve on the dense or matrix-free operator.
+SolveReport SolveKrylovProblem(const Problem& problem, Workspace& ws, Solution* solution) {
+  const KrrProblem& p = problem.krr;
+  const FixedPointKrr::Options& o = problem.options;
+  const kernels::Kernel& state_kernel = problem.kernel.state_kernel();
+  Eigen::VectorXd& beta = solution->coefficients;
+  SolveReport rep;
+  rep.preconditioner = std::string(base::EnumName(o.preconditioner));
+  // preconditioner = nystrom: landmarks, the Nystrom system and its LU, before the operator.
+  std::unique_ptr<NystromPreconditioner> pre;
+  if (o.preconditioner == Preconditioner::kNystrom) {
+    const auto t_pre = Clock::now();
+    pre = std::make_unique<NystromPreconditioner>(p, state_kernel, o, problem.lambda_n,
+                                                  &rep.kernel_evaluations);
+    rep.preconditioner_seconds = SecondsSince(t_pre);
+    rep.landmarks = pre->landmarks();
+  }
+  if (o.matrix_free_precision == MatrixFreePrecision::kSingle) {
+    if (!state_kernel.SupportsSingleProduct())
+      throw Error("matrix_free_precision = single: kernel = " +
+                  std::string(base::EnumName(state_kernel.type())) +
+                  " has no single-precision product (gaussian, laplace, matern12, matern32 "
+                  "and matern52 have)");
+    const MatrixFreeOperator single(p, state_kernel, problem.lambda_n, o.gamma,
+                                    MatrixFreeOperator::kSingle);
+    const MatrixFreeOperator exact(p, state_kernel, problem.lambda_n, o.gamma);
+    rep.assembly_seconds = SecondsSince(problem.start);
+    SolveKrylovMixed(single, exact, p.rewards, o, ws.krylov_basis, beta, rep, pre.get());
+  } else {
+    const std::unique_ptr<LinearOperator> op = IterativeOperator(problem, ws, rep);
+    rep.assembly_seconds = SecondsSince(problem.start);
+    SolveKrylov(*op, p.rewards, o, ws.krylov_basis, beta, rep, false, pre.get());
+  }
+  if (pre) {
+    char buf[400];
+    std::snprintf(buf, sizeof buf,
+                  "; right-preconditioned by nystrom: %lld landmarks (%s, seed %llu), setup "
+                  "%.3g s, %d applications, cond(lambda n I + V^T U) ~ %.3g",
+                  static_cast<long long>(pre->landmarks()),
+                  std::string(base::EnumName(o.landmark_selection)).c_str(),
+                  static_cast<unsigned long long>(o.seed), rep.preconditioner_seconds,
+                  rep.preconditioner_applies, pre->condition_estimate());
+    rep.message += buf;
+    if (pre->landmarks() < pre->selected())
+      rep.message += " (" + std::to_string(pre->selected() - pre->landmarks()) +
+                     " dependent landmarks dropped)";
+  }
+  return rep;
+}
+
+}  // namespace
+
+SolveReport SolveGmresProblem(const Problem& problem, Workspace& ws, Solution* solution) {
+  RKHS_CHECK(problem.options.solver == SolverType::kGmres, "gmres row called for another solver");
+  return SolveKrylovProblem(problem, ws, solution);
+}
+
+SolveReport SolveBicgstabProblem(const Problem& problem, Workspace& ws, Solution* solution) {
+  RKHS_CHECK(problem.options.solver == SolverType::kBicgstab,
+             "bicgstab row called for another solver");
+  return SolveKrylovProblem(problem, ws, solution);
 }
 
 }  // namespace rkhs::eval::internal

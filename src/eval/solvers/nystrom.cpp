@@ -12,6 +12,7 @@
 
 #include "rkhs/base/error.hpp"
 #include "solvers/solver_common.hpp"
+#include "solvers/solver_table.hpp"
 
 namespace rkhs::eval::internal {
 namespace {
@@ -443,6 +444,24 @@ void SolveNystrom(const NystromSystem& sys, const FixedPointKrr::Options& o,
     alpha.setZero();
     rep.message += "; non-finite coefficients replaced by 0";
   }
+}
+
+SolveReport SolveNystromProblem(const Problem& problem, Workspace& ws, Solution* solution) {
+  const KrrProblem& p = problem.krr;
+  const FixedPointKrr::Options& o = problem.options;
+  const kernels::Kernel& state_kernel = problem.kernel.state_kernel();
+  SolveReport rep;
+  const Eigen::Index m = std::min<Eigen::Index>(o.landmarks, p.n);
+  const std::vector<Eigen::Index> landmarks =
+      SelectLandmarks(p, state_kernel, m, o.landmark_selection, o.seed);
+  NystromSystem sys;
+  AssembleNystromSystem(p, state_kernel, landmarks, problem.lambda_n, o.gamma, sys,
+                        &rep.kernel_evaluations);
+  rep.assembly_seconds = SecondsSince(problem.start);
+  rep.landmarks = static_cast<Eigen::Index>(sys.landmarks.size());
+  SolveNystrom(sys, o, ws.krylov_basis, solution->coefficients, rep);
+  solution->landmarks = sys.landmarks;
+  return rep;
 }
 
 }  // namespace rkhs::eval::internal

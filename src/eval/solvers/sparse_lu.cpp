@@ -10,6 +10,7 @@
 
 #include "rkhs/base/error.hpp"
 #include "solvers/solver_common.hpp"
+#include "solvers/solver_table.hpp"
 
 namespace rkhs::eval::internal {
 namespace {
@@ -419,6 +420,17 @@ void SolveSparseLu(Eigen::SparseMatrix<double>& A, const Eigen::VectorXd& reward
       (o.sparse_neighbors > 0
            ? ", k-nearest-neighbour sparsified (k = " + std::to_string(o.sparse_neighbors) + ")"
            : "");
+}
+
+SolveReport SolveSparseLuProblem(const Problem& problem, Workspace& ws, Solution* solution) {
+  const FixedPointKrr::Options& o = problem.options;
+  SolveReport rep;
+  Eigen::SparseMatrix<double> A;
+  AssembleSparseSystem(problem.krr, problem.kernel.state_kernel(), problem.lambda_n, o.gamma,
+                       o.sparse_neighbors, A, &rep.kernel_evaluations);
+  rep.assembly_seconds = SecondsSince(problem.start);
+  SolveSparseLu(A, problem.krr.rewards, o, ws.sparse, ws.umfpack, solution->coefficients, rep);
+  return rep;
 }
 
 }  // namespace rkhs::eval::internal
