@@ -99,7 +99,8 @@ void RunDemo(const DemoArgs& args) {
       diff = (q - ref).norm() / ref.norm();
     }
     std::printf("%-22s %-9s %6d %11.3e %9.4f %12.3e  %s\n", row.label.c_str(),
-                r.converged ? "yes" : "NO", r.iterations, r.relative_residual, r.seconds, diff, r.message.c_str());
+                r.converged ? "yes" : "NO", r.iterations, r.relative_residual, r.seconds, diff,
+                r.message.c_str());
   }
   std::printf(
       "\n|Q-Q_lu|/|Q| compares Q_hat at the training pairs with the dense LU solution "

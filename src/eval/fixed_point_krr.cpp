@@ -108,17 +108,16 @@ const base::OptionSchema<FixedPointKrr::Options>& FixedPointKrr::Options::Schema
                 SolverInfoOf(o.solver).capabilities.preconditioner)
               return "";
             return "preconditioner = " + std::string(base::EnumName(o.preconditioner)) +
-                   ": needs solver = " +
-                   SolversWith(&SolverCapabilities::preconditioner) + " (solver = " +
-                   std::string(base::EnumName(o.solver)) + " takes no preconditioner)";
+                   ": needs solver = " + SolversWith(&SolverCapabilities::preconditioner) +
+                   " (solver = " + std::string(base::EnumName(o.solver)) +
+                   " takes no preconditioner)";
           })
           .Check([](const O& o) -> std::string {
             if (o.matrix_free_precision != MatrixFreePrecision::kSingle) return "";
             if (!o.matrix_free || !SolverInfoOf(o.solver).capabilities.single_precision)
               return "matrix_free_precision = single: needs solver = " +
                      SolversWith(&SolverCapabilities::single_precision) +
-                     " with matrix_free = true (solver = " +
-                     std::string(base::EnumName(o.solver)) +
+                     " with matrix_free = true (solver = " + std::string(base::EnumName(o.solver)) +
                      ", matrix_free = " + (o.matrix_free ? "true" : "false") + ")";
             return "";
           });

@@ -261,8 +261,8 @@ SolveReport SolveKgdProblem(const Problem& problem, Workspace& ws, Solution* sol
   SolveReport rep;
   const std::unique_ptr<LinearOperator> op = IterativeOperator(problem, ws, rep);
   rep.assembly_seconds = SecondsSince(problem.start);
-  SolveKernelGd(*op, problem.krr.rewards, problem.lambda_n, problem.options,
-                solution->coefficients, rep);
+  SolveKernelGd(*op, problem.krr.rewards, problem.lambda_n, problem.options, solution->coefficients,
+                rep);
   return rep;
 }
 

@@ -37,10 +37,10 @@ struct Problem {
 /// Buffers kept across refits of one FixedPointKrr (their pages stay mapped, UMFPACK's symbolic
 /// analysis is reused).
 struct Workspace {
-  Eigen::MatrixXd system;  ///< n x n: K + lambda n I - gamma C (dense paths; lu factors it)
-  Eigen::MatrixXd krylov_basis;                  ///< n x (restart + 1)
-  Eigen::SparseMatrix<double> sparse;            ///< the last sparse system (UMFPACK refers to it)
-  std::unique_ptr<UmfPackLu> umfpack;            ///< keeps the symbolic analysis
+  Eigen::MatrixXd system;        ///< n x n: K + lambda n I - gamma C (dense paths; lu factors it)
+  Eigen::MatrixXd krylov_basis;  ///< n x (restart + 1)
+  Eigen::SparseMatrix<double> sparse;  ///< the last sparse system (UMFPACK refers to it)
+  std::unique_ptr<UmfPackLu> umfpack;  ///< keeps the symbolic analysis
   Workspace();
   ~Workspace();
 };
