@@ -267,6 +267,306 @@ double RkhsPpo::Evaluate(const SoftmaxPolicy& policy, const rl::Environment& env
   return rl::MonteCarloEvaluate(policy, environment, eo).mean_return;
 }
 
+// ---- Train: the state of one run, and the stages of one iteration ----
+namespace {
+
+// training.solver_by_size: the Q solver of each size class of n, smallest first; a class ends at
+// its option's n (the last has no end). The one list of the classes.
+struct SizeClass {
+  int RkhsPpo::Options::*max_n;  // nullptr: no upper end
+  eval::SolverType solver;
+};
+constexpr SizeClass kSizeClasses[] = {
+    {&RkhsPpo::Options::solver_lu_max, eval::SolverType::kDenseLu},
+    {&RkhsPpo::Options::solver_gmres_max, eval::SolverType::kGmres},
+    {nullptr, eval::SolverType::kNystrom},
+};
+
+eval::SolverType SolverBySize(const RkhsPpo::Options& o, Eigen::Index n) {
+  for (const SizeClass& c : kSizeClasses)
+    if (c.max_n == nullptr || n <= o.*c.max_n) return c.solver;
+  return std::end(kSizeClasses)[-1].solver;  // not reached: the last class has no end
+}
+
+// What one Train call carries from iteration to iteration, besides the policy (RkhsPpo::State)
+// and the summary.
+struct Run {
+  Run(const RkhsPpo::Options& options, const rl::Environment& environment, int num_actions)
+      : o(options),
+        kernel(kernels::Kernel(options.kernel), num_actions),
+        collector(environment.Clone(), RolloutOptions(options)),
+        ko(KrrOptions(options)),
+        krr(ko),
+        step_schedule(options.step),
+        sample_schedule(options.samples) {}
+
+  static rl::RolloutCollector::Options RolloutOptions(const RkhsPpo::Options& o) {
+    rl::RolloutCollector::Options ro;
+    ro.seed = o.seed;
+    ro.continue_episodes = o.continue_episodes;
+    ro.record_logits = true;  // f_k at the batch states: the step and the KL reuse them
+    return ro;
+  }
+  static eval::FixedPointKrr::Options KrrOptions(const RkhsPpo::Options& o) {
+    eval::FixedPointKrr::Options ko = o.krr;
+    ko.standardize = o.standardize == Standardization::kPerBatch;
+    ko.seed = StreamSeed(o.seed, Stream::kKrrSeed, 0);
+    return ko;
+  }
+
+  // The solver object of a fit of n pairs; role 0 fits Q, role 1 V_hat (q_baseline). Without
+  // solver_by_size, Q always uses krr.
+  eval::FixedPointKrr& SolverFor(Eigen::Index n, int role) {
+    const eval::SolverType t = !o.solver_by_size ? ko.solver : SolverBySize(o, n);
+    if (!o.solver_by_size && role == 0) return krr;
+    auto it = by_size.find({t, role});
+    if (it == by_size.end()) {
+      eval::FixedPointKrr::Options kt = ko;
+      kt.solver = t;
+      it = by_size.emplace(std::make_pair(t, role), eval::FixedPointKrr(kt)).first;
+    }
+    return it->second;
+  }
+
+  const RkhsPpo::Options& o;
+  /// The kernel; the median rule replaces it after the first rollout (then it stays fixed).
+  kernels::StateActionKernel kernel;
+  kernels::RunningMoments moments;
+  rl::RolloutCollector collector;
+  eval::FixedPointKrr::Options ko;  ///< o.krr with the trainer's standardize and seed
+  eval::FixedPointKrr krr;
+  /// solver_by_size: one solver object per (size class, role), made when first used.
+  std::map<std::pair<eval::SolverType, int>, eval::FixedPointKrr> by_size;
+  /// Replay window: the raw batches of the last W iterations, oldest first (W != 1 only).
+  std::deque<base::Transitions> window;
+  std::int64_t window_size = 0;
+  double shrink = 1.0;  ///< the closed-loop factor on Delta_k (shrink_factor ^ number of falls)
+  double best_return = -std::numeric_limits<double>::infinity();
+  const StepSchedule step_schedule;
+  const SampleSchedule sample_schedule;
+  /// The standardizer applied to the fit set (first-batch: once; running: this iteration's).
+  std::optional<kernels::Standardizer> frozen;
+};
+
+// n_k: the sample schedule's size for iteration k, cut to the env-step budget (<= 0: stop).
+int BatchSize(const Run& run, const SoftmaxPolicy& pi, int k, int obs_dim, std::int64_t env_steps) {
+  const RkhsPpo::Options& o = run.o;
+  SampleContext sc;
+  sc.gamma = run.ko.gamma;
+  sc.dim = obs_dim;
+  if (run.sample_schedule.reads_policy_norm()) sc.policy_rkhs_norm = pi.RkhsNorm();
+  int n = run.sample_schedule.Size(k, sc);
+  if (o.max_env_steps > 0)
+    n = static_cast<int>(std::min<std::int64_t>(n, o.max_env_steps - env_steps));
+  return n;
+}
+
+// ---- collect: roll out pi_k for n transitions; adds them to *env_steps and records the
+// rollout's metrics (env_steps, returns, reward, entropy, action counts) in rec ----
+rl::Rollout Collect(Run& run, const SoftmaxPolicy& pi, int n, rl::ReturnTracker& returns,
+                    std::int64_t* env_steps, IterationSummary& rec) {
+  const auto t_roll = Clock::now();
+  rl::Rollout b = run.collector.Collect(n, pi);
+  const base::Transitions& data = b.data;
+  *env_steps += n;
+  rec.env_steps = *env_steps;
+  rec.rollout_seconds = SecondsSince(t_roll);
+  rec.episodes_finished = static_cast<int>(b.episode_returns.size());
+  rec.mean_return = returns.AddIteration(rec.iteration, rec.env_steps, b.episode_returns);
+  rec.mean_reward = data.rewards.mean();
+  rec.policy_entropy = MeanEntropy(b.logits);
+  rec.action_counts = b.action_counts;
+  return b;
+}
+
+// The outcome of the fit stage.
+struct QFit {
+  /// The fit set: the batch or the replay window, the learned reward, the frozen standardizer.
+  base::Transitions data;
+  eval::FixedPointKrr* fitter = nullptr;       ///< the solver object that fitted Q_hat_k
+  std::optional<kernels::KernelExpansion> iw;  ///< the importance-weighted bandit estimate
+  std::string failure;                         ///< empty unless the fit failed
+};
+
+// ---- fit Q_hat_k on the batch b of iteration rec.iteration (and the replay window) ----
+// Records fit_samples, q_seconds and the solve's iterations, residual and convergence in rec.
+QFit FitQ(Run& run, const RkhsPpo::RewardFunction& reward, const SoftmaxPolicy& pi,
+          const rl::Rollout& b, IterationSummary& rec) {
+  const RkhsPpo::Options& o = run.o;
+  const int k = rec.iteration;
+  const int A = run.kernel.num_actions();
+  const base::Transitions& data = b.data;
+  QFit fit;
+  const auto t_fit = Clock::now();
+  base::Transitions& fit_data = fit.data;
+  if (o.replay_batches == 1) {
+    fit_data = data;
+  } else {
+    // The window, with pi_k(. | s') at the old batches' next states (the current batch's were
+    // recorded by the rollout): the expected-next-action fixed point of pi_k on all of them.
+    run.window.push_back(data);
+    run.window_size += data.size();
+    while ((o.replay_batches > 0 && static_cast<int>(run.window.size()) > o.replay_batches) ||
+           (o.replay_max_transitions > 0 && run.window.size() > 1 &&
+            run.window_size > o.replay_max_transitions)) {
+      run.window_size -= run.window.front().size();
+      run.window.pop_front();
+    }
+    for (std::size_t w = 0; w + 1 < run.window.size(); ++w)
+      run.window[w].next_action_probs = pi.Probabilities(run.window[w].next_states);
+    std::vector<const base::Transitions*> parts;
+    for (const auto& w : run.window) parts.push_back(&w);
+    fit_data = base::Concatenate(parts);
+  }
+  rec.fit_samples = fit_data.size();
+  // A learned reward (inverse RL) replaces the environment's on the whole fit set, raw states.
+  if (reward) {
+    const Eigen::Index before = fit_data.size();
+    reward(k, fit_data);
+    if (fit_data.rewards.size() != before || !fit_data.rewards.allFinite())
+      throw Error("iteration " + std::to_string(k) +
+                  ": the reward function returned a reward vector of size " +
+                  std::to_string(fit_data.rewards.size()) + " (expected " + std::to_string(before) +
+                  ", all finite)");
+  }
+  // frozen: the standardizer applied here (first-batch: once; running: this iteration's).
+  std::optional<kernels::Standardizer>& frozen = run.frozen;
+  if (o.standardize == Standardization::kRunning) {
+    run.moments.Add(data.states);
+    frozen = run.moments.Current();
+  }
+  if (o.standardize == Standardization::kFirstBatch && !frozen)
+    frozen = kernels::Standardizer::Fit(data.states);
+  if (frozen) {
+    fit_data.states = frozen->Apply(fit_data.states);
+    fit_data.next_states = frozen->Apply(fit_data.next_states);
+  }
+  if (k == 1 && o.bandwidth_rule == BandwidthRule::kMedian) {
+    // The first batch's states as the kernel sees them (per-batch: its own standardization).
+    const Eigen::MatrixXd seen = frozen ? Eigen::MatrixXd(fit_data.states)
+                                 : o.standardize == Standardization::kPerBatch
+                                     ? kernels::Standardizer::Fit(data.states).Apply(data.states)
+                                     : Eigen::MatrixXd(data.states);
+    kernels::KernelParams kp = o.kernel;
+    kp.bandwidths = o.bandwidth_factor * kernels::MedianBandwidths(seen, 1000);
+    run.kernel = kernels::StateActionKernel(kernels::Kernel(kp), A);
+  }
+  eval::SolveReport rep;
+  fit.fitter = &run.SolverFor(fit_data.size(), 0);
+  try {
+    if (o.q_estimator == QEstimator::kImportanceWeighted) {
+      fit.iw = ImportanceWeightedBanditQ(data, b.logits, run.kernel);
+      rep.converged = true;
+      rep.relative_residual = 0.0;
+    } else {
+      if (o.q_baseline == QBaseline::kStateValue) {
+        const eval::SolveReport vrep = FitStateValueBaseline(
+            run.SolverFor(fit_data.size(), 1), run.kernel.state_kernel(), run.ko.gamma, fit_data);
+        if (!vrep.converged)
+          throw Error("training.q_baseline = state-value: the V_hat solve failed: " + vrep.message);
+      }
+      rep = fit.fitter->Fit(fit_data, run.kernel);
+    }
+  } catch (const Error& e) {
+    fit.failure = "iteration " + std::to_string(k) + ": Q fit: " + e.what();
+  }
+  rec.q_seconds = SecondsSince(t_fit);
+  rec.q_solver_iterations = rep.iterations;
+  rec.q_relative_residual = rep.relative_residual;
+  rec.q_solver_converged = fit.failure.empty() && rep.converged;
+  if (fit.failure.empty() && !rep.converged)
+    fit.failure = "iteration " + std::to_string(k) + ": Q solve failed: " + rep.message;
+  return fit;
+}
+
+// ---- step: f_{k+1} = f_k + Delta_k Q_hat_k when the fit converged (Delta_k = 0 otherwise) ----
+// Records the step, its KL, ||Q_hat_k||_H, the compression error and the policy's size in rec;
+// a Q_hat that is not finite on the batch clears rec.q_solver_converged and sets fit.failure.
+void Step(Run& run, SoftmaxPolicy& pi, int n, const rl::Rollout& b, QFit& fit,
+          IterationSummary& rec) {
+  const RkhsPpo::Options& o = run.o;
+  const int k = rec.iteration;
+  const base::Transitions& data = b.data;
+  const base::Transitions& fit_data = fit.data;
+  const std::optional<kernels::Standardizer>& frozen = run.frozen;
+  double step = 0.0;
+  if (rec.q_solver_converged) {
+    kernels::KernelExpansion q = fit.iw ? *fit.iw : fit.fitter->expansion();
+    if (frozen) q.standardizer = *frozen;
+    const Eigen::MatrixXd q_states = EvaluateExpansion(q, data.states);
+    if (!q_states.allFinite()) {
+      rec.q_solver_converged = false;
+      fit.failure = "iteration " + std::to_string(k) + ": Q_hat is not finite on the batch";
+    } else {
+      StepDecision dec = run.step_schedule.Decide(k, b.logits, q_states);
+      // The closed-loop shrink: a fall of this rollout's mean return below the best so far.
+      if (o.shrink_factor < 1.0 && std::isfinite(rec.mean_return)) {
+        if (rec.mean_return < run.best_return - o.shrink_tolerance * std::abs(run.best_return))
+          run.shrink *= o.shrink_factor;
+        run.best_return = std::max(run.best_return, rec.mean_return);
+        if (run.shrink != 1.0) {
+          dec.step *= run.shrink;
+          dec.kl = MeanKlAfterStep(b.logits, q_states, dec.step);
+        }
+      }
+      step = dec.step;
+      rec.kl = dec.kl;
+      if (o.policy.representation == Representation::kDictionary && !pi.has_dictionary()) {
+        // Dictionary: m distinct-index states of the first batch (partial Fisher-Yates).
+        std::mt19937_64 drng(StreamSeed(o.seed, Stream::kDictionaryChoice, 0));
+        std::vector<Eigen::Index> idx(static_cast<size_t>(n));
+        std::iota(idx.begin(), idx.end(), Eigen::Index{0});
+        const int m = std::min(o.dictionary_size, n);
+        for (int j = 0; j < m; ++j) {
+          const auto r = static_cast<Eigen::Index>(
+              j + static_cast<Eigen::Index>(base::Uniform01(drng) * (n - j)));
+          std::swap(idx[static_cast<size_t>(j)],
+                    idx[static_cast<size_t>(std::min<Eigen::Index>(r, n - 1))]);
+        }
+        idx.resize(static_cast<size_t>(m));
+        const kernels::Standardizer dstd = frozen ? *frozen : q.standardizer;
+        pi.SetDictionary(run.kernel, dstd, data.states(idx, Eigen::all));
+      }
+      // The centres of Q_hat are the batch's pairs in order (every solver but nystrom): f_k and
+      // Q_hat at them are then the rollout's logits and q_states, and the step reuses them.
+      StepHints hints;
+      if (q.size() == n && (q.center_actions.array() == data.actions.array()).all() &&
+          q.centers == (frozen ? fit_data.states : q.standardizer.Apply(data.states))) {
+        hints.f_at_centers = &b.logits;
+        hints.q_at_centers = &q_states;
+      }
+      // ||Q_hat_k||_H^2 = sum_j c_j Q_hat_k(w_j): O(n) from Q_hat at its centres when the hints
+      // hold them, else the dense quadratic form c^T K c.
+      double qq = 0.0;
+      if (hints.q_at_centers) {
+        for (Eigen::Index j = 0; j < q.size(); ++j)
+          qq += q.coefficients[j] * q_states(j, q.center_actions[j]);
+      } else {
+        qq = q.RkhsNormSquared();
+      }
+      rec.q_rkhs_norm = std::sqrt(std::max(0.0, qq));
+      const PolicyStepReport pr = pi.AddStep(q, step, hints);
+      rec.compression_sup_error = pr.sup_error;
+    }
+  }
+  rec.step_size = step;
+  rec.policy_rkhs_norm = pi.RkhsNorm();
+  rec.policy_rkhs_norm_bound = pi.RkhsNormBound();
+  rec.policy_rkhs_norm_exact = pi.rkhs_norm_exact();
+  rec.num_centers = pi.num_centers();
+}
+
+// ---- evaluate pi_{k+1} on the evaluation episodes: records eval_return and eval_seconds ----
+void EvaluatePolicy(const RkhsPpo::Options& o, const SoftmaxPolicy& pi,
+                    const rl::Environment& environment, IterationSummary& rec) {
+  const auto t_eval = Clock::now();
+  rec.eval_return = RkhsPpo::Evaluate(pi, environment, o.eval_episodes, o.seed, o.eval_greedy,
+                                      o.eval_max_episode_steps);
+  rec.eval_seconds = SecondsSince(t_eval);
+}
+
+}  // namespace
+
 Summary RkhsPpo::Train(const rl::Environment& environment) {
   const Options& o = options_;
   const auto t0 = Clock::now();
@@ -277,46 +577,9 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
     throw Error("environment '" + spec.name + "': num_actions = " + std::to_string(A) +
                 ", obs_dim = " + std::to_string(d) + " (both must be >= 1)");
 
-  // The kernel; the median rule replaces it after the first rollout (then it stays fixed).
-  kernels::StateActionKernel kernel(kernels::Kernel(o.kernel), A);
-  kernels::RunningMoments moments;
+  Run run(o, environment, A);
   state_ = std::make_unique<State>(SoftmaxPolicy(A, d, o.policy));
   SoftmaxPolicy& pi = state_->policy;
-  rl::RolloutCollector::Options ro;
-  ro.seed = o.seed;
-  ro.continue_episodes = o.continue_episodes;
-  ro.record_logits = true;  // f_k at the batch states: the step and the KL reuse them
-  rl::RolloutCollector collector(environment.Clone(), ro);
-
-  eval::FixedPointKrr::Options ko = o.krr;
-  ko.standardize = o.standardize == Standardization::kPerBatch;
-  ko.seed = StreamSeed(o.seed, Stream::kKrrSeed, 0);
-  eval::FixedPointKrr krr(ko);
-  // solver_by_size: one solver object per size class (lu, gmres, nystrom), made when first used.
-  // q_baseline: a second set of solver objects fits V_hat (role 1; role 0 fits Q).
-  std::map<std::pair<eval::SolverType, int>, eval::FixedPointKrr> by_size;
-  auto solver_for = [&](Eigen::Index n, int role) -> eval::FixedPointKrr& {
-    const eval::SolverType t = !o.solver_by_size           ? ko.solver
-                               : n <= o.solver_lu_max      ? eval::SolverType::kDenseLu
-                               : n <= o.solver_gmres_max ? eval::SolverType::kGmres
-                                                         : eval::SolverType::kNystrom;
-    if (!o.solver_by_size && role == 0) return krr;
-    auto it = by_size.find({t, role});
-    if (it == by_size.end()) {
-      eval::FixedPointKrr::Options kt = ko;
-      kt.solver = t;
-      it = by_size.emplace(std::make_pair(t, role), eval::FixedPointKrr(kt)).first;
-    }
-    return it->second;
-  };
-  // Replay window: the raw batches of the last W iterations, oldest first (W != 1 only).
-  std::deque<base::Transitions> window;
-  std::int64_t window_size = 0;
-  double shrink = 1.0;  // the closed-loop factor on Delta_k (shrink_factor ^ number of falls)
-  double best_return = -std::numeric_limits<double>::infinity();
-  const StepSchedule step_schedule(o.step);
-  const SampleSchedule sample_schedule(o.samples);
-  std::optional<kernels::Standardizer> frozen;
 
   Summary summary;
   summary.threshold =
@@ -325,192 +588,22 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
   double eval_total = 0.0;
 
   for (int k = 1; k <= o.max_iterations; ++k) {
-    SampleContext sc;
-    sc.gamma = ko.gamma;
-    sc.dim = d;
-    if (sample_schedule.reads_policy_norm()) sc.policy_rkhs_norm = pi.RkhsNorm();
-    int n = sample_schedule.Size(k, sc);
-    if (o.max_env_steps > 0)
-      n = static_cast<int>(std::min<std::int64_t>(n, o.max_env_steps - summary.env_steps));
+    const int n = BatchSize(run, pi, k, d, summary.env_steps);
     if (n <= 0) break;
     IterationSummary rec;
     rec.iteration = k;
     rec.samples = n;
 
-    // ---- roll out pi_k ----
-    const auto t_roll = Clock::now();
-    rl::Rollout b = collector.Collect(n, pi);
-    const base::Transitions& data = b.data;
-    summary.env_steps += n;
-    rec.env_steps = summary.env_steps;
-    rec.rollout_seconds = SecondsSince(t_roll);
-    rec.episodes_finished = static_cast<int>(b.episode_returns.size());
-    rec.mean_return = returns.AddIteration(k, rec.env_steps, b.episode_returns);
-    rec.mean_reward = data.rewards.mean();
-    rec.policy_entropy = MeanEntropy(b.logits);
-    rec.action_counts = b.action_counts;
-
-    for (IterationCallback* cb : callbacks_) cb->OnRollout(k, data);
-
-    // ---- fit Q_hat_k ----
-    const auto t_fit = Clock::now();
-    base::Transitions fit_data;
-    if (o.replay_batches == 1) {
-      fit_data = data;
-    } else {
-      // The window, with pi_k(. | s') at the old batches' next states (the current batch's were
-      // recorded by the rollout): the expected-next-action fixed point of pi_k on all of them.
-      window.push_back(data);
-      window_size += data.size();
-      while ((o.replay_batches > 0 && static_cast<int>(window.size()) > o.replay_batches) ||
-             (o.replay_max_transitions > 0 && window.size() > 1 &&
-              window_size > o.replay_max_transitions)) {
-        window_size -= window.front().size();
-        window.pop_front();
-      }
-      for (std::size_t w = 0; w + 1 < window.size(); ++w)
-        window[w].next_action_probs = pi.Probabilities(window[w].next_states);
-      std::vector<const base::Transitions*> parts;
-      for (const auto& w : window) parts.push_back(&w);
-      fit_data = base::Concatenate(parts);
-    }
-    rec.fit_samples = fit_data.size();
-    // A learned reward (inverse RL) replaces the environment's on the whole fit set, raw states.
-    if (reward_) {
-      const Eigen::Index before = fit_data.size();
-      reward_(k, fit_data);
-      if (fit_data.rewards.size() != before || !fit_data.rewards.allFinite())
-        throw Error("iteration " + std::to_string(k) +
-                    ": the reward function returned a reward vector of size " +
-                    std::to_string(fit_data.rewards.size()) + " (expected " +
-                    std::to_string(before) + ", all finite)");
-    }
-    // frozen: the standardizer applied here (first-batch: once; running: this iteration's).
-    if (o.standardize == Standardization::kRunning) {
-      moments.Add(data.states);
-      frozen = moments.Current();
-    }
-    if (o.standardize == Standardization::kFirstBatch && !frozen)
-      frozen = kernels::Standardizer::Fit(data.states);
-    if (frozen) {
-      fit_data.states = frozen->Apply(fit_data.states);
-      fit_data.next_states = frozen->Apply(fit_data.next_states);
-    }
-    if (k == 1 && o.bandwidth_rule == BandwidthRule::kMedian) {
-      // The first batch's states as the kernel sees them (per-batch: its own standardization).
-      const Eigen::MatrixXd seen = frozen ? Eigen::MatrixXd(fit_data.states)
-                                   : o.standardize == Standardization::kPerBatch
-                                       ? kernels::Standardizer::Fit(data.states).Apply(data.states)
-                                       : Eigen::MatrixXd(data.states);
-      kernels::KernelParams kp = o.kernel;
-      kp.bandwidths = o.bandwidth_factor * kernels::MedianBandwidths(seen, 1000);
-      kernel = kernels::StateActionKernel(kernels::Kernel(kp), A);
-    }
-    eval::SolveReport rep;
-    std::string failure;
-    eval::FixedPointKrr& fitter = solver_for(fit_data.size(), 0);
-    std::optional<kernels::KernelExpansion> iw;  // the importance-weighted bandit estimate
-    try {
-      if (o.q_estimator == QEstimator::kImportanceWeighted) {
-        iw = ImportanceWeightedBanditQ(data, b.logits, kernel);
-        rep.converged = true;
-        rep.relative_residual = 0.0;
-      } else {
-        if (o.q_baseline == QBaseline::kStateValue) {
-          const eval::SolveReport vrep = FitStateValueBaseline(
-              solver_for(fit_data.size(), 1), kernel.state_kernel(), ko.gamma, fit_data);
-          if (!vrep.converged)
-            throw Error("training.q_baseline = state-value: the V_hat solve failed: " +
-                        vrep.message);
-        }
-        rep = fitter.Fit(fit_data, kernel);
-      }
-    } catch (const Error& e) {
-      failure = "iteration " + std::to_string(k) + ": Q fit: " + e.what();
-    }
-    rec.q_seconds = SecondsSince(t_fit);
-    rec.q_solver_iterations = rep.iterations;
-    rec.q_relative_residual = rep.relative_residual;
-    rec.q_solver_converged = failure.empty() && rep.converged;
-    if (failure.empty() && !rep.converged)
-      failure = "iteration " + std::to_string(k) + ": Q solve failed: " + rep.message;
-
-    // ---- step ----
-    double step = 0.0;
-    if (rec.q_solver_converged) {
-      kernels::KernelExpansion q = iw ? *iw : fitter.expansion();
-      if (frozen) q.standardizer = *frozen;
-      const Eigen::MatrixXd q_states = EvaluateExpansion(q, data.states);
-      if (!q_states.allFinite()) {
-        rec.q_solver_converged = false;
-        failure = "iteration " + std::to_string(k) + ": Q_hat is not finite on the batch";
-      } else {
-        StepDecision dec = step_schedule.Decide(k, b.logits, q_states);
-        // The closed-loop shrink: a fall of this rollout's mean return below the best so far.
-        if (o.shrink_factor < 1.0 && std::isfinite(rec.mean_return)) {
-          if (rec.mean_return < best_return - o.shrink_tolerance * std::abs(best_return))
-            shrink *= o.shrink_factor;
-          best_return = std::max(best_return, rec.mean_return);
-          if (shrink != 1.0) {
-            dec.step *= shrink;
-            dec.kl = MeanKlAfterStep(b.logits, q_states, dec.step);
-          }
-        }
-        step = dec.step;
-        rec.kl = dec.kl;
-        if (o.policy.representation == Representation::kDictionary && !pi.has_dictionary()) {
-          // Dictionary: m distinct-index states of the first batch (partial Fisher-Yates).
-          std::mt19937_64 drng(StreamSeed(o.seed, Stream::kDictionaryChoice, 0));
-          std::vector<Eigen::Index> idx(static_cast<size_t>(n));
-          std::iota(idx.begin(), idx.end(), Eigen::Index{0});
-          const int m = std::min(o.dictionary_size, n);
-          for (int j = 0; j < m; ++j) {
-            const auto r = static_cast<Eigen::Index>(
-                j + static_cast<Eigen::Index>(base::Uniform01(drng) * (n - j)));
-            std::swap(idx[static_cast<size_t>(j)],
-                      idx[static_cast<size_t>(std::min<Eigen::Index>(r, n - 1))]);
-          }
-          idx.resize(static_cast<size_t>(m));
-          const kernels::Standardizer dstd = frozen ? *frozen : q.standardizer;
-          pi.SetDictionary(kernel, dstd, data.states(idx, Eigen::all));
-        }
-        // The centres of Q_hat are the batch's pairs in order (every solver but nystrom): f_k and
-        // Q_hat at them are then the rollout's logits and q_states, and the step reuses them.
-        StepHints hints;
-        if (q.size() == n && (q.center_actions.array() == data.actions.array()).all() &&
-            q.centers == (frozen ? fit_data.states : q.standardizer.Apply(data.states))) {
-          hints.f_at_centers = &b.logits;
-          hints.q_at_centers = &q_states;
-        }
-        // ||Q_hat_k||_H^2 = sum_j c_j Q_hat_k(w_j): O(n) from Q_hat at its centres when the hints
-        // hold them, else the dense quadratic form c^T K c.
-        double qq = 0.0;
-        if (hints.q_at_centers) {
-          for (Eigen::Index j = 0; j < q.size(); ++j)
-            qq += q.coefficients[j] * q_states(j, q.center_actions[j]);
-        } else {
-          qq = q.RkhsNormSquared();
-        }
-        rec.q_rkhs_norm = std::sqrt(std::max(0.0, qq));
-        const PolicyStepReport pr = pi.AddStep(q, step, hints);
-        rec.compression_sup_error = pr.sup_error;
-      }
-    }
-    rec.step_size = step;
-    rec.policy_rkhs_norm = pi.RkhsNorm();
-    rec.policy_rkhs_norm_bound = pi.RkhsNormBound();
-    rec.policy_rkhs_norm_exact = pi.rkhs_norm_exact();
-    rec.num_centers = pi.num_centers();
+    const rl::Rollout b = Collect(run, pi, n, returns, &summary.env_steps, rec);
+    for (IterationCallback* cb : callbacks_) cb->OnRollout(k, b.data);
+    QFit fit = FitQ(run, reward_, pi, b, rec);
+    Step(run, pi, n, b, fit, rec);
 
     const bool failed = !rec.q_solver_converged && o.stop_on_solver_failure;
     const bool last = k == o.max_iterations ||
                       (o.max_env_steps > 0 && summary.env_steps >= o.max_env_steps) || failed;
-    // ---- evaluate pi_{k+1} ----
     if (o.eval_every > 0 && !failed && (k % o.eval_every == 0 || last)) {
-      const auto t_eval = Clock::now();
-      rec.eval_return = Evaluate(pi, environment, o.eval_episodes, o.seed, o.eval_greedy,
-                                 o.eval_max_episode_steps);
-      rec.eval_seconds = SecondsSince(t_eval);
+      EvaluatePolicy(o, pi, environment, rec);
       eval_total += rec.eval_seconds;
     }
     rec.wall_seconds = SecondsSince(t0);
@@ -519,7 +612,7 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
 
     if (failed) {
       summary.status = TrainingStatus::kFailed;
-      summary.message = failure;
+      summary.message = fit.failure;
       break;
     }
     bool stop = false;
@@ -532,6 +625,8 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
     if (stop) break;
   }
 
+  // ---- the end-of-training summary ----
+  const kernels::StateActionKernel& kernel = run.kernel;
   summary.iteration_to_threshold = returns.iteration_to_threshold();
   summary.steps_to_threshold = returns.steps_to_threshold();
   summary.stays_solved_from_iteration = returns.stays_solved_from_iteration();
