@@ -169,9 +169,11 @@ TEST(FixedPointKrrOptions, InvalidFieldsAreNamedInTheError) {
 }
 
 TEST(FixedPointKrrOptions, NamesParseBothWays) {
-  for (const SolverType t : {SolverType::kDenseLu, SolverType::kKernelGd, SolverType::kGmres,
-                             SolverType::kBicgstab, SolverType::kSparseLu, SolverType::kNystrom})
-    EXPECT_EQ(base::ParseEnum<SolverType>(base::EnumName(t), "solver"), t);
+  for (const SolverInfo& s : Solvers()) {
+    EXPECT_EQ(base::ParseEnum<SolverType>(s.name, "solver"), s.type);
+    EXPECT_EQ(base::EnumName(s.type), s.name);
+    EXPECT_EQ(&SolverInfoOf(s.type), &s);
+  }
   EXPECT_EQ(base::EnumNameList<SolverType>(),
             (std::vector<std::string>{"lu", "kgd", "gmres", "bicgstab", "sparse-lu", "nystrom"}));
   EXPECT_EQ(base::ParseEnum<NextActionForm>("sampled", "next_action"), NextActionForm::kSampled);
@@ -402,8 +404,10 @@ TEST(FixedPointKrr, GammaZeroReducesToOrdinaryKrr) {
   Eigen::LLT<Eigen::MatrixXd> llt(KR);
   ASSERT_EQ(llt.info(), Eigen::Success);
   const Eigen::VectorXd ref = llt.solve(data.rewards);
-  for (const SolverType s :
-       {SolverType::kDenseLu, SolverType::kGmres, SolverType::kBicgstab, SolverType::kKernelGd}) {
+  // Every exact solver that takes a non-compact kernel.
+  for (const SolverType s : SolversWhere(
+           [](const SolverCapabilities& c) { return !c.needs_compact_kernel && !c.approximate; })) {
+    SCOPED_TRACE(base::EnumName(s));
     Options o = BaseOptions(s, lambda, 0.0);
     o.tolerance = 1e-13;
     FixedPointKrr krr(o);
@@ -442,7 +446,8 @@ TEST_P(IterativeSolvers, ReachTheDenseLuSolution) {
   // cond * 1e-12; with cond < 1e4 (asserted) that is 1e-8 at worst.
   ASSERT_LT(lu_rep.condition_estimate, 1e4);
   const Eigen::VectorXd& ref = lu.expansion().coefficients;
-  for (const SolverType s : {SolverType::kKernelGd, SolverType::kGmres, SolverType::kBicgstab}) {
+  for (const SolverType s :
+       SolversWhere([](const SolverCapabilities& caps) { return caps.matrix_free; })) {
     for (const bool matrix_free : {false, true}) {
       Options o = BaseOptions(s);
       o.tolerance = 1e-12;
@@ -1192,7 +1197,7 @@ TEST(KernelGd, PredictedStepsMatchTheStepsTaken) {
 TEST(KernelGd, StopsAtTheIterationCapWithANonConvergedReport) {
   const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(100, 32);
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
-  for (const SolverType s : {SolverType::kKernelGd, SolverType::kGmres, SolverType::kBicgstab})
+  for (const SolverType s : SolversWhere([](const SolverCapabilities& c) { return c.matrix_free; }))
     for (const bool matrix_free : {false, true}) {
       Options o = BaseOptions(s);
       o.max_iterations = 4;
@@ -1278,7 +1283,7 @@ TEST(FixedPointKrrFailure, SingularSparseSystemIsANumericalFailure) {
 TEST(FixedPointKrrFailure, DirectSolversRefuseAnIllConditionedSystem) {
   const rkhs::base::Transitions data = rkhs::testing::MakeCartPoleLikeTransitions(120, 34);
   const StateActionKernel wendland = MakeKernel(KernelType::kWendland, 1.2);
-  for (const SolverType s : {SolverType::kDenseLu, SolverType::kSparseLu, SolverType::kNystrom}) {
+  for (const SolverType s : SolversWhere([](const SolverCapabilities& c) { return c.direct; })) {
     SCOPED_TRACE(base::EnumName(s));
     Options o = BaseOptions(s);
     o.landmarks = 60;
@@ -1365,7 +1370,8 @@ TEST(MatrixFreeSingle, RefinementReachesTheDenseLuSolution) {
     FixedPointKrr lu(BaseOptions(SolverType::kDenseLu));
     ASSERT_TRUE(lu.Fit(data, k).converged);
     ASSERT_LT(lu.report().condition_estimate, 1e4) << base::EnumName(type);
-    for (const SolverType s : {SolverType::kGmres, SolverType::kBicgstab}) {
+    for (const SolverType s :
+         SolversWhere([](const SolverCapabilities& c) { return c.single_precision; })) {
       FixedPointKrr krr(SingleOptions(s, 1e-10));
       const SolveReport rep = krr.Fit(data, k);
       ExpectTermination(rep, Termination::kConverged);
@@ -1466,6 +1472,13 @@ TEST(SolveReport, EveryTerminationIsReachedByEverySolverWhereItCanOccur) {
                                           {"bicgstab matrix-free", SolverType::kBicgstab, true, 0},
                                           {"kgd", SolverType::kKernelGd, false, 0},
                                           {"kgd matrix-free", SolverType::kKernelGd, true, 0}};
+  // The variants cover the table: a new solver needs its variants here.
+  for (const SolverInfo& s : Solvers()) {
+    bool listed = false;
+    for (const Variant& v : direct) listed = listed || v.solver == s.type;
+    for (const Variant& v : iterative) listed = listed || v.solver == s.type;
+    EXPECT_TRUE(listed) << s.name << " has no variant in this test";
+  }
   auto options = [](const Variant& v, double lambda, double gamma) {
     Options o = BaseOptions(v.solver, lambda, gamma);
     o.matrix_free = v.matrix_free;

@@ -175,7 +175,8 @@ TEST(NystromPreconditioner, PreconditionedSolvesEqualDenseLu) {
     bool matrix_free;
     MatrixFreePrecision precision;
   };
-  for (const SolverType s : {SolverType::kGmres, SolverType::kBicgstab})
+  for (const SolverType s :
+       SolversWhere([](const SolverCapabilities& c) { return c.preconditioner; }))
     for (const Mode mode : {Mode{false, MatrixFreePrecision::kDouble},
                             Mode{true, MatrixFreePrecision::kDouble},
                             Mode{true, MatrixFreePrecision::kSingle}}) {
@@ -256,7 +257,7 @@ TEST(NystromPreconditioner, ResultDoesNotDependOnTheThreadCount) {
 // solver; an unknown name is refused naming the field.
 TEST(NystromPreconditioner, BadOptionsNameTheField) {
   for (const SolverType s :
-       {SolverType::kDenseLu, SolverType::kKernelGd, SolverType::kSparseLu, SolverType::kNystrom}) {
+       SolversWhere([](const SolverCapabilities& c) { return !c.preconditioner; })) {
     const Options o = PreconditionedOptions(s, 10, 1e-3, 0.9);
     std::string why;
     EXPECT_FALSE(o.IsValid(&why)) << base::EnumName(s);
@@ -264,7 +265,8 @@ TEST(NystromPreconditioner, BadOptionsNameTheField) {
     EXPECT_NE(why.find(std::string(base::EnumName(s))), std::string::npos) << why;
     EXPECT_THROW(FixedPointKrr{o}, Error);
   }
-  for (const SolverType s : {SolverType::kGmres, SolverType::kBicgstab}) {
+  for (const SolverType s :
+       SolversWhere([](const SolverCapabilities& c) { return c.preconditioner; })) {
     std::string why;
     EXPECT_TRUE(PreconditionedOptions(s, 10, 1e-3, 0.9).IsValid(&why)) << why;
   }

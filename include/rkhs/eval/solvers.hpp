@@ -10,10 +10,10 @@
 // system, the Krylov basis, the sparse matrix and UMFPACK's symbolic analysis); Solution: the
 // coefficients on the training pairs, or on the landmarks it names.
 //
-// Adding a solver touches: its file src/eval/solvers/<solver>.cpp (its Solve function, declared
-// in its header), one value of SolverType below (kSolverCount counts them), one row of the
-// table in solver_table.cpp (name, value, description, options read, capabilities, Solve; a
-// static_assert checks the rows against SolverType), and the source line in src/CMakeLists.txt.
+// Adding a solver touches: its file src/eval/solvers/<solver>.cpp (its Solve, declared in
+// solver_table.hpp), a SolverType value below (and kSolverCount), its row in solver_table.cpp
+// (name, description, options read, capabilities, Solve; static_asserts check the rows against
+// SolverType), src/CMakeLists.txt, and its variants in the termination test (a test checks).
 #pragma once
 
 #include <cstddef>
