@@ -322,6 +322,8 @@ struct CaseArgs {
 };
 
 void RunCase(const CaseArgs& a) {
+  if (const std::string m = tabular::CheckInstanceName(a.instance); !m.empty())
+    throw Error("--instance = " + a.instance + ": " + m);
   tabular::InstanceOptions o = a.options;
   o.kakade_gamma = o.garnet.gamma = o.gridworld.gamma = a.gamma;
   tabular::TabularMdp mdp = tabular::MakeInstance(a.instance, o);
