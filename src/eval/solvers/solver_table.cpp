@@ -82,7 +82,10 @@ Workspace::~Workspace() = default;
 
 std::span<const SolverInfo> Solvers() { return internal::PublicRows(); }
 
-const SolverInfo& SolverInfoOf(SolverType type) { return internal::SolverEntryOf(type).info; }
+const SolverInfo& SolverInfoOf(SolverType type) {
+  internal::SolverEntryOf(type);  // checks the range
+  return internal::PublicRows()[static_cast<std::size_t>(type)];  // the row Solvers() holds
+}
 
 base::EnumTable<SolverType, kSolverCount> EnumNamesOf(SolverType) {
   base::EnumTable<SolverType, kSolverCount> table{"solver", {}};
