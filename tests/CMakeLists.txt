@@ -32,8 +32,10 @@ function(rkhs_add_module_tests module)
       set(name ${module}_slow_tests)
     endif()
     add_executable(${name} ${${kind}_files})
+    # OpenMP on every test executable: most modules carry -fopenmp, and a precompiled header
+    # is only used by compilations with the same _OPENMP setting.
     target_link_libraries(${name} PRIVATE rkhs_${module} rkhs_testing rkhs_private_options
-                                          GTest::gtest GTest::gtest_main)
+                                          GTest::gtest GTest::gtest_main OpenMP::OpenMP_CXX)
     target_compile_definitions(${name} PRIVATE RKHS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                                RKHS_BINARY_DIR="${PROJECT_BINARY_DIR}")
     # One precompiled header for every test executable: compiled once (the first), reused.
