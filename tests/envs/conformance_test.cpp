@@ -48,8 +48,13 @@ INSTANTIATE_TEST_SUITE_P(
                               }}),
     testing::EnvCaseName);
 
-TEST(EnvRegistry, ListsThreeEnvironmentsAndTheirBackends) {
-  EXPECT_EQ(EnvironmentNames(), (std::vector<std::string>{"cartpole", "acrobot", "bandit"}));
+TEST(EnvRegistry, ListsTheBuiltInEnvironmentsFirstWithTheirBackends) {
+  // The built-in table first; environments registered by a program (this executable's toy
+  // environment test) follow.
+  const std::vector<std::string> names = EnvironmentNames();
+  ASSERT_GE(names.size(), 3u);
+  EXPECT_EQ(std::vector<std::string>(names.begin(), names.begin() + 3),
+            (std::vector<std::string>{"cartpole", "acrobot", "bandit"}));
   EXPECT_EQ(EnvironmentBackends("cartpole"), (std::vector<std::string>{"analytic", "box2d"}));
   EXPECT_EQ(EnvironmentBackends("acrobot"), (std::vector<std::string>{"analytic", "box2d"}));
   EXPECT_EQ(EnvironmentBackends("bandit"), (std::vector<std::string>{"analytic"}));

@@ -17,12 +17,10 @@
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/envs/spec_json.hpp"
 #include "rkhs/rl/environment.hpp"
-#include "testing/env_conformance.hpp"
 
 namespace rkhs::envs {
 namespace {
 
-using testing::EnvConformance;
 
 // The toy's parameters: the environment owns their keys, defaults and rules.
 struct ToyParameters {
@@ -152,12 +150,14 @@ TEST(ToyEnvironment, ABadKeyOrValueIsOneLineNamingTheKey) {
   EXPECT_EQ(why_of(o).rfind("backend = box2d: not a backend of toy", 0), 0u) << why_of(o);
 }
 
-// The conformance suite (testing/env_conformance.hpp), as conformance_test runs it over the
-// registry.
-INSTANTIATE_TEST_SUITE_P(Toy, EnvConformance,
-                         ::testing::Values(testing::EnvCase{"toy",
-                                                            [] { return MakeEnvironment("toy"); }}),
-                         testing::EnvCaseName);
+// The conformance suite (testing/env_conformance.hpp) runs on the toy as on every registered
+// environment: conformance_test.cpp, in the same test executable (envs_tests), instantiates it
+// over the registry when the tests are set up, after this file's registration line ran.
+TEST(ToyEnvironment, IsInTheRegistryTheConformanceSuiteIterates) {
+  bool found = false;
+  for (const EnvironmentEntry& entry : Environments()) found = found || entry.name == "toy";
+  EXPECT_TRUE(found);
+}
 
 }  // namespace
 }  // namespace rkhs::envs
