@@ -1,7 +1,7 @@
 // Fixed-point KRR solvers on the generated CartPole-like data set
 // (rkhs/envs/synthetic_transitions.hpp, seed 1): lambda n = 10, gamma = 0.99, Gaussian kernel of
-// bandwidth 1 on standardized states, expected next action — the reference setting of DESIGN.md
-// section 3. sparse-lu uses a Wendland kernel (support radius 1). Each benchmark refits one
+// bandwidth 1 on standardized states, expected next action — the reference setting of
+// docs/design.md §3. sparse-lu uses a Wendland kernel (support radius 1). Each benchmark refits one
 // FixedPointKrr (its workspace is allocated by a warm-up fit outside the timed loop, as in repeated
 // policy evaluation).
 //   ./build/bench/bench_solvers --benchmark_filter=-Large --benchmark_counters_tabular=true

@@ -400,7 +400,7 @@ void BM_DenseLu(benchmark::State& state, const Args& arg) {
 }
 
 // Arguments: n, threads, max_iterations (0: to the tolerance 1e-6). eta = 5 / n (inside the
-// stable range eta n < ~7 of DESIGN.md section 3; 1/n would need ~14000 steps at lambda = 1e-3).
+// stable range eta n < ~7 of docs/design.md §3; 1/n would need ~14000 steps at lambda = 1e-3).
 // Bytes per Fit's solve phase: one n x n matrix read per product (the Arnoldi estimate's included).
 void BM_KernelGd(benchmark::State& state, const Args& arg) {
   const int n = static_cast<int>(arg[0]);

@@ -1,4 +1,4 @@
-// `rkhs env trace` (INTERFACES.md: step an environment from a given state, CSV with 17
+// `rkhs env trace` (docs/interfaces.md: step an environment from a given state, CSV with 17
 // significant digits) and `rkhs env info` (the environment's spec as envs::EnvSpecJson writes
 // it, with the backend's constants and the parameters' descriptions, as JSON). Both read the
 // environment registry (rkhs/envs/registry.hpp) and name no environment.

@@ -1,8 +1,8 @@
-// `rkhs fit-q`: fixed-point KRR on a transitions CSV (INTERFACES.md). Its solver and kernel flags
-// are generated from eval::FixedPointKrr::Options::Schema() and kernels::KernelParams::Schema():
-// every field is a flag `--key` ('_' -> '-'; kernel fields as `--kernel-key`), and the schema's
-// aliases are the names of INTERFACES.md where they differ (--tol, --max-iter, --kernel,
-// --bandwidth).
+// `rkhs fit-q`: fixed-point KRR on a transitions CSV (docs/interfaces.md). Its solver and kernel
+// flags are generated from eval::FixedPointKrr::Options::Schema() and
+// kernels::KernelParams::Schema(): every field is a flag `--key` ('_' -> '-'; kernel fields as
+// `--kernel-key`), and the schema's aliases are the names of docs/interfaces.md where they differ
+// (--tol, --max-iter, --kernel, --bandwidth).
 #include <omp.h>
 
 #include <algorithm>
@@ -220,7 +220,7 @@ void InstallFitQ(CLI::App& app) {
       "Fixed-point kernel ridge regression for Q^pi on a transitions CSV "
       "(solves K + lambda n I - gamma C). Kernel flags are the [kernel] keys of a config "
       "(--kernel-KEY), solver flags the [krr] keys (--KEY), '_' written '-'.");
-  cmd->add_option("--data", args->data, "transitions CSV (INTERFACES.md)")->required();
+  cmd->add_option("--data", args->data, "transitions CSV (docs/interfaces.md)")->required();
   AddSchemaFlags(*cmd, kernels::KernelParams::Schema(), "kernel.", args->kernel);
   AddSchemaFlags(*cmd, KrrOptions::Schema(), "", args->krr);
   cmd->add_option("--threads", args->threads, "OpenMP threads (0: all cores)")

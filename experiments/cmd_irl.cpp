@@ -1,4 +1,4 @@
-// `rkhs irl tabular | converge | geometry` (INTERFACES.md "Tabular MDP JSON and `rkhs irl
+// `rkhs irl tabular | converge | geometry` (docs/interfaces.md "Tabular MDP JSON and `rkhs irl
 // tabular`"): exact MaxEnt IRL on a tabular case file, JSON on stdout with 17 significant digits.
 #include <sys/resource.h>
 
@@ -459,7 +459,7 @@ void Install(CLI::App& app) {
       "Soft values (entropy weight 1), the soft-optimal policy of r = theta . psi, its "
       "normalized discounted occupancy, and with expert_occupancy the dual G(theta) and its "
       "gradient. Prints {\"V\", \"Q\", \"policy\", \"occupancy\", \"dual\", \"gradient\"}.");
-  t->add_option("--case", *case_path, "tabular MDP JSON (INTERFACES.md)")->required();
+  t->add_option("--case", *case_path, "tabular MDP JSON (docs/interfaces.md)")->required();
   auto t_soft = std::make_shared<SoftArgs>();
   t_soft->Add(t);
   t->callback([case_path, t_soft] { RunTabular(*case_path, *t_soft); });
@@ -548,10 +548,11 @@ void Install(CLI::App& app) {
   CLI::App* de = irl->add_subcommand(
       "demos",
       "Trains an RKHS-PPO expert from an RKHS-PPO config (kind ppo) and writes N of its "
-      "episodes (actions sampled from the softmax policy) as a transitions CSV (INTERFACES.md; "
-      "`# expert_return = R` heads the file) and OUT.json (the CSV path + .json) beside it: "
-      "expert_return (mean over the N episodes), random_return (uniform policy, 20 episodes), episode_returns, "
-      "episode_lengths. The demonstrations of the irl-continuous kind (demos.path).");
+      "episodes (actions sampled from the softmax policy) as a transitions CSV "
+      "(docs/interfaces.md; `# expert_return = R` heads the file) and OUT.json (the CSV path + "
+      ".json) beside it: expert_return (mean over the N episodes), random_return (uniform "
+      "policy, 20 episodes), episode_returns, episode_lengths. The demonstrations of the "
+      "irl-continuous kind (demos.path).");
   de->add_option("--config", dm->config, "RKHS-PPO config of the expert")->required();
   de->add_option("--episodes", dm->episodes, "episodes N")->capture_default_str();
   de->add_option("--output", dm->output, "the transitions CSV to write")->required();

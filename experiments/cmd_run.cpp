@@ -1,4 +1,4 @@
-// `rkhs run`, `rkhs sweep`, `rkhs plot`: the experiment runner (DESIGN.md section 8).
+// `rkhs run`, `rkhs sweep`, `rkhs plot`: the experiment runner (docs/design.md §8).
 #include <omp.h>
 
 #include <algorithm>

@@ -1,4 +1,4 @@
-# The library modules (DESIGN.md section 1). The graph of what links what is src/modules.txt;
+# The library modules (docs/design.md §1). The graph of what links what is src/modules.txt;
 # the source lists are explicit (no globs): a new file is added here, next to its module.
 rkhs_read_module_graph(${CMAKE_CURRENT_SOURCE_DIR}/modules.txt)
 

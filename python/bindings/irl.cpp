@@ -123,7 +123,7 @@ Eigen::VectorXd ThetaOr(const TabularMdp& mdp, const std::optional<Eigen::Vector
 void BindIrl(py::module_& m) {
   py::class_<TabularMdp>(m, "TabularMdp",
                          "A finite discounted MDP with linear rewards r(s, a) = theta . psi(s, a) "
-                         "(rkhs::tabular::TabularMdp; INTERFACES.md's JSON).")
+                         "(rkhs::tabular::TabularMdp; docs/interfaces.md's JSON).")
       .def(py::init(&MakeMdp), py::arg("transitions"), py::arg("num_actions"), py::arg("initial"),
            py::arg("theta") = py::none(), py::arg("features") = py::none(), py::arg("gamma") = 0.9,
            py::arg("beta") = 1.0, py::arg("expert_occupancy") = py::none(),

@@ -183,7 +183,7 @@ void BindKernelsAndEval(py::module_& m) {
   // ---- transitions ----
   py::class_<base::Transitions>(
       m, "Transitions",
-      "n transitions (s, a, r, s', done[, a'][, pi(.|s')]) (INTERFACES.md 'Transitions CSV'). "
+      "n transitions (s, a, r, s', done[, a'][, pi(.|s')]) (docs/interfaces.md 'Transitions CSV'). "
       "The arrays are copied into the C++ layout and validated (rkhs.Error names the field). "
       "Attributes are read-only NumPy views of the C++ storage.")
       .def(py::init(&MakeTransitions), py::arg("states"), py::arg("actions"), py::arg("rewards"),
@@ -213,7 +213,7 @@ void BindKernelsAndEval(py::module_& m) {
                ", num_actions=" + std::to_string(t.num_actions) + ")";
       });
   m.def("read_transitions_csv", &base::ReadTransitionsCsv, py::arg("path"),
-        "Reads INTERFACES.md's transitions CSV (rkhs.Error names the file and line).");
+        "Reads docs/interfaces.md's transitions CSV (rkhs.Error names the file and line).");
   m.def("write_transitions_csv", &base::WriteTransitionsCsv, py::arg("path"), py::arg("data"),
         py::arg("comment") = "",
         "Writes the transitions CSV (17 significant digits; written to PATH.tmp, then renamed).");

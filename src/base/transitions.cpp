@@ -1,4 +1,4 @@
-// Transitions: validation and the CSV format of INTERFACES.md.
+// Transitions: validation and the CSV format of docs/interfaces.md.
 #include "rkhs/base/transitions.hpp"
 
 #include <charconv>

@@ -1,6 +1,6 @@
 // CartPole-v1 on Box2D 2.4: a cart on a frictionless prismatic joint, a uniform-rod pole on a
-// frictionless revolute joint at the cart's centre (envs-spec.md "What the Box2D backends must
-// be").
+// frictionless revolute joint at the cart's centre (docs/environments.md, "What the Box2D
+// backends must be").
 #include <box2d/box2d.h>
 
 #include <cmath>

@@ -28,7 +28,7 @@ double DenseAssemblyEvaluations(const KrrProblem& p, NextActionForm form) {
 namespace {
 
 // Resizes only on a change of shape: the pages of a reused buffer are already mapped, and first
-// writes to fresh memory are slow on these machines (DESIGN.md section 3).
+// writes to fresh memory are slow on these machines (docs/design.md §3).
 void EnsureSize(Eigen::MatrixXd& m, Eigen::Index rows, Eigen::Index cols) {
   if (m.rows() == rows && m.cols() == cols) return;
   try {

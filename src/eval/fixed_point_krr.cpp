@@ -1,4 +1,4 @@
-// Fixed-point KRR (DESIGN.md section 3): the options schema, validation, assembly and dispatch to
+// Fixed-point KRR (docs/design.md §3): the options schema, validation, assembly and dispatch to
 // the solvers of src/eval/solvers/ (one file each).
 #include "rkhs/eval/fixed_point_krr.hpp"
 

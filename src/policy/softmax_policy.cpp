@@ -194,7 +194,7 @@ struct Block {
   // F += sum_j k_S(U_i, z_j) Wc(j, .) at points U in this block's coordinates (n x A), with
   // coefficients Wc (default W). Row chunks of kRowChunk are threaded when there are several;
   // centres are swept in column chunks of kColChunk into a per-thread buffer that is reused
-  // (first writes to fresh memory are slow on these machines: DESIGN.md section 3).
+  // (first writes to fresh memory are slow on these machines: docs/design.md §3).
   void AccumulateCoordinates(const Eigen::Ref<const Eigen::MatrixXd>& U,
                              Eigen::Ref<Eigen::MatrixXd> F,
                              const Eigen::MatrixXd* Wc = nullptr) const {

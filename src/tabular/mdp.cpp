@@ -29,7 +29,7 @@ using base::UniformInt;
 
 namespace {
 
-constexpr double kSumTolerance = 1e-9;  // INTERFACES.md: rows and mu0 sum to 1 within 1e-9
+constexpr double kSumTolerance = 1e-9;  // docs/interfaces.md: rows and mu0 sum to 1 within 1e-9
 
 std::string StateAction(int s, int a) {
   return "(state " + std::to_string(s) + ", action " + std::to_string(a) + ")";

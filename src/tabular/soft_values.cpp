@@ -105,7 +105,7 @@ SoftValues SolveSoftValues(const tabular::TabularMdp& mdp,
   int it = 0;
   if (options.method == SoftValueMethod::kValueIteration) {
     // Buffers allocated once: a sweep of a 10^6-state MDP otherwise maps ~100 MB of fresh pages,
-    // whose first writes are slow here (DESIGN.md section 3; 0.29 s vs 0.05 s per sweep).
+    // whose first writes are slow here (docs/design.md §3; 0.29 s vs 0.05 s per sweep).
     const int num_a = mdp.num_actions;
     Eigen::VectorXd pv(static_cast<Eigen::Index>(mdp.num_states) * num_a);
     Eigen::VectorXd v_new(mdp.num_states);

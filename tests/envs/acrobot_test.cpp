@@ -276,8 +276,8 @@ TEST(AcrobotBox2d, TracksAFineIntegrationOverShortHorizons) {
   // sub-step. Measured with the defaults (10 sub-steps, 4 velocity iterations): 8.9e-3 near
   // rest (scale 0.1), 1.04e-1 at scale 1 (angles up to 1 rad, speeds up to 2 rad/s); 20
   // sub-steps halve it (5.2e-2). Tolerances: the measured values with a margin of ~2. Gymnasium's
-  // own single RK4 step is no closer to the exact ODE at speed (envs-spec.md fact 4), so the
-  // reference is the 200-sub-step twin.
+  // own single RK4 step is no closer to the exact ODE at speed (docs/environments.md, "Facts an
+  // implementation must get right", 4), so the reference is the 200-sub-step twin.
   const double near_rest = WorstDeviation(10, 0.1, 5, 100);
   const double moderate = WorstDeviation(10, 1.0, 5, 100);
   const double moderate_fine = WorstDeviation(20, 1.0, 5, 100);

@@ -228,8 +228,9 @@ Eigen::Vector4d RunTen(rkhs::rl::Environment& env, const Eigen::VectorXd& s0, in
 }
 
 TEST(CartPoleBox2d, ReproducesTheSpecReferenceCheck) {
-  // envs-spec.md: from theta = 0.05 at rest, ten steps of +10 N. The twins' values are given
-  // to 5 decimals (tolerance 5e-6 = half a unit of the last digit).
+  // docs/environments.md, "What the Box2D backends must be": from theta = 0.05 at rest, ten steps
+  // of +10 N. The twins' values are given to 5 decimals (tolerance 5e-6 = half a unit of the last
+  // digit).
   const Eigen::VectorXd s0 = State(0.0, 0.0, 0.05, 0.0);
   CartPole euler = MakeAnalytic(EulerScheme::kExplicit, 1, true);
   CartPole semi = MakeAnalytic(EulerScheme::kSemiImplicit, 1, true);
@@ -288,7 +289,7 @@ TEST(CartPoleBox2d, OneStepDiffersFromExplicitEulerByTauSquaredTimesAcceleration
   }
   std::printf("one step: worst deviation from the tau^2 acc offset %.3g (offsets up to %.3g)\n",
               worst, offset_scale);
-  EXPECT_GT(offset_scale, 3e-3);  // the offset itself is ~4e-3 to 7e-3 (envs-spec.md)
+  EXPECT_GT(offset_scale, 3e-3);  // the offset itself is ~4e-3 to 7e-3 (docs/environments.md)
   EXPECT_LT(worst, 2.5e-4);
 }
 

@@ -282,7 +282,7 @@ TEST(ExperimentKind, IrlContinuousRunRecordsOneRowPerIrlIteration) {
   const rkhs::irl::Demonstrations demos = rkhs::irl::RecordEpisodes(uniform, *env, 3, 5);
   const std::string csv = (dir.path() / "demos.csv").string();
   WriteDemos(csv, demos, "test demonstrations", nlohmann::json::object());
-  // The file reads back as INTERFACES.md's CSV (comment lines skipped), row for row.
+  // The file reads back as docs/interfaces.md's CSV (comment lines skipped), row for row.
   EXPECT_EQ(rkhs::base::ReadTransitionsCsv(csv).size(), demos.data.size());
 
   const ExperimentKind& kind = FindExperimentKind("irl-continuous");

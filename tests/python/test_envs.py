@@ -61,7 +61,7 @@ def test_gymnasium_api_types():
     ("acrobot", "box2d", "0.1,-0.2,0.3,-0.4"),
 ])
 def test_steps_equal_the_program_trace(name, backend, state):
-    # `rkhs env trace` (INTERFACES.md) prints the states after a fixed action sequence with 17
+    # `rkhs env trace` (docs/interfaces.md) prints the states after a fixed action sequence with 17
     # significant digits; the Python environment must give exactly the same float64 states.
     actions = [k % (2 if name == "cartpole" else 3) for k in range(40)]
     p = run_rkhs("env", "trace", "--env", name, "--backend", backend, f"--state={state}",

@@ -1,5 +1,5 @@
 // The rollout collector, the Monte-Carlo evaluation, the return tracker and the Bernoulli bandit:
-// transitions carry INTERFACES.md's fields with `done` only for termination, episodes continue
+// transitions carry docs/interfaces.md's fields with `done` only for termination, episodes continue
 // across Collect calls, statistics add up.
 #include <gtest/gtest.h>
 

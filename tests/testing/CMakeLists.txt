@@ -1,4 +1,4 @@
-# rkhs_testing: fixtures defined once and shared by tests and benchmarks (STYLE.md point 11):
+# rkhs_testing: fixtures defined once and shared by tests and benchmarks:
 # tiny environments, the conformance suite, temporary folders, error matchers. The shipped program
 # links none of it (its demo data come from the library: rkhs/envs/synthetic_transitions.hpp).
 add_library(rkhs_testing STATIC corridor.cpp)

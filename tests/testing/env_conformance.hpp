@@ -1,4 +1,4 @@
-// rkhs/testing/env_conformance.hpp — the environment conformance suite (STYLE.md point 9;
+// rkhs/testing/env_conformance.hpp — the environment conformance suite (as
 // OpenSpiel's basic_tests): what every rl::Environment must do, checked through the interface
 // only, without branches on the environment. A test program passes factories:
 //

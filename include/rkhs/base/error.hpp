@@ -1,8 +1,8 @@
 // rkhs/base/error.hpp — the toolkit's error type and its internal-invariant check.
 //
-// Three tiers (STYLE.md point 12): user and configuration errors throw rkhs::Error with a
-// message naming the field and the offending value; numerical failure is a status in a
-// solver's report, never an exception from a hot loop; internal invariants use RKHS_CHECK.
+// Three tiers: user and configuration errors throw rkhs::Error with a message naming the field
+// and the offending value; numerical failure is a status in a solver's report, never an
+// exception from a hot loop; internal invariants use RKHS_CHECK.
 #pragma once
 
 #include <sstream>
@@ -58,7 +58,7 @@ std::string FieldValue(const std::string& field, const T& value) {
 }  // namespace rkhs::base
 
 namespace rkhs {
-// DESIGN.md's contract names the error type rkhs::Error ("invalid input throws rkhs::Error");
+// docs/design.md §10 names the error type rkhs::Error ("invalid input throws rkhs::Error");
 // every module throws and catches it under that name.
 using base::Error;
 using base::Excerpt;

@@ -1,4 +1,4 @@
-// rkhs/base/random.hpp — the toolkit's random streams (DESIGN.md section 9: one seed fixes every
+// rkhs/base/random.hpp — the toolkit's random streams (docs/design.md §10: one seed fixes every
 // stream). Every generator is a std::mt19937_64 seeded through SplitMix64, and every draw below is
 // defined bit for bit (no std::*_distribution, whose results differ between standard libraries),
 // so that a seed gives the same numbers on every platform and for every thread count.

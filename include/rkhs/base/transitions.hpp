@@ -1,5 +1,5 @@
 // rkhs/transitions.hpp — a data set of transitions (s, a, r, s', done[, a'][, pi(.|s')]) and its
-// CSV format (INTERFACES.md "Transitions CSV").
+// CSV format (docs/interfaces.md "Transitions CSV").
 #pragma once
 
 #include <Eigen/Dense>
@@ -45,7 +45,7 @@ Transitions Concatenate(const std::vector<const Transitions*>& batches);
 /// action): a bound on the memory a file can make the toolkit allocate.
 inline constexpr int kMaxActions = 65536;
 
-/// Reads INTERFACES.md's transitions CSV. num_actions is the number of pi columns if present,
+/// Reads docs/interfaces.md's transitions CSV. num_actions is the number of pi columns if present,
 /// else 1 + the largest action (or next action) seen; an action outside [0, num_actions) (or
 /// above kMaxActions - 1) is an error naming its line. A UTF-8 byte-order mark is skipped.
 /// Throws rkhs::Error naming the file and line on malformed input (values in messages cut to

@@ -1,7 +1,7 @@
 // rkhs/envs/acrobot.hpp — Acrobot-v1 (Sutton 1996, "Generalization in reinforcement learning:
 // successful examples using sparse coarse coding"; Sutton & Barto 1998 "book" dynamics;
-// Gymnasium's Acrobot-v1, see ../shared/envs-spec.md): the task AcrobotTask, combined with two
-// dynamics by ClassicControl (classic_control.hpp):
+// Gymnasium's Acrobot-v1, see docs/environments.md, "Constants"): the task AcrobotTask, combined
+// with two dynamics by ClassicControl (classic_control.hpp):
 //
 //   Acrobot        analytic: Gymnasium's "book" equations, ONE classical RK4 step of 0.2 s per
 //                  decision step (substeps = 1, Gymnasium exactly), or `substeps` RK4 steps of

@@ -1,7 +1,7 @@
 // rkhs/envs/cartpole.hpp — CartPole-v1 (Barto, Sutton & Anderson 1983, "Neuronlike adaptive
 // elements that can solve difficult learning control problems"; Gymnasium's CartPole-v1, see
-// ../shared/envs-spec.md): the task CartPoleTask, combined with two dynamics by ClassicControl
-// (classic_control.hpp):
+// docs/environments.md, "Constants"): the task CartPoleTask, combined with two dynamics by
+// ClassicControl (classic_control.hpp):
 //
 //   CartPole       analytic: Gymnasium's equations of motion and integrator, float64 state.
 //                  With the default explicit Euler and one sub-step it reproduces Gymnasium's

@@ -1,6 +1,6 @@
 // rkhs/envs/synthetic_transitions.hpp — generated CartPole-v1 data sets, defined once and shared
-// by the program's `rkhs demo-eval`, the tests and the benchmarks (STYLE.md point 11: scenarios
-// defined once; in the library, so that the shipped program links no test code).
+// by the program's `rkhs demo-eval`, the tests and the benchmarks (in the library, so that the
+// shipped program links no test code).
 //
 // MakeCartPoleLikeTransitions draws n independent CartPole-v1 transitions: a state near upright,
 // an action of a random-ish behaviour policy, one step of the real environment from that state

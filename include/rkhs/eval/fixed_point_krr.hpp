@@ -1,5 +1,5 @@
 // rkhs/eval/fixed_point_krr.hpp — policy evaluation by fixed-point kernel ridge regression
-// (DESIGN.md section 3; seed 004, "Representer theorem for the Bellman equation").
+// (docs/design.md §3; seed 004, "Representer theorem for the Bellman equation").
 //
 // Data: n transitions (s_i, a_i, r_i, s'_i, done_i[, a'_i][, pi(.|s'_i)]), w_i = (s_i, a_i).
 //   K_ij = k(w_i, w_j)
@@ -11,7 +11,7 @@
 //   kgd        kernel gradient descent / batch kernel TD:
 //              beta_{t+1} = (1 - alpha) beta_t - eta (K beta_t - gamma C beta_t - r),
 //              alpha = lambda n eta (so its fixed point is beta*), eta = 1/n by default
-//              (the seed's "+ eta" is a sign typo; DESIGN.md). Refuses to iterate when the
+//              (the seed's "+ eta" is a sign typo; docs/design.md §3). Refuses to iterate when the
 //              estimated spectral radius of I - eta A (A = K + lambda n I - gamma C) is >= 1.
 //              Estimate: kgd_arnoldi_steps Arnoldi steps on A from r (the Krylov space the
 //              iterates live in); its Ritz values theta approximate A's extreme eigenvalues,
@@ -117,7 +117,7 @@ class FixedPointKrr {
   /// its comment ([krr] in configs; `rkhs fit-q` flags are generated from the same list).
   struct Options {
     /// Ridge lambda >= 0; the system is K + lambda n I - gamma C. Default 1e-3: with unit-scale
-    /// rewards it keeps cond(system) moderate (DESIGN.md: 1e8 at lambda n = 1e-3).
+    /// rewards it keeps cond(system) moderate (docs/design.md §3: 1e8 at lambda n = 1e-3).
     double lambda = 1e-3;
     /// Discount gamma in [0, 1). Default 0.99, the usual control setting.
     double gamma = 0.99;
@@ -202,7 +202,7 @@ class FixedPointKrr {
     /// gmres_restart,
     /// sparse_neighbors, landmarks, landmark_selection, nystrom_krylov_above, seed (the field
     /// names). Command-line aliases: tol, max-iter, neighbors (the `rkhs fit-q` flags of
-    /// INTERFACES.md and before).
+    /// docs/interfaces.md and before).
     static const base::OptionSchema<Options>& Schema();
 
     /// Schema().Validate: true if every field is in range; otherwise false with

@@ -1,5 +1,5 @@
 // experiments/runner.hpp — results folders, sweeps, shards and resume for `rkhs run` / `rkhs sweep`
-// (DESIGN.md section 8, INTERFACES.md "Results folder").
+// (docs/design.md §8, docs/interfaces.md "Results folder").
 //
 // A config is a TOML table. Its optional [sweep] table maps dotted keys of the config to lists of
 // values ("schedule.power" = [0.2, 0.5, 1.5]; the key `seed` is short for "experiment.seed"); the

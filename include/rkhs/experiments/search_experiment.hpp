@@ -1,5 +1,5 @@
 // rkhs/experiments/search_experiment.hpp — the experiment kinds of rkhs::search's entropy-
-// regularized family (seed 003, seed 002; DESIGN.md section 7):
+// regularized family (seed 003, seed 002; docs/design.md §7):
 //   reps / more          episodic search with a Gaussian search distribution on [objective]
 //                        (quadratic, rosenbrock, or env: a linear policy's return on [env]);
 //                        [search] holds search::EpisodicSearchOptions but algorithm and seed.

@@ -1,4 +1,4 @@
-// rkhs/irl/continuous_irl.hpp — inverse RL in continuous state spaces (DESIGN.md section 6; seed
+// rkhs/irl/continuous_irl.hpp — inverse RL in continuous state spaces (docs/design.md §6; seed
 // 000's functional update, seed 001's GAIL / AIRL / FAIRL): a kernel discriminator between
 // expert demonstrations and fresh agent samples gives h ≈ log rho_E / rho_pi, a reward update
 // turns it into a learned reward in the RKHS, and RKHS-PPO (rkhs::policy) optimizes the policy

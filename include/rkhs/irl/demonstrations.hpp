@@ -1,5 +1,6 @@
 // rkhs/irl/demonstrations.hpp — expert demonstrations for continuous IRL: N whole episodes of a
-// policy recorded as transitions (the data of `rkhs irl demos`, INTERFACES.md's transitions CSV).
+// policy recorded as transitions (the data of `rkhs irl demos`, docs/interfaces.md's transitions
+// CSV).
 #pragma once
 
 #include <cstdint>

@@ -1,5 +1,5 @@
 // rkhs/irl/discriminator.hpp — kernel logistic regression between expert and agent samples
-// (DESIGN.md section 6; seed 001, GAIL / AIRL / FAIRL): the discriminator D(x) = sigmoid(h(x))
+// (docs/design.md §6; seed 001, GAIL / AIRL / FAIRL): the discriminator D(x) = sigmoid(h(x))
 // whose logit h estimates log rho_E(x) / rho_pi(x) (the classes are weighted equally, so the
 // class prior drops out of the logit).
 //

@@ -1,5 +1,5 @@
 // rkhs/irl/dual.hpp — the Lagrangian dual of MaxEnt IRL by reverse-KL occupancy matching
-// (seed 000, Arenz et al. 2016; DESIGN.md section 6), for r = theta . psi:
+// (seed 000, Arenz et al. 2016; docs/design.md §6), for r = theta . psi:
 //
 //   G(theta)   = (1 - gamma) E_mu0[V] + beta log E_rhoE[exp(-r / beta)]
 //   grad G     = E_rho_pi[psi] - E_rho_hat[psi],   rho_hat = rho_E exp(-r / beta) / E_rhoE[exp(-r/beta)]

@@ -1,7 +1,7 @@
 // rkhs/irl/features.hpp — linear rewards r(s, a) = theta . psi(s, a) on a tabular MDP: the
 // feature matrix Psi ((S A) x d, row s * A + a), rewards of a parameter, feature expectations
 // E_rho[psi], the least-squares projection of a function of (s, a) onto span psi, and the
-// identifiable subspace of theta (DESIGN.md section 6).
+// identifiable subspace of theta (docs/design.md §6).
 //
 // The dual G(theta) is invariant to adding a constant to r. A direction v of theta is a null
 // direction when Psi v is constant over all (s, a) (for one-hot features: v = c 1, a constant

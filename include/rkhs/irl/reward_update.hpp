@@ -1,5 +1,5 @@
 // rkhs/irl/reward_update.hpp — iterative reward updates for MaxEnt IRL on a tabular MDP (seed
-// 000; DESIGN.md section 6), each followed by the exact soft-optimal policy of the new reward:
+// 000; docs/design.md §6), each followed by the exact soft-optimal policy of the new reward:
 //
 //   functional    theta <- theta - eps (theta - beta Proj_psi log(rho_E / rho_pi))
 //                 (Arenz et al. 2016; mirror descent with the integral FIM, Thm 3.9)
@@ -8,7 +8,7 @@
 //                 information at the current occupancy (inverse on the identifiable subspace)
 //   trust-region  the functional direction with the largest eps in (0, max_step] (default 0.5) with
 //                 E_{s ~ rho_{i+1}} KL(pi_{i+1}(.|s) || pi_i(.|s)) <= zeta (seed 000, "Bounding
-//                 policy MD errors"; DESIGN.md section 4's KL-targeted step). The 1-D solve is a
+//                 policy MD errors"; docs/design.md §4's KL-targeted step). The 1-D solve is a
 //                 bisection on eps (the KL grows with eps along the direction; checked, not
 //                 assumed: the accepted step always meets the bound).
 // `step` is eps, alpha, alpha, or zeta (nats) respectively. The gap G(theta_i) - G* is recorded

@@ -1,4 +1,4 @@
-// rkhs/kernels/kernels.hpp — positive-definite kernels on R^d (DESIGN.md section 2).
+// rkhs/kernels/kernels.hpp — positive-definite kernels on R^d (docs/design.md §2).
 //
 // A Kernel is a small value type: hyper-parameters in KernelParams, k(x, y) by operator(),
 // and Gram blocks G(i, j) = k(x_i, y_j) assembled through one GEMM for the distance kernels
@@ -75,7 +75,7 @@ struct KernelParams {
 
   /// Every field: key, member, one-line description, validity rule. Keys: type, bandwidth,
   /// bandwidths, ntk_depth, ntk_bias, wendland_smoothness (the field names). Command-line
-  /// aliases: kernel (type), bandwidth, bandwidths (the `rkhs fit-q` flags of INTERFACES.md).
+  /// aliases: kernel (type), bandwidth, bandwidths (the `rkhs fit-q` flags of docs/interfaces.md).
   static const base::OptionSchema<KernelParams>& Schema();
 
   /// Schema().Validate: true if every field is in range; otherwise false with

@@ -1,6 +1,6 @@
 // rkhs/state_action_kernel.hpp — the product kernel on (state, discrete action) pairs.
 //
-//   k((s, a), (s', a')) = k_S(s, s') * [a == a']                           (DESIGN.md section 2)
+//   k((s, a), (s', a')) = k_S(s, s') * [a == a']                           (docs/design.md §2)
 //
 // Its Gram matrix is block-diagonal once samples are grouped by action, so assembly computes
 // only the matching-action blocks (half the work for two actions, 1/A in general).

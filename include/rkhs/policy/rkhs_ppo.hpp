@@ -1,5 +1,5 @@
 // rkhs/rkhs_ppo.hpp — RKHS-PPO: KL-regularized policy iteration with fixed-point KRR policy
-// evaluation (DESIGN.md section 4; seed 004, "Policy update" and the CartPole / Acrobot / bandit
+// evaluation (docs/design.md §4; seed 004, "Policy update" and the CartPole / Acrobot / bandit
 // experiments).
 //
 //   for k = 1, 2, ...:
@@ -9,7 +9,7 @@
 //     fit Q_hat_k by fixed-point KRR (rkhs::eval::FixedPointKrr, any solver)
 //     Delta_k from the step schedule (power, constant, or KL-targeted on the batch's states)
 //     f_{k+1} = f_k + Delta_k Q_hat_k                  (pi_{k+1} ∝ pi_k exp(Delta_k Q_hat_k))
-//     record INTERFACES.md's metrics (IterationSummary), evaluate pi_{k+1} every eval_every
+//     record docs/interfaces.md's metrics (IterationSummary), evaluate pi_{k+1} every eval_every
 //       iterations on eval_episodes separate seeded episodes, call the callbacks
 //
 // Bandits use the same loop: a one-step episodic environment with a constant observation and

@@ -1,5 +1,5 @@
 // rkhs/softmax_policy.hpp — a softmax policy whose logits live in an RKHS
-// (DESIGN.md section 4; seed 004, "Policy update").
+// (docs/design.md §4; seed 004, "Policy update").
 //
 //   pi(a | s) = exp(f(s, a)) / sum_b exp(f(s, b))          (computed by log-sum-exp)
 //   f_{k+1} = f_k + Delta_k Q_hat_k                          (exact KL-regularized mirror step:

@@ -1,5 +1,5 @@
 // rkhs/step_schedule.hpp — step sizes Delta_k and sample sizes n_k of RKHS-PPO
-// (DESIGN.md section 4; seed 004, "A fundamental inequality" and "Sampling requirement").
+// (docs/design.md §4; seed 004, "A fundamental inequality" and "Sampling requirement").
 //
 // The mirror-descent step f_{k+1} = f_k + Delta_k Q_hat_k (iterations k = 1, 2, ...) uses
 //   power       Delta_k = c k^{-p}      (p = 1/2 balances optimization and estimation error in

@@ -1,5 +1,5 @@
 // rkhs/policy/training_callbacks.hpp — per-iteration records of RKHS-PPO and the observers attached
-// to a training run (STYLE.md point 6; ensmallen's callbacks): a CSV logger writing INTERFACES.md's
+// to a training run (as ensmallen's callbacks): a CSV logger writing docs/interfaces.md's
 // metrics columns, an early stop at a return threshold, and a wall-time limit.
 #pragma once
 

@@ -1,6 +1,6 @@
 // rkhs/rl/callbacks.hpp — what every trainer reports per iteration, and the observers attached
-// to a training run (STYLE.md point 6; ensmallen's callbacks): logging, early stopping and time
-// limits are callbacks, not code inside the trainers.
+// to a training run (as ensmallen's callbacks): logging, early stopping and time limits are
+// callbacks, not code inside the trainers.
 //
 // A trainer's per-iteration record derives from TrainingRecord (RKHS-PPO's IterationSummary,
 // later REPS', MORE's and PPO-clip's); Callback<Record> observes it. The stopping rules read only

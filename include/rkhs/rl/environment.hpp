@@ -1,8 +1,8 @@
-// rkhs/rl/environment.hpp — the environment interface (DESIGN.md section 5,
-// STYLE.md points 7-9), its TimeLimit wrapper, the registry that builds environments by name,
-// and the rollout helper that collects rkhs::base::Transitions from a policy.
+// rkhs/rl/environment.hpp — the environment interface (docs/design.md §5), its TimeLimit wrapper,
+// the registry that builds environments by name, and the rollout helper that collects
+// rkhs::base::Transitions from a policy.
 //
-// Semantics follow Gymnasium 1.x (`../shared/envs-spec.md`):
+// Semantics follow Gymnasium 1.x (docs/environments.md, "Constants"):
 //   * Reset(seed) reseeds the environment's own generator and draws an initial state;
 //     Reset() draws the next initial state from the same generator (a fresh environment that
 //     was never seeded behaves as if seeded with 0: there is no hidden entropy source).

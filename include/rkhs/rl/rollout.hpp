@@ -1,5 +1,5 @@
 // rkhs/rl/rollout.hpp — the one rollout loop: an environment and a stochastic policy in,
-// rkhs::base::Transitions out (DESIGN.md sections 3-4). Every trainer collects its data here,
+// rkhs::base::Transitions out (docs/design.md §3-4). Every trainer collects its data here,
 // so that episodes are seeded, actions drawn and transitions recorded the same way everywhere.
 //
 // Seeding rule (owned by the collector): with Options::seed = s, training episode j (j = 0, 1,
@@ -28,7 +28,7 @@ namespace rkhs::rl {
 
 /// What one RolloutCollector::Collect call returns.
 struct Rollout {
-  /// The n transitions, INTERFACES.md's fields: states are observations, `done` is 1 only for
+  /// The n transitions, docs/interfaces.md's fields: states are observations, `done` is 1 only for
   /// a terminal next state (truncation is 0). next_actions (when recorded) is the action the
   /// policy draws at s'_i: for a transition that does not end its episode it is exactly
   /// a_{i+1}; at an episode end it is drawn but never executed. next_action_probs (when

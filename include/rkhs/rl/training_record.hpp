@@ -35,7 +35,7 @@ constexpr auto EnumNamesOf(TrainingStatus) {
 class ReturnTracker {
  public:
   /// threshold: NaN for none. final_window: how many of the last finished episodes
-  /// final_mean_return averages (>= 1; default 10, INTERFACES.md's summary.json).
+  /// final_mean_return averages (>= 1; default 10, docs/interfaces.md's summary.json).
   explicit ReturnTracker(double threshold = std::numeric_limits<double>::quiet_NaN(),
                          int final_window = 10);
 

@@ -1,5 +1,5 @@
 // rkhs/search/gaussian_search.hpp — the two entropy-regularized updates of a Gaussian search
-// distribution pi(theta) = N(mu, Sigma) over policy parameters (seed 003; DESIGN.md section 7):
+// distribution pi(theta) = N(mu, Sigma) over policy parameters (seed 003; docs/design.md §7):
 //
 // REPS (Deisenroth, Neumann & Peters 2013, section 2.4.3): max E_pi[R] s.t. KL(pi || q) <= eps
 // has the solution pi ∝ q exp(R / eta) with eta the minimizer of the dual

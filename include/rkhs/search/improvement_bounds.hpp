@@ -1,5 +1,5 @@
 // rkhs/search/improvement_bounds.hpp — the policy-improvement lower bounds of seed 003 on a tabular
-// MDP, against the exact improvement (DESIGN.md section 7).
+// MDP, against the exact improvement (docs/design.md §7).
 //
 // Old policy pi' (the data-generating one), new policy pi; A' = A^{pi'}; the expected advantage
 // Abar(s) = sum_a pi(a|s) A'(s, a) = sum_a (pi - pi')(a|s) A'(s, a); d, d' the normalized

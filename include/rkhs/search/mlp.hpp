@@ -1,6 +1,6 @@
 // rkhs/search/mlp.hpp — a small fully connected network (tanh hidden layers, linear output) with
 // hand-written backpropagation in Eigen GEMMs: the policy and value networks of PPO-clip
-// (DESIGN.md section 7). Batches are column-major, one sample per column (features x batch), so
+// (docs/design.md §7). Batches are column-major, one sample per column (features x batch), so
 // every layer is one GEMM W H + b.
 //
 // The parameters live in one flat vector (per layer: W, out x in column-major, then b), which is

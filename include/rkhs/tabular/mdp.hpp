@@ -1,6 +1,6 @@
 // rkhs/tabular_mdp.hpp — finite MDPs (S, A, P, mu0, gamma, features psi, reward theta . psi)
-// shared by policy optimisation and inverse RL (DESIGN.md sections 5-6), their JSON format
-// (INTERFACES.md "Tabular MDP JSON"), the standard instances (Kakade's two-state MDP, Garnet
+// shared by policy optimisation and inverse RL (docs/design.md §5-6), their JSON format
+// (docs/interfaces.md "Tabular MDP JSON"), the standard instances (Kakade's two-state MDP, Garnet
 // MDPs, gridworlds) and exact policy evaluation.
 //
 // P is an Eigen::SparseMatrix with one row per state-action pair, row index s * A + a, and one
@@ -35,7 +35,7 @@ struct TabularMdp {
   Eigen::MatrixXd features;
   /// d reward weights; r(s, a) = theta . psi(s, a) (= theta[s * A + a] for one-hot features).
   Eigen::VectorXd theta;
-  /// IRL: the KL weight beta > 0 of the dual (DESIGN.md section 6). Default 1.
+  /// IRL: the KL weight beta > 0 of the dual (docs/design.md §6). Default 1.
   double beta = 1.0;
   /// IRL, optional: S x A expert occupancy rho_E (non-negative, sums to 1) or 0 x 0.
   Eigen::MatrixXd expert_occupancy;
@@ -52,12 +52,12 @@ struct TabularMdp {
   void Validate() const;
 };
 
-/// Parses INTERFACES.md's JSON (text from `source`, used in messages) and validates it. Throws
+/// Parses docs/interfaces.md's JSON (text from `source`, used in messages) and validates it. Throws
 /// rkhs::Error naming the source, the field and the state / action on malformed input.
 TabularMdp ParseTabularMdpJson(const std::string& text, const std::string& source = "<json>");
 /// Reads and parses a file.
 TabularMdp LoadTabularMdpJson(const std::string& path);
-/// INTERFACES.md's JSON (dense transitions, 17 significant digits). Features are written only
+/// docs/interfaces.md's JSON (dense transitions, 17 significant digits). Features are written only
 /// when not one-hot, expert_occupancy only when present. Throws if S * A * S > 10^8 (the dense
 /// JSON would not be useful).
 std::string TabularMdpToJson(const TabularMdp& mdp);

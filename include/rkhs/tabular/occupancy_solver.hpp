@@ -1,5 +1,5 @@
 // rkhs/tabular/occupancy_solver.hpp — repeated occupancy solves on one MDP (reward-update loops,
-// DESIGN.md section 6): (I - gamma P_pi^T) rho = (1 - gamma) mu0 by UMFPACK with the symbolic
+// docs/design.md §6): (I - gamma P_pi^T) rho = (1 - gamma) mu0 by UMFPACK with the symbolic
 // analysis done once (Eigen's analyzePattern / factorize split). The sparsity pattern of
 // I - gamma P_pi^T is taken from P summed over all actions, with explicit zeros where
 // pi(a | s) = 0, so it does not depend on pi: every Solve is a numeric factorization only.

@@ -1,5 +1,5 @@
 // rkhs/tabular/soft_values.hpp — the soft (maximum-entropy, entropy weight 1) value functions and
-// the soft-optimal policy of a reward on a tabular MDP (DESIGN.md section 6; seed 000):
+// the soft-optimal policy of a reward on a tabular MDP (docs/design.md §6; seed 000):
 //
 //   Q(s, a) = r(s, a) + gamma sum_s' P(s' | s, a) V(s'),   V(s) = log sum_a exp Q(s, a),
 //   pi(a | s) = exp(Q(s, a) - V(s)).

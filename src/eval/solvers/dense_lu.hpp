@@ -1,5 +1,5 @@
 // Private: lu — Eigen's partial-pivot LU of the dense system A = K + lambda n I - gamma C, the
-// reference solver (DESIGN.md section 3).
+// reference solver (docs/design.md §3).
 #pragma once
 
 #include <Eigen/Dense>

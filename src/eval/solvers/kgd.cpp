@@ -1,4 +1,4 @@
-// kgd: kernel gradient descent with its spectral-radius check (DESIGN.md section 3).
+// kgd: kernel gradient descent with its spectral-radius check (docs/design.md §3).
 #include "solvers/kgd.hpp"
 
 #include <Eigen/Eigenvalues>

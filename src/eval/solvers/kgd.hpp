@@ -1,4 +1,4 @@
-// Private: kgd — kernel gradient descent / batch kernel TD (DESIGN.md section 3) on a
+// Private: kgd — kernel gradient descent / batch kernel TD (docs/design.md §3) on a
 // LinearOperator A = K + lambda n I - gamma C (stored or matrix-free):
 //   beta_{t+1} = beta_t + eta (r - A beta_t),
 // i.e. (1 - alpha) beta_t - eta (K beta_t - gamma C beta_t - r) with alpha = lambda n eta. It

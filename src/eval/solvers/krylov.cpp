@@ -1,4 +1,4 @@
-// gmres and bicgstab: restarted GMRES and BiCGSTAB on a LinearOperator (DESIGN.md section 3).
+// gmres and bicgstab: restarted GMRES and BiCGSTAB on a LinearOperator (docs/design.md §3).
 #include "solvers/krylov.hpp"
 
 #include <algorithm>
