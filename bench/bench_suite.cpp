@@ -1,9 +1,10 @@
-// The performance suite (issue 4): the machine's own peaks, then every kernel of the toolkit
+// The performance suite: the machine's own peaks, then every kernel of the toolkit
 // measured against them, in one process.
 //
 //   ./build/bench/bench_suite --benchmark_out=suite.json --benchmark_out_format=json
 //   ./build/bench/bench_suite --benchmark_filter=-Scale      # skip the n >= 10^4 solver rows
-//   /usr/bin/python3 bench/report.py suite.json --markdown docs/perf_table.md --plot docs/perf.png
+//   /usr/bin/python3 bench/report.py suite.json --markdown docs/perf/table.md \
+//       --plot docs/figures/perf_solvers.png
 //
 // Before any benchmark runs, main() measures the peaks (Eigen DGEMM at n = 4000 and a STREAM
 // triad, on 1 and 2 threads) and keeps them in statics; every row then reports the fraction of
@@ -639,7 +640,7 @@ void RegisterAll() {
     Register("Scale/GMRESMatrixFreeSingle/n:" + std::to_string(n) + "/threads:2",
              BM_GmresMatrixFree, {n, 2, 1})
         ->Iterations(1);
-  // The Nystrom-preconditioned rows (issue 10): the same problems, m k-means++ landmarks.
+  // The Nystrom-preconditioned rows: the same problems, m k-means++ landmarks.
   for (int m : {500, 1000, 2000})
     for (int n : {10000, 100000}) {
       Register("Scale/GMRESMatrixFreeNystrom/m:" + std::to_string(m) + "/n:" + std::to_string(n) +

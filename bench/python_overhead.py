@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The Python bindings' overheads (issue 17), measured side by side in one process:
+"""The Python bindings' overheads, measured side by side in one process:
 
 1. Env.step from Python against the same steps in a C++ loop (rkhs._rkhs._time_cxx_steps): the
    overhead per call, for CartPole (analytic and Box2D) and Acrobot.

@@ -3,7 +3,7 @@
 
   ./build/bench/bench_suite --benchmark_out=suite.json --benchmark_out_format=json
   /usr/bin/python3 bench/report.py suite.json [more.json ...] \
-      --markdown docs/perf_table.md --plot docs/perf_solvers.png
+      --markdown docs/perf/table.md --plot docs/figures/perf_solvers.png
 
 Table columns: operation, n, threads, time, GFLOP/s, % of peak (of the bound named in the row's
 label: DGEMM for flop-bound rows, the STREAM triad for bandwidth-bound ones; both measured by the

@@ -87,7 +87,7 @@ if(RKHS_BUILD_EXPERIMENTS)
                                         ${PROJECT_SOURCE_DIR})
 endif()
 
-# The Python bindings (issue 17): pytest on build/python, one CTest per test file (so -j runs
+# The Python bindings: pytest on build/python, one CTest per test file (so -j runs
 # them side by side). Needs Debian's python3-pytest and python3-numpy.
 if(RKHS_BUILD_PYTHON)
   foreach(file IN ITEMS test_kernels_eval test_envs test_ppo test_irl test_experiments)

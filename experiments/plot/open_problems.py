@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Plots of issue 13's open problems (b) and (c), read only from run folders' CSVs and JSON.
+"""Plots of the open problems (b) and (c), read only from run folders' CSVs and JSON.
 
     open_problems.py RESULTS_DIR
 

@@ -596,7 +596,7 @@ TEST(Nystrom, KrylovPathEqualsTheLuPathAndReportsItsCap) {
 constexpr double kTabularStates[4] = {0.1, 0.7, 1.3, 2.9};
 
 // 200 transitions on 4 one-dimensional states x 2 actions (every pair 25 times), next states
-// uniform, never terminal, pi(.|s') = (0.3, 0.7): issue 10's tabular repro. Its states are at
+// uniform, never terminal, pi(.|s') = (0.3, 0.7): a tabular repro. Its states are at
 // least 0.6 / std = 0.58 apart after standardization, so any kernel of smaller support (the
 // delta, a narrow Wendland) makes the fit tabular: 8 distinct pairs span the RKHS.
 rkhs::base::Transitions FourStateTabular() {
@@ -623,7 +623,7 @@ rkhs::base::Transitions FourStateTabular() {
   return data;
 }
 
-// Issue 10, item 1: with --standardize and the delta kernel, the landmark centres and the query
+// With --standardize and the delta kernel, the landmark centres and the query
 // points go through one map (Standardizer::ApplyRow), so equal states compare equal. Before,
 // the centres were (x - mean) * (1 / scale) and the queries (x - mean) / scale: a last-bit
 // difference that made the delta kernel 0 and Q_hat 0 at such a state. Tabular data (4 states,
@@ -652,7 +652,7 @@ TEST(Nystrom, StandardizedDeltaKernelCentresEqualTheQueries) {
   EXPECT_GT(ny.Predict(data.states, data.actions).cwiseAbs().minCoeff(), 0.1);
 }
 
-// Issue 10, item 2: the projected system is solved in whitened coordinates, so with m = n its
+// The projected system is solved in whitened coordinates, so with m = n its
 // condition is that of the fixed-point system, not its square. Before, both cases below were
 // refused (condition estimates 1.8e14 and 3.5e14 above max_condition = 1e12; the issue's n =
 // 1200 case, on raw states) although LU solves them (estimates 70 and 6.8e4); now Nystrom with
@@ -1075,7 +1075,7 @@ TEST(KernelGd, RefusesAStepThatWouldDivergeAndCanPickASafeOne) {
   EXPECT_LT(RelativeDifference(safe.expansion().coefficients, lu.expansion().coefficients), 1e-8);
 }
 
-// Issue 10, item 3: with lambda = 0, A = K - gamma C has eigenvalues with real part <= 0 (here
+// With lambda = 0, A = K - gamma C has eigenvalues with real part <= 0 (here
 // computed exactly, asserted; measured min Re mu = -1.35e-3), so rho(I - eta A) >= 1 but only by
 // a hair for eta = 1/n (rho = 1 + 9.0e-6): the old 50-step power iteration estimated rho < 1 and
 // KGD ran to its cap (100,000 steps, max-iterations). The Arnoldi estimate from r finds the
@@ -1438,7 +1438,7 @@ TEST(MatrixFreeSingle, CapAndInvalidCombinationsAreReported) {
 
 }  // namespace single_precision
 
-// Issue 10, item 4: every termination type on a case that triggers it, for every solver (and
+// Every termination type on a case that triggers it, for every solver (and
 // storage / path) where it can occur. Combinations that cannot occur, and why:
 //  - lu, sparse-lu, nystrom (LU path): max-iterations and refused-divergent. They do not iterate;
 //    a system with eigenvalues of negative real part is solved like any other, and its

@@ -1,4 +1,4 @@
-// The chain-mirror-descent kind (issue 13 (b), (c)) through its driver: the records follow their
+// The chain-mirror-descent kind (open problems (b), (c)), via its driver: the records follow their
 // definitions (Delta_k, the seed rule's n_k from the recorded ||f_k||_H, ||f_k||_H carried to the
 // next iteration), and iteration 1 is rebuilt independently: the uniform policy's Q^pi by the
 // reference solver, Q_hat_1 refitted from the same stream, the sup and L2 errors and the value

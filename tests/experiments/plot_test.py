@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""rkhs plot on corrupt run folders (issue 9, item 14): each broken summary.json or metrics.csv
+"""rkhs plot on corrupt run folders: each broken summary.json or metrics.csv
 is listed in one line naming the file, the run is excluded from the legends' n, nothing prints a
 traceback, and a folder with no readable run fails in one line.
 

@@ -127,7 +127,7 @@ TEST(PpoExperiment, TheSameSeedGivesIdenticalMetricsWithOneAndTwoThreads) {
   fs::remove_all(dir);
 }
 
-// Nothing leaks from one run into the next in one process (issue 9, item 5: the `kl` column
+// Nothing leaks from one run into the next in one process (the `kl` column
 // differed in its last digits depending on which runs came before): seed 3 alone, and seed 3
 // after a run of another seed and another schedule, write the same metrics.csv.
 TEST(PpoExperiment, ARunDoesNotDependOnTheRunsBeforeItInTheProcess) {

@@ -353,7 +353,8 @@ TEST(RkhsPpo, CsvLoggerWritesTheInterfaceColumns) {
 // ---- the trainer's numbers ----------------------------------------------------------------------
 
 TEST(RkhsPpo, RkhsNormsAlongKMatchDenseQuadraticForms) {
-  // Issue 13 (b): ||f_{k+1}||_H and ||Q_hat_k||_H along k against c^T K c computed from scratch.
+  // Open problem (b): ||f_{k+1}||_H and ||Q_hat_k||_H along k against c^T K c computed from
+  // scratch.
   // With first-batch standardization and a fixed bandwidth every Q_hat_k lives in one RKHS and
   // the exact policy stores the terms Delta_j Q_hat_j in one block, rows appended in order: rows
   // [n (j-1), n j) are Delta_j times Q_hat_j's coefficients, so both norms can be rebuilt.

@@ -1,5 +1,5 @@
 // rkhs/experiments/chain_mirror_descent_experiment.hpp — the experiment kind
-// "chain-mirror-descent" (issue 13, open problems (b) and (c); seed 004, "A fundamental
+// "chain-mirror-descent" (open problems (b) and (c) of seed 004, "A fundamental
 // inequality", "Sampling requirement" and "Theoretical problems unsolved").
 //
 // RKHS-PPO's mirror descent run on the 1-D chain of rkhs::reference, where Q^{pi_k} of every

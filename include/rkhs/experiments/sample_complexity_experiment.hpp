@@ -1,5 +1,5 @@
 // rkhs/experiments/sample_complexity_experiment.hpp — the experiment kind "sample-complexity"
-// (issue 13; seed 004's convergence slides): one run draws n transitions of a reference problem
+// (seed 004's convergence slides): one run draws n transitions of a reference problem
 // (rkhs::reference: the chain on [0,1]^d or a Garnet MDP) with the run's seed, fits fixed-point
 // KRR by its closed form and by kernel gradient descent, and measures
 //     l2_error   = ||Q^pi - Q_hat||_{L2(nu x pi)}  on `sample.test_samples` fresh draws (s, a)

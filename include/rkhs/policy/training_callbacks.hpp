@@ -39,7 +39,7 @@ struct IterationSummary : rl::TrainingRecord {
   std::int64_t fit_samples = 0;
   /// ||Q_hat_k||_H in Q_hat_k's own RKHS (its kernel and standardizer): sqrt(sum_j c_j
   /// Q_hat_k(w_j)) by the reproducing property; NaN when no Q_hat_k was fitted. With per-batch
-  /// or running standardization every Q_hat_k has its own RKHS (issue 13, open problem (b)).
+  /// or running standardization every Q_hat_k has its own RKHS (open problem (b)).
   /// With training.q_baseline = state-value it is the norm of the action part Q_hat_k - V_hat_k
   /// (the function the step adds), not of Q_hat_k.
   double q_rkhs_norm = std::numeric_limits<double>::quiet_NaN();

@@ -1,5 +1,5 @@
 // rkhs/reference/chain.hpp — the continuous-state chain on [0,1]^d with Q^pi known to high
-// accuracy (issue 13's reference problem for the Gaussian, Sobolev (Matern) and NTK regimes).
+// accuracy (the reference problem for the Gaussian, Sobolev (Matern) and NTK regimes).
 //
 // State s in [0,1]^d, actions a = 0..A-1. Action a shifts every coordinate by
 // delta_a = shift * (a - (A-1)/2); Gaussian noise of standard deviation `noise` is added per
@@ -139,7 +139,7 @@ class ChainProblem final : public ReferenceProblem {
 };
 
 /// Q^pi of the one-dimensional chain (options().dim == 1) for a state-dependent policy pi(a | x)
-/// (issue 13, open problem (c): Q^{pi_k} of a mirror-descent iterate pi_k, exactly).
+/// (open problem (c): Q^{pi_k} of a mirror-descent iterate pi_k, exactly).
 ///
 /// The same Nystrom method as ChainProblem's solve, with the policy evaluated at the nodes y_j:
 ///     V(y_i) = sum_a pi(a | y_i) [rho(y_i, a) + gamma (P_a V)(y_i)],

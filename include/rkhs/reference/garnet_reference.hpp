@@ -1,5 +1,5 @@
-// rkhs/reference/garnet_reference.hpp — the tabular reference problem (issue 13's tabular
-// regime): a random Garnet MDP (rkhs::tabular::Garnet) with a fixed random stochastic policy,
+// rkhs/reference/garnet_reference.hpp — the tabular reference problem (the
+// tabular regime): a random Garnet MDP (rkhs::tabular::Garnet) with a fixed random stochastic policy,
 // Q^pi exact by tabular::EvaluatePolicy (sparse LU, exact to round-off), states encoded as the
 // one coordinate s in {0, ..., S-1} (so the delta kernel [s == s'] is the tabular kernel),
 // nu = uniform over the states. The L-infinity grid is every state.

@@ -1,5 +1,5 @@
 // rkhs/reference/reference_problem.hpp — a policy-evaluation problem whose Q^pi is known to high
-// accuracy: what the sample-complexity experiments (issue 13; seed 004's convergence rates) fit
+// accuracy: what the sample-complexity experiments (seed 004's convergence rates) fit
 // fixed-point KRR on and measure ||Q^pi - Q_hat|| against.
 //
 // A problem fixes a state space, A discrete actions, a discount gamma, a fixed stochastic policy
