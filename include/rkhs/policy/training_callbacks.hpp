@@ -1,5 +1,5 @@
 // rkhs/policy/training_callbacks.hpp — per-iteration records of RKHS-PPO and the observers attached
-// to a training run (STYLE.md point 6; ensmallen's callbacks): a CSV logger writing INTERFACES.md's
+// to a training run (as ensmallen's callbacks): a CSV logger writing docs/interfaces.md's
 // metrics columns, an early stop at a return threshold, and a wall-time limit.
 #pragma once
 
@@ -39,7 +39,7 @@ struct IterationSummary : rl::TrainingRecord {
   std::int64_t fit_samples = 0;
   /// ||Q_hat_k||_H in Q_hat_k's own RKHS (its kernel and standardizer): sqrt(sum_j c_j
   /// Q_hat_k(w_j)) by the reproducing property; NaN when no Q_hat_k was fitted. With per-batch
-  /// or running standardization every Q_hat_k has its own RKHS (issue 13, open problem (b)).
+  /// or running standardization every Q_hat_k has its own RKHS (open problem (b)).
   /// With training.q_baseline = state-value it is the norm of the action part Q_hat_k - V_hat_k
   /// (the function the step adds), not of Q_hat_k.
   double q_rkhs_norm = std::numeric_limits<double>::quiet_NaN();
