@@ -7,7 +7,7 @@ Two kinds of code are checked:
   * the programs built on it: a file of experiments/, python/, bench/, fuzz/ or tests/ may include
     the modules its CMake target links (read from the CMakeLists.txt of those folders:
     add_executable / add_library / pybind11_add_module give a target's sources,
-    target_link_libraries its libraries, rkhs_add_test(m file) links rkhs_m and rkhs_testing,
+    target_link_libraries its libraries, rkhs_add_module_tests(m) links rkhs_m and rkhs_testing,
     rkhs_add_bench(name MODULES ...) links rkhs_testing and the modules). A linked library
     rkhs_<m> allows the closure of m; another project library (rkhs_testing, rkhs_fuzz_readers)
     allows what it links PUBLIC. `#include "testing/..."` (the test fixtures, tests/testing) is
@@ -72,6 +72,7 @@ class Targets:
         self.sources = {}  # relative source path -> set of target names
         self.links = {}    # target -> [(visibility, library)]
         self.folders = {}  # relative folder -> set of targets with a source there
+        self.root = root
         for cmake in CMAKE_FILES:
             path = root / cmake
             if not path.is_file():
@@ -113,6 +114,16 @@ class Targets:
             self._add_source(target, here / module / file)
             self._link(target, "PRIVATE", "rkhs_" + module)
             self._link(target, "PRIVATE", "rkhs_testing")
+        elif name == "rkhs_add_module_tests" and len(args) == 1 and "${" not in args[0]:
+            # tests/<m>/*_test.cpp -> <m>_tests, *_slow_test.cpp -> <m>_slow_tests, each linking
+            # rkhs_<m> and rkhs_testing (tests/CMakeLists.txt's rule).
+            module = args[0]
+            for path in sorted((self.root / here / module).glob("*_test.cpp")):
+                slow = path.name.endswith("_slow_test.cpp")
+                target = module + ("_slow_tests" if slow else "_tests")
+                self._add_source(target, here / module / path.name)
+                self._link(target, "PRIVATE", "rkhs_" + module)
+                self._link(target, "PRIVATE", "rkhs_testing")
         elif name == "rkhs_add_bench" and "${" not in args[0]:
             target = args[0]
             self._add_source(target, here / (target + ".cpp"))

@@ -59,7 +59,7 @@ toml::table ResolvedToml(const std::string& kind, const ConfigLeaves& leaves,
 std::string DefaultsText(const std::string& kind, const std::string& intro, EnvUse env,
                          const std::vector<base::FieldInfo>& fields) {
   std::vector<base::FieldInfo> all = config::ExperimentFields(kind);
-  if (env != EnvUse::kNone)
+  if (env == EnvUse::kRequired)
     for (base::FieldInfo& f : config::EnvFields()) all.push_back(std::move(f));
   all.insert(all.end(), fields.begin(), fields.end());
   std::string header;
@@ -69,9 +69,20 @@ std::string DefaultsText(const std::string& kind, const std::string& intro, EnvU
     header += "# " + intro.substr(start, end - start) + "\n";
     start = end + 1;
   }
-  if (env == EnvUse::kOptional)
-    header += "# [env] is read only where a setting asks for an environment.\n";
-  return config::CommentedDefaults(header, all);
+  std::string text = config::CommentedDefaults(header, all);
+  if (env == EnvUse::kOptional) {
+    // Read only where a setting asks for an environment: shown commented out, so that the
+    // defaults stay a valid config of the kind.
+    text += "\n# Where a setting reads an environment, an [env] table as the ppo kind's:\n# [env]\n";
+    for (const base::FieldInfo& f : config::EnvFields()) {
+      toml::table one;
+      config::InsertTyped(one, f.key.substr(f.key.find('.') + 1), f.default_text);
+      std::string line = FormatToml(one);
+      if (!line.empty() && line.back() == '\n') line.pop_back();
+      text += "# " + line + "\n";
+    }
+  }
+  return text;
 }
 
 }  // namespace internal

@@ -78,7 +78,11 @@ TEST(EnvRegistry, EveryEntryAgreesWithTheEnvironmentItBuilds) {
       EXPECT_EQ(spec.max_episode_steps, entry.max_episode_steps);
       EXPECT_EQ(spec.reward_threshold, entry.reward_threshold);
       EXPECT_FALSE(backend.description.empty());
-      EXPECT_FALSE(backend.constants().empty());
+      // The built-in environments publish their physical constants (a registered one may have
+      // none: registry.hpp).
+      const bool built_in = entry.name == "cartpole" || entry.name == "acrobot" ||
+                            entry.name == "bandit";
+      if (built_in) EXPECT_FALSE(backend.constants().empty());
       for (const EnvConstant& c : backend.constants()) {
         EXPECT_FALSE(c.text.empty()) << c.key;
         EXPECT_FALSE(c.description.empty()) << c.key;

@@ -11,6 +11,7 @@
 #include "testing/errors.hpp"
 #include "testing/temp_dir.hpp"
 
+#include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
 #include "rkhs/base/transitions.hpp"
@@ -38,10 +39,18 @@ TEST(ExperimentKind, AConfigWithoutAKindIsPpo) {
 }
 
 TEST(ExperimentKind, UnknownAndMalformedKindsAreRefusedNamingTheKey) {
+  // The built-in kinds come first, in the table's order; the message lists every registered
+  // kind (this executable also registers the toy kind of toy_kind_test.cpp).
+  const std::vector<std::string> names = ExperimentKindNames();
+  ASSERT_GE(names.size(), 10u);
+  EXPECT_EQ(std::vector<std::string>(names.begin(), names.begin() + 10),
+            (std::vector<std::string>{"ppo", "irl-tabular", "ppo-clip", "reps", "more",
+                                      "improvement-bounds", "implicit-trust-vi",
+                                      "sample-complexity", "irl-continuous",
+                                      "chain-mirror-descent"}));
   EXPECT_EQ(ErrorOf([] { FindExperimentKind("irl-magic"); }),
-            "experiment.kind = 'irl-magic': unknown experiment kind (known: ppo, irl-tabular, "
-            "ppo-clip, reps, more, improvement-bounds, implicit-trust-vi, sample-complexity, "
-            "irl-continuous or chain-mirror-descent)");
+            "experiment.kind = 'irl-magic': unknown experiment kind (known: " +
+                base::JoinAlternatives(names) + ")");
   EXPECT_EQ(ErrorOf([] { KindOfConfig(toml::parse("[experiment]\nkind = 3\n")); }),
             "config key 'experiment.kind': expected a string");
   // The ppo driver refuses a config of another kind handed to it directly.
