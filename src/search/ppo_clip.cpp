@@ -197,18 +197,8 @@ const base::ColumnTable<PpoClipIteration>& PpoClipMetricsTable() {
   using R = PpoClipIteration;
   using base::Integer;
   using base::Real;
-  const auto nan = [](const R&) { return std::numeric_limits<double>::quiet_NaN(); };
-  static const base::ColumnTable<R> table({
-      Integer<R>("iteration", [](const R& r) { return r.iteration; }),
-      Integer<R>("env_steps", [](const R& r) { return static_cast<double>(r.env_steps); }),
-      base::Seconds<R>("wall_seconds", [](const R& r) { return r.wall_seconds; }),
-      Real<R>("step_size", [](const R& r) { return r.learning_rate; }),
-      Real<R>("mean_return", [](const R& r) { return r.mean_return; }),
-      Real<R>("eval_return", [](const R& r) { return r.eval_return; }),
-      Real<R>("kl", [](const R& r) { return r.approx_kl; }),
-      Real<R>("policy_rkhs_norm", nan),
-      Real<R>("q_solver_iterations", nan),
-      Real<R>("q_relative_residual", nan),
+  static const base::ColumnTable<R> table = base::ColumnTable<R>(rl::TrainingColumns<R>(
+      [](const R& r) { return r.learning_rate; }, [](const R& r) { return r.approx_kl; })).Append({
       Integer<R>("episodes", [](const R& r) { return r.episodes; }),
       Real<R>("clip_fraction", [](const R& r) { return r.clip_fraction; }),
       Real<R>("explained_variance", [](const R& r) { return r.explained_variance; }),

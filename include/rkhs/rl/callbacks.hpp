@@ -8,9 +8,11 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <limits>
 #include <string>
 #include <utility>
+#include <vector>
 
 #include "rkhs/base/columns.hpp"
 #include "rkhs/base/transitions.hpp"
@@ -46,6 +48,28 @@ class Callback {
   /// Why the callback stopped training.
   virtual std::string StopReason() const { return "stopped by a callback"; }
 };
+
+/// The ten columns every trainer's metrics.csv begins with (docs/interfaces.md "Results
+/// folder"): iteration, env_steps, wall_seconds, step_size, mean_return, eval_return, kl, then
+/// policy_rkhs_norm, q_solver_iterations, q_relative_residual, which are NaN for a trainer
+/// without an RKHS policy and a Q solve (PPO-clip, the episodic searches), so that every
+/// trainer's runs plot on one figure. `step_size` and `kl` say what those mean for the trainer.
+template <typename Record>
+std::vector<base::Column<Record>> TrainingColumns(std::function<double(const Record&)> step_size,
+                                                  std::function<double(const Record&)> kl) {
+  using R = Record;
+  const auto nan = [](const R&) { return std::numeric_limits<double>::quiet_NaN(); };
+  return {base::Integer<R>("iteration", [](const R& r) { return r.iteration; }),
+          base::Integer<R>("env_steps", [](const R& r) { return static_cast<double>(r.env_steps); }),
+          base::Seconds<R>("wall_seconds", [](const R& r) { return r.wall_seconds; }),
+          base::Real<R>("step_size", std::move(step_size)),
+          base::Real<R>("mean_return", [](const R& r) { return r.mean_return; }),
+          base::Real<R>("eval_return", [](const R& r) { return r.eval_return; }),
+          base::Real<R>("kl", std::move(kl)),
+          base::Real<R>("policy_rkhs_norm", nan),
+          base::Real<R>("q_solver_iterations", nan),
+          base::Real<R>("q_relative_residual", nan)};
+}
 
 /// Writes one CSV row per iteration (base::RecordCsv: header first, each row flushed and
 /// checked, so a killed run leaves the rows it finished and a failed write fails the run).
