@@ -6,6 +6,7 @@
 
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/envs/spec_json.hpp"
 #include "config_fields.hpp"
 #include "env_config.hpp"
 #include "rkhs/experiments/chain_mirror_descent_experiment.hpp"
@@ -86,6 +87,11 @@ std::string DefaultsText(const std::string& kind, const std::string& intro, EnvU
 }
 
 }  // namespace internal
+
+nlohmann::json EnvSpecBlock(const std::string& env_name, const envs::EnvOptions& options,
+                           const rl::EnvSpec& spec) {
+  return nlohmann::json::parse(envs::EnvSpecJson(env_name, options, spec));
+}
 
 namespace {
 

@@ -172,6 +172,7 @@ nlohmann::json Execute(const Run<Options>& run, const fs::path& run_dir) {
   j["update"] = std::string(base::EnumName(o.irl.update));
   j["env"] = run.env_name;
   j["backend"] = run.env.backend;
+  j["env_spec"] = EnvSpecBlock(run.env_name, run.env, env->spec());
   j["training_status"] = std::string(base::EnumName(s.status));
   if (!irl.iterations().empty()) {
     j["final_disc_log_loss"] = irl.iterations().back().discriminator.log_loss;

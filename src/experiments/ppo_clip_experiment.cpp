@@ -62,6 +62,7 @@ nlohmann::json Execute(const Run<Options>& run, const fs::path& run_dir) {
   out["steps_per_second"] = s.steps_per_second;
   out["env"] = run.env_name;
   out["backend"] = run.env.backend;
+  out["env_spec"] = EnvSpecBlock(run.env_name, run.env, env->spec());
   return out;
 }
 

@@ -63,6 +63,7 @@ nlohmann::json Execute(const PpoRunConfig& run, const fs::path& run_dir) {
                                             s.bandwidths.data() + s.bandwidths.size());
   out["env"] = run.env_name;
   out["backend"] = run.env.backend;
+  out["env_spec"] = EnvSpecBlock(run.env_name, run.env, env->spec());
   if (!s.iterations.empty()) {
     out["final_policy_rkhs_norm"] = s.iterations.back().policy_rkhs_norm;
     out["final_num_centers"] = s.iterations.back().num_centers;

@@ -162,6 +162,7 @@ nlohmann::json ExecuteSearch(const Run<SearchRunOptions>& run, const fs::path& r
   if (env) {
     out["env"] = run.env_name;
     out["backend"] = run.env.backend;
+    out["env_spec"] = EnvSpecBlock(run.env_name, run.env, env->spec());
   }
   return out;
 }

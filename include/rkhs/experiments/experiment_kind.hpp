@@ -56,6 +56,11 @@ struct Run {
   toml::table toml;        ///< the resolved config: kind, name, [env] and every field at its value
 };
 
+/// summary.json's `env_spec` block of a run on an environment: envs::EnvSpecJson of the built
+/// environment (the one writer of an environment's spec, as `rkhs env info` prints it).
+nlohmann::json EnvSpecBlock(const std::string& env_name, const envs::EnvOptions& options,
+                           const rl::EnvSpec& spec);
+
 /// What defines a kind: MakeKind turns it into an ExperimentKind.
 template <typename O>
 struct KindSpec {
