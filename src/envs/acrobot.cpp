@@ -44,19 +44,12 @@ const base::OptionSchema<AcrobotParams>& AcrobotParams::Schema() {
 }
 
 rl::EnvSpec AcrobotTask::Spec(const Params& params, const std::string& backend) {
-  rl::EnvSpec spec;
-  spec.name = kName;
-  spec.backend = backend;
-  spec.obs_dim = kObsDim;
-  spec.state_dim = 4;
-  spec.num_actions = kNumActions;
-  spec.state_names = {"theta1", "theta2", "dtheta1", "dtheta2"};
-  spec.dt = params.dt;
+  rl::EnvSpec spec = internal::ClassicSpec<AcrobotTask>(
+      backend, {"theta1", "theta2", "dtheta1", "dtheta2"}, params.dt);
   spec.obs_high.resize(6);
   spec.obs_high << 1.0, 1.0, 1.0, 1.0, internal::Float32Above(params.max_vel_1),
       internal::Float32Above(params.max_vel_2);
   spec.obs_low = -spec.obs_high;
-  spec.reward_threshold = kRewardThreshold;
   return spec;
 }
 
@@ -153,38 +146,19 @@ const base::OptionSchema<AcrobotParameters>& AcrobotParameters::Schema() {
 
 EnvironmentEntry AcrobotEntry() {
   using internal::ClassicBackend;
-  using internal::ClassicConstants;
-  using internal::ClassicOptions;
-  EnvironmentEntry e;
-  e.name = AcrobotTask::kName;
-  e.description =
-      "Acrobot-v1 (Sutton 1996): swing the tip of a two-link pendulum above a line with a torque "
-      "at the elbow";
-  e.parameters = EnvParameterSchema::Of<AcrobotParameters>();
   // The analytic backend names its one integrator rk4; Box2D reads neither an integrator nor the
   // book / nips equations.
-  EnvBackend analytic = BackendOf<AcrobotParameters>(
-      "analytic", "Gymnasium's book equations, one RK4 step of 0.2 s (or substeps of it)",
-      [](const AcrobotParameters& p) {
-        if (!p.integrator.empty() && p.integrator != "rk4") {
-          throw Error("integrator = " + p.integrator + ": acrobot uses rk4");
-        }
-        return std::make_unique<Acrobot>(ClassicOptions<Acrobot>(p));
-      },
-      {"velocity_iterations", "position_iterations"});
-  analytic.constants = [] {
-    std::vector<EnvConstant> out = ClassicConstants<Acrobot>();
-    out.push_back({"integrator", base::ValueKind::kText, "rk4",
-                   "classical 4th-order Runge-Kutta (Gymnasium's rk4)"});
-    return out;
-  };
+  EnvBackend analytic = ClassicBackend<Acrobot, AcrobotParameters>(
+      "Gymnasium's book equations, one RK4 step of 0.2 s (or substeps of it)",
+      EnvConstant{"integrator", base::ValueKind::kText, "rk4",
+                  "classical 4th-order Runge-Kutta (Gymnasium's rk4)"});
   EnvBackend box2d = ClassicBackend<AcrobotBox2d, AcrobotParameters>(
       "Box2D 2.4: two links on revolute joints, the torque applied between them");
   box2d.ignored_keys.push_back("dynamics");
-  e.backends = {analytic, box2d};
-  e.max_episode_steps = AcrobotTask::kMaxEpisodeSteps;
-  e.reward_threshold = AcrobotTask::kRewardThreshold;
-  return e;
+  return internal::ClassicEntry<AcrobotTask, AcrobotParameters>(
+      "Acrobot-v1 (Sutton 1996): swing the tip of a two-link pendulum above a line with a torque "
+      "at the elbow",
+      {analytic, box2d});
 }
 
 template class Rk4Dynamics<AcrobotTask>;

@@ -13,36 +13,17 @@ namespace rkhs::envs {
 /// The b2World, the fixed pivot (ground body) and the two links. No fixtures (no contacts).
 /// Body origins are the links' centres of mass; body angles are absolute, counter-clockwise,
 /// zero hanging down: link 1's angle is theta1 and link 2's is theta1 + theta2.
-struct AcrobotTask::Box2dWorld {
-  AcrobotParams params;
-  b2World world;
-  b2Body* ground = nullptr;
+struct AcrobotTask::Box2dWorld : internal::Box2dWorldBase<AcrobotParams> {
   b2Body* link1 = nullptr;
   b2Body* link2 = nullptr;
 
-  explicit Box2dWorld(const AcrobotParams& p)
-      : params(p), world(b2Vec2(0.0f, static_cast<float>(-p.gravity))) {
-    world.SetAllowSleeping(false);
-    world.SetContinuousPhysics(false);
-    b2BodyDef ground_def;
-    ground = world.CreateBody(&ground_def);
-
-    b2BodyDef def;
-    def.type = b2_dynamicBody;
-    def.allowSleep = false;
-    def.position.Set(0.0f, static_cast<float>(-p.link_com_pos_1));
-    link1 = world.CreateBody(&def);
-    def.position.Set(0.0f, static_cast<float>(-p.link_length_1 - p.link_com_pos_2));
-    link2 = world.CreateBody(&def);
-
-    // Gymnasium's I1 = I2 = 1 about the centre of mass (a box shape would give m L^2 / 12).
-    b2MassData mass;
-    mass.center.SetZero();
-    mass.I = static_cast<float>(p.link_moi);
-    mass.mass = static_cast<float>(p.link_mass_1);
-    link1->SetMassData(&mass);
-    mass.mass = static_cast<float>(p.link_mass_2);
-    link2->SetMassData(&mass);
+  // Gymnasium's I1 = I2 = 1 about the centre of mass (a box shape would give m L^2 / 12).
+  explicit Box2dWorld(const AcrobotParams& p) : Box2dWorldBase(p) {
+    const float inertia = static_cast<float>(p.link_moi);
+    link1 = AddBody(static_cast<float>(-p.link_com_pos_1), static_cast<float>(p.link_mass_1),
+                    inertia);
+    link2 = AddBody(static_cast<float>(-p.link_length_1 - p.link_com_pos_2),
+                    static_cast<float>(p.link_mass_2), inertia);
 
     b2RevoluteJointDef shoulder;
     shoulder.Initialize(ground, link1, b2Vec2(0.0f, 0.0f));

@@ -1,9 +1,8 @@
 // The definition of Box2dDynamics (classic_control.hpp). Private to src/envs: it includes Box2D.
 //
-// A task's Box2dWorld provides
-//   explicit Box2dWorld(const Params&)          builds the b2World, bodies and joints
-//   Params params                               the parameters it was built from (for copies)
-//   b2World world
+// A task's Box2dWorld (derived from internal::Box2dWorldBase<Params>, which holds the
+// parameters it was built from, for copies, and the b2World) provides
+//   explicit Box2dWorld(const Params&)          builds the bodies and joints
 //   void Write(const Params&, const State4&)    places the bodies exactly on the joints
 //   void Apply(float control)                   the control of one b2World::Step (forces and
 //                                               torques are cleared after every Step)
@@ -19,6 +18,44 @@
 #include "rkhs/envs/classic_control.hpp"
 
 namespace rkhs::envs {
+
+namespace internal {
+
+/// What every task's Box2dWorld starts from: the parameters, a world with gravity (0, -gravity)
+/// in which no body sleeps and continuous physics is off, its fixed ground body (created first),
+/// and AddBody for the dynamic bodies.
+template <typename Params>
+struct Box2dWorldBase {
+  Params params;
+  b2World world;
+  b2Body* ground = nullptr;
+
+  explicit Box2dWorldBase(const Params& p)
+      : params(p), world(b2Vec2(0.0f, static_cast<float>(-p.gravity))) {
+    world.SetAllowSleeping(false);  // a body at rest must not fall asleep
+    world.SetContinuousPhysics(false);
+    b2BodyDef ground_def;
+    ground = world.CreateBody(&ground_def);
+  }
+
+  /// A dynamic body that never sleeps, its origin at (0, y), with explicit mass data (centre at
+  /// the origin, rotational inertia about it): no fixtures, so no broad phase and no contact.
+  b2Body* AddBody(float y, float mass, float inertia) {
+    b2BodyDef def;
+    def.type = b2_dynamicBody;
+    def.allowSleep = false;
+    def.position.Set(0.0f, y);
+    b2Body* body = world.CreateBody(&def);
+    b2MassData data;
+    data.mass = mass;
+    data.center.SetZero();
+    data.I = inertia;
+    body->SetMassData(&data);
+    return body;
+  }
+};
+
+}  // namespace internal
 
 template <typename Task>
 Box2dDynamics<Task>::Box2dDynamics(const typename Task::Params& params, const Options&)

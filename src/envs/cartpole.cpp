@@ -44,21 +44,14 @@ const base::OptionSchema<CartPoleParams>& CartPoleParams::Schema() {
 }
 
 rl::EnvSpec CartPoleTask::Spec(const Params& params, const std::string& backend) {
-  rl::EnvSpec spec;
-  spec.name = kName;
-  spec.backend = backend;
-  spec.obs_dim = kObsDim;
-  spec.state_dim = 4;
-  spec.num_actions = kNumActions;
-  spec.state_names = {"x", "x_dot", "theta", "theta_dot"};
-  spec.dt = params.tau;
+  rl::EnvSpec spec = internal::ClassicSpec<CartPoleTask>(
+      backend, {"x", "x_dot", "theta", "theta_dot"}, params.tau);
   const double inf = std::numeric_limits<double>::infinity();
   // Gymnasium: high = [2 x_threshold, inf, 2 theta_threshold, inf] as float32.
   const double x_bound = Float32Above(2 * params.x_threshold);
   const double theta_bound = Float32Above(2 * params.theta_threshold_radians);
   spec.obs_high = Eigen::Vector4d(x_bound, inf, theta_bound, inf);
   spec.obs_low = -spec.obs_high;
-  spec.reward_threshold = kRewardThreshold;
   spec.observation_is_state = true;
   return spec;
 }
@@ -118,20 +111,13 @@ const base::OptionSchema<CartPoleParameters>& CartPoleParameters::Schema() {
 }
 
 EnvironmentEntry CartPoleEntry() {
-  EnvironmentEntry e;
-  e.name = CartPoleTask::kName;
-  e.description =
+  return internal::ClassicEntry<CartPoleTask, CartPoleParameters>(
       "CartPole-v1 (Barto, Sutton & Anderson 1983): push a cart left or right to keep a pole "
-      "upright";
-  e.parameters = EnvParameterSchema::Of<CartPoleParameters>();
-  e.backends = {
-      ClassicBackend<CartPole, CartPoleParameters>(
-          "Gymnasium's equations, explicit (or semi-implicit) Euler"),
-      ClassicBackend<CartPoleBox2d, CartPoleParameters>(
-          "Box2D 2.4: a cart on a prismatic joint, a uniform-rod pole on a revolute joint")};
-  e.max_episode_steps = CartPoleTask::kMaxEpisodeSteps;
-  e.reward_threshold = CartPoleTask::kRewardThreshold;
-  return e;
+      "upright",
+      {ClassicBackend<CartPole, CartPoleParameters>(
+           "Gymnasium's equations, explicit (or semi-implicit) Euler"),
+       ClassicBackend<CartPoleBox2d, CartPoleParameters>(
+           "Box2D 2.4: a cart on a prismatic joint, a uniform-rod pole on a revolute joint")});
 }
 
 template class EulerDynamics<CartPoleTask>;

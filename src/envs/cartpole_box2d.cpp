@@ -20,45 +20,18 @@ constexpr double kCartHeight = 0.3;
 
 }  // namespace
 
-/// The b2World and its three bodies. No fixtures: masses are set explicitly, so there is no
-/// broad phase and no contact.
-struct CartPoleTask::Box2dWorld {
-  CartPoleParams params;
-  b2World world;
-  b2Body* ground = nullptr;
+/// The b2World, the ground and the two bodies (masses set explicitly, no fixtures).
+struct CartPoleTask::Box2dWorld : internal::Box2dWorldBase<CartPoleParams> {
   b2Body* cart = nullptr;
   b2Body* pole = nullptr;
 
-  explicit Box2dWorld(const CartPoleParams& p)
-      : params(p), world(b2Vec2(0.0f, static_cast<float>(-p.gravity))) {
-    world.SetAllowSleeping(false);  // a pole at rest must not fall asleep
-    world.SetContinuousPhysics(false);
-
-    b2BodyDef ground_def;
-    ground = world.CreateBody(&ground_def);
-
-    b2BodyDef cart_def;
-    cart_def.type = b2_dynamicBody;
-    cart_def.allowSleep = false;
-    cart = world.CreateBody(&cart_def);
-    b2MassData cart_mass;
-    cart_mass.mass = static_cast<float>(p.masscart);
-    cart_mass.center.SetZero();
-    cart_mass.I = static_cast<float>(p.masscart *
-                                     (kCartWidth * kCartWidth + kCartHeight * kCartHeight) / 12.0);
-    cart->SetMassData(&cart_mass);
-
+  explicit Box2dWorld(const CartPoleParams& p) : Box2dWorldBase(p) {
+    cart = AddBody(0.0f, static_cast<float>(p.masscart),
+                   static_cast<float>(p.masscart *
+                                      (kCartWidth * kCartWidth + kCartHeight * kCartHeight) / 12.0));
     // The pole's body origin is its centre of mass, so I is about the centre: m (2 l)^2 / 12.
-    b2BodyDef pole_def;
-    pole_def.type = b2_dynamicBody;
-    pole_def.allowSleep = false;
-    pole_def.position.Set(0.0f, static_cast<float>(p.length));
-    pole = world.CreateBody(&pole_def);
-    b2MassData pole_mass;
-    pole_mass.mass = static_cast<float>(p.masspole);
-    pole_mass.center.SetZero();
-    pole_mass.I = static_cast<float>(p.masspole * (2 * p.length) * (2 * p.length) / 12.0);
-    pole->SetMassData(&pole_mass);
+    pole = AddBody(static_cast<float>(p.length), static_cast<float>(p.masspole),
+                   static_cast<float>(p.masspole * (2 * p.length) * (2 * p.length) / 12.0));
 
     b2PrismaticJointDef slider;
     slider.Initialize(ground, cart, b2Vec2(0.0f, 0.0f), b2Vec2(1.0f, 0.0f));

@@ -5,10 +5,12 @@
 #pragma once
 
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "rkhs/base/enum_names.hpp"
+#include "rkhs/base/error.hpp"
 #include "rkhs/envs/classic_control.hpp"
 #include "rkhs/envs/limits.hpp"
 #include "rkhs/envs/registry.hpp"
@@ -92,15 +94,45 @@ std::vector<EnvConstant> ClassicConstants() {
   return out;
 }
 
-/// A backend entry for ClassicControl type Env built from parameters struct P.
+/// A backend entry for ClassicControl type Env built from parameters struct P. Dynamics with one
+/// integrator (no `integrator` option) may name it in `sole_integrator` (key "integrator", kind
+/// text, its name and description): the backend then reads the key, accepting only that name
+/// or empty, and lists it among its constants.
 template <typename Env, typename P>
-EnvBackend ClassicBackend(std::string description) {
+EnvBackend ClassicBackend(std::string description,
+                          std::optional<EnvConstant> sole_integrator = std::nullopt) {
+  std::vector<std::string> ignored = ClassicIgnoredKeys<Env>();
+  if (sole_integrator) std::erase(ignored, sole_integrator->key);
   EnvBackend b = BackendOf<P>(
       Env::DynamicsType::kBackend, std::move(description),
-      [](const P& p) { return std::make_unique<Env>(ClassicOptions<Env>(p)); },
-      ClassicIgnoredKeys<Env>());
-  b.constants = [] { return ClassicConstants<Env>(); };
+      [sole_integrator](const P& p) {
+        if (sole_integrator && !p.integrator.empty() && p.integrator != sole_integrator->text) {
+          throw Error("integrator = " + p.integrator + ": " + Env::TaskType::kName + " uses " +
+                      sole_integrator->text);
+        }
+        return std::make_unique<Env>(ClassicOptions<Env>(p));
+      },
+      std::move(ignored));
+  b.constants = [sole_integrator] {
+    std::vector<EnvConstant> out = ClassicConstants<Env>();
+    if (sole_integrator) out.push_back(*sole_integrator);
+    return out;
+  };
   return b;
+}
+
+/// The registry entry of classic-control task Task with parameters struct P: its name, the
+/// `description`, P's schema, the `backends` and Gymnasium's TimeLimit and "solved" return.
+template <typename Task, typename P>
+EnvironmentEntry ClassicEntry(std::string description, std::vector<EnvBackend> backends) {
+  EnvironmentEntry e;
+  e.name = Task::kName;
+  e.description = std::move(description);
+  e.parameters = EnvParameterSchema::Of<P>();
+  e.backends = std::move(backends);
+  e.max_episode_steps = Task::kMaxEpisodeSteps;
+  e.reward_threshold = Task::kRewardThreshold;
+  return e;
 }
 
 }  // namespace rkhs::envs::internal

@@ -1,9 +1,14 @@
 // Private helpers shared by the environment implementations (not installed, not public).
 #pragma once
 
+#include <string>
+#include <utility>
+#include <vector>
+
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/options.hpp"
 #include "rkhs/envs/registry.hpp"
+#include "rkhs/rl/environment.hpp"
 
 namespace rkhs::envs::internal {
 
@@ -30,5 +35,23 @@ base::OptionSchema<P>& AddResetAndObservationFields(base::OptionSchema<P>& schem
 
 /// Smallest float32 >= x, as a double: the declared bound of a float32 Box.
 double Float32Above(double x);
+
+/// The spec fields every classic-control task fills alike (name, backend, sizes, a four-number
+/// state with these column names, the decision step and the "solved" return); the task adds
+/// its observation bounds.
+template <typename Task>
+rl::EnvSpec ClassicSpec(const std::string& backend, std::vector<std::string> state_names,
+                        double dt) {
+  rl::EnvSpec spec;
+  spec.name = Task::kName;
+  spec.backend = backend;
+  spec.obs_dim = Task::kObsDim;
+  spec.state_dim = 4;
+  spec.num_actions = Task::kNumActions;
+  spec.state_names = std::move(state_names);
+  spec.dt = dt;
+  spec.reward_threshold = Task::kRewardThreshold;
+  return spec;
+}
 
 }  // namespace rkhs::envs::internal

@@ -154,9 +154,6 @@ using Acrobot = ClassicControl<AcrobotTask, Rk4Dynamics<AcrobotTask>>;
 /// The Box2D backend (Box2dDynamics; the world is described at the top of this file).
 using AcrobotBox2d = ClassicControl<AcrobotTask, Box2dDynamics<AcrobotTask>>;
 
-extern template class Rk4Dynamics<AcrobotTask>;
-extern template class Box2dDynamics<AcrobotTask>;
-extern template class ClassicControl<AcrobotTask, Rk4Dynamics<AcrobotTask>>;
-extern template class ClassicControl<AcrobotTask, Box2dDynamics<AcrobotTask>>;
+RKHS_ENVS_EXTERN_CLASSIC_CONTROL(AcrobotTask, Rk4Dynamics);
 
 }  // namespace rkhs::envs

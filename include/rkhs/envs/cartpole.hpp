@@ -128,9 +128,6 @@ using CartPole = ClassicControl<CartPoleTask, EulerDynamics<CartPoleTask>>;
 /// The Box2D backend (Box2dDynamics; the world is described at the top of this file).
 using CartPoleBox2d = ClassicControl<CartPoleTask, Box2dDynamics<CartPoleTask>>;
 
-extern template class EulerDynamics<CartPoleTask>;
-extern template class Box2dDynamics<CartPoleTask>;
-extern template class ClassicControl<CartPoleTask, EulerDynamics<CartPoleTask>>;
-extern template class ClassicControl<CartPoleTask, Box2dDynamics<CartPoleTask>>;
+RKHS_ENVS_EXTERN_CLASSIC_CONTROL(CartPoleTask, EulerDynamics);
 
 }  // namespace rkhs::envs

@@ -21,7 +21,8 @@
 // the environment's generator: Clone and SetState are exact.
 //
 // The four instantiations are compiled once, in src/envs (explicit instantiation); other
-// translation units only declare them (extern template below).
+// translation units only declare them (RKHS_ENVS_EXTERN_CLASSIC_CONTROL at the end of this
+// file, used by each task's header).
 #pragma once
 
 #include <Eigen/Dense>
@@ -214,3 +215,12 @@ class ClassicControl final : public rl::Environment {
 };
 
 }  // namespace rkhs::envs
+
+/// Declares (extern template, inside namespace rkhs::envs) the explicit instantiations of task
+/// Task's two backends, compiled once in src/envs: ClassicControl with the analytic dynamics
+/// template Analytic (EulerDynamics or Rk4Dynamics) and with Box2dDynamics.
+#define RKHS_ENVS_EXTERN_CLASSIC_CONTROL(Task, Analytic)      \
+  extern template class Analytic<Task>;                       \
+  extern template class Box2dDynamics<Task>;                  \
+  extern template class ClassicControl<Task, Analytic<Task>>; \
+  extern template class ClassicControl<Task, Box2dDynamics<Task>>
