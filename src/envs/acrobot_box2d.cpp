@@ -20,8 +20,8 @@ struct AcrobotTask::Box2dWorld : internal::Box2dWorldBase<AcrobotParams> {
   // Gymnasium's I1 = I2 = 1 about the centre of mass (a box shape would give m L^2 / 12).
   explicit Box2dWorld(const AcrobotParams& p) : Box2dWorldBase(p) {
     const float inertia = static_cast<float>(p.link_moi);
-    link1 = AddBody(static_cast<float>(-p.link_com_pos_1), static_cast<float>(p.link_mass_1),
-                    inertia);
+    link1 =
+        AddBody(static_cast<float>(-p.link_com_pos_1), static_cast<float>(p.link_mass_1), inertia);
     link2 = AddBody(static_cast<float>(-p.link_length_1 - p.link_com_pos_2),
                     static_cast<float>(p.link_mass_2), inertia);
 

@@ -27,8 +27,8 @@ struct CartPoleTask::Box2dWorld : internal::Box2dWorldBase<CartPoleParams> {
 
   explicit Box2dWorld(const CartPoleParams& p) : Box2dWorldBase(p) {
     cart = AddBody(0.0f, static_cast<float>(p.masscart),
-                   static_cast<float>(p.masscart *
-                                      (kCartWidth * kCartWidth + kCartHeight * kCartHeight) / 12.0));
+                   static_cast<float>(
+                       p.masscart * (kCartWidth * kCartWidth + kCartHeight * kCartHeight) / 12.0));
     // The pole's body origin is its centre of mass, so I is about the centre: m (2 l)^2 / 12.
     pole = AddBody(static_cast<float>(p.length), static_cast<float>(p.masspole),
                    static_cast<float>(p.masspole * (2 * p.length) * (2 * p.length) / 12.0));
