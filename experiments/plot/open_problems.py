@@ -18,31 +18,21 @@ RESULTS_DIR is results/<experiment>. Two kinds of folders:
 plot_results.py (`rkhs plot`) calls plot_chain / plot_ppo_norms for these folders.
 """
 import json
-import math
 import os
 import sys
 
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from plot_common import (finish_axes, median_band, plots_dir, read_metrics,  # noqa: E402
+                         save_figure, write_lines)
+
 COLORS = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown"]
 
 
 def is_chain_mirror_descent(exp_dir):
-    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     import sample_complexity
     return sample_complexity.has_summary_flag(exp_dir, "chain_mirror_descent")
-
-
-def read_csv(path):
-    import csv
-    with open(path, newline="", encoding="utf-8") as f:
-        rows = list(csv.reader(f))
-    header = rows[0]
-    cols = {h: [] for h in header}
-    for row in rows[1:]:
-        for h, cell in zip(header, row):
-            cols[h].append(float(cell) if cell not in ("", "nan", "-nan") else math.nan)
-    return {h: np.array(v) for h, v in cols.items()}
 
 
 def read_chain_runs(exp_dir):
@@ -56,7 +46,7 @@ def read_chain_runs(exp_dir):
             s = json.load(f)
         if s.get("status") != "complete":
             continue
-        runs.append((s, read_csv(os.path.join(d, "metrics.csv"))))
+        runs.append((s, read_metrics(os.path.join(d, "metrics.csv"), [])))
     return runs
 
 
@@ -77,11 +67,19 @@ def step_label(s):
         else s.get("step_rule", "?")
 
 
-def band(ax, x, ys, color, style, label):
-    y = np.vstack(ys)
-    med = np.nanmedian(y, axis=0)
-    ax.plot(x, med, style, color=color, label=label, lw=1.4)
-    ax.fill_between(x, np.nanmin(y, axis=0), np.nanmax(y, axis=0), color=color, alpha=0.12)
+# The panels along the iteration k: log scale, small titles, both tick grids.
+K_AXES = {"xlabel": "iteration k", "yscale": "log", "fontsize": 9, "which": "both"}
+
+
+def setting_bands(ax, per, settings, color, curves):
+    """For each setting (in order) that `per` holds: the median band over its runs of each
+    (column, line style, label suffix) in curves, in the setting's colour."""
+    for t in settings:
+        if t not in per:
+            continue
+        x = per[t][0][1]["iteration"]
+        for column, style, suffix in curves:
+            median_band(ax, x, [c[column] for _, c in per[t]], color[t], style, f"{t}{suffix}")
 
 
 def group(runs, key):
@@ -96,8 +94,7 @@ def plot_chain(exp_dir, plt):
     if not runs:
         print(f"plot: {exp_dir}: no complete runs to plot", file=sys.stderr)
         return False
-    out_dir = os.path.join(exp_dir, "plots")
-    os.makedirs(out_dir, exist_ok=True)
+    out_dir = plots_dir(exp_dir)
     name = runs[0][0].get("experiment", os.path.basename(exp_dir))
     by_step = group(runs, lambda s: (s.get("step_power") or 0.0, step_label(s)))
     steps = sorted(by_step)
@@ -111,67 +108,34 @@ def plot_chain(exp_dir, plt):
     for j, sk in enumerate(steps):
         per = group(by_step[sk], sample_label)
         ax = axes[0][j]
-        for t in settings:
-            if t not in per:
-                continue
-            x = per[t][0][1]["iteration"]
-            band(ax, x, [c["q_linf_error"] for _, c in per[t]], color[t], "-",
-                 f"{t}: sup over all actions")
-            band(ax, x, [c["q_linf_error_pi_k"] for _, c in per[t]], color[t], "--",
-                 f"{t}: sup_s sum_a pi_k |.|")
+        setting_bands(ax, per, settings, color,
+                      (("q_linf_error", "-", ": sup over all actions"),
+                       ("q_linf_error_pi_k", "--", ": sup_s sum_a pi_k |.|")))
         any_run = by_step[sk][0][1]
         ax.plot(any_run["iteration"], any_run["step_size"], "k-", lw=2, label="Delta_k")
-        ax.set_yscale("log")
-        ax.set_title(f"{sk[1]}: ||Q^pi_k - Q_hat_k||_inf vs Delta_k", fontsize=9)
-        ax.set_xlabel("iteration k")
-        ax.grid(alpha=0.3, which="both")
+        finish_axes(ax, f"{sk[1]}: ||Q^pi_k - Q_hat_k||_inf vs Delta_k", **K_AXES)
         for row, column, title in ((1, "samples", "n_k"), (2, "value_gap", "E_nu[V* - V^pi_k]")):
-            ax = axes[row][j]
-            for t in settings:
-                if t in per:
-                    band(ax, per[t][0][1]["iteration"], [c[column] for _, c in per[t]], color[t],
-                         "-", t)
-            ax.set_yscale("log")
-            ax.set_title(f"{sk[1]}: {title}", fontsize=9)
-            ax.set_xlabel("iteration k")
-            ax.grid(alpha=0.3, which="both")
+            setting_bands(axes[row][j], per, settings, color, ((column, "-", ""),))
+            finish_axes(axes[row][j], f"{sk[1]}: {title}", **K_AXES)
     axes[0][0].legend(fontsize=6.5)
     axes[1][0].legend(fontsize=7)
     seeds = len({s.get("params", {}).get("seed") for s, _ in runs})
     fig.suptitle(f"{name}: {problem[:90]}\nmedian over {seeds} seeds, band min-max", fontsize=9)
-    fig.tight_layout()
-    path = os.path.join(out_dir, "sample_rule.png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    print(path)
+    save_figure(fig, os.path.join(out_dir, "sample_rule.png"), dpi=110)
 
     # (b): the norms along k.
     fig, axes = plt.subplots(1, len(steps), figsize=(5.2 * len(steps), 4.2), squeeze=False)
     for j, sk in enumerate(steps):
         ax = axes[0][j]
-        per = group(by_step[sk], sample_label)
-        for t in settings:
-            if t not in per:
-                continue
-            x = per[t][0][1]["iteration"]
-            band(ax, x, [c["policy_rkhs_norm"] for _, c in per[t]], color[t], "-",
-                 f"{t}: ||f_(k+1)||_H")
-            band(ax, x, [c["q_rkhs_norm"] for _, c in per[t]], color[t], "--",
-                 f"{t}: ||Q_hat_k||_H")
-            band(ax, x, [c["q_true_rkhs_norm_lb"] for _, c in per[t]], color[t], ":",
-                 f"{t}: ||Q^pi_k||_H lower bound")
-        ax.set_yscale("log")
-        ax.set_title(f"{sk[1]}", fontsize=9)
-        ax.set_xlabel("iteration k")
-        ax.grid(alpha=0.3, which="both")
+        setting_bands(ax, group(by_step[sk], sample_label), settings, color,
+                      (("policy_rkhs_norm", "-", ": ||f_(k+1)||_H"),
+                       ("q_rkhs_norm", "--", ": ||Q_hat_k||_H"),
+                       ("q_true_rkhs_norm_lb", ":", ": ||Q^pi_k||_H lower bound")))
+        finish_axes(ax, f"{sk[1]}", **K_AXES)
     axes[0][0].legend(fontsize=6.5)
     fig.suptitle(f"{name}: RKHS norms along k (median over {seeds} seeds, band min-max)",
                  fontsize=9)
-    fig.tight_layout()
-    path = os.path.join(out_dir, "norms.png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    print(path)
+    save_figure(fig, os.path.join(out_dir, "norms.png"), dpi=110)
 
     lines = ["| schedule | n_k | seeds | k with err <= Delta_k: all actions / pi_k-weighted / "
              "optimal action (of K, mean) | final err: all / pi_k / optimal (median) | "
@@ -201,10 +165,7 @@ def plot_chain(exp_dir, plt):
                 f"(pi_k-weighted) | {np.median([c['policy_rkhs_norm'][-1] for _, c in rs]):.1f}, "
                 f"{np.median([c['q_rkhs_norm'][-1] for _, c in rs]):.1f}, "
                 f"{np.median([c['q_true_rkhs_norm_lb'][-1] for _, c in rs]):.1f} |")
-    path = os.path.join(out_dir, "sample_rule.md")
-    with open(path, "w", encoding="utf-8") as f:
-        f.write("\n".join(lines) + "\n")
-    print(path)
+    write_lines(os.path.join(out_dir, "sample_rule.md"), lines)
     return True
 
 
@@ -222,11 +183,11 @@ def plot_ppo_norms(groups, name, out_dir, plt, label_of):
         n = min(len(c["iteration"]) for _, c in runs)
         x = x[:n]
         f = [c["policy_rkhs_norm"][:n] for _, c in runs]
-        band(axes[0], x, f, col, "-", f"{label_of(key)}: ||f_k+1||_H")
-        band(axes[0], x, [c["policy_rkhs_norm_bound"][:n] for _, c in runs], col, ":",
-             f"{label_of(key)}: sum Delta_j ||Q_hat_j||")
-        band(axes[1], x, [c["q_rkhs_norm"][:n] for _, c in runs], col, "-",
-             f"{label_of(key)}: ||Q_hat_k||_H")
+        median_band(axes[0], x, f, col, "-", f"{label_of(key)}: ||f_k+1||_H")
+        median_band(axes[0], x, [c["policy_rkhs_norm_bound"][:n] for _, c in runs], col, ":",
+                    f"{label_of(key)}: sum Delta_j ||Q_hat_j||")
+        median_band(axes[1], x, [c["q_rkhs_norm"][:n] for _, c in runs], col, "-",
+                    f"{label_of(key)}: ||Q_hat_k||_H")
         exact = all(np.all(c.get("policy_rkhs_norm_exact", np.array([0.0])) == 1.0)
                     for _, c in runs)
         lines.append(
@@ -238,21 +199,10 @@ def plot_ppo_norms(groups, name, out_dir, plt, label_of):
             f"{np.median([c['q_rkhs_norm'][n - 1] for _, c in runs]):.1f} |")
     for ax, title in zip(axes, ["policy: ||f_(k+1)||_H (solid), triangle bound (dotted)",
                                 "||Q_hat_k||_H"]):
-        ax.set_yscale("log")
-        ax.set_xlabel("iteration k")
-        ax.set_title(title, fontsize=9)
-        ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=6.5)
+        finish_axes(ax, title, legend=6.5, **K_AXES)
     fig.suptitle(f"{name}: RKHS norms along k (median over seeds, band min-max)", fontsize=9)
-    fig.tight_layout()
-    path = os.path.join(out_dir, "rkhs_norms.png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    print(path)
-    path = os.path.join(out_dir, "norms.md")
-    with open(path, "w", encoding="utf-8") as fh:
-        fh.write("\n".join(lines) + "\n")
-    print(path)
+    save_figure(fig, os.path.join(out_dir, "rkhs_norms.png"), dpi=110)
+    write_lines(os.path.join(out_dir, "norms.md"), lines)
 
 
 def main():

@@ -19,10 +19,7 @@ runs get open_problems.py's figures (sample_rule.png, norms.png, sample_rule.md)
 that record q_rkhs_norm also get rkhs_norms.png and norms.md (||f_k||_H, ||Q_hat_k||_H along k).
 """
 import argparse
-import csv
 import tomllib
-import json
-import math
 import os
 import sys
 
@@ -34,62 +31,8 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import plot_search  # noqa: E402
-
-
-class BrokenRun(Exception):
-    """A run folder whose summary.json or metrics.csv cannot be read; the message names the file."""
-
-
-def read_summary(path):
-    try:
-        with open(path, encoding="utf-8") as f:
-            summary = json.load(f)
-    except json.JSONDecodeError as e:
-        raise BrokenRun(f"{path}: not valid JSON (line {e.lineno}, column {e.colno}: {e.msg})")
-    except (OSError, UnicodeDecodeError) as e:
-        raise BrokenRun(f"{path}: cannot be read ({e})")
-    if not isinstance(summary, dict):
-        raise BrokenRun(f"{path}: not a JSON object")
-    if not isinstance(summary.get("params", {}), dict):
-        raise BrokenRun(f"{path}: 'params' is not an object")
-    return summary
-
-
-def excerpt(text, limit=40):
-    text = str(text)
-    return text if len(text) <= limit else text[: limit - 8] + f"... ({len(text)} chars)"
-
-
-def read_metrics(path, required):
-    """The columns of metrics.csv as float arrays ('' and 'nan' are NaN); BrokenRun on a missing
-    file or column, a row with the wrong number of fields, or a cell that is not a number."""
-    try:
-        with open(path, newline="", encoding="utf-8") as f:
-            rows = list(csv.reader(f))
-    except (OSError, UnicodeDecodeError, csv.Error) as e:
-        raise BrokenRun(f"{path}: cannot be read ({e})")
-    if not rows:
-        raise BrokenRun(f"{path}: empty (no header)")
-    header = rows[0]
-    missing = [c for c in required if c not in header]
-    if missing:
-        raise BrokenRun(f"{path}: missing column(s) {', '.join(missing)}")
-    if len(rows) < 2:
-        raise BrokenRun(f"{path}: no rows after the header")
-    values = [[] for _ in header]
-    for line, row in enumerate(rows[1:], start=2):
-        if len(row) != len(header):
-            raise BrokenRun(f"{path}:{line}: {len(row)} fields, the header has {len(header)}")
-        for k, cell in enumerate(row):
-            cell = cell.strip()
-            if cell in ("", "nan", "-nan"):
-                values[k].append(math.nan)
-                continue
-            try:
-                values[k].append(float(cell))
-            except ValueError:
-                raise BrokenRun(f"{path}:{line}: column '{header[k]}': '{excerpt(cell)}' is not a number")
-    return {key: np.array(v) for key, v in zip(header, values)}
+from plot_common import (BrokenRun, excerpt, finish_axes, plots_dir, read_metrics,  # noqa: E402
+                         read_summary, save_figure, write_lines)
 
 
 def read_runs(exp_dir):
@@ -243,10 +186,7 @@ def plot_curves(groups, key, x_key, window, title, path, ylabel, step_scale=None
         ax.grid(alpha=0.3)
     axes[0].set_ylabel(ylabel)
     axes[1].legend(fontsize=8, loc="best")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    print(path)
+    save_figure(fig, path, dpi=110)
 
 
 def running_mean(y):
@@ -283,10 +223,7 @@ def plot_bandit(groups, name, path, step_scale=None):
         ax.set_ylim(0, 1.02)
     fig.legend(loc="lower center", ncol=2 if len(groups) > 3 else len(groups), fontsize=8,
                frameon=False)
-    fig.tight_layout(rect=(0, (0.2 * rows + 0.15) / height, 1, 1))
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    print(path)
+    save_figure(fig, path, dpi=110, rect=(0, (0.2 * rows + 0.15) / height, 1, 1))
 
 
 def plot_heatmaps(runs, out_dir):
@@ -323,11 +260,7 @@ def plot_heatmaps(runs, out_dir):
                     ax.text(j, i, text, ha="center", va="center", color="w", fontsize=8)
         ax.set_title(title, fontsize=10)
         fig.colorbar(im, ax=ax)
-        fig.tight_layout()
-        path = os.path.join(out_dir, f"heatmap_{field}.png")
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        print(path)
+        save_figure(fig, os.path.join(out_dir, f"heatmap_{field}.png"), dpi=110)
 
 
 def plot_gap(groups, name, path):
@@ -344,15 +277,8 @@ def plot_gap(groups, name, path):
         median = np.median(np.vstack([y[:n] for y in curves]), axis=0)
         ax.plot(np.arange(n), median, color=color, linewidth=2,
                 label=f"{label_of(setting)} (median of n={len(members)})")
-    ax.set_yscale("log")
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("G(theta_i) - G*")
-    ax.set_title(name)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    finish_axes(ax, name, "iteration", "G(theta_i) - G*", yscale="log", which="both", legend=8)
+    save_figure(fig, path, dpi=120, announce=False)
 
 
 def plot_irl(groups, name, out_dir):
@@ -383,11 +309,7 @@ def plot_irl(groups, name, out_dir):
     axes[0].set_title(f"{name}: true return per IRL iteration")
     axes[1].set_title(f"{name}: true return against env steps")
     axes[1].legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    path = os.path.join(out_dir, "irl_return.png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    print(path)
+    save_figure(fig, os.path.join(out_dir, "irl_return.png"), dpi=110)
 
     keys = [("disc_log_loss", "discriminator log-loss"), ("kl", "KL(pi_j || pi_{j-1})"),
             ("reward_rkhs_norm", "reward RKHS norm")]
@@ -403,11 +325,7 @@ def plot_irl(groups, name, out_dir):
             ax.grid(alpha=0.3)
     axes[1].set_yscale("log")
     axes[0].legend(fontsize=7)
-    fig.tight_layout()
-    path = os.path.join(out_dir, "irl_diagnostics.png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    print(path)
+    save_figure(fig, os.path.join(out_dir, "irl_diagnostics.png"), dpi=110)
 
     lines = ["| setting | seeds | final true return (mean +- std) | fraction of expert | "
              "seeds >= 0.95 (CartPole) / 0.90 | env steps to 95% (median) |",
@@ -426,10 +344,7 @@ def plot_irl(groups, name, out_dir):
         lines.append(f"| {label_of(setting)} | {len(runs)} | {np.nanmean(finals):.1f} +- "
                      f"{np.nanstd(finals):.1f} | {np.nanmean(fracs):.3f} | "
                      f"{int(np.sum(fracs >= target))}/{len(runs)} | {med} |")
-    path = os.path.join(out_dir, "table.md")
-    with open(path, "w", encoding="utf-8") as f:
-        f.write("\n".join(lines) + "\n")
-    print(path)
+    write_lines(os.path.join(out_dir, "table.md"), lines)
 
 
 SEARCH_KINDS = ("reps", "more", "improvement-bounds", "implicit-trust-vi")
@@ -495,8 +410,7 @@ def plot_experiment(exp_dir, x_key, window):
         return False
     if kind is None:
         kind = guess_kind(runs[0][1])
-    out_dir = os.path.join(exp_dir, "plots")
-    os.makedirs(out_dir, exist_ok=True)
+    out_dir = plots_dir(exp_dir)
     groups = {}
     for s, c in runs:
         groups.setdefault(setting_of(s), []).append((s, c))

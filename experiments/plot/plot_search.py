@@ -13,6 +13,8 @@ import os
 
 import numpy as np
 
+from plot_common import finish_axes, save_figure
+
 
 def _label(setting, drop=()):
     items = [(k, v) for k, v in setting if k not in drop]
@@ -42,17 +44,9 @@ def plot_distance(plt, groups, name, path):
             reached = sum(1 for s, c in members if s.get("iterations_to_target") is not None)
             ax.plot([], [], color=color, linewidth=2,
                     label=f"{_label(setting, ('objective_name',))} ({reached}/{len(members)} reached)")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("objective evaluations")
-        ax.set_ylabel("|mu - x*|")
-        ax.set_title(f"{name}: {objective}")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    print(path)
+        finish_axes(ax, f"{name}: {objective}", "objective evaluations", "|mu - x*|", "log", "log",
+                    which="both", legend=8)
+    save_figure(fig, path, dpi=120)
 
 
 def plot_env_returns(plt, groups, name, path):
@@ -67,16 +61,9 @@ def plot_env_returns(plt, groups, name, path):
         threshold = members[0][0].get("target_return")
         if threshold is not None:
             ax.axhline(threshold, color="black", linewidth=1, linestyle="--", label="threshold")
-        ax.set_xscale("log")
-        ax.set_xlabel("training env steps (log)")
-        ax.set_ylabel("return of the mean policy (10 evaluation episodes)")
-        ax.set_title(f"{name}: {_label(setting)}")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    print(path)
+        finish_axes(ax, f"{name}: {_label(setting)}", "training env steps (log)",
+                    "return of the mean policy (10 evaluation episodes)", xscale="log", legend=8)
+    save_figure(fig, path, dpi=120)
 
 
 BOUNDS = [("cpi", "CPI"), ("uspi", "USPI"), ("trpo", "TRPO"), ("cpo", "CPO")]
@@ -96,16 +83,9 @@ def plot_bounds(plt, groups, name, out_dir):
         diag = np.linspace(lo, hi, 400)  # y = x is curved on the symlog axis: many points
         ax.plot(diag, diag, color="black", linewidth=1, label="bound = true")
         ax.set_yscale("symlog", linthresh=0.1)
-        ax.set_xlabel("true improvement J(pi) - J(pi')")
-        ax.set_ylabel("lower bound (symlog)")
-        ax.set_title(f"{name}: {_label(setting)}")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = os.path.join(out_dir, "bounds.png")
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    print(path)
+        finish_axes(ax, f"{name}: {_label(setting)}", "true improvement J(pi) - J(pi')",
+                    "lower bound (symlog)", legend=8)
+    save_figure(fig, os.path.join(out_dir, "bounds.png"), dpi=120)
 
     fig, axes = plt.subplots(1, len(settings), figsize=(6 * len(settings), 5), squeeze=False)
     for ax, (setting, members) in zip(axes[0], settings):
@@ -119,18 +99,11 @@ def plot_bounds(plt, groups, name, out_dir):
                        alpha=0.6, label=label)
         ax.axhline(1.0, color="black", linewidth=1)
         ax.axhline(0.0, color="black", linewidth=0.5, linestyle="--")
-        ax.set_xscale("log")
         ax.set_yscale("symlog", linthresh=1.0)
-        ax.set_xlabel("E_{s~d'} KL(pi || pi')(s)")
-        ax.set_ylabel("bound / true improvement (clipped to [-100, 2])")
-        ax.set_title(f"tightness, {_label(setting)} ({int(up.sum())} improving pairs)")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = os.path.join(out_dir, "tightness.png")
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    print(path)
+        finish_axes(ax, f"tightness, {_label(setting)} ({int(up.sum())} improving pairs)",
+                    "E_{s~d'} KL(pi || pi')(s)", "bound / true improvement (clipped to [-100, 2])",
+                    xscale="log", which="both", legend=8)
+    save_figure(fig, os.path.join(out_dir, "tightness.png"), dpi=120)
 
 
 def plot_vi(plt, groups, name, path):
@@ -167,14 +140,10 @@ def plot_vi(plt, groups, name, path):
                          fontsize=9)
         row[2].set_title(f"{where} true return J(pi_k) (median over seeds)", fontsize=9)
         for ax in row:
-            ax.set_xlabel("iteration k")
-            ax.grid(True, which="both", alpha=0.3)
+            finish_axes(ax, xlabel="iteration k", which="both")
         row[2].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.suptitle(name)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    print(path)
+    save_figure(fig, path, dpi=110)
 
 
 def plot(plt, groups, runs, name, out_dir, kind):

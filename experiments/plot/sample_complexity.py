@@ -23,6 +23,9 @@ import sys
 
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from plot_common import finish_axes, plots_dir, save_figure  # noqa: E402
+
 ESTIMATORS = ["closed_form", "kgd", "kgd_long"]
 
 
@@ -108,8 +111,7 @@ def plot_experiment(exp_dir, min_n=0, bootstrap=2000):
     if not runs:
         print(f"plot: {exp_dir}: no complete sample-complexity runs", file=sys.stderr)
         return False
-    out_dir = os.path.join(exp_dir, "plots")
-    os.makedirs(out_dir, exist_ok=True)
+    out_dir = plots_dir(exp_dir)
     name = runs[0].get("experiment", os.path.basename(exp_dir))
     dims = sorted({s["dim"] for s in runs})
     colors = {"closed_form": "tab:blue", "kgd": "tab:red", "kgd_long": "tab:green"}
@@ -161,24 +163,12 @@ def plot_experiment(exp_dir, min_n=0, bootstrap=2000):
             rows.append(row)
     for ax, title in zip(axes, ["L2(nu) error (fresh samples)", "L-infinity error (grid)"]):
         ax.set_xscale("log", base=2)
-        ax.set_yscale("log")
-        ax.set_xlabel("n (transitions)")
-        ax.set_ylabel(title)
-        ax.set_title(title)
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=6)
+        finish_axes(ax, title, "n (transitions)", title, yscale="log", which="both", legend=6)
     fig.suptitle(f"{name}: error against n (geometric mean over repetitions, 10-90% bars)")
-    fig.tight_layout()
-    fig.savefig(os.path.join(out_dir, "sample_complexity.png"), dpi=120)
-    plt.close(fig)
-    ax2.set_xlabel("L2 error")
-    ax2.set_ylabel("L-infinity error")
-    ax2.set_title(f"{name}: L-inf against L2 (closed form)")
-    ax2.grid(True, which="both", alpha=0.3)
-    ax2.legend(fontsize=7)
-    fig2.tight_layout()
-    fig2.savefig(os.path.join(out_dir, "linf_vs_l2.png"), dpi=120)
-    plt.close(fig2)
+    save_figure(fig, os.path.join(out_dir, "sample_complexity.png"), dpi=120, announce=False)
+    finish_axes(ax2, f"{name}: L-inf against L2 (closed form)", "L2 error", "L-infinity error",
+                which="both", legend=7)
+    save_figure(fig2, os.path.join(out_dir, "linf_vs_l2.png"), dpi=120, announce=False)
     with open(os.path.join(out_dir, "slopes.json"), "w", encoding="utf-8") as f:
         json.dump(rows, f, indent=1)
     lines = ["| regime | d | kernel | estimator | n | L2 slope (95% CI) | Linf slope (95% CI) | theory L2 slope | Linf ~ L2^k |",
