@@ -3,20 +3,13 @@
 #include <benchmark/benchmark.h>
 #include <omp.h>
 
-#include <random>
-
+#include "bench_common.hpp"
 #include "rkhs/kernels/kernels.hpp"
 #include "rkhs/kernels/state_action_kernel.hpp"
 
 namespace {
 
-Eigen::MatrixXd Points(Eigen::Index n, Eigen::Index d, std::uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> normal;
-  Eigen::MatrixXd X(n, d);
-  for (Eigen::Index i = 0; i < X.size(); ++i) X.data()[i] = normal(rng);
-  return X;
-}
+using rkhs::bench::NormalMatrix;
 
 // Arguments: n, d, kernel type, threads.
 void BM_Gram(benchmark::State& state) {
@@ -27,7 +20,7 @@ void BM_Gram(benchmark::State& state) {
   const int threads = static_cast<int>(state.range(3));
   omp_set_num_threads(threads);
   const rkhs::kernels::Kernel k(p);
-  const Eigen::MatrixXd X = Points(n, d, 1);
+  const Eigen::MatrixXd X = NormalMatrix(n, d, 1);
   Eigen::MatrixXd G(n, n);
   G.setZero();  // touch the pages once outside the timed loop (first writes are slow here)
   for (auto _ : state) {
@@ -60,7 +53,7 @@ void BM_StateActionGram(benchmark::State& state) {
   const int A = static_cast<int>(state.range(1));
   omp_set_num_threads(static_cast<int>(state.range(2)));
   const rkhs::kernels::StateActionKernel k(rkhs::kernels::Kernel{}, A);
-  const Eigen::MatrixXd X = Points(n, 4, 2);
+  const Eigen::MatrixXd X = NormalMatrix(n, 4, 2);
   Eigen::VectorXi a(n);
   for (Eigen::Index i = 0; i < n; ++i) a[i] = static_cast<int>(i * A / n);  // grouped
   Eigen::MatrixXd G(n, n);

@@ -19,13 +19,19 @@ namespace {
 using rkhs::kernels::KernelExpansion;
 using rkhs::policy::SoftmaxPolicy;
 
+// n CartPole-like states in 4-d, row by row: positions N(0, 0.05^2), velocities N(0, 0.5^2).
+Eigen::MatrixXd States(int n, std::mt19937_64& rng, std::normal_distribution<double>& normal) {
+  Eigen::MatrixXd X(n, 4);
+  for (int i = 0; i < n; ++i)
+    for (int k = 0; k < 4; ++k) X(i, k) = (k % 2 ? 0.5 : 0.05) * normal(rng);
+  return X;
+}
+
 // A CartPole-like Q expansion: 1000 centres in 4-d, standardized on their own batch.
 rkhs::kernels::KernelExpansion Term(std::uint64_t seed, int n = 1000) {
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> normal;
-  Eigen::MatrixXd raw(n, 4);
-  for (int i = 0; i < n; ++i)
-    for (int k = 0; k < 4; ++k) raw(i, k) = (k % 2 ? 0.5 : 0.05) * normal(rng);
+  const Eigen::MatrixXd raw = States(n, rng, normal);
   rkhs::kernels::KernelExpansion e;
   e.kernel = rkhs::kernels::StateActionKernel(rkhs::kernels::Kernel(), 2);
   e.standardizer = rkhs::kernels::Standardizer::Fit(raw);
@@ -48,15 +54,12 @@ SoftmaxPolicy ExactPolicy(int terms) {
 Eigen::MatrixXd Queries(int n) {
   std::mt19937_64 rng(7);
   std::normal_distribution<double> normal;
-  Eigen::MatrixXd X(n, 4);
-  for (int i = 0; i < n; ++i)
-    for (int k = 0; k < 4; ++k) X(i, k) = (k % 2 ? 0.5 : 0.05) * normal(rng);
-  return X;
+  return States(n, rng, normal);
 }
 
-void BM_LogitsAtExact(benchmark::State& state) {
-  const int terms = static_cast<int>(state.range(0));
-  const SoftmaxPolicy pi = ExactPolicy(terms);
+// The timed loop of the one-state benchmarks: one pi.LogitsAt per iteration, cycling over 256
+// query states.
+void TimeLogitsAt(benchmark::State& state, const SoftmaxPolicy& pi) {
   const Eigen::MatrixXd X = Queries(256);
   Eigen::VectorXd l(2);
   Eigen::Index i = 0;
@@ -65,6 +68,12 @@ void BM_LogitsAtExact(benchmark::State& state) {
     benchmark::DoNotOptimize(l.data());
     i = (i + 1) % X.rows();
   }
+}
+
+void BM_LogitsAtExact(benchmark::State& state) {
+  const int terms = static_cast<int>(state.range(0));
+  const SoftmaxPolicy pi = ExactPolicy(terms);
+  TimeLogitsAt(state, pi);
   state.counters["centres"] = static_cast<double>(pi.num_centers());
   state.counters["kernel_evals/s"] = benchmark::Counter(
       static_cast<double>(pi.num_centers()) * state.iterations(), benchmark::Counter::kIsRate);
@@ -93,14 +102,7 @@ void BM_LogitsAtDictionary(benchmark::State& state) {
   const rkhs::kernels::KernelExpansion first = Term(100);
   pi.SetDictionary(first.kernel, first.standardizer, Queries(m));
   for (int k = 0; k < 8; ++k) pi.AddStep(Term(100 + k), 0.1);
-  const Eigen::MatrixXd X = Queries(256);
-  Eigen::VectorXd l(2);
-  Eigen::Index i = 0;
-  for (auto _ : state) {
-    pi.LogitsAt(X.row(i).transpose(), l);
-    benchmark::DoNotOptimize(l.data());
-    i = (i + 1) % X.rows();
-  }
+  TimeLogitsAt(state, pi);
   state.counters["kernel_evals/s"] =
       benchmark::Counter(static_cast<double>(m) * state.iterations(), benchmark::Counter::kIsRate);
 }

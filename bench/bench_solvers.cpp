@@ -174,19 +174,19 @@ void Nystrom(benchmark::State& state, bool warm_up) {
 void BM_Nystrom(benchmark::State& state) { Nystrom(state, true); }
 void BM_Large_Nystrom(benchmark::State& state) { Nystrom(state, false); }
 
+// Milliseconds of wall time, and the CPU time of the whole process (the solvers' OpenMP threads).
+void Timed(benchmark::internal::Benchmark* b) {
+  b->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime();
+}
+// As Timed, one iteration a row (each takes seconds or more).
+void TimedOnce(benchmark::internal::Benchmark* b) { Timed(b->Iterations(1)); }
 void DenseSizes(benchmark::internal::Benchmark* b) {
   for (int n : {1000, 2000, 4000, 8000}) b->Arg(n);
-  b->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime();
+  Timed(b);
 }
 BENCHMARK(BM_DenseLu)->Apply(DenseSizes);
 BENCHMARK(BM_KernelGd200Steps)->Apply(DenseSizes);
-BENCHMARK(BM_KernelGdToTolerance)
-    ->Arg(1000)
-    ->Arg(2000)
-    ->Iterations(1)
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime()
-    ->MeasureProcessCPUTime();
+BENCHMARK(BM_KernelGdToTolerance)->Arg(1000)->Arg(2000)->Apply(TimedOnce);
 BENCHMARK(BM_Gmres)->Apply(DenseSizes);
 BENCHMARK(BM_Bicgstab)->Apply(DenseSizes);
 BENCHMARK(BM_GmresMatrixFree)->Apply(DenseSizes);
@@ -199,32 +199,12 @@ BENCHMARK(BM_Nystrom)
     ->Args({2000, 1000})
     ->Args({4000, 1000})
     ->Args({8000, 1000})
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime()
-    ->MeasureProcessCPUTime();
+    ->Apply(Timed);
 // n = 1e5 and 1e6. Matrix-free GMRES costs O(n^2) kernel evaluations per product (1.5e10 at
 // n = 1e5, 1.5e12 at n = 1e6): minutes at 1e5, far beyond a benchmark run at 1e6 on two cores.
-BENCHMARK(BM_Large_GmresMatrixFree)
-    ->Arg(100000)
-    ->Arg(1000000)
-    ->Iterations(1)
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime()
-    ->MeasureProcessCPUTime();
-BENCHMARK(BM_Large_SparseLuFixedDensity)
-    ->Arg(100000)
-    ->Arg(1000000)
-    ->Iterations(1)
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime()
-    ->MeasureProcessCPUTime();
-BENCHMARK(BM_Large_Nystrom)
-    ->Args({100000, 1000})
-    ->Args({1000000, 1000})
-    ->Iterations(1)
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime()
-    ->MeasureProcessCPUTime();
+BENCHMARK(BM_Large_GmresMatrixFree)->Arg(100000)->Arg(1000000)->Apply(TimedOnce);
+BENCHMARK(BM_Large_SparseLuFixedDensity)->Arg(100000)->Arg(1000000)->Apply(TimedOnce);
+BENCHMARK(BM_Large_Nystrom)->Args({100000, 1000})->Args({1000000, 1000})->Apply(TimedOnce);
 
 }  // namespace
 

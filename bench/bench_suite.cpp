@@ -28,10 +28,10 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
-#include <random>
 #include <string>
 #include <vector>
 
+#include "bench_common.hpp"
 #include "rkhs/envs/synthetic_transitions.hpp"
 #include "rkhs/eval/fixed_point_krr.hpp"
 #include "rkhs/kernels/kernel_expansion.hpp"
@@ -72,13 +72,7 @@ double Seconds(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
-Eigen::MatrixXd NormalMatrix(Eigen::Index rows, Eigen::Index cols, std::uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> normal;
-  Eigen::MatrixXd X(rows, cols);
-  for (Eigen::Index i = 0; i < X.size(); ++i) X.data()[i] = normal(rng);
-  return X;
-}
+using rkhs::bench::NormalMatrix;
 
 // a = b + s c over fixed static chunks.
 void Triad(std::vector<double>& a, const std::vector<double>& b, const std::vector<double>& c,
