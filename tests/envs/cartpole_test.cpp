@@ -56,6 +56,12 @@ Eigen::Vector2d LagrangianAccelerations(const CartPoleParams& p, double theta, d
   return mass.partialPivLu().solve(rhs);
 }
 
+// Each of env's raw state components (x, x_dot, theta, theta_dot) within 1e-15 of `expected`'s.
+void ExpectRawStateNear(const CartPole& env, const Eigen::Vector4d& expected) {
+  const Eigen::Vector4d s = env.raw_state();
+  for (int i = 0; i < 4; ++i) EXPECT_NEAR(s(i), expected(i), 1e-15) << "component " << i;
+}
+
 TEST(CartPoleAnalytic, FirstTwoEulerStepsFromRestMatchHandComputedRationals) {
   // From s = 0 with F = +10: sin 0 = 0, cos 0 = 1, so
   //   temp      = 10 / 1.1                               = 100/11
@@ -74,11 +80,7 @@ TEST(CartPoleAnalytic, FirstTwoEulerStepsFromRestMatchHandComputedRationals) {
   EXPECT_EQ(s1(2), 0.0);
   EXPECT_NEAR(s1(3), -12.0 / 41.0, 1e-15);
   env.Step(1);
-  const Eigen::Vector4d s2 = env.raw_state();
-  EXPECT_NEAR(s2(0), 4.0 / 1025.0, 1e-15);
-  EXPECT_NEAR(s2(1), 16.0 / 41.0, 1e-15);
-  EXPECT_NEAR(s2(2), -6.0 / 1025.0, 1e-15);
-  EXPECT_NEAR(s2(3), -24.0 / 41.0, 1e-15);
+  ExpectRawStateNear(env, {4.0 / 1025.0, 16.0 / 41.0, -6.0 / 1025.0, -24.0 / 41.0});
 }
 
 TEST(CartPoleAnalytic, FirstSemiImplicitStepUpdatesPositionsWithNewVelocities) {
@@ -87,11 +89,7 @@ TEST(CartPoleAnalytic, FirstSemiImplicitStepUpdatesPositionsWithNewVelocities) {
   CartPole env = MakeAnalytic(EulerScheme::kSemiImplicit);
   env.SetState(State(0, 0, 0, 0));
   env.Step(1);
-  const Eigen::Vector4d s = env.raw_state();
-  EXPECT_NEAR(s(0), 4.0 / 1025.0, 1e-15);
-  EXPECT_NEAR(s(1), 8.0 / 41.0, 1e-15);
-  EXPECT_NEAR(s(2), -6.0 / 1025.0, 1e-15);
-  EXPECT_NEAR(s(3), -12.0 / 41.0, 1e-15);
+  ExpectRawStateNear(env, {4.0 / 1025.0, 8.0 / 41.0, -6.0 / 1025.0, -12.0 / 41.0});
 }
 
 TEST(CartPoleAnalytic, EquationsMatchTheLagrangianMassMatrixForm) {

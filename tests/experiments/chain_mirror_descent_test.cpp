@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "testing/errors.hpp"
+#include "experiments/kind_run.hpp"
 #include "testing/temp_dir.hpp"
 
 #include "rkhs/base/random.hpp"
@@ -48,10 +49,7 @@ std::vector<std::map<std::string, double>> ReadCsv(const std::string& path) {
 
 TEST(ChainMirrorDescent, RecordsFollowTheirDefinitionsAndIterationOneIsRebuiltIndependently) {
   const ExperimentKind& kind = FindExperimentKind("chain-mirror-descent");
-  const toml::table config = toml::parse(R"(
-[experiment]
-kind = "chain-mirror-descent"
-name = "t"
+  const toml::table config = kind_testing::KindConfig("chain-mirror-descent", R"(
 seed = 4
 [reference]
 nodes = 201
@@ -66,9 +64,8 @@ constant = 1e-4
 grid_points = 301
 norm_points = 51
 )");
-  const toml::table resolved = kind.driver.resolve(config);
   rkhs::testing::TempDir dir("chain_md");
-  const nlohmann::json summary = kind.driver.execute(resolved, dir.path());
+  const nlohmann::json summary = kind_testing::ResolveAndExecute(kind, config, dir.path()).summary;
   const auto rows = ReadCsv(dir.File("metrics.csv"));
   ASSERT_EQ(rows.size(), 4u);
   EXPECT_EQ(summary.at("iterations").get<int>(), 4);

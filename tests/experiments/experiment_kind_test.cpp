@@ -8,7 +8,9 @@
 #include <fstream>
 #include <string>
 
+#include "experiments/kind_run.hpp"
 #include "testing/errors.hpp"
+#include "testing/metrics_csv.hpp"
 #include "testing/temp_dir.hpp"
 
 #include "rkhs/base/enum_names.hpp"
@@ -79,10 +81,7 @@ TEST(ExperimentKind, EveryKindsDefaultsResolveAsAConfig) {
 // tests/irl/dual_test.cpp), and the functional update at eps = 0.5 reaches 1e-8.
 TEST(ExperimentKind, IrlTabularRunRecordsTheGapPerIteration) {
   const ExperimentKind& kind = FindExperimentKind("irl-tabular");
-  const toml::table config = toml::parse(R"(
-[experiment]
-kind = "irl-tabular"
-name = "t"
+  const toml::table config = kind_testing::KindConfig("irl-tabular", R"(
 [start]
 scale = 0.0
 [search]
@@ -92,10 +91,9 @@ rule = "functional"
 step = 0.5
 iterations = 30
 )");
-  const toml::table resolved = kind.driver.resolve(config);
-  EXPECT_EQ(resolved.at_path("mdp.instance").value_or(std::string()), "kakade");
   rkhs::testing::TempDir dir("irl_kind");
-  const nlohmann::json summary = kind.driver.execute(resolved, dir.path());
+  const auto [resolved, summary] = kind_testing::ResolveAndExecute(kind, config, dir.path());
+  EXPECT_EQ(resolved.at_path("mdp.instance").value_or(std::string()), "kakade");
   EXPECT_NEAR(summary.at("g_star").get<double>(), 0.346631650404876, 1e-12);
   ASSERT_TRUE(summary.at("iterations_to_tol").is_number()) << summary.dump();
   EXPECT_EQ(summary.at("iterations_to_tol").get<int>(), 16);  // as `rkhs irl converge` prints
@@ -131,32 +129,24 @@ using testing::ErrorOf;
 
 TEST(ExperimentKind, PpoClipRunWritesThePpoColumnsAndRefusesBadKeys) {
   const ExperimentKind& kind = FindExperimentKind("ppo-clip");
-  const toml::table config = toml::parse(R"(
-[experiment]
-kind = "ppo-clip"
-name = "t"
+  const toml::table config = kind_testing::KindConfig("ppo-clip", R"(
 seed = 3
 [env]
 name = "cartpole"
 [ppo_clip]
 total_timesteps = 1536
 )");
-  const toml::table resolved = kind.driver.resolve(config);
+  rkhs::testing::TempDir dir("ppo_clip_kind");
+  const auto [resolved, summary] = kind_testing::ResolveAndExecute(kind, config, dir.path());
   EXPECT_EQ(resolved.at_path("ppo_clip.num_envs").value_or(0), 4);
   EXPECT_EQ(resolved.at_path("experiment.seed").value_or(-1), 3);
-  rkhs::testing::TempDir dir("ppo_clip_kind");
-  const nlohmann::json summary = kind.driver.execute(resolved, dir.path());
   EXPECT_EQ(summary.at("env_steps").get<int>(), 1536);
   EXPECT_EQ(summary.at("iterations").get<int>(), 3);
   EXPECT_EQ(summary.at("training_status").get<std::string>(), "completed");
   std::ifstream csv(dir.File("metrics.csv"));
   std::string header, row;
   std::getline(csv, header);
-  EXPECT_EQ(header.rfind("iteration,env_steps,wall_seconds,step_size,mean_return,eval_return,kl,"
-                         "policy_rkhs_norm,q_solver_iterations,q_relative_residual,",
-                         0),
-            0u)
-      << header;
+  rkhs::testing::ExpectPpoMetricsColumns(header);
   int rows = 0;
   while (std::getline(csv, row)) {
     ++rows;
@@ -200,10 +190,7 @@ namespace {
 // 1e-9 relative bias, and round-off of the two LUs (cond ~ 1 / (1 - gamma) = 10).
 TEST(ExperimentKind, SampleComplexityTabularClosedFormIsCertaintyEquivalence) {
   const ExperimentKind& kind = FindExperimentKind("sample-complexity");
-  const toml::table config = toml::parse(R"(
-[experiment]
-kind = "sample-complexity"
-name = "t"
+  const toml::table config = kind_testing::KindConfig("sample-complexity", R"(
 seed = 3
 [problem]
 type = "garnet"
@@ -224,9 +211,8 @@ lambda_scale = 1e-10
 [kgd]
 enabled = false
 )");
-  const toml::table resolved = kind.driver.resolve(config);
   rkhs::testing::TempDir dir("sc_kind");
-  const nlohmann::json summary = kind.driver.execute(resolved, dir.path());
+  const nlohmann::json summary = kind_testing::ResolveAndExecute(kind, config, dir.path()).summary;
   const auto& closed = summary.at("estimators").at("closed_form");
   ASSERT_EQ(closed.at("termination").get<std::string>(), "converged") << summary.dump();
 
@@ -295,10 +281,7 @@ TEST(ExperimentKind, IrlContinuousRunRecordsOneRowPerIrlIteration) {
   EXPECT_EQ(rkhs::base::ReadTransitionsCsv(csv).size(), demos.data.size());
 
   const ExperimentKind& kind = FindExperimentKind("irl-continuous");
-  toml::table config = toml::parse(R"(
-[experiment]
-kind = "irl-continuous"
-name = "t"
+  toml::table config = kind_testing::KindConfig("irl-continuous", R"(
 [env]
 name = "cartpole"
 [irl]
@@ -315,8 +298,7 @@ max_iterations = 4
 every = 0
 )");
   config.insert("demos", toml::table{{"path", csv}, {"episodes", 2}});
-  const toml::table resolved = kind.driver.resolve(config);
-  const nlohmann::json summary = kind.driver.execute(resolved, dir.path());
+  const nlohmann::json summary = kind_testing::ResolveAndExecute(kind, config, dir.path()).summary;
   EXPECT_EQ(summary["irl_iterations"], 2);
   EXPECT_EQ(summary["demo_episodes"], 2);
   EXPECT_NEAR(summary["expert_return"].get<double>(),

@@ -61,6 +61,24 @@ class Runner : public ::testing::Test {
     for (std::string line; std::getline(in, line);) ++n;
     return n;
   }
+  // Sweep options writing under dir_/results, without a progress line.
+  SweepOptions QuietOptions() const {
+    SweepOptions o;
+    o.results = dir_ / "results";
+    o.progress = false;
+    return o;
+  }
+  // A child process running the sweep of `runs` with `o`, each run taking `sleep_ms`: its pid
+  // (negative if fork failed).
+  pid_t SweepInAChild(const std::vector<RunSpec>& runs, const SweepOptions& o,
+                      int sleep_ms) const {
+    const pid_t child = fork();
+    if (child == 0) {
+      RunSweep(runs, FakeDriver(dir_ / "log", sleep_ms), o);
+      _exit(0);
+    }
+    return child;
+  }
   rkhs::testing::TempDir tmp_{"runner"};
   const fs::path& dir_ = tmp_.path();
 };
@@ -93,10 +111,8 @@ TEST_F(Runner, ShardsPartitionTheRunsExactly) {
   const auto runs = ExpandRuns(Config(), FakeDriver(dir_ / "log"));
   std::multiset<std::string> seen;
   for (int i = 0; i < 5; ++i) {
-    SweepOptions o;
-    o.results = dir_ / "results";
+    SweepOptions o = QuietOptions();
     o.shard = ParseShard(std::to_string(i) + "/5");
-    o.progress = false;
     const SweepResult r = RunSweep(runs, FakeDriver(dir_ / "log"), o);
     for (const auto& s : r.summaries) seen.insert(s["run_id"].get<std::string>());
   }
@@ -110,16 +126,10 @@ TEST_F(Runner, ShardsPartitionTheRunsExactly) {
 
 TEST_F(Runner, ASweepKilledAndRestartedRedoesOnlyUnfinishedRuns) {
   const auto runs = ExpandRuns(Config(), FakeDriver(dir_ / "log"));
-  SweepOptions o;
-  o.results = dir_ / "results";
-  o.progress = false;
+  SweepOptions o = QuietOptions();
   // A child process runs the sweep slowly and is killed (SIGKILL) after a few runs.
-  const pid_t child = fork();
+  const pid_t child = SweepInAChild(runs, o, 150);
   ASSERT_GE(child, 0);
-  if (child == 0) {
-    RunSweep(runs, FakeDriver(dir_ / "log", 150), o);
-    _exit(0);
-  }
   const fs::path exp = o.results / "fake";
   auto complete = [&] {
     int n = 0;
@@ -160,9 +170,7 @@ TEST_F(Runner, AFailedRunIsReportedAndRedoneOnResume) {
   toml::table cfg = Config();
   (*cfg["sweep"].as_table()).insert_or_assign("model.x", toml::array{1.0, 13.0});
   const auto runs = ExpandRuns(cfg, FakeDriver(dir_ / "log"));
-  SweepOptions o;
-  o.results = dir_ / "results";
-  o.progress = false;
+  SweepOptions o = QuietOptions();
   o.jobs = 2;
   const SweepResult r = RunSweep(runs, FakeDriver(dir_ / "log"), o);
   EXPECT_EQ(r.failed, 4);
@@ -263,9 +271,7 @@ TEST_F(Runner, WithoutATerminalEachFinishedRunPrintsOneLine) {
 
 TEST_F(Runner, SummaryTablePoolsSeeds) {
   const auto runs = ExpandRuns(Config(), FakeDriver(dir_ / "log"));
-  SweepOptions o;
-  o.results = dir_ / "results";
-  o.progress = false;
+  SweepOptions o = QuietOptions();
   const SweepResult r = RunSweep(runs, FakeDriver(dir_ / "log"), o);
   const std::string table = SummaryTable(r.summaries);
   // x = 2: final returns 0, 2, 4, 6 -> mean 3.0, sample std 2.6.
@@ -286,9 +292,7 @@ toml::table OneRun(double x, const char* extra = "") {
 
 TEST_F(Runner, ARunWhoseConfigChangedIsNeverCountedAsDone) {
   const ExperimentDriver driver = FakeDriver(dir_ / "log");
-  SweepOptions options;
-  options.results = dir_ / "results";
-  options.progress = false;
+  SweepOptions options = QuietOptions();
   // The same config twice: the second sweep skips the run.
   RunSweep(ExpandRuns(OneRun(2.0), driver), driver, options);
   SweepResult again = RunSweep(ExpandRuns(OneRun(2.0), driver), driver, options);
@@ -339,9 +343,7 @@ namespace {
 
 TEST_F(Runner, ALiveLockSkipsTheRunAndStaleLocksAndTemporariesAreTakenOver) {
   const ExperimentDriver driver = FakeDriver(dir_ / "log");
-  SweepOptions options;
-  options.results = dir_ / "results";
-  options.progress = false;
+  SweepOptions options = QuietOptions();
   const auto runs = ExpandRuns(OneRun(2.0), driver);
   const std::filesystem::path exp = options.results / "fake";
   std::filesystem::create_directories(exp);
@@ -377,15 +379,9 @@ namespace {
 
 TEST_F(Runner, TwoSweepsOnOneFolderRunEveryRunOnce) {
   const auto runs = ExpandRuns(Config(), FakeDriver(dir_ / "log"));
-  SweepOptions o;
-  o.results = dir_ / "results";
-  o.progress = false;
-  const pid_t child = fork();
+  SweepOptions o = QuietOptions();
+  const pid_t child = SweepInAChild(runs, o, 40);
   ASSERT_GE(child, 0);
-  if (child == 0) {
-    RunSweep(runs, FakeDriver(dir_ / "log", 40), o);
-    _exit(0);
-  }
   const SweepResult mine = RunSweep(runs, FakeDriver(dir_ / "log", 40), o);
   int status = 0;
   waitpid(child, &status, 0);

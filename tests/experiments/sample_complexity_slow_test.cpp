@@ -9,6 +9,7 @@
 #include <cstdio>
 
 #include "rkhs/experiments/experiment_kind.hpp"
+#include "experiments/kind_run.hpp"
 #include "testing/temp_dir.hpp"
 
 namespace rkhs::experiments {
@@ -18,10 +19,7 @@ double GeometricMeanL2(int n, int repetitions) {
   const ExperimentKind& kind = FindExperimentKind("sample-complexity");
   double log_sum = 0.0;
   for (int seed = 0; seed < repetitions; ++seed) {
-    toml::table config = toml::parse(R"(
-[experiment]
-kind = "sample-complexity"
-name = "t"
+    toml::table config = kind_testing::KindConfig("sample-complexity", R"(
 [chain]
 reward = "sobolev"
 reward_power = 2.5
@@ -38,7 +36,7 @@ enabled = false
     config.at_path("experiment").as_table()->insert("seed", seed);
     config.insert("sample", toml::table{{"n", n}});
     rkhs::testing::TempDir dir("sc_slow");
-    const nlohmann::json s = kind.driver.execute(kind.driver.resolve(config), dir.path());
+    const nlohmann::json s = kind_testing::ResolveAndExecute(kind, config, dir.path()).summary;
     log_sum += std::log(s.at("estimators").at("closed_form").at("l2_error").get<double>());
   }
   return std::exp(log_sum / repetitions);

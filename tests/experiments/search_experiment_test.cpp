@@ -11,6 +11,7 @@
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/experiments/experiment_kind.hpp"
+#include "experiments/kind_run.hpp"
 #include "testing/errors.hpp"
 #include "testing/temp_dir.hpp"
 
@@ -21,9 +22,10 @@ using testing::ErrorOf;
 
 nlohmann::json RunKind(const std::string& kind_name, const std::string& text, const char* tag) {
   const ExperimentKind& kind = FindExperimentKind(kind_name);
-  const toml::table resolved = kind.driver.resolve(toml::parse(text));
   rkhs::testing::TempDir dir(tag);
-  nlohmann::json s = kind.driver.execute(resolved, dir.path());
+  nlohmann::json s = kind_testing::ResolveAndExecute(kind, kind_testing::KindConfig(kind_name, text),
+                                                     dir.path())
+                         .summary;
   std::ifstream csv(dir.File("metrics.csv"));
   int rows = -1;
   for (std::string line; std::getline(csv, line);) ++rows;
@@ -34,9 +36,6 @@ nlohmann::json RunKind(const std::string& kind_name, const std::string& text, co
 TEST(SearchKinds, MoreReachesTheQuadratic) {
   // As gaussian_search_test's MoreReachesTheQuadraticOptimum (6 iterations there).
   const nlohmann::json s = RunKind("more", R"(
-[experiment]
-kind = "more"
-name = "t"
 [objective]
 name = "quadratic"
 dim = 10
@@ -54,9 +53,6 @@ max_iterations = 15
 
 TEST(SearchKinds, RepsOnCartPoleReadsTheEnvTable) {
   const nlohmann::json s = RunKind("reps", R"(
-[experiment]
-kind = "reps"
-name = "t"
 [objective]
 name = "env"
 [env]
@@ -73,9 +69,6 @@ max_iterations = 2
 
 TEST(SearchKinds, ImprovementBoundsHoldOnEveryPair) {
   const nlohmann::json s = RunKind("improvement-bounds", R"(
-[experiment]
-kind = "improvement-bounds"
-name = "t"
 [mdp]
 states = 8
 actions = 3
@@ -90,9 +83,6 @@ count = 40
 
 TEST(SearchKinds, ImplicitTrustViTheorem1AndCorollary2) {
   const nlohmann::json s = RunKind("implicit-trust-vi", R"(
-[experiment]
-kind = "implicit-trust-vi"
-name = "t"
 [mdp]
 states = 8
 actions = 3

@@ -4,18 +4,16 @@
 
 #include <cstdio>
 
-#include "rkhs/envs/registry.hpp"
 #include "rkhs/irl/continuous_irl.hpp"
 #include "rkhs/irl/demonstrations.hpp"
 #include "rkhs/policy/rkhs_ppo.hpp"
+#include "testing/box2d_cartpole.hpp"
 
 namespace rkhs::irl {
 namespace {
 
 TEST(ContinuousIrlSlow, FunctionalUpdateImprovesCartPoleOverRandom) {
-  envs::EnvOptions eo;
-  eo.backend = "box2d";
-  const auto env = envs::MakeEnvironment("cartpole", eo);
+  const auto env = rkhs::testing::MakeBox2dCartPole();
   // The expert: RKHS-PPO on the true reward (README's setting: 0.3 k^-0.5, 1000 samples).
   policy::RkhsPpo::Options po;
   po.max_iterations = 30;

@@ -7,15 +7,18 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <initializer_list>
 #include <limits>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/policy/rkhs_ppo.hpp"
 #include "rkhs/rl/environment.hpp"
+#include "testing/metrics_csv.hpp"
 
 namespace rkhs::policy {
 namespace {
@@ -142,18 +145,25 @@ TEST(RkhsPpoOptions, InvalidOptionsGiveAnErrorNamingTheConfigKey) {
   EXPECT_EQ(why_of(o), "training.return_threshold = inf: must be finite or nan");
 }
 
+// The default options with each (key, value) set through the schema, in order.
+RkhsPpo::Options OptionsWithKeys(
+    std::initializer_list<std::pair<const char*, const char*>> key_values) {
+  RkhsPpo::Options o;
+  for (const auto& [key, value] : key_values) RkhsPpo::Options::Schema().Set(o, key, value);
+  return o;
+}
+
 TEST(RkhsPpoOptions, TheSchemaSetsEveryKeyByItsConfigPathAndRejectsBadValues) {
   const auto& schema = RkhsPpo::Options::Schema();
-  RkhsPpo::Options o;
-  schema.Set(o, "schedule.power", "1.5");
-  schema.Set(o, "schedule.rule", "kl-target");
-  schema.Set(o, "kernel.type", "matern32");
-  schema.Set(o, "krr.solver", "gmres");
-  schema.Set(o, "krr.gmres_restart", "20");
-  schema.Set(o, "training.standardize", "first-batch");
-  schema.Set(o, "policy.representation", "dictionary");
-  schema.Set(o, "training.continue_episodes", "false");
-  schema.Set(o, "experiment.seed", "18446744073709551615");
+  RkhsPpo::Options o = OptionsWithKeys({{"schedule.power", "1.5"},
+                                        {"schedule.rule", "kl-target"},
+                                        {"kernel.type", "matern32"},
+                                        {"krr.solver", "gmres"},
+                                        {"krr.gmres_restart", "20"},
+                                        {"training.standardize", "first-batch"},
+                                        {"policy.representation", "dictionary"},
+                                        {"training.continue_episodes", "false"},
+                                        {"experiment.seed", "18446744073709551615"}});
   EXPECT_EQ(o.step.power, 1.5);
   EXPECT_EQ(o.step.rule, StepRule::kKlTarget);
   EXPECT_EQ(o.kernel.type, kernels::KernelType::kMatern32);
@@ -185,11 +195,10 @@ TEST(RkhsPpoOptions, TheSchemaSetsEveryKeyByItsConfigPathAndRejectsBadValues) {
 
 TEST(RkhsPpoOptions, ValuesRoundTripExactlyAndDefaultsAreTheTrainersOwn) {
   const auto& schema = RkhsPpo::Options::Schema();
-  RkhsPpo::Options o;
-  schema.Set(o, "schedule.c", "0.1");
-  schema.Set(o, "krr.lambda", "3e-5");
-  schema.Set(o, "training.return_threshold", "-100");
-  schema.Set(o, "samples.rule", "power");
+  const RkhsPpo::Options o = OptionsWithKeys({{"schedule.c", "0.1"},
+                                              {"krr.lambda", "3e-5"},
+                                              {"training.return_threshold", "-100"},
+                                              {"samples.rule", "power"}});
   RkhsPpo::Options back;
   for (const auto& [k, v] : schema.Values(o)) schema.Set(back, k, v);
   EXPECT_EQ(schema.Values(back), schema.Values(o));
@@ -334,11 +343,7 @@ TEST(RkhsPpo, CsvLoggerWritesTheInterfaceColumns) {
   std::ifstream in(path);
   std::string header;
   std::getline(in, header);
-  EXPECT_EQ(header.rfind("iteration,env_steps,wall_seconds,step_size,mean_return,eval_return,kl,"
-                         "policy_rkhs_norm,q_solver_iterations,q_relative_residual,",
-                         0),
-            0u)
-      << header;
+  rkhs::testing::ExpectPpoMetricsColumns(header);
   int rows = 0;
   for (std::string line; std::getline(in, line);) {
     ++rows;

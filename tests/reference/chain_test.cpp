@@ -57,22 +57,34 @@ double MaxBellmanResidual(const ChainProblem& p) {
   return worst;
 }
 
+// The chain problem of the default options with reward `reward`.
+ChainProblem ProblemWithReward(ChainReward reward) {
+  ChainOptions o;
+  o.reward = reward;
+  return ChainProblem(o);
+}
+
+// A max Bellman residual of a solve and its halved-grid estimate of the discretization error
+// (printed): the residual below 1e-5 and below the estimate (floored at 1e-9), the estimate > 0.
+void ExpectResidualWithinTheHalvedGridEstimate(ChainReward reward, double residual,
+                                               double estimate) {
+  std::printf("%s: max Bellman residual %.2e, halved-grid estimate %.2e\n",
+              std::string(base::EnumName(reward)).c_str(), residual, estimate);
+  EXPECT_LT(residual, 1e-5) << base::EnumName(reward);
+  EXPECT_LT(residual, std::max(estimate, 1e-9)) << base::EnumName(reward);
+  EXPECT_GT(estimate, 0.0);
+}
+
 TEST(ChainProblem, SatisfiesItsBellmanEquationToDiscretizationAccuracy) {
   for (ChainReward reward : {ChainReward::kSmooth, ChainReward::kSobolev}) {
-    ChainOptions o;
-    o.reward = reward;
-    const ChainProblem p(o);
+    const ChainProblem p = ProblemWithReward(reward);
     const double residual = MaxBellmanResidual(p);
-    std::printf("%s: max Bellman residual %.2e, halved-grid estimate %.2e\n",
-                std::string(base::EnumName(reward)).c_str(), residual, p.DiscretizationError());
     // The trapezoid rule on 2001 nodes is O(h^2) = O(2.5e-7) relative to the O(1) values, and
     // Simpson on 20001 points is far more accurate: the residual is the solver's discretization
     // error, bounded by its halved-grid estimate (which is ~3x the fine error) and by 1e-5,
     // two orders below the smallest errors the sample-complexity sweeps measure (~1e-3).
-    EXPECT_LT(residual, 1e-5) << base::EnumName(reward);
-    EXPECT_LT(residual, std::max(p.DiscretizationError(), 1e-9)) << base::EnumName(reward);
+    ExpectResidualWithinTheHalvedGridEstimate(reward, residual, p.DiscretizationError());
     EXPECT_LT(p.DiscretizationError(), 1e-5) << base::EnumName(reward);
-    EXPECT_GT(p.DiscretizationError(), 0.0);
   }
 }
 
@@ -170,22 +182,16 @@ double MaxPolicyBellmanResidual(const ChainPolicyEvaluator& ev, const ChainPolic
 
 TEST(ChainPolicyEvaluator, SatisfiesTheBellmanEquationOfAStateDependentPolicy) {
   for (ChainReward reward : {ChainReward::kSmooth, ChainReward::kSobolev}) {
-    ChainOptions o;
-    o.reward = reward;
-    const ChainProblem p(o);
+    const ChainProblem p = ProblemWithReward(reward);
     const ChainPolicyEvaluator ev(p, 2001);
     const ChainPolicy policy = [&](const Eigen::Ref<const Eigen::MatrixXd>& s) {
       return WavyPolicy(s, p.num_actions());
     };
     const ChainPolicySolution sol = ev.Evaluate(policy);
     const double residual = MaxPolicyBellmanResidual(ev, sol, policy);
-    std::printf("%s: max Bellman residual %.2e, halved-grid estimate %.2e\n",
-                std::string(base::EnumName(reward)).c_str(), residual, sol.discretization_error);
     // As for the fixed policy: the trapezoid rule on 2001 nodes (O(h^2) ~ 2.5e-7 relative) is the
     // error, Simpson on 20001 points far finer; bounded by the halved-grid estimate and by 1e-5.
-    EXPECT_LT(residual, 1e-5) << base::EnumName(reward);
-    EXPECT_LT(residual, std::max(sol.discretization_error, 1e-9)) << base::EnumName(reward);
-    EXPECT_GT(sol.discretization_error, 0.0);
+    ExpectResidualWithinTheHalvedGridEstimate(reward, residual, sol.discretization_error);
     // The check can fail: g_0 perturbed by 1e-3 (q by 9e-4) violates the equation by > 1e-4.
     ChainPolicySolution other = sol;
     other.g.col(0).array() += 1e-3;

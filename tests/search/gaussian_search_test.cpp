@@ -199,8 +199,15 @@ TEST(More, DualSolutionSatisfiesTheConstraints) {
 // here), REPS with eps 0.2 and 200 samples reaches 1e-3 in 52; the budgets leave >= 1.5x margin.
 // REPS is sensitive: with eps 0.5 and 100 samples its ML refit collapses the variance and it
 // stalls at distance 0.28 (the limitation seed 003 names), so the test pins the working setting.
-TEST(EpisodicSearch, MoreReachesTheQuadraticOptimum) {
+// The search `o` for the optimum of the rotated quadratic (10-D, condition 100, seed 1), to the
+// target distance 1e-3 (set here): its summary.
+EpisodicSearchSummary SearchTheRotatedQuadratic(EpisodicSearchOptions o) {
   RotatedQuadratic f(10, 100.0, 1);
+  o.target_distance = 1e-3;
+  return RunEpisodicSearch(f, o);
+}
+
+TEST(EpisodicSearch, MoreReachesTheQuadraticOptimum) {
   EpisodicSearchOptions o;
   o.algorithm = SearchAlgorithm::kMore;
   o.samples_per_iteration = 40;
@@ -208,8 +215,7 @@ TEST(EpisodicSearch, MoreReachesTheQuadraticOptimum) {
   o.epsilon = 0.5;
   o.entropy_loss = 0.5;
   o.max_iterations = 15;
-  o.target_distance = 1e-3;
-  const EpisodicSearchSummary s = RunEpisodicSearch(f, o);
+  const EpisodicSearchSummary s = SearchTheRotatedQuadratic(o);
   ASSERT_TRUE(s.iterations_to_target.has_value()) << s.message << " distance " << s.final_distance;
   EXPECT_LE(s.final_distance, 1e-3);
   // Every step respected the KL bound (MORE's update is closed form: KL reached = dual KL).
@@ -217,14 +223,12 @@ TEST(EpisodicSearch, MoreReachesTheQuadraticOptimum) {
 }
 
 TEST(EpisodicSearch, RepsReachesTheQuadraticOptimum) {
-  RotatedQuadratic f(10, 100.0, 1);
   EpisodicSearchOptions o;
   o.algorithm = SearchAlgorithm::kReps;
   o.samples_per_iteration = 200;
   o.epsilon = 0.2;
   o.max_iterations = 80;
-  o.target_distance = 1e-3;
-  const EpisodicSearchSummary s = RunEpisodicSearch(f, o);
+  const EpisodicSearchSummary s = SearchTheRotatedQuadratic(o);
   ASSERT_TRUE(s.iterations_to_target.has_value()) << s.message << " distance " << s.final_distance;
   // The weights meet the KL bound exactly; the ML refit's Gaussian KL differs (reported).
   for (const auto& it : s.iterations) EXPECT_NEAR(it.dual_kl, o.epsilon, 1e-6);

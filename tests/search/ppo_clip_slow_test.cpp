@@ -5,16 +5,14 @@
 
 #include <iostream>
 
-#include "rkhs/envs/registry.hpp"
 #include "rkhs/search/ppo_clip.hpp"
+#include "testing/box2d_cartpole.hpp"
 
 namespace rkhs::search {
 namespace {
 
 TEST(PpoClipLearning, SolvesCartPoleWithinHalfAMillionSteps) {
-  envs::EnvOptions eo;
-  eo.backend = "box2d";
-  const auto env = envs::MakeEnvironment("cartpole", eo);
+  const auto env = rkhs::testing::MakeBox2dCartPole();
   PpoClip::Options o;
   o.total_timesteps = 500000;
   o.seed = 1;

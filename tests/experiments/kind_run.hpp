@@ -1,0 +1,38 @@
+// kind_run.hpp — one run of an experiment kind through its driver, shared by the kind tests of
+// the experiments executables (experiments_tests and experiments_slow_tests): the config of a
+// kind's test run, and that config resolved and executed in a folder.
+#pragma once
+
+#include <toml++/toml.h>
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "rkhs/experiments/experiment_kind.hpp"
+
+namespace rkhs::experiments::kind_testing {
+
+/// The config of a test run of the kind `kind`: its [experiment] table opened with
+/// `kind = "<kind>"` and `name = "t"`, then `rest` (TOML text, which may go on with more
+/// [experiment] keys such as seed before its own tables).
+inline toml::table KindConfig(const std::string& kind, const std::string& rest) {
+  return toml::parse("[experiment]\nkind = \"" + kind + "\"\nname = \"t\"\n" + rest);
+}
+
+/// A run of a kind: the config its driver resolved and the summary its execution returned.
+struct KindRun {
+  toml::table resolved;
+  nlohmann::json summary;
+};
+
+/// `config` resolved by `kind`'s driver and executed into `run_dir`.
+inline KindRun ResolveAndExecute(const ExperimentKind& kind, const toml::table& config,
+                                 const std::filesystem::path& run_dir) {
+  KindRun run;
+  run.resolved = kind.driver.resolve(config);
+  run.summary = kind.driver.execute(run.resolved, run_dir);
+  return run;
+}
+
+}  // namespace rkhs::experiments::kind_testing

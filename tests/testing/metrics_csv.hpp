@@ -1,0 +1,21 @@
+// testing/metrics_csv.hpp — the columns docs/interfaces.md fixes at the start of the metrics.csv
+// of a PPO-style training run (RKHS-PPO's CsvLogger, the ppo and ppo-clip kinds).
+#pragma once
+
+#include <gtest/gtest.h>
+
+#include <string>
+
+namespace rkhs::testing {
+
+/// The first columns of a PPO-style metrics.csv header, in order.
+inline constexpr const char* kPpoMetricsColumns =
+    "iteration,env_steps,wall_seconds,step_size,mean_return,eval_return,kl,"
+    "policy_rkhs_norm,q_solver_iterations,q_relative_residual,";
+
+/// Expects `header` to begin with kPpoMetricsColumns.
+inline void ExpectPpoMetricsColumns(const std::string& header) {
+  EXPECT_EQ(header.rfind(kPpoMetricsColumns, 0), 0u) << header;
+}
+
+}  // namespace rkhs::testing
