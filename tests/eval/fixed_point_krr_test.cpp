@@ -13,11 +13,13 @@
 #include <string>
 #include <vector>
 
+#include "make_kernel.hpp"
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/envs/synthetic_transitions.hpp"
 #include "rkhs/kernels/standardizer.hpp"
 #include "testing/errors.hpp"
+#include "testing/transitions.hpp"
 
 namespace rkhs::eval {
 namespace {
@@ -27,13 +29,6 @@ using kernels::KernelParams;
 using kernels::KernelType;
 using kernels::StateActionKernel;
 using Options = FixedPointKrr::Options;
-
-StateActionKernel MakeKernel(KernelType type, double bandwidth, int num_actions = 2) {
-  KernelParams params;
-  params.type = type;
-  params.bandwidth = bandwidth;
-  return StateActionKernel(Kernel(params), num_actions);
-}
 
 double RelativeDifference(const Eigen::VectorXd& x, const Eigen::VectorXd& reference) {
   return (x - reference).norm() / reference.norm();
@@ -102,6 +97,18 @@ void ExpectTermination(const SolveReport& rep, Termination expected) {
                                                  : std::string(base::EnumName(rep.termination))),
             std::string::npos)
       << rep.BriefReport();
+}
+
+// `krr` fitted to (data, k): converged (asserted, and its report checked as ExpectTermination
+// does), with coefficients within `tolerance` of `reference`'s (relative difference).
+void ExpectFitConvergesTo(FixedPointKrr& krr, const rkhs::base::Transitions& data,
+                          const StateActionKernel& k, const FixedPointKrr& reference,
+                          double tolerance) {
+  const SolveReport rep = krr.Fit(data, k);
+  ASSERT_TRUE(rep.converged) << rep.BriefReport();
+  ExpectTermination(rep, Termination::kConverged);
+  EXPECT_LT(RelativeDifference(krr.expansion().coefficients, reference.expansion().coefficients),
+            tolerance);
 }
 
 // v with 3 significant digits, as report messages print their figures.
@@ -518,10 +525,7 @@ TEST(KernelGd, ConvergesWithTheSampledNextActionForm) {
   o.solver = SolverType::kKernelGd;
   o.tolerance = 1e-12;
   FixedPointKrr kgd(o);
-  const SolveReport rep = kgd.Fit(data, k);
-  ASSERT_TRUE(rep.converged) << rep.BriefReport();
-  ExpectTermination(rep, Termination::kConverged);
-  EXPECT_LT(RelativeDifference(kgd.expansion().coefficients, lu.expansion().coefficients), 1e-8);
+  ExpectFitConvergesTo(kgd, data, k, lu, 1e-8);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -604,13 +608,8 @@ rkhs::base::Transitions FourStateTabular() {
   std::uniform_real_distribution<double> unit(0.0, 1.0);
   const int n = 200;
   rkhs::base::Transitions data;
-  data.num_actions = 2;
-  data.states.resize(n, 1);
-  data.next_states.resize(n, 1);
-  data.actions.resize(n);
-  data.rewards.resize(n);
-  data.done = Eigen::VectorXd::Zero(n);
-  data.next_action_probs.resize(n, 2);
+  rkhs::testing::ResizeScalarTransitions(data, n, 2);
+  data.done.setZero();
   for (int i = 0; i < n; ++i) {
     const int s = i % 4, a = (i / 4) % 2, ns = static_cast<int>(unit(rng) * 4) % 4;
     data.states(i, 0) = kTabularStates[s];
@@ -767,7 +766,6 @@ TEST(Tabular, DeltaKernelTendsToExactQpiWithLinearBias) {
   for (int q = 0; q < SA; ++q) r_sa[q] = 2.0 * unit(rng) - 1.0;
   // Each (s, a) appears n_sa times; each copy goes to a random next state or terminates (15%).
   rkhs::base::Transitions data;
-  data.num_actions = A;
   std::vector<int> s_list, a_list, ns_list, done_list;
   Eigen::VectorXd n_sa = Eigen::VectorXd::Zero(SA);
   Eigen::MatrixXd P = Eigen::MatrixXd::Zero(SA, S);  // counts, then frequencies
@@ -787,12 +785,7 @@ TEST(Tabular, DeltaKernelTendsToExactQpiWithLinearBias) {
     }
   const Eigen::Index n = static_cast<Eigen::Index>(s_list.size());
   for (int q = 0; q < SA; ++q) P.row(q) /= n_sa[q];
-  data.states.resize(n, 1);
-  data.next_states.resize(n, 1);
-  data.actions.resize(n);
-  data.rewards.resize(n);
-  data.done.resize(n);
-  data.next_action_probs.resize(n, A);
+  rkhs::testing::ResizeScalarTransitions(data, n, A);
   for (Eigen::Index i = 0; i < n; ++i) {
     data.states(i, 0) = s_list[i];
     data.actions[i] = a_list[i];
@@ -923,10 +916,7 @@ TEST(SparseLu, NearestNeighbourSparsificationWithEveryNeighbourEqualsDenseLu) {
   Options o = BaseOptions(SolverType::kSparseLu);
   o.sparse_neighbors = 150;
   FixedPointKrr sp(o);
-  const SolveReport rep = sp.Fit(data, k);
-  ASSERT_TRUE(rep.converged) << rep.BriefReport();
-  ExpectTermination(rep, Termination::kConverged);
-  EXPECT_LT(RelativeDifference(sp.expansion().coefficients, lu.expansion().coefficients), 1e-10);
+  ExpectFitConvergesTo(sp, data, k, lu, 1e-10);
 }
 
 // k nearest neighbours found by the grid search equal a brute-force search: the sparsified

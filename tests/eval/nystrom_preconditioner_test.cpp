@@ -13,23 +13,15 @@
 #include "problem.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/envs/synthetic_transitions.hpp"
+#include "make_kernel.hpp"
 #include "rkhs/eval/fixed_point_krr.hpp"
 
 namespace rkhs::eval {
 namespace {
 
-using kernels::Kernel;
-using kernels::KernelParams;
 using kernels::KernelType;
 using kernels::StateActionKernel;
 using Options = FixedPointKrr::Options;
-
-StateActionKernel MakeKernel(double bandwidth) {
-  KernelParams params;
-  params.type = KernelType::kGaussian;
-  params.bandwidth = bandwidth;
-  return StateActionKernel(Kernel(params), 2);
-}
 
 Options PreconditionedOptions(SolverType solver, int landmarks, double lambda, double gamma) {
   Options o;
@@ -106,7 +98,7 @@ double TwoNormCondition(const Eigen::MatrixXd& M) {
 // ~cond(P) * 1e-16 relative; cond(P) < 1e4 is asserted, so 1e-11 has a margin of 10.
 TEST(NystromPreconditioner, WoodburyApplyEqualsTheDenseInverse) {
   const base::Transitions data = envs::MakeCartPoleLikeTransitions(160, 41);
-  const StateActionKernel k = MakeKernel(1.0);
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
   for (const NextActionForm form : {NextActionForm::kExpected, NextActionForm::kSampled}) {
     Options o = PreconditionedOptions(SolverType::kGmres, 30, 1e-3, 0.9);
     o.next_action = form;
@@ -133,7 +125,7 @@ TEST(NystromPreconditioner, WoodburyApplyEqualsTheDenseInverse) {
 // measured here (dense A P^-1 - I) and the bound asserted for dense and matrix-free GMRES.
 TEST(NystromPreconditioner, EveryPairAsLandmarkMakesItExact) {
   const base::Transitions data = envs::MakeCartPoleLikeTransitions(200, 42);
-  const StateActionKernel k = MakeKernel(0.7);
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 0.7);
   const Options o = PreconditionedOptions(SolverType::kGmres, 200, 1e-3, 0.9);
   const internal::KrrProblem p = internal::BuildProblem(data, k, o.next_action, true);
   const double lambda_n = o.lambda * static_cast<double>(p.n);
@@ -164,7 +156,7 @@ TEST(NystromPreconditioner, EveryPairAsLandmarkMakesItExact) {
 // and cond < 1e4 (asserted) the coefficients' relative error is <= cond * 1e-12 < 1e-8.
 TEST(NystromPreconditioner, PreconditionedSolvesEqualDenseLu) {
   const base::Transitions data = envs::MakeCartPoleLikeTransitions(500, 43);
-  const StateActionKernel k = MakeKernel(1.0);
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
   Options base = PreconditionedOptions(SolverType::kDenseLu, 40, 2e-3, 0.9);
   base.preconditioner = Preconditioner::kNone;
   FixedPointKrr lu(base);
@@ -204,7 +196,7 @@ TEST(NystromPreconditioner, PreconditionedSolvesEqualDenseLu) {
 // differ by a large factor (asserted >= 5), both solves reaching the same coefficients.
 TEST(NystromPreconditioner, CutsTheProductsByALargeFactor) {
   const base::Transitions data = envs::MakeCartPoleLikeTransitions(1200, 44);
-  const StateActionKernel k = MakeKernel(1.0);
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
   Options plain = PreconditionedOptions(SolverType::kGmres, 300, 1e-5, 0.99);
   plain.preconditioner = Preconditioner::kNone;
   plain.tolerance = 1e-8;
@@ -229,7 +221,7 @@ TEST(NystromPreconditioner, CutsTheProductsByALargeFactor) {
 // loops go parallel).
 TEST(NystromPreconditioner, ResultDoesNotDependOnTheThreadCount) {
   const base::Transitions data = envs::MakeCartPoleLikeTransitions(9000, 45);
-  const StateActionKernel k = MakeKernel(1.0);
+  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
   Options o = PreconditionedOptions(SolverType::kGmres, 100, 1e-3, 0.99);
   o.matrix_free = true;
   o.matrix_free_precision = MatrixFreePrecision::kSingle;

@@ -11,6 +11,7 @@
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/eval/fixed_point_krr.hpp"
 #include "rkhs/policy/rkhs_ppo.hpp"
+#include "testing/transitions.hpp"
 
 namespace rkhs::policy {
 namespace {
@@ -117,13 +118,7 @@ TEST(QBaseline, TabularLimitEqualsTheEmpiricalMdpWithAndWithoutIt) {
     pi.row(s) /= pi.row(s).sum();
   }
   base::Transitions t;
-  t.num_actions = A;
-  t.states.resize(n, 1);
-  t.next_states.resize(n, 1);
-  t.actions.resize(n);
-  t.rewards.resize(n);
-  t.done.resize(n);
-  t.next_action_probs.resize(n, A);
+  rkhs::testing::ResizeScalarTransitions(t, n, A);
   Eigen::MatrixXd r_hat = Eigen::MatrixXd::Zero(S, A);
   Eigen::MatrixXd p_cont = Eigen::MatrixXd::Zero(S * A, S);  // empirical P(s' | s, a), not done
   int i = 0;

@@ -92,6 +92,19 @@ RkhsPpo::Options SmallCartPoleOptions(std::uint64_t seed) {
   return o;
 }
 
+// Three iterations of 7 samples (not a divisor of the Corridor's episode lengths: episodes
+// straddle iterations) with the delta kernel on unstandardized states, lambda 1e-2, no evaluation.
+RkhsPpo::Options SmallDeltaOptions() {
+  RkhsPpo::Options o;
+  o.max_iterations = 3;
+  o.samples.initial = 7;
+  o.kernel.type = kernels::KernelType::kDelta;
+  o.standardize = Standardization::kNone;
+  o.eval_every = 0;
+  o.krr.lambda = 1e-2;
+  return o;
+}
+
 // ---- options --------------------------------------------------------------------------------
 
 TEST(RkhsPpoOptions, DefaultsAreValidAndMatchThePrototype) {
@@ -220,14 +233,7 @@ TEST(RkhsPpoOptions, ValuesRoundTripExactlyAndDefaultsAreTheTrainersOwn) {
 
 TEST(RkhsPpo, TerminationEndsBootstrappingAndTruncationDoesNot) {
   // Corridor with a 5-step limit: episodes end either terminated (x = 3) or truncated (t = 5).
-  RkhsPpo::Options o;
-  o.max_iterations = 3;
-  o.samples.initial = 7;  // not a divisor of episode lengths: episodes straddle iterations
-  o.kernel.type = kernels::KernelType::kDelta;
-  o.standardize = Standardization::kNone;
-  o.eval_every = 0;
-  o.krr.lambda = 1e-2;
-  RkhsPpo ppo(o);
+  RkhsPpo ppo(SmallDeltaOptions());
   Recorder rec;
   ppo.AddCallback(&rec);
   const Summary s = ppo.Train(Corridor(5));
@@ -267,13 +273,7 @@ TEST(RkhsPpo, TerminationEndsBootstrappingAndTruncationDoesNot) {
 }
 
 TEST(RkhsPpo, RestartingEpisodesBeginsEveryIterationFromReset) {
-  RkhsPpo::Options o;
-  o.max_iterations = 3;
-  o.samples.initial = 7;
-  o.kernel.type = kernels::KernelType::kDelta;
-  o.standardize = Standardization::kNone;
-  o.krr.lambda = 1e-2;
-  o.eval_every = 0;
+  RkhsPpo::Options o = SmallDeltaOptions();
   o.continue_episodes = false;
   RkhsPpo ppo(o);
   Recorder rec;
@@ -716,13 +716,7 @@ namespace {
 // The reward seam of inverse RL: Q_hat is fitted to the rewards the reward function writes,
 // while returns stay the environment's.
 TEST(RkhsPpoRewardFunction, IdentityReproducesTheRunAndAnotherRewardChangesOnlyTheFit) {
-  RkhsPpo::Options o;
-  o.max_iterations = 3;
-  o.samples.initial = 7;
-  o.kernel.type = kernels::KernelType::kDelta;
-  o.standardize = Standardization::kNone;
-  o.eval_every = 0;
-  o.krr.lambda = 1e-2;
+  RkhsPpo::Options o = SmallDeltaOptions();
   RkhsPpo plain(o);
   const Summary a = plain.Train(Corridor(5));
   RkhsPpo same(o);
