@@ -8,7 +8,10 @@
 
 #include <cmath>
 #include <cstdio>
+#include <functional>
+#include <random>
 #include <string>
+#include <utility>
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
@@ -97,6 +100,29 @@ TEST(ChainProblem, CoarseGridsHaveLargerBellmanResiduals) {
   EXPECT_GT(MaxBellmanResidual(coarse), 1e-4);
 }
 
+// The mean and standard error of `rollouts` discounted returns over `horizon` steps from
+// (start, a0), each next action drawn from next_probs(next state) with `rng`.
+std::pair<double, double> MonteCarloReturn(
+    const ChainProblem& p, const Eigen::VectorXd& start, int a0, int rollouts, int horizon,
+    std::mt19937_64& rng, const std::function<Eigen::VectorXd(const Eigen::VectorXd&)>& next_probs) {
+  double sum = 0.0, sum2 = 0.0;
+  for (int k = 0; k < rollouts; ++k) {
+    Eigen::VectorXd s = start;
+    int a = a0;
+    double ret = 0.0, discount = 1.0;
+    for (int t = 0; t < horizon; ++t) {
+      ret += discount * p.Reward(s, a);
+      discount *= p.gamma();
+      s = p.Step(s, a, rng);
+      a = base::SampleIndex(next_probs(s), rng);
+    }
+    sum += ret;
+    sum2 += ret * ret;
+  }
+  const double mean = sum / rollouts;
+  return {mean, std::sqrt((sum2 / rollouts - mean * mean) / rollouts)};
+}
+
 TEST(ChainProblem, AgreesWithMonteCarloRolloutsInTwoDimensions) {
   ChainOptions o;
   o.dim = 2;
@@ -108,22 +134,9 @@ TEST(ChainProblem, AgreesWithMonteCarloRolloutsInTwoDimensions) {
   const int rollouts = 20000, horizon = 250;  // gamma^250 = 4e-12: truncation negligible
   for (Eigen::Index i = 0; i < starts.rows(); ++i) {
     const int a0 = static_cast<int>(i) % p.num_actions();
-    double sum = 0.0, sum2 = 0.0;
-    for (int k = 0; k < rollouts; ++k) {
-      Eigen::VectorXd s = starts.row(i).transpose();
-      int a = a0;
-      double ret = 0.0, discount = 1.0;
-      for (int t = 0; t < horizon; ++t) {
-        ret += discount * p.Reward(s, a);
-        discount *= p.gamma();
-        s = p.Step(s, a, rng);
-        a = base::SampleIndex(p.action_probs(), rng);
-      }
-      sum += ret;
-      sum2 += ret * ret;
-    }
-    const double mean = sum / rollouts;
-    const double se = std::sqrt((sum2 / rollouts - mean * mean) / rollouts);
+    const auto [mean, se] = MonteCarloReturn(
+        p, starts.row(i).transpose(), a0, rollouts, horizon, rng,
+        [&](const Eigen::VectorXd&) -> Eigen::VectorXd { return p.action_probs(); });
     // 4 standard errors: a false failure has probability ~6e-5 per point (fixed seed anyway).
     EXPECT_NEAR(mean, q(i, a0), 4.0 * se) << "start " << i << " se " << se;
   }
@@ -226,24 +239,11 @@ TEST(ChainPolicyEvaluator, AgreesWithMonteCarloRolloutsOfAStateDependentPolicy) 
   for (const double x0 : {0.05, 0.5, 0.9}) {
     const int a0 = static_cast<int>(10 * x0) % A;
     const double q = ev.Q(sol, Eigen::MatrixXd::Constant(1, 1, x0))(0, a0);
-    double sum = 0.0, sum2 = 0.0;
-    Eigen::VectorXd s(1), probs(A);
-    for (int k = 0; k < rollouts; ++k) {
-      s(0) = x0;
-      int a = a0;
-      double ret = 0.0, discount = 1.0;
-      for (int t = 0; t < horizon; ++t) {
-        ret += discount * p.Reward(s, a);
-        discount *= p.gamma();
-        s = p.Step(s, a, rng);
-        probs = WavyPolicy(s.transpose(), A).row(0).transpose();
-        a = base::SampleIndex(probs, rng);
-      }
-      sum += ret;
-      sum2 += ret * ret;
-    }
-    const double mean = sum / rollouts;
-    const double se = std::sqrt((sum2 / rollouts - mean * mean) / rollouts);
+    const auto [mean, se] = MonteCarloReturn(
+        p, Eigen::VectorXd::Constant(1, x0), a0, rollouts, horizon, rng,
+        [&](const Eigen::VectorXd& s) -> Eigen::VectorXd {
+          return WavyPolicy(s.transpose(), A).row(0).transpose();
+        });
     // 4 standard errors (fixed seed; a false failure has probability ~6e-5 per point).
     EXPECT_NEAR(mean, q, 4.0 * se) << "x0 " << x0 << " se " << se;
   }
