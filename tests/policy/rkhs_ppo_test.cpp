@@ -7,15 +7,18 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <initializer_list>
 #include <limits>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/policy/rkhs_ppo.hpp"
 #include "rkhs/rl/environment.hpp"
+#include "testing/metrics_csv.hpp"
 
 namespace rkhs::policy {
 namespace {
@@ -89,6 +92,19 @@ RkhsPpo::Options SmallCartPoleOptions(std::uint64_t seed) {
   return o;
 }
 
+// Three iterations of 7 samples (not a divisor of the Corridor's episode lengths: episodes
+// straddle iterations) with the delta kernel on unstandardized states, lambda 1e-2, no evaluation.
+RkhsPpo::Options SmallDeltaOptions() {
+  RkhsPpo::Options o;
+  o.max_iterations = 3;
+  o.samples.initial = 7;
+  o.kernel.type = kernels::KernelType::kDelta;
+  o.standardize = Standardization::kNone;
+  o.eval_every = 0;
+  o.krr.lambda = 1e-2;
+  return o;
+}
+
 // ---- options --------------------------------------------------------------------------------
 
 TEST(RkhsPpoOptions, DefaultsAreValidAndMatchThePrototype) {
@@ -142,18 +158,25 @@ TEST(RkhsPpoOptions, InvalidOptionsGiveAnErrorNamingTheConfigKey) {
   EXPECT_EQ(why_of(o), "training.return_threshold = inf: must be finite or nan");
 }
 
+// The default options with each (key, value) set through the schema, in order.
+RkhsPpo::Options OptionsWithKeys(
+    std::initializer_list<std::pair<const char*, const char*>> key_values) {
+  RkhsPpo::Options o;
+  for (const auto& [key, value] : key_values) RkhsPpo::Options::Schema().Set(o, key, value);
+  return o;
+}
+
 TEST(RkhsPpoOptions, TheSchemaSetsEveryKeyByItsConfigPathAndRejectsBadValues) {
   const auto& schema = RkhsPpo::Options::Schema();
-  RkhsPpo::Options o;
-  schema.Set(o, "schedule.power", "1.5");
-  schema.Set(o, "schedule.rule", "kl-target");
-  schema.Set(o, "kernel.type", "matern32");
-  schema.Set(o, "krr.solver", "gmres");
-  schema.Set(o, "krr.gmres_restart", "20");
-  schema.Set(o, "training.standardize", "first-batch");
-  schema.Set(o, "policy.representation", "dictionary");
-  schema.Set(o, "training.continue_episodes", "false");
-  schema.Set(o, "experiment.seed", "18446744073709551615");
+  RkhsPpo::Options o = OptionsWithKeys({{"schedule.power", "1.5"},
+                                        {"schedule.rule", "kl-target"},
+                                        {"kernel.type", "matern32"},
+                                        {"krr.solver", "gmres"},
+                                        {"krr.gmres_restart", "20"},
+                                        {"training.standardize", "first-batch"},
+                                        {"policy.representation", "dictionary"},
+                                        {"training.continue_episodes", "false"},
+                                        {"experiment.seed", "18446744073709551615"}});
   EXPECT_EQ(o.step.power, 1.5);
   EXPECT_EQ(o.step.rule, StepRule::kKlTarget);
   EXPECT_EQ(o.kernel.type, kernels::KernelType::kMatern32);
@@ -185,11 +208,10 @@ TEST(RkhsPpoOptions, TheSchemaSetsEveryKeyByItsConfigPathAndRejectsBadValues) {
 
 TEST(RkhsPpoOptions, ValuesRoundTripExactlyAndDefaultsAreTheTrainersOwn) {
   const auto& schema = RkhsPpo::Options::Schema();
-  RkhsPpo::Options o;
-  schema.Set(o, "schedule.c", "0.1");
-  schema.Set(o, "krr.lambda", "3e-5");
-  schema.Set(o, "training.return_threshold", "-100");
-  schema.Set(o, "samples.rule", "power");
+  const RkhsPpo::Options o = OptionsWithKeys({{"schedule.c", "0.1"},
+                                              {"krr.lambda", "3e-5"},
+                                              {"training.return_threshold", "-100"},
+                                              {"samples.rule", "power"}});
   RkhsPpo::Options back;
   for (const auto& [k, v] : schema.Values(o)) schema.Set(back, k, v);
   EXPECT_EQ(schema.Values(back), schema.Values(o));
@@ -211,14 +233,7 @@ TEST(RkhsPpoOptions, ValuesRoundTripExactlyAndDefaultsAreTheTrainersOwn) {
 
 TEST(RkhsPpo, TerminationEndsBootstrappingAndTruncationDoesNot) {
   // Corridor with a 5-step limit: episodes end either terminated (x = 3) or truncated (t = 5).
-  RkhsPpo::Options o;
-  o.max_iterations = 3;
-  o.samples.initial = 7;  // not a divisor of episode lengths: episodes straddle iterations
-  o.kernel.type = kernels::KernelType::kDelta;
-  o.standardize = Standardization::kNone;
-  o.eval_every = 0;
-  o.krr.lambda = 1e-2;
-  RkhsPpo ppo(o);
+  RkhsPpo ppo(SmallDeltaOptions());
   Recorder rec;
   ppo.AddCallback(&rec);
   const Summary s = ppo.Train(Corridor(5));
@@ -258,13 +273,7 @@ TEST(RkhsPpo, TerminationEndsBootstrappingAndTruncationDoesNot) {
 }
 
 TEST(RkhsPpo, RestartingEpisodesBeginsEveryIterationFromReset) {
-  RkhsPpo::Options o;
-  o.max_iterations = 3;
-  o.samples.initial = 7;
-  o.kernel.type = kernels::KernelType::kDelta;
-  o.standardize = Standardization::kNone;
-  o.krr.lambda = 1e-2;
-  o.eval_every = 0;
+  RkhsPpo::Options o = SmallDeltaOptions();
   o.continue_episodes = false;
   RkhsPpo ppo(o);
   Recorder rec;
@@ -334,11 +343,7 @@ TEST(RkhsPpo, CsvLoggerWritesTheInterfaceColumns) {
   std::ifstream in(path);
   std::string header;
   std::getline(in, header);
-  EXPECT_EQ(header.rfind("iteration,env_steps,wall_seconds,step_size,mean_return,eval_return,kl,"
-                         "policy_rkhs_norm,q_solver_iterations,q_relative_residual,",
-                         0),
-            0u)
-      << header;
+  rkhs::testing::ExpectPpoMetricsColumns(header);
   int rows = 0;
   for (std::string line; std::getline(in, line);) {
     ++rows;
@@ -711,13 +716,7 @@ namespace {
 // The reward seam of inverse RL: Q_hat is fitted to the rewards the reward function writes,
 // while returns stay the environment's.
 TEST(RkhsPpoRewardFunction, IdentityReproducesTheRunAndAnotherRewardChangesOnlyTheFit) {
-  RkhsPpo::Options o;
-  o.max_iterations = 3;
-  o.samples.initial = 7;
-  o.kernel.type = kernels::KernelType::kDelta;
-  o.standardize = Standardization::kNone;
-  o.eval_every = 0;
-  o.krr.lambda = 1e-2;
+  RkhsPpo::Options o = SmallDeltaOptions();
   RkhsPpo plain(o);
   const Summary a = plain.Train(Corridor(5));
   RkhsPpo same(o);

@@ -8,7 +8,10 @@
 
 #include <cmath>
 #include <cstdio>
+#include <functional>
+#include <random>
 #include <string>
+#include <utility>
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
@@ -57,22 +60,34 @@ double MaxBellmanResidual(const ChainProblem& p) {
   return worst;
 }
 
+// The chain problem of the default options with reward `reward`.
+ChainProblem ProblemWithReward(ChainReward reward) {
+  ChainOptions o;
+  o.reward = reward;
+  return ChainProblem(o);
+}
+
+// A max Bellman residual of a solve and its halved-grid estimate of the discretization error
+// (printed): the residual below 1e-5 and below the estimate (floored at 1e-9), the estimate > 0.
+void ExpectResidualWithinTheHalvedGridEstimate(ChainReward reward, double residual,
+                                               double estimate) {
+  std::printf("%s: max Bellman residual %.2e, halved-grid estimate %.2e\n",
+              std::string(base::EnumName(reward)).c_str(), residual, estimate);
+  EXPECT_LT(residual, 1e-5) << base::EnumName(reward);
+  EXPECT_LT(residual, std::max(estimate, 1e-9)) << base::EnumName(reward);
+  EXPECT_GT(estimate, 0.0);
+}
+
 TEST(ChainProblem, SatisfiesItsBellmanEquationToDiscretizationAccuracy) {
   for (ChainReward reward : {ChainReward::kSmooth, ChainReward::kSobolev}) {
-    ChainOptions o;
-    o.reward = reward;
-    const ChainProblem p(o);
+    const ChainProblem p = ProblemWithReward(reward);
     const double residual = MaxBellmanResidual(p);
-    std::printf("%s: max Bellman residual %.2e, halved-grid estimate %.2e\n",
-                std::string(base::EnumName(reward)).c_str(), residual, p.DiscretizationError());
     // The trapezoid rule on 2001 nodes is O(h^2) = O(2.5e-7) relative to the O(1) values, and
     // Simpson on 20001 points is far more accurate: the residual is the solver's discretization
     // error, bounded by its halved-grid estimate (which is ~3x the fine error) and by 1e-5,
     // two orders below the smallest errors the sample-complexity sweeps measure (~1e-3).
-    EXPECT_LT(residual, 1e-5) << base::EnumName(reward);
-    EXPECT_LT(residual, std::max(p.DiscretizationError(), 1e-9)) << base::EnumName(reward);
+    ExpectResidualWithinTheHalvedGridEstimate(reward, residual, p.DiscretizationError());
     EXPECT_LT(p.DiscretizationError(), 1e-5) << base::EnumName(reward);
-    EXPECT_GT(p.DiscretizationError(), 0.0);
   }
 }
 
@@ -83,6 +98,29 @@ TEST(ChainProblem, CoarseGridsHaveLargerBellmanResiduals) {
   o.nodes = 33;
   const ChainProblem coarse(o);
   EXPECT_GT(MaxBellmanResidual(coarse), 1e-4);
+}
+
+// The mean and standard error of `rollouts` discounted returns over `horizon` steps from
+// (start, a0), each next action drawn from next_probs(next state) with `rng`.
+std::pair<double, double> MonteCarloReturn(
+    const ChainProblem& p, const Eigen::VectorXd& start, int a0, int rollouts, int horizon,
+    std::mt19937_64& rng, const std::function<Eigen::VectorXd(const Eigen::VectorXd&)>& next_probs) {
+  double sum = 0.0, sum2 = 0.0;
+  for (int k = 0; k < rollouts; ++k) {
+    Eigen::VectorXd s = start;
+    int a = a0;
+    double ret = 0.0, discount = 1.0;
+    for (int t = 0; t < horizon; ++t) {
+      ret += discount * p.Reward(s, a);
+      discount *= p.gamma();
+      s = p.Step(s, a, rng);
+      a = base::SampleIndex(next_probs(s), rng);
+    }
+    sum += ret;
+    sum2 += ret * ret;
+  }
+  const double mean = sum / rollouts;
+  return {mean, std::sqrt((sum2 / rollouts - mean * mean) / rollouts)};
 }
 
 TEST(ChainProblem, AgreesWithMonteCarloRolloutsInTwoDimensions) {
@@ -96,22 +134,9 @@ TEST(ChainProblem, AgreesWithMonteCarloRolloutsInTwoDimensions) {
   const int rollouts = 20000, horizon = 250;  // gamma^250 = 4e-12: truncation negligible
   for (Eigen::Index i = 0; i < starts.rows(); ++i) {
     const int a0 = static_cast<int>(i) % p.num_actions();
-    double sum = 0.0, sum2 = 0.0;
-    for (int k = 0; k < rollouts; ++k) {
-      Eigen::VectorXd s = starts.row(i).transpose();
-      int a = a0;
-      double ret = 0.0, discount = 1.0;
-      for (int t = 0; t < horizon; ++t) {
-        ret += discount * p.Reward(s, a);
-        discount *= p.gamma();
-        s = p.Step(s, a, rng);
-        a = base::SampleIndex(p.action_probs(), rng);
-      }
-      sum += ret;
-      sum2 += ret * ret;
-    }
-    const double mean = sum / rollouts;
-    const double se = std::sqrt((sum2 / rollouts - mean * mean) / rollouts);
+    const auto [mean, se] = MonteCarloReturn(
+        p, starts.row(i).transpose(), a0, rollouts, horizon, rng,
+        [&](const Eigen::VectorXd&) -> Eigen::VectorXd { return p.action_probs(); });
     // 4 standard errors: a false failure has probability ~6e-5 per point (fixed seed anyway).
     EXPECT_NEAR(mean, q(i, a0), 4.0 * se) << "start " << i << " se " << se;
   }
@@ -170,22 +195,16 @@ double MaxPolicyBellmanResidual(const ChainPolicyEvaluator& ev, const ChainPolic
 
 TEST(ChainPolicyEvaluator, SatisfiesTheBellmanEquationOfAStateDependentPolicy) {
   for (ChainReward reward : {ChainReward::kSmooth, ChainReward::kSobolev}) {
-    ChainOptions o;
-    o.reward = reward;
-    const ChainProblem p(o);
+    const ChainProblem p = ProblemWithReward(reward);
     const ChainPolicyEvaluator ev(p, 2001);
     const ChainPolicy policy = [&](const Eigen::Ref<const Eigen::MatrixXd>& s) {
       return WavyPolicy(s, p.num_actions());
     };
     const ChainPolicySolution sol = ev.Evaluate(policy);
     const double residual = MaxPolicyBellmanResidual(ev, sol, policy);
-    std::printf("%s: max Bellman residual %.2e, halved-grid estimate %.2e\n",
-                std::string(base::EnumName(reward)).c_str(), residual, sol.discretization_error);
     // As for the fixed policy: the trapezoid rule on 2001 nodes (O(h^2) ~ 2.5e-7 relative) is the
     // error, Simpson on 20001 points far finer; bounded by the halved-grid estimate and by 1e-5.
-    EXPECT_LT(residual, 1e-5) << base::EnumName(reward);
-    EXPECT_LT(residual, std::max(sol.discretization_error, 1e-9)) << base::EnumName(reward);
-    EXPECT_GT(sol.discretization_error, 0.0);
+    ExpectResidualWithinTheHalvedGridEstimate(reward, residual, sol.discretization_error);
     // The check can fail: g_0 perturbed by 1e-3 (q by 9e-4) violates the equation by > 1e-4.
     ChainPolicySolution other = sol;
     other.g.col(0).array() += 1e-3;
@@ -220,24 +239,11 @@ TEST(ChainPolicyEvaluator, AgreesWithMonteCarloRolloutsOfAStateDependentPolicy) 
   for (const double x0 : {0.05, 0.5, 0.9}) {
     const int a0 = static_cast<int>(10 * x0) % A;
     const double q = ev.Q(sol, Eigen::MatrixXd::Constant(1, 1, x0))(0, a0);
-    double sum = 0.0, sum2 = 0.0;
-    Eigen::VectorXd s(1), probs(A);
-    for (int k = 0; k < rollouts; ++k) {
-      s(0) = x0;
-      int a = a0;
-      double ret = 0.0, discount = 1.0;
-      for (int t = 0; t < horizon; ++t) {
-        ret += discount * p.Reward(s, a);
-        discount *= p.gamma();
-        s = p.Step(s, a, rng);
-        probs = WavyPolicy(s.transpose(), A).row(0).transpose();
-        a = base::SampleIndex(probs, rng);
-      }
-      sum += ret;
-      sum2 += ret * ret;
-    }
-    const double mean = sum / rollouts;
-    const double se = std::sqrt((sum2 / rollouts - mean * mean) / rollouts);
+    const auto [mean, se] = MonteCarloReturn(
+        p, Eigen::VectorXd::Constant(1, x0), a0, rollouts, horizon, rng,
+        [&](const Eigen::VectorXd& s) -> Eigen::VectorXd {
+          return WavyPolicy(s.transpose(), A).row(0).transpose();
+        });
     // 4 standard errors (fixed seed; a false failure has probability ~6e-5 per point).
     EXPECT_NEAR(mean, q, 4.0 * se) << "x0 " << x0 << " se " << se;
   }
