@@ -82,7 +82,9 @@ TEST(EnvRegistry, EveryEntryAgreesWithTheEnvironmentItBuilds) {
       // none: registry.hpp).
       const bool built_in = entry.name == "cartpole" || entry.name == "acrobot" ||
                             entry.name == "bandit";
-      if (built_in) EXPECT_FALSE(backend.constants().empty());
+      if (built_in) {
+        EXPECT_FALSE(backend.constants().empty());
+      }
       for (const EnvConstant& c : backend.constants()) {
         EXPECT_FALSE(c.text.empty()) << c.key;
         EXPECT_FALSE(c.description.empty()) << c.key;
