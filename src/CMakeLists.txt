@@ -62,3 +62,9 @@ if(RKHS_BUILD_EXPERIMENTS)
     RKHS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     RKHS_VERSION="${PROJECT_VERSION}")
 endif()
+
+# Precompiled headers for every module (cmake/RkhsModules.cmake).
+rkhs_use_module_pch(base kernels eval rl envs tabular irl policy search reference)
+if(RKHS_BUILD_EXPERIMENTS)
+  rkhs_use_module_pch(experiments)
+endif()

@@ -8,7 +8,7 @@ include(GoogleTest)
 # One executable per module instead of one per file, and one precompiled header (GoogleTest,
 # Eigen, the standard library) shared by all of them, are most of what keeps the test build
 # short (docs/developer_guide.md, "Build time").
-set(RKHS_TEST_PCH_HEADERS <gtest/gtest.h> <Eigen/Dense> <Eigen/Sparse> <algorithm> <cmath>
+set(RKHS_TEST_PCH_HEADERS <gtest/gtest.h> <Eigen/Dense> <Eigen/Sparse> <nlohmann/json.hpp> <algorithm> <cmath>
                           <filesystem> <fstream> <functional> <map> <memory> <random> <sstream>
                           <string> <vector>)
 function(rkhs_add_module_tests module)
@@ -35,7 +35,8 @@ function(rkhs_add_module_tests module)
     # OpenMP on every test executable: most modules carry -fopenmp, and a precompiled header
     # is only used by compilations with the same _OPENMP setting.
     target_link_libraries(${name} PRIVATE rkhs_${module} rkhs_testing rkhs_private_options
-                                          GTest::gtest GTest::gtest_main OpenMP::OpenMP_CXX)
+                                          GTest::gtest GTest::gtest_main OpenMP::OpenMP_CXX
+                                          nlohmann_json::nlohmann_json)
     target_compile_definitions(${name} PRIVATE RKHS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                                RKHS_BINARY_DIR="${PROJECT_BINARY_DIR}")
     # One precompiled header for every test executable: compiled once (the first), reused.

@@ -1,0 +1,1 @@
+// The one source of the precompiled-header targets (cmake/RkhsModules.cmake): empty.
