@@ -201,11 +201,7 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
                base::InRange(1, 100'000'000))
           .Add("training.return_threshold", &O::return_threshold,
                "return threshold of steps_to_threshold; nan = the environment's",
-               base::Rule<double>(
-                   [](const double& v) {
-                     return std::isinf(v) ? std::string("must be finite or nan") : std::string();
-                   },
-                   "finite or nan"))
+               base::FiniteOrNan())
           .Check([](const O& o) {
             if (o.replay_batches != 1 && o.krr.next_action != eval::NextActionForm::kExpected)
               return "samples.replay_batches = " + std::to_string(o.replay_batches) +

@@ -160,7 +160,8 @@ const base::OptionSchema<EpisodicSearchOptions>& EpisodicSearchOptions::Schema()
           .Add("target_distance", &O::target_distance,
                "stop at |mu - optimum| <= this (objectives with a known optimum; 0: never)",
                base::FiniteAtLeast(0.0))
-          .Add("target_return", &O::target_return, "stop at R(mu) >= this (nan: never)")
+          .Add("target_return", &O::target_return, "stop at R(mu) >= this (nan: never)",
+               base::FiniteOrNan())
           .Add("stop_at_target", &O::stop_at_target,
                "stop when a target is met (false: record the first time and run on)")
           .Add("min_trace", &O::min_trace, "stop when trace(Sigma) <= this (0: never)",

@@ -144,7 +144,7 @@ const base::OptionSchema<PpoClip::Options>& PpoClip::Options::Schema() {
           .Add("eval_episodes", &O::eval_episodes, "evaluation episodes",
                base::InRange(1, 100000))
           .Add("return_threshold", &O::return_threshold,
-               "'solved' return (nan: the environment's reward threshold)");
+               "'solved' return (nan: the environment's reward threshold)", base::FiniteOrNan());
   return schema;
 }
 

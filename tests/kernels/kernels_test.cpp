@@ -38,9 +38,13 @@ Kernel Make(KernelType type, double h = 1.0) {
   return Kernel(p);
 }
 
-const KernelType kAllTypes[] = {KernelType::kGaussian, KernelType::kLaplace,  KernelType::kMatern12,
-                                KernelType::kMatern32, KernelType::kMatern52, KernelType::kWendland,
-                                KernelType::kNtk,      KernelType::kDelta};
+// Every kernel of the enumeration's name table (a new kernel is covered without a line here).
+std::vector<KernelType> AllTypes() {
+  std::vector<KernelType> types;
+  for (const auto& [type, name] : EnumNamesOf(KernelType{}).entries) types.push_back(type);
+  return types;
+}
+const std::vector<KernelType> kAllTypes = AllTypes();
 
 TEST(Kernels, EveryKernelGivesAPositiveSemiDefiniteGram) {
   for (const int d : {1, 3, 6}) {

@@ -284,6 +284,13 @@ inline Rule<double> Finite() {
       [](const double& v) { return std::isfinite(v) ? std::string() : "must be finite"; },
       "finite");
 }
+/// A finite real or NaN (NaN meaning "not set": a threshold taken from elsewhere); infinities
+/// refused.
+inline Rule<double> FiniteOrNan() {
+  return Rule<double>(
+      [](const double& v) { return std::isinf(v) ? std::string("must be finite or nan") : std::string(); },
+      "finite or nan");
+}
 /// A finite real >= low (NaN refused).
 inline Rule<double> FiniteAtLeast(double low) { return All(Finite(), AtLeast(low)); }
 /// A finite real > low.

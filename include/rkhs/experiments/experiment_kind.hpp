@@ -36,6 +36,9 @@ struct ExperimentKind {
   /// Every key of this kind at its default, with one-line descriptions, as TOML text
   /// (`rkhs run --print-defaults --kind NAME`).
   std::function<std::string()> default_config;
+  /// The kind's option fields (its Options schema: key, kind, default, description, bounds),
+  /// without [experiment] kind / name and [env] (tests iterate them over every kind).
+  std::function<std::vector<base::FieldInfo>()> fields;
 };
 
 /// Whether a kind reads an [env] table (name, backend, max_episode_steps, the environment's
@@ -138,10 +141,12 @@ ExperimentKind MakeKind(KindSpec<O> spec) {
   d.execute = [shared](const toml::table& c, const std::filesystem::path& dir) {
     return shared->execute(ResolveRun(*shared, c), dir);
   };
-  return {shared->name, shared->description, d, [shared] {
+  return {shared->name, shared->description, d,
+          [shared] {
             return internal::DefaultsText(shared->name, shared->defaults_intro, shared->env,
                                           O::Schema().Fields());
-          }};
+          },
+          [] { return O::Schema().Fields(); }};
 }
 
 /// Adds a kind to the registry (after the built-in ones), e.g. from a test or a program that
