@@ -39,7 +39,7 @@ function(rkhs_add_module_tests module)
                                           nlohmann_json::nlohmann_json)
     target_compile_definitions(${name} PRIVATE RKHS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                                RKHS_BINARY_DIR="${PROJECT_BINARY_DIR}")
-    # The test code itself (references, assertions) at -O1: a third less compile time than the
+    # The test code itself (references, assertions) at -O1: a quarter less compile time than the
     # Release -O3; the code under test is the library's, compiled as shipped.
     target_compile_options(${name} PRIVATE $<$<CONFIG:Release>:-O1>)
     # One precompiled header for every test executable: compiled once (the first), reused.

@@ -4,7 +4,6 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
-#include <sstream>
 
 #include "rkhs/base/columns.hpp"
 #include "rkhs/base/atomic_file.hpp"

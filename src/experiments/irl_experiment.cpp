@@ -3,10 +3,7 @@
 
 #include <chrono>
 #include <cmath>
-#include <cstdio>
-#include <fstream>
 #include <random>
-#include <sstream>
 
 #include "rkhs/base/columns.hpp"
 #include "rkhs/base/error.hpp"

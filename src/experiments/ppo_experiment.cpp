@@ -1,12 +1,7 @@
 // The RKHS-PPO experiment kind: TOML schema <-> RkhsPpo::Options and EnvOptions, one run.
 #include "rkhs/experiments/ppo_experiment.hpp"
 
-#include <algorithm>
 #include <cmath>
-#include <cstdio>
-#include <fstream>
-#include <map>
-#include <sstream>
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/columns.hpp"

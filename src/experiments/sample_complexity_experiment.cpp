@@ -5,9 +5,7 @@
 
 #include <chrono>
 #include <cmath>
-#include <fstream>
 #include <memory>
-#include <sstream>
 
 #include "rkhs/base/columns.hpp"
 #include "rkhs/base/error.hpp"

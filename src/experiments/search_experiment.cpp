@@ -4,9 +4,6 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <cstdio>
-#include <fstream>
-#include <sstream>
 
 #include "rkhs/base/columns.hpp"
 #include "env_config.hpp"

@@ -5,9 +5,9 @@
 //
 // A new kind is an Options struct (its fields published once in `static const
 // base::OptionSchema<O>& Schema()`, `bool IsValid(std::string*) const`), an Execute function,
-// and one line: `MakeKind<Options>({name, description, env use, defaults intro, Execute})` in
-// src/experiments/experiment_kind.cpp's table (or, outside the library, one
-// RegisterExperimentKind call). MakeKind reads the config (one reader for every kind: unknown
+// `MakeKind(KindSpec<Options>{name, description, env use, defaults intro, Execute, finish})` in
+// the kind's own source, and one line in src/experiments/experiment_kind.cpp's table (or,
+// outside the library, one RegisterExperimentKind call: tests/experiments/toy_kind_test.cpp). MakeKind reads the config (one reader for every kind: unknown
 // keys, TOML types and values refused naming the key, [experiment] name required, [env] through
 // the environment registry), writes `--print-defaults` (one writer), and the runner writes
 // summary.json with the kind recorded; metrics.csv is a base::ColumnTable of the kind's records.
