@@ -38,6 +38,7 @@ rkhs_add_module(irl
 
 rkhs_add_module(policy
   SOURCES policy/softmax_policy.cpp policy/step_schedule.cpp policy/rkhs_ppo.cpp
+          policy/landmark_span.cpp
           policy/training_callbacks.cpp)
 
 rkhs_add_module(search

@@ -189,6 +189,10 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
           .Nest("policy", &O::policy, SoftmaxPolicy::Options::Schema())
           .Add("policy.dictionary_size", &O::dictionary_size,
                "dictionary: states drawn from the first batch", base::InRange(1, 100'000))
+          .Nest("landmarks", &O::landmarks, LandmarkOptions::Schema())
+          .Add("training.mirror_steps", &O::mirror_steps,
+               "landmark: mirror steps per collected batch, each with its own Q_hat refit",
+               base::InRange(1, 1000))
           .Add("training.continue_episodes", &O::continue_episodes,
                "episodes continue across iterations (false: each iteration starts afresh)")
           .Add("eval.every", &O::eval_every, "evaluate every this many iterations; 0 = never",
@@ -207,6 +211,32 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
               return "samples.replay_batches = " + std::to_string(o.replay_batches) +
                      ": replay needs krr.next_action = expected (the old batches' sampled next "
                      "actions come from older policies)";
+            if (o.policy.representation == Representation::kLandmark) {
+              if (o.standardize != Standardization::kFirstBatch &&
+                  o.standardize != Standardization::kNone)
+                return "training.standardize = " + std::string(base::EnumName(o.standardize)) +
+                       ": policy.representation = landmark needs one RKHS (first-batch or none)";
+              if (o.q_estimator != QEstimator::kKrr)
+                return std::string(
+                    "training.q_estimator = importance-weighted: not with policy.representation "
+                    "= landmark");
+              if (o.krr.next_action != eval::NextActionForm::kExpected)
+                return std::string(
+                    "krr.next_action = sampled: policy.representation = landmark fits the replay "
+                    "off-policy (expected next action under pi_k)");
+              const double bytes = 16.0 * static_cast<double>(o.replay_max_transitions) *
+                                   static_cast<double>(o.landmarks.max_size);
+              if (bytes > o.landmarks.max_cache_gib * 1073741824.0)
+                return "samples.replay_max_transitions = " +
+                       std::to_string(o.replay_max_transitions) +
+                       ": the cached features would take " + FormatReal(bytes / 1073741824.0) +
+                       " GiB at landmarks.max_size = " + std::to_string(o.landmarks.max_size) +
+                       " (landmarks.max_cache_gib = " + FormatReal(o.landmarks.max_cache_gib) +
+                       ")";
+            } else if (o.mirror_steps != 1) {
+              return "training.mirror_steps = " + std::to_string(o.mirror_steps) +
+                     ": several mirror steps per batch need policy.representation = landmark";
+            }
             if (o.solver_by_size && o.solver_gmres_max < o.solver_lu_max)
               return "training.solver_gmres_max = " + std::to_string(o.solver_gmres_max) +
                      ": must be >= training.solver_lu_max = " + std::to_string(o.solver_lu_max);
@@ -342,6 +372,11 @@ struct Run {
   const SampleSchedule sample_schedule;
   /// The standardizer applied to the fit set (first-batch: once; running: this iteration's).
   std::optional<kernels::Standardizer> frozen;
+  // ---- policy.representation = landmark ----
+  std::optional<LandmarkDictionary> dict;
+  std::optional<LandmarkSpanFit> span;
+  Eigen::VectorXd theta;  ///< f's coefficients on the atoms (insertion order)
+  int mirror_index = 0;   ///< mirror steps taken (the step schedule's index)
 };
 
 // n_k: the sample schedule's size for iteration k, cut to the env-step budget (<= 0: stop).
@@ -552,6 +587,144 @@ void Step(Run& run, SoftmaxPolicy& pi, int n, const rl::Rollout& b, QFit& fit,
   rec.num_centers = pi.num_centers();
 }
 
+// ---- policy.representation = landmark: grow the dictionary with the batch, add it to the
+// replay, then mirror_steps times fit Q_hat on the replay under the current policy and step
+// theta += Delta alpha (rkhs/policy/landmark_span.hpp). Records what FitQ and Step record for the
+// other representations (step_size and kl summed over the iteration's mirror steps; kl is
+// KL(pi_{k+1} || pi_k) on the batch's states); returns the failure ("" when none).
+std::string LandmarkIteration(Run& run, const RkhsPpo::RewardFunction& reward, SoftmaxPolicy& pi,
+                              const rl::Rollout& b, IterationSummary& rec) {
+  const RkhsPpo::Options& o = run.o;
+  const int k = rec.iteration;
+  const int A = run.kernel.num_actions();
+  const base::Transitions& data = b.data;
+  const Eigen::Index d = data.dim();
+  const auto t_fit = Clock::now();
+  if (!run.span) {
+    // The one RKHS of the run: the first batch's standardizer (or none) and, with the median
+    // rule, the first batch's length scales.
+    const kernels::Standardizer t = o.standardize == Standardization::kFirstBatch
+                                        ? kernels::Standardizer::Fit(data.states)
+                                        : kernels::Standardizer::Identity(d);
+    if (o.bandwidth_rule == BandwidthRule::kMedian) {
+      kernels::KernelParams kp = o.kernel;
+      kp.bandwidths = o.bandwidth_factor * kernels::MedianBandwidths(t.Apply(data.states), 1000);
+      run.kernel = kernels::StateActionKernel(kernels::Kernel(kp), A);
+    }
+    run.frozen = t;
+    run.dict.emplace(run.kernel.state_kernel(), A, d, o.landmarks.ald_threshold,
+                     o.landmarks.max_size);
+    run.span.emplace(A, t, run.ko.lambda, run.ko.gamma);
+    if (o.q_baseline == QBaseline::kStateValue) run.span->EnableStateValue(o.landmarks.ald_threshold);
+  }
+  LandmarkDictionary& dict = *run.dict;
+  LandmarkSpanFit& span = *run.span;
+  // The cache bound before anything grows: the replay after this batch at the largest size.
+  const double bytes = 16.0 * static_cast<double>(span.size() + data.size()) *
+                       static_cast<double>(o.landmarks.max_size);
+  if (bytes > o.landmarks.max_cache_gib * 1073741824.0)
+    return "iteration " + std::to_string(k) + ": landmarks.max_cache_gib = " +
+           FormatReal(o.landmarks.max_cache_gib) + ": the replay of " +
+           std::to_string(span.size() + data.size()) + " transitions would cache " +
+           FormatReal(bytes / 1073741824.0) +
+           " GiB of features (bound the replay with samples.replay_max_transitions)";
+  // ALD: offer every pair of the batch, in order.
+  const Eigen::MatrixXd S = run.frozen->Apply(data.states);
+  for (Eigen::Index i = 0; i < S.rows(); ++i) dict.Offer(S.row(i).transpose(), data.actions[i]);
+  span.Sync(dict);
+  const Eigen::Index m0 = run.theta.size();
+  run.theta.conservativeResize(dict.size());
+  run.theta.tail(dict.size() - m0).setZero();  // new atoms start at 0: f is unchanged
+  span.AddBatch(dict, data);
+  span.Evict(dict, o.replay_batches, o.replay_max_transitions);
+  rec.fit_samples = span.size();
+  if (reward) {
+    // A learned reward rewrites the rewards of the whole replay (raw states), as for the fit set.
+    std::vector<const base::Transitions*> parts;
+    for (int j = 0; j < span.num_batches(); ++j) parts.push_back(&span.batch(j));
+    base::Transitions all = base::Concatenate(parts);
+    const Eigen::Index before = all.size();
+    reward(k, all);
+    if (all.rewards.size() != before || !all.rewards.allFinite())
+      throw Error("iteration " + std::to_string(k) +
+                  ": the reward function returned a reward vector of size " +
+                  std::to_string(all.rewards.size()) + " (expected " + std::to_string(before) +
+                  ", all finite)");
+    Eigen::Index at = 0;
+    for (int j = 0; j < span.num_batches(); ++j) {
+      const Eigen::Index nj = span.batch(j).size();
+      span.SetRewards(j, all.rewards.segment(at, nj));
+      at += nj;
+    }
+  }
+  // ||c||_H^2 = sum_a c_a^T K_a c_a = sum_a ||L_a^T c_a||^2.
+  auto norm = [&](const Eigen::VectorXd& c) {
+    double sq = 0.0;
+    for (int a = 0; a < A; ++a) {
+      const std::vector<Eigen::Index>& blk = dict.block(a);
+      if (blk.empty()) continue;
+      sq += (dict.Cholesky(a).transpose() * c(blk)).squaredNorm();
+    }
+    return std::sqrt(sq);
+  };
+  std::string failure;
+  double total_step = 0.0, step_norm = 0.0, worst_residual = 0.0;
+  const Eigen::MatrixXd logits_before = span.Evaluate(dict, run.theta);
+  Eigen::VectorXd v, alpha;
+  rec.q_solver_converged = true;
+  for (int j = 0; j < o.mirror_steps; ++j) {
+    ++run.mirror_index;
+    if (o.q_baseline == QBaseline::kStateValue) {
+      const LandmarkSpanFit::Report vr = span.FitStateValue(v);
+      worst_residual = std::max(worst_residual, vr.relative_residual);
+      if (!vr.converged) {
+        failure = "iteration " + std::to_string(k) + ": the V_hat fit failed: " + vr.message;
+        break;
+      }
+    }
+    const LandmarkSpanFit::Report qr = span.FitQ(dict, run.theta, v, alpha);
+    worst_residual = std::max(worst_residual, qr.relative_residual);
+    ++rec.q_solver_iterations;
+    if (!qr.converged) {
+      failure = "iteration " + std::to_string(k) + ": Q solve failed: " + qr.message;
+      break;
+    }
+    const Eigen::MatrixXd logits = j == 0 ? logits_before : span.Evaluate(dict, run.theta);
+    const Eigen::MatrixXd q_states = span.Evaluate(dict, alpha);
+    if (!q_states.allFinite()) {
+      failure = "iteration " + std::to_string(k) + ": Q_hat is not finite on the batch";
+      break;
+    }
+    StepDecision dec = run.step_schedule.Decide(run.mirror_index, logits, q_states);
+    if (j == 0 && o.shrink_factor < 1.0 && std::isfinite(rec.mean_return)) {
+      if (rec.mean_return < run.best_return - o.shrink_tolerance * std::abs(run.best_return))
+        run.shrink *= o.shrink_factor;
+      run.best_return = std::max(run.best_return, rec.mean_return);
+    }
+    dec.step *= run.shrink;
+    run.theta += dec.step * alpha;
+    total_step += dec.step;
+    const double qn = norm(alpha);
+    rec.q_rkhs_norm = qn;
+    step_norm += std::abs(dec.step) * qn;
+  }
+  if (!failure.empty()) rec.q_solver_converged = false;
+  rec.q_relative_residual = worst_residual;
+  rec.step_size = total_step;
+  rec.kl = MeanKl(span.Evaluate(dict, run.theta), logits_before);
+  Eigen::MatrixXd W = Eigen::MatrixXd::Zero(dict.size(), A);
+  for (Eigen::Index l = 0; l < dict.size(); ++l)
+    W(l, dict.actions()[static_cast<size_t>(l)]) = run.theta[l];
+  pi.SetLandmarkExpansion(run.kernel, *run.frozen, dict.states(), W, norm(run.theta), step_norm);
+  rec.q_seconds = SecondsSince(t_fit);
+  rec.policy_rkhs_norm = pi.RkhsNorm();
+  rec.policy_rkhs_norm_bound = pi.RkhsNormBound();
+  rec.policy_rkhs_norm_exact = true;
+  rec.num_centers = dict.size();
+  rec.compression_sup_error = 0.0;
+  return failure;
+}
+
 // ---- evaluate pi_{k+1} on the evaluation episodes: records eval_return and eval_seconds ----
 void EvaluatePolicy(const RkhsPpo::Options& o, const SoftmaxPolicy& pi,
                     const rl::Environment& environment, IterationSummary& rec) {
@@ -590,10 +763,18 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
     rec.iteration = k;
     rec.samples = n;
 
+    const auto t_iter = Clock::now();
     const rl::Rollout b = Collect(run, pi, n, returns, &summary.env_steps, rec);
     for (IterationCallback* cb : callbacks_) cb->OnRollout(k, b.data);
-    QFit fit = FitQ(run, reward_, pi, b, rec);
-    Step(run, pi, n, b, fit, rec);
+    std::string failure;
+    if (o.policy.representation == Representation::kLandmark) {
+      failure = LandmarkIteration(run, reward_, pi, b, rec);
+    } else {
+      QFit fit = FitQ(run, reward_, pi, b, rec);
+      Step(run, pi, n, b, fit, rec);
+      failure = fit.failure;
+    }
+    rec.train_seconds = SecondsSince(t_iter);
 
     const bool failed = !rec.q_solver_converged && o.stop_on_solver_failure;
     const bool last = k == o.max_iterations ||
@@ -608,7 +789,7 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
 
     if (failed) {
       summary.status = TrainingStatus::kFailed;
-      summary.message = fit.failure;
+      summary.message = failure;
       break;
     }
     bool stop = false;

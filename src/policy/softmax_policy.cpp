@@ -403,6 +403,34 @@ void SoftmaxPolicy::SetDictionary(const StateActionKernel& kernel, const Standar
   impl_->has_dictionary = true;
 }
 
+void SoftmaxPolicy::SetLandmarkExpansion(const StateActionKernel& kernel,
+                                         const Standardizer& standardizer,
+                                         const Eigen::Ref<const Eigen::MatrixXd>& Z,
+                                         const Eigen::Ref<const Eigen::MatrixXd>& W,
+                                         double rkhs_norm, double step_norm) {
+  if (options_.representation != Representation::kLandmark)
+    throw Error("policy.representation = " + std::string(base::EnumName(options_.representation)) +
+                ": SetLandmarkExpansion needs the landmark representation");
+  if (kernel.num_actions() != num_actions_ || Z.cols() != state_dim_ || W.rows() != Z.rows() ||
+      W.cols() != num_actions_)
+    throw Error("landmark expansion: atoms " + std::to_string(Z.rows()) + " x " +
+                std::to_string(Z.cols()) + ", coefficients " + std::to_string(W.rows()) + " x " +
+                std::to_string(W.cols()) + " (expected m x " + std::to_string(state_dim_) +
+                " and m x " + std::to_string(num_actions_) + ")");
+  if (!Z.allFinite() || !W.allFinite() || !std::isfinite(rkhs_norm) || !std::isfinite(step_norm))
+    throw Error("landmark expansion: atoms, coefficients or norms are not finite");
+  Block b;
+  b.Init(kernel, Normalized(standardizer, state_dim_));
+  b.Resize(Z.rows(), num_actions_);
+  for (Eigen::Index j = 0; j < Z.rows(); ++j) b.SetRow(j, Z.row(j));
+  b.W = W;
+  impl_->blocks.clear();
+  impl_->blocks.push_back(std::move(b));
+  impl_->norm_sq = rkhs_norm * rkhs_norm;
+  impl_->norm_bound += step_norm;
+  ++impl_->steps;
+}
+
 PolicyStepReport SoftmaxPolicy::AddStep(const kernels::KernelExpansion& q, double step,
                                         const StepHints& hints) {
   PolicyStepReport report;
@@ -429,6 +457,9 @@ PolicyStepReport SoftmaxPolicy::AddStep(const kernels::KernelExpansion& q, doubl
   check_hint(hints.q_at_centers, "q_at_centers");
   if (options_.representation == Representation::kDictionary && !impl_->has_dictionary)
     throw Error("policy.representation = dictionary: SetDictionary must precede the first step");
+  if (options_.representation == Representation::kLandmark)
+    throw Error("policy.representation = landmark: the step is taken by the landmark learner "
+                "(SetLandmarkExpansion), not AddStep");
   ++impl_->steps;
   if (n == 0 || step == 0.0) {
     report.num_centers = num_centers();
@@ -626,15 +657,17 @@ void SoftmaxPolicy::ProbabilitiesAt(const Eigen::Ref<const Eigen::VectorXd>& sta
 
 double SoftmaxPolicy::RkhsNorm() const { return std::sqrt(std::max(0.0, impl_->norm_sq)); }
 bool SoftmaxPolicy::rkhs_norm_exact() const {
-  return options_.representation == Representation::kDictionary || impl_->norm_exact;
+  return options_.representation == Representation::kDictionary ||
+         options_.representation == Representation::kLandmark || impl_->norm_exact;
 }
 double SoftmaxPolicy::RkhsNormBound() const { return impl_->norm_bound; }
 
 Eigen::Index SoftmaxPolicy::num_centers() const {
   Eigen::Index m = 0;
   for (const Block& b : impl_->blocks)
-    m += options_.representation == Representation::kDictionary
-             ? b.Z.rows() * num_actions_
+    m += options_.representation == Representation::kDictionary ? b.Z.rows() * num_actions_
+         : options_.representation == Representation::kLandmark
+             ? b.Z.rows()
              : static_cast<Eigen::Index>((b.W.array() != 0.0).count());
   return m;
 }

@@ -47,6 +47,7 @@ const base::ColumnTable<IterationSummary>& MetricsTable() {
       RKHS_METRIC(q_seconds, false, true),
       RKHS_METRIC(rollout_seconds, false, true),
       RKHS_METRIC(eval_seconds, false, true),
+      RKHS_METRIC(train_seconds, false, true),
   });
   return table;
 }

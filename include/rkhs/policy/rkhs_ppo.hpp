@@ -39,6 +39,7 @@
 #include "rkhs/base/transitions.hpp"
 #include "rkhs/eval/fixed_point_krr.hpp"
 #include "rkhs/kernels/kernels.hpp"
+#include "rkhs/policy/landmark_span.hpp"
 #include "rkhs/policy/softmax_policy.hpp"
 #include "rkhs/policy/step_schedule.hpp"
 #include "rkhs/policy/training_callbacks.hpp"
@@ -199,8 +200,16 @@ class RkhsPpo {
     bool stop_on_solver_failure = true;
 
     // ---- policy representation ----
-    /// Default exact (every term kept).
+    /// Default exact (every term kept). landmark: Q_hat and f in one ALD landmark span
+    /// (rkhs/policy/landmark_span.hpp), fitted on the replay (samples.replay_batches,
+    /// samples.replay_max_transitions) with the next action in expectation under pi_k.
     SoftmaxPolicy::Options policy;
+    /// landmark representation: the dictionary (landmarks.*).
+    LandmarkOptions landmarks;
+    /// landmark representation: mirror steps per collected batch, each with its own Q_hat
+    /// refit on the replay under the current policy and its own Delta from the step schedule
+    /// (whose index counts mirror steps). Default 1.
+    int mirror_steps = 1;
     /// dictionary representation: m dictionary states, drawn uniformly without replacement
     /// from the first iteration's states (all if fewer). Default 500 (evaluation cost m A per
     /// state; ~1e-3 sup compression error on CartPole, see the report).

@@ -16,6 +16,10 @@
 //               which, when h lives in the dictionary's RKHS (same kernel and standardizer), is
 //               the ridge-regularized RKHS-orthogonal projection onto span{k(., (d_l, a))}.
 //               Evaluation then costs m kernel values per state, however many steps were taken.
+//   landmark    f lives in the span of a dictionary of state-action atoms that grows online
+//               (rkhs/policy/landmark_span.hpp): Q_hat is fitted in that span, so the step adds
+//               to one coefficient vector and nothing is compressed. The learner owns the atoms
+//               and coefficients and hands them over with SetLandmarkExpansion.
 //   pruned      each new term drops its smallest coefficients while their l1 mass stays below
 //               prune_tolerance * ||c||_1.
 // Each step reports its compression error: sup over the term's own centre states and all actions
@@ -46,12 +50,13 @@
 
 namespace rkhs::policy {
 
-enum class Representation { kExact, kDictionary, kPruned };
+enum class Representation { kExact, kDictionary, kPruned, kLandmark };
 constexpr auto EnumNamesOf(Representation) {
-  return base::EnumTable<Representation, 3>{"policy representation",
+  return base::EnumTable<Representation, 4>{"policy representation",
                                             {{{Representation::kExact, "exact"},
                                               {Representation::kDictionary, "dictionary"},
-                                              {Representation::kPruned, "pruned"}}}};
+                                              {Representation::kPruned, "pruned"},
+                                              {Representation::kLandmark, "landmark"}}}};
 }
 
 /// What one mirror step f <- f + Delta Q_hat did.
@@ -118,6 +123,17 @@ class SoftmaxPolicy final : public rl::StochasticPolicy {
                      const kernels::Standardizer& standardizer,
                      const Eigen::Ref<const Eigen::MatrixXd>& states);
   bool has_dictionary() const;
+
+  /// landmark representation: f(s, a) = sum_l W(l, a) k_S(T(s), z_l) with atoms Z (m x d, in
+  /// the coordinates of `standardizer`) and coefficients W (m x A). Replaces f and counts one
+  /// mirror step; `rkhs_norm` is ||f||_H (the learner computes it exactly from its Cholesky
+  /// factors) and `step_norm` |Delta| ||Q_hat||_H (added to RkhsNormBound). Throws rkhs::Error on
+  /// another representation, mismatched shapes or non-finite values.
+  void SetLandmarkExpansion(const kernels::StateActionKernel& kernel,
+                            const kernels::Standardizer& standardizer,
+                            const Eigen::Ref<const Eigen::MatrixXd>& Z,
+                            const Eigen::Ref<const Eigen::MatrixXd>& W, double rkhs_norm,
+                            double step_norm);
 
   /// The mirror step f <- f + step * q. Throws rkhs::Error if q's dimension or action count do
   /// not match, its coefficients or step are not finite, or (dictionary) no dictionary is set.

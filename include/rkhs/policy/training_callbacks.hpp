@@ -50,6 +50,9 @@ struct IterationSummary : rl::TrainingRecord {
   double q_seconds = 0.0;        ///< the Q fit [s]
   double rollout_seconds = 0.0;  ///< the rollout [s]
   double eval_seconds = 0.0;     ///< the evaluation episodes of this iteration [s]
+  /// This iteration's training wall time (rollout, fits, steps; evaluation excluded) [s]: the
+  /// cost per iteration.
+  double train_seconds = 0.0;
   /// Actions taken in this rollout, per action (a bandit's arm pulls).
   std::vector<std::int64_t> action_counts;
 };

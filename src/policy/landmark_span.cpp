@@ -1,0 +1,483 @@
+#include "rkhs/policy/landmark_span.hpp"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <string>
+#include <utility>
+
+#include "rkhs/base/error.hpp"
+#include "rkhs/rl/stochastic_policy.hpp"
+
+namespace rkhs::policy {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+using Index = Eigen::Index;
+
+// Eigen's threaded GEMM and LU split their work by the thread count, and the split changes the
+// rounding (the row tiles' remainder paths): alpha differed by 3e-7 relative between 1 and 2
+// threads on a 4000-transition replay. The landmark code therefore runs Eigen on the calling
+// thread only (the OpenMP thread count is a per-thread setting: other threads are unaffected)
+// and threads its large products itself, over fixed column chunks. Kernel::Gram (each entry a
+// function of its inputs) keeps its own threads.
+class SerialEigen {
+ public:
+  SerialEigen() : threads_(omp_get_max_threads()) { omp_set_num_threads(1); }
+  ~SerialEigen() { omp_set_num_threads(threads_); }
+  SerialEigen(const SerialEigen&) = delete;
+  SerialEigen& operator=(const SerialEigen&) = delete;
+  int threads() const { return threads_; }
+
+ private:
+  int threads_;
+};
+
+// out += scale X^T Y, by fixed chunks of Y's columns (each chunk one serial GEMM): the same
+// arithmetic for every thread count.
+constexpr Index kColumnChunk = 64;
+void AddTransposeProduct(const Eigen::MatrixXd& X, const Eigen::MatrixXd& Y, double scale,
+                         Eigen::Ref<Eigen::MatrixXd> out, int threads) {
+  const Index chunks = (Y.cols() + kColumnChunk - 1) / kColumnChunk;
+#pragma omp parallel for schedule(static) num_threads(threads)
+  for (Index c = 0; c < chunks; ++c) {
+    const Index j0 = c * kColumnChunk, w = std::min(kColumnChunk, Y.cols() - j0);
+    out.middleCols(j0, w).noalias() += scale * (X.transpose() * Y.middleCols(j0, w));
+  }
+}
+
+// A fit is reported converged when the whitened system's relative residual is below this
+// (a partial-pivot LU of a system with condition <= 1e6 leaves ~1e-10).
+constexpr double kResidualTolerance = 1e-8;
+
+// Forward substitution with the top-left m x m part of the lower factor L: c = L^-1 k.
+Eigen::VectorXd ForwardSolve(const Eigen::MatrixXd& L, Index m, const Eigen::VectorXd& k) {
+  return L.topLeftCorner(m, m).triangularView<Eigen::Lower>().solve(k);
+}
+
+// Appends the state s (in the kernel's coordinates) to a Cholesky factor L (capacity doubled as
+// needed) of the Gram of `rows` given c = L^-1 k(rows, s) and the residual delta > 0.
+void ExtendCholesky(Eigen::MatrixXd& L, Index m, const Eigen::VectorXd& c, double delta) {
+  if (L.rows() <= m) {
+    const Index cap = std::max<Index>(16, 2 * L.rows());
+    Eigen::MatrixXd grown = Eigen::MatrixXd::Zero(cap, cap);
+    grown.topLeftCorner(m, m) = L.topLeftCorner(m, m);
+    L.swap(grown);
+  }
+  L.row(m).head(m) = c.transpose();
+  L(m, m) = std::sqrt(delta);
+}
+
+}  // namespace
+
+const base::OptionSchema<LandmarkOptions>& LandmarkOptions::Schema() {
+  using O = LandmarkOptions;
+  static const auto schema =
+      base::OptionSchema<O>()
+          .Add("ald_threshold", &O::ald_threshold,
+               "ALD threshold nu: a pair becomes an atom when k(s,s) - k^T K^-1 k > nu",
+               base::FiniteAbove(0.0))
+          .Add("max_size", &O::max_size, "most atoms over all actions (m_max)",
+               base::InRange(1, 100'000))
+          .Add("when_full", &O::when_full, "what the dictionary does at max_size atoms")
+          .Add("max_cache_gib", &O::max_cache_gib,
+               "bound on the cached features (16 n_replay m_max bytes) [GiB]",
+               base::FiniteAbove(0.0));
+  return schema;
+}
+
+// ---- LandmarkDictionary ----
+LandmarkDictionary::LandmarkDictionary(kernels::Kernel state_kernel, int num_actions,
+                                       Eigen::Index dim, double threshold, int capacity)
+    : kernel_(std::move(state_kernel)),
+      num_actions_(num_actions),
+      threshold_(threshold),
+      capacity_(capacity) {
+  if (num_actions < 1 || dim < 1 || !(threshold > 0.0) || capacity < 1)
+    throw Error("LandmarkDictionary: num_actions = " + std::to_string(num_actions) +
+                ", dim = " + std::to_string(dim) + ", threshold = " + std::to_string(threshold) +
+                ", capacity = " + std::to_string(capacity) +
+                " (need >= 1, >= 1, > 0 and >= 1)");
+  Z_.resize(std::min<Index>(capacity, 64), dim);
+  blocks_.resize(static_cast<size_t>(num_actions));
+  L_.resize(static_cast<size_t>(num_actions));
+}
+
+double LandmarkDictionary::Residual(const Eigen::Ref<const Eigen::VectorXd>& s, int a) const {
+  RKHS_CHECK(a >= 0 && a < num_actions_, "LandmarkDictionary::Residual: action in range");
+  const std::vector<Index>& blk = blocks_[static_cast<size_t>(a)];
+  const Index m = static_cast<Index>(blk.size());
+  const double kss = kernel_(s, s);
+  if (m == 0) return kss;
+  Eigen::VectorXd k(m);
+  for (Index j = 0; j < m; ++j) k[j] = kernel_(Z_.row(blk[static_cast<size_t>(j)]).transpose(), s);
+  return kss - ForwardSolve(L_[static_cast<size_t>(a)], m, k).squaredNorm();
+}
+
+bool LandmarkDictionary::Offer(const Eigen::Ref<const Eigen::VectorXd>& s, int a) {
+  if (a < 0 || a >= num_actions_)
+    throw Error("LandmarkDictionary::Offer: action " + std::to_string(a) + " not in [0, " +
+                std::to_string(num_actions_) + ")");
+  if (full()) return false;
+  std::vector<Index>& blk = blocks_[static_cast<size_t>(a)];
+  const Index m = static_cast<Index>(blk.size());
+  const double kss = kernel_(s, s);
+  Eigen::VectorXd c;
+  double delta = kss;
+  if (m > 0) {
+    Eigen::VectorXd k(m);
+    for (Index j = 0; j < m; ++j)
+      k[j] = kernel_(Z_.row(blk[static_cast<size_t>(j)]).transpose(), s);
+    c = ForwardSolve(L_[static_cast<size_t>(a)], m, k);
+    delta = kss - c.squaredNorm();
+  }
+  if (!(delta > threshold_)) return false;
+  const Index pos = size();
+  if (Z_.rows() <= pos) Z_.conservativeResize(std::min<Index>(capacity_, 2 * Z_.rows()), Eigen::NoChange);
+  Z_.row(pos) = s.transpose();
+  atom_action_.push_back(a);
+  ExtendCholesky(L_[static_cast<size_t>(a)], m, m > 0 ? c : Eigen::VectorXd(), delta);
+  blk.push_back(pos);
+  return true;
+}
+
+Eigen::MatrixXd LandmarkDictionary::Cholesky(int a) const {
+  const Index m = static_cast<Index>(block(a).size());
+  if (m == 0) return Eigen::MatrixXd(0, 0);
+  return L_[static_cast<size_t>(a)].topLeftCorner(m, m).triangularView<Eigen::Lower>();
+}
+
+// ---- LandmarkSpanFit ----
+LandmarkSpanFit::LandmarkSpanFit(int num_actions, kernels::Standardizer standardizer,
+                                 double lambda, double gamma)
+    : num_actions_(num_actions),
+      standardizer_(std::move(standardizer)),
+      lambda_(lambda),
+      gamma_(gamma) {
+  if (num_actions < 1 || standardizer_.dim() < 1 || !(lambda >= 0.0) || !std::isfinite(lambda) ||
+      !(gamma >= 0.0 && gamma < 1.0))
+    throw Error("LandmarkSpanFit: num_actions = " + std::to_string(num_actions) + ", dim = " +
+                std::to_string(standardizer_.dim()) + ", lambda = " + std::to_string(lambda) +
+                ", gamma = " + std::to_string(gamma) +
+                " (need >= 1, >= 1, finite >= 0, in [0, 1))");
+  S_.assign(static_cast<size_t>(num_actions), Eigen::MatrixXd());
+}
+
+void LandmarkSpanFit::EnableStateValue(double threshold) {
+  if (!(threshold > 0.0)) throw Error("LandmarkSpanFit::EnableStateValue: threshold must be > 0");
+  if (!batches_.empty() || m_ > 0)
+    throw Error("LandmarkSpanFit::EnableStateValue: must be called before the first batch");
+  state_value_ = true;
+  v_threshold_ = threshold;
+}
+
+double LandmarkSpanFit::cache_bytes() const { return 16.0 * static_cast<double>(total_ * m_); }
+
+void LandmarkSpanFit::AddBatch(const LandmarkDictionary& dict, base::Transitions batch) {
+  if (dict.size() != m_)
+    throw Error("LandmarkSpanFit::AddBatch: the dictionary grew since the last Sync");
+  if (batch.size() == 0) return;
+  if (batch.num_actions != num_actions_ || batch.dim() != standardizer_.dim())
+    throw Error("LandmarkSpanFit::AddBatch: batch with " + std::to_string(batch.num_actions) +
+                " actions and dimension " + std::to_string(batch.dim()) + " (expected " +
+                std::to_string(num_actions_) + ", " + std::to_string(standardizer_.dim()) + ")");
+  Batch b;
+  b.S = standardizer_.Apply(batch.states);
+  b.Sn = standardizer_.Apply(batch.next_states);
+  b.data = std::move(batch);
+  const Eigen::MatrixXd Z = dict.states();
+  b.X.resize(b.S.rows(), m_);
+  b.Xn.resize(b.S.rows(), m_);
+  if (m_ > 0) {
+    dict.kernel().Gram(b.S, Z, b.X);
+    dict.kernel().Gram(b.Sn, Z, b.Xn);
+  }
+  AddSums(dict, b, 1.0);
+  total_ += b.data.size();
+  batches_.push_back(std::move(b));
+}
+
+void LandmarkSpanFit::Sync(const LandmarkDictionary& dict) {
+  const Index m = dict.size();
+  if (m == m_) return;
+  RKHS_CHECK(m > m_, "LandmarkSpanFit::Sync: the dictionary only grows");
+  const Eigen::MatrixXd Znew = dict.states().middleRows(m_, m - m_);
+  for (Batch& b : batches_) {
+    const Index n = b.S.rows();
+    b.X.conservativeResize(n, m);
+    b.Xn.conservativeResize(n, m);
+    dict.kernel().Gram(b.S, Znew, b.X.rightCols(m - m_));
+    dict.kernel().Gram(b.Sn, Znew, b.Xn.rightCols(m - m_));
+  }
+  const Index m_old = m_;
+  m_ = m;
+  if (state_value_) {
+    // Offer the new atoms' states to the state-value dictionary (ALD on states alone).
+    const Eigen::MatrixXd Z = dict.states();
+    for (Index l = m_old; l < m; ++l) {
+      const Index mv = static_cast<Index>(v_atoms_.size());
+      const double kss = dict.kernel()(Z.row(l).transpose(), Z.row(l).transpose());
+      Eigen::VectorXd c;
+      double delta = kss;
+      if (mv > 0) {
+        Eigen::VectorXd k(mv);
+        for (Index j = 0; j < mv; ++j)
+          k[j] = dict.kernel()(Z.row(v_atoms_[static_cast<size_t>(j)]).transpose(),
+                               Z.row(l).transpose());
+        c = ForwardSolve(v_L_, mv, k);
+        delta = kss - c.squaredNorm();
+      }
+      if (delta > v_threshold_) {
+        ExtendCholesky(v_L_, mv, mv > 0 ? c : Eigen::VectorXd(), delta);
+        v_atoms_.push_back(l);
+      }
+    }
+  }
+  RecomputeSums(dict);
+}
+
+void LandmarkSpanFit::RecomputeSums(const LandmarkDictionary& dict) {
+  for (int a = 0; a < num_actions_; ++a) {
+    const Index ma = static_cast<Index>(dict.block(a).size());
+    S_[static_cast<size_t>(a)] = Eigen::MatrixXd::Zero(ma, ma);
+  }
+  const Index mv = static_cast<Index>(v_atoms_.size());
+  SV_ = Eigen::MatrixXd::Zero(mv, mv);
+  SVn_ = Eigen::MatrixXd::Zero(mv, mv);
+  for (const Batch& b : batches_) AddSums(dict, b, 1.0);
+}
+
+void LandmarkSpanFit::AddSums(const LandmarkDictionary& dict, const Batch& b, double sign) {
+  const Index n = b.S.rows();
+  if (m_ == 0 || n == 0) return;
+  const SerialEigen serial;
+  // Rows of each action, in order.
+  std::vector<std::vector<Index>> rows(static_cast<size_t>(num_actions_));
+  for (Index i = 0; i < n; ++i) rows[static_cast<size_t>(b.data.actions[i])].push_back(i);
+  for (int a = 0; a < num_actions_; ++a) {
+    const std::vector<Index>& blk = dict.block(a);
+    const std::vector<Index>& r = rows[static_cast<size_t>(a)];
+    if (blk.empty() || r.empty()) continue;
+    Eigen::MatrixXd& S = S_[static_cast<size_t>(a)];
+    if (S.rows() != static_cast<Index>(blk.size()))
+      S = Eigen::MatrixXd::Zero(static_cast<Index>(blk.size()), static_cast<Index>(blk.size()));
+    const Eigen::MatrixXd Xa = b.X(r, blk);
+    AddTransposeProduct(Xa, Xa, sign, S, serial.threads());
+  }
+  if (state_value_ && !v_atoms_.empty()) {
+    const Index mv = static_cast<Index>(v_atoms_.size());
+    if (SV_.rows() != mv) SV_ = Eigen::MatrixXd::Zero(mv, mv), SVn_ = Eigen::MatrixXd::Zero(mv, mv);
+    const Eigen::MatrixXd XV = b.X(Eigen::all, v_atoms_);
+    const Eigen::MatrixXd XVn =
+        (1.0 - b.data.done.array()).matrix().asDiagonal() * b.Xn(Eigen::all, v_atoms_);
+    AddTransposeProduct(XV, XV, sign, SV_, serial.threads());
+    AddTransposeProduct(XV, XVn, sign, SVn_, serial.threads());
+  }
+}
+
+void LandmarkSpanFit::Evict(const LandmarkDictionary& dict, int max_batches,
+                            std::int64_t max_transitions) {
+  if (dict.size() != m_) throw Error("LandmarkSpanFit::Evict: the dictionary grew since Sync");
+  // The sums are downdated by the same products that added the batch (and recomputed from
+  // scratch whenever atoms are added, which bounds the drift).
+  while (batches_.size() > 1 &&
+         ((max_batches > 0 && static_cast<int>(batches_.size()) > max_batches) ||
+          (max_transitions > 0 && total_ > max_transitions))) {
+    AddSums(dict, batches_.front(), -1.0);
+    total_ -= batches_.front().data.size();
+    batches_.pop_front();
+  }
+}
+
+const base::Transitions& LandmarkSpanFit::batch(int j) const {
+  if (batches_.empty()) throw Error("LandmarkSpanFit::batch: no batch");
+  if (j < 0) j = static_cast<int>(batches_.size()) - 1;
+  if (j >= static_cast<int>(batches_.size()))
+    throw Error("LandmarkSpanFit::batch: index " + std::to_string(j) + " out of range");
+  return batches_[static_cast<size_t>(j)].data;
+}
+
+void LandmarkSpanFit::SetRewards(int j, const Eigen::VectorXd& rewards) {
+  const base::Transitions& b = batch(j);
+  if (rewards.size() != b.size() || !rewards.allFinite())
+    throw Error("LandmarkSpanFit::SetRewards: batch " + std::to_string(j) + " has " +
+                std::to_string(b.size()) + " transitions; got " +
+                std::to_string(rewards.size()) + " rewards (all must be finite)");
+  batches_[static_cast<size_t>(j < 0 ? batches_.size() - 1 : static_cast<size_t>(j))]
+      .data.rewards = rewards;
+}
+
+Eigen::MatrixXd LandmarkSpanFit::Evaluate(const LandmarkDictionary& dict, const Eigen::VectorXd& c,
+                                          int j) const {
+  if (batches_.empty()) throw Error("LandmarkSpanFit::Evaluate: no batch");
+  if (j < 0) j = static_cast<int>(batches_.size()) - 1;
+  const Batch& b = batches_[static_cast<size_t>(j)];
+  RKHS_CHECK(c.size() == m_, "LandmarkSpanFit::Evaluate: coefficient count");
+  const SerialEigen serial;
+  Eigen::MatrixXd C = Eigen::MatrixXd::Zero(m_, num_actions_);
+  for (Index l = 0; l < m_; ++l) C(l, dict.actions()[static_cast<size_t>(l)]) = c[l];
+  return b.X * C;
+}
+
+namespace {
+
+// Solves the whitened system M w = rhs by partial-pivot LU; fills the report.
+void SolveWhitened(const Eigen::MatrixXd& M, const Eigen::VectorXd& rhs, Eigen::VectorXd& w,
+                   LandmarkSpanFit::Report& rep) {
+  if (M.rows() == 0) {
+    w.resize(0);
+    rep.converged = true;
+    rep.relative_residual = 0.0;
+    return;
+  }
+  if (!M.allFinite() || !rhs.allFinite()) {
+    rep.converged = false;
+    rep.message = "the landmark system has non-finite entries";
+    w = Eigen::VectorXd::Zero(M.rows());
+    return;
+  }
+  Eigen::PartialPivLU<Eigen::MatrixXd> lu(M);
+  w = lu.solve(rhs);
+  const double rn = rhs.norm();
+  rep.relative_residual = rn > 0.0 ? (rhs - M * w).norm() / rn : (M * w).norm();
+  rep.converged = w.allFinite() && rep.relative_residual <= kResidualTolerance;
+  if (!rep.converged) {
+    rep.message = "the landmark system's LU left a relative residual of " +
+                  std::to_string(rep.relative_residual) + " (singular or ill-conditioned: increase "
+                  "krr.lambda or landmarks.ald_threshold)";
+    if (!w.allFinite()) w.setZero();
+  }
+}
+
+}  // namespace
+
+LandmarkSpanFit::Report LandmarkSpanFit::FitStateValue(Eigen::VectorXd& v) {
+  const auto t0 = Clock::now();
+  Report rep;
+  if (!state_value_) throw Error("LandmarkSpanFit::FitStateValue: the state value is not enabled");
+  const SerialEigen serial;
+  const Index mv = static_cast<Index>(v_atoms_.size());
+  Eigen::VectorXd rhs = Eigen::VectorXd::Zero(mv);
+  for (const Batch& b : batches_)
+    if (mv > 0) rhs.noalias() += b.X(Eigen::all, v_atoms_).transpose() * b.data.rewards;
+  const auto L = v_L_.topLeftCorner(mv, mv).triangularView<Eigen::Lower>();
+  // M = L^-1 (SV - gamma SVn) L^-T + lambda n I.
+  Eigen::MatrixXd M = SV_ - gamma_ * SVn_;
+  L.solveInPlace(M);
+  M.transposeInPlace();
+  L.solveInPlace(M);
+  M.transposeInPlace();
+  M.diagonal().array() += lambda_ * static_cast<double>(total_);
+  L.solveInPlace(rhs);
+  Eigen::VectorXd w;
+  SolveWhitened(M, rhs, w, rep);
+  v = L.transpose().solve(w);
+  rep.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  return rep;
+}
+
+LandmarkSpanFit::Report LandmarkSpanFit::FitQ(const LandmarkDictionary& dict,
+                                              const Eigen::VectorXd& theta,
+                                              const Eigen::VectorXd& baseline,
+                                              Eigen::VectorXd& alpha) {
+  const auto t0 = Clock::now();
+  Report rep;
+  if (dict.size() != m_) throw Error("LandmarkSpanFit::FitQ: the dictionary grew since Sync");
+  if (theta.size() != m_)
+    throw Error("LandmarkSpanFit::FitQ: theta has " + std::to_string(theta.size()) +
+                " coefficients for " + std::to_string(m_) + " atoms");
+  if (baseline.size() != 0 && baseline.size() != static_cast<Index>(v_atoms_.size()))
+    throw Error("LandmarkSpanFit::FitQ: baseline size mismatch");
+  const SerialEigen serial;
+  const int A = num_actions_;
+  // Grouped order: action 0's atoms, then action 1's, ...; offset[b] starts block b.
+  std::vector<Index> offset(static_cast<size_t>(A) + 1, 0);
+  for (int a = 0; a < A; ++a)
+    offset[static_cast<size_t>(a) + 1] =
+        offset[static_cast<size_t>(a)] + static_cast<Index>(dict.block(a).size());
+  std::vector<Index> grouped;  // grouped position -> insertion position
+  grouped.reserve(static_cast<size_t>(m_));
+  for (int a = 0; a < A; ++a)
+    grouped.insert(grouped.end(), dict.block(a).begin(), dict.block(a).end());
+  // Theta as an m x A matrix: f(s, .) = x(s)^T Theta.
+  Eigen::MatrixXd Theta = Eigen::MatrixXd::Zero(m_, A);
+  for (Index l = 0; l < m_; ++l) Theta(l, dict.actions()[static_cast<size_t>(l)]) = theta[l];
+
+  // B = Phi^T (Phi - gamma G) and rhs = Phi^T r, in grouped order.
+  Eigen::MatrixXd B = Eigen::MatrixXd::Zero(m_, m_);
+  for (int a = 0; a < A; ++a) {
+    const Index o = offset[static_cast<size_t>(a)];
+    const Index ma = offset[static_cast<size_t>(a) + 1] - o;
+    if (ma > 0) B.block(o, o, ma, ma) = S_[static_cast<size_t>(a)];
+  }
+  Eigen::VectorXd rhs = Eigen::VectorXd::Zero(m_);
+  for (const Batch& b : batches_) {
+    const Index n = b.S.rows();
+    // pi(. | s'_i) from theta; G(i, grouped l) = (1 - done_i) pi(b_l | s'_i) k(s'_i, z_l).
+    const Eigen::MatrixXd P = rl::LogSoftmax(b.Xn * Theta).array().exp().matrix();
+    Eigen::MatrixXd G(n, m_);
+    for (int a = 0; a < A; ++a) {
+      const Index o = offset[static_cast<size_t>(a)];
+      const std::vector<Index>& blk = dict.block(a);
+      for (size_t j = 0; j < blk.size(); ++j)
+        G.col(o + static_cast<Index>(j)) =
+            (1.0 - b.data.done.array()) * P.col(a).array() * b.Xn.col(blk[j]).array();
+    }
+    Eigen::VectorXd r = b.data.rewards;
+    if (baseline.size() > 0) {
+      const Eigen::VectorXd vs = b.X(Eigen::all, v_atoms_) * baseline;
+      const Eigen::VectorXd vn = b.Xn(Eigen::all, v_atoms_) * baseline;
+      r.array() += -vs.array() + gamma_ * (1.0 - b.data.done.array()) * vn.array();
+    }
+    std::vector<std::vector<Index>> rows(static_cast<size_t>(A));
+    for (Index i = 0; i < n; ++i) rows[static_cast<size_t>(b.data.actions[i])].push_back(i);
+    for (int a = 0; a < A; ++a) {
+      const std::vector<Index>& r_a = rows[static_cast<size_t>(a)];
+      const std::vector<Index>& blk = dict.block(a);
+      if (r_a.empty() || blk.empty()) continue;
+      const Index o = offset[static_cast<size_t>(a)];
+      const Index ma = static_cast<Index>(blk.size());
+      const Eigen::MatrixXd Xa = b.X(r_a, blk);
+      const Eigen::MatrixXd Ga = G(r_a, Eigen::all);
+      AddTransposeProduct(Xa, Ga, -gamma_, B.middleRows(o, ma), serial.threads());
+      rhs.segment(o, ma).noalias() += Xa.transpose() * r(r_a);
+    }
+  }
+  // Whiten per block: M = L^-1 B L^-T + lambda n I, rhs_w = L^-1 rhs.
+  for (int a = 0; a < A; ++a) {
+    const Index o = offset[static_cast<size_t>(a)];
+    const Index ma = offset[static_cast<size_t>(a) + 1] - o;
+    if (ma == 0) continue;
+    const Eigen::MatrixXd La = dict.Cholesky(a);
+    La.triangularView<Eigen::Lower>().solveInPlace(B.middleRows(o, ma));
+    La.triangularView<Eigen::Lower>().solveInPlace(rhs.segment(o, ma));
+  }
+  B.transposeInPlace();
+  for (int a = 0; a < A; ++a) {
+    const Index o = offset[static_cast<size_t>(a)];
+    const Index ma = offset[static_cast<size_t>(a) + 1] - o;
+    if (ma == 0) continue;
+    dict.Cholesky(a).triangularView<Eigen::Lower>().solveInPlace(B.middleRows(o, ma));
+  }
+  B.transposeInPlace();
+  B.diagonal().array() += lambda_ * static_cast<double>(total_);
+  Eigen::VectorXd w;
+  SolveWhitened(B, rhs, w, rep);
+  // alpha = L^-T w per block, back to insertion order.
+  alpha = Eigen::VectorXd::Zero(m_);
+  for (int a = 0; a < A; ++a) {
+    const Index o = offset[static_cast<size_t>(a)];
+    const Index ma = offset[static_cast<size_t>(a) + 1] - o;
+    if (ma == 0) continue;
+    const Eigen::VectorXd x =
+        dict.Cholesky(a).triangularView<Eigen::Lower>().transpose().solve(w.segment(o, ma));
+    for (Index j = 0; j < ma; ++j) alpha[grouped[static_cast<size_t>(o + j)]] = x[j];
+  }
+  rep.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  return rep;
+}
+
+}  // namespace rkhs::policy
