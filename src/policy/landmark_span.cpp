@@ -322,6 +322,30 @@ Eigen::MatrixXd LandmarkSpanFit::Evaluate(const LandmarkDictionary& dict, const 
   return b.X * C;
 }
 
+Eigen::MatrixXd LandmarkSpanFit::EvaluateAt(const LandmarkDictionary& dict,
+                                            const Eigen::VectorXd& c,
+                                            const Eigen::Ref<const Eigen::MatrixXd>& raw) const {
+  RKHS_CHECK(c.size() == m_ && dict.size() == m_, "LandmarkSpanFit::EvaluateAt: coefficient count");
+  Eigen::MatrixXd X(raw.rows(), m_);
+  if (m_ > 0) dict.kernel().Gram(standardizer_.Apply(raw), dict.states(), X);
+  const SerialEigen serial;
+  Eigen::MatrixXd C = Eigen::MatrixXd::Zero(m_, num_actions_);
+  for (Index l = 0; l < m_; ++l) C(l, dict.actions()[static_cast<size_t>(l)]) = c[l];
+  return X * C;
+}
+
+Eigen::VectorXd LandmarkSpanFit::StateValueAt(const LandmarkDictionary& dict,
+                                              const Eigen::VectorXd& v,
+                                              const Eigen::Ref<const Eigen::MatrixXd>& raw) const {
+  RKHS_CHECK(v.size() == static_cast<Index>(v_atoms_.size()), "StateValueAt: coefficient count");
+  if (v.size() == 0) return Eigen::VectorXd::Zero(raw.rows());
+  const Eigen::MatrixXd Z = dict.states()(v_atoms_, Eigen::all);
+  Eigen::MatrixXd X(raw.rows(), Z.rows());
+  dict.kernel().Gram(standardizer_.Apply(raw), Z, X);
+  const SerialEigen serial;
+  return X * v;
+}
+
 namespace {
 
 // Solves the whitened system M w = rhs by partial-pivot LU; fills the report.

@@ -203,6 +203,13 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
           .Add("eval.max_episode_steps", &O::eval_max_episode_steps,
                "cut evaluation episodes of environments without a time limit",
                base::InRange(1, 100'000'000))
+          .Add("eval.q_check_states", &O::q_check_states,
+               "landmark: states at which Q_hat is checked against Monte-Carlo Q; 0 = off",
+               base::InRange(0, 10'000))
+          .Add("eval.q_check_rollouts", &O::q_check_rollouts,
+               "rollouts per state and action of the Monte-Carlo Q check", base::InRange(1, 100'000))
+          .Add("eval.q_check_every", &O::q_check_every, "iterations between Q checks",
+               base::InRange(1, 10'000'000))
           .Add("training.return_threshold", &O::return_threshold,
                "return threshold of steps_to_threshold; nan = the environment's",
                base::FiniteOrNan())
@@ -233,6 +240,9 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
                        " GiB at landmarks.max_size = " + std::to_string(o.landmarks.max_size) +
                        " (landmarks.max_cache_gib = " + FormatReal(o.landmarks.max_cache_gib) +
                        ")";
+            } else if (o.q_check_states > 0) {
+              return "eval.q_check_states = " + std::to_string(o.q_check_states) +
+                     ": the Monte-Carlo Q check needs policy.representation = landmark";
             } else if (o.mirror_steps != 1) {
               return "training.mirror_steps = " + std::to_string(o.mirror_steps) +
                      ": several mirror steps per batch need policy.representation = landmark";
@@ -319,6 +329,7 @@ eval::SolverType SolverBySize(const RkhsPpo::Options& o, Eigen::Index n) {
 struct Run {
   Run(const RkhsPpo::Options& options, const rl::Environment& environment, int num_actions)
       : o(options),
+        collector_env(&environment),
         kernel(kernels::Kernel(options.kernel), num_actions),
         collector(environment.Clone(), RolloutOptions(options)),
         ko(KrrOptions(options)),
@@ -355,6 +366,7 @@ struct Run {
   }
 
   const RkhsPpo::Options& o;
+  const rl::Environment* collector_env;  ///< the environment Train was given (cloned, never stepped)
   /// The kernel; the median rule replaces it after the first rollout (then it stays fixed).
   kernels::StateActionKernel kernel;
   kernels::RunningMoments moments;
@@ -377,6 +389,7 @@ struct Run {
   std::optional<LandmarkSpanFit> span;
   Eigen::VectorXd theta;  ///< f's coefficients on the atoms (insertion order)
   int mirror_index = 0;   ///< mirror steps taken (the step schedule's index)
+  double check_seconds = 0.0;  ///< this iteration's Monte-Carlo Q check (not training time)
 };
 
 // n_k: the sample schedule's size for iteration k, cut to the env-step budget (<= 0: stop).
@@ -587,6 +600,57 @@ void Step(Run& run, SoftmaxPolicy& pi, int n, const rl::Rollout& b, QFit& fit,
   rec.num_centers = pi.num_centers();
 }
 
+// ---- eval.q_check_states: Q_hat_k (coefficients alpha, baseline v) against Monte-Carlo
+// Q^{pi_k} at states evenly spaced along one episode of pi_k (the policy before the step) ----
+void CheckQ(Run& run, const SoftmaxPolicy& pi, const Eigen::VectorXd& alpha,
+            const Eigen::VectorXd& v, IterationSummary& rec) {
+  const RkhsPpo::Options& o = run.o;
+  const std::uint64_t index = static_cast<std::uint64_t>(rec.iteration);
+  auto env = run.collector_env->Clone();
+  Eigen::VectorXd obs = env->Reset(StreamSeed(o.seed, Stream::kQDiagnostic, 2 * index));
+  std::mt19937_64 rng(StreamSeed(o.seed, Stream::kQDiagnostic, 2 * index + 1));
+  std::vector<Eigen::VectorXd> states, observations;
+  Eigen::VectorXd next(obs.size()), probs(pi.num_actions());
+  for (int t = 0; t < o.eval_max_episode_steps; ++t) {
+    states.push_back(env->state());
+    observations.push_back(obs);
+    pi.ProbabilitiesAt(obs, probs);
+    const rl::StepOutcome out = env->StepInto(base::SampleIndex(probs, rng), next);
+    if (out.terminated || out.truncated) break;
+    obs.swap(next);
+  }
+  const int count = std::min<int>(o.q_check_states, static_cast<int>(states.size()));
+  Eigen::MatrixXd raw(count, obs.size());
+  std::vector<Eigen::VectorXd> picked;
+  for (int i = 0; i < count; ++i) {
+    const size_t t = states.size() * static_cast<size_t>(i) / static_cast<size_t>(count);
+    raw.row(i) = observations[t].transpose();
+    picked.push_back(states[t]);
+  }
+  Eigen::MatrixXd q_hat = run.span->EvaluateAt(*run.dict, alpha, raw);
+  if (v.size() > 0) q_hat.colwise() += run.span->StateValueAt(*run.dict, v, raw);
+  const int A = pi.num_actions();
+  Eigen::MatrixXd q_mc(count, A);
+  double se = 0.0;
+  for (int i = 0; i < count; ++i) {
+    rl::MonteCarloQOptions mo;
+    mo.rollouts = o.q_check_rollouts;
+    mo.gamma = run.ko.gamma;
+    mo.horizon = o.eval_max_episode_steps;
+    mo.seed = StreamSeed(o.seed, Stream::kQDiagnostic, 1'000'000 + index * 10'000 + i);
+    const rl::MonteCarloQResult r = rl::MonteCarloQ(pi, *env, picked[static_cast<size_t>(i)], mo);
+    q_mc.row(i) = r.q.transpose();
+    se += r.stderror.mean();
+  }
+  auto centred = [](const Eigen::MatrixXd& q) {
+    return Eigen::MatrixXd(q.colwise() - q.rowwise().mean());
+  };
+  rec.q_check_bias = (q_hat - q_mc).mean();
+  rec.q_check_advantage_rmse = std::sqrt((centred(q_hat) - centred(q_mc)).array().square().mean());
+  rec.q_check_advantage_scale = std::sqrt(centred(q_mc).array().square().mean());
+  rec.q_check_stderror = se / count;
+}
+
 // ---- policy.representation = landmark: grow the dictionary with the batch, add it to the
 // replay, then mirror_steps times fit Q_hat on the replay under the current policy and step
 // theta += Delta alpha (rkhs/policy/landmark_span.hpp). Records what FitQ and Step record for the
@@ -689,6 +753,11 @@ std::string LandmarkIteration(Run& run, const RkhsPpo::RewardFunction& reward, S
       failure = "iteration " + std::to_string(k) + ": Q solve failed: " + qr.message;
       break;
     }
+    if (j == 0 && o.q_check_states > 0 && (k == 1 || k % o.q_check_every == 0)) {
+      const auto t_check = Clock::now();
+      CheckQ(run, pi, alpha, v, rec);
+      run.check_seconds = SecondsSince(t_check);
+    }
     const Eigen::MatrixXd logits = j == 0 ? logits_before : span.Evaluate(dict, run.theta);
     const Eigen::MatrixXd q_states = span.Evaluate(dict, alpha);
     if (!q_states.allFinite()) {
@@ -716,7 +785,7 @@ std::string LandmarkIteration(Run& run, const RkhsPpo::RewardFunction& reward, S
   for (Eigen::Index l = 0; l < dict.size(); ++l)
     W(l, dict.actions()[static_cast<size_t>(l)]) = run.theta[l];
   pi.SetLandmarkExpansion(run.kernel, *run.frozen, dict.states(), W, norm(run.theta), step_norm);
-  rec.q_seconds = SecondsSince(t_fit);
+  rec.q_seconds = SecondsSince(t_fit) - run.check_seconds;
   rec.policy_rkhs_norm = pi.RkhsNorm();
   rec.policy_rkhs_norm_bound = pi.RkhsNormBound();
   rec.policy_rkhs_norm_exact = true;
@@ -774,7 +843,8 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
       Step(run, pi, n, b, fit, rec);
       failure = fit.failure;
     }
-    rec.train_seconds = SecondsSince(t_iter);
+    rec.train_seconds = SecondsSince(t_iter) - run.check_seconds;
+    run.check_seconds = 0.0;
 
     const bool failed = !rec.q_solver_converged && o.stop_on_solver_failure;
     const bool last = k == o.max_iterations ||

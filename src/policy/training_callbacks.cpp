@@ -47,6 +47,10 @@ const base::ColumnTable<IterationSummary>& MetricsTable() {
       RKHS_METRIC(q_seconds, false, true),
       RKHS_METRIC(rollout_seconds, false, true),
       RKHS_METRIC(eval_seconds, false, true),
+      RKHS_METRIC(q_check_bias, false, false),
+      RKHS_METRIC(q_check_advantage_rmse, false, false),
+      RKHS_METRIC(q_check_advantage_scale, false, false),
+      RKHS_METRIC(q_check_stderror, false, false),
       RKHS_METRIC(train_seconds, false, true),
   });
   return table;

@@ -13,6 +13,7 @@
 #include "rkhs/rl/environment.hpp"
 #include "rkhs/rl/evaluation.hpp"
 #include "rkhs/rl/rollout.hpp"
+#include "testing/corridor.hpp"
 #include "rkhs/rl/training_record.hpp"
 
 namespace rkhs::envs {
@@ -323,6 +324,51 @@ TEST(RlOptions, DefaultsAreValid) {
   EXPECT_EQ(why, "eval.episodes = 0: must be >= 1");
   EXPECT_FALSE((EvaluationOptions{.max_episode_steps = 0}).IsValid(&why));
   EXPECT_EQ(why, "eval.max_episode_steps = 0: must be >= 1");
+}
+
+}  // namespace
+}  // namespace rkhs::rl
+
+// ---- Monte-Carlo Q against the corridor's closed forms --------------------------------------
+
+
+namespace rkhs::rl {
+namespace {
+
+TEST(MonteCarloQ, EqualsTheCorridorsBellmanSolution) {
+  testing::Corridor env;  // 5 cells, reward -1 per step, terminal at cell 4
+  const double gamma = 0.9;
+  // Always right: from cell 1, right reaches the goal in 3 steps, left costs one more step to 0.
+  ProbabilityPolicy right(2, [](const Eigen::VectorXd&) { return Eigen::Vector2d(0.0, 1.0); });
+  MonteCarloQOptions o;
+  o.rollouts = 3;
+  o.gamma = gamma;
+  Eigen::VectorXd cell(1);
+  cell << 1.0;
+  const MonteCarloQResult det = MonteCarloQ(right, env, cell, o);
+  EXPECT_NEAR(det.q[1], -(1 + gamma + gamma * gamma), 1e-14);
+  EXPECT_NEAR(det.q[0], -(1 + gamma + gamma * gamma + gamma * gamma * gamma +
+                          gamma * gamma * gamma * gamma), 1e-14);
+  EXPECT_LT(det.stderror.maxCoeff(), 1e-14);  // deterministic: every rollout the same
+  // The uniform policy: V solves V(c) = -1 + gamma (V(max(c-1, 0)) + V(c+1)) / 2, V(4) = 0, and
+  // Q(c, a) = -1 + gamma V(next). Monte Carlo within 4 standard errors.
+  ProbabilityPolicy uniform(2, [](const Eigen::VectorXd&) { return Eigen::Vector2d(0.5, 0.5); });
+  Eigen::MatrixXd M = Eigen::MatrixXd::Identity(4, 4);
+  for (int c = 0; c < 4; ++c) {
+    M(c, std::max(c - 1, 0)) -= gamma / 2;
+    if (c + 1 < 4) M(c, c + 1) -= gamma / 2;
+  }
+  const Eigen::VectorXd V = M.lu().solve(Eigen::VectorXd::Constant(4, -1.0));
+  o.rollouts = 4000;
+  o.seed = 7;
+  cell << 2.0;
+  const MonteCarloQResult mc = MonteCarloQ(uniform, env, cell, o);
+  const double q_left = -1 + gamma * V[1];
+  EXPECT_NEAR(mc.q[0], q_left, 4 * mc.stderror[0]) << q_left;
+  EXPECT_NEAR(mc.q[1], -1 + gamma * V[3], 4 * mc.stderror[1]);
+  EXPECT_GT(mc.stderror.minCoeff(), 0.0);
+  o.rollouts = 0;
+  EXPECT_THROW(MonteCarloQ(uniform, env, cell, o), Error);
 }
 
 }  // namespace

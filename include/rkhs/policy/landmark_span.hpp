@@ -162,6 +162,12 @@ class LandmarkSpanFit {
   /// newest batch) from the cached features.
   Eigen::MatrixXd Evaluate(const LandmarkDictionary& dict, const Eigen::VectorXd& c,
                            int j = -1) const;
+  /// The same at raw states (features computed here: n m kernel values).
+  Eigen::MatrixXd EvaluateAt(const LandmarkDictionary& dict, const Eigen::VectorXd& c,
+                             const Eigen::Ref<const Eigen::MatrixXd>& raw_states) const;
+  /// V(s_i) = sum_j v_j k(s_i, z_{V,j}) at raw states (v from FitStateValue).
+  Eigen::VectorXd StateValueAt(const LandmarkDictionary& dict, const Eigen::VectorXd& v,
+                               const Eigen::Ref<const Eigen::MatrixXd>& raw_states) const;
   /// The raw transitions of batch j (oldest first; -1: the newest).
   const base::Transitions& batch(int j = -1) const;
   /// Rewrites batch j's rewards (a learned reward); size n_j, finite. Throws rkhs::Error.

@@ -12,6 +12,12 @@
 //     record docs/interfaces.md's metrics (IterationSummary), evaluate pi_{k+1} every eval_every
 //       iterations on eval_episodes separate seeded episodes, call the callbacks
 //
+// With policy.representation = landmark (rkhs/policy/landmark_span.hpp) the fit and the step are
+// those of the landmark span: the batch grows an ALD dictionary of state-action atoms, joins the
+// replay, and training.mirror_steps times Q_hat is fitted in the span on the whole replay (next
+// action in expectation under the current policy) and theta += Delta alpha. The cost per
+// iteration is then constant once the dictionary is full and the replay window capped.
+//
 // Bandits use the same loop: a one-step episodic environment with a constant observation and
 // the delta kernel (Q_hat is then a ridge-shrunk mean reward per arm).
 //
@@ -232,6 +238,15 @@ class RkhsPpo {
     /// Evaluation episodes are cut after this many steps when the environment has no time
     /// limit of its own (spec().max_episode_steps == 0). Default 100000.
     int eval_max_episode_steps = 100000;
+
+    /// landmark representation: every q_check_every iterations (and at the first), check
+    /// Q_hat_k against Monte-Carlo Q^{pi_k} at this many states, evenly spaced along one
+    /// episode of pi_k, q_check_rollouts rollouts per state and action (IterationSummary's
+    /// q_check_*; the check's episodes count neither as training steps nor in train_seconds).
+    /// 0 = off. Default 0.
+    int q_check_states = 0;
+    int q_check_rollouts = 20;
+    int q_check_every = 10;
 
     // ---- bookkeeping ----
     /// Return threshold for steps-to-threshold; NaN uses the environment's reward_threshold

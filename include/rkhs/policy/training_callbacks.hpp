@@ -53,6 +53,15 @@ struct IterationSummary : rl::TrainingRecord {
   /// This iteration's training wall time (rollout, fits, steps; evaluation excluded) [s]: the
   /// cost per iteration.
   double train_seconds = 0.0;
+  /// eval.q_check_states > 0 (landmark representation): Q_hat_k against a Monte-Carlo
+  /// Q^{pi_k} at states of an episode of pi_k, every action: the mean of Q_hat - Q_MC (with the
+  /// state-value baseline Q_hat includes V_hat), the RMS error of the advantages Q - mean_a Q
+  /// (what the softmax step sees), the RMS of the Monte-Carlo advantages themselves, and the
+  /// mean standard error of the Monte-Carlo means. NaN when not checked.
+  double q_check_bias = std::numeric_limits<double>::quiet_NaN();
+  double q_check_advantage_rmse = std::numeric_limits<double>::quiet_NaN();
+  double q_check_advantage_scale = std::numeric_limits<double>::quiet_NaN();
+  double q_check_stderror = std::numeric_limits<double>::quiet_NaN();
   /// Actions taken in this rollout, per action (a bandit's arm pulls).
   std::vector<std::int64_t> action_counts;
 };

@@ -45,4 +45,23 @@ struct EvaluationResult {
 EvaluationResult MonteCarloEvaluate(const StochasticPolicy& policy, const Environment& environment,
                                     const EvaluationOptions& options);
 
+/// Monte-Carlo Q^pi at one environment state: rollout j of action a starts from a clone reset
+/// with StreamSeed(seed, j) and set to `state` (Environment::SetState), takes a, then samples
+/// pi until termination, truncation (the clone's own time limit, counted from the reset) or
+/// `horizon` steps; Q(a) is the mean discounted return sum_t gamma^t r_t over the rollouts, with
+/// common random numbers across actions (rollout j of every action draws from the same stream).
+struct MonteCarloQOptions {
+  int rollouts = 20;       ///< >= 1
+  double gamma = 0.99;     ///< in [0, 1)
+  int horizon = 1000;      ///< >= 1 steps per rollout
+  std::uint64_t seed = 0;
+};
+struct MonteCarloQResult {
+  Eigen::VectorXd q;         ///< A values
+  Eigen::VectorXd stderror;  ///< standard error of each mean (sample std / sqrt(rollouts))
+};
+MonteCarloQResult MonteCarloQ(const StochasticPolicy& policy, const Environment& environment,
+                              const Eigen::Ref<const Eigen::VectorXd>& state,
+                              const MonteCarloQOptions& options);
+
 }  // namespace rkhs::rl
