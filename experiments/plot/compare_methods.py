@@ -9,11 +9,15 @@ optionally only those whose summary.json params match (e.g. env_backend=box2d). 
 mean_return is smoothed over `window` iterations; runs that stopped early (ppo-clip's
 stop_patience, after staying solved) keep their last smoothed value to the end of the axis,
 so the mean over seeds is over every seed at every x. The band is +- one standard deviation.
-The table gives, per curve: seeds that reached the threshold (an iteration's training mean
-return >= threshold: summary.json's steps_to_threshold) and that stayed (steps_stays_solved:
-every later iteration of the run at or above it), the medians of those env steps and of the wall
-seconds to the threshold over the seeds that reached it, and the median training speed in env
-steps/s (env_steps / train_seconds).
+The table gives, per curve: seeds that reached the threshold on the per-batch training mean
+(an iteration's training mean return >= threshold: summary.json's steps_to_threshold) and whose
+batches stayed there (steps_batch_stays: every later iteration of the run at or above it), the
+medians of those env steps and of the wall seconds to the threshold over the seeds that reached
+it; then Gymnasium's evaluation-based criterion, over the seeds it applies to (evaluated with
+>= 100 episodes: stays_solved not null): seeds solved (an evaluation's mean >= threshold), the
+median training env steps to solved (steps_to_solved) and the seeds that stay solved (every later
+evaluation >= threshold); and the median training speed in env steps/s (env_steps /
+train_seconds). The curves are the per-batch training means.
 """
 import argparse
 import os
@@ -101,7 +105,7 @@ def main():
             ax.axhline(threshold, color="gray", linestyle=":", label=f"threshold {threshold:g}")
         ax.set_xscale("log")
         ax.set_xlabel(xlabel + " (log)")
-        ax.set_ylabel(f"training mean return ({args.window}-iteration moving average)")
+        ax.set_ylabel(f"per-batch training mean return ({args.window}-iteration moving average)")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.suptitle(args.title)
@@ -109,14 +113,22 @@ def main():
     fig.savefig(args.out, dpi=110)
     print(f"compare_methods: wrote {args.out}")
 
-    lines = ["| method | seeds | reached | stayed | median env steps to threshold | "
-             "median env steps stays solved from | median wall s to threshold | "
+    lines = ["| method | seeds | batch reached | batch stayed | median env steps to threshold "
+             "(batch) | median env steps batch stays from | median wall s to threshold (batch) | "
+             "solved (eval) | median training env steps to solved | stays solved (eval) | "
              "median env steps/s |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|"]
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for label, runs in curves:
         s = [r[0] for r in runs]
         reached = [x.get("steps_to_threshold") for x in s]
-        stayed = [x.get("steps_stays_solved") for x in s]
+        stayed = [x.get("steps_batch_stays") for x in s]
+        judged = [x for x in s if isinstance(x.get("stays_solved"), bool)]
+        solved = [x.get("steps_to_solved") for x in judged]
+        n_solved = sum(v is not None for v in solved)
+        n_stays = sum(bool(x["stays_solved"]) for x in judged)
+        eval_cols = (f"{n_solved}/{len(judged)} | "
+                     f"{median_or_dash(solved, lambda v: f'{v:,.0f}')} | {n_stays}/{len(judged)}"
+                     if judged else "- | - | -")
         wall = [x.get("wall_seconds_to_threshold") for x in s]
         speed = []
         for x in s:
@@ -128,7 +140,7 @@ def main():
             f"{sum(v is not None for v in stayed)}/{len(s)} | "
             f"{median_or_dash(reached, lambda v: f'{v:,.0f}')} | "
             f"{median_or_dash(stayed, lambda v: f'{v:,.0f}')} | "
-            f"{median_or_dash(wall, lambda v: f'{v:.2f}')} | "
+            f"{median_or_dash(wall, lambda v: f'{v:.2f}')} | {eval_cols} | "
             f"{median_or_dash(speed or [None], lambda v: f'{v:,.0f}')} |")
     table = "\n".join(lines)
     print(table)

@@ -11,7 +11,12 @@ names the environment, backend and c), eval_curves.png when eval_return is recor
 through the evaluated iterations only); with --x env_steps the files are learning_curves_env_steps.png
 and eval_curves_env_steps.png, so both views can sit side by side; and
 heatmap_final_return.png / heatmap_steps_to_threshold.png when exactly two parameters besides
-the seed are swept (e.g. schedule_c x schedule_power). Inverse-RL runs (kind irl-tabular, a
+the seed are swept (e.g. schedule_c x schedule_power). Runs evaluated with 100 episodes or more
+(summary.json's eval_episodes) also get solved_curves.png and solved.md, Gymnasium's "solved"
+view: the evaluation mean return (sampled actions; the greedy policy dashed when
+eval_greedy_return is recorded) against TRAINING env steps with the threshold line, the per-batch
+training mean beside it, labelled as such, and per setting the seeds solved, the median
+steps_to_solved and the seeds that stay solved (every later evaluation >= threshold). Inverse-RL runs (kind irl-tabular, a
 `gap` column) get gap.png instead: G(theta_i) - G* per iteration on a log scale, one thin line per
 run and the median per setting. Sample-complexity runs get sample_complexity.py's figures and
 slope table (error against n, L2 and L-infinity panels, bootstrap intervals); chain-mirror-descent
@@ -187,6 +192,57 @@ def plot_curves(groups, key, x_key, window, title, path, ylabel, step_scale=None
     axes[0].set_ylabel(ylabel)
     axes[1].legend(fontsize=8, loc="best")
     save_figure(fig, path, dpi=110)
+
+
+def solved_counts(runs):
+    """(runs the criterion applies to, solved, stayed, steps_to_solved of the solved runs) from
+    the summaries: the criterion applies when stays_solved is a boolean (not null)."""
+    judged = [s for s, _ in runs if isinstance(s.get("stays_solved"), bool)]
+    steps = [s["steps_to_solved"] for s in judged if s.get("steps_to_solved") is not None]
+    return len(judged), len(steps), sum(bool(s["stays_solved"]) for s in judged), steps
+
+
+def plot_solved(groups, title, out_dir, step_scale=None, threshold=None):
+    """solved_curves.png (evaluation mean return and per-batch training mean against training
+    env steps, mean +- std over seeds) and solved.md (per setting: solved, median
+    steps_to_solved, stays solved). Only for runs with eval_episodes >= 100."""
+    episodes = sorted({s.get("eval_episodes") for runs in groups.values() for s, _ in runs
+                       if s.get("eval_episodes")})
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4.8), sharey=True)
+    lines = ["| setting | seeds | solved | median training env steps to solved | stays solved |",
+             "|---|---:|---:|---:|---:|"]
+    for k, (setting, runs) in enumerate(sorted(groups.items(), key=lambda g: sort_key(g[0]))):
+        color = f"C{k % 10}"
+        judged, solved, stayed, steps = solved_counts(runs)
+        counts = f"solved {solved}/{judged}, stay {stayed}/{judged}" if judged else "criterion n/a"
+        label = f"{label_of(setting, step_scale)} (n={len(runs)}; {counts})"
+        for ax, key, style, what in ((axes[0], "eval_return", "-", label),
+                                     (axes[0], "eval_greedy_return", "--", None),
+                                     (axes[1], "mean_return", "-", label)):
+            if not all(key in c and np.isfinite(c[key]).any() for _, c in runs):
+                continue
+            x, mean, std = stack(runs, key, "env_steps")
+            ok = np.isfinite(mean)
+            ax.plot(x[ok], mean[ok], style, color=color, lw=1.4, label=what)
+            if style == "-":
+                ax.fill_between(x[ok], mean[ok] - std[ok], mean[ok] + std[ok], color=color,
+                                alpha=0.15)
+        med = f"{np.median(steps):,.0f}" if steps else "-"
+        lines.append(f"| {label_of(setting, step_scale)} | {len(runs)} | {solved}/{judged} | "
+                     f"{med} | {stayed}/{judged} |")
+    n_text = "/".join(str(e) for e in episodes) if episodes else "?"
+    axes[0].set_title(f"{title}\nevaluation: mean return of {n_text} episodes, sampled actions "
+                      "(dashed: greedy, same episodes)", fontsize=9)
+    axes[1].set_title(f"{title}\nper-batch training mean return (episodes that ended in the "
+                      "iteration's batch)", fontsize=9)
+    for ax in axes:
+        if threshold is not None:
+            ax.axhline(threshold, color="k", ls=":", lw=1, label=f"threshold {fmt_number(threshold)}")
+        finish_axes(ax, xlabel="training env steps (evaluation steps excluded)")
+    axes[0].set_ylabel("mean return (mean ± std over seeds)")
+    axes[0].legend(fontsize=7, loc="best")
+    save_figure(fig, os.path.join(out_dir, "solved_curves.png"), dpi=110)
+    write_lines(os.path.join(out_dir, "solved.md"), lines)
 
 
 def running_mean(y):
@@ -432,11 +488,14 @@ def plot_experiment(exp_dir, x_key, window):
     else:
         plot_curves(groups, "mean_return", x_key, window, title,
                     os.path.join(out_dir, f"learning_curves{suffix}.png"),
-                    "mean return of finished episodes", scale, threshold)
+                    "per-batch training mean return (episodes that ended in the batch)", scale,
+                    threshold)
     if all("eval_return" in c and not np.all(np.isnan(c["eval_return"])) for _, c in runs):
         plot_curves(groups, "eval_return", x_key, window, title + " (evaluation)",
-                    os.path.join(out_dir, f"eval_curves{suffix}.png"), "evaluation return", scale,
-                    threshold)
+                    os.path.join(out_dir, f"eval_curves{suffix}.png"),
+                    "evaluation mean return (sampled actions)", scale, threshold)
+        if not bandit and all((s.get("eval_episodes") or 0) >= 100 for s, _ in runs):
+            plot_solved(groups, title, out_dir, scale, threshold)
     if len(groups) > 1 and len({k for s, _ in runs for k in s.get("params", {}) if k != "seed"}) >= 1:
         plot_heatmaps(runs, out_dir)
     if all("q_rkhs_norm" in c and "policy_rkhs_norm_bound" in c for _, c in runs):

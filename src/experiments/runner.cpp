@@ -703,8 +703,11 @@ std::string MeanStd(const std::vector<double>& v, const char* format) {
 
 std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
   struct Group {
-    std::vector<double> finals, steps, stays, walls, rewards, optimal;
+    std::vector<double> finals, steps, stays, walls, rewards, optimal, solved_steps;
     int runs = 0, failed = 0, reached = 0;
+    // Evaluation-based (Gymnasium's criterion): runs where it applies (stays_solved is a
+    // boolean, not null), of which solved and staying solved.
+    int judged = 0, solved = 0, stayed = 0;
   };
   // Groups in the order of their first run (the sweep's order: values as listed in the config).
   std::vector<std::pair<std::string, Group>> groups;
@@ -731,8 +734,16 @@ std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
     number("final_mean_return", g.finals);
     number("average_reward", g.rewards);
     number("optimal_action_fraction", g.optimal);
-    number("steps_stays_solved", g.stays);
+    number("steps_batch_stays", g.stays);
     number("wall_seconds_to_threshold", g.walls);
+    if (s.contains("stays_solved") && s["stays_solved"].is_boolean()) {
+      ++g.judged;
+      if (s.contains("steps_to_solved") && s["steps_to_solved"].is_number()) {
+        ++g.solved;
+        g.solved_steps.push_back(s["steps_to_solved"].get<double>());
+      }
+      if (s["stays_solved"].get<bool>()) ++g.stayed;
+    }
     if (s.contains("optimal_action_fraction")) bandit = true;
     if (s.contains("steps_to_threshold") && s["steps_to_threshold"].is_number()) {
       g.steps.push_back(s["steps_to_threshold"].get<double>());
@@ -745,9 +756,12 @@ std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
     std::snprintf(line, sizeof line, "%-40s %5s %24s %26s\n", "setting", "runs",
                   "average reward mean+-std", "optimal-arm pulls mean+-std");
   } else {
-    std::snprintf(line, sizeof line, "%-40s %5s %22s %10s %13s %13s %9s\n", "setting", "runs",
-                  "final return mean+-std", "reached", "median steps", "stays solved",
-                  "wall to threshold [s]");
+    // Per-batch training means first (reached / median steps / batch stays / wall), then the
+    // evaluation-based figures (solved / median steps to solved / stays solved).
+    std::snprintf(line, sizeof line, "%-40s %5s %22s %10s %13s %13s %9s | %8s %15s %12s\n",
+                  "setting", "runs", "final return mean+-std", "reached", "median steps",
+                  "batch stays", "wall to threshold [s]", "solved", "median to solved",
+                  "stays solved");
   }
   os << line;
   for (auto& [key, g] : groups) {
@@ -772,9 +786,16 @@ std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
     };
     char wall[32] = "-";
     if (!g.walls.empty()) std::snprintf(wall, sizeof wall, "%.2f", median_of(g.walls));
-    std::snprintf(line, sizeof line, "%-40s %5d %22s %4d/%-5d %13s %13s %9s%s\n", key.c_str(),
-                  g.runs, MeanStd(g.finals, "%.1f +- %.1f").c_str(), g.reached, g.runs,
-                  median(g.steps).c_str(), median(g.stays).c_str(), wall, failed.c_str());
+    // The evaluation columns count over the runs the criterion applies to ("-" for none).
+    auto of_judged = [&](int count) -> std::string {
+      if (g.judged == 0) return "-";
+      return std::to_string(count) + "/" + std::to_string(g.judged);
+    };
+    std::snprintf(line, sizeof line, "%-40s %5d %22s %4d/%-5d %13s %13s %9s | %8s %15s %12s%s\n",
+                  key.c_str(), g.runs, MeanStd(g.finals, "%.1f +- %.1f").c_str(), g.reached,
+                  g.runs, median(g.steps).c_str(), median(g.stays).c_str(), wall,
+                  of_judged(g.solved).c_str(), median(g.solved_steps).c_str(),
+                  of_judged(g.stayed).c_str(), failed.c_str());
     os << line;
   }
   return os.str();

@@ -101,9 +101,13 @@ std::string Summary::BriefReport() const {
       os << *steps_to_threshold << " steps (iteration " << *iteration_to_threshold << ")";
     else
       os << "never";
-    if (stays_solved_from_iteration)
-      os << ", stays solved from iteration " << *stays_solved_from_iteration << " ("
-         << *steps_stays_solved << " steps)";
+    if (batch_stays_from_iteration)
+      os << ", per-batch mean stays from iteration " << *batch_stays_from_iteration << " ("
+         << *steps_batch_stays << " steps)";
+    if (steps_to_solved)
+      os << "; solved (" << eval_episodes << "-episode evaluation) at " << *steps_to_solved
+         << " steps (iteration " << *iteration_solved << ")"
+         << (stays_solved.value_or(false) ? ", stays solved" : ", does not stay");
   }
   if (!message.empty()) os << "; " << message;
   return os.str();
@@ -196,6 +200,8 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
           .Add("eval.episodes", &O::eval_episodes, "episodes per evaluation (common seeds)",
                base::InRange(1, 1'000'000))
           .Add("eval.greedy", &O::eval_greedy, "evaluate argmax_a f(s, a) instead of sampling")
+          .Add("eval.report_greedy", &O::eval_report_greedy,
+               "also evaluate argmax_a f(s, a) on the same episodes (eval_greedy_return)")
           .Add("eval.max_episode_steps", &O::eval_max_episode_steps,
                "cut evaluation episodes of environments without a time limit",
                base::InRange(1, 100'000'000))
@@ -203,6 +209,9 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
                "return threshold of steps_to_threshold; nan = the environment's",
                base::FiniteOrNan())
           .Check([](const O& o) {
+            if (o.eval_greedy && o.eval_report_greedy)
+              return std::string("eval.report_greedy = true: eval.greedy already evaluates the "
+                                 "greedy policy");
             if (o.replay_batches != 1 && o.krr.next_action != eval::NextActionForm::kExpected)
               return "samples.replay_batches = " + std::to_string(o.replay_batches) +
                      ": replay needs krr.next_action = expected (the old batches' sampled next "
@@ -558,6 +567,9 @@ void EvaluatePolicy(const RkhsPpo::Options& o, const SoftmaxPolicy& pi,
   const auto t_eval = Clock::now();
   rec.eval_return = RkhsPpo::Evaluate(pi, environment, o.eval_episodes, o.seed, o.eval_greedy,
                                       o.eval_max_episode_steps);
+  if (o.eval_report_greedy)  // the same seeds: the same episodes' starts
+    rec.eval_greedy_return = RkhsPpo::Evaluate(pi, environment, o.eval_episodes, o.seed, true,
+                                               o.eval_max_episode_steps);
   rec.eval_seconds = SecondsSince(t_eval);
 }
 
@@ -624,6 +636,8 @@ Summary RkhsPpo::Train(const rl::Environment& environment) {
   // ---- the end-of-training summary ----
   const kernels::StateActionKernel& kernel = run.kernel;
   summary.RecordReturns(returns);
+  summary.eval_episodes = o.eval_every > 0 ? o.eval_episodes : 0;
+  summary.eval_greedy = o.eval_greedy;
   summary.RecordIterations(summary.iterations);
   summary.bandwidths = kernel.state_kernel().params().bandwidths;
   summary.eval_seconds = eval_total;

@@ -44,6 +44,7 @@ const base::ColumnTable<IterationSummary>& MetricsTable() {
       RKHS_METRIC(fit_samples, true, false),
       RKHS_METRIC(q_rkhs_norm, false, false),
       RKHS_METRIC(policy_rkhs_norm_exact, true, false),
+      RKHS_METRIC(eval_greedy_return, false, false),
       RKHS_METRIC(q_seconds, false, true),
       RKHS_METRIC(rollout_seconds, false, true),
       RKHS_METRIC(eval_seconds, false, true),

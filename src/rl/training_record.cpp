@@ -47,13 +47,13 @@ std::optional<std::size_t> ReturnTracker::StaysFrom() const {
   return from;
 }
 
-std::optional<int> ReturnTracker::stays_solved_from_iteration() const {
+std::optional<int> ReturnTracker::batch_stays_from_iteration() const {
   const auto from = StaysFrom();
   if (!from) return std::nullopt;
   return points_[*from].iteration;
 }
 
-std::optional<std::int64_t> ReturnTracker::steps_stays_solved() const {
+std::optional<std::int64_t> ReturnTracker::steps_batch_stays() const {
   const auto from = StaysFrom();
   if (!from) return std::nullopt;
   return points_[*from].env_steps;
@@ -68,8 +68,8 @@ double ReturnTracker::final_mean_return() const {
 void TrainingSummary::RecordReturns(const ReturnTracker& returns) {
   iteration_to_threshold = returns.iteration_to_threshold();
   steps_to_threshold = returns.steps_to_threshold();
-  stays_solved_from_iteration = returns.stays_solved_from_iteration();
-  steps_stays_solved = returns.steps_stays_solved();
+  batch_stays_from_iteration = returns.batch_stays_from_iteration();
+  steps_batch_stays = returns.steps_batch_stays();
   final_mean_return = returns.final_mean_return();
   episodes_finished = returns.episodes_finished();
 }
@@ -100,11 +100,18 @@ std::vector<std::pair<std::string, SummaryValue>> TrainingSummaryFields(const Tr
       {"iteration_to_threshold", opt_int(s.iteration_to_threshold)},
       {"steps_to_threshold", opt_int(s.steps_to_threshold)},
       {"wall_seconds_to_threshold", opt_real(s.wall_seconds_to_threshold)},
-      {"stays_solved_from_iteration", opt_int(s.stays_solved_from_iteration)},
-      {"steps_stays_solved", opt_int(s.steps_stays_solved)},
-      {"wall_seconds_stays_solved", opt_real(s.wall_seconds_stays_solved)},
+      {"batch_stays_from_iteration", opt_int(s.batch_stays_from_iteration)},
+      {"steps_batch_stays", opt_int(s.steps_batch_stays)},
+      {"wall_seconds_batch_stays", opt_real(s.wall_seconds_batch_stays)},
+      {"eval_episodes", static_cast<std::int64_t>(s.eval_episodes)},
+      {"evaluations", s.evaluations},
+      {"iteration_solved", opt_int(s.iteration_solved)},
+      {"steps_to_solved", opt_int(s.steps_to_solved)},
+      {"wall_seconds_to_solved", opt_real(s.wall_seconds_to_solved)},
+      {"stays_solved", s.stays_solved ? SummaryValue{*s.stays_solved} : SummaryValue{}},
       {"final_mean_return", real(s.final_mean_return)},
       {"final_eval_return", real(s.final_eval_return)},
+      {"final_eval_greedy_return", real(s.final_eval_greedy_return)},
       {"episodes_finished", s.episodes_finished},
   };
 }

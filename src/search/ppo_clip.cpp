@@ -141,8 +141,10 @@ const base::OptionSchema<PpoClip::Options>& PpoClip::Options::Schema() {
           .Add("seed", &O::seed, "the run's one seed")
           .Add("eval_every", &O::eval_every, "evaluate every this many iterations (0: never)",
                base::InRange(0, 1'000'000))
-          .Add("eval_episodes", &O::eval_episodes, "evaluation episodes",
-               base::InRange(1, 100000))
+          .Add("eval_episodes", &O::eval_episodes,
+               "evaluation episodes (>= 100 for the 'solved' figures)", base::InRange(1, 100000))
+          .Add("eval_report_greedy", &O::eval_report_greedy,
+               "also evaluate the greedy policy on the same episodes (eval_greedy_return)")
           .Add("return_threshold", &O::return_threshold,
                "'solved' return (nan: the environment's reward threshold)", base::FiniteOrNan());
   return schema;
@@ -205,6 +207,8 @@ const base::ColumnTable<PpoClipIteration>& PpoClipMetricsTable() {
       Real<R>("policy_loss", [](const R& r) { return r.policy_loss; }),
       Real<R>("value_loss", [](const R& r) { return r.value_loss; }),
       Real<R>("entropy", [](const R& r) { return r.entropy; }),
+      Real<R>("eval_greedy_return", [](const R& r) { return r.eval_greedy_return; }),
+      base::Seconds<R>("eval_seconds", [](const R& r) { return r.eval_seconds; }),
   });
   return table;
 }
@@ -214,7 +218,11 @@ std::string PpoClip::Summary::BriefReport() const {
   out << base::EnumName(status) << ": " << iterations.size() << " iterations, " << env_steps
       << " env steps in " << wall_seconds << " s (" << steps_per_second
       << " steps/s), final mean return " << final_mean_return;
-  if (steps_to_threshold) out << ", threshold " << threshold << " at " << *steps_to_threshold << " steps";
+  if (steps_to_threshold)
+    out << ", per-batch training mean " << threshold << " at " << *steps_to_threshold << " steps";
+  if (steps_to_solved)
+    out << ", solved (" << eval_episodes << "-episode evaluation >= " << threshold << ") at "
+        << *steps_to_solved << " steps" << (stays_solved.value_or(false) ? ", stays solved" : "");
   if (!message.empty()) out << " (" << message << ")";
   return out.str();
 }
@@ -372,10 +380,19 @@ PpoClip::Summary PpoClip::Train(const rl::Environment& environment) {
     rec.episodes = static_cast<int>(finished.size());
     rec.mean_return = tracker.AddIteration(rec.iteration, rec.env_steps, finished);
     if (o.eval_every > 0 && k % o.eval_every == 0) {
+      // On fresh clones of `environment`: no training step, no collector state is touched.
+      const auto t_eval = Clock::now();
+      const MlpPolicy trained(actor_);
       rl::EvaluationOptions eo;
       eo.episodes = o.eval_episodes;
       eo.seed = o.seed;
-      rec.eval_return = rl::MonteCarloEvaluate(MlpPolicy(actor_), environment, eo).mean_return;
+      rec.eval_return = rl::MonteCarloEvaluate(trained, environment, eo).mean_return;
+      if (o.eval_report_greedy) {
+        eo.greedy = true;  // the same episodes' seeds
+        rec.eval_greedy_return = rl::MonteCarloEvaluate(trained, environment, eo).mean_return;
+      }
+      rec.eval_seconds = std::chrono::duration<double>(Clock::now() - t_eval).count();
+      summary.eval_seconds += rec.eval_seconds;
     }
     rec.wall_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
     summary.iterations.push_back(rec);
@@ -399,6 +416,7 @@ PpoClip::Summary PpoClip::Train(const rl::Environment& environment) {
   summary.steps_per_second =
       summary.wall_seconds > 0.0 ? static_cast<double>(summary.env_steps) / summary.wall_seconds : 0.0;
   summary.RecordReturns(tracker);
+  summary.eval_episodes = o.eval_every > 0 ? o.eval_episodes : 0;
   summary.RecordIterations(summary.iterations);
   return summary;
 }

@@ -36,7 +36,7 @@ TEST(RkhsPpoSlow, CartPoleReaches475WithinBudgetAndStaysSolved) {
     ASSERT_TRUE(s.usable()) << s.message;
     ASSERT_TRUE(s.steps_to_threshold.has_value()) << "seed " << seed;
     EXPECT_LE(*s.steps_to_threshold, 12000) << "seed " << seed;
-    EXPECT_TRUE(s.stays_solved_from_iteration.has_value()) << "seed " << seed;
+    EXPECT_TRUE(s.batch_stays_from_iteration.has_value()) << "seed " << seed;
     EXPECT_GE(s.final_mean_return, 475.0) << "seed " << seed;
     steps.push_back(*s.steps_to_threshold);
   }

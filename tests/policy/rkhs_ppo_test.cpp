@@ -441,6 +441,36 @@ TEST(RkhsPpo, RecordsAreConsistentWithTheirDefinitions) {
   EXPECT_EQ(s.env_steps, 600);
 }
 
+TEST(RkhsPpo, EvaluationsAreNotTrainingStepsAndReportTheGreedyPolicyBeside) {
+  const auto env = envs::MakeEnvironment("cartpole");
+  RkhsPpo::Options o = SmallCartPoleOptions(4);
+  o.eval_report_greedy = true;
+  RkhsPpo ppo(o);
+  const Summary s = ppo.Train(*env);
+  ASSERT_EQ(s.iterations.size(), 3u);
+  for (std::size_t i = 0; i < 3; ++i) {
+    EXPECT_EQ(s.iterations[i].env_steps, 200 * static_cast<std::int64_t>(i + 1));
+    EXPECT_TRUE(std::isfinite(s.iterations[i].eval_greedy_return));
+  }
+  EXPECT_EQ(s.env_steps, 600);
+  EXPECT_EQ(s.evaluations, 3);
+  EXPECT_EQ(s.eval_episodes, 2);
+  EXPECT_FALSE(s.stays_solved.has_value());  // 2 episodes: the criterion does not apply
+  EXPECT_EQ(s.final_eval_greedy_return, s.iterations.back().eval_greedy_return);
+  EXPECT_EQ(s.iterations.back().eval_greedy_return,
+            RkhsPpo::Evaluate(ppo.policy(), *env, 2, o.seed, true));
+  // Without the option the column is NaN; eval.greedy and eval.report_greedy together are
+  // refused.
+  o.eval_report_greedy = false;
+  RkhsPpo plain(o);
+  EXPECT_TRUE(std::isnan(plain.Train(*env).iterations[0].eval_greedy_return));
+  o.eval_report_greedy = true;
+  o.eval_greedy = true;
+  std::string why;
+  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_NE(why.find("eval.report_greedy"), std::string::npos) << why;
+}
+
 TEST(RkhsPpo, KlTargetedStepsMeetTheTargetDuringTraining) {
   const auto env = envs::MakeEnvironment("cartpole");
   RkhsPpo::Options o = SmallCartPoleOptions(5);

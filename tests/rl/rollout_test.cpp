@@ -10,6 +10,7 @@
 #include "rkhs/base/random.hpp"
 #include "rkhs/envs/bandit.hpp"
 #include "rkhs/envs/registry.hpp"
+#include "rkhs/rl/callbacks.hpp"
 #include "rkhs/rl/environment.hpp"
 #include "rkhs/rl/evaluation.hpp"
 #include "rkhs/rl/rollout.hpp"
@@ -237,15 +238,127 @@ TEST(ReturnTracker, ThresholdFiguresFollowTheirDefinitions) {
   EXPECT_TRUE(std::isnan(t.AddIteration(6, 60, {})));
   EXPECT_EQ(t.iteration_to_threshold(), 3);
   EXPECT_EQ(t.steps_to_threshold(), 30);
-  EXPECT_EQ(t.stays_solved_from_iteration(), 5);
-  EXPECT_EQ(t.steps_stays_solved(), 50);
+  EXPECT_EQ(t.batch_stays_from_iteration(), 5);
+  EXPECT_EQ(t.steps_batch_stays(), 50);
   EXPECT_DOUBLE_EQ(t.final_mean_return(), (90.0 + 100.0 + 110.0) / 3);  // the last 3 episodes
   EXPECT_EQ(t.episodes_finished(), 6);
   rl::ReturnTracker none;  // no threshold: nothing is reached
   none.AddIteration(1, 5, {1e9});
   EXPECT_FALSE(none.steps_to_threshold());
-  EXPECT_FALSE(none.stays_solved_from_iteration());
+  EXPECT_FALSE(none.batch_stays_from_iteration());
   EXPECT_THROW(rl::ReturnTracker(std::numeric_limits<double>::infinity()), Error);
+}
+
+// A hand-made iteration record with its evaluation time (as RKHS-PPO's and PPO-clip's have).
+struct EvalRecord : rl::TrainingRecord {
+  double eval_seconds = 0.0;
+};
+
+// Iterations k = 1..n, 100 env steps and 1 s of training each, plus 0.5 s per evaluation;
+// evals[k-1] NaN: not evaluated.
+std::vector<EvalRecord> EvalRecords(const std::vector<double>& evals) {
+  std::vector<EvalRecord> records;
+  double wall = 0.0;
+  for (std::size_t i = 0; i < evals.size(); ++i) {
+    EvalRecord r;
+    r.iteration = static_cast<int>(i + 1);
+    r.env_steps = 100 * static_cast<std::int64_t>(i + 1);  // training steps only
+    r.eval_return = evals[i];
+    r.eval_seconds = std::isnan(evals[i]) ? 0.0 : 0.5;
+    wall += 1.0 + r.eval_seconds;
+    r.wall_seconds = wall;
+    records.push_back(r);
+  }
+  return records;
+}
+
+rl::TrainingSummary SummaryOf(const std::vector<double>& evals, int episodes = 100,
+                              double threshold = -100.0) {
+  rl::TrainingSummary s;
+  s.threshold = threshold;
+  s.eval_episodes = episodes;
+  s.RecordIterations(EvalRecords(evals));
+  return s;
+}
+
+const double kNan = std::numeric_limits<double>::quiet_NaN();
+
+TEST(SolvedFigures, SolvedAtTheFirstEvaluationAtTheThresholdAndStaysWhenNoneDips) {
+  const rl::TrainingSummary s = SummaryOf({kNan, -150, kNan, -100, -90, kNan, -95});
+  EXPECT_EQ(s.evaluations, 4);
+  EXPECT_EQ(s.iteration_solved, 4);  // -100 >= -100: the first evaluation at the threshold
+  EXPECT_EQ(s.steps_to_solved, 400);  // training env steps at iteration 4
+  // Training wall time: 4 iterations of 1 s; the two evaluations' 1 s excluded.
+  ASSERT_TRUE(s.wall_seconds_to_solved.has_value());
+  EXPECT_DOUBLE_EQ(*s.wall_seconds_to_solved, 4.0);
+  EXPECT_EQ(s.stays_solved, true);
+  EXPECT_EQ(s.final_eval_return, -95);
+  EXPECT_TRUE(std::isnan(s.final_eval_greedy_return));
+}
+
+TEST(SolvedFigures, ALaterDipMeansNotStayingSolved) {
+  // Solved at iteration 2; iteration 4's evaluation dips below; it is back above at the end.
+  const rl::TrainingSummary s = SummaryOf({-120, -99, -80, -100.5, -70});
+  EXPECT_EQ(s.iteration_solved, 2);
+  EXPECT_EQ(s.steps_to_solved, 200);
+  EXPECT_EQ(s.stays_solved, false);
+  // Never solved: stays_solved is false, not null (the criterion applies).
+  const rl::TrainingSummary never = SummaryOf({-300, -200, -101});
+  EXPECT_FALSE(never.steps_to_solved.has_value());
+  EXPECT_FALSE(never.iteration_solved.has_value());
+  EXPECT_EQ(never.stays_solved, false);
+  EXPECT_EQ(never.evaluations, 3);
+}
+
+TEST(SolvedFigures, NullUnderOneHundredEpisodesWithoutAThresholdOrWithGreedyEvaluation) {
+  const std::vector<double> evals{-150, -90, -80};
+  for (const rl::TrainingSummary& s :
+       {SummaryOf(evals, 99), SummaryOf(evals, 100, kNan), [&] {
+          rl::TrainingSummary g;
+          g.threshold = -100;
+          g.eval_episodes = 100;
+          g.eval_greedy = true;  // eval_return of the greedy policy: not Gymnasium's criterion
+          g.RecordIterations(EvalRecords(evals));
+          return g;
+        }()}) {
+    EXPECT_FALSE(s.SolvedCriterionApplies());
+    EXPECT_FALSE(s.iteration_solved.has_value());
+    EXPECT_FALSE(s.steps_to_solved.has_value());
+    EXPECT_FALSE(s.wall_seconds_to_solved.has_value());
+    EXPECT_FALSE(s.stays_solved.has_value());
+    EXPECT_EQ(s.evaluations, 3);  // still counted and reported
+    EXPECT_EQ(s.final_eval_return, -80);
+  }
+  EXPECT_TRUE(SummaryOf(evals, 100).SolvedCriterionApplies());
+}
+
+TEST(SolvedFigures, SummaryFieldsCarryTheEvaluationFiguresBesideThePerBatchOnes) {
+  rl::TrainingSummary s = SummaryOf({-150, -90, -80});
+  auto field = [](const rl::TrainingSummary& t, const std::string& key) {
+    for (const auto& [k, v] : rl::TrainingSummaryFields(t, 3))
+      if (k == key) return v;
+    ADD_FAILURE() << "no key " << key;
+    return rl::SummaryValue{};
+  };
+  EXPECT_EQ(std::get<std::int64_t>(field(s, "steps_to_solved")), 200);
+  EXPECT_EQ(std::get<std::int64_t>(field(s, "iteration_solved")), 2);
+  EXPECT_EQ(std::get<std::int64_t>(field(s, "eval_episodes")), 100);
+  EXPECT_EQ(std::get<std::int64_t>(field(s, "evaluations")), 3);
+  EXPECT_EQ(std::get<bool>(field(s, "stays_solved")), true);
+  EXPECT_TRUE(std::holds_alternative<std::monostate>(field(s, "final_eval_greedy_return")));
+  // The per-batch figures keep their names beside them.
+  for (const char* key : {"steps_to_threshold", "iteration_to_threshold",
+                          "batch_stays_from_iteration", "steps_batch_stays",
+                          "wall_seconds_batch_stays"})
+    EXPECT_TRUE(std::holds_alternative<std::monostate>(field(s, key))) << key;
+  const rl::TrainingSummary few = SummaryOf({-150, -90, -80}, 10);
+  EXPECT_TRUE(std::holds_alternative<std::monostate>(field(few, "stays_solved")));
+  EXPECT_TRUE(std::holds_alternative<std::monostate>(field(few, "steps_to_solved")));
+  // The greedy evaluation's last finite value.
+  std::vector<EvalRecord> records = EvalRecords({-150, -90, -80});
+  records[1].eval_greedy_return = -70;
+  s.RecordIterations(records);
+  EXPECT_EQ(s.final_eval_greedy_return, -70);
 }
 
 TEST(BernoulliBandit, OptimalArmRegretAndRewardFrequencies) {

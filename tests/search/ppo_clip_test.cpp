@@ -12,6 +12,7 @@
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/envs/registry.hpp"
+#include "rkhs/rl/evaluation.hpp"
 #include "rkhs/search/adam.hpp"
 #include "rkhs/search/gae.hpp"
 #include "rkhs/search/mlp.hpp"
@@ -261,6 +262,47 @@ TEST(PpoClip, OneSeedFixesTheRunWhateverTheThreadCount) {
   PpoClip other(o);
   other.Train(*env);
   EXPECT_FALSE(other.actor().params() == one.actor().params());
+}
+
+TEST(PpoClip, EvaluationsAreNotTrainingStepsAndReportTheGreedyPolicyBeside) {
+  const auto env = envs::MakeEnvironment("cartpole", envs::EnvOptions{});
+  PpoClip::Options o = SmallOptions();
+  o.eval_every = 1;
+  o.eval_episodes = 3;
+  o.eval_report_greedy = true;
+  PpoClip trainer(o);
+  const PpoClip::Summary s = trainer.Train(*env);
+  ASSERT_EQ(s.iterations.size(), 3u);
+  for (int k = 0; k < 3; ++k) {
+    const PpoClipIteration& r = s.iterations[k];
+    EXPECT_EQ(r.env_steps, 256 * (k + 1)) << "evaluation steps counted as training steps";
+    EXPECT_TRUE(std::isfinite(r.eval_return));
+    EXPECT_TRUE(std::isfinite(r.eval_greedy_return));
+    EXPECT_GT(r.eval_seconds, 0.0);
+  }
+  EXPECT_EQ(s.env_steps, 3 * 256);
+  EXPECT_EQ(s.evaluations, 3);
+  EXPECT_EQ(s.eval_episodes, 3);
+  EXPECT_GT(s.eval_seconds, 0.0);
+  EXPECT_LE(s.eval_seconds, s.wall_seconds);
+  EXPECT_EQ(s.final_eval_greedy_return, s.iterations.back().eval_greedy_return);
+  // 3 episodes per evaluation: Gymnasium's criterion (100) does not apply.
+  EXPECT_FALSE(s.stays_solved.has_value());
+  EXPECT_FALSE(s.steps_to_solved.has_value());
+  // The evaluation uses clones: the training run is the same as without it.
+  PpoClip plain(SmallOptions());
+  const PpoClip::Summary p = plain.Train(*env);
+  EXPECT_TRUE(plain.actor().params() == trainer.actor().params());
+  EXPECT_TRUE(std::isnan(p.iterations[0].eval_greedy_return));
+  EXPECT_EQ(p.evaluations, 0);
+  EXPECT_EQ(p.eval_episodes, 0);
+  // The greedy evaluation equals rl::MonteCarloEvaluate's on the same seeds.
+  rl::EvaluationOptions eo;
+  eo.episodes = 3;
+  eo.seed = o.seed;
+  eo.greedy = true;
+  EXPECT_EQ(rl::MonteCarloEvaluate(MlpPolicy(trainer.actor()), *env, eo).mean_return,
+            s.iterations.back().eval_greedy_return);
 }
 
 TEST(PpoClip, InvalidOptionsNameTheField) {

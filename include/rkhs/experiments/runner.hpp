@@ -96,9 +96,12 @@ struct SweepResult {
 SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& driver,
                      const SweepOptions& options);
 
-/// Per parameter setting (seeds pooled), as a text table: mean +- std of final_mean_return, the
-/// runs that reached the threshold, the median steps_to_threshold, steps_stays_solved and
-/// wall_seconds_to_threshold over those runs (bandits: average reward and optimal-arm fraction).
+/// Per parameter setting (seeds pooled), as a text table: mean +- std of final_mean_return; the
+/// per-batch training figures: the runs that reached the threshold, the median
+/// steps_to_threshold, steps_batch_stays and wall_seconds_to_threshold over those runs; then
+/// the evaluation-based ones over the runs the criterion applies to (stays_solved not null):
+/// solved, the median steps_to_solved over the solved runs, stays solved (bandits: average
+/// reward and optimal-arm fraction).
 std::string SummaryTable(const std::vector<nlohmann::json>& summaries);
 
 /// "key (was A, now B)" for every leaf that differs between two resolved configs.

@@ -218,8 +218,12 @@ class RkhsPpo {
     /// Episodes per evaluation (>= 1), with the same seeds every time (common random numbers,
     /// so evaluations of successive policies are comparable). Default 5.
     int eval_episodes = 5;
-    /// Evaluate the greedy policy argmax_a f(s, a) instead of sampling. Default false.
+    /// Evaluate the greedy policy argmax_a f(s, a) instead of sampling. Default false. (The
+    /// "solved" figures are defined on sampled actions: null with eval_greedy.)
     bool eval_greedy = false;
+    /// Also evaluate the greedy policy on the same episodes' seeds, recorded beside
+    /// eval_return as eval_greedy_return (not with eval_greedy). Default false.
+    bool eval_report_greedy = false;
     /// Evaluation episodes are cut after this many steps when the environment has no time
     /// limit of its own (spec().max_episode_steps == 0). Default 100000.
     int eval_max_episode_steps = 100000;

@@ -29,8 +29,11 @@ struct TrainingRecord {
   /// episode begun in an earlier iteration counts whole); NaN if none ended.
   double mean_return = std::numeric_limits<double>::quiet_NaN();
   /// Mean return of the policy this iteration produced on the evaluation episodes
-  /// (rl::MonteCarloEvaluate); NaN on iterations without evaluation.
+  /// (rl::MonteCarloEvaluate, sampled actions); NaN on iterations without evaluation.
   double eval_return = std::numeric_limits<double>::quiet_NaN();
+  /// The greedy policy's mean return on the same evaluation episodes (same seeds) when the
+  /// trainer is asked to report it (eval.report_greedy); NaN otherwise.
+  double eval_greedy_return = std::numeric_limits<double>::quiet_NaN();
 };
 
 enum class CallbackAction { kContinue, kStop };

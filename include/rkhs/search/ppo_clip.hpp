@@ -92,12 +92,13 @@ struct PpoClipIteration : rl::TrainingRecord {
   double clip_fraction = 0.0;       ///< mean over the iteration's minibatches
   double explained_variance = 0.0;  ///< 1 - Var(R - V_old) / Var(R), NaN if Var(R) = 0
   int episodes = 0;                 ///< training episodes that ended in this iteration
+  double eval_seconds = 0.0;        ///< this iteration's evaluation episodes [s] (0: none)
 };
 
 /// metrics.csv's columns for PPO-clip's iterations: the ppo kind's ten (docs/interfaces.md;
 /// step_size is the learning rate, kl PPO's approximate KL, the three RKHS-only columns nan) so
-/// both kinds plot on one figure, then episodes, clip_fraction, explained_variance and the loss
-/// terms.
+/// both kinds plot on one figure, then episodes, clip_fraction, explained_variance, the loss
+/// terms, eval_greedy_return (NaN unless eval_report_greedy) and eval_seconds.
 const base::ColumnTable<PpoClipIteration>& PpoClipMetricsTable();
 
 class PpoClip {
@@ -123,9 +124,14 @@ class PpoClip {
     int hidden_layers = 2;
     std::uint64_t seed = 0;
     /// Monte-Carlo evaluation (rl::MonteCarloEvaluate, sampled actions) every this many
-    /// iterations (0: never) over eval_episodes episodes.
+    /// iterations (0: never) over eval_episodes episodes, on fresh clones of the environment:
+    /// evaluation steps are not training steps (env_steps, total_timesteps). The "solved"
+    /// figures (rl::TrainingSummary) need eval_episodes >= 100.
     int eval_every = 0;
     int eval_episodes = 10;
+    /// Also evaluate the greedy policy (argmax of the logits) on the same episodes' seeds,
+    /// recorded as eval_greedy_return.
+    bool eval_report_greedy = false;
     /// Threshold of the "solved" figures; NaN: the environment's reward_threshold.
     double return_threshold = std::numeric_limits<double>::quiet_NaN();
 
