@@ -279,6 +279,28 @@ TEST_F(Runner, SummaryTablePoolsSeeds) {
   EXPECT_NE(table.find("3.0 +- 2.6"), std::string::npos) << table;
 }
 
+TEST(SummaryTableSolved, CountsSolvedAndStayingRunsBesideThePerBatchFigures) {
+  auto run = [](int seed, nlohmann::json steps_to_solved, nlohmann::json stays) {
+    return nlohmann::json{{"status", "complete"},
+                          {"params", {{"seed", seed}}},
+                          {"final_mean_return", -90.0},
+                          {"steps_to_threshold", 1000},
+                          {"steps_to_solved", steps_to_solved},
+                          {"stays_solved", stays}};
+  };
+  // Four runs evaluated with 100 episodes: 3 solved (at 2000, 4000, 9000 steps), 1 stays.
+  const std::string table = SummaryTable({run(0, 2000, true), run(1, 4000, false),
+                                          run(2, 9000, false), run(3, nullptr, false)});
+  EXPECT_NE(table.find("median to solved"), std::string::npos) << table;
+  EXPECT_NE(table.find("batch stays"), std::string::npos) << table;
+  EXPECT_NE(table.find(" 3/4 "), std::string::npos) << table;          // solved
+  EXPECT_NE(table.find("4000 (3)"), std::string::npos) << table;       // median steps_to_solved
+  EXPECT_NE(table.find(" 1/4"), std::string::npos) << table;           // stays solved
+  // Runs the criterion does not apply to (stays_solved null): dashes, not 0/n.
+  const std::string few = SummaryTable({run(0, nullptr, nullptr), run(1, nullptr, nullptr)});
+  EXPECT_EQ(few.find("0/2"), std::string::npos) << few;
+}
+
 }  // namespace
 }  // namespace rkhs::experiments
 
