@@ -102,6 +102,27 @@ with tempfile.TemporaryDirectory() as tmp:
     check(plot.np.isnan(ma[1]) and plot.np.isnan(ma[3]) and list(ma[[0, 2, 4]]) == [1.0, 2.0, 4.0],
           f"moving average {ma}")
 
+    # Runs evaluated with 100 episodes: solved_curves.png and solved.md count the seeds solved
+    # and staying solved from summary.json (stays_solved a boolean), the median steps_to_solved.
+    solved_exp = os.path.join(tmp, "solved")
+    os.makedirs(solved_exp)
+    for seed, (steps, stays) in enumerate([(200, True), (400, False), (None, False)]):
+        make_run(solved_exp, f"seed_{seed}", seed, summary=json.dumps(
+            {"status": "complete", "experiment": "s", "params": {"seed": seed}, "threshold": 3.0,
+             "eval_episodes": 100, "steps_to_solved": steps, "stays_solved": stays}),
+            text="iteration,env_steps,mean_return,eval_return,eval_greedy_return\n" + "".join(
+                f"{k},{100 * k},{k},{k + seed % 2},{k + 1}\n" for k in range(1, 6)))
+    r = subprocess.run([sys.executable, script, solved_exp], capture_output=True, text=True)
+    check(r.returncode == 0, f"plot exit {r.returncode}: {r.stderr}")
+    check(os.path.isfile(os.path.join(solved_exp, "plots", "solved_curves.png")),
+          f"no solved_curves.png: {r.stderr}")
+    table_path = os.path.join(solved_exp, "plots", "solved.md")
+    table = open(table_path).read() if os.path.isfile(table_path) else ""
+    check("| all runs | 3 | 2/3 | 300 | 1/3 |" in table, f"solved.md: {table!r}")
+    # Fewer than 100 evaluation episodes: no solved view (the criterion does not apply).
+    check(not os.path.isfile(os.path.join(exp, "plots", "solved_curves.png")),
+          "solved_curves.png for runs without 100-episode evaluations")
+
     only_broken = os.path.join(tmp, "only_broken")
     os.makedirs(only_broken)
     make_run(only_broken, "bad_json", 0, summary="{")
