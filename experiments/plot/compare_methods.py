@@ -17,7 +17,7 @@ it; then Gymnasium's evaluation-based criterion, over the seeds it applies to (e
 >= 100 episodes: stays_solved not null): seeds solved (an evaluation's mean >= threshold), the
 median training env steps to solved (steps_to_solved) and the seeds that stay solved (every later
 evaluation >= threshold); and the median training speed in env steps/s (env_steps /
-train_seconds). The curves are the per-batch training means.
+(train_seconds - eval_seconds)). The curves are the per-batch training means.
 """
 import argparse
 import os
@@ -132,8 +132,10 @@ def main():
         wall = [x.get("wall_seconds_to_threshold") for x in s]
         speed = []
         for x in s:
-            sec = x.get("train_seconds") or x.get("wall_seconds")
-            if sec:
+            # Training time: the evaluation episodes' seconds excluded (100-episode evaluations
+            # at every iteration can be 90% of a run).
+            sec = (x.get("train_seconds") or x.get("wall_seconds") or 0) - (x.get("eval_seconds") or 0)
+            if sec > 0:
                 speed.append(x.get("env_steps", 0) / sec)
         lines.append(
             f"| {label} | {len(s)} | {sum(v is not None for v in reached)}/{len(s)} | "
