@@ -4,6 +4,10 @@
 //   BM_LogitsBatchExact     1000 states at once (the GEMM-shaped batch path)
 //   BM_LogitsAtDictionary   one state, dictionary of m states (cost independent of K)
 //   BM_TrainCartPole        whole RKHS-PPO iterations on CartPole (prototype setting)
+//   BM_LandmarkFitQ         one landmark-span fit (rkhs/policy/landmark_span.hpp) of a replay of
+//                           n transitions on m atoms, 2 actions: the per-iteration cost once the
+//                           dictionary and the replay are full (args: n, m); counter GFLOP/s of
+//                           the pi-dependent product Phi^T G (n m^2 / A multiply-adds)
 // Counters: kernel evaluations per second (centres x states / time), env steps per second.
 #include <benchmark/benchmark.h>
 
@@ -11,6 +15,7 @@
 
 #include "rkhs/rl/environment.hpp"
 #include "rkhs/envs/registry.hpp"
+#include "rkhs/policy/landmark_span.hpp"
 #include "rkhs/policy/rkhs_ppo.hpp"
 #include "rkhs/policy/softmax_policy.hpp"
 
@@ -125,6 +130,51 @@ void BM_TrainCartPole(benchmark::State& state) {
       benchmark::Counter(static_cast<double>(steps), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_TrainCartPole)->Arg(5)->Arg(8)->Unit(benchmark::kMillisecond)->Iterations(3);
+
+void BM_LandmarkFitQ(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0)), m = static_cast<int>(state.range(1));
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  rkhs::kernels::KernelParams kp;
+  kp.type = rkhs::kernels::KernelType::kGaussian;
+  kp.bandwidth = 1.0;
+  // Atoms: m states of 4-d N(0, 1), alternating actions (tiny threshold: all independent).
+  rkhs::policy::LandmarkDictionary dict(rkhs::kernels::Kernel(kp), 2, 4, 1e-12, m);
+  while (dict.size() < m) {
+    Eigen::VectorXd s(4);
+    for (int k = 0; k < 4; ++k) s[k] = 2.0 * normal(rng);
+    dict.Offer(s, static_cast<int>(dict.size() % 2));
+  }
+  rkhs::policy::LandmarkSpanFit fit(2, rkhs::kernels::Standardizer::Identity(4), 1e-4, 0.99);
+  fit.Sync(dict);
+  for (int b = 0; b < n / 1000; ++b) {
+    rkhs::base::Transitions t;
+    t.num_actions = 2;
+    t.states = Eigen::MatrixXd(1000, 4);
+    t.next_states = Eigen::MatrixXd(1000, 4);
+    for (Eigen::Index i = 0; i < t.states.size(); ++i)
+      t.states.data()[i] = normal(rng), t.next_states.data()[i] = normal(rng);
+    t.actions = Eigen::VectorXi(1000);
+    for (int i = 0; i < 1000; ++i) t.actions[i] = i % 2;
+    t.rewards = Eigen::VectorXd::Ones(1000);
+    t.done = Eigen::VectorXd::Zero(1000);
+    fit.AddBatch(dict, t);
+  }
+  const Eigen::VectorXd theta = Eigen::VectorXd::Constant(m, 0.1);
+  Eigen::VectorXd alpha;
+  for (auto _ : state) {
+    const auto rep = fit.FitQ(dict, theta, Eigen::VectorXd(), alpha);
+    benchmark::DoNotOptimize(rep.relative_residual);
+  }
+  const double flops = 2.0 * n * (m / 2.0) * m;
+  state.counters["GFLOP/s"] =
+      benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_LandmarkFitQ)
+    ->Args({4000, 400})
+    ->Args({10000, 800})
+    ->Args({20000, 1000})
+    ->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

@@ -39,7 +39,8 @@ class SerialEigen {
 // out += scale X^T Y, by fixed chunks of Y's columns (each chunk one serial GEMM): the same
 // arithmetic for every thread count.
 constexpr Index kColumnChunk = 64;
-void AddTransposeProduct(const Eigen::MatrixXd& X, const Eigen::MatrixXd& Y, double scale,
+void AddTransposeProduct(const Eigen::Ref<const Eigen::MatrixXd>& X,
+                         const Eigen::Ref<const Eigen::MatrixXd>& Y, double scale,
                          Eigen::Ref<Eigen::MatrixXd> out, int threads) {
   const Index chunks = (Y.cols() + kColumnChunk - 1) / kColumnChunk;
 #pragma omp parallel for schedule(static) num_threads(threads)
@@ -184,10 +185,28 @@ void LandmarkSpanFit::AddBatch(const LandmarkDictionary& dict, base::Transitions
     throw Error("LandmarkSpanFit::AddBatch: batch with " + std::to_string(batch.num_actions) +
                 " actions and dimension " + std::to_string(batch.dim()) + " (expected " +
                 std::to_string(num_actions_) + ", " + std::to_string(standardizer_.dim()) + ")");
+  // Rows grouped by action (stable): every per-action product then reads a contiguous block.
+  const Index n = batch.size();
+  std::vector<Index> order(static_cast<size_t>(n));
+  for (Index i = 0; i < n; ++i) order[static_cast<size_t>(i)] = i;
+  std::stable_sort(order.begin(), order.end(),
+                   [&](Index i, Index j) { return batch.actions[i] < batch.actions[j]; });
   Batch b;
-  b.S = standardizer_.Apply(batch.states);
-  b.Sn = standardizer_.Apply(batch.next_states);
-  b.data = std::move(batch);
+  b.data.num_actions = batch.num_actions;
+  b.data.states = batch.states(order, Eigen::all);
+  b.data.next_states = batch.next_states(order, Eigen::all);
+  b.data.actions = batch.actions(order);
+  b.data.rewards = batch.rewards(order);
+  b.data.done = batch.done(order);
+  if (batch.has_next_actions()) b.data.next_actions = batch.next_actions(order);
+  if (batch.has_next_action_probs())
+    b.data.next_action_probs = batch.next_action_probs(order, Eigen::all);
+  b.row_begin.assign(static_cast<size_t>(num_actions_) + 1, 0);
+  for (Index i = 0; i < n; ++i) ++b.row_begin[static_cast<size_t>(b.data.actions[i]) + 1];
+  for (int a = 0; a < num_actions_; ++a)
+    b.row_begin[static_cast<size_t>(a) + 1] += b.row_begin[static_cast<size_t>(a)];
+  b.S = standardizer_.Apply(b.data.states);
+  b.Sn = standardizer_.Apply(b.data.next_states);
   const Eigen::MatrixXd Z = dict.states();
   b.X.resize(b.S.rows(), m_);
   b.Xn.resize(b.S.rows(), m_);
@@ -254,17 +273,15 @@ void LandmarkSpanFit::AddSums(const LandmarkDictionary& dict, const Batch& b, do
   const Index n = b.S.rows();
   if (m_ == 0 || n == 0) return;
   const SerialEigen serial;
-  // Rows of each action, in order.
-  std::vector<std::vector<Index>> rows(static_cast<size_t>(num_actions_));
-  for (Index i = 0; i < n; ++i) rows[static_cast<size_t>(b.data.actions[i])].push_back(i);
   for (int a = 0; a < num_actions_; ++a) {
     const std::vector<Index>& blk = dict.block(a);
-    const std::vector<Index>& r = rows[static_cast<size_t>(a)];
-    if (blk.empty() || r.empty()) continue;
+    const Index r0 = b.row_begin[static_cast<size_t>(a)];
+    const Index na = b.row_begin[static_cast<size_t>(a) + 1] - r0;
+    if (blk.empty() || na == 0) continue;
     Eigen::MatrixXd& S = S_[static_cast<size_t>(a)];
     if (S.rows() != static_cast<Index>(blk.size()))
       S = Eigen::MatrixXd::Zero(static_cast<Index>(blk.size()), static_cast<Index>(blk.size()));
-    const Eigen::MatrixXd Xa = b.X(r, blk);
+    const Eigen::MatrixXd Xa = b.X.middleRows(r0, na)(Eigen::all, blk);
     AddTransposeProduct(Xa, Xa, sign, S, serial.threads());
   }
   if (state_value_ && !v_atoms_.empty()) {
@@ -344,6 +361,13 @@ Eigen::VectorXd LandmarkSpanFit::StateValueAt(const LandmarkDictionary& dict,
   dict.kernel().Gram(standardizer_.Apply(raw), Z, X);
   const SerialEigen serial;
   return X * v;
+}
+
+double* LandmarkSpanFit::Workspace(Eigen::VectorXd& buffer, Index size) {
+  // Grown, never shrunk: the fits of a run reuse memory that is already touched (a fresh n x m
+  // buffer per fit spent more time in page faults than in its products).
+  if (buffer.size() < size) buffer.resize(size);
+  return buffer.data();
 }
 
 namespace {
@@ -442,7 +466,7 @@ LandmarkSpanFit::Report LandmarkSpanFit::FitQ(const LandmarkDictionary& dict,
     const Index n = b.S.rows();
     // pi(. | s'_i) from theta; G(i, grouped l) = (1 - done_i) pi(b_l | s'_i) k(s'_i, z_l).
     const Eigen::MatrixXd P = rl::LogSoftmax(b.Xn * Theta).array().exp().matrix();
-    Eigen::MatrixXd G(n, m_);
+    Eigen::Map<Eigen::MatrixXd> G(Workspace(g_ws_, n * m_), n, m_);
     for (int a = 0; a < A; ++a) {
       const Index o = offset[static_cast<size_t>(a)];
       const std::vector<Index>& blk = dict.block(a);
@@ -456,18 +480,18 @@ LandmarkSpanFit::Report LandmarkSpanFit::FitQ(const LandmarkDictionary& dict,
       const Eigen::VectorXd vn = b.Xn(Eigen::all, v_atoms_) * baseline;
       r.array() += -vs.array() + gamma_ * (1.0 - b.data.done.array()) * vn.array();
     }
-    std::vector<std::vector<Index>> rows(static_cast<size_t>(A));
-    for (Index i = 0; i < n; ++i) rows[static_cast<size_t>(b.data.actions[i])].push_back(i);
     for (int a = 0; a < A; ++a) {
-      const std::vector<Index>& r_a = rows[static_cast<size_t>(a)];
       const std::vector<Index>& blk = dict.block(a);
-      if (r_a.empty() || blk.empty()) continue;
+      const Index r0 = b.row_begin[static_cast<size_t>(a)];
+      const Index na = b.row_begin[static_cast<size_t>(a) + 1] - r0;
+      if (na == 0 || blk.empty()) continue;
       const Index o = offset[static_cast<size_t>(a)];
       const Index ma = static_cast<Index>(blk.size());
-      const Eigen::MatrixXd Xa = b.X(r_a, blk);
-      const Eigen::MatrixXd Ga = G(r_a, Eigen::all);
-      AddTransposeProduct(Xa, Ga, -gamma_, B.middleRows(o, ma), serial.threads());
-      rhs.segment(o, ma).noalias() += Xa.transpose() * r(r_a);
+      Eigen::Map<Eigen::MatrixXd> Xa(Workspace(xa_ws_, na * ma), na, ma);
+      Xa = b.X.middleRows(r0, na)(Eigen::all, blk);
+      AddTransposeProduct(Xa, G.middleRows(r0, na), -gamma_, B.middleRows(o, ma),
+                          serial.threads());
+      rhs.segment(o, ma).noalias() += Xa.transpose() * r.segment(r0, na);
     }
   }
   // Whiten per block: M = L^-1 B L^-T + lambda n I, rhs_w = L^-1 rhs.

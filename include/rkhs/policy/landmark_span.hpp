@@ -134,7 +134,8 @@ class LandmarkSpanFit {
                   double gamma);
 
   /// Adds a batch of raw transitions (rewards may be rewritten later by SetRewards) with its
-  /// features against the dictionary's atoms. Grow the dictionary with the batch's pairs and
+  /// features against the dictionary's atoms. The batch is stored with its rows grouped by
+  /// action (stable order within each action): batch(j), Evaluate and SetRewards use that order. Grow the dictionary with the batch's pairs and
   /// Sync before.
   void AddBatch(const LandmarkDictionary& dict, base::Transitions batch);
   /// Extends every cached batch with the features of atoms added since the last call, and
@@ -181,14 +182,15 @@ class LandmarkSpanFit {
 
  private:
   struct Batch {
-    base::Transitions data;  // raw
+    base::Transitions data;  // raw, rows grouped by action (stable)
+    std::vector<Eigen::Index> row_begin;  // action a's rows: [row_begin[a], row_begin[a + 1])
     Eigen::MatrixXd S, Sn;   // n_b x d: states, next states in the kernel's coordinates
     Eigen::MatrixXd X;       // n_b x m: k_S(s_i, z_l)
     Eigen::MatrixXd Xn;      // n_b x m: k_S(s'_i, z_l)
   };
   void RecomputeSums(const LandmarkDictionary& dict);
   void AddSums(const LandmarkDictionary& dict, const Batch& b, double sign);
-  void GrowStateValue(const LandmarkDictionary& dict);
+  static double* Workspace(Eigen::VectorXd& buffer, Eigen::Index size);
 
   int num_actions_;
   kernels::Standardizer standardizer_;
@@ -205,6 +207,7 @@ class LandmarkSpanFit {
   Eigen::MatrixXd v_L_;   // lower Cholesky of k_S(Z_V, Z_V)
   Eigen::MatrixXd SV_;    // sum_i x_i[V] x_i[V]^T
   Eigen::MatrixXd SVn_;   // sum_i (1 - done_i) x_i[V] x'_i[V]^T
+  Eigen::VectorXd g_ws_, xa_ws_;  // FitQ's reused buffers (G of a batch, a block of Phi)
 };
 
 }  // namespace rkhs::policy
