@@ -160,6 +160,9 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
           .Add("schedule.shrink_tolerance", &O::shrink_tolerance,
                "relative fall below the best mean return that shrinks Delta_k",
                base::FiniteAtLeast(0.0))
+          .Add("schedule.entropy_tau", &O::entropy_tau,
+               "landmark: entropy regularization tau of the step f += Delta (Q_hat - tau f)",
+               base::FiniteAtLeast(0.0))
           .Add("samples.replay_batches", &O::replay_batches,
                "fit Q^{pi_k} on the last W batches (expected next action under pi_k); 0 = all",
                base::InRange(0, 1'000'000))
@@ -249,6 +252,9 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
                        " GiB at landmarks.max_size = " + std::to_string(o.landmarks.max_size) +
                        " (landmarks.max_cache_gib = " + FormatReal(o.landmarks.max_cache_gib) +
                        ")";
+            } else if (o.entropy_tau > 0.0) {
+              return "schedule.entropy_tau = " + FormatReal(o.entropy_tau) +
+                     ": the entropy-regularized step needs policy.representation = landmark";
             } else if (o.q_check_states > 0) {
               return "eval.q_check_states = " + std::to_string(o.q_check_states) +
                      ": the Monte-Carlo Q check needs policy.representation = landmark";
@@ -773,18 +779,22 @@ std::string LandmarkIteration(Run& run, const RkhsPpo::RewardFunction& reward, S
       failure = "iteration " + std::to_string(k) + ": Q_hat is not finite on the batch";
       break;
     }
-    StepDecision dec = run.step_schedule.Decide(run.mirror_index, logits, q_states);
+    // The step's direction h = Q_hat - tau f (tau = 0: Q_hat), its coefficients alpha - tau theta.
+    const double tau = o.entropy_tau;
+    const Eigen::MatrixXd h_states = tau > 0.0 ? Eigen::MatrixXd(q_states - tau * logits) : q_states;
+    StepDecision dec = run.step_schedule.Decide(run.mirror_index, logits, h_states);
     if (j == 0 && o.shrink_factor < 1.0 && std::isfinite(rec.mean_return)) {
       if (rec.mean_return < run.best_return - o.shrink_tolerance * std::abs(run.best_return))
         run.shrink *= o.shrink_factor;
       run.best_return = std::max(run.best_return, rec.mean_return);
     }
     dec.step *= run.shrink;
-    run.theta += dec.step * alpha;
+    if (tau > 0.0) dec.step = std::min(dec.step, 1.0 / tau);
+    const Eigen::VectorXd h = tau > 0.0 ? Eigen::VectorXd(alpha - tau * run.theta) : alpha;
+    run.theta += dec.step * h;
     total_step += dec.step;
-    const double qn = norm(alpha);
-    rec.q_rkhs_norm = qn;
-    step_norm += std::abs(dec.step) * qn;
+    rec.q_rkhs_norm = norm(alpha);
+    step_norm += std::abs(dec.step) * norm(h);
   }
   if (!failure.empty()) rec.q_solver_converged = false;
   rec.q_relative_residual = worst_residual;

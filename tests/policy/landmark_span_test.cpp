@@ -374,3 +374,36 @@ TEST(RkhsPpoLandmark, OptionsThatCannotWorkAreRefusedNamingTheKey) {
 
 }  // namespace
 }  // namespace rkhs::policy
+
+namespace rkhs::policy {
+namespace {
+
+TEST(RkhsPpoLandmark, EntropyRegularizedStepAtOneOverTauIsSoftPolicyIteration) {
+  // Delta = 10 is capped at 1 / tau = 0.5: f_{k+1} = f_k + (Q_hat - tau f_k) / tau = Q_hat / tau,
+  // so ||f_{k+1}||_H = ||Q_hat_k||_H / tau at every iteration, whatever came before.
+  const auto env = envs::MakeEnvironment("cartpole");
+  RkhsPpo::Options o = CartPoleOptions(Representation::kLandmark);
+  o.max_iterations = 4;
+  o.samples.initial = 200;
+  o.kernel.bandwidth = 1.0;
+  o.landmarks.ald_threshold = 0.05;
+  o.replay_batches = 0;
+  o.step.rule = StepRule::kConstant;
+  o.step.scale = 10.0;
+  o.entropy_tau = 2.0;
+  RkhsPpo ppo(o);
+  const Summary s = ppo.Train(*env);
+  ASSERT_EQ(s.iterations.size(), 4u);
+  for (const IterationSummary& r : s.iterations) {
+    EXPECT_DOUBLE_EQ(r.step_size, 0.5);
+    EXPECT_NEAR(r.policy_rkhs_norm, r.q_rkhs_norm / 2.0, 1e-9 * r.q_rkhs_norm);
+  }
+  std::string why;
+  RkhsPpo::Options exact = CartPoleOptions(Representation::kExact);
+  exact.entropy_tau = 0.1;
+  EXPECT_FALSE(exact.IsValid(&why));
+  EXPECT_NE(why.find("schedule.entropy_tau"), std::string::npos) << why;
+}
+
+}  // namespace
+}  // namespace rkhs::policy

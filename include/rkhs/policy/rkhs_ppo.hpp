@@ -155,6 +155,13 @@ class RkhsPpo {
     double shrink_factor = 1.0;
     /// Relative drop that triggers the shrink, >= 0. Default 0.05.
     double shrink_tolerance = 0.05;
+    /// landmark representation: entropy regularization tau >= 0 of the mirror step,
+    ///   pi_{k+1} ∝ pi_k^{1 - Delta tau} exp(Delta Q_hat_k),  f_{k+1} = f_k + Delta (Q_hat_k - tau f_k)
+    /// (mirror descent on E[Q] + tau H(pi) with the KL proximity term), whose fixed point is the
+    /// soft-optimal softmax(Q / tau): the logits stay bounded and the policy keeps exploring. The
+    /// schedule's Delta (the KL-targeted one on the direction Q_hat - tau f) is capped at 1 / tau,
+    /// where the step is soft policy iteration f = Q_hat / tau. 0 = off. Default 0.
+    double entropy_tau = 0.0;
 
     // ---- off-policy reuse ----
     /// Fit Q^{pi_k} on the last W batches (the current one included; 0 = every batch so far),
