@@ -31,6 +31,7 @@ void RunDemo(const DemoArgs& args) {
   if (args.landmarks < 1 || args.landmarks > eval::limits::kLandmarks)
     throw Error(FieldValue("--landmarks", args.landmarks) + ": must be in [1, " +
                 std::to_string(eval::limits::kLandmarks) + "]");
+  CheckThreads("--threads", args.threads);
   if (args.threads > 0) omp_set_num_threads(args.threads);
   const base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(args.n, args.seed);
   if (!args.write_data.empty()) {

@@ -45,6 +45,7 @@ struct FlagValue {
 struct FitQArgs {
   std::string data, output;
   int threads = 0;
+  bool output_unconverged = false;
   std::vector<FlagValue> krr, kernel;  // one per schema field, in schema order
 };
 
@@ -153,7 +154,7 @@ void CheckOutput(const std::string& output, const std::string& data) {
 }
 
 int RunFitQ(const FitQArgs& args) {
-  if (args.threads < 0) throw Error(FieldValue("--threads", args.threads) + ": must be >= 0");
+  CheckThreads("--threads", args.threads);
   if (args.threads > 0) omp_set_num_threads(args.threads);
   const base::Transitions data = base::ReadTransitionsCsv(args.data);
   CheckOutput(args.output, args.data);
@@ -177,7 +178,13 @@ int RunFitQ(const FitQArgs& args) {
   const kernels::StateActionKernel kernel(kernels::Kernel(kp), data.num_actions);
 
   eval::FixedPointKrr krr(options);
-  const eval::SolveReport report = krr.Fit(data, kernel);
+  eval::SolveReport report;
+  try {
+    report = krr.Fit(data, kernel);
+  } catch (const Error& e) {
+    // "lambda = ..." and "bandwidth = ..." name the flags that set them.
+    throw Error(WithFlagName(WithFlagName(e.what(), args.krr), args.kernel));
+  }
 
   nlohmann::json summary = {
       {"solver", report.solver},
@@ -197,7 +204,12 @@ int RunFitQ(const FitQArgs& args) {
         {"krr", OptionsJson(KrrOptions::Schema(), options)}}},
   };
   std::cout << summary.dump() << std::endl;
-  if (!args.output.empty()) {
+  if (!args.output.empty() && !report.converged && !args.output_unconverged) {
+    // Coefficients of a failed solve are not a usable Q_hat: an earlier --output is kept.
+    std::cerr << "fit-q: the solve did not converge (" << base::EnumName(report.termination)
+              << "); --output '" << args.output
+              << "' not written (add --output-unconverged to write it with q_hat = null)\n";
+  } else if (!args.output.empty()) {
     nlohmann::json full = summary;
     const kernels::KernelExpansion& q = krr.expansion();
     full["num_centers"] = q.size();
@@ -225,7 +237,10 @@ void InstallFitQ(CLI::App& app) {
   AddSchemaFlags(*cmd, KrrOptions::Schema(), "", args->krr);
   cmd->add_option("--threads", args->threads, "OpenMP threads (0: all cores)")
       ->capture_default_str();
-  cmd->add_option("--output", args->output, "write the full result (beta, q_hat) as JSON");
+  cmd->add_option("--output", args->output,
+                  "write the full result (beta, q_hat) as JSON (only if the solve converged)");
+  cmd->add_flag("--output-unconverged", args->output_unconverged,
+                "write --output also when the solve did not converge (q_hat = null)");
   cmd->callback([args] {
     const int rc = RunFitQ(*args);
     if (rc != 0) throw CLI::RuntimeError(rc);

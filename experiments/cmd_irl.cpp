@@ -20,6 +20,7 @@
 #include "command.hpp"
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/input_file.hpp"
 #include "rkhs/experiments/irl_continuous_experiment.hpp"
 #include "rkhs/experiments/ppo_experiment.hpp"
 #include "rkhs/experiments/runner.hpp"
@@ -104,14 +105,11 @@ json Matrix(const Eigen::MatrixXd& m) {
 
 // A THETA FILE (kThetaFileHelp) of exactly d finite numbers.
 Eigen::VectorXd ReadThetaFile(const std::string& path, Eigen::Index d, const std::string& flag) {
-  std::ifstream in(path);
-  if (!in) throw Error(flag + " = " + path + ": cannot open the file");
-  std::stringstream buffer;
-  buffer << in.rdbuf();
-  const std::string text = buffer.str();
+  const std::string text = base::ReadInputFile(path, flag);
   std::vector<double> values;
   const std::size_t first = text.find_first_not_of(" \t\r\n");
   if (first != std::string::npos && text[first] == '[') {
+    base::CheckJsonDepth(text, flag + " = " + path);
     json j;
     try {
       j = json::parse(text);

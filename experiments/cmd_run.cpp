@@ -2,13 +2,13 @@
 #include <omp.h>
 
 #include <algorithm>
-#include <cstdlib>
 #include <filesystem>
 #include <iostream>
 
 #include "command.hpp"
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/process.hpp"
 #include "rkhs/experiments/experiment_kind.hpp"
 #include "rkhs/experiments/runner.hpp"
 
@@ -45,8 +45,7 @@ int RunCommand(const RunArgs& args, bool sweep) {
     throw Error("--kind: only with --print-defaults (a config names its kind)");
   if (args.config.empty()) throw Error("CONFIG: a config file is required");
   const int cores = static_cast<int>(omp_get_num_procs());
-  if (args.threads < 0 || args.threads > 1024)
-    throw Error(FieldValue("--threads", args.threads) + ": must be in [0, 1024]");
+  CheckThreads("--threads", args.threads);
   if (args.jobs < 0 || args.jobs > 1024)
     throw Error(FieldValue("--jobs", args.jobs) + ": must be in [0, 1024]");
   experiments::SweepOptions options;
@@ -102,8 +101,9 @@ int PlotCommand(const std::string& dir, const std::string& x) {
   const std::string python = experiments::FindPlotPython();
   const std::string script = std::string(RKHS_SOURCE_DIR) + "/experiments/plot/plot_results.py";
   if (!fs::exists(script)) throw Error("plot: script not found: " + script);
-  const std::string cmd = "'" + python + "' '" + script + "' '" + dir + "' --x " + x;
-  const int rc = std::system(cmd.c_str());
+  // An argument vector: the folder name reaches the script as one argument, whatever it holds.
+  const int rc = base::RunProgram({python, script, "--x", x, "--", dir});
+  if (rc < 0) throw Error("plot: cannot start " + python);
   return rc == 0 ? 0 : 1;
 }
 

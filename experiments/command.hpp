@@ -5,9 +5,20 @@
 
 #include <CLI/CLI.hpp>
 #include <functional>
+#include <string>
 #include <vector>
 
+#include "rkhs/base/error.hpp"
+#include "rkhs/base/limits.hpp"
+
 namespace rkhs::cli {
+
+/// Refuses `--threads` outside [0, base::kMaxThreads], naming the flag, before any work.
+inline void CheckThreads(const std::string& flag, int threads) {
+  if (threads < 0 || threads > base::kMaxThreads)
+    throw Error(FieldValue(flag, threads) + ": must be in [0, " +
+                std::to_string(base::kMaxThreads) + "]");
+}
 
 using CommandInstaller = std::function<void(CLI::App& app)>;
 

@@ -3,7 +3,8 @@
 rkhs_read_module_graph(${CMAKE_CURRENT_SOURCE_DIR}/modules.txt)
 
 rkhs_add_module(base
-  SOURCES base/atomic_file.cpp base/memory.cpp base/random.cpp base/transitions.cpp
+  SOURCES base/atomic_file.cpp base/input_file.cpp base/memory.cpp base/process.cpp
+          base/random.cpp base/transitions.cpp
   PUBLIC_LIBS Eigen3::Eigen)
 
 rkhs_add_module(kernels

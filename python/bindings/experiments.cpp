@@ -5,6 +5,7 @@
 #include <pybind11/stl.h>
 
 #include "options.hpp"
+#include "rkhs/base/limits.hpp"
 #include "rkhs/experiments/experiment_kind.hpp"
 #include "rkhs/experiments/runner.hpp"
 
@@ -20,8 +21,9 @@ py::dict RunConfig(const std::string& config, const std::string& results, int jo
                    bool rerun_changed, bool progress, bool sweep) {
   if (jobs < 1 || jobs > 1024)
     throw base::Error("jobs = " + std::to_string(jobs) + ": must be in [1, 1024]");
-  if (threads < 0 || threads > 1024)
-    throw base::Error("threads = " + std::to_string(threads) + ": must be in [0, 1024]");
+  if (threads < 0 || threads > base::kMaxThreads)
+    throw base::Error("threads = " + std::to_string(threads) + ": must be in [0, " +
+                      std::to_string(base::kMaxThreads) + "]");
   experiments::SweepOptions o;
   o.results = results;
   o.jobs = sweep ? jobs : 1;

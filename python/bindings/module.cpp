@@ -7,6 +7,7 @@
 #include <cstdint>
 
 #include "options.hpp"
+#include "rkhs/base/limits.hpp"
 #include "rkhs/base/error.hpp"
 
 namespace py = pybind11;
@@ -20,8 +21,9 @@ PYBIND11_MODULE(_rkhs, m) {
   m.def(
       "set_num_threads",
       [](int n) {
-        if (n < 1 || n > 1024)
-          throw rkhs::base::Error("threads = " + std::to_string(n) + ": must be in [1, 1024]");
+        if (n < 1 || n > rkhs::base::kMaxThreads)
+          throw rkhs::base::Error("threads = " + std::to_string(n) + ": must be in [1, " +
+                                  std::to_string(rkhs::base::kMaxThreads) + "]");
         omp_set_num_threads(n);
       },
       py::arg("threads"),

@@ -18,21 +18,28 @@ std::string ErrnoText(int err) { return std::strerror(err); }
 // What lstat says PATH is, when it is not something a write may replace; "" when it is a regular
 // file or does not exist.
 std::string RefusalFor(const std::string& path) {
+  const std::size_t slash = path.find_last_of('/');
+  const std::string folder =
+      slash == std::string::npos ? "." : (slash == 0 ? "/" : path.substr(0, slash));
+  // The temporary sibling is created in the folder: it must be writable (a read-only file
+  // system, a folder without write permission), checked before any work is done.
+  auto unwritable_folder = [&]() -> std::string {
+    if (::access(folder.c_str(), W_OK) == 0) return "";
+    return "cannot be written: its folder '" + folder + "' is not writable (" + ErrnoText(errno) +
+           ")";
+  };
   struct stat st {};
   if (::lstat(path.c_str(), &st) != 0) {
     if (errno != ENOENT && errno != ENOTDIR) return "cannot inspect it: " + ErrnoText(errno);
     // Absent: its folder must exist.
-    const std::size_t slash = path.find_last_of('/');
-    if (slash == std::string::npos) return "";
-    const std::string folder = slash == 0 ? "/" : path.substr(0, slash);
     struct stat dir {};
     if (::stat(folder.c_str(), &dir) != 0)
       return "cannot be created: its folder '" + folder + "' " +
              (errno == ENOENT ? std::string("does not exist") : ErrnoText(errno));
     if (!S_ISDIR(dir.st_mode)) return "cannot be created: '" + folder + "' is not a folder";
-    return "";
+    return unwritable_folder();
   }
-  if (S_ISREG(st.st_mode)) return "";
+  if (S_ISREG(st.st_mode)) return unwritable_folder();
   if (S_ISLNK(st.st_mode))
     return "is a symbolic link; refusing to replace the link (give the path of its target)";
   if (S_ISDIR(st.st_mode)) return "is a directory; give a file name";

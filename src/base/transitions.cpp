@@ -12,6 +12,7 @@
 
 #include "rkhs/base/atomic_file.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/input_file.hpp"
 
 namespace rkhs::base {
 namespace {
@@ -156,7 +157,8 @@ void Transitions::Validate() const {
 }
 
 Transitions ReadTransitionsCsv(const std::string& path) {
-  std::ifstream in(path);
+  CheckInputFile(path, "transitions file", kMaxCsvFileBytes);
+  std::ifstream in(path, std::ios::binary);
   if (!in) throw Error("transitions file '" + path + "': cannot open");
   return ParseTransitionsCsv(in, path);
 }
@@ -165,8 +167,19 @@ Transitions ParseTransitionsCsv(std::istream& in, const std::string& path) {
   std::string line;
   int line_no = 0;
   std::vector<std::string> header;
-  while (std::getline(in, line)) {
+  // Bounded reads: a line longer than kMaxCsvLineBytes, or more than kMaxCsvFileBytes in all (a
+  // device such as /dev/zero, a pipe), is refused as soon as it is seen.
+  std::uintmax_t bytes = 0;
+  auto next_line = [&]() {
+    if (!ReadLineBounded(in, line, path, line_no + 1)) return false;
     ++line_no;
+    bytes += line.size() + 1;
+    if (bytes > kMaxCsvFileBytes)
+      throw Error(path + ":" + std::to_string(line_no) + ": more than the limit of " +
+                  std::to_string(kMaxCsvFileBytes >> 30) + " GiB of CSV");
+    return true;
+  };
+  while (next_line()) {
     if (line_no == 1 && line.rfind("\xEF\xBB\xBF", 0) == 0) line.erase(0, 3);  // UTF-8 BOM
     const std::string t = Trim(line);
     if (t.empty() || t[0] == '#') continue;
@@ -257,8 +270,7 @@ Transitions ParseTransitionsCsv(std::istream& in, const std::string& path) {
                              " probability columns pi0..pi" + std::to_string(pi_cols.size() - 1)));
     return static_cast<int>(v);
   };
-  while (std::getline(in, line)) {
-    ++line_no;
+  while (next_line()) {
     const std::string t = Trim(line);
     if (t.empty() || t[0] == '#') continue;
     const auto f = SplitFields(t);

@@ -7,11 +7,13 @@
 #include <cmath>
 #include <cstdio>
 #include <functional>
+#include <limits>
 #include <new>
 #include <vector>
 
 #include "problem.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/options.hpp"
 #include "solvers/solver_table.hpp"
 
 namespace rkhs::eval {
@@ -161,6 +163,26 @@ SolveReport FixedPointKrr::Fit(const base::Transitions& data,
                 " has no compact support; use kernel = wendland or set sparse_neighbors > 0 "
                 "(k-nearest-neighbour sparsification)");
   const KrrProblem p = internal::BuildProblem(data, kernel, o.next_action, o.standardize);
+  // Values that overflow inside the system are refused by name: otherwise they surface as a
+  // "singular system" that no lambda cures.
+  const double shift = o.lambda * static_cast<double>(p.n);
+  if (!std::isfinite(shift))
+    throw Error(FieldValue("lambda", o.lambda) + ": lambda n overflows (n = " +
+                std::to_string(p.n) + "); lambda must be at most " +
+                base::FormatReal(std::numeric_limits<double>::max() / static_cast<double>(p.n)));
+  {
+    // Squared distances of the scaled states (s / bandwidth) must stay finite.
+    const double reach = std::max(state_kernel.Scaled(p.states).cwiseAbs().maxCoeff(),
+                                  state_kernel.Scaled(p.next_states).cwiseAbs().maxCoeff());
+    const double d = static_cast<double>(p.d);
+    if (!std::isfinite(4.0 * d * reach * reach)) {
+      const auto& kp = state_kernel.params();
+      throw Error((kp.bandwidths.size() > 0 ? std::string("bandwidths = ") + "[...]"
+                                            : FieldValue("bandwidth", kp.bandwidth)) +
+                  ": the scaled states s / bandwidth overflow (their squared distances are not "
+                  "finite); use a larger bandwidth");
+    }
+  }
   const internal::Problem problem{p, kernel, o, o.lambda * static_cast<double>(p.n), t_start};
 
   // Assembly and solve: the solver's row of the table (its own file under solvers/).

@@ -1,5 +1,8 @@
 #include "problem.hpp"
 
+#include <algorithm>
+#include <cstdint>
+#include <numeric>
 #include <string>
 
 #include "rkhs/base/error.hpp"
@@ -42,20 +45,21 @@ KrrProblem BuildProblem(const base::Transitions& data, const kernels::StateActio
   p.d = d;
   p.num_actions = A;
 
-  // Stable counting sort by action (and, in the sampled form, by next action within each block,
-  // so that row chunks of C touch one next-action block): block a holds the transitions with
-  // a_i = a.
+  // Stable sort by action (and, in the sampled form, by next action within each block, so that
+  // row chunks of C touch one next-action block): block a holds the transitions with a_i = a.
+  // A comparison sort, O(n log n) and independent of A (a counting sort over the A^2 keys
+  // (a, a') cost A^2 memory: 34 GB at A = 65536, issue 33).
   const bool sampled = form == NextActionForm::kSampled;
   auto key = [&](Eigen::Index i) {
-    return static_cast<Eigen::Index>(data.actions[i]) * A + (sampled ? data.next_actions[i] : 0);
+    return static_cast<std::int64_t>(data.actions[i]) * A + (sampled ? data.next_actions[i] : 0);
   };
-  std::vector<Eigen::Index> key_start(static_cast<std::size_t>(A) * A + 1, 0);
-  for (Eigen::Index i = 0; i < n; ++i) ++key_start[key(i) + 1];
-  for (std::size_t k = 0; k + 1 < key_start.size(); ++k) key_start[k + 1] += key_start[k];
-  p.block_start.resize(A + 1);
-  for (int a = 0; a <= A; ++a) p.block_start[a] = key_start[static_cast<std::size_t>(a) * A];
   p.order.resize(n);
-  for (Eigen::Index i = 0; i < n; ++i) p.order[key_start[key(i)]++] = i;
+  std::iota(p.order.begin(), p.order.end(), Eigen::Index{0});
+  std::stable_sort(p.order.begin(), p.order.end(),
+                   [&](Eigen::Index i, Eigen::Index j) { return key(i) < key(j); });
+  p.block_start.assign(static_cast<std::size_t>(A) + 1, 0);
+  for (Eigen::Index i = 0; i < n; ++i) ++p.block_start[data.actions[i] + 1];
+  for (int a = 0; a < A; ++a) p.block_start[a + 1] += p.block_start[a];
 
   p.standardizer =
       standardize ? kernels::Standardizer::Fit(data.states) : kernels::Standardizer::Identity(d);

@@ -1,6 +1,7 @@
 // TOML config leaves <-> option schema fields (config_fields.hpp).
 #include "config_fields.hpp"
 
+#include <algorithm>
 #include <map>
 
 #include <cstdio>
@@ -78,9 +79,16 @@ bool ReadExperimentLeaf(const std::string& path, const toml::node& node, const s
 }
 
 void CheckExperimentName(const std::string& name) {
-  if (name.empty() || name.find('/') != std::string::npos || name == "." || name == "..")
-    throw Error("config key 'experiment.name' = '" + name +
-                "': must be one folder name (non-empty, no '/', not . or ..)");
+  // A NUL would cut the path the system sees ("a\0b" creates results/a); control characters
+  // make unreadable folder names; NAME_MAX is 255 bytes (the run folders add a suffix).
+  const bool control = std::any_of(name.begin(), name.end(), [](char c) {
+    return static_cast<unsigned char>(c) < 0x20 || c == 0x7f;
+  });
+  if (name.empty() || name.find('/') != std::string::npos || name == "." || name == ".." ||
+      control || name.size() > 200)
+    throw Error("config key 'experiment.name' = '" + Excerpt(name) +
+                "': must be one folder name (non-empty, at most 200 bytes, no '/', no NUL or "
+                "other control characters, not . or ..)");
 }
 
 std::string QuoteConfigKey(const std::vector<std::string>& keys, std::string why) {

@@ -164,8 +164,12 @@ SweepResult RunConfigFile(const std::string& path, const std::vector<std::string
               << " (use `rkhs sweep` to run it)\n";
     config.erase("sweep");
   }
-  std::vector<RunSpec> expanded = ExpandRuns(config, driver, overrides);
-  SweepResult result = RunSweep(expanded, driver, options);
+  // Only this shard's runs are kept (every run is still resolved, so a bad value anywhere in
+  // the sweep is refused before any run starts).
+  std::vector<RunSpec> expanded = ExpandRuns(config, driver, overrides, options.shard);
+  SweepOptions mine = options;
+  mine.shard = Shard{};
+  SweepResult result = RunSweep(expanded, driver, mine);
   if (runs != nullptr) *runs = std::move(expanded);
   return result;
 }

@@ -8,6 +8,7 @@
 #include "rkhs/base/columns.hpp"
 #include "rkhs/base/atomic_file.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/input_file.hpp"
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/irl/demonstrations.hpp"
 #include "rkhs/policy/training_callbacks.hpp"
@@ -94,11 +95,13 @@ irl::Demonstrations LoadDemos(const std::string& path, int episodes) {
   irl::Demonstrations d;
   d.data = base::ReadTransitionsCsv(path);
   const std::string side = DemosSidecarPath(path);
-  std::ifstream in(side);
-  if (!in) throw Error("demos.path = '" + path + "': its sidecar " + side + " is missing");
+  if (!fs::exists(side))
+    throw Error("demos.path = '" + path + "': its sidecar " + side + " is missing");
+  const std::string text = base::ReadInputFile(side, "demos sidecar");
+  base::CheckJsonDepth(text, side);
   nlohmann::json j;
   try {
-    in >> j;
+    j = nlohmann::json::parse(text);
     d.episode_returns = j.at("episode_returns").get<std::vector<double>>();
     d.episode_lengths = j.at("episode_lengths").get<std::vector<int>>();
   } catch (const std::exception& e) {

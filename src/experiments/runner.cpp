@@ -29,6 +29,8 @@
 
 #include "rkhs/base/atomic_file.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/input_file.hpp"
+#include "rkhs/base/process.hpp"
 
 namespace rkhs::experiments {
 namespace fs = std::filesystem;
@@ -323,7 +325,10 @@ std::string FormatToml(const toml::table& table) {
 }
 
 std::vector<RunSpec> ExpandRuns(const toml::table& config, const ExperimentDriver& driver,
-                                const std::vector<std::string>& overrides) {
+                                const std::vector<std::string>& overrides, Shard shard) {
+  if (shard.count < 1 || shard.index < 0 || shard.index >= shard.count)
+    throw Error("--shard = " + std::to_string(shard.index) + "/" + std::to_string(shard.count) +
+                ": expected i/N with 0 <= i < N");
   toml::table base = config;
   std::vector<std::string> overridden;
   for (const std::string& o : overrides) {
@@ -388,8 +393,17 @@ std::vector<RunSpec> ExpandRuns(const toml::table& config, const ExperimentDrive
       throw Error("config: [sweep] has more than " + std::to_string(kMaxRuns) +
                   " runs (the product of its list lengths); split it into several configs");
   }
+  // Run j belongs to shard j mod N: this shard keeps ceil((total - index) / N) of them.
+  const std::size_t count = static_cast<std::size_t>(shard.count);
+  const std::size_t index = static_cast<std::size_t>(shard.index);
+  const std::size_t kept = total > index ? (total - index + count - 1) / count : 0;
+  if (kept > kMaxShardRuns)
+    throw Error("config: [sweep] has " + std::to_string(total) + " runs; one process runs at most " +
+                std::to_string(kMaxShardRuns) + " (kMaxShardRuns): run it in shards, --shard i/" +
+                std::to_string((total + kMaxShardRuns - 1) / kMaxShardRuns) + " or more");
+  runs.reserve(kept);
   std::vector<std::size_t> idx(axes.size(), 0);
-  for (;;) {
+  for (std::size_t j = 0;; ++j) {
     toml::table cfg = base;
     nlohmann::json params = nlohmann::json::object();
     std::string id;
@@ -413,7 +427,7 @@ std::vector<RunSpec> ExpandRuns(const toml::table& config, const ExperimentDrive
     }
     run.params = params;
     run.run_id = SafeId(id);
-    runs.push_back(std::move(run));
+    if (j % count == index) runs.push_back(std::move(run));
     // Odometer over the axes, last axis fastest.
     std::size_t a = axes.size();
     while (a > 0) {
@@ -439,12 +453,17 @@ toml::table LoadConfig(const std::string& path) {
   std::error_code ec;
   if (!fs::exists(path, ec)) throw Error("config '" + path + "': no such file");
   if (!fs::is_regular_file(path, ec)) throw Error("config '" + path + "': not a regular file");
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream text;
-  text << in.rdbuf();
-  if (!in && !in.eof()) throw Error("config '" + path + "': cannot be read");
-  return ParseConfig(text.str(), path);
+  return ParseConfig(base::ReadInputFile(path, "config"), path);
 }
+
+namespace {
+// A summary.json of an earlier run (bounded in size and nesting: the folder may hold anything).
+nlohmann::json ReadJsonFile(const fs::path& path) {
+  const std::string text = base::ReadInputFile(path.string(), "summary");
+  base::CheckJsonDepth(text, path.string());
+  return nlohmann::json::parse(text);
+}
+}  // namespace
 
 Shard ParseShard(const std::string& text) {
   Shard s;
@@ -501,8 +520,7 @@ SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& d
     const fs::path summary = dir / "summary.json";
     if (fs::exists(summary)) {
       try {
-        std::ifstream in(summary);
-        nlohmann::json s = nlohmann::json::parse(in);
+        nlohmann::json s = ReadJsonFile(summary);
         if (s.value("status", "") == "complete") {
           std::vector<std::string> changed;
           try {
@@ -526,8 +544,8 @@ SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& d
             continue;
           }
         }
-      } catch (const nlohmann::json::exception&) {
-        // An unreadable summary is redone.
+      } catch (const std::exception&) {
+        // An unreadable summary (bad JSON, too large, too deeply nested) is redone.
       }
     }
     todo.push_back(j);
@@ -602,8 +620,7 @@ SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& d
         std::error_code ec;
         if (fs::exists(done, ec)) {
           try {
-            std::ifstream in(done);
-            nlohmann::json s = nlohmann::json::parse(in);
+            nlohmann::json s = ReadJsonFile(done);
             if (s.value("status", "") == "complete" &&
                 ChangedKeys(toml::parse_file((final_dir / "config.toml").string()), run.config)
                     .empty()) {
@@ -801,17 +818,9 @@ nlohmann::json TrainingSummaryJson(const rl::TrainingSummary& s, std::size_t ite
 
 std::string GitCommit() {
   static const std::string commit = [] {
-    std::string out = "unknown";
-    const std::string cmd =
-        std::string("git -C '") + RKHS_SOURCE_DIR + "' rev-parse HEAD 2>/dev/null";
-    if (FILE* p = popen(cmd.c_str(), "r")) {
-      char buf[128] = {0};
-      if (std::fgets(buf, sizeof buf, p)) {
-        out = buf;
-        while (!out.empty() && (out.back() == '\n' || out.back() == '\r')) out.pop_back();
-      }
-      pclose(p);
-    }
+    std::string out = base::ProgramOutput({"git", "-C", RKHS_SOURCE_DIR, "rev-parse", "HEAD"}, 128)
+                          .value_or("");
+    while (!out.empty() && (out.back() == '\n' || out.back() == '\r')) out.pop_back();
     return out.empty() ? std::string("unknown") : out;
   }();
   return commit;
@@ -823,8 +832,9 @@ std::string FindPlotPython() {
   candidates.emplace_back("python3");
   candidates.emplace_back("/usr/bin/python3");
   for (const auto& c : candidates) {
-    const std::string cmd = "'" + c + "' -c 'import matplotlib' >/dev/null 2>&1";
-    if (std::system(cmd.c_str()) == 0) return c;
+    // An argument vector, never a shell line: $RKHS_PYTHON is a program name, not a command.
+    if (!c.empty() && base::RunProgram({c, "-c", "import matplotlib"}, base::ChildOutput::kDiscard) == 0)
+      return c;
   }
   throw Error(
       "plot: no Python interpreter imports matplotlib (tried $RKHS_PYTHON, python3, "

@@ -63,9 +63,15 @@ void StateActionKernel::Gram(const Eigen::Ref<const Eigen::MatrixXd>& S,
     // Samples grouped by action: zero only the off-diagonal blocks (entry (i, j) with
     // a_i != b_j lies in one of them; the diagonal blocks are overwritten below), so every
     // entry of G is written once instead of twice.
-    for (int ra = 0; ra < num_actions_; ++ra)
-      for (int cb = 0; cb < num_actions_; ++cb)
-        if (ra != cb && !rows[ra].empty() && !cols[cb].empty())
+    // Over the actions that occur only: a loop over all A^2 pairs took seconds at A = 65536.
+    std::vector<int> row_actions, col_actions;
+    for (int act = 0; act < num_actions_; ++act) {
+      if (!rows[act].empty()) row_actions.push_back(act);
+      if (!cols[act].empty()) col_actions.push_back(act);
+    }
+    for (const int ra : row_actions)
+      for (const int cb : col_actions)
+        if (ra != cb)
           G.block(rows[ra].front(), cols[cb].front(), static_cast<Eigen::Index>(rows[ra].size()),
                   static_cast<Eigen::Index>(cols[cb].size()))
               .setZero();

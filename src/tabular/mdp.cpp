@@ -9,7 +9,6 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <nlohmann/json.hpp>
 #include <numeric>
 #include <sstream>
@@ -18,6 +17,7 @@
 
 #include "rkhs/base/atomic_file.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/input_file.hpp"
 #include "rkhs/base/random.hpp"
 
 namespace rkhs::tabular {
@@ -153,7 +153,7 @@ const json& Array(const json& j, const std::string& field, std::size_t size,
 }
 
 double Number(const json& j, const std::string& field) {
-  if (!j.is_number()) throw Error(field + ": must be a number, got " + j.dump());
+  if (!j.is_number()) throw Error(field + ": must be a number, got " + Excerpt(j.dump()));
   const double v = j.get<double>();
   if (!std::isfinite(v)) throw Error(field + ": must be finite");
   return v;
@@ -163,7 +163,7 @@ int Count(const json& root, const char* field) {
   if (!root.contains(field)) throw Error(std::string(field) + ": missing");
   const json& j = root.at(field);
   if (!j.is_number_integer() || j.get<long long>() < 1 || j.get<long long>() > 1'000'000'000) {
-    throw Error(std::string(field) + " = " + j.dump() + ": must be an integer >= 1");
+    throw Error(std::string(field) + " = " + Excerpt(j.dump()) + ": must be an integer >= 1");
   }
   return static_cast<int>(j.get<long long>());
 }
@@ -271,6 +271,7 @@ TabularMdp ParseJson(const json& root) {
 }  // namespace
 
 TabularMdp ParseTabularMdpJson(const std::string& text, const std::string& source) {
+  base::CheckJsonDepth(text, source);  // 60,000 nested arrays overflowed the stack
   json root;
   try {
     root = json::parse(text);
@@ -288,11 +289,7 @@ TabularMdp ParseTabularMdpJson(const std::string& text, const std::string& sourc
 }
 
 TabularMdp LoadTabularMdpJson(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw Error("cannot open tabular MDP file " + path);
-  std::stringstream buffer;
-  buffer << in.rdbuf();
-  return ParseTabularMdpJson(buffer.str(), path);
+  return ParseTabularMdpJson(base::ReadInputFile(path, "tabular MDP file"), path);
 }
 
 std::string TabularMdpToJson(const TabularMdp& mdp) {

@@ -14,26 +14,13 @@
 #include <string>
 #include <vector>
 
+#include "testing/run_rkhs.hpp"
 #include "testing/temp_dir.hpp"
 
 namespace {
 
-struct Result {
-  int code = -1;
-  std::string output;  // stdout and stderr
-};
-
-Result RunRkhs(const std::string& args) {
-  const std::string cmd = std::string(RKHS_BINARY_DIR) + "/rkhs " + args + " 2>&1";
-  Result r;
-  FILE* pipe = popen(cmd.c_str(), "r");
-  if (pipe == nullptr) return r;
-  std::array<char, 4096> buf{};
-  while (fgets(buf.data(), buf.size(), pipe) != nullptr) r.output += buf.data();
-  const int status = pclose(pipe);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+using Result = rkhs::testing::CliResult;
+using rkhs::testing::RunRkhs;
 
 TEST(Cli, UsageErrorsHaveOneFormatAndExitCodeTwo) {
   const Result unknown = RunRkhs("bogus");
@@ -140,7 +127,7 @@ TEST(Cli, FitQOutputRecordsEveryOptionAndReproduces) {
 }
 
 // fit-q prints the solve's termination by its name (eval::Termination's table) and exits 1
-// when it did not converge, writing q_hat = null: on a 4-state, 2-action tabular file with the
+// when it did not converge, writing q_hat = null when asked (--output-unconverged): on a 4-state, 2-action tabular file with the
 // delta kernel, one case per termination type (the solvers' own tests check the figures).
 TEST(Cli, FitQPrintsEachTerminationAndExitsOneWhenNotConverged) {
   rkhs::testing::TempDir dir("cli");
@@ -168,7 +155,8 @@ TEST(Cli, FitQPrintsEachTerminationAndExitsOneWhenNotConverged) {
   for (const Case& c : cases) {
     const std::string out = dir.File("q.json");
     const Result r =
-        RunRkhs("fit-q --data " + data + " --kernel delta " + c.flags + " --output " + out);
+        RunRkhs("fit-q --data " + data + " --kernel delta " + c.flags + " --output " + out +
+                " --output-unconverged");
     SCOPED_TRACE(c.flags + ": " + r.output);
     const bool converged = c.termination == "converged";
     EXPECT_EQ(r.code, converged ? 0 : 1);

@@ -43,27 +43,34 @@ struct RunSpec {
   std::uint64_t seed = 0;
 };
 
-/// Expands [sweep] into runs (deterministic order: keys sorted, last key fastest), resolving each
-/// with the driver (so every bad value is reported before any run starts). Without [sweep],
-/// returns the single run of the config. `overrides` ("key=value" strings, TOML values) apply
-/// to every run; a swept key that is overridden is no longer swept.
-std::vector<RunSpec> ExpandRuns(const toml::table& config, const ExperimentDriver& driver,
-                                const std::vector<std::string>& overrides = {});
-
 /// "i/N" (0 <= i < N): run j belongs to shard j mod N.
-/// The most runs one sweep may expand to (the product of its [sweep] list lengths).
-inline constexpr std::size_t kMaxRuns = 1'000'000;
-
-/// A TOML config from its text; a syntax error is an rkhs::Error "config 'SOURCE':LINE: what".
-toml::table ParseConfig(std::string_view text, const std::string& source);
-/// ParseConfig of a file ("config 'PATH': no such file" if it does not exist).
-toml::table LoadConfig(const std::string& path);
-
 struct Shard {
   int index = 0;
   int count = 1;
 };
 Shard ParseShard(const std::string& text);
+
+/// The most runs one sweep may expand to (the product of its [sweep] list lengths).
+inline constexpr std::size_t kMaxRuns = 1'000'000;
+/// The most runs one process keeps (those of its shard): a resolved run holds its whole config
+/// (about 12 KB), so 10^6 of them took 11.6 GB. A larger sweep runs in shards (--shard i/N).
+inline constexpr std::size_t kMaxShardRuns = 20'000;
+
+/// Expands [sweep] into runs (deterministic order: keys sorted, last key fastest), resolving each
+/// with the driver (so every bad value is reported before any run starts). Without [sweep],
+/// returns the single run of the config. `overrides` ("key=value" strings, TOML values) apply
+/// to every run; a swept key that is overridden is no longer swept. Only the runs of `shard`
+/// (run j belongs to shard j mod N) are kept: every run is resolved, but memory grows with the
+/// shard, not the sweep; a shard of more than kMaxShardRuns runs is refused before any run is
+/// resolved (rkhs::Error saying which --shard would do).
+std::vector<RunSpec> ExpandRuns(const toml::table& config, const ExperimentDriver& driver,
+                                const std::vector<std::string>& overrides = {},
+                                Shard shard = {});
+
+/// A TOML config from its text; a syntax error is an rkhs::Error "config 'SOURCE':LINE: what".
+toml::table ParseConfig(std::string_view text, const std::string& source);
+/// ParseConfig of a file ("config 'PATH': no such file" if it does not exist).
+toml::table LoadConfig(const std::string& path);
 
 struct SweepOptions {
   std::filesystem::path results = "results";
