@@ -1,6 +1,7 @@
 // The `rkhs` program: one binary, one subcommand per experiments/cmd_*.cpp file.
 #include <CLI/CLI.hpp>
 #include <algorithm>
+#include <csignal>
 #include <cstdio>
 #include <exception>
 #include <iostream>
@@ -10,7 +11,33 @@
 #include "command.hpp"
 #include "rkhs/base/error.hpp"
 
+namespace {
+
+// Standard output is an output too (fit-q's summary, irl's JSON): a failed write or flush there
+// (a full disk, `ulimit -f`) fails the program instead of exiting 0 with a cut line.
+int CheckStdout(int code) {
+  std::cout.flush();
+  if (!std::cout || std::fflush(stdout) != 0) {
+    std::cerr << "rkhs: error: writing the standard output failed (disk full or file too large?)\n";
+    return code == 0 ? 2 : code;
+  }
+  return code;
+}
+
+int Main(int argc, char** argv);
+
+}  // namespace
+
 int main(int argc, char** argv) {
+  // A write beyond the file-size limit (ulimit -f) fails with EFBIG, which every writer checks
+  // and reports, instead of SIGXFSZ killing the program in the middle of a file.
+  std::signal(SIGXFSZ, SIG_IGN);
+  return CheckStdout(Main(argc, argv));
+}
+
+namespace {
+
+int Main(int argc, char** argv) {
   CLI::App app{"rkhs — kernel methods for reinforcement learning (rkhs-rl " RKHS_VERSION ")"};
   app.require_subcommand(1);
   app.set_version_flag("--version", RKHS_VERSION);
@@ -51,3 +78,5 @@ int main(int argc, char** argv) {
   }
   return 0;
 }
+
+}  // namespace

@@ -19,6 +19,7 @@
 
 #include <chrono>
 #include <memory>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -41,7 +42,11 @@ envs::EnvOptions EnvOptionsOf(const std::string& name, const std::optional<py::d
     items.emplace_back(KeyOfKeyword(py::str(k)), py::reinterpret_borrow<py::object>(v));
   }
   envs::EnvOptions o;
-  for (const auto& [key, value] : items) o.Set(key, ValueText(key, value));
+  const std::vector<base::FieldInfo> fields = envs::EnvOptionFields();
+  for (const auto& [key, value] : items) {
+    CheckValueKind(key, value, fields);
+    o.Set(key, ValueText(key, value));
+  }
   std::string why;
   if (!o.IsValid(name, &why)) throw base::Error(why);
   return o;
@@ -107,8 +112,9 @@ class PyEnv {
   const envs::EnvOptions& options() const { return options_; }
   bool float32() const { return float32_; }
 
-  py::tuple Reset(const std::optional<std::uint64_t>& seed, const py::object& /*options*/) {
-    const Eigen::VectorXd obs = seed ? env_->Reset(*seed) : env_->Reset();
+  py::tuple Reset(const py::object& seed, const py::object& /*options*/) {
+    const Eigen::VectorXd obs =
+        seed.is_none() ? env_->Reset() : env_->Reset(SeedValue(seed, "seed"));
     return py::make_tuple(Observation(obs), py::dict());
   }
 
@@ -183,12 +189,22 @@ class PyVectorEnv {
   py::tuple Reset(const py::object& seed) {
     const auto n = envs_.size();
     std::vector<std::uint64_t> seeds;
-    if (py::isinstance<py::int_>(seed) ||
+    if (py::isinstance<py::int_>(seed) || PyBool_Check(seed.ptr()) ||
         (py::hasattr(seed, "__index__") && !py::hasattr(seed, "__len__"))) {
-      const auto s = py::cast<std::uint64_t>(seed);
+      const std::uint64_t s = SeedValue(seed, "seed");
+      // Environment i gets s + i: refused where that would wrap past 2^64 - 1 to 0, 1, ...
+      if (s > std::numeric_limits<std::uint64_t>::max() - (n - 1))
+        throw base::Error("seed = " + std::to_string(s) + ": environment i gets seed + i, which " +
+                          "passes 2^64 - 1 for " + std::to_string(n) +
+                          " environments; must be at most " +
+                          std::to_string(std::numeric_limits<std::uint64_t>::max() - (n - 1)));
       for (std::size_t i = 0; i < n; ++i) seeds.push_back(s + i);
     } else if (!seed.is_none()) {
-      seeds = py::cast<std::vector<std::uint64_t>>(seed);
+      if (PyUnicode_Check(seed.ptr()) || !py::isinstance<py::sequence>(seed))
+        throw base::Error("seed = " + base::Excerpt(std::string(py::str(seed))) +
+                          ": expected None, an int or a list of num_envs ints");
+      std::size_t i = 0;
+      for (const py::handle h : seed) seeds.push_back(SeedValue(h, "seed[" + std::to_string(i++) + "]"));
       if (seeds.size() != n)
         throw base::Error("seed: " + std::to_string(seeds.size()) + " seeds for " +
                           std::to_string(n) + " environments");
@@ -202,18 +218,19 @@ class PyVectorEnv {
     return py::make_tuple(Observations(), py::dict());
   }
 
-  py::tuple Step(
-      const py::array_t<std::int64_t, py::array::c_style | py::array::forcecast>& actions) {
+  py::tuple Step(const py::object& action_values) {
     const auto n = static_cast<py::ssize_t>(envs_.size());
     if (!started_) throw base::Error("VectorEnv.step: call reset() first");
-    if (actions.ndim() != 1 || actions.shape(0) != n)
-      throw base::Error("actions: expected shape (" + std::to_string(n) + ",), got " +
-                        ShapeText(actions));
-    const std::int64_t* a = actions.data();
-    for (py::ssize_t i = 0; i < n; ++i)
-      if (a[i] < 0 || a[i] >= spec_.num_actions)
-        throw base::Error("actions[" + std::to_string(i) + "] = " + std::to_string(a[i]) +
-                          ": must be in [0, " + std::to_string(spec_.num_actions) + ")");
+    {
+      const py::array shape_of = py::array::ensure(action_values);
+      if (!shape_of || shape_of.ndim() != 1 || shape_of.shape(0) != n)
+        throw base::Error("actions: expected shape (" + std::to_string(n) + ",), got " +
+                          (shape_of ? ShapeText(shape_of) : std::string("no array")));
+    }
+    // Every element an integer in [0, A): 0.5, 1.7 and -0.5 are refused, not cut to 0, 1, 0.
+    const std::vector<std::int64_t> checked =
+        IntegerArray(action_values, "actions", 0, spec_.num_actions);
+    const std::int64_t* a = checked.data();
     py::array_t<double> rewards(n);
     py::array_t<bool> terminated(n), truncated(n);
     double* r = rewards.mutable_data();

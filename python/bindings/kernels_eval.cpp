@@ -11,6 +11,8 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <limits>
+
 #include "options.hpp"
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/transitions.hpp"
@@ -57,19 +59,27 @@ kernels::KernelParams KernelParamsOf(const py::object& type, const py::dict& kwa
 }
 
 // A Transitions from arrays (copied into the C++ layout) and validated.
-base::Transitions MakeTransitions(const ConstRef& states, const Eigen::VectorXi& actions,
+// Actions as ints, each element checked (2**40 and 1.5 are refused, not cut to 0 and 1).
+Eigen::VectorXi ActionVector(const py::handle& value, const std::string& name) {
+  const std::vector<std::int64_t> v =
+      IntegerArray(value, name, 0, std::numeric_limits<int>::max());
+  Eigen::VectorXi out(static_cast<Eigen::Index>(v.size()));
+  for (std::size_t i = 0; i < v.size(); ++i) out[static_cast<Eigen::Index>(i)] = static_cast<int>(v[i]);
+  return out;
+}
+
+base::Transitions MakeTransitions(const ConstRef& states, const py::object& actions,
                                   const Eigen::VectorXd& rewards, const ConstRef& next_states,
-                                  const Eigen::VectorXd& done,
-                                  const std::optional<Eigen::VectorXi>& next_actions,
+                                  const Eigen::VectorXd& done, const py::object& next_actions,
                                   const std::optional<Matrix>& next_action_probs,
                                   std::optional<int> num_actions) {
   base::Transitions t;
   t.states = states;
-  t.actions = actions;
+  t.actions = ActionVector(actions, "actions");
   t.rewards = rewards;
   t.next_states = next_states;
   t.done = done;
-  if (next_actions) t.next_actions = *next_actions;
+  if (!next_actions.is_none()) t.next_actions = ActionVector(next_actions, "next_actions");
   if (next_action_probs) t.next_action_probs = *next_action_probs;
   if (num_actions) {
     t.num_actions = *num_actions;
@@ -327,8 +337,14 @@ void BindKernelsAndEval(py::module_& m) {
         if (py::isinstance<py::str>(data) || py::hasattr(data, "__fspath__")) {
           owned = base::ReadTransitionsCsv(py::str(data));
           t = &owned;
-        } else {
+        } else if (py::isinstance<base::Transitions>(data)) {
           t = &py::cast<const base::Transitions&>(data);
+        } else {
+          throw base::Error("data = " + base::Excerpt(std::string(py::str(data))) +
+                            ": expected an rkhs.Transitions or the path of a transitions CSV "
+                            "(got " +
+                            std::string(py::str(py::type::handle_of(data).attr("__name__"))) +
+                            ")");
         }
         KrrOptions o;
         // As `rkhs fit-q`: the expected form when pi(.|s') is present, else the sampled form.

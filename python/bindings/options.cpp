@@ -1,7 +1,10 @@
 // Options from Python values and back; `rkhs.option_fields` / `rkhs.defaults`.
 #include "options.hpp"
 
+#include <pybind11/numpy.h>
 #include <pybind11/stl.h>
+
+#include <cmath>
 
 #include <deque>
 #include <functional>
@@ -51,6 +54,103 @@ std::string ValueText(const std::string& key, const py::handle& handle) {
   throw base::Error(key + ": unsupported value of type " +
                     std::string(py::str(py::type::handle_of(value).attr("__name__"))) +
                     " (expected bool, int, float, str or a list of numbers)");
+}
+
+void CheckValueKind(const std::string& key, const py::handle& handle,
+                    const std::vector<base::FieldInfo>& fields) {
+  const base::FieldInfo* field = nullptr;
+  for (const base::FieldInfo& f : fields)
+    if (f.key == key) field = &f;
+  if (field == nullptr) return;
+  const auto value = py::reinterpret_borrow<py::object>(handle);
+  PyObject* p = value.ptr();
+  const bool is_bool = PyBool_Check(p) || IsNumpyBool(value);
+  const bool is_str = PyUnicode_Check(p);
+  const bool is_int = !is_bool && PyIndex_Check(p);
+  const bool is_real = !is_bool && !is_str && !is_int && py::hasattr(value, "__float__") &&
+                       !py::hasattr(value, "__len__");
+  auto refuse = [&](const char* expected) {
+    throw base::Error(key + " = '" + base::Excerpt(std::string(py::str(value))) +
+                      "': expected " + expected + " (got " +
+                      std::string(py::str(py::type::handle_of(value).attr("__name__"))) + ")");
+  };
+  switch (field->kind) {
+    case base::ValueKind::kBool:
+      if (!is_bool) refuse("true or false");
+      break;
+    case base::ValueKind::kInteger:
+      if (!is_int) refuse("an integer");
+      break;
+    case base::ValueKind::kReal:
+      if (!is_int && !is_real) refuse("a number");
+      break;
+    case base::ValueKind::kText:
+    case base::ValueKind::kChoice:
+      if (!is_str) refuse("a string");
+      break;
+    case base::ValueKind::kRealList:
+      if (is_str || is_bool) refuse("a list of numbers");
+      break;
+  }
+}
+
+std::vector<std::int64_t> IntegerArray(const py::handle& value, const std::string& name,
+                                       std::int64_t low, std::int64_t end) {
+  py::array a = py::array::ensure(value);
+  if (!a) throw base::Error(name + ": expected an array of integers");
+  if (a.ndim() != 1)
+    throw base::Error(name + ": expected a 1-D array, got " + std::to_string(a.ndim()) +
+                      " dimensions");
+  const auto n = static_cast<std::size_t>(a.shape(0));
+  std::vector<std::int64_t> out(n);
+  const std::string range = "must be in [" + std::to_string(low) + ", " + std::to_string(end) + ")";
+  auto at = [&](std::size_t i) { return name + "[" + std::to_string(i) + "] = "; };
+  const char kind = a.dtype().kind();
+  if (kind == 'u') {
+    const auto u = py::array_t<std::uint64_t, py::array::forcecast>::ensure(a);
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::uint64_t v = u.at(static_cast<py::ssize_t>(i));
+      if (v >= static_cast<std::uint64_t>(end) || static_cast<std::int64_t>(v) < low)
+        throw base::Error(at(i) + std::to_string(v) + ": " + range);
+      out[i] = static_cast<std::int64_t>(v);
+    }
+  } else if (kind == 'i' || kind == 'b') {
+    const auto s = py::array_t<std::int64_t, py::array::forcecast>::ensure(a);
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::int64_t v = s.at(static_cast<py::ssize_t>(i));
+      if (v < low || v >= end) throw base::Error(at(i) + std::to_string(v) + ": " + range);
+      out[i] = v;
+    }
+  } else if (kind == 'f') {
+    const auto f = py::array_t<double, py::array::forcecast>::ensure(a);
+    for (std::size_t i = 0; i < n; ++i) {
+      const double x = f.at(static_cast<py::ssize_t>(i));
+      if (!std::isfinite(x) || x != std::floor(x))
+        throw base::Error(at(i) + base::FormatReal(x) + ": not an integer");
+      if (x < static_cast<double>(low) || x >= static_cast<double>(end))
+        throw base::Error(at(i) + base::FormatReal(x) + ": " + range);
+      out[i] = static_cast<std::int64_t>(x);
+    }
+  } else {
+    throw base::Error(name + ": expected integers, got an array of dtype " +
+                      std::string(py::str(a.dtype())));
+  }
+  return out;
+}
+
+std::uint64_t SeedValue(const py::handle& value, const std::string& name) {
+  PyObject* p = value.ptr();
+  const std::string range = ": must be an integer in [0, 18446744073709551615]";
+  if (PyBool_Check(p) || IsNumpyBool(value) || !PyIndex_Check(p))
+    throw base::Error(name + " = " + base::Excerpt(std::string(py::str(value))) + range);
+  const auto index = py::reinterpret_steal<py::object>(PyNumber_Index(p));
+  if (!index) throw py::error_already_set();
+  const unsigned long long u = PyLong_AsUnsignedLongLong(index.ptr());
+  if (u == static_cast<unsigned long long>(-1) && PyErr_Occurred()) {
+    PyErr_Clear();
+    throw base::Error(name + " = " + base::Excerpt(std::string(py::str(index))) + range);
+  }
+  return static_cast<std::uint64_t>(u);
 }
 
 py::object TypedValue(base::ValueKind kind, const std::string& key, const std::string& text) {

@@ -6,6 +6,7 @@
 
 #include <pybind11/pybind11.h>
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -18,6 +19,25 @@ namespace py = pybind11;
 /// The schema text form of a Python value (bool, int, float, str, or a sequence of reals).
 /// Throws rkhs::Error naming `key` for any other type.
 std::string ValueText(const std::string& key, const py::handle& value);
+
+/// Refuses a Python value whose type is not the field's, as a config's TOML types are refused
+/// (one rule on both paths): a str for a number or a bool (`max_iterations="4"`), a bool or a
+/// float for an integer, a bool for a real. rkhs::Error "KEY = 'VALUE': expected an integer".
+/// Keys not in `fields` pass (Set refuses them, listing the known keys).
+void CheckValueKind(const std::string& key, const py::handle& value,
+                    const std::vector<base::FieldInfo>& fields);
+
+/// The integers of a 1-D array-like (a NumPy array of any integer, boolean or real dtype, a list),
+/// each in [low, end). A real that is not a whole number (1.5, -0.5, nan) or an integer out of
+/// range (2**40 for an int) is refused, naming the element: rkhs::Error "NAME[i] = V: ...". No
+/// element is ever truncated or wrapped.
+std::vector<std::int64_t> IntegerArray(const py::handle& value, const std::string& name,
+                                       std::int64_t low, std::int64_t end);
+
+/// A seed: a Python integer in [0, 2^64) (NumPy integers too). Anything else (-1, 2**64, 1.5,
+/// "3", True) is refused naming `name`: rkhs::Error "NAME = V: must be an integer in
+/// [0, 18446744073709551615]" (not pybind11's cast error).
+std::uint64_t SeedValue(const py::handle& value, const std::string& name);
 
 /// A Python value from a schema text of `kind` (bool, int, float, str, list of floats).
 py::object TypedValue(base::ValueKind kind, const std::string& key, const std::string& text);
@@ -47,7 +67,11 @@ void SetOptions(const base::OptionSchema<O>& schema, O& o, const py::dict& optio
   for (const auto& [k, v] : kwargs) {
     items.emplace_back(KeyOfKeyword(py::str(k)), py::reinterpret_borrow<py::object>(v));
   }
-  for (const auto& [key, value] : items) schema.Set(o, key, ValueText(key, value));
+  const std::vector<base::FieldInfo> fields = schema.Fields();
+  for (const auto& [key, value] : items) {
+    CheckValueKind(key, value, fields);
+    schema.Set(o, key, ValueText(key, value));
+  }
   std::string why;
   if (!schema.Validate(o, &why)) throw base::Error(why);
 }

@@ -2,10 +2,11 @@
 #include "config_fields.hpp"
 
 #include <algorithm>
-#include <map>
-
 #include <cstdio>
+#include <map>
 #include <sstream>
+
+#include "env_config.hpp"
 
 namespace rkhs::experiments::config {
 
@@ -186,7 +187,7 @@ std::vector<base::FieldInfo> ExperimentFields(const std::string& kind) {
 
 std::vector<base::FieldInfo> EnvFields() {
   return {Info("env.name", "environment; `rkhs env info` lists them and their [env] keys",
-               "cartpole"),
+               env_config::kDefaultEnvName),
           Info("env.backend", "analytic or box2d", "analytic"),
           Info("env.max_episode_steps", "time limit: -1 the environment's default, 0 none", "-1")};
 }

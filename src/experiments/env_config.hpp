@@ -12,6 +12,9 @@
 
 namespace rkhs::experiments::env_config {
 
+/// [env] name when a kind that requires an environment gets none: the default
+/// `--print-defaults` shows.
+inline constexpr const char* kDefaultEnvName = "cartpole";
 /// [env] name and the keys of every registered environment (envs::EnvOptionFields()).
 std::vector<std::string> EnvKeys();
 /// Sets [env] key `key` (EnvOptions::Set) from the TOML value at `path`, checking the TOML type

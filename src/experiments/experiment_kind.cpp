@@ -39,6 +39,8 @@ ConfigLeaves ReadConfig(const toml::table& config, const std::string& kind, EnvU
   }
   if (!have_name) throw Error("config: missing [experiment] name");
   config::CheckExperimentName(out.experiment);
+  // A kind that requires an environment runs the default `--print-defaults` shows.
+  if (env == EnvUse::kRequired && out.env_name.empty()) out.env_name = env_config::kDefaultEnvName;
   if (env == EnvUse::kRequired || !out.env_name.empty()) env_config::CheckEnv(out.env_name, out.env);
   return out;
 }

@@ -50,4 +50,126 @@ TEST(HardeningCli, PlotRunsNoShellAndPassesTheFolderVerbatim) {
   }
 }
 
+// A transitions CSV of n rows whose actions alternate between 0 and `big` (next actions too).
+std::string WideActionCsv(int n, int big) {
+  std::string text = "s0,a,r,ns0,done,na\n";
+  for (int i = 0; i < n; ++i) {
+    const int a = i % 2 == 0 ? 0 : big;
+    text += std::to_string(0.01 * i) + "," + std::to_string(a) + "," + std::to_string(i % 3) + "," +
+            std::to_string(0.01 * (i + 1)) + ",0," + std::to_string(a) + "\n";
+  }
+  return text;
+}
+
+bool UnderAddressSanitizer() {
+#if defined(__SANITIZE_ADDRESS__)
+  return true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+  return true;
+#endif
+#endif
+  return false;
+}
+
+// Item 3: fit-q's memory does not grow with the square of the largest action id: 60 rows with
+// action 65535 (the reader's largest) fit in 3 GB of address space (the A^2 counting sort needed
+// 34 GB and threw std::bad_alloc).
+TEST(HardeningCli, FitQWithTheLargestActionIdFitsInBoundedMemory) {
+  if (UnderAddressSanitizer()) GTEST_SKIP() << "ulimit -v and ASan's shadow memory do not mix";
+  rkhs::testing::TempDir dir("hardening");
+  WriteFile(dir.File("wide.csv"), WideActionCsv(60, 65535));
+  const CliResult r = RunRkhs("fit-q --threads 1 --data " + dir.File("wide.csv"),
+                              "ulimit -v 3000000 &&");
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("\"converged\":true"), std::string::npos) << r.output;
+}
+
+// Item 5: unbounded reads are refused quickly, naming the file; item 13: a directory says so.
+TEST(HardeningCli, DevZeroAndDirectoriesAreRefusedInOneLine) {
+  rkhs::testing::TempDir dir("hardening");
+  const CliResult zero = RunRkhs("fit-q --data /dev/zero");
+  EXPECT_EQ(zero.code, 2);
+  EXPECT_EQ(zero.output, "rkhs: error: /dev/zero:1: line longer than 4 MiB\n");
+  const CliResult folder = RunRkhs("fit-q --data " + dir.path().string());
+  EXPECT_EQ(folder.code, 2);
+  EXPECT_EQ(folder.output, "rkhs: error: transitions file '" + dir.path().string() +
+                               "': is a directory, not a file\n");
+  const CliResult case_zero = RunRkhs("irl tabular --case /dev/zero");
+  EXPECT_EQ(case_zero.code, 2);
+  EXPECT_EQ(case_zero.output,
+            "rkhs: error: tabular MDP file '/dev/zero': more than the limit of 256 MiB\n");
+  const CliResult case_dir = RunRkhs("irl tabular --case " + dir.path().string());
+  EXPECT_EQ(case_dir.code, 2);
+  EXPECT_EQ(case_dir.output, "rkhs: error: tabular MDP file '" + dir.path().string() +
+                                 "': is a directory, not a file\n");
+  const CliResult config_zero = RunRkhs("run /dev/zero");
+  EXPECT_EQ(config_zero.code, 2) << config_zero.output;
+}
+
+// Item 8: 60,000 nested arrays are refused (they overflowed the stack), and a 1 MB string in a
+// field is echoed cut to 40 characters.
+TEST(HardeningCli, DeepJsonIsRefusedAndLongValuesAreCut) {
+  rkhs::testing::TempDir dir("hardening");
+  WriteFile(dir.File("deep.json"), std::string(60000, '[') + std::string(60000, ']'));
+  const CliResult deep = RunRkhs("irl tabular --case " + dir.File("deep.json"));
+  EXPECT_EQ(deep.code, 2) << deep.output.substr(0, 200);
+  EXPECT_EQ(deep.output, "rkhs: error: " + dir.File("deep.json") +
+                             ": JSON nested deeper than 64 levels (arrays and objects)\n");
+  WriteFile(dir.File("long.json"),
+            "{\"num_states\": \"" + std::string(1'000'000, 'x') + "\", \"num_actions\": 2}");
+  const CliResult long_value = RunRkhs("irl tabular --case " + dir.File("long.json"));
+  EXPECT_EQ(long_value.code, 2);
+  EXPECT_LT(long_value.output.size(), 300u) << long_value.output.substr(0, 300);
+  EXPECT_NE(long_value.output.find("num_states"), std::string::npos) << long_value.output;
+}
+
+// Item 11: --threads beyond 1024 is refused before the solve (libgomp failed after it).
+TEST(HardeningCli, FitQThreadsAreBounded) {
+  rkhs::testing::TempDir dir("hardening");
+  ASSERT_EQ(RunRkhs("demo-eval --n 40 --write-data " + dir.File("d.csv")).code, 0);
+  const CliResult r = RunRkhs("fit-q --threads 10000 --data " + dir.File("d.csv"));
+  EXPECT_EQ(r.code, 2);
+  EXPECT_EQ(r.output, "rkhs: error: --threads = 10000: must be in [0, 1024]\n");
+  EXPECT_EQ(RunRkhs("demo-eval --n 40 --threads 5000").code, 2);
+}
+
+// Item 13: a value that overflows in the system is named by its flag, not reported as a
+// singular system.
+TEST(HardeningCli, FitQNamesTheFlagWhoseValueOverflows) {
+  rkhs::testing::TempDir dir("hardening");
+  ASSERT_EQ(RunRkhs("demo-eval --n 40 --write-data " + dir.File("d.csv")).code, 0);
+  const CliResult lambda = RunRkhs("fit-q --lambda 1e308 --data " + dir.File("d.csv"));
+  EXPECT_EQ(lambda.code, 2);
+  EXPECT_EQ(lambda.output.rfind("rkhs: error: --lambda = 1e+308: lambda n overflows (n = 40)", 0),
+            0u)
+      << lambda.output;
+  const CliResult h = RunRkhs("fit-q --bandwidth 1e-320 --data " + dir.File("d.csv"));
+  EXPECT_EQ(h.code, 2);
+  EXPECT_EQ(h.output.rfind("rkhs: error: --bandwidth = ", 0), 0u) << h.output;
+  EXPECT_NE(h.output.find("overflow"), std::string::npos) << h.output;
+}
+
+// Item 20: a failing solve leaves an existing --output as it was, and says so; item 21: an
+// --output that cannot be written is refused before the solve.
+TEST(HardeningCli, FitQWritesNoOutputForAFailedSolveAndChecksTheFolderFirst) {
+  rkhs::testing::TempDir dir("hardening");
+  const std::string data = dir.File("d.csv");
+  ASSERT_EQ(RunRkhs("demo-eval --n 40 --write-data " + data).code, 0);
+  const std::string out = dir.File("q.json");
+  WriteFile(out, "previous result\n");
+  const CliResult r =
+      RunRkhs("fit-q --solver gmres --max-iter 1 --data " + data + " --output " + out);
+  EXPECT_EQ(r.code, 1) << r.output;
+  EXPECT_EQ(Slurp(out), "previous result\n");
+  EXPECT_NE(r.output.find("--output '" + out + "' not written"), std::string::npos) << r.output;
+  const CliResult ro = RunRkhs("fit-q --data " + data + " --output /proc/1/q.json");
+  EXPECT_EQ(ro.code, 2);
+  EXPECT_EQ(ro.output.rfind("rkhs: error: --output '/proc/1/q.json' cannot be written: its "
+                            "folder '/proc/1' is not writable",
+                            0),
+            0u)
+      << ro.output;
+}
+
 }  // namespace

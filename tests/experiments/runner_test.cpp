@@ -124,6 +124,47 @@ TEST_F(Runner, ShardsPartitionTheRunsExactly) {
   EXPECT_THROW(ParseShard("-1/2"), Error);
 }
 
+// Issue 33, item 4: a sweep keeps only its shard's runs (a resolved run holds its whole config;
+// 10^6 of them took 11.6 GB), the same runs RunSweep's sharding picks, and a shard larger than
+// kMaxShardRuns is refused before anything is resolved.
+toml::table SweepOf(int a, int b) {
+  toml::table cfg = toml::parse("[experiment]\nname = \"big\"\n");
+  toml::array xs, seeds;
+  for (int i = 0; i < a; ++i) xs.push_back(0.5 * i);
+  for (int i = 0; i < b; ++i) seeds.push_back(i);
+  cfg.insert("sweep", toml::table{{"model.x", xs}, {"seed", seeds}});
+  return cfg;
+}
+
+TEST_F(Runner, ExpansionKeepsOnlyTheShardAndBoundsIt) {
+  const auto all = ExpandRuns(Config(), FakeDriver(dir_ / "log"));
+  for (int i = 0; i < 5; ++i) {
+    const auto mine = ExpandRuns(Config(), FakeDriver(dir_ / "log"), {}, Shard{i, 5});
+    std::vector<std::string> expected;
+    for (std::size_t j = static_cast<std::size_t>(i); j < all.size(); j += 5)
+      expected.push_back(all[j].run_id);
+    std::vector<std::string> got;
+    for (const auto& r : mine) got.push_back(r.run_id);
+    EXPECT_EQ(got, expected) << i;
+  }
+  // 10^6 runs: refused at once, saying how to shard.
+  const auto t0 = std::chrono::steady_clock::now();
+  try {
+    ExpandRuns(SweepOf(1000, 1000), FakeDriver(dir_ / "log"));
+    ADD_FAILURE() << "a sweep of 10^6 runs was expanded in one process";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()),
+              "config: [sweep] has 1000000 runs; one process runs at most 20000 (kMaxShardRuns): "
+              "run it in shards, --shard i/50 or more");
+  }
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 5.0);
+  // 10^5 runs in shards of 1000: every run is resolved (validated), only the shard is kept.
+  const auto shard = ExpandRuns(SweepOf(1000, 100), FakeDriver(dir_ / "log"), {}, Shard{3, 100});
+  ASSERT_EQ(shard.size(), 1000u);
+  EXPECT_EQ(shard[0].run_id, "model_x-0_seed-3");
+  EXPECT_EQ(shard[1].run_id, "model_x-1_seed-3");
+}
+
 TEST_F(Runner, ASweepKilledAndRestartedRedoesOnlyUnfinishedRuns) {
   const auto runs = ExpandRuns(Config(), FakeDriver(dir_ / "log"));
   SweepOptions o = QuietOptions();

@@ -171,3 +171,32 @@ def test_spaces():
     assert x.dtype == np.float32 and b.contains(x) and not b.contains(np.array([2.0, 0.0], np.float32))
     inf = rkhs.Box(np.array([-np.inf, 0.0]), np.array([np.inf, np.inf]))
     assert inf.contains(inf.sample())
+
+
+def test_vector_env_refuses_non_integer_actions_and_bad_seeds():
+    """Issue 33, items 9, 16, 19: no action is cut to an int, no seed wraps, and errors name the
+    argument instead of being pybind11 cast errors."""
+    venv = rkhs.make_vec("cartpole", 4)
+    venv.reset(seed=0)
+    with pytest.raises(rkhs.Error, match=r"actions\[0\] = 0.5: not an integer"):
+        venv.step([0.5, 1.7, 0, 0])
+    with pytest.raises(rkhs.Error, match=r"actions\[1\] = -0.5: not an integer"):
+        venv.step(np.array([0.0, -0.5, 0.0, 0.0]))
+    with pytest.raises(rkhs.Error, match=r"actions\[2\] = 1099511627776: must be in \[0, 2\)"):
+        venv.step(np.array([0, 1, 2**40, 0]))
+    venv.step(np.array([0.0, 1.0, 1.0, 0.0]))  # whole numbers are integers
+    with pytest.raises(rkhs.Error, match=r"seed = -1: must be an integer in \[0, "):
+        venv.reset(seed=-1)
+    with pytest.raises(rkhs.Error, match=r"seed = 18446744073709551614: environment i gets seed \+ i"):
+        venv.reset(seed=2**64 - 2)
+    with pytest.raises(rkhs.Error, match=r"seed\[1\] = -3"):
+        venv.reset(seed=[0, -3, 1, 2])
+    venv.reset(seed=2**64 - 4)  # the largest that does not wrap
+    with pytest.raises(rkhs.Error, match=r"seed = -1"):
+        rkhs.make("cartpole").reset(seed=-1)
+
+
+def test_env_options_refuse_a_string_for_a_number():
+    """Issue 33, item 18: one type rule for Python and TOML."""
+    with pytest.raises(rkhs.Error, match=r"max_episode_steps = '4': expected an integer"):
+        rkhs.make("cartpole", max_episode_steps="4")

@@ -183,3 +183,27 @@ def test_nystrom_preconditioner_is_an_option_and_reported():
                                atol=1e-7 * np.abs(lu.coefficients).max())
     with pytest.raises(rkhs.Error, match="preconditioner = nystrom"):
         rkhs.fit_q(data, preconditioner="nystrom")  # lu: no preconditioner
+
+
+def test_transitions_refuse_actions_that_are_not_ints():
+    """Issue 33, item 9: 2**40 was stored as 0 and 1.5 as 1."""
+    s = np.zeros((5, 2))
+    args = ([0.0] * 5, s, [0.0] * 5)
+    with pytest.raises(rkhs.Error, match=r"actions\[2\] = 1099511627776: must be in \[0, "):
+        rkhs.Transitions(s, np.array([0, 1, 2**40, 0, 1]), *args)
+    with pytest.raises(rkhs.Error, match=r"actions\[1\] = 1.5: not an integer"):
+        rkhs.Transitions(s, np.array([0, 1.5, 1, 0, 1]), *args)
+    with pytest.raises(rkhs.Error, match=r"next_actions\[0\] = -1"):
+        rkhs.Transitions(s, [0, 1, 1, 0, 1], *args, next_actions=[-1, 0, 0, 0, 0])
+    t = rkhs.Transitions(s, np.array([0.0, 1.0, 1.0, 0.0, 1.0]), *args)
+    assert list(t.actions) == [0, 1, 1, 0, 1]
+
+
+def test_argument_errors_name_the_argument():
+    """Issue 33, items 16 and 18."""
+    with pytest.raises(rkhs.Error, match=r"data = 42: expected an rkhs.Transitions"):
+        rkhs.fit_q(42)
+    with pytest.raises(rkhs.Error, match=r"max_iterations = '4': expected an integer"):
+        rkhs.FixedPointKrr(max_iterations="4")
+    with pytest.raises(rkhs.Error, match=r"lambda = 'x': expected a number"):
+        rkhs.FixedPointKrr(lambda_="x")
