@@ -157,13 +157,23 @@ class PyEnv {
   py::object action_space_, observation_space_;
 };
 
+// The most copies of one VectorEnv (docs/cli.md, "Bounds").
+constexpr int kMaxCopies = 1'000'000;
+constexpr int kMaxBox2dCopies = 65'536;
+
 // num_envs copies, stepped together in C++.
 class PyVectorEnv {
  public:
   PyVectorEnv(const std::string& name, const envs::EnvOptions& options, int num_envs)
       : name_(name), options_(options), float32_(Float32Observations(name, options)) {
-    if (num_envs < 1 || num_envs > 1'000'000)
-      throw base::Error("num_envs = " + std::to_string(num_envs) + ": must be in [1, 1000000]");
+    // Bounded by memory: a Box2D copy holds a world (about 15 KB; 10^6 copies took 14.6 GB),
+    // an analytic copy a few hundred bytes.
+    const bool box2d = options.backend == "box2d";
+    const int max_copies = box2d ? kMaxBox2dCopies : kMaxCopies;
+    if (num_envs < 1 || num_envs > max_copies)
+      throw base::Error("num_envs = " + std::to_string(num_envs) + ": must be in [1, " +
+                        std::to_string(max_copies) + "]" +
+                        (box2d ? " with backend 'box2d' (about 15 KB per copy)" : ""));
     auto first = envs::MakeEnvironment(name, options);
     spec_ = first->spec();
     for (int i = 1; i < num_envs; ++i) envs_.push_back(first->Clone());

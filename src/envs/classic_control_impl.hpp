@@ -144,7 +144,10 @@ rl::StepOutcome ClassicControl<Task, Dynamics>::Advance(int action) {
   const double control = Task::Control(p, action, rng_);
   dynamics_.Integrate(p, options_, state_, control);
   Task::AfterIntegration(p, state_);
-  const rl::StepOutcome out = Task::Outcome(p, state_);
+  rl::StepOutcome out = Task::Outcome(p, state_);
+  // A state that left the numbers (a Box2D world started at 1e308 overflows to NaN) ends the
+  // episode: NaN compares false with every threshold and would otherwise run forever.
+  if (!state_.allFinite()) out.terminated = true;
   terminated_ = out.terminated;
   return out;
 }

@@ -88,15 +88,23 @@ base::ColumnTable<irl::IrlIteration> Columns(double expert_return, double random
   });
 }
 
-irl::Demonstrations LoadDemos(const std::string& path, int episodes) {
+// The demonstrations file and its sidecar exist and are files (checked before any run starts,
+// and again when the run reads them).
+void CheckDemos(const std::string& path) {
   if (path.empty() || !fs::exists(path))
     throw Error("config key 'demos.path' = '" + path +
                 "': no such file (write one with `rkhs irl demos`)");
+  base::CheckInputFile(path, "config key 'demos.path'", base::kMaxCsvFileBytes);
+  const std::string side = DemosSidecarPath(path);
+  if (!fs::exists(side))
+    throw Error("config key 'demos.path' = '" + path + "': its sidecar " + side + " is missing");
+}
+
+irl::Demonstrations LoadDemos(const std::string& path, int episodes) {
+  CheckDemos(path);
   irl::Demonstrations d;
   d.data = base::ReadTransitionsCsv(path);
   const std::string side = DemosSidecarPath(path);
-  if (!fs::exists(side))
-    throw Error("demos.path = '" + path + "': its sidecar " + side + " is missing");
   const std::string text = base::ReadInputFile(side, "demos sidecar");
   base::CheckJsonDepth(text, side);
   nlohmann::json j;
@@ -194,7 +202,8 @@ ExperimentKind IrlContinuousExperimentKind() {
       "Every key of an irl-continuous config at its default, with its meaning. A [sweep] table\n"
       "maps keys to lists, e.g. \"irl.update\" = [\"functional\", \"gail\", \"airl\", \"fairl\"].",
       Execute,
-      nullptr});
+      nullptr,
+      [](const Run<Options>& run) { CheckDemos(run.options.demos_path); }});
 }
 
 }  // namespace rkhs::experiments

@@ -550,6 +550,10 @@ SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& d
     }
     todo.push_back(j);
   }
+  // What the runs read from disk (a demonstrations file) is checked before the first starts: a
+  // missing file is refused here instead of leaving a failed run folder per run.
+  if (driver.preflight)
+    for (const std::size_t j : todo) driver.preflight(mine[j]->config);
   if (changed_runs > 0) {
     throw Error(std::to_string(changed_runs) +
                 " complete run folder(s) hold results of a different config:" + changed_report +

@@ -50,6 +50,33 @@ TEST(HardeningCli, PlotRunsNoShellAndPassesTheFolderVerbatim) {
   }
 }
 
+// Item 2: under a file-size limit (ulimit -f 4: 4 KiB) a run whose metrics.csv cannot be
+// written fails (exit 1, status failed, never complete) instead of the program being killed by
+// SIGXFSZ mid-file or publishing a cut file as complete; fit-q's --output leaves nothing.
+TEST(HardeningCli, OutputsThatDoNotFullyWriteFailTheRun) {
+  rkhs::testing::TempDir dir("hardening");
+  WriteFile(dir.File("ppo.toml"),
+            "[experiment]\nname = \"trunc\"\nseed = 1\n[env]\nname = \"cartpole\"\n[samples]\n"
+            "initial = 200\n[training]\nmax_iterations = 40\n[eval]\nevery = 1000\nepisodes = 1\n");
+  const CliResult r = RunRkhs("run " + dir.File("ppo.toml") + " --no-progress --results " +
+                                  dir.File("results"),
+                              "ulimit -f 4 &&");
+  EXPECT_EQ(r.code, 1) << r.output;
+  EXPECT_NE(r.output.find("1 failed"), std::string::npos) << r.output;
+  const std::string summary = Slurp(dir.File("results/trunc/seed-1/summary.json"));
+  EXPECT_NE(summary.find("\"status\": \"failed\""), std::string::npos) << summary;
+  EXPECT_NE(summary.find("metrics.csv (write failed"), std::string::npos) << summary;
+
+  ASSERT_EQ(RunRkhs("demo-eval --n 300 --write-data " + dir.File("d.csv")).code, 0);
+  const CliResult q = RunRkhs(
+      "fit-q --data " + dir.File("d.csv") + " --output " + dir.File("q.json"), "ulimit -f 4 &&");
+  EXPECT_EQ(q.code, 2) << q.output;
+  EXPECT_NE(q.output.find("rkhs: error: --output '" + dir.File("q.json") + "': write failed"),
+            std::string::npos)
+      << q.output;
+  EXPECT_FALSE(fs::exists(dir.File("q.json")));
+}
+
 // A transitions CSV of n rows whose actions alternate between 0 and `big` (next actions too).
 std::string WideActionCsv(int n, int big) {
   std::string text = "s0,a,r,ns0,done,na\n";

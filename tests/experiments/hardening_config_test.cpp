@@ -2,10 +2,14 @@
 // that must agree with `--print-defaults`. Each test fails on the code before the fix.
 #include <gtest/gtest.h>
 
+#include <filesystem>
+#include <fstream>
 #include <string>
+#include <vector>
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/experiments/experiment_kind.hpp"
+#include "testing/temp_dir.hpp"
 
 namespace rkhs::experiments {
 namespace {
@@ -22,7 +26,8 @@ std::string ResolveError(const std::string& kind, const std::string& text) {
 // Item 14: a NUL (which cut the folder name the system saw: "a\0b" made results/a), another
 // control character, or a name longer than a folder name may be is refused by the name check.
 TEST(HardeningConfig, ExperimentNamesWithNulOrControlCharactersAreRefused) {
-  for (const std::string name : {"a\\u0000b", "a\\nb", "tab\\there", std::string(300, 'n')}) {
+  for (const std::string& name :
+       std::vector<std::string>{"a\\u0000b", "a\\nb", "tab\\there", std::string(300, 'n')}) {
     const std::string why =
         ResolveError("ppo", "[experiment]\nname = \"" + name + "\"\n[env]\nname = \"cartpole\"\n");
     EXPECT_NE(why.find("config key 'experiment.name'"), std::string::npos) << name << ": " << why;
@@ -44,6 +49,32 @@ TEST(HardeningConfig, AMissingEnvNameIsTheDefaultThePrintedDefaultsShow) {
     const toml::table bare = k.driver.resolve(toml::parse("[experiment]\nname = \"x\"\n"));
     EXPECT_EQ(bare["env"]["name"].value_or(std::string()), "cartpole") << kind;
   }
+}
+
+// Item 15: a check that needs the file system (a missing demos.path) refuses the sweep before
+// any run starts; it left one failed run folder per run.
+TEST(HardeningConfig, AMissingDemosFileIsRefusedBeforeAnyRunStarts) {
+  testing::TempDir dir("hardening_config");
+  const std::string config = dir.File("ic.toml");
+  std::ofstream(config) << "[experiment]\nkind = \"irl-continuous\"\nname = \"ic\"\n[demos]\n"
+                           "path = \"" << dir.File("none.csv") << "\"\n[sweep]\nseed = [0, 1]\n";
+  SweepOptions options;
+  options.results = dir.path() / "results";
+  options.progress = false;
+  std::string why;
+  try {
+    RunConfigFile(config, {}, options, true);
+  } catch (const Error& e) {
+    why = e.what();
+  }
+  EXPECT_NE(why.find("config key 'demos.path' = '" + dir.File("none.csv") + "': no such file"),
+            std::string::npos)
+      << why;
+  int entries = 0;
+  if (std::filesystem::exists(options.results / "ic"))
+    for ([[maybe_unused]] const auto& e : std::filesystem::directory_iterator(options.results / "ic"))
+      ++entries;
+  EXPECT_EQ(entries, 0) << "a run folder was left";
 }
 
 }  // namespace

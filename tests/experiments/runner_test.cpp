@@ -162,7 +162,7 @@ TEST_F(Runner, ExpansionKeepsOnlyTheShardAndBoundsIt) {
   const auto shard = ExpandRuns(SweepOf(1000, 100), FakeDriver(dir_ / "log"), {}, Shard{3, 100});
   ASSERT_EQ(shard.size(), 1000u);
   EXPECT_EQ(shard[0].run_id, "model_x-0_seed-3");
-  EXPECT_EQ(shard[1].run_id, "model_x-1_seed-3");
+  EXPECT_EQ(shard[1].run_id, "model_x-0.5_seed-3");
 }
 
 TEST_F(Runner, ASweepKilledAndRestartedRedoesOnlyUnfinishedRuns) {

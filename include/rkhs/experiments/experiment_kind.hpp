@@ -79,6 +79,9 @@ struct KindSpec {
   /// run's seed into a nested trainer, refuse an [env] a setting does not read). Throws
   /// rkhs::Error naming the key.
   std::function<void(Run<O>&)> finish;
+  /// Optional: checks of the files a resolved run will read (ExperimentDriver::preflight),
+  /// made before any run of a sweep starts. Throws rkhs::Error naming the key.
+  std::function<void(const Run<O>&)> preflight = nullptr;
 };
 
 namespace internal {
@@ -141,6 +144,8 @@ ExperimentKind MakeKind(KindSpec<O> spec) {
   d.execute = [shared](const toml::table& c, const std::filesystem::path& dir) {
     return shared->execute(ResolveRun(*shared, c), dir);
   };
+  if (shared->preflight)
+    d.preflight = [shared](const toml::table& c) { shared->preflight(ResolveRun(*shared, c)); };
   return {shared->name, shared->description, d,
           [shared] {
             return internal::DefaultsText(shared->name, shared->defaults_intro, shared->env,

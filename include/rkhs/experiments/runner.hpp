@@ -32,6 +32,10 @@ struct ExperimentDriver {
   /// (final_mean_return, steps_to_threshold, env_steps, ...). Throws on failure.
   std::function<nlohmann::json(const toml::table& resolved, const std::filesystem::path& run_dir)>
       execute;
+  /// Optional: the checks of what a run reads from disk (a file a config key names), which
+  /// resolve leaves out so that a config stays valid anywhere. RunSweep calls it on every run
+  /// it is about to execute, before the first starts; throws rkhs::Error naming the key.
+  std::function<void(const toml::table& resolved)> preflight;
 };
 
 /// One run of a sweep.
