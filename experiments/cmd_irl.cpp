@@ -325,6 +325,8 @@ void RunCase(const CaseArgs& a) {
   tabular::InstanceOptions o = a.options;
   o.kakade_gamma = o.garnet.gamma = o.gridworld.gamma = a.gamma;
   tabular::TabularMdp mdp = tabular::MakeInstance(a.instance, o);
+  // The output's size is refused before the expert's (long) solve, not after it.
+  tabular::CheckDenseJsonSize(mdp.num_states, mdp.num_actions);
   mdp.beta = a.beta;
   mdp.Validate();
   std::cout << tabular::TabularMdpToJson(irl::WithSoftOptimalExpert(mdp)) << "\n";

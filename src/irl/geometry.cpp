@@ -10,6 +10,7 @@
 #include <string>
 
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/memory.hpp"
 #include "rkhs/irl/features.hpp"
 
 namespace rkhs::irl {
@@ -19,12 +20,18 @@ std::string StateAction(Eigen::Index s, Eigen::Index a) {
   return "(state " + std::to_string(s) + ", action " + std::to_string(a) + ")";
 }
 
-void CheckDense(const tabular::TabularMdp& mdp, const char* what) {
+// `matrices`: the (S A) x (S A) matrices of doubles the computation holds at its peak.
+void CheckDense(const tabular::TabularMdp& mdp, const char* what, int matrices) {
   const long long n = static_cast<long long>(mdp.num_states) * mdp.num_actions;
   if (n > kMaxDensePairs) {
     throw Error(std::string(what) + ": S * A = " + std::to_string(n) +
                 " pairs; dense geometry is limited to " + std::to_string(kMaxDensePairs));
   }
+  // At S A = 20000 one matrix is 3.2 GB: refused before allocating, not by std::bad_alloc.
+  base::CheckMemory(static_cast<double>(matrices) * static_cast<double>(n) *
+                        static_cast<double>(n) * sizeof(double),
+                    std::string(what) + " (S * A = " + std::to_string(n) + " pairs, " +
+                        std::to_string(matrices) + " dense matrices of (S A)^2 doubles)");
 }
 
 }  // namespace
@@ -76,7 +83,7 @@ Eigen::MatrixXd FisherInformation(const tabular::TabularMdp& mdp,
                                   const Eigen::Ref<const Eigen::MatrixXd>& rho) {
   const Eigen::VectorXd p = FlattenStateAction(rho);
   if (mdp.one_hot_features()) {
-    CheckDense(mdp, "FisherInformation");
+    CheckDense(mdp, "FisherInformation", 2);
     Eigen::MatrixXd f = -p * p.transpose();
     f.diagonal() += p;
     return f;
@@ -123,7 +130,7 @@ Eigen::MatrixXd IntegralFim(const tabular::TabularMdp& mdp,
 }
 
 Eigen::MatrixXd OccupancyJacobian(const tabular::TabularMdp& mdp, const DualEvaluation& e) {
-  CheckDense(mdp, "OccupancyJacobian");
+  CheckDense(mdp, "OccupancyJacobian", 4);
   const int ns = mdp.num_states, na = mdp.num_actions;
   const Eigen::Index n = static_cast<Eigen::Index>(ns) * na;
   const Eigen::VectorXd pi = FlattenStateAction(e.values.policy);

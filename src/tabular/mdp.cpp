@@ -292,13 +292,18 @@ TabularMdp LoadTabularMdpJson(const std::string& path) {
   return ParseTabularMdpJson(base::ReadInputFile(path, "tabular MDP file"), path);
 }
 
-std::string TabularMdpToJson(const TabularMdp& mdp) {
-  mdp.Validate();
-  const double dense = static_cast<double>(mdp.num_states) * mdp.num_actions * mdp.num_states;
+void CheckDenseJsonSize(long long num_states, long long num_actions) {
+  const double dense = static_cast<double>(num_states) * static_cast<double>(num_actions) *
+                       static_cast<double>(num_states);
   if (dense > 1e8) {
     throw Error("TabularMdpToJson: S * A * S = " + Num(dense) +
                 " exceeds 1e8; the dense JSON format is for small MDPs");
   }
+}
+
+std::string TabularMdpToJson(const TabularMdp& mdp) {
+  mdp.Validate();
+  CheckDenseJsonSize(mdp.num_states, mdp.num_actions);
   json root;
   root["num_states"] = mdp.num_states;
   root["num_actions"] = mdp.num_actions;

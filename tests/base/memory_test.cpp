@@ -7,7 +7,11 @@
 
 #include <cstdint>
 #include <numeric>
+#include <string>
 #include <vector>
+
+#include "rkhs/base/error.hpp"
+#include "testing/address_space_limit.hpp"
 
 namespace rkhs::base {
 namespace {
@@ -35,3 +39,31 @@ TEST(AdviseHugePages, IsANoOpOnSmallAndNullRanges) {
 
 }  // namespace
 }  // namespace rkhs::base
+
+// Issue 33, item 6: work is refused by its memory estimate before allocating.
+namespace rkhs {
+namespace {
+
+TEST(CheckMemory, RefusesAnEstimateAboveWhatIsAvailable) {
+  EXPECT_NO_THROW(base::CheckMemory(1e9, "small", 2'000'000'000));
+  try {
+    base::CheckMemory(9.6e9, "OccupancyJacobian (S * A = 20000 pairs)", 7'000'000'000);
+    ADD_FAILURE() << "not refused";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()),
+              "OccupancyJacobian (S * A = 20000 pairs): needs about 9.6 GB, more than the 7.0 GB "
+              "of memory available");
+  }
+  EXPECT_GT(base::AvailableMemoryBytes(), std::uint64_t{1} << 20);
+}
+
+TEST(CheckMemory, TheAddressSpaceLimitCounts) {
+  if (!testing::AddressSpaceLimit::Supported()) GTEST_SKIP() << "AddressSanitizer";
+  const testing::AddressSpaceLimit limit(std::uint64_t{1} << 30);
+  ASSERT_TRUE(limit.active());
+  EXPECT_LE(base::AvailableMemoryBytes(), (std::uint64_t{1} << 30) + (std::uint64_t{64} << 20));
+  EXPECT_THROW(base::CheckMemory(4e9, "four gigabytes"), Error);
+}
+
+}  // namespace
+}  // namespace rkhs

@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include <array>
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -146,6 +147,44 @@ void RunCorpus(Reader reader, const char* name, const std::vector<std::string>& 
   // The corpus reaches both outcomes: not every mutation is refused at the first byte.
   EXPECT_GT(accepted, 0) << name;
   EXPECT_GT(refused, count / 4) << name;
+}
+
+// The hostile inputs of issue 33's battery, one per reader: each refused with one short
+// rkhs::Error (values cut), none crashing, allocating without bound or taking long.
+TEST(FuzzCorpus, HostileInputsOfIssue33AreRefusedInOneShortLine) {
+  struct Case {
+    Reader reader;
+    std::string input, fragment;
+  };
+  const std::string big_sweep = [] {
+    std::string a, b;
+    for (int i = 0; i < 1000; ++i) {
+      a += (i ? ", " : "") + std::to_string(i);
+      b += (i ? ", " : "") + std::to_string(0.001 * (i + 1));
+    }
+    return "[experiment]\nname = \"big\"\n[env]\nname = \"cartpole\"\n[sweep]\nseed = [" + a +
+           "]\n\"schedule.power\" = [" + b + "]\n";
+  }();
+  const std::vector<Case> cases = {
+      {Reader::kJson, std::string(60000, '[') + std::string(60000, ']'), "nested deeper than 64"},
+      {Reader::kJson, "{\"num_states\": \"" + std::string(1'000'000, 'x') + "\"}", "num_states"},
+      {Reader::kJson, "{\"a\": " + std::string(100, '{'), "nested deeper than 64"},
+      {Reader::kCsv, std::string(5 << 20, '0'), "line longer than 4 MiB"},
+      {Reader::kCsv, "s0,a,r,ns0,done\n0,1.5,0,0,0\n", "not a non-negative integer action"},
+      {Reader::kToml, "[experiment]\nname = \"a\\u0000b\"\n[env]\nname = \"cartpole\"\n",
+       "must be one folder name"},
+      {Reader::kToml, big_sweep, "--shard i/50 or more"},
+  };
+  for (const Case& c : cases) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const std::string why = Feed(c.reader, c.input);
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    SCOPED_TRACE(c.fragment);
+    EXPECT_NE(why.find(c.fragment), std::string::npos) << why.substr(0, 300);
+    EXPECT_LT(why.size(), 400u) << why.substr(0, 400);
+    EXPECT_LT(seconds, 10.0);
+  }
 }
 
 TEST(FuzzCorpus, TransitionsCsv) { RunCorpus(Reader::kCsv, "csv", CsvSeeds(), 600); }

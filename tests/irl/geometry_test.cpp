@@ -13,6 +13,7 @@
 #include "rkhs/irl/expert.hpp"
 #include "rkhs/irl/features.hpp"
 #include "rkhs/tabular/mdp.hpp"
+#include "testing/address_space_limit.hpp"
 
 namespace {
 
@@ -182,3 +183,28 @@ TEST(Geometry, TwoStateConditionNumbersAreConsistent) {
 }
 
 }  // namespace
+
+// Issue 33, item 6: dense geometry at S A = 20000 (each matrix 3.2 GB) is refused by its memory
+// estimate when it cannot fit, before allocating (it reached 7.1 GB and std::bad_alloc).
+namespace rkhs::irl {
+namespace {
+
+TEST(GeometryMemory, DenseMatricesThatCannotFitAreRefusedBeforeAllocating) {
+  if (!testing::AddressSpaceLimit::Supported()) GTEST_SKIP() << "AddressSanitizer";
+  const tabular::TabularMdp mdp = tabular::Garnet(5000, 4, 2, 1);
+  const Eigen::MatrixXd rho = Eigen::MatrixXd::Constant(5000, 4, 1.0 / 20000);
+  const testing::AddressSpaceLimit limit(std::uint64_t{2} << 30);
+  ASSERT_TRUE(limit.active());
+  try {
+    (void)FisherInformation(mdp, rho);
+    ADD_FAILURE() << "not refused";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("FisherInformation (S * A = 20000 pairs, 2 dense "
+                                         "matrices of (S A)^2 doubles): needs about 6.4 GB"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace rkhs::irl

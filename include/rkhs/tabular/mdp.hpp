@@ -61,6 +61,9 @@ TabularMdp LoadTabularMdpJson(const std::string& path);
 /// when not one-hot, expert_occupancy only when present. Throws if S * A * S > 10^8 (the dense
 /// JSON would not be useful).
 std::string TabularMdpToJson(const TabularMdp& mdp);
+/// The size check of TabularMdpToJson alone (S * A * S <= 10^8), for callers that must refuse
+/// before the work that precedes the output (`rkhs irl case` solves for the expert first).
+void CheckDenseJsonSize(long long num_states, long long num_actions);
 /// Writes TabularMdpToJson to PATH.tmp and renames it to PATH.
 void SaveTabularMdpJson(const std::string& path, const TabularMdp& mdp);
 
