@@ -3,6 +3,7 @@
 // allocating; nothing incomplete is published.
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -197,6 +198,20 @@ TEST(HardeningCli, FitQWritesNoOutputForAFailedSolveAndChecksTheFolderFirst) {
                             0),
             0u)
       << ro.output;
+}
+
+// Item 6: `irl case` refuses a dense JSON that would be too large before solving for the expert
+// (a Garnet of 100000 states ran for minutes, then refused).
+TEST(HardeningCli, IrlCaseRefusesAnOversizedOutputBeforeTheSolve) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const CliResult r = RunRkhs("irl case --instance garnet --states 100000");
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_EQ(r.code, 2);
+  EXPECT_EQ(r.output,
+            "rkhs: error: TabularMdpToJson: S * A * S = 20000000000 exceeds 1e8; the dense JSON format "
+            "is for small MDPs\n");
+  EXPECT_LT(seconds, 10.0);
 }
 
 }  // namespace
