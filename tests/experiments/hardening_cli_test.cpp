@@ -113,6 +113,23 @@ TEST(HardeningCli, FitQWithTheLargestActionIdFitsInBoundedMemory) {
   EXPECT_NE(r.output.find("\"converged\":true"), std::string::npos) << r.output;
 }
 
+// Item 3: a bandit with the largest number of arms (65536) runs in bounded memory (the A^2
+// sort of the fit threw std::bad_alloc).
+TEST(HardeningCli, ABanditWithTheMostArmsRunsInBoundedMemory) {
+  if (UnderAddressSanitizer()) GTEST_SKIP() << "ulimit -v and ASan's shadow memory do not mix";
+  rkhs::testing::TempDir dir("hardening");
+  WriteFile(dir.File("bandit.toml"),
+            "[experiment]\nname = \"bigbandit\"\n[env]\nname = \"bandit\"\nnum_arms = 65536\n"
+            "[schedule]\nrule = \"power\"\nc = 1.0\n[samples]\nrule = \"constant\"\n"
+            "initial = 1\n[kernel]\ntype = \"delta\"\n[krr]\nlambda = 1e-4\ngamma = 0.0\n"
+            "[training]\nmax_iterations = 3\nstandardize = \"none\"\n[eval]\nevery = 0\n");
+  const CliResult r = RunRkhs("run " + dir.File("bandit.toml") + " --no-progress --threads 1 " +
+                                  "--results " + dir.File("results"),
+                              "ulimit -v 3000000 &&");
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("1 completed"), std::string::npos) << r.output;
+}
+
 // Item 5: unbounded reads are refused quickly, naming the file; item 13: a directory says so.
 TEST(HardeningCli, DevZeroAndDirectoriesAreRefusedInOneLine) {
   rkhs::testing::TempDir dir("hardening");
