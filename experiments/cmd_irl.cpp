@@ -21,6 +21,7 @@
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/input_file.hpp"
+#include "rkhs/envs/registry.hpp"
 #include "rkhs/experiments/irl_continuous_experiment.hpp"
 #include "rkhs/experiments/ppo_experiment.hpp"
 #include "rkhs/experiments/runner.hpp"
@@ -31,7 +32,6 @@
 #include "rkhs/irl/features.hpp"
 #include "rkhs/irl/geometry.hpp"
 #include "rkhs/irl/reward_update.hpp"
-#include "rkhs/envs/registry.hpp"
 #include "rkhs/policy/rkhs_ppo.hpp"
 #include "rkhs/tabular/mdp.hpp"
 

@@ -18,8 +18,8 @@
 #include <pybind11/stl.h>
 
 #include <chrono>
-#include <memory>
 #include <limits>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -214,7 +214,8 @@ class PyVectorEnv {
         throw base::Error("seed = " + base::Excerpt(std::string(py::str(seed))) +
                           ": expected None, an int or a list of num_envs ints");
       std::size_t i = 0;
-      for (const py::handle h : seed) seeds.push_back(SeedValue(h, "seed[" + std::to_string(i++) + "]"));
+      for (const py::handle h : seed)
+        seeds.push_back(SeedValue(h, "seed[" + std::to_string(i++) + "]"));
       if (seeds.size() != n)
         throw base::Error("seed: " + std::to_string(seeds.size()) + " seeds for " +
                           std::to_string(n) + " environments");

@@ -61,10 +61,10 @@ kernels::KernelParams KernelParamsOf(const py::object& type, const py::dict& kwa
 // A Transitions from arrays (copied into the C++ layout) and validated.
 // Actions as ints, each element checked (2**40 and 1.5 are refused, not cut to 0 and 1).
 Eigen::VectorXi ActionVector(const py::handle& value, const std::string& name) {
-  const std::vector<std::int64_t> v =
-      IntegerArray(value, name, 0, std::numeric_limits<int>::max());
+  const std::vector<std::int64_t> v = IntegerArray(value, name, 0, std::numeric_limits<int>::max());
   Eigen::VectorXi out(static_cast<Eigen::Index>(v.size()));
-  for (std::size_t i = 0; i < v.size(); ++i) out[static_cast<Eigen::Index>(i)] = static_cast<int>(v[i]);
+  for (std::size_t i = 0; i < v.size(); ++i)
+    out[static_cast<Eigen::Index>(i)] = static_cast<int>(v[i]);
   return out;
 }
 
@@ -343,8 +343,7 @@ void BindKernelsAndEval(py::module_& m) {
           throw base::Error("data = " + base::Excerpt(std::string(py::str(data))) +
                             ": expected an rkhs.Transitions or the path of a transitions CSV "
                             "(got " +
-                            std::string(py::str(py::type::handle_of(data).attr("__name__"))) +
-                            ")");
+                            std::string(py::str(py::type::handle_of(data).attr("__name__"))) + ")");
         }
         KrrOptions o;
         // As `rkhs fit-q`: the expected form when pi(.|s') is present, else the sampled form.

@@ -7,8 +7,8 @@
 #include <cstdint>
 
 #include "options.hpp"
-#include "rkhs/base/limits.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/limits.hpp"
 
 namespace py = pybind11;
 

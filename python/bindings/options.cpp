@@ -70,8 +70,8 @@ void CheckValueKind(const std::string& key, const py::handle& handle,
   const bool is_real = !is_bool && !is_str && !is_int && py::hasattr(value, "__float__") &&
                        !py::hasattr(value, "__len__");
   auto refuse = [&](const char* expected) {
-    throw base::Error(key + " = '" + base::Excerpt(std::string(py::str(value))) +
-                      "': expected " + expected + " (got " +
+    throw base::Error(key + " = '" + base::Excerpt(std::string(py::str(value))) + "': expected " +
+                      expected + " (got " +
                       std::string(py::str(py::type::handle_of(value).attr("__name__"))) + ")");
   };
   switch (field->kind) {

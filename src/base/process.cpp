@@ -74,7 +74,8 @@ std::optional<std::string> ProgramOutput(const std::vector<std::string>& argv,
     const ssize_t r = ::read(fds[0], buf, sizeof buf);
     if (r < 0 && errno == EINTR) continue;
     if (r <= 0) break;
-    const std::size_t take = std::min<std::size_t>(static_cast<std::size_t>(r), max_bytes - out.size());
+    const std::size_t take =
+        std::min<std::size_t>(static_cast<std::size_t>(r), max_bytes - out.size());
     out.append(buf, take);
     // Past the cap the rest is read and dropped, so the child never blocks on a full pipe.
   }

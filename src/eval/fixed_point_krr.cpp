@@ -167,8 +167,8 @@ SolveReport FixedPointKrr::Fit(const base::Transitions& data,
   // "singular system" that no lambda cures.
   const double shift = o.lambda * static_cast<double>(p.n);
   if (!std::isfinite(shift))
-    throw Error(FieldValue("lambda", o.lambda) + ": lambda n overflows (n = " +
-                std::to_string(p.n) + "); lambda must be at most " +
+    throw Error(FieldValue("lambda", o.lambda) +
+                ": lambda n overflows (n = " + std::to_string(p.n) + "); lambda must be at most " +
                 base::FormatReal(std::numeric_limits<double>::max() / static_cast<double>(p.n)));
   {
     // Squared distances of the scaled states (s / bandwidth) must stay finite.

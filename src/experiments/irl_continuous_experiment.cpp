@@ -5,8 +5,8 @@
 #include <cstdio>
 #include <fstream>
 
-#include "rkhs/base/columns.hpp"
 #include "rkhs/base/atomic_file.hpp"
+#include "rkhs/base/columns.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/input_file.hpp"
 #include "rkhs/envs/registry.hpp"
@@ -201,9 +201,7 @@ ExperimentKind IrlContinuousExperimentKind() {
       EnvUse::kRequired,
       "Every key of an irl-continuous config at its default, with its meaning. A [sweep] table\n"
       "maps keys to lists, e.g. \"irl.update\" = [\"functional\", \"gail\", \"airl\", \"fairl\"].",
-      Execute,
-      nullptr,
-      [](const Run<Options>& run) { CheckDemos(run.options.demos_path); }});
+      Execute, nullptr, [](const Run<Options>& run) { CheckDemos(run.options.demos_path); }});
 }
 
 }  // namespace rkhs::experiments

@@ -398,8 +398,9 @@ std::vector<RunSpec> ExpandRuns(const toml::table& config, const ExperimentDrive
   const std::size_t index = static_cast<std::size_t>(shard.index);
   const std::size_t kept = total > index ? (total - index + count - 1) / count : 0;
   if (kept > kMaxShardRuns)
-    throw Error("config: [sweep] has " + std::to_string(total) + " runs; one process runs at most " +
-                std::to_string(kMaxShardRuns) + " (kMaxShardRuns): run it in shards, --shard i/" +
+    throw Error("config: [sweep] has " + std::to_string(total) +
+                " runs; one process runs at most " + std::to_string(kMaxShardRuns) +
+                " (kMaxShardRuns): run it in shards, --shard i/" +
                 std::to_string((total + kMaxShardRuns - 1) / kMaxShardRuns) + " or more");
   runs.reserve(kept);
   std::vector<std::size_t> idx(axes.size(), 0);
@@ -822,8 +823,8 @@ nlohmann::json TrainingSummaryJson(const rl::TrainingSummary& s, std::size_t ite
 
 std::string GitCommit() {
   static const std::string commit = [] {
-    std::string out = base::ProgramOutput({"git", "-C", RKHS_SOURCE_DIR, "rev-parse", "HEAD"}, 128)
-                          .value_or("");
+    std::string out =
+        base::ProgramOutput({"git", "-C", RKHS_SOURCE_DIR, "rev-parse", "HEAD"}, 128).value_or("");
     while (!out.empty() && (out.back() == '\n' || out.back() == '\r')) out.pop_back();
     return out.empty() ? std::string("unknown") : out;
   }();
@@ -837,7 +838,8 @@ std::string FindPlotPython() {
   candidates.emplace_back("/usr/bin/python3");
   for (const auto& c : candidates) {
     // An argument vector, never a shell line: $RKHS_PYTHON is a program name, not a command.
-    if (!c.empty() && base::RunProgram({c, "-c", "import matplotlib"}, base::ChildOutput::kDiscard) == 0)
+    if (!c.empty() &&
+        base::RunProgram({c, "-c", "import matplotlib"}, base::ChildOutput::kDiscard) == 0)
       return c;
   }
   throw Error(

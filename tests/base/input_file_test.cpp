@@ -49,10 +49,9 @@ TEST(InputFile, LinesAreBounded) {
 
 TEST(InputFile, JsonDepthIsBoundedAndStringsDoNotCount) {
   EXPECT_NO_THROW(base::CheckJsonDepth(std::string(64, '[') + std::string(64, ']'), "a.json"));
-  EXPECT_EQ(ErrorOf([] {
-              base::CheckJsonDepth(std::string(65, '[') + std::string(65, ']'), "a.json");
-            }),
-            "a.json: JSON nested deeper than 64 levels (arrays and objects)");
+  EXPECT_EQ(
+      ErrorOf([] { base::CheckJsonDepth(std::string(65, '[') + std::string(65, ']'), "a.json"); }),
+      "a.json: JSON nested deeper than 64 levels (arrays and objects)");
   EXPECT_NO_THROW(base::CheckJsonDepth("{\"k\": \"" + std::string(1000, '[') + "\\\"[\"}", "b"));
   EXPECT_THROW(base::CheckJsonDepth(std::string(60000, '{'), "c"), Error);
 }

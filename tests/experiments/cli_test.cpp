@@ -127,8 +127,9 @@ TEST(Cli, FitQOutputRecordsEveryOptionAndReproduces) {
 }
 
 // fit-q prints the solve's termination by its name (eval::Termination's table) and exits 1
-// when it did not converge, writing q_hat = null when asked (--output-unconverged): on a 4-state, 2-action tabular file with the
-// delta kernel, one case per termination type (the solvers' own tests check the figures).
+// when it did not converge, writing q_hat = null when asked (--output-unconverged): on a 4-state,
+// 2-action tabular file with the delta kernel, one case per termination type (the solvers' own
+// tests check the figures).
 TEST(Cli, FitQPrintsEachTerminationAndExitsOneWhenNotConverged) {
   rkhs::testing::TempDir dir("cli");
   const std::string data = dir.File("tabular.csv");
@@ -154,9 +155,8 @@ TEST(Cli, FitQPrintsEachTerminationAndExitsOneWhenNotConverged) {
   };
   for (const Case& c : cases) {
     const std::string out = dir.File("q.json");
-    const Result r =
-        RunRkhs("fit-q --data " + data + " --kernel delta " + c.flags + " --output " + out +
-                " --output-unconverged");
+    const Result r = RunRkhs("fit-q --data " + data + " --kernel delta " + c.flags + " --output " +
+                             out + " --output-unconverged");
     SCOPED_TRACE(c.flags + ": " + r.output);
     const bool converged = c.termination == "converged";
     EXPECT_EQ(r.code, converged ? 0 : 1);

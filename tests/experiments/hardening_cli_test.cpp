@@ -35,15 +35,16 @@ TEST(HardeningCli, PlotRunsNoShellAndPassesTheFolderVerbatim) {
   rkhs::testing::TempDir dir("hardening");
   // A stand-in interpreter: "imports matplotlib" (-c) and records the arguments of the plot call.
   const std::string fake = dir.File("fake-python");
-  WriteFile(fake, "#!/bin/sh\n[ \"$1\" = -c ] && exit 0\nfor a in \"$@\"; do printf '%s\\n' \"$a\"; "
-                  "done > \"$(dirname \"$0\")/args.txt\"\n");
+  WriteFile(fake,
+            "#!/bin/sh\n[ \"$1\" = -c ] && exit 0\nfor a in \"$@\"; do printf '%s\\n' \"$a\"; "
+            "done > \"$(dirname \"$0\")/args.txt\"\n");
   fs::permissions(fake, fs::perms::owner_all);
   for (const std::string name : {"x'; touch PWNED; '", "it's"}) {
     fs::create_directory(dir.path() / name);
     fs::remove(dir.path() / "args.txt");
     const std::string quoted = "\"" + name + "\"";  // for the test's own shell
-    const CliResult r = RunRkhs("plot " + quoted, "cd " + dir.path().string() +
-                                                       " && RKHS_PYTHON=" + fake);
+    const CliResult r =
+        RunRkhs("plot " + quoted, "cd " + dir.path().string() + " && RKHS_PYTHON=" + fake);
     EXPECT_EQ(r.code, 0) << r.output;
     EXPECT_FALSE(fs::exists(dir.path() / "PWNED")) << "the folder name ran as a command";
     const std::string args = Slurp(dir.File("args.txt"));
@@ -59,9 +60,9 @@ TEST(HardeningCli, OutputsThatDoNotFullyWriteFailTheRun) {
   WriteFile(dir.File("ppo.toml"),
             "[experiment]\nname = \"trunc\"\nseed = 1\n[env]\nname = \"cartpole\"\n[samples]\n"
             "initial = 200\n[training]\nmax_iterations = 40\n[eval]\nevery = 1000\nepisodes = 1\n");
-  const CliResult r = RunRkhs("run " + dir.File("ppo.toml") + " --no-progress --results " +
-                                  dir.File("results"),
-                              "ulimit -f 4 &&");
+  const CliResult r =
+      RunRkhs("run " + dir.File("ppo.toml") + " --no-progress --results " + dir.File("results"),
+              "ulimit -f 4 &&");
   EXPECT_EQ(r.code, 1) << r.output;
   EXPECT_NE(r.output.find("1 failed"), std::string::npos) << r.output;
   const std::string summary = Slurp(dir.File("results/trunc/seed-1/summary.json"));
@@ -107,8 +108,8 @@ TEST(HardeningCli, FitQWithTheLargestActionIdFitsInBoundedMemory) {
   if (UnderAddressSanitizer()) GTEST_SKIP() << "ulimit -v and ASan's shadow memory do not mix";
   rkhs::testing::TempDir dir("hardening");
   WriteFile(dir.File("wide.csv"), WideActionCsv(60, 65535));
-  const CliResult r = RunRkhs("fit-q --threads 1 --data " + dir.File("wide.csv"),
-                              "ulimit -v 3000000 &&");
+  const CliResult r =
+      RunRkhs("fit-q --threads 1 --data " + dir.File("wide.csv"), "ulimit -v 3000000 &&");
   EXPECT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("\"converged\":true"), std::string::npos) << r.output;
 }
@@ -225,9 +226,10 @@ TEST(HardeningCli, IrlCaseRefusesAnOversizedOutputBeforeTheSolve) {
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   EXPECT_EQ(r.code, 2);
-  EXPECT_EQ(r.output,
-            "rkhs: error: TabularMdpToJson: S * A * S = 20000000000 exceeds 1e8; the dense JSON format "
-            "is for small MDPs\n");
+  EXPECT_EQ(
+      r.output,
+      "rkhs: error: TabularMdpToJson: S * A * S = 20000000000 exceeds 1e8; the dense JSON format "
+      "is for small MDPs\n");
   EXPECT_LT(seconds, 10.0);
 }
 

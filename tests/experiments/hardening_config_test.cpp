@@ -43,8 +43,8 @@ TEST(HardeningConfig, AMissingEnvNameIsTheDefaultThePrintedDefaultsShow) {
   for (const char* kind : {"ppo", "ppo-clip"}) {
     const ExperimentKind& k = FindExperimentKind(kind);
     EXPECT_NE(k.default_config().find("name = 'cartpole'"), std::string::npos) << kind;
-    const toml::table resolved =
-        k.driver.resolve(toml::parse("[experiment]\nname = \"x\"\n[env]\nbackend = \"analytic\"\n"));
+    const toml::table resolved = k.driver.resolve(
+        toml::parse("[experiment]\nname = \"x\"\n[env]\nbackend = \"analytic\"\n"));
     EXPECT_EQ(resolved["env"]["name"].value_or(std::string()), "cartpole") << kind;
     const toml::table bare = k.driver.resolve(toml::parse("[experiment]\nname = \"x\"\n"));
     EXPECT_EQ(bare["env"]["name"].value_or(std::string()), "cartpole") << kind;
@@ -57,7 +57,8 @@ TEST(HardeningConfig, AMissingDemosFileIsRefusedBeforeAnyRunStarts) {
   testing::TempDir dir("hardening_config");
   const std::string config = dir.File("ic.toml");
   std::ofstream(config) << "[experiment]\nkind = \"irl-continuous\"\nname = \"ic\"\n[demos]\n"
-                           "path = \"" << dir.File("none.csv") << "\"\n[sweep]\nseed = [0, 1]\n";
+                           "path = \""
+                        << dir.File("none.csv") << "\"\n[sweep]\nseed = [0, 1]\n";
   SweepOptions options;
   options.results = dir.path() / "results";
   options.progress = false;
@@ -72,7 +73,8 @@ TEST(HardeningConfig, AMissingDemosFileIsRefusedBeforeAnyRunStarts) {
       << why;
   int entries = 0;
   if (std::filesystem::exists(options.results / "ic"))
-    for ([[maybe_unused]] const auto& e : std::filesystem::directory_iterator(options.results / "ic"))
+    for ([[maybe_unused]] const auto& e :
+         std::filesystem::directory_iterator(options.results / "ic"))
       ++entries;
   EXPECT_EQ(entries, 0) << "a run folder was left";
 }

@@ -11,15 +11,14 @@
 namespace rkhs::testing {
 
 struct CliResult {
-  int code = -1;        ///< exit status; -1 if a signal ended it
+  int code = -1;       ///< exit status; -1 if a signal ended it
   std::string output;  ///< stdout and stderr
 };
 
 /// Runs `<prefix> build/rkhs <args> 2>&1` through /bin/sh (the test writes the quoting of
 /// `args`); `prefix` may set variables, `cd`, or `ulimit` first (e.g. "cd /tmp/x &&").
 inline CliResult RunRkhs(const std::string& args, const std::string& prefix = "") {
-  const std::string cmd =
-      prefix + " " + std::string(RKHS_BINARY_DIR) + "/rkhs " + args + " 2>&1";
+  const std::string cmd = prefix + " " + std::string(RKHS_BINARY_DIR) + "/rkhs " + args + " 2>&1";
   CliResult r;
   FILE* pipe = popen(cmd.c_str(), "r");
   if (pipe == nullptr) return r;

@@ -68,8 +68,7 @@ inline constexpr std::size_t kMaxShardRuns = 20'000;
 /// shard, not the sweep; a shard of more than kMaxShardRuns runs is refused before any run is
 /// resolved (rkhs::Error saying which --shard would do).
 std::vector<RunSpec> ExpandRuns(const toml::table& config, const ExperimentDriver& driver,
-                                const std::vector<std::string>& overrides = {},
-                                Shard shard = {});
+                                const std::vector<std::string>& overrides = {}, Shard shard = {});
 
 /// A TOML config from its text; a syntax error is an rkhs::Error "config 'SOURCE':LINE: what".
 toml::table ParseConfig(std::string_view text, const std::string& source);
