@@ -40,7 +40,7 @@ TEST(HardeningConfig, ExperimentNamesWithNulOrControlCharactersAreRefused) {
 // Item 17: a kind that requires an environment and gets no [env] name runs the default that
 // `--print-defaults` shows (it said "missing [env] name").
 TEST(HardeningConfig, AMissingEnvNameIsTheDefaultThePrintedDefaultsShow) {
-  for (const char* kind : {"ppo", "ppo-clip"}) {
+  for (const char* kind : {"ppo", "ppo-clip", "irl-continuous"}) {
     const ExperimentKind& k = FindExperimentKind(kind);
     EXPECT_NE(k.default_config().find("name = 'cartpole'"), std::string::npos) << kind;
     const toml::table resolved = k.driver.resolve(
