@@ -57,7 +57,8 @@ Shard ParseShard(const std::string& text);
 /// The most runs one sweep may expand to (the product of its [sweep] list lengths).
 inline constexpr std::size_t kMaxRuns = 1'000'000;
 /// The most runs one process keeps (those of its shard): a resolved run holds its whole config
-/// (about 12 KB), so 10^6 of them took 11.6 GB. A larger sweep runs in shards (--shard i/N).
+/// (a ppo run about 19 KB: 20,000 kept took 382 MB, 10^6 took 11.6 GB and died). A larger sweep
+/// runs in shards (--shard i/N).
 inline constexpr std::size_t kMaxShardRuns = 20'000;
 
 /// Expands [sweep] into runs (deterministic order: keys sorted, last key fastest), resolving each
