@@ -20,6 +20,8 @@
 #include "command.hpp"
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/input_file.hpp"
+#include "rkhs/envs/registry.hpp"
 #include "rkhs/experiments/irl_continuous_experiment.hpp"
 #include "rkhs/experiments/ppo_experiment.hpp"
 #include "rkhs/experiments/runner.hpp"
@@ -30,7 +32,6 @@
 #include "rkhs/irl/features.hpp"
 #include "rkhs/irl/geometry.hpp"
 #include "rkhs/irl/reward_update.hpp"
-#include "rkhs/envs/registry.hpp"
 #include "rkhs/policy/rkhs_ppo.hpp"
 #include "rkhs/tabular/mdp.hpp"
 
@@ -104,14 +105,11 @@ json Matrix(const Eigen::MatrixXd& m) {
 
 // A THETA FILE (kThetaFileHelp) of exactly d finite numbers.
 Eigen::VectorXd ReadThetaFile(const std::string& path, Eigen::Index d, const std::string& flag) {
-  std::ifstream in(path);
-  if (!in) throw Error(flag + " = " + path + ": cannot open the file");
-  std::stringstream buffer;
-  buffer << in.rdbuf();
-  const std::string text = buffer.str();
+  const std::string text = base::ReadInputFile(path, flag);
   std::vector<double> values;
   const std::size_t first = text.find_first_not_of(" \t\r\n");
   if (first != std::string::npos && text[first] == '[') {
+    base::CheckJsonDepth(text, flag + " = " + path);
     json j;
     try {
       j = json::parse(text);
@@ -327,6 +325,8 @@ void RunCase(const CaseArgs& a) {
   tabular::InstanceOptions o = a.options;
   o.kakade_gamma = o.garnet.gamma = o.gridworld.gamma = a.gamma;
   tabular::TabularMdp mdp = tabular::MakeInstance(a.instance, o);
+  // The output's size is refused before the expert's (long) solve, not after it.
+  tabular::CheckDenseJsonSize(mdp.num_states, mdp.num_actions);
   mdp.beta = a.beta;
   mdp.Validate();
   std::cout << tabular::TabularMdpToJson(irl::WithSoftOptimalExpert(mdp)) << "\n";

@@ -1,10 +1,12 @@
 // TOML config leaves <-> option schema fields (config_fields.hpp).
 #include "config_fields.hpp"
 
-#include <map>
-
+#include <algorithm>
 #include <cstdio>
+#include <map>
 #include <sstream>
+
+#include "env_config.hpp"
 
 namespace rkhs::experiments::config {
 
@@ -78,9 +80,16 @@ bool ReadExperimentLeaf(const std::string& path, const toml::node& node, const s
 }
 
 void CheckExperimentName(const std::string& name) {
-  if (name.empty() || name.find('/') != std::string::npos || name == "." || name == "..")
-    throw Error("config key 'experiment.name' = '" + name +
-                "': must be one folder name (non-empty, no '/', not . or ..)");
+  // A NUL would cut the path the system sees ("a\0b" creates results/a); control characters
+  // make unreadable folder names; NAME_MAX is 255 bytes (the run folders add a suffix).
+  const bool control = std::any_of(name.begin(), name.end(), [](char c) {
+    return static_cast<unsigned char>(c) < 0x20 || c == 0x7f;
+  });
+  if (name.empty() || name.find('/') != std::string::npos || name == "." || name == ".." ||
+      control || name.size() > 200)
+    throw Error("config key 'experiment.name' = '" + Excerpt(name) +
+                "': must be one folder name (non-empty, at most 200 bytes, no '/', no NUL or "
+                "other control characters, not . or ..)");
 }
 
 std::string QuoteConfigKey(const std::vector<std::string>& keys, std::string why) {
@@ -178,7 +187,7 @@ std::vector<base::FieldInfo> ExperimentFields(const std::string& kind) {
 
 std::vector<base::FieldInfo> EnvFields() {
   return {Info("env.name", "environment; `rkhs env info` lists them and their [env] keys",
-               "cartpole"),
+               env_config::kDefaultEnvName),
           Info("env.backend", "analytic or box2d", "analytic"),
           Info("env.max_episode_steps", "time limit: -1 the environment's default, 0 none", "-1")};
 }

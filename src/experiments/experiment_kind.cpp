@@ -39,6 +39,8 @@ ConfigLeaves ReadConfig(const toml::table& config, const std::string& kind, EnvU
   }
   if (!have_name) throw Error("config: missing [experiment] name");
   config::CheckExperimentName(out.experiment);
+  // A kind that requires an environment runs the default `--print-defaults` shows.
+  if (env == EnvUse::kRequired && out.env_name.empty()) out.env_name = env_config::kDefaultEnvName;
   if (env == EnvUse::kRequired || !out.env_name.empty()) env_config::CheckEnv(out.env_name, out.env);
   return out;
 }
@@ -164,8 +166,12 @@ SweepResult RunConfigFile(const std::string& path, const std::vector<std::string
               << " (use `rkhs sweep` to run it)\n";
     config.erase("sweep");
   }
-  std::vector<RunSpec> expanded = ExpandRuns(config, driver, overrides);
-  SweepResult result = RunSweep(expanded, driver, options);
+  // Only this shard's runs are kept (every run is still resolved, so a bad value anywhere in
+  // the sweep is refused before any run starts).
+  std::vector<RunSpec> expanded = ExpandRuns(config, driver, overrides, options.shard);
+  SweepOptions mine = options;
+  mine.shard = Shard{};
+  SweepResult result = RunSweep(expanded, driver, mine);
   if (runs != nullptr) *runs = std::move(expanded);
   return result;
 }

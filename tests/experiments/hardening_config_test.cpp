@@ -1,0 +1,83 @@
+// Issue 33 ("Hardening"): config checks that must happen before any run starts, and configs
+// that must agree with `--print-defaults`. Each test fails on the code before the fix.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "rkhs/base/error.hpp"
+#include "rkhs/experiments/experiment_kind.hpp"
+#include "testing/temp_dir.hpp"
+
+namespace rkhs::experiments {
+namespace {
+
+std::string ResolveError(const std::string& kind, const std::string& text) {
+  try {
+    FindExperimentKind(kind).driver.resolve(toml::parse(text));
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+// Item 14: a NUL (which cut the folder name the system saw: "a\0b" made results/a), another
+// control character, or a name longer than a folder name may be is refused by the name check.
+TEST(HardeningConfig, ExperimentNamesWithNulOrControlCharactersAreRefused) {
+  for (const std::string& name :
+       std::vector<std::string>{"a\\u0000b", "a\\nb", "tab\\there", std::string(300, 'n')}) {
+    const std::string why =
+        ResolveError("ppo", "[experiment]\nname = \"" + name + "\"\n[env]\nname = \"cartpole\"\n");
+    EXPECT_NE(why.find("config key 'experiment.name'"), std::string::npos) << name << ": " << why;
+    EXPECT_NE(why.find("must be one folder name"), std::string::npos) << name << ": " << why;
+    EXPECT_LT(why.size(), 220u) << why;
+  }
+  EXPECT_EQ(ResolveError("ppo", "[experiment]\nname = \"it's fine\"\n"), "");
+}
+
+// Item 17: a kind that requires an environment and gets no [env] name runs the default that
+// `--print-defaults` shows (it said "missing [env] name").
+TEST(HardeningConfig, AMissingEnvNameIsTheDefaultThePrintedDefaultsShow) {
+  for (const char* kind : {"ppo", "ppo-clip", "irl-continuous"}) {
+    const ExperimentKind& k = FindExperimentKind(kind);
+    EXPECT_NE(k.default_config().find("name = 'cartpole'"), std::string::npos) << kind;
+    const toml::table resolved = k.driver.resolve(
+        toml::parse("[experiment]\nname = \"x\"\n[env]\nbackend = \"analytic\"\n"));
+    EXPECT_EQ(resolved["env"]["name"].value_or(std::string()), "cartpole") << kind;
+    const toml::table bare = k.driver.resolve(toml::parse("[experiment]\nname = \"x\"\n"));
+    EXPECT_EQ(bare["env"]["name"].value_or(std::string()), "cartpole") << kind;
+  }
+}
+
+// Item 15: a check that needs the file system (a missing demos.path) refuses the sweep before
+// any run starts; it left one failed run folder per run.
+TEST(HardeningConfig, AMissingDemosFileIsRefusedBeforeAnyRunStarts) {
+  testing::TempDir dir("hardening_config");
+  const std::string config = dir.File("ic.toml");
+  std::ofstream(config) << "[experiment]\nkind = \"irl-continuous\"\nname = \"ic\"\n[demos]\n"
+                           "path = \""
+                        << dir.File("none.csv") << "\"\n[sweep]\nseed = [0, 1]\n";
+  SweepOptions options;
+  options.results = dir.path() / "results";
+  options.progress = false;
+  std::string why;
+  try {
+    RunConfigFile(config, {}, options, true);
+  } catch (const Error& e) {
+    why = e.what();
+  }
+  EXPECT_NE(why.find("config key 'demos.path' = '" + dir.File("none.csv") + "': no such file"),
+            std::string::npos)
+      << why;
+  int entries = 0;
+  if (std::filesystem::exists(options.results / "ic"))
+    for ([[maybe_unused]] const auto& e :
+         std::filesystem::directory_iterator(options.results / "ic"))
+      ++entries;
+  EXPECT_EQ(entries, 0) << "a run folder was left";
+}
+
+}  // namespace
+}  // namespace rkhs::experiments
