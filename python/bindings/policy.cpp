@@ -140,6 +140,41 @@ struct TrainResult {
 
 // The Python RkhsPpo: its options and the policy of the last train() (each train() runs a fresh
 // C++ trainer from the uniform policy, with this call's callback only).
+// Python's SIGINT handler only sets a flag while C++ trains with the GIL released: this
+// callback checks it after every iteration (PyErr_CheckSignals) and stops training, so Ctrl-C
+// ends train() at the end of the current iteration instead of when training finishes.
+class SignalCheck final : public policy::IterationCallback {
+ public:
+  ~SignalCheck() override {
+    py::gil_scoped_acquire gil;
+    error_.reset();
+  }
+  policy::CallbackAction OnIteration(const policy::IterationSummary&) override {
+    py::gil_scoped_acquire gil;
+    if (PyErr_CheckSignals() != 0) {
+      error_.emplace();  // fetches the raised KeyboardInterrupt (or the handler's exception)
+      return policy::CallbackAction::kStop;
+    }
+    return policy::CallbackAction::kContinue;
+  }
+  std::string StopReason() const override { return "interrupted by a signal (Ctrl-C)"; }
+  /// Re-raises the signal's exception with the partial result as its `result` attribute.
+  void RethrowIfInterrupted(const py::object& partial) {
+    if (!error_) return;
+    py::error_already_set e = std::move(*error_);
+    error_.reset();
+    try {
+      py::setattr(e.value(), "result", partial);
+    } catch (py::error_already_set&) {
+      // An exception type without a __dict__: raise it without the attribute.
+    }
+    throw e;
+  }
+
+ private:
+  std::optional<py::error_already_set> error_;
+};
+
 struct PyPpo {
   PpoOptions options;
   std::optional<policy::SoftmaxPolicy> policy;
@@ -237,6 +272,8 @@ void BindPolicy(py::module_& m) {
               cb.emplace(callback);
               trainer.AddCallback(&*cb);
             }
+            SignalCheck signals;
+            trainer.AddCallback(&signals);
             TrainResult result;
             {
               py::gil_scoped_release release;
@@ -244,13 +281,17 @@ void BindPolicy(py::module_& m) {
             }
             p.policy = trainer.policy();
             if (cb) cb->RethrowIfFailed();
+            signals.RethrowIfInterrupted(py::cast(result));
             return result;
           },
           py::arg("env"), py::arg("callback") = py::none(),
           "Trains from the uniform policy on clones of `env` (an rkhs.Env). `callback(record)` "
           "is called after every iteration with that iteration's record (a dict of metrics.csv's "
           "columns); returning True stops training. The GIL is released while C++ runs. Returns "
-          "a TrainResult (records, summary); the trained policy is .policy.")
+          "a TrainResult (records, summary); the trained policy is .policy. Ctrl-C (SIGINT) "
+          "stops training at the end of the current iteration and raises KeyboardInterrupt "
+          "whose .result is the partial TrainResult (status 'stopped'); .policy is the policy "
+          "reached.")
       .def_property_readonly(
           "policy",
           [](const PyPpo& p) {

@@ -31,7 +31,8 @@ def test_records_equal_the_program_bit_for_bit(tmp_path, source_dir):
     result = ppo.train(env)
     rec = result.records
     assert len(rows) == 4 and len(rec["iteration"]) == 4
-    timing = {"wall_seconds", "q_seconds", "rollout_seconds", "eval_seconds"}
+    # Timings (every one named *_seconds in metrics.csv) differ between runs.
+    timing = {c for c in rows[0] if c.endswith("_seconds")}
     for column in rows[0]:
         if column in timing or column not in rec:
             continue
@@ -111,3 +112,28 @@ def test_bandit_action_counts_and_records_are_a_table():
     assert counts.shape == (5, 5) and counts.dtype == np.int64
     assert np.array_equal(counts.sum(1), result.records["samples"])
     assert all(v.ndim == 1 and len(v) == 5 for v in result.records.values())
+
+
+def test_ctrl_c_stops_training_at_the_next_iteration_and_keeps_the_records():
+    import os
+    import signal
+    import time
+
+    ppo = rkhs.RkhsPpo({"training.max_iterations": 10000, "samples.initial": 200,
+                        "eval.every": 0})
+    timer = threading.Timer(1.0, lambda: os.kill(os.getpid(), signal.SIGINT))
+    start = time.monotonic()
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt) as info:
+            ppo.train(rkhs.make("cartpole"))
+    finally:
+        timer.cancel()
+    elapsed = time.monotonic() - start
+    result = info.value.result
+    assert result.status == "stopped"
+    assert 1 <= len(result.records["iteration"]) < 10000
+    assert "interrupted" in result.summary["training_message"]
+    assert ppo.policy.num_actions == 2
+    # Stopped within a few iterations of the signal, not at the end of 10,000 iterations.
+    assert elapsed < 60, elapsed
