@@ -96,7 +96,7 @@ std::string Summary::BriefReport() const {
      << env_steps << " env steps, " << FormatReal(wall_seconds) << " s (eval "
      << FormatReal(eval_seconds) << " s), final mean return " << FormatReal(final_mean_return);
   if (!std::isnan(threshold)) {
-    os << ", threshold " << FormatReal(threshold) << " reached at ";
+    os << ", threshold " << FormatReal(threshold) << " reached by a per-batch training mean at ";
     if (steps_to_threshold)
       os << *steps_to_threshold << " steps (iteration " << *iteration_to_threshold << ")";
     else
