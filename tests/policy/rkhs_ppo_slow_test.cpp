@@ -72,3 +72,44 @@ TEST(RkhsPpoSlow, AcrobotWithTheStateValueBaselineReachesMinus100) {
 
 }  // namespace
 }  // namespace rkhs::policy
+
+namespace rkhs::policy {
+namespace {
+
+TEST(RkhsPpoLandmarkSlow, BoxCartPoleIsSolvedUnderTheHundredEpisodeCriterion) {
+  // experiments/configs/targets/cartpole_box2d.toml (the landmark span on raw states), 12
+  // iterations, seeds 0-2, every iteration evaluated on 100 episodes. Measured on 10 seeds (300
+  // iterations): every seed solved at 4,000-5,000 training steps. Each of these seeds must be
+  // solved (Gymnasium's criterion: a 100-episode mean >= 475) by 8,000 steps.
+  envs::EnvOptions eo;
+  eo.backend = "box2d";
+  const auto env = envs::MakeEnvironment("cartpole", eo);
+  for (std::uint64_t seed : {0, 1, 2}) {
+    RkhsPpo::Options o;
+    o.seed = seed;
+    o.max_iterations = 12;
+    o.step.rule = StepRule::kKlTarget;
+    o.step.kl_target = 0.05;
+    o.step.kl_power = 1.0;
+    o.replay_batches = 0;
+    o.replay_max_transitions = 10000;
+    o.kernel.type = kernels::KernelType::kGaussian;
+    o.kernel.bandwidths = Eigen::Vector4d(0.5, 0.5, 0.05, 0.5);
+    o.standardize = Standardization::kNone;
+    o.policy.representation = Representation::kLandmark;
+    o.landmarks.ald_threshold = 0.05;
+    o.landmarks.max_size = 1000;
+    o.eval_every = 1;
+    o.eval_episodes = 100;
+    RkhsPpo ppo(o);
+    const Summary s = ppo.Train(*env);
+    std::printf("seed %llu: %s\n", static_cast<unsigned long long>(seed), s.BriefReport().c_str());
+    ASSERT_TRUE(s.usable()) << s.message;
+    ASSERT_TRUE(s.steps_to_solved.has_value()) << "seed " << seed;
+    EXPECT_LE(*s.steps_to_solved, 8000) << "seed " << seed;
+    EXPECT_LE(s.iterations.back().num_centers, 1000);
+  }
+}
+
+}  // namespace
+}  // namespace rkhs::policy
