@@ -27,27 +27,16 @@ import warnings
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from plot_common import params_match, parse_folder_arg  # noqa: E402
 from plot_results import moving_average, read_runs  # noqa: E402  (the one run reader)
 
 
 def parse_curve(text):
-    if "=" not in text:
-        sys.exit(f"compare_methods: '{text}': expected LABEL=EXPERIMENT_DIR[:param=value,...]")
-    label, rest = text.split("=", 1)
-    path, _, filters = rest.partition(":")
-    wanted = {}
-    for item in filter(None, filters.split(",")):
-        if "=" not in item:
-            sys.exit(f"compare_methods: filter '{item}': expected param=value")
-        k, v = item.split("=", 1)
-        wanted[k] = v
-    if not os.path.isdir(path):
-        sys.exit(f"compare_methods: '{path}': no such experiment folder")
+    label, path, wanted = parse_folder_arg(text, "compare_methods")
     runs, broken, incomplete = read_runs(path)
     for b in broken:
         print(f"compare_methods: broken run excluded: {b}", file=sys.stderr)
-    keep = [(s, c) for s, c in runs
-            if all(str(s.get("params", {}).get(k)) == v for k, v in wanted.items())]
+    keep = [(s, c) for s, c in runs if params_match(s, wanted)]
     if not keep:
         sys.exit(f"compare_methods: '{text}': no complete run matches")
     return label, keep

@@ -18,16 +18,8 @@ import warnings
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from plot_common import parse_folder_arg  # noqa: E402
 from plot_results import read_runs  # noqa: E402  (the one run reader)
-
-
-def parse_curve(text):
-    if "=" not in text:
-        sys.exit(f"cost_per_iteration: '{text}': expected LABEL=EXPERIMENT_DIR")
-    label, path = text.split("=", 1)
-    if not os.path.isdir(path):
-        sys.exit(f"cost_per_iteration: {path}: not a directory")
-    return label, path
 
 
 def mean_curve(runs, key):
@@ -48,7 +40,7 @@ def main():
     args = ap.parse_args()
     curves = []
     for text in args.curves:
-        label, path = parse_curve(text)
+        label, path, _ = parse_folder_arg(text, "cost_per_iteration")
         runs, broken, _ = read_runs(path)
         for b in broken:
             print(f"cost_per_iteration: skipped {b}", file=sys.stderr)

@@ -1,12 +1,14 @@
 """Helpers the plot scripts share (plot_results.py, plot_search.py, open_problems.py,
 sample_complexity.py import it from this folder): the plots/ folder, an axes' finishing, a
-figure's saving, a median band over seeds, a Markdown table's writing, a metrics.csv's reading.
+figure's saving, a median band over seeds, a Markdown table's writing, a metrics.csv's reading,
+the LABEL=EXPERIMENT_DIR[:param=value,...] arguments of the comparison scripts.
 Nothing here picks a backend: the callers set Agg before they import matplotlib.pyplot.
 """
 import csv
 import json
 import math
 import os
+import sys
 
 import numpy as np
 
@@ -117,3 +119,30 @@ def read_metrics(path, required):
             except ValueError:
                 raise BrokenRun(f"{path}:{line}: column '{header[k]}': '{excerpt(cell)}' is not a number")
     return {key: np.array(v) for key, v in zip(header, values)}
+
+
+def parse_folder_arg(text, tool, label_optional=False):
+    """(label, path, wanted params) of a LABEL=EXPERIMENT_DIR[:param=value,...] argument
+    (compare_methods.py, solved_table.py, cost_per_iteration.py); with label_optional a bare
+    folder is its own label. Exits naming the tool on a malformed argument or a missing folder."""
+    label, sep, rest = text.partition("=")
+    if not sep:
+        if not label_optional:
+            sys.exit(f"{tool}: '{text}': expected LABEL=EXPERIMENT_DIR[:param=value,...]")
+        label, rest = os.path.basename(os.path.normpath(text)), text
+    path, _, filters = rest.partition(":")
+    wanted = {}
+    for item in filter(None, filters.split(",")):
+        if "=" not in item:
+            sys.exit(f"{tool}: filter '{item}': expected param=value")
+        k, v = item.split("=", 1)
+        wanted[k] = v
+    if not os.path.isdir(path):
+        sys.exit(f"{tool}: '{path}': no such experiment folder")
+    return label, path, wanted
+
+
+def params_match(summary, wanted):
+    """True when summary.json's params have every wanted value (compared as text)."""
+    params = summary.get("params", {})
+    return all(str(params.get(k)) == v for k, v in wanted.items())

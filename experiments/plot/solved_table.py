@@ -22,16 +22,8 @@ import os
 import statistics
 import sys
 
-
-def parse(text):
-    label, sep, rest = text.partition("=")
-    if not sep:
-        label, rest = os.path.basename(os.path.normpath(text)), text
-    path, _, filters = rest.partition(":")
-    wanted = dict(item.split("=", 1) for item in filter(None, filters.split(",")))
-    if not os.path.isdir(path):
-        sys.exit(f"solved_table: {path}: not a directory")
-    return label, path, wanted
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from plot_common import params_match, parse_folder_arg  # noqa: E402
 
 
 def evaluations(run_dir):
@@ -75,7 +67,7 @@ def main():
             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     details = []
     for text in args.folders:
-        label, path, wanted = parse(text)
+        label, path, wanted = parse_folder_arg(text, "solved_table", label_optional=True)
         figs = []
         for name in sorted(os.listdir(path)):
             run_dir = os.path.join(path, name)
@@ -84,9 +76,7 @@ def main():
                     summary = json.load(fh)
             except (OSError, ValueError):
                 continue
-            params = summary.get("params", {})
-            if summary.get("status") != "complete" or any(
-                    str(params.get(k)) != v for k, v in wanted.items()):
+            if summary.get("status") != "complete" or not params_match(summary, wanted):
                 continue
             figs.append(figures(summary, run_dir))
         if not figs:

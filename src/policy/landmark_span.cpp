@@ -107,15 +107,22 @@ LandmarkDictionary::LandmarkDictionary(kernels::Kernel state_kernel, int num_act
   L_.resize(static_cast<size_t>(num_actions));
 }
 
-double LandmarkDictionary::Residual(const Eigen::Ref<const Eigen::VectorXd>& s, int a) const {
-  RKHS_CHECK(a >= 0 && a < num_actions_, "LandmarkDictionary::Residual: action in range");
+double LandmarkDictionary::Projection(const Eigen::Ref<const Eigen::VectorXd>& s, int a,
+                                      Eigen::VectorXd& c) const {
   const std::vector<Index>& blk = blocks_[static_cast<size_t>(a)];
   const Index m = static_cast<Index>(blk.size());
   const double kss = kernel_(s, s);
+  c.resize(m);
   if (m == 0) return kss;
-  Eigen::VectorXd k(m);
-  for (Index j = 0; j < m; ++j) k[j] = kernel_(Z_.row(blk[static_cast<size_t>(j)]).transpose(), s);
-  return kss - ForwardSolve(L_[static_cast<size_t>(a)], m, k).squaredNorm();
+  for (Index j = 0; j < m; ++j) c[j] = kernel_(Z_.row(blk[static_cast<size_t>(j)]).transpose(), s);
+  c = ForwardSolve(L_[static_cast<size_t>(a)], m, c);
+  return kss - c.squaredNorm();
+}
+
+double LandmarkDictionary::Residual(const Eigen::Ref<const Eigen::VectorXd>& s, int a) const {
+  RKHS_CHECK(a >= 0 && a < num_actions_, "LandmarkDictionary::Residual: action in range");
+  Eigen::VectorXd c;
+  return Projection(s, a, c);
 }
 
 bool LandmarkDictionary::Offer(const Eigen::Ref<const Eigen::VectorXd>& s, int a) {
@@ -125,22 +132,14 @@ bool LandmarkDictionary::Offer(const Eigen::Ref<const Eigen::VectorXd>& s, int a
   if (full()) return false;
   std::vector<Index>& blk = blocks_[static_cast<size_t>(a)];
   const Index m = static_cast<Index>(blk.size());
-  const double kss = kernel_(s, s);
   Eigen::VectorXd c;
-  double delta = kss;
-  if (m > 0) {
-    Eigen::VectorXd k(m);
-    for (Index j = 0; j < m; ++j)
-      k[j] = kernel_(Z_.row(blk[static_cast<size_t>(j)]).transpose(), s);
-    c = ForwardSolve(L_[static_cast<size_t>(a)], m, k);
-    delta = kss - c.squaredNorm();
-  }
+  const double delta = Projection(s, a, c);
   if (!(delta > threshold_)) return false;
   const Index pos = size();
   if (Z_.rows() <= pos) Z_.conservativeResize(std::min<Index>(capacity_, 2 * Z_.rows()), Eigen::NoChange);
   Z_.row(pos) = s.transpose();
   atom_action_.push_back(a);
-  ExtendCholesky(L_[static_cast<size_t>(a)], m, m > 0 ? c : Eigen::VectorXd(), delta);
+  ExtendCholesky(L_[static_cast<size_t>(a)], m, c, delta);
   blk.push_back(pos);
   return true;
 }
@@ -235,25 +234,12 @@ void LandmarkSpanFit::Sync(const LandmarkDictionary& dict) {
   m_ = m;
   if (state_value_) {
     // Offer the new atoms' states to the state-value dictionary (ALD on states alone).
+    if (!v_dict_)
+      v_dict_.emplace(dict.kernel(), 1, dict.states().cols(), v_threshold_,
+                      std::numeric_limits<int>::max());
     const Eigen::MatrixXd Z = dict.states();
-    for (Index l = m_old; l < m; ++l) {
-      const Index mv = static_cast<Index>(v_atoms_.size());
-      const double kss = dict.kernel()(Z.row(l).transpose(), Z.row(l).transpose());
-      Eigen::VectorXd c;
-      double delta = kss;
-      if (mv > 0) {
-        Eigen::VectorXd k(mv);
-        for (Index j = 0; j < mv; ++j)
-          k[j] = dict.kernel()(Z.row(v_atoms_[static_cast<size_t>(j)]).transpose(),
-                               Z.row(l).transpose());
-        c = ForwardSolve(v_L_, mv, k);
-        delta = kss - c.squaredNorm();
-      }
-      if (delta > v_threshold_) {
-        ExtendCholesky(v_L_, mv, mv > 0 ? c : Eigen::VectorXd(), delta);
-        v_atoms_.push_back(l);
-      }
-    }
+    for (Index l = m_old; l < m; ++l)
+      if (v_dict_->Offer(Z.row(l).transpose(), 0)) v_atoms_.push_back(l);
   }
   RecomputeSums(dict);
 }
@@ -411,7 +397,8 @@ LandmarkSpanFit::Report LandmarkSpanFit::FitStateValue(Eigen::VectorXd& v) {
   Eigen::VectorXd rhs = Eigen::VectorXd::Zero(mv);
   for (const Batch& b : batches_)
     if (mv > 0) rhs.noalias() += b.X(Eigen::all, v_atoms_).transpose() * b.data.rewards;
-  const auto L = v_L_.topLeftCorner(mv, mv).triangularView<Eigen::Lower>();
+  const Eigen::MatrixXd Lv = mv > 0 ? v_dict_->Cholesky(0) : Eigen::MatrixXd(0, 0);
+  const auto L = Lv.triangularView<Eigen::Lower>();
   // M = L^-1 (SV - gamma SVn) L^-T + lambda n I.
   Eigen::MatrixXd M = SV_ - gamma_ * SVn_;
   L.solveInPlace(M);

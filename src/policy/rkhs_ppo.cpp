@@ -438,6 +438,18 @@ rl::Rollout Collect(Run& run, const SoftmaxPolicy& pi, int n, rl::ReturnTracker&
   return b;
 }
 
+// A learned reward (inverse RL) rewrites data.rewards (raw states) for iteration k; throws
+// unless it returns one finite reward per transition.
+void ApplyReward(const RkhsPpo::RewardFunction& reward, int k, base::Transitions& data) {
+  const Eigen::Index before = data.size();
+  reward(k, data);
+  if (data.rewards.size() != before || !data.rewards.allFinite())
+    throw Error("iteration " + std::to_string(k) +
+                ": the reward function returned a reward vector of size " +
+                std::to_string(data.rewards.size()) + " (expected " + std::to_string(before) +
+                ", all finite)");
+}
+
 // The outcome of the fit stage.
 struct QFit {
   /// The fit set: the batch or the replay window, the learned reward, the frozen standardizer.
@@ -479,15 +491,7 @@ QFit FitQ(Run& run, const RkhsPpo::RewardFunction& reward, const SoftmaxPolicy& 
   }
   rec.fit_samples = fit_data.size();
   // A learned reward (inverse RL) replaces the environment's on the whole fit set, raw states.
-  if (reward) {
-    const Eigen::Index before = fit_data.size();
-    reward(k, fit_data);
-    if (fit_data.rewards.size() != before || !fit_data.rewards.allFinite())
-      throw Error("iteration " + std::to_string(k) +
-                  ": the reward function returned a reward vector of size " +
-                  std::to_string(fit_data.rewards.size()) + " (expected " + std::to_string(before) +
-                  ", all finite)");
-  }
+  if (reward) ApplyReward(reward, k, fit_data);
   // frozen: the standardizer applied here (first-batch: once; running: this iteration's).
   std::optional<kernels::Standardizer>& frozen = run.frozen;
   if (o.standardize == Standardization::kRunning) {
@@ -722,13 +726,7 @@ std::string LandmarkIteration(Run& run, const RkhsPpo::RewardFunction& reward, S
     std::vector<const base::Transitions*> parts;
     for (int j = 0; j < span.num_batches(); ++j) parts.push_back(&span.batch(j));
     base::Transitions all = base::Concatenate(parts);
-    const Eigen::Index before = all.size();
-    reward(k, all);
-    if (all.rewards.size() != before || !all.rewards.allFinite())
-      throw Error("iteration " + std::to_string(k) +
-                  ": the reward function returned a reward vector of size " +
-                  std::to_string(all.rewards.size()) + " (expected " + std::to_string(before) +
-                  ", all finite)");
+    ApplyReward(reward, k, all);
     Eigen::Index at = 0;
     for (int j = 0; j < span.num_batches(); ++j) {
       const Eigen::Index nj = span.batch(j).size();

@@ -338,14 +338,15 @@ TEST(RkhsPpoLandmark, ReplayAndMirrorStepsRecordTheirSizes) {
   RkhsPpo ppo(o);
   const Summary s = ppo.Train(*env);
   ASSERT_EQ(s.iterations.size(), 5u);
-  const std::vector<std::int64_t> fit = {200, 400, 600, 400, 400};  // window of <= 500 + a batch
+  // The window after each batch: above 500 transitions the oldest batch leaves (600 -> 400).
+  const std::vector<std::int64_t> fit = {200, 400, 400, 400, 400};
   for (size_t i = 0; i < 5; ++i) {
     const IterationSummary& r = s.iterations[i];
     EXPECT_EQ(r.q_solver_iterations, 3);  // three fits per batch
     EXPECT_TRUE(r.q_solver_converged);
     EXPECT_LE(r.num_centers, 150);
     EXPECT_GT(r.kl, 0.0);
-    EXPECT_EQ(r.fit_samples, fit[i] > 500 ? 400 : fit[i]);
+    EXPECT_EQ(r.fit_samples, fit[i]);
   }
   EXPECT_EQ(s.iterations.back().num_centers, 150);  // frozen at max_size
   EXPECT_EQ(ppo.policy().num_steps(), 5);

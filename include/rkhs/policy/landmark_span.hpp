@@ -43,6 +43,7 @@
 #include <Eigen/Dense>
 #include <cstdint>
 #include <deque>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -107,6 +108,9 @@ class LandmarkDictionary {
   double threshold() const { return threshold_; }
 
  private:
+  /// delta(s, a), with c = L_a^-1 k_a(s) (the new row of L_a should s be added).
+  double Projection(const Eigen::Ref<const Eigen::VectorXd>& s, int a, Eigen::VectorXd& c) const;
+
   kernels::Kernel kernel_;
   int num_actions_;
   double threshold_;
@@ -203,8 +207,8 @@ class LandmarkSpanFit {
   // State-value dictionary (empty unless enabled) and its running sums.
   bool state_value_ = false;
   double v_threshold_ = 0.0;
-  std::vector<Eigen::Index> v_atoms_;
-  Eigen::MatrixXd v_L_;   // lower Cholesky of k_S(Z_V, Z_V)
+  std::optional<LandmarkDictionary> v_dict_;  // one action: the atoms' states, ALD on states
+  std::vector<Eigen::Index> v_atoms_;          // their positions among all atoms
   Eigen::MatrixXd SV_;    // sum_i x_i[V] x_i[V]^T
   Eigen::MatrixXd SVn_;   // sum_i (1 - done_i) x_i[V] x'_i[V]^T
   Eigen::VectorXd g_ws_, xa_ws_;  // FitQ's reused buffers (G of a batch, a block of Phi)
