@@ -200,6 +200,14 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
           .Add("training.mirror_steps", &O::mirror_steps,
                "landmark: mirror steps per collected batch, each with its own Q_hat refit",
                base::InRange(1, 1000))
+          .Add("training.behavior_epsilon", &O::behavior_epsilon,
+               "landmark: collect with (1 - epsilon) pi_k + epsilon uniform (the fit stays "
+               "off-policy; evaluations use pi_k)",
+               base::Rule<double>(
+                   [](const double& v) {
+                     return v >= 0.0 && v < 1.0 ? std::string() : std::string("must be in [0, 1)");
+                   },
+                   "[0, 1)"))
           .Add("training.continue_episodes", &O::continue_episodes,
                "episodes continue across iterations (false: each iteration starts afresh)")
           .Add("eval.every", &O::eval_every, "evaluate every this many iterations; 0 = never",
@@ -258,6 +266,10 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
             } else if (o.q_check_states > 0) {
               return "eval.q_check_states = " + std::to_string(o.q_check_states) +
                      ": the Monte-Carlo Q check needs policy.representation = landmark";
+            } else if (o.behavior_epsilon > 0.0) {
+              return "training.behavior_epsilon = " + FormatReal(o.behavior_epsilon) +
+                     ": collecting off-policy needs policy.representation = landmark (the other "
+                     "fits read the behaviour's next-action probabilities)";
             } else if (o.mirror_steps != 1) {
               return "training.mirror_steps = " + std::to_string(o.mirror_steps) +
                      ": several mirror steps per batch need policy.representation = landmark";
@@ -425,7 +437,18 @@ int BatchSize(const Run& run, const SoftmaxPolicy& pi, int k, int obs_dim, std::
 rl::Rollout Collect(Run& run, const SoftmaxPolicy& pi, int n, rl::ReturnTracker& returns,
                     std::int64_t* env_steps, IterationSummary& rec) {
   const auto t_roll = Clock::now();
-  rl::Rollout b = run.collector.Collect(n, pi);
+  rl::Rollout b;
+  if (run.o.behavior_epsilon > 0.0) {
+    b = run.collector.Collect(n, rl::EpsilonMixture(pi, run.o.behavior_epsilon));
+    // The entropy column stays pi_k's (the rollout's logits are the behaviour's).
+    for (Eigen::Index i = 0; i < b.logits.rows(); ++i) {
+      Eigen::VectorXd f(b.logits.cols());
+      pi.LogitsAt(b.data.states.row(i).transpose(), f);
+      b.logits.row(i) = f.transpose();
+    }
+  } else {
+    b = run.collector.Collect(n, pi);
+  }
   const base::Transitions& data = b.data;
   *env_steps += n;
   rec.env_steps = *env_steps;

@@ -72,4 +72,29 @@ void UniformPolicy::LogitsAt(const Eigen::Ref<const Eigen::VectorXd>& /*obs*/,
   logits.setZero();
 }
 
+EpsilonMixture::EpsilonMixture(const StochasticPolicy& base, double epsilon)
+    : base_(base), epsilon_(epsilon) {
+  if (!(epsilon >= 0.0 && epsilon <= 1.0))
+    throw Error(FieldValue("epsilon", epsilon) + ": must be in [0, 1]");
+}
+
+void EpsilonMixture::ProbabilitiesAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
+                                     Eigen::Ref<Eigen::VectorXd> probs) const {
+  base_.ProbabilitiesAt(obs, probs);
+  probs = (1.0 - epsilon_) * probs.array() + epsilon_ / static_cast<double>(probs.size());
+}
+
+void EpsilonMixture::LogitsAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
+                              Eigen::Ref<Eigen::VectorXd> logits) const {
+  ProbabilitiesAt(obs, logits);
+  logits = logits.array().log();
+}
+
+void EpsilonMixture::DistributionAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
+                                    Eigen::Ref<Eigen::VectorXd> logits,
+                                    Eigen::Ref<Eigen::VectorXd> probs) const {
+  ProbabilitiesAt(obs, probs);
+  logits = probs.array().log();
+}
+
 }  // namespace rkhs::rl

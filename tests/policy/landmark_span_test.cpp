@@ -368,6 +368,12 @@ TEST(RkhsPpoLandmark, OptionsThatCannotWorkAreRefusedNamingTheKey) {
   o.replay_max_transitions = 10'000'000;
   o.landmarks.max_size = 10'000;
   EXPECT_NE(why(o).find("samples.replay_max_transitions = 10000000"), std::string::npos);
+  o = CartPoleOptions(Representation::kExact);
+  o.behavior_epsilon = 0.1;
+  EXPECT_NE(why(o).find("training.behavior_epsilon = 0.1"), std::string::npos);
+  o = CartPoleOptions(Representation::kLandmark);
+  o.behavior_epsilon = 1.0;
+  EXPECT_NE(why(o).find("training.behavior_epsilon"), std::string::npos);
   o = CartPoleOptions(Representation::kLandmark);
   o.landmarks.ald_threshold = 0.0;
   EXPECT_NE(why(o).find("landmarks.ald_threshold"), std::string::npos);

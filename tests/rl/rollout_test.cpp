@@ -189,6 +189,37 @@ TEST(RolloutCollector, BadPoliciesAndProbabilitiesGiveAClearError) {
   EXPECT_THROW(rl::UniformPolicy(0), Error);
 }
 
+TEST(EpsilonMixture, IsTheMixtureWithUniformAndCollectsEveryAction) {
+  // A deterministic base (always arm 0 of 4): the mixture's probabilities are (1 - eps) e_0 +
+  // eps / 4 exactly, its logits their log, and a collector drawing from it takes arms 1-3 with
+  // frequency eps / 4 = 0.075 each (standard error sqrt(0.075 0.925 / 20000) = 0.0019 at
+  // n = 20000; tolerance 5 standard errors).
+  const rl::ProbabilityPolicy base(
+      4, [](const Eigen::VectorXd&) { return Eigen::Vector4d(1.0, 0.0, 0.0, 0.0); });
+  const rl::EpsilonMixture mix(base, 0.3);
+  const Eigen::VectorXd obs = Eigen::VectorXd::Zero(1);
+  Eigen::VectorXd p(4), f(4), q(4);
+  mix.ProbabilitiesAt(obs, p);
+  EXPECT_DOUBLE_EQ(p(0), 0.7 + 0.075);
+  EXPECT_DOUBLE_EQ(p(3), 0.075);
+  mix.DistributionAt(obs, f, q);
+  EXPECT_TRUE(p.isApprox(q, 1e-15));
+  EXPECT_TRUE(rl::Softmax(f.transpose()).transpose().isApprox(p, 1e-14));
+  EnvOptions o;
+  o.Set("num_arms", 4);
+  rl::RolloutCollector c(MakeEnvironment("bandit", o));
+  const int n = 20000;
+  const rl::Rollout r = c.Collect(n, mix);
+  for (int a = 1; a < 4; ++a)
+    EXPECT_NEAR(static_cast<double>(r.action_counts[static_cast<size_t>(a)]) / n, 0.075,
+                5 * 0.0019);
+  EXPECT_THROW(rl::EpsilonMixture(base, 1.5), Error);
+  EXPECT_THROW(rl::EpsilonMixture(base, -0.1), Error);
+  // epsilon = 0 is the base itself.
+  rl::EpsilonMixture(base, 0.0).ProbabilitiesAt(obs, p);
+  EXPECT_EQ(p(0), 1.0);
+}
+
 TEST(MonteCarloEvaluate, BanditMeanReturnMatchesTheArmProbabilities) {
   // A one-step Bernoulli bandit: the return of an episode is the reward of one pull, so the
   // mean over N episodes estimates sum_a pi(a) p_a = 0.1 0.2 + 0.5 0.3 + 0.9 0.5 = 0.62 with

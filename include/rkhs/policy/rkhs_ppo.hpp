@@ -223,6 +223,12 @@ class RkhsPpo {
     /// refit on the replay under the current policy and its own Delta from the step schedule
     /// (whose index counts mirror steps). Default 1.
     int mirror_steps = 1;
+    /// landmark representation: collect with the behaviour policy (1 - epsilon) pi_k + epsilon *
+    /// uniform (rl::EpsilonMixture) so that the replay holds every action near the visited
+    /// states; the fit stays off-policy-correct (next action in expectation under pi_k), the
+    /// evaluations use pi_k itself, and the per-batch training returns are the behaviour's.
+    /// 0 = on-policy collection. Default 0.
+    double behavior_epsilon = 0.0;
     /// dictionary representation: m dictionary states, drawn uniformly without replacement
     /// from the first iteration's states (all if fewer). Default 500 (evaluation cost m A per
     /// state; ~1e-3 sup compression error on CartPole, see the report).

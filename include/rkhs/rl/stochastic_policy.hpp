@@ -98,4 +98,26 @@ class UniformPolicy final : public StochasticPolicy {
   int num_actions_;
 };
 
+/// The behaviour policy (1 - epsilon) pi + epsilon * uniform over a base policy pi (held by
+/// reference; it must outlive the mixture): every action keeps probability >= epsilon / A, so
+/// data collected with it covers every action in every visited state. Its logits are the log of
+/// the mixture's probabilities (softmax(logits) = the mixture). Thread-safe as the base is.
+class EpsilonMixture final : public StochasticPolicy {
+ public:
+  /// Throws rkhs::Error unless 0 <= epsilon <= 1.
+  EpsilonMixture(const StochasticPolicy& base, double epsilon);
+  int num_actions() const override { return base_.num_actions(); }
+  void LogitsAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
+                Eigen::Ref<Eigen::VectorXd> logits) const override;
+  void ProbabilitiesAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
+                       Eigen::Ref<Eigen::VectorXd> probs) const override;
+  void DistributionAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
+                      Eigen::Ref<Eigen::VectorXd> logits,
+                      Eigen::Ref<Eigen::VectorXd> probs) const override;
+
+ private:
+  const StochasticPolicy& base_;
+  double epsilon_;
+};
+
 }  // namespace rkhs::rl
