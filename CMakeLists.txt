@@ -90,7 +90,8 @@ add_subdirectory(tests/testing)
 # ---- the rkhs program: main.cpp plus one cmd_*.cpp per subcommand (they register themselves) ---
 if(RKHS_BUILD_EXPERIMENTS)
   add_executable(rkhs experiments/main.cpp experiments/cmd_demo_eval.cpp experiments/cmd_env.cpp
-                      experiments/cmd_fit_q.cpp experiments/cmd_irl.cpp experiments/cmd_run.cpp)
+                      experiments/cmd_fit_q.cpp experiments/cmd_irl.cpp experiments/cmd_run.cpp
+                      experiments/cmd_eval.cpp)
   target_include_directories(rkhs PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/experiments)
   target_link_libraries(rkhs PRIVATE rkhs_experiments rkhs_private_options)
 endif()

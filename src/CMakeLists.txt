@@ -21,7 +21,8 @@ rkhs_add_module(eval
 
 rkhs_add_module(rl
   SOURCES rl/environment.cpp rl/time_limit.cpp rl/stochastic_policy.cpp rl/rollout.cpp
-          rl/evaluation.cpp rl/training_record.cpp rl/callbacks.cpp)
+          rl/evaluation.cpp rl/training_record.cpp rl/callbacks.cpp rl/policy_file.cpp
+  PRIVATE_LIBS nlohmann_json::nlohmann_json)
 
 rkhs_add_module(envs
   SOURCES envs/registry.cpp envs/spec_json.cpp envs/cartpole.cpp envs/cartpole_box2d.cpp
@@ -40,14 +41,15 @@ rkhs_add_module(irl
 rkhs_add_module(policy
   SOURCES policy/softmax_policy.cpp policy/step_schedule.cpp policy/rkhs_ppo.cpp
           policy/landmark_span.cpp
-          policy/training_callbacks.cpp)
+          policy/training_callbacks.cpp
+  PRIVATE_LIBS nlohmann_json::nlohmann_json)
 
 rkhs_add_module(search
   SOURCES search/mlp.cpp search/adam.cpp search/gae.cpp search/ppo_clip.cpp
           search/gaussian_search.cpp search/episodic_search.cpp search/improvement_bounds.cpp
           search/implicit_trust_vi.cpp
   PUBLIC_LIBS OpenMP::OpenMP_CXX
-  PRIVATE_LIBS NLopt::nlopt)
+  PRIVATE_LIBS NLopt::nlopt nlohmann_json::nlohmann_json)
 
 rkhs_add_module(reference
   SOURCES reference/chain.cpp reference/garnet_reference.cpp)
@@ -55,6 +57,7 @@ rkhs_add_module(reference
 if(RKHS_BUILD_EXPERIMENTS)
   rkhs_add_module(experiments
     SOURCES experiments/runner.cpp experiments/experiment_kind.cpp experiments/ppo_experiment.cpp experiments/ppo_clip_experiment.cpp experiments/env_config.cpp
+            experiments/policy_files.cpp
             experiments/config_fields.cpp experiments/irl_experiment.cpp experiments/irl_continuous_experiment.cpp
             experiments/search_experiment.cpp
             experiments/sample_complexity_experiment.cpp

@@ -7,13 +7,17 @@
 #include <pybind11/stl.h>
 
 #include <optional>
+#include <random>
 
 #include "options.hpp"
 #include "rkhs/base/enum_names.hpp"
+#include "rkhs/base/random.hpp"
 #include "rkhs/experiments/ppo_experiment.hpp"
 #include "rkhs/experiments/runner.hpp"
 #include "rkhs/policy/rkhs_ppo.hpp"
 #include "rkhs/policy/training_callbacks.hpp"
+#include "rkhs/rl/policy_file.hpp"
+#include "rkhs/search/ppo_clip.hpp"
 
 namespace rkhs::python {
 
@@ -134,6 +138,61 @@ class PyCallback final : public policy::IterationCallback {
   std::optional<py::error_already_set> error_;
 };
 
+// predict(obs, deterministic, seed) of Stable-Baselines3's policies: one observation (1-D) gives
+// an int action, a batch (2-D, one observation per row) an int64 array. Sampled actions draw
+// from mt19937_64(seed) (seed None: a fresh seed from std::random_device), one uniform each by
+// inversion (base::SampleIndex, as the rollouts draw).
+py::object Predict(const rl::StochasticPolicy& pi, Eigen::Index obs_dim, const py::array& obs,
+                   bool deterministic, const std::optional<std::uint64_t>& seed) {
+  const py::array_t<double, py::array::c_style | py::array::forcecast> x(obs);
+  if (x.ndim() != 1 && x.ndim() != 2)
+    throw base::Error("predict: obs has " + std::to_string(x.ndim()) +
+                      " dimensions (one observation or a 2-D batch)");
+  const Eigen::Index n = x.ndim() == 1 ? 1 : x.shape(0);
+  const Eigen::Index d = x.ndim() == 1 ? x.shape(0) : x.shape(1);
+  if (d != obs_dim)
+    throw base::Error("predict: observations of size " + std::to_string(d) + ", the policy's " +
+                      std::to_string(obs_dim));
+  std::mt19937_64 rng(seed ? *seed : (std::uint64_t{std::random_device{}()} << 32) ^
+                                         std::random_device{}());
+  py::array_t<std::int64_t> actions(n);
+  {
+    const double* data = x.data();
+    auto out = actions.mutable_unchecked<1>();
+    py::gil_scoped_release release;
+    Eigen::VectorXd probs(pi.num_actions());
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const Eigen::Map<const Eigen::VectorXd> s(data + i * d, d);
+      if (deterministic) {
+        out(i) = pi.GreedyAction(s);
+      } else {
+        pi.ProbabilitiesAt(s, probs);
+        out(i) = base::SampleIndex(probs, rng);
+      }
+    }
+  }
+  if (x.ndim() == 1) return py::int_(actions.at(0));
+  return std::move(actions);
+}
+
+constexpr const char* kPredictDoc =
+    "Actions for observations, as Stable-Baselines3's predict: one observation (1-D) gives an "
+    "int, a batch (2-D, one per row) an int64 array. deterministic=True takes argmax_a f(s, a) "
+    "(the lowest index on ties); otherwise actions are sampled from pi(. | s) with a generator "
+    "seeded by `seed` (None: a fresh random seed). Returns the action(s) only (no recurrent "
+    "state).";
+
+// The bytes of a policy file, as Python bytes, and back (save / load / pickle share them).
+template <typename P>
+py::bytes PolicyBytes(const P& p) {
+  return py::bytes(rl::EncodePolicyFile(p.ToPolicyFile()));
+}
+template <typename P>
+P PolicyFromBytes(const py::bytes& b) {
+  const std::string bytes = b;
+  return P::FromPolicyFile(rl::DecodePolicyFile(bytes, "<bytes>"));
+}
+
 struct TrainResult {
   policy::Summary summary;
 };
@@ -205,7 +264,101 @@ void BindPolicy(py::module_& m) {
       .def_property_readonly("rkhs_norm", &policy::SoftmaxPolicy::RkhsNorm, "||f||_H")
       .def_property_readonly("rkhs_norm_exact", &policy::SoftmaxPolicy::rkhs_norm_exact)
       .def_property_readonly("num_centers", &policy::SoftmaxPolicy::num_centers)
-      .def_property_readonly("num_steps", &policy::SoftmaxPolicy::num_steps);
+      .def_property_readonly("num_steps", &policy::SoftmaxPolicy::num_steps)
+      .def_property_readonly("representation",
+                             [](const policy::SoftmaxPolicy& p) {
+                               return std::string(base::EnumName(p.options().representation));
+                             })
+      .def(
+          "predict",
+          [](const policy::SoftmaxPolicy& p, const py::array& obs, bool deterministic,
+             const std::optional<std::uint64_t>& seed) {
+            return Predict(p, p.state_dim(), obs, deterministic, seed);
+          },
+          py::arg("obs"), py::arg("deterministic") = false, py::arg("seed") = py::none(),
+          kPredictDoc)
+      .def(
+          "save",
+          [](const policy::SoftmaxPolicy& p, const std::string& path) {
+            py::gil_scoped_release release;
+            p.Save(path);
+          },
+          py::arg("path"),
+          "Writes the policy file (docs/cli.md \"Policy files\"; kind rkhs-softmax) "
+          "atomically; `rkhs eval --policy PATH --env NAME` evaluates it.")
+      .def_static(
+          "load",
+          [](const std::string& path) {
+            py::gil_scoped_release release;
+            return policy::SoftmaxPolicy::Load(path);
+          },
+          py::arg("path"),
+          "The policy of a policy file of kind rkhs-softmax (a ppo run's policy.bin): "
+          "bit-identical logits to the saved one. Raises rkhs.Error for a bad file.")
+      .def("to_bytes", &PolicyBytes<policy::SoftmaxPolicy>,
+           "The policy file's bytes (what save writes).")
+      .def_static("from_bytes", &PolicyFromBytes<policy::SoftmaxPolicy>, py::arg("data"))
+      .def(py::pickle(&PolicyBytes<policy::SoftmaxPolicy>,
+                      &PolicyFromBytes<policy::SoftmaxPolicy>));
+
+  py::class_<search::MlpPolicy>(
+      m, "MlpPolicy",
+      "PPO-clip's policy: pi(a | s) = softmax of a tanh MLP's outputs "
+      "(rkhs::search::MlpPolicy; a ppo-clip run's policy.bin).")
+      .def_property_readonly("num_actions", &search::MlpPolicy::num_actions)
+      .def_property_readonly("obs_dim", [](const search::MlpPolicy& p) { return p.net().input_dim(); })
+      .def_property_readonly("sizes", [](const search::MlpPolicy& p) { return p.net().sizes(); })
+      .def_property_readonly("params", [](const search::MlpPolicy& p) { return p.net().params(); })
+      .def(
+          "logits",
+          [](const search::MlpPolicy& p, const Eigen::Ref<const Eigen::MatrixXd>& states) {
+            if (states.cols() != p.net().input_dim())
+              throw base::Error("logits: states of dimension " + std::to_string(states.cols()) +
+                                ", the policy's " + std::to_string(p.net().input_dim()));
+            py::gil_scoped_release release;
+            return Eigen::MatrixXd(p.net().Evaluate(states.transpose()).transpose());
+          },
+          py::arg("states"), "The network's outputs at raw states: n x A.")
+      .def(
+          "predict",
+          [](const search::MlpPolicy& p, const py::array& obs, bool deterministic,
+             const std::optional<std::uint64_t>& seed) {
+            return Predict(p, p.net().input_dim(), obs, deterministic, seed);
+          },
+          py::arg("obs"), py::arg("deterministic") = false, py::arg("seed") = py::none(),
+          kPredictDoc)
+      .def(
+          "save",
+          [](const search::MlpPolicy& p, const std::string& path) {
+            py::gil_scoped_release release;
+            p.Save(path);
+          },
+          py::arg("path"), "Writes the policy file (kind ppo-clip-mlp) atomically.")
+      .def_static(
+          "load",
+          [](const std::string& path) {
+            py::gil_scoped_release release;
+            return search::MlpPolicy::Load(path);
+          },
+          py::arg("path"), "The policy of a policy file of kind ppo-clip-mlp.")
+      .def("to_bytes", &PolicyBytes<search::MlpPolicy>)
+      .def_static("from_bytes", &PolicyFromBytes<search::MlpPolicy>, py::arg("data"))
+      .def(py::pickle(&PolicyBytes<search::MlpPolicy>, &PolicyFromBytes<search::MlpPolicy>));
+
+  m.def(
+      "load_policy",
+      [](const std::string& path) -> py::object {
+        const rl::PolicyFile file = rl::LoadPolicyFile(path);
+        try {
+          if (file.kind == "ppo-clip-mlp") return py::cast(search::MlpPolicy::FromPolicyFile(file));
+          return py::cast(policy::SoftmaxPolicy::FromPolicyFile(file));
+        } catch (const base::Error& e) {
+          throw base::Error(rl::NamingPolicyFile(path, e.what()));
+        }
+      },
+      py::arg("path"),
+      "The policy of any policy file: a SoftmaxPolicy (kind rkhs-softmax) or an MlpPolicy "
+      "(kind ppo-clip-mlp).");
 
   py::class_<TrainResult>(m, "TrainResult", "What RkhsPpo.train did.")
       .def_property_readonly(
@@ -263,7 +416,8 @@ void BindPolicy(py::module_& m) {
           "options", [](const PyPpo& p) { return OptionsDict(PpoOptions::Schema(), p.options); })
       .def(
           "train",
-          [](PyPpo& p, const py::object& env, const py::object& callback) {
+          [](PyPpo& p, const py::object& env, const py::object& callback,
+             const std::optional<policy::SoftmaxPolicy>& initial_policy) {
             const rl::Environment& e = EnvironmentOf(env);
             std::optional<PyCallback> cb;
             policy::RkhsPpo trainer(p.options);
@@ -277,15 +431,17 @@ void BindPolicy(py::module_& m) {
             TrainResult result;
             {
               py::gil_scoped_release release;
-              result.summary = trainer.Train(e);
+              result.summary = trainer.Train(e, initial_policy ? &*initial_policy : nullptr);
             }
             p.policy = trainer.policy();
             if (cb) cb->RethrowIfFailed();
             signals.RethrowIfInterrupted(py::cast(result));
             return result;
           },
-          py::arg("env"), py::arg("callback") = py::none(),
-          "Trains from the uniform policy on clones of `env` (an rkhs.Env). `callback(record)` "
+          py::arg("env"), py::arg("callback") = py::none(), py::arg("initial_policy") = py::none(),
+          "Trains from the uniform policy (or from `initial_policy`, a SoftmaxPolicy of the same "
+          "representation, e.g. SoftmaxPolicy.load(path): a warm start whose terms are kept; not "
+          "for the landmark representation) on clones of `env` (an rkhs.Env). `callback(record)` "
           "is called after every iteration with that iteration's record (a dict of metrics.csv's "
           "columns); returning True stops training. The GIL is released while C++ runs. Returns "
           "a TrainResult (records, summary); the trained policy is .policy. Ctrl-C (SIGINT) "

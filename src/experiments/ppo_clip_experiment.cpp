@@ -6,6 +6,7 @@
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/envs/registry.hpp"
+#include "rkhs/experiments/policy_files.hpp"
 #include "rkhs/rl/callbacks.hpp"
 
 namespace rkhs::experiments {
@@ -58,6 +59,9 @@ nlohmann::json Execute(const Run<Options>& run, const fs::path& run_dir) {
   const search::PpoClip::Summary s = trainer.Train(*env);
   metrics.Close();
   if (!s.usable()) throw Error("training failed: " + s.message);
+  search::MlpPolicy(trainer.actor())
+      .Save((run_dir / kPolicyFileName).string(),
+            RunProvenance(run.env_name, run.env, FormatToml(run.toml)));
   nlohmann::json out = TrainingSummaryJson(s, s.iterations.size());
   out["steps_per_second"] = s.steps_per_second;
   out["env"] = run.env_name;

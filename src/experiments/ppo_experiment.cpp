@@ -7,6 +7,7 @@
 #include "rkhs/base/columns.hpp"
 #include "rkhs/base/options.hpp"
 #include "rkhs/envs/registry.hpp"
+#include "rkhs/experiments/policy_files.hpp"
 #include "rkhs/policy/rkhs_ppo.hpp"
 #include "rkhs/policy/training_callbacks.hpp"
 #include "rkhs/rl/environment.hpp"
@@ -45,6 +46,8 @@ nlohmann::json Execute(const PpoRunConfig& run, const fs::path& run_dir) {
   const policy::Summary s = trainer.Train(*env);
   metrics.Close();
   if (!s.usable()) throw Error("training failed: " + s.message);
+  trainer.policy().Save((run_dir / kPolicyFileName).string(),
+                        RunProvenance(run.env_name, run.env, FormatToml(run.toml)));
 
   nlohmann::json out = TrainingSummaryJson(s, s.iterations.size());
   const bool bandit = optimal_arm >= 0;

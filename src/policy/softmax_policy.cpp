@@ -9,6 +9,8 @@
 #include <unordered_map>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
 
@@ -678,6 +680,183 @@ std::vector<kernels::KernelExpansion> SoftmaxPolicy::Expansions() const {
   std::vector<kernels::KernelExpansion> out;
   for (const Block& b : impl_->blocks) out.push_back(b.ToExpansion());
   return out;
+}
+
+// ---- policy files ----
+
+namespace {
+
+constexpr const char* kSoftmaxKind = "rkhs-softmax";
+
+// Every field of `o` as {key: text} (base/options.hpp's text forms: reals with 17 digits, so
+// they read back bit for bit).
+template <typename O>
+nlohmann::json TextFields(const base::OptionSchema<O>& schema, const O& o) {
+  nlohmann::json j = nlohmann::json::object();
+  for (const auto& [key, text] : schema.Values(o)) j[key] = text;
+  return j;
+}
+
+template <typename O>
+O ReadTextFields(const base::OptionSchema<O>& schema, const nlohmann::json& j,
+                 const std::string& what) {
+  if (!j.is_object()) throw Error("policy file: " + what + " is not an object");
+  O o{};
+  for (const auto& [key, value] : j.items()) {
+    if (!value.is_string())
+      throw Error("policy file: " + what + " '" + Excerpt(key) + "' is not a string");
+    schema.Set(o, key, value.template get<std::string>());
+  }
+  std::string why;
+  if (!schema.Validate(o, &why)) throw Error("policy file: " + what + ": " + why);
+  return o;
+}
+
+const nlohmann::json& Member(const nlohmann::json& j, const char* key) {
+  const auto it = j.find(key);
+  if (it == j.end()) throw Error(std::string("policy file: policy has no '") + key + "'");
+  return *it;
+}
+
+double RealText(const nlohmann::json& j, const char* key) {
+  const nlohmann::json& v = Member(j, key);
+  if (!v.is_string()) throw Error(std::string("policy file: policy '") + key + "' is not text");
+  return base::internal::ParseRealText(key, v.get<std::string>());
+}
+
+}  // namespace
+
+rl::PolicyFile SoftmaxPolicy::ToPolicyFile(const rl::PolicyProvenance& provenance) const {
+  rl::PolicyFile file;
+  file.kind = kSoftmaxKind;
+  file.num_actions = num_actions_;
+  file.obs_dim = static_cast<int>(state_dim_);
+  file.provenance = provenance;
+  nlohmann::json p = nlohmann::json::object();
+  p["representation"] = std::string(base::EnumName(options_.representation));
+  p["options"] = TextFields(Options::Schema(), options_);
+  p["steps"] = impl_->steps;
+  p["norm_squared"] = base::FormatReal(impl_->norm_sq);
+  p["norm_exact"] = impl_->norm_exact;
+  p["norm_bound"] = base::FormatReal(impl_->norm_bound);
+  p["has_dictionary"] = impl_->has_dictionary;
+  nlohmann::json blocks = nlohmann::json::array();
+  for (std::size_t i = 0; i < impl_->blocks.size(); ++i) {
+    const Block& b = impl_->blocks[i];
+    blocks.push_back({{"kernel", TextFields(KernelParams::Schema(), b.kernel.state_kernel().params())},
+                      {"centers", b.Z.rows()}});
+    const std::string prefix = "block" + std::to_string(i) + ".";
+    file.arrays.push_back({prefix + "mean", b.standardizer.mean});
+    file.arrays.push_back({prefix + "scale", b.standardizer.scale});
+    file.arrays.push_back({prefix + "centers", b.Z});
+    file.arrays.push_back({prefix + "coefficients", b.W});
+  }
+  p["blocks"] = blocks;
+  if (impl_->has_dictionary) file.arrays.push_back({"dictionary.states", impl_->dict_raw});
+  file.policy_json = p.dump();
+  return file;
+}
+
+SoftmaxPolicy SoftmaxPolicy::FromPolicyFile(const rl::PolicyFile& file) {
+  try {
+    return FromPolicyFileFields(file);
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(std::string("policy file: malformed policy fields (") + e.what() + ")");
+  }
+}
+
+SoftmaxPolicy SoftmaxPolicy::FromPolicyFileFields(const rl::PolicyFile& file) {
+  if (file.kind != kSoftmaxKind)
+    throw Error("policy file: kind = '" + Excerpt(file.kind) + "', expected '" + kSoftmaxKind +
+                "'");
+  const nlohmann::json p = nlohmann::json::parse(file.policy_json);
+  const int A = file.num_actions;
+  const Eigen::Index d = file.obs_dim;
+  Options options = ReadTextFields(Options::Schema(), Member(p, "options"), "policy options");
+  const nlohmann::json& rep = Member(p, "representation");
+  if (!rep.is_string() || rep.get<std::string>() != base::EnumName(options.representation))
+    throw Error("policy file: representation " + rep.dump() +
+                " differs from its options' representation");
+  SoftmaxPolicy pi(A, d, options);
+  Impl& impl = *pi.impl_;
+  const nlohmann::json& steps = Member(p, "steps");
+  if (!steps.is_number_integer() || steps.get<std::int64_t>() < 0 ||
+      steps.get<std::int64_t>() > std::numeric_limits<int>::max())
+    throw Error("policy file: steps = " + steps.dump() + ": must be an integer >= 0");
+  impl.steps = steps.get<int>();
+  impl.norm_sq = RealText(p, "norm_squared");
+  impl.norm_bound = RealText(p, "norm_bound");
+  const nlohmann::json& exact = Member(p, "norm_exact");
+  const nlohmann::json& has_dict = Member(p, "has_dictionary");
+  if (!exact.is_boolean() || !has_dict.is_boolean())
+    throw Error("policy file: norm_exact and has_dictionary must be true or false");
+  impl.norm_exact = exact.get<bool>();
+  const nlohmann::json& blocks = Member(p, "blocks");
+  if (!blocks.is_array()) throw Error("policy file: policy 'blocks' is not a list");
+  const bool one_block = options.representation == Representation::kDictionary ||
+                         options.representation == Representation::kLandmark;
+  if (one_block && blocks.size() > 1)
+    throw Error("policy file: " + std::to_string(blocks.size()) + " blocks; the " +
+                std::string(base::EnumName(options.representation)) +
+                " representation has at most one");
+  if (has_dict.get<bool>() != (options.representation == Representation::kDictionary &&
+                               !blocks.empty()))
+    throw Error("policy file: has_dictionary disagrees with the representation and its blocks");
+  for (std::size_t i = 0; i < blocks.size(); ++i) {
+    const nlohmann::json& bj = blocks[i];
+    const std::string prefix = "block" + std::to_string(i) + ".";
+    if (!bj.is_object()) throw Error("policy file: " + prefix + " is not an object");
+    const KernelParams params =
+        ReadTextFields(KernelParams::Schema(), Member(bj, "kernel"), prefix + "kernel");
+    const nlohmann::json& m_json = Member(bj, "centers");
+    if (!m_json.is_number_integer() || m_json.get<std::int64_t>() < 0)
+      throw Error("policy file: " + prefix + "centers = " + m_json.dump() + ": must be >= 0");
+    const Eigen::Index m = m_json.get<Eigen::Index>();
+    if (params.bandwidths.size() != 0 && params.bandwidths.size() != d)
+      throw Error("policy file: " + prefix + "kernel has " +
+                  std::to_string(params.bandwidths.size()) + " bandwidths for dimension " +
+                  std::to_string(d));
+    Standardizer t;
+    t.mean = file.Array(prefix + "mean", 1, d);
+    t.scale = file.Array(prefix + "scale", 1, d);
+    if (!(t.scale.array() > 0.0).all())
+      throw Error("policy file: " + prefix + "scale has entries <= 0");
+    Block b;
+    b.Init(StateActionKernel(kernels::Kernel(params), A), t);
+    const Eigen::MatrixXd& Z = file.Array(prefix + "centers", m, d);
+    b.Resize(m, A);
+    for (Eigen::Index j = 0; j < m; ++j) b.SetRow(j, Z.row(j));
+    b.W = file.Array(prefix + "coefficients", m, A);
+    impl.blocks.push_back(std::move(b));
+  }
+  if (has_dict.get<bool>()) {
+    // The dictionary's Gram and factor, recomputed as SetDictionary computes them.
+    Block& b = impl.blocks.front();
+    impl.dict_raw = file.Array("dictionary.states", b.Z.rows(), d);
+    if (b.Z.rows() < 1) throw Error("policy file: the dictionary has no states");
+    impl.K_dd.resize(b.Z.rows(), b.Z.rows());
+    StateGram(b.kernel.state_kernel(), b.Z, b.Z, impl.K_dd);
+    Eigen::MatrixXd reg = impl.K_dd;
+    reg.diagonal().array() += options.dictionary_ridge * impl.K_dd.diagonal().mean();
+    impl.dict_llt.compute(reg);
+    if (impl.dict_llt.info() != Eigen::Success)
+      throw Error("policy file: the dictionary's K_DD + rho I is not positive definite");
+    impl.has_dictionary = true;
+  }
+  return pi;
+}
+
+void SoftmaxPolicy::Save(const std::string& path, const rl::PolicyProvenance& provenance) const {
+  rl::SavePolicyFile(path, ToPolicyFile(provenance));
+}
+
+SoftmaxPolicy SoftmaxPolicy::Load(const std::string& path) {
+  const rl::PolicyFile file = rl::LoadPolicyFile(path);
+  try {
+    return FromPolicyFile(file);
+  } catch (const Error& e) {
+    throw Error(rl::NamingPolicyFile(path, e.what()));
+  }
 }
 
 double MeanKl(const Eigen::Ref<const Eigen::MatrixXd>& logits_p,

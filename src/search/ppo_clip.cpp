@@ -10,6 +10,8 @@
 #include <random>
 #include <sstream>
 
+#include <nlohmann/json.hpp>
+
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
 #include "rkhs/rl/evaluation.hpp"
@@ -21,6 +23,75 @@ namespace rkhs::search {
 
 MlpPolicy::MlpPolicy(Mlp net) : net_(std::move(net)) {
   if (net_.num_params() == 0) throw Error("MlpPolicy: the network has no parameters");
+}
+
+namespace {
+constexpr const char* kMlpKind = "ppo-clip-mlp";
+// The widest layer and the deepest network a policy file may describe.
+constexpr int kMaxFileWidth = 1 << 16;
+constexpr std::size_t kMaxFileLayers = 64;
+}  // namespace
+
+rl::PolicyFile MlpPolicy::ToPolicyFile(const rl::PolicyProvenance& provenance) const {
+  rl::PolicyFile file;
+  file.kind = kMlpKind;
+  file.num_actions = net_.output_dim();
+  file.obs_dim = net_.input_dim();
+  file.provenance = provenance;
+  file.policy_json = nlohmann::json{{"sizes", net_.sizes()}, {"activation", "tanh"}}.dump();
+  file.arrays.push_back({"params", net_.params()});
+  return file;
+}
+
+MlpPolicy MlpPolicy::FromPolicyFile(const rl::PolicyFile& file) {
+  if (file.kind != kMlpKind)
+    throw Error("policy file: kind = '" + Excerpt(file.kind) + "', expected '" + kMlpKind + "'");
+  std::vector<int> sizes;
+  try {
+    const nlohmann::json p = nlohmann::json::parse(file.policy_json);
+    if (p.value("activation", std::string()) != "tanh")
+      throw Error("policy file: activation must be 'tanh'");
+    const auto it = p.find("sizes");
+    if (it == p.end() || !it->is_array() || it->size() < 2 || it->size() > kMaxFileLayers)
+      throw Error("policy file: sizes must be a list of 2 to " + std::to_string(kMaxFileLayers) +
+                  " layer widths");
+    for (const auto& w : *it) {
+      if (!w.is_number_integer() || w.get<std::int64_t>() < 1 ||
+          w.get<std::int64_t>() > kMaxFileWidth)
+        throw Error("policy file: sizes: " + w.dump() + " is not a width in [1, " +
+                    std::to_string(kMaxFileWidth) + "]");
+      sizes.push_back(w.get<int>());
+    }
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(std::string("policy file: malformed policy fields (") + e.what() + ")");
+  }
+  if (sizes.front() != file.obs_dim || sizes.back() != file.num_actions)
+    throw Error("policy file: sizes " + std::to_string(sizes.front()) + " ... " +
+                std::to_string(sizes.back()) + " disagree with obs_dim = " +
+                std::to_string(file.obs_dim) + ", num_actions = " +
+                std::to_string(file.num_actions));
+  // The parameter count from the sizes, checked against the array before the net is built.
+  Eigen::Index count = 0;
+  for (std::size_t l = 0; l + 1 < sizes.size(); ++l)
+    count += static_cast<Eigen::Index>(sizes[l + 1]) * (sizes[l] + 1);
+  const Eigen::MatrixXd& params = file.Array("params", count, 1);
+  Mlp net(sizes);
+  RKHS_CHECK(net.num_params() == count, "Mlp parameter count");
+  net.set_params(params.col(0));
+  return MlpPolicy(std::move(net));
+}
+
+void MlpPolicy::Save(const std::string& path, const rl::PolicyProvenance& provenance) const {
+  rl::SavePolicyFile(path, ToPolicyFile(provenance));
+}
+
+MlpPolicy MlpPolicy::Load(const std::string& path) {
+  const rl::PolicyFile file = rl::LoadPolicyFile(path);
+  try {
+    return FromPolicyFile(file);
+  } catch (const Error& e) {
+    throw Error(rl::NamingPolicyFile(path, e.what()));
+  }
 }
 
 void MlpPolicy::LogitsAt(const Eigen::Ref<const Eigen::VectorXd>& obs,

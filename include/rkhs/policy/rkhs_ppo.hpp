@@ -309,6 +309,12 @@ class RkhsPpo {
   /// for evaluation). Throws rkhs::Error for an environment that does not fit the options
   /// (e.g. no actions); numerical failure is reported in the Summary.
   Summary Train(const rl::Environment& environment);
+  /// Train starting from `initial` instead of the uniform policy (a warm start, e.g. from a
+  /// policy file): its terms are kept, the new mirror steps are added to them and the schedules
+  /// start again at k = 1. `initial` must have the environment's action count and observation
+  /// size and the options' policy.representation, which must not be landmark (its learner owns
+  /// f and would start over). nullptr is Train(environment). Throws rkhs::Error otherwise.
+  Summary Train(const rl::Environment& environment, const SoftmaxPolicy* initial);
 
   /// The policy after Train (the uniform policy before).
   const SoftmaxPolicy& policy() const;

@@ -46,6 +46,7 @@
 #include "rkhs/kernels/kernel_expansion.hpp"
 #include "rkhs/kernels/standardizer.hpp"
 #include "rkhs/kernels/state_action_kernel.hpp"
+#include "rkhs/rl/policy_file.hpp"
 #include "rkhs/rl/stochastic_policy.hpp"
 
 namespace rkhs::policy {
@@ -171,7 +172,24 @@ class SoftmaxPolicy final : public rl::StochasticPolicy {
   /// sum is f. For inspection and tests.
   std::vector<kernels::KernelExpansion> Expansions() const;
 
+  // ---- policy files (rkhs/rl/policy_file.hpp, kind "rkhs-softmax"; docs/cli.md) ----
+  /// The policy as a policy file: header fields representation, options (base/options.hpp
+  /// text forms), steps, the ||f||_H bookkeeping (norm_squared, norm_exact, norm_bound; reals
+  /// as 17-digit text), has_dictionary and blocks [{kernel: {KernelParams key: text},
+  /// centers: m}]; arrays block<i>.mean, block<i>.scale (1 x d), block<i>.centers (m x d,
+  /// standardized), block<i>.coefficients (m x A) and, for the dictionary, dictionary.states
+  /// (m x d, raw). A policy read back gives bit-identical logits and trains on as this one.
+  rl::PolicyFile ToPolicyFile(const rl::PolicyProvenance& provenance = {}) const;
+  /// The policy of a file of kind "rkhs-softmax"; throws rkhs::Error naming the field for
+  /// another kind or fields and arrays that disagree.
+  static SoftmaxPolicy FromPolicyFile(const rl::PolicyFile& file);
+  /// rl::SavePolicyFile(path, ToPolicyFile(provenance)) (atomic).
+  void Save(const std::string& path, const rl::PolicyProvenance& provenance = {}) const;
+  /// FromPolicyFile(rl::LoadPolicyFile(path)).
+  static SoftmaxPolicy Load(const std::string& path);
+
  private:
+  static SoftmaxPolicy FromPolicyFileFields(const rl::PolicyFile& file);
   struct Impl;
   Options options_;
   int num_actions_ = 1;

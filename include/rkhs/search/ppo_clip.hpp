@@ -29,6 +29,7 @@
 #include "rkhs/base/options.hpp"
 #include "rkhs/rl/callbacks.hpp"
 #include "rkhs/rl/environment.hpp"
+#include "rkhs/rl/policy_file.hpp"
 #include "rkhs/rl/stochastic_policy.hpp"
 #include "rkhs/rl/training_record.hpp"
 #include "rkhs/search/mlp.hpp"
@@ -43,6 +44,16 @@ class MlpPolicy final : public rl::StochasticPolicy {
   void LogitsAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
                 Eigen::Ref<Eigen::VectorXd> logits) const override;
   const Mlp& net() const { return net_; }
+
+  // ---- policy files (rkhs/rl/policy_file.hpp, kind "ppo-clip-mlp"; docs/cli.md) ----
+  /// Header fields sizes ({in, hidden..., out}) and activation ("tanh"); one array, params
+  /// (num_params x 1, Mlp's flat layout). A policy read back gives bit-identical logits.
+  rl::PolicyFile ToPolicyFile(const rl::PolicyProvenance& provenance = {}) const;
+  /// The policy of a file of kind "ppo-clip-mlp"; throws rkhs::Error naming the field for
+  /// another kind or fields and arrays that disagree.
+  static MlpPolicy FromPolicyFile(const rl::PolicyFile& file);
+  void Save(const std::string& path, const rl::PolicyProvenance& provenance = {}) const;
+  static MlpPolicy Load(const std::string& path);
 
  private:
   Mlp net_;

@@ -1,0 +1,47 @@
+// rkhs/experiments/policy_files.hpp — the runs' policy files and their evaluation
+// (docs/cli.md "Policy files" and "rkhs eval"): every ppo and ppo-clip run writes its final
+// policy as policy.bin in its run folder (inside the folder the runner publishes atomically),
+// with the run's environment, resolved config and git commit in the header; `rkhs eval` reads
+// one back and runs rl::MonteCarloEvaluate on the environment the file records (or another).
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "rkhs/envs/registry.hpp"
+#include "rkhs/rl/policy_file.hpp"
+
+namespace rkhs::experiments {
+
+/// The file name of a run's policy in its run folder.
+inline constexpr const char* kPolicyFileName = "policy.bin";
+
+/// The header record of a policy trained in a run: environment `env_name` with `env` (its
+/// backend, time limit and every parameter the backend reads, in canonical text form), the
+/// resolved config as config.toml holds it, and GitCommit().
+rl::PolicyProvenance RunProvenance(const std::string& env_name, const envs::EnvOptions& env,
+                                   const std::string& resolved_config);
+
+/// What `rkhs eval` does.
+struct PolicyEvaluation {
+  std::string policy;  ///< the policy file
+  int episodes = 10;   ///< >= 1
+  bool greedy = false;  ///< argmax actions instead of sampled ones
+  /// The environment: "" = the one the file records (name, backend, time limit, parameters).
+  std::string env;
+  /// The backend: "" = the recorded one (with env = ""), else "analytic".
+  std::string backend;
+  std::uint64_t seed = 0;  ///< rl::MonteCarloEvaluate's seed (its episodes and action draws)
+  /// Episodes are cut here when the environment has no time limit (RKHS-PPO's default).
+  int max_episode_steps = 100000;
+};
+
+/// Evaluates the policy file: {"mean_return", "std_return" (population, ddof 0),
+/// "episodes", "env", "backend"}. Throws rkhs::Error naming the flag or the file for a bad
+/// file, a file without an environment and no env, or an environment whose observation size
+/// or action count differs from the policy's.
+nlohmann::json EvaluatePolicyFile(const PolicyEvaluation& evaluation);
+
+}  // namespace rkhs::experiments

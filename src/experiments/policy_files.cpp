@@ -1,0 +1,103 @@
+// The runs' policy files and `rkhs eval` (rkhs/experiments/policy_files.hpp).
+#include "rkhs/experiments/policy_files.hpp"
+
+#include <cmath>
+#include <memory>
+
+#include "rkhs/base/error.hpp"
+#include "rkhs/experiments/runner.hpp"
+#include "rkhs/policy/softmax_policy.hpp"
+#include "rkhs/rl/evaluation.hpp"
+#include "rkhs/search/ppo_clip.hpp"
+
+namespace rkhs::experiments {
+
+rl::PolicyProvenance RunProvenance(const std::string& env_name, const envs::EnvOptions& env,
+                                   const std::string& resolved_config) {
+  rl::PolicyProvenance p;
+  p.env_name = env_name;
+  p.env_backend = env.backend;
+  p.env_max_episode_steps = env.max_episode_steps;
+  p.env_parameters = envs::ParameterValues(env_name, env);
+  p.config = resolved_config;
+  p.git_commit = GitCommit();
+  return p;
+}
+
+namespace {
+
+// The policy class the file's kind names.
+std::unique_ptr<rl::StochasticPolicy> PolicyOf(const rl::PolicyFile& file,
+                                               const std::string& path) {
+  try {
+    if (file.kind == "rkhs-softmax")
+      return std::make_unique<policy::SoftmaxPolicy>(policy::SoftmaxPolicy::FromPolicyFile(file));
+    if (file.kind == "ppo-clip-mlp")
+      return std::make_unique<search::MlpPolicy>(search::MlpPolicy::FromPolicyFile(file));
+  } catch (const Error& e) {
+    throw Error(rl::NamingPolicyFile(path, e.what()));
+  }
+  throw Error(rl::NamingPolicyFile(path, "policy file: kind = '" + Excerpt(file.kind) +
+                                             "': unknown (known: rkhs-softmax, ppo-clip-mlp)"));
+}
+
+}  // namespace
+
+nlohmann::json EvaluatePolicyFile(const PolicyEvaluation& e) {
+  if (e.episodes < 1 || e.episodes > 10'000'000)
+    throw Error(FieldValue("--episodes", e.episodes) + ": must be in [1, 10000000]");
+  const rl::PolicyFile file = rl::LoadPolicyFile(e.policy);
+  const std::unique_ptr<rl::StochasticPolicy> pi = PolicyOf(file, e.policy);
+
+  std::string name = e.env;
+  envs::EnvOptions options;
+  if (name.empty()) {
+    const rl::PolicyProvenance& p = file.provenance;
+    if (p.env_name.empty())
+      throw Error(rl::NamingPolicyFile(e.policy, "policy file: records no environment; give --env"));
+    name = p.env_name;
+    options.backend = p.env_backend;
+    options.max_episode_steps = p.env_max_episode_steps;
+    for (const auto& [key, text] : p.env_parameters) options.parameters[key] = text;
+    if (!e.backend.empty()) {
+      // Another backend of the recorded environment: the parameters it does not read go.
+      options.backend = e.backend;
+      for (const std::string& key : envs::FindBackend(name, e.backend).ignored_keys)
+        options.parameters.erase(key);
+    }
+  } else if (!e.backend.empty()) {
+    options.backend = e.backend;
+  }
+  std::unique_ptr<rl::Environment> env;
+  try {
+    env = envs::MakeEnvironment(name, options);
+  } catch (const Error& err) {
+    throw Error(std::string(e.env.empty() ? "the recorded environment: " : "--env: ") +
+                err.what());
+  }
+  const rl::EnvSpec& spec = env->spec();
+  if (spec.obs_dim != file.obs_dim || spec.num_actions != file.num_actions)
+    throw Error("--env " + name + " (" + options.backend + "): observations of size " +
+                std::to_string(spec.obs_dim) + " and " + std::to_string(spec.num_actions) +
+                " actions, the policy's " + std::to_string(file.obs_dim) + " and " +
+                std::to_string(file.num_actions));
+
+  rl::EvaluationOptions eo;
+  eo.episodes = e.episodes;
+  eo.seed = e.seed;
+  eo.greedy = e.greedy;
+  eo.max_episode_steps = e.max_episode_steps;
+  const rl::EvaluationResult r = rl::MonteCarloEvaluate(*pi, *env, eo);
+  double var = 0.0;
+  for (const double x : r.returns) var += (x - r.mean_return) * (x - r.mean_return);
+  var /= static_cast<double>(r.returns.size());
+  nlohmann::json out = nlohmann::json::object();
+  out["mean_return"] = r.mean_return;
+  out["std_return"] = std::sqrt(var);
+  out["episodes"] = e.episodes;
+  out["env"] = name;
+  out["backend"] = options.backend;
+  return out;
+}
+
+}  // namespace rkhs::experiments

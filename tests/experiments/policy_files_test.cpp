@@ -1,0 +1,175 @@
+// Every ppo and ppo-clip run writes policy.bin; `rkhs eval` on it prints the JSON contract
+// (mean_return, std_return, episodes, env, backend) and, with the run's seed and episode count,
+// the run's own final evaluation exactly (the same episodes, the same policy, bit for bit).
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+
+#include "rkhs/experiments/policy_files.hpp"
+#include "rkhs/rl/policy_file.hpp"
+#include "testing/run_rkhs.hpp"
+#include "testing/temp_dir.hpp"
+
+namespace rkhs::experiments {
+namespace {
+namespace fs = std::filesystem;
+using rkhs::testing::RunRkhs;
+
+nlohmann::json ReadJson(const fs::path& path) {
+  std::ifstream in(path);
+  return nlohmann::json::parse(in);
+}
+
+// `rkhs run` of `config` into dir/results; returns the run folder.
+fs::path RunConfig(const rkhs::testing::TempDir& dir, const std::string& config,
+                   const std::string& experiment) {
+  const std::string path = dir.File("c.toml");
+  std::ofstream(path) << config;
+  const auto r = RunRkhs("run " + path + " --no-progress --threads 1 --results " +
+                         dir.File("results"));
+  EXPECT_EQ(r.code, 0) << r.output;
+  for (const auto& e : fs::directory_iterator(dir.path() / "results" / experiment))
+    if (e.is_directory() && e.path().filename().string()[0] != '.') return e.path();
+  ADD_FAILURE() << "no run folder";
+  return {};
+}
+
+// The last line of the program's output: the JSON of `rkhs eval`.
+nlohmann::json EvalJson(const std::string& args) {
+  const auto r = RunRkhs("eval " + args);
+  EXPECT_EQ(r.code, 0) << r.output;
+  std::string last;
+  std::istringstream lines(r.output);
+  for (std::string line; std::getline(lines, line);)
+    if (!line.empty()) last = line;
+  return nlohmann::json::parse(last);
+}
+
+void ExpectContract(const nlohmann::json& j, int episodes, const std::string& env,
+                    const std::string& backend) {
+  for (const char* key : {"mean_return", "std_return", "episodes", "env", "backend"})
+    EXPECT_TRUE(j.contains(key)) << key << " missing in " << j.dump();
+  EXPECT_EQ(j["episodes"], episodes);
+  EXPECT_EQ(j["env"], env);
+  EXPECT_EQ(j["backend"], backend);
+  EXPECT_GE(j["std_return"].get<double>(), 0.0);
+}
+
+TEST(PolicyFiles, PpoRunWritesPolicyAndEvalReproducesItsFinalEvaluation) {
+  for (const char* representation : {"exact", "landmark"}) {
+    rkhs::testing::TempDir dir(std::string("policy_run_") + representation);
+    const std::string standardize =
+        std::string(representation) == "landmark" ? "first-batch" : "per-batch";
+    const fs::path run = RunConfig(dir, std::string(R"(
+[experiment]
+name = "tiny"
+seed = 4
+[env]
+name = "cartpole"
+backend = "box2d"
+[samples]
+initial = 150
+[training]
+max_iterations = 3
+standardize = ")") + standardize + R"("
+[policy]
+representation = ")" + representation + R"("
+[eval]
+every = 3
+episodes = 3
+)",
+                                   "tiny");
+    ASSERT_TRUE(fs::is_regular_file(run / kPolicyFileName)) << representation;
+    const nlohmann::json summary = ReadJson(run / "summary.json");
+    const double in_run = summary["final_eval_return"].get<double>();
+    // The recorded environment (Box2D CartPole), the run's seed and episode count.
+    const nlohmann::json j =
+        EvalJson("--policy " + (run / kPolicyFileName).string() + " --episodes 3 --seed 4");
+    ExpectContract(j, 3, "cartpole", "box2d");
+    EXPECT_EQ(j["mean_return"].get<double>(), in_run) << representation;
+    // In process, the same.
+    PolicyEvaluation e;
+    e.policy = (run / kPolicyFileName).string();
+    e.episodes = 3;
+    e.seed = 4;
+    EXPECT_EQ(EvaluatePolicyFile(e)["mean_return"].get<double>(), in_run);
+    // The header records the run: its resolved config (config.toml) and environment.
+    const rl::PolicyFile file = rl::LoadPolicyFile(e.policy);
+    std::ifstream config(run / "config.toml");
+    std::stringstream text;
+    text << config.rdbuf();
+    EXPECT_EQ(file.provenance.config, text.str());
+    EXPECT_EQ(file.provenance.env_backend, "box2d");
+    EXPECT_EQ(file.kind, "rkhs-softmax");
+    // Another environment by name (the analytic twin), greedy.
+    const nlohmann::json g = EvalJson("--policy " + e.policy +
+                                      " --episodes 2 --greedy --env cartpole --backend analytic");
+    ExpectContract(g, 2, "cartpole", "analytic");
+  }
+}
+
+TEST(PolicyFiles, PpoClipRunWritesPolicyAndEvalReproducesItsFinalEvaluation) {
+  rkhs::testing::TempDir dir("policy_run_ppo_clip");
+  const fs::path run = RunConfig(dir, R"(
+[experiment]
+kind = "ppo-clip"
+name = "tinyclip"
+seed = 2
+[env]
+name = "acrobot"
+[ppo_clip]
+total_timesteps = 512
+num_steps = 64
+eval_every = 2
+eval_episodes = 2
+)",
+                                 "tinyclip");
+  ASSERT_TRUE(fs::is_regular_file(run / kPolicyFileName));
+  const double in_run = ReadJson(run / "summary.json")["final_eval_return"].get<double>();
+  const nlohmann::json j =
+      EvalJson("--policy " + (run / kPolicyFileName).string() + " --episodes 2 --seed 2");
+  ExpectContract(j, 2, "acrobot", "analytic");
+  EXPECT_EQ(j["mean_return"].get<double>(), in_run);
+  EXPECT_EQ(rl::LoadPolicyFile((run / kPolicyFileName).string()).kind, "ppo-clip-mlp");
+}
+
+TEST(PolicyFiles, EvalRefusesBadFilesAndMismatchedEnvironments) {
+  rkhs::testing::TempDir dir("policy_eval_bad");
+  const std::string bad = dir.File("bad.bin");
+  std::ofstream(bad) << "not a policy";
+  auto r = RunRkhs("eval --policy " + bad + " --episodes 2");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_EQ(r.output, "rkhs: error: policy file '" + bad +
+                          "': not a policy file (no 'RKHSPOL' magic at its start)\n");
+  // A policy without a recorded environment needs --env; a CartPole policy does not fit Acrobot.
+  const std::string p = dir.File("p.bin");
+  rl::PolicyFile f;
+  f.kind = "ppo-clip-mlp";
+  f.num_actions = 2;
+  f.obs_dim = 4;
+  f.policy_json = R"({"sizes": [4, 2], "activation": "tanh"})";
+  f.arrays.push_back({"params", Eigen::MatrixXd::Zero(10, 1)});
+  rl::SavePolicyFile(p, f);
+  r = RunRkhs("eval --policy " + p + " --episodes 2");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_EQ(r.output,
+            "rkhs: error: policy file '" + p + "': records no environment; give --env\n");
+  r = RunRkhs("eval --policy " + p + " --episodes 2 --env acrobot");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("observations of size 6 and 3 actions, the policy's 4 and 2"),
+            std::string::npos)
+      << r.output;
+  r = RunRkhs("eval --policy " + p + " --episodes 0 --env cartpole");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("--episodes = 0"), std::string::npos) << r.output;
+  // The uniform policy (zero weights) on CartPole: sampled returns, one JSON line.
+  ExpectContract(EvalJson("--policy " + p + " --episodes 2 --env cartpole"), 2, "cartpole",
+                 "analytic");
+}
+
+}  // namespace
+}  // namespace rkhs::experiments

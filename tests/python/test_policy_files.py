@@ -1,0 +1,94 @@
+"""Policy files from Python: save / load / pickle give bit-identical logits, a run's policy.bin
+loads with the same logits as `rkhs eval` evaluates, predict follows Stable-Baselines3's call
+(one observation -> int, a batch -> int64 array, deterministic = argmax), and RkhsPpo.train
+warm-starts from a loaded policy."""
+import json
+import pickle
+
+import numpy as np
+import pytest
+
+import rkhs
+from conftest import run_rkhs
+
+OPTIONS = {"training": {"max_iterations": 2}, "samples": {"initial": 100},
+           "eval": {"every": 0}, "experiment.seed": 3}
+
+
+@pytest.fixture(scope="module")
+def trained():
+    ppo = rkhs.RkhsPpo(OPTIONS)
+    ppo.train(rkhs.make("cartpole"))
+    return ppo.policy
+
+
+def probe_states(n=300):
+    return np.random.default_rng(0).normal(scale=0.5, size=(n, 4))
+
+
+def test_save_load_and_pickle_give_bit_identical_logits(tmp_path, trained):
+    path = tmp_path / "p.bin"
+    trained.save(str(path))
+    back = rkhs.SoftmaxPolicy.load(str(path))
+    states = probe_states()
+    assert np.array_equal(trained.logits(states), back.logits(states))
+    assert back.num_steps == trained.num_steps and back.representation == "exact"
+    clone = pickle.loads(pickle.dumps(trained))
+    assert np.array_equal(trained.logits(states), clone.logits(states))
+    assert clone.to_bytes() == trained.to_bytes() == path.read_bytes()
+    assert isinstance(rkhs.load_policy(str(path)), rkhs.SoftmaxPolicy)
+
+
+def test_predict_follows_stable_baselines3(trained):
+    states = probe_states(50)
+    greedy = trained.predict(states, deterministic=True)
+    assert greedy.dtype == np.int64 and greedy.shape == (50,)
+    assert np.array_equal(greedy, np.argmax(trained.logits(states), axis=1))
+    one = trained.predict(states[0], deterministic=True)
+    assert isinstance(one, int) and one == greedy[0]
+    sampled = trained.predict(states, seed=4)
+    assert np.array_equal(sampled, trained.predict(states, seed=4))
+    assert set(np.unique(sampled)) <= {0, 1}
+    with pytest.raises(rkhs.Error, match="observations of size 3"):
+        trained.predict(np.zeros(3))
+
+
+def test_bad_files_raise_one_line(tmp_path):
+    bad = tmp_path / "bad.bin"
+    bad.write_bytes(b"RKHSPOL\n\x01")
+    with pytest.raises(rkhs.Error, match="truncated"):
+        rkhs.SoftmaxPolicy.load(str(bad))
+    with pytest.raises(rkhs.Error, match="not a policy file"):
+        rkhs.SoftmaxPolicy.from_bytes(b"hello world, not a policy")
+
+
+def test_run_policy_loads_and_eval_matches_the_run(tmp_path, source_dir):
+    config = tmp_path / "c.toml"
+    config.write_text('[experiment]\nkind = "ppo-clip"\nname = "clip"\nseed = 1\n'
+                      '[env]\nname = "cartpole"\n[ppo_clip]\ntotal_timesteps = 512\n'
+                      'num_steps = 64\neval_every = 2\neval_episodes = 2\n')
+    p = run_rkhs("run", config, "--results", tmp_path, "--no-progress", "--threads", "1")
+    assert p.returncode == 0, p.stderr
+    (run_dir,) = [d for d in (tmp_path / "clip").iterdir() if d.is_dir()]
+    pi = rkhs.MlpPolicy.load(str(run_dir / "policy.bin"))
+    assert pi.sizes == [4, 64, 64, 2]
+    assert np.array_equal(pickle.loads(pickle.dumps(pi)).logits(probe_states()),
+                          pi.logits(probe_states()))
+    e = run_rkhs("eval", "--policy", run_dir / "policy.bin", "--episodes", "2", "--seed", "1")
+    assert e.returncode == 0, e.stderr
+    out = json.loads(e.stdout)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert out["mean_return"] == summary["final_eval_return"]
+    assert (out["env"], out["backend"], out["episodes"]) == ("cartpole", "analytic", 2)
+
+
+def test_train_warm_starts_from_a_loaded_policy(tmp_path, trained):
+    path = tmp_path / "p.bin"
+    trained.save(str(path))
+    ppo = rkhs.RkhsPpo(OPTIONS)
+    ppo.train(rkhs.make("cartpole"), initial_policy=rkhs.SoftmaxPolicy.load(str(path)))
+    assert ppo.policy.num_steps == trained.num_steps + 2
+    landmark = rkhs.RkhsPpo({**OPTIONS, "policy": {"representation": "landmark"},
+                             "training": {"max_iterations": 2, "standardize": "first-batch"}})
+    with pytest.raises(rkhs.Error, match="representation"):
+        landmark.train(rkhs.make("cartpole"), initial_policy=trained)
