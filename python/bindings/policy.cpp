@@ -142,9 +142,10 @@ class PyCallback final : public policy::IterationCallback {
 // an int action, a batch (2-D, one observation per row) an int64 array. Sampled actions draw
 // from mt19937_64(seed) (seed None: a fresh seed from std::random_device), one uniform each by
 // inversion (base::SampleIndex, as the rollouts draw).
-py::object Predict(const rl::StochasticPolicy& pi, Eigen::Index obs_dim, const py::array& obs,
+py::object Predict(const rl::StochasticPolicy& pi, Eigen::Index obs_dim, const py::object& obs,
                    bool deterministic, const std::optional<std::uint64_t>& seed) {
-  const py::array_t<double, py::array::c_style | py::array::forcecast> x(obs);
+  const auto x = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(obs);
+  if (!x) throw base::Error("predict: obs is not an array of numbers");
   if (x.ndim() != 1 && x.ndim() != 2)
     throw base::Error("predict: obs has " + std::to_string(x.ndim()) +
                       " dimensions (one observation or a 2-D batch)");
@@ -271,7 +272,7 @@ void BindPolicy(py::module_& m) {
                              })
       .def(
           "predict",
-          [](const policy::SoftmaxPolicy& p, const py::array& obs, bool deterministic,
+          [](const policy::SoftmaxPolicy& p, const py::object& obs, bool deterministic,
              const std::optional<std::uint64_t>& seed) {
             return Predict(p, p.state_dim(), obs, deterministic, seed);
           },
@@ -321,7 +322,7 @@ void BindPolicy(py::module_& m) {
           py::arg("states"), "The network's outputs at raw states: n x A.")
       .def(
           "predict",
-          [](const search::MlpPolicy& p, const py::array& obs, bool deterministic,
+          [](const search::MlpPolicy& p, const py::object& obs, bool deterministic,
              const std::optional<std::uint64_t>& seed) {
             return Predict(p, p.net().input_dim(), obs, deterministic, seed);
           },

@@ -43,7 +43,7 @@ std::unique_ptr<rl::StochasticPolicy> PolicyOf(const rl::PolicyFile& file,
 
 }  // namespace
 
-nlohmann::json EvaluatePolicyFile(const PolicyEvaluation& e) {
+nlohmann::ordered_json EvaluatePolicyFile(const PolicyEvaluation& e) {
   if (e.episodes < 1 || e.episodes > 10'000'000)
     throw Error(FieldValue("--episodes", e.episodes) + ": must be in [1, 10000000]");
   const rl::PolicyFile file = rl::LoadPolicyFile(e.policy);
@@ -62,8 +62,12 @@ nlohmann::json EvaluatePolicyFile(const PolicyEvaluation& e) {
     if (!e.backend.empty()) {
       // Another backend of the recorded environment: the parameters it does not read go.
       options.backend = e.backend;
-      for (const std::string& key : envs::FindBackend(name, e.backend).ignored_keys)
-        options.parameters.erase(key);
+      try {
+        for (const std::string& key : envs::FindBackend(name, e.backend).ignored_keys)
+          options.parameters.erase(key);
+      } catch (const Error& err) {
+        throw Error(std::string("--backend: ") + err.what());
+      }
     }
   } else if (!e.backend.empty()) {
     options.backend = e.backend;
@@ -91,7 +95,7 @@ nlohmann::json EvaluatePolicyFile(const PolicyEvaluation& e) {
   double var = 0.0;
   for (const double x : r.returns) var += (x - r.mean_return) * (x - r.mean_return);
   var /= static_cast<double>(r.returns.size());
-  nlohmann::json out = nlohmann::json::object();
+  nlohmann::ordered_json out = nlohmann::ordered_json::object();
   out["mean_return"] = r.mean_return;
   out["std_return"] = std::sqrt(var);
   out["episodes"] = e.episodes;

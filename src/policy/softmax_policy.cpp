@@ -762,6 +762,11 @@ SoftmaxPolicy SoftmaxPolicy::FromPolicyFile(const rl::PolicyFile& file) {
     return FromPolicyFileFields(file);
   } catch (const nlohmann::json::exception& e) {
     throw Error(std::string("policy file: malformed policy fields (") + e.what() + ")");
+  } catch (const Error& e) {
+    // Schemas and constructors name their field; the message says it is the file's.
+    const std::string what = e.what();
+    if (what.rfind("policy file", 0) == 0) throw;
+    throw Error("policy file: " + what);
   }
 }
 

@@ -77,7 +77,8 @@ std::string EncodePolicyFile(const PolicyFile& file) {
   if (file.num_actions < 1 || file.obs_dim < 1)
     throw Error("policy file: num_actions = " + std::to_string(file.num_actions) +
                 ", obs_dim = " + std::to_string(file.obs_dim) + " (both must be >= 1)");
-  json h = json::object();
+  // Ordered: the identifying keys first, for a reader of `head -c 300 policy.bin`.
+  nlohmann::ordered_json h = nlohmann::ordered_json::object();
   h["format"] = "rkhs-policy";
   h["format_version"] = kPolicyFileVersion;
   h["kind"] = file.kind;
@@ -86,15 +87,15 @@ std::string EncodePolicyFile(const PolicyFile& file) {
   h["byte_order"] = "little-endian";
   h["layout"] = "column-major";
   try {
-    h["policy"] = json::parse(file.policy_json);
-  } catch (const json::exception& e) {
+    h["policy"] = nlohmann::ordered_json::parse(file.policy_json);
+  } catch (const nlohmann::json::exception& e) {
     RKHS_CHECK(false, std::string("policy file: the kind's fields are not JSON: ") + e.what());
   }
   const PolicyProvenance& p = file.provenance;
   if (p.env_name.empty()) {
     h["env"] = nullptr;
   } else {
-    json params = json::object();
+    nlohmann::ordered_json params = nlohmann::ordered_json::object();
     for (const auto& [key, text] : p.env_parameters) params[key] = text;
     h["env"] = {{"name", p.env_name},
                 {"backend", p.env_backend},
@@ -104,7 +105,7 @@ std::string EncodePolicyFile(const PolicyFile& file) {
   h["config"] = p.config;
   h["config_hash"] = Fnv1a64Hex(p.config);
   h["git_commit"] = p.git_commit;
-  json arrays = json::array();
+  nlohmann::ordered_json arrays = nlohmann::ordered_json::array();
   std::size_t doubles = 0;
   for (const PolicyArray& a : file.arrays) {
     if (!a.values.allFinite())

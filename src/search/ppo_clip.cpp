@@ -75,7 +75,7 @@ MlpPolicy MlpPolicy::FromPolicyFile(const rl::PolicyFile& file) {
   for (std::size_t l = 0; l + 1 < sizes.size(); ++l)
     count += static_cast<Eigen::Index>(sizes[l + 1]) * (sizes[l] + 1);
   const Eigen::MatrixXd& params = file.Array("params", count, 1);
-  Mlp net(sizes);
+  Mlp net(sizes);  // valid: the widths were checked above
   RKHS_CHECK(net.num_params() == count, "Mlp parameter count");
   net.set_params(params.col(0));
   return MlpPolicy(std::move(net));

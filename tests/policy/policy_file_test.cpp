@@ -301,5 +301,48 @@ TEST(PolicyFile, CorruptFilesAreRefusedWithOneLine) {
   EXPECT_NE(LoadError(dir.File("none.bin")).find("no such file"), std::string::npos);
 }
 
+// 3000 deterministic mutations of a valid file (bytes overwritten, cut, inserted, in the prefix,
+// the header and the arrays): each one loads or is refused with one rkhs::Error line; nothing
+// else escapes (no other exception, no crash).
+TEST(PolicyFile, MutatedFilesLoadOrAreRefusedInOneLine) {
+  for (const Representation rep : {Representation::kExact, Representation::kDictionary}) {
+    const std::string good = rl::EncodePolicyFile(Trained(rep).ToPolicyFile());
+    std::mt19937_64 rng(static_cast<std::uint64_t>(rep) + 1);
+    int refused = 0;
+    for (int trial = 0; trial < 1500; ++trial) {
+      std::string bytes = good;
+      const std::size_t header_end = 16 + Split(good).header.dump().size();
+      // Most mutations land in the header, where the structure is.
+      auto position = [&] {
+        return rng() % 4 == 0 ? rng() % bytes.size() : rng() % std::min(bytes.size(), header_end);
+      };
+      switch (rng() % 4) {
+        case 0:
+          for (int k = 0; k < 1 + static_cast<int>(rng() % 4); ++k)
+            bytes[position()] = static_cast<char>(rng());
+          break;
+        case 1:
+          bytes.resize(position());
+          break;
+        case 2:
+          bytes.insert(position(), 1, static_cast<char>("0123456789\"{}[],:-e"[rng() % 21]));
+          break;
+        default:
+          bytes.erase(position(), 1 + rng() % 3);
+          break;
+      }
+      try {
+        SoftmaxPolicy::FromPolicyFile(rl::DecodePolicyFile(bytes, "m.bin"));
+      } catch (const Error& e) {
+        ++refused;
+        const std::string what = e.what();
+        ASSERT_EQ(what.find('\n'), std::string::npos) << what;
+        ASSERT_EQ(what.rfind("policy file", 0), 0u) << what;
+      }
+    }
+    EXPECT_GT(refused, 1000);
+  }
+}
+
 }  // namespace
 }  // namespace rkhs::policy

@@ -39,9 +39,9 @@ struct PolicyEvaluation {
 };
 
 /// Evaluates the policy file: {"mean_return", "std_return" (population, ddof 0),
-/// "episodes", "env", "backend"}. Throws rkhs::Error naming the flag or the file for a bad
+/// "episodes", "env", "backend"}, in that order. Throws rkhs::Error naming the flag or the file for a bad
 /// file, a file without an environment and no env, or an environment whose observation size
 /// or action count differs from the policy's.
-nlohmann::json EvaluatePolicyFile(const PolicyEvaluation& evaluation);
+nlohmann::ordered_json EvaluatePolicyFile(const PolicyEvaluation& evaluation);
 
 }  // namespace rkhs::experiments
