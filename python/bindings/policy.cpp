@@ -154,8 +154,8 @@ py::object Predict(const rl::StochasticPolicy& pi, Eigen::Index obs_dim, const p
   if (d != obs_dim)
     throw base::Error("predict: observations of size " + std::to_string(d) + ", the policy's " +
                       std::to_string(obs_dim));
-  std::mt19937_64 rng(seed ? *seed : (std::uint64_t{std::random_device{}()} << 32) ^
-                                         std::random_device{}());
+  std::mt19937_64 rng(
+      seed ? *seed : (std::uint64_t{std::random_device{}()} << 32) ^ std::random_device{}());
   py::array_t<std::int64_t> actions(n);
   {
     const double* data = x.data();
@@ -173,7 +173,7 @@ py::object Predict(const rl::StochasticPolicy& pi, Eigen::Index obs_dim, const p
     }
   }
   if (x.ndim() == 1) return py::int_(actions.at(0));
-  return std::move(actions);
+  return actions;
 }
 
 constexpr const char* kPredictDoc =
@@ -299,15 +299,15 @@ void BindPolicy(py::module_& m) {
       .def("to_bytes", &PolicyBytes<policy::SoftmaxPolicy>,
            "The policy file's bytes (what save writes).")
       .def_static("from_bytes", &PolicyFromBytes<policy::SoftmaxPolicy>, py::arg("data"))
-      .def(py::pickle(&PolicyBytes<policy::SoftmaxPolicy>,
-                      &PolicyFromBytes<policy::SoftmaxPolicy>));
+      .def(
+          py::pickle(&PolicyBytes<policy::SoftmaxPolicy>, &PolicyFromBytes<policy::SoftmaxPolicy>));
 
-  py::class_<search::MlpPolicy>(
-      m, "MlpPolicy",
-      "PPO-clip's policy: pi(a | s) = softmax of a tanh MLP's outputs "
-      "(rkhs::search::MlpPolicy; a ppo-clip run's policy.bin).")
+  py::class_<search::MlpPolicy>(m, "MlpPolicy",
+                                "PPO-clip's policy: pi(a | s) = softmax of a tanh MLP's outputs "
+                                "(rkhs::search::MlpPolicy; a ppo-clip run's policy.bin).")
       .def_property_readonly("num_actions", &search::MlpPolicy::num_actions)
-      .def_property_readonly("obs_dim", [](const search::MlpPolicy& p) { return p.net().input_dim(); })
+      .def_property_readonly("obs_dim",
+                             [](const search::MlpPolicy& p) { return p.net().input_dim(); })
       .def_property_readonly("sizes", [](const search::MlpPolicy& p) { return p.net().sizes(); })
       .def_property_readonly("params", [](const search::MlpPolicy& p) { return p.net().params(); })
       .def(

@@ -54,7 +54,8 @@ nlohmann::ordered_json EvaluatePolicyFile(const PolicyEvaluation& e) {
   if (name.empty()) {
     const rl::PolicyProvenance& p = file.provenance;
     if (p.env_name.empty())
-      throw Error(rl::NamingPolicyFile(e.policy, "policy file: records no environment; give --env"));
+      throw Error(
+          rl::NamingPolicyFile(e.policy, "policy file: records no environment; give --env"));
     name = p.env_name;
     options.backend = p.env_backend;
     options.max_episode_steps = p.env_max_episode_steps;
@@ -76,8 +77,7 @@ nlohmann::ordered_json EvaluatePolicyFile(const PolicyEvaluation& e) {
   try {
     env = envs::MakeEnvironment(name, options);
   } catch (const Error& err) {
-    throw Error(std::string(e.env.empty() ? "the recorded environment: " : "--env: ") +
-                err.what());
+    throw Error(std::string(e.env.empty() ? "the recorded environment: " : "--env: ") + err.what());
   }
   const rl::EnvSpec& spec = env->spec();
   if (spec.obs_dim != file.obs_dim || spec.num_actions != file.num_actions)

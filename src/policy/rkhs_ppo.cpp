@@ -864,20 +864,21 @@ Summary RkhsPpo::Train(const rl::Environment& environment, const SoftmaxPolicy* 
     // A warm start: the initial policy's terms stay, the new steps add to them.
     if (initial->num_actions() != A || initial->state_dim() != d)
       throw Error("initial policy: " + std::to_string(initial->num_actions()) + " actions, " +
-                  "states of dimension " + std::to_string(initial->state_dim()) + "; environment '" +
-                  spec.name + "' has " + std::to_string(A) + " and " + std::to_string(d));
+                  "states of dimension " + std::to_string(initial->state_dim()) +
+                  "; environment '" + spec.name + "' has " + std::to_string(A) + " and " +
+                  std::to_string(d));
     if (initial->options().representation != o.policy.representation)
       throw Error("initial policy: representation " +
                   std::string(base::EnumName(initial->options().representation)) +
                   ", the options' policy.representation is " +
                   std::string(base::EnumName(o.policy.representation)));
     if (o.policy.representation == Representation::kLandmark)
-      throw Error("initial policy: policy.representation = landmark cannot be warm-started "
-                  "(the landmark learner owns f and starts from its own empty span)");
+      throw Error(
+          "initial policy: policy.representation = landmark cannot be warm-started "
+          "(the landmark learner owns f and starts from its own empty span)");
   }
   Run run(o, environment, A);
-  state_ = std::make_unique<State>(initial != nullptr ? *initial
-                                                      : SoftmaxPolicy(A, d, o.policy));
+  state_ = std::make_unique<State>(initial != nullptr ? *initial : SoftmaxPolicy(A, d, o.policy));
   SoftmaxPolicy& pi = state_->policy;
 
   Summary summary;

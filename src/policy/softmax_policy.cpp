@@ -743,8 +743,9 @@ rl::PolicyFile SoftmaxPolicy::ToPolicyFile(const rl::PolicyProvenance& provenanc
   nlohmann::json blocks = nlohmann::json::array();
   for (std::size_t i = 0; i < impl_->blocks.size(); ++i) {
     const Block& b = impl_->blocks[i];
-    blocks.push_back({{"kernel", TextFields(KernelParams::Schema(), b.kernel.state_kernel().params())},
-                      {"centers", b.Z.rows()}});
+    blocks.push_back(
+        {{"kernel", TextFields(KernelParams::Schema(), b.kernel.state_kernel().params())},
+         {"centers", b.Z.rows()}});
     const std::string prefix = "block" + std::to_string(i) + ".";
     file.arrays.push_back({prefix + "mean", b.standardizer.mean});
     file.arrays.push_back({prefix + "scale", b.standardizer.scale});
@@ -804,8 +805,8 @@ SoftmaxPolicy SoftmaxPolicy::FromPolicyFileFields(const rl::PolicyFile& file) {
     throw Error("policy file: " + std::to_string(blocks.size()) + " blocks; the " +
                 std::string(base::EnumName(options.representation)) +
                 " representation has at most one");
-  if (has_dict.get<bool>() != (options.representation == Representation::kDictionary &&
-                               !blocks.empty()))
+  if (has_dict.get<bool>() !=
+      (options.representation == Representation::kDictionary && !blocks.empty()))
     throw Error("policy file: has_dictionary disagrees with the representation and its blocks");
   for (std::size_t i = 0; i < blocks.size(); ++i) {
     const nlohmann::json& bj = blocks[i];

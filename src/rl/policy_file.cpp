@@ -28,7 +28,8 @@ void PutU64(std::string& out, std::uint64_t v) {
 }
 std::uint64_t GetU64(const char* p) {
   std::uint64_t v = 0;
-  for (int b = 0; b < 8; ++b) v |= static_cast<std::uint64_t>(static_cast<unsigned char>(p[b])) << (8 * b);
+  for (int b = 0; b < 8; ++b)
+    v |= static_cast<std::uint64_t>(static_cast<unsigned char>(p[b])) << (8 * b);
   return v;
 }
 
@@ -169,8 +170,8 @@ PolicyFile DecodePolicyFile(std::string_view bytes, const std::string& source) {
   };
   file.num_actions = count("num_actions");
   file.obs_dim = count("obs_dim");
-  const json& pol = Field(h, "policy", [](const json& j) { return j.is_object(); }, "an object",
-                          name);
+  const json& pol = Field(
+      h, "policy", [](const json& j) { return j.is_object(); }, "an object", name);
   file.policy_json = pol.dump();
 
   PolicyProvenance& p = file.provenance;
@@ -184,8 +185,8 @@ PolicyFile DecodePolicyFile(std::string_view bytes, const std::string& source) {
     if (steps.get<std::int64_t>() < -1 || steps.get<std::int64_t>() > (std::int64_t{1} << 31) - 1)
       throw Error(name + ": env max_episode_steps = " + steps.dump() + ": out of range");
     p.env_max_episode_steps = steps.get<int>();
-    const json& params = Field(*env, "parameters", [](const json& j) { return j.is_object(); },
-                               "an object", name, where);
+    const json& params = Field(
+        *env, "parameters", [](const json& j) { return j.is_object(); }, "an object", name, where);
     for (const auto& [key, value] : params.items()) {
       if (!value.is_string())
         throw Error(name + ": env parameter '" + Excerpt(key) + "' is not a string");
@@ -199,8 +200,8 @@ PolicyFile DecodePolicyFile(std::string_view bytes, const std::string& source) {
     throw Error(name + ": config_hash does not match the recorded config (corrupt header)");
 
   // The arrays: every size checked, and their sum against the bytes present, before allocating.
-  const json& arrays =
-      Field(h, "arrays", [](const json& j) { return j.is_array(); }, "a list", name);
+  const json& arrays = Field(
+      h, "arrays", [](const json& j) { return j.is_array(); }, "a list", name);
   if (arrays.size() > kMaxArrays)
     throw Error(name + ": lists " + std::to_string(arrays.size()) + " arrays (at most " +
                 std::to_string(kMaxArrays) + ")");

@@ -67,9 +67,9 @@ MlpPolicy MlpPolicy::FromPolicyFile(const rl::PolicyFile& file) {
   }
   if (sizes.front() != file.obs_dim || sizes.back() != file.num_actions)
     throw Error("policy file: sizes " + std::to_string(sizes.front()) + " ... " +
-                std::to_string(sizes.back()) + " disagree with obs_dim = " +
-                std::to_string(file.obs_dim) + ", num_actions = " +
-                std::to_string(file.num_actions));
+                std::to_string(sizes.back()) +
+                " disagree with obs_dim = " + std::to_string(file.obs_dim) +
+                ", num_actions = " + std::to_string(file.num_actions));
   // The parameter count from the sizes, checked against the array before the net is built.
   Eigen::Index count = 0;
   for (std::size_t l = 0; l + 1 < sizes.size(); ++l)

@@ -29,8 +29,8 @@ fs::path RunConfig(const rkhs::testing::TempDir& dir, const std::string& config,
                    const std::string& experiment) {
   const std::string path = dir.File("c.toml");
   std::ofstream(path) << config;
-  const auto r = RunRkhs("run " + path + " --no-progress --threads 1 --results " +
-                         dir.File("results"));
+  const auto r =
+      RunRkhs("run " + path + " --no-progress --threads 1 --results " + dir.File("results"));
   EXPECT_EQ(r.code, 0) << r.output;
   for (const auto& e : fs::directory_iterator(dir.path() / "results" / experiment))
     if (e.is_directory() && e.path().filename().string()[0] != '.') return e.path();
@@ -156,8 +156,7 @@ TEST(PolicyFiles, EvalRefusesBadFilesAndMismatchedEnvironments) {
   rl::SavePolicyFile(p, f);
   r = RunRkhs("eval --policy " + p + " --episodes 2");
   EXPECT_EQ(r.code, 2);
-  EXPECT_EQ(r.output,
-            "rkhs: error: policy file '" + p + "': records no environment; give --env\n");
+  EXPECT_EQ(r.output, "rkhs: error: policy file '" + p + "': records no environment; give --env\n");
   r = RunRkhs("eval --policy " + p + " --episodes 2 --env acrobot");
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.output.find("observations of size 6 and 3 actions, the policy's 4 and 2"),

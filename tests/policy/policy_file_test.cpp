@@ -29,8 +29,8 @@ RkhsPpo::Options TinyOptions(Representation rep) {
   o.max_iterations = 3;
   o.samples.initial = 80;
   o.kernel.bandwidth = 0.7;
-  o.standardize = rep == Representation::kLandmark ? Standardization::kFirstBatch
-                                                   : Standardization::kPerBatch;
+  o.standardize =
+      rep == Representation::kLandmark ? Standardization::kFirstBatch : Standardization::kPerBatch;
   o.eval_every = 0;
   o.policy.representation = rep;
   o.dictionary_size = 40;
@@ -99,7 +99,8 @@ TEST_P(PolicyFileRoundTrip, LoadedPolicyGivesBitIdenticalLogitsAndEvaluation) {
   const SoftmaxPolicy back = SoftmaxPolicy::Load(path);
   ExpectSamePolicy(pi, back);
   // The same bytes again (a loaded policy saves what it was loaded from).
-  EXPECT_EQ(rl::EncodePolicyFile(back.ToPolicyFile(prov)), rl::EncodePolicyFile(pi.ToPolicyFile(prov)));
+  EXPECT_EQ(rl::EncodePolicyFile(back.ToPolicyFile(prov)),
+            rl::EncodePolicyFile(pi.ToPolicyFile(prov)));
   const rl::PolicyFile file = rl::LoadPolicyFile(path);
   EXPECT_EQ(file.provenance.env_name, "cartpole");
   EXPECT_EQ(file.provenance.config, prov.config);

@@ -26,8 +26,8 @@ rl::PolicyProvenance RunProvenance(const std::string& env_name, const envs::EnvO
 
 /// What `rkhs eval` does.
 struct PolicyEvaluation {
-  std::string policy;  ///< the policy file
-  int episodes = 10;   ///< >= 1
+  std::string policy;   ///< the policy file
+  int episodes = 10;    ///< >= 1
   bool greedy = false;  ///< argmax actions instead of sampled ones
   /// The environment: "" = the one the file records (name, backend, time limit, parameters).
   std::string env;
@@ -39,8 +39,8 @@ struct PolicyEvaluation {
 };
 
 /// Evaluates the policy file: {"mean_return", "std_return" (population, ddof 0),
-/// "episodes", "env", "backend"}, in that order. Throws rkhs::Error naming the flag or the file for a bad
-/// file, a file without an environment and no env, or an environment whose observation size
+/// "episodes", "env", "backend"}, in that order. Throws rkhs::Error naming the flag or the file for
+/// a bad file, a file without an environment and no env, or an environment whose observation size
 /// or action count differs from the policy's.
 nlohmann::ordered_json EvaluatePolicyFile(const PolicyEvaluation& evaluation);
 

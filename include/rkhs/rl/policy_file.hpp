@@ -35,9 +35,9 @@ inline constexpr std::uintmax_t kMaxPolicyFileBytes = std::uintmax_t{4} << 30;
 /// Where a saved policy came from: recorded in the header, not needed to evaluate it. Every
 /// field may be empty (a policy saved from Python without an environment).
 struct PolicyProvenance {
-  std::string env_name;                 ///< the registry's name ("" = unknown)
-  std::string env_backend;              ///< "analytic", "box2d"
-  int env_max_episode_steps = -1;       ///< envs::EnvOptions::max_episode_steps
+  std::string env_name;            ///< the registry's name ("" = unknown)
+  std::string env_backend;         ///< "analytic", "box2d"
+  int env_max_episode_steps = -1;  ///< envs::EnvOptions::max_episode_steps
   /// Every parameter the backend reads, key -> base/options.hpp text form (EnvOptions::Set's).
   std::vector<std::pair<std::string, std::string>> env_parameters;
   std::string config;      ///< the resolved config (TOML text of config.toml)
