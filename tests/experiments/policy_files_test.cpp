@@ -109,6 +109,12 @@ episodes = 3
     const nlohmann::json g = EvalJson("--policy " + e.policy +
                                       " --episodes 2 --greedy --env cartpole --backend analytic");
     ExpectContract(g, 2, "cartpole", "analytic");
+    // The recorded environment on its other backend: the Box2D-only parameters are dropped.
+    ExpectContract(EvalJson("--policy " + e.policy + " --episodes 2 --backend analytic"), 2,
+                   "cartpole", "analytic");
+    const auto bad = RunRkhs("eval --policy " + e.policy + " --episodes 2 --backend mujoco");
+    EXPECT_EQ(bad.code, 2);
+    EXPECT_EQ(bad.output.rfind("rkhs: error: --backend: ", 0), 0u) << bad.output;
   }
 }
 
