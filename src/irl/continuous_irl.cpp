@@ -78,6 +78,8 @@ const base::OptionSchema<ContinuousIrlOptions>& ContinuousIrlOptions::Schema() {
           .Add("irl.beta", &O::beta, "functional: beta (the reward's scale)",
                base::FiniteAbove(0.0))
           .Add("irl.gail_form", &O::gail_form, "gail: log D or -log(1 - D)")
+          .Add("irl.airl_reward", &O::airl_reward,
+               "airl: log-ratio (log D - log(1 - D) = f - log pi, the seed's) or shaping (f)")
           .Add("irl.ppo_iterations", &O::ppo_iterations, "RKHS-PPO iterations per IRL iteration",
                base::InRange(1, 100'000))
           .Add("irl.max_expert_samples", &O::max_expert_samples,
@@ -104,8 +106,16 @@ bool ContinuousIrlOptions::IsValid(std::string* why) const {
 }
 
 // ---- learned reward ----
-Eigen::VectorXd LearnedReward::StateRewards(const base::Transitions& batch) const {
+Eigen::VectorXd LearnedReward::StateRewards(const base::Transitions& batch,
+                                            const Eigen::VectorXd* log_pi) const {
   const Eigen::Index n = batch.size();
+  if (needs_log_pi() && (log_pi == nullptr || log_pi->size() != n)) {
+    throw Error(
+        "irl: the airl reward log D - log(1 - D) (airl_reward = log-ratio) needs log pi(a|s) of "
+        "the " +
+        std::to_string(n) + " transitions" +
+        (log_pi ? " (got " + std::to_string(log_pi->size()) + ")" : std::string()));
+  }
   Eigen::VectorXd r = Eigen::VectorXd::Zero(n);
   if (!set_) return r;
   if (update_ == ContinuousUpdate::kAirl) {
@@ -113,8 +123,11 @@ Eigen::VectorXd LearnedReward::StateRewards(const base::Transitions& batch) cons
     const Eigen::VectorXd g = f_.Evaluate(batch.states, zeros);
     const Eigen::VectorXd phi_s = phi_.Evaluate(batch.states, zeros);
     const Eigen::VectorXd phi_n = phi_.Evaluate(batch.next_states, zeros);
-    for (Eigen::Index i = 0; i < n; ++i)
-      r(i) = AirlReward(g(i) + bias_, phi_s(i), phi_n(i), batch.done(i), gamma_);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      r(i) = needs_log_pi() ? AirlLogRatioReward(g(i) + bias_, phi_s(i), phi_n(i), batch.done(i),
+                                                 gamma_, (*log_pi)(i))
+                            : AirlReward(g(i) + bias_, phi_s(i), phi_n(i), batch.done(i), gamma_);
+    }
   } else {
     const Eigen::VectorXd h = (f_.Evaluate(batch.states, batch.actions).array() + bias_).matrix();
     for (Eigen::Index i = 0; i < n; ++i) {
@@ -134,8 +147,9 @@ Eigen::VectorXd LearnedReward::StateRewards(const base::Transitions& batch) cons
   return r;
 }
 
-Eigen::VectorXd LearnedReward::Evaluate(const base::Transitions& batch, bool normalize) const {
-  Eigen::VectorXd r = StateRewards(batch);
+Eigen::VectorXd LearnedReward::Evaluate(const base::Transitions& batch, bool normalize,
+                                        const Eigen::VectorXd* log_pi) const {
+  Eigen::VectorXd r = StateRewards(batch, log_pi);
   double r_abs = r_abs_;
   if (normalize && set_ && r.size() > 1) {
     const double mean = r.mean();
@@ -230,13 +244,18 @@ ContinuousIrl::ContinuousIrl(ContinuousIrlOptions options, base::Transitions dem
     throw Error("irl: gamma = " + base::FormatReal(gamma_) + ": must be in [0, 1)");
   demos_.Validate();
   standardizer_ = kernels::Standardizer::Fit(demos_.states);
-  reward_ = LearnedReward(options_.update, options_.gail_form, gamma_, options_.absorbing);
+  reward_ = LearnedReward(options_.update, options_.gail_form, gamma_, options_.absorbing,
+                          options_.airl_reward);
 }
 
 void ContinuousIrl::Attach(policy::RkhsPpo& trainer) {
   trainer_ = &trainer;
   trainer.SetRewardFunction([this](int, base::Transitions& batch) {
-    batch.rewards = reward_.Evaluate(batch, options_.normalize);
+    // The batch was collected by the trainer's current policy pi_k: its log pi_k(a|s).
+    Eigen::VectorXd log_pi;
+    if (reward_.needs_log_pi())
+      log_pi = LogPolicyAt(trainer_->policy(), batch.states, batch.actions);
+    batch.rewards = reward_.Evaluate(batch, options_.normalize, &log_pi);
   });
   trainer.AddCallback(this);
 }
@@ -293,14 +312,15 @@ DiscriminatorReport ContinuousIrl::Update(const base::Transitions& agent,
                        base::StreamSeed(seed, base::Stream::kDiscriminator, 1), &rep);
   reward_.SetAirl(map.Expansion(theta.head(p)), theta(2 * p), map.Expansion(theta.segment(p, p)),
                   h_abs);
-  FloorAbsorbing(agent, h_abs);
+  FloorAbsorbing(agent, h_abs, &agent_log_pi);
   return rep;
 }
 
-void ContinuousIrl::FloorAbsorbing(const base::Transitions& agent, double h_abs) {
+void ContinuousIrl::FloorAbsorbing(const base::Transitions& agent, double h_abs,
+                                   const Eigen::VectorXd* agent_log_pi) {
   if (!options_.absorbing || !options_.absorbing_floor || !(h_abs < 0.0)) return;
   reward_.set_absorbing_reward(
-      std::min(reward_.absorbing_reward(), reward_.StateRewards(agent).minCoeff()));
+      std::min(reward_.absorbing_reward(), reward_.StateRewards(agent, agent_log_pi).minCoeff()));
 }
 
 void ContinuousIrl::OnRollout(int iteration, const base::Transitions& data) {
@@ -341,7 +361,7 @@ policy::CallbackAction ContinuousIrl::OnIteration(const policy::IterationSummary
   rec.reward_rkhs_norm = reward_.RkhsNorm();
   rec.reward_centers = reward_.num_centers();
   rec.absorbing_reward = reward_.absorbing_reward();
-  rec.mean_learned_reward = reward_.StateRewards(batch_).mean();
+  rec.mean_learned_reward = reward_.StateRewards(batch_, &batch_log_pi_).mean();
   if (trainer_ != nullptr) {
     const policy::SoftmaxPolicy& pi = trainer_->policy();
     const Eigen::MatrixXd now = pi.Logits(batch_.states);

@@ -58,14 +58,13 @@ constexpr ContinuousUpdate kAll[] = {ContinuousUpdate::kFunctional, ContinuousUp
                                      ContinuousUpdate::kAirl, ContinuousUpdate::kFairl};
 
 // The value every rule gives at h = 0 (D = 1/2): functional adds eps beta 0 to (1 - eps) r;
-// gail log(1/2); fairl exp(0)(-0) = 0; airl's f = g + gamma phi' - phi at the optimum equals
-// log pi(a|s), the offset (here a constant: pi is uniform).
+// gail log(1/2); fairl exp(0)(-0) = 0; airl's reward log D - log(1 - D) = 0 (its f = g + gamma
+// phi' - phi at the optimum equals log pi(a|s), the offset, here a constant: pi is uniform; the
+// "shaping" form returns that f = log(1/2)).
 double ValueAtZero(ContinuousUpdate u) {
   switch (u) {
     case ContinuousUpdate::kGail:
       return -std::log(2.0);
-    case ContinuousUpdate::kAirl:
-      return std::log(0.5);
     default:
       return 0.0;
   }
@@ -82,7 +81,7 @@ TEST(ContinuousIrl, IdenticalSamplesGiveZeroLogitAndAddNothing) {
     const DiscriminatorReport rep = irl.Update(demos, log_pi, demos, log_pi, 5, &h_abs);
     EXPECT_EQ(h_abs, 0.0);
     EXPECT_NEAR(rep.log_loss, std::log(2.0), 1e-12);
-    const Eigen::VectorXd r = irl.reward().Evaluate(demos);
+    const Eigen::VectorXd r = irl.reward().Evaluate(demos, false, &log_pi);
     for (Eigen::Index i = 0; i < r.size(); ++i) {
       // Terminal rows carry the absorbing value gamma r_abs / (1 - gamma) = 99 r_abs.
       const double expect =
@@ -92,6 +91,89 @@ TEST(ContinuousIrl, IdenticalSamplesGiveZeroLogitAndAddNothing) {
           << base::EnumName(u) << " row " << i;
     }
   }
+}
+
+// Seed 001's AIRL reward is the discriminator's log-odds, r = log D - log(1 - D) with D =
+// exp(f) / (exp(f) + pi(a|s)), i.e. f - log pi(a|s); the "shaping" form keeps f alone. Checked
+// against D written out on random g, phi (delta-kernel expansions on 5 states) and random
+// policies: f itself to 1e-12, the log-odds to 1e-10 (1 - D computed in double precision loses
+// digits: relative error ~1e-16 / (1 - D), and |f| <= ~10 here puts 1 - D above ~2e-5, so
+// ~5e-12); the identical-samples fit gives 0 with log-ratio and f = log(1/2) with shaping.
+TEST(ContinuousIrl, AirlLogRatioRewardIsTheDiscriminatorsLogOdds) {
+  const int S = 5;
+  std::mt19937_64 rng(9);
+  std::normal_distribution<double> z(0.0, 1.0);
+  std::uniform_real_distribution<double> u01(0.05, 0.95);
+  kernels::KernelParams delta;
+  delta.type = kernels::KernelType::kDelta;
+  kernels::KernelExpansion g, phi;
+  for (kernels::KernelExpansion* e : {&g, &phi}) {
+    e->kernel = kernels::StateActionKernel(kernels::Kernel(delta), 1);
+    e->standardizer = kernels::Standardizer::Identity(1);
+    e->centers = Eigen::VectorXd::LinSpaced(S, 0, S - 1);
+    e->center_actions = Eigen::VectorXi::Zero(S);
+    e->coefficients.resize(S);
+    for (int s = 0; s < S; ++s) e->coefficients(s) = 2.0 * z(rng);
+  }
+  const double gamma = 0.9, bias = 0.3;
+  const int n = 40;
+  base::Transitions t;
+  t.num_actions = 2;
+  t.states.resize(n, 1);
+  t.next_states.resize(n, 1);
+  t.actions.resize(n);
+  t.rewards = Eigen::VectorXd::Zero(n);
+  t.done.resize(n);
+  Eigen::VectorXd pi(n);
+  std::uniform_int_distribution<int> state(0, S - 1);
+  for (int i = 0; i < n; ++i) {
+    t.states(i, 0) = state(rng);
+    t.next_states(i, 0) = state(rng);
+    t.actions(i) = i % 2;
+    t.done(i) = i % 7 == 0 ? 1.0 : 0.0;
+    pi(i) = u01(rng);
+  }
+  const Eigen::VectorXd log_pi = pi.array().log().matrix();
+  LearnedReward ratio(ContinuousUpdate::kAirl, GailForm::kLogD, gamma, false,
+                      AirlRewardForm::kLogRatio);
+  LearnedReward shaping(ContinuousUpdate::kAirl, GailForm::kLogD, gamma, false,
+                        AirlRewardForm::kShaping);
+  ratio.SetAirl(g, bias, phi, 0.0);
+  shaping.SetAirl(g, bias, phi, 0.0);
+  EXPECT_TRUE(ratio.needs_log_pi());
+  EXPECT_FALSE(shaping.needs_log_pi());
+  const Eigen::VectorXd r = ratio.Evaluate(t, false, &log_pi);
+  const Eigen::VectorXd f = shaping.Evaluate(t);
+  for (int i = 0; i < n; ++i) {
+    const int s = static_cast<int>(t.states(i, 0)), sn = static_cast<int>(t.next_states(i, 0));
+    const double fi = g.coefficients(s) + bias + gamma * (1.0 - t.done(i)) * phi.coefficients(sn) -
+                      phi.coefficients(s);
+    const double d = std::exp(fi) / (std::exp(fi) + pi(i));
+    EXPECT_NEAR(f(i), fi, 1e-12) << i;
+    EXPECT_NEAR(r(i), std::log(d) - std::log(1.0 - d), 1e-10) << i;
+  }
+  // The log-ratio form cannot be evaluated without log pi of the batch.
+  EXPECT_THROW(ratio.Evaluate(t), Error);
+  const Eigen::VectorXd short_log_pi = log_pi.head(3);
+  EXPECT_THROW(ratio.Evaluate(t, false, &short_log_pi), Error);
+
+  // Through the loop's update: identical samples (D = 1/2) give the log-odds 0 with log-ratio
+  // and f = log pi = log(1/2) with shaping (the pre-seed form, kept by name).
+  const base::Transitions demos = Synthetic(400, 1);
+  const Eigen::VectorXd half = Eigen::VectorXd::Constant(demos.size(), std::log(0.5));
+  for (AirlRewardForm form : {AirlRewardForm::kLogRatio, AirlRewardForm::kShaping}) {
+    ContinuousIrlOptions o = Options(ContinuousUpdate::kAirl);
+    o.airl_reward = form;
+    o.absorbing = false;
+    ContinuousIrl irl(o, demos, Bandwidth(1.0), 0.99, 3);
+    irl.Update(demos, half, demos, half, 5, nullptr);
+    const Eigen::VectorXd rr = irl.reward().Evaluate(demos, false, &half);
+    const double expect = form == AirlRewardForm::kLogRatio ? 0.0 : std::log(0.5);
+    for (Eigen::Index i = 0; i < rr.size(); ++i)
+      ASSERT_NEAR(rr(i), expect, 1e-9) << base::EnumName(form) << " row " << i;
+  }
+  EXPECT_EQ(ContinuousIrlOptions{}.airl_reward, AirlRewardForm::kLogRatio);
+  EXPECT_TRUE(ContinuousIrlOptions::Schema().Has("irl.airl_reward"));
 }
 
 TEST(ContinuousIrl, FreshExpertSamplesGiveSmallLogitAndLeaveTheRewardUnchanged) {
@@ -164,7 +246,8 @@ TEST(ContinuousIrl, AirlShapingLeavesTheSoftOptimalPolicyUnchanged) {
     for (int s = 0; s < S; ++s) e->coefficients(s) = 2.0 * z(rng);
   }
   auto expected_reward = [&](double sign) {
-    LearnedReward r(ContinuousUpdate::kAirl, GailForm::kLogD, mdp.gamma, false);
+    LearnedReward r(ContinuousUpdate::kAirl, GailForm::kLogD, mdp.gamma, false,
+                    AirlRewardForm::kShaping);
     kernels::KernelExpansion p = phi;
     p.coefficients *= sign;
     r.SetAirl(g, 0.0, p, 0.0);

@@ -9,10 +9,15 @@
 //                                                 theta <- theta - eps (theta - beta log
 //                                                 rho_E/rho_pi))
 //   gail         r = log D              (gail_form = "log-d"), or -log(1 - D) ("neg-log-1-minus-d")
-//   airl         r(s, a, s') = g(s) + gamma (1 - done) phi(s') - phi(s), from the discriminator
-//                logit g(s) + gamma (1 - done) phi(s') - phi(s) - log pi(a|s) with state-only g and
-//                phi (their Nystrom features on state landmarks; pi is the policy that collected
-//                the agent samples, evaluated on the expert's samples as well)
+//   airl         from the discriminator logit f(s, a, s') - log pi(a|s), f = g(s) + gamma
+//                (1 - done) phi(s') - phi(s), with state-only g and phi (their Nystrom features
+//                on state landmarks; pi is the policy that collected the agent samples, evaluated
+//                on the expert's samples as well), the reward (airl_reward):
+//                  "log-ratio" (default, seed 001)  r = log D - log(1 - D) = f(s, a, s') -
+//                                 log pi_k(a|s), with pi_k the policy that collected the batch
+//                                 the reward is evaluated on (the entropy-regularized reward);
+//                  "shaping"      r = f(s, a, s') (the shaped reward without -log pi; the only
+//                                 form before the seed's was added)
 //   fairl        r = exp(h) (-h)                 (the forward-KL reward of FAIRL)
 // GAIL, AIRL and FAIRL replace the reward by the new discriminator's; the functional update keeps
 // the previous reward with weight (1 - eps), as one kernel expansion (its centres accumulate:
@@ -72,13 +77,25 @@ constexpr auto EnumNamesOf(GailForm) {
       {{{GailForm::kLogD, "log-d"}, {GailForm::kNegLogOneMinusD, "neg-log-1-minus-d"}}}};
 }
 
+enum class AirlRewardForm { kLogRatio, kShaping };
+constexpr auto EnumNamesOf(AirlRewardForm) {
+  return base::EnumTable<AirlRewardForm, 2>{
+      "airl reward",
+      {{{AirlRewardForm::kLogRatio, "log-ratio"}, {AirlRewardForm::kShaping, "shaping"}}}};
+}
+
 /// GAIL's reward from the logit h: log sigmoid(h) or -log(1 - sigmoid(h)) (overflow-free).
 double GailReward(double h, GailForm form);
 /// FAIRL's reward exp(h) (-h).
 double FairlReward(double h);
-/// AIRL's shaped reward g(s) + gamma (1 - done) phi(s') - phi(s).
+/// AIRL's shaped reward f = g(s) + gamma (1 - done) phi(s') - phi(s) (airl_reward "shaping").
 inline double AirlReward(double g, double phi_s, double phi_next, double done, double gamma) {
   return g + gamma * (1.0 - done) * phi_next - phi_s;
+}
+/// AIRL's reward of seed 001, log D - log(1 - D) = f - log pi(a|s) (airl_reward "log-ratio").
+inline double AirlLogRatioReward(double g, double phi_s, double phi_next, double done, double gamma,
+                                 double log_pi) {
+  return AirlReward(g, phi_s, phi_next, done, gamma) - log_pi;
 }
 /// The absorbing state's log occupancy ratio from termination counts (file comment).
 double AbsorbingLogRatio(Eigen::Index expert_terminals, Eigen::Index expert_samples,
@@ -91,6 +108,9 @@ struct ContinuousIrlOptions {
   /// functional: beta > 0 (the KL weight of the write-up; the reward's scale). Default 1.
   double beta = 1.0;
   GailForm gail_form = GailForm::kLogD;
+  /// airl: the reward read from the discriminator (file comment). Default "log-ratio", the
+  /// seed's log D - log(1 - D).
+  AirlRewardForm airl_reward = AirlRewardForm::kLogRatio;
   /// PPO iterations per IRL iteration m >= 1. Default 2.
   int ppo_iterations = 2;
   /// Expert samples per discriminator fit (drawn anew each IRL iteration; all if fewer).
@@ -120,23 +140,33 @@ struct ContinuousIrlOptions {
 class LearnedReward {
  public:
   LearnedReward() = default;
-  LearnedReward(ContinuousUpdate update, GailForm form, double gamma, bool absorbing)
-      : update_(update), form_(form), gamma_(gamma), absorbing_(absorbing) {}
+  LearnedReward(ContinuousUpdate update, GailForm form, double gamma, bool absorbing,
+                AirlRewardForm airl_form = AirlRewardForm::kLogRatio)
+      : update_(update), form_(form), airl_form_(airl_form), gamma_(gamma), absorbing_(absorbing) {}
 
+  /// True when the reward needs log pi_k(a|s) of the batch (airl with airl_reward log-ratio).
+  bool needs_log_pi() const {
+    return update_ == ContinuousUpdate::kAirl && airl_form_ == AirlRewardForm::kLogRatio;
+  }
   /// r(s, a) (airl: r(s, a, s')) of n transitions (raw states), without the absorbing term.
-  /// Zero before the first update.
-  Eigen::VectorXd StateRewards(const base::Transitions& batch) const;
+  /// Zero before the first update. log_pi: log pi_k(a_i|s_i) of the policy that collected the
+  /// batch, required when needs_log_pi() (throws rkhs::Error if missing or of the wrong size),
+  /// ignored otherwise.
+  Eigen::VectorXd StateRewards(const base::Transitions& batch,
+                               const Eigen::VectorXd* log_pi = nullptr) const;
   /// The rewards the policy step sees: StateRewards, with normalize standardized on the batch
   /// ((r - mean) / std, the absorbing reward with the same affine map: with the absorbing
   /// state every return shifts by the same constant, so the optimal policy is unchanged), plus
   /// gamma r_abs / (1 - gamma) on terminal transitions (when absorbing).
-  Eigen::VectorXd Evaluate(const base::Transitions& batch, bool normalize = false) const;
+  Eigen::VectorXd Evaluate(const base::Transitions& batch, bool normalize = false,
+                           const Eigen::VectorXd* log_pi = nullptr) const;
   void set_absorbing_reward(double r) { r_abs_ = r; }
 
   /// functional: r <- (1 - eps) r + eps beta h; gail, fairl: r = T(h).
   void UpdateFromLogit(const kernels::KernelExpansion& h, double h_bias, double h_absorbing,
                        double eps, double beta);
-  /// airl: r = g + gamma phi' - phi (g with bias), and r_abs = h_abs.
+  /// airl: f = g + gamma phi' - phi (g with bias), r = f - log pi or f (airl_reward), and
+  /// r_abs = h_abs.
   void SetAirl(const kernels::KernelExpansion& g, double g_bias,
                const kernels::KernelExpansion& phi, double h_absorbing);
 
@@ -150,6 +180,7 @@ class LearnedReward {
  private:
   ContinuousUpdate update_ = ContinuousUpdate::kFunctional;
   GailForm form_ = GailForm::kLogD;
+  AirlRewardForm airl_form_ = AirlRewardForm::kLogRatio;
   double gamma_ = 0.99;
   bool absorbing_ = true;
   bool set_ = false;
@@ -176,8 +207,10 @@ struct IrlIteration {
   std::int64_t reward_centers = 0;
   double absorbing_log_ratio = 0.0;
   double absorbing_reward = 0.0;
-  double mean_learned_reward = 0.0;  ///< on the fresh agent samples, after the update
-  double seconds = 0.0;              ///< the discriminator fit and reward update [s]
+  /// On the fresh agent samples, after the update (airl log-ratio: with log pi of the policy
+  /// that collected them).
+  double mean_learned_reward = 0.0;
+  double seconds = 0.0;  ///< the discriminator fit and reward update [s]
 };
 
 /// The IRL loop on an RkhsPpo trainer (file comment). Construct, Attach(trainer), then
@@ -210,7 +243,8 @@ class ContinuousIrl final : public policy::IterationCallback {
   const kernels::Standardizer& standardizer() const { return standardizer_; }
 
  private:
-  void FloorAbsorbing(const base::Transitions& agent, double h_abs);
+  void FloorAbsorbing(const base::Transitions& agent, double h_abs,
+                      const Eigen::VectorXd* agent_log_pi = nullptr);
   ContinuousIrlOptions options_;
   base::Transitions demos_;
   kernels::KernelParams kernel_;
