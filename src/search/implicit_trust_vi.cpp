@@ -155,8 +155,15 @@ double SoftReturn(const tabular::TabularMdp& mdp, const Eigen::Ref<const Eigen::
 }
 
 double Theorem2Bound(double gamma, int k, double alpha, double tau, double r_hat_max,
-                     int num_actions) {
+                     int num_actions, Theorem2Form form) {
   const double lambda = alpha * (1.0 - tau);
+  const double scale = r_hat_max + lambda * std::log(static_cast<double>(num_actions));
+  if (form == Theorem2Form::kDerivation) {
+    // gamma^k sum_j (tau / gamma)^j written as sum_j gamma^(k - j) tau^j (defined at gamma = 0).
+    double sum = 0.0;
+    for (int j = 1; j <= k; ++j) sum += std::pow(gamma, k - j) * std::pow(tau, j);
+    return 2.0 / (1.0 - gamma) * (std::pow(gamma, k) / (1.0 - gamma) + sum) * scale;
+  }
   double sum = 0.0, term = 1.0;
   for (int j = 1; j <= k; ++j) {
     term *= tau / lambda;

@@ -1,8 +1,8 @@
 // Implicit trust-region VI (rkhs/search/implicit_trust_vi.hpp): Theorem 1 (BRAC-VI and the
 // trust-region form give the same policies), Corollary 2 (both converge to the soft-optimal
 // policy of r + lambda log pi_beta at temperature lambda = alpha (1 - tau), the reference being
-// rkhs::tabular's soft value solver), Theorem 2's bound against the exact suboptimality, and the
-// offline empirical MDP.
+// rkhs::tabular's soft value solver), Theorem 2's bound (both forms, under its Assumption 2)
+// against the exact suboptimality, and the offline empirical MDP.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -95,6 +95,58 @@ TEST(ImplicitTrustVi, Corollary2ConvergesToTheSoftOptimalPolicy) {
       EXPECT_LE(gap, Theorem2Bound(0.9, k, alpha, tau, r_hat_max, 4) + 1e-9) << k;
     }
   }
+}
+
+// Theorem 2 under its own Assumption 2 (h_0 = 0: pi_0 uniform, Q_0 = tau alpha log pi_0 -
+// alpha log pi_beta; the Corollary-2 test above starts from a random Q_0, outside it) against
+// the exact suboptimality V*_lambda - V^{pi_{k+1}}_lambda on r_hat. Two forms (header): the
+// statement's sum (tau / lambda)^j and the derivation's (eq. 33) sum (tau / gamma)^j. With
+// lambda < gamma both hold and the derivation's is the smaller; with lambda > gamma and tau >
+// gamma (gamma 0.3, tau 0.9, lambda 1) the statement's is violated at some k (the policies
+// converge at rate tau, its right-hand side at gamma tau / lambda) while the derivation's holds.
+// The slack 1e-9 covers the reference: the limit by policy iteration to 1e-12 and exact policy
+// evaluation; a violation is counted only where the gap exceeds the bound by 10% and 1e-6.
+TEST(ImplicitTrustVi, Theorem2UnderAssumption2TheDerivationsBoundHolds) {
+  struct Case {
+    double gamma, alpha, tau;
+    bool statement_holds;
+  };
+  for (const Case c :
+       {Case{0.9, 0.5, 0.3, true}, Case{0.9, 0.2, 0.7, true}, Case{0.3, 10.0, 0.9, false}}) {
+    for (std::uint64_t seed : {0, 1}) {
+      const ViSetup s = MakeSetup(seed, c.gamma);
+      const double lambda = c.alpha * (1.0 - c.tau);
+      const Eigen::MatrixXd pi0 = Eigen::MatrixXd::Constant(15, 4, 0.25);
+      const Eigen::MatrixXd q0 =
+          c.tau * c.alpha * pi0.array().log().matrix() - c.alpha * s.beta.array().log().matrix();
+      const ViSequence brac = BracVi(s.mdp, s.r, s.beta, c.alpha, c.tau, q0, pi0, 60);
+      // Assumption 2 makes pi_1 = argmax <pi, h_0> + lambda H(pi) the uniform policy.
+      EXPECT_LE(MaxGap(brac.policies[1], pi0), 1e-12);
+      const SoftOptimum limit = ImplicitTrustViLimit(s.mdp, s.r, s.beta, c.alpha, c.tau);
+      const Eigen::MatrixXd r_hat = s.r + lambda * s.beta.array().log().matrix();
+      const double r_hat_max = r_hat.cwiseAbs().maxCoeff();
+      bool statement_violated = false;
+      for (int k = 1; k < 60; ++k) {
+        const double gap = limit.value - SoftReturn(s.mdp, r_hat, brac.policies[k + 1], lambda);
+        const double derivation =
+            Theorem2Bound(c.gamma, k, c.alpha, c.tau, r_hat_max, 4, Theorem2Form::kDerivation);
+        const double statement = Theorem2Bound(c.gamma, k, c.alpha, c.tau, r_hat_max, 4);
+        EXPECT_GE(gap, -1e-9);
+        EXPECT_LE(gap, derivation + 1e-9) << "gamma " << c.gamma << " tau " << c.tau << " k " << k;
+        if (c.statement_holds) {
+          EXPECT_LE(gap, statement + 1e-9) << "gamma " << c.gamma << " tau " << c.tau << " k " << k;
+          EXPECT_LE(derivation, statement * (1.0 + 1e-12)) << "lambda < gamma: the smaller";
+        }
+        if (gap > 1.1 * statement && gap > 1e-6) statement_violated = true;
+      }
+      EXPECT_EQ(statement_violated, !c.statement_holds) << "gamma " << c.gamma << " tau " << c.tau;
+    }
+  }
+  // tau = 0: both forms are 2 gamma^k / (1 - gamma)^2 (|r_hat| + lambda log |A|).
+  EXPECT_NEAR(Theorem2Bound(0.9, 5, 1.0, 0.0, 1.0, 4, Theorem2Form::kDerivation),
+              2.0 * std::pow(0.9, 5) / 0.01 * (1.0 + std::log(4.0)), 1e-12);
+  EXPECT_NEAR(Theorem2Bound(0.9, 5, 1.0, 0.0, 1.0, 4),
+              Theorem2Bound(0.9, 5, 1.0, 0.0, 1.0, 4, Theorem2Form::kDerivation), 1e-12);
 }
 
 TEST(ImplicitTrustVi, OfflineMdpMatchesTheTruthWithManySamples) {

@@ -14,9 +14,16 @@
 // soft-optimal policy of the MDP with reward r_hat = r + lambda log pi_beta and temperature
 // lambda = alpha (1 - tau) — computed here by rkhs::tabular's soft value solver on r_hat / lambda
 // (entropy weight 1; scaling the reward by 1/lambda scales Q and V by 1/lambda and leaves the
-// policy unchanged). Theorem 2's bound (no approximation errors, h_0 = 0) is
-//   V*_lambda(rho) - V^{pi_{k+1}}_lambda(rho) <= 2 gamma^k / (1 - gamma)
-//        (1 / (1 - gamma) + sum_{j=1..k} (tau / lambda)^j) (|r_hat|_inf + lambda log |A|).
+// policy unchanged). Theorem 2's bound (no approximation errors; Assumption 2: h_0 = 0, i.e.
+// pi_0 uniform and Q_0 = tau alpha log pi_0 - alpha log pi_beta) comes in two forms:
+//   statement  (its eq. 29)  V*_lambda(rho) - V^{pi_{k+1}}_lambda(rho) <= 2 gamma^k / (1 - gamma)
+//              (1 / (1 - gamma) + sum_{j=1..k} (tau / lambda)^j) (|r_hat|_inf + lambda log |A|);
+//   derivation (its eq. 33, which the proof's eq. 34 should carry)  the same with (tau / gamma)^j:
+//              2 / (1 - gamma) (gamma^k / (1 - gamma) + sum_{j=1..k} gamma^{k-j} tau^j) (...).
+// The derivation's form is the tighter one whenever lambda < gamma, and the statement's fails
+// when lambda > gamma and tau > gamma (the policies converge at rate tau, faster than the
+// statement's (gamma tau / lambda)^k allows); tested under Assumption 2 in
+// tests/search/implicit_trust_vi_test.cpp.
 // Policies and Q-functions are S x A matrices; softmaxes are taken with the row maximum removed.
 #pragma once
 
@@ -24,6 +31,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "rkhs/base/enum_names.hpp"
 #include "rkhs/tabular/mdp.hpp"
 
 namespace rkhs::search {
@@ -63,9 +71,18 @@ SoftOptimum ImplicitTrustViLimit(const tabular::TabularMdp& mdp,
 double SoftReturn(const tabular::TabularMdp& mdp, const Eigen::Ref<const Eigen::MatrixXd>& rewards,
                   const Eigen::Ref<const Eigen::MatrixXd>& pi, double lambda);
 
-/// Theorem 2's right-hand side at step k (the bound on V*_lambda - V^{pi_{k+1}}_lambda).
+/// The two forms of Theorem 2's bound (file comment).
+enum class Theorem2Form { kStatement, kDerivation };
+constexpr auto EnumNamesOf(Theorem2Form) {
+  return base::EnumTable<Theorem2Form, 2>{
+      "Theorem 2 form",
+      {{{Theorem2Form::kStatement, "statement"}, {Theorem2Form::kDerivation, "derivation"}}}};
+}
+
+/// Theorem 2's right-hand side at step k (the bound on V*_lambda - V^{pi_{k+1}}_lambda), in
+/// the statement's form (tau / lambda)^j by default, or the derivation's (tau / gamma)^j.
 double Theorem2Bound(double gamma, int k, double alpha, double tau, double r_hat_max,
-                     int num_actions);
+                     int num_actions, Theorem2Form form = Theorem2Form::kStatement);
 
 /// An empirical MDP from `transitions` i.i.d. samples (s, a) ~ d^{pi_beta}(s) pi_beta(a|s),
 /// s' ~ P(.|s, a), r = r(s, a), drawn from StreamSeed(seed, kOfflineData, 0): P_hat the
