@@ -11,6 +11,11 @@ namespace rkhs::irl {
 
 using RowMajorMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
+// The constant vector counts as in span Psi when its residual off span Psi has RMS entry below
+// this (round-off of a least-squares solve of a well-scaled Psi is ~1e-15; 1e-9 leaves room for
+// condition numbers up to ~1e6).
+constexpr double kConstantInSpanTolerance = 1e-9;
+
 Eigen::VectorXd FlattenStateAction(const Eigen::Ref<const Eigen::MatrixXd>& m) {
   const RowMajorMatrix r = m;
   return Eigen::Map<const Eigen::VectorXd>(r.data(), r.size());
@@ -56,7 +61,17 @@ Eigen::VectorXd ProjectOntoFeatures(const tabular::TabularMdp& mdp,
                                     const Eigen::Ref<const Eigen::MatrixXd>& f) {
   const Eigen::VectorXd flat = FlattenStateAction(f);
   if (mdp.one_hot_features()) return flat;
-  return mdp.features.completeOrthogonalDecomposition().solve(flat);
+  const Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> cod(mdp.features);
+  // f = Psi w + c 1 by least squares in (w, c). When 1 is in span Psi the split is not unique
+  // and c = 0 (the constant is then a null direction of G); otherwise c is the coefficient of
+  // the part of 1 orthogonal to span Psi (Frisch-Waugh): c = u.f / u.u, u = 1 - Psi Psi^+ 1.
+  const Eigen::VectorXd ones = Eigen::VectorXd::Ones(flat.size());
+  const Eigen::VectorXd u = ones - mdp.features * cod.solve(ones);
+  const double n = static_cast<double>(flat.size());
+  if (u.squaredNorm() <= kConstantInSpanTolerance * kConstantInSpanTolerance * n)
+    return cod.solve(flat);
+  const double c = u.dot(flat) / u.squaredNorm();
+  return cod.solve(flat - c * ones);
 }
 
 Eigen::MatrixXd IdentifiableSubspace(const tabular::TabularMdp& mdp) {

@@ -143,6 +143,65 @@ TEST(Geometry, Lemma38FunctionalDirectionIsBetaHInverseGradient) {
   }
 }
 
+// The write-up's Assumption 3.1 with general (not one-hot) features on a 6-state, 2-action
+// Garnet: rho_E ∝ exp(Psi phi_E) and rho_pi ∝ exp(Psi phi_rho), so log(rho_E / rho_pi) = Psi
+// (phi_E - phi_rho) + log(Z_rho / Z_E). The functional direction must be delta = theta -
+// beta (phi_E - phi_rho) = beta (phi_rho - phi_hat), phi_hat = phi_E - theta / beta the natural
+// parameter of rho_hat ∝ rho_E exp(-r / beta), and Lemma 3.8 must hold: grad G = E_rho_pi[psi] -
+// E_rho_hat[psi] = H delta / beta. Random features (the constant not in their span): a plain
+// least-squares projection adds log(Z_rho / Z_E) Psi^+ 1, which G sees. Features containing the
+// constant: the offset maps to a null direction, so only the identifiable part (U) is compared.
+// Tolerances: delta is one least-squares solve of a well-conditioned 12 x 4 system (1e-12
+// relative); H by Gauss-Legendre of order 32 on an analytic integrand is exact to round-off
+// (1e-12 relative, as in the one-hot test above).
+TEST(Geometry, Lemma38AndTheFunctionalDirectionHoldWithGeneralFeatures) {
+  std::mt19937_64 rng(21);
+  std::normal_distribution<double> z(0.0, 1.0);
+  const int S = 6, A = 2, d = 4;
+  for (bool with_constant : {false, true}) {
+    rkhs::tabular::TabularMdp mdp = rkhs::tabular::Garnet(S, A, 3, 4, 0.8);
+    Eigen::MatrixXd psi(S * A, d);
+    for (Eigen::Index i = 0; i < psi.size(); ++i) psi.data()[i] = z(rng);
+    if (with_constant) psi.col(0).setOnes();
+    mdp.features = psi;
+    mdp.beta = 0.7;
+    auto ef = [&](const Eigen::VectorXd& phi) {
+      const Eigen::VectorXd w = (psi * phi).array().exp().matrix();
+      return Eigen::MatrixXd(rkhs::irl::UnflattenStateAction(w / w.sum(), S, A));
+    };
+    Eigen::VectorXd phi_e(d), phi_rho(d), theta(d);
+    for (int k = 0; k < d; ++k) {
+      phi_e(k) = 1.5 * z(rng);
+      phi_rho(k) = 0.5 * z(rng);
+      theta(k) = z(rng);
+    }
+    mdp.theta = theta;
+    mdp.expert_occupancy = ef(phi_e);
+    DualEvaluation e;
+    e.theta = theta;
+    e.occupancy = ef(phi_rho);
+    const Eigen::VectorXd phi_hat = phi_e - theta / mdp.beta;
+    const Eigen::VectorXd expect = mdp.beta * (phi_rho - phi_hat);
+    const Eigen::VectorXd delta = rkhs::irl::FunctionalDirection(mdp, e);
+    const Eigen::MatrixXd u = rkhs::irl::IdentifiableSubspace(mdp);
+    EXPECT_EQ(u.cols(), with_constant ? d - 1 : d);
+    EXPECT_LE((u.transpose() * (delta - expect)).norm() / expect.norm(), 1e-12)
+        << (with_constant ? "features with the constant" : "random features");
+    // Lemma 3.8 with the gradient written out from the two exponential families.
+    const Eigen::MatrixXd rho_hat = ef(phi_hat);
+    const Eigen::VectorXd grad = rkhs::irl::FeatureExpectation(mdp, e.occupancy) -
+                                 rkhs::irl::FeatureExpectation(mdp, rho_hat);
+    const Eigen::MatrixXd h = rkhs::irl::IntegralFim(mdp, rho_hat, e.occupancy, 32);
+    EXPECT_LE((h * delta / mdp.beta - grad).norm() / grad.norm(), 1e-12)
+        << (with_constant ? "features with the constant" : "random features");
+    // rho_hat as the dual defines it, rho_E exp(-r / beta) normalized, is that family.
+    Eigen::MatrixXd t = mdp.expert_occupancy.array() *
+                        (-rkhs::irl::RewardsOf(mdp, theta).array() / mdp.beta).exp();
+    t /= t.sum();
+    EXPECT_LE((t - rho_hat).cwiseAbs().maxCoeff(), 1e-14);
+  }
+}
+
 // Proposition 3.4: theta* = theta - Hbar^{-1} grad G(theta) with the integral Hessian from
 // theta* to theta (on the identifiable subspace; Newton leaves the constant component alone).
 TEST(Geometry, Proposition34IntegralHessianStepLandsOnTheMinimizer) {

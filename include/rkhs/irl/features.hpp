@@ -38,8 +38,13 @@ Eigen::MatrixXd RewardsOf(const tabular::TabularMdp& mdp, const Eigen::Ref<const
 Eigen::VectorXd FeatureExpectation(const tabular::TabularMdp& mdp,
                                    const Eigen::Ref<const Eigen::MatrixXd>& rho);
 
-/// argmin_w sum_{s,a} (psi(s, a) . w - f(s, a))^2, the minimum-norm solution (a complete
-/// orthogonal decomposition of Psi); for one-hot features exactly f flattened. f is S x A.
+/// The projection of f (S x A) onto span psi up to a constant: w of the least-squares fit
+/// f(s, a) ~ psi(s, a) . w + c over (w, c), the minimum-norm w (a complete orthogonal
+/// decomposition of Psi). When the constant vector is in span Psi (one-hot features, features
+/// with a constant column) c is taken 0 and w = argmin_w |Psi w - f|^2 (the constant then maps
+/// to a null direction of G); for one-hot features w is exactly f flattened. Without the free
+/// offset c, a log-ratio log(rho_E / rho_pi) = Psi (phi_E - phi_rho) + log(Z_rho / Z_E) under
+/// the write-up's Assumption 3.1 would leak log(Z_rho / Z_E) Psi^+ 1 into w.
 Eigen::VectorXd ProjectOntoFeatures(const tabular::TabularMdp& mdp,
                                     const Eigen::Ref<const Eigen::MatrixXd>& f);
 
