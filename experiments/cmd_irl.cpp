@@ -265,6 +265,14 @@ void RunConverge(const ConvergeArgs& args) {
   json gap = json::array();
   for (const auto& r : report.records) gap.push_back(r.gap);
   j["gap"] = gap;
+  if (o.rule == irl::UpdateRule::kTrustRegion) {
+    // The write-up's deviation term K_i = KL(rho_i(s) || rho_{i-1}(s)), i = 1..N, and its bound
+    // gamma zeta / (1 - gamma) at the step zeta used.
+    json k = json::array();
+    for (std::size_t i = 1; i < report.records.size(); ++i) k.push_back(report.records[i].state_kl);
+    j["K"] = k;
+    j["K_bound"] = report.state_kl_bound;
+  }
   if (!search.is_null()) j["step_search"] = search;
   if (report.termination == tabular::Termination::kDiverged) j["message"] = report.message;
   std::cout << Dump(j) << "\n";
@@ -471,15 +479,19 @@ void Install(CLI::App& app) {
       "converge",
       "Runs a reward update from theta0 and prints {\"update\", \"step\", \"G_star\", "
       "\"iterations_to_tol\", \"gap\": [G(theta_i) - G*, i = 0..N]} with G* from a converged "
-      "Newton solve of the dual. --step is eps (functional), alpha (vanilla, natural: theta -= "
+      "Newton solve of the dual. --step is eps (functional; natural: the Fisher length of "
+      "theta -= eps F^+ grad G / sqrt(grad G^T F^+ grad G), F = F(theta) the Fisher information "
+      "of the occupancy in the reward parameters), alpha (vanilla; natural-occupancy: theta -= "
       "alpha Cov_rho_pi[psi]^-1 grad G) or the KL bound zeta in nats (trust-region: the "
       "functional direction with the largest eps <= 0.5 meeting E_rho KL(pi_new || pi_old) <= "
-      "zeta, by bisection). Without --step the step is chosen by a grid search (8 log-spaced "
+      "zeta, by bisection; also prints \"K\": [KL(rho_i(s) || rho_{i-1}(s)), i = 1..N] and "
+      "\"K_bound\" = gamma zeta / (1 - gamma)). Without --step the step is chosen by a grid search (8 log-spaced "
       "steps per decade over [1e-3, 1e3], trust-region [1e-5, 10]; fewest iterations to --tol, "
       "then the smallest final gap), reported under \"step_search\".");
   cv->footer(kThetaFileHelp);
   cv->add_option("--case", c->case_path, "tabular MDP JSON with expert_occupancy")->required();
-  cv->add_option("--update", c->update, "functional|vanilla|natural|trust-region")->required();
+  cv->add_option("--update", c->update, "functional|vanilla|natural|natural-occupancy|trust-region")
+      ->required();
   c->step_option = cv->add_option("--step", c->step, "the step (see above)");
   CLI::Option* best = cv->add_flag("--best-step", c->best_step,
                                    "choose the step by the grid search (the default without --step)");

@@ -127,8 +127,8 @@ nlohmann::json Execute(const Run<IrlTabularOptions>& run, const fs::path& run_di
 ExperimentKind IrlTabularExperimentKind() {
   return MakeKind(KindSpec<IrlTabularOptions>{
       kKind,
-      "tabular MaxEnt IRL: functional / vanilla / natural / trust-region reward updates, "
-      "G - G* per iteration (seed 000)",
+      "tabular MaxEnt IRL: functional / vanilla / natural / natural-occupancy / trust-region reward "
+      "updates, G - G* per iteration (seed 000)",
       EnvUse::kNone,
       "Every key of an irl-tabular config at its default, with its meaning. A [sweep] table\n"
       "maps keys to lists, e.g. \"update.rule\" = [\"functional\", \"vanilla\"].",

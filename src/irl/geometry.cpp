@@ -160,6 +160,34 @@ Eigen::MatrixXd OccupancyJacobian(const tabular::TabularMdp& mdp, const DualEval
   return j;
 }
 
+Eigen::MatrixXd RewardFisherInformation(const tabular::TabularMdp& mdp, const DualEvaluation& e) {
+  const Eigen::MatrixXd j = OccupancyJacobian(mdp, e);
+  // Row x of J Psi is grad_theta rho(x); the score is that row over rho(x).
+  Eigen::MatrixXd score = mdp.one_hot_features() ? j : Eigen::MatrixXd(j * mdp.features);
+  const Eigen::VectorXd rho = FlattenStateAction(e.occupancy);
+  for (Eigen::Index x = 0; x < rho.size(); ++x) {
+    if (rho(x) > 0.0) {
+      score.row(x) /= std::sqrt(rho(x));  // sqrt(rho) times the score: F = S^T S
+    } else {
+      score.row(x).setZero();
+    }
+  }
+  const Eigen::MatrixXd f = score.transpose() * score;
+  return 0.5 * (f + f.transpose());
+}
+
+Eigen::VectorXd PseudoInverseSolve(const Eigen::Ref<const Eigen::MatrixXd>& a,
+                                   const Eigen::Ref<const Eigen::VectorXd>& g) {
+  RKHS_CHECK(a.rows() == a.cols() && a.rows() == g.size(), "PseudoInverseSolve shapes");
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(a);
+  const Eigen::VectorXd& lambda = eig.eigenvalues();
+  const double cut = lambda.size() > 0 ? 1e-9 * std::max(lambda.maxCoeff(), 0.0) : 0.0;
+  Eigen::VectorXd coef = eig.eigenvectors().transpose() * g;
+  for (Eigen::Index k = 0; k < coef.size(); ++k)
+    coef(k) = lambda(k) > cut && lambda(k) > 0.0 ? coef(k) / lambda(k) : 0.0;
+  return eig.eigenvectors() * coef;
+}
+
 Eigen::MatrixXd DualHessian(const tabular::TabularMdp& mdp, const DualEvaluation& e) {
   if (!e.has_dual) throw Error("the dual Hessian needs expert_occupancy");
   const Eigen::MatrixXd j = OccupancyJacobian(mdp, e);

@@ -1,6 +1,7 @@
 // Reward updates (functional, vanilla, natural, trust-region) and the step grid search.
 #include "rkhs/irl/reward_update.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -23,16 +24,28 @@ double Seconds(std::chrono::steady_clock::time_point since) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
 }
 
+// KL(p || q) = sum_s p log(p / q) for two distributions (0 log 0 = 0; +inf where q = 0 < p).
+double DiscreteKl(const Eigen::VectorXd& p, const Eigen::VectorXd& q) {
+  double kl = 0.0;
+  for (Eigen::Index s = 0; s < p.size(); ++s) {
+    if (!(p(s) > 0.0)) continue;
+    if (!(q(s) > 0.0)) return std::numeric_limits<double>::infinity();
+    kl += p(s) * (std::log(p(s)) - std::log(q(s)));
+  }
+  return std::max(kl, 0.0);
+}
+
 }  // namespace
 
 const base::OptionSchema<RewardUpdateOptions>& RewardUpdateOptions::Schema() {
   using O = RewardUpdateOptions;
   static const auto schema =
       base::OptionSchema<O>()
-          .Add("rule", &O::rule, "reward update: functional, vanilla, natural, trust-region")
+          .Add("rule", &O::rule,
+               "reward update: functional, vanilla, natural, natural-occupancy, trust-region")
           .Add("step", &O::step,
-               "eps (functional), alpha (vanilla, natural), or the KL bound zeta in nats "
-               "(trust-region)",
+               "eps (functional; natural: the step's Fisher length), alpha (vanilla, "
+               "natural-occupancy), or the KL bound zeta in nats (trust-region)",
                base::FiniteAbove(0.0))
           .Add("iterations", &O::iterations, "reward updates performed", base::InRange(0, 1000000))
           .Add("tolerance", &O::tolerance, "gap G - G* counted as converged",
@@ -73,13 +86,15 @@ RewardUpdateReport RunRewardUpdates(const tabular::TabularMdp& mdp,
   r.step = options.step;
   r.g_star = g_star;
   Eigen::MatrixXd u;
-  if (options.rule == UpdateRule::kNatural) u = IdentifiableSubspace(mdp);
+  if (options.rule == UpdateRule::kNaturalOccupancy) u = IdentifiableSubspace(mdp);
+  if (options.rule == UpdateRule::kTrustRegion)
+    r.state_kl_bound = mdp.gamma * options.step / (1.0 - mdp.gamma);
 
   // Large MDPs: one UMFPACK symbolic analysis for every occupancy solve of the run.
   std::unique_ptr<tabular::OccupancySolver> solver;
   if (UsesSparseOccupancy(mdp, options.dual)) solver = std::make_unique<tabular::OccupancySolver>(mdp);
   DualEvaluation e = EvaluateDual(mdp, theta0, options.dual, nullptr, solver.get());
-  auto record = [&](int i, double step, double kl, double seconds) {
+  auto record = [&](int i, double step, double kl, double state_kl, double seconds) {
     RewardIteration it;
     it.iteration = i;
     it.dual = e.dual;
@@ -87,13 +102,14 @@ RewardUpdateReport RunRewardUpdates(const tabular::TabularMdp& mdp,
     it.gradient_norm = e.gradient.norm();
     it.step = step;
     it.kl = kl;
+    it.state_kl = state_kl;
     it.seconds = seconds;
     it.soft_iterations = e.values.report.iterations;
     it.soft_seconds = e.values.report.seconds;
     r.records.push_back(it);
     if (r.iterations_to_tol < 0 && it.gap <= options.tolerance) r.iterations_to_tol = i;
   };
-  record(0, 0.0, 0.0, Seconds(start));
+  record(0, 0.0, 0.0, 0.0, Seconds(start));
   for (int i = 1; i <= options.iterations; ++i) {
     const auto t0 = std::chrono::steady_clock::now();
     Eigen::VectorXd next;
@@ -107,7 +123,15 @@ RewardUpdateReport RunRewardUpdates(const tabular::TabularMdp& mdp,
       case UpdateRule::kVanilla:
         next = e.theta - options.step * e.gradient;
         break;
-      case UpdateRule::kNatural:
+      case UpdateRule::kNatural: {
+        // d = F(theta)^+ grad G; a gradient with no component in the range of F (q = 0) gives
+        // no step.
+        const Eigen::VectorXd d = PseudoInverseSolve(RewardFisherInformation(mdp, e), e.gradient);
+        const double q = e.gradient.dot(d);
+        next = q > 0.0 ? Eigen::VectorXd(e.theta - (options.step / std::sqrt(q)) * d) : e.theta;
+        break;
+      }
+      case UpdateRule::kNaturalOccupancy:
         next = e.theta -
                options.step * SubspaceSolve(FisherInformation(mdp, e.occupancy), u, e.gradient);
         break;
@@ -164,8 +188,9 @@ RewardUpdateReport RunRewardUpdates(const tabular::TabularMdp& mdp,
     }
     const double kl =
         MeanPolicyKl(trial.state_occupancy, trial.values.log_policy, e.values.log_policy);
+    const double state_kl = DiscreteKl(trial.state_occupancy, e.state_occupancy);
     e = std::move(trial);
-    record(i, step, kl, Seconds(t0));
+    record(i, step, kl, state_kl, Seconds(t0));
   }
   if (r.termination != tabular::Termination::kDiverged)
     r.termination = r.iterations_to_tol >= 0 ? tabular::Termination::kConverged

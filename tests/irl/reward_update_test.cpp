@@ -6,10 +6,13 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
+#include <random>
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/irl/dual_newton.hpp"
 #include "rkhs/irl/expert.hpp"
+#include "rkhs/irl/features.hpp"
 #include "rkhs/irl/geometry.hpp"
 #include "rkhs/tabular/mdp.hpp"
 
@@ -56,14 +59,15 @@ TEST(RewardUpdate, DefaultOptionsAreValid) {
 // Gaps are >= 0 up to the soft-value tolerance (1e-12 default, times 1 - gamma in G), and every
 // rule reaches 1e-8 in 200 iterations at a stable step (the grid search of `rkhs irl converge`
 // finds the best steps 0.42, 1.78, 0.42 and 0.056 nats; vanilla diverges beyond 2 /
-// lambda_max(Hbar) ~ 2.5, natural at 0.5).
+// lambda_max(Hbar) ~ 2.5, natural-occupancy at 0.5). The seed's natural step has a fixed Fisher
+// length and is tested on its own below.
 TEST(RewardUpdate, EveryRuleConvergesToTheNewtonMinimum) {
   const auto mdp = Kakade();
   const double g_star = GStar(mdp);
   const Eigen::VectorXd zero = Eigen::VectorXd::Zero(4);
   for (const auto& [rule, step] : {std::pair{UpdateRule::kFunctional, 0.5},
                                    std::pair{UpdateRule::kVanilla, 1.5},
-                                   std::pair{UpdateRule::kNatural, 0.3},
+                                   std::pair{UpdateRule::kNaturalOccupancy, 0.3},
                                    std::pair{UpdateRule::kTrustRegion, 0.05}}) {
     const auto r = RunRewardUpdates(mdp, zero, g_star, Options(rule, step, 200));
     EXPECT_EQ(r.termination, rkhs::tabular::Termination::kConverged) << r.BriefReport();
@@ -117,7 +121,8 @@ TEST(RewardUpdate, ExplicitIdentityFeaturesReproduceTheOneHotPath) {
   auto explicit_features = mdp;
   explicit_features.features = Eigen::MatrixXd::Identity(4, 4);
   const double g_star = GStar(mdp);
-  for (UpdateRule rule : {UpdateRule::kFunctional, UpdateRule::kNatural}) {
+  for (UpdateRule rule :
+       {UpdateRule::kFunctional, UpdateRule::kNatural, UpdateRule::kNaturalOccupancy}) {
     const auto a = RunRewardUpdates(mdp, Eigen::VectorXd::Zero(4), g_star, Options(rule, 0.3, 10));
     const auto b = RunRewardUpdates(explicit_features, Eigen::VectorXd::Zero(4), g_star,
                                     Options(rule, 0.3, 10));
@@ -126,6 +131,138 @@ TEST(RewardUpdate, ExplicitIdentityFeaturesReproduceTheOneHotPath) {
       EXPECT_NEAR(a.records[i].gap, b.records[i].gap, 1e-12);
     EXPECT_LE((a.theta - b.theta).lpNorm<Eigen::Infinity>(), 1e-10);
   }
+}
+
+// A small Garnet case whose expert is soft-optimal for the Garnet's reward scaled by 3.
+rkhs::tabular::TabularMdp GarnetCase() {
+  rkhs::tabular::TabularMdp mdp = rkhs::tabular::Garnet(6, 2, 3, 4, 0.8);
+  mdp.theta *= 3.0;
+  mdp.beta = 0.5;
+  return rkhs::irl::WithSoftOptimalExpert(mdp);
+}
+
+rkhs::irl::DualOptions Exact() {
+  rkhs::irl::DualOptions o;
+  o.soft.method = rkhs::tabular::SoftValueMethod::kPolicyIteration;
+  o.soft.tolerance = 1e-14;
+  return o;
+}
+
+// F(theta) = E_rho[s s^T] with the score s = grad_theta log rho_theta by central differences of
+// the occupancy (independent of the analytic Jacobian).
+Eigen::MatrixXd FiniteDifferenceRewardFisher(const rkhs::tabular::TabularMdp& mdp,
+                                             const Eigen::VectorXd& theta, double h) {
+  const Eigen::Index d = theta.size();
+  const Eigen::VectorXd rho =
+      rkhs::irl::FlattenStateAction(rkhs::irl::EvaluateDual(mdp, theta, Exact()).occupancy);
+  Eigen::MatrixXd score(rho.size(), d);
+  for (Eigen::Index k = 0; k < d; ++k) {
+    Eigen::VectorXd tp = theta, tm = theta;
+    tp(k) += h;
+    tm(k) -= h;
+    const Eigen::VectorXd rp =
+        rkhs::irl::FlattenStateAction(rkhs::irl::EvaluateDual(mdp, tp, Exact()).occupancy);
+    const Eigen::VectorXd rm =
+        rkhs::irl::FlattenStateAction(rkhs::irl::EvaluateDual(mdp, tm, Exact()).occupancy);
+    score.col(k) = (rp.array().log() - rm.array().log()).matrix() / (2.0 * h);
+  }
+  return score.transpose() * rho.asDiagonal() * score;
+}
+
+// Seed 000's natural gradient: M = F(theta), the Fisher information of the occupancy in the
+// reward parameters, and the step -eps M^+ grad G / sqrt(grad G^T M^+ grad G). The analytic F
+// (from the exact occupancy Jacobian) matches central differences of log rho: with h = 1e-5 the
+// truncation error is O(h^2 |d^3 log rho|) ~ 1e-10 and the soft-value tolerance 1e-14 / h adds
+// ~1e-9, so 1e-6 relative is loose by three orders. F annihilates the potential-shaping
+// directions r = gamma P phi - phi (the policy and rho do not change), so it has rank S A - S for
+// one-hot features, not S A - 1 like Cov_rho[psi]. The first natural iterate is theta0 - eps
+// F_fd^+ grad G / sqrt(grad G^T F_fd^+ grad G) (relative 1e-5: F_fd's 1e-6 error, through its
+// smallest kept eigenvalue ~1e-2 of the largest), has Fisher length eps, and differs from the
+// natural-occupancy step Cov^-1 grad G (the control: the two metrics are not the same).
+TEST(RewardUpdate, NaturalUsesTheRewardFisherAndTheNormalizedStep) {
+  for (const auto& mdp : {Kakade(), GarnetCase()}) {
+    const int S = mdp.num_states, A = mdp.num_actions;
+    const Eigen::Index d = mdp.feature_dim();
+    Eigen::VectorXd theta0 = Eigen::VectorXd::LinSpaced(d, -1.0, 1.5);
+    const auto e = rkhs::irl::EvaluateDual(mdp, theta0, Exact());
+    const Eigen::MatrixXd f = rkhs::irl::RewardFisherInformation(mdp, e);
+    const Eigen::MatrixXd f_fd = FiniteDifferenceRewardFisher(mdp, theta0, 1e-5);
+    EXPECT_LE((f - f_fd).norm() / f.norm(), 1e-6);
+    // Every shaping direction is a null direction; the rank is S A - S.
+    std::mt19937_64 rng(3);
+    std::normal_distribution<double> z(0.0, 1.0);
+    Eigen::VectorXd phi(S);
+    for (int s = 0; s < S; ++s) phi(s) = z(rng);
+    const Eigen::VectorXd pphi = mdp.transitions * phi;
+    Eigen::VectorXd shaping(S * A);
+    for (int s = 0; s < S; ++s)
+      for (int a = 0; a < A; ++a) shaping(s * A + a) = mdp.gamma * pphi(mdp.Row(s, a)) - phi(s);
+    EXPECT_LE((f * shaping).norm(), 1e-10 * f.norm() * shaping.norm());
+    const Eigen::VectorXd lambda = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(f).eigenvalues();
+    int rank = 0;
+    for (Eigen::Index k = 0; k < lambda.size(); ++k) rank += lambda(k) > 1e-9 * lambda.maxCoeff();
+    EXPECT_EQ(rank, S * A - S);
+    // The first iterate of the seed's step against the finite-difference metric.
+    const double eps = 0.2;
+    RewardUpdateOptions o = Options(UpdateRule::kNatural, eps, 1);
+    o.dual = Exact();
+    const auto r = RunRewardUpdates(mdp, theta0, 0.0, o);
+    ASSERT_EQ(r.records.size(), 2u) << r.BriefReport();
+    const Eigen::VectorXd dir = rkhs::irl::PseudoInverseSolve(f_fd, e.gradient);
+    const Eigen::VectorXd expect = theta0 - eps * dir / std::sqrt(e.gradient.dot(dir));
+    EXPECT_LE((r.theta - expect).norm() / (expect - theta0).norm(), 1e-5);
+    const Eigen::VectorXd step = r.theta - theta0;
+    EXPECT_NEAR(std::sqrt(step.dot(f * step)), eps, 1e-9);
+    EXPECT_LT(r.records[1].dual, r.records[0].dual);  // a descent step
+    RewardUpdateOptions occ = Options(UpdateRule::kNaturalOccupancy, eps, 1);
+    occ.dual = Exact();
+    const auto other = RunRewardUpdates(mdp, theta0, 0.0, occ);
+    EXPECT_GT((other.theta - r.theta).norm(), 1e-3 * step.norm());
+  }
+}
+
+// The write-up's bound on the policy mirror-descent deviation term: with the trust region
+// E_{rho_{i+1}} KL(pi_{i+1} || pi_i) <= zeta, K = KL(rho_{i+1}(s) || rho_i(s)) <= gamma / (1 -
+// gamma) E_{rho_{i+1}} KL(pi_{i+1} || pi_i) <= gamma zeta / (1 - gamma). K is first checked
+// against a KL of the two occupancies computed here from a fresh evaluation of both iterates
+// (1e-12: both are the same sums of the same solves to 1e-14), then against both bounds at
+// every iteration on both cases (1e-12 absolute slack: the KLs are sums of O(1) terms in
+// double precision).
+TEST(RewardUpdate, TrustRegionStateOccupancyKlMeetsTheWriteUpsBound) {
+  for (const auto& mdp : {Kakade(), GarnetCase()}) {
+    const double g = mdp.gamma / (1.0 - mdp.gamma);
+    const Eigen::VectorXd theta0 = Eigen::VectorXd::Zero(mdp.feature_dim());
+    {
+      RewardUpdateOptions o = Options(UpdateRule::kTrustRegion, 0.01, 1);
+      o.dual = Exact();
+      const auto one = RunRewardUpdates(mdp, theta0, 0.0, o);
+      ASSERT_EQ(one.records.size(), 2u) << one.BriefReport();
+      const Eigen::VectorXd p = rkhs::irl::EvaluateDual(mdp, one.theta, Exact()).state_occupancy;
+      const Eigen::VectorXd q = rkhs::irl::EvaluateDual(mdp, theta0, Exact()).state_occupancy;
+      const double k = (p.array() * (p.array() / q.array()).log()).sum();
+      EXPECT_NEAR(one.records[1].state_kl, k, 1e-12);
+      EXPECT_GT(k, 0.0);
+    }
+    for (double zeta : {1e-3, 1e-2, 1e-1}) {
+      RewardUpdateOptions o = Options(UpdateRule::kTrustRegion, zeta, 30);
+      o.dual = Exact();
+      const auto r = RunRewardUpdates(mdp, theta0, 0.0, o);
+      ASSERT_NE(r.termination, rkhs::tabular::Termination::kNumericalFailure) << r.BriefReport();
+      EXPECT_DOUBLE_EQ(r.state_kl_bound, g * zeta);
+      double worst = 0.0;
+      for (std::size_t i = 1; i < r.records.size(); ++i) {
+        const auto& it = r.records[i];
+        EXPECT_LE(it.state_kl, g * it.kl + 1e-12) << "zeta " << zeta << " iteration " << i;
+        EXPECT_LE(it.state_kl, r.state_kl_bound + 1e-12) << "zeta " << zeta << " iteration " << i;
+        worst = std::max(worst, it.state_kl / r.state_kl_bound);
+      }
+      std::printf("gamma %.2f zeta %g: max K / K_bound = %.4f\n", mdp.gamma, zeta, worst);
+    }
+  }
+  // Other rules report no bound.
+  EXPECT_TRUE(std::isnan(RunRewardUpdates(Kakade(), Eigen::VectorXd::Zero(4), 0.0,
+                                          Options(UpdateRule::kFunctional, 0.5, 1))
+                             .state_kl_bound));
 }
 
 TEST(RewardUpdate, StepSearchReturnsTheBestGridStep) {

@@ -49,6 +49,21 @@ Eigen::MatrixXd IntegralFim(const tabular::TabularMdp& mdp,
 /// (1 - gamma) E_mu0[V] in r). Dense; throws rkhs::Error when S A > kMaxDensePairs.
 Eigen::MatrixXd OccupancyJacobian(const tabular::TabularMdp& mdp, const DualEvaluation& e);
 
+/// F(theta) = E_rho[grad_theta log rho_theta grad_theta log rho_theta^T] = (J Psi)^T
+/// diag(1 / rho) (J Psi), d x d: the Fisher information of the occupancy rho_theta of the
+/// soft-optimal policy of theta . psi in the reward parameters theta (seed 000's natural-gradient
+/// metric M = F(theta)), J = OccupancyJacobian (pairs with rho = 0 carry no information and are
+/// skipped). Not Cov_rho[psi] (FisherInformation, the Fisher in the occupancy's natural
+/// parameter): F(theta) = J_phi^T Cov_rho[psi] J_phi with J_phi = d phi / d theta when rho is an
+/// exponential family in psi. It annihilates every potential-shaping direction of r (the
+/// policy, hence rho, does not change), not only the constant shifts.
+Eigen::MatrixXd RewardFisherInformation(const tabular::TabularMdp& mdp, const DualEvaluation& e);
+
+/// A^+ g for a symmetric positive semi-definite A: eigenvalues below 1e-9 lambda_max(A) are
+/// treated as 0 (the pseudo-inverse of A's numerical range).
+Eigen::VectorXd PseudoInverseSolve(const Eigen::Ref<const Eigen::MatrixXd>& a,
+                                   const Eigen::Ref<const Eigen::VectorXd>& g);
+
 /// grad^2 G at an evaluation with an expert occupancy (d x d).
 Eigen::MatrixXd DualHessian(const tabular::TabularMdp& mdp, const DualEvaluation& e);
 

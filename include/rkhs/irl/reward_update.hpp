@@ -4,20 +4,36 @@
 //   functional    theta <- theta - eps (theta - beta Proj_psi log(rho_E / rho_pi))
 //                 (Arenz et al. 2016; mirror descent with the integral FIM, Thm 3.9)
 //   vanilla       theta <- theta - alpha grad G
-//   natural       theta <- theta - alpha F^{-1} grad G, F = Cov_rho_pi[psi] the exact Fisher
-//                 information at the current occupancy (inverse on the identifiable subspace)
+//   natural       the seed's natural gradient (seed 000, "Natural Gradient Descent"): the
+//                 steepest descent step of Fisher length eps in the metric M = F(theta), the
+//                 Fisher information of the occupancy rho_theta in the reward parameters,
+//                   F(theta) = E_rho[grad_theta log rho_theta grad_theta log rho_theta^T]
+//                            = (J Psi)^T diag(1 / rho) (J Psi),   J = d rho / d r,
+//                   theta <- theta - eps F^+ grad G / sqrt(grad G^T F^+ grad G).
+//                 F(theta) is singular beyond the constant shifts: rho depends on r only through
+//                 the soft-optimal policy, which potential shaping leaves unchanged, so F
+//                 annihilates every shaping direction (S of them for one-hot features) while G
+//                 does not; F^+ is the pseudo-inverse (eigenvalues below 1e-9 of the largest
+//                 dropped), and the step moves only in the directions that change rho.
+//   natural-occupancy  theta <- theta - alpha Cov_rho_pi[psi]^{-1} grad G: the Fisher of the
+//                 occupancy's natural parameter phi at the current occupancy (inverse on the
+//                 identifiable subspace). Before the seed's form was added this was `natural`.
 //   trust-region  the functional direction with the largest eps in (0, max_step] (default 0.5) with
 //                 E_{s ~ rho_{i+1}} KL(pi_{i+1}(.|s) || pi_i(.|s)) <= zeta (seed 000, "Bounding
 //                 policy MD errors"; docs/design.md §4's KL-targeted step). The 1-D solve is a
 //                 bisection on eps (the KL grows with eps along the direction; checked, not
-//                 assumed: the accepted step always meets the bound).
-// `step` is eps, alpha, alpha, or zeta (nats) respectively. The gap G(theta_i) - G* is recorded
+//                 assumed: the accepted step always meets the bound). The write-up's deviation
+//                 term K = KL(rho_{i+1}(s) || rho_i(s)) (state occupancies) is recorded for every
+//                 rule; its bound K <= gamma / (1 - gamma) E_{rho_{i+1}} KL(pi_{i+1} || pi_i)
+//                 <= gamma zeta / (1 - gamma) is checked by the tests.
+// `step` is eps, alpha, eps (a Fisher length), alpha, or zeta (nats) respectively. The gap G(theta_i) - G* is recorded
 // for i = 0 .. iterations, with G* from MinimizeDualNewton. A grid search picks the step that
 // reaches the gap tolerance in the fewest iterations (ties and runs that never reach it: the
 // smallest final gap).
 #pragma once
 
 #include <Eigen/Dense>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -29,18 +45,20 @@
 
 namespace rkhs::irl {
 
-enum class UpdateRule { kFunctional, kVanilla, kNatural, kTrustRegion };
+enum class UpdateRule { kFunctional, kVanilla, kNatural, kNaturalOccupancy, kTrustRegion };
 constexpr auto EnumNamesOf(UpdateRule) {
-  return base::EnumTable<UpdateRule, 4>{"reward update",
+  return base::EnumTable<UpdateRule, 5>{"reward update",
                                         {{{UpdateRule::kFunctional, "functional"},
                                           {UpdateRule::kVanilla, "vanilla"},
                                           {UpdateRule::kNatural, "natural"},
+                                          {UpdateRule::kNaturalOccupancy, "natural-occupancy"},
                                           {UpdateRule::kTrustRegion, "trust-region"}}}};
 }
 
 struct RewardUpdateOptions {
   UpdateRule rule = UpdateRule::kFunctional;
-  /// eps (functional), alpha (vanilla, natural) or the KL bound zeta in nats (trust-region).
+  /// eps (functional; natural: the step's Fisher length), alpha (vanilla, natural-occupancy) or
+  /// the KL bound zeta in nats (trust-region).
   /// Default 0.5: a damped functional step (eps = 1 is the fixed-point iteration).
   double step = 0.5;
   /// Reward updates performed (the gap is recorded before the first and after each). Default 40,
@@ -70,6 +88,9 @@ struct RewardIteration {
   double gradient_norm = 0.0;  ///< |grad G(theta_i)|_2
   double step = 0.0;           ///< the step that produced theta_i (trust-region: eps found); 0 at i = 0
   double kl = 0.0;             ///< E_{rho_i} KL(pi_i || pi_{i-1}); 0 at i = 0
+  /// K = KL(rho_i(s) || rho_{i-1}(s)), the state occupancies' KL (the write-up's deviation
+  /// term); 0 at i = 0.
+  double state_kl = 0.0;
   double seconds = 0.0;        ///< wall time of the update and its solves
   /// The soft value solve of theta_i (the accepted one for trust-region): its sweeps / Newton
   /// steps and wall time, the rest of `seconds` being the occupancy solve and the update.
@@ -86,6 +107,9 @@ struct RewardUpdateReport {
   tabular::Termination termination = tabular::Termination::kMaxIterations;
   int iterations_to_tol = -1;  ///< first i with gap <= tolerance; -1 if none
   std::vector<RewardIteration> records;
+  /// trust-region: gamma zeta / (1 - gamma), the write-up's bound on every K (state_kl); NaN
+  /// for the other rules.
+  double state_kl_bound = std::numeric_limits<double>::quiet_NaN();
   Eigen::VectorXd theta;  ///< the last theta
   double seconds = 0.0;
   std::string message;
@@ -99,7 +123,7 @@ RewardUpdateReport RunRewardUpdates(const tabular::TabularMdp& mdp,
                                     const RewardUpdateOptions& options = {});
 
 /// The default step grid of a rule: 8 log-spaced steps per decade over [1e-3, 1e3] (functional,
-/// natural, vanilla) or [1e-5, 10] nats (trust-region).
+/// vanilla, natural, natural-occupancy) or [1e-5, 10] nats (trust-region).
 std::vector<double> DefaultStepGrid(UpdateRule rule);
 
 struct StepSearchResult {
