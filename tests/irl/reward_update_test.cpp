@@ -65,10 +65,9 @@ TEST(RewardUpdate, EveryRuleConvergesToTheNewtonMinimum) {
   const auto mdp = Kakade();
   const double g_star = GStar(mdp);
   const Eigen::VectorXd zero = Eigen::VectorXd::Zero(4);
-  for (const auto& [rule, step] : {std::pair{UpdateRule::kFunctional, 0.5},
-                                   std::pair{UpdateRule::kVanilla, 1.5},
-                                   std::pair{UpdateRule::kNaturalOccupancy, 0.3},
-                                   std::pair{UpdateRule::kTrustRegion, 0.05}}) {
+  for (const auto& [rule, step] :
+       {std::pair{UpdateRule::kFunctional, 0.5}, std::pair{UpdateRule::kVanilla, 1.5},
+        std::pair{UpdateRule::kNaturalOccupancy, 0.3}, std::pair{UpdateRule::kTrustRegion, 0.05}}) {
     const auto r = RunRewardUpdates(mdp, zero, g_star, Options(rule, step, 200));
     EXPECT_EQ(r.termination, rkhs::tabular::Termination::kConverged) << r.BriefReport();
     ASSERT_EQ(r.records.size(), 201u) << r.BriefReport();
@@ -214,6 +213,24 @@ TEST(RewardUpdate, NaturalUsesTheRewardFisherAndTheNormalizedStep) {
     const Eigen::VectorXd step = r.theta - theta0;
     EXPECT_NEAR(std::sqrt(step.dot(f * step)), eps, 1e-9);
     EXPECT_LT(r.records[1].dual, r.records[0].dual);  // a descent step
+    // Over 20 steps the iterates never leave theta0 + (the shaping directions)^perp: F's range
+    // is that complement, so the shaping part of theta, which G depends on, is never updated
+    // (why `natural` stalls above G*; the stall equals G's minimum on that affine subspace, a
+    // SciPy check in docs/results/irl_tabular_geometry.md). 1e-10: round-off of 20 steps.
+    Eigen::MatrixXd shapings(S * A, S);
+    for (int k = 0; k < S; ++k) {
+      const Eigen::VectorXd pk = mdp.transitions * Eigen::VectorXd::Unit(S, k);
+      for (int s = 0; s < S; ++s)
+        for (int a = 0; a < A; ++a)
+          shapings(s * A + a, k) = mdp.gamma * pk(mdp.Row(s, a)) - (s == k ? 1.0 : 0.0);
+    }
+    RewardUpdateOptions many = Options(UpdateRule::kNatural, eps, 20);
+    many.dual = Exact();
+    const auto run = RunRewardUpdates(mdp, theta0, 0.0, many);
+    ASSERT_EQ(run.records.size(), 21u) << run.BriefReport();
+    const Eigen::MatrixXd q =
+        shapings.householderQr().householderQ() * Eigen::MatrixXd::Identity(S * A, S);
+    EXPECT_LE((q.transpose() * (run.theta - theta0)).norm(), 1e-10 * (run.theta - theta0).norm());
     RewardUpdateOptions occ = Options(UpdateRule::kNaturalOccupancy, eps, 1);
     occ.dual = Exact();
     const auto other = RunRewardUpdates(mdp, theta0, 0.0, occ);
@@ -293,8 +310,8 @@ TEST(RewardUpdate, ZeroOccupanciesAreRefusedNamingStateAndAction) {
     EXPECT_NE(std::string(e.what()).find("(state 1, action 1)"), std::string::npos) << e.what();
   }
   // The vanilla gradient needs no log-ratio: it runs.
-  EXPECT_NO_THROW(RunRewardUpdates(mdp, Eigen::VectorXd::Zero(4), 0.0,
-                                   Options(UpdateRule::kVanilla, 1.0, 3)));
+  EXPECT_NO_THROW(
+      RunRewardUpdates(mdp, Eigen::VectorXd::Zero(4), 0.0, Options(UpdateRule::kVanilla, 1.0, 3)));
 }
 
 }  // namespace
