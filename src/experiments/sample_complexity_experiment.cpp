@@ -69,6 +69,16 @@ bool SampleComplexityOptions::IsValid(std::string* why) const {
 
 double SampleComplexityOptions::Smoothness(int dim) const {
   if (smoothness > 0.0) return smoothness;
+  return KernelOrder(dim);
+}
+
+double SampleComplexityOptions::TheorySmoothness(int dim, double q_smoothness) const {
+  if (smoothness > 0.0) return smoothness;
+  if (regime == RateRegime::kSobolev && q_smoothness > 0.0) return q_smoothness;
+  return KernelOrder(dim);
+}
+
+double SampleComplexityOptions::KernelOrder(int dim) const {
   switch (kernel.type) {
     case kernels::KernelType::kLaplace:
     case kernels::KernelType::kMatern12:
@@ -108,9 +118,10 @@ double SampleComplexityOptions::Lambda(int n_samples, int dim) const {
   return lambda_scale;
 }
 
-double SampleComplexityOptions::TheorySlope(int dim) const {
+double SampleComplexityOptions::TheorySlope(int dim, double q_smoothness) const {
   if (regime == RateRegime::kGaussian || regime == RateRegime::kTabular) return -0.5;
-  const double s = Smoothness(dim);
+  const double s = TheorySmoothness(dim, q_smoothness);
+  if (std::isinf(s)) return -0.5;  // lim -s / (2 s + d)
   return -s / (2.0 * s + dim);
 }
 
@@ -259,8 +270,11 @@ nlohmann::json Execute(const Run<SampleComplexityOptions>& run, const fs::path& 
   j["kernel"] = std::string(base::EnumName(o.kernel.type));
   j["n"] = o.n;
   j["lambda"] = lambda;
-  j["smoothness"] = o.Smoothness(d);
-  j["theory_slope"] = o.TheorySlope(d);
+  const double theory_s = o.TheorySmoothness(d, problem->QSmoothness());
+  j["smoothness"] = std::isinf(theory_s) ? nlohmann::json("inf") : nlohmann::json(theory_s);
+  j["kernel_order"] = o.KernelOrder(d);
+  j["lambda_smoothness"] = o.Smoothness(d);
+  j["theory_slope"] = o.TheorySlope(d, problem->QSmoothness());
   j["kgd_t_prescribed"] = t_prescribed;
   j["kgd_t_long"] =
       static_cast<int>(std::ceil(o.kgd_long_t_constant * std::log(static_cast<double>(o.n))));

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <utility>
 
 #include "rkhs/base/error.hpp"
@@ -256,6 +257,11 @@ Eigen::MatrixXd ChainProblem::LinfGrid() const {
     }
   }
   return grid;
+}
+
+double ChainProblem::QSmoothness() const {
+  return options_.reward == ChainReward::kSobolev ? options_.reward_power + 0.5
+                                                  : std::numeric_limits<double>::infinity();
 }
 
 std::string ChainProblem::Describe() const {

@@ -91,6 +91,20 @@ TEST(ChainProblem, SatisfiesItsBellmanEquationToDiscretizationAccuracy) {
   }
 }
 
+// Seed 004's Sobolev rate n^{-s/(2s+d)} takes s from Q^pi, not from the kernel. The chain's
+// Q^pi = rho + gamma g_a with g_a C^infinity (a Gaussian convolution), so s is rho's: |x - c|^q
+// is in H^s exactly for s < q + 1/2 (its Fourier transform decays like |w|^{-q-1}), s = q + 1/2
+// as a supremum; the cosine reward is infinitely smooth. The default q = 2.5 gives s = 3, the
+// d = 1 slope -3/7 (a Matern-3/2 kernel's order would give 2 and -0.4).
+TEST(ChainProblem, QSmoothnessIsTheRewardsSobolevOrder) {
+  ChainOptions o;
+  o.reward = ChainReward::kSobolev;
+  EXPECT_DOUBLE_EQ(ChainProblem(o).QSmoothness(), 3.0);
+  o.reward_power = 1.5;
+  EXPECT_DOUBLE_EQ(ChainProblem(o).QSmoothness(), 2.0);
+  EXPECT_TRUE(std::isinf(ProblemWithReward(ChainReward::kSmooth).QSmoothness()));
+}
+
 TEST(ChainProblem, CoarseGridsHaveLargerBellmanResiduals) {
   // The check above can fail: a coarse solve (33 nodes, h = 1/32) violates the Bellman equation
   // by far more than the 2001-node one.

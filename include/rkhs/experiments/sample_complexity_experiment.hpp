@@ -17,9 +17,15 @@
 //           p = 2s/(2s+d);
 //   fixed   lambda = c.
 // The theory slope of the L2 error (summary theory_slope): sobolev and ntk -s/(2s+d); gaussian
-// and tabular -1/2 (log factors dropped). s = 0 means the kernel's own Sobolev order: Matern nu
-// gives nu + d/2; the ReLU NTK on (x, bias) (d + 1)/2 (its RKHS on the sphere S^d is H^{(d+1)/2},
+// and tabular -1/2 (log factors dropped). In the sobolev regime s is, as in the seed, the
+// smoothness of Q^pi: rate.smoothness if set, else the reference problem's QSmoothness() (the
+// chain's |x - c_a|^2.5 reward: Q^pi in H^{3-eps}, s = 3; an infinitely smooth Q^pi gives the
+// limit -1/2), the kernel's order only when the problem defines none. In the ntk regime s is
+// the kernel's order. The kernel's own Sobolev order (summary kernel_order): Matern nu gives
+// nu + d/2; the ReLU NTK on (x, bias) (d + 1)/2 (its RKHS on the sphere S^d is H^{(d+1)/2},
 // Bietti & Mairal 2019; an approximation here since the inputs are not on the sphere).
+// The seed's lambda rule uses s = rate.smoothness or the kernel's order (summary
+// lambda_smoothness), as every committed run did; the seed's own lambda would use Q^pi's s.
 //
 // Estimators (summary estimators.<name>, one metrics.csv row each):
 //   closed_form     beta* = (K + lambda n I - gamma C)^{-1} r by krr.solver (dense LU by
@@ -103,12 +109,17 @@ struct SampleComplexityOptions {
   static const base::OptionSchema<SampleComplexityOptions>& Schema();
   bool IsValid(std::string* why) const;
 
-  /// s of the theory (rate.smoothness, or the kernel's Sobolev order when 0) for dimension d.
+  /// s of the lambda rule (rate.smoothness, or the kernel's Sobolev order when 0) for
+  /// dimension d.
   double Smoothness(int dim) const;
+  /// The kernel's Sobolev order for dimension d (0 if it has none).
+  double KernelOrder(int dim) const;
+  /// s of the theory slope for dimension d given the problem's QSmoothness() (file comment).
+  double TheorySmoothness(int dim, double q_smoothness) const;
   /// lambda of rate.lambda_rule at sample size n, dimension d.
   double Lambda(int n, int dim) const;
-  /// The theory's L2 slope in n for dimension d.
-  double TheorySlope(int dim) const;
+  /// The theory's L2 slope in n for dimension d, given the problem's QSmoothness().
+  double TheorySlope(int dim, double q_smoothness) const;
 };
 
 /// The registry entry of kind "sample-complexity".

@@ -104,6 +104,9 @@ class ChainProblem final : public ReferenceProblem {
   Eigen::MatrixXd LinfGrid() const override;
   double DiscretizationError() const override { return discretization_error_; }
   std::string Describe() const override;
+  /// q + 1/2 for the sobolev reward (Q^pi = rho + gamma g_a with g_a C^infinity, and
+  /// |x - c|^q is in H^s exactly for s < q + 1/2), +infinity for the smooth one.
+  double QSmoothness() const override;
 
   /// The 1-D reward rho(x, a).
   double Rho(double x, int a) const;

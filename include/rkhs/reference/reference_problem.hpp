@@ -41,6 +41,10 @@ class ReferenceProblem {
   virtual double DiscretizationError() const = 0;
   /// One line: the problem and its parameters.
   virtual std::string Describe() const = 0;
+  /// The Sobolev smoothness s of Q^pi that seed 004's Sobolev rate n^{-s/(2s+d)} refers to: the
+  /// supremum of the s with Q^pi in H^s (+infinity for an infinitely smooth Q^pi; 0 when not
+  /// defined, e.g. on a finite state set).
+  virtual double QSmoothness() const { return 0.0; }
 };
 
 }  // namespace rkhs::reference
