@@ -485,9 +485,10 @@ void Install(CLI::App& app) {
       "alpha Cov_rho_pi[psi]^-1 grad G) or the KL bound zeta in nats (trust-region: the "
       "functional direction with the largest eps <= 0.5 meeting E_rho KL(pi_new || pi_old) <= "
       "zeta, by bisection; also prints \"K\": [KL(rho_i(s) || rho_{i-1}(s)), i = 1..N] and "
-      "\"K_bound\" = gamma zeta / (1 - gamma)). Without --step the step is chosen by a grid search (8 log-spaced "
-      "steps per decade over [1e-3, 1e3], trust-region [1e-5, 10]; fewest iterations to --tol, "
-      "then the smallest final gap), reported under \"step_search\".");
+      "\"K_bound\" = gamma zeta / (1 - gamma)). Without --step the step is chosen by a grid "
+      "search (8 log-spaced steps per decade over [1e-3, 1e3], trust-region [1e-5, 10]; "
+      "fewest iterations to --tol, then the smallest final gap), reported under "
+      "\"step_search\".");
   cv->footer(kThetaFileHelp);
   cv->add_option("--case", c->case_path, "tabular MDP JSON with expert_occupancy")->required();
   cv->add_option("--update", c->update, "functional|vanilla|natural|natural-occupancy|trust-region")

@@ -1,4 +1,5 @@
-// Reward updates (functional, vanilla, natural, trust-region) and the step grid search.
+// Reward updates (functional, vanilla, natural, natural-occupancy, trust-region) and the step
+// grid search.
 #include "rkhs/irl/reward_update.hpp"
 
 #include <algorithm>

@@ -14,7 +14,10 @@
 //                 the soft-optimal policy, which potential shaping leaves unchanged, so F
 //                 annihilates every shaping direction (S of them for one-hot features) while G
 //                 does not; F^+ is the pseudo-inverse (eigenvalues below 1e-9 of the largest
-//                 dropped), and the step moves only in the directions that change rho.
+//                 dropped), and the step moves only in the directions that change rho: the
+//                 shaping part of theta is never updated, so the iterates stall at G's minimum
+//                 on theta0 + (shaping directions)^perp, above G* (tested; numbers in
+//                 docs/results/irl_tabular_geometry.md).
 //   natural-occupancy  theta <- theta - alpha Cov_rho_pi[psi]^{-1} grad G: the Fisher of the
 //                 occupancy's natural parameter phi at the current occupancy (inverse on the
 //                 identifiable subspace). Before the seed's form was added this was `natural`.
@@ -26,8 +29,8 @@
 //                 term K = KL(rho_{i+1}(s) || rho_i(s)) (state occupancies) is recorded for every
 //                 rule; its bound K <= gamma / (1 - gamma) E_{rho_{i+1}} KL(pi_{i+1} || pi_i)
 //                 <= gamma zeta / (1 - gamma) is checked by the tests.
-// `step` is eps, alpha, eps (a Fisher length), alpha, or zeta (nats) respectively. The gap G(theta_i) - G* is recorded
-// for i = 0 .. iterations, with G* from MinimizeDualNewton. A grid search picks the step that
+// `step` is eps, alpha, eps (a Fisher length), alpha, or zeta (nats) respectively. The gap
+// G(theta_i) - G* is recorded for i = 0 .. iterations, with G* from MinimizeDualNewton. A grid search picks the step that
 // reaches the gap tolerance in the fewest iterations (ties and runs that never reach it: the
 // smallest final gap).
 #pragma once
