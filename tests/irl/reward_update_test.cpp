@@ -175,8 +175,9 @@ Eigen::MatrixXd FiniteDifferenceRewardFisher(const rkhs::tabular::TabularMdp& md
 // ~1e-9, so 1e-6 relative is loose by three orders. F annihilates the potential-shaping
 // directions r = gamma P phi - phi (the policy and rho do not change), so it has rank S A - S for
 // one-hot features, not S A - 1 like Cov_rho[psi]. The first natural iterate is theta0 - eps
-// F_fd^+ grad G / sqrt(grad G^T F_fd^+ grad G) (relative 1e-5: F_fd's 1e-6 error, through its
-// smallest kept eigenvalue ~1e-2 of the largest), has Fisher length eps, and differs from the
+// F_fd^+ grad G / sqrt(grad G^T F_fd^+ grad G) (relative 1e-5: F_fd's <= 1e-6 error, amplified
+// by the pseudo-inverse's smallest kept eigenvalue, 0.09 of the largest on the two-state case by
+// NumPy), has Fisher length eps (1e-9: the step is formed from the same F), and differs from the
 // natural-occupancy step Cov^-1 grad G (the control: the two metrics are not the same).
 TEST(RewardUpdate, NaturalUsesTheRewardFisherAndTheNormalizedStep) {
   for (const auto& mdp : {Kakade(), GarnetCase()}) {
