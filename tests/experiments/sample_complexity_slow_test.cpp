@@ -1,8 +1,10 @@
 // The sample-complexity experiment end to end on a small problem (label slow): on the 1-D chain
-// with the Sobolev reward |x - c_a|^2.5 and the Matern-3/2 kernel (s = 2, theory slope
-// -s/(2s+d) = -0.4), the closed form's L2 error at n = 2048 is below its error at n = 128 by at
-// least the theory's factor 16^-0.4 = 0.33, within a margin of 1.5x (the constant in front of
-// the rate is unknown and 5 repetitions leave ~10% noise on a geometric mean): ratio <= 0.50.
+// with the Sobolev reward |x - c_a|^2.5 and the Matern-3/2 kernel (the kernel's order 2 gives the
+// slope -2/5 = -0.4; the theory's s is Q's smoothness, 3 on this chain, whose slope -3/7 = -0.429
+// is steeper, so the kernel-order factor is the weaker check), the closed form's L2 error at
+// n = 2048 is below its error at n = 128 by at least 16^-0.4 = 0.33, within a margin of 1.5x (the
+// constant in front of the rate is unknown and 5 repetitions leave ~10% noise on a geometric
+// mean): ratio <= 0.50.
 #include <gtest/gtest.h>
 
 #include <cmath>
