@@ -45,6 +45,14 @@ find_package(OpenMP REQUIRED)
 find_package(NLopt REQUIRED)
 find_package(box2d REQUIRED)
 find_package(Threads REQUIRED)
+# MPI (Debian's libopenmpi-dev): `mpirun -np R rkhs fit-q --solver nystrom` spreads the fit over
+# R ranks (docs/design.md §9). Without it everything builds and runs on one process as before.
+find_package(MPI COMPONENTS CXX QUIET)
+option(RKHS_WITH_MPI "Distributed fits under mpirun (ON when an MPI C++ library is found)"
+       ${MPI_CXX_FOUND})
+if(RKHS_WITH_MPI AND NOT MPI_CXX_FOUND)
+  message(FATAL_ERROR "RKHS_WITH_MPI=ON but no MPI for C++ was found (Debian: libopenmpi-dev)")
+endif()
 
 include(RkhsModules)
 if(RKHS_BUILD_EXPERIMENTS)

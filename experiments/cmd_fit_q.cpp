@@ -20,6 +20,7 @@
 #include "command.hpp"
 #include "option_json.hpp"
 #include "rkhs/base/atomic_file.hpp"
+#include "rkhs/base/comm.hpp"
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/options.hpp"
@@ -156,21 +157,30 @@ void CheckOutput(const std::string& output, const std::string& data) {
 int RunFitQ(const FitQArgs& args) {
   CheckThreads("--threads", args.threads);
   if (args.threads > 0) omp_set_num_threads(args.threads);
-  const base::Transitions data = base::ReadTransitionsCsv(args.data);
+  // Under mpirun: MPI's world (docs/design.md §9), every rank reading its own byte range of
+  // --data; otherwise one rank, which reads the whole file (ReadTransitionsCsv).
+  const base::Comm& comm = base::WorldComm();
+  const bool distributed = comm.size() > 1;
+  const base::TransitionsShard shard = base::ReadTransitionsCsvShard(args.data, comm);
+  const base::Transitions& data = shard.data;
   CheckOutput(args.output, args.data);
 
   KrrOptions options;
   const auto next_action = std::find_if(args.krr.begin(), args.krr.end(),
                                         [](const FlagValue& v) { return v.key == "next_action"; });
   // The expected form when the file carries pi(.|s'), else the sampled form ("auto").
-  options.next_action = data.has_next_action_probs() ? eval::NextActionForm::kExpected
-                                                     : eval::NextActionForm::kSampled;
+  options.next_action = shard.has_next_action_probs ? eval::NextActionForm::kExpected
+                                                    : eval::NextActionForm::kSampled;
   std::vector<FlagValue> krr_flags = args.krr;
   if (next_action != args.krr.end() && next_action->given() && next_action->text == "auto")
     krr_flags[static_cast<std::size_t>(next_action - args.krr.begin())].option = nullptr;
   ApplyFlags(KrrOptions::Schema(), krr_flags, options);
   std::string why;
   if (!options.IsValid(&why)) throw Error(WithFlagName(why, args.krr));
+  if (distributed && options.solver != eval::SolverType::kNystrom)
+    throw Error("--solver " + std::string(base::EnumName(options.solver)) +
+                ": under mpirun (" + std::to_string(comm.size()) +
+                " ranks) fit-q runs --solver nystrom only");
 
   kernels::KernelParams kp;
   ApplyFlags(kernels::KernelParams::Schema(), args.kernel, kp);
@@ -180,7 +190,9 @@ int RunFitQ(const FitQArgs& args) {
   eval::FixedPointKrr krr(options);
   eval::SolveReport report;
   try {
-    report = krr.Fit(data, kernel);
+    report = distributed ? krr.FitDistributed(data, kernel, comm) : krr.Fit(data, kernel);
+  } catch (const base::CollectiveError&) {
+    throw;  // one rank's failure, named by its rank
   } catch (const Error& e) {
     // "lambda = ..." and "bandwidth = ..." name the flags that set them.
     throw Error(WithFlagName(WithFlagName(e.what(), args.krr), args.kernel));
@@ -189,7 +201,7 @@ int RunFitQ(const FitQArgs& args) {
   nlohmann::json summary = {
       {"solver", report.solver},
       {"kernel", std::string(base::EnumName(kp.type))},
-      {"n", data.size()},
+      {"n", shard.total_rows},
       {"lambda", options.lambda},
       {"gamma", options.gamma},
       {"iterations", report.iterations},
@@ -203,24 +215,28 @@ int RunFitQ(const FitQArgs& args) {
        {{"kernel", OptionsJson(kernels::KernelParams::Schema(), kp)},
         {"krr", OptionsJson(KrrOptions::Schema(), options)}}},
   };
-  std::cout << summary.dump() << std::endl;
+  const bool root = comm.rank() == 0;  // the rank that prints and writes
+  if (root) std::cout << summary.dump() << std::endl;
   if (!args.output.empty() && !report.converged && !args.output_unconverged) {
     // Coefficients of a failed solve are not a usable Q_hat: an earlier --output is kept.
-    std::cerr << "fit-q: the solve did not converge (" << base::EnumName(report.termination)
-              << "); --output '" << args.output
-              << "' not written (add --output-unconverged to write it with q_hat = null)\n";
+    if (root)
+      std::cerr << "fit-q: the solve did not converge (" << base::EnumName(report.termination)
+                << "); --output '" << args.output
+                << "' not written (add --output-unconverged to write it with q_hat = null)\n";
   } else if (!args.output.empty()) {
     nlohmann::json full = summary;
     const kernels::KernelExpansion& q = krr.expansion();
     full["num_centers"] = q.size();
     full["beta"] = std::vector<double>(q.coefficients.data(), q.coefficients.data() + q.size());
     if (report.converged) {
+      // Every rank's Q_hat on its own rows, gathered on the root in the file's order.
       const Eigen::VectorXd q_hat = krr.Predict(data.states, data.actions);
-      full["q_hat"] = std::vector<double>(q_hat.data(), q_hat.data() + q_hat.size());
+      full["q_hat"] =
+          comm.Gatherv(std::vector<double>(q_hat.data(), q_hat.data() + q_hat.size()), 0);
     } else {
       full["q_hat"] = nullptr;  // coefficients of a failed solve are not a usable Q_hat
     }
-    base::WriteTextAtomically(args.output, full.dump() + "\n", "--output");
+    if (root) base::WriteTextAtomically(args.output, full.dump() + "\n", "--output");
   }
   return report.converged ? 0 : 1;
 }

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "command.hpp"
+#include "rkhs/base/comm.hpp"
 #include "rkhs/base/error.hpp"
 
 namespace {
@@ -42,9 +43,12 @@ int Main(int argc, char** argv) {
   app.require_subcommand(1);
   app.set_version_flag("--version", RKHS_VERSION);
   for (const auto& install : rkhs::cli::CommandInstallers()) install(app);
+  // Under mpirun every rank runs this program and meets the same error (or, in a distributed
+  // fit, the same agreed one, naming the rank that failed): only rank 0 prints it.
+  const bool quiet = rkhs::base::LaunchedRank() > 0;
   // Every usage error has one format and exit code 2, as rkhs::Error does.
-  auto usage_error = [](const std::string& message) {
-    std::cerr << "rkhs: error: " << message << "\n";
+  auto usage_error = [quiet](const std::string& message) {
+    if (!quiet) std::cerr << "rkhs: error: " << message << "\n";
     return 2;
   };
   if (argc >= 2 && argv[1][0] != '-') {
@@ -60,20 +64,20 @@ int Main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
-    return app.exit(e);
+    return quiet ? e.get_exit_code() : app.exit(e);
   } catch (const CLI::CallForAllHelp& e) {
-    return app.exit(e);
+    return quiet ? e.get_exit_code() : app.exit(e);
   } catch (const CLI::CallForVersion& e) {
-    return app.exit(e);
+    return quiet ? e.get_exit_code() : app.exit(e);
   } catch (const CLI::RuntimeError& e) {
     return e.get_exit_code();  // a command's own exit status (e.g. 1: some runs failed)
   } catch (const CLI::ParseError& e) {
     return usage_error(e.what());
   } catch (const rkhs::Error& e) {
-    std::cerr << "rkhs: error: " << e.what() << "\n";
+    if (!quiet) std::cerr << "rkhs: error: " << e.what() << "\n";
     return 2;
   } catch (const std::exception& e) {
-    std::cerr << "rkhs: internal error: " << e.what() << "\n";
+    if (!quiet) std::cerr << "rkhs: internal error: " << e.what() << "\n";
     return 3;
   }
   return 0;

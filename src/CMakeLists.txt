@@ -3,9 +3,26 @@
 rkhs_read_module_graph(${CMAKE_CURRENT_SOURCE_DIR}/modules.txt)
 
 rkhs_add_module(base
-  SOURCES base/atomic_file.cpp base/input_file.cpp base/memory.cpp base/process.cpp
+  SOURCES base/atomic_file.cpp base/comm.cpp base/input_file.cpp base/memory.cpp base/process.cpp
           base/random.cpp base/transitions.cpp
   PUBLIC_LIBS Eigen3::Eigen)
+# The world communicator (rkhs/base/comm.hpp): MPI's with RKHS_WITH_MPI, else one rank. Only
+# comm_mpi.cpp sees <mpi.h>: MPI's include directories and flags are set on that file alone (the
+# module's precompiled header stays valid for the others), its libraries linked to the module.
+if(RKHS_WITH_MPI)
+  target_sources(rkhs_base PRIVATE base/comm_mpi.cpp)
+  set_source_files_properties(base/comm_mpi.cpp PROPERTIES
+    SKIP_PRECOMPILE_HEADERS ON
+    INCLUDE_DIRECTORIES "${MPI_CXX_INCLUDE_DIRS}"
+    COMPILE_OPTIONS "${MPI_CXX_COMPILE_OPTIONS}"
+    COMPILE_DEFINITIONS "${MPI_CXX_COMPILE_DEFINITIONS}")
+  target_link_libraries(rkhs_base PRIVATE ${MPI_CXX_LIBRARIES})
+  if(MPI_CXX_LINK_FLAGS)
+    target_link_options(rkhs_base INTERFACE ${MPI_CXX_LINK_FLAGS})
+  endif()
+else()
+  target_sources(rkhs_base PRIVATE base/comm_serial.cpp)
+endif()
 
 rkhs_add_module(kernels
   SOURCES kernels/kernels.cpp kernels/kernel_expansion.cpp kernels/standardizer.cpp
@@ -17,6 +34,7 @@ rkhs_add_module(eval
           eval/solvers/solver_common.cpp eval/solvers/dense_lu.cpp eval/solvers/kgd.cpp
           eval/solvers/krylov.cpp eval/solvers/nystrom.cpp eval/solvers/nystrom_preconditioner.cpp
           eval/solvers/sparse_lu.cpp eval/solvers/solver_table.cpp eval/dense_system.cpp
+          eval/distributed_fit.cpp
   PRIVATE_LIBS UMFPACK::UMFPACK)
 
 rkhs_add_module(rl

@@ -100,6 +100,17 @@ if(RKHS_BUILD_EXPERIMENTS)
                                         ${PROJECT_SOURCE_DIR})
 endif()
 
+# fit-q under mpirun (2 and 3 ranks) against the single-process fit, and its errors (tests/mpi;
+# skipped, with a message, where mpirun is not installed).
+if(RKHS_BUILD_EXPERIMENTS AND RKHS_WITH_MPI)
+  foreach(case IN ITEMS equal errors)
+    add_test(NAME mpi_fit_q_${case}
+             COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/mpi/mpi_fit_q_test.py
+                     $<TARGET_FILE:rkhs> ${case})
+    set_tests_properties(mpi_fit_q_${case} PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900 RUN_SERIAL ON)
+  endforeach()
+endif()
+
 # The Python bindings: pytest on build/python, one CTest per test file (so -j runs
 # them side by side). Needs Debian's python3-pytest and python3-numpy.
 if(RKHS_BUILD_PYTHON)

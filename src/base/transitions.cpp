@@ -1,6 +1,7 @@
 // Transitions: validation and the CSV format of docs/interfaces.md.
 #include "rkhs/base/transitions.hpp"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
@@ -11,6 +12,7 @@
 #include <vector>
 
 #include "rkhs/base/atomic_file.hpp"
+#include "rkhs/base/comm.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/input_file.hpp"
 
@@ -163,6 +165,196 @@ Transitions ReadTransitionsCsv(const std::string& path) {
   return ParseTransitionsCsv(in, path);
 }
 
+namespace {
+
+// The columns of a transitions CSV, from its header row, and the parser of one data row.
+struct CsvLayout {
+  std::string path;
+  std::vector<std::string> header;
+  std::vector<int> s_cols, ns_cols, pi_cols;
+  int a_col = -1, r_col = -1, done_col = -1, na_col = -1;
+  int action_bound = kMaxActions;
+};
+
+// The parsed rows so far (row-major state blocks).
+struct CsvRows {
+  std::vector<double> s, ns, r, done, pi;
+  std::vector<int> a, na;
+};
+
+CsvLayout ParseHeader(std::vector<std::string> header, int header_line, const std::string& path) {
+  CsvLayout L;
+  L.path = path;
+  L.header = std::move(header);
+  const std::vector<std::string>& h = L.header;
+  std::map<std::string, int> columns;
+  for (int c = 0; c < static_cast<int>(h.size()); ++c) {
+    if (h[c].empty())
+      throw Error(path + ":" + std::to_string(header_line) + ": empty column name in the header");
+    if (!columns.emplace(h[c], c).second)
+      throw Error(path + ":" + std::to_string(header_line) + ": duplicate column '" +
+                  Excerpt(h[c]) + "'");
+  }
+  L.s_cols = IndexedColumns(columns, "s");
+  L.ns_cols = IndexedColumns(columns, "ns");
+  L.pi_cols = IndexedColumns(columns, "pi");
+  if (L.pi_cols.size() > static_cast<std::size_t>(kMaxActions))
+    throw Error(path + ":" + std::to_string(header_line) + ": " + std::to_string(L.pi_cols.size()) +
+                " probability columns, more than kMaxActions = " + std::to_string(kMaxActions));
+  auto required = [&](const std::string& name) {
+    auto it = columns.find(name);
+    if (it == columns.end())
+      throw Error(path + ":" + std::to_string(header_line) + ": missing column '" + name + "'");
+    return it->second;
+  };
+  if (L.s_cols.empty())
+    throw Error(path + ":" + std::to_string(header_line) + ": missing state columns s0, s1, ...");
+  if (L.ns_cols.size() != L.s_cols.size())
+    throw Error(path + ":" + std::to_string(header_line) + ": " + std::to_string(L.s_cols.size()) +
+                " state columns but " + std::to_string(L.ns_cols.size()) + " next-state columns");
+  L.a_col = required("a");
+  L.r_col = required("r");
+  L.done_col = required("done");
+  L.na_col = columns.count("na") ? columns.at("na") : -1;
+  const std::size_t known =
+      L.s_cols.size() + L.ns_cols.size() + L.pi_cols.size() + 3 + (L.na_col >= 0);
+  if (known != h.size()) {
+    for (const auto& [name, pos] : columns) {
+      (void)pos;
+      bool ok = name == "a" || name == "r" || name == "done" || name == "na";
+      for (const char* prefix : {"s", "ns", "pi"}) {
+        const std::string p(prefix);
+        if (name.rfind(p, 0) == 0) {
+          const std::string rest = name.substr(p.size());
+          if (!rest.empty() && rest.find_first_not_of("0123456789") == std::string::npos)
+            ok = ok || (rest.size() < 10 &&  // std::stoul would overflow beyond (found by fuzzing)
+                        std::stoul(rest) < (p == "pi" ? L.pi_cols.size() : L.s_cols.size()));
+        }
+      }
+      if (!ok)
+        throw Error(path + ":" + std::to_string(header_line) + ": unknown column '" +
+                    Excerpt(name) +
+                    "' (indexed columns must run s0..s{d-1}, ns0.., pi0.. without gaps)");
+    }
+  }
+  // Actions lie in [0, A): A is the number of pi columns if there are any, else at most
+  // kMaxActions (the action count is then 1 + the largest action).
+  L.action_bound = L.pi_cols.empty() ? kMaxActions : static_cast<int>(L.pi_cols.size());
+  return L;
+}
+
+// Parses one data row (trimmed, not blank, not a comment) of line `line_no` into `rows`.
+void ParseRow(const CsvLayout& L, const std::string& t, int line_no, CsvRows& rows) {
+  const std::string& path = L.path;
+  const std::vector<std::string>& header = L.header;
+  auto parse_number = [&](const std::string& field, const std::string& name) {
+    double v = 0.0;
+    const char* begin = field.data();
+    const char* end = begin + field.size();
+    auto [ptr, ec] = std::from_chars(begin, end, v);
+    if (field.empty() || ec != std::errc() || ptr != end)
+      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name + "': '" +
+                  Excerpt(field) + "' is not a number");
+    if (!std::isfinite(v))
+      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name +
+                  "': " + Excerpt(field) + " is not finite");
+    return v;
+  };
+  auto parse_action = [&](const std::string& field, const std::string& name) {
+    const double v = parse_number(field, name);
+    if (v < 0 || v != std::floor(v))
+      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name +
+                  "': " + Excerpt(field) + " is not a non-negative integer action");
+    if (v >= L.action_bound)
+      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name + "': action " +
+                  Excerpt(field) + " is out of range: " +
+                  (L.pi_cols.empty()
+                       ? "without pi columns actions must be below kMaxActions = " +
+                             std::to_string(kMaxActions)
+                       : "the file has " + std::to_string(L.pi_cols.size()) +
+                             " probability columns pi0..pi" + std::to_string(L.pi_cols.size() - 1)));
+    return static_cast<int>(v);
+  };
+  const std::size_t d = L.s_cols.size();
+  const auto f = SplitFields(t);
+  if (f.size() != header.size())
+    throw Error(path + ":" + std::to_string(line_no) + ": " + std::to_string(f.size()) +
+                " fields, the header has " + std::to_string(header.size()));
+  for (std::size_t k = 0; k < d; ++k)
+    rows.s.push_back(parse_number(f[L.s_cols[k]], header[L.s_cols[k]]));
+  for (std::size_t k = 0; k < d; ++k)
+    rows.ns.push_back(parse_number(f[L.ns_cols[k]], header[L.ns_cols[k]]));
+  rows.a.push_back(parse_action(f[L.a_col], "a"));
+  rows.r.push_back(parse_number(f[L.r_col], "r"));
+  const double dn = parse_number(f[L.done_col], "done");
+  if (dn != 0.0 && dn != 1.0)
+    throw Error(path + ":" + std::to_string(line_no) +
+                ": column 'done': " + Excerpt(f[L.done_col]) + " must be 0 or 1");
+  rows.done.push_back(dn);
+  if (L.na_col >= 0) rows.na.push_back(parse_action(f[L.na_col], "na"));
+  if (!L.pi_cols.empty()) {
+    double sum = 0.0;
+    for (int c : L.pi_cols) {
+      const double p = parse_number(f[c], header[c]);
+      if (p < 0.0)
+        throw Error(path + ":" + std::to_string(line_no) + ": column '" + header[c] +
+                    "': " + Excerpt(f[c]) + " is a negative probability");
+      rows.pi.push_back(p);
+      sum += p;
+    }
+    if (std::abs(sum - 1.0) > kProbabilityTolerance) {
+      std::ostringstream os;
+      os.precision(17);
+      os << path << ":" << line_no << ": probabilities pi0.. sum to " << sum
+         << ", not 1 (within 1e-9)";
+      throw Error(os.str());
+    }
+  }
+}
+
+// The rows as Transitions (any n >= 0), without num_actions and validation.
+Transitions ToTransitions(const CsvLayout& L, const CsvRows& rows) {
+  const Eigen::Index n = static_cast<Eigen::Index>(rows.r.size());
+  const Eigen::Index di = static_cast<Eigen::Index>(L.s_cols.size());
+  Transitions data;
+  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  data.states = Eigen::Map<const RowMajor>(rows.s.data(), n, di);
+  data.next_states = Eigen::Map<const RowMajor>(rows.ns.data(), n, di);
+  data.actions = Eigen::Map<const Eigen::VectorXi>(rows.a.data(), n);
+  data.rewards = Eigen::Map<const Eigen::VectorXd>(rows.r.data(), n);
+  data.done = Eigen::Map<const Eigen::VectorXd>(rows.done.data(), n);
+  if (L.na_col >= 0) data.next_actions = Eigen::Map<const Eigen::VectorXi>(rows.na.data(), n);
+  if (!L.pi_cols.empty()) {
+    const Eigen::Index A = static_cast<Eigen::Index>(L.pi_cols.size());
+    data.next_action_probs = Eigen::Map<const RowMajor>(rows.pi.data(), n, A);
+  }
+  return data;
+}
+
+// The largest action (or next action) of `data`; -1 if it has no rows.
+int MaxAction(const Transitions& data) {
+  if (data.size() == 0) return -1;
+  int max_action = data.actions.maxCoeff();
+  if (data.has_next_actions()) max_action = std::max(max_action, data.next_actions.maxCoeff());
+  return max_action;
+}
+
+// Sets num_actions (the pi columns, else 1 + max_action) and validates.
+void FinishTransitions(const CsvLayout& L, int max_action, Transitions& data) {
+  if (!L.pi_cols.empty()) {
+    const int A = static_cast<int>(L.pi_cols.size());
+    data.num_actions = A;
+    if (max_action >= data.num_actions)
+      throw Error(L.path + ": action " + std::to_string(max_action) +
+                  " appears but there are only " + std::to_string(A) +
+                  " probability columns pi0..pi" + std::to_string(A - 1));
+  } else {
+    data.num_actions = max_action + 1;
+  }
+}
+
+}  // namespace
+
 Transitions ParseTransitionsCsv(std::istream& in, const std::string& path) {
   std::string line;
   int line_no = 0;
@@ -187,152 +379,136 @@ Transitions ParseTransitionsCsv(std::istream& in, const std::string& path) {
     break;
   }
   if (header.empty()) throw Error(path + ": no header row");
-  const int header_line = line_no;
-  std::map<std::string, int> columns;
-  for (int c = 0; c < static_cast<int>(header.size()); ++c) {
-    if (header[c].empty())
-      throw Error(path + ":" + std::to_string(header_line) + ": empty column name in the header");
-    if (!columns.emplace(header[c], c).second)
-      throw Error(path + ":" + std::to_string(header_line) + ": duplicate column '" +
-                  Excerpt(header[c]) + "'");
-  }
-  const std::vector<int> s_cols = IndexedColumns(columns, "s");
-  const std::vector<int> ns_cols = IndexedColumns(columns, "ns");
-  const std::vector<int> pi_cols = IndexedColumns(columns, "pi");
-  if (pi_cols.size() > static_cast<std::size_t>(kMaxActions))
-    throw Error(path + ":" + std::to_string(header_line) + ": " + std::to_string(pi_cols.size()) +
-                " probability columns, more than kMaxActions = " + std::to_string(kMaxActions));
-  auto required = [&](const std::string& name) {
-    auto it = columns.find(name);
-    if (it == columns.end())
-      throw Error(path + ":" + std::to_string(header_line) + ": missing column '" + name + "'");
-    return it->second;
-  };
-  if (s_cols.empty())
-    throw Error(path + ":" + std::to_string(header_line) + ": missing state columns s0, s1, ...");
-  if (ns_cols.size() != s_cols.size())
-    throw Error(path + ":" + std::to_string(header_line) + ": " + std::to_string(s_cols.size()) +
-                " state columns but " + std::to_string(ns_cols.size()) + " next-state columns");
-  const int a_col = required("a"), r_col = required("r"), done_col = required("done");
-  const int na_col = columns.count("na") ? columns.at("na") : -1;
-  const std::size_t known = s_cols.size() + ns_cols.size() + pi_cols.size() + 3 + (na_col >= 0);
-  if (known != header.size()) {
-    for (const auto& [name, pos] : columns) {
-      (void)pos;
-      bool ok = name == "a" || name == "r" || name == "done" || name == "na";
-      for (const char* prefix : {"s", "ns", "pi"}) {
-        const std::string p(prefix);
-        if (name.rfind(p, 0) == 0) {
-          const std::string rest = name.substr(p.size());
-          if (!rest.empty() && rest.find_first_not_of("0123456789") == std::string::npos)
-            ok = ok || (rest.size() < 10 &&  // std::stoul would overflow beyond (found by fuzzing)
-                        std::stoul(rest) < (p == "pi" ? pi_cols.size() : s_cols.size()));
-        }
-      }
-      if (!ok)
-        throw Error(path + ":" + std::to_string(header_line) + ": unknown column '" +
-                    Excerpt(name) +
-                    "' (indexed columns must run s0..s{d-1}, ns0.., pi0.. without gaps)");
-    }
-  }
-
-  const std::size_t d = s_cols.size();
-  std::vector<double> s, ns, r, done, pi;
-  std::vector<int> a, na;
-  auto parse_number = [&](const std::string& field, const std::string& name) {
-    double v = 0.0;
-    const char* begin = field.data();
-    const char* end = begin + field.size();
-    auto [ptr, ec] = std::from_chars(begin, end, v);
-    if (field.empty() || ec != std::errc() || ptr != end)
-      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name + "': '" +
-                  Excerpt(field) + "' is not a number");
-    if (!std::isfinite(v))
-      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name +
-                  "': " + Excerpt(field) + " is not finite");
-    return v;
-  };
-  // Actions lie in [0, A): A is the number of pi columns if there are any, else at most
-  // kMaxActions (the action count is then 1 + the largest action).
-  const int action_bound = pi_cols.empty() ? kMaxActions : static_cast<int>(pi_cols.size());
-  auto parse_action = [&](const std::string& field, const std::string& name) {
-    const double v = parse_number(field, name);
-    if (v < 0 || v != std::floor(v))
-      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name +
-                  "': " + Excerpt(field) + " is not a non-negative integer action");
-    if (v >= action_bound)
-      throw Error(path + ":" + std::to_string(line_no) + ": column '" + name + "': action " +
-                  Excerpt(field) + " is out of range: " +
-                  (pi_cols.empty()
-                       ? "without pi columns actions must be below kMaxActions = " +
-                             std::to_string(kMaxActions)
-                       : "the file has " + std::to_string(pi_cols.size()) +
-                             " probability columns pi0..pi" + std::to_string(pi_cols.size() - 1)));
-    return static_cast<int>(v);
-  };
+  const CsvLayout layout = ParseHeader(std::move(header), line_no, path);
+  CsvRows rows;
   while (next_line()) {
     const std::string t = Trim(line);
     if (t.empty() || t[0] == '#') continue;
-    const auto f = SplitFields(t);
-    if (f.size() != header.size())
-      throw Error(path + ":" + std::to_string(line_no) + ": " + std::to_string(f.size()) +
-                  " fields, the header has " + std::to_string(header.size()));
-    for (std::size_t k = 0; k < d; ++k) s.push_back(parse_number(f[s_cols[k]], header[s_cols[k]]));
-    for (std::size_t k = 0; k < d; ++k)
-      ns.push_back(parse_number(f[ns_cols[k]], header[ns_cols[k]]));
-    a.push_back(parse_action(f[a_col], "a"));
-    r.push_back(parse_number(f[r_col], "r"));
-    const double dn = parse_number(f[done_col], "done");
-    if (dn != 0.0 && dn != 1.0)
-      throw Error(path + ":" + std::to_string(line_no) +
-                  ": column 'done': " + Excerpt(f[done_col]) + " must be 0 or 1");
-    done.push_back(dn);
-    if (na_col >= 0) na.push_back(parse_action(f[na_col], "na"));
-    if (!pi_cols.empty()) {
-      double sum = 0.0;
-      for (int c : pi_cols) {
-        const double p = parse_number(f[c], header[c]);
-        if (p < 0.0)
-          throw Error(path + ":" + std::to_string(line_no) + ": column '" + header[c] +
-                      "': " + Excerpt(f[c]) + " is a negative probability");
-        pi.push_back(p);
-        sum += p;
-      }
-      if (std::abs(sum - 1.0) > kProbabilityTolerance) {
-        std::ostringstream os;
-        os.precision(17);
-        os << path << ":" << line_no << ": probabilities pi0.. sum to " << sum
-           << ", not 1 (within 1e-9)";
-        throw Error(os.str());
-      }
-    }
+    ParseRow(layout, t, line_no, rows);
   }
-  const Eigen::Index n = static_cast<Eigen::Index>(r.size());
-  if (n == 0) throw Error(path + ": no transitions after the header");
-
-  Transitions data;
-  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-  const Eigen::Index di = static_cast<Eigen::Index>(d);
-  data.states = Eigen::Map<const RowMajor>(s.data(), n, di);
-  data.next_states = Eigen::Map<const RowMajor>(ns.data(), n, di);
-  data.actions = Eigen::Map<const Eigen::VectorXi>(a.data(), n);
-  data.rewards = Eigen::Map<const Eigen::VectorXd>(r.data(), n);
-  data.done = Eigen::Map<const Eigen::VectorXd>(done.data(), n);
-  if (na_col >= 0) data.next_actions = Eigen::Map<const Eigen::VectorXi>(na.data(), n);
-  int max_action = data.actions.maxCoeff();
-  if (data.has_next_actions()) max_action = std::max(max_action, data.next_actions.maxCoeff());
-  if (!pi_cols.empty()) {
-    const Eigen::Index A = static_cast<Eigen::Index>(pi_cols.size());
-    data.next_action_probs = Eigen::Map<const RowMajor>(pi.data(), n, A);
-    data.num_actions = static_cast<int>(A);
-    if (max_action >= data.num_actions)
-      throw Error(path + ": action " + std::to_string(max_action) + " appears but there are only " +
-                  std::to_string(A) + " probability columns pi0..pi" + std::to_string(A - 1));
-  } else {
-    data.num_actions = max_action + 1;
-  }
+  if (rows.r.empty()) throw Error(path + ": no transitions after the header");
+  Transitions data = ToTransitions(layout, rows);
+  FinishTransitions(layout, MaxAction(data), data);
   data.Validate();
   return data;
+}
+
+TransitionsShard ReadTransitionsCsvShard(const std::string& path, const Comm& comm) {
+  TransitionsShard shard;
+  if (comm.size() == 1) {
+    shard.data = ReadTransitionsCsv(path);
+    shard.total_rows = shard.data.size();
+    shard.has_next_actions = shard.data.has_next_actions();
+    shard.has_next_action_probs = shard.data.has_next_action_probs();
+    return shard;
+  }
+  const int R = comm.size(), rank = comm.rank();
+  CsvLayout layout;
+  std::uintmax_t lo = 0, hi = 0;
+  int header_line = 0;
+  std::int64_t lines_here = 0;
+  // 1. Every rank: the header (the same for all), its byte range cut at line boundaries, and the
+  // number of lines in it (for the line numbers of messages).
+  Collectively(comm, [&] {
+    CheckInputFile(path, "transitions file", kMaxCsvFileBytes);
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(path, ec))
+      throw Error("transitions file '" + path +
+                  "': not a regular file; ranks read a file in byte ranges (it cannot be a pipe "
+                  "or a device)");
+    const std::uintmax_t size = std::filesystem::file_size(path, ec);
+    if (ec) throw Error("transitions file '" + path + "': cannot read its size");
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw Error("transitions file '" + path + "': cannot open");
+    std::string line;
+    std::vector<std::string> header;
+    std::uintmax_t pos = 0;
+    while (ReadLineBounded(in, line, path, header_line + 1)) {
+      ++header_line;
+      pos += line.size() + 1;
+      if (header_line == 1 && line.rfind("\xEF\xBB\xBF", 0) == 0) line.erase(0, 3);  // UTF-8 BOM
+      const std::string t = Trim(line);
+      if (t.empty() || t[0] == '#') continue;
+      header = SplitFields(t);
+      break;
+    }
+    if (header.empty()) throw Error(path + ": no header row");
+    layout = ParseHeader(std::move(header), header_line, path);
+    const std::uintmax_t begin = std::min(pos, size);
+    // Rank r's lines are those that start in [begin + r span / R, begin + (r + 1) span / R).
+    auto line_start_at_or_after = [&](std::uintmax_t x) -> std::uintmax_t {
+      if (x <= begin) return begin;
+      if (x >= size) return size;
+      in.clear();
+      in.seekg(static_cast<std::streamoff>(x - 1));
+      char c = 0;
+      while (in.get(c)) {
+        if (c == '\n') return static_cast<std::uintmax_t>(in.tellg());
+      }
+      return size;
+    };
+    const std::uintmax_t span = size - begin;
+    const auto nominal = [&](int r) {
+      return begin + static_cast<std::uintmax_t>(
+                         (static_cast<unsigned __int128>(span) * static_cast<unsigned>(r)) /
+                         static_cast<unsigned>(R));
+    };
+    lo = line_start_at_or_after(nominal(rank));
+    hi = line_start_at_or_after(nominal(rank + 1));
+    // Lines in [lo, hi): its newlines, and a last line without one at the end of the file.
+    in.clear();
+    in.seekg(static_cast<std::streamoff>(lo));
+    std::vector<char> buf(std::size_t{1} << 20);
+    std::uintmax_t left = hi - lo;
+    char last = '\n';
+    while (left > 0) {
+      const std::size_t want = static_cast<std::size_t>(std::min<std::uintmax_t>(left, buf.size()));
+      in.read(buf.data(), static_cast<std::streamsize>(want));
+      if (static_cast<std::size_t>(in.gcount()) != want)
+        throw Error("transitions file '" + path + "': read failed (changed while read?)");
+      lines_here += std::count(buf.data(), buf.data() + want, '\n');
+      last = buf[want - 1];
+      left -= want;
+    }
+    if (hi > lo && last != '\n') ++lines_here;
+  });
+  const std::vector<std::int64_t> lines = comm.Allgather(lines_here);
+  int line_no = header_line;
+  for (int r = 0; r < rank; ++r) line_no += static_cast<int>(lines[static_cast<std::size_t>(r)]);
+  // 2. Every rank parses its own lines.
+  CsvRows rows;
+  Collectively(comm, [&] {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw Error("transitions file '" + path + "': cannot open");
+    in.seekg(static_cast<std::streamoff>(lo));
+    std::string line;
+    std::uintmax_t pos = lo;
+    while (pos < hi && ReadLineBounded(in, line, path, line_no + 1)) {
+      ++line_no;
+      pos += line.size() + 1;
+      const std::string t = Trim(line);
+      if (t.empty() || t[0] == '#') continue;
+      ParseRow(layout, t, line_no, rows);
+    }
+  });
+  // 3. The global row count and action count.
+  const std::vector<std::int64_t> counts =
+      comm.Allgather(static_cast<std::int64_t>(rows.r.size()));
+  for (int r = 0; r < R; ++r) {
+    if (r < rank) shard.first_row += counts[static_cast<std::size_t>(r)];
+    shard.total_rows += counts[static_cast<std::size_t>(r)];
+  }
+  if (shard.total_rows == 0) throw Error(path + ": no transitions after the header");
+  shard.has_next_actions = layout.na_col >= 0;
+  shard.has_next_action_probs = !layout.pi_cols.empty();
+  shard.data = ToTransitions(layout, rows);
+  std::int64_t max_action = MaxAction(shard.data);
+  comm.AllreduceMax(&max_action, 1);
+  Collectively(comm, [&] {
+    FinishTransitions(layout, static_cast<int>(max_action), shard.data);
+    if (shard.data.size() > 0) shard.data.Validate();
+  });
+  return shard;
 }
 
 void WriteTransitionsCsv(const std::string& path, const Transitions& data,

@@ -17,8 +17,10 @@ Eigen::VectorXd KrrProblem::ToOriginalOrder(const Eigen::VectorXd& sorted) const
 }
 
 KrrProblem BuildProblem(const base::Transitions& data, const kernels::StateActionKernel& kernel,
-                        NextActionForm form, bool standardize) {
-  data.Validate();
+                        NextActionForm form, bool standardize,
+                        const kernels::Standardizer* fitted) {
+  const bool empty_shard = fitted != nullptr && data.size() == 0;
+  if (!empty_shard) data.Validate();
   const Eigen::Index n = data.size();
   const Eigen::Index d = data.dim();
   const int A = data.num_actions;
@@ -29,12 +31,12 @@ KrrProblem BuildProblem(const base::Transitions& data, const kernels::StateActio
   if (bandwidths.size() != 0 && bandwidths.size() != d)
     throw Error(FieldValue("bandwidths.size()", bandwidths.size()) +
                 ": must equal the state dimension d = " + std::to_string(d));
-  if (form == NextActionForm::kSampled && !data.has_next_actions())
+  if (form == NextActionForm::kSampled && !data.has_next_actions() && !empty_shard)
     throw Error(
         "next_actions: missing; the sampled next-action form needs a'_i for every transition "
         "(in a transitions CSV: add the column 'na', or the columns pi0..pi" +
         std::to_string(A - 1) + " of pi(.|s') for the expected form)");
-  if (form == NextActionForm::kExpected && !data.has_next_action_probs())
+  if (form == NextActionForm::kExpected && !data.has_next_action_probs() && !empty_shard)
     throw Error(
         "next_action_probs: missing; the expected next-action form needs pi(.|s'_i) for every "
         "transition (in a transitions CSV: add the columns pi0..pi" +
@@ -61,8 +63,9 @@ KrrProblem BuildProblem(const base::Transitions& data, const kernels::StateActio
   for (Eigen::Index i = 0; i < n; ++i) ++p.block_start[data.actions[i] + 1];
   for (int a = 0; a < A; ++a) p.block_start[a + 1] += p.block_start[a];
 
-  p.standardizer =
-      standardize ? kernels::Standardizer::Fit(data.states) : kernels::Standardizer::Identity(d);
+  p.standardizer = fitted        ? *fitted
+                   : standardize ? kernels::Standardizer::Fit(data.states)
+                                 : kernels::Standardizer::Identity(d);
   p.states.resize(n, d);
   p.next_states.resize(n, d);
   p.actions.resize(n);

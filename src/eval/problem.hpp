@@ -45,9 +45,12 @@ struct KrrProblem {
 };
 
 /// Validates `data` for `kernel` and `form` (throws rkhs::Error naming the field) and builds the
-/// sorted problem. O(n (d + A)) time and memory.
+/// sorted problem. O(n (d + A)) time and memory. `fitted`: the standardizer to use instead of
+/// fitting one on `data` (one rank's rows of a distributed fit, standardized as the whole data
+/// set; such a shard may be empty: its n = 0 problem then checks the kernel only).
 KrrProblem BuildProblem(const base::Transitions& data, const kernels::StateActionKernel& kernel,
-                        NextActionForm form, bool standardize);
+                        NextActionForm form, bool standardize,
+                        const kernels::Standardizer* fitted = nullptr);
 
 /// Kernel evaluations of one product with K (sum_a n_a^2) and with C (sum_b |rows_b| n_b).
 double KernelEvaluationsOfK(const KrrProblem& p);

@@ -9,6 +9,8 @@
 
 namespace rkhs::base {
 
+class Comm;  // rkhs/base/comm.hpp
+
 /// n transitions of a d-dimensional state and A discrete actions. Row i of every matrix and
 /// entry i of every vector belong to transition i.
 struct Transitions {
@@ -54,6 +56,26 @@ Transitions ReadTransitionsCsv(const std::string& path);
 
 /// ReadTransitionsCsv on a stream; `source` names it in messages (in place of the file name).
 Transitions ParseTransitionsCsv(std::istream& in, const std::string& source);
+
+/// The rows of one rank of a distributed read (ReadTransitionsCsvShard).
+struct TransitionsShard {
+  /// This rank's rows, in file order (possibly none); num_actions is the whole file's.
+  Transitions data;
+  Eigen::Index first_row = 0;   ///< the file's row index of data's first row
+  Eigen::Index total_rows = 0;  ///< rows of the whole file (every rank's together)
+  /// The file's optional columns (na; pi0..), known also to a rank without rows.
+  bool has_next_actions = false, has_next_action_probs = false;
+};
+
+/// ReadTransitionsCsv by the comm.size() ranks of `comm` together, each parsing its own part: the
+/// lines after the header row are cut into comm.size() byte ranges of about equal length at line
+/// boundaries (rank r reads the lines that start in [h + r (size - h) / R, h + (r + 1) (size - h)
+/// / R), h the first byte after the header), the header is parsed by every rank and counted
+/// once. A collective. Messages are ReadTransitionsCsv's, with the same line numbers; an error on
+/// any rank is thrown on every rank (base::CollectiveError, "rank R: <file>:<line>: ..."). The
+/// file must be a regular file (a pipe cannot be read in ranges). With one rank: exactly
+/// ReadTransitionsCsv.
+TransitionsShard ReadTransitionsCsvShard(const std::string& path, const Comm& comm);
 
 /// Writes the CSV (17 significant digits), including the optional columns that are present.
 /// Writes to PATH.tmp and renames, so no half-written file is left behind. Each line of

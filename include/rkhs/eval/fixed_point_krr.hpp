@@ -67,6 +67,10 @@
 #include "rkhs/kernels/kernel_expansion.hpp"
 #include "rkhs/kernels/state_action_kernel.hpp"
 
+namespace rkhs::base {
+class Comm;  // rkhs/base/comm.hpp
+}  // namespace rkhs::base
+
 namespace rkhs::eval {
 
 /// The largest values of FixedPointKrr::Options' integer fields (the bounds its schema states):
@@ -224,6 +228,23 @@ class FixedPointKrr {
   /// Numerical failure (divergence, singular system, no convergence) is reported with
   /// converged = false and a message; the coefficients are then not usable.
   SolveReport Fit(const base::Transitions& data, const kernels::StateActionKernel& kernel);
+
+  /// Fit with solver = nystrom on data spread over the ranks of `comm` (docs/design.md §9), a
+  /// collective: every rank calls it with the same options and kernel and its own rows `shard`
+  /// (rank r's rows following rank r - 1's in the data set's order, as
+  /// base::ReadTransitionsCsvShard reads them; a rank may have none; num_actions the whole
+  /// set's). The landmarks are those Fit picks on the whole data set (uniform: from the global
+  /// action counts and the seed; kmeans++ and standardize gather the states, O(n d) per rank
+  /// while selecting); each rank accumulates Psi^T (Psi - gamma Psi') and Psi^T r over its own
+  /// rows in chunks, one sum over the ranks gives the m x m system, every rank solves it and
+  /// takes rank 0's solution. Afterwards expansion() and Predict() are Fit's on every rank.
+  /// Equals Fit on the whole data set up to the order of the sums (docs/design.md §9: relative
+  /// differences of about cond * 1e-16). Memory per rank: O(n_rank (d + A)) for its rows plus
+  /// Fit's O(16 m^2), never n x m. Errors are Fit's, thrown on every rank (an error in one
+  /// rank's rows as base::CollectiveError naming the rank). Throws rkhs::Error for a solver
+  /// other than nystrom.
+  SolveReport FitDistributed(const base::Transitions& shard,
+                             const kernels::StateActionKernel& kernel, const base::Comm& comm);
 
   /// Q_hat(s_i, a_i) at raw states. Requires a converged Fit.
   Eigen::VectorXd Predict(const Eigen::Ref<const Eigen::MatrixXd>& states,

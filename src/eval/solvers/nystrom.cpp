@@ -294,43 +294,53 @@ ChunkColumns ChunkFeatures(const KrrProblem& p, const kernels::Kernel& kernel,
   return cols;
 }
 
-void AssembleNystromSystem(const KrrProblem& p, const kernels::Kernel& kernel,
-                           const std::vector<Eigen::Index>& selected, double lambda_n, double gamma,
-                           NystromSystem& sys, double* evaluations) {
-  const int A = p.num_actions;
-  const Eigen::Index d = p.d;
+void PrepareLandmarks(const kernels::Kernel& kernel, int num_actions,
+                      const std::vector<Eigen::Index>& selected,
+                      const std::vector<int>& selected_actions, const Eigen::MatrixXd& Zsel,
+                      NystromSystem& sys, double* evaluations) {
+  const int A = num_actions;
+  const Eigen::Index d = Zsel.cols();
   double total_evaluations = 0.0;
   // Per action: its selected landmarks, whitened (K_zz,b = L_b L_b^T), dependent ones dropped.
   sys.landmarks.clear();
   sys.whitening.clear();
   sys.offset.assign(A + 1, 0);
   sys.selected = static_cast<Eigen::Index>(selected.size());
-  {
-    std::size_t l = 0;
-    for (int b = 0; b < A; ++b) {
-      std::vector<Eigen::Index> block;
-      while (l < selected.size() && p.actions[selected[l]] == b) block.push_back(selected[l++]);
-      RKHS_CHECK(l == selected.size() || p.actions[selected[l]] > b, "landmarks grouped by action");
-      Eigen::MatrixXd Zb(static_cast<Eigen::Index>(block.size()), d);
-      for (std::size_t q = 0; q < block.size(); ++q) Zb.row(q) = p.states.row(block[q]);
-      std::vector<Eigen::Index> local;
-      if (block.empty()) {
-        sys.whitening.emplace_back();
-      } else {
-        sys.whitening.push_back(Whitening(kernel, Zb, local, &total_evaluations));
-      }
-      for (const Eigen::Index q : local) sys.landmarks.push_back(block[q]);
-      sys.offset[b + 1] = static_cast<Eigen::Index>(sys.landmarks.size());
+  std::vector<std::size_t> kept_rows;  // rows of Zsel kept
+  std::size_t l = 0;
+  for (int b = 0; b < A; ++b) {
+    std::vector<std::size_t> block;  // rows of Zsel of action b
+    while (l < selected.size() && selected_actions[l] == b) block.push_back(l++);
+    RKHS_CHECK(l == selected.size() || selected_actions[l] > b, "landmarks grouped by action");
+    Eigen::MatrixXd Zb(static_cast<Eigen::Index>(block.size()), d);
+    for (std::size_t q = 0; q < block.size(); ++q)
+      Zb.row(static_cast<Eigen::Index>(q)) = Zsel.row(static_cast<Eigen::Index>(block[q]));
+    std::vector<Eigen::Index> local;
+    if (block.empty()) {
+      sys.whitening.emplace_back();
+    } else {
+      sys.whitening.push_back(Whitening(kernel, Zb, local, &total_evaluations));
     }
+    for (const Eigen::Index q : local) {
+      sys.landmarks.push_back(selected[block[static_cast<std::size_t>(q)]]);
+      kept_rows.push_back(block[static_cast<std::size_t>(q)]);
+    }
+    sys.offset[b + 1] = static_cast<Eigen::Index>(sys.landmarks.size());
   }
-  const std::vector<Eigen::Index>& landmarks = sys.landmarks;
-  const std::vector<Eigen::Index>& offset = sys.offset;
-  const Eigen::Index m = static_cast<Eigen::Index>(landmarks.size());
+  const Eigen::Index m = static_cast<Eigen::Index>(sys.landmarks.size());
   sys.Z.resize(m, d);
-  for (Eigen::Index l = 0; l < m; ++l) {
-    RKHS_CHECK(l == 0 || landmarks[l - 1] < landmarks[l], "landmarks increasing");
-    sys.Z.row(l) = p.states.row(landmarks[l]);
+  for (Eigen::Index k = 0; k < m; ++k) {
+    RKHS_CHECK(k == 0 || sys.landmarks[k - 1] < sys.landmarks[k], "landmarks increasing");
+    sys.Z.row(k) = Zsel.row(static_cast<Eigen::Index>(kept_rows[static_cast<std::size_t>(k)]));
   }
+  if (evaluations) *evaluations += total_evaluations;
+}
+
+void AccumulateNystromRows(const KrrProblem& p, const kernels::Kernel& kernel, double gamma,
+                           NystromSystem& sys, double* evaluations) {
+  const Eigen::Index d = p.d;
+  const std::vector<Eigen::Index>& offset = sys.offset;
+  const Eigen::Index m = static_cast<Eigen::Index>(sys.landmarks.size());
   const Eigen::MatrixXd& Z = sys.Z;
   auto width = [&](int b) { return offset[b + 1] - offset[b]; };
   const Eigen::Index widest = sys.Widest();
@@ -375,15 +385,31 @@ void AssembleNystromSystem(const KrrProblem& p, const kernels::Kernel& kernel,
     }
   }
 
-  // Fixed-order reduction, then the ridge term: lambda n L^-1 K_zz L^-T = lambda n I.
+  // Fixed-order reduction.
   M = partial_M[0];
   rhs = partial_rhs[0];
   for (int part = 1; part < partitions; ++part) {
     M += partial_M[part];
     rhs += partial_rhs[part];
   }
-  M.diagonal().array() += lambda_n;
-  if (evaluations) *evaluations += total_evaluations + chunk_evaluations;
+  if (evaluations) *evaluations += chunk_evaluations;
+}
+
+void AssembleNystromSystem(const KrrProblem& p, const kernels::Kernel& kernel,
+                           const std::vector<Eigen::Index>& selected, double lambda_n, double gamma,
+                           NystromSystem& sys, double* evaluations) {
+  std::vector<int> actions(selected.size());
+  Eigen::MatrixXd Zsel(static_cast<Eigen::Index>(selected.size()), p.d);
+  for (std::size_t l = 0; l < selected.size(); ++l) {
+    actions[l] = p.actions[selected[l]];
+    Zsel.row(static_cast<Eigen::Index>(l)) = p.states.row(selected[l]);
+  }
+  double e = 0.0;
+  PrepareLandmarks(kernel, p.num_actions, selected, actions, Zsel, sys, &e);
+  AccumulateNystromRows(p, kernel, gamma, sys, &e);
+  // The ridge term: lambda n L^-1 K_zz L^-T = lambda n I.
+  sys.M.diagonal().array() += lambda_n;
+  if (evaluations) *evaluations += e;
 }
 
 void SolveNystrom(const NystromSystem& sys, const FixedPointKrr::Options& o,

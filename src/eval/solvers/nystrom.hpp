@@ -87,6 +87,24 @@ ChunkColumns ChunkFeatures(const KrrProblem& problem, const kernels::Kernel& sta
                            const std::vector<Eigen::LLT<Eigen::MatrixXd>>* whitening,
                            FeatureScratch& scratch, double& evaluations);
 
+/// The landmark half of AssembleNystromSystem: from the selected landmarks (sorted positions
+/// `selected`, their actions, non-decreasing, and their states, the rows of Zsel), per action the
+/// whitening factor and the landmarks kept (dependent ones dropped): fills selected, landmarks,
+/// offset, whitening and Z. Depends on nothing but its arguments: every rank of a distributed fit
+/// computes the same. Adds the kernel evaluations to the counter.
+void PrepareLandmarks(const kernels::Kernel& state_kernel, int num_actions,
+                      const std::vector<Eigen::Index>& selected,
+                      const std::vector<int>& selected_actions, const Eigen::MatrixXd& Zsel,
+                      NystromSystem& system, double* evaluations);
+
+/// The row half: system.M = Psi^T (Psi - gamma Psi') and system.rhs = Psi^T r over the rows of
+/// `problem` (without the ridge term), on the landmarks PrepareLandmarks set. The rows are cut by
+/// FeatureChunks and accumulated in a fixed number of partitions (each by one thread, in order)
+/// summed in a fixed order. A distributed fit calls it on each rank's rows and sums the ranks'
+/// results.
+void AccumulateNystromRows(const KrrProblem& problem, const kernels::Kernel& state_kernel,
+                           double gamma, NystromSystem& system, double* evaluations);
+
 /// Assembles NystromSystem from the selected landmarks (as from SelectLandmarks). Landmarks
 /// numerically dependent on the others of their action (conditional variance below 1e-12 of
 /// the largest, e.g. repeated states) are dropped. Rows are accumulated in a fixed number of
