@@ -177,10 +177,12 @@ int RunFitQ(const FitQArgs& args) {
   ApplyFlags(KrrOptions::Schema(), krr_flags, options);
   std::string why;
   if (!options.IsValid(&why)) throw Error(WithFlagName(why, args.krr));
-  if (distributed && options.solver != eval::SolverType::kNystrom)
-    throw Error("--solver " + std::string(base::EnumName(options.solver)) +
-                ": under mpirun (" + std::to_string(comm.size()) +
-                " ranks) fit-q runs --solver nystrom only");
+  if (distributed && options.solver != eval::SolverType::kNystrom &&
+      !(options.matrix_free && eval::SolverInfoOf(options.solver).capabilities.matrix_free))
+    throw Error("--solver " + std::string(base::EnumName(options.solver)) + ": under mpirun (" +
+                std::to_string(comm.size()) +
+                " ranks) fit-q runs --solver nystrom, or --matrix-free with --solver gmres, "
+                "bicgstab or kgd");
 
   kernels::KernelParams kp;
   ApplyFlags(kernels::KernelParams::Schema(), args.kernel, kp);

@@ -16,6 +16,7 @@ packages=(
   nlohmann-json3-dev       # JSON output
   python3-matplotlib       # plots
   pybind11-dev python3-dev python3-numpy python3-pytest   # the Python module rkhs and its tests
+  libopenmpi-dev openmpi-bin   # fit-q under mpirun (RKHS_WITH_MPI) and its tests
 )
 if [[ "${RKHS_SETUP_BENCH_EXTRAS:-0}" == 1 ]]; then
   # Only for bench/compare_python.py and the BLAS-backend comparison.

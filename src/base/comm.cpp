@@ -187,10 +187,11 @@ void Collectively(const Comm& comm, const std::function<void()>& work) {
     if (failure) std::rethrow_exception(failure);
     return;
   }
-  // The lowest failing rank: the largest of -rank over the failing ones.
-  std::int64_t flag = failure ? -static_cast<std::int64_t>(comm.rank()) : std::int64_t{1};
+  // The lowest failing rank: the largest of -rank over the failing ones (-size: none failed).
+  const std::int64_t none = -static_cast<std::int64_t>(comm.size());
+  std::int64_t flag = failure ? -static_cast<std::int64_t>(comm.rank()) : none;
   comm.AllreduceMax(&flag, 1);
-  if (flag > 0) return;
+  if (flag == none) return;
   const int failed = static_cast<int>(-flag);
   throw CollectiveError(failed, comm.BroadcastString(message, failed));
 }

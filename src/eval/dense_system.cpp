@@ -167,7 +167,8 @@ std::unique_ptr<LinearOperator> IterativeOperator(const Problem& problem, Worksp
   const FixedPointKrr::Options& o = problem.options;
   if (o.matrix_free)
     return std::make_unique<MatrixFreeOperator>(p, problem.kernel.state_kernel(), problem.lambda_n,
-                                                o.gamma);
+                                                o.gamma, MatrixFreeOperator::kDouble,
+                                                problem.comm);
   AssembleDense(p, problem.kernel, problem.lambda_n, o.gamma, o.next_action, ws.system);
   rep.kernel_evaluations += DenseAssemblyEvaluations(p, o.next_action);
   return std::make_unique<DenseOperator>(ws.system);

@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <cstring>
 #include <limits>
+#include <string>
 #include <vector>
 
 #include "problem.hpp"
@@ -107,6 +108,46 @@ double AllreduceMaxNonNegative(double x, const base::Comm& comm) {
   return x;
 }
 
+// The names of the solvers that take matrix_free, from the table.
+std::vector<std::string> MatrixFreeSolverNames() {
+  std::vector<std::string> names;
+  for (const SolverInfo& s : Solvers())
+    if (s.capabilities.matrix_free) names.emplace_back(s.name);
+  return names;
+}
+
+// Every rank's rows, in rank order (the whole data set in its file order), on every rank. The
+// optional columns are the file's: a rank without rows has none of its own.
+base::Transitions GatherTransitions(const base::Transitions& shard, const base::Comm& comm) {
+  std::int64_t has[2] = {shard.has_next_actions() ? 1 : 0, shard.has_next_action_probs() ? 1 : 0};
+  comm.AllreduceMax(has, 2);
+  auto gather_ints = [&](const Eigen::VectorXi& v) {
+    const std::vector<int> all = comm.Allgatherv(std::vector<int>(v.data(), v.data() + v.size()));
+    return Eigen::VectorXi(Eigen::Map<const Eigen::VectorXi>(all.data(),
+                                                             static_cast<Eigen::Index>(all.size())));
+  };
+  auto gather_doubles = [&](const Eigen::VectorXd& v) {
+    const std::vector<double> all =
+        comm.Allgatherv(std::vector<double>(v.data(), v.data() + v.size()));
+    return Eigen::VectorXd(Eigen::Map<const Eigen::VectorXd>(
+        all.data(), static_cast<Eigen::Index>(all.size())));
+  };
+  base::Transitions all;
+  all.num_actions = shard.num_actions;
+  all.states = GatherRows(shard.states, comm);
+  all.next_states = GatherRows(shard.next_states, comm);
+  all.actions = gather_ints(shard.actions);
+  all.rewards = gather_doubles(shard.rewards);
+  all.done = gather_doubles(shard.done);
+  if (has[0]) all.next_actions = gather_ints(shard.next_actions);
+  if (has[1]) {
+    Eigen::MatrixXd probs = shard.next_action_probs;
+    if (probs.size() == 0) probs.resize(0, shard.num_actions);
+    all.next_action_probs = GatherRows(probs, comm);
+  }
+  return all;
+}
+
 }  // namespace
 
 SolveReport FixedPointKrr::FitDistributed(const base::Transitions& shard,
@@ -118,9 +159,17 @@ SolveReport FixedPointKrr::FitDistributed(const base::Transitions& shard,
   report_.solver = std::string(base::EnumName(o.solver));
   report_.message = "no fit: the last Fit threw on invalid input";
   expansion_ = kernels::KernelExpansion{};
-  if (o.solver != SolverType::kNystrom)
-    throw Error("solver = " + report_.solver +
-                ": a distributed fit (several ranks) supports solver = nystrom only");
+  if (o.solver != SolverType::kNystrom) {
+    if (!o.matrix_free || !SolverInfoOf(o.solver).capabilities.matrix_free)
+      throw Error("solver = " + report_.solver +
+                  ": a distributed fit (several ranks) supports solver = nystrom, or "
+                  "matrix_free = true with solver = " +
+                  base::JoinAlternatives(MatrixFreeSolverNames()) +
+                  " (matrix_free = " + (o.matrix_free ? "true" : "false") + ")");
+    // Matrix-free: every product needs every centre, so every rank holds the whole data set
+    // and the ranks share each product's kernel rows (MatrixFreeOperator with a communicator).
+    return FitOn(GatherTransitions(shard, comm), kernel, &comm);
+  }
   const kernels::Kernel& state_kernel = kernel.state_kernel();
   const bool sampled = o.next_action == NextActionForm::kSampled;
 

@@ -144,6 +144,12 @@ FixedPointKrr& FixedPointKrr::operator=(FixedPointKrr&&) noexcept = default;
 
 SolveReport FixedPointKrr::Fit(const base::Transitions& data,
                                const kernels::StateActionKernel& kernel) {
+  return FitOn(data, kernel, nullptr);
+}
+
+SolveReport FixedPointKrr::FitOn(const base::Transitions& data,
+                                 const kernels::StateActionKernel& kernel,
+                                 const base::Comm* comm) {
   const auto t_start = Clock::now();
   const Options& o = options_;
   report_ = SolveReport{};
@@ -183,7 +189,8 @@ SolveReport FixedPointKrr::Fit(const base::Transitions& data,
                   "finite); use a larger bandwidth");
     }
   }
-  const internal::Problem problem{p, kernel, o, o.lambda * static_cast<double>(p.n), t_start};
+  const internal::Problem problem{p,       kernel, o, o.lambda * static_cast<double>(p.n),
+                                  t_start, comm};
 
   // Assembly and solve: the solver's row of the table (its own file under solvers/).
   internal::Solution solution;

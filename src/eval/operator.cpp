@@ -4,6 +4,7 @@
 
 #include <algorithm>
 
+#include "rkhs/base/comm.hpp"
 #include "rkhs/base/error.hpp"
 
 namespace rkhs::eval::internal {
@@ -48,12 +49,14 @@ void DenseOperator::Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
 
 MatrixFreeOperator::MatrixFreeOperator(const KrrProblem& problem,
                                        const kernels::Kernel& state_kernel, double shift,
-                                       double gamma, Precision precision)
+                                       double gamma, Precision precision,
+                                       const base::Comm* comm)
     : problem_(problem),
       kernel_(state_kernel),
       shift_(shift),
       gamma_(gamma),
-      precision_(precision) {
+      precision_(precision),
+      comm_(comm) {
   if (precision_ == kSingle) {
     RKHS_CHECK(kernel_.SupportsSingleProduct(),
                "single-precision operator of a kernel without one");
@@ -77,6 +80,29 @@ MatrixFreeOperator::MatrixFreeOperator(const KrrProblem& problem,
   }
   k_part_.resize(problem_.n);
   evaluations_ = KernelEvaluationsOfK(problem_) + KernelEvaluationsOfC(problem_);
+  // The ranks' runs of tasks: rank r takes the tasks whose cumulative kernel evaluations start
+  // in [W r / R, W (r + 1) / R), W the evaluations of one product.
+  const Eigen::Index num_tasks = static_cast<Eigen::Index>(tasks_.size());
+  last_task_ = num_tasks;
+  if (comm_ && comm_->size() > 1) {
+    const int R = comm_->size();
+    rank_first_task_.assign(static_cast<std::size_t>(R) + 1, num_tasks);
+    rank_first_task_[0] = 0;
+    double done = 0.0;
+    int r = 1;
+    for (Eigen::Index t = 0; t < num_tasks; ++t) {
+      while (r < R && done >= evaluations_ * r / R) rank_first_task_[static_cast<std::size_t>(r++)] = t;
+      const Task& task = tasks_[static_cast<std::size_t>(t)];
+      done += static_cast<double>(task.length) * static_cast<double>(problem_.BlockSize(task.action));
+    }
+    first_task_ = rank_first_task_[static_cast<std::size_t>(comm_->rank())];
+    last_task_ = rank_first_task_[static_cast<std::size_t>(comm_->rank()) + 1];
+  }
+}
+
+Eigen::Ref<Eigen::VectorXd> MatrixFreeOperator::TaskOutput(const Task& task) const {
+  return task.term < 0 ? k_part_.segment(task.begin, task.length)
+                       : c_part_[task.action].segment(task.begin, task.length);
 }
 
 void MatrixFreeOperator::Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
@@ -86,7 +112,7 @@ void MatrixFreeOperator::Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
   const bool single = precision_ == kSingle;
   if (single) x_single_ = x.cast<float>();
   if (static_cast<int>(tiles_.size()) < threads) tiles_.resize(threads);
-  const Eigen::Index num_tasks = static_cast<Eigen::Index>(tasks_.size());
+  const Eigen::Index first = first_task_, num_tasks = last_task_;
 
 #pragma omp parallel if (evaluations_ >= kParallelWork)
   {
@@ -94,7 +120,7 @@ void MatrixFreeOperator::Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
     if (!single && (tile.rows() != kRowChunk || tile.cols() != kColumnTile))
       tile.resize(kRowChunk, kColumnTile);
 #pragma omp for schedule(static)
-    for (Eigen::Index t = 0; t < num_tasks; ++t) {
+    for (Eigen::Index t = first; t < num_tasks; ++t) {
       const Task& task = tasks_[t];
       const int b = task.action;
       const Eigen::Index col0 = p.BlockBegin(b);
@@ -121,6 +147,24 @@ void MatrixFreeOperator::Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
         kernel_.Gram(rows, p.states.middleRows(col0 + c0, w), g);
         out.noalias() += g * x.segment(col0 + c0, w);
       }
+    }
+  }
+
+  // A distributed product: every rank's task rows, in task order (each rank's run follows the
+  // previous rank's), to every rank.
+  if (comm_ && comm_->size() > 1) {
+    send_.clear();
+    for (Eigen::Index t = first; t < num_tasks; ++t) {
+      const auto out = TaskOutput(tasks_[static_cast<std::size_t>(t)]);
+      send_.insert(send_.end(), out.data(), out.data() + out.size());
+    }
+    std::vector<std::size_t> sizes;
+    comm_->AllgatherBytes(send_.data(), send_.size() * sizeof(double), received_, sizes);
+    const double* at = reinterpret_cast<const double*>(received_.data());
+    for (std::size_t t = 0; t < tasks_.size(); ++t) {
+      auto out = TaskOutput(tasks_[t]);
+      std::copy(at, at + out.size(), out.data());
+      at += out.size();
     }
   }
 

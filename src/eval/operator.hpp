@@ -8,6 +8,10 @@
 #include "problem.hpp"
 #include "rkhs/kernels/kernels.hpp"
 
+namespace rkhs::base {
+class Comm;  // rkhs/base/comm.hpp
+}  // namespace rkhs::base
+
 namespace rkhs::eval::internal {
 
 class LinearOperator {
@@ -39,6 +43,10 @@ class DenseOperator final : public LinearOperator {
 /// kRowChunk x kColumnTile are computed on the fly (Kernel::Gram) and multiplied at once.
 /// Memory: O(n (d + A)) for the problem plus one tile per thread (1 MiB). Every output row is
 /// owned by one task of fixed extent, so the result does not depend on the thread count.
+/// With a communicator of R > 1 ranks (a distributed fit: every rank holds the whole problem
+/// and the whole x), each rank computes a contiguous run of the tasks (about 1/R of the kernel
+/// evaluations) and one allgather gives every rank every task's rows: y is bit for bit the
+/// one-process product, on every rank.
 class MatrixFreeOperator final : public LinearOperator {
  public:
   static constexpr Eigen::Index kRowChunk = 256;
@@ -48,7 +56,8 @@ class MatrixFreeOperator final : public LinearOperator {
   /// kSingle: kernel products by Kernel::AccumulateProductSingle on float copies of the scaled
   /// states (the kernel must SupportsSingleProduct()); the combination below stays in double.
   MatrixFreeOperator(const KrrProblem& problem, const kernels::Kernel& state_kernel, double shift,
-                     double gamma, Precision precision = kDouble);
+                     double gamma, Precision precision = kDouble,
+                     const base::Comm* comm = nullptr);
   Eigen::Index size() const override { return problem_.n; }
   void Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
              Eigen::Ref<Eigen::VectorXd> y) const override;
@@ -74,6 +83,14 @@ class MatrixFreeOperator final : public LinearOperator {
   mutable std::vector<Eigen::MatrixXd> tiles_;   // one per thread
   mutable Eigen::VectorXd k_part_;               // K x
   mutable std::vector<Eigen::VectorXd> c_part_;  // per term b: k_S(s'_rows, Z_b) x_b
+  // A distributed product: this rank's tasks [first_task_, last_task_), every rank's first task.
+  const base::Comm* comm_ = nullptr;
+  Eigen::Index first_task_ = 0, last_task_ = 0;
+  std::vector<Eigen::Index> rank_first_task_;
+  mutable std::vector<double> send_;
+  mutable std::vector<char> received_;
+  // The output rows of task t.
+  Eigen::Ref<Eigen::VectorXd> TaskOutput(const Task& task) const;
 };
 
 }  // namespace rkhs::eval::internal

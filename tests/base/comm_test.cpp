@@ -40,7 +40,8 @@ TEST(InProcessGroup, CollectivesGiveEveryRankTheSameResults) {
     EXPECT_EQ(comm.Allgatherv(mine, &counts), (std::vector<int>{1, 2, 2}));
     EXPECT_EQ(counts, (std::vector<std::size_t>{0, 1, 2}));
     const std::vector<int> root = comm.Gatherv(mine, 0);
-    EXPECT_EQ(root, r == 0 ? std::vector<int>{1, 2, 2} : std::vector<int>{});
+    const std::vector<int> want = r == 0 ? std::vector<int>{1, 2, 2} : std::vector<int>{};
+    EXPECT_EQ(root, want);
     std::lock_guard<std::mutex> lock(mu);
     sums[static_cast<std::size_t>(r)] = x;
   });

@@ -6,10 +6,12 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <iterator>
 #include <mutex>
 #include <random>
+#include <regex>
 #include <string>
 #include <vector>
 
@@ -93,6 +95,11 @@ double RelativeDifference(const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
   return (a - b).lpNorm<Eigen::Infinity>() / b.lpNorm<Eigen::Infinity>();
 }
 
+// A message without its timings ("setup 0.0052 s").
+std::string WithoutTimes(const std::string& message) {
+  return std::regex_replace(message, std::regex("setup [0-9.e+-]+ s"), "setup <t> s");
+}
+
 struct Case {
   const char* label;
   LandmarkSelection selection;
@@ -106,8 +113,8 @@ class DistributedNystrom : public ::testing::TestWithParam<Case> {};
 // agree to 1e-10 relative. Tolerance: the ranks' sums of Psi^T D add the same products in another
 // order (each rank's chunks, then the ranks), which moves each entry of the m x m system by a few
 // ulps of the sum of its terms' magnitudes (~1e-15 relative); the solve amplifies that by at most
-// the condition number of the whitened system (here ~1e2-1e3: lambda n = 0.3 against entries
-// ~n), so the coefficients agree to ~1e-13, and 1e-10 leaves three orders of margin.
+// the condition number of the whitened system (condition estimates 8e2-2e3 here), so the
+// coefficients agree to ~1e-13 (measured: at most 1.5e-13), and 1e-10 leaves a wide margin.
 TEST_P(DistributedNystrom, EqualsTheSingleProcessFitOnEveryRankCount) {
   const Case c = GetParam();
   testing::TempDir dir("distributed_nystrom");
@@ -134,6 +141,9 @@ TEST_P(DistributedNystrom, EqualsTheSingleProcessFitOnEveryRankCount) {
     EXPECT_LT(RelativeDifference(many.beta, one.beta), 1e-10);
     ASSERT_EQ(many.q_hat.size(), one.q_hat.size());
     EXPECT_LT(RelativeDifference(many.q_hat, one.q_hat), 1e-10);
+    std::printf("%s, %d ranks: beta and q_hat within %.2g and %.2g relative (condition %.3g)\n",
+                c.label, ranks, RelativeDifference(many.beta, one.beta),
+                RelativeDifference(many.q_hat, one.q_hat), one.report.condition_estimate);
   }
 }
 
@@ -147,7 +157,35 @@ INSTANTIATE_TEST_SUITE_P(
              NextActionForm::kExpected, true},
         Case{"uniform_sampled_standardized", LandmarkSelection::kUniform,
              NextActionForm::kSampled, true}),
-    [](const ::testing::TestParamInfo<Case>& info) { return std::string(info.param.label); });
+    [](const ::testing::TestParamInfo<Case>& p) { return std::string(p.param.label); });
+
+// Matrix-free GMRES and BiCGSTAB (with the Nystrom preconditioner): the ranks share each product's
+// kernel rows and run the same iteration on the same numbers, so the fit is the one-process fit
+// bit for bit.
+TEST(DistributedNystrom, MatrixFreeSolversEqualTheSingleProcessFitBitForBit) {
+  testing::TempDir dir("distributed_nystrom");
+  const std::string path = dir.File("data.csv");
+  base::WriteTransitionsCsv(path, MakeData(500, 5));
+  for (const SolverType solver : {SolverType::kGmres, SolverType::kBicgstab}) {
+    FixedPointKrr::Options o;
+    o.solver = solver;
+    o.matrix_free = true;
+    o.lambda = 1e-3;
+    o.gamma = 0.9;
+    o.landmarks = 40;
+    o.preconditioner = Preconditioner::kNystrom;
+    const Fitted one = FitOneProcess(path, o);
+    ASSERT_TRUE(one.report.converged) << one.report.message;
+    for (const int ranks : {2, 3}) {
+      SCOPED_TRACE(std::string(base::EnumName(solver)) + ", ranks = " + std::to_string(ranks));
+      const Fitted many = FitRanks(path, o, ranks);
+      EXPECT_EQ(many.report.iterations, one.report.iterations);
+      EXPECT_EQ(WithoutTimes(many.report.message), WithoutTimes(one.report.message));
+      EXPECT_TRUE(many.beta == one.beta) << RelativeDifference(many.beta, one.beta);
+      EXPECT_TRUE(many.q_hat == one.q_hat) << RelativeDifference(many.q_hat, one.q_hat);
+    }
+  }
+}
 
 // A bad line in rank 1's range fails every rank with the same error: rank 1's, naming the
 // rank, the file and the line the single-process reader names.
@@ -184,8 +222,8 @@ TEST(DistributedNystrom, ABadLineInOneRanksRangeFailsEveryRankWithThatRanksError
   EXPECT_EQ(messages[1], "rank 1: " + single);
 }
 
-// A fit needs solver = nystrom on several ranks; on one it is Fit's nystrom.
-TEST(DistributedNystrom, RefusesOtherSolversByName) {
+// Dense gmres (matrix_free = false) is not distributed: refused, naming what is.
+TEST(DistributedNystrom, RefusesSolversThatAreNotDistributedByName) {
   base::SerialComm comm;
   FixedPointKrr::Options o;
   o.solver = SolverType::kGmres;
@@ -195,7 +233,10 @@ TEST(DistributedNystrom, RefusesOtherSolversByName) {
     krr.FitDistributed(data, MakeKernel(kernels::KernelType::kGaussian, 1.0, 3), comm);
     FAIL() << "no error";
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("solver = gmres"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("solver = gmres: a distributed fit (several ranks) "
+                                         "supports solver = nystrom, or matrix_free = true"),
+              std::string::npos)
+        << e.what();
   }
 }
 

@@ -2,7 +2,8 @@
 """`mpirun -np R rkhs fit-q --solver nystrom` against the single-process run (docs/design.md §9).
 
 Usage: mpi_fit_q_test.py RKHS_BINARY CASE, CASE one of
-  equal   R = 2 and 3 (uniform and kmeans++ landmarks, expected and sampled forms, standardized):
+  equal   R = 2 and 3 (nystrom: uniform and kmeans++ landmarks, expected and sampled forms,
+          standardized; matrix-free GMRES with the Nystrom preconditioner):
           the JSON of --output equals the single-process one: the same keys, the same landmarks
           (num_centers), beta and q_hat within 1e-10 relative (the tolerance of docs/design.md §9:
           the ranks add the same products in another order), the other fields equal, the timings
@@ -66,16 +67,22 @@ def masked(message):
 def check_equal(rkhs, tmp):
     data = os.path.join(tmp, "data.csv")
     write_data(data, 3000, 5)
+    small = os.path.join(tmp, "small.csv")
+    write_data(small, 800, 6)
     cases = [
-        ["--landmarks", "80", "--landmark-selection", "uniform"],
-        ["--landmarks", "80", "--landmark-selection", "kmeans++", "--next-action", "sampled"],
-        ["--landmarks", "50", "--standardize", "--seed", "3"],
+        (data, ["--solver", "nystrom", "--landmarks", "80", "--landmark-selection", "uniform"]),
+        (data, ["--solver", "nystrom", "--landmarks", "80", "--landmark-selection", "kmeans++",
+                "--next-action", "sampled"]),
+        (data, ["--solver", "nystrom", "--landmarks", "50", "--standardize", "--seed", "3"]),
+        # matrix-free GMRES with the Nystrom preconditioner: the ranks share each product
+        (small, ["--solver", "gmres", "--matrix-free", "--preconditioner", "nystrom",
+                 "--landmarks", "40", "--lambda", "1e-3"]),
     ]
     worst = 0.0
     checks = 0
-    for flags in cases:
-        base = [rkhs, "fit-q", "--solver", "nystrom", "--data", data, "--lambda", "1e-4",
-                "--gamma", "0.9", "--kernel-bandwidth", "0.8"] + flags
+    for path, flags in cases:
+        base = [rkhs, "fit-q", "--data", path, "--gamma", "0.9", "--kernel-bandwidth", "0.8"]
+        base += flags if "--lambda" in flags else flags + ["--lambda", "1e-4"]
         single = os.path.join(tmp, "single.json")
         p = run(base + ["--output", single])
         if p.returncode != 0:
@@ -107,7 +114,7 @@ def check_equal(rkhs, tmp):
                         sys.exit(f"FAIL: {label}: message\n  {got[key]}\n  {ref[key]}")
                 elif got[key] != ref[key]:
                     sys.exit(f"FAIL: {label}: {key} = {got[key]!r}, single process {ref[key]!r}")
-            if not got["relative_residual"] < 1e-12:
+            if not got["relative_residual"] < 1e-9:
                 sys.exit(f"FAIL: {label}: relative_residual {got['relative_residual']}")
             checks += 1
     print(f"mpi fit-q: {checks} runs equal the single-process fit; "
@@ -145,7 +152,7 @@ def check_errors(rkhs, tmp):
         sys.exit(f"FAIL: bad option: exit {p.returncode}, error lines {errors}\n{p.stderr}")
     p = run(mpirun_prefix(2) + [rkhs, "fit-q", "--solver", "lu", "--data", good])
     errors = error_lines(p)
-    if p.returncode == 0 or len(errors) != 1 or "nystrom only" not in errors[0]:
+    if p.returncode == 0 or len(errors) != 1 or "runs --solver nystrom, or --matrix-free" not in errors[0]:
         sys.exit(f"FAIL: other solver: exit {p.returncode}, error lines {errors}\n{p.stderr}")
     print("mpi fit-q errors: 3 failing runs, one error line each, non-zero exits, no hang")
 

@@ -241,8 +241,13 @@ class FixedPointKrr {
   /// Equals Fit on the whole data set up to the order of the sums (docs/design.md §9: relative
   /// differences of about cond * 1e-16). Memory per rank: O(n_rank (d + A)) for its rows plus
   /// Fit's O(16 m^2), never n x m. Errors are Fit's, thrown on every rank (an error in one
-  /// rank's rows as base::CollectiveError naming the rank). Throws rkhs::Error for a solver
-  /// other than nystrom.
+  /// rank's rows as base::CollectiveError naming the rank).
+  /// With matrix_free = true and solver = gmres, bicgstab or kgd instead: every rank gathers the
+  /// whole data set (each product needs every centre: O(n (d + A)) per rank, as Fit) and the
+  /// ranks share each matrix-free product, each computing about 1/R of its kernel rows, which
+  /// one allgather gives to every rank; the Krylov iteration and the preconditioner run on every
+  /// rank on the same numbers, so the result is Fit's bit for bit. Throws rkhs::Error for other
+  /// solvers.
   SolveReport FitDistributed(const base::Transitions& shard,
                              const kernels::StateActionKernel& kernel, const base::Comm& comm);
 
@@ -257,6 +262,10 @@ class FixedPointKrr {
   const SolveReport& report() const { return report_; }
 
  private:
+  // Fit's body; `comm`: the ranks that share the matrix-free products (FitDistributed), or
+  // nullptr (one process).
+  SolveReport FitOn(const base::Transitions& data, const kernels::StateActionKernel& kernel,
+                    const base::Comm* comm);
   struct Workspace;  // n x n buffers reused across refits, UMFPACK symbolic analysis
   Options options_;
   kernels::KernelExpansion expansion_;

@@ -474,8 +474,9 @@ SolveReport SolveKrylovProblem(const Problem& problem, Workspace& ws, Solution* 
                   " has no single-precision product (gaussian, laplace, matern12, matern32 "
                   "and matern52 have)");
     const MatrixFreeOperator single(p, state_kernel, problem.lambda_n, o.gamma,
-                                    MatrixFreeOperator::kSingle);
-    const MatrixFreeOperator exact(p, state_kernel, problem.lambda_n, o.gamma);
+                                    MatrixFreeOperator::kSingle, problem.comm);
+    const MatrixFreeOperator exact(p, state_kernel, problem.lambda_n, o.gamma,
+                                   MatrixFreeOperator::kDouble, problem.comm);
     rep.assembly_seconds = SecondsSince(problem.start);
     SolveKrylovMixed(single, exact, p.rewards, o, ws.krylov_basis, beta, rep, pre.get());
   } else {

@@ -16,6 +16,10 @@
 #include "rkhs/eval/solvers.hpp"
 #include "rkhs/kernels/state_action_kernel.hpp"
 
+namespace rkhs::base {
+class Comm;  // rkhs/base/comm.hpp
+}  // namespace rkhs::base
+
 namespace rkhs::eval::internal {
 
 class UmfPackLu;
@@ -32,6 +36,9 @@ struct Problem {
   const FixedPointKrr::Options& options;
   double lambda_n;          ///< lambda n, the ridge shift of the diagonal
   Clock::time_point start;  ///< the start of the Fit: assembly_seconds counts from here
+  /// A distributed fit (FixedPointKrr::FitDistributed, matrix-free): the ranks that share the
+  /// matrix-free products, every rank holding the whole problem; nullptr: one process.
+  const base::Comm* comm = nullptr;
 };
 
 /// Buffers kept across refits of one FixedPointKrr (their pages stay mapped, UMFPACK's symbolic
