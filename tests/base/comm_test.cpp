@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
+#include <cstdlib>
 #include <fstream>
 #include <mutex>
 #include <string>
@@ -163,6 +164,27 @@ TEST(TransitionsShard, ErrorsNameTheRankAndTheLine) {
       EXPECT_NE(std::string(e.what()).find("missing column 'done'"), std::string::npos);
     }
   });
+}
+
+// The world of a process that mpirun did not start is one rank, without initializing MPI; a
+// build without MPI started by mpirun with several ranks refuses to run (each rank would fit
+// the whole file alone).
+TEST(WorldComm, IsOneRankWithoutMpirunAndRefusesSeveralRanksWithoutMpi) {
+  for (const char* v : {"OMPI_COMM_WORLD_SIZE", "PMIX_SIZE", "PMI_SIZE"}) unsetenv(v);
+  EXPECT_EQ(LaunchedSize(), 1);
+  EXPECT_EQ(WorldComm().size(), 1);
+  EXPECT_EQ(WorldComm().rank(), 0);
+  if (HasMpi()) return;
+  setenv("OMPI_COMM_WORLD_SIZE", "2", 1);
+  try {
+    WorldComm();
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("built without MPI (RKHS_WITH_MPI=OFF"),
+              std::string::npos)
+        << e.what();
+  }
+  unsetenv("OMPI_COMM_WORLD_SIZE");
 }
 
 }  // namespace

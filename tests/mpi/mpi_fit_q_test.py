@@ -61,6 +61,8 @@ def relative_difference(a, b):
 def masked(message):
     # The residual of the m x m solve is rounding noise (~1e-16): its digits differ between runs
     # whose sums run in another order.
+    # The preconditioner's setup time is a timing.
+    message = re.sub(r"setup [-+0-9.e]+ s", "setup <t> s", message)
     return re.sub(r"relative residual [-+0-9.e]+", "relative residual <r>", message)
 
 
@@ -114,6 +116,8 @@ def check_equal(rkhs, tmp):
                         sys.exit(f"FAIL: {label}: message\n  {got[key]}\n  {ref[key]}")
                 elif got[key] != ref[key]:
                     sys.exit(f"FAIL: {label}: {key} = {got[key]!r}, single process {ref[key]!r}")
+            print(f"{label}: beta and q_hat within "
+                  f"{max(relative_difference(got[k], ref[k]) for k in ('beta', 'q_hat')):.3g} relative")
             if not got["relative_residual"] < 1e-9:
                 sys.exit(f"FAIL: {label}: relative_residual {got['relative_residual']}")
             checks += 1
