@@ -107,6 +107,8 @@ struct Case {
   bool standardize;
 };
 
+void PrintTo(const Case& c, std::ostream* os) { *os << c.label; }
+
 class DistributedNystrom : public ::testing::TestWithParam<Case> {};
 
 // The landmarks are the single-process fit's (bit for bit: the same centres), and beta and Q_hat
