@@ -93,6 +93,22 @@ TEST(ContinuousIrl, IdenticalSamplesGiveZeroLogitAndAddNothing) {
   }
 }
 
+// A random function of the state index s in {0, ..., S-1} as a delta-kernel expansion (the
+// tabular regime of the continuous reward): centre s carries the coefficient 2 z_s, z ~ N(0, 1).
+kernels::KernelExpansion RandomStateFunction(int S, std::normal_distribution<double>& z,
+                                             std::mt19937_64& rng) {
+  kernels::KernelParams delta;
+  delta.type = kernels::KernelType::kDelta;
+  kernels::KernelExpansion e;
+  e.kernel = kernels::StateActionKernel(kernels::Kernel(delta), 1);
+  e.standardizer = kernels::Standardizer::Identity(1);
+  e.centers = Eigen::VectorXd::LinSpaced(S, 0, S - 1);
+  e.center_actions = Eigen::VectorXi::Zero(S);
+  e.coefficients.resize(S);
+  for (int s = 0; s < S; ++s) e.coefficients(s) = 2.0 * z(rng);
+  return e;
+}
+
 // Seed 001's AIRL reward is the discriminator's log-odds, r = log D - log(1 - D) with D =
 // exp(f) / (exp(f) + pi(a|s)), i.e. f - log pi(a|s); the "shaping" form keeps f alone. Checked
 // against D written out on random g, phi (delta-kernel expansions on 5 states) and random
@@ -104,17 +120,8 @@ TEST(ContinuousIrl, AirlLogRatioRewardIsTheDiscriminatorsLogOdds) {
   std::mt19937_64 rng(9);
   std::normal_distribution<double> z(0.0, 1.0);
   std::uniform_real_distribution<double> u01(0.05, 0.95);
-  kernels::KernelParams delta;
-  delta.type = kernels::KernelType::kDelta;
-  kernels::KernelExpansion g, phi;
-  for (kernels::KernelExpansion* e : {&g, &phi}) {
-    e->kernel = kernels::StateActionKernel(kernels::Kernel(delta), 1);
-    e->standardizer = kernels::Standardizer::Identity(1);
-    e->centers = Eigen::VectorXd::LinSpaced(S, 0, S - 1);
-    e->center_actions = Eigen::VectorXi::Zero(S);
-    e->coefficients.resize(S);
-    for (int s = 0; s < S; ++s) e->coefficients(s) = 2.0 * z(rng);
-  }
+  kernels::KernelExpansion g = RandomStateFunction(S, z, rng);
+  kernels::KernelExpansion phi = RandomStateFunction(S, z, rng);
   const double gamma = 0.9, bias = 0.3;
   const int n = 40;
   base::Transitions t;
@@ -232,19 +239,8 @@ TEST(ContinuousIrl, AirlShapingLeavesTheSoftOptimalPolicyUnchanged) {
   std::mt19937_64 rng(5);
   std::normal_distribution<double> z(0.0, 1.0);
   const int S = mdp.num_states, A = mdp.num_actions;
-  // g and phi as kernel expansions on the state index with the delta kernel (the tabular
-  // regime of the continuous reward): centre s carries coefficient g(s) resp. phi(s).
-  kernels::KernelParams delta;
-  delta.type = kernels::KernelType::kDelta;
-  kernels::KernelExpansion g, phi;
-  for (kernels::KernelExpansion* e : {&g, &phi}) {
-    e->kernel = kernels::StateActionKernel(kernels::Kernel(delta), 1);
-    e->standardizer = kernels::Standardizer::Identity(1);
-    e->centers = Eigen::VectorXd::LinSpaced(S, 0, S - 1);
-    e->center_actions = Eigen::VectorXi::Zero(S);
-    e->coefficients.resize(S);
-    for (int s = 0; s < S; ++s) e->coefficients(s) = 2.0 * z(rng);
-  }
+  kernels::KernelExpansion g = RandomStateFunction(S, z, rng);
+  kernels::KernelExpansion phi = RandomStateFunction(S, z, rng);
   auto expected_reward = [&](double sign) {
     LearnedReward r(ContinuousUpdate::kAirl, GailForm::kLogD, mdp.gamma, false,
                     AirlRewardForm::kShaping);
