@@ -107,7 +107,7 @@ if(RKHS_BUILD_EXPERIMENTS AND RKHS_WITH_MPI)
     add_test(NAME mpi_fit_q_${case}
              COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/mpi/mpi_fit_q_test.py
                      $<TARGET_FILE:rkhs> ${case})
-    set_tests_properties(mpi_fit_q_${case} PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900 RUN_SERIAL ON)
+    set_tests_properties(mpi_fit_q_${case} PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900 RUN_SERIAL ON LABELS mpi)
   endforeach()
 endif()
 
