@@ -26,6 +26,11 @@ if [[ "${RKHS_SETUP_BENCH_EXTRAS:-0}" == 1 ]]; then
   packages+=(python3-numpy python3-scipy python3-sklearn python3-threadpoolctl
              libopenblas0-pthread libopenblas-pthread-dev python3-torch)
 fi
+if [[ "${RKHS_SETUP_SLURM:-0}" == 1 ]]; then
+  # Only for the Slurm test (tests/slurm, ctest -L slurm), which starts its own daemons.
+  # Optional: the packages enable (and under systemd start) munge, slurmctld and slurmd services.
+  packages+=(slurm-wlm munge)
+fi
 
 missing=()
 for p in "${packages[@]}"; do

@@ -111,6 +111,16 @@ if(RKHS_BUILD_EXPERIMENTS AND RKHS_WITH_MPI)
   endforeach()
 endif()
 
+# scripts/slurm/sweep.sbatch as an array job on a single-node Slurm the test starts (munged,
+# slurmctld, slurmd; about 25 s), against a local sweep (tests/slurm; skipped, with a message,
+# where Slurm is not installed or the test is not root). Alone: ctest --test-dir build -L slurm
+if(RKHS_BUILD_EXPERIMENTS)
+  add_test(NAME slurm_sweep
+           COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/slurm/slurm_sweep_test.py
+                   $<TARGET_FILE:rkhs> ${PROJECT_SOURCE_DIR})
+  set_tests_properties(slurm_sweep PROPERTIES LABELS slurm SKIP_RETURN_CODE 77 TIMEOUT 300)
+endif()
+
 # The Python bindings: pytest on build/python, one CTest per test file (so -j runs
 # them side by side). Needs Debian's python3-pytest and python3-numpy.
 if(RKHS_BUILD_PYTHON)
