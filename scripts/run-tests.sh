@@ -7,7 +7,10 @@ cd "$(dirname "$0")/.."
 # Idle OpenMP threads sleep instead of spinning: on a shared or oversubscribed machine spinning
 # threads made runs 2-5x slower (measured while developing).
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
-./scripts/setup.sh
+# The test suite also runs a sweep on a real single-node Slurm (tests/slurm, label slurm), so
+# Debian's slurm-wlm and munge are installed here (RKHS_SETUP_SLURM=0 leaves them out: the test
+# then skips).
+RKHS_SETUP_SLURM="${RKHS_SETUP_SLURM:-1}" ./scripts/setup.sh
 # The benchmarks are not part of the test build (-DRKHS_BUILD_BENCH=ON builds them: bench/).
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DRKHS_BUILD_BENCH=OFF
 cmake --build build -j"$(nproc)"
