@@ -17,7 +17,13 @@ cmake --build build-sanitize -j"$(nproc)"
 # and UBSan runtimes must come first in its library list (LD_PRELOAD, else ASan aborts with
 # "ASan runtime does not come first in initial library list"), and Python's own allocations
 # are not leak-checked (detect_leaks=0).
-ctest --test-dir build-sanitize -LE slow -E '^python_' --output-on-failure -j"$(nproc)" --timeout 1200
+ctest --test-dir build-sanitize -LE slow -E '^python_|^mpi_' --output-on-failure -j"$(nproc)" --timeout 1200
+# The mpirun tests with ASan and UBSan but without the leak check: OpenMPI's own allocations
+# (ompi_op_base_op_select and its unloaded plugins, which LSan cannot name) are never freed; the
+# code they run, base::Comm and the distributed fit, is leak-checked above through the in-process
+# ranks of eval_tests and base_tests.
+ASAN_OPTIONS="detect_leaks=0:halt_on_error=1:abort_on_error=1" \
+  ctest --test-dir build-sanitize -L mpi --output-on-failure --timeout 1200
 preload="$(${CXX:-g++} -print-file-name=libasan.so) $(${CXX:-g++} -print-file-name=libubsan.so)"
 LD_PRELOAD="$preload" ASAN_OPTIONS="detect_leaks=0:halt_on_error=1:abort_on_error=1" \
   ctest --test-dir build-sanitize -LE slow -R '^python_' --output-on-failure -j"$(nproc)" --timeout 1200

@@ -306,6 +306,7 @@ TEST(PolicyFile, CorruptFilesAreRefusedWithOneLine) {
 // the header and the arrays): each one loads or is refused with one rkhs::Error line; nothing
 // else escapes (no other exception, no crash).
 TEST(PolicyFile, MutatedFilesLoadOrAreRefusedInOneLine) {
+  static constexpr char kJsonChars[] = "0123456789\"{}[],:-e";  // inserted: JSON's own characters
   for (const Representation rep : {Representation::kExact, Representation::kDictionary}) {
     const std::string good = rl::EncodePolicyFile(Trained(rep).ToPolicyFile());
     std::mt19937_64 rng(static_cast<std::uint64_t>(rep) + 1);
@@ -326,7 +327,7 @@ TEST(PolicyFile, MutatedFilesLoadOrAreRefusedInOneLine) {
           bytes.resize(position());
           break;
         case 2:
-          bytes.insert(position(), 1, static_cast<char>("0123456789\"{}[],:-e"[rng() % 21]));
+          bytes.insert(position(), 1, kJsonChars[rng() % (sizeof(kJsonChars) - 1)]);
           break;
         default:
           bytes.erase(position(), 1 + rng() % 3);
