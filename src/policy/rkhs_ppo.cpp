@@ -737,6 +737,20 @@ std::string LandmarkIteration(Run& run, const RkhsPpo::RewardFunction& reward, S
   // ALD: offer every pair of the batch, in order.
   const Eigen::MatrixXd S = run.frozen->Apply(data.states);
   for (Eigen::Index i = 0; i < S.rows(); ++i) dict.Offer(S.row(i).transpose(), data.actions[i]);
+  // What the span misses of this batch (after its growth): O(m_a^2) per pair, like the offers.
+  {
+    Eigen::Index misses = 0;
+    double residual_sum = 0.0;
+    for (Eigen::Index i = 0; i < S.rows(); ++i) {
+      const Eigen::VectorXd s = S.row(i).transpose();
+      const double r = dict.Residual(s, data.actions[i]);
+      if (r > o.landmarks.ald_threshold) ++misses;
+      residual_sum += std::max(0.0, r) / run.kernel.state_kernel()(s, s);
+    }
+    const double n = static_cast<double>(std::max<Eigen::Index>(1, S.rows()));
+    rec.span_miss_fraction = static_cast<double>(misses) / n;
+    rec.span_residual_mean = residual_sum / n;
+  }
   span.Sync(dict);
   const Eigen::Index m0 = run.theta.size();
   run.theta.conservativeResize(dict.size());

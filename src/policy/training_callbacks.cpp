@@ -53,6 +53,8 @@ const base::ColumnTable<IterationSummary>& MetricsTable() {
       RKHS_METRIC(q_check_advantage_scale, false, false),
       RKHS_METRIC(q_check_stderror, false, false),
       RKHS_METRIC(train_seconds, false, true),
+      RKHS_METRIC(span_miss_fraction, false, false),
+      RKHS_METRIC(span_residual_mean, false, false),
   });
   return table;
 }

@@ -350,6 +350,66 @@ TEST(RkhsPpoLandmark, ReplayAndMirrorStepsRecordTheirSizes) {
   }
   EXPECT_EQ(s.iterations.back().num_centers, 150);  // frozen at max_size
   EXPECT_EQ(ppo.policy().num_steps(), 5);
+  // The span's misses: none while the dictionary can still grow (every pair above nu became an
+  // atom, so every residual is <= nu = 0.1); once full, the pairs above nu are the misses, each
+  // with a residual in (nu, k(s,s) = 1].
+  const IterationSummary& first = s.iterations.front();
+  ASSERT_LT(first.num_centers, 150);
+  EXPECT_EQ(first.span_miss_fraction, 0.0);
+  EXPECT_GE(first.span_residual_mean, 0.0);
+  EXPECT_LE(first.span_residual_mean, 0.1);
+  const IterationSummary& last = s.iterations.back();
+  EXPECT_GT(last.span_miss_fraction, 0.0);
+  EXPECT_LE(last.span_miss_fraction, 1.0);
+  EXPECT_GE(last.span_residual_mean, 0.1 * last.span_miss_fraction);
+  EXPECT_LE(last.span_residual_mean, 1.0);
+}
+
+TEST(RkhsPpoLandmark, SpanMissesMatchTheResidualsByHand) {
+  // max_size = 1: the first pair is the only atom z (action b). A pair (s, a) then has the
+  // residual 1 - k(z, T s)^2 / k(z, z) when a = b (Gaussian: k(s, s) = 1) and k(s, s) = 1 when
+  // a != b (an empty block); recomputed here from the recorded rollouts and the policy's atom.
+  const auto env = envs::MakeEnvironment("cartpole");
+  RkhsPpo::Options o = CartPoleOptions(Representation::kLandmark);
+  o.max_iterations = 2;
+  o.samples.initial = 100;
+  o.kernel.bandwidth = 1.0;
+  o.landmarks.ald_threshold = 0.2;
+  o.landmarks.max_size = 1;
+  struct Keep : IterationCallback {
+    std::vector<base::Transitions> batches;
+    CallbackAction OnIteration(const IterationSummary&) override { return CallbackAction::kContinue; }
+    void OnRollout(int, const base::Transitions& t) override { batches.push_back(t); }
+  } keep;
+  RkhsPpo ppo(o);
+  ppo.AddCallback(&keep);
+  const Summary s = ppo.Train(*env);
+  ASSERT_EQ(s.iterations.size(), 2u);
+  ASSERT_EQ(keep.batches.size(), 2u);
+  const std::vector<kernels::KernelExpansion> ex = ppo.policy().Expansions();
+  ASSERT_EQ(ex.size(), 1u);
+  ASSERT_EQ(ex.front().size(), 1);
+  const kernels::Kernel k = ex.front().kernel.state_kernel();
+  const Eigen::VectorXd z = ex.front().centers.row(0).transpose();
+  const int b = ex.front().center_actions[0];
+  for (size_t it = 0; it < 2; ++it) {
+    const base::Transitions& t = keep.batches[it];
+    const Eigen::MatrixXd S = ex.front().standardizer.Apply(t.states);
+    int misses = 0;
+    double sum = 0.0;
+    for (Eigen::Index i = 0; i < S.rows(); ++i) {
+      const Eigen::VectorXd x = S.row(i).transpose();
+      const double kzx = k(z, x);
+      const double r = t.actions[i] == b ? 1.0 - kzx * kzx / k(z, z) : 1.0;
+      misses += r > 0.2;
+      sum += r;
+    }
+    const IterationSummary& rec = s.iterations[it];
+    // The trainer's residual is k(s,s) - ||L^-1 k||^2 with L = sqrt(k(z,z)): a few ulps apart.
+    EXPECT_EQ(rec.span_miss_fraction, misses / 100.0) << it;
+    EXPECT_NEAR(rec.span_residual_mean, sum / 100.0, 1e-12) << it;
+    EXPECT_GT(misses, 10) << it;  // most pairs are far from one atom
+  }
 }
 
 TEST(RkhsPpoLandmark, OptionsThatCannotWorkAreRefusedNamingTheKey) {

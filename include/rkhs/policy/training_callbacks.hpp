@@ -62,6 +62,13 @@ struct IterationSummary : rl::TrainingRecord {
   double q_check_advantage_rmse = std::numeric_limits<double>::quiet_NaN();
   double q_check_advantage_scale = std::numeric_limits<double>::quiet_NaN();
   double q_check_stderror = std::numeric_limits<double>::quiet_NaN();
+  /// Landmark representation: the fraction of this rollout's pairs (s, a) that stay outside the
+  /// span after the dictionary's growth, i.e. whose ALD residual k(s,s) - k^T K^-1 k still
+  /// exceeds landmarks.ald_threshold because the dictionary is full (0 while it can grow), and
+  /// the mean of that residual over the rollout's pairs relative to k(s,s) (0 = every pair in
+  /// the span, 1 = orthogonal to it). NaN for the other representations.
+  double span_miss_fraction = std::numeric_limits<double>::quiet_NaN();
+  double span_residual_mean = std::numeric_limits<double>::quiet_NaN();
   /// Actions taken in this rollout, per action (a bandit's arm pulls).
   std::vector<std::int64_t> action_counts;
 };
