@@ -12,6 +12,7 @@
 #include <iostream>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <utility>
@@ -23,6 +24,7 @@
 #include "rkhs/base/input_file.hpp"
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/experiments/irl_continuous_experiment.hpp"
+#include "rkhs/experiments/policy_files.hpp"
 #include "rkhs/experiments/ppo_experiment.hpp"
 #include "rkhs/experiments/runner.hpp"
 #include "rkhs/irl/demonstrations.hpp"
@@ -416,39 +418,66 @@ void RunScale(const ScaleArgs& a) {
 
 // ---- irl demos
 struct DemosArgs {
-  std::string config, output;
+  std::string config, expert, env, backend, output;
   int episodes = 10;
   std::uint64_t seed = 0;
 };
 
 void RunDemos(const DemosArgs& a) {
-  const experiments::PpoRunConfig run =
-      experiments::ResolvePpoConfig(experiments::LoadConfig(a.config));
+  if (a.config.empty() == a.expert.empty())
+    throw Error("rkhs irl demos: give exactly one of --config (train an RKHS-PPO expert) and "
+                "--expert (a policy file)");
+  if (a.expert.empty() && (!a.env.empty() || !a.backend.empty()))
+    throw Error("rkhs irl demos: --env and --backend go with --expert (a config names its "
+                "environment)");
+  if (a.episodes < 1 || a.episodes > 1'000'000)
+    throw Error("--episodes = " + std::to_string(a.episodes) + ": must be in [1, 1000000]");
   // The output's folder is made before the expert trains (results/demos/ on a fresh checkout).
   const std::filesystem::path parent = std::filesystem::path(a.output).parent_path();
   std::error_code ec;
   if (!parent.empty()) std::filesystem::create_directories(parent, ec);
   if (ec) throw Error("--output " + a.output + ": cannot create its folder: " + ec.message());
-  const auto env = envs::MakeEnvironment(run.env_name, run.env);
-  policy::RkhsPpo trainer(run.options);
-  const policy::Summary s = trainer.Train(*env);
-  if (!s.usable()) throw Error("expert training failed: " + s.message);
-  const irl::Demonstrations d = irl::RecordEpisodes(trainer.policy(), *env, a.episodes, a.seed);
+  json j;
+  std::unique_ptr<rl::Environment> env;
+  std::unique_ptr<rl::StochasticPolicy> loaded;
+  std::optional<policy::RkhsPpo> trainer;
+  std::string env_name, backend, source;
+  if (!a.expert.empty()) {
+    experiments::OpenedPolicy o = experiments::OpenPolicyFile(a.expert, a.env, a.backend);
+    env = std::move(o.env);
+    loaded = std::move(o.policy);
+    env_name = o.env_name;
+    backend = o.env_options.backend;
+    source = "the " + o.file.kind + " policy " + a.expert;
+    j["expert_policy"] = a.expert;
+    j["expert_policy_kind"] = o.file.kind;
+    j["expert_policy_git_commit"] = o.file.provenance.git_commit;
+  } else {
+    const experiments::PpoRunConfig run =
+        experiments::ResolvePpoConfig(experiments::LoadConfig(a.config));
+    env = envs::MakeEnvironment(run.env_name, run.env);
+    env_name = run.env_name;
+    backend = run.env.backend;
+    trainer.emplace(run.options);
+    const policy::Summary s = trainer->Train(*env);
+    if (!s.usable()) throw Error("expert training failed: " + s.message);
+    source = "the RKHS-PPO expert of " + a.config;
+    j["config"] = a.config;
+    j["expert_training_iterations"] = s.iterations.size();
+    j["expert_training_env_steps"] = s.env_steps;
+    j["expert_final_mean_return"] =
+        std::isfinite(s.final_mean_return) ? json(s.final_mean_return) : json();
+  }
+  const rl::StochasticPolicy& expert =
+      loaded ? *loaded : static_cast<const rl::StochasticPolicy&>(trainer->policy());
+  const irl::Demonstrations d = irl::RecordEpisodes(expert, *env, a.episodes, a.seed);
   const policy::SoftmaxPolicy uniform(env->spec().num_actions, env->spec().obs_dim);
   const double random_return = policy::RkhsPpo::Evaluate(uniform, *env, 20, a.seed, false);
-  char head[300];
-  std::snprintf(head, sizeof head,
-                "rkhs irl demos: %d episodes of the RKHS-PPO expert of %s on %s (%s)", a.episodes,
-                a.config.c_str(), run.env_name.c_str(), run.env.backend.c_str());
-  json j;
-  j["env"] = run.env_name;
-  j["backend"] = run.env.backend;
-  j["config"] = a.config;
+  const std::string head = "rkhs irl demos: " + std::to_string(a.episodes) + " episodes of " +
+                           source + " on " + env_name + " (" + backend + ")";
+  j["env"] = env_name;
+  j["backend"] = backend;
   j["random_return"] = random_return;
-  j["expert_training_iterations"] = s.iterations.size();
-  j["expert_training_env_steps"] = s.env_steps;
-  j["expert_final_mean_return"] =
-      std::isfinite(s.final_mean_return) ? json(s.final_mean_return) : json();
   j["seed"] = a.seed;
   experiments::WriteDemos(a.output, d, head, j);
   j["expert_return"] = d.MeanReturn();
@@ -562,13 +591,18 @@ void Install(CLI::App& app) {
   auto dm = std::make_shared<DemosArgs>();
   CLI::App* de = irl->add_subcommand(
       "demos",
-      "Trains an RKHS-PPO expert from an RKHS-PPO config (kind ppo) and writes N of its "
-      "episodes (actions sampled from the softmax policy) as a transitions CSV "
+      "Trains an RKHS-PPO expert from an RKHS-PPO config (kind ppo), or loads one from a policy "
+      "file (--expert: policy.bin of a ppo or ppo-clip run, on the environment it records unless "
+      "--env / --backend say otherwise), and writes N of its "
+      "episodes (actions sampled from the policy) as a transitions CSV "
       "(docs/interfaces.md; `# expert_return = R` heads the file) and OUT.json (the CSV path + "
       ".json) beside it: expert_return (mean over the N episodes), random_return (uniform "
       "policy, 20 episodes), episode_returns, episode_lengths. The demonstrations of the "
       "irl-continuous kind (demos.path).");
-  de->add_option("--config", dm->config, "RKHS-PPO config of the expert")->required();
+  de->add_option("--config", dm->config, "RKHS-PPO config of the expert (trained first)");
+  de->add_option("--expert", dm->expert, "policy file of the expert (instead of --config)");
+  de->add_option("--env", dm->env, "with --expert: environment (default: the recorded one)");
+  de->add_option("--backend", dm->backend, "with --expert: backend (default: the recorded one)");
   de->add_option("--episodes", dm->episodes, "episodes N")->capture_default_str();
   de->add_option("--output", dm->output, "the transitions CSV to write")->required();
   de->add_option("--seed", dm->seed, "seed of the demonstration episodes")->capture_default_str();

@@ -43,55 +43,58 @@ std::unique_ptr<rl::StochasticPolicy> PolicyOf(const rl::PolicyFile& file,
 
 }  // namespace
 
-nlohmann::ordered_json EvaluatePolicyFile(const PolicyEvaluation& e) {
-  if (e.episodes < 1 || e.episodes > 10'000'000)
-    throw Error(FieldValue("--episodes", e.episodes) + ": must be in [1, 10000000]");
-  const rl::PolicyFile file = rl::LoadPolicyFile(e.policy);
-  const std::unique_ptr<rl::StochasticPolicy> pi = PolicyOf(file, e.policy);
-
-  std::string name = e.env;
-  envs::EnvOptions options;
-  if (name.empty()) {
-    const rl::PolicyProvenance& p = file.provenance;
+OpenedPolicy OpenPolicyFile(const std::string& path, const std::string& env,
+                            const std::string& backend) {
+  OpenedPolicy o;
+  o.file = rl::LoadPolicyFile(path);
+  o.policy = PolicyOf(o.file, path);
+  o.env_name = env;
+  envs::EnvOptions& options = o.env_options;
+  if (o.env_name.empty()) {
+    const rl::PolicyProvenance& p = o.file.provenance;
     if (p.env_name.empty())
-      throw Error(
-          rl::NamingPolicyFile(e.policy, "policy file: records no environment; give --env"));
-    name = p.env_name;
+      throw Error(rl::NamingPolicyFile(path, "policy file: records no environment; give --env"));
+    o.env_name = p.env_name;
     options.backend = p.env_backend;
     options.max_episode_steps = p.env_max_episode_steps;
     for (const auto& [key, text] : p.env_parameters) options.parameters[key] = text;
-    if (!e.backend.empty()) {
+    if (!backend.empty()) {
       // Another backend of the recorded environment: the parameters it does not read go.
-      options.backend = e.backend;
+      options.backend = backend;
       try {
-        for (const std::string& key : envs::FindBackend(name, e.backend).ignored_keys)
+        for (const std::string& key : envs::FindBackend(o.env_name, backend).ignored_keys)
           options.parameters.erase(key);
       } catch (const Error& err) {
         throw Error(std::string("--backend: ") + err.what());
       }
     }
-  } else if (!e.backend.empty()) {
-    options.backend = e.backend;
+  } else if (!backend.empty()) {
+    options.backend = backend;
   }
-  std::unique_ptr<rl::Environment> env;
   try {
-    env = envs::MakeEnvironment(name, options);
+    o.env = envs::MakeEnvironment(o.env_name, options);
   } catch (const Error& err) {
-    throw Error(std::string(e.env.empty() ? "the recorded environment: " : "--env: ") + err.what());
+    throw Error(std::string(env.empty() ? "the recorded environment: " : "--env: ") + err.what());
   }
-  const rl::EnvSpec& spec = env->spec();
-  if (spec.obs_dim != file.obs_dim || spec.num_actions != file.num_actions)
-    throw Error("--env " + name + " (" + options.backend + "): observations of size " +
+  const rl::EnvSpec& spec = o.env->spec();
+  if (spec.obs_dim != o.file.obs_dim || spec.num_actions != o.file.num_actions)
+    throw Error("--env " + o.env_name + " (" + options.backend + "): observations of size " +
                 std::to_string(spec.obs_dim) + " and " + std::to_string(spec.num_actions) +
-                " actions, the policy's " + std::to_string(file.obs_dim) + " and " +
-                std::to_string(file.num_actions));
+                " actions, the policy's " + std::to_string(o.file.obs_dim) + " and " +
+                std::to_string(o.file.num_actions));
+  return o;
+}
 
+nlohmann::ordered_json EvaluatePolicyFile(const PolicyEvaluation& e) {
+  if (e.episodes < 1 || e.episodes > 10'000'000)
+    throw Error(FieldValue("--episodes", e.episodes) + ": must be in [1, 10000000]");
+  const OpenedPolicy o = OpenPolicyFile(e.policy, e.env, e.backend);
   rl::EvaluationOptions eo;
   eo.episodes = e.episodes;
   eo.seed = e.seed;
   eo.greedy = e.greedy;
   eo.max_episode_steps = e.max_episode_steps;
-  const rl::EvaluationResult r = rl::MonteCarloEvaluate(*pi, *env, eo);
+  const rl::EvaluationResult r = rl::MonteCarloEvaluate(*o.policy, *o.env, eo);
   double var = 0.0;
   for (const double x : r.returns) var += (x - r.mean_return) * (x - r.mean_return);
   var /= static_cast<double>(r.returns.size());
@@ -99,8 +102,8 @@ nlohmann::ordered_json EvaluatePolicyFile(const PolicyEvaluation& e) {
   out["mean_return"] = r.mean_return;
   out["std_return"] = std::sqrt(var);
   out["episodes"] = e.episodes;
-  out["env"] = name;
-  out["backend"] = options.backend;
+  out["env"] = o.env_name;
+  out["backend"] = o.env_options.backend;
   return out;
 }
 

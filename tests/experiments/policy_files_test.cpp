@@ -9,7 +9,9 @@
 #include <sstream>
 #include <string>
 
+#include "rkhs/base/transitions.hpp"
 #include "rkhs/experiments/policy_files.hpp"
+#include "rkhs/irl/demonstrations.hpp"
 #include "rkhs/rl/policy_file.hpp"
 #include "testing/run_rkhs.hpp"
 #include "testing/temp_dir.hpp"
@@ -141,6 +143,66 @@ eval_episodes = 2
   ExpectContract(j, 2, "acrobot", "analytic");
   EXPECT_EQ(j["mean_return"].get<double>(), in_run);
   EXPECT_EQ(rl::LoadPolicyFile((run / kPolicyFileName).string()).kind, "ppo-clip-mlp");
+}
+
+// `rkhs irl demos --expert FILE` records the file's policy (no training): the episodes' mean
+// return equals the demo CSV's rewards summed per episode and an in-process RecordEpisodes of the
+// loaded policy with the same seed; the JSON names the source file; --config with --expert, or
+// neither, is refused in one line.
+TEST(PolicyFiles, DemosFromAnExpertFileRecordThatPolicy) {
+  rkhs::testing::TempDir dir("policy_demos");
+  const fs::path run = RunConfig(dir, R"(
+[experiment]
+kind = "ppo-clip"
+name = "expert"
+seed = 3
+[env]
+name = "cartpole"
+[ppo_clip]
+total_timesteps = 512
+num_steps = 64
+eval_every = 0
+)",
+                                 "expert");
+  const std::string file = (run / kPolicyFileName).string();
+  const std::string csv = dir.File("demos/d.csv");
+  const auto r =
+      RunRkhs("irl demos --expert " + file + " --episodes 4 --seed 9 --output " + csv);
+  ASSERT_EQ(r.code, 0) << r.output;
+  std::string last;
+  std::istringstream lines(r.output);
+  for (std::string line; std::getline(lines, line);)
+    if (!line.empty()) last = line;
+  const nlohmann::json j = nlohmann::json::parse(last);
+  EXPECT_EQ(j["expert_policy"], file);
+  EXPECT_EQ(j["expert_policy_kind"], "ppo-clip-mlp");
+  EXPECT_EQ(j["env"], "cartpole");
+  EXPECT_EQ(j["backend"], "analytic");
+  EXPECT_EQ(j["episodes"], 4);
+  EXPECT_FALSE(j.contains("config"));
+  const OpenedPolicy o = OpenPolicyFile(file, "", "");
+  const irl::Demonstrations d = irl::RecordEpisodes(*o.policy, *o.env, 4, 9);
+  EXPECT_EQ(j["expert_return"].get<double>(), d.MeanReturn());
+  const base::Transitions t = base::ReadTransitionsCsv(csv);
+  EXPECT_EQ(t.size(), d.data.size());
+  EXPECT_EQ(j["transitions"].get<std::int64_t>(), d.data.size());
+  EXPECT_NEAR(t.rewards.sum() / 4.0, d.MeanReturn(), 1e-12);
+  // The header line names the source.
+  std::ifstream in(csv);
+  std::string head;
+  std::getline(in, head);
+  EXPECT_NE(head.find("the ppo-clip-mlp policy " + file), std::string::npos) << head;
+  auto bad = RunRkhs("irl demos --episodes 2 --output " + dir.File("x.csv"));
+  EXPECT_EQ(bad.code, 2);
+  EXPECT_NE(bad.output.find("give exactly one of --config"), std::string::npos) << bad.output;
+  bad = RunRkhs("irl demos --expert " + file + " --config c.toml --output " + dir.File("x.csv"));
+  EXPECT_EQ(bad.code, 2);
+  EXPECT_NE(bad.output.find("give exactly one of --config"), std::string::npos) << bad.output;
+  bad = RunRkhs("irl demos --expert " + file + " --env acrobot --output " + dir.File("x.csv"));
+  EXPECT_EQ(bad.code, 2);
+  EXPECT_NE(bad.output.find("observations of size 6 and 3 actions"), std::string::npos)
+      << bad.output;
+  EXPECT_FALSE(fs::exists(dir.File("x.csv")));
 }
 
 TEST(PolicyFiles, EvalRefusesBadFilesAndMismatchedEnvironments) {

@@ -7,11 +7,14 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
 
 #include "rkhs/envs/registry.hpp"
+#include "rkhs/rl/environment.hpp"
 #include "rkhs/rl/policy_file.hpp"
+#include "rkhs/rl/stochastic_policy.hpp"
 
 namespace rkhs::experiments {
 
@@ -23,6 +26,24 @@ inline constexpr const char* kPolicyFileName = "policy.bin";
 /// resolved config as config.toml holds it, and GitCommit().
 rl::PolicyProvenance RunProvenance(const std::string& env_name, const envs::EnvOptions& env,
                                    const std::string& resolved_config);
+
+/// A policy file opened to be run: the policy (RKHS softmax or PPO-clip MLP, as the file's kind
+/// says) and the environment it runs on.
+struct OpenedPolicy {
+  rl::PolicyFile file;
+  std::unique_ptr<rl::StochasticPolicy> policy;
+  std::string env_name;         ///< the recorded environment, or `env`
+  envs::EnvOptions env_options;  ///< its backend, time limit and parameters
+  std::unique_ptr<rl::Environment> env;
+};
+
+/// Opens the policy file `path` with the environment it records (name, backend, time limit,
+/// parameters), or `env` (then `backend`, default analytic), or the recorded one on another
+/// `backend` (the parameters that backend does not read dropped). Throws rkhs::Error naming
+/// `--env` / `--backend` or the file for a bad file, a file without an environment and no env,
+/// or an environment whose observation size or action count differs from the policy's.
+OpenedPolicy OpenPolicyFile(const std::string& path, const std::string& env,
+                            const std::string& backend);
 
 /// What `rkhs eval` does.
 struct PolicyEvaluation {
@@ -39,9 +60,8 @@ struct PolicyEvaluation {
 };
 
 /// Evaluates the policy file: {"mean_return", "std_return" (population, ddof 0),
-/// "episodes", "env", "backend"}, in that order. Throws rkhs::Error naming the flag or the file for
-/// a bad file, a file without an environment and no env, or an environment whose observation size
-/// or action count differs from the policy's.
+/// "episodes", "env", "backend"}, in that order. Throws rkhs::Error naming the flag or the file
+/// (OpenPolicyFile) or --episodes.
 nlohmann::ordered_json EvaluatePolicyFile(const PolicyEvaluation& evaluation);
 
 }  // namespace rkhs::experiments
