@@ -123,6 +123,36 @@ with tempfile.TemporaryDirectory() as tmp:
     check(not os.path.isfile(os.path.join(exp, "plots", "solved_curves.png")),
           "solved_curves.png for runs without 100-episode evaluations")
 
+    # span_coverage.py: the atoms stop growing at the last iteration they grew; the misses and
+    # residuals are averaged over iterations >= --from; runs filtered by params; a folder without
+    # the span columns fails in one line.
+    span_exp = os.path.join(tmp, "span")
+    os.makedirs(span_exp)
+    for seed in (0, 1):
+        make_run(span_exp, f"seed_{seed}", seed, summary=json.dumps(
+            {"status": "complete", "experiment": "sp", "params": {"seed": seed, "m": 10}}),
+            text="iteration,env_steps,mean_return,eval_return,num_centers,span_miss_fraction,"
+                 "span_residual_mean\n"
+                 f"1,100,0,nan,5,0,0.01\n2,200,0,nan,10,0,0.02\n3,300,0,-90,10,{0.2 + seed},0.1\n"
+                 f"4,400,0,{-80 - seed},10,0.4,0.3\n")
+    make_run(span_exp, "other", 2, summary=json.dumps(
+        {"status": "complete", "experiment": "sp", "params": {"seed": 2, "m": 20}}),
+        text="iteration,env_steps,mean_return,eval_return,num_centers,span_miss_fraction,"
+             "span_residual_mean\n1,100,0,-70,20,0.9,0.9\n")
+    span_script = os.path.join(source, "experiments", "plot", "span_coverage.py")
+    png = os.path.join(tmp, "span.png")
+    r = subprocess.run([sys.executable, span_script, "--from", "3", "--out", png,
+                        f"S={span_exp}:m=10"], capture_output=True, text=True)
+    check(r.returncode == 0, f"span_coverage exit {r.returncode}: {r.stderr}")
+    # Misses: seed 0 (0.2 + 0.4) / 2 = 0.3, seed 1 (1.2 + 0.4) / 2 = 0.8, mean 0.55; residuals
+    # (0.1 + 0.3) / 2 = 0.2 both; last evals -80, -81: median -80.5.
+    check("| S | 2 | 2 | 10 | 0.550 (runs 0.300-0.800) | 0.200 | -80.5 |" in r.stdout,
+          f"span_coverage table: {r.stdout!r}")
+    check(os.path.isfile(png), "span_coverage wrote no PNG")
+    r = subprocess.run([sys.executable, span_script, f"S={exp}"], capture_output=True, text=True)
+    check(r.returncode != 0 and "no complete run with the span_miss_fraction column" in r.stderr,
+          f"span_coverage on runs without span columns: {r.returncode} {r.stderr!r}")
+
     only_broken = os.path.join(tmp, "only_broken")
     os.makedirs(only_broken)
     make_run(only_broken, "bad_json", 0, summary="{")
