@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <exception>
 #include <numeric>
 #include <random>
 #include <sstream>
@@ -369,10 +370,20 @@ PpoClip::Summary PpoClip::Train(const rl::Environment& environment) {
     rec.learning_rate = lr;
 
     // Rollouts: each environment with its own collector and streams, so the threads do not
-    // change the result.
+    // change the result. An exception (an environment's error) must not leave the parallel
+    // region: each is kept and the lowest environment's rethrown after it.
     const MlpPolicy policy(actor_);
+    std::vector<std::exception_ptr> errors(E);
 #pragma omp parallel for schedule(static) num_threads(team) if (team > 1)
-    for (int e = 0; e < E; ++e) rollouts[e] = collectors[e].Collect(T, policy);
+    for (int e = 0; e < E; ++e) {
+      try {
+        rollouts[e] = collectors[e].Collect(T, policy);
+      } catch (...) {
+        errors[e] = std::current_exception();
+      }
+    }
+    for (const std::exception_ptr& error : errors)
+      if (error) std::rethrow_exception(error);
     std::vector<double> finished;
     for (int e = 0; e < E; ++e) {
       const rl::Rollout& r = rollouts[e];

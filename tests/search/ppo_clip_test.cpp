@@ -8,6 +8,7 @@
 
 #include <cmath>
 #include <functional>
+#include <memory>
 #include <random>
 
 #include "rkhs/base/error.hpp"
@@ -303,6 +304,46 @@ TEST(PpoClip, EvaluationsAreNotTrainingStepsAndReportTheGreedyPolicyBeside) {
   eo.greedy = true;
   EXPECT_EQ(rl::MonteCarloEvaluate(MlpPolicy(trainer.actor()), *env, eo).mean_return,
             s.iterations.back().eval_greedy_return);
+}
+
+// CartPole whose copies throw rkhs::Error on their 100th step (an environment's error in a
+// rollout, e.g. a Python environment's exception).
+class FailingEnv final : public rl::Environment {
+ public:
+  explicit FailingEnv(std::unique_ptr<rl::Environment> env) : env_(std::move(env)) {}
+  const rl::EnvSpec& spec() const override { return env_->spec(); }
+  Eigen::VectorXd Reset(std::uint64_t seed) override { return env_->Reset(seed); }
+  Eigen::VectorXd Reset() override { return env_->Reset(); }
+  rl::StepOutcome StepInto(int action, Eigen::Ref<Eigen::VectorXd> obs) override {
+    if (++steps_ == 100) throw Error("the environment failed at step 100");
+    return env_->StepInto(action, obs);
+  }
+  Eigen::VectorXd state() const override { return env_->state(); }
+  void SetState(const Eigen::Ref<const Eigen::VectorXd>& s) override { env_->SetState(s); }
+  Eigen::VectorXd Observation() const override { return env_->Observation(); }
+  std::unique_ptr<rl::Environment> Clone() const override {
+    return std::make_unique<FailingEnv>(env_->Clone());
+  }
+
+ private:
+  std::unique_ptr<rl::Environment> env_;
+  int steps_ = 0;
+};
+
+TEST(PpoClip, AnEnvironmentErrorInTheParallelRolloutsLeavesTrainAsThatError) {
+  const FailingEnv env(envs::MakeEnvironment("cartpole", envs::EnvOptions{}));
+  const int saved = omp_get_max_threads();
+  for (int threads : {1, 2}) {
+    omp_set_num_threads(threads);
+    PpoClip trainer(SmallOptions());
+    try {
+      trainer.Train(env);
+      ADD_FAILURE() << "Train returned with " << threads << " threads";
+    } catch (const Error& e) {
+      EXPECT_STREQ(e.what(), "the environment failed at step 100");
+    }
+  }
+  omp_set_num_threads(saved);
 }
 
 TEST(PpoClip, InvalidOptionsNameTheField) {
