@@ -118,7 +118,10 @@ class PyEnv {
     return py::make_tuple(Observation(obs), py::dict());
   }
 
-  py::tuple Step(int action) {
+  // action: an integer in [0, A) (IntegerValue: 0.7, True and "1" are refused, not converted).
+  py::tuple Step(const py::handle& action_value) {
+    const int action =
+        static_cast<int>(IntegerValue(action_value, "action", 0, env_->spec().num_actions));
     const int d = env_->spec().obs_dim;
     scratch_.resize(d);
     const rl::StepOutcome r = env_->StepInto(action, scratch_);
@@ -232,6 +235,7 @@ class PyVectorEnv {
   py::tuple Step(const py::object& action_values) {
     const auto n = static_cast<py::ssize_t>(envs_.size());
     if (!started_) throw base::Error("VectorEnv.step: call reset() first");
+    RefuseBool(action_values, "actions");
     {
       const py::array shape_of = py::array::ensure(action_values);
       if (!shape_of || shape_of.ndim() != 1 || shape_of.shape(0) != n)
@@ -351,7 +355,9 @@ void BindEnvs(py::module_& m) {
            "Reseeds with `seed` (an int) and draws an initial state, or (seed=None) draws the "
            "next initial state from the environment's own generator. Returns (obs, {}).")
       .def("step", &PyEnv::Step, py::arg("action"),
-           "Advances one step: (obs, reward, terminated, truncated, {}).")
+           "Advances one step: (obs, reward, terminated, truncated, {}). action: an integer in "
+           "[0, n) (a Python or NumPy integer; a whole float); a bool, a fractional float or a "
+           "string raises rkhs.Error naming the action (no silent conversion).")
       .def_property_readonly("action_space", &PyEnv::action_space)
       .def_property_readonly("observation_space", &PyEnv::observation_space)
       .def_property_readonly(
@@ -394,7 +400,9 @@ void BindEnvs(py::module_& m) {
            "seed: None, an int s (environment i gets s + i) or a list of num_envs seeds. Returns "
            "(obs of shape (num_envs, obs_dim), {}).")
       .def("step", &PyVectorEnv::Step, py::arg("actions"),
-           "actions: num_envs ints. Returns (obs, rewards, terminated, truncated, {}) as arrays; "
+           "actions: num_envs integers (a list or an integer array; whole floats pass, fractional "
+           "floats and bools raise rkhs.Error naming the element). Returns (obs, rewards, "
+           "terminated, truncated, {}) as arrays; "
            "an environment whose episode ended on the previous call is reset instead of "
            "stepped (reward 0, flags false).")
       .def("step_batch", &PyVectorEnv::Step, py::arg("actions"), "Same as step.")

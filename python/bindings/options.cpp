@@ -94,17 +94,15 @@ void CheckValueKind(const std::string& key, const py::handle& handle,
   }
 }
 
-std::vector<std::int64_t> IntegerArray(const py::handle& value, const std::string& name,
-                                       std::int64_t low, std::int64_t end) {
-  py::array a = py::array::ensure(value);
-  if (!a) throw base::Error(name + ": expected an array of integers");
-  if (a.ndim() != 1)
-    throw base::Error(name + ": expected a 1-D array, got " + std::to_string(a.ndim()) +
-                      " dimensions");
+namespace {
+// The integers of the 1-D array `a`, element i named label(i) in errors (see IntegerArray).
+std::vector<std::int64_t> IntegersOf(const py::array& a, const std::string& name,
+                                     const std::function<std::string(std::size_t)>& label,
+                                     std::int64_t low, std::int64_t end) {
   const auto n = static_cast<std::size_t>(a.shape(0));
   std::vector<std::int64_t> out(n);
   const std::string range = "must be in [" + std::to_string(low) + ", " + std::to_string(end) + ")";
-  auto at = [&](std::size_t i) { return name + "[" + std::to_string(i) + "] = "; };
+  auto at = [&](std::size_t i) { return label(i) + " = "; };
   const char kind = a.dtype().kind();
   if (kind == 'u') {
     const auto u = py::array_t<std::uint64_t, py::array::forcecast>::ensure(a);
@@ -114,7 +112,7 @@ std::vector<std::int64_t> IntegerArray(const py::handle& value, const std::strin
         throw base::Error(at(i) + std::to_string(v) + ": " + range);
       out[i] = static_cast<std::int64_t>(v);
     }
-  } else if (kind == 'i' || kind == 'b') {
+  } else if (kind == 'i') {
     const auto s = py::array_t<std::int64_t, py::array::forcecast>::ensure(a);
     for (std::size_t i = 0; i < n; ++i) {
       const std::int64_t v = s.at(static_cast<py::ssize_t>(i));
@@ -131,11 +129,47 @@ std::vector<std::int64_t> IntegerArray(const py::handle& value, const std::strin
         throw base::Error(at(i) + base::FormatReal(x) + ": " + range);
       out[i] = static_cast<std::int64_t>(x);
     }
+  } else if (kind == 'b') {
+    throw base::Error(name + ": booleans are not integers (dtype bool)");
   } else {
     throw base::Error(name + ": expected integers, got an array of dtype " +
                       std::string(py::str(a.dtype())));
   }
   return out;
+}
+}  // namespace
+
+void RefuseBool(const py::handle& value, const std::string& name) {
+  if (PyBool_Check(value.ptr()) || IsNumpyBool(value))
+    throw base::Error(name + " = " + std::string(py::str(value)) + ": a bool is not an integer");
+}
+
+std::vector<std::int64_t> IntegerArray(const py::handle& value, const std::string& name,
+                                       std::int64_t low, std::int64_t end) {
+  RefuseBool(value, name);
+  // A list's True / False would become 1 / 0 in an integer array: refused one by one.
+  if (PyList_Check(value.ptr()) || PyTuple_Check(value.ptr())) {
+    std::size_t i = 0;
+    for (const py::handle item : value) RefuseBool(item, name + "[" + std::to_string(i++) + "]");
+  }
+  py::array a = py::array::ensure(value);
+  if (!a) throw base::Error(name + ": expected an array of integers");
+  if (a.ndim() != 1)
+    throw base::Error(name + ": expected a 1-D array, got " + std::to_string(a.ndim()) +
+                      " dimensions");
+  return IntegersOf(
+      a, name, [&](std::size_t i) { return name + "[" + std::to_string(i) + "]"; }, low, end);
+}
+
+std::int64_t IntegerValue(const py::handle& value, const std::string& name, std::int64_t low,
+                          std::int64_t end) {
+  RefuseBool(value, name);
+  py::array a = py::array::ensure(value);
+  if (!a || a.ndim() != 0 || PyUnicode_Check(value.ptr()))
+    throw base::Error(name + " = " + base::Excerpt(std::string(py::repr(value))) +
+                      ": expected an integer");
+  return IntegersOf(
+      a.reshape({1}), name, [&](std::size_t) { return name; }, low, end)[0];
 }
 
 std::uint64_t SeedValue(const py::handle& value, const std::string& name) {

@@ -27,12 +27,18 @@ std::string ValueText(const std::string& key, const py::handle& value);
 void CheckValueKind(const std::string& key, const py::handle& value,
                     const std::vector<base::FieldInfo>& fields);
 
-/// The integers of a 1-D array-like (a NumPy array of any integer, boolean or real dtype, a list),
-/// each in [low, end). A real that is not a whole number (1.5, -0.5, nan) or an integer out of
-/// range (2**40 for an int) is refused, naming the element: rkhs::Error "NAME[i] = V: ...". No
-/// element is ever truncated or wrapped.
+/// The integers of a 1-D array-like (a NumPy array of any integer or real dtype, a list), each in
+/// [low, end). A real that is not a whole number (1.5, -0.5, nan), an integer out of range
+/// (2**40 for an int) or a bool (True, an array of dtype bool) is refused, naming the element:
+/// rkhs::Error "NAME[i] = V: ...". No element is ever truncated, wrapped or taken for 0 / 1.
 std::vector<std::int64_t> IntegerArray(const py::handle& value, const std::string& name,
                                        std::int64_t low, std::int64_t end);
+/// One integer in [low, end) by IntegerArray's rule (an int, a NumPy integer, a whole real, a
+/// 0-d array; not a bool): rkhs::Error "NAME = V: ..." otherwise.
+std::int64_t IntegerValue(const py::handle& value, const std::string& name, std::int64_t low,
+                          std::int64_t end);
+/// rkhs::Error "NAME = True: a bool is not an integer" for a Python or NumPy bool.
+void RefuseBool(const py::handle& value, const std::string& name);
 
 /// A seed: a Python integer in [0, 2^64) (NumPy integers too). Anything else (-1, 2**64, 1.5,
 /// "3", True) is refused naming `name`: rkhs::Error "NAME = V: must be an integer in

@@ -220,3 +220,37 @@ def test_box2d_vector_copies_are_bounded_by_memory():
     """Issue 33, item 7: 10**6 Box2D copies grew to 14.6 GB before failing."""
     with pytest.raises(rkhs.Error, match=r"num_envs = 1000000: must be in \[1, 65536\] with backend 'box2d'"):
         rkhs.make_vec("cartpole", 10**6, backend="box2d")
+
+
+def test_actions_are_never_silently_coerced():
+    """Fractional floats and bools are refused naming the action; integers of any kind (Python,
+    NumPy scalars, integer arrays of any width, whole floats) step as the same int does."""
+    env = rkhs.make("cartpole")
+    env.reset(seed=0)
+    for bad, message in [(True, r"action = True: a bool is not an integer"),
+                         (np.bool_(False), r"action = False: a bool is not an integer"),
+                         (0.7, r"action = 0.69999999999999996: not an integer"),
+                         (np.float32(0.7), r"action = 0.69999998807907104: not an integer"),
+                         ("1", r"action = '1': expected an integer"),
+                         ([1], r"action = \[1\]: expected an integer")]:
+        with pytest.raises(rkhs.Error, match=message):
+            env.step(bad)
+    venv = rkhs.make_vec("cartpole", 2)
+    venv.reset(seed=0)
+    for bad, message in [([0.7, 1.9], r"actions\[0\] = 0.69999999999999996: not an integer"),
+                         (True, r"actions = True: a bool is not an integer"),
+                         ([True, False], r"actions\[0\] = True: a bool is not an integer"),
+                         ([0, True], r"actions\[1\] = True: a bool is not an integer"),
+                         (np.array([True, False]), r"actions: booleans are not integers")]:
+        with pytest.raises(rkhs.Error, match=message):
+            venv.step(bad)
+    # What is accepted steps exactly as the plain int: each kind on a clone of the same state.
+    for good in [1, np.int64(1), np.uint8(1), np.array(1), 1.0]:
+        a, b = env.clone(), env.clone()
+        assert np.array_equal(a.step(good)[0], b.step(1)[0]), repr(good)
+    for good in [np.array([0, 1], dtype=np.int32), np.array([0, 1], dtype=np.uint8), [0, 1]]:
+        twin = rkhs.make_vec("cartpole", 2)
+        twin.reset(seed=0)
+        ref = rkhs.make_vec("cartpole", 2)
+        ref.reset(seed=0)
+        assert np.array_equal(twin.step(good)[0], ref.step([0, 1])[0]), repr(good)
