@@ -9,7 +9,7 @@ set(RKHS_PYTHON_DIR ${CMAKE_BINARY_DIR}/python/rkhs)
 
 pybind11_add_module(rkhs_python NO_EXTRAS
   bindings/module.cpp bindings/options.cpp bindings/kernels_eval.cpp bindings/envs.cpp
-  bindings/policy.cpp bindings/irl.cpp bindings/experiments.cpp)
+  bindings/policy.cpp bindings/python_env.cpp bindings/irl.cpp bindings/experiments.cpp)
 set_target_properties(rkhs_python PROPERTIES
   OUTPUT_NAME _rkhs
   LIBRARY_OUTPUT_DIRECTORY ${RKHS_PYTHON_DIR})

@@ -125,7 +125,7 @@ endif()
 # them side by side). Needs Debian's python3-pytest and python3-numpy.
 if(RKHS_BUILD_PYTHON)
   foreach(file IN ITEMS test_kernels_eval test_envs test_ppo test_irl test_experiments
-                        test_policy_files)
+                        test_policy_files test_python_env)
     add_test(NAME python_${file}
              COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider
                      ${CMAKE_CURRENT_SOURCE_DIR}/python/${file}.py)

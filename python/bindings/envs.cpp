@@ -335,7 +335,8 @@ class PyVectorEnv {
 
 }  // namespace
 
-// For rkhs.RkhsPpo.train: the C++ environment behind an rkhs.Env.
+// For train(env) (python_env.cpp): whether env is an rkhs.Env, and the C++ environment behind it.
+bool IsRkhsEnv(const py::handle& env) { return py::isinstance<PyEnv>(env); }
 const rl::Environment& EnvironmentOf(const py::object& env) {
   return py::cast<const PyEnv&>(env).env();
 }

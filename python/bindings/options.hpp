@@ -5,8 +5,10 @@
 #pragma once
 
 #include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -80,6 +82,17 @@ void SetOptions(const base::OptionSchema<O>& schema, O& o, const py::dict& optio
   }
   std::string why;
   if (!schema.Validate(o, &why)) throw base::Error(why);
+}
+
+/// py::init of a class built from an Options struct: T(options=None, **options), the fields set
+/// by SetOptions, then make(o) builds the instance. Bind with py::arg("options") = py::none().
+template <typename O, typename Make>
+auto InitFromOptions(const base::OptionSchema<O>& schema, Make make) {
+  return py::init([&schema, make](const std::optional<py::dict>& options, const py::kwargs& kw) {
+    O o;
+    SetOptions(schema, o, options.value_or(py::dict()), kw);
+    return make(o);
+  });
 }
 
 /// Every field of `o` as {key: value} (Python types), in schema order.

@@ -1,15 +1,20 @@
-// RKHS-PPO from Python (rkhs.RkhsPpo, rkhs.SoftmaxPolicy): options from the one schema, a
-// Python callback per iteration (the GIL released while C++ trains, taken only for the
-// callback), the per-iteration records as a dict of NumPy arrays (metrics.csv's columns).
+// RKHS-PPO and PPO-clip from Python (rkhs.RkhsPpo, rkhs.PpoClip, their policies): options from
+// the one schema, a Python callback per iteration (the GIL released while C++ trains, taken only
+// for the callback and for a Python environment's reset / step), the per-iteration records as a
+// dict of NumPy arrays (metrics.csv's columns).
+#include <omp.h>
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <exception>
 #include <optional>
 #include <random>
+#include <vector>
 
 #include "options.hpp"
+#include "python_env.hpp"
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/random.hpp"
 #include "rkhs/experiments/ppo_experiment.hpp"
@@ -21,32 +26,45 @@
 
 namespace rkhs::python {
 
-const rl::Environment& EnvironmentOf(const py::object& env);                         // envs.cpp
 py::object MakeEnvObject(const std::string& name, const envs::EnvOptions& options);  // envs.cpp
 
 namespace {
 
 using PpoOptions = policy::RkhsPpo::Options;
 
-py::object RecordValue(const base::Column<policy::IterationSummary>& c, const policy::IterationSummary& s) {
+template <typename Record>
+py::object RecordValue(const base::Column<Record>& c, const Record& s) {
   const double v = c.value(s);
   if (c.integer) return py::int_(static_cast<std::int64_t>(v));
   return py::float_(v);
 }
 
-// One iteration as a dict: metrics.csv's columns and the action counts.
-py::dict RecordDict(const policy::IterationSummary& s) {
+// What a trainer's records add to metrics.csv's columns in Python: RKHS-PPO's action counts.
+void AddExtras(py::dict& d, const policy::IterationSummary& s) { d["action_counts"] = s.action_counts; }
+void AddExtras(py::dict&, const search::PpoClipIteration&) {}
+
+const base::ColumnTable<policy::IterationSummary>& TableOf(const policy::IterationSummary&) {
+  return policy::MetricsTable();
+}
+const base::ColumnTable<search::PpoClipIteration>& TableOf(const search::PpoClipIteration&) {
+  return search::PpoClipMetricsTable();
+}
+
+// One iteration as a dict: metrics.csv's columns (and the trainer's extras).
+template <typename Record>
+py::dict RecordDict(const Record& s) {
   py::dict d;
-  for (const auto& c : policy::MetricsTable().columns()) d[c.name.c_str()] = RecordValue(c, s);
-  d["action_counts"] = s.action_counts;
+  for (const auto& c : TableOf(s).columns()) d[c.name.c_str()] = RecordValue(c, s);
+  AddExtras(d, s);
   return d;
 }
 
 // Every iteration as a dict of metrics.csv's columns (int64 or float64 arrays).
-py::dict RecordsDict(const std::vector<policy::IterationSummary>& rows) {
+template <typename Record>
+py::dict RecordsDict(const std::vector<Record>& rows) {
   py::dict d;
   const auto n = static_cast<py::ssize_t>(rows.size());
-  for (const auto& c : policy::MetricsTable().columns()) {
+  for (const auto& c : TableOf(Record{}).columns()) {
     if (c.integer) {
       py::array_t<std::int64_t> a(n);
       for (py::ssize_t i = 0; i < n; ++i)
@@ -85,7 +103,8 @@ py::object Optional(const std::optional<T>& v) {
 
 // summary.json's training keys (rl::TrainingSummaryFields, the one list), then RKHS-PPO's
 // bandwidths.
-py::dict SummaryDict(const policy::Summary& s) {
+template <typename Summary>
+py::dict SummaryDict(const Summary& s) {
   py::dict d;
   for (const auto& [key, value] : rl::TrainingSummaryFields(s, s.iterations.size()))
     d[py::str(key)] = std::visit(
@@ -97,13 +116,14 @@ py::dict SummaryDict(const policy::Summary& s) {
           }
         },
         value);
-  d["bandwidths"] = s.bandwidths;
+  if constexpr (std::is_same_v<Summary, policy::Summary>) d["bandwidths"] = s.bandwidths;
   return d;
 }
 
 // The Python callback: called with the iteration's record under the GIL; a true return value
 // stops training; an exception stops it and is re-raised by train().
-class PyCallback final : public policy::IterationCallback {
+template <typename Record>
+class PyCallback final : public rl::Callback<Record> {
  public:
   explicit PyCallback(py::object fn) : fn_(std::move(fn)) {}
   ~PyCallback() override {
@@ -111,16 +131,16 @@ class PyCallback final : public policy::IterationCallback {
     fn_ = py::object();
     error_.reset();
   }
-  policy::CallbackAction OnIteration(const policy::IterationSummary& s) override {
+  rl::CallbackAction OnIteration(const Record& s) override {
     py::gil_scoped_acquire gil;
     try {
       const py::object r = fn_(RecordDict(s));
-      if (!r.is_none() && py::cast<bool>(py::bool_(r))) return policy::CallbackAction::kStop;
+      if (!r.is_none() && py::cast<bool>(py::bool_(r))) return rl::CallbackAction::kStop;
     } catch (py::error_already_set& e) {
       error_.emplace(std::move(e));
-      return policy::CallbackAction::kStop;
+      return rl::CallbackAction::kStop;
     }
-    return policy::CallbackAction::kContinue;
+    return rl::CallbackAction::kContinue;
   }
   std::string StopReason() const override {
     return error_ ? "the Python callback raised an exception" : "stopped by the Python callback";
@@ -194,28 +214,32 @@ P PolicyFromBytes(const py::bytes& b) {
   return P::FromPolicyFile(rl::DecodePolicyFile(bytes, "<bytes>"));
 }
 
-struct TrainResult {
-  policy::Summary summary;
+// What train() returns: the summary (records included) of RkhsPpo (TrainResult) or PpoClip
+// (PpoClipResult).
+template <typename Summary>
+struct TrainResultOf {
+  Summary summary;
 };
+using TrainResult = TrainResultOf<policy::Summary>;
+using PpoClipResult = TrainResultOf<search::PpoClip::Summary>;
 
-// The Python RkhsPpo: its options and the policy of the last train() (each train() runs a fresh
-// C++ trainer from the uniform policy, with this call's callback only).
 // Python's SIGINT handler only sets a flag while C++ trains with the GIL released: this
 // callback checks it after every iteration (PyErr_CheckSignals) and stops training, so Ctrl-C
 // ends train() at the end of the current iteration instead of when training finishes.
-class SignalCheck final : public policy::IterationCallback {
+template <typename Record>
+class SignalCheck final : public rl::Callback<Record> {
  public:
   ~SignalCheck() override {
     py::gil_scoped_acquire gil;
     error_.reset();
   }
-  policy::CallbackAction OnIteration(const policy::IterationSummary&) override {
+  rl::CallbackAction OnIteration(const Record&) override {
     py::gil_scoped_acquire gil;
     if (PyErr_CheckSignals() != 0) {
       error_.emplace();  // fetches the raised KeyboardInterrupt (or the handler's exception)
-      return policy::CallbackAction::kStop;
+      return rl::CallbackAction::kStop;
     }
-    return policy::CallbackAction::kContinue;
+    return rl::CallbackAction::kContinue;
   }
   std::string StopReason() const override { return "interrupted by a signal (Ctrl-C)"; }
   /// Re-raises the signal's exception with the partial result as its `result` attribute.
@@ -223,21 +247,121 @@ class SignalCheck final : public policy::IterationCallback {
     if (!error_) return;
     py::error_already_set e = std::move(*error_);
     error_.reset();
-    try {
-      py::setattr(e.value(), "result", partial);
-    } catch (py::error_already_set&) {
-      // An exception type without a __dict__: raise it without the attribute.
-    }
-    throw e;
+    RaiseWithResult(std::move(e), partial);
   }
 
  private:
   std::optional<py::error_already_set> error_;
 };
 
+// Keeps every iteration's record, for the partial result of a train() that a Python
+// environment's exception (Ctrl-C inside its step) ended before the trainer returned.
+template <typename Record>
+class Recorder final : public rl::Callback<Record> {
+ public:
+  rl::CallbackAction OnIteration(const Record& r) override {
+    rows.push_back(r);
+    return rl::CallbackAction::kContinue;
+  }
+  std::vector<Record> rows;
+};
+
+// train(env, callback) of both trainers: `env` an rkhs.Env or a Gymnasium-style object, the
+// Python callback, the Ctrl-C check and the recorder attached by add(callback), train(environment)
+// run with the GIL released, then keep() (the trainer's policy, also after an exception), and
+// whatever Python raised re-raised: the callback's exception, the environment's (a
+// KeyboardInterrupt with the partial result as .result), Ctrl-C between iterations (the same).
+template <typename Summary, typename Record, typename Add, typename Train, typename Keep>
+TrainResultOf<Summary> TrainFromPython(const py::object& env, const py::object& callback,
+                                       const std::string& caller, Add&& add, Train&& train,
+                                       Keep&& keep) {
+  const TrainingEnvironment environment(env, caller);
+  std::optional<PyCallback<Record>> cb;
+  if (!callback.is_none()) {
+    if (!PyCallable_Check(callback.ptr())) throw base::Error("callback: not callable");
+    cb.emplace(callback);
+    add(&*cb);
+  }
+  SignalCheck<Record> signals;
+  Recorder<Record> recorder;
+  add(&signals);
+  add(&recorder);
+  TrainResultOf<Summary> result;
+  std::exception_ptr failure;
+  {
+    py::gil_scoped_release release;
+    try {
+      result.summary = train(environment);
+    } catch (...) {
+      failure = std::current_exception();
+    }
+  }
+  keep();
+  if (cb) cb->RethrowIfFailed();
+  environment.RethrowIfFailed([&] {
+    TrainResultOf<Summary> partial;
+    partial.summary.iterations = recorder.rows;
+    partial.summary.status = rl::TrainingStatus::kStopped;
+    partial.summary.message = "interrupted by a signal (Ctrl-C) in a call into the environment";
+    if (!recorder.rows.empty()) partial.summary.env_steps = recorder.rows.back().env_steps;
+    return py::cast(std::move(partial));
+  });
+  if (failure) std::rethrow_exception(failure);
+  signals.RethrowIfInterrupted(py::cast(result));
+  return result;
+}
+
+// The summary's keys as TrainResult / PpoClipResult show them.
+template <typename Summary, typename Class>
+void BindResultProperties(Class& c) {
+  using R = TrainResultOf<Summary>;
+  c.def_property_readonly(
+       "records", [](const R& r) { return RecordsDict(r.summary.iterations); },
+       "The per-iteration records as a dict of 1-D NumPy arrays keyed by metrics.csv's "
+       "columns (pandas.DataFrame(result.records) is the metrics table).")
+      .def_property_readonly("summary", [](const R& r) { return SummaryDict(r.summary); })
+      .def_property_readonly(
+          "status", [](const R& r) { return std::string(base::EnumName(r.summary.status)); })
+      .def("__repr__", [](const R& r) { return r.summary.BriefReport(); });
+}
+
+constexpr const char* kTrainEnvDoc =
+    "`env` is an rkhs.Env or any object with Gymnasium's API: reset(seed=None, options=None) -> "
+    "(obs, info), step(action) -> (obs, reward, terminated, truncated, info), a Discrete "
+    "action_space (.n) and a 1-D Box observation_space (.shape, .low, .high); its spec's "
+    "max_episode_steps and reward_threshold are used when present. Training and evaluation run "
+    "on copy.deepcopy(env) copies; reset(seed=s) receives the trainer's seeds, reset() draws the "
+    "next episode from the environment's own generator. An exception raised by its reset or "
+    "step is re-raised by train() unchanged; anything that is not such an environment raises "
+    "TypeError naming what is missing. ";
+
+constexpr const char* kInterruptDoc =
+    " Ctrl-C (SIGINT) stops training at the end of the current iteration and raises "
+    "KeyboardInterrupt whose .result is the partial result (status 'stopped', the completed "
+    "iterations' records); .policy is the policy reached. With a Python environment Ctrl-C may "
+    "arrive inside its step: the KeyboardInterrupt then carries the same .result.";
+
 struct PyPpo {
   PpoOptions options;
   std::optional<policy::SoftmaxPolicy> policy;
+};
+
+using PpoClipOptions = search::PpoClip::Options;
+struct PyPpoClip {
+  PpoClipOptions options;
+  std::optional<search::MlpPolicy> policy;
+};
+
+// omp_set_num_threads(n) for the calling thread until the end of the scope.
+class ScopedThreads {
+ public:
+  explicit ScopedThreads(int n) : saved_(omp_get_max_threads()) { omp_set_num_threads(n); }
+  ~ScopedThreads() { omp_set_num_threads(saved_); }
+  ScopedThreads(const ScopedThreads&) = delete;
+  ScopedThreads& operator=(const ScopedThreads&) = delete;
+
+ private:
+  int saved_;
 };
 
 }  // namespace
@@ -361,19 +485,13 @@ void BindPolicy(py::module_& m) {
       "The policy of any policy file: a SoftmaxPolicy (kind rkhs-softmax) or an MlpPolicy "
       "(kind ppo-clip-mlp).");
 
-  py::class_<TrainResult>(m, "TrainResult", "What RkhsPpo.train did.")
-      .def_property_readonly(
-          "records", [](const TrainResult& r) { return RecordsDict(r.summary.iterations); },
-          "The per-iteration records as a dict of 1-D NumPy arrays keyed by metrics.csv's "
-          "columns (pandas.DataFrame(result.records) is the metrics table).")
-      .def_property_readonly(
-          "action_counts", [](const TrainResult& r) { return ActionCounts(r.summary.iterations); },
-          "Actions taken per iteration: iterations x A (a bandit's arm pulls).")
-      .def_property_readonly("summary", [](const TrainResult& r) { return SummaryDict(r.summary); })
-      .def_property_readonly(
-          "status",
-          [](const TrainResult& r) { return std::string(base::EnumName(r.summary.status)); })
-      .def("__repr__", [](const TrainResult& r) { return r.summary.BriefReport(); });
+  py::class_<TrainResult> train_result(m, "TrainResult", "What RkhsPpo.train did.");
+  BindResultProperties<policy::Summary>(train_result);
+  train_result.def_property_readonly(
+      "action_counts", [](const TrainResult& r) { return ActionCounts(r.summary.iterations); },
+      "Actions taken per iteration: iterations x A (a bandit's arm pulls).");
+  py::class_<PpoClipResult> ppo_clip_result(m, "PpoClipResult", "What PpoClip.train did.");
+  BindResultProperties<search::PpoClip::Summary>(ppo_clip_result);
 
   const std::string ppo_fields = FieldsDoc(PpoOptions::Schema().Fields());
   py::class_<PyPpo>(
@@ -383,11 +501,8 @@ void BindPolicy(py::module_& m) {
               "of a ppo config ({'schedule': {'power': 0.5}} or {'schedule.power': 0.5}, or the "
               "keyword schedule__power=0.5). Options:\n" +
               ppo_fields))
-      .def(py::init([](const std::optional<py::dict>& options, const py::kwargs& kw) {
-             PpoOptions o;
-             SetOptions(PpoOptions::Schema(), o, options.value_or(py::dict()), kw);
-             return PyPpo{o, std::nullopt};
-           }),
+      .def(InitFromOptions(PpoOptions::Schema(),
+                           [](const PpoOptions& o) { return PyPpo{o, std::nullopt}; }),
            py::arg("options") = py::none())
       .def_static(
           "from_config",
@@ -419,36 +534,26 @@ void BindPolicy(py::module_& m) {
           "train",
           [](PyPpo& p, const py::object& env, const py::object& callback,
              const std::optional<policy::SoftmaxPolicy>& initial_policy) {
-            const rl::Environment& e = EnvironmentOf(env);
-            std::optional<PyCallback> cb;
             policy::RkhsPpo trainer(p.options);
-            if (!callback.is_none()) {
-              if (!PyCallable_Check(callback.ptr())) throw base::Error("callback: not callable");
-              cb.emplace(callback);
-              trainer.AddCallback(&*cb);
-            }
-            SignalCheck signals;
-            trainer.AddCallback(&signals);
-            TrainResult result;
-            {
-              py::gil_scoped_release release;
-              result.summary = trainer.Train(e, initial_policy ? &*initial_policy : nullptr);
-            }
-            p.policy = trainer.policy();
-            if (cb) cb->RethrowIfFailed();
-            signals.RethrowIfInterrupted(py::cast(result));
-            return result;
+            return TrainFromPython<policy::Summary, policy::IterationSummary>(
+                env, callback, "RkhsPpo.train",
+                [&](policy::IterationCallback* c) { trainer.AddCallback(c); },
+                [&](const TrainingEnvironment& e) {
+                  return trainer.Train(e.env(), initial_policy ? &*initial_policy : nullptr);
+                },
+                [&] { p.policy = trainer.policy(); });
           },
           py::arg("env"), py::arg("callback") = py::none(), py::arg("initial_policy") = py::none(),
-          "Trains from the uniform policy (or from `initial_policy`, a SoftmaxPolicy of the same "
-          "representation, e.g. SoftmaxPolicy.load(path): a warm start whose terms are kept; not "
-          "for the landmark representation) on clones of `env` (an rkhs.Env). `callback(record)` "
-          "is called after every iteration with that iteration's record (a dict of metrics.csv's "
-          "columns); returning True stops training. The GIL is released while C++ runs. Returns "
-          "a TrainResult (records, summary); the trained policy is .policy. Ctrl-C (SIGINT) "
-          "stops training at the end of the current iteration and raises KeyboardInterrupt "
-          "whose .result is the partial TrainResult (status 'stopped'); .policy is the policy "
-          "reached.")
+          KeepDoc(std::string("Trains from the uniform policy (or from `initial_policy`, a "
+                              "SoftmaxPolicy of the same representation, e.g. "
+                              "SoftmaxPolicy.load(path): a warm start whose terms are kept; not "
+                              "for the landmark representation) on copies of `env`. ") +
+                  kTrainEnvDoc +
+                  "`callback(record)` is called after every iteration with that iteration's "
+                  "record (a dict of metrics.csv's columns); returning True stops training. The "
+                  "GIL is released while C++ runs. Returns a TrainResult (records, summary); the "
+                  "trained policy is .policy." +
+                  kInterruptDoc))
       .def_property_readonly(
           "policy",
           [](const PyPpo& p) {
@@ -460,12 +565,72 @@ void BindPolicy(py::module_& m) {
           "evaluate",
           [](const policy::SoftmaxPolicy& pi, const py::object& env, int episodes,
              std::uint64_t seed, bool greedy) {
-            const rl::Environment& e = EnvironmentOf(env);
-            py::gil_scoped_release release;
-            return policy::RkhsPpo::Evaluate(pi, e, episodes, seed, greedy);
+            const TrainingEnvironment e(env, "RkhsPpo.evaluate");
+            double mean = 0.0;
+            std::exception_ptr failure;
+            {
+              py::gil_scoped_release release;
+              try {
+                mean = policy::RkhsPpo::Evaluate(pi, e.env(), episodes, seed, greedy);
+              } catch (...) {
+                failure = std::current_exception();
+              }
+            }
+            e.RethrowIfFailed([] { return py::none(); });
+            if (failure) std::rethrow_exception(failure);
+            return mean;
           },
           py::arg("policy"), py::arg("env"), py::arg("episodes") = 10, py::arg("seed") = 0,
           py::arg("greedy") = false, "Mean return of `policy` over `episodes` seeded episodes.");
+
+  const std::string ppo_clip_fields = FieldsDoc(PpoClipOptions::Schema().Fields());
+  py::class_<PyPpoClip>(
+      m, "PpoClip",
+      KeepDoc("PPO-clip with GAE and CleanRL's defaults (rkhs::search::PpoClip), the deep-RL "
+              "baseline.\n\nPpoClip(options=None, **options): options are the keys of a "
+              "ppo-clip config's [ppo_clip] table (PpoClip(total_timesteps=20000, seed=1)). "
+              "Options:\n" +
+              ppo_clip_fields))
+      .def(InitFromOptions(PpoClipOptions::Schema(),
+                           [](const PpoClipOptions& o) { return PyPpoClip{o, std::nullopt}; }),
+           py::arg("options") = py::none())
+      .def_property_readonly(
+          "options",
+          [](const PyPpoClip& p) { return OptionsDict(PpoClipOptions::Schema(), p.options); })
+      .def(
+          "train",
+          [](PyPpoClip& p, const py::object& env, const py::object& callback) {
+            search::PpoClip trainer(p.options);
+            return TrainFromPython<search::PpoClip::Summary, search::PpoClipIteration>(
+                env, callback, "PpoClip.train",
+                [&](rl::Callback<search::PpoClipIteration>* c) { trainer.AddCallback(c); },
+                [&](const TrainingEnvironment& e) {
+                  // A Python environment's copies take the GIL in turn: stepped one at a time.
+                  std::optional<ScopedThreads> one;
+                  if (e.calls_python()) one.emplace(1);
+                  return trainer.Train(e.env());
+                },
+                [&] {
+                  if (trainer.actor().num_params() > 0) p.policy.emplace(trainer.actor());
+                });
+          },
+          py::arg("env"), py::arg("callback") = py::none(),
+          KeepDoc(std::string("Trains fresh networks on num_envs copies of `env` (stepped in "
+                              "parallel for an rkhs.Env, one at a time for a Python "
+                              "environment). ") +
+                  kTrainEnvDoc +
+                  "`callback(record)` is called after every iteration with its record (a dict "
+                  "of metrics.csv's columns); returning True stops training. Returns a "
+                  "PpoClipResult (records, summary); the trained actor is .policy (an "
+                  "MlpPolicy)." +
+                  kInterruptDoc))
+      .def_property_readonly(
+          "policy",
+          [](const PyPpoClip& p) {
+            if (!p.policy) throw base::Error("PpoClip.policy: call train first");
+            return *p.policy;
+          },
+          "The actor after the last train() (an MlpPolicy).");
 }
 
 }  // namespace rkhs::python

@@ -2,7 +2,10 @@
 RKHS_BIN = the rkhs program, RKHS_SOURCE_DIR = the source tree)."""
 import os
 import pathlib
+import signal
 import subprocess
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -38,3 +41,18 @@ def cartpole_like_transitions(n, seed=0, probs=False):
         p0 = 1.0 / (1.0 + np.exp(-s2[:, 1]))
         pi = np.stack([p0, 1.0 - p0], axis=1)
     return rkhs.Transitions(s, a, r, s2, done, next_actions=a2, next_action_probs=pi)
+
+
+def interrupted(train, after, send=lambda: os.kill(os.getpid(), signal.SIGINT)):
+    """Runs train() while a timer thread sends SIGINT after `after` seconds; returns the
+    KeyboardInterrupt train() raised and the seconds it took (pytest fails if it did not
+    raise)."""
+    timer = threading.Timer(after, send)
+    start = time.monotonic()
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt) as info:
+            train()
+    finally:
+        timer.cancel()
+    return info.value, time.monotonic() - start

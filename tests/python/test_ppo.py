@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import rkhs
-from conftest import run_rkhs
+from conftest import interrupted, run_rkhs
 
 # A short run of the README's main job (cartpole_quick.toml): 4 iterations of 1000 transitions.
 OVERRIDES = ["seed=1", "schedule.power=0.5", "training.max_iterations=4"]
@@ -115,22 +115,10 @@ def test_bandit_action_counts_and_records_are_a_table():
 
 
 def test_ctrl_c_stops_training_at_the_next_iteration_and_keeps_the_records():
-    import os
-    import signal
-    import time
-
     ppo = rkhs.RkhsPpo({"training.max_iterations": 10000, "samples.initial": 200,
                         "eval.every": 0})
-    timer = threading.Timer(1.0, lambda: os.kill(os.getpid(), signal.SIGINT))
-    start = time.monotonic()
-    timer.start()
-    try:
-        with pytest.raises(KeyboardInterrupt) as info:
-            ppo.train(rkhs.make("cartpole"))
-    finally:
-        timer.cancel()
-    elapsed = time.monotonic() - start
-    result = info.value.result
+    error, elapsed = interrupted(lambda: ppo.train(rkhs.make("cartpole")), after=1.0)
+    result = error.result
     assert result.status == "stopped"
     assert 1 <= len(result.records["iteration"]) < 10000
     assert "interrupted" in result.summary["training_message"]
