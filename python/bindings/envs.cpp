@@ -105,17 +105,30 @@ class PyEnv {
       : name_(other.name_),
         options_(other.options_),
         env_(other.env_->Clone()),
-        float32_(other.float32_) {}
+        float32_(other.float32_),
+        seeded_(other.seeded_) {}
 
   const rl::Environment& env() const { return *env_; }
   const std::string& name() const { return name_; }
   const envs::EnvOptions& options() const { return options_; }
   bool float32() const { return float32_; }
 
+  // seed None: the next initial state of the environment's generator, or, on the first reset of
+  // one never seeded, a seed drawn from the OS (as Gymnasium does), returned as info["seed"].
   py::tuple Reset(const py::object& seed, const py::object& /*options*/) {
-    const Eigen::VectorXd obs =
-        seed.is_none() ? env_->Reset() : env_->Reset(SeedValue(seed, "seed"));
-    return py::make_tuple(Observation(obs), py::dict());
+    py::dict info;
+    Eigen::VectorXd obs;
+    if (!seed.is_none()) {
+      obs = env_->Reset(SeedValue(seed, "seed"));
+    } else if (seeded_) {
+      obs = env_->Reset();
+    } else {
+      const std::uint64_t drawn = EntropySeed();
+      obs = env_->Reset(drawn);
+      info["seed"] = drawn;
+    }
+    seeded_ = true;
+    return py::make_tuple(Observation(obs), info);
   }
 
   // action: an integer in [0, A) (IntegerValue: 0.7, True and "1" are refused, not converted).
@@ -156,6 +169,7 @@ class PyEnv {
   envs::EnvOptions options_;
   std::unique_ptr<rl::Environment> env_;
   bool float32_;
+  bool seeded_ = false;  // reset with a seed (given or drawn) at least once
   Eigen::VectorXd scratch_;
   py::object action_space_, observation_space_;
 };
@@ -197,8 +211,9 @@ class PyVectorEnv {
   const envs::EnvOptions& options() const { return options_; }
   bool float32() const { return float32_; }
 
-  // seed: None (each environment draws its next initial state), an int s (environment i is
-  // reset with s + i, as Gymnasium's vector environments do) or one seed per environment.
+  // seed: None (each environment draws its next initial state; on the first reset each copy
+  // draws its own seed from the OS, returned as info["seed"]), an int s (environment i is reset
+  // with s + i, as Gymnasium's vector environments do) or one seed per environment.
   py::tuple Reset(const py::object& seed) {
     const auto n = envs_.size();
     std::vector<std::uint64_t> seeds;
@@ -223,13 +238,19 @@ class PyVectorEnv {
         throw base::Error("seed: " + std::to_string(seeds.size()) + " seeds for " +
                           std::to_string(n) + " environments");
     }
+    py::dict info;
+    if (seeds.empty() && !seeded_) {
+      for (std::size_t i = 0; i < n; ++i) seeds.push_back(EntropySeed());
+      info["seed"] = py::array_t<std::uint64_t>(static_cast<py::ssize_t>(n), seeds.data());
+    }
     for (std::size_t i = 0; i < n; ++i) {
       obs_.col(static_cast<Eigen::Index>(i)) =
           seeds.empty() ? envs_[i]->Reset() : envs_[i]->Reset(seeds[i]);
       needs_reset_[i] = 0;
     }
     started_ = true;
-    return py::make_tuple(Observations(), py::dict());
+    seeded_ = true;
+    return py::make_tuple(Observations(), info);
   }
 
   py::tuple Step(const py::object& action_values) {
@@ -329,6 +350,7 @@ class PyVectorEnv {
   std::vector<std::unique_ptr<rl::Environment>> envs_;
   std::vector<char> needs_reset_;
   bool started_ = false;
+  bool seeded_ = false;  // every copy reset with a seed (given or drawn) at least once
   Eigen::MatrixXd obs_;  // obs_dim x num_envs: column i is environment i's observation
   py::object action_space_, observation_space_;
 };
@@ -354,7 +376,9 @@ void BindEnvs(py::module_& m) {
       .def("reset", &PyEnv::Reset, py::kw_only(), py::arg("seed") = py::none(),
            py::arg("options") = py::none(),
            "Reseeds with `seed` (an int) and draws an initial state, or (seed=None) draws the "
-           "next initial state from the environment's own generator. Returns (obs, {}).")
+           "next initial state from the environment's own generator; the first reset of an "
+           "environment never seeded draws its seed from the OS's entropy (as Gymnasium does) "
+           "and returns it as info['seed']. Returns (obs, info).")
       .def("step", &PyEnv::Step, py::arg("action"),
            "Advances one step: (obs, reward, terminated, truncated, {}). action: an integer in "
            "[0, n) (a Python or NumPy integer; a whole float); a bool, a fractional float or a "
@@ -399,7 +423,9 @@ void BindEnvs(py::module_& m) {
                           "'next-step' autoreset. Build it with rkhs.make_vec.")
       .def("reset", &PyVectorEnv::Reset, py::kw_only(), py::arg("seed") = py::none(),
            "seed: None, an int s (environment i gets s + i) or a list of num_envs seeds. Returns "
-           "(obs of shape (num_envs, obs_dim), {}).")
+           "(obs of shape (num_envs, obs_dim), info). The first reset with seed=None draws one "
+           "seed per copy from the OS's entropy (the copies differ), returned as info['seed'] "
+           "(a uint64 array).")
       .def("step", &PyVectorEnv::Step, py::arg("actions"),
            "actions: num_envs integers (a list or an integer array; whole floats pass, fractional "
            "floats and bools raise rkhs.Error naming the element). Returns (obs, rewards, "

@@ -9,6 +9,7 @@
 #include <deque>
 #include <functional>
 #include <map>
+#include <random>
 
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/eval/fixed_point_krr.hpp"
@@ -170,6 +171,11 @@ std::int64_t IntegerValue(const py::handle& value, const std::string& name, std:
                       ": expected an integer");
   return IntegersOf(
       a.reshape({1}), name, [&](std::size_t) { return name; }, low, end)[0];
+}
+
+std::uint64_t EntropySeed() {
+  std::random_device device;
+  return (std::uint64_t{device()} << 32) ^ std::uint64_t{device()};
 }
 
 std::uint64_t SeedValue(const py::handle& value, const std::string& name) {

@@ -47,6 +47,10 @@ void RefuseBool(const py::handle& value, const std::string& name);
 /// [0, 18446744073709551615]" (not pybind11's cast error).
 std::uint64_t SeedValue(const py::handle& value, const std::string& name);
 
+/// A fresh seed from the OS's entropy (two 32-bit std::random_device draws): what an unseeded
+/// reset or predict uses, as Gymnasium seeds from entropy.
+std::uint64_t EntropySeed();
+
 /// A Python value from a schema text of `kind` (bool, int, float, str, list of floats).
 py::object TypedValue(base::ValueKind kind, const std::string& key, const std::string& text);
 

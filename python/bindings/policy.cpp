@@ -160,7 +160,7 @@ class PyCallback final : public rl::Callback<Record> {
 
 // predict(obs, deterministic, seed) of Stable-Baselines3's policies: one observation (1-D) gives
 // an int action, a batch (2-D, one observation per row) an int64 array. Sampled actions draw
-// from mt19937_64(seed) (seed None: a fresh seed from std::random_device), one uniform each by
+// from mt19937_64(seed) (seed None: a fresh seed from the OS, EntropySeed), one uniform each by
 // inversion (base::SampleIndex, as the rollouts draw).
 py::object Predict(const rl::StochasticPolicy& pi, Eigen::Index obs_dim, const py::object& obs,
                    bool deterministic, const std::optional<std::uint64_t>& seed) {
@@ -174,8 +174,7 @@ py::object Predict(const rl::StochasticPolicy& pi, Eigen::Index obs_dim, const p
   if (d != obs_dim)
     throw base::Error("predict: observations of size " + std::to_string(d) + ", the policy's " +
                       std::to_string(obs_dim));
-  std::mt19937_64 rng(
-      seed ? *seed : (std::uint64_t{std::random_device{}()} << 32) ^ std::random_device{}());
+  std::mt19937_64 rng(seed ? *seed : EntropySeed());
   py::array_t<std::int64_t> actions(n);
   {
     const double* data = x.data();

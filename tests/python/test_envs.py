@@ -254,3 +254,32 @@ def test_actions_are_never_silently_coerced():
         ref = rkhs.make_vec("cartpole", 2)
         ref.reset(seed=0)
         assert np.array_equal(twin.step(good)[0], ref.step([0, 1])[0]), repr(good)
+
+
+def test_an_unseeded_first_reset_draws_its_seed_from_the_os_and_reports_it():
+    """As Gymnasium: a never-seeded environment's reset() seeds it from entropy (not with 0),
+    info["seed"] is the seed drawn (reset(seed=info["seed"]) replays it), later resets go on with
+    that generator and report nothing."""
+    first, second = rkhs.make("cartpole"), rkhs.make("cartpole")
+    a, info_a = first.reset()
+    b, info_b = second.reset()
+    assert isinstance(info_a["seed"], int) and info_a["seed"] != info_b["seed"]
+    assert not np.array_equal(a, b)
+    assert not np.array_equal(a, rkhs.make("cartpole").reset(seed=0)[0])
+    replay = rkhs.make("cartpole")
+    assert np.array_equal(replay.reset(seed=info_a["seed"])[0], a)
+    next_a, info = first.reset()
+    assert info == {} and np.array_equal(next_a, replay.reset()[0])
+    assert rkhs.make("cartpole").reset(seed=3)[1] == {}
+    # A clone of a never-seeded environment draws its own seed.
+    fresh = rkhs.make("acrobot")
+    assert not np.array_equal(fresh.clone().reset()[0], fresh.clone().reset()[0])
+
+    venv = rkhs.make_vec("cartpole", 3)
+    obs, info = venv.reset()
+    seeds = info["seed"]
+    assert seeds.shape == (3,) and seeds.dtype == np.uint64 and len(set(seeds.tolist())) == 3
+    assert all(not np.array_equal(obs[i], obs[j]) for i in range(3) for j in range(i))
+    again = rkhs.make_vec("cartpole", 3)
+    assert np.array_equal(again.reset(seed=list(seeds))[0], obs)
+    assert venv.reset()[1] == {}
