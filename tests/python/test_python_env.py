@@ -175,6 +175,12 @@ def test_rkhs_ppo_on_the_python_env_equals_the_cxx_env_bit_for_bit():
                 "threshold"):
         assert on_py.summary[key] == on_cxx.summary[key], key
     assert on_py.summary["env_steps"] == 1200 and on_py.summary["threshold"] == 475.0
+    # RkhsPpo.evaluate on deep copies of the Python environment: the C++ environment's mean.
+    ppo = rkhs.RkhsPpo(options)
+    ppo.train(rkhs.make("cartpole"))
+    means = [rkhs.RkhsPpo.evaluate(ppo.policy, env, episodes=4, seed=9)
+             for env in (PyCartPole(), rkhs.make("cartpole"))]
+    assert means[0] == means[1] and means[0] > 0
     # Another seed changes the run: the equality above is not vacuous.
     other = rkhs.RkhsPpo({**options, "experiment.seed": 4}).train(PyCartPole())
     assert not np.array_equal(other.records["mean_return"], on_py.records["mean_return"])
