@@ -9,6 +9,7 @@
 #include <pybind11/stl.h>
 
 #include <exception>
+#include <limits>
 #include <optional>
 #include <random>
 #include <vector>
@@ -17,8 +18,10 @@
 #include "python_env.hpp"
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/random.hpp"
+#include "rkhs/experiments/irl_continuous_experiment.hpp"
 #include "rkhs/experiments/ppo_experiment.hpp"
 #include "rkhs/experiments/runner.hpp"
+#include "rkhs/irl/continuous_irl.hpp"
 #include "rkhs/policy/rkhs_ppo.hpp"
 #include "rkhs/policy/training_callbacks.hpp"
 #include "rkhs/rl/policy_file.hpp"
@@ -40,7 +43,9 @@ py::object RecordValue(const base::Column<Record>& c, const Record& s) {
 }
 
 // What a trainer's records add to metrics.csv's columns in Python: RKHS-PPO's action counts.
-void AddExtras(py::dict& d, const policy::IterationSummary& s) { d["action_counts"] = s.action_counts; }
+void AddExtras(py::dict& d, const policy::IterationSummary& s) {
+  d["action_counts"] = s.action_counts;
+}
 void AddExtras(py::dict&, const search::PpoClipIteration&) {}
 
 const base::ColumnTable<policy::IterationSummary>& TableOf(const policy::IterationSummary&) {
@@ -48,6 +53,13 @@ const base::ColumnTable<policy::IterationSummary>& TableOf(const policy::Iterati
 }
 const base::ColumnTable<search::PpoClipIteration>& TableOf(const search::PpoClipIteration&) {
   return search::PpoClipMetricsTable();
+}
+// The irl-continuous kind's table; its reference-return columns are NaN (train() computes
+// neither the expert's nor the random policy's return).
+const base::ColumnTable<irl::IrlIteration>& TableOf(const irl::IrlIteration&) {
+  static const auto table = experiments::IrlContinuousMetricsTable(
+      std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN());
+  return table;
 }
 
 // One iteration as a dict: metrics.csv's columns (and the trainer's extras).
@@ -341,12 +353,22 @@ constexpr const char* kInterruptDoc =
     "arrive inside its step: the KeyboardInterrupt then carries the same .result.";
 
 struct PyPpo {
+  explicit PyPpo(PpoOptions o) : options(std::move(o)) {}
   PpoOptions options;
   std::optional<policy::SoftmaxPolicy> policy;
 };
 
+using IrlOptions = experiments::IrlContinuousOptions;
+struct PyContinuousIrl {
+  explicit PyContinuousIrl(IrlOptions o) : options(std::move(o)) {}
+  IrlOptions options;
+  std::optional<policy::SoftmaxPolicy> policy;
+  std::vector<irl::IrlIteration> records;
+};
+
 using PpoClipOptions = search::PpoClip::Options;
 struct PyPpoClip {
+  explicit PyPpoClip(PpoClipOptions o) : options(std::move(o)) {}
   PpoClipOptions options;
   std::optional<search::MlpPolicy> policy;
 };
@@ -362,6 +384,25 @@ class ScopedThreads {
  private:
   int saved_;
 };
+
+// A trainer's class: Py(options=None, **options) over `schema`, .options, and .policy (the policy
+// of the last train(); Py(o) sets its member options, train() its policy). Returns the class.
+template <typename Py, typename O>
+py::class_<Py> TrainerClass(py::module_& m, const char* name, const std::string& doc,
+                            const base::OptionSchema<O>& schema, const char* policy_doc) {
+  py::class_<Py> c(m, name, KeepDoc(doc + "Options:\n" + FieldsDoc(schema.Fields())));
+  c.def(InitFromOptions(schema, [](const O& o) { return Py{o}; }), py::arg("options") = py::none())
+      .def_property_readonly("options",
+                             [&schema](const Py& p) { return OptionsDict(schema, p.options); })
+      .def_property_readonly(
+          "policy",
+          [name = std::string(name)](const Py& p) {
+            if (!p.policy) throw base::Error(name + ".policy: call train first");
+            return *p.policy;
+          },
+          policy_doc);
+  return c;
+}
 
 }  // namespace
 
@@ -492,17 +533,13 @@ void BindPolicy(py::module_& m) {
   py::class_<PpoClipResult> ppo_clip_result(m, "PpoClipResult", "What PpoClip.train did.");
   BindResultProperties<search::PpoClip::Summary>(ppo_clip_result);
 
-  const std::string ppo_fields = FieldsDoc(PpoOptions::Schema().Fields());
-  py::class_<PyPpo>(
+  TrainerClass<PyPpo>(
       m, "RkhsPpo",
-      KeepDoc("KL-regularized policy iteration in an RKHS (rkhs::policy::RkhsPpo): pi_{k+1} ∝ pi_k "
-              "exp(Delta_k Q_hat_k).\n\nRkhsPpo(options=None, **options): options are the keys "
-              "of a ppo config ({'schedule': {'power': 0.5}} or {'schedule.power': 0.5}, or the "
-              "keyword schedule__power=0.5). Options:\n" +
-              ppo_fields))
-      .def(InitFromOptions(PpoOptions::Schema(),
-                           [](const PpoOptions& o) { return PyPpo{o, std::nullopt}; }),
-           py::arg("options") = py::none())
+      "KL-regularized policy iteration in an RKHS (rkhs::policy::RkhsPpo): pi_{k+1} ∝ pi_k "
+      "exp(Delta_k Q_hat_k).\n\nRkhsPpo(options=None, **options): options are the keys of a ppo "
+      "config ({'schedule': {'power': 0.5}} or {'schedule.power': 0.5}, or the keyword "
+      "schedule__power=0.5). ",
+      PpoOptions::Schema(), "The policy after the last train().")
       .def_static(
           "from_config",
           [](const std::string& path, const std::vector<std::string>& overrides) {
@@ -521,14 +558,11 @@ void BindPolicy(py::module_& m) {
                   "' has a [sweep] table; pass overrides for its keys to pick one run");
             }
             const experiments::PpoRunConfig run = experiments::ResolvePpoConfig(config);
-            return py::make_tuple(PyPpo{run.options, std::nullopt},
-                                  MakeEnvObject(run.env_name, run.env));
+            return py::make_tuple(PyPpo{run.options}, MakeEnvObject(run.env_name, run.env));
           },
           py::arg("path"), py::arg("overrides") = std::vector<std::string>{},
           "(RkhsPpo, Env) of a ppo config file, as `rkhs run` builds them (overrides: "
           "'key=value' strings as `--set`).")
-      .def_property_readonly(
-          "options", [](const PyPpo& p) { return OptionsDict(PpoOptions::Schema(), p.options); })
       .def(
           "train",
           [](PyPpo& p, const py::object& env, const py::object& callback,
@@ -553,13 +587,6 @@ void BindPolicy(py::module_& m) {
                   "GIL is released while C++ runs. Returns a TrainResult (records, summary); the "
                   "trained policy is .policy." +
                   kInterruptDoc))
-      .def_property_readonly(
-          "policy",
-          [](const PyPpo& p) {
-            if (!p.policy) throw base::Error("RkhsPpo.policy: call train first");
-            return *p.policy;
-          },
-          "The policy after the last train().")
       .def_static(
           "evaluate",
           [](const policy::SoftmaxPolicy& pi, const py::object& env, int episodes,
@@ -582,20 +609,51 @@ void BindPolicy(py::module_& m) {
           py::arg("policy"), py::arg("env"), py::arg("episodes") = 10, py::arg("seed") = 0,
           py::arg("greedy") = false, "Mean return of `policy` over `episodes` seeded episodes.");
 
-  const std::string ppo_clip_fields = FieldsDoc(PpoClipOptions::Schema().Fields());
-  py::class_<PyPpoClip>(
-      m, "PpoClip",
-      KeepDoc("PPO-clip with GAE and CleanRL's defaults (rkhs::search::PpoClip), the deep-RL "
-              "baseline.\n\nPpoClip(options=None, **options): options are the keys of a "
-              "ppo-clip config's [ppo_clip] table (PpoClip(total_timesteps=20000, seed=1)). "
-              "Options:\n" +
-              ppo_clip_fields))
-      .def(InitFromOptions(PpoClipOptions::Schema(),
-                           [](const PpoClipOptions& o) { return PyPpoClip{o, std::nullopt}; }),
-           py::arg("options") = py::none())
+  TrainerClass<PyContinuousIrl>(
+      m, "ContinuousIrl",
+      "Inverse RL in continuous state spaces (rkhs::irl::ContinuousIrl): a kernel discriminator "
+      "between the demonstrations and fresh agent samples updates a learned reward, on which "
+      "RKHS-PPO trains.\n\nContinuousIrl(options=None, **options): the keys of an "
+      "irl-continuous config (RKHS-PPO's, irl.*, reward_kernel.*; demos.* name the config's file "
+      "and are not read by train, which takes the demonstrations). ",
+      IrlOptions::Schema(), "The policy after the last train().")
+      .def(
+          "train",
+          [](PyContinuousIrl& p, const py::object& env, const base::Transitions& demos,
+             const py::object& callback) {
+            policy::RkhsPpo trainer(p.options.ppo);
+            irl::ContinuousIrl irl(p.options.irl, demos, p.options.reward_kernel,
+                                   p.options.ppo.krr.gamma, p.options.ppo.seed);
+            irl.Attach(trainer);
+            return TrainFromPython<policy::Summary, policy::IterationSummary>(
+                env, callback, "ContinuousIrl.train",
+                [&](policy::IterationCallback* c) { trainer.AddCallback(c); },
+                [&](const TrainingEnvironment& e) { return trainer.Train(e.env()); },
+                [&] {
+                  p.policy = trainer.policy();
+                  p.records = irl.iterations();
+                });
+          },
+          py::arg("env"), py::arg("demos"), py::arg("callback") = py::none(),
+          KeepDoc(std::string("Runs the IRL loop from the uniform policy on copies of `env` with "
+                              "`demos` (an rkhs.Transitions of the expert's transitions, raw "
+                              "states). ") +
+                  kTrainEnvDoc +
+                  "`callback(record)` sees every RKHS-PPO iteration. Returns RKHS-PPO's "
+                  "TrainResult (its returns are the environment's); the IRL iterations' records "
+                  "are .records afterwards, the policy .policy." +
+                  kInterruptDoc))
       .def_property_readonly(
-          "options",
-          [](const PyPpoClip& p) { return OptionsDict(PpoClipOptions::Schema(), p.options); })
+          "records", [](const PyContinuousIrl& p) { return RecordsDict(p.records); },
+          "The IRL iterations of the last train(): a dict of 1-D arrays keyed by the "
+          "irl-continuous kind's metrics.csv columns (expert_return and random_return NaN).");
+
+  TrainerClass<PyPpoClip>(
+      m, "PpoClip",
+      "PPO-clip with GAE and CleanRL's defaults (rkhs::search::PpoClip), the deep-RL "
+      "baseline.\n\nPpoClip(options=None, **options): options are the keys of a ppo-clip "
+      "config's [ppo_clip] table (PpoClip(total_timesteps=20000, seed=1)). ",
+      PpoClipOptions::Schema(), "The actor after the last train() (an MlpPolicy).")
       .def(
           "train",
           [](PyPpoClip& p, const py::object& env, const py::object& callback) {
@@ -622,14 +680,7 @@ void BindPolicy(py::module_& m) {
                   "of metrics.csv's columns); returning True stops training. Returns a "
                   "PpoClipResult (records, summary); the trained actor is .policy (an "
                   "MlpPolicy)." +
-                  kInterruptDoc))
-      .def_property_readonly(
-          "policy",
-          [](const PyPpoClip& p) {
-            if (!p.policy) throw base::Error("PpoClip.policy: call train first");
-            return *p.policy;
-          },
-          "The actor after the last train() (an MlpPolicy).");
+                  kInterruptDoc));
 }
 
 }  // namespace rkhs::python

@@ -71,8 +71,8 @@ rl::EnvSpec PythonSpec(const py::object& env, const std::string& caller) {
     throw py::type_error(what + " has no observation_space (a 1-D Box is needed)");
   const py::object shape = AttributeOrNone(observations, "shape");
   if (shape.is_none() || !py::isinstance<py::tuple>(shape) || py::len(shape) != 1)
-    throw py::type_error(what + ".observation_space (" + TypeName(observations) +
-                         ") has shape " + std::string(py::str(shape)) +
+    throw py::type_error(what + ".observation_space (" + TypeName(observations) + ") has shape " +
+                         std::string(py::str(shape)) +
                          ": only 1-D Box observation spaces are supported");
   const long long obs_dim = py::int_(py::tuple(shape)[0]).cast<long long>();
   if (obs_dim < 1 || obs_dim > std::numeric_limits<int>::max())
@@ -81,7 +81,8 @@ rl::EnvSpec PythonSpec(const py::object& env, const std::string& caller) {
 
   rl::EnvSpec spec;
   const py::object gym_spec = AttributeOrNone(env, "spec");
-  const py::object id = gym_spec.is_none() ? py::object(py::none()) : AttributeOrNone(gym_spec, "id");
+  const py::object id =
+      gym_spec.is_none() ? py::object(py::none()) : AttributeOrNone(gym_spec, "id");
   spec.name = id.is_none() ? TypeName(env) : std::string(py::str(id));
   spec.backend = "python";
   spec.obs_dim = static_cast<int>(obs_dim);

@@ -51,14 +51,8 @@ void WriteDemos(const std::string& csv_path, const irl::Demonstrations& demos,
       DemosSidecarPath(csv_path), [&](std::ostream& out) { out << text << "\n"; }, "demos sidecar");
 }
 
-namespace {
-
-constexpr const char* kKind = "irl-continuous";
-
-using Options = IrlContinuousOptions;
-
-// metrics.csv: one row per IRL iteration, with the run's two reference returns.
-base::ColumnTable<irl::IrlIteration> Columns(double expert_return, double random_return) {
+base::ColumnTable<irl::IrlIteration> IrlContinuousMetricsTable(double expert_return,
+                                                               double random_return) {
   using R = irl::IrlIteration;
   using base::Integer;
   using base::Real;
@@ -78,7 +72,8 @@ base::ColumnTable<irl::IrlIteration> Columns(double expert_return, double random
       Integer<R>("disc_converged", [](const R& r) { return r.discriminator.converged ? 1 : 0; }),
       Real<R>("kl", [](const R& r) { return r.kl; }),
       Real<R>("reward_rkhs_norm", [](const R& r) { return r.reward_rkhs_norm; }),
-      Integer<R>("reward_centers", [](const R& r) { return static_cast<double>(r.reward_centers); }),
+      Integer<R>("reward_centers",
+                 [](const R& r) { return static_cast<double>(r.reward_centers); }),
       Real<R>("absorbing_log_ratio", [](const R& r) { return r.absorbing_log_ratio; }),
       Real<R>("absorbing_reward", [](const R& r) { return r.absorbing_reward; }),
       Real<R>("mean_learned_reward", [](const R& r) { return r.mean_learned_reward; }),
@@ -87,6 +82,12 @@ base::ColumnTable<irl::IrlIteration> Columns(double expert_return, double random
       Real<R>("random_return", [random_return](const R&) { return random_return; }),
   });
 }
+
+namespace {
+
+constexpr const char* kKind = "irl-continuous";
+
+using Options = IrlContinuousOptions;
 
 // The demonstrations file and its sidecar exist and are files (checked before any run starts,
 // and again when the run reads them).
@@ -145,8 +146,8 @@ nlohmann::json Execute(const Run<Options>& run, const fs::path& run_dir) {
   if (!s.usable()) throw Error("training failed: " + s.message);
 
   ppo_log.Close();
-  base::WriteRecordsCsv((run_dir / "metrics.csv").string(), Columns(expert_return, random_return),
-                        irl.iterations());
+  base::WriteRecordsCsv((run_dir / "metrics.csv").string(),
+                        IrlContinuousMetricsTable(expert_return, random_return), irl.iterations());
 
   auto json_or_null = [](double v) {
     return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json();

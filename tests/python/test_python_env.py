@@ -1,9 +1,10 @@
 """Training on a Python environment: a pure-Python CartPole written here from Gymnasium's
 CartPole-v1 equations (explicit Euler, the constants of docs/environments.md) steps exactly as the
-C++ analytic rkhs.make("cartpole"), and RkhsPpo and PpoClip trained on it give the records of the
-C++ environment with the same seed. A Python exception in step / reset leaves train() as itself,
-anything that is not a Discrete-action, 1-D-Box environment is a TypeError naming what is
-missing, and Ctrl-C inside the Python environment keeps the completed iterations."""
+C++ analytic rkhs.make("cartpole"), and RkhsPpo, PpoClip and ContinuousIrl trained on it give the
+records of the C++ environment with the same seed. A Python exception in step / reset leaves
+train() as itself, anything that is not a Discrete-action, 1-D-Box environment is a TypeError
+naming what is missing, and Ctrl-C inside the Python environment keeps the completed
+iterations."""
 import math
 import signal
 from types import SimpleNamespace
@@ -199,6 +200,42 @@ def test_ppo_clip_on_the_python_env_equals_the_cxx_env_bit_for_bit():
     assert on_py.summary["env_steps"] == on_cxx.summary["env_steps"] == 1536
     assert np.array_equal(a.policy.params, b.policy.params)
     assert isinstance(a.policy, rkhs.MlpPolicy)
+
+
+def expert_demos(episodes=3):
+    """Transitions of a balancing rule (push toward where the pole falls) on the C++ CartPole."""
+    env = rkhs.make("cartpole")
+    rows = []
+    for e in range(episodes):
+        obs, _ = env.reset(seed=e)
+        while True:
+            action = int(obs[2] + 0.5 * obs[3] > 0)
+            nxt, reward, terminated, truncated, _ = env.step(action)
+            rows.append((obs, action, reward, nxt, float(terminated)))
+            obs = nxt
+            if terminated or truncated:
+                break
+    s, a, r, s2, d = zip(*rows)
+    return rkhs.Transitions(np.array(s, float), np.array(a), np.array(r), np.array(s2, float),
+                            np.array(d))
+
+
+def test_continuous_irl_on_the_python_env_equals_the_cxx_env_bit_for_bit():
+    """The IRL loop (discriminator, learned reward, RKHS-PPO on it) gives the same IRL and PPO
+    records on the Python CartPole as on the C++ one; the learned reward is what PPO fitted
+    (its records differ from plain RKHS-PPO's with the same seed)."""
+    demos = expert_demos()
+    options = {"experiment.seed": 2, "training.max_iterations": 4, "samples.initial": 300,
+               "irl.ppo_iterations": 2, "eval.every": 0}
+    on_py, on_cxx = rkhs.ContinuousIrl(options), rkhs.ContinuousIrl(options)
+    ppo_py = on_py.train(PyCartPole(), demos)
+    ppo_cxx = on_cxx.train(rkhs.make("cartpole"), demos)
+    assert np.array_equal(on_py.records["ppo_iteration"], [2, 4])
+    assert np.all(on_py.records["disc_converged"] == 1)
+    assert_same_records(on_py.records, on_cxx.records)
+    assert_same_records(ppo_py.records, ppo_cxx.records)
+    plain = rkhs.RkhsPpo({k: v for k, v in options.items() if not k.startswith("irl.")})
+    assert not np.array_equal(plain.train(PyCartPole()).records["kl"], ppo_py.records["kl"])
 
 
 class Boom(Exception):

@@ -5,6 +5,7 @@
 
 #include <string>
 
+#include "rkhs/base/columns.hpp"
 #include "rkhs/base/options.hpp"
 #include "rkhs/experiments/experiment_kind.hpp"
 #include "rkhs/experiments/runner.hpp"
@@ -29,6 +30,13 @@ struct IrlContinuousOptions {
 
 /// Kind "irl-continuous".
 ExperimentKind IrlContinuousExperimentKind();
+
+/// metrics.csv's columns of an irl-continuous run: one row per IRL iteration (iteration,
+/// ppo_iteration, env_steps, the returns, the discriminator's report, kl, the reward's size, the
+/// absorbing state's figures, irl_seconds), then the run's two reference returns as constant
+/// columns (NaN where unknown). The kind and the Python bindings read this one table.
+base::ColumnTable<irl::IrlIteration> IrlContinuousMetricsTable(double expert_return,
+                                                               double random_return);
 
 /// The sidecar of a demonstrations CSV (`rkhs irl demos` writes PATH.json beside PATH).
 std::string DemosSidecarPath(const std::string& csv_path);
