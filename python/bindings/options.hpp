@@ -5,8 +5,10 @@
 #pragma once
 
 #include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -27,17 +29,27 @@ std::string ValueText(const std::string& key, const py::handle& value);
 void CheckValueKind(const std::string& key, const py::handle& value,
                     const std::vector<base::FieldInfo>& fields);
 
-/// The integers of a 1-D array-like (a NumPy array of any integer, boolean or real dtype, a list),
-/// each in [low, end). A real that is not a whole number (1.5, -0.5, nan) or an integer out of
-/// range (2**40 for an int) is refused, naming the element: rkhs::Error "NAME[i] = V: ...". No
-/// element is ever truncated or wrapped.
+/// The integers of a 1-D array-like (a NumPy array of any integer or real dtype, a list), each in
+/// [low, end). A real that is not a whole number (1.5, -0.5, nan), an integer out of range
+/// (2**40 for an int) or a bool (True, an array of dtype bool) is refused, naming the element:
+/// rkhs::Error "NAME[i] = V: ...". No element is ever truncated, wrapped or taken for 0 / 1.
 std::vector<std::int64_t> IntegerArray(const py::handle& value, const std::string& name,
                                        std::int64_t low, std::int64_t end);
+/// One integer in [low, end) by IntegerArray's rule (an int, a NumPy integer, a whole real, a
+/// 0-d array; not a bool): rkhs::Error "NAME = V: ..." otherwise.
+std::int64_t IntegerValue(const py::handle& value, const std::string& name, std::int64_t low,
+                          std::int64_t end);
+/// rkhs::Error "NAME = True: a bool is not an integer" for a Python or NumPy bool.
+void RefuseBool(const py::handle& value, const std::string& name);
 
 /// A seed: a Python integer in [0, 2^64) (NumPy integers too). Anything else (-1, 2**64, 1.5,
 /// "3", True) is refused naming `name`: rkhs::Error "NAME = V: must be an integer in
 /// [0, 18446744073709551615]" (not pybind11's cast error).
 std::uint64_t SeedValue(const py::handle& value, const std::string& name);
+
+/// A fresh seed from the OS's entropy (two 32-bit std::random_device draws): what an unseeded
+/// reset or predict uses, as Gymnasium seeds from entropy.
+std::uint64_t EntropySeed();
 
 /// A Python value from a schema text of `kind` (bool, int, float, str, list of floats).
 py::object TypedValue(base::ValueKind kind, const std::string& key, const std::string& text);
@@ -74,6 +86,17 @@ void SetOptions(const base::OptionSchema<O>& schema, O& o, const py::dict& optio
   }
   std::string why;
   if (!schema.Validate(o, &why)) throw base::Error(why);
+}
+
+/// py::init of a class built from an Options struct: T(options=None, **options), the fields set
+/// by SetOptions, then make(o) builds the instance. Bind with py::arg("options") = py::none().
+template <typename O, typename Make>
+auto InitFromOptions(const base::OptionSchema<O>& schema, Make make) {
+  return py::init([&schema, make](const std::optional<py::dict>& options, const py::kwargs& kw) {
+    O o;
+    SetOptions(schema, o, options.value_or(py::dict()), kw);
+    return make(o);
+  });
 }
 
 /// Every field of `o` as {key: value} (Python types), in schema order.
