@@ -92,3 +92,18 @@ def test_train_warm_starts_from_a_loaded_policy(tmp_path, trained):
                              "training": {"max_iterations": 2, "standardize": "first-batch"}})
     with pytest.raises(rkhs.Error, match="representation"):
         landmark.train(rkhs.make("cartpole"), initial_policy=trained)
+
+
+def test_readme_python_environment_example_runs(tmp_path, source_dir, monkeypatch):
+    """The README's own-environment block, run as written: it trains on a Python class, saves,
+    loads and predicts; from x = 2 the greedy action of the trained policy is 1 (right, towards
+    the goal at 5)."""
+    text = (source_dir / "README.md").read_text()
+    blocks = [b.split("```", 1)[0] for b in text.split("```python\n")[1:]]
+    (block,) = [b for b in blocks if "class Corridor" in b]
+    monkeypatch.chdir(tmp_path)
+    scope = {}
+    exec("import numpy as np, rkhs\n" + block, scope)
+    assert (tmp_path / "corridor.bin").is_file()
+    assert int(scope["action"]) == 1
+    assert list(scope["result"].records["iteration"]) == [1, 2, 3, 4, 5]
