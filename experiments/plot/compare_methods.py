@@ -27,7 +27,7 @@ import warnings
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from plot_common import params_match, parse_folder_arg  # noqa: E402
+from plot_common import params_match, parse_folder_arg, print_table  # noqa: E402
 from plot_results import moving_average, read_runs  # noqa: E402  (the one run reader)
 
 
@@ -133,11 +133,7 @@ def main():
             f"{median_or_dash(stayed, lambda v: f'{v:,.0f}')} | "
             f"{median_or_dash(wall, lambda v: f'{v:.2f}')} | {eval_cols} | "
             f"{median_or_dash(speed or [None], lambda v: f'{v:,.0f}')} |")
-    table = "\n".join(lines)
-    print(table)
-    if args.table:
-        with open(args.table, "w") as f:
-            f.write(table + "\n")
+    print_table(lines, args.table)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ import warnings
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from plot_common import parse_folder_arg  # noqa: E402
+from plot_common import parse_folder_arg, print_table  # noqa: E402
 from plot_results import read_runs  # noqa: E402  (the one run reader)
 
 
@@ -89,11 +89,7 @@ def main():
         w10, w100, wlast = smooth(10), smooth(100), smooth(len(wall))
         rows.append(f"| {label} | {n} | {len(wall)} | {w10:.4f} | {w100:.4f} | {wlast:.4f} | "
                     f"{wlast / w10:.2f} | {float(np.sum(wall)):.1f} | {int(centres[-1])} |")
-    table = "\n".join(rows)
-    print(table)
-    if args.table:
-        with open(args.table, "w") as f:
-            f.write(table + "\n")
+    print_table(rows, args.table)
 
 
 if __name__ == "__main__":

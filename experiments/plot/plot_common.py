@@ -1,7 +1,8 @@
 """Helpers the plot scripts share (plot_results.py, plot_search.py, open_problems.py,
 sample_complexity.py import it from this folder): the plots/ folder, an axes' finishing, a
-figure's saving, a median band over seeds, a Markdown table's writing, a metrics.csv's reading,
-the LABEL=EXPERIMENT_DIR[:param=value,...] arguments of the comparison scripts.
+figure's saving, a median band over seeds, a Markdown table's writing (to a file, or printed and
+with --table written), a metrics.csv's reading, the LABEL=EXPERIMENT_DIR[:param=value,...]
+arguments of the comparison scripts.
 Nothing here picks a backend: the callers set Agg before they import matplotlib.pyplot.
 """
 import csv
@@ -56,6 +57,16 @@ def write_lines(path, lines):
     with open(path, "w", encoding="utf-8") as f:
         f.write("\n".join(lines) + "\n")
     print(path)
+
+
+def print_table(lines, path=None):
+    """A Markdown table's lines, printed, and with `path` also written there (UTF-8; the
+    comparison scripts' --table)."""
+    table = "\n".join(lines)
+    print(table)
+    if path:
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(table + "\n")
 
 
 def median_band(ax, x, ys, color, style, label, alpha=0.12):
