@@ -155,9 +155,7 @@ SolveReport FixedPointKrr::FitDistributed(const base::Transitions& shard,
                                           const base::Comm& comm) {
   const auto t_start = Clock::now();
   const Options& o = options_;
-  report_ = SolveReport{};
-  report_.solver = std::string(base::EnumName(o.solver));
-  report_.message = "no fit: the last Fit threw on invalid input";
+  report_ = internal::FreshReport(o.solver);
   expansion_ = kernels::KernelExpansion{};
   if (o.solver != SolverType::kNystrom) {
     if (!o.matrix_free || !SolverInfoOf(o.solver).capabilities.matrix_free)
@@ -187,25 +185,10 @@ SolveReport FixedPointKrr::FitDistributed(const base::Transitions& shard,
   base::Collectively(comm, [&] {
     p = internal::BuildProblem(shard, kernel, o.next_action, o.standardize, &standardizer);
   });
+  internal::RequireFiniteShift(o.lambda, n);
   const double shift = o.lambda * static_cast<double>(n);
-  if (!std::isfinite(shift))
-    throw Error(FieldValue("lambda", o.lambda) +
-                ": lambda n overflows (n = " + std::to_string(n) + "); lambda must be at most " +
-                base::FormatReal(std::numeric_limits<double>::max() / static_cast<double>(n)));
-  {
-    double reach = 0.0;
-    if (p.n > 0)
-      reach = std::max(state_kernel.Scaled(p.states).cwiseAbs().maxCoeff(),
-                       state_kernel.Scaled(p.next_states).cwiseAbs().maxCoeff());
-    reach = AllreduceMaxNonNegative(reach, comm);
-    if (!std::isfinite(4.0 * static_cast<double>(d) * reach * reach)) {
-      const auto& kp = state_kernel.params();
-      throw Error((kp.bandwidths.size() > 0 ? std::string("bandwidths = ") + "[...]"
-                                            : FieldValue("bandwidth", kp.bandwidth)) +
-                  ": the scaled states s / bandwidth overflow (their squared distances are not "
-                  "finite); use a larger bandwidth");
-    }
-  }
+  internal::RequireFiniteDistances(
+      state_kernel, AllreduceMaxNonNegative(internal::ScaledReach(state_kernel, p), comm), d);
 
   // The whole set's sorted order: its action blocks, and where each rank's rows lie in it.
   const std::vector<Segment> segments = GlobalSegments(p, sampled, comm);

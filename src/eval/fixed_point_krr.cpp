@@ -152,9 +152,7 @@ SolveReport FixedPointKrr::FitOn(const base::Transitions& data,
                                  const base::Comm* comm) {
   const auto t_start = Clock::now();
   const Options& o = options_;
-  report_ = SolveReport{};
-  report_.solver = std::string(base::EnumName(o.solver));
-  report_.message = "no fit: the last Fit threw on invalid input";
+  report_ = internal::FreshReport(o.solver);
   expansion_ = kernels::KernelExpansion{};
   if (!workspace_) workspace_ = std::make_unique<Workspace>();
   Workspace& ws = *workspace_;
@@ -169,26 +167,9 @@ SolveReport FixedPointKrr::FitOn(const base::Transitions& data,
                 " has no compact support; use kernel = wendland or set sparse_neighbors > 0 "
                 "(k-nearest-neighbour sparsification)");
   const KrrProblem p = internal::BuildProblem(data, kernel, o.next_action, o.standardize);
-  // Values that overflow inside the system are refused by name: otherwise they surface as a
-  // "singular system" that no lambda cures.
-  const double shift = o.lambda * static_cast<double>(p.n);
-  if (!std::isfinite(shift))
-    throw Error(FieldValue("lambda", o.lambda) +
-                ": lambda n overflows (n = " + std::to_string(p.n) + "); lambda must be at most " +
-                base::FormatReal(std::numeric_limits<double>::max() / static_cast<double>(p.n)));
-  {
-    // Squared distances of the scaled states (s / bandwidth) must stay finite.
-    const double reach = std::max(state_kernel.Scaled(p.states).cwiseAbs().maxCoeff(),
-                                  state_kernel.Scaled(p.next_states).cwiseAbs().maxCoeff());
-    const double d = static_cast<double>(p.d);
-    if (!std::isfinite(4.0 * d * reach * reach)) {
-      const auto& kp = state_kernel.params();
-      throw Error((kp.bandwidths.size() > 0 ? std::string("bandwidths = ") + "[...]"
-                                            : FieldValue("bandwidth", kp.bandwidth)) +
-                  ": the scaled states s / bandwidth overflow (their squared distances are not "
-                  "finite); use a larger bandwidth");
-    }
-  }
+  // Values that overflow inside the system are refused by name.
+  internal::RequireFiniteShift(o.lambda, p.n);
+  internal::RequireFiniteDistances(state_kernel, internal::ScaledReach(state_kernel, p), p.d);
   const internal::Problem problem{p,       kernel, o, o.lambda * static_cast<double>(p.n),
                                   t_start, comm};
 

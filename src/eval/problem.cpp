@@ -1,11 +1,14 @@
 #include "problem.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
+#include <limits>
 #include <numeric>
 #include <string>
 
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/options.hpp"
 
 namespace rkhs::eval::internal {
 
@@ -103,6 +106,35 @@ KrrProblem BuildProblem(const base::Transitions& data, const kernels::StateActio
     }
   }
   return p;
+}
+
+SolveReport FreshReport(SolverType solver) {
+  SolveReport report;
+  report.solver = std::string(base::EnumName(solver));
+  report.message = "no fit: the last Fit threw on invalid input";
+  return report;
+}
+
+void RequireFiniteShift(double lambda, Eigen::Index n) {
+  if (!std::isfinite(lambda * static_cast<double>(n)))
+    throw Error(FieldValue("lambda", lambda) +
+                ": lambda n overflows (n = " + std::to_string(n) + "); lambda must be at most " +
+                base::FormatReal(std::numeric_limits<double>::max() / static_cast<double>(n)));
+}
+
+double ScaledReach(const kernels::Kernel& state_kernel, const KrrProblem& p) {
+  if (p.n == 0) return 0.0;
+  return std::max(state_kernel.Scaled(p.states).cwiseAbs().maxCoeff(),
+                  state_kernel.Scaled(p.next_states).cwiseAbs().maxCoeff());
+}
+
+void RequireFiniteDistances(const kernels::Kernel& state_kernel, double reach, Eigen::Index d) {
+  if (std::isfinite(4.0 * static_cast<double>(d) * reach * reach)) return;
+  const auto& kp = state_kernel.params();
+  throw Error((kp.bandwidths.size() > 0 ? std::string("bandwidths = ") + "[...]"
+                                        : FieldValue("bandwidth", kp.bandwidth)) +
+              ": the scaled states s / bandwidth overflow (their squared distances are not "
+              "finite); use a larger bandwidth");
 }
 
 double KernelEvaluationsOfK(const KrrProblem& p) {

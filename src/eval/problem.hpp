@@ -52,6 +52,21 @@ KrrProblem BuildProblem(const base::Transitions& data, const kernels::StateActio
                         NextActionForm form, bool standardize,
                         const kernels::Standardizer* fitted = nullptr);
 
+/// The report a fit starts from: empty but for the solver's name and the message that stays
+/// when the fit throws.
+SolveReport FreshReport(SolverType solver);
+
+/// Values that overflow inside the system are refused by name (rkhs::Error), where they would
+/// otherwise surface as a "singular system" that no lambda cures. RequireFiniteShift: lambda n
+/// (n = the whole data set's size) must be finite.
+void RequireFiniteShift(double lambda, Eigen::Index n);
+/// The largest |entry| of the problem's scaled states and next states (s / bandwidth); 0 for an
+/// empty problem.
+double ScaledReach(const kernels::Kernel& state_kernel, const KrrProblem& p);
+/// The squared distances of points of dimension d whose scaled entries are at most `reach` must
+/// be finite (else the error names the bandwidth).
+void RequireFiniteDistances(const kernels::Kernel& state_kernel, double reach, Eigen::Index d);
+
 /// Kernel evaluations of one product with K (sum_a n_a^2) and with C (sum_b |rows_b| n_b).
 double KernelEvaluationsOfK(const KrrProblem& p);
 double KernelEvaluationsOfC(const KrrProblem& p);
