@@ -30,6 +30,19 @@ int StochasticPolicy::GreedyAction(const Eigen::Ref<const Eigen::VectorXd>& obs)
   return static_cast<int>(best);
 }
 
+void ProbabilityDefinedPolicy::LogitsAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
+                                        Eigen::Ref<Eigen::VectorXd> logits) const {
+  ProbabilitiesAt(obs, logits);
+  logits = logits.array().log();  // log 0 = -inf: softmax gives it probability 0
+}
+
+void ProbabilityDefinedPolicy::DistributionAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
+                                              Eigen::Ref<Eigen::VectorXd> logits,
+                                              Eigen::Ref<Eigen::VectorXd> probs) const {
+  ProbabilitiesAt(obs, probs);
+  logits = probs.array().log();
+}
+
 ProbabilityPolicy::ProbabilityPolicy(int num_actions, Probabilities probs)
     : num_actions_(num_actions), probs_(std::move(probs)) {
   if (num_actions_ < 1) throw Error(FieldValue("num_actions", num_actions_) + ": must be >= 1");
@@ -48,19 +61,6 @@ void ProbabilityPolicy::ProbabilitiesAt(const Eigen::Ref<const Eigen::VectorXd>&
                 ": must be non-negative and sum to 1 within 1e-9");
   }
   probs = p;
-}
-
-void ProbabilityPolicy::LogitsAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
-                                 Eigen::Ref<Eigen::VectorXd> logits) const {
-  ProbabilitiesAt(obs, logits);
-  logits = logits.array().log();  // log 0 = -inf: softmax gives it probability 0
-}
-
-void ProbabilityPolicy::DistributionAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
-                                       Eigen::Ref<Eigen::VectorXd> logits,
-                                       Eigen::Ref<Eigen::VectorXd> probs) const {
-  ProbabilitiesAt(obs, probs);
-  logits = probs.array().log();
 }
 
 UniformPolicy::UniformPolicy(int num_actions) : num_actions_(num_actions) {
@@ -82,19 +82,6 @@ void EpsilonMixture::ProbabilitiesAt(const Eigen::Ref<const Eigen::VectorXd>& ob
                                      Eigen::Ref<Eigen::VectorXd> probs) const {
   base_.ProbabilitiesAt(obs, probs);
   probs = (1.0 - epsilon_) * probs.array() + epsilon_ / static_cast<double>(probs.size());
-}
-
-void EpsilonMixture::LogitsAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
-                              Eigen::Ref<Eigen::VectorXd> logits) const {
-  ProbabilitiesAt(obs, logits);
-  logits = logits.array().log();
-}
-
-void EpsilonMixture::DistributionAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
-                                    Eigen::Ref<Eigen::VectorXd> logits,
-                                    Eigen::Ref<Eigen::VectorXd> probs) const {
-  ProbabilitiesAt(obs, probs);
-  logits = probs.array().log();
 }
 
 }  // namespace rkhs::rl

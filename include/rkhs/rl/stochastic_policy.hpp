@@ -4,8 +4,8 @@
 //
 // A policy is a softmax of logits f(s, .):  pi(a | s) = exp(f(s, a)) / sum_b exp(f(s, b)),
 // computed with the maximum subtracted first (log-sum-exp), so large logits do not overflow.
-// Policies given by probabilities (a table, a hand-written rule) use ProbabilityPolicy, whose
-// logits are log pi (-inf for a zero probability).
+// Policies given by probabilities (a table, a hand-written rule, a mixture) derive from
+// ProbabilityDefinedPolicy, whose logits are log pi (-inf for a zero probability).
 #pragma once
 
 #include <Eigen/Dense>
@@ -63,22 +63,32 @@ class StochasticPolicy {
   int GreedyAction(const Eigen::Ref<const Eigen::VectorXd>& obs) const;
 };
 
+/// A policy defined by its probabilities: ProbabilitiesAt is the computation, the logits are
+/// log pi (-inf for a zero probability: softmax gives it probability 0).
+class ProbabilityDefinedPolicy : public StochasticPolicy {
+ public:
+  void ProbabilitiesAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
+                       Eigen::Ref<Eigen::VectorXd> probs) const override = 0;
+  /// log ProbabilitiesAt(obs).
+  void LogitsAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
+                Eigen::Ref<Eigen::VectorXd> logits) const final;
+  /// probs = ProbabilitiesAt(obs), logits = log probs.
+  void DistributionAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
+                      Eigen::Ref<Eigen::VectorXd> logits,
+                      Eigen::Ref<Eigen::VectorXd> probs) const final;
+};
+
 /// A policy given by its probabilities: probs(obs) must return A non-negative numbers summing to
 /// 1 within 1e-9 (checked on every call; rkhs::Error otherwise). Logits are log probs.
-class ProbabilityPolicy final : public StochasticPolicy {
+class ProbabilityPolicy final : public ProbabilityDefinedPolicy {
  public:
   using Probabilities = std::function<Eigen::VectorXd(const Eigen::VectorXd& obs)>;
   /// Throws rkhs::Error if num_actions < 1 or probs is empty.
   ProbabilityPolicy(int num_actions, Probabilities probs);
 
   int num_actions() const override { return num_actions_; }
-  void LogitsAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
-                Eigen::Ref<Eigen::VectorXd> logits) const override;
   void ProbabilitiesAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
                        Eigen::Ref<Eigen::VectorXd> probs) const override;
-  void DistributionAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
-                      Eigen::Ref<Eigen::VectorXd> logits,
-                      Eigen::Ref<Eigen::VectorXd> probs) const override;
 
  private:
   int num_actions_;
@@ -102,18 +112,13 @@ class UniformPolicy final : public StochasticPolicy {
 /// reference; it must outlive the mixture): every action keeps probability >= epsilon / A, so
 /// data collected with it covers every action in every visited state. Its logits are the log of
 /// the mixture's probabilities (softmax(logits) = the mixture). Thread-safe as the base is.
-class EpsilonMixture final : public StochasticPolicy {
+class EpsilonMixture final : public ProbabilityDefinedPolicy {
  public:
   /// Throws rkhs::Error unless 0 <= epsilon <= 1.
   EpsilonMixture(const StochasticPolicy& base, double epsilon);
   int num_actions() const override { return base_.num_actions(); }
-  void LogitsAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
-                Eigen::Ref<Eigen::VectorXd> logits) const override;
   void ProbabilitiesAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
                        Eigen::Ref<Eigen::VectorXd> probs) const override;
-  void DistributionAt(const Eigen::Ref<const Eigen::VectorXd>& obs,
-                      Eigen::Ref<Eigen::VectorXd> logits,
-                      Eigen::Ref<Eigen::VectorXd> probs) const override;
 
  private:
   const StochasticPolicy& base_;
