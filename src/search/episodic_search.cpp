@@ -198,6 +198,21 @@ const base::ColumnTable<EpisodicSearchIteration>& EpisodicSearchMetricsTable() {
   return table;
 }
 
+namespace {
+
+// What a MORE or a REPS step records alike: the KL reached, the dual's KL (`dual_kl`: MORE's
+// dual KL, REPS's weights' KL), the entropy loss, the dual's eta and its evaluations.
+template <class Step>
+void RecordStep(const Step& step, double dual_kl, EpisodicSearchIteration& rec) {
+  rec.kl = step.kl;
+  rec.dual_kl = dual_kl;
+  rec.entropy_loss = step.entropy_loss;
+  rec.eta = step.dual.eta;
+  rec.dual_evaluations = step.dual.evaluations;
+}
+
+}  // namespace
+
 EpisodicSearchSummary RunEpisodicSearch(
     EpisodicObjective& objective, const EpisodicSearchOptions& options,
     const std::vector<rl::Callback<EpisodicSearchIteration>*>& callbacks) {
@@ -258,12 +273,8 @@ EpisodicSearchSummary RunEpisodicSearch(
         }
         const MoreStep step = MoreUpdate(pi, all, all_r, options.epsilon, beta, options.ridge);
         next = step.next;
-        rec.kl = step.kl;
-        rec.dual_kl = step.dual.kl;
-        rec.entropy_loss = step.entropy_loss;
-        rec.eta = step.dual.eta;
+        RecordStep(step, step.dual.kl, rec);
         rec.omega = step.dual.omega;
-        rec.dual_evaluations = step.dual.evaluations;
         rec.model_r2 = step.model_r2;
         if (options.reuse_iterations > 0) {
           pool.emplace_front(samples, returns);
@@ -279,11 +290,7 @@ EpisodicSearchSummary RunEpisodicSearch(
           break;
         }
         next = step.next;
-        rec.kl = step.kl;
-        rec.dual_kl = step.dual.weights_kl;
-        rec.entropy_loss = step.entropy_loss;
-        rec.eta = step.dual.eta;
-        rec.dual_evaluations = step.dual.evaluations;
+        RecordStep(step, step.dual.weights_kl, rec);
       }
     } catch (const Error& e) {
       out.status = rl::TrainingStatus::kFailed;

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <random>
+#include <string>
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
@@ -207,32 +208,48 @@ EpisodicSearchSummary SearchTheRotatedQuadratic(EpisodicSearchOptions o) {
   return RunEpisodicSearch(f, o);
 }
 
-TEST(EpisodicSearch, MoreReachesTheQuadraticOptimum) {
-  EpisodicSearchOptions o;
-  o.algorithm = SearchAlgorithm::kMore;
-  o.samples_per_iteration = 40;
-  o.reuse_iterations = 2;
-  o.epsilon = 0.5;
-  o.entropy_loss = 0.5;
-  o.max_iterations = 15;
-  const EpisodicSearchSummary s = SearchTheRotatedQuadratic(o);
+// One algorithm's setting for the rotated quadratic, and the KL bound its steps meet: MORE's
+// update is closed form (the KL reached = the dual's KL, at most epsilon); REPS's weights meet the
+// bound exactly (the ML refit's Gaussian KL differs, reported).
+struct QuadraticCase {
+  const char* name;
+  EpisodicSearchOptions options;
+  bool weights_meet_the_bound;  // REPS: dual_kl = epsilon; MORE: kl <= epsilon
+};
+
+class ReachesTheQuadraticOptimum : public ::testing::TestWithParam<QuadraticCase> {};
+
+TEST_P(ReachesTheQuadraticOptimum, WithinTheKlBound) {
+  const QuadraticCase& c = GetParam();
+  const EpisodicSearchSummary s = SearchTheRotatedQuadratic(c.options);
   ASSERT_TRUE(s.iterations_to_target.has_value()) << s.message << " distance " << s.final_distance;
   EXPECT_LE(s.final_distance, 1e-3);
-  // Every step respected the KL bound (MORE's update is closed form: KL reached = dual KL).
-  for (const auto& it : s.iterations) EXPECT_LE(it.kl, o.epsilon + 1e-6);
+  for (const auto& it : s.iterations) {
+    if (c.weights_meet_the_bound)
+      EXPECT_NEAR(it.dual_kl, c.options.epsilon, 1e-6);
+    else
+      EXPECT_LE(it.kl, c.options.epsilon + 1e-6);
+  }
 }
 
-TEST(EpisodicSearch, RepsReachesTheQuadraticOptimum) {
-  EpisodicSearchOptions o;
-  o.algorithm = SearchAlgorithm::kReps;
-  o.samples_per_iteration = 200;
-  o.epsilon = 0.2;
-  o.max_iterations = 80;
-  const EpisodicSearchSummary s = SearchTheRotatedQuadratic(o);
-  ASSERT_TRUE(s.iterations_to_target.has_value()) << s.message << " distance " << s.final_distance;
-  // The weights meet the KL bound exactly; the ML refit's Gaussian KL differs (reported).
-  for (const auto& it : s.iterations) EXPECT_NEAR(it.dual_kl, o.epsilon, 1e-6);
-}
+INSTANTIATE_TEST_SUITE_P(EpisodicSearch, ReachesTheQuadraticOptimum,
+                         ::testing::Values(QuadraticCase{"more",
+                                                         {.algorithm = SearchAlgorithm::kMore,
+                                                          .samples_per_iteration = 40,
+                                                          .max_iterations = 15,
+                                                          .epsilon = 0.5,
+                                                          .entropy_loss = 0.5,
+                                                          .reuse_iterations = 2},
+                                                         false},
+                                           QuadraticCase{"reps",
+                                                         {.algorithm = SearchAlgorithm::kReps,
+                                                          .samples_per_iteration = 200,
+                                                          .max_iterations = 80,
+                                                          .epsilon = 0.2},
+                                                         true}),
+                         [](const ::testing::TestParamInfo<QuadraticCase>& info) {
+                           return std::string(info.param.name);
+                         });
 
 TEST(EpisodicSearch, IsDeterministicForASeed) {
   Rosenbrock f(2);
