@@ -7,10 +7,12 @@
 
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <random>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "rkhs/base/error.hpp"
@@ -255,39 +257,34 @@ TEST(PolicyFile, CorruptFilesAreRefusedWithOneLine) {
   refuse("", "truncated (0 bytes");
   refuse(good.substr(0, 12), "truncated (12 bytes");
 
+  // Header edits, each on the good header: a format or kind this build does not read; sizes
+  // that disagree (one more row than the bytes hold, an absurd count: no allocation, refused
+  // against the file's length; a header that lies about a block's centres); a policy whose
+  // parts no longer fit.
   const Parts parts = Split(good);
-  nlohmann::json h = parts.header;
-  h["format_version"] = 2;
-  refuse(Join(h, parts.payload), "format_version = 2, this build reads version 1");
-  h = parts.header;
-  h["kind"] = "ppo-clip-mlp";
-  refuse(Join(h, parts.payload), "kind = 'ppo-clip-mlp', expected 'rkhs-softmax'");
-  // Sizes that disagree: one more row than the bytes hold, an absurd count (no allocation:
-  // refused against the file's length), a header that lies about a block's centres.
-  h = parts.header;
-  h["arrays"][2]["rows"] = h["arrays"][2]["rows"].get<std::int64_t>() + 1;
-  refuse(Join(h, parts.payload), "truncated or corrupt");
-  h = parts.header;
-  h["arrays"][2]["rows"] = std::int64_t{1} << 61;
-  refuse(Join(h, parts.payload), "exceed the");
-  h = parts.header;
-  h["arrays"][2]["cols"] = -1;
-  refuse(Join(h, parts.payload), "cols = -1 < 0");
-  h = parts.header;
-  h["policy"]["blocks"][0]["centers"] = 3;
-  refuse(Join(h, parts.payload), "array 'block0.centers' is");
-  h = parts.header;
-  h["num_actions"] = 3;
-  refuse(Join(h, parts.payload), "block0.coefficients");
-  h = parts.header;
-  h["config"] = "edited";
-  refuse(Join(h, parts.payload), "config_hash does not match");
-  h = parts.header;
-  h.erase("arrays");
-  refuse(Join(h, parts.payload), "header has no 'arrays'");
-  h = parts.header;
-  h["policy"]["options"]["representation"] = "fourier";
-  refuse(Join(h, parts.payload), "fourier");
+  const std::vector<std::pair<std::function<void(nlohmann::json&)>, std::string>> edits = {
+      {[](nlohmann::json& h) { h["format_version"] = 2; },
+       "format_version = 2, this build reads version 1"},
+      {[](nlohmann::json& h) { h["kind"] = "ppo-clip-mlp"; },
+       "kind = 'ppo-clip-mlp', expected 'rkhs-softmax'"},
+      {[](nlohmann::json& h) {
+         h["arrays"][2]["rows"] = h["arrays"][2]["rows"].get<std::int64_t>() + 1;
+       },
+       "truncated or corrupt"},
+      {[](nlohmann::json& h) { h["arrays"][2]["rows"] = std::int64_t{1} << 61; }, "exceed the"},
+      {[](nlohmann::json& h) { h["arrays"][2]["cols"] = -1; }, "cols = -1 < 0"},
+      {[](nlohmann::json& h) { h["policy"]["blocks"][0]["centers"] = 3; },
+       "array 'block0.centers' is"},
+      {[](nlohmann::json& h) { h["num_actions"] = 3; }, "block0.coefficients"},
+      {[](nlohmann::json& h) { h["config"] = "edited"; }, "config_hash does not match"},
+      {[](nlohmann::json& h) { h.erase("arrays"); }, "header has no 'arrays'"},
+      {[](nlohmann::json& h) { h["policy"]["options"]["representation"] = "fourier"; }, "fourier"},
+  };
+  for (const auto& [edit, expected] : edits) {
+    nlohmann::json h = parts.header;
+    edit(h);
+    refuse(Join(h, parts.payload), expected);
+  }
   // A header length beyond the file.
   std::string long_header = good;
   long_header[15] = '\x7f';
