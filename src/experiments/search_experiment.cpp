@@ -246,15 +246,6 @@ nlohmann::json ExecuteBounds(const Run<BoundsRunOptions>& run, const fs::path& r
   return j;
 }
 
-ExperimentKind BoundsKind() {
-  return MakeKind(KindSpec<BoundsRunOptions>{
-      "improvement-bounds",
-      "CPI / USPI / TRPO / CPO improvement lower bounds vs the true improvement on random "
-      "policy pairs of a Garnet MDP (seed 003)",
-      EnvUse::kNone, "Every key of an improvement-bounds config at its default.", ExecuteBounds,
-      nullptr});
-}
-
 // ---- implicit-trust-vi -----------------------------------------------------------------------
 
 // metrics.csv of implicit-trust-vi: one row per VI iteration.
@@ -336,13 +327,14 @@ nlohmann::json ExecuteImplicitVi(const Run<ImplicitViRunOptions>& run, const fs:
   return j;
 }
 
-ExperimentKind ImplicitViKind() {
-  return MakeKind(KindSpec<ImplicitViRunOptions>{
-      "implicit-trust-vi",
-      "implicit trust-region VI (BRAC-VI, its trust-region form, the soft-optimal limit) on "
-      "offline tabular data (seed 002)",
-      EnvUse::kNone, "Every key of an implicit-trust-vi config at its default.", ExecuteImplicitVi,
-      nullptr});
+// A kind on a Garnet MDP of its own (no [env], nothing to finish): `kind` names it (it begins
+// with a vowel, as "Every key of an KIND config" reads), `execute` runs it.
+template <class O>
+ExperimentKind GarnetKind(const std::string& kind, const char* description,
+                          nlohmann::json (*execute)(const Run<O>&, const fs::path&)) {
+  return MakeKind(KindSpec<O>{kind, description, EnvUse::kNone,
+                              "Every key of an " + kind + " config at its default.", execute,
+                              nullptr});
 }
 
 }  // namespace
@@ -355,7 +347,19 @@ ExperimentKind MoreExperimentKind() {
   return SearchKind(search::SearchAlgorithm::kMore,
                     "episodic MORE: quadratic surrogate, (eta, omega) dual by NLopt (seed 003)");
 }
-ExperimentKind ImprovementBoundsExperimentKind() { return BoundsKind(); }
-ExperimentKind ImplicitTrustViExperimentKind() { return ImplicitViKind(); }
+ExperimentKind ImprovementBoundsExperimentKind() {
+  return GarnetKind<BoundsRunOptions>(
+      "improvement-bounds",
+      "CPI / USPI / TRPO / CPO improvement lower bounds vs the true improvement on random "
+      "policy pairs of a Garnet MDP (seed 003)",
+      ExecuteBounds);
+}
+ExperimentKind ImplicitTrustViExperimentKind() {
+  return GarnetKind<ImplicitViRunOptions>(
+      "implicit-trust-vi",
+      "implicit trust-region VI (BRAC-VI, its trust-region form, the soft-optimal limit) on "
+      "offline tabular data (seed 002)",
+      ExecuteImplicitVi);
+}
 
 }  // namespace rkhs::experiments

@@ -34,7 +34,7 @@ nlohmann::json RunKind(const std::string& kind_name, const std::string& text, co
 }
 
 TEST(SearchKinds, MoreReachesTheQuadratic) {
-  // As gaussian_search_test's MoreReachesTheQuadraticOptimum (6 iterations there).
+  // As gaussian_search_test's ReachesTheQuadraticOptimum for more (6 iterations there).
   const nlohmann::json s = RunKind("more", R"(
 [objective]
 name = "quadratic"
@@ -67,11 +67,15 @@ max_iterations = 2
   EXPECT_GT(s.at("env_steps").get<long>(), 0);
 }
 
-TEST(SearchKinds, ImprovementBoundsHoldOnEveryPair) {
-  const nlohmann::json s = RunKind("improvement-bounds", R"(
+// The Garnet MDP of the tabular kinds' runs: 8 states, 3 actions.
+constexpr const char* kSmallMdp = R"(
 [mdp]
 states = 8
 actions = 3
+)";
+
+TEST(SearchKinds, ImprovementBoundsHoldOnEveryPair) {
+  const nlohmann::json s = RunKind("improvement-bounds", std::string(kSmallMdp) + R"(
 [pairs]
 count = 40
 )",
@@ -82,10 +86,7 @@ count = 40
 }
 
 TEST(SearchKinds, ImplicitTrustViTheorem1AndCorollary2) {
-  const nlohmann::json s = RunKind("implicit-trust-vi", R"(
-[mdp]
-states = 8
-actions = 3
+  const nlohmann::json s = RunKind("implicit-trust-vi", std::string(kSmallMdp) + R"(
 [vi]
 tau = 0.3
 iterations = 200
