@@ -55,6 +55,15 @@ std::vector<int> IndexedColumns(const std::map<std::string, int>& columns,
 
 }  // namespace
 
+void Transitions::Resize(Eigen::Index n, Eigen::Index state_dim, int action_count) {
+  num_actions = action_count;
+  states.resize(n, state_dim);
+  next_states.resize(n, state_dim);
+  actions.resize(n);
+  rewards.resize(n);
+  done.resize(n);
+}
+
 Transitions Concatenate(const std::vector<const Transitions*>& batches) {
   Transitions out;
   if (batches.empty()) return out;
@@ -71,12 +80,7 @@ Transitions Concatenate(const std::vector<const Transitions*>& batches) {
   }
   const Eigen::Index d = first.dim();
   const int A = first.num_actions;
-  out.num_actions = A;
-  out.states.resize(n, d);
-  out.next_states.resize(n, d);
-  out.actions.resize(n);
-  out.rewards.resize(n);
-  out.done.resize(n);
+  out.Resize(n, d, A);
   if (first.has_next_actions()) out.next_actions.resize(n);
   if (first.has_next_action_probs()) out.next_action_probs.resize(n, A);
   Eigen::Index row = 0;

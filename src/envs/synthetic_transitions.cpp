@@ -57,12 +57,7 @@ base::Transitions MakeCartPoleLikeTransitions(int n, std::uint64_t seed,
                            options.theta_dot_range};
 
   base::Transitions data;
-  data.num_actions = 2;
-  data.states.resize(n, 4);
-  data.actions.resize(n);
-  data.rewards.resize(n);
-  data.next_states.resize(n, 4);
-  data.done.resize(n);
+  data.Resize(n, 4, 2);
   data.next_actions.resize(n);
   data.next_action_probs.resize(n, 2);
   EnvOptions env_options;

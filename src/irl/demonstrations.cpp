@@ -30,13 +30,7 @@ base::Transitions ConcatenateTransitions(const std::vector<base::Transitions>& p
     probs = probs && p.has_next_action_probs();
   }
   base::Transitions out;
-  out.num_actions = parts[0].num_actions;
-  const Eigen::Index d = parts[0].dim();
-  out.states.resize(n, d);
-  out.next_states.resize(n, d);
-  out.actions.resize(n);
-  out.rewards.resize(n);
-  out.done.resize(n);
+  out.Resize(n, parts[0].dim(), parts[0].num_actions);
   if (next_actions) out.next_actions.resize(n);
   if (probs) out.next_action_probs.resize(n, out.num_actions);
   Eigen::Index at = 0;

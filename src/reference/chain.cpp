@@ -83,12 +83,8 @@ double Lagrange4(const Eigen::MatrixXd& g, double x, int a) {
 // n continuing transitions (done = 0) of dimension d, A actions, to be filled.
 base::Transitions Allocate(Eigen::Index n, int d, int A) {
   base::Transitions t;
-  t.num_actions = A;
-  t.states.resize(n, d);
-  t.actions.resize(n);
-  t.rewards.resize(n);
-  t.next_states.resize(n, d);
-  t.done = Eigen::VectorXd::Zero(n);
+  t.Resize(n, d, A);
+  t.done.setZero();
   t.next_actions.resize(n);
   return t;
 }

@@ -61,12 +61,8 @@ int GarnetReference::StateIndex(double s, Eigen::Index row) const {
 
 base::Transitions GarnetReference::Sample(Eigen::Index n, std::mt19937_64& rng) const {
   base::Transitions t;
-  t.num_actions = mdp_.num_actions;
-  t.states.resize(n, 1);
-  t.actions.resize(n);
-  t.rewards.resize(n);
-  t.next_states.resize(n, 1);
-  t.done = Eigen::VectorXd::Zero(n);
+  t.Resize(n, 1, mdp_.num_actions);
+  t.done.setZero();
   t.next_actions.resize(n);
   t.next_action_probs.resize(n, mdp_.num_actions);
   for (Eigen::Index i = 0; i < n; ++i) {

@@ -39,12 +39,7 @@ Rollout RolloutCollector::Collect(int num_steps, const StochasticPolicy& policy)
   const Options& o = options_;
   Rollout out;
   base::Transitions& data = out.data;
-  data.num_actions = A;
-  data.states.resize(num_steps, d);
-  data.actions.resize(num_steps);
-  data.rewards.resize(num_steps);
-  data.next_states.resize(num_steps, d);
-  data.done.resize(num_steps);
+  data.Resize(num_steps, d, A);
   if (o.record_next_actions) data.next_actions.resize(num_steps);
   if (o.record_next_action_probs) data.next_action_probs.resize(num_steps, A);
   if (o.record_logits) out.logits.resize(num_steps, A);

@@ -31,12 +31,7 @@ base::Transitions MakeData(Eigen::Index n, std::uint64_t seed) {
   std::normal_distribution<double> g(0.0, 1.0);
   std::uniform_int_distribution<int> act(0, 2);
   base::Transitions t;
-  t.num_actions = 3;
-  t.states.resize(n, 2);
-  t.next_states.resize(n, 2);
-  t.actions.resize(n);
-  t.rewards.resize(n);
-  t.done.resize(n);
+  t.Resize(n, 2, 3);
   t.next_actions.resize(n);
   t.next_action_probs.resize(n, 3);
   for (Eigen::Index i = 0; i < n; ++i) {

@@ -23,12 +23,8 @@ base::Transitions Synthetic(Eigen::Index n, std::uint64_t seed) {
   std::normal_distribution<double> z(0.0, 1.0);
   std::uniform_real_distribution<double> u(0.0, 1.0);
   base::Transitions t;
-  t.num_actions = 2;
-  t.states.resize(n, 4);
-  t.next_states.resize(n, 4);
-  t.actions.resize(n);
-  t.rewards = Eigen::VectorXd::Ones(n);
-  t.done.resize(n);
+  t.Resize(n, 4, 2);
+  t.rewards.setOnes();
   for (Eigen::Index i = 0; i < n; ++i) {
     for (int k = 0; k < 4; ++k) t.states(i, k) = z(rng);
     t.actions(i) = t.states(i, 0) + 0.5 * z(rng) > 0 ? 1 : 0;
@@ -125,12 +121,8 @@ TEST(ContinuousIrl, AirlLogRatioRewardIsTheDiscriminatorsLogOdds) {
   const double gamma = 0.9, bias = 0.3;
   const int n = 40;
   base::Transitions t;
-  t.num_actions = 2;
-  t.states.resize(n, 1);
-  t.next_states.resize(n, 1);
-  t.actions.resize(n);
-  t.rewards = Eigen::VectorXd::Zero(n);
-  t.done.resize(n);
+  t.Resize(n, 1, 2);
+  t.rewards.setZero();
   Eigen::VectorXd pi(n);
   std::uniform_int_distribution<int> state(0, S - 1);
   for (int i = 0; i < n; ++i) {
@@ -249,13 +241,10 @@ TEST(ContinuousIrl, AirlShapingLeavesTheSoftOptimalPolicyUnchanged) {
     r.SetAirl(g, 0.0, p, 0.0);
     // Every (s, a, s') as a transition.
     base::Transitions t;
-    t.num_actions = A;
     const int n = S * A * S;
-    t.states.resize(n, 1);
-    t.next_states.resize(n, 1);
-    t.actions.resize(n);
-    t.rewards = Eigen::VectorXd::Zero(n);
-    t.done = Eigen::VectorXd::Zero(n);
+    t.Resize(n, 1, A);
+    t.rewards.setZero();
+    t.done.setZero();
     for (int s = 0, i = 0; s < S; ++s)
       for (int a = 0; a < A; ++a)
         for (int sn = 0; sn < S; ++sn, ++i) {

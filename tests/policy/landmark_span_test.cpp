@@ -86,12 +86,7 @@ base::Transitions RandomBatch(std::mt19937_64& rng, Eigen::Index n, int A) {
   std::uniform_int_distribution<int> act(0, A - 1);
   std::bernoulli_distribution term(0.1);
   base::Transitions t;
-  t.num_actions = A;
-  t.states.resize(n, 2);
-  t.next_states.resize(n, 2);
-  t.actions.resize(n);
-  t.rewards.resize(n);
-  t.done.resize(n);
+  t.Resize(n, 2, A);
   for (Eigen::Index i = 0; i < n; ++i) {
     t.states(i, 0) = g(rng), t.states(i, 1) = g(rng);
     t.next_states(i, 0) = g(rng), t.next_states(i, 1) = g(rng);

@@ -12,12 +12,7 @@ namespace rkhs::testing {
 /// form's pi(. | s') columns: states, next_states, actions, rewards, done and next_action_probs
 /// resized (their values unset; next_actions left as they are).
 inline void ResizeScalarTransitions(base::Transitions& t, Eigen::Index n, int num_actions) {
-  t.num_actions = num_actions;
-  t.states.resize(n, 1);
-  t.next_states.resize(n, 1);
-  t.actions.resize(n);
-  t.rewards.resize(n);
-  t.done.resize(n);
+  t.Resize(n, 1, num_actions);
   t.next_action_probs.resize(n, num_actions);
 }
 

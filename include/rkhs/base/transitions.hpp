@@ -32,6 +32,11 @@ struct Transitions {
   bool has_next_actions() const { return next_actions.size() > 0; }
   bool has_next_action_probs() const { return next_action_probs.size() > 0; }
 
+  /// Room for n transitions of a `state_dim`-dimensional state and `action_count` actions:
+  /// num_actions set, states, next_states, actions, rewards and done resized (their values
+  /// unset), the optional columns left as they are.
+  void Resize(Eigen::Index n, Eigen::Index state_dim, int action_count);
+
   /// Throws rkhs::Error naming the field (and the transition index) on empty data, mismatched
   /// sizes, non-finite numbers, actions out of range, done not in {0, 1}, or probability rows that
   /// are negative or do not sum to 1 within 1e-9.
