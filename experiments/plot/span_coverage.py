@@ -19,7 +19,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from plot_common import finish_axes, params_match, parse_folder_arg, save_figure, write_lines  # noqa: E402
+from plot_common import finish_axes, params_match, parse_folder_arg, print_table, save_figure  # noqa: E402
 from plot_results import read_runs  # noqa: E402  (the one run reader)
 
 COLUMNS = ("span_miss_fraction", "span_residual_mean", "num_centers", "eval_return")
@@ -73,9 +73,7 @@ def main():
         lines.append(f"| {label} | {len(runs)} | {np.median(r[:, 0]):.0f} | {np.median(r[:, 1]):.0f} "
                      f"| {np.mean(r[:, 2]):.3f} (runs {np.min(r[:, 2]):.3f}-{np.max(r[:, 2]):.3f}) "
                      f"| {np.mean(r[:, 3]):.3f} | {np.median(r[:, 4]):.1f} |")
-    print("\n".join(lines))
-    if args.table:
-        write_lines(args.table, lines)
+    print_table(lines, args.table)
     if not args.out:
         return
 
