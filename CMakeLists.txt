@@ -102,6 +102,8 @@ if(RKHS_BUILD_EXPERIMENTS)
                       experiments/cmd_eval.cpp)
   target_include_directories(rkhs PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/experiments)
   target_link_libraries(rkhs PRIVATE rkhs_experiments rkhs_private_options)
+  include(GNUInstallDirs)
+  install(TARGETS rkhs RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})   # `cmake --install`: PREFIX/bin/rkhs
 endif()
 
 # ---- the Python bindings: build/python/rkhs (PYTHONPATH=build/python) -------------------------

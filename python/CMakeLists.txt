@@ -18,17 +18,53 @@ add_library(rkhs_python_warnings INTERFACE)
 rkhs_set_warnings(rkhs_python_warnings)
 target_link_libraries(rkhs_python PRIVATE rkhs_experiments rkhs_python_warnings)
 
-# The pure-Python files, copied at configure time (CMake re-runs when one changes).
-set(RKHS_PYTHON_FILES __init__.py spaces.py env_checker.py)
+# The pure-Python files, copied at configure time (CMake re-runs when one changes); py.typed marks
+# the package as typed (PEP 561).
+set(RKHS_PYTHON_FILES __init__.py spaces.py env_checker.py py.typed)
 foreach(f IN LISTS RKHS_PYTHON_FILES)
   configure_file(rkhs/${f} ${RKHS_PYTHON_DIR}/${f} COPYONLY)
 endforeach()
 
-# `cmake --install`: PREFIX/lib/python3/dist-packages/rkhs (Debian's layout for site packages);
-# set RKHS_PYTHON_INSTALL_DIR for another place (e.g. a venv's site-packages).
-set(RKHS_PYTHON_INSTALL_DIR "lib/python3/dist-packages" CACHE STRING
+# The type stub _rkhs.pyi, written from the built extension's signatures and docstrings
+# (gen_stubs.py) after each link. Not in sanitized builds, whose extension loads only with the
+# sanitizer runtimes preloaded.
+# RKHS_PYTHON_STUBS also tells tests/ whether the stub and packaging tests apply.
+set(RKHS_PYTHON_STUBS OFF)
+if(NOT RKHS_SANITIZE AND NOT RKHS_FUZZ)
+  set(RKHS_PYTHON_STUBS ON)
+  add_custom_command(TARGET rkhs_python POST_BUILD
+    COMMAND ${Python_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/gen_stubs.py
+            $<TARGET_FILE:rkhs_python> ${RKHS_PYTHON_DIR}/_rkhs.pyi
+    COMMENT "Writing the type stub python/rkhs/_rkhs.pyi"
+    VERBATIM)
+endif()
+set(RKHS_PYTHON_STUBS ${RKHS_PYTHON_STUBS} PARENT_SCOPE)
+
+# `cmake --install`: PREFIX/<the target Python's platlib relative to its prefix>/rkhs, e.g.
+# lib/python3.11/dist-packages for Debian's python3, so that with --prefix /usr/local Debian's
+# python3 finds it (its default scheme, posix_local, puts site packages under sys.prefix/local), and
+# lib/python3.11/site-packages for a venv's python. Set RKHS_PYTHON_INSTALL_DIR for another place.
+execute_process(
+  COMMAND ${Python_EXECUTABLE} -c "import os, sys, sysconfig
+base = sys.prefix
+if getattr(sysconfig, 'get_default_scheme', str)() == 'posix_local':
+    base = os.path.join(base, 'local')
+print(os.path.relpath(sysconfig.get_path('platlib'), base), end='')"
+  OUTPUT_VARIABLE rkhs_python_platlib RESULT_VARIABLE rkhs_python_platlib_result)
+if(NOT rkhs_python_platlib_result EQUAL 0 OR rkhs_python_platlib MATCHES "^\\.\\.")
+  message(FATAL_ERROR "Could not find the site packages of ${Python_EXECUTABLE}: ${rkhs_python_platlib}")
+endif()
+if(RKHS_PYTHON_INSTALL_DIR STREQUAL "lib/python3/dist-packages")
+  # The earlier fixed default, cached in existing build folders: not on Debian python3's sys.path
+  # under /usr/local.
+  unset(RKHS_PYTHON_INSTALL_DIR CACHE)
+endif()
+set(RKHS_PYTHON_INSTALL_DIR "${rkhs_python_platlib}" CACHE STRING
     "where `cmake --install` puts the rkhs package (relative to CMAKE_INSTALL_PREFIX)")
 install(TARGETS rkhs_python LIBRARY DESTINATION ${RKHS_PYTHON_INSTALL_DIR}/rkhs)
 foreach(f IN LISTS RKHS_PYTHON_FILES)
   install(FILES rkhs/${f} DESTINATION ${RKHS_PYTHON_INSTALL_DIR}/rkhs)
 endforeach()
+if(RKHS_PYTHON_STUBS)
+  install(FILES ${RKHS_PYTHON_DIR}/_rkhs.pyi DESTINATION ${RKHS_PYTHON_INSTALL_DIR}/rkhs)
+endif()

@@ -124,8 +124,12 @@ endif()
 # The Python bindings: pytest on build/python, one CTest per test file (so -j runs
 # them side by side). Needs Debian's python3-pytest and python3-numpy.
 if(RKHS_BUILD_PYTHON)
-  foreach(file IN ITEMS test_kernels_eval test_envs test_ppo test_irl test_experiments
-                        test_policy_files test_python_env)
+  set(files test_kernels_eval test_envs test_ppo test_irl test_experiments test_policy_files
+            test_python_env)
+  if(RKHS_PYTHON_STUBS)
+    list(APPEND files test_stubs)   # the stub the build writes (python/gen_stubs.py)
+  endif()
+  foreach(file IN LISTS files)
     add_test(NAME python_${file}
              COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider
                      ${CMAKE_CURRENT_SOURCE_DIR}/python/${file}.py)

@@ -17,6 +17,7 @@ PYBIND11_MODULE(_rkhs, m) {
       "rkhs-rl: kernel methods for reinforcement learning (C++20), from Python. NumPy arrays in "
       "and out; options are the C++ schemas' keys (see rkhs.option_fields); errors raise "
       "rkhs.Error with the C++ message.";
+  m.attr("__version__") = RKHS_VERSION;  // project()'s version in CMakeLists.txt
   py::register_exception<rkhs::base::Error>(m, "Error", PyExc_ValueError);
   m.def(
       "set_num_threads",

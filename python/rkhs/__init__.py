@@ -16,11 +16,10 @@ Main entry points:
 """
 from . import _rkhs
 from ._rkhs import *  # noqa: F401,F403  (the extension's public names)
-from ._rkhs import Error
+from ._rkhs import Error, __version__  # __version__: project()'s version in CMakeLists.txt
 from . import spaces
 from .spaces import Box, Discrete, MultiDiscrete
 from .env_checker import check_env
 
 __all__ = [name for name in dir(_rkhs) if not name.startswith("_")] + [
     "spaces", "Box", "Discrete", "MultiDiscrete", "check_env", "Error"]
-__version__ = "0.1.0"
