@@ -16,6 +16,7 @@ packages=(
   nlohmann-json3-dev       # JSON output
   python3-matplotlib       # plots
   pybind11-dev python3-dev python3-numpy python3-pytest   # the Python module rkhs and its tests
+  python3-venv python3-setuptools python3-wheel   # pip install --no-build-isolation . (pyproject.toml)
   libopenmpi-dev openmpi-bin   # fit-q under mpirun (RKHS_WITH_MPI) and its tests
 )
 if [[ "${RKHS_SETUP_BENCH_EXTRAS:-0}" == 1 ]]; then

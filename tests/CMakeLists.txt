@@ -138,3 +138,23 @@ if(RKHS_BUILD_PYTHON)
       WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/python)
   endforeach()
 endif()
+
+# Installing the Python module as a user does (tests/packaging, label packaging; docs/python.md,
+# "Installing"): packaging_pip copies the source tree, makes a venv and runs
+# `pip install --no-build-isolation` in it, which compiles the module and the libraries it links
+# (setup.py -> CMake; ccache when CMAKE_CXX_COMPILER_LAUNCHER says so); packaging_install runs
+# `cmake --install` into a temporary prefix and the program and the module from there. Skipped
+# (77), with a message, where python3-venv or python3-wheel is missing. Not in sanitized builds.
+if(RKHS_BUILD_PYTHON AND RKHS_PYTHON_STUBS)
+  set(packaging_test ${CMAKE_CURRENT_SOURCE_DIR}/packaging/packaging_test.py)
+  add_test(NAME packaging_pip
+           COMMAND ${Python_EXECUTABLE} ${packaging_test} pip ${PROJECT_SOURCE_DIR}
+                   ${CMAKE_CURRENT_BINARY_DIR}/packaging_pip ${PROJECT_VERSION})
+  add_test(NAME packaging_install
+           COMMAND ${Python_EXECUTABLE} ${packaging_test} install ${PROJECT_BINARY_DIR}
+                   ${CMAKE_CURRENT_BINARY_DIR}/packaging_install ${PROJECT_VERSION}
+                   ${RKHS_PYTHON_INSTALL_DIR})
+  set_tests_properties(packaging_pip packaging_install PROPERTIES LABELS packaging
+                       SKIP_RETURN_CODE 77)
+  set_tests_properties(packaging_pip PROPERTIES TIMEOUT 2400)
+endif()
