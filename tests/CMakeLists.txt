@@ -124,8 +124,12 @@ endif()
 # The Python bindings: pytest on build/python, one CTest per test file (so -j runs
 # them side by side). Needs Debian's python3-pytest and python3-numpy.
 if(RKHS_BUILD_PYTHON)
-  foreach(file IN ITEMS test_kernels_eval test_envs test_ppo test_irl test_experiments
-                        test_policy_files test_python_env)
+  set(files test_kernels_eval test_envs test_ppo test_irl test_experiments test_policy_files
+            test_python_env)
+  if(RKHS_PYTHON_STUBS)
+    list(APPEND files test_stubs)   # the stub the build writes (python/gen_stubs.py)
+  endif()
+  foreach(file IN LISTS files)
     add_test(NAME python_${file}
              COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider
                      ${CMAKE_CURRENT_SOURCE_DIR}/python/${file}.py)
@@ -133,4 +137,24 @@ if(RKHS_BUILD_PYTHON)
       ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;RKHS_BIN=$<TARGET_FILE:rkhs>;RKHS_SOURCE_DIR=${PROJECT_SOURCE_DIR};OMP_WAIT_POLICY=passive"
       WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/python)
   endforeach()
+endif()
+
+# Installing the Python module as a user does (tests/packaging, label packaging; docs/python.md,
+# "Installing"): packaging_pip copies the source tree, makes a venv and runs
+# `pip install --no-build-isolation` in it, which compiles the module and the libraries it links
+# (setup.py -> CMake; ccache when CMAKE_CXX_COMPILER_LAUNCHER says so); packaging_install runs
+# `cmake --install` into a temporary prefix and the program and the module from there. Skipped
+# (77), with a message, where python3-venv or python3-wheel is missing. Not in sanitized builds.
+if(RKHS_BUILD_PYTHON AND RKHS_PYTHON_STUBS)
+  set(packaging_test ${CMAKE_CURRENT_SOURCE_DIR}/packaging/packaging_test.py)
+  add_test(NAME packaging_pip
+           COMMAND ${Python_EXECUTABLE} ${packaging_test} pip ${PROJECT_SOURCE_DIR}
+                   ${CMAKE_CURRENT_BINARY_DIR}/packaging_pip ${PROJECT_VERSION})
+  add_test(NAME packaging_install
+           COMMAND ${Python_EXECUTABLE} ${packaging_test} install ${PROJECT_BINARY_DIR}
+                   ${CMAKE_CURRENT_BINARY_DIR}/packaging_install ${PROJECT_VERSION}
+                   ${RKHS_PYTHON_INSTALL_DIR})
+  set_tests_properties(packaging_pip packaging_install PROPERTIES LABELS packaging
+                       SKIP_RETURN_CODE 77)
+  set_tests_properties(packaging_pip PROPERTIES TIMEOUT 2400)
 endif()
