@@ -27,19 +27,12 @@ import warnings
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from plot_common import params_match, parse_folder_arg, print_table  # noqa: E402
-from plot_results import moving_average, read_runs  # noqa: E402  (the one run reader)
+from plot_common import print_table  # noqa: E402
+from plot_results import moving_average, read_labeled_runs  # noqa: E402  (the one run reader)
 
 
 def parse_curve(text):
-    label, path, wanted = parse_folder_arg(text, "compare_methods")
-    runs, broken, incomplete = read_runs(path)
-    for b in broken:
-        print(f"compare_methods: broken run excluded: {b}", file=sys.stderr)
-    keep = [(s, c) for s, c in runs if params_match(s, wanted)]
-    if not keep:
-        sys.exit(f"compare_methods: '{text}': no complete run matches")
-    return label, keep
+    return read_labeled_runs(text, "compare_methods")
 
 
 def curve(runs, x_key, grid, window):

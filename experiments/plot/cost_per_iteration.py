@@ -18,8 +18,8 @@ import warnings
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from plot_common import parse_folder_arg, print_table  # noqa: E402
-from plot_results import read_runs  # noqa: E402  (the one run reader)
+from plot_common import print_table  # noqa: E402
+from plot_results import read_labeled_runs  # noqa: E402  (the one run reader)
 
 
 def mean_curve(runs, key):
@@ -40,13 +40,7 @@ def main():
     args = ap.parse_args()
     curves = []
     for text in args.curves:
-        label, path, _ = parse_folder_arg(text, "cost_per_iteration")
-        runs, broken, _ = read_runs(path)
-        for b in broken:
-            print(f"cost_per_iteration: skipped {b}", file=sys.stderr)
-        runs = [r for r in runs if "train_seconds" in r[1]]
-        if not runs:
-            sys.exit(f"cost_per_iteration: {path}: no complete run with a train_seconds column")
+        label, runs = read_labeled_runs(text, "cost_per_iteration", ("train_seconds",))
         k, wall = mean_curve(runs, "train_seconds")
         _, centres = mean_curve(runs, "num_centers")
         curves.append((label, k, wall, centres, len(runs)))

@@ -36,8 +36,9 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import plot_search  # noqa: E402
-from plot_common import (BrokenRun, excerpt, finish_axes, plots_dir, read_metrics,  # noqa: E402
-                         read_summary, save_figure, write_lines)
+from plot_common import (BrokenRun, excerpt, finish_axes, params_match,  # noqa: E402
+                         parse_folder_arg, plots_dir, read_metrics, read_summary, save_figure,
+                         write_lines)
 
 
 def read_runs(exp_dir):
@@ -66,6 +67,22 @@ def read_runs(exp_dir):
             continue
         runs.append((summary, columns))
     return runs, broken, incomplete
+
+
+def read_labeled_runs(text, tool, columns=()):
+    """(label, runs) of a LABEL=EXPERIMENT_DIR[:param=value,...] argument (compare_methods.py,
+    cost_per_iteration.py, span_coverage.py): the complete runs whose summary.json params match
+    and whose metrics.csv has every column in `columns`; broken runs are listed on stderr; exits
+    in one line naming the tool when no run is left."""
+    label, path, wanted = parse_folder_arg(text, tool)
+    runs, broken, _ = read_runs(path)
+    for b in broken:
+        print(f"{tool}: broken run excluded: {b}", file=sys.stderr)
+    keep = [(s, c) for s, c in runs if params_match(s, wanted) and all(k in c for k in columns)]
+    if not keep:
+        need = f" with the column(s) {', '.join(columns)}" if columns else ""
+        sys.exit(f"{tool}: '{text}': no complete run matches{need}")
+    return label, keep
 
 
 def setting_of(summary):

@@ -19,8 +19,8 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from plot_common import finish_axes, params_match, parse_folder_arg, print_table, save_figure  # noqa: E402
-from plot_results import read_runs  # noqa: E402  (the one run reader)
+from plot_common import finish_axes, print_table, save_figure  # noqa: E402
+from plot_results import read_labeled_runs  # noqa: E402  (the one run reader)
 
 COLUMNS = ("span_miss_fraction", "span_residual_mean", "num_centers", "eval_return")
 
@@ -54,16 +54,7 @@ def main():
     args = ap.parse_args()
     curves = []
     for text in args.curves:
-        label, path, wanted = parse_folder_arg(text, "span_coverage")
-        runs, broken, _ = read_runs(path)
-        for b in broken:
-            print(f"span_coverage: skipped {b}", file=sys.stderr)
-        runs = [r for r in runs if params_match(r[0], wanted)]
-        runs = [r for r in runs if all(k in r[1] for k in COLUMNS)]
-        if not runs:
-            sys.exit(f"span_coverage: {text}: no complete run with the span_miss_fraction column "
-                     "(a landmark-span run)")
-        curves.append((label, runs))
+        curves.append(read_labeled_runs(text, "span_coverage", COLUMNS))
 
     lines = [f"| run | runs | atoms stop growing at iteration (median) | atoms | miss fraction, "
              f"iterations >= {args.start} | mean residual / k(s,s) | last eval (median) |",

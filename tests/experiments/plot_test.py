@@ -150,7 +150,7 @@ with tempfile.TemporaryDirectory() as tmp:
           f"span_coverage table: {r.stdout!r}")
     check(os.path.isfile(png), "span_coverage wrote no PNG")
     r = subprocess.run([sys.executable, span_script, f"S={exp}"], capture_output=True, text=True)
-    check(r.returncode != 0 and "no complete run with the span_miss_fraction column" in r.stderr,
+    check(r.returncode != 0 and "no complete run matches with the column(s) span_miss_fraction" in r.stderr,
           f"span_coverage on runs without span columns: {r.returncode} {r.stderr!r}")
 
     only_broken = os.path.join(tmp, "only_broken")
