@@ -271,6 +271,18 @@ RkhsPpo::Options CartPoleOptions(Representation rep) {
   return o;
 }
 
+// A short landmark run on CartPole: `iterations` of `initial` transitions, length scale 1, ALD
+// threshold nu, at most max_size atoms.
+RkhsPpo::Options SmallLandmarkRun(int iterations, int initial, double nu, int max_size = 100000) {
+  RkhsPpo::Options o = CartPoleOptions(Representation::kLandmark);
+  o.max_iterations = iterations;
+  o.samples.initial = initial;
+  o.kernel.bandwidth = 1.0;
+  o.landmarks.ald_threshold = nu;
+  o.landmarks.max_size = max_size;
+  return o;
+}
+
 TEST(RkhsPpoLandmark, EveryFittedPairAnAtomGivesTheExactPolicy) {
   const auto env = envs::MakeEnvironment("cartpole");
   RkhsPpo exact(CartPoleOptions(Representation::kExact));
@@ -299,11 +311,7 @@ TEST(RkhsPpoLandmark, CoefficientsAreBitIdenticalWithOneAndTwoThreads) {
   const auto env = envs::MakeEnvironment("cartpole");
   auto run = [&](int threads) {
     omp_set_num_threads(threads);
-    RkhsPpo::Options o = CartPoleOptions(Representation::kLandmark);
-    o.max_iterations = 6;
-    o.samples.initial = 400;
-    o.kernel.bandwidth = 1.0;
-    o.landmarks.ald_threshold = 0.05;
+    RkhsPpo::Options o = SmallLandmarkRun(6, 400, 0.05);
     o.replay_batches = 0;
     o.replay_max_transitions = 1500;
     o.mirror_steps = 2;
@@ -321,12 +329,7 @@ TEST(RkhsPpoLandmark, CoefficientsAreBitIdenticalWithOneAndTwoThreads) {
 
 TEST(RkhsPpoLandmark, ReplayAndMirrorStepsRecordTheirSizes) {
   const auto env = envs::MakeEnvironment("cartpole");
-  RkhsPpo::Options o = CartPoleOptions(Representation::kLandmark);
-  o.max_iterations = 5;
-  o.samples.initial = 200;
-  o.kernel.bandwidth = 1.0;
-  o.landmarks.ald_threshold = 0.1;
-  o.landmarks.max_size = 150;
+  RkhsPpo::Options o = SmallLandmarkRun(5, 200, 0.1, 150);
   o.replay_batches = 0;
   o.replay_max_transitions = 500;
   o.mirror_steps = 3;
@@ -365,12 +368,7 @@ TEST(RkhsPpoLandmark, SpanMissesMatchTheResidualsByHand) {
   // residual 1 - k(z, T s)^2 / k(z, z) when a = b (Gaussian: k(s, s) = 1) and k(s, s) = 1 when
   // a != b (an empty block); recomputed here from the recorded rollouts and the policy's atom.
   const auto env = envs::MakeEnvironment("cartpole");
-  RkhsPpo::Options o = CartPoleOptions(Representation::kLandmark);
-  o.max_iterations = 2;
-  o.samples.initial = 100;
-  o.kernel.bandwidth = 1.0;
-  o.landmarks.ald_threshold = 0.2;
-  o.landmarks.max_size = 1;
+  RkhsPpo::Options o = SmallLandmarkRun(2, 100, 0.2, 1);
   struct Keep : IterationCallback {
     std::vector<base::Transitions> batches;
     CallbackAction OnIteration(const IterationSummary&) override { return CallbackAction::kContinue; }
@@ -444,11 +442,7 @@ TEST(RkhsPpoLandmark, EntropyRegularizedStepAtOneOverTauIsSoftPolicyIteration) {
   // Delta = 10 is capped at 1 / tau = 0.5: f_{k+1} = f_k + (Q_hat - tau f_k) / tau = Q_hat / tau,
   // so ||f_{k+1}||_H = ||Q_hat_k||_H / tau at every iteration, whatever came before.
   const auto env = envs::MakeEnvironment("cartpole");
-  RkhsPpo::Options o = CartPoleOptions(Representation::kLandmark);
-  o.max_iterations = 4;
-  o.samples.initial = 200;
-  o.kernel.bandwidth = 1.0;
-  o.landmarks.ald_threshold = 0.05;
+  RkhsPpo::Options o = SmallLandmarkRun(4, 200, 0.05);
   o.replay_batches = 0;
   o.step.rule = StepRule::kConstant;
   o.step.scale = 10.0;
