@@ -432,11 +432,14 @@ void RunDemos(const DemosArgs& a) {
                 "environment)");
   if (a.episodes < 1 || a.episodes > 1'000'000)
     throw Error("--episodes = " + std::to_string(a.episodes) + ": must be in [1, 1000000]");
-  // The output's folder is made before the expert trains (results/demos/ on a fresh checkout).
-  const std::filesystem::path parent = std::filesystem::path(a.output).parent_path();
-  std::error_code ec;
-  if (!parent.empty()) std::filesystem::create_directories(parent, ec);
-  if (ec) throw Error("--output " + a.output + ": cannot create its folder: " + ec.message());
+  // The output's folder (results/demos/ on a fresh checkout) is made once the expert file has
+  // been read, or before the expert trains.
+  auto make_output_folder = [&a] {
+    const std::filesystem::path parent = std::filesystem::path(a.output).parent_path();
+    std::error_code ec;
+    if (!parent.empty()) std::filesystem::create_directories(parent, ec);
+    if (ec) throw Error("--output " + a.output + ": cannot create its folder: " + ec.message());
+  };
   json j;
   std::unique_ptr<rl::Environment> env;
   std::unique_ptr<rl::StochasticPolicy> loaded;
@@ -452,7 +455,9 @@ void RunDemos(const DemosArgs& a) {
     j["expert_policy"] = a.expert;
     j["expert_policy_kind"] = o.file.kind;
     j["expert_policy_git_commit"] = o.file.provenance.git_commit;
+    make_output_folder();
   } else {
+    make_output_folder();
     const experiments::PpoRunConfig run =
         experiments::ResolvePpoConfig(experiments::LoadConfig(a.config));
     env = envs::MakeEnvironment(run.env_name, run.env);

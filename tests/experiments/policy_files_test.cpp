@@ -198,11 +198,12 @@ eval_every = 0
   bad = RunRkhs("irl demos --expert " + file + " --config c.toml --output " + dir.File("x.csv"));
   EXPECT_EQ(bad.code, 2);
   EXPECT_NE(bad.output.find("give exactly one of --config"), std::string::npos) << bad.output;
-  bad = RunRkhs("irl demos --expert " + file + " --env acrobot --output " + dir.File("x.csv"));
+  bad = RunRkhs("irl demos --expert " + file + " --env acrobot --output " + dir.File("y/x.csv"));
   EXPECT_EQ(bad.code, 2);
   EXPECT_NE(bad.output.find("observations of size 6 and 3 actions"), std::string::npos)
       << bad.output;
   EXPECT_FALSE(fs::exists(dir.File("x.csv")));
+  EXPECT_FALSE(fs::exists(dir.File("y")));  // nothing made for a refused expert
 }
 
 TEST(PolicyFiles, EvalRefusesBadFilesAndMismatchedEnvironments) {
