@@ -40,15 +40,32 @@ fs::path RunConfig(const rkhs::testing::TempDir& dir, const std::string& config,
   return {};
 }
 
-// The last line of the program's output: the JSON of `rkhs eval`.
-nlohmann::json EvalJson(const std::string& args) {
-  const auto r = RunRkhs("eval " + args);
-  EXPECT_EQ(r.code, 0) << r.output;
+// A 512-step PPO-clip run (8 iterations of 64 steps) on `env`, evaluated on 2 episodes every
+// `eval_every` iterations; returns the run folder.
+fs::path TinyPpoClipRun(const rkhs::testing::TempDir& dir, const std::string& name, int seed,
+                        const std::string& env, int eval_every) {
+  return RunConfig(dir,
+                   "[experiment]\nkind = \"ppo-clip\"\nname = \"" + name + "\"\nseed = " +
+                       std::to_string(seed) + "\n[env]\nname = \"" + env +
+                       "\"\n[ppo_clip]\ntotal_timesteps = 512\nnum_steps = 64\neval_every = " +
+                       std::to_string(eval_every) + "\neval_episodes = 2\n",
+                   name);
+}
+
+// The last non-empty line of a program's output, as JSON (what `rkhs eval` and `rkhs irl demos`
+// print).
+nlohmann::json LastJsonLine(const std::string& output) {
   std::string last;
-  std::istringstream lines(r.output);
+  std::istringstream lines(output);
   for (std::string line; std::getline(lines, line);)
     if (!line.empty()) last = line;
   return nlohmann::json::parse(last);
+}
+
+nlohmann::json EvalJson(const std::string& args) {
+  const auto r = RunRkhs("eval " + args);
+  EXPECT_EQ(r.code, 0) << r.output;
+  return LastJsonLine(r.output);
 }
 
 void ExpectContract(const nlohmann::json& j, int episodes, const std::string& env,
@@ -122,20 +139,7 @@ episodes = 3
 
 TEST(PolicyFiles, PpoClipRunWritesPolicyAndEvalReproducesItsFinalEvaluation) {
   rkhs::testing::TempDir dir("policy_run_ppo_clip");
-  const fs::path run = RunConfig(dir, R"(
-[experiment]
-kind = "ppo-clip"
-name = "tinyclip"
-seed = 2
-[env]
-name = "acrobot"
-[ppo_clip]
-total_timesteps = 512
-num_steps = 64
-eval_every = 2
-eval_episodes = 2
-)",
-                                 "tinyclip");
+  const fs::path run = TinyPpoClipRun(dir, "tinyclip", 2, "acrobot", 2);
   ASSERT_TRUE(fs::is_regular_file(run / kPolicyFileName));
   const double in_run = ReadJson(run / "summary.json")["final_eval_return"].get<double>();
   const nlohmann::json j =
@@ -151,29 +155,13 @@ eval_episodes = 2
 // neither, is refused in one line.
 TEST(PolicyFiles, DemosFromAnExpertFileRecordThatPolicy) {
   rkhs::testing::TempDir dir("policy_demos");
-  const fs::path run = RunConfig(dir, R"(
-[experiment]
-kind = "ppo-clip"
-name = "expert"
-seed = 3
-[env]
-name = "cartpole"
-[ppo_clip]
-total_timesteps = 512
-num_steps = 64
-eval_every = 0
-)",
-                                 "expert");
+  const fs::path run = TinyPpoClipRun(dir, "expert", 3, "cartpole", 0);
   const std::string file = (run / kPolicyFileName).string();
   const std::string csv = dir.File("demos/d.csv");
   const auto r =
       RunRkhs("irl demos --expert " + file + " --episodes 4 --seed 9 --output " + csv);
   ASSERT_EQ(r.code, 0) << r.output;
-  std::string last;
-  std::istringstream lines(r.output);
-  for (std::string line; std::getline(lines, line);)
-    if (!line.empty()) last = line;
-  const nlohmann::json j = nlohmann::json::parse(last);
+  const nlohmann::json j = LastJsonLine(r.output);
   EXPECT_EQ(j["expert_policy"], file);
   EXPECT_EQ(j["expert_policy_kind"], "ppo-clip-mlp");
   EXPECT_EQ(j["env"], "cartpole");
