@@ -10,6 +10,7 @@
 #include <utility>
 
 #include "rkhs/base/error.hpp"
+#include "rkhs/policy/softmax_policy.hpp"
 #include "rkhs/rl/stochastic_policy.hpp"
 
 namespace rkhs::policy {
@@ -84,6 +85,16 @@ const base::OptionSchema<LandmarkOptions>& LandmarkOptions::Schema() {
           .Add("max_size", &O::max_size, "most atoms over all actions (m_max)",
                base::InRange(1, 100'000))
           .Add("when_full", &O::when_full, "what the dictionary does at max_size atoms")
+          .Add("replace_per_iteration", &O::replace_per_iteration,
+               "when_full = replace: most atoms replaced per iteration", base::InRange(1, 100'000))
+          .Add("replace_mass_ratio", &O::replace_mass_ratio,
+               "when_full = replace: a miss replaces an atom when its replayed data mass is at "
+               "least this many times the atom's",
+               base::FiniteAtLeast(1.0))
+          .Add("replace_max_kl", &O::replace_max_kl,
+               "when_full = replace: most mean KL(pi' || pi) on the batch's states a replacement "
+               "may cost (the trades are halved until it holds) [nats]",
+               base::FiniteAbove(0.0))
           .Add("max_cache_gib", &O::max_cache_gib,
                "bound on the cached features (16 n_replay m_max bytes) [GiB]",
                base::FiniteAbove(0.0));
@@ -141,13 +152,199 @@ bool LandmarkDictionary::Offer(const Eigen::Ref<const Eigen::VectorXd>& s, int a
   atom_action_.push_back(a);
   ExtendCholesky(L_[static_cast<size_t>(a)], m, c, delta);
   blk.push_back(pos);
+  ++version_;
   return true;
+}
+
+void LandmarkDictionary::Remove(const std::vector<Index>& positions) {
+  std::vector<char> gone(static_cast<size_t>(size()), 0);
+  for (Index p : positions) {
+    if (p < 0 || p >= size() || gone[static_cast<size_t>(p)])
+      throw Error("LandmarkDictionary::Remove: position " + std::to_string(p) +
+                  " out of range [0, " + std::to_string(size()) + ") or repeated");
+    gone[static_cast<size_t>(p)] = 1;
+  }
+  if (positions.empty()) return;
+  const SerialEigen serial;  // LLT's blocked products would split by the thread count
+  std::vector<char> changed(static_cast<size_t>(num_actions_), 0);
+  Index w = 0;
+  std::vector<int> actions;
+  actions.reserve(atom_action_.size() - positions.size());
+  for (Index l = 0; l < size(); ++l) {
+    if (gone[static_cast<size_t>(l)]) {
+      changed[static_cast<size_t>(atom_action_[static_cast<size_t>(l)])] = 1;
+      continue;
+    }
+    if (w != l) Z_.row(w) = Z_.row(l);
+    actions.push_back(atom_action_[static_cast<size_t>(l)]);
+    ++w;
+  }
+  atom_action_ = std::move(actions);
+  for (auto& blk : blocks_) blk.clear();
+  for (Index l = 0; l < size(); ++l)
+    blocks_[static_cast<size_t>(atom_action_[static_cast<size_t>(l)])].push_back(l);
+  for (int a = 0; a < num_actions_; ++a) {
+    if (!changed[static_cast<size_t>(a)]) continue;
+    const std::vector<Index>& blk = blocks_[static_cast<size_t>(a)];
+    const Index m = static_cast<Index>(blk.size());
+    Eigen::MatrixXd& L = L_[static_cast<size_t>(a)];
+    if (m == 0) continue;
+    const Eigen::MatrixXd Za = Z_(blk, Eigen::all);
+    Eigen::MatrixXd K(m, m);
+    kernel_.Gram(Za, Za, K);
+    Eigen::LLT<Eigen::MatrixXd> llt(K);
+    if (llt.info() != Eigen::Success)
+      throw Error("LandmarkDictionary::Remove: the remaining atoms' Gram is not positive definite");
+    L.topLeftCorner(m, m) = llt.matrixL();
+  }
+  ++version_;
+  ++removals_;
 }
 
 Eigen::MatrixXd LandmarkDictionary::Cholesky(int a) const {
   const Index m = static_cast<Index>(block(a).size());
   if (m == 0) return Eigen::MatrixXd(0, 0);
   return L_[static_cast<size_t>(a)].topLeftCorner(m, m).triangularView<Eigen::Lower>();
+}
+
+// ---- the replacement step ----
+namespace {
+
+// f(s_i, a) = sum_{l in block a} theta_l k(s_i, z_l) at states in the kernel's coordinates.
+Eigen::MatrixXd LogitsAt(const LandmarkDictionary& dict, const Eigen::VectorXd& theta,
+                         const Eigen::Ref<const Eigen::MatrixXd>& states) {
+  Eigen::MatrixXd X(states.rows(), dict.size());
+  if (dict.size() > 0) dict.kernel().Gram(states, dict.states(), X);
+  Eigen::MatrixXd C = Eigen::MatrixXd::Zero(dict.size(), dict.num_actions());
+  for (Index l = 0; l < dict.size(); ++l) C(l, dict.actions()[static_cast<size_t>(l)]) = theta[l];
+  return X * C;
+}
+
+// Trades out[j] -> chosen[j] in dict and projects theta (see ReplaceAtoms); returns the kept
+// positions.
+std::vector<Index> Trade(LandmarkDictionary& dict, const std::vector<Index>& out,
+                         const std::vector<Index>& chosen,
+                         const Eigen::Ref<const Eigen::MatrixXd>& candidate_states,
+                         const std::vector<int>& candidate_actions, Eigen::VectorXd& theta) {
+  const Index m = dict.size();
+  // The old blocks (states and coefficients) of the actions that lose atoms.
+  const int A = dict.num_actions();
+  std::vector<char> loses(static_cast<size_t>(A), 0);
+  for (Index l : out) loses[static_cast<size_t>(dict.actions()[static_cast<size_t>(l)])] = 1;
+  std::vector<Eigen::MatrixXd> old_states(static_cast<size_t>(A));
+  std::vector<Eigen::VectorXd> old_theta(static_cast<size_t>(A));
+  for (int a = 0; a < A; ++a) {
+    if (!loses[static_cast<size_t>(a)]) continue;
+    old_states[static_cast<size_t>(a)] = dict.states()(dict.block(a), Eigen::all);
+    old_theta[static_cast<size_t>(a)] = theta(dict.block(a));
+  }
+  std::vector<char> gone(static_cast<size_t>(m), 0);
+  for (Index l : out) gone[static_cast<size_t>(l)] = 1;
+  std::vector<Index> kept;
+  for (Index l = 0; l < m; ++l)
+    if (!gone[static_cast<size_t>(l)]) kept.push_back(l);
+  dict.Remove(out);
+  for (Index i : chosen) {
+    const bool added =
+        dict.Offer(candidate_states.row(i).transpose(), candidate_actions[static_cast<size_t>(i)]);
+    RKHS_CHECK(added, "ReplaceAtoms: a thinned candidate passes ALD against fewer atoms");
+  }
+  // theta in the new insertion order: kept atoms keep theirs, added ones start at 0; then the
+  // blocks that lost atoms are replaced by the RKHS projection of their old f_a.
+  Eigen::VectorXd next = Eigen::VectorXd::Zero(dict.size());
+  for (size_t j = 0; j < kept.size(); ++j) next[static_cast<Index>(j)] = theta[kept[j]];
+  for (int a = 0; a < A; ++a) {
+    if (!loses[static_cast<size_t>(a)]) continue;
+    const std::vector<Index>& blk = dict.block(a);
+    if (blk.empty()) continue;
+    const Eigen::MatrixXd Znew = dict.states()(blk, Eigen::all);
+    Eigen::MatrixXd Kno(Znew.rows(), old_states[static_cast<size_t>(a)].rows());
+    dict.kernel().Gram(Znew, old_states[static_cast<size_t>(a)], Kno);
+    const Eigen::MatrixXd L = dict.Cholesky(a);
+    Eigen::VectorXd c = Kno * old_theta[static_cast<size_t>(a)];  // f_a at the new atoms
+    L.triangularView<Eigen::Lower>().solveInPlace(c);
+    L.triangularView<Eigen::Lower>().transpose().solveInPlace(c);
+    next(blk) = c;
+  }
+  theta = std::move(next);
+  return kept;
+}
+
+}  // namespace
+
+Replacement ReplaceAtoms(LandmarkDictionary& dict, const Eigen::VectorXd& atom_mass,
+                         const Eigen::Ref<const Eigen::MatrixXd>& candidate_states,
+                         const std::vector<int>& candidate_actions,
+                         const Eigen::VectorXd& candidate_mass, double ratio, int budget,
+                         const Eigen::Ref<const Eigen::MatrixXd>& check_states, double max_kl,
+                         Eigen::VectorXd& theta) {
+  const Index m = dict.size(), nc = candidate_states.rows();
+  if (atom_mass.size() != m || theta.size() != m ||
+      static_cast<Index>(candidate_actions.size()) != nc || candidate_mass.size() != nc ||
+      budget < 0 || !(ratio >= 1.0) || !(max_kl > 0.0))
+    throw Error("ReplaceAtoms: " + std::to_string(atom_mass.size()) + " masses and " +
+                std::to_string(theta.size()) + " coefficients for " + std::to_string(m) +
+                " atoms; " + std::to_string(candidate_actions.size()) + " actions and " +
+                std::to_string(candidate_mass.size()) + " masses for " + std::to_string(nc) +
+                " candidates; budget " + std::to_string(budget) + ", ratio " +
+                std::to_string(ratio) + ", max_kl " + std::to_string(max_kl) +
+                " (need >= 0, >= 1, > 0)");
+  Replacement rep;
+  const SerialEigen serial;
+  // The candidates, heaviest first, thinned by ALD on top of the dictionary (a copy with room).
+  std::vector<Index> order(static_cast<size_t>(nc));
+  for (Index i = 0; i < nc; ++i) order[static_cast<size_t>(i)] = i;
+  std::stable_sort(order.begin(), order.end(),
+                   [&](Index i, Index j) { return candidate_mass[i] > candidate_mass[j]; });
+  std::vector<Index> chosen;
+  if (nc > 0 && budget > 0) {
+    LandmarkDictionary probe(dict, static_cast<int>(m + std::min<Index>(nc, budget)));
+    for (Index i : order) {
+      if (static_cast<Index>(chosen.size()) >= budget) break;
+      if (probe.Offer(candidate_states.row(i).transpose(), candidate_actions[static_cast<size_t>(i)]))
+        chosen.push_back(i);
+    }
+  }
+  // The atoms, lightest first (stable: the older first), paired with the chosen candidates.
+  std::vector<Index> light(static_cast<size_t>(m));
+  for (Index l = 0; l < m; ++l) light[static_cast<size_t>(l)] = l;
+  std::stable_sort(light.begin(), light.end(),
+                   [&](Index i, Index j) { return atom_mass[i] < atom_mass[j]; });
+  std::vector<Index> out;
+  for (size_t j = 0; j < chosen.size() && j < light.size(); ++j) {
+    if (!(candidate_mass[chosen[j]] >= ratio * atom_mass[light[j]])) break;
+    out.push_back(light[j]);
+  }
+  // The trades, halved while the policy moves more than max_kl at the check states.
+  const Eigen::MatrixXd before = check_states.rows() > 0 ? LogitsAt(dict, theta, check_states)
+                                                         : Eigen::MatrixXd();
+  for (size_t t = out.size(); t > 0; t /= 2) {
+    ++rep.attempts;
+    LandmarkDictionary d = dict;
+    Eigen::VectorXd th = theta;
+    const std::vector<Index> o(out.begin(), out.begin() + static_cast<std::ptrdiff_t>(t));
+    const std::vector<Index> c(chosen.begin(), chosen.begin() + static_cast<std::ptrdiff_t>(t));
+    std::vector<Index> kept = Trade(d, o, c, candidate_states, candidate_actions, th);
+    const double kl = before.size() > 0 ? MeanKl(LogitsAt(d, th, check_states), before) : 0.0;
+    if (kl <= max_kl) {
+      dict = std::move(d);
+      theta = std::move(th);
+      rep.kept = std::move(kept);
+      rep.removed = static_cast<Index>(t);
+      rep.kl = kl;
+      return rep;
+    }
+  }
+  for (Index l = 0; l < m; ++l) rep.kept.push_back(l);
+  return rep;
+}
+
+LandmarkDictionary::LandmarkDictionary(const LandmarkDictionary& other, int capacity)
+    : LandmarkDictionary(other) {
+  if (capacity < other.size())
+    throw Error("LandmarkDictionary: capacity " + std::to_string(capacity) + " below its " +
+                std::to_string(other.size()) + " atoms");
+  capacity_ = capacity;
 }
 
 // ---- LandmarkSpanFit ----
@@ -177,8 +374,8 @@ void LandmarkSpanFit::EnableStateValue(double threshold) {
 double LandmarkSpanFit::cache_bytes() const { return 16.0 * static_cast<double>(total_ * m_); }
 
 void LandmarkSpanFit::AddBatch(const LandmarkDictionary& dict, base::Transitions batch) {
-  if (dict.size() != m_)
-    throw Error("LandmarkSpanFit::AddBatch: the dictionary grew since the last Sync");
+  if (dict.version() != version_ || !sums_valid_)
+    throw Error("LandmarkSpanFit::AddBatch: the dictionary changed since the last Sync");
   if (batch.size() == 0) return;
   if (batch.num_actions != num_actions_ || batch.dim() != standardizer_.dim())
     throw Error("LandmarkSpanFit::AddBatch: batch with " + std::to_string(batch.num_actions) +
@@ -206,6 +403,9 @@ void LandmarkSpanFit::AddBatch(const LandmarkDictionary& dict, base::Transitions
     b.row_begin[static_cast<size_t>(a) + 1] += b.row_begin[static_cast<size_t>(a)];
   b.S = standardizer_.Apply(b.data.states);
   b.Sn = standardizer_.Apply(b.data.next_states);
+  b.kss.resize(b.S.rows());
+  for (Index i = 0; i < b.S.rows(); ++i)
+    b.kss[i] = dict.kernel()(b.S.row(i).transpose(), b.S.row(i).transpose());
   const Eigen::MatrixXd Z = dict.states();
   b.X.resize(b.S.rows(), m_);
   b.Xn.resize(b.S.rows(), m_);
@@ -220,28 +420,194 @@ void LandmarkSpanFit::AddBatch(const LandmarkDictionary& dict, base::Transitions
 
 void LandmarkSpanFit::Sync(const LandmarkDictionary& dict) {
   const Index m = dict.size();
-  if (m == m_) return;
-  RKHS_CHECK(m > m_, "LandmarkSpanFit::Sync: the dictionary only grows");
-  const Eigen::MatrixXd Znew = dict.states().middleRows(m_, m - m_);
-  for (Batch& b : batches_) {
-    const Index n = b.S.rows();
-    b.X.conservativeResize(n, m);
-    b.Xn.conservativeResize(n, m);
-    dict.kernel().Gram(b.S, Znew, b.X.rightCols(m - m_));
-    dict.kernel().Gram(b.Sn, Znew, b.Xn.rightCols(m - m_));
+  if (dict.version() == version_ && sums_valid_) return;
+  // A fit that cached nothing yet may start on any dictionary.
+  if ((dict.removals() != removals_ && (m_ > 0 || !batches_.empty())) || m < m_)
+    throw Error("LandmarkSpanFit::Sync: atoms were removed since the last Sync (Retain first)");
+  if (m > m_) {
+    const Eigen::MatrixXd Znew = dict.states().middleRows(m_, m - m_);
+    for (Batch& b : batches_) {
+      const Index n = b.S.rows();
+      b.X.conservativeResize(n, m);
+      b.Xn.conservativeResize(n, m);
+      dict.kernel().Gram(b.S, Znew, b.X.rightCols(m - m_));
+      dict.kernel().Gram(b.Sn, Znew, b.Xn.rightCols(m - m_));
+    }
   }
-  const Index m_old = m_;
   m_ = m;
   if (state_value_) {
-    // Offer the new atoms' states to the state-value dictionary (ALD on states alone).
+    // Offer the atoms' states not yet offered to the state-value dictionary (ALD on states).
     if (!v_dict_)
       v_dict_.emplace(dict.kernel(), 1, dict.states().cols(), v_threshold_,
                       std::numeric_limits<int>::max());
     const Eigen::MatrixXd Z = dict.states();
-    for (Index l = m_old; l < m; ++l)
+    for (Index l = v_offered_; l < m; ++l)
       if (v_dict_->Offer(Z.row(l).transpose(), 0)) v_atoms_.push_back(l);
   }
-  RecomputeSums(dict);
+  v_offered_ = m;
+  // After a Retain the kept sums are extended, and recomputed from scratch every kMaxExtensions
+  // times (the downdates of Evict and the extensions round differently from a fresh sum).
+  constexpr int kMaxExtensions = 32;
+  if (extend_sums_ && extensions_ < kMaxExtensions) {
+    ExtendSums(dict);
+    ++extensions_;
+  } else {
+    RecomputeSums(dict);
+    extensions_ = 0;
+  }
+  extend_sums_ = false;
+  actions_ = dict.actions();
+  sums_valid_ = true;
+  version_ = dict.version();
+  removals_ = dict.removals();
+}
+
+void LandmarkSpanFit::Retain(const LandmarkDictionary& dict, const std::vector<Index>& kept) {
+  const Index r = static_cast<Index>(kept.size());
+  if (dict.size() < r)
+    throw Error("LandmarkSpanFit::Retain: " + std::to_string(r) + " kept atoms for a dictionary of " +
+                std::to_string(dict.size()) + " (call it right after the removal)");
+  for (Index j = 0; j < r; ++j)
+    if (kept[static_cast<size_t>(j)] < 0 || kept[static_cast<size_t>(j)] >= m_ ||
+        (j > 0 && kept[static_cast<size_t>(j)] <= kept[static_cast<size_t>(j - 1)]))
+      throw Error("LandmarkSpanFit::Retain: kept positions must increase within [0, " +
+                  std::to_string(m_) + ")");
+  // The kept atoms' columns, moved left in place.
+  for (Batch& b : batches_) {
+    for (Index j = 0; j < r; ++j) {
+      const Index l = kept[static_cast<size_t>(j)];
+      if (l != j) b.X.col(j) = b.X.col(l), b.Xn.col(j) = b.Xn.col(l);
+    }
+    b.X.conservativeResize(Eigen::NoChange, r);
+    b.Xn.conservativeResize(Eigen::NoChange, r);
+  }
+  // The sums restricted to the kept atoms: per action block, the kept members' rows and columns
+  // (a block's kept atoms keep their order and come before any atom added since).
+  std::vector<Index> new_position(static_cast<size_t>(m_), -1);
+  for (Index j = 0; j < r; ++j) new_position[static_cast<size_t>(kept[static_cast<size_t>(j)])] = j;
+  if (static_cast<Index>(actions_.size()) == m_) {
+    std::vector<std::vector<Index>> sel(static_cast<size_t>(num_actions_));
+    std::vector<Index> rank(static_cast<size_t>(num_actions_), 0);
+    for (Index l = 0; l < m_; ++l) {
+      const int a = actions_[static_cast<size_t>(l)];
+      if (new_position[static_cast<size_t>(l)] >= 0) sel[static_cast<size_t>(a)].push_back(rank[static_cast<size_t>(a)]);
+      ++rank[static_cast<size_t>(a)];
+    }
+    for (int a = 0; a < num_actions_; ++a) {
+      Eigen::MatrixXd& S = S_[static_cast<size_t>(a)];
+      const std::vector<Index>& k = sel[static_cast<size_t>(a)];
+      S = S.rows() == rank[static_cast<size_t>(a)] ? Eigen::MatrixXd(S(k, k)) : Eigen::MatrixXd();
+    }
+    extend_sums_ = true;
+  }
+  // The state-value dictionary: its atoms that were removed leave it too (the others keep their
+  // factor and order), their sums likewise; the atoms added since are offered by Sync.
+  if (state_value_ && v_dict_) {
+    std::vector<Index> v_gone, v_sel, v_atoms;
+    for (Index j = 0; j < static_cast<Index>(v_atoms_.size()); ++j) {
+      const Index np = new_position[static_cast<size_t>(v_atoms_[static_cast<size_t>(j)])];
+      if (np < 0) {
+        v_gone.push_back(j);
+      } else {
+        v_sel.push_back(j);
+        v_atoms.push_back(np);
+      }
+    }
+    v_dict_->Remove(v_gone);
+    if (SV_.rows() == static_cast<Index>(v_atoms_.size())) {
+      SV_ = Eigen::MatrixXd(SV_(v_sel, v_sel));
+      SVn_ = Eigen::MatrixXd(SVn_(v_sel, v_sel));
+    } else {
+      extend_sums_ = false;
+    }
+    v_atoms_ = std::move(v_atoms);
+  }
+  m_ = r;
+  removals_ = dict.removals();
+  v_offered_ = r;
+  sums_valid_ = false;
+}
+
+void LandmarkSpanFit::ExtendSums(const LandmarkDictionary& dict) {
+  const SerialEigen serial;
+  for (int a = 0; a < num_actions_; ++a) {
+    const std::vector<Index>& blk = dict.block(a);
+    const Index ma = static_cast<Index>(blk.size());
+    Eigen::MatrixXd& S = S_[static_cast<size_t>(a)];
+    const Index p = S.rows(), q = ma - p;
+    if (q == 0) continue;
+    // C = sum_i x_i[Z_a] x_i[new]^T (ma x q): the new columns, and by symmetry the new rows.
+    Eigen::MatrixXd C = Eigen::MatrixXd::Zero(ma, q);
+    for (const Batch& b : batches_) {
+      const Index r0 = b.row_begin[static_cast<size_t>(a)];
+      const Index na = b.row_begin[static_cast<size_t>(a) + 1] - r0;
+      if (na == 0) continue;
+      const Eigen::MatrixXd Xa = b.X.middleRows(r0, na)(Eigen::all, blk);
+      AddTransposeProduct(Xa, Xa.rightCols(q), 1.0, C, serial.threads());
+    }
+    Eigen::MatrixXd grown(ma, ma);
+    grown.topLeftCorner(p, p) = S;
+    grown.rightCols(q) = C;
+    grown.bottomLeftCorner(q, p) = C.topRows(p).transpose();
+    S.swap(grown);
+  }
+  if (!state_value_) return;
+  const Index mv = static_cast<Index>(v_atoms_.size()), pv = SV_.rows(), qv = mv - pv;
+  if (qv == 0) return;
+  Eigen::MatrixXd C = Eigen::MatrixXd::Zero(mv, qv), Cn = Eigen::MatrixXd::Zero(mv, qv),
+                  Rn = Eigen::MatrixXd::Zero(mv, qv);
+  for (const Batch& b : batches_) {
+    const Eigen::MatrixXd XV = b.X(Eigen::all, v_atoms_);
+    const Eigen::MatrixXd XVn =
+        (1.0 - b.data.done.array()).matrix().asDiagonal() * b.Xn(Eigen::all, v_atoms_);
+    AddTransposeProduct(XV, XV.rightCols(qv), 1.0, C, serial.threads());    // SV's new columns
+    AddTransposeProduct(XV, XVn.rightCols(qv), 1.0, Cn, serial.threads());  // SVn's new columns
+    AddTransposeProduct(XVn, XV.rightCols(qv), 1.0, Rn, serial.threads());  // SVn's new rows^T
+  }
+  Eigen::MatrixXd sv(mv, mv), svn(mv, mv);
+  sv.topLeftCorner(pv, pv) = SV_;
+  sv.rightCols(qv) = C;
+  sv.bottomLeftCorner(qv, pv) = C.topRows(pv).transpose();
+  svn.topLeftCorner(pv, pv) = SVn_;
+  svn.rightCols(qv) = Cn;
+  svn.bottomLeftCorner(qv, pv) = Rn.topRows(pv).transpose();
+  SV_.swap(sv);
+  SVn_.swap(svn);
+}
+
+Eigen::VectorXd LandmarkSpanFit::PairMass(const LandmarkDictionary& dict,
+                                          const Eigen::Ref<const Eigen::MatrixXd>& states,
+                                          const std::vector<int>& actions) const {
+  const Index n = states.rows();
+  if (static_cast<Index>(actions.size()) != n || states.cols() != standardizer_.dim())
+    throw Error("LandmarkSpanFit::PairMass: " + std::to_string(n) + " states of dimension " +
+                std::to_string(states.cols()) + " and " + std::to_string(actions.size()) +
+                " actions (expected dimension " + std::to_string(standardizer_.dim()) + ")");
+  Eigen::VectorXd mass = Eigen::VectorXd::Zero(n);
+  const kernels::Kernel& k = dict.kernel();
+  for (int a = 0; a < num_actions_; ++a) {
+    std::vector<Index> rows;
+    for (Index j = 0; j < n; ++j)
+      if (actions[static_cast<size_t>(j)] == a) rows.push_back(j);
+    if (rows.empty()) continue;
+    const Eigen::MatrixXd P = states(rows, Eigen::all);
+    Eigen::VectorXd kpp(P.rows());
+    for (Index j = 0; j < P.rows(); ++j) kpp[j] = k(P.row(j).transpose(), P.row(j).transpose());
+    Eigen::VectorXd sum = Eigen::VectorXd::Zero(P.rows());
+    for (const Batch& b : batches_) {
+      const Index r0 = b.row_begin[static_cast<size_t>(a)];
+      const Index na = b.row_begin[static_cast<size_t>(a) + 1] - r0;
+      if (na == 0) continue;
+      Eigen::MatrixXd K(na, P.rows());
+      k.Gram(b.S.middleRows(r0, na), P, K);
+      // Column sums of K_ij^2 / (k(s_i, s_i) k(p_j, p_j)), in a fixed order.
+      const Eigen::ArrayXd inv = b.kss.segment(r0, na).array().inverse();
+      for (Index j = 0; j < P.rows(); ++j)
+        sum[j] += (K.col(j).array().square() * inv).sum() / kpp[j];
+    }
+    mass(rows) = sum;
+  }
+  return mass;
 }
 
 void LandmarkSpanFit::RecomputeSums(const LandmarkDictionary& dict) {
@@ -283,7 +649,8 @@ void LandmarkSpanFit::AddSums(const LandmarkDictionary& dict, const Batch& b, do
 
 void LandmarkSpanFit::Evict(const LandmarkDictionary& dict, int max_batches,
                             std::int64_t max_transitions) {
-  if (dict.size() != m_) throw Error("LandmarkSpanFit::Evict: the dictionary grew since Sync");
+  if (dict.version() != version_ || !sums_valid_)
+    throw Error("LandmarkSpanFit::Evict: the dictionary changed since the last Sync");
   // The sums are downdated by the same products that added the batch (and recomputed from
   // scratch whenever atoms are added, which bounds the drift).
   while (batches_.size() > 1 &&
@@ -319,6 +686,8 @@ Eigen::MatrixXd LandmarkSpanFit::Evaluate(const LandmarkDictionary& dict, const 
   if (j < 0) j = static_cast<int>(batches_.size()) - 1;
   const Batch& b = batches_[static_cast<size_t>(j)];
   RKHS_CHECK(c.size() == m_, "LandmarkSpanFit::Evaluate: coefficient count");
+  if (dict.version() != version_ || !sums_valid_)
+    throw Error("LandmarkSpanFit::Evaluate: the dictionary changed since the last Sync");
   const SerialEigen serial;
   Eigen::MatrixXd C = Eigen::MatrixXd::Zero(m_, num_actions_);
   for (Index l = 0; l < m_; ++l) C(l, dict.actions()[static_cast<size_t>(l)]) = c[l];
@@ -392,6 +761,7 @@ LandmarkSpanFit::Report LandmarkSpanFit::FitStateValue(Eigen::VectorXd& v) {
   const auto t0 = Clock::now();
   Report rep;
   if (!state_value_) throw Error("LandmarkSpanFit::FitStateValue: the state value is not enabled");
+  if (!sums_valid_) throw Error("LandmarkSpanFit::FitStateValue: Sync after Retain");
   const SerialEigen serial;
   const Index mv = static_cast<Index>(v_atoms_.size());
   Eigen::VectorXd rhs = Eigen::VectorXd::Zero(mv);
@@ -420,7 +790,8 @@ LandmarkSpanFit::Report LandmarkSpanFit::FitQ(const LandmarkDictionary& dict,
                                               Eigen::VectorXd& alpha) {
   const auto t0 = Clock::now();
   Report rep;
-  if (dict.size() != m_) throw Error("LandmarkSpanFit::FitQ: the dictionary grew since Sync");
+  if (dict.version() != version_ || !sums_valid_)
+    throw Error("LandmarkSpanFit::FitQ: the dictionary changed since the last Sync");
   if (theta.size() != m_)
     throw Error("LandmarkSpanFit::FitQ: theta has " + std::to_string(theta.size()) +
                 " coefficients for " + std::to_string(m_) + " atoms");

@@ -737,26 +737,56 @@ std::string LandmarkIteration(Run& run, const RkhsPpo::RewardFunction& reward, S
   // ALD: offer every pair of the batch, in order.
   const Eigen::MatrixXd S = run.frozen->Apply(data.states);
   for (Eigen::Index i = 0; i < S.rows(); ++i) dict.Offer(S.row(i).transpose(), data.actions[i]);
-  // What the span misses of this batch (after its growth): O(m_a^2) per pair, like the offers.
-  {
-    Eigen::Index misses = 0;
-    double residual_sum = 0.0;
-    for (Eigen::Index i = 0; i < S.rows(); ++i) {
-      const Eigen::VectorXd s = S.row(i).transpose();
-      const double r = dict.Residual(s, data.actions[i]);
-      if (r > o.landmarks.ald_threshold) ++misses;
-      residual_sum += std::max(0.0, r) / run.kernel.state_kernel()(s, s);
-    }
-    const double n = static_cast<double>(std::max<Eigen::Index>(1, S.rows()));
-    rec.span_miss_fraction = static_cast<double>(misses) / n;
-    rec.span_residual_mean = residual_sum / n;
-  }
+  // The ALD residual of each of the batch's pairs against the dictionary: O(m_a^2) per pair,
+  // like the offers.
+  auto residuals = [&] {
+    Eigen::VectorXd r(S.rows());
+    for (Eigen::Index i = 0; i < S.rows(); ++i) r[i] = dict.Residual(S.row(i).transpose(), data.actions[i]);
+    return r;
+  };
   span.Sync(dict);
   const Eigen::Index m0 = run.theta.size();
   run.theta.conservativeResize(dict.size());
   run.theta.tail(dict.size() - m0).setZero();  // new atoms start at 0: f is unchanged
   span.AddBatch(dict, data);
   span.Evict(dict, o.replay_batches, o.replay_max_transitions);
+  Eigen::VectorXd residual = residuals();
+  rec.atoms_replaced = 0;
+  rec.replacement_kl = 0.0;
+  if (o.landmarks.when_full == WhenFull::kReplace && dict.full()) {
+    // The batch's misses with the most replayed data near them replace the atoms with the
+    // least; f is projected onto the new span (ReplaceAtoms).
+    std::vector<Eigen::Index> miss;
+    for (Eigen::Index i = 0; i < S.rows(); ++i)
+      if (residual[i] > o.landmarks.ald_threshold) miss.push_back(i);
+    std::vector<int> miss_actions;
+    for (Eigen::Index i : miss) miss_actions.push_back(data.actions[i]);
+    const Eigen::MatrixXd cand = S(miss, Eigen::all);
+    const Replacement r = ReplaceAtoms(
+        dict, span.PairMass(dict, dict.states(), dict.actions()), cand, miss_actions,
+        span.PairMass(dict, cand, miss_actions), o.landmarks.replace_mass_ratio,
+        o.landmarks.replace_per_iteration, S, o.landmarks.replace_max_kl, run.theta);
+    if (r.removed > 0) {
+      span.Retain(dict, r.kept);
+      span.Sync(dict);
+      rec.atoms_replaced = static_cast<int>(r.removed);
+      rec.replacement_kl = r.kl;
+      residual = residuals();
+    }
+  }
+  // What the span misses of this batch (after the dictionary's growth or replacement).
+  {
+    Eigen::Index misses = 0;
+    double residual_sum = 0.0;
+    for (Eigen::Index i = 0; i < S.rows(); ++i) {
+      const Eigen::VectorXd s = S.row(i).transpose();
+      if (residual[i] > o.landmarks.ald_threshold) ++misses;
+      residual_sum += std::max(0.0, residual[i]) / run.kernel.state_kernel()(s, s);
+    }
+    const double n = static_cast<double>(std::max<Eigen::Index>(1, S.rows()));
+    rec.span_miss_fraction = static_cast<double>(misses) / n;
+    rec.span_residual_mean = residual_sum / n;
+  }
   rec.fit_samples = span.size();
   if (reward) {
     // A learned reward rewrites the rewards of the whole replay (raw states), as for the fit set.

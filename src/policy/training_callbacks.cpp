@@ -55,6 +55,8 @@ const base::ColumnTable<IterationSummary>& MetricsTable() {
       RKHS_METRIC(train_seconds, false, true),
       RKHS_METRIC(span_miss_fraction, false, false),
       RKHS_METRIC(span_residual_mean, false, false),
+      RKHS_METRIC(atoms_replaced, true, false),
+      RKHS_METRIC(replacement_kl, false, false),
   });
   return table;
 }

@@ -79,6 +79,162 @@ TEST(LandmarkDictionary, FreezesAtCapacityAndRejectsBadArguments) {
   EXPECT_THROW(LandmarkDictionary(Gaussian(1.0), 1, 1, 0.1, 0), Error);
 }
 
+// ---- the full dictionary's replacement step -----------------------------------------------------
+
+TEST(LandmarkDictionary, RemoveKeepsTheOrderAndRefactorsTheChangedBlocks) {
+  LandmarkDictionary dict(Gaussian(1.0), 2, 1, 0.05, 10);
+  Eigen::VectorXd s(1);
+  for (int i = 0; i < 6; ++i) {
+    s << 1.5 * i;
+    ASSERT_TRUE(dict.Offer(s, i % 2));  // atoms 0, 1.5, ..., 7.5; actions 0, 1, 0, 1, 0, 1
+  }
+  const Eigen::MatrixXd L1 = dict.Cholesky(1);
+  dict.Remove({2, 0});  // action 0's atoms at 0 and 3
+  ASSERT_EQ(dict.size(), 4);
+  EXPECT_FALSE(dict.full());
+  EXPECT_EQ(dict.actions(), (std::vector<int>{1, 1, 0, 1}));
+  EXPECT_EQ(dict.block(0), (std::vector<Eigen::Index>{2}));
+  EXPECT_EQ(dict.block(1), (std::vector<Eigen::Index>{0, 1, 3}));
+  const Eigen::MatrixXd Z = dict.states();
+  EXPECT_EQ(Z(0, 0), 1.5);
+  EXPECT_EQ(Z(1, 0), 4.5);
+  EXPECT_EQ(Z(2, 0), 6.0);
+  EXPECT_EQ(Z(3, 0), 7.5);
+  EXPECT_TRUE((dict.Cholesky(1).array() == L1.array()).all());  // untouched block: kept as is
+  EXPECT_NEAR(dict.Cholesky(0)(0, 0), 1.0, 1e-15);
+  // The freed slots take new atoms, with the residuals of the smaller block.
+  s << 0.0;
+  EXPECT_NEAR(dict.Residual(s, 0), 1.0 - std::pow(Gauss(0.0, 6.0, 1.0), 2), 1e-15);
+  EXPECT_TRUE(dict.Offer(s, 0));
+  EXPECT_THROW(dict.Remove({1, 1}), Error);
+  EXPECT_THROW(dict.Remove({5}), Error);
+  EXPECT_EQ(dict.size(), 5);
+}
+
+// f_a = sum over block a of theta_l k(., z_l), at state x (1-D), written out.
+double F(const LandmarkDictionary& d, const Eigen::VectorXd& theta, int a, double x, double h) {
+  double f = 0.0;
+  for (Eigen::Index l : d.block(a)) f += theta[l] * Gauss(d.states()(l, 0), x, h);
+  return f;
+}
+
+TEST(ReplaceAtoms, TradesTheLightestAtomsForTheHeaviestMissesAndProjectsF) {
+  const double h = 1.0;
+  LandmarkDictionary dict(Gaussian(h), 2, 1, 0.05, 8);
+  Eigen::VectorXd s(1);
+  for (int i = 0; i < 8; ++i) {
+    s << 0.8 * i;
+    ASSERT_TRUE(dict.Offer(s, i < 5 ? 0 : 1));  // action 0: 0 ... 3.2; action 1: 4, 4.8, 5.6
+  }
+  ASSERT_TRUE(dict.full());
+  std::mt19937_64 rng(2);
+  std::normal_distribution<double> g(0.0, 1.0);
+  Eigen::VectorXd theta(8);
+  for (Eigen::Index l = 0; l < 8; ++l) theta[l] = g(rng);
+  const LandmarkDictionary old = dict;
+  const Eigen::VectorXd old_theta = theta;
+  // Masses: atoms 0 and 1 (x = 0, 0.8) are the lightest, atom 0 the lightest of all.
+  Eigen::VectorXd mass = Eigen::VectorXd::Constant(8, 50.0);
+  mass[0] = 1.0, mass[1] = 3.0;
+  // Candidates: -3 (mass 40), -3.05 (45: the heaviest, so -3 is then ALD-dependent on it) and
+  // 10 (7: heavy enough for atom 1 at ratio 2, not at ratio 3).
+  Eigen::MatrixXd cand(3, 1);
+  cand << -3.0, -3.05, 10.0;
+  const std::vector<int> cand_actions = {0, 0, 0};
+  Eigen::VectorXd cmass(3);
+  cmass << 40.0, 45.0, 7.0;
+  auto replace = [&](double ratio, int budget, Eigen::VectorXd m = Eigen::VectorXd()) {
+    LandmarkDictionary d = dict;
+    Eigen::VectorXd t = theta;
+    if (m.size() == 0) m = cmass;
+    return ReplaceAtoms(d, mass, cand, cand_actions, m, ratio, budget, Eigen::MatrixXd(0, 1), 1.0, t);
+  };
+  // -3.05 replaces atom 0 (45 >= 2 x 1); -3 is thinned out by ALD; 10 replaces atom 1 (7 >= 2 x 3).
+  EXPECT_EQ(replace(2.0, 5).kept, (std::vector<Eigen::Index>{2, 3, 4, 5, 6, 7}));
+  // Budget 1: only the heaviest candidate, for the lightest atom.
+  EXPECT_EQ(replace(2.0, 1).kept, (std::vector<Eigen::Index>{1, 2, 3, 4, 5, 6, 7}));
+  // Ratio 3: 10's mass 7 < 3 x 3, so only the first trade.
+  EXPECT_EQ(replace(3.0, 5).removed, 1);
+  // Candidates no heavier than the atoms: nothing changes; nor without candidates.
+  EXPECT_EQ(replace(2.0, 5, Eigen::Vector3d(1.5, 1.5, 1.5)).removed, 0);
+  {
+    LandmarkDictionary d = dict;
+    Eigen::VectorXd t = theta;
+    EXPECT_EQ(ReplaceAtoms(d, mass, Eigen::MatrixXd(0, 1), {}, Eigen::VectorXd(0), 2.0, 5,
+                           Eigen::MatrixXd(0, 1), 1.0, t).removed, 0);
+    EXPECT_EQ(d.size(), 8);
+    EXPECT_TRUE((t.array() == theta.array()).all());
+  }
+  EXPECT_THROW(replace(0.5, 5), Error);
+
+  // The KL guard: at states near the removed atoms the policy moves; a bound below that move
+  // halves the trades (2 -> 1 -> 0), a bound above it keeps both.
+  Eigen::MatrixXd check(3, 1);
+  check << 0.0, 0.4, 0.8;
+  {
+    LandmarkDictionary d = dict;
+    Eigen::VectorXd t = theta;
+    const Replacement both = ReplaceAtoms(d, mass, cand, cand_actions, cmass, 2.0, 5, check, 1e3, t);
+    ASSERT_EQ(both.removed, 2);
+    ASSERT_GT(both.kl, 0.0);
+    // The KL reported is the one written out with the softmax at the check states.
+    double kl = 0.0;
+    for (Eigen::Index i = 0; i < 3; ++i) {
+      const double x = check(i, 0);
+      const Eigen::Vector2d p(F(d, t, 0, x, h), F(d, t, 1, x, h)), q(F(old, old_theta, 0, x, h), F(old, old_theta, 1, x, h));
+      const Eigen::Vector2d lp = p.array() - std::log(p.array().exp().sum());
+      const Eigen::Vector2d lq = q.array() - std::log(q.array().exp().sum());
+      kl += (lp.array().exp() * (lp - lq).array()).sum() / 3.0;
+    }
+    EXPECT_NEAR(both.kl, kl, 1e-12 * (1.0 + kl));
+    LandmarkDictionary d2 = dict;
+    Eigen::VectorXd t2 = theta;
+    const Replacement fewer =
+        ReplaceAtoms(d2, mass, cand, cand_actions, cmass, 2.0, 5, check, 0.999 * both.kl, t2);
+    EXPECT_GE(fewer.attempts, 2);
+    EXPECT_LT(fewer.removed, 2);
+    EXPECT_LE(fewer.kl, 0.999 * both.kl);
+    if (fewer.removed == 0) {
+      EXPECT_EQ(d2.size(), 8);
+      EXPECT_TRUE((t2.array() == theta.array()).all());
+    }
+  }
+  const Replacement r = ReplaceAtoms(dict, mass, cand, cand_actions, cmass, 2.0, 5,
+                                     Eigen::MatrixXd(0, 1), 1.0, theta);
+  ASSERT_EQ(r.removed, 2);
+  ASSERT_EQ(dict.size(), 8);
+  EXPECT_EQ(dict.states()(6, 0), -3.05);  // appended in the order traded
+  EXPECT_EQ(dict.states()(7, 0), 10.0);
+  ASSERT_EQ(theta.size(), 8);
+  // Action 1 lost nothing: its coefficients are the old ones, bit for bit.
+  for (size_t j = 0; j < 3; ++j) EXPECT_EQ(theta[dict.block(1)[j]], old_theta[old.block(1)[j]]);
+  // f'_0 interpolates f_0 at every atom of the new block 0 (the RKHS projection's normal
+  // equations K' theta' = k(Z', Z) theta), to what a solve at condition ~1e2 leaves.
+  for (Eigen::Index l : dict.block(0)) {
+    const double x = dict.states()(l, 0);
+    EXPECT_NEAR(F(dict, theta, 0, x, h), F(old, old_theta, 0, x, h), 1e-12) << x;
+  }
+  // ||f'||_H <= ||f||_H and the pointwise bound |f' - f|(s) <= ||f' - f||_H sqrt(delta'(s)),
+  // ||f' - f||_H^2 written out with the Gram sums.
+  auto inner = [&](const LandmarkDictionary& d1, const Eigen::VectorXd& t1,
+                   const LandmarkDictionary& d2, const Eigen::VectorXd& t2) {
+    double sum = 0.0;
+    for (Eigen::Index i : d1.block(0))
+      for (Eigen::Index j : d2.block(0))
+        sum += t1[i] * t2[j] * Gauss(d1.states()(i, 0), d2.states()(j, 0), h);
+    return sum;
+  };
+  const double nn = inner(dict, theta, dict, theta), oo = inner(old, old_theta, old, old_theta);
+  EXPECT_LE(nn, oo * (1.0 + 1e-12));
+  const double dist = std::sqrt(std::max(0.0, oo - 2.0 * inner(old, old_theta, dict, theta) + nn));
+  EXPECT_GT(dist, 1e-3);  // the removed atoms carried something
+  for (double x : {-1.0, 0.0, 0.4, 1.0, 2.0, 5.0}) {
+    s << x;
+    const double bound = dist * std::sqrt(std::max(0.0, dict.Residual(s, 0)));
+    EXPECT_LE(std::abs(F(dict, theta, 0, x, h) - F(old, old_theta, 0, x, h)), bound + 1e-12) << x;
+  }
+}
+
 // ---- the replay fit against a dense off-policy fit ---------------------------------------------
 
 base::Transitions RandomBatch(std::mt19937_64& rng, Eigen::Index n, int A) {
@@ -175,6 +331,103 @@ TEST(LandmarkSpanFit, ReplayFitEqualsADenseOffPolicyFit) {
           alpha[l] * k(newest.states.row(i).transpose(), dict.states().row(l).transpose());
     EXPECT_LT((q.row(i).transpose() - direct).cwiseAbs().maxCoeff(), 1e-12);
   }
+}
+
+TEST(LandmarkSpanFit, AfterAReplacementTheFitsEqualAFreshFitAndTheDenseOne) {
+  std::mt19937_64 rng(21);
+  const int A = 2;
+  const double lambda = 1e-3, gamma = 0.9;
+  const kernels::Kernel k = Gaussian(0.7);
+  LandmarkDictionary dict(k, A, 2, 0.05, 60);
+  LandmarkSpanFit fit(A, kernels::Standardizer::Identity(2), lambda, gamma);
+  fit.EnableStateValue(0.05);
+  std::vector<base::Transitions> kept;
+  for (int round = 0; round < 3; ++round) {
+    base::Transitions b = RandomBatch(rng, 80, A);
+    for (Eigen::Index i = 0; i < b.size(); ++i) dict.Offer(b.states.row(i).transpose(), b.actions[i]);
+    fit.Sync(dict);
+    fit.AddBatch(dict, b);
+    kept.push_back(b);
+  }
+  ASSERT_TRUE(dict.full());
+  // PairMass: sum over the replayed transitions with the pair's action of k(s_i, s)^2 (k(s, s)
+  // = 1), written out, at the atoms and at four candidates at the edge of the data.
+  Eigen::MatrixXd cand(4, 2);
+  cand << 2.0, 2.0, -2.0, 2.0, 2.0, -2.0, -2.0, -2.0;
+  const std::vector<int> cand_actions = {0, 1, 0, 1};
+  const Eigen::VectorXd mass = fit.PairMass(dict, dict.states(), dict.actions());
+  auto by_hand = [&](const Eigen::VectorXd& x, int a) {
+    double sum = 0.0;
+    for (const auto& b : kept)
+      for (Eigen::Index i = 0; i < b.size(); ++i)
+        if (b.actions[i] == a) sum += std::pow(k(b.states.row(i).transpose(), x), 2);
+    return sum;
+  };
+  for (Eigen::Index l = 0; l < dict.size(); ++l)
+    EXPECT_NEAR(mass[l], by_hand(dict.states().row(l).transpose(), dict.actions()[l]), 1e-12) << l;
+  const Eigen::VectorXd cmass = fit.PairMass(dict, cand, cand_actions);
+  for (Eigen::Index j = 0; j < 4; ++j)
+    EXPECT_NEAR(cmass[j], by_hand(cand.row(j).transpose(), cand_actions[j]), 1e-12) << j;
+  Eigen::VectorXd theta(dict.size());
+  std::normal_distribution<double> g(0.0, 1.0);
+  for (Eigen::Index l = 0; l < theta.size(); ++l) theta[l] = g(rng);
+  // Ratio 1 and masses made heavy: every candidate trades for one of the four lightest atoms.
+  const Replacement r = ReplaceAtoms(dict, mass, cand, cand_actions, Eigen::VectorXd::Constant(4, 1e9),
+                                     1.0, 4, Eigen::MatrixXd(0, 2), 1.0, theta);
+  ASSERT_EQ(r.removed, 4);
+  ASSERT_EQ(r.kept.size(), 56u);
+  EXPECT_THROW(fit.FitQ(dict, theta, Eigen::VectorXd(), theta), Error);  // Retain first
+  fit.Retain(dict, r.kept);
+  EXPECT_THROW(fit.FitStateValue(theta), Error);  // then Sync
+  fit.Sync(dict);
+  Eigen::VectorXd v, alpha;
+  ASSERT_TRUE(fit.FitStateValue(v).converged);
+  ASSERT_TRUE(fit.FitQ(dict, theta, v, alpha).converged);
+  // The plain fit equals a fresh fit on the same dictionary and batches (whose sums are summed
+  // from scratch: the extended sums agree to rounding) and the dense off-policy fit.
+  Eigen::VectorXd plain;
+  ASSERT_TRUE(fit.FitQ(dict, theta, Eigen::VectorXd(), plain).converged);
+  LandmarkSpanFit fresh(A, kernels::Standardizer::Identity(2), lambda, gamma);
+  fresh.Sync(dict);
+  for (const auto& b : kept) fresh.AddBatch(dict, b);
+  Eigen::VectorXd plain2;
+  ASSERT_TRUE(fresh.FitQ(dict, theta, Eigen::VectorXd(), plain2).converged);
+  EXPECT_LT((plain - plain2).norm(), 1e-12 * plain2.norm());
+  const Eigen::VectorXd ref = DenseFit(kept, dict.states(), dict.actions(), k, theta, lambda, gamma, A);
+  EXPECT_LT((plain - ref).norm(), 1e-8 * ref.norm());
+  // V_hat: the removed atoms left its dictionary, the added ones were offered; its fit is the
+  // dense fixed point on those state atoms, and the Q fit with it the fit on shifted rewards.
+  const std::vector<Eigen::Index>& va = fit.state_value_atoms();
+  const Eigen::Index mv = static_cast<Eigen::Index>(va.size());
+  ASSERT_GT(mv, 5);
+  for (Eigen::Index j = 0; j < mv; ++j) ASSERT_LT(va[j], dict.size());
+  Eigen::Index n = 0;
+  for (const auto& b : kept) n += b.size();
+  Eigen::MatrixXd X(n, mv), Xn(n, mv), K(mv, mv);
+  Eigen::VectorXd rew(n);
+  Eigen::Index row = 0;
+  for (const auto& b : kept)
+    for (Eigen::Index i = 0; i < b.size(); ++i, ++row) {
+      rew[row] = b.rewards[i];
+      for (Eigen::Index j = 0; j < mv; ++j) {
+        X(row, j) = k(b.states.row(i).transpose(), dict.states().row(va[j]).transpose());
+        Xn(row, j) = (1.0 - b.done[i]) * k(b.next_states.row(i).transpose(), dict.states().row(va[j]).transpose());
+      }
+    }
+  for (Eigen::Index i = 0; i < mv; ++i)
+    for (Eigen::Index j = 0; j < mv; ++j)
+      K(i, j) = k(dict.states().row(va[i]).transpose(), dict.states().row(va[j]).transpose());
+  const Eigen::VectorXd vref =
+      (X.transpose() * (X - gamma * Xn) + lambda * n * K).fullPivLu().solve(X.transpose() * rew);
+  EXPECT_LT((v - vref).norm(), 1e-8 * vref.norm());
+  std::vector<base::Transitions> shifted = kept;
+  row = 0;
+  for (auto& b : shifted) {
+    b.rewards = b.rewards - X.middleRows(row, b.size()) * v + gamma * Xn.middleRows(row, b.size()) * v;
+    row += b.size();
+  }
+  const Eigen::VectorXd sref = DenseFit(shifted, dict.states(), dict.actions(), k, theta, lambda, gamma, A);
+  EXPECT_LT((alpha - sref).norm(), 1e-8 * sref.norm());
 }
 
 TEST(LandmarkSpanFit, StateValueBaselineEqualsTheDenseFixedPointAndShiftsTheRewards) {
@@ -361,6 +614,53 @@ TEST(RkhsPpoLandmark, ReplayAndMirrorStepsRecordTheirSizes) {
   EXPECT_LE(last.span_miss_fraction, 1.0);
   EXPECT_GE(last.span_residual_mean, 0.1 * last.span_miss_fraction);
   EXPECT_LE(last.span_residual_mean, 1.0);
+}
+
+TEST(RkhsPpoLandmark, ReplacementKeepsTheBudgetAndRecordsWhatItCost) {
+  // 60 atoms at nu = 0.1 on CartPole fill in the first iterations; with when_full = replace the
+  // atoms with the least data in the replay (the last 600 transitions) make room for the misses.
+  const auto env = envs::MakeEnvironment("cartpole");
+  auto run = [&](WhenFull mode, int threads) {
+    omp_set_num_threads(threads);
+    RkhsPpo::Options o = SmallLandmarkRun(10, 200, 0.1, 60);
+    o.replay_batches = 0;
+    o.replay_max_transitions = 600;
+    o.q_baseline = QBaseline::kStateValue;
+    o.landmarks.when_full = mode;
+    o.landmarks.replace_per_iteration = 5;
+    o.landmarks.replace_mass_ratio = 1.5;
+    o.landmarks.replace_max_kl = 0.01;
+    RkhsPpo ppo(o);
+    Summary s = ppo.Train(*env);
+    return std::make_pair(s, ppo.policy().Expansions().front().coefficients);
+  };
+  const int saved = omp_get_max_threads();
+  const auto [frozen, theta_frozen] = run(WhenFull::kFreeze, 1);
+  const auto [one, theta1] = run(WhenFull::kReplace, 1);
+  const auto [two, theta2] = run(WhenFull::kReplace, 2);
+  omp_set_num_threads(saved);
+  ASSERT_EQ(one.iterations.size(), 10u);
+  int replaced = 0;
+  for (const IterationSummary& r : frozen.iterations) {
+    EXPECT_EQ(r.atoms_replaced, 0);
+    EXPECT_EQ(r.replacement_kl, 0.0);
+  }
+  for (const IterationSummary& r : one.iterations) {
+    EXPECT_LE(r.num_centers, 60);
+    EXPECT_GE(r.atoms_replaced, 0);
+    EXPECT_LE(r.atoms_replaced, 5);
+    EXPECT_GE(r.replacement_kl, 0.0);
+    EXPECT_LE(r.replacement_kl, 0.01);
+    EXPECT_TRUE(r.q_solver_converged);
+    if (r.atoms_replaced == 0) EXPECT_EQ(r.replacement_kl, 0.0);
+    replaced += r.atoms_replaced;
+  }
+  EXPECT_GT(replaced, 0);
+  // Until the first replacement the two runs are the same run.
+  EXPECT_EQ(frozen.iterations.front().mean_return, one.iterations.front().mean_return);
+  // The replacement step is as thread-count independent as the fits.
+  ASSERT_EQ(theta1.size(), theta2.size());
+  EXPECT_TRUE((theta1.array() == theta2.array()).all()) << (theta1 - theta2).cwiseAbs().maxCoeff();
 }
 
 TEST(RkhsPpoLandmark, SpanMissesMatchTheResidualsByHand) {

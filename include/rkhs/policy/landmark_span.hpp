@@ -6,7 +6,9 @@
 //   (s, a) is added when  delta(s, a) = k(s, s) - k_a(s)^T K_a^{-1} k_a(s) > nu,
 //   k_a(s) = k_S(Z_a, s) over action a's atoms, K_a = k_S(Z_a, Z_a) = L_a L_a^T (kept by
 //   rank-one extension of the Cholesky factor: each pivot is sqrt(delta) > sqrt(nu)),
-// until the dictionary holds max_size atoms (then it is frozen). Every f in span k(Z, .) is
+// until the dictionary holds max_size atoms (then it is frozen, or, with when_full = replace,
+// trades its atoms with the least replayed data near them for the batch's misses with the most,
+// f projected onto the new span: ReplaceAtoms). Every f in span k(Z, .) is
 //   f(s, a) = sum_{l : b_l = a} theta_l k_S(s, z_l),
 // so the mirror step f_{k+1} = f_k + Delta_k Q_hat_k is theta += Delta_k alpha_k on one vector of
 // size m (atoms added later start at 0), evaluation costs m kernel values per state, memory
@@ -21,7 +23,8 @@
 // solved in whitened coordinates (alpha = L^-T w, L = blockdiag L_a):
 //   (L^-1 Phi^T (Phi - gamma G_k) L^-T + lambda n I) w = L^-1 Phi^T r.
 // Phi^T Phi is a running sum over the replay (pi_k does not enter; added per batch, subtracted
-// when a batch leaves the window, recomputed when atoms are added); Phi^T G_k is recomputed each
+// when a batch leaves the window, recomputed when atoms are added, or after a replacement
+// restricted to the kept atoms and extended by the new ones); Phi^T G_k is recomputed each
 // fit from cached features (pi_k(. | s') from the cached next-state features and theta).
 // Cost per fit: n m (pi_k at next states, G_k) + sum_a n_a m_a m (Phi^T G_k) + m^3 (the solve);
 // per new batch of n_k: n_k m kernel values, n_k m_a^2 (its running sums), n_k m_a^2 (ALD).
@@ -57,10 +60,14 @@ namespace rkhs::policy {
 
 /// What the dictionary does once it holds max_size atoms.
 enum class WhenFull {
-  kFreeze,  ///< no atom is added any more (the span, and the cost per state, stay fixed)
+  kFreeze,   ///< no atom is added any more (the span, and the cost per state, stay fixed)
+  kReplace,  ///< the atoms with the least replayed data near them make room for the batch's
+             ///< misses with the most, f projected onto the new span (ReplaceAtoms)
 };
 constexpr auto EnumNamesOf(WhenFull) {
-  return base::EnumTable<WhenFull, 1>{"landmarks.when_full", {{{WhenFull::kFreeze, "freeze"}}}};
+  return base::EnumTable<WhenFull, 2>{
+      "landmarks.when_full",
+      {{{WhenFull::kFreeze, "freeze"}, {WhenFull::kReplace, "replace"}}}};
 }
 
 /// The landmark span's settings (config keys landmarks.*).
@@ -73,6 +80,16 @@ struct LandmarkOptions {
   int max_size = 1000;
   /// Default freeze.
   WhenFull when_full = WhenFull::kFreeze;
+  /// when_full = replace: at most this many atoms are replaced per iteration. Default 50.
+  int replace_per_iteration = 50;
+  /// when_full = replace: a miss replaces an atom only when its data mass (LandmarkSpanFit::
+  /// PairMass) is at least this many times the atom's, >= 1 (the margin keeps two atoms of
+  /// similar mass from trading places every iteration). Default 2.
+  double replace_mass_ratio = 2.0;
+  /// when_full = replace: the most a replacement may change the policy, mean KL(pi' || pi) on
+  /// the batch's states [nats], > 0; beyond it the trades are halved until it holds (or none
+  /// is left). Default 0.005 (a tenth of the target configs' first KL-targeted step).
+  double replace_max_kl = 0.005;
   /// Bound on the cached features, 16 n_replay m_max bytes, checked before the run when
   /// samples.replay_max_transitions bounds the replay and before every growth otherwise.
   /// Default 8 GiB.
@@ -87,12 +104,23 @@ class LandmarkDictionary {
   /// Throws rkhs::Error on num_actions < 1, dim < 1, threshold <= 0 or capacity < 1.
   LandmarkDictionary(kernels::Kernel state_kernel, int num_actions, Eigen::Index dim,
                      double threshold, int capacity);
+  /// A copy with another capacity (>= other.size()).
+  LandmarkDictionary(const LandmarkDictionary& other, int capacity);
+  LandmarkDictionary(const LandmarkDictionary&) = default;
+  LandmarkDictionary& operator=(const LandmarkDictionary&) = default;
 
   /// delta(s, a) = k(s, s) - k_a(s)^T K_a^{-1} k_a(s) against action a's atoms (k(s, s) when
   /// there are none).
   double Residual(const Eigen::Ref<const Eigen::VectorXd>& s, int a) const;
   /// Adds (s, a) when Residual > threshold and the dictionary is not full; true if added.
   bool Offer(const Eigen::Ref<const Eigen::VectorXd>& s, int a);
+
+  /// Removes the atoms at `positions` (any order, no repeats); the others keep their order
+  /// (positions renumbered from 0) and each changed block's factor is recomputed: the Cholesky
+  /// factor of a principal submatrix in the same order, whose pivots (residuals against fewer
+  /// atoms) are no smaller than before, so still > sqrt(threshold). Throws rkhs::Error on a
+  /// position out of range or repeated.
+  void Remove(const std::vector<Eigen::Index>& positions);
 
   Eigen::Index size() const { return static_cast<Eigen::Index>(atom_action_.size()); }
   bool full() const { return size() >= capacity_; }
@@ -106,6 +134,10 @@ class LandmarkDictionary {
   Eigen::MatrixXd Cholesky(int a) const;
   const kernels::Kernel& kernel() const { return kernel_; }
   double threshold() const { return threshold_; }
+  /// Counts the changes (atoms added, removals): a fit that cached features checks it.
+  std::uint64_t version() const { return version_; }
+  /// Counts the calls of Remove that removed atoms.
+  std::uint64_t removals() const { return removals_; }
 
  private:
   /// delta(s, a), with c = L_a^-1 k_a(s) (the new row of L_a should s be added).
@@ -119,7 +151,40 @@ class LandmarkDictionary {
   std::vector<int> atom_action_;
   std::vector<std::vector<Eigen::Index>> blocks_;
   std::vector<Eigen::MatrixXd> L_;  // per action: capacity-sized lower factor (top-left used)
+  std::uint64_t version_ = 0, removals_ = 0;
 };
+
+/// What ReplaceAtoms did.
+struct Replacement {
+  std::vector<Eigen::Index> kept;  ///< old positions of the atoms kept, in their (new) order
+  Eigen::Index removed = 0;        ///< atoms removed (= candidates added)
+  double kl = 0.0;                 ///< mean KL(pi' || pi) at the check states
+  int attempts = 0;                ///< trade sets tried (halved while kl > max_kl)
+};
+
+/// The full dictionary's replacement step (landmarks.when_full = replace). Candidates are pairs
+/// (states in the kernel's coordinates, one action each) with a data mass each, as are the
+/// atoms (LandmarkSpanFit::PairMass). The candidates, the heaviest first, are thinned by the ALD
+/// test among themselves on top of the dictionary (each kept one has a residual > threshold
+/// against the atoms and the kept candidates before it, so it still passes once atoms are
+/// removed); the j-th heaviest kept candidate then replaces the j-th lightest atom (ties: the
+/// older atom first) while j < budget and its mass is >= ratio times the atom's. The removed
+/// atoms leave (Remove), the candidates are appended, and the logits f = sum_l theta_l k(., z_l)
+/// are projected orthogonally in the RKHS onto the new span, per block:
+///   theta'_a = K'_a^-1 k(Z'_a, Z_a) theta_a,
+/// so f'(z) = f(z) at every atom z of the new dictionary, ||f'_a||_H <= ||f_a||_H, and at any
+/// state |f'(s, a) - f(s, a)| <= ||f_a - f'_a||_H sqrt(delta'(s, a)) (delta': the ALD residual
+/// against the new block). Blocks that lost no atom keep theta exactly (added atoms start at 0).
+/// theta (old size in, new size out) is in insertion order. The projection error is bounded
+/// in the policy: with pi = softmax(f), the mean KL(pi' || pi) at `check_states` (kernel
+/// coordinates) must be <= max_kl, else the trades are halved (the heaviest kept) and retried
+/// from the original dictionary until it holds or none is left.
+Replacement ReplaceAtoms(LandmarkDictionary& dict, const Eigen::VectorXd& atom_mass,
+                         const Eigen::Ref<const Eigen::MatrixXd>& candidate_states,
+                         const std::vector<int>& candidate_actions,
+                         const Eigen::VectorXd& candidate_mass, double ratio, int budget,
+                         const Eigen::Ref<const Eigen::MatrixXd>& check_states, double max_kl,
+                         Eigen::VectorXd& theta);
 
 /// The fit of Q^{pi} in the landmark span from a replay of transitions (see the header comment).
 class LandmarkSpanFit {
@@ -145,6 +210,19 @@ class LandmarkSpanFit {
   /// Extends every cached batch with the features of atoms added since the last call, and
   /// recomputes the running sums (and the state-value dictionary's, when on).
   void Sync(const LandmarkDictionary& dict);
+  /// After dict.Remove (atoms added since then are Sync's): drops the cached features of the
+  /// atoms removed (`kept`: the old positions still atoms, increasing, Replacement::kept; they
+  /// are the dictionary's first kept.size() atoms) and rebuilds the state-value dictionary from
+  /// the atoms' states; the running sums are recomputed by the next Sync, which must come
+  /// before any other call.
+  void Retain(const LandmarkDictionary& dict, const std::vector<Eigen::Index>& kept);
+  /// The data mass of pairs (s_j, a_j) (states in the kernel's coordinates): the sum over the
+  /// replayed transitions i with a_i = a_j of the squared normalized kernel value
+  /// k(s_i, s_j)^2 / (k(s_i, s_i) k(s_j, s_j)) -- for an atom, the diagonal of the (normalized)
+  /// Phi^T Phi, how much data its coefficient is fitted on. n_{a_j} kernel values per pair.
+  Eigen::VectorXd PairMass(const LandmarkDictionary& dict,
+                           const Eigen::Ref<const Eigen::MatrixXd>& states,
+                           const std::vector<int>& actions) const;
   /// Drops the oldest batches while more than max_batches (0: no limit) are held or more than
   /// max_transitions (0: no limit) transitions are, the newest batch always kept whole.
   void Evict(const LandmarkDictionary& dict, int max_batches, std::int64_t max_transitions);
@@ -191,8 +269,12 @@ class LandmarkSpanFit {
     Eigen::MatrixXd S, Sn;   // n_b x d: states, next states in the kernel's coordinates
     Eigen::MatrixXd X;       // n_b x m: k_S(s_i, z_l)
     Eigen::MatrixXd Xn;      // n_b x m: k_S(s'_i, z_l)
+    Eigen::VectorXd kss;     // n_b: k_S(s_i, s_i) (PairMass's normalization)
   };
   void RecomputeSums(const LandmarkDictionary& dict);
+  /// After Retain: the sums restricted to the kept atoms are extended by the rows and columns of
+  /// the atoms added since (O(n m r / A) for r new atoms instead of RecomputeSums' n m^2 / A).
+  void ExtendSums(const LandmarkDictionary& dict);
   void AddSums(const LandmarkDictionary& dict, const Batch& b, double sign);
   static double* Workspace(Eigen::VectorXd& buffer, Eigen::Index size);
 
@@ -202,6 +284,12 @@ class LandmarkSpanFit {
   std::deque<Batch> batches_;
   std::int64_t total_ = 0;
   Eigen::Index m_ = 0;  // atoms the cached features cover
+  bool sums_valid_ = true;  // false between Retain and the next Sync
+  bool extend_sums_ = false;  // Retain left the sums restricted to the kept atoms
+  int extensions_ = 0;        // ExtendSums since the last RecomputeSums (drift bound)
+  std::vector<int> actions_;  // the atoms' actions at the last Sync
+  std::uint64_t version_ = 0, removals_ = 0;  // the dictionary's, at the last Sync / Retain
+  Eigen::Index v_offered_ = 0;  // atoms offered to the state-value dictionary so far
   // Running sums over the replay: per action a, sum_{i : a_i = a} x_i[Z_a] x_i[Z_a]^T.
   std::vector<Eigen::MatrixXd> S_;
   // State-value dictionary (empty unless enabled) and its running sums.

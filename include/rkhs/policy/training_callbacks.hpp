@@ -69,6 +69,12 @@ struct IterationSummary : rl::TrainingRecord {
   /// the span, 1 = orthogonal to it). NaN for the other representations.
   double span_miss_fraction = std::numeric_limits<double>::quiet_NaN();
   double span_residual_mean = std::numeric_limits<double>::quiet_NaN();
+  /// Landmark representation with landmarks.when_full = replace: the atoms replaced in this
+  /// iteration (stale atoms removed for the batch's misses) and the mean KL(pi' || pi) on the
+  /// batch's states that projecting f onto the new span cost (0 when nothing was replaced).
+  /// 0 and NaN for the other representations.
+  int atoms_replaced = 0;
+  double replacement_kl = std::numeric_limits<double>::quiet_NaN();
   /// Actions taken in this rollout, per action (a bandit's arm pulls).
   std::vector<std::int64_t> action_counts;
 };
