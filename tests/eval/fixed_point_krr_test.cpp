@@ -7,6 +7,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <random>
 #include <sstream>
@@ -77,6 +78,19 @@ Eigen::VectorXd SolveByHand(const HandSystem& h, const rkhs::base::Transitions& 
   return A.fullPivLu().solve(data.rewards);
 }
 
+// The problem most tests here solve: n CartPole-like transitions (2 actions, seeded) and the
+// state-action kernel of `type` with `bandwidth` on those actions. Bound as
+// `const auto [data, k] = CartPoleLike(n, seed);`.
+struct CartPoleLikeProblem {
+  rkhs::base::Transitions data;
+  StateActionKernel k;
+};
+
+CartPoleLikeProblem CartPoleLike(int n, std::uint64_t seed, KernelType type = KernelType::kGaussian,
+                                 double bandwidth = 1.0) {
+  return {rkhs::envs::MakeCartPoleLikeTransitions(n, seed), MakeKernel(type, bandwidth)};
+}
+
 Options BaseOptions(SolverType solver, double lambda = 0.02, double gamma = 0.9) {
   Options o;
   o.solver = solver;
@@ -97,6 +111,15 @@ void ExpectTermination(const SolveReport& rep, Termination expected) {
                                                  : std::string(base::EnumName(rep.termination))),
             std::string::npos)
       << rep.BriefReport();
+}
+
+// A FixedPointKrr with options `o` fitted to (data, k) whose solve ended as `expected`, its report
+// checked as ExpectTermination does (report() reads it back).
+FixedPointKrr FitExpecting(const Options& o, const rkhs::base::Transitions& data,
+                           const StateActionKernel& k, Termination expected) {
+  FixedPointKrr krr(o);
+  ExpectTermination(krr.Fit(data, k), expected);
+  return krr;
 }
 
 // `krr` fitted to (data, k): converged (asserted, and its report checked as ExpectTermination
@@ -317,15 +340,13 @@ TEST(FixedPointKrrOptions, ValidityRulesNameTheFieldAndValue) {
 // DenseLU against the hand-assembled system
 
 TEST(DenseLu, SolvesTheHandAssembledSystemInBothNextActionForms) {
-  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(120, 11);
-  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  const auto [data, k] = CartPoleLike(120, 11);
   for (const NextActionForm form : {NextActionForm::kSampled, NextActionForm::kExpected}) {
     Options o = BaseOptions(SolverType::kDenseLu);
     o.next_action = form;
-    FixedPointKrr krr(o);
-    const SolveReport rep = krr.Fit(data, k);
+    const FixedPointKrr krr = FitExpecting(o, data, k, Termination::kConverged);
+    const SolveReport rep = krr.report();
     ASSERT_TRUE(rep.converged) << rep.BriefReport();
-    ExpectTermination(rep, Termination::kConverged);
     const HandSystem h = AssembleByHand(data, k, form, true);
     const Eigen::VectorXd ref = SolveByHand(h, data, o.lambda, o.gamma);
     // Both are backward-stable LU solves of the same matrix: they agree to cond * 1e-16; the
@@ -402,8 +423,7 @@ TEST(DenseLu, TerminalTransitionsDoNotBootstrap) {
 // gamma = 0: ordinary kernel ridge regression (K + lambda n I)^{-1} r, the reference by a
 // Cholesky (LLT) factorization of the hand-assembled, symmetric positive-definite K + lambda n I.
 TEST(FixedPointKrr, GammaZeroReducesToOrdinaryKrr) {
-  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(150, 3);
-  const StateActionKernel k = MakeKernel(KernelType::kMatern52, 1.5);
+  const auto [data, k] = CartPoleLike(150, 3, KernelType::kMatern52, 1.5);
   const HandSystem h = AssembleByHand(data, k, NextActionForm::kExpected, true);
   const double lambda = 0.01;
   const Eigen::Index n = data.size();
@@ -417,10 +437,9 @@ TEST(FixedPointKrr, GammaZeroReducesToOrdinaryKrr) {
     SCOPED_TRACE(base::EnumName(s));
     Options o = BaseOptions(s, lambda, 0.0);
     o.tolerance = 1e-13;
-    FixedPointKrr krr(o);
-    const SolveReport rep = krr.Fit(data, k);
+    const FixedPointKrr krr = FitExpecting(o, data, k, Termination::kConverged);
+    const SolveReport rep = krr.report();
     ASSERT_TRUE(rep.converged) << rep.BriefReport();
-    ExpectTermination(rep, Termination::kConverged);
     // cond(K + lambda n I) <= 1 + n / (lambda n) = 101 here; a residual of 1e-13 (or an LU
     // solve) is then within ~1e-11 of the exact solution.
     EXPECT_LT(RelativeDifference(krr.expansion().coefficients, ref), 1e-10)
@@ -443,12 +462,11 @@ TEST_P(IterativeSolvers, ReachTheDenseLuSolution) {
   const std::uint64_t seed = 100 + static_cast<std::uint64_t>(c.n);
   SCOPED_TRACE("n = " + std::to_string(c.n) + ", bandwidth = " + std::to_string(c.bandwidth) +
                ", seed = " + std::to_string(seed));
-  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(c.n, seed);
-  const StateActionKernel k = MakeKernel(KernelType::kGaussian, c.bandwidth);
-  FixedPointKrr lu(BaseOptions(SolverType::kDenseLu));
-  const SolveReport lu_rep = lu.Fit(data, k);
+  const auto [data, k] = CartPoleLike(c.n, seed, KernelType::kGaussian, c.bandwidth);
+  const FixedPointKrr lu =
+      FitExpecting(BaseOptions(SolverType::kDenseLu), data, k, Termination::kConverged);
+  const SolveReport lu_rep = lu.report();
   ASSERT_TRUE(lu_rep.converged) << lu_rep.BriefReport();
-  ExpectTermination(lu_rep, Termination::kConverged);
   // The iterative solvers stop at relative residual 1e-12, so their error is at most
   // cond * 1e-12; with cond < 1e4 (asserted) that is 1e-8 at worst.
   ASSERT_LT(lu_rep.condition_estimate, 1e4);
@@ -460,10 +478,9 @@ TEST_P(IterativeSolvers, ReachTheDenseLuSolution) {
       o.tolerance = 1e-12;
       o.matrix_free = matrix_free;
       o.gmres_restart = 20;  // forces restarts at these sizes
-      FixedPointKrr krr(o);
-      const SolveReport rep = krr.Fit(data, k);
+      const FixedPointKrr krr = FitExpecting(o, data, k, Termination::kConverged);
+      const SolveReport rep = krr.report();
       ASSERT_TRUE(rep.converged) << rep.BriefReport();
-      ExpectTermination(rep, Termination::kConverged);
       EXPECT_EQ(rep.message.find("(matrix-free)") != std::string::npos, matrix_free) << rep.message;
       EXPECT_LE(rep.relative_residual, 1e-12);
       EXPECT_LT(RelativeDifference(krr.expansion().coefficients, ref), 1e-8) << rep.BriefReport();
@@ -485,8 +502,7 @@ INSTANTIATE_TEST_SUITE_P(SizesAndBandwidths, IterativeSolvers,
 // above its parallel threshold (n^2 >= 2^20): GMRES and KGD give bit-identical coefficients with
 // 1 and 3 threads.
 TEST(DenseOperator, ResultDoesNotDependOnTheThreadCount) {
-  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(1100, 8);
-  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  const auto [data, k] = CartPoleLike(1100, 8);
   for (const SolverType solver : {SolverType::kGmres, SolverType::kKernelGd}) {
     Options o = BaseOptions(solver, 0.05);
     o.max_iterations = solver == SolverType::kKernelGd ? 60 : 0;
@@ -516,8 +532,7 @@ TEST(MatrixFree, ResultDoesNotDependOnTheThreadCount) {
 }
 
 TEST(KernelGd, ConvergesWithTheSampledNextActionForm) {
-  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(200, 21);
-  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  const auto [data, k] = CartPoleLike(200, 21);
   Options o = BaseOptions(SolverType::kDenseLu);
   o.next_action = NextActionForm::kSampled;
   FixedPointKrr lu(o);
@@ -551,10 +566,9 @@ TEST(Nystrom, WithEveryTrainingPairAsLandmarkEqualsDenseLu) {
     Options o = BaseOptions(SolverType::kNystrom);
     o.landmarks = 100000;  // capped at n
     o.landmark_selection = sel;
-    FixedPointKrr ny(o);
-    const SolveReport rep = ny.Fit(data, k);
+    const FixedPointKrr ny = FitExpecting(o, data, k, Termination::kConverged);
+    const SolveReport rep = ny.report();
     ASSERT_TRUE(rep.converged) << rep.BriefReport();
-    ExpectTermination(rep, Termination::kConverged);
     EXPECT_EQ(rep.landmarks, data.size());
     // The clamp is reported, not silent.
     EXPECT_NE(rep.message.find("landmarks = 100000 > n = 160: clamped to n"), std::string::npos)
@@ -571,20 +585,17 @@ TEST(Nystrom, WithEveryTrainingPairAsLandmarkEqualsDenseLu) {
 // the coefficients agree to cond x 1e-12 ~ 1e-9; 1e-8 leaves a 10x margin. An iteration cap of 2
 // products ends as max-iterations.
 TEST(Nystrom, KrylovPathEqualsTheLuPathAndReportsItsCap) {
-  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(900, 4);
-  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  const auto [data, k] = CartPoleLike(900, 4);
   Options o = BaseOptions(SolverType::kNystrom, 0.01);
   o.landmarks = 300;
-  FixedPointKrr lu(o);
-  const SolveReport lu_rep = lu.Fit(data, k);
-  ExpectTermination(lu_rep, Termination::kConverged);
+  const FixedPointKrr lu = FitExpecting(o, data, k, Termination::kConverged);
+  const SolveReport lu_rep = lu.report();
   ASSERT_LT(lu_rep.condition_estimate, 1e3);
   EXPECT_NE(lu_rep.message.find("solved by LU"), std::string::npos) << lu_rep.message;
   o.nystrom_krylov_above = 0;
   o.tolerance = 1e-12;
-  FixedPointKrr gm(o);
-  const SolveReport gm_rep = gm.Fit(data, k);
-  ExpectTermination(gm_rep, Termination::kConverged);
+  const FixedPointKrr gm = FitExpecting(o, data, k, Termination::kConverged);
+  const SolveReport gm_rep = gm.report();
   EXPECT_NE(gm_rep.message.find("solved by GMRES"), std::string::npos) << gm_rep.message;
   EXPECT_GT(gm_rep.iterations, 0);
   EXPECT_LT(RelativeDifference(gm.expansion().coefficients, lu.expansion().coefficients), 1e-8);
@@ -668,8 +679,7 @@ TEST(Nystrom, WhitenedSolveAvoidsTheSquaredConditionNumber) {
   // 8.6e-10 and 1.2e-10 from DenseLU, whose estimates are 7.9e5 and 8.7e5).
   for (const Case c : {Case{1200, 1.0, 10.0 / 1200.0, false}, Case{600, 2.0, 1e-4, true},
                        Case{600, 5.0, 1e-5, true}, Case{600, 10.0, 1e-5, true}}) {
-    const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(c.n, 0);
-    const StateActionKernel k = MakeKernel(KernelType::kGaussian, c.bandwidth);
+    const auto [data, k] = CartPoleLike(c.n, 0, KernelType::kGaussian, c.bandwidth);
     Options exact = BaseOptions(SolverType::kDenseLu, c.lambda, 0.99);
     exact.standardize = c.standardize;
     FixedPointKrr lu(exact);
@@ -713,8 +723,7 @@ TEST(Nystrom, DependentLandmarksAreDroppedAndReported) {
 }
 
 TEST(Nystrom, ErrorFallsAsTheNumberOfLandmarksGrows) {
-  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(400, 6);
-  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.5);
+  const auto [data, k] = CartPoleLike(400, 6, KernelType::kGaussian, 1.5);
   FixedPointKrr lu(BaseOptions(SolverType::kDenseLu, 0.01));
   ASSERT_TRUE(lu.Fit(data, k).converged);
   const Eigen::VectorXd q_lu = lu.Predict(data.states, data.actions);
@@ -723,10 +732,9 @@ TEST(Nystrom, ErrorFallsAsTheNumberOfLandmarksGrows) {
     Options o = BaseOptions(SolverType::kNystrom, 0.01);
     o.landmarks = m;
     o.seed = 1;
-    FixedPointKrr ny(o);
-    const SolveReport rep = ny.Fit(data, k);
+    const FixedPointKrr ny = FitExpecting(o, data, k, Termination::kConverged);
+    const SolveReport rep = ny.report();
     ASSERT_TRUE(rep.converged) << rep.BriefReport();
-    ExpectTermination(rep, Termination::kConverged);
     const double err = RelativeDifference(ny.Predict(data.states, data.actions), q_lu);
     SCOPED_TRACE("m = " + std::to_string(m) + ", relative error of Q_hat " + std::to_string(err));
     // A 4x larger span must fit strictly better (seeded k-means++ landmarks; the spans are
@@ -852,18 +860,16 @@ TEST(Tabular, DeltaKernelTendsToExactQpiWithLinearBias) {
 // SparseLU
 
 TEST(SparseLu, EqualsDenseLuOnTheSameWendlandSystem) {
-  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(400, 12);
-  const StateActionKernel k = MakeKernel(KernelType::kWendland, 1.2);
+  const auto [data, k] = CartPoleLike(400, 12, KernelType::kWendland, 1.2);
   for (const NextActionForm form : {NextActionForm::kSampled, NextActionForm::kExpected}) {
     Options o = BaseOptions(SolverType::kDenseLu);
     o.next_action = form;
     FixedPointKrr lu(o);
     ASSERT_TRUE(lu.Fit(data, k).converged);
     o.solver = SolverType::kSparseLu;
-    FixedPointKrr sp(o);
-    const SolveReport rep = sp.Fit(data, k);
+    const FixedPointKrr sp = FitExpecting(o, data, k, Termination::kConverged);
+    const SolveReport rep = sp.report();
     ASSERT_TRUE(rep.converged) << rep.BriefReport();
-    ExpectTermination(rep, Termination::kConverged);
     // Genuinely sparse, yet more than the diagonal.
     EXPECT_LT(rep.nonzeros, data.size() * data.size() / 4);
     EXPECT_GT(rep.nonzeros, 3 * data.size());
@@ -909,8 +915,7 @@ TEST(SparseLu, ReusesTheSymbolicAnalysisWhenThePatternIsUnchanged) {
 }
 
 TEST(SparseLu, NearestNeighbourSparsificationWithEveryNeighbourEqualsDenseLu) {
-  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(150, 15);
-  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  const auto [data, k] = CartPoleLike(150, 15);
   FixedPointKrr lu(BaseOptions(SolverType::kDenseLu));
   ASSERT_TRUE(lu.Fit(data, k).converged);
   Options o = BaseOptions(SolverType::kSparseLu);
@@ -923,8 +928,7 @@ TEST(SparseLu, NearestNeighbourSparsificationWithEveryNeighbourEqualsDenseLu) {
 // system is rebuilt here by hand (expected form, so each action block keeps the input order)
 // and solved densely.
 TEST(SparseLu, NearestNeighbourSparsificationMatchesBruteForce) {
-  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(200, 16);
-  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 0.8);
+  const auto [data, k] = CartPoleLike(200, 16, KernelType::kGaussian, 0.8);
   const int kn = 7;
   const double lambda = 0.05, gamma = 0.9;
   const HandSystem h = AssembleByHand(data, k, NextActionForm::kExpected, true);
@@ -956,10 +960,9 @@ TEST(SparseLu, NearestNeighbourSparsificationMatchesBruteForce) {
   const Eigen::VectorXd ref = A.fullPivLu().solve(data.rewards);
   Options o = BaseOptions(SolverType::kSparseLu, lambda, gamma);
   o.sparse_neighbors = kn;
-  FixedPointKrr sp(o);
-  const SolveReport rep = sp.Fit(data, k);
+  const FixedPointKrr sp = FitExpecting(o, data, k, Termination::kConverged);
+  const SolveReport rep = sp.report();
   ASSERT_TRUE(rep.converged) << rep.BriefReport();
-  ExpectTermination(rep, Termination::kConverged);
   // Rows keep kn entries of K plus up to 2 kn of C.
   EXPECT_LE(rep.nonzeros, 3 * kn * n);
   EXPECT_LT(RelativeDifference(sp.expansion().coefficients, ref), 1e-10);
@@ -1039,9 +1042,8 @@ TEST(KernelGd, RefusesAStepThatWouldDivergeAndCanPickASafeOne) {
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 2.0);
   Options o = BaseOptions(SolverType::kKernelGd, 0.05);
   o.eta = 1.0;
-  FixedPointKrr kgd(o);
-  const SolveReport rep = kgd.Fit(data, k);
-  ExpectTermination(rep, Termination::kRefusedDivergent);
+  const FixedPointKrr kgd = FitExpecting(o, data, k, Termination::kRefusedDivergent);
+  const SolveReport rep = kgd.report();
   EXPECT_EQ(rep.iterations, 0);  // refused before iterating
   EXPECT_GT(rep.spectral_radius, 1.5);
   EXPECT_NE(rep.message.find("refused"), std::string::npos) << rep.message;
@@ -1051,10 +1053,9 @@ TEST(KernelGd, RefusesAStepThatWouldDivergeAndCanPickASafeOne) {
 
   o.kgd_auto_eta = true;
   o.tolerance = 1e-12;
-  FixedPointKrr safe(o);
-  const SolveReport auto_rep = safe.Fit(data, k);
+  const FixedPointKrr safe = FitExpecting(o, data, k, Termination::kConverged);
+  const SolveReport auto_rep = safe.report();
   ASSERT_TRUE(auto_rep.converged) << auto_rep.BriefReport();
-  ExpectTermination(auto_rep, Termination::kConverged);
   EXPECT_NE(auto_rep.message.find("kgd_auto_eta"), std::string::npos) << auto_rep.message;
   EXPECT_LT(auto_rep.eta, o.eta);
   EXPECT_LT(auto_rep.spectral_radius, 1.0);
@@ -1089,9 +1090,8 @@ TEST(KernelGd, RefusesWhenAHasAnEigenvalueWithNonPositiveRealPart) {
     SCOPED_TRACE(matrix_free ? "matrix-free" : "stored");
     Options o = BaseOptions(SolverType::kKernelGd, 0.0, gamma);
     o.matrix_free = matrix_free;
-    FixedPointKrr kgd(o);
-    const SolveReport rep = kgd.Fit(data, k);
-    ExpectTermination(rep, Termination::kRefusedDivergent);
+    const FixedPointKrr kgd = FitExpecting(o, data, k, Termination::kRefusedDivergent);
+    const SolveReport rep = kgd.report();
     EXPECT_EQ(rep.iterations, 0);
     EXPECT_NE(rep.message.find("<= 0"), std::string::npos) << rep.message;
     EXPECT_NE(rep.message.find("increase lambda"), std::string::npos) << rep.message;
@@ -1107,12 +1107,10 @@ TEST(KernelGd, RefusesWhenAHasAnEigenvalueWithNonPositiveRealPart) {
 // Arnoldi steps place the Ritz value nearest the origin above A's smallest eigenvalue, so the
 // prediction is low here: it errs toward running rather than refusing.)
 TEST(KernelGd, PredictsTheStepsAndRefusesEarlyWhenTheyExceedTheCap) {
-  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(200, 22);
-  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  const auto [data, k] = CartPoleLike(200, 22);
   Options o = BaseOptions(SolverType::kKernelGd, 1e-4, 0.99);
-  FixedPointKrr kgd(o);
-  const SolveReport rep = kgd.Fit(data, k);
-  ExpectTermination(rep, Termination::kMaxIterations);
+  const FixedPointKrr kgd = FitExpecting(o, data, k, Termination::kMaxIterations);
+  const SolveReport rep = kgd.report();
   EXPECT_EQ(rep.iterations, 0);
   EXPECT_NE(rep.message.find("refused before iterating"), std::string::npos) << rep.message;
   EXPECT_NE(rep.message.find("more than the cap 100000"), std::string::npos) << rep.message;
@@ -1121,16 +1119,14 @@ TEST(KernelGd, PredictsTheStepsAndRefusesEarlyWhenTheyExceedTheCap) {
   // The refusal is right: run to the same cap on purpose, the iteration ends there, above the
   // tolerance, and its residual fell at the estimated rate.
   o.max_iterations = 100000;
-  FixedPointKrr full(o);
-  const SolveReport ran = full.Fit(data, k);
-  ExpectTermination(ran, Termination::kMaxIterations);
+  const FixedPointKrr full = FitExpecting(o, data, k, Termination::kMaxIterations);
+  const SolveReport ran = full.report();
   EXPECT_EQ(ran.iterations, 100000);
   EXPECT_GT(ran.relative_residual, o.tolerance);
   // A well-posed case is predicted within reach and converges.
   Options easy = BaseOptions(SolverType::kKernelGd, 0.05, 0.5);
-  FixedPointKrr ok(easy);
-  const SolveReport good = ok.Fit(data, k);
-  ExpectTermination(good, Termination::kConverged);
+  const FixedPointKrr ok = FitExpecting(easy, data, k, Termination::kConverged);
+  const SolveReport good = ok.report();
   EXPECT_NE(good.message.find("predicted steps"), std::string::npos) << good.message;
 }
 
@@ -1141,12 +1137,10 @@ TEST(KernelGd, PredictsTheStepsAndRefusesEarlyWhenTheyExceedTheCap) {
 // Run to the cap on purpose it ends there at residual 2.4e-6 (tolerance 1e-10): stopping was
 // right. (Before the rate watch it ran all 100,000 steps: 1.4 s here against 0.3 s.)
 TEST(KernelGd, StopsEarlyWhenTheObservedRateCannotReachTheToleranceWithinTheCap) {
-  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(300, 0);
-  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  const auto [data, k] = CartPoleLike(300, 0);
   Options o = BaseOptions(SolverType::kKernelGd, 1e-4, 0.99);
-  FixedPointKrr kgd(o);
-  const SolveReport rep = kgd.Fit(data, k);
-  ExpectTermination(rep, Termination::kMaxIterations);
+  const FixedPointKrr kgd = FitExpecting(o, data, k, Termination::kMaxIterations);
+  const SolveReport rep = kgd.report();
   EXPECT_GT(rep.iterations, 0);  // the spectrum estimate let it start
   EXPECT_LT(rep.iterations, 100000);
   EXPECT_EQ(rep.iterations % 10000, 0);  // at a check
@@ -1155,9 +1149,8 @@ TEST(KernelGd, StopsEarlyWhenTheObservedRateCannotReachTheToleranceWithinTheCap)
   EXPECT_NE(rep.message.find("more than the cap 100000"), std::string::npos) << rep.message;
   EXPECT_TRUE(kgd.expansion().coefficients.allFinite());
   o.max_iterations = 100000;  // an explicit cap is run as asked
-  FixedPointKrr full(o);
-  const SolveReport ran = full.Fit(data, k);
-  ExpectTermination(ran, Termination::kMaxIterations);
+  const FixedPointKrr full = FitExpecting(o, data, k, Termination::kMaxIterations);
+  const SolveReport ran = full.report();
   EXPECT_EQ(ran.iterations, 100000);
   EXPECT_GT(ran.relative_residual, 1e3 * o.tolerance);
 }
@@ -1169,8 +1162,7 @@ TEST(KernelGd, StopsEarlyWhenTheObservedRateCannotReachTheToleranceWithinTheCap)
 // [10^-2.5, 10^2.5]; a wrong rho (a Ritz value off the slowest mode) would be off by its
 // ratio instead, unbounded. Measured: 399 / 449, 2056 / 2275 and 4303 / 4497 (0.89-0.96).
 TEST(KernelGd, PredictedStepsMatchTheStepsTaken) {
-  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(200, 22);
-  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  const auto [data, k] = CartPoleLike(200, 22);
   struct Case {
     double lambda, gamma;
   };
@@ -1185,8 +1177,7 @@ TEST(KernelGd, PredictedStepsMatchTheStepsTaken) {
 }
 
 TEST(KernelGd, StopsAtTheIterationCapWithANonConvergedReport) {
-  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(100, 32);
-  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  const auto [data, k] = CartPoleLike(100, 32);
   for (const SolverType s : SolversWhere([](const SolverCapabilities& c) { return c.matrix_free; }))
     for (const bool matrix_free : {false, true}) {
       Options o = BaseOptions(s);
@@ -1219,9 +1210,8 @@ TEST(FixedPointKrrFailure, SingularSystemIsRefusedAsIllConditioned) {
   ASSERT_TRUE(data.rewards.head(20) == data.rewards.tail(20));
   const StateActionKernel k = MakeKernel(KernelType::kDelta, 1.0);
   Options o = BaseOptions(SolverType::kDenseLu, 0.0, 0.0);
-  FixedPointKrr krr(o);
-  const SolveReport rep = krr.Fit(data, k);
-  ExpectTermination(rep, Termination::kRefusedIllConditioned);
+  const FixedPointKrr krr = FitExpecting(o, data, k, Termination::kRefusedIllConditioned);
+  const SolveReport rep = krr.report();
   EXPECT_EQ(rep.condition_estimate, std::numeric_limits<double>::infinity());
   EXPECT_NE(rep.message.find("ill-conditioned"), std::string::npos) << rep.message;
   EXPECT_TRUE(krr.expansion().coefficients.allFinite());
@@ -1231,9 +1221,8 @@ TEST(FixedPointKrrFailure, SingularSystemIsRefusedAsIllConditioned) {
   Options on = BaseOptions(SolverType::kNystrom, 0.0, 0.0);
   on.landmark_selection = LandmarkSelection::kUniform;
   on.landmarks = 40;
-  FixedPointKrr ny(on);
-  const SolveReport nrep = ny.Fit(data, k);
-  ExpectTermination(nrep, Termination::kConverged);
+  const FixedPointKrr ny = FitExpecting(on, data, k, Termination::kConverged);
+  const SolveReport nrep = ny.report();
   EXPECT_EQ(nrep.landmarks, 20);
   EXPECT_LT((ny.Predict(data.states, data.actions) - data.rewards).norm(), 1e-12);
 }
@@ -1245,9 +1234,9 @@ TEST(FixedPointKrrFailure, NonFiniteCoefficientsAreANumericalFailureAndReplacedB
   rkhs::base::Transitions data = DuplicatedStates(33);
   data.rewards.tail(20).array() += 1.0;
   const StateActionKernel k = MakeKernel(KernelType::kDelta, 1.0);
-  FixedPointKrr krr(BaseOptions(SolverType::kDenseLu, 0.0, 0.0));
-  const SolveReport rep = krr.Fit(data, k);
-  ExpectTermination(rep, Termination::kNumericalFailure);
+  const FixedPointKrr krr = FitExpecting(BaseOptions(SolverType::kDenseLu, 0.0, 0.0), data, k,
+                                         Termination::kNumericalFailure);
+  const SolveReport rep = krr.report();
   EXPECT_NE(rep.message.find("singular"), std::string::npos) << rep.message;
   EXPECT_NE(rep.message.find("non-finite coefficients replaced by 0"), std::string::npos)
       << rep.message;
@@ -1260,9 +1249,9 @@ TEST(FixedPointKrrFailure, NonFiniteCoefficientsAreANumericalFailureAndReplacedB
 TEST(FixedPointKrrFailure, SingularSparseSystemIsANumericalFailure) {
   const rkhs::base::Transitions data = DuplicatedStates(33);
   const StateActionKernel k = MakeKernel(KernelType::kWendland, 1.0);
-  FixedPointKrr sp(BaseOptions(SolverType::kSparseLu, 0.0, 0.0));
-  const SolveReport rep = sp.Fit(data, k);
-  ExpectTermination(rep, Termination::kNumericalFailure);
+  const FixedPointKrr sp = FitExpecting(BaseOptions(SolverType::kSparseLu, 0.0, 0.0), data, k,
+                                        Termination::kNumericalFailure);
+  const SolveReport rep = sp.report();
   EXPECT_NE(rep.message.find("singular"), std::string::npos) << rep.message;
   EXPECT_TRUE(sp.expansion().coefficients.allFinite());
   EXPECT_THROW(sp.Predict(data.states, data.actions), Error);
@@ -1277,14 +1266,13 @@ TEST(FixedPointKrrFailure, DirectSolversRefuseAnIllConditionedSystem) {
     SCOPED_TRACE(base::EnumName(s));
     Options o = BaseOptions(s);
     o.landmarks = 60;
-    FixedPointKrr fine(o);
-    const SolveReport ok = fine.Fit(data, wendland);
-    ExpectTermination(ok, Termination::kConverged);
+    const FixedPointKrr fine = FitExpecting(o, data, wendland, Termination::kConverged);
+    const SolveReport ok = fine.report();
     ASSERT_GT(ok.condition_estimate, 1.0);
     o.max_condition = 1.0;
-    FixedPointKrr strict(o);
-    const SolveReport rep = strict.Fit(data, wendland);
-    ExpectTermination(rep, Termination::kRefusedIllConditioned);
+    const FixedPointKrr strict =
+        FitExpecting(o, data, wendland, Termination::kRefusedIllConditioned);
+    const SolveReport rep = strict.report();
     EXPECT_NE(rep.message.find("ill-conditioned"), std::string::npos) << rep.message;
     // The same system was solved: the same condition estimate, only the verdict differs.
     EXPECT_EQ(rep.condition_estimate, ok.condition_estimate);
@@ -1297,8 +1285,7 @@ TEST(FixedPointKrrFailure, DirectSolversRefuseAnIllConditionedSystem) {
 // iteration from a random start sees mostly the contracting bulk and lets the iteration start;
 // the residual watch then stops it once the top mode has grown past 1e4 ||r||.
 TEST(KernelGd, StopsAnIterationThatDivergesDespiteThePowerEstimate) {
-  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(150, 35);
-  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  const auto [data, k] = CartPoleLike(150, 35);
   const double lambda = 0.05, gamma = 0.5;
   const HandSystem h = AssembleByHand(data, k, NextActionForm::kExpected, true);
   const Eigen::Index n = data.size();
@@ -1308,9 +1295,8 @@ TEST(KernelGd, StopsAnIterationThatDivergesDespiteThePowerEstimate) {
   Options o = BaseOptions(SolverType::kKernelGd, lambda, gamma);
   o.eta = 2.1 / mu_max;
   o.kgd_arnoldi_steps = 2;
-  FixedPointKrr kgd(o);
-  const SolveReport rep = kgd.Fit(data, k);
-  ExpectTermination(rep, Termination::kRefusedDivergent);
+  const FixedPointKrr kgd = FitExpecting(o, data, k, Termination::kRefusedDivergent);
+  const SolveReport rep = kgd.report();
   EXPECT_NE(rep.message.find("diverged after"), std::string::npos) << rep.message;
   EXPECT_GT(rep.iterations, 0);
   EXPECT_LT(rep.spectral_radius, 1.0);  // the estimate that let it start
@@ -1328,9 +1314,8 @@ TEST(Krylov, ReportsAnInconsistentSingularSystemAsNotConverged) {
     SCOPED_TRACE(base::EnumName(s));
     Options o = BaseOptions(s, 0.0, 0.0);
     o.max_iterations = 400;
-    FixedPointKrr krr(o);
-    const SolveReport rep = krr.Fit(data, k);
-    ExpectTermination(rep, Termination::kNumericalFailure);
+    const FixedPointKrr krr = FitExpecting(o, data, k, Termination::kNumericalFailure);
+    const SolveReport rep = krr.report();
     EXPECT_GT(rep.relative_residual, 0.1);
     EXPECT_TRUE(krr.expansion().coefficients.allFinite());
   }
@@ -1362,9 +1347,9 @@ TEST(MatrixFreeSingle, RefinementReachesTheDenseLuSolution) {
     ASSERT_LT(lu.report().condition_estimate, 1e4) << base::EnumName(type);
     for (const SolverType s :
          SolversWhere([](const SolverCapabilities& c) { return c.single_precision; })) {
-      FixedPointKrr krr(SingleOptions(s, 1e-10));
-      const SolveReport rep = krr.Fit(data, k);
-      ExpectTermination(rep, Termination::kConverged);
+      const FixedPointKrr krr =
+          FitExpecting(SingleOptions(s, 1e-10), data, k, Termination::kConverged);
+      const SolveReport rep = krr.report();
       EXPECT_LE(rep.relative_residual, 1e-10) << rep.message;
       EXPECT_TRUE(std::isfinite(rep.single_precision_residual)) << rep.message;
       EXPECT_NE(rep.message.find("single precision"), std::string::npos) << rep.message;
@@ -1377,8 +1362,7 @@ TEST(MatrixFreeSingle, RefinementReachesTheDenseLuSolution) {
 // Every output row is computed by one task of fixed extent with the same float code wherever
 // it sits: 1 and 3 threads give bit-identical coefficients.
 TEST(MatrixFreeSingle, ResultDoesNotDependOnTheThreadCount) {
-  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(900, 22);
-  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
+  const auto [data, k] = CartPoleLike(900, 22);
   const Options o = SingleOptions(SolverType::kGmres, 1e-9);
   const FixedPointKrr one = FitOnThreads(o, data, k, 1);
   const FixedPointKrr three = FitOnThreads(o, data, k, 3);
@@ -1393,11 +1377,10 @@ TEST(MatrixFreeSingle, ResultDoesNotDependOnTheThreadCount) {
 // A tolerance the float operator cannot reach with few refinements still converges through
 // refinement (each one gains ~cond * 1e-6): 1e-13 relative in double.
 TEST(MatrixFreeSingle, RefinementGoesBelowTheSinglePrecisionResolution) {
-  const rkhs::base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(400, 23);
-  const StateActionKernel k = MakeKernel(KernelType::kGaussian, 1.0);
-  FixedPointKrr krr(SingleOptions(SolverType::kGmres, 1e-13));
-  const SolveReport rep = krr.Fit(data, k);
-  ExpectTermination(rep, Termination::kConverged);
+  const auto [data, k] = CartPoleLike(400, 23);
+  const FixedPointKrr krr =
+      FitExpecting(SingleOptions(SolverType::kGmres, 1e-13), data, k, Termination::kConverged);
+  const SolveReport rep = krr.report();
   EXPECT_LE(rep.relative_residual, 1e-13) << rep.message;
   EXPECT_GT(rep.single_precision_residual, rep.relative_residual) << rep.message;
 }
