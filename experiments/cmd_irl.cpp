@@ -180,16 +180,32 @@ struct SoftArgs {
   }
 };
 
-void RequireExpert(const tabular::TabularMdp& mdp, const std::string& path,
-                   const std::string& command) {
+// --case PATH of `irl tabular | converge | geometry`; `with_expert`: the command needs the case's
+// expert_occupancy (LoadCaseWithExpert).
+void AddCaseFlag(CLI::App* app, std::string& path, bool with_expert) {
+  app->add_option("--case", path,
+                  with_expert ? "tabular MDP JSON with expert_occupancy"
+                              : "tabular MDP JSON (docs/interfaces.md)")
+      ->required();
+}
+
+// The case file of `rkhs irl COMMAND`, refused when it has no expert_occupancy.
+tabular::TabularMdp LoadCaseWithExpert(const std::string& path, const std::string& command) {
+  tabular::TabularMdp mdp = tabular::LoadTabularMdpJson(path);
   if (mdp.expert_occupancy.size() == 0)
     throw Error(path + ": expert_occupancy is missing; `rkhs irl " + command + "` needs it");
+  return mdp;
 }
 
 // ---- irl tabular
-void RunTabular(const std::string& path, const SoftArgs& soft) {
-  const tabular::TabularMdp mdp = tabular::LoadTabularMdpJson(path);
-  const irl::DualEvaluation e = irl::EvaluateDual(mdp, mdp.theta, soft.Apply({}));
+struct TabularArgs {
+  std::string case_path;
+  SoftArgs soft;
+};
+
+void RunTabular(const TabularArgs& args) {
+  const tabular::TabularMdp mdp = tabular::LoadTabularMdpJson(args.case_path);
+  const irl::DualEvaluation e = irl::EvaluateDual(mdp, mdp.theta, args.soft.Apply({}));
   json j = json::object();
   j["V"] = Vector(e.values.v);
   j["Q"] = Matrix(e.values.q);
@@ -214,8 +230,7 @@ struct ConvergeArgs {
 };
 
 void RunConverge(const ConvergeArgs& args) {
-  const tabular::TabularMdp mdp = tabular::LoadTabularMdpJson(args.case_path);
-  RequireExpert(mdp, args.case_path, "converge");
+  const tabular::TabularMdp mdp = LoadCaseWithExpert(args.case_path, "converge");
   irl::RewardUpdateOptions o;
   o.rule = base::ParseEnum<irl::UpdateRule>(args.update, "--update");
   o.iterations = args.iterations;
@@ -288,8 +303,7 @@ struct GeometryArgs {
 };
 
 void RunGeometry(const GeometryArgs& args) {
-  const tabular::TabularMdp mdp = tabular::LoadTabularMdpJson(args.case_path);
-  RequireExpert(mdp, args.case_path, "geometry");
+  const tabular::TabularMdp mdp = LoadCaseWithExpert(args.case_path, "geometry");
   irl::GeometryOptions o;
   o.quadrature_order = args.quadrature_order;
   o.dual = args.soft.Apply(o.dual);
@@ -497,20 +511,16 @@ void Install(CLI::App& app) {
       "irl", "Inverse RL: tabular MDPs (exact, MaxEnt, reverse KL) and expert demonstrations.");
   irl->require_subcommand(1);
 
-  auto case_path = std::make_shared<std::string>();
-  CLI::App* t = irl->add_subcommand(
-      "tabular",
+  const auto [t, ta] = AddCommand(
+      irl, "tabular", RunTabular,
       "Soft values (entropy weight 1), the soft-optimal policy of r = theta . psi, its "
       "normalized discounted occupancy, and with expert_occupancy the dual G(theta) and its "
       "gradient. Prints {\"V\", \"Q\", \"policy\", \"occupancy\", \"dual\", \"gradient\"}.");
-  t->add_option("--case", *case_path, "tabular MDP JSON (docs/interfaces.md)")->required();
-  auto t_soft = std::make_shared<SoftArgs>();
-  t_soft->Add(t);
-  t->callback([case_path, t_soft] { RunTabular(*case_path, *t_soft); });
+  AddCaseFlag(t, ta->case_path, false);
+  ta->soft.Add(t);
 
-  auto c = std::make_shared<ConvergeArgs>();
-  CLI::App* cv = irl->add_subcommand(
-      "converge",
+  const auto [cv, c] = AddCommand(
+      irl, "converge", RunConverge,
       "Runs a reward update from theta0 and prints {\"update\", \"step\", \"G_star\", "
       "\"iterations_to_tol\", \"gap\": [G(theta_i) - G*, i = 0..N]} with G* from a converged "
       "Newton solve of the dual. --step is eps (functional; natural: the Fisher length of "
@@ -524,7 +534,7 @@ void Install(CLI::App& app) {
       "fewest iterations to --tol, then the smallest final gap), reported under "
       "\"step_search\".");
   cv->footer(kThetaFileHelp);
-  cv->add_option("--case", c->case_path, "tabular MDP JSON with expert_occupancy")->required();
+  AddCaseFlag(cv, c->case_path, true);
   cv->add_option("--update", c->update, "functional|vanilla|natural|natural-occupancy|trust-region")
       ->required();
   c->step_option = cv->add_option("--step", c->step, "the step (see above)");
@@ -536,11 +546,9 @@ void Install(CLI::App& app) {
   cv->add_option("--iterations", c->iterations, "reward updates N (default 40)");
   cv->add_option("--tol", c->tol, "gap tolerance T of iterations_to_tol (default 1e-8)");
   c->soft.Add(cv);
-  cv->callback([c] { RunConverge(*c); });
 
-  auto g = std::make_shared<GeometryArgs>();
-  CLI::App* ge = irl->add_subcommand(
-      "geometry",
+  const auto [ge, g] = AddCommand(
+      irl, "geometry", RunGeometry,
       "Condition numbers at theta on the subspace orthogonal to the null (constant-shift) "
       "directions: kappa_hbar = kappa(Hbar) (integral Hessian from theta* to theta), "
       "kappa_preconditioned = kappa(H^-1 Hbar) (H: the integral FIM from rho_hat to rho_pi), "
@@ -548,16 +556,14 @@ void Install(CLI::App& app) {
       "sqrt(lambda_max(H_i^-1 H_{i+1})) of Corollary C.3 for the functional step at "
       "epsilon_star; integrals by Gauss-Legendre quadrature.");
   ge->footer(kThetaFileHelp);
-  ge->add_option("--case", g->case_path, "tabular MDP JSON with expert_occupancy")->required();
+  AddCaseFlag(ge, g->case_path, true);
   ge->add_option("--theta", g->theta, "THETA FILE (default: the case's theta)");
   ge->add_option("--quadrature-order", g->quadrature_order,
                  "Gauss-Legendre nodes of H and Hbar (default 32)");
   g->soft.Add(ge);
-  ge->callback([g] { RunGeometry(*g); });
 
-  auto k = std::make_shared<CaseArgs>();
-  CLI::App* ca = irl->add_subcommand(
-      "case",
+  const auto [ca, k] = AddCommand(
+      irl, "case", RunCase,
       "Prints a case JSON: an instance with its reward, expert_occupancy = the occupancy of the "
       "soft-optimal policy of that reward (the write-up's expert), and theta = zeros.");
   ca->add_option("--instance", k->instance, "kakade|garnet|gridworld")->capture_default_str();
@@ -573,11 +579,9 @@ void Install(CLI::App& app) {
   ca->add_option("--width", k->options.gridworld.width, "gridworld: width")->capture_default_str();
   ca->add_option("--height", k->options.gridworld.height, "gridworld: height")
       ->capture_default_str();
-  ca->callback([k] { RunCase(*k); });
 
-  auto sc = std::make_shared<ScaleArgs>();
-  CLI::App* sa = irl->add_subcommand(
-      "scale",
+  const auto [sa, sc] = AddCommand(
+      irl, "scale", RunScale,
       "The functional update on a width x height gridworld (4 actions, slip, sparse, mu0 "
       "uniform), expert = "
       "the soft-optimal policy of the goal reward, theta0 = 0: per-iteration wall time (soft "
@@ -591,11 +595,9 @@ void Install(CLI::App& app) {
   sa->add_option("--gamma", sc->gamma, "discount")->capture_default_str();
   sa->add_option("--slip", sc->slip, "slip probability")->capture_default_str();
   sc->soft.Add(sa);
-  sa->callback([sc] { RunScale(*sc); });
 
-  auto dm = std::make_shared<DemosArgs>();
-  CLI::App* de = irl->add_subcommand(
-      "demos",
+  const auto [de, dm] = AddCommand(
+      irl, "demos", RunDemos,
       "Trains an RKHS-PPO expert from an RKHS-PPO config (kind ppo), or loads one from a policy "
       "file (--expert: policy.bin of a ppo or ppo-clip run, on the environment it records unless "
       "--env / --backend say otherwise), and writes N of its "
@@ -611,7 +613,6 @@ void Install(CLI::App& app) {
   de->add_option("--episodes", dm->episodes, "episodes N")->capture_default_str();
   de->add_option("--output", dm->output, "the transitions CSV to write")->required();
   de->add_option("--seed", dm->seed, "seed of the demonstration episodes")->capture_default_str();
-  de->callback([dm] { RunDemos(*dm); });
 }
 
 RKHS_REGISTER_COMMAND(Install);

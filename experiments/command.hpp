@@ -5,6 +5,7 @@
 
 #include <CLI/CLI.hpp>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -18,6 +19,26 @@ inline void CheckThreads(const std::string& flag, int threads) {
   if (threads < 0 || threads > base::kMaxThreads)
     throw Error(FieldValue(flag, threads) + ": must be in [0, " +
                 std::to_string(base::kMaxThreads) + "]");
+}
+
+/// A subcommand and the arguments its flags fill (AddCommand).
+template <typename Args>
+struct Command {
+  CLI::App* app;
+  std::shared_ptr<Args> args;
+};
+
+/// Adds the subcommand `name` of `parent` whose flags fill one Args and whose callback is
+/// run(args): the Args is shared by the flags (CLI11 keeps pointers into it) and the callback,
+/// and lives as long as the parser. Bind as `const auto [cmd, args] = AddCommand(...)` and add
+/// the flags to `cmd` with targets in `*args`.
+template <typename Args>
+Command<Args> AddCommand(CLI::App* parent, const std::string& name, void (*run)(const Args&),
+                         const std::string& description) {
+  auto args = std::make_shared<Args>();
+  CLI::App* app = parent->add_subcommand(name, description);
+  app->callback([args, run] { run(*args); });
+  return {app, args};
 }
 
 using CommandInstaller = std::function<void(CLI::App& app)>;
