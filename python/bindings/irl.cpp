@@ -46,11 +46,20 @@ TabularMdp MakeMdp(const Matrix& transitions, int num_actions, const Eigen::Vect
   return mdp;
 }
 
-py::dict SoftValuesDict(const tabular::SoftValues& s) {
+// V and Q, and the policy where the struct has one, of the tabular value structs (PolicyValues,
+// OptimalValues, SoftValues): one set of keys, "v", "q", "policy", for every function returning
+// them.
+template <typename Values>
+py::dict ValuesDict(const Values& x) {
   py::dict d;
-  d["v"] = s.v;
-  d["q"] = s.q;
-  d["policy"] = s.policy;
+  d["v"] = x.v;
+  d["q"] = x.q;
+  if constexpr (requires { x.policy; }) d["policy"] = x.policy;
+  return d;
+}
+
+py::dict SoftValuesDict(const tabular::SoftValues& s) {
+  py::dict d = ValuesDict(s);
   d["log_policy"] = s.log_policy;
   py::dict r;
   r["method"] = std::string(base::EnumName(s.report.method));
@@ -160,20 +169,11 @@ void BindIrl(py::module_& m) {
       .def_static("load_json", &tabular::LoadTabularMdpJson, py::arg("path"))
       .def_static("parse_json", &tabular::ParseTabularMdpJson, py::arg("text"),
                   py::arg("source") = "<json>")
-      .def_static(
-          "garnet",
-          [](int num_states, int num_actions, int branching, std::uint64_t seed, double gamma) {
-            tabular::GarnetOptions o;
-            o.num_states = num_states;
-            o.num_actions = num_actions;
-            o.branching = branching;
-            o.seed = seed;
-            o.gamma = gamma;
-            return tabular::Garnet(o);
-          },
-          py::arg("num_states") = 10, py::arg("num_actions") = 2, py::arg("branching") = 3,
-          py::arg("seed") = 0, py::arg("gamma") = 0.9,
-          "A random Garnet MDP (deterministic for a seed).")
+      .def_static("garnet",
+                  py::overload_cast<int, int, int, std::uint64_t, double>(&tabular::Garnet),
+                  py::arg("num_states") = 10, py::arg("num_actions") = 2, py::arg("branching") = 3,
+                  py::arg("seed") = 0, py::arg("gamma") = 0.9,
+                  "A random Garnet MDP (deterministic for a seed).")
       .def_static(
           "gridworld",
           [](int width, int height, double slip, double gamma, double goal_reward,
@@ -209,9 +209,7 @@ void BindIrl(py::module_& m) {
       [](const TabularMdp& mdp, const ConstRef& pi, const std::optional<Matrix>& rewards) {
         const tabular::PolicyValues v =
             rewards ? tabular::EvaluatePolicy(mdp, pi, *rewards) : tabular::EvaluatePolicy(mdp, pi);
-        py::dict d;
-        d["v"] = v.v;
-        d["q"] = v.q;
+        py::dict d = ValuesDict(v);
         d["expected_return"] = v.expected_return;
         d["relative_residual"] = v.relative_residual;
         return d;
@@ -228,10 +226,7 @@ void BindIrl(py::module_& m) {
       "value_iteration",
       [](const TabularMdp& mdp, double tolerance, int max_iterations) {
         const tabular::OptimalValues v = tabular::ValueIteration(mdp, tolerance, max_iterations);
-        py::dict d;
-        d["v"] = v.v;
-        d["q"] = v.q;
-        d["policy"] = v.policy;
+        py::dict d = ValuesDict(v);
         d["iterations"] = v.iterations;
         d["converged"] = v.converged;
         return d;
