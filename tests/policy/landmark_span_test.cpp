@@ -7,6 +7,7 @@
 #include <omp.h>
 
 #include <cmath>
+#include <cstdint>
 #include <random>
 #include <string>
 #include <vector>
@@ -97,6 +98,33 @@ base::Transitions RandomBatch(std::mt19937_64& rng, Eigen::Index n, int A) {
   return t;
 }
 
+// The set-up of the fit tests on A actions of 2-D states (identity standardizer): the stream of
+// random batches (seeded), a dictionary of Gaussian(bandwidth) atoms with ALD threshold nu and at
+// most `capacity` atoms, and the replay fit with lambda and gamma. Bound as
+// `auto& [rng, k, dict, fit] = learner;`.
+struct Learner {
+  Learner(std::uint64_t seed, int A, double bandwidth, double nu, int capacity, double lambda,
+          double gamma)
+      : rng(seed),
+        k(Gaussian(bandwidth)),
+        dict(k, A, 2, nu, capacity),
+        fit(A, kernels::Standardizer::Identity(2), lambda, gamma) {}
+  // The next n random transitions of the stream.
+  base::Transitions Batch(Eigen::Index n) { return RandomBatch(rng, n, dict.num_actions()); }
+  // One batch as RkhsPpo takes it: every pair offered to the dictionary, then the fit synced to
+  // the grown dictionary and the batch added.
+  void Add(const base::Transitions& b) {
+    for (Eigen::Index i = 0; i < b.size(); ++i)
+      dict.Offer(b.states.row(i).transpose(), b.actions[i]);
+    fit.Sync(dict);
+    fit.AddBatch(dict, b);
+  }
+  std::mt19937_64 rng;
+  kernels::Kernel k;
+  LandmarkDictionary dict;
+  LandmarkSpanFit fit;
+};
+
 // Solves (Phi^T (Phi - gamma G) + lambda n K_ZZ) alpha = Phi^T r' densely, every matrix written
 // out entry by entry: Phi_il = k(s_i, z_l) [b_l = a_i], G_il = (1 - d_i) pi(b_l | s'_i)
 // k(s'_i, z_l), pi from theta, r' = r - V(s) + gamma (1 - d) V(s') when v is given.
@@ -132,20 +160,16 @@ Eigen::VectorXd DenseFit(const std::vector<base::Transitions>& batches, const Ei
 }
 
 TEST(LandmarkSpanFit, ReplayFitEqualsADenseOffPolicyFit) {
-  std::mt19937_64 rng(5);
   const int A = 3;
   const double lambda = 1e-3, gamma = 0.9;
-  const kernels::Kernel k = Gaussian(0.8);
-  LandmarkDictionary dict(k, A, 2, 0.05, 200);
-  LandmarkSpanFit fit(A, kernels::Standardizer::Identity(2), lambda, gamma);
+  Learner learner(5, A, 0.8, 0.05, 200, lambda, gamma);
+  auto& [rng, k, dict, fit] = learner;
   std::vector<base::Transitions> kept;
   // Four batches; the dictionary grows with each (old batches get the new atoms' features),
   // and the window keeps the last 3 (the first batch's sums are downdated).
   for (int round = 0; round < 4; ++round) {
-    base::Transitions b = RandomBatch(rng, 60, A);
-    for (Eigen::Index i = 0; i < b.size(); ++i) dict.Offer(b.states.row(i).transpose(), b.actions[i]);
-    fit.Sync(dict);
-    fit.AddBatch(dict, b);
+    base::Transitions b = learner.Batch(60);
+    learner.Add(b);
     fit.Evict(dict, 3, 0);
     kept.push_back(b);
   }
@@ -178,17 +202,13 @@ TEST(LandmarkSpanFit, ReplayFitEqualsADenseOffPolicyFit) {
 }
 
 TEST(LandmarkSpanFit, StateValueBaselineEqualsTheDenseFixedPointAndShiftsTheRewards) {
-  std::mt19937_64 rng(9);
   const int A = 2;
   const double lambda = 1e-3, gamma = 0.95;
-  const kernels::Kernel k = Gaussian(1.0);
-  LandmarkDictionary dict(k, A, 2, 0.05, 300);
-  LandmarkSpanFit fit(A, kernels::Standardizer::Identity(2), lambda, gamma);
+  Learner learner(9, A, 1.0, 0.05, 300, lambda, gamma);
+  auto& [rng, k, dict, fit] = learner;
   fit.EnableStateValue(0.05);
-  base::Transitions b = RandomBatch(rng, 150, A);
-  for (Eigen::Index i = 0; i < b.size(); ++i) dict.Offer(b.states.row(i).transpose(), b.actions[i]);
-  fit.Sync(dict);
-  fit.AddBatch(dict, b);
+  const base::Transitions b = learner.Batch(150);
+  learner.Add(b);
   Eigen::VectorXd v;
   ASSERT_TRUE(fit.FitStateValue(v).converged);
   // Dense: (X^T (X - gamma (1 - d) X') + lambda n K_VV) v = X^T r on the state atoms.
@@ -224,18 +244,10 @@ TEST(LandmarkSpanFit, FitsAreBitIdenticalWithOneAndTwoThreads) {
   // split by the thread count changed alpha by 3e-7 before the fit threaded them itself).
   auto run = [&](int threads) {
     omp_set_num_threads(threads);
-    std::mt19937_64 rng(5);
-    const int A = 2;
-    LandmarkDictionary dict(Gaussian(0.8), A, 2, 0.01, 2000);
-    LandmarkSpanFit fit(A, kernels::Standardizer::Identity(2), 1e-4, 0.99);
+    Learner learner(5, 2, 0.8, 0.01, 2000, 1e-4, 0.99);
+    auto& [rng, k, dict, fit] = learner;
     fit.EnableStateValue(0.01);
-    for (int round = 0; round < 4; ++round) {
-      base::Transitions b = RandomBatch(rng, 1000, A);
-      for (Eigen::Index i = 0; i < b.size(); ++i)
-        dict.Offer(b.states.row(i).transpose(), b.actions[i]);
-      fit.Sync(dict);
-      fit.AddBatch(dict, b);
-    }
+    for (int round = 0; round < 4; ++round) learner.Add(learner.Batch(1000));
     Eigen::VectorXd theta = Eigen::VectorXd::Constant(dict.size(), 0.3), alpha, v;
     EXPECT_TRUE(fit.FitStateValue(v).converged);
     EXPECT_TRUE(fit.FitQ(dict, theta, v, alpha).converged);
