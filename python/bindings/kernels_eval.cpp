@@ -12,6 +12,7 @@
 #include <pybind11/stl.h>
 
 #include <limits>
+#include <type_traits>
 
 #include "options.hpp"
 #include "rkhs/base/enum_names.hpp"
@@ -102,28 +103,49 @@ struct PyKrr {
   bool fitted = false;
 };
 
+// SolveReport's fields as Python reads them, in order: the class's attributes and to_dict() both
+// come from this one list (visit(name, member pointer)).
+template <typename Visit>
+void ForEachReportField(Visit&& visit) {
+  using R = eval::SolveReport;
+  visit("solver", &R::solver);
+  visit("termination", &R::termination);
+  visit("converged", &R::converged);
+  visit("iterations", &R::iterations);
+  visit("relative_residual", &R::relative_residual);
+  visit("seconds", &R::seconds);
+  visit("assembly_seconds", &R::assembly_seconds);
+  visit("condition_estimate", &R::condition_estimate);
+  visit("spectral_radius", &R::spectral_radius);
+  visit("eta", &R::eta);
+  visit("predicted_iterations", &R::predicted_iterations);
+  visit("single_precision_residual", &R::single_precision_residual);
+  visit("landmarks", &R::landmarks);
+  visit("preconditioner", &R::preconditioner);
+  visit("preconditioner_seconds", &R::preconditioner_seconds);
+  visit("preconditioner_applies", &R::preconditioner_applies);
+  visit("nonzeros", &R::nonzeros);
+  visit("symbolic_reused", &R::symbolic_reused);
+  visit("kernel_evaluations", &R::kernel_evaluations);
+  visit("message", &R::message);
+}
+
+// The termination as its name ("converged", ...), as both the attribute and to_dict() give it.
+std::string TerminationName(eval::Termination t) { return std::string(base::EnumName(t)); }
+
+// A field's Python value: the termination by TerminationName, the others as they are.
+template <typename T>
+py::object ReportValue(const T& value) {
+  if constexpr (std::is_same_v<T, eval::Termination>) {
+    return py::str(TerminationName(value));
+  } else {
+    return py::cast(value);
+  }
+}
+
 py::dict ReportDict(const eval::SolveReport& r) {
   py::dict d;
-  d["solver"] = r.solver;
-  d["termination"] = std::string(base::EnumName(r.termination));
-  d["converged"] = r.converged;
-  d["iterations"] = r.iterations;
-  d["relative_residual"] = r.relative_residual;
-  d["seconds"] = r.seconds;
-  d["assembly_seconds"] = r.assembly_seconds;
-  d["condition_estimate"] = r.condition_estimate;
-  d["spectral_radius"] = r.spectral_radius;
-  d["eta"] = r.eta;
-  d["predicted_iterations"] = r.predicted_iterations;
-  d["single_precision_residual"] = r.single_precision_residual;
-  d["landmarks"] = r.landmarks;
-  d["preconditioner"] = r.preconditioner;
-  d["preconditioner_seconds"] = r.preconditioner_seconds;
-  d["preconditioner_applies"] = r.preconditioner_applies;
-  d["nonzeros"] = r.nonzeros;
-  d["symbolic_reused"] = r.symbolic_reused;
-  d["kernel_evaluations"] = r.kernel_evaluations;
-  d["message"] = r.message;
+  ForEachReportField([&](const char* name, auto member) { d[name] = ReportValue(r.*member); });
   return d;
 }
 
@@ -229,34 +251,20 @@ void BindKernelsAndEval(py::module_& m) {
         "Writes the transitions CSV (17 significant digits; written to PATH.tmp, then renamed).");
 
   // ---- fixed-point KRR ----
-  py::class_<eval::SolveReport>(m, "SolveReport",
-                                "What a fixed-point KRR solve did (rkhs::eval::SolveReport).")
-      .def_readonly("solver", &eval::SolveReport::solver)
-      .def_property_readonly(
-          "termination",
-          [](const eval::SolveReport& r) { return std::string(base::EnumName(r.termination)); },
+  py::class_<eval::SolveReport> report_class(
+      m, "SolveReport", "What a fixed-point KRR solve did (rkhs::eval::SolveReport).");
+  ForEachReportField([&report_class](const char* name, auto member) {
+    using T = std::remove_cvref_t<decltype(std::declval<const eval::SolveReport&>().*member)>;
+    if constexpr (std::is_same_v<T, eval::Termination>) {
+      report_class.def_property_readonly(
+          name, [member](const eval::SolveReport& r) { return TerminationName(r.*member); },
           "converged | max-iterations | refused-ill-conditioned | refused-divergent | "
-          "numerical-failure")
-      .def_readonly("converged", &eval::SolveReport::converged)
-      .def_readonly("iterations", &eval::SolveReport::iterations)
-      .def_readonly("relative_residual", &eval::SolveReport::relative_residual)
-      .def_readonly("seconds", &eval::SolveReport::seconds)
-      .def_readonly("assembly_seconds", &eval::SolveReport::assembly_seconds)
-      .def_readonly("condition_estimate", &eval::SolveReport::condition_estimate)
-      .def_readonly("spectral_radius", &eval::SolveReport::spectral_radius)
-      .def_readonly("eta", &eval::SolveReport::eta)
-      .def_readonly("predicted_iterations", &eval::SolveReport::predicted_iterations)
-      .def_readonly("single_precision_residual", &eval::SolveReport::single_precision_residual)
-      .def_readonly("landmarks", &eval::SolveReport::landmarks)
-      .def_readonly("preconditioner", &eval::SolveReport::preconditioner)
-      .def_readonly("preconditioner_seconds", &eval::SolveReport::preconditioner_seconds)
-      .def_readonly("preconditioner_applies", &eval::SolveReport::preconditioner_applies)
-      .def_readonly("nonzeros", &eval::SolveReport::nonzeros)
-      .def_readonly("symbolic_reused", &eval::SolveReport::symbolic_reused)
-      .def_readonly("kernel_evaluations", &eval::SolveReport::kernel_evaluations)
-      .def_readonly("message", &eval::SolveReport::message)
-      .def("to_dict", &ReportDict)
-      .def("__repr__", &eval::SolveReport::BriefReport);
+          "numerical-failure");
+    } else {
+      report_class.def_readonly(name, member);
+    }
+  });
+  report_class.def("to_dict", &ReportDict).def("__repr__", &eval::SolveReport::BriefReport);
 
   const std::string krr_fields = FieldsDoc(KrrOptions::Schema().Fields());
   py::class_<PyKrr>(
