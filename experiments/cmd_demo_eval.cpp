@@ -110,9 +110,9 @@ void RunDemo(const DemoArgs& args) {
 }
 
 void InstallDemo(CLI::App& app) {
-  auto args = std::make_shared<DemoArgs>();
-  CLI::App* cmd = app.add_subcommand(
-      "demo-eval", "Fit Q with every solver on a generated CartPole-like data set and compare");
+  const auto [cmd, args] =
+      AddCommand(&app, "demo-eval", RunDemo,
+                 "Fit Q with every solver on a generated CartPole-like data set and compare");
   cmd->add_option("--n", args->n, "number of transitions")->capture_default_str();
   cmd->add_option("--lambda", args->lambda, "ridge lambda")->capture_default_str();
   cmd->add_option("--gamma", args->gamma, "discount")->capture_default_str();
@@ -122,7 +122,6 @@ void InstallDemo(CLI::App& app) {
   cmd->add_option("--threads", args->threads, "OpenMP threads (0: all)")->capture_default_str();
   cmd->add_option("--write-data", args->write_data,
                   "also write the generated transitions to this CSV (input for fit-q)");
-  cmd->callback([args] { RunDemo(*args); });
 }
 
 }  // namespace

@@ -71,7 +71,7 @@ struct TraceArgs {
   int substeps = 0;
 };
 
-int RunTrace(const TraceArgs& args) {
+void RunTrace(const TraceArgs& args) {
   EnvOptions options;
   options.Set("backend", args.backend);
   if (args.substeps != 0) options.Set("substeps", args.substeps);
@@ -136,7 +136,6 @@ int RunTrace(const TraceArgs& args) {
     if (r.terminated) break;  // stepping stops after a terminal step
   }
   std::cout << out;
-  return 0;
 }
 
 // The environment's spec (EnvSpecJson, the one writer: the keys Python's spec dict has), and
@@ -196,9 +195,9 @@ void InstallEnv(CLI::App& app) {
   CLI::App* env = app.add_subcommand("env", "Inspect and step the environments.");
   env->require_subcommand(1);
 
-  auto trace = std::make_shared<TraceArgs>();
-  CLI::App* t = env->add_subcommand(
-      "trace", "Step an environment from a given state; CSV (17 significant digits) to stdout.");
+  const auto [t, trace] =
+      AddCommand(env, "trace", RunTrace,
+                 "Step an environment from a given state; CSV (17 significant digits) to stdout.");
   t->add_option("--env", trace->env, TraceableNames())->required();
   t->add_option("--backend", trace->backend, AllBackends())->capture_default_str();
   t->add_option("--state", trace->state,
@@ -210,7 +209,6 @@ void InstallEnv(CLI::App& app) {
       ->capture_default_str();
   t->add_option("--integrator", trace->integrator,
                 "CartPole analytic: euler|semi-implicit (default euler)");
-  t->callback([trace] { RunTrace(*trace); });
 
   auto info_env = std::make_shared<std::string>();
   auto info_backend = std::make_shared<std::string>();
