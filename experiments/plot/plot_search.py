@@ -4,7 +4,9 @@
       evaluations on a log scale, one panel per objective, the median over seeds per setting
   improvement-bounds (a `cpo` column): bounds.png, each bound against the true improvement over
       all pairs (the bounds lie below the diagonal), and tightness.png, bound / true improvement
-      against E_{d'} KL(pi || pi') for the pairs that improve
+      against E_{d'} KL(pi || pi') for the pairs that improve, and cpi_guarantee.png, the
+      true improvement of CPI's conservative step toward each pair's new policy against its
+      guarantee (Kakade & Langford 2002)
   implicit-trust-vi (a `policy_gap` column): vi.png, the Theorem 1 gap between the two forms, the
       distance to Corollary 2's limit, the soft suboptimality against Theorem 2's bound, the
       true return
@@ -104,6 +106,29 @@ def plot_bounds(plt, groups, name, out_dir):
                     "E_{s~d'} KL(pi || pi')(s)", "bound / true improvement (clipped to [-100, 2])",
                     xscale="log", which="both", legend=8)
     save_figure(fig, os.path.join(out_dir, "tightness.png"), dpi=120)
+
+    if "cpi_guarantee" in members[0][1]:
+        plot_cpi_guarantee(plt, settings, os.path.join(out_dir, "cpi_guarantee.png"))
+
+
+def plot_cpi_guarantee(plt, settings, path):
+    """CPI's guarantee against the true improvement of its conservative step, for the pairs
+    whose policy advantage is positive (the step is taken), log-log: the points lie above the
+    diagonal when the guarantee holds."""
+    fig, axes = plt.subplots(1, len(settings), figsize=(6 * len(settings), 5), squeeze=False)
+    for ax, (setting, members) in zip(axes[0], settings):
+        guarantee = np.concatenate([c["cpi_guarantee"] for _, c in members])
+        improvement = np.concatenate([c["cpi_step_improvement"] for _, c in members])
+        stepped = np.concatenate([c["cpi_step_alpha"] for _, c in members]) > 0
+        g, t = guarantee[stepped], improvement[stepped]
+        ax.scatter(g, t, s=6, color="C0", alpha=0.6, label=f"{int(stepped.sum())} CPI steps")
+        if g.size:
+            lo, hi = min(g.min(), t.min()), max(g.max(), t.max())
+            ax.plot([lo, hi], [lo, hi], color="black", linewidth=1, label="improvement = guarantee")
+        finish_axes(ax, f"CPI guarantee, {_label(setting)}", "guarantee AA^2 / (8 R (1 - gamma))",
+                    "true improvement of the CPI step J(pi_alpha) - J(pi')", xscale="log",
+                    yscale="log", legend=8)
+    save_figure(fig, path, dpi=120)
 
 
 def plot_vi(plt, groups, name, path):

@@ -204,6 +204,10 @@ const base::ColumnTable<BoundsRow>& BoundsColumns() {
       Real<R>("max_kl", [](const R& r) { return r.bounds.max_kl; }),
       Real<R>("mean_kl", [](const R& r) { return r.bounds.mean_kl; }),
       Real<R>("alpha_cpi", [](const R& r) { return r.bounds.alpha_cpi; }),
+      Real<R>("cpi_policy_advantage", [](const R& r) { return r.bounds.cpi_policy_advantage; }),
+      Real<R>("cpi_step_alpha", [](const R& r) { return r.bounds.cpi_step_alpha; }),
+      Real<R>("cpi_guarantee", [](const R& r) { return r.bounds.cpi_guarantee; }),
+      Real<R>("cpi_step_improvement", [](const R& r) { return r.bounds.cpi_step_improvement; }),
   });
   return table;
 }
@@ -213,7 +217,7 @@ nlohmann::json ExecuteBounds(const Run<BoundsRunOptions>& run, const fs::path& r
   const tabular::TabularMdp mdp = tabular::Garnet(o.mdp);
   auto rng = base::MakeGenerator(o.seed);
   std::vector<BoundsRow> rows;
-  int violations = 0;
+  int violations = 0, cpi_guarantee_violations = 0, cpi_steps = 0;
   double worst_pdl = 0.0;
   for (int i = 0; i < o.pairs; ++i) {
     const Eigen::MatrixXd old_pi =
@@ -236,12 +240,17 @@ nlohmann::json ExecuteBounds(const Run<BoundsRunOptions>& run, const fs::path& r
     const double tol = 1e-10;
     for (double bound : {b.cpi, b.uspi, b.trpo, b.cpo})
       if (bound > b.true_improvement + tol) ++violations;
+    // CPI's guarantee is on its conservative step toward new_pi, not on the pair.
+    if (b.cpi_step_alpha > 0.0) ++cpi_steps;
+    if (b.cpi_guarantee > b.cpi_step_improvement + tol) ++cpi_guarantee_violations;
     rows.push_back({i, step, along_advantage, pdl_error, b});
   }
   base::WriteRecordsCsv((run_dir / "metrics.csv").string(), BoundsColumns(), rows);
   nlohmann::json j;
   j["pairs"] = o.pairs;
   j["bound_violations"] = violations;
+  j["cpi_steps"] = cpi_steps;
+  j["cpi_guarantee_violations"] = cpi_guarantee_violations;
   j["max_pdl_error"] = worst_pdl;
   return j;
 }
@@ -351,7 +360,7 @@ ExperimentKind ImprovementBoundsExperimentKind() {
   return GarnetKind<BoundsRunOptions>(
       "improvement-bounds",
       "CPI / USPI / TRPO / CPO improvement lower bounds vs the true improvement on random "
-      "policy pairs of a Garnet MDP (seed 003)",
+      "policy pairs of a Garnet MDP, and CPI's guarantee for its conservative step (seed 003)",
       ExecuteBounds);
 }
 ExperimentKind ImplicitTrustViExperimentKind() {

@@ -53,6 +53,20 @@ ImprovementBounds EvaluateImprovementBounds(const tabular::TabularMdp& mdp,
   b.uspi = b.surrogate - c * b.max_tv;
   b.trpo = b.surrogate - c * std::sqrt(0.5 * b.max_kl);
   b.cpo = b.surrogate - c * b.mean_tv;
+
+  // CPI's guarantee (Kakade & Langford 2002, Corollary 4.2) for the step toward new_policy.
+  const Eigen::MatrixXd r = mdp.Rewards();
+  b.reward_range = r.maxCoeff() - r.minCoeff();
+  b.cpi_policy_advantage = (1.0 - gamma) * (1.0 - gamma) * b.surrogate;
+  if (b.cpi_policy_advantage > 0.0 && b.reward_range > 0.0) {
+    b.cpi_step_alpha =
+        std::min(1.0, (1.0 - gamma) * b.cpi_policy_advantage / (4.0 * b.reward_range));
+    b.cpi_guarantee = b.cpi_policy_advantage * b.cpi_policy_advantage /
+                      (8.0 * b.reward_range * (1.0 - gamma));
+    const Eigen::MatrixXd mixture = (1.0 - b.cpi_step_alpha) * old_policy + b.cpi_step_alpha * new_policy;
+    b.cpi_step_improvement =
+        tabular::EvaluatePolicy(mdp, mixture).expected_return - old_v.expected_return;
+  }
   return b;
 }
 

@@ -81,6 +81,8 @@ count = 40
 )",
                                    "bounds_kind");
   EXPECT_EQ(s.at("bound_violations").get<int>(), 0);
+  EXPECT_EQ(s.at("cpi_guarantee_violations").get<int>(), 0);
+  EXPECT_GT(s.at("cpi_steps").get<int>(), 0);  // the odd pairs move along the advantage
   EXPECT_LE(s.at("max_pdl_error").get<double>(), 1e-10);
   EXPECT_EQ(s.at("csv_rows").get<int>(), 40);
 }

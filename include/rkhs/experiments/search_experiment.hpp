@@ -7,7 +7,9 @@
 //                        the samples' mean, kl the Gaussian KL reached) plus evaluations,
 //                        distance, dual_kl, entropy, entropy_loss, eta, omega, model_r2, ...
 //   improvement-bounds   random policy pairs on a Garnet MDP: one metrics row per pair with the
-//                        true improvement and the CPI / USPI / TRPO / CPO bounds
+//                        true improvement and the CPI / USPI / TRPO / CPO bounds, and CPI's
+//                        guarantee for the conservative step toward the pair's new policy
+//                        with that step's true improvement
 //   implicit-trust-vi    BRAC-VI and its trust-region form on a Garnet MDP (exact, or an
 //                        empirical MDP from offline data of a behaviour policy): per iteration
 //                        the policy gap between the forms, the distance to Corollary 2's limit,
