@@ -63,7 +63,7 @@ rkhs_add_module(policy
   PRIVATE_LIBS nlohmann_json::nlohmann_json)
 
 rkhs_add_module(search
-  SOURCES search/mlp.cpp search/adam.cpp search/gae.cpp search/ppo_clip.cpp
+  SOURCES search/mlp.cpp search/adam.cpp search/gae.cpp search/on_policy.cpp search/ppo_clip.cpp
           search/gaussian_search.cpp search/episodic_search.cpp search/improvement_bounds.cpp
           search/implicit_trust_vi.cpp
   PUBLIC_LIBS OpenMP::OpenMP_CXX

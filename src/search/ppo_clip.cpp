@@ -1,24 +1,17 @@
 // PPO-clip (rkhs/search/ppo_clip.hpp): the loss with its hand-written gradients, and the trainer.
 #include "rkhs/search/ppo_clip.hpp"
 
-#include <omp.h>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <exception>
 #include <numeric>
 #include <random>
-#include <sstream>
 
 #include <nlohmann/json.hpp>
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
-#include "rkhs/rl/evaluation.hpp"
-#include "rkhs/rl/rollout.hpp"
 #include "rkhs/search/adam.hpp"
-#include "rkhs/search/gae.hpp"
 
 namespace rkhs::search {
 
@@ -111,20 +104,14 @@ PpoLoss PpoClipLoss(const Mlp& actor, const Mlp& critic, const PpoBatch& batch,
   if (o.normalize_advantages && B < 2)
     throw Error("ppo loss: normalize_advantages needs a minibatch of at least 2 samples");
   const int A = actor.output_dim();
-  Mlp::Cache actor_cache, critic_cache;
-  Eigen::MatrixXd logits, values;
+  Mlp::Cache actor_cache;
+  Eigen::MatrixXd logits;
   actor.Forward(batch.obs, actor_cache, logits);
-  critic.Forward(batch.obs, critic_cache, values);
 
-  Eigen::VectorXd adv = batch.advantages;
-  if (o.normalize_advantages) {
-    const double mean = adv.mean();
-    const double sd = std::sqrt((adv.array() - mean).square().sum() / static_cast<double>(B - 1));
-    adv = (adv.array() - mean) / (sd + 1e-8);
-  }
+  const Eigen::VectorXd adv =
+      o.normalize_advantages ? NormalizedAdvantages(batch.advantages) : batch.advantages;
   PpoLoss loss;
   Eigen::MatrixXd dlogits(A, B);
-  Eigen::MatrixXd dvalues(1, B);
   const double inv_b = 1.0 / static_cast<double>(B);
   for (Eigen::Index i = 0; i < B; ++i) {
     const int a = batch.actions[i];
@@ -153,30 +140,13 @@ PpoLoss PpoClipLoss(const Mlp& actor, const Mlp& critic, const PpoBatch& batch,
     d[a] += dlp;
     // -ent_coef mean H: dH/dz_k = -p_k (logp_k + H).
     d.array() += o.ent_coef * inv_b * p.array() * (logp.array() + h);
-
-    const double v = values(0, i), R = batch.returns[i], v_old = batch.old_values[i];
-    const double u = (v - R) * (v - R);
-    double dv = v - R;
-    double vl = u;
-    if (o.clip_value_loss) {
-      const double vc = v_old + std::clamp(v - v_old, -o.clip_coef, o.clip_coef);
-      const double c = (vc - R) * (vc - R);
-      if (c > u) {
-        vl = c;
-        dv = 0.0;  // strictly larger only when v - v_old is outside the clip range: constant
-      }
-    }
-    loss.value += 0.5 * vl * inv_b;
-    dvalues(0, i) = o.vf_coef * dv * inv_b;
   }
+  loss.value = ValueLoss(critic, batch.obs, batch.returns, batch.old_values,
+                         o.clip_value_loss ? o.clip_coef : 0.0, o.vf_coef, critic_grad);
   loss.total = loss.policy - o.ent_coef * loss.entropy + o.vf_coef * loss.value;
   if (actor_grad) {
     actor_grad->setZero(actor.num_params());
     actor.Backward(actor_cache, dlogits, *actor_grad);
-  }
-  if (critic_grad) {
-    critic_grad->setZero(critic.num_params());
-    critic.Backward(critic_cache, dvalues, *critic_grad);
   }
   return loss;
 }
@@ -187,16 +157,9 @@ const base::OptionSchema<PpoClip::Options>& PpoClip::Options::Schema() {
   using O = PpoClip::Options;
   static const auto schema =
       base::OptionSchema<O>()
-          .Add("total_timesteps", &O::total_timesteps,
-               "training env steps (iterations = total / (num_envs num_steps))",
-               base::InRange<std::int64_t>(1, 1'000'000'000))
-          .Add("num_envs", &O::num_envs, "environments stepped per iteration", base::InRange(1, 1024))
-          .Add("num_steps", &O::num_steps, "steps per environment per iteration",
-               base::InRange(1, 1'000'000))
+          .Nest("", [](O& o) -> OnPolicyOptions& { return o; }, OnPolicyOptions::Schema())
           .Add("learning_rate", &O::learning_rate, "Adam learning rate", base::InOpen(0.0, 1.0))
           .Add("anneal_lr", &O::anneal_lr, "anneal the learning rate linearly to 0")
-          .Add("gamma", &O::gamma, "discount", base::InRange(0.0, 1.0))
-          .Add("gae_lambda", &O::gae_lambda, "GAE lambda", base::InRange(0.0, 1.0))
           .Add("num_minibatches", &O::num_minibatches, "minibatches per epoch",
                base::InRange(1, 1'000'000))
           .Add("update_epochs", &O::update_epochs, "epochs per iteration", base::InRange(1, 1000))
@@ -207,55 +170,23 @@ const base::OptionSchema<PpoClip::Options>& PpoClip::Options::Schema() {
           .Add("vf_coef", &O::vf_coef, "value loss coefficient", base::FiniteAtLeast(0.0))
           .Add("max_grad_norm", &O::max_grad_norm, "global gradient-norm clip",
                base::Above(0.0))
-          .Add("adam_eps", &O::adam_eps, "Adam epsilon", base::Above(0.0))
-          .Add("hidden_width", &O::hidden_width, "units per hidden layer", base::InRange(1, 4096))
-          .Add("hidden_layers", &O::hidden_layers, "hidden tanh layers", base::InRange(0, 16))
-          .Add("seed", &O::seed, "the run's one seed")
-          .Add("eval_every", &O::eval_every, "evaluate every this many iterations (0: never)",
-               base::InRange(0, 1'000'000))
-          .Add("eval_episodes", &O::eval_episodes,
-               "evaluation episodes (>= 100 for the 'solved' figures)", base::InRange(1, 100000))
-          .Add("eval_report_greedy", &O::eval_report_greedy,
-               "also evaluate the greedy policy on the same episodes (eval_greedy_return)")
-          .Add("return_threshold", &O::return_threshold,
-               "'solved' return (nan: the environment's reward threshold)", base::FiniteOrNan());
+          .Add("adam_eps", &O::adam_eps, "Adam epsilon", base::Above(0.0));
   return schema;
 }
 
 bool PpoClip::Options::IsValid(std::string* why) const {
-  if (!Schema().Validate(*this, why)) return false;
-  const std::int64_t batch = static_cast<std::int64_t>(num_envs) * num_steps;
+  if (!Schema().Validate(*this, why)) return false;  // total_timesteps >= one batch included
+  const std::int64_t batch = batch_size();
   if (batch % num_minibatches != 0 || batch / num_minibatches < (norm_adv ? 2 : 1)) {
     if (why)
       *why = FieldValue("num_minibatches", num_minibatches) + ": must divide num_envs x num_steps = " +
              std::to_string(batch) + " into minibatches of at least " + (norm_adv ? "2" : "1");
     return false;
   }
-  if (total_timesteps < batch) {
-    if (why)
-      *why = FieldValue("total_timesteps", total_timesteps) +
-             ": less than one iteration (num_envs x num_steps = " + std::to_string(batch) + ")";
-    return false;
-  }
   return true;
 }
 
 // ---- trainer ------------------------------------------------------------------------------
-
-namespace {
-
-std::vector<int> NetworkSizes(int in, int width, int layers, int out) {
-  std::vector<int> sizes{in};
-  for (int l = 0; l < layers; ++l) sizes.push_back(width);
-  sizes.push_back(out);
-  return sizes;
-}
-
-double Variance(const Eigen::VectorXd& x) {
-  return x.size() ? (x.array() - x.mean()).square().mean() : 0.0;
-}
-
-}  // namespace
 
 PpoClip::PpoClip(Options options) : options_(std::move(options)) {
   std::string why;
@@ -286,17 +217,7 @@ const base::ColumnTable<PpoClipIteration>& PpoClipMetricsTable() {
 }
 
 std::string PpoClip::Summary::BriefReport() const {
-  std::ostringstream out;
-  out << base::EnumName(status) << ": " << iterations.size() << " iterations, " << env_steps
-      << " env steps in " << wall_seconds << " s (" << steps_per_second
-      << " steps/s), final mean return " << final_mean_return;
-  if (steps_to_threshold)
-    out << ", per-batch training mean " << threshold << " at " << *steps_to_threshold << " steps";
-  if (steps_to_solved)
-    out << ", solved (" << eval_episodes << "-episode evaluation >= " << threshold << ") at "
-        << *steps_to_solved << " steps" << (stays_solved.value_or(false) ? ", stays solved" : "");
-  if (!message.empty()) out << " (" << message << ")";
-  return out.str();
+  return OnPolicyBriefReport(*this, iterations.size(), steps_per_second);
 }
 
 PpoClip::Summary PpoClip::Train(const rl::Environment& environment) {
@@ -304,59 +225,28 @@ PpoClip::Summary PpoClip::Train(const rl::Environment& environment) {
   const auto t0 = Clock::now();
   const Options& o = options_;
   const rl::EnvSpec& spec = environment.spec();
-  if (spec.obs_dim < 1 || spec.num_actions < 1)
-    throw Error("ppo-clip: environment '" + spec.name + "' has " + std::to_string(spec.obs_dim) +
-                " observations and " + std::to_string(spec.num_actions) + " actions");
-  const int d = spec.obs_dim, A = spec.num_actions, E = o.num_envs, T = o.num_steps;
-  const Eigen::Index N = static_cast<Eigen::Index>(E) * T;
+  ActorCritic nets = MakeActorCritic(spec, o, "ppo-clip");
+  actor_ = std::move(nets.actor);
+  critic_ = std::move(nets.critic);
+  const int d = spec.obs_dim;
+  const Eigen::Index N = o.batch_size();
   const Eigen::Index mb = N / o.num_minibatches;
   const std::int64_t iterations = o.total_timesteps / N;
-
-  std::mt19937_64 init_rng(base::StreamSeed(o.seed, base::Stream::kNetworkInit, 0));
-  actor_ = Mlp(NetworkSizes(d, o.hidden_width, o.hidden_layers, A));
-  critic_ = Mlp(NetworkSizes(d, o.hidden_width, o.hidden_layers, 1));
-  actor_.Initialize(std::sqrt(2.0), 0.01, init_rng);
-  critic_.Initialize(std::sqrt(2.0), 1.0, init_rng);
   Adam::Options ao;
   ao.learning_rate = o.learning_rate;
   ao.eps = o.adam_eps;
   Adam actor_opt(actor_.num_params(), ao), critic_opt(critic_.num_params(), ao);
   std::mt19937_64 mb_rng(base::StreamSeed(o.seed, base::Stream::kMinibatches, 0));
-
-  std::vector<rl::RolloutCollector> collectors;
-  collectors.reserve(E);
-  for (int e = 0; e < E; ++e) {
-    rl::RolloutCollector::Options co;
-    co.seed = base::StreamSeed(o.seed, base::Stream::kVectorEnvs, static_cast<std::uint64_t>(e));
-    co.record_logits = true;
-    co.record_next_action_probs = false;
-    collectors.emplace_back(environment.Clone(), co);
-  }
+  OnPolicyCollector collector(environment, o);
 
   Summary summary;
-  summary.threshold = std::isnan(o.return_threshold) && spec.reward_threshold
-                          ? *spec.reward_threshold
-                          : o.return_threshold;
+  summary.threshold = ReturnThreshold(o, spec);
   rl::ReturnTracker tracker(summary.threshold);
   const PpoLossOptions lo{o.clip_coef, o.clip_vloss, o.ent_coef, o.vf_coef, o.norm_adv};
-  std::vector<rl::Rollout> rollouts(E);
-  Eigen::MatrixXd obs(d, N), next_obs(d, N);
-  Eigen::VectorXi actions(N), truncated(N);
-  Eigen::VectorXd rewards(N), terminated(N), old_logp(N), advantages(N), returns(N);
   std::vector<Eigen::Index> index(N);
   Eigen::VectorXd actor_grad, critic_grad;
   PpoBatch batch;
-
-  // The networks' GEMMs are tiny (64 x 64 x 128): Eigen's OpenMP split of them costs more than
-  // it saves (perf: 54% of a run in libgomp's barriers), so this thread's OpenMP default is one
-  // thread for the whole of Train (omp_set_num_threads sets the calling thread's value only; a
-  // sweep's other runs are not affected) and the rollouts ask for their team explicitly.
-  const int team = std::max(1, std::min(omp_get_max_threads(), E));
-  struct RestoreThreads {
-    int saved = omp_get_max_threads();
-    ~RestoreThreads() { omp_set_num_threads(saved); }
-  } restore;
-  omp_set_num_threads(1);
+  const SingleThreadedGemms single_threaded;  // after the collector has chosen its team
 
   for (std::int64_t k = 1; k <= iterations; ++k) {
     PpoClipIteration rec;
@@ -369,48 +259,8 @@ PpoClip::Summary PpoClip::Train(const rl::Environment& environment) {
     critic_opt.set_learning_rate(lr);
     rec.learning_rate = lr;
 
-    // Rollouts: each environment with its own collector and streams, so the threads do not
-    // change the result. An exception (an environment's error) must not leave the parallel
-    // region: each is kept and the lowest environment's rethrown after it.
-    const MlpPolicy policy(actor_);
-    std::vector<std::exception_ptr> errors(E);
-#pragma omp parallel for schedule(static) num_threads(team) if (team > 1)
-    for (int e = 0; e < E; ++e) {
-      try {
-        rollouts[e] = collectors[e].Collect(T, policy);
-      } catch (...) {
-        errors[e] = std::current_exception();
-      }
-    }
-    for (const std::exception_ptr& error : errors)
-      if (error) std::rethrow_exception(error);
-    std::vector<double> finished;
-    for (int e = 0; e < E; ++e) {
-      const rl::Rollout& r = rollouts[e];
-      const Eigen::Index off = static_cast<Eigen::Index>(e) * T;
-      obs.middleCols(off, T) = r.data.states.transpose();
-      next_obs.middleCols(off, T) = r.data.next_states.transpose();
-      actions.segment(off, T) = r.data.actions;
-      rewards.segment(off, T) = r.data.rewards;
-      terminated.segment(off, T) = r.data.done;
-      truncated.segment(off, T) = r.truncated;
-      const Eigen::MatrixXd logp = rl::LogSoftmax(r.logits);
-      for (int t = 0; t < T; ++t) old_logp[off + t] = logp(t, r.data.actions[t]);
-      finished.insert(finished.end(), r.episode_returns.begin(), r.episode_returns.end());
-    }
-    const Eigen::VectorXd values = critic_.Evaluate(obs).row(0).transpose();
-    const Eigen::VectorXd next_values = critic_.Evaluate(next_obs).row(0).transpose();
-    for (int e = 0; e < E; ++e) {
-      const Eigen::Index off = static_cast<Eigen::Index>(e) * T;
-      const Advantages g = GeneralizedAdvantages(
-          rewards.segment(off, T), values.segment(off, T), next_values.segment(off, T),
-          terminated.segment(off, T), truncated.segment(off, T), o.gamma, o.gae_lambda);
-      advantages.segment(off, T) = g.advantages;
-      returns.segment(off, T) = g.returns;
-    }
-    const double var_r = Variance(returns);
-    rec.explained_variance = var_r > 0.0 ? 1.0 - Variance(returns - values) / var_r
-                                         : std::numeric_limits<double>::quiet_NaN();
+    const OnPolicyBatch& data = collector.Collect(actor_, critic_);
+    rec.explained_variance = data.explained_variance;
 
     // Update: epochs of shuffled minibatches, one Adam step for both networks per minibatch
     // after the global gradient-norm clip.
@@ -428,12 +278,12 @@ PpoClip::Summary PpoClip::Train(const rl::Environment& environment) {
         batch.old_values.resize(mb);
         for (Eigen::Index j = 0; j < mb; ++j) {
           const Eigen::Index i = index[start + j];
-          batch.obs.col(j) = obs.col(i);
-          batch.actions[j] = actions[i];
-          batch.old_logp[j] = old_logp[i];
-          batch.advantages[j] = advantages[i];
-          batch.returns[j] = returns[i];
-          batch.old_values[j] = values[i];
+          batch.obs.col(j) = data.obs.col(i);
+          batch.actions[j] = data.actions[i];
+          batch.old_logp[j] = data.old_logp[i];
+          batch.advantages[j] = data.advantages[i];
+          batch.returns[j] = data.returns[i];
+          batch.old_values[j] = data.values[i];
         }
         const PpoLoss loss = PpoClipLoss(actor_, critic_, batch, lo, &actor_grad, &critic_grad);
         const double norm = std::sqrt(actor_grad.squaredNorm() + critic_grad.squaredNorm());
@@ -459,23 +309,9 @@ PpoClip::Summary PpoClip::Train(const rl::Environment& environment) {
     }
     rec.clip_fraction /= std::max(minibatches, 1);
     rec.env_steps = k * N;
-    rec.episodes = static_cast<int>(finished.size());
-    rec.mean_return = tracker.AddIteration(rec.iteration, rec.env_steps, finished);
-    if (o.eval_every > 0 && k % o.eval_every == 0) {
-      // On fresh clones of `environment`: no training step, no collector state is touched.
-      const auto t_eval = Clock::now();
-      const MlpPolicy trained(actor_);
-      rl::EvaluationOptions eo;
-      eo.episodes = o.eval_episodes;
-      eo.seed = o.seed;
-      rec.eval_return = rl::MonteCarloEvaluate(trained, environment, eo).mean_return;
-      if (o.eval_report_greedy) {
-        eo.greedy = true;  // the same episodes' seeds
-        rec.eval_greedy_return = rl::MonteCarloEvaluate(trained, environment, eo).mean_return;
-      }
-      rec.eval_seconds = std::chrono::duration<double>(Clock::now() - t_eval).count();
-      summary.eval_seconds += rec.eval_seconds;
-    }
+    rec.episodes = static_cast<int>(data.finished.size());
+    rec.mean_return = tracker.AddIteration(rec.iteration, rec.env_steps, data.finished);
+    EvaluateInto(rec, summary, actor_, environment, o);
     rec.wall_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
     summary.iterations.push_back(rec);
     summary.env_steps = rec.env_steps;
@@ -484,22 +320,9 @@ PpoClip::Summary PpoClip::Train(const rl::Environment& environment) {
       summary.message = "non-finite loss or gradient at iteration " + std::to_string(k);
       break;
     }
-    bool stop = false;
-    for (auto* cb : callbacks_)
-      if (cb->OnIteration(rec) == rl::CallbackAction::kStop) {
-        summary.status = rl::TrainingStatus::kStopped;
-        summary.message = cb->StopReason();
-        stop = true;
-        break;
-      }
-    if (stop) break;
+    if (CallbacksStop(callbacks_, rec, summary)) break;
   }
-  summary.wall_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
-  summary.steps_per_second =
-      summary.wall_seconds > 0.0 ? static_cast<double>(summary.env_steps) / summary.wall_seconds : 0.0;
-  summary.RecordReturns(tracker);
-  summary.eval_episodes = o.eval_every > 0 ? o.eval_episodes : 0;
-  summary.RecordIterations(summary.iterations);
+  FinishSummary(summary, tracker, o, std::chrono::duration<double>(Clock::now() - t0).count());
   return summary;
 }
 

@@ -10,11 +10,9 @@
 //       - ent_coef mean_i H(pi_new(.|s_i)).
 // Gradients are hand-written (PpoClipLoss), checked against central differences in the tests.
 //
-// Seeding (one seed): the networks from StreamSeed(seed, kNetworkInit, 0), environment e's
-// rollout collector from StreamSeed(seed, kVectorEnvs, e) (its episodes and action draws follow
-// rl::RolloutCollector's rule), the minibatch shuffles from StreamSeed(seed, kMinibatches, 0).
-// Environments are stepped in parallel; each one's stream is its own, so the result does not
-// depend on the thread count.
+// Seeding (one seed): the networks and the rollouts as rkhs/search/on_policy.hpp says, the
+// minibatch shuffles from StreamSeed(seed, kMinibatches, 0). The result does not depend on the
+// thread count.
 #pragma once
 
 #include <Eigen/Dense>
@@ -33,6 +31,7 @@
 #include "rkhs/rl/stochastic_policy.hpp"
 #include "rkhs/rl/training_record.hpp"
 #include "rkhs/search/mlp.hpp"
+#include "rkhs/search/on_policy.hpp"
 
 namespace rkhs::search {
 
@@ -114,14 +113,11 @@ const base::ColumnTable<PpoClipIteration>& PpoClipMetricsTable();
 
 class PpoClip {
  public:
-  struct Options {
-    std::int64_t total_timesteps = 500000;  ///< env steps; iterations = total / (envs x steps)
-    int num_envs = 4;
-    int num_steps = 128;  ///< per environment per iteration
+  /// The common on-policy fields (OnPolicyOptions: batch, GAE, networks, seed, evaluation)
+  /// at CleanRL's defaults, then PPO-clip's own.
+  struct Options : OnPolicyOptions {
     double learning_rate = 2.5e-4;
     bool anneal_lr = true;  ///< lr_k = (1 - (k - 1) / iterations) lr
-    double gamma = 0.99;
-    double gae_lambda = 0.95;
     int num_minibatches = 4;
     int update_epochs = 4;
     bool norm_adv = true;
@@ -131,20 +127,6 @@ class PpoClip {
     double vf_coef = 0.5;
     double max_grad_norm = 0.5;
     double adam_eps = 1e-5;
-    int hidden_width = 64;
-    int hidden_layers = 2;
-    std::uint64_t seed = 0;
-    /// Monte-Carlo evaluation (rl::MonteCarloEvaluate, sampled actions) every this many
-    /// iterations (0: never) over eval_episodes episodes, on fresh clones of the environment:
-    /// evaluation steps are not training steps (env_steps, total_timesteps). The "solved"
-    /// figures (rl::TrainingSummary) need eval_episodes >= 100.
-    int eval_every = 0;
-    int eval_episodes = 10;
-    /// Also evaluate the greedy policy (argmax of the logits) on the same episodes' seeds,
-    /// recorded as eval_greedy_return.
-    bool eval_report_greedy = false;
-    /// Threshold of the "solved" figures; NaN: the environment's reward_threshold.
-    double return_threshold = std::numeric_limits<double>::quiet_NaN();
 
     static const base::OptionSchema<Options>& Schema();
     bool IsValid(std::string* why = nullptr) const;

@@ -1,0 +1,195 @@
+// rkhs/search/on_policy.hpp — what the on-policy actor-critic trainers on MLPs (search::PpoClip,
+// search::Trpo) share, owned once here: their common options (batch shape, GAE, the networks'
+// shape, the seed, evaluation), the batch collector (num_envs rl::RolloutCollectors stepped in
+// parallel, the behaviour policy's log-probabilities, the critic's values and GAE per
+// environment; docs/design.md §7), the actor and critic construction with CleanRL's
+// initialization, and the Monte-Carlo evaluation of an actor on fresh clones.
+//
+// Seeding (one seed): the networks from StreamSeed(seed, kNetworkInit, 0) (actor first, then the
+// critic), environment e's rollout collector from StreamSeed(seed, kVectorEnvs, e) (its episodes
+// and action draws follow rl::RolloutCollector's rule). Environments are stepped in parallel;
+// each one's stream is its own, so the result does not depend on the thread count.
+#pragma once
+
+#include <Eigen/Dense>
+#include <cstdint>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "rkhs/base/options.hpp"
+#include "rkhs/rl/callbacks.hpp"
+#include "rkhs/rl/environment.hpp"
+#include "rkhs/rl/rollout.hpp"
+#include "rkhs/rl/training_record.hpp"
+#include "rkhs/search/mlp.hpp"
+
+namespace rkhs::search {
+
+/// The options every on-policy MLP trainer has (PpoClip::Options and Trpo::Options derive from
+/// it and nest its schema without a prefix, so the keys read `ppo_clip.num_envs`,
+/// `trpo.num_envs`). Defaults are CleanRL's ppo.py; a trainer may change them in its Options'
+/// constructor.
+struct OnPolicyOptions {
+  std::int64_t total_timesteps = 500000;  ///< env steps; iterations = total / (envs x steps)
+  int num_envs = 4;
+  int num_steps = 128;  ///< per environment per iteration
+  double gamma = 0.99;
+  double gae_lambda = 0.95;
+  int hidden_width = 64;
+  int hidden_layers = 2;
+  std::uint64_t seed = 0;
+  /// Monte-Carlo evaluation (rl::MonteCarloEvaluate, sampled actions) every this many
+  /// iterations (0: never) over eval_episodes episodes, on fresh clones of the environment:
+  /// evaluation steps are not training steps (env_steps, total_timesteps). The "solved"
+  /// figures (rl::TrainingSummary) need eval_episodes >= 100.
+  int eval_every = 0;
+  int eval_episodes = 10;
+  /// Also evaluate the greedy policy (argmax of the logits) on the same episodes' seeds,
+  /// recorded as eval_greedy_return.
+  bool eval_report_greedy = false;
+  /// Threshold of the "solved" figures; NaN: the environment's reward_threshold.
+  double return_threshold = std::numeric_limits<double>::quiet_NaN();
+
+  /// Transitions per iteration: num_envs x num_steps.
+  Eigen::Index batch_size() const { return static_cast<Eigen::Index>(num_envs) * num_steps; }
+  /// The schema's rules and total_timesteps >= one batch (the message names the field).
+  static const base::OptionSchema<OnPolicyOptions>& Schema();
+};
+
+/// One iteration's transitions, environment e's num_steps consecutive ones in columns
+/// [e T, (e + 1) T), with the behaviour policy's log-probabilities and GAE.
+struct OnPolicyBatch {
+  Eigen::MatrixXd obs, next_obs;  ///< obs_dim x N
+  Eigen::VectorXi actions, truncated;
+  Eigen::VectorXd rewards, terminated;
+  Eigen::MatrixXd old_logits;     ///< num_actions x N: the actor's logits when acting
+  Eigen::VectorXd old_logp;       ///< log pi_old(a_i | s_i)
+  Eigen::VectorXd values;         ///< V_old(s_i), the critic before the update
+  Eigen::VectorXd advantages;     ///< GAE (search::GeneralizedAdvantages), per environment
+  Eigen::VectorXd returns;        ///< advantages + values: the value targets
+  std::vector<double> finished;   ///< returns of the training episodes that ended
+  double explained_variance = 0;  ///< 1 - Var(R - V_old) / Var(R), NaN if Var(R) = 0
+};
+
+/// num_envs clones of an environment, each with its own rl::RolloutCollector (the seeding rule
+/// above), collecting one OnPolicyBatch per call.
+class OnPolicyCollector {
+ public:
+  OnPolicyCollector(const rl::Environment& environment, const OnPolicyOptions& options);
+  /// num_steps transitions of every environment with `actor` (its softmax), stepped in parallel
+  /// on up to num_envs OpenMP threads (the result does not depend on their count); values and
+  /// GAE from `critic`. An environment's exception is rethrown (the lowest environment's).
+  const OnPolicyBatch& Collect(const Mlp& actor, const Mlp& critic);
+
+ private:
+  OnPolicyOptions options_;
+  int team_ = 1;
+  std::vector<rl::RolloutCollector> collectors_;
+  std::vector<rl::Rollout> rollouts_;
+  OnPolicyBatch batch_;
+};
+
+/// The actor (obs_dim -> num_actions) and critic (obs_dim -> 1) of `options`' shape,
+/// initialized as CleanRL's layer_init from StreamSeed(seed, kNetworkInit, 0): orthogonal,
+/// hidden gain sqrt 2, output gain 0.01 (actor) and 1 (critic). Throws rkhs::Error for an
+/// environment without observations or actions (`who` names the trainer).
+struct ActorCritic {
+  Mlp actor, critic;
+};
+ActorCritic MakeActorCritic(const rl::EnvSpec& spec, const OnPolicyOptions& options,
+                            const std::string& who);
+
+/// The critic's loss on a batch (obs obs_dim x B, returns R_i and old values V_old(s_i) of
+/// length B >= 1), with V_i = critic(s_i):
+///   0.5 mean_i max((V_i - R_i)^2, (V_old_i + clip(V_i - V_old_i, -c, c) - R_i)^2)   (c > 0)
+///   0.5 mean_i (V_i - R_i)^2                                                         (c = 0)
+/// (PPO-clip's clipped value loss and the plain one of TRPO). When `grad` is set, `scale` times
+/// the loss's gradient in the critic's parameters is written to it; at a kink the unclipped
+/// branch is taken.
+double ValueLoss(const Mlp& critic, const Eigen::Ref<const Eigen::MatrixXd>& obs,
+                 const Eigen::Ref<const Eigen::VectorXd>& returns,
+                 const Eigen::Ref<const Eigen::VectorXd>& old_values, double clip, double scale,
+                 Eigen::VectorXd* grad);
+
+/// (A - mean) / (std + 1e-8), std with n - 1 as torch's (PPO-clip's minibatches, TRPO's
+/// batch); A of length >= 2 (rkhs::Error otherwise).
+Eigen::VectorXd NormalizedAdvantages(const Eigen::Ref<const Eigen::VectorXd>& advantages);
+
+/// The one-line report of an on-policy trainer's run: status, iterations, steps, speed, the
+/// final mean return and the threshold figures (PpoClip::Summary and Trpo::Summary's
+/// BriefReport).
+std::string OnPolicyBriefReport(const rl::TrainingSummary& summary, std::size_t iterations,
+                                double steps_per_second);
+
+/// The threshold of the "solved" figures: the options' or, when NaN, the environment's.
+double ReturnThreshold(const OnPolicyOptions& options, const rl::EnvSpec& spec);
+
+/// An iteration's evaluation: NaN returns and 0 s on iterations without one.
+struct EvaluationFigures {
+  double eval_return = std::numeric_limits<double>::quiet_NaN();
+  double eval_greedy_return = std::numeric_limits<double>::quiet_NaN();
+  double eval_seconds = 0.0;
+};
+/// When `iteration` is a multiple of eval_every > 0: `actor` evaluated on fresh clones of
+/// `environment` (eval_episodes episodes seeded by the run's seed; the greedy policy on the same
+/// episodes too when eval_report_greedy); no training step and no collector state is touched.
+EvaluationFigures EvaluateActor(const Mlp& actor, const rl::Environment& environment,
+                                const OnPolicyOptions& options, std::int64_t iteration);
+
+/// EvaluateActor at record.iteration, written into the record (eval_return, eval_greedy_return,
+/// eval_seconds) and added to summary.eval_seconds.
+template <class Record>
+void EvaluateInto(Record& record, rl::TrainingSummary& summary, const Mlp& actor,
+                  const rl::Environment& environment, const OnPolicyOptions& options) {
+  const EvaluationFigures f = EvaluateActor(actor, environment, options, record.iteration);
+  record.eval_return = f.eval_return;
+  record.eval_greedy_return = f.eval_greedy_return;
+  record.eval_seconds = f.eval_seconds;
+  summary.eval_seconds += f.eval_seconds;
+}
+
+/// The end of Train: wall time and speed, the tracker's figures, the evaluation-based figures
+/// from summary.iterations.
+template <class Summary>
+void FinishSummary(Summary& summary, const rl::ReturnTracker& tracker,
+                   const OnPolicyOptions& options, double wall_seconds) {
+  summary.wall_seconds = wall_seconds;
+  summary.steps_per_second =
+      wall_seconds > 0.0 ? static_cast<double>(summary.env_steps) / wall_seconds : 0.0;
+  summary.RecordReturns(tracker);
+  summary.eval_episodes = options.eval_every > 0 ? options.eval_episodes : 0;
+  summary.RecordIterations(summary.iterations);
+}
+
+/// Sets the calling thread's OpenMP default to one thread for its lifetime (restored after):
+/// the networks' GEMMs are tiny (64 x 64 x N) and Eigen's OpenMP split of them costs more than
+/// it saves (perf: 54% of a PPO-clip run in libgomp's barriers); the rollouts ask for their
+/// team explicitly. omp_set_num_threads sets the calling thread's value only, so a sweep's other
+/// runs are not affected.
+class SingleThreadedGemms {
+ public:
+  SingleThreadedGemms();
+  ~SingleThreadedGemms();
+  SingleThreadedGemms(const SingleThreadedGemms&) = delete;
+  SingleThreadedGemms& operator=(const SingleThreadedGemms&) = delete;
+
+ private:
+  int saved_;
+};
+
+/// Calls every callback in order after an iteration; true (and summary's status kStopped with
+/// the callback's StopReason) when one returns kStop.
+template <class Record, class Summary>
+bool CallbacksStop(const std::vector<rl::Callback<Record>*>& callbacks, const Record& record,
+                   Summary& summary) {
+  for (auto* cb : callbacks)
+    if (cb->OnIteration(record) == rl::CallbackAction::kStop) {
+      summary.status = rl::TrainingStatus::kStopped;
+      summary.message = cb->StopReason();
+      return true;
+    }
+  return false;
+}
+
+}  // namespace rkhs::search
