@@ -13,6 +13,7 @@
 #include "rkhs/experiments/irl_continuous_experiment.hpp"
 #include "rkhs/experiments/irl_experiment.hpp"
 #include "rkhs/experiments/ppo_clip_experiment.hpp"
+#include "rkhs/experiments/trpo_experiment.hpp"
 #include "rkhs/experiments/ppo_experiment.hpp"
 #include "rkhs/experiments/sample_complexity_experiment.hpp"
 #include "rkhs/experiments/search_experiment.hpp"
@@ -103,6 +104,7 @@ std::vector<ExperimentKind>& Registry() {
       PpoExperimentKind(),
       IrlTabularExperimentKind(),
       PpoClipExperimentKind(),
+      TrpoExperimentKind(),
       RepsExperimentKind(),
       MoreExperimentKind(),
       ImprovementBoundsExperimentKind(),

@@ -108,21 +108,54 @@ void Mlp::EvaluateOne(const Eigen::Ref<const Eigen::VectorXd>& x,
   }
 }
 
+void Mlp::ForwardTangent(const Cache& cache, const Eigen::Ref<const Eigen::VectorXd>& dparams,
+                         Eigen::MatrixXd& dout, Scratch* scratch) const {
+  const int layers = static_cast<int>(sizes_.size()) - 1;
+  if (static_cast<int>(cache.inputs.size()) != layers || dparams.size() != params_.size())
+    throw Error("mlp ForwardTangent: cache or parameter direction of the wrong shape");
+  // dz_l = dW_l h_l + W_l dh_l + db_l, dh_{l+1} = (1 - h_{l+1}^2) dz_l, dh_0 = 0 (the inputs).
+  Scratch local;
+  Scratch& buffers = scratch ? *scratch : local;
+  Eigen::MatrixXd &dh = buffers.a, &dz = buffers.b;
+  for (int l = 0; l < layers; ++l) {
+    const Eigen::Map<const Eigen::MatrixXd> W(params_.data() + WeightOffset(l), sizes_[l + 1],
+                                              sizes_[l]);
+    const Eigen::Map<const Eigen::MatrixXd> dW(dparams.data() + WeightOffset(l), sizes_[l + 1],
+                                               sizes_[l]);
+    Eigen::MatrixXd& target = l + 1 == layers ? dout : dz;
+    target.noalias() = dW * cache.inputs[l];
+    if (l > 0) target.noalias() += W * dh;
+    target.colwise() += dparams.segment(BiasOffset(l), sizes_[l + 1]);
+    if (l + 1 < layers) dh = dz.array() * (1.0 - cache.inputs[l + 1].array().square());
+  }
+}
+
 void Mlp::Backward(const Cache& cache, const Eigen::Ref<const Eigen::MatrixXd>& dout,
-                   Eigen::Ref<Eigen::VectorXd> grad) const {
+                   Eigen::Ref<Eigen::VectorXd> grad, Scratch* scratch) const {
   const int layers = static_cast<int>(sizes_.size()) - 1;
   if (static_cast<int>(cache.inputs.size()) != layers || grad.size() != params_.size() ||
       dout.rows() != output_dim() || dout.cols() != cache.inputs[0].cols())
     throw Error("mlp Backward: cache, gradient or output gradient of the wrong shape");
-  Eigen::MatrixXd dz = dout;
+  Scratch local;
+  Scratch& buffers = scratch ? *scratch : local;
+  Eigen::MatrixXd &dz = buffers.a, &dh = buffers.b;  // hidden width x batch, reused
   for (int l = layers - 1; l >= 0; --l) {
-    Eigen::Map<Eigen::MatrixXd> dW(grad.data() + WeightOffset(l), sizes_[l + 1], sizes_[l]);
-    dW.noalias() += dz * cache.inputs[l].transpose();
-    grad.segment(BiasOffset(l), sizes_[l + 1]) += dz.rowwise().sum();
+    // The output layer reads dout itself; the hidden ones dz.
+    const auto layer = [&](const auto& g) {
+      Eigen::Map<Eigen::MatrixXd> dW(grad.data() + WeightOffset(l), sizes_[l + 1], sizes_[l]);
+      dW.noalias() += g * cache.inputs[l].transpose();
+      grad.segment(BiasOffset(l), sizes_[l + 1]) += g.rowwise().sum();
+      if (l == 0) return;
+      const Eigen::Map<const Eigen::MatrixXd> W(params_.data() + WeightOffset(l), sizes_[l + 1],
+                                                sizes_[l]);
+      dh.noalias() = W.transpose() * g;
+    };
+    if (l == layers - 1) {
+      layer(dout);
+    } else {
+      layer(dz);
+    }
     if (l == 0) break;
-    const Eigen::Map<const Eigen::MatrixXd> W(params_.data() + WeightOffset(l), sizes_[l + 1],
-                                              sizes_[l]);
-    Eigen::MatrixXd dh = W.transpose() * dz;
     // tanh' = 1 - tanh^2, with tanh the layer's input (the previous layer's output).
     dz = dh.array() * (1.0 - cache.inputs[l].array().square());
   }

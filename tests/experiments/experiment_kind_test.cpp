@@ -44,9 +44,9 @@ TEST(ExperimentKind, UnknownAndMalformedKindsAreRefusedNamingTheKey) {
   // The built-in kinds come first, in the table's order; the message lists every registered
   // kind (this executable also registers the toy kind of toy_kind_test.cpp).
   const std::vector<std::string> names = ExperimentKindNames();
-  ASSERT_GE(names.size(), 10u);
-  EXPECT_EQ(std::vector<std::string>(names.begin(), names.begin() + 10),
-            (std::vector<std::string>{"ppo", "irl-tabular", "ppo-clip", "reps", "more",
+  ASSERT_GE(names.size(), 11u);
+  EXPECT_EQ(std::vector<std::string>(names.begin(), names.begin() + 11),
+            (std::vector<std::string>{"ppo", "irl-tabular", "ppo-clip", "trpo", "reps", "more",
                                       "improvement-bounds", "implicit-trust-vi",
                                       "sample-complexity", "irl-continuous",
                                       "chain-mirror-descent"}));

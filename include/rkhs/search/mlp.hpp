@@ -22,6 +22,13 @@ class Mlp {
     std::vector<Eigen::MatrixXd> inputs;
   };
 
+  /// Buffers ForwardTangent and Backward may reuse across calls (hidden width x batch each):
+  /// with a batch of thousands they are megabytes, which fresh allocations page-fault in every
+  /// call (TRPO's conjugate gradient calls both ten times per iteration).
+  struct Scratch {
+    Eigen::MatrixXd a, b;
+  };
+
   Mlp() = default;
   /// sizes = {in, hidden..., out}, at least {in, out}, every size >= 1 (rkhs::Error otherwise).
   /// Parameters are zero until Initialize / set_params.
@@ -47,9 +54,14 @@ class Mlp {
   Eigen::MatrixXd Evaluate(const Eigen::Ref<const Eigen::MatrixXd>& X) const;
   /// One sample: out = network(x), without heap allocation for networks up to 256 wide.
   void EvaluateOne(const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::Ref<Eigen::VectorXd> out) const;
+  /// Forward-mode derivative at the batch of `cache` (a Forward's): dout = J dparams, the
+  /// directional derivative of the outputs (output_dim x batch) along `dparams` (num_params),
+  /// one GEMM per layer (TRPO's Fisher-vector products: J v, then Backward of M J v).
+  void ForwardTangent(const Cache& cache, const Eigen::Ref<const Eigen::VectorXd>& dparams,
+                      Eigen::MatrixXd& dout, Scratch* scratch = nullptr) const;
   /// grad += d(sum_ij dout(i, j) out(i, j)) / d params, for the batch of `cache`.
   void Backward(const Cache& cache, const Eigen::Ref<const Eigen::MatrixXd>& dout,
-                Eigen::Ref<Eigen::VectorXd> grad) const;
+                Eigen::Ref<Eigen::VectorXd> grad, Scratch* scratch = nullptr) const;
 
  private:
   // Views of layer l's weights and bias inside a flat vector.
