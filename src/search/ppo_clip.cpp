@@ -188,14 +188,9 @@ bool PpoClip::Options::IsValid(std::string* why) const {
 
 // ---- trainer ------------------------------------------------------------------------------
 
-PpoClip::PpoClip(Options options) : options_(std::move(options)) {
+PpoClip::PpoClip(Options options) : OnPolicyTrainer("ppo-clip"), options_(std::move(options)) {
   std::string why;
   if (!options_.IsValid(&why)) throw Error("ppo-clip options: " + why);
-}
-
-void PpoClip::AddCallback(rl::Callback<PpoClipIteration>* callback) {
-  if (!callback) throw Error("ppo-clip: null callback");
-  callbacks_.push_back(callback);
 }
 
 const base::ColumnTable<PpoClipIteration>& PpoClipMetricsTable() {
@@ -308,19 +303,9 @@ PpoClip::Summary PpoClip::Train(const rl::Environment& environment) {
       }
     }
     rec.clip_fraction /= std::max(minibatches, 1);
-    rec.env_steps = k * N;
-    rec.episodes = static_cast<int>(data.finished.size());
-    rec.mean_return = tracker.AddIteration(rec.iteration, rec.env_steps, data.finished);
-    EvaluateInto(rec, summary, actor_, environment, o);
-    rec.wall_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
-    summary.iterations.push_back(rec);
-    summary.env_steps = rec.env_steps;
-    if (!finite) {
-      summary.status = rl::TrainingStatus::kFailed;
-      summary.message = "non-finite loss or gradient at iteration " + std::to_string(k);
+    if (EndIteration<Summary, Clock>(rec, summary, tracker, data, environment, o, t0, finite,
+                                     "non-finite loss or gradient"))
       break;
-    }
-    if (CallbacksStop(callbacks_, rec, summary)) break;
   }
   FinishSummary(summary, tracker, o, std::chrono::duration<double>(Clock::now() - t0).count());
   return summary;

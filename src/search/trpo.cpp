@@ -330,14 +330,9 @@ bool Trpo::Options::IsValid(std::string* why) const {
 
 // ---- trainer ------------------------------------------------------------------------------
 
-Trpo::Trpo(Options options) : options_(std::move(options)) {
+Trpo::Trpo(Options options) : OnPolicyTrainer("trpo"), options_(std::move(options)) {
   std::string why;
   if (!options_.IsValid(&why)) throw Error("trpo options: " + why);
-}
-
-void Trpo::AddCallback(rl::Callback<TrpoIteration>* callback) {
-  if (!callback) throw Error("trpo: null callback");
-  callbacks_.push_back(callback);
 }
 
 const base::ColumnTable<TrpoIteration>& TrpoMetricsTable() {
@@ -454,20 +449,10 @@ Trpo::Summary Trpo::Train(const rl::Environment& environment) {
         critic_opt.Step(critic_.mutable_params(), critic_grad);
       }
     }
-    rec.env_steps = k * N;
-    rec.episodes = static_cast<int>(data.finished.size());
-    rec.mean_return = tracker.AddIteration(rec.iteration, rec.env_steps, data.finished);
-    EvaluateInto(rec, summary, actor_, environment, o);
-    rec.wall_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
-    summary.iterations.push_back(rec);
-    summary.env_steps = rec.env_steps;
-    if (!finite) {
-      summary.status = rl::TrainingStatus::kFailed;
-      summary.message = "non-finite surrogate, gradient, CG direction or value loss at iteration " +
-                        std::to_string(k);
+    if (EndIteration<Summary, Clock>(
+            rec, summary, tracker, data, environment, o, t0, finite,
+            "non-finite surrogate, gradient, CG direction or value loss"))
       break;
-    }
-    if (CallbacksStop(callbacks_, rec, summary)) break;
   }
   FinishSummary(summary, tracker, o, std::chrono::duration<double>(Clock::now() - t0).count());
   return summary;

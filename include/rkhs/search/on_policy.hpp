@@ -12,11 +12,13 @@
 #pragma once
 
 #include <Eigen/Dense>
+#include <chrono>
 #include <cstdint>
 #include <limits>
 #include <string>
 #include <vector>
 
+#include "rkhs/base/error.hpp"
 #include "rkhs/base/options.hpp"
 #include "rkhs/rl/callbacks.hpp"
 #include "rkhs/rl/environment.hpp"
@@ -178,18 +180,56 @@ class SingleThreadedGemms {
   int saved_;
 };
 
-/// Calls every callback in order after an iteration; true (and summary's status kStopped with
-/// the callback's StopReason) when one returns kStop.
-template <class Record, class Summary>
-bool CallbacksStop(const std::vector<rl::Callback<Record>*>& callbacks, const Record& record,
-                   Summary& summary) {
-  for (auto* cb : callbacks)
-    if (cb->OnIteration(record) == rl::CallbackAction::kStop) {
-      summary.status = rl::TrainingStatus::kStopped;
-      summary.message = cb->StopReason();
+/// What an on-policy MLP trainer (PpoClip, Trpo) holds besides its options: the callbacks and
+/// the two networks.
+template <class Record>
+class OnPolicyTrainer {
+ public:
+  /// Attaches an observer (not owned; it must outlive Train), called in the order added.
+  void AddCallback(rl::Callback<Record>* callback) {
+    if (!callback) throw Error(name_ + ": null callback");
+    callbacks_.push_back(callback);
+  }
+  /// The policy after Train (initialized networks before it).
+  const Mlp& actor() const { return actor_; }
+  const Mlp& critic() const { return critic_; }
+
+ protected:
+  explicit OnPolicyTrainer(std::string name) : name_(std::move(name)) {}
+
+  /// The end of iteration rec.iteration = k with the batch `data`: the record's env steps,
+  /// episodes, mean return (into `tracker`), evaluation and wall time since `t0`, appended to
+  /// summary.iterations. True when training stops: the update failed (!finite: status kFailed,
+  /// "`failure` at iteration k") or a callback returned kStop (status kStopped, its reason).
+  template <class Summary, class Clock>
+  bool EndIteration(Record& rec, Summary& summary, rl::ReturnTracker& tracker,
+                    const OnPolicyBatch& data, const rl::Environment& environment,
+                    const OnPolicyOptions& o, typename Clock::time_point t0, bool finite,
+                    const std::string& failure) {
+    rec.env_steps = rec.iteration * o.batch_size();
+    rec.episodes = static_cast<int>(data.finished.size());
+    rec.mean_return = tracker.AddIteration(rec.iteration, rec.env_steps, data.finished);
+    EvaluateInto(rec, summary, actor_, environment, o);
+    rec.wall_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+    summary.iterations.push_back(rec);
+    summary.env_steps = rec.env_steps;
+    if (!finite) {
+      summary.status = rl::TrainingStatus::kFailed;
+      summary.message = failure + " at iteration " + std::to_string(rec.iteration);
       return true;
     }
-  return false;
-}
+    for (auto* cb : callbacks_)
+      if (cb->OnIteration(rec) == rl::CallbackAction::kStop) {
+        summary.status = rl::TrainingStatus::kStopped;
+        summary.message = cb->StopReason();
+        return true;
+      }
+    return false;
+  }
+
+  std::string name_;
+  std::vector<rl::Callback<Record>*> callbacks_;
+  Mlp actor_, critic_;
+};
 
 }  // namespace rkhs::search

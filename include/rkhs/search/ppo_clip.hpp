@@ -111,7 +111,7 @@ struct PpoClipIteration : rl::TrainingRecord {
 /// terms, eval_greedy_return (NaN unless eval_report_greedy) and eval_seconds.
 const base::ColumnTable<PpoClipIteration>& PpoClipMetricsTable();
 
-class PpoClip {
+class PpoClip : public OnPolicyTrainer<PpoClipIteration> {
  public:
   /// The common on-policy fields (OnPolicyOptions: batch, GAE, networks, seed, evaluation)
   /// at CleanRL's defaults, then PPO-clip's own.
@@ -142,19 +142,13 @@ class PpoClip {
   /// Throws rkhs::Error naming the field for invalid options.
   explicit PpoClip(Options options);
   const Options& options() const { return options_; }
-  /// Attaches an observer (not owned; it must outlive Train), called in the order added.
-  void AddCallback(rl::Callback<PpoClipIteration>* callback);
   /// Trains on clones of `environment` (num_envs for training, fresh ones for evaluation).
   /// Throws rkhs::Error for an environment without observations or actions.
   Summary Train(const rl::Environment& environment);
-  /// The policy after Train (initialized networks before it).
-  const Mlp& actor() const { return actor_; }
-  const Mlp& critic() const { return critic_; }
+  // AddCallback, actor(), critic(): OnPolicyTrainer's.
 
  private:
   Options options_;
-  std::vector<rl::Callback<PpoClipIteration>*> callbacks_;
-  Mlp actor_, critic_;
 };
 
 }  // namespace rkhs::search

@@ -165,7 +165,7 @@ struct TrpoIteration : rl::TrainingRecord {
 /// value fit's figures, eval_greedy_return (NaN unless eval_report_greedy) and eval_seconds.
 const base::ColumnTable<TrpoIteration>& TrpoMetricsTable();
 
-class Trpo {
+class Trpo : public OnPolicyTrainer<TrpoIteration> {
  public:
   /// The common on-policy fields (OnPolicyOptions) with TRPO's defaults for the batch (4 x 512
   /// = 2048 transitions; baselines 1024, Spinning Up 4000) and GAE lambda 0.97 (Spinning Up),
@@ -194,19 +194,13 @@ class Trpo {
   /// Throws rkhs::Error naming the field for invalid options.
   explicit Trpo(Options options);
   const Options& options() const { return options_; }
-  /// Attaches an observer (not owned; it must outlive Train), called in the order added.
-  void AddCallback(rl::Callback<TrpoIteration>* callback);
   /// Trains on clones of `environment` (num_envs for training, fresh ones for evaluation).
   /// Throws rkhs::Error for an environment without observations or actions.
   Summary Train(const rl::Environment& environment);
-  /// The policy after Train (initialized networks before it).
-  const Mlp& actor() const { return actor_; }
-  const Mlp& critic() const { return critic_; }
+  // AddCallback, actor(), critic(): OnPolicyTrainer's.
 
  private:
   Options options_;
-  std::vector<rl::Callback<TrpoIteration>*> callbacks_;
-  Mlp actor_, critic_;
 };
 
 }  // namespace rkhs::search
