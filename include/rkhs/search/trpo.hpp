@@ -58,9 +58,9 @@ double TrpoMeanKl(const Mlp& actor, const TrpoBatch& batch, Eigen::VectorXd* gra
 
 /// Products with the Fisher matrix of the actor's softmax policy on the states `obs` at the
 /// actor's current parameters: F v = (1/N) sum_i J_i^T (diag p_i - p_i p_i^T) J_i v. The
-/// forward pass is done at construction (and by Linearize); each product costs one forward-mode and one
-/// backward pass (about three forward passes). The actor must outlive the object and keep its
-/// parameters.
+/// forward pass is done at construction (and by Linearize); each product costs one forward-mode
+/// and one backward pass (about three forward passes). The actor must outlive the object and
+/// keep the parameters of the last forward pass while products are taken.
 class FisherVectorProduct {
  public:
   FisherVectorProduct(const Mlp& actor, const Eigen::Ref<const Eigen::MatrixXd>& obs);
