@@ -70,7 +70,8 @@ rkhs_add_module(search
   PRIVATE_LIBS NLopt::nlopt nlohmann_json::nlohmann_json)
 
 rkhs_add_module(reference
-  SOURCES reference/chain.cpp reference/garnet_reference.cpp)
+  SOURCES reference/chain.cpp reference/garnet_reference.cpp reference/kinked_chain.cpp
+          reference/tabular_reference.cpp)
 
 if(RKHS_BUILD_EXPERIMENTS)
   rkhs_add_module(experiments

@@ -20,7 +20,7 @@ double NormalPdf(double z) { return std::exp(-0.5 * z * z) / std::sqrt(2.0 * kPi
 
 // P_a at m uniform nodes, with the clipped mass on the end points and trapezoid weights rescaled
 // so each row's interior mass is exact.
-std::vector<Eigen::MatrixXd> TransitionMatrices(const ChainOptions& o, int m) {
+std::vector<Eigen::MatrixXd> NodeTransitions(const ChainOptions& o, int m) {
   const int A = o.num_actions;
   const double h = 1.0 / (m - 1);
   const double sigma = o.noise;
@@ -172,7 +172,7 @@ double ChainProblem::Reward(const Eigen::Ref<const Eigen::VectorXd>& s, int a) c
 
 ChainProblem::Table ChainProblem::Solve(int m) const {
   // The state-independent policy at every node: the generic solve with pi replicated.
-  const std::vector<Eigen::MatrixXd> P = TransitionMatrices(options_, m);
+  const std::vector<Eigen::MatrixXd> P = NodeTransitions(options_, m);
   Eigen::MatrixXd rho(m, options_.num_actions);
   for (int j = 0; j < m; ++j)
     for (int a = 0; a < options_.num_actions; ++a) rho(j, a) = Rho(j / (m - 1.0), a);
@@ -180,6 +180,11 @@ ChainProblem::Table ChainProblem::Solve(int m) const {
   t.m = m;
   t.g = SolveOnNodes(P, pi_.transpose().replicate(m, 1), rho, options_.gamma).second;
   return t;
+}
+
+std::vector<Eigen::MatrixXd> ChainProblem::TransitionMatrices(int m) const {
+  if (m < 2) throw Error("chain: transition matrices: m = " + std::to_string(m) + ": must be >= 2");
+  return NodeTransitions(options_, m);
 }
 
 double ChainProblem::Interpolate(const Table& t, double x, int a) const {
@@ -307,8 +312,8 @@ ChainPolicyEvaluator::ChainPolicyEvaluator(const ChainProblem& problem, int node
   const int coarse = (nodes + 1) / 2;
   nodes_ = Eigen::VectorXd::LinSpaced(nodes, 0.0, 1.0);
   coarse_nodes_ = Eigen::VectorXd::LinSpaced(coarse, 0.0, 1.0);
-  fine_P_ = TransitionMatrices(problem.options(), nodes);
-  coarse_P_ = TransitionMatrices(problem.options(), coarse);
+  fine_P_ = NodeTransitions(problem.options(), nodes);
+  coarse_P_ = NodeTransitions(problem.options(), coarse);
 }
 
 ChainPolicySolution ChainPolicyEvaluator::SolveOn(const std::vector<Eigen::MatrixXd>& P,

@@ -1,7 +1,9 @@
 // The chain reference problem against independent references: its Bellman equation evaluated by
 // a different quadrature (composite Simpson on 10x finer points), Monte-Carlo rollouts of the
 // d-dimensional chain itself (which also checks the exact reduction to one dimension), and its
-// own halved-grid discretization estimate.
+// own halved-grid discretization estimate; the kinked chain (a state-dependent policy, two
+// actions, gamma 0.9, the reward |x - c_a|) against the same quadrature and rollouts, and its
+// finite version against the Nystrom solve on the same nodes.
 #include "rkhs/reference/chain.hpp"
 
 #include <gtest/gtest.h>
@@ -15,6 +17,8 @@
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
+#include "rkhs/reference/kinked_chain.hpp"
+#include "testing/errors.hpp"
 
 namespace rkhs::reference {
 namespace {
@@ -314,6 +318,128 @@ TEST(ChainPolicyEvaluator, SamplesUnderThePolicyAndRefusesBadInput) {
   ChainOptions o2;
   o2.dim = 2;
   EXPECT_THROW(ChainPolicyEvaluator(ChainProblem(o2), 101), Error);
+}
+
+// ---- the kinked chain (kinked_chain.hpp) ---------------------------------------------------
+
+// max over x in {0, 0.01, ..., 1} and a of |Q(x, a) - rho(x, a) - gamma E[V(s') | x, a]|, with
+// Q, pi and V(y) = sum_b pi(b | y) Q(y, b) taken from the problem's public Q() and Policy() only
+// and the expectation by composite Simpson on 20001 points (the clipped atoms exactly):
+// independent of the solver's trapezoid nodes, weights, LU and interpolation.
+double MaxKinkedBellmanResidual(const ReferenceProblem& p, const ChainProblem& chain) {
+  const auto& o = chain.options();
+  const Eigen::MatrixXd y = Eigen::VectorXd::LinSpaced(20001, 0.0, 1.0);
+  const Eigen::VectorXd v = (p.Q(y).array() * p.Policy(y).array()).rowwise().sum();
+  const Eigen::MatrixXd x = Eigen::VectorXd::LinSpaced(101, 0.0, 1.0);
+  const Eigen::MatrixXd q = p.Q(x);
+  double worst = 0.0;
+  for (Eigen::Index i = 0; i < x.rows(); ++i)
+    for (int a = 0; a < o.num_actions; ++a)
+      worst = std::max(worst, std::abs(q(i, a) - chain.Rho(x(i, 0), a) -
+                                       o.gamma * SimpsonNextValue(o, x(i, 0), a, v)));
+  return worst;
+}
+
+TEST(KinkedChainProblem, SatisfiesItsBellmanEquationToDiscretizationAccuracy) {
+  const KinkedChainProblem p{KinkedChainOptions{}};
+  const double residual = MaxKinkedBellmanResidual(p, p.chain());
+  std::printf("kinked chain: max Bellman residual %.2e, halved-grid estimate %.2e\n", residual,
+              p.DiscretizationError());
+  // The trapezoid rule on 1001 nodes is O(h^2) = O(1e-6) relative to the O(1) values (the
+  // kinks of V at c_a = 1/3, 2/3 fall between nodes and keep it O(h^2)); Simpson on 20001
+  // points is far finer (its own O(h^2) at the kinks is ~1e-8). The residual is the solver's
+  // discretization error: below its halved-grid estimate and below 1e-5, two orders under the
+  // smallest errors the sample-complexity sweeps measure (~1e-3).
+  EXPECT_LT(residual, 1e-5);
+  EXPECT_LT(residual, p.DiscretizationError());
+  EXPECT_GT(p.DiscretizationError(), 0.0);
+  // The check can fail: a 33-node solve (h = 1/32) violates the equation by far more.
+  KinkedChainOptions coarse;
+  coarse.nodes = 33;
+  const KinkedChainProblem c(coarse);
+  EXPECT_GT(MaxKinkedBellmanResidual(c, c.chain()), 1e-4);
+}
+
+TEST(KinkedChainProblem, AgreesWithMonteCarloRolloutsOfItsStateDependentPolicy) {
+  const KinkedChainOptions o;
+  const KinkedChainProblem p(o);
+  std::mt19937_64 rng = base::MakeGenerator(13);
+  const int rollouts = 20000, horizon = 300;  // 0.9^300 / (1 - 0.9) = 2e-13: negligible
+  for (const double x0 : {0.05, 1.0 / 3.0, 0.6, 0.97}) {  // 1/3: at action 0's kink
+    for (int a0 = 0; a0 < 2; ++a0) {
+      const double q = p.Q(Eigen::MatrixXd::Constant(1, 1, x0))(0, a0);
+      const auto [mean, se] = MonteCarloReturn(
+          p.chain(), Eigen::VectorXd::Constant(1, x0), a0, rollouts, horizon, rng,
+          [&](const Eigen::VectorXd& s) -> Eigen::VectorXd {
+            return KinkedChainPolicy(o, s.transpose()).row(0).transpose();
+          });
+      std::printf("kinked chain: x0 %.3f a0 %d: Q %.5f, Monte Carlo %.5f (se %.1e)\n", x0, a0, q,
+                  mean, se);
+      // 4 standard errors (fixed seed; a false failure has probability ~6e-5 per point).
+      EXPECT_NEAR(mean, q, 4.0 * se) << "x0 " << x0 << " a0 " << a0 << " se " << se;
+    }
+  }
+}
+
+TEST(KinkedChainProblem, HasTwoActionsAStateDependentPolicyAndQSmoothnessThreeHalves) {
+  const KinkedChainOptions o;
+  const KinkedChainProblem p(o);
+  EXPECT_EQ(p.num_actions(), 2);
+  EXPECT_DOUBLE_EQ(p.gamma(), 0.9);
+  // Q^pi(., a) = |x - c_a| + gamma (C^infinity): in H^s iff s < 3/2 (kinked_chain.hpp).
+  EXPECT_DOUBLE_EQ(p.QSmoothness(), 1.5);
+  const Eigen::MatrixXd pi = p.Policy(Eigen::Vector3d(0.0, 0.5, 1.0));
+  EXPECT_NEAR(pi(0, 1), 0.1 + 0.8 / (1.0 + std::exp(-5.0)), 1e-15);  // mostly right on the left
+  EXPECT_NEAR(pi(1, 1), 0.5, 1e-15);
+  EXPECT_NEAR(pi(2, 1), 0.1 + 0.8 / (1.0 + std::exp(5.0)), 1e-15);
+  EXPECT_LT((pi.rowwise().sum().array() - 1.0).abs().maxCoeff(), 1e-15);
+  // Samples: a ~ pi(. | s), within 5 standard errors; next-action probabilities are pi(. | s').
+  std::mt19937_64 rng = base::MakeGenerator(2);
+  const base::Transitions t = p.Sample(20000, rng);
+  t.Validate();
+  EXPECT_NEAR((t.actions.array() == 1).cast<double>().mean(), p.Policy(t.states).col(1).mean(),
+              5 * std::sqrt(0.25 / 20000));
+  EXPECT_LT((t.next_action_probs - p.Policy(t.next_states)).cwiseAbs().maxCoeff(), 1e-15);
+  EXPECT_EQ(p.LinfGrid().rows(), 20000);
+}
+
+TEST(KinkedChainProblem, FiniteVersionIsTheNystromSolveOnItsNodes) {
+  KinkedChainOptions o;
+  o.states = 21;
+  const TabularReference finite = KinkedChainTabular(o);
+  // ChainPolicyEvaluator on the same 21 nodes solves the same linear system by a dense LU of
+  // its own assembly; tabular::EvaluatePolicy uses a sparse LU: round-off apart (Q ~ 3).
+  o.states = 0;
+  const ChainProblem chain(o.Chain());
+  const ChainPolicyEvaluator ev(chain, 21);
+  const ChainPolicySolution sol = ev.Evaluate(
+      [&](const Eigen::Ref<const Eigen::MatrixXd>& s) { return KinkedChainPolicy(o, s); });
+  EXPECT_LT((finite.q() - ev.Q(sol, ev.nodes())).cwiseAbs().maxCoeff(), 1e-10);
+  EXPECT_EQ(finite.LinfGrid().rows(), 21);
+  std::mt19937_64 rng = base::MakeGenerator(4);
+  const base::Transitions t = finite.Sample(1000, rng);
+  t.Validate();
+  EXPECT_TRUE((t.states.array() == t.states.array().round()).all());  // state indices
+  EXPECT_THROW(finite.Q(Eigen::MatrixXd::Constant(1, 1, 0.5)), Error);
+  EXPECT_EQ(MakeKinkedChain(o)->Describe().rfind("kinked chain gamma", 0), 0u);
+}
+
+TEST(KinkedChainProblem, RefusesBadOptionsNamingTheKey) {
+  const auto error_of = [](const KinkedChainOptions& o) {
+    return testing::ErrorOf([&] { MakeKinkedChain(o); });
+  };
+  KinkedChainOptions o;
+  o.policy_floor = 0.5;
+  EXPECT_NE(error_of(o).find("policy_floor"), std::string::npos) << error_of(o);
+  o = {};
+  o.states = 1;
+  EXPECT_NE(error_of(o).find("states"), std::string::npos) << error_of(o);
+  o = {};
+  o.nodes = 100;
+  EXPECT_NE(error_of(o).find("nodes"), std::string::npos) << error_of(o);
+  o = {};
+  o.states = 5;
+  EXPECT_THROW(KinkedChainProblem{o}, Error);  // the continuous class needs states = 0
 }
 
 }  // namespace

@@ -126,6 +126,10 @@ class ChainProblem final : public ReferenceProblem {
   /// rkhs::Error if a policy's output is not n x A rows of probabilities (within 1e-9).
   base::Transitions SampleUnder(Eigen::Index n, std::mt19937_64& rng, const ChainPolicy& policy,
                                 const ChainPolicy& behavior = {}) const;
+  /// The 1-D solve's P_a at m >= 2 uniform nodes y_j = j / (m - 1), one m x m matrix per action
+  /// (d = 1 dynamics): the clipped mass on the end nodes, the interior by the rescaled trapezoid
+  /// weights, so every row sums to 1 and the nodes with P_a are a finite MDP.
+  std::vector<Eigen::MatrixXd> TransitionMatrices(int m) const;
 
  private:
   struct Table {  // a 1-D solve on m nodes
