@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Sample-complexity plots and slope table of an rkhs experiment of kind sample-complexity.
 
-    sample_complexity.py RESULTS_DIR [--min-n N] [--bootstrap B]
+    sample_complexity.py RESULTS_DIR [--min-n N] [--max-n N] [--bootstrap B]
 
 Reads every complete run's summary.json (one n, one repetition; estimators closed_form, kgd,
 kgd_long with l2_error and linf_error). For each (d, estimator) it fits log error = a + b
@@ -82,11 +82,13 @@ def read_runs(exp_dir):
     return runs
 
 
-def series(runs, dim, estimator, metric, min_n):
+def series(runs, dim, estimator, metric, min_n, max_n=None):
     n, e = [], []
     for s in runs:
         est = s["estimators"].get(estimator)
         if s["dim"] != dim or est is None or est.get(metric) is None or s["n"] < min_n:
+            continue
+        if max_n is not None and s["n"] > max_n:
             continue
         n.append(s["n"])
         e.append(est[metric])
@@ -101,7 +103,7 @@ def geometric_summary(n, e):
     return ns, mid, lo, hi
 
 
-def plot_experiment(exp_dir, min_n=0, bootstrap=2000):
+def plot_experiment(exp_dir, min_n=0, bootstrap=2000, max_n=None):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -126,7 +128,7 @@ def plot_experiment(exp_dir, min_n=0, bootstrap=2000):
                    "estimator": est, "theory_slope": theory}
             have = False
             for ax, metric in zip(axes, ["l2_error", "linf_error"]):
-                n, e = series(runs, dim, est, metric, min_n)
+                n, e = series(runs, dim, est, metric, min_n, max_n)
                 if len(np.unique(n)) < 2:
                     continue
                 have = True
@@ -147,8 +149,8 @@ def plot_experiment(exp_dir, min_n=0, bootstrap=2000):
                             else f"d={dim} L2 theory slope {theory:.3f} (no L-inf theory)")
             if not have:
                 continue
-            n2, l2 = series(runs, dim, est, "l2_error", min_n)
-            n3, li = series(runs, dim, est, "linf_error", min_n)
+            n2, l2 = series(runs, dim, est, "l2_error", min_n, max_n)
+            n3, li = series(runs, dim, est, "linf_error", min_n, max_n)
             if len(l2) == len(li) and len(l2) > 2:
                 k, c = np.polyfit(np.log(l2), np.log(li), 1)
                 row["linf_vs_l2_exponent"] = float(k)
@@ -197,9 +199,10 @@ def main():
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("results_dir")
     parser.add_argument("--min-n", type=int, default=0, help="fit only n >= this")
+    parser.add_argument("--max-n", type=int, default=None, help="fit only n <= this")
     parser.add_argument("--bootstrap", type=int, default=2000)
     args = parser.parse_args()
-    if not plot_experiment(args.results_dir, args.min_n, args.bootstrap):
+    if not plot_experiment(args.results_dir, args.min_n, args.bootstrap, args.max_n):
         sys.exit(1)
 
 

@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <memory>
+#include <vector>
 
 #include "rkhs/base/columns.hpp"
 #include "rkhs/base/error.hpp"
@@ -22,6 +23,7 @@ const base::OptionSchema<SampleComplexityOptions>& SampleComplexityOptions::Sche
           .Add("problem.type", &O::problem, "reference problem")
           .Nest("chain", &O::chain, reference::ChainOptions::Schema())
           .Nest("garnet", &O::garnet, reference::GarnetReferenceOptions::Schema())
+          .Nest("kinked_chain", &O::kinked_chain, reference::KinkedChainOptions::Schema())
           .Add("sample.n", &O::n, "transitions drawn", base::InRange(1, 10'000'000))
           .Add("sample.test_samples", &O::test_samples, "fresh (s, a) draws for the L2 error",
                base::InRange(1, 10'000'000))
@@ -56,7 +58,7 @@ const base::OptionSchema<SampleComplexityOptions>& SampleComplexityOptions::Sche
 
 bool SampleComplexityOptions::IsValid(std::string* why) const {
   if (!Schema().Validate(*this, why)) return false;
-  if (problem == ReferenceType::kChain && (regime == RateRegime::kSobolev) && smoothness == 0.0 &&
+  if (problem != ReferenceType::kGarnet && regime == RateRegime::kSobolev && smoothness == 0.0 &&
       kernel.type != kernels::KernelType::kMatern12 &&
       kernel.type != kernels::KernelType::kMatern32 &&
       kernel.type != kernels::KernelType::kMatern52 &&
@@ -130,8 +132,14 @@ namespace {
 constexpr const char* kKind = "sample-complexity";
 
 std::unique_ptr<reference::ReferenceProblem> MakeProblem(const SampleComplexityOptions& o) {
-  if (o.problem == ReferenceType::kGarnet)
-    return std::make_unique<reference::GarnetReference>(o.garnet);
+  switch (o.problem) {
+    case ReferenceType::kGarnet:
+      return std::make_unique<reference::GarnetReference>(o.garnet);
+    case ReferenceType::kKinkedChain:
+      return reference::MakeKinkedChain(o.kinked_chain);
+    case ReferenceType::kChain:
+      break;
+  }
   return std::make_unique<reference::ChainProblem>(o.chain);
 }
 
@@ -140,6 +148,8 @@ struct Fit {
   std::string name;
   eval::SolveReport report;
   double l2 = std::nan(""), linf = std::nan("");
+  Eigen::VectorXd linf_state;   // the grid state where the L-infinity error is attained
+  Eigen::Index linf_action = 0;  // and the action
   double predict_seconds = 0.0;
 };
 
@@ -162,7 +172,10 @@ Fit FitAndMeasure(const std::string& name, const eval::FixedPointKrr::Options& k
   const auto t0 = std::chrono::steady_clock::now();
   const Eigen::VectorXd pred = solver.expansion().Evaluate(test.states, test.actions);
   f.l2 = std::sqrt((pred - q_test).squaredNorm() / static_cast<double>(q_test.size()));
-  f.linf = (solver.expansion().EvaluateAllActions(grid) - q_grid).cwiseAbs().maxCoeff();
+  Eigen::Index where = 0;
+  f.linf = (solver.expansion().EvaluateAllActions(grid) - q_grid).cwiseAbs().maxCoeff(&where,
+                                                                                    &f.linf_action);
+  f.linf_state = grid.row(where).transpose();
   f.predict_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return f;
 }
@@ -251,6 +264,11 @@ nlohmann::json Execute(const Run<SampleComplexityOptions>& run, const fs::path& 
     nlohmann::json e;
     e["l2_error"] = std::isfinite(f.l2) ? nlohmann::json(f.l2) : nlohmann::json();
     e["linf_error"] = std::isfinite(f.linf) ? nlohmann::json(f.linf) : nlohmann::json();
+    if (std::isfinite(f.linf)) {
+      e["linf_state"] = std::vector<double>(f.linf_state.data(),
+                                            f.linf_state.data() + f.linf_state.size());
+      e["linf_action"] = f.linf_action;
+    }
     e["solver"] = f.report.solver;
     e["iterations"] = f.report.iterations;
     e["fit_seconds"] = f.report.seconds;

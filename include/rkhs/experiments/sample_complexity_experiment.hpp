@@ -1,9 +1,11 @@
 // rkhs/experiments/sample_complexity_experiment.hpp — the experiment kind "sample-complexity"
 // (seed 004's convergence slides): one run draws n transitions of a reference problem
-// (rkhs::reference: the chain on [0,1]^d or a Garnet MDP) with the run's seed, fits fixed-point
+// (rkhs::reference, problem.type: the chain on [0,1]^d, a Garnet MDP, or the kinked chain: a
+// state-dependent policy, two actions, gamma 0.9, the reward |x - c_a|) with the run's seed, fits fixed-point
 // KRR by its closed form and by kernel gradient descent, and measures
 //     l2_error   = ||Q^pi - Q_hat||_{L2(nu x pi)}  on `sample.test_samples` fresh draws (s, a)
-//     linf_error = max |Q^pi - Q_hat|              over the problem's grid x every action.
+//     linf_error = max |Q^pi - Q_hat|              over the problem's grid x every action
+//                                                  (summary: linf_state, linf_action, where).
 // Sweeping sample.n and the seed gives the error-against-n curves whose log-log slopes
 // experiments/plot/sample_complexity.py fits and draws beside the theory's.
 //
@@ -19,9 +21,10 @@
 // The theory slope of the L2 error (summary theory_slope): sobolev and ntk -s/(2s+d); gaussian
 // and tabular -1/2 (log factors dropped). In the sobolev regime s is, as in the seed, the
 // smoothness of Q^pi: rate.smoothness if set, else the reference problem's QSmoothness() (the
-// chain's |x - c_a|^2.5 reward: Q^pi in H^{3-eps}, s = 3; an infinitely smooth Q^pi gives the
-// limit -1/2), the kernel's order only when the problem defines none. In the ntk regime s is
-// the kernel's order. The kernel's own Sobolev order (summary kernel_order): Matern nu gives
+// chain's |x - c_a|^2.5 reward: Q^pi in H^{3-eps}, s = 3; the kinked chain's |x - c_a|: s = 3/2;
+// an infinitely smooth Q^pi gives the limit -1/2), the kernel's order only when the problem
+// defines none. In the ntk regime s is the kernel's order. The ntk and tabular lambda rules and
+// theory slopes are the project's own (the seed gives no rate for them). The kernel's own Sobolev order (summary kernel_order): Matern nu gives
 // nu + d/2; the ReLU NTK on (x, bias) (d + 1)/2 (its RKHS on the sphere S^d is H^{(d+1)/2},
 // Bietti & Mairal 2019; an approximation here since the inputs are not on the sphere).
 // The seed's lambda rule uses s = rate.smoothness or the kernel's order (summary
@@ -54,16 +57,18 @@
 #include "rkhs/kernels/kernels.hpp"
 #include "rkhs/reference/chain.hpp"
 #include "rkhs/reference/garnet_reference.hpp"
+#include "rkhs/reference/kinked_chain.hpp"
 
 namespace rkhs::experiments {
 
-enum class ReferenceType { kChain, kGarnet };
+enum class ReferenceType { kChain, kGarnet, kKinkedChain };
 enum class RateRegime { kGaussian, kSobolev, kTabular, kNtk };
 enum class LambdaRule { kSeed, kPower, kFixed };
 constexpr auto EnumNamesOf(ReferenceType) {
-  return base::EnumTable<ReferenceType, 2>{
-      "reference problem",
-      {{{ReferenceType::kChain, "chain"}, {ReferenceType::kGarnet, "garnet"}}}};
+  return base::EnumTable<ReferenceType, 3>{"reference problem",
+                                           {{{ReferenceType::kChain, "chain"},
+                                             {ReferenceType::kGarnet, "garnet"},
+                                             {ReferenceType::kKinkedChain, "kinked-chain"}}}};
 }
 constexpr auto EnumNamesOf(RateRegime) {
   return base::EnumTable<RateRegime, 4>{"rate regime",
@@ -85,6 +90,7 @@ struct SampleComplexityOptions {
   ReferenceType problem = ReferenceType::kChain;  ///< problem.type
   reference::ChainOptions chain;                  ///< chain.*
   reference::GarnetReferenceOptions garnet;       ///< garnet.*
+  reference::KinkedChainOptions kinked_chain;     ///< kinked_chain.*
   int n = 1024;                                   ///< sample.n: transitions drawn
   int test_samples = 4096;       ///< sample.test_samples: fresh (s, a) draws for the L2 error
   kernels::KernelParams kernel;  ///< kernel.*
