@@ -7,6 +7,7 @@
 #include <cmath>
 #include <fstream>
 #include <string>
+#include <vector>
 
 #include "experiments/kind_run.hpp"
 #include "testing/errors.hpp"
@@ -266,6 +267,57 @@ namespace rkhs::experiments {
 namespace {
 
 using testing::ErrorOf;
+
+// The second reference problem through the kind: the Sobolev theory takes s = 3/2 from the
+// kinked chain's Q^pi (not the Matern-3/2 kernel's order 2), the sup error's place is recorded
+// on the grid, the finite version runs with the delta kernel, and a bad key is named.
+TEST(ExperimentKind, SampleComplexityOnTheKinkedChainTakesItsSmoothnessAndRecordsTheSupsPlace) {
+  const ExperimentKind& kind = FindExperimentKind("sample-complexity");
+  const toml::table config = kind_testing::KindConfig("sample-complexity", R"(
+seed = 1
+[problem]
+type = "kinked-chain"
+[sample]
+n = 256
+test_samples = 500
+[kernel]
+type = "matern32"
+bandwidth = 0.2
+[rate]
+regime = "sobolev"
+lambda_scale = 1e-4
+[kgd]
+enabled = false
+)");
+  rkhs::testing::TempDir dir("sc_kinked");
+  const nlohmann::json summary = kind_testing::ResolveAndExecute(kind, config, dir.path()).summary;
+  EXPECT_EQ(summary.at("problem").get<std::string>().rfind("kinked chain gamma=0.9", 0), 0u);
+  EXPECT_DOUBLE_EQ(summary.at("smoothness").get<double>(), 1.5);
+  EXPECT_DOUBLE_EQ(summary.at("kernel_order").get<double>(), 2.0);
+  EXPECT_DOUBLE_EQ(summary.at("theory_slope").get<double>(), -0.375);  // -s / (2 s + 1)
+  const auto& closed = summary.at("estimators").at("closed_form");
+  ASSERT_EQ(closed.at("termination").get<std::string>(), "converged") << summary.dump();
+  const auto where = closed.at("linf_state").get<std::vector<double>>();
+  ASSERT_EQ(where.size(), 1u);
+  EXPECT_GE(where[0], 0.0);
+  EXPECT_LE(where[0], 1.0);
+  EXPECT_GE(closed.at("linf_error").get<double>(), closed.at("l2_error").get<double>());
+
+  toml::table finite = config;
+  finite.insert_or_assign("kinked_chain", toml::table{{"states", 21}});
+  finite.at_path("kernel").as_table()->insert_or_assign("type", "delta");
+  finite.at_path("rate").as_table()->insert_or_assign("regime", "tabular");
+  rkhs::testing::TempDir dir2("sc_kinked_finite");
+  const nlohmann::json fs = kind_testing::ResolveAndExecute(kind, finite, dir2.path()).summary;
+  EXPECT_EQ(fs.at("problem").get<std::string>().rfind("kinked chain (finite) S=21", 0), 0u);
+  EXPECT_EQ(fs.at("estimators").at("closed_form").at("termination").get<std::string>(),
+            "converged");
+
+  toml::table bad = config;
+  bad.insert_or_assign("kinked_chain", toml::table{{"policy_width", 0.0}});
+  EXPECT_NE(ErrorOf([&] { kind.driver.resolve(bad); }).find("kinked_chain.policy_width"),
+            std::string::npos);
+}
 
 // One short irl-continuous run on analytic CartPole from a demonstration file written as `rkhs irl
 // demos` writes it (here: 3 episodes of the uniform policy): the config resolves, metrics.csv has
