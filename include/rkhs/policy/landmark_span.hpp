@@ -157,7 +157,8 @@ class LandmarkDictionary {
 /// What ReplaceAtoms did.
 struct Replacement {
   std::vector<Eigen::Index> kept;  ///< old positions of the atoms kept, in their (new) order
-  Eigen::Index removed = 0;        ///< atoms removed (= candidates added)
+  Eigen::Index removed = 0;        ///< atoms removed (as many candidates added, unless rounding
+                                   ///< refuses one at the threshold: its slot stays free)
   double kl = 0.0;                 ///< mean KL(pi' || pi) at the check states
   int attempts = 0;                ///< trade sets tried (halved while kl > max_kl)
 };
