@@ -14,6 +14,7 @@
 
 #include "testing/errors.hpp"
 #include "experiments/kind_run.hpp"
+#include "testing/metrics_csv.hpp"
 #include "testing/temp_dir.hpp"
 
 #include "rkhs/base/random.hpp"
@@ -32,16 +33,13 @@ std::vector<std::map<std::string, double>> ReadCsv(const std::string& path) {
   std::ifstream in(path);
   std::string line;
   std::getline(in, line);
-  std::vector<std::string> names;
-  std::stringstream hs(line);
-  for (std::string c; std::getline(hs, c, ',');) names.push_back(c);
+  const std::vector<std::string> names = rkhs::testing::SplitCsvLine(line);
   std::vector<std::map<std::string, double>> rows;
   while (std::getline(in, line)) {
-    std::stringstream ls(line);
+    const std::vector<std::string> cells = rkhs::testing::SplitCsvLine(line);
     std::map<std::string, double> row;
-    size_t i = 0;
-    for (std::string c; std::getline(ls, c, ',') && i < names.size(); ++i)
-      row[names[i]] = c == "nan" ? NAN : std::stod(c);
+    for (size_t i = 0; i < cells.size() && i < names.size(); ++i)
+      row[names[i]] = cells[i] == "nan" ? NAN : std::stod(cells[i]);
     rows.push_back(row);
   }
   return rows;

@@ -12,6 +12,7 @@
 #include "rkhs/experiments/ppo_experiment.hpp"
 #include "rkhs/experiments/runner.hpp"
 #include "rkhs/policy/training_callbacks.hpp"
+#include "testing/metrics_csv.hpp"
 
 namespace rkhs::experiments {
 namespace {
@@ -89,17 +90,14 @@ std::vector<std::string> MetricsWithoutTimings(const fs::path& path) {
   std::ifstream in(path);
   std::string line;
   std::getline(in, line);
-  std::vector<std::string> header;
-  std::stringstream hs(line);
-  for (std::string c; std::getline(hs, c, ',');) header.push_back(c);
+  const std::vector<std::string> header = rkhs::testing::SplitCsvLine(line);
   const auto timing = policy::TimingColumns();
   std::vector<std::string> rows;
   while (std::getline(in, line)) {
-    std::stringstream ls(line);
+    const std::vector<std::string> cells = rkhs::testing::SplitCsvLine(line);
     std::string kept;
-    std::size_t k = 0;
-    for (std::string c; std::getline(ls, c, ','); ++k)
-      if (std::find(timing.begin(), timing.end(), header.at(k)) == timing.end()) kept += c + ",";
+    for (std::size_t k = 0; k < cells.size(); ++k)
+      if (std::find(timing.begin(), timing.end(), header.at(k)) == timing.end()) kept += cells[k] + ",";
     rows.push_back(kept);
   }
   return rows;

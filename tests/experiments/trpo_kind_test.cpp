@@ -22,13 +22,6 @@ namespace {
 
 using testing::ErrorOf;
 
-std::vector<std::string> SplitCsv(const std::string& line) {
-  std::vector<std::string> cells;
-  std::stringstream in(line);
-  for (std::string cell; std::getline(in, cell, ',');) cells.push_back(cell);
-  return cells;
-}
-
 TEST(TrpoKind, RunWritesTheTrpoColumnsAndAPolicyAndRefusesBadValues) {
   const ExperimentKind& kind = FindExperimentKind("trpo");
   const toml::table config = kind_testing::KindConfig("trpo", R"(
@@ -51,7 +44,7 @@ max_kl = 0.005
   std::string header, row;
   std::getline(csv, header);
   rkhs::testing::ExpectPpoMetricsColumns(header);
-  const std::vector<std::string> names = SplitCsv(header);
+  const std::vector<std::string> names = rkhs::testing::SplitCsvLine(header);
   const auto column = [&](const std::string& name) {
     for (std::size_t i = 0; i < names.size(); ++i)
       if (names[i] == name) return i;
@@ -62,7 +55,7 @@ max_kl = 0.005
   int rows = 0;
   while (std::getline(csv, row)) {
     ++rows;
-    const std::vector<std::string> cells = SplitCsv(row);
+    const std::vector<std::string> cells = rkhs::testing::SplitCsvLine(row);
     ASSERT_EQ(cells.size(), names.size());
     EXPECT_EQ(cells[1], std::to_string(512 * rows));
     EXPECT_LE(std::stod(cells[kl]), 0.005);

@@ -1,12 +1,23 @@
 // testing/metrics_csv.hpp — the columns docs/interfaces.md fixes at the start of the metrics.csv
-// of a PPO-style training run (RKHS-PPO's CsvLogger, the ppo and ppo-clip kinds).
+// of a PPO-style training run (RKHS-PPO's CsvLogger, the ppo and ppo-clip kinds), and the one
+// CSV line splitter of the tests that read metrics files.
 #pragma once
 
 #include <gtest/gtest.h>
 
+#include <sstream>
 #include <string>
+#include <vector>
 
 namespace rkhs::testing {
+
+/// The comma-separated cells of one CSV line (no quoting: the metrics files have none).
+inline std::vector<std::string> SplitCsvLine(const std::string& line) {
+  std::vector<std::string> cells;
+  std::stringstream in(line);
+  for (std::string cell; std::getline(in, cell, ',');) cells.push_back(cell);
+  return cells;
+}
 
 /// The first columns of a PPO-style metrics.csv header, in order.
 inline constexpr const char* kPpoMetricsColumns =
