@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <optional>
 #include <utility>
 
 #include "rkhs/base/error.hpp"
@@ -60,6 +61,11 @@ double GailReward(double h, GailForm form) {
 
 double FairlReward(double h) { return std::exp(h) * (-h); }
 
+double FmaxReward(FDivergence divergence, double v) {
+  if (divergence == FDivergence::kForwardKl) return FairlReward(FLogRatio(divergence, v));
+  return FConjugateOfActivation(divergence, v);
+}
+
 double AbsorbingLogRatio(Eigen::Index expert_terminals, Eigen::Index expert_samples,
                          Eigen::Index agent_terminals, Eigen::Index agent_samples) {
   return std::log((static_cast<double>(expert_terminals) + 0.5) /
@@ -72,7 +78,8 @@ const base::OptionSchema<ContinuousIrlOptions>& ContinuousIrlOptions::Schema() {
   using O = ContinuousIrlOptions;
   static const auto schema =
       base::OptionSchema<O>()
-          .Add("irl.update", &O::update, "reward update: functional, gail, airl, fairl")
+          .Add("irl.update", &O::update,
+               "reward update: functional, gail, airl, fairl, f-max, gan-gcl")
           .Add("irl.step", &O::step, "functional: eps of r <- (1 - eps) r + eps beta h",
                base::All(base::Above(0.0), base::InRange(0.0, 1.0)))
           .Add("irl.beta", &O::beta, "functional: beta (the reward's scale)",
@@ -80,6 +87,11 @@ const base::OptionSchema<ContinuousIrlOptions>& ContinuousIrlOptions::Schema() {
           .Add("irl.gail_form", &O::gail_form, "gail: log D or -log(1 - D)")
           .Add("irl.airl_reward", &O::airl_reward,
                "airl: log-ratio (log D - log(1 - D) = f - log pi, the seed's) or shaping (f)")
+          .Add("irl.f_divergence", &O::f_divergence,
+               "f-max: the f-divergence of the discriminator's objective and the reward")
+          .Add("irl.gcl_segment", &O::gcl_segment,
+               "gan-gcl: steps per trajectory segment (0 = whole episodes)",
+               base::InRange(0, 10'000'000))
           .Add("irl.ppo_iterations", &O::ppo_iterations, "RKHS-PPO iterations per IRL iteration",
                base::InRange(1, 100'000))
           .Add("irl.max_expert_samples", &O::max_expert_samples,
@@ -138,6 +150,12 @@ Eigen::VectorXd LearnedReward::StateRewards(const base::Transitions& batch,
         case ContinuousUpdate::kFairl:
           r(i) = FairlReward(h(i));
           break;
+        case ContinuousUpdate::kFmax:
+          r(i) = FmaxReward(divergence_, h(i));
+          break;
+        case ContinuousUpdate::kGanGcl:
+          r(i) = h(i) - (*log_pi)(i);
+          break;
         default:
           r(i) = h(i);
           break;
@@ -182,9 +200,25 @@ void LearnedReward::UpdateFromLogit(const kernels::KernelExpansion& h, double h_
       bias_ = h_bias;
       r_abs_ = FairlReward(h_absorbing);
       break;
+    case ContinuousUpdate::kFmax:
+      f_ = h;
+      bias_ = h_bias;
+      r_abs_ = FmaxReward(divergence_, FOptimalV(divergence_, h_absorbing));
+      break;
     case ContinuousUpdate::kAirl:
       throw Error("LearnedReward: the airl reward is set by SetAirl");
+    case ContinuousUpdate::kGanGcl:
+      throw Error("LearnedReward: the gan-gcl reward is set by SetGanGcl");
   }
+  set_ = true;
+}
+
+void LearnedReward::SetGanGcl(const kernels::KernelExpansion& r, double h_absorbing) {
+  if (update_ != ContinuousUpdate::kGanGcl)
+    throw Error("LearnedReward::SetGanGcl: not a gan-gcl reward");
+  f_ = r;
+  bias_ = 0.0;
+  r_abs_ = h_absorbing;
   set_ = true;
 }
 
@@ -210,6 +244,23 @@ Eigen::VectorXd LogPolicyAt(const policy::SoftmaxPolicy& pi,
   const Eigen::MatrixXd lp = rl::LogSoftmax(pi.Logits(states));
   Eigen::VectorXd out(states.rows());
   for (Eigen::Index i = 0; i < states.rows(); ++i) out(i) = lp(i, actions(i));
+  return out;
+}
+
+std::vector<std::pair<Eigen::Index, Eigen::Index>> TrajectorySegments(const base::Transitions& data,
+                                                                      int max_length) {
+  std::vector<std::pair<Eigen::Index, Eigen::Index>> out;
+  const Eigen::Index n = data.size();
+  Eigen::Index begin = 0;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const bool end = i + 1 == n || data.done(i) > 0.5 ||
+                     (max_length > 0 && i + 1 - begin >= max_length) ||
+                     data.next_states.row(i) != data.states.row(i + 1);
+    if (end) {
+      out.emplace_back(begin, i + 1);
+      begin = i + 1;
+    }
+  }
   return out;
 }
 
@@ -245,7 +296,7 @@ ContinuousIrl::ContinuousIrl(ContinuousIrlOptions options, base::Transitions dem
   demos_.Validate();
   standardizer_ = kernels::Standardizer::Fit(demos_.states);
   reward_ = LearnedReward(options_.update, options_.gail_form, gamma_, options_.absorbing,
-                          options_.airl_reward);
+                          options_.airl_reward, options_.f_divergence);
 }
 
 void ContinuousIrl::Attach(policy::RkhsPpo& trainer) {
@@ -270,10 +321,15 @@ DiscriminatorReport ContinuousIrl::Update(const base::Transitions& agent,
                                           : 0.0;
   if (h_absorbing) *h_absorbing = h_abs;
   const kernels::Kernel k(kernel_);
+  if (options_.update == ContinuousUpdate::kGanGcl)
+    return UpdateGanGcl(agent, agent_log_pi, expert, expert_log_pi, seed, h_abs);
   if (options_.update != ContinuousUpdate::kAirl) {
+    const std::optional<FDivergence> divergence =
+        options_.update == ContinuousUpdate::kFmax ? std::optional(options_.f_divergence)
+                                                   : std::nullopt;
     const KernelDiscriminator D = KernelDiscriminator::Fit(
         kernels::StateActionKernel(k, demos_.num_actions), standardizer_, expert.states,
-        expert.actions, agent.states, agent.actions, options_.discriminator, seed);
+        expert.actions, agent.states, agent.actions, options_.discriminator, seed, divergence);
     reward_.UpdateFromLogit(D.expansion(), D.bias(), h_abs, options_.step, options_.beta);
     FloorAbsorbing(agent, h_abs);
     return D.report();
@@ -316,6 +372,56 @@ DiscriminatorReport ContinuousIrl::Update(const base::Transitions& agent,
   return rep;
 }
 
+DiscriminatorReport ContinuousIrl::UpdateGanGcl(const base::Transitions& agent,
+                                                const Eigen::VectorXd& agent_log_pi,
+                                                const base::Transitions& expert,
+                                                const Eigen::VectorXd& expert_log_pi,
+                                                std::uint64_t seed, double h_abs) {
+  // Trajectory logit sum_t (w^T phi(s_t, a_t) - log pi(a_t|s_t)) - log Z: features summed over
+  // each segment, the offset -sum_t log pi, the constant column for -log Z (file comment).
+  const Eigen::Index ne = expert.size(), na = agent.size();
+  if (agent_log_pi.size() != na || expert_log_pi.size() != ne)
+    throw Error("irl: gan-gcl needs log pi(a|s) on both sample sets");
+  const auto seg_e = TrajectorySegments(expert, options_.gcl_segment);
+  const auto seg_a = TrajectorySegments(agent, options_.gcl_segment);
+  const kernels::StateActionKernel sak(kernels::Kernel(kernel_), demos_.num_actions);
+  const std::uint64_t lseed = base::StreamSeed(seed, base::Stream::kDiscriminator, 0);
+  const Eigen::Index half = options_.discriminator.landmarks / 2;
+  const std::vector<Eigen::Index> le = SampleRows(ne, half, lseed);
+  const std::vector<Eigen::Index> la =
+      SampleRows(na, options_.discriminator.landmarks - half, base::SplitMix64(lseed));
+  Eigen::MatrixXd L(static_cast<Eigen::Index>(le.size() + la.size()), expert.dim());
+  Eigen::VectorXi LA(L.rows());
+  L << expert.states(le, Eigen::all), agent.states(la, Eigen::all);
+  LA << expert.actions(le), agent.actions(la);
+  const NystromFeatureMap map(sak, standardizer_, L, LA);
+  const Eigen::Index p = map.dim();
+  const auto ns = static_cast<Eigen::Index>(seg_e.size() + seg_a.size());
+  Eigen::MatrixXd X = Eigen::MatrixXd::Zero(ns, p + 1);
+  Eigen::VectorXd y(ns), offset(ns);
+  Eigen::Index row = 0;
+  auto add = [&](const base::Transitions& data, const Eigen::VectorXd& log_pi,
+                 const std::vector<std::pair<Eigen::Index, Eigen::Index>>& segs, double label) {
+    const Eigen::MatrixXd phi = map.Map(data.states, data.actions);
+    for (const auto& [b, e] : segs) {
+      X.row(row).head(p) = phi.middleRows(b, e - b).colwise().sum();
+      offset(row) = -log_pi.segment(b, e - b).sum();
+      y(row) = label;
+      ++row;
+    }
+  };
+  add(expert, expert_log_pi, seg_e, 1.0);
+  add(agent, agent_log_pi, seg_a, 0.0);
+  X.col(p).setOnes();
+  DiscriminatorReport rep;
+  const Eigen::VectorXd theta =
+      FitDiscriminator(X, y, offset, options_.discriminator,
+                       base::StreamSeed(seed, base::Stream::kDiscriminator, 1), &rep);
+  reward_.SetGanGcl(map.Expansion(theta.head(p)), h_abs);
+  FloorAbsorbing(agent, h_abs, &agent_log_pi);
+  return rep;
+}
+
 void ContinuousIrl::FloorAbsorbing(const base::Transitions& agent, double h_abs,
                                    const Eigen::VectorXd* agent_log_pi) {
   if (!options_.absorbing || !options_.absorbing_floor || !(h_abs < 0.0)) return;
@@ -328,10 +434,30 @@ void ContinuousIrl::OnRollout(int iteration, const base::Transitions& data) {
   // The last rollout of this IRL iteration: the fresh agent samples of pi_k (the policy now).
   batch_ = data;
   const auto j = static_cast<std::uint64_t>(iteration / options_.ppo_iterations);
-  expert_fit_ = SelectTransitions(
-      demos_, SampleRows(demos_.size(), options_.max_expert_samples,
-                         base::StreamSeed(seed_, base::Stream::kDiscriminator, 2 + j)));
-  if (options_.update == ContinuousUpdate::kAirl) {
+  const std::uint64_t draw = base::StreamSeed(seed_, base::Stream::kDiscriminator, 2 + j);
+  if (options_.update == ContinuousUpdate::kGanGcl) {
+    // Whole segments, drawn in random order while they fit in max_expert_samples (at least
+    // one), kept in file order so that TrajectorySegments finds them again.
+    const auto segs = TrajectorySegments(demos_, options_.gcl_segment);
+    std::vector<std::size_t> chosen;
+    Eigen::Index total = 0;
+    for (Eigen::Index s : SampleRows(static_cast<Eigen::Index>(segs.size()),
+                                     static_cast<Eigen::Index>(segs.size()), draw)) {
+      const auto& [b, e] = segs[static_cast<std::size_t>(s)];
+      if (!chosen.empty() && total + (e - b) > options_.max_expert_samples) continue;
+      chosen.push_back(static_cast<std::size_t>(s));
+      total += e - b;
+    }
+    std::sort(chosen.begin(), chosen.end());
+    std::vector<Eigen::Index> rows;
+    for (std::size_t s : chosen)
+      for (Eigen::Index i = segs[s].first; i < segs[s].second; ++i) rows.push_back(i);
+    expert_fit_ = SelectTransitions(demos_, rows);
+  } else {
+    expert_fit_ =
+        SelectTransitions(demos_, SampleRows(demos_.size(), options_.max_expert_samples, draw));
+  }
+  if (options_.update == ContinuousUpdate::kAirl || options_.update == ContinuousUpdate::kGanGcl) {
     if (trainer_ == nullptr) throw Error("ContinuousIrl: not attached to a trainer");
     batch_log_pi_ = LogPolicyAt(trainer_->policy(), batch_.states, batch_.actions);
     expert_log_pi_ = LogPolicyAt(trainer_->policy(), expert_fit_.states, expert_fit_.actions);

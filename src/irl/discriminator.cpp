@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <numeric>
 #include <random>
 
@@ -39,10 +40,52 @@ Eigen::VectorXd Margins(const Eigen::Ref<const Eigen::MatrixXd>& X,
   return z;
 }
 
-// Class-weighted mean log-loss and balanced accuracy of logits z.
-void Score(const Eigen::VectorXd& z, const Eigen::Ref<const Eigen::VectorXd>& y, double* loss,
-           double* accuracy) {
+// One sample's loss at margin z and its first two derivatives in z (the file comment of the
+// header: the logistic loss, or -g_f(z) for an expert and f*(g_f(z)) for an agent sample).
+struct LossTerms {
+  double value, d1, d2;
+};
+LossTerms SampleLoss(const std::optional<FDivergence>& f, bool expert, double z) {
+  constexpr double kLog2 = 0.69314718055994530942;
+  if (!f) {
+    const double s = expert ? 1.0 : -1.0, p = Sigmoid(z);
+    return {Softplus(-s * z), p - (expert ? 1.0 : 0.0), p * (1.0 - p)};
+  }
+  switch (*f) {
+    case FDivergence::kForwardKl: {
+      if (expert) return {-z, -1.0, 0.0};
+      const double e = std::exp(z - 1.0);
+      return {e, e, e};
+    }
+    case FDivergence::kReverseKl: {
+      if (!expert) return {z - 1.0, 1.0, 0.0};
+      const double e = std::exp(-z);
+      return {e, -e, e};
+    }
+    case FDivergence::kJensenShannon: {
+      const double p = Sigmoid(z);
+      return expert ? LossTerms{Softplus(-z) - kLog2, p - 1.0, p * (1.0 - p)}
+                    : LossTerms{Softplus(z) - kLog2, p, p * (1.0 - p)};
+    }
+    case FDivergence::kSquaredHellinger: {
+      const double e = std::exp(expert ? -z : z);
+      return {e - 1.0, expert ? -e : e, e};
+    }
+    case FDivergence::kPearson:
+      return expert ? LossTerms{-z, -1.0, 0.0} : LossTerms{0.25 * z * z + z, 0.5 * z + 1.0, 0.5};
+  }
+  return {0.0, 0.0, 0.0};
+}
+
+// Class-weighted mean log-loss and balanced accuracy of logits z (for an f-divergence, of the
+// log-ratios FLogRatio(z)).
+void Score(const Eigen::VectorXd& margins, const Eigen::Ref<const Eigen::VectorXd>& y,
+           double* loss, double* accuracy,
+           const std::optional<FDivergence>& divergence = std::nullopt) {
   const Eigen::VectorXd c = ClassWeights(y);
+  Eigen::VectorXd z = margins;
+  if (divergence)
+    for (Eigen::Index i = 0; i < z.size(); ++i) z(i) = FLogRatio(*divergence, z(i));
   double l = 0.0, acc = 0.0;
   for (Eigen::Index i = 0; i < z.size(); ++i) {
     const double s = y(i) > 0.5 ? 1.0 : -1.0;
@@ -69,6 +112,91 @@ Eigen::VectorXd Entries(const Eigen::Ref<const Eigen::VectorXd>& v,
 }
 
 }  // namespace
+
+// ---- f-divergences (the header's table) ----
+double FGenerator(FDivergence f, double u) {
+  const auto xlogx = [](double x) { return x > 0.0 ? x * std::log(x) : 0.0; };
+  switch (f) {
+    case FDivergence::kForwardKl:
+      return xlogx(u);
+    case FDivergence::kReverseKl:
+      return -std::log(u);
+    case FDivergence::kJensenShannon:
+      return xlogx(u) - (u + 1.0) * std::log((u + 1.0) / 2.0);
+    case FDivergence::kSquaredHellinger:
+      return (std::sqrt(u) - 1.0) * (std::sqrt(u) - 1.0);
+    case FDivergence::kPearson:
+      return (u - 1.0) * (u - 1.0);
+  }
+  return 0.0;
+}
+
+double FConjugate(FDivergence f, double t) {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  switch (f) {
+    case FDivergence::kForwardKl:
+      return std::exp(t - 1.0);
+    case FDivergence::kReverseKl:
+      return t < 0.0 ? -1.0 - std::log(-t) : kInf;
+    case FDivergence::kJensenShannon:
+      return t < std::log(2.0) ? -std::log(2.0 - std::exp(t)) : kInf;
+    case FDivergence::kSquaredHellinger:
+      return t < 1.0 ? t / (1.0 - t) : kInf;
+    case FDivergence::kPearson:
+      return 0.25 * t * t + t;
+  }
+  return kInf;
+}
+
+double FActivation(FDivergence f, double v) {
+  switch (f) {
+    case FDivergence::kForwardKl:
+    case FDivergence::kPearson:
+      return v;
+    case FDivergence::kReverseKl:
+      return -std::exp(-v);
+    case FDivergence::kJensenShannon:
+      return std::log(2.0) - Softplus(-v);
+    case FDivergence::kSquaredHellinger:
+      return 1.0 - std::exp(-v);
+  }
+  return v;
+}
+
+double FConjugateOfActivation(FDivergence f, double v) {
+  return SampleLoss(f, /*expert=*/false, v).value;
+}
+
+double FOptimalV(FDivergence f, double log_u) {
+  switch (f) {
+    case FDivergence::kForwardKl:
+      return 1.0 + log_u;
+    case FDivergence::kReverseKl:
+    case FDivergence::kJensenShannon:
+      return log_u;
+    case FDivergence::kSquaredHellinger:
+      return 0.5 * log_u;
+    case FDivergence::kPearson:
+      return 2.0 * std::expm1(log_u);
+  }
+  return log_u;
+}
+
+double FLogRatio(FDivergence f, double v) {
+  switch (f) {
+    case FDivergence::kForwardKl:
+      return v - 1.0;
+    case FDivergence::kReverseKl:
+    case FDivergence::kJensenShannon:
+      return v;
+    case FDivergence::kSquaredHellinger:
+      return 2.0 * v;
+    case FDivergence::kPearson:
+      // u = 1 + v / 2 must be positive; below, the ratio is taken as 1e-300 (log -690.8).
+      return std::log(std::max(1.0 + 0.5 * v, 1e-300));
+  }
+  return v;
+}
 
 std::vector<Eigen::Index> SampleRows(Eigen::Index n, Eigen::Index count, std::uint64_t seed) {
   std::vector<Eigen::Index> idx(static_cast<std::size_t>(n));
@@ -133,23 +261,32 @@ kernels::KernelExpansion NystromFeatureMap::Expansion(
   return e;
 }
 
-// ---- logistic regression ----
+// ---- logistic regression and f-MAX's objectives ----
 double LogisticObjective(const Eigen::Ref<const Eigen::MatrixXd>& X,
                          const Eigen::Ref<const Eigen::VectorXd>& y,
                          const Eigen::Ref<const Eigen::VectorXd>& offset,
                          const Eigen::Ref<const Eigen::VectorXd>& l2,
                          const Eigen::Ref<const Eigen::VectorXd>& theta, Eigen::VectorXd* gradient,
                          Eigen::MatrixXd* hessian) {
+  return ClassObjective(std::nullopt, X, y, offset, l2, theta, gradient, hessian);
+}
+
+double ClassObjective(const std::optional<FDivergence>& divergence,
+                      const Eigen::Ref<const Eigen::MatrixXd>& X,
+                      const Eigen::Ref<const Eigen::VectorXd>& y,
+                      const Eigen::Ref<const Eigen::VectorXd>& offset,
+                      const Eigen::Ref<const Eigen::VectorXd>& l2,
+                      const Eigen::Ref<const Eigen::VectorXd>& theta, Eigen::VectorXd* gradient,
+                      Eigen::MatrixXd* hessian) {
   const Eigen::VectorXd c = ClassWeights(y);
   const Eigen::VectorXd z = Margins(X, offset, theta);
   double J = 0.5 * (l2.array() * theta.array().square()).sum();
   Eigen::VectorXd r(z.size()), curv(z.size());
   for (Eigen::Index i = 0; i < z.size(); ++i) {
-    const double s = y(i) > 0.5 ? 1.0 : -1.0;
-    J += c(i) * Softplus(-s * z(i));
-    const double p = Sigmoid(z(i));
-    r(i) = c(i) * (p - y(i));        // d/dz of c log(1 + exp(-s z))
-    curv(i) = c(i) * p * (1.0 - p);  // d2/dz2
+    const LossTerms t = SampleLoss(divergence, y(i) > 0.5, z(i));
+    J += c(i) * t.value;
+    r(i) = c(i) * t.d1;     // d/dz
+    curv(i) = c(i) * t.d2;  // d2/dz2 (>= 0: every loss is convex in z)
   }
   if (gradient) *gradient = X.transpose() * r + (l2.array() * theta.array()).matrix();
   if (hessian) {
@@ -169,10 +306,21 @@ Eigen::VectorXd FitLogistic(const Eigen::Ref<const Eigen::MatrixXd>& X,
                             const Eigen::Ref<const Eigen::VectorXd>& l2, double tolerance,
                             int max_iterations, int* iterations, bool* converged,
                             double* gradient_norm) {
+  return FitClassObjective(std::nullopt, X, y, offset, l2, tolerance, max_iterations, iterations,
+                           converged, gradient_norm);
+}
+
+Eigen::VectorXd FitClassObjective(const std::optional<FDivergence>& divergence,
+                                  const Eigen::Ref<const Eigen::MatrixXd>& X,
+                                  const Eigen::Ref<const Eigen::VectorXd>& y,
+                                  const Eigen::Ref<const Eigen::VectorXd>& offset,
+                                  const Eigen::Ref<const Eigen::VectorXd>& l2, double tolerance,
+                                  int max_iterations, int* iterations, bool* converged,
+                                  double* gradient_norm) {
   const Eigen::Index p = X.cols();
   Eigen::VectorXd theta = Eigen::VectorXd::Zero(p), g;
   Eigen::MatrixXd H;
-  double J = LogisticObjective(X, y, offset, l2, theta, &g, &H);
+  double J = ClassObjective(divergence, X, y, offset, l2, theta, &g, &H);
   int it = 0;
   bool ok = g.lpNorm<Eigen::Infinity>() <= tolerance;
   while (!ok && it < max_iterations) {
@@ -187,13 +335,13 @@ Eigen::VectorXd FitLogistic(const Eigen::Ref<const Eigen::MatrixXd>& X,
     Eigen::VectorXd next;
     for (int ls = 0; ls < 60; ++ls, t *= 0.5) {
       next = theta + t * dir;
-      Jn = LogisticObjective(X, y, offset, l2, next, nullptr, nullptr);
+      Jn = ClassObjective(divergence, X, y, offset, l2, next, nullptr, nullptr);
       if (std::isfinite(Jn) && Jn <= J + 1e-4 * t * slope) break;
     }
     ++it;
     if (!(Jn <= J)) break;  // no decrease: at the floating-point optimum
     theta = next;
-    J = LogisticObjective(X, y, offset, l2, theta, &g, &H);
+    J = ClassObjective(divergence, X, y, offset, l2, theta, &g, &H);
     ok = g.lpNorm<Eigen::Infinity>() <= tolerance;
   }
   if (iterations) *iterations = it;
@@ -242,7 +390,8 @@ Eigen::VectorXd FitDiscriminator(const Eigen::Ref<const Eigen::MatrixXd>& X,
                                  const Eigen::Ref<const Eigen::VectorXd>& y,
                                  const Eigen::Ref<const Eigen::VectorXd>& offset,
                                  const DiscriminatorOptions& options, std::uint64_t seed,
-                                 DiscriminatorReport* report) {
+                                 DiscriminatorReport* report,
+                                 const std::optional<FDivergence>& divergence) {
   std::string why;
   if (!options.IsValid(&why)) throw Error("discriminator." + why);
   const auto t0 = std::chrono::steady_clock::now();
@@ -291,10 +440,13 @@ Eigen::VectorXd FitDiscriminator(const Eigen::Ref<const Eigen::MatrixXd>& X,
     }
     const Eigen::MatrixXd Xt = Rows(X, train);
     const Eigen::VectorXd yt = Entries(y, train), ot = Entries(offset, train);
-    const Eigen::VectorXd th = FitLogistic(Xt, yt, ot, penalty(l2), options.tolerance,
-                                           options.max_iterations, nullptr, nullptr, nullptr);
-    double loss = 0.0;
-    Score(Margins(Rows(X, held), Entries(offset, held), th), Entries(y, held), &loss, nullptr);
+    const Eigen::VectorXd th =
+        FitClassObjective(divergence, Xt, yt, ot, penalty(l2), options.tolerance,
+                          options.max_iterations, nullptr, nullptr, nullptr);
+    // The held-out objective without the penalty (the log-loss for the logistic loss).
+    const double loss = ClassObjective(divergence, Rows(X, held), Entries(y, held),
+                                       Entries(offset, held), Eigen::VectorXd::Zero(p), th, nullptr,
+                                       nullptr);
     rep.heldout_log_loss.push_back(loss);
     if (loss < best) {
       best = loss;
@@ -303,10 +455,10 @@ Eigen::VectorXd FitDiscriminator(const Eigen::Ref<const Eigen::MatrixXd>& X,
   }
   if (options.l2_points == 1) rep.l2 = options.l2_min;
   rep.heldout = best;
-  const Eigen::VectorXd theta =
-      FitLogistic(X, y, offset, penalty(rep.l2), options.tolerance, options.max_iterations,
-                  &rep.iterations, &rep.converged, &rep.gradient_norm);
-  Score(Margins(X, offset, theta), y, &rep.log_loss, &rep.accuracy);
+  const Eigen::VectorXd theta = FitClassObjective(
+      divergence, X, y, offset, penalty(rep.l2), options.tolerance, options.max_iterations,
+      &rep.iterations, &rep.converged, &rep.gradient_norm);
+  Score(Margins(X, offset, theta), y, &rep.log_loss, &rep.accuracy, divergence);
   rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (report) *report = rep;
   return theta;
@@ -319,7 +471,7 @@ KernelDiscriminator KernelDiscriminator::Fit(
     const Eigen::Ref<const Eigen::VectorXi>& expert_actions,
     const Eigen::Ref<const Eigen::MatrixXd>& agent_states,
     const Eigen::Ref<const Eigen::VectorXi>& agent_actions, const DiscriminatorOptions& options,
-    std::uint64_t seed) {
+    std::uint64_t seed, const std::optional<FDivergence>& divergence) {
   const Eigen::Index ne = expert_states.rows(), na = agent_states.rows();
   if (ne < 2 || na < 2 || expert_actions.size() != ne || agent_actions.size() != na ||
       expert_states.cols() != agent_states.cols())
@@ -348,7 +500,8 @@ KernelDiscriminator KernelDiscriminator::Fit(
   KernelDiscriminator out;
   const Eigen::VectorXd theta =
       FitDiscriminator(X, y, Eigen::VectorXd(), options,
-                       base::StreamSeed(seed, base::Stream::kDiscriminator, 1), &out.report_);
+                       base::StreamSeed(seed, base::Stream::kDiscriminator, 1), &out.report_,
+                       divergence);
   out.expansion_ = map.Expansion(theta.head(map.dim()));
   out.bias_ = theta(map.dim());
   return out;

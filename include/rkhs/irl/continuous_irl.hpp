@@ -19,6 +19,26 @@
 //                  "shaping"      r = f(s, a, s') (the shaped reward without -log pi; the only
 //                                 form before the seed's was added)
 //   fairl        r = exp(h) (-h)                 (the forward-KL reward of FAIRL)
+//   f-max        the discriminator fitted by f-MAX's variational objective J_f of an
+//                f-divergence (f_divergence; discriminator.hpp's table) has output v with
+//                g_f(v) = f'(u) at its optimum, u = rho_E / rho_pi; the reward is f-MAX's
+//                policy objective r = f*(g_f(v)) (u f'(u) - f(u) at the optimum):
+//                  reverse-kl  r = v - 1 = log u - 1      (AIRL's log-ratio up to a constant)
+//                  jensen-shannon  r = softplus(v) - log 2 = -log(1 - D) - log 2 (GAIL's form)
+//                  squared-hellinger  r = exp(v) - 1 = sqrt(u) - 1
+//                  pearson     r = v^2 / 4 + v = u^2 - 1
+//                  forward-kl  f*(g_f(v)) = u has E_pi[u] = 1 whatever pi is (no signal, the
+//                              seed's point), so the reward is FAIRL's exp(h)(-h) on the fitted
+//                              log-ratio h = v - 1
+//   gan-gcl      GAN-GCL's trajectory discriminator D(tau) = exp(f(tau)) / (exp(f(tau)) + q(tau))
+//                with f(tau) = sum_t r(s_t, a_t) - log Z and q(tau) = prod_t pi_k(a_t|s_t) (the
+//                dynamics cancel in the ratio): its logit sum_t r(s_t, a_t) - log Z - sum_t log
+//                pi_k(a_t|s_t) is linear in [w, -log Z] of r = w^T phi(s, a) on state-action
+//                features, so the class-weighted logistic fit is the cost update (its gradient is
+//                half GCL's importance-weighted MaxEnt gradient with sampler mu~ = (p~ + q)/2, the
+//                seed's identity); trajectories are the episodes of each set, cut into segments
+//                of at most gcl_segment steps (0: whole); the reward is the sampler's
+//                entropy-regularized per-step reward r(s, a) - log pi_k(a|s).
 // GAIL, AIRL and FAIRL replace the reward by the new discriminator's; the functional update keeps
 // the previous reward with weight (1 - eps), as one kernel expansion (its centres accumulate:
 // m landmarks per IRL iteration, terms whose weight fell below 1e-12 relative are dropped).
@@ -47,6 +67,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "rkhs/base/enum_names.hpp"
@@ -61,13 +82,15 @@
 
 namespace rkhs::irl {
 
-enum class ContinuousUpdate { kFunctional, kGail, kAirl, kFairl };
+enum class ContinuousUpdate { kFunctional, kGail, kAirl, kFairl, kFmax, kGanGcl };
 constexpr auto EnumNamesOf(ContinuousUpdate) {
-  return base::EnumTable<ContinuousUpdate, 4>{"continuous reward update",
+  return base::EnumTable<ContinuousUpdate, 6>{"continuous reward update",
                                               {{{ContinuousUpdate::kFunctional, "functional"},
                                                 {ContinuousUpdate::kGail, "gail"},
                                                 {ContinuousUpdate::kAirl, "airl"},
-                                                {ContinuousUpdate::kFairl, "fairl"}}}};
+                                                {ContinuousUpdate::kFairl, "fairl"},
+                                                {ContinuousUpdate::kFmax, "f-max"},
+                                                {ContinuousUpdate::kGanGcl, "gan-gcl"}}}};
 }
 
 enum class GailForm { kLogD, kNegLogOneMinusD };
@@ -88,6 +111,9 @@ constexpr auto EnumNamesOf(AirlRewardForm) {
 double GailReward(double h, GailForm form);
 /// FAIRL's reward exp(h) (-h).
 double FairlReward(double h);
+/// f-MAX's reward of a discriminator output v (file comment): f*(g_f(v)), or FAIRL's reward of
+/// h = v - 1 for forward-kl.
+double FmaxReward(FDivergence divergence, double v);
 /// AIRL's shaped reward f = g(s) + gamma (1 - done) phi(s') - phi(s) (airl_reward "shaping").
 inline double AirlReward(double g, double phi_s, double phi_next, double done, double gamma) {
   return g + gamma * (1.0 - done) * phi_next - phi_s;
@@ -124,6 +150,10 @@ struct ContinuousIrlOptions {
   /// can be above the learned rewards of bad states, and the agent then learns to terminate).
   /// Default true.
   bool absorbing_floor = true;
+  /// f-max: the f-divergence (file comment). Default jensen-shannon.
+  FDivergence f_divergence = FDivergence::kJensenShannon;
+  /// gan-gcl: steps per trajectory segment, 0 = whole episodes. Default 0 (the seed's form).
+  int gcl_segment = 0;
   /// Standardize the learned reward on each batch (LearnedReward::Evaluate). Default true: the
   /// policy step Delta_k Q_hat_k is scale-dependent, and raw log-ratios reach -30.
   bool normalize = true;
@@ -141,12 +171,20 @@ class LearnedReward {
  public:
   LearnedReward() = default;
   LearnedReward(ContinuousUpdate update, GailForm form, double gamma, bool absorbing,
-                AirlRewardForm airl_form = AirlRewardForm::kLogRatio)
-      : update_(update), form_(form), airl_form_(airl_form), gamma_(gamma), absorbing_(absorbing) {}
+                AirlRewardForm airl_form = AirlRewardForm::kLogRatio,
+                FDivergence divergence = FDivergence::kJensenShannon)
+      : update_(update),
+        form_(form),
+        airl_form_(airl_form),
+        divergence_(divergence),
+        gamma_(gamma),
+        absorbing_(absorbing) {}
 
-  /// True when the reward needs log pi_k(a|s) of the batch (airl with airl_reward log-ratio).
+  /// True when the reward needs log pi_k(a|s) of the batch (airl with airl_reward log-ratio,
+  /// gan-gcl).
   bool needs_log_pi() const {
-    return update_ == ContinuousUpdate::kAirl && airl_form_ == AirlRewardForm::kLogRatio;
+    return (update_ == ContinuousUpdate::kAirl && airl_form_ == AirlRewardForm::kLogRatio) ||
+           update_ == ContinuousUpdate::kGanGcl;
   }
   /// r(s, a) (airl: r(s, a, s')) of n transitions (raw states), without the absorbing term.
   /// Zero before the first update. log_pi: log pi_k(a_i|s_i) of the policy that collected the
@@ -162,13 +200,17 @@ class LearnedReward {
                            const Eigen::VectorXd* log_pi = nullptr) const;
   void set_absorbing_reward(double r) { r_abs_ = r; }
 
-  /// functional: r <- (1 - eps) r + eps beta h; gail, fairl: r = T(h).
+  /// functional: r <- (1 - eps) r + eps beta h; gail, fairl: r = T(h); f-max: h is the
+  /// discriminator's output v, r = FmaxReward(v) (h_absorbing stays a log-ratio).
   void UpdateFromLogit(const kernels::KernelExpansion& h, double h_bias, double h_absorbing,
                        double eps, double beta);
   /// airl: f = g + gamma phi' - phi (g with bias), r = f - log pi or f (airl_reward), and
   /// r_abs = h_abs.
   void SetAirl(const kernels::KernelExpansion& g, double g_bias,
                const kernels::KernelExpansion& phi, double h_absorbing);
+  /// gan-gcl: the per-step reward r = w^T phi(s, a) as an expansion (r - log pi is the reward
+  /// the policy sees), r_abs = h_abs.
+  void SetGanGcl(const kernels::KernelExpansion& r, double h_absorbing);
 
   /// ||h||_H of the function the reward is built from (functional: of r itself; gail, fairl:
   /// of the logit h; airl: of g), constants excluded.
@@ -181,6 +223,7 @@ class LearnedReward {
   ContinuousUpdate update_ = ContinuousUpdate::kFunctional;
   GailForm form_ = GailForm::kLogD;
   AirlRewardForm airl_form_ = AirlRewardForm::kLogRatio;
+  FDivergence divergence_ = FDivergence::kJensenShannon;
   double gamma_ = 0.99;
   bool absorbing_ = true;
   bool set_ = false;
@@ -231,8 +274,9 @@ class ContinuousIrl final : public policy::IterationCallback {
   policy::CallbackAction OnIteration(const policy::IterationSummary& summary) override;
 
   /// Fits the discriminator on `agent` (with log pi(a|s) of the policy that collected it on
-  /// both sets, for airl: agent_log_pi, expert_log_pi; else empty) and updates the reward.
-  /// Exposed for tests; OnIteration calls it.
+  /// both sets, for airl and gan-gcl: agent_log_pi, expert_log_pi; else empty) and updates the
+  /// reward. gan-gcl cuts both sets into TrajectorySegments (so `expert` must hold whole
+  /// segments in order). Exposed for tests; OnIteration calls it.
   DiscriminatorReport Update(const base::Transitions& agent, const Eigen::VectorXd& agent_log_pi,
                              const base::Transitions& expert, const Eigen::VectorXd& expert_log_pi,
                              std::uint64_t seed, double* h_absorbing);
@@ -245,6 +289,11 @@ class ContinuousIrl final : public policy::IterationCallback {
  private:
   void FloorAbsorbing(const base::Transitions& agent, double h_abs,
                       const Eigen::VectorXd* agent_log_pi = nullptr);
+  DiscriminatorReport UpdateGanGcl(const base::Transitions& agent,
+                                   const Eigen::VectorXd& agent_log_pi,
+                                   const base::Transitions& expert,
+                                   const Eigen::VectorXd& expert_log_pi, std::uint64_t seed,
+                                   double h_abs);
   ContinuousIrlOptions options_;
   base::Transitions demos_;
   kernels::KernelParams kernel_;
@@ -267,6 +316,12 @@ class ContinuousIrl final : public policy::IterationCallback {
 Eigen::VectorXd LogPolicyAt(const policy::SoftmaxPolicy& pi,
                             const Eigen::Ref<const Eigen::MatrixXd>& states,
                             const Eigen::Ref<const Eigen::VectorXi>& actions);
+
+/// The trajectory segments [begin, end) of transitions stored in order: a segment ends at a true
+/// termination (done), where s'_i differs from s_{i+1} (a time-limit cut or another episode), at
+/// the last row, or after max_length steps (max_length > 0).
+std::vector<std::pair<Eigen::Index, Eigen::Index>> TrajectorySegments(const base::Transitions& data,
+                                                                      int max_length);
 
 /// Rows idx of a transitions set (every field that is present).
 base::Transitions SelectTransitions(const base::Transitions& data,

@@ -19,19 +19,62 @@
 //                     stopping heuristics of a quasi-Newton method to tune.
 //   L2                the l2 of a log-spaced grid with the smallest held-out (class-weighted)
 //                     log-loss on a seeded split, then refitted on all samples.
+//
+// f-MAX's discriminator (seed 001; f-GAN, Nowozin et al. 2016) replaces the logistic loss by
+// the variational form of an f-divergence D_f(rho_E || rho_pi) = E_pi[f(u)], u = rho_E / rho_pi:
+// with the output activation T = g_f(v) of f-GAN's table and v = x^T theta + o,
+//                     J_f(theta) = sum_expert c_i (-g_f(v_i)) + sum_agent c_i f*(g_f(v_i))
+//                                  + 1/2 sum_j l2_j theta_j^2,
+// whose unpenalized optimum is g_f(v) = f'(u) (the bound sup_T E_E[T] - E_pi[f*(T)] = D_f is
+// tight there, and -2 J_f = D_f at it). Each loss below is convex in v, so the same Newton
+// iteration solves it:
+//   divergence         f(u)                          g_f(v)            f*(t)            v* (u)
+//   forward-kl         u log u                       v                 exp(t - 1)       1 + log u
+//   reverse-kl         -log u                        -exp(-v)          -1 - log(-t)     log u
+//   jensen-shannon     u log u - (u+1) log((u+1)/2)  log 2 - softplus(-v)  -log(2 - e^t)  log u
+//   squared-hellinger  (sqrt(u) - 1)^2               1 - exp(-v)       t / (1 - t)      log(u) / 2
+//   pearson            (u - 1)^2                     v                 t^2 / 4 + t      2 (u - 1)
+// (Jensen-Shannon's loss is the logistic loss minus log 2 per sample.) FLogRatio inverts v*(u):
+// the log-ratio log u that a fitted v stands for, from which the report's log-loss and accuracy
+// are computed for every loss alike.
 #pragma once
 
 #include <Eigen/Dense>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/options.hpp"
 #include "rkhs/kernels/kernel_expansion.hpp"
 #include "rkhs/kernels/standardizer.hpp"
 #include "rkhs/kernels/state_action_kernel.hpp"
 
 namespace rkhs::irl {
+
+/// The f-divergences of f-MAX (file comment's table).
+enum class FDivergence { kForwardKl, kReverseKl, kJensenShannon, kSquaredHellinger, kPearson };
+constexpr auto EnumNamesOf(FDivergence) {
+  return base::EnumTable<FDivergence, 5>{"f-divergence",
+                                         {{{FDivergence::kForwardKl, "forward-kl"},
+                                           {FDivergence::kReverseKl, "reverse-kl"},
+                                           {FDivergence::kJensenShannon, "jensen-shannon"},
+                                           {FDivergence::kSquaredHellinger, "squared-hellinger"},
+                                           {FDivergence::kPearson, "pearson"}}}};
+}
+/// f(u), u >= 0 (the generator; f(1) = 0).
+double FGenerator(FDivergence f, double u);
+/// f*(t), the convex conjugate (+inf outside its domain).
+double FConjugate(FDivergence f, double t);
+/// T = g_f(v), f-GAN's output activation (maps R into the domain of f*).
+double FActivation(FDivergence f, double v);
+/// f*(g_f(v)) in closed form (the agent sample's loss; no cancellation near dom f*'s edge).
+double FConjugateOfActivation(FDivergence f, double v);
+/// v*(u) with g_f(v*) = f'(u), from log u (the optimal discriminator output).
+double FOptimalV(FDivergence f, double log_u);
+/// log u that v stands for (the inverse of FOptimalV; pearson: -inf for v <= -2).
+double FLogRatio(FDivergence f, double v);
 
 /// Nystrom features of a state-action kernel on fixed landmarks (see the file comment).
 class NystromFeatureMap {
@@ -66,6 +109,15 @@ double LogisticObjective(const Eigen::Ref<const Eigen::MatrixXd>& X,
                          const Eigen::Ref<const Eigen::VectorXd>& l2,
                          const Eigen::Ref<const Eigen::VectorXd>& theta, Eigen::VectorXd* gradient,
                          Eigen::MatrixXd* hessian);
+/// The class-weighted objective of a loss: the logistic J (divergence empty) or f-MAX's J_f (file
+/// comment); arguments as LogisticObjective's.
+double ClassObjective(const std::optional<FDivergence>& divergence,
+                      const Eigen::Ref<const Eigen::MatrixXd>& X,
+                      const Eigen::Ref<const Eigen::VectorXd>& y,
+                      const Eigen::Ref<const Eigen::VectorXd>& offset,
+                      const Eigen::Ref<const Eigen::VectorXd>& l2,
+                      const Eigen::Ref<const Eigen::VectorXd>& theta, Eigen::VectorXd* gradient,
+                      Eigen::MatrixXd* hessian);
 
 struct DiscriminatorOptions {
   /// Landmarks in total, half drawn uniformly from each sample set (all if fewer). Default 300.
@@ -88,13 +140,17 @@ struct DiscriminatorOptions {
 struct DiscriminatorReport {
   double l2 = 0.0;                       ///< the l2 chosen
   std::vector<double> l2_grid;           ///< the grid
-  std::vector<double> heldout_log_loss;  ///< per grid value (class-weighted mean)
+  /// Per grid value, the held-out objective without the penalty (class-weighted mean): the
+  /// log-loss for the logistic loss, J_f (= -D_f / 2 estimated) for an f-divergence.
+  std::vector<double> heldout_log_loss;
   int iterations = 0;                    ///< Newton steps of the final fit (all samples)
   bool converged = false;                ///< the final fit reached the gradient tolerance
   double gradient_norm = 0.0;            ///< |grad J|_inf at the end of the final fit
-  double log_loss = 0.0;  ///< class-weighted mean log-loss of the final fit on all samples
-  double heldout = 0.0;   ///< held-out log-loss at the chosen l2
-  double accuracy = 0.0;  ///< balanced accuracy (logit > 0 = expert) on all samples
+  /// Class-weighted mean log-loss of sigmoid(h) on all samples, h the fitted log-ratio (the
+  /// logit; for an f-divergence FLogRatio of v), so that every loss is scored alike.
+  double log_loss = 0.0;
+  double heldout = 0.0;   ///< heldout_log_loss at the chosen l2
+  double accuracy = 0.0;  ///< balanced accuracy (h > 0 = expert) on all samples
   double seconds = 0.0;
   std::string BriefReport() const;
 };
@@ -106,16 +162,27 @@ Eigen::VectorXd FitLogistic(const Eigen::Ref<const Eigen::MatrixXd>& X,
                             const Eigen::Ref<const Eigen::VectorXd>& l2, double tolerance,
                             int max_iterations, int* iterations, bool* converged,
                             double* gradient_norm);
+/// The same Newton iteration on ClassObjective(divergence, ...).
+Eigen::VectorXd FitClassObjective(const std::optional<FDivergence>& divergence,
+                                  const Eigen::Ref<const Eigen::MatrixXd>& X,
+                                  const Eigen::Ref<const Eigen::VectorXd>& y,
+                                  const Eigen::Ref<const Eigen::VectorXd>& offset,
+                                  const Eigen::Ref<const Eigen::VectorXd>& l2, double tolerance,
+                                  int max_iterations, int* iterations, bool* converged,
+                                  double* gradient_norm);
 
-/// The full fit: l2 by held-out log-loss on a split seeded by `seed`, then a refit on all rows.
-/// X's last column must be the constant 1 (the bias, not penalized). Returns theta (p).
+/// The full fit: l2 by the held-out objective on a split seeded by `seed`, then a refit on all
+/// rows. X's last column must be the constant 1 (the bias, not penalized). Returns theta (p).
+/// divergence: empty for the logistic loss, else f-MAX's J_f.
 Eigen::VectorXd FitDiscriminator(const Eigen::Ref<const Eigen::MatrixXd>& X,
                                  const Eigen::Ref<const Eigen::VectorXd>& y,
                                  const Eigen::Ref<const Eigen::VectorXd>& offset,
                                  const DiscriminatorOptions& options, std::uint64_t seed,
-                                 DiscriminatorReport* report);
+                                 DiscriminatorReport* report,
+                                 const std::optional<FDivergence>& divergence = std::nullopt);
 
-/// A state-action discriminator: h(s, a) = w^T phi(s, a) + b on Nystrom features.
+/// A state-action discriminator: h(s, a) = w^T phi(s, a) + b on Nystrom features (with an
+/// f-divergence, the output v = w^T phi + b of J_f).
 class KernelDiscriminator {
  public:
   KernelDiscriminator() = default;
@@ -129,8 +196,10 @@ class KernelDiscriminator {
                                  const Eigen::Ref<const Eigen::VectorXi>& expert_actions,
                                  const Eigen::Ref<const Eigen::MatrixXd>& agent_states,
                                  const Eigen::Ref<const Eigen::VectorXi>& agent_actions,
-                                 const DiscriminatorOptions& options, std::uint64_t seed);
-  /// h at raw states and actions (n).
+                                 const DiscriminatorOptions& options, std::uint64_t seed,
+                                 const std::optional<FDivergence>& divergence = std::nullopt);
+  /// h at raw states and actions (n); with an f-divergence, the output v (FLogRatio(v) is the
+  /// log-ratio).
   Eigen::VectorXd Logit(const Eigen::Ref<const Eigen::MatrixXd>& states,
                         const Eigen::Ref<const Eigen::VectorXi>& actions) const;
   double bias() const { return bias_; }
