@@ -282,11 +282,23 @@ double ClassObjective(const std::optional<FDivergence>& divergence,
   const Eigen::VectorXd z = Margins(X, offset, theta);
   double J = 0.5 * (l2.array() * theta.array().square()).sum();
   Eigen::VectorXd r(z.size()), curv(z.size());
-  for (Eigen::Index i = 0; i < z.size(); ++i) {
-    const LossTerms t = SampleLoss(divergence, y(i) > 0.5, z(i));
-    J += c(i) * t.value;
-    r(i) = c(i) * t.d1;     // d/dz
-    curv(i) = c(i) * t.d2;  // d2/dz2 (>= 0: every loss is convex in z)
+  if (!divergence) {
+    // The logistic loss written out (as before the f-divergences were added: the same
+    // floating-point operations, so logistic fits are bit-identical to the earlier results).
+    for (Eigen::Index i = 0; i < z.size(); ++i) {
+      const double s = y(i) > 0.5 ? 1.0 : -1.0;
+      J += c(i) * Softplus(-s * z(i));
+      const double p = Sigmoid(z(i));
+      r(i) = c(i) * (p - y(i));        // d/dz of c log(1 + exp(-s z))
+      curv(i) = c(i) * p * (1.0 - p);  // d2/dz2
+    }
+  } else {
+    for (Eigen::Index i = 0; i < z.size(); ++i) {
+      const LossTerms t = SampleLoss(divergence, y(i) > 0.5, z(i));
+      J += c(i) * t.value;
+      r(i) = c(i) * t.d1;     // d/dz
+      curv(i) = c(i) * t.d2;  // d2/dz2 (>= 0: every loss is convex in z)
+    }
   }
   if (gradient) *gradient = X.transpose() * r + (l2.array() * theta.array()).matrix();
   if (hessian) {
@@ -444,9 +456,12 @@ Eigen::VectorXd FitDiscriminator(const Eigen::Ref<const Eigen::MatrixXd>& X,
         FitClassObjective(divergence, Xt, yt, ot, penalty(l2), options.tolerance,
                           options.max_iterations, nullptr, nullptr, nullptr);
     // The held-out objective without the penalty (the log-loss for the logistic loss).
-    const double loss = ClassObjective(divergence, Rows(X, held), Entries(y, held),
-                                       Entries(offset, held), Eigen::VectorXd::Zero(p), th, nullptr,
-                                       nullptr);
+    double loss = 0.0;
+    if (divergence)
+      loss = ClassObjective(divergence, Rows(X, held), Entries(y, held), Entries(offset, held),
+                            Eigen::VectorXd::Zero(p), th, nullptr, nullptr);
+    else
+      Score(Margins(Rows(X, held), Entries(offset, held), th), Entries(y, held), &loss, nullptr);
     rep.heldout_log_loss.push_back(loss);
     if (loss < best) {
       best = loss;
