@@ -48,6 +48,196 @@ kernels::KernelExpansion Concatenate(const kernels::KernelExpansion& a, double w
   return out;
 }
 
+// Gauss-Hermite nodes x_k and weights w_k / sqrt(pi) for E_{e ~ N(0,1)}[g(e)] ~= sum_k w_k g(sqrt(2)
+// x_k), by Golub-Welsch (the eigenvalues of the Jacobi matrix of the Hermite polynomials).
+struct GaussHermite {
+  Eigen::VectorXd nodes, weights;
+  explicit GaussHermite(int n) {
+    Eigen::MatrixXd J = Eigen::MatrixXd::Zero(n, n);
+    for (int k = 1; k < n; ++k) J(k, k - 1) = J(k - 1, k) = std::sqrt(k / 2.0);
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(J);
+    nodes = std::sqrt(2.0) * eig.eigenvalues();
+    weights = eig.eigenvectors().row(0).transpose().array().square();  // sums to 1
+  }
+};
+const GaussHermite& Hermite16() {
+  static const GaussHermite gh(16);
+  return gh;
+}
+
+double Sigmoid(double z) {
+  return z >= 0 ? 1.0 / (1.0 + std::exp(-z)) : std::exp(z) / (1.0 + std::exp(z));
+}
+
+// VAIRL's design: AIRL's X = [psi, gamma (1 - done) psi' - psi, 1], the state features at s and s',
+// labels, offsets -log pi.
+struct VairlDesign {
+  const Eigen::MatrixXd& X;
+  const Eigen::MatrixXd& psi;
+  const Eigen::MatrixXd& psi_next;
+  const Eigen::VectorXd& done;
+  const Eigen::VectorXd& y;
+  const Eigen::VectorXd& offset;
+  double gamma;
+};
+
+// The Lagrangian of VAIRL at fixed beta and sigma (continuous_irl.hpp's comment), with its
+// gradient and Hessian in theta = [a_g, a_h, b]; *kl gets the mixture-mean KL.
+double VairlObjective(const VairlDesign& d, const Eigen::VectorXd& c, double beta, double sigma,
+                      double l2, const Eigen::VectorXd& theta, Eigen::VectorXd* gradient,
+                      Eigen::MatrixXd* hessian, double* kl, double* loss) {
+  const Eigen::Index n = d.X.rows(), p = d.psi.cols();
+  const Eigen::VectorXd m = d.X * theta + d.offset;
+  const Eigen::VectorXd mu_g = d.psi * theta.head(p), mu_h = d.psi * theta.segment(p, p),
+                        mu_hn = d.psi_next * theta.segment(p, p);
+  const double kl_sigma = GaussianKlToPrior(0.0, sigma);
+  double J = 0.5 * l2 * theta.head(2 * p).squaredNorm(), L = 0.0, K = 0.0;
+  Eigen::VectorXd r(n), curv(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double nd = 1.0 - d.done(i);
+    const double s = sigma * std::sqrt(2.0 + d.gamma * d.gamma * nd);
+    double d1 = 0.0, d2 = 0.0;
+    L += c(i) * ExpectedLogLoss(m(i), s, d.y(i) > 0.5, &d1, &d2);
+    r(i) = c(i) * d1;
+    curv(i) = c(i) * d2;
+    K += c(i) * (0.5 * (mu_g(i) * mu_g(i) + mu_h(i) * mu_h(i) + nd * mu_hn(i) * mu_hn(i)) +
+                 (2.0 + nd) * kl_sigma);
+  }
+  J += L + beta * K;
+  if (kl) *kl = K;
+  if (loss) *loss = L;
+  if (gradient) {
+    Eigen::VectorXd g = d.X.transpose() * r;
+    g.head(2 * p) += l2 * theta.head(2 * p);
+    const Eigen::VectorXd nd = (1.0 - d.done.array()).matrix();
+    g.head(p) += beta * (d.psi.transpose() * c.cwiseProduct(mu_g));
+    g.segment(p, p) += beta * (d.psi.transpose() * c.cwiseProduct(mu_h) +
+                               d.psi_next.transpose() * c.cwiseProduct(nd).cwiseProduct(mu_hn));
+    *gradient = g;
+  }
+  if (hessian) {
+    const Eigen::MatrixXd Xw = curv.cwiseSqrt().asDiagonal() * d.X;
+    Eigen::MatrixXd H = Xw.transpose() * Xw;
+    H.diagonal().head(2 * p).array() += l2;
+    if (beta > 0.0) {
+      const Eigen::MatrixXd Pw = c.cwiseSqrt().asDiagonal() * d.psi;
+      const Eigen::MatrixXd PPw =
+          c.cwiseProduct((1.0 - d.done.array()).matrix()).cwiseSqrt().asDiagonal() * d.psi_next;
+      const Eigen::MatrixXd G = Pw.transpose() * Pw;
+      H.block(0, 0, p, p) += beta * G;
+      H.block(p, p, p, p) += beta * (G + PPw.transpose() * PPw);
+    }
+    *hessian = H;
+  }
+  return J;
+}
+
+// Newton with a backtracking line search on VairlObjective from theta (in place).
+void VairlNewton(const VairlDesign& d, const Eigen::VectorXd& c, double beta, double sigma,
+                 double l2, double tolerance, int max_iterations, Eigen::VectorXd* theta,
+                 int* iterations, bool* converged, double* gradient_norm) {
+  Eigen::VectorXd g;
+  Eigen::MatrixXd H;
+  double J = VairlObjective(d, c, beta, sigma, l2, *theta, &g, &H, nullptr, nullptr);
+  int it = 0;
+  bool ok = g.lpNorm<Eigen::Infinity>() <= tolerance;
+  while (!ok && it < max_iterations) {
+    H.diagonal().array() += 1e-12;
+    Eigen::LLT<Eigen::MatrixXd> llt(H);
+    if (llt.info() != Eigen::Success) break;
+    const Eigen::VectorXd dir = -llt.solve(g);
+    const double slope = g.dot(dir);
+    double t = 1.0, Jn = 0.0;
+    Eigen::VectorXd next;
+    bool armijo = false;
+    for (int ls = 0; ls < 30; ++ls, t *= 0.5) {
+      next = *theta + t * dir;
+      Jn = VairlObjective(d, c, beta, sigma, l2, next, nullptr, nullptr, nullptr, nullptr);
+      if (std::isfinite(Jn) && Jn <= J + 1e-4 * t * slope) {
+        armijo = true;
+        break;
+      }
+    }
+    ++it;
+    // No sufficient decrease within 30 halvings: the decrease is below the objective's round-off
+    // (the floating-point optimum); stop instead of crawling.
+    if (!armijo) break;
+    *theta = next;
+    J = VairlObjective(d, c, beta, sigma, l2, *theta, &g, &H, nullptr, nullptr);
+    ok = g.lpNorm<Eigen::Infinity>() <= tolerance;
+  }
+  if (iterations) *iterations = it;
+  if (converged) *converged = ok;
+  if (gradient_norm) *gradient_norm = g.lpNorm<Eigen::Infinity>();
+}
+
+// VAIRL's discriminator (continuous_irl.hpp): sigma by golden section on log sigma in [1e-3, 3]
+// (the inner Newton warm-started from the previous point), then one dual step on beta.
+Eigen::VectorXd FitVairl(const VairlDesign& d, const ContinuousIrlOptions& o, double beta,
+                         DiscriminatorReport* report) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const Eigen::Index n = d.X.rows();
+  Eigen::VectorXd c(n);
+  const double n1 = d.y.sum(), n0 = static_cast<double>(n) - n1;
+  if (n1 < 1 || n0 < 1) throw Error("irl: vairl needs expert and agent samples");
+  for (Eigen::Index i = 0; i < n; ++i) c(i) = d.y(i) > 0.5 ? 0.5 / n1 : 0.5 / n0;
+  const double l2 = o.discriminator.l2_min, tol = o.discriminator.tolerance;
+  const int max_it = o.discriminator.max_iterations;
+  Eigen::VectorXd theta = Eigen::VectorXd::Zero(d.X.cols());
+  // The search's inner fits stop at a looser tolerance (1e-7: the objective is then within
+  // ~1e-14 of its minimum, far below the differences the search compares); the final fit at
+  // the configured one.
+  auto value = [&](double log_sigma) {
+    VairlNewton(d, c, beta, std::exp(log_sigma), l2, std::max(tol, 1e-7), max_it, &theta, nullptr,
+                nullptr, nullptr);
+    return VairlObjective(d, c, beta, std::exp(log_sigma), l2, theta, nullptr, nullptr, nullptr,
+                          nullptr);
+  };
+  // Golden section: 20 steps shrink the bracket of width log(3000) = 8.0 to 8.0 * 0.618^20 ~
+  // 5e-4 in log sigma (sigma to 0.05%).
+  constexpr double kPhi = 0.61803398874989485;
+  double lo = std::log(1e-3), hi = std::log(3.0);
+  double x1 = hi - kPhi * (hi - lo), x2 = lo + kPhi * (hi - lo);
+  double f1 = value(x1), f2 = value(x2);
+  for (int k = 0; k < 20; ++k) {
+    if (f1 <= f2) {
+      hi = x2;
+      x2 = x1;
+      f2 = f1;
+      x1 = hi - kPhi * (hi - lo);
+      f1 = value(x1);
+    } else {
+      lo = x1;
+      x1 = x2;
+      f1 = f2;
+      x2 = lo + kPhi * (hi - lo);
+      f2 = value(x2);
+    }
+  }
+  const double sigma = std::exp(0.5 * (lo + hi));
+  DiscriminatorReport rep;
+  VairlNewton(d, c, beta, sigma, l2, tol, max_it, &theta, &rep.iterations, &rep.converged,
+              &rep.gradient_norm);
+  double kl = 0.0, loss = 0.0;
+  VairlObjective(d, c, beta, sigma, l2, theta, nullptr, nullptr, &kl, &loss);
+  rep.l2 = l2;
+  rep.l2_grid = {l2};
+  rep.heldout_log_loss = {std::nan("")};
+  rep.heldout = std::nan("");
+  rep.log_loss = loss;  // the expected log-loss under the encoders' noise
+  const Eigen::VectorXd m = d.X * theta + d.offset;
+  double acc = 0.0;
+  for (Eigen::Index i = 0; i < n; ++i) acc += c(i) * (((d.y(i) > 0.5) == (m(i) > 0)) ? 1.0 : 0.0);
+  rep.accuracy = acc;
+  rep.bottleneck_beta = beta;
+  rep.bottleneck_kl = kl;
+  rep.encoder_sigma = sigma;
+  rep.bottleneck_beta_next = std::max(0.0, beta + o.vairl_beta_step * (kl - o.vairl_ic));
+  rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (report) *report = rep;
+  return theta;
+}
+
 Eigen::Index Terminals(const base::Transitions& t) {
   return static_cast<Eigen::Index>((t.done.array() > 0.5).count());
 }
@@ -60,6 +250,21 @@ double GailReward(double h, GailForm form) {
 }
 
 double FairlReward(double h) { return std::exp(h) * (-h); }
+
+double ExpectedLogLoss(double m, double s, bool expert, double* d1, double* d2) {
+  const GaussHermite& gh = Hermite16();
+  const double y = expert ? 1.0 : -1.0;
+  double v = 0.0, g = 0.0, h = 0.0;
+  for (Eigen::Index k = 0; k < gh.nodes.size(); ++k) {
+    const double z = m + s * gh.nodes(k), w = gh.weights(k), p = Sigmoid(z);
+    v += w * Softplus(-y * z);
+    g += w * (p - (expert ? 1.0 : 0.0));
+    h += w * p * (1.0 - p);
+  }
+  if (d1) *d1 = g;
+  if (d2) *d2 = h;
+  return v;
+}
 
 double FmaxReward(FDivergence divergence, double v) {
   if (divergence == FDivergence::kForwardKl) return FairlReward(FLogRatio(divergence, v));
@@ -79,7 +284,7 @@ const base::OptionSchema<ContinuousIrlOptions>& ContinuousIrlOptions::Schema() {
   static const auto schema =
       base::OptionSchema<O>()
           .Add("irl.update", &O::update,
-               "reward update: functional, gail, airl, fairl, f-max, gan-gcl")
+               "reward update: functional, gail, airl, fairl, f-max, gan-gcl, vairl")
           .Add("irl.step", &O::step, "functional: eps of r <- (1 - eps) r + eps beta h",
                base::All(base::Above(0.0), base::InRange(0.0, 1.0)))
           .Add("irl.beta", &O::beta, "functional: beta (the reward's scale)",
@@ -92,6 +297,14 @@ const base::OptionSchema<ContinuousIrlOptions>& ContinuousIrlOptions::Schema() {
           .Add("irl.gcl_segment", &O::gcl_segment,
                "gan-gcl: steps per trajectory segment (0 = whole episodes)",
                base::InRange(0, 10'000'000))
+          .Add("irl.vairl_ic", &O::vairl_ic,
+               "vairl: the information bound I_c [nats per sample] of the bottleneck",
+               base::FiniteAbove(0.0))
+          .Add("irl.vairl_beta", &O::vairl_beta, "vairl: the dual variable beta at the first fit",
+               base::FiniteAtLeast(0.0))
+          .Add("irl.vairl_beta_step", &O::vairl_beta_step,
+               "vairl: the dual step size of beta <- max(0, beta + step (KL - I_c)); 0 = fixed",
+               base::FiniteAtLeast(0.0))
           .Add("irl.ppo_iterations", &O::ppo_iterations, "RKHS-PPO iterations per IRL iteration",
                base::InRange(1, 100'000))
           .Add("irl.max_expert_samples", &O::max_expert_samples,
@@ -130,7 +343,7 @@ Eigen::VectorXd LearnedReward::StateRewards(const base::Transitions& batch,
   }
   Eigen::VectorXd r = Eigen::VectorXd::Zero(n);
   if (!set_) return r;
-  if (update_ == ContinuousUpdate::kAirl) {
+  if (is_airl()) {
     const Eigen::VectorXi zeros = Eigen::VectorXi::Zero(n);
     const Eigen::VectorXd g = f_.Evaluate(batch.states, zeros);
     const Eigen::VectorXd phi_s = phi_.Evaluate(batch.states, zeros);
@@ -206,7 +419,8 @@ void LearnedReward::UpdateFromLogit(const kernels::KernelExpansion& h, double h_
       r_abs_ = FmaxReward(divergence_, FOptimalV(divergence_, h_absorbing));
       break;
     case ContinuousUpdate::kAirl:
-      throw Error("LearnedReward: the airl reward is set by SetAirl");
+    case ContinuousUpdate::kVairl:
+      throw Error("LearnedReward: the airl and vairl rewards are set by SetAirl");
     case ContinuousUpdate::kGanGcl:
       throw Error("LearnedReward: the gan-gcl reward is set by SetGanGcl");
   }
@@ -224,7 +438,7 @@ void LearnedReward::SetGanGcl(const kernels::KernelExpansion& r, double h_absorb
 
 void LearnedReward::SetAirl(const kernels::KernelExpansion& g, double g_bias,
                             const kernels::KernelExpansion& phi, double h_absorbing) {
-  if (update_ != ContinuousUpdate::kAirl) throw Error("LearnedReward::SetAirl: not an airl reward");
+  if (!is_airl()) throw Error("LearnedReward::SetAirl: not an airl or vairl reward");
   f_ = g;
   bias_ = g_bias;
   phi_ = phi;
@@ -297,6 +511,7 @@ ContinuousIrl::ContinuousIrl(ContinuousIrlOptions options, base::Transitions dem
   standardizer_ = kernels::Standardizer::Fit(demos_.states);
   reward_ = LearnedReward(options_.update, options_.gail_form, gamma_, options_.absorbing,
                           options_.airl_reward, options_.f_divergence);
+  vairl_beta_ = options_.vairl_beta;
 }
 
 void ContinuousIrl::Attach(policy::RkhsPpo& trainer) {
@@ -323,7 +538,7 @@ DiscriminatorReport ContinuousIrl::Update(const base::Transitions& agent,
   const kernels::Kernel k(kernel_);
   if (options_.update == ContinuousUpdate::kGanGcl)
     return UpdateGanGcl(agent, agent_log_pi, expert, expert_log_pi, seed, h_abs);
-  if (options_.update != ContinuousUpdate::kAirl) {
+  if (options_.update != ContinuousUpdate::kAirl && options_.update != ContinuousUpdate::kVairl) {
     const std::optional<FDivergence> divergence =
         options_.update == ContinuousUpdate::kFmax ? std::optional(options_.f_divergence)
                                                    : std::nullopt;
@@ -338,7 +553,8 @@ DiscriminatorReport ContinuousIrl::Update(const base::Transitions& agent,
   // parameters [w_g, w_phi, b] of g = w_g^T psi + b and phi = w_phi^T psi on state features psi.
   const Eigen::Index ne = expert.size(), na = agent.size();
   if (agent_log_pi.size() != na || expert_log_pi.size() != ne)
-    throw Error("irl: airl needs log pi(a|s) on both sample sets");
+    throw Error("irl: " + std::string(base::EnumName(options_.update)) +
+                " needs log pi(a|s) on both sample sets");
   const kernels::StateActionKernel sk(k, 1);
   Eigen::MatrixXd S(ne + na, expert.dim()), NS(ne + na, expert.dim());
   S << expert.states, agent.states;
@@ -363,9 +579,15 @@ DiscriminatorReport ContinuousIrl::Update(const base::Transitions& agent,
   X.middleCols(p, p) = gamma_ * ((1.0 - done.array()).matrix().asDiagonal() * psi_next) - psi;
   X.col(2 * p).setOnes();
   DiscriminatorReport rep;
-  const Eigen::VectorXd theta =
-      FitDiscriminator(X, y, offset, options_.discriminator,
-                       base::StreamSeed(seed, base::Stream::kDiscriminator, 1), &rep);
+  Eigen::VectorXd theta;
+  if (options_.update == ContinuousUpdate::kVairl) {
+    VairlDesign design{X, psi, psi_next, done, y, offset, gamma_};
+    theta = FitVairl(design, options_, vairl_beta_, &rep);
+    vairl_beta_ = rep.bottleneck_beta_next;
+  } else {
+    theta = FitDiscriminator(X, y, offset, options_.discriminator,
+                             base::StreamSeed(seed, base::Stream::kDiscriminator, 1), &rep);
+  }
   reward_.SetAirl(map.Expansion(theta.head(p)), theta(2 * p), map.Expansion(theta.segment(p, p)),
                   h_abs);
   FloorAbsorbing(agent, h_abs, &agent_log_pi);
@@ -457,7 +679,8 @@ void ContinuousIrl::OnRollout(int iteration, const base::Transitions& data) {
     expert_fit_ =
         SelectTransitions(demos_, SampleRows(demos_.size(), options_.max_expert_samples, draw));
   }
-  if (options_.update == ContinuousUpdate::kAirl || options_.update == ContinuousUpdate::kGanGcl) {
+  if (options_.update == ContinuousUpdate::kAirl || options_.update == ContinuousUpdate::kVairl ||
+      options_.update == ContinuousUpdate::kGanGcl) {
     if (trainer_ == nullptr) throw Error("ContinuousIrl: not attached to a trainer");
     batch_log_pi_ = LogPolicyAt(trainer_->policy(), batch_.states, batch_.actions);
     expert_log_pi_ = LogPolicyAt(trainer_->policy(), expert_fit_.states, expert_fit_.actions);

@@ -39,6 +39,19 @@
 //                seed's identity); trajectories are the episodes of each set, cut into segments
 //                of at most gcl_segment steps (0: whole); the reward is the sampler's
 //                entropy-regularized per-step reward r(s, a) - log pi_k(a|s).
+//   vairl        AIRL with a variational discriminator bottleneck (Peng et al. 2019): stochastic
+//                encodings z_g ~ N(mu_g(s), sigma^2), z_h ~ N(mu_h(s), sigma^2), z_h' ~
+//                N(mu_h(s'), sigma^2) with means linear in the state features (mu_g = a_g^T
+//                psi, mu_h = a_h^T psi) and identity decoders, f = z_g + b + gamma (1 - done)
+//                z_h' - z_h, D = exp(f) / (exp(f) + pi(a|s)). The discriminator minimizes the
+//                expected class-weighted log-loss E_z[...] (f is Gaussian given s, s': its mean
+//                AIRL's logit, its variance sigma^2 (2 + gamma^2 (1 - done)); Gauss-Hermite
+//                quadrature, 16 nodes) plus beta (E_mix[KL(E(z|s, s') || N(0, I))] - I_c) on
+//                the even mixture of the sets, and l2_min |a|^2 / 2: for fixed beta and sigma
+//                a convex problem in [a_g, a_h, b] (Newton), sigma by golden section on log
+//                sigma in [1e-3, 3] (20 steps, the inner Newton warm-started). Then the dual step beta <- max(0, beta + vairl_beta_step
+//                (KL - I_c)), beta carried to the next IRL iteration. The reward is AIRL's
+//                (airl_reward) at the encoders' means.
 // GAIL, AIRL and FAIRL replace the reward by the new discriminator's; the functional update keeps
 // the previous reward with weight (1 - eps), as one kernel expansion (its centres accumulate:
 // m landmarks per IRL iteration, terms whose weight fell below 1e-12 relative are dropped).
@@ -62,6 +75,7 @@
 #pragma once
 
 #include <Eigen/Dense>
+#include <cmath>
 #include <cstdint>
 #include <limits>
 #include <memory>
@@ -82,15 +96,16 @@
 
 namespace rkhs::irl {
 
-enum class ContinuousUpdate { kFunctional, kGail, kAirl, kFairl, kFmax, kGanGcl };
+enum class ContinuousUpdate { kFunctional, kGail, kAirl, kFairl, kFmax, kGanGcl, kVairl };
 constexpr auto EnumNamesOf(ContinuousUpdate) {
-  return base::EnumTable<ContinuousUpdate, 6>{"continuous reward update",
+  return base::EnumTable<ContinuousUpdate, 7>{"continuous reward update",
                                               {{{ContinuousUpdate::kFunctional, "functional"},
                                                 {ContinuousUpdate::kGail, "gail"},
                                                 {ContinuousUpdate::kAirl, "airl"},
                                                 {ContinuousUpdate::kFairl, "fairl"},
                                                 {ContinuousUpdate::kFmax, "f-max"},
-                                                {ContinuousUpdate::kGanGcl, "gan-gcl"}}}};
+                                                {ContinuousUpdate::kGanGcl, "gan-gcl"},
+                                                {ContinuousUpdate::kVairl, "vairl"}}}};
 }
 
 enum class GailForm { kLogD, kNegLogOneMinusD };
@@ -123,6 +138,15 @@ inline double AirlLogRatioReward(double g, double phi_s, double phi_next, double
                                  double log_pi) {
   return AirlReward(g, phi_s, phi_next, done, gamma) - log_pi;
 }
+/// E_{e ~ N(0, 1)}[log(1 + exp(-y (m + s e)))] (y = +1 for an expert sample, -1 for an agent
+/// sample) by 16-node Gauss-Hermite quadrature, with its first two derivatives in m (may be
+/// null): VAIRL's expected log-loss of a Gaussian logit. s >= 0.
+double ExpectedLogLoss(double m, double s, bool expert, double* d1 = nullptr,
+                       double* d2 = nullptr);
+/// KL(N(mu, sigma^2) || N(0, 1)) = (mu^2 + sigma^2 - 1 - log sigma^2) / 2.
+inline double GaussianKlToPrior(double mu, double sigma) {
+  return 0.5 * (mu * mu + sigma * sigma - 1.0 - 2.0 * std::log(sigma));
+}
 /// The absorbing state's log occupancy ratio from termination counts (file comment).
 double AbsorbingLogRatio(Eigen::Index expert_terminals, Eigen::Index expert_samples,
                          Eigen::Index agent_terminals, Eigen::Index agent_samples);
@@ -154,6 +178,12 @@ struct ContinuousIrlOptions {
   FDivergence f_divergence = FDivergence::kJensenShannon;
   /// gan-gcl: steps per trajectory segment, 0 = whole episodes. Default 0 (the seed's form).
   int gcl_segment = 0;
+  /// vairl: the information bound I_c [nats per sample]. Default 0.5 (the bottleneck paper's
+  /// value for imitation).
+  double vairl_ic = 0.5;
+  /// vairl: beta at the first fit, and the dual step size (0 keeps beta fixed). Defaults 0, 0.1.
+  double vairl_beta = 0.0;
+  double vairl_beta_step = 0.1;
   /// Standardize the learned reward on each batch (LearnedReward::Evaluate). Default true: the
   /// policy step Delta_k Q_hat_k is scale-dependent, and raw log-ratios reach -30.
   bool normalize = true;
@@ -180,11 +210,15 @@ class LearnedReward {
         gamma_(gamma),
         absorbing_(absorbing) {}
 
-  /// True when the reward needs log pi_k(a|s) of the batch (airl with airl_reward log-ratio,
-  /// gan-gcl).
+  /// True when the reward needs log pi_k(a|s) of the batch (airl and vairl with airl_reward
+  /// log-ratio, gan-gcl).
   bool needs_log_pi() const {
-    return (update_ == ContinuousUpdate::kAirl && airl_form_ == AirlRewardForm::kLogRatio) ||
+    return (is_airl() && airl_form_ == AirlRewardForm::kLogRatio) ||
            update_ == ContinuousUpdate::kGanGcl;
+  }
+  /// airl or vairl: the reward has AIRL's structure g + gamma phi' - phi.
+  bool is_airl() const {
+    return update_ == ContinuousUpdate::kAirl || update_ == ContinuousUpdate::kVairl;
   }
   /// r(s, a) (airl: r(s, a, s')) of n transitions (raw states), without the absorbing term.
   /// Zero before the first update. log_pi: log pi_k(a_i|s_i) of the policy that collected the
@@ -289,6 +323,11 @@ class ContinuousIrl final : public policy::IterationCallback {
  private:
   void FloorAbsorbing(const base::Transitions& agent, double h_abs,
                       const Eigen::VectorXd* agent_log_pi = nullptr);
+  DiscriminatorReport UpdateVairl(const base::Transitions& agent,
+                                  const Eigen::VectorXd& agent_log_pi,
+                                  const base::Transitions& expert,
+                                  const Eigen::VectorXd& expert_log_pi, std::uint64_t seed,
+                                  double h_abs);
   DiscriminatorReport UpdateGanGcl(const base::Transitions& agent,
                                    const Eigen::VectorXd& agent_log_pi,
                                    const base::Transitions& expert,
@@ -301,6 +340,7 @@ class ContinuousIrl final : public policy::IterationCallback {
   std::uint64_t seed_;
   kernels::Standardizer standardizer_;
   LearnedReward reward_;
+  double vairl_beta_ = 0.0;  // vairl's dual variable, carried across IRL iterations
   policy::RkhsPpo* trainer_ = nullptr;
   // State of the IRL iteration in progress.
   base::Transitions batch_;

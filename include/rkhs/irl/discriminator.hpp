@@ -41,6 +41,7 @@
 
 #include <Eigen/Dense>
 #include <cstdint>
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -151,6 +152,13 @@ struct DiscriminatorReport {
   double log_loss = 0.0;
   double heldout = 0.0;   ///< heldout_log_loss at the chosen l2
   double accuracy = 0.0;  ///< balanced accuracy (h > 0 = expert) on all samples
+  /// VAIRL's bottleneck (NaN for every other update): the dual variable beta used in this fit
+  /// and its value after the dual step, the mean KL of the encoders to the prior on the even
+  /// mixture of the two sets, and the encoders' standard deviation.
+  double bottleneck_beta = std::numeric_limits<double>::quiet_NaN();
+  double bottleneck_beta_next = std::numeric_limits<double>::quiet_NaN();
+  double bottleneck_kl = std::numeric_limits<double>::quiet_NaN();
+  double encoder_sigma = std::numeric_limits<double>::quiet_NaN();
   double seconds = 0.0;
   std::string BriefReport() const;
 };
