@@ -27,6 +27,13 @@ kernels::KernelExpansion Concatenate(const kernels::KernelExpansion& a, double w
     out.coefficients *= wb;
     return out;
   }
+  if (a.centers.rows() == b.centers.rows() && a.centers.cols() == b.centers.cols() &&
+      a.centers == b.centers && a.center_actions == b.center_actions) {
+    // The same centres (fixed_landmarks): one expansion with the coefficients combined.
+    kernels::KernelExpansion out = a;
+    out.coefficients = wa * a.coefficients + wb * b.coefficients;
+    return out;
+  }
   kernels::KernelExpansion out = a;
   const Eigen::Index na = a.size(), nb = b.size();
   out.centers.resize(na + nb, a.centers.cols());
@@ -48,8 +55,9 @@ kernels::KernelExpansion Concatenate(const kernels::KernelExpansion& a, double w
   return out;
 }
 
-// Gauss-Hermite nodes x_k and weights w_k / sqrt(pi) for E_{e ~ N(0,1)}[g(e)] ~= sum_k w_k g(sqrt(2)
-// x_k), by Golub-Welsch (the eigenvalues of the Jacobi matrix of the Hermite polynomials).
+// Gauss-Hermite nodes x_k and weights w_k / sqrt(pi) for E_{e ~ N(0,1)}[g(e)] ~= sum_k w_k
+// g(sqrt(2) x_k), by Golub-Welsch (the eigenvalues of the Jacobi matrix of the Hermite
+// polynomials).
 struct GaussHermite {
   Eigen::VectorXd nodes, weights;
   explicit GaussHermite(int n) {
@@ -314,6 +322,9 @@ const base::OptionSchema<ContinuousIrlOptions>& ContinuousIrlOptions::Schema() {
                "terminations lead to an absorbing state whose reward the update learns")
           .Add("irl.absorbing_floor", &O::absorbing_floor,
                "if the expert terminates less often: r_abs <= the smallest reward on the batch")
+          .Add("irl.fixed_landmarks", &O::fixed_landmarks,
+               "every discriminator fit reuses the first fit's landmarks (the reward keeps m "
+               "centres)")
           .Add("irl.normalize", &O::normalize,
                "standardize the learned reward on each batch (absorbing reward included)")
           .Nest("discriminator", &O::discriminator, DiscriminatorOptions::Schema());
@@ -539,12 +550,14 @@ DiscriminatorReport ContinuousIrl::Update(const base::Transitions& agent,
   if (options_.update == ContinuousUpdate::kGanGcl)
     return UpdateGanGcl(agent, agent_log_pi, expert, expert_log_pi, seed, h_abs);
   if (options_.update != ContinuousUpdate::kAirl && options_.update != ContinuousUpdate::kVairl) {
-    const std::optional<FDivergence> divergence =
-        options_.update == ContinuousUpdate::kFmax ? std::optional(options_.f_divergence)
-                                                   : std::nullopt;
+    const std::optional<FDivergence> divergence = options_.update == ContinuousUpdate::kFmax
+                                                      ? std::optional(options_.f_divergence)
+                                                      : std::nullopt;
     const KernelDiscriminator D = KernelDiscriminator::Fit(
         kernels::StateActionKernel(k, demos_.num_actions), standardizer_, expert.states,
-        expert.actions, agent.states, agent.actions, options_.discriminator, seed, divergence);
+        expert.actions, agent.states, agent.actions, options_.discriminator, seed, divergence,
+        fixed_map_ ? &*fixed_map_ : nullptr);
+    if (options_.fixed_landmarks && !fixed_map_) fixed_map_ = D.feature_map();
     reward_.UpdateFromLogit(D.expansion(), D.bias(), h_abs, options_.step, options_.beta);
     FloorAbsorbing(agent, h_abs);
     return D.report();
@@ -570,7 +583,11 @@ DiscriminatorReport ContinuousIrl::Update(const base::Transitions& agent,
        SampleRows(na, options_.discriminator.landmarks - half, base::SplitMix64(lseed)))
     li.push_back(ne + j);
   const Eigen::MatrixXd L = S(li, Eigen::all);
-  const NystromFeatureMap map(sk, standardizer_, L, Eigen::VectorXi::Zero(L.rows()));
+  if (options_.fixed_landmarks && !fixed_map_)
+    fixed_map_ = NystromFeatureMap(sk, standardizer_, L, Eigen::VectorXi::Zero(L.rows()));
+  const NystromFeatureMap map =
+      fixed_map_ ? *fixed_map_
+                 : NystromFeatureMap(sk, standardizer_, L, Eigen::VectorXi::Zero(L.rows()));
   const Eigen::VectorXi zeros = Eigen::VectorXi::Zero(ne + na);
   const Eigen::MatrixXd psi = map.Map(S, zeros), psi_next = map.Map(NS, zeros);
   const Eigen::Index p = map.dim();
@@ -616,7 +633,10 @@ DiscriminatorReport ContinuousIrl::UpdateGanGcl(const base::Transitions& agent,
   Eigen::VectorXi LA(L.rows());
   L << expert.states(le, Eigen::all), agent.states(la, Eigen::all);
   LA << expert.actions(le), agent.actions(la);
-  const NystromFeatureMap map(sak, standardizer_, L, LA);
+  if (options_.fixed_landmarks && !fixed_map_)
+    fixed_map_ = NystromFeatureMap(sak, standardizer_, L, LA);
+  const NystromFeatureMap map =
+      fixed_map_ ? *fixed_map_ : NystromFeatureMap(sak, standardizer_, L, LA);
   const Eigen::Index p = map.dim();
   const auto ns = static_cast<Eigen::Index>(seg_e.size() + seg_a.size());
   Eigen::MatrixXd X = Eigen::MatrixXd::Zero(ns, p + 1);

@@ -79,9 +79,8 @@ LossTerms SampleLoss(const std::optional<FDivergence>& f, bool expert, double z)
 
 // Class-weighted mean log-loss and balanced accuracy of logits z (for an f-divergence, of the
 // log-ratios FLogRatio(z)).
-void Score(const Eigen::VectorXd& margins, const Eigen::Ref<const Eigen::VectorXd>& y,
-           double* loss, double* accuracy,
-           const std::optional<FDivergence>& divergence = std::nullopt) {
+void Score(const Eigen::VectorXd& margins, const Eigen::Ref<const Eigen::VectorXd>& y, double* loss,
+           double* accuracy, const std::optional<FDivergence>& divergence = std::nullopt) {
   const Eigen::VectorXd c = ClassWeights(y);
   Eigen::VectorXd z = margins;
   if (divergence)
@@ -486,7 +485,8 @@ KernelDiscriminator KernelDiscriminator::Fit(
     const Eigen::Ref<const Eigen::VectorXi>& expert_actions,
     const Eigen::Ref<const Eigen::MatrixXd>& agent_states,
     const Eigen::Ref<const Eigen::VectorXi>& agent_actions, const DiscriminatorOptions& options,
-    std::uint64_t seed, const std::optional<FDivergence>& divergence) {
+    std::uint64_t seed, const std::optional<FDivergence>& divergence,
+    const NystromFeatureMap* fixed_map) {
   const Eigen::Index ne = expert_states.rows(), na = agent_states.rows();
   if (ne < 2 || na < 2 || expert_actions.size() != ne || agent_actions.size() != na ||
       expert_states.cols() != agent_states.cols())
@@ -502,21 +502,25 @@ KernelDiscriminator KernelDiscriminator::Fit(
   Eigen::VectorXd y(ne + na);
   y << Eigen::VectorXd::Ones(ne), Eigen::VectorXd::Zero(na);
 
-  const std::uint64_t lseed = base::StreamSeed(seed, base::Stream::kDiscriminator, 0);
-  const Eigen::Index half = options.landmarks / 2;
-  std::vector<Eigen::Index> li = SampleRows(ne, half, lseed);
-  for (Eigen::Index j : SampleRows(na, options.landmarks - half, base::SplitMix64(lseed)))
-    li.push_back(ne + j);
-  const NystromFeatureMap map(kernel, standardizer, Rows(S, li), A(li));
+  KernelDiscriminator out;
+  if (fixed_map) {
+    out.map_ = *fixed_map;
+  } else {
+    const std::uint64_t lseed = base::StreamSeed(seed, base::Stream::kDiscriminator, 0);
+    const Eigen::Index half = options.landmarks / 2;
+    std::vector<Eigen::Index> li = SampleRows(ne, half, lseed);
+    for (Eigen::Index j : SampleRows(na, options.landmarks - half, base::SplitMix64(lseed)))
+      li.push_back(ne + j);
+    out.map_ = NystromFeatureMap(kernel, standardizer, Rows(S, li), A(li));
+  }
+  const NystromFeatureMap& map = out.map_;
   Eigen::MatrixXd X(ne + na, map.dim() + 1);
   X.leftCols(map.dim()) = map.Map(S, A);
   X.col(map.dim()).setOnes();
 
-  KernelDiscriminator out;
-  const Eigen::VectorXd theta =
-      FitDiscriminator(X, y, Eigen::VectorXd(), options,
-                       base::StreamSeed(seed, base::Stream::kDiscriminator, 1), &out.report_,
-                       divergence);
+  const Eigen::VectorXd theta = FitDiscriminator(
+      X, y, Eigen::VectorXd(), options, base::StreamSeed(seed, base::Stream::kDiscriminator, 1),
+      &out.report_, divergence);
   out.expansion_ = map.Expansion(theta.head(map.dim()));
   out.bias_ = theta(map.dim());
   return out;

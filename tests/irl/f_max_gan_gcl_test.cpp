@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <memory>
 #include <random>
 #include <vector>
 
@@ -18,8 +19,8 @@ namespace rkhs::irl {
 namespace {
 
 constexpr FDivergence kDivergences[] = {FDivergence::kForwardKl, FDivergence::kReverseKl,
-                                        FDivergence::kJensenShannon,
-                                        FDivergence::kSquaredHellinger, FDivergence::kPearson};
+                                        FDivergence::kJensenShannon, FDivergence::kSquaredHellinger,
+                                        FDivergence::kPearson};
 
 // f'(u) by a central difference of FGenerator (step 1e-5 u: truncation ~1e-10 |f'''| u^2,
 // round-off ~1e-16 |f| / 1e-5 u; 1e-6 relative leaves room for both at u in [0.1, 10]).
@@ -99,8 +100,8 @@ TEST(FMax, TabularFitIsTheDensityRatioAndTheObjectiveTheDivergence) {
     EXPECT_NEAR(-2.0 * J, divergence, 1e-10);
   }
   // The logistic loss on the same design: its logit is log(p / q) (the classes weigh 1/2 each).
-  const Eigen::VectorXd h = FitLogistic(X, y, Eigen::VectorXd(), l2, 1e-9, 100, nullptr, nullptr,
-                                        nullptr);
+  const Eigen::VectorXd h =
+      FitLogistic(X, y, Eigen::VectorXd(), l2, 1e-9, 100, nullptr, nullptr, nullptr);
   for (int j = 0; j < K; ++j)
     EXPECT_NEAR(h(j), std::log((ne[j] / double(NE)) / (na[j] / double(NA))), 1e-7);
 }
@@ -336,6 +337,43 @@ TEST(GanGcl, OptionsAreInTheSchema) {
   std::string why;
   EXPECT_FALSE(o.IsValid(&why));
   EXPECT_NE(why.find("irl.gcl_segment"), std::string::npos) << why;
+}
+
+}  // namespace
+}  // namespace rkhs::irl
+
+namespace rkhs::irl {
+namespace {
+
+// irl.fixed_landmarks: every fit reuses the first fit's landmarks, so the functional update's
+// reward keeps the first fit's m centres, and r_2 = (1 - eps) r_1 + eps beta h_2 holds pointwise,
+// h_2 being the second fit on the same features (read off a loop with eps = 1 whose first fit
+// drew the same landmarks from the same data and seed). Without it the centres double.
+TEST(FixedLandmarks, TheFunctionalRewardKeepsItsCentres) {
+  const base::Transitions demos = Synthetic(400, 1);
+  base::Transitions agent1 = Synthetic(400, 2), agent2 = Synthetic(400, 3);
+  agent1.states.col(0).array() += 1.0;
+  agent2.states.col(0).array() += 0.5;
+  auto run = [&](bool fixed, double eps) {
+    ContinuousIrlOptions o = SmallOptions(ContinuousUpdate::kFunctional);
+    o.fixed_landmarks = fixed;
+    o.step = eps;
+    o.beta = 2.0;
+    auto irl = std::make_unique<ContinuousIrl>(o, demos, Gaussian(), 0.99, 3);
+    irl->Update(agent1, {}, demos, {}, 5, nullptr);
+    return irl;
+  };
+  auto a = run(true, 0.5), b = run(true, 1.0), grow = run(false, 0.5);
+  const Eigen::Index m = a->reward().num_centers();
+  const Eigen::VectorXd r1 = a->reward().Evaluate(demos);
+  a->Update(agent2, {}, demos, {}, 6, nullptr);
+  b->Update(agent2, {}, demos, {}, 6, nullptr);
+  grow->Update(agent2, {}, demos, {}, 6, nullptr);
+  EXPECT_EQ(a->reward().num_centers(), m);
+  EXPECT_GT(grow->reward().num_centers(), m + m / 2);
+  const Eigen::VectorXd r2 = a->reward().Evaluate(demos), h2 = b->reward().Evaluate(demos);
+  EXPECT_LT((r2 - (0.5 * r1 + 0.5 * h2)).cwiseAbs().maxCoeff(), 1e-10);
+  EXPECT_GT((r2 - r1).cwiseAbs().maxCoeff(), 1e-3);  // the second fit did move the reward
 }
 
 }  // namespace

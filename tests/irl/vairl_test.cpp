@@ -42,11 +42,11 @@ TEST(Vairl, ExpectedLogLossMatchesAnIndependentQuadrature) {
         // Derivatives in m against central differences of the quadrature itself (step 1e-4:
         // error ~1e-8 relative).
         const double hm = 1e-4;
-        const double fd1 = (ExpectedLogLoss(m + hm, s, expert) - ExpectedLogLoss(m - hm, s, expert)) /
-                           (2 * hm);
-        const double fd2 = (ExpectedLogLoss(m + hm, s, expert) - 2 * v +
-                            ExpectedLogLoss(m - hm, s, expert)) /
-                           (hm * hm);
+        const double fd1 =
+            (ExpectedLogLoss(m + hm, s, expert) - ExpectedLogLoss(m - hm, s, expert)) / (2 * hm);
+        const double fd2 =
+            (ExpectedLogLoss(m + hm, s, expert) - 2 * v + ExpectedLogLoss(m - hm, s, expert)) /
+            (hm * hm);
         EXPECT_NEAR(d1, fd1, 1e-7);
         EXPECT_NEAR(d2, fd2, 1e-5);
       }
@@ -139,14 +139,15 @@ TEST(Vairl, TheBottleneckAndItsDualStep) {
   };
   const auto [free0, free1] = fit(0.0, 0.0, 0.5);
   const auto [tight0, tight1] = fit(5.0, 0.0, 0.5);
-  std::printf("beta 0: KL %.4f, log-loss %.4f, sigma %.4g; beta 5: KL %.4f, log-loss %.4f, "
-              "sigma %.4g\n",
-              free0.bottleneck_kl, free0.log_loss, free0.encoder_sigma, tight0.bottleneck_kl,
-              tight0.log_loss, tight0.encoder_sigma);
+  std::printf(
+      "beta 0: KL %.4f, log-loss %.4f, sigma %.4g; beta 5: KL %.4f, log-loss %.4f, "
+      "sigma %.4g\n",
+      free0.bottleneck_kl, free0.log_loss, free0.encoder_sigma, tight0.bottleneck_kl,
+      tight0.log_loss, tight0.encoder_sigma);
   EXPECT_LT(tight0.bottleneck_kl, free0.bottleneck_kl);
   EXPECT_GT(tight0.log_loss, free0.log_loss);
   EXPECT_GT(tight0.encoder_sigma, 10 * free0.encoder_sigma);  // noise is chosen once beta > 0
-  EXPECT_EQ(tight1.bottleneck_beta, 5.0);                      // step 0: beta fixed
+  EXPECT_EQ(tight1.bottleneck_beta, 5.0);                     // step 0: beta fixed
   // The dual step, from beta = 1 with step 0.3 and I_c = 0.1.
   const auto [d0, d1] = fit(1.0, 0.3, 0.1);
   EXPECT_EQ(d0.bottleneck_beta, 1.0);

@@ -49,12 +49,13 @@
 //                quadrature, 16 nodes) plus beta (E_mix[KL(E(z|s, s') || N(0, I))] - I_c) on
 //                the even mixture of the sets, and l2_min |a|^2 / 2: for fixed beta and sigma
 //                a convex problem in [a_g, a_h, b] (Newton), sigma by golden section on log
-//                sigma in [1e-3, 3] (20 steps, the inner Newton warm-started). Then the dual step beta <- max(0, beta + vairl_beta_step
-//                (KL - I_c)), beta carried to the next IRL iteration. The reward is AIRL's
-//                (airl_reward) at the encoders' means.
+//                sigma in [1e-3, 3] (20 steps, the inner Newton warm-started). Then the dual step
+//                beta <- max(0, beta + vairl_beta_step (KL - I_c)), beta carried to the next IRL
+//                iteration. The reward is AIRL's (airl_reward) at the encoders' means.
 // GAIL, AIRL and FAIRL replace the reward by the new discriminator's; the functional update keeps
 // the previous reward with weight (1 - eps), as one kernel expansion (its centres accumulate:
-// m landmarks per IRL iteration, terms whose weight fell below 1e-12 relative are dropped).
+// m landmarks per IRL iteration, terms whose weight fell below 1e-12 relative are dropped; with
+// fixed_landmarks every fit uses the first fit's m landmarks and the expansion stays at m).
 //
 // Terminal states. A true termination (done = 1) leads to an absorbing state; its occupancy
 // ratio is estimated from the two samples' termination counts,
@@ -141,8 +142,7 @@ inline double AirlLogRatioReward(double g, double phi_s, double phi_next, double
 /// E_{e ~ N(0, 1)}[log(1 + exp(-y (m + s e)))] (y = +1 for an expert sample, -1 for an agent
 /// sample) by 16-node Gauss-Hermite quadrature, with its first two derivatives in m (may be
 /// null): VAIRL's expected log-loss of a Gaussian logit. s >= 0.
-double ExpectedLogLoss(double m, double s, bool expert, double* d1 = nullptr,
-                       double* d2 = nullptr);
+double ExpectedLogLoss(double m, double s, bool expert, double* d1 = nullptr, double* d2 = nullptr);
 /// KL(N(mu, sigma^2) || N(0, 1)) = (mu^2 + sigma^2 - 1 - log sigma^2) / 2.
 inline double GaussianKlToPrior(double mu, double sigma) {
   return 0.5 * (mu * mu + sigma * sigma - 1.0 - 2.0 * std::log(sigma));
@@ -184,6 +184,11 @@ struct ContinuousIrlOptions {
   /// vairl: beta at the first fit, and the dual step size (0 keeps beta fixed). Defaults 0, 0.1.
   double vairl_beta = 0.0;
   double vairl_beta_step = 0.1;
+  /// Every discriminator fit reuses the landmarks (the Nystrom features) of the loop's first fit
+  /// instead of drawing new ones, so every reward is an expansion on the same m centres and the
+  /// functional update's r <- (1 - eps) r + eps beta h stays at m centres (its coefficients are
+  /// summed) instead of growing by m per IRL iteration. Default false.
+  bool fixed_landmarks = false;
   /// Standardize the learned reward on each batch (LearnedReward::Evaluate). Default true: the
   /// policy step Delta_k Q_hat_k is scale-dependent, and raw log-ratios reach -30.
   bool normalize = true;
@@ -341,6 +346,9 @@ class ContinuousIrl final : public policy::IterationCallback {
   kernels::Standardizer standardizer_;
   LearnedReward reward_;
   double vairl_beta_ = 0.0;  // vairl's dual variable, carried across IRL iterations
+  // fixed_landmarks: the first fit's features (state-action for the kernel discriminator and
+  // gan-gcl, state-only for airl and vairl).
+  std::optional<NystromFeatureMap> fixed_map_;
   policy::RkhsPpo* trainer_ = nullptr;
   // State of the IRL iteration in progress.
   base::Transitions batch_;

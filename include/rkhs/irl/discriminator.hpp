@@ -139,14 +139,14 @@ struct DiscriminatorOptions {
 
 /// What a discriminator fit did.
 struct DiscriminatorReport {
-  double l2 = 0.0;                       ///< the l2 chosen
-  std::vector<double> l2_grid;           ///< the grid
+  double l2 = 0.0;              ///< the l2 chosen
+  std::vector<double> l2_grid;  ///< the grid
   /// Per grid value, the held-out objective without the penalty (class-weighted mean): the
   /// log-loss for the logistic loss, J_f (= -D_f / 2 estimated) for an f-divergence.
   std::vector<double> heldout_log_loss;
-  int iterations = 0;                    ///< Newton steps of the final fit (all samples)
-  bool converged = false;                ///< the final fit reached the gradient tolerance
-  double gradient_norm = 0.0;            ///< |grad J|_inf at the end of the final fit
+  int iterations = 0;          ///< Newton steps of the final fit (all samples)
+  bool converged = false;      ///< the final fit reached the gradient tolerance
+  double gradient_norm = 0.0;  ///< |grad J|_inf at the end of the final fit
   /// Class-weighted mean log-loss of sigmoid(h) on all samples, h the fitted log-ratio (the
   /// logit; for an f-divergence FLogRatio of v), so that every loss is scored alike.
   double log_loss = 0.0;
@@ -195,7 +195,8 @@ class KernelDiscriminator {
  public:
   KernelDiscriminator() = default;
   /// Fits expert (label 1) against agent (label 0) pairs. Landmarks: half from each set drawn
-  /// with StreamSeed(seed, kDiscriminator, 0), split with StreamSeed(seed, kDiscriminator, 1).
+  /// with StreamSeed(seed, kDiscriminator, 0) (or fixed_map's, when given), split with
+  /// StreamSeed(seed, kDiscriminator, 1).
   /// States are standardized by `standardizer` (pass one fitted on the expert's states to keep
   /// every fit in one RKHS). Throws rkhs::Error on empty sets or bad options.
   static KernelDiscriminator Fit(const kernels::StateActionKernel& kernel,
@@ -205,7 +206,8 @@ class KernelDiscriminator {
                                  const Eigen::Ref<const Eigen::MatrixXd>& agent_states,
                                  const Eigen::Ref<const Eigen::VectorXi>& agent_actions,
                                  const DiscriminatorOptions& options, std::uint64_t seed,
-                                 const std::optional<FDivergence>& divergence = std::nullopt);
+                                 const std::optional<FDivergence>& divergence = std::nullopt,
+                                 const NystromFeatureMap* fixed_map = nullptr);
   /// h at raw states and actions (n); with an f-divergence, the output v (FLogRatio(v) is the
   /// log-ratio).
   Eigen::VectorXd Logit(const Eigen::Ref<const Eigen::MatrixXd>& states,
@@ -214,8 +216,11 @@ class KernelDiscriminator {
   /// h - b as a kernel expansion (its RKHS norm is |w|).
   const kernels::KernelExpansion& expansion() const { return expansion_; }
   const DiscriminatorReport& report() const { return report_; }
+  /// The features the fit used (fixed_map's copy when one was given).
+  const NystromFeatureMap& feature_map() const { return map_; }
 
  private:
+  NystromFeatureMap map_;
   kernels::KernelExpansion expansion_;
   double bias_ = 0.0;
   DiscriminatorReport report_;
