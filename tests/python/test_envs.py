@@ -173,6 +173,51 @@ def test_spaces():
     assert inf.contains(inf.sample())
 
 
+def test_spaces_follow_gymnasium_signatures():
+    """seed() returns the seed (an int; drawn from the OS's entropy when None), sample takes
+    Gymnasium's mask= / probability=, a Box refuses both, a Generator may be passed as seed."""
+    d = rkhs.Discrete(4)
+    assert d.seed(7) == 7 and isinstance(d.seed(7), int)
+    first = [int(d.sample()) for _ in range(20)]
+    d.seed(7)
+    assert [int(d.sample()) for _ in range(20)] == first
+    drawn = d.seed()
+    assert isinstance(drawn, int) and drawn >= 0
+    replay = [int(d.sample()) for _ in range(10)]
+    d.seed(drawn)
+    assert [int(d.sample()) for _ in range(10)] == replay  # the returned seed reproduces
+    # mask: uniform over the allowed values; none allowed gives start.
+    mask = np.array([0, 1, 0, 1], np.int8)
+    assert {int(d.sample(mask=mask)) for _ in range(100)} == {1, 3}
+    assert int(rkhs.Discrete(3, start=5).sample(mask=np.zeros(3, np.int8))) == 5
+    # probability: a point mass is always drawn; frequencies follow the vector (4,000 draws of
+    # p = 0.7: standard error 0.007, so 0.03 is > 4 standard errors).
+    assert all(int(d.sample(probability=np.array([0.0, 0.0, 1.0, 0.0]))) == 2 for _ in range(20))
+    p = np.array([0.7, 0.1, 0.1, 0.1])
+    freq = np.mean([int(d.sample(probability=p)) == 0 for _ in range(4000)])
+    assert abs(freq - 0.7) < 0.03
+    for bad, exc in [(np.array([1, 0, 1], np.int8), ValueError), (np.array([1, 0, 1, 1]), TypeError),
+                     (np.array([1, 2, 0, 0], np.int8), ValueError), ([1, 0, 0, 0], TypeError)]:
+        with pytest.raises(exc, match="mask"):
+            d.sample(mask=bad)
+    with pytest.raises(ValueError, match="sum to 1"):
+        d.sample(probability=np.array([0.5, 0.1, 0.1, 0.1]))
+    with pytest.raises(ValueError, match="not both"):
+        d.sample(mask=mask, probability=p)
+    with pytest.raises(ValueError, match="no mask"):
+        rkhs.Box(-1.0, 1.0, shape=(2,)).sample(mask=np.ones(2, np.int8))
+    for bad in (-1, 1.5, True, "3"):
+        with pytest.raises((TypeError, ValueError), match="seed"):
+            d.seed(bad)
+    # A Generator as seed is used as it is.
+    g1, g2 = np.random.default_rng(3), np.random.default_rng(3)
+    assert int(rkhs.Discrete(10, seed=g1).sample()) == int(g2.integers(10))
+    md = rkhs.MultiDiscrete([2, 3], seed=0)
+    for _ in range(20):
+        x = md.sample(mask=(np.array([0, 1], np.int8), np.array([1, 0, 0], np.int8)))
+        assert list(x) == [1, 0]
+
+
 def test_vector_env_refuses_non_integer_actions_and_bad_seeds():
     """Issue 33, items 9, 16, 19: no action is cut to an int, no seed wraps, and errors name the
     argument instead of being pybind11 cast errors."""
