@@ -275,6 +275,13 @@ double ExpectedLogLoss(double m, double s, bool expert, double* d1, double* d2) 
 }
 
 double FmaxReward(FDivergence divergence, double v) {
+  // Where the agent has no samples the fitted v of the divergences whose expert loss is linear
+  // (forward-kl, pearson) grows until the ridge stops it; measured on CartPole, forward-kl's
+  // exp(v) overflowed in 3 of 5 runs. v is capped at kMaxOutput (a density ratio above ~e^49),
+  // where every reward is increasing or, for FAIRL's, already -5e22: the cap changes no reward
+  // the fit can tell apart and keeps the batch's standardization finite.
+  constexpr double kMaxOutput = 50.0;
+  v = std::min(v, kMaxOutput);
   if (divergence == FDivergence::kForwardKl) return FairlReward(FLogRatio(divergence, v));
   return FConjugateOfActivation(divergence, v);
 }

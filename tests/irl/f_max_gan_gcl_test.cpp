@@ -147,6 +147,11 @@ TEST(FMax, RewardOfEachDivergence) {
     EXPECT_NEAR(FmaxReward(FDivergence::kForwardKl, v), FairlReward(v - 1.0), 1e-14);
     EXPECT_NEAR(FConjugateOfActivation(FDivergence::kForwardKl, v), std::exp(v - 1.0), 1e-14);
   }
+  // Outputs beyond the cap (a density ratio above e^49) give the cap's finite reward.
+  for (FDivergence f : kDivergences) {
+    EXPECT_TRUE(std::isfinite(FmaxReward(f, 800.0))) << base::EnumName(f);
+    EXPECT_EQ(FmaxReward(f, 800.0), FmaxReward(f, 50.0)) << base::EnumName(f);
+  }
 }
 
 // n transitions of a 4-D state with 2 actions (as continuous_irl_test.cpp's Synthetic).

@@ -128,7 +128,7 @@ double GailReward(double h, GailForm form);
 /// FAIRL's reward exp(h) (-h).
 double FairlReward(double h);
 /// f-MAX's reward of a discriminator output v (file comment): f*(g_f(v)), or FAIRL's reward of
-/// h = v - 1 for forward-kl.
+/// h = v - 1 for forward-kl; v is capped at 50 (continuous_irl.cpp says why).
 double FmaxReward(FDivergence divergence, double v);
 /// AIRL's shaped reward f = g(s) + gamma (1 - done) phi(s') - phi(s) (airl_reward "shaping").
 inline double AirlReward(double g, double phi_s, double phi_next, double done, double gamma) {
