@@ -124,8 +124,11 @@ double VairlObjective(const VairlDesign& d, const Eigen::VectorXd& c, double bet
     *gradient = g;
   }
   if (hessian) {
+    // X^T diag(curv) X as one symmetric rank-n update (as the logistic fit builds it).
     const Eigen::MatrixXd Xw = curv.cwiseSqrt().asDiagonal() * d.X;
-    Eigen::MatrixXd H = Xw.transpose() * Xw;
+    Eigen::MatrixXd H = Eigen::MatrixXd::Zero(d.X.cols(), d.X.cols());
+    H.selfadjointView<Eigen::Lower>().rankUpdate(Xw.transpose());
+    H = H.selfadjointView<Eigen::Lower>();
     H.diagonal().head(2 * p).array() += l2;
     if (beta > 0.0) {
       const Eigen::MatrixXd Pw = c.cwiseSqrt().asDiagonal() * d.psi;
@@ -192,22 +195,22 @@ Eigen::VectorXd FitVairl(const VairlDesign& d, const ContinuousIrlOptions& o, do
   const double l2 = o.discriminator.l2_min, tol = o.discriminator.tolerance;
   const int max_it = o.discriminator.max_iterations;
   Eigen::VectorXd theta = Eigen::VectorXd::Zero(d.X.cols());
-  // The search's inner fits stop at a looser tolerance (1e-7: the objective is then within
-  // ~1e-14 of its minimum, far below the differences the search compares); the final fit at
+  // The search's inner fits stop at a looser tolerance (1e-6: the objective is then within
+  // ~1e-12 of its minimum, far below the differences the search compares); the final fit at
   // the configured one.
   auto value = [&](double log_sigma) {
-    VairlNewton(d, c, beta, std::exp(log_sigma), l2, std::max(tol, 1e-7), max_it, &theta, nullptr,
+    VairlNewton(d, c, beta, std::exp(log_sigma), l2, std::max(tol, 1e-6), max_it, &theta, nullptr,
                 nullptr, nullptr);
     return VairlObjective(d, c, beta, std::exp(log_sigma), l2, theta, nullptr, nullptr, nullptr,
                           nullptr);
   };
-  // Golden section: 20 steps shrink the bracket of width log(3000) = 8.0 to 8.0 * 0.618^20 ~
-  // 5e-4 in log sigma (sigma to 0.05%).
+  // Golden section: 10 steps shrink the bracket of width log(3000) = 8.0 to 8.0 * 0.618^10 ~
+  // 0.065 in log sigma (sigma to 7%; each step is a Newton fit, the fit's dominant cost).
   constexpr double kPhi = 0.61803398874989485;
   double lo = std::log(1e-3), hi = std::log(3.0);
   double x1 = hi - kPhi * (hi - lo), x2 = lo + kPhi * (hi - lo);
   double f1 = value(x1), f2 = value(x2);
-  for (int k = 0; k < 20; ++k) {
+  for (int k = 0; k < 10; ++k) {
     if (f1 <= f2) {
       hi = x2;
       x2 = x1;

@@ -98,7 +98,7 @@ Eigen::VectorXd LogPi(Eigen::Index n, std::uint64_t seed) {
 }
 
 // With beta = 0 the bottleneck is off and the loss prefers no noise, so the golden section ends
-// at its lower limit sigma = 1e-3 and the fit is AIRL's at the same l2 (the l2_min VAIRL uses):
+// at its lower limit sigma = 1e-3 (to the search's resolution) and the fit is AIRL's at the same l2 (the l2_min VAIRL uses):
 // the logit variance s^2 <= 3e-6 moves the expected loss by ~curvature s^2 / 2, and the
 // rewards by about as much (1e-4 asserted; measured in the output).
 TEST(Vairl, WithoutTheBottleneckItIsAirl) {
@@ -111,7 +111,8 @@ TEST(Vairl, WithoutTheBottleneckItIsAirl) {
   ContinuousIrl airl(Options(ContinuousUpdate::kAirl), expert, Gaussian(), 0.9, 3);
   const DiscriminatorReport rv = vairl.Update(agent, la, expert, le, 5, nullptr);
   airl.Update(agent, la, expert, le, 5, nullptr);
-  EXPECT_NEAR(rv.encoder_sigma, 1e-3, 1e-5);
+  // The golden section's last bracket is 0.065 wide in log sigma: its midpoint within 7% of 1e-3.
+  EXPECT_LT(rv.encoder_sigma, 1.07e-3);
   EXPECT_EQ(rv.bottleneck_beta, 0.0);
   const Eigen::VectorXd a = airl.reward().Evaluate(agent, false, &la);
   const Eigen::VectorXd v = vairl.reward().Evaluate(agent, false, &la);

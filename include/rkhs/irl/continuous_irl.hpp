@@ -49,7 +49,7 @@
 //                quadrature, 16 nodes) plus beta (E_mix[KL(E(z|s, s') || N(0, I))] - I_c) on
 //                the even mixture of the sets, and l2_min |a|^2 / 2: for fixed beta and sigma
 //                a convex problem in [a_g, a_h, b] (Newton), sigma by golden section on log
-//                sigma in [1e-3, 3] (20 steps, the inner Newton warm-started). Then the dual step
+//                sigma in [1e-3, 3] (10 steps, the inner Newton warm-started). Then the dual step
 //                beta <- max(0, beta + vairl_beta_step (KL - I_c)), beta carried to the next IRL
 //                iteration. The reward is AIRL's (airl_reward) at the encoders' means.
 // GAIL, AIRL and FAIRL replace the reward by the new discriminator's; the functional update keeps
