@@ -153,6 +153,31 @@ with tempfile.TemporaryDirectory() as tmp:
     check(r.returncode != 0 and "no complete run matches with the column(s) span_miss_fraction" in r.stderr,
           f"span_coverage on runs without span columns: {r.returncode} {r.stderr!r}")
 
+    # irl_family.py: the final return's mean and fraction of the expert, seeds at >= 0.95, the
+    # centres at the last IRL iteration (mean over runs); a folder without the IRL columns fails
+    # in one line.
+    irl_exp = os.path.join(tmp, "irl")
+    os.makedirs(irl_exp)
+    for seed, final, centres in ((0, 480.0, 200), (1, 400.0, 400)):
+        make_run(irl_exp, f"seed_{seed}", seed, summary=json.dumps(
+            {"status": "complete", "experiment": "irl", "params": {"seed": seed},
+             "final_mean_return": final, "expert_return": 500.0}),
+            text="iteration,env_steps,true_return,reward_centers\n"
+                 f"1,100,20,200\n2,200,300,{centres}\n")
+    irl_script = os.path.join(source, "experiments", "plot", "irl_family.py")
+    png = os.path.join(tmp, "irl.png")
+    r = subprocess.run([sys.executable, irl_script, "--out", png, f"F={irl_exp}"],
+                       capture_output=True, text=True)
+    check(r.returncode == 0, f"irl_family exit {r.returncode}: {r.stderr}")
+    # finals 480, 400: mean 440 +- 40, fractions 0.96, 0.8 (mean 0.880), 1 of 2 >= 0.95; centres
+    # at the end (200 + 400) / 2 = 300.
+    check("| F | 2 | 440.0 +- 40.0 | 0.880 | 1/2 | 300 |" in r.stdout, f"irl_family table: {r.stdout!r}")
+    check(os.path.isfile(png), "irl_family wrote no PNG")
+    r = subprocess.run([sys.executable, irl_script, "--out", png, f"S={span_exp}"],
+                       capture_output=True, text=True)
+    check(r.returncode != 0 and "no complete run matches with the column(s)" in r.stderr,
+          f"irl_family on runs without IRL columns: {r.returncode} {r.stderr!r}")
+
     only_broken = os.path.join(tmp, "only_broken")
     os.makedirs(only_broken)
     make_run(only_broken, "bad_json", 0, summary="{")
