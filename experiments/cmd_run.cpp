@@ -21,7 +21,7 @@ struct RunArgs {
   std::vector<std::string> set;
   std::string kind;
   int threads = 0, jobs = 0;
-  bool print_defaults = false, no_progress = false, rerun_changed = false;
+  bool print_defaults = false, no_progress = false, rerun_changed = false, resume = false;
 };
 
 void PrintSummary(const experiments::SweepResult& r, const std::vector<experiments::RunSpec>& runs,
@@ -53,6 +53,7 @@ int RunCommand(const RunArgs& args, bool sweep) {
   options.shard = experiments::ParseShard(args.shard);
   options.progress = !args.no_progress;
   options.rerun_changed = args.rerun_changed;
+  options.resume = args.resume;
   options.label = sweep ? "sweep" : "run";
   // Runs in parallel (sweep: one per core by default) and OpenMP threads inside each run (by
   // default the cores left per job, at least 1). Results do not depend on either.
@@ -80,6 +81,9 @@ void AddRunOptions(CLI::App* cmd, const std::shared_ptr<RunArgs>& args, bool swe
   cmd->add_flag("--no-progress", args->no_progress, "no progress line");
   cmd->add_flag("--rerun-changed", args->rerun_changed,
                 "redo complete runs whose results folder holds another config (default: refuse)");
+  cmd->add_flag("--resume", args->resume,
+                "continue runs a killed process left unfinished from their last checkpoint "
+                "(training.checkpoint_every; default: start them again)");
   if (sweep) {
     cmd->add_option("--jobs", args->jobs, "runs in parallel (0: one per core)")
         ->capture_default_str();

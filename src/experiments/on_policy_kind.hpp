@@ -7,6 +7,7 @@
 #include <cmath>
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -59,13 +60,18 @@ nlohmann::json Execute(const Run<RunOptions>& run, const std::filesystem::path& 
   std::unique_ptr<rl::EarlyStopOnReturn<Record>> stop;
   if (run.options.stop_patience > 0) {
     if (!std::isfinite(threshold))
-      throw Error("config key 'training.stop_patience' = " +
-                  std::to_string(run.options.stop_patience) +
-                  ": the environment has no reward threshold; set " + section +
-                  ".return_threshold");
+      throw Error(
+          "config key 'training.stop_patience' = " + std::to_string(run.options.stop_patience) +
+          ": the environment has no reward threshold; set " + section + ".return_threshold");
     stop = std::make_unique<rl::EarlyStopOnReturn<Record>>(threshold, run.options.stop_patience);
     trainer.AddCallback(stop.get());
   }
+  // Checkpoints in the run folder; one found there (an adopted --resume folder) is continued.
+  const std::string config_text = FormatToml(run.toml);
+  if (std::optional<std::string> state = ReadRunCheckpoint(run_dir, config_text))
+    trainer.ResumeFrom(std::move(*state), (run_dir / kCheckpointFileName).string());
+  trainer.SetCheckpointSink(
+      [&](int, const std::string& state) { WriteRunCheckpoint(run_dir, config_text, state); });
   const auto s = trainer.Train(*env);
   metrics.Close();
   if (!s.usable()) throw Error("training failed: " + s.message);

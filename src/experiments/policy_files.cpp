@@ -2,9 +2,13 @@
 #include "rkhs/experiments/policy_files.hpp"
 
 #include <cmath>
+#include <fstream>
+#include <iterator>
 #include <memory>
 
+#include "rkhs/base/atomic_file.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/state_archive.hpp"
 #include "rkhs/experiments/runner.hpp"
 #include "rkhs/policy/softmax_policy.hpp"
 #include "rkhs/rl/evaluation.hpp"
@@ -105,6 +109,47 @@ nlohmann::ordered_json EvaluatePolicyFile(const PolicyEvaluation& e) {
   out["env"] = o.env_name;
   out["backend"] = o.env_options.backend;
   return out;
+}
+
+void WriteRunCheckpoint(const std::filesystem::path& run_dir, const std::string& config,
+                        const std::string& state) {
+  base::StateArchive ar = base::StateArchive::ForSaving();
+  std::string format = "rkhs-checkpoint", cfg = config, body = state;
+  int version = 1;
+  ar.Field("format", format);
+  ar.Field("format_version", version);
+  ar.Field("config", cfg);
+  ar.Field("state", body);
+  base::WriteTextAtomically((run_dir / kCheckpointFileName).string(), ar.bytes(), "checkpoint");
+}
+
+std::optional<std::string> ReadRunCheckpoint(const std::filesystem::path& run_dir,
+                                             const std::string& config) {
+  const std::filesystem::path path = run_dir / kCheckpointFileName;
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) return std::nullopt;
+  const std::string source = "checkpoint '" + path.string() + "'";
+  std::string bytes;
+  {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw Error(source + ": cannot be read");
+    bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  base::StateArchive ar = base::StateArchive::ForLoading(bytes, source);
+  std::string format, cfg, state;
+  int version = 0;
+  ar.Field("format", format);
+  if (format != "rkhs-checkpoint") throw Error(source + ": format = '" + Excerpt(format) + "'");
+  ar.Field("format_version", version);
+  if (version != 1)
+    throw Error(source + ": format_version = " + std::to_string(version) +
+                ", this build reads version 1");
+  ar.Field("config", cfg);
+  if (cfg != config)
+    throw Error(source + ": written for another config (its config.toml differs from the run's)");
+  ar.Field("state", state);
+  ar.ExpectEnd();
+  return state;
 }
 
 }  // namespace rkhs::experiments

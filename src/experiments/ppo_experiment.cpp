@@ -2,12 +2,14 @@
 #include "rkhs/experiments/ppo_experiment.hpp"
 
 #include <cmath>
+#include <optional>
 
-#include "rkhs/base/error.hpp"
 #include "rkhs/base/columns.hpp"
+#include "rkhs/base/error.hpp"
 #include "rkhs/base/options.hpp"
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/experiments/policy_files.hpp"
+#include "rkhs/experiments/runner.hpp"
 #include "rkhs/policy/rkhs_ppo.hpp"
 #include "rkhs/policy/training_callbacks.hpp"
 #include "rkhs/rl/environment.hpp"
@@ -43,6 +45,12 @@ nlohmann::json Execute(const PpoRunConfig& run, const fs::path& run_dir) {
   RkhsPpo trainer(run.options);
   policy::CsvLogger metrics((run_dir / "metrics.csv").string(), MetricsColumnsFor(optimal_arm));
   trainer.AddCallback(&metrics);
+  // Checkpoints in the run folder; one found there (an adopted --resume folder) is continued.
+  const std::string config_text = FormatToml(run.toml);
+  if (std::optional<std::string> state = ReadRunCheckpoint(run_dir, config_text))
+    trainer.ResumeFrom(std::move(*state), (run_dir / kCheckpointFileName).string());
+  trainer.SetCheckpointSink(
+      [&](int, const std::string& state) { WriteRunCheckpoint(run_dir, config_text, state); });
   const policy::Summary s = trainer.Train(*env);
   metrics.Close();
   if (!s.usable()) throw Error("training failed: " + s.message);
@@ -57,8 +65,8 @@ nlohmann::json Execute(const PpoRunConfig& run, const fs::path& run_dir) {
     out["final_mean_return"] = std::isfinite(r) ? nlohmann::json(r) : nlohmann::json();
   }
   if (s.bandwidths.size() > 0)
-    out["bandwidths"] = std::vector<double>(s.bandwidths.data(),
-                                            s.bandwidths.data() + s.bandwidths.size());
+    out["bandwidths"] =
+        std::vector<double>(s.bandwidths.data(), s.bandwidths.data() + s.bandwidths.size());
   out["env"] = run.env_name;
   out["backend"] = run.env.backend;
   out["env_spec"] = EnvSpecBlock(run.env_name, run.env, env->spec());

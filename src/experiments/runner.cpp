@@ -160,9 +160,20 @@ bool ProcessAlive(long pid) {
   return ::kill(static_cast<pid_t>(pid), 0) == 0 || errno == EPERM;
 }
 
+// The pid of a temporary folder's name .tmp-<run>-<pid> (0 when it is not one).
+long TemporaryOwner(const std::string& name) {
+  if (name.rfind(".tmp-", 0) != 0) return 0;
+  const std::size_t dash = name.rfind('-');
+  if (dash <= 4) return 0;
+  char* end = nullptr;
+  const long pid = std::strtol(name.c_str() + dash + 1, &end, 10);
+  return *end == '\0' ? pid : 0;
+}
+
 // Removes the .tmp-<run>-<pid> folders that dead processes left in `exp_dir` (a killed run);
-// returns how many. Folders of live processes (a concurrent sweep) are left alone.
-int RemoveStaleTemporaries(const fs::path& exp_dir) {
+// returns how many. Folders of live processes (a concurrent sweep) are left alone, and with
+// `keep_checkpoints` (--resume) those holding a checkpoint, which their run adopts.
+int RemoveStaleTemporaries(const fs::path& exp_dir, bool keep_checkpoints) {
   int removed = 0;
   std::error_code ec;
   if (!fs::is_directory(exp_dir, ec)) return 0;
@@ -173,6 +184,7 @@ int RemoveStaleTemporaries(const fs::path& exp_dir) {
     char* end = nullptr;
     const long pid = std::strtol(name.c_str() + dash + 1, &end, 10);
     if (dash <= 4 || *end != '\0' || ProcessAlive(pid)) continue;
+    if (keep_checkpoints && fs::exists(entry.path() / kCheckpointFileName, ec)) continue;
     fs::remove_all(entry.path(), ec);
     if (!ec) ++removed;
   }
@@ -504,7 +516,7 @@ SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& d
   // Temporary folders of killed runs (dead processes) are removed first, and said so.
   {
     for (const std::string& e : experiments) {
-      const int removed = RemoveStaleTemporaries(options.results / e);
+      const int removed = RemoveStaleTemporaries(options.results / e, options.resume);
       if (removed > 0)
         std::cerr << "[" << options.label << "] removed " << removed
                   << " temporary folder(s) of killed runs in " << (options.results / e).string()
@@ -656,6 +668,42 @@ SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& d
       const auto t0 = std::chrono::steady_clock::now();
       try {
         fs::remove_all(tmp);
+        // --resume: the temporary folder a killed process left with a checkpoint becomes this
+        // run's (its execute continues from the checkpoint); the newest checkpoint if several.
+        fs::path adopt;
+        if (options.resume) {
+          fs::file_time_type newest{};
+          std::error_code ec;
+          const std::string prefix = ".tmp-" + run.run_id + "-";
+          for (const auto& entry : fs::directory_iterator(exp_dir, ec)) {
+            const std::string name = entry.path().filename().string();
+            if (name.rfind(prefix, 0) != 0 || name.find('-', prefix.size()) != std::string::npos)
+              continue;
+            const long owner = TemporaryOwner(name);
+            const fs::path cp = entry.path() / kCheckpointFileName;
+            if (owner <= 0 || ProcessAlive(owner) || !fs::is_regular_file(cp, ec)) continue;
+            const fs::file_time_type t = fs::last_write_time(cp, ec);
+            if (adopt.empty() || t > newest) {
+              adopt = entry.path();
+              newest = t;
+            }
+          }
+        }
+        if (!adopt.empty()) {
+          fs::rename(adopt, tmp);
+          // What the killed process was writing when it died (base::WriteFileAtomically's
+          // PATH.tmp-<pid> siblings) is dropped.
+          std::error_code ec;
+          std::vector<fs::path> partial;
+          for (const auto& entry : fs::directory_iterator(tmp, ec))
+            if (entry.path().filename().string().find(".tmp-") != std::string::npos)
+              partial.push_back(entry.path());
+          for (const fs::path& p : partial) fs::remove_all(p, ec);
+          std::lock_guard lock(mutex);
+          std::cerr << "[" << options.label << "] run " << run.run_id
+                    << ": resuming from the checkpoint of a killed process ("
+                    << adopt.filename().string() << ")\n";
+        }
         fs::create_directories(tmp);
         WriteTextAtomically(tmp / "config.toml", FormatToml(run.config));
         summary = driver.execute(run.config, tmp);
@@ -664,6 +712,10 @@ SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& d
         summary = nlohmann::json::object();
         summary["status"] = "failed";
         summary["message"] = e.what();
+      }
+      {
+        std::error_code ec;  // a finished (or failed) run publishes no checkpoint
+        fs::remove(tmp / kCheckpointFileName, ec);
       }
       summary["kind"] = driver.kind;
       summary["experiment"] = run.experiment;
@@ -814,8 +866,8 @@ std::string SummaryTable(const std::vector<nlohmann::json>& summaries) {
       return std::to_string(count) + "/" + std::to_string(g.judged);
     };
     std::snprintf(line, sizeof line, "%-40s %5d %22s %4d/%-5d %13s %13s %9s | %8s %15s %12s%s\n",
-                  key.c_str(), g.runs, MeanStd(g.finals, "%.1f +- %.1f").c_str(), g.reached,
-                  g.runs, median(g.steps).c_str(), median(g.stays).c_str(), wall,
+                  key.c_str(), g.runs, MeanStd(g.finals, "%.1f +- %.1f").c_str(), g.reached, g.runs,
+                  median(g.steps).c_str(), median(g.stays).c_str(), wall,
                   of_judged(g.solved).c_str(), median(g.solved_steps).c_str(),
                   of_judged(g.stayed).c_str(), failed.c_str());
     os << line;

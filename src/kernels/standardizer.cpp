@@ -88,4 +88,10 @@ Eigen::MatrixXd Standardizer::Apply(const Eigen::Ref<const Eigen::MatrixXd>& X) 
   return Z;
 }
 
+void RunningMoments::Transfer(base::StateArchive& ar) {
+  ar.Field("moments.count", count_);
+  ar.Field("moments.mean", mean_);
+  ar.Field("moments.m2", m2_);
+}
+
 }  // namespace rkhs::kernels

@@ -111,8 +111,7 @@ LandmarkDictionary::LandmarkDictionary(kernels::Kernel state_kernel, int num_act
   if (num_actions < 1 || dim < 1 || !(threshold > 0.0) || capacity < 1)
     throw Error("LandmarkDictionary: num_actions = " + std::to_string(num_actions) +
                 ", dim = " + std::to_string(dim) + ", threshold = " + std::to_string(threshold) +
-                ", capacity = " + std::to_string(capacity) +
-                " (need >= 1, >= 1, > 0 and >= 1)");
+                ", capacity = " + std::to_string(capacity) + " (need >= 1, >= 1, > 0 and >= 1)");
   Z_.resize(std::min<Index>(capacity, 64), dim);
   blocks_.resize(static_cast<size_t>(num_actions));
   L_.resize(static_cast<size_t>(num_actions));
@@ -147,7 +146,8 @@ bool LandmarkDictionary::Offer(const Eigen::Ref<const Eigen::VectorXd>& s, int a
   const double delta = Projection(s, a, c);
   if (!(delta > threshold_)) return false;
   const Index pos = size();
-  if (Z_.rows() <= pos) Z_.conservativeResize(std::min<Index>(capacity_, 2 * Z_.rows()), Eigen::NoChange);
+  if (Z_.rows() <= pos)
+    Z_.conservativeResize(std::min<Index>(capacity_, 2 * Z_.rows()), Eigen::NoChange);
   Z_.row(pos) = s.transpose();
   atom_action_.push_back(a);
   ExtendCholesky(L_[static_cast<size_t>(a)], m, c, delta);
@@ -301,7 +301,8 @@ Replacement ReplaceAtoms(LandmarkDictionary& dict, const Eigen::VectorXd& atom_m
     LandmarkDictionary probe(dict, static_cast<int>(m + std::min<Index>(nc, budget)));
     for (Index i : order) {
       if (static_cast<Index>(chosen.size()) >= budget) break;
-      if (probe.Offer(candidate_states.row(i).transpose(), candidate_actions[static_cast<size_t>(i)]))
+      if (probe.Offer(candidate_states.row(i).transpose(),
+                      candidate_actions[static_cast<size_t>(i)]))
         chosen.push_back(i);
     }
   }
@@ -316,8 +317,8 @@ Replacement ReplaceAtoms(LandmarkDictionary& dict, const Eigen::VectorXd& atom_m
     out.push_back(light[j]);
   }
   // The trades, halved while the policy moves more than max_kl at the check states.
-  const Eigen::MatrixXd before = check_states.rows() > 0 ? LogitsAt(dict, theta, check_states)
-                                                         : Eigen::MatrixXd();
+  const Eigen::MatrixXd before =
+      check_states.rows() > 0 ? LogitsAt(dict, theta, check_states) : Eigen::MatrixXd();
   for (size_t t = out.size(); t > 0; t /= 2) {
     ++rep.attempts;
     LandmarkDictionary d = dict;
@@ -348,17 +349,17 @@ LandmarkDictionary::LandmarkDictionary(const LandmarkDictionary& other, int capa
 }
 
 // ---- LandmarkSpanFit ----
-LandmarkSpanFit::LandmarkSpanFit(int num_actions, kernels::Standardizer standardizer,
-                                 double lambda, double gamma)
+LandmarkSpanFit::LandmarkSpanFit(int num_actions, kernels::Standardizer standardizer, double lambda,
+                                 double gamma)
     : num_actions_(num_actions),
       standardizer_(std::move(standardizer)),
       lambda_(lambda),
       gamma_(gamma) {
   if (num_actions < 1 || standardizer_.dim() < 1 || !(lambda >= 0.0) || !std::isfinite(lambda) ||
       !(gamma >= 0.0 && gamma < 1.0))
-    throw Error("LandmarkSpanFit: num_actions = " + std::to_string(num_actions) + ", dim = " +
-                std::to_string(standardizer_.dim()) + ", lambda = " + std::to_string(lambda) +
-                ", gamma = " + std::to_string(gamma) +
+    throw Error("LandmarkSpanFit: num_actions = " + std::to_string(num_actions) +
+                ", dim = " + std::to_string(standardizer_.dim()) +
+                ", lambda = " + std::to_string(lambda) + ", gamma = " + std::to_string(gamma) +
                 " (need >= 1, >= 1, finite >= 0, in [0, 1))");
   S_.assign(static_cast<size_t>(num_actions), Eigen::MatrixXd());
 }
@@ -465,8 +466,9 @@ void LandmarkSpanFit::Sync(const LandmarkDictionary& dict) {
 void LandmarkSpanFit::Retain(const LandmarkDictionary& dict, const std::vector<Index>& kept) {
   const Index r = static_cast<Index>(kept.size());
   if (dict.size() < r)
-    throw Error("LandmarkSpanFit::Retain: " + std::to_string(r) + " kept atoms for a dictionary of " +
-                std::to_string(dict.size()) + " (call it right after the removal)");
+    throw Error("LandmarkSpanFit::Retain: " + std::to_string(r) +
+                " kept atoms for a dictionary of " + std::to_string(dict.size()) +
+                " (call it right after the removal)");
   for (Index j = 0; j < r; ++j)
     if (kept[static_cast<size_t>(j)] < 0 || kept[static_cast<size_t>(j)] >= m_ ||
         (j > 0 && kept[static_cast<size_t>(j)] <= kept[static_cast<size_t>(j - 1)]))
@@ -490,7 +492,8 @@ void LandmarkSpanFit::Retain(const LandmarkDictionary& dict, const std::vector<I
     std::vector<Index> rank(static_cast<size_t>(num_actions_), 0);
     for (Index l = 0; l < m_; ++l) {
       const int a = actions_[static_cast<size_t>(l)];
-      if (new_position[static_cast<size_t>(l)] >= 0) sel[static_cast<size_t>(a)].push_back(rank[static_cast<size_t>(a)]);
+      if (new_position[static_cast<size_t>(l)] >= 0)
+        sel[static_cast<size_t>(a)].push_back(rank[static_cast<size_t>(a)]);
       ++rank[static_cast<size_t>(a)];
     }
     for (int a = 0; a < num_actions_; ++a) {
@@ -674,10 +677,10 @@ void LandmarkSpanFit::SetRewards(int j, const Eigen::VectorXd& rewards) {
   const base::Transitions& b = batch(j);
   if (rewards.size() != b.size() || !rewards.allFinite())
     throw Error("LandmarkSpanFit::SetRewards: batch " + std::to_string(j) + " has " +
-                std::to_string(b.size()) + " transitions; got " +
-                std::to_string(rewards.size()) + " rewards (all must be finite)");
-  batches_[static_cast<size_t>(j < 0 ? batches_.size() - 1 : static_cast<size_t>(j))]
-      .data.rewards = rewards;
+                std::to_string(b.size()) + " transitions; got " + std::to_string(rewards.size()) +
+                " rewards (all must be finite)");
+  batches_[static_cast<size_t>(j < 0 ? batches_.size() - 1 : static_cast<size_t>(j))].data.rewards =
+      rewards;
 }
 
 Eigen::MatrixXd LandmarkSpanFit::Evaluate(const LandmarkDictionary& dict, const Eigen::VectorXd& c,
@@ -749,7 +752,8 @@ void SolveWhitened(const Eigen::MatrixXd& M, const Eigen::VectorXd& rhs, Eigen::
   rep.converged = w.allFinite() && rep.relative_residual <= kResidualTolerance;
   if (!rep.converged) {
     rep.message = "the landmark system's LU left a relative residual of " +
-                  std::to_string(rep.relative_residual) + " (singular or ill-conditioned: increase "
+                  std::to_string(rep.relative_residual) +
+                  " (singular or ill-conditioned: increase "
                   "krr.lambda or landmarks.ald_threshold)";
     if (!w.allFinite()) w.setZero();
   }
@@ -847,8 +851,7 @@ LandmarkSpanFit::Report LandmarkSpanFit::FitQ(const LandmarkDictionary& dict,
       const Index ma = static_cast<Index>(blk.size());
       Eigen::Map<Eigen::MatrixXd> Xa(Workspace(xa_ws_, na * ma), na, ma);
       Xa = b.X.middleRows(r0, na)(Eigen::all, blk);
-      AddTransposeProduct(Xa, G.middleRows(r0, na), -gamma_, B.middleRows(o, ma),
-                          serial.threads());
+      AddTransposeProduct(Xa, G.middleRows(r0, na), -gamma_, B.middleRows(o, ma), serial.threads());
       rhs.segment(o, ma).noalias() += Xa.transpose() * r.segment(r0, na);
     }
   }
@@ -884,6 +887,87 @@ LandmarkSpanFit::Report LandmarkSpanFit::FitQ(const LandmarkDictionary& dict,
   }
   rep.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
   return rep;
+}
+
+}  // namespace rkhs::policy
+
+namespace rkhs::policy {
+
+void LandmarkDictionary::Transfer(base::StateArchive& ar, const std::string& prefix) {
+  ar.Field(prefix + ".Z", Z_);
+  ar.Field(prefix + ".atom_action", atom_action_);
+  int blocks = static_cast<int>(blocks_.size());
+  ar.Field(prefix + ".blocks", blocks);
+  if (blocks != num_actions_)
+    throw Error(ar.source() + ": " + prefix + " has " + std::to_string(blocks) +
+                " action blocks, the run " + std::to_string(num_actions_));
+  for (int a = 0; a < num_actions_; ++a) {
+    ar.Field(prefix + ".block" + std::to_string(a), blocks_[static_cast<size_t>(a)]);
+    ar.Field(prefix + ".L" + std::to_string(a), L_[static_cast<size_t>(a)]);
+  }
+  ar.Field(prefix + ".version", version_);
+  ar.Field(prefix + ".removals", removals_);
+  if (ar.loading()) {
+    const Index m = static_cast<Index>(atom_action_.size());
+    Index in_blocks = 0;
+    for (const auto& b : blocks_) {
+      for (const Index l : b)
+        if (l < 0 || l >= m) throw Error(ar.source() + ": " + prefix + ": an atom out of range");
+      in_blocks += static_cast<Index>(b.size());
+    }
+    if (m > Z_.rows() || in_blocks != m || m > capacity_)
+      throw Error(ar.source() + ": " + prefix + ": the atoms and blocks disagree");
+  }
+}
+
+void LandmarkSpanFit::Transfer(base::StateArchive& ar, const LandmarkDictionary& dict) {
+  int batches = static_cast<int>(batches_.size());
+  ar.Field("span.batches", batches);
+  if (ar.loading()) {
+    if (batches < 0) throw Error(ar.source() + ": span.batches < 0");
+    batches_.assign(static_cast<size_t>(batches), Batch{});
+  }
+  for (int j = 0; j < batches; ++j) {
+    Batch& b = batches_[static_cast<size_t>(j)];
+    const std::string p = "span.batch" + std::to_string(j);
+    ar.Field(p + ".data", b.data);
+    ar.Field(p + ".row_begin", b.row_begin);
+    ar.Field(p + ".S", b.S);
+    ar.Field(p + ".Sn", b.Sn);
+    ar.Field(p + ".X", b.X);
+    ar.Field(p + ".Xn", b.Xn);
+    ar.Field(p + ".kss", b.kss);
+  }
+  ar.Field("span.total", total_);
+  ar.Field("span.m", m_);
+  ar.Field("span.sums_valid", sums_valid_);
+  ar.Field("span.extend_sums", extend_sums_);
+  ar.Field("span.extensions", extensions_);
+  ar.Field("span.actions", actions_);
+  ar.Field("span.version", version_);
+  ar.Field("span.removals", removals_);
+  ar.Field("span.v_offered", v_offered_);
+  int sums = static_cast<int>(S_.size());
+  ar.Field("span.sums", sums);
+  if (ar.loading()) {
+    if (sums < 0 || sums > num_actions_) throw Error(ar.source() + ": span.sums out of range");
+    S_.assign(static_cast<size_t>(sums), Eigen::MatrixXd());
+  }
+  for (int a = 0; a < sums; ++a) ar.Field("span.S" + std::to_string(a), S_[static_cast<size_t>(a)]);
+  ar.Field("span.state_value", state_value_);
+  ar.Field("span.v_threshold", v_threshold_);
+  bool has_v = v_dict_.has_value();
+  ar.Field("span.has_v_dict", has_v);
+  if (ar.loading()) {
+    v_dict_.reset();
+    if (has_v)
+      v_dict_.emplace(dict.kernel(), 1, dict.states().cols(), v_threshold_,
+                      std::numeric_limits<int>::max());
+  }
+  if (has_v) v_dict_->Transfer(ar, "span.v_dict");
+  ar.Field("span.v_atoms", v_atoms_);
+  ar.Field("span.SV", SV_);
+  ar.Field("span.SVn", SVn_);
 }
 
 }  // namespace rkhs::policy

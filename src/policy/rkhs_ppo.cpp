@@ -13,7 +13,9 @@
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
+#include "rkhs/base/state_archive.hpp"
 #include "rkhs/rl/evaluation.hpp"
+#include "rkhs/rl/policy_file.hpp"
 #include "rkhs/rl/rollout.hpp"
 #include "rkhs/rl/training_record.hpp"
 
@@ -84,8 +86,7 @@ eval::SolveReport FitStateValueBaseline(eval::FixedPointKrr& fitter,
   const kernels::KernelExpansion& e = fitter.expansion();
   const Eigen::VectorXd v_s = EvaluateExpansion(e, data.states).col(0);
   const Eigen::VectorXd v_next = EvaluateExpansion(e, data.next_states).col(0);
-  data.rewards.array() +=
-      -v_s.array() + gamma * (1.0 - data.done.array()) * v_next.array();
+  data.rewards.array() += -v_s.array() + gamma * (1.0 - data.done.array()) * v_next.array();
   return rep;
 }
 
@@ -224,16 +225,22 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
                "landmark: states at which Q_hat is checked against Monte-Carlo Q; 0 = off",
                base::InRange(0, 10'000))
           .Add("eval.q_check_rollouts", &O::q_check_rollouts,
-               "rollouts per state and action of the Monte-Carlo Q check", base::InRange(1, 100'000))
+               "rollouts per state and action of the Monte-Carlo Q check",
+               base::InRange(1, 100'000))
           .Add("eval.q_check_every", &O::q_check_every, "iterations between Q checks",
                base::InRange(1, 10'000'000))
+          .Add("training.checkpoint_every", &O::checkpoint_every,
+               "rkhs run: write checkpoint.bin every this many iterations (--resume continues "
+               "from it); 0 = never",
+               base::InRange(0, 10'000'000))
           .Add("training.return_threshold", &O::return_threshold,
                "return threshold of steps_to_threshold; nan = the environment's",
                base::FiniteOrNan())
           .Check([](const O& o) {
             if (o.eval_greedy && o.eval_report_greedy)
-              return std::string("eval.report_greedy = true: eval.greedy already evaluates the "
-                                 "greedy policy");
+              return std::string(
+                  "eval.report_greedy = true: eval.greedy already evaluates the "
+                  "greedy policy");
             if (o.replay_batches != 1 && o.krr.next_action != eval::NextActionForm::kExpected)
               return "samples.replay_batches = " + std::to_string(o.replay_batches) +
                      ": replay needs krr.next_action = expected (the old batches' sampled next "
@@ -258,8 +265,7 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
                        std::to_string(o.replay_max_transitions) +
                        ": the cached features would take " + FormatReal(bytes / 1073741824.0) +
                        " GiB at landmarks.max_size = " + std::to_string(o.landmarks.max_size) +
-                       " (landmarks.max_cache_gib = " + FormatReal(o.landmarks.max_cache_gib) +
-                       ")";
+                       " (landmarks.max_cache_gib = " + FormatReal(o.landmarks.max_cache_gib) + ")";
             } else if (o.entropy_tau > 0.0) {
               return "schedule.entropy_tau = " + FormatReal(o.entropy_tau) +
                      ": the entropy-regularized step needs policy.representation = landmark";
@@ -308,6 +314,12 @@ RkhsPpo::RkhsPpo(Options options) : options_(std::move(options)) {
 RkhsPpo::~RkhsPpo() = default;
 RkhsPpo::RkhsPpo(RkhsPpo&&) noexcept = default;
 RkhsPpo& RkhsPpo::operator=(RkhsPpo&&) noexcept = default;
+
+void RkhsPpo::ResumeFrom(std::string state, std::string source) {
+  if (state.empty()) throw Error(source + ": an empty checkpoint");
+  resume_state_ = std::move(state);
+  resume_source_ = std::move(source);
+}
 
 void RkhsPpo::AddCallback(IterationCallback* callback) {
   if (callback == nullptr) throw Error("RkhsPpo::AddCallback: null callback");
@@ -393,7 +405,8 @@ struct Run {
   }
 
   const RkhsPpo::Options& o;
-  const rl::Environment* collector_env;  ///< the environment Train was given (cloned, never stepped)
+  const rl::Environment*
+      collector_env;  ///< the environment Train was given (cloned, never stepped)
   /// The kernel; the median rule replaces it after the first rollout (then it stays fixed).
   kernels::StateActionKernel kernel;
   kernels::RunningMoments moments;
@@ -414,10 +427,65 @@ struct Run {
   // ---- policy.representation = landmark ----
   std::optional<LandmarkDictionary> dict;
   std::optional<LandmarkSpanFit> span;
-  Eigen::VectorXd theta;  ///< f's coefficients on the atoms (insertion order)
-  int mirror_index = 0;   ///< mirror steps taken (the step schedule's index)
+  Eigen::VectorXd theta;       ///< f's coefficients on the atoms (insertion order)
+  int mirror_index = 0;        ///< mirror steps taken (the step schedule's index)
   double check_seconds = 0.0;  ///< this iteration's Monte-Carlo Q check (not training time)
 };
+
+// The learner's state in a checkpoint (RkhsPpo::SetCheckpointSink): what Run carries from
+// iteration to iteration. Loading fills a Run built from the same options and environment.
+void TransferRun(base::StateArchive& ar, Run& run, int A, int d) {
+  const RkhsPpo::Options& o = run.o;
+  run.collector.Transfer(ar);
+  // The kernel: the median rule's length scales replace the configured ones after the first
+  // batch.
+  Eigen::VectorXd bandwidths = run.kernel.state_kernel().params().bandwidths;
+  ar.Field("run.bandwidths", bandwidths);
+  if (ar.loading() && o.bandwidth_rule == BandwidthRule::kMedian && bandwidths.size() > 0) {
+    kernels::KernelParams kp = o.kernel;
+    kp.bandwidths = bandwidths;
+    run.kernel = kernels::StateActionKernel(kernels::Kernel(kp), A);
+  }
+  bool has_moments = run.moments.count() > 0;
+  ar.Field("run.has_moments", has_moments);
+  if (has_moments) run.moments.Transfer(ar);
+  bool has_frozen = run.frozen.has_value();
+  ar.Field("run.has_frozen", has_frozen);
+  if (ar.loading())
+    run.frozen =
+        has_frozen ? std::optional<kernels::Standardizer>(kernels::Standardizer{}) : std::nullopt;
+  if (has_frozen) {
+    ar.Field("run.frozen.mean", run.frozen->mean);
+    ar.Field("run.frozen.scale", run.frozen->scale);
+  }
+  int window = static_cast<int>(run.window.size());
+  ar.Field("run.window", window);
+  if (ar.loading())
+    run.window.assign(static_cast<size_t>(std::max(window, 0)), base::Transitions{});
+  for (int w = 0; w < window; ++w)
+    ar.Field("run.window" + std::to_string(w), run.window[static_cast<size_t>(w)]);
+  ar.Field("run.window_size", run.window_size);
+  ar.Field("run.shrink", run.shrink);
+  ar.Field("run.best_return", run.best_return);
+  ar.Field("run.mirror_index", run.mirror_index);
+  ar.Field("run.theta", run.theta);
+  bool has_span = run.span.has_value();
+  ar.Field("run.has_span", has_span);
+  if (!has_span) return;
+  if (ar.loading()) {
+    if (!run.frozen) throw Error(ar.source() + ": a landmark span without its standardizer");
+    run.dict.emplace(run.kernel.state_kernel(), A, d, o.landmarks.ald_threshold,
+                     o.landmarks.max_size);
+    run.span.emplace(A, *run.frozen, run.ko.lambda, run.ko.gamma);
+    if (o.q_baseline == QBaseline::kStateValue)
+      run.span->EnableStateValue(o.landmarks.ald_threshold);
+  }
+  run.dict->Transfer(ar, "dict");
+  run.span->Transfer(ar, *run.dict);
+  if (run.theta.size() != run.dict->size())
+    throw Error(ar.source() + ": theta has " + std::to_string(run.theta.size()) +
+                " coefficients, the dictionary " + std::to_string(run.dict->size()) + " atoms");
+}
 
 // n_k: the sample schedule's size for iteration k, cut to the env-step budget (<= 0: stop).
 int BatchSize(const Run& run, const SoftmaxPolicy& pi, int k, int obs_dim, std::int64_t env_steps) {
@@ -721,7 +789,8 @@ std::string LandmarkIteration(Run& run, const RkhsPpo::RewardFunction& reward, S
     run.dict.emplace(run.kernel.state_kernel(), A, d, o.landmarks.ald_threshold,
                      o.landmarks.max_size);
     run.span.emplace(A, t, run.ko.lambda, run.ko.gamma);
-    if (o.q_baseline == QBaseline::kStateValue) run.span->EnableStateValue(o.landmarks.ald_threshold);
+    if (o.q_baseline == QBaseline::kStateValue)
+      run.span->EnableStateValue(o.landmarks.ald_threshold);
   }
   LandmarkDictionary& dict = *run.dict;
   LandmarkSpanFit& span = *run.span;
@@ -729,10 +798,10 @@ std::string LandmarkIteration(Run& run, const RkhsPpo::RewardFunction& reward, S
   const double bytes = 16.0 * static_cast<double>(span.size() + data.size()) *
                        static_cast<double>(o.landmarks.max_size);
   if (bytes > o.landmarks.max_cache_gib * 1073741824.0)
-    return "iteration " + std::to_string(k) + ": landmarks.max_cache_gib = " +
-           FormatReal(o.landmarks.max_cache_gib) + ": the replay of " +
-           std::to_string(span.size() + data.size()) + " transitions would cache " +
-           FormatReal(bytes / 1073741824.0) +
+    return "iteration " + std::to_string(k) +
+           ": landmarks.max_cache_gib = " + FormatReal(o.landmarks.max_cache_gib) +
+           ": the replay of " + std::to_string(span.size() + data.size()) +
+           " transitions would cache " + FormatReal(bytes / 1073741824.0) +
            " GiB of features (bound the replay with samples.replay_max_transitions)";
   // ALD: offer every pair of the batch, in order.
   const Eigen::MatrixXd S = run.frozen->Apply(data.states);
@@ -741,7 +810,8 @@ std::string LandmarkIteration(Run& run, const RkhsPpo::RewardFunction& reward, S
   // like the offers.
   auto residuals = [&] {
     Eigen::VectorXd r(S.rows());
-    for (Eigen::Index i = 0; i < S.rows(); ++i) r[i] = dict.Residual(S.row(i).transpose(), data.actions[i]);
+    for (Eigen::Index i = 0; i < S.rows(); ++i)
+      r[i] = dict.Residual(S.row(i).transpose(), data.actions[i]);
     return r;
   };
   span.Sync(dict);
@@ -762,10 +832,10 @@ std::string LandmarkIteration(Run& run, const RkhsPpo::RewardFunction& reward, S
     std::vector<int> miss_actions;
     for (Eigen::Index i : miss) miss_actions.push_back(data.actions[i]);
     const Eigen::MatrixXd cand = S(miss, Eigen::all);
-    const Replacement r = ReplaceAtoms(
-        dict, span.PairMass(dict, dict.states(), dict.actions()), cand, miss_actions,
-        span.PairMass(dict, cand, miss_actions), o.landmarks.replace_mass_ratio,
-        o.landmarks.replace_per_iteration, S, o.landmarks.replace_max_kl, run.theta);
+    const Replacement r =
+        ReplaceAtoms(dict, span.PairMass(dict, dict.states(), dict.actions()), cand, miss_actions,
+                     span.PairMass(dict, cand, miss_actions), o.landmarks.replace_mass_ratio,
+                     o.landmarks.replace_per_iteration, S, o.landmarks.replace_max_kl, run.theta);
     if (r.removed > 0) {
       span.Retain(dict, r.kept);
       span.Sync(dict);
@@ -846,7 +916,8 @@ std::string LandmarkIteration(Run& run, const RkhsPpo::RewardFunction& reward, S
     }
     // The step's direction h = Q_hat - tau f (tau = 0: Q_hat), its coefficients alpha - tau theta.
     const double tau = o.entropy_tau;
-    const Eigen::MatrixXd h_states = tau > 0.0 ? Eigen::MatrixXd(q_states - tau * logits) : q_states;
+    const Eigen::MatrixXd h_states =
+        tau > 0.0 ? Eigen::MatrixXd(q_states - tau * logits) : q_states;
     StepDecision dec = run.step_schedule.Decide(run.mirror_index, logits, h_states);
     if (j == 0 && o.shrink_factor < 1.0 && std::isfinite(rec.mean_return)) {
       if (rec.mean_return < run.best_return - o.shrink_tolerance * std::abs(run.best_return))
@@ -885,8 +956,8 @@ void EvaluatePolicy(const RkhsPpo::Options& o, const SoftmaxPolicy& pi,
   rec.eval_return = RkhsPpo::Evaluate(pi, environment, o.eval_episodes, o.seed, o.eval_greedy,
                                       o.eval_max_episode_steps);
   if (o.eval_report_greedy)  // the same seeds: the same episodes' starts
-    rec.eval_greedy_return = RkhsPpo::Evaluate(pi, environment, o.eval_episodes, o.seed, true,
-                                               o.eval_max_episode_steps);
+    rec.eval_greedy_return =
+        RkhsPpo::Evaluate(pi, environment, o.eval_episodes, o.seed, true, o.eval_max_episode_steps);
   rec.eval_seconds = SecondsSince(t_eval);
 }
 
@@ -896,7 +967,7 @@ Summary RkhsPpo::Train(const rl::Environment& environment) { return Train(enviro
 
 Summary RkhsPpo::Train(const rl::Environment& environment, const SoftmaxPolicy* initial) {
   const Options& o = options_;
-  const auto t0 = Clock::now();
+  const auto t_start = Clock::now();
   const rl::EnvSpec& spec = environment.spec();
   const int A = spec.num_actions;
   const int d = spec.obs_dim;
@@ -904,6 +975,8 @@ Summary RkhsPpo::Train(const rl::Environment& environment, const SoftmaxPolicy* 
     throw Error("environment '" + spec.name + "': num_actions = " + std::to_string(A) +
                 ", obs_dim = " + std::to_string(d) + " (both must be >= 1)");
 
+  if (initial != nullptr && !resume_state_.empty())
+    throw Error("initial policy: not with a resumed run (the checkpoint holds the policy)");
   if (initial != nullptr) {
     // A warm start: the initial policy's terms stay, the new steps add to them.
     if (initial->num_actions() != A || initial->state_dim() != d)
@@ -923,7 +996,6 @@ Summary RkhsPpo::Train(const rl::Environment& environment, const SoftmaxPolicy* 
   }
   Run run(o, environment, A);
   state_ = std::make_unique<State>(initial != nullptr ? *initial : SoftmaxPolicy(A, d, o.policy));
-  SoftmaxPolicy& pi = state_->policy;
 
   Summary summary;
   summary.threshold =
@@ -931,7 +1003,52 @@ Summary RkhsPpo::Train(const rl::Environment& environment, const SoftmaxPolicy* 
   rl::ReturnTracker returns(summary.threshold);
   double eval_total = 0.0;
 
-  for (int k = 1; k <= o.max_iterations; ++k) {
+  // The state of a checkpoint, in one order for saving and loading.
+  int k_done = 0;
+  double wall_done = 0.0;
+  auto transfer = [&](base::StateArchive& ar) {
+    std::string trainer = "rkhs-ppo";
+    ar.Field("trainer", trainer);
+    if (trainer != "rkhs-ppo")
+      throw Error(ar.source() + ": a checkpoint of trainer '" + Excerpt(trainer) +
+                  "', not of RKHS-PPO");
+    int actions = A, dim = d;
+    ar.Field("num_actions", actions);
+    ar.Field("obs_dim", dim);
+    if (actions != A || dim != d)
+      throw Error(ar.source() + ": written for " + std::to_string(actions) + " actions and " +
+                  std::to_string(dim) + " observations; environment '" + spec.name + "' has " +
+                  std::to_string(A) + " and " + std::to_string(d));
+    ar.Field("iteration", k_done);
+    ar.Field("wall_seconds", wall_done);
+    ar.Field("env_steps", summary.env_steps);
+    ar.Field("eval_seconds", eval_total);
+    int records = static_cast<int>(summary.iterations.size());
+    ar.Field("records", records);
+    if (ar.loading()) summary.iterations.assign(static_cast<size_t>(std::max(records, 0)), {});
+    for (IterationSummary& r : summary.iterations) TransferRecord(ar, r);
+    returns.Transfer(ar);
+    std::string policy_bytes;
+    if (ar.saving()) policy_bytes = rl::EncodePolicyFile(state_->policy.ToPolicyFile());
+    ar.Field("policy", policy_bytes);
+    if (ar.loading())
+      state_ = std::make_unique<State>(SoftmaxPolicy::FromPolicyFile(
+          rl::DecodePolicyFile(policy_bytes, ar.source() + " (its policy)")));
+    TransferRun(ar, run, A, d);
+  };
+  if (!resume_state_.empty()) {
+    const std::string bytes = std::move(resume_state_);
+    resume_state_.clear();
+    base::StateArchive ar = base::StateArchive::ForLoading(bytes, resume_source_);
+    transfer(ar);
+    ar.ExpectEnd();
+    for (IterationCallback* cb : callbacks_) cb->OnResume(summary.iterations);
+  }
+  const auto t0 = t_start - std::chrono::duration_cast<Clock::duration>(
+                                std::chrono::duration<double>(wall_done));
+  SoftmaxPolicy& pi = state_->policy;
+
+  for (int k = k_done + 1; k <= o.max_iterations; ++k) {
     const int n = BatchSize(run, pi, k, d, summary.env_steps);
     if (n <= 0) break;
     IterationSummary rec;
@@ -976,6 +1093,14 @@ Summary RkhsPpo::Train(const rl::Environment& environment, const SoftmaxPolicy* 
         summary.message = cb->StopReason();
       }
     if (stop) break;
+    if (checkpoint_sink_ && o.checkpoint_every > 0 && k % o.checkpoint_every == 0 &&
+        k < o.max_iterations) {
+      k_done = k;
+      wall_done = rec.wall_seconds;
+      base::StateArchive ar = base::StateArchive::ForSaving();
+      transfer(ar);
+      checkpoint_sink_(k, ar.bytes());
+    }
   }
 
   // ---- the end-of-training summary ----

@@ -2,6 +2,7 @@
 #include "rkhs/rl/rollout.hpp"
 
 #include <cmath>
+#include <cstring>
 #include <limits>
 
 #include "rkhs/base/error.hpp"
@@ -58,6 +59,7 @@ Rollout RolloutCollector::Collect(int num_steps, const StochasticPolicy& policy)
       in_episode_ = true;
       episode_return_ = 0.0;
       episode_length_ = 0;
+      episode_actions_.clear();
       have_cur = false;
     }
     if (!have_cur) {
@@ -69,6 +71,7 @@ Rollout RolloutCollector::Collect(int num_steps, const StochasticPolicy& policy)
     data.actions[i] = a;
     if (o.record_logits) out.logits.row(i) = cur_logits.transpose();
     ++out.action_counts[static_cast<std::size_t>(a)];
+    episode_actions_.push_back(a);
     const StepOutcome step = env_->StepInto(a, next_obs);
     data.rewards[i] = step.reward;
     data.next_states.row(i) = next_obs.transpose();
@@ -95,6 +98,7 @@ Rollout RolloutCollector::Collect(int num_steps, const StochasticPolicy& policy)
       out.episode_lengths.push_back(episode_length_);
       ++episodes_finished_;
       in_episode_ = false;
+      episode_actions_.clear();
       have_cur = false;
     } else {
       obs_ = next_obs;
@@ -104,6 +108,41 @@ Rollout RolloutCollector::Collect(int num_steps, const StochasticPolicy& policy)
     }
   }
   return out;
+}
+
+void RolloutCollector::Transfer(base::StateArchive& ar) {
+  ar.Field("collector.policy_rng", policy_rng_);
+  ar.Field("collector.in_episode", in_episode_);
+  ar.Field("collector.episode_return", episode_return_);
+  ar.Field("collector.episode_length", episode_length_);
+  ar.Field("collector.episode_actions", episode_actions_);
+  ar.Field("collector.total_steps", total_steps_);
+  ar.Field("collector.episodes_started", episodes_started_);
+  ar.Field("collector.episodes_finished", episodes_finished_);
+  Eigen::VectorXd obs = in_episode_ ? obs_ : Eigen::VectorXd();
+  ar.Field("collector.obs", obs);
+  if (ar.saving() || !in_episode_) return;
+  // The environment's state: the episode replayed from its reset seed.
+  if (episodes_started_ < 1 || static_cast<int>(episode_actions_.size()) != episode_length_)
+    throw Error(ar.source() + ": the episode in progress is inconsistent (" +
+                std::to_string(episode_actions_.size()) + " actions, length " +
+                std::to_string(episode_length_) + ")");
+  obs_ = env_->Reset(base::StreamSeed(options_.seed, base::Stream::kEpisodes,
+                                      static_cast<std::uint64_t>(episodes_started_ - 1)));
+  Eigen::VectorXd next(obs_.size());
+  for (const int a : episode_actions_) {
+    const StepOutcome step = env_->StepInto(a, next);
+    if (step.terminated || step.truncated)
+      throw Error(ar.source() +
+                  ": replaying the episode in progress ended it early (environment '" +
+                  env_->spec().name + "' is not the one the checkpoint was written with)");
+    obs_.swap(next);
+  }
+  const bool same = obs_.size() == obs.size() &&
+                    std::memcmp(obs_.data(), obs.data(), sizeof(double) * obs.size()) == 0;
+  if (!same)
+    throw Error(ar.source() + ": replaying the episode in progress on environment '" +
+                env_->spec().name + "' did not reach the saved observation");
 }
 
 }  // namespace rkhs::rl

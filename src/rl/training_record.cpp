@@ -33,6 +33,31 @@ double ReturnTracker::AddIteration(int iteration, std::int64_t env_steps,
   return mean;
 }
 
+void ReturnTracker::Transfer(base::StateArchive& ar) {
+  std::vector<int> iterations;
+  std::vector<std::int64_t> steps;
+  std::vector<double> means, last(last_returns_.begin(), last_returns_.end());
+  for (const Point& p : points_) {
+    iterations.push_back(p.iteration);
+    steps.push_back(p.env_steps);
+    means.push_back(p.mean_return);
+  }
+  ar.Field("returns.iterations", iterations);
+  ar.Field("returns.env_steps", steps);
+  ar.Field("returns.means", means);
+  ar.Field("returns.last", last);
+  ar.Field("returns.first_iteration", first_iteration_);
+  ar.Field("returns.first_steps", first_steps_);
+  ar.Field("returns.episodes_finished", episodes_finished_);
+  if (ar.saving()) return;
+  if (steps.size() != iterations.size() || means.size() != iterations.size())
+    throw Error(ar.source() + ": the return tracker's lists differ in length");
+  points_.clear();
+  for (std::size_t i = 0; i < iterations.size(); ++i)
+    points_.push_back({iterations[i], steps[i], means[i]});
+  last_returns_.assign(last.begin(), last.end());
+}
+
 std::optional<std::size_t> ReturnTracker::StaysFrom() const {
   if (std::isnan(threshold_)) return std::nullopt;
   std::optional<std::size_t> from;

@@ -34,8 +34,19 @@ void Adam::Step(Eigen::Ref<Eigen::VectorXd> params, const Eigen::Ref<const Eigen
   m_ = b1 * m_ + (1.0 - b1) * grad;
   v_ = b2 * v_ + (1.0 - b2) * grad.cwiseAbs2();
   const double c1 = 1.0 - std::pow(b1, t_), c2 = 1.0 - std::pow(b2, t_);
-  params.array() -= options_.learning_rate * (m_.array() / c1) /
-                    ((v_.array() / c2).sqrt() + options_.eps);
+  params.array() -=
+      options_.learning_rate * (m_.array() / c1) / ((v_.array() / c2).sqrt() + options_.eps);
+}
+
+void Adam::Transfer(base::StateArchive& ar, const std::string& prefix) {
+  const Eigen::Index size = m_.size();
+  ar.Field(prefix + ".m", m_);
+  ar.Field(prefix + ".v", v_);
+  ar.Field(prefix + ".t", t_);
+  ar.Field(prefix + ".learning_rate", options_.learning_rate);
+  if (ar.loading() && (m_.size() != size || v_.size() != size))
+    throw Error(ar.source() + ": " + prefix + " has " + std::to_string(m_.size()) +
+                " moments, the network " + std::to_string(size) + " parameters");
 }
 
 }  // namespace rkhs::search

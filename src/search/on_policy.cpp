@@ -25,7 +25,8 @@ const base::OptionSchema<OnPolicyOptions>& OnPolicyOptions::Schema() {
           .Add("total_timesteps", &O::total_timesteps,
                "training env steps (iterations = total / (num_envs num_steps))",
                base::InRange<std::int64_t>(1, 1'000'000'000))
-          .Add("num_envs", &O::num_envs, "environments stepped per iteration", base::InRange(1, 1024))
+          .Add("num_envs", &O::num_envs, "environments stepped per iteration",
+               base::InRange(1, 1024))
           .Add("num_steps", &O::num_steps, "steps per environment per iteration",
                base::InRange(1, 1'000'000))
           .Add("gamma", &O::gamma, "discount", base::InRange(0.0, 1.0))
@@ -41,6 +42,10 @@ const base::OptionSchema<OnPolicyOptions>& OnPolicyOptions::Schema() {
                "also evaluate the greedy policy on the same episodes (eval_greedy_return)")
           .Add("return_threshold", &O::return_threshold,
                "'solved' return (nan: the environment's reward threshold)", base::FiniteOrNan())
+          .Add("checkpoint_every", &O::checkpoint_every,
+               "rkhs run: write checkpoint.bin every this many iterations (--resume continues "
+               "from it); 0 = never",
+               base::InRange(0, 10'000'000))
           .Check([](const O& o) -> std::string {
             if (o.total_timesteps >= o.batch_size()) return "";
             return FieldValue("total_timesteps", o.total_timesteps) +
@@ -71,8 +76,9 @@ ActorCritic MakeActorCritic(const rl::EnvSpec& spec, const OnPolicyOptions& o,
     throw Error(who + ": environment '" + spec.name + "' has " + std::to_string(spec.obs_dim) +
                 " observations and " + std::to_string(spec.num_actions) + " actions");
   std::mt19937_64 init_rng(base::StreamSeed(o.seed, base::Stream::kNetworkInit, 0));
-  ActorCritic nets{Mlp(NetworkSizes(spec.obs_dim, o.hidden_width, o.hidden_layers, spec.num_actions)),
-                   Mlp(NetworkSizes(spec.obs_dim, o.hidden_width, o.hidden_layers, 1))};
+  ActorCritic nets{
+      Mlp(NetworkSizes(spec.obs_dim, o.hidden_width, o.hidden_layers, spec.num_actions)),
+      Mlp(NetworkSizes(spec.obs_dim, o.hidden_width, o.hidden_layers, 1))};
   nets.actor.Initialize(std::sqrt(2.0), 0.01, init_rng);
   nets.critic.Initialize(std::sqrt(2.0), 1.0, init_rng);
   return nets;
@@ -134,7 +140,8 @@ std::string OnPolicyBriefReport(const rl::TrainingSummary& s, std::size_t iterat
         << " steps";
   if (s.steps_to_solved)
     out << ", solved (" << s.eval_episodes << "-episode evaluation >= " << s.threshold << ") at "
-        << *s.steps_to_solved << " steps" << (s.stays_solved.value_or(false) ? ", stays solved" : "");
+        << *s.steps_to_solved << " steps"
+        << (s.stays_solved.value_or(false) ? ", stays solved" : "");
   if (!s.message.empty()) out << " (" << s.message << ")";
   return out.str();
 }
@@ -153,8 +160,8 @@ OnPolicyCollector::OnPolicyCollector(const rl::Environment& environment,
   collectors_.reserve(E);
   for (int e = 0; e < E; ++e) {
     rl::RolloutCollector::Options co;
-    co.seed = base::StreamSeed(options_.seed, base::Stream::kVectorEnvs,
-                               static_cast<std::uint64_t>(e));
+    co.seed =
+        base::StreamSeed(options_.seed, base::Stream::kVectorEnvs, static_cast<std::uint64_t>(e));
     co.record_logits = true;
     co.record_next_action_probs = false;
     collectors_.emplace_back(environment.Clone(), co);
@@ -212,10 +219,10 @@ const OnPolicyBatch& OnPolicyCollector::Collect(const Mlp& actor, const Mlp& cri
   const Eigen::VectorXd next_values = critic.Evaluate(b.next_obs).row(0).transpose();
   for (int e = 0; e < E; ++e) {
     const Eigen::Index off = static_cast<Eigen::Index>(e) * T;
-    const Advantages g = GeneralizedAdvantages(
-        b.rewards.segment(off, T), b.values.segment(off, T), next_values.segment(off, T),
-        b.terminated.segment(off, T), b.truncated.segment(off, T), options_.gamma,
-        options_.gae_lambda);
+    const Advantages g =
+        GeneralizedAdvantages(b.rewards.segment(off, T), b.values.segment(off, T),
+                              next_values.segment(off, T), b.terminated.segment(off, T),
+                              b.truncated.segment(off, T), options_.gamma, options_.gae_lambda);
     b.advantages.segment(off, T) = g.advantages;
     b.returns.segment(off, T) = g.returns;
   }
@@ -223,6 +230,25 @@ const OnPolicyBatch& OnPolicyCollector::Collect(const Mlp& actor, const Mlp& cri
   b.explained_variance = var_r > 0.0 ? 1.0 - Variance(b.returns - b.values) / var_r
                                      : std::numeric_limits<double>::quiet_NaN();
   return b;
+}
+
+void OnPolicyCollector::Transfer(base::StateArchive& ar) {
+  int count = static_cast<int>(collectors_.size());
+  ar.Field("collectors", count);
+  if (count != static_cast<int>(collectors_.size()))
+    throw Error(ar.source() + ": written with " + std::to_string(count) +
+                " environments, the "
+                "options have " +
+                std::to_string(collectors_.size()));
+  for (rl::RolloutCollector& c : collectors_) c.Transfer(ar);
+}
+
+std::string ActorPolicyBytes(const Mlp& actor) {
+  return rl::EncodePolicyFile(MlpPolicy(actor).ToPolicyFile());
+}
+
+Mlp ActorFromPolicyBytes(const std::string& bytes, const std::string& source) {
+  return MlpPolicy::FromPolicyFile(rl::DecodePolicyFile(bytes, source)).net();
 }
 
 EvaluationFigures EvaluateActor(const Mlp& actor, const rl::Environment& environment,
@@ -239,8 +265,7 @@ EvaluationFigures EvaluateActor(const Mlp& actor, const rl::Environment& environ
     eo.greedy = true;  // the same episodes' seeds
     f.eval_greedy_return = rl::MonteCarloEvaluate(trained, environment, eo).mean_return;
   }
-  f.eval_seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  f.eval_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return f;
 }
 

@@ -99,8 +99,10 @@ PpoLoss PpoClipLoss(const Mlp& actor, const Mlp& critic, const PpoBatch& batch,
   const Eigen::Index B = batch.obs.cols();
   if (B < 1 || batch.actions.size() != B || batch.old_logp.size() != B ||
       batch.advantages.size() != B || batch.returns.size() != B || batch.old_values.size() != B)
-    throw Error("ppo loss: obs, actions, old_logp, advantages, returns and old_values must have "
-                "one batch size >= 1 (obs has " + std::to_string(B) + " columns)");
+    throw Error(
+        "ppo loss: obs, actions, old_logp, advantages, returns and old_values must have "
+        "one batch size >= 1 (obs has " +
+        std::to_string(B) + " columns)");
   if (o.normalize_advantages && B < 2)
     throw Error("ppo loss: normalize_advantages needs a minibatch of at least 2 samples");
   const int A = actor.output_dim();
@@ -157,7 +159,8 @@ const base::OptionSchema<PpoClip::Options>& PpoClip::Options::Schema() {
   using O = PpoClip::Options;
   static const auto schema =
       base::OptionSchema<O>()
-          .Nest("", [](O& o) -> OnPolicyOptions& { return o; }, OnPolicyOptions::Schema())
+          .Nest(
+              "", [](O& o) -> OnPolicyOptions& { return o; }, OnPolicyOptions::Schema())
           .Add("learning_rate", &O::learning_rate, "Adam learning rate", base::InOpen(0.0, 1.0))
           .Add("anneal_lr", &O::anneal_lr, "anneal the learning rate linearly to 0")
           .Add("num_minibatches", &O::num_minibatches, "minibatches per epoch",
@@ -168,8 +171,7 @@ const base::OptionSchema<PpoClip::Options>& PpoClip::Options::Schema() {
           .Add("clip_vloss", &O::clip_vloss, "clip the value loss around the old values")
           .Add("ent_coef", &O::ent_coef, "entropy bonus coefficient", base::FiniteAtLeast(0.0))
           .Add("vf_coef", &O::vf_coef, "value loss coefficient", base::FiniteAtLeast(0.0))
-          .Add("max_grad_norm", &O::max_grad_norm, "global gradient-norm clip",
-               base::Above(0.0))
+          .Add("max_grad_norm", &O::max_grad_norm, "global gradient-norm clip", base::Above(0.0))
           .Add("adam_eps", &O::adam_eps, "Adam epsilon", base::Above(0.0));
   return schema;
 }
@@ -179,8 +181,9 @@ bool PpoClip::Options::IsValid(std::string* why) const {
   const std::int64_t batch = batch_size();
   if (batch % num_minibatches != 0 || batch / num_minibatches < (norm_adv ? 2 : 1)) {
     if (why)
-      *why = FieldValue("num_minibatches", num_minibatches) + ": must divide num_envs x num_steps = " +
-             std::to_string(batch) + " into minibatches of at least " + (norm_adv ? "2" : "1");
+      *why = FieldValue("num_minibatches", num_minibatches) +
+             ": must divide num_envs x num_steps = " + std::to_string(batch) +
+             " into minibatches of at least " + (norm_adv ? "2" : "1");
     return false;
   }
   return true;
@@ -197,18 +200,33 @@ const base::ColumnTable<PpoClipIteration>& PpoClipMetricsTable() {
   using R = PpoClipIteration;
   using base::Integer;
   using base::Real;
-  static const base::ColumnTable<R> table = base::ColumnTable<R>(rl::TrainingColumns<R>(
-      [](const R& r) { return r.learning_rate; }, [](const R& r) { return r.approx_kl; })).Append({
-      Integer<R>("episodes", [](const R& r) { return r.episodes; }),
-      Real<R>("clip_fraction", [](const R& r) { return r.clip_fraction; }),
-      Real<R>("explained_variance", [](const R& r) { return r.explained_variance; }),
-      Real<R>("policy_loss", [](const R& r) { return r.policy_loss; }),
-      Real<R>("value_loss", [](const R& r) { return r.value_loss; }),
-      Real<R>("entropy", [](const R& r) { return r.entropy; }),
-      Real<R>("eval_greedy_return", [](const R& r) { return r.eval_greedy_return; }),
-      base::Seconds<R>("eval_seconds", [](const R& r) { return r.eval_seconds; }),
-  });
+  static const base::ColumnTable<R> table =
+      base::ColumnTable<R>(rl::TrainingColumns<R>([](const R& r) { return r.learning_rate; },
+                                                  [](const R& r) { return r.approx_kl; }))
+          .Append({
+              Integer<R>("episodes", [](const R& r) { return r.episodes; }),
+              Real<R>("clip_fraction", [](const R& r) { return r.clip_fraction; }),
+              Real<R>("explained_variance", [](const R& r) { return r.explained_variance; }),
+              Real<R>("policy_loss", [](const R& r) { return r.policy_loss; }),
+              Real<R>("value_loss", [](const R& r) { return r.value_loss; }),
+              Real<R>("entropy", [](const R& r) { return r.entropy; }),
+              Real<R>("eval_greedy_return", [](const R& r) { return r.eval_greedy_return; }),
+              base::Seconds<R>("eval_seconds", [](const R& r) { return r.eval_seconds; }),
+          });
   return table;
+}
+
+void TransferRecord(base::StateArchive& ar, PpoClipIteration& r) {
+  rl::TransferRecord(ar, r);
+  ar.Field("record.learning_rate", r.learning_rate);
+  ar.Field("record.policy_loss", r.policy_loss);
+  ar.Field("record.value_loss", r.value_loss);
+  ar.Field("record.entropy", r.entropy);
+  ar.Field("record.approx_kl", r.approx_kl);
+  ar.Field("record.clip_fraction", r.clip_fraction);
+  ar.Field("record.explained_variance", r.explained_variance);
+  ar.Field("record.episodes", r.episodes);
+  ar.Field("record.eval_seconds", r.eval_seconds);
 }
 
 std::string PpoClip::Summary::BriefReport() const {
@@ -243,13 +261,32 @@ PpoClip::Summary PpoClip::Train(const rl::Environment& environment) {
   PpoBatch batch;
   const SingleThreadedGemms single_threaded;  // after the collector has chosen its team
 
-  for (std::int64_t k = 1; k <= iterations; ++k) {
+  // The checkpoint's state, in one order for saving and loading.
+  int k_done = 0;
+  double wall_done = 0.0;
+  auto transfer = [&](base::StateArchive& ar) {
+    TransferCommon(ar, k_done, wall_done, summary, tracker, collector,
+                   [](base::StateArchive& a, PpoClipIteration& r) { TransferRecord(a, r); });
+    actor_opt.Transfer(ar, "actor_adam");
+    critic_opt.Transfer(ar, "critic_adam");
+    ar.Field("minibatch_rng", mb_rng);
+  };
+  if (std::string bytes, source; TakeResumeState(bytes, source)) {
+    base::StateArchive ar = base::StateArchive::ForLoading(bytes, source);
+    transfer(ar);
+    ar.ExpectEnd();
+    for (auto* cb : callbacks_) cb->OnResume(summary.iterations);
+  }
+  const auto t_resumed =
+      t0 - std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(wall_done));
+
+  for (std::int64_t k = k_done + 1; k <= iterations; ++k) {
     PpoClipIteration rec;
     rec.iteration = static_cast<int>(k);
     const double lr =
-        o.anneal_lr ? (1.0 - static_cast<double>(k - 1) / static_cast<double>(iterations)) *
-                          o.learning_rate
-                    : o.learning_rate;
+        o.anneal_lr
+            ? (1.0 - static_cast<double>(k - 1) / static_cast<double>(iterations)) * o.learning_rate
+            : o.learning_rate;
     actor_opt.set_learning_rate(lr);
     critic_opt.set_learning_rate(lr);
     rec.learning_rate = lr;
@@ -303,11 +340,19 @@ PpoClip::Summary PpoClip::Train(const rl::Environment& environment) {
       }
     }
     rec.clip_fraction /= std::max(minibatches, 1);
-    if (EndIteration<Summary, Clock>(rec, summary, tracker, data, environment, o, t0, finite,
+    if (EndIteration<Summary, Clock>(rec, summary, tracker, data, environment, o, t_resumed, finite,
                                      "non-finite loss or gradient"))
       break;
+    if (CheckpointDue(k, iterations, o.checkpoint_every)) {
+      k_done = static_cast<int>(k);
+      wall_done = rec.wall_seconds;
+      base::StateArchive ar = base::StateArchive::ForSaving();
+      transfer(ar);
+      checkpoint_sink_(k_done, ar.bytes());
+    }
   }
-  FinishSummary(summary, tracker, o, std::chrono::duration<double>(Clock::now() - t0).count());
+  FinishSummary(summary, tracker, o,
+                std::chrono::duration<double>(Clock::now() - t_resumed).count());
   return summary;
 }
 

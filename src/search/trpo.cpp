@@ -23,7 +23,8 @@ void CheckBatch(const Mlp& actor, const TrpoBatch& b, const char* who) {
       b.old_logits.rows() != actor.output_dim())
     throw Error(std::string(who) +
                 ": obs, actions, advantages and old_logits (num_actions rows) must have one batch "
-                "size >= 1 (obs has " + std::to_string(N) + " columns)");
+                "size >= 1 (obs has " +
+                std::to_string(N) + " columns)");
 }
 
 // Column-wise log-softmax of logits (num_actions x N) into `out` (resized only when needed).
@@ -150,7 +151,8 @@ CgReport ConjugateGradient(
     const std::function<void(const Eigen::Ref<const Eigen::VectorXd>&, Eigen::VectorXd&)>& apply,
     const Eigen::Ref<const Eigen::VectorXd>& b, int max_iterations, double tolerance,
     Eigen::VectorXd& x) {
-  if (max_iterations < 1) throw Error(FieldValue("cg iterations", max_iterations) + ": must be >= 1");
+  if (max_iterations < 1)
+    throw Error(FieldValue("cg iterations", max_iterations) + ": must be >= 1");
   if (!(tolerance >= 0.0)) throw Error(FieldValue("cg tolerance", tolerance) + ": must be >= 0");
   CgReport report;
   x.setZero(b.size());
@@ -192,8 +194,7 @@ const base::OptionSchema<TrpoStepOptions>& TrpoStepOptions::Schema() {
                base::FiniteAtLeast(0.0))
           .Add("cg_damping", &O::cg_damping, "added to the Fisher's diagonal",
                base::FiniteAtLeast(0.0))
-          .Add("backtrack_iters", &O::backtrack_iters, "line-search trials",
-               base::InRange(1, 1000))
+          .Add("backtrack_iters", &O::backtrack_iters, "line-search trials", base::InRange(1, 1000))
           .Add("backtrack_coef", &O::backtrack_coef, "line-search shrink factor per trial",
                base::InOpen(0.0, 1.0))
           .Add("ent_coef", &O::ent_coef, "entropy bonus in the surrogate",
@@ -205,8 +206,8 @@ namespace {
 
 // TrpoLineSearch on an objective anchored at the batch.
 TrpoLineSearchResult LineSearch(Mlp& actor, Objective& objective,
-                                const Eigen::Ref<const Eigen::VectorXd>& full_step,
-                                double loss_old, const TrpoStepOptions& o) {
+                                const Eigen::Ref<const Eigen::VectorXd>& full_step, double loss_old,
+                                const TrpoStepOptions& o) {
   const Eigen::VectorXd theta_old = actor.params();
   if (full_step.size() != theta_old.size())
     throw Error(FieldValue("trpo line search: step size", full_step.size()) + ": the actor has " +
@@ -300,7 +301,8 @@ const base::OptionSchema<Trpo::Options>& Trpo::Options::Schema() {
   using O = Trpo::Options;
   static const auto schema =
       base::OptionSchema<O>()
-          .Nest("", [](O& o) -> OnPolicyOptions& { return o; }, OnPolicyOptions::Schema())
+          .Nest(
+              "", [](O& o) -> OnPolicyOptions& { return o; }, OnPolicyOptions::Schema())
           .Nest("", &O::step, TrpoStepOptions::Schema())
           .Add("norm_adv", &O::norm_adv, "normalize the advantages over the batch")
           .Add("vf_learning_rate", &O::vf_learning_rate, "the critic's Adam learning rate",
@@ -317,8 +319,8 @@ bool Trpo::Options::IsValid(std::string* why) const {
   const Eigen::Index batch = batch_size();
   if (batch % vf_minibatches != 0) {
     if (why)
-      *why = FieldValue("vf_minibatches", vf_minibatches) + ": must divide num_envs x num_steps = " +
-             std::to_string(batch);
+      *why = FieldValue("vf_minibatches", vf_minibatches) +
+             ": must divide num_envs x num_steps = " + std::to_string(batch);
     return false;
   }
   if (norm_adv && batch < 2) {
@@ -366,6 +368,25 @@ std::string Trpo::Summary::BriefReport() const {
          std::to_string(rejected_steps) + " rejected steps";
 }
 
+void TransferRecord(base::StateArchive& ar, TrpoIteration& r) {
+  rl::TransferRecord(ar, r);
+  ar.Field("record.step_size", r.step_size);
+  ar.Field("record.kl", r.kl);
+  ar.Field("record.surrogate_loss", r.surrogate_loss);
+  ar.Field("record.surrogate_improvement", r.surrogate_improvement);
+  ar.Field("record.expected_improvement", r.expected_improvement);
+  ar.Field("record.step_fraction", r.step_fraction);
+  ar.Field("record.line_search_trials", r.line_search_trials);
+  ar.Field("record.step_accepted", r.step_accepted);
+  ar.Field("record.cg_iterations", r.cg_iterations);
+  ar.Field("record.cg_residual", r.cg_residual);
+  ar.Field("record.value_loss", r.value_loss);
+  ar.Field("record.entropy", r.entropy);
+  ar.Field("record.explained_variance", r.explained_variance);
+  ar.Field("record.episodes", r.episodes);
+  ar.Field("record.eval_seconds", r.eval_seconds);
+}
+
 Trpo::Summary Trpo::Train(const rl::Environment& environment) {
   using Clock = std::chrono::steady_clock;
   const auto t0 = Clock::now();
@@ -397,7 +418,26 @@ Trpo::Summary Trpo::Train(const rl::Environment& environment) {
   std::unique_ptr<FisherVectorProduct> fisher;
   const SingleThreadedGemms single_threaded;  // after the collector has chosen its team
 
-  for (std::int64_t k = 1; k <= iterations; ++k) {
+  // The checkpoint's state, in one order for saving and loading.
+  int k_done = 0;
+  double wall_done = 0.0;
+  auto transfer = [&](base::StateArchive& ar) {
+    TransferCommon(ar, k_done, wall_done, summary, tracker, collector,
+                   [](base::StateArchive& a, TrpoIteration& r) { TransferRecord(a, r); });
+    ar.Field("rejected_steps", summary.rejected_steps);
+    critic_opt.Transfer(ar, "critic_adam");
+    ar.Field("minibatch_rng", mb_rng);
+  };
+  if (std::string bytes, source; TakeResumeState(bytes, source)) {
+    base::StateArchive ar = base::StateArchive::ForLoading(bytes, source);
+    transfer(ar);
+    ar.ExpectEnd();
+    for (auto* cb : callbacks_) cb->OnResume(summary.iterations);
+  }
+  const auto t_resumed =
+      t0 - std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(wall_done));
+
+  for (std::int64_t k = k_done + 1; k <= iterations; ++k) {
     TrpoIteration rec;
     rec.iteration = static_cast<int>(k);
     const OnPolicyBatch& data = collector.Collect(actor_, critic_);
@@ -449,12 +489,19 @@ Trpo::Summary Trpo::Train(const rl::Environment& environment) {
         critic_opt.Step(critic_.mutable_params(), critic_grad);
       }
     }
-    if (EndIteration<Summary, Clock>(
-            rec, summary, tracker, data, environment, o, t0, finite,
-            "non-finite surrogate, gradient, CG direction or value loss"))
+    if (EndIteration<Summary, Clock>(rec, summary, tracker, data, environment, o, t_resumed, finite,
+                                     "non-finite surrogate, gradient, CG direction or value loss"))
       break;
+    if (CheckpointDue(k, iterations, o.checkpoint_every)) {
+      k_done = static_cast<int>(k);
+      wall_done = rec.wall_seconds;
+      base::StateArchive ar = base::StateArchive::ForSaving();
+      transfer(ar);
+      checkpoint_sink_(k_done, ar.bytes());
+    }
   }
-  FinishSummary(summary, tracker, o, std::chrono::duration<double>(Clock::now() - t0).count());
+  FinishSummary(summary, tracker, o,
+                std::chrono::duration<double>(Clock::now() - t_resumed).count());
   return summary;
 }
 

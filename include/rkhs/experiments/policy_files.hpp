@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 
 #include "rkhs/envs/registry.hpp"
@@ -27,12 +28,23 @@ inline constexpr const char* kPolicyFileName = "policy.bin";
 rl::PolicyProvenance RunProvenance(const std::string& env_name, const envs::EnvOptions& env,
                                    const std::string& resolved_config);
 
+/// Writes `state` (a trainer's checkpoint bytes) as run_dir/checkpoint.bin, atomically: a
+/// base::StateArchive with format "rkhs-checkpoint", format_version 1, the run's resolved config
+/// (config.toml's text) and the state.
+void WriteRunCheckpoint(const std::filesystem::path& run_dir, const std::string& config,
+                        const std::string& state);
+/// The trainer state of run_dir/checkpoint.bin, or nothing when there is none. Throws
+/// rkhs::Error "checkpoint 'PATH': ..." for a file that is not a checkpoint or was written for
+/// another config than `config`.
+std::optional<std::string> ReadRunCheckpoint(const std::filesystem::path& run_dir,
+                                             const std::string& config);
+
 /// A policy file opened to be run: the policy (RKHS softmax or PPO-clip MLP, as the file's kind
 /// says) and the environment it runs on.
 struct OpenedPolicy {
   rl::PolicyFile file;
   std::unique_ptr<rl::StochasticPolicy> policy;
-  std::string env_name;         ///< the recorded environment, or `env`
+  std::string env_name;          ///< the recorded environment, or `env`
   envs::EnvOptions env_options;  ///< its backend, time limit and parameters
   std::unique_ptr<rl::Environment> env;
 };

@@ -21,6 +21,11 @@
 
 namespace rkhs::experiments {
 
+/// A run's checkpoint in its temporary folder (docs/interfaces.md "Checkpoints and --resume"):
+/// written by the kinds whose trainers checkpoint (ppo, ppo-clip, trpo), adopted by a --resume
+/// run, removed before the folder is published.
+inline constexpr const char* kCheckpointFileName = "checkpoint.bin";
+
 /// What the runner needs from an experiment kind (e.g. RKHS-PPO): resolving a config (strict
 /// keys, defaults filled in, values validated) and executing one resolved run.
 struct ExperimentDriver {
@@ -88,6 +93,10 @@ struct SweepOptions {
   /// Redo complete runs whose folder's resolved config differs from the run's (default: refuse
   /// the sweep, naming the differing keys, before any run starts).
   bool rerun_changed = false;
+  /// --resume: a run whose killed process left a temporary folder with a checkpoint
+  /// (kCheckpointFileName) continues from it (the kind's execute finds the checkpoint in the
+  /// run folder it is given); without it such folders are removed like any other.
+  bool resume = false;
 };
 
 struct SweepResult {

@@ -1,6 +1,8 @@
 // rkhs/standardizer.hpp — per-dimension standardization of inputs (z = (x - mean) / scale).
 #pragma once
 
+#include "rkhs/base/state_archive.hpp"
+
 #include <Eigen/Dense>
 
 namespace rkhs::kernels {
@@ -40,6 +42,8 @@ class RunningMoments {
   /// The standardizer of the rows so far (constant dimensions keep scale 1, as Fit). Throws
   /// rkhs::Error before any row was added.
   Standardizer Current() const;
+  /// Its state, bit for bit (a checkpoint's).
+  void Transfer(base::StateArchive& ar);
 
  private:
   Eigen::Index count_ = 0;

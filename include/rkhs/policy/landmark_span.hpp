@@ -52,6 +52,7 @@
 
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/options.hpp"
+#include "rkhs/base/state_archive.hpp"
 #include "rkhs/base/transitions.hpp"
 #include "rkhs/kernels/kernels.hpp"
 #include "rkhs/kernels/standardizer.hpp"
@@ -66,8 +67,7 @@ enum class WhenFull {
 };
 constexpr auto EnumNamesOf(WhenFull) {
   return base::EnumTable<WhenFull, 2>{
-      "landmarks.when_full",
-      {{{WhenFull::kFreeze, "freeze"}, {WhenFull::kReplace, "replace"}}}};
+      "landmarks.when_full", {{{WhenFull::kFreeze, "freeze"}, {WhenFull::kReplace, "replace"}}}};
 }
 
 /// The landmark span's settings (config keys landmarks.*).
@@ -138,6 +138,9 @@ class LandmarkDictionary {
   std::uint64_t version() const { return version_; }
   /// Counts the calls of Remove that removed atoms.
   std::uint64_t removals() const { return removals_; }
+  /// Its state, bit for bit (a checkpoint's); load into a dictionary built with the same
+  /// kernel, action count, dimension, threshold and capacity.
+  void Transfer(base::StateArchive& ar, const std::string& prefix);
 
  private:
   /// delta(s, a), with c = L_a^-1 k_a(s) (the new row of L_a should s be added).
@@ -195,18 +198,17 @@ class LandmarkSpanFit {
     bool converged = false;          ///< finite coefficients, residual below 1e-8
     double relative_residual = 0.0;  ///< ||b - M w|| / ||b|| of the whitened system
     double seconds = 0.0;
-    std::string message;             ///< why it failed ("" when converged)
+    std::string message;  ///< why it failed ("" when converged)
   };
 
   /// A actions; `standardizer` maps raw states to the kernel's coordinates (the dictionary's);
   /// lambda >= 0, gamma in [0, 1). Throws rkhs::Error otherwise.
-  LandmarkSpanFit(int num_actions, kernels::Standardizer standardizer, double lambda,
-                  double gamma);
+  LandmarkSpanFit(int num_actions, kernels::Standardizer standardizer, double lambda, double gamma);
 
   /// Adds a batch of raw transitions (rewards may be rewritten later by SetRewards) with its
   /// features against the dictionary's atoms. The batch is stored with its rows grouped by
-  /// action (stable order within each action): batch(j), Evaluate and SetRewards use that order. Grow the dictionary with the batch's pairs and
-  /// Sync before.
+  /// action (stable order within each action): batch(j), Evaluate and SetRewards use that order.
+  /// Grow the dictionary with the batch's pairs and Sync before.
   void AddBatch(const LandmarkDictionary& dict, base::Transitions batch);
   /// Extends every cached batch with the features of atoms added since the last call, and
   /// recomputes the running sums (and the state-value dictionary's, when on).
@@ -262,15 +264,19 @@ class LandmarkSpanFit {
   /// Bytes of cached features (16 n m).
   double cache_bytes() const;
   const kernels::Standardizer& standardizer() const { return standardizer_; }
+  /// Its state, bit for bit (a checkpoint's: the replay, its cached features and running sums,
+  /// the state-value dictionary); load into a fit built with the same arguments, `dict` the
+  /// (already loaded) dictionary of the run.
+  void Transfer(base::StateArchive& ar, const LandmarkDictionary& dict);
 
  private:
   struct Batch {
-    base::Transitions data;  // raw, rows grouped by action (stable)
+    base::Transitions data;               // raw, rows grouped by action (stable)
     std::vector<Eigen::Index> row_begin;  // action a's rows: [row_begin[a], row_begin[a + 1])
-    Eigen::MatrixXd S, Sn;   // n_b x d: states, next states in the kernel's coordinates
-    Eigen::MatrixXd X;       // n_b x m: k_S(s_i, z_l)
-    Eigen::MatrixXd Xn;      // n_b x m: k_S(s'_i, z_l)
-    Eigen::VectorXd kss;     // n_b: k_S(s_i, s_i) (PairMass's normalization)
+    Eigen::MatrixXd S, Sn;  // n_b x d: states, next states in the kernel's coordinates
+    Eigen::MatrixXd X;      // n_b x m: k_S(s_i, z_l)
+    Eigen::MatrixXd Xn;     // n_b x m: k_S(s'_i, z_l)
+    Eigen::VectorXd kss;    // n_b: k_S(s_i, s_i) (PairMass's normalization)
   };
   void RecomputeSums(const LandmarkDictionary& dict);
   /// After Retain: the sums restricted to the kept atoms are extended by the rows and columns of
@@ -284,22 +290,22 @@ class LandmarkSpanFit {
   double lambda_, gamma_;
   std::deque<Batch> batches_;
   std::int64_t total_ = 0;
-  Eigen::Index m_ = 0;  // atoms the cached features cover
-  bool sums_valid_ = true;  // false between Retain and the next Sync
+  Eigen::Index m_ = 0;        // atoms the cached features cover
+  bool sums_valid_ = true;    // false between Retain and the next Sync
   bool extend_sums_ = false;  // Retain left the sums restricted to the kept atoms
   int extensions_ = 0;        // ExtendSums since the last RecomputeSums (drift bound)
   std::vector<int> actions_;  // the atoms' actions at the last Sync
   std::uint64_t version_ = 0, removals_ = 0;  // the dictionary's, at the last Sync / Retain
-  Eigen::Index v_offered_ = 0;  // atoms offered to the state-value dictionary so far
+  Eigen::Index v_offered_ = 0;                // atoms offered to the state-value dictionary so far
   // Running sums over the replay: per action a, sum_{i : a_i = a} x_i[Z_a] x_i[Z_a]^T.
   std::vector<Eigen::MatrixXd> S_;
   // State-value dictionary (empty unless enabled) and its running sums.
   bool state_value_ = false;
   double v_threshold_ = 0.0;
   std::optional<LandmarkDictionary> v_dict_;  // one action: the atoms' states, ALD on states
-  std::vector<Eigen::Index> v_atoms_;          // their positions among all atoms
-  Eigen::MatrixXd SV_;    // sum_i x_i[V] x_i[V]^T
-  Eigen::MatrixXd SVn_;   // sum_i (1 - done_i) x_i[V] x'_i[V]^T
+  std::vector<Eigen::Index> v_atoms_;         // their positions among all atoms
+  Eigen::MatrixXd SV_;                        // sum_i x_i[V] x_i[V]^T
+  Eigen::MatrixXd SVn_;                       // sum_i (1 - done_i) x_i[V] x'_i[V]^T
   Eigen::VectorXd g_ws_, xa_ws_;  // FitQ's reused buffers (G of a batch, a block of Phi)
 };
 

@@ -156,7 +156,8 @@ class RkhsPpo {
     /// Relative drop that triggers the shrink, >= 0. Default 0.05.
     double shrink_tolerance = 0.05;
     /// landmark representation: entropy regularization tau >= 0 of the mirror step,
-    ///   pi_{k+1} ∝ pi_k^{1 - Delta tau} exp(Delta Q_hat_k),  f_{k+1} = f_k + Delta (Q_hat_k - tau f_k)
+    ///   pi_{k+1} ∝ pi_k^{1 - Delta tau} exp(Delta Q_hat_k),  f_{k+1} = f_k + Delta (Q_hat_k - tau
+    ///   f_k)
     /// (mirror descent on E[Q] + tau H(pi) with the KL proximity term), whose fixed point is the
     /// soft-optimal softmax(Q / tau): the logits stay bounded and the policy keeps exploring. The
     /// schedule's Delta (the KL-targeted one on the direction Q_hat - tau f) is capped at 1 / tau,
@@ -271,6 +272,9 @@ class RkhsPpo {
     double return_threshold = std::numeric_limits<double>::quiet_NaN();
     /// Seed of every random stream. Default 0.
     std::uint64_t seed = 0;
+    /// With a checkpoint sink (SetCheckpointSink), the trainer's state is handed to it after
+    /// every this many iterations; 0 = never. Without a sink it does nothing. Default 10.
+    int checkpoint_every = 10;
 
     /// Schema().Validate: false with "KEY = VALUE: must ..." naming the config key.
     bool IsValid(std::string* why) const;
@@ -319,6 +323,23 @@ class RkhsPpo {
   /// The policy after Train (the uniform policy before).
   const SoftmaxPolicy& policy() const;
 
+  // ---- checkpoints (docs/interfaces.md "Checkpoints and --resume") ----
+  /// Called by Train after iteration k when k is a multiple of options().checkpoint_every
+  /// (and training goes on) with the trainer's whole state as bytes (a base::StateArchive: the
+  /// iteration, env steps, the records so far, the return tracker, the policy as a policy
+  /// file, the rollout collector's streams and episode in progress, and the learner's state:
+  /// the landmark span's dictionary, replay, cached features and running sums, theta, the
+  /// step schedule's index and shrink factor; the replay window and running moments of the
+  /// other representations). Empty: no checkpoints.
+  using CheckpointSink = std::function<void(int iteration, const std::string& state)>;
+  void SetCheckpointSink(CheckpointSink sink) { checkpoint_sink_ = std::move(sink); }
+  /// The next Train continues from `state` (a sink's bytes, written by a trainer with the same
+  /// options on the same environment) instead of starting: its records, metrics and policy are
+  /// then those of a run that never stopped, bit for bit (wall times apart). The callbacks'
+  /// OnResume gets the restored records first. `source` names the bytes in messages; a state
+  /// that does not fit is one rkhs::Error naming the entry.
+  void ResumeFrom(std::string state, std::string source);
+
   /// Mean return of `policy` over `episodes` episodes of clones of `environment`, episode j
   /// reset with seed SplitMix-derived from (seed, j) and actions sampled with its own stream
   /// (or greedy). Cut at max_steps per episode when the environment has no time limit.
@@ -331,6 +352,8 @@ class RkhsPpo {
   std::vector<IterationCallback*> callbacks_;
   RewardFunction reward_;
   std::unique_ptr<State> state_;
+  CheckpointSink checkpoint_sink_;
+  std::string resume_state_, resume_source_;
 };
 
 }  // namespace rkhs::policy

@@ -79,6 +79,9 @@ struct IterationSummary : rl::TrainingRecord {
   std::vector<std::int64_t> action_counts;
 };
 
+/// Every field of a record in a checkpoint (rkhs/base/state_archive.hpp).
+void TransferRecord(base::StateArchive& ar, IterationSummary& r);
+
 using rl::CallbackAction;
 /// An observer of RKHS-PPO's iterations (rl::Callback; OnRollout sees raw states, done = 1 only
 /// for terminal states, next_actions and next_action_probs from pi_k).

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "rkhs/base/columns.hpp"
+#include "rkhs/base/state_archive.hpp"
 #include "rkhs/base/transitions.hpp"
 
 namespace rkhs::rl {
@@ -36,6 +37,9 @@ struct TrainingRecord {
   double eval_greedy_return = std::numeric_limits<double>::quiet_NaN();
 };
 
+/// A record's common fields in a checkpoint (rkhs/base/state_archive.hpp).
+void TransferRecord(base::StateArchive& ar, TrainingRecord& r);
+
 enum class CallbackAction { kContinue, kStop };
 
 /// An observer called after every iteration; returning kStop ends training (the trainer's
@@ -48,6 +52,10 @@ class Callback {
   /// Called with each iteration's rollout before it is used (raw observations; done = 1 only
   /// for terminal states). Default: nothing.
   virtual void OnRollout(int /*iteration*/, const base::Transitions& /*data*/) {}
+  /// Called once when a trainer resumes from a checkpoint, before its next iteration, with
+  /// the records of the iterations the checkpoint holds (OnIteration is not called for them).
+  /// Default: nothing.
+  virtual void OnResume(const std::vector<Record>& /*records*/) {}
   /// Why the callback stopped training.
   virtual std::string StopReason() const { return "stopped by a callback"; }
 };
@@ -62,16 +70,17 @@ std::vector<base::Column<Record>> TrainingColumns(std::function<double(const Rec
                                                   std::function<double(const Record&)> kl) {
   using R = Record;
   const auto nan = [](const R&) { return std::numeric_limits<double>::quiet_NaN(); };
-  return {base::Integer<R>("iteration", [](const R& r) { return r.iteration; }),
-          base::Integer<R>("env_steps", [](const R& r) { return static_cast<double>(r.env_steps); }),
-          base::Seconds<R>("wall_seconds", [](const R& r) { return r.wall_seconds; }),
-          base::Real<R>("step_size", std::move(step_size)),
-          base::Real<R>("mean_return", [](const R& r) { return r.mean_return; }),
-          base::Real<R>("eval_return", [](const R& r) { return r.eval_return; }),
-          base::Real<R>("kl", std::move(kl)),
-          base::Real<R>("policy_rkhs_norm", nan),
-          base::Real<R>("q_solver_iterations", nan),
-          base::Real<R>("q_relative_residual", nan)};
+  return {
+      base::Integer<R>("iteration", [](const R& r) { return r.iteration; }),
+      base::Integer<R>("env_steps", [](const R& r) { return static_cast<double>(r.env_steps); }),
+      base::Seconds<R>("wall_seconds", [](const R& r) { return r.wall_seconds; }),
+      base::Real<R>("step_size", std::move(step_size)),
+      base::Real<R>("mean_return", [](const R& r) { return r.mean_return; }),
+      base::Real<R>("eval_return", [](const R& r) { return r.eval_return; }),
+      base::Real<R>("kl", std::move(kl)),
+      base::Real<R>("policy_rkhs_norm", nan),
+      base::Real<R>("q_solver_iterations", nan),
+      base::Real<R>("q_relative_residual", nan)};
 }
 
 /// Writes one CSV row per iteration (base::RecordCsv: header first, each row flushed and
@@ -87,6 +96,11 @@ class CsvCallback : public Callback<Record> {
   CallbackAction OnIteration(const Record& record) override {
     csv_.Append(record);
     return CallbackAction::kContinue;
+  }
+  /// The restored records' rows (the file was opened afresh: a resumed run's metrics.csv then
+  /// holds exactly the rows of a run that never stopped).
+  void OnResume(const std::vector<Record>& records) override {
+    for (const Record& r : records) csv_.Append(r);
   }
   /// Closes the file, checking the close (rkhs::Error naming the path on failure).
   void Close() { csv_.Close(); }
@@ -135,6 +149,10 @@ class EarlyStopOnReturn final : public Callback<Record> {
       : rule_(threshold, patience, use_eval) {}
   CallbackAction OnIteration(const Record& record) override {
     return rule_.Update(record) ? CallbackAction::kStop : CallbackAction::kContinue;
+  }
+  /// The rule's count rebuilt from the restored records (none of them stopped the run).
+  void OnResume(const std::vector<Record>& records) override {
+    for (const Record& r : records) rule_.Update(r);
   }
   std::string StopReason() const override { return rule_.Reason(); }
 

@@ -20,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "rkhs/base/state_archive.hpp"
 #include "rkhs/base/transitions.hpp"
 #include "rkhs/rl/environment.hpp"
 #include "rkhs/rl/stochastic_policy.hpp"
@@ -96,6 +97,13 @@ class RolloutCollector {
   double current_episode_return() const { return episode_return_; }
   int current_episode_length() const { return episode_length_; }
 
+  /// The collector's state (a checkpoint's): counters, the action generator, the episode in
+  /// progress. The environment is not serialized: loading resets it with the episode's seed and
+  /// replays the episode's actions (environments are deterministic given the seed and the
+  /// actions), then checks that the observation reached is the saved one bit for bit (rkhs::Error
+  /// otherwise). Load into a collector built with the same environment and options.
+  void Transfer(base::StateArchive& ar);
+
  private:
   std::unique_ptr<Environment> env_;
   Options options_;
@@ -104,6 +112,7 @@ class RolloutCollector {
   bool in_episode_ = false;
   double episode_return_ = 0.0;
   int episode_length_ = 0;
+  std::vector<int> episode_actions_;  ///< the actions of the episode in progress (Transfer)
   std::int64_t total_steps_ = 0;
   std::int64_t episodes_started_ = 0;
   std::int64_t episodes_finished_ = 0;

@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "rkhs/base/enum_names.hpp"
+#include "rkhs/base/state_archive.hpp"
 
 namespace rkhs::rl {
 
@@ -64,6 +65,8 @@ class ReturnTracker {
   /// Mean return of the last (up to) final_window finished episodes; NaN if none finished.
   double final_mean_return() const;
   std::int64_t episodes_finished() const { return episodes_finished_; }
+  /// Its state, for a checkpoint (threshold and window are the constructor's).
+  void Transfer(base::StateArchive& ar);
 
  private:
   struct Point {
@@ -90,7 +93,7 @@ inline constexpr int kSolvedEvalEpisodes = 100;
 /// "solved" threshold. TrainingSummaryFields is the one list of its summary.json / Python keys.
 struct TrainingSummary {
   TrainingStatus status = TrainingStatus::kCompleted;
-  std::string message;        ///< why it stopped or failed ("" when it completed)
+  std::string message;         ///< why it stopped or failed ("" when it completed)
   std::int64_t env_steps = 0;  ///< training transitions collected (evaluations excluded)
   double wall_seconds = 0.0;   ///< the whole Train call, evaluation included [s]
   double eval_seconds = 0.0;   ///< of which: evaluation episodes [s]

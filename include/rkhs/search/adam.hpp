@@ -5,6 +5,9 @@
 #pragma once
 
 #include <Eigen/Dense>
+#include <string>
+
+#include "rkhs/base/state_archive.hpp"
 
 namespace rkhs::search {
 
@@ -24,6 +27,8 @@ class Adam {
   void set_learning_rate(double lr);
   double learning_rate() const { return options_.learning_rate; }
   int steps() const { return t_; }
+  /// The moments, step count and learning rate, bit for bit (a checkpoint's).
+  void Transfer(base::StateArchive& ar, const std::string& prefix);
 
  private:
   Options options_;

@@ -14,12 +14,14 @@
 #include <Eigen/Dense>
 #include <chrono>
 #include <cstdint>
+#include <functional>
 #include <limits>
 #include <string>
 #include <vector>
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/options.hpp"
+#include "rkhs/base/state_archive.hpp"
 #include "rkhs/rl/callbacks.hpp"
 #include "rkhs/rl/environment.hpp"
 #include "rkhs/rl/rollout.hpp"
@@ -52,6 +54,9 @@ struct OnPolicyOptions {
   bool eval_report_greedy = false;
   /// Threshold of the "solved" figures; NaN: the environment's reward_threshold.
   double return_threshold = std::numeric_limits<double>::quiet_NaN();
+  /// With a checkpoint sink (OnPolicyTrainer::SetCheckpointSink), the trainer's state is
+  /// handed to it after every this many iterations; 0 = never. Default 10.
+  int checkpoint_every = 10;
 
   /// Transitions per iteration: num_envs x num_steps.
   Eigen::Index batch_size() const { return static_cast<Eigen::Index>(num_envs) * num_steps; }
@@ -83,6 +88,8 @@ class OnPolicyCollector {
   /// on up to num_envs OpenMP threads (the result does not depend on their count); values and
   /// GAE from `critic`. An environment's exception is rethrown (the lowest environment's).
   const OnPolicyBatch& Collect(const Mlp& actor, const Mlp& critic);
+  /// Every collector's state (rl::RolloutCollector::Transfer), bit for bit.
+  void Transfer(base::StateArchive& ar);
 
  private:
   OnPolicyOptions options_;
@@ -194,8 +201,45 @@ class OnPolicyTrainer {
   const Mlp& actor() const { return actor_; }
   const Mlp& critic() const { return critic_; }
 
+  // ---- checkpoints (docs/interfaces.md "Checkpoints and --resume") ----
+  /// Called by Train after iteration k when k is a multiple of checkpoint_every (and training
+  /// goes on) with the trainer's whole state as bytes (a base::StateArchive: iteration, env
+  /// steps, the records so far, the return tracker, the actor as a policy file, the critic,
+  /// the optimizers' moments, the minibatch generator, every environment's collector).
+  using CheckpointSink = std::function<void(int iteration, const std::string& state)>;
+  void SetCheckpointSink(CheckpointSink sink) { checkpoint_sink_ = std::move(sink); }
+  /// The next Train continues from `state` (a sink's bytes from a trainer with the same options
+  /// on the same environment): records, metrics and networks are then those of a run that never
+  /// stopped, bit for bit (wall times apart). The callbacks' OnResume gets the restored records
+  /// first. `source` names the bytes in messages.
+  void ResumeFrom(std::string state, std::string source) {
+    if (state.empty()) throw Error(source + ": an empty checkpoint");
+    resume_state_ = std::move(state);
+    resume_source_ = std::move(source);
+  }
+
  protected:
   explicit OnPolicyTrainer(std::string name) : name_(std::move(name)) {}
+
+  /// The common part of a checkpoint, in one order for saving and loading: trainer name,
+  /// iteration, wall time, env steps, evaluation seconds, the records (through
+  /// `transfer_record`), the tracker, the actor (a policy file), the critic and the collector.
+  template <class Summary, class TransferRecord>
+  void TransferCommon(base::StateArchive& ar, int& iteration, double& wall_seconds,
+                      Summary& summary, rl::ReturnTracker& tracker, OnPolicyCollector& collector,
+                      TransferRecord transfer_record);
+  /// Restores `ar` (loading) into the common state; false without a resume state.
+  bool TakeResumeState(std::string& bytes, std::string& source) {
+    if (resume_state_.empty()) return false;
+    bytes = std::move(resume_state_);
+    source = std::move(resume_source_);
+    resume_state_.clear();
+    return true;
+  }
+  /// Hands the state to the sink after iteration k when due (and k < last).
+  bool CheckpointDue(std::int64_t k, std::int64_t last, int every) const {
+    return checkpoint_sink_ && every > 0 && k % every == 0 && k < last;
+  }
 
   /// The end of iteration rec.iteration = k with the batch `data`: the record's env steps,
   /// episodes, mean return (into `tracker`), evaluation and wall time since `t0`, appended to
@@ -230,6 +274,47 @@ class OnPolicyTrainer {
   std::string name_;
   std::vector<rl::Callback<Record>*> callbacks_;
   Mlp actor_, critic_;
+  CheckpointSink checkpoint_sink_;
+  std::string resume_state_, resume_source_;
 };
+
+/// The actor's policy file bytes (MlpPolicy's format), and the actor of such bytes.
+std::string ActorPolicyBytes(const Mlp& actor);
+Mlp ActorFromPolicyBytes(const std::string& bytes, const std::string& source);
+
+template <class Record>
+template <class Summary, class TransferRecord>
+void OnPolicyTrainer<Record>::TransferCommon(base::StateArchive& ar, int& iteration,
+                                             double& wall_seconds, Summary& summary,
+                                             rl::ReturnTracker& tracker,
+                                             OnPolicyCollector& collector,
+                                             TransferRecord transfer_record) {
+  std::string trainer = name_;
+  ar.Field("trainer", trainer);
+  if (trainer != name_)
+    throw Error(ar.source() + ": a checkpoint of trainer '" + Excerpt(trainer) + "', not of " +
+                name_);
+  ar.Field("iteration", iteration);
+  ar.Field("wall_seconds", wall_seconds);
+  ar.Field("env_steps", summary.env_steps);
+  ar.Field("eval_seconds", summary.eval_seconds);
+  int records = static_cast<int>(summary.iterations.size());
+  ar.Field("records", records);
+  if (ar.loading()) summary.iterations.assign(static_cast<std::size_t>(std::max(records, 0)), {});
+  for (Record& r : summary.iterations) transfer_record(ar, r);
+  tracker.Transfer(ar);
+  std::string actor = ar.saving() ? ActorPolicyBytes(actor_) : std::string();
+  ar.Field("policy", actor);
+  if (ar.loading()) {
+    Mlp loaded = ActorFromPolicyBytes(actor, ar.source() + " (its policy)");
+    if (loaded.sizes() != actor_.sizes())
+      throw Error(ar.source() + ": its actor's layer sizes differ from the options'");
+    actor_ = std::move(loaded);
+  }
+  Eigen::VectorXd critic = critic_.params();
+  ar.Field("critic", critic);
+  if (ar.loading()) critic_.set_params(critic);
+  collector.Transfer(ar);
+}
 
 }  // namespace rkhs::search

@@ -78,9 +78,9 @@ struct PpoLossOptions {
 
 struct PpoLoss {
   double total = 0.0;
-  double policy = 0.0;   ///< the clipped surrogate term
-  double value = 0.0;    ///< 0.5 mean max(...) (before vf_coef)
-  double entropy = 0.0;  ///< mean entropy
+  double policy = 0.0;         ///< the clipped surrogate term
+  double value = 0.0;          ///< 0.5 mean max(...) (before vf_coef)
+  double entropy = 0.0;        ///< mean entropy
   double approx_kl = 0.0;      ///< mean (r - 1) - log r (CleanRL's unbiased estimator)
   double clip_fraction = 0.0;  ///< fraction with |r - 1| > clip_coef
 };
@@ -110,6 +110,8 @@ struct PpoClipIteration : rl::TrainingRecord {
 /// both kinds plot on one figure, then episodes, clip_fraction, explained_variance, the loss
 /// terms, eval_greedy_return (NaN unless eval_report_greedy) and eval_seconds.
 const base::ColumnTable<PpoClipIteration>& PpoClipMetricsTable();
+/// Every field of a record in a checkpoint.
+void TransferRecord(base::StateArchive& ar, PpoClipIteration& r);
 
 class PpoClip : public OnPolicyTrainer<PpoClipIteration> {
  public:

@@ -6,7 +6,8 @@
 //   surrogate loss  L(theta) = -mean_i r_i(theta) A_i - ent_coef mean_i H(pi_theta(.|s_i)),
 //                   r_i = pi_theta(a_i|s_i) / pi_old(a_i|s_i), gradient g at theta_old;
 //   mean KL         Kbar(theta) = mean_i KL(pi_old(.|s_i) || pi_theta(.|s_i));
-//   Fisher          F = the Hessian of Kbar at theta_old = (1/N) sum_i J_i^T (diag p_i - p_i p_i^T) J_i,
+//   Fisher          F = the Hessian of Kbar at theta_old = (1/N) sum_i J_i^T (diag p_i - p_i p_i^T)
+//   J_i,
 //                   J_i = d logits(s_i) / d theta, p_i = pi_old(.|s_i) (exact for a softmax
 //                   policy: the KL's gradient vanishes at theta_old). Products F v by one
 //                   forward-mode pass (Mlp::ForwardTangent: J v), the softmax block, and one
@@ -99,13 +100,13 @@ CgReport ConjugateGradient(
 /// Defaults: Spinning Up's trpo (delta 0.01, damping 0.1, 10 CG iterations, 10 backtracks at
 /// 0.8); baselines' trpo_mpi uses the same CG count and a damping of 0.01-0.1.
 struct TrpoStepOptions {
-  double max_kl = 0.01;        ///< delta: the mean-KL trust region (nats)
-  int cg_iters = 10;           ///< conjugate-gradient iterations on (F + damping I) x = -g
+  double max_kl = 0.01;         ///< delta: the mean-KL trust region (nats)
+  int cg_iters = 10;            ///< conjugate-gradient iterations on (F + damping I) x = -g
   double cg_tolerance = 1e-10;  ///< CG stops early when |r| <= cg_tolerance |g|
-  double cg_damping = 0.1;     ///< added to F's diagonal (regularizes the CG solve)
-  int backtrack_iters = 10;    ///< line-search trials (step fractions 1, c, c^2, ...)
+  double cg_damping = 0.1;      ///< added to F's diagonal (regularizes the CG solve)
+  int backtrack_iters = 10;     ///< line-search trials (step fractions 1, c, c^2, ...)
   double backtrack_coef = 0.8;  ///< c
-  double ent_coef = 0.0;       ///< entropy bonus in the surrogate (0 as in both references)
+  double ent_coef = 0.0;        ///< entropy bonus in the surrogate (0 as in both references)
 
   static const base::OptionSchema<TrpoStepOptions>& Schema();
 };
@@ -113,10 +114,10 @@ struct TrpoStepOptions {
 /// The backtracking line search's outcome.
 struct TrpoLineSearchResult {
   bool accepted = false;
-  int trials = 0;               ///< step fractions tried (the accepted one included)
-  double step_fraction = 0.0;   ///< c^j of the accepted step (0: none)
-  double loss = 0.0;            ///< L at the parameters kept (L(theta_old) when none accepted)
-  double kl = 0.0;              ///< Kbar at the parameters kept (0 when none accepted)
+  int trials = 0;              ///< step fractions tried (the accepted one included)
+  double step_fraction = 0.0;  ///< c^j of the accepted step (0: none)
+  double loss = 0.0;           ///< L at the parameters kept (L(theta_old) when none accepted)
+  double kl = 0.0;             ///< Kbar at the parameters kept (0 when none accepted)
 };
 
 /// Tries theta_old + c^j full_step for j = 0 .. backtrack_iters - 1 from the actor's current
@@ -143,27 +144,29 @@ TrpoStepReport TrpoPolicyStep(Mlp& actor, const TrpoBatch& batch, const TrpoStep
 
 /// One TRPO iteration (rollout + policy step + value fit) as the callbacks and metrics.csv see it.
 struct TrpoIteration : rl::TrainingRecord {
-  double step_size = 0.0;             ///< step_fraction x step_scale (the multiple of x taken)
-  double kl = 0.0;                    ///< Kbar of the accepted step (0: none accepted)
-  double surrogate_loss = 0.0;        ///< L(theta_old)
+  double step_size = 0.0;              ///< step_fraction x step_scale (the multiple of x taken)
+  double kl = 0.0;                     ///< Kbar of the accepted step (0: none accepted)
+  double surrogate_loss = 0.0;         ///< L(theta_old)
   double surrogate_improvement = 0.0;  ///< L(theta_old) - L(theta_new) (0: none accepted)
-  double expected_improvement = 0.0;  ///< -g^T s of the full step
-  double step_fraction = 0.0;         ///< c^j accepted (0: none)
+  double expected_improvement = 0.0;   ///< -g^T s of the full step
+  double step_fraction = 0.0;          ///< c^j accepted (0: none)
   int line_search_trials = 0;
-  int step_accepted = 0;              ///< 1 when the line search accepted a step
+  int step_accepted = 0;  ///< 1 when the line search accepted a step
   int cg_iterations = 0;
-  double cg_residual = 0.0;           ///< |r| / |g| of the CG solve
-  double value_loss = 0.0;            ///< the last value minibatch's loss
-  double entropy = 0.0;               ///< mean entropy of pi_old on the batch
-  double explained_variance = 0.0;    ///< 1 - Var(R - V_old) / Var(R), NaN if Var(R) = 0
-  int episodes = 0;                   ///< training episodes that ended in this iteration
-  double eval_seconds = 0.0;          ///< this iteration's evaluation episodes [s] (0: none)
+  double cg_residual = 0.0;         ///< |r| / |g| of the CG solve
+  double value_loss = 0.0;          ///< the last value minibatch's loss
+  double entropy = 0.0;             ///< mean entropy of pi_old on the batch
+  double explained_variance = 0.0;  ///< 1 - Var(R - V_old) / Var(R), NaN if Var(R) = 0
+  int episodes = 0;                 ///< training episodes that ended in this iteration
+  double eval_seconds = 0.0;        ///< this iteration's evaluation episodes [s] (0: none)
 };
 
 /// metrics.csv's columns for TRPO's iterations: the ppo kind's ten (step_size as above, kl the
 /// accepted step's mean KL, the three RKHS-only columns nan), then episodes and the step's and
 /// value fit's figures, eval_greedy_return (NaN unless eval_report_greedy) and eval_seconds.
 const base::ColumnTable<TrpoIteration>& TrpoMetricsTable();
+/// Every field of a record in a checkpoint.
+void TransferRecord(base::StateArchive& ar, TrpoIteration& r);
 
 class Trpo : public OnPolicyTrainer<TrpoIteration> {
  public:
