@@ -22,6 +22,10 @@ void InstallEvalCommand(CLI::App& app) {
   cmd->add_option("--seed", e->seed,
                   "seed of the episodes and action draws (a run's eval uses its experiment.seed)")
       ->capture_default_str();
+  cmd->add_option("--video", e->video,
+                  "write the first evaluation episode as an animated GIF (cartpole, acrobot)");
+  cmd->add_option("--video-frames", e->video_max_frames, "most frames of --video")
+      ->capture_default_str();
   cmd->callback([e] { std::cout << experiments::EvaluatePolicyFile(*e).dump() << "\n"; });
 }
 

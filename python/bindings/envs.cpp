@@ -26,6 +26,7 @@
 #include "options.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/envs/registry.hpp"
+#include "rkhs/envs/render.hpp"
 #include "rkhs/envs/spec_json.hpp"
 #include "rkhs/rl/environment.hpp"
 
@@ -103,6 +104,7 @@ class PyEnv {
         float32_(Float32Observations(name_, options_)) {}
   PyEnv(const PyEnv& other)
       : name_(other.name_),
+        render_mode_(other.render_mode_),
         options_(other.options_),
         env_(other.env_->Clone()),
         float32_(other.float32_),
@@ -164,8 +166,31 @@ class PyEnv {
   }
   rl::Environment& mutable_env() { return *env_; }
 
+  // render_mode: None or "rgb_array" (cartpole, acrobot); refused otherwise, naming it.
+  void set_render_mode(const py::object& mode) {
+    if (mode.is_none()) return;
+    if (!py::isinstance<py::str>(mode) || mode.cast<std::string>() != "rgb_array")
+      throw base::Error("render_mode = " + py::repr(mode).cast<std::string>() +
+                        ": must be None or 'rgb_array'");
+    if (!envs::CanRender(name_))
+      throw base::Error("render_mode = 'rgb_array': environment '" + name_ +
+                        "' has no pictures (rendering: cartpole, acrobot)");
+    render_mode_ = "rgb_array";
+  }
+  const std::string& render_mode() const { return render_mode_; }
+  // The current state as an H x W x 3 uint8 array (rgb_array), or None without a render mode.
+  py::object Render() const {
+    if (render_mode_.empty()) return py::none();
+    const base::Image img = envs::RenderFrame(name_, options_, env_->state());
+    py::array_t<std::uint8_t> a({static_cast<py::ssize_t>(img.height),
+                                 static_cast<py::ssize_t>(img.width), py::ssize_t{3}});
+    std::copy(img.rgb.begin(), img.rgb.end(), a.mutable_data());
+    return a;
+  }
+
  private:
   std::string name_;
+  std::string render_mode_;
   envs::EnvOptions options_;
   std::unique_ptr<rl::Environment> env_;
   bool float32_;
@@ -406,11 +431,24 @@ void BindEnvs(py::module_& m) {
           "An independent deep copy (state, generator, episode flags).")
       .def("close", [](const PyEnv&) {})
       .def_property_readonly("unwrapped", [](py::object self) { return self; })
-      .def_property_readonly("render_mode", [](const PyEnv&) { return py::none(); })
+      .def_property_readonly("render_mode",
+                             [](const PyEnv& e) -> py::object {
+                               if (e.render_mode().empty()) return py::none();
+                               return py::str(e.render_mode());
+                             })
+      .def("render", &PyEnv::Render,
+           "With render_mode='rgb_array' (cartpole, acrobot): the current state drawn as "
+           "Gymnasium's renderer lays it out, an (H, W, 3) uint8 array (cartpole 400 x 600, "
+           "acrobot 500 x 500); None without a render mode.")
       .def_property_readonly("metadata",
-                             [](const PyEnv&) {
+                             [](const PyEnv& e) {
                                py::dict d;
-                               d["render_modes"] = py::list();
+                               py::list modes;
+                               if (envs::CanRender(e.name())) {
+                                 modes.append("rgb_array");
+                                 d["render_fps"] = envs::RenderFps(e.name());
+                               }
+                               d["render_modes"] = modes;
                                return d;
                              })
       .def("__repr__", [](const PyEnv& e) {
@@ -450,11 +488,24 @@ void BindEnvs(py::module_& m) {
   m.def(
       "make",
       [](const std::string& name, const std::optional<py::dict>& options, const py::kwargs& kw) {
-        return PyEnv(name, EnvOptionsOf(name, options, kw));
+        // render_mode is Gymnasium's keyword, not an environment option.
+        py::kwargs rest;
+        py::object mode = py::none();
+        for (const auto& [key, value] : kw) {
+          if (key.cast<std::string>() == "render_mode")
+            mode = py::reinterpret_borrow<py::object>(value);
+          else
+            rest[key] = value;
+        }
+        PyEnv env(name, EnvOptionsOf(name, options, rest));
+        env.set_render_mode(mode);
+        return env;
       },
       py::arg("name"), py::arg("options") = py::none(),
       KeepDoc("Builds environment `name` (cartpole, acrobot, bandit) as gym.make does (TimeLimit "
-              "included). Options (keywords or a dict; keys that do not apply to the environment "
+              "included). render_mode='rgb_array' (cartpole, acrobot) makes env.render() return "
+              "the picture of the current state. Options (keywords or a dict; keys that do not "
+              "apply to the environment "
               "must keep their defaults):\n" +
               env_fields));
   m.def(

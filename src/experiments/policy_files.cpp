@@ -8,7 +8,9 @@
 
 #include "rkhs/base/atomic_file.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/random.hpp"
 #include "rkhs/base/state_archive.hpp"
+#include "rkhs/envs/render.hpp"
 #include "rkhs/experiments/runner.hpp"
 #include "rkhs/policy/softmax_policy.hpp"
 #include "rkhs/rl/evaluation.hpp"
@@ -90,6 +92,8 @@ OpenedPolicy OpenPolicyFile(const std::string& path, const std::string& env,
 }
 
 nlohmann::ordered_json EvaluatePolicyFile(const PolicyEvaluation& e) {
+  if (!e.video.empty() && std::filesystem::path(e.video).extension() != ".gif")
+    throw Error("--video '" + e.video + "': only animated GIFs are written (a .gif file)");
   if (e.episodes < 1 || e.episodes > 10'000'000)
     throw Error(FieldValue("--episodes", e.episodes) + ": must be in [1, 10000000]");
   const OpenedPolicy o = OpenPolicyFile(e.policy, e.env, e.backend);
@@ -108,7 +112,46 @@ nlohmann::ordered_json EvaluatePolicyFile(const PolicyEvaluation& e) {
   out["episodes"] = e.episodes;
   out["env"] = o.env_name;
   out["backend"] = o.env_options.backend;
+  if (!e.video.empty()) {
+    const std::vector<base::Image> frames = EpisodeFrames(o, e);
+    const int fps = envs::RenderFps(o.env_name);
+    base::WriteTextAtomically(
+        e.video,
+        base::EncodeGif(frames, envs::RenderPalette(), static_cast<int>(std::lround(100.0 / fps))),
+        "--video");
+    out["video"] = e.video;
+    out["video_frames"] = frames.size();
+  }
   return out;
+}
+
+std::vector<base::Image> EpisodeFrames(const OpenedPolicy& o, const PolicyEvaluation& e) {
+  if (!envs::CanRender(o.env_name))
+    throw Error("--video: environment '" + o.env_name +
+                "' has no pictures (rendering: cartpole, acrobot)");
+  if (e.video_max_frames < 1)
+    throw Error(FieldValue("--video-frames", e.video_max_frames) + ": must be >= 1");
+  // Evaluation episode 0 exactly as rl::MonteCarloEvaluate runs it.
+  auto env = o.env->Clone();
+  const bool has_limit = env->spec().max_episode_steps > 0;
+  Eigen::VectorXd obs = env->Reset(base::StreamSeed(e.seed, base::Stream::kEvalEpisodes, 0));
+  std::mt19937_64 rng(base::StreamSeed(e.seed, base::Stream::kEvalPolicy, 0));
+  Eigen::VectorXd next(env->spec().obs_dim), probs(env->spec().num_actions);
+  std::vector<base::Image> frames{envs::RenderFrame(o.env_name, o.env_options, env->state())};
+  for (int t = 1; static_cast<int>(frames.size()) < e.video_max_frames; ++t) {
+    int a;
+    if (e.greedy) {
+      a = o.policy->GreedyAction(obs);
+    } else {
+      o.policy->ProbabilitiesAt(obs, probs);
+      a = base::SampleIndex(probs, rng);
+    }
+    const rl::StepOutcome out = env->StepInto(a, next);
+    frames.push_back(envs::RenderFrame(o.env_name, o.env_options, env->state()));
+    if (out.terminated || out.truncated || (!has_limit && t >= e.max_episode_steps)) break;
+    obs.swap(next);
+  }
+  return frames;
 }
 
 void WriteRunCheckpoint(const std::filesystem::path& run_dir, const std::string& config,

@@ -283,3 +283,33 @@ def test_an_unseeded_first_reset_draws_its_seed_from_the_os_and_reports_it():
     again = rkhs.make_vec("cartpole", 3)
     assert np.array_equal(again.reset(seed=list(seeds))[0], obs)
     assert venv.reset()[1] == {}
+
+
+def test_rgb_array_rendering_draws_gymnasiums_layout():
+    """render_mode='rgb_array': an (H, W, 3) uint8 picture of the current state, CartPole's cart
+    at 125 px per metre from the centre column (600 / (2 x 2.4)), Acrobot's pivot at the
+    centre; render_fps as Gymnasium's metadata."""
+    env = rkhs.make("cartpole", render_mode="rgb_array")
+    assert env.render_mode == "rgb_array"
+    assert env.metadata["render_fps"] == 50
+    assert "rgb_array" in env.metadata["render_modes"]
+    env.reset(seed=0)
+    env.set_state(np.array([1.2, 0.0, 0.0, 0.0]))
+    img = env.render()
+    assert img.shape == (400, 600, 3) and img.dtype == np.uint8
+    assert tuple(img[290, 430]) == (0, 0, 0)  # the cart, centred at column 450
+    assert tuple(img[290, 300]) == (255, 255, 255)
+    assert tuple(img[249, 450]) == (202, 152, 101)  # the upright pole
+    ac = rkhs.make("acrobot", render_mode="rgb_array")
+    assert ac.metadata["render_fps"] == 15
+    ac.reset(seed=1)
+    ac.set_state(np.zeros(4))
+    pic = ac.render()
+    assert pic.shape == (500, 500, 3)
+    assert tuple(pic[250, 250]) == (204, 204, 0)  # the pivot
+    assert tuple(pic[300, 250]) == (0, 204, 204)  # link 1 hanging down
+    assert rkhs.make("cartpole").render() is None
+    with pytest.raises(rkhs.Error, match="render_mode"):
+        rkhs.make("bandit", render_mode="rgb_array")
+    with pytest.raises(rkhs.Error, match="render_mode"):
+        rkhs.make("cartpole", render_mode="human")

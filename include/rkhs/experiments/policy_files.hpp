@@ -12,6 +12,7 @@
 #include <optional>
 #include <string>
 
+#include "rkhs/base/image.hpp"
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/rl/environment.hpp"
 #include "rkhs/rl/policy_file.hpp"
@@ -69,11 +70,21 @@ struct PolicyEvaluation {
   std::uint64_t seed = 0;  ///< rl::MonteCarloEvaluate's seed (its episodes and action draws)
   /// Episodes are cut here when the environment has no time limit (RKHS-PPO's default).
   int max_episode_steps = 100000;
+  /// --video: an animated GIF of the first evaluation episode (its seeds, its actions) written
+  /// here (".gif" only), at the environment's render_fps, at most video_max_frames frames. ""
+  /// = none.
+  std::string video;
+  int video_max_frames = 1000;
 };
 
+/// The frames of evaluation episode 0 of `evaluation` (rl::MonteCarloEvaluate's seeds and
+/// action draws): the reset state, then the state after every step, at most max_frames.
+/// Throws rkhs::Error for an environment without pictures (envs::CanRender).
+std::vector<base::Image> EpisodeFrames(const OpenedPolicy& opened, const PolicyEvaluation& e);
+
 /// Evaluates the policy file: {"mean_return", "std_return" (population, ddof 0),
-/// "episodes", "env", "backend"}, in that order. Throws rkhs::Error naming the flag or the file
-/// (OpenPolicyFile) or --episodes.
+/// "episodes", "env", "backend"}, in that order (and "video", "video_frames" with --video). Throws
+/// rkhs::Error naming the flag or the file (OpenPolicyFile) or --episodes.
 nlohmann::ordered_json EvaluatePolicyFile(const PolicyEvaluation& evaluation);
 
 }  // namespace rkhs::experiments
