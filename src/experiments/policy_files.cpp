@@ -157,12 +157,14 @@ std::vector<base::Image> EpisodeFrames(const OpenedPolicy& o, const PolicyEvalua
 void WriteRunCheckpoint(const std::filesystem::path& run_dir, const std::string& config,
                         const std::string& state) {
   base::StateArchive ar = base::StateArchive::ForSaving();
-  std::string format = "rkhs-checkpoint", cfg = config, body = state;
+  std::string format = "rkhs-checkpoint", cfg = config;
   int version = 1;
   ar.Field("format", format);
   ar.Field("format_version", version);
   ar.Field("config", cfg);
-  ar.Field("state", body);
+  // A saving archive only reads its fields: the state (hundreds of MB for a large landmark
+  // replay) is appended without a copy.
+  ar.Field("state", const_cast<std::string&>(state));
   base::WriteTextAtomically((run_dir / kCheckpointFileName).string(), ar.bytes(), "checkpoint");
 }
 
