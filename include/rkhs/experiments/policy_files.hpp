@@ -9,8 +9,10 @@
 #include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 
+#include "rkhs/base/image.hpp"
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/rl/environment.hpp"
 #include "rkhs/rl/policy_file.hpp"
@@ -27,12 +29,23 @@ inline constexpr const char* kPolicyFileName = "policy.bin";
 rl::PolicyProvenance RunProvenance(const std::string& env_name, const envs::EnvOptions& env,
                                    const std::string& resolved_config);
 
+/// Writes `state` (a trainer's checkpoint bytes) as run_dir/checkpoint.bin, atomically: a
+/// base::StateArchive with format "rkhs-checkpoint", format_version 1, the run's resolved config
+/// (config.toml's text) and the state.
+void WriteRunCheckpoint(const std::filesystem::path& run_dir, const std::string& config,
+                        const std::string& state);
+/// The trainer state of run_dir/checkpoint.bin, or nothing when there is none. Throws
+/// rkhs::Error "checkpoint 'PATH': ..." for a file that is not a checkpoint or was written for
+/// another config than `config`.
+std::optional<std::string> ReadRunCheckpoint(const std::filesystem::path& run_dir,
+                                             const std::string& config);
+
 /// A policy file opened to be run: the policy (RKHS softmax or PPO-clip MLP, as the file's kind
 /// says) and the environment it runs on.
 struct OpenedPolicy {
   rl::PolicyFile file;
   std::unique_ptr<rl::StochasticPolicy> policy;
-  std::string env_name;         ///< the recorded environment, or `env`
+  std::string env_name;          ///< the recorded environment, or `env`
   envs::EnvOptions env_options;  ///< its backend, time limit and parameters
   std::unique_ptr<rl::Environment> env;
 };
@@ -57,11 +70,21 @@ struct PolicyEvaluation {
   std::uint64_t seed = 0;  ///< rl::MonteCarloEvaluate's seed (its episodes and action draws)
   /// Episodes are cut here when the environment has no time limit (RKHS-PPO's default).
   int max_episode_steps = 100000;
+  /// --video: an animated GIF of the first evaluation episode (its seeds, its actions) written
+  /// here (".gif" only), at the environment's render_fps, at most video_max_frames frames. ""
+  /// = none.
+  std::string video;
+  int video_max_frames = 1000;
 };
 
+/// The frames of evaluation episode 0 of `evaluation` (rl::MonteCarloEvaluate's seeds and
+/// action draws): the reset state, then the state after every step, at most max_frames.
+/// Throws rkhs::Error for an environment without pictures (envs::CanRender).
+std::vector<base::Image> EpisodeFrames(const OpenedPolicy& opened, const PolicyEvaluation& e);
+
 /// Evaluates the policy file: {"mean_return", "std_return" (population, ddof 0),
-/// "episodes", "env", "backend"}, in that order. Throws rkhs::Error naming the flag or the file
-/// (OpenPolicyFile) or --episodes.
+/// "episodes", "env", "backend"}, in that order (and "video", "video_frames" with --video). Throws
+/// rkhs::Error naming the flag or the file (OpenPolicyFile) or --episodes.
 nlohmann::ordered_json EvaluatePolicyFile(const PolicyEvaluation& evaluation);
 
 }  // namespace rkhs::experiments
