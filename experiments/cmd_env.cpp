@@ -16,6 +16,7 @@
 #include "option_json.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/options.hpp"
+#include "rkhs/envs/continuous_registry.hpp"
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/envs/spec_json.hpp"
 #include "rkhs/rl/environment.hpp"
@@ -124,8 +125,8 @@ void RunTrace(const TraceArgs& args) {
     if (obs_columns) {
       for (Eigen::Index i = 0; i < obs.size(); ++i) out += "," + base::FormatReal(obs(i));
     }
-    out +=
-        "," + base::FormatReal(reward) + "," + (terminated ? "1" : "0") + "," + (truncated ? "1" : "0") + "\n";
+    out += "," + base::FormatReal(reward) + "," + (terminated ? "1" : "0") + "," +
+           (truncated ? "1" : "0") + "\n";
   };
   env->SetState(state);
   row(0, -1, state, env->Observation(), 0.0, false, false);
@@ -159,6 +160,21 @@ nlohmann::json Info(const envs::EnvironmentEntry& entry, const envs::EnvBackend&
     fields.push_back(f);
   nlohmann::json descriptions = nlohmann::json::object();
   for (const base::FieldInfo& f : fields) {
+    descriptions[f.key] = {{"description", f.description}};
+    if (!f.bounds.empty()) descriptions[f.key]["accepted"] = f.bounds;
+  }
+  j["parameter_descriptions"] = descriptions;
+  return j;
+}
+
+// A continuous-action environment's spec and its parameters' descriptions.
+nlohmann::json ContinuousInfo(const envs::ContinuousEnvironmentEntry& entry) {
+  nlohmann::json j = nlohmann::json::parse(envs::ContinuousEnvSpecJson(entry.name));
+  j["action_space"] = "box";
+  nlohmann::json descriptions = nlohmann::json::object();
+  descriptions["max_episode_steps"] = {
+      {"description", "time limit (-1: the registered default, 0: none)"}};
+  for (const base::FieldInfo& f : entry.parameters.Fields()) {
     descriptions[f.key] = {{"description", f.description}};
     if (!f.bounds.empty()) descriptions[f.key]["accepted"] = f.bounds;
   }
@@ -214,12 +230,18 @@ void InstallEnv(CLI::App& app) {
   auto info_backend = std::make_shared<std::string>();
   CLI::App* i = env->add_subcommand(
       "info", "Print the observation/action spaces, time step, limits and constants as JSON.");
-  i->add_option("--env", *info_env, Alternatives(envs::EnvironmentNames()) + " (default: all)");
+  std::vector<std::string> info_names = envs::EnvironmentNames();
+  for (const auto& e : envs::ContinuousEnvironments()) info_names.push_back(e.name);
+  i->add_option("--env", *info_env, Alternatives(info_names) + " (default: all)");
   i->add_option("--backend", *info_backend, AllBackends() + " (default: all)");
   i->callback([info_env, info_backend] {
     nlohmann::json all = nlohmann::json::array();
-    if (!info_env->empty()) (void)envs::FindEnvironment(*info_env);  // unknown: a clear error
+    const bool continuous_only =
+        !info_env->empty() && envs::FindContinuousEnvironment(*info_env) != nullptr;
+    if (!info_env->empty() && !continuous_only)
+      (void)envs::FindEnvironment(*info_env);  // unknown: a clear error
     for (const envs::EnvironmentEntry& entry : envs::Environments()) {
+      if (continuous_only) break;
       if (!info_env->empty() && entry.name != *info_env) continue;
       bool any = false;
       for (const envs::EnvBackend& b : entry.backends) {
@@ -229,7 +251,29 @@ void InstallEnv(CLI::App& app) {
       }
       if (!any) throw Error("--backend = " + *info_backend + ": not a backend of " + entry.name);
     }
+    for (const envs::ContinuousEnvironmentEntry& entry : envs::ContinuousEnvironments()) {
+      if (!info_env->empty() && entry.name != *info_env) continue;
+      if (!info_backend->empty() && entry.backend != *info_backend) {
+        if (continuous_only)
+          throw Error("--backend = " + *info_backend + ": not a backend of " + entry.name);
+        continue;
+      }
+      all.push_back(ContinuousInfo(entry));
+    }
     std::cout << (all.size() == 1 ? all[0].dump(2) : all.dump(2)) << "\n";
+  });
+
+  CLI::App* l = env->add_subcommand(
+      "list", "List every environment: name, action space, backends and description.");
+  l->callback([] {
+    for (const envs::EnvironmentEntry& entry : envs::Environments()) {
+      std::string backends;
+      for (const auto& b : entry.backends) backends += (backends.empty() ? "" : ",") + b.name;
+      std::cout << entry.name << "\tdiscrete\t" << backends << "\t" << entry.description << "\n";
+    }
+    for (const envs::ContinuousEnvironmentEntry& entry : envs::ContinuousEnvironments())
+      std::cout << entry.name << "\tcontinuous\t" << entry.backend << "\t" << entry.description
+                << "\n";
   });
 }
 

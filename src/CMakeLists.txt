@@ -38,13 +38,14 @@ rkhs_add_module(eval
   PRIVATE_LIBS UMFPACK::UMFPACK)
 
 rkhs_add_module(rl
-  SOURCES rl/environment.cpp rl/time_limit.cpp rl/stochastic_policy.cpp rl/rollout.cpp
+  SOURCES rl/environment.cpp rl/continuous_environment.cpp rl/time_limit.cpp rl/stochastic_policy.cpp rl/rollout.cpp
           rl/evaluation.cpp rl/training_record.cpp rl/callbacks.cpp rl/policy_file.cpp
   PRIVATE_LIBS nlohmann_json::nlohmann_json)
 
 rkhs_add_module(envs
   SOURCES envs/registry.cpp envs/spec_json.cpp envs/cartpole.cpp envs/cartpole_box2d.cpp
           envs/acrobot.cpp envs/acrobot_box2d.cpp envs/bandit.cpp envs/synthetic_transitions.cpp
+          envs/pendulum.cpp envs/continuous_registry.cpp
   PRIVATE_LIBS box2d::box2d nlohmann_json::nlohmann_json)
 
 rkhs_add_module(tabular

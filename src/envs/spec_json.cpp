@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "rkhs/base/options.hpp"
+#include "rkhs/envs/continuous_registry.hpp"
 
 namespace rkhs::envs {
 
@@ -83,6 +84,35 @@ std::string EnvSpecJson(const std::string& name, const EnvOptions& options,
 std::string EnvSpecJson(const std::string& name, const EnvOptions& options) {
   const auto env = MakeEnvironment(name, options);
   return EnvSpecJson(name, options, env->spec());
+}
+
+std::string ContinuousEnvSpecJson(const std::string& name, const EnvParameters& parameters,
+                                  int max_episode_steps) {
+  const auto env = MakeContinuousEnvironment(name, parameters, max_episode_steps);
+  const ContinuousEnvironmentEntry& entry = *FindContinuousEnvironment(name);
+  const rl::ContinuousEnvSpec& spec = env->spec();
+  nlohmann::json j;
+  j["name"] = entry.name;
+  j["description"] = entry.description;
+  j["backend"] = entry.backend;
+  j["backend_description"] = entry.backend_description;
+  j["obs_dim"] = spec.obs_dim;
+  j["obs_low"] = Bounds(spec.obs_low);
+  j["obs_high"] = Bounds(spec.obs_high);
+  j["action_dim"] = spec.action_dim;
+  j["action_low"] = Bounds(spec.action_low);
+  j["action_high"] = Bounds(spec.action_high);
+  j["state_dim"] = spec.state_dim;
+  j["state_names"] = spec.state_names;
+  j["dt"] = spec.dt;
+  j["max_episode_steps"] = spec.max_episode_steps;
+  j["reward_threshold"] =
+      spec.reward_threshold ? nlohmann::json(*spec.reward_threshold) : nlohmann::json();
+  nlohmann::json values = nlohmann::json::object();
+  for (const auto& [key, text] : entry.parameters.Values(parameters))
+    values[key] = Typed(entry.parameters.Find(key)->kind, text);
+  j["parameters"] = values;
+  return j.dump();
 }
 
 }  // namespace rkhs::envs
