@@ -66,7 +66,7 @@ rkhs_add_module(policy
 rkhs_add_module(search
   SOURCES search/mlp.cpp search/adam.cpp search/gae.cpp search/on_policy.cpp search/ppo_clip.cpp search/trpo.cpp
           search/gaussian_search.cpp search/episodic_search.cpp search/improvement_bounds.cpp
-          search/implicit_trust_vi.cpp
+          search/implicit_trust_vi.cpp search/moto.cpp
   PUBLIC_LIBS OpenMP::OpenMP_CXX
   PRIVATE_LIBS NLopt::nlopt nlohmann_json::nlohmann_json)
 

@@ -3,8 +3,8 @@
 
 #include <chrono>
 #include <cmath>
-#include <limits>
 #include <deque>
+#include <limits>
 #include <numbers>
 
 #include "rkhs/base/error.hpp"
@@ -131,6 +131,66 @@ double LinearPolicyReturn::Report(const Eigen::Ref<const Eigen::VectorXd>& theta
   return sum / report_episodes_;
 }
 
+LinearFeedbackReturn::LinearFeedbackReturn(const rl::ContinuousEnvironment& env, int episodes,
+                                           int report_episodes, std::uint64_t seed)
+    : env_(env.Clone()),
+      obs_dim_(env.spec().obs_dim),
+      action_dim_(env.spec().action_dim),
+      dim_(action_dim_ * (obs_dim_ + 1)),
+      episodes_(episodes),
+      report_episodes_(report_episodes),
+      seed_(seed) {
+  if (obs_dim_ < 1 || action_dim_ < 1)
+    throw Error("LinearFeedbackReturn: environment '" + env.spec().name +
+                "' needs observations and actions");
+  if (env.spec().max_episode_steps <= 0)
+    throw Error("LinearFeedbackReturn: environment '" + env.spec().name +
+                "' has no time limit (episodes could run forever)");
+  if (episodes < 1) throw Error("episodes = " + std::to_string(episodes) + ": must be >= 1");
+  if (report_episodes < 1)
+    throw Error("report_episodes = " + std::to_string(report_episodes) + ": must be >= 1");
+}
+
+Eigen::VectorXd LinearFeedbackReturn::Act(const Eigen::Ref<const Eigen::VectorXd>& theta,
+                                          const Eigen::Ref<const Eigen::VectorXd>& obs) const {
+  const int cols = obs_dim_ + 1;
+  Eigen::VectorXd u(action_dim_);
+  for (int a = 0; a < action_dim_; ++a)
+    u(a) = theta.segment(a * cols, obs_dim_).dot(obs) + theta(a * cols + obs_dim_);
+  return u;
+}
+
+double LinearFeedbackReturn::Episode(const Eigen::Ref<const Eigen::VectorXd>& theta,
+                                     std::uint64_t reset_seed, bool count) {
+  Eigen::VectorXd obs = env_->Reset(reset_seed);
+  double total = 0.0;
+  for (;;) {
+    const rl::StepOutcome o = env_->StepInto(Act(theta, obs), obs);
+    total += o.reward;
+    if (count) ++env_steps_;
+    if (o.terminated || o.truncated) break;
+  }
+  return total;
+}
+
+double LinearFeedbackReturn::Evaluate(const Eigen::Ref<const Eigen::VectorXd>& theta,
+                                      std::uint64_t evaluation) {
+  double sum = 0.0;
+  for (int j = 0; j < episodes_; ++j)
+    sum += Episode(theta,
+                   base::StreamSeed(seed_, base::Stream::kEpisodes,
+                                    evaluation * static_cast<std::uint64_t>(episodes_) + j),
+                   true);
+  return sum / episodes_;
+}
+
+double LinearFeedbackReturn::Report(const Eigen::Ref<const Eigen::VectorXd>& theta) {
+  double sum = 0.0;
+  for (int j = 0; j < report_episodes_; ++j)
+    sum += Episode(theta, base::StreamSeed(seed_, base::Stream::kEvalEpisodes, j), false);
+  return sum / report_episodes_;
+}
+
 // ---- options ---------------------------------------------------------------------------------
 
 const base::OptionSchema<EpisodicSearchOptions>& EpisodicSearchOptions::Schema() {
@@ -180,21 +240,24 @@ const base::ColumnTable<EpisodicSearchIteration>& EpisodicSearchMetricsTable() {
   using R = EpisodicSearchIteration;
   using base::Integer;
   using base::Real;
-  static const base::ColumnTable<R> table = base::ColumnTable<R>(rl::TrainingColumns<R>(
-      [](const R& r) { return r.eta; }, [](const R& r) { return r.kl; })).Append({
-      Integer<R>("episodes", [](const R& r) { return static_cast<double>(r.evaluations); }),
-      Integer<R>("evaluations", [](const R& r) { return static_cast<double>(r.evaluations); }),
-      Real<R>("distance", [](const R& r) { return r.distance; }),
-      Real<R>("best_sample_return", [](const R& r) { return r.best_sample_return; }),
-      Real<R>("dual_kl", [](const R& r) { return r.dual_kl; }),
-      Real<R>("entropy", [](const R& r) { return r.entropy; }),
-      Real<R>("entropy_loss", [](const R& r) { return r.entropy_loss; }),
-      Real<R>("eta", [](const R& r) { return r.eta; }),
-      Real<R>("omega", [](const R& r) { return r.omega; }),
-      Integer<R>("dual_evaluations", [](const R& r) { return r.dual_evaluations; }),
-      Real<R>("model_r2", [](const R& r) { return r.model_r2; }),
-      Real<R>("std_max", [](const R& r) { return r.std_max; }),
-  });
+  static const base::ColumnTable<R> table =
+      base::ColumnTable<R>(
+          rl::TrainingColumns<R>([](const R& r) { return r.eta; }, [](const R& r) { return r.kl; }))
+          .Append({
+              Integer<R>("episodes", [](const R& r) { return static_cast<double>(r.evaluations); }),
+              Integer<R>("evaluations",
+                         [](const R& r) { return static_cast<double>(r.evaluations); }),
+              Real<R>("distance", [](const R& r) { return r.distance; }),
+              Real<R>("best_sample_return", [](const R& r) { return r.best_sample_return; }),
+              Real<R>("dual_kl", [](const R& r) { return r.dual_kl; }),
+              Real<R>("entropy", [](const R& r) { return r.entropy; }),
+              Real<R>("entropy_loss", [](const R& r) { return r.entropy_loss; }),
+              Real<R>("eta", [](const R& r) { return r.eta; }),
+              Real<R>("omega", [](const R& r) { return r.omega; }),
+              Integer<R>("dual_evaluations", [](const R& r) { return r.dual_evaluations; }),
+              Real<R>("model_r2", [](const R& r) { return r.model_r2; }),
+              Real<R>("std_max", [](const R& r) { return r.std_max; }),
+          });
   return table;
 }
 

@@ -268,21 +268,44 @@ namespace {
 struct MoreProblem {
   Eigen::VectorXd a_eig;  // eigenvalues of A
   Eigen::MatrixXd v;      // eigenvectors
-  Eigen::VectorXd b_rot;  // V^T b
+  Eigen::VectorXd b_rot;  // V^T b (the plain problem; empty for a contextual one)
+  Eigen::VectorXd b2;     // diag(V^T E[b b^T] V): (V^T b)^2, or its average over contexts
   double c = 0.0;
   double epsilon = 0.0, floor = 0.0;
   bool with_entropy = true;
   int evaluations = 0;
 };
 
-MoreProblem Decompose(const QuadraticModel& model, double epsilon, double floor) {
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(0.5 * (model.a + model.a.transpose()));
+MoreProblem DecomposeA(const Eigen::MatrixXd& a) {
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(0.5 * (a + a.transpose()));
   if (es.info() != Eigen::Success) throw Error("MORE: eigen-decomposition of the model failed");
   MoreProblem p;
   p.a_eig = es.eigenvalues();
   p.v = es.eigenvectors();
+  return p;
+}
+
+MoreProblem Decompose(const QuadraticModel& model, double epsilon, double floor) {
+  MoreProblem p = DecomposeA(model.a);
   p.b_rot = p.v.transpose() * model.b;
+  p.b2 = p.b_rot.array().square();
   p.c = model.c;
+  p.epsilon = epsilon;
+  p.floor = floor;
+  p.with_entropy = std::isfinite(floor);
+  return p;
+}
+
+MoreProblem DecomposeContextual(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b_moment, double c,
+                                double epsilon, double floor) {
+  if (a.rows() != a.cols() || b_moment.rows() != a.rows() || b_moment.cols() != a.rows())
+    throw Error("contextual MORE: A is " + std::to_string(a.rows()) + " x " +
+                std::to_string(a.cols()) + ", E[b b^T] " + std::to_string(b_moment.rows()) + " x " +
+                std::to_string(b_moment.cols()));
+  MoreProblem p = DecomposeA(a);
+  p.b2 = (p.v.transpose() * (0.5 * (b_moment + b_moment.transpose())) * p.v).diagonal();
+  p.b2 = p.b2.cwiseMax(0.0);  // a second moment: round-off below zero is zero
+  p.c = c;
   p.epsilon = epsilon;
   p.floor = floor;
   p.with_entropy = std::isfinite(floor);
@@ -299,7 +322,7 @@ double DualOf(const MoreProblem& p, double eta, double omega, double* d_eta, dou
   }
   const double s = eta + omega;
   const double log_det_m = m.log().sum();
-  const Eigen::ArrayXd b2 = p.b_rot.array().square();
+  const Eigen::ArrayXd b2 = p.b2.array();
   double g = eta * p.epsilon + p.c - 0.5 * s * (log_det_m - d * std::log(s)) + 0.5 * (b2 / m).sum();
   if (p.with_entropy) g += -omega * p.floor + 0.5 * omega * d * kLog2Pi;
   // KL(pi || N(0, I)) and H(pi) with pi = N(M^-1 b, s M^-1).
@@ -331,11 +354,11 @@ double MoreDualValue(const QuadraticModel& model, double epsilon, double entropy
   return DualOf(p, eta, omega, d_eta, d_omega);
 }
 
-MoreDual SolveMoreDual(const QuadraticModel& model, double epsilon, double entropy_floor) {
-  if (!(epsilon > 0.0) || !std::isfinite(epsilon))
-    throw Error("epsilon = " + Num(epsilon) + ": must be finite and > 0");
-  if (std::isnan(entropy_floor)) throw Error("entropy floor is NaN");
-  MoreProblem p = Decompose(model, epsilon, entropy_floor);
+namespace {
+
+// Minimizes the dual of problem p (NLopt LD_MMA over eta > max(0, 2 lambda_max(A)), omega >= 0);
+// fills everything of MoreDual but next.mean.
+MoreDual MinimizeDual(MoreProblem& p, double epsilon, double entropy_floor) {
   const int d = static_cast<int>(p.a_eig.size());
   // eta I - 2A must stay positive definite: the dual is +inf beyond, and -> +inf at the edge.
   const double edge = std::max(0.0, 2.0 * p.a_eig.maxCoeff());
@@ -368,10 +391,42 @@ MoreDual SolveMoreDual(const QuadraticModel& model, double epsilon, double entro
   out.entropy = p.with_entropy ? go + entropy_floor : 0.0;
   const Eigen::ArrayXd m = out.eta - 2.0 * p.a_eig.array();
   const double s = out.eta + out.omega;
-  out.next.mean = p.v * (p.b_rot.array() / m).matrix();
   out.next.covariance = p.v * (s / m).matrix().asDiagonal() * p.v.transpose();
   if (!p.with_entropy)
     out.entropy = 0.5 * (d * (kLog2Pi + 1.0) + (d * std::log(s) - m.log().sum()));
+  return out;
+}
+
+void CheckDualBounds(double epsilon, double entropy_floor) {
+  if (!(epsilon > 0.0) || !std::isfinite(epsilon))
+    throw Error("epsilon = " + Num(epsilon) + ": must be finite and > 0");
+  if (std::isnan(entropy_floor)) throw Error("entropy floor is NaN");
+}
+
+}  // namespace
+
+MoreDual SolveMoreDual(const QuadraticModel& model, double epsilon, double entropy_floor) {
+  CheckDualBounds(epsilon, entropy_floor);
+  MoreProblem p = Decompose(model, epsilon, entropy_floor);
+  MoreDual out = MinimizeDual(p, epsilon, entropy_floor);
+  const Eigen::ArrayXd m = out.eta - 2.0 * p.a_eig.array();
+  out.next.mean = p.v * (p.b_rot.array() / m).matrix();
+  return out;
+}
+
+double ContextualMoreDualValue(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b_moment, double c,
+                               double epsilon, double entropy_floor, double eta, double omega,
+                               double* d_eta, double* d_omega) {
+  const MoreProblem p = DecomposeContextual(a, b_moment, c, epsilon, entropy_floor);
+  return DualOf(p, eta, omega, d_eta, d_omega);
+}
+
+MoreDual SolveContextualMoreDual(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b_moment,
+                                 double c, double epsilon, double entropy_floor) {
+  CheckDualBounds(epsilon, entropy_floor);
+  MoreProblem p = DecomposeContextual(a, b_moment, c, epsilon, entropy_floor);
+  MoreDual out = MinimizeDual(p, epsilon, entropy_floor);
+  out.next.mean.resize(0);
   return out;
 }
 

@@ -63,7 +63,8 @@ enum class Stream : std::uint64_t {
   kDiscriminator = 14,    ///< IRL discriminator: landmarks (index 0), held-out split (index 1)
   kExpertDemos = 15,      ///< `rkhs irl demos`: the demonstration episodes and action draws
   kChainMirrorDescent = 16,  ///< chain-mirror-descent: iteration k's fresh samples (index k)
-  kQDiagnostic = 17,  ///< RKHS-PPO's Monte-Carlo Q check: iteration k's episode and rollouts
+  kQDiagnostic = 17,         ///< RKHS-PPO's Monte-Carlo Q check: iteration k's episode and rollouts
+  kMotoActions = 18,         ///< MOTO: training episode j's action noise (StreamSeed(seed, 18, j))
 };
 
 /// Seed of stream `stream`, index `index` of `seed`: SplitMix64(SplitMix64(seed ^

@@ -22,6 +22,7 @@
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/options.hpp"
 #include "rkhs/rl/callbacks.hpp"
+#include "rkhs/rl/continuous_environment.hpp"
 #include "rkhs/rl/environment.hpp"
 #include "rkhs/rl/training_record.hpp"
 #include "rkhs/search/gaussian_search.hpp"
@@ -97,6 +98,33 @@ class LinearPolicyReturn final : public EpisodicObjective {
                  bool count);
   std::unique_ptr<rl::Environment> env_;
   int obs_dim_, actions_, rows_, dim_, episodes_, report_episodes_;
+  std::uint64_t seed_;
+  std::int64_t env_steps_ = 0;
+};
+
+/// The mean undiscounted return of the deterministic linear feedback u = W obs + w0 (clipped by
+/// the environment to its action box; theta = [W, w0] row-major, du x (obs_dim + 1)) on a
+/// continuous-action environment over `episodes` episodes, reset as LinearPolicyReturn's
+/// (evaluation e's episode j: StreamSeed(seed, kEpisodes, e * episodes + j); Report: the
+/// kEvalEpisodes stream with `report_episodes`).
+class LinearFeedbackReturn final : public EpisodicObjective {
+ public:
+  LinearFeedbackReturn(const rl::ContinuousEnvironment& env, int episodes, int report_episodes,
+                       std::uint64_t seed);
+  int dim() const override { return dim_; }
+  double Evaluate(const Eigen::Ref<const Eigen::VectorXd>& theta,
+                  std::uint64_t evaluation) override;
+  double Report(const Eigen::Ref<const Eigen::VectorXd>& theta) override;
+  std::int64_t env_steps() const override { return env_steps_; }
+  /// The action of theta at `obs` (before the environment's clipping).
+  Eigen::VectorXd Act(const Eigen::Ref<const Eigen::VectorXd>& theta,
+                      const Eigen::Ref<const Eigen::VectorXd>& obs) const;
+
+ private:
+  double Episode(const Eigen::Ref<const Eigen::VectorXd>& theta, std::uint64_t reset_seed,
+                 bool count);
+  std::unique_ptr<rl::ContinuousEnvironment> env_;
+  int obs_dim_, action_dim_, dim_, episodes_, report_episodes_;
   std::uint64_t seed_;
   std::int64_t env_steps_ = 0;
 };

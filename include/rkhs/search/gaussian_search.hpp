@@ -107,6 +107,19 @@ double MoreDualValue(const QuadraticModel& model, double epsilon, double entropy
 /// Minimizes the dual for eps > 0 and the entropy floor h (in whitened coordinates).
 MoreDual SolveMoreDual(const QuadraticModel& model, double epsilon, double entropy_floor);
 
+/// The contextual form of MORE's dual (MOTO's per-step problem, moto.hpp): a model
+/// R_hat(x, z) = z^T A z + b(x)^T z + c(x) whose linear term depends on a context x, q = N(0, I)
+/// for every context, and the bounds on the KL and the entropy averaged over the contexts. The
+/// solution is pi(z | x) = N(M^{-1} b(x), s M^{-1}) and the dual is MORE's with b^T M^{-1} b
+/// replaced by its average tr(M^{-1} E[b b^T]) and c by E[c(x)]; dg/deta = eps - E_x KL,
+/// dg/domega = H(pi) - h as before. `b_moment` = E[b b^T] (d x d, positive semi-definite),
+/// `c` = E[c(x)]. The returned `next` has the covariance s M^{-1} and an empty mean.
+double ContextualMoreDualValue(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b_moment, double c,
+                               double epsilon, double entropy_floor, double eta, double omega,
+                               double* d_eta = nullptr, double* d_omega = nullptr);
+MoreDual SolveContextualMoreDual(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b_moment,
+                                 double c, double epsilon, double entropy_floor);
+
 /// One MORE update of `current`: whiten the samples, fit the model, solve the dual, map back.
 struct MoreStep {
   Gaussian next;
