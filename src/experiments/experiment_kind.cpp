@@ -12,6 +12,7 @@
 #include "rkhs/experiments/chain_mirror_descent_experiment.hpp"
 #include "rkhs/experiments/irl_continuous_experiment.hpp"
 #include "rkhs/experiments/irl_experiment.hpp"
+#include "rkhs/experiments/moto_experiment.hpp"
 #include "rkhs/experiments/ppo_clip_experiment.hpp"
 #include "rkhs/experiments/trpo_experiment.hpp"
 #include "rkhs/experiments/ppo_experiment.hpp"
@@ -112,6 +113,7 @@ std::vector<ExperimentKind>& Registry() {
       SampleComplexityExperimentKind(),
       IrlContinuousExperimentKind(),
       ChainMirrorDescentExperimentKind(),
+      MotoExperimentKind(),
   };
   return kinds;
 }
