@@ -6,7 +6,8 @@ method, MOTO's wins at the equal episode budget).
 
     python3 experiments/plot/moto_pendulum.py RESULTS_DIR OUT.png [--table OUT.md]
 
-Reads RESULTS_DIR/<run>/summary.json and metrics.csv (columns episodes, eval_return).
+Reads RESULTS_DIR/<run>/summary.json and metrics.csv (columns episodes, eval_return). A failed run
+enters with its rows up to the failure and its last evaluation, marked in the table.
 """
 import argparse
 import os
@@ -32,7 +33,10 @@ def load(results):
         if s.get("kind") != "moto":
             continue
         m = read_metrics(os.path.join(run, "metrics.csv"), ["episodes", "eval_return"])
-        runs.setdefault(s["method"], {})[int(s["seed"])] = (s, m)
+        method = s.get("method", s.get("params", {}).get("method_name"))
+        if s.get("status") == "failed":  # its rows up to the failure; the last evaluation
+            s = dict(s, final_eval_return=float(m["eval_return"][-1]), failed=len(m["episodes"]))
+        runs.setdefault(method, {})[int(s["seed"])] = (s, m)
     return runs
 
 
@@ -67,7 +71,7 @@ def main():
         mean, std = np.nanmean(y, axis=0), np.nanstd(y, axis=0)
         ax.plot(x, mean, color=COLORS[method], lw=1.6, label=f"{method} (mean ± std, {len(members)} seeds)")
         ax.fill_between(x, mean - std, mean + std, color=COLORS[method], alpha=0.18)
-        references += [s["reference_return"] for s, _ in members]
+        references += [s["reference_return"] for s, _ in members if "reference_return" in s]
     ref = float(np.mean(references))
     ax.axhline(ref, color="k", ls="--", lw=1.0, label=f"energy + LQR controller ({ref:.1f})")
     finish_axes(ax, "Pendulum swing-up: mean policy's return (20 evaluation episodes)",
@@ -81,11 +85,15 @@ def main():
     wins = 0
     for sd in seeds:
         vals = [final[m].get(sd) for m in METHODS]
-        ref_sd = next(runs[m][sd][0]["reference_return"] for m in METHODS if sd in runs.get(m, {}))
+        ref_sd = next(runs[m][sd][0]["reference_return"] for m in METHODS
+                      if sd in runs.get(m, {}) and "reference_return" in runs[m][sd][0])
         others = [v for m, v in zip(METHODS, vals) if m != "moto" and v is not None]
         best = vals[0] is not None and others and all(vals[0] > v for v in others)
         wins += bool(best)
-        cells = ["—" if v is None else f"{v:.1f}" for v in vals]
+        cells = []
+        for m, v in zip(METHODS, vals):
+            failed = runs.get(m, {}).get(sd, ({}, None))[0].get("failed")
+            cells.append("—" if v is None else f"{v:.1f}" + (f" (failed after {failed} it.)" if failed else ""))
         lines.append(f"| {sd} | " + " | ".join(cells) + f" | {ref_sd:.1f} | {'yes' if best else 'no'} |")
     means = []
     for m in METHODS:
