@@ -38,13 +38,14 @@ rkhs_add_module(eval
   PRIVATE_LIBS UMFPACK::UMFPACK)
 
 rkhs_add_module(rl
-  SOURCES rl/environment.cpp rl/time_limit.cpp rl/stochastic_policy.cpp rl/rollout.cpp
+  SOURCES rl/environment.cpp rl/continuous_environment.cpp rl/time_limit.cpp rl/stochastic_policy.cpp rl/rollout.cpp
           rl/evaluation.cpp rl/training_record.cpp rl/callbacks.cpp rl/policy_file.cpp
   PRIVATE_LIBS nlohmann_json::nlohmann_json)
 
 rkhs_add_module(envs
   SOURCES envs/registry.cpp envs/spec_json.cpp envs/cartpole.cpp envs/cartpole_box2d.cpp
           envs/acrobot.cpp envs/acrobot_box2d.cpp envs/bandit.cpp envs/render.cpp envs/synthetic_transitions.cpp
+          envs/pendulum.cpp envs/continuous_registry.cpp
   PRIVATE_LIBS box2d::box2d nlohmann_json::nlohmann_json)
 
 rkhs_add_module(tabular
@@ -65,7 +66,7 @@ rkhs_add_module(policy
 rkhs_add_module(search
   SOURCES search/mlp.cpp search/adam.cpp search/gae.cpp search/on_policy.cpp search/ppo_clip.cpp search/trpo.cpp
           search/gaussian_search.cpp search/episodic_search.cpp search/improvement_bounds.cpp
-          search/implicit_trust_vi.cpp
+          search/implicit_trust_vi.cpp search/moto.cpp
   PUBLIC_LIBS OpenMP::OpenMP_CXX
   PRIVATE_LIBS NLopt::nlopt nlohmann_json::nlohmann_json)
 
@@ -80,7 +81,7 @@ if(RKHS_BUILD_EXPERIMENTS)
             experiments/config_fields.cpp experiments/irl_experiment.cpp experiments/irl_continuous_experiment.cpp
             experiments/search_experiment.cpp
             experiments/sample_complexity_experiment.cpp
-            experiments/chain_mirror_descent_experiment.cpp
+            experiments/chain_mirror_descent_experiment.cpp experiments/moto_experiment.cpp
     PUBLIC_LIBS CLI11::CLI11 tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json)
   target_compile_definitions(rkhs_experiments PUBLIC
     RKHS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
