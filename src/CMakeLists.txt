@@ -63,7 +63,7 @@ rkhs_add_module(policy
   PRIVATE_LIBS nlohmann_json::nlohmann_json)
 
 rkhs_add_module(search
-  SOURCES search/mlp.cpp search/adam.cpp search/gae.cpp search/on_policy.cpp search/ppo_clip.cpp search/trpo.cpp
+  SOURCES search/mlp.cpp search/adam.cpp search/gae.cpp search/on_policy.cpp search/ppo_clip.cpp search/trpo.cpp search/itrpo.cpp
           search/gaussian_search.cpp search/episodic_search.cpp search/improvement_bounds.cpp
           search/implicit_trust_vi.cpp
   PUBLIC_LIBS OpenMP::OpenMP_CXX
@@ -75,7 +75,7 @@ rkhs_add_module(reference
 
 if(RKHS_BUILD_EXPERIMENTS)
   rkhs_add_module(experiments
-    SOURCES experiments/runner.cpp experiments/experiment_kind.cpp experiments/ppo_experiment.cpp experiments/ppo_clip_experiment.cpp experiments/trpo_experiment.cpp experiments/env_config.cpp
+    SOURCES experiments/runner.cpp experiments/experiment_kind.cpp experiments/ppo_experiment.cpp experiments/ppo_clip_experiment.cpp experiments/trpo_experiment.cpp experiments/itrpo_experiment.cpp experiments/env_config.cpp
             experiments/policy_files.cpp
             experiments/config_fields.cpp experiments/irl_experiment.cpp experiments/irl_continuous_experiment.cpp
             experiments/search_experiment.cpp

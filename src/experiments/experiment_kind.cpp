@@ -14,6 +14,7 @@
 #include "rkhs/experiments/irl_experiment.hpp"
 #include "rkhs/experiments/ppo_clip_experiment.hpp"
 #include "rkhs/experiments/trpo_experiment.hpp"
+#include "rkhs/experiments/itrpo_experiment.hpp"
 #include "rkhs/experiments/ppo_experiment.hpp"
 #include "rkhs/experiments/sample_complexity_experiment.hpp"
 #include "rkhs/experiments/search_experiment.hpp"
@@ -105,6 +106,7 @@ std::vector<ExperimentKind>& Registry() {
       IrlTabularExperimentKind(),
       PpoClipExperimentKind(),
       TrpoExperimentKind(),
+      ItrpoExperimentKind(),
       RepsExperimentKind(),
       MoreExperimentKind(),
       ImprovementBoundsExperimentKind(),

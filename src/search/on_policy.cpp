@@ -162,7 +162,7 @@ OnPolicyCollector::OnPolicyCollector(const rl::Environment& environment,
   rollouts_.resize(E);
 }
 
-const OnPolicyBatch& OnPolicyCollector::Collect(const Mlp& actor, const Mlp& critic) {
+const OnPolicyBatch& OnPolicyCollector::CollectTransitions(const Mlp& actor) {
   const int E = options_.num_envs, T = options_.num_steps;
   const Eigen::Index N = options_.batch_size();
   const int d = actor.input_dim(), A = actor.output_dim();
@@ -175,8 +175,10 @@ const OnPolicyBatch& OnPolicyCollector::Collect(const Mlp& actor, const Mlp& cri
   b.terminated.resize(N);
   b.old_logits.resize(A, N);
   b.old_logp.resize(N);
-  b.advantages.resize(N);
-  b.returns.resize(N);
+  b.values.resize(0);
+  b.advantages.resize(0);
+  b.returns.resize(0);
+  b.explained_variance = std::numeric_limits<double>::quiet_NaN();
   b.finished.clear();
 
   // Each environment with its own collector and streams, so the threads do not change the
@@ -208,6 +210,16 @@ const OnPolicyBatch& OnPolicyCollector::Collect(const Mlp& actor, const Mlp& cri
     for (int t = 0; t < T; ++t) b.old_logp[off + t] = logp(t, r.data.actions[t]);
     b.finished.insert(b.finished.end(), r.episode_returns.begin(), r.episode_returns.end());
   }
+  return b;
+}
+
+const OnPolicyBatch& OnPolicyCollector::Collect(const Mlp& actor, const Mlp& critic) {
+  CollectTransitions(actor);
+  const int E = options_.num_envs, T = options_.num_steps;
+  const Eigen::Index N = options_.batch_size();
+  OnPolicyBatch& b = batch_;
+  b.advantages.resize(N);
+  b.returns.resize(N);
   b.values = critic.Evaluate(b.obs).row(0).transpose();
   const Eigen::VectorXd next_values = critic.Evaluate(b.next_obs).row(0).transpose();
   for (int e = 0; e < E; ++e) {

@@ -83,6 +83,10 @@ class OnPolicyCollector {
   /// on up to num_envs OpenMP threads (the result does not depend on their count); values and
   /// GAE from `critic`. An environment's exception is rethrown (the lowest environment's).
   const OnPolicyBatch& Collect(const Mlp& actor, const Mlp& critic);
+  /// The transitions alone (obs, next_obs, actions, rewards, terminated, truncated, old_logits,
+  /// old_logp, finished), for a trainer without a state-value critic (search::Itrpo's replay):
+  /// values, advantages and returns are left empty and explained_variance NaN.
+  const OnPolicyBatch& CollectTransitions(const Mlp& actor);
 
  private:
   OnPolicyOptions options_;

@@ -1,0 +1,50 @@
+// The itrpo experiment kind: TOML config <-> ItrpoRunOptions and EnvOptions, one run
+// (on_policy_kind.hpp, shared with the ppo-clip and trpo kinds).
+#include "rkhs/experiments/itrpo_experiment.hpp"
+
+#include "on_policy_kind.hpp"
+
+namespace rkhs::experiments {
+namespace fs = std::filesystem;
+
+namespace {
+constexpr const char* kSection = "itrpo";
+}  // namespace
+
+const base::OptionSchema<ItrpoRunOptions>& ItrpoRunOptions::Schema() {
+  static const auto schema = on_policy_kind::Schema<ItrpoRunOptions>(kSection);
+  return schema;
+}
+
+bool ItrpoRunOptions::IsValid(std::string* why) const {
+  return on_policy_kind::IsValid(*this, kSection, why);
+}
+
+namespace {
+
+using Options = ItrpoRunOptions;
+
+nlohmann::json Execute(const Run<Options>& run, const fs::path& run_dir) {
+  return on_policy_kind::Execute<search::Itrpo, search::ItrpoIteration>(
+      run, run_dir, search::ItrpoMetricsTable(), kSection);
+}
+
+const KindSpec<Options>& Spec() {
+  static const KindSpec<Options> spec{
+      "itrpo",
+      "implicit trust-region policy optimization: behaviour-regularized soft actor-critic with "
+      "the shaped reward r + tau alpha log(pi / pi_beta), replay, pi_beta a lagged copy of the "
+      "actor (rkhs::search, seed 002)",
+      EnvUse::kRequired,
+      "Every key of an itrpo config at its default, with its meaning. A [sweep] table maps keys\n"
+      "to lists, e.g. seed = [0, 1, 2] or itrpo.tau = [0.0, 0.5, 0.9, 1.0].",
+      Execute,
+      [](Run<Options>& run) { run.options.trainer.seed = run.options.seed; }};
+  return spec;
+}
+
+}  // namespace
+
+ExperimentKind ItrpoExperimentKind() { return MakeKind(Spec()); }
+
+}  // namespace rkhs::experiments
