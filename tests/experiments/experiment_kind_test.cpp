@@ -45,12 +45,12 @@ TEST(ExperimentKind, UnknownAndMalformedKindsAreRefusedNamingTheKey) {
   // The built-in kinds come first, in the table's order; the message lists every registered
   // kind (this executable also registers the toy kind of toy_kind_test.cpp).
   const std::vector<std::string> names = ExperimentKindNames();
-  ASSERT_GE(names.size(), 11u);
-  EXPECT_EQ(std::vector<std::string>(names.begin(), names.begin() + 11),
-            (std::vector<std::string>{"ppo", "irl-tabular", "ppo-clip", "trpo", "reps", "more",
-                                      "improvement-bounds", "implicit-trust-vi",
-                                      "sample-complexity", "irl-continuous",
-                                      "chain-mirror-descent"}));
+  ASSERT_GE(names.size(), 12u);
+  EXPECT_EQ(
+      std::vector<std::string>(names.begin(), names.begin() + 12),
+      (std::vector<std::string>{"ppo", "irl-tabular", "ppo-clip", "trpo", "itrpo", "reps", "more",
+                                "improvement-bounds", "implicit-trust-vi", "sample-complexity",
+                                "irl-continuous", "chain-mirror-descent"}));
   EXPECT_EQ(ErrorOf([] { FindExperimentKind("irl-magic"); }),
             "experiment.kind = 'irl-magic': unknown experiment kind (known: " +
                 base::JoinAlternatives(names) + ")");
@@ -165,14 +165,17 @@ total_timesteps = 1536
   const toml::table bad = toml::parse(
       "[experiment]\nkind = \"ppo-clip\"\nname = \"t\"\n[env]\nname = \"cartpole\"\n"
       "[ppo_clip]\nnum_minibatches = 3\n");
-  EXPECT_NE(ErrorOf([&] { kind.driver.resolve(bad); }).find("config key 'ppo_clip.num_minibatches' = 3: must divide"),
+  EXPECT_NE(ErrorOf([&] {
+              kind.driver.resolve(bad);
+            }).find("config key 'ppo_clip.num_minibatches' = 3: must divide"),
             std::string::npos)
       << ErrorOf([&] { kind.driver.resolve(bad); });
   const toml::table no_threshold = toml::parse(
       "[experiment]\nkind = \"ppo-clip\"\nname = \"t\"\n[env]\nname = \"bandit\"\n"
       "[training]\nstop_patience = 2\n[ppo_clip]\ntotal_timesteps = 512\n");
-  EXPECT_NE(ErrorOf([&] { kind.driver.execute(kind.driver.resolve(no_threshold), dir.path()); })
-                .find("training.stop_patience"),
+  EXPECT_NE(ErrorOf([&] {
+              kind.driver.execute(kind.driver.resolve(no_threshold), dir.path());
+            }).find("training.stop_patience"),
             std::string::npos);
 }
 
@@ -366,8 +369,9 @@ every = 0
   EXPECT_EQ(rows, 2);
   // A missing demonstrations file is refused naming the key.
   config.insert_or_assign("demos", toml::table{{"path", (dir.path() / "none.csv").string()}});
-  EXPECT_NE(ErrorOf([&] { kind.driver.execute(kind.driver.resolve(config), dir.path()); })
-                .find("demos.path"),
+  EXPECT_NE(ErrorOf([&] {
+              kind.driver.execute(kind.driver.resolve(config), dir.path());
+            }).find("demos.path"),
             std::string::npos);
 }
 

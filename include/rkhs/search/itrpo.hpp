@@ -141,8 +141,8 @@ class Itrpo : public OnPolicyTrainer<ItrpoIteration> {
     double actor_learning_rate = 3e-4;   ///< the seed's lr_a
     double critic_learning_rate = 3e-4;  ///< the seed's lr_c
     double adam_eps = 1e-8;
-    int minibatch_size = 128;
-    int updates_per_iteration = 32;         ///< gradient steps per iteration
+    int minibatch_size = 64;
+    int updates_per_iteration = 16;         ///< gradient steps per iteration (1 per 8 env steps)
     std::int64_t buffer_capacity = 100000;  ///< replay buffer size (transitions)
     std::int64_t learning_starts = 1000;    ///< buffered transitions before the first update
     double target_rate = 0.005;             ///< kappa of the Polyak update
