@@ -15,6 +15,7 @@
 #include "rkhs/experiments/moto_experiment.hpp"
 #include "rkhs/experiments/ppo_clip_experiment.hpp"
 #include "rkhs/experiments/trpo_experiment.hpp"
+#include "rkhs/experiments/itrpo_experiment.hpp"
 #include "rkhs/experiments/ppo_experiment.hpp"
 #include "rkhs/experiments/sample_complexity_experiment.hpp"
 #include "rkhs/experiments/search_experiment.hpp"
@@ -106,6 +107,7 @@ std::vector<ExperimentKind>& Registry() {
       IrlTabularExperimentKind(),
       PpoClipExperimentKind(),
       TrpoExperimentKind(),
+      ItrpoExperimentKind(),
       RepsExperimentKind(),
       MoreExperimentKind(),
       ImprovementBoundsExperimentKind(),

@@ -90,6 +90,10 @@ class OnPolicyCollector {
   const OnPolicyBatch& Collect(const Mlp& actor, const Mlp& critic);
   /// Every collector's state (rl::RolloutCollector::Transfer), bit for bit.
   void Transfer(base::StateArchive& ar);
+  /// The transitions alone (obs, next_obs, actions, rewards, terminated, truncated, old_logits,
+  /// old_logp, finished), for a trainer without a state-value critic (search::Itrpo's replay):
+  /// values, advantages and returns are left empty and explained_variance NaN.
+  const OnPolicyBatch& CollectTransitions(const Mlp& actor);
 
  private:
   OnPolicyOptions options_;
