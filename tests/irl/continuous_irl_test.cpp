@@ -12,26 +12,13 @@
 #include "rkhs/base/error.hpp"
 #include "rkhs/tabular/mdp.hpp"
 #include "rkhs/tabular/soft_values.hpp"
+#include "testing/transitions.hpp"
 
 namespace rkhs::irl {
 namespace {
 
-// n transitions of a 4-D state with 2 actions: s ~ N(0, I), a = [s_0 + noise > 0], s' = s + 0.1
-// noise, about 5% terminal.
 base::Transitions Synthetic(Eigen::Index n, std::uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> z(0.0, 1.0);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  base::Transitions t;
-  t.Resize(n, 4, 2);
-  t.rewards.setOnes();
-  for (Eigen::Index i = 0; i < n; ++i) {
-    for (int k = 0; k < 4; ++k) t.states(i, k) = z(rng);
-    t.actions(i) = t.states(i, 0) + 0.5 * z(rng) > 0 ? 1 : 0;
-    for (int k = 0; k < 4; ++k) t.next_states(i, k) = t.states(i, k) + 0.1 * z(rng);
-    t.done(i) = u(rng) < 0.05 ? 1.0 : 0.0;
-  }
-  return t;
+  return testing::SyntheticIrlTransitions(n, seed);
 }
 
 ContinuousIrlOptions Options(ContinuousUpdate update) {

@@ -8,6 +8,7 @@
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/irl/continuous_irl.hpp"
+#include "testing/transitions.hpp"
 
 namespace rkhs::irl {
 namespace {
@@ -55,22 +56,8 @@ TEST(Vairl, ExpectedLogLossMatchesAnIndependentQuadrature) {
   EXPECT_NEAR(GaussianKlToPrior(2.0, 0.5), 0.5 * (4.0 + 0.25 - 1.0 - std::log(0.25)), 1e-15);
 }
 
-// n transitions of a 4-D state with 2 actions (continuous_irl_test.cpp's Synthetic), and an
-// agent shifted by `shift` in the first coordinate.
 base::Transitions Synthetic(Eigen::Index n, std::uint64_t seed, double shift = 0.0) {
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> z(0.0, 1.0);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  base::Transitions t;
-  t.Resize(n, 4, 2);
-  t.rewards.setOnes();
-  for (Eigen::Index i = 0; i < n; ++i) {
-    for (int k = 0; k < 4; ++k) t.states(i, k) = z(rng) + (k == 0 ? shift : 0.0);
-    t.actions(i) = t.states(i, 0) + 0.5 * z(rng) > 0 ? 1 : 0;
-    for (int k = 0; k < 4; ++k) t.next_states(i, k) = t.states(i, k) + 0.1 * z(rng);
-    t.done(i) = u(rng) < 0.05 ? 1.0 : 0.0;
-  }
-  return t;
+  return testing::SyntheticIrlTransitions(n, seed, shift);
 }
 
 ContinuousIrlOptions Options(ContinuousUpdate update) {
