@@ -302,7 +302,7 @@ const base::OptionSchema<ContinuousIrlOptions>& ContinuousIrlOptions::Schema() {
   static const auto schema =
       base::OptionSchema<O>()
           .Add("irl.update", &O::update,
-               "reward update: functional, gail, airl, fairl, f-max, gan-gcl, vairl")
+               "the reward update (docs/design.md §6)")
           .Add("irl.step", &O::step, "functional: eps of r <- (1 - eps) r + eps beta h",
                base::All(base::Above(0.0), base::InRange(0.0, 1.0)))
           .Add("irl.beta", &O::beta, "functional: beta (the reward's scale)",
