@@ -143,43 +143,17 @@ double VairlObjective(const VairlDesign& d, const Eigen::VectorXd& c, double bet
   return J;
 }
 
-// Newton with a backtracking line search on VairlObjective from theta (in place).
+// Newton on VairlObjective from theta (in place), stopping where the line search finds no
+// sufficient decrease (VAIRL's fits run inside a search over sigma; crawling there is costly).
 void VairlNewton(const VairlDesign& d, const Eigen::VectorXd& c, double beta, double sigma,
                  double l2, double tolerance, int max_iterations, Eigen::VectorXd* theta,
                  int* iterations, bool* converged, double* gradient_norm) {
-  Eigen::VectorXd g;
-  Eigen::MatrixXd H;
-  double J = VairlObjective(d, c, beta, sigma, l2, *theta, &g, &H, nullptr, nullptr);
-  int it = 0;
-  bool ok = g.lpNorm<Eigen::Infinity>() <= tolerance;
-  while (!ok && it < max_iterations) {
-    H.diagonal().array() += 1e-12;
-    Eigen::LLT<Eigen::MatrixXd> llt(H);
-    if (llt.info() != Eigen::Success) break;
-    const Eigen::VectorXd dir = -llt.solve(g);
-    const double slope = g.dot(dir);
-    double t = 1.0, Jn = 0.0;
-    Eigen::VectorXd next;
-    bool armijo = false;
-    for (int ls = 0; ls < 30; ++ls, t *= 0.5) {
-      next = *theta + t * dir;
-      Jn = VairlObjective(d, c, beta, sigma, l2, next, nullptr, nullptr, nullptr, nullptr);
-      if (std::isfinite(Jn) && Jn <= J + 1e-4 * t * slope) {
-        armijo = true;
-        break;
-      }
-    }
-    ++it;
-    // No sufficient decrease within 30 halvings: the decrease is below the objective's round-off
-    // (the floating-point optimum); stop instead of crawling.
-    if (!armijo) break;
-    *theta = next;
-    J = VairlObjective(d, c, beta, sigma, l2, *theta, &g, &H, nullptr, nullptr);
-    ok = g.lpNorm<Eigen::Infinity>() <= tolerance;
-  }
-  if (iterations) *iterations = it;
-  if (converged) *converged = ok;
-  if (gradient_norm) *gradient_norm = g.lpNorm<Eigen::Infinity>();
+  MinimizeNewton(
+      [&](const Eigen::VectorXd& t, Eigen::VectorXd* g, Eigen::MatrixXd* H) {
+        return VairlObjective(d, c, beta, sigma, l2, t, g, H, nullptr, nullptr);
+      },
+      theta, tolerance, max_iterations, /*halvings=*/30, /*require_sufficient_decrease=*/true,
+      iterations, converged, gradient_norm);
 }
 
 // VAIRL's discriminator (continuous_irl.hpp): sigma by golden section on log sigma in [1e-3, 3]

@@ -311,6 +311,46 @@ double ClassObjective(const std::optional<FDivergence>& divergence,
   return J;
 }
 
+void MinimizeNewton(const NewtonObjective& f, Eigen::VectorXd* theta, double tolerance,
+                    int max_iterations, int halvings, bool require_sufficient_decrease,
+                    int* iterations, bool* converged, double* gradient_norm) {
+  Eigen::VectorXd g;
+  Eigen::MatrixXd H;
+  double J = f(*theta, &g, &H);
+  int it = 0;
+  bool ok = g.lpNorm<Eigen::Infinity>() <= tolerance;
+  while (!ok && it < max_iterations) {
+    // The unpenalized bias makes H singular only for a degenerate design; a tiny ridge keeps the
+    // Cholesky defined without moving the optimum noticeably.
+    H.diagonal().array() += 1e-12;
+    Eigen::LLT<Eigen::MatrixXd> llt(H);
+    if (llt.info() != Eigen::Success) break;
+    const Eigen::VectorXd dir = -llt.solve(g);
+    const double slope = g.dot(dir);
+    double t = 1.0, Jn = 0.0;
+    bool armijo = false;
+    Eigen::VectorXd next;
+    for (int ls = 0; ls < halvings; ++ls, t *= 0.5) {
+      next = *theta + t * dir;
+      Jn = f(next, nullptr, nullptr);
+      if (std::isfinite(Jn) && Jn <= J + 1e-4 * t * slope) {
+        armijo = true;
+        break;
+      }
+    }
+    ++it;
+    // No sufficient decrease: the decrease is below the objective's round-off (the
+    // floating-point optimum). Stop, or (the logistic fits' rule) go on while J does not grow.
+    if (require_sufficient_decrease ? !armijo : !(Jn <= J)) break;
+    *theta = next;
+    J = f(*theta, &g, &H);
+    ok = g.lpNorm<Eigen::Infinity>() <= tolerance;
+  }
+  if (iterations) *iterations = it;
+  if (converged) *converged = ok;
+  if (gradient_norm) *gradient_norm = g.lpNorm<Eigen::Infinity>();
+}
+
 Eigen::VectorXd FitLogistic(const Eigen::Ref<const Eigen::MatrixXd>& X,
                             const Eigen::Ref<const Eigen::VectorXd>& y,
                             const Eigen::Ref<const Eigen::VectorXd>& offset,
@@ -328,36 +368,13 @@ Eigen::VectorXd FitClassObjective(const std::optional<FDivergence>& divergence,
                                   const Eigen::Ref<const Eigen::VectorXd>& l2, double tolerance,
                                   int max_iterations, int* iterations, bool* converged,
                                   double* gradient_norm) {
-  const Eigen::Index p = X.cols();
-  Eigen::VectorXd theta = Eigen::VectorXd::Zero(p), g;
-  Eigen::MatrixXd H;
-  double J = ClassObjective(divergence, X, y, offset, l2, theta, &g, &H);
-  int it = 0;
-  bool ok = g.lpNorm<Eigen::Infinity>() <= tolerance;
-  while (!ok && it < max_iterations) {
-    // The unpenalized bias makes H singular only for a degenerate design; a tiny ridge keeps the
-    // Cholesky defined without moving the optimum noticeably.
-    H.diagonal().array() += 1e-12;
-    Eigen::LLT<Eigen::MatrixXd> llt(H);
-    if (llt.info() != Eigen::Success) break;
-    const Eigen::VectorXd dir = -llt.solve(g);
-    const double slope = g.dot(dir);
-    double t = 1.0, Jn = 0.0;
-    Eigen::VectorXd next;
-    for (int ls = 0; ls < 60; ++ls, t *= 0.5) {
-      next = theta + t * dir;
-      Jn = ClassObjective(divergence, X, y, offset, l2, next, nullptr, nullptr);
-      if (std::isfinite(Jn) && Jn <= J + 1e-4 * t * slope) break;
-    }
-    ++it;
-    if (!(Jn <= J)) break;  // no decrease: at the floating-point optimum
-    theta = next;
-    J = ClassObjective(divergence, X, y, offset, l2, theta, &g, &H);
-    ok = g.lpNorm<Eigen::Infinity>() <= tolerance;
-  }
-  if (iterations) *iterations = it;
-  if (converged) *converged = ok;
-  if (gradient_norm) *gradient_norm = g.lpNorm<Eigen::Infinity>();
+  Eigen::VectorXd theta = Eigen::VectorXd::Zero(X.cols());
+  MinimizeNewton(
+      [&](const Eigen::VectorXd& t, Eigen::VectorXd* g, Eigen::MatrixXd* H) {
+        return ClassObjective(divergence, X, y, offset, l2, t, g, H);
+      },
+      &theta, tolerance, max_iterations, /*halvings=*/60, /*require_sufficient_decrease=*/false,
+      iterations, converged, gradient_norm);
   return theta;
 }
 

@@ -60,6 +60,47 @@ double Rosenbrock::Evaluate(const Eigen::Ref<const Eigen::VectorXd>& x, std::uin
   return -f;
 }
 
+namespace {
+
+// One episode from Reset(reset_seed) with the actions act(obs): its undiscounted return; counts
+// the steps into *env_steps when `count`. The loop of both linear-policy objectives.
+template <class Env, class Act>
+double RunEpisode(Env& env, Act act, std::uint64_t reset_seed, bool count,
+                  std::int64_t* env_steps) {
+  Eigen::VectorXd obs = env.Reset(reset_seed);
+  double total = 0.0;
+  for (;;) {
+    const rl::StepOutcome o = env.StepInto(act(obs), obs);
+    total += o.reward;
+    if (count) ++*env_steps;
+    if (o.terminated || o.truncated) break;
+  }
+  return total;
+}
+
+// The mean of `episodes` counted episodes seeded from the kEpisodes stream after `evaluation`
+// earlier evaluations of as many (an objective's Evaluate), or of `episodes` uncounted ones from
+// kEvalEpisodes (its Report); episode(reset_seed, count) runs one.
+template <class Episode>
+double MeanTrainingReturn(Episode episode, std::uint64_t seed, std::uint64_t evaluation,
+                          int episodes) {
+  double sum = 0.0;
+  for (int j = 0; j < episodes; ++j)
+    sum += episode(base::StreamSeed(seed, base::Stream::kEpisodes,
+                                    evaluation * static_cast<std::uint64_t>(episodes) + j),
+                   true);
+  return sum / episodes;
+}
+template <class Episode>
+double MeanReportReturn(Episode episode, std::uint64_t seed, int episodes) {
+  double sum = 0.0;
+  for (int j = 0; j < episodes; ++j)
+    sum += episode(base::StreamSeed(seed, base::Stream::kEvalEpisodes, j), false);
+  return sum / episodes;
+}
+
+}  // namespace
+
 LinearPolicyReturn::LinearPolicyReturn(const rl::Environment& env, int episodes,
                                        int report_episodes, std::uint64_t seed)
     : env_(env.Clone()),
@@ -102,33 +143,22 @@ int LinearPolicyReturn::Act(const Eigen::Ref<const Eigen::VectorXd>& theta,
 
 double LinearPolicyReturn::Episode(const Eigen::Ref<const Eigen::VectorXd>& theta,
                                    std::uint64_t reset_seed, bool count) {
-  Eigen::VectorXd obs = env_->Reset(reset_seed);
-  double total = 0.0;
-  for (;;) {
-    const rl::StepOutcome o = env_->StepInto(Act(theta, obs), obs);
-    total += o.reward;
-    if (count) ++env_steps_;
-    if (o.terminated || o.truncated) break;
-  }
-  return total;
+  return RunEpisode(
+      *env_, [&](const Eigen::VectorXd& obs) { return Act(theta, obs); }, reset_seed, count,
+      &env_steps_);
 }
 
 double LinearPolicyReturn::Evaluate(const Eigen::Ref<const Eigen::VectorXd>& theta,
                                     std::uint64_t evaluation) {
-  double sum = 0.0;
-  for (int j = 0; j < episodes_; ++j)
-    sum += Episode(theta,
-                   base::StreamSeed(seed_, base::Stream::kEpisodes,
-                                    evaluation * static_cast<std::uint64_t>(episodes_) + j),
-                   true);
-  return sum / episodes_;
+  return MeanTrainingReturn(
+      [&](std::uint64_t reset_seed, bool count) { return Episode(theta, reset_seed, count); },
+      seed_, evaluation, episodes_);
 }
 
 double LinearPolicyReturn::Report(const Eigen::Ref<const Eigen::VectorXd>& theta) {
-  double sum = 0.0;
-  for (int j = 0; j < report_episodes_; ++j)
-    sum += Episode(theta, base::StreamSeed(seed_, base::Stream::kEvalEpisodes, j), false);
-  return sum / report_episodes_;
+  return MeanReportReturn(
+      [&](std::uint64_t reset_seed, bool count) { return Episode(theta, reset_seed, count); },
+      seed_, report_episodes_);
 }
 
 LinearFeedbackReturn::LinearFeedbackReturn(const rl::ContinuousEnvironment& env, int episodes,
@@ -162,33 +192,22 @@ Eigen::VectorXd LinearFeedbackReturn::Act(const Eigen::Ref<const Eigen::VectorXd
 
 double LinearFeedbackReturn::Episode(const Eigen::Ref<const Eigen::VectorXd>& theta,
                                      std::uint64_t reset_seed, bool count) {
-  Eigen::VectorXd obs = env_->Reset(reset_seed);
-  double total = 0.0;
-  for (;;) {
-    const rl::StepOutcome o = env_->StepInto(Act(theta, obs), obs);
-    total += o.reward;
-    if (count) ++env_steps_;
-    if (o.terminated || o.truncated) break;
-  }
-  return total;
+  return RunEpisode(
+      *env_, [&](const Eigen::VectorXd& obs) { return Act(theta, obs); }, reset_seed, count,
+      &env_steps_);
 }
 
 double LinearFeedbackReturn::Evaluate(const Eigen::Ref<const Eigen::VectorXd>& theta,
                                       std::uint64_t evaluation) {
-  double sum = 0.0;
-  for (int j = 0; j < episodes_; ++j)
-    sum += Episode(theta,
-                   base::StreamSeed(seed_, base::Stream::kEpisodes,
-                                    evaluation * static_cast<std::uint64_t>(episodes_) + j),
-                   true);
-  return sum / episodes_;
+  return MeanTrainingReturn(
+      [&](std::uint64_t reset_seed, bool count) { return Episode(theta, reset_seed, count); },
+      seed_, evaluation, episodes_);
 }
 
 double LinearFeedbackReturn::Report(const Eigen::Ref<const Eigen::VectorXd>& theta) {
-  double sum = 0.0;
-  for (int j = 0; j < report_episodes_; ++j)
-    sum += Episode(theta, base::StreamSeed(seed_, base::Stream::kEvalEpisodes, j), false);
-  return sum / report_episodes_;
+  return MeanReportReturn(
+      [&](std::uint64_t reset_seed, bool count) { return Episode(theta, reset_seed, count); },
+      seed_, report_episodes_);
 }
 
 // ---- options ---------------------------------------------------------------------------------

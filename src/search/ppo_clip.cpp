@@ -271,12 +271,7 @@ PpoClip::Summary PpoClip::Train(const rl::Environment& environment) {
     critic_opt.Transfer(ar, "critic_adam");
     ar.Field("minibatch_rng", mb_rng);
   };
-  if (std::string bytes, source; TakeResumeState(bytes, source)) {
-    base::StateArchive ar = base::StateArchive::ForLoading(bytes, source);
-    transfer(ar);
-    ar.ExpectEnd();
-    for (auto* cb : callbacks_) cb->OnResume(summary.iterations);
-  }
+  ResumeIfAsked(summary, transfer);
   const auto t_resumed =
       t0 - std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(wall_done));
 

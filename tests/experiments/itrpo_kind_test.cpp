@@ -50,10 +50,7 @@ tau = 0.5
   rkhs::testing::ExpectPpoMetricsColumns(header);
   const std::vector<std::string> names = rkhs::testing::SplitCsvLine(header);
   const auto column = [&](const std::string& name) {
-    for (std::size_t i = 0; i < names.size(); ++i)
-      if (names[i] == name) return i;
-    ADD_FAILURE() << "no column " << name << " in " << header;
-    return names.size();
+    return rkhs::testing::ColumnIndex(names, name, header);
   };
   const std::size_t buffer = column("buffer_size"), updates = column("updates");
   int rows = 0;

@@ -46,10 +46,7 @@ max_kl = 0.005
   rkhs::testing::ExpectPpoMetricsColumns(header);
   const std::vector<std::string> names = rkhs::testing::SplitCsvLine(header);
   const auto column = [&](const std::string& name) {
-    for (std::size_t i = 0; i < names.size(); ++i)
-      if (names[i] == name) return i;
-    ADD_FAILURE() << "no column " << name << " in " << header;
-    return names.size();
+    return rkhs::testing::ColumnIndex(names, name, header);
   };
   const std::size_t kl = column("kl"), accepted = column("step_accepted");
   int rows = 0;

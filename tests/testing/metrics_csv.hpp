@@ -19,6 +19,16 @@ inline std::vector<std::string> SplitCsvLine(const std::string& line) {
   return cells;
 }
 
+/// The index of column `name` among a header's cells `names`; a test failure naming the header
+/// (and names.size()) when it is missing.
+inline std::size_t ColumnIndex(const std::vector<std::string>& names, const std::string& name,
+                               const std::string& header) {
+  for (std::size_t i = 0; i < names.size(); ++i)
+    if (names[i] == name) return i;
+  ADD_FAILURE() << "no column " << name << " in " << header;
+  return names.size();
+}
+
 /// The first columns of a PPO-style metrics.csv header, in order.
 inline constexpr const char* kPpoMetricsColumns =
     "iteration,env_steps,wall_seconds,step_size,mean_return,eval_return,kl,"

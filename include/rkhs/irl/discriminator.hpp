@@ -41,6 +41,7 @@
 
 #include <Eigen/Dense>
 #include <cstdint>
+#include <functional>
 #include <limits>
 #include <optional>
 #include <string>
@@ -162,6 +163,18 @@ struct DiscriminatorReport {
   double seconds = 0.0;
   std::string BriefReport() const;
 };
+
+/// f(theta, gradient, hessian) -> value; gradient and hessian may be null.
+using NewtonObjective =
+    std::function<double(const Eigen::VectorXd&, Eigen::VectorXd*, Eigen::MatrixXd*)>;
+/// Newton from *theta on a smooth strictly convex f until |grad|_inf <= tolerance or
+/// max_iterations steps, each with a backtracking line search of up to `halvings` halvings for
+/// Armijo's decrease (1e-4). Where none is found the decrease is below f's round-off: with
+/// require_sufficient_decrease the iteration stops; without, it takes the last trial while f
+/// does not grow (the logistic fits' rule). Reports steps, convergence, the gradient norm.
+void MinimizeNewton(const NewtonObjective& f, Eigen::VectorXd* theta, double tolerance,
+                    int max_iterations, int halvings, bool require_sufficient_decrease,
+                    int* iterations, bool* converged, double* gradient_norm);
 
 /// Newton on J (file comment) from theta = 0; reports iterations, convergence, gradient norm.
 Eigen::VectorXd FitLogistic(const Eigen::Ref<const Eigen::MatrixXd>& X,

@@ -232,13 +232,18 @@ class OnPolicyTrainer {
   void TransferCommon(base::StateArchive& ar, int& iteration, double& wall_seconds,
                       Summary& summary, rl::ReturnTracker& tracker, OnPolicyCollector& collector,
                       TransferRecord transfer_record);
-  /// Restores `ar` (loading) into the common state; false without a resume state.
-  bool TakeResumeState(std::string& bytes, std::string& source) {
-    if (resume_state_.empty()) return false;
-    bytes = std::move(resume_state_);
-    source = std::move(resume_source_);
+  /// With a state from ResumeFrom: loads it through `transfer` (the trainer's one function for
+  /// saving and loading its state), checks that nothing is left over, and gives the callbacks
+  /// the restored records (OnResume). Without one: nothing.
+  template <class Summary, class Transfer>
+  void ResumeIfAsked(Summary& summary, Transfer transfer) {
+    if (resume_state_.empty()) return;
+    const std::string bytes = std::move(resume_state_), source = std::move(resume_source_);
     resume_state_.clear();
-    return true;
+    base::StateArchive ar = base::StateArchive::ForLoading(bytes, source);
+    transfer(ar);
+    ar.ExpectEnd();
+    for (auto* cb : callbacks_) cb->OnResume(summary.iterations);
   }
   /// Hands the state to the sink after iteration k when due (and k < last).
   bool CheckpointDue(std::int64_t k, std::int64_t last, int every) const {
