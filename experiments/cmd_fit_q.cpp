@@ -3,9 +3,11 @@
 // kernels::KernelParams::Schema(): every field is a flag `--key` ('_' -> '-'; kernel fields as
 // `--kernel-key`), and the schema's aliases are the names of docs/interfaces.md where they differ
 // (--tol, --max-iter, --kernel, --bandwidth).
+#include <fnmatch.h>
 #include <omp.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -152,6 +154,10 @@ void CheckOutput(const std::string& output, const std::string& data) {
   std::error_code ec;
   if (std::filesystem::equivalent(output, data, ec))
     throw Error("--output '" + output + "' is the --data file; refusing to overwrite the input");
+  if (data.find_first_of("*?[") != std::string::npos &&
+      fnmatch(data.c_str(), output.c_str(), FNM_PATHNAME) == 0)
+    throw Error("--output '" + output + "' matches the --data pattern '" + data +
+                "'; refusing to overwrite an input");
 }
 
 int RunFitQ(const FitQArgs& args) {
@@ -161,7 +167,13 @@ int RunFitQ(const FitQArgs& args) {
   // --data; otherwise one rank, which reads the whole file (ReadTransitionsCsv).
   const base::Comm& comm = base::WorldComm();
   const bool distributed = comm.size() > 1;
+  const auto t_read = std::chrono::steady_clock::now();
   const base::TransitionsShard shard = base::ReadTransitionsCsvShard(args.data, comm);
+  // The read's wall time: the slowest rank's under mpirun.
+  std::int64_t read_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                             std::chrono::steady_clock::now() - t_read)
+                             .count();
+  if (distributed) comm.AllreduceMax(&read_ns, 1);
   const base::Transitions& data = shard.data;
   CheckOutput(args.output, args.data);
 
@@ -210,6 +222,9 @@ int RunFitQ(const FitQArgs& args) {
       {"relative_residual", NumberOrNull(report.relative_residual)},
       {"seconds", report.seconds},
       {"assembly_seconds", report.assembly_seconds},
+      {"read_seconds", static_cast<double>(read_ns) * 1e-9},
+      {"allreduce_seconds", report.allreduce_seconds},
+      {"allreduce_wait_seconds", report.allreduce_wait_seconds},
       {"converged", report.converged},
       {"termination", std::string(base::EnumName(report.termination))},
       {"message", report.message},
@@ -250,7 +265,11 @@ void InstallFitQ(CLI::App& app) {
       "Fixed-point kernel ridge regression for Q^pi on a transitions CSV "
       "(solves K + lambda n I - gamma C). Kernel flags are the [kernel] keys of a config "
       "(--kernel-KEY), solver flags the [krr] keys (--KEY), '_' written '-'.");
-  cmd->add_option("--data", args->data, "transitions CSV (docs/interfaces.md)")->required();
+  cmd->add_option("--data", args->data,
+                  "transitions CSV (docs/interfaces.md), or a quoted glob of shard files with one "
+                  "header each ('shards/part-*.csv': their concatenation in name order; under "
+                  "mpirun each rank reads whole files)")
+      ->required();
   AddSchemaFlags(*cmd, kernels::KernelParams::Schema(), "kernel.", args->kernel);
   AddSchemaFlags(*cmd, KrrOptions::Schema(), "", args->krr);
   cmd->add_option("--threads", args->threads, "OpenMP threads (0: all cores)")

@@ -1,6 +1,7 @@
 // Transitions: validation and the CSV format of docs/interfaces.md.
 #include "rkhs/base/transitions.hpp"
 
+#include <glob.h>
 #include <algorithm>
 #include <charconv>
 #include <cmath>
@@ -272,11 +273,11 @@ void ParseRow(const CsvLayout& L, const std::string& t, int line_no, CsvRows& ro
     if (v >= L.action_bound)
       throw Error(path + ":" + std::to_string(line_no) + ": column '" + name + "': action " +
                   Excerpt(field) + " is out of range: " +
-                  (L.pi_cols.empty()
-                       ? "without pi columns actions must be below kMaxActions = " +
-                             std::to_string(kMaxActions)
-                       : "the file has " + std::to_string(L.pi_cols.size()) +
-                             " probability columns pi0..pi" + std::to_string(L.pi_cols.size() - 1)));
+                  (L.pi_cols.empty() ? "without pi columns actions must be below kMaxActions = " +
+                                           std::to_string(kMaxActions)
+                                     : "the file has " + std::to_string(L.pi_cols.size()) +
+                                           " probability columns pi0..pi" +
+                                           std::to_string(L.pi_cols.size() - 1)));
     return static_cast<int>(v);
   };
   const std::size_t d = L.s_cols.size();
@@ -357,22 +358,25 @@ void FinishTransitions(const CsvLayout& L, int max_action, Transitions& data) {
   }
 }
 
-}  // namespace
-
-Transitions ParseTransitionsCsv(std::istream& in, const std::string& path) {
+// Parses the stream's header and rows, appending the rows to `rows`; returns the layout.
+// `budget` bounds the bytes read (a device such as /dev/zero, a pipe: refused as soon as seen);
+// the bytes read are subtracted from it, so several files can share one budget.
+CsvLayout ParseCsvStream(std::istream& in, const std::string& path, CsvRows& rows,
+                         std::uintmax_t& budget) {
   std::string line;
   int line_no = 0;
   std::vector<std::string> header;
-  // Bounded reads: a line longer than kMaxCsvLineBytes, or more than kMaxCsvFileBytes in all (a
-  // device such as /dev/zero, a pipe), is refused as soon as it is seen.
-  std::uintmax_t bytes = 0;
+  // Bounded reads: a line longer than kMaxCsvLineBytes, or more than the budget in all, is
+  // refused as soon as it is seen.
+  const std::uintmax_t limit = budget;
   auto next_line = [&]() {
     if (!ReadLineBounded(in, line, path, line_no + 1)) return false;
     ++line_no;
-    bytes += line.size() + 1;
-    if (bytes > kMaxCsvFileBytes)
+    const std::uintmax_t bytes = line.size() + 1;
+    if (bytes > budget)
       throw Error(path + ":" + std::to_string(line_no) + ": more than the limit of " +
-                  std::to_string(kMaxCsvFileBytes >> 30) + " GiB of CSV");
+                  std::to_string(std::max<std::uintmax_t>(limit >> 30, 1)) + " GiB of CSV");
+    budget -= bytes;
     return true;
   };
   while (next_line()) {
@@ -383,13 +387,150 @@ Transitions ParseTransitionsCsv(std::istream& in, const std::string& path) {
     break;
   }
   if (header.empty()) throw Error(path + ": no header row");
-  const CsvLayout layout = ParseHeader(std::move(header), line_no, path);
-  CsvRows rows;
+  CsvLayout layout = ParseHeader(std::move(header), line_no, path);
   while (next_line()) {
     const std::string t = Trim(line);
     if (t.empty() || t[0] == '#') continue;
     ParseRow(layout, t, line_no, rows);
   }
+  return layout;
+}
+
+// True when PATH names several files by a glob pattern (*, ? or [ in it, and no file of that
+// literal name exists).
+bool IsFilePattern(const std::string& path) {
+  if (path.find_first_of("*?[") == std::string::npos) return false;
+  std::error_code ec;
+  return !std::filesystem::exists(path, ec);
+}
+
+// The files a pattern matches, in byte order of their names (glob(3)); at least one.
+std::vector<std::string> ExpandFilePattern(const std::string& pattern) {
+  glob_t g{};
+  const int rc = glob(pattern.c_str(), GLOB_ERR, nullptr, &g);
+  std::vector<std::string> files;
+  if (rc == 0)
+    for (std::size_t i = 0; i < g.gl_pathc; ++i) files.emplace_back(g.gl_pathv[i]);
+  globfree(&g);
+  if (rc == GLOB_NOMATCH || (rc == 0 && files.empty()))
+    throw Error("transitions files '" + pattern + "': the pattern matches no file");
+  if (rc != 0) throw Error("transitions files '" + pattern + "': cannot expand the pattern");
+  if (files.size() > kMaxShardFiles)
+    throw Error("transitions files '" + pattern + "': " + std::to_string(files.size()) +
+                " files, more than the limit of " + std::to_string(kMaxShardFiles));
+  std::sort(files.begin(), files.end());
+  return files;
+}
+
+// The header of `next` must be that of `first` (the same columns in the same order).
+void RequireSameColumns(const CsvLayout& first, const CsvLayout& next) {
+  if (next.header != first.header)
+    throw Error(next.path + ": its header differs from that of " + first.path +
+                " (the files of one pattern must have the same columns in the same order)");
+}
+
+// Parses `files` (each bounded by kMaxCsvFileBytes, all together by `budget`) into `rows`;
+// returns the first file's layout (the others' are checked against it); files is not empty.
+CsvLayout ParseCsvFiles(const std::vector<std::string>& files, CsvRows& rows,
+                        std::uintmax_t budget) {
+  CsvLayout first;
+  for (std::size_t f = 0; f < files.size(); ++f) {
+    CheckInputFile(files[f], "transitions file", kMaxCsvFileBytes);
+    std::ifstream in(files[f], std::ios::binary);
+    if (!in) throw Error("transitions file '" + files[f] + "': cannot open");
+    CsvLayout layout = ParseCsvStream(in, files[f], rows, budget);
+    if (f == 0)
+      first = std::move(layout);
+    else
+      RequireSameColumns(first, layout);
+  }
+  return first;
+}
+
+// The header row of one file (its rows are not read).
+CsvLayout ReadCsvLayout(const std::string& path) {
+  CheckInputFile(path, "transitions file", kMaxCsvFileBytes);
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error("transitions file '" + path + "': cannot open");
+  std::string line;
+  int line_no = 0;
+  while (ReadLineBounded(in, line, path, line_no + 1)) {
+    ++line_no;
+    if (line_no == 1 && line.rfind("\xEF\xBB\xBF", 0) == 0) line.erase(0, 3);  // UTF-8 BOM
+    const std::string t = Trim(line);
+    if (t.empty() || t[0] == '#') continue;
+    return ParseHeader(SplitFields(t), line_no, path);
+  }
+  throw Error(path + ": no header row");
+}
+
+// The global row count, the optional columns, num_actions and validation: the end of every
+// distributed read (every rank, collectively).
+TransitionsShard FinishShard(const CsvLayout& layout, const CsvRows& rows, const Comm& comm,
+                             const std::string& path) {
+  TransitionsShard shard;
+  const int R = comm.size(), rank = comm.rank();
+  const std::vector<std::int64_t> counts = comm.Allgather(static_cast<std::int64_t>(rows.r.size()));
+  for (int r = 0; r < R; ++r) {
+    if (r < rank) shard.first_row += counts[static_cast<std::size_t>(r)];
+    shard.total_rows += counts[static_cast<std::size_t>(r)];
+  }
+  if (shard.total_rows == 0) throw Error(path + ": no transitions after the header");
+  shard.has_next_actions = layout.na_col >= 0;
+  shard.has_next_action_probs = !layout.pi_cols.empty();
+  shard.data = ToTransitions(layout, rows);
+  std::int64_t max_action = MaxAction(shard.data);
+  comm.AllreduceMax(&max_action, 1);
+  Collectively(comm, [&] {
+    FinishTransitions(layout, static_cast<int>(max_action), shard.data);
+    if (shard.data.size() > 0) shard.data.Validate();
+  });
+  return shard;
+}
+
+// ReadTransitionsCsvShard for a pattern: whole files per rank, contiguous in name order, cut
+// where the files' cumulative size crosses r / R of the total.
+TransitionsShard ReadTransitionsCsvFilesShard(const std::string& pattern, const Comm& comm) {
+  const int R = comm.size(), rank = comm.rank();
+  std::vector<std::string> files;
+  CsvLayout reference;
+  std::vector<std::string> mine;
+  Collectively(comm, [&] {
+    files = ExpandFilePattern(pattern);
+    std::vector<std::uintmax_t> start(files.size() + 1, 0);
+    for (std::size_t f = 0; f < files.size(); ++f) {
+      CheckInputFile(files[f], "transitions file", kMaxCsvFileBytes);
+      std::error_code ec;
+      const std::uintmax_t size = std::filesystem::file_size(files[f], ec);
+      if (ec) throw Error("transitions file '" + files[f] + "': cannot read its size");
+      start[f + 1] = start[f] + size;
+    }
+    const std::uintmax_t total = start.back();
+    // File f goes to the rank r with r / R <= start[f] / total < (r + 1) / R.
+    for (std::size_t f = 0; f < files.size(); ++f) {
+      const int owner =
+          total == 0
+              ? 0
+              : static_cast<int>(
+                    (static_cast<unsigned __int128>(start[f]) * static_cast<unsigned>(R)) / total);
+      if (owner == rank) mine.push_back(files[f]);
+    }
+    // Every rank knows the columns, also one without files; a rank's files match them.
+    reference = ReadCsvLayout(files.front());
+  });
+  CsvRows rows;
+  Collectively(comm, [&] {
+    if (!mine.empty()) RequireSameColumns(reference, ParseCsvFiles(mine, rows, kMaxCsvFileBytes));
+  });
+  return FinishShard(reference, rows, comm, pattern);
+}
+
+}  // namespace
+
+Transitions ParseTransitionsCsv(std::istream& in, const std::string& path) {
+  CsvRows rows;
+  std::uintmax_t budget = kMaxCsvFileBytes;
+  const CsvLayout layout = ParseCsvStream(in, path, rows, budget);
   if (rows.r.empty()) throw Error(path + ": no transitions after the header");
   Transitions data = ToTransitions(layout, rows);
   FinishTransitions(layout, MaxAction(data), data);
@@ -398,6 +539,7 @@ Transitions ParseTransitionsCsv(std::istream& in, const std::string& path) {
 }
 
 TransitionsShard ReadTransitionsCsvShard(const std::string& path, const Comm& comm) {
+  if (IsFilePattern(path)) return ReadTransitionsCsvFilesShard(path, comm);
   TransitionsShard shard;
   if (comm.size() == 1) {
     shard.data = ReadTransitionsCsv(path);
@@ -414,7 +556,8 @@ TransitionsShard ReadTransitionsCsvShard(const std::string& path, const Comm& co
   // 1. Every rank: the header (the same for all), its byte range cut at line boundaries, and the
   // number of lines in it (for the line numbers of messages).
   Collectively(comm, [&] {
-    CheckInputFile(path, "transitions file", kMaxCsvFileBytes);
+    // Each rank parses about 1/R of the file: the bound on what one process reads is per rank.
+    CheckInputFile(path, "transitions file", kMaxCsvFileBytes * static_cast<unsigned>(R));
     std::error_code ec;
     if (!std::filesystem::is_regular_file(path, ec))
       throw Error("transitions file '" + path +
@@ -496,23 +639,7 @@ TransitionsShard ReadTransitionsCsvShard(const std::string& path, const Comm& co
     }
   });
   // 3. The global row count and action count.
-  const std::vector<std::int64_t> counts =
-      comm.Allgather(static_cast<std::int64_t>(rows.r.size()));
-  for (int r = 0; r < R; ++r) {
-    if (r < rank) shard.first_row += counts[static_cast<std::size_t>(r)];
-    shard.total_rows += counts[static_cast<std::size_t>(r)];
-  }
-  if (shard.total_rows == 0) throw Error(path + ": no transitions after the header");
-  shard.has_next_actions = layout.na_col >= 0;
-  shard.has_next_action_probs = !layout.pi_cols.empty();
-  shard.data = ToTransitions(layout, rows);
-  std::int64_t max_action = MaxAction(shard.data);
-  comm.AllreduceMax(&max_action, 1);
-  Collectively(comm, [&] {
-    FinishTransitions(layout, static_cast<int>(max_action), shard.data);
-    if (shard.data.size() > 0) shard.data.Validate();
-  });
-  return shard;
+  return FinishShard(layout, rows, comm, path);
 }
 
 void WriteTransitionsCsv(const std::string& path, const Transitions& data,

@@ -4,6 +4,7 @@
 // formed and reduced where the rows are. Every step that can fail on one rank alone runs inside
 // base::Collectively, so a failure reaches every rank instead of leaving the others waiting.
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -123,14 +124,14 @@ base::Transitions GatherTransitions(const base::Transitions& shard, const base::
   comm.AllreduceMax(has, 2);
   auto gather_ints = [&](const Eigen::VectorXi& v) {
     const std::vector<int> all = comm.Allgatherv(std::vector<int>(v.data(), v.data() + v.size()));
-    return Eigen::VectorXi(Eigen::Map<const Eigen::VectorXi>(all.data(),
-                                                             static_cast<Eigen::Index>(all.size())));
+    return Eigen::VectorXi(
+        Eigen::Map<const Eigen::VectorXi>(all.data(), static_cast<Eigen::Index>(all.size())));
   };
   auto gather_doubles = [&](const Eigen::VectorXd& v) {
     const std::vector<double> all =
         comm.Allgatherv(std::vector<double>(v.data(), v.data() + v.size()));
-    return Eigen::VectorXd(Eigen::Map<const Eigen::VectorXd>(
-        all.data(), static_cast<Eigen::Index>(all.size())));
+    return Eigen::VectorXd(
+        Eigen::Map<const Eigen::VectorXd>(all.data(), static_cast<Eigen::Index>(all.size())));
   };
   base::Transitions all;
   all.num_actions = shard.num_actions;
@@ -207,8 +208,7 @@ SolveReport FixedPointKrr::FitDistributed(const base::Transitions& shard,
     // k-means++ reads every state of a block: gathered, in the whole set's sorted order.
     const Eigen::MatrixXd gathered = GatherRows(p.states, comm);
     std::vector<Eigen::Index> rank_start(static_cast<std::size_t>(comm.size()) + 1, 0);
-    for (const Segment& s : segments)
-      rank_start[static_cast<std::size_t>(s.rank) + 1] += s.length;
+    for (const Segment& s : segments) rank_start[static_cast<std::size_t>(s.rank) + 1] += s.length;
     for (int r = 0; r < comm.size(); ++r)
       rank_start[static_cast<std::size_t>(r) + 1] += rank_start[static_cast<std::size_t>(r)];
     global.states.resize(n, d);
@@ -217,8 +217,8 @@ SolveReport FixedPointKrr::FitDistributed(const base::Transitions& shard,
           rank_start[static_cast<std::size_t>(s.rank)] + s.local_begin, s.length);
   }
   const Eigen::Index m_wanted = std::min<Eigen::Index>(o.landmarks, n);
-  const std::vector<Eigen::Index> selected = internal::SelectLandmarks(
-      global, state_kernel, m_wanted, o.landmark_selection, o.seed);
+  const std::vector<Eigen::Index> selected =
+      internal::SelectLandmarks(global, state_kernel, m_wanted, o.landmark_selection, o.seed);
   global.states.resize(0, 0);
 
   // The selected landmarks' states: each from the rank that holds it. The others add -0.0,
@@ -246,6 +246,7 @@ SolveReport FixedPointKrr::FitDistributed(const base::Transitions& shard,
     internal::AccumulateNystromRows(p, state_kernel, o.gamma, sys, &row_evaluations);
   });
   const Eigen::Index m = static_cast<Eigen::Index>(sys.landmarks.size());
+  const auto t_sum = std::chrono::steady_clock::now();
   comm.AllreduceSum(sys.M.data(), static_cast<std::size_t>(sys.M.size()));
   {
     std::vector<double> tail(sys.rhs.data(), sys.rhs.data() + sys.rhs.size());
@@ -253,6 +254,17 @@ SolveReport FixedPointKrr::FitDistributed(const base::Transitions& shard,
     comm.AllreduceSum(tail.data(), tail.size());
     std::copy(tail.begin(), tail.begin() + m, sys.rhs.data());
     row_evaluations = tail.back();
+  }
+  if (comm.size() > 1) {
+    // Each rank's time in the sum: the last to arrive waited for nobody (its time is the
+    // communication), the first waited for the slowest rank's rows too. Max of t and of -t.
+    const std::int64_t ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                std::chrono::steady_clock::now() - t_sum)
+                                .count();
+    std::int64_t extremes[2] = {ns, -ns};
+    comm.AllreduceMax(extremes, 2);
+    rep.allreduce_seconds = static_cast<double>(-extremes[1]) * 1e-9;
+    rep.allreduce_wait_seconds = static_cast<double>(extremes[0] + extremes[1]) * 1e-9;
   }
   sys.M.diagonal().array() += shift;
   rep.kernel_evaluations = landmark_evaluations + row_evaluations;
@@ -283,7 +295,8 @@ SolveReport FixedPointKrr::FitDistributed(const base::Transitions& shard,
   expansion_.centers = sys.Z;
   expansion_.center_actions.resize(m);
   for (int b = 0; b < p.num_actions; ++b)
-    for (Eigen::Index l = sys.offset[b]; l < sys.offset[b + 1]; ++l) expansion_.center_actions[l] = b;
+    for (Eigen::Index l = sys.offset[b]; l < sys.offset[b + 1]; ++l)
+      expansion_.center_actions[l] = b;
   expansion_.coefficients = alpha;
   rep.seconds = SecondsSince(t_start);
   report_ = rep;

@@ -83,6 +83,39 @@ TEST(Collectively, OnOneRankRethrowsTheErrorUnchanged) {
   }
 }
 
+// Reads `path` on every rank of a group of `ranks`, checks each shard's bookkeeping (its first
+// row, the totals, the whole set's num_actions and optional columns) and that the shards stacked
+// in rank order are `whole` bit for bit; returns how many ranks got rows.
+int ExpectShardsStackToWhole(const std::string& path, int ranks, const Transitions& whole) {
+  InProcessGroup group(ranks);
+  std::vector<TransitionsShard> shards(static_cast<std::size_t>(ranks));
+  group.Run([&](const Comm& comm) {
+    shards[static_cast<std::size_t>(comm.rank())] = ReadTransitionsCsvShard(path, comm);
+  });
+  std::vector<const Transitions*> parts;
+  Eigen::Index row = 0;
+  for (const TransitionsShard& s : shards) {
+    EXPECT_EQ(s.first_row, row);
+    EXPECT_EQ(s.total_rows, whole.size());
+    EXPECT_EQ(s.data.num_actions, whole.num_actions);
+    EXPECT_EQ(s.has_next_actions, whole.has_next_actions());
+    EXPECT_EQ(s.has_next_action_probs, whole.has_next_action_probs());
+    row += s.data.size();
+    if (s.data.size() > 0) parts.push_back(&s.data);  // Concatenate wants like columns
+  }
+  const Transitions stacked = Concatenate(parts);
+  EXPECT_EQ(stacked.size(), whole.size());
+  if (stacked.size() != whole.size()) return static_cast<int>(parts.size());
+  EXPECT_TRUE(stacked.states == whole.states);
+  EXPECT_TRUE(stacked.next_states == whole.next_states);
+  EXPECT_TRUE(stacked.actions == whole.actions);
+  EXPECT_TRUE(stacked.rewards == whole.rewards);
+  EXPECT_TRUE(stacked.done == whole.done);
+  EXPECT_TRUE(stacked.next_actions == whole.next_actions);
+  EXPECT_TRUE(stacked.next_action_probs == whole.next_action_probs);
+  return static_cast<int>(parts.size());
+}
+
 // Shards of every rank count, stacked in rank order, are the file as ReadTransitionsCsv reads
 // it (bit for bit), with comments, blank lines, a last line without '\n', and more ranks than
 // rows (empty shards; num_actions is the whole file's).
@@ -98,32 +131,10 @@ TEST(TransitionsShard, ShardsInRankOrderAreTheWholeFile) {
                          "0.75,1,1,1.5,0,1\n"
                          "1,2,0.5,2,0,0";
   const Transitions whole = ReadTransitionsCsv(path);
+  EXPECT_TRUE(whole.has_next_actions());
   for (const int ranks : {1, 2, 3, 4, 7, 12}) {
     SCOPED_TRACE("ranks = " + std::to_string(ranks));
-    InProcessGroup group(ranks);
-    std::vector<TransitionsShard> shards(static_cast<std::size_t>(ranks));
-    group.Run([&](const Comm& comm) {
-      shards[static_cast<std::size_t>(comm.rank())] = ReadTransitionsCsvShard(path, comm);
-    });
-    std::vector<const Transitions*> parts;
-    Eigen::Index row = 0;
-    for (const TransitionsShard& s : shards) {
-      EXPECT_EQ(s.first_row, row);
-      EXPECT_EQ(s.total_rows, whole.size());
-      EXPECT_EQ(s.data.num_actions, whole.num_actions);
-      EXPECT_TRUE(s.has_next_actions);
-      EXPECT_FALSE(s.has_next_action_probs);
-      row += s.data.size();
-      if (s.data.size() > 0) parts.push_back(&s.data);  // Concatenate wants like columns
-    }
-    const Transitions stacked = Concatenate(parts);
-    ASSERT_EQ(stacked.size(), whole.size());
-    EXPECT_TRUE(stacked.states == whole.states);
-    EXPECT_TRUE(stacked.next_states == whole.next_states);
-    EXPECT_TRUE(stacked.actions == whole.actions);
-    EXPECT_TRUE(stacked.rewards == whole.rewards);
-    EXPECT_TRUE(stacked.done == whole.done);
-    EXPECT_TRUE(stacked.next_actions == whole.next_actions);
+    ExpectShardsStackToWhole(path, ranks, whole);
   }
 }
 
@@ -166,6 +177,71 @@ TEST(TransitionsShard, ErrorsNameTheRankAndTheLine) {
   });
 }
 
+// A glob pattern of shard files is their concatenation in name order (each with its own header
+// and comments), bit for bit the rows of one file holding them all, on every rank count; each
+// rank reads whole files (at most one file per rank here: the files have nearly equal sizes).
+TEST(TransitionsShard, AGlobOfShardFilesIsTheirConcatenationInNameOrder) {
+  testing::TempDir dir("comm_glob");
+  const std::string header = "s0,a,r,ns0,done,pi0,pi1\n";
+  const std::vector<std::string> bodies = {"0.5,0,1.25,0.25,0,0.5,0.5\n-1e-3,1,0,0.125,1,1,0\n",
+                                           "# part 1\n3,0,-2,0.5,0,0.25,0.75\n",
+                                           "0.75,1,1,1.5,0,0,1\n\n1,0,0.5,2,0,0.125,0.875"};
+  // Written out of name order (part-10 sorts before part-2 by bytes: the order is the names').
+  const std::vector<std::string> names = {"part-0.csv", "part-10.csv", "part-2.csv"};
+  std::string all = header;
+  for (std::size_t f = 0; f < names.size(); ++f) {
+    std::ofstream(dir.File(names[f])) << (f == 1 ? "# shard\n" : "") << header << bodies[f];
+    all += bodies[f] + (bodies[f].back() == '\n' ? "" : "\n");
+  }
+  std::ofstream(dir.File("other.txt")) << "not a shard\n";
+  std::ofstream(dir.File("whole.csv")) << all;
+  const Transitions whole = ReadTransitionsCsv(dir.File("whole.csv"));
+  ASSERT_EQ(whole.size(), 5);
+  const std::string pattern = dir.File("part-*.csv");
+  EXPECT_TRUE(whole.has_next_action_probs());
+  for (const int ranks : {1, 2, 3, 5}) {
+    SCOPED_TRACE("ranks = " + std::to_string(ranks));
+    EXPECT_EQ(ExpectShardsStackToWhole(pattern, ranks, whole), std::min(ranks, 3));
+  }
+}
+
+// A pattern that matches nothing, and a shard whose columns differ, are one error naming the
+// pattern or the file (and, on several ranks, the rank that read it).
+TEST(TransitionsShard, AGlobThatMatchesNothingOrMixesColumnsIsRefused) {
+  testing::TempDir dir("comm_glob_bad");
+  SerialComm one;
+  try {
+    ReadTransitionsCsvShard(dir.File("nothing-*.csv"), one);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("the pattern matches no file"), std::string::npos)
+        << e.what();
+  }
+  std::ofstream(dir.File("p-0.csv")) << "s0,a,r,ns0,done\n1,0,1,0.5,0\n";
+  std::ofstream(dir.File("p-1.csv")) << "s0,a,r,ns0,done\n2,0,1,0.5,0\n";
+  std::ofstream(dir.File("p-2.csv")) << "s0,r,a,ns0,done\n3,1,0,0.5,0\n";  // columns swapped
+  const std::string want = dir.File("p-2.csv") + ": its header differs from that of ";
+  try {
+    ReadTransitionsCsvShard(dir.File("p-?.csv"), one);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(want), std::string::npos) << e.what();
+  }
+  InProcessGroup group(3);
+  std::vector<std::string> messages(3);
+  group.Run([&](const Comm& comm) {
+    try {
+      ReadTransitionsCsvShard(dir.File("p-?.csv"), comm);
+    } catch (const CollectiveError& e) {
+      messages[static_cast<std::size_t>(comm.rank())] = e.what();
+    }
+  });
+  for (const auto& m : messages) {
+    EXPECT_EQ(m.rfind("rank 2: ", 0), 0u) << m;
+    EXPECT_NE(m.find(want), std::string::npos) << m;
+  }
+}
+
 // The world of a process that mpirun did not start is one rank, without initializing MPI; a
 // build without MPI started by mpirun with several ranks refuses to run (each rank would fit
 // the whole file alone).
@@ -180,8 +256,7 @@ TEST(WorldComm, IsOneRankWithoutMpirunAndRefusesSeveralRanksWithoutMpi) {
     WorldComm();
     ADD_FAILURE() << "no error";
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("built without MPI (RKHS_WITH_MPI=OFF"),
-              std::string::npos)
+    EXPECT_NE(std::string(e.what()).find("built without MPI (RKHS_WITH_MPI=OFF"), std::string::npos)
         << e.what();
   }
   unsetenv("OMPI_COMM_WORLD_SIZE");

@@ -102,7 +102,8 @@ def check_equal(rkhs, tmp):
             if sorted(got) != sorted(ref):
                 sys.exit(f"FAIL: {label}: keys {sorted(got)} != {sorted(ref)}")
             for key in ref:
-                if key in ("seconds", "assembly_seconds", "relative_residual"):
+                if key in ("seconds", "assembly_seconds", "read_seconds", "allreduce_seconds",
+                           "allreduce_wait_seconds", "relative_residual"):
                     continue
                 if key in ("beta", "q_hat"):
                     if len(got[key]) != len(ref[key]):
@@ -121,6 +122,37 @@ def check_equal(rkhs, tmp):
             if not got["relative_residual"] < 1e-9:
                 sys.exit(f"FAIL: {label}: relative_residual {got['relative_residual']}")
             checks += 1
+    # The same data as three shard files (a glob, each file with its header): two ranks read
+    # whole files and give the single-file fit.
+    with open(data) as f:
+        lines = f.read().splitlines()
+    header, rows = lines[1], lines[2:]
+    thirds = [rows[: len(rows) // 3], rows[len(rows) // 3: 2 * len(rows) // 3],
+              rows[2 * len(rows) // 3:]]
+    for k, part in enumerate(thirds):
+        with open(os.path.join(tmp, f"shard-{k}.csv"), "w") as f:
+            f.write("\n".join([header] + part) + "\n")
+    flags = ["--solver", "nystrom", "--landmarks", "80", "--landmark-selection", "uniform",
+             "--lambda", "1e-4"]
+    base = [rkhs, "fit-q", "--gamma", "0.9", "--kernel-bandwidth", "0.8"] + flags
+    single = os.path.join(tmp, "single.json")
+    p = run(base + ["--data", data, "--output", single])
+    if p.returncode != 0:
+        sys.exit(f"FAIL: single-process run: {p.returncode}\n{p.stderr}")
+    ref = json.load(open(single))
+    for ranks in (1, 2):
+        out = os.path.join(tmp, f"glob{ranks}.json")
+        cmd = base + ["--data", os.path.join(tmp, "shard-*.csv"), "--output", out]
+        p = run(mpirun_prefix(ranks) + cmd if ranks > 1 else cmd)
+        if p.returncode != 0:
+            sys.exit(f"FAIL: shard files, {ranks} ranks: exit {p.returncode}\n{p.stdout}\n{p.stderr}")
+        got = json.load(open(out))
+        diff = max(relative_difference(got[k], ref[k]) for k in ("beta", "q_hat"))
+        if got["n"] != ref["n"] or got["num_centers"] != ref["num_centers"] or not diff <= 1e-10:
+            sys.exit(f"FAIL: shard files, {ranks} ranks: n {got['n']} (want {ref['n']}), "
+                     f"difference {diff:.3g}")
+        print(f"3 shard files, {ranks} rank(s): beta and q_hat within {diff:.3g} relative")
+        checks += 1
     print(f"mpi fit-q: {checks} runs equal the single-process fit; "
           f"max relative difference of beta and q_hat {worst:.3g}")
 

@@ -19,6 +19,8 @@ namespace rkhs::base {
 inline constexpr std::uintmax_t kMaxInputFileBytes = std::uintmax_t{256} << 20;
 /// The largest transitions CSV (read line by line): 1 GiB.
 inline constexpr std::uintmax_t kMaxCsvFileBytes = std::uintmax_t{1} << 30;
+/// The most files one transitions pattern (`--data 'shards/part-*.csv'`) may name.
+inline constexpr std::size_t kMaxShardFiles = 100000;
 /// The longest CSV line: 4 MiB (65536 probability columns of 17-digit numbers fit).
 inline constexpr std::size_t kMaxCsvLineBytes = std::size_t{4} << 20;
 /// The deepest nesting of arrays and objects in a JSON input.

@@ -78,8 +78,16 @@ struct TransitionsShard {
 /// / R), h the first byte after the header), the header is parsed by every rank and counted
 /// once. A collective. Messages are ReadTransitionsCsv's, with the same line numbers; an error on
 /// any rank is thrown on every rank (base::CollectiveError, "rank R: <file>:<line>: ..."). The
-/// file must be a regular file (a pipe cannot be read in ranges). With one rank: exactly
-/// ReadTransitionsCsv.
+/// file must be a regular file (a pipe cannot be read in ranges), of at most R x kMaxCsvFileBytes
+/// (each rank's range about 1/R of it). With one rank: exactly ReadTransitionsCsv.
+///
+/// A glob pattern (`shards/part-*.csv`: PATH has *, ? or [ and no file has that literal name)
+/// names shard files: the data set is their concatenation in byte order of the names, each file
+/// with its own header row (all the same columns in the same order). Each rank reads whole files:
+/// file f goes to rank floor(R S_f / S), S_f the bytes of the files before it, S of all, so the
+/// ranks get contiguous runs of about S / R bytes (a rank may get none). At most kMaxShardFiles
+/// files, each at most kMaxCsvFileBytes, and at most kMaxCsvFileBytes per rank. Messages name the
+/// file and its own line numbers; a pattern that matches nothing is an error.
 TransitionsShard ReadTransitionsCsvShard(const std::string& path, const Comm& comm);
 
 /// Writes the CSV (17 significant digits), including the optional columns that are present.

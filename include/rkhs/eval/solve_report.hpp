@@ -96,6 +96,15 @@ struct SolveReport {
   /// Kernel evaluations k(x, y) performed (assembly plus, matrix-free, every product); for
   /// throughput figures.
   double kernel_evaluations = 0.0;
+  /// FitDistributed (nystrom) on several ranks: the sum of the m x m system over the ranks (the
+  /// one MPI_Allreduce of m^2 doubles and the m-vector's), seconds, as the rank that reached it
+  /// last measured it (the others also wait there for the slowest rank); part of
+  /// assembly_seconds. 0 in one process.
+  double allreduce_seconds = 0.0;
+  /// FitDistributed (nystrom) on several ranks: how long the first rank to reach the sum waited
+  /// for the last one (the ranks' imbalance: their rows' share of the work), seconds; 0 in one
+  /// process.
+  double allreduce_wait_seconds = 0.0;
 
   /// Sets `termination` and `converged` together (converged iff t == kConverged).
   void SetTermination(Termination t) {
