@@ -52,32 +52,57 @@ nlohmann::json Typed(base::ValueKind kind, const std::string& text) {
 
 }  // namespace
 
-std::string EnvSpecJson(const std::string& name, const EnvOptions& options,
-                        const rl::EnvSpec& spec) {
-  const EnvironmentEntry& entry = FindEnvironment(name);
-  const EnvBackend& backend = FindBackend(name, options.backend);
+namespace {
+
+// The keys every environment's spec has, in order: names and descriptions, the observation box,
+// the state, the time step, the episode limit and the threshold (the discrete and continuous
+// specs share these fields).
+template <class Spec>
+nlohmann::json CommonSpecJson(const std::string& name, const std::string& description,
+                              const std::string& backend, const std::string& backend_description,
+                              const Spec& spec) {
   nlohmann::json j;
-  j["name"] = entry.name;
-  j["description"] = entry.description;
-  j["backend"] = backend.name;
-  j["backend_description"] = backend.description;
+  j["name"] = name;
+  j["description"] = description;
+  j["backend"] = backend;
+  j["backend_description"] = backend_description;
   j["obs_dim"] = spec.obs_dim;
   j["obs_low"] = Bounds(spec.obs_low);
   j["obs_high"] = Bounds(spec.obs_high);
-  j["num_actions"] = spec.num_actions;
+  return j;
+}
+
+template <class Spec>
+void AddStateAndEpisode(const Spec& spec, nlohmann::json& j) {
   j["state_dim"] = spec.state_dim;
   j["state_names"] = spec.state_names;
   j["dt"] = spec.dt;
   j["max_episode_steps"] = spec.max_episode_steps;
   j["reward_threshold"] =
       spec.reward_threshold ? nlohmann::json(*spec.reward_threshold) : nlohmann::json();
+}
+
+// The parameters' values typed as their schema kinds, as a JSON object.
+nlohmann::json TypedParameters(const EnvParameterSchema& schema,
+                               const std::vector<std::pair<std::string, std::string>>& values) {
+  nlohmann::json out = nlohmann::json::object();
+  for (const auto& [key, text] : values) out[key] = Typed(schema.Find(key)->kind, text);
+  return out;
+}
+
+}  // namespace
+
+std::string EnvSpecJson(const std::string& name, const EnvOptions& options,
+                        const rl::EnvSpec& spec) {
+  const EnvironmentEntry& entry = FindEnvironment(name);
+  const EnvBackend& backend = FindBackend(name, options.backend);
+  nlohmann::json j =
+      CommonSpecJson(entry.name, entry.description, backend.name, backend.description, spec);
+  j["num_actions"] = spec.num_actions;
+  AddStateAndEpisode(spec, j);
   j["optimal_action"] =
       spec.optimal_action ? nlohmann::json(*spec.optimal_action) : nlohmann::json();
-  nlohmann::json parameters = nlohmann::json::object();
-  for (const auto& [key, text] : ParameterValues(name, options)) {
-    parameters[key] = Typed(entry.parameters.Find(key)->kind, text);
-  }
-  j["parameters"] = parameters;
+  j["parameters"] = TypedParameters(entry.parameters, ParameterValues(name, options));
   return j.dump();
 }
 
@@ -91,27 +116,13 @@ std::string ContinuousEnvSpecJson(const std::string& name, const EnvParameters& 
   const auto env = MakeContinuousEnvironment(name, parameters, max_episode_steps);
   const ContinuousEnvironmentEntry& entry = *FindContinuousEnvironment(name);
   const rl::ContinuousEnvSpec& spec = env->spec();
-  nlohmann::json j;
-  j["name"] = entry.name;
-  j["description"] = entry.description;
-  j["backend"] = entry.backend;
-  j["backend_description"] = entry.backend_description;
-  j["obs_dim"] = spec.obs_dim;
-  j["obs_low"] = Bounds(spec.obs_low);
-  j["obs_high"] = Bounds(spec.obs_high);
+  nlohmann::json j =
+      CommonSpecJson(entry.name, entry.description, entry.backend, entry.backend_description, spec);
   j["action_dim"] = spec.action_dim;
   j["action_low"] = Bounds(spec.action_low);
   j["action_high"] = Bounds(spec.action_high);
-  j["state_dim"] = spec.state_dim;
-  j["state_names"] = spec.state_names;
-  j["dt"] = spec.dt;
-  j["max_episode_steps"] = spec.max_episode_steps;
-  j["reward_threshold"] =
-      spec.reward_threshold ? nlohmann::json(*spec.reward_threshold) : nlohmann::json();
-  nlohmann::json values = nlohmann::json::object();
-  for (const auto& [key, text] : entry.parameters.Values(parameters))
-    values[key] = Typed(entry.parameters.Find(key)->kind, text);
-  j["parameters"] = values;
+  AddStateAndEpisode(spec, j);
+  j["parameters"] = TypedParameters(entry.parameters, entry.parameters.Values(parameters));
   return j.dump();
 }
 

@@ -78,49 +78,60 @@ double RunEpisode(Env& env, Act act, std::uint64_t reset_seed, bool count,
   return total;
 }
 
-// The mean of `episodes` counted episodes seeded from the kEpisodes stream after `evaluation`
-// earlier evaluations of as many (an objective's Evaluate), or of `episodes` uncounted ones from
-// kEvalEpisodes (its Report); episode(reset_seed, count) runs one.
-template <class Episode>
-double MeanTrainingReturn(Episode episode, std::uint64_t seed, std::uint64_t evaluation,
-                          int episodes) {
-  double sum = 0.0;
-  for (int j = 0; j < episodes; ++j)
-    sum += episode(base::StreamSeed(seed, base::Stream::kEpisodes,
-                                    evaluation * static_cast<std::uint64_t>(episodes) + j),
-                   true);
-  return sum / episodes;
-}
-template <class Episode>
-double MeanReportReturn(Episode episode, std::uint64_t seed, int episodes) {
-  double sum = 0.0;
-  for (int j = 0; j < episodes; ++j)
-    sum += episode(base::StreamSeed(seed, base::Stream::kEvalEpisodes, j), false);
-  return sum / episodes;
-}
-
 }  // namespace
 
-LinearPolicyReturn::LinearPolicyReturn(const rl::Environment& env, int episodes,
-                                       int report_episodes, std::uint64_t seed)
-    : env_(env.Clone()),
-      obs_dim_(env.spec().obs_dim),
-      actions_(env.spec().num_actions),
-      rows_(actions_ == 2 ? 1 : actions_),
-      dim_(rows_ * (obs_dim_ + 1)),
+LinearPolicyObjective::LinearPolicyObjective(const std::string& who, const std::string& env_name,
+                                             int obs_dim, bool has_actions,
+                                             const char* actions_needed, int max_episode_steps,
+                                             int dim, int episodes, int report_episodes,
+                                             std::uint64_t seed)
+    : obs_dim_(obs_dim),
+      dim_(dim),
       episodes_(episodes),
       report_episodes_(report_episodes),
       seed_(seed) {
-  if (obs_dim_ < 1 || actions_ < 2)
-    throw Error("LinearPolicyReturn: environment '" + env.spec().name +
-                "' needs observations and >= 2 actions");
-  if (env.spec().max_episode_steps <= 0)
-    throw Error("LinearPolicyReturn: environment '" + env.spec().name +
+  if (obs_dim < 1 || !has_actions)
+    throw Error(who + ": environment '" + env_name + "' needs observations and " + actions_needed);
+  if (max_episode_steps <= 0)
+    throw Error(who + ": environment '" + env_name +
                 "' has no time limit (episodes could run forever)");
   if (episodes < 1) throw Error("episodes = " + std::to_string(episodes) + ": must be >= 1");
   if (report_episodes < 1)
     throw Error("report_episodes = " + std::to_string(report_episodes) + ": must be >= 1");
 }
+
+double LinearPolicyObjective::Evaluate(const Eigen::Ref<const Eigen::VectorXd>& theta,
+                                       std::uint64_t evaluation) {
+  double sum = 0.0;
+  for (int j = 0; j < episodes_; ++j)
+    sum += Episode(theta,
+                   base::StreamSeed(seed_, base::Stream::kEpisodes,
+                                    evaluation * static_cast<std::uint64_t>(episodes_) + j),
+                   true);
+  return sum / episodes_;
+}
+
+double LinearPolicyObjective::Report(const Eigen::Ref<const Eigen::VectorXd>& theta) {
+  double sum = 0.0;
+  for (int j = 0; j < report_episodes_; ++j)
+    sum += Episode(theta, base::StreamSeed(seed_, base::Stream::kEvalEpisodes, j), false);
+  return sum / report_episodes_;
+}
+
+namespace {
+int LinearPolicyRows(int actions) { return actions == 2 ? 1 : actions; }
+}  // namespace
+
+LinearPolicyReturn::LinearPolicyReturn(const rl::Environment& env, int episodes,
+                                       int report_episodes, std::uint64_t seed)
+    : LinearPolicyObjective("LinearPolicyReturn", env.spec().name, env.spec().obs_dim,
+                            env.spec().num_actions >= 2, ">= 2 actions",
+                            env.spec().max_episode_steps,
+                            LinearPolicyRows(env.spec().num_actions) * (env.spec().obs_dim + 1),
+                            episodes, report_episodes, seed),
+      env_(env.Clone()),
+      actions_(env.spec().num_actions),
+      rows_(LinearPolicyRows(actions_)) {}
 
 int LinearPolicyReturn::Act(const Eigen::Ref<const Eigen::VectorXd>& theta,
                             const Eigen::Ref<const Eigen::VectorXd>& obs) const {
@@ -148,38 +159,14 @@ double LinearPolicyReturn::Episode(const Eigen::Ref<const Eigen::VectorXd>& thet
       &env_steps_);
 }
 
-double LinearPolicyReturn::Evaluate(const Eigen::Ref<const Eigen::VectorXd>& theta,
-                                    std::uint64_t evaluation) {
-  return MeanTrainingReturn(
-      [&](std::uint64_t reset_seed, bool count) { return Episode(theta, reset_seed, count); },
-      seed_, evaluation, episodes_);
-}
-
-double LinearPolicyReturn::Report(const Eigen::Ref<const Eigen::VectorXd>& theta) {
-  return MeanReportReturn(
-      [&](std::uint64_t reset_seed, bool count) { return Episode(theta, reset_seed, count); },
-      seed_, report_episodes_);
-}
-
 LinearFeedbackReturn::LinearFeedbackReturn(const rl::ContinuousEnvironment& env, int episodes,
                                            int report_episodes, std::uint64_t seed)
-    : env_(env.Clone()),
-      obs_dim_(env.spec().obs_dim),
-      action_dim_(env.spec().action_dim),
-      dim_(action_dim_ * (obs_dim_ + 1)),
-      episodes_(episodes),
-      report_episodes_(report_episodes),
-      seed_(seed) {
-  if (obs_dim_ < 1 || action_dim_ < 1)
-    throw Error("LinearFeedbackReturn: environment '" + env.spec().name +
-                "' needs observations and actions");
-  if (env.spec().max_episode_steps <= 0)
-    throw Error("LinearFeedbackReturn: environment '" + env.spec().name +
-                "' has no time limit (episodes could run forever)");
-  if (episodes < 1) throw Error("episodes = " + std::to_string(episodes) + ": must be >= 1");
-  if (report_episodes < 1)
-    throw Error("report_episodes = " + std::to_string(report_episodes) + ": must be >= 1");
-}
+    : LinearPolicyObjective("LinearFeedbackReturn", env.spec().name, env.spec().obs_dim,
+                            env.spec().action_dim >= 1, "actions", env.spec().max_episode_steps,
+                            env.spec().action_dim * (env.spec().obs_dim + 1), episodes,
+                            report_episodes, seed),
+      env_(env.Clone()),
+      action_dim_(env.spec().action_dim) {}
 
 Eigen::VectorXd LinearFeedbackReturn::Act(const Eigen::Ref<const Eigen::VectorXd>& theta,
                                           const Eigen::Ref<const Eigen::VectorXd>& obs) const {
@@ -195,19 +182,6 @@ double LinearFeedbackReturn::Episode(const Eigen::Ref<const Eigen::VectorXd>& th
   return RunEpisode(
       *env_, [&](const Eigen::VectorXd& obs) { return Act(theta, obs); }, reset_seed, count,
       &env_steps_);
-}
-
-double LinearFeedbackReturn::Evaluate(const Eigen::Ref<const Eigen::VectorXd>& theta,
-                                      std::uint64_t evaluation) {
-  return MeanTrainingReturn(
-      [&](std::uint64_t reset_seed, bool count) { return Episode(theta, reset_seed, count); },
-      seed_, evaluation, episodes_);
-}
-
-double LinearFeedbackReturn::Report(const Eigen::Ref<const Eigen::VectorXd>& theta) {
-  return MeanReportReturn(
-      [&](std::uint64_t reset_seed, bool count) { return Episode(theta, reset_seed, count); },
-      seed_, report_episodes_);
 }
 
 // ---- options ---------------------------------------------------------------------------------

@@ -12,8 +12,8 @@
 #include <string>
 #include <vector>
 
-#include "testing/errors.hpp"
 #include "experiments/kind_run.hpp"
+#include "testing/errors.hpp"
 #include "testing/metrics_csv.hpp"
 #include "testing/temp_dir.hpp"
 

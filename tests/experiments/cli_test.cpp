@@ -205,7 +205,8 @@ TEST(Cli, IrlTabularPrintsTheInterfaceKeysAndTheClosedForms) {
 
   // Without an expert occupancy: no dual, no gradient.
   std::string no_expert = kKakadeCase;
-  no_expert = no_expert.substr(0, no_expert.rfind(',', no_expert.find("\"expert_occupancy\""))) + "}";
+  no_expert =
+      no_expert.substr(0, no_expert.rfind(',', no_expert.find("\"expert_occupancy\""))) + "}";
   std::ofstream(dir.File("plain.json")) << no_expert;
   const Result p = RunRkhs("irl tabular --case " + dir.File("plain.json"));
   ASSERT_EQ(p.code, 0) << p.output;

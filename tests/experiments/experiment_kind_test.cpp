@@ -141,35 +141,18 @@ total_timesteps = 1536
   const auto [resolved, summary] = kind_testing::ResolveAndExecute(kind, config, dir.path());
   EXPECT_EQ(resolved.at_path("ppo_clip.num_envs").value_or(0), 4);
   EXPECT_EQ(resolved.at_path("experiment.seed").value_or(-1), 3);
-  EXPECT_EQ(summary.at("env_steps").get<int>(), 1536);
-  EXPECT_EQ(summary.at("iterations").get<int>(), 3);
-  EXPECT_EQ(summary.at("training_status").get<std::string>(), "completed");
-  std::ifstream csv(dir.File("metrics.csv"));
-  std::string header, row;
-  std::getline(csv, header);
-  rkhs::testing::ExpectPpoMetricsColumns(header);
-  int rows = 0;
-  while (std::getline(csv, row)) {
-    ++rows;
-    EXPECT_EQ(row.substr(0, row.find(',', row.find(',') + 1)),
-              std::to_string(rows) + "," + std::to_string(512 * rows));
+  kind_testing::ExpectCompleted(summary, 1536, 3);
+  const rkhs::testing::MetricsCsv csv = rkhs::testing::ReadPpoMetricsCsv(dir.File("metrics.csv"));
+  ASSERT_EQ(csv.rows.size(), 3u);
+  for (std::size_t k = 1; k <= csv.rows.size(); ++k) {
+    EXPECT_EQ(csv.rows[k - 1][0], std::to_string(k));
+    EXPECT_EQ(csv.rows[k - 1][1], std::to_string(512 * k));
   }
-  EXPECT_EQ(rows, 3);
 
-  const toml::table typo = toml::parse(
-      "[experiment]\nkind = \"ppo-clip\"\nname = \"t\"\n[env]\nname = \"cartpole\"\n"
-      "[ppo_clip]\nclip_cof = 0.2\n");
-  EXPECT_NE(ErrorOf([&] { kind.driver.resolve(typo); }).find("'ppo_clip.clip_cof': unknown key"),
-            std::string::npos)
-      << ErrorOf([&] { kind.driver.resolve(typo); });
-  const toml::table bad = toml::parse(
-      "[experiment]\nkind = \"ppo-clip\"\nname = \"t\"\n[env]\nname = \"cartpole\"\n"
-      "[ppo_clip]\nnum_minibatches = 3\n");
-  EXPECT_NE(ErrorOf([&] {
-              kind.driver.resolve(bad);
-            }).find("config key 'ppo_clip.num_minibatches' = 3: must divide"),
-            std::string::npos)
-      << ErrorOf([&] { kind.driver.resolve(bad); });
+  kind_testing::ExpectRefused(kind, "[env]\nname = \"cartpole\"\n[ppo_clip]\nclip_cof = 0.2\n",
+                              "'ppo_clip.clip_cof': unknown key");
+  kind_testing::ExpectRefused(kind, "[env]\nname = \"cartpole\"\n[ppo_clip]\nnum_minibatches = 3\n",
+                              "config key 'ppo_clip.num_minibatches' = 3: must divide");
   const toml::table no_threshold = toml::parse(
       "[experiment]\nkind = \"ppo-clip\"\nname = \"t\"\n[env]\nname = \"bandit\"\n"
       "[training]\nstop_patience = 2\n[ppo_clip]\ntotal_timesteps = 512\n");

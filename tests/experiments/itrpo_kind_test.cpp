@@ -3,13 +3,10 @@
 // loads as PPO-clip's actor; a bad trainer value is refused naming its config key.
 #include <gtest/gtest.h>
 
-#include <fstream>
-#include <sstream>
 #include <string>
 #include <vector>
 
 #include "experiments/kind_run.hpp"
-#include "testing/errors.hpp"
 #include "testing/metrics_csv.hpp"
 #include "testing/temp_dir.hpp"
 
@@ -19,8 +16,6 @@
 
 namespace rkhs::experiments {
 namespace {
-
-using testing::ErrorOf;
 
 TEST(ItrpoKind, RunWritesTheItrpoColumnsAndAPolicyAndRefusesBadValues) {
   const ExperimentKind& kind = FindExperimentKind("itrpo");
@@ -41,41 +36,25 @@ tau = 0.5
   const auto [resolved, summary] = kind_testing::ResolveAndExecute(kind, config, dir.path());
   EXPECT_EQ(resolved.at_path("itrpo.alpha").value_or(0.0), 0.1);
   EXPECT_EQ(resolved.at_path("itrpo.tau").value_or(0.0), 0.5);
-  EXPECT_EQ(summary.at("env_steps").get<int>(), 768);
-  EXPECT_EQ(summary.at("iterations").get<int>(), 3);
-  EXPECT_EQ(summary.at("training_status").get<std::string>(), "completed");
-  std::ifstream csv(dir.File("metrics.csv"));
-  std::string header, row;
-  std::getline(csv, header);
-  rkhs::testing::ExpectPpoMetricsColumns(header);
-  const std::vector<std::string> names = rkhs::testing::SplitCsvLine(header);
-  const auto column = [&](const std::string& name) {
-    return rkhs::testing::ColumnIndex(names, name, header);
-  };
-  const std::size_t buffer = column("buffer_size"), updates = column("updates");
-  int rows = 0;
-  while (std::getline(csv, row)) {
-    ++rows;
-    const std::vector<std::string> cells = rkhs::testing::SplitCsvLine(row);
-    ASSERT_EQ(cells.size(), names.size());
-    EXPECT_EQ(cells[1], std::to_string(256 * rows));
+  kind_testing::ExpectCompleted(summary, 768, 3);
+  const rkhs::testing::MetricsCsv csv = rkhs::testing::ReadPpoMetricsCsv(dir.File("metrics.csv"));
+  const std::size_t buffer = csv.Column("buffer_size"), updates = csv.Column("updates");
+  ASSERT_EQ(csv.rows.size(), 3u);
+  for (std::size_t k = 1; k <= csv.rows.size(); ++k) {
+    const std::vector<std::string>& cells = csv.rows[k - 1];
+    ASSERT_EQ(cells.size(), csv.names.size());
+    const int steps = 256 * static_cast<int>(k);
+    EXPECT_EQ(cells[1], std::to_string(steps));
     // 4 environments x 64 steps per iteration into a buffer of 512.
-    EXPECT_EQ(cells[buffer], std::to_string(std::min(512, 256 * rows)));
+    EXPECT_EQ(cells[buffer], std::to_string(std::min(512, steps)));
     // Updates start once learning_starts = 256 transitions are buffered: from iteration 1.
     EXPECT_EQ(cells[updates], "4");
   }
-  EXPECT_EQ(rows, 3);
   const search::MlpPolicy policy = search::MlpPolicy::Load(dir.File(kPolicyFileName));
   EXPECT_EQ(policy.num_actions(), 2);
 
-  const toml::table bad = toml::parse(
-      "[experiment]\nkind = \"itrpo\"\nname = \"t\"\n[env]\nname = \"cartpole\"\n"
-      "[itrpo]\nbuffer_capacity = 8\n");
-  EXPECT_NE(ErrorOf([&] {
-              kind.driver.resolve(bad);
-            }).find("config key 'itrpo.buffer_capacity' = 8: must hold"),
-            std::string::npos)
-      << ErrorOf([&] { kind.driver.resolve(bad); });
+  kind_testing::ExpectRefused(kind, "[env]\nname = \"cartpole\"\n[itrpo]\nbuffer_capacity = 8\n",
+                              "config key 'itrpo.buffer_capacity' = 8: must hold");
 }
 
 }  // namespace

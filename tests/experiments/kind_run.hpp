@@ -3,6 +3,7 @@
 // kind's test run, and that config resolved and executed in a folder.
 #pragma once
 
+#include <gtest/gtest.h>
 #include <toml++/toml.h>
 
 #include <filesystem>
@@ -10,6 +11,7 @@
 #include <string>
 
 #include "rkhs/experiments/experiment_kind.hpp"
+#include "testing/errors.hpp"
 
 namespace rkhs::experiments::kind_testing {
 
@@ -33,6 +35,23 @@ inline KindRun ResolveAndExecute(const ExperimentKind& kind, const toml::table& 
   run.resolved = kind.driver.resolve(config);
   run.summary = kind.driver.execute(run.resolved, run_dir);
   return run;
+}
+
+/// Expects a training run's summary to say it completed `iterations` iterations of `env_steps`
+/// environment steps in all.
+inline void ExpectCompleted(const nlohmann::json& summary, int env_steps, int iterations) {
+  EXPECT_EQ(summary.at("env_steps").get<int>(), env_steps);
+  EXPECT_EQ(summary.at("iterations").get<int>(), iterations);
+  EXPECT_EQ(summary.at("training_status").get<std::string>(), "completed");
+}
+
+/// Expects `kind`'s driver to refuse KindConfig(kind name, rest) with a message containing
+/// `needle` (the message is printed when it does not).
+inline void ExpectRefused(const ExperimentKind& kind, const std::string& rest,
+                          const std::string& needle) {
+  const toml::table config = KindConfig(kind.name, rest);
+  const std::string message = rkhs::testing::ErrorOf([&] { kind.driver.resolve(config); });
+  EXPECT_NE(message.find(needle), std::string::npos) << message;
 }
 
 }  // namespace rkhs::experiments::kind_testing

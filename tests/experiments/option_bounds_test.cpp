@@ -75,8 +75,7 @@ TEST(OptionBounds, EveryKindsAndEveryEnvironmentsIntegersAreBounded) {
     const toml::table defaults = experiments::ParseConfig(kind.default_config(), kind.name);
     for (const base::FieldInfo& f : kind.fields()) {
       const bool numeric = f.kind == base::ValueKind::kInteger ||
-                           f.kind == base::ValueKind::kReal ||
-                           f.kind == base::ValueKind::kRealList;
+                           f.kind == base::ValueKind::kReal || f.kind == base::ValueKind::kRealList;
       if (!numeric || IsSeed(f.key)) continue;
       EXPECT_FALSE(f.bounds.empty()) << kind.name << ": " << f.key << " states no accepted values";
       if (f.kind != base::ValueKind::kInteger) continue;
@@ -84,7 +83,8 @@ TEST(OptionBounds, EveryKindsAndEveryEnvironmentsIntegersAreBounded) {
       // The largest value of the field's type: int64, else int (which the reader then refuses
       // as out of its type's range before the rule is reached).
       std::string error = "accepted", value;
-      for (const std::string& v : {std::to_string(std::numeric_limits<std::int64_t>::max()), huge}) {
+      for (const std::string& v :
+           {std::to_string(std::numeric_limits<std::int64_t>::max()), huge}) {
         value = v;
         error = "accepted";
         try {
@@ -100,18 +100,18 @@ TEST(OptionBounds, EveryKindsAndEveryEnvironmentsIntegersAreBounded) {
   }
   for (const envs::EnvironmentEntry& entry : envs::Environments()) {
     for (const envs::EnvBackend& backend : entry.backends)
-    for (const base::FieldInfo& f : envs::EnvironmentParameters(entry.name, backend.name)) {
-      if (f.kind != base::ValueKind::kInteger || IsSeed(f.key) || f.key == "max_episode_steps")
-        continue;
-      ++integers;
-      envs::EnvOptions o;
-      o.backend = backend.name;
-      o.Set(f.key, huge);
-      std::string why;
-      EXPECT_FALSE(o.IsValid(entry.name, &why)) << entry.name << ": " << f.key << " accepted";
-      EXPECT_NE(why.find(f.key + " = " + huge + ": must be in ["), std::string::npos)
-          << entry.name << ": " << why;
-    }
+      for (const base::FieldInfo& f : envs::EnvironmentParameters(entry.name, backend.name)) {
+        if (f.kind != base::ValueKind::kInteger || IsSeed(f.key) || f.key == "max_episode_steps")
+          continue;
+        ++integers;
+        envs::EnvOptions o;
+        o.backend = backend.name;
+        o.Set(f.key, huge);
+        std::string why;
+        EXPECT_FALSE(o.IsValid(entry.name, &why)) << entry.name << ": " << f.key << " accepted";
+        EXPECT_NE(why.find(f.key + " = " + huge + ": must be in ["), std::string::npos)
+            << entry.name << ": " << why;
+      }
   }
   EXPECT_GE(integers, 60);  // every kind's integers and the environments'
 }

@@ -45,8 +45,8 @@ fs::path RunConfig(const rkhs::testing::TempDir& dir, const std::string& config,
 fs::path TinyPpoClipRun(const rkhs::testing::TempDir& dir, const std::string& name, int seed,
                         const std::string& env, int eval_every) {
   return RunConfig(dir,
-                   "[experiment]\nkind = \"ppo-clip\"\nname = \"" + name + "\"\nseed = " +
-                       std::to_string(seed) + "\n[env]\nname = \"" + env +
+                   "[experiment]\nkind = \"ppo-clip\"\nname = \"" + name +
+                       "\"\nseed = " + std::to_string(seed) + "\n[env]\nname = \"" + env +
                        "\"\n[ppo_clip]\ntotal_timesteps = 512\nnum_steps = 64\neval_every = " +
                        std::to_string(eval_every) + "\neval_episodes = 2\n",
                    name);
@@ -158,8 +158,7 @@ TEST(PolicyFiles, DemosFromAnExpertFileRecordThatPolicy) {
   const fs::path run = TinyPpoClipRun(dir, "expert", 3, "cartpole", 0);
   const std::string file = (run / kPolicyFileName).string();
   const std::string csv = dir.File("demos/d.csv");
-  const auto r =
-      RunRkhs("irl demos --expert " + file + " --episodes 4 --seed 9 --output " + csv);
+  const auto r = RunRkhs("irl demos --expert " + file + " --episodes 4 --seed 9 --output " + csv);
   ASSERT_EQ(r.code, 0) << r.output;
   const nlohmann::json j = LastJsonLine(r.output);
   EXPECT_EQ(j["expert_policy"], file);

@@ -97,7 +97,8 @@ std::vector<std::string> MetricsWithoutTimings(const fs::path& path) {
     const std::vector<std::string> cells = rkhs::testing::SplitCsvLine(line);
     std::string kept;
     for (std::size_t k = 0; k < cells.size(); ++k)
-      if (std::find(timing.begin(), timing.end(), header.at(k)) == timing.end()) kept += cells[k] + ",";
+      if (std::find(timing.begin(), timing.end(), header.at(k)) == timing.end())
+        kept += cells[k] + ",";
     rows.push_back(kept);
   }
   return rows;

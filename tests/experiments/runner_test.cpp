@@ -70,8 +70,7 @@ class Runner : public ::testing::Test {
   }
   // A child process running the sweep of `runs` with `o`, each run taking `sleep_ms`: its pid
   // (negative if fork failed).
-  pid_t SweepInAChild(const std::vector<RunSpec>& runs, const SweepOptions& o,
-                      int sleep_ms) const {
+  pid_t SweepInAChild(const std::vector<RunSpec>& runs, const SweepOptions& o, int sleep_ms) const {
     const pid_t child = fork();
     if (child == 0) {
       RunSweep(runs, FakeDriver(dir_ / "log", sleep_ms), o);
@@ -330,13 +329,13 @@ TEST(SummaryTableSolved, CountsSolvedAndStayingRunsBesideThePerBatchFigures) {
                           {"stays_solved", stays}};
   };
   // Four runs evaluated with 100 episodes: 3 solved (at 2000, 4000, 9000 steps), 1 stays.
-  const std::string table = SummaryTable({run(0, 2000, true), run(1, 4000, false),
-                                          run(2, 9000, false), run(3, nullptr, false)});
+  const std::string table = SummaryTable(
+      {run(0, 2000, true), run(1, 4000, false), run(2, 9000, false), run(3, nullptr, false)});
   EXPECT_NE(table.find("median to solved"), std::string::npos) << table;
   EXPECT_NE(table.find("batch stays"), std::string::npos) << table;
-  EXPECT_NE(table.find(" 3/4 "), std::string::npos) << table;          // solved
-  EXPECT_NE(table.find("4000 (3)"), std::string::npos) << table;       // median steps_to_solved
-  EXPECT_NE(table.find(" 1/4"), std::string::npos) << table;           // stays solved
+  EXPECT_NE(table.find(" 3/4 "), std::string::npos) << table;     // solved
+  EXPECT_NE(table.find("4000 (3)"), std::string::npos) << table;  // median steps_to_solved
+  EXPECT_NE(table.find(" 1/4"), std::string::npos) << table;      // stays solved
   // Runs the criterion does not apply to (stays_solved null): dashes, not 0/n.
   const std::string few = SummaryTable({run(0, nullptr, nullptr), run(1, nullptr, nullptr)});
   EXPECT_EQ(few.find("0/2"), std::string::npos) << few;

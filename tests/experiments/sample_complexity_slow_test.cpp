@@ -10,8 +10,8 @@
 #include <cmath>
 #include <cstdio>
 
-#include "rkhs/experiments/experiment_kind.hpp"
 #include "experiments/kind_run.hpp"
+#include "rkhs/experiments/experiment_kind.hpp"
 #include "testing/temp_dir.hpp"
 
 namespace rkhs::experiments {

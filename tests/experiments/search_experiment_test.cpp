@@ -9,9 +9,9 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "experiments/kind_run.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/experiments/experiment_kind.hpp"
-#include "experiments/kind_run.hpp"
 #include "testing/errors.hpp"
 #include "testing/temp_dir.hpp"
 
@@ -23,9 +23,9 @@ using testing::ErrorOf;
 nlohmann::json RunKind(const std::string& kind_name, const std::string& text, const char* tag) {
   const ExperimentKind& kind = FindExperimentKind(kind_name);
   rkhs::testing::TempDir dir(tag);
-  nlohmann::json s = kind_testing::ResolveAndExecute(kind, kind_testing::KindConfig(kind_name, text),
-                                                     dir.path())
-                         .summary;
+  nlohmann::json s =
+      kind_testing::ResolveAndExecute(kind, kind_testing::KindConfig(kind_name, text), dir.path())
+          .summary;
   std::ifstream csv(dir.File("metrics.csv"));
   int rows = -1;
   for (std::string line; std::getline(csv, line);) ++rows;

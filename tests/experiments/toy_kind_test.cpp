@@ -34,8 +34,7 @@ struct ToyOptions {
         base::OptionSchema<ToyOptions>()
             .Add("toy.start", &ToyOptions::start, "x_1", base::Finite())
             .Add("toy.rate", &ToyOptions::rate, "x_{k+1} = rate x_k", base::InRange(0.0, 1.0))
-            .Add("toy.iterations", &ToyOptions::iterations, "iterations K",
-                 base::InRange(1, 1000));
+            .Add("toy.iterations", &ToyOptions::iterations, "iterations K", base::InRange(1, 1000));
     return schema;
   }
   bool IsValid(std::string* why) const { return Schema().Validate(*this, why); }
@@ -52,7 +51,8 @@ nlohmann::json ExecuteToy(const Run<ToyOptions>& run, const fs::path& run_dir) {
        base::Real<ToyRecord>("x", [](const ToyRecord& r) { return r.x; })});
   std::vector<ToyRecord> records;
   double x = run.options.start;
-  for (int k = 1; k <= run.options.iterations; ++k, x *= run.options.rate) records.push_back({k, x});
+  for (int k = 1; k <= run.options.iterations; ++k, x *= run.options.rate)
+    records.push_back({k, x});
   base::WriteRecordsCsv((run_dir / "metrics.csv").string(), columns, records);
   return {{"final_x", records.back().x}};
 }

@@ -3,13 +3,10 @@
 // actor; a bad trainer value is refused naming its config key.
 #include <gtest/gtest.h>
 
-#include <fstream>
-#include <sstream>
 #include <string>
 #include <vector>
 
 #include "experiments/kind_run.hpp"
-#include "testing/errors.hpp"
 #include "testing/metrics_csv.hpp"
 #include "testing/temp_dir.hpp"
 
@@ -19,8 +16,6 @@
 
 namespace rkhs::experiments {
 namespace {
-
-using testing::ErrorOf;
 
 TEST(TrpoKind, RunWritesTheTrpoColumnsAndAPolicyAndRefusesBadValues) {
   const ExperimentKind& kind = FindExperimentKind("trpo");
@@ -37,38 +32,22 @@ max_kl = 0.005
   rkhs::testing::TempDir dir("trpo_kind");
   const auto [resolved, summary] = kind_testing::ResolveAndExecute(kind, config, dir.path());
   EXPECT_EQ(resolved.at_path("trpo.gae_lambda").value_or(0.0), 0.97);
-  EXPECT_EQ(summary.at("env_steps").get<int>(), 1536);
-  EXPECT_EQ(summary.at("iterations").get<int>(), 3);
-  EXPECT_EQ(summary.at("training_status").get<std::string>(), "completed");
-  std::ifstream csv(dir.File("metrics.csv"));
-  std::string header, row;
-  std::getline(csv, header);
-  rkhs::testing::ExpectPpoMetricsColumns(header);
-  const std::vector<std::string> names = rkhs::testing::SplitCsvLine(header);
-  const auto column = [&](const std::string& name) {
-    return rkhs::testing::ColumnIndex(names, name, header);
-  };
-  const std::size_t kl = column("kl"), accepted = column("step_accepted");
-  int rows = 0;
-  while (std::getline(csv, row)) {
-    ++rows;
-    const std::vector<std::string> cells = rkhs::testing::SplitCsvLine(row);
-    ASSERT_EQ(cells.size(), names.size());
-    EXPECT_EQ(cells[1], std::to_string(512 * rows));
+  kind_testing::ExpectCompleted(summary, 1536, 3);
+  const rkhs::testing::MetricsCsv csv = rkhs::testing::ReadPpoMetricsCsv(dir.File("metrics.csv"));
+  const std::size_t kl = csv.Column("kl"), accepted = csv.Column("step_accepted");
+  ASSERT_EQ(csv.rows.size(), 3u);
+  for (std::size_t k = 1; k <= csv.rows.size(); ++k) {
+    const std::vector<std::string>& cells = csv.rows[k - 1];
+    ASSERT_EQ(cells.size(), csv.names.size());
+    EXPECT_EQ(cells[1], std::to_string(512 * k));
     EXPECT_LE(std::stod(cells[kl]), 0.005);
     EXPECT_TRUE(cells[accepted] == "0" || cells[accepted] == "1");
   }
-  EXPECT_EQ(rows, 3);
   const search::MlpPolicy policy = search::MlpPolicy::Load(dir.File(kPolicyFileName));
   EXPECT_EQ(policy.num_actions(), 2);
 
-  const toml::table bad = toml::parse(
-      "[experiment]\nkind = \"trpo\"\nname = \"t\"\n[env]\nname = \"cartpole\"\n"
-      "[trpo]\nvf_minibatches = 3\n");
-  EXPECT_NE(ErrorOf([&] { kind.driver.resolve(bad); })
-                .find("config key 'trpo.vf_minibatches' = 3: must divide"),
-            std::string::npos)
-      << ErrorOf([&] { kind.driver.resolve(bad); });
+  kind_testing::ExpectRefused(kind, "[env]\nname = \"cartpole\"\n[trpo]\nvf_minibatches = 3\n",
+                              "config key 'trpo.vf_minibatches' = 3: must divide");
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <fstream>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -37,6 +38,30 @@ inline constexpr const char* kPpoMetricsColumns =
 /// Expects `header` to begin with kPpoMetricsColumns.
 inline void ExpectPpoMetricsColumns(const std::string& header) {
   EXPECT_EQ(header.rfind(kPpoMetricsColumns, 0), 0u) << header;
+}
+
+/// A metrics.csv read whole: the header line, its cells, and every row's cells.
+struct MetricsCsv {
+  std::string header;
+  std::vector<std::string> names;
+  std::vector<std::vector<std::string>> rows;
+  /// The index of column `name` (ColumnIndex: a test failure when it is missing).
+  std::size_t Column(const std::string& name) const { return ColumnIndex(names, name, header); }
+};
+
+/// The metrics.csv at `path` of a PPO-style run: expects its header to begin with
+/// kPpoMetricsColumns and every row to have as many cells as the header.
+inline MetricsCsv ReadPpoMetricsCsv(const std::string& path) {
+  MetricsCsv m;
+  std::ifstream csv(path);
+  EXPECT_TRUE(std::getline(csv, m.header)) << path << " has no header";
+  ExpectPpoMetricsColumns(m.header);
+  m.names = SplitCsvLine(m.header);
+  for (std::string row; std::getline(csv, row);) {
+    m.rows.push_back(SplitCsvLine(row));
+    EXPECT_EQ(m.rows.back().size(), m.names.size()) << path << " row " << m.rows.size();
+  }
+  return m;
 }
 
 }  // namespace rkhs::testing

@@ -76,57 +76,72 @@ class Rosenbrock final : public EpisodicObjective {
   int dim_;
 };
 
-/// The mean undiscounted return of the deterministic linear policy a = argmax_a (W obs + w0)_a
-/// (theta = W and w0 row-major, A x (obs_dim + 1); for A = 2 one row, a = [w . obs + w0 > 0])
-/// over `episodes` episodes. Evaluation e's episode j starts from Reset(StreamSeed(seed,
-/// kEpisodes, e * episodes + j)); Report uses the kEvalEpisodes stream with `report_episodes`.
-class LinearPolicyReturn final : public EpisodicObjective {
+/// What the linear-policy objectives below share: Evaluate(theta, e) is the mean undiscounted
+/// return of `episodes` counted episodes, episode j starting from Reset(StreamSeed(seed,
+/// kEpisodes, e * episodes + j)); Report(theta) the mean of `report_episodes` uncounted ones from
+/// the kEvalEpisodes stream; env_steps() counts the counted episodes' steps. A subclass runs one
+/// episode of the policy theta (Episode).
+class LinearPolicyObjective : public EpisodicObjective {
  public:
-  LinearPolicyReturn(const rl::Environment& env, int episodes, int report_episodes,
-                     std::uint64_t seed);
   int dim() const override { return dim_; }
   double Evaluate(const Eigen::Ref<const Eigen::VectorXd>& theta,
                   std::uint64_t evaluation) override;
   double Report(const Eigen::Ref<const Eigen::VectorXd>& theta) override;
   std::int64_t env_steps() const override { return env_steps_; }
+
+ protected:
+  /// `who` and `env_name` name the objective and its environment in messages; throws
+  /// rkhs::Error unless obs_dim >= 1 and has_actions (the message then says the environment needs
+  /// `actions_needed`), the environment has a time limit and both episode counts are >= 1.
+  LinearPolicyObjective(const std::string& who, const std::string& env_name, int obs_dim,
+                        bool has_actions, const char* actions_needed, int max_episode_steps,
+                        int dim, int episodes, int report_episodes, std::uint64_t seed);
+  /// One episode of the policy theta from Reset(reset_seed); its steps added to env_steps_ if
+  /// `count`. Returns its undiscounted return.
+  virtual double Episode(const Eigen::Ref<const Eigen::VectorXd>& theta, std::uint64_t reset_seed,
+                         bool count) = 0;
+  int obs_dim_, dim_;
+  std::int64_t env_steps_ = 0;
+
+ private:
+  int episodes_, report_episodes_;
+  std::uint64_t seed_;
+};
+
+/// The mean undiscounted return of the deterministic linear policy a = argmax_a (W obs + w0)_a
+/// (theta = W and w0 row-major, A x (obs_dim + 1); for A = 2 one row, a = [w . obs + w0 > 0]),
+/// over episodes as LinearPolicyObjective says.
+class LinearPolicyReturn final : public LinearPolicyObjective {
+ public:
+  LinearPolicyReturn(const rl::Environment& env, int episodes, int report_episodes,
+                     std::uint64_t seed);
   /// The action of the policy theta at `obs`.
   int Act(const Eigen::Ref<const Eigen::VectorXd>& theta,
           const Eigen::Ref<const Eigen::VectorXd>& obs) const;
 
  private:
   double Episode(const Eigen::Ref<const Eigen::VectorXd>& theta, std::uint64_t reset_seed,
-                 bool count);
+                 bool count) override;
   std::unique_ptr<rl::Environment> env_;
-  int obs_dim_, actions_, rows_, dim_, episodes_, report_episodes_;
-  std::uint64_t seed_;
-  std::int64_t env_steps_ = 0;
+  int actions_, rows_;
 };
 
 /// The mean undiscounted return of the deterministic linear feedback u = W obs + w0 (clipped by
 /// the environment to its action box; theta = [W, w0] row-major, du x (obs_dim + 1)) on a
-/// continuous-action environment over `episodes` episodes, reset as LinearPolicyReturn's
-/// (evaluation e's episode j: StreamSeed(seed, kEpisodes, e * episodes + j); Report: the
-/// kEvalEpisodes stream with `report_episodes`).
-class LinearFeedbackReturn final : public EpisodicObjective {
+/// continuous-action environment, over episodes as LinearPolicyObjective says.
+class LinearFeedbackReturn final : public LinearPolicyObjective {
  public:
   LinearFeedbackReturn(const rl::ContinuousEnvironment& env, int episodes, int report_episodes,
                        std::uint64_t seed);
-  int dim() const override { return dim_; }
-  double Evaluate(const Eigen::Ref<const Eigen::VectorXd>& theta,
-                  std::uint64_t evaluation) override;
-  double Report(const Eigen::Ref<const Eigen::VectorXd>& theta) override;
-  std::int64_t env_steps() const override { return env_steps_; }
   /// The action of theta at `obs` (before the environment's clipping).
   Eigen::VectorXd Act(const Eigen::Ref<const Eigen::VectorXd>& theta,
                       const Eigen::Ref<const Eigen::VectorXd>& obs) const;
 
  private:
   double Episode(const Eigen::Ref<const Eigen::VectorXd>& theta, std::uint64_t reset_seed,
-                 bool count);
+                 bool count) override;
   std::unique_ptr<rl::ContinuousEnvironment> env_;
-  int obs_dim_, action_dim_, dim_, episodes_, report_episodes_;
-  std::uint64_t seed_;
-  std::int64_t env_steps_ = 0;
+  int action_dim_;
 };
 
 enum class SearchAlgorithm { kReps, kMore };
