@@ -203,30 +203,21 @@ const base::ColumnTable<PpoClipIteration>& PpoClipMetricsTable() {
   static const base::ColumnTable<R> table =
       base::ColumnTable<R>(rl::TrainingColumns<R>([](const R& r) { return r.learning_rate; },
                                                   [](const R& r) { return r.approx_kl; }))
-          .Append({
-              Integer<R>("episodes", [](const R& r) { return r.episodes; }),
+          .Append(ActorCriticColumns<R>({
               Real<R>("clip_fraction", [](const R& r) { return r.clip_fraction; }),
               Real<R>("explained_variance", [](const R& r) { return r.explained_variance; }),
               Real<R>("policy_loss", [](const R& r) { return r.policy_loss; }),
-              Real<R>("value_loss", [](const R& r) { return r.value_loss; }),
-              Real<R>("entropy", [](const R& r) { return r.entropy; }),
-              Real<R>("eval_greedy_return", [](const R& r) { return r.eval_greedy_return; }),
-              base::Seconds<R>("eval_seconds", [](const R& r) { return r.eval_seconds; }),
-          });
+          }));
   return table;
 }
 
 void TransferRecord(base::StateArchive& ar, PpoClipIteration& r) {
   rl::TransferRecord(ar, r);
+  TransferActorCriticFields(ar, r);
   ar.Field("record.learning_rate", r.learning_rate);
   ar.Field("record.policy_loss", r.policy_loss);
-  ar.Field("record.value_loss", r.value_loss);
-  ar.Field("record.entropy", r.entropy);
   ar.Field("record.approx_kl", r.approx_kl);
   ar.Field("record.clip_fraction", r.clip_fraction);
-  ar.Field("record.explained_variance", r.explained_variance);
-  ar.Field("record.episodes", r.episodes);
-  ar.Field("record.eval_seconds", r.eval_seconds);
 }
 
 std::string PpoClip::Summary::BriefReport() const {
@@ -338,13 +329,7 @@ PpoClip::Summary PpoClip::Train(const rl::Environment& environment) {
     if (EndIteration<Summary, Clock>(rec, summary, tracker, data, environment, o, t_resumed, finite,
                                      "non-finite loss or gradient"))
       break;
-    if (CheckpointDue(k, iterations, o.checkpoint_every)) {
-      k_done = static_cast<int>(k);
-      wall_done = rec.wall_seconds;
-      base::StateArchive ar = base::StateArchive::ForSaving();
-      transfer(ar);
-      checkpoint_sink_(k_done, ar.bytes());
-    }
+    CheckpointIfDue(k, iterations, o.checkpoint_every, rec, k_done, wall_done, transfer);
   }
   FinishSummary(summary, tracker, o,
                 std::chrono::duration<double>(Clock::now() - t_resumed).count());

@@ -344,8 +344,7 @@ const base::ColumnTable<TrpoIteration>& TrpoMetricsTable() {
   static const base::ColumnTable<R> table =
       base::ColumnTable<R>(rl::TrainingColumns<R>([](const R& r) { return r.step_size; },
                                                   [](const R& r) { return r.kl; }))
-          .Append({
-              Integer<R>("episodes", [](const R& r) { return r.episodes; }),
+          .Append(ActorCriticColumns<R>({
               Integer<R>("step_accepted", [](const R& r) { return r.step_accepted; }),
               Real<R>("step_fraction", [](const R& r) { return r.step_fraction; }),
               Integer<R>("line_search_trials", [](const R& r) { return r.line_search_trials; }),
@@ -355,11 +354,7 @@ const base::ColumnTable<TrpoIteration>& TrpoMetricsTable() {
               Integer<R>("cg_iterations", [](const R& r) { return r.cg_iterations; }),
               Real<R>("cg_residual", [](const R& r) { return r.cg_residual; }),
               Real<R>("explained_variance", [](const R& r) { return r.explained_variance; }),
-              Real<R>("value_loss", [](const R& r) { return r.value_loss; }),
-              Real<R>("entropy", [](const R& r) { return r.entropy; }),
-              Real<R>("eval_greedy_return", [](const R& r) { return r.eval_greedy_return; }),
-              base::Seconds<R>("eval_seconds", [](const R& r) { return r.eval_seconds; }),
-          });
+          }));
   return table;
 }
 
@@ -370,6 +365,7 @@ std::string Trpo::Summary::BriefReport() const {
 
 void TransferRecord(base::StateArchive& ar, TrpoIteration& r) {
   rl::TransferRecord(ar, r);
+  TransferActorCriticFields(ar, r);
   ar.Field("record.step_size", r.step_size);
   ar.Field("record.kl", r.kl);
   ar.Field("record.surrogate_loss", r.surrogate_loss);
@@ -380,11 +376,6 @@ void TransferRecord(base::StateArchive& ar, TrpoIteration& r) {
   ar.Field("record.step_accepted", r.step_accepted);
   ar.Field("record.cg_iterations", r.cg_iterations);
   ar.Field("record.cg_residual", r.cg_residual);
-  ar.Field("record.value_loss", r.value_loss);
-  ar.Field("record.entropy", r.entropy);
-  ar.Field("record.explained_variance", r.explained_variance);
-  ar.Field("record.episodes", r.episodes);
-  ar.Field("record.eval_seconds", r.eval_seconds);
 }
 
 Trpo::Summary Trpo::Train(const rl::Environment& environment) {
@@ -487,13 +478,7 @@ Trpo::Summary Trpo::Train(const rl::Environment& environment) {
     if (EndIteration<Summary, Clock>(rec, summary, tracker, data, environment, o, t_resumed, finite,
                                      "non-finite surrogate, gradient, CG direction or value loss"))
       break;
-    if (CheckpointDue(k, iterations, o.checkpoint_every)) {
-      k_done = static_cast<int>(k);
-      wall_done = rec.wall_seconds;
-      base::StateArchive ar = base::StateArchive::ForSaving();
-      transfer(ar);
-      checkpoint_sink_(k_done, ar.bytes());
-    }
+    CheckpointIfDue(k, iterations, o.checkpoint_every, rec, k_done, wall_done, transfer);
   }
   FinishSummary(summary, tracker, o,
                 std::chrono::duration<double>(Clock::now() - t_resumed).count());

@@ -19,6 +19,7 @@
 #include <string>
 #include <vector>
 
+#include "rkhs/base/columns.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/options.hpp"
 #include "rkhs/base/state_archive.hpp"
@@ -138,6 +139,35 @@ std::string OnPolicyBriefReport(const rl::TrainingSummary& summary, std::size_t 
 /// The threshold of the "solved" figures: the options' or, when NaN, the environment's.
 double ReturnThreshold(const OnPolicyOptions& options, const rl::EnvSpec& spec);
 
+/// The figures every actor-critic iteration records besides rl::TrainingRecord's (PPO-clip's and
+/// TRPO's records derive from it).
+struct ActorCriticIteration : rl::TrainingRecord {
+  double value_loss = 0.0;          ///< the last value minibatch's loss
+  double entropy = 0.0;             ///< mean entropy of the policy on the batch / minibatches
+  double explained_variance = 0.0;  ///< 1 - Var(R - V_old) / Var(R), NaN if Var(R) = 0
+  int episodes = 0;                 ///< training episodes that ended in this iteration
+  double eval_seconds = 0.0;        ///< this iteration's evaluation episodes [s] (0: none)
+};
+
+/// metrics.csv's columns of an actor-critic record R after the ppo kind's ten: `episodes`, then
+/// the trainer's own `middle` columns, then value_loss, entropy, eval_greedy_return (NaN unless
+/// eval_report_greedy) and eval_seconds.
+template <class R>
+std::vector<base::Column<R>> ActorCriticColumns(std::vector<base::Column<R>> middle) {
+  std::vector<base::Column<R>> columns;
+  columns.push_back(base::Integer<R>("episodes", [](const R& r) { return r.episodes; }));
+  for (auto& c : middle) columns.push_back(std::move(c));
+  columns.push_back(base::Real<R>("value_loss", [](const R& r) { return r.value_loss; }));
+  columns.push_back(base::Real<R>("entropy", [](const R& r) { return r.entropy; }));
+  columns.push_back(
+      base::Real<R>("eval_greedy_return", [](const R& r) { return r.eval_greedy_return; }));
+  columns.push_back(base::Seconds<R>("eval_seconds", [](const R& r) { return r.eval_seconds; }));
+  return columns;
+}
+
+/// ActorCriticIteration's fields (after rl::TrainingRecord's) in a checkpoint.
+void TransferActorCriticFields(base::StateArchive& ar, ActorCriticIteration& r);
+
 /// An iteration's evaluation: NaN returns and 0 s on iterations without one.
 struct EvaluationFigures {
   double eval_return = std::numeric_limits<double>::quiet_NaN();
@@ -248,6 +278,19 @@ class OnPolicyTrainer {
   /// Hands the state to the sink after iteration k when due (and k < last).
   bool CheckpointDue(std::int64_t k, std::int64_t last, int every) const {
     return checkpoint_sink_ && every > 0 && k % every == 0 && k < last;
+  }
+  /// After iteration k (its record `rec`), when CheckpointDue: sets the checkpoint's iteration
+  /// and wall time (k_done, wall_done: what `transfer` saves) and hands the state that
+  /// `transfer` writes to the sink.
+  template <class Transfer>
+  void CheckpointIfDue(std::int64_t k, std::int64_t last, int every, const Record& rec, int& k_done,
+                       double& wall_done, Transfer& transfer) {
+    if (!CheckpointDue(k, last, every)) return;
+    k_done = static_cast<int>(k);
+    wall_done = rec.wall_seconds;
+    base::StateArchive ar = base::StateArchive::ForSaving();
+    transfer(ar);
+    checkpoint_sink_(k_done, ar.bytes());
   }
 
   /// The end of iteration rec.iteration = k with the batch `data`: the record's env steps,

@@ -93,16 +93,11 @@ PpoLoss PpoClipLoss(const Mlp& actor, const Mlp& critic, const PpoBatch& batch,
                     Eigen::VectorXd* critic_grad);
 
 /// One PPO-clip iteration (rollout + update) as the callbacks and metrics.csv see it.
-struct PpoClipIteration : rl::TrainingRecord {
+struct PpoClipIteration : ActorCriticIteration {
   double learning_rate = 0.0;
   double policy_loss = 0.0;
-  double value_loss = 0.0;
-  double entropy = 0.0;
-  double approx_kl = 0.0;           ///< of the last minibatch (as CleanRL logs it)
-  double clip_fraction = 0.0;       ///< mean over the iteration's minibatches
-  double explained_variance = 0.0;  ///< 1 - Var(R - V_old) / Var(R), NaN if Var(R) = 0
-  int episodes = 0;                 ///< training episodes that ended in this iteration
-  double eval_seconds = 0.0;        ///< this iteration's evaluation episodes [s] (0: none)
+  double approx_kl = 0.0;      ///< of the last minibatch (as CleanRL logs it)
+  double clip_fraction = 0.0;  ///< mean over the iteration's minibatches
 };
 
 /// metrics.csv's columns for PPO-clip's iterations: the ppo kind's ten (docs/interfaces.md;

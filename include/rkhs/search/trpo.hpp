@@ -143,7 +143,7 @@ struct TrpoStepReport {
 TrpoStepReport TrpoPolicyStep(Mlp& actor, const TrpoBatch& batch, const TrpoStepOptions& options);
 
 /// One TRPO iteration (rollout + policy step + value fit) as the callbacks and metrics.csv see it.
-struct TrpoIteration : rl::TrainingRecord {
+struct TrpoIteration : ActorCriticIteration {
   double step_size = 0.0;              ///< step_fraction x step_scale (the multiple of x taken)
   double kl = 0.0;                     ///< Kbar of the accepted step (0: none accepted)
   double surrogate_loss = 0.0;         ///< L(theta_old)
@@ -153,12 +153,8 @@ struct TrpoIteration : rl::TrainingRecord {
   int line_search_trials = 0;
   int step_accepted = 0;  ///< 1 when the line search accepted a step
   int cg_iterations = 0;
-  double cg_residual = 0.0;         ///< |r| / |g| of the CG solve
-  double value_loss = 0.0;          ///< the last value minibatch's loss
-  double entropy = 0.0;             ///< mean entropy of pi_old on the batch
-  double explained_variance = 0.0;  ///< 1 - Var(R - V_old) / Var(R), NaN if Var(R) = 0
-  int episodes = 0;                 ///< training episodes that ended in this iteration
-  double eval_seconds = 0.0;        ///< this iteration's evaluation episodes [s] (0: none)
+  double cg_residual = 0.0;  ///< |r| / |g| of the CG solve
+  // entropy (ActorCriticIteration): the mean entropy of pi_old on the batch
 };
 
 /// metrics.csv's columns for TRPO's iterations: the ppo kind's ten (step_size as above, kl the
