@@ -80,6 +80,8 @@ base::ColumnTable<irl::IrlIteration> IrlContinuousMetricsTable(double expert_ret
       Real<R>("vairl_beta", [](const R& r) { return r.discriminator.bottleneck_beta; }),
       Real<R>("vairl_kl", [](const R& r) { return r.discriminator.bottleneck_kl; }),
       Real<R>("vairl_sigma", [](const R& r) { return r.discriminator.encoder_sigma; }),
+      Real<R>("irl_step", [](const R& r) { return r.step; }),
+      Integer<R>("reward_updated", [](const R& r) { return r.reward_updated; }),
       base::Seconds<R>("irl_seconds", [](const R& r) { return r.seconds; }),
       Real<R>("expert_return", [expert_return](const R&) { return expert_return; }),
       Real<R>("random_return", [random_return](const R&) { return random_return; }),

@@ -275,13 +275,18 @@ const base::OptionSchema<ContinuousIrlOptions>& ContinuousIrlOptions::Schema() {
   using O = ContinuousIrlOptions;
   static const auto schema =
       base::OptionSchema<O>()
-          .Add("irl.update", &O::update,
-               "the reward update (docs/design.md §6)")
+          .Add("irl.update", &O::update, "the reward update (docs/design.md §6)")
           .Add("irl.step", &O::step, "functional: eps of r <- (1 - eps) r + eps beta h",
                base::All(base::Above(0.0), base::InRange(0.0, 1.0)))
           .Add("irl.beta", &O::beta, "functional: beta (the reward's scale)",
                base::FiniteAbove(0.0))
           .Add("irl.gail_form", &O::gail_form, "gail: log D or -log(1 - D)")
+          .Add("irl.step_power", &O::step_power,
+               "functional: eps_j = step j^-p at IRL iteration j (0: constant)",
+               base::FiniteAtLeast(0.0))
+          .Add("irl.freeze_accuracy", &O::freeze_accuracy,
+               "keep the reward when the discriminator's balanced accuracy is <= this (0: never)",
+               base::InHalfOpen(0.0, 1.0))
           .Add("irl.airl_reward", &O::airl_reward,
                "airl: log-ratio (log D - log(1 - D) = f - log pi, the seed's) or shaping (f)")
           .Add("irl.f_divergence", &O::f_divergence,
@@ -507,6 +512,7 @@ ContinuousIrl::ContinuousIrl(ContinuousIrlOptions options, base::Transitions dem
   reward_ = LearnedReward(options_.update, options_.gail_form, gamma_, options_.absorbing,
                           options_.airl_reward, options_.f_divergence);
   vairl_beta_ = options_.vairl_beta;
+  step_ = options_.step;
 }
 
 void ContinuousIrl::Attach(policy::RkhsPpo& trainer) {
@@ -542,7 +548,7 @@ DiscriminatorReport ContinuousIrl::Update(const base::Transitions& agent,
         expert.actions, agent.states, agent.actions, options_.discriminator, seed, divergence,
         fixed_map_ ? &*fixed_map_ : nullptr);
     if (options_.fixed_landmarks && !fixed_map_) fixed_map_ = D.feature_map();
-    reward_.UpdateFromLogit(D.expansion(), D.bias(), h_abs, options_.step, options_.beta);
+    reward_.UpdateFromLogit(D.expansion(), D.bias(), h_abs, step_, options_.beta);
     FloorAbsorbing(agent, h_abs);
     return D.report();
   }
@@ -707,10 +713,18 @@ policy::CallbackAction ContinuousIrl::OnIteration(const policy::IterationSummary
   rec.true_return = return_count_ > 0 ? return_sum_ / return_count_ : std::nan("");
   return_sum_ = 0.0;
   return_count_ = 0;
+  step_ = options_.step * std::pow(static_cast<double>(rec.irl_iteration), -options_.step_power);
+  if (options_.update == ContinuousUpdate::kFunctional) rec.step = step_;
+  std::optional<LearnedReward> kept;
+  if (options_.freeze_accuracy > 0.0) kept.emplace(reward_);
   rec.discriminator = Update(batch_, batch_log_pi_, expert_fit_, expert_log_pi_,
                              base::StreamSeed(seed_, base::Stream::kDiscriminator,
                                               1000 + static_cast<std::uint64_t>(rec.irl_iteration)),
                              &rec.absorbing_log_ratio);
+  if (kept && rec.discriminator.accuracy <= options_.freeze_accuracy) {
+    reward_ = std::move(*kept);  // the discriminator cannot tell them apart: keep the reward
+    rec.reward_updated = 0;
+  }
   rec.reward_rkhs_norm = reward_.RkhsNorm();
   rec.reward_centers = reward_.num_centers();
   rec.absorbing_reward = reward_.absorbing_reward();

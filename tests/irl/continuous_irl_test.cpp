@@ -10,8 +10,11 @@
 #include <random>
 
 #include "rkhs/base/error.hpp"
+#include "rkhs/irl/demonstrations.hpp"
+#include "rkhs/policy/rkhs_ppo.hpp"
 #include "rkhs/tabular/mdp.hpp"
 #include "rkhs/tabular/soft_values.hpp"
+#include "testing/box2d_cartpole.hpp"
 #include "testing/transitions.hpp"
 
 namespace rkhs::irl {
@@ -280,6 +283,56 @@ TEST(ContinuousIrl, AbsorbingValueOnTerminalTransitions) {
   EXPECT_NEAR(FairlReward(1.0), -std::exp(1.0), 1e-15);
 }
 
+// The IRL loop on a short CartPole run (4 IRL iterations of one RKHS-PPO iteration of 300
+// transitions; the uniform policy's episodes as demonstrations): irl.step_power makes the
+// functional step eps_j = step j^-p, and irl.freeze_accuracy keeps the reward whenever the
+// discriminator's balanced accuracy is at or below it. With the threshold just below 1 every
+// fit here is at or below it: the reward never leaves zero (no centres, norm 0); with 0 (the
+// default) every fit updates.
+std::vector<IrlIteration> ShortLoop(const ContinuousIrlOptions& ci) {
+  const auto env = rkhs::testing::MakeBox2dCartPole();
+  policy::RkhsPpo::Options po;
+  po.max_iterations = 4;
+  po.eval_every = 0;
+  po.samples.initial = 300;
+  const policy::SoftmaxPolicy uniform(env->spec().num_actions, env->spec().obs_dim);
+  const Demonstrations demos = RecordEpisodes(uniform, *env, 8, 3);
+  policy::RkhsPpo learner(po);
+  ContinuousIrl irl(ci, demos.data, kernels::KernelParams{}, po.krr.gamma, 7);
+  irl.Attach(learner);
+  const policy::Summary s = learner.Train(*env);
+  EXPECT_TRUE(s.usable()) << s.message;
+  return irl.iterations();
+}
+
+TEST(ContinuousIrl, DecayingStepAndFreezingAtChanceAccuracy) {
+  ContinuousIrlOptions ci;
+  ci.ppo_iterations = 1;
+  ci.discriminator.landmarks = 40;
+  ci.discriminator.l2_points = 3;
+  ci.step = 0.5;
+  ci.step_power = 1.0;
+  const std::vector<IrlIteration> decaying = ShortLoop(ci);
+  ASSERT_EQ(decaying.size(), 4u);
+  for (const IrlIteration& r : decaying) {
+    EXPECT_DOUBLE_EQ(r.step, 0.5 / r.irl_iteration);
+    EXPECT_EQ(r.reward_updated, 1);
+  }
+  EXPECT_GT(decaying.back().reward_centers, 0);
+
+  ci.step_power = 0.0;
+  ci.freeze_accuracy = 0.999999;  // at or above every balanced accuracy these fits reach
+  const std::vector<IrlIteration> frozen = ShortLoop(ci);
+  ASSERT_EQ(frozen.size(), 4u);
+  for (const IrlIteration& r : frozen) {
+    EXPECT_DOUBLE_EQ(r.step, 0.5);
+    ASSERT_LT(r.discriminator.accuracy, ci.freeze_accuracy);
+    EXPECT_EQ(r.reward_updated, 0);
+    EXPECT_EQ(r.reward_centers, 0);
+    EXPECT_EQ(r.reward_rkhs_norm, 0.0);
+  }
+}
+
 TEST(ContinuousIrl, RejectsBadOptions) {
   const base::Transitions demos = Synthetic(50, 1);
   ContinuousIrlOptions o;
@@ -287,6 +340,13 @@ TEST(ContinuousIrl, RejectsBadOptions) {
   EXPECT_THROW(ContinuousIrl(o, demos, Bandwidth(1.0), 0.99, 0), Error);
   o.step = 0.0;
   EXPECT_THROW(ContinuousIrl(o, demos, Bandwidth(1.0), 0.99, 0), Error);
+  o.step = 0.5;
+  o.step_power = -1.0;
+  EXPECT_THROW(ContinuousIrl(o, demos, Bandwidth(1.0), 0.99, 0), Error);
+  o.step_power = 0.0;
+  o.freeze_accuracy = 1.0;
+  EXPECT_THROW(ContinuousIrl(o, demos, Bandwidth(1.0), 0.99, 0), Error);
+  o.freeze_accuracy = 0.0;
   o.step = 1.0;  // eps = 1: the fixed-point iteration r = beta h
   EXPECT_NO_THROW(ContinuousIrl(o, demos, Bandwidth(1.0), 0.99, 0));
   EXPECT_THROW(ContinuousIrl(ContinuousIrlOptions{}, demos, Bandwidth(1.0), 1.0, 0), Error);

@@ -155,6 +155,14 @@ struct ContinuousIrlOptions {
   ContinuousUpdate update = ContinuousUpdate::kFunctional;
   /// functional: eps in (0, 1]. Default 0.5.
   double step = 0.5;
+  /// functional: the step decays as eps_j = step j^-step_power at IRL iteration j = 1, 2, ...
+  /// (a reward that settles instead of following every fit). Default 0 (constant).
+  double step_power = 0.0;
+  /// The reward is kept, not updated, at an IRL iteration whose discriminator tells the two
+  /// sample sets apart no better than this balanced accuracy (h > 0 = expert, on the fit's
+  /// samples): the agent's occupancy then matches the expert's as far as the discriminator can
+  /// see, and a fit to noise would only move the reward. 0 (the default): always updated.
+  double freeze_accuracy = 0.0;
   /// functional: beta > 0 (the KL weight of the write-up; the reward's scale). Default 1.
   double beta = 1.0;
   GailForm gail_form = GailForm::kLogD;
@@ -292,6 +300,10 @@ struct IrlIteration {
   /// On the fresh agent samples, after the update (airl log-ratio: with log pi of the policy
   /// that collected them).
   double mean_learned_reward = 0.0;
+  /// functional: the step eps_j of this iteration's update (NaN for the other updates).
+  double step = std::numeric_limits<double>::quiet_NaN();
+  /// 1 if the reward was updated, 0 if kept (freeze_accuracy).
+  int reward_updated = 1;
   double seconds = 0.0;  ///< the discriminator fit and reward update [s]
 };
 
@@ -346,6 +358,7 @@ class ContinuousIrl final : public policy::IterationCallback {
   kernels::Standardizer standardizer_;
   LearnedReward reward_;
   double vairl_beta_ = 0.0;  // vairl's dual variable, carried across IRL iterations
+  double step_ = 0.0;        // functional: this IRL iteration's eps (options_.step at first)
   // fixed_landmarks: the first fit's features (state-action for the kernel discriminator and
   // gan-gcl, state-only for airl and vairl).
   std::optional<NystromFeatureMap> fixed_map_;
