@@ -17,7 +17,9 @@ it; then Gymnasium's evaluation-based criterion, over the seeds it applies to (e
 >= 100 episodes: stays_solved not null): seeds solved (an evaluation's mean >= threshold), the
 median training env steps to solved (steps_to_solved) and the seeds that stay solved (every later
 evaluation >= threshold); and the median training speed in env steps/s (env_steps /
-(train_seconds - eval_seconds)). The curves are the per-batch training means.
+(train_seconds - eval_seconds)). The curves are the per-batch training means, or with --metric eval_return the evaluations
+(each run's evaluated iterations, linearly between them; a run's last evaluation carried to the
+end of the axis).
 """
 import argparse
 import os
@@ -35,11 +37,14 @@ def parse_curve(text):
     return read_labeled_runs(text, "compare_methods")
 
 
-def curve(runs, x_key, grid, window):
+def curve(runs, x_key, grid, window, metric="mean_return"):
     ys = []
     for _, c in runs:
         x = c[x_key]
-        y = moving_average(c["mean_return"], window)
+        # The per-batch training means are smoothed; evaluations (eval_return: NaN on iterations
+        # without one) are drawn as they are, between the evaluated iterations.
+        y = (moving_average(c[metric], window) if metric == "mean_return"
+             else np.asarray(c[metric], dtype=float))
         ok = ~np.isnan(y)
         if not ok.any():
             continue
@@ -65,6 +70,8 @@ def main():
     ap.add_argument("--table")
     ap.add_argument("--title", default="")
     ap.add_argument("--window", type=int, default=5)
+    ap.add_argument("--metric", choices=["mean_return", "eval_return"], default="mean_return",
+                    help="the curves: per-batch training means (smoothed) or the evaluations")
     args = ap.parse_args()
     import matplotlib
     matplotlib.use("Agg")
@@ -79,7 +86,7 @@ def main():
             lo = min(c[x_key][0] for _, c in runs)
             hi = max(c[x_key][-1] for _, c in runs)
             grid = np.geomspace(max(lo, 1e-3), hi, 300)
-            mean, sd = curve(runs, x_key, grid, args.window)
+            mean, sd = curve(runs, x_key, grid, args.window, args.metric)
             line, = ax.plot(grid, mean, label=f"{label} ({len(runs)} seeds)")
             ax.fill_between(grid, mean - sd, mean + sd, color=line.get_color(), alpha=0.2)
             threshold = threshold or runs[0][0].get("threshold")
@@ -87,7 +94,8 @@ def main():
             ax.axhline(threshold, color="gray", linestyle=":", label=f"threshold {threshold:g}")
         ax.set_xscale("log")
         ax.set_xlabel(xlabel + " (log)")
-        ax.set_ylabel(f"per-batch training mean return ({args.window}-iteration moving average)")
+        ax.set_ylabel(f"per-batch training mean return ({args.window}-iteration moving average)"
+                      if args.metric == "mean_return" else "evaluation mean return")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.suptitle(args.title)

@@ -178,6 +178,25 @@ with tempfile.TemporaryDirectory() as tmp:
     check(r.returncode != 0 and "no complete run matches with the column(s)" in r.stderr,
           f"irl_family on runs without IRL columns: {r.returncode} {r.stderr!r}")
 
+    # compare_methods.py --metric eval_return: each run's evaluated iterations only (NaN rows
+    # skipped), linear between them, NaN before a run's first evaluation, its last carried on;
+    # the mean and std over the runs. Run a: evaluations -200 at 200 steps, -100 at 300; run b:
+    # -300 at 100, -150 at 300. At 250: a -150, b -187.5 -> mean -168.75, std 18.75.
+    cm_spec = importlib.util.spec_from_file_location(
+        "compare_methods", os.path.join(source, "experiments", "plot", "compare_methods.py"))
+    cm = importlib.util.module_from_spec(cm_spec)
+    cm_spec.loader.exec_module(cm)
+    nan = float("nan")
+    runs = [({}, {"env_steps": cm.np.array([100.0, 200.0, 300.0]),
+                  "eval_return": cm.np.array([nan, -200.0, -100.0])}),
+            ({}, {"env_steps": cm.np.array([100.0, 200.0, 300.0]),
+                  "eval_return": cm.np.array([-300.0, nan, -150.0])})]
+    mean, sd = cm.curve(runs, "env_steps", cm.np.array([150.0, 250.0, 400.0]), 5, "eval_return")
+    check(abs(mean[1] + 168.75) < 1e-12 and abs(sd[1] - 18.75) < 1e-12,
+          f"compare_methods eval curve at 250: {mean[1]}, {sd[1]}")
+    check(abs(mean[0] + 262.5) < 1e-12, f"compare_methods at 150 (run b only, a not yet evaluated): {mean[0]}")
+    check(abs(mean[2] + 125.0) < 1e-12, f"compare_methods after the last evaluations: {mean[2]}")
+
     only_broken = os.path.join(tmp, "only_broken")
     os.makedirs(only_broken)
     make_run(only_broken, "bad_json", 0, summary="{")
