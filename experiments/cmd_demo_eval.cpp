@@ -9,6 +9,7 @@
 
 #include "command.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/threads.hpp"
 #include "rkhs/envs/synthetic_transitions.hpp"
 #include "rkhs/eval/fixed_point_krr.hpp"
 #include "rkhs/eval/solvers.hpp"
@@ -32,7 +33,7 @@ void RunDemo(const DemoArgs& args) {
     throw Error(FieldValue("--landmarks", args.landmarks) + ": must be in [1, " +
                 std::to_string(eval::limits::kLandmarks) + "]");
   CheckThreads("--threads", args.threads);
-  if (args.threads > 0) omp_set_num_threads(args.threads);
+  if (args.threads > 0) base::SetThreads(args.threads);  // process-wide (base/threads.hpp)
   const base::Transitions data = rkhs::envs::MakeCartPoleLikeTransitions(args.n, args.seed);
   if (!args.write_data.empty()) {
     base::WriteTransitionsCsv(args.write_data, data);

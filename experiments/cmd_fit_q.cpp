@@ -24,6 +24,7 @@
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/options.hpp"
+#include "rkhs/base/threads.hpp"
 #include "rkhs/base/transitions.hpp"
 #include "rkhs/eval/fixed_point_krr.hpp"
 
@@ -156,7 +157,7 @@ void CheckOutput(const std::string& output, const std::string& data) {
 
 int RunFitQ(const FitQArgs& args) {
   CheckThreads("--threads", args.threads);
-  if (args.threads > 0) omp_set_num_threads(args.threads);
+  if (args.threads > 0) base::SetThreads(args.threads);  // process-wide (base/threads.hpp)
   // Under mpirun: MPI's world (docs/design.md §9), every rank reading its own byte range of
   // --data; otherwise one rank, which reads the whole file (ReadTransitionsCsv).
   const base::Comm& comm = base::WorldComm();

@@ -9,6 +9,7 @@
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/process.hpp"
+#include "rkhs/base/threads.hpp"
 #include "rkhs/experiments/experiment_kind.hpp"
 #include "rkhs/experiments/runner.hpp"
 
@@ -58,9 +59,11 @@ int RunCommand(const RunArgs& args, bool sweep) {
   // Runs in parallel (sweep: one per core by default) and OpenMP threads inside each run (by
   // default the cores left per job, at least 1). Results do not depend on either.
   options.jobs = sweep ? (args.jobs > 0 ? args.jobs : cores) : 1;
-  // omp_get_max_threads() honours OMP_NUM_THREADS.
+  // The process-wide count (base/threads.hpp) is --threads; base::Threads() is OMP_NUM_THREADS
+  // or the cores without it. Each job's worker runs with threads_per_run (its override).
+  if (args.threads > 0) base::SetThreads(args.threads);
   options.threads_per_run =
-      args.threads > 0 ? args.threads : std::max(1, omp_get_max_threads() / options.jobs);
+      args.threads > 0 ? args.threads : std::max(1, base::Threads() / options.jobs);
   std::vector<experiments::RunSpec> runs;
   const experiments::SweepResult r =
       experiments::RunConfigFile(args.config, args.set, options, sweep, &runs);

@@ -4,7 +4,7 @@ rkhs_read_module_graph(${CMAKE_CURRENT_SOURCE_DIR}/modules.txt)
 
 rkhs_add_module(base
   SOURCES base/atomic_file.cpp base/comm.cpp base/input_file.cpp base/memory.cpp base/process.cpp
-          base/image.cpp base/random.cpp base/state_archive.cpp base/transitions.cpp
+          base/image.cpp base/random.cpp base/state_archive.cpp base/threads.cpp base/transitions.cpp
   PUBLIC_LIBS Eigen3::Eigen)
 # The world communicator (rkhs/base/comm.hpp): MPI's with RKHS_WITH_MPI, else one rank. Only
 # comm_mpi.cpp sees <mpi.h>: MPI's include directories and flags are set on that file alone (the

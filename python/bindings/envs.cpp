@@ -25,6 +25,8 @@
 
 #include "options.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/state_archive.hpp"
+#include "rkhs/base/threads.hpp"
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/envs/render.hpp"
 #include "rkhs/envs/spec_json.hpp"
@@ -63,6 +65,20 @@ py::dict EnvOptionsDict(const std::string& name, const envs::EnvOptions& o) {
   return d;
 }
 
+// The keys the options set, typed ({key: value}: backend unless analytic, max_episode_steps
+// unless the default, every parameter given): the spec's kwargs, from which pickle rebuilds the
+// environment (rkhs.make(name, **kwargs) makes the same one).
+py::dict GivenKwargs(const std::string& name, const envs::EnvOptions& o) {
+  py::dict d;
+  if (o.backend != envs::EnvOptions().backend) d["backend"] = o.backend;
+  if (o.max_episode_steps != envs::EnvOptions().max_episode_steps)
+    d["max_episode_steps"] = o.max_episode_steps;
+  const envs::EnvironmentEntry& entry = envs::FindEnvironment(name);
+  for (const auto& [key, text] : o.parameters)
+    d[py::str(key)] = TypedValue(entry.parameters.Find(key)->kind, key, text);
+  return d;
+}
+
 // float32 observations unless the environment has float32_observations and it is false.
 bool Float32Observations(const std::string& name, const envs::EnvOptions& o) {
   for (const auto& [key, text] : envs::ParameterValues(name, o))
@@ -70,9 +86,22 @@ bool Float32Observations(const std::string& name, const envs::EnvOptions& o) {
   return true;
 }
 
-// The spec as envs::EnvSpecJson writes it (the keys of `rkhs env info`), as a dict.
-py::dict SpecDict(const std::string& name, const envs::EnvOptions& o, const rl::EnvSpec& s) {
-  return py::module_::import("json").attr("loads")(envs::EnvSpecJson(name, o, s));
+// The spec: rkhs.spec.EnvSpec, Gymnasium's fields as attributes (id "rkhs/CartPole-v1", the time
+// limit, the threshold, make's keywords) over the dict envs::EnvSpecJson writes (the keys of
+// `rkhs env info`) as items.
+py::object SpecObject(const std::string& name, const envs::EnvOptions& o, const rl::EnvSpec& s,
+                      const py::dict& kwargs) {
+  py::object info = py::module_::import("json").attr("loads")(envs::EnvSpecJson(name, o, s));
+  py::object limit =
+      s.max_episode_steps > 0 ? py::object(py::int_(s.max_episode_steps)) : py::object(py::none());
+  py::object threshold =
+      s.reward_threshold ? py::object(py::float_(*s.reward_threshold)) : py::object(py::none());
+  return py::module_::import("rkhs.spec")
+      .attr("EnvSpec")(py::arg("id") = "rkhs/" + envs::EnvironmentId(name),
+                       py::arg("reward_threshold") = threshold,
+                       py::arg("max_episode_steps") = limit,
+                       py::arg("kwargs") = py::module_::import("copy").attr("deepcopy")(kwargs),
+                       py::arg("info") = info);
 }
 
 // The spaces are the pure-Python classes of rkhs.spaces (sample(), contains(), seed()).
@@ -94,50 +123,180 @@ py::object ObservationSpace(const rl::EnvSpec& s, bool float32, py::ssize_t batc
              py::arg("dtype") = dtype);
 }
 
+// Gymnasium's env.np_random: a NumPy Generator as gymnasium.utils.seeding.np_random(seed) makes
+// it, np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed))).
+py::object NpRandom(std::uint64_t seed) {
+  py::module_ random = py::module_::import("numpy").attr("random");
+  return random.attr("Generator")(random.attr("PCG64")(random.attr("SeedSequence")(seed)));
+}
+
+// The generator of Gymnasium's np_random / np_random_seed, kept next to the C++ environment's
+// own: seeded from every reset seed (given or drawn); created from a seed drawn from the OS when
+// read before any reset (that seed then also seeds the environment's first unseeded reset, so
+// np_random_seed is always the seed the environment's generator was last seeded with); a
+// Generator assigned to np_random has np_random_seed -1 (as in Gymnasium).
+struct NpRandomState {
+  py::object generator = py::none();
+  std::int64_t seed_known = 0;  // 1: `seed` is np_random's seed; 0: none yet; -1: assigned
+  std::uint64_t seed = 0;
+
+  void Seed(std::uint64_t s) {
+    generator = NpRandom(s);
+    seed_known = 1;
+    seed = s;
+  }
+  py::object Generator() {
+    if (generator.is_none()) Seed(EntropySeed());
+    return generator;
+  }
+  py::object SeedObject() {
+    if (generator.is_none()) Seed(EntropySeed());
+    if (seed_known < 0) return py::int_(-1);
+    return py::int_(seed);
+  }
+  void Assign(const py::object& g) {
+    py::object cls = py::module_::import("numpy").attr("random").attr("Generator");
+    if (!py::isinstance(g, cls))
+      throw base::Error("np_random = " + base::Excerpt(std::string(py::repr(g))) +
+                        ": expected a numpy.random.Generator");
+    generator = g;
+    seed_known = -1;
+  }
+  // The seed of an environment's first unseeded reset: np_random's, if read before with a known
+  // seed, else one drawn from the OS (np_random then seeded with it).
+  std::uint64_t FirstSeed() {
+    if (!generator.is_none() && seed_known == 1) return seed;
+    const std::uint64_t s = EntropySeed();
+    if (generator.is_none()) Seed(s);
+    return s;
+  }
+  NpRandomState DeepCopy() const {
+    NpRandomState c = *this;
+    if (!generator.is_none()) c.generator = py::module_::import("copy").attr("deepcopy")(generator);
+    return c;
+  }
+  py::tuple State() const { return py::make_tuple(generator, seed_known, seed); }
+  static NpRandomState FromState(const py::tuple& t) {
+    NpRandomState r;
+    r.generator = t[0];
+    r.seed_known = t[1].cast<std::int64_t>();
+    r.seed = t[2].cast<std::uint64_t>();
+    return r;
+  }
+};
+
+// Gymnasium's reset options of CartPole and Acrobot: {"low": l, "high": h}, the bounds of the
+// uniform initial-state draw; a bound left out is the environment's own (reset_low /
+// reset_high). An empty dict is no options. Any other key, or a value that is not a real
+// number (a bool, a string), is refused naming it.
+std::optional<std::pair<double, double>> ResetBounds(const py::object& options,
+                                                     const std::string& name,
+                                                     const envs::EnvOptions& o) {
+  if (options.is_none()) return std::nullopt;
+  if (!py::isinstance<py::dict>(options))
+    throw base::Error("options = " + base::Excerpt(std::string(py::repr(options))) +
+                      ": expected a dict or None");
+  const py::dict d = py::reinterpret_borrow<py::dict>(options);
+  if (d.empty()) return std::nullopt;
+  double low = std::numeric_limits<double>::quiet_NaN(), high = low;
+  for (const auto& [key, text] : envs::ParameterValues(name, o)) {
+    if (key == "reset_low") low = std::stod(text);
+    if (key == "reset_high") high = std::stod(text);
+  }
+  for (const auto& [k, v] : d) {
+    const std::string key = py::str(k);
+    const std::string field = "options['" + key + "']";
+    if (key != "low" && key != "high")
+      throw base::Error(field + ": unknown reset option (known: low, high)");
+    const std::string shown = base::Excerpt(std::string(py::repr(v)));
+    if (PyBool_Check(v.ptr()) || PyUnicode_Check(v.ptr()) || PyBytes_Check(v.ptr()) ||
+        !PyNumber_Check(v.ptr()))
+      throw base::Error(field + " = " + shown + ": not a real number");
+    const double x = PyFloat_AsDouble(v.ptr());
+    if (PyErr_Occurred()) {
+      PyErr_Clear();
+      throw base::Error(field + " = " + shown + ": not a real number");
+    }
+    (key == "low" ? low : high) = x;
+  }
+  return std::make_pair(low, high);
+}
+
 // One environment. The observation array is created per call (a caller may keep it).
 class PyEnv {
  public:
   PyEnv(std::string name, envs::EnvOptions options)
       : name_(std::move(name)),
         options_(std::move(options)),
+        kwargs_(GivenKwargs(name_, options_)),
         env_(envs::MakeEnvironment(name_, options_)),
+        spec_(env_->spec()),
         float32_(Float32Observations(name_, options_)) {}
   PyEnv(const PyEnv& other)
       : name_(other.name_),
         render_mode_(other.render_mode_),
         options_(other.options_),
-        env_(other.env_->Clone()),
+        kwargs_(py::module_::import("copy").attr("deepcopy")(other.kwargs_)),
+        env_(other.env_ ? other.env_->Clone() : nullptr),
+        spec_(other.spec_),
         float32_(other.float32_),
-        seeded_(other.seeded_) {}
+        seeded_(other.seeded_),
+        closed_(other.closed_),
+        np_random_(other.np_random_.DeepCopy()) {}
 
-  const rl::Environment& env() const { return *env_; }
+  const rl::Environment& env() const {
+    CheckOpen("state / training");
+    return *env_;
+  }
   const std::string& name() const { return name_; }
   const envs::EnvOptions& options() const { return options_; }
+  const rl::EnvSpec& spec() const { return spec_; }
+  const py::dict& kwargs() const { return kwargs_; }
   bool float32() const { return float32_; }
+  bool closed() const { return closed_; }
+
+  // rkhs.Error "Env.WHAT: the environment is closed" after close().
+  void CheckOpen(const char* what) const {
+    if (closed_)
+      throw base::Error(std::string("Env.") + what + ": the environment '" + name_ +
+                        "' is closed (close() was called); make a new one with rkhs.make");
+  }
+  // Releases the environment (its memory); reset, step, render, state, set_state, clone and
+  // training then raise rkhs.Error. A second close() does nothing (as in Gymnasium).
+  void Close() {
+    closed_ = true;
+    env_.reset();
+  }
 
   // seed None: the next initial state of the environment's generator, or, on the first reset of
   // one never seeded, a seed drawn from the OS (as Gymnasium does), returned as info["seed"].
-  py::tuple Reset(const py::object& seed, const py::object& /*options*/) {
+  // options: {"low", "high"} (ResetBounds).
+  py::tuple Reset(const py::object& seed, const py::object& options) {
+    CheckOpen("reset");
+    const auto bounds = ResetBounds(options, name_, options_);
     py::dict info;
-    Eigen::VectorXd obs;
+    std::optional<std::uint64_t> s;
     if (!seed.is_none()) {
-      obs = env_->Reset(SeedValue(seed, "seed"));
-    } else if (seeded_) {
-      obs = env_->Reset();
-    } else {
-      const std::uint64_t drawn = EntropySeed();
-      obs = env_->Reset(drawn);
-      info["seed"] = drawn;
+      s = SeedValue(seed, "seed");
+    } else if (!seeded_) {
+      s = np_random_.FirstSeed();
+      info["seed"] = *s;
     }
+    Eigen::VectorXd obs;
+    if (bounds)
+      obs = env_->ResetInRange(s, bounds->first, bounds->second);
+    else
+      obs = s ? env_->Reset(*s) : env_->Reset();
+    if (!seed.is_none()) np_random_.Seed(*s);
     seeded_ = true;
     return py::make_tuple(Observation(obs), info);
   }
 
   // action: an integer in [0, A) (IntegerValue: 0.7, True and "1" are refused, not converted).
   py::tuple Step(const py::handle& action_value) {
-    const int action =
-        static_cast<int>(IntegerValue(action_value, "action", 0, env_->spec().num_actions));
-    const int d = env_->spec().obs_dim;
+    CheckOpen("step");
+    const int action = static_cast<int>(IntegerValue(action_value, "action", 0, spec_.num_actions));
+    const int d = spec_.obs_dim;
     scratch_.resize(d);
     const rl::StepOutcome r = env_->StepInto(action, scratch_);
     return py::make_tuple(Observation(scratch_), r.reward, r.terminated, r.truncated, py::dict());
@@ -157,14 +316,18 @@ class PyEnv {
   }
 
   py::object action_space() {
-    if (!action_space_) action_space_ = ActionSpace(env_->spec());
+    if (!action_space_) action_space_ = ActionSpace(spec_);
     return action_space_;
   }
   py::object observation_space() {
-    if (!observation_space_) observation_space_ = ObservationSpace(env_->spec(), float32_);
+    if (!observation_space_) observation_space_ = ObservationSpace(spec_, float32_);
     return observation_space_;
   }
-  rl::Environment& mutable_env() { return *env_; }
+  rl::Environment& mutable_env(const char* what) {
+    CheckOpen(what);
+    return *env_;
+  }
+  NpRandomState& np_random() { return np_random_; }
 
   // render_mode: None or "rgb_array" (cartpole, acrobot); refused otherwise, naming it.
   void set_render_mode(const py::object& mode) {
@@ -176,10 +339,12 @@ class PyEnv {
       throw base::Error("render_mode = 'rgb_array': environment '" + name_ +
                         "' has no pictures (rendering: cartpole, acrobot)");
     render_mode_ = "rgb_array";
+    kwargs_["render_mode"] = render_mode_;
   }
   const std::string& render_mode() const { return render_mode_; }
   // The current state as an H x W x 3 uint8 array (rgb_array), or None without a render mode.
   py::object Render() const {
+    CheckOpen("render");
     if (render_mode_.empty()) return py::none();
     const base::Image img = envs::RenderFrame(name_, options_, env_->state());
     py::array_t<std::uint8_t> a({static_cast<py::ssize_t>(img.height),
@@ -188,13 +353,61 @@ class PyEnv {
     return a;
   }
 
+  // pickle: (format, name, make's keywords, seeded, closed, the environment's state as a
+  // base::StateArchive (rl::Environment::TransferState), np_random). Unpickling builds the
+  // environment from the keywords and loads the state: it continues step for step, draw for draw.
+  py::tuple GetState() const {
+    py::bytes state("");
+    if (!closed_) {
+      base::StateArchive ar = base::StateArchive::ForSaving();
+      env_->TransferState(ar);
+      state = py::bytes(ar.bytes());
+    }
+    return py::make_tuple(kPickleFormat, name_, kwargs_, seeded_, closed_, state,
+                          np_random_.State());
+  }
+  static PyEnv FromState(const py::tuple& t) {
+    if (t.size() != 7 || !py::isinstance<py::str>(t[0]) ||
+        t[0].cast<std::string>() != kPickleFormat)
+      throw base::Error("pickled rkhs.Env: not a state of this version (expected format '" +
+                        std::string(kPickleFormat) + "')");
+    const std::string name = t[1].cast<std::string>();
+    py::dict kwargs = t[2].cast<py::dict>();
+    py::kwargs rest;
+    py::object mode = py::none();
+    for (const auto& [key, value] : kwargs) {
+      if (key.cast<std::string>() == "render_mode")
+        mode = py::reinterpret_borrow<py::object>(value);
+      else
+        rest[key] = value;
+    }
+    PyEnv env(name, EnvOptionsOf(name, std::nullopt, rest));
+    env.set_render_mode(mode);
+    env.seeded_ = t[3].cast<bool>();
+    if (t[4].cast<bool>()) {
+      env.Close();
+    } else {
+      const std::string bytes = t[5].cast<std::string>();
+      base::StateArchive ar = base::StateArchive::ForLoading(bytes, "pickled rkhs.Env");
+      env.env_->TransferState(ar);
+      ar.ExpectEnd();
+    }
+    env.np_random_ = NpRandomState::FromState(t[6].cast<py::tuple>());
+    return env;
+  }
+
  private:
+  static constexpr const char* kPickleFormat = "rkhs.Env/1";
   std::string name_;
   std::string render_mode_;
   envs::EnvOptions options_;
+  py::dict kwargs_;  // make's keywords as given (spec.kwargs; pickle rebuilds from them)
   std::unique_ptr<rl::Environment> env_;
+  rl::EnvSpec spec_;
   bool float32_;
   bool seeded_ = false;  // reset with a seed (given or drawn) at least once
+  bool closed_ = false;
+  NpRandomState np_random_;
   Eigen::VectorXd scratch_;
   py::object action_space_, observation_space_;
 };
@@ -207,7 +420,10 @@ constexpr int kMaxBox2dCopies = 65'536;
 class PyVectorEnv {
  public:
   PyVectorEnv(const std::string& name, const envs::EnvOptions& options, int num_envs)
-      : name_(name), options_(options), float32_(Float32Observations(name, options)) {
+      : name_(name),
+        options_(options),
+        kwargs_(GivenKwargs(name, options)),
+        float32_(Float32Observations(name, options)) {
     // Bounded by memory: a Box2D copy holds a world (about 15 KB; 10^6 copies took 14.6 GB),
     // an analytic copy a few hundred bytes.
     const bool box2d = options.backend == "box2d";
@@ -222,6 +438,7 @@ class PyVectorEnv {
     envs_.insert(envs_.begin(), std::move(first));
     needs_reset_.assign(envs_.size(), 0);
     started_ = false;
+    num_envs_ = num_envs;
     obs_.resize(spec_.obs_dim, num_envs);
   }
 
@@ -230,18 +447,38 @@ class PyVectorEnv {
   PyVectorEnv(PyVectorEnv&&) = default;
   PyVectorEnv& operator=(PyVectorEnv&&) = default;
 
-  int num_envs() const { return static_cast<int>(envs_.size()); }
+  int num_envs() const { return num_envs_; }
   const rl::EnvSpec& spec() const { return spec_; }
   const std::string& name() const { return name_; }
   const envs::EnvOptions& options() const { return options_; }
+  const py::dict& kwargs() const { return kwargs_; }
   bool float32() const { return float32_; }
+  bool closed() const { return closed_; }
+  NpRandomState& np_random() { return np_random_; }
+
+  void CheckOpen(const char* what) const {
+    if (closed_)
+      throw base::Error(std::string("VectorEnv.") + what + ": the environments are closed " +
+                        "(close() was called); make new ones with rkhs.make_vec");
+  }
+  // Releases the copies; reset and step then raise rkhs.Error. A second close() does nothing.
+  void Close() {
+    closed_ = true;
+    envs_.clear();
+    envs_.shrink_to_fit();
+    obs_.resize(0, 0);
+  }
 
   // seed: None (each environment draws its next initial state; on the first reset each copy
   // draws its own seed from the OS, returned as info["seed"]), an int s (environment i is reset
-  // with s + i, as Gymnasium's vector environments do) or one seed per environment.
-  py::tuple Reset(const py::object& seed) {
+  // with s + i, as Gymnasium's vector environments do; np_random seeded with s, as Gymnasium's
+  // VectorEnv.reset does) or one seed per environment. options: {"low", "high"} for every copy.
+  py::tuple Reset(const py::object& seed, const py::object& options) {
+    CheckOpen("reset");
+    const auto bounds = ResetBounds(options, name_, options_);
     const auto n = envs_.size();
     std::vector<std::uint64_t> seeds;
+    std::optional<std::uint64_t> int_seed;
     if (py::isinstance<py::int_>(seed) || PyBool_Check(seed.ptr()) ||
         (py::hasattr(seed, "__index__") && !py::hasattr(seed, "__len__"))) {
       const std::uint64_t s = SeedValue(seed, "seed");
@@ -252,6 +489,7 @@ class PyVectorEnv {
                           " environments; must be at most " +
                           std::to_string(std::numeric_limits<std::uint64_t>::max() - (n - 1)));
       for (std::size_t i = 0; i < n; ++i) seeds.push_back(s + i);
+      int_seed = s;
     } else if (!seed.is_none()) {
       if (PyUnicode_Check(seed.ptr()) || !py::isinstance<py::sequence>(seed))
         throw base::Error("seed = " + base::Excerpt(std::string(py::str(seed))) +
@@ -269,16 +507,23 @@ class PyVectorEnv {
       info["seed"] = py::array_t<std::uint64_t>(static_cast<py::ssize_t>(n), seeds.data());
     }
     for (std::size_t i = 0; i < n; ++i) {
-      obs_.col(static_cast<Eigen::Index>(i)) =
-          seeds.empty() ? envs_[i]->Reset() : envs_[i]->Reset(seeds[i]);
+      const auto col = static_cast<Eigen::Index>(i);
+      if (bounds)
+        obs_.col(col) = envs_[i]->ResetInRange(
+            seeds.empty() ? std::nullopt : std::optional<std::uint64_t>(seeds[i]), bounds->first,
+            bounds->second);
+      else
+        obs_.col(col) = seeds.empty() ? envs_[i]->Reset() : envs_[i]->Reset(seeds[i]);
       needs_reset_[i] = 0;
     }
+    if (int_seed) np_random_.Seed(*int_seed);
     started_ = true;
     seeded_ = true;
     return py::make_tuple(Observations(), info);
   }
 
   py::tuple Step(const py::object& action_values) {
+    CheckOpen("step");
     const auto n = static_cast<py::ssize_t>(envs_.size());
     if (!started_) throw base::Error("VectorEnv.step: call reset() first");
     RefuseBool(action_values, "actions");
@@ -299,13 +544,13 @@ class PyVectorEnv {
     bool* tr = truncated.mutable_data();
     std::vector<std::string> errors(static_cast<std::size_t>(n));
     {
-      py::gil_scoped_release release;
+      ReleasedGil release;
       // Each environment is stepped by one thread with its own state: results do not depend on
       // the thread count. A CartPole step is ~50 ns, so threads only break even near 16,000
       // copies (measured, 1 vs 2 threads: 17.2 vs 15.4e6 steps/s at 1,000 copies, 16.2 vs
       // 16.7e6 at 16,000); below kParallelEnvs one thread steps them all.
       constexpr py::ssize_t kParallelEnvs = 16384;
-#pragma omp parallel for schedule(static) if (n >= kParallelEnvs)
+#pragma omp parallel for num_threads(base::Threads()) schedule(static) if (n >= kParallelEnvs)
       for (py::ssize_t i = 0; i < n; ++i) {
         const auto k = static_cast<std::size_t>(i);
         try {
@@ -337,8 +582,8 @@ class PyVectorEnv {
     if (!action_space_)
       action_space_ = py::module_::import("rkhs.spaces")
                           .attr("MultiDiscrete")(py::array_t<std::int64_t>(
-                              py::ssize_t(envs_.size()),
-                              std::vector<std::int64_t>(envs_.size(), spec_.num_actions).data()));
+                              py::ssize_t(num_envs_),
+                              std::vector<std::int64_t>(num_envs_, spec_.num_actions).data()));
     return action_space_;
   }
   py::object single_action_space() { return ActionSpace(spec_); }
@@ -348,7 +593,59 @@ class PyVectorEnv {
   }
   py::object single_observation_space() { return ObservationSpace(spec_, float32_); }
 
+  // pickle: (format, name, make_vec's keywords, num_envs, started, seeded, closed, one
+  // base::StateArchive with the pending autoresets and every copy's TransferState in order, the
+  // last observations, np_random).
+  py::tuple GetState() const {
+    py::bytes state("");
+    if (!closed_) {
+      base::StateArchive ar = base::StateArchive::ForSaving();
+      std::vector<int> pending(needs_reset_.begin(), needs_reset_.end());
+      ar.Field("vector.needs_reset", pending);
+      Eigen::MatrixXd obs = obs_;
+      ar.Field("vector.obs", obs);
+      for (const auto& e : envs_) e->TransferState(ar);
+      state = py::bytes(ar.bytes());
+    }
+    return py::make_tuple(kPickleFormat, name_, kwargs_, num_envs_, started_, seeded_, closed_,
+                          state, np_random_.State());
+  }
+  static PyVectorEnv FromState(const py::tuple& t) {
+    if (t.size() != 9 || !py::isinstance<py::str>(t[0]) ||
+        t[0].cast<std::string>() != kPickleFormat)
+      throw base::Error("pickled rkhs.VectorEnv: not a state of this version (expected format '" +
+                        std::string(kPickleFormat) + "')");
+    const std::string name = t[1].cast<std::string>();
+    PyVectorEnv v(name, EnvOptionsOf(name, std::nullopt, t[2].cast<py::dict>()), t[3].cast<int>());
+    v.started_ = t[4].cast<bool>();
+    v.seeded_ = t[5].cast<bool>();
+    if (t[6].cast<bool>()) {
+      v.Close();
+    } else {
+      const std::string bytes = t[7].cast<std::string>();
+      base::StateArchive ar = base::StateArchive::ForLoading(bytes, "pickled rkhs.VectorEnv");
+      std::vector<int> pending;
+      ar.Field("vector.needs_reset", pending);
+      if (pending.size() != v.envs_.size())
+        throw base::Error("pickled rkhs.VectorEnv: " + std::to_string(pending.size()) +
+                          " autoreset flags for " + std::to_string(v.envs_.size()) +
+                          " environments");
+      for (std::size_t i = 0; i < pending.size(); ++i)
+        v.needs_reset_[i] = static_cast<char>(pending[i] != 0);
+      Eigen::MatrixXd obs;
+      ar.Field("vector.obs", obs);
+      if (obs.rows() != v.obs_.rows() || obs.cols() != v.obs_.cols())
+        throw base::Error("pickled rkhs.VectorEnv: the observations have the wrong shape");
+      v.obs_ = obs;
+      for (auto& e : v.envs_) e->TransferState(ar);
+      ar.ExpectEnd();
+    }
+    v.np_random_ = NpRandomState::FromState(t[8].cast<py::tuple>());
+    return v;
+  }
+
  private:
+  static constexpr const char* kPickleFormat = "rkhs.VectorEnv/1";
   static std::string ShapeText(const py::array& a) {
     std::string s = "(";
     for (py::ssize_t i = 0; i < a.ndim(); ++i)
@@ -370,12 +667,16 @@ class PyVectorEnv {
 
   std::string name_;
   envs::EnvOptions options_;
+  py::dict kwargs_;  // make_vec's keywords as given (spec.kwargs; pickle rebuilds from them)
   bool float32_;
   rl::EnvSpec spec_;
+  int num_envs_ = 0;
   std::vector<std::unique_ptr<rl::Environment>> envs_;
   std::vector<char> needs_reset_;
   bool started_ = false;
   bool seeded_ = false;  // every copy reset with a seed (given or drawn) at least once
+  bool closed_ = false;
+  NpRandomState np_random_;
   Eigen::MatrixXd obs_;  // obs_dim x num_envs: column i is environment i's observation
   py::object action_space_, observation_space_;
 };
@@ -385,7 +686,7 @@ class PyVectorEnv {
 // For train(env) (python_env.cpp): whether env is an rkhs.Env, and the C++ environment behind it.
 bool IsRkhsEnv(const py::handle& env) { return py::isinstance<PyEnv>(env); }
 const rl::Environment& EnvironmentOf(const py::object& env) {
-  return py::cast<const PyEnv&>(env).env();
+  return py::cast<const PyEnv&>(env).env();  // rkhs.Error for a closed one
 }
 
 py::object MakeEnvObject(const std::string& name, const envs::EnvOptions& options) {
@@ -395,15 +696,20 @@ py::object MakeEnvObject(const std::string& name, const envs::EnvOptions& option
 void BindEnvs(py::module_& m) {
   const std::string env_fields = FieldsDoc(envs::EnvOptionFields());
   py::class_<PyEnv>(m, "Env",
-                    "An environment of the registry with Gymnasium's API: reset(seed=None) -> "
-                    "(obs, info), step(action) -> (obs, reward, terminated, truncated, info), "
-                    "action_space, observation_space. Build it with rkhs.make.")
+                    "An environment of the registry with Gymnasium's API: reset(seed=None, "
+                    "options=None) -> (obs, info), step(action) -> (obs, reward, terminated, "
+                    "truncated, info), action_space, observation_space, spec, np_random, "
+                    "close(); pickle and copy.deepcopy continue it exactly. Build it with "
+                    "rkhs.make.")
       .def("reset", &PyEnv::Reset, py::kw_only(), py::arg("seed") = py::none(),
            py::arg("options") = py::none(),
            "Reseeds with `seed` (an int) and draws an initial state, or (seed=None) draws the "
            "next initial state from the environment's own generator; the first reset of an "
            "environment never seeded draws its seed from the OS's entropy (as Gymnasium does) "
-           "and returns it as info['seed']. Returns (obs, info).")
+           "and returns it as info['seed']. options: None or Gymnasium's {'low': l, 'high': h} "
+           "of CartPole and Acrobot (every component of the initial state ~ U[low, high); a "
+           "bound left out is the environment's reset_low / reset_high); any other key raises "
+           "rkhs.Error naming it. Returns (obs, info).")
       .def("step", &PyEnv::Step, py::arg("action"),
            "Advances one step: (obs, reward, terminated, truncated, {}). action: an integer in "
            "[0, n) (a Python or NumPy integer; a whole float); a bool, a fractional float or a "
@@ -411,9 +717,25 @@ void BindEnvs(py::module_& m) {
       .def_property_readonly("action_space", &PyEnv::action_space)
       .def_property_readonly("observation_space", &PyEnv::observation_space)
       .def_property_readonly(
-          "spec", [](const PyEnv& e) { return SpecDict(e.name(), e.options(), e.env().spec()); })
+          "spec",
+          [](const PyEnv& e) { return SpecObject(e.name(), e.options(), e.spec(), e.kwargs()); },
+          "Gymnasium's EnvSpec (rkhs.EnvSpec): id ('rkhs/CartPole-v1'), max_episode_steps, "
+          "reward_threshold, kwargs (make's keywords), ...; its items are the description "
+          "`rkhs env info` prints (spec['state_names'], spec['parameters'], ...).")
+      .def_property(
+          "np_random", [](PyEnv& e) { return e.np_random().Generator(); },
+          [](PyEnv& e, const py::object& g) { e.np_random().Assign(g); },
+          "Gymnasium's np_random: a numpy.random.Generator seeded from every reset seed "
+          "(Generator(PCG64(SeedSequence(seed))), as gymnasium.utils.seeding.np_random); read "
+          "before any reset it is seeded from the OS, and that seed then also seeds the first "
+          "unseeded reset. The environment's own draws come from its C++ generator; np_random is "
+          "for the caller's (wrappers', agents') randomness.")
+      .def_property_readonly(
+          "np_random_seed", [](PyEnv& e) { return e.np_random().SeedObject(); },
+          "The seed of np_random (the last reset seed, given or drawn); -1 after np_random was "
+          "assigned a Generator.")
       .def_property_readonly("name", &PyEnv::name)
-      .def_property_readonly("backend", [](const PyEnv& e) { return e.env().spec().backend; })
+      .def_property_readonly("backend", [](const PyEnv& e) { return e.spec().backend; })
       .def_property_readonly("options",
                              [](const PyEnv& e) { return EnvOptionsDict(e.name(), e.options()); })
       .def_property_readonly(
@@ -422,14 +744,27 @@ void BindEnvs(py::module_& m) {
       .def(
           "set_state",
           [](PyEnv& e, const Eigen::VectorXd& s) {
-            e.mutable_env().SetState(s);
-            return e.Observation(e.env().Observation());
+            rl::Environment& env = e.mutable_env("set_state");
+            env.SetState(s);
+            return e.Observation(env.Observation());
           },
           py::arg("state"), "Starts an episode from `state`; returns its observation.")
       .def(
-          "clone", [](const PyEnv& e) { return PyEnv(e); },
-          "An independent deep copy (state, generator, episode flags).")
-      .def("close", [](const PyEnv&) {})
+          "clone",
+          [](const PyEnv& e) {
+            e.CheckOpen("clone");
+            return PyEnv(e);
+          },
+          "An independent deep copy (state, generator, episode flags, np_random).")
+      .def(
+          "__deepcopy__", [](const PyEnv& e, const py::object&) { return PyEnv(e); },
+          py::arg("memo"), "copy.deepcopy: clone() (a closed environment copies as closed).")
+      .def(py::pickle([](const PyEnv& e) { return e.GetState(); },
+                      [](const py::tuple& t) { return PyEnv::FromState(t); }))
+      .def("close", &PyEnv::Close,
+           "Releases the environment; reset, step, render, state, set_state, clone and training "
+           "on it then raise rkhs.Error. Closing twice does nothing.")
+      .def_property_readonly("closed", &PyEnv::closed)
       .def_property_readonly("unwrapped", [](py::object self) { return self; })
       .def_property_readonly("render_mode",
                              [](const PyEnv& e) -> py::object {
@@ -452,7 +787,8 @@ void BindEnvs(py::module_& m) {
                                return d;
                              })
       .def("__repr__", [](const PyEnv& e) {
-        return "rkhs.Env('" + e.name() + "', backend='" + e.env().spec().backend + "')";
+        return "rkhs.Env('" + e.name() + "', backend='" + e.spec().backend + "'" +
+               (e.closed() ? ", closed" : "") + ")";
       });
 
   py::class_<PyVectorEnv>(m, "VectorEnv",
@@ -460,10 +796,12 @@ void BindEnvs(py::module_& m) {
                           "over the environments, the GIL released), with Gymnasium 1.x's "
                           "'next-step' autoreset. Build it with rkhs.make_vec.")
       .def("reset", &PyVectorEnv::Reset, py::kw_only(), py::arg("seed") = py::none(),
-           "seed: None, an int s (environment i gets s + i) or a list of num_envs seeds. Returns "
-           "(obs of shape (num_envs, obs_dim), info). The first reset with seed=None draws one "
-           "seed per copy from the OS's entropy (the copies differ), returned as info['seed'] "
-           "(a uint64 array).")
+           py::arg("options") = py::none(),
+           "seed: None, an int s (environment i gets s + i; np_random is seeded with s) or a "
+           "list of num_envs seeds. options: None or {'low': l, 'high': h} for every copy (as "
+           "Env.reset). Returns (obs of shape (num_envs, obs_dim), info). The first reset with "
+           "seed=None draws one seed per copy from the OS's entropy (the copies differ), "
+           "returned as info['seed'] (a uint64 array).")
       .def("step", &PyVectorEnv::Step, py::arg("actions"),
            "actions: num_envs integers (a list or an integer array; whole floats pass, fractional "
            "floats and bools raise rkhs.Error naming the element). Returns (obs, rewards, "
@@ -476,9 +814,29 @@ void BindEnvs(py::module_& m) {
       .def_property_readonly("single_action_space", &PyVectorEnv::single_action_space)
       .def_property_readonly("observation_space", &PyVectorEnv::observation_space)
       .def_property_readonly("single_observation_space", &PyVectorEnv::single_observation_space)
-      .def_property_readonly(
-          "spec", [](const PyVectorEnv& e) { return SpecDict(e.name(), e.options(), e.spec()); })
-      .def("close", [](const PyVectorEnv&) {})
+      .def_property_readonly("spec",
+                             [](const PyVectorEnv& e) {
+                               return SpecObject(e.name(), e.options(), e.spec(), e.kwargs());
+                             })
+      .def_property(
+          "np_random", [](PyVectorEnv& e) { return e.np_random().Generator(); },
+          [](PyVectorEnv& e, const py::object& g) { e.np_random().Assign(g); },
+          "Gymnasium's VectorEnv.np_random: seeded by reset(seed=int), from the OS when read "
+          "before.")
+      .def_property_readonly("np_random_seed",
+                             [](PyVectorEnv& e) { return e.np_random().SeedObject(); })
+      .def(
+          "__deepcopy__",
+          [](const PyVectorEnv& e, const py::object&) {
+            return PyVectorEnv::FromState(e.GetState());
+          },
+          py::arg("memo"), "copy.deepcopy: through the pickled state (every copy continues).")
+      .def(py::pickle([](const PyVectorEnv& e) { return e.GetState(); },
+                      [](const py::tuple& t) { return PyVectorEnv::FromState(t); }))
+      .def("close", &PyVectorEnv::Close,
+           "Releases the copies; reset and step then raise rkhs.Error. Closing twice does "
+           "nothing.")
+      .def_property_readonly("closed", &PyVectorEnv::closed)
       .def_property_readonly("metadata", [](const PyVectorEnv&) {
         py::dict d;
         d["autoreset_mode"] = "next-step";
@@ -487,7 +845,8 @@ void BindEnvs(py::module_& m) {
 
   m.def(
       "make",
-      [](const std::string& name, const std::optional<py::dict>& options, const py::kwargs& kw) {
+      [](const std::string& id, const std::optional<py::dict>& options, const py::kwargs& kw) {
+        const std::string name = envs::ResolveEnvironmentName(id);
         // render_mode is Gymnasium's keyword, not an environment option.
         py::kwargs rest;
         py::object mode = py::none();
@@ -502,16 +861,19 @@ void BindEnvs(py::module_& m) {
         return env;
       },
       py::arg("name"), py::arg("options") = py::none(),
-      KeepDoc("Builds environment `name` (cartpole, acrobot, bandit) as gym.make does (TimeLimit "
-              "included). render_mode='rgb_array' (cartpole, acrobot) makes env.render() return "
-              "the picture of the current state. Options (keywords or a dict; keys that do not "
-              "apply to the environment "
-              "must keep their defaults):\n" +
+      KeepDoc("Builds environment `name` (cartpole, acrobot, bandit, or their ids CartPole-v1, "
+              "Acrobot-v1, Bandit-v0, with or without the namespace 'rkhs/') as gym.make does "
+              "(TimeLimit included). The keywords set every constant `rkhs env info` lists "
+              "(make('CartPole-v1', gravity=9.8, masspole=0.2)); a bad value raises rkhs.Error "
+              "naming the key. render_mode='rgb_array' (cartpole, acrobot) makes env.render() "
+              "return the picture of the current state. Options (keywords or a dict; keys that "
+              "do not apply to the environment must keep their defaults):\n" +
               env_fields));
   m.def(
       "make_vec",
-      [](const std::string& name, int num_envs, const std::optional<py::dict>& options,
+      [](const std::string& id, int num_envs, const std::optional<py::dict>& options,
          const py::kwargs& kw) {
+        const std::string name = envs::ResolveEnvironmentName(id);
         return PyVectorEnv(name, EnvOptionsOf(name, options, kw), num_envs);
       },
       py::arg("name"), py::arg("num_envs"), py::arg("options") = py::none(),
@@ -533,7 +895,7 @@ void BindEnvs(py::module_& m) {
         auto env = e.env().Clone();
         Eigen::VectorXd obs(env->spec().obs_dim);
         env->Reset(0);
-        py::gil_scoped_release release;
+        ReleasedGil release;
         const auto t0 = std::chrono::steady_clock::now();
         for (std::int64_t i = 0; i < steps; ++i) {
           const rl::StepOutcome o =

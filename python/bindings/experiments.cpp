@@ -27,7 +27,7 @@ py::dict RunConfig(const std::string& config, const std::string& results, int jo
   experiments::SweepOptions o;
   o.results = results;
   o.jobs = sweep ? jobs : 1;
-  o.threads_per_run = threads > 0 ? threads : std::max(1, omp_get_max_threads() / o.jobs);
+  o.threads_per_run = threads > 0 ? threads : std::max(1, base::Threads() / o.jobs);
   o.shard = experiments::ParseShard(shard);
   o.progress = progress;
   o.rerun_changed = rerun_changed;
@@ -35,7 +35,7 @@ py::dict RunConfig(const std::string& config, const std::string& results, int jo
   std::vector<experiments::RunSpec> runs;
   experiments::SweepResult r;
   {
-    py::gil_scoped_release release;
+    ReleasedGil release;
     r = experiments::RunConfigFile(config, overrides, o, sweep, &runs);
   }
   py::dict d;

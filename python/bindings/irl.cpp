@@ -241,7 +241,7 @@ void BindIrl(py::module_& m) {
         const Matrix r = rewards ? *rewards : mdp.Rewards();
         tabular::SoftValues s;
         {
-          py::gil_scoped_release release;
+          ReleasedGil release;
           s = tabular::SolveSoftValues(mdp, r, o);
         }
         return SoftValuesDict(s);
@@ -281,7 +281,7 @@ void BindIrl(py::module_& m) {
         const Eigen::VectorXd t0 = ThetaOr(mdp, theta0);
         irl::DualNewtonReport r;
         {
-          py::gil_scoped_release release;
+          ReleasedGil release;
           r = irl::MinimizeDualNewton(mdp, t0);
         }
         return NewtonDict(r);
@@ -298,7 +298,7 @@ void BindIrl(py::module_& m) {
         const Eigen::VectorXd t0 = ThetaOr(mdp, theta0);
         irl::RewardUpdateReport r;
         {
-          py::gil_scoped_release release;
+          ReleasedGil release;
           double gs = 0.0;
           if (g_star) {
             gs = *g_star;

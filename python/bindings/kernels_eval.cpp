@@ -192,7 +192,7 @@ void BindKernelsAndEval(py::module_& m) {
             FArray g = OutputArray(out, X.rows(), Yr.rows());
             auto G = MapOf(g);
             {
-              py::gil_scoped_release release;
+              ReleasedGil release;
               k.Gram(X, Yr, G);
             }
             return g;
@@ -289,7 +289,7 @@ void BindKernelsAndEval(py::module_& m) {
             const kernels::StateActionKernel sak(kernel, data.num_actions);
             eval::SolveReport report;
             {
-              py::gil_scoped_release release;
+              ReleasedGil release;
               report = k.krr.Fit(data, sak);  // throws on invalid input: nothing is marked fitted
             }
             k.kernel = kernel.params();
@@ -305,7 +305,7 @@ void BindKernelsAndEval(py::module_& m) {
           "predict",
           [](const PyKrr& k, const ConstRef& states, const Eigen::VectorXi& actions) {
             CheckFitted(k);
-            py::gil_scoped_release release;
+            ReleasedGil release;
             return k.krr.Predict(states, actions);
           },
           py::arg("states"), py::arg("actions"), "Q_hat(s_i, a_i) at raw states.")
@@ -313,7 +313,7 @@ void BindKernelsAndEval(py::module_& m) {
           "predict_all_actions",
           [](const PyKrr& k, const ConstRef& states) {
             CheckFitted(k);
-            py::gil_scoped_release release;
+            ReleasedGil release;
             return k.krr.PredictAllActions(states);
           },
           py::arg("states"), "Q_hat(s_i, a) for every action: n x A.")
@@ -369,7 +369,7 @@ void BindKernelsAndEval(py::module_& m) {
         PyKrr k{eval::FixedPointKrr(o), kp, true};
         const kernels::StateActionKernel sak(kernels::Kernel(kp), t->num_actions);
         {
-          py::gil_scoped_release release;
+          ReleasedGil release;
           k.krr.Fit(*t, sak);
         }
         return k;

@@ -9,6 +9,7 @@
 #include "options.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/limits.hpp"
+#include "rkhs/base/threads.hpp"
 
 namespace py = pybind11;
 
@@ -25,13 +26,31 @@ PYBIND11_MODULE(_rkhs, m) {
         if (n < 1 || n > rkhs::base::kMaxThreads)
           throw rkhs::base::Error("threads = " + std::to_string(n) + ": must be in [1, " +
                                   std::to_string(rkhs::base::kMaxThreads) + "]");
-        omp_set_num_threads(n);
+        rkhs::base::SetThreads(n);
       },
       py::arg("threads"),
-      "OpenMP threads of the C++ code (results do not depend on it; `rkhs ... --threads`).");
+      "Threads of the C++ code's parallel regions, process-wide: every Python thread's calls "
+      "use them (rkhs::base::SetThreads, the owner `rkhs ... --threads` sets too; results do not "
+      "depend on it).");
   m.def(
-      "get_num_threads", [] { return omp_get_max_threads(); },
-      "OpenMP threads the C++ code uses (OMP_NUM_THREADS or the cores by default).");
+      "get_num_threads", [] { return rkhs::base::Threads(); },
+      "Threads the C++ code's parallel regions use: set_num_threads's count, else "
+      "OMP_NUM_THREADS or the cores.");
+  // For the tests of the process-wide count: the team size of a parallel region of the toolkit
+  // started by the calling thread, and the OpenMP count (what Eigen reads) inside a call.
+  m.def("_threads_seen", [] {
+    int team = 0, eigen = 0;
+    {
+      rkhs::python::ReleasedGil release;
+      eigen = omp_get_max_threads();
+#pragma omp parallel num_threads(rkhs::base::Threads())
+      {
+#pragma omp single
+        team = omp_get_num_threads();
+      }
+    }
+    return py::make_tuple(team, eigen);
+  });
   // For the tests of zero-copy inputs: the address the C++ side sees for a float64 matrix
   // argument (the same conversion every matrix parameter uses). A Fortran-ordered float64
   // array arrives without a copy; anything else is converted into a temporary.

@@ -14,9 +14,18 @@
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/options.hpp"
+#include "rkhs/base/threads.hpp"
 
 namespace rkhs::python {
 namespace py = pybind11;
+
+/// What every call that runs C++ work holds: the GIL released, and the calling thread's OpenMP
+/// count (Eigen's threaded products read it) set to the toolkit's process-wide count, so that a
+/// call from any Python thread follows rkhs.set_num_threads (base::CallerThreads).
+struct ReleasedGil {
+  base::CallerThreads threads;
+  py::gil_scoped_release gil;
+};
 
 /// The schema text form of a Python value (bool, int, float, str, or a sequence of reals).
 /// Throws rkhs::Error naming `key` for any other type.

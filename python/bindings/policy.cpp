@@ -191,7 +191,7 @@ py::object Predict(const rl::StochasticPolicy& pi, Eigen::Index obs_dim, const p
   {
     const double* data = x.data();
     auto out = actions.mutable_unchecked<1>();
-    py::gil_scoped_release release;
+    ReleasedGil release;
     Eigen::VectorXd probs(pi.num_actions());
     for (Eigen::Index i = 0; i < n; ++i) {
       const Eigen::Map<const Eigen::VectorXd> s(data + i * d, d);
@@ -300,7 +300,7 @@ TrainResultOf<Summary> TrainFromPython(const py::object& env, const py::object& 
   TrainResultOf<Summary> result;
   std::exception_ptr failure;
   {
-    py::gil_scoped_release release;
+    ReleasedGil release;
     try {
       result.summary = train(environment);
     } catch (...) {
@@ -373,18 +373,6 @@ struct PyPpoClip {
   std::optional<search::MlpPolicy> policy;
 };
 
-// omp_set_num_threads(n) for the calling thread until the end of the scope.
-class ScopedThreads {
- public:
-  explicit ScopedThreads(int n) : saved_(omp_get_max_threads()) { omp_set_num_threads(n); }
-  ~ScopedThreads() { omp_set_num_threads(saved_); }
-  ScopedThreads(const ScopedThreads&) = delete;
-  ScopedThreads& operator=(const ScopedThreads&) = delete;
-
- private:
-  int saved_;
-};
-
 // A trainer's class: Py(options=None, **options) over `schema`, .options, and .policy (the policy
 // of the last train(); Py(o) sets its member options, train() its policy). Returns the class.
 template <typename Py, typename O>
@@ -415,14 +403,14 @@ void BindPolicy(py::module_& m) {
       .def(
           "logits",
           [](const policy::SoftmaxPolicy& p, const Eigen::Ref<const Eigen::MatrixXd>& states) {
-            py::gil_scoped_release release;
+            ReleasedGil release;
             return p.Logits(states);
           },
           py::arg("states"), "f(s_i, a): n x A at raw states.")
       .def(
           "probabilities",
           [](const policy::SoftmaxPolicy& p, const Eigen::Ref<const Eigen::MatrixXd>& states) {
-            py::gil_scoped_release release;
+            ReleasedGil release;
             return p.Probabilities(states);
           },
           py::arg("states"), "pi(a | s_i): n x A, rows sum to 1.")
@@ -445,7 +433,7 @@ void BindPolicy(py::module_& m) {
       .def(
           "save",
           [](const policy::SoftmaxPolicy& p, const std::string& path) {
-            py::gil_scoped_release release;
+            ReleasedGil release;
             p.Save(path);
           },
           py::arg("path"),
@@ -454,7 +442,7 @@ void BindPolicy(py::module_& m) {
       .def_static(
           "load",
           [](const std::string& path) {
-            py::gil_scoped_release release;
+            ReleasedGil release;
             return policy::SoftmaxPolicy::Load(path);
           },
           py::arg("path"),
@@ -480,7 +468,7 @@ void BindPolicy(py::module_& m) {
             if (states.cols() != p.net().input_dim())
               throw base::Error("logits: states of dimension " + std::to_string(states.cols()) +
                                 ", the policy's " + std::to_string(p.net().input_dim()));
-            py::gil_scoped_release release;
+            ReleasedGil release;
             return Eigen::MatrixXd(p.net().Evaluate(states.transpose()).transpose());
           },
           py::arg("states"), "The network's outputs at raw states: n x A.")
@@ -495,14 +483,14 @@ void BindPolicy(py::module_& m) {
       .def(
           "save",
           [](const search::MlpPolicy& p, const std::string& path) {
-            py::gil_scoped_release release;
+            ReleasedGil release;
             p.Save(path);
           },
           py::arg("path"), "Writes the policy file (kind ppo-clip-mlp) atomically.")
       .def_static(
           "load",
           [](const std::string& path) {
-            py::gil_scoped_release release;
+            ReleasedGil release;
             return search::MlpPolicy::Load(path);
           },
           py::arg("path"), "The policy of a policy file of kind ppo-clip-mlp.")
@@ -595,7 +583,7 @@ void BindPolicy(py::module_& m) {
             double mean = 0.0;
             std::exception_ptr failure;
             {
-              py::gil_scoped_release release;
+              ReleasedGil release;
               try {
                 mean = policy::RkhsPpo::Evaluate(pi, e.env(), episodes, seed, greedy);
               } catch (...) {
@@ -663,7 +651,7 @@ void BindPolicy(py::module_& m) {
                 [&](rl::Callback<search::PpoClipIteration>* c) { trainer.AddCallback(c); },
                 [&](const TrainingEnvironment& e) {
                   // A Python environment's copies take the GIL in turn: stepped one at a time.
-                  std::optional<ScopedThreads> one;
+                  std::optional<base::ThreadsOverride> one;
                   if (e.calls_python()) one.emplace(1);
                   return trainer.Train(e.env());
                 },

@@ -19,7 +19,8 @@ from ._rkhs import *  # noqa: F401,F403  (the extension's public names)
 from ._rkhs import Error, __version__  # __version__: project()'s version in CMakeLists.txt
 from . import spaces
 from .spaces import Box, Discrete, MultiDiscrete
+from .spec import EnvSpec
 from .env_checker import check_env
 
 __all__ = [name for name in dir(_rkhs) if not name.startswith("_")] + [
-    "spaces", "Box", "Discrete", "MultiDiscrete", "check_env", "Error"]
+    "spaces", "Box", "Discrete", "MultiDiscrete", "EnvSpec", "check_env", "Error"]

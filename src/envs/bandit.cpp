@@ -5,6 +5,7 @@
 
 #include "internal.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/state_archive.hpp"
 #include "rkhs/envs/limits.hpp"
 #include "rkhs/envs/registry.hpp"
 
@@ -81,6 +82,15 @@ std::unique_ptr<rl::Environment> BernoulliBandit::Clone() const {
   return std::make_unique<BernoulliBandit>(*this);
 }
 
+void BernoulliBandit::TransferState(base::StateArchive& ar) {
+  ar.Field("bandit.rng", rng_);
+  ar.Field("bandit.ready", ready_);
+  ar.Field("bandit.terminated", terminated_);
+  ar.Field("bandit.last_regret", last_regret_);
+  ar.Field("bandit.cumulative_regret", cumulative_regret_);
+  ar.Field("bandit.pulls", pulls_);
+}
+
 double BernoulliBandit::Regret(int arm) const {
   rl::CheckAction(arm, options_.num_arms);
   return optimal_value() - probabilities_(arm);
@@ -131,6 +141,7 @@ const base::OptionSchema<BanditParameters>& BanditParameters::Schema() {
 EnvironmentEntry BanditEntry() {
   EnvironmentEntry e;
   e.name = "bandit";
+  e.id = "Bandit-v0";
   e.description =
       "K-armed Bernoulli bandit (seed 004): one-step episodes, reward 1 with the pulled arm's "
       "probability";

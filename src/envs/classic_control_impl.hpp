@@ -7,6 +7,7 @@
 #include <utility>
 
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/state_archive.hpp"
 #include "rkhs/envs/classic_control.hpp"
 
 namespace rkhs::envs {
@@ -101,6 +102,35 @@ Eigen::VectorXd ClassicControl<Task, Dynamics>::Reset() {
   ready_ = true;
   terminated_ = false;
   return Observation();
+}
+
+template <typename Task, typename Dynamics>
+Eigen::VectorXd ClassicControl<Task, Dynamics>::ResetInRange(std::optional<std::uint64_t> seed,
+                                                             double low, double high) {
+  rl::CheckResetRange(low, high);
+  if (seed) rng_ = base::MakeGenerator(*seed);
+  Params p = options_.params;
+  p.reset_low = low;
+  p.reset_high = high;
+  state_ = Task::ResetState(p, rng_);
+  ready_ = true;
+  terminated_ = false;
+  return Observation();
+}
+
+template <typename Task, typename Dynamics>
+void ClassicControl<Task, Dynamics>::TransferState(base::StateArchive& ar) {
+  Eigen::VectorXd state = state_;
+  ar.Field("classic.state", state);
+  ar.Field("classic.rng", rng_);
+  ar.Field("classic.ready", ready_);
+  ar.Field("classic.terminated", terminated_);
+  if (ar.loading()) {
+    if (state.size() != 4)
+      throw Error(ar.source() + ": classic.state has " + std::to_string(state.size()) +
+                  " entries: must have 4");
+    state_ = state;
+  }
 }
 
 template <typename Task, typename Dynamics>

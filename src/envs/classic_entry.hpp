@@ -127,6 +127,7 @@ template <typename Task, typename P>
 EnvironmentEntry ClassicEntry(std::string description, std::vector<EnvBackend> backends) {
   EnvironmentEntry e;
   e.name = Task::kName;
+  e.id = Task::kGymnasiumId;
   e.description = std::move(description);
   e.parameters = EnvParameterSchema::Of<P>();
   e.backends = std::move(backends);

@@ -126,6 +126,26 @@ const EnvironmentEntry& FindEnvironment(const std::string& name) {
   throw Error("env = " + name + ": unknown (known: " + JoinComma(EnvironmentNames()) + ")");
 }
 
+std::string EnvironmentId(const std::string& name) {
+  const EnvironmentEntry& e = FindEnvironment(name);
+  return e.id.empty() ? e.name + "-v0" : e.id;
+}
+
+std::string ResolveEnvironmentName(const std::string& name_or_id) {
+  const std::string prefix = "rkhs/";
+  const std::string bare =
+      name_or_id.rfind(prefix, 0) == 0 ? name_or_id.substr(prefix.size()) : name_or_id;
+  std::vector<std::string> known;
+  for (const auto& e : Environments()) {
+    if (e.name == name_or_id) return e.name;
+    const std::string id = EnvironmentId(e.name);
+    if (id == bare) return e.name;
+    known.push_back(e.name + " (" + id + ")");
+  }
+  throw Error("env = " + name_or_id + ": unknown (known: " + JoinComma(known) +
+              "; an id may carry the namespace 'rkhs/')");
+}
+
 const EnvBackend& FindBackend(const std::string& name, const std::string& backend) {
   const EnvironmentEntry& entry = FindEnvironment(name);
   for (const auto& b : entry.backends) {

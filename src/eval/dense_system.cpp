@@ -10,6 +10,7 @@
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/memory.hpp"
+#include "rkhs/base/threads.hpp"
 #include "solvers/solver_common.hpp"
 
 namespace rkhs::eval::internal {
@@ -99,7 +100,7 @@ void AssembleDense(const KrrProblem& p, const kernels::StateActionKernel& kernel
       tiles.push_back({b, p.BlockBegin(b) + c, std::min(kAssemblyColumns, p.BlockSize(b) - c)});
   }
   const Eigen::Index num_tiles = static_cast<Eigen::Index>(tiles.size());
-#pragma omp parallel if (n >= 1024)
+#pragma omp parallel num_threads(base::Threads()) if (n >= 1024)
   {
     Eigen::MatrixXd ktile(kAssemblyRows, kAssemblyColumns);
     Eigen::MatrixXd ctile(kAssemblyRows, kAssemblyColumns);

@@ -6,6 +6,7 @@
 
 #include "rkhs/base/comm.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/threads.hpp"
 
 namespace rkhs::eval::internal {
 namespace {
@@ -31,14 +32,14 @@ void DenseOperator::Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
     return;
   }
   if (partial_.rows() != n || partial_.cols() != chunks) partial_.resize(n, chunks);
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for num_threads(base::Threads()) schedule(static)
   for (Eigen::Index c = 0; c < chunks; ++c) {
     const Eigen::Index c0 = c * kDenseColumnChunk;
     const Eigen::Index w = std::min(kDenseColumnChunk, m - c0);
     partial_.col(c).noalias() = matrix_.middleCols(c0, w) * x.segment(c0, w);
   }
   // Fixed-order reduction, parallel over rows.
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for num_threads(base::Threads()) schedule(static)
   for (Eigen::Index r0 = 0; r0 < n; r0 += kDenseRowChunk) {
     const Eigen::Index len = std::min(kDenseRowChunk, n - r0);
     auto out = y.segment(r0, len);
@@ -108,13 +109,13 @@ Eigen::Ref<Eigen::VectorXd> MatrixFreeOperator::TaskOutput(const Task& task) con
 void MatrixFreeOperator::Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
                                Eigen::Ref<Eigen::VectorXd> y) const {
   const KrrProblem& p = problem_;
-  const int threads = omp_get_max_threads();
+  const int threads = base::Threads();
   const bool single = precision_ == kSingle;
   if (single) x_single_ = x.cast<float>();
   if (static_cast<int>(tiles_.size()) < threads) tiles_.resize(threads);
   const Eigen::Index first = first_task_, num_tasks = last_task_;
 
-#pragma omp parallel if (evaluations_ >= kParallelWork)
+#pragma omp parallel num_threads(threads) if (evaluations_ >= kParallelWork)
   {
     Eigen::MatrixXd& tile = tiles_[omp_get_thread_num()];
     if (!single && (tile.rows() != kRowChunk || tile.cols() != kColumnTile))

@@ -31,6 +31,7 @@
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/input_file.hpp"
 #include "rkhs/base/process.hpp"
+#include "rkhs/base/threads.hpp"
 
 namespace rkhs::experiments {
 namespace fs = std::filesystem;
@@ -617,8 +618,9 @@ SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& d
   };
   std::atomic<std::size_t> next{0};
   auto worker = [&] {
-    // The OpenMP thread count is a per-thread setting: each worker sets its own.
-    omp_set_num_threads(options.threads_per_run);
+    // Every run of the sweep with threads_per_run threads: the worker's override of the
+    // process-wide count (base/threads.hpp), restored when it returns.
+    const base::ThreadsOverride threads(options.threads_per_run);
     for (;;) {
       const std::size_t k = next.fetch_add(1);
       if (k >= todo.size()) return;
@@ -749,9 +751,7 @@ SweepResult RunSweep(const std::vector<RunSpec>& runs, const ExperimentDriver& d
   };
   const int workers = std::max(1, std::min<int>(options.jobs, static_cast<int>(todo.size())));
   if (workers == 1) {
-    const int saved = omp_get_max_threads();
     worker();
-    omp_set_num_threads(saved);
   } else {
     std::vector<std::thread> pool;
     for (int w = 0; w < workers; ++w) pool.emplace_back(worker);

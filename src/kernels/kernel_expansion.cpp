@@ -4,6 +4,7 @@
 #include <string>
 
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/threads.hpp"
 
 namespace rkhs::kernels {
 namespace {
@@ -27,7 +28,7 @@ Eigen::MatrixXd KernelExpansion::EvaluateAllActions(
   Eigen::MatrixXd C = Eigen::MatrixXd::Zero(size(), A);
   for (Eigen::Index j = 0; j < size(); ++j) C(j, center_actions[j]) = coefficients[j];
   const Eigen::Index num_chunks = (n + kChunk - 1) / kChunk;
-#pragma omp parallel
+#pragma omp parallel num_threads(base::Threads())
   {
     Eigen::MatrixXd G;
 #pragma omp for schedule(static)

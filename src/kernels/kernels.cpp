@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/threads.hpp"
 
 namespace rkhs::kernels {
 namespace {
@@ -721,7 +722,7 @@ void Kernel::Gram(const Eigen::Ref<const Eigen::MatrixXd>& X,
   const int dim = static_cast<int>(X.cols());
 
   if (params_.type == KernelType::kDelta) {
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for num_threads(base::Threads()) schedule(static)
     for (Eigen::Index j = 0; j < m; ++j)
       for (Eigen::Index i = 0; i < n; ++i)
         G(i, j) = (X.row(i).array() == Y.row(j).array()).all() ? 1.0 : 0.0;
@@ -737,7 +738,7 @@ void Kernel::Gram(const Eigen::Ref<const Eigen::MatrixXd>& X,
     const Eigen::VectorXd xn = Xs.rowwise().squaredNorm().array() + b2;
     const Eigen::VectorXd yn = Ys.rowwise().squaredNorm().array() + b2;
     const int depth = params_.ntk_depth;
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for num_threads(base::Threads()) schedule(static)
     for (Eigen::Index b = 0; b < num_blocks; ++b) {
       const Eigen::Index j0 = b * kGramColumnBlock;
       const Eigen::Index w = std::min(kGramColumnBlock, m - j0);
@@ -772,7 +773,7 @@ void Kernel::Gram(const Eigen::Ref<const Eigen::MatrixXd>& X,
   // caches: a smaller block is usually read right away (a GEMM with coefficients, a
   // matrix-free product).
   const bool stream = 8.0 * static_cast<double>(n) * static_cast<double>(m) >= kStreamBytes;
-#pragma omp parallel for schedule(static, 1) if (num_tiles > 1)
+#pragma omp parallel for num_threads(base::Threads()) schedule(static, 1) if (num_tiles > 1)
   for (Eigen::Index t = 0; t < num_tiles; ++t) {
     const Eigen::Index i0 = tiles[t].first * kTile;
     const Eigen::Index j0 = tiles[t].second * kTile;

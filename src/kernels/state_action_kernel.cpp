@@ -4,6 +4,7 @@
 #include <vector>
 
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/threads.hpp"
 
 namespace rkhs::kernels {
 namespace {
@@ -110,7 +111,7 @@ void StateActionKernel::WeightedGram(const Eigen::Ref<const Eigen::MatrixXd>& S,
   CheckActions(b, "action");
   state_kernel_.Gram(S, T, G);
   // G(i, j) *= W(i, b_j): column j picks the weight of its own action.
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for num_threads(base::Threads()) schedule(static)
   for (Eigen::Index j = 0; j < T.rows(); ++j) G.col(j).array() *= W.col(b[j]).array();
 }
 

@@ -10,6 +10,7 @@
 #include <utility>
 
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/threads.hpp"
 #include "rkhs/policy/softmax_policy.hpp"
 #include "rkhs/rl/stochastic_policy.hpp"
 
@@ -27,7 +28,7 @@ using Index = Eigen::Index;
 // function of its inputs) keeps its own threads.
 class SerialEigen {
  public:
-  SerialEigen() : threads_(omp_get_max_threads()) { omp_set_num_threads(1); }
+  SerialEigen() : threads_(base::Threads()) { omp_set_num_threads(1); }
   ~SerialEigen() { omp_set_num_threads(threads_); }
   SerialEigen(const SerialEigen&) = delete;
   SerialEigen& operator=(const SerialEigen&) = delete;

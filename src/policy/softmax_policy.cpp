@@ -13,6 +13,7 @@
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
+#include "rkhs/base/threads.hpp"
 
 namespace rkhs::policy {
 namespace {
@@ -205,7 +206,7 @@ struct Block {
     if (m == 0 || n == 0) return;
     const Eigen::Index row_chunks = (n + kRowChunk - 1) / kRowChunk;
     const bool threaded = row_chunks > 1 && n * m >= kParallelEntries;
-#pragma omp parallel for schedule(static) if (threaded)
+#pragma omp parallel for num_threads(base::Threads()) schedule(static) if (threaded)
     for (Eigen::Index c = 0; c < row_chunks; ++c) {
       const Eigen::Index i0 = c * kRowChunk, w = std::min(kRowChunk, n - i0);
       // Eigen-aligned (64 bytes), not a std::vector (16): column addresses modulo 64 are a

@@ -5,6 +5,8 @@
 #include <sstream>
 
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/options.hpp"
+#include "rkhs/base/state_archive.hpp"
 
 namespace rkhs::rl {
 
@@ -16,6 +18,25 @@ StepResult Environment::Step(int action) {
   result.terminated = out.terminated;
   result.truncated = out.truncated;
   return result;
+}
+
+void Environment::TransferState(base::StateArchive&) {
+  throw Error("environment '" + spec().name + "' (" + spec().backend +
+              "): its state cannot be saved or restored");
+}
+
+Eigen::VectorXd Environment::ResetInRange(std::optional<std::uint64_t>, double, double) {
+  throw Error("environment '" + spec().name +
+              "': reset options 'low' / 'high' do not apply (no uniform initial-state draw)");
+}
+
+void CheckResetRange(double low, double high) {
+  // The shortest text that reads back as the value (0.2, not 0.20000000000000001).
+  const auto low_is = "options['low'] = " + base::internal::Fmt(low);
+  const auto high_is = "options['high'] = " + base::internal::Fmt(high);
+  if (!std::isfinite(low)) throw Error(low_is + ": must be finite");
+  if (!std::isfinite(high)) throw Error(high_is + ": must be finite");
+  if (low > high) throw Error(low_is + " > " + high_is + ": low must be <= high");
 }
 
 void CheckAction(int action, int num_actions) {

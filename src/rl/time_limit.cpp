@@ -1,6 +1,7 @@
 #include "rkhs/rl/time_limit.hpp"
 
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/state_archive.hpp"
 
 namespace rkhs::rl {
 
@@ -36,6 +37,18 @@ StepOutcome TimeLimit::StepInto(int action, Eigen::Ref<Eigen::VectorXd> obs) {
 void TimeLimit::SetState(const Eigen::Ref<const Eigen::VectorXd>& state) {
   env_->SetState(state);
   elapsed_ = 0;
+}
+
+void TimeLimit::TransferState(base::StateArchive& ar) {
+  ar.Field("time_limit.elapsed", elapsed_);
+  env_->TransferState(ar);
+}
+
+Eigen::VectorXd TimeLimit::ResetInRange(std::optional<std::uint64_t> seed, double low,
+                                        double high) {
+  Eigen::VectorXd obs = env_->ResetInRange(seed, low, high);
+  elapsed_ = 0;
+  return obs;
 }
 
 std::unique_ptr<Environment> TimeLimit::Clone() const {

@@ -12,6 +12,7 @@
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
+#include "rkhs/base/threads.hpp"
 #include "rkhs/rl/evaluation.hpp"
 #include "rkhs/search/gae.hpp"
 #include "rkhs/search/ppo_clip.hpp"
@@ -156,7 +157,7 @@ OnPolicyCollector::OnPolicyCollector(const rl::Environment& environment,
     : options_(options) {
   const int E = options_.num_envs;
   // The team is asked for before any SingleThreadedGemms of the caller lowers the default.
-  team_ = std::max(1, std::min(omp_get_max_threads(), E));
+  team_ = std::max(1, std::min(base::Threads(), E));
   collectors_.reserve(E);
   for (int e = 0; e < E; ++e) {
     rl::RolloutCollector::Options co;

@@ -109,6 +109,7 @@ struct AcrobotTask {
   struct Box2dWorld;  // the pivot, the two links and their joints (src/envs/acrobot_box2d.cpp)
 
   static constexpr const char* kName = "acrobot";
+  static constexpr const char* kGymnasiumId = "Acrobot-v1";  ///< Gymnasium's registration
   static constexpr int kObsDim = 6;
   static constexpr int kNumActions = 3;
   /// Gymnasium's registration of Acrobot-v1: TimeLimit(500) and the "solved" return -100.

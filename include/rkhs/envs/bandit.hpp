@@ -46,6 +46,8 @@ class BernoulliBandit final : public rl::Environment {
   void SetState(const Eigen::Ref<const Eigen::VectorXd>& state) override;
   Eigen::VectorXd Observation() const override;
   std::unique_ptr<rl::Environment> Clone() const override;
+  /// The reward generator, the episode flags and the regret counters ("bandit.*").
+  void TransferState(base::StateArchive& ar) override;
 
   const Eigen::VectorXd& probabilities() const { return probabilities_; }
   /// argmax_a p[a] (the lowest index on ties).

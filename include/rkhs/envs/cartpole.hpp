@@ -91,6 +91,7 @@ struct CartPoleTask {
   struct Box2dWorld;  // the cart, the pole and their joints (src/envs/cartpole_box2d.cpp)
 
   static constexpr const char* kName = "cartpole";
+  static constexpr const char* kGymnasiumId = "CartPole-v1";  ///< Gymnasium's registration
   static constexpr int kObsDim = 4;
   static constexpr int kNumActions = 2;
   /// Gymnasium's registration of CartPole-v1: TimeLimit(500) and the "solved" return 475.

@@ -193,6 +193,11 @@ class ClassicControl final : public rl::Environment {
   void SetState(const Eigen::Ref<const Eigen::VectorXd>& state) override;
   Eigen::VectorXd Observation() const override;
   std::unique_ptr<rl::Environment> Clone() const override;
+  /// The state, the generator and the episode flags ("classic.state", "classic.rng",
+  /// "classic.ready", "classic.terminated"); the dynamics carry nothing between steps.
+  void TransferState(base::StateArchive& ar) override;
+  /// Task::ResetState with the parameters' reset range replaced by [low, high).
+  Eigen::VectorXd ResetInRange(std::optional<std::uint64_t> seed, double low, double high) override;
 
   /// Fast path for benchmarks and vectorised callers: advances the state (no observation
   /// copy) and returns the reward and the termination flag. Same checks as StepInto.

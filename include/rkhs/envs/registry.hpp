@@ -156,6 +156,10 @@ EnvBackend BackendOf(std::string name, std::string description, F make,
 struct EnvironmentEntry {
   std::string name;         ///< "cartpole", "acrobot", "bandit"
   std::string description;  ///< one line, with the source
+  /// Gymnasium-style id "Name-vN" ("CartPole-v1", Gymnasium's own where it has one): Python's
+  /// env.spec.id is "rkhs/" + id, and rkhs.make finds the environment by it too
+  /// (ResolveEnvironmentName). Empty: NAME + "-v0".
+  std::string id;
   /// The environment's own parameters (EnvParameterSchema::Of<CartPoleParameters>(), ...).
   EnvParameterSchema parameters;
   std::vector<EnvBackend> backends;
@@ -180,6 +184,13 @@ bool RegisterEnvironment(EnvironmentEntry entry);
 const EnvironmentEntry& FindEnvironment(const std::string& name);
 /// The backend `backend` of `name`; throws rkhs::Error for an unknown name or backend.
 const EnvBackend& FindBackend(const std::string& name, const std::string& backend);
+/// The registry name of `name_or_id`: a registered name ("cartpole"), or an entry's id with or
+/// without the namespace "rkhs/" ("CartPole-v1", "rkhs/CartPole-v1"). Throws rkhs::Error
+/// "env = X: unknown (known: ...)" listing names and ids.
+std::string ResolveEnvironmentName(const std::string& name_or_id);
+/// The id of `name` (EnvironmentEntry::id, or NAME-v0 when it has none); throws for an unknown
+/// name.
+std::string EnvironmentId(const std::string& name);
 /// Registered environment names: {"cartpole", "acrobot", "bandit", ...}.
 std::vector<std::string> EnvironmentNames();
 /// Backends of `name`: {"analytic", "box2d"} or {"analytic"}; throws for an unknown name.

@@ -30,6 +30,10 @@
 
 #include "rkhs/base/random.hpp"
 
+namespace rkhs::base {
+class StateArchive;  // rkhs/base/state_archive.hpp
+}  // namespace rkhs::base
+
 namespace rkhs::rl {
 
 /// Rounds to the nearest float32 and back (Gymnasium's float32 observations).
@@ -101,8 +105,25 @@ class Environment {
   /// An independent deep copy (state, generator, episode flags); stepping one does not affect
   /// the other, and both evolve identically under the same actions.
   virtual std::unique_ptr<Environment> Clone() const = 0;
+
+  /// The environment's dynamic state (the physical state, the generator, the episode flags, a
+  /// TimeLimit's step count) as base::StateArchive fields, in both directions: an environment
+  /// built with the same name and options that loads the saved fields continues exactly as the
+  /// saved one would, step for step and draw for draw (Python's pickle of rkhs.Env). The
+  /// parameters are not saved (they come from the options). The default throws rkhs::Error
+  /// naming the environment: its state cannot be saved.
+  virtual void TransferState(base::StateArchive& ar);
+  /// Gymnasium's `reset(options={"low": low, "high": high})` of CartPole and Acrobot: reseeds
+  /// the generator with `seed` if one is given (as Reset(seed)), then draws the initial state
+  /// with every component ~ U[low, high) instead of the environment's own reset range; low <=
+  /// high, both finite (rkhs::Error naming them otherwise). The default throws rkhs::Error: the
+  /// environment has no such uniform initial-state draw.
+  virtual Eigen::VectorXd ResetInRange(std::optional<std::uint64_t> seed, double low, double high);
 };
 
+/// Throws rkhs::Error naming options['low'] / options['high'] unless both are finite and
+/// low <= high (Environment::ResetInRange's bounds).
+void CheckResetRange(double low, double high);
 /// Throws rkhs::Error "action = A: must be in [0, n)" unless 0 <= action < n.
 void CheckAction(int action, int num_actions);
 /// Throws rkhs::Error naming `field` unless state has `dim` finite entries.

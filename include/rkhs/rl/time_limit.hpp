@@ -26,6 +26,9 @@ class TimeLimit final : public Environment {
   void SetState(const Eigen::Ref<const Eigen::VectorXd>& state) override;
   Eigen::VectorXd Observation() const override { return env_->Observation(); }
   std::unique_ptr<Environment> Clone() const override;
+  /// The step count ("time_limit.elapsed"), then the wrapped environment's fields.
+  void TransferState(base::StateArchive& ar) override;
+  Eigen::VectorXd ResetInRange(std::optional<std::uint64_t> seed, double low, double high) override;
 
   /// Steps taken since the last Reset / SetState.
   int elapsed_steps() const { return elapsed_; }

@@ -11,6 +11,7 @@
 #include <string>
 
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/threads.hpp"
 #include "solvers/solver_common.hpp"
 #include "solvers/solver_table.hpp"
 
@@ -50,7 +51,7 @@ std::vector<Eigen::Index> KMeansPlusPlus(const RowMajorMatrix& X, Eigen::Index m
     const double* c = X.row(next).data();
     // Threads only for large blocks: one parallel region per landmark costs more than it saves
     // below that (and much more when the machine is oversubscribed).
-#pragma omp parallel for schedule(static) if (n >= kParallelSeedMin)
+#pragma omp parallel for num_threads(base::Threads()) schedule(static) if (n >= kParallelSeedMin)
     for (Eigen::Index q = 0; q < num_chunks; ++q) {
       const Eigen::Index i0 = q * kSeedChunk, i1 = std::min(n, i0 + kSeedChunk);
       double s = 0.0;
@@ -358,7 +359,7 @@ void AccumulateNystromRows(const KrrProblem& p, const kernels::Kernel& kernel, d
   std::vector<Eigen::VectorXd> partial_rhs(partitions);
   double chunk_evaluations = 0.0;
 
-#pragma omp parallel reduction(+ : chunk_evaluations)
+#pragma omp parallel num_threads(base::Threads()) reduction(+ : chunk_evaluations)
   {
     FeatureScratch scratch(widest, m, d);
 #pragma omp for schedule(static)

@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <limits>
 
+#include "rkhs/base/threads.hpp"
+
 namespace rkhs::eval::internal {
 namespace {
 
@@ -43,7 +45,7 @@ void NystromPreconditioner::Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
   const Eigen::Index num_chunks = static_cast<Eigen::Index>(chunks_.size());
   double evaluations = 0.0;
   // t = Phi^T x in fixed partitions, summed in order.
-#pragma omp parallel if (p.n >= kParallelRows) reduction(+ : evaluations)
+#pragma omp parallel num_threads(base::Threads()) if (p.n >= kParallelRows) reduction(+ : evaluations)
   {
     FeatureScratch scratch(widest, 0, p.d);
 #pragma omp for schedule(static)
@@ -77,7 +79,7 @@ void NystromPreconditioner::Apply(const Eigen::Ref<const Eigen::VectorXd>& x,
   }
   // y = (x - (Phi - gamma Phi') z) / lambda n, row chunk by row chunk.
   const double inv = 1.0 / lambda_n_;
-#pragma omp parallel if (p.n >= kParallelRows) reduction(+ : evaluations)
+#pragma omp parallel num_threads(base::Threads()) if (p.n >= kParallelRows) reduction(+ : evaluations)
   {
     FeatureScratch scratch(widest, m, p.d);
 #pragma omp for schedule(static)

@@ -9,6 +9,7 @@
 #include <string>
 
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/threads.hpp"
 #include "solvers/solver_common.hpp"
 #include "solvers/solver_table.hpp"
 
@@ -235,7 +236,7 @@ void AssembleSparseSystem(const KrrProblem& p, const kernels::Kernel& kernel, do
   std::vector<std::vector<int>> chunk_counts(num_chunks);
   std::vector<std::vector<Entry>> chunk_entries(num_chunks);
   double total_evaluations = 0.0;
-#pragma omp parallel reduction(+ : total_evaluations)
+#pragma omp parallel num_threads(base::Threads()) reduction(+ : total_evaluations)
   {
     std::vector<Entry> found, row;
 #pragma omp for schedule(static)
