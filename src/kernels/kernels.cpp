@@ -769,6 +769,12 @@ void Kernel::Gram(const Eigen::Ref<const Eigen::MatrixXd>& X,
   const Eigen::Index ld = G.outerStride();
   // A team only for more than one tile: a parallel region per small block costs more than the
   // block on a busy machine. Tiles are dealt round-robin (static, 1) for balance.
+  // Break-even of the second thread (bench/thread_break_even.py, Gaussian, d = 4, X against
+  // itself, median of 28 / 7 alternating calls, 2026-12-24 13:01 UTC, load 3.3 with another
+  // job holding one of the 2 cores): below n = 257 (one tile) the region is serial; from n = 320
+  // to 2048 two threads were 0.86-0.98x of one (0.066 vs 0.057 ms at 320, 4.71 vs 4.61 ms at
+  // 2048): with a core taken, a second thread never paid. With both cores free it pays at large
+  // n (n = 8000: 28.5 ms on 2 threads against 50.0 ms on 1, docs/performance.md).
   // Streaming (non-temporal) stores for the mirror only when the result is far larger than the
   // caches: a smaller block is usually read right away (a GEMM with coefficients, a
   // matrix-free product).

@@ -25,7 +25,13 @@ double RelativeResidual(const LinearOperator& A, const Eigen::VectorXd& b,
 void SolveDenseLu(Eigen::MatrixXd& system, const LinearOperator& original,
                   const Eigen::VectorXd& rewards, double max_condition, Eigen::VectorXd& beta,
                   SolveReport& rep) {
-  // Factored in place: no second n x n matrix to allocate, fault in and copy into.
+  // Factored in place: no second n x n matrix to allocate, fault in and copy into. Eigen's
+  // blocked LU threads its products over the calling thread's OpenMP count (base/threads.hpp).
+  // Break-even of the second thread for the whole fit (bench/thread_break_even.py, rkhs.fit_q
+  // solver lu, median of 7 alternating calls, 2026-12-24 13:01 UTC, load 3.3 with another job
+  // holding one of the 2 cores): n = 100 1.07x; from n = 200 two threads were 7-70x slower
+  // than one (0.38 ms vs 27.6 ms at 200, 51.5 vs 378 ms at 1600): every barrier of a product
+  // waits for a thread that shares its core with the other job. With a core taken, one thread.
   Eigen::PartialPivLU<Eigen::Ref<Eigen::MatrixXd>> lu(system);
   const double rcond = lu.rcond();
   rep.condition_estimate = rcond > 0.0 ? 1.0 / rcond : std::numeric_limits<double>::infinity();
