@@ -1,11 +1,11 @@
 // The environment interface's shared pieces: argument checks and the allocating Step.
 #include "rkhs/rl/environment.hpp"
 
+#include <charconv>
 #include <cmath>
 #include <sstream>
 
 #include "rkhs/base/error.hpp"
-#include "rkhs/base/options.hpp"
 #include "rkhs/base/state_archive.hpp"
 
 namespace rkhs::rl {
@@ -30,10 +30,19 @@ Eigen::VectorXd Environment::ResetInRange(std::optional<std::uint64_t>, double, 
               "': reset options 'low' / 'high' do not apply (no uniform initial-state draw)");
 }
 
+namespace {
+// The shortest text that reads back as the value (0.2, not 0.20000000000000001): the numbers
+// the caller wrote.
+std::string Shortest(double x) {
+  char buf[32];
+  const auto r = std::to_chars(buf, buf + sizeof buf, x);
+  return std::string(buf, r.ptr);
+}
+}  // namespace
+
 void CheckResetRange(double low, double high) {
-  // The shortest text that reads back as the value (0.2, not 0.20000000000000001).
-  const auto low_is = "options['low'] = " + base::internal::Fmt(low);
-  const auto high_is = "options['high'] = " + base::internal::Fmt(high);
+  const std::string low_is = "options['low'] = " + Shortest(low);
+  const std::string high_is = "options['high'] = " + Shortest(high);
   if (!std::isfinite(low)) throw Error(low_is + ": must be finite");
   if (!std::isfinite(high)) throw Error(high_is + ": must be finite");
   if (low > high) throw Error(low_is + " > " + high_is + ": low must be <= high");

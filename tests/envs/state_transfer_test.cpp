@@ -34,7 +34,7 @@ std::vector<std::pair<std::string, EnvOptions>> Cases() {
 
 // Steps `env` with the fixed action sequence a_t = (t * 7 + 3) mod A for `steps` steps,
 // resetting without a seed after every episode; returns every observation and reward.
-std::vector<double> Run(rl::Environment& env, int steps) {
+std::vector<double> Record(rl::Environment& env, int steps) {
   std::vector<double> out;
   const int A = env.spec().num_actions;
   Eigen::VectorXd obs(env.spec().obs_dim);
@@ -57,7 +57,7 @@ TEST(EnvStateTransfer, ALoadedEnvironmentContinuesBitForBitAcrossResets) {
     SCOPED_TRACE(name + " " + options.backend);
     auto env = MakeEnvironment(name, options);
     env->Reset(12345);
-    Run(*env, 23);  // mid-episode, generator advanced
+    Record(*env, 23);  // mid-episode, generator advanced
     base::StateArchive saved = base::StateArchive::ForSaving();
     env->TransferState(saved);
     // A fresh environment of the same options, reset elsewhere, then loaded.
@@ -67,7 +67,7 @@ TEST(EnvStateTransfer, ALoadedEnvironmentContinuesBitForBitAcrossResets) {
     copy->TransferState(loading);
     loading.ExpectEnd();
     EXPECT_EQ(copy->state(), env->state());
-    const std::vector<double> a = Run(*env, 300), b = Run(*copy, 300);
+    const std::vector<double> a = Record(*env, 300), b = Record(*copy, 300);
     ASSERT_EQ(a.size(), b.size());
     for (std::size_t i = 0; i < a.size(); ++i)
       ASSERT_TRUE(a[i] == b[i] || (std::isnan(a[i]) && std::isnan(b[i]))) << "entry " << i;
@@ -138,7 +138,9 @@ TEST(EnvResetInRange, RefusesBadBoundsAndEnvironmentsWithoutTheDraw) {
     }
     return std::string("no error");
   };
-  EXPECT_NE(message(0.2, 0.1).find("options['low'] = 0.2"), std::string::npos);
+  EXPECT_NE(message(0.2, 0.1).find("options['low'] = 0.2 > options['high'] = 0.1: low must be"),
+            std::string::npos)
+      << message(0.2, 0.1);
   EXPECT_NE(message(std::numeric_limits<double>::quiet_NaN(), 0.1).find("options['low']"),
             std::string::npos);
   EXPECT_NE(message(0.0, std::numeric_limits<double>::infinity()).find("options['high']"),
