@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/threads.hpp"
 
 namespace rkhs::kernels {
 namespace {
@@ -721,7 +722,7 @@ void Kernel::Gram(const Eigen::Ref<const Eigen::MatrixXd>& X,
   const int dim = static_cast<int>(X.cols());
 
   if (params_.type == KernelType::kDelta) {
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for num_threads(base::Threads()) schedule(static)
     for (Eigen::Index j = 0; j < m; ++j)
       for (Eigen::Index i = 0; i < n; ++i)
         G(i, j) = (X.row(i).array() == Y.row(j).array()).all() ? 1.0 : 0.0;
@@ -737,7 +738,7 @@ void Kernel::Gram(const Eigen::Ref<const Eigen::MatrixXd>& X,
     const Eigen::VectorXd xn = Xs.rowwise().squaredNorm().array() + b2;
     const Eigen::VectorXd yn = Ys.rowwise().squaredNorm().array() + b2;
     const int depth = params_.ntk_depth;
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for num_threads(base::Threads()) schedule(static)
     for (Eigen::Index b = 0; b < num_blocks; ++b) {
       const Eigen::Index j0 = b * kGramColumnBlock;
       const Eigen::Index w = std::min(kGramColumnBlock, m - j0);
@@ -768,11 +769,17 @@ void Kernel::Gram(const Eigen::Ref<const Eigen::MatrixXd>& X,
   const Eigen::Index ld = G.outerStride();
   // A team only for more than one tile: a parallel region per small block costs more than the
   // block on a busy machine. Tiles are dealt round-robin (static, 1) for balance.
+  // Break-even of the second thread (bench/thread_break_even.py, Gaussian, d = 4, X against
+  // itself, median of 28 / 7 alternating calls, 2026-12-24 13:01 UTC, load 3.3 with another
+  // job holding one of the 2 cores): below n = 257 (one tile) the region is serial; from n = 320
+  // to 2048 two threads were 0.86-0.98x of one (0.066 vs 0.057 ms at 320, 4.71 vs 4.61 ms at
+  // 2048): with a core taken, a second thread never paid. With both cores free it pays at large
+  // n (n = 8000: 28.5 ms on 2 threads against 50.0 ms on 1, docs/performance.md).
   // Streaming (non-temporal) stores for the mirror only when the result is far larger than the
   // caches: a smaller block is usually read right away (a GEMM with coefficients, a
   // matrix-free product).
   const bool stream = 8.0 * static_cast<double>(n) * static_cast<double>(m) >= kStreamBytes;
-#pragma omp parallel for schedule(static, 1) if (num_tiles > 1)
+#pragma omp parallel for num_threads(base::Threads()) schedule(static, 1) if (num_tiles > 1)
   for (Eigen::Index t = 0; t < num_tiles; ++t) {
     const Eigen::Index i0 = tiles[t].first * kTile;
     const Eigen::Index j0 = tiles[t].second * kTile;
