@@ -6,6 +6,7 @@
 #include <iostream>
 
 #include "command.hpp"
+#include "rkhs/base/comm.hpp"
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/process.hpp"
@@ -44,6 +45,13 @@ int RunCommand(const RunArgs& args, bool sweep) {
   if (!args.kind.empty())
     throw Error("--kind: only with --print-defaults (a config names its kind)");
   if (args.config.empty()) throw Error("CONFIG: a config file is required");
+  // Under mpirun (docs/design.md §9): `rkhs run` trains one run on every rank together; a
+  // sweep stays one process (its runs in parallel: --jobs, over machines: --shard).
+  const int launched = base::LaunchedSize();
+  if (sweep && launched > 1)
+    throw Error("rkhs sweep: under mpirun (" + std::to_string(launched) +
+                " ranks): a sweep runs in one process (--jobs J runs in parallel, --shard i/N "
+                "across machines); mpirun runs one config: mpirun -np R rkhs run CONFIG");
   const int cores = static_cast<int>(omp_get_num_procs());
   CheckThreads("--threads", args.threads);
   if (args.jobs < 0 || args.jobs > 1024)
@@ -62,6 +70,13 @@ int RunCommand(const RunArgs& args, bool sweep) {
   options.threads_per_run =
       args.threads > 0 ? args.threads : std::max(1, omp_get_max_threads() / options.jobs);
   std::vector<experiments::RunSpec> runs;
+  const base::Comm& comm = base::WorldComm();
+  if (comm.size() > 1) {
+    const experiments::SweepResult r =
+        experiments::RunConfigFileOnRanks(args.config, args.set, options, comm, &runs);
+    if (comm.rank() == 0) PrintSummary(r, runs, options.results);
+    return r.failed == 0 ? 0 : 1;
+  }
   const experiments::SweepResult r =
       experiments::RunConfigFile(args.config, args.set, options, sweep, &runs);
   PrintSummary(r, runs, options.results);

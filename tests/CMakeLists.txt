@@ -109,6 +109,13 @@ if(RKHS_BUILD_EXPERIMENTS AND RKHS_WITH_MPI)
                      $<TARGET_FILE:rkhs> ${case})
     set_tests_properties(mpi_fit_q_${case} PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900 RUN_SERIAL ON LABELS mpi)
   endforeach()
+  # `mpirun -np R rkhs run` of a landmark RKHS-PPO config against `rkhs run` (2 and 3 ranks).
+  foreach(case IN ITEMS equal errors)
+    add_test(NAME mpi_run_ppo_${case}
+             COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/mpi/mpi_run_ppo_test.py
+                     $<TARGET_FILE:rkhs> ${case})
+    set_tests_properties(mpi_run_ppo_${case} PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900 RUN_SERIAL ON LABELS mpi)
+  endforeach()
 endif()
 
 # scripts/slurm/sweep.sbatch as an array job on a single-node Slurm the test starts (munged,

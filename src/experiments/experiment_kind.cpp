@@ -4,21 +4,22 @@
 #include <map>
 #include <mutex>
 
+#include "config_fields.hpp"
+#include "env_config.hpp"
+#include "rkhs/base/comm.hpp"
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/envs/spec_json.hpp"
-#include "config_fields.hpp"
-#include "env_config.hpp"
 #include "rkhs/experiments/chain_mirror_descent_experiment.hpp"
 #include "rkhs/experiments/irl_continuous_experiment.hpp"
 #include "rkhs/experiments/irl_experiment.hpp"
+#include "rkhs/experiments/itrpo_experiment.hpp"
 #include "rkhs/experiments/moto_experiment.hpp"
 #include "rkhs/experiments/ppo_clip_experiment.hpp"
-#include "rkhs/experiments/trpo_experiment.hpp"
-#include "rkhs/experiments/itrpo_experiment.hpp"
 #include "rkhs/experiments/ppo_experiment.hpp"
 #include "rkhs/experiments/sample_complexity_experiment.hpp"
 #include "rkhs/experiments/search_experiment.hpp"
+#include "rkhs/experiments/trpo_experiment.hpp"
 
 namespace rkhs::experiments {
 
@@ -44,7 +45,8 @@ ConfigLeaves ReadConfig(const toml::table& config, const std::string& kind, EnvU
   config::CheckExperimentName(out.experiment);
   // A kind that requires an environment runs the default `--print-defaults` shows.
   if (env == EnvUse::kRequired && out.env_name.empty()) out.env_name = env_config::kDefaultEnvName;
-  if (env == EnvUse::kRequired || !out.env_name.empty()) env_config::CheckEnv(out.env_name, out.env);
+  if (env == EnvUse::kRequired || !out.env_name.empty())
+    env_config::CheckEnv(out.env_name, out.env);
   return out;
 }
 
@@ -79,7 +81,8 @@ std::string DefaultsText(const std::string& kind, const std::string& intro, EnvU
   if (env == EnvUse::kOptional) {
     // Read only where a setting asks for an environment: shown commented out, so that the
     // defaults stay a valid config of the kind.
-    text += "\n# Where a setting reads an environment, an [env] table as the ppo kind's:\n# [env]\n";
+    text +=
+        "\n# Where a setting reads an environment, an [env] table as the ppo kind's:\n# [env]\n";
     for (const base::FieldInfo& f : config::EnvFields()) {
       toml::table one;
       config::InsertTyped(one, f.key.substr(f.key.find('.') + 1), f.default_text);
@@ -94,7 +97,7 @@ std::string DefaultsText(const std::string& kind, const std::string& intro, EnvU
 }  // namespace internal
 
 nlohmann::json EnvSpecBlock(const std::string& env_name, const envs::EnvOptions& options,
-                           const rl::EnvSpec& spec) {
+                            const rl::EnvSpec& spec) {
   return nlohmann::json::parse(envs::EnvSpecJson(env_name, options, spec));
 }
 
@@ -178,6 +181,62 @@ SweepResult RunConfigFile(const std::string& path, const std::vector<std::string
   SweepOptions mine = options;
   mine.shard = Shard{};
   SweepResult result = RunSweep(expanded, driver, mine);
+  if (runs != nullptr) *runs = std::move(expanded);
+  return result;
+}
+
+SweepResult RunConfigFileOnRanks(const std::string& path, const std::vector<std::string>& overrides,
+                                 const SweepOptions& options, const base::Comm& comm,
+                                 std::vector<RunSpec>* runs) {
+  const bool root = comm.rank() == 0;
+  toml::table config = LoadConfig(path);
+  const ExperimentDriver& driver = KindOfConfig(config).driver;
+  if (config.contains("sweep")) {
+    if (root)
+      std::cerr << "rkhs run: ignoring the [sweep] table of " << path
+                << " (use `rkhs sweep` to run it)\n";
+    config.erase("sweep");
+  }
+  std::vector<RunSpec> expanded = ExpandRuns(config, driver, overrides, options.shard);
+  if (!driver.execute_on_ranks)
+    throw Error("experiment kind '" + driver.kind + "': under mpirun (" +
+                std::to_string(comm.size()) +
+                " ranks) only kind ppo with policy.representation = \"landmark\" runs on several "
+                "ranks; run it without mpirun");
+  if (driver.check_ranks)
+    for (const RunSpec& r : expanded) driver.check_ranks(r.config, comm.size());
+  SweepOptions mine = options;
+  mine.shard = Shard{};
+  mine.jobs = 1;  // MPI is called from the main thread only
+  SweepResult result;
+  constexpr const char* kEnd = "end";
+  if (root) {
+    ExperimentDriver on_ranks = driver;
+    on_ranks.execute = [&](const toml::table& resolved, const std::filesystem::path& dir) {
+      comm.BroadcastString("run\n" + FormatToml(resolved), 0);
+      return driver.execute_on_ranks(resolved, dir, comm);
+    };
+    try {
+      result = RunSweep(expanded, on_ranks, mine);
+    } catch (...) {
+      comm.BroadcastString(kEnd, 0);
+      throw;
+    }
+    comm.BroadcastString(kEnd, 0);
+  } else {
+    for (;;) {
+      const std::string message = comm.BroadcastString("", 0);
+      if (message == kEnd) break;
+      const toml::table resolved = ParseConfig(std::string_view(message).substr(4), "rank 0's run");
+      ++result.total;
+      try {
+        driver.execute_on_ranks(resolved, {}, comm);
+        ++result.completed;
+      } catch (const std::exception&) {
+        ++result.failed;  // rank 0 reports it (the same agreed error)
+      }
+    }
+  }
   if (runs != nullptr) *runs = std::move(expanded);
   return result;
 }

@@ -5,6 +5,7 @@
 #include <optional>
 
 #include "rkhs/base/columns.hpp"
+#include "rkhs/base/comm.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/options.hpp"
 #include "rkhs/envs/registry.hpp"
@@ -36,24 +37,42 @@ base::ColumnTable<policy::IterationSummary> MetricsColumnsFor(int optimal_arm) {
   return table;
 }
 
-nlohmann::json Execute(const PpoRunConfig& run, const fs::path& run_dir) {
+// One run on the ranks of `comm` (one process: a SerialComm). Only rank 0 writes the run folder
+// (metrics.csv, checkpoints, policy.bin; the runner summary.json); the others train with it
+// (docs/design.md §9) and return an empty summary.
+nlohmann::json ExecuteOn(const PpoRunConfig& run, const fs::path& run_dir, const base::Comm& comm) {
+  const bool root = comm.rank() == 0;
   const auto env = envs::MakeEnvironment(run.env_name, run.env);
   // An environment with a state-independent optimal action (the bandit) reports how often the
   // policy takes it, and its final figure is the last iteration's mean reward.
   const int optimal_arm = env->spec().optimal_action.value_or(-1);
 
   RkhsPpo trainer(run.options);
-  policy::CsvLogger metrics((run_dir / "metrics.csv").string(), MetricsColumnsFor(optimal_arm));
-  trainer.AddCallback(&metrics);
-  // Checkpoints in the run folder; one found there (an adopted --resume folder) is continued.
+  if (comm.size() > 1) trainer.SetComm(&comm);
+  std::optional<policy::CsvLogger> metrics;
+  // Checkpoints in the run folder; one found there (an adopted --resume folder) is continued
+  // (on every rank: rank 0 reads it).
   const std::string config_text = FormatToml(run.toml);
-  if (std::optional<std::string> state = ReadRunCheckpoint(run_dir, config_text))
-    trainer.ResumeFrom(std::move(*state), (run_dir / kCheckpointFileName).string());
-  trainer.SetCheckpointSink(
-      [&](int, const std::string& state) { WriteRunCheckpoint(run_dir, config_text, state); });
+  std::string state;
+  base::Collectively(comm, [&] {
+    if (!root) return;
+    metrics.emplace((run_dir / "metrics.csv").string(), MetricsColumnsFor(optimal_arm));
+    if (std::optional<std::string> found = ReadRunCheckpoint(run_dir, config_text))
+      state = std::move(*found);
+  });
+  if (comm.size() > 1) state = comm.BroadcastString(state, 0);
+  if (!state.empty())
+    trainer.ResumeFrom(std::move(state),
+                       root ? (run_dir / kCheckpointFileName).string() : "rank 0's checkpoint");
+  if (root) {
+    trainer.AddCallback(&*metrics);
+    trainer.SetCheckpointSink(
+        [&](int, const std::string& bytes) { WriteRunCheckpoint(run_dir, config_text, bytes); });
+  }
   const policy::Summary s = trainer.Train(*env);
-  metrics.Close();
+  if (metrics) metrics->Close();
   if (!s.usable()) throw Error("training failed: " + s.message);
+  if (!root) return nlohmann::json::object();
   trainer.policy().Save((run_dir / kPolicyFileName).string(),
                         RunProvenance(run.env_name, run.env, FormatToml(run.toml)));
 
@@ -90,6 +109,26 @@ nlohmann::json Execute(const PpoRunConfig& run, const fs::path& run_dir) {
   return out;
 }
 
+nlohmann::json Execute(const PpoRunConfig& run, const fs::path& run_dir) {
+  static const base::SerialComm one;
+  return ExecuteOn(run, run_dir, one);
+}
+
+// What RkhsPpo::Train refuses on several ranks, named by the config key before any run starts.
+void CheckRanks(const PpoRunConfig& run, int ranks) {
+  const Options& o = run.options;
+  const std::string where = "under mpirun (" + std::to_string(ranks) + " ranks): ";
+  if (o.policy.representation != policy::Representation::kLandmark)
+    throw Error("config key 'policy.representation' = \"" +
+                std::string(base::EnumName(o.policy.representation)) + "\": " + where +
+                "only policy.representation = \"landmark\" runs on several ranks");
+  if (o.collectors < ranks)
+    throw Error("config key 'training.collectors' = " + std::to_string(o.collectors) + ": " +
+                where +
+                "every rank needs a collector (training.collectors >= " + std::to_string(ranks) +
+                "; the run does not depend on the rank count for a given training.collectors)");
+}
+
 const KindSpec<Options>& Spec() {
   static const KindSpec<Options> spec{
       "ppo",
@@ -98,7 +137,10 @@ const KindSpec<Options>& Spec() {
       "Every key of an RKHS-PPO config at its default, with its meaning. A [sweep] table maps\n"
       "keys to lists, e.g. \"schedule.power\" = [0.2, 0.5].",
       Execute,
-      nullptr};
+      nullptr,
+      nullptr,
+      ExecuteOn,
+      CheckRanks};
   return spec;
 }
 

@@ -377,7 +377,6 @@ double LandmarkSpanFit::cache_bytes() const { return 16.0 * static_cast<double>(
 void LandmarkSpanFit::AddBatch(const LandmarkDictionary& dict, base::Transitions batch) {
   if (dict.version() != version_ || !sums_valid_)
     throw Error("LandmarkSpanFit::AddBatch: the dictionary changed since the last Sync");
-  if (batch.size() == 0) return;
   if (batch.num_actions != num_actions_ || batch.dim() != standardizer_.dim())
     throw Error("LandmarkSpanFit::AddBatch: batch with " + std::to_string(batch.num_actions) +
                 " actions and dimension " + std::to_string(batch.dim()) + " (expected " +
@@ -410,7 +409,7 @@ void LandmarkSpanFit::AddBatch(const LandmarkDictionary& dict, base::Transitions
   const Eigen::MatrixXd Z = dict.states();
   b.X.resize(b.S.rows(), m_);
   b.Xn.resize(b.S.rows(), m_);
-  if (m_ > 0) {
+  if (m_ > 0 && n > 0) {
     dict.kernel().Gram(b.S, Z, b.X);
     dict.kernel().Gram(b.Sn, Z, b.Xn);
   }
@@ -431,6 +430,7 @@ void LandmarkSpanFit::Sync(const LandmarkDictionary& dict) {
       const Index n = b.S.rows();
       b.X.conservativeResize(n, m);
       b.Xn.conservativeResize(n, m);
+      if (n == 0) continue;
       dict.kernel().Gram(b.S, Znew, b.X.rightCols(m - m_));
       dict.kernel().Gram(b.Sn, Znew, b.Xn.rightCols(m - m_));
     }
@@ -761,25 +761,51 @@ void SolveWhitened(const Eigen::MatrixXd& M, const Eigen::VectorXd& rhs, Eigen::
 
 }  // namespace
 
-LandmarkSpanFit::Report LandmarkSpanFit::FitStateValue(Eigen::VectorXd& v) {
-  const auto t0 = Clock::now();
-  Report rep;
-  if (!state_value_) throw Error("LandmarkSpanFit::FitStateValue: the state value is not enabled");
-  if (!sums_valid_) throw Error("LandmarkSpanFit::FitStateValue: Sync after Retain");
+void LandmarkSpanFit::NormalEquations::Add(const NormalEquations& other) {
+  if (other.B.rows() != B.rows() || other.B.cols() != B.cols() || other.rhs.size() != rhs.size())
+    throw Error("LandmarkSpanFit::NormalEquations::Add: sizes differ (" + std::to_string(B.rows()) +
+                " and " + std::to_string(other.B.rows()) + ")");
+  B += other.B;
+  rhs += other.rhs;
+  n += other.n;
+}
+
+LandmarkSpanFit::NormalEquations LandmarkSpanFit::StateValueEquations() const {
+  if (!state_value_)
+    throw Error("LandmarkSpanFit::StateValueEquations: the state value is not enabled");
+  if (!sums_valid_) throw Error("LandmarkSpanFit::StateValueEquations: Sync after Retain");
   const SerialEigen serial;
   const Index mv = static_cast<Index>(v_atoms_.size());
-  Eigen::VectorXd rhs = Eigen::VectorXd::Zero(mv);
+  NormalEquations eq;
+  eq.rhs = Eigen::VectorXd::Zero(mv);
   for (const Batch& b : batches_)
-    if (mv > 0) rhs.noalias() += b.X(Eigen::all, v_atoms_).transpose() * b.data.rewards;
+    if (mv > 0) eq.rhs.noalias() += b.X(Eigen::all, v_atoms_).transpose() * b.data.rewards;
+  eq.B = SV_ - gamma_ * SVn_;
+  eq.n = total_;
+  return eq;
+}
+
+LandmarkSpanFit::Report LandmarkSpanFit::SolveStateValue(const NormalEquations& eq,
+                                                         Eigen::VectorXd& v) const {
+  const auto t0 = Clock::now();
+  Report rep;
+  if (!state_value_)
+    throw Error("LandmarkSpanFit::SolveStateValue: the state value is not enabled");
+  const SerialEigen serial;
+  const Index mv = static_cast<Index>(v_atoms_.size());
+  if (eq.B.rows() != mv || eq.B.cols() != mv || eq.rhs.size() != mv)
+    throw Error("LandmarkSpanFit::SolveStateValue: equations of size " +
+                std::to_string(eq.B.rows()) + " for " + std::to_string(mv) + " atoms");
+  Eigen::VectorXd rhs = eq.rhs;
   const Eigen::MatrixXd Lv = mv > 0 ? v_dict_->Cholesky(0) : Eigen::MatrixXd(0, 0);
   const auto L = Lv.triangularView<Eigen::Lower>();
   // M = L^-1 (SV - gamma SVn) L^-T + lambda n I.
-  Eigen::MatrixXd M = SV_ - gamma_ * SVn_;
+  Eigen::MatrixXd M = eq.B;
   L.solveInPlace(M);
   M.transposeInPlace();
   L.solveInPlace(M);
   M.transposeInPlace();
-  M.diagonal().array() += lambda_ * static_cast<double>(total_);
+  M.diagonal().array() += lambda_ * static_cast<double>(eq.n);
   L.solveInPlace(rhs);
   Eigen::VectorXd w;
   SolveWhitened(M, rhs, w, rep);
@@ -788,12 +814,40 @@ LandmarkSpanFit::Report LandmarkSpanFit::FitStateValue(Eigen::VectorXd& v) {
   return rep;
 }
 
+LandmarkSpanFit::Report LandmarkSpanFit::FitStateValue(Eigen::VectorXd& v) {
+  const auto t0 = Clock::now();
+  Report rep = SolveStateValue(StateValueEquations(), v);
+  rep.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  return rep;
+}
+
+namespace {
+
+// Grouped order: action 0's atoms, then action 1's, ...; offset[b] starts block b.
+std::vector<Index> GroupOffsets(const LandmarkDictionary& dict) {
+  const int A = dict.num_actions();
+  std::vector<Index> offset(static_cast<size_t>(A) + 1, 0);
+  for (int a = 0; a < A; ++a)
+    offset[static_cast<size_t>(a) + 1] =
+        offset[static_cast<size_t>(a)] + static_cast<Index>(dict.block(a).size());
+  return offset;
+}
+
+}  // namespace
+
 LandmarkSpanFit::Report LandmarkSpanFit::FitQ(const LandmarkDictionary& dict,
                                               const Eigen::VectorXd& theta,
                                               const Eigen::VectorXd& baseline,
                                               Eigen::VectorXd& alpha) {
   const auto t0 = Clock::now();
-  Report rep;
+  Report rep = SolveQ(dict, QEquations(dict, theta, baseline), alpha);
+  rep.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  return rep;
+}
+
+LandmarkSpanFit::NormalEquations LandmarkSpanFit::QEquations(const LandmarkDictionary& dict,
+                                                             const Eigen::VectorXd& theta,
+                                                             const Eigen::VectorXd& baseline) {
   if (dict.version() != version_ || !sums_valid_)
     throw Error("LandmarkSpanFit::FitQ: the dictionary changed since the last Sync");
   if (theta.size() != m_)
@@ -803,15 +857,7 @@ LandmarkSpanFit::Report LandmarkSpanFit::FitQ(const LandmarkDictionary& dict,
     throw Error("LandmarkSpanFit::FitQ: baseline size mismatch");
   const SerialEigen serial;
   const int A = num_actions_;
-  // Grouped order: action 0's atoms, then action 1's, ...; offset[b] starts block b.
-  std::vector<Index> offset(static_cast<size_t>(A) + 1, 0);
-  for (int a = 0; a < A; ++a)
-    offset[static_cast<size_t>(a) + 1] =
-        offset[static_cast<size_t>(a)] + static_cast<Index>(dict.block(a).size());
-  std::vector<Index> grouped;  // grouped position -> insertion position
-  grouped.reserve(static_cast<size_t>(m_));
-  for (int a = 0; a < A; ++a)
-    grouped.insert(grouped.end(), dict.block(a).begin(), dict.block(a).end());
+  const std::vector<Index> offset = GroupOffsets(dict);
   // Theta as an m x A matrix: f(s, .) = x(s)^T Theta.
   Eigen::MatrixXd Theta = Eigen::MatrixXd::Zero(m_, A);
   for (Index l = 0; l < m_; ++l) Theta(l, dict.actions()[static_cast<size_t>(l)]) = theta[l];
@@ -855,6 +901,31 @@ LandmarkSpanFit::Report LandmarkSpanFit::FitQ(const LandmarkDictionary& dict,
       rhs.segment(o, ma).noalias() += Xa.transpose() * r.segment(r0, na);
     }
   }
+  NormalEquations eq;
+  eq.B = std::move(B);
+  eq.rhs = std::move(rhs);
+  eq.n = total_;
+  return eq;
+}
+
+LandmarkSpanFit::Report LandmarkSpanFit::SolveQ(const LandmarkDictionary& dict,
+                                                const NormalEquations& eq,
+                                                Eigen::VectorXd& alpha) const {
+  const auto t0 = Clock::now();
+  Report rep;
+  const Index m = dict.size();
+  if (eq.B.rows() != m || eq.B.cols() != m || eq.rhs.size() != m)
+    throw Error("LandmarkSpanFit::SolveQ: equations of size " + std::to_string(eq.B.rows()) +
+                " for " + std::to_string(m) + " atoms");
+  const SerialEigen serial;
+  const int A = num_actions_;
+  const std::vector<Index> offset = GroupOffsets(dict);
+  std::vector<Index> grouped;  // grouped position -> insertion position
+  grouped.reserve(static_cast<size_t>(m));
+  for (int a = 0; a < A; ++a)
+    grouped.insert(grouped.end(), dict.block(a).begin(), dict.block(a).end());
+  Eigen::MatrixXd B = eq.B;
+  Eigen::VectorXd rhs = eq.rhs;
   // Whiten per block: M = L^-1 B L^-T + lambda n I, rhs_w = L^-1 rhs.
   for (int a = 0; a < A; ++a) {
     const Index o = offset[static_cast<size_t>(a)];
@@ -872,11 +943,11 @@ LandmarkSpanFit::Report LandmarkSpanFit::FitQ(const LandmarkDictionary& dict,
     dict.Cholesky(a).triangularView<Eigen::Lower>().solveInPlace(B.middleRows(o, ma));
   }
   B.transposeInPlace();
-  B.diagonal().array() += lambda_ * static_cast<double>(total_);
+  B.diagonal().array() += lambda_ * static_cast<double>(eq.n);
   Eigen::VectorXd w;
   SolveWhitened(B, rhs, w, rep);
   // alpha = L^-T w per block, back to insertion order.
-  alpha = Eigen::VectorXd::Zero(m_);
+  alpha = Eigen::VectorXd::Zero(m);
   for (int a = 0; a < A; ++a) {
     const Index o = offset[static_cast<size_t>(a)];
     const Index ma = offset[static_cast<size_t>(a) + 1] - o;

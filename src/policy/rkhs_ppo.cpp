@@ -11,6 +11,7 @@
 #include <numeric>
 #include <sstream>
 
+#include "rkhs/base/comm.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
 #include "rkhs/base/state_archive.hpp"
@@ -211,6 +212,11 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
                    "[0, 1)"))
           .Add("training.continue_episodes", &O::continue_episodes,
                "episodes continue across iterations (false: each iteration starts afresh)")
+          .Add("training.collectors", &O::collectors,
+               "collect each batch in parts by this many collectors, each with its own episode "
+               "and action streams (1: the run's own streams); mpirun ranks take them in "
+               "contiguous blocks, so results do not depend on the rank count",
+               base::InRange(1, 4096))
           .Add("eval.every", &O::eval_every, "evaluate every this many iterations; 0 = never",
                base::InRange(0, 10'000'000))
           .Add("eval.episodes", &O::eval_episodes, "episodes per evaluation (common seeds)",
@@ -366,19 +372,33 @@ eval::SolverType SolverBySize(const RkhsPpo::Options& o, Eigen::Index n) {
 // What one Train call carries from iteration to iteration, besides the policy (RkhsPpo::State)
 // and the summary.
 struct Run {
-  Run(const RkhsPpo::Options& options, const rl::Environment& environment, int num_actions)
+  Run(const RkhsPpo::Options& options, const rl::Environment& environment, int num_actions,
+      const base::Comm& communicator)
       : o(options),
+        comm(communicator),
         collector_env(&environment),
         kernel(kernels::Kernel(options.kernel), num_actions),
-        collector(environment.Clone(), RolloutOptions(options)),
         ko(KrrOptions(options)),
         krr(ko),
         step_schedule(options.step),
-        sample_schedule(options.samples) {}
+        sample_schedule(options.samples) {
+    A = num_actions;
+    d = static_cast<Eigen::Index>(environment.spec().obs_dim);
+    C = options.collectors;
+    const int R = comm.size(), r = comm.rank();
+    c_begin = static_cast<int>(static_cast<std::int64_t>(C) * r / R);
+    c_end = static_cast<int>(static_cast<std::int64_t>(C) * (r + 1) / R);
+    for (int c = c_begin; c < c_end; ++c)
+      collectors.emplace_back(environment.Clone(), RolloutOptions(options, c));
+  }
 
-  static rl::RolloutCollector::Options RolloutOptions(const RkhsPpo::Options& o) {
+  static rl::RolloutCollector::Options RolloutOptions(const RkhsPpo::Options& o, int c) {
     rl::RolloutCollector::Options ro;
-    ro.seed = o.seed;
+    // One collector: the run's own streams (the single collector of before); several: each
+    // its own, by its index (the same whichever rank runs it).
+    ro.seed = o.collectors == 1
+                  ? o.seed
+                  : StreamSeed(o.seed, Stream::kVectorEnvs, static_cast<std::uint64_t>(c));
     ro.continue_episodes = o.continue_episodes;
     ro.record_logits = true;  // f_k at the batch states: the step and the KL reuse them
     return ro;
@@ -404,13 +424,27 @@ struct Run {
     return it->second;
   }
 
+  /// Part c of a batch of n: its first row and its size (n / C, the first n mod C one more).
+  Eigen::Index PartBegin(Eigen::Index n, int c) const {
+    return c * (n / C) + std::min<Eigen::Index>(c, n % C);
+  }
+  Eigen::Index PartSize(Eigen::Index n, int c) const {
+    return PartBegin(n, c + 1) - PartBegin(n, c);
+  }
+  bool distributed() const { return comm.size() > 1; }
+
   const RkhsPpo::Options& o;
+  const base::Comm& comm;  ///< the ranks (a SerialComm for one process)
+  int A = 1;
+  Eigen::Index d = 1;
+  /// training.collectors; this rank's are [c_begin, c_end), collectors[c - c_begin].
+  int C = 1, c_begin = 0, c_end = 1;
   const rl::Environment*
       collector_env;  ///< the environment Train was given (cloned, never stepped)
   /// The kernel; the median rule replaces it after the first rollout (then it stays fixed).
   kernels::StateActionKernel kernel;
   kernels::RunningMoments moments;
-  rl::RolloutCollector collector;
+  std::vector<rl::RolloutCollector> collectors;
   eval::FixedPointKrr::Options ko;  ///< o.krr with the trainer's standardize and seed
   eval::FixedPointKrr krr;
   /// solver_by_size: one solver object per (size class, role), made when first used.
@@ -426,17 +460,62 @@ struct Run {
   std::optional<kernels::Standardizer> frozen;
   // ---- policy.representation = landmark ----
   std::optional<LandmarkDictionary> dict;
-  std::optional<LandmarkSpanFit> span;
+  /// This rank's collectors' parts of the replay (spans[c - c_begin]: collector c's); empty
+  /// before the first batch.
+  std::vector<LandmarkSpanFit> spans;
+  /// The replay's batch sizes n_k (every collector's parts together), oldest first.
+  std::deque<std::int64_t> replay_sizes;
   Eigen::VectorXd theta;       ///< f's coefficients on the atoms (insertion order)
   int mirror_index = 0;        ///< mirror steps taken (the step schedule's index)
   double check_seconds = 0.0;  ///< this iteration's Monte-Carlo Q check (not training time)
 };
 
+// Collector c's part of a checkpoint (c one of this rank's): its rollout collector and, once the
+// span exists, its part of the replay.
+std::string SaveCollectorPart(Run& run, int c) {
+  base::StateArchive ar = base::StateArchive::ForSaving();
+  const size_t i = static_cast<size_t>(c - run.c_begin);
+  run.collectors[i].Transfer(ar);
+  if (!run.spans.empty()) run.spans[i].Transfer(ar, *run.dict);
+  return ar.bytes();
+}
+
+// Every collector's part, in collector order, on rank 0 (empty elsewhere): one gather.
+std::vector<std::string> GatherCollectorParts(Run& run) {
+  std::vector<std::string> mine;
+  base::Collectively(run.comm, [&] {
+    for (int c = run.c_begin; c < run.c_end; ++c) mine.push_back(SaveCollectorPart(run, c));
+  });
+  if (!run.distributed()) return mine;
+  std::vector<std::int64_t> sizes;
+  std::string bytes;
+  for (const std::string& m : mine) {
+    sizes.push_back(static_cast<std::int64_t>(m.size()));
+    bytes += m;
+  }
+  const std::vector<std::int64_t> all_sizes = run.comm.Gatherv(sizes, 0);
+  const std::vector<char> all = run.comm.Gatherv(std::vector<char>(bytes.begin(), bytes.end()), 0);
+  std::vector<std::string> parts;
+  std::size_t at = 0;
+  for (const std::int64_t n : all_sizes) {
+    parts.emplace_back(all.data() + at, static_cast<std::size_t>(n));
+    at += static_cast<std::size_t>(n);
+  }
+  return parts;
+}
+
 // The learner's state in a checkpoint (RkhsPpo::SetCheckpointSink): what Run carries from
-// iteration to iteration. Loading fills a Run built from the same options and environment.
-void TransferRun(base::StateArchive& ar, Run& run, int A, int d) {
+// iteration to iteration. Loading fills a Run built from the same options and environment (on
+// any number of ranks: each loads its own collectors' parts). Saving writes `parts` (every
+// collector's, GatherCollectorParts).
+void TransferRun(base::StateArchive& ar, Run& run, int A, int d,
+                 const std::vector<std::string>* parts) {
   const RkhsPpo::Options& o = run.o;
-  run.collector.Transfer(ar);
+  int collectors = run.C;
+  ar.Field("run.collectors", collectors);
+  if (collectors != run.C)
+    throw Error(ar.source() + ": written with training.collectors = " + std::to_string(collectors) +
+                ", the run has " + std::to_string(run.C));
   // The kernel: the median rule's length scales replace the configured ones after the first
   // batch.
   Eigen::VectorXd bandwidths = run.kernel.state_kernel().params().bandwidths;
@@ -469,22 +548,42 @@ void TransferRun(base::StateArchive& ar, Run& run, int A, int d) {
   ar.Field("run.best_return", run.best_return);
   ar.Field("run.mirror_index", run.mirror_index);
   ar.Field("run.theta", run.theta);
-  bool has_span = run.span.has_value();
+  std::vector<std::int64_t> replay(run.replay_sizes.begin(), run.replay_sizes.end());
+  ar.Field("run.replay_sizes", replay);
+  if (ar.loading()) run.replay_sizes.assign(replay.begin(), replay.end());
+  bool has_span = !run.spans.empty();
   ar.Field("run.has_span", has_span);
-  if (!has_span) return;
-  if (ar.loading()) {
-    if (!run.frozen) throw Error(ar.source() + ": a landmark span without its standardizer");
-    run.dict.emplace(run.kernel.state_kernel(), A, d, o.landmarks.ald_threshold,
-                     o.landmarks.max_size);
-    run.span.emplace(A, *run.frozen, run.ko.lambda, run.ko.gamma);
-    if (o.q_baseline == QBaseline::kStateValue)
-      run.span->EnableStateValue(o.landmarks.ald_threshold);
+  if (has_span) {
+    if (ar.loading()) {
+      if (!run.frozen) throw Error(ar.source() + ": a landmark span without its standardizer");
+      run.dict.emplace(run.kernel.state_kernel(), A, d, o.landmarks.ald_threshold,
+                       o.landmarks.max_size);
+      run.spans.clear();
+      for (int c = run.c_begin; c < run.c_end; ++c) {
+        run.spans.emplace_back(A, *run.frozen, run.ko.lambda, run.ko.gamma);
+        if (o.q_baseline == QBaseline::kStateValue)
+          run.spans.back().EnableStateValue(o.landmarks.ald_threshold);
+      }
+    }
+    run.dict->Transfer(ar, "dict");
+    if (run.theta.size() != run.dict->size())
+      throw Error(ar.source() + ": theta has " + std::to_string(run.theta.size()) +
+                  " coefficients, the dictionary " + std::to_string(run.dict->size()) + " atoms");
   }
-  run.dict->Transfer(ar, "dict");
-  run.span->Transfer(ar, *run.dict);
-  if (run.theta.size() != run.dict->size())
-    throw Error(ar.source() + ": theta has " + std::to_string(run.theta.size()) +
-                " coefficients, the dictionary " + std::to_string(run.dict->size()) + " atoms");
+  // Every collector's part (its rollout collector, its part of the replay), in collector order;
+  // a rank loads its own.
+  for (int c = 0; c < run.C; ++c) {
+    std::string part;
+    if (ar.saving()) part = parts->at(static_cast<size_t>(c));
+    ar.Field("run.collector" + std::to_string(c), part);
+    if (ar.saving() || c < run.c_begin || c >= run.c_end) continue;
+    const size_t i = static_cast<size_t>(c - run.c_begin);
+    base::StateArchive pa = base::StateArchive::ForLoading(
+        part, ar.source() + " (collector " + std::to_string(c) + ")");
+    run.collectors[i].Transfer(pa);
+    if (has_span) run.spans[i].Transfer(pa, *run.dict);
+    pa.ExpectEnd();
+  }
 }
 
 // n_k: the sample schedule's size for iteration k, cut to the env-step budget (<= 0: stop).
@@ -500,23 +599,154 @@ int BatchSize(const Run& run, const SoftmaxPolicy& pi, int k, int obs_dim, std::
   return n;
 }
 
-// ---- collect: roll out pi_k for n transitions; adds them to *env_steps and records the
-// rollout's metrics (env_steps, returns, reward, entropy, action counts) in rec ----
+// ---- the ranks' shares: rows of a batch stacked in collector (= rank) order ----
+
+// The rows of every rank's `local` (cols columns), stacked in rank order, on every rank (one
+// rank: `local` itself).
+Eigen::MatrixXd GatherRows(const base::Comm& comm, const Eigen::MatrixXd& local,
+                           Eigen::Index cols) {
+  if (comm.size() == 1) return local;
+  const Eigen::MatrixXd t = local.rows() > 0 ? Eigen::MatrixXd(local.transpose())
+                                             : Eigen::MatrixXd(cols, 0);  // column i = row i
+  const std::vector<double> all =
+      comm.Allgatherv(std::vector<double>(t.data(), t.data() + t.size()));
+  const Eigen::Index n = static_cast<Eigen::Index>(all.size()) / cols;
+  return Eigen::Map<const Eigen::MatrixXd>(all.data(), cols, n).transpose();
+}
+template <typename Vector>
+Vector GatherVector(const base::Comm& comm, const Vector& local) {
+  if (comm.size() == 1) return local;
+  using T = typename Vector::Scalar;
+  const std::vector<T> all =
+      comm.Allgatherv(std::vector<T>(local.data(), local.data() + local.size()));
+  return Eigen::Map<const Vector>(all.data(), static_cast<Eigen::Index>(all.size()));
+}
+
+// The rows of `parts` (each n_j x cols) stacked in order.
+Eigen::MatrixXd StackRows(const std::vector<const Eigen::MatrixXd*>& parts, Eigen::Index cols) {
+  Eigen::Index n = 0;
+  for (const auto* p : parts) n += p->rows();
+  Eigen::MatrixXd out(n, cols);
+  Eigen::Index at = 0;
+  for (const auto* p : parts) {
+    if (p->rows() == 0) continue;
+    out.middleRows(at, p->rows()) = *p;
+    at += p->rows();
+  }
+  return out;
+}
+template <typename Vector>
+Vector StackVectors(const std::vector<const Vector*>& parts) {
+  Eigen::Index n = 0;
+  for (const auto* p : parts) n += p->size();
+  Vector out(n);
+  Eigen::Index at = 0;
+  for (const auto* p : parts) {
+    out.segment(at, p->size()) = *p;
+    at += p->size();
+  }
+  return out;
+}
+
+// The collectors' rollouts of one iteration as one (their rows in collector order, the counts
+// added, the episodes in order); one part is returned as it is.
+rl::Rollout ConcatenateRollouts(std::vector<rl::Rollout> parts, Eigen::Index d, int A) {
+  if (parts.size() == 1) return std::move(parts.front());
+  rl::Rollout b;
+  b.data.num_actions = A;
+  b.action_counts.assign(static_cast<size_t>(A), 0);
+  std::vector<const Eigen::MatrixXd*> states, next_states, probs, logits;
+  std::vector<const Eigen::VectorXd*> rewards, done;
+  std::vector<const Eigen::VectorXi*> actions, next_actions, truncated;
+  for (const rl::Rollout& p : parts) {
+    states.push_back(&p.data.states);
+    next_states.push_back(&p.data.next_states);
+    probs.push_back(&p.data.next_action_probs);
+    logits.push_back(&p.logits);
+    rewards.push_back(&p.data.rewards);
+    done.push_back(&p.data.done);
+    actions.push_back(&p.data.actions);
+    next_actions.push_back(&p.data.next_actions);
+    truncated.push_back(&p.truncated);
+    for (int a = 0; a < A; ++a)
+      b.action_counts[static_cast<size_t>(a)] += p.action_counts.at(static_cast<size_t>(a));
+    b.episode_returns.insert(b.episode_returns.end(), p.episode_returns.begin(),
+                             p.episode_returns.end());
+    b.episode_lengths.insert(b.episode_lengths.end(), p.episode_lengths.begin(),
+                             p.episode_lengths.end());
+  }
+  b.data.states = StackRows(states, d);
+  b.data.next_states = StackRows(next_states, d);
+  b.data.next_action_probs = StackRows(probs, A);
+  b.logits = StackRows(logits, A);
+  b.data.rewards = StackVectors(rewards);
+  b.data.done = StackVectors(done);
+  b.data.actions = StackVectors(actions);
+  b.data.next_actions = StackVectors(next_actions);
+  b.truncated = StackVectors(truncated);
+  return b;
+}
+
+// Every rank's rollout (its collectors' parts) as one, on every rank, rows in rank order: the
+// batch of a one-process run with the same collectors.
+rl::Rollout GatherRollout(const base::Comm& comm, const rl::Rollout& local, Eigen::Index d, int A) {
+  rl::Rollout b;
+  b.data.num_actions = A;
+  b.data.states = GatherRows(comm, local.data.states, d);
+  b.data.next_states = GatherRows(comm, local.data.next_states, d);
+  b.data.next_action_probs = GatherRows(comm, local.data.next_action_probs, A);
+  b.logits = GatherRows(comm, local.logits, A);
+  b.data.rewards = GatherVector(comm, local.data.rewards);
+  b.data.done = GatherVector(comm, local.data.done);
+  b.data.actions = GatherVector(comm, local.data.actions);
+  b.data.next_actions = GatherVector(comm, local.data.next_actions);
+  b.truncated = GatherVector(comm, local.truncated);
+  std::vector<std::int64_t> counts = local.action_counts;
+  counts.resize(static_cast<size_t>(A), 0);
+  const std::vector<std::int64_t> all = comm.Allgatherv(counts);
+  b.action_counts.assign(static_cast<size_t>(A), 0);
+  for (size_t i = 0; i < all.size(); ++i) b.action_counts[i % static_cast<size_t>(A)] += all[i];
+  b.episode_returns = comm.Allgatherv(local.episode_returns);
+  b.episode_lengths = comm.Allgatherv(local.episode_lengths);
+  return b;
+}
+
+// ---- collect: roll out pi_k for n transitions (collector c its part, on its rank; the parts
+// gathered on every rank); adds them to *env_steps and records the rollout's metrics
+// (env_steps, returns, reward, entropy, action counts) in rec ----
 rl::Rollout Collect(Run& run, const SoftmaxPolicy& pi, int n, rl::ReturnTracker& returns,
                     std::int64_t* env_steps, IterationSummary& rec) {
   const auto t_roll = Clock::now();
-  rl::Rollout b;
-  if (run.o.behavior_epsilon > 0.0) {
-    b = run.collector.Collect(n, rl::EpsilonMixture(pi, run.o.behavior_epsilon));
-    // The entropy column stays pi_k's (the rollout's logits are the behaviour's).
-    for (Eigen::Index i = 0; i < b.logits.rows(); ++i) {
-      Eigen::VectorXd f(b.logits.cols());
-      pi.LogitsAt(b.data.states.row(i).transpose(), f);
-      b.logits.row(i) = f.transpose();
+  std::vector<rl::Rollout> parts;
+  base::Collectively(run.comm, [&] {
+    for (int c = run.c_begin; c < run.c_end; ++c) {
+      const int nc = static_cast<int>(run.PartSize(n, c));
+      if (nc == 0) continue;
+      rl::RolloutCollector& collector = run.collectors[static_cast<size_t>(c - run.c_begin)];
+      rl::Rollout p;
+      if (run.o.behavior_epsilon > 0.0) {
+        p = collector.Collect(nc, rl::EpsilonMixture(pi, run.o.behavior_epsilon));
+        // The entropy column stays pi_k's (the rollout's logits are the behaviour's).
+        for (Eigen::Index i = 0; i < p.logits.rows(); ++i) {
+          Eigen::VectorXd f(p.logits.cols());
+          pi.LogitsAt(p.data.states.row(i).transpose(), f);
+          p.logits.row(i) = f.transpose();
+        }
+      } else {
+        p = collector.Collect(nc, pi);
+      }
+      parts.push_back(std::move(p));
     }
+  });
+  rl::Rollout local;
+  if (parts.empty()) {  // every part of this rank empty (n < C)
+    local.data.Resize(0, run.d, run.A);
+    local.action_counts.assign(static_cast<size_t>(run.A), 0);
   } else {
-    b = run.collector.Collect(n, pi);
+    local = ConcatenateRollouts(std::move(parts), run.d, run.A);
   }
+  rl::Rollout b =
+      run.distributed() ? GatherRollout(run.comm, local, run.d, run.A) : std::move(local);
   const base::Transitions& data = b.data;
   *env_steps += n;
   rec.env_steps = *env_steps;
@@ -737,8 +967,10 @@ void CheckQ(Run& run, const SoftmaxPolicy& pi, const Eigen::VectorXd& alpha,
     raw.row(i) = observations[t].transpose();
     picked.push_back(states[t]);
   }
-  Eigen::MatrixXd q_hat = run.span->EvaluateAt(*run.dict, alpha, raw);
-  if (v.size() > 0) q_hat.colwise() += run.span->StateValueAt(*run.dict, v, raw);
+  // Any part's fit evaluates (they share the dictionary, the standardizer and V_hat's atoms).
+  const LandmarkSpanFit& span = run.spans.front();
+  Eigen::MatrixXd q_hat = span.EvaluateAt(*run.dict, alpha, raw);
+  if (v.size() > 0) q_hat.colwise() += span.StateValueAt(*run.dict, v, raw);
   const int A = pi.num_actions();
   Eigen::MatrixXd q_mc(count, A);
   double se = 0.0;
@@ -761,6 +993,80 @@ void CheckQ(Run& run, const SoftmaxPolicy& pi, const Eigen::VectorXd& alpha,
   rec.q_check_stderror = se / count;
 }
 
+// ---- the landmark span over the collectors' parts (docs/design.md §9) ----
+
+// Runs work(collector c's fit, c) for this rank's collectors, inside base::Collectively (a
+// failure on any rank is the same error on every rank).
+void OnEveryPart(Run& run, const std::function<void(LandmarkSpanFit&, int)>& work) {
+  base::Collectively(run.comm, [&] {
+    for (int c = run.c_begin; c < run.c_end; ++c)
+      work(run.spans[static_cast<size_t>(c - run.c_begin)], c);
+  });
+}
+
+// f(s_i, .) = sum_l c_l k(s_i, z_l) at the newest batch's states (n x A): every collector's
+// part (its rows grouped by action, LandmarkSpanFit::AddBatch), stacked in collector order.
+Eigen::MatrixXd EvaluateBatch(Run& run, const Eigen::VectorXd& c) {
+  std::vector<Eigen::MatrixXd> local;
+  OnEveryPart(run, [&](LandmarkSpanFit& s, int) { local.push_back(s.Evaluate(*run.dict, c)); });
+  if (local.size() == 1 && !run.distributed()) return std::move(local.front());
+  std::vector<const Eigen::MatrixXd*> parts;
+  for (const Eigen::MatrixXd& x : local) parts.push_back(&x);
+  return GatherRows(run.comm, StackRows(parts, run.A), run.A);
+}
+
+// Every collector's normal equations (`local` on its fit), summed in collector order on every
+// rank: the same additions in the same order for any number of ranks (each collector's part is
+// computed by the same code on the same rows whichever rank holds it), so every rank solves
+// the one-process system bit for bit. Communication: C (m^2 + m + 1) doubles.
+LandmarkSpanFit::NormalEquations SumEquations(
+    Run& run, const std::function<LandmarkSpanFit::NormalEquations(LandmarkSpanFit&)>& local) {
+  using Eq = LandmarkSpanFit::NormalEquations;
+  std::vector<Eq> mine;
+  OnEveryPart(run, [&](LandmarkSpanFit& s, int) { mine.push_back(local(s)); });
+  if (!run.distributed()) {
+    Eq sum = std::move(mine.front());
+    for (size_t i = 1; i < mine.size(); ++i) sum.Add(mine[i]);
+    return sum;
+  }
+  const Eigen::Index rows = mine.front().B.rows(), cols = mine.front().B.cols();
+  const Eigen::Index stride = rows * cols + rows + 1;
+  std::vector<double> flat;
+  flat.reserve(mine.size() * static_cast<size_t>(stride));
+  for (const Eq& e : mine) {
+    flat.insert(flat.end(), e.B.data(), e.B.data() + e.B.size());
+    flat.insert(flat.end(), e.rhs.data(), e.rhs.data() + e.rhs.size());
+    flat.push_back(static_cast<double>(e.n));  // exact below 2^53
+  }
+  const std::vector<double> all = run.comm.Allgatherv(flat);
+  auto part = [&](int c) {
+    const double* p = all.data() + static_cast<std::ptrdiff_t>(c) * stride;
+    Eq e;
+    e.B = Eigen::Map<const Eigen::MatrixXd>(p, rows, cols);
+    e.rhs = Eigen::Map<const Eigen::VectorXd>(p + rows * cols, rows);
+    e.n = static_cast<std::int64_t>(p[stride - 1]);
+    return e;
+  };
+  Eq sum = part(0);
+  for (int c = 1; c < run.C; ++c) sum.Add(part(c));
+  return sum;
+}
+
+// Every collector's vector (`local` on its fit, all of one size), summed in collector order on
+// every rank.
+Eigen::VectorXd SumVectors(Run& run,
+                           const std::function<Eigen::VectorXd(LandmarkSpanFit&)>& local) {
+  std::vector<Eigen::VectorXd> mine;
+  OnEveryPart(run, [&](LandmarkSpanFit& s, int) { mine.push_back(local(s)); });
+  std::vector<const Eigen::VectorXd*> parts;
+  for (const Eigen::VectorXd& v : mine) parts.push_back(&v);
+  const Eigen::Index size = mine.front().size();
+  const Eigen::VectorXd all = GatherVector(run.comm, StackVectors(parts));
+  Eigen::VectorXd sum = all.head(size);
+  for (int c = 1; c < run.C; ++c) sum += all.segment(static_cast<Eigen::Index>(c) * size, size);
+  return sum;
+}
+
 // ---- policy.representation = landmark: grow the dictionary with the batch, add it to the
 // replay, then mirror_steps times fit Q_hat on the replay under the current policy and step
 // theta += Delta alpha (rkhs/policy/landmark_span.hpp). Records what FitQ and Step record for the
@@ -774,7 +1080,7 @@ std::string LandmarkIteration(Run& run, const RkhsPpo::RewardFunction& reward, S
   const base::Transitions& data = b.data;
   const Eigen::Index d = data.dim();
   const auto t_fit = Clock::now();
-  if (!run.span) {
+  if (run.spans.empty()) {
     // The one RKHS of the run: the first batch's standardizer (or none) and, with the median
     // rule, the first batch's length scales.
     const kernels::Standardizer t = o.standardize == Standardization::kFirstBatch
@@ -788,38 +1094,74 @@ std::string LandmarkIteration(Run& run, const RkhsPpo::RewardFunction& reward, S
     run.frozen = t;
     run.dict.emplace(run.kernel.state_kernel(), A, d, o.landmarks.ald_threshold,
                      o.landmarks.max_size);
-    run.span.emplace(A, t, run.ko.lambda, run.ko.gamma);
-    if (o.q_baseline == QBaseline::kStateValue)
-      run.span->EnableStateValue(o.landmarks.ald_threshold);
+    // One fit per collector of this rank: collector c's parts of the replay.
+    for (int c = run.c_begin; c < run.c_end; ++c) {
+      run.spans.emplace_back(A, t, run.ko.lambda, run.ko.gamma);
+      if (o.q_baseline == QBaseline::kStateValue)
+        run.spans.back().EnableStateValue(o.landmarks.ald_threshold);
+    }
   }
   LandmarkDictionary& dict = *run.dict;
-  LandmarkSpanFit& span = *run.span;
+  std::int64_t replayed = 0;  // the replay's transitions before this batch (every part)
+  for (const std::int64_t nk : run.replay_sizes) replayed += nk;
   // The cache bound before anything grows: the replay after this batch at the largest size.
-  const double bytes = 16.0 * static_cast<double>(span.size() + data.size()) *
+  const double bytes = 16.0 * static_cast<double>(replayed + data.size()) *
                        static_cast<double>(o.landmarks.max_size);
   if (bytes > o.landmarks.max_cache_gib * 1073741824.0)
     return "iteration " + std::to_string(k) +
            ": landmarks.max_cache_gib = " + FormatReal(o.landmarks.max_cache_gib) +
-           ": the replay of " + std::to_string(span.size() + data.size()) +
+           ": the replay of " + std::to_string(replayed + data.size()) +
            " transitions would cache " + FormatReal(bytes / 1073741824.0) +
            " GiB of features (bound the replay with samples.replay_max_transitions)";
   // ALD: offer every pair of the batch, in order.
   const Eigen::MatrixXd S = run.frozen->Apply(data.states);
   for (Eigen::Index i = 0; i < S.rows(); ++i) dict.Offer(S.row(i).transpose(), data.actions[i]);
   // The ALD residual of each of the batch's pairs against the dictionary: O(m_a^2) per pair,
-  // like the offers.
+  // like the offers; each rank its collectors' rows, gathered (each value a function of its
+  // pair: the same whichever rank computes it).
   auto residuals = [&] {
-    Eigen::VectorXd r(S.rows());
-    for (Eigen::Index i = 0; i < S.rows(); ++i)
-      r[i] = dict.Residual(S.row(i).transpose(), data.actions[i]);
-    return r;
+    std::vector<Eigen::VectorXd> mine;
+    OnEveryPart(run, [&](LandmarkSpanFit&, int c) {
+      const Eigen::Index i0 = run.PartBegin(S.rows(), c), nc = run.PartSize(S.rows(), c);
+      Eigen::VectorXd r(nc);
+      for (Eigen::Index i = 0; i < nc; ++i)
+        r[i] = dict.Residual(S.row(i0 + i).transpose(), data.actions[i0 + i]);
+      mine.push_back(std::move(r));
+    });
+    std::vector<const Eigen::VectorXd*> parts;
+    for (const Eigen::VectorXd& r : mine) parts.push_back(&r);
+    return GatherVector(run.comm, StackVectors(parts));
   };
-  span.Sync(dict);
+  OnEveryPart(run, [&](LandmarkSpanFit& s, int) { s.Sync(dict); });
   const Eigen::Index m0 = run.theta.size();
   run.theta.conservativeResize(dict.size());
   run.theta.tail(dict.size() - m0).setZero();  // new atoms start at 0: f is unchanged
-  span.AddBatch(dict, data);
-  span.Evict(dict, o.replay_batches, o.replay_max_transitions);
+  // Collector c's part of the batch joins its fit.
+  OnEveryPart(run, [&](LandmarkSpanFit& s, int c) {
+    const Eigen::Index i0 = run.PartBegin(data.size(), c), nc = run.PartSize(data.size(), c);
+    base::Transitions part;
+    part.num_actions = data.num_actions;
+    part.states = data.states.middleRows(i0, nc);
+    part.next_states = data.next_states.middleRows(i0, nc);
+    part.actions = data.actions.segment(i0, nc);
+    part.rewards = data.rewards.segment(i0, nc);
+    part.done = data.done.segment(i0, nc);
+    if (data.has_next_actions()) part.next_actions = data.next_actions.segment(i0, nc);
+    if (data.has_next_action_probs())
+      part.next_action_probs = data.next_action_probs.middleRows(i0, nc);
+    s.AddBatch(dict, std::move(part));
+  });
+  // The replay window over whole batches (every collector drops the same ones).
+  run.replay_sizes.push_back(data.size());
+  replayed += data.size();
+  while (run.replay_sizes.size() > 1 &&
+         ((o.replay_batches > 0 && static_cast<int>(run.replay_sizes.size()) > o.replay_batches) ||
+          (o.replay_max_transitions > 0 && replayed > o.replay_max_transitions))) {
+    replayed -= run.replay_sizes.front();
+    run.replay_sizes.pop_front();
+  }
+  const int keep = static_cast<int>(run.replay_sizes.size());
+  OnEveryPart(run, [&](LandmarkSpanFit& s, int) { s.Evict(dict, keep, 0); });
   Eigen::VectorXd residual = residuals();
   rec.atoms_replaced = 0;
   rec.replacement_kl = 0.0;
@@ -832,13 +1174,19 @@ std::string LandmarkIteration(Run& run, const RkhsPpo::RewardFunction& reward, S
     std::vector<int> miss_actions;
     for (Eigen::Index i : miss) miss_actions.push_back(data.actions[i]);
     const Eigen::MatrixXd cand = S(miss, Eigen::all);
+    // The data masses over the whole replay: every collector's part, summed in order.
+    const Eigen::VectorXd atom_mass = SumVectors(
+        run, [&](LandmarkSpanFit& s) { return s.PairMass(dict, dict.states(), dict.actions()); });
+    const Eigen::VectorXd cand_mass =
+        SumVectors(run, [&](LandmarkSpanFit& s) { return s.PairMass(dict, cand, miss_actions); });
     const Replacement r =
-        ReplaceAtoms(dict, span.PairMass(dict, dict.states(), dict.actions()), cand, miss_actions,
-                     span.PairMass(dict, cand, miss_actions), o.landmarks.replace_mass_ratio,
+        ReplaceAtoms(dict, atom_mass, cand, miss_actions, cand_mass, o.landmarks.replace_mass_ratio,
                      o.landmarks.replace_per_iteration, S, o.landmarks.replace_max_kl, run.theta);
     if (r.removed > 0) {
-      span.Retain(dict, r.kept);
-      span.Sync(dict);
+      OnEveryPart(run, [&](LandmarkSpanFit& s, int) {
+        s.Retain(dict, r.kept);
+        s.Sync(dict);
+      });
       rec.atoms_replaced = static_cast<int>(r.removed);
       rec.replacement_kl = r.kl;
       residual = residuals();
@@ -857,8 +1205,9 @@ std::string LandmarkIteration(Run& run, const RkhsPpo::RewardFunction& reward, S
     rec.span_miss_fraction = static_cast<double>(misses) / n;
     rec.span_residual_mean = residual_sum / n;
   }
-  rec.fit_samples = span.size();
+  rec.fit_samples = replayed;
   if (reward) {
+    LandmarkSpanFit& span = run.spans.front();  // one collector, one process (Train checks)
     // A learned reward rewrites the rewards of the whole replay (raw states), as for the fit set.
     std::vector<const base::Transitions*> parts;
     for (int j = 0; j < span.num_batches(); ++j) parts.push_back(&span.batch(j));
@@ -883,20 +1232,24 @@ std::string LandmarkIteration(Run& run, const RkhsPpo::RewardFunction& reward, S
   };
   std::string failure;
   double total_step = 0.0, step_norm = 0.0, worst_residual = 0.0;
-  const Eigen::MatrixXd logits_before = span.Evaluate(dict, run.theta);
+  const Eigen::MatrixXd logits_before = EvaluateBatch(run, run.theta);
   Eigen::VectorXd v, alpha;
   rec.q_solver_converged = true;
   for (int j = 0; j < o.mirror_steps; ++j) {
     ++run.mirror_index;
     if (o.q_baseline == QBaseline::kStateValue) {
-      const LandmarkSpanFit::Report vr = span.FitStateValue(v);
+      const LandmarkSpanFit::Report vr = run.spans.front().SolveStateValue(
+          SumEquations(run, [](LandmarkSpanFit& s) { return s.StateValueEquations(); }), v);
       worst_residual = std::max(worst_residual, vr.relative_residual);
       if (!vr.converged) {
         failure = "iteration " + std::to_string(k) + ": the V_hat fit failed: " + vr.message;
         break;
       }
     }
-    const LandmarkSpanFit::Report qr = span.FitQ(dict, run.theta, v, alpha);
+    const LandmarkSpanFit::Report qr = run.spans.front().SolveQ(
+        dict,
+        SumEquations(run, [&](LandmarkSpanFit& s) { return s.QEquations(dict, run.theta, v); }),
+        alpha);
     worst_residual = std::max(worst_residual, qr.relative_residual);
     ++rec.q_solver_iterations;
     if (!qr.converged) {
@@ -908,8 +1261,8 @@ std::string LandmarkIteration(Run& run, const RkhsPpo::RewardFunction& reward, S
       CheckQ(run, pi, alpha, v, rec);
       run.check_seconds = SecondsSince(t_check);
     }
-    const Eigen::MatrixXd logits = j == 0 ? logits_before : span.Evaluate(dict, run.theta);
-    const Eigen::MatrixXd q_states = span.Evaluate(dict, alpha);
+    const Eigen::MatrixXd logits = j == 0 ? logits_before : EvaluateBatch(run, run.theta);
+    const Eigen::MatrixXd q_states = EvaluateBatch(run, alpha);
     if (!q_states.allFinite()) {
       failure = "iteration " + std::to_string(k) + ": Q_hat is not finite on the batch";
       break;
@@ -935,7 +1288,7 @@ std::string LandmarkIteration(Run& run, const RkhsPpo::RewardFunction& reward, S
   if (!failure.empty()) rec.q_solver_converged = false;
   rec.q_relative_residual = worst_residual;
   rec.step_size = total_step;
-  rec.kl = MeanKl(span.Evaluate(dict, run.theta), logits_before);
+  rec.kl = MeanKl(EvaluateBatch(run, run.theta), logits_before);
   Eigen::MatrixXd W = Eigen::MatrixXd::Zero(dict.size(), A);
   for (Eigen::Index l = 0; l < dict.size(); ++l)
     W(l, dict.actions()[static_cast<size_t>(l)]) = run.theta[l];
@@ -949,15 +1302,41 @@ std::string LandmarkIteration(Run& run, const RkhsPpo::RewardFunction& reward, S
   return failure;
 }
 
+// The mean return of pi over the evaluation episodes (RkhsPpo::Evaluate); on several ranks
+// rank r runs the episodes [E r / R, E (r + 1) / R) (each seeded by its index), the returns are
+// gathered and added in episode order: one process's mean bit for bit.
+double EvaluateOnRanks(const Run& run, const SoftmaxPolicy& pi, const rl::Environment& environment,
+                       bool greedy) {
+  const RkhsPpo::Options& o = run.o;
+  if (!run.distributed())
+    return RkhsPpo::Evaluate(pi, environment, o.eval_episodes, o.seed, greedy,
+                             o.eval_max_episode_steps);
+  const std::int64_t E = o.eval_episodes, R = run.comm.size(), r = run.comm.rank();
+  const int first = static_cast<int>(E * r / R), count = static_cast<int>(E * (r + 1) / R) - first;
+  std::vector<double> mine;
+  base::Collectively(run.comm, [&] {
+    if (count == 0) return;
+    rl::EvaluationOptions eo;
+    eo.episodes = count;
+    eo.first_episode = first;
+    eo.seed = o.seed;
+    eo.greedy = greedy;
+    eo.max_episode_steps = o.eval_max_episode_steps;
+    mine = rl::MonteCarloEvaluate(pi, environment, eo).returns;
+  });
+  double total = 0.0;
+  for (const double x : run.comm.Allgatherv(mine)) total += x;
+  return total / static_cast<double>(E);
+}
+
 // ---- evaluate pi_{k+1} on the evaluation episodes: records eval_return and eval_seconds ----
-void EvaluatePolicy(const RkhsPpo::Options& o, const SoftmaxPolicy& pi,
-                    const rl::Environment& environment, IterationSummary& rec) {
+void EvaluatePolicy(const Run& run, const SoftmaxPolicy& pi, const rl::Environment& environment,
+                    IterationSummary& rec) {
+  const RkhsPpo::Options& o = run.o;
   const auto t_eval = Clock::now();
-  rec.eval_return = RkhsPpo::Evaluate(pi, environment, o.eval_episodes, o.seed, o.eval_greedy,
-                                      o.eval_max_episode_steps);
+  rec.eval_return = EvaluateOnRanks(run, pi, environment, o.eval_greedy);
   if (o.eval_report_greedy)  // the same seeds: the same episodes' starts
-    rec.eval_greedy_return =
-        RkhsPpo::Evaluate(pi, environment, o.eval_episodes, o.seed, true, o.eval_max_episode_steps);
+    rec.eval_greedy_return = EvaluateOnRanks(run, pi, environment, true);
   rec.eval_seconds = SecondsSince(t_eval);
 }
 
@@ -994,7 +1373,25 @@ Summary RkhsPpo::Train(const rl::Environment& environment, const SoftmaxPolicy* 
           "initial policy: policy.representation = landmark cannot be warm-started "
           "(the landmark learner owns f and starts from its own empty span)");
   }
-  Run run(o, environment, A);
+  static const base::SerialComm serial;
+  const base::Comm& comm = comm_ != nullptr ? *comm_ : serial;
+  if (comm.size() > 1) {
+    // Errors every rank meets alike (the same options on every rank).
+    const std::string where = "training on " + std::to_string(comm.size()) + " ranks: ";
+    if (o.policy.representation != Representation::kLandmark)
+      throw Error(where + "policy.representation = " +
+                  std::string(base::EnumName(o.policy.representation)) +
+                  ": only the landmark representation is distributed");
+    if (o.collectors < comm.size())
+      throw Error(where + "training.collectors = " + std::to_string(o.collectors) +
+                  ": needs at least one collector per rank (set training.collectors >= " +
+                  std::to_string(comm.size()) + ")");
+    if (initial != nullptr) throw Error(where + "not from an initial policy");
+  }
+  if (reward_ && o.collectors > 1)
+    throw Error("training.collectors = " + std::to_string(o.collectors) +
+                ": a learned reward rewrites the whole replay; it needs training.collectors = 1");
+  Run run(o, environment, A, comm);
   state_ = std::make_unique<State>(initial != nullptr ? *initial : SoftmaxPolicy(A, d, o.policy));
 
   Summary summary;
@@ -1006,6 +1403,7 @@ Summary RkhsPpo::Train(const rl::Environment& environment, const SoftmaxPolicy* 
   // The state of a checkpoint, in one order for saving and loading.
   int k_done = 0;
   double wall_done = 0.0;
+  std::vector<std::string> parts;  // saving: every collector's part (GatherCollectorParts)
   auto transfer = [&](base::StateArchive& ar) {
     std::string trainer = "rkhs-ppo";
     ar.Field("trainer", trainer);
@@ -1034,15 +1432,33 @@ Summary RkhsPpo::Train(const rl::Environment& environment, const SoftmaxPolicy* 
     if (ar.loading())
       state_ = std::make_unique<State>(SoftmaxPolicy::FromPolicyFile(
           rl::DecodePolicyFile(policy_bytes, ar.source() + " (its policy)")));
-    TransferRun(ar, run, A, d);
+    TransferRun(ar, run, A, d, &parts);
   };
+  if (run.distributed()) {
+    // Every rank resumes from the same checkpoint, or none does.
+    std::int64_t flags[2] = {resume_state_.empty() ? 0 : 1, resume_state_.empty() ? 1 : 0};
+    comm.AllreduceMax(flags, 2);
+    if (flags[0] == 1 && flags[1] == 1)
+      throw Error("training on " + std::to_string(comm.size()) +
+                  " ranks: a checkpoint to resume from was given to some ranks only");
+  }
   if (!resume_state_.empty()) {
     const std::string bytes = std::move(resume_state_);
     resume_state_.clear();
-    base::StateArchive ar = base::StateArchive::ForLoading(bytes, resume_source_);
-    transfer(ar);
-    ar.ExpectEnd();
+    base::Collectively(comm, [&] {  // a rank's own parts may fail alone
+      base::StateArchive ar = base::StateArchive::ForLoading(bytes, resume_source_);
+      transfer(ar);
+      ar.ExpectEnd();
+    });
     for (IterationCallback* cb : callbacks_) cb->OnResume(summary.iterations);
+  }
+  // Checkpoints gather every rank's parts: the ranks agree whether any has a sink (rank 0's, by
+  // the rule that only rank 0 writes).
+  bool any_sink = static_cast<bool>(checkpoint_sink_);
+  if (run.distributed()) {
+    std::int64_t flag = any_sink ? 1 : 0;
+    comm.AllreduceMax(&flag, 1);
+    any_sink = flag != 0;
   }
   const auto t0 = t_start - std::chrono::duration_cast<Clock::duration>(
                                 std::chrono::duration<double>(wall_done));
@@ -1057,7 +1473,10 @@ Summary RkhsPpo::Train(const rl::Environment& environment, const SoftmaxPolicy* 
 
     const auto t_iter = Clock::now();
     const rl::Rollout b = Collect(run, pi, n, returns, &summary.env_steps, rec);
-    for (IterationCallback* cb : callbacks_) cb->OnRollout(k, b.data);
+    // The callbacks (rank 0's metrics file) may fail on one rank: agreed (Collectively).
+    base::Collectively(comm, [&] {
+      for (IterationCallback* cb : callbacks_) cb->OnRollout(k, b.data);
+    });
     std::string failure;
     if (o.policy.representation == Representation::kLandmark) {
       failure = LandmarkIteration(run, reward_, pi, b, rec);
@@ -1073,7 +1492,7 @@ Summary RkhsPpo::Train(const rl::Environment& environment, const SoftmaxPolicy* 
     const bool last = k == o.max_iterations ||
                       (o.max_env_steps > 0 && summary.env_steps >= o.max_env_steps) || failed;
     if (o.eval_every > 0 && !failed && (k % o.eval_every == 0 || last)) {
-      EvaluatePolicy(o, pi, environment, rec);
+      EvaluatePolicy(run, pi, environment, rec);
       eval_total += rec.eval_seconds;
     }
     rec.wall_seconds = SecondsSince(t0);
@@ -1086,20 +1505,36 @@ Summary RkhsPpo::Train(const rl::Environment& environment, const SoftmaxPolicy* 
       break;
     }
     bool stop = false;
-    for (IterationCallback* cb : callbacks_)
-      if (cb->OnIteration(rec) == CallbackAction::kStop && !stop) {
+    base::Collectively(comm, [&] {
+      for (IterationCallback* cb : callbacks_)
+        if (cb->OnIteration(rec) == CallbackAction::kStop && !stop) {
+          stop = true;
+          summary.status = TrainingStatus::kStopped;
+          summary.message = cb->StopReason();
+        }
+    });
+    if (run.distributed()) {
+      // A stop asked on any rank (its callbacks) stops every rank.
+      std::int64_t any = stop ? 1 : 0;
+      comm.AllreduceMax(&any, 1);
+      if (any != 0 && !stop) {
         stop = true;
         summary.status = TrainingStatus::kStopped;
-        summary.message = cb->StopReason();
+        summary.message = "stopped by another rank's callback";
       }
+    }
     if (stop) break;
-    if (checkpoint_sink_ && o.checkpoint_every > 0 && k % o.checkpoint_every == 0 &&
-        k < o.max_iterations) {
+    if (any_sink && o.checkpoint_every > 0 && k % o.checkpoint_every == 0 && k < o.max_iterations) {
       k_done = k;
       wall_done = rec.wall_seconds;
-      base::StateArchive ar = base::StateArchive::ForSaving();
-      transfer(ar);
-      checkpoint_sink_(k, ar.bytes());
+      parts = GatherCollectorParts(run);  // on rank 0 (a collective)
+      base::Collectively(comm, [&] {
+        if (!checkpoint_sink_ || comm.rank() != 0) return;  // the parts are gathered there
+        base::StateArchive ar = base::StateArchive::ForSaving();
+        transfer(ar);
+        checkpoint_sink_(k, ar.bytes());
+      });
+      parts.clear();
     }
   }
 

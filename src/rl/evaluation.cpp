@@ -11,6 +11,8 @@ namespace rkhs::rl {
 bool EvaluationOptions::IsValid(std::string* why) const {
   if (episodes < 1)
     return base::Fail(why, FieldValue("eval.episodes", episodes) + ": must be >= 1");
+  if (first_episode < 0)
+    return base::Fail(why, FieldValue("first_episode", first_episode) + ": must be >= 0");
   if (max_episode_steps < 1)
     return base::Fail(why,
                       FieldValue("eval.max_episode_steps", max_episode_steps) + ": must be >= 1");
@@ -30,7 +32,8 @@ EvaluationResult MonteCarloEvaluate(const StochasticPolicy& policy, const Enviro
   EvaluationResult result;
   double total = 0.0;
   for (int j = 0; j < options.episodes; ++j) {
-    const auto index = static_cast<std::uint64_t>(j);
+    const auto index =
+        static_cast<std::uint64_t>(options.first_episode) + static_cast<std::uint64_t>(j);
     auto env = environment.Clone();
     Eigen::VectorXd obs =
         env->Reset(base::StreamSeed(options.seed, base::Stream::kEvalEpisodes, index));
@@ -63,9 +66,9 @@ MonteCarloQResult MonteCarloQ(const StochasticPolicy& policy, const Environment&
                               const Eigen::Ref<const Eigen::VectorXd>& state,
                               const MonteCarloQOptions& o) {
   if (o.rollouts < 1 || !(o.gamma >= 0.0 && o.gamma < 1.0) || o.horizon < 1)
-    throw Error("Monte-Carlo Q: rollouts = " + std::to_string(o.rollouts) + ", gamma = " +
-                std::to_string(o.gamma) + ", horizon = " + std::to_string(o.horizon) +
-                " (need >= 1, in [0, 1), >= 1)");
+    throw Error("Monte-Carlo Q: rollouts = " + std::to_string(o.rollouts) +
+                ", gamma = " + std::to_string(o.gamma) +
+                ", horizon = " + std::to_string(o.horizon) + " (need >= 1, in [0, 1), >= 1)");
   const EnvSpec& spec = environment.spec();
   const int A = spec.num_actions;
   if (A != policy.num_actions())

@@ -7,10 +7,11 @@
 // base::OptionSchema<O>& Schema()`, `bool IsValid(std::string*) const`), an Execute function,
 // `MakeKind(KindSpec<Options>{name, description, env use, defaults intro, Execute, finish})` in
 // the kind's own source, and one line in src/experiments/experiment_kind.cpp's table (or,
-// outside the library, one RegisterExperimentKind call: tests/experiments/toy_kind_test.cpp). MakeKind reads the config (one reader for every kind: unknown
-// keys, TOML types and values refused naming the key, [experiment] name required, [env] through
-// the environment registry), writes `--print-defaults` (one writer), and the runner writes
-// summary.json with the kind recorded; metrics.csv is a base::ColumnTable of the kind's records.
+// outside the library, one RegisterExperimentKind call: tests/experiments/toy_kind_test.cpp).
+// MakeKind reads the config (one reader for every kind: unknown keys, TOML types and values refused
+// naming the key, [experiment] name required, [env] through the environment registry), writes
+// `--print-defaults` (one writer), and the runner writes summary.json with the kind recorded;
+// metrics.csv is a base::ColumnTable of the kind's records.
 #pragma once
 
 #include <toml++/toml.h>
@@ -62,7 +63,7 @@ struct Run {
 /// summary.json's `env_spec` block of a run on an environment: envs::EnvSpecJson of the built
 /// environment (the one writer of an environment's spec, as `rkhs env info` prints it).
 nlohmann::json EnvSpecBlock(const std::string& env_name, const envs::EnvOptions& options,
-                           const rl::EnvSpec& spec);
+                            const rl::EnvSpec& spec);
 
 /// What defines a kind: MakeKind turns it into an ExperimentKind.
 template <typename O>
@@ -82,6 +83,12 @@ struct KindSpec {
   /// Optional: checks of the files a resolved run will read (ExperimentDriver::preflight),
   /// made before any run of a sweep starts. Throws rkhs::Error naming the key.
   std::function<void(const Run<O>&)> preflight = nullptr;
+  /// Optional: executes one run on the ranks of `comm` (ExperimentDriver::execute_on_ranks;
+  /// run_dir empty on the ranks other than 0), and the check of a run on `ranks` ranks.
+  std::function<nlohmann::json(const Run<O>&, const std::filesystem::path& run_dir,
+                               const base::Comm& comm)>
+      execute_on_ranks = nullptr;
+  std::function<void(const Run<O>&, int ranks)> check_ranks = nullptr;
 };
 
 namespace internal {
@@ -95,10 +102,10 @@ struct ConfigLeaves {
 /// the registry when given, required for kRequired), and every other leaf through `set(key,
 /// text)` after its TOML type was checked against `fields` (unknown keys refused). Every error
 /// is an rkhs::Error naming the config key and value.
-ConfigLeaves ReadConfig(const toml::table& config, const std::string& kind, EnvUse env,
-                        const std::vector<base::FieldInfo>& fields,
-                        const std::function<void(const std::string& key,
-                                                 const std::string& text)>& set);
+ConfigLeaves ReadConfig(
+    const toml::table& config, const std::string& kind, EnvUse env,
+    const std::vector<base::FieldInfo>& fields,
+    const std::function<void(const std::string& key, const std::string& text)>& set);
 /// Throws rkhs::Error "config: config key 'K' ..." from a validity message that names key K.
 [[noreturn]] void ThrowInvalid(const std::vector<std::string>& keys, const std::string& why);
 /// The resolved TOML: [experiment] kind and name, [env] when an environment was read, then
@@ -117,11 +124,9 @@ template <typename O>
 Run<O> ResolveRun(const KindSpec<O>& spec, const toml::table& config) {
   const base::OptionSchema<O>& schema = O::Schema();
   Run<O> run;
-  internal::ConfigLeaves leaves =
-      internal::ReadConfig(config, spec.name, spec.env, schema.Fields(),
-                           [&](const std::string& key, const std::string& text) {
-                             schema.Set(run.options, key, text);
-                           });
+  internal::ConfigLeaves leaves = internal::ReadConfig(
+      config, spec.name, spec.env, schema.Fields(),
+      [&](const std::string& key, const std::string& text) { schema.Set(run.options, key, text); });
   std::string why;
   if (!run.options.IsValid(&why)) internal::ThrowInvalid(schema.Keys(), why);
   run.toml = internal::ResolvedToml(spec.name, leaves, schema.Values(run.options));
@@ -146,6 +151,15 @@ ExperimentKind MakeKind(KindSpec<O> spec) {
   };
   if (shared->preflight)
     d.preflight = [shared](const toml::table& c) { shared->preflight(ResolveRun(*shared, c)); };
+  if (shared->execute_on_ranks)
+    d.execute_on_ranks = [shared](const toml::table& c, const std::filesystem::path& dir,
+                                  const base::Comm& comm) {
+      return shared->execute_on_ranks(ResolveRun(*shared, c), dir, comm);
+    };
+  if (shared->check_ranks)
+    d.check_ranks = [shared](const toml::table& c, int ranks) {
+      shared->check_ranks(ResolveRun(*shared, c), ranks);
+    };
   return {shared->name, shared->description, d,
           [shared] {
             return internal::DefaultsText(shared->name, shared->defaults_intro, shared->env,
@@ -177,6 +191,16 @@ const ExperimentKind& FindExperimentKind(std::string_view name,
 SweepResult RunConfigFile(const std::string& path, const std::vector<std::string>& overrides,
                           const SweepOptions& options, bool sweep,
                           std::vector<RunSpec>* runs = nullptr);
+
+/// `mpirun -np R rkhs run` on a config file (docs/design.md §9): every rank loads and expands
+/// the config alike (a [sweep] table is ignored, as by RunConfigFile without `sweep`); the kind
+/// must have execute_on_ranks (rkhs::Error otherwise, and from its check_ranks). Rank 0 runs
+/// the runner (results folders, skips, locks: RunSweep) and, for each run it executes,
+/// broadcasts the resolved config, and every rank executes it together; only rank 0 writes.
+/// The other ranks return their own count of runs executed and failed.
+SweepResult RunConfigFileOnRanks(const std::string& path, const std::vector<std::string>& overrides,
+                                 const SweepOptions& options, const base::Comm& comm,
+                                 std::vector<RunSpec>* runs = nullptr);
 
 /// The kind a config names ([experiment] kind, a string; "ppo" if absent). Throws rkhs::Error
 /// for a non-string or unknown kind.

@@ -19,6 +19,10 @@
 
 #include "rkhs/rl/training_record.hpp"
 
+namespace rkhs::base {
+class Comm;  // rkhs/base/comm.hpp
+}
+
 namespace rkhs::experiments {
 
 /// A run's checkpoint in its temporary folder (docs/interfaces.md "Checkpoints and --resume"):
@@ -41,6 +45,16 @@ struct ExperimentDriver {
   /// resolve leaves out so that a config stays valid anywhere. RunSweep calls it on every run
   /// it is about to execute, before the first starts; throws rkhs::Error naming the key.
   std::function<void(const toml::table& resolved)> preflight;
+  /// Optional: executes one run on the ranks of `comm` (`mpirun -np R rkhs run`,
+  /// RunConfigFileOnRanks): every rank calls it with the same resolved config; `run_dir` is the
+  /// run folder on rank 0 and empty on the others, which write nothing. Kinds without it run in
+  /// one process only.
+  std::function<nlohmann::json(const toml::table& resolved, const std::filesystem::path& run_dir,
+                               const base::Comm& comm)>
+      execute_on_ranks;
+  /// Optional, with execute_on_ranks: refuses (rkhs::Error naming the key) a resolved config
+  /// that cannot run on `ranks` ranks, before any run starts.
+  std::function<void(const toml::table& resolved, int ranks)> check_ranks;
 };
 
 /// One run of a sweep.

@@ -208,7 +208,9 @@ class LandmarkSpanFit {
   /// Adds a batch of raw transitions (rewards may be rewritten later by SetRewards) with its
   /// features against the dictionary's atoms. The batch is stored with its rows grouped by
   /// action (stable order within each action): batch(j), Evaluate and SetRewards use that order.
-  /// Grow the dictionary with the batch's pairs and Sync before.
+  /// An empty batch is held too (a collector that collected nothing this iteration: the batch
+  /// counts of a run's fits stay equal). Grow the dictionary with the batch's pairs and Sync
+  /// before.
   void AddBatch(const LandmarkDictionary& dict, base::Transitions batch);
   /// Extends every cached batch with the features of atoms added since the last call, and
   /// recomputes the running sums (and the state-value dictionary's, when on).
@@ -233,14 +235,37 @@ class LandmarkSpanFit {
   /// Q_hat of the policy whose logits are f(s, b) = sum_{l in block b} theta_l k(s, z_l): the
   /// coefficients alpha (m, insertion order). `baseline` (m_V, or empty) subtracts
   /// V_hat(s) - gamma (1 - done) V_hat(s') from the rewards (FitStateValue's coefficients).
+  /// FitQ = SolveQ(QEquations(...)).
   Report FitQ(const LandmarkDictionary& dict, const Eigen::VectorXd& theta,
               const Eigen::VectorXd& baseline, Eigen::VectorXd& alpha);
+
+  /// A fit's normal equations before whitening and the ridge: B and rhs sums over replayed
+  /// transitions, n their count. Fits on disjoint parts of one replay (the collectors of a
+  /// distributed run, docs/design.md §9) add theirs, and any of them solves the sum.
+  struct NormalEquations {
+    Eigen::MatrixXd B;    ///< m x m (Q: atoms grouped by action; V: the state-value atoms)
+    Eigen::VectorXd rhs;  ///< m
+    std::int64_t n = 0;   ///< transitions summed
+    /// this += other (entry by entry, in that order; n added).
+    void Add(const NormalEquations& other);
+  };
+  /// Q's equations on this fit's replay: B = Phi^T (Phi - gamma G_k), rhs = Phi^T r (grouped
+  /// order: action 0's atoms, then action 1's, ...).
+  NormalEquations QEquations(const LandmarkDictionary& dict, const Eigen::VectorXd& theta,
+                             const Eigen::VectorXd& baseline);
+  /// Solves (L^-1 B L^-T + lambda n I) w = L^-1 rhs, alpha = L^-T w (insertion order).
+  Report SolveQ(const LandmarkDictionary& dict, const NormalEquations& eq,
+                Eigen::VectorXd& alpha) const;
 
   /// The state-value baseline: a second ALD dictionary (threshold > 0) on the atoms' states,
   /// kept here and grown by Sync once enabled (before the first AddBatch), and V_hat's
   /// coefficients v on it (the fixed point V(s) = r + gamma (1 - done) V(s') on the replay).
   void EnableStateValue(double threshold);
   Report FitStateValue(Eigen::VectorXd& v);
+  /// V_hat's equations on this fit's replay: B = SV - gamma SVn, rhs = X_V^T r.
+  /// FitStateValue = SolveStateValue(StateValueEquations()).
+  NormalEquations StateValueEquations() const;
+  Report SolveStateValue(const NormalEquations& eq, Eigen::VectorXd& v) const;
   /// Positions (insertion order, among all atoms) of the state-value dictionary's atoms.
   const std::vector<Eigen::Index>& state_value_atoms() const { return v_atoms_; }
 

@@ -52,6 +52,10 @@
 #include "rkhs/rl/environment.hpp"
 #include "rkhs/rl/training_record.hpp"
 
+namespace rkhs::base {
+class Comm;  // rkhs/base/comm.hpp
+}
+
 namespace rkhs::policy {
 
 /// How Q_hat's state coordinates are standardized.
@@ -239,6 +243,14 @@ class RkhsPpo {
     /// Keep the episode in progress across iterations (true) or start every iteration with a
     /// fresh episode (false; the unfinished episode is dropped). Default true (the prototype).
     bool continue_episodes = true;
+    /// The batch of n_k transitions is collected in parts by this many collectors, each with
+    /// its own environment clone, episodes and action draws (collector c's streams are
+    /// StreamSeed(seed, kVectorEnvs, c); with 1, the run's own: the single collector of
+    /// before), part c the next n_k / C transitions (the first n_k mod C parts one more), the
+    /// batch their concatenation in collector order. The ranks of a distributed run (SetComm)
+    /// take the collectors in contiguous blocks, so the run does not depend on the rank count
+    /// (docs/design.md §9). Default 1.
+    int collectors = 1;
 
     // ---- evaluation ----
     /// Evaluate pi_{k+1} every eval_every iterations (and at the last one); 0 = never.
@@ -323,6 +335,21 @@ class RkhsPpo {
   /// The policy after Train (the uniform policy before).
   const SoftmaxPolicy& policy() const;
 
+  /// Train on the ranks of `comm` (not owned; nullptr: one process), docs/design.md §9: every
+  /// rank calls Train with the same options and environment. Rank r of R runs the collectors
+  /// [C r / R, C (r + 1) / R) of training.collectors = C and holds their parts of the replay
+  /// (cached features, running sums); the batch's cheap columns (states, actions, rewards,
+  /// logits: n (2d + 2A + 4) numbers) are gathered on every rank, which grows the same
+  /// dictionary; each fit's normal equations are gathered per collector and summed in
+  /// collector order, so every rank solves the same system and takes the same step, and the
+  /// run equals a one-process run with the same C bit for bit. Evaluation episodes are split
+  /// over the ranks by index. Local work runs inside base::Collectively: a failure on one rank
+  /// is the same CollectiveError on every rank. With R > 1: policy.representation = landmark,
+  /// C >= R, no reward function, no initial policy (rkhs::Error otherwise, on every rank).
+  /// Callbacks and the checkpoint sink are called on the ranks that have them (a stop asked on
+  /// any rank stops all); checkpoints hold every collector's part (gathered on rank 0).
+  void SetComm(const base::Comm* comm) { comm_ = comm; }
+
   // ---- checkpoints (docs/interfaces.md "Checkpoints and --resume") ----
   /// Called by Train after iteration k when k is a multiple of options().checkpoint_every
   /// (and training goes on) with the trainer's whole state as bytes (a base::StateArchive: the
@@ -354,6 +381,7 @@ class RkhsPpo {
   std::unique_ptr<State> state_;
   CheckpointSink checkpoint_sink_;
   std::string resume_state_, resume_source_;
+  const base::Comm* comm_ = nullptr;
 };
 
 }  // namespace rkhs::policy

@@ -21,6 +21,10 @@ namespace rkhs::rl {
 struct EvaluationOptions {
   /// Episodes (>= 1). Default 5.
   int episodes = 5;
+  /// The index of the first episode: episodes first_episode .. first_episode + episodes - 1 are
+  /// run (each seeded by its index, so a range of them is the same episodes whoever runs it:
+  /// a distributed evaluation splits the indices over its ranks). Default 0.
+  int first_episode = 0;
   /// Seed of the episode and action streams. Default 0.
   std::uint64_t seed = 0;
   /// Act greedily (argmax of the logits, lowest index on ties) instead of sampling.
@@ -51,9 +55,9 @@ EvaluationResult MonteCarloEvaluate(const StochasticPolicy& policy, const Enviro
 /// `horizon` steps; Q(a) is the mean discounted return sum_t gamma^t r_t over the rollouts, with
 /// common random numbers across actions (rollout j of every action draws from the same stream).
 struct MonteCarloQOptions {
-  int rollouts = 20;       ///< >= 1
-  double gamma = 0.99;     ///< in [0, 1)
-  int horizon = 1000;      ///< >= 1 steps per rollout
+  int rollouts = 20;    ///< >= 1
+  double gamma = 0.99;  ///< in [0, 1)
+  int horizon = 1000;   ///< >= 1 steps per rollout
   std::uint64_t seed = 0;
 };
 struct MonteCarloQResult {
