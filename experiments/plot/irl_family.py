@@ -8,8 +8,9 @@ sweep's layout) whose summary.json params match. Left: the true (environment) re
 training episodes of each IRL iteration, mean +- one standard deviation over the runs; right:
 the learned reward's kernel centres (metrics.csv reward_centers), the mean over the runs. The
 table gives per curve the runs, the final true return (summary.json final_mean_return: the last
-10 training episodes) as mean +- std and as a fraction of the expert's return, the seeds at
->= 0.95 of the expert, and the centres at the last IRL iteration.
+10 training episodes; with --metric eval_return the last evaluation) as mean +- std and as a
+fraction of the expert's return (R_expert / R for negative returns), the seeds at >= 0.95 of
+the expert, and the centres at the last IRL iteration.
 """
 import argparse
 import os
@@ -33,6 +34,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", required=True)
     ap.add_argument("--table")
+    ap.add_argument("--metric", choices=["true_return", "eval_return"], default="true_return",
+                    help="the return curve and the final figure: the training episodes' "
+                         "(summary final_mean_return) or the evaluations' (the last evaluation)")
     ap.add_argument("curves", nargs="+")
     args = ap.parse_args(argv)
     import matplotlib
@@ -44,21 +48,29 @@ def main(argv=None):
              "reward centres at the end |", "|---|---|---|---|---|---|"]
     for i, text in enumerate(args.curves):
         label, runs = read_labeled_runs(text, "irl_family",
-                                        columns=("iteration", "true_return", "reward_centers"))
+                                        columns=("iteration", args.metric, "reward_centers"))
         color = f"C{i % 10}"
         it = stack(runs, "iteration")[0]
-        ret = stack(runs, "true_return")
+        ret = stack(runs, args.metric)
+        if args.metric == "eval_return":  # evaluated iterations only (NaN rows elsewhere)
+            keep = ~np.isnan(ret).all(axis=0)
+            it_r, ret = it[keep], ret[:, keep]
+            final = ret[:, -1]
+        else:
+            it_r = it
+            final = np.array([s.get("final_mean_return", np.nan) for s, _ in runs], dtype=float)
         mean, sd = np.nanmean(ret, axis=0), np.nanstd(ret, axis=0)
-        ax_r.plot(it, mean, color=color, label=label)
-        ax_r.fill_between(it, mean - sd, mean + sd, color=color, alpha=0.12)
+        ax_r.plot(it_r, mean, color=color, label=label)
+        ax_r.fill_between(it_r, mean - sd, mean + sd, color=color, alpha=0.12)
         ax_c.plot(it, stack(runs, "reward_centers").mean(axis=0), color=color, label=label)
-        final = np.array([s.get("final_mean_return", np.nan) for s, _ in runs], dtype=float)
         expert = np.array([s.get("expert_return", np.nan) for s, _ in runs], dtype=float)
-        frac = final / expert
+        # As good as the expert = 1; for negative returns (Acrobot) R_expert / R.
+        frac = np.where(expert > 0, final / expert, expert / final)
         lines.append(f"| {label} | {len(runs)} | {np.nanmean(final):.1f} +- {np.nanstd(final):.1f} | "
                      f"{np.nanmean(frac):.3f} | {int(np.sum(frac >= 0.95))}/{len(runs)} | "
                      f"{stack(runs, 'reward_centers')[:, -1].mean():.0f} |")
-    finish_axes(ax_r, title="true return (training episodes)", xlabel="IRL iteration",
+    finish_axes(ax_r, title="true return (training episodes)" if args.metric == "true_return"
+                else "true return (evaluations)", xlabel="IRL iteration",
                 ylabel="return")
     finish_axes(ax_c, title="learned reward: kernel centres", xlabel="IRL iteration",
                 ylabel="centres", yscale="log")

@@ -173,6 +173,22 @@ with tempfile.TemporaryDirectory() as tmp:
     # at the end (200 + 400) / 2 = 300.
     check("| F | 2 | 440.0 +- 40.0 | 0.880 | 1/2 | 300 |" in r.stdout, f"irl_family table: {r.stdout!r}")
     check(os.path.isfile(png), "irl_family wrote no PNG")
+    # Negative returns (Acrobot) with --metric eval_return: the last evaluation of each run,
+    # -80 and -100 against the expert's -76: fractions 0.95 and 0.76 (mean 0.855), 1 of 2 at
+    # >= 0.95.
+    neg_exp = os.path.join(tmp, "irl_neg")
+    os.makedirs(neg_exp)
+    for seed, last in ((0, -80.0), (1, -100.0)):
+        make_run(neg_exp, f"seed_{seed}", seed, summary=json.dumps(
+            {"status": "complete", "experiment": "irl", "params": {"seed": seed},
+             "final_mean_return": -300.0, "expert_return": -76.0}),
+            text="iteration,env_steps,true_return,eval_return,reward_centers\n"
+                 f"1,100,-400,nan,200\n2,200,-300,-200,200\n3,300,-250,{last},200\n")
+    r = subprocess.run([sys.executable, irl_script, "--metric", "eval_return", "--out", png,
+                        f"N={neg_exp}"], capture_output=True, text=True)
+    check(r.returncode == 0, f"irl_family --metric eval_return exit {r.returncode}: {r.stderr}")
+    check("| N | 2 | -90.0 +- 10.0 | 0.855 | 1/2 | 200 |" in r.stdout,
+          f"irl_family negative-return table: {r.stdout!r}")
     r = subprocess.run([sys.executable, irl_script, "--out", png, f"S={span_exp}"],
                        capture_output=True, text=True)
     check(r.returncode != 0 and "no complete run matches with the column(s)" in r.stderr,
