@@ -30,7 +30,7 @@ endfunction()
 # Precompiled headers of the library modules (the heaviest headers, parsed once instead of in
 # every source file). A precompiled header is used only by compilations with the same flags, so
 # there are two: one for the modules compiled with OpenMP and one for those without (base, rl,
-# envs, tabular); rkhs_add_module picks the right one (REUSE_FROM).
+# envs); rkhs_add_module picks the right one (REUSE_FROM).
 set(RKHS_PCH_HEADERS <Eigen/Dense> <Eigen/Sparse> <nlohmann/json.hpp> <algorithm> <cmath>
                      <functional> <map> <memory> <optional> <random> <sstream> <string>
                      <vector>)

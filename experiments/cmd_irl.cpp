@@ -158,7 +158,8 @@ struct SoftArgs {
   SoftArgs() = default;
   SoftArgs(std::string m, std::string t) : method(std::move(m)), tolerance(std::move(t)) {}
   void Add(CLI::App* app) {
-    app->add_option("--soft-method", method, "soft Bellman solver: policy-iteration|value-iteration")
+    app->add_option("--soft-method", method,
+                    "soft Bellman solver: policy-iteration|value-iteration")
         ->capture_default_str();
     app->add_option("--soft-tolerance", tolerance, "guaranteed bound on |V - V*|_inf")
         ->capture_default_str();
@@ -197,6 +198,66 @@ tabular::TabularMdp LoadCaseWithExpert(const std::string& path, const std::strin
   return mdp;
 }
 
+// The gridworld case of `irl scale` and `irl converge --gridworld`: 4 actions, `slip`, mu0
+// uniform (every state then has occupancy >= (1 - gamma) / S > 0, which the functional update's
+// log(rho_E / rho_pi) needs: from a corner start, states many slips away underflow), expert =
+// the soft-optimal policy of the goal reward (solved with `dual`), theta = zeros.
+tabular::TabularMdp ScaleGridworld(int width, int height, double gamma, double slip,
+                                   const irl::DualOptions& dual) {
+  tabular::GridworldOptions g;
+  g.width = width;
+  g.height = height;
+  g.gamma = gamma;
+  g.slip = slip;
+  tabular::TabularMdp grid = tabular::Gridworld(g);
+  grid.initial.setConstant(1.0 / grid.num_states);
+  return irl::WithSoftOptimalExpert(grid, dual);
+}
+
+// G* by the dense Newton solve (small cases) or the matrix-free Newton-CG one (any size), with
+// what it cost; `method` auto: dense up to kDenseGStarPairs state-action pairs.
+constexpr long long kDenseGStarPairs = 2000;
+struct GStar {
+  irl::DualNewtonReport report;
+  std::string method;
+  int cg_iterations = 0, evaluations = 0, factorizations = 0;
+};
+GStar FindGStar(const tabular::TabularMdp& mdp, const Eigen::VectorXd& theta0,
+                const std::string& method, const std::string& flag, const SoftArgs& soft) {
+  if (method != "auto" && method != "newton" && method != "newton-cg")
+    throw Error(flag + " = " + method + ": must be auto, newton or newton-cg");
+  const long long pairs = static_cast<long long>(mdp.num_states) * mdp.num_actions;
+  GStar g;
+  g.method = method == "auto" ? (pairs <= kDenseGStarPairs ? "newton" : "newton-cg") : method;
+  if (g.method == "newton") {
+    g.report = irl::MinimizeDualNewton(mdp, theta0);
+  } else {
+    // The command's --soft-method / --soft-tolerance (default policy iteration to 1e-13, as the
+    // dense solve's own).
+    irl::DualNewtonCgOptions o;
+    o.newton.dual = soft.Apply(o.newton.dual);
+    const irl::DualNewtonCgReport r = irl::MinimizeDualNewtonCg(mdp, theta0, o);
+    g.report = r;
+    g.cg_iterations = r.cg_iterations;
+    g.evaluations = r.evaluations;
+    g.factorizations = r.factorizations;
+  }
+  return g;
+}
+
+json GStarJson(const GStar& g) {
+  json j = {{"method", g.method},
+            {"newton_iterations", g.report.iterations},
+            {"gradient_norm", g.report.gradient_norm},
+            {"seconds", g.report.seconds}};
+  if (g.method == "newton-cg") {
+    j["cg_iterations"] = g.cg_iterations;
+    j["evaluations"] = g.evaluations;
+    j["factorizations"] = g.factorizations;
+  }
+  return j;
+}
+
 // ---- irl tabular
 struct TabularArgs {
   std::string case_path;
@@ -221,6 +282,8 @@ void RunTabular(const TabularArgs& args) {
 // ---- irl converge
 struct ConvergeArgs {
   std::string case_path, update, theta0 = "case";
+  std::string gridworld;        // WIDTHxHEIGHT: the `irl scale` gridworld instead of --case
+  std::string g_star = "auto";  // auto | newton | newton-cg
   double step = 0.0;
   bool best_step = false;
   int iterations = 40;
@@ -229,8 +292,34 @@ struct ConvergeArgs {
   SoftArgs soft;
 };
 
+// --gridworld WIDTHxHEIGHT: the two positive sizes.
+std::pair<int, int> ParseGridSize(const std::string& text) {
+  const std::size_t x = text.find('x');
+  int w = 0, h = 0;
+  try {
+    if (x == std::string::npos) throw std::invalid_argument("no x");
+    std::size_t used = 0;
+    w = std::stoi(text.substr(0, x), &used);
+    if (used != x) throw std::invalid_argument("width");
+    h = std::stoi(text.substr(x + 1), &used);
+    if (used != text.size() - x - 1) throw std::invalid_argument("height");
+  } catch (const std::exception&) {
+    throw Error("--gridworld = " + text + ": must be WIDTHxHEIGHT, e.g. 316x316");
+  }
+  if (w < 1 || h < 1) throw Error("--gridworld = " + text + ": both sizes must be >= 1");
+  return {w, h};
+}
+
 void RunConverge(const ConvergeArgs& args) {
-  const tabular::TabularMdp mdp = LoadCaseWithExpert(args.case_path, "converge");
+  if (args.case_path.empty() == args.gridworld.empty())
+    throw Error("rkhs irl converge: give exactly one of --case and --gridworld");
+  tabular::TabularMdp mdp;
+  if (args.gridworld.empty()) {
+    mdp = LoadCaseWithExpert(args.case_path, "converge");
+  } else {
+    const auto [w, h] = ParseGridSize(args.gridworld);
+    mdp = ScaleGridworld(w, h, 0.95, 0.1, args.soft.Apply({}));
+  }
   irl::RewardUpdateOptions o;
   o.rule = base::ParseEnum<irl::UpdateRule>(args.update, "--update");
   o.iterations = args.iterations;
@@ -255,7 +344,8 @@ void RunConverge(const ConvergeArgs& args) {
   } else if (args.theta0 != "case") {
     theta0 = ReadThetaFile(args.theta0, mdp.feature_dim(), "--theta0");
   }
-  const irl::DualNewtonReport newton = irl::MinimizeDualNewton(mdp, theta0);
+  const GStar g_star = FindGStar(mdp, theta0, args.g_star, "--g-star", args.soft);
+  const irl::DualNewtonReport& newton = g_star.report;
   if (!newton.converged()) throw Error("G* not found: " + newton.BriefReport());
   json j = json::object();
   j["update"] = std::string(base::EnumName(o.rule));
@@ -292,6 +382,10 @@ void RunConverge(const ConvergeArgs& args) {
   }
   if (!search.is_null()) j["step_search"] = search;
   if (report.termination == tabular::Termination::kDiverged) j["message"] = report.message;
+  j["G_star_solve"] = GStarJson(g_star);
+  json seconds = json::array();
+  for (const auto& r : report.records) seconds.push_back(r.seconds);
+  j["iteration_seconds"] = seconds;
   std::cout << Dump(j) << "\n";
 }
 
@@ -358,7 +452,7 @@ void RunCase(const CaseArgs& a) {
 
 // ---- irl scale
 struct ScaleArgs {
-  int width = 100, height = 100, iterations = 30;
+  int width = 100, height = 100, iterations = 30, threads = 1;
   double step = 0.2, gamma = 0.95, slip = 0.1;  // eps 0.5 oscillates upward on gridworlds
   SoftArgs soft{"value-iteration", "1e-8"};
 };
@@ -370,19 +464,12 @@ double PeakRssMegabytes() {
 }
 
 void RunScale(const ScaleArgs& a) {
-  tabular::GridworldOptions g;
-  g.width = a.width;
-  g.height = a.height;
-  g.gamma = a.gamma;
-  g.slip = a.slip;
   irl::DualOptions dual = a.soft.Apply({});
   dual.occupancy.method = tabular::OccupancyMethod::kUmfpack;
+  dual.soft.threads = a.threads;
+  if (std::string why; !dual.IsValid(&why)) throw Error("--threads" + why.substr(why.find(' ')));
   const auto t0 = std::chrono::steady_clock::now();
-  tabular::TabularMdp grid = tabular::Gridworld(g);
-  // mu0 uniform: every state then has occupancy >= (1 - gamma) / S > 0, which the functional
-  // update's log(rho_E / rho_pi) needs (from a corner start, states many slips away underflow).
-  grid.initial.setConstant(1.0 / grid.num_states);
-  const tabular::TabularMdp mdp = irl::WithSoftOptimalExpert(grid, dual);
+  const tabular::TabularMdp mdp = ScaleGridworld(a.width, a.height, a.gamma, a.slip, dual);
   const double expert_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   irl::RewardUpdateOptions o;
@@ -397,13 +484,14 @@ void RunScale(const ScaleArgs& a) {
   double best = r.records.front().dual;
   for (const auto& it : r.records) best = std::min(best, it.dual);
   json duals = json::array(), seconds = json::array(), soft_seconds = json::array(),
-       soft_sweeps = json::array();
+       soft_sweeps = json::array(), occupancy_seconds = json::array();
   int reached = -1;
   for (const auto& it : r.records) {
     duals.push_back(it.dual);
     seconds.push_back(it.seconds);
     soft_seconds.push_back(it.soft_seconds);
     soft_sweeps.push_back(it.soft_iterations);
+    occupancy_seconds.push_back(it.occupancy_seconds);
     if (reached < 0 && it.dual - best < 1e-6) reached = it.iteration;
   }
   std::vector<double> per_iteration;
@@ -420,6 +508,9 @@ void RunScale(const ScaleArgs& a) {
   j["iteration_seconds"] = seconds;
   j["soft_value_seconds"] = soft_seconds;  // of which the soft value solve
   j["soft_value_iterations"] = soft_sweeps;
+  j["occupancy_seconds"] = occupancy_seconds;  // of which the occupancy solve
+  j["soft_method"] = std::string(base::EnumName(dual.soft.method));
+  j["threads"] = a.threads;
   j["median_iteration_seconds"] = sorted.empty() ? json() : json(sorted[sorted.size() / 2]);
   j["max_iteration_seconds"] = sorted.empty() ? json() : json(sorted.back());
   j["iterations_to_1e-6_of_best"] = reached >= 0 ? json(reached) : json();
@@ -439,11 +530,13 @@ struct DemosArgs {
 
 void RunDemos(const DemosArgs& a) {
   if (a.config.empty() == a.expert.empty())
-    throw Error("rkhs irl demos: give exactly one of --config (train an RKHS-PPO expert) and "
-                "--expert (a policy file)");
+    throw Error(
+        "rkhs irl demos: give exactly one of --config (train an RKHS-PPO expert) and "
+        "--expert (a policy file)");
   if (a.expert.empty() && (!a.env.empty() || !a.backend.empty()))
-    throw Error("rkhs irl demos: --env and --backend go with --expert (a config names its "
-                "environment)");
+    throw Error(
+        "rkhs irl demos: --env and --backend go with --expert (a config names its "
+        "environment)");
   if (a.episodes < 1 || a.episodes > 1'000'000)
     throw Error("--episodes = " + std::to_string(a.episodes) + ": must be in [1, 1000000]");
   // The output's folder (results/demos/ on a fresh checkout) is made once the expert file has
@@ -534,12 +627,20 @@ void Install(CLI::App& app) {
       "fewest iterations to --tol, then the smallest final gap), reported under "
       "\"step_search\".");
   cv->footer(kThetaFileHelp);
-  AddCaseFlag(cv, c->case_path, true);
+  cv->add_option("--case", c->case_path, "tabular MDP JSON with expert_occupancy");
+  cv->add_option("--gridworld", c->gridworld,
+                 "WIDTHxHEIGHT: instead of --case, the gridworld of `rkhs irl scale` (gamma 0.95, "
+                 "slip 0.1, mu0 uniform, expert soft-optimal for the goal reward, theta = 0)");
+  cv->add_option("--g-star", c->g_star,
+                 "G* solver: newton (dense), newton-cg (matrix-free, any size) or auto (dense up "
+                 "to 2000 state-action pairs)")
+      ->capture_default_str();
   cv->add_option("--update", c->update, "functional|vanilla|natural|natural-occupancy|trust-region")
       ->required();
   c->step_option = cv->add_option("--step", c->step, "the step (see above)");
-  CLI::Option* best = cv->add_flag("--best-step", c->best_step,
-                                   "choose the step by the grid search (the default without --step)");
+  CLI::Option* best =
+      cv->add_flag("--best-step", c->best_step,
+                   "choose the step by the grid search (the default without --step)");
   c->step_option->excludes(best);
   cv->add_option("--theta0", c->theta0,
                  "start: zeros, a THETA FILE, or (default) the case's theta");
@@ -594,6 +695,8 @@ void Install(CLI::App& app) {
   sa->add_option("--step", sc->step, "eps of the functional update")->capture_default_str();
   sa->add_option("--gamma", sc->gamma, "discount")->capture_default_str();
   sa->add_option("--slip", sc->slip, "slip probability")->capture_default_str();
+  sa->add_option("--threads", sc->threads, "OpenMP threads of value iteration's sweep")
+      ->capture_default_str();
   sc->soft.Add(sa);
 
   const auto [de, dm] = AddCommand(

@@ -50,6 +50,7 @@ rkhs_add_module(envs
 
 rkhs_add_module(tabular
   SOURCES tabular/mdp.cpp tabular/occupancy_solver.cpp tabular/soft_values.cpp
+  PUBLIC_LIBS OpenMP::OpenMP_CXX
   PRIVATE_LIBS nlohmann_json::nlohmann_json UMFPACK::UMFPACK)
 
 rkhs_add_module(irl

@@ -1,6 +1,7 @@
 // The MaxEnt-IRL dual G(theta) and its gradient.
 #include "rkhs/irl/dual.hpp"
 
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <string>
@@ -30,14 +31,16 @@ DualEvaluation EvaluateDual(const tabular::TabularMdp& mdp,
   DualEvaluation e;
   e.theta = theta;
   e.rewards = RewardsOf(mdp, theta);
-  e.values = SolveSoftValues(mdp, e.rewards, options.soft, warm_start);
+  e.values = SolveSoftValues(mdp, e.rewards, options.soft, warm_start, occupancy_solver);
   if (!e.values.report.converged()) {
     throw Error("soft values did not converge: " + e.values.report.BriefReport());
   }
-  e.state_occupancy =
-      occupancy_solver != nullptr
-          ? occupancy_solver->SolveState(e.values.policy)
-          : tabular::DiscountedStateOccupancy(mdp, e.values.policy, options.occupancy);
+  const auto t0 = std::chrono::steady_clock::now();
+  e.state_occupancy = occupancy_solver != nullptr ? occupancy_solver->SolveState(e.values.policy)
+                                                  : tabular::DiscountedStateOccupancy(
+                                                        mdp, e.values.policy, options.occupancy);
+  e.occupancy_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   e.occupancy = e.state_occupancy.asDiagonal() * e.values.policy;
   e.agent_features = FeatureExpectation(mdp, e.occupancy);
   if (mdp.expert_occupancy.size() == 0) return e;

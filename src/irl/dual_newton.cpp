@@ -14,13 +14,12 @@ namespace rkhs::irl {
 
 const base::OptionSchema<DualNewtonOptions>& DualNewtonOptions::Schema() {
   using O = DualNewtonOptions;
-  static const auto schema =
-      base::OptionSchema<O>()
-          .Add("gradient_tolerance", &O::gradient_tolerance, "stop at |grad G|_inf <= this",
-               base::FiniteAbove(0.0))
-          .Add("max_iterations", &O::max_iterations, "Newton iterations cap",
-               base::InRange(1, 100000))
-          .Nest("dual", &O::dual, DualOptions::Schema());
+  static const auto schema = base::OptionSchema<O>()
+                                 .Add("gradient_tolerance", &O::gradient_tolerance,
+                                      "stop at |grad G|_inf <= this", base::FiniteAbove(0.0))
+                                 .Add("max_iterations", &O::max_iterations, "Newton iterations cap",
+                                      base::InRange(1, 100000))
+                                 .Nest("dual", &O::dual, DualOptions::Schema());
   return schema;
 }
 
@@ -36,16 +35,36 @@ std::string DualNewtonReport::BriefReport() const {
   return out;
 }
 
-DualNewtonReport MinimizeDualNewton(const tabular::TabularMdp& mdp,
-                                    const Eigen::Ref<const Eigen::VectorXd>& theta0,
-                                    const DualNewtonOptions& options) {
-  std::string why;
-  if (!options.IsValid(&why)) throw Error("newton: " + why);
-  if (mdp.expert_occupancy.size() == 0) throw Error("the dual needs expert_occupancy");
-  const auto start = std::chrono::steady_clock::now();
-  const Eigen::MatrixXd u = IdentifiableSubspace(mdp);
-  DualNewtonReport r;
-  DualEvaluation e = EvaluateDual(mdp, theta0, options.dual);
+namespace {
+
+// Armijo backtracking along -step from e (t = 1, 1/2, ..., 60 halvings): on success e is the
+// accepted evaluation. `evaluate(theta, warm)` evaluates the dual.
+template <class Evaluate>
+bool DampedStep(DualEvaluation& e, const Eigen::VectorXd& step, double slope, double gradient_norm,
+                const Evaluate& evaluate) {
+  double t = 1.0;
+  for (int k = 0; k < 60; ++k, t *= 0.5) {
+    DualEvaluation trial = evaluate(Eigen::VectorXd(e.theta - t * step), &e.values.v);
+    // Armijo, with a round-off allowance: near the minimum G changes below its precision.
+    const double allowance = 1e-15 * (1.0 + std::abs(e.dual));
+    // Near theta* the decrease of G (~|grad|^2) drops below its rounding; a step that halves
+    // the gradient without raising G beyond rounding is then progress.
+    const bool gradient_progress = trial.dual <= e.dual + 1e-14 * (1.0 + std::abs(e.dual)) &&
+                                   trial.gradient.lpNorm<Eigen::Infinity>() <= 0.5 * gradient_norm;
+    if (trial.dual <= e.dual - 1e-4 * t * slope + allowance || gradient_progress) {
+      e = std::move(trial);
+      return true;
+    }
+  }
+  return false;
+}
+
+// The Newton iteration of both methods: `solve(e)` returns the step p ~ Hess^{-1} grad G.
+template <class Evaluate, class Solve>
+void NewtonIterations(const Eigen::Ref<const Eigen::VectorXd>& theta0,
+                      const DualNewtonOptions& options, const Evaluate& evaluate,
+                      const Solve& solve, DualNewtonReport& r) {
+  DualEvaluation e = evaluate(Eigen::VectorXd(theta0), nullptr);
   r.termination = tabular::Termination::kMaxIterations;
   for (r.iterations = 0; r.iterations < options.max_iterations; ++r.iterations) {
     r.gradient_norm = e.gradient.lpNorm<Eigen::Infinity>();
@@ -53,31 +72,14 @@ DualNewtonReport MinimizeDualNewton(const tabular::TabularMdp& mdp,
       r.termination = tabular::Termination::kConverged;
       break;
     }
-    const Eigen::VectorXd step = SubspaceSolve(DualHessian(mdp, e), u, e.gradient);
+    const Eigen::VectorXd step = solve(e);
     const double slope = e.gradient.dot(step);
     if (!step.allFinite() || !(slope > 0.0)) {
       r.termination = tabular::Termination::kNumericalFailure;
       r.message = "the Newton step is not a descent direction";
       break;
     }
-    double t = 1.0;
-    bool accepted = false;
-    for (int k = 0; k < 60; ++k, t *= 0.5) {
-      DualEvaluation trial = EvaluateDual(mdp, e.theta - t * step, options.dual, &e.values.v);
-      // Armijo, with a round-off allowance: near the minimum G changes below its precision.
-      const double allowance = 1e-15 * (1.0 + std::abs(e.dual));
-      // Near theta* the decrease of G (~|grad|^2) drops below its rounding; a step that halves
-      // the gradient without raising G beyond rounding is then progress.
-      const bool gradient_progress =
-          trial.dual <= e.dual + 1e-14 * (1.0 + std::abs(e.dual)) &&
-          trial.gradient.lpNorm<Eigen::Infinity>() <= 0.5 * r.gradient_norm;
-      if (trial.dual <= e.dual - 1e-4 * t * slope + allowance || gradient_progress) {
-        e = std::move(trial);
-        accepted = true;
-        break;
-      }
-    }
-    if (!accepted) {
+    if (!DampedStep(e, step, slope, r.gradient_norm, evaluate)) {
       r.termination = tabular::Termination::kNumericalFailure;
       r.message = "the line search found no decrease";
       break;
@@ -89,7 +91,135 @@ DualNewtonReport MinimizeDualNewton(const tabular::TabularMdp& mdp,
     r.termination = tabular::Termination::kConverged;
   r.theta = e.theta;
   r.dual = e.dual;
-  r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+double Since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+}  // namespace
+
+DualNewtonReport MinimizeDualNewton(const tabular::TabularMdp& mdp,
+                                    const Eigen::Ref<const Eigen::VectorXd>& theta0,
+                                    const DualNewtonOptions& options) {
+  std::string why;
+  if (!options.IsValid(&why)) throw Error("newton: " + why);
+  if (mdp.expert_occupancy.size() == 0) throw Error("the dual needs expert_occupancy");
+  const auto start = std::chrono::steady_clock::now();
+  const Eigen::MatrixXd u = IdentifiableSubspace(mdp);
+  DualNewtonReport r;
+  auto evaluate = [&](const Eigen::VectorXd& theta, const Eigen::VectorXd* warm) {
+    return EvaluateDual(mdp, theta, options.dual, warm);
+  };
+  auto solve = [&](const DualEvaluation& e) {
+    return Eigen::VectorXd(SubspaceSolve(DualHessian(mdp, e), u, e.gradient));
+  };
+  NewtonIterations(theta0, options, evaluate, solve, r);
+  r.seconds = Since(start);
+  return r;
+}
+
+Eigen::VectorXd DualHessianProduct(const tabular::TabularMdp& mdp, const DualEvaluation& e,
+                                   tabular::OccupancySolver& solver,
+                                   const Eigen::Ref<const Eigen::VectorXd>& v) {
+  if (!e.has_dual) throw Error("the dual Hessian needs expert_occupancy");
+  const int ns = mdp.num_states, na = mdp.num_actions;
+  const Eigen::MatrixXd& pi = e.values.policy;
+  solver.Factorize(pi);
+  const Eigen::MatrixXd w = RewardsOf(mdp, v);  // Psi v, S x A
+  // dV = (I - gamma P_pi)^{-1} E_pi[w] (the soft values' derivative along w).
+  const Eigen::VectorXd dv = solver.SolveEvaluation((pi.array() * w.array()).rowwise().sum());
+  // d log pi = w + gamma P dV - dV(s); d pi = pi d log pi; c = rho_s d pi.
+  const Eigen::VectorXd pdv = mdp.transitions * dv;  // S A, row s * A + a
+  Eigen::MatrixXd c(ns, na);
+  for (int s = 0; s < ns; ++s)
+    for (int a = 0; a < na; ++a)
+      c(s, a) =
+          e.state_occupancy(s) * pi(s, a) * (w(s, a) + mdp.gamma * pdv(mdp.Row(s, a)) - dv(s));
+  // d rho_s = gamma (I - gamma P_pi^T)^{-1} P^T c.
+  const Eigen::VectorXd drho_s = solver.SolveOccupancySystem(
+      mdp.gamma * (mdp.transitions.transpose() * FlattenStateAction(c)));
+  // J w = rho_s d pi + pi d rho_s; plus Cov_rho_hat[w] / beta = (rho_hat w - rho_hat (rho_hat .
+  // w)).
+  const Eigen::MatrixXd& rho_hat = e.target_occupancy;
+  const double mean = (rho_hat.array() * w.array()).sum();
+  Eigen::MatrixXd jw = c + (pi.array().colwise() * drho_s.array()).matrix();
+  jw += (rho_hat.array() * (w.array() - mean)).matrix() / mdp.beta;
+  return FeatureExpectation(mdp, jw);
+}
+
+const base::OptionSchema<DualNewtonCgOptions>& DualNewtonCgOptions::Schema() {
+  using O = DualNewtonCgOptions;
+  static const auto schema =
+      base::OptionSchema<O>()
+          .Nest("newton", &O::newton, DualNewtonOptions::Schema())
+          .Add("max_cg_iterations", &O::max_cg_iterations, "CG iterations cap per Newton step",
+               base::InRange(1, 10000000));
+  return schema;
+}
+
+bool DualNewtonCgOptions::IsValid(std::string* why) const { return Schema().Validate(*this, why); }
+
+DualNewtonCgReport MinimizeDualNewtonCg(const tabular::TabularMdp& mdp,
+                                        const Eigen::Ref<const Eigen::VectorXd>& theta0,
+                                        const DualNewtonCgOptions& options) {
+  std::string why;
+  if (!options.IsValid(&why)) throw Error("newton-cg: " + why);
+  if (mdp.expert_occupancy.size() == 0) throw Error("the dual needs expert_occupancy");
+  const auto start = std::chrono::steady_clock::now();
+  tabular::OccupancySolver solver(mdp);
+  DualNewtonCgReport r;
+  auto evaluate = [&](const Eigen::VectorXd& theta, const Eigen::VectorXd* warm) {
+    const auto t0 = std::chrono::steady_clock::now();
+    DualEvaluation e = EvaluateDual(mdp, theta, options.newton.dual, warm, &solver);
+    ++r.evaluations;
+    r.evaluation_seconds += Since(t0);
+    return e;
+  };
+  auto solve = [&](const DualEvaluation& e) {
+    // Jacobi-like preconditioner: the diagonal of Psi^T diag(rho_pi + rho_hat / beta) Psi.
+    const Eigen::MatrixXd weight = e.occupancy + e.target_occupancy / mdp.beta;
+    Eigen::VectorXd diag;
+    if (mdp.one_hot_features()) {
+      diag = FlattenStateAction(weight);
+    } else {
+      diag = (mdp.features.array().square().colwise() * FlattenStateAction(weight).array())
+                 .colwise()
+                 .sum()
+                 .transpose();
+    }
+    // Pairs no occupancy reaches carry no curvature (null directions): a floor keeps D^{-1} finite.
+    const double floor = 1e-12 * std::max(diag.maxCoeff(), 1e-300);
+    diag = diag.cwiseMax(floor);
+    const Eigen::VectorXd& g = e.gradient;
+    const double eta = std::min(0.5, std::sqrt(g.lpNorm<Eigen::Infinity>()));
+    const double target = eta * g.norm();
+    Eigen::VectorXd p = Eigen::VectorXd::Zero(g.size());
+    Eigen::VectorXd res = g;
+    Eigen::VectorXd z = res.cwiseQuotient(diag);
+    Eigen::VectorXd dir = z;
+    double rz = res.dot(z);
+    for (int k = 0; k < options.max_cg_iterations; ++k) {
+      const Eigen::VectorXd hd = DualHessianProduct(mdp, e, solver, dir);
+      ++r.cg_iterations;
+      const double curvature = dir.dot(hd);
+      if (!(curvature > 0.0)) break;  // round-off at the null directions: keep p
+      const double alpha = rz / curvature;
+      p += alpha * dir;
+      res -= alpha * hd;
+      if (res.norm() <= target) break;
+      z = res.cwiseQuotient(diag);
+      const double rz_next = res.dot(z);
+      dir = z + (rz_next / rz) * dir;
+      rz = rz_next;
+    }
+    // No CG progress at all: the preconditioned gradient (a descent direction).
+    if (p.isZero(0.0)) p = g.cwiseQuotient(diag);
+    return p;
+  };
+  NewtonIterations(theta0, options.newton, evaluate, solve, r);
+  r.factorizations = solver.factorizations();
+  r.seconds = Since(start);
   return r;
 }
 

@@ -1,6 +1,7 @@
 // IRL cases with a soft-optimal expert.
 #include "rkhs/irl/expert.hpp"
 
+#include <memory>
 #include <utility>
 
 namespace rkhs::irl {
@@ -15,7 +16,10 @@ tabular::TabularMdp WithSoftOptimalExpert(tabular::TabularMdp mdp) {
 tabular::TabularMdp WithSoftOptimalExpert(tabular::TabularMdp mdp, const DualOptions& o) {
   mdp.Validate();
   mdp.expert_occupancy.resize(0, 0);
-  const DualEvaluation e = EvaluateDual(mdp, mdp.theta, o);
+  // Large MDPs: UMFPACK for the occupancy and for policy iteration's evaluations, on one analysis.
+  std::unique_ptr<tabular::OccupancySolver> solver;
+  if (UsesSparseOccupancy(mdp, o)) solver = std::make_unique<tabular::OccupancySolver>(mdp);
+  const DualEvaluation e = EvaluateDual(mdp, mdp.theta, o, nullptr, solver.get());
   // Renormalize: the occupancy sums to 1 to round-off; Validate asks 1e-9.
   mdp.expert_occupancy = e.occupancy / e.occupancy.sum();
   mdp.theta.setZero();

@@ -65,11 +65,12 @@ bool RewardUpdateOptions::IsValid(std::string* why) const { return Schema().Vali
 
 std::string RewardUpdateReport::BriefReport() const {
   char b[240];
-  const double last = records.empty() ? std::numeric_limits<double>::quiet_NaN() : records.back().gap;
+  const double last =
+      records.empty() ? std::numeric_limits<double>::quiet_NaN() : records.back().gap;
   std::snprintf(b, sizeof b, "%s step %.6g: %s, %zu records, iterations_to_tol %d, final gap %.3g",
                 std::string(base::EnumName(rule)).c_str(), step,
-                std::string(base::EnumName(termination)).c_str(), records.size(),
-                iterations_to_tol, last);
+                std::string(base::EnumName(termination)).c_str(), records.size(), iterations_to_tol,
+                last);
   std::string out = b;
   if (!message.empty()) out.append(" (").append(message).append(")");
   return out;
@@ -93,7 +94,8 @@ RewardUpdateReport RunRewardUpdates(const tabular::TabularMdp& mdp,
 
   // Large MDPs: one UMFPACK symbolic analysis for every occupancy solve of the run.
   std::unique_ptr<tabular::OccupancySolver> solver;
-  if (UsesSparseOccupancy(mdp, options.dual)) solver = std::make_unique<tabular::OccupancySolver>(mdp);
+  if (UsesSparseOccupancy(mdp, options.dual))
+    solver = std::make_unique<tabular::OccupancySolver>(mdp);
   DualEvaluation e = EvaluateDual(mdp, theta0, options.dual, nullptr, solver.get());
   auto record = [&](int i, double step, double kl, double state_kl, double seconds) {
     RewardIteration it;
@@ -107,6 +109,7 @@ RewardUpdateReport RunRewardUpdates(const tabular::TabularMdp& mdp,
     it.seconds = seconds;
     it.soft_iterations = e.values.report.iterations;
     it.soft_seconds = e.values.report.seconds;
+    it.occupancy_seconds = e.occupancy_seconds;
     r.records.push_back(it);
     if (r.iterations_to_tol < 0 && it.gap <= options.tolerance) r.iterations_to_tol = i;
   };
@@ -249,8 +252,9 @@ StepSearchResult SearchBestStep(const tabular::TabularMdp& mdp,
     }
   }
   if (!have) {
-    throw Error("step search: every step of the grid diverged or failed" +
-                (first_error.empty() ? std::string() : std::string(" (first error: ") + first_error + ")"));
+    throw Error(
+        "step search: every step of the grid diverged or failed" +
+        (first_error.empty() ? std::string() : std::string(" (first error: ") + first_error + ")"));
   }
   return out;
 }

@@ -1,4 +1,6 @@
-// Occupancy solves with a fixed sparsity pattern and one UMFPACK symbolic analysis.
+// Sparse solves with the policy matrix I - gamma P_pi^T: a fixed sparsity pattern, one UMFPACK
+// symbolic analysis, a numeric factorization per policy, and both the plain and the transposed
+// solve from each factorization.
 #include "rkhs/tabular/occupancy_solver.hpp"
 
 #include <Eigen/Sparse>
@@ -25,13 +27,27 @@ Eigen::Index Find(const Eigen::SparseMatrix<double>& m, Eigen::Index row, Eigen:
   return it - m.innerIndexPtr();
 }
 
+// Eigen's UMFPACK wrapper with the transposed solve (UMFPACK_At) on the same factorization.
+class Umfpack : public Eigen::UmfPackLU<Eigen::SparseMatrix<double>> {
+ public:
+  bool SolveTransposed(const Eigen::VectorXd& b, Eigen::VectorXd& x) const {
+    x.resize(b.size());
+    double info[UMFPACK_INFO];
+    const int status = umfpack_di_solve(UMFPACK_At, mp_matrix.outerIndexPtr(),
+                                        mp_matrix.innerIndexPtr(), mp_matrix.valuePtr(), x.data(),
+                                        b.data(), m_numeric, m_control.data(), info);
+    return status == UMFPACK_OK;
+  }
+};
+
 }  // namespace
 
 struct OccupancySolver::Impl {
-  Eigen::SparseMatrix<double> m;     // I - gamma P_pi^T, column-major, fixed pattern
+  Eigen::SparseMatrix<double> m;       // I - gamma P_pi^T, column-major, fixed pattern
   std::vector<Eigen::Index> entry;     // value index in m of each nonzero of P (row-major order)
   std::vector<Eigen::Index> diagonal;  // value index of m(s, s)
-  Eigen::UmfPackLU<Eigen::SparseMatrix<double>> lu;
+  Umfpack lu;
+  Eigen::MatrixXd policy;  // the policy of the current factorization (empty: none)
 };
 
 OccupancySolver::~OccupancySolver() = default;
@@ -68,14 +84,20 @@ OccupancySolver::OccupancySolver(const TabularMdp& mdp)
   analyze_seconds_ = Since(t0);
 }
 
-Eigen::VectorXd OccupancySolver::SolveState(const Eigen::Ref<const Eigen::MatrixXd>& pi) {
+bool OccupancySolver::factorized() const { return impl_->policy.size() > 0; }
+
+const Eigen::MatrixXd& OccupancySolver::factorized_policy() const { return impl_->policy; }
+
+void OccupancySolver::Factorize(const Eigen::Ref<const Eigen::MatrixXd>& pi) {
   const TabularMdp& mdp = *mdp_;
   CheckPolicy(mdp, pi);
+  if (factorized() && impl_->policy == pi) return;
   Eigen::SparseMatrix<double>& m = impl_->m;
   const std::vector<Eigen::Index>& entry = impl_->entry;
   const std::vector<Eigen::Index>& diagonal = impl_->diagonal;
   auto& lu = impl_->lu;
   const auto t0 = std::chrono::steady_clock::now();
+  impl_->policy.resize(0, 0);
   double* values = m.valuePtr();
   std::fill(values, values + m.nonZeros(), 0.0);
   for (std::size_t s = 0; s < diagonal.size(); ++s) values[diagonal[s]] = 1.0;
@@ -88,11 +110,39 @@ Eigen::VectorXd OccupancySolver::SolveState(const Eigen::Ref<const Eigen::Matrix
     }
   lu.factorize(m);
   if (lu.info() != Eigen::Success) throw Error("OccupancySolver: UMFPACK factorization failed");
+  impl_->policy = pi;
   ++factorizations_;
-  Eigen::VectorXd rho = lu.solve(Eigen::VectorXd((1.0 - mdp.gamma) * mdp.initial));
   factorize_seconds_ += Since(t0);
-  if (!rho.allFinite()) throw Error("OccupancySolver: the solve returned non-finite values");
-  return rho;
+}
+
+Eigen::VectorXd OccupancySolver::SolveOccupancySystem(
+    const Eigen::Ref<const Eigen::VectorXd>& b) const {
+  RKHS_CHECK(factorized(), "OccupancySolver: solve before Factorize");
+  RKHS_CHECK(b.size() == mdp_->num_states, "OccupancySolver: right-hand side size");
+  const auto t0 = std::chrono::steady_clock::now();
+  Eigen::VectorXd x = impl_->lu.solve(Eigen::VectorXd(b));
+  ++solves_;
+  solve_seconds_ += Since(t0);
+  if (!x.allFinite()) throw Error("OccupancySolver: the solve returned non-finite values");
+  return x;
+}
+
+Eigen::VectorXd OccupancySolver::SolveEvaluation(const Eigen::Ref<const Eigen::VectorXd>& b) const {
+  RKHS_CHECK(factorized(), "OccupancySolver: solve before Factorize");
+  RKHS_CHECK(b.size() == mdp_->num_states, "OccupancySolver: right-hand side size");
+  const auto t0 = std::chrono::steady_clock::now();
+  Eigen::VectorXd x;
+  if (!impl_->lu.SolveTransposed(Eigen::VectorXd(b), x))
+    throw Error("OccupancySolver: UMFPACK's transposed solve failed");
+  ++solves_;
+  solve_seconds_ += Since(t0);
+  if (!x.allFinite()) throw Error("OccupancySolver: the solve returned non-finite values");
+  return x;
+}
+
+Eigen::VectorXd OccupancySolver::SolveState(const Eigen::Ref<const Eigen::MatrixXd>& pi) {
+  Factorize(pi);
+  return SolveOccupancySystem((1.0 - mdp_->gamma) * mdp_->initial);
 }
 
 }  // namespace rkhs::tabular

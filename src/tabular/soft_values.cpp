@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <limits>
 #include <string>
+#include <vector>
 
 #include "rkhs/base/error.hpp"
 
@@ -53,7 +54,10 @@ const base::OptionSchema<SoftValueOptions>& SoftValueOptions::Schema() {
                "guaranteed sup-norm bound on |V - V*| at termination (reward units)",
                base::FiniteAbove(0.0))
           .Add("max_iterations", &O::max_iterations, "sweeps / policy evaluations cap",
-               base::InRange(1, 100000000));
+               base::InRange(1, 100000000))
+          .Add("threads", &O::threads,
+               "value-iteration: OpenMP threads of the sweep (results identical for any count)",
+               base::InRange(1, 256));
   return schema;
 }
 
@@ -76,7 +80,8 @@ double SoftBellmanResidual(const tabular::TabularMdp& mdp,
 
 SoftValues SolveSoftValues(const tabular::TabularMdp& mdp,
                            const Eigen::Ref<const Eigen::MatrixXd>& rewards,
-                           const SoftValueOptions& options, const Eigen::VectorXd* warm_start) {
+                           const SoftValueOptions& options, const Eigen::VectorXd* warm_start,
+                           OccupancySolver* solver) {
   std::string why;
   if (!options.IsValid(&why)) throw Error("soft values: " + why);
   if (rewards.rows() != mdp.num_states || rewards.cols() != mdp.num_actions) {
@@ -104,25 +109,56 @@ SoftValues SolveSoftValues(const tabular::TabularMdp& mdp,
   int stalls = 0;
   int it = 0;
   if (options.method == SoftValueMethod::kValueIteration) {
-    // Buffers allocated once: a sweep of a 10^6-state MDP otherwise maps ~100 MB of fresh pages,
-    // whose first writes are slow here (docs/design.md §3; 0.29 s vs 0.05 s per sweep).
-    const int num_a = mdp.num_actions;
-    Eigen::VectorXd pv(static_cast<Eigen::Index>(mdp.num_states) * num_a);
-    Eigen::VectorXd v_new(mdp.num_states);
+    // Buffers allocated once: a sweep of a 10^6-state MDP otherwise maps fresh pages, whose
+    // first writes are slow here (docs/design.md §3). The sweep is fused: per state, the A dot
+    // products of P's rows with V, the log-sum-exp and the change, so no S A buffer is written.
+    const int num_s = mdp.num_states, num_a = mdp.num_actions;
+    const int* outer = mdp.transitions.outerIndexPtr();
+    const int* inner = mdp.transitions.innerIndexPtr();
+    const double* values = mdp.transitions.valuePtr();
+    const double* r = rewards.data();  // column-major S x A: r(s, a) = r[a * S + s]
+    const Eigen::Index r_stride = rewards.outerStride();
+    Eigen::VectorXd v_new(num_s);
+    const int block = SoftValueOptions::kSweepBlock;
+    const int blocks = (num_s + block - 1) / block;
     while (it < options.max_iterations) {
       ++it;
-      pv.noalias() = mdp.transitions * v;
       double change = 0.0;
-      for (int s = 0; s < mdp.num_states; ++s) {
-        const double* p = pv.data() + static_cast<Eigen::Index>(s) * num_a;
-        double m = -std::numeric_limits<double>::infinity();
-        for (int a = 0; a < num_a; ++a) m = std::max(m, rewards(s, a) + gamma * p[a]);
-        double sum = 0.0;
-        for (int a = 0; a < num_a; ++a) sum += std::exp(rewards(s, a) + gamma * p[a] - m);
-        v_new(s) = m + std::log(sum);
-        change = std::isfinite(v_new(s)) ? std::max(change, std::abs(v_new(s) - v(s)))
-                                         : std::numeric_limits<double>::infinity();
+      bool finite = true;
+      const double* vp = v.data();
+      double* out_p = v_new.data();
+#pragma omp parallel for schedule(static, 1) num_threads(options.threads) \
+    reduction(max : change) reduction(&& : finite) if (options.threads > 1 && blocks > 1)
+      for (int b = 0; b < blocks; ++b) {
+        const int lo = b * block, hi = std::min(num_s, lo + block);
+        double q[64];
+        std::vector<double> big;
+        double* qa = q;
+        if (num_a > 64) {
+          big.resize(static_cast<std::size_t>(num_a));
+          qa = big.data();
+        }
+        for (int s = lo; s < hi; ++s) {
+          double m = -std::numeric_limits<double>::infinity();
+          for (int a = 0; a < num_a; ++a) {
+            const Eigen::Index row = static_cast<Eigen::Index>(s) * num_a + a;
+            double pv = 0.0;
+            for (int k = outer[row]; k < outer[row + 1]; ++k) pv += values[k] * vp[inner[k]];
+            qa[a] = r[a * r_stride + s] + gamma * pv;
+            m = std::max(m, qa[a]);
+          }
+          double sum = 0.0;
+          for (int a = 0; a < num_a; ++a) sum += std::exp(qa[a] - m);
+          const double next = m + std::log(sum);
+          out_p[s] = next;
+          if (std::isfinite(next)) {
+            change = std::max(change, std::abs(next - vp[s]));
+          } else {
+            finite = false;
+          }
+        }
       }
+      if (!finite) change = std::numeric_limits<double>::infinity();
       v.swap(v_new);
       bound = factor * change;
       if (!std::isfinite(change)) break;
@@ -146,10 +182,17 @@ SoftValues SolveSoftValues(const tabular::TabularMdp& mdp,
       const Eigen::MatrixXd log_pi = q.colwise() - lse;
       const Eigen::MatrixXd pi = log_pi.array().exp().matrix();
       // Entropy-regularized evaluation: sum_a pi (r - log pi).
-      const tabular::PolicyValues pv = tabular::EvaluatePolicy(mdp, pi, rewards - log_pi);
-      q = SoftQ(mdp, rewards, pv.v);
+      Eigen::VectorXd v_pi;
+      if (solver != nullptr) {
+        solver->Factorize(pi);
+        const Eigen::VectorXd b = (pi.array() * (rewards - log_pi).array()).rowwise().sum();
+        v_pi = solver->SolveEvaluation(b);
+      } else {
+        v_pi = tabular::EvaluatePolicy(mdp, pi, rewards - log_pi).v;
+      }
+      q = SoftQ(mdp, rewards, v_pi);
       lse = LogSumExp(q);
-      const double residual = (lse - pv.v).lpNorm<Eigen::Infinity>();
+      const double residual = (lse - v_pi).lpNorm<Eigen::Infinity>();
       v = lse;  // T V^pi: |T V^pi - V*| <= gamma |V^pi - V*| <= factor |T V^pi - V^pi|
       bound = factor * residual;
       if (!std::isfinite(residual)) break;
@@ -181,7 +224,8 @@ SoftValues SolveSoftValues(const tabular::TabularMdp& mdp,
   } else if (floor_reached) {
     // |V| so large that steps below the tolerance are not representable: V is exact to round-off.
     out.report.termination = Termination::kConverged;
-    out.report.message = "stopped at the round-off floor of |V|_inf = " + G(out.v.lpNorm<Eigen::Infinity>());
+    out.report.message =
+        "stopped at the round-off floor of |V|_inf = " + G(out.v.lpNorm<Eigen::Infinity>());
   } else {
     out.report.termination = Termination::kMaxIterations;
     out.report.message = "bound " + G(bound) + " above tolerance " + G(options.tolerance);

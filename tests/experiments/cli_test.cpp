@@ -205,7 +205,8 @@ TEST(Cli, IrlTabularPrintsTheInterfaceKeysAndTheClosedForms) {
 
   // Without an expert occupancy: no dual, no gradient.
   std::string no_expert = kKakadeCase;
-  no_expert = no_expert.substr(0, no_expert.rfind(',', no_expert.find("\"expert_occupancy\""))) + "}";
+  no_expert =
+      no_expert.substr(0, no_expert.rfind(',', no_expert.find("\"expert_occupancy\""))) + "}";
   std::ofstream(dir.File("plain.json")) << no_expert;
   const Result p = RunRkhs("irl tabular --case " + dir.File("plain.json"));
   ASSERT_EQ(p.code, 0) << p.output;
@@ -275,6 +276,39 @@ TEST(Cli, IrlScaleReportsTimesAndAFallingDual) {
   EXPECT_TRUE(j["iterations_to_1e-6_of_best"].is_number());
   EXPECT_LT(j["last_decrease"].get<double>(), 1e-8);
   EXPECT_GT(j["peak_rss_mb"].get<double>(), 0.0);
+}
+
+// `irl converge --gridworld WxH`: the scale study's gridworld without a (dense) case file, G* by
+// the matrix-free Newton-CG solve equal to the dense Newton's to 1e-10 relative (the methods'
+// own test bar, tests/irl/dual_newton_cg_test.cpp); the input is checked.
+TEST(Cli, IrlConvergeOnAGridworldFindsGStarByNewtonCg) {
+  const std::string run =
+      "irl converge --gridworld 6x5 --update functional --step 0.2 "
+      "--iterations 5 --tol 1e-3 --g-star ";
+  const Result cg = RunRkhs(run + "newton-cg");
+  const Result dense = RunRkhs(run + "newton");
+  ASSERT_EQ(cg.code, 0) << cg.output;
+  ASSERT_EQ(dense.code, 0) << dense.output;
+  const nlohmann::json a = ParseStdout(cg), b = ParseStdout(dense);
+  EXPECT_EQ(a["G_star_solve"]["method"], "newton-cg");
+  EXPECT_EQ(b["G_star_solve"]["method"], "newton");
+  const double ga = a["G_star"].get<double>(), gb = b["G_star"].get<double>();
+  EXPECT_LE(std::abs(ga - gb), 1e-10 * std::abs(gb));
+  ASSERT_EQ(a["gap"].size(), 6u);
+  EXPECT_GE(a["gap"][5].get<double>(), -1e-12);  // G >= G*
+  EXPECT_EQ(a["iteration_seconds"].size(), 6u);
+  const Result bad = RunRkhs("irl converge --gridworld 6by5 --update functional");
+  EXPECT_EQ(bad.code, 2);
+  EXPECT_NE(bad.output.find("--gridworld = 6by5: must be WIDTHxHEIGHT"), std::string::npos)
+      << bad.output;
+  const Result none = RunRkhs("irl converge --update functional");
+  EXPECT_EQ(none.code, 2);
+  EXPECT_NE(none.output.find("exactly one of --case and --gridworld"), std::string::npos)
+      << none.output;
+  const Result method = RunRkhs(run + "bfgs");
+  EXPECT_NE(method.output.find("--g-star = bfgs: must be auto, newton or newton-cg"),
+            std::string::npos)
+      << method.output;
 }
 
 TEST(Cli, IrlMalformedCasesNameTheStateAndAction) {

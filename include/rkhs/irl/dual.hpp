@@ -2,7 +2,8 @@
 // (seed 000, Arenz et al. 2016; docs/design.md §6), for r = theta . psi:
 //
 //   G(theta)   = (1 - gamma) E_mu0[V] + beta log E_rhoE[exp(-r / beta)]
-//   grad G     = E_rho_pi[psi] - E_rho_hat[psi],   rho_hat = rho_E exp(-r / beta) / E_rhoE[exp(-r/beta)]
+//   grad G     = E_rho_pi[psi] - E_rho_hat[psi],   rho_hat = rho_E exp(-r / beta) /
+//   E_rhoE[exp(-r/beta)]
 //
 // with V the soft value function and rho_pi the normalized discounted occupancy of the
 // soft-optimal policy of r. G is convex, invariant to adding a constant to r, and minimal where
@@ -22,8 +23,8 @@ namespace rkhs::irl {
 
 /// How G and its gradient are evaluated: the soft value solve and the occupancy solve.
 struct DualOptions {
-  tabular::SoftValueOptions soft;      ///< keys soft.*
-  tabular::OccupancyOptions occupancy; ///< keys occupancy.*
+  tabular::SoftValueOptions soft;       ///< keys soft.*
+  tabular::OccupancyOptions occupancy;  ///< keys occupancy.*
   /// Keys soft.method, soft.tolerance, soft.max_iterations, occupancy.method,
   /// occupancy.dense_max_states.
   static const base::OptionSchema<DualOptions>& Schema();
@@ -32,12 +33,13 @@ struct DualOptions {
 
 /// Everything evaluated at one theta.
 struct DualEvaluation {
-  Eigen::VectorXd theta;        ///< d
-  Eigen::MatrixXd rewards;      ///< S x A, theta . psi
-  tabular::SoftValues values;   ///< V, Q, the soft-optimal policy and the solve's report
+  Eigen::VectorXd theta;            ///< d
+  Eigen::MatrixXd rewards;          ///< S x A, theta . psi
+  tabular::SoftValues values;       ///< V, Q, the soft-optimal policy and the solve's report
   Eigen::VectorXd state_occupancy;  ///< S, rho_pi(s)
-  Eigen::MatrixXd occupancy;    ///< S x A, rho_pi(s, a) (sums to 1)
+  Eigen::MatrixXd occupancy;        ///< S x A, rho_pi(s, a) (sums to 1)
   Eigen::VectorXd agent_features;   ///< d, E_rho_pi[psi]
+  double occupancy_seconds = 0.0;   ///< wall time of the occupancy solve
   /// The rest only when the MDP has an expert occupancy (has_dual).
   bool has_dual = false;
   double dual = 0.0;                 ///< G(theta)

@@ -3,6 +3,18 @@
 // identifiable subspace (the constant directions are left as they are), t from Armijo
 // backtracking (t = 1, 1/2, ...; sufficient decrease 1e-4 t grad . step). G is convex, so the
 // iteration converges globally and quadratically near theta*. Dense (small MDPs).
+//
+// At scale (10^5-10^6 states, d = S A) the same damped Newton iteration runs matrix-free
+// (MinimizeDualNewtonCg): the step solves Hess p = grad G by preconditioned conjugate gradients
+// with exact Hessian-vector products,
+//   Hess v = Psi^T J Psi v + Cov_rho_hat[Psi v] / beta,   J = d rho_pi / d r,
+// where J w costs two sparse solves with the factorization of the current policy
+// (tabular::OccupancySolver: dV = (I - gamma P_pi)^{-1} E_pi[w], then the policy's change, then
+// d rho_s = gamma (I - gamma P_pi^T)^{-1} P^T (rho_s d pi)); the preconditioner is the diagonal
+// rho_pi + rho_hat / beta (for one-hot features the diagonal of both terms up to their O(rho^2)
+// parts; for general features the diagonal of Psi^T diag(rho_pi + rho_hat / beta) Psi). CG
+// stops at a relative residual min(0.5, sqrt(|grad|_inf)) (a superlinear inexact Newton
+// method); the line search and stopping rule are the dense Newton's.
 #pragma once
 
 #include <Eigen/Dense>
@@ -11,6 +23,7 @@
 #include "rkhs/base/options.hpp"
 #include "rkhs/irl/dual.hpp"
 #include "rkhs/tabular/mdp.hpp"
+#include "rkhs/tabular/occupancy_solver.hpp"
 #include "rkhs/tabular/termination.hpp"
 
 namespace rkhs::irl {
@@ -35,8 +48,8 @@ struct DualNewtonOptions {
 
 struct DualNewtonReport {
   tabular::Termination termination = tabular::Termination::kNumericalFailure;
-  Eigen::VectorXd theta;     ///< theta*
-  double dual = 0.0;         ///< G* = G(theta*)
+  Eigen::VectorXd theta;       ///< theta*
+  double dual = 0.0;           ///< G* = G(theta*)
   double gradient_norm = 0.0;  ///< |grad G(theta*)|_inf
   int iterations = 0;
   double seconds = 0.0;
@@ -50,5 +63,36 @@ struct DualNewtonReport {
 DualNewtonReport MinimizeDualNewton(const tabular::TabularMdp& mdp,
                                     const Eigen::Ref<const Eigen::VectorXd>& theta0,
                                     const DualNewtonOptions& options = {});
+
+/// Hess G(theta) v at an evaluation (d), by two sparse solves with `solver`'s factorization of
+/// e's policy (Factorize is called; a no-op when e's occupancy solve left it in place).
+Eigen::VectorXd DualHessianProduct(const tabular::TabularMdp& mdp, const DualEvaluation& e,
+                                   tabular::OccupancySolver& solver,
+                                   const Eigen::Ref<const Eigen::VectorXd>& v);
+
+struct DualNewtonCgOptions {
+  /// The outer iteration's stopping rule, line search and evaluation (newton.*): as the dense
+  /// Newton's (|grad G|_inf <= 1e-11, soft values by policy iteration to 1e-13).
+  DualNewtonOptions newton;
+  /// CG iterations cap per Newton step. Default 2000 (a step then costs at most 4000 solves).
+  int max_cg_iterations = 2000;
+  /// Keys newton.*, max_cg_iterations.
+  static const base::OptionSchema<DualNewtonCgOptions>& Schema();
+  bool IsValid(std::string* why) const;
+};
+
+struct DualNewtonCgReport : DualNewtonReport {
+  int cg_iterations = 0;            ///< total over the Newton steps
+  int evaluations = 0;              ///< dual evaluations (soft values + occupancy)
+  int factorizations = 0;           ///< UMFPACK numeric factorizations
+  double evaluation_seconds = 0.0;  ///< of `seconds`: the dual evaluations
+};
+
+/// Minimizes G from theta0 (d) by the matrix-free Newton-CG method (file comment). Any size; the
+/// MDP's occupancy and policy evaluations go through one tabular::OccupancySolver. Throws
+/// rkhs::Error without an expert occupancy or for invalid options.
+DualNewtonCgReport MinimizeDualNewtonCg(const tabular::TabularMdp& mdp,
+                                        const Eigen::Ref<const Eigen::VectorXd>& theta0,
+                                        const DualNewtonCgOptions& options = {});
 
 }  // namespace rkhs::irl

@@ -30,9 +30,9 @@
 //                 rule; its bound K <= gamma / (1 - gamma) E_{rho_{i+1}} KL(pi_{i+1} || pi_i)
 //                 <= gamma zeta / (1 - gamma) is checked by the tests.
 // `step` is eps, alpha, eps (a Fisher length), alpha, or zeta (nats) respectively. The gap
-// G(theta_i) - G* is recorded for i = 0 .. iterations, with G* from MinimizeDualNewton. A grid search picks the step that
-// reaches the gap tolerance in the fewest iterations (ties and runs that never reach it: the
-// smallest final gap).
+// G(theta_i) - G* is recorded for i = 0 .. iterations, with G* from MinimizeDualNewton. A grid
+// search picks the step that reaches the gap tolerance in the fewest iterations (ties and runs that
+// never reach it: the smallest final gap).
 #pragma once
 
 #include <Eigen/Dense>
@@ -89,16 +89,17 @@ struct RewardIteration {
   double dual = 0.0;           ///< G(theta_i)
   double gap = 0.0;            ///< G(theta_i) - G*
   double gradient_norm = 0.0;  ///< |grad G(theta_i)|_2
-  double step = 0.0;           ///< the step that produced theta_i (trust-region: eps found); 0 at i = 0
-  double kl = 0.0;             ///< E_{rho_i} KL(pi_i || pi_{i-1}); 0 at i = 0
+  double step = 0.0;  ///< the step that produced theta_i (trust-region: eps found); 0 at i = 0
+  double kl = 0.0;    ///< E_{rho_i} KL(pi_i || pi_{i-1}); 0 at i = 0
   /// K = KL(rho_i(s) || rho_{i-1}(s)), the state occupancies' KL (the write-up's deviation
   /// term); 0 at i = 0.
   double state_kl = 0.0;
-  double seconds = 0.0;        ///< wall time of the update and its solves
+  double seconds = 0.0;  ///< wall time of the update and its solves
   /// The soft value solve of theta_i (the accepted one for trust-region): its sweeps / Newton
   /// steps and wall time, the rest of `seconds` being the occupancy solve and the update.
   int soft_iterations = 0;
   double soft_seconds = 0.0;
+  double occupancy_seconds = 0.0;  ///< the occupancy solve of theta_i
 };
 
 struct RewardUpdateReport {
@@ -131,16 +132,15 @@ std::vector<double> DefaultStepGrid(UpdateRule rule);
 
 struct StepSearchResult {
   double best_step = 0.0;
-  RewardUpdateReport best;            ///< the run at best_step
-  std::vector<double> steps;          ///< the grid
-  std::vector<int> iterations_to_tol; ///< per grid step (-1: never)
-  std::vector<double> final_gaps;     ///< per grid step (NaN: diverged)
+  RewardUpdateReport best;             ///< the run at best_step
+  std::vector<double> steps;           ///< the grid
+  std::vector<int> iterations_to_tol;  ///< per grid step (-1: never)
+  std::vector<double> final_gaps;      ///< per grid step (NaN: diverged)
 };
 
 /// Runs every step of `grid` (empty: DefaultStepGrid) and picks the best (see the file comment).
 StepSearchResult SearchBestStep(const tabular::TabularMdp& mdp,
                                 const Eigen::Ref<const Eigen::VectorXd>& theta0, double g_star,
-                                const RewardUpdateOptions& options,
-                                std::vector<double> grid = {});
+                                const RewardUpdateOptions& options, std::vector<double> grid = {});
 
 }  // namespace rkhs::irl

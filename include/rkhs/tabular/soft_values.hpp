@@ -16,6 +16,16 @@
 //                     V^pi). Quadratic convergence: 5-10 solves reach round-off, for tight
 //                     tolerances and gamma near 1. Stops when gamma / (1 - gamma) |T V - V|_inf
 //                     <= tolerance (then V = T V^pi has |V - V*| <= tolerance).
+//                     With a tabular::OccupancySolver (large MDPs) every evaluation is a numeric
+//                     UMFPACK factorization on the solver's one symbolic analysis plus a
+//                     transposed solve (the occupancy solve that follows factorizes the output
+//                     policy on the same analysis); without one, Eigen's SparseLU.
+// Value iteration's sweep is fused (P V, the log-sum-exp and the change per state, no S A
+// buffer) and threaded over fixed blocks of states with OpenMP (`threads`): every state's new
+// value is computed by the same operations whatever the thread count, so the result is
+// bit-identical for any `threads`. (Gauss-Seidel sweeps were tried: on the gridworlds they need
+// as many sweeps as Jacobi, since the absorbing goal's error decays by exactly gamma per sweep
+// in any order and flows to every state.)
 // Round-off: a tolerance below what double precision can certify (|V| 1e-16, times the linear
 // solve's condition number (1 + gamma) / (1 - gamma) for policy iteration) cannot be met; the
 // solvers then stop where the step stops shrinking, report kConverged with the bound actually
@@ -30,11 +40,13 @@
 #include "rkhs/base/enum_names.hpp"
 #include "rkhs/base/options.hpp"
 #include "rkhs/tabular/mdp.hpp"
+#include "rkhs/tabular/occupancy_solver.hpp"
 #include "rkhs/tabular/termination.hpp"
 
 namespace rkhs::tabular {
 
 enum class SoftValueMethod { kValueIteration, kPolicyIteration };
+
 constexpr auto EnumNamesOf(SoftValueMethod) {
   return base::EnumTable<SoftValueMethod, 2>{
       "soft value method",
@@ -53,8 +65,14 @@ struct SoftValueOptions {
   /// Iteration cap (sweeps, or policy evaluations). Default 1000000 (value iteration at
   /// gamma = 0.999 needs ~3e4 sweeps for 1e-12).
   int max_iterations = 1000000;
+  /// The sweep's blocks of states (one thread each). Fixed, not per thread: the work split, not
+  /// the arithmetic, depends on the thread count.
+  static constexpr int kSweepBlock = 65536;
+  /// value-iteration: OpenMP threads of the sweep (1: serial; results identical for any count).
+  /// Default 1 (the shared machines here have 2 cores; callers opt in).
+  int threads = 1;
 
-  /// Keys method, tolerance, max_iterations.
+  /// Keys method, tolerance, max_iterations, threads.
   static const base::OptionSchema<SoftValueOptions>& Schema();
   bool IsValid(std::string* why) const;
 };
@@ -82,13 +100,17 @@ struct SoftValues {
   SoftValueReport report;
 };
 
-/// Solves the soft Bellman equation for S x A rewards. `warm_start` (S, optional) starts value
-/// iteration there (the bound still holds from any start). Throws rkhs::Error for invalid
-/// options or rewards of the wrong shape / not finite; a cap reached is a termination status.
+/// Solves the soft Bellman equation for S x A rewards. `warm_start` (S, optional) starts either
+/// method there (value iteration's sweeps, policy iteration's first policy; the bound holds from
+/// any start). `solver` (optional, for this mdp): policy iteration's evaluations by its UMFPACK
+/// factorizations (see the file comment); value iteration ignores it. Throws rkhs::Error for
+/// invalid options or rewards of the wrong shape / not finite; a cap reached is a termination
+/// status.
 SoftValues SolveSoftValues(const tabular::TabularMdp& mdp,
                            const Eigen::Ref<const Eigen::MatrixXd>& rewards,
                            const SoftValueOptions& options = {},
-                           const Eigen::VectorXd* warm_start = nullptr);
+                           const Eigen::VectorXd* warm_start = nullptr,
+                           OccupancySolver* solver = nullptr);
 
 /// |T V - V|_inf: the soft Bellman residual of V (S) for S x A rewards.
 double SoftBellmanResidual(const tabular::TabularMdp& mdp,
