@@ -245,11 +245,12 @@ GStar FindGStar(const tabular::TabularMdp& mdp, const Eigen::VectorXd& theta0,
   return g;
 }
 
-json GStarJson(const GStar& g) {
+// `timing`: with the wall time (the output is otherwise deterministic).
+json GStarJson(const GStar& g, bool timing) {
   json j = {{"method", g.method},
             {"newton_iterations", g.report.iterations},
-            {"gradient_norm", g.report.gradient_norm},
-            {"seconds", g.report.seconds}};
+            {"gradient_norm", g.report.gradient_norm}};
+  if (timing) j["seconds"] = g.report.seconds;
   if (g.method == "newton-cg") {
     j["cg_iterations"] = g.cg_iterations;
     j["evaluations"] = g.evaluations;
@@ -284,6 +285,7 @@ struct ConvergeArgs {
   std::string case_path, update, theta0 = "case";
   std::string gridworld;        // WIDTHxHEIGHT: the `irl scale` gridworld instead of --case
   std::string g_star = "auto";  // auto | newton | newton-cg
+  bool timing = false;          // --timing: print wall times
   double step = 0.0;
   bool best_step = false;
   int iterations = 40;
@@ -382,10 +384,12 @@ void RunConverge(const ConvergeArgs& args) {
   }
   if (!search.is_null()) j["step_search"] = search;
   if (report.termination == tabular::Termination::kDiverged) j["message"] = report.message;
-  j["G_star_solve"] = GStarJson(g_star);
-  json seconds = json::array();
-  for (const auto& r : report.records) seconds.push_back(r.seconds);
-  j["iteration_seconds"] = seconds;
+  j["G_star_solve"] = GStarJson(g_star, args.timing);
+  if (args.timing) {
+    json seconds = json::array();
+    for (const auto& r : report.records) seconds.push_back(r.seconds);
+    j["iteration_seconds"] = seconds;
+  }
   std::cout << Dump(j) << "\n";
 }
 
@@ -635,6 +639,8 @@ void Install(CLI::App& app) {
                  "G* solver: newton (dense), newton-cg (matrix-free, any size) or auto (dense up "
                  "to 2000 state-action pairs)")
       ->capture_default_str();
+  cv->add_flag("--timing", c->timing,
+               "also print wall times: G_star_solve.seconds and iteration_seconds");
   cv->add_option("--update", c->update, "functional|vanilla|natural|natural-occupancy|trust-region")
       ->required();
   c->step_option = cv->add_option("--step", c->step, "the step (see above)");

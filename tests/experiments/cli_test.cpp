@@ -285,7 +285,7 @@ TEST(Cli, IrlConvergeOnAGridworldFindsGStarByNewtonCg) {
   const std::string run =
       "irl converge --gridworld 6x5 --update functional --step 0.2 "
       "--iterations 5 --tol 1e-3 --g-star ";
-  const Result cg = RunRkhs(run + "newton-cg");
+  const Result cg = RunRkhs(run + "newton-cg --timing");
   const Result dense = RunRkhs(run + "newton");
   ASSERT_EQ(cg.code, 0) << cg.output;
   ASSERT_EQ(dense.code, 0) << dense.output;
