@@ -20,7 +20,7 @@ target_link_libraries(rkhs_python PRIVATE rkhs_experiments rkhs_python_warnings)
 
 # The pure-Python files, copied at configure time (CMake re-runs when one changes); py.typed marks
 # the package as typed (PEP 561).
-set(RKHS_PYTHON_FILES __init__.py spaces.py spec.py env_checker.py py.typed)
+set(RKHS_PYTHON_FILES __init__.py spaces.py spec.py env_checker.py gym.py py.typed)
 foreach(f IN LISTS RKHS_PYTHON_FILES)
   configure_file(rkhs/${f} ${RKHS_PYTHON_DIR}/${f} COPYONLY)
 endforeach()
