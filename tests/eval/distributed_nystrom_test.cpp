@@ -111,7 +111,8 @@ class DistributedNystrom : public ::testing::TestWithParam<Case> {};
 // order (each rank's chunks, then the ranks), which moves each entry of the m x m system by a few
 // ulps of the sum of its terms' magnitudes (~1e-15 relative); the solve amplifies that by at most
 // the condition number of the whitened system (condition estimates 8e2-2e3 here), so the
-// coefficients agree to ~1e-13 (measured: at most 1.5e-13), and 1e-10 leaves a wide margin.
+// coefficients agree to ~1e-13 (measured: at most 1.5e-13), and 1e-10 leaves a wide margin. A
+// second fit on the same rank count is the first bit for bit.
 TEST_P(DistributedNystrom, EqualsTheSingleProcessFitOnEveryRankCount) {
   const Case c = GetParam();
   testing::TempDir dir("distributed_nystrom");
@@ -138,6 +139,10 @@ TEST_P(DistributedNystrom, EqualsTheSingleProcessFitOnEveryRankCount) {
     EXPECT_LT(RelativeDifference(many.beta, one.beta), 1e-10);
     ASSERT_EQ(many.q_hat.size(), one.q_hat.size());
     EXPECT_LT(RelativeDifference(many.q_hat, one.q_hat), 1e-10);
+    // The same rank count twice: the same sums in the same order, the same numbers bit for bit.
+    const Fitted again = FitRanks(path, o, ranks);
+    EXPECT_TRUE(again.beta == many.beta) << "a second fit on " << ranks << " ranks differs";
+    EXPECT_TRUE(again.q_hat == many.q_hat);
     std::printf("%s, %d ranks: beta and q_hat within %.2g and %.2g relative (condition %.3g)\n",
                 c.label, ranks, RelativeDifference(many.beta, one.beta),
                 RelativeDifference(many.q_hat, one.q_hat), one.report.condition_estimate);
