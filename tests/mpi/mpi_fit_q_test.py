@@ -18,9 +18,12 @@ import os
 import random
 import re
 import shutil
-import subprocess
 import sys
 import tempfile
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import mpi_testing  # noqa: E402  (the mpirun command line and the timed run)
+from mpi_testing import mpirun_prefix  # noqa: E402
 
 TIMEOUT = 120  # seconds per run: a hang fails the test instead of stalling CTest
 
@@ -40,17 +43,8 @@ def write_data(path, n, seed):
         f.write("\n".join(lines) + "\n")
 
 
-def mpirun_prefix(ranks):
-    return ["mpirun", "--allow-run-as-root", "--oversubscribe", "-np", str(ranks)]
-
-
 def run(cmd):
-    env = dict(os.environ, OMP_NUM_THREADS="1", OMP_WAIT_POLICY="passive")
-    try:
-        p = subprocess.run(cmd, capture_output=True, text=True, timeout=TIMEOUT, env=env)
-    except subprocess.TimeoutExpired:
-        sys.exit(f"FAIL: timed out after {TIMEOUT} s (a hang): {' '.join(cmd)}")
-    return p
+    return mpi_testing.run(cmd, TIMEOUT)
 
 
 def relative_difference(a, b):
