@@ -13,12 +13,12 @@
 #include <vector>
 
 #include "command.hpp"
-#include "option_json.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/options.hpp"
 #include "rkhs/envs/continuous_registry.hpp"
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/envs/spec_json.hpp"
+#include "rkhs/experiments/option_json.hpp"
 #include "rkhs/rl/environment.hpp"
 
 namespace rkhs::cli {
@@ -149,7 +149,7 @@ nlohmann::json Info(const envs::EnvironmentEntry& entry, const envs::EnvBackend&
   nlohmann::json constants = nlohmann::json::object();
   nlohmann::json constant_descriptions = nlohmann::json::object();
   for (const envs::EnvConstant& c : backend.constants()) {
-    constants[c.key] = TypedValue(c.kind, c.key, c.text);
+    constants[c.key] = experiments::TypedValue(c.kind, c.key, c.text);
     constant_descriptions[c.key] = c.description;
   }
   j["constants"] = constants;

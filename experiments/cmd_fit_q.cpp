@@ -20,7 +20,6 @@
 #include <vector>
 
 #include "command.hpp"
-#include "option_json.hpp"
 #include "rkhs/base/atomic_file.hpp"
 #include "rkhs/base/comm.hpp"
 #include "rkhs/base/enum_names.hpp"
@@ -29,6 +28,7 @@
 #include "rkhs/base/threads.hpp"
 #include "rkhs/base/transitions.hpp"
 #include "rkhs/eval/fixed_point_krr.hpp"
+#include "rkhs/experiments/fit_q_experiment.hpp"
 
 namespace rkhs::cli {
 namespace {
@@ -175,7 +175,6 @@ int RunFitQ(const FitQArgs& args) {
                              std::chrono::steady_clock::now() - t_read)
                              .count();
   if (distributed) comm.AllreduceMax(&read_ns, 1);
-  const base::Transitions& data = shard.data;
   CheckOutput(args.output, args.data);
 
   KrrOptions options;
@@ -190,8 +189,7 @@ int RunFitQ(const FitQArgs& args) {
   ApplyFlags(KrrOptions::Schema(), krr_flags, options);
   std::string why;
   if (!options.IsValid(&why)) throw Error(WithFlagName(why, args.krr));
-  if (distributed && options.solver != eval::SolverType::kNystrom &&
-      !(options.matrix_free && eval::SolverInfoOf(options.solver).capabilities.matrix_free))
+  if (distributed && !experiments::IsDistributable(options))
     throw Error("--solver " + std::string(base::EnumName(options.solver)) + ": under mpirun (" +
                 std::to_string(comm.size()) +
                 " ranks) fit-q runs --solver nystrom, or --matrix-free with --solver gmres, "
@@ -200,61 +198,28 @@ int RunFitQ(const FitQArgs& args) {
   kernels::KernelParams kp;
   ApplyFlags(kernels::KernelParams::Schema(), args.kernel, kp);
   if (!kp.IsValid(&why)) throw Error(WithFlagName(why, args.kernel));
-  const kernels::StateActionKernel kernel(kernels::Kernel(kp), data.num_actions);
 
-  eval::FixedPointKrr krr(options);
-  eval::SolveReport report;
+  experiments::FileFit fit;
   try {
-    report = distributed ? krr.FitDistributed(data, kernel, comm) : krr.Fit(data, kernel);
+    fit = experiments::FitOnShard(shard, static_cast<double>(read_ns) * 1e-9, kp, options, comm,
+                                  /*with_coefficients=*/!args.output.empty());
   } catch (const base::CollectiveError&) {
     throw;  // one rank's failure, named by its rank
   } catch (const Error& e) {
     // "lambda = ..." and "bandwidth = ..." name the flags that set them.
     throw Error(WithFlagName(WithFlagName(e.what(), args.krr), args.kernel));
   }
-
-  nlohmann::json summary = {
-      {"solver", report.solver},
-      {"kernel", std::string(base::EnumName(kp.type))},
-      {"n", shard.total_rows},
-      {"lambda", options.lambda},
-      {"gamma", options.gamma},
-      {"iterations", report.iterations},
-      {"relative_residual", NumberOrNull(report.relative_residual)},
-      {"seconds", report.seconds},
-      {"assembly_seconds", report.assembly_seconds},
-      {"read_seconds", static_cast<double>(read_ns) * 1e-9},
-      {"allreduce_seconds", report.allreduce_seconds},
-      {"allreduce_wait_seconds", report.allreduce_wait_seconds},
-      {"converged", report.converged},
-      {"termination", std::string(base::EnumName(report.termination))},
-      {"message", report.message},
-      {"options",
-       {{"kernel", OptionsJson(kernels::KernelParams::Schema(), kp)},
-        {"krr", OptionsJson(KrrOptions::Schema(), options)}}},
-  };
+  const eval::SolveReport& report = fit.report;
   const bool root = comm.rank() == 0;  // the rank that prints and writes
-  if (root) std::cout << summary.dump() << std::endl;
+  if (root) std::cout << fit.summary.dump() << std::endl;
   if (!args.output.empty() && !report.converged && !args.output_unconverged) {
     // Coefficients of a failed solve are not a usable Q_hat: an earlier --output is kept.
     if (root)
       std::cerr << "fit-q: the solve did not converge (" << base::EnumName(report.termination)
                 << "); --output '" << args.output
                 << "' not written (add --output-unconverged to write it with q_hat = null)\n";
-  } else if (!args.output.empty()) {
-    nlohmann::json full = summary;
-    const kernels::KernelExpansion& q = krr.expansion();
-    full["num_centers"] = q.size();
-    full["beta"] = std::vector<double>(q.coefficients.data(), q.coefficients.data() + q.size());
-    if (report.converged) {
-      // Every rank's Q_hat on its own rows, gathered on the root in the file's order.
-      const Eigen::VectorXd q_hat = krr.Predict(data.states, data.actions);
-      full["q_hat"] =
-          comm.Gatherv(std::vector<double>(q_hat.data(), q_hat.data() + q_hat.size()), 0);
-    } else {
-      full["q_hat"] = nullptr;  // coefficients of a failed solve are not a usable Q_hat
-    }
-    if (root) base::WriteTextAtomically(args.output, full.dump() + "\n", "--output");
+  } else if (!args.output.empty() && root) {
+    base::WriteTextAtomically(args.output, fit.full.dump() + "\n", "--output");
   }
   return report.converged ? 0 : 1;
 }

@@ -81,7 +81,7 @@ if(RKHS_BUILD_EXPERIMENTS)
             experiments/policy_files.cpp
             experiments/config_fields.cpp experiments/irl_experiment.cpp experiments/irl_continuous_experiment.cpp
             experiments/search_experiment.cpp
-            experiments/sample_complexity_experiment.cpp
+            experiments/sample_complexity_experiment.cpp experiments/fit_q_experiment.cpp
             experiments/chain_mirror_descent_experiment.cpp experiments/moto_experiment.cpp
     PUBLIC_LIBS CLI11::CLI11 tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json)
   target_compile_definitions(rkhs_experiments PUBLIC

@@ -103,7 +103,7 @@ endif()
 # fit-q under mpirun (2 and 3 ranks) against the single-process fit, and its errors (tests/mpi;
 # skipped, with a message, where mpirun is not installed).
 if(RKHS_BUILD_EXPERIMENTS AND RKHS_WITH_MPI)
-  foreach(case IN ITEMS equal errors)
+  foreach(case IN ITEMS equal config errors)
     add_test(NAME mpi_fit_q_${case}
              COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/mpi/mpi_fit_q_test.py
                      $<TARGET_FILE:rkhs> ${case})

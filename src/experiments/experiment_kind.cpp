@@ -11,6 +11,7 @@
 #include "rkhs/base/error.hpp"
 #include "rkhs/envs/spec_json.hpp"
 #include "rkhs/experiments/chain_mirror_descent_experiment.hpp"
+#include "rkhs/experiments/fit_q_experiment.hpp"
 #include "rkhs/experiments/irl_continuous_experiment.hpp"
 #include "rkhs/experiments/irl_experiment.hpp"
 #include "rkhs/experiments/itrpo_experiment.hpp"
@@ -119,6 +120,7 @@ std::vector<ExperimentKind>& Registry() {
       IrlContinuousExperimentKind(),
       ChainMirrorDescentExperimentKind(),
       MotoExperimentKind(),
+      FitQExperimentKind(),
   };
   return kinds;
 }
@@ -201,8 +203,8 @@ SweepResult RunConfigFileOnRanks(const std::string& path, const std::vector<std:
   if (!driver.execute_on_ranks)
     throw Error("experiment kind '" + driver.kind + "': under mpirun (" +
                 std::to_string(comm.size()) +
-                " ranks) only kind ppo with policy.representation = \"landmark\" runs on several "
-                "ranks; run it without mpirun");
+                " ranks) only kinds ppo (policy.representation = \"landmark\") and fit-q run "
+                "on several ranks; run it without mpirun");
   if (driver.check_ranks)
     for (const RunSpec& r : expanded) driver.check_ranks(r.config, comm.size());
   SweepOptions mine = options;

@@ -8,6 +8,10 @@ Usage: mpi_fit_q_test.py RKHS_BINARY CASE, CASE one of
           (num_centers), beta and q_hat within 1e-10 relative (the tolerance of docs/design.md §9:
           the ranks add the same products in another order), the other fields equal, the timings
           and the rounding-level residual aside;
+  config  the same fit from a config (kind "fit-q"): `rkhs run` writes fit.json equal to fit-q's
+          --output (the same code: beta and q_hat bit for bit), `mpirun -np 2 rkhs run` within
+          1e-10 relative of it; under mpirun a config whose solver cannot be shared is refused
+          with one error line naming krr.solver;
   errors  a bad line in rank 1's byte range, and a bad option: one `rkhs: error:` line naming
           the rank and the cause, a non-zero exit, no hang (every run under a timeout).
 Exits 77 (CTest's SKIP_RETURN_CODE) with a message when mpirun is not installed.
@@ -151,6 +155,83 @@ def check_equal(rkhs, tmp):
           f"max relative difference of beta and q_hat {worst:.3g}")
 
 
+TIMINGS = ("seconds", "assembly_seconds", "read_seconds", "allreduce_seconds",
+           "allreduce_wait_seconds")
+
+
+def fit_folder(results, name):
+    exp = os.path.join(results, name)
+    runs = [e for e in sorted(os.listdir(exp)) if not e.startswith(".")]
+    if len(runs) != 1:
+        sys.exit(f"FAIL: {exp} holds {runs} (expected one run folder)")
+    return os.path.join(exp, runs[0])
+
+
+def check_config(rkhs, tmp):
+    data = os.path.join(tmp, "data.csv")
+    write_data(data, 3000, 5)
+    config = os.path.join(tmp, "fit.toml")
+    with open(config, "w") as f:
+        f.write(f"""[experiment]
+kind = "fit-q"
+name = "mpi_fit"
+[data]
+path = "{data}"
+[kernel]
+bandwidth = 0.8
+[krr]
+solver = "nystrom"
+landmarks = 80
+landmark_selection = "uniform"
+lambda = 1e-4
+gamma = 0.9
+""")
+    single = os.path.join(tmp, "single.json")
+    p = run([rkhs, "fit-q", "--data", data, "--solver", "nystrom", "--landmarks", "80",
+             "--landmark-selection", "uniform", "--lambda", "1e-4", "--gamma", "0.9",
+             "--kernel-bandwidth", "0.8", "--output", single])
+    if p.returncode != 0:
+        sys.exit(f"FAIL: fit-q: {p.returncode}\n{p.stderr}")
+    ref = json.load(open(single))
+    got = {}
+    for ranks in (1, 2):
+        results = os.path.join(tmp, f"results{ranks}")
+        cmd = [rkhs, "run", config, "--results", results, "--no-progress"]
+        p = run(mpirun_prefix(ranks) + cmd if ranks > 1 else cmd)
+        if p.returncode != 0:
+            sys.exit(f"FAIL: rkhs run of the fit-q config, {ranks} rank(s): exit {p.returncode}\n"
+                     f"{p.stdout}\n{p.stderr}")
+        folder = fit_folder(results, "mpi_fit")
+        fit = json.load(open(os.path.join(folder, "fit.json")))
+        summary = json.load(open(os.path.join(folder, "summary.json")))
+        if summary.get("kind") != "fit-q" or summary.get("num_centers") != 80:
+            sys.exit(f"FAIL: {ranks} rank(s): summary.json kind {summary.get('kind')!r}, "
+                     f"num_centers {summary.get('num_centers')!r}")
+        if sorted(fit) != sorted(ref):
+            sys.exit(f"FAIL: {ranks} rank(s): fit.json keys {sorted(fit)} != {sorted(ref)}")
+        got[ranks] = fit
+    for key in ref:
+        if key in TIMINGS:
+            continue
+        if got[1][key] != ref[key]:
+            sys.exit(f"FAIL: rkhs run's fit.json {key} differs from fit-q's --output")
+    diff = max(relative_difference(got[2][k], ref[k]) for k in ("beta", "q_hat"))
+    if not diff <= 1e-10 or got[2]["n"] != ref["n"] or got[2]["num_centers"] != ref["num_centers"]:
+        sys.exit(f"FAIL: 2 ranks: beta and q_hat differ by {diff:.3g} relative (> 1e-10)")
+    print(f"fit-q config: 1 process equals fit-q's --output bit for bit, 2 ranks within {diff:.3g}")
+    with open(config) as f:
+        text = f.read().replace('solver = "nystrom"', 'solver = "lu"')
+    with open(config, "w") as f:
+        f.write(text)
+    p = run(mpirun_prefix(2) + [rkhs, "run", config, "--results", os.path.join(tmp, "r_lu"),
+                                "--no-progress"])
+    errors = error_lines(p)
+    if p.returncode == 0 or len(errors) != 1 or "config key 'krr.solver' = \"lu\"" not in errors[0]:
+        sys.exit(f"FAIL: lu config under mpirun: exit {p.returncode}, error lines {errors}\n"
+                 f"{p.stderr}")
+    print("fit-q config with krr.solver = lu under mpirun: refused, one error line")
+
+
 def error_lines(p):
     return [l for l in (p.stdout + p.stderr).splitlines() if l.startswith("rkhs: error:")]
 
@@ -193,7 +274,7 @@ def main():
         print("SKIP: mpirun not found (Debian: openmpi-bin); the MPI fit-q test did not run")
         sys.exit(77)
     with tempfile.TemporaryDirectory(prefix="rkhs_mpi_") as tmp:
-        {"equal": check_equal, "errors": check_errors}[case](rkhs, tmp)
+        {"equal": check_equal, "config": check_config, "errors": check_errors}[case](rkhs, tmp)
 
 
 if __name__ == "__main__":

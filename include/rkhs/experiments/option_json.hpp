@@ -1,5 +1,5 @@
-// experiments/option_json.hpp — option values of base/options.hpp as JSON of their own type, for
-// the program's JSON outputs (fit-q's "options", env info's constants and parameters).
+// rkhs/experiments/option_json.hpp — option values of base/options.hpp as JSON of their own type,
+// for JSON outputs (fit-q's "options", env info's constants and parameters).
 #pragma once
 
 #include <cmath>
@@ -9,7 +9,7 @@
 
 #include "rkhs/base/options.hpp"
 
-namespace rkhs::cli {
+namespace rkhs::experiments {
 
 /// A real as JSON; null for NaN and infinities (JSON has no such numbers).
 inline nlohmann::json NumberOrNull(double v) {
@@ -51,4 +51,4 @@ nlohmann::json OptionsJson(const base::OptionSchema<O>& schema, const O& o) {
   return j;
 }
 
-}  // namespace rkhs::cli
+}  // namespace rkhs::experiments
