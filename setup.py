@@ -7,8 +7,10 @@ the extension target rkhs_python and what it links, and copies the package CMake
 wheel. The version is the one of project() in CMakeLists.txt.
 
 Environment: RKHS_CMAKE_ARGS adds configure arguments (e.g. "-DRKHS_NATIVE=OFF" for a module
-that runs on other x86-64 machines); CMAKE_BUILD_PARALLEL_LEVEL sets the build jobs;
-CMAKE_CXX_COMPILER_LAUNCHER (e.g. ccache) is read by CMake itself.
+that runs on other x86-64 machines); RKHS_CMAKE_BUILD_DIR is the CMake build folder (relative to
+this file's folder, or absolute; default setuptools' build_temp/cmake), which a later install
+reuses incrementally; CMAKE_BUILD_PARALLEL_LEVEL sets the build jobs; CMAKE_GENERATOR and
+CMAKE_CXX_COMPILER_LAUNCHER (e.g. ccache) are read by CMake itself.
 """
 import os
 import re
@@ -35,6 +37,8 @@ def project_version():
 class CMakeBuild(build_ext):
     def build_extension(self, ext):
         build_dir = Path(self.build_temp).resolve() / "cmake"
+        if os.environ.get("RKHS_CMAKE_BUILD_DIR"):
+            build_dir = SOURCE_DIR / os.environ["RKHS_CMAKE_BUILD_DIR"]  # absolute stays absolute
         configure = ["cmake", "-S", str(SOURCE_DIR), "-B", str(build_dir),
                      "-DCMAKE_BUILD_TYPE=Release", f"-DPython_EXECUTABLE={sys.executable}",
                      "-DRKHS_BUILD_PYTHON=ON", "-DRKHS_BUILD_TESTS=OFF",

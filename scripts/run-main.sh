@@ -10,6 +10,7 @@ cd "$(dirname "$0")/.."
 # threads made runs 2-5x slower (measured while developing).
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
 ./scripts/setup.sh
+source scripts/build-env.sh   # Ninja and ccache when installed
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
 cmake --build build -j"$(nproc)" --target rkhs
 ./build/rkhs sweep experiments/configs/cartpole_quick.toml --results results

@@ -11,6 +11,7 @@ export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
 # Debian's slurm-wlm and munge are installed here (RKHS_SETUP_SLURM=0 leaves them out: the test
 # then skips).
 RKHS_SETUP_SLURM="${RKHS_SETUP_SLURM:-1}" ./scripts/setup.sh
+source scripts/build-env.sh   # Ninja and ccache when installed
 # The benchmarks are not part of the test build (-DRKHS_BUILD_BENCH=ON builds them: bench/).
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DRKHS_BUILD_BENCH=OFF
 cmake --build build -j"$(nproc)"

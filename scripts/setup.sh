@@ -5,6 +5,8 @@ set -euo pipefail
 
 packages=(
   build-essential cmake pkg-config
+  ninja-build ccache       # the build (scripts/build-env.sh): Ninja's scheduling, and the compiler
+                           # cache that lets the pip-install test reuse the test build's objects
   libeigen3-dev            # dense/sparse linear algebra
   libsuitesparse-dev       # UMFPACK (sparse LU), CHOLMOD
   libnlopt-cxx-dev         # NLopt C++ API (REPS/MORE duals)

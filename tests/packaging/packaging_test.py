@@ -4,7 +4,10 @@
   packaging_test.py pip SOURCE_DIR WORK_DIR VERSION
       copies the source tree (git's files, or the tree without build folders) to WORK_DIR/src,
       makes a venv WORK_DIR/venv and runs `pip install --no-build-isolation WORK_DIR/src` in it
-      (offline: PIP_NO_INDEX), which compiles the module (setup.py -> CMake). Then, in the venv:
+      (offline: PIP_NO_INDEX), which compiles the module (setup.py -> CMake) in WORK_DIR/src/build
+      (RKHS_CMAKE_BUILD_DIR): the copy's build folder where the test build's is in its tree, so
+      that with ccache (scripts/build-env.sh: CCACHE_BASEDIR the source folder) every compilation
+      is the test build's, a cache hit. Then, in the venv:
       importlib.metadata.version("rkhs") == rkhs.__version__ == VERSION, CartPole resets and
       steps, the installed package has py.typed and a _rkhs.pyi that parses.
   packaging_test.py install BUILD_DIR WORK_DIR VERSION PYTHON_INSTALL_DIR
@@ -68,6 +71,19 @@ def clean_env():
     return env
 
 
+def ccache_stats(env):
+    """ccache's counters when the build uses it (CMAKE_CXX_COMPILER_LAUNCHER=ccache), else None."""
+    if env.get("CMAKE_CXX_COMPILER_LAUNCHER") != "ccache" or not shutil.which("ccache"):
+        return None
+    p = subprocess.run(["ccache", "--print-stats"], env=env, capture_output=True, text=True)
+    stats = {}
+    for line in p.stdout.splitlines():
+        key, _, value = line.partition("\t")
+        if value.strip().isdigit():
+            stats[key] = int(value)
+    return stats if p.returncode == 0 else None
+
+
 def skip(message):
     print(f"SKIP: {message}")
     sys.exit(SKIP)
@@ -104,11 +120,22 @@ def pip_test(source, work, version):
     (work / "src").mkdir(parents=True)
     copy_source(source, work / "src")
     env = clean_env()
+    # <copy>/build as <source>/build: the compilations' relative paths equal the test build's.
+    env["RKHS_CMAKE_BUILD_DIR"] = "build"
     venv = work / "venv"
     run([python, "-m", "venv", "--system-site-packages", venv], env=env)
     vpython = venv / "bin" / "python"
+    before = ccache_stats(env)
     run([vpython, "-m", "pip", "install", "-v", "--no-build-isolation", work / "src"], env=env,
         cwd=work)   # -v: CMake's output, in the test's log
+    after = ccache_stats(env)
+    if before is not None and after is not None:
+        # How many of the compilations were the test build's (informational: a cold cache, or a
+        # test build made without ccache, compiles everything and is as correct).
+        hits = sum(after.get(k, 0) - before.get(k, 0)
+                   for k in ("direct_cache_hit", "preprocessed_cache_hit"))
+        misses = after.get("cache_miss", 0) - before.get("cache_miss", 0)
+        print(f"ccache: {hits} of the pip build's {hits + misses} compilations were cache hits")
     site = subprocess.run([vpython, "-c", "import sysconfig; print(sysconfig.get_path('platlib'))"],
                           check=True, capture_output=True, text=True, env=env).stdout.strip()
     run([vpython, "-c", CHECK, version, site, "1"], env=env, cwd=work)
