@@ -473,10 +473,37 @@ class PyVectorEnv {
   // draws its own seed from the OS, returned as info["seed"]), an int s (environment i is reset
   // with s + i, as Gymnasium's vector environments do; np_random seeded with s, as Gymnasium's
   // VectorEnv.reset does) or one seed per environment. options: {"low", "high"} for every copy.
+  //
+  // options["reset_mask"] (Gymnasium 1.x's SyncVectorEnv): a numpy bool array of shape
+  // (num_envs,) with at least one True; only the copies where it is True are reset (with their
+  // seed from `seed`, the rest of `options`) and get their pending autoreset cleared. The others
+  // are not touched: their state, pending autoreset and observation row (the last one returned)
+  // stay bit for bit. info holds the reset copies' entries only, each key paired with a mask
+  // "_key" (Gymnasium's vector infos). Refused before the first reset (every copy must have been
+  // reset once). The caller's dict is not modified.
   py::tuple Reset(const py::object& seed, const py::object& options) {
     CheckOpen("reset");
-    const auto bounds = ResetBounds(options, name_, options_);
     const auto n = envs_.size();
+    std::optional<std::vector<char>> mask;
+    py::object rest = options;
+    if (py::isinstance<py::dict>(options)) {
+      const py::dict d = py::reinterpret_borrow<py::dict>(options);
+      if (d.contains("reset_mask")) {
+        mask = ResetMask(d["reset_mask"], n);
+        py::dict copy;
+        for (const auto& [k, v] : d)
+          if (!(py::isinstance<py::str>(k) && std::string(py::str(k)) == "reset_mask"))
+            copy[k] = v;
+        rest = copy;
+        bool all = true;
+        for (const char c : *mask) all = all && c;
+        if (!started_ && !all)
+          throw base::Error(
+              "VectorEnv.reset: options['reset_mask'] before the first reset(): every copy "
+              "must be reset once (call reset() without a mask first)");
+      }
+    }
+    const auto bounds = ResetBounds(rest, name_, options_);
     std::vector<std::uint64_t> seeds;
     std::optional<std::uint64_t> int_seed;
     if (py::isinstance<py::int_>(seed) || PyBool_Check(seed.ptr()) ||
@@ -503,10 +530,17 @@ class PyVectorEnv {
     }
     py::dict info;
     if (seeds.empty() && !seeded_) {
-      for (std::size_t i = 0; i < n; ++i) seeds.push_back(EntropySeed());
+      for (std::size_t i = 0; i < n; ++i)
+        seeds.push_back(!mask || (*mask)[i] ? EntropySeed() : std::uint64_t{0});
       info["seed"] = py::array_t<std::uint64_t>(static_cast<py::ssize_t>(n), seeds.data());
+      if (mask) {
+        py::array_t<bool> reset(static_cast<py::ssize_t>(n));
+        for (std::size_t i = 0; i < n; ++i) reset.mutable_data()[i] = (*mask)[i] != 0;
+        info["_seed"] = reset;
+      }
     }
     for (std::size_t i = 0; i < n; ++i) {
+      if (mask && !(*mask)[i]) continue;
       const auto col = static_cast<Eigen::Index>(i);
       if (bounds)
         obs_.col(col) = envs_[i]->ResetInRange(
@@ -520,6 +554,37 @@ class PyVectorEnv {
     started_ = true;
     seeded_ = true;
     return py::make_tuple(Observations(), info);
+  }
+
+  // options["reset_mask"], validated as Gymnasium's SyncVectorEnv.reset does, with its messages
+  // and exception types (TypeError for the type and dtype, ValueError -- rkhs.Error -- for the
+  // shape and an all-False mask).
+  static std::vector<char> ResetMask(const py::handle& m, std::size_t n) {
+    const std::string key = "`options['reset_mask']`";
+    if (!py::isinstance(m, py::module_::import("numpy").attr("ndarray")))
+      throw py::type_error(key + " must be a numpy array, got " +
+                           std::string(py::str(py::type::of(m))));
+    const py::array a = py::reinterpret_borrow<py::array>(m);
+    if (a.ndim() != 1 || static_cast<std::size_t>(a.shape(0)) != n)
+      throw base::Error(key + " must have shape `(" + std::to_string(n) + ",)`, got " +
+                        std::string(py::str(a.attr("shape"))));
+    if (!a.dtype().is(py::dtype::of<bool>()))
+      throw py::type_error(key + " must have `dtype=np.bool_`, got " +
+                           std::string(py::str(a.dtype())));
+    std::vector<char> out(n);
+    bool any = false;
+    const auto b = py::array_t<bool>::ensure(a);
+    const auto v = b.unchecked<1>();
+    for (std::size_t i = 0; i < n; ++i) {
+      out[i] = v(static_cast<py::ssize_t>(i)) ? 1 : 0;
+      any = any || out[i];
+    }
+    if (!any)
+      throw base::Error(key +
+                        " must contain a boolean array with at least one True value, got "
+                        "reset_mask=" +
+                        std::string(py::str(m)));
+    return out;
   }
 
   py::tuple Step(const py::object& action_values) {
@@ -801,7 +866,14 @@ void BindEnvs(py::module_& m) {
            "list of num_envs seeds. options: None or {'low': l, 'high': h} for every copy (as "
            "Env.reset). Returns (obs of shape (num_envs, obs_dim), info). The first reset with "
            "seed=None draws one seed per copy from the OS's entropy (the copies differ), "
-           "returned as info['seed'] (a uint64 array).")
+           "returned as info['seed'] (a uint64 array). options['reset_mask'] (Gymnasium 1.x): a "
+           "numpy bool array of shape (num_envs,) with at least one True resets only those "
+           "copies (seeds and the other options as above; their pending autoreset cleared); "
+           "the others keep their state, pending autoreset and observation row bit for bit, "
+           "and info holds only the reset copies' entries, each key with a '_key' mask. A mask "
+           "of another type or dtype raises TypeError, of another shape or all False "
+           "ValueError (Gymnasium's messages); a partial mask before the first reset raises "
+           "rkhs.Error.")
       .def("step", &PyVectorEnv::Step, py::arg("actions"),
            "actions: num_envs integers (a list or an integer array; whole floats pass, fractional "
            "floats and bools raise rkhs.Error naming the element). Returns (obs, rewards, "

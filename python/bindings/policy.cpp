@@ -567,8 +567,11 @@ void BindPolicy(py::module_& m) {
           py::arg("env"), py::arg("callback") = py::none(), py::arg("initial_policy") = py::none(),
           KeepDoc(std::string("Trains from the uniform policy (or from `initial_policy`, a "
                               "SoftmaxPolicy of the same representation, e.g. "
-                              "SoftmaxPolicy.load(path): a warm start whose terms are kept; not "
-                              "for the landmark representation) on copies of `env`. ") +
+                              "SoftmaxPolicy.load(path): a warm start whose terms are kept; a "
+                              "landmark-span policy becomes the learner's dictionary and "
+                              "coefficients, its kernel and standardizer kept, the replay empty, "
+                              "the schedules restarting at k = 1; or from the options' "
+                              "policy.initial file) on copies of `env`. ") +
                   kTrainEnvDoc +
                   "`callback(record)` is called after every iteration with that iteration's "
                   "record (a dict of metrics.csv's columns); returning True stops training. The "

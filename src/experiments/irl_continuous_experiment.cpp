@@ -207,7 +207,14 @@ ExperimentKind IrlContinuousExperimentKind() {
       EnvUse::kRequired,
       "Every key of an irl-continuous config at its default, with its meaning. A [sweep] table\n"
       "maps keys to lists, e.g. \"irl.update\" = [\"functional\", \"gail\", \"airl\", \"fairl\"].",
-      Execute, nullptr, [](const Run<Options>& run) { CheckDemos(run.options.demos_path); }});
+      Execute,
+      [](Run<Options>& run) {
+        // The IRL's policy starts from the uniform one (a warm start is not part of its loop).
+        if (!run.options.ppo.initial_policy.empty())
+          throw Error("config key 'policy.initial' = '" + run.options.ppo.initial_policy +
+                      "': not read by kind irl-continuous (its policy starts uniform)");
+      },
+      [](const Run<Options>& run) { CheckDemos(run.options.demos_path); }});
 }
 
 }  // namespace rkhs::experiments

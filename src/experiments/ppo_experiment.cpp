@@ -7,6 +7,7 @@
 #include "rkhs/base/columns.hpp"
 #include "rkhs/base/comm.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/input_file.hpp"
 #include "rkhs/base/options.hpp"
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/experiments/policy_files.hpp"
@@ -14,6 +15,7 @@
 #include "rkhs/policy/rkhs_ppo.hpp"
 #include "rkhs/policy/training_callbacks.hpp"
 #include "rkhs/rl/environment.hpp"
+#include "rkhs/rl/policy_file.hpp"
 
 namespace rkhs::experiments {
 namespace fs = std::filesystem;
@@ -129,6 +131,41 @@ void CheckRanks(const PpoRunConfig& run, int ranks) {
                 "; the run does not depend on the rank count for a given training.collectors)");
 }
 
+// policy.initial: the resolved config records the file's content hash (policy.initial_hash,
+// FNV-1a 64 of its bytes) when the file can be read and the config gives none, so that the run's
+// config.toml (and policy.bin's provenance) name the very file it started from, and re-running
+// that config checks it is unchanged. A missing file is the preflight's error.
+void RecordInitialPolicyHash(PpoRunConfig& run) {
+  Options& o = run.options;
+  if (o.initial_policy.empty() || !o.initial_policy_hash.empty()) return;
+  std::error_code ec;
+  if (!fs::is_regular_file(o.initial_policy, ec)) return;
+  o.initial_policy_hash = rl::Fnv1a64Hex(base::ReadInputFile(
+      o.initial_policy, "config key 'policy.initial'", rl::kMaxPolicyFileBytes));
+  if (toml::table* policy = run.toml["policy"].as_table())
+    policy->insert_or_assign("initial_hash", o.initial_policy_hash);
+}
+
+// The initial policy file, checked before any run starts: it exists, is an RKHS-PPO policy file
+// with the recorded hash, and has the environment's action count and observation size (the
+// rest -- kernel, landmark options -- is checked by RkhsPpo::Train, naming the key).
+void CheckInitialPolicy(const PpoRunConfig& run) {
+  const Options& o = run.options;
+  if (o.initial_policy.empty()) return;
+  if (!fs::exists(o.initial_policy))
+    throw Error("config key 'policy.initial' = '" + o.initial_policy +
+                "': no such file (a policy.bin of an RKHS-PPO run)");
+  const policy::SoftmaxPolicy pi = RkhsPpo::LoadInitialPolicy(o.initial_policy,
+                                                              o.initial_policy_hash);
+  const auto env = envs::MakeEnvironment(run.env_name, run.env);
+  if (pi.num_actions() != env->spec().num_actions || pi.state_dim() != env->spec().obs_dim)
+    throw Error("config key 'policy.initial' = '" + o.initial_policy + "': a policy for " +
+                std::to_string(pi.num_actions()) + " actions and states of dimension " +
+                std::to_string(pi.state_dim()) + "; environment '" + run.env_name + "' has " +
+                std::to_string(env->spec().num_actions) + " and " +
+                std::to_string(env->spec().obs_dim));
+}
+
 const KindSpec<Options>& Spec() {
   static const KindSpec<Options> spec{
       "ppo",
@@ -137,8 +174,8 @@ const KindSpec<Options>& Spec() {
       "Every key of an RKHS-PPO config at its default, with its meaning. A [sweep] table maps\n"
       "keys to lists, e.g. \"schedule.power\" = [0.2, 0.5].",
       Execute,
-      nullptr,
-      nullptr,
+      RecordInitialPolicyHash,
+      CheckInitialPolicy,
       ExecuteOn,
       CheckRanks};
   return spec;

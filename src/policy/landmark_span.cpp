@@ -157,6 +157,41 @@ bool LandmarkDictionary::Offer(const Eigen::Ref<const Eigen::VectorXd>& s, int a
   return true;
 }
 
+void LandmarkDictionary::Seed(const Eigen::Ref<const Eigen::MatrixXd>& states,
+                              const std::vector<int>& actions) {
+  if (static_cast<Index>(actions.size()) != states.rows() || states.cols() != Z_.cols())
+    throw Error("LandmarkDictionary::Seed: " + std::to_string(states.rows()) + " x " +
+                std::to_string(states.cols()) + " atom states with " +
+                std::to_string(actions.size()) + " actions (dimension " +
+                std::to_string(Z_.cols()) + ")");
+  if (size() + states.rows() > capacity_)
+    throw Error("LandmarkDictionary::Seed: " + std::to_string(size() + states.rows()) +
+                " atoms exceed the capacity " + std::to_string(capacity_));
+  for (Index l = 0; l < states.rows(); ++l) {
+    const int a = actions[static_cast<size_t>(l)];
+    if (a < 0 || a >= num_actions_)
+      throw Error("LandmarkDictionary::Seed: atom " + std::to_string(l) + " has action " +
+                  std::to_string(a) + ", not in [0, " + std::to_string(num_actions_) + ")");
+    std::vector<Index>& blk = blocks_[static_cast<size_t>(a)];
+    const Index m = static_cast<Index>(blk.size());
+    Eigen::VectorXd c;
+    const double delta = Projection(states.row(l).transpose(), a, c);
+    if (!(delta > 0.0))
+      throw Error("LandmarkDictionary::Seed: atom " + std::to_string(l) + " (action " +
+                  std::to_string(a) + ") has residual " + base::FormatReal(delta) +
+                  " against the atoms before it (repeated?)");
+    const Index pos = size();
+    if (Z_.rows() <= pos)
+      Z_.conservativeResize(std::min<Index>(capacity_, std::max<Index>(2 * Z_.rows(), pos + 1)),
+                            Eigen::NoChange);
+    Z_.row(pos) = states.row(l);
+    atom_action_.push_back(a);
+    ExtendCholesky(L_[static_cast<size_t>(a)], m, c, delta);
+    blk.push_back(pos);
+    ++version_;
+  }
+}
+
 void LandmarkDictionary::Remove(const std::vector<Index>& positions) {
   std::vector<char> gone(static_cast<size_t>(size()), 0);
   for (Index p : positions) {

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <deque>
+#include <filesystem>
 #include <functional>
 #include <map>
 #include <numeric>
@@ -13,6 +14,7 @@
 
 #include "rkhs/base/comm.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/input_file.hpp"
 #include "rkhs/base/random.hpp"
 #include "rkhs/base/state_archive.hpp"
 #include "rkhs/rl/evaluation.hpp"
@@ -198,6 +200,20 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
           .Nest("policy", &O::policy, SoftmaxPolicy::Options::Schema())
           .Add("policy.dictionary_size", &O::dictionary_size,
                "dictionary: states drawn from the first batch", base::InRange(1, 100'000))
+          .Add("policy.initial", &O::initial_policy,
+               "a policy file (an RKHS-PPO run's policy.bin) to warm-start from; \"\" = the "
+               "uniform policy")
+          .Add("policy.initial_hash", &O::initial_policy_hash,
+               "FNV-1a 64 (16 hex digits) of policy.initial's bytes, checked when not empty "
+               "(rkhs run records it)",
+               base::Rule<std::string>(
+                   [](const std::string& v) {
+                     const bool hex = v.size() == 16 &&
+                                      v.find_first_not_of("0123456789abcdef") == std::string::npos;
+                     return v.empty() || hex ? std::string()
+                                             : std::string("must be \"\" or 16 hex digits");
+                   },
+                   "\"\" or 16 lower-case hex digits"))
           .Nest("landmarks", &O::landmarks, LandmarkOptions::Schema())
           .Add("training.mirror_steps", &O::mirror_steps,
                "landmark: mirror steps per collected batch, each with its own Q_hat refit",
@@ -247,6 +263,9 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
               return std::string(
                   "eval.report_greedy = true: eval.greedy already evaluates the "
                   "greedy policy");
+            if (o.initial_policy.empty() && !o.initial_policy_hash.empty())
+              return "policy.initial_hash = \"" + o.initial_policy_hash +
+                     "\": without policy.initial";
             if (o.replay_batches != 1 && o.krr.next_action != eval::NextActionForm::kExpected)
               return "samples.replay_batches = " + std::to_string(o.replay_batches) +
                      ": replay needs krr.next_action = expected (the old batches' sampled next "
@@ -1340,7 +1359,127 @@ void EvaluatePolicy(const Run& run, const SoftmaxPolicy& pi, const rl::Environme
   rec.eval_seconds = SecondsSince(t_eval);
 }
 
+// ---- warm-starting the landmark span (docs/design.md "Warm-starting the landmark span") ----
+
+// The atoms' actions of a landmark block: the column of each row's one non-zero coefficient
+// (the learner writes W(l, b_l) = theta_l and zeros elsewhere). Throws naming `name` for a row
+// with none (its action is not recorded) or several (not a landmark block).
+std::vector<int> AtomActions(const Eigen::MatrixXd& W, const std::string& name) {
+  std::vector<int> actions(static_cast<size_t>(W.rows()), -1);
+  for (Eigen::Index l = 0; l < W.rows(); ++l) {
+    int nonzero = 0;
+    for (Eigen::Index a = 0; a < W.cols(); ++a)
+      if (W(l, a) != 0.0) {
+        actions[static_cast<size_t>(l)] = static_cast<int>(a);
+        ++nonzero;
+      }
+    if (nonzero != 1)
+      throw Error(name + ": atom " + std::to_string(l) + " has " + std::to_string(nonzero) +
+                  " non-zero coefficients (a landmark atom has exactly one, at its action)");
+  }
+  return actions;
+}
+
+bool SameKernelExceptBandwidths(const kernels::KernelParams& a, const kernels::KernelParams& b) {
+  return a.type == b.type && a.ntk_depth == b.ntk_depth && a.ntk_bias == b.ntk_bias &&
+         a.wendland_smoothness == b.wendland_smoothness;
+}
+
+// The length scales as text ("bandwidth = h" or "bandwidths = [..]").
+std::string BandwidthText(const kernels::KernelParams& p) {
+  if (p.bandwidths.size() == 0) return "kernel.bandwidth = " + FormatReal(p.bandwidth);
+  std::string t = "kernel.bandwidths = [";
+  for (Eigen::Index i = 0; i < p.bandwidths.size(); ++i)
+    t += (i ? ", " : "") + FormatReal(p.bandwidths[i]);
+  return t + "]";
+}
+
+// What a landmark-span warm start needs of the options and the initial policy (the same
+// checks on every rank).
+void CheckLandmarkWarmStart(const RkhsPpo::Options& o, const SoftmaxPolicy& initial,
+                            const std::string& name) {
+  const std::optional<SoftmaxPolicy::LandmarkBlock> block = initial.landmark_block();
+  if (!block) return;  // f = 0: the uniform policy, a fresh start
+  const kernels::KernelParams& kp = block->kernel.state_kernel().params();
+  if (!SameKernelExceptBandwidths(kp, o.kernel))
+    throw Error(name + ": its kernel (kernel.type = " + std::string(base::EnumName(kp.type)) +
+                ") differs from the options' kernel.* (kernel.type = " +
+                std::string(base::EnumName(o.kernel.type)) + ")");
+  if (o.bandwidth_rule == BandwidthRule::kFixed) {
+    const bool same = kp.bandwidths.size() == o.kernel.bandwidths.size() &&
+                      (kp.bandwidths.size() > 0 ? kp.bandwidths == o.kernel.bandwidths
+                                                : kp.bandwidth == o.kernel.bandwidth);
+    if (!same)
+      throw Error(name + ": its length scales " + BandwidthText(kp) + " differ from the options' " +
+                  BandwidthText(o.kernel) +
+                  " (training.bandwidth_rule = fixed; median keeps the policy's)");
+  }
+  if (o.standardize == Standardization::kNone &&
+      !((block->standardizer.mean.array() == 0.0).all() &&
+        (block->standardizer.scale.array() == 1.0).all()))
+    throw Error(name +
+                ": its states are standardized, training.standardize = none (use first-batch: "
+                "the policy's standardizer is then kept, not refitted)");
+  if (block->Z.rows() > o.landmarks.max_size)
+    throw Error(name + ": " + std::to_string(block->Z.rows()) +
+                " atoms, more than landmarks.max_size = " + std::to_string(o.landmarks.max_size));
+  AtomActions(block->W, name);
+}
+
+// The learner's state from a landmark-span policy (CheckLandmarkWarmStart passed): its kernel
+// and standardizer (frozen), Z = its atoms, theta = their coefficients, one empty replay part
+// per collector of this rank. A policy with no block (f = 0) leaves the fresh start.
+void WarmStartLandmark(Run& run, const SoftmaxPolicy& initial, const std::string& name) {
+  const RkhsPpo::Options& o = run.o;
+  const std::optional<SoftmaxPolicy::LandmarkBlock> block = initial.landmark_block();
+  if (!block) return;
+  const int A = run.A;
+  run.kernel = block->kernel;
+  run.frozen = block->standardizer;
+  run.dict.emplace(run.kernel.state_kernel(), A, run.d, o.landmarks.ald_threshold,
+                   o.landmarks.max_size);
+  const std::vector<int> actions = AtomActions(block->W, name);
+  try {
+    run.dict->Seed(block->Z, actions);
+  } catch (const Error& e) {
+    throw Error(name + ": " + e.what());
+  }
+  run.theta.resize(block->Z.rows());
+  for (Eigen::Index l = 0; l < block->Z.rows(); ++l)
+    run.theta[l] = block->W(l, actions[static_cast<size_t>(l)]);
+  run.spans.clear();
+  for (int c = run.c_begin; c < run.c_end; ++c) {
+    run.spans.emplace_back(A, *run.frozen, run.ko.lambda, run.ko.gamma);
+    if (o.q_baseline == QBaseline::kStateValue)
+      run.spans.back().EnableStateValue(o.landmarks.ald_threshold);
+  }
+}
+
 }  // namespace
+
+SoftmaxPolicy RkhsPpo::LoadInitialPolicy(const std::string& path, const std::string& hash) {
+  const std::string key = "policy.initial = '" + path + "'";
+  if (!std::filesystem::exists(path)) throw Error(key + ": no such file");
+  const std::string bytes = base::ReadInputFile(path, key, rl::kMaxPolicyFileBytes);
+  if (!hash.empty() && rl::Fnv1a64Hex(bytes) != hash)
+    throw Error(key + ": its bytes hash to " + rl::Fnv1a64Hex(bytes) +
+                ", policy.initial_hash = \"" + hash + "\" (the file changed)");
+  rl::PolicyFile file;
+  try {
+    file = rl::DecodePolicyFile(bytes, path);
+  } catch (const Error& e) {
+    throw Error(key + ": " + e.what());
+  }
+  if (file.kind != "rkhs-softmax")
+    throw Error(key + ": a policy file of kind '" + Excerpt(file.kind) +
+                "', not an RKHS-PPO policy (kind 'rkhs-softmax'); a PPO-clip network cannot "
+                "warm-start RKHS-PPO");
+  try {
+    return SoftmaxPolicy::FromPolicyFile(file);
+  } catch (const Error& e) {
+    throw Error(key + ": " + e.what());
+  }
+}
 
 Summary RkhsPpo::Train(const rl::Environment& environment) { return Train(environment, nullptr); }
 
@@ -1354,24 +1493,36 @@ Summary RkhsPpo::Train(const rl::Environment& environment, const SoftmaxPolicy* 
     throw Error("environment '" + spec.name + "': num_actions = " + std::to_string(A) +
                 ", obs_dim = " + std::to_string(d) + " (both must be >= 1)");
 
+  std::optional<SoftmaxPolicy> from_file;
+  if (!o.initial_policy.empty()) {
+    if (initial != nullptr)
+      throw Error("policy.initial = '" + o.initial_policy +
+                  "': and an initial policy given to Train (one at most)");
+    // A resumed run's checkpoint holds the policy: the file is not read.
+    if (resume_state_.empty()) {
+      from_file.emplace(LoadInitialPolicy(o.initial_policy, o.initial_policy_hash));
+      initial = &*from_file;
+    }
+  }
+  // Messages about the initial policy name the config key when it came from one.
+  const std::string initial_name =
+      from_file ? "policy.initial = '" + o.initial_policy + "'" : std::string("initial policy");
   if (initial != nullptr && !resume_state_.empty())
     throw Error("initial policy: not with a resumed run (the checkpoint holds the policy)");
   if (initial != nullptr) {
     // A warm start: the initial policy's terms stay, the new steps add to them.
     if (initial->num_actions() != A || initial->state_dim() != d)
-      throw Error("initial policy: " + std::to_string(initial->num_actions()) + " actions, " +
+      throw Error(initial_name + ": " + std::to_string(initial->num_actions()) + " actions, " +
                   "states of dimension " + std::to_string(initial->state_dim()) +
                   "; environment '" + spec.name + "' has " + std::to_string(A) + " and " +
                   std::to_string(d));
     if (initial->options().representation != o.policy.representation)
-      throw Error("initial policy: representation " +
+      throw Error(initial_name + ": representation " +
                   std::string(base::EnumName(initial->options().representation)) +
                   ", the options' policy.representation is " +
                   std::string(base::EnumName(o.policy.representation)));
     if (o.policy.representation == Representation::kLandmark)
-      throw Error(
-          "initial policy: policy.representation = landmark cannot be warm-started "
-          "(the landmark learner owns f and starts from its own empty span)");
+      CheckLandmarkWarmStart(o, *initial, initial_name);
   }
   static const base::SerialComm serial;
   const base::Comm& comm = comm_ != nullptr ? *comm_ : serial;
@@ -1386,13 +1537,14 @@ Summary RkhsPpo::Train(const rl::Environment& environment, const SoftmaxPolicy* 
       throw Error(where + "training.collectors = " + std::to_string(o.collectors) +
                   ": needs at least one collector per rank (set training.collectors >= " +
                   std::to_string(comm.size()) + ")");
-    if (initial != nullptr) throw Error(where + "not from an initial policy");
   }
   if (reward_ && o.collectors > 1)
     throw Error("training.collectors = " + std::to_string(o.collectors) +
                 ": a learned reward rewrites the whole replay; it needs training.collectors = 1");
   Run run(o, environment, A, comm);
   state_ = std::make_unique<State>(initial != nullptr ? *initial : SoftmaxPolicy(A, d, o.policy));
+  if (initial != nullptr && o.policy.representation == Representation::kLandmark)
+    WarmStartLandmark(run, *initial, initial_name);
 
   Summary summary;
   summary.threshold =

@@ -434,6 +434,15 @@ void SoftmaxPolicy::SetLandmarkExpansion(const StateActionKernel& kernel,
   ++impl_->steps;
 }
 
+std::optional<SoftmaxPolicy::LandmarkBlock> SoftmaxPolicy::landmark_block() const {
+  if (options_.representation != Representation::kLandmark)
+    throw Error("policy.representation = " + std::string(base::EnumName(options_.representation)) +
+                ": landmark_block needs the landmark representation");
+  if (impl_->blocks.empty()) return std::nullopt;
+  const Block& b = impl_->blocks.front();
+  return LandmarkBlock{b.kernel, b.standardizer, b.Z, b.W};
+}
+
 PolicyStepReport SoftmaxPolicy::AddStep(const kernels::KernelExpansion& q, double step,
                                         const StepHints& hints) {
   PolicyStepReport report;

@@ -149,6 +149,73 @@ TEST(PolicyFiles, PpoClipRunWritesPolicyAndEvalReproducesItsFinalEvaluation) {
   EXPECT_EQ(rl::LoadPolicyFile((run / kPolicyFileName).string()).kind, "ppo-clip-mlp");
 }
 
+// policy.initial: a ppo config warm-starts from a landmark run's policy.bin. The resolved
+// config.toml records the path and the file's FNV-1a 64; the first evaluation of a warm start
+// whose only step cannot move the policy (Delta = 1e-300, the dictionary full) is `rkhs eval` of
+// the initial file with the same seed and episodes, bit for bit; a missing file, a PPO-clip
+// file and a changed file are refused naming the key.
+TEST(PolicyFiles, PolicyInitialWarmStartsARunAndIsRecordedInItsConfig) {
+  rkhs::testing::TempDir dir("policy_initial");
+  // A landmark config: its name, iterations, and the extra lines of [policy], [schedule] and
+  // [landmarks].
+  auto config = [](const std::string& name, int iterations, const std::string& policy,
+                   const std::string& schedule, const std::string& landmarks) {
+    return "[experiment]\nname = \"" + name + "\"\nseed = 4\n[env]\nname = \"cartpole\"\n" +
+           "[samples]\ninitial = 150\n[training]\nmax_iterations = " +
+           std::to_string(iterations) + "\nstandardize = \"first-batch\"\n" +
+           "[eval]\nevery = 1\nepisodes = 4\n[policy]\nrepresentation = \"landmark\"\n" + policy +
+           "[schedule]\nrule = \"power\"\n" + schedule + "[landmarks]\nald_threshold = 0.05\n" +
+           landmarks;
+  };
+  const fs::path first = RunConfig(dir, config("first", 3, "", "", ""), "first");
+  const std::string file = (first / kPolicyFileName).string();
+  const Eigen::Index atoms = rl::LoadPolicyFile(file).Array("block0.centers").rows();
+  ASSERT_GT(atoms, 10);
+  const fs::path warm =
+      RunConfig(dir,
+                config("warm", 1, "initial = \"" + file + "\"\n", "c = 1e-300\n",
+                       "max_size = " + std::to_string(atoms) + "\n"),
+                "warm");
+  std::ifstream config_in(warm / "config.toml");
+  std::stringstream resolved;
+  resolved << config_in.rdbuf();
+  std::ifstream bytes_in(file, std::ios::binary);
+  std::stringstream bytes;
+  bytes << bytes_in.rdbuf();
+  const std::string hash = rl::Fnv1a64Hex(bytes.str());
+  EXPECT_NE(resolved.str().find(file), std::string::npos) << resolved.str();
+  EXPECT_NE(resolved.str().find("initial_hash = "), std::string::npos) << resolved.str();
+  EXPECT_NE(resolved.str().find(hash), std::string::npos) << resolved.str();
+  const double warm_eval = ReadJson(warm / "summary.json")["final_eval_return"].get<double>();
+  const nlohmann::json e = EvalJson("--policy " + file + " --episodes 4 --seed 4");
+  EXPECT_EQ(e["mean_return"].get<double>(), warm_eval);
+
+  // Refusals, before any run starts, naming the key.
+  auto refusal = [&](const std::string& initial, const std::string& extra) {
+    const std::string path = dir.File("bad.toml");
+    std::ofstream(path) << config("bad", 1, "initial = \"" + initial + "\"\n" + extra, "", "");
+    const auto r = RunRkhs("run " + path + " --no-progress --threads 1 --results " +
+                           dir.File("results"));
+    EXPECT_NE(r.code, 0);
+    return r.output;
+  };
+  const std::string missing = refusal(dir.File("none.bin"), "");
+  EXPECT_NE(missing.find("config key 'policy.initial' = '" + dir.File("none.bin") +
+                         "': no such file"),
+            std::string::npos)
+      << missing;
+  const fs::path clip = TinyPpoClipRun(dir, "clip", 1, "cartpole", 0);
+  const std::string clip_out = refusal((clip / kPolicyFileName).string(), "");
+  EXPECT_NE(clip_out.find("policy.initial = '" + (clip / kPolicyFileName).string() +
+                          "': a policy file of kind 'ppo-clip-mlp', not an RKHS-PPO policy"),
+            std::string::npos)
+      << clip_out;
+  const std::string changed = refusal(file, "initial_hash = \"0123456789abcdef\"\n");
+  EXPECT_NE(changed.find("policy.initial_hash = \"0123456789abcdef\" (the file changed)"),
+            std::string::npos)
+      << changed;
+}
+
 // `rkhs irl demos --expert FILE` records the file's policy (no training): the episodes' mean
 // return equals the demo CSV's rewards summed per episode and an in-process RecordEpisodes of the
 // loaded policy with the same seed; the JSON names the source file; --config with --expert, or

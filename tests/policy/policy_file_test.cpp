@@ -169,7 +169,7 @@ TEST(PolicyFile, LoadedExactPolicyTakesTheSameFurtherSteps) {
 }
 
 // A warm start from the uniform policy is the cold start; from a loaded policy it keeps its
-// terms and adds the new steps; the landmark span and mismatched policies are refused.
+// terms and adds the new steps; mismatched policies are refused.
 TEST(PolicyFile, TrainWarmStartsFromALoadedPolicy) {
   const auto env = envs::MakeEnvironment("cartpole");
   const RkhsPpo::Options o = TinyOptions(Representation::kExact);
@@ -199,9 +199,7 @@ TEST(PolicyFile, TrainWarmStartsFromALoadedPolicy) {
         throw;
       },
       Error);
-  const SoftmaxPolicy landmark_policy(2, 4, TinyOptions(Representation::kLandmark).policy);
-  RkhsPpo landmark(TinyOptions(Representation::kLandmark));
-  EXPECT_THROW(landmark.Train(*env, &landmark_policy), Error);
+  // A landmark-span policy warm-starts the landmark learner (landmark_warm_start_test.cpp).
   const SoftmaxPolicy three(3, 4, o.policy);
   EXPECT_THROW(cold.Train(*env, &three), Error);
 }

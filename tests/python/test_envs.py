@@ -2,6 +2,7 @@
 agreement with the C++ trace (`rkhs env trace`), the vector environment against single ones."""
 import csv
 import io
+import re
 
 import numpy as np
 import pytest
@@ -159,6 +160,92 @@ def test_vector_env_errors():
         rkhs.make_vec("cartpole", 0)
     assert venv.single_action_space.n == 2 and venv.observation_space.shape == (4, 4)
     assert venv.action_space.contains(np.array([0, 1, 1, 0]))
+
+
+def test_vector_env_reset_mask_follows_gymnasium_sync_vector_env():
+    """options["reset_mask"] as Gymnasium 1.x's SyncVectorEnv.reset: only the copies where it is
+    True are reset (with the seed s + i of a full reset, the rest of the options), the others
+    keep their state, observation row and pending autoreset bit for bit (checked against a twin
+    vector env that is never reset, stepped alike); info holds the reset copies only, with
+    Gymnasium's "_key" masks; the mask's type, dtype, shape and an all-False mask are refused
+    with Gymnasium's messages and exception types."""
+    n = 5
+    venv, twin = rkhs.make_vec("cartpole", n), rkhs.make_vec("cartpole", n)
+    venv.reset(seed=10)
+    twin.reset(seed=10)
+    rng = np.random.default_rng(1)
+    # Step until some copy's episode has ended (its autoreset pending), like a training loop.
+    for _ in range(200):
+        actions = rng.integers(0, 2, size=n)
+        obs, _, term, trunc, _ = venv.step(actions)
+        twin_obs, *_ = twin.step(actions)
+        if (term | trunc).any() and not (term | trunc).all():
+            break
+    assert np.array_equal(obs, twin_obs)
+    ended = term | trunc
+    assert ended.any() and not ended.all()
+    mask = np.zeros(n, dtype=bool)
+    mask[[0, 3]] = True
+    options = {"reset_mask": mask}
+    obs_m, info = venv.reset(seed=[100, 101, 102, 103, 104], options=options)
+    assert set(options) == {"reset_mask"}  # the caller's dict is not modified
+    assert info == {}
+    for i in range(n):
+        if mask[i]:
+            fresh, _ = rkhs.make("cartpole").reset(seed=100 + i)
+            assert np.array_equal(obs_m[i], fresh)
+        else:
+            assert np.array_equal(obs_m[i], obs[i])  # the last observation, untouched
+    # Stepping on: the masked-out copies are the twin's bit for bit (their pending autoresets
+    # included), the reset ones fresh environments from their seeds.
+    singles = {i: rkhs.make("cartpole") for i in range(n) if mask[i]}
+    for i, e in singles.items():
+        e.reset(seed=100 + i)
+    done = {i: False for i in singles}
+    for _ in range(30):
+        actions = rng.integers(0, 2, size=n)
+        obs_v, r_v, te_v, tr_v, _ = venv.step(actions)
+        obs_t, r_t, te_t, tr_t, _ = twin.step(actions)
+        keep = ~mask
+        assert np.array_equal(obs_v[keep], obs_t[keep]) and np.array_equal(r_v[keep], r_t[keep])
+        assert np.array_equal(te_v[keep], te_t[keep]) and np.array_equal(tr_v[keep], tr_t[keep])
+        for i, e in singles.items():
+            if done[i]:
+                continue
+            o, r, te, tr, _ = e.step(int(actions[i]))
+            assert np.array_equal(obs_v[i], o) and r_v[i] == r and te_v[i] == te
+            done[i] = te or tr
+    # An int seed: copy i gets seed + i, as in a full reset.
+    obs_i, _ = venv.reset(seed=7, options={"reset_mask": np.array([False, True, False, False,
+                                                                   False])})
+    assert np.array_equal(obs_i[1], rkhs.make("cartpole").reset(seed=8)[0])
+    # With the other options: they apply to the reset copies.
+    obs_b, _ = venv.reset(seed=3, options={"reset_mask": mask, "low": 0.01, "high": 0.02})
+    assert ((obs_b[mask] >= 0.01) & (obs_b[mask] <= 0.02)).all()
+    # Gymnasium's validation, messages and exception types.
+    with pytest.raises(TypeError, match=r"must be a numpy array, got <class 'list'>"):
+        venv.reset(options={"reset_mask": [True] * n})
+    with pytest.raises(ValueError, match=re.escape("must have shape `(5,)`, got (1,)")):
+        venv.reset(options={"reset_mask": np.array([True])})
+    with pytest.raises(ValueError, match=re.escape("must have shape `(5,)`, got (1, 5)")):
+        venv.reset(options={"reset_mask": np.array([[True] * n])})
+    with pytest.raises(TypeError, match=re.escape("must have `dtype=np.bool_`, got int64")):
+        venv.reset(options={"reset_mask": np.array([1, 1, 0, 0, 0])})
+    with pytest.raises(ValueError, match=re.escape(
+            "must contain a boolean array with at least one True value, got "
+            "reset_mask=[False False False False False]")):
+        venv.reset(options={"reset_mask": np.zeros(n, dtype=bool)})
+    with pytest.raises(rkhs.Error, match="unknown reset option"):
+        venv.reset(options={"reset_mask": mask, "lo": 0.0})
+    # Before the first reset a partial mask is refused (an all-True one is a full reset).
+    fresh_vec = rkhs.make_vec("cartpole", n)
+    with pytest.raises(rkhs.Error, match="before the first reset"):
+        fresh_vec.reset(seed=0, options={"reset_mask": mask})
+    full, _ = fresh_vec.reset(seed=0, options={"reset_mask": np.ones(n, dtype=bool)})
+    assert np.array_equal(full, rkhs.make_vec("cartpole", n).reset(seed=0)[0])
+    # Unseeded first reset through an all-True mask: the drawn seeds with their "_seed" mask.
+    _, info = rkhs.make_vec("cartpole", 3).reset(options={"reset_mask": np.ones(3, dtype=bool)})
+    assert info["seed"].shape == (3,) and info["_seed"].all()
 
 
 def test_spaces():

@@ -1,7 +1,7 @@
 """Policy files from Python: save / load / pickle give bit-identical logits, a run's policy.bin
 loads with the same logits as `rkhs eval` evaluates, predict follows Stable-Baselines3's call
 (one observation -> int, a batch -> int64 array, deterministic = argmax), and RkhsPpo.train
-warm-starts from a loaded policy."""
+warm-starts from a loaded policy (a landmark-span one too)."""
 import json
 import pickle
 
@@ -90,7 +90,8 @@ def test_train_warm_starts_from_a_loaded_policy(tmp_path, trained):
     assert ppo.policy.num_steps == trained.num_steps + 2
     landmark = rkhs.RkhsPpo({**OPTIONS, "policy": {"representation": "landmark"},
                              "training": {"max_iterations": 2, "standardize": "first-batch"}})
-    with pytest.raises(rkhs.Error, match="representation"):
+    with pytest.raises(rkhs.Error, match="representation exact, the options' "
+                                         "policy.representation is landmark"):
         landmark.train(rkhs.make("cartpole"), initial_policy=trained)
 
 
@@ -107,3 +108,46 @@ def test_readme_python_environment_example_runs(tmp_path, source_dir, monkeypatc
     assert (tmp_path / "corridor.bin").is_file()
     assert int(scope["action"]) == 1
     assert list(scope["result"].records["iteration"]) == [1, 2, 3, 4, 5]
+
+
+LANDMARK = {"training": {"max_iterations": 2, "standardize": "first-batch"},
+            "samples": {"initial": 150}, "eval": {"every": 0}, "experiment.seed": 3,
+            "policy": {"representation": "landmark"},
+            "landmarks": {"ald_threshold": 0.05, "max_size": 400}}
+
+
+def test_a_landmark_policy_warm_starts_from_its_file(tmp_path):
+    """A landmark-span policy saved and loaded warm-starts RkhsPpo.train: before the first step
+    the trainer's policy is the loaded one bit for bit (the callback sees iteration 1 only after
+    its step, so the check is the 0-iteration one: a step of 1e-300 with the dictionary full
+    leaves every coefficient, hence the logits, bit for bit); policy.initial does the same from
+    the options."""
+    first = rkhs.RkhsPpo(LANDMARK)
+    first.train(rkhs.make("cartpole"))
+    path = tmp_path / "landmark.bin"
+    first.policy.save(str(path))
+    loaded = rkhs.SoftmaxPolicy.load(str(path))
+    assert loaded.representation == "landmark"
+    m0 = loaded.num_centers
+    tiny = {**LANDMARK, "schedule": {"rule": "power", "c": 1e-300},
+            "landmarks": {"ald_threshold": 0.05, "max_size": m0}}
+    warm = rkhs.RkhsPpo(tiny)
+    warm.train(rkhs.make("cartpole"), initial_policy=loaded)
+    states = probe_states()
+    assert np.array_equal(warm.policy.logits(states), loaded.logits(states))
+    assert warm.policy.num_steps == loaded.num_steps + 2
+    # A real step moves it, and policy.initial reads the same file.
+    moved = rkhs.RkhsPpo(LANDMARK)
+    moved.train(rkhs.make("cartpole"), initial_policy=loaded)
+    assert not np.array_equal(moved.policy.logits(states), loaded.logits(states))
+    from_key = rkhs.RkhsPpo({**LANDMARK, "policy": {"representation": "landmark",
+                                                    "initial": str(path)}})
+    from_key.train(rkhs.make("cartpole"))
+    assert np.array_equal(from_key.policy.logits(states), moved.policy.logits(states))
+    with pytest.raises(rkhs.Error, match="landmarks.max_size = 3"):
+        rkhs.RkhsPpo({**LANDMARK, "landmarks": {"max_size": 3}}).train(
+            rkhs.make("cartpole"), initial_policy=loaded)
+    with pytest.raises(rkhs.Error, match="no such file"):
+        rkhs.RkhsPpo({**LANDMARK, "policy": {"representation": "landmark",
+                                             "initial": str(tmp_path / "none.bin")}}).train(
+            rkhs.make("cartpole"))

@@ -114,6 +114,12 @@ class LandmarkDictionary {
   double Residual(const Eigen::Ref<const Eigen::VectorXd>& s, int a) const;
   /// Adds (s, a) when Residual > threshold and the dictionary is not full; true if added.
   bool Offer(const Eigen::Ref<const Eigen::VectorXd>& s, int a);
+  /// Adds the atoms (s_l, a_l) (rows of `states`, kernel coordinates) in order whatever their
+  /// residual (a warm start's: a saved policy's atoms, each with a positive residual against the
+  /// ones before it, so the factor extends as Offer's). Throws rkhs::Error if they do not fit the
+  /// capacity, an action is out of range, the dimension differs, or a residual is not > 0 (a
+  /// repeated atom: K_a would be singular).
+  void Seed(const Eigen::Ref<const Eigen::MatrixXd>& states, const std::vector<int>& actions);
 
   /// Removes the atoms at `positions` (any order, no repeats); the others keep their order
   /// (positions renumbered from 0) and each changed block's factor is recomputed: the Cholesky

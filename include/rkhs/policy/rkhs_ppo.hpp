@@ -234,6 +234,13 @@ class RkhsPpo {
     /// evaluations use pi_k itself, and the per-batch training returns are the behaviour's.
     /// 0 = on-policy collection. Default 0.
     double behavior_epsilon = 0.0;
+    /// A policy file (kind rkhs-softmax: the policy.bin of an RKHS-PPO run) that
+    /// Train(environment) starts from, as Train(environment, &its policy) does (every error
+    /// names policy.initial); "" = the uniform policy. Default "".
+    std::string initial_policy;
+    /// FNV-1a 64 of that file's bytes (rl::Fnv1a64Hex, 16 hex digits); when not empty the file
+    /// must have it. The ppo kind records it in the resolved config. Default "".
+    std::string initial_policy_hash;
     /// dictionary representation: m dictionary states, drawn uniformly without replacement
     /// from the first iteration's states (all if fewer). Default 500 (evaluation cost m A per
     /// state; ~1e-3 sup compression error on CartPole, see the report).
@@ -327,10 +334,24 @@ class RkhsPpo {
   Summary Train(const rl::Environment& environment);
   /// Train starting from `initial` instead of the uniform policy (a warm start, e.g. from a
   /// policy file): its terms are kept, the new mirror steps are added to them and the schedules
-  /// start again at k = 1. `initial` must have the environment's action count and observation
-  /// size and the options' policy.representation, which must not be landmark (its learner owns
-  /// f and would start over). nullptr is Train(environment). Throws rkhs::Error otherwise.
+  /// start again at k = 1 (the step schedule's index, the shrink factor and the best return
+  /// restart; the replay starts empty). `initial` must have the environment's action count and
+  /// observation size and the options' policy.representation. A landmark-span `initial`
+  /// (docs/design.md "Warm-starting the landmark span") becomes the learner's state: the
+  /// dictionary Z = its atoms, in its order (the ALD test continues from them; landmarks.max_size
+  /// counts them), theta = their coefficients, its kernel (with the median rule its length
+  /// scales are kept, not re-estimated) and its standardizer (kept and frozen: with
+  /// training.standardize = first-batch it is not refitted; with none it must be the identity).
+  /// Its kernel must be the options' (kernel.*; with the median rule all but the length scales).
+  /// Before the first step the trainer's policy is `initial` bit for bit. nullptr is
+  /// Train(environment). Throws rkhs::Error naming what does not match; also when
+  /// options().initial_policy is set (one initial policy at most).
   Summary Train(const rl::Environment& environment, const SoftmaxPolicy* initial);
+
+  /// The policy file of options().initial_policy, read as Train(environment) reads it: refused
+  /// with one rkhs::Error line naming policy.initial when missing, not a policy file, not of kind
+  /// rkhs-softmax (e.g. a PPO-clip network) or not matching initial_policy_hash.
+  static SoftmaxPolicy LoadInitialPolicy(const std::string& path, const std::string& hash);
 
   /// The policy after Train (the uniform policy before).
   const SoftmaxPolicy& policy() const;

@@ -36,6 +36,7 @@
 #include <Eigen/Dense>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <random>
 #include <string>
 #include <string_view>
@@ -135,6 +136,16 @@ class SoftmaxPolicy final : public rl::StochasticPolicy {
                             const Eigen::Ref<const Eigen::MatrixXd>& Z,
                             const Eigen::Ref<const Eigen::MatrixXd>& W, double rkhs_norm,
                             double step_norm);
+  /// landmark representation: f's one block as SetLandmarkExpansion (or a policy file) set it.
+  struct LandmarkBlock {
+    kernels::StateActionKernel kernel;
+    kernels::Standardizer standardizer;  ///< d-dimensional (the identity when there was none)
+    Eigen::MatrixXd Z;                   ///< m x d atoms, in the standardizer's coordinates
+    Eigen::MatrixXd W;                   ///< m x A coefficients
+  };
+  /// The block; nullopt before the first SetLandmarkExpansion (f = 0). Throws rkhs::Error on
+  /// another representation. (RkhsPpo's warm start reads it.)
+  std::optional<LandmarkBlock> landmark_block() const;
 
   /// The mirror step f <- f + step * q. Throws rkhs::Error if q's dimension or action count do
   /// not match, its coefficients or step are not finite, or (dictionary) no dictionary is set.
