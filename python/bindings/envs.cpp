@@ -492,8 +492,7 @@ class PyVectorEnv {
         mask = ResetMask(d["reset_mask"], n);
         py::dict copy;
         for (const auto& [k, v] : d)
-          if (!(py::isinstance<py::str>(k) && std::string(py::str(k)) == "reset_mask"))
-            copy[k] = v;
+          if (!(py::isinstance<py::str>(k) && std::string(py::str(k)) == "reset_mask")) copy[k] = v;
         rest = copy;
         bool all = true;
         for (const char c : *mask) all = all && c;

@@ -155,8 +155,8 @@ void CheckInitialPolicy(const PpoRunConfig& run) {
   if (!fs::exists(o.initial_policy))
     throw Error("config key 'policy.initial' = '" + o.initial_policy +
                 "': no such file (a policy.bin of an RKHS-PPO run)");
-  const policy::SoftmaxPolicy pi = RkhsPpo::LoadInitialPolicy(o.initial_policy,
-                                                              o.initial_policy_hash);
+  const policy::SoftmaxPolicy pi =
+      RkhsPpo::LoadInitialPolicy(o.initial_policy, o.initial_policy_hash);
   const auto env = envs::MakeEnvironment(run.env_name, run.env);
   if (pi.num_actions() != env->spec().num_actions || pi.state_dim() != env->spec().obs_dim)
     throw Error("config key 'policy.initial' = '" + o.initial_policy + "': a policy for " +

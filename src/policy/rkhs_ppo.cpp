@@ -1493,14 +1493,19 @@ Summary RkhsPpo::Train(const rl::Environment& environment, const SoftmaxPolicy* 
     throw Error("environment '" + spec.name + "': num_actions = " + std::to_string(A) +
                 ", obs_dim = " + std::to_string(d) + " (both must be >= 1)");
 
+  static const base::SerialComm serial;
+  const base::Comm& comm = comm_ != nullptr ? *comm_ : serial;
   std::optional<SoftmaxPolicy> from_file;
   if (!o.initial_policy.empty()) {
     if (initial != nullptr)
       throw Error("policy.initial = '" + o.initial_policy +
                   "': and an initial policy given to Train (one at most)");
-    // A resumed run's checkpoint holds the policy: the file is not read.
+    // A resumed run's checkpoint holds the policy: the file is not read. Every rank reads it
+    // (a rank that cannot is the same error on every rank).
     if (resume_state_.empty()) {
-      from_file.emplace(LoadInitialPolicy(o.initial_policy, o.initial_policy_hash));
+      base::Collectively(comm, [&] {
+        from_file.emplace(LoadInitialPolicy(o.initial_policy, o.initial_policy_hash));
+      });
       initial = &*from_file;
     }
   }
@@ -1524,8 +1529,6 @@ Summary RkhsPpo::Train(const rl::Environment& environment, const SoftmaxPolicy* 
     if (o.policy.representation == Representation::kLandmark)
       CheckLandmarkWarmStart(o, *initial, initial_name);
   }
-  static const base::SerialComm serial;
-  const base::Comm& comm = comm_ != nullptr ? *comm_ : serial;
   if (comm.size() > 1) {
     // Errors every rank meets alike (the same options on every rank).
     const std::string where = "training on " + std::to_string(comm.size()) + " ranks: ";

@@ -161,8 +161,8 @@ TEST(PolicyFiles, PolicyInitialWarmStartsARunAndIsRecordedInItsConfig) {
   auto config = [](const std::string& name, int iterations, const std::string& policy,
                    const std::string& schedule, const std::string& landmarks) {
     return "[experiment]\nname = \"" + name + "\"\nseed = 4\n[env]\nname = \"cartpole\"\n" +
-           "[samples]\ninitial = 150\n[training]\nmax_iterations = " +
-           std::to_string(iterations) + "\nstandardize = \"first-batch\"\n" +
+           "[samples]\ninitial = 150\n[training]\nmax_iterations = " + std::to_string(iterations) +
+           "\nstandardize = \"first-batch\"\n" +
            "[eval]\nevery = 1\nepisodes = 4\n[policy]\nrepresentation = \"landmark\"\n" + policy +
            "[schedule]\nrule = \"power\"\n" + schedule + "[landmarks]\nald_threshold = 0.05\n" +
            landmarks;
@@ -171,11 +171,10 @@ TEST(PolicyFiles, PolicyInitialWarmStartsARunAndIsRecordedInItsConfig) {
   const std::string file = (first / kPolicyFileName).string();
   const Eigen::Index atoms = rl::LoadPolicyFile(file).Array("block0.centers").rows();
   ASSERT_GT(atoms, 10);
-  const fs::path warm =
-      RunConfig(dir,
-                config("warm", 1, "initial = \"" + file + "\"\n", "c = 1e-300\n",
-                       "max_size = " + std::to_string(atoms) + "\n"),
-                "warm");
+  const fs::path warm = RunConfig(dir,
+                                  config("warm", 1, "initial = \"" + file + "\"\n", "c = 1e-300\n",
+                                         "max_size = " + std::to_string(atoms) + "\n"),
+                                  "warm");
   std::ifstream config_in(warm / "config.toml");
   std::stringstream resolved;
   resolved << config_in.rdbuf();
@@ -194,15 +193,15 @@ TEST(PolicyFiles, PolicyInitialWarmStartsARunAndIsRecordedInItsConfig) {
   auto refusal = [&](const std::string& initial, const std::string& extra) {
     const std::string path = dir.File("bad.toml");
     std::ofstream(path) << config("bad", 1, "initial = \"" + initial + "\"\n" + extra, "", "");
-    const auto r = RunRkhs("run " + path + " --no-progress --threads 1 --results " +
-                           dir.File("results"));
+    const auto r =
+        RunRkhs("run " + path + " --no-progress --threads 1 --results " + dir.File("results"));
     EXPECT_NE(r.code, 0);
     return r.output;
   };
   const std::string missing = refusal(dir.File("none.bin"), "");
-  EXPECT_NE(missing.find("config key 'policy.initial' = '" + dir.File("none.bin") +
-                         "': no such file"),
-            std::string::npos)
+  EXPECT_NE(
+      missing.find("config key 'policy.initial' = '" + dir.File("none.bin") + "': no such file"),
+      std::string::npos)
       << missing;
   const fs::path clip = TinyPpoClipRun(dir, "clip", 1, "cartpole", 0);
   const std::string clip_out = refusal((clip / kPolicyFileName).string(), "");

@@ -366,7 +366,9 @@ class RkhsPpo {
   /// run equals a one-process run with the same C bit for bit. Evaluation episodes are split
   /// over the ranks by index. Local work runs inside base::Collectively: a failure on one rank
   /// is the same CollectiveError on every rank. With R > 1: policy.representation = landmark,
-  /// C >= R, no reward function, no initial policy (rkhs::Error otherwise, on every rank).
+  /// C >= R, no reward function (rkhs::Error otherwise, on every rank); an initial policy must
+  /// be the same on every rank (each rebuilds the learner's state from it; policy.initial is
+  /// read by every rank).
   /// Callbacks and the checkpoint sink are called on the ranks that have them (a stop asked on
   /// any rank stops all); checkpoints hold every collector's part (gathered on rank 0).
   void SetComm(const base::Comm* comm) { comm_ = comm; }
