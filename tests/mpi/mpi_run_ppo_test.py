@@ -7,7 +7,8 @@ Usage: mpi_run_ppo_test.py RKHS_BINARY CASE, CASE one of
           one-process file in every column but the timings, bit for bit (the ranks sum each
           fit's normal equations per collector in collector order, as one process does: the
           tolerance is zero), summary.json's figures and policy.bin's bytes likewise; only
-          rank 0 writes (one run folder, no stray files);
+          rank 0 writes (one run folder, no stray files); then a warm start from that run's
+          policy.bin (policy.initial) on 2 ranks equals it on one process, bit for bit;
   errors  `rkhs sweep` under mpirun, too few collectors, another representation, another kind:
           one `rkhs: error:` line each, a non-zero exit, no hang (every run under a timeout).
 Exits 77 (CTest's SKIP_RETURN_CODE) with a message when mpirun is not installed.
@@ -142,6 +143,34 @@ def check_equal(rkhs, tmp):
                 sys.exit(f"FAIL: {ranks} ranks: policy.bin differs")
         print(f"{ranks} ranks: metrics.csv ({len(rows)} rows), summary.json and policy.bin equal "
               "the one-process run's")
+    check_warm_start(rkhs, tmp, os.path.join(ref, "policy.bin"))
+
+
+def check_warm_start(rkhs, tmp, initial):
+    """policy.initial under mpirun: every rank reads the file and rebuilds the landmark learner's
+    state from it; metrics.csv and policy.bin equal the one-process warm start's bit for bit."""
+    text = CONFIG.replace('representation = "landmark"\n',
+                          f'representation = "landmark"\ninitial = "{initial}"\n')
+    text = text.replace("max_iterations = 5", "max_iterations = 2")
+    cfg = os.path.join(tmp, "warm.toml")
+    with open(cfg, "w") as f:
+        f.write(text)
+    folders = []
+    for ranks in (1, 2):
+        out = os.path.join(tmp, f"warm{ranks}")
+        prefix = mpirun_prefix(ranks) if ranks > 1 else []
+        p = run(prefix + [rkhs, "run", cfg, "--results", out, "--no-progress", "--threads", "1"])
+        if p.returncode != 0:
+            sys.exit(f"FAIL: warm start on {ranks} rank(s): {p.returncode}\n{p.stdout}\n{p.stderr}")
+        folders.append(run_folder(out))
+    (h1, r1), (h2, r2) = metrics(folders[0]), metrics(folders[1])
+    if h1 != h2 or r1 != r2 or len(r1) != 2:
+        sys.exit(f"FAIL: the warm start's metrics.csv differs on 2 ranks ({len(r1)} rows)")
+    with open(os.path.join(folders[0], "policy.bin"), "rb") as a, \
+            open(os.path.join(folders[1], "policy.bin"), "rb") as b:
+        if a.read() != b.read():
+            sys.exit("FAIL: the warm start's policy.bin differs on 2 ranks")
+    print("warm start (policy.initial): 2 ranks equal one process (metrics.csv, policy.bin)")
 
 
 def expect_error(cmd, fragment):
