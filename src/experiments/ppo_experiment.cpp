@@ -147,9 +147,9 @@ void RecordInitialPolicyHash(PpoRunConfig& run) {
 }
 
 // The initial policy file, checked before any run starts: it exists, is an RKHS-PPO policy file
-// with the recorded hash, and has the environment's action count and observation size (the
-// rest -- kernel, landmark options -- is checked by RkhsPpo::Train, naming the key).
-void CheckInitialPolicy(const PpoRunConfig& run) {
+// with the recorded hash, and fits the environment and the options as RkhsPpo::Train checks
+// (action count, observation size, representation, the landmark span's kernel and sizes).
+void PreflightInitialPolicy(const PpoRunConfig& run) {
   const Options& o = run.options;
   if (o.initial_policy.empty()) return;
   if (!fs::exists(o.initial_policy))
@@ -158,12 +158,8 @@ void CheckInitialPolicy(const PpoRunConfig& run) {
   const policy::SoftmaxPolicy pi =
       RkhsPpo::LoadInitialPolicy(o.initial_policy, o.initial_policy_hash);
   const auto env = envs::MakeEnvironment(run.env_name, run.env);
-  if (pi.num_actions() != env->spec().num_actions || pi.state_dim() != env->spec().obs_dim)
-    throw Error("config key 'policy.initial' = '" + o.initial_policy + "': a policy for " +
-                std::to_string(pi.num_actions()) + " actions and states of dimension " +
-                std::to_string(pi.state_dim()) + "; environment '" + run.env_name + "' has " +
-                std::to_string(env->spec().num_actions) + " and " +
-                std::to_string(env->spec().obs_dim));
+  RkhsPpo::CheckInitialPolicy(o, env->spec(), pi,
+                              "config key 'policy.initial' = '" + o.initial_policy + "'");
 }
 
 const KindSpec<Options>& Spec() {
@@ -175,7 +171,7 @@ const KindSpec<Options>& Spec() {
       "keys to lists, e.g. \"schedule.power\" = [0.2, 0.5].",
       Execute,
       RecordInitialPolicyHash,
-      CheckInitialPolicy,
+      PreflightInitialPolicy,
       ExecuteOn,
       CheckRanks};
   return spec;

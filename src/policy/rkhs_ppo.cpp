@@ -1481,6 +1481,22 @@ SoftmaxPolicy RkhsPpo::LoadInitialPolicy(const std::string& path, const std::str
   }
 }
 
+void RkhsPpo::CheckInitialPolicy(const Options& o, const rl::EnvSpec& spec,
+                                 const SoftmaxPolicy& initial, const std::string& name) {
+  if (initial.num_actions() != spec.num_actions || initial.state_dim() != spec.obs_dim)
+    throw Error(name + ": " + std::to_string(initial.num_actions()) + " actions, " +
+                "states of dimension " + std::to_string(initial.state_dim()) + "; environment '" +
+                spec.name + "' has " + std::to_string(spec.num_actions) + " and " +
+                std::to_string(spec.obs_dim));
+  if (initial.options().representation != o.policy.representation)
+    throw Error(name + ": representation " +
+                std::string(base::EnumName(initial.options().representation)) +
+                ", the options' policy.representation is " +
+                std::string(base::EnumName(o.policy.representation)));
+  if (o.policy.representation == Representation::kLandmark)
+    CheckLandmarkWarmStart(o, initial, name);
+}
+
 Summary RkhsPpo::Train(const rl::Environment& environment) { return Train(environment, nullptr); }
 
 Summary RkhsPpo::Train(const rl::Environment& environment, const SoftmaxPolicy* initial) {
@@ -1514,21 +1530,8 @@ Summary RkhsPpo::Train(const rl::Environment& environment, const SoftmaxPolicy* 
       from_file ? "policy.initial = '" + o.initial_policy + "'" : std::string("initial policy");
   if (initial != nullptr && !resume_state_.empty())
     throw Error("initial policy: not with a resumed run (the checkpoint holds the policy)");
-  if (initial != nullptr) {
-    // A warm start: the initial policy's terms stay, the new steps add to them.
-    if (initial->num_actions() != A || initial->state_dim() != d)
-      throw Error(initial_name + ": " + std::to_string(initial->num_actions()) + " actions, " +
-                  "states of dimension " + std::to_string(initial->state_dim()) +
-                  "; environment '" + spec.name + "' has " + std::to_string(A) + " and " +
-                  std::to_string(d));
-    if (initial->options().representation != o.policy.representation)
-      throw Error(initial_name + ": representation " +
-                  std::string(base::EnumName(initial->options().representation)) +
-                  ", the options' policy.representation is " +
-                  std::string(base::EnumName(o.policy.representation)));
-    if (o.policy.representation == Representation::kLandmark)
-      CheckLandmarkWarmStart(o, *initial, initial_name);
-  }
+  // A warm start: the initial policy's terms stay, the new steps add to them.
+  if (initial != nullptr) CheckInitialPolicy(o, spec, *initial, initial_name);
   if (comm.size() > 1) {
     // Errors every rank meets alike (the same options on every rank).
     const std::string where = "training on " + std::to_string(comm.size()) + " ranks: ";

@@ -190,9 +190,11 @@ TEST(PolicyFiles, PolicyInitialWarmStartsARunAndIsRecordedInItsConfig) {
   EXPECT_EQ(e["mean_return"].get<double>(), warm_eval);
 
   // Refusals, before any run starts, naming the key.
-  auto refusal = [&](const std::string& initial, const std::string& extra) {
+  auto refusal = [&](const std::string& initial, const std::string& extra,
+                     const std::string& landmarks = "") {
     const std::string path = dir.File("bad.toml");
-    std::ofstream(path) << config("bad", 1, "initial = \"" + initial + "\"\n" + extra, "", "");
+    std::ofstream(path) << config("bad", 1, "initial = \"" + initial + "\"\n" + extra, "",
+                                  landmarks);
     const auto r =
         RunRkhs("run " + path + " --no-progress --threads 1 --results " + dir.File("results"));
     EXPECT_NE(r.code, 0);
@@ -209,6 +211,15 @@ TEST(PolicyFiles, PolicyInitialWarmStartsARunAndIsRecordedInItsConfig) {
                           "': a policy file of kind 'ppo-clip-mlp', not an RKHS-PPO policy"),
             std::string::npos)
       << clip_out;
+  const std::string small = refusal(file, "", "max_size = 3\n");
+  EXPECT_NE(small.find("config key 'policy.initial' = '" + file + "': " + std::to_string(atoms) +
+                       " atoms, more than landmarks.max_size = 3"),
+            std::string::npos)
+      << small;
+  // Refused before any run: no run folder (the experiment folder may hold the runner's files).
+  if (fs::exists(dir.path() / "results" / "bad"))
+    for (const auto& e : fs::directory_iterator(dir.path() / "results" / "bad"))
+      EXPECT_EQ(e.path().filename().string()[0], '.') << e.path();
   const std::string changed = refusal(file, "initial_hash = \"0123456789abcdef\"\n");
   EXPECT_NE(changed.find("policy.initial_hash = \"0123456789abcdef\" (the file changed)"),
             std::string::npos)

@@ -352,6 +352,12 @@ class RkhsPpo {
   /// with one rkhs::Error line naming policy.initial when missing, not a policy file, not of kind
   /// rkhs-softmax (e.g. a PPO-clip network) or not matching initial_policy_hash.
   static SoftmaxPolicy LoadInitialPolicy(const std::string& path, const std::string& hash);
+  /// What Train checks of an initial policy before training (the action count and observation
+  /// size of `spec`, the representation, and for the landmark span the kernel, length scales,
+  /// standardizer, atom count and atoms' actions): rkhs::Error "NAME: ..." naming the field
+  /// that does not match. The ppo kind's preflight calls it.
+  static void CheckInitialPolicy(const Options& options, const rl::EnvSpec& spec,
+                                 const SoftmaxPolicy& initial, const std::string& name);
 
   /// The policy after Train (the uniform policy before).
   const SoftmaxPolicy& policy() const;
