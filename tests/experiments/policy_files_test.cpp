@@ -9,7 +9,9 @@
 #include <sstream>
 #include <string>
 
+#include "rkhs/base/error.hpp"
 #include "rkhs/base/transitions.hpp"
+#include "rkhs/experiments/experiment_kind.hpp"
 #include "rkhs/experiments/policy_files.hpp"
 #include "rkhs/irl/demonstrations.hpp"
 #include "rkhs/rl/policy_file.hpp"
@@ -224,6 +226,23 @@ TEST(PolicyFiles, PolicyInitialWarmStartsARunAndIsRecordedInItsConfig) {
   EXPECT_NE(changed.find("policy.initial_hash = \"0123456789abcdef\" (the file changed)"),
             std::string::npos)
       << changed;
+}
+
+// irl-continuous nests the ppo keys; its policy starts uniform, so policy.initial is refused.
+TEST(PolicyFiles, IrlContinuousRefusesPolicyInitial) {
+  const toml::table config = toml::parse(
+      "[experiment]\nkind = \"irl-continuous\"\nname = \"x\"\n[env]\nname = \"cartpole\"\n"
+      "[training]\nstandardize = \"first-batch\"\n[policy]\nrepresentation = \"landmark\"\n"
+      "initial = \"p.bin\"\n");
+  std::string message;
+  try {
+    FindExperimentKind("irl-continuous").driver.resolve(config);
+  } catch (const Error& e) {
+    message = e.what();
+  }
+  EXPECT_EQ(message,
+            "config key 'policy.initial' = 'p.bin': not read by kind irl-continuous (its policy "
+            "starts uniform)");
 }
 
 // `rkhs irl demos --expert FILE` records the file's policy (no training): the episodes' mean
