@@ -22,8 +22,11 @@ void InstallEvalCommand(CLI::App& app) {
   cmd->add_option("--seed", e->seed,
                   "seed of the episodes and action draws (a run's eval uses its experiment.seed)")
       ->capture_default_str();
-  cmd->add_option("--video", e->video,
-                  "write the first evaluation episode as an animated GIF (cartpole, acrobot)");
+  cmd->add_option(
+      "--video", e->video,
+      "write the first evaluation episode as a picture (cartpole, acrobot): FILE.gif an "
+      "animated GIF, FILE.mp4 an H.264 video through ffmpeg ($RKHS_FFMPEG or ffmpeg "
+      "on PATH)");
   cmd->add_option("--video-frames", e->video_max_frames, "most frames of --video")
       ->capture_default_str();
   cmd->callback([e] { std::cout << experiments::EvaluatePolicyFile(*e).dump() << "\n"; });

@@ -1,13 +1,18 @@
 // The runs' policy files and `rkhs eval` (rkhs/experiments/policy_files.hpp).
 #include "rkhs/experiments/policy_files.hpp"
 
+#include <unistd.h>
+
 #include <cmath>
+#include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <iterator>
 #include <memory>
 
 #include "rkhs/base/atomic_file.hpp"
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/process.hpp"
 #include "rkhs/base/random.hpp"
 #include "rkhs/base/state_archive.hpp"
 #include "rkhs/envs/render.hpp"
@@ -31,6 +36,67 @@ rl::PolicyProvenance RunProvenance(const std::string& env_name, const envs::EnvO
 }
 
 namespace {
+
+// --video's container: ".gif" (the toolkit's own encoder) or ".mp4" (that GIF converted by
+// ffmpeg, when it is installed).
+enum class VideoFormat { kNone, kGif, kMp4 };
+
+VideoFormat VideoFormatOf(const std::string& video) {
+  if (video.empty()) return VideoFormat::kNone;
+  const std::string ext = std::filesystem::path(video).extension().string();
+  if (ext == ".gif") return VideoFormat::kGif;
+  if (ext == ".mp4") return VideoFormat::kMp4;
+  throw Error("--video '" + video +
+              "': writes an animated GIF (.gif) or, through ffmpeg, an MP4 "
+              "(.mp4); not '" +
+              ext + "'");
+}
+
+// The ffmpeg program: $RKHS_FFMPEG (a program name or path, not a command line), else ffmpeg.
+std::string FfmpegProgram() {
+  const char* env = std::getenv("RKHS_FFMPEG");
+  return env != nullptr && *env != '\0' ? env : "ffmpeg";
+}
+
+// Refuses .mp4 before the evaluation runs when ffmpeg cannot be started.
+void CheckFfmpeg(const std::string& video) {
+  const std::string ffmpeg = FfmpegProgram();
+  if (base::RunProgram({ffmpeg, "-hide_banner", "-version"}, base::ChildOutput::kDiscard) != 0)
+    throw Error("--video '" + video + "': an MP4 is encoded by ffmpeg, and '" + ffmpeg +
+                "' does not run (Debian: apt-get install ffmpeg; $RKHS_FFMPEG names another "
+                "program); write a .gif instead");
+}
+
+// The GIF converted by ffmpeg into `video`: H.264 in yuv420p (what browsers and players read;
+// its chroma subsampling needs even sides, hence the scale to even ones), the GIF's frame rate.
+// ffmpeg writes a temporary file beside `video` that is renamed over it only after ffmpeg
+// succeeded; the temporary GIF and a partial MP4 are removed in every case.
+void WriteMp4(const std::string& video, const std::string& gif_bytes) {
+  const std::filesystem::path target(video);
+  const std::string stem = (target.parent_path() / ("." + target.filename().string())).string() +
+                           ".tmp-" + std::to_string(::getpid());
+  const std::string gif = stem + ".gif", mp4 = stem + ".mp4";
+  struct Cleanup {
+    std::vector<std::string> paths;
+    ~Cleanup() {
+      for (const std::string& p : paths) {
+        std::error_code ec;
+        std::filesystem::remove(p, ec);
+      }
+    }
+  } cleanup{{gif, mp4}};
+  base::WriteTextAtomically(gif, gif_bytes, "--video");
+  const int status =
+      base::RunProgram({FfmpegProgram(), "-hide_banner", "-loglevel", "error", "-y", "-i", gif,
+                        "-vf", "scale=trunc(iw/2)*2:trunc(ih/2)*2", "-pix_fmt", "yuv420p",
+                        "-movflags", "+faststart", "-f", "mp4", mp4});
+  if (status != 0 || !std::filesystem::is_regular_file(mp4))
+    throw Error("--video '" + video + "': " + FfmpegProgram() + " failed (exit status " +
+                std::to_string(status) + "); nothing written");
+  std::error_code ec;
+  std::filesystem::rename(mp4, target, ec);
+  if (ec) throw Error("--video '" + video + "': cannot rename the encoded file: " + ec.message());
+}
 
 // The policy class the file's kind names.
 std::unique_ptr<rl::StochasticPolicy> PolicyOf(const rl::PolicyFile& file,
@@ -92,8 +158,8 @@ OpenedPolicy OpenPolicyFile(const std::string& path, const std::string& env,
 }
 
 nlohmann::ordered_json EvaluatePolicyFile(const PolicyEvaluation& e) {
-  if (!e.video.empty() && std::filesystem::path(e.video).extension() != ".gif")
-    throw Error("--video '" + e.video + "': only animated GIFs are written (a .gif file)");
+  const VideoFormat video = VideoFormatOf(e.video);
+  if (video == VideoFormat::kMp4) CheckFfmpeg(e.video);
   if (e.episodes < 1 || e.episodes > 10'000'000)
     throw Error(FieldValue("--episodes", e.episodes) + ": must be in [1, 10000000]");
   const OpenedPolicy o = OpenPolicyFile(e.policy, e.env, e.backend);
@@ -115,10 +181,12 @@ nlohmann::ordered_json EvaluatePolicyFile(const PolicyEvaluation& e) {
   if (!e.video.empty()) {
     const std::vector<base::Image> frames = EpisodeFrames(o, e);
     const int fps = envs::RenderFps(o.env_name);
-    base::WriteTextAtomically(
-        e.video,
-        base::EncodeGif(frames, envs::RenderPalette(), static_cast<int>(std::lround(100.0 / fps))),
-        "--video");
+    std::string gif =
+        base::EncodeGif(frames, envs::RenderPalette(), static_cast<int>(std::lround(100.0 / fps)));
+    if (video == VideoFormat::kMp4)
+      WriteMp4(e.video, gif);
+    else
+      base::WriteTextAtomically(e.video, gif, "--video");
     out["video"] = e.video;
     out["video_frames"] = frames.size();
   }

@@ -285,7 +285,12 @@ TEST(PendulumSwingUpController, LqrGainSolvesTheRiccatiEquationAndStabilizesTheT
   // (solved here by iterating it, independently of the Riccati recursion in the controller):
   // R K = B^T P (A - B K) at the optimum.
   const Eigen::Matrix2d acl = a - b * k;
-  EXPECT_LT(acl.eigenvalues().cwiseAbs().maxCoeff(), 1.0);
+  // Its spectral radius from the characteristic polynomial l^2 - tr l + det (a closed form: no
+  // EigenSolver, whose complex instantiation alone took 17 s of this file's compile time).
+  const double tr = acl.trace(), det = acl.determinant(), disc = tr * tr - 4.0 * det;
+  const double radius = disc < 0.0 ? std::sqrt(det)  // complex pair: |l|^2 = det
+                                   : (std::abs(tr) + std::sqrt(disc)) / 2.0;
+  EXPECT_LT(radius, 1.0);
   const Eigen::Matrix2d q = Eigen::Vector2d(1.0, 0.1).asDiagonal();
   Eigen::Matrix2d pm = Eigen::Matrix2d::Zero();
   for (int i = 0; i < 200000; ++i) pm = q + 0.001 * k.transpose() * k + acl.transpose() * pm * acl;

@@ -3,18 +3,24 @@
 // the run's own final evaluation exactly (the same episodes, the same policy, bit for bit).
 #include <gtest/gtest.h>
 
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
+#include <iterator>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <sstream>
 #include <string>
 
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/process.hpp"
 #include "rkhs/base/transitions.hpp"
 #include "rkhs/experiments/experiment_kind.hpp"
 #include "rkhs/experiments/policy_files.hpp"
 #include "rkhs/irl/demonstrations.hpp"
 #include "rkhs/rl/policy_file.hpp"
+#include "testing/errors.hpp"
 #include "testing/run_rkhs.hpp"
 #include "testing/temp_dir.hpp"
 
@@ -320,6 +326,93 @@ TEST(PolicyFiles, EvalRefusesBadFilesAndMismatchedEnvironments) {
   // The uniform policy (zero weights) on CartPole: sampled returns, one JSON line.
   ExpectContract(EvalJson("--policy " + p + " --episodes 2 --env cartpole"), 2, "cartpole",
                  "analytic");
+}
+
+// The file of `path` as bytes ("" when missing).
+std::string Bytes(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
+
+// Files of `dir` whose names start with `prefix` (temporary files left behind).
+int FilesStartingWith(const fs::path& dir, const std::string& prefix) {
+  int n = 0;
+  for (const auto& e : fs::directory_iterator(dir))
+    n += e.path().filename().string().rfind(prefix, 0) == 0 ? 1 : 0;
+  return n;
+}
+
+// --video: a .gif from the toolkit's encoder; a .mp4 is that GIF converted by ffmpeg
+// ($RKHS_FFMPEG). A stand-in ffmpeg (a shell script that records its arguments and "encodes" by
+// copying its -i input to its output) checks what is handed over — the same episode's GIF, the
+// H.264-compatible options — and that a failing or missing ffmpeg leaves nothing behind; with a
+// real ffmpeg and ffprobe installed, the MP4 decodes to the GIF's frame count.
+TEST(PolicyFiles, VideoWritesAGifOrThroughFfmpegAnMp4) {
+  rkhs::testing::TempDir dir("policy_video");
+  const fs::path run = TinyPpoClipRun(dir, "clip", 1, "cartpole", 4);
+  PolicyEvaluation e;
+  e.policy = (run / kPolicyFileName).string();
+  e.episodes = 1;
+  e.video_max_frames = 12;
+  e.video = dir.File("a.gif");
+  const nlohmann::ordered_json gif_out = EvaluatePolicyFile(e);
+  const std::string gif = Bytes(dir.path() / "a.gif");
+  ASSERT_EQ(gif.rfind("GIF89a", 0), 0u);
+  const int frames = gif_out["video_frames"].get<int>();
+  EXPECT_GE(frames, 2);
+  EXPECT_LE(frames, 12);
+
+  const std::string fake = dir.File("fake_ffmpeg.sh");
+  std::ofstream(fake) << "#!/bin/sh\n"
+                         "echo \"$@\" >> \"$(dirname \"$0\")/args.txt\"\n"
+                         "[ \"$2\" = \"-version\" ] && exit 0\n"
+                         "in=; prev=; for a in \"$@\"; do [ \"$prev\" = -i ] && in=$a; prev=$a; "
+                         "done\n"
+                         "[ -n \"$FAKE_FFMPEG_FAIL\" ] && { printf partial > \"$prev\"; exit 3; }\n"
+                         "cp \"$in\" \"$prev\"\n";
+  fs::permissions(fake, fs::perms::owner_all);
+  ASSERT_EQ(setenv("RKHS_FFMPEG", fake.c_str(), 1), 0);
+  e.video = dir.File("b.mp4");
+  const nlohmann::ordered_json mp4_out = EvaluatePolicyFile(e);
+  EXPECT_EQ(Bytes(dir.path() / "b.mp4"), gif);  // the stand-in copies the GIF it was given
+  EXPECT_EQ(mp4_out["video_frames"].get<int>(), frames);
+  const std::string args = Bytes(dir.path() / "args.txt");
+  EXPECT_NE(args.find("-pix_fmt yuv420p"), std::string::npos) << args;
+  EXPECT_NE(args.find("-f mp4"), std::string::npos) << args;
+  EXPECT_EQ(FilesStartingWith(dir.path(), ".b.mp4.tmp"), 0);
+
+  // ffmpeg fails after writing part of its output: an error, no b2.mp4, no temporary file.
+  ASSERT_EQ(setenv("FAKE_FFMPEG_FAIL", "1", 1), 0);
+  e.video = dir.File("b2.mp4");
+  std::string message = rkhs::testing::ErrorOf([&] { EvaluatePolicyFile(e); });
+  unsetenv("FAKE_FFMPEG_FAIL");
+  EXPECT_NE(message.find("failed (exit status 3); nothing written"), std::string::npos) << message;
+  EXPECT_FALSE(fs::exists(dir.path() / "b2.mp4"));
+  EXPECT_EQ(FilesStartingWith(dir.path(), ".b2.mp4.tmp"), 0);
+
+  // No ffmpeg: refused before the evaluation, naming what to install; another extension too.
+  ASSERT_EQ(setenv("RKHS_FFMPEG", dir.File("no-such-ffmpeg").c_str(), 1), 0);
+  message = rkhs::testing::ErrorOf([&] { EvaluatePolicyFile(e); });
+  EXPECT_NE(message.find("does not run (Debian: apt-get install ffmpeg"), std::string::npos)
+      << message;
+  unsetenv("RKHS_FFMPEG");
+  e.video = dir.File("c.avi");
+  message = rkhs::testing::ErrorOf([&] { EvaluatePolicyFile(e); });
+  EXPECT_NE(message.find("not '.avi'"), std::string::npos) << message;
+
+  // A real ffmpeg: the MP4 decodes to the GIF's frames.
+  if (base::RunProgram({"ffmpeg", "-version"}, base::ChildOutput::kDiscard) != 0 ||
+      base::RunProgram({"ffprobe", "-version"}, base::ChildOutput::kDiscard) != 0) {
+    std::cout << "[ note ] no ffmpeg/ffprobe installed: the real MP4 encode was not checked\n";
+    return;
+  }
+  e.video = dir.File("real.mp4");
+  EvaluatePolicyFile(e);
+  const std::optional<std::string> probed = base::ProgramOutput(
+      {"ffprobe", "-v", "error", "-count_frames", "-select_streams", "v:0", "-show_entries",
+       "stream=nb_read_frames,codec_name,pix_fmt", "-of", "csv=p=0", e.video});
+  ASSERT_TRUE(probed.has_value());
+  EXPECT_EQ(*probed, "h264,yuv420p," + std::to_string(frames) + "\n");
 }
 
 }  // namespace

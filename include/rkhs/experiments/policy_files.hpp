@@ -70,9 +70,10 @@ struct PolicyEvaluation {
   std::uint64_t seed = 0;  ///< rl::MonteCarloEvaluate's seed (its episodes and action draws)
   /// Episodes are cut here when the environment has no time limit (RKHS-PPO's default).
   int max_episode_steps = 100000;
-  /// --video: an animated GIF of the first evaluation episode (its seeds, its actions) written
-  /// here (".gif" only), at the environment's render_fps, at most video_max_frames frames. ""
-  /// = none.
+  /// --video: the first evaluation episode (its seeds, its actions) as a picture written here,
+  /// at the environment's render_fps, at most video_max_frames frames: ".gif" an animated GIF,
+  /// ".mp4" that GIF converted to H.264 by ffmpeg ($RKHS_FFMPEG, else ffmpeg on PATH; refused
+  /// before the evaluation when it does not run). "" = none.
   std::string video;
   int video_max_frames = 1000;
 };
