@@ -20,6 +20,7 @@
 #include "rkhs/envs/synthetic_transitions.hpp"
 #include "rkhs/kernels/standardizer.hpp"
 #include "testing/errors.hpp"
+#include "testing/spectra.hpp"
 #include "testing/transitions.hpp"
 
 namespace rkhs::eval {
@@ -280,13 +281,26 @@ void ExpectSameOptions(const Options& a, const Options& b) {
 TEST(FixedPointKrrOptions, SchemaPublishesEveryFieldAndRoundTripsThroughText) {
   const auto& schema = Options::Schema();
   // The [krr] keys of the RKHS-PPO configs, plus the fields that had no key before.
-  EXPECT_EQ(schema.Keys(),
-            (std::vector<std::string>{
-                "lambda", "gamma", "next_action", "solver", "standardize", "tolerance",
-                "max_iterations", "eta", "kgd_auto_eta", "kgd_arnoldi_steps", "max_condition",
-                "matrix_free", "matrix_free_precision", "preconditioner", "gmres_restart",
-                "sparse_neighbors", "landmarks", "landmark_selection", "nystrom_krylov_above",
-                "seed"}));
+  EXPECT_EQ(schema.Keys(), (std::vector<std::string>{"lambda",
+                                                     "gamma",
+                                                     "next_action",
+                                                     "solver",
+                                                     "standardize",
+                                                     "tolerance",
+                                                     "max_iterations",
+                                                     "eta",
+                                                     "kgd_auto_eta",
+                                                     "kgd_arnoldi_steps",
+                                                     "max_condition",
+                                                     "matrix_free",
+                                                     "matrix_free_precision",
+                                                     "preconditioner",
+                                                     "gmres_restart",
+                                                     "sparse_neighbors",
+                                                     "landmarks",
+                                                     "landmark_selection",
+                                                     "nystrom_krylov_above",
+                                                     "seed"}));
   for (const auto& f : schema.Fields()) EXPECT_FALSE(f.description.empty()) << f.key;
   const Options changed = EveryFieldChanged();
   std::string why;
@@ -552,8 +566,8 @@ TEST(Nystrom, WithEveryTrainingPairAsLandmarkEqualsDenseLu) {
   // K (K + lambda n I - gamma C), whose condition number is at most the product of the two.
   const StateActionKernel k = MakeKernel(KernelType::kGaussian, 0.6);
   const HandSystem h = AssembleByHand(data, k, NextActionForm::kExpected, true);
-  Eigen::JacobiSVD<Eigen::MatrixXd> svd(h.K);
-  const double cond_k = svd.singularValues()(0) / svd.singularValues().tail(1)(0);
+  const Eigen::VectorXd sv = rkhs::testing::SingularValues(h.K);
+  const double cond_k = sv(0) / sv.tail(1)(0);
   ASSERT_LT(cond_k, 1e3);
   FixedPointKrr lu(BaseOptions(SolverType::kDenseLu));
   ASSERT_TRUE(lu.Fit(data, k).converged);
@@ -1080,7 +1094,7 @@ TEST(KernelGd, RefusesWhenAHasAnEigenvalueWithNonPositiveRealPart) {
   const double gamma = 0.99;
   const HandSystem h = AssembleByHand(data, k, NextActionForm::kExpected, true);
   const Eigen::MatrixXd A = h.K - gamma * h.C;
-  const Eigen::VectorXcd mu = Eigen::EigenSolver<Eigen::MatrixXd>(A).eigenvalues();
+  const Eigen::VectorXcd mu = rkhs::testing::Eigenvalues(A);
   const double eta = 1.0 / static_cast<double>(data.size());
   double min_re = mu.real().minCoeff(), rho = 0.0;
   for (Eigen::Index i = 0; i < mu.size(); ++i) rho = std::max(rho, std::abs(1.0 - eta * mu[i]));
@@ -1290,7 +1304,7 @@ TEST(KernelGd, StopsAnIterationThatDivergesDespiteThePowerEstimate) {
   const HandSystem h = AssembleByHand(data, k, NextActionForm::kExpected, true);
   const Eigen::Index n = data.size();
   const Eigen::MatrixXd A = h.K + lambda * n * Eigen::MatrixXd::Identity(n, n) - gamma * h.C;
-  const Eigen::VectorXcd mu = Eigen::EigenSolver<Eigen::MatrixXd>(A).eigenvalues();
+  const Eigen::VectorXcd mu = rkhs::testing::Eigenvalues(A);
   const double mu_max = mu.cwiseAbs().maxCoeff();
   Options o = BaseOptions(SolverType::kKernelGd, lambda, gamma);
   o.eta = 2.1 / mu_max;

@@ -10,11 +10,12 @@
 #include <cmath>
 #include <string>
 
+#include "make_kernel.hpp"
 #include "problem.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/envs/synthetic_transitions.hpp"
-#include "make_kernel.hpp"
 #include "rkhs/eval/fixed_point_krr.hpp"
+#include "testing/spectra.hpp"
 
 namespace rkhs::eval {
 namespace {
@@ -70,8 +71,7 @@ HandMatrices ByHand(const internal::KrrProblem& p, const StateActionKernel& k,
     for (Eigen::Index q = 0; q < m; ++q)
       Kzz(q, l) = k(w(landmarks[q]), p.actions[landmarks[q]], w(z), p.actions[z]);
   }
-  h.P = lambda_n * Eigen::MatrixXd::Identity(n, n) +
-        U * Kzz.fullPivLu().solve(Phi.transpose());
+  h.P = lambda_n * Eigen::MatrixXd::Identity(n, n) + U * Kzz.fullPivLu().solve(Phi.transpose());
   return h;
 }
 
@@ -88,7 +88,7 @@ Eigen::MatrixXd DenseInverse(const internal::NystromPreconditioner& pre) {
 }
 
 double TwoNormCondition(const Eigen::MatrixXd& M) {
-  const Eigen::VectorXd s = Eigen::JacobiSVD<Eigen::MatrixXd>(M).singularValues();
+  const Eigen::VectorXd s = rkhs::testing::SingularValues(M);
   return s[0] / s[s.size() - 1];
 }
 
@@ -135,7 +135,7 @@ TEST(NystromPreconditioner, EveryPairAsLandmarkMakesItExact) {
   const HandMatrices h = ByHand(p, k, pre.system().landmarks, lambda_n, o.gamma);
   EXPECT_LT((h.P - h.A).norm() / h.A.norm(), 1e-12);  // the factors are exact
   const Eigen::MatrixXd E = h.A * DenseInverse(pre) - Eigen::MatrixXd::Identity(p.n, p.n);
-  const double e = Eigen::JacobiSVD<Eigen::MatrixXd>(E).singularValues()[0];
+  const double e = rkhs::testing::SingularValues(E)[0];
   ASSERT_LT(e, 0.1);
   for (const bool matrix_free : {false, true}) {
     Options g = o;
@@ -169,9 +169,9 @@ TEST(NystromPreconditioner, PreconditionedSolvesEqualDenseLu) {
   };
   for (const SolverType s :
        SolversWhere([](const SolverCapabilities& c) { return c.preconditioner; }))
-    for (const Mode mode : {Mode{false, MatrixFreePrecision::kDouble},
-                            Mode{true, MatrixFreePrecision::kDouble},
-                            Mode{true, MatrixFreePrecision::kSingle}}) {
+    for (const Mode mode :
+         {Mode{false, MatrixFreePrecision::kDouble}, Mode{true, MatrixFreePrecision::kDouble},
+          Mode{true, MatrixFreePrecision::kSingle}}) {
       Options o = PreconditionedOptions(s, 40, 2e-3, 0.9);
       o.tolerance = 1e-12;
       o.matrix_free = mode.matrix_free;

@@ -15,6 +15,7 @@
 #include "rkhs/irl/features.hpp"
 #include "rkhs/irl/geometry.hpp"
 #include "rkhs/tabular/mdp.hpp"
+#include "testing/spectra.hpp"
 
 namespace {
 
@@ -198,7 +199,7 @@ TEST(RewardUpdate, NaturalUsesTheRewardFisherAndTheNormalizedStep) {
     for (int s = 0; s < S; ++s)
       for (int a = 0; a < A; ++a) shaping(s * A + a) = mdp.gamma * pphi(mdp.Row(s, a)) - phi(s);
     EXPECT_LE((f * shaping).norm(), 1e-10 * f.norm() * shaping.norm());
-    const Eigen::VectorXd lambda = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(f).eigenvalues();
+    const Eigen::VectorXd lambda = rkhs::testing::SymmetricEigenvalues(f);
     int rank = 0;
     for (Eigen::Index k = 0; k < lambda.size(); ++k) rank += lambda(k) > 1e-9 * lambda.maxCoeff();
     EXPECT_EQ(rank, S * A - S);

@@ -17,6 +17,7 @@
 #include "rkhs/kernels/kernels.hpp"
 #include "rkhs/kernels/standardizer.hpp"
 #include "rkhs/kernels/state_action_kernel.hpp"
+#include "testing/spectra.hpp"
 
 namespace rkhs::kernels {
 namespace {
@@ -57,9 +58,9 @@ TEST(Kernels, EveryKernelGivesAPositiveSemiDefiniteGram) {
       EXPECT_LE((G - G.transpose()).cwiseAbs().maxCoeff(),
                 1e-13 * G.diagonal().cwiseAbs().maxCoeff())
           << base::EnumName(type) << " d=" << d;
-      Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(0.5 * (G + G.transpose()));
+      const Eigen::VectorXd eig = rkhs::testing::SymmetricEigenvalues(0.5 * (G + G.transpose()));
       // Exact PSD; allow round-off n * eps * ||G|| (~120 * 2e-16 * 120 ~ 3e-12).
-      EXPECT_GE(eig.eigenvalues().minCoeff(), -1e-11 * eig.eigenvalues().cwiseAbs().maxCoeff())
+      EXPECT_GE(eig.minCoeff(), -1e-11 * eig.cwiseAbs().maxCoeff())
           << base::EnumName(type) << " d=" << d;
     }
   }

@@ -17,6 +17,7 @@
 #include "rkhs/search/episodic_search.hpp"
 #include "rkhs/search/gaussian_search.hpp"
 #include "rkhs/search/moto.hpp"
+#include "testing/spectra.hpp"
 
 namespace rkhs::search {
 namespace {
@@ -146,8 +147,7 @@ TEST(MotoStep, NoFeasiblePerturbationHasAHigherExpectedQ) {
 TEST(MotoStep, ContextualDualGradientMatchesCentralDifferences) {
   const StepCase c = RandomCase(3, 2, 21);
   const MotoStepDualProblem p = MakeMotoStepDualProblem(c.q, c.old, c.moment, 0.1);
-  const double edge =
-      2.0 * Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(p.a).eigenvalues().maxCoeff();
+  const double edge = 2.0 * rkhs::testing::SymmetricEigenvalues(p.a).maxCoeff();
   for (double eta : {std::max(0.0, edge) + 0.5, std::max(0.0, edge) + 3.0}) {
     for (double omega : {0.0, 0.7, 4.0}) {
       double ge = 0.0, go = 0.0;

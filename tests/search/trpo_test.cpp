@@ -15,6 +15,7 @@
 #include "rkhs/base/error.hpp"
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/search/on_policy.hpp"
+#include "testing/spectra.hpp"
 
 namespace rkhs::search {
 namespace {
@@ -80,7 +81,8 @@ TEST(Mlp, ForwardTangentMatchesCentralDifferencesOfTheOutputs) {
   Mlp up = pr.actor, down = pr.actor;
   up.set_params(pr.actor.params() + kStep * v);
   down.set_params(pr.actor.params() - kStep * v);
-  const Eigen::MatrixXd fd = (up.Evaluate(pr.batch.obs) - down.Evaluate(pr.batch.obs)) / (2 * kStep);
+  const Eigen::MatrixXd fd =
+      (up.Evaluate(pr.batch.obs) - down.Evaluate(pr.batch.obs)) / (2 * kStep);
   EXPECT_LE((tangent - fd).norm() / fd.norm(), kTolerance);
 }
 
@@ -108,8 +110,8 @@ TEST(Trpo, FisherVectorProductsEqualCentralDifferencesOfTheMeanKlGradient) {
   EXPECT_LE((F - H).norm() / H.norm(), kTolerance);
   // Symmetric to round-off (J^T M J with M symmetric), and positive semi-definite.
   EXPECT_LE((F - F.transpose()).norm() / F.norm(), 1e-14);
-  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(0.5 * (F + F.transpose()));
-  EXPECT_GE(eig.eigenvalues().minCoeff(), -1e-12 * eig.eigenvalues().maxCoeff());
+  const Eigen::VectorXd eig = rkhs::testing::SymmetricEigenvalues(0.5 * (F + F.transpose()));
+  EXPECT_GE(eig.minCoeff(), -1e-12 * eig.maxCoeff());
 }
 
 TEST(Trpo, FisherVectorProductsEqualTheSumOfScoreOuterProducts) {
@@ -125,7 +127,8 @@ TEST(Trpo, FisherVectorProductsEqualTheSumOfScoreOuterProducts) {
     Mlp up = pr.actor, down = pr.actor;
     up.mutable_params()[j] += kStep;
     down.mutable_params()[j] -= kStep;
-    const Eigen::MatrixXd d = (up.Evaluate(pr.batch.obs) - down.Evaluate(pr.batch.obs)) / (2 * kStep);
+    const Eigen::MatrixXd d =
+        (up.Evaluate(pr.batch.obs) - down.Evaluate(pr.batch.obs)) / (2 * kStep);
     for (Eigen::Index i = 0; i < N; ++i) J[i].col(j) = d.col(i);
   }
   const Eigen::MatrixXd P = SoftmaxColumns(pr.actor.Evaluate(pr.batch.obs));
@@ -267,7 +270,8 @@ TEST(Trpo, SurrogateAndKlGradientsMatchCentralDifferences) {
   Mlp moved = pr.actor;  // away from theta_old so that the KL's gradient is not zero
   std::mt19937_64 rng(8);
   std::normal_distribution<double> normal;
-  for (Eigen::Index i = 0; i < moved.num_params(); ++i) moved.mutable_params()[i] += 0.1 * normal(rng);
+  for (Eigen::Index i = 0; i < moved.num_params(); ++i)
+    moved.mutable_params()[i] += 0.1 * normal(rng);
   for (int which = 0; which < 2; ++which) {
     const auto f = [&](const Mlp& m, Eigen::VectorXd* g) {
       return which == 0 ? TrpoSurrogateLoss(m, pr.batch, 0.05, g) : TrpoMeanKl(m, pr.batch, g);
