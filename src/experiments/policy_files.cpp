@@ -67,7 +67,8 @@ void CheckFfmpeg(const std::string& video) {
                 "program); write a .gif instead");
 }
 
-// The GIF converted by ffmpeg into `video`: H.264 in yuv420p (what browsers and players read;
+// The GIF converted by ffmpeg into `video` (-nostdin: it must not read the caller's terminal or
+// pipe): H.264 in yuv420p (what browsers and players read;
 // its chroma subsampling needs even sides, hence the scale to even ones), the GIF's frame rate.
 // ffmpeg writes a temporary file beside `video` that is renamed over it only after ffmpeg
 // succeeded; the temporary GIF and a partial MP4 are removed in every case.
@@ -87,9 +88,9 @@ void WriteMp4(const std::string& video, const std::string& gif_bytes) {
   } cleanup{{gif, mp4}};
   base::WriteTextAtomically(gif, gif_bytes, "--video");
   const int status =
-      base::RunProgram({FfmpegProgram(), "-hide_banner", "-loglevel", "error", "-y", "-i", gif,
-                        "-vf", "scale=trunc(iw/2)*2:trunc(ih/2)*2", "-pix_fmt", "yuv420p",
-                        "-movflags", "+faststart", "-f", "mp4", mp4});
+      base::RunProgram({FfmpegProgram(), "-nostdin", "-hide_banner", "-loglevel", "error", "-y",
+                        "-i", gif, "-vf", "scale=trunc(iw/2)*2:trunc(ih/2)*2", "-pix_fmt",
+                        "yuv420p", "-movflags", "+faststart", "-f", "mp4", mp4});
   if (status != 0 || !std::filesystem::is_regular_file(mp4))
     throw Error("--video '" + video + "': " + FfmpegProgram() + " failed (exit status " +
                 std::to_string(status) + "); nothing written");
