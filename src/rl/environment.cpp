@@ -10,15 +10,7 @@
 
 namespace rkhs::rl {
 
-StepResult Environment::Step(int action) {
-  StepResult result;
-  result.obs.resize(spec().obs_dim);
-  const StepOutcome out = StepInto(action, result.obs);
-  result.reward = out.reward;
-  result.terminated = out.terminated;
-  result.truncated = out.truncated;
-  return result;
-}
+StepResult Environment::Step(int action) { return StepAllocating(*this, action); }
 
 void Environment::TransferState(base::StateArchive&) {
   throw Error("environment '" + spec().name + "' (" + spec().backend +

@@ -225,115 +225,101 @@ std::string PpoClip::Summary::BriefReport() const {
 }
 
 PpoClip::Summary PpoClip::Train(const rl::Environment& environment) {
-  using Clock = std::chrono::steady_clock;
-  const auto t0 = Clock::now();
   const Options& o = options_;
-  const rl::EnvSpec& spec = environment.spec();
-  ActorCritic nets = MakeActorCritic(spec, o, "ppo-clip");
-  actor_ = std::move(nets.actor);
-  critic_ = std::move(nets.critic);
-  const int d = spec.obs_dim;
-  const Eigen::Index N = o.batch_size();
-  const Eigen::Index mb = N / o.num_minibatches;
-  const std::int64_t iterations = o.total_timesteps / N;
-  Adam::Options ao;
-  ao.learning_rate = o.learning_rate;
-  ao.eps = o.adam_eps;
-  Adam actor_opt(actor_.num_params(), ao), critic_opt(critic_.num_params(), ao);
-  std::mt19937_64 mb_rng(base::StreamSeed(o.seed, base::Stream::kMinibatches, 0));
-  OnPolicyCollector collector(environment, o);
+  // The update's state: Adam for both networks and the minibatch generator.
+  struct Step {
+    const Options& o;
+    Mlp& actor;
+    Mlp& critic;
+    Adam actor_opt, critic_opt;
+    std::mt19937_64 mb_rng;
+    PpoLossOptions lo;
+    std::vector<Eigen::Index> index;
+    Eigen::VectorXd actor_grad, critic_grad;
+    PpoBatch batch;
 
-  Summary summary;
-  summary.threshold = ReturnThreshold(o, spec);
-  rl::ReturnTracker tracker(summary.threshold);
-  const PpoLossOptions lo{o.clip_coef, o.clip_vloss, o.ent_coef, o.vf_coef, o.norm_adv};
-  std::vector<Eigen::Index> index(N);
-  Eigen::VectorXd actor_grad, critic_grad;
-  PpoBatch batch;
-  const SingleThreadedGemms single_threaded;  // after the collector has chosen its team
-
-  // The checkpoint's state, in one order for saving and loading.
-  int k_done = 0;
-  double wall_done = 0.0;
-  auto transfer = [&](base::StateArchive& ar) {
-    TransferCommon(ar, k_done, wall_done, summary, tracker, collector,
-                   [](base::StateArchive& a, PpoClipIteration& r) { TransferRecord(a, r); });
-    actor_opt.Transfer(ar, "actor_adam");
-    critic_opt.Transfer(ar, "critic_adam");
-    ar.Field("minibatch_rng", mb_rng);
-  };
-  ResumeIfAsked(summary, transfer);
-  const auto t_resumed =
-      t0 - std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(wall_done));
-
-  for (std::int64_t k = k_done + 1; k <= iterations; ++k) {
-    PpoClipIteration rec;
-    rec.iteration = static_cast<int>(k);
-    const double lr =
-        o.anneal_lr
-            ? (1.0 - static_cast<double>(k - 1) / static_cast<double>(iterations)) * o.learning_rate
-            : o.learning_rate;
-    actor_opt.set_learning_rate(lr);
-    critic_opt.set_learning_rate(lr);
-    rec.learning_rate = lr;
-
-    const OnPolicyBatch& data = collector.Collect(actor_, critic_);
-    rec.explained_variance = data.explained_variance;
-
-    // Update: epochs of shuffled minibatches, one Adam step for both networks per minibatch
-    // after the global gradient-norm clip.
-    std::iota(index.begin(), index.end(), Eigen::Index{0});
-    int minibatches = 0;
-    bool finite = true;
-    for (int epoch = 0; epoch < o.update_epochs && finite; ++epoch) {
-      std::shuffle(index.begin(), index.end(), mb_rng);
-      for (Eigen::Index start = 0; start < N; start += mb) {
-        batch.obs.resize(d, mb);
-        batch.actions.resize(mb);
-        batch.old_logp.resize(mb);
-        batch.advantages.resize(mb);
-        batch.returns.resize(mb);
-        batch.old_values.resize(mb);
-        for (Eigen::Index j = 0; j < mb; ++j) {
-          const Eigen::Index i = index[start + j];
-          batch.obs.col(j) = data.obs.col(i);
-          batch.actions[j] = data.actions[i];
-          batch.old_logp[j] = data.old_logp[i];
-          batch.advantages[j] = data.advantages[i];
-          batch.returns[j] = data.returns[i];
-          batch.old_values[j] = data.values[i];
-        }
-        const PpoLoss loss = PpoClipLoss(actor_, critic_, batch, lo, &actor_grad, &critic_grad);
-        const double norm = std::sqrt(actor_grad.squaredNorm() + critic_grad.squaredNorm());
-        if (!std::isfinite(loss.total) || !std::isfinite(norm)) {
-          finite = false;
-          break;
-        }
-        // torch.nn.utils.clip_grad_norm_: scale by max_norm / (norm + 1e-6) when that is < 1.
-        const double scale = o.max_grad_norm / (norm + 1e-6);
-        if (scale < 1.0) {
-          actor_grad *= scale;
-          critic_grad *= scale;
-        }
-        actor_opt.Step(actor_.mutable_params(), actor_grad);
-        critic_opt.Step(critic_.mutable_params(), critic_grad);
-        rec.policy_loss = loss.policy;
-        rec.value_loss = loss.value;
-        rec.entropy = loss.entropy;
-        rec.approx_kl = loss.approx_kl;
-        rec.clip_fraction += loss.clip_fraction;
-        ++minibatches;
-      }
+    void Transfer(base::StateArchive& ar, Summary&) {
+      actor_opt.Transfer(ar, "actor_adam");
+      critic_opt.Transfer(ar, "critic_adam");
+      ar.Field("minibatch_rng", mb_rng);
     }
-    rec.clip_fraction /= std::max(minibatches, 1);
-    if (EndIteration<Summary, Clock>(rec, summary, tracker, data, environment, o, t_resumed, finite,
-                                     "non-finite loss or gradient"))
-      break;
-    CheckpointIfDue(k, iterations, o.checkpoint_every, rec, k_done, wall_done, transfer);
-  }
-  FinishSummary(summary, tracker, o,
-                std::chrono::duration<double>(Clock::now() - t_resumed).count());
-  return summary;
+
+    // Epochs of shuffled minibatches, one Adam step for both networks per minibatch after the
+    // global gradient-norm clip.
+    bool Update(PpoClipIteration& rec, const OnPolicyBatch& data, std::int64_t k,
+                std::int64_t iterations, Summary&) {
+      const double lr = o.anneal_lr ? (1.0 - static_cast<double>(k - 1) /
+                                                 static_cast<double>(iterations)) *
+                                          o.learning_rate
+                                    : o.learning_rate;
+      actor_opt.set_learning_rate(lr);
+      critic_opt.set_learning_rate(lr);
+      rec.learning_rate = lr;
+      const Eigen::Index N = o.batch_size(), mb = N / o.num_minibatches;
+      const Eigen::Index d = data.obs.rows();
+      std::iota(index.begin(), index.end(), Eigen::Index{0});
+      int minibatches = 0;
+      bool finite = true;
+      for (int epoch = 0; epoch < o.update_epochs && finite; ++epoch) {
+        std::shuffle(index.begin(), index.end(), mb_rng);
+        for (Eigen::Index start = 0; start < N; start += mb) {
+          batch.obs.resize(d, mb);
+          batch.actions.resize(mb);
+          batch.old_logp.resize(mb);
+          batch.advantages.resize(mb);
+          batch.returns.resize(mb);
+          batch.old_values.resize(mb);
+          for (Eigen::Index j = 0; j < mb; ++j) {
+            const Eigen::Index i = index[start + j];
+            batch.obs.col(j) = data.obs.col(i);
+            batch.actions[j] = data.actions[i];
+            batch.old_logp[j] = data.old_logp[i];
+            batch.advantages[j] = data.advantages[i];
+            batch.returns[j] = data.returns[i];
+            batch.old_values[j] = data.values[i];
+          }
+          const PpoLoss loss = PpoClipLoss(actor, critic, batch, lo, &actor_grad, &critic_grad);
+          const double norm = std::sqrt(actor_grad.squaredNorm() + critic_grad.squaredNorm());
+          if (!std::isfinite(loss.total) || !std::isfinite(norm)) {
+            finite = false;
+            break;
+          }
+          // torch.nn.utils.clip_grad_norm_: scale by max_norm / (norm + 1e-6) when that is < 1.
+          const double scale = o.max_grad_norm / (norm + 1e-6);
+          if (scale < 1.0) {
+            actor_grad *= scale;
+            critic_grad *= scale;
+          }
+          actor_opt.Step(actor.mutable_params(), actor_grad);
+          critic_opt.Step(critic.mutable_params(), critic_grad);
+          rec.policy_loss = loss.policy;
+          rec.value_loss = loss.value;
+          rec.entropy = loss.entropy;
+          rec.approx_kl = loss.approx_kl;
+          rec.clip_fraction += loss.clip_fraction;
+          ++minibatches;
+        }
+      }
+      rec.clip_fraction /= std::max(minibatches, 1);
+      return finite;
+    }
+  };
+  return RunIterations<Summary>(environment, o, "non-finite loss or gradient", [&] {
+    Adam::Options ao;
+    ao.learning_rate = o.learning_rate;
+    ao.eps = o.adam_eps;
+    return Step{o,
+                actor_,
+                critic_,
+                Adam(actor_.num_params(), ao),
+                Adam(critic_.num_params(), ao),
+                std::mt19937_64(base::StreamSeed(o.seed, base::Stream::kMinibatches, 0)),
+                PpoLossOptions{o.clip_coef, o.clip_vloss, o.ent_coef, o.vf_coef, o.norm_adv},
+                std::vector<Eigen::Index>(static_cast<std::size_t>(o.batch_size())),
+                {},
+                {},
+                {}};
+  });
 }
 
 }  // namespace rkhs::search

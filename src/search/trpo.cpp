@@ -379,110 +379,101 @@ void TransferRecord(base::StateArchive& ar, TrpoIteration& r) {
 }
 
 Trpo::Summary Trpo::Train(const rl::Environment& environment) {
-  using Clock = std::chrono::steady_clock;
-  const auto t0 = Clock::now();
   const Options& o = options_;
-  const rl::EnvSpec& spec = environment.spec();
-  ActorCritic nets = MakeActorCritic(spec, o, "trpo");
-  actor_ = std::move(nets.actor);
-  critic_ = std::move(nets.critic);
-  const int d = spec.obs_dim;
-  const Eigen::Index N = o.batch_size();
-  const Eigen::Index mb = N / o.vf_minibatches;
-  const std::int64_t iterations = o.total_timesteps / N;
-  Adam::Options ao;
-  ao.learning_rate = o.vf_learning_rate;
-  ao.eps = o.adam_eps;
-  Adam critic_opt(critic_.num_params(), ao);
-  std::mt19937_64 mb_rng(base::StreamSeed(o.seed, base::Stream::kMinibatches, 0));
-  OnPolicyCollector collector(environment, o);
+  // The update's state: the critic's Adam, the minibatch generator, the step's buffers
+  // (megabytes for a batch of thousands, kept across iterations).
+  struct Step {
+    const Options& o;
+    Mlp& actor;
+    Mlp& critic;
+    Adam critic_opt;
+    std::mt19937_64 mb_rng;
+    std::vector<Eigen::Index> index;
+    TrpoBatch batch;
+    Eigen::MatrixXd mb_obs;
+    Eigen::VectorXd mb_returns, mb_values, critic_grad;
+    std::unique_ptr<Objective> objective;
+    std::unique_ptr<FisherVectorProduct> fisher;
 
-  Summary summary;
-  summary.threshold = ReturnThreshold(o, spec);
-  rl::ReturnTracker tracker(summary.threshold);
-  std::vector<Eigen::Index> index(N);
-  TrpoBatch batch;
-  Eigen::MatrixXd mb_obs(d, mb);
-  Eigen::VectorXd mb_returns(mb), mb_values(mb), critic_grad;
-  // The step's buffers (megabytes for a batch of thousands), kept across iterations.
-  std::unique_ptr<Objective> objective;
-  std::unique_ptr<FisherVectorProduct> fisher;
-  const SingleThreadedGemms single_threaded;  // after the collector has chosen its team
-
-  // The checkpoint's state, in one order for saving and loading.
-  int k_done = 0;
-  double wall_done = 0.0;
-  auto transfer = [&](base::StateArchive& ar) {
-    TransferCommon(ar, k_done, wall_done, summary, tracker, collector,
-                   [](base::StateArchive& a, TrpoIteration& r) { TransferRecord(a, r); });
-    ar.Field("rejected_steps", summary.rejected_steps);
-    critic_opt.Transfer(ar, "critic_adam");
-    ar.Field("minibatch_rng", mb_rng);
-  };
-  ResumeIfAsked(summary, transfer);
-  const auto t_resumed =
-      t0 - std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(wall_done));
-
-  for (std::int64_t k = k_done + 1; k <= iterations; ++k) {
-    TrpoIteration rec;
-    rec.iteration = static_cast<int>(k);
-    const OnPolicyBatch& data = collector.Collect(actor_, critic_);
-    rec.explained_variance = data.explained_variance;
-
-    // Policy step on the whole batch.
-    batch.obs = data.obs;
-    batch.actions = data.actions;
-    batch.old_logits = data.old_logits;
-    batch.advantages = o.norm_adv ? NormalizedAdvantages(data.advantages) : data.advantages;
-    if (!objective) {
-      objective = std::make_unique<Objective>(actor_, batch, o.step.ent_coef, "trpo");
-      fisher = std::make_unique<FisherVectorProduct>(actor_, batch.obs);
-    } else {
-      objective->Anchor(actor_);
-      fisher->Linearize(batch.obs);
+    void Transfer(base::StateArchive& ar, Summary& summary) {
+      ar.Field("rejected_steps", summary.rejected_steps);
+      critic_opt.Transfer(ar, "critic_adam");
+      ar.Field("minibatch_rng", mb_rng);
     }
-    const TrpoStepReport step = PolicyStep(actor_, *objective, *fisher, o.step);
-    bool finite = step.finite;
-    rec.surrogate_loss = step.loss_old;
-    rec.expected_improvement = step.expected_improvement;
-    rec.entropy = step.entropy;
-    rec.cg_iterations = step.cg.iterations;
-    rec.cg_residual = step.cg.residual_norm;
-    rec.line_search_trials = step.line_search.trials;
-    rec.step_accepted = step.line_search.accepted ? 1 : 0;
-    rec.step_fraction = step.line_search.step_fraction;
-    rec.step_size = step.line_search.step_fraction * step.step_scale;
-    rec.kl = step.line_search.kl;
-    rec.surrogate_improvement = step.loss_old - step.line_search.loss;
-    if (finite && !step.line_search.accepted) ++summary.rejected_steps;
 
-    // Value fit: epochs of shuffled minibatches, one Adam step each, on 0.5 mean (V - R)^2.
-    std::iota(index.begin(), index.end(), Eigen::Index{0});
-    for (int epoch = 0; epoch < o.vf_epochs && finite; ++epoch) {
-      std::shuffle(index.begin(), index.end(), mb_rng);
-      for (Eigen::Index start = 0; start < N; start += mb) {
-        for (Eigen::Index j = 0; j < mb; ++j) {
-          const Eigen::Index i = index[start + j];
-          mb_obs.col(j) = data.obs.col(i);
-          mb_returns[j] = data.returns[i];
-          mb_values[j] = data.values[i];
-        }
-        rec.value_loss = ValueLoss(critic_, mb_obs, mb_returns, mb_values, 0.0, 1.0, &critic_grad);
-        if (!std::isfinite(rec.value_loss) || !critic_grad.allFinite()) {
-          finite = false;
-          break;
-        }
-        critic_opt.Step(critic_.mutable_params(), critic_grad);
+    bool Update(TrpoIteration& rec, const OnPolicyBatch& data, std::int64_t, std::int64_t,
+                Summary& summary) {
+      // Policy step on the whole batch.
+      batch.obs = data.obs;
+      batch.actions = data.actions;
+      batch.old_logits = data.old_logits;
+      batch.advantages = o.norm_adv ? NormalizedAdvantages(data.advantages) : data.advantages;
+      if (!objective) {
+        objective = std::make_unique<Objective>(actor, batch, o.step.ent_coef, "trpo");
+        fisher = std::make_unique<FisherVectorProduct>(actor, batch.obs);
+      } else {
+        objective->Anchor(actor);
+        fisher->Linearize(batch.obs);
       }
+      const TrpoStepReport step = PolicyStep(actor, *objective, *fisher, o.step);
+      bool finite = step.finite;
+      rec.surrogate_loss = step.loss_old;
+      rec.expected_improvement = step.expected_improvement;
+      rec.entropy = step.entropy;
+      rec.cg_iterations = step.cg.iterations;
+      rec.cg_residual = step.cg.residual_norm;
+      rec.line_search_trials = step.line_search.trials;
+      rec.step_accepted = step.line_search.accepted ? 1 : 0;
+      rec.step_fraction = step.line_search.step_fraction;
+      rec.step_size = step.line_search.step_fraction * step.step_scale;
+      rec.kl = step.line_search.kl;
+      rec.surrogate_improvement = step.loss_old - step.line_search.loss;
+      if (finite && !step.line_search.accepted) ++summary.rejected_steps;
+
+      // Value fit: epochs of shuffled minibatches, one Adam step each, on 0.5 mean (V - R)^2.
+      const Eigen::Index N = o.batch_size(), mb = N / o.vf_minibatches;
+      std::iota(index.begin(), index.end(), Eigen::Index{0});
+      for (int epoch = 0; epoch < o.vf_epochs && finite; ++epoch) {
+        std::shuffle(index.begin(), index.end(), mb_rng);
+        for (Eigen::Index start = 0; start < N; start += mb) {
+          for (Eigen::Index j = 0; j < mb; ++j) {
+            const Eigen::Index i = index[start + j];
+            mb_obs.col(j) = data.obs.col(i);
+            mb_returns[j] = data.returns[i];
+            mb_values[j] = data.values[i];
+          }
+          rec.value_loss =
+              ValueLoss(critic, mb_obs, mb_returns, mb_values, 0.0, 1.0, &critic_grad);
+          if (!std::isfinite(rec.value_loss) || !critic_grad.allFinite()) {
+            finite = false;
+            break;
+          }
+          critic_opt.Step(critic.mutable_params(), critic_grad);
+        }
+      }
+      return finite;
     }
-    if (EndIteration<Summary, Clock>(rec, summary, tracker, data, environment, o, t_resumed, finite,
-                                     "non-finite surrogate, gradient, CG direction or value loss"))
-      break;
-    CheckpointIfDue(k, iterations, o.checkpoint_every, rec, k_done, wall_done, transfer);
-  }
-  FinishSummary(summary, tracker, o,
-                std::chrono::duration<double>(Clock::now() - t_resumed).count());
-  return summary;
+  };
+  return RunIterations<Summary>(
+      environment, o, "non-finite surrogate, gradient, CG direction or value loss", [&] {
+        Adam::Options ao;
+        ao.learning_rate = o.vf_learning_rate;
+        ao.eps = o.adam_eps;
+        const Eigen::Index N = o.batch_size(), mb = N / o.vf_minibatches;
+        return Step{o,
+                    actor_,
+                    critic_,
+                    Adam(critic_.num_params(), ao),
+                    std::mt19937_64(base::StreamSeed(o.seed, base::Stream::kMinibatches, 0)),
+                    std::vector<Eigen::Index>(static_cast<std::size_t>(N)),
+                    {},
+                    Eigen::MatrixXd(environment.spec().obs_dim, mb),
+                    Eigen::VectorXd(mb),
+                    Eigen::VectorXd(mb),
+                    {},
+                    {},
+                    {}};
+      });
 }
 
 }  // namespace rkhs::search

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "experiments/kind_run.hpp"
+#include "policy/cartpole_target.hpp"
 #include "testing/errors.hpp"
 #include "testing/metrics_csv.hpp"
 #include "testing/temp_dir.hpp"
@@ -20,6 +21,7 @@
 #include "rkhs/base/transitions.hpp"
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/experiments/irl_continuous_experiment.hpp"
+#include "rkhs/experiments/ppo_experiment.hpp"
 #include "rkhs/irl/demonstrations.hpp"
 #include "rkhs/policy/softmax_policy.hpp"
 #include "rkhs/reference/garnet_reference.hpp"
@@ -28,6 +30,22 @@ namespace rkhs::experiments {
 namespace {
 
 using testing::ErrorOf;
+
+// The tests that train with targets/cartpole_box2d.toml's settings take them from
+// testing::CartPoleTargetOptions; here they are checked against the committed file, key by key.
+TEST(TargetConfigs, TheCartPoleFixtureIsTheCommittedTargetConfig) {
+  toml::table config = toml::parse_file(std::string(RKHS_SOURCE_DIR) +
+                                        "/experiments/configs/targets/cartpole_box2d.toml");
+  config.erase("sweep");  // the seeds; the fixture's is 0
+  const PpoRunConfig run = ResolvePpoConfig(config);
+  EXPECT_EQ(run.env.backend, "box2d");
+  const auto& schema = policy::RkhsPpo::Options::Schema();
+  const auto committed = schema.Values(run.options);
+  const auto fixture = schema.Values(testing::CartPoleTargetOptions());
+  ASSERT_EQ(committed.size(), fixture.size());
+  for (std::size_t i = 0; i < committed.size(); ++i)
+    EXPECT_EQ(committed[i], fixture[i]) << "key " << committed[i].first;
+}
 
 TEST(ExperimentKind, AConfigWithoutAKindIsPpo) {
   const toml::table config =

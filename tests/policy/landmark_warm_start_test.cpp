@@ -22,6 +22,7 @@
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/policy/rkhs_ppo.hpp"
 #include "rkhs/rl/policy_file.hpp"
+#include "policy/cartpole_target.hpp"
 #include "testing/temp_dir.hpp"
 
 namespace rkhs::policy {
@@ -337,24 +338,10 @@ TEST(LandmarkWarmStart, PolicyInitialReadsTheFileAndRefusesWhatIsNotAnRkhsPpoPol
 // experiments/configs/targets/cartpole_box2d.toml's settings on the analytic CartPole, with the
 // replay cut to 5000 transitions and at most 600 atoms so that an iteration takes ~1 s.
 RkhsPpo::Options SolvedCartPole() {
-  RkhsPpo::Options o;
-  o.seed = 0;
+  RkhsPpo::Options o = testing::CartPoleTargetOptions();
   o.max_iterations = 25;  // solved at iteration 6 (~1 s in all)
-  o.step.rule = StepRule::kKlTarget;
-  o.step.kl_target = 0.05;
-  o.step.kl_power = 1.0;
-  o.samples.initial = 1000;
-  o.replay_batches = 0;
   o.replay_max_transitions = 5000;
-  o.kernel.type = kernels::KernelType::kGaussian;
-  o.kernel.bandwidths = Eigen::Vector4d(0.5, 0.5, 0.05, 0.5);
-  o.standardize = Standardization::kNone;
-  o.behavior_epsilon = 0.1;
-  o.policy.representation = Representation::kLandmark;
-  o.landmarks.ald_threshold = 0.05;
   o.landmarks.max_size = 600;
-  o.eval_every = 1;
-  o.eval_episodes = 100;
   return o;
 }
 

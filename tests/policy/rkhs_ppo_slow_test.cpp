@@ -9,6 +9,7 @@
 #include "rkhs/rl/environment.hpp"
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/policy/rkhs_ppo.hpp"
+#include "policy/cartpole_target.hpp"
 
 namespace rkhs::policy {
 namespace {
@@ -85,22 +86,9 @@ TEST(RkhsPpoLandmarkSlow, BoxCartPoleIsSolvedUnderTheHundredEpisodeCriterion) {
   eo.backend = "box2d";
   const auto env = envs::MakeEnvironment("cartpole", eo);
   for (std::uint64_t seed : {0, 1, 2}) {
-    RkhsPpo::Options o;
+    RkhsPpo::Options o = testing::CartPoleTargetOptions();
     o.seed = seed;
     o.max_iterations = 12;
-    o.step.rule = StepRule::kKlTarget;
-    o.step.kl_target = 0.05;
-    o.step.kl_power = 1.0;
-    o.replay_batches = 0;
-    o.replay_max_transitions = 10000;
-    o.kernel.type = kernels::KernelType::kGaussian;
-    o.kernel.bandwidths = Eigen::Vector4d(0.5, 0.5, 0.05, 0.5);
-    o.standardize = Standardization::kNone;
-    o.policy.representation = Representation::kLandmark;
-    o.landmarks.ald_threshold = 0.05;
-    o.landmarks.max_size = 1000;
-    o.eval_every = 1;
-    o.eval_episodes = 100;
     RkhsPpo ppo(o);
     const Summary s = ppo.Train(*env);
     std::printf("seed %llu: %s\n", static_cast<unsigned long long>(seed), s.BriefReport().c_str());

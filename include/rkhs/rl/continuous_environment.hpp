@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "rkhs/rl/environment.hpp"
+#include "rkhs/rl/time_limit_core.hpp"
 
 namespace rkhs::rl {
 
@@ -70,24 +71,12 @@ Eigen::VectorXd ClipAction(const Eigen::Ref<const Eigen::VectorXd>& action,
 
 /// Gymnasium's TimeLimit for a continuous environment: `truncated` on the max_episode_steps-th
 /// step since the last Reset / SetState.
-class ContinuousTimeLimit final : public ContinuousEnvironment {
+class ContinuousTimeLimit final
+    : public TimeLimitCore<ContinuousTimeLimit, ContinuousEnvironment,
+                           const Eigen::Ref<const Eigen::VectorXd>&> {
  public:
-  ContinuousTimeLimit(std::unique_ptr<ContinuousEnvironment> env, int max_episode_steps);
-  const ContinuousEnvSpec& spec() const override { return spec_; }
-  Eigen::VectorXd Reset(std::uint64_t seed) override;
-  Eigen::VectorXd Reset() override;
-  StepOutcome StepInto(const Eigen::Ref<const Eigen::VectorXd>& action,
-                       Eigen::Ref<Eigen::VectorXd> obs) override;
-  Eigen::VectorXd state() const override { return env_->state(); }
-  void SetState(const Eigen::Ref<const Eigen::VectorXd>& state) override;
-  Eigen::VectorXd Observation() const override { return env_->Observation(); }
-  std::unique_ptr<ContinuousEnvironment> Clone() const override;
-  int elapsed_steps() const { return elapsed_; }
-
- private:
-  std::unique_ptr<ContinuousEnvironment> env_;
-  ContinuousEnvSpec spec_;
-  int elapsed_ = 0;
+  ContinuousTimeLimit(std::unique_ptr<ContinuousEnvironment> env, int max_episode_steps)
+      : TimeLimitCore(std::move(env), max_episode_steps, "ContinuousTimeLimit") {}
 };
 
 }  // namespace rkhs::rl

@@ -75,6 +75,19 @@ struct StepResult {
   bool truncated = false;
 };
 
+/// The allocating Step of both environment interfaces (Environment, ContinuousEnvironment):
+/// env.StepInto(action, ...) into a fresh observation of spec().obs_dim.
+template <class Env, class Action>
+StepResult StepAllocating(Env& env, const Action& action) {
+  StepResult result;
+  result.obs.resize(env.spec().obs_dim);
+  const StepOutcome out = env.StepInto(action, result.obs);
+  result.reward = out.reward;
+  result.terminated = out.terminated;
+  result.truncated = out.truncated;
+  return result;
+}
+
 /// An episodic environment with discrete actions.
 class Environment {
  public:

@@ -275,6 +275,57 @@ class OnPolicyTrainer {
     ar.ExpectEnd();
     for (auto* cb : callbacks_) cb->OnResume(summary.iterations);
   }
+  /// The loop of an on-policy trainer, in one place: the networks from the options, then
+  /// `make_step()` (the update's own state: optimizers, generators, buffers; called once the
+  /// networks exist, so it may size itself by them), the collector, the summary and its tracker, a
+  /// resumed state when asked, and per iteration k = 1 .. total_timesteps / batch: collect a
+  /// batch with the actor, `step.Update(rec, data, k, iterations, summary)` (false: the update
+  /// was not finite, training fails with "`failure` at iteration k"), EndIteration, a checkpoint
+  /// when due; FinishSummary at the end. A checkpoint holds TransferCommon's part, then
+  /// `step.Transfer(ar, summary)` (the step's state, in one order for saving and loading).
+  template <class Summary, class MakeStep>
+  Summary RunIterations(const rl::Environment& environment, const OnPolicyOptions& o,
+                        const std::string& failure, MakeStep make_step) {
+    using Clock = std::chrono::steady_clock;
+    const auto t0 = Clock::now();
+    ActorCritic nets = MakeActorCritic(environment.spec(), o, name_);
+    actor_ = std::move(nets.actor);
+    critic_ = std::move(nets.critic);
+    auto step = make_step();
+    OnPolicyCollector collector(environment, o);
+    Summary summary;
+    summary.threshold = ReturnThreshold(o, environment.spec());
+    rl::ReturnTracker tracker(summary.threshold);
+    const SingleThreadedGemms single_threaded;  // after the collector has chosen its team
+    const std::int64_t iterations = o.total_timesteps / o.batch_size();
+
+    int k_done = 0;
+    double wall_done = 0.0;
+    auto transfer = [&](base::StateArchive& ar) {
+      TransferCommon(ar, k_done, wall_done, summary, tracker, collector,
+                     [](base::StateArchive& a, Record& r) { TransferRecord(a, r); });
+      step.Transfer(ar, summary);
+    };
+    ResumeIfAsked(summary, transfer);
+    const auto t_resumed =
+        t0 - std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(wall_done));
+
+    for (std::int64_t k = k_done + 1; k <= iterations; ++k) {
+      Record rec;
+      rec.iteration = static_cast<int>(k);
+      const OnPolicyBatch& data = collector.Collect(actor_, critic_);
+      rec.explained_variance = data.explained_variance;
+      const bool finite = step.Update(rec, data, k, iterations, summary);
+      if (EndIteration<Summary, Clock>(rec, summary, tracker, data, environment, o, t_resumed,
+                                       finite, failure))
+        break;
+      CheckpointIfDue(k, iterations, o.checkpoint_every, rec, k_done, wall_done, transfer);
+    }
+    FinishSummary(summary, tracker, o,
+                  std::chrono::duration<double>(Clock::now() - t_resumed).count());
+    return summary;
+  }
+
   /// Hands the state to the sink after iteration k when due (and k < last).
   bool CheckpointDue(std::int64_t k, std::int64_t last, int every) const {
     return checkpoint_sink_ && every > 0 && k % every == 0 && k < last;
