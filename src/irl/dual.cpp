@@ -22,6 +22,13 @@ const base::OptionSchema<DualOptions>& DualOptions::Schema() {
 
 bool DualOptions::IsValid(std::string* why) const { return Schema().Validate(*this, why); }
 
+DualOptions DualOptions::Exact(double tolerance) {
+  DualOptions o;
+  o.soft.method = tabular::SoftValueMethod::kPolicyIteration;
+  o.soft.tolerance = tolerance;
+  return o;
+}
+
 DualEvaluation EvaluateDual(const tabular::TabularMdp& mdp,
                             const Eigen::Ref<const Eigen::VectorXd>& theta,
                             const DualOptions& options, const Eigen::VectorXd* warm_start,

@@ -7,10 +7,7 @@
 namespace rkhs::irl {
 
 tabular::TabularMdp WithSoftOptimalExpert(tabular::TabularMdp mdp) {
-  DualOptions o;
-  o.soft.method = tabular::SoftValueMethod::kPolicyIteration;
-  o.soft.tolerance = 1e-13;
-  return WithSoftOptimalExpert(std::move(mdp), o);
+  return WithSoftOptimalExpert(std::move(mdp), DualOptions::Exact(1e-13));
 }
 
 tabular::TabularMdp WithSoftOptimalExpert(tabular::TabularMdp mdp, const DualOptions& o) {

@@ -248,10 +248,10 @@ PpoClip::Summary PpoClip::Train(const rl::Environment& environment) {
     // global gradient-norm clip.
     bool Update(PpoClipIteration& rec, const OnPolicyBatch& data, std::int64_t k,
                 std::int64_t iterations, Summary&) {
-      const double lr = o.anneal_lr ? (1.0 - static_cast<double>(k - 1) /
-                                                 static_cast<double>(iterations)) *
-                                          o.learning_rate
-                                    : o.learning_rate;
+      const double lr = o.anneal_lr
+                            ? (1.0 - static_cast<double>(k - 1) / static_cast<double>(iterations)) *
+                                  o.learning_rate
+                            : o.learning_rate;
       actor_opt.set_learning_rate(lr);
       critic_opt.set_learning_rate(lr);
       rec.learning_rate = lr;

@@ -442,8 +442,7 @@ Trpo::Summary Trpo::Train(const rl::Environment& environment) {
             mb_returns[j] = data.returns[i];
             mb_values[j] = data.values[i];
           }
-          rec.value_loss =
-              ValueLoss(critic, mb_obs, mb_returns, mb_values, 0.0, 1.0, &critic_grad);
+          rec.value_loss = ValueLoss(critic, mb_obs, mb_returns, mb_values, 0.0, 1.0, &critic_grad);
           if (!std::isfinite(rec.value_loss) || !critic_grad.allFinite()) {
             finite = false;
             break;

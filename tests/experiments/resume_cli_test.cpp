@@ -207,38 +207,26 @@ episodes = 4
 )");
 }
 
+// An on-policy MLP kind's config (`table` its options' table): two environments of 256 steps,
+// a checkpoint every 3 iterations, evaluations on their own grid.
+std::string OnPolicyConfig(const std::string& name, const std::string& kind,
+                           const std::string& table, int seed, const std::string& env,
+                           int total_timesteps, int eval_every, int eval_episodes) {
+  return "[experiment]\nname = \"" + name + "\"\nkind = \"" + kind +
+         "\"\nseed = " + std::to_string(seed) + "\n[env]\nname = \"" + env + "\"\n[" + table +
+         "]\nnum_envs = 2\nnum_steps = 256\ntotal_timesteps = " + std::to_string(total_timesteps) +
+         "\ncheckpoint_every = 3\neval_every = " + std::to_string(eval_every) +
+         "\neval_episodes = " + std::to_string(eval_episodes) + "\n";
+}
+
 TEST(ResumeCli, PpoClipKilledAndResumedEqualsAnUninterruptedRun) {
-  ExpectResumeIsIdentical("ppoclip", R"([experiment]
-name = "ppoclip"
-kind = "ppo-clip"
-seed = 5
-[env]
-name = "cartpole"
-[ppo_clip]
-num_envs = 2
-num_steps = 256
-total_timesteps = 20480
-checkpoint_every = 3
-eval_every = 4
-eval_episodes = 3
-)");
+  ExpectResumeIsIdentical(
+      "ppoclip", OnPolicyConfig("ppoclip", "ppo-clip", "ppo_clip", 5, "cartpole", 20480, 4, 3));
 }
 
 TEST(ResumeCli, TrpoKilledAndResumedEqualsAnUninterruptedRun) {
-  ExpectResumeIsIdentical("trpo", R"([experiment]
-name = "trpo"
-kind = "trpo"
-seed = 2
-[env]
-name = "acrobot"
-[trpo]
-num_envs = 2
-num_steps = 256
-total_timesteps = 10240
-checkpoint_every = 3
-eval_every = 5
-eval_episodes = 2
-)");
+  ExpectResumeIsIdentical("trpo",
+                          OnPolicyConfig("trpo", "trpo", "trpo", 2, "acrobot", 10240, 5, 2));
 }
 
 // Without --resume a killed run starts afresh: its temporary folder, checkpoint and all, is

@@ -19,12 +19,7 @@ namespace {
 
 using rkhs::tabular::TabularMdp;
 
-rkhs::irl::DualOptions Exact() {
-  rkhs::irl::DualOptions o;
-  o.soft.method = rkhs::tabular::SoftValueMethod::kPolicyIteration;
-  o.soft.tolerance = 1e-13;
-  return o;
-}
+rkhs::irl::DualOptions Exact() { return rkhs::irl::DualOptions::Exact(1e-13); }
 
 // A Garnet with a random positive expert occupancy, beta 0.7, optionally random features.
 TabularMdp RandomCase(int states, int features, unsigned seed) {

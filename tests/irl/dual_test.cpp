@@ -23,12 +23,7 @@ using rkhs::irl::DualOptions;
 using rkhs::irl::EvaluateDual;
 
 // G to round-off: soft policy iteration to 1e-14.
-DualOptions Exact() {
-  DualOptions o;
-  o.soft.method = rkhs::tabular::SoftValueMethod::kPolicyIteration;
-  o.soft.tolerance = 1e-14;
-  return o;
-}
+DualOptions Exact() { return DualOptions::Exact(1e-14); }
 
 // A Garnet MDP with a random positive expert occupancy and, optionally, random features.
 rkhs::tabular::TabularMdp RandomCase(int features, unsigned seed) {
@@ -91,8 +86,7 @@ TEST(Dual, GradientMatchesCentralFiniteDifferences) {
 TEST(Dual, IsInvariantToAConstantAddedToTheReward) {
   const auto mdp = RandomCase(0, 5);
   const DualEvaluation a = EvaluateDual(mdp, mdp.theta, Exact());
-  const DualEvaluation b =
-      EvaluateDual(mdp, (mdp.theta.array() + 2.5).matrix(), Exact());
+  const DualEvaluation b = EvaluateDual(mdp, (mdp.theta.array() + 2.5).matrix(), Exact());
   EXPECT_NEAR(a.dual, b.dual, 1e-12);
   EXPECT_LE((a.gradient - b.gradient).lpNorm<Eigen::Infinity>(), 1e-12);
   EXPECT_LE((a.values.policy - b.values.policy).lpNorm<Eigen::Infinity>(), 1e-12);

@@ -20,12 +20,7 @@ namespace {
 using rkhs::irl::DualEvaluation;
 using rkhs::irl::EvaluateDual;
 
-rkhs::irl::DualOptions Exact() {
-  rkhs::irl::DualOptions o;
-  o.soft.method = rkhs::tabular::SoftValueMethod::kPolicyIteration;
-  o.soft.tolerance = 1e-14;
-  return o;
-}
+rkhs::irl::DualOptions Exact() { return rkhs::irl::DualOptions::Exact(1e-14); }
 
 rkhs::tabular::TabularMdp Kakade() {
   return rkhs::irl::WithSoftOptimalExpert(rkhs::tabular::KakadeTwoStateMdp(0.9));
@@ -104,8 +99,7 @@ TEST(Hessian, DualHessianMatchesFiniteDifferencesOfTheGradient) {
         for (int k = 0; k < 4; ++k) mdp.features(i, k) = u(rng);
       mdp.theta = Eigen::VectorXd::Zero(4);
     }
-    const Eigen::VectorXd theta =
-        Eigen::VectorXd::LinSpaced(mdp.feature_dim(), -0.5, 0.8);
+    const Eigen::VectorXd theta = Eigen::VectorXd::LinSpaced(mdp.feature_dim(), -0.5, 0.8);
     const Eigen::MatrixXd hess = rkhs::irl::DualHessian(mdp, EvaluateDual(mdp, theta, Exact()));
     const double h = 1e-6;
     Eigen::MatrixXd fd(hess.rows(), hess.cols());
@@ -113,8 +107,9 @@ TEST(Hessian, DualHessianMatchesFiniteDifferencesOfTheGradient) {
       Eigen::VectorXd tp = theta, tm = theta;
       tp(k) += h;
       tm(k) -= h;
-      fd.col(k) = (EvaluateDual(mdp, tp, Exact()).gradient - EvaluateDual(mdp, tm, Exact()).gradient) /
-                  (2 * h);
+      fd.col(k) =
+          (EvaluateDual(mdp, tp, Exact()).gradient - EvaluateDual(mdp, tm, Exact()).gradient) /
+          (2 * h);
     }
     EXPECT_LE((fd - hess).norm() / hess.norm(), 1e-6) << "features " << features;
   }
@@ -132,8 +127,7 @@ TEST(Geometry, Lemma38FunctionalDirectionIsBetaHInverseGradient) {
     const Eigen::MatrixXd u = rkhs::irl::IdentifiableSubspace(mdp);
     const double g = e.gradient.norm();
     ASSERT_GT(g, 1e-2);
-    const Eigen::MatrixXd h32 =
-        rkhs::irl::IntegralFim(mdp, e.target_occupancy, e.occupancy, 32);
+    const Eigen::MatrixXd h32 = rkhs::irl::IntegralFim(mdp, e.target_occupancy, e.occupancy, 32);
     EXPECT_LE((h32 * delta / mdp.beta - e.gradient).norm() / g, 1e-12);
     // The same as beta H^{-1} grad G on the identifiable subspace.
     const Eigen::VectorXd ng = mdp.beta * rkhs::irl::SubspaceSolve(h32, u, e.gradient);
@@ -195,8 +189,8 @@ TEST(Geometry, Lemma38AndTheFunctionalDirectionHoldWithGeneralFeatures) {
     EXPECT_LE((h * delta / mdp.beta - grad).norm() / grad.norm(), 1e-12)
         << (with_constant ? "features with the constant" : "random features");
     // rho_hat as the dual defines it, rho_E exp(-r / beta) normalized, is that family.
-    Eigen::MatrixXd t = mdp.expert_occupancy.array() *
-                        (-rkhs::irl::RewardsOf(mdp, theta).array() / mdp.beta).exp();
+    Eigen::MatrixXd t =
+        mdp.expert_occupancy.array() * (-rkhs::irl::RewardsOf(mdp, theta).array() / mdp.beta).exp();
     t /= t.sum();
     EXPECT_LE((t - rho_hat).cwiseAbs().maxCoeff(), 1e-14);
   }
@@ -209,16 +203,15 @@ TEST(Geometry, Proposition34IntegralHessianStepLandsOnTheMinimizer) {
     const Eigen::VectorXd theta = Eigen::VectorXd::LinSpaced(mdp.feature_dim(), 1.0, -1.0);
     const auto star = rkhs::irl::MinimizeDualNewton(mdp, theta);
     ASSERT_TRUE(star.converged()) << star.BriefReport();
-    const Eigen::MatrixXd hbar =
-        rkhs::irl::IntegralHessian(mdp, star.theta, theta, 32, Exact());
+    const Eigen::MatrixXd hbar = rkhs::irl::IntegralHessian(mdp, star.theta, theta, 32, Exact());
     const Eigen::MatrixXd u = rkhs::irl::IdentifiableSubspace(mdp);
     const DualEvaluation e = EvaluateDual(mdp, theta, Exact());
     const Eigen::VectorXd predicted = theta - rkhs::irl::SubspaceSolve(hbar, u, e.gradient);
     ASSERT_GT((theta - star.theta).norm(), 0.1);
     EXPECT_LE((predicted - star.theta).norm() / (theta - star.theta).norm(), 1e-9);
     // The Hessian at theta alone (one Newton step) does not land there.
-    const Eigen::VectorXd newton = theta - rkhs::irl::SubspaceSolve(
-                                               rkhs::irl::DualHessian(mdp, e), u, e.gradient);
+    const Eigen::VectorXd newton =
+        theta - rkhs::irl::SubspaceSolve(rkhs::irl::DualHessian(mdp, e), u, e.gradient);
     EXPECT_GT((newton - star.theta).norm() / (theta - star.theta).norm(), 1e-4);
   }
 }

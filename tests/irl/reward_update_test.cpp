@@ -141,12 +141,7 @@ rkhs::tabular::TabularMdp GarnetCase() {
   return rkhs::irl::WithSoftOptimalExpert(mdp);
 }
 
-rkhs::irl::DualOptions Exact() {
-  rkhs::irl::DualOptions o;
-  o.soft.method = rkhs::tabular::SoftValueMethod::kPolicyIteration;
-  o.soft.tolerance = 1e-14;
-  return o;
-}
+rkhs::irl::DualOptions Exact() { return rkhs::irl::DualOptions::Exact(1e-14); }
 
 // F(theta) = E_rho[s s^T] with the score s = grad_theta log rho_theta by central differences of
 // the occupancy (independent of the analytic Jacobian).

@@ -85,9 +85,9 @@ Eigen::VectorXd LogPi(Eigen::Index n, std::uint64_t seed) {
 }
 
 // With beta = 0 the bottleneck is off and the loss prefers no noise, so the golden section ends
-// at its lower limit sigma = 1e-3 (to the search's resolution) and the fit is AIRL's at the same l2 (the l2_min VAIRL uses):
-// the logit variance s^2 <= 3e-6 moves the expected loss by ~curvature s^2 / 2, and the
-// rewards by about as much (1e-4 asserted; measured in the output).
+// at its lower limit sigma = 1e-3 (to the search's resolution) and the fit is AIRL's at the same l2
+// (the l2_min VAIRL uses): the logit variance s^2 <= 3e-6 moves the expected loss by ~curvature s^2
+// / 2, and the rewards by about as much (1e-4 asserted; measured in the output).
 TEST(Vairl, WithoutTheBottleneckItIsAirl) {
   const base::Transitions expert = Synthetic(300, 1), agent = Synthetic(300, 2, 0.8);
   const Eigen::VectorXd le = LogPi(300, 3), la = LogPi(300, 4);

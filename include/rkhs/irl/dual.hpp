@@ -29,6 +29,10 @@ struct DualOptions {
   /// occupancy.dense_max_states.
   static const base::OptionSchema<DualOptions>& Schema();
   bool IsValid(std::string* why) const;
+
+  /// G to round-off: the soft values by policy iteration to `tolerance` (sup-norm on V), the
+  /// occupancy solver's default. What the expert, Newton's G* and the tests' references use.
+  static DualOptions Exact(double tolerance = 1e-13);
 };
 
 /// Everything evaluated at one theta.

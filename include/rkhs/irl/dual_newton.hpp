@@ -36,12 +36,7 @@ struct DualNewtonOptions {
   /// Newton iterations cap. Default 100 (quadratic convergence needs ~10 from a fair start).
   int max_iterations = 100;
   /// The dual's evaluation; the soft values by policy iteration to 1e-13 (G to round-off).
-  DualOptions dual = [] {
-    DualOptions o;
-    o.soft.method = tabular::SoftValueMethod::kPolicyIteration;
-    o.soft.tolerance = 1e-13;
-    return o;
-  }();
+  DualOptions dual = DualOptions::Exact(1e-13);
   static const base::OptionSchema<DualNewtonOptions>& Schema();
   bool IsValid(std::string* why) const;
 };
