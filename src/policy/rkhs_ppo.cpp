@@ -1497,6 +1497,64 @@ void RkhsPpo::CheckInitialPolicy(const Options& o, const rl::EnvSpec& spec,
     CheckLandmarkWarmStart(o, initial, name);
 }
 
+namespace {
+
+// The initial policy of one Train call: the one given to it, or policy.initial's file (read on
+// every rank, collectively; not when resuming, as the checkpoint holds the policy), checked
+// against the options and the environment; policy() is null for the uniform start. `name` is
+// how messages call it (the config key when it came from one).
+struct InitialPolicy {
+  const SoftmaxPolicy* given = nullptr;
+  std::optional<SoftmaxPolicy> from_file;
+  std::string name;
+  const SoftmaxPolicy* policy() const { return from_file ? &*from_file : given; }
+};
+
+InitialPolicy ResolveInitialPolicy(const RkhsPpo::Options& o, const rl::EnvSpec& spec,
+                                   const SoftmaxPolicy* given, bool resuming,
+                                   const base::Comm& comm) {
+  InitialPolicy start;
+  start.given = given;
+  if (!o.initial_policy.empty()) {
+    if (given != nullptr)
+      throw Error("policy.initial = '" + o.initial_policy +
+                  "': and an initial policy given to Train (one at most)");
+    if (!resuming)
+      base::Collectively(comm, [&] {
+        start.from_file.emplace(
+            RkhsPpo::LoadInitialPolicy(o.initial_policy, o.initial_policy_hash));
+      });
+  }
+  start.name = start.from_file ? "policy.initial = '" + o.initial_policy + "'"
+                               : std::string("initial policy");
+  if (start.policy() != nullptr && resuming)
+    throw Error("initial policy: not with a resumed run (the checkpoint holds the policy)");
+  // A warm start: the initial policy's terms stay, the new steps add to them.
+  if (start.policy() != nullptr) RkhsPpo::CheckInitialPolicy(o, spec, *start.policy(), start.name);
+  return start;
+}
+
+// What a run on several ranks needs (errors every rank meets alike: the same options on every
+// rank), and a learned reward's single collector.
+void CheckTrainingShape(const RkhsPpo::Options& o, const base::Comm& comm, bool learned_reward) {
+  if (comm.size() > 1) {
+    const std::string where = "training on " + std::to_string(comm.size()) + " ranks: ";
+    if (o.policy.representation != Representation::kLandmark)
+      throw Error(where + "policy.representation = " +
+                  std::string(base::EnumName(o.policy.representation)) +
+                  ": only the landmark representation is distributed");
+    if (o.collectors < comm.size())
+      throw Error(where + "training.collectors = " + std::to_string(o.collectors) +
+                  ": needs at least one collector per rank (set training.collectors >= " +
+                  std::to_string(comm.size()) + ")");
+  }
+  if (learned_reward && o.collectors > 1)
+    throw Error("training.collectors = " + std::to_string(o.collectors) +
+                ": a learned reward rewrites the whole replay; it needs training.collectors = 1");
+}
+
+}  // namespace
+
 Summary RkhsPpo::Train(const rl::Environment& environment) { return Train(environment, nullptr); }
 
 Summary RkhsPpo::Train(const rl::Environment& environment, const SoftmaxPolicy* initial) {
@@ -1511,42 +1569,10 @@ Summary RkhsPpo::Train(const rl::Environment& environment, const SoftmaxPolicy* 
 
   static const base::SerialComm serial;
   const base::Comm& comm = comm_ != nullptr ? *comm_ : serial;
-  std::optional<SoftmaxPolicy> from_file;
-  if (!o.initial_policy.empty()) {
-    if (initial != nullptr)
-      throw Error("policy.initial = '" + o.initial_policy +
-                  "': and an initial policy given to Train (one at most)");
-    // A resumed run's checkpoint holds the policy: the file is not read. Every rank reads it
-    // (a rank that cannot is the same error on every rank).
-    if (resume_state_.empty()) {
-      base::Collectively(comm, [&] {
-        from_file.emplace(LoadInitialPolicy(o.initial_policy, o.initial_policy_hash));
-      });
-      initial = &*from_file;
-    }
-  }
-  // Messages about the initial policy name the config key when it came from one.
-  const std::string initial_name =
-      from_file ? "policy.initial = '" + o.initial_policy + "'" : std::string("initial policy");
-  if (initial != nullptr && !resume_state_.empty())
-    throw Error("initial policy: not with a resumed run (the checkpoint holds the policy)");
-  // A warm start: the initial policy's terms stay, the new steps add to them.
-  if (initial != nullptr) CheckInitialPolicy(o, spec, *initial, initial_name);
-  if (comm.size() > 1) {
-    // Errors every rank meets alike (the same options on every rank).
-    const std::string where = "training on " + std::to_string(comm.size()) + " ranks: ";
-    if (o.policy.representation != Representation::kLandmark)
-      throw Error(where + "policy.representation = " +
-                  std::string(base::EnumName(o.policy.representation)) +
-                  ": only the landmark representation is distributed");
-    if (o.collectors < comm.size())
-      throw Error(where + "training.collectors = " + std::to_string(o.collectors) +
-                  ": needs at least one collector per rank (set training.collectors >= " +
-                  std::to_string(comm.size()) + ")");
-  }
-  if (reward_ && o.collectors > 1)
-    throw Error("training.collectors = " + std::to_string(o.collectors) +
-                ": a learned reward rewrites the whole replay; it needs training.collectors = 1");
+  const InitialPolicy start = ResolveInitialPolicy(o, spec, initial, !resume_state_.empty(), comm);
+  initial = start.policy();
+  const std::string& initial_name = start.name;
+  CheckTrainingShape(o, comm, reward_ != nullptr);
   Run run(o, environment, A, comm);
   state_ = std::make_unique<State>(initial != nullptr ? *initial : SoftmaxPolicy(A, d, o.policy));
   if (initial != nullptr && o.policy.representation == Representation::kLandmark)
