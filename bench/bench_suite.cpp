@@ -3,8 +3,8 @@
 //
 //   ./build/bench/bench_suite --benchmark_out=suite.json --benchmark_out_format=json
 //   ./build/bench/bench_suite --benchmark_filter=-Scale      # skip the n >= 10^4 solver rows
-//   /usr/bin/python3 bench/report.py suite.json --markdown docs/perf/table.md \
-//       --plot docs/figures/perf_solvers.png
+//   /usr/bin/python3 bench/report.py suite.json --markdown docs/perf/table.md
+//       --plot docs/figures/perf_solvers.png      # (one line with the one above)
 //
 // Before any benchmark runs, main() measures the peaks (Eigen DGEMM at n = 4000 and a STREAM
 // triad, on 1 and 2 threads) and keeps them in statics; every row then reports the fraction of

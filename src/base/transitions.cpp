@@ -509,10 +509,10 @@ TransitionsShard ReadTransitionsCsvFilesShard(const std::string& pattern, const 
     // File f goes to the rank r with r / R <= start[f] / total < (r + 1) / R.
     for (std::size_t f = 0; f < files.size(); ++f) {
       const int owner =
-          total == 0
-              ? 0
-              : static_cast<int>(
-                    (static_cast<unsigned __int128>(start[f]) * static_cast<unsigned>(R)) / total);
+          total == 0 ? 0
+                     : static_cast<int>((__extension__ static_cast<unsigned __int128>(start[f]) *
+                                         static_cast<unsigned>(R)) /
+                                        total);
       if (owner == rank) mine.push_back(files[f]);
     }
     // Every rank knows the columns, also one without files; a rank's files match them.
@@ -596,9 +596,10 @@ TransitionsShard ReadTransitionsCsvShard(const std::string& path, const Comm& co
     };
     const std::uintmax_t span = size - begin;
     const auto nominal = [&](int r) {
-      return begin + static_cast<std::uintmax_t>(
-                         (static_cast<unsigned __int128>(span) * static_cast<unsigned>(r)) /
-                         static_cast<unsigned>(R));
+      return begin +
+             static_cast<std::uintmax_t>(
+                 (__extension__ static_cast<unsigned __int128>(span) * static_cast<unsigned>(r)) /
+                 static_cast<unsigned>(R));
     };
     lo = line_start_at_or_after(nominal(rank));
     hi = line_start_at_or_after(nominal(rank + 1));

@@ -8,6 +8,7 @@
 #include "rkhs/base/columns.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
+#include "rkhs/experiments/option_json.hpp"
 #include "rkhs/policy/softmax_policy.hpp"
 
 namespace rkhs::experiments {
@@ -75,7 +76,7 @@ double ChainMirrorDescentOptions::Lambda(int n) const {
   return lambda_scale * std::pow(nn, -0.5) * std::abs(std::log(nn));
 }
 
-namespace {
+namespace chain_mirror_descent_kind {
 
 constexpr const char* kKind = "chain-mirror-descent";
 using Clock = std::chrono::steady_clock;
@@ -144,10 +145,6 @@ const base::ColumnTable<Row>& Columns() {
       Seconds<Row>("reference_seconds", [](const Row& r) { return r.ref_s; }),
   });
   return table;
-}
-
-nlohmann::json NullIfNan(double v) {
-  return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json();
 }
 
 nlohmann::json Execute(const Run<ChainMirrorDescentOptions>& run, const fs::path& run_dir) {
@@ -286,10 +283,10 @@ nlohmann::json Execute(const Run<ChainMirrorDescentOptions>& run, const fs::path
   j["total_samples"] = total;
   j["iterations_linf_below_step"] = below;
   j["error_term"] = sum_step > 0 ? sum_err / sum_step : NAN;  // sum 2 D_k eps_k / sum D_k
-  j["min_value_gap"] = NullIfNan(min_gap);
-  j["final_value_gap"] = NullIfNan(rows.back().value_gap);
+  j["min_value_gap"] = NumberOrNull(min_gap);
+  j["final_value_gap"] = NumberOrNull(rows.back().value_gap);
   j["final_policy_rkhs_norm"] = rows.back().norm;
-  j["final_q_linf_error"] = NullIfNan(rows.back().linf);
+  j["final_q_linf_error"] = NumberOrNull(rows.back().linf);
   j["v_star_mean"] = v_star.mean();
   j["run_seconds"] = SecondsSince(t_start);
   j["final_mean_return"] = nullptr;  // not a return-based experiment
@@ -298,17 +295,17 @@ nlohmann::json Execute(const Run<ChainMirrorDescentOptions>& run, const fs::path
   return j;
 }
 
-}  // namespace
+}  // namespace chain_mirror_descent_kind
 
 ExperimentKind ChainMirrorDescentExperimentKind() {
   return MakeKind(KindSpec<ChainMirrorDescentOptions>{
-      kKind,
+      chain_mirror_descent_kind::kKind,
       "RKHS-PPO's mirror descent on the 1-D chain with Q^pi_k known exactly: "
       "||Q^pi_k - Q_hat_k||_inf against Delta_k, ||f_k||_H, ||Q_hat_k||_H (seed 004)",
       EnvUse::kNone,
       "Every key of a chain-mirror-descent config at its default, with its meaning. A [sweep]\n"
       "table maps keys to lists, e.g. \"schedule.power\" = [0.2, 0.5, 1.5], seed = [0, 1, 2].",
-      Execute,
+      chain_mirror_descent_kind::Execute,
       nullptr});
 }
 

@@ -113,7 +113,7 @@ bool FitQRunOptions::IsValid(std::string* why) const {
   return true;
 }
 
-namespace {
+namespace fit_q_kind {
 
 using Options = FitQRunOptions;
 
@@ -178,10 +178,10 @@ void CheckRanks(const Run<Options>& run, int ranks) {
                 "with krr.solver = \"gmres\", \"bicgstab\" or \"kgd\"");
 }
 
-}  // namespace
+}  // namespace fit_q_kind
 
 ExperimentKind FitQExperimentKind() {
-  return MakeKind(KindSpec<Options>{
+  return MakeKind(KindSpec<fit_q_kind::Options>{
       "fit-q",
       "fixed-point KRR for Q^pi on a transitions file, as `rkhs fit-q` (also under mpirun): "
       "fit.json with beta and q_hat",
@@ -189,7 +189,8 @@ ExperimentKind FitQExperimentKind() {
       "Every key of a fit-q config at its default, with its meaning: `rkhs fit-q`'s flags as a\n"
       "config (fit.json in the run folder is its --output). A [sweep] table maps keys to lists,\n"
       "e.g. \"krr.lambda\" = [1e-4, 1e-3].",
-      Execute, nullptr, Preflight, ExecuteOn, CheckRanks});
+      fit_q_kind::Execute, nullptr, fit_q_kind::Preflight, fit_q_kind::ExecuteOn,
+      fit_q_kind::CheckRanks});
 }
 
 }  // namespace rkhs::experiments

@@ -10,6 +10,7 @@
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/input_file.hpp"
 #include "rkhs/envs/registry.hpp"
+#include "rkhs/experiments/option_json.hpp"
 #include "rkhs/irl/demonstrations.hpp"
 #include "rkhs/policy/training_callbacks.hpp"
 
@@ -88,7 +89,7 @@ base::ColumnTable<irl::IrlIteration> IrlContinuousMetricsTable(double expert_ret
   });
 }
 
-namespace {
+namespace irl_continuous_kind {
 
 constexpr const char* kKind = "irl-continuous";
 
@@ -154,18 +155,15 @@ nlohmann::json Execute(const Run<Options>& run, const fs::path& run_dir) {
   base::WriteRecordsCsv((run_dir / "metrics.csv").string(),
                         IrlContinuousMetricsTable(expert_return, random_return), irl.iterations());
 
-  auto json_or_null = [](double v) {
-    return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json();
-  };
   nlohmann::json j;
-  j["final_mean_return"] = json_or_null(s.final_mean_return);
+  j["final_mean_return"] = NumberOrNull(s.final_mean_return);
   double final_eval = std::nan("");
   for (auto it = s.iterations.rbegin(); it != s.iterations.rend(); ++it)
     if (std::isfinite(it->eval_return)) {
       final_eval = it->eval_return;
       break;
     }
-  j["final_eval_return"] = json_or_null(final_eval);
+  j["final_eval_return"] = NumberOrNull(final_eval);
   j["expert_return"] = expert_return;
   j["random_return"] = random_return;
   // Fraction of the expert's return: R / R_E for positive returns (CartPole); for negative
@@ -178,7 +176,7 @@ nlohmann::json Execute(const Run<Options>& run, const fs::path& run_dir) {
   j["fraction_of_expert"] = fraction(s.final_mean_return);
   j["eval_fraction_of_expert"] = fraction(final_eval);
   j["normalized_return"] =
-      json_or_null((s.final_mean_return - random_return) / (expert_return - random_return));
+      NumberOrNull((s.final_mean_return - random_return) / (expert_return - random_return));
   j["demo_episodes"] = demos.episode_returns.size();
   j["demo_transitions"] = demos.data.size();
   j["steps_to_threshold"] =
@@ -197,24 +195,26 @@ nlohmann::json Execute(const Run<Options>& run, const fs::path& run_dir) {
   return j;
 }
 
-}  // namespace
+}  // namespace irl_continuous_kind
 
 ExperimentKind IrlContinuousExperimentKind() {
-  return MakeKind(KindSpec<Options>{
-      kKind,
+  return MakeKind(KindSpec<irl_continuous_kind::Options>{
+      irl_continuous_kind::kKind,
       "continuous inverse RL: kernel discriminator, functional / GAIL / AIRL / FAIRL reward "
       "updates, RKHS-PPO policy steps (seeds 000, 001)",
       EnvUse::kRequired,
       "Every key of an irl-continuous config at its default, with its meaning. A [sweep] table\n"
       "maps keys to lists, e.g. \"irl.update\" = [\"functional\", \"gail\", \"airl\", \"fairl\"].",
-      Execute,
-      [](Run<Options>& run) {
+      irl_continuous_kind::Execute,
+      [](Run<irl_continuous_kind::Options>& run) {
         // The IRL's policy starts from the uniform one (a warm start is not part of its loop).
         if (!run.options.ppo.initial_policy.empty())
           throw Error("config key 'policy.initial' = '" + run.options.ppo.initial_policy +
                       "': not read by kind irl-continuous (its policy starts uniform)");
       },
-      [](const Run<Options>& run) { CheckDemos(run.options.demos_path); }});
+      [](const Run<irl_continuous_kind::Options>& run) {
+        irl_continuous_kind::CheckDemos(run.options.demos_path);
+      }});
 }
 
 }  // namespace rkhs::experiments

@@ -50,7 +50,7 @@ tabular::InstanceOptions IrlTabularOptions::Instance() const {
   return i;
 }
 
-namespace {
+namespace irl_kind {
 
 constexpr const char* kKind = "irl-tabular";
 
@@ -122,17 +122,17 @@ nlohmann::json Execute(const Run<IrlTabularOptions>& run, const fs::path& run_di
   return j;
 }
 
-}  // namespace
+}  // namespace irl_kind
 
 ExperimentKind IrlTabularExperimentKind() {
   return MakeKind(KindSpec<IrlTabularOptions>{
-      kKind,
+      irl_kind::kKind,
       "tabular MaxEnt IRL: functional / vanilla / natural / natural-occupancy / trust-region reward "
       "updates, G - G* per iteration (seed 000)",
       EnvUse::kNone,
       "Every key of an irl-tabular config at its default, with its meaning. A [sweep] table\n"
       "maps keys to lists, e.g. \"update.rule\" = [\"functional\", \"vanilla\"].",
-      Execute,
+      irl_kind::Execute,
       nullptr});
 }
 

@@ -7,20 +7,20 @@
 namespace rkhs::experiments {
 namespace fs = std::filesystem;
 
-namespace {
+namespace itrpo_kind {
 constexpr const char* kSection = "itrpo";
-}  // namespace
+}  // namespace itrpo_kind
 
 const base::OptionSchema<ItrpoRunOptions>& ItrpoRunOptions::Schema() {
-  static const auto schema = on_policy_kind::Schema<ItrpoRunOptions>(kSection);
+  static const auto schema = on_policy_kind::Schema<ItrpoRunOptions>(itrpo_kind::kSection);
   return schema;
 }
 
 bool ItrpoRunOptions::IsValid(std::string* why) const {
-  return on_policy_kind::IsValid(*this, kSection, why);
+  return on_policy_kind::IsValid(*this, itrpo_kind::kSection, why);
 }
 
-namespace {
+namespace itrpo_kind {
 
 using Options = ItrpoRunOptions;
 
@@ -43,8 +43,8 @@ const KindSpec<Options>& Spec() {
   return spec;
 }
 
-}  // namespace
+}  // namespace itrpo_kind
 
-ExperimentKind ItrpoExperimentKind() { return MakeKind(Spec()); }
+ExperimentKind ItrpoExperimentKind() { return MakeKind(itrpo_kind::Spec()); }
 
 }  // namespace rkhs::experiments

@@ -9,6 +9,7 @@
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
 #include "rkhs/envs/continuous_registry.hpp"
+#include "rkhs/experiments/option_json.hpp"
 #include "rkhs/experiments/runner.hpp"
 #include "rkhs/rl/callbacks.hpp"
 
@@ -38,9 +39,8 @@ const base::OptionSchema<MotoRunOptions>& MotoRunOptions::Schema() {
   return schema;
 }
 
-namespace {
+namespace moto_kind {
 
-nlohmann::json Finite(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
 
 double ReferenceReturn(const rl::ContinuousEnvironment& env, const MotoRunOptions& o) {
   const envs::PendulumSwingUpController c(o.pendulum, o.switch_angle);
@@ -95,7 +95,7 @@ nlohmann::json Execute(const Run<MotoRunOptions>& run, const fs::path& run_dir) 
     out["dim"] = objective.dim();
   }
   out["method"] = std::string(base::EnumName(o.method));
-  out["reference_return"] = Finite(ReferenceReturn(*env, o));
+  out["reference_return"] = NumberOrNull(ReferenceReturn(*env, o));
   envs::EnvParameters parameters;
   for (const auto& [key, text] : envs::PendulumParameters::Schema().Values(o.pendulum))
     parameters[key] = text;
@@ -104,7 +104,7 @@ nlohmann::json Execute(const Run<MotoRunOptions>& run, const fs::path& run_dir) 
   return out;
 }
 
-}  // namespace
+}  // namespace moto_kind
 
 ExperimentKind MotoExperimentKind() {
   return MakeKind(KindSpec<MotoRunOptions>{
@@ -114,7 +114,7 @@ ExperimentKind MotoExperimentKind() {
       EnvUse::kNone,
       "Every key of a moto config at its default, with its meaning. A [sweep] table maps keys\n"
       "to lists, e.g. seed = [0, 1, 2] or method.name = [\"moto\", \"reps\", \"more\"].",
-      Execute, nullptr});
+      moto_kind::Execute, nullptr});
 }
 
 }  // namespace rkhs::experiments

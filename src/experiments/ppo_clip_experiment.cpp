@@ -7,20 +7,20 @@
 namespace rkhs::experiments {
 namespace fs = std::filesystem;
 
-namespace {
+namespace ppo_clip_kind {
 constexpr const char* kSection = "ppo_clip";
-}  // namespace
+}  // namespace ppo_clip_kind
 
 const base::OptionSchema<PpoClipRunOptions>& PpoClipRunOptions::Schema() {
-  static const auto schema = on_policy_kind::Schema<PpoClipRunOptions>(kSection);
+  static const auto schema = on_policy_kind::Schema<PpoClipRunOptions>(ppo_clip_kind::kSection);
   return schema;
 }
 
 bool PpoClipRunOptions::IsValid(std::string* why) const {
-  return on_policy_kind::IsValid(*this, kSection, why);
+  return on_policy_kind::IsValid(*this, ppo_clip_kind::kSection, why);
 }
 
-namespace {
+namespace ppo_clip_kind {
 
 using Options = PpoClipRunOptions;
 
@@ -41,8 +41,8 @@ const KindSpec<Options>& Spec() {
   return spec;
 }
 
-}  // namespace
+}  // namespace ppo_clip_kind
 
-ExperimentKind PpoClipExperimentKind() { return MakeKind(Spec()); }
+ExperimentKind PpoClipExperimentKind() { return MakeKind(ppo_clip_kind::Spec()); }
 
 }  // namespace rkhs::experiments

@@ -19,7 +19,7 @@
 
 namespace rkhs::experiments {
 namespace fs = std::filesystem;
-namespace {
+namespace ppo_kind {
 
 using policy::RkhsPpo;
 using Options = RkhsPpo::Options;
@@ -177,12 +177,14 @@ const KindSpec<Options>& Spec() {
   return spec;
 }
 
-}  // namespace
+}  // namespace ppo_kind
 
-PpoRunConfig ResolvePpoConfig(const toml::table& config) { return ResolveRun(Spec(), config); }
+PpoRunConfig ResolvePpoConfig(const toml::table& config) {
+  return ResolveRun(ppo_kind::Spec(), config);
+}
 
 ExperimentDriver PpoExperimentDriver() { return PpoExperimentKind().driver; }
 
-ExperimentKind PpoExperimentKind() { return MakeKind(Spec()); }
+ExperimentKind PpoExperimentKind() { return MakeKind(ppo_kind::Spec()); }
 
 }  // namespace rkhs::experiments

@@ -127,7 +127,7 @@ double SampleComplexityOptions::TheorySlope(int dim, double q_smoothness) const 
   return -s / (2.0 * s + dim);
 }
 
-namespace {
+namespace sample_complexity_kind {
 
 constexpr const char* kKind = "sample-complexity";
 
@@ -307,17 +307,17 @@ nlohmann::json Execute(const Run<SampleComplexityOptions>& run, const fs::path& 
   return j;
 }
 
-}  // namespace
+}  // namespace sample_complexity_kind
 
 ExperimentKind SampleComplexityExperimentKind() {
   return MakeKind(KindSpec<SampleComplexityOptions>{
-      kKind,
+      sample_complexity_kind::kKind,
       "fixed-point KRR and kernel GD on a reference problem with known Q^pi: L2 and "
       "L-infinity errors at one n (seed 004's sample-complexity rates)",
       EnvUse::kNone,
       "Every key of a sample-complexity config at its default, with its meaning. A [sweep]\n"
       "table maps keys to lists, e.g. \"sample.n\" = [128, 256, 512], seed = [0, 1, 2].",
-      Execute,
+      sample_complexity_kind::Execute,
       nullptr});
 }
 

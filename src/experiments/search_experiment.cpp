@@ -10,6 +10,7 @@
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
 #include "rkhs/envs/registry.hpp"
+#include "rkhs/experiments/option_json.hpp"
 #include "rkhs/search/implicit_trust_vi.hpp"
 #include "rkhs/search/improvement_bounds.hpp"
 
@@ -91,9 +92,8 @@ bool ImplicitViRunOptions::IsValid(std::string* why) const {
   return Schema().Validate(*this, why);  // the nested [mdp] rules included
 }
 
-namespace {
+namespace search_kind {
 
-nlohmann::json Finite(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
 
 // ---- reps / more -----------------------------------------------------------------------------
 
@@ -148,14 +148,14 @@ nlohmann::json ExecuteSearch(const Run<SearchRunOptions>& run, const fs::path& r
   out["objective"] = std::string(base::EnumName(o.objective));
   out["dim"] = objective->dim();
   out["evaluations"] = s.iterations.empty() ? 0 : s.iterations.back().evaluations;
-  out["final_objective"] = Finite(s.final_objective);
-  out["final_distance"] = Finite(s.final_distance);
+  out["final_objective"] = NumberOrNull(s.final_objective);
+  out["final_distance"] = NumberOrNull(s.final_distance);
   out["iterations_to_target"] =
       s.iterations_to_target ? nlohmann::json(*s.iterations_to_target) : nlohmann::json();
   out["evaluations_to_target"] =
       s.evaluations_to_target ? nlohmann::json(*s.evaluations_to_target) : nlohmann::json();
   out["target_distance"] = so.target_distance;
-  out["target_return"] = Finite(so.target_return);
+  out["target_return"] = NumberOrNull(so.target_return);
   if (env) {
     out["env"] = run.env_name;
     out["backend"] = run.env.backend;
@@ -346,29 +346,29 @@ ExperimentKind GarnetKind(const std::string& kind, const char* description,
                               nullptr});
 }
 
-}  // namespace
+}  // namespace search_kind
 
 ExperimentKind RepsExperimentKind() {
-  return SearchKind(search::SearchAlgorithm::kReps,
+  return search_kind::SearchKind(search::SearchAlgorithm::kReps,
                     "episodic REPS with a Gaussian search distribution, dual by NLopt (seed 003)");
 }
 ExperimentKind MoreExperimentKind() {
-  return SearchKind(search::SearchAlgorithm::kMore,
+  return search_kind::SearchKind(search::SearchAlgorithm::kMore,
                     "episodic MORE: quadratic surrogate, (eta, omega) dual by NLopt (seed 003)");
 }
 ExperimentKind ImprovementBoundsExperimentKind() {
-  return GarnetKind<BoundsRunOptions>(
+  return search_kind::GarnetKind<BoundsRunOptions>(
       "improvement-bounds",
       "CPI / USPI / TRPO / CPO improvement lower bounds vs the true improvement on random "
       "policy pairs of a Garnet MDP, and CPI's guarantee for its conservative step (seed 003)",
-      ExecuteBounds);
+      search_kind::ExecuteBounds);
 }
 ExperimentKind ImplicitTrustViExperimentKind() {
-  return GarnetKind<ImplicitViRunOptions>(
+  return search_kind::GarnetKind<ImplicitViRunOptions>(
       "implicit-trust-vi",
       "implicit trust-region VI (BRAC-VI, its trust-region form, the soft-optimal limit) on "
       "offline tabular data (seed 002)",
-      ExecuteImplicitVi);
+      search_kind::ExecuteImplicitVi);
 }
 
 }  // namespace rkhs::experiments

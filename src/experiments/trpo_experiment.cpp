@@ -7,20 +7,20 @@
 namespace rkhs::experiments {
 namespace fs = std::filesystem;
 
-namespace {
+namespace trpo_kind {
 constexpr const char* kSection = "trpo";
-}  // namespace
+}  // namespace trpo_kind
 
 const base::OptionSchema<TrpoRunOptions>& TrpoRunOptions::Schema() {
-  static const auto schema = on_policy_kind::Schema<TrpoRunOptions>(kSection);
+  static const auto schema = on_policy_kind::Schema<TrpoRunOptions>(trpo_kind::kSection);
   return schema;
 }
 
 bool TrpoRunOptions::IsValid(std::string* why) const {
-  return on_policy_kind::IsValid(*this, kSection, why);
+  return on_policy_kind::IsValid(*this, trpo_kind::kSection, why);
 }
 
-namespace {
+namespace trpo_kind {
 
 using Options = TrpoRunOptions;
 
@@ -42,8 +42,8 @@ const KindSpec<Options>& Spec() {
   return spec;
 }
 
-}  // namespace
+}  // namespace trpo_kind
 
-ExperimentKind TrpoExperimentKind() { return MakeKind(Spec()); }
+ExperimentKind TrpoExperimentKind() { return MakeKind(trpo_kind::Spec()); }
 
 }  // namespace rkhs::experiments

@@ -7,6 +7,7 @@
 #include <optional>
 #include <utility>
 
+#include "logistic.hpp"
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
 #include "rkhs/rl/stochastic_policy.hpp"
@@ -14,7 +15,8 @@
 namespace rkhs::irl {
 namespace {
 
-double Softplus(double z) { return z > 0 ? z + std::log1p(std::exp(-z)) : std::log1p(std::exp(z)); }
+using internal::Sigmoid;
+using internal::Softplus;
 
 // Terms of a functional-update expansion below this weight (relative to the largest
 // coefficient) are dropped: (1 - eps)^k decays geometrically and they no longer matter.
@@ -71,10 +73,6 @@ struct GaussHermite {
 const GaussHermite& Hermite16() {
   static const GaussHermite gh(16);
   return gh;
-}
-
-double Sigmoid(double z) {
-  return z >= 0 ? 1.0 / (1.0 + std::exp(-z)) : std::exp(z) / (1.0 + std::exp(z));
 }
 
 // VAIRL's design: AIRL's X = [psi, gamma (1 - done) psi' - psi, 1], the state features at s and s',

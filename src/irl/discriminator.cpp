@@ -10,16 +10,14 @@
 #include <random>
 
 #include "rkhs/base/error.hpp"
+#include "logistic.hpp"
 #include "rkhs/base/random.hpp"
 
 namespace rkhs::irl {
 namespace {
 
-// log(1 + exp(z)) without overflow.
-double Softplus(double z) { return z > 0 ? z + std::log1p(std::exp(-z)) : std::log1p(std::exp(z)); }
-double Sigmoid(double z) {
-  return z >= 0 ? 1.0 / (1.0 + std::exp(-z)) : std::exp(z) / (1.0 + std::exp(z));
-}
+using internal::Sigmoid;
+using internal::Softplus;
 
 // c_i = 1 / (2 n_class(i)) over the rows with these labels.
 Eigen::VectorXd ClassWeights(const Eigen::Ref<const Eigen::VectorXd>& y) {

@@ -26,7 +26,6 @@ namespace rkhs::policy {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 double SecondsSince(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
@@ -1580,7 +1579,9 @@ Summary RkhsPpo::Train(const rl::Environment& environment, const SoftmaxPolicy* 
 
   Summary summary;
   summary.threshold =
-      !std::isnan(o.return_threshold) ? o.return_threshold : spec.reward_threshold.value_or(kNaN);
+      !std::isnan(o.return_threshold)
+          ? o.return_threshold
+          : spec.reward_threshold.value_or(std::numeric_limits<double>::quiet_NaN());
   rl::ReturnTracker returns(summary.threshold);
   double eval_total = 0.0;
 

@@ -29,7 +29,6 @@ using kernels::StateActionKernel;
 constexpr Eigen::Index kRowChunk = 256;
 constexpr Eigen::Index kColChunk = 2048;
 constexpr Eigen::Index kParallelEntries = Eigen::Index{1} << 17;
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 bool SameKernel(const KernelParams& a, const KernelParams& b) {
   return a.type == b.type && a.bandwidth == b.bandwidth &&
@@ -534,7 +533,7 @@ PolicyStepReport SoftmaxPolicy::AddStep(const kernels::KernelExpansion& q, doubl
       const double pp = (alpha.array() * (impl_->K_dd * alpha).array()).sum();
       report.rkhs_error = std::sqrt(std::max(0.0, hh - 2.0 * cross + pp));
     } else {
-      report.rkhs_error = kNaN;
+      report.rkhs_error = std::numeric_limits<double>::quiet_NaN();
     }
     dict.W += alpha;
     impl_->norm_sq = (dict.W.array() * (impl_->K_dd * dict.W).array()).sum();

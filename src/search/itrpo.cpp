@@ -88,13 +88,6 @@ double CriticLossFromOutputs(const Eigen::MatrixXd& q, const Eigen::Ref<const Ei
   return loss;
 }
 
-std::vector<int> NetworkSizes(int in, int width, int layers, int out) {
-  std::vector<int> sizes{in};
-  for (int l = 0; l < layers; ++l) sizes.push_back(width);
-  sizes.push_back(out);
-  return sizes;
-}
-
 }  // namespace
 
 Eigen::MatrixXd ItrpoActorOptimum(const Eigen::Ref<const Eigen::MatrixXd>& q,
@@ -357,7 +350,7 @@ Itrpo::Summary Itrpo::Train(const rl::Environment& environment) {
     throw Error("itrpo: environment '" + spec.name + "' has " + std::to_string(spec.obs_dim) +
                 " observations and " + std::to_string(spec.num_actions) + " actions");
   const int d = spec.obs_dim, A = spec.num_actions;
-  const std::vector<int> sizes = NetworkSizes(d, o.hidden_width, o.hidden_layers, A);
+  const std::vector<int> sizes = Mlp::Sizes(d, o.hidden_width, o.hidden_layers, A);
   std::mt19937_64 init_rng(base::StreamSeed(o.seed, base::Stream::kNetworkInit, 0));
   actor_ = Mlp(sizes);
   actor_.Initialize(std::sqrt(2.0), 0.01, init_rng);

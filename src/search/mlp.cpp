@@ -6,6 +6,13 @@
 
 namespace rkhs::search {
 
+std::vector<int> Mlp::Sizes(int in, int width, int layers, int out) {
+  std::vector<int> sizes{in};
+  for (int l = 0; l < layers; ++l) sizes.push_back(width);
+  sizes.push_back(out);
+  return sizes;
+}
+
 Mlp::Mlp(std::vector<int> sizes) : sizes_(std::move(sizes)) {
   if (sizes_.size() < 2) throw Error("mlp sizes: need at least {inputs, outputs}");
   for (std::size_t l = 0; l < sizes_.size(); ++l)

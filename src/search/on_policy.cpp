@@ -58,13 +58,6 @@ const base::OptionSchema<OnPolicyOptions>& OnPolicyOptions::Schema() {
 
 namespace {
 
-std::vector<int> NetworkSizes(int in, int width, int layers, int out) {
-  std::vector<int> sizes{in};
-  for (int l = 0; l < layers; ++l) sizes.push_back(width);
-  sizes.push_back(out);
-  return sizes;
-}
-
 double Variance(const Eigen::VectorXd& x) {
   return x.size() ? (x.array() - x.mean()).square().mean() : 0.0;
 }
@@ -78,8 +71,8 @@ ActorCritic MakeActorCritic(const rl::EnvSpec& spec, const OnPolicyOptions& o,
                 " observations and " + std::to_string(spec.num_actions) + " actions");
   std::mt19937_64 init_rng(base::StreamSeed(o.seed, base::Stream::kNetworkInit, 0));
   ActorCritic nets{
-      Mlp(NetworkSizes(spec.obs_dim, o.hidden_width, o.hidden_layers, spec.num_actions)),
-      Mlp(NetworkSizes(spec.obs_dim, o.hidden_width, o.hidden_layers, 1))};
+      Mlp(Mlp::Sizes(spec.obs_dim, o.hidden_width, o.hidden_layers, spec.num_actions)),
+      Mlp(Mlp::Sizes(spec.obs_dim, o.hidden_width, o.hidden_layers, 1))};
   nets.actor.Initialize(std::sqrt(2.0), 0.01, init_rng);
   nets.critic.Initialize(std::sqrt(2.0), 1.0, init_rng);
   return nets;

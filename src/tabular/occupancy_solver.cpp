@@ -27,7 +27,11 @@ Eigen::Index Find(const Eigen::SparseMatrix<double>& m, Eigen::Index row, Eigen:
   return it - m.innerIndexPtr();
 }
 
-// Eigen's UMFPACK wrapper with the transposed solve (UMFPACK_At) on the same factorization.
+}  // namespace
+
+// Eigen's UMFPACK wrapper with the transposed solve (UMFPACK_At) on the same factorization; a
+// name of this file's own rather than an anonymous one, because OccupancySolver::Impl holds one.
+namespace occupancy_solver_internal {
 class Umfpack : public Eigen::UmfPackLU<Eigen::SparseMatrix<double>> {
  public:
   bool SolveTransposed(const Eigen::VectorXd& b, Eigen::VectorXd& x) const {
@@ -40,13 +44,13 @@ class Umfpack : public Eigen::UmfPackLU<Eigen::SparseMatrix<double>> {
   }
 };
 
-}  // namespace
+}  // namespace occupancy_solver_internal
 
 struct OccupancySolver::Impl {
   Eigen::SparseMatrix<double> m;       // I - gamma P_pi^T, column-major, fixed pattern
   std::vector<Eigen::Index> entry;     // value index in m of each nonzero of P (row-major order)
   std::vector<Eigen::Index> diagonal;  // value index of m(s, s)
-  Umfpack lu;
+  occupancy_solver_internal::Umfpack lu;
   Eigen::MatrixXd policy;  // the policy of the current factorization (empty: none)
 };
 

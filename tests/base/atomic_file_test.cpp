@@ -20,7 +20,7 @@
 #include "testing/temp_dir.hpp"
 
 namespace rkhs {
-namespace {
+namespace atomic_file_test {
 
 namespace fs = std::filesystem;
 using testing::ErrorOf;
@@ -144,5 +144,5 @@ TEST(AtomicFile, AThrowingWriterLeavesNothing) {
   EXPECT_EQ(EntriesBesides(dir.path(), {}), 0);
 }
 
-}  // namespace
+}  // namespace atomic_file_test
 }  // namespace rkhs

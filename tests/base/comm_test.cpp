@@ -16,7 +16,7 @@
 #include "testing/temp_dir.hpp"
 
 namespace rkhs::base {
-namespace {
+namespace comm_test {
 
 // Sums in rank order, the same on every rank; max, broadcast and gathers of uneven sizes.
 TEST(InProcessGroup, CollectivesGiveEveryRankTheSameResults) {
@@ -262,5 +262,5 @@ TEST(WorldComm, IsOneRankWithoutMpirunAndRefusesSeveralRanksWithoutMpi) {
   unsetenv("OMPI_COMM_WORLD_SIZE");
 }
 
-}  // namespace
+}  // namespace comm_test
 }  // namespace rkhs::base

@@ -13,7 +13,7 @@
 #include "testing/temp_dir.hpp"
 
 namespace rkhs {
-namespace {
+namespace input_file_test {
 
 using testing::ErrorOf;
 
@@ -56,5 +56,5 @@ TEST(InputFile, JsonDepthIsBoundedAndStringsDoNotCount) {
   EXPECT_THROW(base::CheckJsonDepth(std::string(60000, '{'), "c"), Error);
 }
 
-}  // namespace
+}  // namespace input_file_test
 }  // namespace rkhs

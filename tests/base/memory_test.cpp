@@ -14,7 +14,7 @@
 #include "testing/address_space_limit.hpp"
 
 namespace rkhs::base {
-namespace {
+namespace memory_test {
 
 TEST(AdviseHugePages, KeepsTheContentsOfATouchedBuffer) {
   // 9 MiB + 3 doubles, offset by one double: the advised part is strictly inside the buffer.
@@ -37,12 +37,12 @@ TEST(AdviseHugePages, IsANoOpOnSmallAndNullRanges) {
   for (char c : small) ASSERT_EQ(c, 'x');
 }
 
-}  // namespace
+}  // namespace memory_test
 }  // namespace rkhs::base
 
 // Issue 33, item 6: work is refused by its memory estimate before allocating.
 namespace rkhs {
-namespace {
+namespace memory_test {
 
 TEST(CheckMemory, RefusesAnEstimateAboveWhatIsAvailable) {
   EXPECT_NO_THROW(base::CheckMemory(1e9, "small", 2'000'000'000));
@@ -65,5 +65,5 @@ TEST(CheckMemory, TheAddressSpaceLimitCounts) {
   EXPECT_THROW(base::CheckMemory(4e9, "four gigabytes"), Error);
 }
 
-}  // namespace
+}  // namespace memory_test
 }  // namespace rkhs

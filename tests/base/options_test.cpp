@@ -8,7 +8,7 @@
 #include <cmath>
 
 namespace rkhs::base {
-namespace {
+namespace options_test {
 
 enum class Color { kRed, kDarkBlue };
 constexpr auto EnumNamesOf(Color) {
@@ -151,5 +151,5 @@ TEST(OptionSchema, ValidateReportsTheFirstBrokenRuleWithTheFullKey) {
   EXPECT_EQ(why, "low, high: need low < high");
 }
 
-}  // namespace
+}  // namespace options_test
 }  // namespace rkhs::base

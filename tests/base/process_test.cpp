@@ -10,7 +10,7 @@
 #include "testing/temp_dir.hpp"
 
 namespace rkhs {
-namespace {
+namespace process_test {
 
 TEST(Process, ArgumentsReachTheProgramVerbatim) {
   testing::TempDir dir("process");
@@ -35,5 +35,5 @@ TEST(Process, ExitStatusSignalAndMissingProgram) {
   EXPECT_EQ(base::ProgramOutput({"printf", "abcdef"}, 3).value_or("?"), "abc");
 }
 
-}  // namespace
+}  // namespace process_test
 }  // namespace rkhs

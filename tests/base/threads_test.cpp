@@ -11,7 +11,7 @@
 #include "rkhs/base/threads.hpp"
 
 namespace rkhs::base {
-namespace {
+namespace threads_test {
 
 // The team size of a region as the libraries start one: num_threads(Threads()).
 int TeamSize() {
@@ -104,5 +104,5 @@ TEST_F(BaseThreads, RefusesCountsOutsideTheBoundsNamingThem) {
   EXPECT_EQ(ThreadsSetting(), 0);
 }
 
-}  // namespace
+}  // namespace threads_test
 }  // namespace rkhs::base

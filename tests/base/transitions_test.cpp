@@ -11,7 +11,7 @@
 #include "testing/temp_dir.hpp"
 
 namespace rkhs {
-namespace {
+namespace transitions_test {
 
 class TransitionsCsv : public ::testing::Test {
  protected:
@@ -185,5 +185,5 @@ TEST(Transitions, ValidateNamesTheFieldAndIndex) {
   EXPECT_THROW(rkhs::base::Transitions{}.Validate(), Error);  // empty
 }
 
-}  // namespace
+}  // namespace transitions_test
 }  // namespace rkhs

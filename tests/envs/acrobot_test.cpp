@@ -16,7 +16,7 @@
 #include "rkhs/rl/time_limit.hpp"
 
 namespace rkhs::envs {
-namespace {
+namespace acrobot_test {
 
 constexpr double kPi = std::numbers::pi;
 
@@ -399,5 +399,5 @@ TEST(AcrobotEpisodes, ZeroTorqueIsTruncatedAtStep500AndATerminalLastStepCarriesB
   }
 }
 
-}  // namespace
+}  // namespace acrobot_test
 }  // namespace rkhs::envs

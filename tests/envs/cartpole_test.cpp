@@ -15,7 +15,7 @@
 #include "rkhs/rl/time_limit.hpp"
 
 namespace rkhs::envs {
-namespace {
+namespace cartpole_test {
 
 CartPole MakeAnalytic(EulerScheme integrator, int substeps = 1, bool wide = false) {
   CartPole::Options o;
@@ -429,5 +429,5 @@ TEST(CartPoleEpisodes, ATerminalLastStepCarriesBothFlags) {
   }
 }
 
-}  // namespace
+}  // namespace cartpole_test
 }  // namespace rkhs::envs

@@ -16,7 +16,7 @@
 #include "testing/env_conformance.hpp"
 
 namespace rkhs::envs {
-namespace {
+namespace conformance_test {
 
 using testing::EnvCase;
 using testing::EnvConformance;
@@ -204,5 +204,5 @@ TEST(EnvDeterminism, GeneratorsAreTheStandardOnes) {
   EXPECT_EQ(base::SplitMix64(0), 0xE220A8397B1DCDAFULL);
 }
 
-}  // namespace
+}  // namespace conformance_test
 }  // namespace rkhs::envs

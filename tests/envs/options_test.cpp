@@ -12,7 +12,7 @@
 #include "rkhs/envs/registry.hpp"
 
 namespace rkhs::envs {
-namespace {
+namespace options_test {
 
 template <typename O>
 std::string WhyInvalid(const O& o) {
@@ -149,5 +149,5 @@ TEST(EnvsOptions, SchemasReadBackWhatTheyWrite) {
   for (const auto& f : AcrobotParams::Schema().Fields()) EXPECT_FALSE(f.description.empty());
 }
 
-}  // namespace
+}  // namespace options_test
 }  // namespace rkhs::envs

@@ -14,7 +14,7 @@
 #include "rkhs/envs/pendulum.hpp"
 
 namespace rkhs::envs {
-namespace {
+namespace pendulum_test {
 
 constexpr double kPi = std::numbers::pi;
 
@@ -314,5 +314,5 @@ TEST(PendulumSwingUpController, SwingsUpFromTheBottomAndBalances) {
   }
 }
 
-}  // namespace
+}  // namespace pendulum_test
 }  // namespace rkhs::envs

@@ -13,7 +13,7 @@
 #include "rkhs/base/image.hpp"
 #include "rkhs/envs/render.hpp"
 
-namespace {
+namespace render_test {
 using rkhs::base::Image;
 using rkhs::base::Rgb;
 constexpr Rgb kWhite{255, 255, 255}, kBlack{0, 0, 0}, kPole{202, 152, 101}, kAxle{129, 132, 203},
@@ -223,4 +223,4 @@ TEST(Gif, DecodesBackToTheFramesItEncoded) {
   EXPECT_THROW(rkhs::base::EncodeGif({odd}, palette, 2), rkhs::Error);
 }
 
-}  // namespace
+}  // namespace render_test

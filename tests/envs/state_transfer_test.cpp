@@ -14,7 +14,7 @@
 #include "rkhs/envs/registry.hpp"
 
 namespace rkhs::envs {
-namespace {
+namespace state_transfer_test {
 
 // Every (environment, backend), with options whose steps draw from the generator where the
 // environment has such draws (Acrobot's torque noise; the bandit's rewards always do).
@@ -170,5 +170,5 @@ TEST(EnvRegistry, ResolvesIdsWithAndWithoutTheNamespace) {
   }
 }
 
-}  // namespace
+}  // namespace state_transfer_test
 }  // namespace rkhs::envs

@@ -19,7 +19,7 @@
 #include "rkhs/rl/environment.hpp"
 
 namespace rkhs::envs {
-namespace {
+namespace toy_environment_test {
 
 
 // The toy's parameters: the environment owns their keys, defaults and rules.
@@ -159,5 +159,5 @@ TEST(ToyEnvironment, IsInTheRegistryTheConformanceSuiteIterates) {
   EXPECT_TRUE(found);
 }
 
-}  // namespace
+}  // namespace toy_environment_test
 }  // namespace rkhs::envs

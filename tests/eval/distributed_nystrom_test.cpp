@@ -22,7 +22,7 @@
 #include "testing/temp_dir.hpp"
 
 namespace rkhs::eval {
-namespace {
+namespace distributed_nystrom_test {
 
 // n transitions of a 2-d state and 3 actions, with both next-action columns (na and pi): more
 // than one feature chunk (1024 rows) per action, so chunks straddle the ranks' ranges.
@@ -242,5 +242,5 @@ TEST(DistributedNystrom, RefusesSolversThatAreNotDistributedByName) {
   }
 }
 
-}  // namespace
+}  // namespace distributed_nystrom_test
 }  // namespace rkhs::eval

@@ -24,7 +24,7 @@
 #include "testing/transitions.hpp"
 
 namespace rkhs::eval {
-namespace {
+namespace fixed_point_krr_test {
 
 using kernels::Kernel;
 using kernels::KernelParams;
@@ -1539,5 +1539,5 @@ TEST(SolveReport, EveryTerminationIsReachedByEverySolverWhereItCanOccur) {
   }
 }
 
-}  // namespace
+}  // namespace fixed_point_krr_test
 }  // namespace rkhs::eval

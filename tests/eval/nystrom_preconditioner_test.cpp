@@ -18,7 +18,7 @@
 #include "testing/spectra.hpp"
 
 namespace rkhs::eval {
-namespace {
+namespace nystrom_preconditioner_test {
 
 using kernels::KernelType;
 using kernels::StateActionKernel;
@@ -273,5 +273,5 @@ TEST(NystromPreconditioner, BadOptionsNameTheField) {
   EXPECT_EQ(o.preconditioner, Preconditioner::kNystrom);
 }
 
-}  // namespace
+}  // namespace nystrom_preconditioner_test
 }  // namespace rkhs::eval

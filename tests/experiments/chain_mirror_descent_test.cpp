@@ -25,7 +25,7 @@
 #include "rkhs/reference/chain.hpp"
 
 namespace rkhs::experiments {
-namespace {
+namespace chain_mirror_descent_test {
 
 using testing::ErrorOf;
 
@@ -137,5 +137,5 @@ norm_points = 51
   EXPECT_NE(ErrorOf([&] { kind.driver.resolve(bad); }).find("chain.dim"), std::string::npos);
 }
 
-}  // namespace
+}  // namespace chain_mirror_descent_test
 }  // namespace rkhs::experiments

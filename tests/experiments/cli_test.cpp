@@ -17,7 +17,7 @@
 #include "testing/run_rkhs.hpp"
 #include "testing/temp_dir.hpp"
 
-namespace {
+namespace cli_test {
 
 using Result = rkhs::testing::CliResult;
 using rkhs::testing::RunRkhs;
@@ -331,4 +331,4 @@ TEST(Cli, IrlMalformedCasesNameTheStateAndAction) {
   }
 }
 
-}  // namespace
+}  // namespace cli_test

@@ -27,7 +27,7 @@
 #include "rkhs/reference/garnet_reference.hpp"
 
 namespace rkhs::experiments {
-namespace {
+namespace experiment_kind_test {
 
 using testing::ErrorOf;
 
@@ -135,11 +135,11 @@ iterations = 30
   EXPECT_NE(ErrorOf([&] { kind.driver.resolve(bad); }).find("sideways"), std::string::npos);
 }
 
-}  // namespace
+}  // namespace experiment_kind_test
 }  // namespace rkhs::experiments
 
 namespace rkhs::experiments {
-namespace {
+namespace experiment_kind_test {
 
 // One short ppo-clip run through its driver: the config resolves strictly (a typo'd key and a bad
 // value are named with their section), metrics.csv carries the ppo kind's columns first and one
@@ -180,11 +180,11 @@ total_timesteps = 1536
             std::string::npos);
 }
 
-}  // namespace
+}  // namespace experiment_kind_test
 }  // namespace rkhs::experiments
 
 namespace rkhs::experiments {
-namespace {
+namespace experiment_kind_test {
 
 // One sample-complexity run on a Garnet MDP with the delta kernel against an independent
 // reference: with lambda ~ 0 the tabular fixed-point KRR is the certainty-equivalence (tabular
@@ -264,11 +264,11 @@ enabled = false
   EXPECT_NE(ErrorOf([&] { kind.driver.resolve(bad); }).find("sample.n"), std::string::npos);
 }
 
-}  // namespace
+}  // namespace experiment_kind_test
 }  // namespace rkhs::experiments
 
 namespace rkhs::experiments {
-namespace {
+namespace experiment_kind_test {
 
 using testing::ErrorOf;
 
@@ -376,5 +376,5 @@ every = 0
             std::string::npos);
 }
 
-}  // namespace
+}  // namespace experiment_kind_test
 }  // namespace rkhs::experiments

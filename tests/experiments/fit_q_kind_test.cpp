@@ -21,7 +21,7 @@
 #include "rkhs/experiments/fit_q_experiment.hpp"
 
 namespace rkhs::experiments {
-namespace {
+namespace fit_q_kind_test {
 
 // 60 transitions of a 2-D state, 3 actions, with sampled next actions and pi(.|s') columns.
 base::Transitions MakeData() {
@@ -156,5 +156,5 @@ TEST(FitQKind, RefusesBadValuesNamingTheKeyAndPublishesNoUnconvergedFit) {
   EXPECT_FALSE(std::filesystem::exists(dir.path() / kFitFileName));
 }
 
-}  // namespace
+}  // namespace fit_q_kind_test
 }  // namespace rkhs::experiments

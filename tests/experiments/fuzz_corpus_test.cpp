@@ -24,7 +24,7 @@
 #include "testing/temp_dir.hpp"
 
 namespace rkhs::fuzz {
-namespace {
+namespace fuzz_corpus_test {
 
 namespace fs = std::filesystem;
 
@@ -191,5 +191,5 @@ TEST(FuzzCorpus, TransitionsCsv) { RunCorpus(Reader::kCsv, "csv", CsvSeeds(), 60
 TEST(FuzzCorpus, TabularMdpJson) { RunCorpus(Reader::kJson, "json", JsonSeeds(), 600); }
 TEST(FuzzCorpus, ExperimentConfigToml) { RunCorpus(Reader::kToml, "toml", TomlSeeds(), 600); }
 
-}  // namespace
+}  // namespace fuzz_corpus_test
 }  // namespace rkhs::fuzz

@@ -12,7 +12,7 @@
 #include "testing/run_rkhs.hpp"
 #include "testing/temp_dir.hpp"
 
-namespace {
+namespace hardening_cli_test {
 
 namespace fs = std::filesystem;
 using rkhs::testing::CliResult;
@@ -233,4 +233,4 @@ TEST(HardeningCli, IrlCaseRefusesAnOversizedOutputBeforeTheSolve) {
   EXPECT_LT(seconds, 10.0);
 }
 
-}  // namespace
+}  // namespace hardening_cli_test

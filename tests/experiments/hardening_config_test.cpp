@@ -12,7 +12,7 @@
 #include "testing/temp_dir.hpp"
 
 namespace rkhs::experiments {
-namespace {
+namespace hardening_config_test {
 
 std::string ResolveError(const std::string& kind, const std::string& text) {
   try {
@@ -79,5 +79,5 @@ TEST(HardeningConfig, AMissingDemosFileIsRefusedBeforeAnyRunStarts) {
   EXPECT_EQ(entries, 0) << "a run folder was left";
 }
 
-}  // namespace
+}  // namespace hardening_config_test
 }  // namespace rkhs::experiments

@@ -15,7 +15,7 @@
 #include "rkhs/search/ppo_clip.hpp"
 
 namespace rkhs::experiments {
-namespace {
+namespace itrpo_kind_test {
 
 TEST(ItrpoKind, RunWritesTheItrpoColumnsAndAPolicyAndRefusesBadValues) {
   const ExperimentKind& kind = FindExperimentKind("itrpo");
@@ -57,5 +57,5 @@ tau = 0.5
                               "config key 'itrpo.buffer_capacity' = 8: must hold");
 }
 
-}  // namespace
+}  // namespace itrpo_kind_test
 }  // namespace rkhs::experiments

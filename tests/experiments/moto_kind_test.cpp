@@ -19,7 +19,7 @@
 #include "rkhs/experiments/experiment_kind.hpp"
 
 namespace rkhs::experiments {
-namespace {
+namespace moto_kind_test {
 
 using testing::ErrorOf;
 
@@ -106,5 +106,5 @@ episodes = 4
             std::string::npos);
 }
 
-}  // namespace
+}  // namespace moto_kind_test
 }  // namespace rkhs::experiments

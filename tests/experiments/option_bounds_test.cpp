@@ -18,7 +18,7 @@
 #include "rkhs/policy/step_schedule.hpp"
 
 namespace rkhs {
-namespace {
+namespace option_bounds_test {
 
 bool IsSeed(const std::string& key) {
   return key.size() >= 4 && key.compare(key.size() - 4, 4, "seed") == 0;
@@ -125,5 +125,5 @@ TEST(OptionBounds, BoundsAreStatedInTheRuleText) {
   EXPECT_EQ(base::InOpen(0.0, 1.0)(0.5), "");
 }
 
-}  // namespace
+}  // namespace option_bounds_test
 }  // namespace rkhs

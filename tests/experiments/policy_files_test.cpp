@@ -25,7 +25,7 @@
 #include "testing/temp_dir.hpp"
 
 namespace rkhs::experiments {
-namespace {
+namespace policy_files_test {
 namespace fs = std::filesystem;
 using rkhs::testing::RunRkhs;
 
@@ -225,9 +225,10 @@ TEST(PolicyFiles, PolicyInitialWarmStartsARunAndIsRecordedInItsConfig) {
             std::string::npos)
       << small;
   // Refused before any run: no run folder (the experiment folder may hold the runner's files).
-  if (fs::exists(dir.path() / "results" / "bad"))
-    for (const auto& e : fs::directory_iterator(dir.path() / "results" / "bad"))
-      EXPECT_EQ(e.path().filename().string()[0], '.') << e.path();
+  if (fs::exists(dir.path() / "results" / "bad")) {
+    for (const auto& entry : fs::directory_iterator(dir.path() / "results" / "bad"))
+      EXPECT_EQ(entry.path().filename().string()[0], '.') << entry.path();
+  }
   const std::string changed = refusal(file, "initial_hash = \"0123456789abcdef\"\n");
   EXPECT_NE(changed.find("policy.initial_hash = \"0123456789abcdef\" (the file changed)"),
             std::string::npos)
@@ -415,5 +416,5 @@ TEST(PolicyFiles, VideoWritesAGifOrThroughFfmpegAnMp4) {
   EXPECT_EQ(*probed, "h264,yuv420p," + std::to_string(frames) + "\n");
 }
 
-}  // namespace
+}  // namespace policy_files_test
 }  // namespace rkhs::experiments

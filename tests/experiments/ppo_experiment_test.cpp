@@ -15,7 +15,7 @@
 #include "testing/metrics_csv.hpp"
 
 namespace rkhs::experiments {
-namespace {
+namespace ppo_experiment_test {
 namespace fs = std::filesystem;
 
 toml::table Tiny() {
@@ -149,5 +149,5 @@ TEST(PpoExperiment, ARunDoesNotDependOnTheRunsBeforeItInTheProcess) {
   fs::remove_all(dir);
 }
 
-}  // namespace
+}  // namespace ppo_experiment_test
 }  // namespace rkhs::experiments

@@ -19,7 +19,7 @@
 #include "testing/temp_dir.hpp"
 
 namespace rkhs::experiments {
-namespace {
+namespace ppo_on_ranks_test {
 namespace fs = std::filesystem;
 
 constexpr const char* kConfig = R"(
@@ -153,5 +153,5 @@ TEST(RunConfigFileOnRanks, AConfigThatCannotRunOnTheRanksIsRefusedOnEveryRank) {
   EXPECT_FALSE(fs::exists(dir.path() / "res" / "ranks"));
 }
 
-}  // namespace
+}  // namespace ppo_on_ranks_test
 }  // namespace rkhs::experiments

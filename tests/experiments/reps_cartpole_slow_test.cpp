@@ -6,7 +6,7 @@
 #include "rkhs/search/episodic_search.hpp"
 
 namespace rkhs::search {
-namespace {
+namespace reps_cartpole_slow_test {
 
 TEST(RepsCartPole, ImprovesTheLinearPolicy) {
   const auto env = envs::MakeEnvironment("cartpole", envs::EnvOptions{});
@@ -37,5 +37,5 @@ TEST(RepsCartPole, ImprovesTheLinearPolicy) {
   EXPECT_GE(total / 5.0, 250.0);
 }
 
-}  // namespace
+}  // namespace reps_cartpole_slow_test
 }  // namespace rkhs::search

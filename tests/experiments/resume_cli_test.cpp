@@ -27,7 +27,7 @@
 
 extern char** environ;
 
-namespace {
+namespace resume_cli_test {
 namespace fs = std::filesystem;
 using rkhs::testing::RunRkhs;
 
@@ -255,4 +255,4 @@ checkpoint_every = 2
       << again.output;
 }
 
-}  // namespace
+}  // namespace resume_cli_test

@@ -18,7 +18,7 @@
 #include "testing/temp_dir.hpp"
 
 namespace rkhs::experiments {
-namespace {
+namespace runner_test {
 namespace fs = std::filesystem;
 
 // A fake experiment: metrics.csv holds values derived from the seed and the parameter x; each
@@ -341,11 +341,11 @@ TEST(SummaryTableSolved, CountsSolvedAndStayingRunsBesideThePerBatchFigures) {
   EXPECT_EQ(few.find("0/2"), std::string::npos) << few;
 }
 
-}  // namespace
+}  // namespace runner_test
 }  // namespace rkhs::experiments
 
 namespace rkhs::experiments {
-namespace {
+namespace runner_test {
 
 toml::table OneRun(double x, const char* extra = "") {
   return toml::parse("[experiment]\nname = \"fake\"\nseed = 4\n[model]\nx = " + std::to_string(x) +
@@ -397,11 +397,11 @@ TEST(ExpandRuns, DuplicateSweepValuesAreRefused) {
   }
 }
 
-}  // namespace
+}  // namespace runner_test
 }  // namespace rkhs::experiments
 
 namespace rkhs::experiments {
-namespace {
+namespace runner_test {
 
 TEST_F(Runner, ALiveLockSkipsTheRunAndStaleLocksAndTemporariesAreTakenOver) {
   const ExperimentDriver driver = FakeDriver(dir_ / "log");
@@ -433,11 +433,11 @@ TEST_F(Runner, ALiveLockSkipsTheRunAndStaleLocksAndTemporariesAreTakenOver) {
   EXPECT_TRUE(std::filesystem::exists(exp / (".tmp-seed-8-" + std::to_string(getppid()))));
 }
 
-}  // namespace
+}  // namespace runner_test
 }  // namespace rkhs::experiments
 
 namespace rkhs::experiments {
-namespace {
+namespace runner_test {
 
 TEST_F(Runner, TwoSweepsOnOneFolderRunEveryRunOnce) {
   const auto runs = ExpandRuns(Config(), FakeDriver(dir_ / "log"));
@@ -456,5 +456,5 @@ TEST_F(Runner, TwoSweepsOnOneFolderRunEveryRunOnce) {
   EXPECT_EQ(LogLines(), 12);
 }
 
-}  // namespace
+}  // namespace runner_test
 }  // namespace rkhs::experiments

@@ -15,7 +15,7 @@
 #include "testing/temp_dir.hpp"
 
 namespace rkhs::experiments {
-namespace {
+namespace sample_complexity_slow_test {
 
 double GeometricMeanL2(int n, int repetitions) {
   const ExperimentKind& kind = FindExperimentKind("sample-complexity");
@@ -53,5 +53,5 @@ TEST(SampleComplexity, ErrorFallsAtLeastAtTheTheoryRateOnASmallSobolevProblem) {
   EXPECT_LE(large / small, 1.5 * theory);
 }
 
-}  // namespace
+}  // namespace sample_complexity_slow_test
 }  // namespace rkhs::experiments

@@ -16,7 +16,7 @@
 #include "testing/temp_dir.hpp"
 
 namespace rkhs::experiments {
-namespace {
+namespace search_experiment_test {
 
 using testing::ErrorOf;
 
@@ -123,5 +123,5 @@ TEST(SearchKinds, ConfigErrorsNameTheKey) {
             std::string::npos);
 }
 
-}  // namespace
+}  // namespace search_experiment_test
 }  // namespace rkhs::experiments

@@ -20,7 +20,7 @@
 #include "rkhs/experiments/runner.hpp"
 
 namespace rkhs::experiments {
-namespace {
+namespace toy_kind_test {
 
 namespace fs = std::filesystem;
 
@@ -128,5 +128,5 @@ TEST(ToyKind, TheOneReaderAndDefaultsWriterCoverIt) {
   EXPECT_NO_THROW(kind.driver.resolve(ParseConfig(defaults, "<defaults>"))) << defaults;
 }
 
-}  // namespace
+}  // namespace toy_kind_test
 }  // namespace rkhs::experiments

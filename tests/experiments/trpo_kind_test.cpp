@@ -15,7 +15,7 @@
 #include "rkhs/search/ppo_clip.hpp"
 
 namespace rkhs::experiments {
-namespace {
+namespace trpo_kind_test {
 
 TEST(TrpoKind, RunWritesTheTrpoColumnsAndAPolicyAndRefusesBadValues) {
   const ExperimentKind& kind = FindExperimentKind("trpo");
@@ -50,5 +50,5 @@ max_kl = 0.005
                               "config key 'trpo.vf_minibatches' = 3: must divide");
 }
 
-}  // namespace
+}  // namespace trpo_kind_test
 }  // namespace rkhs::experiments

@@ -10,7 +10,7 @@
 #include "testing/box2d_cartpole.hpp"
 
 namespace rkhs::irl {
-namespace {
+namespace continuous_irl_slow_test {
 
 TEST(ContinuousIrlSlow, FunctionalUpdateImprovesCartPoleOverRandom) {
   const auto env = rkhs::testing::MakeBox2dCartPole();
@@ -52,5 +52,5 @@ TEST(ContinuousIrlSlow, FunctionalUpdateImprovesCartPoleOverRandom) {
   EXPECT_EQ(irl.iterations().size(), 20u);
 }
 
-}  // namespace
+}  // namespace continuous_irl_slow_test
 }  // namespace rkhs::irl

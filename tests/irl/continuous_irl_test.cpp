@@ -18,7 +18,7 @@
 #include "testing/transitions.hpp"
 
 namespace rkhs::irl {
-namespace {
+namespace continuous_irl_test {
 
 base::Transitions Synthetic(Eigen::Index n, std::uint64_t seed) {
   return testing::SyntheticIrlTransitions(n, seed);
@@ -354,5 +354,5 @@ TEST(ContinuousIrl, RejectsBadOptions) {
                Error);
 }
 
-}  // namespace
+}  // namespace continuous_irl_test
 }  // namespace rkhs::irl

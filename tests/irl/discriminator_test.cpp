@@ -10,7 +10,7 @@
 #include "rkhs/base/error.hpp"
 
 namespace rkhs::irl {
-namespace {
+namespace discriminator_test {
 
 Eigen::MatrixXd Gaussian(Eigen::Index n, const Eigen::VectorXd& mean, double sd,
                          std::uint64_t seed) {
@@ -165,5 +165,5 @@ TEST(Discriminator, RejectsBadInput) {
       Error);
 }
 
-}  // namespace
+}  // namespace discriminator_test
 }  // namespace rkhs::irl

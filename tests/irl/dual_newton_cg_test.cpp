@@ -15,7 +15,7 @@
 #include "rkhs/tabular/mdp.hpp"
 #include "rkhs/tabular/occupancy_solver.hpp"
 
-namespace {
+namespace dual_newton_cg_test {
 
 using rkhs::tabular::TabularMdp;
 
@@ -131,4 +131,4 @@ TEST(DualNewtonCg, RewardUpdateIteratesAreUnchangedBySoftValuesByNewton) {
   EXPECT_LE(newton.records.back().soft_iterations, 10);
 }
 
-}  // namespace
+}  // namespace dual_newton_cg_test

@@ -16,7 +16,7 @@
 #include "rkhs/irl/reward_update.hpp"
 #include "rkhs/tabular/mdp.hpp"
 
-namespace {
+namespace dual_test {
 
 using rkhs::irl::DualEvaluation;
 using rkhs::irl::DualOptions;
@@ -151,4 +151,4 @@ TEST(Dual, WithoutAnExpertThereIsNoDualAndTheUpdatesRefuse) {
   EXPECT_THROW(rkhs::irl::RunRewardUpdates(mdp, mdp.theta, 0.0), rkhs::Error);
 }
 
-}  // namespace
+}  // namespace dual_test

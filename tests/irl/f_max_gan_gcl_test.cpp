@@ -17,7 +17,7 @@
 #include "testing/transitions.hpp"
 
 namespace rkhs::irl {
-namespace {
+namespace f_max_gan_gcl_test {
 
 constexpr FDivergence kDivergences[] = {FDivergence::kForwardKl, FDivergence::kReverseKl,
                                         FDivergence::kJensenShannon, FDivergence::kSquaredHellinger,
@@ -332,11 +332,11 @@ TEST(GanGcl, OptionsAreInTheSchema) {
   EXPECT_NE(why.find("irl.gcl_segment"), std::string::npos) << why;
 }
 
-}  // namespace
+}  // namespace f_max_gan_gcl_test
 }  // namespace rkhs::irl
 
 namespace rkhs::irl {
-namespace {
+namespace f_max_gan_gcl_test {
 
 // irl.fixed_landmarks: every fit reuses the first fit's landmarks, so the functional update's
 // reward keeps the first fit's m centres, and r_2 = (1 - eps) r_1 + eps beta h_2 holds pointwise,
@@ -369,5 +369,5 @@ TEST(FixedLandmarks, TheFunctionalRewardKeepsItsCentres) {
   EXPECT_GT((r2 - r1).cwiseAbs().maxCoeff(), 1e-3);  // the second fit did move the reward
 }
 
-}  // namespace
+}  // namespace f_max_gan_gcl_test
 }  // namespace rkhs::irl

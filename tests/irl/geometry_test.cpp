@@ -15,7 +15,7 @@
 #include "rkhs/tabular/mdp.hpp"
 #include "testing/address_space_limit.hpp"
 
-namespace {
+namespace geometry_test {
 
 using rkhs::irl::DualEvaluation;
 using rkhs::irl::EvaluateDual;
@@ -234,12 +234,12 @@ TEST(Geometry, TwoStateConditionNumbersAreConsistent) {
   EXPECT_LT(g.kappa_preconditioned, g.kappa_hbar);
 }
 
-}  // namespace
+}  // namespace geometry_test
 
 // Issue 33, item 6: dense geometry at S A = 20000 (each matrix 3.2 GB) is refused by its memory
 // estimate when it cannot fit, before allocating (it reached 7.1 GB and std::bad_alloc).
 namespace rkhs::irl {
-namespace {
+namespace geometry_test {
 
 TEST(GeometryMemory, DenseMatricesThatCannotFitAreRefusedBeforeAllocating) {
   if (!testing::AddressSpaceLimit::Supported()) GTEST_SKIP() << "AddressSanitizer";
@@ -258,5 +258,5 @@ TEST(GeometryMemory, DenseMatricesThatCannotFitAreRefusedBeforeAllocating) {
   }
 }
 
-}  // namespace
+}  // namespace geometry_test
 }  // namespace rkhs::irl

@@ -17,7 +17,7 @@
 #include "rkhs/tabular/mdp.hpp"
 #include "testing/spectra.hpp"
 
-namespace {
+namespace reward_update_test {
 
 using rkhs::irl::RewardUpdateOptions;
 using rkhs::irl::RunRewardUpdates;
@@ -311,4 +311,4 @@ TEST(RewardUpdate, ZeroOccupanciesAreRefusedNamingStateAndAction) {
       RunRewardUpdates(mdp, Eigen::VectorXd::Zero(4), 0.0, Options(UpdateRule::kVanilla, 1.0, 3)));
 }
 
-}  // namespace
+}  // namespace reward_update_test

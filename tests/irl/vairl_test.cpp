@@ -11,7 +11,7 @@
 #include "testing/transitions.hpp"
 
 namespace rkhs::irl {
-namespace {
+namespace vairl_test {
 
 double Softplus(double z) { return z > 0 ? z + std::log1p(std::exp(-z)) : std::log1p(std::exp(z)); }
 
@@ -162,5 +162,5 @@ TEST(Vairl, OptionsAreCheckedByName) {
   EXPECT_NE(why.find("irl.vairl_beta_step"), std::string::npos) << why;
 }
 
-}  // namespace
+}  // namespace vairl_test
 }  // namespace rkhs::irl

@@ -20,7 +20,7 @@
 #include "testing/spectra.hpp"
 
 namespace rkhs::kernels {
-namespace {
+namespace kernels_test {
 
 Eigen::MatrixXd RandomPoints(Eigen::Index n, Eigen::Index d, std::uint64_t seed,
                              double scale = 1.0) {
@@ -508,5 +508,5 @@ TEST(SingleProduct, MatchesTheDoubleGramTimesAVector) {
       std::logic_error);
 }
 
-}  // namespace
+}  // namespace kernels_test
 }  // namespace rkhs::kernels

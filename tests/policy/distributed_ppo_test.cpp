@@ -24,7 +24,7 @@
 #include "rkhs/rl/stochastic_policy.hpp"
 
 namespace rkhs::policy {
-namespace {
+namespace distributed_ppo_test {
 
 // A short landmark run on CartPole that goes through every distributed step: 5 collectors
 // (uneven blocks on 2 and 3 ranks), exploring collection, the state-value baseline, two mirror
@@ -313,5 +313,5 @@ TEST(MonteCarloEvaluate, ARangeOfEpisodesIsThoseEpisodesOfTheWholeEvaluation) {
   EXPECT_THROW(rl::MonteCarloEvaluate(uniform, *env, tail), Error);
 }
 
-}  // namespace
+}  // namespace distributed_ppo_test
 }  // namespace rkhs::policy

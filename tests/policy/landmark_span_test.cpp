@@ -17,7 +17,7 @@
 #include "rkhs/policy/rkhs_ppo.hpp"
 
 namespace rkhs::policy {
-namespace {
+namespace landmark_span_test {
 
 kernels::Kernel Gaussian(double h) {
   kernels::KernelParams p;
@@ -664,7 +664,9 @@ TEST(RkhsPpoLandmark, ReplacementKeepsTheBudgetAndRecordsWhatItCost) {
     EXPECT_GE(r.replacement_kl, 0.0);
     EXPECT_LE(r.replacement_kl, 0.01);
     EXPECT_TRUE(r.q_solver_converged);
-    if (r.atoms_replaced == 0) EXPECT_EQ(r.replacement_kl, 0.0);
+    if (r.atoms_replaced == 0) {
+      EXPECT_EQ(r.replacement_kl, 0.0);
+    }
     replaced += r.atoms_replaced;
   }
   EXPECT_GT(replaced, 0);
@@ -744,11 +746,11 @@ TEST(RkhsPpoLandmark, OptionsThatCannotWorkAreRefusedNamingTheKey) {
   EXPECT_NE(why(o).find("landmarks.ald_threshold"), std::string::npos);
 }
 
-}  // namespace
+}  // namespace landmark_span_test
 }  // namespace rkhs::policy
 
 namespace rkhs::policy {
-namespace {
+namespace landmark_span_test {
 
 TEST(RkhsPpoLandmark, EntropyRegularizedStepAtOneOverTauIsSoftPolicyIteration) {
   // Delta = 10 is capped at 1 / tau = 0.5: f_{k+1} = f_k + (Q_hat - tau f_k) / tau = Q_hat / tau,
@@ -773,5 +775,5 @@ TEST(RkhsPpoLandmark, EntropyRegularizedStepAtOneOverTauIsSoftPolicyIteration) {
   EXPECT_NE(why.find("schedule.entropy_tau"), std::string::npos) << why;
 }
 
-}  // namespace
+}  // namespace landmark_span_test
 }  // namespace rkhs::policy

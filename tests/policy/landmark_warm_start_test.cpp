@@ -26,7 +26,7 @@
 #include "testing/temp_dir.hpp"
 
 namespace rkhs::policy {
-namespace {
+namespace landmark_warm_start_test {
 
 // A short landmark run on CartPole: first-batch standardization (so the standardizer is not the
 // identity and a lost one would show), the state-value baseline, exploring collection.
@@ -382,5 +382,5 @@ TEST(LandmarkWarmStart, ASolvedCartPolePolicyWarmStartsSolved) {
       ws.iterations[0].eval_return);
 }
 
-}  // namespace
+}  // namespace landmark_warm_start_test
 }  // namespace rkhs::policy

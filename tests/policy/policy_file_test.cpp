@@ -24,7 +24,7 @@
 #include "testing/temp_dir.hpp"
 
 namespace rkhs::policy {
-namespace {
+namespace policy_file_test {
 
 RkhsPpo::Options TinyOptions(Representation rep) {
   RkhsPpo::Options o;
@@ -122,7 +122,9 @@ TEST_P(PolicyFileRoundTrip, LoadedPolicyGivesBitIdenticalLogitsAndEvaluation) {
 INSTANTIATE_TEST_SUITE_P(EveryRepresentation, PolicyFileRoundTrip,
                          ::testing::Values(Representation::kExact, Representation::kDictionary,
                                            Representation::kLandmark, Representation::kPruned),
-                         [](const auto& info) { return std::string(base::EnumName(info.param)); });
+                         [](const auto& param_info) {
+                           return std::string(base::EnumName(param_info.param));
+                         });
 
 // A delta-kernel policy (merged centres) and one of several blocks with different kernels
 // continue with AddStep exactly as the original.
@@ -341,5 +343,5 @@ TEST(PolicyFile, MutatedFilesLoadOrAreRefusedInOneLine) {
   }
 }
 
-}  // namespace
+}  // namespace policy_file_test
 }  // namespace rkhs::policy

@@ -14,7 +14,7 @@
 #include "testing/transitions.hpp"
 
 namespace rkhs::policy {
-namespace {
+namespace q_baseline_test {
 
 eval::FixedPointKrr::Options Krr(double lambda, double gamma) {
   eval::FixedPointKrr::Options o;
@@ -216,5 +216,5 @@ TEST(QBaseline, ReachesTheTrainerDeterministically) {
   EXPECT_NE(a.iterations[0].q_rkhs_norm, c.iterations[0].q_rkhs_norm);
 }
 
-}  // namespace
+}  // namespace q_baseline_test
 }  // namespace rkhs::policy

@@ -12,7 +12,7 @@
 #include "policy/cartpole_target.hpp"
 
 namespace rkhs::policy {
-namespace {
+namespace rkhs_ppo_slow_test {
 
 // The prototype's setting: Gaussian kernel on per-batch standardized states, lambda = 1e-4,
 // n_k = 1000, Delta_k = 0.3 k^{-1/2}, expected next-action form, dense LU.
@@ -71,11 +71,11 @@ TEST(RkhsPpoSlow, AcrobotWithTheStateValueBaselineReachesMinus100) {
   EXPECT_LE(steps[1], 10000) << "median steps to -100";
 }
 
-}  // namespace
+}  // namespace rkhs_ppo_slow_test
 }  // namespace rkhs::policy
 
 namespace rkhs::policy {
-namespace {
+namespace rkhs_ppo_slow_test {
 
 TEST(RkhsPpoLandmarkSlow, BoxCartPoleIsSolvedUnderTheHundredEpisodeCriterion) {
   // experiments/configs/targets/cartpole_box2d.toml (the landmark span on raw states), 12
@@ -99,5 +99,5 @@ TEST(RkhsPpoLandmarkSlow, BoxCartPoleIsSolvedUnderTheHundredEpisodeCriterion) {
   }
 }
 
-}  // namespace
+}  // namespace rkhs_ppo_slow_test
 }  // namespace rkhs::policy

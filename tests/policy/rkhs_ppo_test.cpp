@@ -21,7 +21,7 @@
 #include "testing/metrics_csv.hpp"
 
 namespace rkhs::policy {
-namespace {
+namespace rkhs_ppo_test {
 
 // A corridor: position x in {0, 1, ...}; action 1 moves right, action 0 stays; reward 1 per
 // step; terminal when x reaches 3. Truncated (not terminal) after `limit` steps. The
@@ -737,11 +737,11 @@ TEST(RkhsPpo, RunningStandardizationAfterOneBatchIsTheFirstBatchFit) {
   EXPECT_NE(sc.iterations[2].policy_rkhs_norm, sd.iterations[2].policy_rkhs_norm);
 }
 
-}  // namespace
+}  // namespace rkhs_ppo_test
 }  // namespace rkhs::policy
 
 namespace rkhs::policy {
-namespace {
+namespace rkhs_ppo_test {
 
 // The reward seam of inverse RL: Q_hat is fitted to the rewards the reward function writes,
 // while returns stay the environment's.
@@ -782,5 +782,5 @@ TEST(RkhsPpoRewardFunction, IdentityReproducesTheRunAndAnotherRewardChangesOnlyT
   EXPECT_THROW(bad.Train(Corridor(5)), Error);
 }
 
-}  // namespace
+}  // namespace rkhs_ppo_test
 }  // namespace rkhs::policy

@@ -16,7 +16,7 @@
 #include "rkhs/policy/step_schedule.hpp"
 
 namespace rkhs::policy {
-namespace {
+namespace softmax_policy_test {
 
 using kernels::Kernel;
 using kernels::KernelParams;
@@ -630,5 +630,5 @@ TEST(KakadeTwoState, SuperlinearScheduleStalls) {
   EXPECT_LT(good.subopt.back(), 1e-3 * stall.subopt.back());
 }
 
-}  // namespace
+}  // namespace softmax_policy_test
 }  // namespace rkhs::policy

@@ -21,7 +21,7 @@
 #include "testing/errors.hpp"
 
 namespace rkhs::reference {
-namespace {
+namespace chain_test {
 
 double Phi(double z) { return 0.5 * std::erfc(-z / std::sqrt(2.0)); }
 
@@ -442,5 +442,5 @@ TEST(KinkedChainProblem, RefusesBadOptionsNamingTheKey) {
   EXPECT_THROW(KinkedChainProblem{o}, Error);  // the continuous class needs states = 0
 }
 
-}  // namespace
+}  // namespace chain_test
 }  // namespace rkhs::reference

@@ -18,7 +18,7 @@
 #include "rkhs/rl/training_record.hpp"
 
 namespace rkhs::envs {
-namespace {
+namespace rollout_test {
 
 // pi(.|s) for CartPole: a weak logistic policy in theta + theta_dot (nearly random, so that
 // episodes end both by termination and by a short time limit).
@@ -454,11 +454,11 @@ TEST(BernoulliBandit, InvalidProbabilitiesAreRejected) {
   EXPECT_THROW(MakeEnvironment("cartpole", e), Error);  // a bandit option on CartPole
 }
 
-}  // namespace
+}  // namespace rollout_test
 }  // namespace rkhs::envs
 
 namespace rkhs::rl {
-namespace {
+namespace rollout_test {
 
 TEST(RlOptions, DefaultsAreValid) {
   std::string why;
@@ -470,14 +470,14 @@ TEST(RlOptions, DefaultsAreValid) {
   EXPECT_EQ(why, "eval.max_episode_steps = 0: must be >= 1");
 }
 
-}  // namespace
+}  // namespace rollout_test
 }  // namespace rkhs::rl
 
 // ---- Monte-Carlo Q against the corridor's closed forms --------------------------------------
 
 
 namespace rkhs::rl {
-namespace {
+namespace rollout_test {
 
 TEST(MonteCarloQ, EqualsTheCorridorsBellmanSolution) {
   testing::Corridor env;  // 5 cells, reward -1 per step, terminal at cell 4
@@ -515,5 +515,5 @@ TEST(MonteCarloQ, EqualsTheCorridorsBellmanSolution) {
   EXPECT_THROW(MonteCarloQ(uniform, env, cell, o), Error);
 }
 
-}  // namespace
+}  // namespace rollout_test
 }  // namespace rkhs::rl

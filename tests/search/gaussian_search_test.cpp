@@ -14,7 +14,7 @@
 #include "rkhs/search/gaussian_search.hpp"
 
 namespace rkhs::search {
-namespace {
+namespace gaussian_search_test {
 
 Eigen::VectorXd RandomReturns(int n, std::uint64_t seed, double scale) {
   auto rng = base::MakeGenerator(seed);
@@ -247,8 +247,8 @@ INSTANTIATE_TEST_SUITE_P(EpisodicSearch, ReachesTheQuadraticOptimum,
                                                           .max_iterations = 80,
                                                           .epsilon = 0.2},
                                                          true}),
-                         [](const ::testing::TestParamInfo<QuadraticCase>& info) {
-                           return std::string(info.param.name);
+                         [](const ::testing::TestParamInfo<QuadraticCase>& param_info) {
+                           return std::string(param_info.param.name);
                          });
 
 TEST(EpisodicSearch, IsDeterministicForASeed) {
@@ -261,5 +261,5 @@ TEST(EpisodicSearch, IsDeterministicForASeed) {
   EXPECT_EQ(a.iterations.back().evaluations, 5 * o.samples_per_iteration);
 }
 
-}  // namespace
+}  // namespace gaussian_search_test
 }  // namespace rkhs::search

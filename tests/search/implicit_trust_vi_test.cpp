@@ -13,7 +13,7 @@
 #include "rkhs/search/implicit_trust_vi.hpp"
 
 namespace rkhs::search {
-namespace {
+namespace implicit_trust_vi_test {
 
 struct ViSetup {
   tabular::TabularMdp mdp;
@@ -181,5 +181,5 @@ TEST(ImplicitTrustVi, BadInputIsRefused) {
   EXPECT_THROW(BracVi(s.mdp, s.r, b, 1.0, 0.1, s.q0, s.pi0, 1), Error);
 }
 
-}  // namespace
+}  // namespace implicit_trust_vi_test
 }  // namespace rkhs::search

@@ -11,7 +11,7 @@
 #include "rkhs/search/improvement_bounds.hpp"
 
 namespace rkhs::search {
-namespace {
+namespace improvement_bounds_test {
 
 Eigen::MatrixXd RandomPolicy(int s, int a, double scale, std::mt19937_64& rng) {
   return RowSoftmax(scale * StandardNormals(s, a, rng));
@@ -149,5 +149,5 @@ TEST(ImprovementBounds, KakadeTwoStateByHand) {
   EXPECT_GE(b.cpi_step_improvement, b.cpi_guarantee);
 }
 
-}  // namespace
+}  // namespace improvement_bounds_test
 }  // namespace rkhs::search

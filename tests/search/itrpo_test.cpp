@@ -24,7 +24,7 @@
 #include "rkhs/tabular/mdp.hpp"
 
 namespace rkhs::search {
-namespace {
+namespace itrpo_test {
 
 constexpr double kNoClip = -std::numeric_limits<double>::infinity();
 
@@ -416,5 +416,5 @@ TEST(Itrpo, DefaultOptionsAreValidAndBadOnesNameTheField) {
   EXPECT_THROW(Itrpo{bad}, Error);
 }
 
-}  // namespace
+}  // namespace itrpo_test
 }  // namespace rkhs::search

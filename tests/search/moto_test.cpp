@@ -20,7 +20,7 @@
 #include "testing/spectra.hpp"
 
 namespace rkhs::search {
-namespace {
+namespace moto_test {
 
 constexpr double kLog2Pi = 1.8378770664093453;
 
@@ -355,5 +355,5 @@ TEST(LinearFeedbackReturn, IsTheReturnOfTheClippedLinearFeedback) {
   EXPECT_EQ(objective.dim(), 4);
 }
 
-}  // namespace
+}  // namespace moto_test
 }  // namespace rkhs::search

@@ -16,7 +16,7 @@
 #include "testing/temp_dir.hpp"
 
 namespace rkhs::search {
-namespace {
+namespace ppo_clip_policy_file_test {
 
 MlpPolicy TrainedActor() {
   PpoClip::Options o;
@@ -82,5 +82,5 @@ TEST(MlpPolicyFile, FilesThatDisagreeWithTheNetworkAreRefused) {
   EXPECT_NE(why(f).find("activation"), std::string::npos) << why(f);
 }
 
-}  // namespace
+}  // namespace ppo_clip_policy_file_test
 }  // namespace rkhs::search

@@ -9,7 +9,7 @@
 #include "testing/box2d_cartpole.hpp"
 
 namespace rkhs::search {
-namespace {
+namespace ppo_clip_slow_test {
 
 TEST(PpoClipLearning, SolvesCartPoleWithinHalfAMillionSteps) {
   const auto env = rkhs::testing::MakeBox2dCartPole();
@@ -26,5 +26,5 @@ TEST(PpoClipLearning, SolvesCartPoleWithinHalfAMillionSteps) {
   EXPECT_GE(s.final_mean_return, 400.0) << s.BriefReport();
 }
 
-}  // namespace
+}  // namespace ppo_clip_slow_test
 }  // namespace rkhs::search

@@ -19,7 +19,7 @@
 #include "rkhs/search/mlp.hpp"
 
 namespace rkhs::search {
-namespace {
+namespace ppo_clip_test {
 
 // Central differences of f at p along every coordinate, step h.
 Eigen::VectorXd CentralDifferences(const std::function<double(const Eigen::VectorXd&)>& f,
@@ -361,5 +361,5 @@ TEST(PpoClip, InvalidOptionsNameTheField) {
   EXPECT_THROW(PpoClip{o}, Error);
 }
 
-}  // namespace
+}  // namespace ppo_clip_test
 }  // namespace rkhs::search

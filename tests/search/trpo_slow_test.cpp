@@ -10,7 +10,7 @@
 #include "testing/box2d_cartpole.hpp"
 
 namespace rkhs::search {
-namespace {
+namespace trpo_slow_test {
 
 TEST(TrpoLearning, SolvesCartPoleWithinOneHundredThousandSteps) {
   const auto env = rkhs::testing::MakeBox2dCartPole();
@@ -29,5 +29,5 @@ TEST(TrpoLearning, SolvesCartPoleWithinOneHundredThousandSteps) {
   for (const TrpoIteration& r : s.iterations) EXPECT_LE(r.kl, o.step.max_kl);
 }
 
-}  // namespace
+}  // namespace trpo_slow_test
 }  // namespace rkhs::search

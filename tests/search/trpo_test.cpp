@@ -18,7 +18,7 @@
 #include "testing/spectra.hpp"
 
 namespace rkhs::search {
-namespace {
+namespace trpo_test {
 
 // A 3 -> 5 -> 4 -> 3 network with non-zero biases and a batch of 7 random states; old_logits
 // are the network's own (theta = theta_old), advantages random.
@@ -352,5 +352,5 @@ TEST(Trpo, DefaultOptionsAreValidAndBadOnesNameTheField) {
   EXPECT_THROW(Trpo{bad}, Error);
 }
 
-}  // namespace
+}  // namespace trpo_test
 }  // namespace rkhs::search

@@ -12,7 +12,7 @@
 #include "rkhs/tabular/occupancy_solver.hpp"
 
 namespace rkhs::envs {
-namespace {
+namespace mdp_test {
 
 Eigen::MatrixXd Uniform(const rkhs::tabular::TabularMdp& mdp) {
   return Eigen::MatrixXd::Constant(mdp.num_states, mdp.num_actions, 1.0 / mdp.num_actions);
@@ -323,5 +323,5 @@ TEST(TabularMdp, BadPoliciesAreRejectedNamingTheState) {
   EXPECT_THROW(rkhs::tabular::EvaluatePolicy(mdp, Eigen::MatrixXd::Constant(3, 2, 0.5)), Error);
 }
 
-}  // namespace
+}  // namespace mdp_test
 }  // namespace rkhs::envs

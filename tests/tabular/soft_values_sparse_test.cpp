@@ -10,7 +10,7 @@
 #include "rkhs/tabular/occupancy_solver.hpp"
 #include "rkhs/tabular/soft_values.hpp"
 
-namespace {
+namespace soft_values_sparse_test {
 
 using rkhs::tabular::OccupancySolver;
 using rkhs::tabular::SoftValueMethod;
@@ -160,4 +160,4 @@ TEST(SparseSoftValues, ThreadedValueIterationIsBitIdenticalToTheSerialSweep) {
   }
 }
 
-}  // namespace
+}  // namespace soft_values_sparse_test

@@ -9,7 +9,7 @@
 #include "rkhs/base/error.hpp"
 #include "rkhs/tabular/mdp.hpp"
 
-namespace {
+namespace soft_values_test {
 
 using rkhs::tabular::SoftValueMethod;
 using rkhs::tabular::SoftValueOptions;
@@ -131,4 +131,4 @@ TEST(SoftValues, BadRewardsAreRejectedNamingStateAndAction) {
   EXPECT_THROW(SolveSoftValues(mdp, Eigen::MatrixXd::Zero(3, 2)), rkhs::Error);
 }
 
-}  // namespace
+}  // namespace soft_values_test

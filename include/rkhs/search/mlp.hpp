@@ -33,6 +33,8 @@ class Mlp {
   /// sizes = {in, hidden..., out}, at least {in, out}, every size >= 1 (rkhs::Error otherwise).
   /// Parameters are zero until Initialize / set_params.
   explicit Mlp(std::vector<int> sizes);
+  /// The sizes {in, width x layers, out} of `layers` hidden layers of one width.
+  static std::vector<int> Sizes(int in, int width, int layers, int out);
 
   /// torch.nn.init.orthogonal_ weights (an orthonormal matrix from the QR of a standard normal
   /// one, signs fixed by R's diagonal) times `hidden_gain` for hidden layers and `output_gain`
