@@ -17,14 +17,6 @@ set(PYBIND11_FINDPYTHON ON)
 find_package(pybind11 2.10 CONFIG QUIET)
 option(RKHS_BUILD_PYTHON "Build the Python module rkhs (pybind11)" ${pybind11_FOUND})
 option(RKHS_FUZZ "Build the libFuzzer targets fuzz/fuzz_{csv,json,toml} (clang++ only)" OFF)
-# Unity builds (CMake's UNITY_BUILD): each target's sources compiled in batches of 8, one
-# translation unit per batch, so that the Eigen, JSON and TOML code the sources share is
-# instantiated and optimized once per batch instead of once per file (docs/developer_guide.md,
-# "Build time"). The sources must then not define the same name twice at file scope, also in
-# anonymous namespaces (a file's own helpers live in a namespace named after it where needed).
-option(RKHS_UNITY_BUILD "Compile each target's sources in batches (CMake unity builds)" ON)
-set(CMAKE_UNITY_BUILD ${RKHS_UNITY_BUILD})
-set(CMAKE_UNITY_BUILD_BATCH_SIZE 8)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -36,6 +28,7 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 
 include(RkhsWarnings)
+include(RkhsUnity)          # RKHS_UNITY_BUILD, rkhs_unity_build()
 include(RkhsSanitizers)
 if(RKHS_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
@@ -112,6 +105,7 @@ if(RKHS_BUILD_EXPERIMENTS)
   target_link_libraries(rkhs PRIVATE rkhs_experiments rkhs_private_options)
   set_source_files_properties(experiments/cmd_run.cpp PROPERTIES   # the plotting script's folder
     COMPILE_DEFINITIONS RKHS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  rkhs_unity_build(rkhs)
   include(GNUInstallDirs)
   install(TARGETS rkhs RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})   # `cmake --install`: PREFIX/bin/rkhs
 endif()

@@ -17,6 +17,7 @@ target_include_directories(rkhs_python PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/bindi
 add_library(rkhs_python_warnings INTERFACE)
 rkhs_set_warnings(rkhs_python_warnings)
 target_link_libraries(rkhs_python PRIVATE rkhs_experiments rkhs_python_warnings)
+rkhs_unity_build(rkhs_python)
 
 # The pure-Python files, copied at configure time (CMake re-runs when one changes); py.typed marks
 # the package as typed (PEP 561).

@@ -92,6 +92,14 @@ if(RKHS_BUILD_EXPERIMENTS)
     COMPILE_DEFINITIONS RKHS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
 
+# Unity batches for every module (cmake/RkhsUnity.cmake), after the per-source settings above.
+foreach(m IN ITEMS base kernels eval rl envs tabular irl policy search reference)
+  rkhs_unity_build(rkhs_${m})
+endforeach()
+if(RKHS_BUILD_EXPERIMENTS)
+  rkhs_unity_build(rkhs_experiments)
+endif()
+
 # Precompiled headers for every module (cmake/RkhsModules.cmake).
 rkhs_use_module_pch(base kernels eval rl envs tabular irl policy search reference)
 if(RKHS_BUILD_EXPERIMENTS)

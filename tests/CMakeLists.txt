@@ -32,6 +32,7 @@ function(rkhs_add_module_tests module)
       set(name ${module}_slow_tests)
     endif()
     add_executable(${name} ${${kind}_files})
+    rkhs_unity_build(${name})
     # OpenMP on every test executable: most modules carry -fopenmp, and a precompiled header
     # is only used by compilations with the same _OPENMP setting.
     target_link_libraries(${name} PRIVATE rkhs_${module} rkhs_testing rkhs_private_options
