@@ -171,11 +171,16 @@ TEST_F(Runner, ASweepKilledAndRestartedRedoesOnlyUnfinishedRuns) {
   const pid_t child = SweepInAChild(runs, o, 150);
   ASSERT_GE(child, 0);
   const fs::path exp = o.results / "fake";
+  // Published runs: run folders with summary.json. A run's temporary folder holds its
+  // summary.json for a moment before the rename publishes it; one killed in that moment is
+  // unfinished (the restart redoes it), so temporary folders are not counted.
   auto complete = [&] {
     int n = 0;
     if (!fs::exists(exp)) return 0;
-    for (const auto& e : fs::directory_iterator(exp))
-      if (fs::exists(e.path() / "summary.json")) ++n;
+    for (const auto& e : fs::directory_iterator(exp)) {
+      const std::string name = e.path().filename().string();
+      if (name.rfind(".tmp-", 0) != 0 && fs::exists(e.path() / "summary.json")) ++n;
+    }
     return n;
   };
   while (complete() < 4) std::this_thread::sleep_for(std::chrono::milliseconds(10));
