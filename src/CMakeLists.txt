@@ -45,8 +45,8 @@ rkhs_add_module(rl
 rkhs_add_module(envs
   SOURCES envs/registry.cpp envs/spec_json.cpp envs/cartpole.cpp envs/cartpole_box2d.cpp
           envs/acrobot.cpp envs/acrobot_box2d.cpp envs/bandit.cpp envs/render.cpp envs/synthetic_transitions.cpp
-          envs/pendulum.cpp envs/continuous_registry.cpp
-  PRIVATE_LIBS box2d::box2d nlohmann_json::nlohmann_json)
+          envs/pendulum.cpp envs/continuous_registry.cpp envs/box2d_clock.cpp
+  PRIVATE_LIBS box2d::box2d nlohmann_json::nlohmann_json ${CMAKE_DL_LIBS})
 
 rkhs_add_module(tabular
   SOURCES tabular/mdp.cpp tabular/occupancy_solver.cpp tabular/soft_values.cpp

@@ -73,6 +73,8 @@ rkhs_add_module_tests(search)
 # The Nystrom preconditioner's Woodbury apply is checked against a dense inverse: the eval tests
 # see the eval module's private headers (src/eval).
 target_include_directories(eval_tests PRIVATE ${PROJECT_SOURCE_DIR}/src/eval)
+# The Box2D clock test sees the envs module's private header (src/envs/box2d_clock.hpp).
+target_include_directories(envs_tests PRIVATE ${PROJECT_SOURCE_DIR}/src/envs)
 # The toy environment test reads EnvSpecJson's JSON.
 target_link_libraries(envs_tests PRIVATE nlohmann_json::nlohmann_json)
 if(RKHS_BUILD_EXPERIMENTS)

@@ -15,6 +15,7 @@
 #include <memory>
 #include <string>
 
+#include "box2d_clock.hpp"
 #include "rkhs/envs/classic_control.hpp"
 
 namespace rkhs::envs {
@@ -89,6 +90,7 @@ void Box2dDynamics<Task>::Integrate(const typename Task::Params& p, const Option
                                     State4& state, double control) {
   const float u = static_cast<float>(control);
   const float h = static_cast<float>(Task::TimeStep(p) / options.substeps);
+  const internal::Box2dClockSkip no_profile_clock;  // b2Profile's clock reads (box2d_clock.hpp)
   world_->Write(p, state);
   for (int k = 0; k < options.substeps; ++k) {
     // Joint impulses start from zero at each decision step (no hidden state carried between
