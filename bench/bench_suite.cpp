@@ -286,6 +286,30 @@ void BM_Gram(benchmark::State& state, const Args& arg) {
   state.SetLabel("bound=bw");
 }
 
+// The same square Gram (one action) into a FRESH n x n matrix every call (the returning
+// overload, as a caller without a buffer gets it): the first writes to new pages are part of the
+// time. Beside BM_Gram's reused buffer, the difference is the cost of fresh memory.
+void BM_GramFresh(benchmark::State& state, const Args& arg) {
+  const auto type = static_cast<KernelType>(arg[0]);
+  const Eigen::Index d = arg[1];
+  const Eigen::Index n = arg[3];
+  const int threads = static_cast<int>(arg[4]);
+  MemoryProbe memory;
+  const rkhs::kernels::Kernel k = MakeKernel(type);
+  const Eigen::MatrixXd X = NormalMatrix(n, d, 1);
+  SetThreads(threads);
+  for (auto _ : state) {
+    Eigen::MatrixXd G = k.Gram(X, X);
+    benchmark::DoNotOptimize(G.data());
+    benchmark::ClobberMemory();
+  }
+  const double entries = static_cast<double>(n) * static_cast<double>(n);
+  SetEvaluationCounter(state, entries);
+  SetBandwidthCounters(state, 8.0 * entries, threads);
+  memory.Finish(state);
+  state.SetLabel("bound=bw");
+}
+
 std::string GramName(const std::vector<int64_t>& args) {
   return "Gram/" + std::string(rkhs::base::EnumName(static_cast<KernelType>(args[0]))) +
          "/d:" + std::to_string(args[1]) + "/actions:" + std::to_string(args[2]) +
@@ -599,6 +623,11 @@ void RegisterAll() {
     const std::vector<int64_t> a{static_cast<int>(KernelType::kGaussian), 5, 1, 8000, t};
     Register(GramName(a), BM_Gram, a);
   }
+  for (int n : {4000, 8000})
+    for (int t : {1, 2}) {
+      const std::vector<int64_t> a{static_cast<int>(KernelType::kGaussian), 4, 1, n, t};
+      Register("Fresh" + GramName(a), BM_GramFresh, a);
+    }
 
   const std::vector<int> dense_n{1000, 2000, 4000, 8000};
   for (int t : {2, 1})

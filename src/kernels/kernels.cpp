@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "rkhs/base/error.hpp"
+#include "rkhs/base/memory.hpp"
 #include "rkhs/base/threads.hpp"
 
 namespace rkhs::kernels {
@@ -793,6 +794,9 @@ void Kernel::Gram(const Eigen::Ref<const Eigen::MatrixXd>& X,
 Eigen::MatrixXd Kernel::Gram(const Eigen::Ref<const Eigen::MatrixXd>& X,
                              const Eigen::Ref<const Eigen::MatrixXd>& Y) const {
   Eigen::MatrixXd G(X.rows(), Y.rows());
+  // Fresh memory: its first writes fault in 4 KiB pages at ~9 us each on these VMs (1.1 s for
+  // n = 8000) unless the buffer is backed by huge pages (bench_suite's FreshGram rows).
+  base::AdviseHugePages(G.data(), sizeof(double) * static_cast<std::size_t>(G.size()));
   Gram(X, Y, G);
   return G;
 }
