@@ -1,7 +1,7 @@
 # rkhs_unity_build(TARGET) — unity builds whose batch files name their sources by RELATIVE path.
 #
 # With RKHS_UNITY_BUILD (ON by default) the target's .cpp sources are compiled in batches of
-# RKHS_UNITY_BATCH_SIZE (8): one generated file per batch in <binary dir>/unity/<target>/ that
+# RKHS_UNITY_BATCH_SIZE (16): one generated file per batch in <binary dir>/unity/<target>/ that
 # #includes them, the sources themselves marked HEADER_FILE_ONLY. The Eigen, JSON and TOML code
 # the sources of a batch share is then instantiated and optimized once per batch instead of once
 # per file (docs/developer_guide.md, "Build time"). CMake's own UNITY_BUILD does the same but
@@ -16,7 +16,7 @@
 # namespaces included (a batch is one translation unit). Call it after the target's sources and
 # their properties are all set, in the directory that added them.
 option(RKHS_UNITY_BUILD "Compile each target's sources in batches (unity builds)" ON)
-set(RKHS_UNITY_BATCH_SIZE 8 CACHE STRING "Sources per unity batch")
+set(RKHS_UNITY_BATCH_SIZE 16 CACHE STRING "Sources per unity batch")
 
 function(rkhs_unity_build target)
   if(NOT RKHS_UNITY_BUILD)

@@ -15,8 +15,6 @@
 namespace rkhs::search {
 namespace {
 
-constexpr double kLog2Pi = 1.8378770664093453;  // log(2 pi)
-
 std::string Num(double v) {
   char b[40];
   std::snprintf(b, sizeof b, "%.6g", v);

@@ -13,8 +13,6 @@
 namespace rkhs::search {
 namespace {
 
-constexpr double kLog2Pi = 1.8378770664093453;  // log(2 pi)
-
 // The blocks of a quadratic over z = (x, u): Q = u^T R u + u^T (S x + r) + x^T Axx x + bx^T x + c.
 struct Blocks {
   Eigen::MatrixXd r_uu, s, axx;

@@ -26,6 +26,9 @@
 
 namespace rkhs::search {
 
+/// log(2 pi), of the Gaussian entropies H(N(m, S)) = (d (log 2 pi + 1) + log det S) / 2.
+inline constexpr double kLog2Pi = 1.8378770664093453;
+
 /// A Gaussian N(mean, covariance) over R^d.
 struct Gaussian {
   Eigen::VectorXd mean;
