@@ -7,7 +7,7 @@
 // binds to (ELF symbol interposition), so inside a Box2dClockSkip (Box2dDynamics::Integrate
 // holds one) the call returns time 0 on that thread without reading the clock, and everywhere
 // else it forwards to the C library's gettimeofday (dlsym RTLD_NEXT). Measured on Acrobot with
-// 10 sub-steps: 1.45e5 steps/s with the reads, 2.70e5 without (docs/environments.md).
+// 10 sub-steps: 1.47e5 steps/s with the reads, 3.14e5 without (docs/environments.md).
 #include "box2d_clock.hpp"
 
 #include <dlfcn.h>

@@ -21,8 +21,8 @@ class Box2dClockSkip {
 };
 
 /// Whether the guards skip anything in this process: false where Box2D binds gettimeofday to
-/// the C library's own (the Python module, loaded with RTLD_LOCAL, or RKHS_BOX2D_CLOCK_SKIP=OFF),
-/// or where skipping is switched off by SetBox2dClockSkipping.
+/// the C library's own (the Python module, loaded with RTLD_LOCAL) or where skipping is switched
+/// off by SetBox2dClockSkipping.
 bool Box2dClockSkipping();
 
 /// Turns the skipping off (false) or back on for the whole process; returns the previous
