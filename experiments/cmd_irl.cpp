@@ -15,6 +15,7 @@
 #include <optional>
 #include <sstream>
 #include <string>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -159,7 +160,7 @@ struct SoftArgs {
   SoftArgs(std::string m, std::string t) : method(std::move(m)), tolerance(std::move(t)) {}
   void Add(CLI::App* app) {
     app->add_option("--soft-method", method,
-                    "soft Bellman solver: policy-iteration|value-iteration")
+                    "soft Bellman solver: policy-iteration|value-iteration|anderson")
         ->capture_default_str();
     app->add_option("--soft-tolerance", tolerance, "guaranteed bound on |V - V*|_inf")
         ->capture_default_str();
@@ -458,7 +459,11 @@ void RunCase(const CaseArgs& a) {
 struct ScaleArgs {
   int width = 100, height = 100, iterations = 30, threads = 1;
   double step = 0.2, gamma = 0.95, slip = 0.1;  // eps 0.5 oscillates upward on gridworlds
-  SoftArgs soft{"value-iteration", "1e-8"};
+  // Anderson for both solves by default: at 10^6 states 2x faster than value iteration with a
+  // UMFPACK occupancy, at half the memory (docs/performance.md).
+  SoftArgs soft{"anderson", "1e-8"};
+  std::string occupancy = "anderson", occupancy_tolerance = "1e-12";
+  int anderson_depth = 10;
 };
 
 double PeakRssMegabytes() {
@@ -469,9 +474,31 @@ double PeakRssMegabytes() {
 
 void RunScale(const ScaleArgs& a) {
   irl::DualOptions dual = a.soft.Apply({});
-  dual.occupancy.method = tabular::OccupancyMethod::kUmfpack;
+  if (a.occupancy != "umfpack" && a.occupancy != "anderson")
+    throw Error("--occupancy = " + a.occupancy + ": must be umfpack or anderson");
+  for (const auto& [key, value, flag] :
+       {std::tuple{"occupancy.method", a.occupancy, "--occupancy"},
+        std::tuple{"occupancy.tolerance", a.occupancy_tolerance, "--occupancy-tolerance"},
+        std::tuple{"occupancy.anderson_depth", std::to_string(a.anderson_depth),
+                   "--anderson-depth"},
+        std::tuple{"soft.anderson_depth", std::to_string(a.anderson_depth), "--anderson-depth"}}) {
+    try {
+      irl::DualOptions::Schema().Set(dual, key, value);
+    } catch (const Error& e) {
+      const std::string why = e.what();
+      throw Error(flag + why.substr(why.find(" = ")));
+    }
+  }
   dual.soft.threads = a.threads;
-  if (std::string why; !dual.IsValid(&why)) throw Error("--threads" + why.substr(why.find(' ')));
+  if (std::string why; !dual.IsValid(&why)) {
+    // The schema names its key ("soft.threads = 0: ..."); on this command line it is a flag.
+    const std::string key = why.substr(0, why.find(' '));
+    const std::string flag = key == "soft.threads"               ? "--threads"
+                             : key == "occupancy.tolerance"      ? "--occupancy-tolerance"
+                             : key.ends_with("anderson_depth")   ? "--anderson-depth"
+                                                                 : "--" + key;
+    throw Error(flag + why.substr(key.size()));
+  }
   const auto t0 = std::chrono::steady_clock::now();
   const tabular::TabularMdp mdp = ScaleGridworld(a.width, a.height, a.gamma, a.slip, dual);
   const double expert_seconds =
@@ -488,7 +515,8 @@ void RunScale(const ScaleArgs& a) {
   double best = r.records.front().dual;
   for (const auto& it : r.records) best = std::min(best, it.dual);
   json duals = json::array(), seconds = json::array(), soft_seconds = json::array(),
-       soft_sweeps = json::array(), occupancy_seconds = json::array();
+       soft_sweeps = json::array(), occupancy_seconds = json::array(),
+       occupancy_sweeps = json::array();
   int reached = -1;
   for (const auto& it : r.records) {
     duals.push_back(it.dual);
@@ -496,6 +524,7 @@ void RunScale(const ScaleArgs& a) {
     soft_seconds.push_back(it.soft_seconds);
     soft_sweeps.push_back(it.soft_iterations);
     occupancy_seconds.push_back(it.occupancy_seconds);
+    occupancy_sweeps.push_back(it.occupancy_sweeps);
     if (reached < 0 && it.dual - best < 1e-6) reached = it.iteration;
   }
   std::vector<double> per_iteration;
@@ -513,7 +542,10 @@ void RunScale(const ScaleArgs& a) {
   j["soft_value_seconds"] = soft_seconds;  // of which the soft value solve
   j["soft_value_iterations"] = soft_sweeps;
   j["occupancy_seconds"] = occupancy_seconds;  // of which the occupancy solve
+  j["occupancy_sweeps"] = occupancy_sweeps;    // anderson's sweeps (0: umfpack)
   j["soft_method"] = std::string(base::EnumName(dual.soft.method));
+  j["occupancy_method"] = a.occupancy;
+  j["anderson_depth"] = a.anderson_depth;
   j["threads"] = a.threads;
   j["median_iteration_seconds"] = sorted.empty() ? json() : json(sorted[sorted.size() / 2]);
   j["max_iteration_seconds"] = sorted.empty() ? json() : json(sorted.back());
@@ -692,8 +724,8 @@ void Install(CLI::App& app) {
       "The functional update on a width x height gridworld (4 actions, slip, sparse, mu0 "
       "uniform), expert = "
       "the soft-optimal policy of the goal reward, theta0 = 0: per-iteration wall time (soft "
-      "values to --soft-tolerance, warm-started, plus a UMFPACK occupancy solve with the "
-      "symbolic analysis reused), G per iteration, the first iteration within 1e-6 of the "
+      "values to --soft-tolerance, warm-started, plus the occupancy solve: UMFPACK with the "
+      "symbolic analysis reused, or --occupancy anderson), G per iteration, the first iteration within 1e-6 of the "
       "run's smallest G, and the peak resident memory.");
   sa->add_option("--width", sc->width, "grid width")->capture_default_str();
   sa->add_option("--height", sc->height, "grid height")->capture_default_str();
@@ -702,6 +734,16 @@ void Install(CLI::App& app) {
   sa->add_option("--gamma", sc->gamma, "discount")->capture_default_str();
   sa->add_option("--slip", sc->slip, "slip probability")->capture_default_str();
   sa->add_option("--threads", sc->threads, "OpenMP threads of value iteration's sweep")
+      ->capture_default_str();
+  sa->add_option("--occupancy", sc->occupancy,
+                 "occupancy solve: umfpack (one symbolic analysis, a numeric factorization per "
+                 "update) or anderson (sweeps warm-started from the previous occupancy)")
+      ->capture_default_str();
+  sa->add_option("--occupancy-tolerance", sc->occupancy_tolerance,
+                 "anderson: guaranteed bound on |rho - rho*|_1")
+      ->capture_default_str();
+  sa->add_option("--anderson-depth", sc->anderson_depth,
+                 "the differences Anderson's mixer keeps (soft values and occupancy)")
       ->capture_default_str();
   sc->soft.Add(sa);
 

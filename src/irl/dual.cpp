@@ -32,7 +32,8 @@ DualOptions DualOptions::Exact(double tolerance) {
 DualEvaluation EvaluateDual(const tabular::TabularMdp& mdp,
                             const Eigen::Ref<const Eigen::VectorXd>& theta,
                             const DualOptions& options, const Eigen::VectorXd* warm_start,
-                            tabular::OccupancySolver* occupancy_solver) {
+                            tabular::OccupancySolver* occupancy_solver,
+                            const Eigen::VectorXd* warm_occupancy) {
   std::string why;
   if (!options.IsValid(&why)) throw Error("dual: " + why);
   DualEvaluation e;
@@ -45,7 +46,8 @@ DualEvaluation EvaluateDual(const tabular::TabularMdp& mdp,
   const auto t0 = std::chrono::steady_clock::now();
   e.state_occupancy = occupancy_solver != nullptr ? occupancy_solver->SolveState(e.values.policy)
                                                   : tabular::DiscountedStateOccupancy(
-                                                        mdp, e.values.policy, options.occupancy);
+                                                        mdp, e.values.policy, options.occupancy,
+                                                        warm_occupancy, &e.occupancy_sweeps);
   e.occupancy_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   e.occupancy = e.state_occupancy.asDiagonal() * e.values.policy;

@@ -110,6 +110,7 @@ RewardUpdateReport RunRewardUpdates(const tabular::TabularMdp& mdp,
     it.soft_iterations = e.values.report.iterations;
     it.soft_seconds = e.values.report.seconds;
     it.occupancy_seconds = e.occupancy_seconds;
+    it.occupancy_sweeps = e.occupancy_sweeps;
     r.records.push_back(it);
     if (r.iterations_to_tol < 0 && it.gap <= options.tolerance) r.iterations_to_tol = i;
   };
@@ -143,7 +144,8 @@ RewardUpdateReport RunRewardUpdates(const tabular::TabularMdp& mdp,
         const Eigen::VectorXd delta = FunctionalDirection(mdp, e);
         const double zeta = options.step;
         auto kl_at = [&](double eps, DualEvaluation* out) {
-          *out = EvaluateDual(mdp, e.theta - eps * delta, options.dual, &e.values.v, solver.get());
+          *out = EvaluateDual(mdp, e.theta - eps * delta, options.dual, &e.values.v, solver.get(),
+                              &e.state_occupancy);
           return MeanPolicyKl(out->state_occupancy, out->values.log_policy, e.values.log_policy);
         };
         double lo = 0.0, hi = options.max_step;
@@ -184,7 +186,8 @@ RewardUpdateReport RunRewardUpdates(const tabular::TabularMdp& mdp,
       r.message = "|theta| exceeded 1e12 at iteration " + std::to_string(i);
       break;
     }
-    if (!evaluated) trial = EvaluateDual(mdp, next, options.dual, &e.values.v, solver.get());
+    if (!evaluated) trial = EvaluateDual(mdp, next, options.dual, &e.values.v, solver.get(),
+                              &e.state_occupancy);
     if (!std::isfinite(trial.dual)) {
       r.termination = tabular::Termination::kDiverged;
       r.message = "G became non-finite at iteration " + std::to_string(i);

@@ -9,6 +9,7 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <numeric>
 #include <sstream>
@@ -19,6 +20,7 @@
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/input_file.hpp"
 #include "rkhs/base/random.hpp"
+#include "anderson.hpp"
 
 namespace rkhs::tabular {
 
@@ -686,20 +688,86 @@ const base::OptionSchema<OccupancyOptions>& OccupancyOptions::Schema() {
       base::OptionSchema<O>()
           .Add("method", &O::method,
                "occupancy linear solver: auto (dense up to dense_max_states, else umfpack), "
-               "dense-lu, sparse-lu, umfpack")
+               "dense-lu, sparse-lu, umfpack, anderson (iterative, warm-started, to tolerance)")
           .Add("dense_max_states", &O::dense_max_states,
                "auto: the largest number of states solved by dense LU",
-               base::InRange(1, 100000));
+               base::InRange(1, 100000))
+          .Add("tolerance", &O::tolerance,
+               "anderson: guaranteed bound on |rho - rho*|_1 at termination",
+               base::FiniteAbove(0.0))
+          .Add("max_iterations", &O::max_iterations, "anderson: sweeps cap",
+               base::InRange(1, 100000000))
+          .Add("anderson_depth", &O::anderson_depth,
+               "anderson: the differences kept by the mixer (m of Anderson(m))",
+               base::InRange(1, 50));
   return schema;
 }
 
 bool OccupancyOptions::IsValid(std::string* why) const { return Schema().Validate(*this, why); }
 
+namespace {
+
+// The occupancy by Anderson-accelerated fixed-point sweeps rho <- T rho = (1 - gamma) mu0 +
+// gamma P_pi^T rho (a gamma-contraction in the l1 norm: P_pi^T is column-stochastic), from
+// `warm` (or mu0). P_pi^T rho is scattered from P's rows, (s, a) at a time, in a fixed order
+// (no S x S matrix is formed). |T x - rho*|_1 <= gamma / (1 - gamma) |T x - x|_1 for any x, so
+// the solve stops when that bound is <= options.tolerance (or at the round-off floor) and
+// returns T x clipped at 0 (rho* >= 0, so clipping only moves entries towards it).
+Eigen::VectorXd AndersonStateOccupancy(const TabularMdp& mdp,
+                                       const Eigen::Ref<const Eigen::MatrixXd>& pi,
+                                       const OccupancyOptions& options,
+                                       const Eigen::VectorXd* warm, int* sweeps) {
+  CheckPolicy(mdp, pi);
+  const int num_s = mdp.num_states, num_a = mdp.num_actions;
+  const double gamma = mdp.gamma;
+  const double factor = gamma / (1.0 - gamma);
+  const Eigen::VectorXd b = (1.0 - gamma) * mdp.initial;
+  Eigen::VectorXd x = mdp.initial;
+  if (warm != nullptr && warm->size() == num_s && warm->allFinite()) x = *warm;
+  Eigen::VectorXd g(num_s);
+  const int* outer = mdp.transitions.outerIndexPtr();
+  const int* inner = mdp.transitions.innerIndexPtr();
+  const double* values = mdp.transitions.valuePtr();
+  internal::AndersonMixer mixer(num_s, options.anderson_depth);
+  const double floor = 8.0 * (1.0 + gamma) / (1.0 - gamma) * std::numeric_limits<double>::epsilon();
+  double bound = std::numeric_limits<double>::infinity();
+  for (int it = 0; it < options.max_iterations; ++it) {
+    g = b;
+    for (int s = 0; s < num_s; ++s) {
+      const double xs = gamma * x[s];
+      if (xs == 0.0) continue;
+      for (int a = 0; a < num_a; ++a) {
+        const double w = xs * pi(s, a);
+        if (w == 0.0) continue;
+        const Eigen::Index row = static_cast<Eigen::Index>(s) * num_a + a;
+        for (int k = outer[row]; k < outer[row + 1]; ++k) g[inner[k]] += w * values[k];
+      }
+    }
+    const double change = (g - x).lpNorm<1>();
+    if (!std::isfinite(change)) break;
+    bound = factor * change;
+    if (bound <= options.tolerance || change <= floor * g.lpNorm<1>()) {
+      if (sweeps != nullptr) *sweeps = it + 1;
+      return g.cwiseMax(0.0);
+    }
+    mixer.Next(x, g, change);
+  }
+  throw Error("DiscountedOccupancy: anderson reached |rho - rho*|_1 <= " + Num(bound) +
+              ", above occupancy.tolerance = " + Num(options.tolerance) + ", in " +
+              std::to_string(options.max_iterations) + " sweeps (occupancy.max_iterations)");
+}
+
+}  // namespace
+
 Eigen::VectorXd DiscountedStateOccupancy(const TabularMdp& mdp,
                                          const Eigen::Ref<const Eigen::MatrixXd>& pi,
-                                         const OccupancyOptions& options) {
+                                         const OccupancyOptions& options,
+                                         const Eigen::VectorXd* warm, int* sweeps) {
   std::string why;
   if (!options.IsValid(&why)) throw Error("DiscountedOccupancy: " + why);
+  if (sweeps != nullptr) *sweeps = 0;
+  if (options.method == OccupancyMethod::kAnderson)
+    return AndersonStateOccupancy(mdp, pi, options, warm, sweeps);
   const TabularMdp::SparseMatrix p_pi = PolicyTransitions(mdp, pi);
   const Eigen::VectorXd b = (1.0 - mdp.gamma) * mdp.initial;
   OccupancyMethod method = options.method;
@@ -724,6 +792,7 @@ Eigen::VectorXd DiscountedStateOccupancy(const TabularMdp& mdp,
       break;
     }
     case OccupancyMethod::kAuto:
+    case OccupancyMethod::kAnderson:  // returned above
     case OccupancyMethod::kSparseLu: {
       int iterations = 0;
       rho = SolveSparse(m, b, {}, &iterations, "DiscountedOccupancy");

@@ -6,10 +6,12 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "rkhs/base/error.hpp"
+#include "anderson.hpp"
 
 namespace rkhs::tabular {
 namespace {
@@ -49,12 +51,15 @@ const base::OptionSchema<SoftValueOptions>& SoftValueOptions::Schema() {
   using O = SoftValueOptions;
   static const auto schema =
       base::OptionSchema<O>()
-          .Add("method", &O::method, "soft Bellman solver: value-iteration or policy-iteration")
+          .Add("method", &O::method, "soft Bellman solver: value-iteration, anderson or policy-iteration")
           .Add("tolerance", &O::tolerance,
                "guaranteed sup-norm bound on |V - V*| at termination (reward units)",
                base::FiniteAbove(0.0))
           .Add("max_iterations", &O::max_iterations, "sweeps / policy evaluations cap",
                base::InRange(1, 100000000))
+          .Add("anderson_depth", &O::anderson_depth,
+               "anderson: the differences kept by the mixer (m of Anderson(m))",
+               base::InRange(1, 50))
           .Add("threads", &O::threads,
                "value-iteration: OpenMP threads of the sweep (results identical for any count)",
                base::InRange(1, 256));
@@ -108,7 +113,7 @@ SoftValues SolveSoftValues(const tabular::TabularMdp& mdp,
   double previous = std::numeric_limits<double>::infinity();
   int stalls = 0;
   int it = 0;
-  if (options.method == SoftValueMethod::kValueIteration) {
+  if (options.method != SoftValueMethod::kPolicyIteration) {
     // Buffers allocated once: a sweep of a 10^6-state MDP otherwise maps fresh pages, whose
     // first writes are slow here (docs/design.md §3). The sweep is fused: per state, the A dot
     // products of P's rows with V, the log-sum-exp and the change, so no S A buffer is written.
@@ -121,8 +126,8 @@ SoftValues SolveSoftValues(const tabular::TabularMdp& mdp,
     Eigen::VectorXd v_new(num_s);
     const int block = SoftValueOptions::kSweepBlock;
     const int blocks = (num_s + block - 1) / block;
-    while (it < options.max_iterations) {
-      ++it;
+    // v_new = T v; returns |T v - v|_inf (infinite if a value is not finite).
+    auto sweep = [&]() {
       double change = 0.0;
       bool finite = true;
       const double* vp = v.data();
@@ -158,16 +163,32 @@ SoftValues SolveSoftValues(const tabular::TabularMdp& mdp,
           }
         }
       }
-      if (!finite) change = std::numeric_limits<double>::infinity();
-      v.swap(v_new);
+      return finite ? change : std::numeric_limits<double>::infinity();
+    };
+    // anderson: the sweeps' iterates mixed (src/tabular/anderson.hpp); v_new = T v is what is
+    // returned, so the bound below holds whatever v was.
+    std::optional<internal::AndersonMixer> mixer;
+    if (options.method == SoftValueMethod::kAnderson) mixer.emplace(num_s, options.anderson_depth);
+    while (it < options.max_iterations) {
+      ++it;
+      const double change = sweep();
       bound = factor * change;
-      if (!std::isfinite(change)) break;
-      if (bound <= options.tolerance) break;
+      if (!std::isfinite(change) || bound <= options.tolerance ||
+          change <= RoundOffFloor(v_new, 1.0)) {
+        v.swap(v_new);
+        if (std::isfinite(change) && bound > options.tolerance) floor_reached = true;
+        break;
+      }
+      if (mixer) {
+        mixer->Next(v, v_new, change);
+      } else {
+        v.swap(v_new);
+      }
       // Round-off: the change stops shrinking at a few ulp of |V| (steps below it are noise).
       // Stalls are counted, not acted on at once: rounding can break the monotone decrease once
       // before the true floor.
       if (change >= previous && change <= 1e3 * RoundOffFloor(v, 1.0)) ++stalls;
-      if (change <= RoundOffFloor(v, 1.0) || stalls >= 10) {
+      if (stalls >= 10) {
         floor_reached = true;
         break;
       }

@@ -278,6 +278,37 @@ TEST(Cli, IrlScaleReportsTimesAndAFallingDual) {
   EXPECT_GT(j["peak_rss_mb"].get<double>(), 0.0);
 }
 
+// `irl scale`'s two occupancy solves and three soft solvers agree on G to their guarantees: with
+// soft values to 1e-10 (sup norm) G moves by <= (1 - gamma) 1e-10, the occupancy to 1e-12 (l1)
+// moves the next theta by <= eps 1e-12 / rho_min relative; 1e-9 covers both over 5 updates on
+// 30 states. Bad values name their flag.
+TEST(Cli, IrlScaleSolversAgreeAndBadFlagsAreNamed) {
+  const std::string run = "irl scale --width 6 --height 5 --iterations 5 --soft-tolerance 1e-10 ";
+  const Result aa = RunRkhs(run);
+  const Result lu = RunRkhs(run + "--soft-method value-iteration --occupancy umfpack");
+  const Result newton = RunRkhs(run + "--soft-method policy-iteration --occupancy umfpack");
+  for (const Result* r : {&aa, &lu, &newton}) ASSERT_EQ(r->code, 0) << r->output;
+  const nlohmann::json a = ParseStdout(aa), b = ParseStdout(lu), c = ParseStdout(newton);
+  EXPECT_EQ(a["occupancy_method"], "anderson");
+  EXPECT_EQ(a["soft_method"], "anderson");
+  EXPECT_EQ(b["occupancy_method"], "umfpack");
+  EXPECT_GT(a["occupancy_sweeps"][1].get<int>(), 0);
+  EXPECT_EQ(b["occupancy_sweeps"][1].get<int>(), 0);
+  for (std::size_t i = 0; i < 6; ++i) {
+    EXPECT_NEAR(a["dual"][i].get<double>(), b["dual"][i].get<double>(), 1e-9) << i;
+    EXPECT_NEAR(c["dual"][i].get<double>(), b["dual"][i].get<double>(), 1e-9) << i;
+  }
+  for (const auto& [flag, name] :
+       {std::pair{"--occupancy lu", "--occupancy = lu"},
+        std::pair{"--occupancy-tolerance 0", "--occupancy-tolerance = 0"},
+        std::pair{"--anderson-depth 0", "--anderson-depth = 0"},
+        std::pair{"--threads 0", "--threads = 0"}}) {
+    const Result bad = RunRkhs(run + flag);
+    EXPECT_EQ(bad.code, 2) << flag;
+    EXPECT_NE(bad.output.find(name), std::string::npos) << bad.output;
+  }
+}
+
 // `irl converge --gridworld WxH`: the scale study's gridworld without a (dense) case file, G* by
 // the matrix-free Newton-CG solve equal to the dense Newton's to 1e-10 relative (the methods'
 // own test bar, tests/irl/dual_newton_cg_test.cpp); the input is checked.

@@ -1,17 +1,25 @@
 // Soft policy iteration on the reusable UMFPACK factorization (tabular::OccupancySolver) and the
 // threaded value-iteration sweep, against value iteration to its guaranteed bound, Eigen's
 // SparseLU policy evaluation and the serial sweep.
+// Anderson-accelerated soft value iteration and the Anderson occupancy solve, against soft policy
+// iteration (Newton, sparse LU) and the dense LU occupancy: each method guarantees a bound (sup
+// norm on V, l1 on rho), so the comparisons use the reported bounds, not tuned tolerances.
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <random>
+#include <string>
+#include <vector>
 
+#include "rkhs/base/error.hpp"
 #include "rkhs/tabular/mdp.hpp"
 #include "rkhs/tabular/occupancy_solver.hpp"
 #include "rkhs/tabular/soft_values.hpp"
 
 namespace soft_values_sparse_test {
 
+using rkhs::tabular::OccupancyMethod;
+using rkhs::tabular::OccupancyOptions;
 using rkhs::tabular::OccupancySolver;
 using rkhs::tabular::SoftValueMethod;
 using rkhs::tabular::SoftValueOptions;
@@ -158,6 +166,154 @@ TEST(SparseSoftValues, ThreadedValueIterationIsBitIdenticalToTheSerialSweep) {
       EXPECT_LE(rkhs::tabular::SoftBellmanResidual(*mdp, r, threaded.v), (1.0 + mdp->gamma) * 1e-8);
     }
   }
+}
+
+// The `irl scale` gridworld's start: mu0 uniform.
+TabularMdp UniformStartGrid(int w, int h, double gamma = 0.95) {
+  rkhs::tabular::GridworldOptions g;
+  g.width = w;
+  g.height = h;
+  g.gamma = gamma;
+  TabularMdp mdp = rkhs::tabular::Gridworld(g);
+  mdp.initial.setConstant(1.0 / mdp.num_states);
+  return mdp;
+}
+
+struct Case {
+  std::string name;
+  TabularMdp mdp;
+  Eigen::MatrixXd r;
+};
+
+std::vector<Case> Cases() {
+  std::vector<Case> cases;
+  for (unsigned seed : {1u, 2u}) {
+    TabularMdp g = rkhs::tabular::Garnet(300, 3, 4, seed, seed == 2 ? 0.99 : 0.9);
+    Eigen::MatrixXd r = RandomRewards(g, seed);
+    cases.push_back({"garnet " + std::to_string(seed), std::move(g), std::move(r)});
+  }
+  {
+    TabularMdp g = UniformStartGrid(30, 20);
+    Eigen::MatrixXd r = g.Rewards() + 0.3 * RandomRewards(g, 9);
+    cases.push_back({"gridworld 30x20", std::move(g), std::move(r)});
+  }
+  return cases;
+}
+
+// Anderson's V is within its reported bound of V*, and so within bound + the reference's bound of
+// soft policy iteration's V (Newton on Eigen's SparseLU to 1e-11; at gamma 0.99 it certifies
+// only ~1e-9, which it reports). Cold and warm-started (the IRL loop's case: a perturbed reward).
+TEST(AndersonSoftValues, EqualNewtonToTheBoundsColdAndWarm) {
+  for (const Case& c : Cases()) {
+    const auto ref =
+        SolveSoftValues(c.mdp, c.r, Options(SoftValueMethod::kPolicyIteration, 1e-11));
+    ASSERT_TRUE(ref.report.converged()) << c.name << ": " << ref.report.BriefReport();
+    for (double tol : {1e-6, 1e-9}) {
+      const auto aa = SolveSoftValues(c.mdp, c.r, Options(SoftValueMethod::kAnderson, tol));
+      ASSERT_TRUE(aa.report.converged()) << c.name << ": " << aa.report.BriefReport();
+      EXPECT_EQ(aa.report.method, SoftValueMethod::kAnderson);
+      EXPECT_LE(aa.report.error_bound, tol) << c.name;
+      EXPECT_LE((aa.v - ref.v).lpNorm<Eigen::Infinity>(), tol + ref.report.error_bound)
+          << c.name << " tol " << tol;
+      // The residual of the returned V: |T V - V| <= (1 + gamma) |V - V*|.
+      EXPECT_LE(rkhs::tabular::SoftBellmanResidual(c.mdp, c.r, aa.v),
+                (1.0 + c.mdp.gamma) * (tol + 1e-12))
+          << c.name;
+    }
+    const Eigen::MatrixXd r2 = c.r + 0.05 * RandomRewards(c.mdp, 77);
+    const auto ref2 = SolveSoftValues(c.mdp, r2, Options(SoftValueMethod::kPolicyIteration, 1e-11));
+    const auto warm =
+        SolveSoftValues(c.mdp, r2, Options(SoftValueMethod::kAnderson, 1e-9), &ref.v);
+    ASSERT_TRUE(warm.report.converged()) << c.name << ": " << warm.report.BriefReport();
+    EXPECT_LE((warm.v - ref2.v).lpNorm<Eigen::Infinity>(), 1e-9 + ref2.report.error_bound)
+        << c.name;
+  }
+}
+
+// The mixing is what it claims to be: on the gridworld (gamma 0.95) and the gamma = 0.99 Garnet,
+// from the same start and to the same guarantee, fewer sweeps than plain value iteration (whose
+// error falls by ~gamma per sweep: ~400 and ~2000 sweeps here).
+TEST(AndersonSoftValues, NeedsFewerSweepsThanValueIterationForTheSameBound) {
+  for (const Case& c : Cases()) {
+    if (c.mdp.gamma < 0.95) continue;
+    const auto vi = SolveSoftValues(c.mdp, c.r, Options(SoftValueMethod::kValueIteration, 1e-9));
+    const auto aa = SolveSoftValues(c.mdp, c.r, Options(SoftValueMethod::kAnderson, 1e-9));
+    ASSERT_TRUE(vi.report.converged() && aa.report.converged()) << c.name;
+    EXPECT_LT(2 * aa.report.iterations, vi.report.iterations)
+        << c.name << ": anderson " << aa.report.iterations << ", value iteration "
+        << vi.report.iterations;
+  }
+}
+
+// The mixer is serial and the sweep's blocks are fixed: one and two threads give the same bits.
+TEST(AndersonSoftValues, IsBitIdenticalForOneAndTwoThreads) {
+  const TabularMdp grid = UniformStartGrid(260, 260);  // 67600 states: two sweep blocks
+  ASSERT_GT(grid.num_states, SoftValueOptions::kSweepBlock);
+  const Eigen::MatrixXd r = grid.Rewards() + 0.3 * RandomRewards(grid, 4);
+  const auto one = SolveSoftValues(grid, r, Options(SoftValueMethod::kAnderson, 1e-8, 1));
+  const auto two = SolveSoftValues(grid, r, Options(SoftValueMethod::kAnderson, 1e-8, 2));
+  ASSERT_TRUE(one.report.converged()) << one.report.BriefReport();
+  EXPECT_EQ(one.report.iterations, two.report.iterations);
+  EXPECT_TRUE(one.v == two.v);
+}
+
+// The Anderson occupancy is within its l1 bound of the dense LU's (exact to round-off, cond_1 <=
+// (1 + gamma) / (1 - gamma)), for the soft-optimal policy of each case, cold and warm-started from
+// another policy's occupancy; it sums to 1 and is non-negative.
+TEST(AndersonOccupancy, EqualsTheDenseLuOccupancyToItsBound) {
+  for (const Case& c : Cases()) {
+    const auto sv = SolveSoftValues(c.mdp, c.r, Options(SoftValueMethod::kPolicyIteration, 1e-11));
+    OccupancyOptions dense;
+    dense.method = OccupancyMethod::kDenseLu;
+    const Eigen::VectorXd ref =
+        rkhs::tabular::DiscountedStateOccupancy(c.mdp, sv.policy, dense);
+    const double ref_error = 1e-13;  // LU: ~cond_1 (<= 199) ulps of |rho|_1 = 1
+    OccupancyOptions aa;
+    aa.method = OccupancyMethod::kAnderson;
+    for (double tol : {1e-8, 1e-12}) {
+      aa.tolerance = tol;
+      const Eigen::VectorXd rho = rkhs::tabular::DiscountedStateOccupancy(c.mdp, sv.policy, aa);
+      EXPECT_LE((rho - ref).lpNorm<1>(), tol + ref_error) << c.name << " tol " << tol;
+      EXPECT_GE(rho.minCoeff(), 0.0) << c.name;
+      EXPECT_NEAR(rho.sum(), 1.0, tol + 1e-13) << c.name;
+    }
+    // Warm start from the uniform policy's occupancy.
+    const Eigen::MatrixXd uniform =
+        Eigen::MatrixXd::Constant(c.mdp.num_states, c.mdp.num_actions, 1.0 / c.mdp.num_actions);
+    const Eigen::VectorXd start = rkhs::tabular::DiscountedStateOccupancy(c.mdp, uniform, dense);
+    aa.tolerance = 1e-12;
+    const Eigen::VectorXd warm =
+        rkhs::tabular::DiscountedStateOccupancy(c.mdp, sv.policy, aa, &start);
+    EXPECT_LE((warm - ref).lpNorm<1>(), 1e-12 + ref_error) << c.name;
+  }
+}
+
+// A cap that cannot reach the tolerance is an error naming the key and the bound reached, not a
+// silently inexact occupancy; bad option values name their key.
+TEST(AndersonOccupancy, ACapBelowTheToleranceIsAnErrorNamingTheKey) {
+  const TabularMdp grid = UniformStartGrid(30, 20, 0.99);
+  const Eigen::MatrixXd uniform =
+      Eigen::MatrixXd::Constant(grid.num_states, grid.num_actions, 0.25);
+  OccupancyOptions aa;
+  aa.method = OccupancyMethod::kAnderson;
+  aa.max_iterations = 3;
+  try {
+    rkhs::tabular::DiscountedStateOccupancy(grid, uniform, aa);
+    FAIL() << "three sweeps reached 1e-12 at gamma 0.99";
+  } catch (const rkhs::Error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("occupancy.max_iterations"), std::string::npos) << what;
+    EXPECT_NE(what.find("above occupancy.tolerance"), std::string::npos) << what;
+  }
+  aa.max_iterations = 1000;
+  aa.tolerance = 0.0;
+  std::string why;
+  EXPECT_FALSE(aa.IsValid(&why));
+  EXPECT_NE(why.find("tolerance"), std::string::npos) << why;
+  aa.tolerance = 1e-12;
+  aa.anderson_depth = 0;
+  EXPECT_FALSE(aa.IsValid(&why));
+  EXPECT_NE(why.find("anderson_depth"), std::string::npos) << why;
 }
 
 }  // namespace soft_values_sparse_test

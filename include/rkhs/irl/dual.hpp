@@ -44,6 +44,7 @@ struct DualEvaluation {
   Eigen::MatrixXd occupancy;        ///< S x A, rho_pi(s, a) (sums to 1)
   Eigen::VectorXd agent_features;   ///< d, E_rho_pi[psi]
   double occupancy_seconds = 0.0;   ///< wall time of the occupancy solve
+  int occupancy_sweeps = 0;         ///< its sweeps (occupancy.method anderson; else 0)
   /// The rest only when the MDP has an expert occupancy (has_dual).
   bool has_dual = false;
   double dual = 0.0;                 ///< G(theta)
@@ -58,11 +59,14 @@ struct DualEvaluation {
 /// too (its BriefReport in the message), since G would then be wrong by more than the tolerance.
 /// `occupancy_solver` (optional, for this mdp) replaces options.occupancy: UMFPACK with its
 /// symbolic analysis reused across calls (large MDPs in reward-update loops).
+/// `warm_occupancy` (S, optional): the iterative occupancy solve's start (occupancy.method
+/// anderson; loops pass the previous evaluation's state_occupancy).
 DualEvaluation EvaluateDual(const tabular::TabularMdp& mdp,
                             const Eigen::Ref<const Eigen::VectorXd>& theta,
                             const DualOptions& options = {},
                             const Eigen::VectorXd* warm_start = nullptr,
-                            tabular::OccupancySolver* occupancy_solver = nullptr);
+                            tabular::OccupancySolver* occupancy_solver = nullptr,
+                            const Eigen::VectorXd* warm_occupancy = nullptr);
 
 /// True when options.occupancy sends this MDP to UMFPACK (method umfpack, or auto beyond
 /// dense_max_states): then loops should reuse one tabular::OccupancySolver.

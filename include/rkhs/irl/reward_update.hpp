@@ -100,6 +100,7 @@ struct RewardIteration {
   int soft_iterations = 0;
   double soft_seconds = 0.0;
   double occupancy_seconds = 0.0;  ///< the occupancy solve of theta_i
+  int occupancy_sweeps = 0;        ///< its sweeps (occupancy.method anderson; else 0)
 };
 
 struct RewardUpdateReport {

@@ -189,20 +189,26 @@ PolicyValues EvaluatePolicy(const TabularMdp& mdp, const Eigen::Ref<const Eigen:
                             const Eigen::Ref<const Eigen::MatrixXd>& rewards,
                             const PolicyEvaluationOptions& options = {});
 
-/// How DiscountedOccupancy solves (I - gamma P_pi^T) rho = (1 - gamma) mu0. Every method gives
-/// the same answer to round-off (the system is an M-matrix, cond_1 <= (1 + gamma) / (1 - gamma)).
+/// How DiscountedOccupancy solves (I - gamma P_pi^T) rho = (1 - gamma) mu0. The direct methods
+/// give the same answer to round-off (the system is an M-matrix, cond_1 <= (1 + gamma) / (1 -
+/// gamma)); anderson to its guaranteed l1 bound OccupancyOptions::tolerance.
 enum class OccupancyMethod {
   kAuto,      ///< dense LU for S <= OccupancyOptions::dense_max_states, else UMFPACK
   kDenseLu,   ///< Eigen partial-pivot LU on the dense S x S matrix: O(S^3), small MDPs
   kSparseLu,  ///< Eigen::SparseLU (COLAMD)
   kUmfpack,   ///< SuiteSparse UMFPACK: large sparse MDPs (gridworlds of 10^6 states)
+  /// Anderson-accelerated sweeps rho <- (1 - gamma) mu0 + gamma P_pi^T rho from a warm start
+  /// (the previous occupancy in reward-update loops): no factorization, O(nnz(P)) per sweep,
+  /// stopped when |rho - rho*|_1 <= tolerance is guaranteed (gamma-contraction in l1).
+  kAnderson,
 };
 constexpr auto EnumNamesOf(OccupancyMethod) {
-  return base::EnumTable<OccupancyMethod, 4>{"occupancy method",
+  return base::EnumTable<OccupancyMethod, 5>{"occupancy method",
                                              {{{OccupancyMethod::kAuto, "auto"},
                                                {OccupancyMethod::kDenseLu, "dense-lu"},
                                                {OccupancyMethod::kSparseLu, "sparse-lu"},
-                                               {OccupancyMethod::kUmfpack, "umfpack"}}}};
+                                               {OccupancyMethod::kUmfpack, "umfpack"},
+                                               {OccupancyMethod::kAnderson, "anderson"}}}};
 }
 
 struct OccupancyOptions {
@@ -211,8 +217,17 @@ struct OccupancyOptions {
   /// auto: the largest S solved densely. Default 1000 (a dense 1000 x 1000 LU takes ~30 ms;
   /// beyond it the O(S^3) cost and S^2 memory lose to a sparse factorization).
   int dense_max_states = 1000;
+  /// anderson: the guaranteed bound on |rho - rho*|_1 (rho sums to 1). Default 1e-12: relative
+  /// error <= 1e-12 / rho(s) at any state, below 2e-5 at the 10^6-state gridworld's smallest
+  /// occupancy (1 - gamma) / S with mu0 uniform.
+  double tolerance = 1e-12;
+  /// anderson: sweeps cap (reached: rkhs::Error with the bound reached). Default 100000.
+  int max_iterations = 100000;
+  /// anderson: the residual differences the mixer keeps. Default 10 (at 10^6 gridworld states
+  /// ~45% fewer sweeps than 5 once warm-started, docs/performance.md).
+  int anderson_depth = 10;
 
-  /// Keys method, dense_max_states.
+  /// Keys method, dense_max_states, tolerance, max_iterations, anderson_depth.
   static const base::OptionSchema<OccupancyOptions>& Schema();
   /// Schema().Validate.
   bool IsValid(std::string* why) const;
@@ -224,10 +239,14 @@ struct OccupancyOptions {
 Eigen::MatrixXd DiscountedOccupancy(const TabularMdp& mdp,
                                     const Eigen::Ref<const Eigen::MatrixXd>& pi,
                                     const OccupancyOptions& options = {});
-/// The state occupancy rho(s) alone (S), by the same solve.
+/// The state occupancy rho(s) alone (S), by the same solve. `warm` (S, optional): anderson's
+/// starting point (the other methods ignore it); `sweeps` (optional): anderson's sweep count
+/// (0 for the direct methods).
 Eigen::VectorXd DiscountedStateOccupancy(const TabularMdp& mdp,
                                          const Eigen::Ref<const Eigen::MatrixXd>& pi,
-                                         const OccupancyOptions& options = {});
+                                         const OccupancyOptions& options = {},
+                                         const Eigen::VectorXd* warm = nullptr,
+                                         int* sweeps = nullptr);
 
 /// Optimal values by value iteration, stopped when the sup-norm change is <= tolerance * (1 -
 /// gamma) / gamma (so |V - V*| <= tolerance), or after max_iterations.

@@ -10,6 +10,11 @@
 //                     iteration stops when |V_{k+1} - V_k|_inf <= tolerance (1 - gamma) / gamma,
 //                     which guarantees |V - V*|_inf <= tolerance. ~log(tolerance) / log(gamma)
 //                     sweeps of O(nnz(P)) each.
+//   anderson          value iteration's sweeps with Anderson(m) mixing of the iterates
+//                     (src/tabular/anderson.hpp): x_{k+1} = T x_k - dG c, c the least-squares
+//                     fit of the last m residual differences. Same sweep, same stop rule on
+//                     |T x_k - x_k| (it bounds |T x_k - V*| for any x_k), T x_k returned; on
+//                     the gridworlds of `irl scale` several times fewer sweeps (docs/performance.md).
 //   policy-iteration  soft policy iteration, Newton's method on V - T V = 0: evaluate the
 //                     entropy-regularized policy exactly (V^pi = (I - gamma P_pi)^{-1}
 //                     sum_a pi (r - log pi), a sparse LU solve), then pi <- softmax(r + gamma P
@@ -45,13 +50,14 @@
 
 namespace rkhs::tabular {
 
-enum class SoftValueMethod { kValueIteration, kPolicyIteration };
+enum class SoftValueMethod { kValueIteration, kPolicyIteration, kAnderson };
 
 constexpr auto EnumNamesOf(SoftValueMethod) {
-  return base::EnumTable<SoftValueMethod, 2>{
+  return base::EnumTable<SoftValueMethod, 3>{
       "soft value method",
       {{{SoftValueMethod::kValueIteration, "value-iteration"},
-        {SoftValueMethod::kPolicyIteration, "policy-iteration"}}}};
+        {SoftValueMethod::kPolicyIteration, "policy-iteration"},
+        {SoftValueMethod::kAnderson, "anderson"}}}};
 }
 
 struct SoftValueOptions {
@@ -68,11 +74,15 @@ struct SoftValueOptions {
   /// The sweep's blocks of states (one thread each). Fixed, not per thread: the work split, not
   /// the arithmetic, depends on the thread count.
   static constexpr int kSweepBlock = 65536;
-  /// value-iteration: OpenMP threads of the sweep (1: serial; results identical for any count).
+  /// anderson: the residual differences the mixer keeps. Default 10 (at 10^6 gridworld states
+  /// 20-25% fewer sweeps than 5, docs/performance.md; 2 x 10 S-vectors of memory).
+  int anderson_depth = 10;
+  /// value-iteration / anderson: OpenMP threads of the sweep (1: serial; results identical for
+  /// any count).
   /// Default 1 (the shared machines here have 2 cores; callers opt in).
   int threads = 1;
 
-  /// Keys method, tolerance, max_iterations, threads.
+  /// Keys method, tolerance, max_iterations, anderson_depth, threads.
   static const base::OptionSchema<SoftValueOptions>& Schema();
   bool IsValid(std::string* why) const;
 };
