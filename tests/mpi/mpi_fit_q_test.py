@@ -12,8 +12,10 @@ Usage: mpi_fit_q_test.py RKHS_BINARY CASE, CASE one of
           --output (the same code: beta and q_hat bit for bit), `mpirun -np 2 rkhs run` within
           1e-10 relative of it; under mpirun a config whose solver cannot be shared is refused
           with one error line naming krr.solver;
-  errors  a bad line in rank 1's byte range, and a bad option: one `rkhs: error:` line naming
-          the rank and the cause, a non-zero exit, no hang (every run under a timeout).
+  errors  a bad line in rank 1's byte range, a bad option, a solver that is not distributed:
+          one `rkhs: error:` line naming the rank and the cause, a non-zero exit, and no --output
+          file (nor its temporary; an earlier --output stays as it was); no hang (every run
+          under a timeout, and CTest's TIMEOUT of this case is 30 s, 120 s sanitized).
 Exits 77 (CTest's SKIP_RETURN_CODE) with a message when mpirun is not installed.
 """
 import json
@@ -236,7 +238,23 @@ def error_lines(p):
     return [l for l in (p.stdout + p.stderr).splitlines() if l.startswith("rkhs: error:")]
 
 
+def check_nothing_written(out_dir, label, kept=None):
+    """A refused or failed run publishes nothing: the --output folder holds no file (neither
+    --output nor its temporary sibling), or only the earlier --output `kept`, unchanged."""
+    entries = sorted(os.listdir(out_dir))
+    want = [] if kept is None else [os.path.basename(kept[0])]
+    if entries != want:
+        sys.exit(f"FAIL: {label}: the --output folder holds {entries}, expected {want}")
+    if kept is not None:
+        with open(kept[0]) as f:
+            if f.read() != kept[1]:
+                sys.exit(f"FAIL: {label}: the earlier --output was changed")
+
+
 def check_errors(rkhs, tmp):
+    out_dir = os.path.join(tmp, "out")
+    os.mkdir(out_dir)
+    output = os.path.join(out_dir, "fit.json")
     data = os.path.join(tmp, "bad.csv")
     write_data(data, 400, 9)
     with open(data) as f:
@@ -247,25 +265,46 @@ def check_errors(rkhs, tmp):
     lines[bad_line - 1] = ",".join(fields)
     with open(data, "w") as f:
         f.write("\n".join(lines))
-    base = [rkhs, "fit-q", "--solver", "nystrom", "--landmarks", "20", "--data", data]
+    base = [rkhs, "fit-q", "--solver", "nystrom", "--landmarks", "20", "--data", data,
+            "--output", output]
+    want = f"rkhs: error: rank 1: {data}:{bad_line}: column 'r': 'x1' is not a number"
     p = run(mpirun_prefix(2) + base)
     errors = error_lines(p)
-    want = f"rkhs: error: rank 1: {data}:{bad_line}: column 'r': 'x1' is not a number"
     if p.returncode == 0 or errors != [want]:
         sys.exit(f"FAIL: bad line: exit {p.returncode}, error lines {errors}, want [{want!r}]\n"
                  f"{p.stderr}")
+    check_nothing_written(out_dir, "bad line")
+    # The same failure over an earlier --output: kept as it was.
+    earlier = '{"earlier": true}\n'
+    with open(output, "w") as f:
+        f.write(earlier)
+    p = run(mpirun_prefix(2) + base)
+    if p.returncode == 0 or error_lines(p) != [want]:
+        sys.exit(f"FAIL: bad line over an earlier --output: exit {p.returncode}\n{p.stderr}")
+    check_nothing_written(out_dir, "bad line over an earlier --output", kept=(output, earlier))
+    os.remove(output)
     good = os.path.join(tmp, "good.csv")
     write_data(good, 400, 9)
-    base = [rkhs, "fit-q", "--solver", "nystrom", "--landmarks", "20", "--data", good]
+    base = [rkhs, "fit-q", "--solver", "nystrom", "--landmarks", "20", "--data", good,
+            "--output", output]
     p = run(mpirun_prefix(3) + base + ["--lambda", "-1"])
     errors = error_lines(p)
     if p.returncode == 0 or len(errors) != 1 or "--lambda = -1" not in errors[0]:
         sys.exit(f"FAIL: bad option: exit {p.returncode}, error lines {errors}\n{p.stderr}")
-    p = run(mpirun_prefix(2) + [rkhs, "fit-q", "--solver", "lu", "--data", good])
+    check_nothing_written(out_dir, "bad option")
+    p = run(mpirun_prefix(2) + [rkhs, "fit-q", "--solver", "lu", "--data", good,
+                                "--output", output])
     errors = error_lines(p)
     if p.returncode == 0 or len(errors) != 1 or "runs --solver nystrom, or --matrix-free" not in errors[0]:
         sys.exit(f"FAIL: other solver: exit {p.returncode}, error lines {errors}\n{p.stderr}")
-    print("mpi fit-q errors: 3 failing runs, one error line each, non-zero exits, no hang")
+    check_nothing_written(out_dir, "other solver")
+    # The check can fail: the same options on good data do write --output.
+    p = run(mpirun_prefix(2) + base)
+    if p.returncode != 0 or sorted(os.listdir(out_dir)) != ["fit.json"]:
+        sys.exit(f"FAIL: good data: exit {p.returncode}, --output folder {os.listdir(out_dir)}\n"
+                 f"{p.stderr}")
+    print("mpi fit-q errors: 4 failing runs, one error line each, non-zero exits, no --output "
+          "written (an earlier one kept); the good run writes it")
 
 
 def main():

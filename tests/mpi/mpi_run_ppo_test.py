@@ -10,7 +10,9 @@ Usage: mpi_run_ppo_test.py RKHS_BINARY CASE, CASE one of
           rank 0 writes (one run folder, no stray files); then a warm start from that run's
           policy.bin (policy.initial) on 2 ranks equals it on one process, bit for bit;
   errors  `rkhs sweep` under mpirun, too few collectors, another representation, another kind:
-          one `rkhs: error:` line each, a non-zero exit, no hang (every run under a timeout).
+          one `rkhs: error:` line each, a non-zero exit, nothing under --results (no run folder,
+          no temporary); no hang (every run under a timeout, and CTest's TIMEOUT of this case is
+          30 s, 120 s sanitized).
 Exits 77 (CTest's SKIP_RETURN_CODE) with a message when mpirun is not installed.
 """
 import csv
@@ -173,12 +175,23 @@ def check_warm_start(rkhs, tmp, initial):
     print("warm start (policy.initial): 2 ranks equal one process (metrics.csv, policy.bin)")
 
 
-def expect_error(cmd, fragment):
-    p = run(cmd)
+def entries_under(folder):
+    """Every file and folder under `folder` (none when it does not exist)."""
+    return sorted(os.path.relpath(os.path.join(root, name), folder)
+                  for root, dirs, files in os.walk(folder) for name in dirs + files)
+
+
+def expect_error(cmd, fragment, results):
+    """`cmd` (which writes under `results`) fails with one error line holding `fragment` and
+    publishes nothing: `results` stays absent or empty (no run folder, no temporary)."""
+    p = run(cmd + ["--results", results, "--no-progress"])
     lines = [l for l in p.stderr.splitlines() if l.startswith("rkhs: error:")]
     if p.returncode == 0 or len(lines) != 1 or fragment not in lines[0]:
         sys.exit(f"FAIL: {' '.join(cmd)}: exit {p.returncode}, expected one error line with "
                  f"{fragment!r}:\n{p.stderr}")
+    left = entries_under(results)
+    if left:
+        sys.exit(f"FAIL: {' '.join(cmd)}: the refused run left {left} under --results")
     print(f"refused: {lines[0]}")
 
 
@@ -186,23 +199,19 @@ def check_errors(rkhs, tmp):
     cfg = os.path.join(tmp, "ppo.toml")
     with open(cfg, "w") as f:
         f.write(CONFIG)
-    res = ["--results", os.path.join(tmp, "res"), "--no-progress"]
-    expect_error(mpirun_prefix(2) + [rkhs, "sweep", cfg] + res, "rkhs sweep: under mpirun (2 ranks)")
-    expect_error(mpirun_prefix(3) + [rkhs, "run", cfg, "--set", "training.collectors=2"] + res,
-                 "config key 'training.collectors' = 2: under mpirun (3 ranks)")
+    res = os.path.join(tmp, "res")
+    expect_error(mpirun_prefix(2) + [rkhs, "sweep", cfg], "rkhs sweep: under mpirun (2 ranks)", res)
+    expect_error(mpirun_prefix(3) + [rkhs, "run", cfg, "--set", "training.collectors=2"],
+                 "config key 'training.collectors' = 2: under mpirun (3 ranks)", res)
     expect_error(mpirun_prefix(2) + [rkhs, "run", cfg, "--set", 'policy.representation="exact"',
                                      "--set", "training.mirror_steps=1", "--set",
                                      "training.behavior_epsilon=0.0", "--set",
-                                     'training.q_baseline="none"'] + res,
-                 "config key 'policy.representation' = \"exact\"")
+                                     'training.q_baseline="none"'],
+                 "config key 'policy.representation' = \"exact\"", res)
     other = os.path.join(tmp, "trpo.toml")
     with open(other, "w") as f:
         f.write('[experiment]\nkind = "trpo"\nname = "t"\n[env]\nname = "cartpole"\n')
-    expect_error(mpirun_prefix(2) + [rkhs, "run", other] + res, "experiment kind 'trpo'")
-    if os.path.exists(os.path.join(tmp, "res", "mpi_ppo")):
-        runs = [e for e in os.listdir(os.path.join(tmp, "res", "mpi_ppo")) if not e.startswith(".")]
-        if runs:
-            sys.exit(f"FAIL: a refused run left run folders {runs}")
+    expect_error(mpirun_prefix(2) + [rkhs, "run", other], "experiment kind 'trpo'", res)
 
 
 def main():
