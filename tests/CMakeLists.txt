@@ -103,7 +103,7 @@ if(RKHS_BUILD_EXPERIMENTS)
                                         ${PROJECT_SOURCE_DIR})
 endif()
 
-# fit-q under mpirun (2 and 3 ranks) against the single-process fit, and its errors (tests/mpi;
+# fit-q under mpirun (1, 2 and 3 ranks) against the single-process fit, and its errors (tests/mpi;
 # skipped, with a message, where mpirun is not installed).
 if(RKHS_BUILD_EXPERIMENTS AND RKHS_WITH_MPI)
   foreach(case IN ITEMS equal config errors)

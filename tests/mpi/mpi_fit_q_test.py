@@ -2,12 +2,13 @@
 """`mpirun -np R rkhs fit-q --solver nystrom` against the single-process run (docs/design.md §9).
 
 Usage: mpi_fit_q_test.py RKHS_BINARY CASE, CASE one of
-  equal   R = 2 and 3 (nystrom: uniform and kmeans++ landmarks, expected and sampled forms,
-          standardized; matrix-free GMRES with the Nystrom preconditioner):
+  equal   R = 1, 2 and 3 under mpirun (nystrom: uniform and kmeans++ landmarks, expected and
+          sampled forms, standardized; matrix-free GMRES with the Nystrom preconditioner):
           the JSON of --output equals the single-process one: the same keys, the same landmarks
           (num_centers), beta and q_hat within 1e-10 relative (the tolerance of docs/design.md §9:
-          the ranks add the same products in another order), the other fields equal, the timings
-          and the rounding-level residual aside;
+          the ranks add the same products in another order; bit for bit at R = 1, the one-process
+          world), the other fields equal, the timings and the rounding-level residual aside; a
+          second run on the same R equals the first bit for bit (timings aside);
   config  the same fit from a config (kind "fit-q"): `rkhs run` writes fit.json equal to fit-q's
           --output (the same code: beta and q_hat bit for bit), `mpirun -np 2 rkhs run` within
           1e-10 relative of it; under mpirun a config whose solver cannot be shared is refused
@@ -58,11 +59,14 @@ def relative_difference(a, b):
     return max(abs(x - y) for x, y in zip(a, b)) / top
 
 
+SETUP_TIME = re.compile(r"setup [-+0-9.e]+ s")  # the preconditioner's, in the message
+
+
 def masked(message):
     # The residual of the m x m solve is rounding noise (~1e-16): its digits differ between runs
     # whose sums run in another order.
     # The preconditioner's setup time is a timing.
-    message = re.sub(r"setup [-+0-9.e]+ s", "setup <t> s", message)
+    message = SETUP_TIME.sub("setup <t> s", message)
     return re.sub(r"relative residual [-+0-9.e]+", "relative residual <r>", message)
 
 
@@ -82,6 +86,7 @@ def check_equal(rkhs, tmp):
     ]
     worst = 0.0
     checks = 0
+    repeats = 0
     for path, flags in cases:
         base = [rkhs, "fit-q", "--data", path, "--gamma", "0.9", "--kernel-bandwidth", "0.8"]
         base += flags if "--lambda" in flags else flags + ["--lambda", "1e-4"]
@@ -90,10 +95,10 @@ def check_equal(rkhs, tmp):
         if p.returncode != 0:
             sys.exit(f"FAIL: single-process run: {p.returncode}\n{p.stderr}")
         ref = json.load(open(single))
-        for ranks in (2, 3):
+        for ranks in (1, 2, 3):
             out = os.path.join(tmp, f"mpi{ranks}.json")
             p = run(mpirun_prefix(ranks) + base + ["--output", out])
-            label = f"{' '.join(flags)}, {ranks} ranks"
+            label = f"{' '.join(flags)}, {ranks} rank{'s' if ranks > 1 else ''}"
             if p.returncode != 0:
                 sys.exit(f"FAIL: {label}: exit {p.returncode}\n{p.stdout}\n{p.stderr}")
             if len([l for l in p.stdout.splitlines() if l.strip()]) != 1:
@@ -121,7 +126,12 @@ def check_equal(rkhs, tmp):
                   f"{max(relative_difference(got[k], ref[k]) for k in ('beta', 'q_hat')):.3g} relative")
             if not got["relative_residual"] < 1e-9:
                 sys.exit(f"FAIL: {label}: relative_residual {got['relative_residual']}")
+            if ranks == 1 and (got["beta"] != ref["beta"] or got["q_hat"] != ref["q_hat"]):
+                # mpirun -np 1 is the one-process world (MPI is not initialized): the same sums.
+                sys.exit(f"FAIL: {label}: beta or q_hat differ from the single-process fit")
+            check_again(base + ["--output", os.path.join(tmp, "again.json")], ranks, got, label)
             checks += 1
+            repeats += 1
     # The same data as three shard files (a glob, each file with its header): two ranks read
     # whole files and give the single-file fit.
     with open(data) as f:
@@ -153,8 +163,25 @@ def check_equal(rkhs, tmp):
                      f"difference {diff:.3g}")
         print(f"3 shard files, {ranks} rank(s): beta and q_hat within {diff:.3g} relative")
         checks += 1
-    print(f"mpi fit-q: {checks} runs equal the single-process fit; "
-          f"max relative difference of beta and q_hat {worst:.3g}")
+    print(f"mpi fit-q: {checks} runs equal the single-process fit, {repeats} second runs equal "
+          f"the first bit for bit; max relative difference of beta and q_hat {worst:.3g}")
+
+
+def check_again(cmd, ranks, first, label):
+    """The same fit on the same rank count again: the same sums in the same order, so beta and
+    q_hat equal the first run's bit for bit (as do all the other fields but the timings)."""
+    out = cmd[-1]
+    p = run(mpirun_prefix(ranks) + cmd)
+    if p.returncode != 0:
+        sys.exit(f"FAIL: {label}, again: exit {p.returncode}\n{p.stdout}\n{p.stderr}")
+    again = json.load(open(out))
+    def field(fit, key):
+        value = fit.get(key)
+        return SETUP_TIME.sub("setup <t> s", value) if key == "message" else value
+    diff = sorted(k for k in set(again) | set(first)
+                  if k not in TIMINGS and field(again, k) != field(first, k))
+    if diff:
+        sys.exit(f"FAIL: {label}: a second run differs from the first in {diff}")
 
 
 TIMINGS = ("seconds", "assembly_seconds", "read_seconds", "allreduce_seconds",
