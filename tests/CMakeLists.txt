@@ -130,6 +130,18 @@ if(RKHS_BUILD_EXPERIMENTS AND RKHS_WITH_MPI)
     set(mpi_errors_timeout 30)
   endif()
   set_tests_properties(mpi_fit_q_errors mpi_run_ppo_errors PROPERTIES TIMEOUT ${mpi_errors_timeout})
+  # The build without MPI, checked from this one: configured into build/tests/configure_without_mpi
+  # (7-40 s), no mpirun test registered, comm_serial.cpp (the only source it alone compiles)
+  # compiled with its flags (tests/mpi/configure_without_mpi_test.py).
+  add_test(NAME configure_without_mpi
+           COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/mpi/configure_without_mpi_test.py
+                   ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/configure_without_mpi
+                   -G "${CMAKE_GENERATOR}" -DCMAKE_CXX_COMPILER=${CMAKE_CXX_COMPILER}
+                   -DCMAKE_BUILD_TYPE=${CMAKE_BUILD_TYPE} -DRKHS_BUILD_PYTHON=${RKHS_BUILD_PYTHON})
+  set_tests_properties(configure_without_mpi PROPERTIES TIMEOUT 300)
+elseif(RKHS_BUILD_EXPERIMENTS)
+  message(STATUS "RKHS_WITH_MPI is OFF: the mpirun tests (tests/mpi, ctest label mpi) are not "
+                 "registered; rkhs runs on one process and refuses a launch on several ranks")
 endif()
 
 # scripts/slurm/sweep.sbatch as an array job on a single-node Slurm the test starts (munged,
