@@ -103,7 +103,7 @@ if(RKHS_BUILD_EXPERIMENTS)
                                         ${PROJECT_SOURCE_DIR})
 endif()
 
-# fit-q under mpirun (2 and 3 ranks) against the single-process fit, and its errors (tests/mpi;
+# fit-q under mpirun (1, 2 and 3 ranks) against the single-process fit, and its errors (tests/mpi;
 # skipped, with a message, where mpirun is not installed).
 if(RKHS_BUILD_EXPERIMENTS AND RKHS_WITH_MPI)
   foreach(case IN ITEMS equal config errors)
@@ -119,6 +119,29 @@ if(RKHS_BUILD_EXPERIMENTS AND RKHS_WITH_MPI)
                      $<TARGET_FILE:rkhs> ${case})
     set_tests_properties(mpi_run_ppo_${case} PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900 RUN_SERIAL ON LABELS mpi)
   endforeach()
+  # The errors cases: 4-5 failing runs under mpirun, 2-3 s each on the loaded 2-core machine
+  # (8-12 s in all). Their TIMEOUT of 30 s is the check that a failure ends every rank promptly:
+  # a rank left waiting in a collective hangs the test, and CTest fails it (killing mpirun and
+  # its ranks) after 30 s instead of 900. No wall-clock figure is asserted. Sanitized builds
+  # (scripts/run-sanitized-tests.sh, where ASan and UBSan slow every run) get 120 s.
+  if(RKHS_SANITIZE)
+    set(mpi_errors_timeout 120)
+  else()
+    set(mpi_errors_timeout 30)
+  endif()
+  set_tests_properties(mpi_fit_q_errors mpi_run_ppo_errors PROPERTIES TIMEOUT ${mpi_errors_timeout})
+  # The build without MPI, checked from this one: configured into build/tests/configure_without_mpi
+  # (7-40 s), no mpirun test registered, comm_serial.cpp (the only source it alone compiles)
+  # compiled with its flags (tests/mpi/configure_without_mpi_test.py).
+  add_test(NAME configure_without_mpi
+           COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/mpi/configure_without_mpi_test.py
+                   ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/configure_without_mpi
+                   -G "${CMAKE_GENERATOR}" -DCMAKE_CXX_COMPILER=${CMAKE_CXX_COMPILER}
+                   -DCMAKE_BUILD_TYPE=${CMAKE_BUILD_TYPE} -DRKHS_BUILD_PYTHON=${RKHS_BUILD_PYTHON})
+  set_tests_properties(configure_without_mpi PROPERTIES TIMEOUT 300)
+elseif(RKHS_BUILD_EXPERIMENTS)
+  message(STATUS "RKHS_WITH_MPI is OFF: the mpirun tests (tests/mpi, ctest label mpi) are not "
+                 "registered; rkhs runs on one process and refuses a launch on several ranks")
 endif()
 
 # scripts/slurm/sweep.sbatch as an array job on a single-node Slurm the test starts (munged,

@@ -2,18 +2,21 @@
 """`mpirun -np R rkhs fit-q --solver nystrom` against the single-process run (docs/design.md §9).
 
 Usage: mpi_fit_q_test.py RKHS_BINARY CASE, CASE one of
-  equal   R = 2 and 3 (nystrom: uniform and kmeans++ landmarks, expected and sampled forms,
-          standardized; matrix-free GMRES with the Nystrom preconditioner):
+  equal   R = 1, 2 and 3 under mpirun (nystrom: uniform and kmeans++ landmarks, expected and
+          sampled forms, standardized; matrix-free GMRES with the Nystrom preconditioner):
           the JSON of --output equals the single-process one: the same keys, the same landmarks
           (num_centers), beta and q_hat within 1e-10 relative (the tolerance of docs/design.md §9:
-          the ranks add the same products in another order), the other fields equal, the timings
-          and the rounding-level residual aside;
+          the ranks add the same products in another order; bit for bit at R = 1, the one-process
+          world), the other fields equal, the timings and the rounding-level residual aside; a
+          second run on the same R equals the first bit for bit (timings aside);
   config  the same fit from a config (kind "fit-q"): `rkhs run` writes fit.json equal to fit-q's
           --output (the same code: beta and q_hat bit for bit), `mpirun -np 2 rkhs run` within
           1e-10 relative of it; under mpirun a config whose solver cannot be shared is refused
           with one error line naming krr.solver;
-  errors  a bad line in rank 1's byte range, and a bad option: one `rkhs: error:` line naming
-          the rank and the cause, a non-zero exit, no hang (every run under a timeout).
+  errors  a bad line in rank 1's byte range, a bad option, a solver that is not distributed:
+          one `rkhs: error:` line naming the rank and the cause, a non-zero exit, and no --output
+          file (nor its temporary; an earlier --output stays as it was); no hang (every run
+          under a timeout, and CTest's TIMEOUT of this case is 30 s, 120 s sanitized).
 Exits 77 (CTest's SKIP_RETURN_CODE) with a message when mpirun is not installed.
 """
 import json
@@ -56,11 +59,14 @@ def relative_difference(a, b):
     return max(abs(x - y) for x, y in zip(a, b)) / top
 
 
+SETUP_TIME = re.compile(r"setup [-+0-9.e]+ s")  # the preconditioner's, in the message
+
+
 def masked(message):
     # The residual of the m x m solve is rounding noise (~1e-16): its digits differ between runs
     # whose sums run in another order.
     # The preconditioner's setup time is a timing.
-    message = re.sub(r"setup [-+0-9.e]+ s", "setup <t> s", message)
+    message = SETUP_TIME.sub("setup <t> s", message)
     return re.sub(r"relative residual [-+0-9.e]+", "relative residual <r>", message)
 
 
@@ -80,6 +86,7 @@ def check_equal(rkhs, tmp):
     ]
     worst = 0.0
     checks = 0
+    repeats = 0
     for path, flags in cases:
         base = [rkhs, "fit-q", "--data", path, "--gamma", "0.9", "--kernel-bandwidth", "0.8"]
         base += flags if "--lambda" in flags else flags + ["--lambda", "1e-4"]
@@ -88,10 +95,10 @@ def check_equal(rkhs, tmp):
         if p.returncode != 0:
             sys.exit(f"FAIL: single-process run: {p.returncode}\n{p.stderr}")
         ref = json.load(open(single))
-        for ranks in (2, 3):
+        for ranks in (1, 2, 3):
             out = os.path.join(tmp, f"mpi{ranks}.json")
             p = run(mpirun_prefix(ranks) + base + ["--output", out])
-            label = f"{' '.join(flags)}, {ranks} ranks"
+            label = f"{' '.join(flags)}, {ranks} rank{'s' if ranks > 1 else ''}"
             if p.returncode != 0:
                 sys.exit(f"FAIL: {label}: exit {p.returncode}\n{p.stdout}\n{p.stderr}")
             if len([l for l in p.stdout.splitlines() if l.strip()]) != 1:
@@ -119,7 +126,12 @@ def check_equal(rkhs, tmp):
                   f"{max(relative_difference(got[k], ref[k]) for k in ('beta', 'q_hat')):.3g} relative")
             if not got["relative_residual"] < 1e-9:
                 sys.exit(f"FAIL: {label}: relative_residual {got['relative_residual']}")
+            if ranks == 1 and (got["beta"] != ref["beta"] or got["q_hat"] != ref["q_hat"]):
+                # mpirun -np 1 is the one-process world (MPI is not initialized): the same sums.
+                sys.exit(f"FAIL: {label}: beta or q_hat differ from the single-process fit")
+            check_again(base + ["--output", os.path.join(tmp, "again.json")], ranks, got, label)
             checks += 1
+            repeats += 1
     # The same data as three shard files (a glob, each file with its header): two ranks read
     # whole files and give the single-file fit.
     with open(data) as f:
@@ -151,8 +163,25 @@ def check_equal(rkhs, tmp):
                      f"difference {diff:.3g}")
         print(f"3 shard files, {ranks} rank(s): beta and q_hat within {diff:.3g} relative")
         checks += 1
-    print(f"mpi fit-q: {checks} runs equal the single-process fit; "
-          f"max relative difference of beta and q_hat {worst:.3g}")
+    print(f"mpi fit-q: {checks} runs equal the single-process fit, {repeats} second runs equal "
+          f"the first bit for bit; max relative difference of beta and q_hat {worst:.3g}")
+
+
+def check_again(cmd, ranks, first, label):
+    """The same fit on the same rank count again: the same sums in the same order, so beta and
+    q_hat equal the first run's bit for bit (as do all the other fields but the timings)."""
+    out = cmd[-1]
+    p = run(mpirun_prefix(ranks) + cmd)
+    if p.returncode != 0:
+        sys.exit(f"FAIL: {label}, again: exit {p.returncode}\n{p.stdout}\n{p.stderr}")
+    again = json.load(open(out))
+    def field(fit, key):
+        value = fit.get(key)
+        return SETUP_TIME.sub("setup <t> s", value) if key == "message" else value
+    diff = sorted(k for k in set(again) | set(first)
+                  if k not in TIMINGS and field(again, k) != field(first, k))
+    if diff:
+        sys.exit(f"FAIL: {label}: a second run differs from the first in {diff}")
 
 
 TIMINGS = ("seconds", "assembly_seconds", "read_seconds", "allreduce_seconds",
@@ -236,7 +265,23 @@ def error_lines(p):
     return [l for l in (p.stdout + p.stderr).splitlines() if l.startswith("rkhs: error:")]
 
 
+def check_nothing_written(out_dir, label, kept=None):
+    """A refused or failed run publishes nothing: the --output folder holds no file (neither
+    --output nor its temporary sibling), or only the earlier --output `kept`, unchanged."""
+    entries = sorted(os.listdir(out_dir))
+    want = [] if kept is None else [os.path.basename(kept[0])]
+    if entries != want:
+        sys.exit(f"FAIL: {label}: the --output folder holds {entries}, expected {want}")
+    if kept is not None:
+        with open(kept[0]) as f:
+            if f.read() != kept[1]:
+                sys.exit(f"FAIL: {label}: the earlier --output was changed")
+
+
 def check_errors(rkhs, tmp):
+    out_dir = os.path.join(tmp, "out")
+    os.mkdir(out_dir)
+    output = os.path.join(out_dir, "fit.json")
     data = os.path.join(tmp, "bad.csv")
     write_data(data, 400, 9)
     with open(data) as f:
@@ -247,25 +292,46 @@ def check_errors(rkhs, tmp):
     lines[bad_line - 1] = ",".join(fields)
     with open(data, "w") as f:
         f.write("\n".join(lines))
-    base = [rkhs, "fit-q", "--solver", "nystrom", "--landmarks", "20", "--data", data]
+    base = [rkhs, "fit-q", "--solver", "nystrom", "--landmarks", "20", "--data", data,
+            "--output", output]
+    want = f"rkhs: error: rank 1: {data}:{bad_line}: column 'r': 'x1' is not a number"
     p = run(mpirun_prefix(2) + base)
     errors = error_lines(p)
-    want = f"rkhs: error: rank 1: {data}:{bad_line}: column 'r': 'x1' is not a number"
     if p.returncode == 0 or errors != [want]:
         sys.exit(f"FAIL: bad line: exit {p.returncode}, error lines {errors}, want [{want!r}]\n"
                  f"{p.stderr}")
+    check_nothing_written(out_dir, "bad line")
+    # The same failure over an earlier --output: kept as it was.
+    earlier = '{"earlier": true}\n'
+    with open(output, "w") as f:
+        f.write(earlier)
+    p = run(mpirun_prefix(2) + base)
+    if p.returncode == 0 or error_lines(p) != [want]:
+        sys.exit(f"FAIL: bad line over an earlier --output: exit {p.returncode}\n{p.stderr}")
+    check_nothing_written(out_dir, "bad line over an earlier --output", kept=(output, earlier))
+    os.remove(output)
     good = os.path.join(tmp, "good.csv")
     write_data(good, 400, 9)
-    base = [rkhs, "fit-q", "--solver", "nystrom", "--landmarks", "20", "--data", good]
+    base = [rkhs, "fit-q", "--solver", "nystrom", "--landmarks", "20", "--data", good,
+            "--output", output]
     p = run(mpirun_prefix(3) + base + ["--lambda", "-1"])
     errors = error_lines(p)
     if p.returncode == 0 or len(errors) != 1 or "--lambda = -1" not in errors[0]:
         sys.exit(f"FAIL: bad option: exit {p.returncode}, error lines {errors}\n{p.stderr}")
-    p = run(mpirun_prefix(2) + [rkhs, "fit-q", "--solver", "lu", "--data", good])
+    check_nothing_written(out_dir, "bad option")
+    p = run(mpirun_prefix(2) + [rkhs, "fit-q", "--solver", "lu", "--data", good,
+                                "--output", output])
     errors = error_lines(p)
     if p.returncode == 0 or len(errors) != 1 or "runs --solver nystrom, or --matrix-free" not in errors[0]:
         sys.exit(f"FAIL: other solver: exit {p.returncode}, error lines {errors}\n{p.stderr}")
-    print("mpi fit-q errors: 3 failing runs, one error line each, non-zero exits, no hang")
+    check_nothing_written(out_dir, "other solver")
+    # The check can fail: the same options on good data do write --output.
+    p = run(mpirun_prefix(2) + base)
+    if p.returncode != 0 or sorted(os.listdir(out_dir)) != ["fit.json"]:
+        sys.exit(f"FAIL: good data: exit {p.returncode}, --output folder {os.listdir(out_dir)}\n"
+                 f"{p.stderr}")
+    print("mpi fit-q errors: 4 failing runs, one error line each, non-zero exits, no --output "
+          "written (an earlier one kept); the good run writes it")
 
 
 def main():
