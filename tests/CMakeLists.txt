@@ -135,7 +135,7 @@ endif()
 # them side by side). Needs Debian's python3-pytest and python3-numpy.
 if(RKHS_BUILD_PYTHON)
   set(files test_kernels_eval test_envs test_ppo test_irl test_experiments test_policy_files
-            test_python_env test_gym_api test_gym_registration)
+            test_python_env test_gym_api test_gym_registration test_env_checker)
   if(RKHS_PYTHON_STUBS)
     list(APPEND files test_stubs)   # the stub the build writes (python/gen_stubs.py)
   endif()

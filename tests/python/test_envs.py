@@ -3,6 +3,7 @@ agreement with the C++ trace (`rkhs env trace`), the vector environment against 
 import csv
 import io
 import re
+import warnings
 
 import numpy as np
 import pytest
@@ -18,13 +19,19 @@ def all_envs():
 @pytest.mark.parametrize("name,backend", all_envs())
 def test_env_checker_passes_on_every_environment(name, backend):
     env = rkhs.make(name, backend=backend)
-    warnings = rkhs.check_env(env)
-    # the only accepted remarks: a fixed start (bandit) or episodes that only truncate
-    for w in warnings:
-        assert "deterministic start" in w or "no episode ended" in w, w
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        remarks = rkhs.check_env(env)
+    # the only accepted remarks: a fixed start and a constant observation (bandit), or episodes
+    # that only truncate
+    for w in remarks:
+        assert ("deterministic start" in w or "no episode ended" in w
+                or (name == "bandit" and "low and high are equal" in w)), w
 
 
 def test_checker_catches_a_broken_environment():
+    """A float64 observation of a float32 Box is a warning (as in Gymnasium's passive checker),
+    an info that is not a dict an error (tests/python/test_env_checker.py has the rest)."""
     class WrongDtype:
         def __init__(self):
             self.inner = rkhs.make("cartpole")
@@ -38,8 +45,15 @@ def test_checker_catches_a_broken_environment():
         def step(self, a):
             return self.inner.step(a)
 
-    with pytest.raises(AssertionError, match="dtype float64"):
-        rkhs.check_env(WrongDtype())
+    with pytest.warns(UserWarning, match="dtype float64"):
+        assert any("dtype float64" in w for w in rkhs.check_env(WrongDtype()))
+
+    class InfoNotADict(WrongDtype):
+        def reset(self, seed=None, options=None):
+            return self.inner.reset(seed=seed)[0], None
+
+    with pytest.raises(AssertionError, match="reset: info is a NoneType, expected dict"):
+        rkhs.check_env(InfoNotADict())
 
 
 def test_gymnasium_api_types():
