@@ -292,10 +292,12 @@ class PyEnv {
     return py::make_tuple(Observation(obs), info);
   }
 
-  // action: an integer in [0, A) (IntegerValue: 0.7, True and "1" are refused, not converted).
+  // action: an integer in [0, A), as Discrete.contains says (IntegerValue: 1.0, 0.7, True and
+  // "1" are refused, not converted).
   py::tuple Step(const py::handle& action_value) {
     CheckOpen("step");
-    const int action = static_cast<int>(IntegerValue(action_value, "action", 0, spec_.num_actions));
+    const int action = static_cast<int>(
+        IntegerValue(action_value, "action", 0, spec_.num_actions, Reals::kRefuse));
     const int d = spec_.obs_dim;
     scratch_.resize(d);
     const rl::StepOutcome r = env_->StepInto(action, scratch_);
@@ -597,9 +599,10 @@ class PyVectorEnv {
         throw base::Error("actions: expected shape (" + std::to_string(n) + ",), got " +
                           (shape_of ? ShapeText(shape_of) : std::string("no array")));
     }
-    // Every element an integer in [0, A): 0.5, 1.7 and -0.5 are refused, not cut to 0, 1, 0.
+    // Every element an integer in [0, A): 0.5, 1.7 and -0.5 are refused, not cut to 0, 1, 0, and
+    // so is 1.0 (MultiDiscrete.contains refuses a float array).
     const std::vector<std::int64_t> checked =
-        IntegerArray(action_values, "actions", 0, spec_.num_actions);
+        IntegerArray(action_values, "actions", 0, spec_.num_actions, Reals::kRefuse);
     const std::int64_t* a = checked.data();
     py::array_t<double> rewards(n);
     py::array_t<bool> terminated(n), truncated(n);
@@ -776,8 +779,9 @@ void BindEnvs(py::module_& m) {
            "rkhs.Error naming it. Returns (obs, info).")
       .def("step", &PyEnv::Step, py::arg("action"),
            "Advances one step: (obs, reward, terminated, truncated, {}). action: an integer in "
-           "[0, n) (a Python or NumPy integer; a whole float); a bool, a fractional float or a "
-           "string raises rkhs.Error naming the action (no silent conversion).")
+           "[0, n) (a Python or NumPy integer, a 0-d integer array: what action_space.contains "
+           "accepts); a bool, a float (1.0 too) or a string raises rkhs.Error naming the action "
+           "(no silent conversion).")
       .def_property_readonly("action_space", &PyEnv::action_space)
       .def_property_readonly("observation_space", &PyEnv::observation_space)
       .def_property_readonly(
@@ -874,8 +878,9 @@ void BindEnvs(py::module_& m) {
            "ValueError (Gymnasium's messages); a partial mask before the first reset raises "
            "rkhs.Error.")
       .def("step", &PyVectorEnv::Step, py::arg("actions"),
-           "actions: num_envs integers (a list or an integer array; whole floats pass, fractional "
-           "floats and bools raise rkhs.Error naming the element). Returns (obs, rewards, "
+           "actions: num_envs integers (a list or an integer array: what action_space.contains "
+           "accepts; floats, 1.0 too, and bools raise rkhs.Error naming the element). Returns "
+           "(obs, rewards, "
            "terminated, truncated, {}) as arrays; "
            "an environment whose episode ended on the previous call is reset instead of "
            "stepped (reward 0, flags false).")

@@ -25,6 +25,18 @@ bool IsNumpyBool(const py::handle& v) {
   const std::string type = py::str(py::type::handle_of(v).attr("__name__"));
   return type == "bool_" || type == "bool";
 }
+
+// A Python float or a NumPy value of a floating dtype (np.float32(1.0), np.array(1.0)).
+bool IsReal(const py::handle& v) {
+  if (PyFloat_Check(v.ptr())) return true;
+  return py::hasattr(v, "dtype") && std::string(py::str(v.attr("dtype").attr("kind"))) == "f";
+}
+
+// Reals::kRefuse's message for the value shown as `text` ("1.0", "0.7").
+base::Error RealRefused(const std::string& label, const std::string& text) {
+  return base::Error(label + " = " + base::Excerpt(text) +
+                     ": a float is not an integer (whole or not)");
+}
 }  // namespace
 
 std::string ValueText(const std::string& key, const py::handle& handle) {
@@ -99,7 +111,7 @@ namespace {
 // The integers of the 1-D array `a`, element i named label(i) in errors (see IntegerArray).
 std::vector<std::int64_t> IntegersOf(const py::array& a, const std::string& name,
                                      const std::function<std::string(std::size_t)>& label,
-                                     std::int64_t low, std::int64_t end) {
+                                     std::int64_t low, std::int64_t end, Reals reals) {
   const auto n = static_cast<std::size_t>(a.shape(0));
   std::vector<std::int64_t> out(n);
   const std::string range = "must be in [" + std::to_string(low) + ", " + std::to_string(end) + ")";
@@ -120,6 +132,9 @@ std::vector<std::int64_t> IntegersOf(const py::array& a, const std::string& name
       if (v < low || v >= end) throw base::Error(at(i) + std::to_string(v) + ": " + range);
       out[i] = v;
     }
+  } else if (kind == 'f' && reals == Reals::kRefuse) {
+    // The element as Python shows it (1.0, 0.7 for a float32 0.7), not as 17 digits.
+    throw RealRefused(label(0), py::repr(a[py::int_(0)]));
   } else if (kind == 'f') {
     const auto f = py::array_t<double, py::array::forcecast>::ensure(a);
     for (std::size_t i = 0; i < n; ++i) {
@@ -146,12 +161,17 @@ void RefuseBool(const py::handle& value, const std::string& name) {
 }
 
 std::vector<std::int64_t> IntegerArray(const py::handle& value, const std::string& name,
-                                       std::int64_t low, std::int64_t end) {
+                                       std::int64_t low, std::int64_t end, Reals reals) {
   RefuseBool(value, name);
   // A list's True / False would become 1 / 0 in an integer array: refused one by one.
   if (PyList_Check(value.ptr()) || PyTuple_Check(value.ptr())) {
     std::size_t i = 0;
-    for (const py::handle item : value) RefuseBool(item, name + "[" + std::to_string(i++) + "]");
+    for (const py::handle item : value) {
+      const std::string label = name + "[" + std::to_string(i++) + "]";
+      RefuseBool(item, label);
+      // The first float named as given ([1, 0.0]: element 1), before the array makes all reals.
+      if (reals == Reals::kRefuse && IsReal(item)) throw RealRefused(label, py::repr(item));
+    }
   }
   py::array a = py::array::ensure(value);
   if (!a) throw base::Error(name + ": expected an array of integers");
@@ -159,18 +179,19 @@ std::vector<std::int64_t> IntegerArray(const py::handle& value, const std::strin
     throw base::Error(name + ": expected a 1-D array, got " + std::to_string(a.ndim()) +
                       " dimensions");
   return IntegersOf(
-      a, name, [&](std::size_t i) { return name + "[" + std::to_string(i) + "]"; }, low, end);
+      a, name, [&](std::size_t i) { return name + "[" + std::to_string(i) + "]"; }, low, end,
+      reals);
 }
 
 std::int64_t IntegerValue(const py::handle& value, const std::string& name, std::int64_t low,
-                          std::int64_t end) {
+                          std::int64_t end, Reals reals) {
   RefuseBool(value, name);
   py::array a = py::array::ensure(value);
   if (!a || a.ndim() != 0 || PyUnicode_Check(value.ptr()))
     throw base::Error(name + " = " + base::Excerpt(std::string(py::repr(value))) +
                       ": expected an integer");
   return IntegersOf(
-      a.reshape({1}), name, [&](std::size_t) { return name; }, low, end)[0];
+      a.reshape({1}), name, [&](std::size_t) { return name; }, low, end, reals)[0];
 }
 
 std::uint64_t EntropySeed() {

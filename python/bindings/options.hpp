@@ -38,16 +38,25 @@ std::string ValueText(const std::string& key, const py::handle& value);
 void CheckValueKind(const std::string& key, const py::handle& value,
                     const std::vector<base::FieldInfo>& fields);
 
+/// What IntegerArray / IntegerValue make of a real (a float or an array of a float dtype):
+/// kWhole takes one that is a whole number (1.0 as 1; data such as Transitions' actions read
+/// from a float array) and refuses a fractional one; kRefuse refuses every real, "NAME = 1.0: a
+/// float is not an integer", as Discrete.contains does (an environment's actions: Gymnasium's
+/// Discrete holds Python ints and integer NumPy scalars / 0-d arrays only).
+enum class Reals { kWhole, kRefuse };
+
 /// The integers of a 1-D array-like (a NumPy array of any integer or real dtype, a list), each in
-/// [low, end). A real that is not a whole number (1.5, -0.5, nan), an integer out of range
-/// (2**40 for an int) or a bool (True, an array of dtype bool) is refused, naming the element:
-/// rkhs::Error "NAME[i] = V: ...". No element is ever truncated, wrapped or taken for 0 / 1.
+/// [low, end). A real that is not a whole number (1.5, -0.5, nan) or, with Reals::kRefuse, any
+/// real, an integer out of range (2**40 for an int) or a bool (True, an array of dtype bool) is
+/// refused, naming the element: rkhs::Error "NAME[i] = V: ...". No element is ever truncated,
+/// wrapped or taken for 0 / 1.
 std::vector<std::int64_t> IntegerArray(const py::handle& value, const std::string& name,
-                                       std::int64_t low, std::int64_t end);
-/// One integer in [low, end) by IntegerArray's rule (an int, a NumPy integer, a whole real, a
-/// 0-d array; not a bool): rkhs::Error "NAME = V: ..." otherwise.
+                                       std::int64_t low, std::int64_t end,
+                                       Reals reals = Reals::kWhole);
+/// One integer in [low, end) by IntegerArray's rule (an int, a NumPy integer, a 0-d integer
+/// array, a whole real with Reals::kWhole; not a bool): rkhs::Error "NAME = V: ..." otherwise.
 std::int64_t IntegerValue(const py::handle& value, const std::string& name, std::int64_t low,
-                          std::int64_t end);
+                          std::int64_t end, Reals reals = Reals::kWhole);
 /// rkhs::Error "NAME = True: a bool is not an integer" for a Python or NumPy bool.
 void RefuseBool(const py::handle& value, const std::string& name);
 

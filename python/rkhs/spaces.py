@@ -204,6 +204,10 @@ class MultiDiscrete(Space):
         return out
 
     def contains(self, x):
+        # A bool is not an integer here (as Discrete's), also inside a list ([0, True] would
+        # become an integer array): what VectorEnv.step refuses.
+        if isinstance(x, (list, tuple)) and any(isinstance(e, (bool, np.bool_)) for e in x):
+            return False
         x = np.asarray(x)
         return bool(x.shape == self.shape and np.issubdtype(x.dtype, np.integer)
                     and np.all(x >= 0) and np.all(x < self.nvec))

@@ -324,13 +324,14 @@ def test_vector_env_refuses_non_integer_actions_and_bad_seeds():
     argument instead of being pybind11 cast errors."""
     venv = rkhs.make_vec("cartpole", 4)
     venv.reset(seed=0)
-    with pytest.raises(rkhs.Error, match=r"actions\[0\] = 0.5: not an integer"):
+    with pytest.raises(rkhs.Error, match=r"actions\[0\] = 0.5: a float is not an integer"):
         venv.step([0.5, 1.7, 0, 0])
-    with pytest.raises(rkhs.Error, match=r"actions\[1\] = -0.5: not an integer"):
-        venv.step(np.array([0.0, -0.5, 0.0, 0.0]))
+    with pytest.raises(rkhs.Error, match=r"actions\[1\] = -0.5: a float is not an integer"):
+        venv.step([0, -0.5, 0, 0])
     with pytest.raises(rkhs.Error, match=r"actions\[2\] = 1099511627776: must be in \[0, 2\)"):
         venv.step(np.array([0, 1, 2**40, 0]))
-    venv.step(np.array([0.0, 1.0, 1.0, 0.0]))  # whole numbers are integers
+    with pytest.raises(rkhs.Error, match=r"actions\[0\] = 0.0: a float is not an integer"):
+        venv.step(np.array([0.0, 1.0, 1.0, 0.0]))  # whole floats too: contains(1.0) is False
     with pytest.raises(rkhs.Error, match=r"seed = -1: must be an integer in \[0, "):
         venv.reset(seed=-1)
     with pytest.raises(rkhs.Error, match=r"seed = 18446744073709551614: environment i gets seed \+ i"):
@@ -369,29 +370,42 @@ def test_box2d_vector_copies_are_bounded_by_memory():
 
 
 def test_actions_are_never_silently_coerced():
-    """Fractional floats and bools are refused naming the action; integers of any kind (Python,
-    NumPy scalars, integer arrays of any width, whole floats) step as the same int does."""
+    """Floats (whole or not) and bools are refused naming the action, as Discrete.contains
+    refuses them (Gymnasium's rule: Python ints and integer NumPy scalars / 0-d arrays only);
+    integers of any kind (Python, NumPy scalars, integer arrays of any width) step as the same
+    int does."""
     env = rkhs.make("cartpole")
     env.reset(seed=0)
     for bad, message in [(True, r"action = True: a bool is not an integer"),
                          (np.bool_(False), r"action = False: a bool is not an integer"),
-                         (0.7, r"action = 0.69999999999999996: not an integer"),
-                         (np.float32(0.7), r"action = 0.69999998807907104: not an integer"),
+                         (0.7, r"action = 0.7: a float is not an integer"),
+                         (np.float32(0.7), r"action = 0.7: a float is not an integer"),
+                         (1.0, r"action = 1.0: a float is not an integer"),
+                         (np.float32(1.0), r"action = 1.0: a float is not an integer"),
+                         (np.float64(0.0), r"action = 0.0: a float is not an integer"),
+                         (np.array(1.0), r"action = 1.0: a float is not an integer"),
                          ("1", r"action = '1': expected an integer"),
                          ([1], r"action = \[1\]: expected an integer")]:
+        assert not env.action_space.contains(bad), repr(bad)
         with pytest.raises(rkhs.Error, match=message):
             env.step(bad)
     venv = rkhs.make_vec("cartpole", 2)
     venv.reset(seed=0)
-    for bad, message in [([0.7, 1.9], r"actions\[0\] = 0.69999999999999996: not an integer"),
+    for bad, message in [([0.7, 1.9], r"actions\[0\] = 0.7: a float is not an integer"),
+                         ([1.0, 0.0], r"actions\[0\] = 1.0: a float is not an integer"),
+                         ([1, 0.0], r"actions\[1\] = 0.0: a float is not an integer"),
+                         (np.array([0, 1], dtype=np.float32),
+                          r"actions\[0\] = 0.0: a float is not an integer"),
                          (True, r"actions = True: a bool is not an integer"),
                          ([True, False], r"actions\[0\] = True: a bool is not an integer"),
                          ([0, True], r"actions\[1\] = True: a bool is not an integer"),
                          (np.array([True, False]), r"actions: booleans are not integers")]:
+        assert not venv.action_space.contains(bad), repr(bad)
         with pytest.raises(rkhs.Error, match=message):
             venv.step(bad)
     # What is accepted steps exactly as the plain int: each kind on a clone of the same state.
-    for good in [1, np.int64(1), np.uint8(1), np.array(1), 1.0]:
+    for good in [1, np.int64(1), np.uint8(1), np.array(1)]:
+        assert env.action_space.contains(good), repr(good)
         a, b = env.clone(), env.clone()
         assert np.array_equal(a.step(good)[0], b.step(1)[0]), repr(good)
     for good in [np.array([0, 1], dtype=np.int32), np.array([0, 1], dtype=np.uint8), [0, 1]]:
