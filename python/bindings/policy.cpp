@@ -647,7 +647,8 @@ void BindPolicy(py::module_& m) {
       PpoClipOptions::Schema(), "The actor after the last train() (an MlpPolicy).")
       .def(
           "train",
-          [](PyPpoClip& p, const py::object& env, const py::object& callback) {
+          [](PyPpoClip& p, const py::object& env, const py::object& callback,
+             const std::optional<search::MlpPolicy>& initial_policy) {
             search::PpoClip trainer(p.options);
             return TrainFromPython<search::PpoClip::Summary, search::PpoClipIteration>(
                 env, callback, "PpoClip.train",
@@ -656,14 +657,18 @@ void BindPolicy(py::module_& m) {
                   // A Python environment's copies take the GIL in turn: stepped one at a time.
                   std::optional<base::ThreadsOverride> one;
                   if (e.calls_python()) one.emplace(1);
-                  return trainer.Train(e.env());
+                  return trainer.Train(e.env(), initial_policy ? &*initial_policy : nullptr);
                 },
                 [&] {
                   if (trainer.actor().num_params() > 0) p.policy.emplace(trainer.actor());
                 });
           },
-          py::arg("env"), py::arg("callback") = py::none(),
-          KeepDoc(std::string("Trains fresh networks on num_envs copies of `env` (stepped in "
+          py::arg("env"), py::arg("callback") = py::none(), py::arg("initial_policy") = py::none(),
+          KeepDoc(std::string("Trains fresh networks (or, from `initial_policy`, an MlpPolicy "
+                              "such as MlpPolicy.load(path) of the options' hidden_width and "
+                              "hidden_layers, the actor starting as that network and the critic, "
+                              "Adam and the learning-rate schedule fresh; or from the options' "
+                              "initial file) on num_envs copies of `env` (stepped in "
                               "parallel for an rkhs.Env, one at a time for a Python "
                               "environment). ") +
                   kTrainEnvDoc +

@@ -205,14 +205,7 @@ const base::OptionSchema<RkhsPpo::Options>& RkhsPpo::Options::Schema() {
           .Add("policy.initial_hash", &O::initial_policy_hash,
                "FNV-1a 64 (16 hex digits) of policy.initial's bytes, checked when not empty "
                "(rkhs run records it)",
-               base::Rule<std::string>(
-                   [](const std::string& v) {
-                     const bool hex = v.size() == 16 &&
-                                      v.find_first_not_of("0123456789abcdef") == std::string::npos;
-                     return v.empty() || hex ? std::string()
-                                             : std::string("must be \"\" or 16 hex digits");
-                   },
-                   "\"\" or 16 lower-case hex digits"))
+               rl::PolicyHashRule())
           .Nest("landmarks", &O::landmarks, LandmarkOptions::Schema())
           .Add("training.mirror_steps", &O::mirror_steps,
                "landmark: mirror steps per collected batch, each with its own Q_hat refit",
@@ -1458,21 +1451,9 @@ void WarmStartLandmark(Run& run, const SoftmaxPolicy& initial, const std::string
 
 SoftmaxPolicy RkhsPpo::LoadInitialPolicy(const std::string& path, const std::string& hash) {
   const std::string key = "policy.initial = '" + path + "'";
-  if (!std::filesystem::exists(path)) throw Error(key + ": no such file");
-  const std::string bytes = base::ReadInputFile(path, key, rl::kMaxPolicyFileBytes);
-  if (!hash.empty() && rl::Fnv1a64Hex(bytes) != hash)
-    throw Error(key + ": its bytes hash to " + rl::Fnv1a64Hex(bytes) +
-                ", policy.initial_hash = \"" + hash + "\" (the file changed)");
-  rl::PolicyFile file;
-  try {
-    file = rl::DecodePolicyFile(bytes, path);
-  } catch (const Error& e) {
-    throw Error(key + ": " + e.what());
-  }
-  if (file.kind != "rkhs-softmax")
-    throw Error(key + ": a policy file of kind '" + Excerpt(file.kind) +
-                "', not an RKHS-PPO policy (kind 'rkhs-softmax'); a PPO-clip network cannot "
-                "warm-start RKHS-PPO");
+  const rl::PolicyFile file = rl::LoadWarmStartFile(
+      path, key, hash, "policy.initial_hash", "rkhs-softmax", "an RKHS-PPO policy",
+      "; a PPO-clip network cannot warm-start RKHS-PPO");
   try {
     return SoftmaxPolicy::FromPolicyFile(file);
   } catch (const Error& e) {

@@ -4,6 +4,7 @@
 #include <bit>
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <limits>
 #include <nlohmann/json.hpp>
 
@@ -264,6 +265,37 @@ std::string NamingPolicyFile(const std::string& path, const std::string& message
 
 PolicyFile LoadPolicyFile(const std::string& path) {
   return DecodePolicyFile(base::ReadInputFile(path, "policy file", kMaxPolicyFileBytes), path);
+}
+
+PolicyFile LoadWarmStartFile(const std::string& path, const std::string& key,
+                             const std::string& hash, const std::string& hash_key,
+                             const std::string& kind, const std::string& what,
+                             const std::string& note) {
+  if (!std::filesystem::exists(path)) throw Error(key + ": no such file");
+  const std::string bytes = base::ReadInputFile(path, key, kMaxPolicyFileBytes);
+  if (!hash.empty() && Fnv1a64Hex(bytes) != hash)
+    throw Error(key + ": its bytes hash to " + Fnv1a64Hex(bytes) + ", " + hash_key + " = \"" +
+                hash + "\" (the file changed)");
+  PolicyFile file;
+  try {
+    file = DecodePolicyFile(bytes, path);
+  } catch (const Error& e) {
+    throw Error(key + ": " + e.what());
+  }
+  if (file.kind != kind)
+    throw Error(key + ": a policy file of kind '" + Excerpt(file.kind) + "', not " + what +
+                " (kind '" + kind + "')" + note);
+  return file;
+}
+
+base::Rule<std::string> PolicyHashRule() {
+  return base::Rule<std::string>(
+      [](const std::string& v) {
+        const bool hex =
+            v.size() == 16 && v.find_first_not_of("0123456789abcdef") == std::string::npos;
+        return v.empty() || hex ? std::string() : std::string("must be \"\" or 16 hex digits");
+      },
+      "\"\" or 16 lower-case hex digits");
 }
 
 }  // namespace rkhs::rl

@@ -172,7 +172,14 @@ const base::OptionSchema<PpoClip::Options>& PpoClip::Options::Schema() {
           .Add("ent_coef", &O::ent_coef, "entropy bonus coefficient", base::FiniteAtLeast(0.0))
           .Add("vf_coef", &O::vf_coef, "value loss coefficient", base::FiniteAtLeast(0.0))
           .Add("max_grad_norm", &O::max_grad_norm, "global gradient-norm clip", base::Above(0.0))
-          .Add("adam_eps", &O::adam_eps, "Adam epsilon", base::Above(0.0));
+          .Add("adam_eps", &O::adam_eps, "Adam epsilon", base::Above(0.0))
+          .Add("initial", &O::initial_policy,
+               "a policy file (a ppo-clip run's policy.bin) whose actor training starts from; "
+               "\"\" = fresh networks")
+          .Add("initial_hash", &O::initial_policy_hash,
+               "FNV-1a 64 (16 hex digits) of initial's bytes, checked when not empty (rkhs run "
+               "records it)",
+               rl::PolicyHashRule());
   return schema;
 }
 
@@ -184,6 +191,10 @@ bool PpoClip::Options::IsValid(std::string* why) const {
       *why = FieldValue("num_minibatches", num_minibatches) +
              ": must divide num_envs x num_steps = " + std::to_string(batch) +
              " into minibatches of at least " + (norm_adv ? "2" : "1");
+    return false;
+  }
+  if (initial_policy.empty() && !initial_policy_hash.empty()) {
+    if (why) *why = "initial_hash = \"" + initial_policy_hash + "\": without initial";
     return false;
   }
   return true;
@@ -224,8 +235,57 @@ std::string PpoClip::Summary::BriefReport() const {
   return OnPolicyBriefReport(*this, iterations.size(), steps_per_second);
 }
 
+MlpPolicy PpoClip::LoadInitialPolicy(const std::string& path, const std::string& hash) {
+  const std::string key = "initial = '" + path + "'";
+  const rl::PolicyFile file =
+      rl::LoadWarmStartFile(path, key, hash, "initial_hash", kMlpKind, "a PPO-clip network",
+                            "; an RKHS-PPO policy cannot warm-start PPO-clip");
+  try {
+    return MlpPolicy::FromPolicyFile(file);
+  } catch (const Error& e) {
+    throw Error(key + ": " + e.what());
+  }
+}
+
+void PpoClip::CheckInitialPolicy(const Options& o, const rl::EnvSpec& spec,
+                                 const MlpPolicy& initial, const std::string& name) {
+  const std::vector<int> want =
+      Mlp::Sizes(spec.obs_dim, o.hidden_width, o.hidden_layers, spec.num_actions);
+  if (initial.net().sizes() == want) return;
+  auto text = [](const std::vector<int>& sizes) {
+    std::string out = "[";
+    for (std::size_t i = 0; i < sizes.size(); ++i)
+      out += (i ? ", " : "") + std::to_string(sizes[i]);
+    return out + "]";
+  };
+  throw Error(name + ": layer sizes " + text(initial.net().sizes()) + "; environment '" +
+              spec.name + "' (" + std::to_string(spec.obs_dim) + " observations, " +
+              std::to_string(spec.num_actions) +
+              " actions) with hidden_width = " + std::to_string(o.hidden_width) +
+              ", hidden_layers = " + std::to_string(o.hidden_layers) + " gives " + text(want));
+}
+
 PpoClip::Summary PpoClip::Train(const rl::Environment& environment) {
+  return Train(environment, nullptr);
+}
+
+PpoClip::Summary PpoClip::Train(const rl::Environment& environment, const MlpPolicy* initial) {
   const Options& o = options_;
+  // The initial actor: the one given, or initial's file (not when resuming: the checkpoint holds
+  // the actor), checked against the environment and the options.
+  std::optional<MlpPolicy> from_file;
+  if (!o.initial_policy.empty()) {
+    if (initial != nullptr)
+      throw Error("initial = '" + o.initial_policy +
+                  "': and an initial policy given to Train (one at most)");
+    if (!resuming()) from_file.emplace(LoadInitialPolicy(o.initial_policy, o.initial_policy_hash));
+  }
+  const MlpPolicy* start = from_file ? &*from_file : initial;
+  if (start != nullptr && resuming())
+    throw Error("initial policy: not with a resumed run (the checkpoint holds the policy)");
+  if (start != nullptr)
+    CheckInitialPolicy(o, environment.spec(), *start,
+                       from_file ? "initial = '" + o.initial_policy + "'" : "initial policy");
   // The update's state: Adam for both networks and the minibatch generator.
   struct Step {
     const Options& o;
@@ -304,22 +364,25 @@ PpoClip::Summary PpoClip::Train(const rl::Environment& environment) {
       return finite;
     }
   };
-  return RunIterations<Summary>(environment, o, "non-finite loss or gradient", [&] {
-    Adam::Options ao;
-    ao.learning_rate = o.learning_rate;
-    ao.eps = o.adam_eps;
-    return Step{o,
-                actor_,
-                critic_,
-                Adam(actor_.num_params(), ao),
-                Adam(critic_.num_params(), ao),
-                std::mt19937_64(base::StreamSeed(o.seed, base::Stream::kMinibatches, 0)),
-                PpoLossOptions{o.clip_coef, o.clip_vloss, o.ent_coef, o.vf_coef, o.norm_adv},
-                std::vector<Eigen::Index>(static_cast<std::size_t>(o.batch_size())),
-                {},
-                {},
-                {}};
-  });
+  return RunIterations<Summary>(
+      environment, o, "non-finite loss or gradient",
+      [&] {
+        Adam::Options ao;
+        ao.learning_rate = o.learning_rate;
+        ao.eps = o.adam_eps;
+        return Step{o,
+                    actor_,
+                    critic_,
+                    Adam(actor_.num_params(), ao),
+                    Adam(critic_.num_params(), ao),
+                    std::mt19937_64(base::StreamSeed(o.seed, base::Stream::kMinibatches, 0)),
+                    PpoLossOptions{o.clip_coef, o.clip_vloss, o.ent_coef, o.vf_coef, o.norm_adv},
+                    std::vector<Eigen::Index>(static_cast<std::size_t>(o.batch_size())),
+                    {},
+                    {},
+                    {}};
+      },
+      start != nullptr ? &start->net() : nullptr);
 }
 
 }  // namespace rkhs::search

@@ -151,3 +151,98 @@ def test_a_landmark_policy_warm_starts_from_its_file(tmp_path):
         rkhs.RkhsPpo({**LANDMARK, "policy": {"representation": "landmark",
                                              "initial": str(tmp_path / "none.bin")}}).train(
             rkhs.make("cartpole"))
+
+
+CLIP = {"num_steps": 128, "eval_episodes": 5, "seed": 1}
+
+
+def test_ppo_clip_warm_starts_from_a_saved_policy(tmp_path):
+    """PpoClip.train(env, initial_policy=MlpPolicy.load(path)) starts its actor as the saved
+    one: with a learning rate of 1e-300 the update leaves every weight's logits bit for bit, so
+    the first evaluation (the same seed: the same episodes) equals the saved policy's last one;
+    with the default rate it continues from it (far above a fresh start's first evaluation).
+    The option `initial` does the same from the file."""
+    first = rkhs.PpoClip(CLIP, total_timesteps=512 * 80, eval_every=80)
+    saved = first.train(rkhs.make("cartpole"))
+    path = tmp_path / "clip.bin"
+    first.policy.save(str(path))
+    loaded = rkhs.MlpPolicy.load(str(path))
+    last_eval = saved.records["eval_return"][-1]
+
+    tiny = rkhs.PpoClip(CLIP, total_timesteps=512, eval_every=1, learning_rate=1e-300)
+    result = tiny.train(rkhs.make("cartpole"), initial_policy=loaded)
+    states = probe_states()
+    assert np.array_equal(tiny.policy.logits(states), loaded.logits(states))
+    assert result.records["eval_return"][0] == last_eval
+
+    fresh = rkhs.PpoClip(CLIP, total_timesteps=512 * 2, eval_every=1)
+    fresh_first = fresh.train(rkhs.make("cartpole")).records["eval_return"][0]
+    warm = rkhs.PpoClip(CLIP, total_timesteps=512 * 2, eval_every=1)
+    warm_first = warm.train(rkhs.make("cartpole"), initial_policy=loaded).records["eval_return"][0]
+    assert last_eval > 4 * fresh_first and warm_first > 4 * fresh_first, \
+        (last_eval, warm_first, fresh_first)
+    assert not np.array_equal(warm.policy.logits(states), loaded.logits(states))
+
+    from_key = rkhs.PpoClip(CLIP, total_timesteps=512 * 2, eval_every=1, initial=str(path))
+    from_key.train(rkhs.make("cartpole"))
+    assert np.array_equal(from_key.policy.logits(states), warm.policy.logits(states))
+
+
+def test_ppo_clip_warm_start_refuses_what_does_not_fit(tmp_path, trained):
+    first = rkhs.PpoClip(CLIP, total_timesteps=512, hidden_width=16)
+    first.train(rkhs.make("cartpole"))
+    with pytest.raises(rkhs.Error, match=r"initial policy: layer sizes \[4, 16, 16, 2\]; "
+                                         r"environment 'cartpole' \(4 observations, 2 actions\) "
+                                         r"with hidden_width = 64, hidden_layers = 2 gives "
+                                         r"\[4, 64, 64, 2\]"):
+        rkhs.PpoClip(CLIP, total_timesteps=512).train(rkhs.make("cartpole"),
+                                                       initial_policy=first.policy)
+    with pytest.raises(rkhs.Error, match="layer sizes"):
+        rkhs.PpoClip(CLIP, total_timesteps=512, hidden_width=16).train(
+            rkhs.make("acrobot"), initial_policy=first.policy)
+    softmax = tmp_path / "softmax.bin"
+    trained.save(str(softmax))
+    with pytest.raises(rkhs.Error, match=r"initial = '.*softmax.bin': a policy file of kind "
+                                         r"'rkhs-softmax', not a PPO-clip network"):
+        rkhs.PpoClip(CLIP, total_timesteps=512, initial=str(softmax)).train(rkhs.make("cartpole"))
+    with pytest.raises(rkhs.Error, match="no such file"):
+        rkhs.PpoClip(CLIP, total_timesteps=512, initial=str(tmp_path / "none.bin")).train(
+            rkhs.make("cartpole"))
+    path = tmp_path / "clip16.bin"
+    first.policy.save(str(path))
+    with pytest.raises(rkhs.Error, match="one at most"):
+        rkhs.PpoClip(CLIP, total_timesteps=512, hidden_width=16, initial=str(path)).train(
+            rkhs.make("cartpole"), initial_policy=first.policy)
+    with pytest.raises(rkhs.Error, match="initial_hash = \"0123456789abcdef\": without initial"):
+        rkhs.PpoClip(CLIP, initial_hash="0123456789abcdef").train(rkhs.make("cartpole"))
+
+
+def test_ppo_clip_config_warm_starts_from_a_policy_file(tmp_path, source_dir):
+    """ppo_clip.initial in a ppo-clip config: the run starts from the file (with learning rate
+    1e-300 its policy.bin has the file's logits), the resolved config records the file's hash,
+    and a file that does not fit is refused before the run."""
+    first = rkhs.PpoClip(CLIP, total_timesteps=1024)
+    first.train(rkhs.make("cartpole"))
+    path = tmp_path / "start.bin"
+    first.policy.save(str(path))
+
+    def run(name, extra):
+        config = tmp_path / f"{name}.toml"
+        config.write_text(f'[experiment]\nkind = "ppo-clip"\nname = "{name}"\nseed = 1\n'
+                          '[env]\nname = "cartpole"\n[ppo_clip]\ntotal_timesteps = 512\n'
+                          f'num_steps = 128\n{extra}')
+        return run_rkhs("run", config, "--results", tmp_path, "--no-progress", "--threads", "1")
+
+    p = run("warm", f'learning_rate = 1e-300\ninitial = "{path}"\n')
+    assert p.returncode == 0, p.stderr
+    (run_dir,) = [d for d in (tmp_path / "warm").iterdir() if d.is_dir()]
+    states = probe_states()
+    assert np.array_equal(rkhs.MlpPolicy.load(str(run_dir / "policy.bin")).logits(states),
+                          first.policy.logits(states))
+    assert "initial_hash = " in (run_dir / "config.toml").read_text()
+    p = run("wide", f'hidden_width = 32\ninitial = "{path}"\n')
+    assert p.returncode != 0
+    assert "config key 'ppo_clip.initial' = '" in p.stderr and "layer sizes" in p.stderr, p.stderr
+    p = run("gone", f'initial = "{tmp_path / "none.bin"}"\n')
+    assert p.returncode != 0 and "config key 'ppo_clip.initial' = '" in p.stderr \
+        and "no such file" in p.stderr, p.stderr

@@ -361,5 +361,48 @@ TEST(PpoClip, InvalidOptionsNameTheField) {
   EXPECT_THROW(PpoClip{o}, Error);
 }
 
+TEST(PpoClip, AWarmStartActsWithTheInitialActorAndAFreshCritic) {
+  const auto env = envs::MakeEnvironment("cartpole", envs::EnvOptions{});
+  PpoClip first(SmallOptions());
+  first.Train(*env);
+  const MlpPolicy initial(first.actor());
+  // A step of 1e-300 leaves every output as it is: the actor is the initial one, the critic the
+  // one a cold start initializes (the warm start does not touch the network seed's stream).
+  PpoClip::Options tiny = SmallOptions();
+  tiny.learning_rate = 1e-300;
+  PpoClip warm(tiny), cold(tiny);
+  warm.Train(*env, &initial);
+  cold.Train(*env);
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> normal(0.0, 0.5);
+  const Eigen::MatrixXd states = Eigen::MatrixXd::NullaryExpr(4, 200, [&] { return normal(rng); });
+  EXPECT_TRUE(warm.actor().Evaluate(states) == first.actor().Evaluate(states));
+  EXPECT_FALSE(cold.actor().Evaluate(states) == first.actor().Evaluate(states));
+  EXPECT_TRUE(warm.critic().Evaluate(states) == cold.critic().Evaluate(states));
+  // What does not fit, a second initial policy and a resumed run are refused.
+  PpoClip::Options wide = SmallOptions();
+  wide.hidden_width = 32;
+  try {
+    PpoClip(wide).Train(*env, &initial);
+    ADD_FAILURE() << "a 64-wide actor warm-started a 32-wide run";
+  } catch (const Error& e) {
+    EXPECT_STREQ(e.what(),
+                 "initial policy: layer sizes [4, 64, 64, 2]; environment 'cartpole' (4 "
+                 "observations, 2 actions) with hidden_width = 32, hidden_layers = 2 gives [4, "
+                 "32, 32, 2]");
+  }
+  PpoClip::Options from_file = SmallOptions();
+  from_file.initial_policy = "clip.bin";
+  EXPECT_THROW(PpoClip(from_file).Train(*env, &initial), Error);
+  PpoClip resumed(SmallOptions());
+  resumed.ResumeFrom("state", "a checkpoint");
+  try {
+    resumed.Train(*env, &initial);
+    ADD_FAILURE() << "a resumed run warm-started";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("not with a resumed run"), std::string::npos) << e.what();
+  }
+}
+
 }  // namespace ppo_clip_test
 }  // namespace rkhs::search

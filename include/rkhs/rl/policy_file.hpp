@@ -25,6 +25,8 @@
 #include <utility>
 #include <vector>
 
+#include "rkhs/base/options.hpp"
+
 namespace rkhs::rl {
 
 /// The version this build writes and the only one it reads.
@@ -80,5 +82,18 @@ PolicyFile LoadPolicyFile(const std::string& path);
 /// A policy class's "policy file: ..." message about the file read from PATH as
 /// "policy file 'PATH': ..." (the one line a reader reports).
 std::string NamingPolicyFile(const std::string& path, const std::string& message);
+
+/// The policy file a warm start reads (RKHS-PPO's policy.initial, PPO-clip's initial), every
+/// message opening with `key` ("policy.initial = 'PATH'"): refused with one rkhs::Error line when
+/// missing, not a policy file, of bytes whose Fnv1a64Hex is not `hash` (when `hash` is not empty;
+/// `hash_key` names that option) or of a kind other than `kind` ("KEY: a policy file of kind
+/// 'K', not WHAT (kind 'KIND')NOTE", `what` and `note` from the caller).
+PolicyFile LoadWarmStartFile(const std::string& path, const std::string& key,
+                             const std::string& hash, const std::string& hash_key,
+                             const std::string& kind, const std::string& what,
+                             const std::string& note);
+/// The rule of a warm start's hash option (policy.initial_hash, initial_hash): "" or 16
+/// lower-case hex digits, Fnv1a64Hex's form.
+base::Rule<std::string> PolicyHashRule();
 
 }  // namespace rkhs::rl

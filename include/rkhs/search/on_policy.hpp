@@ -283,12 +283,19 @@ class OnPolicyTrainer {
   /// was not finite, training fails with "`failure` at iteration k"), EndIteration, a checkpoint
   /// when due; FinishSummary at the end. A checkpoint holds TransferCommon's part, then
   /// `step.Transfer(ar, summary)` (the step's state, in one order for saving and loading).
+  /// With `initial_actor` (a warm start; of the options' layer sizes, checked by the caller) the
+  /// actor starts as it, the critic as without one.
   template <class Summary, class MakeStep>
   Summary RunIterations(const rl::Environment& environment, const OnPolicyOptions& o,
-                        const std::string& failure, MakeStep make_step) {
+                        const std::string& failure, MakeStep make_step,
+                        const Mlp* initial_actor = nullptr) {
     using Clock = std::chrono::steady_clock;
     const auto t0 = Clock::now();
     ActorCritic nets = MakeActorCritic(environment.spec(), o, name_);
+    if (initial_actor != nullptr) {
+      RKHS_CHECK(initial_actor->sizes() == nets.actor.sizes(), "the initial actor's sizes");
+      nets.actor = *initial_actor;
+    }
     actor_ = std::move(nets.actor);
     critic_ = std::move(nets.critic);
     auto step = make_step();
@@ -325,6 +332,9 @@ class OnPolicyTrainer {
                   std::chrono::duration<double>(Clock::now() - t_resumed).count());
     return summary;
   }
+
+  /// True when the next Train continues a ResumeFrom state.
+  bool resuming() const { return !resume_state_.empty(); }
 
   /// Hands the state to the sink after iteration k when due (and k < last).
   bool CheckpointDue(std::int64_t k, std::int64_t last, int every) const {

@@ -124,6 +124,13 @@ class PpoClip : public OnPolicyTrainer<PpoClipIteration> {
     double vf_coef = 0.5;
     double max_grad_norm = 0.5;
     double adam_eps = 1e-5;
+    /// A policy file (kind ppo-clip-mlp: the policy.bin of a ppo-clip run) whose actor
+    /// Train(environment) starts from, as Train(environment, &its policy) does (every error
+    /// names initial); "" = fresh networks. Default "".
+    std::string initial_policy;
+    /// FNV-1a 64 of that file's bytes (rl::Fnv1a64Hex); when not empty the file must have it.
+    /// The ppo-clip kind records it in the resolved config. Default "".
+    std::string initial_policy_hash;
 
     static const base::OptionSchema<Options>& Schema();
     bool IsValid(std::string* why = nullptr) const;
@@ -142,6 +149,25 @@ class PpoClip : public OnPolicyTrainer<PpoClipIteration> {
   /// Trains on clones of `environment` (num_envs for training, fresh ones for evaluation).
   /// Throws rkhs::Error for an environment without observations or actions.
   Summary Train(const rl::Environment& environment);
+  /// Train with the actor starting as `initial`'s network instead of a fresh one (a warm start,
+  /// e.g. from a policy file): the critic, Adam's moments and the learning-rate schedule start
+  /// as without it (the file holds no critic), so the first rollout and everything before the
+  /// first update act with `initial` bit for bit. `initial` must have the environment's
+  /// observation size and action count and the options' hidden_width and hidden_layers.
+  /// nullptr is Train(environment). Throws rkhs::Error naming what does not match; also when
+  /// options().initial_policy is set (one initial policy at most) or when resuming (the
+  /// checkpoint holds the actor; a resumed run does not read initial_policy).
+  Summary Train(const rl::Environment& environment, const MlpPolicy* initial);
+
+  /// The policy file of options().initial_policy as Train reads it: one rkhs::Error line naming
+  /// initial when missing, not a policy file, not of kind ppo-clip-mlp (e.g. an RKHS-PPO policy)
+  /// or not matching initial_policy_hash.
+  static MlpPolicy LoadInitialPolicy(const std::string& path, const std::string& hash);
+  /// What Train checks of an initial policy: layer sizes {obs_dim, hidden_width x hidden_layers,
+  /// num_actions} of `spec` and `options`; rkhs::Error "NAME: ..." naming them otherwise. The
+  /// ppo-clip kind's preflight calls it.
+  static void CheckInitialPolicy(const Options& options, const rl::EnvSpec& spec,
+                                 const MlpPolicy& initial, const std::string& name);
   // AddCallback, actor(), critic(): OnPolicyTrainer's.
 
  private:
