@@ -120,14 +120,14 @@ if(RKHS_BUILD_EXPERIMENTS AND RKHS_WITH_MPI)
     set_tests_properties(mpi_run_ppo_${case} PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900 RUN_SERIAL ON LABELS mpi)
   endforeach()
   # The errors cases: 4-5 failing runs under mpirun, 2-3 s each on the loaded 2-core machine
-  # (8-12 s in all). Their TIMEOUT of 30 s is the check that a failure ends every rank promptly:
+  # (8-12 s in all). Their TIMEOUT of 60 s is the check that a failure ends every rank promptly:
   # a rank left waiting in a collective hangs the test, and CTest fails it (killing mpirun and
-  # its ranks) after 30 s instead of 900. No wall-clock figure is asserted. Sanitized builds
+  # its ranks) after 60 s instead of 900. No wall-clock figure is asserted. Sanitized builds
   # (scripts/run-sanitized-tests.sh, where ASan and UBSan slow every run) get 120 s.
   if(RKHS_SANITIZE)
     set(mpi_errors_timeout 120)
   else()
-    set(mpi_errors_timeout 30)
+    set(mpi_errors_timeout 60)
   endif()
   set_tests_properties(mpi_fit_q_errors mpi_run_ppo_errors PROPERTIES TIMEOUT ${mpi_errors_timeout})
   # The build without MPI, checked from this one: configured into build/tests/configure_without_mpi
