@@ -2,6 +2,9 @@
 #include "solvers/dense_lu.hpp"
 
 #include <limits>
+#include <optional>
+
+#include "rkhs/base/threads.hpp"
 
 #include "dense_system.hpp"
 #include "operator.hpp"
@@ -32,6 +35,12 @@ void SolveDenseLu(Eigen::MatrixXd& system, const LinearOperator& original,
   // holding one of the 2 cores): n = 100 1.07x; from n = 200 two threads were 7-70x slower
   // than one (0.38 ms vs 27.6 ms at 200, 51.5 vs 378 ms at 1600): every barrier of a product
   // waits for a thread that shares its core with the other job. With a core taken, one thread.
+  // So systems below kDenseLuSerialBelow unknowns (the Gram's one-tile rule, 256) factor on one
+  // thread whatever the setting: the most a second thread gained there was 1.07x (n = 100),
+  // and from n = 200 on a shared core it cost 7-70x. Larger ones use the caller's count.
+  constexpr Eigen::Index kDenseLuSerialBelow = 256;
+  std::optional<base::ThreadsOverride> serial;
+  if (system.rows() < kDenseLuSerialBelow) serial.emplace(1);
   Eigen::PartialPivLU<Eigen::Ref<Eigen::MatrixXd>> lu(system);
   const double rcond = lu.rcond();
   rep.condition_estimate = rcond > 0.0 ? 1.0 / rcond : std::numeric_limits<double>::infinity();
