@@ -67,7 +67,25 @@ TEST(HardeningCli, OutputsThatDoNotFullyWriteFailTheRun) {
   EXPECT_NE(r.output.find("1 failed"), std::string::npos) << r.output;
   const std::string summary = Slurp(dir.File("results/trunc/seed-1/summary.json"));
   EXPECT_NE(summary.find("\"status\": \"failed\""), std::string::npos) << summary;
-  EXPECT_NE(summary.find("metrics.csv (write failed"), std::string::npos) << summary;
+  // Which output hits the limit first (metrics.csv, or a checkpoint when one is due) is the
+  // run's business; that it is named as a failed write is the contract.
+  EXPECT_NE(summary.find("write failed"), std::string::npos) << summary;
+
+  // The same for the irl-tabular kind (40 updates of metrics, ulimit -f 1: 1 KiB; which of its
+  // files passes the limit first depends on the folder's path length).
+  WriteFile(dir.File("irl.toml"),
+            "[experiment]\nkind = \"irl-tabular\"\nname = \"irl_trunc\"\n[mdp]\n"
+            "instance = \"kakade\"\n[update]\niterations = 40\ntolerance = 1e-300\n");
+  const CliResult t =
+      RunRkhs("run " + dir.File("irl.toml") + " --no-progress --results " + dir.File("results"),
+              "ulimit -f 1 &&");
+  EXPECT_EQ(t.code, 1) << t.output;
+  EXPECT_NE(t.output.find("1 failed"), std::string::npos) << t.output;
+  const std::string irl_summary = Slurp(dir.File("results/irl_trunc/seed-0/summary.json"));
+  EXPECT_NE(irl_summary.find("\"status\": \"failed\""), std::string::npos) << irl_summary;
+  EXPECT_NE(irl_summary.find("write failed"), std::string::npos) << irl_summary;
+  EXPECT_FALSE(fs::exists(dir.File("results/irl_trunc/seed-0/metrics.csv")))
+      << "a cut metrics.csv was published";
 
   ASSERT_EQ(RunRkhs("demo-eval --n 300 --write-data " + dir.File("d.csv")).code, 0);
   const CliResult q = RunRkhs(

@@ -79,5 +79,26 @@ TEST(HardeningConfig, AMissingDemosFileIsRefusedBeforeAnyRunStarts) {
   EXPECT_EQ(entries, 0) << "a run folder was left";
 }
 
+// Item 15: a Garnet whose branching exceeds its states (50 > 5) is refused by the sweep before
+// any run starts, naming the key and the bound (it failed only inside each run).
+TEST(HardeningConfig, AGarnetWithMoreBranchesThanStatesIsRefusedBeforeAnyRunStarts) {
+  testing::TempDir dir("hardening_config");
+  const std::string config = dir.File("garnet.toml");
+  std::ofstream(config) << "[experiment]\nkind = \"improvement-bounds\"\nname = \"g\"\n[mdp]\n"
+                           "states = 5\nactions = 2\nbranching = 50\n[sweep]\nseed = [0, 1]\n";
+  SweepOptions options;
+  options.results = dir.path() / "results";
+  options.progress = false;
+  std::string why;
+  try {
+    RunConfigFile(config, {}, options, true);
+  } catch (const Error& e) {
+    why = e.what();
+  }
+  EXPECT_NE(why.find("config key 'mdp.branching' = 50: must be <= states = 5"), std::string::npos)
+      << why;
+  EXPECT_FALSE(std::filesystem::exists(options.results / "g")) << "a results folder was made";
+}
+
 }  // namespace hardening_config_test
 }  // namespace rkhs::experiments
