@@ -90,6 +90,18 @@ def setting_of(summary):
     return tuple(sorted(params.items()))
 
 
+def irl_setting_of(summary, exp_dir):
+    """setting_of for irl-continuous runs, naming AIRL's reward form (irl.airl_reward from the
+    run's config.toml) on airl and vairl runs whose sweep does not set it, so that a folder
+    holding both forms labels each (log-ratio, shaping)."""
+    setting = setting_of(summary)
+    if summary.get("update") in ("airl", "vairl") and "irl_airl_reward" not in dict(setting):
+        form = run_config(summary, exp_dir).get("irl", {}).get("airl_reward")
+        if form:
+            setting = tuple(sorted(setting + (("irl_airl_reward", form),)))
+    return setting
+
+
 def sort_key(setting):
     """Settings in numeric order of their values (strings after numbers)."""
     return tuple((0, float(v), "") if isinstance(v, (int, float)) else (1, 0.0, str(v))
@@ -486,7 +498,8 @@ def plot_experiment(exp_dir, x_key, window):
     out_dir = plots_dir(exp_dir)
     groups = {}
     for s, c in runs:
-        groups.setdefault(setting_of(s), []).append((s, c))
+        key = irl_setting_of(s, exp_dir) if kind == "irl-continuous" else setting_of(s)
+        groups.setdefault(key, []).append((s, c))
     name = runs[0][0].get("experiment", os.path.basename(exp_dir))
     bandit = "optimal_action_fraction" in runs[0][1]
     if kind == "irl-tabular":

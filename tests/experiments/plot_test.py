@@ -153,6 +153,25 @@ with tempfile.TemporaryDirectory() as tmp:
     check(r.returncode != 0 and "no complete run matches with the column(s) span_miss_fraction" in r.stderr,
           f"span_coverage on runs without span columns: {r.returncode} {r.stderr!r}")
 
+    # rkhs plot's irl-continuous groups name AIRL's reward form from the run's config.toml when
+    # the sweep does not set it (a folder holding log-ratio and shaping runs labels both); other
+    # updates and a swept form are left as they are.
+    form_exp = os.path.join(tmp, "irl_form")
+    for run_id, form in (("airl_default", "log-ratio"), ("airl_swept", "shaping")):
+        os.makedirs(os.path.join(form_exp, run_id))
+        with open(os.path.join(form_exp, run_id, "config.toml"), "w") as f:
+            f.write(f'[irl]\nupdate = "airl"\nairl_reward = "{form}"\n')
+    got = plot.irl_setting_of({"update": "airl", "run_id": "airl_default",
+                               "params": {"irl_update": "airl", "seed": 0}}, form_exp)
+    check(got == (("irl_airl_reward", "log-ratio"), ("irl_update", "airl")), f"airl form: {got}")
+    swept = {"update": "airl", "run_id": "airl_swept",
+             "params": {"irl_airl_reward": "shaping", "irl_update": "airl", "seed": 0}}
+    got = plot.irl_setting_of(swept, form_exp)
+    check(got == (("irl_airl_reward", "shaping"), ("irl_update", "airl")), f"swept form: {got}")
+    got = plot.irl_setting_of({"update": "functional", "run_id": "airl_default",
+                               "params": {"irl_update": "functional", "seed": 0}}, form_exp)
+    check(got == (("irl_update", "functional"),), f"functional: {got}")
+
     # irl_family.py: the final return's mean and fraction of the expert, seeds at >= 0.95, the
     # centres at the last IRL iteration (mean over runs); a folder without the IRL columns fails
     # in one line.
