@@ -179,15 +179,16 @@ SoftValues SolveSoftValues(const tabular::TabularMdp& mdp,
         if (std::isfinite(change) && bound > options.tolerance) floor_reached = true;
         break;
       }
-      if (mixer) {
-        mixer->Next(v, v_new, change);
-      } else {
-        v.swap(v_new);
-      }
       // Round-off: the change stops shrinking at a few ulp of |V| (steps below it are noise).
       // Stalls are counted, not acted on at once: rounding can break the monotone decrease once
       // before the true floor.
-      if (change >= previous && change <= 1e3 * RoundOffFloor(v, 1.0)) ++stalls;
+      if (change >= previous && change <= 1e3 * RoundOffFloor(v_new, 1.0)) ++stalls;
+      // Leaving here (stalls, or the cap next) returns T v, the iterate the bound is about.
+      if (stalls >= 10 || !mixer || it == options.max_iterations) {
+        v.swap(v_new);
+      } else {
+        mixer->Next(v, v_new, change);
+      }
       if (stalls >= 10) {
         floor_reached = true;
         break;
