@@ -23,6 +23,19 @@ std::string ResolveError(const std::string& kind, const std::string& text) {
   return "";
 }
 
+// Sweeps `config` into `results` and returns the error it was refused with ("" if none).
+std::string SweepError(const std::string& config, const std::filesystem::path& results) {
+  SweepOptions options;
+  options.results = results;
+  options.progress = false;
+  try {
+    RunConfigFile(config, {}, options, true);
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
 // Item 14: a NUL (which cut the folder name the system saw: "a\0b" made results/a), another
 // control character, or a name longer than a folder name may be is refused by the name check.
 TEST(HardeningConfig, ExperimentNamesWithNulOrControlCharactersAreRefused) {
@@ -59,22 +72,15 @@ TEST(HardeningConfig, AMissingDemosFileIsRefusedBeforeAnyRunStarts) {
   std::ofstream(config) << "[experiment]\nkind = \"irl-continuous\"\nname = \"ic\"\n[demos]\n"
                            "path = \""
                         << dir.File("none.csv") << "\"\n[sweep]\nseed = [0, 1]\n";
-  SweepOptions options;
-  options.results = dir.path() / "results";
-  options.progress = false;
-  std::string why;
-  try {
-    RunConfigFile(config, {}, options, true);
-  } catch (const Error& e) {
-    why = e.what();
-  }
+  const std::filesystem::path results = dir.path() / "results";
+  const std::string why = SweepError(config, results);
   EXPECT_NE(why.find("config key 'demos.path' = '" + dir.File("none.csv") + "': no such file"),
             std::string::npos)
       << why;
   int entries = 0;
-  if (std::filesystem::exists(options.results / "ic"))
+  if (std::filesystem::exists(results / "ic"))
     for ([[maybe_unused]] const auto& e :
-         std::filesystem::directory_iterator(options.results / "ic"))
+         std::filesystem::directory_iterator(results / "ic"))
       ++entries;
   EXPECT_EQ(entries, 0) << "a run folder was left";
 }
@@ -86,18 +92,11 @@ TEST(HardeningConfig, AGarnetWithMoreBranchesThanStatesIsRefusedBeforeAnyRunStar
   const std::string config = dir.File("garnet.toml");
   std::ofstream(config) << "[experiment]\nkind = \"improvement-bounds\"\nname = \"g\"\n[mdp]\n"
                            "states = 5\nactions = 2\nbranching = 50\n[sweep]\nseed = [0, 1]\n";
-  SweepOptions options;
-  options.results = dir.path() / "results";
-  options.progress = false;
-  std::string why;
-  try {
-    RunConfigFile(config, {}, options, true);
-  } catch (const Error& e) {
-    why = e.what();
-  }
+  const std::filesystem::path results = dir.path() / "results";
+  const std::string why = SweepError(config, results);
   EXPECT_NE(why.find("config key 'mdp.branching' = 50: must be <= states = 5"), std::string::npos)
       << why;
-  EXPECT_FALSE(std::filesystem::exists(options.results / "g")) << "a results folder was made";
+  EXPECT_FALSE(std::filesystem::exists(results / "g")) << "a results folder was made";
 }
 
 }  // namespace hardening_config_test
