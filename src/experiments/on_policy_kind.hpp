@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -48,10 +49,13 @@ bool IsValid(const RunOptions& o, const std::string& section, std::string* why) 
   return false;
 }
 
-/// One run of Trainer (PpoClip or Trpo) on the run's environment.
+/// One run of Trainer (PpoClip, Trpo or Itrpo) on the run's environment; `extra` (when set)
+/// adds the trainer's own summary fields to summary.json.
 template <class Trainer, class Record, class RunOptions>
-nlohmann::json Execute(const Run<RunOptions>& run, const std::filesystem::path& run_dir,
-                       const base::ColumnTable<Record>& columns, const std::string& section) {
+nlohmann::json Execute(
+    const Run<RunOptions>& run, const std::filesystem::path& run_dir,
+    const base::ColumnTable<Record>& columns, const std::string& section,
+    const std::function<void(const typename Trainer::Summary&, nlohmann::json&)>& extra = {}) {
   const auto env = envs::MakeEnvironment(run.env_name, run.env);
   Trainer trainer(run.options.trainer);
   rl::CsvCallback<Record> metrics((run_dir / "metrics.csv").string(), columns);
@@ -83,6 +87,7 @@ nlohmann::json Execute(const Run<RunOptions>& run, const std::filesystem::path& 
   out["env"] = run.env_name;
   out["backend"] = run.env.backend;
   out["env_spec"] = EnvSpecBlock(run.env_name, run.env, env->spec());
+  if (extra) extra(s, out);
   return out;
 }
 

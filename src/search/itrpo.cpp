@@ -10,6 +10,7 @@
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
+#include "rkhs/base/transitions.hpp"
 #include "rkhs/search/adam.hpp"
 
 namespace rkhs::search {
@@ -225,12 +226,34 @@ const base::OptionSchema<Itrpo::Options>& Itrpo::Options::Schema() {
                base::InRange<std::int64_t>(0, 1'000'000'000))
           .Add("target_rate", &O::target_rate, "kappa of the target critics' Polyak update",
                base::InRange(0.0, 1.0))
-          .Add("twin_critics", &O::twin_critics, "two critics and the min over them (double Q)");
+          .Add("twin_critics", &O::twin_critics, "two critics and the min over them (double Q)")
+          .Add("offline_dataset", &O::offline_dataset,
+               "offline training on this transitions CSV (pi_beta fitted to it, no env steps); "
+               "\"\": online")
+          .Add("offline_updates", &O::offline_updates, "offline: gradient steps in all",
+               base::InRange<std::int64_t>(1, 1'000'000'000))
+          .Add("behaviour_fit_steps", &O::behaviour_fit_steps,
+               "offline: Adam steps of pi_beta's maximum-likelihood fit",
+               base::InRange(0, 100'000'000))
+          .Add("behaviour_learning_rate", &O::behaviour_learning_rate,
+               "offline: the learning rate of pi_beta's fit", base::InOpen(0.0, 1.0));
   return schema;
 }
 
 bool Itrpo::Options::IsValid(std::string* why) const {
   if (!Schema().Validate(*this, why)) return false;
+  if (!offline_dataset.empty()) {
+    // Offline: the buffer is the data set (buffer_capacity, learning_starts and behaviour_lag
+    // are not read); an iteration is updates_per_iteration gradient steps.
+    if (updates_per_iteration < 1 || offline_updates < updates_per_iteration) {
+      if (why)
+        *why = FieldValue("offline_updates", offline_updates) +
+               ": offline training needs updates_per_iteration >= 1 (it is " +
+               std::to_string(updates_per_iteration) + ") and at least one iteration of them";
+      return false;
+    }
+    return true;
+  }
   if (buffer_capacity < minibatch_size) {
     if (why)
       *why = FieldValue("buffer_capacity", buffer_capacity) + ": must hold one minibatch (" +
@@ -265,6 +288,8 @@ const base::ColumnTable<ItrpoIteration>& ItrpoMetricsTable() {
           .Append({
               Integer<R>("episodes", [](const R& r) { return r.episodes; }),
               Integer<R>("updates", [](const R& r) { return r.updates; }),
+              Integer<R>("gradient_steps",
+                         [](const R& r) { return static_cast<double>(r.gradient_steps); }),
               Integer<R>("buffer_size",
                          [](const R& r) { return static_cast<double>(r.buffer_size); }),
               Real<R>("actor_loss", [](const R& r) { return r.actor_loss; }),
@@ -280,8 +305,11 @@ const base::ColumnTable<ItrpoIteration>& ItrpoMetricsTable() {
 }
 
 std::string Itrpo::Summary::BriefReport() const {
-  return OnPolicyBriefReport(*this, iterations.size(), steps_per_second) + ", " +
-         std::to_string(updates) + " gradient steps";
+  std::string s = OnPolicyBriefReport(*this, iterations.size(), steps_per_second) + ", " +
+                  std::to_string(updates) + " gradient steps";
+  if (dataset_transitions > 0)
+    s += ", offline on " + std::to_string(dataset_transitions) + " transitions";
+  return s;
 }
 
 namespace {
@@ -302,6 +330,18 @@ class ReplayBuffer {
       actions_[head_] = b.actions[i];
       rewards_[head_] = b.rewards[i];
       terminated_[head_] = b.terminated[i];
+      head_ = (head_ + 1) % capacity();
+      size_ = std::min(size_ + 1, capacity());
+    }
+  }
+  // The rows of an offline data set (states n x d; its rows become columns).
+  void Add(const base::Transitions& t) {
+    for (Eigen::Index i = 0; i < t.size(); ++i) {
+      obs_.col(head_) = t.states.row(i).transpose();
+      next_obs_.col(head_) = t.next_states.row(i).transpose();
+      actions_[head_] = t.actions[i];
+      rewards_[head_] = t.rewards[i];
+      terminated_[head_] = t.done[i];
       head_ = (head_ + 1) % capacity();
       size_ = std::min(size_ + 1, capacity());
     }
@@ -341,6 +381,68 @@ Eigen::MatrixXd MinOver(const std::vector<Eigen::MatrixXd>& m) {
 
 }  // namespace
 
+BehaviourFit FitBehaviourPolicy(const std::vector<int>& sizes,
+                                const Eigen::Ref<const Eigen::MatrixXd>& obs,
+                                const Eigen::Ref<const Eigen::VectorXi>& actions, int steps,
+                                double learning_rate, int minibatch, std::mt19937_64& init_rng,
+                                std::mt19937_64& rng) {
+  const Eigen::Index n = obs.cols();
+  if (n < 1 || actions.size() != n || sizes.size() < 2 || obs.rows() != sizes.front())
+    throw Error("behaviour fit: obs (input_dim x n, n >= 1) and actions (n) must agree");
+  if (steps < 0 || minibatch < 1 || !(learning_rate > 0.0))
+    throw Error("behaviour fit: steps >= 0, minibatch >= 1 and learning_rate > 0 are required");
+  CheckActions(actions, sizes.back(), "behaviour fit");
+  BehaviourFit fit{Mlp(sizes), 0.0};
+  fit.policy.Initialize(std::sqrt(2.0), 0.01, init_rng);
+  Adam::Options ao;
+  ao.learning_rate = learning_rate;
+  Adam opt(fit.policy.num_params(), ao);
+  const Eigen::Index B = minibatch;
+  Eigen::MatrixXd x(obs.rows(), B), logits, dlogits;
+  Eigen::VectorXi a(B);
+  Eigen::VectorXd grad;
+  Mlp::Cache cache;
+  std::uniform_int_distribution<Eigen::Index> pick(0, n - 1);
+  for (int t = 0; t < steps; ++t) {
+    for (Eigen::Index j = 0; j < B; ++j) {
+      const Eigen::Index i = pick(rng);
+      x.col(j) = obs.col(i);
+      a[j] = actions[i];
+    }
+    fit.policy.Forward(x, cache, logits);
+    // d/dz of -(1/B) sum_j log softmax(z_j)[a_j] = (softmax(z_j) - e_{a_j}) / B.
+    dlogits = LogSoftmaxColumns(logits).array().exp() / static_cast<double>(B);
+    for (Eigen::Index j = 0; j < B; ++j) dlogits(a[j], j) -= 1.0 / static_cast<double>(B);
+    grad.setZero(fit.policy.num_params());
+    fit.policy.Backward(cache, dlogits, grad);
+    if (!grad.allFinite()) throw Error("behaviour fit: non-finite gradient at step " +
+                                       std::to_string(t + 1));
+    opt.Step(fit.policy.mutable_params(), grad);
+  }
+  const Eigen::MatrixXd lp = LogSoftmaxColumns(fit.policy.Evaluate(obs));
+  for (Eigen::Index i = 0; i < n; ++i) fit.mean_nll -= lp(actions[i], i);
+  fit.mean_nll /= static_cast<double>(n);
+  return fit;
+}
+
+namespace {
+
+// The offline data set of `o`, checked against the environment (messages name the option).
+base::Transitions ReadOfflineDataset(const std::string& path, const rl::EnvSpec& spec) {
+  base::Transitions t = base::ReadTransitionsCsv(path);
+  const std::string what = "itrpo offline_dataset '" + path + "'";
+  if (t.size() < 1) throw Error(what + ": no transitions");
+  if (t.dim() != spec.obs_dim)
+    throw Error(what + ": states of dimension " + std::to_string(t.dim()) + ", environment '" +
+                spec.name + "' has " + std::to_string(spec.obs_dim));
+  if (t.actions.maxCoeff() >= spec.num_actions)
+    throw Error(what + ": action " + std::to_string(t.actions.maxCoeff()) + ", environment '" +
+                spec.name + "' has " + std::to_string(spec.num_actions) + " actions");
+  return t;
+}
+
+}  // namespace
+
 Itrpo::Summary Itrpo::Train(const rl::Environment& environment) {
   using Clock = std::chrono::steady_clock;
   const auto t0 = Clock::now();
@@ -367,7 +469,10 @@ Itrpo::Summary Itrpo::Train(const rl::Environment& environment) {
   std::vector<Adam> critic_opts(critics.size(), Adam(critics.front().num_params(), ao));
   std::mt19937_64 mb_rng(base::StreamSeed(o.seed, base::Stream::kMinibatches, 0));
   OnPolicyCollector collector(environment, o);
-  ReplayBuffer buffer(d, o.buffer_capacity);
+  const bool offline = !o.offline_dataset.empty();
+  base::Transitions dataset;
+  if (offline) dataset = ReadOfflineDataset(o.offline_dataset, spec);
+  ReplayBuffer buffer(d, offline ? dataset.size() : o.buffer_capacity);
   const ItrpoCoefficients coef = o.Coefficients();
   const Eigen::Index B = o.minibatch_size;
   const Eigen::VectorXd w = Eigen::VectorXd::Constant(B, 1.0 / static_cast<double>(B));
@@ -375,7 +480,27 @@ Itrpo::Summary Itrpo::Train(const rl::Environment& environment) {
   Summary summary;
   summary.threshold = ReturnThreshold(o, spec);
   rl::ReturnTracker tracker(summary.threshold);
-  const std::int64_t iterations = o.total_timesteps / o.batch_size();
+  if (offline) {
+    // pi_beta fitted once to the data set and held fixed (its own streams: index 1 of the
+    // network-init and minibatch streams, so the actor's and critics' draws are the online ones).
+    buffer.Add(dataset);
+    std::mt19937_64 fit_init(base::StreamSeed(o.seed, base::Stream::kNetworkInit, 1));
+    std::mt19937_64 fit_rng(base::StreamSeed(o.seed, base::Stream::kMinibatches, 1));
+    BehaviourFit fit = FitBehaviourPolicy(sizes, dataset.states.transpose(), dataset.actions,
+                                          o.behaviour_fit_steps, o.behaviour_learning_rate,
+                                          o.minibatch_size, fit_init, fit_rng);
+    behaviour = std::move(fit.policy);
+    summary.dataset_transitions = dataset.size();
+    summary.behaviour_nll = fit.mean_nll;
+    if (o.eval_every > 0) {
+      const EvaluationFigures f = EvaluateActor(behaviour, environment, o, 0);
+      summary.behaviour_eval_return = f.eval_return;
+      summary.eval_seconds += f.eval_seconds;
+    }
+  }
+  const std::int64_t iterations = offline ? o.offline_updates / o.updates_per_iteration
+                                          : o.total_timesteps / o.batch_size();
+  const OnPolicyBatch no_data;  // offline: nothing collected
   ItrpoBatch mb;
   std::vector<Mlp::Cache> critic_caches(critics.size());
   std::vector<Eigen::MatrixXd> q(critics.size()), next_q(critics.size());
@@ -387,12 +512,13 @@ Itrpo::Summary Itrpo::Train(const rl::Environment& environment) {
   for (std::int64_t k = 1; k <= iterations; ++k) {
     ItrpoIteration rec;
     rec.iteration = static_cast<int>(k);
-    if ((k - 1) % o.behaviour_lag == 0) behaviour = actor_;  // pi_beta <- pi_k
-    const OnPolicyBatch& data = collector.CollectTransitions(actor_);
-    buffer.Add(data);
+    if (!offline && (k - 1) % o.behaviour_lag == 0) behaviour = actor_;  // pi_beta <- pi_k
+    const OnPolicyBatch& data = offline ? no_data : collector.CollectTransitions(actor_);
+    if (!offline) buffer.Add(data);
     rec.buffer_size = buffer.size();
     bool finite = true;
-    const bool learn = buffer.size() >= std::max<std::int64_t>(o.learning_starts, B);
+    const bool learn =
+        offline || buffer.size() >= std::max<std::int64_t>(o.learning_starts, B);
     double s_actor = 0, s_critic = 0, s_q = 0, s_y = 0, s_shape = 0, s_kl = 0, s_h = 0;
     for (int u = 0; learn && u < o.updates_per_iteration && finite; ++u) {
       buffer.Sample(B, mb_rng, mb);
@@ -463,9 +589,11 @@ Itrpo::Summary Itrpo::Train(const rl::Environment& environment) {
       rec.entropy = s_h / n;
     }
     summary.updates += rec.updates;
+    rec.gradient_steps = summary.updates;
     critic_ = critics.front();
     if (EndIteration<Summary, Clock>(rec, summary, tracker, data, environment, o, t0, finite,
-                                     "non-finite actor or critic loss or gradient"))
+                                     "non-finite actor or critic loss or gradient",
+                                     offline ? 0 : -1))
       break;
   }
   FinishSummary(summary, tracker, o, std::chrono::duration<double>(Clock::now() - t0).count());

@@ -36,6 +36,14 @@
 // frozen copy of the actor, refreshed every behaviour_lag iterations (1: the policy of the
 // previous iteration, pi_k) — the policy that collected the most recent data.
 //
+// Offline (offline_dataset set: the seed's own setting): the replay buffer is a fixed
+// transitions CSV (docs/interfaces.md; e.g. `rkhs irl demos --expert policy.bin` episodes),
+// nothing is collected while training (env_steps stays 0; evaluations only), and pi_beta is
+// fitted to the data set once, before training, by maximum likelihood (the seed's MLE of its
+// behaviour model, here a softmax MLP of the actor's shape: FitBehaviourPolicy) and then held
+// fixed; an iteration is updates_per_iteration gradient steps and there are
+// offline_updates / updates_per_iteration of them.
+//
 // Seeding (one seed): the actor from StreamSeed(seed, kNetworkInit, 0), then the critics; the
 // rollouts as rkhs/search/on_policy.hpp says; the minibatch draws from
 // StreamSeed(seed, kMinibatches, 0). The result does not depend on the thread count.
@@ -43,6 +51,7 @@
 
 #include <Eigen/Dense>
 #include <limits>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -107,11 +116,27 @@ Eigen::MatrixXd ItrpoActorOptimum(const Eigen::Ref<const Eigen::MatrixXd>& q,
                                   const Eigen::Ref<const Eigen::MatrixXd>& behaviour_logits,
                                   double alpha);
 
+/// pi_beta by maximum likelihood: a softmax MLP of layer sizes `sizes` (obs_dim ... num_actions)
+/// initialized as the actor is (from `init_rng`), then `steps` Adam steps (learning rate
+/// `learning_rate`) on the mean negative log-likelihood -log pi(a_i | s_i) of `minibatch`
+/// uniform draws (with replacement, from `rng`) of the pairs (obs.col(i), actions[i]). The
+/// minimizer over all logits is the empirical action frequencies at each distinct state.
+struct BehaviourFit {
+  Mlp policy;
+  double mean_nll = 0.0;  ///< -mean_i log pi_beta(a_i | s_i) over the whole data set, at the end
+};
+BehaviourFit FitBehaviourPolicy(const std::vector<int>& sizes,
+                                const Eigen::Ref<const Eigen::MatrixXd>& obs,
+                                const Eigen::Ref<const Eigen::VectorXi>& actions, int steps,
+                                double learning_rate, int minibatch, std::mt19937_64& init_rng,
+                                std::mt19937_64& rng);
+
 /// One iTRPO iteration as the callbacks and metrics.csv see it (the means are over the
 /// iteration's gradient steps; NaN while no update has been taken).
 struct ItrpoIteration : rl::TrainingRecord {
   int episodes = 0;              ///< training episodes that ended in this iteration
   int updates = 0;               ///< gradient steps taken in this iteration
+  std::int64_t gradient_steps = 0;  ///< gradient steps up to and including this iteration
   std::int64_t buffer_size = 0;  ///< transitions in the replay buffer
   double actor_loss = std::numeric_limits<double>::quiet_NaN();
   double critic_loss = std::numeric_limits<double>::quiet_NaN();   ///< mean over the critics
@@ -147,6 +172,11 @@ class Itrpo : public OnPolicyTrainer<ItrpoIteration> {
     std::int64_t learning_starts = 1000;    ///< buffered transitions before the first update
     double target_rate = 0.005;             ///< kappa of the Polyak update
     bool twin_critics = true;               ///< two critics, min over them (the seed's double Q)
+    /// Offline training (file comment): a transitions CSV; "" = online.
+    std::string offline_dataset;
+    std::int64_t offline_updates = 50000;  ///< offline: gradient steps in all
+    int behaviour_fit_steps = 10000;       ///< offline: Adam steps of pi_beta's MLE fit
+    double behaviour_learning_rate = 1e-3;  ///< offline: their learning rate
 
     ItrpoCoefficients Coefficients() const;
     static const base::OptionSchema<Options>& Schema();
@@ -157,14 +187,21 @@ class Itrpo : public OnPolicyTrainer<ItrpoIteration> {
     std::vector<ItrpoIteration> iterations;
     double steps_per_second = 0.0;  ///< env_steps / wall_seconds (training incl. updates)
     std::int64_t updates = 0;       ///< gradient steps in all
+    // Offline runs only (0 / NaN online):
+    std::int64_t dataset_transitions = 0;  ///< rows of the offline data set
+    /// pi_beta's fit: -mean log pi_beta(a_i | s_i) over the data set, and its evaluation return
+    /// (eval_episodes episodes, sampled actions, as the actor's; NaN when eval_every = 0).
+    double behaviour_nll = std::numeric_limits<double>::quiet_NaN();
+    double behaviour_eval_return = std::numeric_limits<double>::quiet_NaN();
     std::string BriefReport() const;
   };
 
   /// Throws rkhs::Error naming the field for invalid options.
   explicit Itrpo(Options options);
   const Options& options() const { return options_; }
-  /// Trains on clones of `environment`. Throws rkhs::Error for an environment without
-  /// observations or actions.
+  /// Trains on clones of `environment` (offline: evaluates on them only). Throws rkhs::Error
+  /// for an environment without observations or actions, and for an offline data set that
+  /// cannot be read or does not fit the environment (the message names offline_dataset).
   Summary Train(const rl::Environment& environment);
   // AddCallback, actor(), critic() (the first Q-network): OnPolicyTrainer's.
 

@@ -354,16 +354,17 @@ class OnPolicyTrainer {
     checkpoint_sink_(k_done, ar.bytes());
   }
 
-  /// The end of iteration rec.iteration = k with the batch `data`: the record's env steps,
-  /// episodes, mean return (into `tracker`), evaluation and wall time since `t0`, appended to
-  /// summary.iterations. True when training stops: the update failed (!finite: status kFailed,
-  /// "`failure` at iteration k") or a callback returned kStop (status kStopped, its reason).
+  /// The end of iteration rec.iteration = k with the batch `data`: the record's env steps
+  /// (k x batch, or `env_steps` when >= 0: an offline run's 0), episodes, mean return (into
+  /// `tracker`), evaluation and wall time since `t0`, appended to summary.iterations. True when
+  /// training stops: the update failed (!finite: status kFailed, "`failure` at iteration k") or
+  /// a callback returned kStop (status kStopped, its reason).
   template <class Summary, class Clock>
   bool EndIteration(Record& rec, Summary& summary, rl::ReturnTracker& tracker,
                     const OnPolicyBatch& data, const rl::Environment& environment,
                     const OnPolicyOptions& o, typename Clock::time_point t0, bool finite,
-                    const std::string& failure) {
-    rec.env_steps = rec.iteration * o.batch_size();
+                    const std::string& failure, std::int64_t env_steps = -1) {
+    rec.env_steps = env_steps >= 0 ? env_steps : rec.iteration * o.batch_size();
     rec.episodes = static_cast<int>(data.finished.size());
     rec.mean_return = tracker.AddIteration(rec.iteration, rec.env_steps, data.finished);
     EvaluateInto(rec, summary, actor_, environment, o);
