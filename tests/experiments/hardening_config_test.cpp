@@ -64,25 +64,31 @@ TEST(HardeningConfig, AMissingEnvNameIsTheDefaultThePrintedDefaultsShow) {
   }
 }
 
-// Item 15: a check that needs the file system (a missing demos.path) refuses the sweep before
-// any run starts; it left one failed run folder per run.
-TEST(HardeningConfig, AMissingDemosFileIsRefusedBeforeAnyRunStarts) {
+// Item 15: a check that needs the file system (a missing demos.path, a missing iTRPO offline
+// data set) refuses the sweep before any run starts; it left one failed run folder per run.
+TEST(HardeningConfig, AMissingInputFileIsRefusedBeforeAnyRunStarts) {
   testing::TempDir dir("hardening_config");
-  const std::string config = dir.File("ic.toml");
-  std::ofstream(config) << "[experiment]\nkind = \"irl-continuous\"\nname = \"ic\"\n[demos]\n"
-                           "path = \""
-                        << dir.File("none.csv") << "\"\n[sweep]\nseed = [0, 1]\n";
-  const std::filesystem::path results = dir.path() / "results";
-  const std::string why = SweepError(config, results);
-  EXPECT_NE(why.find("config key 'demos.path' = '" + dir.File("none.csv") + "': no such file"),
-            std::string::npos)
-      << why;
-  int entries = 0;
-  if (std::filesystem::exists(results / "ic"))
-    for ([[maybe_unused]] const auto& e :
-         std::filesystem::directory_iterator(results / "ic"))
-      ++entries;
-  EXPECT_EQ(entries, 0) << "a run folder was left";
+  struct Case {
+    const char *kind, *section, *field, *key;
+  };
+  for (const Case& c : {Case{"irl-continuous", "demos", "path", "demos.path"},
+                        Case{"itrpo", "itrpo", "offline_dataset", "itrpo.offline_dataset"}}) {
+    const std::string config = dir.File(std::string(c.kind) + ".toml");
+    std::ofstream(config) << "[experiment]\nkind = \"" << c.kind << "\"\nname = \"ic\"\n["
+                          << c.section << "]\n" << c.field << " = \"" << dir.File("none.csv")
+                          << "\"\n[sweep]\nseed = [0, 1]\n";
+    const std::filesystem::path results = dir.path() / "results";
+    const std::string why = SweepError(config, results);
+    EXPECT_NE(why.find("config key '" + std::string(c.key) + "' = '" + dir.File("none.csv") +
+                       "': no such file"),
+              std::string::npos)
+        << why;
+    int entries = 0;
+    if (std::filesystem::exists(results / "ic"))
+      for ([[maybe_unused]] const auto& e : std::filesystem::directory_iterator(results / "ic"))
+        ++entries;
+    EXPECT_EQ(entries, 0) << c.kind << ": a run folder was left";
+  }
 }
 
 // Item 15: a Garnet whose branching exceeds its states (50 > 5) is refused by the sweep before

@@ -18,10 +18,12 @@
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
+#include "rkhs/base/transitions.hpp"
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/search/episodic_search.hpp"
 #include "rkhs/search/implicit_trust_vi.hpp"
 #include "rkhs/tabular/mdp.hpp"
+#include "testing/temp_dir.hpp"
 
 namespace rkhs::search {
 namespace itrpo_test {
@@ -414,6 +416,144 @@ TEST(Itrpo, DefaultOptionsAreValidAndBadOnesNameTheField) {
   EXPECT_FALSE(bad.IsValid(&why));
   EXPECT_NE(why.find("buffer_capacity"), std::string::npos) << why;
   EXPECT_THROW(Itrpo{bad}, Error);
+}
+
+// ---- offline ------------------------------------------------------------------------------
+
+// Maximum likelihood over all logits is the empirical action frequencies at each distinct
+// state (the MLE of a categorical); the MLP, free enough to separate three states, reaches it.
+TEST(ItrpoBehaviourFit, TheMaximumLikelihoodFitIsTheEmpiricalActionFrequencies) {
+  const Eigen::MatrixXd states{{-1.0, 0.0, 1.0}, {0.5, -0.5, 0.0}};  // 2 x 3 distinct states
+  const Eigen::MatrixXd freq{{0.7, 0.2, 0.1}, {0.25, 0.25, 0.5}, {0.05, 0.9, 0.05}};  // s x a
+  const int per_state = 20;
+  Eigen::MatrixXd obs(2, 3 * per_state);
+  Eigen::VectorXi actions(3 * per_state);
+  for (int s = 0; s < 3; ++s)
+    for (int j = 0, a = 0, filled = 0; j < per_state; ++j) {
+      while (filled >= std::lround(freq.row(s).head(a + 1).sum() * per_state)) ++a;
+      obs.col(s * per_state + j) = states.col(s);
+      actions[s * per_state + j] = a;
+      ++filled;
+    }
+  double min_nll = 0.0;  // sum_s (1/3) H(freq_s): the NLL of the frequencies themselves
+  for (int s = 0; s < 3; ++s)
+    for (int a = 0; a < 3; ++a) min_nll -= freq(s, a) * std::log(freq(s, a)) / 3.0;
+  std::mt19937_64 init(1), rng(2);
+  const BehaviourFit fit =
+      FitBehaviourPolicy(Mlp::Sizes(2, 16, 2, 3), obs, actions, 20000, 1e-3, 60, init, rng);
+  const Eigen::MatrixXd logits = fit.policy.Evaluate(states);
+  for (int s = 0; s < 3; ++s) {
+    const Eigen::ArrayXd z = logits.col(s).array() - logits.col(s).maxCoeff();
+    const Eigen::ArrayXd p = z.exp() / z.exp().sum();
+    // Minibatches of 60 drawn with replacement keep Adam at 1e-3 jittering about the optimum:
+    // measured 8.7e-3 at most over the nine probabilities (6,000 steps were not yet enough:
+    // 2.2e-2), so 2e-2 is about twice the jitter.
+    for (int a = 0; a < 3; ++a) EXPECT_NEAR(p[a], freq(s, a), 2e-2) << "state " << s;
+  }
+  EXPECT_GE(fit.mean_nll, min_nll - 1e-12);  // the frequencies minimize it
+  EXPECT_NEAR(fit.mean_nll, min_nll, 2e-3);  // measured 3.3e-4 above it
+  std::mt19937_64 i2(1), r2(2);
+  EXPECT_THROW(FitBehaviourPolicy(Mlp::Sizes(2, 16, 2, 2), obs, actions, 10, 1e-2, 8, i2, r2),
+               Error);  // action 2 of 2
+}
+
+// A data set of random-policy CartPole episodes written as the transitions CSV that
+// `rkhs irl demos` writes (done = termination only).
+std::string WriteRandomCartPoleData(const testing::TempDir& dir, int episodes) {
+  auto env = envs::MakeEnvironment("cartpole", envs::EnvOptions{});
+  std::mt19937_64 rng(11);
+  std::vector<Eigen::VectorXd> s, ns;
+  std::vector<int> a;
+  std::vector<double> r, done;
+  for (int e = 0; e < episodes; ++e) {
+    Eigen::VectorXd obs = env->Reset(100 + e);
+    for (;;) {
+      const int action = static_cast<int>(rng() % 2);
+      const rl::StepResult step = rl::StepAllocating(*env, action);
+      s.push_back(obs);
+      ns.push_back(step.obs);
+      a.push_back(action);
+      r.push_back(step.reward);
+      done.push_back(step.terminated ? 1.0 : 0.0);
+      obs = step.obs;
+      if (step.terminated || step.truncated) break;
+    }
+  }
+  base::Transitions t;
+  const Eigen::Index n = static_cast<Eigen::Index>(a.size());
+  t.states.resize(n, 4);
+  t.next_states.resize(n, 4);
+  t.actions.resize(n);
+  t.rewards.resize(n);
+  t.done.resize(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    t.states.row(i) = s[i].transpose();
+    t.next_states.row(i) = ns[i].transpose();
+    t.actions[i] = a[i];
+    t.rewards[i] = r[i];
+    t.done[i] = done[i];
+  }
+  t.num_actions = 2;
+  const std::string path = dir.File("data.csv");
+  base::WriteTransitionsCsv(path, t);
+  return path;
+}
+
+TEST(Itrpo, OfflineTrainsOnTheDataSetAloneWithAFixedFittedBehaviour) {
+  testing::TempDir dir("itrpo_offline");
+  const std::string data = WriteRandomCartPoleData(dir, 20);
+  const base::Transitions t = base::ReadTransitionsCsv(data);
+  const auto env = envs::MakeEnvironment("cartpole", envs::EnvOptions{});
+  Itrpo::Options o = SmallOptions();
+  o.offline_dataset = data;
+  o.offline_updates = 30;
+  o.updates_per_iteration = 10;
+  o.behaviour_fit_steps = 200;
+  o.eval_every = 3;
+  o.eval_episodes = 5;
+  Itrpo a(o);
+  const Itrpo::Summary sa = a.Train(*env);
+  ASSERT_EQ(sa.status, rl::TrainingStatus::kCompleted) << sa.message;
+  ASSERT_EQ(sa.iterations.size(), 3u);
+  EXPECT_EQ(sa.env_steps, 0);  // nothing collected while training
+  EXPECT_EQ(sa.updates, 30);
+  EXPECT_EQ(sa.dataset_transitions, t.size());
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_EQ(sa.iterations[k].env_steps, 0);
+    EXPECT_EQ(sa.iterations[k].gradient_steps, 10 * (k + 1));
+    EXPECT_EQ(sa.iterations[k].buffer_size, t.size());  // the whole data set, from the start
+    EXPECT_EQ(sa.iterations[k].episodes, 0);
+  }
+  EXPECT_TRUE(std::isfinite(sa.iterations[2].eval_return));
+  EXPECT_TRUE(std::isfinite(sa.behaviour_eval_return));
+  // pi_beta is the MLE fit of the data: uniform random actions, so its NLL is near log 2 (and,
+  // the data's own frequencies being near 1/2 everywhere, not far below it).
+  EXPECT_NEAR(sa.behaviour_nll, std::log(2.0), 0.03);
+  // The same fit as FitBehaviourPolicy on the same streams.
+  std::mt19937_64 fit_init(base::StreamSeed(o.seed, base::Stream::kNetworkInit, 1));
+  std::mt19937_64 fit_rng(base::StreamSeed(o.seed, base::Stream::kMinibatches, 1));
+  const BehaviourFit fit =
+      FitBehaviourPolicy(Mlp::Sizes(4, o.hidden_width, o.hidden_layers, 2),
+                         t.states.transpose(), t.actions, o.behaviour_fit_steps,
+                         o.behaviour_learning_rate, o.minibatch_size, fit_init, fit_rng);
+  EXPECT_EQ(fit.mean_nll, sa.behaviour_nll);
+  // One seed fixes the run.
+  Itrpo b(o);
+  b.Train(*env);
+  EXPECT_TRUE(a.actor().params() == b.actor().params());
+  // A data set that does not fit the environment is refused naming the option.
+  auto acrobot = envs::MakeEnvironment("acrobot", envs::EnvOptions{});
+  Itrpo c(o);
+  try {
+    c.Train(*acrobot);
+    ADD_FAILURE() << "a 4-dimensional data set on acrobot was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("offline_dataset"), std::string::npos) << e.what();
+  }
+  o.updates_per_iteration = 0;
+  std::string why;
+  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_NE(why.find("offline_updates"), std::string::npos) << why;
 }
 
 }  // namespace itrpo_test
