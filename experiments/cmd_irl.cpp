@@ -182,6 +182,54 @@ struct SoftArgs {
   }
 };
 
+// --occupancy / --occupancy-tolerance / --anderson-depth of `irl scale` and `irl converge`: the
+// occupancy solve (and, for converge's Newton-CG G*, the Hessian products' solves) by UMFPACK or
+// by Anderson sweeps; the depth is both mixers' (soft values and occupancy).
+struct OccupancyArgs {
+  std::string method, tolerance = "1e-12";
+  int anderson_depth = 10;
+  explicit OccupancyArgs(std::string m) : method(std::move(m)) {}
+  void Add(CLI::App* app, const std::string& what) {
+    app->add_option("--occupancy", method, what)->capture_default_str();
+    app->add_option("--occupancy-tolerance", tolerance,
+                    "anderson: guaranteed bound on |rho - rho*|_1")
+        ->capture_default_str();
+    app->add_option("--anderson-depth", anderson_depth,
+                    "the differences Anderson's mixer keeps (soft values and occupancy)")
+        ->capture_default_str();
+  }
+  // The keys set on `dual` (a schema error names the flag); the full validation is the caller's.
+  irl::DualOptions Apply(irl::DualOptions dual) const {
+    if (method != "umfpack" && method != "anderson")
+      throw Error("--occupancy = " + method + ": must be umfpack or anderson");
+    for (const auto& [key, value, flag] :
+         {std::tuple{"occupancy.method", method, "--occupancy"},
+          std::tuple{"occupancy.tolerance", tolerance, "--occupancy-tolerance"},
+          std::tuple{"occupancy.anderson_depth", std::to_string(anderson_depth),
+                     "--anderson-depth"},
+          std::tuple{"soft.anderson_depth", std::to_string(anderson_depth),
+                     "--anderson-depth"}}) {
+      try {
+        irl::DualOptions::Schema().Set(dual, key, value);
+      } catch (const Error& e) {
+        const std::string why = e.what();
+        throw Error(flag + why.substr(why.find(" = ")));
+      }
+    }
+    return dual;
+  }
+};
+
+// A DualOptions validity message ("soft.threads = 0: ...") as the flag that set the key.
+[[noreturn]] void ThrowAsFlag(const std::string& why) {
+  const std::string key = why.substr(0, why.find(' '));
+  const std::string flag = key == "soft.threads"             ? "--threads"
+                           : key == "occupancy.tolerance"    ? "--occupancy-tolerance"
+                           : key.ends_with("anderson_depth") ? "--anderson-depth"
+                                                             : "--" + key;
+  throw Error(flag + why.substr(key.size()));
+}
+
 // --case PATH of `irl tabular | converge | geometry`; `with_expert`: the command needs the case's
 // expert_occupancy (LoadCaseWithExpert).
 void AddCaseFlag(CLI::App* app, std::string& path, bool with_expert) {
@@ -222,9 +270,11 @@ struct GStar {
   irl::DualNewtonReport report;
   std::string method;
   int cg_iterations = 0, evaluations = 0, factorizations = 0;
+  long long product_sweeps = 0;
 };
 GStar FindGStar(const tabular::TabularMdp& mdp, const Eigen::VectorXd& theta0,
-                const std::string& method, const std::string& flag, const SoftArgs& soft) {
+                const std::string& method, const std::string& flag, const SoftArgs& soft,
+                const OccupancyArgs* occupancy = nullptr) {
   if (method != "auto" && method != "newton" && method != "newton-cg")
     throw Error(flag + " = " + method + ": must be auto, newton or newton-cg");
   const long long pairs = static_cast<long long>(mdp.num_states) * mdp.num_actions;
@@ -235,13 +285,17 @@ GStar FindGStar(const tabular::TabularMdp& mdp, const Eigen::VectorXd& theta0,
   } else {
     // The command's --soft-method / --soft-tolerance (default policy iteration to 1e-13, as the
     // dense solve's own).
+    // --occupancy anderson: factorization-free (the occupancies and the Hessian products by
+    // Anderson sweeps).
     irl::DualNewtonCgOptions o;
     o.newton.dual = soft.Apply(o.newton.dual);
+    if (occupancy != nullptr) o.newton.dual = occupancy->Apply(o.newton.dual);
     const irl::DualNewtonCgReport r = irl::MinimizeDualNewtonCg(mdp, theta0, o);
     g.report = r;
     g.cg_iterations = r.cg_iterations;
     g.evaluations = r.evaluations;
     g.factorizations = r.factorizations;
+    g.product_sweeps = r.product_sweeps;
   }
   return g;
 }
@@ -256,6 +310,7 @@ json GStarJson(const GStar& g, bool timing) {
     j["cg_iterations"] = g.cg_iterations;
     j["evaluations"] = g.evaluations;
     j["factorizations"] = g.factorizations;
+    j["product_sweeps"] = g.product_sweeps;  // factorization-free products' sweeps (else 0)
   }
   return j;
 }
@@ -293,6 +348,7 @@ struct ConvergeArgs {
   double tol = 1e-8;
   CLI::Option* step_option = nullptr;
   SoftArgs soft;
+  OccupancyArgs occupancy{"umfpack"};
 };
 
 // --gridworld WIDTHxHEIGHT: the two positive sizes.
@@ -316,18 +372,20 @@ std::pair<int, int> ParseGridSize(const std::string& text) {
 void RunConverge(const ConvergeArgs& args) {
   if (args.case_path.empty() == args.gridworld.empty())
     throw Error("rkhs irl converge: give exactly one of --case and --gridworld");
+  const irl::DualOptions dual = args.occupancy.Apply(args.soft.Apply({}));
+  if (std::string why; !dual.IsValid(&why)) ThrowAsFlag(why);
   tabular::TabularMdp mdp;
   if (args.gridworld.empty()) {
     mdp = LoadCaseWithExpert(args.case_path, "converge");
   } else {
     const auto [w, h] = ParseGridSize(args.gridworld);
-    mdp = ScaleGridworld(w, h, 0.95, 0.1, args.soft.Apply({}));
+    mdp = ScaleGridworld(w, h, 0.95, 0.1, dual);
   }
   irl::RewardUpdateOptions o;
   o.rule = base::ParseEnum<irl::UpdateRule>(args.update, "--update");
   o.iterations = args.iterations;
   o.tolerance = args.tol;
-  o.dual = args.soft.Apply(o.dual);
+  o.dual = args.occupancy.Apply(args.soft.Apply(o.dual));
   const bool given_step = args.step_option != nullptr && args.step_option->count() > 0;
   if (given_step) o.step = args.step;
   std::string why;
@@ -347,7 +405,7 @@ void RunConverge(const ConvergeArgs& args) {
   } else if (args.theta0 != "case") {
     theta0 = ReadThetaFile(args.theta0, mdp.feature_dim(), "--theta0");
   }
-  const GStar g_star = FindGStar(mdp, theta0, args.g_star, "--g-star", args.soft);
+  const GStar g_star = FindGStar(mdp, theta0, args.g_star, "--g-star", args.soft, &args.occupancy);
   const irl::DualNewtonReport& newton = g_star.report;
   if (!newton.converged()) throw Error("G* not found: " + newton.BriefReport());
   json j = json::object();
@@ -462,8 +520,7 @@ struct ScaleArgs {
   // Anderson for both solves by default: at 10^6 states 2x faster than value iteration with a
   // UMFPACK occupancy, at half the memory (docs/performance.md).
   SoftArgs soft{"anderson", "1e-8"};
-  std::string occupancy = "anderson", occupancy_tolerance = "1e-12";
-  int anderson_depth = 10;
+  OccupancyArgs occupancy{"anderson"};
 };
 
 double PeakRssMegabytes() {
@@ -473,32 +530,9 @@ double PeakRssMegabytes() {
 }
 
 void RunScale(const ScaleArgs& a) {
-  irl::DualOptions dual = a.soft.Apply({});
-  if (a.occupancy != "umfpack" && a.occupancy != "anderson")
-    throw Error("--occupancy = " + a.occupancy + ": must be umfpack or anderson");
-  for (const auto& [key, value, flag] :
-       {std::tuple{"occupancy.method", a.occupancy, "--occupancy"},
-        std::tuple{"occupancy.tolerance", a.occupancy_tolerance, "--occupancy-tolerance"},
-        std::tuple{"occupancy.anderson_depth", std::to_string(a.anderson_depth),
-                   "--anderson-depth"},
-        std::tuple{"soft.anderson_depth", std::to_string(a.anderson_depth), "--anderson-depth"}}) {
-    try {
-      irl::DualOptions::Schema().Set(dual, key, value);
-    } catch (const Error& e) {
-      const std::string why = e.what();
-      throw Error(flag + why.substr(why.find(" = ")));
-    }
-  }
+  irl::DualOptions dual = a.occupancy.Apply(a.soft.Apply({}));
   dual.soft.threads = a.threads;
-  if (std::string why; !dual.IsValid(&why)) {
-    // The schema names its key ("soft.threads = 0: ..."); on this command line it is a flag.
-    const std::string key = why.substr(0, why.find(' '));
-    const std::string flag = key == "soft.threads"               ? "--threads"
-                             : key == "occupancy.tolerance"      ? "--occupancy-tolerance"
-                             : key.ends_with("anderson_depth")   ? "--anderson-depth"
-                                                                 : "--" + key;
-    throw Error(flag + why.substr(key.size()));
-  }
+  if (std::string why; !dual.IsValid(&why)) ThrowAsFlag(why);
   const auto t0 = std::chrono::steady_clock::now();
   const tabular::TabularMdp mdp = ScaleGridworld(a.width, a.height, a.gamma, a.slip, dual);
   const double expert_seconds =
@@ -544,8 +578,8 @@ void RunScale(const ScaleArgs& a) {
   j["occupancy_seconds"] = occupancy_seconds;  // of which the occupancy solve
   j["occupancy_sweeps"] = occupancy_sweeps;    // anderson's sweeps (0: umfpack)
   j["soft_method"] = std::string(base::EnumName(dual.soft.method));
-  j["occupancy_method"] = a.occupancy;
-  j["anderson_depth"] = a.anderson_depth;
+  j["occupancy_method"] = a.occupancy.method;
+  j["anderson_depth"] = a.occupancy.anderson_depth;
   j["threads"] = a.threads;
   j["median_iteration_seconds"] = sorted.empty() ? json() : json(sorted[sorted.size() / 2]);
   j["max_iteration_seconds"] = sorted.empty() ? json() : json(sorted.back());
@@ -685,6 +719,9 @@ void Install(CLI::App& app) {
   cv->add_option("--iterations", c->iterations, "reward updates N (default 40)");
   cv->add_option("--tol", c->tol, "gap tolerance T of iterations_to_tol (default 1e-8)");
   c->soft.Add(cv);
+  c->occupancy.Add(cv,
+                   "occupancy solves: umfpack, or anderson (sweeps; with --g-star newton-cg "
+                   "also its Hessian products: no factorization)");
 
   const auto [ge, g] = AddCommand(
       irl, "geometry", RunGeometry,
@@ -735,16 +772,9 @@ void Install(CLI::App& app) {
   sa->add_option("--slip", sc->slip, "slip probability")->capture_default_str();
   sa->add_option("--threads", sc->threads, "OpenMP threads of value iteration's sweep")
       ->capture_default_str();
-  sa->add_option("--occupancy", sc->occupancy,
-                 "occupancy solve: umfpack (one symbolic analysis, a numeric factorization per "
-                 "update) or anderson (sweeps warm-started from the previous occupancy)")
-      ->capture_default_str();
-  sa->add_option("--occupancy-tolerance", sc->occupancy_tolerance,
-                 "anderson: guaranteed bound on |rho - rho*|_1")
-      ->capture_default_str();
-  sa->add_option("--anderson-depth", sc->anderson_depth,
-                 "the differences Anderson's mixer keeps (soft values and occupancy)")
-      ->capture_default_str();
+  sc->occupancy.Add(sa,
+                    "occupancy solve: umfpack (one symbolic analysis, a numeric factorization "
+                    "per update) or anderson (sweeps warm-started from the previous occupancy)");
   sc->soft.Add(sa);
 
   const auto [de, dm] = AddCommand(

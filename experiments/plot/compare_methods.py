@@ -2,6 +2,7 @@
 """Methods side by side: training return against env steps and against wall seconds, one figure.
 
   compare_methods.py --out FIG.png [--table TABLE.md] [--title T] [--window 5]
+                     [--metric mean_return|eval_return] [--x env_steps|gradient_steps]
                      "LABEL=RESULTS/EXPERIMENT[:param=value,...]" ...
 
 Each argument is one curve: the complete runs of an experiment folder (rkhs sweep's layout),
@@ -72,6 +73,9 @@ def main():
     ap.add_argument("--window", type=int, default=5)
     ap.add_argument("--metric", choices=["mean_return", "eval_return"], default="mean_return",
                     help="the curves: per-batch training means (smoothed) or the evaluations")
+    ap.add_argument("--x", choices=["env_steps", "gradient_steps"], default="env_steps",
+                    help="the left panel's x-axis: training env steps, or gradient steps (an "
+                         "offline iTRPO run collects none)")
     args = ap.parse_args()
     import matplotlib
     matplotlib.use("Agg")
@@ -80,7 +84,7 @@ def main():
     curves = [parse_curve(c) for c in args.curves]
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
     threshold = None
-    for x_key, ax, xlabel in [("env_steps", axes[0], "env steps"),
+    for x_key, ax, xlabel in [(args.x, axes[0], args.x.replace("_", " ")),
                               ("wall_seconds", axes[1], "wall seconds (training)")]:
         for label, runs in curves:
             lo = min(c[x_key][0] for _, c in runs)

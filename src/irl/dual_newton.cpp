@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <memory>
 #include <string>
 
 #include "rkhs/base/error.hpp"
@@ -119,16 +120,20 @@ DualNewtonReport MinimizeDualNewton(const tabular::TabularMdp& mdp,
   return r;
 }
 
-Eigen::VectorXd DualHessianProduct(const tabular::TabularMdp& mdp, const DualEvaluation& e,
-                                   tabular::OccupancySolver& solver,
-                                   const Eigen::Ref<const Eigen::VectorXd>& v) {
+namespace {
+
+// Hess G v (the header's formula) with the two solves given: solve_evaluation(b) = (I - gamma
+// P_pi)^{-1} b, solve_occupancy(b) = (I - gamma P_pi^T)^{-1} b.
+template <class SolveEvaluation, class SolveOccupancy>
+Eigen::VectorXd HessianProduct(const tabular::TabularMdp& mdp, const DualEvaluation& e,
+                               const Eigen::Ref<const Eigen::VectorXd>& v,
+                               SolveEvaluation solve_evaluation, SolveOccupancy solve_occupancy) {
   if (!e.has_dual) throw Error("the dual Hessian needs expert_occupancy");
   const int ns = mdp.num_states, na = mdp.num_actions;
   const Eigen::MatrixXd& pi = e.values.policy;
-  solver.Factorize(pi);
   const Eigen::MatrixXd w = RewardsOf(mdp, v);  // Psi v, S x A
   // dV = (I - gamma P_pi)^{-1} E_pi[w] (the soft values' derivative along w).
-  const Eigen::VectorXd dv = solver.SolveEvaluation((pi.array() * w.array()).rowwise().sum());
+  const Eigen::VectorXd dv = solve_evaluation(Eigen::VectorXd((pi.array() * w.array()).rowwise().sum()));
   // d log pi = w + gamma P dV - dV(s); d pi = pi d log pi; c = rho_s d pi.
   const Eigen::VectorXd pdv = mdp.transitions * dv;  // S A, row s * A + a
   Eigen::MatrixXd c(ns, na);
@@ -137,8 +142,8 @@ Eigen::VectorXd DualHessianProduct(const tabular::TabularMdp& mdp, const DualEva
       c(s, a) =
           e.state_occupancy(s) * pi(s, a) * (w(s, a) + mdp.gamma * pdv(mdp.Row(s, a)) - dv(s));
   // d rho_s = gamma (I - gamma P_pi^T)^{-1} P^T c.
-  const Eigen::VectorXd drho_s = solver.SolveOccupancySystem(
-      mdp.gamma * (mdp.transitions.transpose() * FlattenStateAction(c)));
+  const Eigen::VectorXd drho_s = solve_occupancy(
+      Eigen::VectorXd(mdp.gamma * (mdp.transitions.transpose() * FlattenStateAction(c))));
   // J w = rho_s d pi + pi d rho_s; plus Cov_rho_hat[w] / beta = (rho_hat w - rho_hat (rho_hat .
   // w)).
   const Eigen::MatrixXd& rho_hat = e.target_occupancy;
@@ -148,13 +153,56 @@ Eigen::VectorXd DualHessianProduct(const tabular::TabularMdp& mdp, const DualEva
   return FeatureExpectation(mdp, jw);
 }
 
+}  // namespace
+
+Eigen::VectorXd DualHessianProduct(const tabular::TabularMdp& mdp, const DualEvaluation& e,
+                                   tabular::OccupancySolver& solver,
+                                   const Eigen::Ref<const Eigen::VectorXd>& v) {
+  if (!e.has_dual) throw Error("the dual Hessian needs expert_occupancy");
+  solver.Factorize(e.values.policy);
+  return HessianProduct(
+      mdp, e, v, [&](const Eigen::VectorXd& b) { return solver.SolveEvaluation(b); },
+      [&](const Eigen::VectorXd& b) { return solver.SolveOccupancySystem(b); });
+}
+
+Eigen::VectorXd DualHessianProductIterative(const tabular::TabularMdp& mdp,
+                                            const DualEvaluation& e,
+                                            const Eigen::Ref<const Eigen::VectorXd>& v,
+                                            double tolerance, int depth, int max_sweeps,
+                                            long long* sweeps) {
+  const double scale = 1.0 / (1.0 - mdp.gamma);
+  auto solve = [&](const Eigen::VectorXd& b, bool transpose) {
+    const double size = transpose ? b.lpNorm<1>() : b.lpNorm<Eigen::Infinity>();
+    if (size == 0.0) return Eigen::VectorXd(Eigen::VectorXd::Zero(b.size()));
+    tabular::TransitionSolveOptions o;
+    o.tolerance = tolerance * scale * size;
+    o.depth = depth;
+    o.max_iterations = max_sweeps;
+    o.tolerance_name = "product_tolerance";
+    o.max_iterations_name = "occupancy.max_iterations";
+    int n = 0;
+    Eigen::VectorXd x = tabular::SolveTransitionSystemAnderson(mdp, e.values.policy, b, transpose,
+                                                               o, nullptr, &n,
+                                                               "dual Hessian product");
+    if (sweeps != nullptr) *sweeps += n;
+    return x;
+  };
+  return HessianProduct(
+      mdp, e, v, [&](const Eigen::VectorXd& b) { return solve(b, false); },
+      [&](const Eigen::VectorXd& b) { return solve(b, true); });
+}
+
 const base::OptionSchema<DualNewtonCgOptions>& DualNewtonCgOptions::Schema() {
   using O = DualNewtonCgOptions;
   static const auto schema =
       base::OptionSchema<O>()
           .Nest("newton", &O::newton, DualNewtonOptions::Schema())
           .Add("max_cg_iterations", &O::max_cg_iterations, "CG iterations cap per Newton step",
-               base::InRange(1, 10000000));
+               base::InRange(1, 10000000))
+          .Add("product_tolerance", &O::product_tolerance,
+               "factorization-free products (occupancy.method anderson): the solves' relative "
+               "bound",
+               base::InRange(1e-15, 1e-2));
   return schema;
 }
 
@@ -167,14 +215,27 @@ DualNewtonCgReport MinimizeDualNewtonCg(const tabular::TabularMdp& mdp,
   if (!options.IsValid(&why)) throw Error("newton-cg: " + why);
   if (mdp.expert_occupancy.size() == 0) throw Error("the dual needs expert_occupancy");
   const auto start = std::chrono::steady_clock::now();
-  tabular::OccupancySolver solver(mdp);
+  const tabular::OccupancyOptions& occupancy = options.newton.dual.occupancy;
+  const bool iterative = occupancy.method == tabular::OccupancyMethod::kAnderson;
+  // The factorizing solver (its symbolic analysis) only when it is used.
+  std::unique_ptr<tabular::OccupancySolver> solver;
+  if (!iterative) solver = std::make_unique<tabular::OccupancySolver>(mdp);
   DualNewtonCgReport r;
+  Eigen::VectorXd last_occupancy;  // iterative: the warm start of the next evaluation's
   auto evaluate = [&](const Eigen::VectorXd& theta, const Eigen::VectorXd* warm) {
     const auto t0 = std::chrono::steady_clock::now();
-    DualEvaluation e = EvaluateDual(mdp, theta, options.newton.dual, warm, &solver);
+    DualEvaluation e = EvaluateDual(mdp, theta, options.newton.dual, warm, solver.get(),
+                                    last_occupancy.size() > 0 ? &last_occupancy : nullptr);
+    if (iterative) last_occupancy = e.state_occupancy;
     ++r.evaluations;
     r.evaluation_seconds += Since(t0);
     return e;
+  };
+  auto product = [&](const DualEvaluation& e, const Eigen::VectorXd& v) {
+    return iterative ? DualHessianProductIterative(mdp, e, v, options.product_tolerance,
+                                                   occupancy.anderson_depth,
+                                                   occupancy.max_iterations, &r.product_sweeps)
+                     : DualHessianProduct(mdp, e, *solver, v);
   };
   auto solve = [&](const DualEvaluation& e) {
     // Jacobi-like preconditioner: the diagonal of Psi^T diag(rho_pi + rho_hat / beta) Psi.
@@ -200,7 +261,7 @@ DualNewtonCgReport MinimizeDualNewtonCg(const tabular::TabularMdp& mdp,
     Eigen::VectorXd dir = z;
     double rz = res.dot(z);
     for (int k = 0; k < options.max_cg_iterations; ++k) {
-      const Eigen::VectorXd hd = DualHessianProduct(mdp, e, solver, dir);
+      const Eigen::VectorXd hd = product(e, dir);
       ++r.cg_iterations;
       const double curvature = dir.dot(hd);
       if (!(curvature > 0.0)) break;  // round-off at the null directions: keep p
@@ -218,7 +279,7 @@ DualNewtonCgReport MinimizeDualNewtonCg(const tabular::TabularMdp& mdp,
     return p;
   };
   NewtonIterations(theta0, options.newton, evaluate, solve, r);
-  r.factorizations = solver.factorizations();
+  r.factorizations = solver ? solver->factorizations() : 0;
   r.seconds = Since(start);
   return r;
 }

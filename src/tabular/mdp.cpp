@@ -705,56 +705,94 @@ const base::OptionSchema<OccupancyOptions>& OccupancyOptions::Schema() {
 
 bool OccupancyOptions::IsValid(std::string* why) const { return Schema().Validate(*this, why); }
 
-namespace {
-
-// The occupancy by Anderson-accelerated fixed-point sweeps rho <- T rho = (1 - gamma) mu0 +
-// gamma P_pi^T rho (a gamma-contraction in the l1 norm: P_pi^T is column-stochastic), from
-// `warm` (or mu0). P_pi^T rho is scattered from P's rows, (s, a) at a time, in a fixed order
-// (no S x S matrix is formed). |T x - rho*|_1 <= gamma / (1 - gamma) |T x - x|_1 for any x, so
-// the solve stops when that bound is <= options.tolerance (or at the round-off floor) and
-// returns T x clipped at 0 (rho* >= 0, so clipping only moves entries towards it).
-Eigen::VectorXd AndersonStateOccupancy(const TabularMdp& mdp,
-                                       const Eigen::Ref<const Eigen::MatrixXd>& pi,
-                                       const OccupancyOptions& options,
-                                       const Eigen::VectorXd* warm, int* sweeps) {
+Eigen::VectorXd SolveTransitionSystemAnderson(const TabularMdp& mdp,
+                                              const Eigen::Ref<const Eigen::MatrixXd>& pi,
+                                              const Eigen::Ref<const Eigen::VectorXd>& b,
+                                              bool transpose, const TransitionSolveOptions& options,
+                                              const Eigen::VectorXd* warm, int* sweeps,
+                                              const std::string& what) {
   CheckPolicy(mdp, pi);
   const int num_s = mdp.num_states, num_a = mdp.num_actions;
+  if (b.size() != num_s)
+    throw Error(what + ": the right-hand side has " + std::to_string(b.size()) + " entries, not " +
+                std::to_string(num_s));
   const double gamma = mdp.gamma;
   const double factor = gamma / (1.0 - gamma);
-  const Eigen::VectorXd b = (1.0 - gamma) * mdp.initial;
-  Eigen::VectorXd x = mdp.initial;
+  Eigen::VectorXd x = b / (1.0 - gamma);
   if (warm != nullptr && warm->size() == num_s && warm->allFinite()) x = *warm;
   Eigen::VectorXd g(num_s);
   const int* outer = mdp.transitions.outerIndexPtr();
   const int* inner = mdp.transitions.innerIndexPtr();
   const double* values = mdp.transitions.valuePtr();
-  internal::AndersonMixer mixer(num_s, options.anderson_depth);
+  internal::AndersonMixer mixer(num_s, options.depth);
   const double floor = 8.0 * (1.0 + gamma) / (1.0 - gamma) * std::numeric_limits<double>::epsilon();
+  auto norm = [transpose](const Eigen::VectorXd& v) {
+    return transpose ? v.lpNorm<1>() : v.lpNorm<Eigen::Infinity>();
+  };
   double bound = std::numeric_limits<double>::infinity();
   for (int it = 0; it < options.max_iterations; ++it) {
     g = b;
-    for (int s = 0; s < num_s; ++s) {
-      const double xs = gamma * x[s];
-      if (xs == 0.0) continue;
-      for (int a = 0; a < num_a; ++a) {
-        const double w = xs * pi(s, a);
-        if (w == 0.0) continue;
-        const Eigen::Index row = static_cast<Eigen::Index>(s) * num_a + a;
-        for (int k = outer[row]; k < outer[row + 1]; ++k) g[inner[k]] += w * values[k];
+    if (transpose) {  // g += gamma P_pi^T x, scattered (s, a) at a time
+      for (int s = 0; s < num_s; ++s) {
+        const double xs = gamma * x[s];
+        if (xs == 0.0) continue;
+        for (int a = 0; a < num_a; ++a) {
+          const double w = xs * pi(s, a);
+          if (w == 0.0) continue;
+          const Eigen::Index row = static_cast<Eigen::Index>(s) * num_a + a;
+          for (int k = outer[row]; k < outer[row + 1]; ++k) g[inner[k]] += w * values[k];
+        }
+      }
+    } else {  // g += gamma P_pi x, gathered
+      for (int s = 0; s < num_s; ++s) {
+        double acc = 0.0;
+        for (int a = 0; a < num_a; ++a) {
+          const double w = pi(s, a);
+          if (w == 0.0) continue;
+          const Eigen::Index row = static_cast<Eigen::Index>(s) * num_a + a;
+          double px = 0.0;
+          for (int k = outer[row]; k < outer[row + 1]; ++k) px += values[k] * x[inner[k]];
+          acc += w * px;
+        }
+        g[s] += gamma * acc;
       }
     }
-    const double change = (g - x).lpNorm<1>();
+    const double change = norm(g - x);
     if (!std::isfinite(change)) break;
     bound = factor * change;
-    if (bound <= options.tolerance || change <= floor * g.lpNorm<1>()) {
+    if (bound <= options.tolerance || change <= floor * norm(g)) {
       if (sweeps != nullptr) *sweeps = it + 1;
-      return g.cwiseMax(0.0);
+      return g;
     }
     mixer.Next(x, g, change);
   }
-  throw Error("DiscountedOccupancy: anderson reached |rho - rho*|_1 <= " + Num(bound) +
-              ", above occupancy.tolerance = " + Num(options.tolerance) + ", in " +
-              std::to_string(options.max_iterations) + " sweeps (occupancy.max_iterations)");
+  throw Error(what + ": anderson reached |x - x*|" + (transpose ? "_1" : "_inf") + " <= " +
+              Num(bound) + ", above " + options.tolerance_name + " = " + Num(options.tolerance) +
+              ", in " + std::to_string(options.max_iterations) + " sweeps (" +
+              options.max_iterations_name + ")");
+}
+
+namespace {
+
+// The occupancy by SolveTransitionSystemAnderson (transpose: rho <- (1 - gamma) mu0 + gamma
+// P_pi^T rho, a gamma-contraction in l1), from `warm` (or mu0 = b / (1 - gamma)), to the l1 bound
+// options.tolerance, clipped at 0 (rho* >= 0, so clipping only moves entries towards it).
+Eigen::VectorXd AndersonStateOccupancy(const TabularMdp& mdp,
+                                       const Eigen::Ref<const Eigen::MatrixXd>& pi,
+                                       const OccupancyOptions& options,
+                                       const Eigen::VectorXd* warm, int* sweeps) {
+  TransitionSolveOptions o;
+  o.tolerance = options.tolerance;
+  o.depth = options.anderson_depth;
+  o.max_iterations = options.max_iterations;
+  o.tolerance_name = "occupancy.tolerance";
+  o.max_iterations_name = "occupancy.max_iterations";
+  // Cold: from mu0 itself (b / (1 - gamma) may differ from it in the last bit).
+  const Eigen::VectorXd& start =
+      warm != nullptr && warm->size() == mdp.num_states && warm->allFinite() ? *warm : mdp.initial;
+  return SolveTransitionSystemAnderson(mdp, pi, (1.0 - mdp.gamma) * mdp.initial, true, o, &start,
+                                       sweeps, "DiscountedOccupancy")
+      .cwiseMax(0.0);
 }
 
 }  // namespace

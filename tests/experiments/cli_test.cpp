@@ -318,13 +318,26 @@ TEST(Cli, IrlConvergeOnAGridworldFindsGStarByNewtonCg) {
       "--iterations 5 --tol 1e-3 --g-star ";
   const Result cg = RunRkhs(run + "newton-cg --timing");
   const Result dense = RunRkhs(run + "newton");
+  // Factorization-free: occupancies and Hessian products by Anderson sweeps.
+  const Result sweeps =
+      RunRkhs(run + "newton-cg --occupancy anderson --soft-method anderson --soft-tolerance 1e-13");
   ASSERT_EQ(cg.code, 0) << cg.output;
   ASSERT_EQ(dense.code, 0) << dense.output;
-  const nlohmann::json a = ParseStdout(cg), b = ParseStdout(dense);
+  ASSERT_EQ(sweeps.code, 0) << sweeps.output;
+  const nlohmann::json a = ParseStdout(cg), b = ParseStdout(dense), c = ParseStdout(sweeps);
   EXPECT_EQ(a["G_star_solve"]["method"], "newton-cg");
   EXPECT_EQ(b["G_star_solve"]["method"], "newton");
   const double ga = a["G_star"].get<double>(), gb = b["G_star"].get<double>();
   EXPECT_LE(std::abs(ga - gb), 1e-10 * std::abs(gb));
+  EXPECT_LE(std::abs(c["G_star"].get<double>() - gb), 1e-10 * std::abs(gb));
+  EXPECT_EQ(c["G_star_solve"]["factorizations"], 0);
+  EXPECT_GT(c["G_star_solve"]["product_sweeps"].get<long long>(), 0);
+  EXPECT_EQ(a["G_star_solve"]["product_sweeps"], 0);
+  const Result bad_occupancy = RunRkhs(run + "newton-cg --occupancy lu");
+  EXPECT_EQ(bad_occupancy.code, 2);
+  EXPECT_NE(bad_occupancy.output.find("--occupancy = lu: must be umfpack or anderson"),
+            std::string::npos)
+      << bad_occupancy.output;
   ASSERT_EQ(a["gap"].size(), 6u);
   EXPECT_GE(a["gap"][5].get<double>(), -1e-12);  // G >= G*
   EXPECT_EQ(a["iteration_seconds"].size(), 6u);

@@ -77,6 +77,31 @@ TEST(DualNewtonCg, HessianVectorProductsEqualTheDenseHessian) {
   }
 }
 
+// The factorization-free products (both solves by Anderson sweeps to the relative bound t) equal
+// the factorized ones to ~t: each solve's error is <= t |x*| in its norm, and the product is
+// linear in them with factors of order 1 / (1 - gamma) = 10-20 here (measured at most 3.9e-12
+// relative at t = 1e-12, on the gridworld; 1e-10 is 25 times that).
+TEST(DualNewtonCg, IterativeHessianProductsEqualTheFactorizedOnes) {
+  std::vector<TabularMdp> cases = {RandomCase(40, 0, 5), RandomCase(30, 7, 6), GridCase(12, 9)};
+  std::mt19937 rng(12);
+  std::normal_distribution<double> n(0.0, 1.0);
+  for (std::size_t c = 0; c < cases.size(); ++c) {
+    const TabularMdp& mdp = cases[c];
+    const auto e = rkhs::irl::EvaluateDual(mdp, mdp.theta, Exact());
+    rkhs::tabular::OccupancySolver solver(mdp);
+    for (int k = 0; k < 3; ++k) {
+      Eigen::VectorXd v(mdp.feature_dim());
+      for (Eigen::Index i = 0; i < v.size(); ++i) v(i) = n(rng);
+      const Eigen::VectorXd ref = rkhs::irl::DualHessianProduct(mdp, e, solver, v);
+      long long sweeps = 0;
+      const Eigen::VectorXd hv =
+          rkhs::irl::DualHessianProductIterative(mdp, e, v, 1e-12, 10, 100000, &sweeps);
+      EXPECT_LE((hv - ref).norm(), 1e-10 * ref.norm()) << "case " << c << ", vector " << k;
+      EXPECT_GT(sweeps, 2);
+    }
+  }
+}
+
 // G* by Newton-CG = G* by the dense Newton solve to 1e-10 relative (the brief's bar; both stop
 // at |grad G|_inf <= 1e-11, where G - G* ~ |grad|^2 / lambda_min is far below 1e-12 on these
 // cases). Cases: the two-state MDP (whose G* an independent SciPy BFGS fixes, dual_test.cpp),
@@ -97,6 +122,22 @@ TEST(DualNewtonCg, GStarEqualsTheDenseNewtonSolve) {
         << "case " << c << ": " << cg.dual << " vs " << dense.dual;
     EXPECT_LE(cg.gradient_norm, 1e-11);
     EXPECT_GT(cg.cg_iterations, 0);
+  }
+  // Factorization-free (occupancies and products by Anderson sweeps, soft values by Anderson to
+  // 1e-13): the same G*, with no factorization.
+  for (std::size_t c = 0; c < cases.size(); ++c) {
+    const TabularMdp& mdp = cases[c];
+    const Eigen::VectorXd theta0 = Eigen::VectorXd::Zero(mdp.feature_dim());
+    const auto dense = rkhs::irl::MinimizeDualNewton(mdp, theta0);
+    rkhs::irl::DualNewtonCgOptions o;
+    o.newton.dual.soft.method = rkhs::tabular::SoftValueMethod::kAnderson;
+    o.newton.dual.occupancy.method = rkhs::tabular::OccupancyMethod::kAnderson;
+    const auto it = rkhs::irl::MinimizeDualNewtonCg(mdp, theta0, o);
+    ASSERT_TRUE(it.converged()) << "case " << c << ": " << it.BriefReport();
+    EXPECT_LE(std::abs(it.dual - dense.dual), 1e-10 * std::abs(dense.dual))
+        << "case " << c << ": " << it.dual << " vs " << dense.dual;
+    EXPECT_EQ(it.factorizations, 0);
+    EXPECT_GT(it.product_sweeps, 0);
   }
   // The two-state case against the independent SciPy BFGS minimum.
   const auto kakade = rkhs::irl::MinimizeDualNewtonCg(cases[0], Eigen::VectorXd::Zero(4));

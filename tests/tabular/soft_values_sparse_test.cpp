@@ -288,6 +288,49 @@ TEST(AndersonOccupancy, EqualsTheDenseLuOccupancyToItsBound) {
   }
 }
 
+// Both transition systems by Anderson sweeps, b of both signs, against the dense LU solves of
+// (I - gamma P_pi) x = b and (I - gamma P_pi^T) x = b: within the guaranteed bound (sup norm,
+// resp. l1) plus the LU's own round-off (cond <= (1 + gamma) / (1 - gamma) <= 199 ulps of |x|).
+TEST(AndersonTransitionSystem, BothSystemsEqualTheDenseLuSolvesToTheirBounds) {
+  std::mt19937 rng(4);
+  std::normal_distribution<double> n(0.0, 1.0);
+  for (const Case& c : Cases()) {
+    const auto sv = SolveSoftValues(c.mdp, c.r, Options(SoftValueMethod::kPolicyIteration, 1e-11));
+    const int ns = c.mdp.num_states;
+    Eigen::MatrixXd p_pi = Eigen::MatrixXd::Zero(ns, ns);
+    for (int s = 0; s < ns; ++s)
+      for (int a = 0; a < c.mdp.num_actions; ++a)
+        for (TabularMdp::SparseMatrix::InnerIterator it(c.mdp.transitions, c.mdp.Row(s, a)); it;
+             ++it)
+          p_pi(s, it.col()) += sv.policy(s, a) * it.value();
+    Eigen::VectorXd b(ns);
+    for (int s = 0; s < ns; ++s) b(s) = n(rng);
+    for (bool transpose : {false, true}) {
+      const Eigen::MatrixXd m =
+          Eigen::MatrixXd::Identity(ns, ns) - c.mdp.gamma * (transpose ? Eigen::MatrixXd(p_pi.transpose()) : p_pi);
+      const Eigen::VectorXd ref = m.partialPivLu().solve(b);
+      auto norm = [transpose](const Eigen::VectorXd& v) {
+        return transpose ? v.lpNorm<1>() : v.lpNorm<Eigen::Infinity>();
+      };
+      for (double tol : {1e-6, 1e-11}) {
+        rkhs::tabular::TransitionSolveOptions o;
+        o.tolerance = tol * norm(ref);
+        int sweeps = 0;
+        const Eigen::VectorXd x = rkhs::tabular::SolveTransitionSystemAnderson(
+            c.mdp, sv.policy, b, transpose, o, nullptr, &sweeps, "test");
+        EXPECT_LE(norm(x - ref), o.tolerance + 199 * 4e-16 * norm(ref))
+            << c.name << (transpose ? " transposed" : "") << " tol " << tol;
+        EXPECT_GT(sweeps, 0);
+        // Warm-started at the answer: one sweep.
+        const Eigen::VectorXd again = rkhs::tabular::SolveTransitionSystemAnderson(
+            c.mdp, sv.policy, b, transpose, o, &ref, &sweeps, "test");
+        EXPECT_EQ(sweeps, 1) << c.name;
+        EXPECT_LE(norm(again - ref), o.tolerance + 199 * 4e-16 * norm(ref));
+      }
+    }
+  }
+}
+
 // A cap that cannot reach the tolerance is an error naming the key and the bound reached, not a
 // silently inexact occupancy; bad option values name their key.
 TEST(AndersonOccupancy, ACapBelowTheToleranceIsAnErrorNamingTheKey) {

@@ -15,6 +15,14 @@
 // parts; for general features the diagonal of Psi^T diag(rho_pi + rho_hat / beta) Psi). CG
 // stops at a relative residual min(0.5, sqrt(|grad|_inf)) (a superlinear inexact Newton
 // method); the line search and stopping rule are the dense Newton's.
+//
+// Factorization-free (newton.dual.occupancy.method = anderson): the two solves of every product
+// are Anderson-accelerated sweeps (tabular::SolveTransitionSystemAnderson) to the relative bound
+// product_tolerance, and the evaluations' occupancies the same sweeps warm-started from the
+// previous one; nothing is factorized (a factorization of a near-uniform policy's matrix at 10^5
+// states costs ~20 s, a sweep ~1 ms). With newton.dual.soft.method = anderson the soft values
+// need none either. The products' errors change the CG steps only, not G* or the stopping rule,
+// which use the evaluations' gradients.
 #pragma once
 
 #include <Eigen/Dense>
@@ -65,13 +73,26 @@ Eigen::VectorXd DualHessianProduct(const tabular::TabularMdp& mdp, const DualEva
                                    tabular::OccupancySolver& solver,
                                    const Eigen::Ref<const Eigen::VectorXd>& v);
 
+/// Hess G(theta) v with both solves by Anderson-accelerated sweeps (file comment): dV to
+/// |dV - dV*|_inf <= tolerance |E_pi[w]|_inf / (1 - gamma), d rho_s to |. - .*|_1 <= tolerance
+/// |b|_1 / (1 - gamma) (the norms' bounds on the exact solutions), Anderson(depth), at most
+/// max_sweeps sweeps each; `sweeps` (optional) adds the sweeps taken.
+Eigen::VectorXd DualHessianProductIterative(const tabular::TabularMdp& mdp,
+                                            const DualEvaluation& e,
+                                            const Eigen::Ref<const Eigen::VectorXd>& v,
+                                            double tolerance, int depth, int max_sweeps,
+                                            long long* sweeps = nullptr);
+
 struct DualNewtonCgOptions {
   /// The outer iteration's stopping rule, line search and evaluation (newton.*): as the dense
   /// Newton's (|grad G|_inf <= 1e-11, soft values by policy iteration to 1e-13).
   DualNewtonOptions newton;
   /// CG iterations cap per Newton step. Default 2000 (a step then costs at most 4000 solves).
   int max_cg_iterations = 2000;
-  /// Keys newton.*, max_cg_iterations.
+  /// Factorization-free products (newton.dual.occupancy.method = anderson): their solves'
+  /// relative bound. Default 1e-10 (CG's residual targets are >= ~1e-6 relative near theta*).
+  double product_tolerance = 1e-10;
+  /// Keys newton.*, max_cg_iterations, product_tolerance.
   static const base::OptionSchema<DualNewtonCgOptions>& Schema();
   bool IsValid(std::string* why) const;
 };
@@ -81,10 +102,12 @@ struct DualNewtonCgReport : DualNewtonReport {
   int evaluations = 0;              ///< dual evaluations (soft values + occupancy)
   int factorizations = 0;           ///< UMFPACK numeric factorizations
   double evaluation_seconds = 0.0;  ///< of `seconds`: the dual evaluations
+  long long product_sweeps = 0;     ///< factorization-free: the products' sweeps in all
 };
 
 /// Minimizes G from theta0 (d) by the matrix-free Newton-CG method (file comment). Any size; the
-/// MDP's occupancy and policy evaluations go through one tabular::OccupancySolver. Throws
+/// MDP's occupancy and policy evaluations go through one tabular::OccupancySolver, or with
+/// newton.dual.occupancy.method = anderson through Anderson sweeps (no factorization). Throws
 /// rkhs::Error without an expert occupancy or for invalid options.
 DualNewtonCgReport MinimizeDualNewtonCg(const tabular::TabularMdp& mdp,
                                         const Eigen::Ref<const Eigen::VectorXd>& theta0,

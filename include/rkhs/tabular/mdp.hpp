@@ -248,6 +248,31 @@ Eigen::VectorXd DiscountedStateOccupancy(const TabularMdp& mdp,
                                          const Eigen::VectorXd* warm = nullptr,
                                          int* sweeps = nullptr);
 
+/// How SolveTransitionSystemAnderson stops, and the names its error message gives the fields.
+struct TransitionSolveOptions {
+  double tolerance = 1e-12;    ///< the guaranteed bound (absolute, in the system's norm)
+  int depth = 10;              ///< Anderson's mixer depth
+  int max_iterations = 100000; ///< sweeps cap
+  std::string tolerance_name = "tolerance", max_iterations_name = "max_iterations";
+};
+
+/// The two linear systems of pi's transitions without a factorization: x with (I - gamma P_pi) x
+/// = b (policy evaluation; `transpose` false) or (I - gamma P_pi^T) x = b (occupancy-type;
+/// `transpose` true), b of any sign, by Anderson(depth)-accelerated sweeps x <- T x = b + gamma
+/// P_pi x (resp. P_pi^T x, scattered from P's rows), from `warm` (S, optional) or b / (1 - gamma).
+/// T is a gamma-contraction in the sup norm (resp. l1: P_pi^T is column-stochastic), so |T x -
+/// x*| <= gamma / (1 - gamma) |T x - x| for any x; the solve returns T x once that bound is <=
+/// options.tolerance or the change is at the round-off floor, and throws rkhs::Error ("`what`:
+/// anderson reached ..., above TOLERANCE_NAME = ..., in N sweeps (MAX_ITERATIONS_NAME)") when the
+/// cap comes first. `sweeps` (optional): the sweeps taken. Serial, in a fixed order: the result
+/// does not depend on the thread count.
+Eigen::VectorXd SolveTransitionSystemAnderson(const TabularMdp& mdp,
+                                              const Eigen::Ref<const Eigen::MatrixXd>& pi,
+                                              const Eigen::Ref<const Eigen::VectorXd>& b,
+                                              bool transpose, const TransitionSolveOptions& options,
+                                              const Eigen::VectorXd* warm, int* sweeps,
+                                              const std::string& what);
+
 /// Optimal values by value iteration, stopped when the sup-norm change is <= tolerance * (1 -
 /// gamma) / gamma (so |V - V*| <= tolerance), or after max_iterations.
 struct OptimalValues {
