@@ -50,6 +50,9 @@ void StateArchive::Fail(const std::string& what) const { throw Error(source_ + "
 
 void StateArchive::Get(void* p, std::size_t n) {
   if (in_.size() - at_ < n) Fail("truncated at byte " + std::to_string(at_));
+  // An empty matrix has no storage (p may be null, which memcpy may not be given even for 0
+  // bytes: UBSan's nonnull-attribute check).
+  if (n == 0) return;
   std::memcpy(p, in_.data() + at_, n);
   at_ += n;
 }
