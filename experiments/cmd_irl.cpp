@@ -271,6 +271,7 @@ struct GStar {
   std::string method;
   int cg_iterations = 0, evaluations = 0, factorizations = 0;
   long long product_sweeps = 0;
+  int polish_iteration = -1;
 };
 GStar FindGStar(const tabular::TabularMdp& mdp, const Eigen::VectorXd& theta0,
                 const std::string& method, const std::string& flag, const SoftArgs& soft,
@@ -296,6 +297,7 @@ GStar FindGStar(const tabular::TabularMdp& mdp, const Eigen::VectorXd& theta0,
     g.evaluations = r.evaluations;
     g.factorizations = r.factorizations;
     g.product_sweeps = r.product_sweeps;
+    g.polish_iteration = r.polish_iteration;
   }
   return g;
 }
@@ -311,6 +313,8 @@ json GStarJson(const GStar& g, bool timing) {
     j["evaluations"] = g.evaluations;
     j["factorizations"] = g.factorizations;
     j["product_sweeps"] = g.product_sweeps;  // factorization-free products' sweeps (else 0)
+    // The Newton iteration from which evaluations were factorized (-1: none / all).
+    j["polish_iteration"] = g.polish_iteration;
   }
   return j;
 }

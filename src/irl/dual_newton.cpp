@@ -61,13 +61,15 @@ bool DampedStep(DualEvaluation& e, const Eigen::VectorXd& step, double slope, do
 }
 
 // The Newton iteration of both methods: `solve(e)` returns the step p ~ Hess^{-1} grad G.
-template <class Evaluate, class Solve>
+// `refine(e)` (called at the top of every iteration) may re-evaluate e more exactly.
+template <class Evaluate, class Solve, class Refine>
 void NewtonIterations(const Eigen::Ref<const Eigen::VectorXd>& theta0,
                       const DualNewtonOptions& options, const Evaluate& evaluate,
-                      const Solve& solve, DualNewtonReport& r) {
+                      const Solve& solve, DualNewtonReport& r, const Refine& refine) {
   DualEvaluation e = evaluate(Eigen::VectorXd(theta0), nullptr);
   r.termination = tabular::Termination::kMaxIterations;
   for (r.iterations = 0; r.iterations < options.max_iterations; ++r.iterations) {
+    refine(e);
     r.gradient_norm = e.gradient.lpNorm<Eigen::Infinity>();
     if (r.gradient_norm <= options.gradient_tolerance) {
       r.termination = tabular::Termination::kConverged;
@@ -115,7 +117,7 @@ DualNewtonReport MinimizeDualNewton(const tabular::TabularMdp& mdp,
   auto solve = [&](const DualEvaluation& e) {
     return Eigen::VectorXd(SubspaceSolve(DualHessian(mdp, e), u, e.gradient));
   };
-  NewtonIterations(theta0, options, evaluate, solve, r);
+  NewtonIterations(theta0, options, evaluate, solve, r, [](DualEvaluation&) {});
   r.seconds = Since(start);
   return r;
 }
@@ -202,7 +204,11 @@ const base::OptionSchema<DualNewtonCgOptions>& DualNewtonCgOptions::Schema() {
           .Add("product_tolerance", &O::product_tolerance,
                "factorization-free products (occupancy.method anderson): the solves' relative "
                "bound",
-               base::InRange(1e-15, 1e-2));
+               base::InRange(1e-15, 1e-2))
+          .Add("polish_gradient", &O::polish_gradient,
+               "factorization-free: |grad G|_inf below which the iteration switches to "
+               "factorized evaluations (0: never)",
+               base::InRange(0.0, 1.0));
   return schema;
 }
 
@@ -216,20 +222,37 @@ DualNewtonCgReport MinimizeDualNewtonCg(const tabular::TabularMdp& mdp,
   if (mdp.expert_occupancy.size() == 0) throw Error("the dual needs expert_occupancy");
   const auto start = std::chrono::steady_clock::now();
   const tabular::OccupancyOptions& occupancy = options.newton.dual.occupancy;
-  const bool iterative = occupancy.method == tabular::OccupancyMethod::kAnderson;
+  bool iterative = occupancy.method == tabular::OccupancyMethod::kAnderson;
   // The factorizing solver (its symbolic analysis) only when it is used.
   std::unique_ptr<tabular::OccupancySolver> solver;
   if (!iterative) solver = std::make_unique<tabular::OccupancySolver>(mdp);
   DualNewtonCgReport r;
   Eigen::VectorXd last_occupancy;  // iterative: the warm start of the next evaluation's
+  // Factorization-free until |grad G|_inf <= polish_gradient, then factorized: soft values by
+  // policy iteration on one OccupancySolver (the policies are then directed, their
+  // factorizations cheap) and G to round-off, which the last steps' decreases need.
+  bool polishing = false;
+  irl::DualOptions polish = options.newton.dual;
+  polish.soft.method = tabular::SoftValueMethod::kPolicyIteration;
   auto evaluate = [&](const Eigen::VectorXd& theta, const Eigen::VectorXd* warm) {
     const auto t0 = std::chrono::steady_clock::now();
-    DualEvaluation e = EvaluateDual(mdp, theta, options.newton.dual, warm, solver.get(),
-                                    last_occupancy.size() > 0 ? &last_occupancy : nullptr);
+    DualEvaluation e =
+        EvaluateDual(mdp, theta, polishing ? polish : options.newton.dual, warm, solver.get(),
+                     last_occupancy.size() > 0 ? &last_occupancy : nullptr);
     if (iterative) last_occupancy = e.state_occupancy;
     ++r.evaluations;
     r.evaluation_seconds += Since(t0);
     return e;
+  };
+  auto refine = [&](DualEvaluation& e) {
+    if (!iterative || polishing || options.polish_gradient <= 0.0 ||
+        e.gradient.lpNorm<Eigen::Infinity>() > options.polish_gradient)
+      return;
+    polishing = true;
+    iterative = false;
+    solver = std::make_unique<tabular::OccupancySolver>(mdp);
+    e = evaluate(e.theta, &e.values.v);
+    r.polish_iteration = r.iterations;
   };
   auto product = [&](const DualEvaluation& e, const Eigen::VectorXd& v) {
     return iterative ? DualHessianProductIterative(mdp, e, v, options.product_tolerance,
@@ -278,7 +301,7 @@ DualNewtonCgReport MinimizeDualNewtonCg(const tabular::TabularMdp& mdp,
     if (p.isZero(0.0)) p = g.cwiseQuotient(diag);
     return p;
   };
-  NewtonIterations(theta0, options.newton, evaluate, solve, r);
+  NewtonIterations(theta0, options.newton, evaluate, solve, r, refine);
   r.factorizations = solver ? solver->factorizations() : 0;
   r.seconds = Since(start);
   return r;

@@ -330,8 +330,8 @@ TEST(Cli, IrlConvergeOnAGridworldFindsGStarByNewtonCg) {
   const double ga = a["G_star"].get<double>(), gb = b["G_star"].get<double>();
   EXPECT_LE(std::abs(ga - gb), 1e-10 * std::abs(gb));
   EXPECT_LE(std::abs(c["G_star"].get<double>() - gb), 1e-10 * std::abs(gb));
-  EXPECT_EQ(c["G_star_solve"]["factorizations"], 0);
   EXPECT_GT(c["G_star_solve"]["product_sweeps"].get<long long>(), 0);
+  EXPECT_EQ(a["G_star_solve"]["polish_iteration"], -1);
   EXPECT_EQ(a["G_star_solve"]["product_sweeps"], 0);
   const Result bad_occupancy = RunRkhs(run + "newton-cg --occupancy lu");
   EXPECT_EQ(bad_occupancy.code, 2);

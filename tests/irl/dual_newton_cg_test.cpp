@@ -124,7 +124,8 @@ TEST(DualNewtonCg, GStarEqualsTheDenseNewtonSolve) {
     EXPECT_GT(cg.cg_iterations, 0);
   }
   // Factorization-free (occupancies and products by Anderson sweeps, soft values by Anderson to
-  // 1e-13): the same G*, with no factorization.
+  // 1e-13): the same G*, with no factorization at all (polish_gradient 0) and with the default
+  // switch to factorized evaluations once |grad G|_inf <= 1e-7.
   for (std::size_t c = 0; c < cases.size(); ++c) {
     const TabularMdp& mdp = cases[c];
     const Eigen::VectorXd theta0 = Eigen::VectorXd::Zero(mdp.feature_dim());
@@ -132,12 +133,20 @@ TEST(DualNewtonCg, GStarEqualsTheDenseNewtonSolve) {
     rkhs::irl::DualNewtonCgOptions o;
     o.newton.dual.soft.method = rkhs::tabular::SoftValueMethod::kAnderson;
     o.newton.dual.occupancy.method = rkhs::tabular::OccupancyMethod::kAnderson;
-    const auto it = rkhs::irl::MinimizeDualNewtonCg(mdp, theta0, o);
-    ASSERT_TRUE(it.converged()) << "case " << c << ": " << it.BriefReport();
-    EXPECT_LE(std::abs(it.dual - dense.dual), 1e-10 * std::abs(dense.dual))
-        << "case " << c << ": " << it.dual << " vs " << dense.dual;
-    EXPECT_EQ(it.factorizations, 0);
-    EXPECT_GT(it.product_sweeps, 0);
+    for (double polish : {0.0, 1e-7}) {
+      o.polish_gradient = polish;
+      const auto it = rkhs::irl::MinimizeDualNewtonCg(mdp, theta0, o);
+      ASSERT_TRUE(it.converged()) << "case " << c << ": " << it.BriefReport();
+      EXPECT_LE(std::abs(it.dual - dense.dual), 1e-10 * std::abs(dense.dual))
+          << "case " << c << ", polish " << polish << ": " << it.dual << " vs " << dense.dual;
+      EXPECT_GT(it.product_sweeps, 0);
+      if (polish == 0.0) {
+        EXPECT_EQ(it.factorizations, 0);
+        EXPECT_EQ(it.polish_iteration, -1);
+      } else if (it.polish_iteration >= 0) {
+        EXPECT_GT(it.factorizations, 0);  // the polish factorizes
+      }
+    }
   }
   // The two-state case against the independent SciPy BFGS minimum.
   const auto kakade = rkhs::irl::MinimizeDualNewtonCg(cases[0], Eigen::VectorXd::Zero(4));

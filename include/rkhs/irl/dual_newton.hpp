@@ -92,7 +92,15 @@ struct DualNewtonCgOptions {
   /// Factorization-free products (newton.dual.occupancy.method = anderson): their solves'
   /// relative bound. Default 1e-10 (CG's residual targets are >= ~1e-6 relative near theta*).
   double product_tolerance = 1e-10;
-  /// Keys newton.*, max_cg_iterations, product_tolerance.
+  /// Factorization-free: once |grad G|_inf <= polish_gradient the remaining iterations evaluate
+  /// with factorizations (soft values by policy iteration on one OccupancySolver, the occupancy
+  /// and the products by its solves). Iterative soft values stop at their round-off floor, which
+  /// leaves G noisy at ~1e-12 on the 10^5-state gridworld while grad G is good to ~1e-14; the
+  /// last Newton steps' decreases of G are below that. The policies are directed by then, so
+  /// their factorizations are cheap. Default 1e-7; 0: never (the run may then stop at the
+  /// evaluations' precision, "the line search found no decrease").
+  double polish_gradient = 1e-7;
+  /// Keys newton.*, max_cg_iterations, product_tolerance, polish_gradient.
   static const base::OptionSchema<DualNewtonCgOptions>& Schema();
   bool IsValid(std::string* why) const;
 };
@@ -103,6 +111,7 @@ struct DualNewtonCgReport : DualNewtonReport {
   int factorizations = 0;           ///< UMFPACK numeric factorizations
   double evaluation_seconds = 0.0;  ///< of `seconds`: the dual evaluations
   long long product_sweeps = 0;     ///< factorization-free: the products' sweeps in all
+  int polish_iteration = -1;        ///< the Newton iteration that switched to factorized (-1: none)
 };
 
 /// Minimizes G from theta0 (d) by the matrix-free Newton-CG method (file comment). Any size; the
