@@ -427,7 +427,7 @@ BehaviourFit FitBehaviourPolicy(const std::vector<int>& sizes,
 
 namespace {
 
-// The offline data set of `o`, checked against the environment (messages name the option).
+// The offline data set at `path`, checked against the environment (messages name the option).
 base::Transitions ReadOfflineDataset(const std::string& path, const rl::EnvSpec& spec) {
   base::Transitions t = base::ReadTransitionsCsv(path);
   const std::string what = "itrpo offline_dataset '" + path + "'";

@@ -716,6 +716,8 @@ Eigen::VectorXd SolveTransitionSystemAnderson(const TabularMdp& mdp,
   if (b.size() != num_s)
     throw Error(what + ": the right-hand side has " + std::to_string(b.size()) + " entries, not " +
                 std::to_string(num_s));
+  if (options.depth < 1 || options.max_iterations < 1 || !(options.tolerance >= 0.0))
+    throw Error(what + ": anderson needs depth >= 1, max_iterations >= 1 and tolerance >= 0");
   const double gamma = mdp.gamma;
   const double factor = gamma / (1.0 - gamma);
   Eigen::VectorXd x = b / (1.0 - gamma);
