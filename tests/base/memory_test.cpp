@@ -40,7 +40,7 @@ TEST(AdviseHugePages, IsANoOpOnSmallAndNullRanges) {
 }  // namespace memory_test
 }  // namespace rkhs::base
 
-// Issue 33, item 6: work is refused by its memory estimate before allocating.
+// Hardening, item 6: work is refused by its memory estimate before allocating.
 namespace rkhs {
 namespace memory_test {
 

@@ -1,4 +1,4 @@
-// Issue 33 ("Hardening"): the rkhs program on hostile input — each test fails on the code before
+// Hardening: the rkhs program on hostile input — each test fails on the code before
 // the fix. Bad input gets one line naming the flag or field; bounds are checked before
 // allocating; nothing incomplete is published.
 #include <gtest/gtest.h>

@@ -1,4 +1,4 @@
-// Issue 33 ("Hardening"): config checks that must happen before any run starts, and configs
+// Hardening: config checks that must happen before any run starts, and configs
 // that must agree with `--print-defaults`. Each test fails on the code before the fix.
 #include <gtest/gtest.h>
 

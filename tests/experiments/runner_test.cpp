@@ -123,7 +123,7 @@ TEST_F(Runner, ShardsPartitionTheRunsExactly) {
   EXPECT_THROW(ParseShard("-1/2"), Error);
 }
 
-// Issue 33, item 4: a sweep keeps only its shard's runs (a resolved run holds its whole config;
+// Hardening, item 4: a sweep keeps only its shard's runs (a resolved run holds its whole config;
 // 10^6 of them took 11.6 GB), the same runs RunSweep's sharding picks, and a shard larger than
 // kMaxShardRuns is refused before anything is resolved.
 toml::table SweepOf(int a, int b) {

@@ -236,7 +236,7 @@ TEST(Geometry, TwoStateConditionNumbersAreConsistent) {
 
 }  // namespace geometry_test
 
-// Issue 33, item 6: dense geometry at S A = 20000 (each matrix 3.2 GB) is refused by its memory
+// Hardening, item 6: dense geometry at S A = 20000 (each matrix 3.2 GB) is refused by its memory
 // estimate when it cannot fit, before allocating (it reached 7.1 GB and std::bad_alloc).
 namespace rkhs::irl {
 namespace geometry_test {

@@ -320,7 +320,7 @@ def test_spaces_follow_gymnasium_signatures():
 
 
 def test_vector_env_refuses_non_integer_actions_and_bad_seeds():
-    """Issue 33, items 9, 16, 19: no action is cut to an int, no seed wraps, and errors name the
+    """Hardening, items 9, 16, 19: no action is cut to an int, no seed wraps, and errors name the
     argument instead of being pybind11 cast errors."""
     venv = rkhs.make_vec("cartpole", 4)
     venv.reset(seed=0)
@@ -344,14 +344,14 @@ def test_vector_env_refuses_non_integer_actions_and_bad_seeds():
 
 
 def test_env_options_refuse_a_string_for_a_number():
-    """Issue 33, item 18: one type rule for Python and TOML."""
+    """Hardening, item 18: one type rule for Python and TOML."""
     with pytest.raises(rkhs.Error, match=r"max_episode_steps = '4': expected an integer"):
         rkhs.make("cartpole", max_episode_steps="4")
 
 
 @pytest.mark.parametrize("name", ["cartpole", "acrobot"])
 def test_box2d_from_a_huge_state_terminates(name):
-    """Issue 33, item 10: the Box2D twin returned NaN forever with terminated = False."""
+    """Hardening, item 10: the Box2D twin returned NaN forever with terminated = False."""
     env = rkhs.make(name, backend="box2d")
     env.reset(seed=0)
     env.set_state(np.array([1e308, 0.0, 0.0, 0.0]))
@@ -364,7 +364,7 @@ def test_box2d_from_a_huge_state_terminates(name):
 
 
 def test_box2d_vector_copies_are_bounded_by_memory():
-    """Issue 33, item 7: 10**6 Box2D copies grew to 14.6 GB before failing."""
+    """Hardening, item 7: 10**6 Box2D copies grew to 14.6 GB before failing."""
     with pytest.raises(rkhs.Error, match=r"num_envs = 1000000: must be in \[1, 65536\] with backend 'box2d'"):
         rkhs.make_vec("cartpole", 10**6, backend="box2d")
 

@@ -186,7 +186,7 @@ def test_nystrom_preconditioner_is_an_option_and_reported():
 
 
 def test_transitions_refuse_actions_that_are_not_ints():
-    """Issue 33, item 9: 2**40 was stored as 0 and 1.5 as 1."""
+    """Hardening, item 9: 2**40 was stored as 0 and 1.5 as 1."""
     s = np.zeros((5, 2))
     args = ([0.0] * 5, s, [0.0] * 5)
     with pytest.raises(rkhs.Error, match=r"actions\[2\] = 1099511627776: must be in \[0, "):
@@ -200,7 +200,7 @@ def test_transitions_refuse_actions_that_are_not_ints():
 
 
 def test_argument_errors_name_the_argument():
-    """Issue 33, items 16 and 18."""
+    """Hardening, items 16 and 18."""
     with pytest.raises(rkhs.Error, match=r"data = 42: expected an rkhs.Transitions"):
         rkhs.fit_q(42)
     with pytest.raises(rkhs.Error, match=r"max_iterations = '4': expected an integer"):
