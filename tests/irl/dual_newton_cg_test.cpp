@@ -123,6 +123,7 @@ TEST(DualNewtonCg, GStarEqualsTheDenseNewtonSolve) {
     EXPECT_LE(cg.gradient_norm, 1e-11);
     EXPECT_GT(cg.cg_iterations, 0);
   }
+  int polished = 0;  // runs with the default switch that reached it
   // Factorization-free (occupancies and products by Anderson sweeps, soft values by Anderson to
   // 1e-13): the same G*, with no factorization at all (polish_gradient 0) and with the default
   // switch to factorized evaluations once |grad G|_inf <= 1e-7.
@@ -145,9 +146,13 @@ TEST(DualNewtonCg, GStarEqualsTheDenseNewtonSolve) {
         EXPECT_EQ(it.polish_iteration, -1);
       } else if (it.polish_iteration >= 0) {
         EXPECT_GT(it.factorizations, 0);  // the polish factorizes
+        ++polished;
       }
     }
   }
+  // The switch is exercised: a case whose gradient passes 1e-7 on the way (rather than jumping
+  // from above it to the stop in one step) is finished factorized.
+  EXPECT_GT(polished, 0);
   // The two-state case against the independent SciPy BFGS minimum.
   const auto kakade = rkhs::irl::MinimizeDualNewtonCg(cases[0], Eigen::VectorXd::Zero(4));
   EXPECT_NEAR(kakade.dual, 0.346631650404876, 1e-12);
