@@ -60,6 +60,10 @@ function(rkhs_add_module_tests module)
   endforeach()
 endfunction()
 
+# COST (below, on the longest non-GoogleTest tests: packaging_pip, slurm_sweep,
+# configure_without_mpi): CTest starts the costliest tests first, and a fresh build has no
+# measured costs yet (build/Testing/Temporary/CTestCostData.txt), so without it they started
+# last and ran alone at the end of `ctest -j2`.
 rkhs_add_module_tests(base)
 rkhs_add_module_tests(kernels)
 rkhs_add_module_tests(eval)
@@ -138,7 +142,7 @@ if(RKHS_BUILD_EXPERIMENTS AND RKHS_WITH_MPI)
                    ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/configure_without_mpi
                    -G "${CMAKE_GENERATOR}" -DCMAKE_CXX_COMPILER=${CMAKE_CXX_COMPILER}
                    -DCMAKE_BUILD_TYPE=${CMAKE_BUILD_TYPE} -DRKHS_BUILD_PYTHON=${RKHS_BUILD_PYTHON})
-  set_tests_properties(configure_without_mpi PROPERTIES TIMEOUT 300)
+  set_tests_properties(configure_without_mpi PROPERTIES TIMEOUT 300 COST 10)
 elseif(RKHS_BUILD_EXPERIMENTS)
   message(STATUS "RKHS_WITH_MPI is OFF: the mpirun tests (tests/mpi, ctest label mpi) are not "
                  "registered; rkhs runs on one process and refuses a launch on several ranks")
@@ -151,7 +155,7 @@ if(RKHS_BUILD_EXPERIMENTS)
   add_test(NAME slurm_sweep
            COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/slurm/slurm_sweep_test.py
                    $<TARGET_FILE:rkhs> ${PROJECT_SOURCE_DIR})
-  set_tests_properties(slurm_sweep PROPERTIES LABELS slurm SKIP_RETURN_CODE 77 TIMEOUT 300)
+  set_tests_properties(slurm_sweep PROPERTIES LABELS slurm SKIP_RETURN_CODE 77 TIMEOUT 300 COST 25)
 endif()
 
 # The Python bindings: pytest on build/python, one CTest per test file (so -j runs
@@ -189,5 +193,5 @@ if(RKHS_BUILD_PYTHON AND RKHS_PYTHON_STUBS)
                    ${RKHS_PYTHON_INSTALL_DIR})
   set_tests_properties(packaging_pip packaging_install PROPERTIES LABELS packaging
                        SKIP_RETURN_CODE 77)
-  set_tests_properties(packaging_pip PROPERTIES TIMEOUT 2400)
+  set_tests_properties(packaging_pip PROPERTIES TIMEOUT 2400 COST 30)
 endif()

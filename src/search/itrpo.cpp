@@ -185,12 +185,7 @@ Itrpo::Options::Options() {
 }
 
 ItrpoCoefficients Itrpo::Options::Coefficients() const {
-  ItrpoCoefficients c;
-  c.alpha = alpha;
-  c.tau = tau;
-  c.gamma = gamma;
-  c.log_ratio_clip = log_ratio_clip;
-  return c;
+  return {.alpha = alpha, .tau = tau, .gamma = gamma, .log_ratio_clip = log_ratio_clip};
 }
 
 const base::OptionSchema<Itrpo::Options>& Itrpo::Options::Schema() {

@@ -93,12 +93,7 @@ CartPoleLikeProblem CartPoleLike(int n, std::uint64_t seed, KernelType type = Ke
 }
 
 Options BaseOptions(SolverType solver, double lambda = 0.02, double gamma = 0.9) {
-  Options o;
-  o.solver = solver;
-  o.lambda = lambda;
-  o.gamma = gamma;
-  o.standardize = true;
-  return o;
+  return {.lambda = lambda, .gamma = gamma, .solver = solver, .standardize = true};
 }
 
 // The report of a solve that ended as `expected`: the termination type, the converged flag

@@ -284,15 +284,7 @@ type = "kinked-chain"
 [sample]
 n = 256
 test_samples = 500
-[kernel]
-type = "matern32"
-bandwidth = 0.2
-[rate]
-regime = "sobolev"
-lambda_scale = 1e-4
-[kgd]
-enabled = false
-)");
+)" + std::string(kind_testing::kSobolevMatern32Tables));
   rkhs::testing::TempDir dir("sc_kinked");
   const nlohmann::json summary = kind_testing::ResolveAndExecute(kind, config, dir.path()).summary;
   EXPECT_EQ(summary.at("problem").get<std::string>().rfind("kinked chain gamma=0.9", 0), 0u);

@@ -57,33 +57,34 @@ TEST(HardeningCli, PlotRunsNoShellAndPassesTheFolderVerbatim) {
 // SIGXFSZ mid-file or publishing a cut file as complete; fit-q's --output leaves nothing.
 TEST(HardeningCli, OutputsThatDoNotFullyWriteFailTheRun) {
   rkhs::testing::TempDir dir("hardening");
-  WriteFile(dir.File("ppo.toml"),
-            "[experiment]\nname = \"trunc\"\nseed = 1\n[env]\nname = \"cartpole\"\n[samples]\n"
-            "initial = 200\n[training]\nmax_iterations = 40\n[eval]\nevery = 1000\nepisodes = 1\n");
-  const CliResult r =
-      RunRkhs("run " + dir.File("ppo.toml") + " --no-progress --results " + dir.File("results"),
-              "ulimit -f 4 &&");
-  EXPECT_EQ(r.code, 1) << r.output;
-  EXPECT_NE(r.output.find("1 failed"), std::string::npos) << r.output;
-  const std::string summary = Slurp(dir.File("results/trunc/seed-1/summary.json"));
-  EXPECT_NE(summary.find("\"status\": \"failed\""), std::string::npos) << summary;
-  // Which output hits the limit first (metrics.csv, or a checkpoint when one is due) is the
-  // run's business; that it is named as a failed write is the contract.
-  EXPECT_NE(summary.find("write failed"), std::string::npos) << summary;
+  // Runs `config` (written to dir/<file>) under `ulimit -f <blocks>` and checks that the run
+  // failed, named as a failed write, in <results>/<run>/summary.json.
+  const auto expect_failed_write = [&](const std::string& file, const std::string& config,
+                                       const std::string& blocks, const std::string& run) {
+    WriteFile(dir.File(file), config);
+    const CliResult r =
+        RunRkhs("run " + dir.File(file) + " --no-progress --results " + dir.File("results"),
+                "ulimit -f " + blocks + " &&");
+    EXPECT_EQ(r.code, 1) << r.output;
+    EXPECT_NE(r.output.find("1 failed"), std::string::npos) << r.output;
+    const std::string summary = Slurp(dir.File("results/" + run + "/summary.json"));
+    EXPECT_NE(summary.find("\"status\": \"failed\""), std::string::npos) << summary;
+    // Which output hits the limit first (metrics.csv, or a checkpoint when one is due) is the
+    // run's business; that it is named as a failed write is the contract.
+    EXPECT_NE(summary.find("write failed"), std::string::npos) << summary;
+  };
+  expect_failed_write(
+      "ppo.toml",
+      "[experiment]\nname = \"trunc\"\nseed = 1\n[env]\nname = \"cartpole\"\n[samples]\n"
+      "initial = 200\n[training]\nmax_iterations = 40\n[eval]\nevery = 1000\nepisodes = 1\n",
+      "4", "trunc/seed-1");
 
   // The same for the irl-tabular kind (40 updates of metrics, ulimit -f 1: 1 KiB; which of its
   // files passes the limit first depends on the folder's path length).
-  WriteFile(dir.File("irl.toml"),
-            "[experiment]\nkind = \"irl-tabular\"\nname = \"irl_trunc\"\n[mdp]\n"
-            "instance = \"kakade\"\n[update]\niterations = 40\ntolerance = 1e-300\n");
-  const CliResult t =
-      RunRkhs("run " + dir.File("irl.toml") + " --no-progress --results " + dir.File("results"),
-              "ulimit -f 1 &&");
-  EXPECT_EQ(t.code, 1) << t.output;
-  EXPECT_NE(t.output.find("1 failed"), std::string::npos) << t.output;
-  const std::string irl_summary = Slurp(dir.File("results/irl_trunc/seed-0/summary.json"));
-  EXPECT_NE(irl_summary.find("\"status\": \"failed\""), std::string::npos) << irl_summary;
-  EXPECT_NE(irl_summary.find("write failed"), std::string::npos) << irl_summary;
+  expect_failed_write("irl.toml",
+                      "[experiment]\nkind = \"irl-tabular\"\nname = \"irl_trunc\"\n[mdp]\n"
+                      "instance = \"kakade\"\n[update]\niterations = 40\ntolerance = 1e-300\n",
+                      "1", "irl_trunc/seed-0");
   EXPECT_FALSE(fs::exists(dir.File("results/irl_trunc/seed-0/metrics.csv")))
       << "a cut metrics.csv was published";
 

@@ -22,6 +22,19 @@ inline toml::table KindConfig(const std::string& kind, const std::string& rest) 
   return toml::parse("[experiment]\nkind = \"" + kind + "\"\nname = \"t\"\n" + rest);
 }
 
+/// The sample-complexity tables both of its kind tests use: a Matern-3/2 kernel of bandwidth 0.2
+/// under the Sobolev rate with lambda_scale 1e-4, kernel gradient descent off (TOML text).
+inline constexpr const char* kSobolevMatern32Tables = R"(
+[kernel]
+type = "matern32"
+bandwidth = 0.2
+[rate]
+regime = "sobolev"
+lambda_scale = 1e-4
+[kgd]
+enabled = false
+)";
+
 /// A run of a kind: the config its driver resolved and the summary its execution returned.
 struct KindRun {
   toml::table resolved;

@@ -33,15 +33,7 @@ Measured GeometricMeanL2(int n, int repetitions) {
 reward = "sobolev"
 reward_power = 2.5
 gamma = 0.5
-[kernel]
-type = "matern32"
-bandwidth = 0.2
-[rate]
-regime = "sobolev"
-lambda_scale = 1e-4
-[kgd]
-enabled = false
-)");
+)" + std::string(kind_testing::kSobolevMatern32Tables));
     config.at_path("experiment").as_table()->insert("seed", seed);
     config.insert("sample", toml::table{{"n", n}});
     rkhs::testing::TempDir dir("sc_slow");

@@ -23,6 +23,8 @@
 #include "rkhs/rl/rollout.hpp"
 #include "rkhs/rl/stochastic_policy.hpp"
 
+#include "policy/cartpole_target.hpp"
+
 namespace rkhs::policy {
 namespace distributed_ppo_test {
 
@@ -31,22 +33,11 @@ namespace distributed_ppo_test {
 // steps per batch, a replay window that evicts, a dictionary that fills and trades atoms, and
 // evaluations of 5 episodes (split 1/2/2 over 3 ranks).
 RkhsPpo::Options DistributedRun() {
-  RkhsPpo::Options o;
-  o.seed = 7;
-  o.max_iterations = 5;
-  o.samples.initial = 303;  // not a multiple of 5: the first 3 parts are one longer
-  o.kernel.type = kernels::KernelType::kGaussian;
-  o.kernel.bandwidth = 1.0;
-  o.standardize = Standardization::kFirstBatch;
-  o.policy.representation = Representation::kLandmark;
-  o.landmarks.ald_threshold = 0.05;
-  o.landmarks.max_size = 120;
+  // 303 transitions: not a multiple of 5, so the first 3 parts are one longer.
+  RkhsPpo::Options o = testing::SmallLandmarkCartPoleOptions(7, 5, 303, 120);
   o.landmarks.when_full = WhenFull::kReplace;
-  o.replay_batches = 0;
   o.replay_max_transitions = 700;
   o.mirror_steps = 2;
-  o.q_baseline = QBaseline::kStateValue;
-  o.behavior_epsilon = 0.1;
   o.eval_every = 1;
   o.eval_episodes = 5;
   o.collectors = 5;

@@ -28,26 +28,12 @@
 namespace rkhs::policy {
 namespace landmark_warm_start_test {
 
-// A short landmark run on CartPole: first-batch standardization (so the standardizer is not the
-// identity and a lost one would show), the state-value baseline, exploring collection.
+// A short landmark run on CartPole (testing::SmallLandmarkCartPoleOptions) with a power-law step.
 RkhsPpo::Options Small(int iterations) {
-  RkhsPpo::Options o;
-  o.seed = 5;
-  o.max_iterations = iterations;
-  o.samples.initial = 150;
+  RkhsPpo::Options o = testing::SmallLandmarkCartPoleOptions(5, iterations, 150, 400);
   o.step.rule = StepRule::kPower;
   o.step.scale = 0.5;
   o.step.power = 0.5;
-  o.kernel.type = kernels::KernelType::kGaussian;
-  o.kernel.bandwidth = 1.0;
-  o.standardize = Standardization::kFirstBatch;
-  o.policy.representation = Representation::kLandmark;
-  o.landmarks.ald_threshold = 0.05;
-  o.landmarks.max_size = 400;
-  o.replay_batches = 0;
-  o.q_baseline = QBaseline::kStateValue;
-  o.behavior_epsilon = 0.1;
-  o.eval_every = 0;
   return o;
 }
 
