@@ -103,8 +103,6 @@ if(RKHS_BUILD_EXPERIMENTS)
                       experiments/cmd_eval.cpp)
   target_include_directories(rkhs PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/experiments)
   target_link_libraries(rkhs PRIVATE rkhs_experiments rkhs_private_options)
-  set_source_files_properties(experiments/cmd_run.cpp PROPERTIES   # the plotting script's folder
-    COMPILE_DEFINITIONS RKHS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   rkhs_unity_build(rkhs)
   include(GNUInstallDirs)
   install(TARGETS rkhs RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})   # `cmake --install`: PREFIX/bin/rkhs

@@ -121,7 +121,7 @@ void AddRunOptions(CLI::App* cmd, const std::shared_ptr<RunArgs>& args, bool swe
 int PlotCommand(const std::string& dir, const std::string& x) {
   if (!fs::is_directory(dir)) throw Error("RESULTS_DIR = '" + dir + "': not a directory");
   const std::string python = experiments::FindPlotPython();
-  const std::string script = std::string(RKHS_SOURCE_DIR) + "/experiments/plot/plot_results.py";
+  const std::string script = experiments::SourceDir() + "/experiments/plot/plot_results.py";
   if (!fs::exists(script)) throw Error("plot: script not found: " + script);
   // An argument vector: the folder name reaches the script as one argument, whatever it holds.
   const int rc = base::RunProgram({python, script, "--x", x, "--", dir});

@@ -83,12 +83,13 @@ if(RKHS_BUILD_EXPERIMENTS)
             experiments/search_experiment.cpp
             experiments/sample_complexity_experiment.cpp experiments/fit_q_experiment.cpp
             experiments/chain_mirror_descent_experiment.cpp experiments/moto_experiment.cpp
+            experiments/source_dir.cpp
     PUBLIC_LIBS CLI11::CLI11 tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json)
   target_compile_definitions(rkhs_experiments PUBLIC RKHS_VERSION="${PROJECT_VERSION}")
   # The source folder (git's commit in summary.json, the plotting scripts) only where it is read:
   # an absolute path in every compilation's flags would make another copy of the tree (the
   # packaging test's pip build) miss the compiler cache on all of them (scripts/build-env.sh).
-  set_source_files_properties(experiments/runner.cpp PROPERTIES
+  set_source_files_properties(experiments/source_dir.cpp PROPERTIES
     COMPILE_DEFINITIONS RKHS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
 

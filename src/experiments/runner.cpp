@@ -897,7 +897,7 @@ nlohmann::json TrainingSummaryJson(const rl::TrainingSummary& s, std::size_t ite
 std::string GitCommit() {
   static const std::string commit = [] {
     std::string out =
-        base::ProgramOutput({"git", "-C", RKHS_SOURCE_DIR, "rev-parse", "HEAD"}, 128).value_or("");
+        base::ProgramOutput({"git", "-C", SourceDir(), "rev-parse", "HEAD"}, 128).value_or("");
     while (!out.empty() && (out.back() == '\n' || out.back() == '\r')) out.pop_back();
     return out.empty() ? std::string("unknown") : out;
   }();

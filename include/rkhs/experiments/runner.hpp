@@ -153,6 +153,9 @@ nlohmann::json TrainingSummaryJson(const rl::TrainingSummary& s, std::size_t ite
 
 /// The git commit of the source tree the program was built from, or "unknown".
 std::string GitCommit();
+/// The source folder this program was built from (the plotting scripts, git's commit). Defined
+/// alone in source_dir.cpp: the one compilation whose flags carry the absolute path.
+std::string SourceDir();
 
 /// Finds a Python interpreter that imports matplotlib ($RKHS_PYTHON, python3 on PATH,
 /// /usr/bin/python3); throws rkhs::Error saying what to install if none does.
