@@ -10,7 +10,7 @@ the learned reward's kernel centres (metrics.csv reward_centers), the mean over 
 table gives per curve the runs, the final true return (summary.json final_mean_return: the last
 10 training episodes; with --metric eval_return the last evaluation) as mean +- std and as a
 fraction of the expert's return (R_expert / R for negative returns), the seeds at >= 0.95 of
-the expert, and the centres at the last IRL iteration.
+the expert (--goal sets the fraction), and the centres at the last IRL iteration.
 """
 import argparse
 import os
@@ -37,6 +37,8 @@ def main(argv=None):
     ap.add_argument("--metric", choices=["true_return", "eval_return"], default="true_return",
                     help="the return curve and the final figure: the training episodes' "
                          "(summary final_mean_return) or the evaluations' (the last evaluation)")
+    ap.add_argument("--goal", type=float, default=0.95,
+                    help="the fraction of the expert's return a seed must reach to be counted")
     ap.add_argument("curves", nargs="+")
     args = ap.parse_args(argv)
     import matplotlib
@@ -44,7 +46,7 @@ def main(argv=None):
     import matplotlib.pyplot as plt
 
     fig, (ax_r, ax_c) = plt.subplots(1, 2, figsize=(11, 4))
-    lines = ["| curve | runs | final true return | fraction of expert | seeds >= 0.95 | "
+    lines = [f"| curve | runs | final true return | fraction of expert | seeds >= {args.goal:g} | "
              "reward centres at the end |", "|---|---|---|---|---|---|"]
     for i, text in enumerate(args.curves):
         label, runs = read_labeled_runs(text, "irl_family",
@@ -67,7 +69,7 @@ def main(argv=None):
         # As good as the expert = 1; for negative returns (Acrobot) R_expert / R.
         frac = np.where(expert > 0, final / expert, expert / final)
         lines.append(f"| {label} | {len(runs)} | {np.nanmean(final):.1f} +- {np.nanstd(final):.1f} | "
-                     f"{np.nanmean(frac):.3f} | {int(np.sum(frac >= 0.95))}/{len(runs)} | "
+                     f"{np.nanmean(frac):.3f} | {int(np.sum(frac >= args.goal))}/{len(runs)} | "
                      f"{stack(runs, 'reward_centers')[:, -1].mean():.0f} |")
     finish_axes(ax_r, title="true return (training episodes)" if args.metric == "true_return"
                 else "true return (evaluations)", xlabel="IRL iteration",

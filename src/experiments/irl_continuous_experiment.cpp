@@ -11,8 +11,10 @@
 #include "rkhs/base/input_file.hpp"
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/experiments/option_json.hpp"
+#include "rkhs/experiments/policy_files.hpp"
 #include "rkhs/irl/demonstrations.hpp"
 #include "rkhs/policy/training_callbacks.hpp"
+#include "rkhs/rl/evaluation.hpp"
 
 namespace rkhs::experiments {
 namespace fs = std::filesystem;
@@ -27,7 +29,10 @@ const base::OptionSchema<IrlContinuousOptions>& IrlContinuousOptions::Schema() {
           .Add("demos.path", &O::demos_path,
                "demonstrations: a transitions CSV written by `rkhs irl demos` (with its .json)")
           .Add("demos.episodes", &O::demos_episodes,
-               "use the first N episodes of the file (0: all)", base::InRange(0, 1'000'000));
+               "use the first N episodes of the file (0: all)", base::InRange(0, 1'000'000))
+          .Add("demos.expert_policy", &O::demos_expert_policy,
+               "the demonstrator's policy file: expert_return = its evaluation on the run's "
+               "evaluation episodes (empty: the demonstrations' mean return)");
   return schema;
 }
 
@@ -107,6 +112,19 @@ void CheckDemos(const std::string& path) {
     throw Error("config key 'demos.path' = '" + path + "': its sidecar " + side + " is missing");
 }
 
+// The demonstrator's policy file of demos.expert_policy, opened to be evaluated on `env` (its
+// observation size and action count checked); errors name the key.
+OpenedPolicy OpenExpertPolicy(const std::string& path, const std::string& env_name,
+                              const envs::EnvOptions& env) {
+  const std::string key = "config key 'demos.expert_policy' = '" + path + "'";
+  if (!fs::exists(path)) throw Error(key + ": no such file");
+  try {
+    return OpenPolicyFile(path, env_name, env.backend);
+  } catch (const Error& e) {
+    throw Error(key + ": " + e.what());
+  }
+}
+
 irl::Demonstrations LoadDemos(const std::string& path, int episodes) {
   CheckDemos(path);
   irl::Demonstrations d;
@@ -138,8 +156,19 @@ nlohmann::json Execute(const Run<Options>& run, const fs::path& run_dir) {
     throw Error("demos.path = '" + o.demos_path + "': states of dimension " +
                 std::to_string(demos.data.dim()) + ", environment '" + run.env_name + "' has " +
                 std::to_string(env->spec().obs_dim));
-  // Reference lines: the expert's return and the uniform random policy's (20 episodes).
-  const double expert_return = demos.MeanReturn();
+  // Reference lines: the expert's return and the uniform random policy's (20 episodes). With
+  // demos.expert_policy the expert is its policy file evaluated exactly as the learner's
+  // evaluations are (RkhsPpo's: eval.episodes episodes, the run's seed, sampled actions).
+  const double demos_return = demos.MeanReturn();
+  double expert_return = demos_return;
+  if (!o.demos_expert_policy.empty()) {
+    const OpenedPolicy expert = OpenExpertPolicy(o.demos_expert_policy, run.env_name, run.env);
+    rl::EvaluationOptions eo;
+    eo.episodes = o.ppo.eval_episodes;
+    eo.seed = o.ppo.seed;
+    eo.max_episode_steps = o.ppo.eval_max_episode_steps;
+    expert_return = rl::MonteCarloEvaluate(*expert.policy, *env, eo).mean_return;
+  }
   const policy::SoftmaxPolicy uniform(env->spec().num_actions, env->spec().obs_dim);
   const double random_return = policy::RkhsPpo::Evaluate(uniform, *env, 20, o.ppo.seed, false);
 
@@ -165,6 +194,8 @@ nlohmann::json Execute(const Run<Options>& run, const fs::path& run_dir) {
     }
   j["final_eval_return"] = NumberOrNull(final_eval);
   j["expert_return"] = expert_return;
+  j["demos_return"] = demos_return;
+  j["expert_policy"] = o.demos_expert_policy;
   j["random_return"] = random_return;
   // Fraction of the expert's return: R / R_E for positive returns (CartPole); for negative
   // returns (Acrobot) R_E / R (1 when equal, smaller when worse). normalized_return =
@@ -214,6 +245,9 @@ ExperimentKind IrlContinuousExperimentKind() {
       },
       [](const Run<irl_continuous_kind::Options>& run) {
         irl_continuous_kind::CheckDemos(run.options.demos_path);
+        if (!run.options.demos_expert_policy.empty())
+          irl_continuous_kind::OpenExpertPolicy(run.options.demos_expert_policy, run.env_name,
+                                                run.env);
       }});
 }
 

@@ -21,10 +21,13 @@
 #include "rkhs/base/transitions.hpp"
 #include "rkhs/envs/registry.hpp"
 #include "rkhs/experiments/irl_continuous_experiment.hpp"
+#include "rkhs/experiments/policy_files.hpp"
 #include "rkhs/experiments/ppo_experiment.hpp"
 #include "rkhs/irl/demonstrations.hpp"
 #include "rkhs/policy/softmax_policy.hpp"
 #include "rkhs/reference/garnet_reference.hpp"
+#include "rkhs/rl/evaluation.hpp"
+#include "rkhs/rl/policy_file.hpp"
 
 namespace rkhs::experiments {
 namespace experiment_kind_test {
@@ -366,6 +369,76 @@ every = 0
               kind.driver.execute(kind.driver.resolve(config), dir.path());
             }).find("demos.path"),
             std::string::npos);
+}
+
+
+// With demos.expert_policy the expert's return is its policy file evaluated as the learner is:
+// eval.episodes episodes with the run's seed (the same episode seeds), recomputed here with
+// rl::MonteCarloEvaluate on the loaded file; the demonstrations' mean stays as demos_return. A
+// file for another environment and a missing file are refused naming the key.
+TEST(ExperimentKind, IrlContinuousEvaluatesTheExpertPolicyFileAsTheLearnerIsEvaluated) {
+  rkhs::testing::TempDir dir("irl_continuous_expert");
+  const auto env = rkhs::envs::MakeEnvironment("cartpole", rkhs::envs::EnvOptions{});
+  const rkhs::policy::SoftmaxPolicy uniform(env->spec().num_actions, env->spec().obs_dim);
+  const rkhs::irl::Demonstrations demos = rkhs::irl::RecordEpisodes(uniform, *env, 3, 5);
+  const std::string csv = (dir.path() / "demos.csv").string();
+  WriteDemos(csv, demos, "test demonstrations", nlohmann::json::object());
+  // A linear softmax policy (PPO-clip's MLP without hidden layers) that is far from uniform.
+  const auto linear_policy = [&](const std::string& path, int obs_dim) {
+    rl::PolicyFile f;
+    f.kind = "ppo-clip-mlp";
+    f.num_actions = 2;
+    f.obs_dim = obs_dim;
+    f.policy_json = R"({"sizes": [)" + std::to_string(obs_dim) + R"(, 2], "activation": "tanh"})";
+    Eigen::MatrixXd params(2 * obs_dim + 2, 1);
+    for (Eigen::Index i = 0; i < params.rows(); ++i) params(i, 0) = 3.0 * std::sin(1.0 + i);
+    f.arrays.push_back({"params", params});
+    rl::SavePolicyFile(path, f);
+  };
+  const std::string expert = dir.File("expert.bin");
+  linear_policy(expert, 4);
+
+  const ExperimentKind& kind = FindExperimentKind("irl-continuous");
+  toml::table config = kind_testing::KindConfig("irl-continuous", R"(
+seed = 3
+[env]
+name = "cartpole"
+[irl]
+ppo_iterations = 1
+[discriminator]
+landmarks = 20
+l2_points = 1
+[samples]
+initial = 100
+[training]
+max_iterations = 1
+[eval]
+every = 0
+episodes = 7
+)");
+  config.insert("demos", toml::table{{"path", csv}, {"episodes", 3}, {"expert_policy", expert}});
+  const nlohmann::json summary = kind_testing::ResolveAndExecute(kind, config, dir.path()).summary;
+  const OpenedPolicy opened = OpenPolicyFile(expert, "cartpole", "analytic");
+  rl::EvaluationOptions eo;
+  eo.episodes = 7;
+  eo.seed = 3;
+  eo.max_episode_steps = rkhs::policy::RkhsPpo::Options{}.eval_max_episode_steps;
+  const double expected = rl::MonteCarloEvaluate(*opened.policy, *env, eo).mean_return;
+  EXPECT_EQ(summary.at("expert_return").get<double>(), expected);
+  EXPECT_NEAR(summary.at("demos_return").get<double>(), demos.MeanReturn(), 1e-12);
+  EXPECT_NE(expected, demos.MeanReturn());  // the check can tell the two apart
+  EXPECT_EQ(summary.at("expert_policy").get<std::string>(), expert);
+
+  const std::string acrobot_sized = dir.File("six.bin");
+  linear_policy(acrobot_sized, 6);
+  for (const std::string& bad : {acrobot_sized, dir.File("none.bin")}) {
+    config.insert_or_assign("demos",
+                            toml::table{{"path", csv}, {"episodes", 3}, {"expert_policy", bad}});
+    const std::string message =
+        ErrorOf([&] { kind.driver.execute(kind.driver.resolve(config), dir.path()); });
+    EXPECT_EQ(message.rfind("config key 'demos.expert_policy' = '" + bad + "': ", 0), 0u)
+        << message;
+  }
 }
 
 }  // namespace experiment_kind_test

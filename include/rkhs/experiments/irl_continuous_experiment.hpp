@@ -23,6 +23,12 @@ struct IrlContinuousOptions {
   /// demos.path: a transitions CSV of `rkhs irl demos` (README's CartPole file by default).
   std::string demos_path = "results/demos/cartpole_box2d_50.csv";
   int demos_episodes = 10;  ///< demos.episodes: the first N episodes of the file (0: all)
+  /// demos.expert_policy: the saved policy (a run's policy.bin) that recorded the demonstrations.
+  /// When set, summary.json's expert_return is this policy evaluated as the learner's
+  /// evaluations are (eval.episodes episodes of the run's environment with the run's seed: the
+  /// same episode seeds, sampled actions) and demos_return the demonstrations' mean; when
+  /// empty (the default), expert_return is the demonstrations' mean return.
+  std::string demos_expert_policy;
   static const base::OptionSchema<IrlContinuousOptions>& Schema();
   /// The schema's rules, then RKHS-PPO's and the IRL options' own.
   bool IsValid(std::string* why) const;
