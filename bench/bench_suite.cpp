@@ -224,15 +224,24 @@ void BM_PeakTriad(benchmark::State& state, const Args& arg) {
 
 // Eigen's partial-pivot LU alone (the backend decision: Eigen's kernels vs OpenBLAS under
 // EIGEN_USE_BLAS), on a Gaussian Gram plus a ridge; the factor storage is reused across
-// iterations as FixedPointKrr does. Arguments: n, threads.
+// iterations as FixedPointKrr does. Arguments: n, threads, and (third, optional) 1 for a matrix
+// of standard normal entries instead: the Gram plus ridge is diagonally dominant at this ridge
+// (diagonal 1 + 1e-3 n against entries <= 1), so partial pivoting swaps no rows there, while
+// the normal matrix swaps at almost every column, as the fixed-point system K + lambda n I -
+// gamma C (not symmetric) does in part: the two bracket the bare LU of a fit's own system.
 void BM_LuFactor(benchmark::State& state, const Args& arg) {
   const Eigen::Index n = arg[0];
   const int threads = static_cast<int>(arg[1]);
+  const bool pivoting = arg.size() > 2 && arg[2] == 1;
   MemoryProbe memory;
-  const Eigen::MatrixXd X = NormalMatrix(n, 4, 3);
   Eigen::MatrixXd A(n, n);
-  rkhs::kernels::Kernel().Gram(X, X, A);
-  A.diagonal().array() += 1e-3 * static_cast<double>(n);
+  if (pivoting) {
+    A = NormalMatrix(n, n, 4);
+  } else {
+    const Eigen::MatrixXd X = NormalMatrix(n, 4, 3);
+    rkhs::kernels::Kernel().Gram(X, X, A);
+    A.diagonal().array() += 1e-3 * static_cast<double>(n);
+  }
   Eigen::PartialPivLU<Eigen::MatrixXd> lu(A);  // allocates and touches the factor storage
   SetThreads(threads);
   for (auto _ : state) {
@@ -282,6 +291,29 @@ void BM_Gram(benchmark::State& state, const Args& arg) {
   SetBandwidthCounters(state, 8.0 * entries, threads);
   // GEMM part of the assembly only (2 d flops per evaluated entry); the bound is the write.
   state.counters["GFLOP/s"] = benchmark::Counter(2.0 * d * entries / actions * 1e-9, kRate);
+  memory.Finish(state);
+  state.SetLabel("bound=bw");
+}
+
+// The Gram's output alone: n x n doubles written into the same reused buffer as BM_Gram's (a
+// constant, the columns split over the threads as the Gram's tiles are), nothing computed. Its
+// time is what a Gram that wrote at the machine's speed would take: the write bound measured as
+// a write (no reads), beside the triad's 8 n^2 / GB/s estimate. Arguments: n, threads.
+void BM_GramWriteOnly(benchmark::State& state, const Args& arg) {
+  const Eigen::Index n = arg[0];
+  const int threads = static_cast<int>(arg[1]);
+  MemoryProbe memory;
+  Eigen::MatrixXd G = Eigen::MatrixXd::Zero(n, n);  // pages touched outside the timed loop
+  SetThreads(threads);
+  double value = 0.0;
+  for (auto _ : state) {
+    value += 1.0;
+#pragma omp parallel for schedule(static)
+    for (Eigen::Index j = 0; j < n; ++j) G.col(j).setConstant(value);
+    benchmark::DoNotOptimize(G.data());
+    benchmark::ClobberMemory();
+  }
+  SetBandwidthCounters(state, 8.0 * static_cast<double>(n) * static_cast<double>(n), threads);
   memory.Finish(state);
   state.SetLabel("bound=bw");
 }
@@ -608,6 +640,9 @@ void RegisterAll() {
       Register("LinAlg/LU/n:" + std::to_string(n) + "/threads:" + std::to_string(t), BM_LuFactor,
                {n, t})
           ->Iterations(n >= 8000 ? 1 : 2);
+  Register("LinAlg/LU/pivoting/n:4000/threads:2", BM_LuFactor, {4000, 2, 1})->Iterations(2);
+  for (int t : {1, 2})
+    Register("GramWriteOnly/n:8000/threads:" + std::to_string(t), BM_GramWriteOnly, {8000, t});
   for (auto type : {KernelType::kGaussian, KernelType::kMatern32, KernelType::kWendland})
     for (int d : {4, 6})
       for (int actions : {1, 2})

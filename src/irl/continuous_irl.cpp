@@ -312,6 +312,9 @@ const base::OptionSchema<ContinuousIrlOptions>& ContinuousIrlOptions::Schema() {
           .Add("irl.fixed_landmarks", &O::fixed_landmarks,
                "every discriminator fit reuses the first fit's landmarks (the reward keeps m "
                "centres)")
+          .Add("irl.warm_start", &O::warm_start,
+               "centre each discriminator fit's ridge at the previous fit's weights (needs "
+               "irl.fixed_landmarks; functional, gail, fairl, f-max)")
           .Add("irl.normalize", &O::normalize,
                "standardize the learned reward on each batch (absorbing reward included)")
           .Nest("discriminator", &O::discriminator, DiscriminatorOptions::Schema());
@@ -320,6 +323,18 @@ const base::OptionSchema<ContinuousIrlOptions>& ContinuousIrlOptions::Schema() {
 
 bool ContinuousIrlOptions::IsValid(std::string* why) const {
   if (!Schema().Validate(*this, why)) return false;
+  if (warm_start && !fixed_landmarks) {
+    if (why) *why = "irl.warm_start = true: needs irl.fixed_landmarks = true (the same features)";
+    return false;
+  }
+  if (warm_start && (update == ContinuousUpdate::kAirl || update == ContinuousUpdate::kVairl ||
+                     update == ContinuousUpdate::kGanGcl)) {
+    if (why)
+      *why = "irl.warm_start = true: only with the state-action discriminator (functional, gail, "
+             "fairl, f-max), not irl.update = " +
+             std::string(base::EnumName(update));
+    return false;
+  }
   std::string d;
   if (!discriminator.IsValid(&d)) {
     if (why) *why = "discriminator." + d;
@@ -541,11 +556,13 @@ DiscriminatorReport ContinuousIrl::Update(const base::Transitions& agent,
     const std::optional<FDivergence> divergence = options_.update == ContinuousUpdate::kFmax
                                                       ? std::optional(options_.f_divergence)
                                                       : std::nullopt;
+    const bool warm = options_.warm_start && previous_theta_.size() > 0;
     const KernelDiscriminator D = KernelDiscriminator::Fit(
         kernels::StateActionKernel(k, demos_.num_actions), standardizer_, expert.states,
         expert.actions, agent.states, agent.actions, options_.discriminator, seed, divergence,
-        fixed_map_ ? &*fixed_map_ : nullptr);
+        fixed_map_ ? &*fixed_map_ : nullptr, warm ? &previous_theta_ : nullptr);
     if (options_.fixed_landmarks && !fixed_map_) fixed_map_ = D.feature_map();
+    if (options_.warm_start) previous_theta_ = D.theta();
     reward_.UpdateFromLogit(D.expansion(), D.bias(), h_abs, step_, options_.beta);
     FloorAbsorbing(agent, h_abs);
     return D.report();

@@ -501,7 +501,7 @@ KernelDiscriminator KernelDiscriminator::Fit(
     const Eigen::Ref<const Eigen::MatrixXd>& agent_states,
     const Eigen::Ref<const Eigen::VectorXi>& agent_actions, const DiscriminatorOptions& options,
     std::uint64_t seed, const std::optional<FDivergence>& divergence,
-    const NystromFeatureMap* fixed_map) {
+    const NystromFeatureMap* fixed_map, const Eigen::VectorXd* prior) {
   const Eigen::Index ne = expert_states.rows(), na = agent_states.rows();
   if (ne < 2 || na < 2 || expert_actions.size() != ne || agent_actions.size() != na ||
       expert_states.cols() != agent_states.cols())
@@ -533,11 +533,21 @@ KernelDiscriminator KernelDiscriminator::Fit(
   X.leftCols(map.dim()) = map.Map(S, A);
   X.col(map.dim()).setOnes();
 
-  const Eigen::VectorXd theta = FitDiscriminator(
-      X, y, Eigen::VectorXd(), options, base::StreamSeed(seed, base::Stream::kDiscriminator, 1),
+  Eigen::VectorXd offset;
+  if (prior) {
+    if (!fixed_map || prior->size() != X.cols())
+      throw Error("KernelDiscriminator: a prior of " + std::to_string(prior->size()) +
+                  " weights needs the fixed features it was fitted on (" +
+                  std::to_string(X.cols()) + " weights here)");
+    offset = X * *prior;
+  }
+  Eigen::VectorXd theta = FitDiscriminator(
+      X, y, offset, options, base::StreamSeed(seed, base::Stream::kDiscriminator, 1),
       &out.report_, divergence);
+  if (prior) theta += *prior;
   out.expansion_ = map.Expansion(theta.head(map.dim()));
   out.bias_ = theta(map.dim());
+  out.theta_ = std::move(theta);
   return out;
 }
 

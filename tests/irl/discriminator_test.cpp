@@ -84,6 +84,69 @@ TEST(Discriminator, RecoversGaussianLogRatio4D) {
               D.report().BriefReport().c_str());
 }
 
+// A warm-started fit (the ridge centred at a prior theta_0 on the same features) is the minimum of
+// J(theta) + 1/2 sum_j l2_j (theta_j - theta_0j)^2: at the returned theta the gradient of the
+// unpenalized objective (LogisticObjective with l2 = 0) equals -l2 (theta - theta_0), to the
+// Newton tolerance; with a very large ridge the fit stays at the prior, and without a prior (or
+// at prior 0) it is the ordinary fit.
+TEST(Discriminator, AWarmStartedFitMinimizesTheRidgeCentredAtThePrior) {
+  const Eigen::VectorXd m0 = Eigen::VectorXd::Zero(2), m1 = Eigen::VectorXd::Constant(2, 0.8);
+  const Eigen::MatrixXd E1 = Gaussian(300, m0, 1.0, 21), A1 = Gaussian(300, m1, 1.0, 22);
+  const Eigen::MatrixXd E2 = Gaussian(300, m0, 1.0, 23), A2 = Gaussian(300, -m1, 1.0, 24);
+  kernels::KernelParams kp;
+  kp.bandwidth = 1.0;
+  const kernels::StateActionKernel k(kernels::Kernel(kp), 1);
+  const auto standardizer = kernels::Standardizer::Identity(2);
+  const Eigen::VectorXi zeros = Eigen::VectorXi::Zero(300);
+  DiscriminatorOptions o;
+  o.landmarks = 40;
+  o.l2_points = 1;
+  o.l2_min = 1e-2;
+  o.tolerance = 1e-12;
+  const KernelDiscriminator first = KernelDiscriminator::Fit(k, standardizer, E1, zeros, A1, zeros, o, 3);
+  const NystromFeatureMap& map = first.feature_map();
+  const Eigen::VectorXd& prior = first.theta();
+  ASSERT_EQ(prior.size(), map.dim() + 1);
+  const KernelDiscriminator warm =
+      KernelDiscriminator::Fit(k, standardizer, E2, zeros, A2, zeros, o, 4, std::nullopt, &map, &prior);
+  EXPECT_TRUE(warm.report().converged) << warm.report().BriefReport();
+  // The design of the second fit: features of expert then agent states, and the bias column.
+  Eigen::MatrixXd S(600, 2);
+  S << E2, A2;
+  Eigen::MatrixXd X(600, map.dim() + 1);
+  X.leftCols(map.dim()) = map.Map(S, Eigen::VectorXi::Zero(600));
+  X.col(map.dim()).setOnes();
+  Eigen::VectorXd y(600);
+  y << Eigen::VectorXd::Ones(300), Eigen::VectorXd::Zero(300);
+  Eigen::VectorXd l2 = Eigen::VectorXd::Constant(X.cols(), 1e-2);
+  l2(map.dim()) = 0.0;  // the bias is not penalized
+  Eigen::VectorXd g;
+  LogisticObjective(X, y, Eigen::VectorXd(), Eigen::VectorXd::Zero(X.cols()), warm.theta(), &g,
+                    nullptr);
+  const Eigen::VectorXd stationarity =
+      g + (l2.array() * (warm.theta() - prior).array()).matrix();
+  // Newton stops at |grad|_inf <= 1e-12 of the objective in delta; the same gradient here.
+  EXPECT_LT(stationarity.cwiseAbs().maxCoeff(), 1e-9);
+  // It differs from the fit centred at 0 on the same data and features (the check can fail).
+  const KernelDiscriminator cold =
+      KernelDiscriminator::Fit(k, standardizer, E2, zeros, A2, zeros, o, 4, std::nullopt, &map);
+  EXPECT_GT((cold.theta() - warm.theta()).cwiseAbs().maxCoeff(), 1e-3);
+  // A prior of zeros is the cold fit (the same Newton path from the same start).
+  const Eigen::VectorXd zero = Eigen::VectorXd::Zero(prior.size());
+  const KernelDiscriminator at_zero =
+      KernelDiscriminator::Fit(k, standardizer, E2, zeros, A2, zeros, o, 4, std::nullopt, &map, &zero);
+  EXPECT_LT((at_zero.theta() - cold.theta()).cwiseAbs().maxCoeff(), 1e-12);
+  // A huge ridge keeps the weights at the prior (the bias alone moves).
+  o.l2_min = o.l2_max = 1e8;
+  const KernelDiscriminator stiff =
+      KernelDiscriminator::Fit(k, standardizer, E2, zeros, A2, zeros, o, 4, std::nullopt, &map, &prior);
+  EXPECT_LT((stiff.theta().head(map.dim()) - prior.head(map.dim())).cwiseAbs().maxCoeff(), 1e-6);
+  // A prior needs the features it was fitted on.
+  EXPECT_THROW(KernelDiscriminator::Fit(k, standardizer, E2, zeros, A2, zeros, o, 4, std::nullopt,
+                                        nullptr, &prior),
+               Error);
+}
+
 TEST(Discriminator, ObjectiveGradientAndHessianMatchFiniteDifferences) {
   std::mt19937_64 rng(11);
   std::normal_distribution<double> z(0.0, 1.0);

@@ -338,6 +338,21 @@ TEST(GanGcl, OptionsAreInTheSchema) {
 namespace rkhs::irl {
 namespace f_max_gan_gcl_test {
 
+// irl.warm_start needs irl.fixed_landmarks and the state-action discriminator; each refusal
+// names the key.
+TEST(WarmStart, NeedsFixedLandmarksAndTheStateActionDiscriminator) {
+  ContinuousIrlOptions o = SmallOptions(ContinuousUpdate::kFunctional);
+  o.warm_start = true;
+  std::string why;
+  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_NE(why.find("irl.warm_start = true: needs irl.fixed_landmarks"), std::string::npos) << why;
+  o.fixed_landmarks = true;
+  EXPECT_TRUE(o.IsValid(&why)) << why;
+  o.update = ContinuousUpdate::kAirl;
+  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_NE(why.find("irl.update = airl"), std::string::npos) << why;
+}
+
 // irl.fixed_landmarks: every fit reuses the first fit's landmarks, so the functional update's
 // reward keeps the first fit's m centres, and r_2 = (1 - eps) r_1 + eps beta h_2 holds pointwise,
 // h_2 being the second fit on the same features (read off a loop with eps = 1 whose first fit

@@ -197,6 +197,13 @@ struct ContinuousIrlOptions {
   /// functional update's r <- (1 - eps) r + eps beta h stays at m centres (its coefficients are
   /// summed) instead of growing by m per IRL iteration. Default false.
   bool fixed_landmarks = false;
+  /// Warm-start every discriminator fit from the previous one: the ridge penalty is centred at
+  /// the previous fit's weights theta_prev instead of 0, i.e. the fit minimizes
+  /// J(theta) + 1/2 sum_j l2_j (theta_j - theta_prev_j)^2 (fitted as delta = theta - theta_prev
+  /// with the fixed offset X theta_prev), so the held-out grid chooses how far a fit may move
+  /// from the last one. Needs fixed_landmarks (the same features every fit) and the state-action
+  /// discriminator (functional, gail, fairl, f-max). Default false.
+  bool warm_start = false;
   /// Standardize the learned reward on each batch (LearnedReward::Evaluate). Default true: the
   /// policy step Delta_k Q_hat_k is scale-dependent, and raw log-ratios reach -30.
   bool normalize = true;
@@ -362,6 +369,8 @@ class ContinuousIrl final : public policy::IterationCallback {
   // fixed_landmarks: the first fit's features (state-action for the kernel discriminator and
   // gan-gcl, state-only for airl and vairl).
   std::optional<NystromFeatureMap> fixed_map_;
+  // warm_start: the previous fit's weights [w, b] on fixed_map_'s features (empty before it).
+  Eigen::VectorXd previous_theta_;
   policy::RkhsPpo* trainer_ = nullptr;
   // State of the IRL iteration in progress.
   base::Transitions batch_;

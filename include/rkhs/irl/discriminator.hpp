@@ -211,7 +211,9 @@ class KernelDiscriminator {
   /// with StreamSeed(seed, kDiscriminator, 0) (or fixed_map's, when given), split with
   /// StreamSeed(seed, kDiscriminator, 1).
   /// States are standardized by `standardizer` (pass one fitted on the expert's states to keep
-  /// every fit in one RKHS). Throws rkhs::Error on empty sets or bad options.
+  /// every fit in one RKHS). With `prior` (p + 1 weights [w, b] on fixed_map's features) the
+  /// ridge is centred there: theta = prior + delta, delta fitted with the offset X prior.
+  /// Throws rkhs::Error on empty sets or bad options.
   static KernelDiscriminator Fit(const kernels::StateActionKernel& kernel,
                                  const kernels::Standardizer& standardizer,
                                  const Eigen::Ref<const Eigen::MatrixXd>& expert_states,
@@ -220,12 +222,15 @@ class KernelDiscriminator {
                                  const Eigen::Ref<const Eigen::VectorXi>& agent_actions,
                                  const DiscriminatorOptions& options, std::uint64_t seed,
                                  const std::optional<FDivergence>& divergence = std::nullopt,
-                                 const NystromFeatureMap* fixed_map = nullptr);
+                                 const NystromFeatureMap* fixed_map = nullptr,
+                                 const Eigen::VectorXd* prior = nullptr);
   /// h at raw states and actions (n); with an f-divergence, the output v (FLogRatio(v) is the
   /// log-ratio).
   Eigen::VectorXd Logit(const Eigen::Ref<const Eigen::MatrixXd>& states,
                         const Eigen::Ref<const Eigen::VectorXi>& actions) const;
   double bias() const { return bias_; }
+  /// The fitted weights [w, b] on feature_map()'s features (p + 1).
+  const Eigen::VectorXd& theta() const { return theta_; }
   /// h - b as a kernel expansion (its RKHS norm is |w|).
   const kernels::KernelExpansion& expansion() const { return expansion_; }
   const DiscriminatorReport& report() const { return report_; }
@@ -236,6 +241,7 @@ class KernelDiscriminator {
   NystromFeatureMap map_;
   kernels::KernelExpansion expansion_;
   double bias_ = 0.0;
+  Eigen::VectorXd theta_;
   DiscriminatorReport report_;
 };
 
