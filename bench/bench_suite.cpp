@@ -27,6 +27,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <string>
 #include <vector>
@@ -295,21 +296,34 @@ void BM_Gram(benchmark::State& state, const Args& arg) {
   state.SetLabel("bound=bw");
 }
 
-// The Gram's output alone: n x n doubles written into the same reused buffer as BM_Gram's (a
-// constant, the columns split over the threads as the Gram's tiles are), nothing computed. Its
-// time is what a Gram that wrote at the machine's speed would take: the write bound measured as
-// a write (no reads), beside the triad's 8 n^2 / GB/s estimate. Arguments: n, threads.
+// The Gram's output alone: n x n doubles written into the same reused buffer as BM_Gram's (the
+// columns split over the threads as the Gram's tiles are), nothing computed: with vector stores
+// of a constant (third argument 0), or glibc's memset of each thread's column range (1; it
+// switches to non-temporal stores for large sizes). Its time is what a Gram that wrote at the
+// machine's speed would take: the write bound measured as a write (no reads), beside the
+// triad's 8 n^2 / GB/s estimate. Arguments: n, threads, variant.
 void BM_GramWriteOnly(benchmark::State& state, const Args& arg) {
   const Eigen::Index n = arg[0];
   const int threads = static_cast<int>(arg[1]);
+  const bool use_memset = arg.size() > 2 && arg[2] == 1;
   MemoryProbe memory;
   Eigen::MatrixXd G = Eigen::MatrixXd::Zero(n, n);  // pages touched outside the timed loop
   SetThreads(threads);
   double value = 0.0;
   for (auto _ : state) {
     value += 1.0;
+    if (use_memset) {
+#pragma omp parallel
+      {
+        const int t = omp_get_thread_num(), T = omp_get_num_threads();
+        const Eigen::Index first = n * t / T, last = n * (t + 1) / T;
+        std::memset(G.col(first).data(), static_cast<int>(value) & 0x7f,
+                    sizeof(double) * static_cast<std::size_t>(n * (last - first)));
+      }
+    } else {
 #pragma omp parallel for schedule(static)
-    for (Eigen::Index j = 0; j < n; ++j) G.col(j).setConstant(value);
+      for (Eigen::Index j = 0; j < n; ++j) G.col(j).setConstant(value);
+    }
     benchmark::DoNotOptimize(G.data());
     benchmark::ClobberMemory();
   }
@@ -642,7 +656,10 @@ void RegisterAll() {
           ->Iterations(n >= 8000 ? 1 : 2);
   Register("LinAlg/LU/pivoting/n:4000/threads:2", BM_LuFactor, {4000, 2, 1})->Iterations(2);
   for (int t : {1, 2})
-    Register("GramWriteOnly/n:8000/threads:" + std::to_string(t), BM_GramWriteOnly, {8000, t});
+    for (int variant : {0, 1})
+      Register(std::string(variant ? "GramWriteOnly/memset" : "GramWriteOnly/stores") +
+                   "/n:8000/threads:" + std::to_string(t),
+               BM_GramWriteOnly, {8000, t, variant});
   for (auto type : {KernelType::kGaussian, KernelType::kMatern32, KernelType::kWendland})
     for (int d : {4, 6})
       for (int actions : {1, 2})
