@@ -275,7 +275,8 @@ struct GStar {
 };
 GStar FindGStar(const tabular::TabularMdp& mdp, const Eigen::VectorXd& theta0,
                 const std::string& method, const std::string& flag, const SoftArgs& soft,
-                const OccupancyArgs* occupancy = nullptr) {
+                const OccupancyArgs* occupancy = nullptr,
+                const irl::DualNewtonCgOptions& cg = {}) {
   if (method != "auto" && method != "newton" && method != "newton-cg")
     throw Error(flag + " = " + method + ": must be auto, newton or newton-cg");
   const long long pairs = static_cast<long long>(mdp.num_states) * mdp.num_actions;
@@ -288,7 +289,7 @@ GStar FindGStar(const tabular::TabularMdp& mdp, const Eigen::VectorXd& theta0,
     // dense solve's own).
     // --occupancy anderson: factorization-free (the occupancies and the Hessian products by
     // Anderson sweeps).
-    irl::DualNewtonCgOptions o;
+    irl::DualNewtonCgOptions o = cg;
     o.newton.dual = soft.Apply(o.newton.dual);
     if (occupancy != nullptr) o.newton.dual = occupancy->Apply(o.newton.dual);
     const irl::DualNewtonCgReport r = irl::MinimizeDualNewtonCg(mdp, theta0, o);
@@ -353,6 +354,9 @@ struct ConvergeArgs {
   CLI::Option* step_option = nullptr;
   SoftArgs soft;
   OccupancyArgs occupancy{"umfpack"};
+  // --g-star newton-cg: its stop rule and the switch to factorized evaluations.
+  double g_star_gradient_tol = irl::DualNewtonOptions{}.gradient_tolerance;
+  double polish_gradient = irl::DualNewtonCgOptions{}.polish_gradient;
 };
 
 // --gridworld WIDTHxHEIGHT: the two positive sizes.
@@ -409,7 +413,16 @@ void RunConverge(const ConvergeArgs& args) {
   } else if (args.theta0 != "case") {
     theta0 = ReadThetaFile(args.theta0, mdp.feature_dim(), "--theta0");
   }
-  const GStar g_star = FindGStar(mdp, theta0, args.g_star, "--g-star", args.soft, &args.occupancy);
+  irl::DualNewtonCgOptions cg;
+  cg.newton.gradient_tolerance = args.g_star_gradient_tol;
+  cg.polish_gradient = args.polish_gradient;
+  if (!(args.g_star_gradient_tol > 0.0))
+    throw Error("--g-star-gradient-tol = " + std::to_string(args.g_star_gradient_tol) +
+                ": must be > 0");
+  if (!(args.polish_gradient >= 0.0))
+    throw Error("--polish-gradient = " + std::to_string(args.polish_gradient) + ": must be >= 0");
+  const GStar g_star =
+      FindGStar(mdp, theta0, args.g_star, "--g-star", args.soft, &args.occupancy, cg);
   const irl::DualNewtonReport& newton = g_star.report;
   if (!newton.converged()) throw Error("G* not found: " + newton.BriefReport());
   json j = json::object();
@@ -722,6 +735,13 @@ void Install(CLI::App& app) {
                  "start: zeros, a THETA FILE, or (default) the case's theta");
   cv->add_option("--iterations", c->iterations, "reward updates N (default 40)");
   cv->add_option("--tol", c->tol, "gap tolerance T of iterations_to_tol (default 1e-8)");
+  cv->add_option("--g-star-gradient-tol", c->g_star_gradient_tol,
+                 "newton-cg: stop at |grad G|_inf <= this")
+      ->capture_default_str();
+  cv->add_option("--polish-gradient", c->polish_gradient,
+                 "newton-cg with --occupancy anderson: factorized evaluations from |grad G|_inf "
+                 "<= this on (0: never; at 10^6 states each factorization costs 11-17 s)")
+      ->capture_default_str();
   c->soft.Add(cv);
   c->occupancy.Add(cv,
                    "occupancy solves: umfpack, or anderson (sweeps; with --g-star newton-cg "

@@ -353,6 +353,24 @@ TEST(Cli, IrlConvergeOnAGridworldFindsGStarByNewtonCg) {
   EXPECT_NE(method.output.find("--g-star = bfgs: must be auto, newton or newton-cg"),
             std::string::npos)
       << method.output;
+  // Factorization-free to the end (--polish-gradient 0) with a looser stop: no factorization,
+  // the same G* as the dense solve to 1e-10 relative (at |grad G|_inf <= 1e-9 the gap G - G* is
+  // ~|grad|^2 / lambda_min, below 1e-12 here); the two flags' bad values are named.
+  const Result free = RunRkhs(run +
+                              "newton-cg --occupancy anderson --soft-method anderson "
+                              "--soft-tolerance 1e-13 --polish-gradient 0 --g-star-gradient-tol 1e-9");
+  ASSERT_EQ(free.code, 0) << free.output;
+  const nlohmann::json f = ParseStdout(free);
+  EXPECT_EQ(f["G_star_solve"]["factorizations"], 0);
+  EXPECT_LE(f["G_star_solve"]["gradient_norm"].get<double>(), 1e-9);
+  EXPECT_LE(std::abs(f["G_star"].get<double>() - gb), 1e-10 * std::abs(gb));
+  const Result negative = RunRkhs(run + "newton-cg --polish-gradient -1");
+  EXPECT_EQ(negative.code, 2);
+  EXPECT_NE(negative.output.find("--polish-gradient = -1"), std::string::npos) << negative.output;
+  const Result zero_tol = RunRkhs(run + "newton-cg --g-star-gradient-tol 0");
+  EXPECT_EQ(zero_tol.code, 2);
+  EXPECT_NE(zero_tol.output.find("--g-star-gradient-tol = 0"), std::string::npos)
+      << zero_tol.output;
 }
 
 TEST(Cli, IrlMalformedCasesNameTheStateAndAction) {
