@@ -317,8 +317,9 @@ void BM_GramWriteOnly(benchmark::State& state, const Args& arg) {
       {
         const int t = omp_get_thread_num(), T = omp_get_num_threads();
         const Eigen::Index first = n * t / T, last = n * (t + 1) / T;
-        std::memset(G.col(first).data(), static_cast<int>(value) & 0x7f,
-                    sizeof(double) * static_cast<std::size_t>(n * (last - first)));
+        if (last > first)
+          std::memset(G.col(first).data(), static_cast<int>(value) & 0x7f,
+                      sizeof(double) * static_cast<std::size_t>(n * (last - first)));
       }
     } else {
 #pragma omp parallel for schedule(static)

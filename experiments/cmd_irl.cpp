@@ -416,11 +416,14 @@ void RunConverge(const ConvergeArgs& args) {
   irl::DualNewtonCgOptions cg;
   cg.newton.gradient_tolerance = args.g_star_gradient_tol;
   cg.polish_gradient = args.polish_gradient;
-  if (!(args.g_star_gradient_tol > 0.0))
-    throw Error("--g-star-gradient-tol = " + std::to_string(args.g_star_gradient_tol) +
-                ": must be > 0");
-  if (!(args.polish_gradient >= 0.0))
-    throw Error("--polish-gradient = " + std::to_string(args.polish_gradient) + ": must be >= 0");
+  // The options' schema owns the bounds; on this command line its keys are flags.
+  if (!cg.IsValid(&why)) {
+    for (const auto& [key, flag] :
+         {std::pair<std::string, std::string>{"newton.gradient_tolerance", "--g-star-gradient-tol"},
+          {"polish_gradient", "--polish-gradient"}})
+      if (why.rfind(key + " ", 0) == 0) throw Error(flag + why.substr(key.size()));
+    throw Error(why);
+  }
   const GStar g_star =
       FindGStar(mdp, theta0, args.g_star, "--g-star", args.soft, &args.occupancy, cg);
   const irl::DualNewtonReport& newton = g_star.report;
