@@ -25,7 +25,7 @@
 
 namespace rkhs::experiments::on_policy_kind {
 
-/// The schema of RunOptions (fields seed, trainer, stop_patience): the trainer's keys under
+/// The schema of RunOptions (fields seed, trainer, stop_patience, stop_on_eval): the trainer's keys under
 /// `section` (its seed excluded: experiment.seed sets it).
 template <class RunOptions>
 base::OptionSchema<RunOptions> Schema(const std::string& section) {
@@ -36,6 +36,8 @@ base::OptionSchema<RunOptions> Schema(const std::string& section) {
       .Add("training.stop_patience", &O::stop_patience,
            "stop after this many consecutive iterations at or above the threshold (0: never)",
            base::InRange(0, 1'000'000))
+      .Add("training.stop_on_eval", &O::stop_on_eval,
+           "the stop counts the evaluations (eval_return) instead of the training mean")
       .Nest(section, &O::trainer, TrainerOptions::Schema(), {"seed"});
 }
 
@@ -43,6 +45,9 @@ base::OptionSchema<RunOptions> Schema(const std::string& section) {
 template <class RunOptions>
 bool IsValid(const RunOptions& o, const std::string& section, std::string* why) {
   if (!RunOptions::Schema().Validate(o, why)) return false;
+  if (o.stop_on_eval && o.trainer.eval_every < 1)
+    return base::Fail(why, "training.stop_on_eval = true: needs " + section +
+                               ".eval_every >= 1 (the evaluations it counts)");
   if (o.trainer.IsValid(why)) return true;
   // The trainer's own rules name its fields without the section: say the config key.
   if (why != nullptr && why->rfind(section + ".", 0) != 0) *why = section + "." + *why;
@@ -67,7 +72,8 @@ nlohmann::json Execute(
       throw Error(
           "config key 'training.stop_patience' = " + std::to_string(run.options.stop_patience) +
           ": the environment has no reward threshold; set " + section + ".return_threshold");
-    stop = std::make_unique<rl::EarlyStopOnReturn<Record>>(threshold, run.options.stop_patience);
+    stop = std::make_unique<rl::EarlyStopOnReturn<Record>>(threshold, run.options.stop_patience,
+                                                           run.options.stop_on_eval);
     trainer.AddCallback(stop.get());
   }
   // Checkpoints in the run folder; one found there (an adopted --resume folder) is continued.

@@ -183,6 +183,37 @@ total_timesteps = 1536
             std::string::npos);
 }
 
+// training.stop_on_eval: the stop counts the evaluations, not the training means. With a
+// threshold every CartPole return passes (-1), patience 1 and an evaluation every 2nd iteration,
+// the training-mean rule stops after iteration 1 and the evaluation rule after iteration 2 (the
+// first evaluation); without evaluations the option is refused, naming both keys.
+TEST(ExperimentKind, PpoClipStopOnEvalCountsTheEvaluations) {
+  const ExperimentKind& kind = FindExperimentKind("ppo-clip");
+  const std::string body =
+      "[env]\nname = \"cartpole\"\n[ppo_clip]\ntotal_timesteps = 2048\nreturn_threshold = -1.0\n"
+      "eval_every = 2\neval_episodes = 2\n[training]\nstop_patience = 1\n";
+  rkhs::testing::TempDir dir("ppo_clip_stop_on_eval");
+  std::filesystem::create_directories(dir.File("mean"));
+  std::filesystem::create_directories(dir.File("eval"));
+  const nlohmann::json on_mean =
+      kind_testing::ResolveAndExecute(kind, kind_testing::KindConfig("ppo-clip", body),
+                                      dir.File("mean"))
+          .summary;
+  const nlohmann::json on_eval =
+      kind_testing::ResolveAndExecute(
+          kind, kind_testing::KindConfig("ppo-clip", body + "stop_on_eval = true\n"),
+          dir.File("eval"))
+          .summary;
+  EXPECT_EQ(on_mean.at("iterations").get<int>(), 1);
+  EXPECT_EQ(on_eval.at("iterations").get<int>(), 2);
+  EXPECT_EQ(on_eval.at("env_steps").get<int>(), 1024);
+  EXPECT_EQ(on_mean.at("training_status").get<std::string>(), "stopped");
+  EXPECT_EQ(on_eval.at("training_status").get<std::string>(), "stopped");
+  kind_testing::ExpectRefused(
+      kind, "[env]\nname = \"cartpole\"\n[training]\nstop_patience = 1\nstop_on_eval = true\n",
+      "config key 'training.stop_on_eval' = true: needs ppo_clip.eval_every >= 1");
+}
+
 }  // namespace experiment_kind_test
 }  // namespace rkhs::experiments
 

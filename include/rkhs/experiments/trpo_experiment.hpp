@@ -21,6 +21,9 @@ struct TrpoRunOptions {
   /// training.stop_patience: stop once the training mean return has been >= the threshold for
   /// this many consecutive iterations (rl::EarlyStopOnReturn); 0: run the whole budget.
   int stop_patience = 0;
+  /// training.stop_on_eval: count the evaluations (eval_return, every eval_every iterations)
+  /// instead of the training mean; iterations without one neither count nor reset the run.
+  bool stop_on_eval = false;
 
   static const base::OptionSchema<TrpoRunOptions>& Schema();
   bool IsValid(std::string* why) const;
