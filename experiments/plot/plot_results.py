@@ -396,9 +396,10 @@ def plot_irl(groups, name, out_dir):
     axes[1].legend(fontsize=7, loc="best")
     save_figure(fig, os.path.join(out_dir, "irl_return.png"), dpi=110)
 
-    keys = [("disc_log_loss", "discriminator log-loss"), ("kl", "KL(pi_j || pi_{j-1})"),
-            ("reward_rkhs_norm", "reward RKHS norm")]
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    keys = [("disc_log_loss", "discriminator log-loss"),
+            ("disc_accuracy", "discriminator balanced accuracy"),
+            ("kl", "KL(pi_j || pi_{j-1})"), ("reward_rkhs_norm", "reward RKHS norm")]
+    fig, axes = plt.subplots(1, 4, figsize=(19, 4.2))
     for k, (setting, runs) in enumerate(sorted(groups.items())):
         color = f"C{k % 10}"
         for ax, (key, title) in zip(axes, keys):
@@ -408,7 +409,8 @@ def plot_irl(groups, name, out_dir):
             ax.set_title(title)
             ax.set_xlabel("IRL iteration")
             ax.grid(alpha=0.3)
-    axes[1].set_yscale("log")
+    axes[1].axhline(0.5, color="k", ls=":", lw=1)
+    axes[2].set_yscale("log")
     axes[0].legend(fontsize=7)
     save_figure(fig, os.path.join(out_dir, "irl_diagnostics.png"), dpi=110)
 
