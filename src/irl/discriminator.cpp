@@ -9,8 +9,8 @@
 #include <numeric>
 #include <random>
 
-#include "rkhs/base/error.hpp"
 #include "logistic.hpp"
+#include "rkhs/base/error.hpp"
 #include "rkhs/base/random.hpp"
 
 namespace rkhs::irl {
@@ -259,22 +259,9 @@ kernels::KernelExpansion NystromFeatureMap::Expansion(
 }
 
 // ---- logistic regression and f-MAX's objectives ----
-double LogisticObjective(const Eigen::Ref<const Eigen::MatrixXd>& X,
-                         const Eigen::Ref<const Eigen::VectorXd>& y,
-                         const Eigen::Ref<const Eigen::VectorXd>& offset,
-                         const Eigen::Ref<const Eigen::VectorXd>& l2,
-                         const Eigen::Ref<const Eigen::VectorXd>& theta, Eigen::VectorXd* gradient,
-                         Eigen::MatrixXd* hessian) {
-  return ClassObjective(std::nullopt, X, y, offset, l2, theta, gradient, hessian);
-}
-
-double ClassObjective(const std::optional<FDivergence>& divergence,
-                      const Eigen::Ref<const Eigen::MatrixXd>& X,
-                      const Eigen::Ref<const Eigen::VectorXd>& y,
-                      const Eigen::Ref<const Eigen::VectorXd>& offset,
-                      const Eigen::Ref<const Eigen::VectorXd>& l2,
-                      const Eigen::Ref<const Eigen::VectorXd>& theta, Eigen::VectorXd* gradient,
-                      Eigen::MatrixXd* hessian) {
+double ClassObjective(const ClassProblem& problem, const Eigen::Ref<const Eigen::VectorXd>& theta,
+                      Eigen::VectorXd* gradient, Eigen::MatrixXd* hessian) {
+  const auto& [X, y, offset, l2, divergence] = problem;
   const Eigen::VectorXd c = ClassWeights(y);
   const Eigen::VectorXd z = Margins(X, offset, theta);
   double J = 0.5 * (l2.array() * theta.array().square()).sum();
@@ -349,30 +336,13 @@ void MinimizeNewton(const NewtonObjective& f, Eigen::VectorXd* theta, double tol
   if (gradient_norm) *gradient_norm = g.lpNorm<Eigen::Infinity>();
 }
 
-Eigen::VectorXd FitLogistic(const Eigen::Ref<const Eigen::MatrixXd>& X,
-                            const Eigen::Ref<const Eigen::VectorXd>& y,
-                            const Eigen::Ref<const Eigen::VectorXd>& offset,
-                            const Eigen::Ref<const Eigen::VectorXd>& l2, double tolerance,
-                            int max_iterations, int* iterations, bool* converged,
-                            double* gradient_norm) {
-  return FitClassObjective(std::nullopt, X, y, offset, l2, tolerance, max_iterations, iterations,
-                           converged, gradient_norm);
-}
-
-Eigen::VectorXd FitClassObjective(const std::optional<FDivergence>& divergence,
-                                  const Eigen::Ref<const Eigen::MatrixXd>& X,
-                                  const Eigen::Ref<const Eigen::VectorXd>& y,
-                                  const Eigen::Ref<const Eigen::VectorXd>& offset,
-                                  const Eigen::Ref<const Eigen::VectorXd>& l2, double tolerance,
-                                  int max_iterations, int* iterations, bool* converged,
-                                  double* gradient_norm) {
-  Eigen::VectorXd theta = Eigen::VectorXd::Zero(X.cols());
-  MinimizeNewton(
-      [&](const Eigen::VectorXd& t, Eigen::VectorXd* g, Eigen::MatrixXd* H) {
-        return ClassObjective(divergence, X, y, offset, l2, t, g, H);
-      },
-      &theta, tolerance, max_iterations, /*halvings=*/60, /*require_sufficient_decrease=*/false,
-      iterations, converged, gradient_norm);
+Eigen::VectorXd FitClassObjective(const ClassProblem& problem, double tolerance, int max_iterations,
+                                  int* iterations, bool* converged, double* gradient_norm) {
+  Eigen::VectorXd theta = Eigen::VectorXd::Zero(problem.X.cols());
+  MinimizeNewton([&](const Eigen::VectorXd& t, Eigen::VectorXd* g,
+                     Eigen::MatrixXd* H) { return ClassObjective(problem, t, g, H); },
+                 &theta, tolerance, max_iterations, /*halvings=*/60,
+                 /*require_sufficient_decrease=*/false, iterations, converged, gradient_norm);
   return theta;
 }
 
@@ -467,13 +437,14 @@ Eigen::VectorXd FitDiscriminator(const Eigen::Ref<const Eigen::MatrixXd>& X,
     const Eigen::MatrixXd Xt = Rows(X, train);
     const Eigen::VectorXd yt = Entries(y, train), ot = Entries(offset, train);
     const Eigen::VectorXd th =
-        FitClassObjective(divergence, Xt, yt, ot, penalty(l2), options.tolerance,
+        FitClassObjective({Xt, yt, ot, penalty(l2), divergence}, options.tolerance,
                           options.max_iterations, nullptr, nullptr, nullptr);
     // The held-out objective without the penalty (the log-loss for the logistic loss).
     double loss = 0.0;
     if (divergence)
-      loss = ClassObjective(divergence, Rows(X, held), Entries(y, held), Entries(offset, held),
-                            Eigen::VectorXd::Zero(p), th, nullptr, nullptr);
+      loss = ClassObjective({Rows(X, held), Entries(y, held), Entries(offset, held),
+                             Eigen::VectorXd::Zero(p), divergence},
+                            th, nullptr, nullptr);
     else
       Score(Margins(Rows(X, held), Entries(offset, held), th), Entries(y, held), &loss, nullptr);
     rep.heldout_log_loss.push_back(loss);
@@ -485,7 +456,7 @@ Eigen::VectorXd FitDiscriminator(const Eigen::Ref<const Eigen::MatrixXd>& X,
   if (options.l2_points == 1) rep.l2 = options.l2_min;
   rep.heldout = best;
   const Eigen::VectorXd theta = FitClassObjective(
-      divergence, X, y, offset, penalty(rep.l2), options.tolerance, options.max_iterations,
+      {X, y, offset, penalty(rep.l2), divergence}, options.tolerance, options.max_iterations,
       &rep.iterations, &rep.converged, &rep.gradient_norm);
   Score(Margins(X, offset, theta), y, &rep.log_loss, &rep.accuracy, divergence);
   rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -541,9 +512,9 @@ KernelDiscriminator KernelDiscriminator::Fit(
                   std::to_string(X.cols()) + " weights here)");
     offset = X * *prior;
   }
-  Eigen::VectorXd theta = FitDiscriminator(
-      X, y, offset, options, base::StreamSeed(seed, base::Stream::kDiscriminator, 1),
-      &out.report_, divergence);
+  Eigen::VectorXd theta = FitDiscriminator(X, y, offset, options,
+                                           base::StreamSeed(seed, base::Stream::kDiscriminator, 1),
+                                           &out.report_, divergence);
   if (prior) theta += *prior;
   out.expansion_ = map.Expansion(theta.head(map.dim()));
   out.bias_ = theta(map.dim());

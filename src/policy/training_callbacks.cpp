@@ -79,35 +79,13 @@ void WriteMetricsCsv(const std::string& path, const std::vector<IterationSummary
 
 void TransferRecord(base::StateArchive& ar, IterationSummary& r) {
   rl::TransferRecord(ar, r);
-  ar.Field("record.step_size", r.step_size);
-  ar.Field("record.kl", r.kl);
-  ar.Field("record.policy_rkhs_norm", r.policy_rkhs_norm);
-  ar.Field("record.q_solver_iterations", r.q_solver_iterations);
-  ar.Field("record.q_relative_residual", r.q_relative_residual);
-  ar.Field("record.q_solver_converged", r.q_solver_converged);
-  ar.Field("record.episodes_finished", r.episodes_finished);
-  ar.Field("record.num_centers", r.num_centers);
-  ar.Field("record.samples", r.samples);
-  ar.Field("record.mean_reward", r.mean_reward);
-  ar.Field("record.policy_entropy", r.policy_entropy);
-  ar.Field("record.policy_rkhs_norm_bound", r.policy_rkhs_norm_bound);
-  ar.Field("record.compression_sup_error", r.compression_sup_error);
-  ar.Field("record.fit_samples", r.fit_samples);
-  ar.Field("record.q_rkhs_norm", r.q_rkhs_norm);
-  ar.Field("record.policy_rkhs_norm_exact", r.policy_rkhs_norm_exact);
-  ar.Field("record.q_seconds", r.q_seconds);
-  ar.Field("record.rollout_seconds", r.rollout_seconds);
-  ar.Field("record.eval_seconds", r.eval_seconds);
-  ar.Field("record.train_seconds", r.train_seconds);
-  ar.Field("record.q_check_bias", r.q_check_bias);
-  ar.Field("record.q_check_advantage_rmse", r.q_check_advantage_rmse);
-  ar.Field("record.q_check_advantage_scale", r.q_check_advantage_scale);
-  ar.Field("record.q_check_stderror", r.q_check_stderror);
-  ar.Field("record.span_miss_fraction", r.span_miss_fraction);
-  ar.Field("record.span_residual_mean", r.span_residual_mean);
-  ar.Field("record.atoms_replaced", r.atoms_replaced);
-  ar.Field("record.replacement_kl", r.replacement_kl);
-  ar.Field("record.action_counts", r.action_counts);
+  RKHS_ARCHIVE_MEMBERS(
+      ar, "record.", r, step_size, kl, policy_rkhs_norm, q_solver_iterations, q_relative_residual,
+      q_solver_converged, episodes_finished, num_centers, samples, mean_reward, policy_entropy,
+      policy_rkhs_norm_bound, compression_sup_error, fit_samples, q_rkhs_norm,
+      policy_rkhs_norm_exact, q_seconds, rollout_seconds, eval_seconds, train_seconds, q_check_bias,
+      q_check_advantage_rmse, q_check_advantage_scale, q_check_stderror, span_miss_fraction,
+      span_residual_mean, atoms_replaced, replacement_kl, action_counts);
 }
 
 }  // namespace rkhs::policy

@@ -53,11 +53,7 @@ std::string WallTimeRule::Reason() const {
 
 namespace rkhs::rl {
 void TransferRecord(base::StateArchive& ar, TrainingRecord& r) {
-  ar.Field("record.iteration", r.iteration);
-  ar.Field("record.env_steps", r.env_steps);
-  ar.Field("record.wall_seconds", r.wall_seconds);
-  ar.Field("record.mean_return", r.mean_return);
-  ar.Field("record.eval_return", r.eval_return);
-  ar.Field("record.eval_greedy_return", r.eval_greedy_return);
+  RKHS_ARCHIVE_MEMBERS(ar, "record.", r, iteration, env_steps, wall_seconds, mean_return,
+                       eval_return, eval_greedy_return);
 }
 }  // namespace rkhs::rl

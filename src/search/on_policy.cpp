@@ -281,11 +281,8 @@ SingleThreadedGemms::SingleThreadedGemms() : saved_(omp_get_max_threads()) {
 SingleThreadedGemms::~SingleThreadedGemms() { omp_set_num_threads(saved_); }
 
 void TransferActorCriticFields(base::StateArchive& ar, ActorCriticIteration& r) {
-  ar.Field("record.value_loss", r.value_loss);
-  ar.Field("record.entropy", r.entropy);
-  ar.Field("record.explained_variance", r.explained_variance);
-  ar.Field("record.episodes", r.episodes);
-  ar.Field("record.eval_seconds", r.eval_seconds);
+  RKHS_ARCHIVE_MEMBERS(ar, "record.", r, value_loss, entropy, explained_variance, episodes,
+                       eval_seconds);
 }
 
 }  // namespace rkhs::search

@@ -225,10 +225,7 @@ const base::ColumnTable<PpoClipIteration>& PpoClipMetricsTable() {
 void TransferRecord(base::StateArchive& ar, PpoClipIteration& r) {
   rl::TransferRecord(ar, r);
   TransferActorCriticFields(ar, r);
-  ar.Field("record.learning_rate", r.learning_rate);
-  ar.Field("record.policy_loss", r.policy_loss);
-  ar.Field("record.approx_kl", r.approx_kl);
-  ar.Field("record.clip_fraction", r.clip_fraction);
+  RKHS_ARCHIVE_MEMBERS(ar, "record.", r, learning_rate, policy_loss, approx_kl, clip_fraction);
 }
 
 std::string PpoClip::Summary::BriefReport() const {

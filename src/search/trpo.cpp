@@ -366,16 +366,9 @@ std::string Trpo::Summary::BriefReport() const {
 void TransferRecord(base::StateArchive& ar, TrpoIteration& r) {
   rl::TransferRecord(ar, r);
   TransferActorCriticFields(ar, r);
-  ar.Field("record.step_size", r.step_size);
-  ar.Field("record.kl", r.kl);
-  ar.Field("record.surrogate_loss", r.surrogate_loss);
-  ar.Field("record.surrogate_improvement", r.surrogate_improvement);
-  ar.Field("record.expected_improvement", r.expected_improvement);
-  ar.Field("record.step_fraction", r.step_fraction);
-  ar.Field("record.line_search_trials", r.line_search_trials);
-  ar.Field("record.step_accepted", r.step_accepted);
-  ar.Field("record.cg_iterations", r.cg_iterations);
-  ar.Field("record.cg_residual", r.cg_residual);
+  RKHS_ARCHIVE_MEMBERS(ar, "record.", r, step_size, kl, surrogate_loss, surrogate_improvement,
+                       expected_improvement, step_fraction, line_search_trials, step_accepted,
+                       cg_iterations, cg_residual);
 }
 
 Trpo::Summary Trpo::Train(const rl::Environment& environment) {

@@ -86,8 +86,8 @@ TEST(Discriminator, RecoversGaussianLogRatio4D) {
 
 // A warm-started fit (the ridge centred at a prior theta_0 on the same features) is the minimum of
 // J(theta) + 1/2 sum_j l2_j (theta_j - theta_0j)^2: at the returned theta the gradient of the
-// unpenalized objective (LogisticObjective with l2 = 0) equals -l2 (theta - theta_0), to the
-// Newton tolerance; with a very large ridge the fit stays at the prior, and without a prior (or
+// unpenalized objective (ClassObjective, logistic, with l2 = 0) equals -l2 (theta - theta_0), to
+// the Newton tolerance; with a very large ridge the fit stays at the prior, and without a prior (or
 // at prior 0) it is the ordinary fit.
 TEST(Discriminator, AWarmStartedFitMinimizesTheRidgeCentredAtThePrior) {
   const Eigen::VectorXd m0 = Eigen::VectorXd::Zero(2), m1 = Eigen::VectorXd::Constant(2, 0.8);
@@ -103,12 +103,13 @@ TEST(Discriminator, AWarmStartedFitMinimizesTheRidgeCentredAtThePrior) {
   o.l2_points = 1;
   o.l2_min = 1e-2;
   o.tolerance = 1e-12;
-  const KernelDiscriminator first = KernelDiscriminator::Fit(k, standardizer, E1, zeros, A1, zeros, o, 3);
+  const KernelDiscriminator first =
+      KernelDiscriminator::Fit(k, standardizer, E1, zeros, A1, zeros, o, 3);
   const NystromFeatureMap& map = first.feature_map();
   const Eigen::VectorXd& prior = first.theta();
   ASSERT_EQ(prior.size(), map.dim() + 1);
-  const KernelDiscriminator warm =
-      KernelDiscriminator::Fit(k, standardizer, E2, zeros, A2, zeros, o, 4, std::nullopt, &map, &prior);
+  const KernelDiscriminator warm = KernelDiscriminator::Fit(k, standardizer, E2, zeros, A2, zeros,
+                                                            o, 4, std::nullopt, &map, &prior);
   EXPECT_TRUE(warm.report().converged) << warm.report().BriefReport();
   // The design of the second fit: features of expert then agent states, and the bias column.
   Eigen::MatrixXd S(600, 2);
@@ -121,10 +122,9 @@ TEST(Discriminator, AWarmStartedFitMinimizesTheRidgeCentredAtThePrior) {
   Eigen::VectorXd l2 = Eigen::VectorXd::Constant(X.cols(), 1e-2);
   l2(map.dim()) = 0.0;  // the bias is not penalized
   Eigen::VectorXd g;
-  LogisticObjective(X, y, Eigen::VectorXd(), Eigen::VectorXd::Zero(X.cols()), warm.theta(), &g,
-                    nullptr);
-  const Eigen::VectorXd stationarity =
-      g + (l2.array() * (warm.theta() - prior).array()).matrix();
+  ClassObjective({X, y, Eigen::VectorXd(), Eigen::VectorXd::Zero(X.cols())}, warm.theta(), &g,
+                 nullptr);
+  const Eigen::VectorXd stationarity = g + (l2.array() * (warm.theta() - prior).array()).matrix();
   // Newton stops at |grad|_inf <= 1e-12 of the objective in delta; the same gradient here.
   EXPECT_LT(stationarity.cwiseAbs().maxCoeff(), 1e-9);
   // It differs from the fit centred at 0 on the same data and features (the check can fail).
@@ -133,13 +133,13 @@ TEST(Discriminator, AWarmStartedFitMinimizesTheRidgeCentredAtThePrior) {
   EXPECT_GT((cold.theta() - warm.theta()).cwiseAbs().maxCoeff(), 1e-3);
   // A prior of zeros is the cold fit (the same Newton path from the same start).
   const Eigen::VectorXd zero = Eigen::VectorXd::Zero(prior.size());
-  const KernelDiscriminator at_zero =
-      KernelDiscriminator::Fit(k, standardizer, E2, zeros, A2, zeros, o, 4, std::nullopt, &map, &zero);
+  const KernelDiscriminator at_zero = KernelDiscriminator::Fit(
+      k, standardizer, E2, zeros, A2, zeros, o, 4, std::nullopt, &map, &zero);
   EXPECT_LT((at_zero.theta() - cold.theta()).cwiseAbs().maxCoeff(), 1e-12);
   // A huge ridge keeps the weights at the prior (the bias alone moves).
   o.l2_min = o.l2_max = 1e8;
-  const KernelDiscriminator stiff =
-      KernelDiscriminator::Fit(k, standardizer, E2, zeros, A2, zeros, o, 4, std::nullopt, &map, &prior);
+  const KernelDiscriminator stiff = KernelDiscriminator::Fit(k, standardizer, E2, zeros, A2, zeros,
+                                                             o, 4, std::nullopt, &map, &prior);
   EXPECT_LT((stiff.theta().head(map.dim()) - prior.head(map.dim())).cwiseAbs().maxCoeff(), 1e-6);
   // A prior needs the features it was fitted on.
   EXPECT_THROW(KernelDiscriminator::Fit(k, standardizer, E2, zeros, A2, zeros, o, 4, std::nullopt,
@@ -164,15 +164,15 @@ TEST(Discriminator, ObjectiveGradientAndHessianMatchFiniteDifferences) {
   }
   Eigen::VectorXd g;
   Eigen::MatrixXd H;
-  LogisticObjective(X, y, o, l2, theta, &g, &H);
+  ClassObjective({X, y, o, l2}, theta, &g, &H);
   const double e = 1e-5;
   for (Eigen::Index k = 0; k < p; ++k) {
     Eigen::VectorXd tp = theta, tm = theta;
     tp(k) += e;
     tm(k) -= e;
     Eigen::VectorXd gp, gm;
-    const double fd = (LogisticObjective(X, y, o, l2, tp, &gp, nullptr) -
-                       LogisticObjective(X, y, o, l2, tm, &gm, nullptr)) /
+    const double fd = (ClassObjective({X, y, o, l2}, tp, &gp, nullptr) -
+                       ClassObjective({X, y, o, l2}, tm, &gm, nullptr)) /
                       (2 * e);
     // Central differences: truncation error ~ e^2 |J'''| ~ 1e-10, round-off ~ 1e-16 / e.
     EXPECT_NEAR(g(k), fd, 1e-8) << "gradient " << k;
@@ -195,16 +195,17 @@ TEST(Discriminator, NewtonReachesTheOptimum) {
   int it = 0;
   bool ok = false;
   double gn = 0;
-  const Eigen::VectorXd th = FitLogistic(X, y, Eigen::VectorXd(), l2, 1e-12, 50, &it, &ok, &gn);
+  const Eigen::VectorXd th =
+      FitClassObjective({X, y, Eigen::VectorXd(), l2}, 1e-12, 50, &it, &ok, &gn);
   EXPECT_TRUE(ok);
   EXPECT_LE(gn, 1e-12);
   EXPECT_LT(it, 15);  // quadratic convergence: a handful of steps
-  const double J = LogisticObjective(X, y, Eigen::VectorXd(), l2, th, nullptr, nullptr);
+  const double J = ClassObjective({X, y, Eigen::VectorXd(), l2}, th, nullptr, nullptr);
   for (int k = 0; k < 3; ++k)
     for (double s : {-1e-3, 1e-3}) {
       Eigen::VectorXd t = th;
       t(k) += s;
-      EXPECT_GT(LogisticObjective(X, y, Eigen::VectorXd(), l2, t, nullptr, nullptr), J);
+      EXPECT_GT(ClassObjective({X, y, Eigen::VectorXd(), l2}, t, nullptr, nullptr), J);
     }
   // Unit covariances: the exact log ratio is linear in x, so the linear model is well specified;
   // true ratio is -1.x + 1, so the slopes approach -1 (statistical error ~0.1 at n = 300).

@@ -89,7 +89,7 @@ TEST(FMax, TabularFitIsTheDensityRatioAndTheObjectiveTheDivergence) {
     bool ok = false;
     double gn = 0.0;
     const Eigen::VectorXd v =
-        FitClassObjective(f, X, y, Eigen::VectorXd(), l2, 1e-9, 100, &it, &ok, &gn);
+        FitClassObjective({X, y, Eigen::VectorXd(), l2, f}, 1e-9, 100, &it, &ok, &gn);
     EXPECT_TRUE(ok) << "gradient " << gn << " after " << it;
     double divergence = 0.0;
     for (int j = 0; j < K; ++j) {
@@ -97,12 +97,12 @@ TEST(FMax, TabularFitIsTheDensityRatioAndTheObjectiveTheDivergence) {
       EXPECT_NEAR(v(j), FOptimalV(f, std::log(u)), 1e-7) << "cell " << j;
       divergence += q * FGenerator(f, u);
     }
-    const double J = ClassObjective(f, X, y, Eigen::VectorXd(), l2, v, nullptr, nullptr);
+    const double J = ClassObjective({X, y, Eigen::VectorXd(), l2, f}, v, nullptr, nullptr);
     EXPECT_NEAR(-2.0 * J, divergence, 1e-10);
   }
   // The logistic loss on the same design: its logit is log(p / q) (the classes weigh 1/2 each).
   const Eigen::VectorXd h =
-      FitLogistic(X, y, Eigen::VectorXd(), l2, 1e-9, 100, nullptr, nullptr, nullptr);
+      FitClassObjective({X, y, Eigen::VectorXd(), l2}, 1e-9, 100, nullptr, nullptr, nullptr);
   for (int j = 0; j < K; ++j)
     EXPECT_NEAR(h(j), std::log((ne[j] / double(NE)) / (na[j] / double(NA))), 1e-7);
 }
@@ -232,7 +232,7 @@ TEST(GanGcl, LogisticGradientIsHalfTheImportanceWeightedCostGradient) {
   }
   for (int k = 0; k <= p; ++k) theta(k) = 0.3 * z(rng);
   Eigen::VectorXd g;
-  LogisticObjective(X, y, offset, Eigen::VectorXd::Zero(p + 1), theta, &g, nullptr);
+  ClassObjective({X, y, offset, Eigen::VectorXd::Zero(p + 1)}, theta, &g, nullptr);
   Eigen::VectorXd gcl = Eigen::VectorXd::Zero(p);
   for (int i = 0; i < ne + na; ++i) {
     const Eigen::VectorXd x = X.row(i).head(p).transpose();

@@ -93,3 +93,35 @@ class StateArchive {
 };
 
 }  // namespace rkhs::base
+
+// RKHS_ARCHIVE_MEMBERS(ar, "record.", r, iteration, env_steps) is
+//   ar.Field("record.iteration", r.iteration); ar.Field("record.env_steps", r.env_steps);
+// — a record's checkpoint fields written once, each key the prefix and the member's own name
+// (so a key cannot drift from its member). The trainers' TransferRecord functions use it.
+#define RKHS_ARCHIVE_MEMBERS(archive, prefix, object, ...)    \
+  do {                                                        \
+    ::rkhs::base::StateArchive& rkhs_archive_ = (archive);    \
+    auto& rkhs_archive_object_ = (object);                    \
+    const std::string rkhs_archive_prefix_(prefix);           \
+    RKHS_ARCHIVE_FOR_EACH_(RKHS_ARCHIVE_MEMBER_, __VA_ARGS__) \
+  } while (false)
+
+#define RKHS_ARCHIVE_MEMBER_(m) \
+  rkhs_archive_.Field(rkhs_archive_prefix_ + #m, rkhs_archive_object_.m);
+// A for-each over the variadic arguments (C++20 __VA_OPT__; up to 256 of them).
+#define RKHS_ARCHIVE_PARENS_ ()
+#define RKHS_ARCHIVE_EXPAND_(...) \
+  RKHS_ARCHIVE_EXPAND3_(          \
+      RKHS_ARCHIVE_EXPAND3_(RKHS_ARCHIVE_EXPAND3_(RKHS_ARCHIVE_EXPAND3_(__VA_ARGS__))))
+#define RKHS_ARCHIVE_EXPAND3_(...) \
+  RKHS_ARCHIVE_EXPAND2_(           \
+      RKHS_ARCHIVE_EXPAND2_(RKHS_ARCHIVE_EXPAND2_(RKHS_ARCHIVE_EXPAND2_(__VA_ARGS__))))
+#define RKHS_ARCHIVE_EXPAND2_(...) \
+  RKHS_ARCHIVE_EXPAND1_(           \
+      RKHS_ARCHIVE_EXPAND1_(RKHS_ARCHIVE_EXPAND1_(RKHS_ARCHIVE_EXPAND1_(__VA_ARGS__))))
+#define RKHS_ARCHIVE_EXPAND1_(...) __VA_ARGS__
+#define RKHS_ARCHIVE_FOR_EACH_(macro, ...) \
+  __VA_OPT__(RKHS_ARCHIVE_EXPAND_(RKHS_ARCHIVE_FOR_EACH_HELPER_(macro, __VA_ARGS__)))
+#define RKHS_ARCHIVE_FOR_EACH_HELPER_(macro, a1, ...) \
+  macro(a1) __VA_OPT__(RKHS_ARCHIVE_FOR_EACH_AGAIN_ RKHS_ARCHIVE_PARENS_(macro, __VA_ARGS__))
+#define RKHS_ARCHIVE_FOR_EACH_AGAIN_() RKHS_ARCHIVE_FOR_EACH_HELPER_

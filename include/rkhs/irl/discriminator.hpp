@@ -103,23 +103,19 @@ class NystromFeatureMap {
   Eigen::MatrixXd projection_;  // m x p: U Lambda^{-1/2}
 };
 
-/// Class-weighted logistic objective J(theta) (file comment) with its gradient and Hessian
-/// (either may be null). X is n x p, y in {0, 1} (1 = expert), offset n (or empty), l2 p.
-double LogisticObjective(const Eigen::Ref<const Eigen::MatrixXd>& X,
-                         const Eigen::Ref<const Eigen::VectorXd>& y,
-                         const Eigen::Ref<const Eigen::VectorXd>& offset,
-                         const Eigen::Ref<const Eigen::VectorXd>& l2,
-                         const Eigen::Ref<const Eigen::VectorXd>& theta, Eigen::VectorXd* gradient,
-                         Eigen::MatrixXd* hessian);
-/// The class-weighted objective of a loss: the logistic J (divergence empty) or f-MAX's J_f (file
-/// comment); arguments as LogisticObjective's.
-double ClassObjective(const std::optional<FDivergence>& divergence,
-                      const Eigen::Ref<const Eigen::MatrixXd>& X,
-                      const Eigen::Ref<const Eigen::VectorXd>& y,
-                      const Eigen::Ref<const Eigen::VectorXd>& offset,
-                      const Eigen::Ref<const Eigen::VectorXd>& l2,
-                      const Eigen::Ref<const Eigen::VectorXd>& theta, Eigen::VectorXd* gradient,
-                      Eigen::MatrixXd* hessian);
+/// A two-class problem (file comment): X is n x p, y in {0, 1} (1 = expert), offset n (or
+/// empty), l2 p; the loss is the class-weighted logistic J (divergence empty) or f-MAX's J_f.
+/// Views of the caller's arrays, which must outlive it.
+struct ClassProblem {
+  Eigen::Ref<const Eigen::MatrixXd> X;
+  Eigen::Ref<const Eigen::VectorXd> y;
+  Eigen::Ref<const Eigen::VectorXd> offset;
+  Eigen::Ref<const Eigen::VectorXd> l2;
+  std::optional<FDivergence> divergence = std::nullopt;
+};
+/// The problem's objective at theta with its gradient and Hessian (either may be null).
+double ClassObjective(const ClassProblem& problem, const Eigen::Ref<const Eigen::VectorXd>& theta,
+                      Eigen::VectorXd* gradient, Eigen::MatrixXd* hessian);
 
 struct DiscriminatorOptions {
   /// Landmarks in total, half drawn uniformly from each sample set (all if fewer). Default 300.
@@ -176,21 +172,10 @@ void MinimizeNewton(const NewtonObjective& f, Eigen::VectorXd* theta, double tol
                     int max_iterations, int halvings, bool require_sufficient_decrease,
                     int* iterations, bool* converged, double* gradient_norm);
 
-/// Newton on J (file comment) from theta = 0; reports iterations, convergence, gradient norm.
-Eigen::VectorXd FitLogistic(const Eigen::Ref<const Eigen::MatrixXd>& X,
-                            const Eigen::Ref<const Eigen::VectorXd>& y,
-                            const Eigen::Ref<const Eigen::VectorXd>& offset,
-                            const Eigen::Ref<const Eigen::VectorXd>& l2, double tolerance,
-                            int max_iterations, int* iterations, bool* converged,
-                            double* gradient_norm);
-/// The same Newton iteration on ClassObjective(divergence, ...).
-Eigen::VectorXd FitClassObjective(const std::optional<FDivergence>& divergence,
-                                  const Eigen::Ref<const Eigen::MatrixXd>& X,
-                                  const Eigen::Ref<const Eigen::VectorXd>& y,
-                                  const Eigen::Ref<const Eigen::VectorXd>& offset,
-                                  const Eigen::Ref<const Eigen::VectorXd>& l2, double tolerance,
-                                  int max_iterations, int* iterations, bool* converged,
-                                  double* gradient_norm);
+/// Newton on the problem's objective from theta = 0 (MinimizeNewton); reports iterations,
+/// convergence and the final gradient's sup norm.
+Eigen::VectorXd FitClassObjective(const ClassProblem& problem, double tolerance, int max_iterations,
+                                  int* iterations, bool* converged, double* gradient_norm);
 
 /// The full fit: l2 by the held-out objective on a split seeded by `seed`, then a refit on all
 /// rows. X's last column must be the constant 1 (the bias, not penalized). Returns theta (p).
