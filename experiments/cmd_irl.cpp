@@ -230,13 +230,10 @@ struct OccupancyArgs {
   throw Error(flag + why.substr(key.size()));
 }
 
-// --case PATH of `irl tabular | converge | geometry`; `with_expert`: the command needs the case's
-// expert_occupancy (LoadCaseWithExpert).
-void AddCaseFlag(CLI::App* app, std::string& path, bool with_expert) {
-  app->add_option("--case", path,
-                  with_expert ? "tabular MDP JSON with expert_occupancy"
-                              : "tabular MDP JSON (docs/interfaces.md)")
-      ->required();
+// --case PATH of `irl tabular` (converge and geometry take --case or --gridworld:
+// CaseOrGridworld).
+void AddCaseFlag(CLI::App* app, std::string& path) {
+  app->add_option("--case", path, "tabular MDP JSON (docs/interfaces.md)")->required();
 }
 
 // The case file of `rkhs irl COMMAND`, refused when it has no expert_occupancy.
@@ -261,6 +258,42 @@ tabular::TabularMdp ScaleGridworld(int width, int height, double gamma, double s
   tabular::TabularMdp grid = tabular::Gridworld(g);
   grid.initial.setConstant(1.0 / grid.num_states);
   return irl::WithSoftOptimalExpert(grid, dual);
+}
+
+// --gridworld WIDTHxHEIGHT: the two positive sizes.
+std::pair<int, int> ParseGridSize(const std::string& text) {
+  const std::size_t x = text.find('x');
+  int w = 0, h = 0;
+  try {
+    if (x == std::string::npos) throw std::invalid_argument("no x");
+    std::size_t used = 0;
+    w = std::stoi(text.substr(0, x), &used);
+    if (used != x) throw std::invalid_argument("width");
+    h = std::stoi(text.substr(x + 1), &used);
+    if (used != text.size() - x - 1) throw std::invalid_argument("height");
+  } catch (const std::exception&) {
+    throw Error("--gridworld = " + text + ": must be WIDTHxHEIGHT, e.g. 316x316");
+  }
+  if (w < 1 || h < 1) throw Error("--gridworld = " + text + ": both sizes must be >= 1");
+  return {w, h};
+}
+
+// The case of `irl converge` and `irl geometry`: exactly one of --case PATH (with its
+// expert_occupancy) and --gridworld WIDTHxHEIGHT (ScaleGridworld, its expert solved with `dual`).
+tabular::TabularMdp CaseOrGridworld(const std::string& case_path, const std::string& gridworld,
+                                    const std::string& command, const irl::DualOptions& dual) {
+  if (case_path.empty() == gridworld.empty())
+    throw Error("rkhs irl " + command + ": give exactly one of --case and --gridworld");
+  if (gridworld.empty()) return LoadCaseWithExpert(case_path, command);
+  const auto [w, h] = ParseGridSize(gridworld);
+  return ScaleGridworld(w, h, 0.95, 0.1, dual);
+}
+
+// --gridworld of `irl converge` and `irl geometry`.
+void AddGridworldFlag(CLI::App* app, std::string& gridworld) {
+  app->add_option("--gridworld", gridworld,
+                  "WIDTHxHEIGHT: instead of --case, the gridworld of `rkhs irl scale` (gamma 0.95, "
+                  "slip 0.1, mu0 uniform, expert soft-optimal for the goal reward, theta = 0)");
 }
 
 // G* by the dense Newton solve (small cases) or the matrix-free Newton-CG one (any size), with
@@ -359,36 +392,10 @@ struct ConvergeArgs {
   double polish_gradient = irl::DualNewtonCgOptions{}.polish_gradient;
 };
 
-// --gridworld WIDTHxHEIGHT: the two positive sizes.
-std::pair<int, int> ParseGridSize(const std::string& text) {
-  const std::size_t x = text.find('x');
-  int w = 0, h = 0;
-  try {
-    if (x == std::string::npos) throw std::invalid_argument("no x");
-    std::size_t used = 0;
-    w = std::stoi(text.substr(0, x), &used);
-    if (used != x) throw std::invalid_argument("width");
-    h = std::stoi(text.substr(x + 1), &used);
-    if (used != text.size() - x - 1) throw std::invalid_argument("height");
-  } catch (const std::exception&) {
-    throw Error("--gridworld = " + text + ": must be WIDTHxHEIGHT, e.g. 316x316");
-  }
-  if (w < 1 || h < 1) throw Error("--gridworld = " + text + ": both sizes must be >= 1");
-  return {w, h};
-}
-
 void RunConverge(const ConvergeArgs& args) {
-  if (args.case_path.empty() == args.gridworld.empty())
-    throw Error("rkhs irl converge: give exactly one of --case and --gridworld");
   const irl::DualOptions dual = args.occupancy.Apply(args.soft.Apply({}));
   if (std::string why; !dual.IsValid(&why)) ThrowAsFlag(why);
-  tabular::TabularMdp mdp;
-  if (args.gridworld.empty()) {
-    mdp = LoadCaseWithExpert(args.case_path, "converge");
-  } else {
-    const auto [w, h] = ParseGridSize(args.gridworld);
-    mdp = ScaleGridworld(w, h, 0.95, 0.1, dual);
-  }
+  const tabular::TabularMdp mdp = CaseOrGridworld(args.case_path, args.gridworld, "converge", dual);
   irl::RewardUpdateOptions o;
   o.rule = base::ParseEnum<irl::UpdateRule>(args.update, "--update");
   o.iterations = args.iterations;
@@ -475,20 +482,47 @@ void RunConverge(const ConvergeArgs& args) {
 // ---- irl geometry
 struct GeometryArgs {
   std::string case_path, theta;
+  std::string gridworld;       // WIDTHxHEIGHT: the `irl scale` gridworld instead of --case
+  std::string method = "dense";  // dense | lanczos
+  bool timing = false;           // --timing: print wall times
   int quadrature_order = irl::GeometryOptions{}.quadrature_order;
+  int lanczos_steps = irl::LanczosOptions{}.max_steps;
+  double lanczos_tolerance = irl::LanczosOptions{}.tolerance;
+  double product_tolerance = irl::GeometryOptions{}.product_tolerance;
   SoftArgs soft;
+  OccupancyArgs occupancy{"umfpack"};
 };
 
 void RunGeometry(const GeometryArgs& args) {
-  const tabular::TabularMdp mdp = LoadCaseWithExpert(args.case_path, "geometry");
   irl::GeometryOptions o;
   o.quadrature_order = args.quadrature_order;
-  o.dual = args.soft.Apply(o.dual);
+  o.method = base::ParseEnum<irl::GeometryMethod>(args.method, "--method");
+  o.lanczos.max_steps = args.lanczos_steps;
+  o.lanczos.tolerance = args.lanczos_tolerance;
+  o.product_tolerance = args.product_tolerance;
+  o.dual = args.occupancy.Apply(args.soft.Apply(o.dual));
   std::string why;
-  if (!o.IsValid(&why)) throw Error("--quadrature-order" + why.substr(why.find(' ')));
+  if (!o.IsValid(&why)) {
+    // The schema names its key; on this command line it is a flag.
+    for (const auto& [key, flag] : {std::pair<std::string, std::string>{"quadrature_order",
+                                                                        "--quadrature-order"},
+                                    {"lanczos.max_steps", "--lanczos-steps"},
+                                    {"lanczos.tolerance", "--lanczos-tolerance"},
+                                    {"product_tolerance", "--product-tolerance"}})
+      if (why.rfind(key + " ", 0) == 0) throw Error(flag + why.substr(key.size()));
+    if (why.rfind("dual.", 0) == 0) ThrowAsFlag(why.substr(5));
+    throw Error(why);
+  }
+  const tabular::TabularMdp mdp =
+      CaseOrGridworld(args.case_path, args.gridworld, "geometry", o.dual);
   const Eigen::VectorXd theta =
       args.theta.empty() ? mdp.theta : ReadThetaFile(args.theta, mdp.feature_dim(), "--theta");
-  const irl::DualNewtonReport newton = irl::MinimizeDualNewton(mdp, theta);
+  // theta*: the dense Newton solve, or with lanczos the matrix-free Newton-CG (factorization-free
+  // with --occupancy anderson), as `irl converge --g-star newton-cg`.
+  const bool lanczos = o.method == irl::GeometryMethod::kLanczos;
+  const GStar g_star = FindGStar(mdp, theta, lanczos ? "newton-cg" : "newton", "--method",
+                                 args.soft, &args.occupancy);
+  const irl::DualNewtonReport& newton = g_star.report;
   if (!newton.converged()) throw Error("theta* not found: " + newton.BriefReport());
   const irl::GeometryReport g = irl::AnalyzeGeometry(mdp, theta, newton.theta, o);
   json j = json::object();
@@ -510,6 +544,26 @@ void RunGeometry(const GeometryArgs& args) {
   j["next_theta_vanilla"] = Vector(g.next_theta_vanilla);
   j["subspace_dimension"] = g.subspace_dimension;
   j["quadrature_order"] = o.quadrature_order;
+  j["method"] = std::string(base::EnumName(o.method));
+  if (lanczos) {
+    j["converged"] = g.converged();
+    j["lanczos_steps"] = {{"hbar", g.hbar_lanczos.steps},
+                          {"preconditioned", g.preconditioned_lanczos.steps},
+                          {"changing_norm", g.change_lanczos.steps}};
+    // The extreme Ritz values' residual estimates |beta_k e_k^T y| (lowest, highest).
+    json residuals = json::object();
+    for (const auto& [name, l] :
+         {std::pair<const char*, const irl::LanczosReport*>{"hbar", &g.hbar_lanczos},
+          {"preconditioned", &g.preconditioned_lanczos},
+          {"changing_norm", &g.change_lanczos}})
+      residuals[name] = {l->residuals(0), l->residuals(l->residuals.size() - 1)};
+    j["lanczos_residuals"] = residuals;
+    j["hessian_products"] = g.hessian_products;
+    j["product_sweeps"] = g.product_sweeps;
+    j["cg_iterations"] = g.cg_iterations;
+    j["theta_star_solve"] = GStarJson(g_star, args.timing);
+  }
+  if (args.timing) j["seconds"] = g.seconds;
   std::cout << Dump(j) << "\n";
 }
 
@@ -699,7 +753,7 @@ void Install(CLI::App& app) {
       "Soft values (entropy weight 1), the soft-optimal policy of r = theta . psi, its "
       "normalized discounted occupancy, and with expert_occupancy the dual G(theta) and its "
       "gradient. Prints {\"V\", \"Q\", \"policy\", \"occupancy\", \"dual\", \"gradient\"}.");
-  AddCaseFlag(t, ta->case_path, false);
+  AddCaseFlag(t, ta->case_path);
   ta->soft.Add(t);
 
   const auto [cv, c] = AddCommand(
@@ -718,9 +772,7 @@ void Install(CLI::App& app) {
       "\"step_search\".");
   cv->footer(kThetaFileHelp);
   cv->add_option("--case", c->case_path, "tabular MDP JSON with expert_occupancy");
-  cv->add_option("--gridworld", c->gridworld,
-                 "WIDTHxHEIGHT: instead of --case, the gridworld of `rkhs irl scale` (gamma 0.95, "
-                 "slip 0.1, mu0 uniform, expert soft-optimal for the goal reward, theta = 0)");
+  AddGridworldFlag(cv, c->gridworld);
   cv->add_option("--g-star", c->g_star,
                  "G* solver: newton (dense), newton-cg (matrix-free, any size) or auto (dense up "
                  "to 2000 state-action pairs)")
@@ -759,11 +811,29 @@ void Install(CLI::App& app) {
       "sqrt(lambda_max(H_i^-1 H_{i+1})) of Corollary C.3 for the functional step at "
       "epsilon_star; integrals by Gauss-Legendre quadrature.");
   ge->footer(kThetaFileHelp);
-  AddCaseFlag(ge, g->case_path, true);
+  ge->add_option("--case", g->case_path, "tabular MDP JSON with expert_occupancy");
+  AddGridworldFlag(ge, g->gridworld);
   ge->add_option("--theta", g->theta, "THETA FILE (default: the case's theta)");
   ge->add_option("--quadrature-order", g->quadrature_order,
                  "Gauss-Legendre nodes of H and Hbar (default 32)");
+  ge->add_option("--method", g->method,
+                 "dense (d x d matrices, theta* by dense Newton; S A <= 20000) or lanczos "
+                 "(Hessian- and FIM-vector products, theta* by Newton-CG; any size)")
+      ->capture_default_str();
+  ge->add_option("--lanczos-steps", g->lanczos_steps, "lanczos: steps cap of each eigenproblem")
+      ->capture_default_str();
+  ge->add_option("--lanczos-tolerance", g->lanczos_tolerance,
+                 "lanczos: the extreme Ritz values' relative residual bound")
+      ->capture_default_str();
+  ge->add_option("--product-tolerance", g->product_tolerance,
+                 "lanczos with --occupancy anderson: the Hessian products' solves' relative bound")
+      ->capture_default_str();
+  ge->add_flag("--timing", g->timing,
+               "also print wall times: seconds (the geometry) and theta_star_solve.seconds");
   g->soft.Add(ge);
+  g->occupancy.Add(ge,
+                   "occupancy solves: umfpack, or anderson (sweeps; with --method lanczos also "
+                   "the Hessian products and theta*'s Newton-CG: no factorization)");
 
   const auto [ca, k] = AddCommand(
       irl, "case", RunCase,

@@ -54,7 +54,7 @@ rkhs_add_module(tabular
   PRIVATE_LIBS nlohmann_json::nlohmann_json UMFPACK::UMFPACK)
 
 rkhs_add_module(irl
-  SOURCES irl/features.cpp irl/dual.cpp irl/geometry.cpp irl/dual_newton.cpp
+  SOURCES irl/features.cpp irl/dual.cpp irl/geometry.cpp irl/dual_newton.cpp irl/lanczos.cpp
           irl/reward_update.cpp irl/expert.cpp irl/discriminator.cpp irl/continuous_irl.cpp
           irl/demonstrations.cpp)
 

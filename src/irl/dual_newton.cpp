@@ -10,6 +10,7 @@
 #include "rkhs/base/error.hpp"
 #include "rkhs/irl/features.hpp"
 #include "rkhs/irl/geometry.hpp"
+#include "rkhs/irl/lanczos.hpp"
 
 namespace rkhs::irl {
 
@@ -263,40 +264,18 @@ DualNewtonCgReport MinimizeDualNewtonCg(const tabular::TabularMdp& mdp,
   auto solve = [&](const DualEvaluation& e) {
     // Jacobi-like preconditioner: the diagonal of Psi^T diag(rho_pi + rho_hat / beta) Psi.
     const Eigen::MatrixXd weight = e.occupancy + e.target_occupancy / mdp.beta;
-    Eigen::VectorXd diag;
-    if (mdp.one_hot_features()) {
-      diag = FlattenStateAction(weight);
-    } else {
-      diag = (mdp.features.array().square().colwise() * FlattenStateAction(weight).array())
-                 .colwise()
-                 .sum()
-                 .transpose();
-    }
+    Eigen::VectorXd diag = FeatureDiagonal(mdp, weight);
     // Pairs no occupancy reaches carry no curvature (null directions): a floor keeps D^{-1} finite.
     const double floor = 1e-12 * std::max(diag.maxCoeff(), 1e-300);
     diag = diag.cwiseMax(floor);
     const Eigen::VectorXd& g = e.gradient;
     const double eta = std::min(0.5, std::sqrt(g.lpNorm<Eigen::Infinity>()));
-    const double target = eta * g.norm();
-    Eigen::VectorXd p = Eigen::VectorXd::Zero(g.size());
-    Eigen::VectorXd res = g;
-    Eigen::VectorXd z = res.cwiseQuotient(diag);
-    Eigen::VectorXd dir = z;
-    double rz = res.dot(z);
-    for (int k = 0; k < options.max_cg_iterations; ++k) {
-      const Eigen::VectorXd hd = product(e, dir);
-      ++r.cg_iterations;
-      const double curvature = dir.dot(hd);
-      if (!(curvature > 0.0)) break;  // round-off at the null directions: keep p
-      const double alpha = rz / curvature;
-      p += alpha * dir;
-      res -= alpha * hd;
-      if (res.norm() <= target) break;
-      z = res.cwiseQuotient(diag);
-      const double rz_next = res.dot(z);
-      dir = z + (rz_next / rz) * dir;
-      rz = rz_next;
-    }
+    // Round-off at the null directions can end CG by a non-positive curvature: p is kept.
+    const PcgResult cg = PreconditionedConjugateGradient(
+        [&](const Eigen::VectorXd& dir) { return product(e, dir); }, diag, g, eta * g.norm(),
+        options.max_cg_iterations, Eigen::MatrixXd(g.size(), 0));
+    r.cg_iterations += cg.products;
+    Eigen::VectorXd p = cg.x;
     // No CG progress at all: the preconditioned gradient (a descent direction).
     if (p.isZero(0.0)) p = g.cwiseQuotient(diag);
     return p;

@@ -57,6 +57,14 @@ Eigen::VectorXd FeatureExpectation(const tabular::TabularMdp& mdp,
   return mdp.features.transpose() * flat;
 }
 
+Eigen::VectorXd FeatureDiagonal(const tabular::TabularMdp& mdp,
+                                const Eigen::Ref<const Eigen::MatrixXd>& w) {
+  RKHS_CHECK(w.rows() == mdp.num_states && w.cols() == mdp.num_actions, "w shape");
+  const Eigen::VectorXd flat = FlattenStateAction(w);
+  if (mdp.one_hot_features()) return flat;
+  return (mdp.features.array().square().colwise() * flat.array()).colwise().sum().transpose();
+}
+
 Eigen::VectorXd ProjectOntoFeatures(const tabular::TabularMdp& mdp,
                                     const Eigen::Ref<const Eigen::MatrixXd>& f) {
   const Eigen::VectorXd flat = FlattenStateAction(f);
@@ -74,6 +82,23 @@ Eigen::VectorXd ProjectOntoFeatures(const tabular::TabularMdp& mdp,
   return cod.solve(flat - c * ones);
 }
 
+namespace {
+
+// General features: the right singular vectors of the column-centred Psi (Psi v is constant iff
+// the centred Psi maps v to 0) and its numerical rank.
+Eigen::MatrixXd CentredRightSingularVectors(const tabular::TabularMdp& mdp, Eigen::Index* rank) {
+  const Eigen::MatrixXd& psi = mdp.features;
+  const Eigen::MatrixXd centred = psi.rowwise() - psi.colwise().mean();
+  Eigen::BDCSVD<Eigen::MatrixXd> svd(centred, Eigen::ComputeFullV);
+  const Eigen::VectorXd& sv = svd.singularValues();
+  const double cut = sv.size() > 0 ? sv(0) * 1e-10 * static_cast<double>(std::max(psi.rows(), psi.cols())) : 0.0;
+  *rank = 0;
+  while (*rank < sv.size() && sv(*rank) > cut) ++*rank;
+  return svd.matrixV();
+}
+
+}  // namespace
+
 Eigen::MatrixXd IdentifiableSubspace(const tabular::TabularMdp& mdp) {
   const Eigen::MatrixXd psi = FeatureMatrix(mdp);
   if (mdp.one_hot_features()) {
@@ -87,15 +112,21 @@ Eigen::MatrixXd IdentifiableSubspace(const tabular::TabularMdp& mdp) {
     const Eigen::MatrixXd h = Eigen::MatrixXd::Identity(n, n) - 2.0 * v * v.transpose();
     return h.rightCols(n - 1);
   }
-  // Psi v is constant iff the column-centred Psi maps v to 0: U spans the row space of the
-  // centred Psi (its right singular vectors with non-negligible singular values).
-  const Eigen::MatrixXd centred = psi.rowwise() - psi.colwise().mean();
-  Eigen::BDCSVD<Eigen::MatrixXd> svd(centred, Eigen::ComputeFullV);
-  const Eigen::VectorXd& sv = svd.singularValues();
-  const double cut = sv.size() > 0 ? sv(0) * 1e-10 * static_cast<double>(std::max(psi.rows(), psi.cols())) : 0.0;
+  // U spans the row space of the centred Psi (its right singular vectors with non-negligible
+  // singular values).
   Eigen::Index rank = 0;
-  while (rank < sv.size() && sv(rank) > cut) ++rank;
-  return svd.matrixV().leftCols(rank);
+  const Eigen::MatrixXd v = CentredRightSingularVectors(mdp, &rank);
+  return v.leftCols(rank);
+}
+
+Eigen::MatrixXd NullDirections(const tabular::TabularMdp& mdp) {
+  if (mdp.one_hot_features()) {
+    const Eigen::Index n = mdp.feature_dim();
+    return Eigen::MatrixXd::Constant(n, 1, 1.0 / std::sqrt(static_cast<double>(n)));
+  }
+  Eigen::Index rank = 0;
+  const Eigen::MatrixXd v = CentredRightSingularVectors(mdp, &rank);
+  return v.rightCols(v.cols() - rank);
 }
 
 }  // namespace rkhs::irl

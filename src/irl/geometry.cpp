@@ -4,14 +4,20 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <functional>
 #include <limits>
+#include <memory>
 #include <numbers>
 #include <string>
+#include <vector>
 
 #include "rkhs/base/error.hpp"
 #include "rkhs/base/memory.hpp"
+#include "rkhs/irl/dual_newton.hpp"
 #include "rkhs/irl/features.hpp"
+#include "rkhs/tabular/occupancy_solver.hpp"
 
 namespace rkhs::irl {
 namespace {
@@ -93,10 +99,12 @@ Eigen::MatrixXd FisherInformation(const tabular::TabularMdp& mdp,
   return psi.transpose() * p.asDiagonal() * psi - mean * mean.transpose();
 }
 
-Eigen::MatrixXd IntegralFim(const tabular::TabularMdp& mdp,
-                            const Eigen::Ref<const Eigen::MatrixXd>& from,
-                            const Eigen::Ref<const Eigen::MatrixXd>& to, int order) {
-  const Quadrature q = GaussLegendre(order);
+namespace {
+
+// The e-geodesic's normalized occupancies rho_tau ∝ from^{1-tau} to^tau at the nodes.
+std::vector<Eigen::MatrixXd> GeodesicOccupancies(const Eigen::Ref<const Eigen::MatrixXd>& from,
+                                                 const Eigen::Ref<const Eigen::MatrixXd>& to,
+                                                 const Quadrature& q) {
   const Eigen::Index ns = from.rows(), na = from.cols();
   Eigen::MatrixXd log_from = Eigen::MatrixXd::Zero(ns, na), log_to = log_from;
   Eigen::MatrixXd support = Eigen::MatrixXd::Zero(ns, na);
@@ -113,8 +121,7 @@ Eigen::MatrixXd IntegralFim(const tabular::TabularMdp& mdp,
       log_to(s, a) = std::log(to(s, a));
     }
   }
-  const Eigen::Index d = mdp.feature_dim();
-  Eigen::MatrixXd h = Eigen::MatrixXd::Zero(d, d);
+  std::vector<Eigen::MatrixXd> rhos;
   for (Eigen::Index k = 0; k < q.nodes.size(); ++k) {
     const double tau = q.nodes(k);
     Eigen::MatrixXd l = (1.0 - tau) * log_from + tau * log_to;
@@ -124,8 +131,22 @@ Eigen::MatrixXd IntegralFim(const tabular::TabularMdp& mdp,
         if (support(s, a) > 0.0) m = std::max(m, l(s, a));
     Eigen::MatrixXd rho = ((l.array() - m).exp() * support.array()).matrix();
     rho /= rho.sum();
-    h += q.weights(k) * FisherInformation(mdp, rho);
+    rhos.push_back(std::move(rho));
   }
+  return rhos;
+}
+
+}  // namespace
+
+Eigen::MatrixXd IntegralFim(const tabular::TabularMdp& mdp,
+                            const Eigen::Ref<const Eigen::MatrixXd>& from,
+                            const Eigen::Ref<const Eigen::MatrixXd>& to, int order) {
+  const Quadrature q = GaussLegendre(order);
+  const std::vector<Eigen::MatrixXd> rhos = GeodesicOccupancies(from, to, q);
+  const Eigen::Index d = mdp.feature_dim();
+  Eigen::MatrixXd h = Eigen::MatrixXd::Zero(d, d);
+  for (Eigen::Index k = 0; k < q.nodes.size(); ++k)
+    h += q.weights(k) * FisherInformation(mdp, rhos[static_cast<std::size_t>(k)]);
   return h;
 }
 
@@ -251,6 +272,19 @@ const base::OptionSchema<GeometryOptions>& GeometryOptions::Schema() {
           .Add("quadrature_order", &O::quadrature_order,
                "Gauss-Legendre nodes for the integral FIM H and the integral Hessian Hbar",
                base::InRange(1, 200))
+          .Add("method", &O::method,
+               "eigenvalues: dense (d x d matrices, S A <= 20000) or lanczos (Hessian- and "
+               "FIM-vector products, any size)")
+          .Nest("lanczos", &O::lanczos, LanczosOptions::Schema())
+          .Add("product_tolerance", &O::product_tolerance,
+               "lanczos with dual.occupancy.method anderson: the Hessian products' solves' "
+               "relative bound",
+               base::InRange(1e-15, 1e-2))
+          .Add("cg_tolerance", &O::cg_tolerance,
+               "lanczos: the H^-1 solves' conjugate gradients stop at |residual| <= this |rhs|",
+               base::InRange(1e-15, 1e-2))
+          .Add("max_cg_iterations", &O::max_cg_iterations,
+               "lanczos: the H^-1 solves' iterations cap", base::InRange(1, 10000000))
           .Nest("dual", &O::dual, DualOptions::Schema());
   return schema;
 }
@@ -274,6 +308,126 @@ Eigen::VectorXd FunctionalDirection(const tabular::TabularMdp& mdp, const DualEv
   return e.theta - mdp.beta * ProjectOntoFeatures(mdp, log_ratio);
 }
 
+bool GeometryReport::converged() const {
+  if (method == GeometryMethod::kDense) return true;
+  return hbar_lanczos.converged() && preconditioned_lanczos.converged() &&
+         change_lanczos.converged();
+}
+
+namespace {
+
+// H = sum_q w_q Psi^T (diag(rho_q) - rho_q rho_q^T) Psi by its products (the e-geodesic's
+// occupancies rho_q at the nodes), and its diagonal.
+struct IntegralFimProducts {
+  const tabular::TabularMdp& mdp;
+  Quadrature q;
+  std::vector<Eigen::MatrixXd> rhos;
+  IntegralFimProducts(const tabular::TabularMdp& m, const Eigen::Ref<const Eigen::MatrixXd>& from,
+                      const Eigen::Ref<const Eigen::MatrixXd>& to, int order)
+      : mdp(m), q(GaussLegendre(order)), rhos(GeodesicOccupancies(from, to, q)) {}
+  Eigen::VectorXd operator()(const Eigen::VectorXd& v) const {
+    const Eigen::MatrixXd x = RewardsOf(mdp, v);  // Psi v
+    Eigen::MatrixXd out = Eigen::MatrixXd::Zero(x.rows(), x.cols());
+    for (std::size_t k = 0; k < rhos.size(); ++k) {
+      const Eigen::MatrixXd& rho = rhos[k];
+      const double mean = (rho.array() * x.array()).sum();
+      out.array() += q.weights(static_cast<Eigen::Index>(k)) * rho.array() * (x.array() - mean);
+    }
+    return FeatureExpectation(mdp, out);
+  }
+  Eigen::VectorXd Diagonal() const {
+    Eigen::VectorXd diag = Eigen::VectorXd::Zero(mdp.feature_dim());
+    for (std::size_t k = 0; k < rhos.size(); ++k)
+      diag += q.weights(static_cast<Eigen::Index>(k)) *
+              (FeatureDiagonal(mdp, rhos[k]).array() -
+               FeatureExpectation(mdp, rhos[k]).array().square())
+                  .matrix();
+    return diag;
+  }
+};
+
+// The eigenvalues of the lanczos path: Hbar's and the pencil (Hbar, H)'s extremes; `change`
+// (set here) gives lambda_max(H_{i+1}) x = lambda H_i x at the next iterate's evaluation.
+void LanczosEigenvalues(const tabular::TabularMdp& mdp, const DualEvaluation& e,
+                        const Eigen::Ref<const Eigen::VectorXd>& theta,
+                        const Eigen::Ref<const Eigen::VectorXd>& theta_star,
+                        const GeometryOptions& options, GeometryReport& r,
+                        std::function<double(const DualEvaluation&)>& change) {
+  const Eigen::Index d = mdp.feature_dim();
+  const Eigen::MatrixXd null = NullDirections(mdp);
+  r.subspace_dimension = static_cast<int>(d - null.cols());
+  if (r.subspace_dimension == 0)
+    throw Error("geometry: the features leave no identifiable direction");
+  const int order = options.quadrature_order;
+  // One evaluation per node of Hbar's quadrature, warm-started along the segment, kept for the
+  // products (with its own factorization unless factorization-free).
+  const Quadrature q = GaussLegendre(order);
+  const tabular::OccupancyOptions& occupancy = options.dual.occupancy;
+  const bool iterative = occupancy.method == tabular::OccupancyMethod::kAnderson;
+  auto nodes = std::make_shared<std::vector<DualEvaluation>>();
+  auto solvers = std::make_shared<std::vector<std::unique_ptr<tabular::OccupancySolver>>>();
+  Eigen::VectorXd warm, warm_occupancy;
+  for (Eigen::Index k = 0; k < q.nodes.size(); ++k) {
+    const Eigen::VectorXd theta_k = theta_star + q.nodes(k) * (theta - theta_star);
+    if (!iterative) solvers->push_back(std::make_unique<tabular::OccupancySolver>(mdp));
+    nodes->push_back(EvaluateDual(mdp, theta_k, options.dual, warm.size() ? &warm : nullptr,
+                                  iterative ? nullptr : solvers->back().get(),
+                                  warm_occupancy.size() ? &warm_occupancy : nullptr));
+    warm = nodes->back().values.v;
+    if (iterative) warm_occupancy = nodes->back().state_occupancy;
+  }
+  const VectorOperator hbar = [&mdp, &options, &r, q, nodes, solvers,
+                               iterative](const Eigen::VectorXd& v) {
+    Eigen::VectorXd out = Eigen::VectorXd::Zero(v.size());
+    for (std::size_t k = 0; k < nodes->size(); ++k) {
+      const DualEvaluation& ek = (*nodes)[k];
+      out += q.weights(static_cast<Eigen::Index>(k)) *
+             (iterative ? DualHessianProductIterative(
+                              mdp, ek, v, options.product_tolerance,
+                              options.dual.occupancy.anderson_depth,
+                              options.dual.occupancy.max_iterations, &r.product_sweeps)
+                        : DualHessianProduct(mdp, ek, *(*solvers)[k], v));
+      ++r.hessian_products;
+    }
+    return out;
+  };
+  auto fim = std::make_shared<IntegralFimProducts>(mdp, e.target_occupancy, e.occupancy, order);
+  const Eigen::VectorXd fim_diagonal = fim->Diagonal();
+  const VectorOperator h = [fim](const Eigen::VectorXd& v) { return (*fim)(v); };
+  const VectorOperator solve_h = [h, fim_diagonal, null, &options, &r](const Eigen::VectorXd& b) {
+    const double target = options.cg_tolerance * ProjectOut(null, b).norm();
+    const PcgResult cg = PreconditionedConjugateGradient(h, fim_diagonal, b, target,
+                                                         options.max_cg_iterations, null);
+    r.cg_iterations += cg.products;
+    if (cg.residual_norm > target) {
+      throw Error("geometry: the H^-1 solve by conjugate gradients stopped at residual " +
+                  std::to_string(cg.residual_norm) + " > " + std::to_string(target) +
+                  (cg.breakdown ? " (H not positive definite on U)"
+                                : " (max_cg_iterations = " +
+                                      std::to_string(options.max_cg_iterations) + " used up)"));
+    }
+    return cg.x;
+  };
+  r.hbar_lanczos = LanczosExtremeEigenvalues(hbar, d, null, options.lanczos);
+  r.preconditioned_lanczos =
+      LanczosExtremeEigenvalues(hbar, d, null, options.lanczos, h, solve_h);
+  // The nodes' evaluations and factorizations are not needed past here.
+  nodes->clear();
+  solvers->clear();
+  const double tol = options.lanczos.tolerance;
+  r.hbar_eigenvalues = r.hbar_lanczos.ConvergedValues(tol);
+  r.preconditioned_eigenvalues = r.preconditioned_lanczos.ConvergedValues(tol);
+  change = [&mdp, &options, &r, d, null, h, solve_h, order](const DualEvaluation& next) {
+    const IntegralFimProducts fim_next(mdp, next.target_occupancy, next.occupancy, order);
+    r.change_lanczos = LanczosExtremeEigenvalues(
+        [&fim_next](const Eigen::VectorXd& v) { return fim_next(v); }, d, null, options.lanczos,
+        h, solve_h);
+    return r.change_lanczos.lambda_max();
+  };
+}
+
+}  // namespace
+
 GeometryReport AnalyzeGeometry(const tabular::TabularMdp& mdp,
                                const Eigen::Ref<const Eigen::VectorXd>& theta,
                                const Eigen::Ref<const Eigen::VectorXd>& theta_star,
@@ -281,17 +435,32 @@ GeometryReport AnalyzeGeometry(const tabular::TabularMdp& mdp,
   std::string why;
   if (!options.IsValid(&why)) throw Error("geometry: " + why);
   if (mdp.expert_occupancy.size() == 0) throw Error("geometry needs expert_occupancy");
+  const auto start = std::chrono::steady_clock::now();
+  const bool iterative = options.dual.occupancy.method == tabular::OccupancyMethod::kAnderson;
   const DualEvaluation e = EvaluateDual(mdp, theta, options.dual);
   const int order = options.quadrature_order;
-  const Eigen::MatrixXd h = IntegralFim(mdp, e.target_occupancy, e.occupancy, order);
-  const Eigen::MatrixXd hbar = IntegralHessian(mdp, theta_star, theta, order, options.dual);
-  const Eigen::MatrixXd u = IdentifiableSubspace(mdp);
-  if (u.cols() == 0) throw Error("geometry: the features leave no identifiable direction");
   GeometryReport r;
+  r.method = options.method;
   r.dual = e.dual;
-  r.subspace_dimension = static_cast<int>(u.cols());
-  r.hbar_eigenvalues = SubspaceEigenvalues(hbar, u);
-  r.preconditioned_eigenvalues = GeneralizedSubspaceEigenvalues(hbar, h, u);
+  // lambda_max(H_{i+1} x = lambda H_i x) at the next iterate's evaluation.
+  std::function<double(const DualEvaluation&)> change;
+  if (options.method == GeometryMethod::kLanczos) {
+    LanczosEigenvalues(mdp, e, theta, theta_star, options, r, change);
+  } else {
+    const Eigen::MatrixXd h = IntegralFim(mdp, e.target_occupancy, e.occupancy, order);
+    const Eigen::MatrixXd hbar = IntegralHessian(mdp, theta_star, theta, order, options.dual);
+    const Eigen::MatrixXd u = IdentifiableSubspace(mdp);
+    if (u.cols() == 0) throw Error("geometry: the features leave no identifiable direction");
+    r.subspace_dimension = static_cast<int>(u.cols());
+    r.hbar_eigenvalues = SubspaceEigenvalues(hbar, u);
+    r.preconditioned_eigenvalues = GeneralizedSubspaceEigenvalues(hbar, h, u);
+    change = [&mdp, h, u, order](const DualEvaluation& next) {
+      const Eigen::MatrixXd h_next =
+          IntegralFim(mdp, next.target_occupancy, next.occupancy, order);
+      const Eigen::VectorXd ev = GeneralizedSubspaceEigenvalues(h_next, h, u);
+      return ev(ev.size() - 1);
+    };
+  }
   auto kappa = [](const Eigen::VectorXd& ev) { return ev(ev.size() - 1) / ev(0); };
   auto contraction = [](double k) { return (k - 1.0) / (k + 1.0); };
   const Eigen::VectorXd& eh = r.hbar_eigenvalues;
@@ -305,11 +474,11 @@ GeometryReport AnalyzeGeometry(const tabular::TabularMdp& mdp,
   // Corollary C.3: the next functional iterate and the norm change to its integral FIM.
   r.next_theta = theta - r.epsilon_star * FunctionalDirection(mdp, e);
   r.next_theta_vanilla = theta - r.alpha_star * e.gradient;
-  const DualEvaluation next = EvaluateDual(mdp, r.next_theta, options.dual, &e.values.v);
-  const Eigen::MatrixXd h_next = IntegralFim(mdp, next.target_occupancy, next.occupancy, order);
-  const Eigen::VectorXd change = GeneralizedSubspaceEigenvalues(h_next, h, u);
-  r.changing_norm_factor = std::sqrt(change(change.size() - 1));
+  const DualEvaluation next = EvaluateDual(mdp, r.next_theta, options.dual, &e.values.v, nullptr,
+                                           iterative ? &e.state_occupancy : nullptr);
+  r.changing_norm_factor = std::sqrt(change(next));
   r.functional_contraction = r.changing_norm_factor * r.contraction_preconditioned;
+  r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return r;
 }
 

@@ -38,6 +38,12 @@ Eigen::MatrixXd RewardsOf(const tabular::TabularMdp& mdp, const Eigen::Ref<const
 Eigen::VectorXd FeatureExpectation(const tabular::TabularMdp& mdp,
                                    const Eigen::Ref<const Eigen::MatrixXd>& rho);
 
+/// The diagonal of Psi^T diag(w) Psi (d) for an S x A weight matrix w: sum_{s,a} w(s, a)
+/// psi_k(s, a)^2 (for one-hot features w flattened). Jacobi preconditioners of the Fisher and
+/// Hessian products.
+Eigen::VectorXd FeatureDiagonal(const tabular::TabularMdp& mdp,
+                                const Eigen::Ref<const Eigen::MatrixXd>& w);
+
 /// The projection of f (S x A) onto span psi up to a constant: w of the least-squares fit
 /// f(s, a) ~ psi(s, a) . w + c over (w, c), the minimum-norm w (a complete orthogonal
 /// decomposition of Psi). When the constant vector is in span Psi (one-hot features, features
@@ -51,5 +57,10 @@ Eigen::VectorXd ProjectOntoFeatures(const tabular::TabularMdp& mdp,
 /// An orthonormal basis U (d x k, k = rank of the centred Psi) of the directions of theta that
 /// change G: the complement of {v : Psi v constant}. For one-hot features k = S A - 1.
 Eigen::MatrixXd IdentifiableSubspace(const tabular::TabularMdp& mdp);
+
+/// An orthonormal basis N (d x (d - k)) of the null directions {v : Psi v constant}: the
+/// orthogonal complement of IdentifiableSubspace() without forming it. For one-hot features the
+/// single column 1 / sqrt(d) (any S A; no dense matrix).
+Eigen::MatrixXd NullDirections(const tabular::TabularMdp& mdp);
 
 }  // namespace rkhs::irl

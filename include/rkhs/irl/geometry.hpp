@@ -16,6 +16,24 @@
 // Inverses and condition numbers live on the identifiable subspace U (features.hpp): for
 // one-hot features every matrix here annihilates the constant direction.
 // Dense d x d matrices: for small MDPs (S A <= kMaxDensePairs; the Hessian costs O((S A)^2 S)).
+//
+// At scale (GeometryOptions::method = lanczos; any S A) nothing d x d is formed. The extreme
+// eigenvalues come from Lanczos (lanczos.hpp) on products:
+//   Hbar v = sum_q w_q Hess G(theta_q) v,  theta_q = theta* + tau_q (theta - theta*): one dual
+//            evaluation per Gauss-Legendre node, kept; each Hess G(theta_q) v is the Newton-CG
+//            product (dual_newton.hpp: two sparse solves with that node's factorization, or
+//            factorization-free Anderson sweeps to product_tolerance);
+//   H v    = sum_q w_q Psi^T (diag(rho_q) - rho_q rho_q^T) Psi v, rho_q the e-geodesic's
+//            occupancies at the nodes (O(q S A) per product).
+// kappa_hbar and alpha_star from the extreme eigenvalues of Hbar on U; kappa_preconditioned and
+// epsilon_star from the extreme generalized eigenvalues of Hbar x = lambda H x (Lanczos on H^{-1}
+// Hbar in the H-inner product), the H^{-1} solves by conjugate gradients on U preconditioned by
+// the inverse of H's diagonal. For one-hot features H is a diagonal D = sum_q w_q diag(rho_q)
+// minus a rank-q matrix, so D^{-1} H is the identity plus rank q and the preconditioned CG ends
+// in about q + 1 iterations; for general features its diagonal is only a Jacobi preconditioner.
+// changing_norm_factor from lambda_max of H_{i+1} x = lambda H_i x by the same generalized
+// Lanczos. U is given by its null directions (features.hpp NullDirections; for one-hot features
+// the constant vector), projected out of every vector.
 #pragma once
 
 #include <Eigen/Dense>
@@ -23,6 +41,7 @@
 
 #include "rkhs/base/options.hpp"
 #include "rkhs/irl/dual.hpp"
+#include "rkhs/irl/lanczos.hpp"
 #include "rkhs/tabular/mdp.hpp"
 
 namespace rkhs::irl {
@@ -86,10 +105,35 @@ Eigen::VectorXd GeneralizedSubspaceEigenvalues(const Eigen::Ref<const Eigen::Mat
                                                const Eigen::Ref<const Eigen::MatrixXd>& b,
                                                const Eigen::Ref<const Eigen::MatrixXd>& u);
 
+/// How AnalyzeGeometry finds the eigenvalues.
+enum class GeometryMethod {
+  kDense,    ///< d x d matrices and dense eigensolvers (S A <= kMaxDensePairs)
+  kLanczos,  ///< Lanczos on Hessian- and FIM-vector products (file comment; any size)
+};
+constexpr auto EnumNamesOf(GeometryMethod) {
+  return base::EnumTable<GeometryMethod, 2>{
+      "geometry method",
+      {{{GeometryMethod::kDense, "dense"}, {GeometryMethod::kLanczos, "lanczos"}}}};
+}
+
 struct GeometryOptions {
   /// Gauss-Legendre order of H and Hbar. Default 32: the integrands are analytic in tau, and
   /// 32 nodes resolve them to round-off on the two-state MDP (order 8 already to ~1e-12).
   int quadrature_order = 32;
+  /// Default dense.
+  GeometryMethod method = GeometryMethod::kDense;
+  /// lanczos: the three eigenproblems' steps cap, tolerance and start (keys lanczos.*).
+  LanczosOptions lanczos;
+  /// lanczos with dual.occupancy.method = anderson (factorization-free, as DualNewtonCgOptions):
+  /// the Hessian products' solves' relative bound. Default 1e-10. Otherwise each quadrature node
+  /// keeps a tabular::OccupancySolver factorization of its policy for its products.
+  double product_tolerance = 1e-10;
+  /// lanczos: the H^{-1} solves' conjugate gradients stop at |residual| <= cg_tolerance |rhs|.
+  /// Default 1e-12 (the generalized Lanczos reads B-orthogonality through them).
+  double cg_tolerance = 1e-12;
+  /// lanczos: their iterations cap (for one-hot features they take ~quadrature_order + 1).
+  /// Default 1000.
+  int max_cg_iterations = 1000;
   DualOptions dual;  ///< keys dual.*
   static const base::OptionSchema<GeometryOptions>& Schema();
   bool IsValid(std::string* why) const;
@@ -117,10 +161,24 @@ struct GeometryReport {
   /// own trajectory in a kappa table).
   Eigen::VectorXd next_theta_vanilla;
   int subspace_dimension = 0;                  ///< dim U
+  GeometryMethod method = GeometryMethod::kDense;
+  /// lanczos only: the three eigenproblems (Hbar; Hbar x = lambda H x; H_{i+1} x = lambda H_i x).
+  /// hbar_eigenvalues and preconditioned_eigenvalues are then not the whole spectra but the Ritz
+  /// values converged to lanczos.tolerance, always with the two extremes (LanczosReport::
+  /// ConvergedValues).
+  LanczosReport hbar_lanczos, preconditioned_lanczos, change_lanczos;
+  long long hessian_products = 0;  ///< lanczos: Hess G(theta_q) v products (all nodes)
+  long long product_sweeps = 0;    ///< lanczos, factorization-free: their Anderson sweeps
+  long long cg_iterations = 0;     ///< lanczos: the H^{-1} solves' products
+  double seconds = 0.0;            ///< AnalyzeGeometry's wall time
+  /// lanczos: all three eigenproblems converged (the dense path: true).
+  bool converged() const;
 };
 
-/// The geometry at theta given the dual's minimizer theta_star. Needs an expert occupancy that
-/// is positive wherever the agent's is (throws rkhs::Error otherwise).
+/// The geometry at theta given the dual's minimizer theta_star, by options.method. Needs an
+/// expert occupancy that is positive wherever the agent's is (throws rkhs::Error otherwise).
+/// Invalid options throw rkhs::Error naming the field ("geometry: lanczos.max_steps = 0: ...").
+/// A Lanczos run that does not converge is reported (LanczosReport::termination), not thrown.
 GeometryReport AnalyzeGeometry(const tabular::TabularMdp& mdp,
                                const Eigen::Ref<const Eigen::VectorXd>& theta,
                                const Eigen::Ref<const Eigen::VectorXd>& theta_star,
