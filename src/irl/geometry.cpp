@@ -317,7 +317,7 @@ bool GeometryReport::converged() const {
 namespace {
 
 // H = sum_q w_q Psi^T (diag(rho_q) - rho_q rho_q^T) Psi by its products (the e-geodesic's
-// occupancies rho_q at the nodes), and its diagonal.
+// occupancies rho_q at the nodes), and its Jacobi preconditioner.
 struct IntegralFimProducts {
   const tabular::TabularMdp& mdp;
   Quadrature q;
@@ -335,13 +335,16 @@ struct IntegralFimProducts {
     }
     return FeatureExpectation(mdp, out);
   }
-  Eigen::VectorXd Diagonal() const {
+  // The preconditioner: for one-hot features the diagonal part D = sum_q w_q diag(rho_q) of
+  // H = D - sum_q w_q rho_q rho_q^T (D^{-1} H is the identity plus rank q: CG ends in ~q + 1
+  // iterations); for general features H's own diagonal.
+  Eigen::VectorXd Preconditioner() const {
     Eigen::VectorXd diag = Eigen::VectorXd::Zero(mdp.feature_dim());
-    for (std::size_t k = 0; k < rhos.size(); ++k)
-      diag += q.weights(static_cast<Eigen::Index>(k)) *
-              (FeatureDiagonal(mdp, rhos[k]).array() -
-               FeatureExpectation(mdp, rhos[k]).array().square())
-                  .matrix();
+    for (std::size_t k = 0; k < rhos.size(); ++k) {
+      Eigen::VectorXd dk = FeatureDiagonal(mdp, rhos[k]);
+      if (!mdp.one_hot_features()) dk -= FeatureExpectation(mdp, rhos[k]).cwiseAbs2();
+      diag += q.weights(static_cast<Eigen::Index>(k)) * dk;
+    }
     return diag;
   }
 };
@@ -392,7 +395,7 @@ void LanczosEigenvalues(const tabular::TabularMdp& mdp, const DualEvaluation& e,
     return out;
   };
   auto fim = std::make_shared<IntegralFimProducts>(mdp, e.target_occupancy, e.occupancy, order);
-  const Eigen::VectorXd fim_diagonal = fim->Diagonal();
+  const Eigen::VectorXd fim_diagonal = fim->Preconditioner();
   const VectorOperator h = [fim](const Eigen::VectorXd& v) { return (*fim)(v); };
   const VectorOperator solve_h = [h, fim_diagonal, null, &options, &r](const Eigen::VectorXd& b) {
     const double target = options.cg_tolerance * ProjectOut(null, b).norm();

@@ -373,6 +373,56 @@ TEST(Cli, IrlConvergeOnAGridworldFindsGStarByNewtonCg) {
       << zero_tol.output;
 }
 
+// `irl geometry --gridworld 6x5 --method lanczos` (Lanczos on Hessian- and FIM-vector products,
+// theta* by Newton-CG) agrees with --method dense (dense eigensolvers, theta* by dense Newton) to
+// 1e-8 relative: Lanczos with full reorthogonalization reaches the extreme eigenvalues of the
+// d = 120 operators to round-off (tests/irl/lanczos_test.cpp), and the two theta* agree to
+// |grad G|_inf <= 1e-11 over lambda_min(Hbar) ~ 1e-9 relative; the factorization-free products
+// (Anderson sweeps, the products to 1e-10) add at most ~1e-9. The flags' bad values are named.
+TEST(Cli, IrlGeometryOnAGridworldByLanczosAgreesWithTheDenseOne) {
+  const std::string run = "irl geometry --gridworld 6x5 --quadrature-order 8 --method ";
+  const Result dense = RunRkhs(run + "dense");
+  const Result lanczos = RunRkhs(run + "lanczos --timing");
+  const Result sweeps = RunRkhs(
+      run + "lanczos --occupancy anderson --soft-method anderson --soft-tolerance 1e-13");
+  ASSERT_EQ(dense.code, 0) << dense.output;
+  ASSERT_EQ(lanczos.code, 0) << lanczos.output;
+  ASSERT_EQ(sweeps.code, 0) << sweeps.output;
+  const nlohmann::json d = ParseStdout(dense), l = ParseStdout(lanczos), s = ParseStdout(sweeps);
+  EXPECT_EQ(d["method"], "dense");
+  EXPECT_EQ(l["method"], "lanczos");
+  EXPECT_FALSE(d.contains("lanczos_steps"));
+  for (const nlohmann::json* j : {&l, &s}) {
+    EXPECT_TRUE((*j)["converged"].get<bool>());
+    EXPECT_EQ((*j)["subspace_dimension"], d["subspace_dimension"]);
+    for (const char* key : {"kappa_hbar", "kappa_preconditioned", "alpha_star", "epsilon_star",
+                            "changing_norm_factor", "functional_contraction"}) {
+      const double want = d[key].get<double>(), got = (*j)[key].get<double>();
+      EXPECT_LE(std::abs(got - want), 1e-8 * std::abs(want)) << key;
+    }
+    EXPECT_GT((*j)["lanczos_steps"]["hbar"].get<int>(), 1);
+    EXPECT_LE((*j)["lanczos_steps"]["hbar"].get<int>(), 119);
+    EXPECT_EQ((*j)["theta_star_solve"]["method"], "newton-cg");
+  }
+  EXPECT_GT(s["product_sweeps"].get<long long>(), 0);
+  EXPECT_EQ(l["product_sweeps"].get<long long>(), 0);
+  EXPECT_TRUE(l.contains("seconds"));
+  EXPECT_FALSE(s.contains("seconds"));  // deterministic without --timing
+  for (const auto& [flag, name] :
+       {std::pair{"qr", "--method = 'qr': unknown geometry method (expected dense or lanczos)"},
+        std::pair{"lanczos --lanczos-steps 0", "--lanczos-steps = 0"},
+        std::pair{"lanczos --lanczos-tolerance 1", "--lanczos-tolerance = 1"},
+        std::pair{"lanczos --product-tolerance 0", "--product-tolerance = 0"}}) {
+    const Result bad = RunRkhs(run + flag);
+    EXPECT_EQ(bad.code, 2) << flag;
+    EXPECT_NE(bad.output.find(name), std::string::npos) << bad.output;
+  }
+  const Result none = RunRkhs("irl geometry --method lanczos");
+  EXPECT_EQ(none.code, 2);
+  EXPECT_NE(none.output.find("exactly one of --case and --gridworld"), std::string::npos)
+      << none.output;
+}
+
 TEST(Cli, IrlMalformedCasesNameTheStateAndAction) {
   rkhs::testing::TempDir dir("cli_irl");
   // (command, text replaced in the case, its replacement, what the message must contain).

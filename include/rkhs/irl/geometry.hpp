@@ -27,10 +27,10 @@
 //            occupancies at the nodes (O(q S A) per product).
 // kappa_hbar and alpha_star from the extreme eigenvalues of Hbar on U; kappa_preconditioned and
 // epsilon_star from the extreme generalized eigenvalues of Hbar x = lambda H x (Lanczos on H^{-1}
-// Hbar in the H-inner product), the H^{-1} solves by conjugate gradients on U preconditioned by
-// the inverse of H's diagonal. For one-hot features H is a diagonal D = sum_q w_q diag(rho_q)
-// minus a rank-q matrix, so D^{-1} H is the identity plus rank q and the preconditioned CG ends
-// in about q + 1 iterations; for general features its diagonal is only a Jacobi preconditioner.
+// Hbar in the H-inner product), the H^{-1} solves by conjugate gradients on U. For one-hot
+// features H is a diagonal D = sum_q w_q diag(rho_q) minus a rank-q matrix, so with D^{-1} as the
+// preconditioner D^{-1} H is the identity plus rank q and CG ends in about q + 1 iterations; for
+// general features H's diagonal is only a Jacobi preconditioner.
 // changing_norm_factor from lambda_max of H_{i+1} x = lambda H_i x by the same generalized
 // Lanczos. U is given by its null directions (features.hpp NullDirections; for one-hot features
 // the constant vector), projected out of every vector.
