@@ -54,9 +54,9 @@ rkhs_add_module(tabular
   PRIVATE_LIBS nlohmann_json::nlohmann_json UMFPACK::UMFPACK)
 
 rkhs_add_module(irl
-  SOURCES irl/features.cpp irl/dual.cpp irl/geometry.cpp irl/dual_newton.cpp irl/lanczos.cpp
+  SOURCES irl/features.cpp irl/dual.cpp irl/geometry.cpp irl/dual_newton.cpp
           irl/reward_update.cpp irl/expert.cpp irl/discriminator.cpp irl/continuous_irl.cpp
-          irl/demonstrations.cpp)
+          irl/demonstrations.cpp irl/lanczos.cpp)
 
 rkhs_add_module(policy
   SOURCES policy/softmax_policy.cpp policy/step_schedule.cpp policy/rkhs_ppo.cpp
