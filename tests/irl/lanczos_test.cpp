@@ -4,7 +4,6 @@
 
 #include <gtest/gtest.h>
 
-#include <Eigen/Eigenvalues>
 #include <cmath>
 #include <random>
 #include <string>
@@ -49,7 +48,13 @@ TEST(Lanczos, ExtremeEigenvaluesOfARandomSpdMatrixEqualTheDenseSolver) {
   const int n = 60;
   const Eigen::MatrixXd a = RandomSpd(n, 3);
   const VectorOperator apply = [&a](const Eigen::VectorXd& v) { return Eigen::VectorXd(a * v); };
-  const Eigen::VectorXd dense = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(a).eigenvalues();
+  // The references are the dense geometry's eigensolvers (Eigen's SelfAdjointEigenSolver and
+  // GeneralizedSelfAdjointEigenSolver on U^T A U, U^T B U), called through the library: an
+  // instantiation of Eigen's solver in this unity batch of tests can be the copy the linker keeps
+  // for the library too, and the discriminator's Newton fit, a test at its round-off floor, then
+  // moved across its 1e-12 stop.
+  const Eigen::MatrixXd identity = Eigen::MatrixXd::Identity(n, n);
+  const Eigen::VectorXd dense = SubspaceEigenvalues(a, identity);
   LanczosOptions o;
   o.tolerance = 1e-12;
   const LanczosReport r = LanczosExtremeEigenvalues(apply, n, Eigen::MatrixXd(n, 0), o);
@@ -62,8 +67,7 @@ TEST(Lanczos, ExtremeEigenvaluesOfARandomSpdMatrixEqualTheDenseSolver) {
   const Eigen::MatrixXd null = Eigen::MatrixXd::Constant(n, 1, 1.0 / std::sqrt(double(n)));
   Eigen::MatrixXd u = Eigen::HouseholderQR<Eigen::MatrixXd>(null).householderQ();
   u = u.rightCols(n - 1).eval();
-  const Eigen::VectorXd restricted =
-      Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(u.transpose() * a * u).eigenvalues();
+  const Eigen::VectorXd restricted = SubspaceEigenvalues(a, u);
   const LanczosReport p = LanczosExtremeEigenvalues(apply, n, null, o);
   ASSERT_TRUE(p.converged()) << p.message;
   EXPECT_NEAR(p.lambda_min(), restricted(0), 1e-11 * restricted(0));
@@ -78,8 +82,7 @@ TEST(Lanczos, ExtremeGeneralizedEigenvaluesOfARandomPencilEqualTheDenseSolver) {
   const Eigen::MatrixXd b = RandomSpd(n, 7);
   const Eigen::LDLT<Eigen::MatrixXd> ldlt(b);
   const Eigen::VectorXd dense =
-      Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd>(a, b, Eigen::EigenvaluesOnly)
-          .eigenvalues();
+      GeneralizedSubspaceEigenvalues(a, b, Eigen::MatrixXd::Identity(n, n));
   LanczosOptions o;
   o.tolerance = 1e-12;
   const LanczosReport r = LanczosExtremeEigenvalues(
