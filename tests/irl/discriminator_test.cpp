@@ -102,7 +102,11 @@ TEST(Discriminator, AWarmStartedFitMinimizesTheRidgeCentredAtThePrior) {
   o.landmarks = 40;
   o.l2_points = 1;
   o.l2_min = 1e-2;
-  o.tolerance = 1e-12;
+  // Newton's stop |grad|_inf <= 1e-10: above the round-off floor of the gradient (a sum of 600
+  // class-weighted terms; with a 1e-12 stop one build's fit ended at 1.7e-12 and reported no
+  // convergence, depending on how Eigen's kernels were inlined), below the 1e-9 asserted on the
+  // stationarity.
+  o.tolerance = 1e-10;
   const KernelDiscriminator first =
       KernelDiscriminator::Fit(k, standardizer, E1, zeros, A1, zeros, o, 3);
   const NystromFeatureMap& map = first.feature_map();
@@ -125,7 +129,7 @@ TEST(Discriminator, AWarmStartedFitMinimizesTheRidgeCentredAtThePrior) {
   ClassObjective({X, y, Eigen::VectorXd(), Eigen::VectorXd::Zero(X.cols())}, warm.theta(), &g,
                  nullptr);
   const Eigen::VectorXd stationarity = g + (l2.array() * (warm.theta() - prior).array()).matrix();
-  // Newton stops at |grad|_inf <= 1e-12 of the objective in delta; the same gradient here.
+  // Newton stops at |grad|_inf <= 1e-10 of the objective in delta; the same gradient here.
   EXPECT_LT(stationarity.cwiseAbs().maxCoeff(), 1e-9);
   // It differs from the fit centred at 0 on the same data and features (the check can fail).
   const KernelDiscriminator cold =
