@@ -15,4 +15,7 @@ source scripts/build-env.sh   # Ninja and ccache when installed
 # The benchmarks are not part of the test build (-DRKHS_BUILD_BENCH=ON builds them: bench/).
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DRKHS_BUILD_BENCH=OFF
 cmake --build build -j"$(nproc)"
-ctest --test-dir build -LE slow --output-on-failure -j"$(nproc)"
+# One CTest slot more than cores: several tests mostly wait (mpirun's start and teardown, the
+# Slurm daemons, pip, Python's start), so a slot beside them keeps the cores busy (2 cores: 112 s
+# of tests with -j2, 107-109 s with -j3, docs/developer_guide.md "Build time").
+ctest --test-dir build -LE slow --output-on-failure -j"$(( $(nproc) + 1 ))"

@@ -108,20 +108,23 @@ if(RKHS_BUILD_EXPERIMENTS)
 endif()
 
 # fit-q under mpirun (1, 2 and 3 ranks) against the single-process fit, and its errors (tests/mpi;
-# skipped, with a message, where mpirun is not installed).
+# skipped, with a message, where mpirun is not installed). One mpirun test at a time
+# (RESOURCE_LOCK), beside the other tests: they mostly wait on mpirun's start and teardown (e.g.
+# mpi_fit_q_errors: 9.3 s of wall time, 1.4 s of CPU), and alone at the end of the run (RUN_SERIAL,
+# before) they left the cores idle for ~30 s.
 if(RKHS_BUILD_EXPERIMENTS AND RKHS_WITH_MPI)
   foreach(case IN ITEMS equal config errors)
     add_test(NAME mpi_fit_q_${case}
              COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/mpi/mpi_fit_q_test.py
                      $<TARGET_FILE:rkhs> ${case})
-    set_tests_properties(mpi_fit_q_${case} PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900 RUN_SERIAL ON LABELS mpi)
+    set_tests_properties(mpi_fit_q_${case} PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900 RESOURCE_LOCK mpirun LABELS mpi)
   endforeach()
   # `mpirun -np R rkhs run` of a landmark RKHS-PPO config against `rkhs run` (2 and 3 ranks).
   foreach(case IN ITEMS equal errors)
     add_test(NAME mpi_run_ppo_${case}
              COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/mpi/mpi_run_ppo_test.py
                      $<TARGET_FILE:rkhs> ${case})
-    set_tests_properties(mpi_run_ppo_${case} PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900 RUN_SERIAL ON LABELS mpi)
+    set_tests_properties(mpi_run_ppo_${case} PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900 RESOURCE_LOCK mpirun LABELS mpi)
   endforeach()
   # The errors cases: 4-5 failing runs under mpirun, 2-3 s each on the loaded 2-core machine
   # (8-12 s in all). Their TIMEOUT of 60 s is the check that a failure ends every rank promptly:
